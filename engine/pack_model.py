@@ -1,0 +1,174 @@
+"""A device pack as frozen, typed objects: what the engine consumes past the loader."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Literal, Mapping
+
+Vec3 = tuple[float, float, float]
+RuleKind = Literal["precedence", "access"]
+RelationType = Literal["all", "within_footprint", "nearest", "covers"]
+
+FAILURE_REASONS = ("failed_engagement", "slip", "resistance_stop", "lost_suction", "collision", "timeout")
+
+
+def frozen_map(items: Mapping[str, Any]) -> Mapping[str, Any]:
+    """A read-only view of a fresh copy of ``items``."""
+    return MappingProxyType(dict(items))
+
+
+def deep_freeze(value: Any) -> Any:
+    """Plain data with lists turned into tuples and mappings into read-only views."""
+    if isinstance(value, Mapping):
+        return MappingProxyType({k: deep_freeze(v) for k, v in value.items()})
+    if isinstance(value, (list, tuple)):
+        return tuple(deep_freeze(v) for v in value)
+    return value
+
+
+@dataclass(frozen=True, slots=True)
+class Layer:
+    name: str
+    side: str
+    title: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Reorientation:
+    from_side: str
+    to_side: str
+    template: str
+
+
+@dataclass(frozen=True, slots=True)
+class Label:
+    name: str
+    category: str
+    priority: int
+    layer: str
+    actions: tuple[str, ...]
+    description: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Selector:
+    """Matches a part when every given field matches (an empty field matches all)."""
+
+    labels: frozenset[str] = frozenset()
+    categories: frozenset[str] = frozenset()
+    layers: frozenset[str] = frozenset()
+
+    def matches(self, label: Label) -> bool:
+        return ((not self.labels or label.name in self.labels)
+                and (not self.categories or label.category in self.categories)
+                and (not self.layers or label.layer in self.layers))
+
+
+@dataclass(frozen=True, slots=True)
+class Relation:
+    type: RelationType
+    margin: float = 0.0
+    max_distance: float = 0.0
+    min_overlap: float = 0.0
+    min_height: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Rule:
+    name: str
+    kind: RuleKind
+    before: Selector
+    after: Selector
+    relation: Relation
+    description: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    """One primitive step; ``params`` holds the primitive-specific parameters."""
+
+    primitive: str
+    params: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+
+    @property
+    def speed(self) -> float | None:
+        return self.params.get("speed")
+
+    @property
+    def dwell(self) -> float:
+        return float(self.params.get("dwell", 0.0))
+
+    @property
+    def offset(self) -> Vec3 | None:
+        value = self.params.get("offset")
+        return None if value is None else tuple(value)  # type: ignore[return-value]
+
+
+@dataclass(frozen=True, slots=True)
+class RetryPolicy:
+    tries: int = 1
+    on: frozenset[str] = frozenset()
+    offsets: tuple[Vec3, ...] = ()
+
+    def offset_for(self, attempt: int) -> Vec3:
+        """Pose offset for ``attempt`` (0 is the first try, which has none)."""
+        if attempt == 0 or not self.offsets:
+            return (0.0, 0.0, 0.0)
+        return self.offsets[(attempt - 1) % len(self.offsets)]
+
+
+@dataclass(frozen=True, slots=True)
+class Hold:
+    capability: str
+    offset: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Template:
+    name: str
+    capability: str
+    steps: tuple[Step, ...]
+    retry: RetryPolicy = RetryPolicy()
+    hold: Hold | None = None
+    description: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Pack:
+    """A validated device pack."""
+
+    name: str
+    version: int
+    title: str
+    description: str
+    categories: Mapping[str, str]
+    bins: Mapping[str, str]
+    layers: tuple[Layer, ...]
+    reorientations: tuple[Reorientation, ...]
+    labels: Mapping[str, Label]
+    rules: tuple[Rule, ...]
+    tie_breaks: tuple[str, ...]
+    templates: Mapping[str, Template]
+    source: str = ""
+
+    def layer(self, name: str) -> Layer:
+        return next(layer for layer in self.layers if layer.name == name)
+
+    def side_of(self, label: str) -> str:
+        return self.layer(self.labels[label].layer).side
+
+    def rule(self, name: str) -> Rule:
+        for rule in self.rules:
+            if rule.name == name:
+                return rule
+        raise KeyError(f"pack '{self.name}' has no rule '{name}'; rules: "
+                       + ", ".join(r.name for r in self.rules))
+
+    def reorientation(self, from_side: str, to_side: str) -> Reorientation | None:
+        for reorientation in self.reorientations:
+            if (reorientation.from_side, reorientation.to_side) == (from_side, to_side):
+                return reorientation
+        return None
+
+    def labels_matching(self, selector: Selector) -> tuple[str, ...]:
+        return tuple(name for name, label in self.labels.items() if selector.matches(label))

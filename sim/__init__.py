@@ -1,0 +1,1 @@
+"""The pybullet world: device bodies from device models, arms, tools, cameras, faults."""
