@@ -12,6 +12,7 @@ from typing import Any, Iterator
 
 import jsonschema
 from jsonschema.exceptions import ValidationError, best_match
+from referencing import Registry, Resource
 
 from engine.errors import Problem
 from engine.suggest import did_you_mean
@@ -31,9 +32,19 @@ def load_schema(name: str) -> dict[str, Any]:
     return json.loads(text)
 
 
+SCHEMAS = ("pack.schema.json", "scene.schema.json", "pack-test.schema.json")
+
+
+@lru_cache(maxsize=None)
+def _registry() -> Registry:
+    """Every bundled schema under its $id, so schemas can refer to one another."""
+    return Registry().with_resources(
+        (load_schema(n)["$id"], Resource.from_contents(load_schema(n))) for n in SCHEMAS)
+
+
 @lru_cache(maxsize=None)
 def _validator(name: str) -> jsonschema.Draft202012Validator:
-    return jsonschema.Draft202012Validator(load_schema(name))
+    return jsonschema.Draft202012Validator(load_schema(name), registry=_registry())
 
 
 def check_shape(document: Document, schema_name: str) -> list[Problem]:

@@ -1,0 +1,133 @@
+"""Actions: templates resolved against a part's pose, a bin's pose and a retry attempt."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Mapping
+
+from engine.errors import PreconditionError
+from engine.geometry import IDENTITY, Quat, Vec3, add, rotate
+from engine.pack_model import Pack, RetryPolicy, Step, Template
+from engine.part_graph import PartGraph
+from engine.scene import PartInstance
+
+_PART_RELATIVE = {"approach", "retract", "pick"}
+_AT_PART = {"align", "seat", "rotate"}
+
+
+@dataclass(frozen=True, slots=True)
+class ResolvedStep:
+    """A primitive with its world-frame target (None: stay where the previous step ended)."""
+
+    primitive: str
+    pose: Vec3 | None
+    params: Mapping[str, Any]
+
+    @property
+    def bin(self) -> str | None:
+        return self.params.get("bin")
+
+
+@dataclass(frozen=True, slots=True)
+class ResolvedHold:
+    capability: str
+    pose: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class Action:
+    """One template applied to one part (or to the whole device, for a reorientation)."""
+
+    id: str
+    template: str
+    capability: str
+    steps: tuple[ResolvedStep, ...]
+    retry: RetryPolicy
+    hold: ResolvedHold | None
+    part: str | None
+    label: str | None
+    target: Vec3
+    attempt: int = 0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id, "template": self.template, "capability": self.capability,
+            "part": self.part, "label": self.label, "attempt": self.attempt,
+            "target": list(self.target),
+            "hold": None if self.hold is None else {"capability": self.hold.capability,
+                                                    "pose": list(self.hold.pose)},
+            "retry": {"tries": self.retry.tries, "on": sorted(self.retry.on)},
+            "steps": [{"primitive": s.primitive, "pose": None if s.pose is None else list(s.pose),
+                       **{k: _plain(v) for k, v in s.params.items()}} for s in self.steps],
+        }
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+class ActionFactory:
+    """Makes the actions a part's label asks for, with every parameter resolved."""
+
+    def __init__(self, pack: Pack, bin_poses: Mapping[str, Vec3] | None = None):
+        self.pack = pack
+        self.bin_poses = dict(bin_poses or {})
+
+    def for_part(self, graph: PartGraph, part_id: str, attempt: int = 0) -> tuple[Action, ...]:
+        """The part's actions; refuses while anything the rules put before it is still present."""
+        blockers = graph.predecessors(part_id)
+        if blockers:
+            shown = ", ".join(f"{e.source} ({'/'.join(e.rules)})" for e in blockers[:5])
+            more = f" and {len(blockers) - 5} more" if len(blockers) > 5 else ""
+            raise PreconditionError(f"cannot act on '{part_id}': {len(blockers)} part"
+                                    f"{'s' * (len(blockers) != 1)} must go first: {shown}{more}")
+        part = graph.instance(part_id)
+        return tuple(self.resolve(self.pack.templates[name], part, attempt)
+                     for name in self.pack.labels[part.label].actions)
+
+    def for_reorientation(self, from_side: str, to_side: str, device_position: Vec3) -> tuple[Action, ...]:
+        reorientation = self.pack.reorientation(from_side, to_side)
+        if reorientation is None:
+            raise PreconditionError(f"pack '{self.pack.name}' has no reorientation from '{from_side}' "
+                                    f"to '{to_side}'")
+        return (self.resolve(self.pack.templates[reorientation.template], None, 0,
+                             position=device_position, name=f"device:{from_side}->{to_side}"),)
+
+    def resolve(self, template: Template, part: PartInstance | None, attempt: int = 0, *,
+                position: Vec3 | None = None, name: str | None = None) -> Action:
+        """``template`` at ``part`` (or at ``position``), shifted by the retry offset of ``attempt``."""
+        origin: Vec3 = part.position if part is not None else position  # type: ignore[assignment]
+        orientation: Quat = part.orientation if part is not None else IDENTITY
+        shift = rotate(orientation, template.retry.offset_for(attempt))
+        base = add(origin, shift)
+        steps, here = [], None
+        for step in template.steps:
+            here = self._pose(step, base, orientation, here)
+            steps.append(ResolvedStep(step.primitive, here, step.params))
+        hold = None
+        if template.hold is not None:
+            hold = ResolvedHold(template.hold.capability, add(origin, rotate(orientation, template.hold.offset)))
+        ident = name or (part.id if part is not None else "device")
+        suffix = f"#{attempt + 1}" if attempt else ""
+        return Action(f"{ident}/{template.name}{suffix}", template.name, template.capability, tuple(steps),
+                      template.retry, hold, part.id if part else None, part.label if part else None,
+                      base, attempt)
+
+    def _pose(self, step: Step, base: Vec3, orientation: Quat, here: Vec3 | None) -> Vec3 | None:
+        params = step.params
+        if step.primitive in _PART_RELATIVE or (step.primitive == "place" and "offset" in params):
+            return add(base, rotate(orientation, step.offset or (0.0, 0.0, 0.0)))
+        if step.primitive == "seat":
+            return add(base, rotate(orientation, (0.0, 0.0, -float(params["depth"]))))
+        if step.primitive in _AT_PART:
+            return base
+        if step.primitive == "lift":
+            start = here or base
+            return (start[0], start[1], start[2] + float(params["height"]))
+        if step.primitive == "place":
+            return self.bin_poses.get(params["bin"])
+        return here

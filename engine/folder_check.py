@@ -1,0 +1,48 @@
+"""Validation of the data files that travel with a pack: its scenes and its rule tests."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+from engine.errors import InvalidInputError, Problem
+from engine.pack_model import Pack
+from engine.pack_tests import discover, load_test_document
+from engine.scene import instances_from_data, load_scene
+from engine.suggest import did_you_mean
+
+SCENES_DIR = "scenes"
+
+
+def check_pack_folder(pack: Pack, pack_dir: Path,
+                      shown: Callable[[Path], str]) -> list[tuple[str, tuple[Problem, ...], str]]:
+    """(file, problems, summary) for every scene and test file in the pack's folder."""
+    results = []
+    for file in sorted((pack_dir / SCENES_DIR).glob("*.yaml")) + sorted((pack_dir / SCENES_DIR).glob("*.json")):
+        try:
+            scene = load_scene(file, pack, display_name=shown(file))
+            results.append((shown(file), (), f"scene: {len(scene.instances)} parts"))
+        except InvalidInputError as exc:
+            results.append((shown(file), exc.problems, ""))
+    for file in discover(pack_dir):
+        results.append(_check_test_file(pack, file, shown(file)))
+    return results
+
+
+def _check_test_file(pack: Pack, file: Path, name: str) -> tuple[str, tuple[Problem, ...], str]:
+    try:
+        document = load_test_document(file, name)
+    except InvalidInputError as exc:
+        return (name, exc.problems, "")
+    problems: list[Problem] = []
+    tests = document.data["tests"]
+    for i, test in enumerate(tests):
+        if "scene" in test and not (file.parent / test["scene"]).is_file():
+            scenes = [p.name for p in (file.parent / Path(test["scene"]).parent).glob("*.yaml")]
+            problems.append(document.problem(("tests", i, "scene"), f"no such scene file '{test['scene']}'"
+                                             f"{did_you_mean(Path(test['scene']).name, scenes)}"))
+        if "instances" in test:
+            problems += instances_from_data(document, pack, ("tests", i, "instances"))[1]
+        for j, event in enumerate(test.get("then", ())):
+            if "add" in event:
+                problems += instances_from_data(document, pack, ("tests", i, "then", j, "add"))[1]
+    return (name, tuple(problems), f"{len(tests)} rule test{'s' * (len(tests) != 1)}")

@@ -1,0 +1,134 @@
+"""Planar geometry for footprints and rigid-body offsets (pure Python, no numpy on hot paths)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+Vec3 = tuple[float, float, float]
+Point = tuple[float, float]
+Quat = tuple[float, float, float, float]
+IDENTITY: Quat = (0.0, 0.0, 0.0, 1.0)
+
+
+def rotate(q: Quat, v: Vec3) -> Vec3:
+    """Rotate ``v`` by the unit quaternion ``q`` (x, y, z, w)."""
+    x, y, z, w = q
+    vx, vy, vz = v
+    # t = 2 * cross(q.xyz, v); v' = v + w * t + cross(q.xyz, t)
+    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
+
+
+def yaw_of(q: Quat) -> float:
+    x, y, z, w = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def add(a: Vec3, b: Vec3) -> Vec3:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def distance(a: Sequence[float], b: Sequence[float]) -> float:
+    return math.dist(a, b)
+
+
+def convex_hull(points: Sequence[Point]) -> tuple[Point, ...]:
+    """Counter-clockwise hull (Andrew's monotone chain); a convex input comes back as itself."""
+    pts = sorted(set(points))
+    if len(pts) <= 2:
+        return tuple(pts)
+
+    def cross(o: Point, a: Point, b: Point) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[Point] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[Point] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return tuple(lower[:-1] + upper[:-1])
+
+
+@dataclass(frozen=True, slots=True)
+class Footprint:
+    """A convex outline in the world xy plane (counter-clockwise vertices)."""
+
+    vertices: tuple[Point, ...]
+
+    @staticmethod
+    def box(center: Point, extent: Point, yaw: float = 0.0) -> "Footprint":
+        hx, hy = extent[0] / 2, extent[1] / 2
+        c, s = math.cos(yaw), math.sin(yaw)
+        corners = [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)]
+        return Footprint(convex_hull([(center[0] + c * x - s * y, center[1] + s * x + c * y)
+                                      for x, y in corners]))
+
+    @staticmethod
+    def polygon(points: Sequence[Point]) -> "Footprint":
+        return Footprint(convex_hull([(float(x), float(y)) for x, y in points]))
+
+    @property
+    def bbox(self) -> tuple[float, float, float, float]:
+        xs = [p[0] for p in self.vertices]
+        ys = [p[1] for p in self.vertices]
+        return (min(xs), min(ys), max(xs), max(ys))
+
+    @property
+    def area(self) -> float:
+        v = self.vertices
+        return abs(sum(v[i][0] * v[i - 1][1] - v[i - 1][0] * v[i][1] for i in range(len(v)))) / 2
+
+    def distance_outside(self, p: Point) -> float:
+        """0 inside (or on the edge), else the distance from ``p`` to the outline."""
+        v = self.vertices
+        if len(v) == 1:
+            return math.dist(p, v[0])
+        if len(v) >= 3 and all(_cross(v[i - 1], v[i], p) >= 0 for i in range(len(v))):
+            return 0.0
+        return min(_segment_distance(p, v[i - 1], v[i]) for i in range(len(v)))
+
+    def overlap_area(self, other: "Footprint") -> float:
+        """Area of the intersection of two convex footprints."""
+        clipped = list(self.vertices)
+        clip = other.vertices
+        if len(clip) < 3 or len(clipped) < 3:
+            return 0.0
+        for i in range(len(clip)):
+            a, b = clip[i - 1], clip[i]
+            src, clipped = clipped, []
+            for j in range(len(src)):
+                cur, prev = src[j], src[j - 1]
+                cur_in, prev_in = _cross(a, b, cur) >= 0, _cross(a, b, prev) >= 0
+                if cur_in:
+                    if not prev_in:
+                        clipped.append(_intersection(prev, cur, a, b))
+                    clipped.append(cur)
+                elif prev_in:
+                    clipped.append(_intersection(prev, cur, a, b))
+            if not clipped:
+                return 0.0
+        return Footprint(tuple(clipped)).area if len(clipped) >= 3 else 0.0
+
+
+def _cross(o: Point, a: Point, b: Point) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def _segment_distance(p: Point, a: Point, b: Point) -> float:
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    length2 = dx * dx + dy * dy
+    t = 0.0 if length2 == 0 else max(0.0, min(1.0, ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / length2))
+    return math.dist(p, (a[0] + t * dx, a[1] + t * dy))
+
+
+def _intersection(p: Point, q: Point, a: Point, b: Point) -> Point:
+    """Where segment p-q crosses the line a-b."""
+    d1, d2 = _cross(a, b, p), _cross(a, b, q)
+    t = d1 / (d1 - d2)
+    return (p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1]))

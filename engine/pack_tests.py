@@ -1,0 +1,167 @@
+"""A pack's own rule tests (``device_packs/<pack>/tests/*.yaml``), run like a test runner."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+from engine.errors import EgrapError, InvalidInputError
+from engine.pack_checks import check_version
+from engine.pack_model import Pack
+from engine.part_graph import PartGraph
+from engine.planner import plan_scene
+from engine.scene import Scene, instances_from_data, load_scene
+from engine.schema_check import check_shape
+from engine.yaml_source import Document, JsonPath, format_path, load_document
+
+TEST_VERSION_KEY = "egrap_pack_test"
+
+
+@dataclass(frozen=True)
+class Failure:
+    where: str
+    expected: str
+    got: str
+
+
+@dataclass(frozen=True)
+class TestResult:
+    file: str
+    name: str
+    failures: tuple[Failure, ...]
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+
+def discover(pack_dir: Path) -> list[Path]:
+    return sorted((pack_dir / "tests").glob("*.yaml"))
+
+
+def load_test_document(file: Path, display_name: str) -> Document:
+    document = load_document(file, display_name=display_name)
+    problems = check_version(document, TEST_VERSION_KEY) or check_shape(document, "pack-test.schema.json")
+    if problems:
+        raise InvalidInputError(problems)
+    return document
+
+
+def _edge(raw: Any) -> tuple[str, str, str | None]:
+    if isinstance(raw, str):
+        a, b = raw.split(" -> ")
+        return a, b, None
+    return raw["from"], raw["to"], raw.get("rule")
+
+
+class _TestCase:
+    """One test: its graph as events are applied, and the checks of each expectation."""
+
+    def __init__(self, pack: Pack, document: Document, index: int, folder: Path):
+        self.pack, self.doc, self.path = pack, document, ("tests", index)
+        raw = document.data["tests"][index]
+        self.raw = raw
+        self.failures: list[Failure] = []
+        self.graph = PartGraph(pack)
+        if "scene" in raw:
+            scene = load_scene(folder / raw["scene"], pack, display_name=raw["scene"])
+            parts, self.start = scene.instances, scene.start
+            self.side = raw.get("side", scene.side)
+        else:
+            parts, problems = instances_from_data(document, pack, (*self.path, "instances"))
+            if problems:
+                raise InvalidInputError(problems)
+            self.start, self.side = (0.0, 0.0, 0.0), raw.get("side")
+        self.graph.add(parts)
+
+    def fail(self, path: JsonPath, expected: str, got: str) -> None:
+        line, col = self.doc.locate(path)
+        self.failures.append(Failure(f"{self.doc.file}:{line}:{col}: {format_path(path)}", expected, got))
+
+    def run(self) -> tuple[Failure, ...]:
+        self.check(self.raw["expect"], (*self.path, "expect"))
+        for i, event in enumerate(self.raw.get("then", ())):
+            path = (*self.path, "then", i)
+            if not self.apply(event, path):
+                break
+            self.check(event["expect"], (*path, "expect"))
+        return tuple(self.failures)
+
+    def apply(self, event: dict[str, Any], path: JsonPath) -> bool:
+        try:
+            for key in ("remove", "drop"):
+                if key in event:
+                    self.graph.remove(event[key])
+            for part_id in event.get("block", ()):
+                self.graph.mark_blocked(part_id, "blocked by the test")
+            if "add" in event:
+                parts, problems = instances_from_data(self.doc, self.pack, (*path, "add"),
+                                                      known_ids=[p.id for p in self.graph.instances()])
+                if problems:
+                    raise InvalidInputError(problems)
+                self.graph.add(parts)
+        except (EgrapError, KeyError) as exc:
+            self.fail(path, "the event to apply", str(exc))
+            return False
+        return True
+
+    def _has(self, a: str, b: str, rule: str | None) -> bool:
+        g = self.graph.graph
+        return g.has_edge(a, b) and (rule is None or rule in g[a][b]["rules"])
+
+    def _edges_into(self, b: str) -> str:
+        if b not in self.graph:
+            return f"there is no part '{b}'"
+        found = self.graph.predecessors(b)
+        return "edges into {}: {}".format(b, ", ".join(f"{e.source} [{'/'.join(e.rules)}]" for e in found) or "none")
+
+    def check(self, expect: dict[str, Any], path: JsonPath) -> None:
+        for i, raw in enumerate(expect.get("edges", ())):
+            a, b, rule = _edge(raw)
+            if not self._has(a, b, rule):
+                self.fail((*path, "edges", i), f"edge {a} -> {b}" + (f" by {rule}" if rule else ""),
+                          self._edges_into(b))
+        for i, raw in enumerate(expect.get("no_edges", ())):
+            a, b, rule = _edge(raw)
+            if self._has(a, b, rule):
+                self.fail((*path, "no_edges", i), f"no edge {a} -> {b}", self._edges_into(b))
+        if "edge_count" in expect and self.graph.graph.number_of_edges() != expect["edge_count"]:
+            self.fail((*path, "edge_count"), f"{expect['edge_count']} edges",
+                      f"{self.graph.graph.number_of_edges()} edges")
+        if "ready" in expect and set(self.graph.ready) != set(expect["ready"]):
+            self.fail((*path, "ready"), "ready: " + ", ".join(sorted(expect["ready"])),
+                      "ready: " + ", ".join(sorted(self.graph.ready)))
+        for i, part in enumerate(expect.get("not_ready", ())):
+            if part in self.graph.ready:
+                self.fail((*path, "not_ready", i), f"{part} not ready", f"{part} is ready")
+        if {"order", "order_before", "actions"} & set(expect):
+            self.check_plan(expect, path)
+
+    def check_plan(self, expect: dict[str, Any], path: JsonPath) -> None:
+        scene = Scene(tuple(sorted(self.graph.instances(), key=lambda p: p.id)), self.side, self.start)
+        plan = plan_scene(self.pack, scene)
+        order = plan.order
+        if "order" in expect and order != expect["order"]:
+            self.fail((*path, "order"), "order: " + ", ".join(expect["order"]), "order: " + ", ".join(order))
+        for i, (a, b) in enumerate(expect.get("order_before", ())):
+            if a not in order or b not in order or order.index(a) > order.index(b):
+                self.fail((*path, "order_before", i), f"{a} before {b}", "order: " + ", ".join(order))
+        actions = {s.part: [a.template for a in s.actions] for s in plan.steps if s.part}
+        for part, templates in expect.get("actions", {}).items():
+            if actions.get(part) != list(templates):
+                self.fail((*path, "actions", part), f"{part}: {' -> '.join(templates)}",
+                          f"{part}: {' -> '.join(actions.get(part, [])) or 'no actions planned'}")
+
+
+def run_test_file(pack: Pack, file: Path, display_name: str) -> list[TestResult]:
+    """Every test of one file; a malformed file raises InvalidInputError with located problems."""
+    document = load_test_document(file, display_name)
+    results = []
+    for i, raw in enumerate(document.data["tests"]):
+        failures = _TestCase(pack, document, i, file.parent).run()
+        results.append(TestResult(display_name, raw["name"], failures))
+    return results
+
+
+def run_pack_tests(pack: Pack, files: Iterable[tuple[Path, str]]) -> list[TestResult]:
+    return [result for file, shown in files for result in run_test_file(pack, file, shown)]

@@ -1,0 +1,163 @@
+"""The live part graph: nodes are present instances, edges say which must go first.
+
+Updates are incremental: adding instances computes only their edges, removing
+one touches only its neighbours, and the ready set (present, unblocked, no
+incoming edge) is maintained as the graph changes rather than re-scanned.
+"""
+from __future__ import annotations
+
+from collections.abc import Set
+from dataclasses import dataclass
+from typing import Iterable, Iterator
+
+import networkx as nx
+
+from engine.errors import EgrapError
+from engine.pack_model import Pack
+from engine.rules import CompiledRule, EdgeDelta, PartIndex, compile_rules
+from engine.scene import PartInstance
+
+
+@dataclass(frozen=True, slots=True, order=True)
+class Edge:
+    source: str
+    target: str
+    rules: tuple[str, ...]
+
+
+class _ReadOnlySet(Set[str]):
+    """A live, read-only view of a set."""
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: set[str]):
+        self._items = items
+
+    def __contains__(self, item: object) -> bool:
+        return item in self._items
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
+class PartGraph:
+    """Precedence and access edges among the present parts of one device."""
+
+    def __init__(self, pack: Pack, *, cell_size: float = 0.02, rules: list[CompiledRule] | None = None):
+        self.pack = pack
+        self.rules = compile_rules(pack) if rules is None else rules
+        self._rules_by_label: dict[str, list[CompiledRule]] = {}
+        for rule in self.rules:
+            for label in rule.labels:
+                self._rules_by_label.setdefault(label, []).append(rule)
+        self.index = PartIndex(cell_size)
+        self.graph = nx.DiGraph()
+        self._ready: set[str] = set()
+        self.blocked: dict[str, str] = {}
+        self.failures: dict[str, list[str]] = {}
+
+    # -- queries -----------------------------------------------------------------------------
+    def __contains__(self, part_id: object) -> bool:
+        return part_id in self.index.instances
+
+    def __len__(self) -> int:
+        return len(self.index.instances)
+
+    @property
+    def ready(self) -> Set[str]:
+        """Present, unblocked parts with no incoming edge (a live view)."""
+        return _ReadOnlySet(self._ready)
+
+    def instance(self, part_id: str) -> PartInstance:
+        return self.index.instances[part_id]
+
+    def instances(self) -> Iterable[PartInstance]:
+        return self.index.instances.values()
+
+    def predecessors(self, part_id: str) -> list[Edge]:
+        """The edges into ``part_id``: what must still go before it."""
+        return sorted(Edge(a, part_id, tuple(sorted(self.graph[a][part_id]["rules"])))
+                      for a in self.graph.predecessors(part_id))
+
+    def successors(self, part_id: str) -> list[str]:
+        return sorted(self.graph.successors(part_id))
+
+    def edges(self) -> list[Edge]:
+        return sorted(Edge(a, b, tuple(sorted(d["rules"]))) for a, b, d in self.graph.edges(data=True))
+
+    # -- updates -----------------------------------------------------------------------------
+    def add(self, parts: Iterable[PartInstance]) -> None:
+        """Insert newly observed parts; only edges that involve them are computed."""
+        new = list(parts)
+        for part in new:
+            if part.id in self.index:
+                raise EgrapError(f"part '{part.id}' is already in the graph")
+            if part.label not in self.pack.labels:
+                raise EgrapError(f"label '{part.label}' is not declared by pack '{self.pack.name}'")
+        for part in new:
+            self.index.add(part)
+            self.graph.add_node(part.id)
+            self._ready.add(part.id)
+        by_rule: dict[int, list[PartInstance]] = {}
+        for part in new:
+            for rule in self._rules_by_label.get(part.label, ()):
+                by_rule.setdefault(id(rule), []).append(part)
+        for rule in self.rules:
+            if id(rule) in by_rule:
+                self._apply(rule.name, rule.on_added(self.index, by_rule[id(rule)]))
+
+    def remove(self, part_ids: Iterable[str]) -> set[str]:
+        """Take parts out (removed by an action, or no longer seen); returns the newly ready ones."""
+        gone = []
+        touched: set[str] = set()
+        for part_id in part_ids:
+            if part_id not in self.index:
+                raise EgrapError(f"part '{part_id}' is not in the graph")
+            touched.update(self.graph.successors(part_id))
+            self.graph.remove_node(part_id)
+            self._ready.discard(part_id)
+            self.blocked.pop(part_id, None)
+            self.failures.pop(part_id, None)
+            gone.append(self.index.remove(part_id))
+        labels = {part.label for part in gone}
+        for rule in self.rules:
+            if rule.labels & labels:
+                self._apply(rule.name, rule.on_removed(self.index, gone))
+        newly = {p for p in touched if p in self.index and self._is_free(p)}
+        self._ready |= newly
+        return newly
+
+    def mark_failed(self, part_id: str, reason: str) -> int:
+        """Record a failed attempt (the part stays ready for a retry); returns the failure count."""
+        self.instance(part_id)
+        self.failures.setdefault(part_id, []).append(reason)
+        return len(self.failures[part_id])
+
+    def mark_blocked(self, part_id: str, reason: str) -> None:
+        """Give up on a part: it leaves the ready set and its successors keep waiting."""
+        self.instance(part_id)
+        self.blocked[part_id] = reason
+        self._ready.discard(part_id)
+
+    # -- internals ---------------------------------------------------------------------------
+    def _is_free(self, part_id: str) -> bool:
+        return part_id not in self.blocked and self.graph.in_degree(part_id) == 0
+
+    def _apply(self, rule: str, delta: EdgeDelta) -> None:
+        graph = self.graph
+        for a, b in delta.remove:
+            rules = graph[a][b]["rules"]
+            rules.discard(rule)
+            if not rules:
+                graph.remove_edge(a, b)
+                if self._is_free(b):
+                    self._ready.add(b)
+        for a, b in delta.add:
+            if graph.has_edge(a, b):
+                graph[a][b]["rules"].add(rule)
+            else:
+                graph.add_edge(a, b, rules={rule})
+                self._ready.discard(b)

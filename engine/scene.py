@@ -1,0 +1,120 @@
+"""Observed part instances, and scene files that hold them for offline planning and pack tests."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+from engine.errors import InvalidInputError, Problem
+from engine.geometry import IDENTITY, Footprint, Quat, Vec3, yaw_of
+from engine.pack_checks import check_version
+from engine.pack_model import Pack
+from engine.schema_check import check_shape
+from engine.suggest import did_you_mean
+from engine.yaml_source import SCENE_LIMITS, Document, JsonPath, load_document, parse_document
+
+SCENE_VERSION_KEY = "egrap_scene"
+
+
+@dataclass(frozen=True, slots=True)
+class PartInstance:
+    """One detected part: the unit the graph, sequencer and scheduler reason about."""
+
+    id: str
+    label: str
+    position: Vec3
+    footprint: Footprint
+    orientation: Quat = IDENTITY
+    confidence: float = 1.0
+
+    @property
+    def xy(self) -> tuple[float, float]:
+        return (self.position[0], self.position[1])
+
+    @staticmethod
+    def make(id: str, label: str, position: Iterable[float], extent: Iterable[float] | None = None,
+             *, polygon: Iterable[Iterable[float]] | None = None, orientation: Iterable[float] = IDENTITY,
+             confidence: float = 1.0) -> "PartInstance":
+        """Build an instance from plain numbers (the shape a scene file or a detector gives)."""
+        pos = tuple(float(v) for v in position)
+        quat = tuple(float(v) for v in orientation)
+        if polygon is not None:
+            footprint = Footprint.polygon([(float(x), float(y)) for x, y in polygon])
+        else:
+            ex, ey = (float(v) for v in (extent or (0.0, 0.0)))
+            footprint = Footprint.box((pos[0], pos[1]), (ex, ey), yaw_of(quat))  # type: ignore[arg-type]
+        return PartInstance(id, label, pos, footprint, quat, float(confidence))  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Scene:
+    instances: tuple[PartInstance, ...]
+    side: str | None = None
+    start: Vec3 = (0.0, 0.0, 0.0)
+    source: str = ""
+
+
+def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("instances",),
+                        known_ids: Iterable[str] = ()) -> tuple[tuple[PartInstance, ...], list[Problem]]:
+    """Instances from a shape-checked list of raw instances; problems for labels and ids."""
+    problems: list[Problem] = []
+    instances = []
+    seen = set(known_ids)
+    counters: dict[str, int] = {}
+    raw_list = document.data
+    for part in base:
+        raw_list = raw_list[part]
+    for i, raw in enumerate(raw_list):
+        path = (*base, i)
+        label = raw["label"]
+        if label not in pack.labels:
+            problems.append(document.problem((*path, "label"), f"label '{label}' is not declared by pack "
+                                             f"'{pack.name}'{did_you_mean(label, pack.labels)}"))
+            continue
+        if "id" in raw:
+            part_id = raw["id"]
+        else:
+            counters[label] = counters.get(label, 0) + 1
+            part_id = f"{label}#{counters[label]}"
+            while part_id in seen:
+                counters[label] += 1
+                part_id = f"{label}#{counters[label]}"
+        if part_id in seen:
+            problems.append(document.problem((*path, "id"), f"id '{part_id}' is used twice"))
+            continue
+        seen.add(part_id)
+        footprint = raw.get("footprint", {})
+        instances.append(PartInstance.make(part_id, label, raw["position"], footprint.get("extent"),
+                                           polygon=footprint.get("polygon"),
+                                           orientation=raw.get("orientation", IDENTITY),
+                                           confidence=raw.get("confidence", 1.0)))
+    return tuple(instances), problems
+
+
+def scene_from_document(document: Document, pack: Pack) -> Scene:
+    """Validate a scene document (shape, then labels, ids and side) and build the Scene."""
+    problems = check_version(document, SCENE_VERSION_KEY)
+    if problems:
+        raise InvalidInputError(problems)
+    problems = check_shape(document, "scene.schema.json")
+    if problems:
+        raise InvalidInputError(problems)
+    data: dict[str, Any] = document.data
+    instances, problems = instances_from_data(document, pack)
+    sides = sorted({layer.side for layer in pack.layers})
+    side = data.get("side")
+    if side is not None and side not in sides:
+        problems.append(document.problem(("side",), f"side '{side}' is not a side of pack '{pack.name}' "
+                                         f"(sides: {', '.join(sides)}){did_you_mean(side, sides)}"))
+    if problems:
+        raise InvalidInputError(problems)
+    return Scene(instances, side, tuple(data.get("start", (0.0, 0.0, 0.0))), document.file)  # type: ignore[arg-type]
+
+
+def load_scene(path: Path | str, pack: Pack, *, display_name: str | None = None) -> Scene:
+    """A scene file, validated against the schema and the pack."""
+    return scene_from_document(load_document(path, SCENE_LIMITS, display_name=display_name), pack)
+
+
+def parse_scene(text: str, pack: Pack, name: str = "<scene>") -> Scene:
+    return scene_from_document(parse_document(text, name, SCENE_LIMITS), pack)
