@@ -57,7 +57,7 @@ def validate(
         p = report.pack
         results[0] = (display_path(file), report.problems,
                       f"pack '{p.name}': {len(p.labels)} labels, {len(p.rules)} rules, "
-                      f"{len(p.templates)} templates, {len(p.layers)} layers")
+                      f"{len(p.templates)} templates, {len(p.layers)} layer{'s' * (len(p.layers) != 1)}")
         if file.name == PACK_FILE:
             results += check_pack_folder(p, file.parent, display_path)
     typer.echo(render(results, format.value))

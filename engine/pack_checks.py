@@ -78,6 +78,7 @@ class PackMeaning:
         self.check_rules()
         self.check_templates()
         self.check_reorientations()
+        self.check_tie_breaks()
         self.check_rule_cycles()
         if not any(p.severity == "error" for p in self.problems):
             self.check_reach()  # on a broken pack this would only echo the errors above
@@ -161,8 +162,8 @@ class PackMeaning:
             if parent is not None and self.require_declared((*path, "extends"), parent, self.templates, "template"):
                 chain = self.extends_chain(name)
                 if len(chain) != len(set(chain)):
-                    self.error((*path, "extends"), f"template '{name}' extends itself through "
-                                                   f"{' -> '.join(chain)}")
+                    what = "itself" if chain[-1] == name else "a cycle"
+                    self.error((*path, "extends"), f"template '{name}' extends {what}: {' -> '.join(chain)}")
                     continue
             resolved = self.resolved_template(name)
             for required in ("capability", "steps"):
@@ -208,6 +209,12 @@ class PackMeaning:
                 self.error(("layers", i, "side"),
                            f"layers {before.get('name')} ({pair[0]}) and {after.get('name')} ({pair[1]}) "
                            f"need a reorientation from '{pair[0]}' to '{pair[1]}'")
+
+    def check_tie_breaks(self) -> None:
+        keys = _list(self.data.get("tie_breaks"))
+        if "short_move" in keys and keys[-1] != "short_move":
+            self.error(("tie_breaks", keys.index("short_move")),
+                       "'short_move' orders the parts that tie on every other key, so it must come last")
 
     def class_graph(self) -> nx.MultiDiGraph:
         graph = nx.MultiDiGraph()

@@ -184,8 +184,10 @@ class NearestRule(CompiledRule):
         old = self.target.get(a_id)
         if old is not None:
             self.sources[old[1]].discard(a_id)
-            delta.remove.add((a_id, old[1]))
-            delta.add.discard((a_id, old[1]))
+            if (a_id, old[1]) in delta.add:  # made earlier in this same delta: just take it back
+                delta.add.discard((a_id, old[1]))
+            else:
+                delta.remove.add((a_id, old[1]))
         self.target[a_id] = choice
         self.sources.setdefault(choice[1], set()).add(a_id)
         delta.add.add((a_id, choice[1]))

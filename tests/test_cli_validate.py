@@ -20,10 +20,31 @@ def test_bundled_pack_is_valid_by_name_and_by_path() -> None:
     by_name = egrap("validate", "hdd_3_5")
     by_path = egrap("validate", "device_packs/hdd_3_5")
     assert by_name.returncode == 0 and by_path.returncode == 0
-    expected = ("device_packs/hdd_3_5/pack.yaml: valid (pack 'hdd_3_5': 10 labels, 7 rules, "
-                "10 templates, 3 layers)")
-    assert by_name.stdout.strip() == expected
-    assert by_path.stdout.strip() == expected
+    expected = [
+        "device_packs/hdd_3_5/pack.yaml: valid (pack 'hdd_3_5': 10 labels, 7 rules, 10 templates, 3 layers)",
+        "device_packs/hdd_3_5/scenes/full_teardown.yaml: valid (scene: 30 parts)",
+        "device_packs/hdd_3_5/scenes/l1_lid.yaml: valid (scene: 8 parts)",
+        "device_packs/hdd_3_5/scenes/l2_internals.yaml: valid (scene: 15 parts)",
+        "device_packs/hdd_3_5/scenes/l3_bottom.yaml: valid (scene: 7 parts)",
+        "device_packs/hdd_3_5/tests/full_teardown.yaml: valid (1 rule test)",
+        "device_packs/hdd_3_5/tests/l1_lid.yaml: valid (6 rule tests)",
+        "device_packs/hdd_3_5/tests/l2_internals.yaml: valid (6 rule tests)",
+        "device_packs/hdd_3_5/tests/l3_bottom.yaml: valid (2 rule tests)",
+    ]
+    assert by_name.stdout.splitlines() == expected
+    assert by_path.stdout.splitlines() == expected
+
+
+def test_broken_scene_in_a_pack_folder_is_reported(tmp_path: Path) -> None:
+    import shutil
+    folder = tmp_path / "hdd_copy"
+    shutil.copytree(REPO / "device_packs" / "hdd_3_5", folder)
+    scene = folder / "scenes" / "l1_lid.yaml"
+    scene.write_text(scene.read_text().replace("label: lid,", "label: lidd,"))
+    result = egrap("validate", str(folder), cwd=tmp_path)
+    assert result.returncode == 1
+    assert ("hdd_copy/scenes/l1_lid.yaml:9:22: instances[0].label: label 'lidd' is not declared by pack "
+            "'hdd_3_5'; did you mean 'lid'?") in result.stdout
 
 
 def test_broken_pack_exits_1_with_every_problem(tmp_path: Path) -> None:

@@ -69,12 +69,13 @@ CATALOGUE = [
      ["49:9: templates.unscrew.steps[2]: give only one of 'duration' or 'turns', not duration and turns"]),
     ("extends_cycle", "  drop_screw:\n    capability: screwdriver\n",
      "  drop_screw:\n    extends: drop_screw\n    capability: screwdriver\n",
-     ["53:14: templates.drop_screw.extends: template 'drop_screw' extends itself through drop_screw -> "
-      "drop_screw"]),
+     ["53:14: templates.drop_screw.extends: template 'drop_screw' extends itself: drop_screw -> drop_screw"]),
     ("missing_reorientation", "  - {name: top, side: front}\n",
      "  - {name: top, side: front}\n  - {name: bottom, side: back}\n",
      ["15:26: layers[1].side: layers top (front) and bottom (back) need a reorientation from 'front' "
       "to 'back'"]),
+    ("short_move_not_last", "tie_breaks: [priority, short_move]", "tie_breaks: [short_move, priority]",
+     ["42:14: tie_breaks[0]: 'short_move' orders the parts that tie on every other key, so it must come last"]),
     ("yaml_syntax", "  - {name: top, side: front}\n", "  - {name: top, side: front\n",
      ["15:7: $: YAML syntax error: while parsing a flow mapping, did not find expected ',' or '}'"]),
 ]

@@ -1,0 +1,376 @@
+"""Benchmark of the live part graph (engine.part_graph.PartGraph) with the hdd_3_5 rule mix.
+
+For synthetic scenes of 1,000, 10,000 and 100,000 instances it measures and prints:
+
+1. the build: one ``PartGraph(pack).add(all_instances)`` call, in seconds;
+2. action updates: remove one ready part (``graph.remove([id])``) and take the new ready set
+   (the returned newly-ready ids and the live ``graph.ready`` view); median, p99 and max in
+   microseconds over ``--updates`` updates (or every part, for a smaller scene);
+3. for comparison, one recomputation of the ready set by re-scanning the whole graph;
+4. the build's memory: the tracemalloc peak (Python heap, from a second, traced build) and the
+   growth of the process's max RSS (``resource.getrusage``) during the timed build;
+5. the short-move tour against id order for the lid screws of ``scenes/l1_lid.yaml``.
+
+Each scene size runs in a fresh process, so the RSS figures do not carry over between sizes.
+Nothing is asserted: the figures are printed beside the design targets.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/bench_graph.py
+    .venv/bin/python benchmarks/bench_graph.py --sizes 1000,10000 --updates 2000
+"""
+from __future__ import annotations
+
+import argparse
+import gc
+import math
+import multiprocessing
+import platform
+import random
+import resource
+import statistics
+import sys
+import time
+import tracemalloc
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # runnable from a checkout without an install
+    sys.path.insert(0, str(ROOT))
+
+import networkx as nx  # noqa: E402
+
+from engine.pack_loader import load_pack  # noqa: E402
+from engine.pack_model import Pack  # noqa: E402
+from engine.part_graph import PartGraph  # noqa: E402
+from engine.scene import PartInstance, load_scene  # noqa: E402
+from engine.tour import path_length, short_tour  # noqa: E402
+
+PACK = "hdd_3_5"
+LID_SCENE = ROOT / "device_packs" / PACK / "scenes" / "l1_lid.yaml"
+SEED = 0
+
+# Geometry of one L2 "module" (metres, relative to the module origin), taken from
+# scenes/full_teardown.yaml: a platter holder with six screws over a larger platter, and an
+# actuator with six screws. The pitch keeps whole modules apart, so every screw links to the
+# hosts of its own module only (the nearest rule's max_distance is 0.08).
+MODULE_PITCH = (0.16, 0.12)
+HOLDER_AT, HOLDER_EXTENT, HOLDER_Z = (-0.035, 0.0), (0.032, 0.032), 0.021
+HOLDER_SCREWS = ((0.011, 0.0), (0.0055, 0.0095), (-0.0055, 0.0095),
+                 (-0.011, 0.0), (-0.0055, -0.0095), (0.0055, -0.0095))  # from the holder centre
+HOLDER_SCREW_Z = 0.022
+PLATTER_EXTENT, PLATTER_Z = (0.095, 0.095), 0.016  # centred under the holder
+ACTUATOR_AT, ACTUATOR_EXTENT, ACTUATOR_Z = (0.04, 0.018), (0.06, 0.034), 0.018
+ACTUATOR_SCREWS = ((-0.010, 0.002), (0.012, 0.012), (0.020, -0.014),
+                   (0.018, 0.018), (-0.018, 0.016), (0.005, -0.020))  # from the actuator centre
+ACTUATOR_SCREW_Z = 0.020
+# L3 (the case bottom side): PCBs on the same grid, one for every MODULES_PER_PCB modules.
+PCB_EXTENT, PCB_Z = (0.1, 0.07), 0.027
+PCB_SCREWS = ((-0.045, -0.030), (0.045, -0.030), (0.045, 0.030), (-0.045, 0.030), (0.002, 0.001))
+PCB_SCREW_Z = 0.028
+MODULES_PER_PCB = 2
+# L1: one lid (and one case) over the whole area; lid screws along the lid's edge.
+LID_Z, LID_SCREW_Z, CASE_Z = 0.026, 0.027, 0.0
+LID_BORDER = 0.01          # lid and case overhang the module area by this much on each side
+LID_SCREW_INSET = 0.006    # lid screws sit this far inside the lid's edge
+LID_SCREW_SPACING = 0.10   # at least one lid screw per this much lid edge
+MIN_LID_SCREWS = 7
+SCREW_EXTENT = (0.005, 0.005)
+MODULE_JITTER, SCREW_JITTER = 0.002, 0.0005
+
+PER_MODULE = 1 + len(HOLDER_SCREWS) + 1 + 1 + len(ACTUATOR_SCREWS)
+PER_PCB = 1 + len(PCB_SCREWS)
+
+TARGET_UPDATE_US_AT_10K = 20.0
+TARGET_BUILD_S_AT_100K = 2.0
+TARGET_MEMORY_MIB_AT_100K = 1024.0
+RESCAN_REPEATS = 11
+
+
+@dataclass(frozen=True)
+class Layout:
+    """How many of each part a synthetic scene holds, and the module grid."""
+
+    modules: int
+    pcbs: int
+    lid_screws: int
+    columns: int
+    rows: int
+
+    @property
+    def total(self) -> int:
+        return 2 + self.modules * PER_MODULE + self.pcbs * PER_PCB + self.lid_screws
+
+    @property
+    def area(self) -> tuple[float, float]:
+        return (self.columns * MODULE_PITCH[0], self.rows * MODULE_PITCH[1])
+
+
+@dataclass(frozen=True)
+class SizeResult:
+    """The figures measured for one scene size."""
+
+    target: int
+    instances: int
+    edges: int
+    initial_ready: int
+    build_s: float
+    rss_delta_mib: float
+    traced_peak_mib: float
+    updates: int
+    median_us: float
+    p99_us: float
+    max_us: float
+    rescan_us: float
+
+
+def plan_layout(target: int) -> Layout:
+    """The most modules that fit ``target`` instances; lid screws make up the exact count."""
+    per_pair = MODULES_PER_PCB * PER_MODULE + PER_PCB
+    modules = max(1, (target - 2 - MIN_LID_SCREWS) * MODULES_PER_PCB // per_pair)
+    while True:
+        columns = math.ceil(math.sqrt(modules))
+        rows = math.ceil(modules / columns)
+        width, height = columns * MODULE_PITCH[0], rows * MODULE_PITCH[1]
+        lid_min = max(MIN_LID_SCREWS, math.ceil(2 * (width + height) / LID_SCREW_SPACING))
+        layout = Layout(modules, modules // MODULES_PER_PCB, lid_min, columns, rows)
+        if layout.total <= target or modules == 1:
+            return Layout(modules, layout.pcbs, lid_min + max(0, target - layout.total), columns, rows)
+        modules -= 1
+
+
+def _perimeter_point(box: tuple[float, float, float, float], t: float) -> tuple[float, float]:
+    """The point at arc length ``t`` along the edge of ``box``, counter-clockwise from its corner."""
+    x0, y0, x1, y1 = box
+    w, h = x1 - x0, y1 - y0
+    t %= 2 * (w + h)
+    if t < w:
+        return (x0 + t, y0)
+    if t < w + h:
+        return (x1, y0 + t - w)
+    if t < 2 * w + h:
+        return (x1 - (t - w - h), y1)
+    return (x0, y1 - (t - 2 * w - h))
+
+
+def synthetic_scene(target: int) -> list[PartInstance]:
+    """One large drive with the hdd_3_5 rule mix and about ``target`` instances (see module notes)."""
+    layout = plan_layout(target)
+    rng = random.Random(SEED)
+    width, height = layout.area
+    centre = (width / 2, height / 2)
+    cover = (width + 2 * LID_BORDER, height + 2 * LID_BORDER)
+
+    def jitter(x: float, y: float, amount: float) -> tuple[float, float]:
+        return (x + rng.uniform(-amount, amount), y + rng.uniform(-amount, amount))
+
+    def slot(k: int) -> tuple[float, float]:
+        return ((k % layout.columns + 0.5) * MODULE_PITCH[0], (k // layout.columns + 0.5) * MODULE_PITCH[1])
+
+    parts = [PartInstance.make("lid", "lid", (*centre, LID_Z), cover),
+             PartInstance.make("case", "case", (*centre, CASE_Z), cover)]
+    inset = LID_BORDER - LID_SCREW_INSET
+    edge = (-inset, -inset, width + inset, height + inset)
+    step = 2 * (edge[2] - edge[0] + edge[3] - edge[1]) / layout.lid_screws
+    for i in range(layout.lid_screws):
+        x, y = jitter(*_perimeter_point(edge, (i + 0.5) * step), SCREW_JITTER)
+        parts.append(PartInstance.make(f"screw_{i + 1}", "screw", (x, y, LID_SCREW_Z), SCREW_EXTENT))
+    for m in range(layout.modules):
+        ox, oy = jitter(*slot(m), MODULE_JITTER)
+        hx, hy = ox + HOLDER_AT[0], oy + HOLDER_AT[1]
+        parts.append(PartInstance.make(f"holder_{m}", "platter_holder", (hx, hy, HOLDER_Z), HOLDER_EXTENT))
+        parts.append(PartInstance.make(f"platter_{m}", "platter", (hx, hy, PLATTER_Z), PLATTER_EXTENT))
+        for j, (dx, dy) in enumerate(HOLDER_SCREWS):
+            x, y = jitter(hx + dx, hy + dy, SCREW_JITTER)
+            parts.append(PartInstance.make(f"holder_screw_{m}_{j + 1}", "platter_holder_screw",
+                                           (x, y, HOLDER_SCREW_Z), SCREW_EXTENT))
+        ax, ay = ox + ACTUATOR_AT[0], oy + ACTUATOR_AT[1]
+        parts.append(PartInstance.make(f"actuator_{m}", "actuator", (ax, ay, ACTUATOR_Z), ACTUATOR_EXTENT))
+        for j, (dx, dy) in enumerate(ACTUATOR_SCREWS):
+            x, y = jitter(ax + dx, ay + dy, SCREW_JITTER)
+            parts.append(PartInstance.make(f"actuator_screw_{m}_{j + 1}", "actuator_screw",
+                                           (x, y, ACTUATOR_SCREW_Z), SCREW_EXTENT))
+    for p in range(layout.pcbs):
+        px, py = jitter(*slot(p * MODULES_PER_PCB), MODULE_JITTER)
+        parts.append(PartInstance.make(f"pcb_{p}", "pcb", (px, py, PCB_Z), PCB_EXTENT))
+        for j, (dx, dy) in enumerate(PCB_SCREWS):
+            x, y = jitter(px + dx, py + dy, SCREW_JITTER)
+            parts.append(PartInstance.make(f"case_bottom_screw_{p}_{j + 1}", "case_bottom_screw",
+                                           (x, y, PCB_SCREW_Z), SCREW_EXTENT))
+    return parts
+
+
+def _max_rss_mib() -> float:
+    """This process's max resident set size so far (ru_maxrss is KiB on Linux, bytes on macOS)."""
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return rss / (1024 * 1024) if sys.platform == "darwin" else rss / 1024
+
+
+def time_rescan(graph: nx.DiGraph, repeats: int) -> float:
+    """Median microseconds of one full re-scan for the ready set (the non-incremental way)."""
+    samples = []
+    for _ in range(repeats):
+        start = time.perf_counter_ns()
+        ready = [n for n in graph if graph.in_degree(n) == 0]
+        samples.append(time.perf_counter_ns() - start)
+        del ready
+    return statistics.median(samples) / 1000
+
+
+def time_updates(graph: PartGraph, count: int, rng: random.Random) -> list[int]:
+    """Nanoseconds of each action update: remove a seeded-random ready part, take the new ready set.
+
+    The candidate list mirrors ``graph.ready`` outside the timed region (swap-pop picks, newly
+    ready ids appended in sorted order), so the selection itself costs nothing in the timings.
+    """
+    clock = time.perf_counter_ns
+    candidates = sorted(graph.ready)
+    samples: list[int] = []
+    while len(samples) < count and candidates:
+        k = rng.randrange(len(candidates))
+        candidates[k], candidates[-1] = candidates[-1], candidates[k]
+        part_id = candidates.pop()
+        start = clock()
+        newly = graph.remove([part_id])
+        ready = graph.ready
+        samples.append(clock() - start)
+        candidates.extend(sorted(newly))
+        if len(candidates) != len(ready):  # the engine changed the ready set some other way
+            candidates = sorted(ready)
+    return samples
+
+
+def measure(target: int, updates: int) -> SizeResult:
+    """Every figure for one scene size (meant to run in a fresh process)."""
+    pack: Pack = load_pack(PACK)
+    parts = synthetic_scene(target)
+    gc.collect()
+
+    rss_before = _max_rss_mib()
+    start = time.perf_counter()
+    graph = PartGraph(pack)
+    graph.add(parts)
+    build_s = time.perf_counter() - start
+    rss_delta = _max_rss_mib() - rss_before
+
+    edges = graph.graph.number_of_edges()
+    initial_ready = len(graph.ready)
+    rescan_us = time_rescan(graph.graph, RESCAN_REPEATS)
+    gc.collect()
+    samples = time_updates(graph, min(updates, len(parts)), random.Random(SEED))
+
+    del graph
+    gc.collect()
+    tracemalloc.start()
+    traced = PartGraph(pack)
+    traced.add(parts)
+    traced_peak = tracemalloc.get_traced_memory()[1] / (1024 * 1024)
+    tracemalloc.stop()
+
+    ordered = sorted(samples)
+    return SizeResult(
+        target=target, instances=len(parts), edges=edges, initial_ready=initial_ready,
+        build_s=build_s, rss_delta_mib=rss_delta, traced_peak_mib=traced_peak,
+        updates=len(samples), median_us=statistics.median(ordered) / 1000,
+        p99_us=ordered[max(0, math.ceil(0.99 * len(ordered)) - 1)] / 1000,
+        max_us=ordered[-1] / 1000, rescan_us=rescan_us,
+    )
+
+
+def lid_tour() -> tuple[float, float]:
+    """Path lengths (m) over the l1_lid.yaml screws from the scene's start: short tour, id order."""
+    scene = load_scene(LID_SCENE, load_pack(PACK))
+    screws = sorted((p for p in scene.instances if p.label == "screw"), key=lambda p: p.id)
+    points = [p.position for p in screws]
+    return (path_length(scene.start, points, short_tour(scene.start, points)),
+            path_length(scene.start, points, range(len(points))))
+
+
+def print_table(results: list[SizeResult]) -> None:
+    """The figures for every size, one row each."""
+    header = (f"{'target':>7} {'instances':>9} {'edges':>8} {'ready0':>6} {'build s':>8} "
+              f"{'heap MiB':>8} {'RSS+ MiB':>8} {'updates':>7} {'med us':>7} {'p99 us':>7} "
+              f"{'max us':>9} {'rescan us':>10}")
+    print(header)
+    print("-" * len(header))
+    for r in results:
+        print(f"{r.target:>7} {r.instances:>9} {r.edges:>8} {r.initial_ready:>6} {r.build_s:>8.3f} "
+              f"{r.traced_peak_mib:>8.1f} {r.rss_delta_mib:>8.1f} {r.updates:>7} {r.median_us:>7.1f} "
+              f"{r.p99_us:>7.1f} {r.max_us:>9.1f} {r.rescan_us:>10.1f}")
+    print()
+    print("ready0    parts ready right after the build")
+    print("build s   one PartGraph(pack).add(all instances) call, wall clock")
+    print("heap MiB  tracemalloc peak of the Python heap during a second, traced build")
+    print("RSS+ MiB  growth of the process max RSS (getrusage ru_maxrss) during the timed build")
+    print("med/p99/max us  per update: graph.remove([ready id]) plus taking graph.ready")
+    print(f"rescan us one [n for n in g if g.in_degree(n) == 0] over the full graph "
+          f"(median of {RESCAN_REPEATS})")
+
+
+def print_targets(results: list[SizeResult]) -> None:
+    """The design targets beside the measured figures (informational)."""
+    by_size = {r.target: r for r in results}
+    print("\nTargets (informational)")
+    if 10_000 in by_size:
+        r = by_size[10_000]
+        print(f"  update median at 10,000   target <= {TARGET_UPDATE_US_AT_10K:.0f} us   "
+              f"measured {r.median_us:.1f} us (p99 {r.p99_us:.1f} us); "
+              f"one re-scan {r.rescan_us:.1f} us = {r.rescan_us / r.median_us:.0f}x the median update")
+    if 100_000 in by_size:
+        r = by_size[100_000]
+        print(f"  build at 100,000          target <= {TARGET_BUILD_S_AT_100K:.0f} s     "
+              f"measured {r.build_s:.2f} s")
+        print(f"  memory at 100,000         target <= {TARGET_MEMORY_MIB_AT_100K:.0f} MiB "
+              f"measured heap peak {r.traced_peak_mib:.0f} MiB, max RSS growth {r.rss_delta_mib:.0f} MiB")
+    if not {10_000, 100_000} & by_size.keys():
+        print("  (the targets are set at 10,000 and 100,000 instances)")
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sizes", default="1000,10000,100000",
+                        help="comma-separated scene sizes in instances (default: %(default)s)")
+    parser.add_argument("--updates", type=int, default=5000,
+                        help="action updates timed per size, capped at the scene size (default: %(default)s)")
+    args = parser.parse_args(argv)
+    try:
+        args.sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+    except ValueError:
+        parser.error(f"--sizes must be comma-separated integers, not '{args.sizes}'")
+    if not args.sizes or min(args.sizes) < 50:
+        parser.error("--sizes needs at least one size, each of 50 instances or more")
+    if args.updates < 1:
+        parser.error("--updates must be at least 1")
+    return args
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    wall = time.perf_counter()
+    print(f"eGRAP part-graph benchmark: pack {PACK}, seed {SEED}, Python {platform.python_version()}, "
+          f"networkx {nx.__version__}, {platform.machine()} {platform.system()}")
+    for size in args.sizes:
+        layout = plan_layout(size)
+        print(f"  {size:>7}: {layout.modules} modules ({layout.columns}x{layout.rows} grid, "
+              f"{layout.area[0]:.2f} x {layout.area[1]:.2f} m), {layout.pcbs} pcbs, "
+              f"{layout.lid_screws} lid screws, lid, case")
+    print()
+    results = []
+    context = multiprocessing.get_context("spawn")
+    for size in args.sizes:  # one fresh process per size, so memory figures stay separate
+        with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+            results.append(pool.submit(measure, size, args.updates).result())
+    print_table(results)
+    print_targets(results)
+
+    short, by_id = lid_tour()
+    print(f"\nLid screw tour ({LID_SCENE.relative_to(ROOT)}, from the scene start)")
+    print(f"  short_tour {short:.4f} m   id order {by_id:.4f} m   ratio {short / by_id:.3f}")
+    print(f"\nTotal wall time {time.perf_counter() - wall:.1f} s")
+
+
+if __name__ == "__main__":
+    main()

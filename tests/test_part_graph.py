@@ -1,0 +1,91 @@
+"""The live graph: incremental updates agree with a rebuild, the ready set stays right."""
+from __future__ import annotations
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from engine.errors import EgrapError
+from engine.pack_loader import load_pack
+from engine.pack_model import Pack
+from engine.part_graph import PartGraph
+from engine.scene import PartInstance
+
+HDD = load_pack("hdd_3_5")
+LABELS = sorted(HDD.labels)
+P = PartInstance.make
+
+
+def _snapshot(graph: PartGraph) -> tuple[list, set]:
+    return graph.edges(), set(graph.ready)
+
+
+def _rebuilt(pack: Pack, graph: PartGraph) -> PartGraph:
+    fresh = PartGraph(pack)
+    fresh.add(sorted(graph.instances(), key=lambda p: p.id))
+    return fresh
+
+
+coordinate = st.floats(-0.06, 0.06, allow_nan=False).map(lambda v: round(v, 3))
+part = st.builds(lambda label, x, y, z, ex, ey: (label, (x, y, round(z / 4, 3)), (ex, ey)),
+                 st.sampled_from(LABELS), coordinate, coordinate, coordinate,
+                 st.sampled_from([0.0, 0.005, 0.03, 0.1]), st.sampled_from([0.0, 0.005, 0.03, 0.1]))
+operation = st.one_of(st.tuples(st.just("add"), st.lists(part, min_size=1, max_size=6)),
+                      st.tuples(st.just("remove"), st.integers(0, 1000), st.integers(1, 3)))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(operation, min_size=1, max_size=14))
+def test_any_adds_and_removes_match_a_rebuild(operations: list) -> None:
+    graph = PartGraph(HDD)
+    serial = 0
+    for op in operations:
+        if op[0] == "add":
+            batch = []
+            for label, position, extent in op[1]:
+                serial += 1
+                batch.append(P(f"p{serial}", label, position, extent))
+            graph.add(batch)
+        elif len(graph):
+            ids = sorted(p.id for p in graph.instances())
+            start, count = op[1] % len(ids), op[2]
+            graph.remove(ids[start:start + count])
+        assert _snapshot(graph) == _snapshot(_rebuilt(HDD, graph))
+
+
+def test_removing_the_last_screw_readies_the_lid(hdd_pack: Pack) -> None:
+    graph = PartGraph(hdd_pack)
+    graph.add([P("lid", "lid", (0, 0, 0.026), (0.147, 0.1016)),
+               P("s1", "screw", (0.06, 0.04, 0.027)), P("s2", "screw", (-0.06, 0.04, 0.027))])
+    assert set(graph.ready) == {"s1", "s2"}
+    assert graph.remove(["s1"]) == set()
+    assert graph.remove(["s2"]) == {"lid"}
+    assert set(graph.ready) == {"lid"}
+
+
+def test_a_blocked_part_leaves_the_ready_set_and_its_successor_waits(hdd_pack: Pack) -> None:
+    graph = PartGraph(hdd_pack)
+    graph.add([P("lid", "lid", (0, 0, 0.026), (0.147, 0.1016)), P("s1", "screw", (0.06, 0.04, 0.027))])
+    assert graph.mark_failed("s1", "failed_engagement") == 1
+    assert "s1" in graph.ready  # a failure is retried: still ready
+    graph.mark_blocked("s1", "no engagement after 4 tries")
+    assert set(graph.ready) == set()
+    assert [e.source for e in graph.predecessors("lid")] == ["s1"]
+
+
+def test_edges_from_two_rules_on_one_pair_keep_both_names(minimal_pack: Pack) -> None:
+    graph = PartGraph(minimal_pack)
+    graph.add([P("shell", "shell", (0, 0, 0.02), (0.05, 0.2)), P("board", "board", (0, 0, 0.01), (0.04, 0.15))])
+    (edge,) = graph.edges()
+    assert (edge.source, edge.target, edge.rules) == ("shell", "board", ("shell_covers_board",))
+
+
+def test_bad_updates_are_refused(hdd_pack: Pack) -> None:
+    graph = PartGraph(hdd_pack)
+    graph.add([P("s1", "screw", (0, 0, 0))])
+    with pytest.raises(EgrapError, match="part 's1' is already in the graph"):
+        graph.add([P("s1", "screw", (0, 0, 0))])
+    with pytest.raises(EgrapError, match="part 'nope' is not in the graph"):
+        graph.remove(["nope"])
+    with pytest.raises(EgrapError, match="label 'bolt' is not declared by pack 'hdd_3_5'"):
+        graph.add([P("b", "bolt", (0, 0, 0))])

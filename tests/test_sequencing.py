@@ -1,0 +1,119 @@
+"""Sequencer tie-breaks, short tours, resolved actions and their preconditions, the planner."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from engine.actions import ActionFactory
+from engine.errors import PreconditionError
+from engine.pack_model import Pack
+from engine.part_graph import PartGraph
+from engine.planner import plan_scene
+from engine.scene import PartInstance, Scene, load_scene
+from engine.sequencer import Sequencer
+from engine.tour import nearest_neighbour, path_length, short_tour, two_opt
+
+SCENES = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "scenes"
+P = PartInstance.make
+
+
+def test_two_opt_untangles_a_crossing_path() -> None:
+    points = [(0.0, 0.0), (1.0, 1.0), (1.0, 0.0), (0.0, 1.0)]
+    crossed = [0, 1, 2, 3]
+    untangled = two_opt((-1.0, 0.0), points, crossed)
+    assert path_length((-1.0, 0.0), points, untangled) < path_length((-1.0, 0.0), points, crossed)
+    assert math.isclose(path_length((-1.0, 0.0), points, untangled), 4.0)
+
+
+def test_short_tour_visits_a_row_in_order_from_its_near_end() -> None:
+    points = [(x, 0.0) for x in (0.3, 0.1, 0.4, 0.2)]
+    assert short_tour((0.0, 0.0), points) == [1, 3, 0, 2]
+    assert nearest_neighbour((0.5, 0.0), points) == [2, 0, 3, 1]
+
+
+def test_fasteners_go_first_then_by_priority(hdd_pack: Pack) -> None:
+    scene = load_scene(SCENES / "l2_internals.yaml", hdd_pack)
+    graph = PartGraph(hdd_pack)
+    graph.add(scene.instances)
+    order = Sequencer(hdd_pack).order(graph, scene.start)
+    labels = [graph.instance(p).label for p in order]
+    assert labels[:12] == sorted(labels[:12], key=lambda l: 0) and all(l.endswith("screw") for l in labels[:12])
+    assert order.index("platter_holder") < order.index("platter")
+    assert len(graph) == 15  # ordering does not consume the graph
+
+
+def test_short_move_beats_label_order_for_the_lid_screws(hdd_pack: Pack) -> None:
+    scene = load_scene(SCENES / "l1_lid.yaml", hdd_pack)
+    graph = PartGraph(hdd_pack)
+    graph.add(scene.instances)
+    order = Sequencer(hdd_pack).order(graph, scene.start)
+    screws = [p for p in order if p.startswith("screw")]
+    points = [graph.instance(p).position for p in screws]
+    by_id = sorted(range(len(screws)), key=lambda i: screws[i])
+    assert path_length(scene.start, points, range(len(screws))) < path_length(scene.start, points, by_id)
+
+
+def test_a_part_that_became_urgent_interrupts_a_tour(minimal_pack: Pack) -> None:
+    graph = PartGraph(minimal_pack)
+    graph.add([P("shell", "shell", (0, 0, 0.02), (0.05, 0.2)),
+               P("board", "board", (0, 0, 0.01), (0.04, 0.15)),
+               P("s1", "screw", (0, 0.09, 0.021)),
+               P("loose", "board", (1.0, 0.0, 0.0))])   # a priority-3 board not under the shell
+    order = Sequencer(minimal_pack).order(graph, (0.0, 0.0, 0.0))
+    assert order == ["s1", "shell", "board", "loose"]
+
+
+def test_actions_resolve_poses_offsets_and_bins(hdd_pack: Pack) -> None:
+    graph = PartGraph(hdd_pack)
+    graph.add([P("s1", "actuator_screw", (0.1, 0.2, 0.03))])
+    factory = ActionFactory(hdd_pack, bin_poses={"screws": (0.3, -0.2, 0.1)})
+    unscrew, drop = factory.for_part(graph, "s1")
+    assert unscrew.capability == "screwdriver" and drop.template == "drop_screw"
+    approach = unscrew.steps[0]
+    assert approach.primitive == "approach" and approach.pose == pytest.approx((0.1, 0.2, 0.05))
+    assert unscrew.steps[2].pose == pytest.approx((0.1, 0.2, 0.0285))  # seat: 1.5 mm below the head
+    assert unscrew.hold is not None and unscrew.hold.capability == "vacuum"
+    assert unscrew.hold.pose == pytest.approx((0.14, 0.2, 0.03))
+    assert drop.steps[0].pose == (0.3, -0.2, 0.1)
+    retry = factory.for_part(graph, "s1", attempt=2)[0]
+    assert retry.id == "s1/unscrew_held#3"
+    assert retry.steps[0].pose == pytest.approx((0.0996, 0.2, 0.05))  # second offset: -0.4 mm in x
+
+
+def test_a_lid_lift_is_refused_while_a_screw_remains(hdd_pack: Pack) -> None:
+    graph = PartGraph(hdd_pack)
+    graph.add([P("lid", "lid", (0, 0, 0.026), (0.147, 0.1016)), P("s1", "screw", (0.06, 0.04, 0.027))])
+    with pytest.raises(PreconditionError, match=r"cannot act on 'lid': 1 part must go first: "
+                                                r"s1 \(lid_screws_hold_lid\)"):
+        ActionFactory(hdd_pack).for_part(graph, "lid")
+
+
+@pytest.mark.parametrize("scene, expected", [
+    ("l1_lid", ["screw"] * 7 + ["lid"]),
+    ("l3_bottom", ["case_bottom_screw"] * 5 + ["pcb", "case"]),
+])
+def test_plan_of_each_layer_follows_the_paper(hdd_pack: Pack, scene: str, expected: list[str]) -> None:
+    plan = plan_scene(hdd_pack, load_scene(SCENES / f"{scene}.yaml", hdd_pack))
+    assert [s.label for s in plan.steps] == expected
+    assert not plan.unfinished
+
+
+def test_full_teardown_turns_the_drive_over_once_the_top_is_clear(hdd_pack: Pack) -> None:
+    plan = plan_scene(hdd_pack, load_scene(SCENES / "full_teardown.yaml", hdd_pack))
+    kinds = [s.kind for s in plan.steps]
+    flip = kinds.index("reorient")
+    assert kinds.count("reorient") == 1 and len(plan.steps) == 31
+    assert {s.side for s in plan.steps[:flip + 1]} == {"top"}
+    assert {hdd_pack.side_of(s.label) for s in plan.steps[flip + 1:]} == {"bottom"}
+    assert plan.steps[flip].actions[0].template == "flip_over"
+    # the bottom-side parts entered the graph only after the flip: their edges are still recorded
+    assert any(e.target == "pcb" for e in plan.edges)
+
+
+def test_a_part_stuck_behind_a_missing_side_is_reported(minimal_pack: Pack) -> None:
+    scene = Scene((P("shell", "shell", (0, 0, 0.02), (0.05, 0.2)), P("board", "board", (0, 0, 0.01), (0.04, 0.15)),
+                   P("s1", "screw", (0, 0.09, 0.021))), "front")
+    plan = plan_scene(minimal_pack, scene)
+    assert plan.part_order == ["s1", "shell", "board"] and not plan.unfinished
