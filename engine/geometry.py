@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence
 
 Vec3 = tuple[float, float, float]
@@ -60,6 +60,12 @@ class Footprint:
     """A convex outline in the world xy plane (counter-clockwise vertices)."""
 
     vertices: tuple[Point, ...]
+    bbox: tuple[float, float, float, float] = field(init=False, compare=False)
+
+    def __post_init__(self) -> None:
+        xs = [p[0] for p in self.vertices]
+        ys = [p[1] for p in self.vertices]
+        object.__setattr__(self, "bbox", (min(xs), min(ys), max(xs), max(ys)))
 
     @staticmethod
     def box(center: Point, extent: Point, yaw: float = 0.0) -> "Footprint":
@@ -72,12 +78,6 @@ class Footprint:
     @staticmethod
     def polygon(points: Sequence[Point]) -> "Footprint":
         return Footprint(convex_hull([(float(x), float(y)) for x, y in points]))
-
-    @property
-    def bbox(self) -> tuple[float, float, float, float]:
-        xs = [p[0] for p in self.vertices]
-        ys = [p[1] for p in self.vertices]
-        return (min(xs), min(ys), max(xs), max(ys))
 
     @property
     def area(self) -> float:

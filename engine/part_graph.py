@@ -6,7 +6,9 @@ incoming edge) is maintained as the graph changes rather than re-scanned.
 """
 from __future__ import annotations
 
+import gc
 from collections.abc import Set
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Iterable, Iterator
 
@@ -16,6 +18,22 @@ from engine.errors import EgrapError
 from engine.pack_model import Pack
 from engine.rules import CompiledRule, EdgeDelta, PartIndex, compile_rules
 from engine.scene import PartInstance
+
+
+_LARGE_BATCH = 1000
+
+
+@contextmanager
+def _collector_paused(pause: bool) -> Iterator[None]:
+    """Large builds allocate many objects and free none: cyclic GC passes would only cost time."""
+    was_enabled = gc.isenabled()
+    if pause:
+        gc.disable()
+    try:
+        yield
+    finally:
+        if pause and was_enabled:
+            gc.enable()
 
 
 @dataclass(frozen=True, slots=True, order=True)
@@ -46,13 +64,9 @@ class _ReadOnlySet(Set[str]):
 class PartGraph:
     """Precedence and access edges among the present parts of one device."""
 
-    def __init__(self, pack: Pack, *, cell_size: float = 0.02, rules: list[CompiledRule] | None = None):
+    def __init__(self, pack: Pack, *, cell_size: float = 0.05, rules: list[CompiledRule] | None = None):
         self.pack = pack
         self.rules = compile_rules(pack) if rules is None else rules
-        self._rules_by_label: dict[str, list[CompiledRule]] = {}
-        for rule in self.rules:
-            for label in rule.labels:
-                self._rules_by_label.setdefault(label, []).append(rule)
         self.index = PartIndex(cell_size)
         self.graph = nx.DiGraph()
         self._ready: set[str] = set()
@@ -92,22 +106,26 @@ class PartGraph:
     def add(self, parts: Iterable[PartInstance]) -> None:
         """Insert newly observed parts; only edges that involve them are computed."""
         new = list(parts)
+        with _collector_paused(len(new) > _LARGE_BATCH):
+            self._add(new)
+
+    def _add(self, new: list[PartInstance]) -> None:
+        by_label: dict[str, list[PartInstance]] = {}
         for part in new:
             if part.id in self.index:
                 raise EgrapError(f"part '{part.id}' is already in the graph")
             if part.label not in self.pack.labels:
                 raise EgrapError(f"label '{part.label}' is not declared by pack '{self.pack.name}'")
+            by_label.setdefault(part.label, []).append(part)
         for part in new:
             self.index.add(part)
-            self.graph.add_node(part.id)
-            self._ready.add(part.id)
-        by_rule: dict[int, list[PartInstance]] = {}
-        for part in new:
-            for rule in self._rules_by_label.get(part.label, ()):
-                by_rule.setdefault(id(rule), []).append(part)
+        ids = [part.id for part in new]
+        self.graph.add_nodes_from(ids)
+        self._ready.update(ids)
         for rule in self.rules:
-            if id(rule) in by_rule:
-                self._apply(rule.name, rule.on_added(self.index, by_rule[id(rule)]))
+            mine = [part for label in sorted(rule.labels & by_label.keys()) for part in by_label[label]]
+            if mine:
+                self._apply(rule.name, rule.on_added(self.index, mine))
 
     def remove(self, part_ids: Iterable[str]) -> set[str]:
         """Take parts out (removed by an action, or no longer seen); returns the newly ready ones."""
@@ -155,9 +173,11 @@ class PartGraph:
                 graph.remove_edge(a, b)
                 if self._is_free(b):
                     self._ready.add(b)
+        fresh = []
         for a, b in delta.add:
             if graph.has_edge(a, b):
                 graph[a][b]["rules"].add(rule)
             else:
-                graph.add_edge(a, b, rules={rule})
-                self._ready.discard(b)
+                fresh.append((a, b, {"rules": {rule}}))
+        graph.add_edges_from(fresh)
+        self._ready.difference_update(b for _, b, _ in fresh)

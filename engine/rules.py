@@ -27,7 +27,7 @@ class EdgeDelta:
 class PartIndex:
     """The present instances, by id and in one spatial index per label."""
 
-    def __init__(self, cell_size: float = 0.02):
+    def __init__(self, cell_size: float = 0.05):
         self.cell_size = cell_size
         self.instances: dict[str, PartInstance] = {}
         self._grids: dict[str, GridIndex] = {}
@@ -37,7 +37,10 @@ class PartIndex:
 
     def add(self, part: PartInstance) -> None:
         self.instances[part.id] = part
-        self._grids.setdefault(part.label, GridIndex(self.cell_size)).insert(part.id, part.footprint.bbox)
+        grid = self._grids.get(part.label)
+        if grid is None:
+            grid = self._grids[part.label] = GridIndex(self.cell_size)
+        grid.insert(part.id, part.footprint.bbox)
 
     def remove(self, part_id: str) -> PartInstance:
         part = self.instances.pop(part_id)
@@ -86,7 +89,7 @@ class CompiledRule(ABC):
         """Edges that appear because ``gone`` left (edges *of* ``gone`` vanish with them)."""
         return EdgeDelta()
 
-    def edges_among(self, instances: Iterable[PartInstance], cell_size: float = 0.02) -> list[Pair]:
+    def edges_among(self, instances: Iterable[PartInstance], cell_size: float = 0.05) -> list[Pair]:
         """Apply this rule alone to a handful of instances (for unit tests of a pack rule)."""
         index = PartIndex(cell_size)
         parts = list(instances)
@@ -100,13 +103,14 @@ class PairwiseRule(CompiledRule):
 
     def on_added(self, index: PartIndex, new: Sequence[PartInstance]) -> EdgeDelta:
         delta = EdgeDelta()
+        new_ids = {p.id for p in new}
         for part in new:
-            if part.label in self.before:
+            if part.label in self.before:  # pairs with every present B, new ones included
                 delta.add.update((part.id, b.id) for b in self.candidates_after(index, part)
                                  if b.id != part.id and self.links(part, b))
-            if part.label in self.after:
+            if part.label in self.after:  # pairs with the A's that were already there
                 delta.add.update((a.id, part.id) for a in self.candidates_before(index, part)
-                                 if a.id != part.id and self.links(a, part))
+                                 if a.id not in new_ids and self.links(a, part))
         return delta
 
     @abstractmethod
@@ -175,10 +179,17 @@ class NearestRule(CompiledRule):
         self.sources: dict[str, set[str]] = {}
 
     def _nearest(self, index: PartIndex, a: PartInstance) -> tuple[float, str] | None:
+        """The closest B within max_distance, searching outwards in growing squares."""
         limit = self.rule.relation.max_distance
-        best = min(((distance(a.position, b.position), b.id) for b in index.near(self.after, a, limit)
-                    if b.id != a.id), default=None)
-        return best if best is not None and best[0] <= limit else None
+        radius = min(index.cell_size, limit)
+        while True:
+            best = min(((distance(a.position, b.position), b.id) for b in index.near(self.after, a, radius)
+                        if b.id != a.id), default=None)
+            if best is not None and best[0] <= radius:
+                return best  # nothing outside the square can be closer than its half-width
+            if radius >= limit:
+                return None
+            radius = min(2 * radius, limit)
 
     def _link(self, a_id: str, choice: tuple[float, str], delta: EdgeDelta) -> None:
         old = self.target.get(a_id)
