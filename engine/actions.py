@@ -12,6 +12,7 @@ from engine.part_graph import PartGraph
 from engine.scene import PartInstance
 
 _PART_RELATIVE = {"approach", "retract", "pick"}
+HOLD_CLEARANCE = 0.05  # m above the hold point the holding arm approaches from and retracts to
 _AT_PART = {"align", "seat", "rotate"}
 
 
@@ -77,8 +78,9 @@ class ActionFactory:
         self.pack = pack
         self.bin_poses = dict(bin_poses or {})
 
-    def for_part(self, graph: PartGraph, part_id: str, attempt: int = 0) -> tuple[Action, ...]:
-        """The part's actions; refuses while anything the rules put before it is still present."""
+    def for_part(self, graph: PartGraph, part_id: str, attempt: int = 0, first: int = 0) -> tuple[Action, ...]:
+        """The part's actions from its ``first``-th on (that one at ``attempt``); refuses while
+        anything the rules put before the part is still present."""
         blockers = graph.predecessors(part_id)
         if blockers:
             shown = ", ".join(f"{e.source} ({'/'.join(e.rules)})" for e in blockers[:5])
@@ -86,8 +88,9 @@ class ActionFactory:
             raise PreconditionError(f"cannot act on '{part_id}': {len(blockers)} part"
                                     f"{'s' * (len(blockers) != 1)} must go first: {shown}{more}")
         part = graph.instance(part_id)
-        return tuple(self.resolve(self.pack.templates[name], part, attempt)
-                     for name in self.pack.labels[part.label].actions)
+        names = self.pack.labels[part.label].actions[first:]
+        return tuple(self.resolve(self.pack.templates[name], part, attempt if i == 0 else 0)
+                     for i, name in enumerate(names))
 
     def for_reorientation(self, from_side: str, to_side: str, device_position: Vec3) -> tuple[Action, ...]:
         reorientation = self.pack.reorientation(from_side, to_side)
@@ -96,6 +99,18 @@ class ActionFactory:
                                     f"to '{to_side}'")
         return (self.resolve(self.pack.templates[reorientation.template], None, 0,
                              position=device_position, name=f"device:{from_side}->{to_side}"),)
+
+    def hold_pair(self, action: Action) -> tuple[Action, Action]:
+        """The other arm's actions around a held operation: take hold, then let go."""
+        if action.hold is None:
+            raise PreconditionError(f"action {action.id} needs no hold")
+        pose, above = action.hold.pose, add(action.hold.pose, (0.0, 0.0, HOLD_CLEARANCE))
+        take = (ResolvedStep("approach", above, MappingProxyType({})), ResolvedStep("pick", pose, MappingProxyType({})))
+        let_go = (ResolvedStep("release", pose, MappingProxyType({})), ResolvedStep("retract", above, MappingProxyType({})))
+        common = dict(capability=action.hold.capability, retry=RetryPolicy(), hold=None, part=action.part,
+                      label=action.label, target=pose, attempt=action.attempt)
+        return (Action(f"{action.id}/hold", "hold", steps=take, **common),  # type: ignore[arg-type]
+                Action(f"{action.id}/unhold", "unhold", steps=let_go, **common))  # type: ignore[arg-type]
 
     def resolve(self, template: Template, part: PartInstance | None, attempt: int = 0, *,
                 position: Vec3 | None = None, name: str | None = None) -> Action:

@@ -60,6 +60,7 @@ class PackReport:
     file: Path
     problems: tuple[Problem, ...]
     pack: Pack | None
+    document: Document | None = None
 
     @property
     def errors(self) -> tuple[Problem, ...]:
@@ -87,8 +88,8 @@ def validate_pack_file(file: Path, known_primitives: Iterable[str] = CORE_PRIMIT
     problems += check_meaning(document, known_primitives)
     problems.sort(key=lambda p: (p.line, p.col))
     if any(p.severity == "error" for p in problems):
-        return PackReport(file, tuple(problems), None)
-    return PackReport(file, tuple(problems), build_pack(document))
+        return PackReport(file, tuple(problems), None, document)
+    return PackReport(file, tuple(problems), build_pack(document), document)
 
 
 def load_pack(path_or_name: str | Path, known_primitives: Iterable[str] = CORE_PRIMITIVES) -> Pack:

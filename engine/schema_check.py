@@ -32,7 +32,7 @@ def load_schema(name: str) -> dict[str, Any]:
     return json.loads(text)
 
 
-SCHEMAS = ("pack.schema.json", "scene.schema.json", "pack-test.schema.json")
+SCHEMAS = ("pack.schema.json", "scene.schema.json", "pack-test.schema.json", "cell.schema.json")
 
 
 @lru_cache(maxsize=None)

@@ -1,0 +1,44 @@
+"""The Gantt chart of a run, in the paper's colours."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
+from matplotlib.patches import Patch  # noqa: E402
+
+from engine.timeline import Interval  # noqa: E402
+
+CATEGORY_COLOURS = {"unscrew": "#f4d03f", "remove": "#8e44ad", "drop": "#f39c12",
+                    "hold": "#d5d8dc", "reorient": "#5dade2", "other": "#aab7b8"}
+ARM_OUTLINES = ["#1f5fbf", "#1e8449", "#7f8c8d", "#a04000"]  # 1st arm blue, 2nd green, ...
+
+
+def draw_gantt(intervals: Sequence[Interval], arms: Sequence[str], path: Path, title: str) -> None:
+    """One row per arm; bars filled by action kind, outlined by arm; failed tries hatched."""
+    fig, ax = plt.subplots(figsize=(12, 1.2 + 0.9 * len(arms)))
+    rows = {arm: i for i, arm in enumerate(reversed(list(arms)))}
+    for interval in intervals:
+        row = rows[interval.arm]
+        outline = ARM_OUTLINES[list(arms).index(interval.arm) % len(ARM_OUTLINES)]
+        failed = interval.outcome != "success"
+        ax.barh(row, interval.duration, left=interval.start, height=0.6,
+                color=CATEGORY_COLOURS.get(interval.category, CATEGORY_COLOURS["other"]),
+                edgecolor="#c0392b" if failed else outline, linewidth=1.4 if failed else 1.0,
+                hatch="xx" if failed else None)
+    ax.set_yticks(list(rows.values()), list(rows.keys()))
+    ax.set_xlabel("time (s, simulated)" if "simulated" in title else "time (s)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="x", alpha=0.3)
+    legend = [Patch(facecolor=c, label=k) for k, c in CATEGORY_COLOURS.items()
+              if any(i.category == k for i in intervals)]
+    legend += [Patch(facecolor="white", edgecolor="#c0392b", hatch="xx", label="failed try")] \
+        if any(i.outcome != "success" for i in intervals) else []
+    ax.legend(handles=legend, loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(arms) < 3 else -0.2),
+              ncol=len(legend), frameon=False, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,18 @@
+"""A scheduled run for people: the quality table, what stopped it, where the files went."""
+from __future__ import annotations
+
+from engine.quality import ScheduleQuality
+from engine.scheduler import RunResult
+
+
+def schedule_as_text(result: RunResult, quality: ScheduleQuality, executor: str, cell: str) -> str:
+    label = "simulated" if result.simulated else "measured"
+    lines = ["", f"Schedule ({label} by the '{executor}' executor on cell '{cell}'):"]
+    width = max(len(name) for name, _ in quality.rows())
+    lines += [f"  {name:<{width}}  {value}" for name, value in quality.rows()]
+    failures = [i for i in result.intervals if i.outcome != "success"]
+    if failures:
+        lines.append(f"  failed tries        {len(failures)}: " + ", ".join(
+            f"{i.action} ({i.outcome})" for i in failures[:8]) + (" ..." if len(failures) > 8 else ""))
+    lines.append("  outcome             " + result.summary().replace("\n", "\n  "))
+    return "\n".join(lines)

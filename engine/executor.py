@@ -1,0 +1,92 @@
+"""The Executor protocol: what a back-end (kinematic, pybullet, real arms) promises the scheduler.
+
+An executor declares the primitives it supports; the public call checks them
+before the back-end's own ``_execute`` runs (as unified-planning's engines do).
+Construction never connects to anything: ``setup()`` does, ``shutdown()`` undoes.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+from engine.actions import Action
+from engine.cell import Arm, Cell
+from engine.errors import EgrapError
+from engine.geometry import Vec3
+from engine.scene import PartInstance
+
+
+class FailureReason(str, Enum):
+    """Why an action did not succeed; the values are the names retry policies use."""
+
+    FAILED_ENGAGEMENT = "failed_engagement"
+    SLIP = "slip"
+    RESISTANCE_STOP = "resistance_stop"
+    LOST_SUCTION = "lost_suction"
+    COLLISION = "collision"
+    TIMEOUT = "timeout"
+
+
+@dataclass(frozen=True, slots=True)
+class Outcome:
+    """What happened when an arm ran an action."""
+
+    action: str
+    arm: str
+    success: bool
+    duration: float                      # seconds the arm was busy with it
+    end_pose: Vec3 | None                # where the tool ended up
+    reason: FailureReason | None = None  # set exactly when success is False
+    detail: str = ""
+    observations: tuple[PartInstance, ...] = ()  # parts seen for the first time during the action
+
+    def __post_init__(self) -> None:
+        if self.success == (self.reason is not None):
+            raise ValueError("an Outcome has a reason exactly when it is a failure")
+
+
+class UnsupportedAction(EgrapError):
+    """An executor was asked to run a primitive it does not declare."""
+
+
+class Executor(ABC):
+    """Base of every executor; subclasses implement ``_execute`` and declare ``primitives``."""
+
+    name: str = ""
+    primitives: frozenset[str] = frozenset()
+    simulated: bool = True  # False only for back-ends that move real hardware
+
+    def __init__(self) -> None:
+        self.cell: Cell | None = None
+
+    def supports(self, action: Action) -> bool:
+        return all(step.primitive in self.primitives for step in action.steps)
+
+    def setup(self, cell: Cell) -> None:
+        """Connect to (or build) the world; called once before the first action."""
+        self.cell = cell
+
+    def shutdown(self) -> None:
+        """Stop the arms and disconnect; safe to call twice."""
+
+    def __enter__(self) -> "Executor":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.shutdown()
+
+    def execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
+        """Run ``action`` on ``arm`` starting from ``start_pose``; never raises for a failed action."""
+        if self.cell is None:
+            raise EgrapError(f"executor '{self.name}' was not set up; call setup(cell) first")
+        missing = sorted({s.primitive for s in action.steps} - self.primitives)
+        if missing:
+            raise UnsupportedAction(f"executor '{self.name}' cannot run {', '.join(missing)} "
+                                    f"(action {action.id})")
+        return self._execute(arm, action, start_pose)
+
+    @abstractmethod
+    def _execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
+        """The back-end's own run of a supported action."""

@@ -1,0 +1,303 @@
+"""The dual-arm scheduler: a discrete-event run of a scene over an Executor.
+
+At every decision point (an arm frees up, the graph changes) it takes the ready
+parts, filters their next actions by each free arm's capabilities, and assigns
+the best by class priority, retries last, critical path, then short move. Two
+jobs run at once only if their parts are independent in the graph and their
+workspaces (tool-swept boxes plus the cell's margin) do not overlap. A template
+that needs a hold reserves a second arm around the operation (hold-operate).
+"""
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Mapping
+
+from engine.actions import Action, ActionFactory
+from engine.cell import Arm, Cell
+from engine.executor import Executor, Outcome
+from engine.geometry import Vec3
+from engine.pack_model import Pack
+from engine.part_graph import Edge, PartGraph
+from engine.planner import sides_in_order
+from engine.scene import PartInstance, Scene
+from engine.sequencer import remaining_work
+from engine.timeline import Interval, action_category
+from engine.workspace import Box, action_boxes, any_overlap
+
+
+@dataclass
+class _Progress:
+    index: int = 0    # the next action of the part's chain
+    attempt: int = 0  # which try of that action comes next
+
+
+@dataclass
+class _Job:
+    arm: str
+    part: str | None
+    boxes: tuple[Box, ...]
+    to_side: str | None = None  # set for a reorientation
+    outcomes: list[tuple[Action, Outcome]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    intervals: tuple[Interval, ...]
+    removed: tuple[str, ...]
+    blocked: Mapping[str, str]
+    waiting: Mapping[str, str]
+    edges: tuple[Edge, ...]
+    decision_seconds: tuple[float, ...]
+    simulated: bool
+
+    @property
+    def makespan(self) -> float:
+        return max((i.end for i in self.intervals), default=0.0)
+
+    @property
+    def complete(self) -> bool:
+        return not self.blocked and not self.waiting
+
+    def summary(self) -> str:
+        if self.complete:
+            return f"all {len(self.removed)} parts removed"
+        lines = [f"{len(self.removed)} parts removed; the run stopped with work left:"]
+        lines += [f"  blocked  {p}: {why}" for p, why in self.blocked.items()]
+        lines += [f"  waiting  {p}: {why}" for p, why in self.waiting.items()]
+        return "\n".join(lines)
+
+
+def _travel(a: Vec3, b: Vec3) -> float:
+    return math.dist(a, b)
+
+
+class Scheduler:
+    """Runs every part of a scene to completion (or to a clear stop) on a cell's arms."""
+
+    def __init__(self, pack: Pack, cell: Cell, executor: Executor, factory: ActionFactory | None = None):
+        self.pack, self.cell, self.executor = pack, cell, executor
+        self.factory = factory or ActionFactory(pack, cell.bins)
+        self.arms: dict[str, Arm] = dict(cell.arms)
+
+    # -- the run ---------------------------------------------------------------------------------
+    def run(self, scene: Scene) -> RunResult:
+        self._reset(scene)
+        self._dispatch()
+        while self.events:
+            self.now, _, kind, payload = heapq.heappop(self.events)
+            if kind == "done":
+                self._finish(payload)  # type: ignore[arg-type]
+            self._dispatch()  # a "free" event only needs a new decision
+        return self._result()
+
+    def _reset(self, scene: Scene) -> None:
+        self.graph = PartGraph(self.pack)
+        self.sides = sides_in_order(self.pack)
+        self.side = scene.side or self.sides[0]
+        self.pending: dict[str, list[PartInstance]] = {}
+        for part in scene.instances:
+            self.pending.setdefault(self.pack.side_of(part.label), []).append(part)
+        self.visible = self.pending.pop(self.side, [])
+        self.edges: set[Edge] = set()
+        self._observe(self.visible)
+        self.now = 0.0
+        self.pose = {name: arm.home for name, arm in self.arms.items()}
+        self.free_at = {name: 0.0 for name in self.arms}
+        self.running: dict[str, _Job] = {}   # arm -> job it is operating
+        self.progress: dict[str, _Progress] = {}
+        self.intervals: list[Interval] = []
+        self.removed: list[str] = []
+        self.blocked: dict[str, str] = {}
+        self.decisions: list[float] = []
+        self.events: list[tuple[float, int, str, object]] = []
+        self.counter = itertools.count()
+
+    def _observe(self, parts: list[PartInstance]) -> None:
+        self.graph.add(parts)
+        self.edges.update(self.graph.edges())
+
+    # -- decisions -------------------------------------------------------------------------------
+    def _free_arms(self) -> list[str]:
+        return [a for a in self.arms if a not in self.running and self.free_at[a] <= self.now]
+
+    def _dispatch(self) -> None:
+        started = time.perf_counter()
+        free = self._free_arms()
+        if free:
+            if self._side_cleared():
+                self._maybe_reorient(free)
+            else:
+                self._assign(free)
+        self.decisions.append(time.perf_counter() - started)
+
+    def _side_cleared(self) -> bool:
+        return not any(self.pack.side_of(p.label) == self.side for p in self.graph.instances())
+
+    def _candidates(self, free: list[str]) -> list[tuple[tuple, str, str, tuple[Action, ...], str | None]]:
+        running_parts = {job.part for job in self.running.values()}
+        ready = [p for p in self.graph.ready if p not in running_parts]
+        work = remaining_work(self.graph, ready)
+        found = []
+        for part_id in ready:
+            part = self.graph.instance(part_id)
+            progress = self.progress.setdefault(part_id, _Progress())
+            chain = self.factory.for_part(self.graph, part_id, progress.attempt, progress.index)
+            job = tuple(itertools.takewhile(lambda a: a.capability == chain[0].capability, chain))
+            first = job[0]
+            priority = self.pack.labels[part.label].priority
+            for arm in free:
+                if first.capability not in self.arms[arm].capabilities:
+                    continue
+                holder = None
+                if first.hold is not None:
+                    holder = next((h for h in free if h != arm
+                                   and first.hold.capability in self.arms[h].capabilities), None)
+                    if holder is None:
+                        continue
+                key = (priority, progress.attempt, -work.get(part_id, 1),
+                       _travel(self.pose[arm], first.target), part_id, arm)
+                found.append((key, arm, part_id, job, holder))
+        found.sort(key=lambda c: c[0])
+        return found
+
+    def _boxes(self, arm: str, actions: tuple[Action, ...]) -> tuple[Box, ...]:
+        return action_boxes(actions, self.arms[arm].tool, self.cell.margin)
+
+    def _assign(self, free: list[str]) -> None:
+        taken_arms: set[str] = set()
+        taken_parts: set[str] = set()
+        for _, arm, part_id, job, holder in self._candidates(free):
+            if arm in taken_arms or part_id in taken_parts or holder in taken_arms:
+                continue
+            boxes = self._boxes(arm, job)
+            if any(any_overlap(boxes, other.boxes) for other in self.running.values()):
+                continue  # wait: the other arm works in that space now
+            self._start(arm, part_id, job, holder, boxes)
+            taken_arms.update(a for a in (arm, holder) if a)
+            taken_parts.add(part_id)
+
+    def _maybe_reorient(self, free: list[str]) -> None:
+        later = [s for s in self.sides[self.sides.index(self.side) + 1:] if s in self.pending]
+        if not later or "device" in self.blocked or len(free) < len(self.arms):
+            return
+        n = len(self.visible) or 1
+        centre = tuple(sum(p.position[i] for p in self.visible) / n for i in range(3))
+        (flip,) = self.factory.for_reorientation(self.side, later[0], centre)  # type: ignore[arg-type]
+        arm = min((a for a in free if flip.capability in self.arms[a].capabilities),
+                  key=lambda a: _travel(self.pose[a], flip.target), default=None)
+        if arm is not None:
+            self._start(arm, None, (flip,), None, self._boxes(arm, (flip,)), to_side=later[0])
+
+    # -- running a job ---------------------------------------------------------------------------
+    def _run_action(self, arm: str, action: Action, start: float) -> Outcome:
+        outcome = self.executor.execute(self.arms[arm], action, self.pose[arm])
+        self.pose[arm] = outcome.end_pose or self.pose[arm]
+        self.intervals.append(Interval(arm, action.id, action.template, action.capability, action.part,
+                                       action_category(action),
+                                       start, start + outcome.duration,
+                                       "success" if outcome.success else outcome.reason.value,  # type: ignore[union-attr]
+                                       action.attempt))
+        return outcome
+
+    def _start(self, arm: str, part_id: str | None, job: tuple[Action, ...], holder: str | None,
+               boxes: tuple[Box, ...], to_side: str | None = None) -> None:
+        t = self.now
+        record = _Job(arm, part_id, boxes, to_side)
+        held = True
+        if holder is not None:
+            take, let_go = self.factory.hold_pair(job[0])
+            grip = self._run_action(holder, take, t)
+            t += grip.duration
+            held = grip.success
+            if not held:
+                record.outcomes.append((job[0], grip))
+        if held:
+            for i, action in enumerate(job):
+                outcome = self._run_action(arm, action, t)
+                t += outcome.duration
+                record.outcomes.append((action, outcome))
+                if i == 0 and holder is not None:
+                    self._release(holder, job[0], let_go, self.now + grip.duration, t)
+                if not outcome.success:
+                    break
+        elif holder is not None:
+            self._release(holder, job[0], let_go, t, t)
+        self.running[arm] = record
+        self._push(t, "done", arm)
+
+    def _release(self, holder: str, held: Action, let_go: Action, since: float, until: float) -> None:
+        """Record the holding interval, then let go; the holder frees up when the release ends."""
+        if until > since:
+            self.intervals.append(Interval(holder, f"{held.id}/holding", "hold", held.hold.capability,  # type: ignore[union-attr]
+                                           held.part, "hold", since, until, "success", held.attempt))
+        release = self._run_action(holder, let_go, until)
+        self.free_at[holder] = until + release.duration
+        self._push(self.free_at[holder], "free", holder)
+
+    def _push(self, at: float, kind: str, payload: object) -> None:
+        heapq.heappush(self.events, (at, next(self.counter), kind, payload))
+
+    def _finish(self, arm: str) -> None:
+        job = self.running.pop(arm)
+        self.free_at[arm] = self.now
+        for _, outcome in job.outcomes:
+            if outcome.observations:
+                self._observe(list(outcome.observations))
+        action, outcome = job.outcomes[-1]
+        if job.part is None:
+            self._finish_reorientation(job, action, outcome)
+        elif outcome.success:
+            self._advance(job.part, len(job.outcomes))
+        else:
+            self._failed(job.part, action, outcome, succeeded=len(job.outcomes) - 1)
+
+    def _advance(self, part_id: str, done: int) -> None:
+        progress = self.progress[part_id]
+        progress.index += done
+        progress.attempt = 0
+        if progress.index >= len(self.pack.labels[self.graph.instance(part_id).label].actions):
+            self.graph.remove([part_id])
+            self.removed.append(part_id)
+            del self.progress[part_id]
+
+    def _failed(self, part_id: str, action: Action, outcome: Outcome, succeeded: int) -> None:
+        """Re-queue with the next pose offset while tries remain; else block the part."""
+        progress = self.progress[part_id]
+        progress.index += succeeded
+        reason = outcome.reason.value  # type: ignore[union-attr]
+        retry = action.retry
+        if (not retry.on or reason in retry.on) and action.attempt + 1 < retry.tries:
+            progress.attempt = action.attempt + 1
+            self.graph.mark_failed(part_id, reason)
+            return
+        why = f"{action.template} failed: {reason} on try {action.attempt + 1} of {retry.tries}"
+        self.blocked[part_id] = why
+        self.graph.mark_blocked(part_id, why)
+
+    def _finish_reorientation(self, job: _Job, action: Action, outcome: Outcome) -> None:
+        if not outcome.success:
+            self.blocked["device"] = f"{action.template} failed: {outcome.reason.value}"  # type: ignore[union-attr]
+            return
+        self.side = job.to_side  # type: ignore[assignment]
+        self.visible = self.pending.pop(self.side, [])
+        self._observe(self.visible)
+
+    # -- the end ---------------------------------------------------------------------------------
+    def _result(self) -> RunResult:
+        waiting: dict[str, str] = {}
+        for part in sorted(self.graph.instances(), key=lambda p: p.id):
+            if part.id in self.blocked:
+                continue
+            blockers = [e.source for e in self.graph.predecessors(part.id)]
+            waiting[part.id] = (f"waits for {', '.join(blockers)}" if blockers
+                                else "never started")
+        stuck_side = ", ".join(sorted(self.blocked)) or "parts left on this side"
+        for side, parts in self.pending.items():
+            for part in parts:
+                waiting[part.id] = f"on side '{side}'; the device was not turned over ({stuck_side})"
+        return RunResult(tuple(self.intervals), tuple(self.removed), dict(self.blocked), waiting,
+                         tuple(sorted(self.edges)), tuple(self.decisions), self.executor.simulated)

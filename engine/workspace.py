@@ -1,0 +1,35 @@
+"""Workspaces: the boxes an action's tool poses sweep, grown by the tool and the safety margin."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+from engine.actions import Action
+from engine.cell import Tool
+from engine.geometry import Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class Box:
+    lo: Vec3
+    hi: Vec3
+
+    def overlaps(self, other: "Box") -> bool:
+        return all(self.lo[i] < other.hi[i] and other.lo[i] < self.hi[i] for i in range(3))
+
+
+def action_boxes(actions: Sequence[Action], tool: Tool, margin: float) -> tuple[Box, ...]:
+    """One box per action: its step poses, widened by the tool radius and raised by its length."""
+    boxes = []
+    grow = tool.radius + margin
+    for action in actions:
+        poses = [s.pose for s in action.steps if s.pose is not None] or [action.target]
+        xs, ys, zs = zip(*poses)
+        boxes.append(Box((min(xs) - grow, min(ys) - grow, min(zs) - margin),
+                         (max(xs) + grow, max(ys) + grow, max(zs) + tool.length + margin)))
+    return tuple(boxes)
+
+
+def any_overlap(a: Iterable[Box], b: Iterable[Box]) -> bool:
+    b = list(b)
+    return any(x.overlaps(y) for x in a for y in b)

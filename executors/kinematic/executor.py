@@ -1,0 +1,124 @@
+"""Durations from the templates and the cell; outcomes from seeded, configurable fault rates.
+
+Travel takes a trapezoidal velocity profile (the step's speed, capped by the
+arm's and the cell's limits, and the arm's acceleration); each primitive adds
+its own time (rotation, visual-servo iterations, flip) and its dwell. Every
+number this executor reports is simulated, never measured.
+"""
+from __future__ import annotations
+
+import math
+import random
+import zlib
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+from engine.actions import Action, ResolvedStep
+from engine.cell import Arm
+from engine.executor import Executor, FailureReason, Outcome
+from engine.geometry import Vec3
+from engine.primitives import CORE_PRIMITIVES
+
+# which primitive a failure reason can strike
+_FAULT_SITES: dict[str, FailureReason] = {
+    "seat": FailureReason.FAILED_ENGAGEMENT,
+    "rotate": FailureReason.SLIP,
+    "pick": FailureReason.LOST_SUCTION,
+    "lift": FailureReason.RESISTANCE_STOP,
+}
+
+
+@dataclass(frozen=True)
+class FaultRates:
+    """Probability that one execution of the named primitive fails with the matching reason."""
+
+    failed_engagement: float = 0.0  # at seat
+    slip: float = 0.0               # at rotate
+    lost_suction: float = 0.0       # at pick
+    resistance_stop: float = 0.0    # at lift
+
+    def rate(self, reason: FailureReason) -> float:
+        return float(getattr(self, reason.value, 0.0))
+
+
+@dataclass(frozen=True)
+class KinematicSettings:
+    seed: int = 0
+    faults: FaultRates = FaultRates()
+    # scripted faults for what-if runs and tests: "part/template" -> outcome per try (None = success)
+    scripted: Mapping[str, Sequence[str | None]] = field(default_factory=dict)
+    include_travel: bool = True        # False: durations independent of where the arm comes from
+    align_iteration_s: float = 0.25    # one visual-servo iteration (capture, detect, correct)
+    flip_deg_per_s: float = 90.0
+    scan_s: float = 0.5
+    default_rpm: float = 200.0
+
+
+def move_time(distance: float, speed: float, acceleration: float) -> float:
+    """Time for a rest-to-rest move with a trapezoidal (or triangular) velocity profile."""
+    if distance <= 0:
+        return 0.0
+    if distance >= speed * speed / acceleration:
+        return distance / speed + speed / acceleration
+    return 2 * math.sqrt(distance / acceleration)
+
+
+class KinematicExecutor(Executor):
+    name = "kinematic"
+    primitives = CORE_PRIMITIVES
+    simulated = True
+
+    def __init__(self, settings: KinematicSettings | None = None):
+        super().__init__()
+        self.settings = settings or KinematicSettings()
+
+    def _speed(self, arm: Arm, step: ResolvedStep) -> float:
+        speed = min(float(step.params.get("speed", arm.speed)), arm.speed)
+        cap = self.cell.max_speed if self.cell else None
+        return min(speed, cap) if cap else speed
+
+    def step_time(self, arm: Arm, step: ResolvedStep, here: Vec3, travel: bool) -> float:
+        """Seconds one step takes on ``arm`` from ``here``."""
+        seconds = float(step.params.get("dwell", 0.0))
+        if step.pose is not None and travel:
+            seconds += move_time(math.dist(here, step.pose), self._speed(arm, step), arm.acceleration)
+        params = step.params
+        if step.primitive == "rotate":
+            rpm = arm.tool.rpm or self.settings.default_rpm
+            seconds += float(params["duration"]) if "duration" in params else float(params["turns"]) * 60 / rpm
+        elif step.primitive == "align":
+            seconds += math.ceil(int(params.get("max_iterations", 2)) / 2) * self.settings.align_iteration_s
+        elif step.primitive == "flip":
+            seconds += float(params.get("angle", 180)) / self.settings.flip_deg_per_s
+        elif step.primitive == "scan":
+            seconds += self.settings.scan_s
+        return seconds
+
+    def _fault(self, action: Action, step: ResolvedStep, rng: random.Random) -> FailureReason | None:
+        base_id = action.id.split("#")[0]
+        if base_id in self.settings.scripted:
+            script = self.settings.scripted[base_id]
+            scripted = script[action.attempt] if action.attempt < len(script) else None
+            site = _FAULT_SITES.get(step.primitive)
+            return FailureReason(scripted) if scripted and site == FailureReason(scripted) else None
+        reason = _FAULT_SITES.get(step.primitive)
+        if reason is not None and rng.random() < self.settings.faults.rate(reason):
+            return reason
+        return None
+
+    def _execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
+        seed = zlib.crc32(f"{self.settings.seed}:{action.id}".encode())
+        rng = random.Random(seed)
+        here, elapsed = start_pose, 0.0
+        first = True
+        for step in action.steps:
+            travel = self.settings.include_travel or not first
+            elapsed += self.step_time(arm, step, here, travel)
+            if step.pose is not None:
+                here = step.pose
+                first = False
+            reason = self._fault(action, step, rng)
+            if reason is not None:
+                return Outcome(action.id, arm.name, False, elapsed, here, reason,
+                               f"simulated {reason.value} at {step.primitive}")
+        return Outcome(action.id, arm.name, True, elapsed, here)

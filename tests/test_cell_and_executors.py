@@ -1,0 +1,124 @@
+"""Cell files, the Executor protocol, the kinematic executor and the executor registry."""
+from __future__ import annotations
+
+import math
+from importlib.metadata import EntryPoint
+from pathlib import Path
+
+import pytest
+
+from engine.actions import ActionFactory
+from engine.cell import check_pack_against_cell, load_cell
+from engine.errors import EgrapError, InvalidInputError
+from engine.executor import FailureReason, Outcome, UnsupportedAction
+from engine.pack_model import Pack
+from engine.part_graph import PartGraph
+from engine.scene import PartInstance
+from executors.kinematic import KinematicExecutor
+from executors.kinematic.executor import move_time
+from executors.registry import ENTRY_POINT_GROUP, load_registry
+from tests.plugin_samples import DryRunExecutor
+from tests.test_cli_validate import REPO, egrap
+
+CELL = REPO / "device_packs" / "cells" / "paper_testbed.yaml"
+
+
+def test_default_cell_is_the_papers_testbed() -> None:
+    cell = load_cell()
+    assert cell.arms["tooling"].model == "xArm5" and cell.arms["manipulation"].model == "UF850"
+    assert cell.arms["tooling"].capabilities == {"screwdriver", "camera"}
+    assert cell.arms["manipulation"].capabilities == {"vacuum"}
+    assert "micro_camera" in cell.arms["tooling"].cameras
+
+
+def test_cell_errors_are_located(tmp_path: Path) -> None:
+    broken = tmp_path / "cell.yaml"
+    broken.write_text(CELL.read_text().replace("cameras: [rgbd_camera, micro_camera]",
+                                               "cameras: [rgbd_camera, micro_camra]"))
+    with pytest.raises(InvalidInputError) as excinfo:
+        load_cell(broken, display_name="cell.yaml")
+    assert [p.format() for p in excinfo.value.problems] == [
+        "cell.yaml:26:28: arms.tooling.cameras[1]: undeclared camera 'micro_camra'; did you mean 'micro_camera'?"]
+
+
+def test_a_cell_without_a_vacuum_arm_does_not_fit_the_hdd_pack(tmp_path: Path, hdd_pack: Pack) -> None:
+    no_vacuum = tmp_path / "cell.yaml"
+    no_vacuum.write_text(CELL.read_text().replace("capabilities: [vacuum]", "capabilities: [gripper]"))
+    problems = dict(check_pack_against_cell(hdd_pack, load_cell(no_vacuum)))
+    assert problems[("templates", "lift_cover", "capability")] == (
+        "template 'lift_cover' needs capability 'vacuum', which no arm of cell 'paper_testbed' has "
+        "(arms: tooling [camera, screwdriver], manipulation [gripper])")
+    assert ("templates", "unscrew_held", "hold") in problems
+
+
+def test_validate_with_a_cell_names_the_template_and_the_cell(tmp_path: Path) -> None:
+    no_vacuum = tmp_path / "cell.yaml"
+    no_vacuum.write_text(CELL.read_text().replace("capabilities: [vacuum]", "capabilities: [gripper]"))
+    result = egrap("validate", "hdd_3_5", "--cell", str(no_vacuum))
+    assert result.returncode == 1
+    assert ("device_packs/hdd_3_5/pack.yaml:169:17: templates.lift_cover.capability: template "
+            "'lift_cover' needs capability 'vacuum', which no arm of cell 'paper_testbed' has") in result.stdout
+    assert egrap("validate", "hdd_3_5", "--cell", "paper_testbed").returncode == 0
+
+
+def test_move_time_follows_a_trapezoid_then_a_triangle() -> None:
+    assert move_time(0.0, 0.2, 1.0) == 0.0
+    assert move_time(0.2, 0.2, 1.0) == pytest.approx(0.2 / 0.2 + 0.2 / 1.0)  # cruise reached
+    assert move_time(0.01, 0.2, 1.0) == pytest.approx(2 * math.sqrt(0.01))     # never reaches 0.2 m/s
+
+
+def _screw_action(pack: Pack):  # noqa: ANN202
+    graph = PartGraph(pack)
+    graph.add([PartInstance.make("s1", "screw", (0.0, 0.0, 0.027))])
+    return ActionFactory(pack, load_cell().bins).for_part(graph, "s1")[0]
+
+
+def test_kinematic_durations_add_travel_dwell_and_rotation(hdd_pack: Pack) -> None:
+    cell = load_cell()
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    action = _screw_action(hdd_pack)
+    arm = cell.arms["tooling"]
+    outcome = executor.execute(arm, action, action.steps[0].pose)  # start at the approach pose
+    expected = (0.4 + 3 * 0.25 + move_time(0.02, 0.25, 1.0)      # align: dwell, 3 of 6 iterations, descend
+                + move_time(0.0015, 0.005, 1.0) + 6.0             # seat, rotate 6 s
+                + move_time(0.0015, 0.25, 1.0) + move_time(0.03, 0.05, 1.0))  # rotate pose, retract
+    assert outcome.success and outcome.duration == pytest.approx(expected)
+    assert outcome.end_pose == action.steps[-1].pose
+
+
+def test_executor_checks_setup_and_primitives(hdd_pack: Pack) -> None:
+    action = _screw_action(hdd_pack)
+    cell = load_cell()
+    with pytest.raises(EgrapError, match="was not set up"):
+        KinematicExecutor().execute(cell.arms["tooling"], action, (0, 0, 0))
+    dry = DryRunExecutor()
+    dry.setup(cell)
+    with pytest.raises(UnsupportedAction, match=r"executor 'dry_run' cannot run align, retract, rotate, seat"):
+        dry.execute(cell.arms["tooling"], action, (0, 0, 0))
+
+
+def test_an_outcome_has_a_reason_exactly_when_it_failed() -> None:
+    with pytest.raises(ValueError):
+        Outcome("a", "arm", False, 1.0, None)
+    with pytest.raises(ValueError):
+        Outcome("a", "arm", True, 1.0, None, FailureReason.SLIP)
+
+
+def test_registry_reports_broken_and_duplicate_plugins() -> None:
+    plugins = [
+        EntryPoint("dry_run", "tests.plugin_samples:DryRunExecutor", ENTRY_POINT_GROUP),
+        EntryPoint("kinematic", "tests.plugin_samples:DryRunExecutor", ENTRY_POINT_GROUP),
+        EntryPoint("ghost", "tests.no_such_module:Executor", ENTRY_POINT_GROUP),
+        EntryPoint("odd", "tests.plugin_samples:NOT_AN_EXECUTOR", ENTRY_POINT_GROUP),
+    ]
+    registry = load_registry(plugins)
+    assert sorted(registry.executors) == ["dry_run", "kinematic"]
+    assert registry.get("kinematic") is KinematicExecutor
+    assert registry.problems[0] == ("executor 'kinematic' from plugin tests.plugin_samples:DryRunExecutor is "
+                                    "ignored: the name is already taken by built-in")
+    assert registry.problems[1].startswith("executor 'ghost' from plugin tests.no_such_module:Executor failed "
+                                           "to load: ModuleNotFoundError")
+    assert registry.problems[2].startswith("executor 'odd' from plugin tests.plugin_samples:NOT_AN_EXECUTOR is "
+                                           "not an Executor subclass")
+    assert len(registry.problems) == 3

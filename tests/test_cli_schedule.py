@@ -1,0 +1,50 @@
+"""``egrap plan --schedule`` with its timeline and Gantt chart, as a user runs it."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from tests.test_cli_validate import egrap
+
+
+def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) -> None:
+    gantt, timeline = tmp_path / "gantt.png", tmp_path / "timeline.json"
+    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "full_teardown", "--schedule",
+                   "--gantt", str(gantt), "--timeline", str(timeline))
+    assert result.returncode == 0, result.stderr
+    table = result.stdout.split("Schedule (simulated by the 'kinematic' executor on cell 'paper_testbed'):")[1]
+    for row in ("makespan", "tooling busy / idle", "manipulation busy / idle", "critical path",
+                "lower bound", "makespan / bound", "single-arm baseline", "speed-up"):
+        assert f"  {row}" in table
+    assert "outcome             all 30 parts removed" in table
+    assert gantt.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    saved = json.loads(timeline.read_text())
+    assert saved["meta"]["simulated"] is True and saved["meta"]["complete"] is True
+    arms = {i["arm"] for i in saved["intervals"]}
+    assert arms == {"tooling", "manipulation"}
+    assert {"arm", "action", "part", "start", "end", "outcome"} <= set(saved["intervals"][0])
+
+
+def test_faults_reach_the_timeline_and_a_blocked_part_fails_the_command(tmp_path: Path) -> None:
+    timeline = tmp_path / "timeline.json"
+    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--timeline", str(timeline),
+                   "--fault", "failed_engagement=1.0")
+    assert result.returncode == 1
+    saved = json.loads(timeline.read_text())
+    assert saved["meta"]["complete"] is False
+    assert saved["meta"]["blocked"]["screw_1"] == "unscrew failed: failed_engagement on try 4 of 4"
+    assert saved["meta"]["waiting"]["lid"].startswith("waits for screw_1")
+
+
+def test_bad_fault_options_are_usage_errors() -> None:
+    unknown = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--schedule", "--fault", "slipp=0.1")
+    assert unknown.returncode == 2
+    assert "unknown fault 'slipp'; did you mean 'slip'?" in unknown.stderr
+    out_of_range = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--schedule", "--fault", "slip=2")
+    assert out_of_range.returncode == 2 and "between 0 and 1" in out_of_range.stderr
+
+
+def test_executors_command_lists_the_kinematic_executor() -> None:
+    result = egrap("executors")
+    assert result.returncode == 0
+    assert result.stdout.startswith("kinematic    built-in")
