@@ -3,31 +3,26 @@ from __future__ import annotations
 
 import logging
 import sys
-from dataclasses import fields
 from enum import Enum
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from engine.cell import DEFAULT_CELL, Cell, check_pack_against_cell, load_cell
+from engine.cell import DEFAULT_CELL, load_cell
 from engine.errors import EgrapError, InvalidInputError, UsageError
-from engine.folder_check import SCENES_DIR, check_pack_folder
-from engine.pack_loader import PACK_FILE, display_path, load_pack, locate_pack, validate_pack_file
+from engine.folder_check import SCENES_DIR
+from engine.pack_loader import display_path, load_pack, locate_pack
 from engine.pack_tests import discover, run_pack_tests
-from engine.pack_model import Pack
 from engine.planner import plan_scene
-from engine.quality import measure_quality
-from engine.scene import Scene, load_scene
-from engine.scheduler import Scheduler
+from engine.scene import load_scene
 from engine.suggest import did_you_mean
-from engine.timeline import save_timeline
-from egrap.gantt import draw_gantt
 from egrap.plan_report import plan_as_dot, plan_as_json, plan_as_text
 from egrap.problem_report import render
 from egrap.schedule_report import schedule_as_text
-from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
-from executors.registry import load_registry
+from egrap.scheduling import schedule_scene, write_outputs
+from egrap.validation import validate_target
+from executors.registry import ExecutorRegistry, load_registry
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_UNEXPECTED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -46,11 +41,6 @@ class Format(str, Enum):
     json = "json"
 
 
-def _fail_usage(message: str) -> None:
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(EXIT_USAGE)
-
-
 @app.command()
 def validate(
     pack: str = typer.Argument(..., help="A pack folder, a pack.yaml, or the name of a bundled pack."),
@@ -59,29 +49,9 @@ def validate(
                                                             "(file or bundled name): capabilities, cameras, bins."),
 ) -> None:
     """Check a device pack: its shape against the schema, then its meaning."""
-    try:
-        file = locate_pack(pack)
-    except UsageError as exc:
-        _fail_usage(str(exc))
-    registry = load_registry()
-    for problem in registry.problems:
-        log.warning(problem)
-    report = validate_pack_file(file, registry.primitives())
-    results = [(display_path(file), report.problems, "")]
-    if report.pack is not None:
-        p = report.pack
-        results[0] = (display_path(file), report.problems,
-                      f"pack '{p.name}': {len(p.labels)} labels, {len(p.rules)} rules, "
-                      f"{len(p.templates)} templates, {len(p.layers)} layer{'s' * (len(p.layers) != 1)}")
-        if cell is not None:
-            the_cell = load_cell(cell)
-            located = tuple(report.document.problem(path, message)  # type: ignore[union-attr]
-                            for path, message in check_pack_against_cell(p, the_cell))
-            results[0] = (results[0][0], report.problems + located, results[0][2] + f", fits cell '{the_cell.name}'")
-        if file.name == PACK_FILE:
-            results += check_pack_folder(p, file.parent, display_path)
+    results = validate_target(locate_pack(pack), _registry().primitives(), cell)
     typer.echo(render(results, format.value))
-    invalid = any(pr.severity == "error" for _, problems, _ in results for pr in problems)
+    invalid = any(p.severity == "error" for _, problems, _ in results for p in problems)
     raise typer.Exit(EXIT_INVALID if invalid else EXIT_OK)
 
 
@@ -97,82 +67,39 @@ def plan(
     gantt: Optional[Path] = typer.Option(None, "--gantt", help="Draw the schedule's Gantt chart (PNG)."),
     timeline: Optional[Path] = typer.Option(None, "--timeline", help="Write every interval as JSON."),
     executor: str = typer.Option("kinematic", "--executor", help="Executor that runs the schedule."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the simulated faults."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the simulated faults (kinematic)."),
     fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. "
-                                                        "failed_engagement=0.1 (repeatable)."),
+                                                        "failed_engagement=0.1 (kinematic; repeatable)."),
 ) -> None:
     """Plan a scene offline: nodes, edges with their rules, ready set, order and actions;
     with --schedule, run it on the cell's two arms and report the schedule's quality."""
-    loaded = _load_pack_or_exit(pack)
-    scene_file = _locate_scene(pack, scene)
-    observed = load_scene(scene_file, loaded, display_name=display_path(scene_file))
+    the_pack = load_pack(pack)
+    scene_file = locate_scene(pack, scene)
+    observed = load_scene(scene_file, the_pack, display_name=display_path(scene_file))
     the_cell = load_cell(cell)
-    result = plan_scene(loaded, observed, the_cell.bins)
-    typer.echo(plan_as_json(result, loaded) if json_out else plan_as_text(result, loaded))
+    result = plan_scene(the_pack, observed, the_cell.bins)
+    typer.echo(plan_as_json(result, the_pack) if json_out else plan_as_text(result, the_pack))
     if dot is not None:
-        dot.write_text(plan_as_dot(result, loaded))
+        dot.write_text(plan_as_dot(result, the_pack))
         typer.echo(f"wrote {dot}", err=True)
-    failed = bool(result.unfinished)
+    unfinished = bool(result.unfinished)
     if schedule or gantt or timeline:
-        failed |= _schedule(loaded, the_cell, observed, executor, seed, fault, gantt, timeline, json_out)
-    raise typer.Exit(EXIT_INVALID if failed else EXIT_OK)
-
-
-def _schedule(pack: Pack, cell: Cell, scene: Scene, executor_name: str, seed: int, faults: list[str],
-              gantt: Optional[Path], timeline: Optional[Path], quiet: bool) -> bool:
-    """Run the scene on the cell; returns True when work was left undone."""
-    problems = check_pack_against_cell(pack, cell)
-    if problems:
-        raise EgrapError("the pack does not fit the cell:\n" + "\n".join(m for _, m in problems))
-    registry = load_registry()
-    for problem in registry.problems:
-        log.warning(problem)
-    executor_type = registry.get(executor_name)
-    settings = KinematicSettings(seed=seed, faults=parse_fault_rates(faults))
-    the_executor = executor_type(settings) if executor_type is KinematicExecutor else executor_type()
-    the_executor.setup(cell)
-    with the_executor:
-        run = Scheduler(pack, cell, the_executor).run(scene)
-    quality = measure_quality(run.intervals, run.edges, cell)
-    if not quiet:
-        typer.echo(schedule_as_text(run, quality, executor_name, cell.name))
-    meta = {"pack": pack.name, "cell": cell.name, "scene": scene.source, "executor": executor_name,
-            "simulated": run.simulated, "seed": seed, "faults": faults, "complete": run.complete,
-            "blocked": dict(run.blocked), "waiting": dict(run.waiting)}
-    if timeline is not None:
-        save_timeline(timeline, run.intervals, meta)
-        typer.echo(f"wrote {timeline}", err=True)
-    if gantt is not None:
-        kind = "simulated" if run.simulated else "measured"
-        draw_gantt(run.intervals, list(cell.arms), gantt,
-                   f"{pack.name} on {cell.name}: {Path(scene.source).name}, makespan {quality.makespan:.1f} s ({kind})")
-        typer.echo(f"wrote {gantt}", err=True)
-    return not run.complete
-
-
-def parse_fault_rates(items: list[str]) -> FaultRates:
-    """``["failed_engagement=0.1", ...]`` -> FaultRates; a usage error names the valid reasons."""
-    names = [f.name for f in fields(FaultRates)]
-    rates: dict[str, float] = {}
-    for item in items:
-        name, _, value = item.partition("=")
-        if name not in names:
-            raise UsageError(f"unknown fault '{name}'{did_you_mean(name, names)} (faults: {', '.join(names)})")
-        try:
-            rates[name] = float(value)
-        except ValueError:
-            raise UsageError(f"fault rate for '{name}' must be a number between 0 and 1, got '{value}'") from None
-        if not 0 <= rates[name] <= 1:
-            raise UsageError(f"fault rate for '{name}' must be between 0 and 1, got {rates[name]}")
-    return FaultRates(**rates)
+        scheduled = schedule_scene(the_pack, the_cell, observed, _registry(), executor,
+                                   {"seed": seed, "faults": fault})
+        if not json_out:
+            typer.echo(schedule_as_text(scheduled.run, scheduled.quality, executor, the_cell.name))
+        for written in write_outputs(scheduled, the_cell, timeline, gantt):
+            typer.echo(f"wrote {written}", err=True)
+        unfinished |= not scheduled.run.complete
+    raise typer.Exit(EXIT_INVALID if unfinished else EXIT_OK)
 
 
 @app.command("executors")
 def list_executors() -> None:
     """List the executors (built-in and plugins) and any plugin that could not be used."""
-    registry = load_registry()
-    for name, executor_type in sorted(registry.executors.items()):
-        typer.echo(f"{name:<12} {registry.origins[name]:<28} primitives: {', '.join(sorted(executor_type.primitives))}")
+    registry = _registry()
+    for name, backend in sorted(registry.executors.items()):
+        typer.echo(f"{name:<12} {registry.origins[name]:<28} primitives: {', '.join(sorted(backend.primitives))}")
     for problem in registry.problems:
         typer.echo(f"problem: {problem}")
     raise typer.Exit(EXIT_INVALID if registry.problems else EXIT_OK)
@@ -183,11 +110,11 @@ def test_pack(
     pack: str = typer.Argument(..., help="Pack folder, pack.yaml or bundled pack name."),
 ) -> None:
     """Run the pack's own rule tests (its tests/*.yaml) and report them like a test runner."""
-    loaded = _load_pack_or_exit(pack)
+    the_pack = load_pack(pack)
     files = discover(locate_pack(pack).parent)
     if not files:
-        _fail_usage(f"pack '{loaded.name}' has no tests/*.yaml")
-    results = run_pack_tests(loaded, [(f, display_path(f)) for f in files])
+        raise UsageError(f"pack '{the_pack.name}' has no tests/*.yaml")
+    results = run_pack_tests(the_pack, [(f, display_path(f)) for f in files])
     for result in results:
         typer.echo(f"{'PASS' if result.passed else 'FAIL'}  {result.file}::{result.name}")
         for failure in result.failures:
@@ -198,7 +125,7 @@ def test_pack(
     raise typer.Exit(EXIT_INVALID if failed else EXIT_OK)
 
 
-def _locate_scene(pack: str, scene: str) -> Path:
+def locate_scene(pack: str, scene: str) -> Path:
     """A scene path as given, or a scene shipped in the pack's scenes/ folder."""
     if Path(scene).is_file():
         return Path(scene)
@@ -206,16 +133,16 @@ def _locate_scene(pack: str, scene: str) -> Path:
     if bundled.is_file():
         return bundled
     names = sorted(p.stem for p in bundled.parent.glob("*.yaml"))
-    _fail_usage(f"no such scene file or pack scene '{scene}'{did_you_mean(scene, names)} "
-                f"(the pack's scenes: {', '.join(names) or 'none'})")
-    raise AssertionError  # unreachable: _fail_usage exits
+    raise UsageError(f"no such scene file or pack scene '{scene}'{did_you_mean(scene, names)} "
+                     f"(the pack's scenes: {', '.join(names) or 'none'})")
 
 
-def _load_pack_or_exit(pack: str):  # noqa: ANN202 - returns Pack
-    try:
-        return load_pack(pack)
-    except UsageError as exc:
-        _fail_usage(str(exc))
+def _registry() -> ExecutorRegistry:
+    """The executor registry; plugin problems are logged, never dropped."""
+    registry = load_registry()
+    for problem in registry.problems:
+        log.warning(problem)
+    return registry
 
 
 def main() -> None:

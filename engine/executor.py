@@ -9,11 +9,11 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any
+from typing import Any, Mapping
 
 from engine.actions import Action
 from engine.cell import Arm, Cell
-from engine.errors import EgrapError
+from engine.errors import EgrapError, UsageError
 from engine.geometry import Vec3
 from engine.scene import PartInstance
 
@@ -60,6 +60,14 @@ class Executor(ABC):
 
     def __init__(self) -> None:
         self.cell: Cell | None = None
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> "Executor":
+        """Build from command-line options; an executor that takes none refuses any given."""
+        given = sorted(k for k, v in options.items() if v)
+        if given:
+            raise UsageError(f"executor '{cls.name}' takes no options (given: {', '.join(given)})")
+        return cls()
 
     def supports(self, action: Action) -> bool:
         return all(step.primitive in self.primitives for step in action.steps)

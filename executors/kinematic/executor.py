@@ -10,14 +10,16 @@ from __future__ import annotations
 import math
 import random
 import zlib
-from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping, Sequence
 
 from engine.actions import Action, ResolvedStep
 from engine.cell import Arm
+from engine.errors import UsageError
 from engine.executor import Executor, FailureReason, Outcome
 from engine.geometry import Vec3
 from engine.primitives import CORE_PRIMITIVES
+from engine.suggest import did_you_mean
 
 # which primitive a failure reason can strike
 _FAULT_SITES: dict[str, FailureReason] = {
@@ -63,6 +65,23 @@ def move_time(distance: float, speed: float, acceleration: float) -> float:
     return 2 * math.sqrt(distance / acceleration)
 
 
+def parse_fault_rates(items: Sequence[str]) -> FaultRates:
+    """``["failed_engagement=0.1", ...]`` -> FaultRates; a usage error names the valid faults."""
+    names = [f.name for f in fields(FaultRates)]
+    rates: dict[str, float] = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        if name not in names:
+            raise UsageError(f"unknown fault '{name}'{did_you_mean(name, names)} (faults: {', '.join(names)})")
+        try:
+            rates[name] = float(value)
+        except ValueError:
+            raise UsageError(f"fault rate for '{name}' must be a number between 0 and 1, got '{value}'") from None
+        if not 0 <= rates[name] <= 1:
+            raise UsageError(f"fault rate for '{name}' must be between 0 and 1, got {rates[name]}")
+    return FaultRates(**rates)
+
+
 class KinematicExecutor(Executor):
     name = "kinematic"
     primitives = CORE_PRIMITIVES
@@ -71,6 +90,15 @@ class KinematicExecutor(Executor):
     def __init__(self, settings: KinematicSettings | None = None):
         super().__init__()
         self.settings = settings or KinematicSettings()
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> "KinematicExecutor":
+        """Options ``seed`` (int) and ``faults`` (``["reason=rate", ...]``)."""
+        unknown = sorted(set(options) - {"seed", "faults"})
+        if unknown:
+            raise UsageError(f"executor 'kinematic' has no option {', '.join(unknown)}")
+        return cls(KinematicSettings(seed=int(options.get("seed") or 0),
+                                     faults=parse_fault_rates(options.get("faults") or ())))
 
     def _speed(self, arm: Arm, step: ResolvedStep) -> float:
         speed = min(float(step.params.get("speed", arm.speed)), arm.speed)

@@ -1,0 +1,57 @@
+"""Wiring for a scheduled run: executor from the registry, the scheduler, its files and report."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from engine.cell import Cell, check_pack_against_cell
+from engine.errors import EgrapError
+from engine.pack_model import Pack
+from engine.quality import ScheduleQuality, measure_quality
+from engine.scene import Scene
+from engine.scheduler import RunResult, Scheduler
+from engine.timeline import save_timeline
+from executors.registry import ExecutorRegistry
+
+
+@dataclass(frozen=True)
+class ScheduledRun:
+    run: RunResult
+    quality: ScheduleQuality
+    meta: Mapping[str, Any]
+
+
+def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegistry, executor: str,
+                   options: Mapping[str, Any]) -> ScheduledRun:
+    """Run ``scene`` on ``cell`` with the named executor; the executor is shut down whatever happens."""
+    misfits = check_pack_against_cell(pack, cell)
+    if misfits:
+        raise EgrapError(f"pack '{pack.name}' does not fit cell '{cell.name}':\n  "
+                         + "\n  ".join(message for _, message in misfits))
+    backend = registry.get(executor).from_options(options)
+    with backend:
+        backend.setup(cell)
+        run = Scheduler(pack, cell, backend).run(scene)
+    quality = measure_quality(run.intervals, run.edges, cell)
+    meta = {"pack": pack.name, "cell": cell.name, "scene": scene.source, "executor": executor,
+            "simulated": run.simulated, "options": dict(options), "complete": run.complete,
+            "blocked": dict(run.blocked), "waiting": dict(run.waiting)}
+    return ScheduledRun(run, quality, meta)
+
+
+def write_outputs(result: ScheduledRun, cell: Cell, timeline: Path | None, gantt: Path | None) -> list[Path]:
+    """timeline.json and the Gantt PNG, where asked for; returns what was written."""
+    written = []
+    if timeline is not None:
+        save_timeline(timeline, result.run.intervals, dict(result.meta))
+        written.append(timeline)
+    if gantt is not None:
+        from egrap.gantt import draw_gantt  # matplotlib loads only when a chart is asked for
+
+        kind = "simulated" if result.run.simulated else "measured"
+        title = (f"{result.meta['pack']} on {cell.name}: {Path(str(result.meta['scene'])).name}, "
+                 f"makespan {result.quality.makespan:.1f} s ({kind})")
+        draw_gantt(result.run.intervals, list(cell.arms), gantt, title)
+        written.append(gantt)
+    return written

@@ -1,0 +1,34 @@
+"""What ``egrap validate`` checks: the pack, its fit to a cell, its scenes and rule tests."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterable
+
+from engine.cell import check_pack_against_cell, load_cell
+from engine.errors import Problem
+from engine.folder_check import check_pack_folder
+from engine.pack_loader import PACK_FILE, display_path, validate_pack_file
+
+FileResult = tuple[str, tuple[Problem, ...], str]
+
+
+def validate_target(file: Path, primitives: Iterable[str], cell: str | None) -> list[FileResult]:
+    """(file, problems, summary) for the pack file and, for a pack folder, each scene and test file."""
+    report = validate_pack_file(file, primitives)
+    shown = display_path(file)
+    if report.pack is None:
+        return [(shown, report.problems, "")]
+    pack = report.pack
+    layers = len(pack.layers)
+    what = (f"pack '{pack.name}': {len(pack.labels)} labels, {len(pack.rules)} rules, "
+            f"{len(pack.templates)} templates, {layers} layer{'s' * (layers != 1)}")
+    problems = report.problems
+    if cell is not None:
+        the_cell = load_cell(cell)
+        problems += tuple(report.document.problem(path, message)  # type: ignore[union-attr]
+                          for path, message in check_pack_against_cell(pack, the_cell))
+        what += f", checked against cell '{the_cell.name}'"
+    results = [(shown, problems, what)]
+    if file.name == PACK_FILE:
+        results += check_pack_folder(pack, file.parent, display_path)
+    return results
