@@ -109,6 +109,7 @@ class Scheduler:
         self.free_at = {name: 0.0 for name in self.arms}
         self.running: dict[str, _Job] = {}   # arm -> job it is operating
         self.progress: dict[str, _Progress] = {}
+        self.jobs: dict[tuple[str, int, int], tuple[Action, ...]] = {}
         self.intervals: list[Interval] = []
         self.removed: list[str] = []
         self.blocked: dict[str, str] = {}
@@ -143,12 +144,10 @@ class Scheduler:
         work = remaining_work(self.graph, ready)
         found = []
         for part_id in ready:
-            part = self.graph.instance(part_id)
             progress = self.progress.setdefault(part_id, _Progress())
-            chain = self.factory.for_part(self.graph, part_id, progress.attempt, progress.index)
-            job = tuple(itertools.takewhile(lambda a: a.capability == chain[0].capability, chain))
+            job = self._next_job(part_id, progress)
             first = job[0]
-            priority = self.pack.labels[part.label].priority
+            priority = self.pack.labels[first.label].priority  # type: ignore[index]
             for arm in free:
                 if first.capability not in self.arms[arm].capabilities:
                     continue
@@ -163,6 +162,16 @@ class Scheduler:
                 found.append((key, arm, part_id, job, holder))
         found.sort(key=lambda c: c[0])
         return found
+
+    def _next_job(self, part_id: str, progress: _Progress) -> tuple[Action, ...]:
+        """The part's next actions that need one capability, resolved once per (step, try)."""
+        key = (part_id, progress.index, progress.attempt)
+        job = self.jobs.get(key)
+        if job is None:
+            chain = self.factory.for_part(self.graph, part_id, progress.attempt, progress.index)
+            job = self.jobs[key] = tuple(itertools.takewhile(lambda a: a.capability == chain[0].capability,
+                                                             chain))
+        return job
 
     def _boxes(self, arm: str, actions: tuple[Action, ...]) -> tuple[Box, ...]:
         return action_boxes(actions, self.arms[arm].tool, self.cell.margin)
