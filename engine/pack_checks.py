@@ -5,7 +5,7 @@ pack with shape errors still gets its meaning errors reported in the same run.
 """
 from __future__ import annotations
 
-from typing import Any, Iterable, Iterator
+from typing import Any, Iterable
 
 import networkx as nx
 
@@ -48,6 +48,12 @@ def check_version(document: Document, key: str = VERSION_KEY,
         problems.append(document.problem((key,), f"unsupported version {data[key]!r}; this eGRAP "
                                          f"reads version {wanted}"))
     return problems
+
+
+def has_supported_version(document: Document, key: str = VERSION_KEY,
+                          supported: tuple[int, ...] = SUPPORTED_VERSIONS) -> bool:
+    """Whether the rest of the file can be read as this version (the schema depends on it)."""
+    return isinstance(document.data, dict) and document.data.get(key) in supported
 
 
 class PackMeaning:
@@ -136,7 +142,7 @@ class PackMeaning:
                         path = ("rules", i, end, field) + ((j,) if isinstance(value, list) else ())
                         ok &= self.require_declared(path, item, names, field)
                 if ok and selector and not self.selected_labels(selector):
-                    self.error(("rules", i, end), f"selector matches no label")
+                    self.error(("rules", i, end), "selector matches no label")
 
     def extends_chain(self, name: str) -> list[Any]:
         """``name``, its parent, grandparent, ...; ends with the first repeat if there is a cycle."""

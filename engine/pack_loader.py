@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from engine.errors import InvalidInputError, Problem, UsageError
-from engine.pack_checks import check_meaning, check_version
+from engine.pack_checks import check_meaning, check_version, has_supported_version
 from engine.pack_model import (Hold, Label, Layer, Pack, Relation, Reorientation, RetryPolicy, Rule,
                                Selector, Step, Template, deep_freeze, frozen_map)
 from engine.primitives import CORE_PRIMITIVES
@@ -82,8 +82,8 @@ def validate_pack_file(file: Path, known_primitives: Iterable[str] = CORE_PRIMIT
     except InvalidInputError as exc:
         return PackReport(file, exc.problems, None)
     problems = check_version(document)
-    if any("unsupported version" in p.message or "missing version" in p.message for p in problems):
-        return PackReport(file, tuple(problems), None)
+    if not has_supported_version(document):
+        return PackReport(file, tuple(problems), None, document)
     problems += check_shape(document, "pack.schema.json")
     problems += check_meaning(document, known_primitives)
     problems.sort(key=lambda p: (p.line, p.col))

@@ -262,7 +262,7 @@ def load_document(path: Path | str, limits: Limits = PACK_LIMITS, *,
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise InvalidInputError([Problem(name, 1, 1, "", f"not UTF-8 text ({exc.reason} at byte {exc.start})")])
+        raise InvalidInputError([Problem(name, 1, 1, "", f"not UTF-8 text ({exc.reason} at byte {exc.start})")]) from None
     return parse_document(text, name, limits)
 
 
