@@ -70,10 +70,14 @@ class Footprint:
     @staticmethod
     def box(center: Point, extent: Point, yaw: float = 0.0) -> "Footprint":
         hx, hy = extent[0] / 2, extent[1] / 2
+        if hx == hy == 0:
+            return Footprint(((center[0], center[1]),))
         c, s = math.cos(yaw), math.sin(yaw)
-        corners = [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)]
-        return Footprint(convex_hull([(center[0] + c * x - s * y, center[1] + s * x + c * y)
-                                      for x, y in corners]))
+        corners = [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)]  # counter-clockwise already
+        if hx == 0 or hy == 0:
+            return Footprint(convex_hull([(center[0] + c * x - s * y, center[1] + s * x + c * y)
+                                          for x, y in corners]))
+        return Footprint(tuple((center[0] + c * x - s * y, center[1] + s * x + c * y) for x, y in corners))
 
     @staticmethod
     def polygon(points: Sequence[Point]) -> "Footprint":
@@ -89,8 +93,14 @@ class Footprint:
         v = self.vertices
         if len(v) == 1:
             return math.dist(p, v[0])
-        if len(v) >= 3 and all(_cross(v[i - 1], v[i], p) >= 0 for i in range(len(v))):
-            return 0.0
+        if len(v) >= 3:
+            px, py = p
+            for i in range(len(v)):
+                (ax, ay), (bx, by) = v[i - 1], v[i]
+                if (bx - ax) * (py - ay) - (by - ay) * (px - ax) < 0:
+                    break  # outside this edge
+            else:
+                return 0.0
         return min(_segment_distance(p, v[i - 1], v[i]) for i in range(len(v)))
 
     def overlap_area(self, other: "Footprint") -> float:
