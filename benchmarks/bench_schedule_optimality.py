@@ -71,6 +71,7 @@ START = (0.0, -0.25, 0.20)  # the HDD scenes' start pose
 TARGET_MEDIAN = 1.05
 TARGET_WORST = 1.10
 SCALE = 1000  # CP-SAT time unit: 1 ms
+SUBSOLVERS = ("lb_tree_search", "default_lp")  # the full-problem workers, in this order
 TOLERANCE = 1e-6  # s, when checking the scheduler's own schedule against the model
 
 # Hosts of the random scenes, where the HDD scenes put them: (position, footprint extent).
@@ -203,6 +204,27 @@ def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> RunResult:
     return run
 
 
+def precedence_closure(tasks: dict[str, Task], after: list[tuple[str, str, bool]]) -> dict[str, set[str]]:
+    """For each task, every task the precedences already keep from starting before it ends
+    (a workspace conflict between two such tasks needs no constraint of its own)."""
+    successors: dict[str, set[str]] = {name: set() for name in tasks}
+    for a, b, _ in after:
+        successors[a].add(b)
+    reach: dict[str, set[str]] = {}
+
+    def visit(name: str) -> set[str]:
+        if name not in reach:
+            found: set[str] = set()
+            for nxt in successors[name]:
+                found |= {nxt} | visit(nxt)
+            reach[name] = found
+        return reach[name]
+
+    for name in tasks:
+        visit(name)
+    return reach
+
+
 def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResult,
                   contiguous_jobs: bool) -> Problem:
     """The exact model's data, read off the run (durations, arms, edges) and the scene (boxes)."""
@@ -268,8 +290,10 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
                 after.append((task.name, flip, False) if task.side == first_side else (flip, task.name, False))
 
     names = sorted(t for t in tasks if tasks[t].boxes)
+    ordered = precedence_closure(tasks, after)
     conflicts = tuple((a, b) for i, a in enumerate(names) for b in names[i + 1:]
                       if tasks[a].arm != tasks[b].arm and tasks[a].part != tasks[b].part
+                      and b not in ordered[a] and a not in ordered[b]
                       and any_overlap(tasks[a].boxes, tasks[b].boxes))
     bound = measure_quality(run.intervals, run.edges, cell).lower_bound
     return Problem(name, tasks, tuple(after), tuple(holds), conflicts,
@@ -368,6 +392,9 @@ def solve(problem: Problem, time_limit: float, workers: int, seed: int, reserve_
     solver = cp_model.CpSolver()
     solver.parameters.max_time_in_seconds = time_limit
     solver.parameters.num_workers = workers
+    # lb_tree_search raises the lower bound far better than the default worker alone on these
+    # models (most instances get proved optimal); default_lp keeps finding solutions
+    solver.parameters.subsolvers.extend(SUBSOLVERS)
     solver.parameters.random_seed = seed
     status = solver.solve(model)
     found = status in (cp_model.OPTIMAL, cp_model.FEASIBLE)

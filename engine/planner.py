@@ -17,14 +17,11 @@ class PlanStep:
     """One entry of the order: a part and its actions, or a reorientation of the device."""
 
     kind: str  # "part" or "reorient"
+    name: str  # the part id, or "device:<from>-><to>"
     part: str | None
     label: str | None
     side: str
     actions: tuple[Action, ...]
-
-    @property
-    def name(self) -> str:
-        return self.part if self.part is not None else self.actions[0].id.split("/")[0]
 
 
 @dataclass(frozen=True)
@@ -78,7 +75,7 @@ def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = 
     while True:
         for part_id in sequencer.order(graph, here, side):
             part = graph.instance(part_id)
-            steps.append(PlanStep("part", part_id, part.label, side, factory.for_part(graph, part_id)))
+            steps.append(PlanStep("part", part_id, part_id, part.label, side, factory.for_part(graph, part_id)))
             graph.remove([part_id])
             here = part.position
         later = [s for s in sides[sides.index(side) + 1:] + sides[:sides.index(side)] if s in pending]
@@ -86,7 +83,7 @@ def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = 
             break
         device = _centroid(visible)
         actions = factory.for_reorientation(side, later[0], device)
-        steps.append(PlanStep("reorient", None, None, side, actions))
+        steps.append(PlanStep("reorient", f"device:{side}->{later[0]}", None, None, side, actions))
         side = later[0]
         visible = pending.pop(side)
         graph.add(visible)

@@ -52,10 +52,10 @@ def test_alias_bomb_is_refused() -> None:
 
 
 def test_deep_block_nesting_is_refused() -> None:
-    text = "".join("  " * i + "a:\n" for i in range(10_000)) + "  " * 10_000 + "1\n"
+    text = "x:\n  " + "- " * 10_000 + "1\n"
     with pytest.raises(InvalidInputError) as excinfo:
         parse_document(text, "deep.yaml")
-    assert _messages(excinfo) == ["deep.yaml:65:129: $: nesting deeper than 64 levels; refusing to read further"]
+    assert _messages(excinfo) == ["deep.yaml:2:129: $: nesting deeper than 64 levels; refusing to read further"]
 
 
 def test_deep_flow_nesting_is_refused() -> None:
