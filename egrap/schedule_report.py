@@ -12,7 +12,7 @@ def schedule_as_text(result: RunResult, quality: ScheduleQuality, executor: str,
     lines += [f"  {name:<{width}}  {value}" for name, value in quality.rows()]
     failures = [i for i in result.intervals if i.outcome != "success"]
     if failures:
-        lines.append(f"  failed tries        {len(failures)}: " + ", ".join(
-            f"{i.action} ({i.outcome})" for i in failures[:8]) + (" ..." if len(failures) > 8 else ""))
-    lines.append("  outcome             " + result.summary().replace("\n", "\n  "))
+        shown = ", ".join(f"{i.action} ({i.outcome})" for i in failures[:8])
+        lines.append(f"  {'failed tries':<{width}}  {len(failures)}: {shown}{' ...' if len(failures) > 8 else ''}")
+    lines.append(f"  {'outcome':<{width}}  " + result.summary().replace("\n", "\n  "))
     return "\n".join(lines)

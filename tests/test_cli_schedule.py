@@ -16,7 +16,7 @@ def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) 
     for row in ("makespan", "tooling busy / idle", "manipulation busy / idle", "critical path",
                 "lower bound", "makespan / bound", "single-arm baseline", "speed-up"):
         assert f"  {row}" in table
-    assert "outcome             all 30 parts removed" in table
+    assert "  outcome                   all 30 parts removed" in table
     assert gantt.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     saved = json.loads(timeline.read_text())
     assert saved["meta"]["simulated"] is True and saved["meta"]["complete"] is True

@@ -168,3 +168,13 @@ def test_quality_bound_is_below_the_makespan(hdd_pack: Pack, cell: Cell, scene: 
     assert quality.serial >= quality.makespan - 1e-9
     for arm in cell.arms:
         assert quality.busy[arm] + quality.idle[arm] == pytest.approx(quality.makespan)
+
+
+def test_parts_revealed_during_the_run_are_scheduled_too(hdd_pack: Pack, cell: Cell) -> None:
+    internals = load_scene(SCENES / "l2_internals.yaml", hdd_pack).instances
+    result = run(hdd_pack, cell, "l1_lid", reveals={"lid/drop_cover": internals})
+    assert result.complete
+    assert len(result.removed) == 8 + len(internals)
+    lid_gone = max(i.end for i in result.intervals if i.part == "lid")
+    assert all(i.start >= lid_gone for i in result.intervals if i.part in {p.id for p in internals})
+    assert any(e.target == "platter" for e in result.edges)  # their edges were made when they appeared

@@ -19,6 +19,7 @@ from engine.errors import UsageError
 from engine.executor import Executor, FailureReason, Outcome
 from engine.geometry import Vec3
 from engine.primitives import CORE_PRIMITIVES
+from engine.scene import PartInstance
 from engine.suggest import did_you_mean
 
 # which primitive a failure reason can strike
@@ -49,6 +50,8 @@ class KinematicSettings:
     faults: FaultRates = FaultRates()
     # scripted faults for what-if runs and tests: "part/template" -> outcome per try (None = success)
     scripted: Mapping[str, Sequence[str | None]] = field(default_factory=dict)
+    # parts the camera first sees when an action succeeds: "part/template" -> instances
+    reveals: Mapping[str, Sequence[PartInstance]] = field(default_factory=dict)
     include_travel: bool = True        # False: durations independent of where the arm comes from
     align_iteration_s: float = 0.25    # one visual-servo iteration (capture, detect, correct)
     flip_deg_per_s: float = 90.0
@@ -149,4 +152,5 @@ class KinematicExecutor(Executor):
             if reason is not None:
                 return Outcome(action.id, arm.name, False, elapsed, here, reason,
                                f"simulated {reason.value} at {step.primitive}")
-        return Outcome(action.id, arm.name, True, elapsed, here)
+        revealed = tuple(self.settings.reveals.get(action.id.split("#")[0], ()))
+        return Outcome(action.id, arm.name, True, elapsed, here, observations=revealed)
