@@ -9,7 +9,6 @@ Vec3 = tuple[float, float, float]
 RuleKind = Literal["precedence", "access"]
 RelationType = Literal["all", "within_footprint", "nearest", "covers"]
 
-FAILURE_REASONS = ("failed_engagement", "slip", "resistance_stop", "lost_suction", "collision", "timeout")
 
 
 def frozen_map(items: Mapping[str, Any]) -> Mapping[str, Any]:
@@ -89,14 +88,6 @@ class Step:
 
     primitive: str
     params: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
-
-    @property
-    def speed(self) -> float | None:
-        return self.params.get("speed")
-
-    @property
-    def dwell(self) -> float:
-        return float(self.params.get("dwell", 0.0))
 
     @property
     def offset(self) -> Vec3 | None:

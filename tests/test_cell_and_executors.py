@@ -122,3 +122,10 @@ def test_registry_reports_broken_and_duplicate_plugins() -> None:
     assert registry.problems[2].startswith("executor 'odd' from plugin tests.plugin_samples:NOT_AN_EXECUTOR is "
                                            "not an Executor subclass")
     assert len(registry.problems) == 3
+
+
+def test_the_pack_schema_and_the_executor_agree_on_failure_reasons() -> None:
+    from engine.schema_check import load_schema
+
+    schema_reasons = load_schema("pack.schema.json")["$defs"]["failure_reason"]["enum"]
+    assert sorted(schema_reasons) == sorted(reason.value for reason in FailureReason)
