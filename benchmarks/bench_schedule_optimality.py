@@ -7,8 +7,9 @@ from), and builds an exact CP-SAT model of the same problem from the run's own d
 
 * tasks: the run's successful action intervals, with their durations (no faults are injected),
   each fixed to the only arm of the cell that has its capability;
-* a part's actions run in order on their arm (next start >= previous end; ``--contiguous-jobs``
-  makes a job's actions back to back, as the scheduler runs them);
+* a part's actions run in order; consecutive actions on one arm (one scheduler job, e.g. unscrew
+  then drop the screw held on the bit) run back to back (``--job-gaps`` relaxes that to: next
+  start >= previous end, which lets the arm slip other work in between);
 * part edges (``RunResult.edges``, source -> target): the target's first activity (for a held
   action: the holder's take) starts after the source's last action ends;
 * hold-operate: the holding arm is occupied by one interval from the take's start to the
@@ -30,18 +31,22 @@ repository root::
 
     .venv/bin/python benchmarks/bench_schedule_optimality.py
     .venv/bin/python benchmarks/bench_schedule_optimality.py --instances 10 --time-limit 5 --seed 3
+    .venv/bin/python benchmarks/bench_schedule_optimality.py --reserve-operator   # as the scheduler holds
 """
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import random
 import statistics
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
+from graphlib import TopologicalSorter
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # runnable from a checkout without an install
@@ -52,16 +57,16 @@ try:
 except ImportError:  # the optional "bench" extra is not installed
     cp_model = None
 
-from engine.actions import ActionFactory  # noqa: E402
-from engine.cell import Cell, load_cell  # noqa: E402
-from engine.pack_loader import load_pack  # noqa: E402
-from engine.pack_model import Pack  # noqa: E402
-from engine.quality import measure_quality  # noqa: E402
-from engine.scene import PartInstance, Scene, load_scene  # noqa: E402
-from engine.scheduler import RunResult, Scheduler  # noqa: E402
-from engine.timeline import HOLD_TEMPLATES, Interval  # noqa: E402
-from engine.workspace import Box, action_boxes, any_overlap  # noqa: E402
-from executors.kinematic.executor import KinematicExecutor, KinematicSettings  # noqa: E402
+from engine.actions import Action, ActionFactory
+from engine.cell import Cell, load_cell
+from engine.pack_loader import load_pack
+from engine.pack_model import Pack
+from engine.quality import measure_quality
+from engine.scene import PartInstance, Scene, load_scene
+from engine.scheduler import RunResult, Scheduler
+from engine.timeline import HOLD_TEMPLATES, Interval
+from engine.workspace import Box, action_boxes, any_overlap
+from executors.kinematic.executor import KinematicExecutor, KinematicSettings
 
 PACK = "hdd_3_5"
 SCENES_DIR = ROOT / "device_packs" / PACK / "scenes"
@@ -204,24 +209,16 @@ def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> RunResult:
     return run
 
 
-def precedence_closure(tasks: dict[str, Task], after: list[tuple[str, str, bool]]) -> dict[str, set[str]]:
-    """For each task, every task the precedences already keep from starting before it ends
-    (a workspace conflict between two such tasks needs no constraint of its own)."""
+def precedence_closure(tasks: dict[str, Task], after: Sequence[tuple[str, str, bool]]) -> dict[str, set[str]]:
+    """For each task, every task the precedences keep from starting before it ends (a workspace
+    conflict between two such tasks needs no constraint of its own)."""
     successors: dict[str, set[str]] = {name: set() for name in tasks}
     for a, b, _ in after:
         successors[a].add(b)
+    order = TopologicalSorter({name: successors[name] for name in tasks}).static_order()
     reach: dict[str, set[str]] = {}
-
-    def visit(name: str) -> set[str]:
-        if name not in reach:
-            found: set[str] = set()
-            for nxt in successors[name]:
-                found |= {nxt} | visit(nxt)
-            reach[name] = found
-        return reach[name]
-
-    for name in tasks:
-        visit(name)
+    for name in order:  # successors come first
+        reach[name] = set().union(*({nxt} | reach[nxt] for nxt in successors[name]))
     return reach
 
 
@@ -234,6 +231,7 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
     tasks: dict[str, Task] = {}
     pieces: dict[str, dict[str, Interval]] = {}
     chains: dict[str, list[Interval]] = {}
+    resolved: dict[str, Action] = {}
     flips: list[str] = []
     for iv in run.intervals:
         if _is_hold_piece(iv):
@@ -250,6 +248,7 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
         action = factory.resolve(pack.templates[iv.template], part, iv.attempt)
         if action.id != iv.action:
             raise RuntimeError(f"rebuilt {action.id}, the run has {iv.action}")
+        resolved[iv.action] = action
         boxes = action_boxes((action,), cell.arms[iv.arm].tool, cell.margin)
         tasks[iv.action] = Task(iv.action, iv.arm, iv.part, pack.side_of(part.label), iv.duration, iv.start, boxes)
         chains.setdefault(iv.part, []).append(iv)
@@ -262,9 +261,7 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
             raise RuntimeError(f"{operation}: held by {take.arm}, which the model cannot reproduce")
         if abs(take.end - op.start) > TOLERANCE or abs(release.start - op.end) > TOLERANCE:
             raise RuntimeError(f"{operation}: the hold does not wrap the operation as modelled")
-        part = parts[op.part]  # type: ignore[index]
-        held = factory.resolve(pack.templates[chains[op.part][0].template], part)  # type: ignore[index]
-        boxes = action_boxes(factory.hold_pair(held), cell.arms[take.arm].tool, cell.margin)
+        boxes = action_boxes(factory.hold_pair(resolved[operation]), cell.arms[take.arm].tool, cell.margin)
         occupation = f"{operation}/occupation"
         tasks[occupation] = Task(occupation, take.arm, op.part, op.side,
                                  take.duration + op.duration + release.duration, take.start, boxes)
@@ -274,7 +271,7 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
     after: list[tuple[str, str, bool]] = []
     for chain in chains.values():
         chain.sort(key=lambda i: i.start)
-        for a, b in zip(chain, chain[1:]):
+        for a, b in itertools.pairwise(chain):
             after.append((a.action, b.action, contiguous_jobs and a.capability == b.capability))
     for edge in run.edges:
         last = chains[edge.source][-1].action
@@ -289,12 +286,18 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
             if task.side is not None:
                 after.append((task.name, flip, False) if task.side == first_side else (flip, task.name, False))
 
-    names = sorted(t for t in tasks if tasks[t].boxes)
     ordered = precedence_closure(tasks, after)
+    wrapped = {h.operation: tasks[h.occupation].arm for h in holds}  # operation -> its holder's arm
+
+    def implied(a: str, b: str) -> bool:
+        """Kept apart anyway: by precedences, or because one lies inside a hold on the other's arm."""
+        return (b in ordered[a] or a in ordered[b]
+                or wrapped.get(a) == tasks[b].arm or wrapped.get(b) == tasks[a].arm)
+
+    names = sorted(t for t in tasks if tasks[t].boxes)
     conflicts = tuple((a, b) for i, a in enumerate(names) for b in names[i + 1:]
                       if tasks[a].arm != tasks[b].arm and tasks[a].part != tasks[b].part
-                      and b not in ordered[a] and a not in ordered[b]
-                      and any_overlap(tasks[a].boxes, tasks[b].boxes))
+                      and any_overlap(tasks[a].boxes, tasks[b].boxes) and not implied(a, b))
     bound = measure_quality(run.intervals, run.edges, cell).lower_bound
     return Problem(name, tasks, tuple(after), tuple(holds), conflicts,
                    sum(len(c) for c in chains.values()), len(flips), run.makespan, bound)
@@ -320,7 +323,7 @@ def schedule_violations(problem: Problem, reserve_operator: bool) -> list[str]:
             spans[op.arm].append((op.start - hold.take, op.start, f"{hold.operation}/reserved"))
     for arm, items in spans.items():
         items.sort()
-        for (_, end, a), (start, _, b) in zip(items, items[1:]):
+        for (_, end, a), (start, _, b) in itertools.pairwise(items):
             if start < end - TOLERANCE:
                 found.append(f"{a} and {b} overlap on {arm}")
     for a, b in problem.conflicts:
@@ -358,10 +361,10 @@ def solve(problem: Problem, time_limit: float, workers: int, seed: int, reserve_
     horizon = sum(size.values())
     start: dict[str, Any] = {}
     interval: dict[str, Any] = {}
-    for name in size:
+    for name, ticks in size.items():
         if name not in holds:
             start[name] = model.new_int_var(0, horizon, name)
-            interval[name] = model.new_fixed_size_interval_var(start[name], size[name], name)
+            interval[name] = model.new_fixed_size_interval_var(start[name], ticks, name)
             model.add_hint(start[name], _ticks(tasks[name].start))
     per_arm: dict[str, list[Any]] = {}
     for h in problem.holds:
@@ -392,8 +395,8 @@ def solve(problem: Problem, time_limit: float, workers: int, seed: int, reserve_
     solver = cp_model.CpSolver()
     solver.parameters.max_time_in_seconds = time_limit
     solver.parameters.num_workers = workers
-    # lb_tree_search raises the lower bound far better than the default worker alone on these
-    # models (most instances get proved optimal); default_lp keeps finding solutions
+    # on these models lb_tree_search raises the lower bound far faster than default_lp (which,
+    # with 2 workers, would otherwise be the only full-problem worker); default_lp finds solutions
     solver.parameters.subsolvers.extend(SUBSOLVERS)
     solver.parameters.random_seed = seed
     status = solver.solve(model)
@@ -427,39 +430,50 @@ def nearest_rank(values: Sequence[float], q: float) -> float:
 
 
 def print_header(cell: Cell, args: argparse.Namespace) -> None:
-    arms = sole_arms(cell)
-    mapping = ", ".join(f"{c} -> {a}" for c, a in sorted(arms.items()))
-    print(f"eGRAP schedule optimality: pack {PACK}, cell '{cell.name}', seed {args.seed}, "
-          f"{args.instances} random instances of {args.min_actions}-{args.max_actions} actions")
-    print(f"CP-SAT (OR-Tools {_ortools_version()}), "
-          f"{args.time_limit:g} s and {args.workers} workers per solve, durations rounded to 1 ms")
-    print(f"""
-All times are SIMULATED by the kinematic executor (include_travel=False, so a duration does not
-depend on where the arm comes from); none is measured.
-Every capability is on exactly one arm of this cell ({mapping}), so each task is fixed to
-its arm. Random instances are two-sided (lid side, then the flip, then the case-bottom side): the
-flip is modelled (needed for full_teardown anyway) as one manipulation task after everything of
-the top side, holds included, and before everything of the bottom side.
-
-Where the model and the scheduler differ:
-  * the scheduler is a greedy, non-delay dispatcher: at each decision it takes the best ready
-    action by class priority, retries, critical path and short move (the pack's priorities and
-    tie-breaks); the model keeps only the hard constraints and may order or delay anything;
-  * workspaces: the scheduler keeps a whole job's boxes (e.g. unscrew + drop) clear for the whole
-    job; the model keeps each action's own box clear during that action only;
-  * {'a job is back to back in both' if args.contiguous_jobs else
-     "the model lets a part's same-arm actions have gaps (next start >= previous end); the "
-     + chr(10) + "    scheduler runs a job back to back (--contiguous-jobs makes the model do so)"};
-  * {'the operating arm waits while the other arm takes hold, in both' if args.reserve_operator else
-     "the model lets the operating arm work while the other arm takes hold; the scheduler" + chr(10)
-     + "    reserves it from the take's start (--reserve-operator makes the model do so)"};
-  * the model also keeps the holding arm's take/hold/release boxes clear of the other arm's work
-    on other parts, which the scheduler never checks; the 'sched ok' column says whether the
-    scheduler's own schedule satisfies every constraint of the model (if not, the model is
-    stricter there and the ratio can drop below 1).
-So the model is (apart from the last point) a relaxation of what the scheduler may do: the
-ratio is an upper bound of the scheduler's loss against a scheduler that obeys the same rules.
-""")
+    """What is compared, and where the model and the scheduler differ."""
+    mapping = ", ".join(f"{c} -> {a}" for c, a in sorted(sole_arms(cell).items()))
+    jobs = (["  * --job-gaps: the model lets a part's same-arm actions have gaps (next start >= previous",
+             "    end), so the arm may slip other work in between (e.g. unscrew the next screw before",
+             "    dropping the last one, which the screw held on the bit rules out); the scheduler runs",
+             "    such a job back to back;"]
+            if args.job_gaps else
+            ["  * a part's same-arm actions (one scheduler job: unscrew, then drop the screw held on the",
+             "    bit) run back to back in both (--job-gaps relaxes that in the model);"])
+    grip = (["  * the operating arm waits while the other arm takes hold, in both (--reserve-operator);"]
+            if args.reserve_operator else
+            ["  * the model lets the operating arm work while the other arm takes hold; the scheduler",
+             "    reserves it from the take's start (--reserve-operator makes the model do so);"])
+    lines = [
+        (f"eGRAP schedule optimality: pack {PACK}, cell '{cell.name}', seed {args.seed}, "
+         f"{args.instances} random instances of {args.min_actions}-{args.max_actions} actions"),
+        (f"CP-SAT (OR-Tools {_ortools_version()}): {args.time_limit:g} s and {args.workers} workers per "
+         f"solve ({' + '.join(SUBSOLVERS)}), durations rounded to 1 ms"),
+        "",
+        "All times are SIMULATED by the kinematic executor (include_travel=False: a duration does not",
+        "depend on where the arm comes from); none is measured, except the solver's and the total wall time.",
+        f"Every capability is on exactly one arm of this cell ({mapping}),",
+        "so each task is fixed to that arm. Random instances are two-sided, like full_teardown: lid side,",
+        "flip, case-bottom side. The flip is one manipulation task after everything of the top side",
+        "(holds included) and before everything of the bottom side; it has no workspace box, as",
+        "nothing can overlap it in time.",
+        "",
+        "Where the model and the scheduler differ:",
+        "  * the scheduler is a greedy, non-delay dispatcher: at each decision it takes the best ready",
+        "    action by class priority, retries, critical path and short move (the pack's priorities and",
+        "    tie-breaks); the model keeps only the hard constraints and may order or delay anything;",
+        "  * workspaces: the scheduler keeps a whole job's boxes (e.g. unscrew + drop) clear for the",
+        "    whole job; the model keeps each action's own box clear during that action only;",
+        *jobs,
+        *grip,
+        "  * the model also keeps the holding arm's take/hold/release boxes clear of the other arm's",
+        "    work on other parts, which the scheduler never checks; the 'sched ok' column says whether",
+        "    the scheduler's own schedule meets every constraint of the model (if not, the model is",
+        "    stricter there, and the ratio could drop below 1).",
+        "Apart from the last point the model is a relaxation of what the scheduler may do, so the ratio",
+        "is an upper bound of what the scheduler loses against any schedule that obeys the same rules.",
+        "",
+    ]
+    print("\n".join(lines))
 
 
 def _ortools_version() -> str:
@@ -516,8 +530,8 @@ def print_summary(rows: list[Row]) -> None:
         for r in stricter:
             print(f"  {r.problem.name}: {len(r.violations)} violation(s), e.g. {r.violations[0]}")
     below = [r for r in rows if r.ratio is not None and r.ratio < 1 - 1e-3]
-    above = [r for r in rows if r.solution.best is not None
-             and r.solution.bound + 1e-3 * r.problem.scheduler_makespan < r.problem.engine_bound]
+    above = [r for r in rows if r.solution.optimal and r.solution.best is not None
+             and r.solution.best < r.problem.engine_bound - 1e-3 * r.problem.scheduler_makespan]
     for r in below:
         why = "the model is stricter there" if r.violations else "check the model: it admits the schedule"
         print(f"  {r.problem.name}: ratio {r.ratio:.4f} < 1 ({why})")
@@ -536,8 +550,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--time-limit", type=float, default=10.0,
                         help="CP-SAT seconds per instance (default: %(default)s)")
     parser.add_argument("--workers", type=int, default=2, help="CP-SAT workers (default: %(default)s)")
-    parser.add_argument("--contiguous-jobs", action="store_true",
-                        help="a part's consecutive same-arm actions run back to back, as in the scheduler")
+    parser.add_argument("--job-gaps", action="store_true",
+                        help="let a part's consecutive same-arm actions have gaps (next start >= previous "
+                             "end) instead of running back to back as in the scheduler")
     parser.add_argument("--reserve-operator", action="store_true",
                         help="the operating arm waits while the other arm takes hold, as in the scheduler")
     args = parser.parse_args(argv)
@@ -562,7 +577,7 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     for name, scene in instances(pack, args.instances, args.seed, args.min_actions, args.max_actions):
         run = run_scheduler(pack, cell, scene)
-        problem = build_problem(name, pack, cell, scene, run, args.contiguous_jobs)
+        problem = build_problem(name, pack, cell, scene, run, not args.job_gaps)
         solution = solve(problem, args.time_limit, args.workers, args.seed, args.reserve_operator)
         rows.append(Row(problem, solution, tuple(schedule_violations(problem, args.reserve_operator))))
     print_table(rows)
