@@ -72,6 +72,7 @@ class PartGraph:
         self._ready: set[str] = set()
         self.blocked: dict[str, str] = {}
         self.failures: dict[str, list[str]] = {}
+        self._history: dict[tuple[str, str], set[str]] = {}
 
     # -- queries -----------------------------------------------------------------------------
     def __contains__(self, part_id: object) -> bool:
@@ -101,6 +102,10 @@ class PartGraph:
 
     def edges(self) -> list[Edge]:
         return sorted(Edge(a, b, tuple(sorted(d["rules"]))) for a, b, d in self.graph.edges(data=True))
+
+    def edges_ever(self) -> list[Edge]:
+        """Every edge the graph has held, present or gone, with every rule that made it."""
+        return sorted(Edge(a, b, tuple(sorted(rules))) for (a, b), rules in self._history.items())
 
     # -- updates -----------------------------------------------------------------------------
     def add(self, parts: Iterable[PartInstance]) -> None:
@@ -174,7 +179,9 @@ class PartGraph:
                 if self._is_free(b):
                     self._ready.add(b)
         fresh = []
+        history = self._history
         for a, b in delta.add:
+            history.setdefault((a, b), set()).add(rule)
             if graph.has_edge(a, b):
                 graph[a][b]["rules"].add(rule)
             else:

@@ -65,12 +65,10 @@ def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = 
     for part in scene.instances:
         pending.setdefault(pack.side_of(part.label), []).append(part)
     graph = PartGraph(pack)
-    edges: set[Edge] = set()
     steps: list[PlanStep] = []
     here = scene.start
     visible = pending.pop(side, [])
     graph.add(visible)
-    edges.update(graph.edges())
     initial_ready = tuple(sorted(graph.ready))
     while True:
         for part_id in sequencer.order(graph, here, side):
@@ -87,10 +85,9 @@ def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = 
         side = later[0]
         visible = pending.pop(side)
         graph.add(visible)
-        edges.update(graph.edges())
     unfinished = {p: _why_stuck(graph, p) for p in sorted(graph.graph.nodes)}
     unfinished.update({p.id: f"on side '{s}', never reached" for s, parts in pending.items() for p in parts})
-    return Plan(pack.name, scene.instances, tuple(sorted(edges)), initial_ready, tuple(steps), unfinished)
+    return Plan(pack.name, scene.instances, tuple(graph.edges_ever()), initial_ready, tuple(steps), unfinished)
 
 
 def _why_stuck(graph: PartGraph, part_id: str) -> str:

@@ -38,7 +38,7 @@ class ScheduleQuality:
             share = self.busy[arm] / self.makespan if self.makespan else 0.0
             rows.append((f"{arm} busy / idle", f"{self.busy[arm]:.1f} s / {self.idle[arm]:.1f} s ({share:.0%} busy)"))
         rows += [("critical path", f"{self.critical_path:.1f} s"),
-                 ("largest arm load", f"{self.max_arm_load:.1f} s"),
+                 ("busiest arm, with head and tail", f"{self.max_arm_load:.1f} s"),
                  ("lower bound", f"{self.lower_bound:.1f} s"),
                  ("makespan / bound", f"{self.ratio:.3f}"),
                  ("single-arm baseline", f"{self.serial:.1f} s"),
@@ -50,47 +50,60 @@ def _is_wait(interval: Interval) -> bool:
     return interval.action.endswith("/holding")
 
 
+def _counts(interval: Interval) -> bool:
+    """Work that delays what comes after: not waiting while holding, not letting go."""
+    return not _is_wait(interval) and interval.template != "unhold"
+
+
 def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: Cell) -> ScheduleQuality:
-    """Quality of a finished run; the bound holds for the run's own action durations."""
+    """Quality of a finished run; the bound holds for the run's own action durations.
+
+    Each part (and each flip) is a node weighted by its own work; the graph's edges and the
+    flips order the nodes. The bound is the larger of the critical path and, for each arm,
+    the earliest its work can start + its load + the least work that must follow it.
+    """
     intervals = list(intervals)
     makespan = max((i.end for i in intervals), default=0.0)
     busy = {arm: sum(i.duration for i in intervals if i.arm == arm) for arm in cell.arms}
     idle = {arm: makespan - busy[arm] for arm in cell.arms}
-    work = [i for i in intervals if not _is_wait(i)]
+    work = [i for i in intervals if _counts(i)]
 
-    # critical path: each part's own work on its operating arm, in the graph's order, sides in turn
+    def node(i: Interval) -> str:
+        return i.part if i.part is not None else f"{DEVICE}@{i.start}"
+
     weight: dict[str, float] = {}
+    arms_of: dict[str, set[str]] = {}
     for i in work:
-        if i.category != "hold" or i.template == "hold":  # the grip delays the operation; the release does not
-            key = i.part if i.part is not None else f"{DEVICE}@{i.start}"
-            weight[key] = weight.get(key, 0.0) + i.duration
+        weight[node(i)] = weight.get(node(i), 0.0) + i.duration
+        arms_of.setdefault(node(i), set()).add(i.arm)
     dag = nx.DiGraph()
     dag.add_nodes_from(weight)
     dag.add_edges_from((e.source, e.target) for e in edges if e.source in weight and e.target in weight)
-    flips = sorted((k for k in weight if k.startswith(f"{DEVICE}@")), key=lambda k: float(k.split("@")[1]))
-    for flip in flips:
-        at = float(flip.split("@")[1])
-        for part in weight:
-            if part in flips:
-                continue
-            first = min(i.start for i in work if i.part == part)
-            if first < at:
-                dag.add_edge(part, flip)
-            else:
-                dag.add_edge(flip, part)
-    critical = _longest(dag, weight)
-
-    holders = {}
+    first_start = {}
     for i in work:
-        holders.setdefault(i.capability, set()).update(a.name for a in cell.arms_with(i.capability))
-    single = {arm: sum(i.duration for i in work if holders[i.capability] == {arm}) for arm in cell.arms}
+        first_start[node(i)] = min(first_start.get(node(i), i.start), i.start)
+    for flip in (n for n in weight if n.startswith(f"{DEVICE}@")):
+        for other in weight:
+            if other != flip:
+                dag.add_edge(*((other, flip) if first_start[other] < first_start[flip] else (flip, other)))
+    order = list(nx.topological_sort(dag))
+    head = {n: 0.0 for n in order}
+    for n in order:
+        for s in dag.successors(n):
+            head[s] = max(head[s], head[n] + weight[n])
+    tail = {n: 0.0 for n in order}
+    for n in reversed(order):
+        for s in dag.successors(n):
+            tail[n] = max(tail[n], weight[s] + tail[s])
+    critical = max((head[n] + weight[n] + tail[n] for n in order), default=0.0)
+
+    arm_bound = 0.0
+    for arm in cell.arms:
+        mine = [n for n in order if arm in arms_of[n]]
+        if mine:
+            load = sum(i.duration for i in work if i.arm == arm)
+            arm_bound = max(arm_bound, min(head[n] for n in mine) + load + min(tail[n] for n in mine))
     total = sum(i.duration for i in work)
-    max_load = max(max(single.values(), default=0.0), total / max(len(cell.arms), 1))
-    return ScheduleQuality(makespan, busy, idle, critical, max_load, max(critical, max_load), total)
-
-
-def _longest(dag: nx.DiGraph, weight: Mapping[str, float]) -> float:
-    best: dict[str, float] = {}
-    for node in nx.topological_sort(dag):
-        best[node] = weight[node] + max((best[p] for p in dag.predecessors(node)), default=0.0)
-    return max(best.values(), default=0.0)
+    arm_bound = max(arm_bound, total / max(len(cell.arms), 1))
+    serial = sum(i.duration for i in intervals if not _is_wait(i))
+    return ScheduleQuality(makespan, busy, idle, critical, arm_bound, max(critical, arm_bound), serial)

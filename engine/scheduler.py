@@ -14,12 +14,12 @@ import itertools
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Iterable, Mapping
 
 from engine.actions import Action, ActionFactory
 from engine.cell import Arm, Cell
 from engine.executor import Executor, Outcome
-from engine.geometry import Vec3
+from engine.geometry import Vec3, add, rotate
 from engine.pack_model import Pack
 from engine.part_graph import Edge, PartGraph
 from engine.planner import sides_in_order
@@ -33,6 +33,18 @@ from engine.workspace import Box, action_boxes, any_overlap
 class _Progress:
     index: int = 0    # the next action of the part's chain
     attempt: int = 0  # which try of that action comes next
+
+
+@dataclass(frozen=True)
+class _Start:
+    """A decision: which arm runs which actions, with which holding arm, in which space."""
+
+    arm: str
+    part: str | None
+    actions: tuple[Action, ...]
+    holder: str | None
+    boxes: tuple[Box, ...]
+    to_side: str | None = None
 
 
 @dataclass
@@ -102,14 +114,13 @@ class Scheduler:
         for part in scene.instances:
             self.pending.setdefault(self.pack.side_of(part.label), []).append(part)
         self.visible = self.pending.pop(self.side, [])
-        self.edges: set[Edge] = set()
-        self._observe(self.visible)
+        self.graph.add(self.visible)
         self.now = 0.0
         self.pose = {name: arm.home for name, arm in self.arms.items()}
         self.free_at = {name: 0.0 for name in self.arms}
         self.running: dict[str, _Job] = {}   # arm -> job it is operating
         self.progress: dict[str, _Progress] = {}
-        self.jobs: dict[tuple[str, int, int], tuple[Action, ...]] = {}
+        self.jobs: dict[str, tuple[tuple[int, int], tuple[Action, ...]]] = {}
         self.intervals: list[Interval] = []
         self.removed: list[str] = []
         self.blocked: dict[str, str] = {}
@@ -117,89 +128,98 @@ class Scheduler:
         self.events: list[tuple[float, int, str, object]] = []
         self.counter = itertools.count()
 
-    def _observe(self, parts: list[PartInstance]) -> None:
-        self.graph.add(parts)
-        self.edges.update(self.graph.edges())
-
     # -- decisions -------------------------------------------------------------------------------
     def _free_arms(self) -> list[str]:
         return [a for a in self.arms if a not in self.running and self.free_at[a] <= self.now]
 
     def _dispatch(self) -> None:
+        """Decide (timed on its own), then start what was decided."""
         started = time.perf_counter()
         free = self._free_arms()
-        if free:
-            if self._side_cleared():
-                self._maybe_reorient(free)
-            else:
-                self._assign(free)
+        decided = (self._decide_reorientation(free) if self._side_cleared() else self._decide(free)) if free else []
         self.decisions.append(time.perf_counter() - started)
+        for start in decided:
+            self._start(start)
 
     def _side_cleared(self) -> bool:
         return not any(self.pack.side_of(p.label) == self.side for p in self.graph.instances())
 
-    def _candidates(self, free: list[str]) -> list[tuple[tuple, str, str, tuple[Action, ...], str | None]]:
+    def _candidates(self, free: list[str]) -> list[tuple[tuple, str, str, str | None]]:
+        """(key, arm, part, holding arm) for every free arm that could take a ready part's next job,
+        best first; keys come from the templates and the part's pose, nothing is resolved yet."""
         running_parts = {job.part for job in self.running.values()}
         ready = [p for p in self.graph.ready if p not in running_parts]
         work = remaining_work(self.graph, ready)
         found = []
         for part_id in ready:
+            part = self.graph.instance(part_id)
             progress = self.progress.setdefault(part_id, _Progress())
-            job = self._next_job(part_id, progress)
-            first = job[0]
-            priority = self.pack.labels[first.label].priority  # type: ignore[index]
+            label = self.pack.labels[part.label]
+            template = self.pack.templates[label.actions[progress.index]]
+            target = part.position if progress.attempt == 0 else add(
+                part.position, rotate(part.orientation, template.retry.offset_for(progress.attempt)))
             for arm in free:
-                if first.capability not in self.arms[arm].capabilities:
+                if template.capability not in self.arms[arm].capabilities:
                     continue
                 holder = None
-                if first.hold is not None:
+                if template.hold is not None:
                     holder = next((h for h in free if h != arm
-                                   and first.hold.capability in self.arms[h].capabilities), None)
+                                   and template.hold.capability in self.arms[h].capabilities), None)
                     if holder is None:
                         continue
-                key = (priority, progress.attempt, -work.get(part_id, 1),
-                       _travel(self.pose[arm], first.target), part_id, arm)
-                found.append((key, arm, part_id, job, holder))
+                key = (label.priority, progress.attempt, -work.get(part_id, 1),
+                       _travel(self.pose[arm], target), part_id, arm)
+                found.append((key, arm, part_id, holder))
         found.sort(key=lambda c: c[0])
         return found
 
-    def _next_job(self, part_id: str, progress: _Progress) -> tuple[Action, ...]:
+    def _next_job(self, part_id: str) -> tuple[Action, ...]:
         """The part's next actions that need one capability, resolved once per (step, try)."""
-        key = (part_id, progress.index, progress.attempt)
-        job = self.jobs.get(key)
-        if job is None:
+        progress = self.progress[part_id]
+        step = (progress.index, progress.attempt)
+        cached = self.jobs.get(part_id)
+        if cached is None or cached[0] != step:
             chain = self.factory.for_part(self.graph, part_id, progress.attempt, progress.index)
-            job = self.jobs[key] = tuple(itertools.takewhile(lambda a: a.capability == chain[0].capability,
-                                                             chain))
-        return job
+            job = tuple(itertools.takewhile(lambda a: a.capability == chain[0].capability, chain))
+            cached = self.jobs[part_id] = (step, job)
+        return cached[1]
 
-    def _boxes(self, arm: str, actions: tuple[Action, ...]) -> tuple[Box, ...]:
-        return action_boxes(actions, self.arms[arm].tool, self.cell.margin)
+    def _boxes(self, arm: str, actions: Iterable[Action]) -> tuple[Box, ...]:
+        return action_boxes(tuple(actions), self.arms[arm].tool, self.cell.margin)
 
-    def _assign(self, free: list[str]) -> None:
+    def _decide(self, free: list[str]) -> list[_Start]:
+        """The best jobs, one per arm, whose workspaces stay clear of every running job."""
         taken_arms: set[str] = set()
         taken_parts: set[str] = set()
-        for _, arm, part_id, job, holder in self._candidates(free):
+        decided: list[_Start] = []
+        busy = [box for job in self.running.values() for box in job.boxes]
+        for _, arm, part_id, holder in self._candidates(free):
             if arm in taken_arms or part_id in taken_parts or holder in taken_arms:
                 continue
+            job = self._next_job(part_id)
             boxes = self._boxes(arm, job)
-            if any(any_overlap(boxes, other.boxes) for other in self.running.values()):
-                continue  # wait: the other arm works in that space now
-            self._start(arm, part_id, job, holder, boxes)
+            if holder is not None:
+                boxes += self._boxes(holder, self.factory.hold_pair(job[0]))
+            if any_overlap(boxes, busy):
+                continue  # wait: another arm works in that space now
+            decided.append(_Start(arm, part_id, job, holder, boxes))
+            busy.extend(boxes)
             taken_arms.update(a for a in (arm, holder) if a)
             taken_parts.add(part_id)
+        return decided
 
-    def _maybe_reorient(self, free: list[str]) -> None:
+    def _decide_reorientation(self, free: list[str]) -> list[_Start]:
         later = [s for s in self.sides[self.sides.index(self.side) + 1:] if s in self.pending]
         if not later or "device" in self.blocked or len(free) < len(self.arms):
-            return
+            return []
         n = len(self.visible) or 1
         centre = tuple(sum(p.position[i] for p in self.visible) / n for i in range(3))
         (flip,) = self.factory.for_reorientation(self.side, later[0], centre)  # type: ignore[arg-type]
         arm = min((a for a in free if flip.capability in self.arms[a].capabilities),
                   key=lambda a: _travel(self.pose[a], flip.target), default=None)
-        if arm is not None:
-            self._start(arm, None, (flip,), None, self._boxes(arm, (flip,)), to_side=later[0])
+        if arm is None:
+            return []
+        return [_Start(arm, None, (flip,), None, self._boxes(arm, (flip,)), to_side=later[0])]
 
     # -- running a job ---------------------------------------------------------------------------
     def _run_action(self, arm: str, action: Action, start: float) -> Outcome:
@@ -212,10 +232,10 @@ class Scheduler:
                                        action.attempt))
         return outcome
 
-    def _start(self, arm: str, part_id: str | None, job: tuple[Action, ...], holder: str | None,
-               boxes: tuple[Box, ...], to_side: str | None = None) -> None:
+    def _start(self, start: _Start) -> None:
+        arm, part_id, job, holder = start.arm, start.part, start.actions, start.holder
         t = self.now
-        record = _Job(arm, part_id, boxes, to_side)
+        record = _Job(arm, part_id, start.boxes, start.to_side)
         held = True
         if holder is not None:
             take, let_go = self.factory.hold_pair(job[0])
@@ -255,7 +275,7 @@ class Scheduler:
         self.free_at[arm] = self.now
         for _, outcome in job.outcomes:
             if outcome.observations:
-                self._observe(list(outcome.observations))
+                self.graph.add(outcome.observations)
         action, outcome = job.outcomes[-1]
         if job.part is None:
             self._finish_reorientation(job, action, outcome)
@@ -272,6 +292,7 @@ class Scheduler:
             self.graph.remove([part_id])
             self.removed.append(part_id)
             del self.progress[part_id]
+            self.jobs.pop(part_id, None)
 
     def _failed(self, part_id: str, action: Action, outcome: Outcome, succeeded: int) -> None:
         """Re-queue with the next pose offset while tries remain; else block the part."""
@@ -293,7 +314,7 @@ class Scheduler:
             return
         self.side = job.to_side  # type: ignore[assignment]
         self.visible = self.pending.pop(self.side, [])
-        self._observe(self.visible)
+        self.graph.add(self.visible)
 
     # -- the end ---------------------------------------------------------------------------------
     def _result(self) -> RunResult:
@@ -309,4 +330,4 @@ class Scheduler:
             for part in parts:
                 waiting[part.id] = f"on side '{side}'; the device was not turned over ({stuck_side})"
         return RunResult(tuple(self.intervals), tuple(self.removed), dict(self.blocked), waiting,
-                         tuple(sorted(self.edges)), tuple(self.decisions), self.executor.simulated)
+                         tuple(self.graph.edges_ever()), tuple(self.decisions), self.executor.simulated)
