@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 from tests.test_cli_validate import egrap
@@ -16,7 +17,7 @@ def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) 
     for row in ("makespan", "tooling busy / idle", "manipulation busy / idle", "critical path",
                 "lower bound", "makespan / bound", "single-arm baseline", "speed-up"):
         assert f"  {row}" in table
-    assert "  outcome                   all 30 parts removed" in table
+    assert re.search(r"\n  outcome +all 30 parts removed\n", table)
     assert gantt.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     saved = json.loads(timeline.read_text())
     assert saved["meta"]["simulated"] is True and saved["meta"]["complete"] is True
