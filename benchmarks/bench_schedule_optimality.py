@@ -465,12 +465,12 @@ def print_header(cell: Cell, args: argparse.Namespace) -> None:
         "    whole job; the model keeps each action's own box clear during that action only;",
         *jobs,
         *grip,
-        "  * the model also keeps the holding arm's take/hold/release boxes clear of the other arm's",
-        "    work on other parts, which the scheduler never checks; the 'sched ok' column says whether",
-        "    the scheduler's own schedule meets every constraint of the model (if not, the model is",
-        "    stricter there, and the ratio could drop below 1).",
-        "Apart from the last point the model is a relaxation of what the scheduler may do, so the ratio",
-        "is an upper bound of what the scheduler loses against any schedule that obeys the same rules.",
+        "  * both keep the holding arm's take/hold/release boxes clear of other work (the scheduler for",
+        "    the whole job, the model per interval); the 'sched ok' column says whether the scheduler's",
+        "    own schedule meets every constraint of the model (if not, the model is stricter somewhere",
+        "    and the ratio could drop below 1).",
+        "So the model is a relaxation of what the scheduler may do, and the ratio is an upper bound of",
+        "what the scheduler loses against any schedule that obeys the same rules.",
         "",
     ]
     print("\n".join(lines))
