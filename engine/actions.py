@@ -11,6 +11,8 @@ from engine.pack_model import Pack, RetryPolicy, Step, Template
 from engine.part_graph import PartGraph
 from engine.scene import PartInstance
 
+HOLD_TEMPLATE, RELEASE_TEMPLATE = "hold", "unhold"  # the holding arm's take-hold and let-go actions
+HOLDING_SUFFIX = "/holding"  # interval id suffix while the holding arm waits out the operation
 _PART_RELATIVE = {"approach", "retract", "pick"}
 HOLD_CLEARANCE = 0.05  # m above the hold point the holding arm approaches from and retracts to
 _AT_PART = {"align", "seat", "rotate"}
@@ -49,6 +51,11 @@ class Action:
     label: str | None
     target: Vec3
     attempt: int = 0
+
+    @property
+    def base_id(self) -> str:
+        """The id without the try suffix: the same for every try of one action."""
+        return self.id[:-len(f"#{self.attempt + 1}")] if self.attempt else self.id
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -92,12 +99,13 @@ class ActionFactory:
         return tuple(self.resolve(self.pack.templates[name], part, attempt if i == 0 else 0)
                      for i, name in enumerate(names))
 
-    def for_reorientation(self, from_side: str, to_side: str, device_position: Vec3) -> tuple[Action, ...]:
+    def for_reorientation(self, from_side: str, to_side: str, device_position: Vec3,
+                          attempt: int = 0) -> tuple[Action, ...]:
         reorientation = self.pack.reorientation(from_side, to_side)
         if reorientation is None:
             raise PreconditionError(f"pack '{self.pack.name}' has no reorientation from '{from_side}' "
                                     f"to '{to_side}'")
-        return (self.resolve(self.pack.templates[reorientation.template], None, 0,
+        return (self.resolve(self.pack.templates[reorientation.template], None, attempt,
                              position=device_position, name=f"device:{from_side}->{to_side}"),)
 
     def hold_pair(self, action: Action) -> tuple[Action, Action]:
@@ -109,8 +117,8 @@ class ActionFactory:
         let_go = (ResolvedStep("release", pose, MappingProxyType({})), ResolvedStep("retract", above, MappingProxyType({})))
         common = dict(capability=action.hold.capability, retry=RetryPolicy(), hold=None, part=action.part,
                       label=action.label, target=pose, attempt=action.attempt)
-        return (Action(f"{action.id}/hold", "hold", steps=take, **common),  # type: ignore[arg-type]
-                Action(f"{action.id}/unhold", "unhold", steps=let_go, **common))  # type: ignore[arg-type]
+        return (Action(f"{action.id}/{HOLD_TEMPLATE}", HOLD_TEMPLATE, steps=take, **common),  # type: ignore[arg-type]
+                Action(f"{action.id}/{RELEASE_TEMPLATE}", RELEASE_TEMPLATE, steps=let_go, **common))  # type: ignore[arg-type]
 
     def resolve(self, template: Template, part: PartInstance | None, attempt: int = 0, *,
                 position: Vec3 | None = None, name: str | None = None) -> Action:

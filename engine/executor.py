@@ -89,8 +89,8 @@ class Executor(ABC):
         """Run ``action`` on ``arm`` starting from ``start_pose``; never raises for a failed action."""
         if self.cell is None:
             raise EgrapError(f"executor '{self.name}' was not set up; call setup(cell) first")
-        missing = sorted({s.primitive for s in action.steps} - self.primitives)
-        if missing:
+        if not self.supports(action):
+            missing = sorted({s.primitive for s in action.steps} - self.primitives)
             raise UnsupportedAction(f"executor '{self.name}' cannot run {', '.join(missing)} "
                                     f"(action {action.id})")
         return self._execute(arm, action, start_pose)

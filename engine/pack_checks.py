@@ -228,7 +228,7 @@ class PackMeaning:
             relation = _map(rule.get("relation")).get("type")
             for a in self.selected_labels(_map(rule.get("before"))):
                 for b in self.selected_labels(_map(rule.get("after"))):
-                    if a != b or relation == "all":
+                    if a != b or relation != "covers":  # only 'covers' orders parts of one class
                         graph.add_edge(a, b, rule=rule.get("name"), index=i)
         return graph
 

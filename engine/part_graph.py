@@ -97,14 +97,12 @@ class PartGraph:
         return sorted(Edge(a, part_id, tuple(sorted(self.graph[a][part_id]["rules"])))
                       for a in self.graph.predecessors(part_id))
 
-    def successors(self, part_id: str) -> list[str]:
-        return sorted(self.graph.successors(part_id))
-
     def edges(self) -> list[Edge]:
         return sorted(Edge(a, b, tuple(sorted(d["rules"]))) for a, b, d in self.graph.edges(data=True))
 
-    def edges_ever(self) -> list[Edge]:
-        """Every edge the graph has held, present or gone, with every rule that made it."""
+    def edge_record(self) -> list[Edge]:
+        """Every edge the graph has held and that no rule withdrew: the edges each removal had to
+        respect (edges of a part leave with it and stay on record; a re-linked 'nearest' does not)."""
         return sorted(Edge(a, b, tuple(sorted(rules))) for (a, b), rules in self._history.items())
 
     # -- updates -----------------------------------------------------------------------------
@@ -116,9 +114,11 @@ class PartGraph:
 
     def _add(self, new: list[PartInstance]) -> None:
         by_label: dict[str, list[PartInstance]] = {}
+        seen: set[str] = set()
         for part in new:
-            if part.id in self.index:
+            if part.id in self.index or part.id in seen:
                 raise EgrapError(f"part '{part.id}' is already in the graph")
+            seen.add(part.id)
             if part.label not in self.pack.labels:
                 raise EgrapError(f"label '{part.label}' is not declared by pack '{self.pack.name}'")
             by_label.setdefault(part.label, []).append(part)
@@ -134,11 +134,13 @@ class PartGraph:
 
     def remove(self, part_ids: Iterable[str]) -> set[str]:
         """Take parts out (removed by an action, or no longer seen); returns the newly ready ones."""
+        ids = list(dict.fromkeys(part_ids))
+        missing = [p for p in ids if p not in self.index]
+        if missing:
+            raise EgrapError(f"no part {', '.join(repr(p) for p in missing)} in the graph")
         gone = []
         touched: set[str] = set()
-        for part_id in part_ids:
-            if part_id not in self.index:
-                raise EgrapError(f"part '{part_id}' is not in the graph")
+        for part_id in ids:
             touched.update(self.graph.successors(part_id))
             self.graph.remove_node(part_id)
             self._ready.discard(part_id)
@@ -155,23 +157,32 @@ class PartGraph:
 
     def mark_failed(self, part_id: str, reason: str) -> int:
         """Record a failed attempt (the part stays ready for a retry); returns the failure count."""
-        self.instance(part_id)
+        self._require(part_id)
         self.failures.setdefault(part_id, []).append(reason)
         return len(self.failures[part_id])
 
     def mark_blocked(self, part_id: str, reason: str) -> None:
         """Give up on a part: it leaves the ready set and its successors keep waiting."""
-        self.instance(part_id)
+        self._require(part_id)
         self.blocked[part_id] = reason
         self._ready.discard(part_id)
 
     # -- internals ---------------------------------------------------------------------------
+    def _require(self, part_id: str) -> None:
+        if part_id not in self.index:
+            raise EgrapError(f"no part '{part_id}' in the graph")
+
     def _is_free(self, part_id: str) -> bool:
         return part_id not in self.blocked and self.graph.in_degree(part_id) == 0
 
     def _apply(self, rule: str, delta: EdgeDelta) -> None:
         graph = self.graph
         for a, b in delta.remove:
+            withdrawn = self._history.get((a, b))
+            if withdrawn is not None:
+                withdrawn.discard(rule)
+                if not withdrawn:
+                    del self._history[(a, b)]
             rules = graph[a][b]["rules"]
             rules.discard(rule)
             if not rules:

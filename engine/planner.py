@@ -10,6 +10,7 @@ from engine.pack_model import Pack
 from engine.part_graph import Edge, PartGraph
 from engine.scene import PartInstance, Scene
 from engine.sequencer import Sequencer
+from engine.sides import centroid, next_side, sides_in_order, split_by_side
 
 
 @dataclass(frozen=True)
@@ -42,33 +43,27 @@ class Plan:
         return [step.part for step in self.steps if step.part is not None]
 
 
-def sides_in_order(pack: Pack) -> list[str]:
-    seen: list[str] = []
-    for layer in pack.layers:
-        if layer.side not in seen:
-            seen.append(layer.side)
-    return seen
-
-
-def _centroid(parts: list[PartInstance]) -> Vec3:
-    n = len(parts) or 1
-    return tuple(sum(p.position[i] for p in parts) / n for i in range(3))  # type: ignore[return-value]
-
-
-def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = None) -> Plan:
-    """Sequence every part of ``scene``; parts of another side enter once the device is turned."""
+def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = None,
+               blocked: Mapping[str, str] | None = None) -> Plan:
+    """Sequence every part of ``scene``; parts of another side enter once the device is turned.
+    ``blocked`` parts (part -> why) are never planned and hold up what comes after them."""
     factory = ActionFactory(pack, bin_poses)
     sequencer = Sequencer(pack)
-    sides = sides_in_order(pack)
-    side = scene.side or sides[0]
-    pending: dict[str, list[PartInstance]] = {}
-    for part in scene.instances:
-        pending.setdefault(pack.side_of(part.label), []).append(part)
+    side = scene.side or sides_in_order(pack)[0]
+    pending = split_by_side(pack, scene.instances)
     graph = PartGraph(pack)
     steps: list[PlanStep] = []
     here = scene.start
+    stuck: dict[str, str] = {}
+
+    def observe(parts: list[PartInstance]) -> None:
+        graph.add(parts)
+        for part_id, why in (blocked or {}).items():
+            if part_id in graph:
+                graph.mark_blocked(part_id, why)
+
     visible = pending.pop(side, [])
-    graph.add(visible)
+    observe(visible)
     initial_ready = tuple(sorted(graph.ready))
     while True:
         for part_id in sequencer.order(graph, here, side):
@@ -76,18 +71,22 @@ def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = 
             steps.append(PlanStep("part", part_id, part_id, part.label, side, factory.for_part(graph, part_id)))
             graph.remove([part_id])
             here = part.position
-        later = [s for s in sides[sides.index(side) + 1:] + sides[:sides.index(side)] if s in pending]
-        if not later or len(graph):
+        turn_to = next_side(pack, side, pending)
+        if turn_to is None or len(graph):
             break
-        device = _centroid(visible)
-        actions = factory.for_reorientation(side, later[0], device)
-        steps.append(PlanStep("reorient", f"device:{side}->{later[0]}", None, None, side, actions))
-        side = later[0]
+        if pack.reorientation(side, turn_to) is None:
+            stuck = {p.id: f"on side '{turn_to}'; pack '{pack.name}' has no reorientation from '{side}' "
+                           f"to '{turn_to}'" for p in pending[turn_to]}
+            break
+        actions = factory.for_reorientation(side, turn_to, centroid(visible, (0.0, 0.0, 0.0)))
+        steps.append(PlanStep("reorient", f"device:{side}->{turn_to}", None, None, side, actions))
+        side = turn_to
         visible = pending.pop(side)
-        graph.add(visible)
+        observe(visible)
     unfinished = {p: _why_stuck(graph, p) for p in sorted(graph.graph.nodes)}
     unfinished.update({p.id: f"on side '{s}', never reached" for s, parts in pending.items() for p in parts})
-    return Plan(pack.name, scene.instances, tuple(graph.edges_ever()), initial_ready, tuple(steps), unfinished)
+    unfinished.update(stuck)
+    return Plan(pack.name, scene.instances, tuple(graph.edge_record()), initial_ready, tuple(steps), unfinished)
 
 
 def _why_stuck(graph: PartGraph, part_id: str) -> str:

@@ -6,6 +6,7 @@ from typing import Iterable, Mapping
 
 import networkx as nx
 
+from engine.actions import HOLDING_SUFFIX, RELEASE_TEMPLATE
 from engine.cell import Cell
 from engine.part_graph import Edge
 from engine.timeline import Interval
@@ -38,7 +39,7 @@ class ScheduleQuality:
             share = self.busy[arm] / self.makespan if self.makespan else 0.0
             rows.append((f"{arm} busy / idle", f"{self.busy[arm]:.1f} s / {self.idle[arm]:.1f} s ({share:.0%} busy)"))
         rows += [("critical path", f"{self.critical_path:.1f} s"),
-                 ("busiest arm, with head and tail", f"{self.max_arm_load:.1f} s"),
+                 ("arm-load bound", f"{self.max_arm_load:.1f} s"),
                  ("lower bound", f"{self.lower_bound:.1f} s"),
                  ("makespan / bound", f"{self.ratio:.3f}"),
                  ("single-arm baseline", f"{self.serial:.1f} s"),
@@ -47,12 +48,12 @@ class ScheduleQuality:
 
 
 def _is_wait(interval: Interval) -> bool:
-    return interval.action.endswith("/holding")
+    return interval.action.endswith(HOLDING_SUFFIX)
 
 
 def _counts(interval: Interval) -> bool:
     """Work that delays what comes after: not waiting while holding, not letting go."""
-    return not _is_wait(interval) and interval.template != "unhold"
+    return not _is_wait(interval) and interval.template != RELEASE_TEMPLATE
 
 
 def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: Cell) -> ScheduleQuality:

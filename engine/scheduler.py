@@ -16,13 +16,13 @@ import time
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
-from engine.actions import Action, ActionFactory
+from engine.actions import HOLD_TEMPLATE, HOLDING_SUFFIX, Action, ActionFactory
 from engine.cell import Arm, Cell
 from engine.executor import Executor, Outcome
 from engine.geometry import Vec3, add, rotate
 from engine.pack_model import Pack
 from engine.part_graph import Edge, PartGraph
-from engine.planner import sides_in_order
+from engine.sides import centroid, next_side, sides_in_order, split_by_side
 from engine.scene import PartInstance, Scene
 from engine.sequencer import remaining_work
 from engine.timeline import Interval, action_category
@@ -51,6 +51,7 @@ class _Start:
 class _Job:
     arm: str
     part: str | None
+    actions: tuple[Action, ...]
     boxes: tuple[Box, ...]
     to_side: str | None = None  # set for a reorientation
     outcomes: list[tuple[Action, Outcome]] = field(default_factory=list)
@@ -108,13 +109,13 @@ class Scheduler:
 
     def _reset(self, scene: Scene) -> None:
         self.graph = PartGraph(self.pack)
-        self.sides = sides_in_order(self.pack)
-        self.side = scene.side or self.sides[0]
-        self.pending: dict[str, list[PartInstance]] = {}
-        for part in scene.instances:
-            self.pending.setdefault(self.pack.side_of(part.label), []).append(part)
+        self.side = scene.side or sides_in_order(self.pack)[0]
+        self.pending = split_by_side(self.pack, scene.instances)
         self.visible = self.pending.pop(self.side, [])
         self.graph.add(self.visible)
+        self.turn_attempt = 0
+        self.turn_stopped: tuple[str, str] | None = None  # (reorientation, why) once it cannot go on
+        self.hold_failures: dict[str, int] = {}
         self.now = 0.0
         self.pose = {name: arm.home for name, arm in self.arms.items()}
         self.free_at = {name: 0.0 for name in self.arms}
@@ -159,7 +160,7 @@ class Scheduler:
             target = part.position if progress.attempt == 0 else add(
                 part.position, rotate(part.orientation, template.retry.offset_for(progress.attempt)))
             for arm in free:
-                if template.capability not in self.arms[arm].capabilities:
+                if template.capability not in self.arms[arm].capabilities or not self._reaches(arm, target):
                     continue
                 holder = None
                 if template.hold is not None:
@@ -180,9 +181,14 @@ class Scheduler:
         cached = self.jobs.get(part_id)
         if cached is None or cached[0] != step:
             chain = self.factory.for_part(self.graph, part_id, progress.attempt, progress.index)
-            job = tuple(itertools.takewhile(lambda a: a.capability == chain[0].capability, chain))
+            # one arm, back to back; an action that needs a hold starts a job of its own
+            job = chain[:1] + tuple(itertools.takewhile(
+                lambda a: a.capability == chain[0].capability and a.hold is None, chain[1:]))
             cached = self.jobs[part_id] = (step, job)
         return cached[1]
+
+    def _reaches(self, arm: str, target: Vec3) -> bool:
+        return _travel(self.arms[arm].base, target) <= self.arms[arm].reach
 
     def _boxes(self, arm: str, actions: Iterable[Action]) -> tuple[Box, ...]:
         return action_boxes(tuple(actions), self.arms[arm].tool, self.cell.margin)
@@ -209,17 +215,23 @@ class Scheduler:
         return decided
 
     def _decide_reorientation(self, free: list[str]) -> list[_Start]:
-        later = [s for s in self.sides[self.sides.index(self.side) + 1:] if s in self.pending]
-        if not later or "device" in self.blocked or len(free) < len(self.arms):
+        """Turn the device once every arm is free, if another side has parts waiting."""
+        turn_to = next_side(self.pack, self.side, self.pending)
+        if turn_to is None or self.turn_stopped or len(free) < len(self.arms):
             return []
-        n = len(self.visible) or 1
-        centre = tuple(sum(p.position[i] for p in self.visible) / n for i in range(3))
-        (flip,) = self.factory.for_reorientation(self.side, later[0], centre)  # type: ignore[arg-type]
+        name = f"device:{self.side}->{turn_to}"
+        if self.pack.reorientation(self.side, turn_to) is None:
+            self.turn_stopped = (name, f"pack '{self.pack.name}' has no reorientation from '{self.side}' "
+                                       f"to '{turn_to}'")
+            return []
+        (flip,) = self.factory.for_reorientation(self.side, turn_to, centroid(self.visible, self.cell.holder),
+                                                 self.turn_attempt)
         arm = min((a for a in free if flip.capability in self.arms[a].capabilities),
                   key=lambda a: _travel(self.pose[a], flip.target), default=None)
         if arm is None:
+            self.turn_stopped = (name, f"no arm of cell '{self.cell.name}' has '{flip.capability}'")
             return []
-        return [_Start(arm, None, (flip,), None, self._boxes(arm, (flip,)), to_side=later[0])]
+        return [_Start(arm, None, (flip,), None, self._boxes(arm, (flip,)), to_side=turn_to)]
 
     # -- running a job ---------------------------------------------------------------------------
     def _run_action(self, arm: str, action: Action, start: float) -> Outcome:
@@ -235,7 +247,7 @@ class Scheduler:
     def _start(self, start: _Start) -> None:
         arm, part_id, job, holder = start.arm, start.part, start.actions, start.holder
         t = self.now
-        record = _Job(arm, part_id, start.boxes, start.to_side)
+        record = _Job(arm, part_id, job, start.boxes, start.to_side)
         held = True
         if holder is not None:
             take, let_go = self.factory.hold_pair(job[0])
@@ -243,7 +255,7 @@ class Scheduler:
             t += grip.duration
             held = grip.success
             if not held:
-                record.outcomes.append((job[0], grip))
+                record.outcomes.append((take, grip))
         if held:
             for i, action in enumerate(job):
                 outcome = self._run_action(arm, action, t)
@@ -261,7 +273,7 @@ class Scheduler:
     def _release(self, holder: str, held: Action, let_go: Action, since: float, until: float) -> None:
         """Record the holding interval, then let go; the holder frees up when the release ends."""
         if until > since:
-            self.intervals.append(Interval(holder, f"{held.id}/holding", "hold", held.hold.capability,  # type: ignore[union-attr]
+            self.intervals.append(Interval(holder, f"{held.id}{HOLDING_SUFFIX}", HOLD_TEMPLATE, held.hold.capability,  # type: ignore[union-attr]
                                            held.part, "hold", since, until, "success", held.attempt))
         release = self._run_action(holder, let_go, until)
         self.free_at[holder] = until + release.duration
@@ -274,15 +286,24 @@ class Scheduler:
         job = self.running.pop(arm)
         self.free_at[arm] = self.now
         for _, outcome in job.outcomes:
-            if outcome.observations:
-                self.graph.add(outcome.observations)
+            self._observe(outcome.observations)
         action, outcome = job.outcomes[-1]
         if job.part is None:
             self._finish_reorientation(job, action, outcome)
         elif outcome.success:
             self._advance(job.part, len(job.outcomes))
+        elif action.template == HOLD_TEMPLATE:
+            self._hold_failed(job.part, job.actions[0], outcome)
         else:
             self._failed(job.part, action, outcome, succeeded=len(job.outcomes) - 1)
+
+    def _observe(self, parts: Iterable[PartInstance]) -> None:
+        """Parts seen for the first time: into the graph if their side is up, else held back."""
+        for side, seen in split_by_side(self.pack, parts).items():
+            if side == self.side:
+                self.graph.add(seen)
+            else:
+                self.pending.setdefault(side, []).extend(seen)
 
     def _advance(self, part_id: str, done: int) -> None:
         progress = self.progress[part_id]
@@ -308,26 +329,53 @@ class Scheduler:
         self.blocked[part_id] = why
         self.graph.mark_blocked(part_id, why)
 
+    def _hold_failed(self, part_id: str, held: Action, outcome: Outcome) -> None:
+        """The other arm could not take hold: try again (same pose) as often as the operation may."""
+        count = self.hold_failures[part_id] = self.hold_failures.get(part_id, 0) + 1
+        reason = outcome.reason.value  # type: ignore[union-attr]
+        if count < held.retry.tries:
+            self.graph.mark_failed(part_id, f"hold: {reason}")
+            return
+        why = f"hold for {held.template} failed: {reason}, {count} time{'s' * (count != 1)}"
+        self.blocked[part_id] = why
+        self.graph.mark_blocked(part_id, why)
+
     def _finish_reorientation(self, job: _Job, action: Action, outcome: Outcome) -> None:
         if not outcome.success:
-            self.blocked["device"] = f"{action.template} failed: {outcome.reason.value}"  # type: ignore[union-attr]
+            reason = outcome.reason.value  # type: ignore[union-attr]
+            retry = action.retry
+            if (not retry.on or reason in retry.on) and action.attempt + 1 < retry.tries:
+                self.turn_attempt = action.attempt + 1
+            else:
+                self.turn_stopped = (action.base_id.split("/")[0], f"{action.template} failed: {reason} "
+                                                                   f"on try {action.attempt + 1} of {retry.tries}")
             return
-        self.side = job.to_side  # type: ignore[assignment]
+        self.side, self.turn_attempt = job.to_side, 0  # type: ignore[assignment]
         self.visible = self.pending.pop(self.side, [])
         self.graph.add(self.visible)
 
     # -- the end ---------------------------------------------------------------------------------
+    def _why_waiting(self, part: PartInstance) -> str:
+        blockers = [e.source for e in self.graph.predecessors(part.id)]
+        if blockers:
+            return f"waits for {', '.join(blockers)}"
+        progress = self.progress.get(part.id, _Progress())
+        capability = self.pack.templates[self.pack.labels[part.label].actions[progress.index]].capability
+        if not any(self._reaches(a.name, part.position) for a in self.cell.arms_with(capability)):
+            return f"out of reach of every arm with '{capability}'"
+        return "never started"
+
     def _result(self) -> RunResult:
         waiting: dict[str, str] = {}
         for part in sorted(self.graph.instances(), key=lambda p: p.id):
-            if part.id in self.blocked:
-                continue
-            blockers = [e.source for e in self.graph.predecessors(part.id)]
-            waiting[part.id] = (f"waits for {', '.join(blockers)}" if blockers
-                                else "never started")
-        stuck_side = ", ".join(sorted(self.blocked)) or "parts left on this side"
+            if part.id not in self.blocked:
+                waiting[part.id] = self._why_waiting(part)
+        blocked = dict(self.blocked)
+        if self.turn_stopped:
+            blocked[self.turn_stopped[0]] = self.turn_stopped[1]
+        why_not_turned = ", ".join(sorted(blocked)) or f"parts left on side '{self.side}'"
         for side, parts in self.pending.items():
             for part in parts:
-                waiting[part.id] = f"on side '{side}'; the device was not turned over ({stuck_side})"
-        return RunResult(tuple(self.intervals), tuple(self.removed), dict(self.blocked), waiting,
-                         tuple(self.graph.edges_ever()), tuple(self.decisions), self.executor.simulated)
+                waiting[part.id] = f"on side '{side}'; the device was not turned over ({why_not_turned})"
+        return RunResult(tuple(self.intervals), tuple(self.removed), blocked, waiting,
+                         tuple(self.graph.edge_record()), tuple(self.decisions), self.executor.simulated)

@@ -12,20 +12,27 @@ SHORT_MOVE = "short_move"
 
 
 def remaining_work(graph: PartGraph, parts: Iterable[str]) -> dict[str, int]:
-    """For each part, the number of parts on the longest chain it starts (itself included)."""
+    """For each part, the number of parts on the longest chain it starts (itself included).
+
+    A cycle among parts (geometry the rules cannot order) is cut where it closes, so this
+    always ends; the parts on it never become ready and a run reports them as waiting.
+    """
     memo: dict[str, int] = {}
+    open_nodes: set[str] = set()
     g = graph.graph
     for root in parts:
         stack = [(root, False)]
         while stack:
             node, expanded = stack.pop()
-            if node in memo:
-                continue
             if expanded:
-                memo[node] = 1 + max((memo[s] for s in g.successors(node)), default=0)
+                open_nodes.discard(node)
+                memo[node] = 1 + max((memo.get(s, 0) for s in g.successors(node)), default=0)
                 continue
+            if node in memo or node in open_nodes:
+                continue
+            open_nodes.add(node)
             stack.append((node, True))
-            stack.extend((s, False) for s in g.successors(node) if s not in memo)
+            stack.extend((s, False) for s in g.successors(node) if s not in memo and s not in open_nodes)
     return memo
 
 

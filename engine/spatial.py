@@ -72,7 +72,3 @@ class GridIndex:
                 if items:
                     found |= items
         return found
-
-    def near(self, x: float, y: float, radius: float) -> set[str]:
-        """Items whose bounding box may lie within ``radius`` of (x, y)."""
-        return self.overlapping((x - radius, y - radius, x + radius, y + radius))

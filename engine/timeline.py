@@ -6,15 +6,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-from engine.actions import Action
-
-HOLD_TEMPLATES = ("hold", "unhold")
+from engine.actions import HOLD_TEMPLATE, RELEASE_TEMPLATE, Action
 
 
 def action_category(action: Action) -> str:
     """unscrew, remove, drop, reorient or hold, read off the primitives (never the names)."""
     primitives = {s.primitive for s in action.steps}
-    if action.template in HOLD_TEMPLATES:
+    if action.template in (HOLD_TEMPLATE, RELEASE_TEMPLATE):
         return "hold"
     if "flip" in primitives:
         return "reorient"
@@ -49,8 +47,3 @@ def save_timeline(path: Path, intervals: Iterable[Interval], meta: dict[str, Any
     """Write ``{"meta": ..., "intervals": [...]}``; meta says what produced it (simulated or not)."""
     data = {"meta": meta, "intervals": [asdict(i) for i in sorted(intervals, key=lambda i: (i.start, i.arm))]}
     path.write_text(json.dumps(data, indent=2))
-
-
-def load_timeline(path: Path) -> tuple[dict[str, Any], list[Interval]]:
-    data = json.loads(path.read_text())
-    return data["meta"], [Interval(**raw) for raw in data["intervals"]]

@@ -8,6 +8,7 @@ bombs, duplicate keys and non-data tags.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
@@ -177,10 +178,13 @@ class _Builder:
             return _MergeKey()
         node = yaml.ScalarNode(tag, event.value, event.start_mark, event.end_mark, event.style)
         try:
-            return self.constructor.construct_object(node, deep=True)
+            value = self.constructor.construct_object(node, deep=True)
         except yaml.YAMLError as exc:
             self.fail(event.start_mark, f"cannot read scalar {event.value!r}: {exc}", path)
             return event.value
+        if isinstance(value, float) and not math.isfinite(value):
+            self.fail(event.start_mark, f"{event.value!r} is not a finite number", path)
+        return value
 
     def sequence(self, events: Iterator[Any], path: JsonPath, depth: int) -> tuple[list[Any], int]:
         items: list[Any] = []

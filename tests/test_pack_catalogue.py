@@ -39,6 +39,9 @@ CATALOGUE = [
      "    after: {label: screw}\n    relation: {type: all}\ntie_breaks:",
      ["32:5: rules[0]: the rules form a cycle, so no order exists: screw -> shell (screws_hold_shell), "
       "shell -> board (shell_covers_board), board -> screw (board_first)"]),
+    ("same_class_nearest", "tie_breaks:", "  - name: screw_chain\n    kind: precedence\n    before: {label: screw}\n"
+     "    after: {label: screw}\n    relation: {type: nearest, max_distance: 0.01}\ntie_breaks:",
+     ["42:5: rules[2]: the rules form a cycle, so no order exists: screw -> screw (screw_chain)"]),
     ("unreached_label", "rules:", "  sticker:\n    category: fastener\n    priority: 4\n    layer: top\n"
      "    actions: [take, drop_shell]\nrules:",
      ["31:3: labels.sticker: label 'sticker' is in no rule, so nothing orders it against the other parts"]),

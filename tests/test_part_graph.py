@@ -53,6 +53,24 @@ def test_any_adds_and_removes_match_a_rebuild(operations: list) -> None:
         assert _snapshot(graph) == _snapshot(_rebuilt(HDD, graph))
 
 
+def test_a_part_listed_twice_in_one_removal_is_removed_once(hdd_pack: Pack) -> None:
+    graph = PartGraph(hdd_pack)
+    graph.add([P("lid", "lid", (0, 0, 0.026), (0.147, 0.1016)), P("s1", "screw", (0.06, 0.04, 0.027))])
+    assert graph.remove(["s1", "s1"]) == {"lid"}
+    assert set(graph.ready) == {"lid"}
+
+
+def test_remaining_work_ends_even_on_a_cycle(hdd_pack: Pack) -> None:
+    from engine.sequencer import remaining_work
+
+    graph = PartGraph(hdd_pack)
+    graph.add([P("a", "screw", (0, 0, 0)), P("b", "screw", (0.01, 0, 0)), P("c", "screw", (0.02, 0, 0))])
+    # a valid pack cannot make a cycle (the validator refuses class cycles); inject one to be sure
+    graph.graph.add_edges_from([("a", "b"), ("b", "a"), ("b", "c")])
+    work = remaining_work(graph, ["a"])
+    assert work == {"c": 1, "b": 2, "a": 3}
+
+
 def test_removing_the_last_screw_readies_the_lid(hdd_pack: Pack) -> None:
     graph = PartGraph(hdd_pack)
     graph.add([P("lid", "lid", (0, 0, 0.026), (0.147, 0.1016)),
@@ -85,7 +103,15 @@ def test_bad_updates_are_refused(hdd_pack: Pack) -> None:
     graph.add([P("s1", "screw", (0, 0, 0))])
     with pytest.raises(EgrapError, match="part 's1' is already in the graph"):
         graph.add([P("s1", "screw", (0, 0, 0))])
-    with pytest.raises(EgrapError, match="part 'nope' is not in the graph"):
+    with pytest.raises(EgrapError, match="no part 'nope' in the graph"):
         graph.remove(["nope"])
+    with pytest.raises(EgrapError, match="part 'twin' is already in the graph"):
+        graph.add([P("twin", "screw", (0, 0, 0)), P("twin", "screw", (1, 0, 0))])
+    assert "twin" not in graph  # a refused batch changes nothing
+    with pytest.raises(EgrapError, match="no part 'nope' in the graph"):
+        graph.remove(["s1", "nope"])
+    assert "s1" in graph
+    with pytest.raises(EgrapError, match="no part 'ghost' in the graph"):
+        graph.mark_blocked("ghost", "why")
     with pytest.raises(EgrapError, match="label 'bolt' is not declared by pack 'hdd_3_5'"):
         graph.add([P("b", "bolt", (0, 0, 0))])

@@ -9,7 +9,7 @@ from engine.actions import ActionFactory
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
 from engine.quality import measure_quality
-from engine.scene import Scene, load_scene
+from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
 from engine.timeline import Interval
 from engine.workspace import action_boxes, any_overlap
@@ -178,3 +178,83 @@ def test_parts_revealed_during_the_run_are_scheduled_too(hdd_pack: Pack, cell: C
     lid_gone = max(i.end for i in result.intervals if i.part == "lid")
     assert all(i.start >= lid_gone for i in result.intervals if i.part in {p.id for p in internals})
     assert any(e.target == "platter" for e in result.edges)  # their edges were made when they appeared
+
+
+def _pack_variant(tmp_path: Path, old: str, new: str) -> Pack:
+    from engine.pack_loader import load_pack
+
+    source = (SCENES.parent / "pack.yaml").read_text()
+    assert source.count(old) == 1
+    folder = tmp_path / "variant"
+    folder.mkdir()
+    (folder / "pack.yaml").write_text(source.replace(old, new))
+    return load_pack(folder)
+
+
+def test_a_hold_on_a_later_action_starts_a_job_of_its_own(tmp_path: Path, cell: Cell) -> None:
+    pack = _pack_variant(tmp_path, "    layer: L1\n    actions: [unscrew, drop_screw]",
+                         "    layer: L1\n    actions: [unscrew, unscrew_held, drop_screw]")
+    result = run(pack, cell, "l1_lid")
+    assert result.complete
+    held = [i for i in result.intervals if i.part == "screw_1"]
+    assert [i.template for i in held] == ["unscrew", "hold", "unscrew_held", "hold", "unhold", "drop_screw"]
+
+
+def test_a_failed_flip_is_retried_by_its_own_policy(tmp_path: Path, cell: Cell) -> None:
+    last_steps = "      - {primitive: place, offset: [0, 0, 0], speed: 0.05}\n      - {primitive: release, dwell: 0.5}\n"
+    pack = _pack_variant(tmp_path, last_steps,
+                         last_steps + "    retry: {tries: 2, on: [lost_suction], offsets: [[0.002, 0, 0]]}\n")
+    result = run(pack, cell, "full_teardown", scripted={"device:top->bottom/flip_over": ["lost_suction"]})
+    assert result.complete
+    flips = [(i.action, i.outcome) for i in result.intervals if i.category == "reorient"]
+    assert flips == [("device:top->bottom/flip_over", "lost_suction"), ("device:top->bottom/flip_over#2", "success")]
+
+
+def test_a_flip_that_fails_for_good_ends_the_run_saying_why(hdd_pack: Pack, cell: Cell) -> None:
+    result = run(hdd_pack, cell, "full_teardown", scripted={"device:top->bottom/flip_over": ["lost_suction"]})
+    assert result.blocked == {"device:top->bottom": "flip_over failed: lost_suction on try 1 of 1"}
+    assert result.waiting["pcb"] == ("on side 'bottom'; the device was not turned over "
+                                     "(device:top->bottom)")
+
+
+def test_a_failed_grip_is_retried_and_reported_as_the_holds(hdd_pack: Pack, cell: Cell) -> None:
+    grip = "actuator_screw_1/unscrew_held/hold"
+    retried = run(hdd_pack, cell, "l2_internals", scripted={grip: ["lost_suction"]})
+    assert retried.complete
+    assert [i.outcome for i in retried.intervals if i.action == grip] == ["lost_suction", "success"]
+    given_up = run(hdd_pack, cell, "l2_internals", scripted={grip: ["lost_suction"] * 4})
+    assert given_up.blocked == {"actuator_screw_1": "hold for unscrew_held failed: lost_suction, 4 times"}
+
+
+def test_a_scene_that_starts_on_a_side_with_no_way_back_says_so(hdd_pack: Pack, cell: Cell) -> None:
+    scene = load_scene(SCENES / "full_teardown.yaml", hdd_pack)
+    bottom_first = Scene(scene.instances, "bottom", scene.start)
+    result = run(hdd_pack, cell, bottom_first)
+    assert set(result.removed) == {"case", "pcb"} | {f"case_bottom_screw_{i}" for i in range(1, 6)}
+    assert result.blocked == {"device:bottom->top": "pack 'hdd_3_5' has no reorientation from 'bottom' to 'top'"}
+    from engine.planner import plan_scene
+
+    plan = plan_scene(hdd_pack, bottom_first)
+    assert plan.unfinished["lid"] == "on side 'top'; pack 'hdd_3_5' has no reorientation from 'bottom' to 'top'"
+
+
+def test_scripts_reach_parts_named_by_default(hdd_pack: Pack, cell: Cell) -> None:
+    from engine.scene import parse_scene
+
+    scene = parse_scene("egrap_scene: 1\ninstances:\n  - {label: screw, position: [0.0, 0.0, 0.027]}\n", hdd_pack)
+    result = run(hdd_pack, cell, scene, scripted={"screw#1/unscrew": ["failed_engagement"] * 4})
+    assert result.blocked == {"screw#1": "unscrew failed: failed_engagement on try 4 of 4"}
+
+
+def test_a_part_revealed_on_the_other_side_waits_for_the_flip(hdd_pack: Pack, cell: Cell) -> None:
+    underneath = PartInstance.make("hidden_screw", "case_bottom_screw", (0.0, 0.0, 0.028))
+    result = run(hdd_pack, cell, "l1_lid", reveals={"screw_1/drop_screw": [underneath]})
+    assert result.complete and "hidden_screw" in result.removed
+    flip_end = next(i.end for i in result.intervals if i.category == "reorient")
+    assert min(i.start for i in result.intervals if i.part == "hidden_screw") >= flip_end
+
+
+def test_a_part_no_arm_can_reach_is_reported(hdd_pack: Pack, cell: Cell) -> None:
+    far = Scene((PartInstance.make("far_screw", "screw", (2.5, 0.0, 0.027)),), "top")
+    result = run(hdd_pack, cell, far)
+    assert result.waiting == {"far_screw": "out of reach of every arm with 'screwdriver'"}

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Mapping, Sequence
 
 from engine.actions import Action, ResolvedStep
-from engine.cell import Arm
+from engine.cell import Arm, Cell
 from engine.errors import UsageError
 from engine.executor import Executor, FailureReason, Outcome
 from engine.geometry import Vec3
@@ -48,7 +48,8 @@ class FaultRates:
 class KinematicSettings:
     seed: int = 0
     faults: FaultRates = FaultRates()
-    # scripted faults for what-if runs and tests: "part/template" -> outcome per try (None = success)
+    # scripted faults for what-if runs and tests: "part/template" -> outcome of each run of that
+    # action, first run first (None = success); runs beyond the script succeed
     scripted: Mapping[str, Sequence[str | None]] = field(default_factory=dict)
     # parts the camera first sees when an action succeeds: "part/template" -> instances
     reveals: Mapping[str, Sequence[PartInstance]] = field(default_factory=dict)
@@ -93,6 +94,11 @@ class KinematicExecutor(Executor):
     def __init__(self, settings: KinematicSettings | None = None):
         super().__init__()
         self.settings = settings or KinematicSettings()
+        self._runs: dict[str, int] = {}
+
+    def setup(self, cell: Cell) -> None:
+        super().setup(cell)
+        self._runs = {}
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> "KinematicExecutor":
@@ -125,11 +131,10 @@ class KinematicExecutor(Executor):
             seconds += self.settings.scan_s
         return seconds
 
-    def _fault(self, action: Action, step: ResolvedStep, rng: random.Random) -> FailureReason | None:
-        base_id = action.id.split("#")[0]
-        if base_id in self.settings.scripted:
-            script = self.settings.scripted[base_id]
-            scripted = script[action.attempt] if action.attempt < len(script) else None
+    def _fault(self, action: Action, step: ResolvedStep, rng: random.Random, run: int) -> FailureReason | None:
+        if action.base_id in self.settings.scripted:
+            script = self.settings.scripted[action.base_id]
+            scripted = script[run] if run < len(script) else None
             site = _FAULT_SITES.get(step.primitive)
             return FailureReason(scripted) if scripted and site == FailureReason(scripted) else None
         reason = _FAULT_SITES.get(step.primitive)
@@ -138,7 +143,8 @@ class KinematicExecutor(Executor):
         return None
 
     def _execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
-        seed = zlib.crc32(f"{self.settings.seed}:{action.id}".encode())
+        run = self._runs[action.base_id] = self._runs.get(action.base_id, -1) + 1
+        seed = zlib.crc32(f"{self.settings.seed}:{action.id}:{run}".encode())
         rng = random.Random(seed)
         here, elapsed = start_pose, 0.0
         first = True
@@ -148,9 +154,9 @@ class KinematicExecutor(Executor):
             if step.pose is not None:
                 here = step.pose
                 first = False
-            reason = self._fault(action, step, rng)
+            reason = self._fault(action, step, rng, run)
             if reason is not None:
                 return Outcome(action.id, arm.name, False, elapsed, here, reason,
                                f"simulated {reason.value} at {step.primitive}")
-        revealed = tuple(self.settings.reveals.get(action.id.split("#")[0], ()))
+        revealed = tuple(self.settings.reveals.get(action.base_id, ()))
         return Outcome(action.id, arm.name, True, elapsed, here, observations=revealed)
