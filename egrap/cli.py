@@ -1,6 +1,7 @@
 """The ``egrap`` command line."""
 from __future__ import annotations
 
+import json
 import logging
 import sys
 from enum import Enum
@@ -9,19 +10,20 @@ from typing import Optional
 
 import typer
 
+from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
+from egrap.problem_report import render
+from egrap.schedule_report import schedule_as_dict, schedule_as_text
+from egrap.scheduling import schedule_scene, write_outputs
+from egrap.validation import validate_target
 from engine.cell import DEFAULT_CELL, load_cell
 from engine.errors import EgrapError, InvalidInputError, UsageError
 from engine.folder_check import SCENES_DIR
-from engine.pack_loader import display_path, load_pack, locate_pack
+from engine.pack_loader import load_pack, locate_pack
 from engine.pack_tests import discover, run_pack_tests
 from engine.planner import plan_scene
 from engine.scene import load_scene
 from engine.suggest import did_you_mean
-from egrap.plan_report import plan_as_dot, plan_as_json, plan_as_text
-from egrap.problem_report import render
-from egrap.schedule_report import schedule_as_text
-from egrap.scheduling import schedule_scene, write_outputs
-from egrap.validation import validate_target
+from engine.yaml_source import display_path
 from executors.registry import ExecutorRegistry, load_registry
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_UNEXPECTED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -73,25 +75,32 @@ def plan(
 ) -> None:
     """Plan a scene offline: nodes, edges with their rules, ready set, order and actions;
     with --schedule, run it on the cell's two arms and report the schedule's quality."""
-    the_pack = load_pack(pack)
+    the_pack = load_pack(pack, _registry().primitives())
     scene_file = locate_scene(pack, scene)
     observed = load_scene(scene_file, the_pack, display_name=display_path(scene_file))
     the_cell = load_cell(cell)
     result = plan_scene(the_pack, observed, the_cell.bins)
-    typer.echo(plan_as_json(result, the_pack) if json_out else plan_as_text(result, the_pack))
-    if dot is not None:
-        dot.write_text(plan_as_dot(result, the_pack))
-        typer.echo(f"wrote {dot}", err=True)
-    unfinished = bool(result.unfinished)
+    scheduled = None
     if schedule or gantt or timeline:
         scheduled = schedule_scene(the_pack, the_cell, observed, _registry(), executor,
                                    {"seed": seed, "faults": fault})
-        if not json_out:
+    if json_out:
+        document = plan_as_dict(result, the_pack)
+        if scheduled is not None:
+            document["schedule"] = schedule_as_dict(scheduled.run, scheduled.quality, scheduled.meta)
+        typer.echo(json.dumps(document, indent=2))
+    else:
+        typer.echo(plan_as_text(result, the_pack))
+        if scheduled is not None:
             typer.echo(schedule_as_text(scheduled.run, scheduled.quality, executor, the_cell.name))
+    if dot is not None:
+        dot.write_text(plan_as_dot(result, the_pack))
+        typer.echo(f"wrote {dot}", err=True)
+    if scheduled is not None:
         for written in write_outputs(scheduled, the_cell, timeline, gantt):
             typer.echo(f"wrote {written}", err=True)
-        unfinished |= not scheduled.run.complete
-    raise typer.Exit(EXIT_INVALID if unfinished else EXIT_OK)
+    incomplete = bool(result.unfinished) or (scheduled is not None and not scheduled.run.complete)
+    raise typer.Exit(EXIT_INVALID if incomplete else EXIT_OK)
 
 
 @app.command("executors")
@@ -110,7 +119,7 @@ def test_pack(
     pack: str = typer.Argument(..., help="Pack folder, pack.yaml or bundled pack name."),
 ) -> None:
     """Run the pack's own rule tests (its tests/*.yaml) and report them like a test runner."""
-    the_pack = load_pack(pack)
+    the_pack = load_pack(pack, _registry().primitives())
     files = discover(locate_pack(pack).parent)
     if not files:
         raise UsageError(f"pack '{the_pack.name}' has no tests/*.yaml")
@@ -163,6 +172,9 @@ def main() -> None:
         sys.exit(EXIT_USAGE)
     except EgrapError as exc:
         typer.echo(f"error: {exc}", err=True)
+        sys.exit(EXIT_INVALID)
+    except OSError as exc:  # an output file that cannot be written, a folder that is not there
+        typer.echo(f"error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), err=True)
         sys.exit(EXIT_INVALID)
     except typer.Abort:
         sys.exit(EXIT_INTERRUPTED)

@@ -40,5 +40,5 @@ def draw_gantt(intervals: Sequence[Interval], arms: Sequence[str], path: Path, t
     ax.legend(handles=legend, loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(arms) < 3 else -0.2),
               ncol=len(legend), frameon=False, fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, format="png")
     plt.close(fig)

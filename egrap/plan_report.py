@@ -1,7 +1,6 @@
 """A plan for people (text), for tools (JSON) and for Graphviz (DOT)."""
 from __future__ import annotations
 
-import json
 from typing import Any
 
 from engine.pack_model import Pack
@@ -25,10 +24,6 @@ def plan_as_dict(plan: Plan, pack: Pack) -> dict[str, Any]:
                    "actions": [a.as_dict() for a in s.actions]} for s in plan.steps],
         "unfinished": dict(plan.unfinished),
     }
-
-
-def plan_as_json(plan: Plan, pack: Pack) -> str:
-    return json.dumps(plan_as_dict(plan, pack), indent=2)
 
 
 def plan_as_text(plan: Plan, pack: Pack) -> str:

@@ -1,8 +1,19 @@
 """A scheduled run for people: the quality table, what stopped it, where the files went."""
 from __future__ import annotations
 
+from typing import Any, Mapping
+
 from engine.quality import ScheduleQuality
 from engine.scheduler import RunResult
+
+
+def schedule_as_dict(result: RunResult, quality: ScheduleQuality, meta: Mapping[str, Any]) -> dict[str, Any]:
+    """The quality figures and the outcome, for ``--json`` (every interval is in timeline.json)."""
+    return {**meta, "makespan_s": quality.makespan, "busy_s": dict(quality.busy), "idle_s": dict(quality.idle),
+            "critical_path_s": quality.critical_path, "arm_load_bound_s": quality.max_arm_load,
+            "lower_bound_s": quality.lower_bound, "ratio_to_bound": quality.ratio,
+            "single_arm_s": quality.serial, "speedup": quality.speedup,
+            "failed_tries": sum(i.outcome != "success" for i in result.intervals)}
 
 
 def schedule_as_text(result: RunResult, quality: ScheduleQuality, executor: str, cell: str) -> str:

@@ -4,10 +4,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Iterable
 
-from engine.cell import check_pack_against_cell, load_cell
-from engine.errors import Problem
+from engine.cell import check_pack_against_cell, load_cell, locate_cell
+from engine.errors import InvalidInputError, Problem
 from engine.folder_check import check_pack_folder
-from engine.pack_loader import PACK_FILE, display_path, validate_pack_file
+from engine.pack_loader import PACK_FILE, validate_pack_file
+from engine.yaml_source import display_path
 
 FileResult = tuple[str, tuple[Problem, ...], str]
 
@@ -23,12 +24,18 @@ def validate_target(file: Path, primitives: Iterable[str], cell: str | None) -> 
     what = (f"pack '{pack.name}': {len(pack.labels)} labels, {len(pack.rules)} rules, "
             f"{len(pack.templates)} templates, {layers} layer{'s' * (layers != 1)}")
     problems = report.problems
+    results = []
     if cell is not None:
-        the_cell = load_cell(cell)
-        problems += tuple(report.document.problem(path, message)  # type: ignore[union-attr]
-                          for path, message in check_pack_against_cell(pack, the_cell))
-        what += f", checked against cell '{the_cell.name}'"
-    results = [(shown, problems, what)]
+        cell_file = locate_cell(cell)
+        try:
+            the_cell = load_cell(cell_file, display_name=display_path(cell_file))
+        except InvalidInputError as exc:
+            results.append((display_path(cell_file), exc.problems, ""))
+        else:
+            problems += tuple(report.document.problem(path, message)  # type: ignore[union-attr]
+                              for path, message in check_pack_against_cell(pack, the_cell))
+            what += f", checked against cell '{the_cell.name}'"
+    results.insert(0, (shown, problems, what))
     if file.name == PACK_FILE:
         results += check_pack_folder(pack, file.parent, display_path)
     return results

@@ -12,7 +12,7 @@ from engine.pack_checks import check_version
 from engine.pack_model import Pack, frozen_map
 from engine.schema_check import check_shape
 from engine.suggest import did_you_mean
-from engine.yaml_source import Document, JsonPath, load_document
+from engine.yaml_source import Document, JsonPath, display_path, load_document
 
 CELL_VERSION_KEY = "egrap_cell"
 DEFAULT_CELL = "paper_testbed"
@@ -95,7 +95,7 @@ def _cell_problems(document: Document) -> list[Problem]:
 def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | None = None) -> Cell:
     """A validated cell file (by path, or the name of a bundled cell)."""
     file = locate_cell(path_or_name)
-    document = load_document(file, display_name=display_name or str(file))
+    document = load_document(file, display_name=display_name or display_path(file))
     problems = _cell_problems(document)
     if problems:
         raise InvalidInputError(problems)

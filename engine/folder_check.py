@@ -8,6 +8,7 @@ from engine.errors import InvalidInputError, Problem
 from engine.pack_model import Pack
 from engine.pack_tests import discover, load_test_document
 from engine.scene import instances_from_data, load_scene
+from engine.sides import sides_in_order
 from engine.suggest import did_you_mean
 
 SCENES_DIR = "scenes"
@@ -42,6 +43,10 @@ def _check_test_file(pack: Pack, file: Path, name: str) -> tuple[str, tuple[Prob
                                              f"{did_you_mean(Path(test['scene']).name, scenes)}"))
         if "instances" in test:
             problems += instances_from_data(document, pack, ("tests", i, "instances"))[1]
+        sides = sides_in_order(pack)
+        if "side" in test and test["side"] not in sides:
+            problems.append(document.problem(("tests", i, "side"), f"side '{test['side']}' is not a side of pack "
+                                             f"'{pack.name}' (sides: {', '.join(sides)}){did_you_mean(test['side'], sides)}"))
         for j, event in enumerate(test.get("then", ())):
             if "add" in event:
                 problems += instances_from_data(document, pack, ("tests", i, "then", j, "add"))[1]

@@ -14,7 +14,7 @@ from engine.pack_model import (Hold, Label, Layer, Pack, Relation, Reorientation
 from engine.primitives import CORE_PRIMITIVES
 from engine.schema_check import check_shape
 from engine.suggest import did_you_mean
-from engine.yaml_source import Document, load_document
+from engine.yaml_source import Document, display_path, load_document
 
 PACK_FILE = "pack.yaml"
 PACK_PATH_ENV = "EGRAP_PACK_PATH"
@@ -65,14 +65,6 @@ class PackReport:
     @property
     def errors(self) -> tuple[Problem, ...]:
         return tuple(p for p in self.problems if p.severity == "error")
-
-
-def display_path(path: Path) -> str:
-    """A path as the user would like to read it: relative to the working folder when inside it."""
-    try:
-        return str(path.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
 
 
 def validate_pack_file(file: Path, known_primitives: Iterable[str] = CORE_PRIMITIVES) -> PackReport:

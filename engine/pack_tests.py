@@ -11,6 +11,7 @@ from engine.pack_model import Pack
 from engine.part_graph import PartGraph
 from engine.planner import plan_scene
 from engine.scene import Scene, instances_from_data, load_scene
+from engine.sides import sides_in_order
 from engine.schema_check import check_shape
 from engine.yaml_source import Document, JsonPath, format_path, load_document
 
@@ -64,7 +65,10 @@ class _TestCase:
         self.failures: list[Failure] = []
         self.graph = PartGraph(pack)
         if "scene" in raw:
-            scene = load_scene(folder / raw["scene"], pack, display_name=raw["scene"])
+            file = folder / raw["scene"]
+            if not file.is_file():
+                raise InvalidInputError([document.problem((*self.path, "scene"), f"no such scene file '{raw['scene']}'")])
+            scene = load_scene(file, pack, display_name=raw["scene"])
             parts, self.start = scene.instances, scene.start
             self.side = raw.get("side", scene.side)
         else:
@@ -72,6 +76,10 @@ class _TestCase:
             if problems:
                 raise InvalidInputError(problems)
             self.start, self.side = (0.0, 0.0, 0.0), raw.get("side")
+        sides = sides_in_order(pack)
+        if self.side is not None and self.side not in sides:
+            raise InvalidInputError([document.problem((*self.path, "side"), f"side '{self.side}' is not a side of "
+                                                      f"pack '{pack.name}' (sides: {', '.join(sides)})")])
         self.graph.add(parts)
 
     def fail(self, path: JsonPath, expected: str, got: str) -> None:
@@ -139,7 +147,7 @@ class _TestCase:
 
     def check_plan(self, expect: dict[str, Any], path: JsonPath) -> None:
         scene = Scene(tuple(sorted(self.graph.instances(), key=lambda p: p.id)), self.side, self.start)
-        plan = plan_scene(self.pack, scene)
+        plan = plan_scene(self.pack, scene, blocked=self.graph.blocked)
         order = plan.order
         if "order" in expect and order != expect["order"]:
             self.fail((*path, "order"), "order: " + ", ".join(expect["order"]), "order: " + ", ".join(order))
@@ -154,11 +162,15 @@ class _TestCase:
 
 
 def run_test_file(pack: Pack, file: Path, display_name: str) -> list[TestResult]:
-    """Every test of one file; a malformed file raises InvalidInputError with located problems."""
+    """Every test of one file; a malformed file raises InvalidInputError with located problems,
+    a test whose scene cannot be built fails with those problems."""
     document = load_test_document(file, display_name)
     results = []
     for i, raw in enumerate(document.data["tests"]):
-        failures = _TestCase(pack, document, i, file.parent).run()
+        try:
+            failures = _TestCase(pack, document, i, file.parent).run()
+        except InvalidInputError as exc:
+            failures = tuple(Failure(p.format(), "a scene the engine can build", p.message) for p in exc.problems)
         results.append(TestResult(display_name, raw["name"], failures))
     return results
 

@@ -253,6 +253,14 @@ class _Abort(Exception):
         self.path = path
 
 
+def display_path(path: Path) -> str:
+    """A path as the user would like to read it: relative to the working folder when inside it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def load_document(path: Path | str, limits: Limits = PACK_LIMITS, *,
                   display_name: str | None = None) -> Document:
     """Read one YAML (or JSON) file safely; raise InvalidInputError listing every problem."""

@@ -49,3 +49,24 @@ def test_executors_command_lists_the_kinematic_executor() -> None:
     result = egrap("executors")
     assert result.returncode == 0
     assert result.stdout.startswith("kinematic    built-in")
+
+
+def test_json_output_carries_the_schedule_too() -> None:
+    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--schedule", "--json")
+    assert result.returncode == 0
+    schedule = json.loads(result.stdout)["schedule"]
+    assert schedule["simulated"] is True and schedule["complete"] is True
+    assert 0 < schedule["lower_bound_s"] <= schedule["makespan_s"]
+
+
+def test_output_files_that_cannot_be_written_are_clear_errors(tmp_path: Path) -> None:
+    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--timeline", str(tmp_path / "no" / "t.json"))
+    assert result.returncode == 1
+    assert result.stderr.strip().startswith("error: No such file or directory")
+    assert "Traceback" not in result.stderr
+
+
+def test_the_gantt_file_keeps_the_name_it_was_given(tmp_path: Path) -> None:
+    chart = tmp_path / "chart"
+    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l3_bottom", "--gantt", str(chart))
+    assert result.returncode == 0 and chart.read_bytes()[:4] == b"\x89PNG"

@@ -71,3 +71,37 @@ def test_plan_reports_bad_scenes_with_their_location(tmp_path: Path) -> None:
     assert result.stderr.strip() == "scene.yaml:3:30: instances[0].position: needs at least 3 items; has 2"
     missing = egrap("plan", "--pack", "hdd_3_5", "--scene", "l9")
     assert missing.returncode == 2 and "the pack's scenes: full_teardown, l1_lid" in missing.stderr
+
+
+def test_a_pack_test_with_a_missing_scene_or_side_fails_without_a_traceback(tmp_path: Path) -> None:
+    folder = _pack_copy(tmp_path)
+    tests = folder / "tests" / "l1_lid.yaml"
+    text = tests.read_text().replace("scene: ../scenes/l1_lid.yaml\n    expect:\n      edge_count: 7",
+                                     "scene: ../scenes/l1_lidd.yaml\n    expect:\n      edge_count: 7", 1)
+    tests.write_text(text)
+    result = egrap("test", str(folder), cwd=tmp_path)
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    assert "hdd_copy/tests/l1_lid.yaml:5:12: tests[0].scene: no such scene file '../scenes/l1_lidd.yaml'" in result.stdout
+    validated = egrap("validate", str(folder), cwd=tmp_path)
+    assert "tests[0].scene: no such scene file '../scenes/l1_lidd.yaml'; did you mean 'l1_lid.yaml'?" in validated.stdout
+
+
+def test_a_blocked_part_is_left_out_of_the_planned_order(tmp_path: Path) -> None:
+    folder = _pack_copy(tmp_path)
+    (folder / "tests" / "blocked.yaml").write_text(
+        "egrap_pack_test: 1\ntests:\n  - name: a blocked screw holds the lid back\n"
+        "    scene: ../scenes/l1_lid.yaml\n    expect: {not_ready: [lid]}\n    then:\n"
+        "      - block: [screw_1]\n        expect:\n"
+        "          order: [screw_2, screw_3, screw_7, screw_5, screw_6, screw_4]\n")
+    result = egrap("test", str(folder), cwd=tmp_path)
+    assert "PASS  hdd_copy/tests/blocked.yaml::a blocked screw holds the lid back" in result.stdout
+
+
+def test_packs_are_found_on_the_pack_path(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    shutil.copytree(REPO / "device_packs" / "hdd_3_5", tmp_path / "packs" / "my_drive")
+    import os
+    env_result = __import__("subprocess").run(
+        [__import__("sys").executable, "-c", "from egrap.cli import main; main()", "validate", "my_drive"],
+        cwd=tmp_path, capture_output=True, text=True, env={**os.environ, "EGRAP_PACK_PATH": str(tmp_path / "packs")})
+    assert env_result.returncode == 0
+    assert env_result.stdout.startswith("packs/my_drive/pack.yaml: valid")

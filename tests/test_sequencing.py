@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
+from types import MappingProxyType
 
 import pytest
 
@@ -39,7 +41,8 @@ def test_fasteners_go_first_then_by_priority(hdd_pack: Pack) -> None:
     graph.add(scene.instances)
     order = Sequencer(hdd_pack).order(graph, scene.start)
     labels = [graph.instance(p).label for p in order]
-    assert labels[:12] == sorted(labels[:12], key=lambda l: 0) and all(l.endswith("screw") for l in labels[:12])
+    assert all(label.endswith("screw") for label in labels[:12])
+    assert sorted(labels[12:]) == ["actuator", "platter", "platter_holder"]
     assert order.index("platter_holder") < order.index("platter")
     assert len(graph) == 15  # ordering does not consume the graph
 
@@ -56,13 +59,14 @@ def test_short_move_beats_label_order_for_the_lid_screws(hdd_pack: Pack) -> None
 
 
 def test_a_part_that_became_urgent_interrupts_a_tour(minimal_pack: Pack) -> None:
-    graph = PartGraph(minimal_pack)
-    graph.add([P("shell", "shell", (0, 0, 0.02), (0.05, 0.2)),
-               P("board", "board", (0, 0, 0.01), (0.04, 0.15)),
-               P("s1", "screw", (0, 0.09, 0.021)),
-               P("loose", "board", (1.0, 0.0, 0.0))])   # a priority-3 board not under the shell
-    order = Sequencer(minimal_pack).order(graph, (0.0, 0.0, 0.0))
-    assert order == ["s1", "shell", "board", "loose"]
+    board_first = replace(minimal_pack.labels["board"], priority=1)  # now more urgent than shells
+    pack = replace(minimal_pack, labels=MappingProxyType({**minimal_pack.labels, "board": board_first}))
+    graph = PartGraph(pack)
+    graph.add([P("shell_a", "shell", (0.0, 0, 0.02), (0.05, 0.2)),
+               P("shell_b", "shell", (0.1, 0, 0.02), (0.05, 0.2)),
+               P("board", "board", (0.0, 0, 0.01), (0.04, 0.15))])  # under shell_a only
+    order = Sequencer(pack).order(graph, (-0.1, 0.0, 0.0))
+    assert order == ["shell_a", "board", "shell_b"]  # not shell_a, shell_b, board: the tour was cut
 
 
 def test_actions_resolve_poses_offsets_and_bins(hdd_pack: Pack) -> None:
@@ -112,8 +116,20 @@ def test_full_teardown_turns_the_drive_over_once_the_top_is_clear(hdd_pack: Pack
     assert any(e.target == "pcb" for e in plan.edges)
 
 
-def test_a_part_stuck_behind_a_missing_side_is_reported(minimal_pack: Pack) -> None:
+def test_the_minimal_pack_plans_screw_shell_board(minimal_pack: Pack) -> None:
     scene = Scene((P("shell", "shell", (0, 0, 0.02), (0.05, 0.2)), P("board", "board", (0, 0, 0.01), (0.04, 0.15)),
                    P("s1", "screw", (0, 0.09, 0.021))), "front")
     plan = plan_scene(minimal_pack, scene)
     assert plan.part_order == ["s1", "shell", "board"] and not plan.unfinished
+
+
+@pytest.mark.parametrize("tie_breaks, first_label", [
+    (("priority", "short_move"), "actuator_screw"),                      # nearest to the start
+    (("priority", "critical_path", "short_move"), "platter_holder_screw"),  # frees a longer chain
+])
+def test_critical_path_tie_break(hdd_pack: Pack, tie_breaks: tuple, first_label: str) -> None:
+    pack = replace(hdd_pack, tie_breaks=tie_breaks)
+    graph = PartGraph(pack)
+    graph.add(load_scene(SCENES / "l2_internals.yaml", pack).instances)
+    order = Sequencer(pack).order(graph, (0.05, 0.03, 0.03))
+    assert graph.instance(order[0]).label == first_label

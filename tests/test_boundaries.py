@@ -1,0 +1,34 @@
+"""Who may import whom (docs/architecture.md): checked on the source, module by module."""
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+THIRD_PARTY = {
+    "engine": {"yaml", "jsonschema", "referencing", "networkx", "numpy"},
+    "executors": {"yaml", "networkx", "numpy", "xarm"},
+    "sim": {"pybullet", "numpy"},
+}
+OWN = {"engine": {"engine"}, "executors": {"engine", "executors"}, "sim": {"engine", "sim"}}
+
+
+def _imports(file: Path) -> set[str]:
+    tree = ast.parse(file.read_text())
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.add(node.module.split(".")[0])
+    return found
+
+
+@pytest.mark.parametrize("folder", sorted(THIRD_PARTY))
+def test_folder_imports_only_what_it_may(folder: str) -> None:
+    allowed = THIRD_PARTY[folder] | OWN[folder] | set(sys.stdlib_module_names) | {"__future__"}
+    for file in sorted((REPO / folder).rglob("*.py")):
+        assert _imports(file) <= allowed, f"{file.relative_to(REPO)} imports {_imports(file) - allowed}"
