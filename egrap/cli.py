@@ -138,10 +138,11 @@ def locate_scene(pack: str, scene: str) -> Path:
     """A scene path as given, or a scene shipped in the pack's scenes/ folder."""
     if Path(scene).is_file():
         return Path(scene)
-    bundled = locate_pack(pack).parent / SCENES_DIR / f"{scene}.yaml"
-    if bundled.is_file():
-        return bundled
-    names = sorted(p.stem for p in bundled.parent.glob("*.yaml"))
+    folder = locate_pack(pack).parent / SCENES_DIR
+    for suffix in (".yaml", ".json"):
+        if (folder / f"{scene}{suffix}").is_file():
+            return folder / f"{scene}{suffix}"
+    names = sorted({p.stem for p in folder.glob("*.yaml")} | {p.stem for p in folder.glob("*.json")})
     raise UsageError(f"no such scene file or pack scene '{scene}'{did_you_mean(scene, names)} "
                      f"(the pack's scenes: {', '.join(names) or 'none'})")
 
