@@ -72,7 +72,7 @@ class PartGraph:
         self._ready: set[str] = set()
         self.blocked: dict[str, str] = {}
         self.failures: dict[str, list[str]] = {}
-        self._history: dict[tuple[str, str], set[str]] = {}
+        self._departed: dict[tuple[str, str], set[str]] = {}  # edges that left with their parts
 
     # -- queries -----------------------------------------------------------------------------
     def __contains__(self, part_id: object) -> bool:
@@ -101,9 +101,12 @@ class PartGraph:
         return sorted(Edge(a, b, tuple(sorted(d["rules"]))) for a, b, d in self.graph.edges(data=True))
 
     def edge_record(self) -> list[Edge]:
-        """Every edge the graph has held and that no rule withdrew: the edges each removal had to
-        respect (edges of a part leave with it and stay on record; a re-linked 'nearest' does not)."""
-        return sorted(Edge(a, b, tuple(sorted(rules))) for (a, b), rules in self._history.items())
+        """The edges present now and those that left with a removed part: what every removal had to
+        respect (an edge a rule withdrew, such as a re-linked 'nearest', is not on record)."""
+        record = {pair: set(rules) for pair, rules in self._departed.items()}
+        for a, b, data in self.graph.edges(data=True):
+            record.setdefault((a, b), set()).update(data["rules"])
+        return sorted(Edge(a, b, tuple(sorted(rules))) for (a, b), rules in record.items())
 
     # -- updates -----------------------------------------------------------------------------
     def add(self, parts: Iterable[PartInstance]) -> None:
@@ -140,8 +143,14 @@ class PartGraph:
             raise EgrapError(f"no part {', '.join(repr(p) for p in missing)} in the graph")
         gone = []
         touched: set[str] = set()
+        departed = self._departed
         for part_id in ids:
-            touched.update(self.graph.successors(part_id))
+            successors = self.graph.succ[part_id]
+            for b, data in successors.items():
+                departed[(part_id, b)] = data["rules"]  # the set leaves the graph with the edge
+            for a, data in self.graph.pred[part_id].items():
+                departed[(a, part_id)] = data["rules"]
+            touched.update(successors)
             self.graph.remove_node(part_id)
             self._ready.discard(part_id)
             self.blocked.pop(part_id, None)
@@ -178,11 +187,6 @@ class PartGraph:
     def _apply(self, rule: str, delta: EdgeDelta) -> None:
         graph = self.graph
         for a, b in delta.remove:
-            withdrawn = self._history.get((a, b))
-            if withdrawn is not None:
-                withdrawn.discard(rule)
-                if not withdrawn:
-                    del self._history[(a, b)]
             rules = graph[a][b]["rules"]
             rules.discard(rule)
             if not rules:
@@ -190,9 +194,7 @@ class PartGraph:
                 if self._is_free(b):
                     self._ready.add(b)
         fresh = []
-        history = self._history
         for a, b in delta.add:
-            history.setdefault((a, b), set()).add(rule)
             if graph.has_edge(a, b):
                 graph[a][b]["rules"].add(rule)
             else:
