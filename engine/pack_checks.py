@@ -56,6 +56,24 @@ def has_supported_version(document: Document, key: str = VERSION_KEY,
     return isinstance(document.data, dict) and document.data.get(key) in supported
 
 
+def extends_chain(templates: dict[str, Any], name: str) -> list[Any]:
+    """``name``, its parent, grandparent, ...; ends with the first repeat if there is a cycle."""
+    chain: list[Any] = []
+    current: Any = name
+    while isinstance(current, str) and current in templates and current not in chain:
+        chain.append(current)
+        current = _map(templates[current]).get("extends")
+    return chain + [current] if current in chain else chain
+
+
+def resolved_template(templates: dict[str, Any], name: str) -> dict[str, Any]:
+    """A raw template's keys after following ``extends`` (a child's keys replace its parent's)."""
+    merged: dict[str, Any] = {}
+    for link in reversed(extends_chain(templates, name)):
+        merged.update({k: v for k, v in _map(templates[link]).items() if k != "extends"})
+    return merged
+
+
 class PackMeaning:
     """Collects the meaning problems of one pack document."""
 
@@ -144,34 +162,18 @@ class PackMeaning:
                 if ok and selector and not self.selected_labels(selector):
                     self.error(("rules", i, end), "selector matches no label")
 
-    def extends_chain(self, name: str) -> list[Any]:
-        """``name``, its parent, grandparent, ...; ends with the first repeat if there is a cycle."""
-        chain: list[Any] = []
-        current: Any = name
-        while isinstance(current, str) and current in self.templates and current not in chain:
-            chain.append(current)
-            current = _map(self.templates[current]).get("extends")
-        return chain + [current] if current in chain else chain
-
-    def resolved_template(self, name: str) -> dict[str, Any]:
-        """The template's keys after following ``extends``."""
-        merged: dict[str, Any] = {}
-        for link in reversed(self.extends_chain(name)):
-            merged.update({k: v for k, v in _map(self.templates[link]).items() if k != "extends"})
-        return merged
-
     def check_templates(self) -> None:
         for name, template in self.templates.items():
             template = _map(template)
             path = ("templates", name)
             parent = template.get("extends")
             if parent is not None and self.require_declared((*path, "extends"), parent, self.templates, "template"):
-                chain = self.extends_chain(name)
+                chain = extends_chain(self.templates, name)
                 if len(chain) != len(set(chain)):
                     what = "itself" if chain[-1] == name else "a cycle"
                     self.error((*path, "extends"), f"template '{name}' extends {what}: {' -> '.join(chain)}")
                     continue
-            resolved = self.resolved_template(name)
+            resolved = resolved_template(self.templates, name)
             for required in ("capability", "steps"):
                 if required not in resolved:
                     self.error(path, f"missing required key '{required}' (neither here nor in a "

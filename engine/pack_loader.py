@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from engine.errors import InvalidInputError, Problem, UsageError
-from engine.pack_checks import check_meaning, check_version, has_supported_version
+from engine.pack_checks import check_meaning, check_version, has_supported_version, resolved_template
 from engine.pack_model import (Hold, Label, Layer, Pack, Relation, Reorientation, RetryPolicy, Rule,
                                Selector, Step, Template, deep_freeze, frozen_map)
 from engine.primitives import CORE_PRIMITIVES
@@ -106,13 +106,6 @@ def _vec3(raw: Any) -> tuple[float, float, float]:
     return (float(raw[0]), float(raw[1]), float(raw[2]))
 
 
-def _resolved(templates: dict[str, Any], name: str) -> dict[str, Any]:
-    raw = templates[name]
-    parent = raw.get("extends")
-    base = _resolved(templates, parent) if parent else {}
-    return {**base, **{k: v for k, v in raw.items() if k != "extends"}}
-
-
 def _template(name: str, raw: dict[str, Any]) -> Template:
     retry = raw.get("retry", {})
     hold = raw.get("hold")
@@ -150,7 +143,7 @@ def build_pack(document: Document) -> Pack:
                                      if f in r["relation"]}),
                          r.get("description", "")) for r in data["rules"]),
         tie_breaks=tuple(data["tie_breaks"]),
-        templates=frozen_map({n: _template(n, _resolved(data["templates"], n))
+        templates=frozen_map({n: _template(n, resolved_template(data["templates"], n))
                               for n in data["templates"]}),
         source=document.file,
     )
