@@ -75,14 +75,15 @@ def plan(
 ) -> None:
     """Plan a scene offline: nodes, edges with their rules, ready set, order and actions;
     with --schedule, run it on the cell's two arms and report the schedule's quality."""
-    the_pack = load_pack(pack, _registry().primitives())
+    registry = _registry()
+    the_pack = load_pack(pack, registry.primitives())
     scene_file = locate_scene(pack, scene)
     observed = load_scene(scene_file, the_pack, display_name=display_path(scene_file))
     the_cell = load_cell(cell)
     result = plan_scene(the_pack, observed, the_cell.bins)
     scheduled = None
     if schedule or gantt or timeline:
-        scheduled = schedule_scene(the_pack, the_cell, observed, _registry(), executor,
+        scheduled = schedule_scene(the_pack, the_cell, observed, registry, executor,
                                    {"seed": seed, "faults": fault})
     if json_out:
         document = plan_as_dict(result, the_pack)

@@ -16,7 +16,7 @@ import networkx as nx
 
 from engine.errors import EgrapError
 from engine.pack_model import Pack
-from engine.rules import CompiledRule, EdgeDelta, PartIndex, compile_rules
+from engine.rules import EdgeDelta, PartIndex, compile_rules
 from engine.scene import PartInstance
 
 
@@ -64,9 +64,9 @@ class _ReadOnlySet(Set[str]):
 class PartGraph:
     """Precedence and access edges among the present parts of one device."""
 
-    def __init__(self, pack: Pack, *, cell_size: float = 0.05, rules: list[CompiledRule] | None = None):
+    def __init__(self, pack: Pack, *, cell_size: float = 0.05):
         self.pack = pack
-        self.rules = compile_rules(pack) if rules is None else rules
+        self.rules = compile_rules(pack)
         self.index = PartIndex(cell_size)
         self.graph = nx.DiGraph()
         self._ready: set[str] = set()

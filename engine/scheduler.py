@@ -137,13 +137,11 @@ class Scheduler:
         """Decide (timed on its own), then start what was decided."""
         started = time.perf_counter()
         free = self._free_arms()
-        decided = (self._decide_reorientation(free) if self._side_cleared() else self._decide(free)) if free else []
+        side_cleared = not len(self.graph)  # the graph holds only the side that is up
+        decided = (self._decide_reorientation(free) if side_cleared else self._decide(free)) if free else []
         self.decisions.append(time.perf_counter() - started)
         for start in decided:
             self._start(start)
-
-    def _side_cleared(self) -> bool:
-        return not any(self.pack.side_of(p.label) == self.side for p in self.graph.instances())
 
     def _candidates(self, free: list[str]) -> list[tuple[tuple, str, str, str | None]]:
         """(key, arm, part, holding arm) for every free arm that could take a ready part's next job,
