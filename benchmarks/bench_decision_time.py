@@ -15,12 +15,15 @@ reports them (median, p99 by nearest rank, max, in milliseconds) for:
 Besides the raw figures it shows them less the time spent inside them in the executor: the
 scheduler gets durations by calling ``executor.execute`` synchronously while it decides, so that
 time is part of ``decision_seconds``. It also counts decision points at which no arm was free. The decisions are measured wall-clock times on this machine;
-the timelines they produce are simulated. Nothing is asserted.
+the timelines they produce are simulated. The targets are informational: a missed target is
+printed, never an error. What is checked (exit status 1 if not): every run that goes to the end
+removes every part of its scene with no work left, and no arm runs two intervals at once.
 
 Run from the repository root::
 
     .venv/bin/python benchmarks/bench_decision_time.py
     .venv/bin/python benchmarks/bench_decision_time.py --repeats 5 --screws 1000 --limit 200
+    .venv/bin/python benchmarks/bench_decision_time.py --smoke   # under a second: 1 run, 30 decisions
 """
 from __future__ import annotations
 
@@ -32,11 +35,8 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # runnable from a checkout without an install
-    sys.path.insert(0, str(ROOT))
+from _shared import ROOT, SMOKE_HELP, finish, nearest_rank, run_problems
 
 from engine.actions import Action
 from engine.cell import Arm, Cell, load_cell
@@ -158,11 +158,6 @@ def lid_with_screws(count: int) -> Scene:
 
 
 # -- report ------------------------------------------------------------------------------------
-def nearest_rank(values: Sequence[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[max(0, math.ceil(q * len(ordered)) - 1)]
-
-
 def stats_ms(values: Sequence[float]) -> str:
     if not values:
         return "(none)"
@@ -192,22 +187,27 @@ def print_rows(label: str, d: Decisions, target_ms: float) -> None:
     print(f"    less executor.execute  {stats_ms(d.net)}")
 
 
-def hdd_section(pack: Pack, cell: Cell, repeats: int) -> None:
+def hdd_section(pack: Pack, cell: Cell, repeats: int) -> list[str]:
+    """Decision times over the four HDD scenes; returns what is wrong with any of the runs."""
     print(f"1) hdd_3_5 scenes, kinematic executor with default settings (travel included), "
           f"{repeats} fresh run(s) each; target <= {TARGET_HDD_MS:g} ms per decision")
     everything = []
+    failures: list[str] = []
     for name in HDD_SCENES:
         scene = load_scene(SCENES_DIR / f"{name}.yaml", pack)
         runs = [run_once(pack, cell, scene) for _ in range(repeats)]
+        failures += [problem for run, _ in runs for problem in run_problems(name, run, scene)]
         joined = Decisions.join([d for _, d in runs])
         everything.append(joined)
         run, first = runs[0]
         print_rows(f"{name}: {len(first.seconds)} decision points per run ({_idle(first)}); makespan {run.makespan:.1f} s (simulated); first run's max "
                    f"{max(first.seconds) * 1000:.4f} ms", joined, TARGET_HDD_MS)
     print_rows("all four scenes", Decisions.join(everything), TARGET_HDD_MS)
+    return failures
 
 
-def large_section(pack: Pack, cell: Cell, screws: int, limit: int | None, first_repeats: int) -> None:
+def large_section(pack: Pack, cell: Cell, screws: int, limit: int | None, first_repeats: int) -> list[str]:
+    """Decision times with about ``screws`` ready actions; returns what is wrong with the run."""
     scene = lid_with_screws(screws)
     lid = scene.instances[0]
     box = lid.footprint.bbox
@@ -238,6 +238,7 @@ def large_section(pack: Pack, cell: Cell, screws: int, limit: int | None, first_
     print_rows(f"decisions with >= {BUSY_READY} parts ready", busy, TARGET_1000_MS)
     print_rows("every decision of the run (the ready set shrinks from "
                f"{max(d.ready, default=0)} to {min(d.ready, default=0)})", d, TARGET_1000_MS)
+    return run_problems(scene.source, run, scene, to_the_end=limit is None)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -251,13 +252,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="stop the large run after this many decisions (default: 0, run to the end)")
     parser.add_argument("--first-repeats", type=int, default=5,
                         help="fresh schedulers timing the large scene's first decision (default: %(default)s)")
+    parser.add_argument("--smoke", action="store_true",
+                        help=f"{SMOKE_HELP} (--repeats 1 --limit 30 --first-repeats 1)")
     args = parser.parse_args(argv)
+    if args.smoke:
+        args.repeats, args.limit, args.first_repeats = 1, 30, 1
     if args.repeats < 1 or args.screws < 1 or args.limit < 0 or args.first_repeats < 0:
         parser.error("--repeats and --screws must be at least 1, --limit and --first-repeats at least 0")
     return args
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     wall = time.perf_counter()
     pack, cell = load_pack(PACK), load_cell()
@@ -265,10 +270,11 @@ def main(argv: list[str] | None = None) -> None:
           f"{platform.python_version()}, {platform.machine()} {platform.system()}")
     print("Decision times are measured wall-clock times (time.perf_counter inside the scheduler); the")
     print("makespans are simulated by the kinematic executor. p99 is by nearest rank.\n")
-    hdd_section(pack, cell, args.repeats)
-    large_section(pack, cell, args.screws, args.limit or None, args.first_repeats)
+    failures = hdd_section(pack, cell, args.repeats)
+    failures += large_section(pack, cell, args.screws, args.limit or None, args.first_repeats)
     print(f"\nTotal wall time {time.perf_counter() - wall:.1f} s")
+    return finish(failures)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

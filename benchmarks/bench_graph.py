@@ -12,12 +12,17 @@ For synthetic scenes of 1,000, 10,000 and 100,000 instances it measures and prin
 5. the short-move tour against id order for the lid screws of ``scenes/l1_lid.yaml``.
 
 Each scene size runs in a fresh process, so the RSS figures do not carry over between sizes.
-Nothing is asserted: the figures are printed beside the design targets.
+The figures are printed beside the design targets, which are informational. What is checked
+(exit status 1 if not): right after the build the ready parts are exactly the screws nothing lies
+on (the lid screws and the case-bottom screws of the layout), the live ``graph.ready`` view
+equals a full re-scan after the build and after the updates, and when the updates cover the
+whole scene the graph empties (no part is stuck).
 
 Run from the repository root::
 
     .venv/bin/python benchmarks/bench_graph.py
     .venv/bin/python benchmarks/bench_graph.py --sizes 1000,10000 --updates 2000
+    .venv/bin/python benchmarks/bench_graph.py --smoke   # a few seconds: --sizes 1000,10000 --updates 2000
 """
 from __future__ import annotations
 
@@ -34,19 +39,15 @@ import time
 import tracemalloc
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # runnable from a checkout without an install
-    sys.path.insert(0, str(ROOT))
+import networkx as nx
+from _shared import ROOT, SMOKE_HELP, finish, nearest_rank
 
-import networkx as nx  # noqa: E402
-
-from engine.pack_loader import load_pack  # noqa: E402
-from engine.pack_model import Pack  # noqa: E402
-from engine.part_graph import PartGraph  # noqa: E402
-from engine.scene import PartInstance, load_scene  # noqa: E402
-from engine.tour import path_length, short_tour  # noqa: E402
+from engine.pack_loader import load_pack
+from engine.pack_model import Pack
+from engine.part_graph import PartGraph
+from engine.scene import PartInstance, load_scene
+from engine.tour import path_length, short_tour
 
 PACK = "hdd_3_5"
 LID_SCENE = ROOT / "device_packs" / PACK / "scenes" / "l1_lid.yaml"
@@ -124,6 +125,7 @@ class SizeResult:
     p99_us: float
     max_us: float
     rescan_us: float
+    failures: tuple[str, ...]  # checks that did not hold
 
 
 def plan_layout(target: int) -> Layout:
@@ -208,15 +210,33 @@ def _max_rss_mib() -> float:
     return rss / (1024 * 1024) if sys.platform == "darwin" else rss / 1024
 
 
+def rescan(graph: nx.DiGraph) -> list[str]:
+    """The ready set the non-incremental way: every node nothing points to."""
+    return [n for n in graph if graph.in_degree(n) == 0]
+
+
 def time_rescan(graph: nx.DiGraph, repeats: int) -> float:
-    """Median microseconds of one full re-scan for the ready set (the non-incremental way)."""
+    """Median microseconds of one full re-scan for the ready set."""
     samples = []
     for _ in range(repeats):
         start = time.perf_counter_ns()
-        ready = [n for n in graph if graph.in_degree(n) == 0]
+        rescan(graph)
         samples.append(time.perf_counter_ns() - start)
-        del ready
     return statistics.median(samples) / 1000
+
+
+def graph_problems(when: str, graph: PartGraph) -> list[str]:
+    """The live ready view against a full re-scan of the same graph."""
+    live, scanned = set(graph.ready), set(rescan(graph.graph))
+    if live == scanned:
+        return []
+    return [f"{when}: graph.ready differs from a re-scan "
+            f"({len(live - scanned)} only in the view, {len(scanned - live)} only in the re-scan)"]
+
+
+def screws_on_top(parts: list[PartInstance]) -> set[str]:
+    """The parts the layout puts nothing on: the lid screws and the case-bottom screws."""
+    return {p.id for p in parts if p.label in ("screw", "case_bottom_screw")}
 
 
 def time_updates(graph: PartGraph, count: int, rng: random.Random) -> list[int]:
@@ -257,9 +277,16 @@ def measure(target: int, updates: int) -> SizeResult:
 
     edges = graph.graph.number_of_edges()
     initial_ready = len(graph.ready)
+    failures = graph_problems(f"{target}: after the build", graph)
+    if set(graph.ready) != screws_on_top(parts):
+        failures.append(f"{target}: {initial_ready} parts ready after the build, not the "
+                        f"{len(screws_on_top(parts))} screws the layout puts nothing on")
     rescan_us = time_rescan(graph.graph, RESCAN_REPEATS)
     gc.collect()
     samples = time_updates(graph, min(updates, len(parts)), random.Random(SEED))
+    failures += graph_problems(f"{target}: after {len(samples)} updates", graph)
+    if updates >= len(parts) and len(graph):
+        failures.append(f"{target}: {len(graph)} part(s) left that no update could reach (stuck)")
 
     del graph
     gc.collect()
@@ -269,13 +296,12 @@ def measure(target: int, updates: int) -> SizeResult:
     traced_peak = tracemalloc.get_traced_memory()[1] / (1024 * 1024)
     tracemalloc.stop()
 
-    ordered = sorted(samples)
     return SizeResult(
         target=target, instances=len(parts), edges=edges, initial_ready=initial_ready,
         build_s=build_s, rss_delta_mib=rss_delta, traced_peak_mib=traced_peak,
-        updates=len(samples), median_us=statistics.median(ordered) / 1000,
-        p99_us=ordered[max(0, math.ceil(0.99 * len(ordered)) - 1)] / 1000,
-        max_us=ordered[-1] / 1000, rescan_us=rescan_us,
+        updates=len(samples), median_us=statistics.median(samples) / 1000,
+        p99_us=nearest_rank(samples, 0.99) / 1000, max_us=max(samples) / 1000, rescan_us=rescan_us,
+        failures=tuple(failures),
     )
 
 
@@ -335,7 +361,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="comma-separated scene sizes in instances (default: %(default)s)")
     parser.add_argument("--updates", type=int, default=5000,
                         help="action updates timed per size, capped at the scene size (default: %(default)s)")
+    parser.add_argument("--smoke", action="store_true", help=f"{SMOKE_HELP} (--sizes 1000,10000 --updates 2000)")
     args = parser.parse_args(argv)
+    if args.smoke:
+        args.sizes, args.updates = "1000,10000", 2000
     try:
         args.sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     except ValueError:
@@ -347,7 +376,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     wall = time.perf_counter()
     print(f"eGRAP part-graph benchmark: pack {PACK}, seed {SEED}, Python {platform.python_version()}, "
@@ -370,7 +399,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"\nLid screw tour ({LID_SCENE.relative_to(ROOT)}, from the scene start)")
     print(f"  short_tour {short:.4f} m   id order {by_id:.4f} m   ratio {short / by_id:.3f}")
     print(f"\nTotal wall time {time.perf_counter() - wall:.1f} s")
+    return finish([f for r in results for f in r.failures])
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

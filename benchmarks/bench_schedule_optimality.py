@@ -24,14 +24,19 @@ from), and builds an exact CP-SAT model of the same problem from the run's own d
 It minimises the makespan (``--time-limit`` seconds, ``--workers`` workers per solve) and prints
 one row per instance, then the median, p90 and worst ratio (scheduler / optimum) against the
 targets (<= 1.05 at the median, <= 1.10 at worst). Every time is simulated by the kinematic
-executor; none is measured. Nothing is asserted.
+executor; none is measured. The targets are informational. What is checked (exit status 1 if
+not): every run finishes cleanly and the model can be read off it; the solver finds the model
+valid and feasible; the scheduler's own schedule meets every constraint of the model (the model
+is meant as a relaxation of what the scheduler may do); no proven optimum lies above the
+scheduler's makespan or below engine.quality's lower bound.
 
-Needs OR-Tools (the optional ``bench`` extra: ``pip install -e .[bench]``). Run from the
-repository root::
+Needs OR-Tools (in the ``test`` and ``bench`` extras: ``pip install -e .[test]``); without it
+the script says so and exits 0 without figures. Run from the repository root::
 
     .venv/bin/python benchmarks/bench_schedule_optimality.py
     .venv/bin/python benchmarks/bench_schedule_optimality.py --instances 10 --time-limit 5 --seed 3
     .venv/bin/python benchmarks/bench_schedule_optimality.py --reserve-operator   # as the scheduler holds
+    .venv/bin/python benchmarks/bench_schedule_optimality.py --smoke   # a few seconds: 2 small random instances
 """
 from __future__ import annotations
 
@@ -45,16 +50,13 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from graphlib import TopologicalSorter
-from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # runnable from a checkout without an install
-    sys.path.insert(0, str(ROOT))
+from _shared import ROOT, SMOKE_HELP, finish, nearest_rank
 
 try:
     from ortools.sat.python import cp_model
-except ImportError:  # the optional "bench" extra is not installed
+except ImportError:  # OR-Tools (the "test" and "bench" extras) is not installed
     cp_model = None
 
 from engine.actions import Action, ActionFactory
@@ -64,7 +66,7 @@ from engine.pack_model import Pack
 from engine.quality import measure_quality
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
-from engine.timeline import HOLD_TEMPLATES, Interval
+from engine.timeline import Interval
 from engine.workspace import Box, action_boxes, any_overlap
 from executors.kinematic.executor import KinematicExecutor, KinematicSettings
 
@@ -196,7 +198,8 @@ def sole_arms(cell: Cell) -> dict[str, str]:
 
 
 def _is_hold_piece(interval: Interval) -> bool:
-    return interval.template in HOLD_TEMPLATES or interval.action.endswith("/holding")
+    """The holding arm's take, wait or release around an operation (the timeline's "hold" category)."""
+    return interval.category == "hold"
 
 
 def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> RunResult:
@@ -423,12 +426,6 @@ class Row:
         return self.problem.scheduler_makespan / bound if bound > 0 else None
 
 
-def nearest_rank(values: Sequence[float], q: float) -> float:
-    """The q-quantile by nearest rank (q=0.9: the value 90 % of the values do not exceed)."""
-    ordered = sorted(values)
-    return ordered[max(0, math.ceil(q * len(ordered)) - 1)]
-
-
 def print_header(cell: Cell, args: argparse.Namespace) -> None:
     """What is compared, and where the model and the scheduler differ."""
     mapping = ", ".join(f"{c} -> {a}" for c, a in sorted(sole_arms(cell).items()))
@@ -467,8 +464,8 @@ def print_header(cell: Cell, args: argparse.Namespace) -> None:
         *grip,
         "  * both keep the holding arm's take/hold/release boxes clear of other work (the scheduler for",
         "    the whole job, the model per interval); the 'sched ok' column says whether the scheduler's",
-        "    own schedule meets every constraint of the model (if not, the model is stricter somewhere",
-        "    and the ratio could drop below 1).",
+        "    own schedule meets every constraint of the model (if not, the model is stricter somewhere,",
+        "    the ratio could drop below 1, and the run fails).",
         "So the model is a relaxation of what the scheduler may do, and the ratio is an upper bound of",
         "what the scheduler loses against any schedule that obeys the same rules.",
         "",
@@ -520,23 +517,33 @@ def print_summary(rows: list[Row]) -> None:
               f"[{'met' if worst <= TARGET_WORST else 'MISSED'}]")
     unproven = [r for r in rows if not r.solution.optimal]
     print(f"\nProved optimal: {len(rows) - len(unproven)} of {len(rows)}")
-    if unproven:
-        to_bound = [r.ratio_to_bound for r in rows if r.ratio_to_bound is not None]
+    to_bound = [r.ratio_to_bound for r in rows if r.ratio_to_bound is not None]
+    if unproven and to_bound:
         print(f"  against the best bound instead (pessimistic): median {statistics.median(to_bound):.3f}   "
               f"p90 {nearest_rank(to_bound, 0.9):.3f}   worst {max(to_bound):.3f}")
-    stricter = [r for r in rows if r.violations]
-    if stricter:
-        print(f"\nThe scheduler's schedule breaks the model on {len(stricter)} instance(s):")
-        for r in stricter:
-            print(f"  {r.problem.name}: {len(r.violations)} violation(s), e.g. {r.violations[0]}")
-    below = [r for r in rows if r.ratio is not None and r.ratio < 1 - 1e-3]
-    above = [r for r in rows if r.solution.optimal and r.solution.best is not None
-             and r.solution.best < r.problem.engine_bound - 1e-3 * r.problem.scheduler_makespan]
+    below = [r for r in rows if r.ratio is not None and r.ratio < 1 - 1e-3 and not r.solution.optimal]
     for r in below:
-        why = "the model is stricter there" if r.violations else "check the model: it admits the schedule"
-        print(f"  {r.problem.name}: ratio {r.ratio:.4f} < 1 ({why})")
-    for r in above:
-        print(f"  {r.problem.name}: the proven optimum lies below engine.quality's lower bound")
+        print(f"  {r.problem.name}: ratio {r.ratio:.4f} < 1: CP-SAT's best so far is worse than the "
+              f"scheduler's schedule (not proven optimal within the time limit)")
+
+
+def row_failures(row: Row) -> list[str]:
+    """The checks one instance breaks: the model must admit the scheduler's schedule, be solvable,
+    and its proven optimum lie between engine.quality's lower bound and the scheduler's makespan."""
+    p, s, found = row.problem, row.solution, []
+    slack = 1e-3 * p.scheduler_makespan  # durations are rounded to 1 ms in the model
+    if row.violations:
+        found.append(f"{p.name}: the scheduler's schedule breaks the model in {len(row.violations)} "
+                     f"place(s), e.g. {row.violations[0]}")
+    if s.status in ("MODEL_INVALID", "INFEASIBLE"):
+        found.append(f"{p.name}: CP-SAT says {s.status}, though the scheduler found a schedule")
+    if s.optimal and s.best is not None and s.best > p.scheduler_makespan + slack and not row.violations:
+        found.append(f"{p.name}: proven optimum {s.best:.3f} s above the scheduler's {p.scheduler_makespan:.3f} s, "
+                     "though the model admits the scheduler's schedule")
+    if s.optimal and s.best is not None and s.best < p.engine_bound - slack:
+        found.append(f"{p.name}: proven optimum {s.best:.3f} s below engine.quality's lower bound "
+                     f"{p.engine_bound:.3f} s")
+    return found
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -555,7 +562,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                              "end) instead of running back to back as in the scheduler")
     parser.add_argument("--reserve-operator", action="store_true",
                         help="the operating arm waits while the other arm takes hold, as in the scheduler")
+    parser.add_argument("--smoke", action="store_true",
+                        help=f"{SMOKE_HELP} (--instances 2 --min-actions 20 --max-actions 40 --time-limit 0.5)")
     args = parser.parse_args(argv)
+    if args.smoke:
+        args.instances, args.min_actions, args.max_actions, args.time_limit = 2, 20, 40, 0.5
     if args.instances < 0:
         parser.error("--instances must be 0 or more")
     if args.min_actions < 2 * (len(FIXED_PARTS) + len(SCREW_KINDS)) or args.max_actions < args.min_actions + 1:
@@ -565,25 +576,30 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if cp_model is None:
-        print("bench_schedule_optimality: OR-Tools is not installed, so there is no exact model to "
-              "compare with; install the optional extra (pip install -e '.[bench]') and run again.")
-        return
+        print("bench_schedule_optimality: SKIPPED, no figures: OR-Tools is not installed, so there is "
+              "no exact model to compare with; install it (pip install -e '.[test]') and run again.")
+        return 0
     wall = time.perf_counter()
     pack, cell = load_pack(PACK), load_cell()
     print_header(cell, args)
-    rows = []
+    rows, failures = [], []
     for name, scene in instances(pack, args.instances, args.seed, args.min_actions, args.max_actions):
-        run = run_scheduler(pack, cell, scene)
-        problem = build_problem(name, pack, cell, scene, run, not args.job_gaps)
+        try:
+            run = run_scheduler(pack, cell, scene)
+            problem = build_problem(name, pack, cell, scene, run, not args.job_gaps)
+        except RuntimeError as exc:  # the run failed, or the model cannot be read off it
+            failures.append(f"{name}: {exc}")
+            continue
         solution = solve(problem, args.time_limit, args.workers, args.seed, args.reserve_operator)
         rows.append(Row(problem, solution, tuple(schedule_violations(problem, args.reserve_operator))))
     print_table(rows)
     print_summary(rows)
     print(f"\nTotal wall time {time.perf_counter() - wall:.1f} s (measured; the makespans are simulated)")
+    return finish(failures + [f for row in rows for f in row_failures(row)])
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
