@@ -14,10 +14,11 @@ reports them (median, p99 by nearest rank, max, in milliseconds) for:
 
 Besides the raw figures it shows them less the time spent inside them in the executor: the
 scheduler gets durations by calling ``executor.execute`` synchronously while it decides, so that
-time is part of ``decision_seconds``. It also counts decision points at which no arm was free. The decisions are measured wall-clock times on this machine;
-the timelines they produce are simulated. The targets are informational: a missed target is
-printed, never an error. What is checked (exit status 1 if not): every run that goes to the end
-removes every part of its scene with no work left, and no arm runs two intervals at once.
+time is part of ``decision_seconds``. It also counts decision points at which no arm was free.
+The decisions are measured wall-clock times on this machine; the timelines they produce are
+simulated. The targets are informational: a missed target is printed, never an error. What is
+checked (exit status 1 if not): every run that goes to the end removes every part of its scene
+with no work left, and no arm runs two intervals at once.
 
 Run from the repository root::
 
@@ -37,7 +38,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 from _shared import ROOT, SMOKE_HELP, finish, nearest_rank, run_problems
-
 from engine.actions import Action
 from engine.cell import Arm, Cell, load_cell
 from engine.executor import Outcome
@@ -122,12 +122,13 @@ class Decisions:
 
     def where(self, keep: Sequence[bool]) -> Decisions:
         """Only the decisions whose ``keep`` is true."""
-        return Decisions(*(tuple(v for v, k in zip(getattr(self, f.name), keep) if k) for f in fields(self)))
+        return Decisions(*(tuple(v for v, k in zip(getattr(self, f.name), keep, strict=True) if k)
+                           for f in fields(self)))
 
     @property
     def net(self) -> tuple[float, ...]:
         """Decision times less the executor's time inside them."""
-        return tuple(s - e for s, e in zip(self.seconds, self.executor))
+        return tuple(s - e for s, e in zip(self.seconds, self.executor, strict=True))
 
 
 def run_once(pack: Pack, cell: Cell, scene: Scene, limit: int | None = None) -> tuple[RunResult, Decisions]:
@@ -200,8 +201,9 @@ def hdd_section(pack: Pack, cell: Cell, repeats: int) -> list[str]:
         joined = Decisions.join([d for _, d in runs])
         everything.append(joined)
         run, first = runs[0]
-        print_rows(f"{name}: {len(first.seconds)} decision points per run ({_idle(first)}); makespan {run.makespan:.1f} s (simulated); first run's max "
-                   f"{max(first.seconds) * 1000:.4f} ms", joined, TARGET_HDD_MS)
+        print_rows(f"{name}: {len(first.seconds)} decision points per run ({_idle(first)}); "
+                   f"makespan {run.makespan:.1f} s (simulated); first run's max {max(first.seconds) * 1000:.4f} ms",
+                   joined, TARGET_HDD_MS)
     print_rows("all four scenes", Decisions.join(everything), TARGET_HDD_MS)
     return failures
 

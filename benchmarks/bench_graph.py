@@ -41,8 +41,8 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import networkx as nx
-from _shared import ROOT, SMOKE_HELP, finish, nearest_rank
 
+from _shared import ROOT, SMOKE_HELP, finish, nearest_rank
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.part_graph import PartGraph

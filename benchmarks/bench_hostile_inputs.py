@@ -20,7 +20,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 from _shared import SMOKE_HELP, finish
-
 from engine.pack_loader import validate_pack_file
 
 TARGET_MS = 1000.0

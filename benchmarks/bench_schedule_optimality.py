@@ -56,8 +56,9 @@ from _shared import ROOT, SMOKE_HELP, finish, nearest_rank
 
 try:
     from ortools.sat.python import cp_model
-except ImportError:  # OR-Tools (the "test" and "bench" extras) is not installed
-    cp_model = None
+    ORTOOLS_MISSING = ""
+except ImportError as exc:  # OR-Tools (in the "test" and "bench" extras) is not installed
+    ORTOOLS_MISSING = str(exc)
 
 from engine.actions import Action, ActionFactory
 from engine.cell import Cell, load_cell
@@ -127,9 +128,9 @@ def random_scene(rng: random.Random, min_actions: int, max_actions: int) -> Scen
     parts_total = rng.randint(math.ceil(min_actions / 2), max_actions // 2)
     screws = parts_total - len(FIXED_PARTS)
     cuts = sorted(rng.sample(range(1, screws), len(SCREW_KINDS) - 1))
-    counts = [b - a for a, b in zip([0, *cuts], [*cuts, screws])]
+    counts = [b - a for a, b in zip([0, *cuts], [*cuts, screws], strict=True)]
     parts = [PartInstance.make(label, label, position, extent) for label, (position, extent) in FIXED_PARTS]
-    for (label, host, z, size), count in zip(SCREW_KINDS, counts):
+    for (label, host, z, size), count in zip(SCREW_KINDS, counts, strict=True):
         taken: list[tuple[float, float]] = []
         for k in range(count):
             x, y = _place_screw(rng, host, taken)
@@ -578,9 +579,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    if cp_model is None:
-        print("bench_schedule_optimality: SKIPPED, no figures: OR-Tools is not installed, so there is "
-              "no exact model to compare with; install it (pip install -e '.[test]') and run again.")
+    if ORTOOLS_MISSING:
+        print(f"bench_schedule_optimality: SKIPPED, no figures: OR-Tools is not installed ({ORTOOLS_MISSING}), "
+              "so there is no exact model to compare with; install it (pip install -e '.[test]') and run again.")
         return 0
     wall = time.perf_counter()
     pack, cell = load_pack(PACK), load_cell()

@@ -18,7 +18,7 @@ OWN = {"engine": {"engine"}, "executors": {"engine", "executors"}, "sim": {"engi
 
 def _imports(file: Path) -> set[str]:
     tree = ast.parse(file.read_text())
-    found = set()
+    found: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             found.update(alias.name.split(".")[0] for alias in node.names)

@@ -15,4 +15,4 @@ def test_python_examples_run(page: str) -> None:
     assert blocks
     namespace: dict = {}
     for block in blocks:
-        exec(compile(block, f"{page}", "exec"), namespace)  # noqa: S102 - our own docs
+        exec(compile(block, f"{page}", "exec"), namespace)
