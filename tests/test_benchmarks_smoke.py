@@ -18,13 +18,14 @@ import pytest
 
 from engine.cell import load_cell
 from engine.pack_model import Pack
-from engine.scene import PartInstance, Scene
+from engine.scene import Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
 from executors.kinematic.executor import KinematicExecutor, KinematicSettings
 
 REPO = Path(__file__).resolve().parents[1]
 BENCHMARKS = REPO / "benchmarks"
 SCRIPTS = sorted(p for p in BENCHMARKS.glob("*.py") if not p.name.startswith("_"))
+REMOTE_SCENE = Path(__file__).parent / "data" / "remote_scene.yaml"
 HANG_GUARD_S = 180
 A_FIGURE = re.compile(r"\d+\.\d+|\d{2,}")  # a decimal or a number of two or more digits
 
@@ -78,12 +79,8 @@ def _shared() -> ModuleType:
 
 
 def _remote_run(pack: Pack) -> tuple[RunResult, Scene]:
-    """The minimal pack's remote, two screws in a shell over a board, run on the paper's cell."""
-    scene = Scene((PartInstance.make("screw_1", "screw", (-0.02, 0.0, 0.012), (0.004, 0.004)),
-                   PartInstance.make("screw_2", "screw", (0.02, 0.0, 0.012), (0.004, 0.004)),
-                   PartInstance.make("shell", "shell", (0.0, 0.0, 0.01), (0.06, 0.03)),
-                   PartInstance.make("board", "board", (0.0, 0.0, 0.005), (0.05, 0.025))),
-                  side="front", start=(0.0, -0.25, 0.2), source="remote")
+    """The minimal pack's remote (tests/data/remote_scene.yaml) run on the paper's cell."""
+    scene = load_scene(REMOTE_SCENE, pack)
     cell = load_cell()
     executor = KinematicExecutor(KinematicSettings())
     executor.setup(cell)

@@ -1,4 +1,4 @@
-"""The Python examples in the docs run as written."""
+"""The Python examples in the docs and the README run as written."""
 from __future__ import annotations
 
 import re
@@ -6,13 +6,17 @@ from pathlib import Path
 
 import pytest
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
+REPO = Path(__file__).resolve().parents[1]
+PYTHON_BLOCK = re.compile(r"```python\n(.*?)```", flags=re.S)
+PAGES = sorted(p for p in [REPO / "README.md", *(REPO / "docs").glob("*.md")] if PYTHON_BLOCK.search(p.read_text()))
 
 
-@pytest.mark.parametrize("page", ["rules-api.md"])
-def test_python_examples_run(page: str) -> None:
-    blocks = re.findall(r"```python\n(.*?)```", (DOCS / page).read_text(), flags=re.S)
-    assert blocks
-    namespace: dict = {}
-    for block in blocks:
-        exec(compile(block, f"{page}", "exec"), namespace)
+def test_the_docs_have_python_examples() -> None:
+    assert REPO / "docs" / "rules-api.md" in PAGES  # the rule API's page is made of examples
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_python_examples_run(page: Path) -> None:
+    namespace: dict[str, object] = {}
+    for number, block in enumerate(PYTHON_BLOCK.findall(page.read_text()), start=1):
+        exec(compile(block, f"{page.relative_to(REPO)} (python block {number})", "exec"), namespace)

@@ -7,26 +7,34 @@ import sys
 import zipfile
 from pathlib import Path
 
-from tests.test_cli_validate import REPO
+REPO = Path(__file__).resolve().parents[1]
+CODE = ("egrap", "engine", "executors", "sim")
+DATA = "device_packs"
 
 
-def test_wheel_contains_the_data_and_validates_the_bundled_pack(tmp_path: Path) -> None:
+def _shipped_in_the_checkout() -> set[str]:
+    """What the wheel must hold, read off the source tree: every module, every data file."""
+    modules = {p for folder in CODE for p in (REPO / folder).rglob("*.py")}
+    data = {p for p in (REPO / DATA).rglob("*") if p.is_file() and p.suffix in (".py", ".yaml", ".json")}
+    return {p.relative_to(REPO).as_posix() for p in modules | data if "__pycache__" not in p.parts}
+
+
+def test_wheel_contains_the_code_and_data_and_validates_the_bundled_pack(tmp_path: Path) -> None:
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
                     "-w", str(tmp_path / "dist"), str(REPO)], check=True, capture_output=True, timeout=300)
     (wheel,) = (tmp_path / "dist").glob("egrap-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    for needed in ("device_packs/hdd_3_5/pack.yaml", "device_packs/hdd_3_5/scenes/full_teardown.yaml",
-                   "device_packs/hdd_3_5/tests/l1_lid.yaml", "device_packs/cells/paper_testbed.yaml",
-                   "device_packs/schema/pack.schema.json", "executors/kinematic/executor.py"):
-        assert needed in names
+    needed = _shipped_in_the_checkout()
+    assert f"{DATA}/schema/pack.schema.json" in needed and "engine/scheduler.py" in needed  # the tree was read
+    assert sorted(needed - names) == []
     assert not any(n.startswith(("tests/", "benchmarks/")) for n in names)
     site = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
                    check=True, capture_output=True, timeout=300)
     env = {**os.environ, "PYTHONPATH": str(site), "WHEEL_SITE": str(site)}
-    check_then_run = ("import os, engine; assert engine.__file__.startswith(os.environ['WHEEL_SITE']); "
-                      "from egrap.cli import main; main()")
-    result = subprocess.run([sys.executable, "-c", check_then_run, "validate", "hdd_3_5"], cwd=tmp_path,
-                            env=env, capture_output=True, text=True, timeout=120)
+    check_then_run = ("import os, sys, engine; assert engine.__file__.startswith(os.environ['WHEEL_SITE']); "
+                      "from egrap.cli import main; sys.exit(main())")
+    result = subprocess.run([sys.executable, "-c", check_then_run, "validate", "hdd_3_5"], check=False,
+                            cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "hdd_3_5/pack.yaml: valid" in result.stdout
