@@ -57,14 +57,14 @@ try:
 except ImportError:  # the optional "bench" extra is not installed
     cp_model = None
 
-from engine.actions import Action, ActionFactory
+from engine.actions import Action, ActionFactory, Role
 from engine.cell import Cell, load_cell
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.quality import measure_quality
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
-from engine.timeline import HOLD_TEMPLATES, Interval
+from engine.timeline import Interval
 from engine.workspace import Box, action_boxes, any_overlap
 from executors.kinematic.executor import KinematicExecutor, KinematicSettings
 
@@ -195,10 +195,6 @@ def sole_arms(cell: Cell) -> dict[str, str]:
     return {c: arms[0] for c, arms in shared.items()}
 
 
-def _is_hold_piece(interval: Interval) -> bool:
-    return interval.template in HOLD_TEMPLATES or interval.action.endswith("/holding")
-
-
 def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> RunResult:
     """One run with sequence-independent durations (no travel from the previous pose)."""
     executor = KinematicExecutor(KinematicSettings(include_travel=False))
@@ -229,18 +225,17 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
     factory = ActionFactory(pack, cell.bins)
     parts = {p.id: p for p in scene.instances}
     tasks: dict[str, Task] = {}
-    pieces: dict[str, dict[str, Interval]] = {}
+    pieces: dict[str, dict[Role, Interval]] = {}
     chains: dict[str, list[Interval]] = {}
     resolved: dict[str, Action] = {}
     flips: list[str] = []
     for iv in run.intervals:
-        if _is_hold_piece(iv):
-            operation, piece = iv.action.rsplit("/", 1)
-            pieces.setdefault(operation, {})[piece] = iv
+        if iv.role.is_hold:
+            pieces.setdefault(iv.held, {})[iv.role] = iv  # type: ignore[arg-type]
             continue
         if arm_of[iv.capability] != iv.arm:
             raise RuntimeError(f"{iv.action} ran on {iv.arm}, not on the arm with {iv.capability}")
-        if iv.part is None:  # the reorientation: separated in time from everything, so no boxes
+        if iv.role is Role.REORIENT:  # the reorientation: separated in time from everything, so no boxes
             tasks[iv.action] = Task(iv.action, iv.arm, None, None, iv.duration, iv.start, ())
             flips.append(iv.action)
             continue
@@ -256,7 +251,7 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
     holds: list[Hold] = []
     occupation_of: dict[str, str] = {}  # part -> its holder occupation (first activity)
     for operation, got in pieces.items():
-        op, take, release = tasks[operation], got["hold"], got["unhold"]
+        op, take, release = tasks[operation], got[Role.TAKE_HOLD], got[Role.LET_GO]
         if arm_of[take.capability] != take.arm or take.arm == op.arm:
             raise RuntimeError(f"{operation}: held by {take.arm}, which the model cannot reproduce")
         if abs(take.end - op.start) > TOLERANCE or abs(release.start - op.end) > TOLERANCE:

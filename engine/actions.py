@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 from types import MappingProxyType
 from typing import Any, Mapping
 
@@ -11,11 +12,45 @@ from engine.pack_model import Pack, RetryPolicy, Step, Template
 from engine.part_graph import PartGraph
 from engine.scene import PartInstance
 
-HOLD_TEMPLATE, RELEASE_TEMPLATE = "hold", "unhold"  # the holding arm's take-hold and let-go actions
-HOLDING_SUFFIX = "/holding"  # interval id suffix while the holding arm waits out the operation
 _PART_RELATIVE = {"approach", "retract", "pick"}
 HOLD_CLEARANCE = 0.05  # m above the hold point the holding arm approaches from and retracts to
 _AT_PART = {"align", "seat", "rotate"}
+
+
+class Role(StrEnum):
+    """What an action (or a timeline interval) is to the run: code reads this, never the id."""
+
+    OPERATE = "operate"      # an arm works a part with one of the pack's templates
+    TAKE_HOLD = "take_hold"  # the holding arm takes hold before a held operation
+    HOLDING = "holding"      # the holding arm holds while the operation runs (timeline only)
+    LET_GO = "let_go"        # the holding arm lets go after it
+    REORIENT = "reorient"    # the whole device is turned from one side to another
+
+    @property
+    def is_hold(self) -> bool:
+        return self in (Role.TAKE_HOLD, Role.HOLDING, Role.LET_GO)
+
+
+# the names people read for the holding arm's pieces (ids and the template column, never parsed)
+_PIECE_NAMES = {Role.TAKE_HOLD: "hold", Role.HOLDING: "holding", Role.LET_GO: "unhold"}
+
+
+def piece_name(role: Role) -> str:
+    """The readable name of a hold piece: ``hold``, ``holding`` or ``unhold``."""
+    return _PIECE_NAMES[role]
+
+
+@dataclass(frozen=True, slots=True)
+class Turn:
+    """A reorientation of the device from one side to another."""
+
+    from_side: str
+    to_side: str
+
+    @property
+    def name(self) -> str:
+        """How people read it, in reports and among the blocked: ``device:<from>-><to>``."""
+        return f"device:{self.from_side}->{self.to_side}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,16 +86,21 @@ class Action:
     label: str | None
     target: Vec3
     attempt: int = 0
+    role: Role = Role.OPERATE
+    turn: Turn | None = None   # set for a reorientation
+    held: str | None = None    # for a hold piece: the id of the operation it holds
+    base_id: str = ""          # the id without the try suffix: one for every try of an action
 
-    @property
-    def base_id(self) -> str:
-        """The id without the try suffix: the same for every try of one action."""
-        return self.id[:-len(f"#{self.attempt + 1}")] if self.attempt else self.id
+    def __post_init__(self) -> None:
+        if not self.base_id:
+            object.__setattr__(self, "base_id", self.id)
 
     def as_dict(self) -> dict[str, Any]:
         return {
             "id": self.id, "template": self.template, "capability": self.capability,
-            "part": self.part, "label": self.label, "attempt": self.attempt,
+            "part": self.part, "label": self.label, "attempt": self.attempt, "role": self.role.value,
+            **({"from_side": self.turn.from_side, "to_side": self.turn.to_side} if self.turn else {}),
+            **({"held": self.held} if self.held else {}),
             "target": list(self.target),
             "hold": None if self.hold is None else {"capability": self.hold.capability,
                                                     "pose": list(self.hold.pose)},
@@ -105,8 +145,9 @@ class ActionFactory:
         if reorientation is None:
             raise PreconditionError(f"pack '{self.pack.name}' has no reorientation from '{from_side}' "
                                     f"to '{to_side}'")
+        turn = Turn(from_side, to_side)
         return (self.resolve(self.pack.templates[reorientation.template], None, attempt,
-                             position=device_position, name=f"device:{from_side}->{to_side}"),)
+                             position=device_position, turn=turn),)
 
     def hold_pair(self, action: Action) -> tuple[Action, Action]:
         """The other arm's actions around a held operation: take hold, then let go."""
@@ -116,12 +157,16 @@ class ActionFactory:
         take = (ResolvedStep("approach", above, MappingProxyType({})), ResolvedStep("pick", pose, MappingProxyType({})))
         let_go = (ResolvedStep("release", pose, MappingProxyType({})), ResolvedStep("retract", above, MappingProxyType({})))
         common = dict(capability=action.hold.capability, retry=RetryPolicy(), hold=None, part=action.part,
-                      label=action.label, target=pose, attempt=action.attempt)
-        return (Action(f"{action.id}/{HOLD_TEMPLATE}", HOLD_TEMPLATE, steps=take, **common),  # type: ignore[arg-type]
-                Action(f"{action.id}/{RELEASE_TEMPLATE}", RELEASE_TEMPLATE, steps=let_go, **common))  # type: ignore[arg-type]
+                      label=action.label, target=pose, attempt=action.attempt, held=action.id)
+
+        def piece(role: Role, steps: tuple[ResolvedStep, ...]) -> Action:
+            name = piece_name(role)
+            return Action(f"{action.id}/{name}", name, steps=steps, role=role,  # type: ignore[arg-type]
+                          base_id=f"{action.base_id}/{name}", **common)
+        return piece(Role.TAKE_HOLD, take), piece(Role.LET_GO, let_go)
 
     def resolve(self, template: Template, part: PartInstance | None, attempt: int = 0, *,
-                position: Vec3 | None = None, name: str | None = None) -> Action:
+                position: Vec3 | None = None, turn: Turn | None = None) -> Action:
         """``template`` at ``part`` (or at ``position``), shifted by the retry offset of ``attempt``."""
         origin: Vec3 = part.position if part is not None else position  # type: ignore[assignment]
         orientation: Quat = part.orientation if part is not None else IDENTITY
@@ -134,11 +179,13 @@ class ActionFactory:
         hold = None
         if template.hold is not None:
             hold = ResolvedHold(template.hold.capability, add(origin, rotate(orientation, template.hold.offset)))
-        ident = name or (part.id if part is not None else "device")
+        ident = part.id if part is not None else turn.name if turn is not None else "device"
+        base_id = f"{ident}/{template.name}"
         suffix = f"#{attempt + 1}" if attempt else ""
-        return Action(f"{ident}/{template.name}{suffix}", template.name, template.capability, tuple(steps),
+        return Action(f"{base_id}{suffix}", template.name, template.capability, tuple(steps),
                       template.retry, hold, part.id if part else None, part.label if part else None,
-                      base, attempt)
+                      base, attempt, Role.REORIENT if turn is not None else Role.OPERATE, turn,
+                      base_id=base_id)
 
     def _pose(self, step: Step, base: Vec3, orientation: Quat, here: Vec3 | None) -> Vec3 | None:
         params = step.params

@@ -79,7 +79,7 @@ def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = 
                            f"to '{turn_to}'" for p in pending[turn_to]}
             break
         actions = factory.for_reorientation(side, turn_to, centroid(visible, (0.0, 0.0, 0.0)))
-        steps.append(PlanStep("reorient", f"device:{side}->{turn_to}", None, None, side, actions))
+        steps.append(PlanStep("reorient", actions[0].turn.name, None, None, side, actions))  # type: ignore[union-attr]
         side = turn_to
         visible = pending.pop(side)
         observe(visible)

@@ -6,12 +6,12 @@ from typing import Iterable, Mapping
 
 import networkx as nx
 
-from engine.actions import HOLDING_SUFFIX, RELEASE_TEMPLATE
+from engine.actions import Role
 from engine.cell import Cell
 from engine.part_graph import Edge
 from engine.timeline import Interval
 
-DEVICE = "device"
+Node = str | tuple[str, float]  # a part id, or a reorientation: (its name, its start)
 
 
 @dataclass(frozen=True)
@@ -48,12 +48,12 @@ class ScheduleQuality:
 
 
 def _is_wait(interval: Interval) -> bool:
-    return interval.action.endswith(HOLDING_SUFFIX)
+    return interval.role is Role.HOLDING
 
 
 def _counts(interval: Interval) -> bool:
     """Work that delays what comes after: not waiting while holding, not letting go."""
-    return not _is_wait(interval) and interval.template != RELEASE_TEMPLATE
+    return interval.role not in (Role.HOLDING, Role.LET_GO)
 
 
 def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: Cell) -> ScheduleQuality:
@@ -69,21 +69,21 @@ def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: 
     idle = {arm: makespan - busy[arm] for arm in cell.arms}
     work = [i for i in intervals if _counts(i)]
 
-    def node(i: Interval) -> str:
-        return i.part if i.part is not None else f"{DEVICE}@{i.start}"
+    def node(i: Interval) -> Node:
+        return (i.action, i.start) if i.role is Role.REORIENT or i.part is None else i.part
 
-    weight: dict[str, float] = {}
-    arms_of: dict[str, set[str]] = {}
+    weight: dict[Node, float] = {}
+    arms_of: dict[Node, set[str]] = {}
     for i in work:
         weight[node(i)] = weight.get(node(i), 0.0) + i.duration
         arms_of.setdefault(node(i), set()).add(i.arm)
     dag = nx.DiGraph()
     dag.add_nodes_from(weight)
     dag.add_edges_from((e.source, e.target) for e in edges if e.source in weight and e.target in weight)
-    first_start = {}
+    first_start: dict[Node, float] = {}
     for i in work:
         first_start[node(i)] = min(first_start.get(node(i), i.start), i.start)
-    for flip in (n for n in weight if n.startswith(f"{DEVICE}@")):
+    for flip in (n for n in weight if isinstance(n, tuple)):
         for other in weight:
             if other != flip:
                 dag.add_edge(*((other, flip) if first_start[other] < first_start[flip] else (flip, other)))

@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
-from engine.actions import HOLD_TEMPLATE, HOLDING_SUFFIX, Action, ActionFactory
+from engine.actions import Action, ActionFactory, Role, Turn
 from engine.cell import Arm, Cell
 from engine.executor import Executor, Outcome
 from engine.geometry import Vec3, add, rotate
@@ -25,7 +25,7 @@ from engine.part_graph import Edge, PartGraph
 from engine.sides import centroid, next_side, sides_in_order, split_by_side
 from engine.scene import PartInstance, Scene
 from engine.sequencer import remaining_work
-from engine.timeline import Interval, action_category
+from engine.timeline import Interval
 from engine.workspace import Box, action_boxes, any_overlap
 
 
@@ -217,7 +217,7 @@ class Scheduler:
         turn_to = next_side(self.pack, self.side, self.pending)
         if turn_to is None or self.turn_stopped or len(free) < len(self.arms):
             return []
-        name = f"device:{self.side}->{turn_to}"
+        name = Turn(self.side, turn_to).name
         if self.pack.reorientation(self.side, turn_to) is None:
             self.turn_stopped = (name, f"pack '{self.pack.name}' has no reorientation from '{self.side}' "
                                        f"to '{turn_to}'")
@@ -235,11 +235,8 @@ class Scheduler:
     def _run_action(self, arm: str, action: Action, start: float) -> Outcome:
         outcome = self.executor.execute(self.arms[arm], action, self.pose[arm])
         self.pose[arm] = outcome.end_pose or self.pose[arm]
-        self.intervals.append(Interval(arm, action.id, action.template, action.capability, action.part,
-                                       action_category(action),
-                                       start, start + outcome.duration,
-                                       "success" if outcome.success else outcome.reason.value,  # type: ignore[union-attr]
-                                       action.attempt))
+        self.intervals.append(Interval.of(arm, action, start, start + outcome.duration,
+                                          "success" if outcome.success else outcome.reason.value))  # type: ignore[union-attr]
         return outcome
 
     def _start(self, start: _Start) -> None:
@@ -271,8 +268,7 @@ class Scheduler:
     def _release(self, holder: str, held: Action, let_go: Action, since: float, until: float) -> None:
         """Record the holding interval, then let go; the holder frees up when the release ends."""
         if until > since:
-            self.intervals.append(Interval(holder, f"{held.id}{HOLDING_SUFFIX}", HOLD_TEMPLATE, held.hold.capability,  # type: ignore[union-attr]
-                                           held.part, "hold", since, until, "success", held.attempt))
+            self.intervals.append(Interval.holding(holder, held, since, until))
         release = self._run_action(holder, let_go, until)
         self.free_at[holder] = until + release.duration
         self._push(self.free_at[holder], "free", holder)
@@ -290,7 +286,7 @@ class Scheduler:
             self._finish_reorientation(job, action, outcome)
         elif outcome.success:
             self._advance(job.part, len(job.outcomes))
-        elif action.template == HOLD_TEMPLATE:
+        elif action.role is Role.TAKE_HOLD:
             self._hold_failed(job.part, job.actions[0], outcome)
         else:
             self._failed(job.part, action, outcome, succeeded=len(job.outcomes) - 1)
@@ -345,8 +341,8 @@ class Scheduler:
             if (not retry.on or reason in retry.on) and action.attempt + 1 < retry.tries:
                 self.turn_attempt = action.attempt + 1
             else:
-                self.turn_stopped = (action.base_id.split("/")[0], f"{action.template} failed: {reason} "
-                                                                   f"on try {action.attempt + 1} of {retry.tries}")
+                self.turn_stopped = (action.turn.name, f"{action.template} failed: {reason} "  # type: ignore[union-attr]
+                                                       f"on try {action.attempt + 1} of {retry.tries}")
             return
         self.side, self.turn_attempt = job.to_side, 0  # type: ignore[assignment]
         self.visible = self.pending.pop(self.side, [])

@@ -6,15 +6,15 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-from engine.actions import HOLD_TEMPLATE, RELEASE_TEMPLATE, Action
+from engine.actions import Action, Role, piece_name
 
 
 def action_category(action: Action) -> str:
-    """unscrew, remove, drop, reorient or hold, read off the primitives (never the names)."""
+    """unscrew, remove, drop, reorient or hold, read off the role and the primitives (never the names)."""
     primitives = {s.primitive for s in action.steps}
-    if action.template in (HOLD_TEMPLATE, RELEASE_TEMPLATE):
+    if action.role.is_hold:
         return "hold"
-    if "flip" in primitives:
+    if action.role is Role.REORIENT or "flip" in primitives:
         return "reorient"
     if "rotate" in primitives:
         return "unscrew"
@@ -27,6 +27,8 @@ def action_category(action: Action) -> str:
 
 @dataclass(frozen=True, slots=True)
 class Interval:
+    """One stretch of one arm's time. ``action`` is an id for people; code reads the typed fields."""
+
     arm: str
     action: str
     template: str
@@ -37,6 +39,25 @@ class Interval:
     end: float
     outcome: str  # "success" or a failure reason
     attempt: int = 0
+    role: Role = Role.OPERATE
+    from_side: str | None = None  # a reorientation's sides
+    to_side: str | None = None
+    held: str | None = None       # a hold piece's operation (its action id)
+
+    @classmethod
+    def of(cls, arm: str, action: Action, start: float, end: float, outcome: str) -> "Interval":
+        """The interval ``arm`` spent on ``action``, its typed fields copied from the action."""
+        turn = action.turn
+        return cls(arm, action.id, action.template, action.capability, action.part, action_category(action),
+                   start, end, outcome, action.attempt, action.role,
+                   turn.from_side if turn else None, turn.to_side if turn else None, action.held)
+
+    @classmethod
+    def holding(cls, arm: str, held: Action, start: float, end: float) -> "Interval":
+        """The holding arm's wait while ``held`` (an operation with a hold) runs."""
+        name = piece_name(Role.HOLDING)
+        return cls(arm, f"{held.id}/{name}", name, held.hold.capability, held.part,  # type: ignore[union-attr]
+                   "hold", start, end, "success", held.attempt, Role.HOLDING, held=held.id)
 
     @property
     def duration(self) -> float:

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from engine.actions import ActionFactory
+from engine.actions import ActionFactory, Role
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
 from engine.quality import measure_quality
@@ -97,9 +97,10 @@ def test_concurrent_actions_never_share_workspace(hdd_pack: Pack, cell: Cell, sc
 def test_a_held_unscrew_reserves_both_arms(hdd_pack: Pack, cell: Cell) -> None:
     result = run(hdd_pack, cell, "l2_internals")
     op = next(i for i in result.intervals if i.template == "unscrew_held")
-    holding = next(i for i in result.intervals if i.action == f"{op.action}/holding")
-    take = next(i for i in result.intervals if i.action == f"{op.action}/hold")
-    release = next(i for i in result.intervals if i.action == f"{op.action}/unhold")
+    pieces = {i.role: i for i in result.intervals if i.held == op.action}
+    assert set(pieces) == {Role.TAKE_HOLD, Role.HOLDING, Role.LET_GO}
+    take, holding, release = pieces[Role.TAKE_HOLD], pieces[Role.HOLDING], pieces[Role.LET_GO]
+    assert all(i.part == op.part and i.category == "hold" for i in pieces.values())
     assert holding.arm == take.arm == release.arm == "manipulation" and op.arm == "tooling"
     assert take.end == pytest.approx(op.start) and holding.start == pytest.approx(op.start)
     assert holding.end == pytest.approx(op.end) and release.start == pytest.approx(op.end)
@@ -197,7 +198,9 @@ def test_a_hold_on_a_later_action_starts_a_job_of_its_own(tmp_path: Path, cell: 
     result = run(pack, cell, "l1_lid")
     assert result.complete
     held = [i for i in result.intervals if i.part == "screw_1"]
-    assert [i.template for i in held] == ["unscrew", "hold", "unscrew_held", "hold", "unhold", "drop_screw"]
+    assert [(i.role, i.template) for i in held] == [
+        (Role.OPERATE, "unscrew"), (Role.TAKE_HOLD, "hold"), (Role.OPERATE, "unscrew_held"),
+        (Role.HOLDING, "holding"), (Role.LET_GO, "unhold"), (Role.OPERATE, "drop_screw")]
 
 
 def test_a_failed_flip_is_retried_by_its_own_policy(tmp_path: Path, cell: Cell) -> None:
@@ -206,8 +209,9 @@ def test_a_failed_flip_is_retried_by_its_own_policy(tmp_path: Path, cell: Cell) 
                          last_steps + "    retry: {tries: 2, on: [lost_suction], offsets: [[0.002, 0, 0]]}\n")
     result = run(pack, cell, "full_teardown", scripted={"device:top->bottom/flip_over": ["lost_suction"]})
     assert result.complete
-    flips = [(i.action, i.outcome) for i in result.intervals if i.category == "reorient"]
-    assert flips == [("device:top->bottom/flip_over", "lost_suction"), ("device:top->bottom/flip_over#2", "success")]
+    flips = [(i.action, i.outcome, i.from_side, i.to_side) for i in result.intervals if i.role is Role.REORIENT]
+    assert flips == [("device:top->bottom/flip_over", "lost_suction", "top", "bottom"),
+                     ("device:top->bottom/flip_over#2", "success", "top", "bottom")]
 
 
 def test_a_flip_that_fails_for_good_ends_the_run_saying_why(hdd_pack: Pack, cell: Cell) -> None:
@@ -250,7 +254,7 @@ def test_a_part_revealed_on_the_other_side_waits_for_the_flip(hdd_pack: Pack, ce
     underneath = PartInstance.make("hidden_screw", "case_bottom_screw", (0.0, 0.0, 0.028))
     result = run(hdd_pack, cell, "l1_lid", reveals={"screw_1/drop_screw": [underneath]})
     assert result.complete and "hidden_screw" in result.removed
-    flip_end = next(i.end for i in result.intervals if i.category == "reorient")
+    flip_end = next(i.end for i in result.intervals if i.role is Role.REORIENT)
     assert min(i.start for i in result.intervals if i.part == "hidden_screw") >= flip_end
 
 

@@ -1,0 +1,148 @@
+"""Cost as the work grows: plan time and schedule time of one large synthetic drive.
+
+The scene is ``benchmarks/bench_graph.py``'s synthetic drive with the hdd_3_5 rule mix: one lid
+(and one case) over a grid of L2 modules (platter holder, platter, actuator, their screws) and L3
+PCBs with their screws, about N instances in all. For each size it measures, in a fresh process:
+
+1. plan: ``engine.planner.plan_scene`` (part graph, sequencer, action factory) for the whole
+   scene, both sides, in wall-clock seconds;
+2. schedule: ``engine.scheduler.Scheduler.run`` over the kinematic executor (default settings,
+   travel included) on the paper's cell, in wall-clock seconds; the makespan it prints is
+   simulated. The synthetic drive is metres wide, so both arms' ``reach`` is widened to cover it
+   (every other figure of the cell is the paper's);
+3. the process's peak resident memory (``resource.getrusage``) after both.
+
+Targets: at 10,000 parts, plan <= 2 s and schedule <= 10 s. Nothing is asserted.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/bench_scale.py            # 100, 1,000 and 10,000 parts
+    .venv/bin/python benchmarks/bench_scale.py --smoke    # 100 and 1,000 only (a few seconds)
+    .venv/bin/python benchmarks/bench_scale.py --sizes 500,2000
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import multiprocessing
+import platform
+import resource
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # runnable from a checkout without an install
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks.bench_graph import PACK, synthetic_scene  # noqa: E402
+from engine.cell import Cell, load_cell  # noqa: E402
+from engine.pack_loader import load_pack  # noqa: E402
+from engine.planner import plan_scene  # noqa: E402
+from engine.scene import Scene  # noqa: E402
+from engine.scheduler import Scheduler  # noqa: E402
+from executors.kinematic.executor import KinematicExecutor  # noqa: E402
+
+SIZES = (100, 1_000, 10_000)
+SMOKE_SIZES = (100, 1_000)
+START = (0.0, -0.25, 0.20)
+TARGET_PLAN_S, TARGET_SCHEDULE_S, TARGET_AT = 2.0, 10.0, 10_000
+
+
+@dataclasses.dataclass(frozen=True)
+class Figures:
+    size: int
+    parts: int
+    plan_s: float
+    planned: int
+    schedule_s: float
+    removed: int
+    complete: bool
+    makespan_s: float
+    decisions: int
+    peak_rss_mib: float
+
+
+def reaching_cell(scene: Scene) -> Cell:
+    """The default cell with every arm's reach widened to the farthest part (nothing else changed)."""
+    cell = load_cell()
+    arms = {}
+    for name, arm in cell.arms.items():
+        farthest = max(math.dist(arm.base, p.position) for p in scene.instances)
+        arms[name] = dataclasses.replace(arm, reach=max(arm.reach, farthest + 0.5))
+    return dataclasses.replace(cell, arms=arms)
+
+
+def _peak_rss_mib() -> float:
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux, bytes on macOS
+    return rss / (1024 * 1024) if sys.platform == "darwin" else rss / 1024
+
+
+def measure(size: int) -> Figures:
+    """Plan and schedule one synthetic drive of about ``size`` parts (meant for a fresh process)."""
+    pack = load_pack(PACK)
+    scene = Scene(tuple(synthetic_scene(size)), "top", START)
+    cell = reaching_cell(scene)
+
+    started = time.perf_counter()
+    plan = plan_scene(pack, scene, cell.bins)
+    plan_s = time.perf_counter() - started
+
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    started = time.perf_counter()
+    result = Scheduler(pack, cell, executor).run(scene)
+    schedule_s = time.perf_counter() - started
+    return Figures(size, len(scene.instances), plan_s, len(plan.part_order), schedule_s, len(result.removed),
+                   result.complete, result.makespan, len(result.decision_seconds), _peak_rss_mib())
+
+
+def print_table(rows: list[Figures]) -> None:
+    print(f"{'size':>7} {'parts':>7} {'plan s':>8} {'planned':>8} {'schedule s':>11} {'removed':>8} "
+          f"{'complete':>9} {'makespan s (sim.)':>18} {'decisions':>10} {'peak RSS MiB':>13}")
+    for r in rows:
+        print(f"{r.size:>7} {r.parts:>7} {r.plan_s:>8.3f} {r.planned:>8} {r.schedule_s:>11.3f} {r.removed:>8} "
+              f"{str(r.complete):>9} {r.makespan_s:>18.1f} {r.decisions:>10} {r.peak_rss_mib:>13.1f}")
+    at_target = [r for r in rows if r.size == TARGET_AT]
+    for r in at_target:
+        print(f"\nat {TARGET_AT:,} parts: plan {r.plan_s:.2f} s (target <= {TARGET_PLAN_S:.0f} s), "
+              f"schedule {r.schedule_s:.2f} s (target <= {TARGET_SCHEDULE_S:.0f} s)")
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--smoke", action="store_true", help="100 and 1,000 parts only (a few seconds)")
+    parser.add_argument("--sizes", help="comma-separated scene sizes in parts "
+                        f"(default: {','.join(map(str, SIZES))})")
+    args = parser.parse_args(argv)
+    if args.smoke and args.sizes:
+        parser.error("--smoke and --sizes cannot be combined")
+    if args.sizes:
+        try:
+            args.sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+        except ValueError:
+            parser.error(f"--sizes must be comma-separated integers, not '{args.sizes}'")
+        if not args.sizes or min(args.sizes) < 50:
+            parser.error("--sizes needs at least one size, each of 50 parts or more")
+    else:
+        args.sizes = list(SMOKE_SIZES if args.smoke else SIZES)
+    return args
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    print(f"eGRAP scale benchmark: pack {PACK}, kinematic executor (simulated makespans), "
+          f"Python {platform.python_version()}, {platform.machine()} {platform.system()}")
+    context = multiprocessing.get_context("spawn")
+    rows = []
+    for size in args.sizes:  # a fresh process per size keeps the memory figures apart
+        with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+            rows.append(pool.submit(measure, size).result())
+    print_table(rows)
+
+
+if __name__ == "__main__":
+    main()
