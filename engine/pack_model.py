@@ -101,6 +101,19 @@ class RetryPolicy:
     on: frozenset[str] = frozenset()
     offsets: tuple[Vec3, ...] = ()
 
+    def may_retry(self, reason: str, attempt: int) -> bool:
+        """Whether a failure for ``reason`` on try ``attempt`` (0 is the first) may be tried again:
+        the reason is one the policy retries (an empty ``on`` retries any) and a try is left."""
+        return (not self.on or reason in self.on) and self.has_try_after(attempt)
+
+    def has_try_after(self, attempt: int) -> bool:
+        """Whether the policy allows another try after try ``attempt`` (0 is the first)."""
+        return attempt + 1 < self.tries
+
+    def gave_up(self, what: str, reason: str, attempt: int) -> str:
+        """The sentence for a failure that is not retried."""
+        return f"{what} failed: {reason} on try {attempt + 1} of {self.tries}"
+
     def offset_for(self, attempt: int) -> Vec3:
         """Pose offset for ``attempt`` (0 is the first try, which has none)."""
         if attempt == 0 or not self.offsets:

@@ -11,7 +11,7 @@ from engine.pack_model import Pack
 from engine.part_graph import PartGraph
 from engine.planner import plan_scene
 from engine.scene import Scene, instances_from_data, load_scene
-from engine.sides import sides_in_order
+from engine.sides import side_problem
 from engine.schema_check import check_shape
 from engine.yaml_source import Document, JsonPath, format_path, load_document
 
@@ -76,10 +76,9 @@ class _TestCase:
             if problems:
                 raise InvalidInputError(problems)
             self.start, self.side = (0.0, 0.0, 0.0), raw.get("side")
-        sides = sides_in_order(pack)
-        if self.side is not None and self.side not in sides:
-            raise InvalidInputError([document.problem((*self.path, "side"), f"side '{self.side}' is not a side of "
-                                                      f"pack '{pack.name}' (sides: {', '.join(sides)})")])
+        wrong_side = None if self.side is None else side_problem(pack, self.side)
+        if wrong_side:
+            raise InvalidInputError([document.problem((*self.path, "side"), wrong_side)])
         self.graph.add(parts)
 
     def fail(self, path: JsonPath, expected: str, got: str) -> None:

@@ -73,6 +73,8 @@ class PartGraph:
         self.blocked: dict[str, str] = {}
         self.failures: dict[str, list[str]] = {}
         self._departed: dict[tuple[str, str], set[str]] = {}  # edges that left with their parts
+        self.edge_version = 0  # changes whenever a present part's chain of successors may have changed
+        self._ready_changes: set[str] | None = None  # parts whose readiness may have changed, if tracked
 
     # -- queries -----------------------------------------------------------------------------
     def __contains__(self, part_id: object) -> bool:
@@ -97,6 +99,15 @@ class PartGraph:
         return sorted(Edge(a, part_id, tuple(sorted(self.graph[a][part_id]["rules"])))
                       for a in self.graph.predecessors(part_id))
 
+    def why_not_ready(self, part_id: str) -> str | None:
+        """Why a present part is not ready (blocked, or what must still go first); None if it is.
+        The one explanation the planner and the scheduler both give."""
+        self._require(part_id)
+        if part_id in self.blocked:
+            return f"blocked: {self.blocked[part_id]}"
+        waits = [e.source for e in self.predecessors(part_id)]
+        return f"waits for {', '.join(waits)}" if waits else None
+
     def edges(self) -> list[Edge]:
         return sorted(Edge(a, b, tuple(sorted(d["rules"]))) for a, b, d in self.graph.edges(data=True))
 
@@ -107,6 +118,21 @@ class PartGraph:
         for a, b, data in self.graph.edges(data=True):
             record.setdefault((a, b), set()).update(data["rules"])
         return sorted(Edge(a, b, tuple(sorted(rules))) for (a, b), rules in record.items())
+
+    def track_ready_changes(self) -> None:
+        """From now on, note every part whose readiness may change (see ``take_ready_changes``)."""
+        self._ready_changes = set()
+
+    def take_ready_changes(self) -> set[str]:
+        """The parts whose readiness may have changed since the last call (present or not)."""
+        if self._ready_changes is None:
+            raise EgrapError("ready changes are not tracked on this graph: call track_ready_changes() first")
+        changed, self._ready_changes = self._ready_changes, set()
+        return changed
+
+    def _note(self, part_ids: Iterable[str]) -> None:
+        if self._ready_changes is not None:
+            self._ready_changes.update(part_ids)
 
     # -- updates -----------------------------------------------------------------------------
     def add(self, parts: Iterable[PartInstance]) -> None:
@@ -130,6 +156,8 @@ class PartGraph:
         ids = [part.id for part in new]
         self.graph.add_nodes_from(ids)
         self._ready.update(ids)
+        self._note(ids)
+        self.edge_version += 1
         for rule in self.rules:
             mine = [part for label in sorted(rule.labels & by_label.keys()) for part in by_label[label]]
             if mine:
@@ -151,6 +179,8 @@ class PartGraph:
             for a, data in self.graph.pred[part_id].items():
                 departed[(a, part_id)] = data["rules"]
             touched.update(successors)
+            if self.graph.pred[part_id]:
+                self.edge_version += 1  # the parts before it lose a link of their chains
             self.graph.remove_node(part_id)
             self._ready.discard(part_id)
             self.blocked.pop(part_id, None)
@@ -162,6 +192,8 @@ class PartGraph:
                 self._apply(rule.name, rule.on_removed(self.index, gone))
         newly = {p for p in touched if p in self.index and self._is_free(p)}
         self._ready |= newly
+        self._note(ids)
+        self._note(newly)
         return newly
 
     def mark_failed(self, part_id: str, reason: str) -> int:
@@ -175,6 +207,7 @@ class PartGraph:
         self._require(part_id)
         self.blocked[part_id] = reason
         self._ready.discard(part_id)
+        self._note((part_id,))
 
     # -- internals ---------------------------------------------------------------------------
     def _require(self, part_id: str) -> None:
@@ -186,6 +219,9 @@ class PartGraph:
 
     def _apply(self, rule: str, delta: EdgeDelta) -> None:
         graph = self.graph
+        if delta.add or delta.remove:
+            self.edge_version += 1
+            self._note(b for _, b in delta.add | delta.remove)
         for a, b in delta.remove:
             rules = graph[a][b]["rules"]
             rules.discard(rule)

@@ -10,7 +10,7 @@ from engine.pack_model import Pack
 from engine.part_graph import Edge, PartGraph
 from engine.scene import PartInstance, Scene
 from engine.sequencer import Sequencer
-from engine.sides import centroid, next_side, sides_in_order, split_by_side
+from engine.sides import centroid, next_side, split_by_side, starting_side
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = 
     ``blocked`` parts (part -> why) are never planned and hold up what comes after them."""
     factory = ActionFactory(pack, bin_poses)
     sequencer = Sequencer(pack)
-    side = scene.side or sides_in_order(pack)[0]
+    side = starting_side(pack, scene.side)
     pending = split_by_side(pack, scene.instances)
     graph = PartGraph(pack)
     steps: list[PlanStep] = []
@@ -83,14 +83,8 @@ def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = 
         side = turn_to
         visible = pending.pop(side)
         observe(visible)
-    unfinished = {p: _why_stuck(graph, p) for p in sorted(graph.graph.nodes)}
+    unfinished = {p: graph.why_not_ready(p) or "not reachable from the current side" for p in sorted(graph.graph.nodes)}
     unfinished.update({p.id: f"on side '{s}', never reached" for s, parts in pending.items() for p in parts})
     unfinished.update(stuck)
     return Plan(pack.name, scene.instances, tuple(graph.edge_record()), initial_ready, tuple(steps), unfinished)
 
-
-def _why_stuck(graph: PartGraph, part_id: str) -> str:
-    if part_id in graph.blocked:
-        return f"blocked: {graph.blocked[part_id]}"
-    waits = [e.source for e in graph.predecessors(part_id)]
-    return f"waits for {', '.join(waits)}" if waits else "not reachable from the current side"

@@ -10,6 +10,7 @@ from engine.geometry import IDENTITY, Footprint, Quat, Vec3, yaw_of
 from engine.pack_checks import check_version
 from engine.pack_model import Pack
 from engine.schema_check import check_shape
+from engine.sides import side_problem
 from engine.suggest import did_you_mean
 from engine.yaml_source import SCENE_LIMITS, Document, JsonPath, load_document, parse_document
 
@@ -101,11 +102,10 @@ def scene_from_document(document: Document, pack: Pack) -> Scene:
         raise InvalidInputError(problems)
     data: dict[str, Any] = document.data
     instances, problems = instances_from_data(document, pack)
-    sides = sorted({layer.side for layer in pack.layers})
     side = data.get("side")
-    if side is not None and side not in sides:
-        problems.append(document.problem(("side",), f"side '{side}' is not a side of pack '{pack.name}' "
-                                         f"(sides: {', '.join(sides)}){did_you_mean(side, sides)}"))
+    wrong_side = None if side is None else side_problem(pack, side)
+    if wrong_side:
+        problems.append(document.problem(("side",), wrong_side))
     if problems:
         raise InvalidInputError(problems)
     return Scene(instances, side, tuple(data.get("start", (0.0, 0.0, 0.0))), document.file)  # type: ignore[arg-type]

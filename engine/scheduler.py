@@ -2,7 +2,11 @@
 
 At every decision point (an arm frees up, the graph changes) it takes the ready
 parts, filters their next actions by each free arm's capabilities, and assigns
-the best by class priority, retries last, critical path, then short move. Two
+the best by the pack's tie-breaks (``engine.sequencer.OrderingPolicy``, the same
+ordering ``egrap plan`` uses), retries after fresh work, travel for ``short_move``,
+then id and arm. Ready parts wait in an index kept up to date as the graph
+changes, grouped by key and on a grid, so a decision looks at a few parts, not
+all of them. Two
 jobs run at once only if their parts are independent in the graph and their
 workspaces (tool-swept boxes plus the cell's margin) do not overlap. A template
 that needs a hold reserves a second arm around the operation (hold-operate).
@@ -14,7 +18,7 @@ import itertools
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Iterable, Mapping
+from typing import Iterable, Iterator, Mapping
 
 from engine.actions import Action, ActionFactory, Role, Turn
 from engine.cell import Arm, Cell
@@ -22,9 +26,10 @@ from engine.executor import Executor, Outcome
 from engine.geometry import Vec3, add, rotate
 from engine.pack_model import Pack
 from engine.part_graph import Edge, PartGraph
-from engine.sides import centroid, next_side, sides_in_order, split_by_side
+from engine.sides import centroid, next_side, split_by_side, starting_side
 from engine.scene import PartInstance, Scene
-from engine.sequencer import remaining_work
+from engine.sequencer import OrderingPolicy, WorkCache
+from engine.spatial import PointGrid
 from engine.timeline import Interval
 from engine.workspace import Box, action_boxes, any_overlap
 
@@ -55,6 +60,40 @@ class _Job:
     boxes: tuple[Box, ...]
     to_side: str | None = None  # set for a reorientation
     outcomes: list[tuple[Action, Outcome]] = field(default_factory=list)
+
+
+Group = tuple[tuple[int, ...], int, str]  # (OrderingPolicy.part_key, try, template of the next job)
+
+
+class _ReadyParts:
+    """The ready parts no arm is working on, by group, each at the target its next try aims for."""
+
+    def __init__(self) -> None:
+        self.group_of: dict[str, Group] = {}
+        self.groups: dict[Group, PointGrid[str]] = {}
+
+    def put(self, part_id: str, group: Group, target: Vec3) -> None:
+        self.drop(part_id)
+        self.group_of[part_id] = group
+        grid = self.groups.get(group)
+        if grid is None:
+            grid = self.groups[group] = PointGrid()
+        grid.insert(part_id, target)
+
+    def drop(self, part_id: str) -> None:
+        group = self.group_of.pop(part_id, None)
+        if group is not None:
+            grid = self.groups[group]
+            grid.remove(part_id)
+            if not len(grid):
+                del self.groups[group]
+
+    def levels(self) -> list[tuple[tuple[tuple[int, ...], int], list[tuple[str, PointGrid[str]]]]]:
+        """(part key, try) levels, best first, each with its templates' grids."""
+        by_level: dict[tuple[tuple[int, ...], int], list[tuple[str, PointGrid[str]]]] = {}
+        for (key, attempt, template), grid in self.groups.items():
+            by_level.setdefault((key, attempt), []).append((template, grid))
+        return sorted(by_level.items(), key=lambda item: item[0])
 
 
 @dataclass(frozen=True)
@@ -95,6 +134,7 @@ class Scheduler:
         self.pack, self.cell, self.executor = pack, cell, executor
         self.factory = factory or ActionFactory(pack, cell.bins)
         self.arms: dict[str, Arm] = dict(cell.arms)
+        self.policy = OrderingPolicy(pack)
 
     # -- the run ---------------------------------------------------------------------------------
     def run(self, scene: Scene) -> RunResult:
@@ -109,7 +149,12 @@ class Scheduler:
 
     def _reset(self, scene: Scene) -> None:
         self.graph = PartGraph(self.pack)
-        self.side = scene.side or sides_in_order(self.pack)[0]
+        self.graph.track_ready_changes()
+        self.work = WorkCache(self.graph)
+        self.queue = _ReadyParts()
+        self.queued_with = -1  # the work version the queue's keys were made with
+        self.dirty: set[str] = set()  # parts whose place in the queue may have changed
+        self.side = starting_side(self.pack, scene.side)
         self.pending = split_by_side(self.pack, scene.instances)
         self.visible = self.pending.pop(self.side, [])
         self.graph.add(self.visible)
@@ -143,34 +188,80 @@ class Scheduler:
         for start in decided:
             self._start(start)
 
-    def _candidates(self, free: list[str]) -> list[tuple[tuple, str, str, str | None]]:
-        """(key, arm, part, holding arm) for every free arm that could take a ready part's next job,
-        best first; keys come from the templates and the part's pose, nothing is resolved yet."""
-        running_parts = {job.part for job in self.running.values()}
-        ready = [p for p in self.graph.ready if p not in running_parts]
-        work = remaining_work(self.graph, ready)
-        found = []
-        for part_id in ready:
-            part = self.graph.instance(part_id)
-            progress = self.progress.setdefault(part_id, _Progress())
-            label = self.pack.labels[part.label]
-            template = self.pack.templates[label.actions[progress.index]]
-            target = part.position if progress.attempt == 0 else add(
-                part.position, rotate(part.orientation, template.retry.offset_for(progress.attempt)))
-            for arm in free:
-                if template.capability not in self.arms[arm].capabilities or not self._reaches(arm, target):
-                    continue
-                holder = None
-                if template.hold is not None:
-                    holder = next((h for h in free if h != arm
-                                   and template.hold.capability in self.arms[h].capabilities), None)
-                    if holder is None:
+    def _candidates(self, free: list[str], taken: set[str]) -> Iterator[tuple[str, str, str | None]]:
+        """(arm, part, holding arm) for every free arm that could take a ready part's next job, best
+        first by (part key, try, travel if the pack lists short_move, part id, arm); keys come from
+        the templates and the part's pose, nothing is resolved yet. Arms the caller adds to
+        ``taken`` between items are offered nothing more."""
+        self._sync()
+        for _, groups in self.queue.levels():
+            heads: list[tuple[float, str, str, int]] = []
+            streams: list[tuple[Iterator[tuple[float, str]], str, str | None]] = []
+            for template_name, grid in groups:
+                template = self.pack.templates[template_name]
+                for arm in free:
+                    if arm in taken or template.capability not in self.arms[arm].capabilities:
                         continue
-                key = (label.priority, progress.attempt, -work.get(part_id, 1),
-                       _travel(self.pose[arm], target), part_id, arm)
-                found.append((key, arm, part_id, holder))
-        found.sort(key=lambda c: c[0])
-        return found
+                    holder = None
+                    if template.hold is not None:
+                        holder = next((h for h in free if h != arm
+                                       and template.hold.capability in self.arms[h].capabilities), None)
+                        if holder is None:
+                            continue
+                    streams.append((self._nearest_first(grid, arm), arm, holder))
+                    self._advance_stream(heads, streams, len(streams) - 1)
+            heapq.heapify(heads)
+            while heads:
+                _, part_id, arm, k = heapq.heappop(heads)
+                holder = streams[k][2]
+                if arm in taken or holder in taken:
+                    continue  # nothing more for this arm (or its holder) at all
+                yield arm, part_id, holder
+                self._advance_stream(heads, streams, k, push=True)
+
+    def _nearest_first(self, grid: PointGrid[str], arm: str) -> Iterator[tuple[float, str]]:
+        """The grid's parts the arm reaches, least travel first (by id without short_move)."""
+        if self.policy.short_move:
+            ordered: Iterable[tuple[float, str]] = grid.nearest_first(self.pose[arm])
+        else:
+            ordered = ((0.0, p) for p in sorted(grid))
+        return ((travel, p) for travel, p in ordered if self._reaches(arm, grid.point(p)))
+
+    @staticmethod
+    def _advance_stream(heads: list[tuple[float, str, str, int]],
+                        streams: list[tuple[Iterator[tuple[float, str]], str, str | None]], k: int,
+                        push: bool = False) -> None:
+        item = next(streams[k][0], None)
+        if item is not None:
+            head = (item[0], item[1], streams[k][1], k)
+            if push:
+                heapq.heappush(heads, head)
+            else:
+                heads.append(head)
+
+    def _sync(self) -> None:
+        """Bring the queue up to date with the graph: what became ready or stopped being ready, and
+        every key again when the critical path may have changed."""
+        changed = self.graph.take_ready_changes() | self.dirty
+        self.dirty = set()
+        if self.policy.uses_work and self.queued_with != self.work.version:
+            changed |= set(self.queue.group_of) | set(self.graph.ready)
+            self.queued_with = self.work.version
+        running = {job.part for job in self.running.values()}
+        for part_id in changed:
+            if part_id in self.graph.ready and part_id not in running:
+                self._enqueue(part_id)
+            else:
+                self.queue.drop(part_id)
+
+    def _enqueue(self, part_id: str) -> None:
+        part = self.graph.instance(part_id)
+        progress = self.progress.setdefault(part_id, _Progress())
+        template_name = self.pack.labels[part.label].actions[progress.index]
+        target = part.position if progress.attempt == 0 else add(
+            part.position, rotate(part.orientation, self.pack.templates[template_name].retry.offset_for(progress.attempt)))
+        key = self.policy.part_key(part.label, self.work(part_id) if self.policy.uses_work else 0)
+        self.queue.put(part_id, (key, progress.attempt, template_name), target)
 
     def _next_job(self, part_id: str) -> tuple[Action, ...]:
         """The part's next actions that need one capability, resolved once per (step, try)."""
@@ -197,8 +288,10 @@ class Scheduler:
         taken_parts: set[str] = set()
         decided: list[_Start] = []
         busy = [box for job in self.running.values() for box in job.boxes]
-        for _, arm, part_id, holder in self._candidates(free):
-            if arm in taken_arms or part_id in taken_parts or holder in taken_arms:
+        for arm, part_id, holder in self._candidates(free, taken_arms):
+            if len(taken_arms) >= len(free):
+                break  # every free arm has its job
+            if part_id in taken_parts:
                 continue
             job = self._next_job(part_id)
             boxes = self._boxes(arm, job)
@@ -243,6 +336,8 @@ class Scheduler:
         arm, part_id, job, holder = start.arm, start.part, start.actions, start.holder
         t = self.now
         record = _Job(arm, part_id, job, start.boxes, start.to_side)
+        if part_id is not None:
+            self.queue.drop(part_id)
         held = True
         if holder is not None:
             take, let_go = self.factory.hold_pair(job[0])
@@ -279,6 +374,8 @@ class Scheduler:
     def _finish(self, arm: str) -> None:
         job = self.running.pop(arm)
         self.free_at[arm] = self.now
+        if job.part is not None:
+            self.dirty.add(job.part)
         for _, outcome in job.outcomes:
             self._observe(outcome.observations)
         action, outcome = job.outcomes[-1]
@@ -314,12 +411,11 @@ class Scheduler:
         progress = self.progress[part_id]
         progress.index += succeeded
         reason = outcome.reason.value  # type: ignore[union-attr]
-        retry = action.retry
-        if (not retry.on or reason in retry.on) and action.attempt + 1 < retry.tries:
+        if action.retry.may_retry(reason, action.attempt):
             progress.attempt = action.attempt + 1
             self.graph.mark_failed(part_id, reason)
             return
-        why = f"{action.template} failed: {reason} on try {action.attempt + 1} of {retry.tries}"
+        why = action.retry.gave_up(action.template, reason, action.attempt)
         self.blocked[part_id] = why
         self.graph.mark_blocked(part_id, why)
 
@@ -327,7 +423,7 @@ class Scheduler:
         """The other arm could not take hold: try again (same pose) as often as the operation may."""
         count = self.hold_failures[part_id] = self.hold_failures.get(part_id, 0) + 1
         reason = outcome.reason.value  # type: ignore[union-attr]
-        if count < held.retry.tries:
+        if held.retry.has_try_after(count - 1):  # a grip is retried at the same pose, for any reason
             self.graph.mark_failed(part_id, f"hold: {reason}")
             return
         why = f"hold for {held.template} failed: {reason}, {count} time{'s' * (count != 1)}"
@@ -337,12 +433,11 @@ class Scheduler:
     def _finish_reorientation(self, job: _Job, action: Action, outcome: Outcome) -> None:
         if not outcome.success:
             reason = outcome.reason.value  # type: ignore[union-attr]
-            retry = action.retry
-            if (not retry.on or reason in retry.on) and action.attempt + 1 < retry.tries:
+            if action.retry.may_retry(reason, action.attempt):
                 self.turn_attempt = action.attempt + 1
             else:
-                self.turn_stopped = (action.turn.name, f"{action.template} failed: {reason} "  # type: ignore[union-attr]
-                                                       f"on try {action.attempt + 1} of {retry.tries}")
+                self.turn_stopped = (action.turn.name,  # type: ignore[union-attr]
+                                     action.retry.gave_up(action.template, reason, action.attempt))
             return
         self.side, self.turn_attempt = job.to_side, 0  # type: ignore[assignment]
         self.visible = self.pending.pop(self.side, [])
@@ -350,9 +445,9 @@ class Scheduler:
 
     # -- the end ---------------------------------------------------------------------------------
     def _why_waiting(self, part: PartInstance) -> str:
-        blockers = [e.source for e in self.graph.predecessors(part.id)]
-        if blockers:
-            return f"waits for {', '.join(blockers)}"
+        why = self.graph.why_not_ready(part.id)
+        if why:
+            return why
         progress = self.progress.get(part.id, _Progress())
         capability = self.pack.templates[self.pack.labels[part.label].actions[progress.index]].capability
         if not any(self._reaches(a.name, part.position) for a in self.cell.arms_with(capability)):

@@ -1,11 +1,14 @@
 """Sides of a device: which is up, which parts wait on the others, and which to turn to next."""
 from __future__ import annotations
 
-from typing import Iterable
+from typing import TYPE_CHECKING, Iterable
 
 from engine.geometry import Vec3
 from engine.pack_model import Pack
-from engine.scene import PartInstance
+from engine.suggest import did_you_mean
+
+if TYPE_CHECKING:  # scenes check their side here, so this module may not import them at run time
+    from engine.scene import PartInstance
 
 
 def sides_in_order(pack: Pack) -> list[str]:
@@ -15,6 +18,20 @@ def sides_in_order(pack: Pack) -> list[str]:
         if layer.side not in seen:
             seen.append(layer.side)
     return seen
+
+
+def side_problem(pack: Pack, side: str) -> str | None:
+    """Why ``side`` is not a side of ``pack`` (None when it is): the one check of a named side."""
+    sides = sides_in_order(pack)
+    if side in sides:
+        return None
+    return (f"side '{side}' is not a side of pack '{pack.name}' (sides: {', '.join(sides)})"
+            f"{did_you_mean(side, sides)}")
+
+
+def starting_side(pack: Pack, side: str | None) -> str:
+    """The side up at the start: the one given, else the pack's first."""
+    return side or sides_in_order(pack)[0]
 
 
 def split_by_side(pack: Pack, parts: Iterable[PartInstance]) -> dict[str, list[PartInstance]]:

@@ -1,8 +1,12 @@
-"""A uniform-grid spatial index over part footprints, so rules never loop over all pairs."""
+"""Uniform-grid spatial indexes: part footprints (so rules never loop over all pairs), and points
+listed nearest first (for short moves among many ready parts)."""
 from __future__ import annotations
 
+import heapq
 import math
-from typing import Iterator
+from typing import Generic, Iterator, Sequence, TypeVar
+
+K = TypeVar("K", str, int)
 
 BBox = tuple[float, float, float, float]
 
@@ -72,3 +76,108 @@ class GridIndex:
                 if items:
                     found |= items
         return found
+
+
+Point = tuple[float, float, float]
+_SORT_ALL_BELOW = 48  # so few points are simply sorted by distance
+
+
+class PointGrid(Generic[K]):
+    """Points (3D) under sortable keys, bucketed on x-y, listed nearest first from any query point.
+
+    ``nearest_first`` yields ``(distance, key)`` in ascending order of exactly that pair (3D
+    Euclidean distance by ``math.dist``, ties by key), the same order as sorting every point, but
+    scanning rings of cells outwards so the first few cost little however many points there are.
+    """
+
+    def __init__(self, cell_size: float = 0.05):
+        if cell_size <= 0:
+            raise ValueError(f"cell size must be positive, got {cell_size}")
+        self.cell_size = cell_size
+        self._points: dict[K, Point] = {}
+        self._cells: dict[tuple[int, int], set[K]] = {}
+        self._span: list[int] | None = None  # i0, j0, i1, j1: covers every cell ever used since emptied
+
+    def __len__(self) -> int:
+        return len(self._points)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._points
+
+    def __iter__(self) -> Iterator[K]:
+        return iter(self._points)
+
+    def point(self, key: K) -> Point:
+        return self._points[key]
+
+    def _cell(self, p: Sequence[float]) -> tuple[int, int]:
+        return (math.floor(p[0] / self.cell_size), math.floor(p[1] / self.cell_size))
+
+    def insert(self, key: K, point: Point) -> None:
+        if key in self._points:
+            self.remove(key)
+        self._points[key] = point
+        cell = self._cell(point)
+        self._cells.setdefault(cell, set()).add(key)
+        span = self._span
+        if span is None:
+            self._span = [cell[0], cell[1], cell[0], cell[1]]
+        else:
+            span[0], span[1] = min(span[0], cell[0]), min(span[1], cell[1])
+            span[2], span[3] = max(span[2], cell[0]), max(span[3], cell[1])
+
+    def remove(self, key: K) -> None:
+        cell = self._cell(self._points.pop(key))
+        items = self._cells[cell]
+        items.discard(key)
+        if not items:
+            del self._cells[cell]
+        if not self._points:
+            self._span = None
+
+    def nearest_first(self, query: Sequence[float]) -> Iterator[tuple[float, K]]:
+        """Every point as ``(distance from query, key)``, smallest first; the grid must not change
+        while the iterator is in use."""
+        points = self._points
+        if len(points) < _SORT_ALL_BELOW or self._span is None:
+            yield from sorted((math.dist(query, p), k) for k, p in points.items())
+            return
+        c = self.cell_size
+        ci, cj = self._cell(query)
+        i0, j0, i1, j1 = self._span
+        heap: list[tuple[float, K]] = []
+        cells = self._cells
+        span = self._span
+        k = max(0, i0 - ci, ci - i1, j0 - cj, cj - j1)  # nearer rings lie wholly outside the span
+        while True:
+            for cell in _ring(ci, cj, k, span):
+                for key in cells.get(cell, ()):
+                    heapq.heappush(heap, (math.dist(query, points[key]), key))
+            if ci - k <= i0 and cj - k <= j0 and ci + k >= i1 and cj + k >= j1:
+                while heap:
+                    yield heapq.heappop(heap)
+                return
+            # no point outside the scanned square lies closer (in x-y, so in 3D) than its edge
+            bound = min(query[0] - (ci - k) * c, (ci + k + 1) * c - query[0],
+                        query[1] - (cj - k) * c, (cj + k + 1) * c - query[1]) - 1e-9
+            while heap and heap[0][0] < bound:
+                yield heapq.heappop(heap)
+            k += 1
+
+
+def _ring(ci: int, cj: int, k: int, span: Sequence[int]) -> Iterator[tuple[int, int]]:
+    """The cells at Chebyshev distance ``k`` from cell (ci, cj) that lie inside ``span``."""
+    i0, j0, i1, j1 = span
+    if k == 0:
+        yield (ci, cj)
+        return
+    lo, hi = max(ci - k, i0), min(ci + k, i1)
+    for j in (cj - k, cj + k):
+        if j0 <= j <= j1:
+            for i in range(lo, hi + 1):
+                yield (i, j)
+    lo, hi = max(cj - k + 1, j0), min(cj + k - 1, j1)
+    for i in (ci - k, ci + k):
+        if i0 <= i <= i1:
+            for j in range(lo, hi + 1):
+                yield (i, j)

@@ -4,8 +4,12 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+from engine.spatial import PointGrid
+
 Point = Sequence[float]
 TWO_OPT_LIMIT = 300  # above this many stops, nearest neighbour alone (2-opt is quadratic per pass)
+GRID_FROM = 64       # from this many stops, nearest neighbour asks a grid instead of every stop
+POINTS_PER_CELL = 2.0
 
 
 def path_length(start: Point, points: Sequence[Point], order: Sequence[int]) -> float:
@@ -17,11 +21,30 @@ def path_length(start: Point, points: Sequence[Point], order: Sequence[int]) -> 
 
 
 def nearest_neighbour(start: Point, points: Sequence[Point]) -> list[int]:
+    """Always on to the closest stop left (ties by index)."""
+    if len(points) >= GRID_FROM:
+        return _nearest_neighbour_on_grid(start, points)
     left = set(range(len(points)))
     order, here = [], start
     while left:
         nxt = min(left, key=lambda i: (math.dist(here, points[i]), i))
         left.remove(nxt)
+        order.append(nxt)
+        here = points[nxt]
+    return order
+
+
+def _nearest_neighbour_on_grid(start: Point, points: Sequence[Point]) -> list[int]:
+    """The same tour as the plain loop, each step a nearest-first query on a grid of the stops."""
+    xs, ys = [p[0] for p in points], [p[1] for p in points]
+    area = max(max(xs) - min(xs), 1e-6) * max(max(ys) - min(ys), 1e-6)
+    grid: PointGrid[int] = PointGrid(math.sqrt(area * POINTS_PER_CELL / len(points)))
+    for i, p in enumerate(points):
+        grid.insert(i, tuple(p))  # type: ignore[arg-type]
+    order, here = [], start
+    while len(grid):
+        _, nxt = next(grid.nearest_first(here))
+        grid.remove(nxt)
         order.append(nxt)
         here = points[nxt]
     return order

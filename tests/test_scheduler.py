@@ -1,21 +1,24 @@
 """The dual-arm run on the HDD scenes, checked on the timeline itself."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
 
 from engine.actions import ActionFactory, Role
 from engine.cell import Cell, load_cell
+from engine.geometry import add, rotate
 from engine.pack_model import Pack
 from engine.quality import measure_quality
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
+from engine.sequencer import remaining_work
 from engine.timeline import Interval
-from engine.workspace import action_boxes, any_overlap
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 
 SCENES = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "scenes"
+DATA = Path(__file__).resolve().parent / "data"
 LAYER_SCENES = ["l1_lid", "l2_internals", "l3_bottom", "full_teardown"]
 
 
@@ -73,25 +76,60 @@ def test_no_action_starts_before_its_predecessors_are_gone(hdd_pack: Pack, cell:
         assert before_done <= after_starts + 1e-9, edge
 
 
-@pytest.mark.parametrize("scene", LAYER_SCENES)
+def _swept_box(pack: Pack, cell: Cell, part: PartInstance, interval: Interval) -> tuple[list[float], list[float]]:
+    """The space an operating interval's tool passes through, worked out here from the pack's steps,
+    the part's position and the cell's tool and margin (parts of these scenes are not rotated)."""
+    assert part.orientation == (0.0, 0.0, 0.0, 1.0) and interval.attempt == 0
+    x, y, z = part.position
+    here: tuple[float, float, float] | None = None
+    poses = []
+    for step in pack.templates[interval.template].steps:
+        kind, params = step.primitive, step.params
+        if kind in ("approach", "retract", "pick") or (kind == "place" and "offset" in params):
+            dx, dy, dz = params.get("offset", (0.0, 0.0, 0.0))
+            here = (x + dx, y + dy, z + dz)
+        elif kind == "seat":
+            here = (x, y, z - params["depth"])
+        elif kind in ("align", "rotate"):
+            here = (x, y, z)
+        elif kind == "lift":
+            hx, hy, hz = here or (x, y, z)
+            here = (hx, hy, hz + params["height"])
+        elif kind == "place":
+            here = cell.bins[params["bin"]]
+        if here is not None:
+            poses.append(here)
+    tool, margin = cell.arms[interval.arm].tool, cell.margin
+    side = tool.radius + margin
+    lo = [min(p[0] for p in poses) - side, min(p[1] for p in poses) - side, min(p[2] for p in poses) - margin]
+    hi = [max(p[0] for p in poses) + side, max(p[1] for p in poses) + side,
+          max(p[2] for p in poses) + tool.length + margin]
+    return lo, hi
+
+
+def _boxes_meet(a: tuple[list[float], list[float]], b: tuple[list[float], list[float]]) -> bool:
+    return all(a[0][k] < b[1][k] and b[0][k] < a[1][k] for k in range(3))
+
+
+@pytest.mark.parametrize("scene", [*LAYER_SCENES, "two_sites"])
 def test_concurrent_actions_never_share_workspace(hdd_pack: Pack, cell: Cell, scene: str) -> None:
-    result = run(hdd_pack, cell, scene)
-    observed = {p.id: p for p in load_scene(SCENES / f"{scene}.yaml", hdd_pack).instances}
-    factory = ActionFactory(hdd_pack, cell.bins)
-
-    def boxes(i: Interval):  # noqa: ANN202
-        action = factory.resolve(hdd_pack.templates[i.template], observed[i.part], i.attempt)
-        return action_boxes((action,), cell.arms[i.arm].tool, cell.margin)
-
-    ops = [i for i in result.intervals if i.part is not None and i.template in hdd_pack.templates]
+    path = DATA / f"{scene}.yaml" if scene == "two_sites" else SCENES / f"{scene}.yaml"
+    observed = {p.id: p for p in load_scene(path, hdd_pack).instances}
+    result = run(hdd_pack, cell, load_scene(path, hdd_pack))
+    ops = [i for i in result.intervals if i.role is Role.OPERATE]
+    assert ops and all(i.outcome == "success" for i in ops)
     concurrent = 0
     for a in ops:
         for b in ops:
-            if a.arm < b.arm and a.part != b.part and _overlap_in_time(a, b):
+            if a.arm < b.arm and _overlap_in_time(a, b):
                 concurrent += 1
-                assert not any_overlap(boxes(a), boxes(b)), (a, b)
-    if scene == "l2_internals":
-        assert concurrent > 0  # the arms really did work in parallel here
+                assert not _boxes_meet(_swept_box(hdd_pack, cell, observed[a.part], a),  # type: ignore[index]
+                                       _swept_box(hdd_pack, cell, observed[b.part], b)), (a, b)  # type: ignore[index]
+    if scene == "two_sites":
+        assert concurrent > 0  # the far actuator went while the holder screws came out
+        near = next(i for i in ops if i.part == "near_actuator")
+        screws = [i for i in ops if i.part.startswith("holder_screw")]  # type: ignore[union-attr]
+        assert near.start >= max(i.end for i in screws) - 1e-9  # too close to go while they did
 
 
 def test_a_held_unscrew_reserves_both_arms(hdd_pack: Pack, cell: Cell) -> None:
@@ -262,3 +300,102 @@ def test_a_part_no_arm_can_reach_is_reported(hdd_pack: Pack, cell: Cell) -> None
     far = Scene((PartInstance.make("far_screw", "screw", (2.5, 0.0, 0.027)),), "top")
     result = run(hdd_pack, cell, far)
     assert result.waiting == {"far_screw": "out of reach of every arm with 'screwdriver'"}
+
+
+@pytest.mark.parametrize(("tie_breaks", "first"), [("[priority, short_move]", "loose_screw"),
+                                                   ("[priority, critical_path, short_move]", "chain_screw")])
+def test_the_packs_tie_breaks_order_the_schedule_as_they_order_the_plan(tmp_path: Path, cell: Cell,
+                                                                      tie_breaks: str, first: str) -> None:
+    from engine.planner import plan_scene
+
+    pack = _pack_variant(tmp_path, "tie_breaks: [priority, short_move]", f"tie_breaks: {tie_breaks}")
+    scene = load_scene(DATA / "chain_or_near.yaml", pack)
+    result = run(pack, cell, scene)
+    screws = [i.part for i in sorted(result.intervals, key=lambda i: i.start) if i.template == "unscrew"]
+    assert screws[0] == first
+    assert plan_scene(pack, scene, cell.bins).part_order[0] == first
+
+
+def test_without_short_move_ties_go_by_id_in_plan_and_schedule(tmp_path: Path, cell: Cell) -> None:
+    from engine.planner import plan_scene
+
+    pack = _pack_variant(tmp_path, "tie_breaks: [priority, short_move]", "tie_breaks: [priority]")
+    scene = load_scene(SCENES / "l1_lid.yaml", pack)
+    result = run(pack, cell, scene)
+    screws = [i.part for i in sorted(result.intervals, key=lambda i: i.start) if i.template == "unscrew"]
+    assert screws == sorted(screws) == [f"screw_{k}" for k in range(1, 8)]
+    assert plan_scene(pack, scene, cell.bins).part_order[:7] == screws
+
+
+def test_a_retry_goes_after_fresh_work_that_ties_on_the_packs_keys(hdd_pack: Pack, cell: Cell) -> None:
+    result = run(hdd_pack, cell, "l1_lid", scripted={"screw_1/unscrew": ["failed_engagement"]})
+    unscrews = [i for i in sorted(result.intervals, key=lambda i: i.start) if i.template == "unscrew"]
+    assert unscrews[0].part == "screw_1" and unscrews[0].outcome == "failed_engagement"
+    assert unscrews[-1].part == "screw_1" and unscrews[-1].attempt == 1  # every fresh screw went first
+
+
+class _FullSortScheduler(Scheduler):
+    """The decision as first written: every (part, arm) pair keyed and sorted, at every decision."""
+
+    def _candidates(self, free, taken):  # type: ignore[no-untyped-def]
+        running = {job.part for job in self.running.values()}
+        policy = self.policy
+        found = []
+        for part_id in self.graph.ready:
+            if part_id in running:
+                continue
+            part = self.graph.instance(part_id)
+            progress = self.progress.setdefault(part_id, _progress())
+            template = self.pack.templates[self.pack.labels[part.label].actions[progress.index]]
+            target = part.position if progress.attempt == 0 else add(
+                part.position, rotate(part.orientation, template.retry.offset_for(progress.attempt)))
+            work = remaining_work(self.graph, [part_id])[part_id]
+            for arm in free:
+                if template.capability not in self.arms[arm].capabilities or not self._reaches(arm, target):
+                    continue
+                holder = None
+                if template.hold is not None:
+                    holder = next((h for h in free if h != arm
+                                   and template.hold.capability in self.arms[h].capabilities), None)
+                    if holder is None:
+                        continue
+                travel = math.dist(self.pose[arm], target) if policy.short_move else 0.0
+                found.append(((*policy.part_key(part.label, work), progress.attempt, travel, part_id, arm),
+                              arm, part_id, holder))
+        for _, arm, part_id, holder in sorted(found, key=lambda c: c[0]):
+            if arm not in taken and holder not in taken:
+                yield arm, part_id, holder
+
+
+def _progress():  # type: ignore[no-untyped-def]
+    from engine.scheduler import _Progress
+
+    return _Progress()
+
+
+@pytest.mark.parametrize("tie_breaks", ["[priority, short_move]", "[priority, critical_path, short_move]",
+                                        "[critical_path, priority]"])
+@pytest.mark.parametrize("seed", [1, 2])
+def test_the_indexed_decision_equals_sorting_every_candidate(tmp_path: Path, cell: Cell, tie_breaks: str,
+                                                             seed: int) -> None:
+    from benchmarks.bench_graph import synthetic_scene
+
+    pack = _pack_variant(tmp_path, "tie_breaks: [priority, short_move]", f"tie_breaks: {tie_breaks}")
+    faults = FaultRates(failed_engagement=0.2, slip=0.1, lost_suction=0.2)
+    internals = load_scene(SCENES / "l2_internals.yaml", pack)
+    platter = next(p for p in internals.instances if p.label == "platter")
+    without_platter = Scene(tuple(p for p in internals.instances if p is not platter), "top")
+    dry = run(pack, cell, without_platter, seed=seed, faults=faults)
+    first = next(i.part for i in sorted(dry.intervals, key=lambda i: i.end) if i.template == "drop_screw")
+    cases = [(load_scene(SCENES / "full_teardown.yaml", pack), {}),
+             (Scene(tuple(p for p in synthetic_scene(120) if math.dist(p.position, (0, 0, 0)) < 0.5), "top"), {}),
+             # the platter is seen once the first screw is out: the holder screws' chains grow by one
+             (without_platter, {f"{first}/drop_screw": [platter]})]
+    for scene, reveals in cases:
+        runs = []
+        for kind in (Scheduler, _FullSortScheduler):
+            executor = KinematicExecutor(KinematicSettings(seed=seed, faults=faults, reveals=reveals))
+            executor.setup(cell)
+            runs.append(kind(pack, cell, executor).run(scene))
+        assert runs[0].intervals == runs[1].intervals
+        assert len(runs[0].intervals) > 20
