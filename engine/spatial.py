@@ -2,6 +2,7 @@
 listed nearest first (for short moves among many ready parts)."""
 from __future__ import annotations
 
+import bisect
 import heapq
 import math
 from typing import Generic, Iterator, Sequence, TypeVar
@@ -80,6 +81,32 @@ class GridIndex:
 
 Point = tuple[float, float, float]
 _SORT_ALL_BELOW = 48  # so few points are simply sorted by distance
+_KEPT_ORDERS = 4      # query points asked again whose whole order a grid keeps
+
+
+class _Order(Generic[K]):
+    """Every point sorted by distance from one query point, kept up to date as points come and go;
+    an entry whose point has left (or moved) is skipped, and dropped once it reaches the front."""
+
+    def __init__(self, query: Point, points: dict[K, Point]):
+        self.query = query
+        self.entries: list[tuple[float, K, Point]] = sorted((math.dist(query, p), k, p) for k, p in points.items())
+        self.start = 0
+
+    def add(self, key: K, point: Point) -> None:
+        bisect.insort(self.entries, (math.dist(self.query, point), key, point), lo=self.start)
+
+    def live(self, points: dict[K, Point]) -> Iterator[tuple[float, K]]:
+        entries = self.entries
+        while self.start < len(entries) and points.get(entries[self.start][1]) is not entries[self.start][2]:
+            self.start += 1
+        if self.start > len(entries) // 2:
+            del entries[:self.start]
+            self.start = 0
+        for i in range(self.start, len(entries)):
+            distance, key, point = entries[i]
+            if points.get(key) is point:
+                yield distance, key
 
 
 class PointGrid(Generic[K]):
@@ -88,6 +115,8 @@ class PointGrid(Generic[K]):
     ``nearest_first`` yields ``(distance, key)`` in ascending order of exactly that pair (3D
     Euclidean distance by ``math.dist``, ties by key), the same order as sorting every point, but
     scanning rings of cells outwards so the first few cost little however many points there are.
+    A query point asked for again (an arm back at its bin) gets the whole order, kept sorted as
+    points come and go, so the empty ring its earlier picks leave is never scanned.
     """
 
     def __init__(self, cell_size: float = 0.05):
@@ -97,6 +126,8 @@ class PointGrid(Generic[K]):
         self._points: dict[K, Point] = {}
         self._cells: dict[tuple[int, int], set[K]] = {}
         self._span: list[int] | None = None  # i0, j0, i1, j1: covers every cell ever used since emptied
+        self._asked: dict[Point, int] = {}  # recent query points, to notice one asked again
+        self._orders: dict[Point, _Order[K]] = {}
 
     def __len__(self) -> int:
         return len(self._points)
@@ -117,6 +148,8 @@ class PointGrid(Generic[K]):
         if key in self._points:
             self.remove(key)
         self._points[key] = point
+        for order in self._orders.values():
+            order.add(key, point)
         cell = self._cell(point)
         self._cells.setdefault(cell, set()).add(key)
         span = self._span
@@ -142,6 +175,18 @@ class PointGrid(Generic[K]):
         if len(points) < _SORT_ALL_BELOW or self._span is None:
             yield from sorted((math.dist(query, p), k) for k, p in points.items())
             return
+        at: Point = tuple(query)  # type: ignore[assignment]
+        order = self._orders.get(at)
+        if order is None and self._asked.get(at):
+            if len(self._orders) >= _KEPT_ORDERS:
+                del self._orders[next(iter(self._orders))]
+            order = self._orders[at] = _Order(at, points)
+        if order is not None:
+            yield from order.live(points)
+            return
+        if len(self._asked) >= 8 * _KEPT_ORDERS:
+            self._asked.clear()
+        self._asked[at] = 1
         c = self.cell_size
         ci, cj = self._cell(query)
         i0, j0, i1, j1 = self._span
