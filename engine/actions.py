@@ -156,13 +156,13 @@ class ActionFactory:
         pose, above = action.hold.pose, add(action.hold.pose, (0.0, 0.0, HOLD_CLEARANCE))
         take = (ResolvedStep("approach", above, MappingProxyType({})), ResolvedStep("pick", pose, MappingProxyType({})))
         let_go = (ResolvedStep("release", pose, MappingProxyType({})), ResolvedStep("retract", above, MappingProxyType({})))
-        common = dict(capability=action.hold.capability, retry=RetryPolicy(), hold=None, part=action.part,
-                      label=action.label, target=pose, attempt=action.attempt, held=action.id)
+        capability = action.hold.capability
 
         def piece(role: Role, steps: tuple[ResolvedStep, ...]) -> Action:
             name = piece_name(role)
-            return Action(f"{action.id}/{name}", name, steps=steps, role=role,  # type: ignore[arg-type]
-                          base_id=f"{action.base_id}/{name}", **common)
+            return Action(f"{action.id}/{name}", name, capability, steps, RetryPolicy(), None, action.part,
+                          action.label, pose, action.attempt, role, held=action.id,
+                          base_id=f"{action.base_id}/{name}")
         return piece(Role.TAKE_HOLD, take), piece(Role.LET_GO, let_go)
 
     def resolve(self, template: Template, part: PartInstance | None, attempt: int = 0, *,

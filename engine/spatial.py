@@ -73,9 +73,9 @@ class GridIndex:
             return found
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
-                items = cells.get((i, j))
-                if items:
-                    found |= items
+                cell = cells.get((i, j))
+                if cell:
+                    found |= cell
         return found
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import replace
 from pathlib import Path
 from types import MappingProxyType
@@ -10,11 +11,13 @@ import pytest
 
 from engine.actions import ActionFactory
 from engine.errors import PreconditionError
-from engine.pack_model import Pack
+from engine.pack_model import Pack, RetryPolicy
 from engine.part_graph import PartGraph
 from engine.planner import plan_scene
 from engine.scene import PartInstance, Scene, load_scene
-from engine.sequencer import Sequencer
+from engine.sequencer import OrderingPolicy, Sequencer
+from engine.sides import side_problem
+from engine.spatial import PointGrid
 from engine.tour import nearest_neighbour, path_length, short_tour, two_opt
 
 SCENES = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "scenes"
@@ -133,3 +136,70 @@ def test_critical_path_tie_break(hdd_pack: Pack, tie_breaks: tuple, first_label:
     graph.add(load_scene(SCENES / "l2_internals.yaml", pack).instances)
     order = Sequencer(pack).order(graph, (0.05, 0.03, 0.03))
     assert graph.instance(order[0]).label == first_label
+
+
+def _plain_nearest_neighbour(start: tuple, points: list) -> list[int]:
+    left, order, here = set(range(len(points))), [], start
+    while left:
+        nxt = min(left, key=lambda i: (math.dist(here, points[i]), i))
+        left.remove(nxt)
+        order.append(nxt)
+        here = points[nxt]
+    return order
+
+
+@pytest.mark.parametrize("count", [70, 400])
+def test_the_grid_tour_is_the_plain_nearest_neighbour_tour(count: int) -> None:
+    rng = random.Random(count)
+    points = [(rng.uniform(0, 2), rng.uniform(0, 1), rng.choice([0.02, 0.03])) for _ in range(count)]
+    points += points[:5]  # equal stops: ties go by index
+    start = (0.3, -0.25, 0.2)
+    assert nearest_neighbour(start, points) == _plain_nearest_neighbour(start, points)
+
+
+def test_a_point_grid_lists_points_nearest_first_as_they_come_and_go() -> None:
+    rng = random.Random(7)
+    grid: PointGrid[str] = PointGrid(0.05)
+    present: dict[str, tuple[float, float, float]] = {}
+    queries = [(0.22, -0.28, 0.05), (1.5, 0.7, 0.1), (-2.0, 3.0, 0.0)]  # a bin, the middle, far off
+    checked = 0
+    for _ in range(3000):
+        roll = rng.random()
+        if roll < 0.55 or not present:
+            key = f"p{rng.randrange(500)}"
+            present[key] = (rng.uniform(0, 3), rng.uniform(0, 1.5), rng.uniform(0, 0.05))
+            grid.insert(key, present[key])
+        elif roll < 0.9:
+            key = rng.choice(sorted(present))
+            del present[key]
+            grid.remove(key)
+        else:
+            query = rng.choice(queries)
+            expected = sorted((math.dist(query, p), k) for k, p in present.items())
+            listed = grid.nearest_first(query)
+            taken = [next(listed) for _ in range(min(len(expected), rng.choice([1, 5, 10**6])))]
+            assert taken == expected[:len(taken)]
+            checked += 1
+    assert checked > 100 and len(grid) > 50
+
+
+def test_the_ordering_policy_reads_the_packs_tie_breaks_in_order(hdd_pack: Pack) -> None:
+    chain_first = OrderingPolicy(replace(hdd_pack, tie_breaks=("critical_path", "priority", "short_move")))
+    priority_only = OrderingPolicy(hdd_pack)
+    assert chain_first.part_key("lid", 5) == (-5, 2) and chain_first.uses_work and chain_first.short_move
+    assert priority_only.part_key("lid", 5) == (2,) and not priority_only.uses_work
+
+
+def test_a_retry_policy_retries_its_reasons_while_tries_remain() -> None:
+    policy = RetryPolicy(tries=3, on=frozenset({"slip"}))
+    assert policy.may_retry("slip", 0) and policy.may_retry("slip", 1) and not policy.may_retry("slip", 2)
+    assert not policy.may_retry("lost_suction", 0)
+    assert RetryPolicy(tries=2).may_retry("anything", 0)  # an empty `on` retries every reason
+    assert not RetryPolicy().may_retry("slip", 0)
+    assert policy.gave_up("unscrew", "slip", 2) == "unscrew failed: slip on try 3 of 3"
+
+
+def test_one_side_check_names_the_sides(hdd_pack: Pack) -> None:
+    assert side_problem(hdd_pack, "top") is None
+    assert side_problem(hdd_pack, "botom") == ("side 'botom' is not a side of pack 'hdd_3_5' (sides: top, bottom); "
+                                               "did you mean 'bottom'?")
