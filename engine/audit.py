@@ -1,0 +1,394 @@
+"""An independent safety audit of a run: the timeline re-checked against the pack, scene and cell.
+
+It shares no code with the scheduler, the part graph, the rule compiler or the
+action factory: it re-derives from the pack's rules, the scene's parts and the
+cell's arms what a safe run must satisfy, and checks the intervals against it.
+
+- **precedence**: for every pair (A, B) that a pack rule links, no interval
+  naming B (its operations and the holds taken for them, failed tries
+  included) starts before A was removed, that is before the successful end of
+  the last action of A's label. Rules link parts of one side only (the engine
+  builds its graph from the side that is up), and all the parts of a side are
+  taken as present together, the way the scheduler adds them. ``all``,
+  ``within_footprint`` and ``covers`` are therefore checked for every linked pair
+  of a side. ``nearest`` is dynamic in the engine (an A re-targets when a nearer B
+  is seen later); the audit links each A to its nearest B among all the side's
+  parts it is given, which is the engine's final choice. A part revealed during
+  the run counts as present from the moment its side is up, which can only
+  make the audit stricter. A relation that needs a shape it does not get (a
+  ``within_footprint`` host, or a ``covers`` upper part, with no area) is a
+  violation: the pair cannot be verified.
+- **one action per arm**: intervals on one arm never overlap.
+- **holds**: every operation whose template asks for a hold is covered, from
+  start to end, by a holding interval on another arm.
+- **capability**: every interval ran on an arm with the capability the pack's
+  template asks for (the hold's capability for the holding arm), read off the
+  template name, never off the interval's own capability field.
+- **sides**: a part is worked on only while its side is up (the scene's side
+  first, then each successful reorientation, which must start from the side
+  that is up and be one the pack declares), and never while the device is being
+  turned.
+
+It does not check workspaces (boxes and paths), reach, retry policies, or that
+the run is complete.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+from typing import Iterable, Iterator, Literal, Sequence
+
+from engine.cell import Cell
+from engine.pack_model import Pack, Rule
+from engine.scene import PartInstance, Scene
+from engine.timeline import Interval
+
+EPS = 1e-9  # seconds and metres: what two floats may differ by and still count as equal
+
+RoleKind = Literal["operate", "take_hold", "holding", "let_go", "reorient"]
+
+
+@dataclass(frozen=True, slots=True)
+class IntervalRole:
+    """What an interval was: an operation, one of the holding arm's three, or a reorientation."""
+
+    kind: RoleKind
+    held_action: str | None = None    # hold kinds: the action the hold was for
+    held_template: str | None = None  # hold kinds: that action's template
+    turn: tuple[str, str] | None = None  # reorient: (from side, to side); None if unreadable
+
+
+def read_role(interval: Interval) -> IntervalRole:
+    """The one place that reads today's naming conventions of ``engine.actions``: holds are
+    ``<action>/hold``, ``<action>/holding`` and ``<action>/unhold``; a reorientation has no part
+    and an id ``device:<from>-><to>/<template>``."""
+    if interval.part is None:
+        name = interval.action.split("/", 1)[0]
+        sides = name[len("device:"):].split("->") if name.startswith("device:") else []
+        return IntervalRole("reorient", turn=(sides[0], sides[1]) if len(sides) == 2 else None)
+    for suffix, kind in (("/holding", "holding"), ("/hold", "take_hold"), ("/unhold", "let_go")):
+        held = interval.action[:-len(suffix)]
+        if interval.action.endswith(suffix) and "/" in held:
+            template = held.rsplit("/", 1)[1].split("#", 1)[0]
+            return IntervalRole(kind, held, template)  # type: ignore[arg-type]
+    return IntervalRole("operate")
+
+
+@dataclass(frozen=True, slots=True)
+class Violation:
+    """One broken rule: which check, which rule (a pack rule or template where there is one),
+    the intervals involved and what is wrong."""
+
+    check: str
+    rule: str
+    intervals: tuple[Interval, ...]
+    message: str
+
+    def format(self) -> str:
+        shown = "; ".join(f"{i.arm} {i.action} {i.start:.2f}-{i.end:.2f} s" for i in self.intervals)
+        return f"{self.check} [{self.rule}]: {self.message}" + (f" [{shown}]" if shown else "")
+
+
+@dataclass(frozen=True)
+class AuditReport:
+    violations: tuple[Violation, ...]
+    checks: int  # individual conditions verified
+
+    @property
+    def passed(self) -> bool:
+        return not self.violations
+
+    def summary(self) -> str:
+        if self.passed:
+            return f"passed, {self.checks} checks"
+        return f"failed, {len(self.violations)} violations in {self.checks} checks"
+
+
+def audit_run(pack: Pack, scene: Scene, cell: Cell, intervals: Iterable[Interval]) -> AuditReport:
+    """Check a run's ``intervals`` against ``pack``, every part of ``scene`` (all sides, and any
+    part revealed during the run) and ``cell``."""
+    return _Audit(pack, scene, cell, tuple(intervals)).run()
+
+
+# -- the audit ---------------------------------------------------------------------------------
+class _Audit:
+    def __init__(self, pack: Pack, scene: Scene, cell: Cell, intervals: tuple[Interval, ...]):
+        self.pack, self.cell = pack, cell
+        self.parts = {p.id: p for p in scene.instances}
+        self.start_side = scene.side or pack.layers[0].side
+        self.timeline = sorted(intervals, key=lambda i: (i.start, i.end, i.arm))
+        self.roles = [read_role(i) for i in self.timeline]
+        self.first_work: dict[str, Interval] = {}  # each part's first interval
+        self.violations: list[Violation] = []
+        self.checks = 0
+
+    def flag(self, check: str, rule: str, intervals: Sequence[Interval], message: str) -> None:
+        self.violations.append(Violation(check, rule, tuple(intervals), message))
+
+    def run(self) -> AuditReport:
+        known = self._check_inputs()
+        for interval, _ in known:  # in start order
+            if interval.part is not None:
+                self.first_work.setdefault(interval.part, interval)
+        self._check_arms()
+        self._check_capabilities(known)
+        self._check_holds(known)
+        self._check_sides(known)
+        self._check_precedence(known)
+        return AuditReport(tuple(self.violations), self.checks)
+
+    # -- inputs --------------------------------------------------------------------------------
+    def _check_inputs(self) -> list[tuple[Interval, IntervalRole]]:
+        """Intervals the other checks can judge; the rest are violations themselves."""
+        known = []
+        for interval, role in zip(self.timeline, self.roles):
+            self.checks += 1
+            if interval.arm not in self.cell.arms:
+                self.flag("input", "cell", [interval], f"arm '{interval.arm}' is not an arm of cell "
+                          f"'{self.cell.name}'")
+            elif interval.part is not None and interval.part not in self.parts:
+                self.flag("input", "scene", [interval], f"part '{interval.part}' is not a part of the scene")
+            elif role.kind in ("operate", "reorient") and interval.template not in self.pack.templates:
+                self.flag("input", "pack", [interval], f"template '{interval.template}' is not a "
+                          f"template of pack '{self.pack.name}'")
+            elif interval.end < interval.start - EPS:
+                self.flag("input", "time", [interval], "the interval ends before it starts")
+            else:
+                known.append((interval, role))
+        return known
+
+    # -- one action per arm --------------------------------------------------------------------
+    def _check_arms(self) -> None:
+        by_arm: dict[str, list[Interval]] = {}
+        for interval in self.timeline:
+            by_arm.setdefault(interval.arm, []).append(interval)
+        for arm, mine in by_arm.items():
+            busy_until: Interval | None = None
+            for interval in mine:  # in start order
+                self.checks += 1
+                if busy_until is not None and interval.start < busy_until.end - EPS:
+                    self.flag("one_action_per_arm", "one action per arm", [busy_until, interval],
+                              f"arm '{arm}' starts {interval.action} before {busy_until.action} ends")
+                if busy_until is None or interval.end > busy_until.end:
+                    busy_until = interval
+
+    # -- capability ----------------------------------------------------------------------------
+    def _check_capabilities(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        for interval, role in known:
+            self.checks += 1
+            has = self.cell.arms[interval.arm].capabilities
+            if role.kind in ("operate", "reorient"):
+                needed = self.pack.templates[interval.template].capability
+                rule = interval.template
+            else:
+                held = self.pack.templates.get(role.held_template or "")
+                if held is None or held.hold is None:
+                    self.flag("capability", role.held_template or "?", [interval], f"{interval.action} "
+                              f"holds for template '{role.held_template}', which asks for no hold")
+                    continue
+                needed, rule = held.hold.capability, f"{held.name}.hold"
+            if needed not in has:
+                self.flag("capability", rule, [interval], f"arm '{interval.arm}' "
+                          f"[{', '.join(sorted(has))}] has no '{needed}', which {rule} asks for")
+
+    # -- holds ---------------------------------------------------------------------------------
+    def _check_holds(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        holding: dict[str, list[Interval]] = {}
+        for interval, role in known:
+            if role.kind == "holding":
+                holding.setdefault(role.held_action or "", []).append(interval)
+        for interval, role in known:
+            template = self.pack.templates[interval.template] if role.kind == "operate" else None
+            if template is None or template.hold is None or interval.duration <= EPS:
+                continue
+            self.checks += 1
+            if not any(h.arm != interval.arm and h.start <= interval.start + EPS and h.end >= interval.end - EPS
+                       for h in holding.get(interval.action, ())):
+                self.flag("hold", template.name, [interval, *holding.get(interval.action, ())],
+                          f"{interval.action} needs another arm holding with '{template.hold.capability}' "
+                          f"from start to end, and none did")
+
+    # -- sides ---------------------------------------------------------------------------------
+    def _check_sides(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        up, turned_at, sides = self.start_side, [0.0], [self.start_side]
+        turns = [(i, r) for i, r in known if r.kind == "reorient"]
+        for interval, role in turns:
+            self.checks += 1
+            declared = role.turn and self.pack.reorientation(*role.turn)
+            if role.turn is None or not declared or declared.template != interval.template:
+                self.flag("side", "reorientations", [interval], f"{interval.action} is not a reorientation "
+                          f"pack '{self.pack.name}' declares")
+                continue
+            if role.turn[0] != up:
+                self.flag("side", interval.template, [interval], f"{interval.action} turns the device from "
+                          f"'{role.turn[0]}', but '{up}' is up")
+            if interval.outcome == "success":
+                up = role.turn[1]
+                turned_at.append(interval.end)
+                sides.append(up)
+        for interval, role in known:
+            if role.kind == "reorient":
+                continue
+            self.checks += 1
+            part = self.parts[interval.part]  # type: ignore[index]
+            side = self.pack.side_of(part.label)
+            now_up = sides[bisect.bisect_right(turned_at, interval.start + EPS) - 1]
+            if now_up != side:
+                self.flag("side", f"layer {self.pack.labels[part.label].layer} is on side '{side}'", [interval],
+                          f"{part.id} (side '{side}') is worked on while side '{now_up}' is up")
+            for turn, _ in turns:
+                if turn.start < interval.end - EPS and interval.start < turn.end - EPS:
+                    self.flag("side", turn.template, [interval, turn],
+                              f"{part.id} is worked on while the device is being turned")
+
+    # -- precedence ----------------------------------------------------------------------------
+    def _check_precedence(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        first_work = self.first_work
+        removal = self._removals(known)
+        for rule in self.pack.rules:
+            for a_parts, b_parts in self._sides(rule):
+                if rule.relation.type == "all":
+                    self._check_all(rule, a_parts, b_parts, first_work, removal)
+                    continue
+                for a, b in self._linked(rule, a_parts, b_parts):
+                    work = first_work.get(b.id)
+                    if work is not None:
+                        self.checks += 1
+                        gone = removal.get(a.id)
+                        if gone is None or gone.end > work.start + EPS:
+                            self._flag_order(rule, a, b, work, gone)
+
+    def _check_all(self, rule: Rule, a_parts: list[PartInstance], b_parts: list[PartInstance],
+                   first_work: dict[str, Interval], removal: dict[str, Interval]) -> None:
+        """Every A before every B: each B against the A's removed last (or never), not pair by pair."""
+        def gone_at(a: PartInstance) -> float:
+            return removal[a.id].end if a.id in removal else math.inf
+
+        latest = sorted(a_parts, key=gone_at, reverse=True)
+        ends = sorted(gone_at(a) for a in a_parts)
+        a_ids = {a.id for a in a_parts}
+        for b in b_parts:
+            work = first_work.get(b.id)
+            if work is None:
+                continue
+            self.checks += 1
+            worst = next((a for a in latest[:2] if a.id != b.id), None)
+            if worst is None or gone_at(worst) <= work.start + EPS:
+                continue
+            late = len(ends) - bisect.bisect_right(ends, work.start + EPS)
+            late -= b.id in a_ids and gone_at(b) > work.start + EPS  # b itself is no A of its own
+            self._flag_order(rule, worst, b, work, removal.get(worst.id),
+                             f" (and {late - 1} more)" if late > 1 else "")
+
+    def _flag_order(self, rule: Rule, a: PartInstance, b: PartInstance, work: Interval,
+                    gone: Interval | None, more: str = "") -> None:
+        when = f"removed at {gone.end:.2f} s" if gone else "never removed"
+        self.flag("precedence", rule.name, [work, *([gone] if gone else [])],
+                  f"{b.id} is worked on at {work.start:.2f} s while {a.id} is in place ({when}){more}; "
+                  f"rule '{rule.name}' puts {a.id} first")
+
+    def _removals(self, known: list[tuple[Interval, IntervalRole]]) -> dict[str, Interval]:
+        """The interval that removed each part: its label's last action, once all before it succeeded."""
+        done: dict[str, int] = {}
+        removed: dict[str, Interval] = {}
+        for interval, role in known:
+            if role.kind != "operate" or interval.outcome != "success" or interval.part in removed:
+                continue
+            part = self.parts[interval.part]  # type: ignore[index]
+            chain = self.pack.labels[part.label].actions
+            step = done.get(part.id, 0)
+            if interval.template != chain[step]:
+                self.flag("precedence", part.label, [interval], f"{interval.action} ran where label "
+                          f"'{part.label}' asks for '{chain[step]}' next")
+                continue
+            done[part.id] = step + 1
+            if step + 1 == len(chain):
+                removed[part.id] = interval
+        return removed
+
+    def _sides(self, rule: Rule) -> Iterator[tuple[list[PartInstance], list[PartInstance]]]:
+        """The rule's A parts and B parts, side by side: rules link parts of one side only."""
+        before = set(self.pack.labels_matching(rule.before))
+        after = set(self.pack.labels_matching(rule.after))
+        by_side: dict[str, tuple[list[PartInstance], list[PartInstance]]] = {}
+        for part in self.parts.values():
+            side = by_side.setdefault(self.pack.side_of(part.label), ([], []))
+            if part.label in before:
+                side[0].append(part)
+            if part.label in after:
+                side[1].append(part)
+        yield from by_side.values()
+
+    def _linked(self, rule: Rule, a_parts: list[PartInstance],
+                b_parts: list[PartInstance]) -> Iterator[tuple[PartInstance, PartInstance]]:
+        """Every (A, B) of one side that a geometric rule links; shapes it needs and lacks are flagged."""
+        relation = rule.relation
+        pairs: Iterable[tuple[PartInstance, PartInstance]]
+        if relation.type == "within_footprint":
+            hosts = self._with_area(rule, b_parts, "host")
+            pairs = ((a, b) for a, b in _boxes_meeting(a_parts, hosts, relation.margin)
+                     if b.footprint.distance_outside(a.xy) <= relation.margin)
+        elif relation.type == "covers":
+            uppers = self._with_area(rule, a_parts, "upper part")
+            pairs = ((a, b) for a, b in _boxes_meeting(uppers, b_parts, 0.0) if _covers(rule, a, b))
+        else:
+            pairs = _nearest_pairs(a_parts, b_parts, relation.max_distance)
+        return ((a, b) for a, b in pairs if a.id != b.id)
+
+    def _with_area(self, rule: Rule, parts: list[PartInstance], role: str) -> list[PartInstance]:
+        fine = []
+        for part in parts:
+            self.checks += 1
+            if part.footprint.area > EPS * EPS:
+                fine.append(part)
+            else:
+                work = self.first_work.get(part.id)
+                self.flag("precedence", rule.name, [work] if work else [], f"rule '{rule.name}' needs the footprint of {role} "
+                          f"{part.id}, which has no area: which parts must go before it cannot be verified")
+        return fine
+
+
+# -- relations, on their own -------------------------------------------------------------------
+def _covers(rule: Rule, a: PartInstance, b: PartInstance) -> bool:
+    """A lies more than min_height above B and overlaps at least min_overlap of B's area (B with no
+    area: A's outline contains B's position)."""
+    if a.position[2] - b.position[2] <= rule.relation.min_height:
+        return False
+    area = b.footprint.area
+    if area == 0:
+        return a.footprint.distance_outside(b.xy) == 0
+    overlap = a.footprint.overlap_area(b.footprint)
+    return overlap > 0 and overlap >= rule.relation.min_overlap * area
+
+
+def _boxes_meeting(a_parts: Sequence[PartInstance], b_parts: Sequence[PartInstance],
+                   margin: float) -> Iterator[tuple[PartInstance, PartInstance]]:
+    """Pairs whose footprint boxes meet once B's is grown by ``margin``: a sweep along x."""
+    b_sorted = sorted(b_parts, key=lambda p: p.footprint.bbox[0])
+    active: list[PartInstance] = []
+    next_b = 0
+    for a in sorted(a_parts, key=lambda p: p.footprint.bbox[0]):
+        ax0, ay0, ax1, ay1 = a.footprint.bbox
+        while next_b < len(b_sorted) and b_sorted[next_b].footprint.bbox[0] - margin <= ax1:
+            active.append(b_sorted[next_b])
+            next_b += 1
+        active = [b for b in active if b.footprint.bbox[2] + margin >= ax0]
+        for b in active:
+            bx0, by0, bx1, by1 = b.footprint.bbox
+            if by0 - margin <= ay1 and ay0 <= by1 + margin and bx0 - margin <= ax1:
+                yield a, b
+
+
+def _nearest_pairs(a_parts: Sequence[PartInstance], b_parts: Sequence[PartInstance],
+                   limit: float) -> Iterator[tuple[PartInstance, PartInstance]]:
+    """Each A with its nearest B (3D distance, ties by id) if that is at most ``limit`` away."""
+    b_sorted = sorted(b_parts, key=lambda p: p.position[0])
+    xs = [p.position[0] for p in b_sorted]
+    for a in a_parts:
+        lo = bisect.bisect_left(xs, a.position[0] - limit)
+        hi = bisect.bisect_right(xs, a.position[0] + limit)
+        best = min(((math.dist(a.position, b.position), b.id, b) for b in b_sorted[lo:hi] if b.id != a.id),
+                   key=lambda c: (c[0], c[1]), default=None)
+        if best is not None and best[0] <= limit:
+            yield a, best[2]
