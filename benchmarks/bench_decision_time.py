@@ -72,10 +72,10 @@ class TimedKinematicExecutor(KinematicExecutor):
         super().__init__(settings)
         self.spent = 0.0
 
-    def execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
+    def execute(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
         started = time.perf_counter()
         try:
-            return super().execute(arm, action, start_pose)
+            return super().execute(arm, action, start_pose, start_time)
         finally:
             self.spent += time.perf_counter() - started
 

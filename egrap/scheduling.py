@@ -5,6 +5,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from engine.audit import audit_run
 from engine.cell import Cell, check_pack_against_cell
 from engine.errors import EgrapError
 from engine.pack_model import Pack
@@ -24,7 +25,8 @@ class ScheduledRun:
 
 def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegistry, executor: str,
                    options: Mapping[str, Any]) -> ScheduledRun:
-    """Run ``scene`` on ``cell`` with the named executor; the executor is shut down whatever happens."""
+    """Run ``scene`` on ``cell`` with the named executor; the executor is shut down whatever happens.
+    The run is audited on its own (engine/audit.py): a violation raises SafetyViolation."""
     misfits = check_pack_against_cell(pack, cell)
     if misfits:
         raise EgrapError(f"pack '{pack.name}' does not fit cell '{cell.name}':\n  "
@@ -33,10 +35,13 @@ def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegis
     with backend:
         backend.setup(cell)
         run = Scheduler(pack, cell, backend).run(scene)
+    audit = audit_run(pack, scene, cell, run.intervals)
+    audit.raise_if_failed()
     quality = measure_quality(run.intervals, run.edges, cell)
     meta = {"pack": pack.name, "cell": cell.name, "scene": scene.source, "executor": executor,
             "simulated": run.simulated, "options": dict(options), "complete": run.complete,
-            "blocked": dict(run.blocked), "waiting": dict(run.waiting)}
+            "blocked": dict(run.blocked), "waiting": dict(run.waiting),
+            "audit": audit.summary()}
     return ScheduledRun(run, quality, meta)
 
 

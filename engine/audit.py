@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from typing import Iterable, Iterator, Literal, Sequence
 
 from engine.cell import Cell
+from engine.errors import SafetyViolation
 from engine.pack_model import Pack, Rule
 from engine.scene import PartInstance, Scene
 from engine.timeline import Interval
@@ -102,7 +103,16 @@ class AuditReport:
     def summary(self) -> str:
         if self.passed:
             return f"passed, {self.checks} checks"
-        return f"failed, {len(self.violations)} violations in {self.checks} checks"
+        return f"failed, {self._counts()}"
+
+    def _counts(self) -> str:
+        n = len(self.violations)
+        return f"{n} violation{'s' * (n != 1)} in {self.checks} checks"
+
+    def raise_if_failed(self) -> None:
+        """Raise SafetyViolation listing every violation, unless the run passed."""
+        if self.violations:
+            raise SafetyViolation((v.format() for v in self.violations), self._counts())
 
 
 def audit_run(pack: Pack, scene: Scene, cell: Cell, intervals: Iterable[Interval]) -> AuditReport:
@@ -136,7 +146,9 @@ class _Audit:
         self._check_holds(known)
         self._check_sides(known)
         self._check_precedence(known)
-        return AuditReport(tuple(self.violations), self.checks)
+        in_time = sorted(self.violations, key=lambda v: (min((i.start for i in v.intervals), default=0.0),
+                                                         v.check, v.message))
+        return AuditReport(tuple(in_time), self.checks)
 
     # -- inputs --------------------------------------------------------------------------------
     def _check_inputs(self) -> list[tuple[Interval, IntervalRole]]:

@@ -53,3 +53,16 @@ class InvalidInputError(EgrapError):
 
 class PreconditionError(EgrapError):
     """An action was requested for a part whose predecessors are still present."""
+
+
+class SafetyViolation(EgrapError):
+    """The safety audit found a run that broke a rule; lists every violation, one a line."""
+
+    SHOWN = 20
+
+    def __init__(self, violations: Iterable[str], summary: str = ""):
+        self.violations: tuple[str, ...] = tuple(violations)
+        lines = list(self.violations[:self.SHOWN])
+        if len(self.violations) > self.SHOWN:
+            lines.append(f"... and {len(self.violations) - self.SHOWN} more")
+        super().__init__(f"the safety audit failed{f' ({summary})' if summary else ''}:\n  " + "\n  ".join(lines))

@@ -3,18 +3,21 @@
 An executor declares the primitives it supports; the public call checks them
 before the back-end's own ``_execute`` runs (as unified-planning's engines do).
 Construction never connects to anything: ``setup()`` does, ``shutdown()`` undoes.
+Before each run the scheduler hands the back-end the device in the cell
+(``load_device``); ``execute()`` refuses until it has one.
 """
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from engine.actions import Action
 from engine.cell import Arm, Cell
 from engine.errors import EgrapError, UsageError
 from engine.geometry import Vec3
+from engine.pack_model import Pack
 from engine.scene import PartInstance
 
 
@@ -51,6 +54,15 @@ class UnsupportedAction(EgrapError):
     """An executor was asked to run a primitive it does not declare."""
 
 
+@dataclass(frozen=True)
+class Device:
+    """The device in the cell as the scheduler knows it: the pack it is taken apart by and every
+    part physically there, on every side (those the camera will only see later included)."""
+
+    pack: Pack
+    parts: tuple[PartInstance, ...]
+
+
 class Executor(ABC):
     """Base of every executor; subclasses implement ``_execute`` and declare ``primitives``."""
 
@@ -60,6 +72,7 @@ class Executor(ABC):
 
     def __init__(self) -> None:
         self.cell: Cell | None = None
+        self.device: Device | None = None
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> "Executor":
@@ -76,6 +89,12 @@ class Executor(ABC):
         """Connect to (or build) the world; called once before the first action."""
         self.cell = cell
 
+    def load_device(self, pack: Pack, parts: Sequence[PartInstance]) -> None:
+        """Hand the back-end the device about to be taken apart; called at the start of every run.
+        A back-end with a truth of its own (a simulator built from a device model, real arms) may
+        check the parts against it; the kinematic one takes them as the truth."""
+        self.device = Device(pack, tuple(parts))
+
     def shutdown(self) -> None:
         """Stop the arms and disconnect; safe to call twice."""
 
@@ -85,16 +104,20 @@ class Executor(ABC):
     def __exit__(self, *exc: Any) -> None:
         self.shutdown()
 
-    def execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
-        """Run ``action`` on ``arm`` starting from ``start_pose``; never raises for a failed action."""
+    def execute(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
+        """Run ``action`` on ``arm`` from ``start_pose``, starting at ``start_time`` on the run's
+        clock (seconds); never raises for a failed action."""
         if self.cell is None:
             raise EgrapError(f"executor '{self.name}' was not set up; call setup(cell) first")
+        if self.device is None:
+            raise EgrapError(f"executor '{self.name}' has no device; call load_device(pack, parts) "
+                             f"before running {action.id}")
         if not self.supports(action):
             missing = sorted({s.primitive for s in action.steps} - self.primitives)
             raise UnsupportedAction(f"executor '{self.name}' cannot run {', '.join(missing)} "
                                     f"(action {action.id})")
-        return self._execute(arm, action, start_pose)
+        return self._execute(arm, action, start_pose, start_time)
 
     @abstractmethod
-    def _execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
+    def _execute(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
         """The back-end's own run of a supported action."""

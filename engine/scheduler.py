@@ -108,6 +108,7 @@ class Scheduler:
         return self._result()
 
     def _reset(self, scene: Scene) -> None:
+        self.executor.load_device(self.pack, scene.instances)  # every part there, on every side
         self.graph = PartGraph(self.pack)
         self.side = scene.side or sides_in_order(self.pack)[0]
         self.pending = split_by_side(self.pack, scene.instances)
@@ -233,7 +234,7 @@ class Scheduler:
 
     # -- running a job ---------------------------------------------------------------------------
     def _run_action(self, arm: str, action: Action, start: float) -> Outcome:
-        outcome = self.executor.execute(self.arms[arm], action, self.pose[arm])
+        outcome = self.executor.execute(self.arms[arm], action, self.pose[arm], start)
         self.pose[arm] = outcome.end_pose or self.pose[arm]
         self.intervals.append(Interval(arm, action.id, action.template, action.capability, action.part,
                                        action_category(action),

@@ -13,7 +13,7 @@ class DryRunExecutor(Executor):
     name = "dry_run"
     primitives = frozenset({"approach", "release"})
 
-    def _execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
+    def _execute(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
         return Outcome(action.id, arm.name, True, 0.0, start_pose)
 
 

@@ -14,7 +14,7 @@ from engine.executor import FailureReason, Outcome, UnsupportedAction
 from engine.pack_model import Pack
 from engine.part_graph import PartGraph
 from engine.scene import PartInstance
-from executors.kinematic import KinematicExecutor
+from executors.kinematic import KinematicExecutor, KinematicSettings
 from executors.kinematic.executor import move_time
 from executors.registry import ENTRY_POINT_GROUP, load_registry
 from tests.plugin_samples import DryRunExecutor
@@ -67,9 +67,12 @@ def test_move_time_follows_a_trapezoid_then_a_triangle() -> None:
     assert move_time(0.01, 0.2, 1.0) == pytest.approx(2 * math.sqrt(0.01))     # never reaches 0.2 m/s
 
 
+SCREW = PartInstance.make("s1", "screw", (0.0, 0.0, 0.027))
+
+
 def _screw_action(pack: Pack):  # noqa: ANN202
     graph = PartGraph(pack)
-    graph.add([PartInstance.make("s1", "screw", (0.0, 0.0, 0.027))])
+    graph.add([SCREW])
     return ActionFactory(pack, load_cell().bins).for_part(graph, "s1")[0]
 
 
@@ -77,9 +80,10 @@ def test_kinematic_durations_add_travel_dwell_and_rotation(hdd_pack: Pack) -> No
     cell = load_cell()
     executor = KinematicExecutor()
     executor.setup(cell)
+    executor.load_device(hdd_pack, [SCREW])
     action = _screw_action(hdd_pack)
     arm = cell.arms["tooling"]
-    outcome = executor.execute(arm, action, action.steps[0].pose)  # start at the approach pose
+    outcome = executor.execute(arm, action, action.steps[0].pose, 0.0)  # start at the approach pose
     expected = (0.4 + 3 * 0.25 + move_time(0.02, 0.25, 1.0)      # align: dwell, 3 of 6 iterations, descend
                 + move_time(0.0015, 0.005, 1.0) + 6.0             # seat, rotate 6 s
                 + move_time(0.0015, 0.25, 1.0) + move_time(0.03, 0.05, 1.0))  # rotate pose, retract
@@ -87,15 +91,100 @@ def test_kinematic_durations_add_travel_dwell_and_rotation(hdd_pack: Pack) -> No
     assert outcome.end_pose == action.steps[-1].pose
 
 
-def test_executor_checks_setup_and_primitives(hdd_pack: Pack) -> None:
+def test_executor_checks_setup_device_and_primitives(hdd_pack: Pack) -> None:
     action = _screw_action(hdd_pack)
     cell = load_cell()
+    executor = KinematicExecutor()
     with pytest.raises(EgrapError, match="was not set up"):
-        KinematicExecutor().execute(cell.arms["tooling"], action, (0, 0, 0))
+        executor.execute(cell.arms["tooling"], action, (0, 0, 0), 0.0)
+    executor.setup(cell)
+    with pytest.raises(EgrapError, match=r"executor 'kinematic' has no device; call load_device\(pack, parts\) "
+                                         r"before running s1/unscrew"):
+        executor.execute(cell.arms["tooling"], action, (0, 0, 0), 0.0)
     dry = DryRunExecutor()
     dry.setup(cell)
+    dry.load_device(hdd_pack, [SCREW])
     with pytest.raises(UnsupportedAction, match=r"executor 'dry_run' cannot run align, retract, rotate, seat"):
-        dry.execute(cell.arms["tooling"], action, (0, 0, 0))
+        dry.execute(cell.arms["tooling"], action, (0, 0, 0), 0.0)
+
+
+# -- the kinematic executor's resistance model ----------------------------------------------------
+LID = PartInstance.make("lid", "lid", (0.0, 0.0, 0.026), (0.147, 0.1016))
+CORNER_SCREW = PartInstance.make("screw_1", "screw", (-0.068, -0.046, 0.027), (0.006, 0.006))
+
+
+def _loaded(pack: Pack, parts: list[PartInstance], **settings: object) -> KinematicExecutor:
+    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+    executor.setup(load_cell())
+    executor.load_device(pack, parts)
+    return executor
+
+
+def _chain(pack: Pack, part: PartInstance):  # noqa: ANN202
+    """The part's actions, resolved on a graph that holds the part alone (no rule in the way)."""
+    graph = PartGraph(pack)
+    graph.add([part])
+    return ActionFactory(pack, load_cell().bins).for_part(graph, part.id)
+
+
+def _lift(executor: KinematicExecutor, pack: Pack, part: PartInstance, at: float) -> Outcome:
+    action = _chain(pack, part)[0]
+    return executor.execute(load_cell().arms["manipulation"], action, action.steps[0].pose, at)
+
+
+def test_a_lift_while_a_fastener_still_overlaps_ends_in_a_resistance_stop(hdd_pack: Pack) -> None:
+    executor = _loaded(hdd_pack, [LID, CORNER_SCREW])
+    outcome = _lift(executor, hdd_pack, LID, 0.0)
+    assert not outcome.success and outcome.reason is FailureReason.RESISTANCE_STOP
+    assert outcome.detail == "simulated resistance_stop at lift: screw_1 still holds lid"
+    assert outcome.end_pose == _chain(hdd_pack, LID)[0].steps[2].pose  # it stopped at the lift
+
+
+def test_the_screw_holds_until_its_drop_ends_then_the_lid_comes_free(hdd_pack: Pack) -> None:
+    executor = _loaded(hdd_pack, [LID, CORNER_SCREW])
+    tooling = load_cell().arms["tooling"]
+    t = 0.0
+    for action in _chain(hdd_pack, CORNER_SCREW):  # unscrew, then drop in the bin
+        outcome = executor.execute(tooling, action, action.steps[0].pose, t)
+        assert outcome.success
+        t += outcome.duration
+    # the lift step comes about 2.9 s into lift_cover: what counts is whether the screw is gone by then
+    assert _lift(executor, hdd_pack, LID, t - 3.5).reason is FailureReason.RESISTANCE_STOP
+    assert _lift(executor, hdd_pack, LID, t - 2.5).success
+
+
+@pytest.mark.parametrize("screw", [
+    PartInstance.make("screw_1", "screw", (0.1, 0.0, 0.027)),             # outside the lid's footprint
+    PartInstance.make("screw_1", "screw", (0.0, 0.0, 0.020)),             # below the lid
+    PartInstance.make("screw_1", "case_bottom_screw", (0.0, 0.0, 0.028)),  # on the other side
+], ids=["outside", "below", "other_side"])
+def test_a_fastener_that_does_not_hold_the_part_does_not_resist(hdd_pack: Pack, screw: PartInstance) -> None:
+    assert _lift(_loaded(hdd_pack, [LID, screw]), hdd_pack, LID, 0.0).success
+
+
+def test_fasteners_are_the_parts_of_the_configured_categories(hdd_pack: Pack) -> None:
+    assert _lift(_loaded(hdd_pack, [LID, CORNER_SCREW], fastener_categories=frozenset({"board"})),
+                 hdd_pack, LID, 0.0).success
+    with pytest.raises(EgrapError, match=r"executor 'kinematic' takes parts of category fasteners as fasteners, "
+                                         r"but pack 'hdd_3_5' declares no such category \(categories: fastener, "):
+        _loaded(hdd_pack, [LID], fastener_categories=frozenset({"fasteners"}))
+
+
+def test_a_fastener_revealed_later_is_there_from_the_start(hdd_pack: Pack) -> None:
+    executor = _loaded(hdd_pack, [LID], reveals={"other/drop_cover": [CORNER_SCREW]})
+    assert _lift(executor, hdd_pack, LID, 0.0).reason is FailureReason.RESISTANCE_STOP
+
+
+def test_an_action_on_a_part_not_in_the_device_or_gone_is_refused(hdd_pack: Pack) -> None:
+    with pytest.raises(EgrapError, match=r"s1/unscrew works on 's1', which is not in the device it was given"):
+        _lift(_loaded(hdd_pack, [LID]), hdd_pack, SCREW, 0.0)
+    executor = _loaded(hdd_pack, [LID])
+    manipulation = load_cell().arms["manipulation"]
+    t = 0.0
+    for action in _chain(hdd_pack, LID):
+        t += executor.execute(manipulation, action, action.steps[0].pose, t).duration
+    with pytest.raises(EgrapError, match=r"lid/lift_cover at .* works on 'lid', which left the device at "):
+        _lift(executor, hdd_pack, LID, t)
 
 
 def test_an_outcome_has_a_reason_exactly_when_it_failed() -> None:

@@ -4,6 +4,10 @@ Travel takes a trapezoidal velocity profile (the step's speed, capped by the
 arm's and the cell's limits, and the arm's acceleration); each primitive adds
 its own time (rotation, visual-servo iterations, flip) and its dwell. Every
 number this executor reports is simulated, never measured.
+
+The device it is given (``load_device``) is its ground truth: lifting a part
+(a ``lift``, or a ``place`` of a picked part) that a fastener still in place
+holds ends in a resistance stop, as on the real cell (see ``device``).
 """
 from __future__ import annotations
 
@@ -15,12 +19,14 @@ from typing import Any, Mapping, Sequence
 
 from engine.actions import Action, ResolvedStep
 from engine.cell import Arm, Cell
-from engine.errors import UsageError
+from engine.errors import EgrapError, UsageError
 from engine.executor import Executor, FailureReason, Outcome
 from engine.geometry import Vec3
+from engine.pack_model import Pack
 from engine.primitives import CORE_PRIMITIVES
 from engine.scene import PartInstance
 from engine.suggest import did_you_mean
+from executors.kinematic.device import KinematicDevice
 
 # which primitive a failure reason can strike
 _FAULT_SITES: dict[str, FailureReason] = {
@@ -53,6 +59,8 @@ class KinematicSettings:
     scripted: Mapping[str, Sequence[str | None]] = field(default_factory=dict)
     # parts the camera first sees when an action succeeds: "part/template" -> instances
     reveals: Mapping[str, Sequence[PartInstance]] = field(default_factory=dict)
+    # labels of these pack categories are the fasteners whose presence makes a lift meet resistance
+    fastener_categories: frozenset[str] = frozenset({"fastener"})
     include_travel: bool = True        # False: durations independent of where the arm comes from
     align_iteration_s: float = 0.25    # one visual-servo iteration (capture, detect, correct)
     flip_deg_per_s: float = 90.0
@@ -95,9 +103,17 @@ class KinematicExecutor(Executor):
         super().__init__()
         self.settings = settings or KinematicSettings()
         self._runs: dict[str, int] = {}
+        self._device: KinematicDevice | None = None
 
     def setup(self, cell: Cell) -> None:
         super().setup(cell)
+        self._runs = {}
+
+    def load_device(self, pack: Pack, parts: Sequence[PartInstance]) -> None:
+        """The parts as ground truth, with those the settings will reveal (there all along)."""
+        super().load_device(pack, parts)
+        hidden = [part for revealed in self.settings.reveals.values() for part in revealed]
+        self._device = KinematicDevice(pack, [*parts, *hidden], self.settings.fastener_categories)
         self._runs = {}
 
     @classmethod
@@ -142,21 +158,35 @@ class KinematicExecutor(Executor):
             return reason
         return None
 
-    def _execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
+    def _execute(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
+        device = self._device
+        if device is None:  # Executor.execute has checked that one was loaded
+            raise EgrapError("executor 'kinematic' has no device; call load_device(pack, parts) first")
+        part = None if action.part is None else device.require(action.part, action.id, start_time)
         run = self._runs[action.base_id] = self._runs.get(action.base_id, -1) + 1
         seed = zlib.crc32(f"{self.settings.seed}:{action.id}:{run}".encode())
         rng = random.Random(seed)
         here, elapsed = start_pose, 0.0
-        first = True
+        first, picked, lifted = True, False, False
         for step in action.steps:
             travel = self.settings.include_travel or not first
             elapsed += self.step_time(arm, step, here, travel)
             if step.pose is not None:
                 here = step.pose
                 first = False
+            picked = picked or step.primitive == "pick"
+            if part is not None and picked and not lifted and step.primitive in ("lift", "place"):
+                lifted = True
+                holders = device.holding(part, start_time + elapsed)
+                if holders:
+                    return Outcome(action.id, arm.name, False, elapsed, here, FailureReason.RESISTANCE_STOP,
+                                   f"simulated resistance_stop at {step.primitive}: {', '.join(holders)} "
+                                   f"still hold{'s' * (len(holders) == 1)} {part.id}")
             reason = self._fault(action, step, rng, run)
             if reason is not None:
                 return Outcome(action.id, arm.name, False, elapsed, here, reason,
                                f"simulated {reason.value} at {step.primitive}")
+        if part is not None and any(step.bin for step in action.steps):
+            device.remove(part.id, start_time + elapsed)
         revealed = tuple(self.settings.reveals.get(action.base_id, ()))
         return Outcome(action.id, arm.name, True, elapsed, here, observations=revealed)
