@@ -36,8 +36,9 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Iterator, Literal, Sequence
+from typing import Literal
 
 from engine.cell import Cell
 from engine.errors import SafetyViolation
@@ -154,7 +155,7 @@ class _Audit:
     def _check_inputs(self) -> list[tuple[Interval, IntervalRole]]:
         """Intervals the other checks can judge; the rest are violations themselves."""
         known = []
-        for interval, role in zip(self.timeline, self.roles):
+        for interval, role in zip(self.timeline, self.roles, strict=True):
             self.checks += 1
             if interval.arm not in self.cell.arms:
                 self.flag("input", "cell", [interval], f"arm '{interval.arm}' is not an arm of cell "
@@ -356,8 +357,9 @@ class _Audit:
                 fine.append(part)
             else:
                 work = self.first_work.get(part.id)
-                self.flag("precedence", rule.name, [work] if work else [], f"rule '{rule.name}' needs the footprint of {role} "
-                          f"{part.id}, which has no area: which parts must go before it cannot be verified")
+                self.flag("precedence", rule.name, [work] if work else [], f"rule '{rule.name}' needs the "
+                          f"footprint of {role} {part.id}, which has no area: which parts must go before it "
+                          f"cannot be verified")
         return fine
 
 
@@ -387,7 +389,7 @@ def _boxes_meeting(a_parts: Sequence[PartInstance], b_parts: Sequence[PartInstan
             next_b += 1
         active = [b for b in active if b.footprint.bbox[2] + margin >= ax0]
         for b in active:
-            bx0, by0, bx1, by1 = b.footprint.bbox
+            bx0, by0, _, by1 = b.footprint.bbox
             if by0 - margin <= ay1 and ay0 <= by1 + margin and bx0 - margin <= ax1:
                 yield a, b
 

@@ -146,7 +146,7 @@ def test_a_held_operation_without_its_hold_is_named(hdd_pack: Pack, cell: Cell) 
         assert violation.message == ("actuator_screw_1/unscrew_held needs another arm holding with 'vacuum' "
                                      "from start to end, and none did")
         assert violation.intervals[0] == op[0]
-    by_itself = audit(hdd_pack, cell, op + [replace(hold[1], arm="tooling")], scene)  # the operating arm
+    by_itself = audit(hdd_pack, cell, [*op, replace(hold[1], arm="tooling")], scene)  # the operating arm
     assert {v.check for v in by_itself.violations} == {"hold", "capability", "one_action_per_arm"}
 
 

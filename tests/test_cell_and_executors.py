@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from engine.actions import ActionFactory
+from engine.actions import Action, ActionFactory
 from engine.cell import check_pack_against_cell, load_cell
 from engine.errors import EgrapError, InvalidInputError
 from engine.executor import FailureReason, Outcome, UnsupportedAction
@@ -120,7 +120,7 @@ def _loaded(pack: Pack, parts: list[PartInstance], **settings: object) -> Kinema
     return executor
 
 
-def _chain(pack: Pack, part: PartInstance):  # noqa: ANN202
+def _chain(pack: Pack, part: PartInstance) -> tuple[Action, ...]:
     """The part's actions, resolved on a graph that holds the part alone (no rule in the way)."""
     graph = PartGraph(pack)
     graph.add([part])

@@ -8,7 +8,7 @@ This is geometry only, decided apart from the pack's rules.
 """
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 from engine.errors import EgrapError
 from engine.pack_model import Pack
