@@ -16,7 +16,7 @@ from engine.pack_model import Pack
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import Scheduler
 from engine.timeline import Interval
-from executors.kinematic import KinematicExecutor
+from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from executors.registry import load_registry
 from tests.test_cli_validate import REPO, egrap
 
@@ -70,6 +70,37 @@ def test_the_schedules_of_the_shipped_scenes_pass(hdd_pack: Pack, cell: Cell, na
     assert report.passed, messages(report)
     assert report.checks > len(run.intervals)
     assert report.summary() == f"passed, {report.checks} checks"
+
+
+@pytest.mark.parametrize(("name", "settings"), [
+    ("l1_lid", {"scripted": {"screw_3/unscrew": ["failed_engagement", "slip"]}}),
+    ("l2_internals", {"scripted": {"actuator_screw_1/unscrew_held/hold": ["lost_suction"]}}),
+    ("l2_internals", {"seed": 7, "faults": FaultRates(failed_engagement=0.3, lost_suction=0.2)}),
+    ("full_teardown", {"seed": 3, "faults": FaultRates(failed_engagement=0.2, slip=0.1)}),
+], ids=["retried_screw", "retried_grip", "seeded_faults", "seeded_full"])
+def test_runs_with_retries_pass_too(hdd_pack: Pack, cell: Cell, name: str, settings: dict[str, object]) -> None:
+    scene = load_scene(SCENES / f"{name}.yaml", hdd_pack)
+    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+    executor.setup(cell)
+    run = Scheduler(hdd_pack, cell, executor).run(scene)
+    assert any(i.outcome != "success" for i in run.intervals)
+    report = audit_run(hdd_pack, scene, cell, run.intervals)
+    assert report.passed, messages(report)
+
+
+def test_a_run_with_parts_revealed_on_both_sides_passes(hdd_pack: Pack, cell: Cell) -> None:
+    lid = load_scene(SCENES / "l1_lid.yaml", hdd_pack)
+    internals = load_scene(SCENES / "l2_internals.yaml", hdd_pack).instances
+    underneath = PartInstance.make("hidden_screw", "case_bottom_screw", (0.0, 0.0, 0.028))
+    executor = KinematicExecutor(KinematicSettings(reveals={"lid/drop_cover": internals,
+                                                            "screw_1/drop_screw": [underneath]}))
+    executor.setup(cell)
+    run = Scheduler(hdd_pack, cell, executor).run(lid)
+    assert run.complete
+    everything = Scene((*lid.instances, *internals, underneath), lid.side)
+    report = audit_run(hdd_pack, everything, cell, run.intervals)
+    assert report.passed, messages(report)
+    assert not audit_run(hdd_pack, lid, cell, run.intervals).passed  # parts it was not told of are refused
 
 
 def test_a_correct_hand_made_timeline_passes(hdd_pack: Pack, cell: Cell) -> None:
