@@ -148,9 +148,9 @@ def test_the_screw_holds_until_its_drop_ends_then_the_lid_comes_free(hdd_pack: P
         outcome = executor.execute(tooling, action, action.steps[0].pose, t)
         assert outcome.success
         t += outcome.duration
-    # the lift step comes about 2.9 s into lift_cover: what counts is whether the screw is gone by then
-    assert _lift(executor, hdd_pack, LID, t - 3.5).reason is FailureReason.RESISTANCE_STOP
-    assert _lift(executor, hdd_pack, LID, t - 2.5).success
+    # the lift step starts about 0.9 s into lift_cover: what counts is whether the screw is gone by then
+    assert _lift(executor, hdd_pack, LID, t - 1.5).reason is FailureReason.RESISTANCE_STOP
+    assert _lift(executor, hdd_pack, LID, t - 0.5).success
 
 
 @pytest.mark.parametrize("screw", [
@@ -184,7 +184,7 @@ def test_an_action_on_a_part_not_in_the_device_or_gone_is_refused(hdd_pack: Pack
     for action in _chain(hdd_pack, LID):
         t += executor.execute(manipulation, action, action.steps[0].pose, t).duration
     with pytest.raises(EgrapError, match=r"lid/lift_cover at .* works on 'lid', which left the device at "):
-        _lift(executor, hdd_pack, LID, t)
+        _lift(executor, hdd_pack, LID, t + 1.0)
 
 
 def test_an_outcome_has_a_reason_exactly_when_it_failed() -> None:

@@ -51,7 +51,7 @@ class KinematicDevice:
             raise EgrapError(f"executor 'kinematic': {action} works on '{part_id}', which is not in the "
                              f"device it was given (load_device)")
         gone = self.gone_at.get(part_id)
-        if gone is not None and gone <= at + _EPS:
+        if gone is not None and gone < at - _EPS:  # at the instant it left, a holding arm may let go
             raise EgrapError(f"executor 'kinematic': {action} at {at:.2f} s works on '{part_id}', which "
                              f"left the device at {gone:.2f} s")
         return part

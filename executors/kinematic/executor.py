@@ -170,6 +170,7 @@ class KinematicExecutor(Executor):
         first, picked, lifted = True, False, False
         for step in action.steps:
             travel = self.settings.include_travel or not first
+            step_starts = start_time + elapsed
             elapsed += self.step_time(arm, step, here, travel)
             if step.pose is not None:
                 here = step.pose
@@ -177,7 +178,7 @@ class KinematicExecutor(Executor):
             picked = picked or step.primitive == "pick"
             if part is not None and picked and not lifted and step.primitive in ("lift", "place"):
                 lifted = True
-                holders = device.holding(part, start_time + elapsed)
+                holders = device.holding(part, step_starts)  # felt as the part starts to move
                 if holders:
                     return Outcome(action.id, arm.name, False, elapsed, here, FailureReason.RESISTANCE_STOP,
                                    f"simulated resistance_stop at {step.primitive}: {', '.join(holders)} "
