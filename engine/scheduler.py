@@ -148,6 +148,7 @@ class Scheduler:
         return self._result()
 
     def _reset(self, scene: Scene) -> None:
+        self.executor.load_device(self.pack, scene.instances)  # every part there, on every side
         self.graph = PartGraph(self.pack)
         self.graph.track_ready_changes()
         self.work = WorkCache(self.graph)
@@ -326,7 +327,7 @@ class Scheduler:
 
     # -- running a job ---------------------------------------------------------------------------
     def _run_action(self, arm: str, action: Action, start: float) -> Outcome:
-        outcome = self.executor.execute(self.arms[arm], action, self.pose[arm])
+        outcome = self.executor.execute(self.arms[arm], action, self.pose[arm], start)
         self.pose[arm] = outcome.end_pose or self.pose[arm]
         self.intervals.append(Interval.of(arm, action, start, start + outcome.duration,
                                           "success" if outcome.success else outcome.reason.value))  # type: ignore[union-attr]
