@@ -60,7 +60,8 @@ try:
 except ImportError as exc:  # OR-Tools (in the "test" and "bench" extras) is not installed
     ORTOOLS_MISSING = str(exc)
 
-from engine.actions import Action, ActionFactory, Role
+from engine.actions import Action, ActionFactory
+from engine.roles import Role
 from engine.cell import Cell, load_cell
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack

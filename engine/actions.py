@@ -2,42 +2,19 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
 from types import MappingProxyType
 from typing import Any, Mapping
 
 from engine.errors import PreconditionError
 from engine.geometry import IDENTITY, Quat, Vec3, add, rotate
 from engine.pack_model import Pack, RetryPolicy, Step, Template
+from engine.roles import Role, piece_name
 from engine.part_graph import PartGraph
 from engine.scene import PartInstance
 
 _PART_RELATIVE = {"approach", "retract", "pick"}
 HOLD_CLEARANCE = 0.05  # m above the hold point the holding arm approaches from and retracts to
 _AT_PART = {"align", "seat", "rotate"}
-
-
-class Role(StrEnum):
-    """What an action (or a timeline interval) is to the run: code reads this, never the id."""
-
-    OPERATE = "operate"      # an arm works a part with one of the pack's templates
-    TAKE_HOLD = "take_hold"  # the holding arm takes hold before a held operation
-    HOLDING = "holding"      # the holding arm holds while the operation runs (timeline only)
-    LET_GO = "let_go"        # the holding arm lets go after it
-    REORIENT = "reorient"    # the whole device is turned from one side to another
-
-    @property
-    def is_hold(self) -> bool:
-        return self in (Role.TAKE_HOLD, Role.HOLDING, Role.LET_GO)
-
-
-# the names people read for the holding arm's pieces (ids and the template column, never parsed)
-_PIECE_NAMES = {Role.TAKE_HOLD: "hold", Role.HOLDING: "holding", Role.LET_GO: "unhold"}
-
-
-def piece_name(role: Role) -> str:
-    """The readable name of a hold piece: ``hold``, ``holding`` or ``unhold``."""
-    return _PIECE_NAMES[role]
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,6 +66,7 @@ class Action:
     role: Role = Role.OPERATE
     turn: Turn | None = None   # set for a reorientation
     held: str | None = None    # for a hold piece: the id of the operation it holds
+    held_template: str | None = None  # and that operation's template
     base_id: str = ""          # the id without the try suffix: one for every try of an action
 
     def __post_init__(self) -> None:
@@ -100,7 +78,7 @@ class Action:
             "id": self.id, "template": self.template, "capability": self.capability,
             "part": self.part, "label": self.label, "attempt": self.attempt, "role": self.role.value,
             **({"from_side": self.turn.from_side, "to_side": self.turn.to_side} if self.turn else {}),
-            **({"held": self.held} if self.held else {}),
+            **({"held": self.held, "held_template": self.held_template} if self.held else {}),
             "target": list(self.target),
             "hold": None if self.hold is None else {"capability": self.hold.capability,
                                                     "pose": list(self.hold.pose)},
@@ -161,7 +139,7 @@ class ActionFactory:
         def piece(role: Role, steps: tuple[ResolvedStep, ...]) -> Action:
             name = piece_name(role)
             return Action(f"{action.id}/{name}", name, capability, steps, RetryPolicy(), None, action.part,
-                          action.label, pose, action.attempt, role, held=action.id,
+                          action.label, pose, action.attempt, role, held=action.id, held_template=action.template,
                           base_id=f"{action.base_id}/{name}")
         return piece(Role.TAKE_HOLD, take), piece(Role.LET_GO, let_go)
 

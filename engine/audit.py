@@ -43,6 +43,7 @@ from typing import Literal
 from engine.cell import Cell
 from engine.errors import SafetyViolation
 from engine.pack_model import Pack, Rule
+from engine.roles import Role
 from engine.scene import PartInstance, Scene
 from engine.timeline import Interval
 
@@ -61,20 +62,13 @@ class IntervalRole:
     turn: tuple[str, str] | None = None  # reorient: (from side, to side); None if unreadable
 
 
-def read_role(interval: Interval) -> IntervalRole:
-    """The one place that reads today's naming conventions of ``engine.actions``: holds are
-    ``<action>/hold``, ``<action>/holding`` and ``<action>/unhold``; a reorientation has no part
-    and an id ``device:<from>-><to>/<template>``."""
-    if interval.part is None:
-        name = interval.action.split("/", 1)[0]
-        sides = name[len("device:"):].split("->") if name.startswith("device:") else []
-        return IntervalRole("reorient", turn=(sides[0], sides[1]) if len(sides) == 2 else None)
-    for suffix, kind in (("/holding", "holding"), ("/hold", "take_hold"), ("/unhold", "let_go")):
-        held = interval.action[:-len(suffix)]
-        if interval.action.endswith(suffix) and "/" in held:
-            template = held.rsplit("/", 1)[1].split("#", 1)[0]
-            return IntervalRole(kind, held, template)  # type: ignore[arg-type]
-    return IntervalRole("operate")
+def read_roles(timeline: Sequence[Interval]) -> list[IntervalRole]:
+    """What each interval was, read off its typed fields (``role``, ``held``, the sides)."""
+    roles = []
+    for interval in timeline:
+        turn = (interval.from_side, interval.to_side) if interval.from_side and interval.to_side else None
+        roles.append(IntervalRole(interval.role.value, interval.held, interval.held_template, turn))  # type: ignore[arg-type]
+    return roles
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,7 +123,7 @@ class _Audit:
         self.parts = {p.id: p for p in scene.instances}
         self.start_side = scene.side or pack.layers[0].side
         self.timeline = sorted(intervals, key=lambda i: (i.start, i.end, i.arm))
-        self.roles = [read_role(i) for i in self.timeline]
+        self.roles = read_roles(self.timeline)
         self.first_work: dict[str, Interval] = {}  # each part's first interval
         self.violations: list[Violation] = []
         self.checks = 0

@@ -6,7 +6,7 @@ from typing import Iterable, Mapping
 
 import networkx as nx
 
-from engine.actions import Role
+from engine.roles import Role
 from engine.cell import Cell
 from engine.part_graph import Edge
 from engine.timeline import Interval

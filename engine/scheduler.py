@@ -20,7 +20,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator, Mapping
 
-from engine.actions import Action, ActionFactory, Role, Turn
+from engine.actions import Action, ActionFactory, Turn
+from engine.roles import Role
 from engine.cell import Arm, Cell
 from engine.executor import Executor, Outcome
 from engine.geometry import Vec3, add, rotate

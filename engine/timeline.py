@@ -6,7 +6,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-from engine.actions import Action, Role, piece_name
+from engine.actions import Action
+from engine.roles import Role, piece_name
 
 
 def action_category(action: Action) -> str:
@@ -43,6 +44,7 @@ class Interval:
     from_side: str | None = None  # a reorientation's sides
     to_side: str | None = None
     held: str | None = None       # a hold piece's operation (its action id)
+    held_template: str | None = None  # and that operation's template
 
     @classmethod
     def of(cls, arm: str, action: Action, start: float, end: float, outcome: str) -> "Interval":
@@ -50,14 +52,16 @@ class Interval:
         turn = action.turn
         return cls(arm, action.id, action.template, action.capability, action.part, action_category(action),
                    start, end, outcome, action.attempt, action.role,
-                   turn.from_side if turn else None, turn.to_side if turn else None, action.held)
+                   turn.from_side if turn else None, turn.to_side if turn else None, action.held,
+                   action.held_template)
 
     @classmethod
     def holding(cls, arm: str, held: Action, start: float, end: float) -> "Interval":
         """The holding arm's wait while ``held`` (an operation with a hold) runs."""
         name = piece_name(Role.HOLDING)
         return cls(arm, f"{held.id}/{name}", name, held.hold.capability, held.part,  # type: ignore[union-attr]
-                   "hold", start, end, "success", held.attempt, Role.HOLDING, held=held.id)
+                   "hold", start, end, "success", held.attempt, Role.HOLDING, held=held.id,
+                   held_template=held.template)
 
     @property
     def duration(self) -> float:

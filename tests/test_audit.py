@@ -8,11 +8,12 @@ from pathlib import Path
 import pytest
 
 from egrap.scheduling import schedule_scene
-from engine.audit import AuditReport, IntervalRole, audit_run, read_role
+from engine.audit import AuditReport, IntervalRole, audit_run, read_roles
 from engine.cell import Cell, load_cell
 from engine.errors import SafetyViolation
 from engine.executor import FailureReason
 from engine.pack_model import Pack
+from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import Scheduler
 from engine.timeline import Interval
@@ -28,15 +29,21 @@ def cell() -> Cell:
     return load_cell()
 
 
+_PIECES = {"hold": Role.TAKE_HOLD, "holding": Role.HOLDING, "unhold": Role.LET_GO}
+
+
 def iv(arm: str, action: str, start: float, end: float, outcome: str = "success") -> Interval:
-    """A hand-made interval; template and part are read off the id the way the engine writes it."""
-    head, _, template = action.rpartition("/")
-    part: str | None = head.split("/")[0]
-    if template in ("hold", "holding", "unhold"):
-        template = "unhold" if template == "unhold" else "hold"
+    """A hand-made interval, written in the test's shorthand (``part/template``,
+    ``part/template/holding``, ``device:top->bottom/flip``) with its typed fields set to match."""
+    head, _, last = action.rpartition("/")
     if action.startswith("device:"):
-        part = None
-    return Interval(arm, action, template.split("#")[0], "whatever", part, "other", start, end, outcome)
+        from_side, to_side = head[len("device:"):].split("->")
+        return Interval(arm, action, last.split("#")[0], "whatever", None, "reorient", start, end, outcome,
+                        role=Role.REORIENT, from_side=from_side, to_side=to_side)
+    if last in _PIECES:
+        return Interval(arm, action, last, "whatever", head.split("/")[0], "hold", start, end, outcome,
+                        role=_PIECES[last], held=head, held_template=head.split("/")[1].split("#")[0])
+    return Interval(arm, action, last.split("#")[0], "whatever", head.split("/")[0], "other", start, end, outcome)
 
 
 def screw_chain(arm: str, screw: str, start: float) -> list[Interval]:
@@ -239,13 +246,13 @@ def test_intervals_the_audit_cannot_place_are_violations(hdd_pack: Pack, cell: C
         ("input", "pack", "template 'polish' is not a template of pack 'hdd_3_5'")]
 
 
-def test_the_one_reader_of_naming_conventions() -> None:
-    assert read_role(iv("tooling", "screw_1/unscrew", 0, 1)) == IntervalRole("operate")
-    assert read_role(iv("manipulation", "a_1/unscrew_held#2/holding", 0, 1)) == IntervalRole(
-        "holding", "a_1/unscrew_held#2", "unscrew_held")
-    assert read_role(iv("manipulation", "a_1/unscrew_held/unhold", 0, 1)).kind == "let_go"
-    assert read_role(iv("manipulation", "device:top->bottom/flip_over#2", 0, 1)) == IntervalRole(
-        "reorient", turn=("top", "bottom"))
+def test_roles_are_read_off_the_typed_fields_never_the_ids() -> None:
+    operation = replace(iv("tooling", "a_1/unscrew_held#2", 1, 2), action="work")
+    holding = replace(iv("manipulation", "a_1/unscrew_held#2/holding", 1, 2), action="hold it")
+    flip = replace(iv("manipulation", "device:top->bottom/flip_over#2", 3, 4), action="turn")
+    assert read_roles([operation, holding, flip]) == [
+        IntervalRole("operate"), IntervalRole("holding", "a_1/unscrew_held#2", "unscrew_held"),
+        IntervalRole("reorient", turn=("top", "bottom"))]
 
 
 def test_the_audit_shares_no_code_with_the_scheduler() -> None:
@@ -253,8 +260,8 @@ def test_the_audit_shares_no_code_with_the_scheduler() -> None:
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     engine = {m for m in imported if m and m.startswith("engine")}
-    assert engine <= {"engine.cell", "engine.errors", "engine.pack_model", "engine.scene", "engine.timeline",
-                      "engine.geometry"}, engine
+    assert engine <= {"engine.cell", "engine.errors", "engine.pack_model", "engine.roles", "engine.scene",
+                      "engine.timeline", "engine.geometry"}, engine
 
 
 # -- a real violation, from a scheduler that was told other rules --------------------------------

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from engine.actions import ActionFactory, Role
+from engine.actions import ActionFactory
+from engine.roles import Role
 from engine.cell import Cell, load_cell
 from engine.geometry import add, rotate
 from engine.pack_model import Pack
