@@ -1,10 +1,11 @@
 """The robot cell: arms, capabilities, tools, cameras, bins and safety margins."""
 from __future__ import annotations
 
+import ipaddress
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
 from engine.errors import InvalidInputError, Problem, UsageError
 from engine.geometry import Vec3
@@ -27,6 +28,62 @@ class Tool:
 
 
 @dataclass(frozen=True, slots=True)
+class IOPoint:
+    """One digital line: ``tool`` (end-effector GPIO) or ``controller`` (control-box GPIO)."""
+
+    bus: str
+    ionum: int
+
+
+@dataclass(frozen=True, slots=True)
+class ScrewdriverIO:
+    run: IOPoint
+    reverse: IOPoint                # 1 loosens, 0 tightens
+    alarm: IOPoint | None = None    # input: 1 when the driver slips or faults
+    release: IOPoint | None = None  # output pulsed to let go of a captured screw
+    release_pulse: float = 0.3
+
+
+@dataclass(frozen=True, slots=True)
+class VacuumIO:
+    hardware_version: int = 1
+    timeout: float = 3.0
+
+
+@dataclass(frozen=True, slots=True)
+class ForceSensing:
+    source: str                        # "ft_sensor" | "joint_current"
+    amps_per_newton: float | None = None
+    step: float = 0.00025              # m between two readings in a guarded move
+
+
+@dataclass(frozen=True, slots=True)
+class Controller:
+    """An arm's xArm control box (metres and degrees; the executor converts to millimetres)."""
+
+    ip: str
+    tcp_offset: tuple[float, float, float, float, float, float]
+    payload_mass: float
+    payload_center: Vec3
+    base_yaw: float = 0.0
+    tool_orientation: Vec3 = (180.0, 0.0, 0.0)
+    collision_sensitivity: int = 3
+    reduced_speed: float | None = None
+    force: ForceSensing = ForceSensing("ft_sensor")
+    screwdriver: ScrewdriverIO | None = None
+    vacuum: VacuumIO | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyBox:
+    lo: Vec3
+    hi: Vec3
+
+    def contains(self, p: Vec3) -> bool:
+        return all(self.lo[i] <= p[i] <= self.hi[i] for i in range(3))
+
+
+@dataclass(frozen=True, slots=True)
 class Arm:
     name: str
     model: str
@@ -38,6 +95,7 @@ class Arm:
     home: Vec3
     tool: Tool
     cameras: tuple[str, ...] = ()
+    controller: Controller | None = None
 
 
 @dataclass(frozen=True)
@@ -50,6 +108,8 @@ class Cell:
     max_speed: float | None
     holder: Vec3
     source: str = ""
+    box: SafetyBox | None = None  # every real-arm target must lie in it
+    watchdog: float = 30.0        # s without progress before a real-arm run stops
 
     def arms_with(self, capability: str) -> list[Arm]:
         return [arm for arm in self.arms.values() if capability in arm.capabilities]
@@ -89,7 +149,89 @@ def _cell_problems(document: Document) -> list[Problem]:
             if camera not in cameras:
                 problems.append(document.problem(("arms", name, "cameras", i), f"undeclared camera "
                                                  f"'{camera}'{did_you_mean(camera, cameras)}"))
+    problems += _controller_problems(document)
     return problems
+
+
+_TOOL_IONUMS = range(5)  # end-effector GPIO lines; the control box has 0..15
+
+
+def _controller_problems(document: Document) -> list[Problem]:
+    """Meaning checks of the arms' controllers and the safety box (shape is the schema's)."""
+    data = document.data
+    problems: list[Problem] = []
+    owners: dict[str, str] = {}
+    for name, arm in data["arms"].items():
+        controller = arm.get("controller")
+        if controller is None:
+            continue
+        where = ("arms", name, "controller")
+        try:
+            ip = str(ipaddress.IPv4Address(controller["ip"]))
+        except ValueError:
+            problems.append(document.problem((*where, "ip"), f"'{controller['ip']}' is not an IPv4 "
+                                             f"address (four numbers 0..255, e.g. 192.168.1.10)"))
+        else:
+            if ip in owners:
+                problems.append(document.problem((*where, "ip"), f"arm '{owners[ip]}' already uses "
+                                                 f"controller {ip}; each arm has its own control box"))
+            owners.setdefault(ip, name)
+        force = controller.get("force", {})
+        if force.get("source") == "joint_current" and "amps_per_newton" not in force:
+            problems.append(document.problem((*where, "force"), "force source joint_current needs "
+                                             "amps_per_newton (A/N, from a calibration)"))
+        screwdriver = controller.get("io", {}).get("screwdriver", {})
+        lines: dict[tuple[str, int], str] = {}
+        for role, point in screwdriver.items():
+            if not isinstance(point, dict):
+                continue
+            if point["bus"] == "tool" and point["ionum"] not in _TOOL_IONUMS:
+                problems.append(document.problem((*where, "io", "screwdriver", role, "ionum"),
+                                                 f"tool GPIO has lines 0..4, not {point['ionum']}"))
+            line = (point["bus"], point["ionum"])
+            if line in lines and role != "alarm" and lines[line] != "alarm":
+                problems.append(document.problem((*where, "io", "screwdriver", role), f"{point['bus']} "
+                                                 f"line {point['ionum']} is already the '{lines[line]}' output"))
+            lines.setdefault(line, role)
+    box = data["safety"].get("box")
+    if box is not None:
+        lo, hi = box["min"], box["max"]
+        if not all(lo[i] < hi[i] for i in range(3)):
+            problems.append(document.problem(("safety", "box"), f"min {lo} must be below max {hi} "
+                                             f"on every axis"))
+            return problems
+        inside = SafetyBox(tuple(lo), tuple(hi))  # type: ignore[arg-type]
+        places: list[tuple[JsonPath, str, Any]] = [
+            (("arms", n, "home"), f"home of arm '{n}'", a["home"]) for n, a in data["arms"].items()]
+        places += [(("bins", n, "position"), f"bin '{n}'", b["position"]) for n, b in data["bins"].items()]
+        for path, what, point in places:
+            if not inside.contains(tuple(point)):  # type: ignore[arg-type]
+                problems.append(document.problem(path, f"{what} {point} lies outside the safety box "
+                                                 f"{lo}..{hi}"))
+    return problems
+
+
+def _controller(raw: Mapping[str, Any] | None) -> Controller | None:
+    """The typed controller of one arm's (validated) cell entry."""
+    if raw is None:
+        return None
+    io = raw.get("io", {})
+    driver = io.get("screwdriver")
+    point = (lambda p: None if p is None else IOPoint(p["bus"], p["ionum"]))
+    screwdriver = None if driver is None else ScrewdriverIO(
+        point(driver["run"]), point(driver["reverse"]), point(driver.get("alarm")),  # type: ignore[arg-type]
+        point(driver.get("release")), driver.get("release_pulse", 0.3))
+    vacuum = None if "vacuum" not in io else VacuumIO(io["vacuum"].get("hardware_version", 1),
+                                                     io["vacuum"].get("timeout", 3.0))
+    force = raw.get("force", {"source": "ft_sensor"})
+    return Controller(
+        ip=raw["ip"], tcp_offset=tuple(raw["tcp_offset"]),  # type: ignore[arg-type]
+        payload_mass=raw["payload"]["mass"], payload_center=tuple(raw["payload"]["center"]),  # type: ignore[arg-type]
+        base_yaw=raw.get("base_yaw", 0.0),
+        tool_orientation=tuple(raw.get("tool_orientation", (180.0, 0.0, 0.0))),  # type: ignore[arg-type]
+        collision_sensitivity=raw.get("collision_sensitivity", 3), reduced_speed=raw.get("reduced_speed"),
+        force=ForceSensing(force["source"], force.get("amps_per_newton"), force.get("step", 0.00025)),
+        screwdriver=screwdriver, vacuum=vacuum)
 
 
 def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | None = None) -> Cell:
@@ -106,7 +248,7 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
         arms[name] = Arm(name, raw["model"], frozenset(raw["capabilities"]), tuple(raw["base"]),  # type: ignore[arg-type]
                          raw["reach"], raw["speed"], raw["acceleration"], tuple(raw["home"]),  # type: ignore[arg-type]
                          Tool(tool["name"], tool["radius"], tool["length"], tool.get("rpm")),
-                         tuple(raw.get("cameras", ())))
+                         tuple(raw.get("cameras", ())), _controller(raw.get("controller")))
     return Cell(
         name=data["name"],
         arms=frozen_map(arms),
@@ -116,6 +258,9 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
         max_speed=data["safety"].get("max_speed"),
         holder=tuple(data.get("device_holder", {}).get("position", (0.0, 0.0, 0.0))),  # type: ignore[arg-type]
         source=document.file,
+        box=None if "box" not in data["safety"] else SafetyBox(tuple(data["safety"]["box"]["min"]),  # type: ignore[arg-type]
+                                                               tuple(data["safety"]["box"]["max"])),  # type: ignore[arg-type]
+        watchdog=data["safety"].get("watchdog", 30.0),
     )
 
 

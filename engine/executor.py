@@ -27,6 +27,7 @@ class FailureReason(str, Enum):
     LOST_SUCTION = "lost_suction"
     COLLISION = "collision"
     TIMEOUT = "timeout"
+    STOPPED = "stopped"  # the cell was stopped (stop_all) while the action ran
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,6 +42,7 @@ class Outcome:
     reason: FailureReason | None = None  # set exactly when success is False
     detail: str = ""
     observations: tuple[PartInstance, ...] = ()  # parts seen for the first time during the action
+    started_at: float = 0.0              # executor clock (s) when the action started
 
     def __post_init__(self) -> None:
         if self.success == (self.reason is not None):

@@ -128,4 +128,6 @@ def test_the_pack_schema_and_the_executor_agree_on_failure_reasons() -> None:
     from engine.schema_check import load_schema
 
     schema_reasons = load_schema("pack.schema.json")["$defs"]["failure_reason"]["enum"]
-    assert sorted(schema_reasons) == sorted(reason.value for reason in FailureReason)
+    # a stopped cell runs nothing more, so no pack can retry on "stopped"
+    retriable = [reason.value for reason in FailureReason if reason is not FailureReason.STOPPED]
+    assert sorted(schema_reasons) == sorted(retriable)

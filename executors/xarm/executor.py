@@ -1,0 +1,202 @@
+"""The real-arm executor: one xArm controller per arm through xarm-python-sdk, safety first.
+
+Construction never connects. ``setup(cell)`` checks the cell (a controller on every arm, a
+safety box), then per arm, before any motion: connect, clean_error, clean_warn, read the
+error/warning codes (refusing to go on while one remains), motion_enable, set_mode(0),
+set_state(0), set_tcp_offset, set_tcp_load, set_collision_sensitivity, the reduced mode, and the
+F/T sensor where guarded moves use it. A failure there stops the arms already set up and raises.
+
+A fault the controller reports (an error code, a lost connection, a timeout) stops every arm at
+once; process failures (no engagement, slip, lost suction, resistance) are Outcomes the
+scheduler may retry. A stop switches the screwdriver off, then sends ``emergency_stop`` to an
+arm that is moving or has an error and ``set_state(4)`` to one at rest; the vacuum stays as it
+is, so a held part is not dropped. ``shutdown()`` stops (if not stopped yet) and disconnects.
+"""
+from __future__ import annotations
+
+import logging
+from typing import Any, Callable, Mapping
+
+from engine.actions import Action
+from engine.cell import Arm, Cell
+from engine.errors import EgrapError, UsageError
+from engine.executor import FailureReason, Outcome
+from engine.geometry import Vec3
+from engine.primitives import CORE_PRIMITIVES
+from executors.threaded import ThreadedExecutor
+from executors.xarm.frames import MM, to_world
+from executors.xarm.link import CellStopped, ControllerFault, Link
+from executors.xarm.motions import Motions, StepFailed
+
+log = logging.getLogger(__name__)
+ControllerFactory = Callable[[Arm], Any]  # an unconnected XArmAPI (or a stand-in) for one arm
+
+
+def sdk_controller(arm: Arm) -> Any:
+    """The SDK's controller for ``arm``, not yet connected."""
+    from executors.xarm.sdk import XArmAPI
+
+    return XArmAPI(arm.controller.ip, is_radian=False, do_not_open=True)  # type: ignore[union-attr]
+
+
+def xarm_cell_problems(cell: Cell) -> list[str]:
+    """What a cell lacks for a real-arm run (empty: nothing)."""
+    problems = [f"arm '{arm.name}' has no controller (ip, tcp_offset, payload) in cell '{cell.name}' "
+                f"({cell.source or 'no file'}); the xarm executor needs one on every arm"
+                for arm in cell.arms.values() if arm.controller is None]
+    if cell.box is None:
+        problems.append(f"cell '{cell.name}' has no safety.box; the xarm executor checks every target "
+                        f"against it before sending")
+    return problems
+
+
+class XArmExecutor(ThreadedExecutor):
+    name = "xarm"
+    primitives = CORE_PRIMITIVES
+    simulated = False
+
+    def __init__(self, controller_factory: ControllerFactory | None = None, *, simulated: bool = False):
+        super().__init__()
+        self.controller_factory = controller_factory or sdk_controller
+        self.simulated = simulated
+        self.links: dict[str, Link] = {}
+        self.motions: dict[str, Motions] = {}
+        self.versions: dict[str, str] = {}
+        self.stops: dict[str, str] = {}  # arm -> how it was stopped
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> "XArmExecutor":
+        """Option ``dry_run`` (with ``scene`` and ``pack``): record every SDK call, connect to nothing."""
+        given = sorted(k for k, v in options.items() if v and k not in ("dry_run", "scene", "pack"))
+        if given:
+            raise UsageError(f"executor 'xarm' has no option {', '.join(given)} (options: dry_run)")
+        if not options.get("dry_run"):
+            return cls()
+        from executors.xarm.dry_run import dry_run_executor
+
+        if options.get("scene") is None or options.get("pack") is None:
+            raise UsageError("a dry run of executor 'xarm' needs the scene and the pack, to know what "
+                             "the tools will touch (use: egrap xarm dry-run --pack P --scene S --cell C)")
+        return dry_run_executor(options["pack"], options["scene"])[0]
+
+    # -- setup: safety before any motion ---------------------------------------------------------
+    def setup(self, cell: Cell) -> None:
+        problems = xarm_cell_problems(cell)
+        if problems:
+            raise EgrapError("cell not fit for the xarm executor:\n  " + "\n  ".join(problems))
+        self.cell = cell
+        self._stop.clear()
+        self.stops = {}
+        try:
+            for arm in cell.arms.values():
+                self._prepare(cell, arm)
+        except BaseException as exc:
+            self._stop_everything(f"setup failed: {exc}", cause=None)
+            self._disconnect()
+            raise
+        super().setup(cell)
+
+    def _prepare(self, cell: Cell, arm: Arm) -> None:
+        config = arm.controller
+        assert config is not None  # xarm_cell_problems refused arms without one
+        controller = self.controller_factory(arm)
+        link = self.links[arm.name] = Link(arm, controller, self._stop, lambda: self._progress(arm))
+        controller.connect()
+        if not controller.connected:
+            raise EgrapError(f"arm '{arm.name}': could not connect to the controller at {config.ip}")
+        self.versions[arm.name] = str(link.call("get_version"))
+        link.call("clean_error")
+        link.call("clean_warn")
+        error, warning = link.error_codes()
+        if error:
+            from executors.xarm.codes import error_message
+
+            raise EgrapError(f"arm '{arm.name}': {error_message(error)} remains after clean_error; "
+                             f"clear its cause at the arm before running")
+        if warning:
+            from executors.xarm.codes import warning_message
+
+            log.warning("arm '%s': %s remains after clean_warn", arm.name, warning_message(warning))
+        link.call("motion_enable", enable=True)
+        link.call("set_mode", 0)
+        link.call("set_state", 0)
+        offset = [v * MM for v in config.tcp_offset[:3]] + list(config.tcp_offset[3:])
+        link.call("set_tcp_offset", offset, is_radian=False, wait=True)
+        link.call("set_tcp_load", config.payload_mass, [v * MM for v in config.payload_center], wait=True)
+        link.call("set_collision_sensitivity", config.collision_sensitivity)
+        if config.reduced_speed is not None:
+            link.call("set_reduced_max_tcp_speed", config.reduced_speed * MM)
+            link.call("set_reduced_mode", True)
+        else:
+            link.call("set_reduced_mode", False)
+        if config.force.source == "ft_sensor":
+            link.call("set_ft_sensor_enable", 1)
+        state = link.call("get_state")
+        if state in (3, 4):
+            raise EgrapError(f"arm '{arm.name}': state {state} ({'paused' if state == 3 else 'stopped'}) after "
+                             f"set_state(0); the arm is not ready to move")
+        position = link.call("get_position", is_radian=False)
+        self.motions[arm.name] = Motions(cell, arm, link, to_world(arm, tuple(position[:3])))  # type: ignore[arg-type]
+
+    # -- running ---------------------------------------------------------------------------------
+    def _execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
+        motions = self.motions[arm.name]
+        started = self.clock()
+        motions.notes = []
+
+        def ended(reason: FailureReason | None = None, detail: str = "") -> Outcome:
+            notes = "; ".join(motions.notes)
+            text = "; ".join(t for t in (detail, notes) if t)
+            return Outcome(action.id, arm.name, reason is None, self.clock() - started, motions.pose, reason, text)
+
+        try:
+            for step in action.steps:
+                motions.run(step)
+        except StepFailed as failed:
+            return ended(failed.reason, failed.detail)
+        except CellStopped:
+            return ended(FailureReason.STOPPED, f"stopped: {self.stop_reason}")
+        except ControllerFault as fault:
+            if fault.fault.fatal:
+                self._stop_everything(str(fault), cause=arm.name)
+            return ended(fault.fault.reason, str(fault))
+        return ended()
+
+    def _health(self, arm: Arm) -> str | None:
+        link = self.links.get(arm.name)
+        if link is not None and not link.controller.connected:
+            return f"arm '{arm.name}': the connection to the controller at {arm.controller.ip} is lost"  # type: ignore[union-attr]
+        return None
+
+    # -- stopping --------------------------------------------------------------------------------
+    def _stop_arm(self, arm: Arm, reason: str) -> None:
+        link = self.links.get(arm.name)
+        if link is None:
+            return
+        if not link.controller.connected:
+            self.stops[arm.name] = "no stop could be sent: the connection is lost (use the arm's emergency stop)"
+            log.error("arm '%s': %s", arm.name, self.stops[arm.name])
+            return
+        driver = arm.controller.screwdriver if arm.controller else None
+        if driver is not None:
+            name = "set_tgpio_digital" if driver.run.bus == "tool" else "set_cgpio_digital"
+            link.stop_call(name, driver.run.ionum, 0)
+        answer = link.stop_call("get_state")
+        state = answer[1] if answer[0] == 0 else None
+        error, _ = link.error_codes()
+        if state == 1 or state is None or error:
+            link.stop_call("emergency_stop")
+            self.stops[arm.name] = "emergency_stop"
+        else:
+            link.stop_call("set_state", 4)
+            self.stops[arm.name] = "set_state(4)"
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self._disconnect()
+
+    def _disconnect(self) -> None:
+        for link in self.links.values():
+            if link.controller.connected:
+                link.stop_call("disconnect")
+        self.links, self.motions = {}, {}

@@ -1,0 +1,258 @@
+"""The primitives on one xArm: each step of an action as checked controller calls.
+
+Units: the cell and the actions are in metres and seconds; ``set_position`` takes millimetres,
+mm/s and degrees. Every target is checked against the arm's reach and the cell's safety box
+before it is sent. Guarded moves (seat, lift) go in steps of ``controller.force.step`` (the lift
+in steps eight times longer) and read the axial force after each step, from the six-axis F/T
+sensor or from the rise of the summed joint currents.
+
+Perception is not part of this executor: ``align`` moves to the perceived pose without camera
+feedback (the seat's engagement check then catches a miss), and ``scan`` is a move to the view
+pose. Each says so in the outcome's detail.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+from engine.actions import ResolvedStep
+from engine.cell import Arm, Cell, IOPoint
+from engine.errors import EgrapError
+from engine.executor import FailureReason
+from engine.geometry import Vec3
+from executors.xarm.frames import MM, check_target, to_arm_mm
+from executors.xarm.link import ControllerFault, Link
+
+LIFT_STEP_FACTOR = 8
+MAX_TURN_DEG = 90.0  # a flip is sent in turns no larger than this, so the path is unambiguous
+
+
+class StepFailed(EgrapError):
+    """A process failure the scheduler may retry (no contact, slip, lost suction, resistance)."""
+
+    def __init__(self, reason: FailureReason, detail: str):
+        self.reason, self.detail = reason, detail
+        super().__init__(detail)
+
+
+def _wrap(deg: float) -> float:
+    return (deg + 180.0) % 360.0 - 180.0 if abs(deg) > 180.0 else deg
+
+
+class Motions:
+    """Runs steps on one arm, tracking where its tool is and what it holds."""
+
+    def __init__(self, cell: Cell, arm: Arm, link: Link, pose: Vec3):
+        if arm.controller is None:
+            raise EgrapError(f"arm '{arm.name}' has no controller")
+        self.cell, self.arm, self.link, self.config = cell, arm, link, arm.controller
+        self.pose = pose
+        self.orientation = list(self.config.tool_orientation)
+        self.notes: list[str] = []
+
+    # -- one step --------------------------------------------------------------------------------
+    def run(self, step: ResolvedStep) -> None:
+        handler: Callable[[ResolvedStep], None] = getattr(self, f"_{step.primitive}", None)  # type: ignore[assignment]
+        if handler is None:
+            raise EgrapError(f"the xarm executor has no primitive '{step.primitive}'")
+        handler(step)
+        dwell = float(step.params.get("dwell", 0.0))
+        if dwell > 0:
+            self.link.call("set_pause_time", dwell, wait=True)
+
+    def _approach(self, step: ResolvedStep) -> None:
+        self.orientation = list(self.config.tool_orientation)
+        self._move(self._target(step), self._speed(step))
+
+    def _retract(self, step: ResolvedStep) -> None:
+        self._move(self._target(step), self._speed(step))
+
+    def _align(self, step: ResolvedStep) -> None:
+        self._move(self._target(step), self._speed(step))
+        self.notes.append("align: open loop, no camera feedback in this executor")
+
+    def _scan(self, step: ResolvedStep) -> None:
+        if step.pose is not None:
+            self._move(step.pose, self._speed(step))
+        self.notes.append(f"scan: moved to the view pose; perception is not part of this executor "
+                          f"(camera {step.params.get('camera')})")
+
+    def _seat(self, step: ResolvedStep) -> None:
+        """Guarded descent: contact within the travel limit, then on to the preload or the depth."""
+        params = step.params
+        check = params.get("engagement_check") or {}
+        depth = float(params["depth"])
+        preload = float(params.get("force", 0.0))
+        contact_force = float(check.get("min_force", preload))
+        if contact_force <= 0:
+            raise EgrapError(f"arm '{self.arm.name}': a seat needs 'force' or engagement_check.min_force "
+                             f"to sense contact on a real arm")
+        search = float(check.get("max_travel", depth))
+        step_m = self.config.force.step
+        start = self.pose
+        self._zero_force()
+        contact, travel, force = None, 0.0, 0.0
+        while True:
+            travel = min(travel + step_m, search + depth if contact is None else contact + depth)
+            self._move((start[0], start[1], start[2] - travel), self._speed(step))
+            force = self._force()
+            if contact is None and force >= contact_force:
+                contact = travel
+            if contact is None and travel >= search - 1e-9:
+                raise StepFailed(FailureReason.FAILED_ENGAGEMENT,
+                                 f"seat: no contact within {search * MM:.2f} mm of travel "
+                                 f"({force:.1f} N < {contact_force:g} N)")
+            if contact is not None and ((preload and force >= preload) or travel - contact >= depth - 1e-9):
+                self.notes.append(f"seat: contact after {contact * MM:.2f} mm, stopped at "
+                                  f"{travel * MM:.2f} mm with {force:.1f} N")
+                return
+
+    def _rotate(self, step: ResolvedStep) -> None:
+        driver = self.config.screwdriver
+        if driver is None:
+            raise EgrapError(f"arm '{self.arm.name}' cannot rotate: no io.screwdriver wired in cell "
+                             f"'{self.cell.name}'")
+        params = step.params
+        rpm = self.arm.tool.rpm
+        if "duration" in params:
+            seconds = float(params["duration"])
+        elif rpm:
+            seconds = float(params["turns"]) * 60.0 / rpm
+        else:
+            raise EgrapError(f"arm '{self.arm.name}': a rotation in turns needs tool.rpm in cell '{self.cell.name}'")
+        self._write(driver.reverse, 1 if params["direction"] == "loosen" else 0)
+        self._write(driver.run, 1)
+        try:
+            self.link.call("set_pause_time", seconds, wait=True)
+        finally:
+            if not self.link._stop.is_set():
+                self._write(driver.run, 0)
+        if driver.alarm is not None and self._read(driver.alarm):
+            raise StepFailed(FailureReason.SLIP, f"rotate: the driver's alarm input "
+                                                 f"({driver.alarm.bus} {driver.alarm.ionum}) is on")
+
+    def _pick(self, step: ResolvedStep) -> None:
+        vacuum = self._vacuum()
+        self._move(self._target(step), self._speed(step))
+        try:
+            self.link.call("set_vacuum_gripper", True, wait=True, timeout=vacuum.timeout,
+                           hardware_version=vacuum.hardware_version)
+        except ControllerFault as fault:
+            if fault.fault.fatal:
+                raise
+            self._vacuum_off()
+            raise StepFailed(FailureReason.LOST_SUCTION, f"pick: no object at the cup within "
+                                                         f"{vacuum.timeout:g} s ({fault.fault.message})") from None
+        self._check_held("pick")
+
+    def _lift(self, step: ResolvedStep) -> None:
+        """Guarded lift holding the part; a resistance stop puts it back and lets go."""
+        height = float(step.params["height"])
+        limit = float(step.params.get("max_resistance", math.inf))
+        step_m = self.config.force.step * LIFT_STEP_FACTOR
+        start = self.pose
+        self._zero_force()
+        risen = 0.0
+        while risen < height - 1e-9:
+            risen = min(height, risen + step_m)
+            self._move((start[0], start[1], start[2] + risen), self._speed(step))
+            self._check_held("lift")
+            force = self._force()
+            if force > limit:
+                self._move(start, self._speed(step))
+                self._vacuum_off()
+                raise StepFailed(FailureReason.RESISTANCE_STOP,
+                                 f"lift: resistance {force:.1f} N > {limit:g} N after {risen * MM:.1f} mm; "
+                                 f"the part was put back and let go")
+
+    def _place(self, step: ResolvedStep) -> None:
+        if step.pose is None:
+            raise EgrapError(f"arm '{self.arm.name}': place has no target (bin "
+                             f"'{step.params.get('bin')}' has no pose in cell '{self.cell.name}')")
+        if self.config.vacuum is not None:
+            self._check_held("place")
+        self._move(step.pose, self._speed(step))
+        if self.config.vacuum is not None:
+            self._check_held("place")
+
+    def _release(self, step: ResolvedStep) -> None:
+        driver = self.config.screwdriver
+        if self.config.vacuum is not None:
+            self._vacuum_off()
+        elif driver is not None and driver.release is not None:
+            self._write(driver.release, 1)
+            self.link.call("set_pause_time", driver.release_pulse, wait=True)
+            self._write(driver.release, 0)
+        else:
+            raise EgrapError(f"arm '{self.arm.name}' cannot release: cell '{self.cell.name}' wires neither "
+                             f"io.vacuum nor io.screwdriver.release for it")
+
+    def _flip(self, step: ResolvedStep) -> None:
+        self._check_held("flip")
+        axis = 0 if step.params["axis"] == "x" else 1
+        remaining = float(step.params.get("angle", 180.0))
+        while remaining > 1e-9:
+            turn = min(MAX_TURN_DEG, remaining)
+            self.orientation[axis] = _wrap(self.orientation[axis] + turn)
+            self._move(self.pose, self._speed(step))
+            remaining -= turn
+        self._check_held("flip")
+
+    # -- helpers ---------------------------------------------------------------------------------
+    def _target(self, step: ResolvedStep) -> Vec3:
+        return step.pose if step.pose is not None else self.pose
+
+    def _speed(self, step: ResolvedStep) -> float:
+        """m/s: the step's speed, capped by the arm's and the cell's limits."""
+        speed = min(float(step.params.get("speed", self.arm.speed)), self.arm.speed)
+        return min(speed, self.cell.max_speed) if self.cell.max_speed else speed
+
+    def _move(self, target: Vec3, speed: float) -> None:
+        check_target(self.cell, self.arm, target)
+        x, y, z = to_arm_mm(self.arm, target)
+        roll, pitch, yaw = self.orientation
+        seconds = math.dist(self.pose, target) / speed + speed / self.arm.acceleration
+        self.link.call("set_position", x=x, y=y, z=z, roll=roll, pitch=pitch, yaw=yaw, speed=speed * MM,
+                       mvacc=self.arm.acceleration * MM, is_radian=False, wait=True,
+                       timeout=3 * seconds + 5.0)
+        self.pose = target
+
+    def _zero_force(self) -> None:
+        if self.config.force.source == "ft_sensor":
+            self.link.call("set_ft_sensor_zero")
+        else:
+            self._baseline = self._current_sum()
+
+    def _force(self) -> float:
+        """Axial force on the tool (N), from the F/T sensor or the rise of the joint currents."""
+        if self.config.force.source == "ft_sensor":
+            data = self.link.call("get_ft_sensor_data")
+            return abs(float(data[2]))
+        return max(0.0, self._current_sum() - self._baseline) / float(self.config.force.amps_per_newton)  # type: ignore[arg-type]
+
+    def _current_sum(self) -> float:
+        return sum(abs(float(c)) for c in self.link.controller.currents)
+
+    def _vacuum(self) -> Any:
+        if self.config.vacuum is None:
+            raise EgrapError(f"arm '{self.arm.name}' has no io.vacuum wired in cell '{self.cell.name}'")
+        return self.config.vacuum
+
+    def _vacuum_off(self) -> None:
+        vacuum = self._vacuum()
+        self.link.call("set_vacuum_gripper", False, wait=False, hardware_version=vacuum.hardware_version)
+
+    def _check_held(self, what: str) -> None:
+        vacuum = self._vacuum()
+        state = self.link.call("get_vacuum_gripper", hardware_version=vacuum.hardware_version)
+        if state != 1:
+            raise StepFailed(FailureReason.LOST_SUCTION, f"{what}: the vacuum gripper holds nothing "
+                                                         f"(state {state})")
+
+    def _write(self, point: IOPoint, value: int) -> None:
+        name = "set_tgpio_digital" if point.bus == "tool" else "set_cgpio_digital"
+        self.link.call(name, point.ionum, value)
+
+    def _read(self, point: IOPoint) -> int:
+        name = "get_tgpio_digital" if point.bus == "tool" else "get_cgpio_digital"
+        return int(self.link.call(name, point.ionum))
