@@ -15,6 +15,7 @@ from egrap.problem_report import render
 from egrap.schedule_report import schedule_as_dict, schedule_as_text
 from egrap.scheduling import schedule_scene, write_outputs
 from egrap.validation import validate_target
+from egrap.xarm_cli import app as xarm_app
 from engine.cell import DEFAULT_CELL, load_cell
 from engine.errors import EgrapError, InvalidInputError, UsageError
 from engine.folder_check import SCENES_DIR
@@ -31,6 +32,7 @@ EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_UNEXPECTED, EXIT_INTERRUPTED = 0, 1, 2, 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="eGRAP: graph-based adaptive planning for dual-arm robotic disassembly.")
 log = logging.getLogger("egrap")
+app.add_typer(xarm_app, name="xarm")
 
 
 @app.callback()

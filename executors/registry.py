@@ -13,9 +13,10 @@ from engine.errors import UsageError
 from engine.executor import Executor
 from engine.suggest import did_you_mean
 from executors.kinematic import KinematicExecutor
+from executors.xarm import XArmExecutor
 
 ENTRY_POINT_GROUP = "egrap.executors"
-BUILTIN: dict[str, type[Executor]] = {"kinematic": KinematicExecutor}
+BUILTIN: dict[str, type[Executor]] = {"kinematic": KinematicExecutor, "xarm": XArmExecutor}
 
 
 @dataclass

@@ -93,7 +93,7 @@ class ThreadedExecutor(Executor):
     def shutdown(self) -> None:
         """Stop every arm (if not stopped yet) and end the threads; safe to call twice."""
         if self.cell is not None and not self._stop.is_set():
-            self.stop_all("shutdown: the run ended")
+            self._stop_everything("shutdown: the run ended", cause=None, routine=True)
         for inbox in self._inboxes.values():
             inbox.put(None)
         for thread in self._threads:
@@ -137,7 +137,7 @@ class ThreadedExecutor(Executor):
             if not self._running and self._outcomes.empty():
                 return None
         try:
-            arm_name, result = self._outcomes.get(timeout=timeout)
+            _, result = self._outcomes.get(timeout=timeout)
         except queue.Empty:
             return None
         if isinstance(result, BaseException):
@@ -148,7 +148,7 @@ class ThreadedExecutor(Executor):
         """Stop every arm now; running actions end as STOPPED; nothing is sent afterwards."""
         self._stop_everything(reason, cause=None)
 
-    def _stop_everything(self, reason: str, cause: str | None) -> None:
+    def _stop_everything(self, reason: str, cause: str | None, routine: bool = False) -> None:
         with self._lock:
             if self._stop.is_set():
                 return
@@ -161,7 +161,7 @@ class ThreadedExecutor(Executor):
                     self._outcomes.put((name, Outcome(job.action.id, name, False, now - job.started_at, None,
                                                       FailureReason.STOPPED, f"stopped: {reason}",
                                                       started_at=job.started_at)))
-        log.warning("stopping every arm: %s", reason)
+        log.log(logging.INFO if routine else logging.WARNING, "stopping every arm: %s", reason)
         for arm in self.cell.arms.values() if self.cell else ():
             try:
                 self._stop_arm(arm, reason)

@@ -39,6 +39,10 @@ class Link:
         self.arm, self.controller, self._stop, self._progress = arm, controller, stop, progress
         self.warnings: list[str] = []
 
+    @property
+    def stopped(self) -> bool:
+        return self._stop.is_set()
+
     def call(self, name: str, *args: Any, **kwargs: Any) -> Any:
         """Send ``name(*args, **kwargs)``; returns what follows the code (None, a value or a tuple)."""
         if self._stop.is_set():

@@ -125,7 +125,7 @@ class Motions:
         try:
             self.link.call("set_pause_time", seconds, wait=True)
         finally:
-            if not self.link._stop.is_set():
+            if not self.link.stopped:
                 self._write(driver.run, 0)
         if driver.alarm is not None and self._read(driver.alarm):
             raise StepFailed(FailureReason.SLIP, f"rotate: the driver's alarm input "

@@ -1,0 +1,140 @@
+"""``egrap xarm``: look at the real arms without moving them, and rehearse a run without them."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable
+
+import typer
+
+from engine.cell import Arm, Cell, check_pack_against_cell, load_cell
+from engine.errors import EgrapError, UsageError
+from engine.pack_loader import load_pack
+from engine.scene import load_scene
+from engine.scheduler import Scheduler
+from engine.yaml_source import display_path
+from executors.registry import load_registry
+from executors.threaded import ExecutorStopped
+from executors.xarm.codes import api_message, error_message, warning_message
+from executors.xarm.executor import sdk_controller, xarm_cell_problems
+from executors.xarm.fake import FAULTS
+from executors.xarm.sdk import APIState
+
+EXIT_OK, EXIT_FAILED = 0, 1
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Real xArm controllers: check them (moves nothing), or dry-run a teardown.")
+make_controller: Callable[[Arm], Any] = sdk_controller  # the controller boundary
+
+
+@app.command()
+def check(cell: str = typer.Option(..., "--cell", help="Cell file (or bundled cell name) with a "
+                                                        "controller on every arm.")) -> None:
+    """Connect to each arm's controller and report its state, version and error/warning codes.
+    Sends no motion, enable or state command: nothing moves."""
+    the_cell = _xarm_cell(cell)
+    failed = False
+    for arm in the_cell.arms.values():
+        report, ok = _inspect(arm)
+        failed |= not ok
+        typer.echo(f"{arm.name} ({arm.model}, {arm.controller.ip}): {report}")  # type: ignore[union-attr]
+    raise typer.Exit(EXIT_FAILED if failed else EXIT_OK)
+
+
+def _inspect(arm: Arm) -> tuple[str, bool]:
+    controller = make_controller(arm)
+    try:
+        controller.connect()
+        if not controller.connected:
+            return "not reachable", False
+        code, version = controller.get_version()
+        code_state, state = controller.get_state()
+        code_err, (error, warning) = controller.get_err_warn_code()
+        code_pos, position = controller.get_position(is_radian=False)
+        codes = [code, code_state, code_err, code_pos]
+        if any(c not in _ANSWERED for c in codes):
+            return f"answered with {', '.join(api_message(c) for c in codes if c not in _ANSWERED)}", False
+        lines = [f"connected, firmware {version}, state {state} ({_STATES.get(state, 'unknown')}), "
+                 f"position {[round(v, 1) for v in position]} (mm, deg)"]
+        lines.append(f"  error: {error_message(error)}" if error else "  error: none")
+        lines.append(f"  warning: {warning_message(warning)}" if warning else "  warning: none")
+        return "\n".join(lines), not error
+    finally:
+        if controller.connected:
+            controller.disconnect()
+
+
+_STATES = {1: "in motion", 2: "ready", 3: "paused", 4: "stopped"}
+_ANSWERED = (0, APIState.HAS_ERROR, APIState.HAS_WARN)  # the reply is valid; the codes say the rest
+
+
+@app.command("dry-run")
+def dry_run(
+    pack: str = typer.Option(..., "--pack", help="Pack folder, pack.yaml or bundled pack name."),
+    scene: Path = typer.Option(..., "--scene", exists=True, dir_okay=False,
+                               help="Scene file (YAML or JSON) the run starts from."),
+    cell: str = typer.Option(..., "--cell", help="Cell file with a controller on every arm."),
+    inject: list[str] = typer.Option([], "--inject", help="Rehearse a controller fault: ARM:FAULT[@MOVES], "
+                                                          f"FAULT one of {', '.join(FAULTS)} (repeatable)."),
+    quiet: bool = typer.Option(False, "--quiet", help="Print the outcome only, not every call."),
+) -> None:
+    """Print every SDK call a teardown of the scene would make, against recording controllers:
+    connects to nothing, moves nothing."""
+    from executors.xarm.dry_run import dry_run_executor
+
+    the_pack = load_pack(pack, load_registry().primitives())
+    the_scene = load_scene(scene, the_pack, display_name=display_path(scene))
+    the_cell = _xarm_cell(cell)
+    misfits = check_pack_against_cell(the_pack, the_cell)
+    if misfits:
+        raise EgrapError(f"pack '{the_pack.name}' does not fit cell '{the_cell.name}':\n  "
+                         + "\n  ".join(message for _, message in misfits))
+    injections, stuck = _injections(inject, the_cell)
+    executor, world = dry_run_executor(the_pack, the_scene, injections=injections)
+    world.stuck.update(stuck)
+    stopped = None
+    try:
+        with executor:
+            executor.setup(the_cell)
+            run = Scheduler(the_pack, the_cell, executor).run(the_scene)
+    except ExecutorStopped as exc:
+        stopped, run = str(exc), None
+    if not quiet:
+        for call in world.calls:
+            typer.echo(str(call))
+    typer.echo(f"dry run (simulated, no controller connected): {len(world.calls)} SDK calls")
+    typer.echo(f"stop: {executor.stop_reason}")
+    for arm, how in executor.stops.items():
+        typer.echo(f"  {arm} stopped by {how}")
+    if stopped or run is None:
+        typer.echo(f"stopped: {stopped}")
+        raise typer.Exit(EXIT_FAILED)
+    typer.echo(run.summary())
+    raise typer.Exit(EXIT_OK if run.complete else EXIT_FAILED)
+
+
+def _xarm_cell(name: str) -> Cell:
+    the_cell = load_cell(name)
+    problems = xarm_cell_problems(the_cell)
+    if problems:
+        raise EgrapError("cell not fit for the xarm executor:\n  " + "\n  ".join(problems))
+    return the_cell
+
+
+def _injections(items: list[str], cell: Cell) -> tuple[list[tuple[str, str, int]], list[str]]:
+    """``ARM:FAULT[@MOVES]`` -> (arm, fault, moves); ``stuck`` takes a part: ``stuck:PART``."""
+    faults, stuck = [], []
+    for item in items:
+        head, _, tail = item.partition(":")
+        if head == "stuck":
+            stuck.append(tail)
+            continue
+        fault, _, after = tail.partition("@")
+        if head not in cell.arms or fault not in FAULTS or fault == "stuck":
+            raise UsageError(f"--inject '{item}': expected ARM:FAULT[@MOVES] with ARM one of "
+                             f"{', '.join(cell.arms)} and FAULT one of "
+                             f"{', '.join(f for f in FAULTS if f != 'stuck')}, or stuck:PART")
+        try:
+            moves = int(after or 0)
+        except ValueError:
+            raise UsageError(f"--inject '{item}': MOVES must be a whole number, got '{after}'") from None
+        faults.append((head, fault, moves))
+    return faults, stuck
