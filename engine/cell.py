@@ -211,16 +211,19 @@ def _controller_problems(document: Document) -> list[Problem]:
     return problems
 
 
+def _io_point(raw: Mapping[str, Any] | None) -> IOPoint | None:
+    return None if raw is None else IOPoint(raw["bus"], raw["ionum"])
+
+
 def _controller(raw: Mapping[str, Any] | None) -> Controller | None:
     """The typed controller of one arm's (validated) cell entry."""
     if raw is None:
         return None
     io = raw.get("io", {})
     driver = io.get("screwdriver")
-    point = (lambda p: None if p is None else IOPoint(p["bus"], p["ionum"]))
     screwdriver = None if driver is None else ScrewdriverIO(
-        point(driver["run"]), point(driver["reverse"]), point(driver.get("alarm")),  # type: ignore[arg-type]
-        point(driver.get("release")), driver.get("release_pulse", 0.3))
+        _io_point(driver["run"]), _io_point(driver["reverse"]), _io_point(driver.get("alarm")),  # type: ignore[arg-type]
+        _io_point(driver.get("release")), driver.get("release_pulse", 0.3))
     vacuum = None if "vacuum" not in io else VacuumIO(io["vacuum"].get("hardware_version", 1),
                                                      io["vacuum"].get("timeout", 3.0))
     force = raw.get("force", {"source": "ft_sensor"})

@@ -98,7 +98,8 @@ class XArmExecutor(ThreadedExecutor):
 
     def _prepare(self, cell: Cell, arm: Arm) -> None:
         config = arm.controller
-        assert config is not None  # xarm_cell_problems refused arms without one
+        if config is None:  # xarm_cell_problems refuses such a cell first
+            raise EgrapError(f"arm '{arm.name}' has no controller")
         controller = self.controller_factory(arm)
         link = self.links[arm.name] = Link(arm, controller, self._stop, lambda: self._progress(arm))
         controller.connect()
