@@ -202,7 +202,7 @@ def test_registry_reports_broken_and_duplicate_plugins() -> None:
         EntryPoint("odd", "tests.plugin_samples:NOT_AN_EXECUTOR", ENTRY_POINT_GROUP),
     ]
     registry = load_registry(plugins)
-    assert sorted(registry.executors) == ["dry_run", "kinematic"]
+    assert sorted(registry.executors) == ["dry_run", "kinematic", "xarm"]
     assert registry.get("kinematic") is KinematicExecutor
     assert registry.problems[0] == ("executor 'kinematic' from plugin tests.plugin_samples:DryRunExecutor is "
                                     "ignored: the name is already taken by built-in")
@@ -217,4 +217,6 @@ def test_the_pack_schema_and_the_executor_agree_on_failure_reasons() -> None:
     from engine.schema_check import load_schema
 
     schema_reasons = load_schema("pack.schema.json")["$defs"]["failure_reason"]["enum"]
-    assert sorted(schema_reasons) == sorted(reason.value for reason in FailureReason)
+    # a stopped cell runs nothing more, so no pack can retry on "stopped"
+    retriable = [reason.value for reason in FailureReason if reason is not FailureReason.STOPPED]
+    assert sorted(schema_reasons) == sorted(retriable)
