@@ -40,7 +40,6 @@ from dataclasses import dataclass, fields
 from _shared import ROOT, SMOKE_HELP, finish, nearest_rank, run_problems
 from engine.actions import Action
 from engine.cell import Arm, Cell, load_cell
-from engine.executor import Outcome
 from engine.geometry import Vec3
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
@@ -66,16 +65,17 @@ LID_BORDER = 0.01
 
 # -- instrumented runs -------------------------------------------------------------------------
 class TimedKinematicExecutor(KinematicExecutor):
-    """The kinematic executor, adding up the wall time spent in ``execute``."""
+    """The kinematic executor, adding up the wall time spent starting actions (where it works
+    out each whole outcome)."""
 
     def __init__(self, settings: KinematicSettings | None = None):
         super().__init__(settings)
         self.spent = 0.0
 
-    def execute(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
+    def start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
         started = time.perf_counter()
         try:
-            return super().execute(arm, action, start_pose, start_time)
+            super().start(arm, action, start_pose)
         finally:
             self.spent += time.perf_counter() - started
 
@@ -97,13 +97,15 @@ class InstrumentedScheduler(Scheduler):
         self.executor_seconds: list[float] = []
 
     def _dispatch(self) -> None:
+        if self.stopped is not None:  # after the limit: no more decisions
+            return
         self.had_free.append(bool(self._free_arms()))
         self.ready_counts.append(len(self.graph.ready))
         before = self.executor.spent
         super()._dispatch()
         self.executor_seconds.append(self.executor.spent - before)
         if self.limit is not None and len(self.decisions) >= self.limit:
-            self.events.clear()  # ends the run loop after this decision
+            self.executor.stop_all("decision limit reached")  # the run ends after this decision
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from engine.scene import load_scene
 from engine.scheduler import Scheduler
 from engine.yaml_source import display_path
 from executors.registry import load_registry
-from executors.threaded import ExecutorStopped
+from engine.executor import ExecutorStopped
 from executors.xarm.codes import api_message, error_message, warning_message
 from executors.xarm.executor import sdk_controller, xarm_cell_problems
 from executors.xarm.fake import FAULTS

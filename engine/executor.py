@@ -1,15 +1,26 @@
 """The Executor protocol: what a back-end (kinematic, pybullet, real arms) promises the scheduler.
 
-An executor declares the primitives it supports; the public call checks them
-before the back-end's own ``_execute`` runs (as unified-planning's engines do).
-Construction never connects to anything: ``setup()`` does, ``shutdown()`` undoes.
-Before each run the scheduler hands the back-end the device in the cell
-(``load_device``); ``execute()`` refuses until it has one.
+The protocol is concurrent: ``start`` begins an action on an idle arm and returns at once,
+``wait_next`` hands back the next Outcome of any running action in the order they finish,
+``stop_all`` stops every arm, and ``clock`` is the back-end's own time, which the timeline uses.
+Every back-end implements it, so one scheduler drives them all; ``execute`` (start one action and
+wait for it) is the one-arm synchronous helper for tests and tools.
+
+An executor declares the primitives it supports; the public ``start`` checks them before the
+back-end's own ``_start`` runs (as unified-planning's engines do). Construction never connects
+to anything: ``setup()`` does, ``shutdown()`` undoes. Before each run the scheduler hands the
+back-end the device in the cell (``load_device``); ``start()`` refuses until it has one.
+
+Back-ends whose actions can be computed whole when they start (a discrete-event simulation)
+derive from ``DiscreteEventExecutor`` and implement ``_simulate``; back-ends whose calls block
+(real arms) derive from ``executors.threaded.ThreadedExecutor``.
 """
 from __future__ import annotations
 
+import heapq
+import itertools
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any, Mapping, Sequence
 
@@ -52,8 +63,17 @@ class Outcome:
             raise ValueError("an Outcome has a reason exactly when it is a failure")
 
 
+    @property
+    def finished_at(self) -> float:
+        return self.started_at + self.duration
+
+
 class UnsupportedAction(EgrapError):
     """An executor was asked to run a primitive it does not declare."""
+
+
+class ExecutorStopped(EgrapError):
+    """The executor stopped every arm; it runs nothing more until it is set up again."""
 
 
 @dataclass(frozen=True)
@@ -106,9 +126,10 @@ class Executor(ABC):
     def __exit__(self, *exc: Any) -> None:
         self.shutdown()
 
-    def execute(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
-        """Run ``action`` on ``arm`` from ``start_pose``, starting at ``start_time`` on the run's
-        clock (seconds); never raises for a failed action."""
+    # -- the concurrent protocol -----------------------------------------------------------------
+    def start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
+        """Begin ``action`` on the idle ``arm`` from ``start_pose`` and return at once; its Outcome
+        comes back through ``wait_next``. A failed action is an Outcome, never an exception."""
         if self.cell is None:
             raise EgrapError(f"executor '{self.name}' was not set up; call setup(cell) first")
         if self.device is None:
@@ -118,8 +139,111 @@ class Executor(ABC):
             missing = sorted({s.primitive for s in action.steps} - self.primitives)
             raise UnsupportedAction(f"executor '{self.name}' cannot run {', '.join(missing)} "
                                     f"(action {action.id})")
-        return self._execute(arm, action, start_pose, start_time)
+        if self.stopped:
+            raise ExecutorStopped(f"executor '{self.name}' stopped every arm: {self.stop_reason}; "
+                                  f"nothing more is sent")
+        if arm.name in self.busy_arms():
+            raise EgrapError(f"arm '{arm.name}' is busy; it cannot start {action.id}")
+        self._start(arm, action, start_pose)
 
     @abstractmethod
-    def _execute(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
-        """The back-end's own run of a supported action."""
+    def _start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
+        """The back-end's own start of a supported action on an idle arm."""
+
+    @abstractmethod
+    def wait_next(self, timeout: float | None = None) -> Outcome | None:
+        """The next Outcome of any running action, in the order they finish; None if nothing runs
+        or ``timeout`` seconds (of this executor's clock) pass first."""
+
+    @abstractmethod
+    def stop_all(self, reason: str) -> None:
+        """Stop every arm now: running actions end as ``FailureReason.STOPPED``, and nothing more
+        is started until the next ``setup``."""
+
+    @abstractmethod
+    def clock(self) -> float:
+        """This executor's time in seconds since ``setup``: simulated or the wall clock."""
+
+    @abstractmethod
+    def busy_arms(self) -> frozenset[str]:
+        """The arms running an action now."""
+
+    @property
+    @abstractmethod
+    def stopped(self) -> bool:
+        """Whether ``stop_all`` (or the back-end itself) has stopped every arm."""
+
+    @property
+    @abstractmethod
+    def stop_reason(self) -> str:
+        """Why every arm was stopped ("" while running)."""
+
+    # -- the synchronous helper ------------------------------------------------------------------
+    def execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
+        """Run ``action`` alone on ``arm`` and wait for it (tests, one-arm tools)."""
+        if self.busy_arms():
+            raise EgrapError(f"execute() runs one action alone, but {', '.join(sorted(self.busy_arms()))} "
+                             f"{'is' if len(self.busy_arms()) == 1 else 'are'} busy; use start/wait_next")
+        self.start(arm, action, start_pose)
+        outcome = self.wait_next()
+        if outcome is None:  # a back-end that loses a started action is broken, never quietly
+            raise EgrapError(f"executor '{self.name}' gave no outcome for {action.id}")
+        return outcome
+
+
+class DiscreteEventExecutor(Executor):
+    """A back-end that works out an action's whole Outcome when it starts, on a simulated clock:
+    outcomes are queued at their end times and ``wait_next`` moves the clock to the next one."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._now = 0.0
+        self._queued: list[tuple[float, int, Outcome]] = []
+        self._order = itertools.count()
+        self._stopped = ""
+
+    def setup(self, cell: Cell) -> None:
+        super().setup(cell)
+        self._now, self._queued, self._stopped = 0.0, [], ""
+
+    @property
+    def stopped(self) -> bool:
+        return bool(self._stopped)
+
+    @property
+    def stop_reason(self) -> str:
+        return self._stopped
+
+    def clock(self) -> float:
+        return self._now
+
+    def busy_arms(self) -> frozenset[str]:
+        return frozenset(outcome.arm for _, _, outcome in self._queued)
+
+    def _start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
+        outcome = replace(self._simulate(arm, action, start_pose, self._now), started_at=self._now)
+        heapq.heappush(self._queued, (outcome.finished_at, next(self._order), outcome))
+
+    def wait_next(self, timeout: float | None = None) -> Outcome | None:
+        if not self._queued:
+            return None
+        ends = self._queued[0][0]
+        if timeout is not None and ends > self._now + timeout:
+            self._now += timeout
+            return None
+        _, _, outcome = heapq.heappop(self._queued)
+        self._now = max(self._now, ends)
+        return outcome
+
+    def stop_all(self, reason: str) -> None:
+        """Every queued action ends now as stopped, at the clock's present time."""
+        self._stopped = reason or "stopped"
+        stopped = [replace(o, success=False, duration=self._now - o.started_at, end_pose=None,
+                           reason=FailureReason.STOPPED, detail=f"stopped: {reason}", observations=())
+                   for _, _, o in self._queued]
+        self._queued = [(o.finished_at, next(self._order), o) for o in stopped]
+        heapq.heapify(self._queued)
+
+    @abstractmethod
+    def _simulate(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
+        """The whole run of a supported action on ``arm`` starting at ``start_time`` (simulated s)."""

@@ -1,4 +1,4 @@
-"""The dual-arm scheduler: a discrete-event run of a scene over an Executor.
+"""The dual-arm scheduler: runs a scene on an Executor's concurrent protocol, on its clock.
 
 At every decision point (an arm frees up, the graph changes) it takes the ready
 parts, filters their next actions by each free arm's capabilities, and assigns
@@ -17,13 +17,14 @@ import heapq
 import itertools
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator, Mapping
 
 from engine.actions import Action, ActionFactory, Turn
 from engine.roles import Role
 from engine.cell import Arm, Cell
-from engine.executor import Executor, Outcome
+from engine.executor import Executor, ExecutorStopped, FailureReason, Outcome
 from engine.geometry import Vec3, add, rotate
 from engine.pack_model import Pack
 from engine.part_graph import Edge, PartGraph
@@ -61,6 +62,9 @@ class _Job:
     boxes: tuple[Box, ...]
     to_side: str | None = None  # set for a reorientation
     outcomes: list[tuple[Action, Outcome]] = field(default_factory=list)
+    holder: str | None = None         # the arm holding for the first action, if it needs a hold
+    let_go: Action | None = None      # the holder's release
+    held_since: float | None = None   # when the holder had taken hold
 
 
 Group = tuple[tuple[int, ...], int, str]  # (OrderingPolicy.part_key, try, template of the next job)
@@ -139,14 +143,18 @@ class Scheduler:
 
     # -- the run ---------------------------------------------------------------------------------
     def run(self, scene: Scene) -> RunResult:
+        """Dispatch on the executor's concurrent protocol and take each outcome back as it comes,
+        until nothing runs and nothing more can start."""
         self._reset(scene)
         self._dispatch()
-        while self.events:
-            self.now, _, kind, payload = heapq.heappop(self.events)
-            if kind == "done":
-                self._finish(payload)  # type: ignore[arg-type]
-            self._dispatch()  # a "free" event only needs a new decision
+        while (outcome := self._next_outcome()) is not None:
+            self.now = self.executor.clock()
+            if self._take(outcome):  # an arm came free or the graph changed: decide again
+                self._dispatch()
         return self._result()
+
+    def _next_outcome(self) -> Outcome | None:
+        return self.refused.popleft() if self.refused else self.executor.wait_next()
 
     def _reset(self, scene: Scene) -> None:
         self.executor.load_device(self.pack, scene.instances)  # every part there, on every side
@@ -163,25 +171,28 @@ class Scheduler:
         self.turn_attempt = 0
         self.turn_stopped: tuple[str, str] | None = None  # (reorientation, why) once it cannot go on
         self.hold_failures: dict[str, int] = {}
-        self.now = 0.0
+        self.now = self.executor.clock()
         self.pose = {name: arm.home for name, arm in self.arms.items()}
-        self.free_at = {name: 0.0 for name in self.arms}
         self.running: dict[str, _Job] = {}   # arm -> job it is operating
+        self.holding: dict[str, _Job] = {}   # holding arm -> job it holds for
+        self.in_flight: dict[str, Action] = {}  # arm -> the action the executor runs on it now
+        self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
+        self.stopped: str | None = None  # why the executor stopped every arm, once it has
         self.progress: dict[str, _Progress] = {}
         self.jobs: dict[str, tuple[tuple[int, int], tuple[Action, ...]]] = {}
         self.intervals: list[Interval] = []
         self.removed: list[str] = []
         self.blocked: dict[str, str] = {}
         self.decisions: list[float] = []
-        self.events: list[tuple[float, int, str, object]] = []
-        self.counter = itertools.count()
 
     # -- decisions -------------------------------------------------------------------------------
     def _free_arms(self) -> list[str]:
-        return [a for a in self.arms if a not in self.running and self.free_at[a] <= self.now]
+        return [a for a in self.arms if a not in self.running and a not in self.holding]
 
     def _dispatch(self) -> None:
         """Decide (timed on its own), then start what was decided."""
+        if self.stopped is not None:
+            return
         started = time.perf_counter()
         free = self._free_arms()
         side_cleared = not len(self.graph)  # the graph holds only the side that is up
@@ -327,61 +338,83 @@ class Scheduler:
         return [_Start(arm, None, (flip,), None, self._boxes(arm, (flip,)), to_side=turn_to)]
 
     # -- running a job ---------------------------------------------------------------------------
-    def _run_action(self, arm: str, action: Action, start: float) -> Outcome:
-        outcome = self.executor.execute(self.arms[arm], action, self.pose[arm], start)
-        self.pose[arm] = outcome.end_pose or self.pose[arm]
-        self.intervals.append(Interval.of(arm, action, start, start + outcome.duration,
-                                          "success" if outcome.success else outcome.reason.value))  # type: ignore[union-attr]
-        return outcome
-
     def _start(self, start: _Start) -> None:
-        arm, part_id, job, holder = start.arm, start.part, start.actions, start.holder
-        t = self.now
-        record = _Job(arm, part_id, job, start.boxes, start.to_side)
-        if part_id is not None:
-            self.queue.drop(part_id)
-        held = True
-        if holder is not None:
-            take, let_go = self.factory.hold_pair(job[0])
-            grip = self._run_action(holder, take, t)
-            t += grip.duration
-            held = grip.success
-            if not held:
-                record.outcomes.append((take, grip))
-        if held:
-            for i, action in enumerate(job):
-                outcome = self._run_action(arm, action, t)
-                t += outcome.duration
-                record.outcomes.append((action, outcome))
-                if i == 0 and holder is not None:
-                    self._release(holder, job[0], let_go, self.now + grip.duration, t)
-                if not outcome.success:
-                    break
-        elif holder is not None:
-            self._release(holder, job[0], let_go, t, t)
-        self.running[arm] = record
-        self._push(t, "done", arm)
+        """Reserve the arms and the space, then start the job's first action (or the grip)."""
+        record = _Job(start.arm, start.part, start.actions, start.boxes, start.to_side)
+        if start.part is not None:
+            self.queue.drop(start.part)
+        self.running[start.arm] = record
+        if start.holder is None:
+            self._launch(start.arm, start.actions[0])
+            return
+        take, record.let_go = self.factory.hold_pair(start.actions[0])
+        record.holder = start.holder
+        self.holding[start.holder] = record
+        self._launch(start.holder, take)
 
-    def _release(self, holder: str, held: Action, let_go: Action, since: float, until: float) -> None:
-        """Record the holding interval, then let go; the holder frees up when the release ends."""
-        if until > since:
-            self.intervals.append(Interval.holding(holder, held, since, until))
-        release = self._run_action(holder, let_go, until)
-        self.free_at[holder] = until + release.duration
-        self._push(self.free_at[holder], "free", holder)
+    def _launch(self, arm: str, action: Action) -> None:
+        self.in_flight[arm] = action
+        try:
+            self.executor.start(self.arms[arm], action, self.pose[arm])
+        except ExecutorStopped as exc:  # stopped between an outcome and this start: nothing is sent
+            self.refused.append(Outcome(action.id, arm, False, 0.0, None, FailureReason.STOPPED, str(exc),
+                                        started_at=self.executor.clock()))
 
-    def _push(self, at: float, kind: str, payload: object) -> None:
-        heapq.heappush(self.events, (at, next(self.counter), kind, payload))
+    def _take(self, outcome: Outcome) -> bool:
+        """Record an outcome and start what follows in its job; True when an arm came free."""
+        arm = outcome.arm
+        action = self.in_flight.pop(arm)
+        self.pose[arm] = outcome.end_pose or self.pose[arm]
+        self.intervals.append(Interval.of(arm, action, outcome.started_at, outcome.finished_at,
+                                          "success" if outcome.success else outcome.reason.value))  # type: ignore[union-attr]
+        if outcome.reason is FailureReason.STOPPED and self.stopped is None:
+            self.stopped = outcome.detail or "the executor stopped every arm"
+        if action.role is Role.LET_GO:
+            del self.holding[arm]
+            return True
+        if action.role is Role.TAKE_HOLD:
+            job = self.holding[arm]
+            if outcome.success and self.stopped is None:
+                job.held_since = outcome.finished_at
+                self._launch(job.arm, job.actions[0])
+                return False
+            job.outcomes.append((action, outcome))
+            self._let_go(job)
+            self._finish(job.arm)
+            return True
+        job = self.running[arm]
+        job.outcomes.append((action, outcome))
+        if job.holder is not None and len(job.outcomes) == 1:  # the hold was for this action only
+            self._let_go(job)
+        if outcome.success and len(job.outcomes) < len(job.actions) and self.stopped is None:
+            self._launch(arm, job.actions[len(job.outcomes)])
+            return False
+        self._finish(arm)
+        return True
+
+    def _let_go(self, job: _Job) -> None:
+        """Record the holding interval (if the hold was taken), then let go."""
+        holder, let_go = job.holder, job.let_go
+        assert holder is not None and let_go is not None  # only a held job lets go
+        if job.held_since is not None and self.now > job.held_since:
+            self.intervals.append(Interval.holding(holder, job.actions[0], job.held_since, self.now))
+        if self.stopped is None:
+            self._launch(holder, let_go)
+        else:
+            del self.holding[holder]
 
     def _finish(self, arm: str) -> None:
         job = self.running.pop(arm)
-        self.free_at[arm] = self.now
         if job.part is not None:
             self.dirty.add(job.part)
         for _, outcome in job.outcomes:
             self._observe(outcome.observations)
         action, outcome = job.outcomes[-1]
-        if job.part is None:
+        if outcome.reason is FailureReason.STOPPED:
+            self.blocked[job.part or action.id] = f"{action.template} stopped: {outcome.detail}"
+            if job.part is not None:
+                self.graph.mark_blocked(job.part, self.blocked[job.part])
+        elif job.part is None:
             self._finish_reorientation(job, action, outcome)
         elif outcome.success:
             self._advance(job.part, len(job.outcomes))

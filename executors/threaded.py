@@ -10,7 +10,7 @@ A watchdog thread stops every arm when a running action makes no progress (the b
 ``_progress(arm)`` each time its hardware answers) for ``cell.watchdog`` seconds, or when
 ``_health`` reports a problem. After a stop, the actions that were running end with
 ``FailureReason.STOPPED`` (the arm whose fault caused the stop keeps its own reason), and
-``start`` / ``execute`` refuse with ExecutorStopped: nothing more is sent.
+``start`` (and so ``execute``) refuses with ExecutorStopped: nothing more is sent.
 """
 from __future__ import annotations
 
@@ -25,15 +25,11 @@ from typing import Any
 from engine.actions import Action
 from engine.cell import Arm, Cell
 from engine.errors import EgrapError
-from engine.executor import Executor, FailureReason, Outcome, UnsupportedAction
+from engine.executor import Executor, ExecutorStopped, FailureReason, Outcome
 from engine.geometry import Vec3
 
 log = logging.getLogger(__name__)
 WATCHDOG_TICKS = 10  # watchdog looks this many times per watchdog period
-
-
-class ExecutorStopped(EgrapError):
-    """The executor stopped every arm; it runs nothing more until it is set up again."""
 
 
 @dataclass
@@ -59,6 +55,10 @@ class ThreadedExecutor(Executor):
         self._t0 = time.monotonic()
 
     # -- the back-end's part ---------------------------------------------------------------------
+    @abstractmethod
+    def _execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
+        """Run ``action`` on ``arm`` and block until it ends; called on that arm's worker thread."""
+
     @abstractmethod
     def _stop_arm(self, arm: Arm, reason: str) -> None:
         """Stop ``arm`` now; called once per arm by stop_all, from whichever thread stops."""
@@ -121,10 +121,15 @@ class ThreadedExecutor(Executor):
     def stop_reason(self) -> str:
         return self._stop_reason
 
-    def start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
-        """Begin ``action`` on the idle ``arm`` and return at once."""
-        self._check_runnable(action)
+    def busy_arms(self) -> frozenset[str]:
         with self._lock:
+            return frozenset(self._running)
+
+    def _start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
+        """Hand ``action`` to ``arm``'s worker and return at once."""
+        with self._lock:
+            if self._stop.is_set():  # a stop that came after Executor.start looked
+                raise self._stopped_error()
             if arm.name in self._running:
                 raise EgrapError(f"arm '{arm.name}' is busy with {self._running[arm.name].action.id}; "
                                  f"it cannot start {action.id}")
@@ -168,35 +173,7 @@ class ThreadedExecutor(Executor):
             except Exception:  # noqa: BLE001 - one arm's failed stop must not keep the others moving
                 log.exception("stopping arm '%s' failed", arm.name)
 
-    # -- the synchronous protocol ----------------------------------------------------------------
-    def execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
-        if self._stop.is_set():
-            raise self._stopped_error()
-        with self._lock:
-            if arm.name in self._running:
-                raise EgrapError(f"arm '{arm.name}' is busy with {self._running[arm.name].action.id}")
-            job = self._begin(arm, action)
-        try:
-            outcome = super().execute(arm, action, start_pose)
-        except BaseException as exc:
-            self._stop_everything(f"{type(exc).__name__} on arm '{arm.name}': {exc}", cause=arm.name)
-            raise
-        finally:
-            with self._lock:
-                self._running.pop(arm.name, None)
-        return replace(outcome, started_at=job.started_at)
-
     # -- internals -------------------------------------------------------------------------------
-    def _check_runnable(self, action: Action) -> None:
-        if self.cell is None:
-            raise EgrapError(f"executor '{self.name}' was not set up; call setup(cell) first")
-        if not self.supports(action):
-            missing = sorted({s.primitive for s in action.steps} - self.primitives)
-            raise UnsupportedAction(f"executor '{self.name}' cannot run {', '.join(missing)} "
-                                    f"(action {action.id})")
-        if self._stop.is_set():
-            raise self._stopped_error()
-
     def _stopped_error(self) -> ExecutorStopped:
         return ExecutorStopped(f"executor '{self.name}' stopped every arm: {self._stop_reason}; "
                                f"nothing more is sent")

@@ -83,7 +83,7 @@ def test_kinematic_durations_add_travel_dwell_and_rotation(hdd_pack: Pack) -> No
     executor.load_device(hdd_pack, [SCREW])
     action = _screw_action(hdd_pack)
     arm = cell.arms["tooling"]
-    outcome = executor.execute(arm, action, action.steps[0].pose, 0.0)  # start at the approach pose
+    outcome = executor.execute(arm, action, action.steps[0].pose)  # start at the approach pose
     expected = (0.4 + 3 * 0.25 + move_time(0.02, 0.25, 1.0)      # align: dwell, 3 of 6 iterations, descend
                 + move_time(0.0015, 0.005, 1.0) + 6.0             # seat, rotate 6 s
                 + move_time(0.0015, 0.25, 1.0) + move_time(0.03, 0.05, 1.0))  # rotate pose, retract
@@ -96,16 +96,16 @@ def test_executor_checks_setup_device_and_primitives(hdd_pack: Pack) -> None:
     cell = load_cell()
     executor = KinematicExecutor()
     with pytest.raises(EgrapError, match="was not set up"):
-        executor.execute(cell.arms["tooling"], action, (0, 0, 0), 0.0)
+        executor.execute(cell.arms["tooling"], action, (0, 0, 0))
     executor.setup(cell)
     with pytest.raises(EgrapError, match=r"executor 'kinematic' has no device; call load_device\(pack, parts\) "
                                          r"before running s1/unscrew"):
-        executor.execute(cell.arms["tooling"], action, (0, 0, 0), 0.0)
+        executor.execute(cell.arms["tooling"], action, (0, 0, 0))
     dry = DryRunExecutor()
     dry.setup(cell)
     dry.load_device(hdd_pack, [SCREW])
     with pytest.raises(UnsupportedAction, match=r"executor 'dry_run' cannot run align, retract, rotate, seat"):
-        dry.execute(cell.arms["tooling"], action, (0, 0, 0), 0.0)
+        dry.execute(cell.arms["tooling"], action, (0, 0, 0))
 
 
 # -- the kinematic executor's resistance model ----------------------------------------------------
@@ -127,30 +127,38 @@ def _chain(pack: Pack, part: PartInstance) -> tuple[Action, ...]:
     return ActionFactory(pack, load_cell().bins).for_part(graph, part.id)
 
 
-def _lift(executor: KinematicExecutor, pack: Pack, part: PartInstance, at: float) -> Outcome:
+def _lift(executor: KinematicExecutor, pack: Pack, part: PartInstance) -> Outcome:
+    """The part's first action (lift_cover) on the manipulation arm, alone, at the executor's clock."""
     action = _chain(pack, part)[0]
-    return executor.execute(load_cell().arms["manipulation"], action, action.steps[0].pose, at)
+    return executor.execute(load_cell().arms["manipulation"], action, action.steps[0].pose)
 
 
 def test_a_lift_while_a_fastener_still_overlaps_ends_in_a_resistance_stop(hdd_pack: Pack) -> None:
     executor = _loaded(hdd_pack, [LID, CORNER_SCREW])
-    outcome = _lift(executor, hdd_pack, LID, 0.0)
+    outcome = _lift(executor, hdd_pack, LID)
     assert not outcome.success and outcome.reason is FailureReason.RESISTANCE_STOP
     assert outcome.detail == "simulated resistance_stop at lift: screw_1 still holds lid"
     assert outcome.end_pose == _chain(hdd_pack, LID)[0].steps[2].pose  # it stopped at the lift
 
 
 def test_the_screw_holds_until_its_drop_ends_then_the_lid_comes_free(hdd_pack: Pack) -> None:
-    executor = _loaded(hdd_pack, [LID, CORNER_SCREW])
-    tooling = load_cell().arms["tooling"]
-    t = 0.0
-    for action in _chain(hdd_pack, CORNER_SCREW):  # unscrew, then drop in the bin
-        outcome = executor.execute(tooling, action, action.steps[0].pose, t)
-        assert outcome.success
-        t += outcome.duration
+    cell = load_cell()
+    tooling, manipulation = cell.arms["tooling"], cell.arms["manipulation"]
+    unscrew, drop = _chain(hdd_pack, CORNER_SCREW)
+    lift = _chain(hdd_pack, LID)[0]
+    probe = _loaded(hdd_pack, [LID, CORNER_SCREW])
+    screw_gone = sum(probe.execute(tooling, a, a.steps[0].pose).duration for a in (unscrew, drop))
     # the lift step starts about 0.9 s into lift_cover: what counts is whether the screw is gone by then
-    assert _lift(executor, hdd_pack, LID, t - 1.5).reason is FailureReason.RESISTANCE_STOP
-    assert _lift(executor, hdd_pack, LID, t - 0.5).success
+    for lift_starts, expected in ((screw_gone - 1.5, FailureReason.RESISTANCE_STOP), (screw_gone - 0.5, None)):
+        executor = _loaded(hdd_pack, [LID, CORNER_SCREW])
+        assert executor.execute(tooling, unscrew, unscrew.steps[0].pose).success
+        executor.start(tooling, drop, drop.steps[0].pose)  # both arms at once from here on
+        assert executor.wait_next(timeout=lift_starts - executor.clock()) is None  # the drop still runs
+        executor.start(manipulation, lift, lift.steps[0].pose)
+        outcomes = {o.arm: o for o in (executor.wait_next(), executor.wait_next())}
+        assert outcomes["tooling"].success and outcomes["tooling"].finished_at == pytest.approx(screw_gone)
+        assert outcomes["manipulation"].started_at == pytest.approx(lift_starts)
+        assert outcomes["manipulation"].reason is expected
 
 
 @pytest.mark.parametrize("screw", [
@@ -159,12 +167,12 @@ def test_the_screw_holds_until_its_drop_ends_then_the_lid_comes_free(hdd_pack: P
     PartInstance.make("screw_1", "case_bottom_screw", (0.0, 0.0, 0.028)),  # on the other side
 ], ids=["outside", "below", "other_side"])
 def test_a_fastener_that_does_not_hold_the_part_does_not_resist(hdd_pack: Pack, screw: PartInstance) -> None:
-    assert _lift(_loaded(hdd_pack, [LID, screw]), hdd_pack, LID, 0.0).success
+    assert _lift(_loaded(hdd_pack, [LID, screw]), hdd_pack, LID).success
 
 
 def test_fasteners_are_the_parts_of_the_configured_categories(hdd_pack: Pack) -> None:
     assert _lift(_loaded(hdd_pack, [LID, CORNER_SCREW], fastener_categories=frozenset({"board"})),
-                 hdd_pack, LID, 0.0).success
+                 hdd_pack, LID).success
     with pytest.raises(EgrapError, match=r"executor 'kinematic' takes parts of category fasteners as fasteners, "
                                          r"but pack 'hdd_3_5' declares no such category \(categories: fastener, "):
         _loaded(hdd_pack, [LID], fastener_categories=frozenset({"fasteners"}))
@@ -172,19 +180,20 @@ def test_fasteners_are_the_parts_of_the_configured_categories(hdd_pack: Pack) ->
 
 def test_a_fastener_revealed_later_is_there_from_the_start(hdd_pack: Pack) -> None:
     executor = _loaded(hdd_pack, [LID], reveals={"other/drop_cover": [CORNER_SCREW]})
-    assert _lift(executor, hdd_pack, LID, 0.0).reason is FailureReason.RESISTANCE_STOP
+    assert _lift(executor, hdd_pack, LID).reason is FailureReason.RESISTANCE_STOP
 
 
 def test_an_action_on_a_part_not_in_the_device_or_gone_is_refused(hdd_pack: Pack) -> None:
     with pytest.raises(EgrapError, match=r"s1/unscrew works on 's1', which is not in the device it was given"):
-        _lift(_loaded(hdd_pack, [LID]), hdd_pack, SCREW, 0.0)
-    executor = _loaded(hdd_pack, [LID])
+        _lift(_loaded(hdd_pack, [LID]), hdd_pack, SCREW)
+    executor = _loaded(hdd_pack, [LID, SCREW])
     manipulation = load_cell().arms["manipulation"]
-    t = 0.0
     for action in _chain(hdd_pack, LID):
-        t += executor.execute(manipulation, action, action.steps[0].pose, t).duration
+        executor.execute(manipulation, action, action.steps[0].pose)
+    unscrew = _chain(hdd_pack, SCREW)[0]
+    executor.execute(load_cell().arms["tooling"], unscrew, unscrew.steps[0].pose)  # time goes by
     with pytest.raises(EgrapError, match=r"lid/lift_cover at .* works on 'lid', which left the device at "):
-        _lift(executor, hdd_pack, LID, t + 1.0)
+        _lift(executor, hdd_pack, LID)
 
 
 def test_an_outcome_has_a_reason_exactly_when_it_failed() -> None:

@@ -16,7 +16,7 @@ from engine.scene import load_scene
 from engine.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.registry import load_registry
-from executors.threaded import ExecutorStopped
+from engine.executor import ExecutorStopped
 from executors.xarm import XArmExecutor
 from executors.xarm.dry_run import dry_run_executor
 from executors.xarm.fake import FakeWorld, FakeXArm
@@ -64,6 +64,7 @@ def test_safety_steps_run_in_order_before_any_motion(pack, cell, scene) -> None:
     executor, world = dry_run_executor(pack, scene)
     with executor:
         executor.setup(cell)
+        executor.load_device(pack, scene.instances)
         assert [c.name for c in world.calls if c.name == "set_position"] == []
         tooling = calls_of(world, "tooling")
         assert tooling[:len(SAFETY_ORDER)] == SAFETY_ORDER
@@ -107,6 +108,7 @@ def test_full_hdd_teardown_against_two_fake_controllers(pack, cell, scene) -> No
     executor, world = dry_run_executor(pack, scene)
     with executor:
         executor.setup(cell)
+        executor.load_device(pack, scene.instances)
         run = Scheduler(pack, cell, executor).run(scene)
     assert run.complete and len(run.removed) == 30
     assert world.side_up == "bottom" and len(world.removed) == 30
@@ -131,6 +133,7 @@ def test_a_target_outside_the_safety_box_is_refused_and_nothing_is_sent(pack, ce
     action = factory_actions.resolve(pack.templates["lift_cover"], moved)
     with executor:
         executor.setup(cell)
+        executor.load_device(pack, scene.instances)
         before = len(world.calls)
         with pytest.raises(TargetRefused, match="outside the safety box"):
             executor.execute(cell.arms["manipulation"], action, cell.arms["manipulation"].home)
@@ -152,6 +155,7 @@ def test_both_arms_run_at_once_and_outcomes_come_in_completion_order(pack, cell,
     screw, lid = _two_actions(pack, cell, scene, executor)
     with executor:
         executor.setup(cell)
+        executor.load_device(pack, scene.instances)
         started = time.monotonic()
         executor.start(cell.arms["tooling"], screw, cell.arms["tooling"].home)   # 6 s rotation: slow
         executor.start(cell.arms["manipulation"], lid, cell.arms["manipulation"].home)
@@ -184,6 +188,7 @@ def test_a_controller_fault_mid_run_stops_both_arms(pack, cell, scene, fault, ar
     other = "manipulation" if arm == "tooling" else "tooling"
     with executor:
         executor.setup(cell)
+        executor.load_device(pack, scene.instances)
         executor.start(cell.arms["tooling"], screw, cell.arms["tooling"].home)
         executor.start(cell.arms["manipulation"], lid, cell.arms["manipulation"].home)
         outcomes = {o.arm: o for o in (executor.wait_next(timeout=10), executor.wait_next(timeout=10))}
@@ -208,6 +213,7 @@ def test_the_vacuum_that_never_reaches_pressure_is_lost_suction_and_retried(pack
     executor, world = dry_run_executor(pack, scene, injections=[("manipulation", "no_vacuum", 0)] * 2)
     with executor:
         executor.setup(cell)
+        executor.load_device(pack, scene.instances)
         run = Scheduler(pack, cell, executor).run(scene)
     lid = [i for i in run.intervals if i.action.startswith("lid/lift_cover")]
     assert [i.outcome for i in lid] == ["lost_suction", "lost_suction"]
@@ -225,6 +231,7 @@ def test_a_stuck_lid_is_a_resistance_stop_put_back_and_let_go(pack, cell, scene)
     _, lid = _two_actions(pack, cell, scene, executor)
     with executor:
         executor.setup(cell)
+        executor.load_device(pack, scene.instances)
         outcome = executor.execute(cell.arms["manipulation"], lid, cell.arms["manipulation"].home)
     assert outcome.reason is FailureReason.RESISTANCE_STOP and "put back and let go" in outcome.detail
     assert "lid" not in world.taken and "lid" not in world.removed
@@ -235,6 +242,7 @@ def test_a_slipping_driver_is_reported_by_its_alarm_input(pack, cell, scene) -> 
     screw, _ = _two_actions(pack, cell, scene, executor)
     with executor:
         executor.setup(cell)
+        executor.load_device(pack, scene.instances)
         outcome = executor.execute(cell.arms["tooling"], screw, cell.arms["tooling"].home)
     assert outcome.reason is FailureReason.SLIP and "alarm input" in outcome.detail
 
@@ -248,6 +256,7 @@ def test_the_watchdog_stops_both_arms_when_a_call_stalls(pack, scene, tmp_path: 
     screw, _ = _two_actions(pack, cell, scene, executor)
     with executor:
         executor.setup(cell)
+        executor.load_device(pack, scene.instances)
         executor.start(cell.arms["tooling"], screw, cell.arms["tooling"].home)
         outcome = executor.wait_next(timeout=5)
     assert outcome.reason is FailureReason.STOPPED
@@ -260,6 +269,7 @@ def test_ctrl_c_stops_both_arms(pack, cell, scene) -> None:
     with pytest.raises(KeyboardInterrupt):
         with executor:
             executor.setup(cell)
+            executor.load_device(pack, scene.instances)
             raise KeyboardInterrupt
     assert executor.stop_reason == "interrupted (Ctrl-C)"
     assert set(executor.stops) == {"tooling", "manipulation"}
@@ -275,6 +285,7 @@ def test_a_lost_connection_while_idle_is_seen_by_the_watchdog(pack, scene, tmp_p
     executor, world = dry_run_executor(pack, scene)
     with executor:
         executor.setup(cell)
+        executor.load_device(pack, scene.instances)
         executor.links["manipulation"].controller.disconnect()
         deadline = time.monotonic() + 3
         while not executor.stopped and time.monotonic() < deadline:

@@ -20,7 +20,7 @@ from typing import Any, Mapping, Sequence
 from engine.actions import Action, ResolvedStep
 from engine.cell import Arm, Cell
 from engine.errors import EgrapError, UsageError
-from engine.executor import Executor, FailureReason, Outcome
+from engine.executor import DiscreteEventExecutor, FailureReason, Outcome
 from engine.geometry import Vec3
 from engine.pack_model import Pack
 from engine.primitives import CORE_PRIMITIVES
@@ -94,7 +94,7 @@ def parse_fault_rates(items: Sequence[str]) -> FaultRates:
     return FaultRates(**rates)
 
 
-class KinematicExecutor(Executor):
+class KinematicExecutor(DiscreteEventExecutor):
     name = "kinematic"
     primitives = CORE_PRIMITIVES
     simulated = True
@@ -158,9 +158,9 @@ class KinematicExecutor(Executor):
             return reason
         return None
 
-    def _execute(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
+    def _simulate(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
         device = self._device
-        if device is None:  # Executor.execute has checked that one was loaded
+        if device is None:  # Executor.start has checked that one was loaded
             raise EgrapError("executor 'kinematic' has no device; call load_device(pack, parts) first")
         part = None if action.part is None else device.require(action.part, action.id, start_time)
         run = self._runs[action.base_id] = self._runs.get(action.base_id, -1) + 1
