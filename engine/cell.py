@@ -8,13 +8,11 @@ from typing import Mapping
 
 from engine.errors import InvalidInputError, Problem, UsageError
 from engine.geometry import Vec3
-from engine.pack_checks import check_version
+from engine.documents import CELL, load_checked
 from engine.pack_model import Pack, frozen_map
-from engine.schema_check import check_shape
 from engine.suggest import did_you_mean
-from engine.yaml_source import Document, JsonPath, display_path, load_document
+from engine.yaml_source import Document, JsonPath, display_path
 
-CELL_VERSION_KEY = "egrap_cell"
 DEFAULT_CELL = "paper_testbed"
 
 
@@ -76,12 +74,8 @@ def locate_cell(path_or_name: str | Path) -> Path:
 
 
 def _cell_problems(document: Document) -> list[Problem]:
-    problems = check_version(document, CELL_VERSION_KEY)
-    if problems:
-        return problems
-    problems = check_shape(document, "cell.schema.json")
-    if problems:
-        return problems
+    """Meaning problems of a cell document whose version and shape are right."""
+    problems: list[Problem] = []
     data = document.data
     cameras = data.get("cameras", {})
     for name, arm in data["arms"].items():
@@ -95,7 +89,7 @@ def _cell_problems(document: Document) -> list[Problem]:
 def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | None = None) -> Cell:
     """A validated cell file (by path, or the name of a bundled cell)."""
     file = locate_cell(path_or_name)
-    document = load_document(file, display_name=display_name or display_path(file))
+    document = load_checked(file, CELL, display_name=display_name or display_path(file))
     problems = _cell_problems(document)
     if problems:
         raise InvalidInputError(problems)

@@ -1,20 +1,23 @@
 """Meaning validation of a device pack: the checks a schema cannot express.
 
 The checks read the raw (already shape-checked) data defensively, so that a
-pack with shape errors still gets its meaning errors reported in the same run.
+pack with shape errors still gets its meaning errors reported in the same run:
+only strings count as names, and a value of the wrong kind is skipped here
+(the shape check reports it). Every check is linear, or close to it, in the
+size of the pack.
 """
 from __future__ import annotations
 
-from typing import Any, Iterable
+from collections import deque
+from typing import Any, Collection, Iterable, Mapping
 
 import networkx as nx
 
 from engine.errors import Problem
-from engine.suggest import did_you_mean
+from engine.suggest import did_you_mean, is_name
 from engine.yaml_source import Document, JsonPath
 
-SUPPORTED_VERSIONS = (1,)
-VERSION_KEY = "egrap_pack"
+_SELECTOR_FIELDS = ("label", "category", "layer")
 
 
 def _map(value: Any) -> dict[str, Any]:
@@ -25,53 +28,73 @@ def _list(value: Any) -> list[Any]:
     return value if isinstance(value, list) else []
 
 
+def _name(value: Any) -> str | None:
+    return value if isinstance(value, str) else None
+
+
 def _names(value: Any) -> list[str]:
     if isinstance(value, str):
         return [value]
     return [v for v in _list(value) if isinstance(v, str)]
 
 
-def check_version(document: Document, key: str = VERSION_KEY,
-                  supported: tuple[int, ...] = SUPPORTED_VERSIONS) -> list[Problem]:
-    """The version key must come first and name a supported version."""
-    data = document.data
-    wanted = ", ".join(str(v) for v in supported)
-    if not isinstance(data, dict):
-        return [document.problem((), f"expected a mapping starting with '{key}: {supported[-1]}'")]
-    if key not in data:
-        return [document.problem((), f"missing version key '{key}' (supported: {wanted})")]
-    problems = []
-    if next(iter(data)) != key:
-        problems.append(document.problem((key,), f"the version key '{key}' must be the first key",
-                                         key=True))
-    if data[key] not in supported:
-        problems.append(document.problem((key,), f"unsupported version {data[key]!r}; this eGRAP "
-                                         f"reads version {wanted}"))
-    return problems
+class TemplateInheritance:
+    """The templates' ``extends`` links, followed once for all: resolving a template walks up
+    only to the first ancestor already resolved, so even a very deep chain costs linear time."""
 
+    def __init__(self, templates: Mapping[str, Any]):
+        self.templates = templates
+        self._resolved: dict[str, dict[str, Any]] = {}
+        self._cyclic: set[str] = set()  # templates on a cycle, or whose chain runs into one
 
-def has_supported_version(document: Document, key: str = VERSION_KEY,
-                          supported: tuple[int, ...] = SUPPORTED_VERSIONS) -> bool:
-    """Whether the rest of the file can be read as this version (the schema depends on it)."""
-    return isinstance(document.data, dict) and document.data.get(key) in supported
+    def parent(self, name: str) -> str | None:
+        """The declared template ``name`` extends, if any."""
+        parent = _map(self.templates.get(name)).get("extends")
+        return parent if isinstance(parent, str) and parent in self.templates else None
 
+    def _resolve(self, name: str) -> None:
+        path: list[str] = []
+        on_path: set[str] = set()
+        current: str | None = name
+        while current is not None and current not in self._resolved and current not in self._cyclic:
+            if current in on_path:
+                break
+            path.append(current)
+            on_path.add(current)
+            current = self.parent(current)
+        if current is not None and (current in on_path or current in self._cyclic):
+            self._cyclic.update(path)
+            return
+        base = self._resolved[current] if current is not None else {}
+        for link in reversed(path):
+            merged = dict(base)
+            merged.update((k, v) for k, v in _map(self.templates[link]).items() if k != "extends")
+            self._resolved[link] = base = merged
 
-def extends_chain(templates: dict[str, Any], name: str) -> list[Any]:
-    """``name``, its parent, grandparent, ...; ends with the first repeat if there is a cycle."""
-    chain: list[Any] = []
-    current: Any = name
-    while isinstance(current, str) and current in templates and current not in chain:
-        chain.append(current)
-        current = _map(templates[current]).get("extends")
-    return chain + [current] if current in chain else chain
+    def in_cycle(self, name: str) -> bool:
+        """Whether following ``extends`` from ``name`` never ends."""
+        if name not in self._resolved and name not in self._cyclic:
+            self._resolve(name)
+        return name in self._cyclic
 
+    def resolved(self, name: str) -> dict[str, Any]:
+        """The template's keys after following ``extends`` (a child's keys replace its parent's);
+        a template whose chain never ends resolves to its own keys."""
+        if self.in_cycle(name):
+            return {k: v for k, v in _map(self.templates[name]).items() if k != "extends"}
+        return self._resolved[name]
 
-def resolved_template(templates: dict[str, Any], name: str) -> dict[str, Any]:
-    """A raw template's keys after following ``extends`` (a child's keys replace its parent's)."""
-    merged: dict[str, Any] = {}
-    for link in reversed(extends_chain(templates, name)):
-        merged.update({k: v for k, v in _map(templates[link]).items() if k != "extends"})
-    return merged
+    def chain(self, name: str) -> list[str]:
+        """``name``, its parent, grandparent, ...; ends with the first repeat if there is a cycle."""
+        chain, seen = [name], {name}
+        current = self.parent(name)
+        while current is not None:
+            chain.append(current)
+            if current in seen:
+                break
+            seen.add(current)
+            current = self.parent(current)
+        return chain
 
 
 class PackMeaning:
@@ -85,10 +108,14 @@ class PackMeaning:
         self.categories = _map(self.data.get("categories"))
         self.bins = _map(self.data.get("bins"))
         self.templates = _map(self.data.get("templates"))
+        self.inheritance = TemplateInheritance(self.templates)
         self.layers = [layer for layer in _list(self.data.get("layers")) if isinstance(layer, dict)]
-        self.layer_names = [layer.get("name") for layer in self.layers]
+        self.layer_names = [name for name in (_name(layer.get("name")) for layer in self.layers) if name]
         self.rules = [rule for rule in _list(self.data.get("rules")) if isinstance(rule, dict)]
         self.problems: list[Problem] = []
+        self._label_index = self._index_labels()
+        self._ends = [(self.selected(_map(rule).get("before")), self.selected(_map(rule).get("after")))
+                      for rule in self.rules]
 
     def error(self, path: JsonPath, message: str, *, key: bool = False) -> None:
         self.problems.append(self.doc.problem(path, message, key=key))
@@ -108,26 +135,30 @@ class PackMeaning:
             self.check_reach()  # on a broken pack this would only echo the errors above
         return self.problems
 
-    def require_declared(self, path: JsonPath, name: Any, declared: Iterable[str], what: str) -> bool:
-        declared = list(declared)
+    def require_declared(self, path: JsonPath, name: Any, declared: Collection[str], what: str) -> bool:
+        """False (and an error suggesting a valid declared name) when ``name`` is not declared."""
         if isinstance(name, str) and name not in declared:
-            self.error(path, f"undeclared {what} '{name}'{did_you_mean(name, declared)}")
+            valid = [d for d in declared if isinstance(d, str) and is_name(d)]
+            self.error(path, f"undeclared {what} '{name}'{did_you_mean(name, valid)}")
             return False
         return True
 
     def check_layers(self) -> None:
         seen: set[str] = set()
-        for i, name in enumerate(self.layer_names):
+        for i, layer in enumerate(self.layers):
+            name = _name(layer.get("name"))
             if name in seen:
                 self.error(("layers", i, "name"), f"layer '{name}' is declared twice")
-            seen.add(name)
+            if name:
+                seen.add(name)
 
     def check_labels(self) -> None:
+        layer_names = set(self.layer_names)
         for name, label in self.labels.items():
             label = _map(label)
             path = ("labels", name)
             self.require_declared((*path, "category"), label.get("category"), self.categories, "category")
-            self.require_declared((*path, "layer"), label.get("layer"), self.layer_names, "layer")
+            self.require_declared((*path, "layer"), label.get("layer"), layer_names, "layer")
             actions = label.get("actions")
             if isinstance(actions, list) and not actions:
                 self.error((*path, "actions"), f"label '{name}' has no action: list the templates "
@@ -135,23 +166,45 @@ class PackMeaning:
             for i, template in enumerate(_list(actions)):
                 self.require_declared((*path, "actions", i), template, self.templates, "template")
 
-    def selected_labels(self, selector: dict[str, Any]) -> list[str]:
-        """Labels a raw selector matches (every given field must match)."""
-        labels, categories, layers = (_names(selector.get(k)) for k in ("label", "category", "layer"))
-        return [name for name, label in self.labels.items()
-                if (not labels or name in labels)
-                and (not categories or _map(label).get("category") in categories)
-                and (not layers or _map(label).get("layer") in layers)]
+    def _index_labels(self) -> dict[str, dict[str, set[str]]]:
+        """For each selector field, the labels under each value (labels by name, by category, ...)."""
+        index: dict[str, dict[str, set[str]]] = {f: {} for f in _SELECTOR_FIELDS}
+        for name, label in self.labels.items():
+            label = _map(label)
+            index["label"].setdefault(name, set()).add(name)
+            for field in ("category", "layer"):
+                value = _name(label.get(field))
+                if value is not None:
+                    index[field].setdefault(value, set()).add(name)
+        return index
+
+    def selected(self, selector: Any) -> frozenset[str] | None:
+        """Labels a raw selector matches (every given field must match); None for a selector of
+        the wrong shape, which matches nothing here (the shape check reports it)."""
+        if not isinstance(selector, dict):
+            return None
+        matched: set[str] | None = None
+        for field in _SELECTOR_FIELDS:
+            value = selector.get(field)
+            if value is None:
+                continue
+            if not (isinstance(value, str) or (isinstance(value, list) and value
+                                               and all(isinstance(v, str) for v in value))):
+                return None
+            names = set().union(*(self._label_index[field].get(v, set()) for v in _names(value)))
+            matched = names if matched is None else matched & names
+        return frozenset(self.labels if matched is None else matched)
 
     def check_rules(self) -> None:
         seen: dict[str, int] = {}
-        declared = {"label": list(self.labels), "category": list(self.categories), "layer": self.layer_names}
+        declared = {"label": self.labels, "category": self.categories, "layer": set(self.layer_names)}
         for i, rule in enumerate(self.rules):
-            name = rule.get("name")
-            if name in seen:
+            name = _name(rule.get("name"))
+            if name is not None and name in seen:
                 self.error(("rules", i, "name"), f"rule '{name}' is declared twice (first as rules[{seen[name]}])")
-            seen.setdefault(name, i)
-            for end in ("before", "after"):
+            if name is not None:
+                seen.setdefault(name, i)
+            for side, end in enumerate(("before", "after")):
                 selector = _map(rule.get(end))
                 ok = True
                 for field, names in declared.items():
@@ -159,7 +212,7 @@ class PackMeaning:
                     for j, item in enumerate(_names(value)):
                         path = ("rules", i, end, field) + ((j,) if isinstance(value, list) else ())
                         ok &= self.require_declared(path, item, names, field)
-                if ok and selector and not self.selected_labels(selector):
+                if ok and selector and self._ends[i][side] == frozenset():
                     self.error(("rules", i, end), "selector matches no label")
 
     def check_templates(self) -> None:
@@ -168,12 +221,12 @@ class PackMeaning:
             path = ("templates", name)
             parent = template.get("extends")
             if parent is not None and self.require_declared((*path, "extends"), parent, self.templates, "template"):
-                chain = extends_chain(self.templates, name)
-                if len(chain) != len(set(chain)):
+                if self.inheritance.in_cycle(name):
+                    chain = self.inheritance.chain(name)
                     what = "itself" if chain[-1] == name else "a cycle"
                     self.error((*path, "extends"), f"template '{name}' extends {what}: {' -> '.join(chain)}")
                     continue
-            resolved = resolved_template(self.templates, name)
+            resolved = self.inheritance.resolved(name)
             for required in ("capability", "steps"):
                 if required not in resolved:
                     self.error(path, f"missing required key '{required}' (neither here nor in a "
@@ -200,23 +253,33 @@ class PackMeaning:
                 self.require_declared((*path, "bin"), step["bin"], self.bins, "bin")
 
     def check_reorientations(self) -> None:
-        sides = [layer.get("side") for layer in self.layers]
-        given = {}
+        sides = {side for side in (_name(layer.get("side")) for layer in self.layers) if side}
+        given = set()
         for i, item in enumerate(_list(self.data.get("reorientations"))):
             item = _map(item)
             for end in ("from", "to"):
-                self.require_declared(("reorientations", i, end), item.get(end),
-                                      [s for s in sides if isinstance(s, str)], "side")
-            self.require_declared(("reorientations", i, "template"), item.get("template"),
-                                  self.templates, "template")
-            given[(item.get("from"), item.get("to"))] = i
+                self.require_declared(("reorientations", i, end), item.get(end), sides, "side")
+            template = item.get("template")
+            if self.require_declared(("reorientations", i, "template"), template, self.templates, "template") \
+                    and isinstance(template, str) and not self.inheritance.in_cycle(template):
+                self.check_reorientation_hold(i, template)
+            given.add((_name(item.get("from")), _name(item.get("to"))))
         for i in range(1, len(self.layers)):
             before, after = self.layers[i - 1], self.layers[i]
-            pair = (before.get("side"), after.get("side"))
-            if pair[0] != pair[1] and pair not in given:
+            pair = (_name(before.get("side")), _name(after.get("side")))
+            if None not in pair and pair[0] != pair[1] and pair not in given:
                 self.error(("layers", i, "side"),
                            f"layers {before.get('name')} ({pair[0]}) and {after.get('name')} ({pair[1]}) "
                            f"need a reorientation from '{pair[0]}' to '{pair[1]}'")
+
+    def check_reorientation_hold(self, index: int, template: str) -> None:
+        """A reorientation is one arm turning the device; nothing schedules a second arm to hold."""
+        if "hold" not in self.inheritance.resolved(template):
+            return
+        where = "has" if "hold" in _map(self.templates[template]) else "inherits"
+        self.error(("reorientations", index, "template"),
+                   f"template '{template}' {where} a 'hold', but a reorientation runs on one arm and "
+                   "no second arm is scheduled to hold for it; use a template without 'hold' here")
 
     def check_tie_breaks(self) -> None:
         keys = _list(self.data.get("tie_breaks"))
@@ -224,47 +287,76 @@ class PackMeaning:
             self.error(("tie_breaks", keys.index("short_move")),
                        "'short_move' orders the parts that tie on every other key, so it must come last")
 
-    def class_graph(self) -> nx.MultiDiGraph:
-        graph = nx.MultiDiGraph()
-        for i, rule in enumerate(self.rules):
-            relation = _map(rule.get("relation")).get("type")
-            for a in self.selected_labels(_map(rule.get("before"))):
-                for b in self.selected_labels(_map(rule.get("after"))):
-                    if a != b or relation != "covers":  # only 'covers' orders parts of one class
-                        graph.add_edge(a, b, rule=rule.get("name"), index=i)
+    def rule_graph(self) -> nx.DiGraph:
+        """Labels and rules as nodes: label -> rule for its 'before' labels, rule -> label for its
+        'after' labels, so a rule over n and m labels costs n + m edges, not n * m."""
+        graph = nx.DiGraph()
+        for i, (before, after) in enumerate(self._ends):
+            if before is None or after is None:
+                continue
+            node = ("rule", i)
+            graph.add_node(node)
+            graph.add_edges_from((("label", a), node) for a in before)
+            graph.add_edges_from((node, ("label", b)) for b in after)
         return graph
 
     def check_rule_cycles(self) -> None:
-        graph = self.class_graph()
-        reported: set[frozenset[str]] = set()
-        for cycle in nx.simple_cycles(nx.DiGraph(graph)):
-            if frozenset(cycle) in reported:
+        """One located error per group of labels the rules order in a circle.
+
+        A ``covers`` edge always points down (the covering part is higher), so a circle made of
+        ``covers`` edges alone cannot happen among real parts; a circle through any other rule can.
+        """
+        graph = self.rule_graph()
+        covers = {i for i, rule in enumerate(self.rules)
+                  if _map(rule.get("relation")).get("type") == "covers"}
+        for component in nx.strongly_connected_components(graph):
+            ordering = sorted(i for kind, i in component if kind == "rule" and i not in covers)
+            if len(component) < 2 or not ordering:
                 continue
-            reported.add(frozenset(cycle))
-            hops = [(a, b, min(graph.get_edge_data(a, b).values(), key=lambda d: d["index"]))
-                    for a, b in zip(cycle, cycle[1:] + cycle[:1])]
-            start = min(range(len(hops)), key=lambda i: hops[i][2]["index"])
+            cycle = _shortest_cycle(graph, ("rule", ordering[0]), component)
+            hops = [(cycle[k - 1][1], cycle[k + 1][1], cycle[k][1])
+                    for k in range(len(cycle)) if cycle[k][0] == "rule"]
+            start = min(range(len(hops)), key=lambda h: hops[h][2])
             hops = hops[start:] + hops[:start]
-            chain = ", ".join(f"{a} -> {b} ({data['rule']})" for a, b, data in hops)
-            self.error(("rules", hops[0][2]["index"]), f"the rules form a cycle, so no order exists: {chain}")
+            chain = ", ".join(f"{a} -> {b} ({_map(self.rules[r]).get('name')})" for a, b, r in hops)
+            self.error(("rules", hops[0][2]), f"the rules form a cycle, so no order exists: {chain}")
 
     def check_reach(self) -> None:
-        in_rules = set()
-        for rule in self.rules:
-            in_rules.update(self.selected_labels(_map(rule.get("before"))))
-            in_rules.update(self.selected_labels(_map(rule.get("after"))))
+        in_rules: set[str] = set()
+        for before, after in self._ends:
+            in_rules.update(before or ())
+            in_rules.update(after or ())
         if len(self.labels) > 1:
             for name in self.labels:
                 if name not in in_rules:
                     self.error(("labels", name), f"label '{name}' is in no rule, so nothing orders "
                                                  "it against the other parts", key=True)
         used = {t for label in self.labels.values() for t in _names(_map(label).get("actions"))}
-        used |= {_map(r).get("template") for r in _list(self.data.get("reorientations"))}
-        used |= {_map(t).get("extends") for t in self.templates.values()}
+        used |= {_name(_map(r).get("template")) for r in _list(self.data.get("reorientations"))}
+        used |= {_name(_map(t).get("extends")) for t in self.templates.values()}
         for name in self.templates:
             if name not in used:
                 self.warn(("templates", name), f"template '{name}' is used by no label or "
                                                "reorientation", key=True)
+
+
+def _shortest_cycle(graph: nx.DiGraph, start: Any, within: set[Any]) -> list[Any]:
+    """The nodes of a shortest cycle through ``start`` inside one strongly connected ``within``
+    (``start`` first, not repeated at the end); neighbours are tried in sorted order."""
+    parents: dict[Any, Any] = {start: None}
+    queue = deque([start])
+    while queue:
+        node = queue.popleft()
+        for nxt in sorted(graph.successors(node)):
+            if nxt == start:
+                path = [node]
+                while parents[path[-1]] is not None:
+                    path.append(parents[path[-1]])
+                return path[::-1]
+            if nxt in within and nxt not in parents:
+                parents[nxt] = node
+                queue.append(nxt)
+    raise ValueError(f"{start} is on no cycle")  # pragma: no cover - the caller passes an SCC member
 
 
 def check_meaning(document: Document, known_primitives: Iterable[str]) -> list[Problem]:

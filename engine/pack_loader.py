@@ -8,13 +8,13 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from engine.errors import InvalidInputError, Problem, UsageError
-from engine.pack_checks import check_meaning, check_version, has_supported_version, resolved_template
+from engine.documents import PACK, has_supported_version, read_document
+from engine.pack_checks import TemplateInheritance, check_meaning
 from engine.pack_model import (Hold, Label, Layer, Pack, Relation, Reorientation, RetryPolicy, Rule,
                                Selector, Step, Template, deep_freeze, frozen_map)
 from engine.primitives import CORE_PRIMITIVES
-from engine.schema_check import check_shape
 from engine.suggest import did_you_mean
-from engine.yaml_source import Document, display_path, load_document
+from engine.yaml_source import Document, display_path
 
 PACK_FILE = "pack.yaml"
 PACK_PATH_ENV = "EGRAP_PACK_PATH"
@@ -70,13 +70,11 @@ class PackReport:
 def validate_pack_file(file: Path, known_primitives: Iterable[str] = CORE_PRIMITIVES) -> PackReport:
     """Shape then meaning; a pack only comes back when there are no errors."""
     try:
-        document = load_document(file, display_name=display_path(file))
+        document, problems = read_document(file, PACK, display_name=display_path(file))
     except InvalidInputError as exc:
         return PackReport(file, exc.problems, None)
-    problems = check_version(document)
-    if not has_supported_version(document):
+    if not has_supported_version(document, PACK):
         return PackReport(file, tuple(problems), None, document)
-    problems += check_shape(document, "pack.schema.json")
     problems += check_meaning(document, known_primitives)
     problems.sort(key=lambda p: (p.line, p.col))
     if any(p.severity == "error" for p in problems):
@@ -125,6 +123,7 @@ def build_pack(document: Document) -> Pack:
     """Freeze a document that passed both validation layers."""
     data = document.data
     relation_fields = ("margin", "max_distance", "min_overlap", "min_height")
+    inheritance = TemplateInheritance(data["templates"])
     return Pack(
         name=data["name"],
         version=data["egrap_pack"],
@@ -143,7 +142,7 @@ def build_pack(document: Document) -> Pack:
                                      if f in r["relation"]}),
                          r.get("description", "")) for r in data["rules"]),
         tie_breaks=tuple(data["tie_breaks"]),
-        templates=frozen_map({n: _template(n, resolved_template(data["templates"], n))
+        templates=frozen_map({n: _template(n, inheritance.resolved(n))
                               for n in data["templates"]}),
         source=document.file,
     )

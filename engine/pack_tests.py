@@ -6,16 +6,13 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from engine.errors import EgrapError, InvalidInputError
-from engine.pack_checks import check_version
+from engine.documents import PACK_TEST, load_checked
 from engine.pack_model import Pack
 from engine.part_graph import PartGraph
 from engine.planner import plan_scene
 from engine.scene import Scene, instances_from_data, load_scene
 from engine.sides import sides_in_order
-from engine.schema_check import check_shape
-from engine.yaml_source import Document, JsonPath, format_path, load_document
-
-TEST_VERSION_KEY = "egrap_pack_test"
+from engine.yaml_source import Document, JsonPath, format_path
 
 
 @dataclass(frozen=True)
@@ -41,11 +38,8 @@ def discover(pack_dir: Path) -> list[Path]:
 
 
 def load_test_document(file: Path, display_name: str) -> Document:
-    document = load_document(file, display_name=display_name)
-    problems = check_version(document, TEST_VERSION_KEY) or check_shape(document, "pack-test.schema.json")
-    if problems:
-        raise InvalidInputError(problems)
-    return document
+    """A pack-test file whose version and shape are right, or InvalidInputError."""
+    return load_checked(file, PACK_TEST, display_name=display_name)
 
 
 def _edge(raw: Any) -> tuple[str, str, str | None]:

@@ -7,13 +7,10 @@ from typing import Any, Iterable
 
 from engine.errors import InvalidInputError, Problem
 from engine.geometry import IDENTITY, Footprint, Quat, Vec3, yaw_of
-from engine.pack_checks import check_version
+from engine.documents import SCENE, load_checked, parse_checked
 from engine.pack_model import Pack
-from engine.schema_check import check_shape
 from engine.suggest import did_you_mean
-from engine.yaml_source import SCENE_LIMITS, Document, JsonPath, load_document, parse_document
-
-SCENE_VERSION_KEY = "egrap_scene"
+from engine.yaml_source import Document, JsonPath
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,13 +89,8 @@ def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("insta
 
 
 def scene_from_document(document: Document, pack: Pack) -> Scene:
-    """Validate a scene document (shape, then labels, ids and side) and build the Scene."""
-    problems = check_version(document, SCENE_VERSION_KEY)
-    if problems:
-        raise InvalidInputError(problems)
-    problems = check_shape(document, "scene.schema.json")
-    if problems:
-        raise InvalidInputError(problems)
+    """Validate a version- and shape-checked scene document (labels, ids, shapes and side)
+    and build the Scene."""
     data: dict[str, Any] = document.data
     instances, problems = instances_from_data(document, pack)
     sides = sorted({layer.side for layer in pack.layers})
@@ -113,8 +105,9 @@ def scene_from_document(document: Document, pack: Pack) -> Scene:
 
 def load_scene(path: Path | str, pack: Pack, *, display_name: str | None = None) -> Scene:
     """A scene file, validated against the schema and the pack."""
-    return scene_from_document(load_document(path, SCENE_LIMITS, display_name=display_name), pack)
+    return scene_from_document(load_checked(path, SCENE, display_name=display_name), pack)
 
 
 def parse_scene(text: str, pack: Pack, name: str = "<scene>") -> Scene:
-    return scene_from_document(parse_document(text, name, SCENE_LIMITS), pack)
+    """A scene given as text, validated like :func:`load_scene`."""
+    return scene_from_document(parse_checked(text, name, SCENE), pack)

@@ -15,10 +15,9 @@ from jsonschema.exceptions import ValidationError, best_match
 from referencing import Registry, Resource
 
 from engine.errors import Problem
-from engine.suggest import did_you_mean
+from engine.suggest import NAME_MAX_LENGTH, NAME_PATTERN, did_you_mean, valid_spelling
 from engine.yaml_source import Document, JsonPath
 
-_IDENTIFIER = "^[a-z][a-z0-9_]*$"
 _JSON_TYPES = {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean",
                int: "an integer", float: "a number", type(None): "null"}
 _EXPECTED = {"object": "a mapping", "array": "a list", "string": "a string", "number": "a number",
@@ -55,7 +54,8 @@ def check_shape(document: Document, schema_name: str) -> list[Problem]:
     return sorted(set(problems), key=lambda p: (p.line, p.col, p.message))
 
 
-def _got(value: Any) -> str:
+def describe_value(value: Any) -> str:
+    """``a string 'high'``, ``a list``: what a value is, for messages."""
     kind = _JSON_TYPES.get(type(value), type(value).__name__)
     shown = repr(value) if not isinstance(value, (dict, list)) else ""
     return f"{kind} {shown}".strip()
@@ -100,7 +100,7 @@ def _describe_one_of(document: Document, error: ValidationError, path: JsonPath)
         return
     if all(b.get("type") == "array" or "$ref" in b or b.get("type") == "string" for b in branches) \
             and not isinstance(error.instance, (str, list)):
-        yield document.problem(path, f"expected a name or a list of names, got {_got(error.instance)}")
+        yield document.problem(path, f"expected a name or a list of names, got {describe_value(error.instance)}")
         return
     inner = best_match(error.context)
     if inner is None:
@@ -109,10 +109,15 @@ def _describe_one_of(document: Document, error: ValidationError, path: JsonPath)
         yield from _describe(document, inner)
 
 
+def _shown(text: str, limit: int = 40) -> str:
+    """A string for a message, cut short when long."""
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + "..."
+
+
 def _message(validator: str, value: Any, instance: Any, error: ValidationError) -> str:
     if validator == "type":
         expected = value if isinstance(value, list) else [value]
-        return f"expected {' or '.join(_EXPECTED.get(t, t) for t in expected)}, got {_got(instance)}"
+        return f"expected {' or '.join(_EXPECTED.get(t, t) for t in expected)}, got {describe_value(instance)}"
     if validator == "enum":
         options = ", ".join(repr(v) for v in value)
         hint = did_you_mean(instance, [str(v) for v in value]) if isinstance(instance, str) else ""
@@ -135,8 +140,12 @@ def _message(validator: str, value: Any, instance: Any, error: ValidationError) 
     if validator == "uniqueItems":
         return "has duplicate items"
     if validator == "pattern":
-        if value == _IDENTIFIER:
-            return (f"{instance!r} is not a valid name: use lower-case letters, digits and '_', "
-                    "starting with a letter")
-        return f"{instance!r} does not match the pattern {value}"
+        if value == NAME_PATTERN:
+            spelt = valid_spelling(instance)
+            return (f"{_shown(instance)} is not a valid name: use lower-case letters, digits and '_', "
+                    f"starting with a letter" + (f"; did you mean '{spelt}'?" if spelt else ""))
+        return f"{_shown(instance)} does not match the pattern {value}"
+    if validator == "maxLength":
+        what = "a name" if value == NAME_MAX_LENGTH else "this text"
+        return f"{_shown(instance)} is too long: {len(instance):,} characters; {what} may have at most {value}"
     return error.message

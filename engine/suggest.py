@@ -1,8 +1,25 @@
-"""'Did you mean ...?' suggestions for misspelt names."""
+"""'Did you mean ...?' suggestions for misspelt names, and what a valid name looks like."""
 from __future__ import annotations
 
 import difflib
+import re
 from typing import Iterable
+
+NAME_PATTERN = "^[a-z][a-z0-9_]*$"
+NAME_MAX_LENGTH = 64
+_NAME = re.compile(NAME_PATTERN)
+
+
+def is_name(text: str) -> bool:
+    """Whether ``text`` is a valid pack name (label, category, layer, template, ...)."""
+    return len(text) <= NAME_MAX_LENGTH and _NAME.match(text) is not None
+
+
+def valid_spelling(text: str) -> str | None:
+    """The nearest valid name to an invalid one (``'Lid-Screw'`` -> ``'lid_screw'``), if there is one."""
+    spelt = re.sub(r"[^a-z0-9_]+", "_", text.strip().lower()).strip("_")
+    spelt = re.sub(r"^[0-9_]+", "", spelt)
+    return spelt if spelt and is_name(spelt) else None
 
 
 def closest(name: str, candidates: Iterable[str]) -> str | None:

@@ -64,8 +64,8 @@ CATALOGUE = [
      ["38:11: rules[1].kind: must be one of 'precedence', 'access'; got 'acess'; did you mean 'access'?"]),
     ("bad_name", "  shell:\n", "  Shell:\n",
      ["21:3: labels.Shell: 'Shell' is not a valid name: use lower-case letters, digits and '_', "
-      "starting with a letter",
-      "35:20: rules[0].after.label: undeclared label 'shell'; did you mean 'Shell'?"]),
+      "starting with a letter; did you mean 'shell'?",
+      "35:20: rules[0].after.label: undeclared label 'shell'"]),
     ("param_of_other_relation", "relation: {type: covers}", "relation: {type: covers, margin: 0.1}",
      ["41:30: rules[1].relation.margin: unknown key 'margin'; allowed keys: min_height, min_overlap, type"]),
     ("both_duration_and_turns", "direction: loosen, duration: 3}", "direction: loosen, duration: 3, turns: 2}",
