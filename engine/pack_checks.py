@@ -100,8 +100,9 @@ class TemplateInheritance:
 class PackMeaning:
     """Collects the meaning problems of one pack document."""
 
-    def __init__(self, document: Document, known_primitives: Iterable[str]):
+    def __init__(self, document: Document, known_primitives: Iterable[str], *, reach: bool = True):
         self.doc = document
+        self.reach = reach
         self.data = _map(document.data)
         self.known_primitives = frozenset(known_primitives)
         self.labels = _map(self.data.get("labels"))
@@ -131,7 +132,7 @@ class PackMeaning:
         self.check_reorientations()
         self.check_tie_breaks()
         self.check_rule_cycles()
-        if not any(p.severity == "error" for p in self.problems):
+        if self.reach and not any(p.severity == "error" for p in self.problems):
             self.check_reach()  # on a broken pack this would only echo the errors above
         return self.problems
 
@@ -359,6 +360,8 @@ def _shortest_cycle(graph: nx.DiGraph, start: Any, within: set[Any]) -> list[Any
     raise ValueError(f"{start} is on no cycle")  # pragma: no cover - the caller passes an SCC member
 
 
-def check_meaning(document: Document, known_primitives: Iterable[str]) -> list[Problem]:
-    """Every meaning problem of a pack document."""
-    return PackMeaning(document, known_primitives).run()
+def check_meaning(document: Document, known_primitives: Iterable[str], *,
+                  reach: bool = True) -> list[Problem]:
+    """Every meaning problem of a pack document; ``reach=False`` leaves out the check that every
+    label and template is used (on a pack with shape errors it would only echo them)."""
+    return PackMeaning(document, known_primitives, reach=reach).run()

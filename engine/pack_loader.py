@@ -75,7 +75,7 @@ def validate_pack_file(file: Path, known_primitives: Iterable[str] = CORE_PRIMIT
         return PackReport(file, exc.problems, None)
     if not has_supported_version(document, PACK):
         return PackReport(file, tuple(problems), None, document)
-    problems += check_meaning(document, known_primitives)
+    problems += check_meaning(document, known_primitives, reach=not problems)
     problems.sort(key=lambda p: (p.line, p.col))
     if any(p.severity == "error" for p in problems):
         return PackReport(file, tuple(problems), None, document)

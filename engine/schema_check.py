@@ -57,7 +57,7 @@ def check_shape(document: Document, schema_name: str) -> list[Problem]:
 def describe_value(value: Any) -> str:
     """``a string 'high'``, ``a list``: what a value is, for messages."""
     kind = _JSON_TYPES.get(type(value), type(value).__name__)
-    shown = repr(value) if not isinstance(value, (dict, list)) else ""
+    shown = repr(value) if not isinstance(value, (dict, list, type(None))) else ""
     return f"{kind} {shown}".strip()
 
 

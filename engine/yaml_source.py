@@ -9,6 +9,7 @@ bombs, duplicate keys and non-data tags.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
@@ -18,6 +19,7 @@ from yaml.constructor import SafeConstructor
 from yaml.resolver import Resolver
 
 from engine.errors import InvalidInputError, Problem
+from engine.suggest import NAME_MAX_LENGTH
 
 JsonPath = tuple[str | int, ...]
 
@@ -28,10 +30,20 @@ _PLAIN_TAGS = {
     "tag:yaml.org,2002:float",
     "tag:yaml.org,2002:str",
 }
+_STR = "tag:yaml.org,2002:str"
 _TIMESTAMP = "tag:yaml.org,2002:timestamp"
 _MERGE = "tag:yaml.org,2002:merge"
 _SEQ = "tag:yaml.org,2002:seq"
 _MAP = "tag:yaml.org,2002:map"
+
+# YAML 1.1 wants a dot in a float; JSON (and Python's json, which writes 1e-05) does not.
+_EXPONENT_NUMBER = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+")
+# What YAML accepts as text (its "printable" set); anything else is refused before parsing.
+_NOT_PRINTABLE = re.compile("[^\t\n\r\x20-\x7e\x85\xa0-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+_MAX_CHARACTER_PROBLEMS = 10
+# A plain or quoted key longer than the 1,024 characters YAML reads as a simple key.
+_LONG_KEY = re.compile(r"""("[^"\n]{1023,}"|'[^'\n]{1023,}'|[^\s:,{}\[\]'"#?-][^\n:,{}\[\]]{1024,}?)[ \t]*:(?=[ \t]|$)""")
+_YAML_KEY_LIMIT = 1024
 
 try:  # libyaml is much faster and reports the same marks
     _Loader: Any = yaml.CSafeLoader
@@ -169,6 +181,8 @@ class _Builder:
         tag = event.tag
         if tag in (None, "!"):
             tag = self.resolver.resolve(yaml.ScalarNode, event.value, event.implicit)
+            if tag == _STR and not event.style and _EXPONENT_NUMBER.fullmatch(event.value):
+                tag = "tag:yaml.org,2002:float"
         if tag == _TIMESTAMP:
             return event.value
         if tag not in _PLAIN_TAGS and tag != _MERGE:
@@ -280,6 +294,9 @@ def load_document(path: Path | str, limits: Limits = PACK_LIMITS, *,
 
 def parse_document(text: str, name: str, limits: Limits = PACK_LIMITS) -> Document:
     """Parse YAML text; see :func:`load_document`."""
+    characters = _character_problems(text, name)
+    if characters:
+        raise InvalidInputError(characters)
     builder = _Builder(name, limits)
     try:
         data = builder.build(iter(yaml.parse(text, Loader=_Loader)))
@@ -294,8 +311,42 @@ def parse_document(text: str, name: str, limits: Limits = PACK_LIMITS) -> Docume
         detail = exc.problem or str(exc)
         if exc.context:
             detail = f"{exc.context}, {detail}"
-        builder.problems.append(Problem(name, line, col, "", f"YAML syntax error: {detail}"))
+        problem = _long_key_problem(text, name, exc) or Problem(name, line, col, "", f"YAML syntax error: {detail}")
+        builder.problems.append(problem)
         raise InvalidInputError(builder.problems) from None
     if builder.problems:
         raise InvalidInputError(builder.problems)
     return Document(name, data, builder.value_marks, builder.key_marks)
+
+
+def _character_problems(text: str, name: str) -> list[Problem]:
+    """A located problem for each character YAML does not allow (control characters, ...)."""
+    problems = []
+    for match in _NOT_PRINTABLE.finditer(text):
+        if len(problems) == _MAX_CHARACTER_PROBLEMS:
+            break
+        start = match.start()
+        line = text.count("\n", 0, start) + 1
+        col = start - text.rfind("\n", 0, start)
+        code = ord(match.group())
+        problems.append(Problem(name, line, col, "", f"character U+{code:04X} is not allowed in a "
+                                f"YAML file; remove it (in a double-quoted string write it as "
+                                f"\"\\x{code:02x}\")" if code < 0x100 else
+                                f"character U+{code:04X} is not allowed in a YAML file; remove it"))
+    return problems
+
+
+def _long_key_problem(text: str, name: str, exc: yaml.MarkedYAMLError) -> Problem | None:
+    """'This key is too long' for a syntax error that is really a key over YAML's 1,024 characters."""
+    lines = text.splitlines()
+    for mark in (exc.context_mark, exc.problem_mark):
+        if mark is None or mark.line >= len(lines):
+            continue
+        match = _LONG_KEY.search(lines[mark.line])
+        if match:
+            length = len(match.group(1).strip("\"'"))
+            return Problem(name, mark.line + 1, match.start(1) + 1, "",
+                           f"this key is too long: {length:,} characters (YAML reads at most "
+                           f"{_YAML_KEY_LIMIT:,} as a key, and a name may have at most "
+                           f"{NAME_MAX_LENGTH}); use a shorter name")
+    return None
