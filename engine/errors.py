@@ -51,5 +51,10 @@ class InvalidInputError(EgrapError):
         super().__init__("\n".join(p.format() for p in self.problems))
 
 
+class InvalidPartError(EgrapError):
+    """A part handed to the engine (by perception or a caller) lacks what the engine needs, such
+    as the footprint a rule tests or a rotation; the message names the part."""
+
+
 class PreconditionError(EgrapError):
     """An action was requested for a part whose predecessors are still present."""

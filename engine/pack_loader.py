@@ -104,6 +104,10 @@ def _vec3(raw: Any) -> tuple[float, float, float]:
     return (float(raw[0]), float(raw[1]), float(raw[2]))
 
 
+def _extent(raw: Any) -> tuple[float, float] | None:
+    return None if raw is None else (float(raw[0]), float(raw[1]))
+
+
 def _template(name: str, raw: dict[str, Any]) -> Template:
     retry = raw.get("retry", {})
     hold = raw.get("hold")
@@ -135,7 +139,8 @@ def build_pack(document: Document) -> Pack:
         reorientations=tuple(Reorientation(r["from"], r["to"], r["template"])
                              for r in data.get("reorientations", ())),
         labels=frozen_map({n: Label(n, l["category"], l["priority"], l["layer"], tuple(l["actions"]),
-                                    l.get("description", "")) for n, l in data["labels"].items()}),
+                                    l.get("description", ""), _extent(l.get("default_extent")))
+                           for n, l in data["labels"].items()}),
         rules=tuple(Rule(r["name"], r["kind"], _selector(r["before"]), _selector(r["after"]),
                          Relation(r["relation"]["type"],
                                   **{f: float(r["relation"][f]) for f in relation_fields

@@ -47,6 +47,7 @@ class Label:
     layer: str
     actions: tuple[str, ...]
     description: str = ""
+    default_extent: tuple[float, float] | None = None  # box (m) for a part reported without a footprint
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,6 +71,17 @@ class Relation:
     max_distance: float = 0.0
     min_overlap: float = 0.0
     min_height: float = 0.0
+
+    @property
+    def shaped_end(self) -> Literal["before", "after"] | None:
+        """The rule end whose parts' footprints this relation tests, so they must have an area:
+        ``within_footprint`` looks inside the 'after' part's outline, ``covers`` lays the 'before'
+        part's outline over the other part."""
+        return _SHAPED_END[self.type]
+
+
+_SHAPED_END: dict[str, Literal["before", "after"] | None] = {
+    "all": None, "nearest": None, "within_footprint": "after", "covers": "before"}
 
 
 @dataclass(frozen=True, slots=True)

@@ -18,6 +18,7 @@ from engine.errors import EgrapError
 from engine.pack_model import Pack
 from engine.rules import EdgeDelta, PartIndex, compile_rules
 from engine.scene import PartInstance
+from engine.shape_check import require_shapes
 
 
 _LARGE_BATCH = 1000
@@ -110,8 +111,10 @@ class PartGraph:
 
     # -- updates -----------------------------------------------------------------------------
     def add(self, parts: Iterable[PartInstance]) -> None:
-        """Insert newly observed parts; only edges that involve them are computed."""
+        """Insert newly observed parts; only edges that involve them are computed. A part whose
+        footprint a rule tests must have one with an area (InvalidPartError, nothing added)."""
         new = list(parts)
+        require_shapes(self.pack, new)
         with _collector_paused(len(new) > _LARGE_BATCH):
             self._add(new)
 

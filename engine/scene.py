@@ -1,16 +1,38 @@
 """Observed part instances, and scene files that hold them for offline planning and pack tests."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-from engine.errors import InvalidInputError, Problem
-from engine.geometry import IDENTITY, Footprint, Quat, Vec3, yaw_of
 from engine.documents import SCENE, load_checked, parse_checked
+from engine.errors import InvalidInputError, InvalidPartError, Problem
+from engine.geometry import IDENTITY, Footprint, Quat, Vec3, yaw_of
 from engine.pack_model import Pack
+from engine.shape_check import shape_fault
 from engine.suggest import did_you_mean
 from engine.yaml_source import Document, JsonPath
+
+QUATERNION_TOLERANCE = 0.01  # a quaternion this close to length 1 is normalised; others are refused
+
+
+def unit_quaternion(values: Iterable[float]) -> Quat | None:
+    """``values`` (x, y, z, w) scaled to length 1, or None when its length is not within
+    QUATERNION_TOLERANCE of 1 (a zero quaternion, or numbers that are no rotation)."""
+    quat = tuple(float(v) for v in values)
+    length = math.sqrt(sum(v * v for v in quat))
+    if len(quat) != 4 or abs(length - 1) > QUATERNION_TOLERANCE:
+        return None
+    return quat if length == 1 else tuple(v / length for v in quat)  # type: ignore[return-value]
+
+
+def _quaternion_fault(values: Iterable[float]) -> str:
+    quat = [float(v) for v in values]
+    length = math.sqrt(sum(v * v for v in quat))
+    return (f"orientation [{', '.join(f'{v:g}' for v in quat)}] is no rotation: a quaternion (x, y, z, w) "
+            f"has length 1 (within {QUATERNION_TOLERANCE:g}, then it is normalised); this one has "
+            f"length {length:.3g}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,9 +54,12 @@ class PartInstance:
     def make(id: str, label: str, position: Iterable[float], extent: Iterable[float] | None = None,
              *, polygon: Iterable[Iterable[float]] | None = None, orientation: Iterable[float] = IDENTITY,
              confidence: float = 1.0) -> "PartInstance":
-        """Build an instance from plain numbers (the shape a scene file or a detector gives)."""
+        """Build an instance from plain numbers (the shape a scene file or a detector gives); the
+        orientation is normalised, or refused with InvalidPartError when it is far from unit length."""
         pos = tuple(float(v) for v in position)
-        quat = tuple(float(v) for v in orientation)
+        quat = unit_quaternion(orientation)
+        if quat is None:
+            raise InvalidPartError(f"part '{id}' ({label}): {_quaternion_fault(orientation)}")
         if polygon is not None:
             footprint = Footprint.polygon([(float(x), float(y)) for x, y in polygon])
         else:
@@ -53,7 +78,8 @@ class Scene:
 
 def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("instances",),
                         known_ids: Iterable[str] = ()) -> tuple[tuple[PartInstance, ...], list[Problem]]:
-    """Instances from a shape-checked list of raw instances; problems for labels and ids."""
+    """Instances from a shape-checked list of raw instances; problems for labels, ids, orientations
+    and footprints that a rule tests (a missing one is filled from the label's ``default_extent``)."""
     problems: list[Problem] = []
     instances = []
     seen = set(known_ids)
@@ -80,11 +106,21 @@ def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("insta
             problems.append(document.problem((*path, "id"), f"id '{part_id}' is used twice"))
             continue
         seen.add(part_id)
-        footprint = raw.get("footprint", {})
-        instances.append(PartInstance.make(part_id, label, raw["position"], footprint.get("extent"),
-                                           polygon=footprint.get("polygon"),
-                                           orientation=raw.get("orientation", IDENTITY),
-                                           confidence=raw.get("confidence", 1.0)))
+        orientation = raw.get("orientation", IDENTITY)
+        if unit_quaternion(orientation) is None:
+            problems.append(document.problem((*path, "orientation"), _quaternion_fault(orientation)))
+            continue
+        footprint = raw.get("footprint")
+        default = pack.labels[label].default_extent
+        extent = footprint.get("extent") if footprint else default
+        part = PartInstance.make(part_id, label, raw["position"], extent,
+                                 polygon=footprint.get("polygon") if footprint else None,
+                                 orientation=orientation, confidence=raw.get("confidence", 1.0))
+        fault = shape_fault(pack, part, given=footprint is not None or default is not None)
+        if fault:
+            problems.append(document.problem((*path, "footprint") if footprint else path, fault))
+            continue
+        instances.append(part)
     return tuple(instances), problems
 
 

@@ -10,6 +10,7 @@ from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.part_graph import PartGraph
 from engine.scene import PartInstance
+from engine.shape_check import rules_testing_shape
 
 HDD = load_pack("hdd_3_5")
 LABELS = sorted(HDD.labels)
@@ -26,8 +27,10 @@ def _rebuilt(pack: Pack, graph: PartGraph) -> PartGraph:
     return fresh
 
 
+SHAPED = {label for label in LABELS if rules_testing_shape(HDD, label)}  # outlines a rule tests need an area
 coordinate = st.floats(-0.06, 0.06, allow_nan=False).map(lambda v: round(v, 3))
-part = st.builds(lambda label, x, y, z, ex, ey: (label, (x, y, round(z / 4, 3)), (ex, ey)),
+part = st.builds(lambda label, x, y, z, ex, ey: (label, (x, y, round(z / 4, 3)),
+                                                 (ex or 0.005, ey or 0.005) if label in SHAPED else (ex, ey)),
                  st.sampled_from(LABELS), coordinate, coordinate, coordinate,
                  st.sampled_from([0.0, 0.005, 0.03, 0.1]), st.sampled_from([0.0, 0.005, 0.03, 0.1]))
 operation = st.one_of(st.tuples(st.just("add"), st.lists(part, min_size=1, max_size=6)),
