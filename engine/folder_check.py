@@ -6,7 +6,7 @@ from typing import Callable
 
 from engine.errors import InvalidInputError, Problem
 from engine.pack_model import Pack
-from engine.pack_tests import discover, load_test_document
+from engine.pack_tests import check_test_ids, discover, load_test_document
 from engine.scene import instances_from_data, load_scene
 from engine.sides import sides_in_order
 from engine.suggest import did_you_mean
@@ -50,4 +50,5 @@ def _check_test_file(pack: Pack, file: Path, name: str) -> tuple[str, tuple[Prob
         for j, event in enumerate(test.get("then", ())):
             if "add" in event:
                 problems += instances_from_data(document, pack, ("tests", i, "then", j, "add"))[1]
+    problems += check_test_ids(pack, document, file.parent)
     return (name, tuple(problems), f"{len(tests)} rule test{'s' * (len(tests) != 1)}")

@@ -3,15 +3,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator
 
-from engine.errors import EgrapError, InvalidInputError
+from engine.errors import EgrapError, InvalidInputError, Problem
 from engine.documents import PACK_TEST, load_checked
 from engine.pack_model import Pack
 from engine.part_graph import PartGraph
 from engine.planner import plan_scene
 from engine.scene import Scene, instances_from_data, load_scene
 from engine.sides import sides_in_order
+from engine.suggest import did_you_mean
 from engine.yaml_source import Document, JsonPath, format_path
 
 
@@ -81,12 +82,14 @@ class _TestCase:
         self.failures.append(Failure(f"{self.doc.file}:{line}:{col}: {format_path(path)}", expected, got))
 
     def run(self) -> tuple[Failure, ...]:
-        self.check(self.raw["expect"], (*self.path, "expect"))
+        """Check the expectations, then apply each event and check its own; an event without
+        ``expect`` only has to apply."""
+        self.check(self.raw.get("expect", {}), (*self.path, "expect"))
         for i, event in enumerate(self.raw.get("then", ())):
             path = (*self.path, "then", i)
             if not self.apply(event, path):
                 break
-            self.check(event["expect"], (*path, "expect"))
+            self.check(event.get("expect", {}), (*path, "expect"))
         return tuple(self.failures)
 
     def apply(self, event: dict[str, Any], path: JsonPath) -> bool:
@@ -153,6 +156,74 @@ class _TestCase:
             if actions.get(part) != list(templates):
                 self.fail((*path, "actions", part), f"{part}: {' -> '.join(templates)}",
                           f"{part}: {' -> '.join(actions.get(part, [])) or 'no actions planned'}")
+
+
+def _scene_ids(pack: Pack, document: Document, index: int, folder: Path) -> set[str] | None:
+    """The ids a test starts with; None when its scene cannot be built (reported elsewhere)."""
+    raw = document.data["tests"][index]
+    try:
+        if "scene" in raw:
+            if not (folder / raw["scene"]).is_file():
+                return None
+            return {p.id for p in load_scene(folder / raw["scene"], pack, display_name=raw["scene"]).instances}
+    except InvalidInputError:
+        return None
+    parts, problems = instances_from_data(document, pack, ("tests", index, "instances"))
+    return None if problems else {p.id for p in parts}
+
+
+def _expected_ids(expect: dict[str, Any], path: JsonPath) -> Iterator[tuple[JsonPath, str]]:
+    """Every part id an expectation names, with where it is named."""
+    for field in ("edges", "no_edges"):
+        for i, raw in enumerate(expect.get(field, ())):
+            a, b, _ = _edge(raw)
+            yield from (((*path, field, i), a), ((*path, field, i), b))
+    for field in ("ready", "not_ready", "order"):
+        for i, part in enumerate(expect.get(field, ())):
+            yield (*path, field, i), part
+    for i, pair in enumerate(expect.get("order_before", ())):
+        for j, part in enumerate(pair):
+            yield (*path, "order_before", i, j), part
+    for part in expect.get("actions", {}):
+        yield (*path, "actions", part), part
+
+
+def check_test_ids(pack: Pack, document: Document, folder: Path) -> list[Problem]:
+    """An id that a test names but its scene (and the parts its events add) never has is refused
+    as "unknown id"; so is an event that removes, drops or blocks a part no longer there."""
+    problems: list[Problem] = []
+    turns = {f"device:{r.from_side}->{r.to_side}" for r in pack.reorientations}  # order entries
+
+    def expect_known(expect: dict[str, Any], path: JsonPath, seen: set[str]) -> None:
+        for where, part in _expected_ids(expect, path):
+            if part not in seen and part not in turns:
+                problems.append(document.problem(where, f"unknown id '{part}': the test's scene has no "
+                                                        f"such part{did_you_mean(part, seen)}"))
+
+    for index, raw in enumerate(document.data["tests"]):
+        present = _scene_ids(pack, document, index, folder)
+        if present is None:
+            continue
+        seen = set(present)
+        path: JsonPath = ("tests", index)
+        expect_known(raw.get("expect", {}), (*path, "expect"), seen)
+        for j, event in enumerate(raw.get("then", ())):
+            event_path = (*path, "then", j)
+            for key in ("remove", "drop", "block"):
+                for k, part in enumerate(event.get(key, ())):
+                    if part not in present:
+                        why = ("was removed by an earlier event" if part in seen else
+                               f"the test's scene has no such part{did_you_mean(part, present)}")
+                        problems.append(document.problem((*event_path, key, k), f"unknown id '{part}': {why}"))
+            present -= set(event.get("remove", ())) | set(event.get("drop", ()))
+            if "add" in event:
+                added, failed = instances_from_data(document, pack, (*event_path, "add"), known_ids=present)
+                if failed:
+                    break  # the ids after a broken 'add' cannot be known; its problems are reported
+                present |= {p.id for p in added}
+                seen |= present
+            expect_known(event.get("expect", {}), (*event_path, "expect"), seen)
+    return problems
 
 
 def run_test_file(pack: Pack, file: Path, display_name: str) -> list[TestResult]:

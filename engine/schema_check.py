@@ -81,13 +81,13 @@ def _describe(document: Document, error: ValidationError) -> Iterator[Problem]:
     if "propertyNames" in error.schema_path:
         yield document.problem((*path, instance), _message(validator, value, instance, error), key=True)
         return
-    if validator == "oneOf":
-        yield from _describe_one_of(document, error, path)
+    if validator in ("oneOf", "anyOf"):
+        yield from _describe_alternatives(document, error, path)
         return
     yield document.problem(path, _message(validator, value, instance, error))
 
 
-def _describe_one_of(document: Document, error: ValidationError, path: JsonPath) -> Iterator[Problem]:
+def _describe_alternatives(document: Document, error: ValidationError, path: JsonPath) -> Iterator[Problem]:
     branches = error.validator_value
     if all(set(b) == {"required"} for b in branches):
         options = [b["required"][0] for b in branches]
