@@ -265,6 +265,8 @@ class PackMeaning:
                     and isinstance(template, str) and not self.inheritance.in_cycle(template):
                 self.check_reorientation_hold(i, template)
             given.add((_name(item.get("from")), _name(item.get("to"))))
+        if any(None in pair for pair in given):
+            return  # a reorientation of the wrong shape (reported by the schema) may be the one missing
         for i in range(1, len(self.layers)):
             before, after = self.layers[i - 1], self.layers[i]
             pair = (_name(before.get("side")), _name(after.get("side")))

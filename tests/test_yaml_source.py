@@ -103,3 +103,34 @@ def test_hostile_pack_files_are_reported_by_the_validator(tmp_path: Path) -> Non
 ])
 def test_format_path(path: tuple, shown: str) -> None:
     assert format_path(path) == shown
+
+
+def test_exponent_numbers_without_a_dot_are_numbers_as_in_json() -> None:
+    doc = parse_document('a: [1e-05, 1E5, -2.5e3, .5e1, 1.5e+2]\nb: ["1e-05", \'1e5\', 1e5x, e5]\n', "f.yaml")
+    assert doc.data == {"a": [1e-05, 100000.0, -2500.0, 5.0, 150.0], "b": ["1e-05", "1e5", "1e5x", "e5"]}
+    with pytest.raises(InvalidInputError, match=r"f.yaml:1:5: a\[0\]: '1e999' is not a finite number"):
+        parse_document("a: [1e999]\n", "f.yaml")
+
+
+def test_characters_yaml_does_not_allow_are_located_not_crashed_on() -> None:
+    with pytest.raises(InvalidInputError) as caught:
+        parse_document("title: é\x07\nb: [x\x00]\n", "f.yaml")
+    assert [p.format() for p in caught.value.problems] == [
+        'f.yaml:1:9: $: character U+0007 is not allowed in a YAML file; remove it (in a double-quoted '
+        'string write it as "\\x07")',
+        'f.yaml:2:6: $: character U+0000 is not allowed in a YAML file; remove it (in a double-quoted '
+        'string write it as "\\x00")']
+
+
+@pytest.mark.parametrize("text, where", [
+    ("labels:\n  " + "k" * 1100 + ":\n    x: 1\n", "2:3"),
+    ("a: {b: 1, " + "k" * 1100 + ": 2}\n", "1:11"),
+    ("- " + "k" * 1100 + ": 2\n", "1:3"),
+    ('x:\n  - "' + "k" * 1100 + '": 2\n', "2:5"),
+])
+def test_a_key_over_yamls_1024_characters_is_called_too_long(text: str, where: str) -> None:
+    with pytest.raises(InvalidInputError) as caught:
+        parse_document(text, "f.yaml")
+    assert [p.format() for p in caught.value.problems] == [
+        f"f.yaml:{where}: $: this key is too long: 1,100 characters (YAML reads at most 1,024 as a key, "
+        "and a name may have at most 64); use a shorter name"]
