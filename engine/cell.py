@@ -6,9 +6,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Mapping
 
+from engine.documents import CELL, load_checked
 from engine.errors import InvalidInputError, Problem, UsageError
 from engine.geometry import Vec3
-from engine.documents import CELL, load_checked
 from engine.pack_model import Pack, frozen_map
 from engine.suggest import did_you_mean
 from engine.yaml_source import Document, JsonPath, display_path

@@ -335,8 +335,8 @@ class PackMeaning:
                     self.error(("labels", name), f"label '{name}' is in no rule, so nothing orders "
                                                  "it against the other parts", key=True)
         used = {t for label in self.labels.values() for t in _names(_map(label).get("actions"))}
-        used |= {_name(_map(r).get("template")) for r in _list(self.data.get("reorientations"))}
-        used |= {_name(_map(t).get("extends")) for t in self.templates.values()}
+        used |= {n for r in _list(self.data.get("reorientations")) if (n := _name(_map(r).get("template")))}
+        used |= {n for t in self.templates.values() if (n := _name(_map(t).get("extends")))}
         for name in self.templates:
             if name not in used:
                 self.warn(("templates", name), f"template '{name}' is used by no label or "

@@ -7,8 +7,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable
 
-from engine.errors import InvalidInputError, Problem, UsageError
 from engine.documents import PACK, has_supported_version, read_document
+from engine.errors import InvalidInputError, Problem, UsageError
 from engine.pack_checks import TemplateInheritance, check_meaning
 from engine.pack_model import (Hold, Label, Layer, Pack, Relation, Reorientation, RetryPolicy, Rule,
                                Selector, Step, Template, deep_freeze, frozen_map)

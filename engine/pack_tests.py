@@ -5,8 +5,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
-from engine.errors import EgrapError, InvalidInputError, Problem
 from engine.documents import PACK_TEST, load_checked
+from engine.errors import EgrapError, InvalidInputError, Problem
 from engine.pack_model import Pack
 from engine.part_graph import PartGraph
 from engine.planner import plan_scene

@@ -113,14 +113,14 @@ def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("insta
         footprint = raw.get("footprint")
         default = pack.labels[label].default_extent
         extent = footprint.get("extent") if footprint else default
-        part = PartInstance.make(part_id, label, raw["position"], extent,
-                                 polygon=footprint.get("polygon") if footprint else None,
-                                 orientation=orientation, confidence=raw.get("confidence", 1.0))
-        fault = shape_fault(pack, part, given=footprint is not None or default is not None)
+        instance = PartInstance.make(part_id, label, raw["position"], extent,
+                                     polygon=footprint.get("polygon") if footprint else None,
+                                     orientation=orientation, confidence=raw.get("confidence", 1.0))
+        fault = shape_fault(pack, instance, given=footprint is not None or default is not None)
         if fault:
             problems.append(document.problem((*path, "footprint") if footprint else path, fault))
             continue
-        instances.append(part)
+        instances.append(instance)
     return tuple(instances), problems
 
 

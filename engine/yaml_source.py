@@ -321,7 +321,7 @@ def parse_document(text: str, name: str, limits: Limits = PACK_LIMITS) -> Docume
 
 def _character_problems(text: str, name: str) -> list[Problem]:
     """A located problem for each character YAML does not allow (control characters, ...)."""
-    problems = []
+    problems: list[Problem] = []
     for match in _NOT_PRINTABLE.finditer(text):
         if len(problems) == _MAX_CHARACTER_PROBLEMS:
             break

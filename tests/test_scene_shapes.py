@@ -10,8 +10,8 @@ import pytest
 from engine.errors import InvalidInputError, InvalidPartError
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
-from engine.part_graph import PartGraph
 from engine.pack_tests import run_test_file
+from engine.part_graph import PartGraph
 from engine.rules import compile_rule
 from engine.scene import PartInstance, parse_scene
 from tests.conftest import DATA
