@@ -7,14 +7,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable
 
+from engine.documents import PACK, has_supported_version, read_document
 from engine.errors import InvalidInputError, Problem, UsageError
-from engine.pack_checks import check_meaning, check_version, has_supported_version, resolved_template
+from engine.pack_checks import TemplateInheritance, check_meaning
 from engine.pack_model import (Hold, Label, Layer, Pack, Relation, Reorientation, RetryPolicy, Rule,
                                Selector, Step, Template, deep_freeze, frozen_map)
 from engine.primitives import CORE_PRIMITIVES
-from engine.schema_check import check_shape
 from engine.suggest import did_you_mean
-from engine.yaml_source import Document, display_path, load_document
+from engine.yaml_source import Document, display_path
 
 PACK_FILE = "pack.yaml"
 PACK_PATH_ENV = "EGRAP_PACK_PATH"
@@ -70,14 +70,12 @@ class PackReport:
 def validate_pack_file(file: Path, known_primitives: Iterable[str] = CORE_PRIMITIVES) -> PackReport:
     """Shape then meaning; a pack only comes back when there are no errors."""
     try:
-        document = load_document(file, display_name=display_path(file))
+        document, problems = read_document(file, PACK, display_name=display_path(file))
     except InvalidInputError as exc:
         return PackReport(file, exc.problems, None)
-    problems = check_version(document)
-    if not has_supported_version(document):
+    if not has_supported_version(document, PACK):
         return PackReport(file, tuple(problems), None, document)
-    problems += check_shape(document, "pack.schema.json")
-    problems += check_meaning(document, known_primitives)
+    problems += check_meaning(document, known_primitives, reach=not problems)
     problems.sort(key=lambda p: (p.line, p.col))
     if any(p.severity == "error" for p in problems):
         return PackReport(file, tuple(problems), None, document)
@@ -106,6 +104,10 @@ def _vec3(raw: Any) -> tuple[float, float, float]:
     return (float(raw[0]), float(raw[1]), float(raw[2]))
 
 
+def _extent(raw: Any) -> tuple[float, float] | None:
+    return None if raw is None else (float(raw[0]), float(raw[1]))
+
+
 def _template(name: str, raw: dict[str, Any]) -> Template:
     retry = raw.get("retry", {})
     hold = raw.get("hold")
@@ -125,6 +127,7 @@ def build_pack(document: Document) -> Pack:
     """Freeze a document that passed both validation layers."""
     data = document.data
     relation_fields = ("margin", "max_distance", "min_overlap", "min_height")
+    inheritance = TemplateInheritance(data["templates"])
     return Pack(
         name=data["name"],
         version=data["egrap_pack"],
@@ -136,14 +139,15 @@ def build_pack(document: Document) -> Pack:
         reorientations=tuple(Reorientation(r["from"], r["to"], r["template"])
                              for r in data.get("reorientations", ())),
         labels=frozen_map({n: Label(n, l["category"], l["priority"], l["layer"], tuple(l["actions"]),
-                                    l.get("description", "")) for n, l in data["labels"].items()}),
+                                    l.get("description", ""), _extent(l.get("default_extent")))
+                           for n, l in data["labels"].items()}),
         rules=tuple(Rule(r["name"], r["kind"], _selector(r["before"]), _selector(r["after"]),
                          Relation(r["relation"]["type"],
                                   **{f: float(r["relation"][f]) for f in relation_fields
                                      if f in r["relation"]}),
                          r.get("description", "")) for r in data["rules"]),
         tie_breaks=tuple(data["tie_breaks"]),
-        templates=frozen_map({n: _template(n, resolved_template(data["templates"], n))
+        templates=frozen_map({n: _template(n, inheritance.resolved(n))
                               for n in data["templates"]}),
         source=document.file,
     )

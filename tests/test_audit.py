@@ -10,7 +10,7 @@ import pytest
 from egrap.scheduling import schedule_scene
 from engine.audit import AuditReport, IntervalRole, audit_run, read_roles
 from engine.cell import Cell, load_cell
-from engine.errors import SafetyViolation
+from engine.errors import InvalidPartError, SafetyViolation
 from engine.executor import FailureReason
 from engine.pack_model import Pack
 from engine.roles import Role
@@ -292,18 +292,15 @@ def test_a_scheduler_without_the_screw_rule_is_caught_by_the_audit_and_the_lid_r
         report.raise_if_failed()
 
 
-def test_a_scheduled_run_that_breaks_a_rule_fails_with_the_rule_and_interval(hdd_pack: Pack,
-                                                                             cell: Cell) -> None:
-    with pytest.raises(SafetyViolation) as excinfo:
+def test_a_host_without_a_shape_never_reaches_the_arms_and_a_shaped_one_passes_the_audit(
+        hdd_pack: Pack, cell: Cell) -> None:
+    with pytest.raises(InvalidPartError, match=r"part 'lid' \(lid\) has no area: .*, but rule 'lid_screws_hold_lid'"):
         schedule_scene(hdd_pack, cell, wide_lid_scene(None), load_registry(), "kinematic", {})
-    assert excinfo.value.violations == (
-        "precedence [lid_screws_hold_lid]: rule 'lid_screws_hold_lid' needs the footprint of host lid, which has "
-        "no area: which parts must go before it cannot be verified [manipulation lid/lift_cover 0.00-5.29 s]",)
     safe = schedule_scene(hdd_pack, cell, wide_lid_scene((0.4, 0.3)), load_registry(), "kinematic", {})
     assert safe.meta["audit"].startswith("passed, ")
 
 
-def test_the_cli_exits_1_naming_the_rule_and_the_interval(tmp_path: Path) -> None:
+def test_the_cli_refuses_the_issues_wide_lid_without_a_footprint(tmp_path: Path) -> None:
     scene = tmp_path / "wide_lid.yaml"
     lines = ["egrap_scene: 1", "side: top", "instances:", "  - {id: lid, label: lid, position: [0, 0, 0.026]}"]
     lines += [f"  - {{id: screw_{i}, label: screw, position: [{x}, {y}, 0.027], footprint: {{extent: [0.006, 0.006]}}}}"
@@ -311,9 +308,7 @@ def test_the_cli_exits_1_naming_the_rule_and_the_interval(tmp_path: Path) -> Non
     scene.write_text("\n".join(lines) + "\n")
     result = egrap("plan", "--pack", "hdd_3_5", "--scene", str(scene), "--schedule")
     assert result.returncode == 1
-    assert ("error: the safety audit failed (1 violation in " in result.stderr
-            and "precedence [lid_screws_hold_lid]: rule 'lid_screws_hold_lid' needs the footprint of host lid"
-            in result.stderr and "[manipulation lid/lift_cover 0.00-5.29 s]" in result.stderr), result.stderr
+    assert f"{scene}:4:5: instances[0]: part 'lid' (lid) has no footprint" in result.stderr, result.stderr
 
 
 def test_the_audit_result_is_in_the_run_meta(tmp_path: Path) -> None:
