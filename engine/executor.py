@@ -221,7 +221,9 @@ class DiscreteEventExecutor(Executor):
         return frozenset(outcome.arm for _, _, outcome in self._queued)
 
     def _start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
-        outcome = replace(self._simulate(arm, action, start_pose, self._now), started_at=self._now)
+        outcome = self._simulate(arm, action, start_pose, self._now)
+        if outcome.started_at != self._now:  # a back-end may leave the start time to this layer
+            outcome = replace(outcome, started_at=self._now)
         heapq.heappush(self._queued, (outcome.finished_at, next(self._order), outcome))
 
     def wait_next(self, timeout: float | None = None) -> Outcome | None:

@@ -182,12 +182,12 @@ class KinematicExecutor(DiscreteEventExecutor):
                 if holders:
                     return Outcome(action.id, arm.name, False, elapsed, here, FailureReason.RESISTANCE_STOP,
                                    f"simulated resistance_stop at {step.primitive}: {', '.join(holders)} "
-                                   f"still hold{'s' * (len(holders) == 1)} {part.id}")
+                                   f"still hold{'s' * (len(holders) == 1)} {part.id}", started_at=start_time)
             reason = self._fault(action, step, rng, run)
             if reason is not None:
                 return Outcome(action.id, arm.name, False, elapsed, here, reason,
-                               f"simulated {reason.value} at {step.primitive}")
+                               f"simulated {reason.value} at {step.primitive}", started_at=start_time)
         if part is not None and any(step.bin for step in action.steps):
             device.remove(part.id, start_time + elapsed)
         revealed = tuple(self.settings.reveals.get(action.base_id, ()))
-        return Outcome(action.id, arm.name, True, elapsed, here, observations=revealed)
+        return Outcome(action.id, arm.name, True, elapsed, here, observations=revealed, started_at=start_time)
