@@ -10,12 +10,14 @@ from typing import Optional
 
 import typer
 
+from egrap.output_paths import check_outputs
 from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
 from egrap.problem_report import render
 from egrap.schedule_report import schedule_as_dict, schedule_as_text
 from egrap.scheduling import schedule_scene, write_outputs
 from egrap.validation import validate_target
-from engine.cell import DEFAULT_CELL, load_cell
+from engine.atomic_file import write_text_atomic
+from engine.cell import DEFAULT_CELL, load_cell, locate_cell
 from engine.errors import EgrapError, InvalidInputError, UsageError
 from engine.folder_check import SCENES_DIR
 from engine.pack_loader import load_pack, locate_pack
@@ -27,6 +29,7 @@ from engine.yaml_source import display_path
 from executors.registry import ExecutorRegistry, load_registry
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_UNEXPECTED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+DEFAULT_EXECUTOR = "kinematic"
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="eGRAP: graph-based adaptive planning for dual-arm robotic disassembly.")
@@ -65,43 +68,60 @@ def plan(
     json_out: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
     dot: Optional[Path] = typer.Option(None, "--dot", help="Also write the part graph as Graphviz DOT."),
     cell: str = typer.Option(DEFAULT_CELL, "--cell", help="Cell file or bundled cell name (bin poses, arms)."),
-    schedule: bool = typer.Option(False, "--schedule", help="Also schedule the scene on the cell's arms."),
+    schedule: bool = typer.Option(False, "--schedule", help="Also schedule the scene on the cell's arms "
+                                                            "(--gantt and --timeline imply it)."),
     gantt: Optional[Path] = typer.Option(None, "--gantt", help="Draw the schedule's Gantt chart (PNG)."),
     timeline: Optional[Path] = typer.Option(None, "--timeline", help="Write every interval as JSON."),
-    executor: str = typer.Option("kinematic", "--executor", help="Executor that runs the schedule."),
+    executor: Optional[str] = typer.Option(None, "--executor", help="Executor that runs the schedule "
+                                                                   f"(default: {DEFAULT_EXECUTOR})."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the simulated faults (kinematic)."),
     fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. "
                                                         "failed_engagement=0.1 (kinematic; repeatable)."),
 ) -> None:
     """Plan a scene offline: nodes, edges with their rules, ready set, order and actions;
     with --schedule, run it on the cell's two arms and report the schedule's quality."""
+    scheduling = schedule or gantt is not None or timeline is not None
+    _refuse_unscheduled_options(scheduling, {"--executor": executor is not None, "--seed": seed is not None,
+                                             "--fault": bool(fault)})
+    pack_file, scene_file = locate_pack(pack), locate_scene(pack, scene)
+    check_outputs({"--dot": dot, "--gantt": gantt, "--timeline": timeline},
+                  {"pack": pack_file, "scene": scene_file, "cell": locate_cell(cell)},
+                  {"the pack's scenes": pack_file.parent / SCENES_DIR,
+                   "the pack's tests": pack_file.parent / "tests"})
     registry = _registry()
     the_pack = load_pack(pack, registry.primitives())
-    scene_file = locate_scene(pack, scene)
     observed = load_scene(scene_file, the_pack, display_name=display_path(scene_file))
     the_cell = load_cell(cell)
     result = plan_scene(the_pack, observed, the_cell.bins)
+    if not json_out:  # the plan shows while the schedule runs
+        typer.echo(plan_as_text(result, the_pack))
     scheduled = None
-    if schedule or gantt or timeline:
-        scheduled = schedule_scene(the_pack, the_cell, observed, registry, executor,
+    if scheduling:
+        scheduled = schedule_scene(the_pack, the_cell, observed, registry, executor or DEFAULT_EXECUTOR,
                                    {"seed": seed, "faults": fault})
     if json_out:
         document = plan_as_dict(result, the_pack)
         if scheduled is not None:
             document["schedule"] = schedule_as_dict(scheduled.run, scheduled.quality, scheduled.meta)
         typer.echo(json.dumps(document, indent=2))
-    else:
-        typer.echo(plan_as_text(result, the_pack))
-        if scheduled is not None:
-            typer.echo(schedule_as_text(scheduled.run, scheduled.quality, executor, the_cell.name))
+    elif scheduled is not None:
+        typer.echo(schedule_as_text(scheduled.run, scheduled.quality, scheduled.meta["executor"], the_cell.name))
     if dot is not None:
-        dot.write_text(plan_as_dot(result, the_pack))
+        write_text_atomic(dot, plan_as_dot(result, the_pack))
         typer.echo(f"wrote {dot}", err=True)
     if scheduled is not None:
         for written in write_outputs(scheduled, the_cell, timeline, gantt):
             typer.echo(f"wrote {written}", err=True)
     incomplete = bool(result.unfinished) or (scheduled is not None and not scheduled.run.complete)
     raise typer.Exit(EXIT_INVALID if incomplete else EXIT_OK)
+
+
+def _refuse_unscheduled_options(scheduling: bool, given: dict[str, bool]) -> None:
+    """Options that only a scheduled run reads are a usage error without one, never ignored."""
+    unused = [option for option, present in given.items() if present]
+    if unused and not scheduling:
+        raise UsageError(f"{' and '.join(unused)} only {'apply' if len(unused) > 1 else 'applies'} to a "
+                         f"scheduled run; add --schedule (or --gantt/--timeline, which schedule too)")
 
 
 @app.command("executors")
@@ -156,34 +176,52 @@ def _registry() -> ExecutorRegistry:
     return registry
 
 
-def main() -> None:
-    """Console entry point: maps failures to the documented exit codes."""
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line (``argv``, or the process's arguments) and return its exit code:
+    failures map to the documented codes; Ctrl-C at any point is 130 with no traceback."""
     try:
-        code = app(standalone_mode=False)  # returns the code of a typer.Exit
-    except typer.Exit as exc:
-        code = exc.exit_code
-    except KeyboardInterrupt:
+        return _run(sys.argv[1:] if argv is None else list(argv))
+    except KeyboardInterrupt:  # also one raised while reporting another failure
         typer.echo("interrupted", err=True)
-        sys.exit(EXIT_INTERRUPTED)
+        return EXIT_INTERRUPTED
+
+
+def _run(args: list[str]) -> int:
+    """One invocation, its log lines on the stderr of the moment (captured streams too)."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    log.propagate = False
+    try:
+        return _invoke(args)
+    finally:
+        log.removeHandler(handler)
+
+
+def _invoke(args: list[str]) -> int:
+    command = typer.main.get_command(app)
+    try:  # parsed and invoked here, not by typer's own main, so that Ctrl-C reaches main()
+        with command.make_context("egrap", args) as context:
+            command.invoke(context)
+    except typer.Exit as exc:
+        return exc.exit_code
     except InvalidInputError as exc:
         typer.echo(str(exc), err=True)
-        sys.exit(EXIT_INVALID)
+        return EXIT_INVALID
     except UsageError as exc:
         typer.echo(f"error: {exc}", err=True)
-        sys.exit(EXIT_USAGE)
+        return EXIT_USAGE
     except EgrapError as exc:
         typer.echo(f"error: {exc}", err=True)
-        sys.exit(EXIT_INVALID)
-    except OSError as exc:  # an output file that cannot be written, a folder that is not there
+        return EXIT_INVALID
+    except OSError as exc:  # an output file that cannot be written after all (disk full, ...)
         typer.echo(f"error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), err=True)
-        sys.exit(EXIT_INVALID)
-    except typer.Abort:
-        sys.exit(EXIT_INTERRUPTED)
+        return EXIT_INVALID
     except typer.TyperException as exc:  # bad options or arguments, reported by typer
         exc.show()  # type: ignore[attr-defined]
-        sys.exit(getattr(exc, "exit_code", EXIT_USAGE))
+        return int(getattr(exc, "exit_code", EXIT_USAGE))
     except Exception:  # noqa: BLE001 - the last line of defence: log and exit 3
         log.exception("unexpected error")
-        sys.exit(EXIT_UNEXPECTED)
-    sys.exit(code or EXIT_OK)
+        return EXIT_UNEXPECTED
+    return EXIT_OK

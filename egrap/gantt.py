@@ -1,6 +1,7 @@
 """The Gantt chart of a run, in the paper's colours."""
 from __future__ import annotations
 
+from io import BytesIO
 from pathlib import Path
 from typing import Sequence
 
@@ -10,15 +11,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 from matplotlib.patches import Patch  # noqa: E402
 
+from engine.atomic_file import write_bytes_atomic  # noqa: E402
 from engine.timeline import Interval  # noqa: E402
 
 CATEGORY_COLOURS = {"unscrew": "#f4d03f", "remove": "#8e44ad", "drop": "#f39c12",
                     "hold": "#d5d8dc", "reorient": "#5dade2", "other": "#aab7b8"}
+NOTHING_TO_DRAW = "nothing to draw: no arm ran an action"
 ARM_OUTLINES = ["#1f5fbf", "#1e8449", "#7f8c8d", "#a04000"]  # 1st arm blue, 2nd green, ...
 
 
 def draw_gantt(intervals: Sequence[Interval], arms: Sequence[str], path: Path, title: str) -> None:
-    """One row per arm; bars filled by action kind, outlined by arm; failed tries hatched."""
+    """One row per arm; bars filled by action kind, outlined by arm; failed tries hatched.
+    A run in which no arm did anything is drawn as empty rows with a note saying so."""
     fig, ax = plt.subplots(figsize=(12, 1.2 + 0.9 * len(arms)))
     rows = {arm: i for i, arm in enumerate(reversed(list(arms)))}
     for interval in intervals:
@@ -33,12 +37,22 @@ def draw_gantt(intervals: Sequence[Interval], arms: Sequence[str], path: Path, t
     ax.set_xlabel("time (s, simulated)" if "simulated" in title else "time (s)")
     ax.set_title(title, fontsize=10)
     ax.grid(axis="x", alpha=0.3)
-    legend = [Patch(facecolor=c, label=k) for k, c in CATEGORY_COLOURS.items()
-              if any(i.category == k for i in intervals)]
-    legend += [Patch(facecolor="white", edgecolor="#c0392b", hatch="xx", label="failed try")] \
-        if any(i.outcome != "success" for i in intervals) else []
-    ax.legend(handles=legend, loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(arms) < 3 else -0.2),
-              ncol=len(legend), frameon=False, fontsize=8)
+    if intervals:
+        legend = [Patch(facecolor=c, label=k) for k, c in CATEGORY_COLOURS.items()
+                  if any(i.category == k for i in intervals)]
+        legend += [Patch(facecolor="white", edgecolor="#c0392b", hatch="xx", label="failed try")] \
+            if any(i.outcome != "success" for i in intervals) else []
+        ax.legend(handles=legend, loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(arms) < 3 else -0.2),
+                  ncol=len(legend), frameon=False, fontsize=8)
+    else:
+        ax.set_xlim(0, 1)
+        ax.set_ylim(-0.6, len(arms) - 0.4)
+        ax.text(0.5, 0.5, NOTHING_TO_DRAW, transform=ax.transAxes, ha="center", va="center",
+                fontsize=10, color="#7f8c8d")
     fig.tight_layout()
-    fig.savefig(path, dpi=120, format="png")
-    plt.close(fig)
+    png = BytesIO()
+    try:
+        fig.savefig(png, dpi=120, format="png")
+    finally:
+        plt.close(fig)
+    write_bytes_atomic(path, png.getvalue())

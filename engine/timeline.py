@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from engine.actions import HOLD_TEMPLATE, RELEASE_TEMPLATE, Action
+from engine.atomic_file import write_text_atomic
 
 
 def action_category(action: Action) -> str:
@@ -46,4 +47,4 @@ class Interval:
 def save_timeline(path: Path, intervals: Iterable[Interval], meta: dict[str, Any]) -> None:
     """Write ``{"meta": ..., "intervals": [...]}``; meta says what produced it (simulated or not)."""
     data = {"meta": meta, "intervals": [asdict(i) for i in sorted(intervals, key=lambda i: (i.start, i.arm))]}
-    path.write_text(json.dumps(data, indent=2))
+    write_text_atomic(path, json.dumps(data, indent=2))

@@ -5,7 +5,7 @@ import json
 import re
 from pathlib import Path
 
-from tests.test_cli_validate import egrap
+from tests.conftest import egrap
 
 
 def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) -> None:
@@ -57,13 +57,6 @@ def test_json_output_carries_the_schedule_too() -> None:
     schedule = json.loads(result.stdout)["schedule"]
     assert schedule["simulated"] is True and schedule["complete"] is True
     assert 0 < schedule["lower_bound_s"] <= schedule["makespan_s"]
-
-
-def test_output_files_that_cannot_be_written_are_clear_errors(tmp_path: Path) -> None:
-    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--timeline", str(tmp_path / "no" / "t.json"))
-    assert result.returncode == 1
-    assert result.stderr.strip().startswith("error: No such file or directory")
-    assert "Traceback" not in result.stderr
 
 
 def test_the_gantt_file_keeps_the_name_it_was_given(tmp_path: Path) -> None:

@@ -2,18 +2,9 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
-from tests.conftest import MINIMAL_PACK
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def egrap(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-c", "from egrap.cli import main; main()", *args],
-                          cwd=cwd, capture_output=True, text=True, timeout=120)
+from tests.conftest import MINIMAL_PACK, REPO, egrap
 
 
 def test_bundled_pack_is_valid_by_name_and_by_path() -> None:

@@ -5,7 +5,9 @@ import json
 import shutil
 from pathlib import Path
 
-from tests.test_cli_validate import REPO, egrap
+import pytest
+
+from tests.conftest import REPO, egrap
 
 
 def _pack_copy(tmp_path: Path) -> Path:
@@ -97,11 +99,9 @@ def test_a_blocked_part_is_left_out_of_the_planned_order(tmp_path: Path) -> None
     assert "PASS  hdd_copy/tests/blocked.yaml::a blocked screw holds the lid back" in result.stdout
 
 
-def test_packs_are_found_on_the_pack_path(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+def test_packs_are_found_on_the_pack_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     shutil.copytree(REPO / "device_packs" / "hdd_3_5", tmp_path / "packs" / "my_drive")
-    import os
-    env_result = __import__("subprocess").run(
-        [__import__("sys").executable, "-c", "from egrap.cli import main; main()", "validate", "my_drive"],
-        cwd=tmp_path, capture_output=True, text=True, env={**os.environ, "EGRAP_PACK_PATH": str(tmp_path / "packs")})
-    assert env_result.returncode == 0
-    assert env_result.stdout.startswith("packs/my_drive/pack.yaml: valid")
+    monkeypatch.setenv("EGRAP_PACK_PATH", str(tmp_path / "packs"))
+    result = egrap("validate", "my_drive", cwd=tmp_path)
+    assert result.returncode == 0
+    assert result.stdout.startswith("packs/my_drive/pack.yaml: valid")

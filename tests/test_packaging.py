@@ -24,8 +24,8 @@ def test_wheel_contains_the_data_and_validates_the_bundled_pack(tmp_path: Path) 
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
                    check=True, capture_output=True, timeout=300)
     env = {**os.environ, "PYTHONPATH": str(site), "WHEEL_SITE": str(site)}
-    check_then_run = ("import os, engine; assert engine.__file__.startswith(os.environ['WHEEL_SITE']); "
-                      "from egrap.cli import main; main()")
+    check_then_run = ("import os, sys, engine; assert engine.__file__.startswith(os.environ['WHEEL_SITE']); "
+                      "from egrap.cli import main; sys.exit(main())")
     result = subprocess.run([sys.executable, "-c", check_then_run, "validate", "hdd_3_5"], cwd=tmp_path,
                             env=env, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr

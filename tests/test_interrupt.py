@@ -1,0 +1,118 @@
+"""Ctrl-C at any moment: exit 130, "interrupted" on stderr, no traceback and no torn output file."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import pytest
+import typer
+
+from egrap.cli import app
+from tests.conftest import REPO, egrap
+
+TIMELINE_BEFORE = '{"an": "earlier run"}'
+
+
+def _ctrl_c() -> None:
+    """What the terminal does on Ctrl-C: SIGINT to this process, raised here as KeyboardInterrupt."""
+    signal.raise_signal(signal.SIGINT)
+    time.sleep(5)  # the interrupt arrives before this ends
+
+
+@pytest.fixture(autouse=True)
+def _default_sigint() -> None:
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_ctrl_c_while_the_options_are_parsed(monkeypatch: pytest.MonkeyPatch) -> None:
+    command_class = type(typer.main.get_command(app).commands["plan"])  # type: ignore[attr-defined]
+    monkeypatch.setattr(command_class, "parse_args", lambda *args, **kwargs: _ctrl_c())
+    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid")
+    assert (result.returncode, result.stderr, result.stdout) == (130, "interrupted\n", "")
+
+
+def test_ctrl_c_while_an_output_is_written_leaves_the_old_file(tmp_path: Path,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    timeline = tmp_path / "timeline.json"
+    timeline.write_text(TIMELINE_BEFORE)
+    monkeypatch.setattr(os, "fsync", lambda fd: _ctrl_c())  # the file is written, not yet in place
+    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--timeline", str(timeline))
+    assert (result.returncode, result.stderr.splitlines()[-1]) == (130, "interrupted")
+    assert "Traceback" not in result.stderr
+    assert timeline.read_text() == TIMELINE_BEFORE
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["timeline.json"]
+
+
+# -- the console script, as a separate process ---------------------------------------------------
+
+def _console_script() -> list[str]:
+    """The command line that the installed ``egrap`` script runs: pyproject's [project.scripts]."""
+    entry = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]["egrap"]
+    module, function = entry.split(":")
+    return [sys.executable, "-c", f"from {module} import {function}; {function}()"]
+
+
+def _lid_with_screws(folder: Path, count: int) -> Path:
+    """A scene of one wide lid over ``count`` screws on a 1 cm grid: a run of some seconds."""
+    side = int(count ** 0.5) + 1
+    half = side * 0.005 + 0.01
+    lines = ["egrap_scene: 1", "pack: hdd_3_5", "side: top", "start: [0.0, -0.25, 0.20]", "instances:",
+             f"  - {{id: lid, label: lid, position: [0, 0, 0.026], footprint: {{extent: [{2 * half}, {2 * half}]}}}}"]
+    lines += [f"  - {{id: screw_{i}, label: screw, position: [{(i % side) * 0.01 - side * 0.005:.4f}, "
+              f"{(i // side) * 0.01 - side * 0.005:.4f}, 0.027], footprint: {{extent: [0.006, 0.006]}}}}"
+              for i in range(count)]
+    scene = folder / "lid_with_screws.yaml"
+    scene.write_text("\n".join(lines) + "\n")
+    return scene
+
+
+def test_the_console_script_exits_with_the_code_of_main() -> None:
+    result = subprocess.run([*_console_script(), "validate", "hdd_35"], check=False, cwd=REPO,
+                            capture_output=True, text=True, timeout=120,
+                            env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert result.returncode == 2
+    assert result.stderr.startswith("error: no such path or pack 'hdd_35'")
+
+
+def test_sigint_to_a_running_schedule_exits_130_and_writes_nothing(tmp_path: Path) -> None:
+    scene = _lid_with_screws(tmp_path, 2000)
+    timeline = tmp_path / "timeline.json"
+    timeline.write_text(TIMELINE_BEFORE)
+    child = subprocess.Popen([*_console_script(), "plan", "--pack", "hdd_3_5", "--scene", str(scene),
+                              "--schedule", "--timeline", str(timeline)], cwd=tmp_path, text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert child.stdout is not None and child.stderr is not None
+    lines: list[str] = []
+    planned = threading.Event()
+
+    def read_stdout() -> None:  # keep the pipe drained so the child never waits on it
+        for line in child.stdout:  # type: ignore[union-attr]
+            lines.append(line)
+            if line == "Actions:\n":
+                planned.set()
+
+    reader = threading.Thread(target=read_stdout)
+    reader.start()
+    try:
+        assert planned.wait(120), "the plan was never printed"
+        printed = -1
+        while printed != len(lines):  # the plan is out: the schedule is running now
+            printed = len(lines)
+            time.sleep(0.1)
+        child.send_signal(signal.SIGINT)
+        stderr = child.stderr.read()
+        assert child.wait(60) == 130
+    finally:
+        child.kill()
+        reader.join()
+    assert stderr == "interrupted\n"
+    assert not any(line.startswith("Schedule (") for line in lines)  # stopped before it finished
+    assert timeline.read_text() == TIMELINE_BEFORE
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lid_with_screws.yaml", "timeline.json"]
