@@ -83,12 +83,15 @@ def plan(
     scheduling = schedule or gantt is not None or timeline is not None
     _refuse_unscheduled_options(scheduling, {"--executor": executor is not None, "--seed": seed is not None,
                                              "--fault": bool(fault)})
+    registry = _registry()
+    options = {"seed": seed, "faults": fault}
+    if scheduling:  # an unknown executor or a bad option is refused before any work, like bad paths
+        registry.get(executor or DEFAULT_EXECUTOR).from_options(options)
     pack_file, scene_file = locate_pack(pack), locate_scene(pack, scene)
     check_outputs({"--dot": dot, "--gantt": gantt, "--timeline": timeline},
                   {"pack": pack_file, "scene": scene_file, "cell": locate_cell(cell)},
                   {"the pack's scenes": pack_file.parent / SCENES_DIR,
                    "the pack's tests": pack_file.parent / "tests"})
-    registry = _registry()
     the_pack = load_pack(pack, registry.primitives())
     observed = load_scene(scene_file, the_pack, display_name=display_path(scene_file))
     the_cell = load_cell(cell)
@@ -98,7 +101,7 @@ def plan(
     scheduled = None
     if scheduling:
         scheduled = schedule_scene(the_pack, the_cell, observed, registry, executor or DEFAULT_EXECUTOR,
-                                   {"seed": seed, "faults": fault})
+                                   options)
     if json_out:
         document = plan_as_dict(result, the_pack)
         if scheduled is not None:

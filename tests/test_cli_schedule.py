@@ -43,6 +43,9 @@ def test_bad_fault_options_are_usage_errors() -> None:
     assert "unknown fault 'slipp'; did you mean 'slip'?" in unknown.stderr
     out_of_range = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--schedule", "--fault", "slip=2")
     assert out_of_range.returncode == 2 and "between 0 and 1" in out_of_range.stderr
+    no_such = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--schedule", "--executor", "kinematc")
+    assert no_such.returncode == 2 and "no executor 'kinematc'; did you mean 'kinematic'?" in no_such.stderr
+    assert unknown.stdout == out_of_range.stdout == no_such.stdout == ""  # refused before the plan
 
 
 def test_executors_command_lists_the_kinematic_executor() -> None:

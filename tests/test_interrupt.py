@@ -1,6 +1,7 @@
 """Ctrl-C at any moment: exit 130, "interrupted" on stderr, no traceback and no torn output file."""
 from __future__ import annotations
 
+import importlib
 import os
 import signal
 import subprocess
@@ -43,18 +44,23 @@ def test_ctrl_c_while_an_output_is_written_leaves_the_old_file(tmp_path: Path,
     timeline.write_text(TIMELINE_BEFORE)
     monkeypatch.setattr(os, "fsync", lambda fd: _ctrl_c())  # the file is written, not yet in place
     result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--timeline", str(timeline))
-    assert (result.returncode, result.stderr.splitlines()[-1]) == (130, "interrupted")
-    assert "Traceback" not in result.stderr
+    assert (result.returncode, result.stderr) == (130, "interrupted\n")
     assert timeline.read_text() == TIMELINE_BEFORE
     assert sorted(p.name for p in tmp_path.iterdir()) == ["timeline.json"]
 
 
-# -- the console script, as a separate process ---------------------------------------------------
+# -- the console script ---------------------------------------------------------------------------
 
-def _console_script() -> list[str]:
-    """The command line that the installed ``egrap`` script runs: pyproject's [project.scripts]."""
+def _console_entry() -> tuple[str, str]:
+    """Module and function of the installed ``egrap`` script: pyproject's [project.scripts]."""
     entry = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]["egrap"]
     module, function = entry.split(":")
+    return module, function
+
+
+def _console_script() -> list[str]:
+    """The command line that the installed ``egrap`` script runs."""
+    module, function = _console_entry()
     return [sys.executable, "-c", f"from {module} import {function}; {function}()"]
 
 
@@ -70,14 +76,6 @@ def _lid_with_screws(folder: Path, count: int) -> Path:
     scene = folder / "lid_with_screws.yaml"
     scene.write_text("\n".join(lines) + "\n")
     return scene
-
-
-def test_the_console_script_exits_with_the_code_of_main() -> None:
-    result = subprocess.run([*_console_script(), "validate", "hdd_35"], check=False, cwd=REPO,
-                            capture_output=True, text=True, timeout=120,
-                            env={**os.environ, "PYTHONPATH": str(REPO)})
-    assert result.returncode == 2
-    assert result.stderr.startswith("error: no such path or pack 'hdd_35'")
 
 
 def test_sigint_to_a_running_schedule_exits_130_and_writes_nothing(tmp_path: Path) -> None:
@@ -116,3 +114,32 @@ def test_sigint_to_a_running_schedule_exits_130_and_writes_nothing(tmp_path: Pat
     assert not any(line.startswith("Schedule (") for line in lines)  # stopped before it finished
     assert timeline.read_text() == TIMELINE_BEFORE
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lid_with_screws.yaml", "timeline.json"]
+
+
+class _CtrlCWhileLoading:
+    """An import hook that lets Ctrl-C arrive while ``egrap.cli`` is being loaded."""
+
+    def find_spec(self, name: str, path: object = None, target: object = None) -> None:
+        if name == "egrap.cli":
+            _ctrl_c()
+
+
+def test_ctrl_c_while_the_program_loads(monkeypatch: pytest.MonkeyPatch,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    from egrap.__main__ import run
+
+    monkeypatch.delitem(sys.modules, "egrap.cli")
+    monkeypatch.setattr(sys, "meta_path", [_CtrlCWhileLoading(), *sys.meta_path])
+    with pytest.raises(SystemExit) as exit_:
+        run()
+    assert exit_.value.code == 130 and capsys.readouterr().err == "interrupted\n"
+
+
+def test_the_console_script_exits_with_the_code_of_main(monkeypatch: pytest.MonkeyPatch,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    module, function = _console_entry()
+    monkeypatch.setattr(sys, "argv", ["egrap", "validate", "hdd_35"])
+    with pytest.raises(SystemExit) as exit_:
+        getattr(importlib.import_module(module), function)()
+    assert exit_.value.code == 2
+    assert capsys.readouterr().err.startswith("error: no such path or pack 'hdd_35'")

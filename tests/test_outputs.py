@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import os
 import stat
+import threading
 from pathlib import Path
 
 import pytest
@@ -57,6 +58,27 @@ def test_a_new_file_gets_the_permissions_of_an_ordinary_write(tmp_path: Path) ->
     finally:
         os.umask(umask)
     assert stat.S_IMODE((tmp_path / "new.txt").stat().st_mode) == 0o644  # mkstemp alone gives 0o600
+
+
+def test_a_reader_never_sees_a_torn_file_while_another_run_rewrites_it(tmp_path: Path) -> None:
+    target = tmp_path / "timeline.json"
+    versions = ["a" * 200_000, "b" * 300_000]
+    write_text_atomic(target, versions[0])
+    done = threading.Event()
+
+    def rewrite() -> None:
+        for i in range(40):
+            write_text_atomic(target, versions[i % 2])
+        done.set()
+
+    writer = threading.Thread(target=rewrite)
+    writer.start()
+    seen = set()
+    while not done.is_set():
+        seen.add(target.read_text())
+    writer.join()
+    assert seen <= set(versions)
+    assert _leftovers(tmp_path) == []
 
 
 # -- outputs checked before the run -------------------------------------------------------------
