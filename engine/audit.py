@@ -43,7 +43,6 @@ from typing import Literal
 from engine.cell import Cell
 from engine.errors import SafetyViolation
 from engine.pack_model import Pack, Rule
-from engine.roles import Role
 from engine.scene import PartInstance, Scene
 from engine.timeline import Interval
 

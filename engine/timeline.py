@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from engine.actions import Action
+from engine.atomic_file import write_text_atomic
 from engine.roles import Role, piece_name
 
 
@@ -71,4 +72,4 @@ class Interval:
 def save_timeline(path: Path, intervals: Iterable[Interval], meta: dict[str, Any]) -> None:
     """Write ``{"meta": ..., "intervals": [...]}``; meta says what produced it (simulated or not)."""
     data = {"meta": meta, "intervals": [asdict(i) for i in sorted(intervals, key=lambda i: (i.start, i.arm))]}
-    path.write_text(json.dumps(data, indent=2))
+    write_text_atomic(path, json.dumps(data, indent=2))

@@ -1,14 +1,12 @@
 """One-token slips and hostile packs: each gets located errors, never an unexpected error (exit 3)."""
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from engine.pack_loader import validate_pack_file
-from tests.conftest import MINIMAL_PACK
+from tests.conftest import MINIMAL_PACK, egrap
 
 REPO = Path(__file__).resolve().parents[1]
 BASE = MINIMAL_PACK.read_text()
@@ -94,8 +92,7 @@ def test_a_one_token_slip_gets_located_errors(tmp_path: Path, case: str, base: s
 
 def test_validate_exits_1_not_3_on_a_slip_that_used_to_crash(tmp_path: Path) -> None:
     (tmp_path / "pack.yaml").write_text(TWO_SIDED.replace("  - {name: under, side: back}", "  - {side: back}"))
-    result = subprocess.run([sys.executable, "-c", "from egrap.cli import main; main()", "validate",
-                             str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)
+    result = egrap("validate", str(tmp_path))
     assert result.returncode == 1, result.stderr
     assert "Traceback" not in result.stderr + result.stdout
     assert "layers[1]: missing required key 'name'" in result.stdout

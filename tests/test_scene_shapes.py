@@ -1,8 +1,6 @@
 """A part whose footprint a rule tests must have one: refused where it is read, or by the live graph."""
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -14,7 +12,7 @@ from engine.pack_tests import run_test_file
 from engine.part_graph import PartGraph
 from engine.rules import compile_rule
 from engine.scene import PartInstance, parse_scene
-from tests.conftest import DATA
+from tests.conftest import egrap
 
 REPO = Path(__file__).resolve().parents[1]
 P = PartInstance.make
@@ -33,9 +31,7 @@ def problems(text: str, pack: Pack) -> list[str]:
 
 
 def test_the_lid_without_a_footprint_is_refused_by_plan_schedule_not_lifted_at_once() -> None:
-    result = subprocess.run([sys.executable, "-c", "from egrap.cli import main; main()", "plan", "--pack",
-                             "hdd_3_5", "--scene", str(DATA / "lid_without_footprint.yaml"), "--schedule"],
-                            cwd=REPO, capture_output=True, text=True, timeout=120)
+    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "tests/data/lid_without_footprint.yaml", "--schedule")
     assert result.returncode == 1
     assert "Schedule" not in result.stdout
     assert result.stderr.splitlines() == [
