@@ -104,7 +104,7 @@ def print_table(rows: list[Figures]) -> None:
           f"{'complete':>9} {'makespan s (sim.)':>18} {'decisions':>10} {'peak RSS MiB':>13}")
     for r in rows:
         print(f"{r.size:>7} {r.parts:>7} {r.plan_s:>8.3f} {r.planned:>8} {r.schedule_s:>11.3f} {r.removed:>8} "
-              f"{str(r.complete):>9} {r.makespan_s:>18.1f} {r.decisions:>10} {r.peak_rss_mib:>13.1f}")
+              f"{r.complete!s:>9} {r.makespan_s:>18.1f} {r.decisions:>10} {r.peak_rss_mib:>13.1f}")
     at_target = [r for r in rows if r.size == TARGET_AT]
     for r in at_target:
         print(f"\nat {TARGET_AT:,} parts: plan {r.plan_s:.2f} s (target <= {TARGET_PLAN_S:.0f} s), "

@@ -61,11 +61,11 @@ except ImportError as exc:  # OR-Tools (in the "test" and "bench" extras) is not
     ORTOOLS_MISSING = str(exc)
 
 from engine.actions import Action, ActionFactory
-from engine.roles import Role
 from engine.cell import Cell, load_cell
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.quality import measure_quality
+from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
 from engine.timeline import Interval

@@ -6,7 +6,6 @@ import logging
 import sys
 from enum import Enum
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -52,7 +51,7 @@ class Format(str, Enum):
 def validate(
     pack: str = typer.Argument(..., help="A pack folder, a pack.yaml, or the name of a bundled pack."),
     format: Format = typer.Option(Format.text, "--format", help="text for people, json for tools."),
-    cell: Optional[str] = typer.Option(None, "--cell", help="Also check the pack against this cell "
+    cell: str | None = typer.Option(None, "--cell", help="Also check the pack against this cell "
                                                             "(file or bundled name): capabilities, cameras, bins."),
 ) -> None:
     """Check a device pack: its shape against the schema, then its meaning."""
@@ -68,15 +67,15 @@ def plan(
     scene: str = typer.Option(..., "--scene", help="Scene file (YAML or JSON), or the name of one "
                                                     "of the pack's scenes (e.g. full_teardown)."),
     json_out: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
-    dot: Optional[Path] = typer.Option(None, "--dot", help="Also write the part graph as Graphviz DOT."),
+    dot: Path | None = typer.Option(None, "--dot", help="Also write the part graph as Graphviz DOT."),
     cell: str = typer.Option(DEFAULT_CELL, "--cell", help="Cell file or bundled cell name (bin poses, arms)."),
     schedule: bool = typer.Option(False, "--schedule", help="Also schedule the scene on the cell's arms "
                                                             "(--gantt and --timeline imply it)."),
-    gantt: Optional[Path] = typer.Option(None, "--gantt", help="Draw the schedule's Gantt chart (PNG)."),
-    timeline: Optional[Path] = typer.Option(None, "--timeline", help="Write every interval as JSON."),
-    executor: Optional[str] = typer.Option(None, "--executor", help="Executor that runs the schedule "
+    gantt: Path | None = typer.Option(None, "--gantt", help="Draw the schedule's Gantt chart (PNG)."),
+    timeline: Path | None = typer.Option(None, "--timeline", help="Write every interval as JSON."),
+    executor: str | None = typer.Option(None, "--executor", help="Executor that runs the schedule "
                                                                    f"(default: {DEFAULT_EXECUTOR})."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the simulated faults (kinematic)."),
+    seed: int | None = typer.Option(None, "--seed", help="Seed of the simulated faults (kinematic)."),
     fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. "
                                                         "failed_engagement=0.1 (kinematic; repeatable)."),
 ) -> None:
@@ -226,7 +225,7 @@ def _invoke(args: list[str]) -> int:
     except typer.TyperException as exc:  # bad options or arguments, reported by typer
         exc.show()  # type: ignore[attr-defined]
         return int(getattr(exc, "exit_code", EXIT_USAGE))
-    except Exception:  # noqa: BLE001 - the last line of defence: log and exit 3
+    except Exception:
         log.exception("unexpected error")
         return EXIT_UNEXPECTED
     return EXIT_OK

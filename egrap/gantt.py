@@ -1,18 +1,18 @@
 """The Gantt chart of a run, in the paper's colours."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from io import BytesIO
 from pathlib import Path
-from typing import Sequence
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
-from matplotlib.patches import Patch  # noqa: E402
+import matplotlib.pyplot as plt
+from matplotlib.patches import Patch
 
-from engine.atomic_file import write_bytes_atomic  # noqa: E402
-from engine.timeline import Interval  # noqa: E402
+from engine.atomic_file import write_bytes_atomic
+from engine.timeline import Interval
 
 CATEGORY_COLOURS = {"unscrew": "#f4d03f", "remove": "#8e44ad", "drop": "#f39c12",
                     "hold": "#d5d8dc", "reorient": "#5dade2", "other": "#aab7b8"}

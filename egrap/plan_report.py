@@ -56,7 +56,8 @@ def plan_as_dot(plan: Plan, pack: Pack) -> str:
     position = {name: i for i, name in enumerate(plan.order, 1)}
     out = ["digraph part_graph {", "  rankdir=LR;", '  node [shape=box, style=rounded, fontname="Helvetica"];']
     for p in plan.instances:
-        out.append(f'  "{p.id}" [label="{position.get(p.id, "-")}. {p.id}\\n{p.label} ({pack.labels[p.label].layer})"];')
+        layer = pack.labels[p.label].layer
+        out.append(f'  "{p.id}" [label="{position.get(p.id, "-")}. {p.id}\\n{p.label} ({layer})"];')
     for e in plan.edges:
         style = "dashed" if all(pack.rule(r).kind == "access" for r in e.rules) else "solid"
         out.append(f'  "{e.source}" -> "{e.target}" [label="{", ".join(e.rules)}", style={style}, fontsize=9];')

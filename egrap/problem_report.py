@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 import json
-from typing import Literal, Sequence
+from collections.abc import Sequence
+from typing import Literal
 
 from engine.errors import Problem
 
@@ -24,7 +25,7 @@ def render(results: Sequence[tuple[str, Sequence[Problem], str]], fmt: OutputFor
         return json.dumps([{"file": file, "valid": not any(p.severity == "error" for p in problems),
                             "problems": [p.as_dict() for p in problems]}
                            for file, problems, _ in results], indent=2)
-    lines = []
+    lines: list[str] = []
     for file, problems, what in results:
         lines.extend(p.format() for p in problems)
         lines.append(summary(file, problems, what))

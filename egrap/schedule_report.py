@@ -1,7 +1,8 @@
 """A scheduled run for people: the quality table, what stopped it, where the files went."""
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from engine.quality import ScheduleQuality
 from engine.scheduler import RunResult

@@ -1,9 +1,10 @@
 """Wiring for a scheduled run: executor from the registry, the scheduler, its files and report."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from engine.audit import audit_run
 from engine.cell import Cell, check_pack_against_cell

@@ -1,8 +1,8 @@
 """What ``egrap validate`` checks: the pack, its fit to a cell, its scenes and rule tests."""
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 from engine.cell import check_pack_against_cell, load_cell, locate_cell
 from engine.errors import InvalidInputError, Problem

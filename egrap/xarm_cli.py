@@ -1,19 +1,20 @@
 """``egrap xarm``: look at the real arms without moving them, and rehearse a run without them."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import typer
 
 from engine.cell import Arm, Cell, check_pack_against_cell, load_cell
 from engine.errors import EgrapError, UsageError
+from engine.executor import ExecutorStopped
 from engine.pack_loader import load_pack
 from engine.scene import load_scene
 from engine.scheduler import Scheduler
 from engine.yaml_source import display_path
 from executors.registry import load_registry
-from engine.executor import ExecutorStopped
 from executors.xarm.codes import api_message, error_message, warning_message
 from executors.xarm.executor import sdk_controller, xarm_cell_problems
 from executors.xarm.fake import FAULTS
@@ -66,14 +67,16 @@ _STATES = {1: "in motion", 2: "ready", 3: "paused", 4: "stopped"}
 _ANSWERED = (0, APIState.HAS_ERROR, APIState.HAS_WARN)  # the reply is valid; the codes say the rest
 
 
+INJECT_HELP = f"Rehearse a controller fault: ARM:FAULT[@MOVES], FAULT one of {', '.join(FAULTS)} (repeatable)."
+
+
 @app.command("dry-run")
 def dry_run(
     pack: str = typer.Option(..., "--pack", help="Pack folder, pack.yaml or bundled pack name."),
     scene: Path = typer.Option(..., "--scene", exists=True, dir_okay=False,
                                help="Scene file (YAML or JSON) the run starts from."),
     cell: str = typer.Option(..., "--cell", help="Cell file with a controller on every arm."),
-    inject: list[str] = typer.Option([], "--inject", help="Rehearse a controller fault: ARM:FAULT[@MOVES], "
-                                                          f"FAULT one of {', '.join(FAULTS)} (repeatable)."),
+    inject: list[str] = typer.Option([], "--inject", help=INJECT_HELP),
     quiet: bool = typer.Option(False, "--quiet", help="Print the outcome only, not every call."),
 ) -> None:
     """Print every SDK call a teardown of the scene would make, against recording controllers:

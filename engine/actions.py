@@ -1,15 +1,16 @@
 """Actions: templates resolved against a part's pose, a bin's pose and a retry attempt."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 from engine.errors import PreconditionError
 from engine.geometry import IDENTITY, Quat, Vec3, add, rotate
 from engine.pack_model import Pack, RetryPolicy, Step, Template
-from engine.roles import Role, piece_name
 from engine.part_graph import PartGraph
+from engine.roles import Role, piece_name
 from engine.scene import PartInstance
 
 _PART_RELATIVE = {"approach", "retract", "pick"}
@@ -132,8 +133,9 @@ class ActionFactory:
         if action.hold is None:
             raise PreconditionError(f"action {action.id} needs no hold")
         pose, above = action.hold.pose, add(action.hold.pose, (0.0, 0.0, HOLD_CLEARANCE))
-        take = (ResolvedStep("approach", above, MappingProxyType({})), ResolvedStep("pick", pose, MappingProxyType({})))
-        let_go = (ResolvedStep("release", pose, MappingProxyType({})), ResolvedStep("retract", above, MappingProxyType({})))
+        no_params: Mapping[str, Any] = MappingProxyType({})
+        take = (ResolvedStep("approach", above, no_params), ResolvedStep("pick", pose, no_params))
+        let_go = (ResolvedStep("release", pose, no_params), ResolvedStep("retract", above, no_params))
         capability = action.hold.capability
 
         def piece(role: Role, steps: tuple[ResolvedStep, ...]) -> Action:

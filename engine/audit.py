@@ -66,7 +66,7 @@ def read_roles(timeline: Sequence[Interval]) -> list[IntervalRole]:
     roles = []
     for interval in timeline:
         turn = (interval.from_side, interval.to_side) if interval.from_side and interval.to_side else None
-        roles.append(IntervalRole(interval.role.value, interval.held, interval.held_template, turn))  # type: ignore[arg-type]
+        roles.append(IntervalRole(interval.role.value, interval.held, interval.held_template, turn))
     return roles
 
 

@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import ipaddress
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from engine.documents import CELL, load_checked
 from engine.errors import InvalidInputError, Problem, UsageError
@@ -194,12 +195,12 @@ def _controller_problems(document: Document) -> list[Problem]:
             problems.append(document.problem(("safety", "box"), f"min {lo} must be below max {hi} "
                                              f"on every axis"))
             return problems
-        inside = SafetyBox(tuple(lo), tuple(hi))  # type: ignore[arg-type]
+        inside = SafetyBox(tuple(lo), tuple(hi))
         places: list[tuple[JsonPath, str, Any]] = [
             (("arms", n, "home"), f"home of arm '{n}'", a["home"]) for n, a in data["arms"].items()]
         places += [(("bins", n, "position"), f"bin '{n}'", b["position"]) for n, b in data["bins"].items()]
         for path, what, point in places:
-            if not inside.contains(tuple(point)):  # type: ignore[arg-type]
+            if not inside.contains(tuple(point)):
                 problems.append(document.problem(path, f"{what} {point} lies outside the safety box "
                                                  f"{lo}..{hi}"))
     return problems
@@ -222,10 +223,10 @@ def _controller(raw: Mapping[str, Any] | None) -> Controller | None:
                                                      io["vacuum"].get("timeout", 3.0))
     force = raw.get("force", {"source": "ft_sensor"})
     return Controller(
-        ip=raw["ip"], tcp_offset=tuple(raw["tcp_offset"]),  # type: ignore[arg-type]
-        payload_mass=raw["payload"]["mass"], payload_center=tuple(raw["payload"]["center"]),  # type: ignore[arg-type]
+        ip=raw["ip"], tcp_offset=tuple(raw["tcp_offset"]),
+        payload_mass=raw["payload"]["mass"], payload_center=tuple(raw["payload"]["center"]),
         base_yaw=raw.get("base_yaw", 0.0),
-        tool_orientation=tuple(raw.get("tool_orientation", (180.0, 0.0, 0.0))),  # type: ignore[arg-type]
+        tool_orientation=tuple(raw.get("tool_orientation", (180.0, 0.0, 0.0))),
         collision_sensitivity=raw.get("collision_sensitivity", 3), reduced_speed=raw.get("reduced_speed"),
         force=ForceSensing(force["source"], force.get("amps_per_newton"), force.get("step", 0.00025)),
         screwdriver=screwdriver, vacuum=vacuum)
@@ -242,8 +243,8 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
     arms = {}
     for name, raw in data["arms"].items():
         tool = raw["tool"]
-        arms[name] = Arm(name, raw["model"], frozenset(raw["capabilities"]), tuple(raw["base"]),  # type: ignore[arg-type]
-                         raw["reach"], raw["speed"], raw["acceleration"], tuple(raw["home"]),  # type: ignore[arg-type]
+        arms[name] = Arm(name, raw["model"], frozenset(raw["capabilities"]), tuple(raw["base"]),
+                         raw["reach"], raw["speed"], raw["acceleration"], tuple(raw["home"]),
                          Tool(tool["name"], tool["radius"], tool["length"], tool.get("rpm")),
                          tuple(raw.get("cameras", ())), _controller(raw.get("controller")))
     return Cell(
@@ -253,10 +254,10 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
         cameras=frozen_map({k: v["kind"] for k, v in data.get("cameras", {}).items()}),
         margin=data["safety"]["margin"],
         max_speed=data["safety"].get("max_speed"),
-        holder=tuple(data.get("device_holder", {}).get("position", (0.0, 0.0, 0.0))),  # type: ignore[arg-type]
+        holder=tuple(data.get("device_holder", {}).get("position", (0.0, 0.0, 0.0))),
         source=document.file,
-        box=None if "box" not in data["safety"] else SafetyBox(tuple(data["safety"]["box"]["min"]),  # type: ignore[arg-type]
-                                                               tuple(data["safety"]["box"]["max"])),  # type: ignore[arg-type]
+        box=None if "box" not in data["safety"] else SafetyBox(tuple(data["safety"]["box"]["min"]),
+                                                               tuple(data["safety"]["box"]["max"])),
         watchdog=data["safety"].get("watchdog", 30.0),
     )
 

@@ -20,9 +20,10 @@ from __future__ import annotations
 import heapq
 import itertools
 from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from enum import Enum
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from engine.actions import Action
 from engine.cell import Arm, Cell
@@ -97,7 +98,7 @@ class Executor(ABC):
         self.device: Device | None = None
 
     @classmethod
-    def from_options(cls, options: Mapping[str, Any]) -> "Executor":
+    def from_options(cls, options: Mapping[str, Any]) -> Executor:
         """Build from command-line options; an executor that takes none refuses any given."""
         given = sorted(k for k, v in options.items() if v)
         if given:
@@ -117,10 +118,10 @@ class Executor(ABC):
         check the parts against it; the kinematic one takes them as the truth."""
         self.device = Device(pack, tuple(parts))
 
-    def shutdown(self) -> None:
+    def shutdown(self) -> None:  # noqa: B027 - a hook: a back-end with nothing to disconnect keeps it
         """Stop the arms and disconnect; safe to call twice."""
 
-    def __enter__(self) -> "Executor":
+    def __enter__(self) -> Executor:
         return self
 
     def __exit__(self, *exc: Any) -> None:

@@ -1,8 +1,8 @@
 """Validation of the data files that travel with a pack: its scenes and its rule tests."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from engine.errors import InvalidInputError, Problem
 from engine.pack_model import Pack
@@ -17,7 +17,7 @@ SCENES_DIR = "scenes"
 def check_pack_folder(pack: Pack, pack_dir: Path,
                       shown: Callable[[Path], str]) -> list[tuple[str, tuple[Problem, ...], str]]:
     """(file, problems, summary) for every scene and test file in the pack's folder."""
-    results = []
+    results: list[tuple[str, tuple[Problem, ...], str]] = []
     for file in sorted((pack_dir / SCENES_DIR).glob("*.yaml")) + sorted((pack_dir / SCENES_DIR).glob("*.json")):
         try:
             scene = load_scene(file, pack, display_name=shown(file))
@@ -46,7 +46,8 @@ def _check_test_file(pack: Pack, file: Path, name: str) -> tuple[str, tuple[Prob
         sides = sides_in_order(pack)
         if "side" in test and test["side"] not in sides:
             problems.append(document.problem(("tests", i, "side"), f"side '{test['side']}' is not a side of pack "
-                                             f"'{pack.name}' (sides: {', '.join(sides)}){did_you_mean(test['side'], sides)}"))
+                                             f"'{pack.name}' (sides: {', '.join(sides)})"
+                                             f"{did_you_mean(test['side'], sides)}"))
         for j, event in enumerate(test.get("then", ())):
             if "add" in event:
                 problems += instances_from_data(document, pack, ("tests", i, "then", j, "add"))[1]

@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 Vec3 = tuple[float, float, float]
 Point = tuple[float, float]
@@ -68,7 +68,7 @@ class Footprint:
         object.__setattr__(self, "bbox", (min(xs), min(ys), max(xs), max(ys)))
 
     @staticmethod
-    def box(center: Point, extent: Point, yaw: float = 0.0) -> "Footprint":
+    def box(center: Point, extent: Point, yaw: float = 0.0) -> Footprint:
         hx, hy = extent[0] / 2, extent[1] / 2
         if hx == hy == 0:
             return Footprint(((center[0], center[1]),))
@@ -80,7 +80,7 @@ class Footprint:
         return Footprint(tuple((center[0] + c * x - s * y, center[1] + s * x + c * y) for x, y in corners))
 
     @staticmethod
-    def polygon(points: Sequence[Point]) -> "Footprint":
+    def polygon(points: Sequence[Point]) -> Footprint:
         return Footprint(convex_hull([(float(x), float(y)) for x, y in points]))
 
     @property
@@ -103,7 +103,7 @@ class Footprint:
                 return 0.0
         return min(_segment_distance(p, v[i - 1], v[i]) for i in range(len(v)))
 
-    def overlap_area(self, other: "Footprint") -> float:
+    def overlap_area(self, other: Footprint) -> float:
         """Area of the intersection of two convex footprints."""
         clipped = list(self.vertices)
         clip = other.vertices

@@ -9,7 +9,8 @@ size of the pack.
 from __future__ import annotations
 
 from collections import deque
-from typing import Any, Collection, Iterable, Mapping
+from collections.abc import Collection, Iterable, Mapping
+from typing import Any
 
 import networkx as nx
 
@@ -221,12 +222,13 @@ class PackMeaning:
             template = _map(template)
             path = ("templates", name)
             parent = template.get("extends")
-            if parent is not None and self.require_declared((*path, "extends"), parent, self.templates, "template"):
-                if self.inheritance.in_cycle(name):
-                    chain = self.inheritance.chain(name)
-                    what = "itself" if chain[-1] == name else "a cycle"
-                    self.error((*path, "extends"), f"template '{name}' extends {what}: {' -> '.join(chain)}")
-                    continue
+            declared = parent is not None and self.require_declared((*path, "extends"), parent, self.templates,
+                                                                    "template")
+            if declared and self.inheritance.in_cycle(name):
+                chain = self.inheritance.chain(name)
+                what = "itself" if chain[-1] == name else "a cycle"
+                self.error((*path, "extends"), f"template '{name}' extends {what}: {' -> '.join(chain)}")
+                continue
             resolved = self.inheritance.resolved(name)
             for required in ("capability", "steps"):
                 if required not in resolved:

@@ -2,16 +2,30 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from engine.documents import PACK, has_supported_version, read_document
 from engine.errors import InvalidInputError, Problem, UsageError
 from engine.pack_checks import TemplateInheritance, check_meaning
-from engine.pack_model import (Hold, Label, Layer, Pack, Relation, Reorientation, RetryPolicy, Rule,
-                               Selector, Step, Template, deep_freeze, frozen_map)
+from engine.pack_model import (
+    Hold,
+    Label,
+    Layer,
+    Pack,
+    Relation,
+    Reorientation,
+    RetryPolicy,
+    Rule,
+    Selector,
+    Step,
+    Template,
+    deep_freeze,
+    frozen_map,
+)
 from engine.primitives import CORE_PRIMITIVES
 from engine.suggest import did_you_mean
 from engine.yaml_source import Document, display_path
@@ -135,12 +149,12 @@ def build_pack(document: Document) -> Pack:
         description=data.get("description", ""),
         categories=frozen_map(data["categories"]),
         bins=frozen_map(data["bins"]),
-        layers=tuple(Layer(l["name"], l["side"], l.get("title", "")) for l in data["layers"]),
+        layers=tuple(Layer(layer["name"], layer["side"], layer.get("title", "")) for layer in data["layers"]),
         reorientations=tuple(Reorientation(r["from"], r["to"], r["template"])
                              for r in data.get("reorientations", ())),
-        labels=frozen_map({n: Label(n, l["category"], l["priority"], l["layer"], tuple(l["actions"]),
-                                    l.get("description", ""), _extent(l.get("default_extent")))
-                           for n, l in data["labels"].items()}),
+        labels=frozen_map({n: Label(n, raw["category"], raw["priority"], raw["layer"], tuple(raw["actions"]),
+                                    raw.get("description", ""), _extent(raw.get("default_extent")))
+                           for n, raw in data["labels"].items()}),
         rules=tuple(Rule(r["name"], r["kind"], _selector(r["before"]), _selector(r["after"]),
                          Relation(r["relation"]["type"],
                                   **{f: float(r["relation"][f]) for f in relation_fields

@@ -1,9 +1,10 @@
 """A device pack as frozen, typed objects: what the engine consumes past the loader."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Literal, Mapping
+from typing import Any, Literal
 
 Vec3 = tuple[float, float, float]
 RuleKind = Literal["precedence", "access"]
@@ -104,7 +105,7 @@ class Step:
     @property
     def offset(self) -> Vec3 | None:
         value = self.params.get("offset")
-        return None if value is None else tuple(value)  # type: ignore[return-value]
+        return None if value is None else tuple(value)
 
 
 @dataclass(frozen=True, slots=True)

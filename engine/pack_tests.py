@@ -1,9 +1,10 @@
 """A pack's own rule tests (``device_packs/<pack>/tests/*.yaml``), run like a test runner."""
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any
 
 from engine.documents import PACK_TEST, load_checked
 from engine.errors import EgrapError, InvalidInputError, Problem
@@ -62,7 +63,8 @@ class _TestCase:
         if "scene" in raw:
             file = folder / raw["scene"]
             if not file.is_file():
-                raise InvalidInputError([document.problem((*self.path, "scene"), f"no such scene file '{raw['scene']}'")])
+                missing = document.problem((*self.path, "scene"), f"no such scene file '{raw['scene']}'")
+                raise InvalidInputError([missing])
             scene = load_scene(file, pack, display_name=raw["scene"])
             parts, self.start = scene.instances, scene.start
             self.side = raw.get("side", scene.side)

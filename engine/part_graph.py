@@ -7,10 +7,9 @@ incoming edge) is maintained as the graph changes rather than re-scanned.
 from __future__ import annotations
 
 import gc
-from collections.abc import Set
+from collections.abc import Iterable, Iterator, Set
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Iterable, Iterator
 
 import networkx as nx
 
@@ -19,7 +18,6 @@ from engine.pack_model import Pack
 from engine.rules import EdgeDelta, PartIndex, compile_rules
 from engine.scene import PartInstance
 from engine.shape_check import require_shapes
-
 
 _LARGE_BATCH = 1000
 

@@ -1,8 +1,8 @@
 """Offline planning of a whole scene: the order, the flips between sides, the actions."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping
 
 from engine.actions import Action, ActionFactory
 from engine.geometry import Vec3

@@ -1,14 +1,14 @@
 """How good a schedule is: makespan, busy and idle time, a lower bound, the single-arm baseline."""
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Iterable, Mapping
 
 import networkx as nx
 
-from engine.roles import Role
 from engine.cell import Cell
 from engine.part_graph import Edge
+from engine.roles import Role
 from engine.timeline import Interval
 
 Node = str | tuple[str, float]  # a part id, or a reorientation: (its name, its start)

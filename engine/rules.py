@@ -7,8 +7,8 @@ from a spatial index, never from an all-pairs loop.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Iterator, Sequence
 
 from engine.geometry import distance
 from engine.pack_model import Pack, Rule

@@ -2,9 +2,10 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from engine.documents import SCENE, load_checked, parse_checked
 from engine.errors import InvalidInputError, InvalidPartError, Problem
@@ -54,7 +55,7 @@ class PartInstance:
     @staticmethod
     def make(id: str, label: str, position: Iterable[float], extent: Iterable[float] | None = None,
              *, polygon: Iterable[Iterable[float]] | None = None, orientation: Iterable[float] = IDENTITY,
-             confidence: float = 1.0) -> "PartInstance":
+             confidence: float = 1.0) -> PartInstance:
         """Build an instance from plain numbers (the shape a scene file or a detector gives); the
         orientation is normalised, or refused with InvalidPartError when it is far from unit length."""
         pos = tuple(float(v) for v in position)
@@ -65,7 +66,7 @@ class PartInstance:
             footprint = Footprint.polygon([(float(x), float(y)) for x, y in polygon])
         else:
             ex, ey = (float(v) for v in (extent or (0.0, 0.0)))
-            footprint = Footprint.box((pos[0], pos[1]), (ex, ey), yaw_of(quat))  # type: ignore[arg-type]
+            footprint = Footprint.box((pos[0], pos[1]), (ex, ey), yaw_of(quat))
         return PartInstance(id, label, pos, footprint, quat, float(confidence))  # type: ignore[arg-type]
 
 
@@ -136,7 +137,7 @@ def scene_from_document(document: Document, pack: Pack) -> Scene:
         problems.append(document.problem(("side",), wrong_side))
     if problems:
         raise InvalidInputError(problems)
-    return Scene(instances, side, tuple(data.get("start", (0.0, 0.0, 0.0))), document.file)  # type: ignore[arg-type]
+    return Scene(instances, side, tuple(data.get("start", (0.0, 0.0, 0.0))), document.file)
 
 
 def load_scene(path: Path | str, pack: Pack, *, display_name: str | None = None) -> Scene:

@@ -18,19 +18,19 @@ import itertools
 import math
 import time
 from collections import deque
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Iterable, Iterator, Mapping
 
 from engine.actions import Action, ActionFactory, Turn
-from engine.roles import Role
 from engine.cell import Arm, Cell
 from engine.executor import Executor, ExecutorStopped, FailureReason, Outcome
 from engine.geometry import Vec3, add, rotate
 from engine.pack_model import Pack
 from engine.part_graph import Edge, PartGraph
-from engine.sides import centroid, next_side, split_by_side, starting_side
+from engine.roles import Role
 from engine.scene import PartInstance, Scene
 from engine.sequencer import OrderingPolicy, WorkCache
+from engine.sides import centroid, next_side, split_by_side, starting_side
 from engine.spatial import PointGrid
 from engine.timeline import Interval
 from engine.workspace import Box, action_boxes, any_overlap
@@ -271,8 +271,9 @@ class Scheduler:
         part = self.graph.instance(part_id)
         progress = self.progress.setdefault(part_id, _Progress())
         template_name = self.pack.labels[part.label].actions[progress.index]
+        retry = self.pack.templates[template_name].retry
         target = part.position if progress.attempt == 0 else add(
-            part.position, rotate(part.orientation, self.pack.templates[template_name].retry.offset_for(progress.attempt)))
+            part.position, rotate(part.orientation, retry.offset_for(progress.attempt)))
         key = self.policy.part_key(part.label, self.work(part_id) if self.policy.uses_work else 0)
         self.queue.put(part_id, (key, progress.attempt, template_name), target)
 

@@ -6,9 +6,10 @@ jsonschema's messages are rewritten into the project's located form
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from collections.abc import Iterator, Mapping
+from functools import cache
 from importlib import resources
-from typing import Any, Iterator
+from typing import Any
 
 import jsonschema
 from jsonschema.exceptions import ValidationError, best_match
@@ -24,7 +25,7 @@ _EXPECTED = {"object": "a mapping", "array": "a list", "string": "a string", "nu
              "integer": "an integer", "boolean": "true or false", "null": "null"}
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_schema(name: str) -> dict[str, Any]:
     """A bundled schema by file name, e.g. ``pack.schema.json``."""
     text = resources.files("device_packs").joinpath("schema", name).read_text(encoding="utf-8")
@@ -34,14 +35,14 @@ def load_schema(name: str) -> dict[str, Any]:
 SCHEMAS = ("pack.schema.json", "scene.schema.json", "pack-test.schema.json", "cell.schema.json")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _registry() -> Registry:
     """Every bundled schema under its $id, so schemas can refer to one another."""
     return Registry().with_resources(
         (load_schema(n)["$id"], Resource.from_contents(load_schema(n))) for n in SCHEMAS)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _validator(name: str) -> jsonschema.Draft202012Validator:
     return jsonschema.Draft202012Validator(load_schema(name), registry=_registry())
 
@@ -61,15 +62,22 @@ def describe_value(value: Any) -> str:
     return f"{kind} {shown}".strip()
 
 
+def _schema_of(error: ValidationError) -> Mapping[str, Any]:
+    """The (sub)schema an error was raised by; jsonschema types it loosely (a bool or unset)."""
+    return error.schema if isinstance(error.schema, Mapping) else {}
+
+
 def _describe(document: Document, error: ValidationError) -> Iterator[Problem]:
     path: JsonPath = tuple(error.absolute_path)
-    instance, value = error.instance, error.validator_value
-    validator = error.validator
+    instance: Any = error.instance
+    value: Any = error.validator_value
+    validator = str(error.validator)
+    schema = _schema_of(error)
 
     if validator == "additionalProperties":
-        allowed = sorted(error.schema.get("properties", {}))
+        allowed = sorted(schema.get("properties", {}))
         for key in instance:
-            if key not in error.schema.get("properties", {}):
+            if key not in schema.get("properties", {}):
                 hint = did_you_mean(key, allowed) or f"; allowed keys: {', '.join(allowed)}"
                 yield document.problem((*path, key), f"unknown key '{key}'{hint}", key=True)
         return
@@ -88,10 +96,11 @@ def _describe(document: Document, error: ValidationError) -> Iterator[Problem]:
 
 
 def _describe_alternatives(document: Document, error: ValidationError, path: JsonPath) -> Iterator[Problem]:
-    branches = error.validator_value
+    branches: Any = error.validator_value
+    instance: Any = error.instance
     if all(set(b) == {"required"} for b in branches):
         options = [b["required"][0] for b in branches]
-        present = [o for o in options if o in error.instance]
+        present = [o for o in options if o in instance]
         quoted = " or ".join(f"'{o}'" for o in options)
         if present:
             yield document.problem(path, f"give only one of {quoted}, not {' and '.join(present)}")
@@ -99,8 +108,8 @@ def _describe_alternatives(document: Document, error: ValidationError, path: Jso
             yield document.problem(path, f"needs {quoted}")
         return
     if all(b.get("type") == "array" or "$ref" in b or b.get("type") == "string" for b in branches) \
-            and not isinstance(error.instance, (str, list)):
-        yield document.problem(path, f"expected a name or a list of names, got {describe_value(error.instance)}")
+            and not isinstance(instance, (str, list)):
+        yield document.problem(path, f"expected a name or a list of names, got {describe_value(instance)}")
         return
     inner = best_match(error.context)
     if inner is None:
@@ -116,7 +125,7 @@ def _shown(text: str, limit: int = 40) -> str:
 
 def _message(validator: str, value: Any, instance: Any, error: ValidationError) -> str:
     if validator == "type":
-        expected = value if isinstance(value, list) else [value]
+        expected: list[str] = value if isinstance(value, list) else [value]
         return f"expected {' or '.join(_EXPECTED.get(t, t) for t in expected)}, got {describe_value(instance)}"
     if validator == "enum":
         options = ", ".join(repr(v) for v in value)
@@ -133,7 +142,7 @@ def _message(validator: str, value: Any, instance: Any, error: ValidationError) 
     if validator == "maxItems":
         return f"takes at most {value} item{'s' if value != 1 else ''}; has {len(instance)}"
     if validator == "minProperties":
-        allowed = sorted(error.schema.get("properties", {}))
+        allowed = sorted(_schema_of(error).get("properties", {}))
         if allowed:
             return f"needs at least one of: {', '.join(allowed)}"
         return "must not be empty"

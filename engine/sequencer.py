@@ -1,7 +1,7 @@
 """The order of ready parts: the pack's tie-breaks, read in one place for the planner and the scheduler."""
 from __future__ import annotations
 
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 from engine.geometry import Vec3
 from engine.pack_model import Pack

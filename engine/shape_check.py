@@ -8,7 +8,8 @@ the file, and the live part graph refuses them when they are added.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Iterable
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from engine.errors import InvalidPartError
 from engine.geometry import Footprint

@@ -1,7 +1,8 @@
 """Sides of a device: which is up, which parts wait on the others, and which to turn to next."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Iterable
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from engine.geometry import Vec3
 from engine.pack_model import Pack

@@ -5,7 +5,8 @@ from __future__ import annotations
 import bisect
 import heapq
 import math
-from typing import Generic, Iterator, Sequence, TypeVar
+from collections.abc import Iterator, Sequence
+from typing import Generic, TypeVar
 
 K = TypeVar("K", str, int)
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import difflib
 import re
-from typing import Iterable
+from collections.abc import Iterable
 
 NAME_PATTERN = "^[a-z][a-z0-9_]*$"
 NAME_MAX_LENGTH = 64

@@ -2,9 +2,10 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from engine.actions import Action
 from engine.atomic_file import write_text_atomic
@@ -48,7 +49,7 @@ class Interval:
     held_template: str | None = None  # and that operation's template
 
     @classmethod
-    def of(cls, arm: str, action: Action, start: float, end: float, outcome: str) -> "Interval":
+    def of(cls, arm: str, action: Action, start: float, end: float, outcome: str) -> Interval:
         """The interval ``arm`` spent on ``action``, its typed fields copied from the action."""
         turn = action.turn
         return cls(arm, action.id, action.template, action.capability, action.part, action_category(action),
@@ -57,7 +58,7 @@ class Interval:
                    action.held_template)
 
     @classmethod
-    def holding(cls, arm: str, held: Action, start: float, end: float) -> "Interval":
+    def holding(cls, arm: str, held: Action, start: float, end: float) -> Interval:
         """The holding arm's wait while ``held`` (an operation with a hold) runs."""
         name = piece_name(Role.HOLDING)
         return cls(arm, f"{held.id}/{name}", name, held.hold.capability, held.part,  # type: ignore[union-attr]

@@ -1,8 +1,8 @@
 """Workspaces: the boxes an action's tool poses sweep, grown by the tool and the safety margin."""
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 from engine.actions import Action
 from engine.cell import Tool
@@ -14,7 +14,7 @@ class Box:
     lo: Vec3
     hi: Vec3
 
-    def overlaps(self, other: "Box") -> bool:
+    def overlaps(self, other: Box) -> bool:
         return all(self.lo[i] < other.hi[i] and other.lo[i] < self.hi[i] for i in range(3))
 
 
@@ -24,7 +24,7 @@ def action_boxes(actions: Sequence[Action], tool: Tool, margin: float) -> tuple[
     grow = tool.radius + margin
     for action in actions:
         poses = [s.pose for s in action.steps if s.pose is not None] or [action.target]
-        xs, ys, zs = zip(*poses)
+        xs, ys, zs = zip(*poses, strict=True)
         boxes.append(Box((min(xs) - grow, min(ys) - grow, min(zs) - margin),
                          (max(xs) + grow, max(ys) + grow, max(zs) + tool.length + margin)))
     return tuple(boxes)

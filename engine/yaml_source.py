@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import yaml
 from yaml.constructor import SafeConstructor
@@ -42,7 +43,9 @@ _EXPONENT_NUMBER = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0
 _NOT_PRINTABLE = re.compile("[^\t\n\r\x20-\x7e\x85\xa0-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
 _MAX_CHARACTER_PROBLEMS = 10
 # A plain or quoted key longer than the 1,024 characters YAML reads as a simple key.
-_LONG_KEY = re.compile(r"""("[^"\n]{1023,}"|'[^'\n]{1023,}'|[^\s:,{}\[\]'"#?-][^\n:,{}\[\]]{1024,}?)[ \t]*:(?=[ \t]|$)""")
+_LONG_KEY = re.compile(r"""("[^"\n]{1023,}"|'[^'\n]{1023,}'"""  # a quoted key
+                       r"""|[^\s:,{}\[\]'"#?-][^\n:,{}\[\]]{1024,}?)"""  # or a plain one
+                       r"""[ \t]*:(?=[ \t]|$)""")
 _YAML_KEY_LIMIT = 1024
 
 try:  # libyaml is much faster and reports the same marks
@@ -288,7 +291,8 @@ def load_document(path: Path | str, limits: Limits = PACK_LIMITS, *,
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise InvalidInputError([Problem(name, 1, 1, "", f"not UTF-8 text ({exc.reason} at byte {exc.start})")]) from None
+        problem = Problem(name, 1, 1, "", f"not UTF-8 text ({exc.reason} at byte {exc.start})")
+        raise InvalidInputError([problem]) from None
     return parse_document(text, name, limits)
 
 

@@ -5,9 +5,9 @@ Executor is reported in ``problems``; it is never dropped in silence.
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from importlib.metadata import EntryPoint, entry_points
-from typing import Iterable
 
 from engine.errors import UsageError
 from engine.executor import Executor
@@ -47,7 +47,7 @@ def load_registry(plugins: Iterable[EntryPoint] | None = None) -> ExecutorRegist
             continue
         try:
             loaded = plugin.load()
-        except Exception as exc:  # noqa: BLE001 - any import failure of a plugin is reported
+        except Exception as exc:
             registry.problems.append(f"executor '{plugin.name}' from {origin} failed to load: "
                                      f"{type(exc).__name__}: {exc}")
             continue

@@ -170,7 +170,7 @@ class ThreadedExecutor(Executor):
         for arm in self.cell.arms.values() if self.cell else ():
             try:
                 self._stop_arm(arm, reason)
-            except Exception:  # noqa: BLE001 - one arm's failed stop must not keep the others moving
+            except Exception:
                 log.exception("stopping arm '%s' failed", arm.name)
 
     # -- internals -------------------------------------------------------------------------------
@@ -189,7 +189,7 @@ class ThreadedExecutor(Executor):
             result: Outcome | BaseException
             try:
                 result = self._execute(arm, action, start_pose)
-            except BaseException as exc:  # noqa: BLE001 - reported through wait_next, after a stop
+            except BaseException as exc:
                 self._stop_everything(f"{type(exc).__name__} on arm '{arm.name}': {exc}", cause=arm.name)
                 result = exc
             with self._lock:

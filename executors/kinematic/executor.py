@@ -14,8 +14,9 @@ from __future__ import annotations
 import math
 import random
 import zlib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from engine.actions import Action, ResolvedStep
 from engine.cell import Arm, Cell
@@ -117,7 +118,7 @@ class KinematicExecutor(DiscreteEventExecutor):
         self._runs = {}
 
     @classmethod
-    def from_options(cls, options: Mapping[str, Any]) -> "KinematicExecutor":
+    def from_options(cls, options: Mapping[str, Any]) -> KinematicExecutor:
         """Options ``seed`` (int) and ``faults`` (``["reason=rate", ...]``)."""
         unknown = sorted(set(options) - {"seed", "faults"})
         if unknown:

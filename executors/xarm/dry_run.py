@@ -6,7 +6,7 @@ run would make is kept in order in ``FakeWorld.calls``. Faults can be injected t
 """
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 from engine.cell import Arm
 from engine.pack_model import Pack

@@ -15,7 +15,8 @@ is, so a held part is not dropped. ``shutdown()`` stops (if not stopped yet) and
 from __future__ import annotations
 
 import logging
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from engine.actions import Action
 from engine.cell import Arm, Cell
@@ -65,7 +66,7 @@ class XArmExecutor(ThreadedExecutor):
         self.stops: dict[str, str] = {}  # arm -> how it was stopped
 
     @classmethod
-    def from_options(cls, options: Mapping[str, Any]) -> "XArmExecutor":
+    def from_options(cls, options: Mapping[str, Any]) -> XArmExecutor:
         """Option ``dry_run`` (with ``scene`` and ``pack``): record every SDK call, connect to nothing."""
         given = sorted(k for k, v in options.items() if v and k not in ("dry_run", "scene", "pack"))
         if given:
@@ -137,7 +138,7 @@ class XArmExecutor(ThreadedExecutor):
             raise EgrapError(f"arm '{arm.name}': state {state} ({'paused' if state == 3 else 'stopped'}) after "
                              f"set_state(0); the arm is not ready to move")
         position = link.call("get_position", is_radian=False)
-        self.motions[arm.name] = Motions(cell, arm, link, to_world(arm, tuple(position[:3])))  # type: ignore[arg-type]
+        self.motions[arm.name] = Motions(cell, arm, link, to_world(arm, tuple(position[:3])))
 
     # -- running ---------------------------------------------------------------------------------
     def _execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:

@@ -18,8 +18,9 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any, Iterable
+from typing import Any
 
 from engine.cell import Arm, Cell, IOPoint
 from engine.geometry import Footprint, Vec3
@@ -78,7 +79,7 @@ class FakeWorld:
         self.lock = threading.RLock()
 
     @classmethod
-    def from_scene(cls, scene: Scene, pack: Pack) -> "FakeWorld":
+    def from_scene(cls, scene: Scene, pack: Pack) -> FakeWorld:
         """Each observed part as a surface at its height, plus the device body under each side."""
         surfaces = []
         for side, parts in split_by_side(pack, scene.instances).items():
@@ -365,14 +366,14 @@ class FakeXArm:
         mm_s = min(speed or 100.0, self.reduced_speed if self.reduced else math.inf)
         seconds = distance / mm_s + (mm_s / mvacc if mvacc else 0.0) if distance else 0.1
         if self._due("collision"):
-            self.pose[:3] = [(a + b) / 2 for a, b in zip(start[:3], target[:3])]
+            self.pose[:3] = [(a + b) / 2 for a, b in zip(start[:3], target[:3], strict=True)]
             self._sleep(seconds / 2)
             return self._fault(COLLISION_ERROR)
         if self.tools.held is not None:
             turn = abs(target[3] - start[3]) + abs(target[4] - start[4])
             self.tools.turned += min(turn, 360 - turn)
         if wait and not self._sleep(seconds):
-            self.pose[:3] = [(a + b) / 2 for a, b in zip(start[:3], target[:3])]
+            self.pose[:3] = [(a + b) / 2 for a, b in zip(start[:3], target[:3], strict=True)]
             return APIState.EMERGENCY_STOP
         self.pose = target
         if self._push() > STIFFNESS * CRUSH and self.tools.held is None:

@@ -13,7 +13,8 @@ pose. Each says so in the outcome's detail.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from engine.actions import ResolvedStep
 from engine.cell import Arm, Cell, IOPoint

@@ -10,11 +10,11 @@ import io
 import logging
 
 with contextlib.redirect_stdout(io.StringIO()) as _banner:
-    from xarm.core.config.x_code import ControllerError, ControllerWarn  # type: ignore[import-untyped]
-    from xarm.version import __version__ as SDK_VERSION  # type: ignore[import-untyped]
-    from xarm.wrapper import XArmAPI  # type: ignore[import-untyped]
-    from xarm.x3.code import APIState  # type: ignore[import-untyped]
+    from xarm.core.config.x_code import ControllerError, ControllerWarn
+    from xarm.version import __version__ as SDK_VERSION
+    from xarm.wrapper import XArmAPI
+    from xarm.x3.code import APIState
 
 logging.getLogger(__name__).debug("xarm-python-sdk: %s", _banner.getvalue().strip())
 
-__all__ = ["APIState", "ControllerError", "ControllerWarn", "SDK_VERSION", "XArmAPI"]
+__all__ = ["SDK_VERSION", "APIState", "ControllerError", "ControllerWarn", "XArmAPI"]
