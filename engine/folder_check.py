@@ -1,9 +1,10 @@
-"""Validation of the data files that travel with a pack: its scenes and its rule tests."""
+"""Validation of the data files that travel with a pack: its scenes, rule tests and device models."""
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Callable
 
+from engine.device_model_check import load_device_model_document, model_files
 from engine.errors import InvalidInputError, Problem
 from engine.pack_model import Pack
 from engine.pack_tests import discover, load_test_document
@@ -16,7 +17,7 @@ SCENES_DIR = "scenes"
 
 def check_pack_folder(pack: Pack, pack_dir: Path,
                       shown: Callable[[Path], str]) -> list[tuple[str, tuple[Problem, ...], str]]:
-    """(file, problems, summary) for every scene and test file in the pack's folder."""
+    """(file, problems, summary) for every scene, test file and device model in the pack's folder."""
     results = []
     for file in sorted((pack_dir / SCENES_DIR).glob("*.yaml")) + sorted((pack_dir / SCENES_DIR).glob("*.json")):
         try:
@@ -26,6 +27,12 @@ def check_pack_folder(pack: Pack, pack_dir: Path,
             results.append((shown(file), exc.problems, ""))
     for file in discover(pack_dir):
         results.append(_check_test_file(pack, file, shown(file)))
+    for file in model_files(pack_dir):
+        try:
+            model = load_device_model_document(file, pack, display_name=shown(file))
+            results.append((shown(file), (), f"device model: {len(model.data['parts'])} parts"))
+        except InvalidInputError as exc:
+            results.append((shown(file), exc.problems, ""))
     return results
 
 

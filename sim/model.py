@@ -1,0 +1,183 @@
+"""Device models as frozen objects: the validated model file turned into geometry the world builds.
+
+Every part gets its bounding box in the device frame (origin at the centre of the
+bottom face, z up with the first side up). A screw's head sits on its host's face
+on the screw's side: the top face for parts of the pack's first side, the bottom
+face for the other side.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from engine.device_model_check import MODELS_DIR, load_device_model_document, model_files
+from engine.errors import UsageError
+from engine.geometry import Vec3
+from engine.pack_loader import locate_pack
+from engine.pack_model import Pack, frozen_map
+from engine.sides import sides_in_order
+from engine.suggest import did_you_mean
+from engine.yaml_source import display_path
+
+Vec2 = tuple[float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class ScrewVariant:
+    name: str
+    head_diameter: float
+    head_height: float
+    shank_length: float
+    thread_pitch: float
+    capture_tolerance: float
+
+    @property
+    def turns(self) -> float:
+        """Turns to back the thread out of its full engaged length."""
+        return self.shank_length / self.thread_pitch
+
+
+@dataclass(frozen=True, slots=True)
+class SuctionRegion:
+    face: str  # "top" or "bottom" of the part, in the device frame
+    center: Vec2  # relative to the part's centre
+    size: Vec2
+
+    def holds_cup(self, point: Vec2, cup_radius: float) -> bool:
+        """The whole cup (a disc at ``point``, part-relative) lies on this region."""
+        return all(abs(point[i] - self.center[i]) + cup_radius <= self.size[i] / 2 for i in range(2))
+
+
+@dataclass(frozen=True, slots=True)
+class Hub:
+    at: Vec2
+    diameter: float
+    top: float
+
+
+@dataclass(frozen=True, slots=True)
+class ModelPart:
+    id: str
+    label: str
+    side: str            # the pack side the part is removed from
+    outward: int         # +1: faces the device's top (first side), -1: its bottom
+    shape: str           # "screw", "box", "disc" or "tray"
+    center: Vec3         # bounding-box centre, device frame
+    size: Vec3           # bounding box
+    host: str | None
+    material: str
+    variant: ScrewVariant | None = None
+    threads_into: str | None = None
+    wall: float = 0.0
+    floor: tuple[float, float] | None = None
+    hub: Hub | None = None
+    suction: tuple[SuctionRegion, ...] = ()
+
+    @property
+    def is_screw(self) -> bool:
+        return self.variant is not None
+
+    @property
+    def outer_z(self) -> float:
+        """Device-frame z of the part's face on its own side (a screw's head top)."""
+        return self.center[2] + self.outward * self.size[2] / 2
+
+
+@dataclass(frozen=True)
+class DeviceModel:
+    name: str
+    title: str
+    pack: str
+    size: Vec3
+    parts: Mapping[str, ModelPart]
+    sides: tuple[str, str]  # (first side: up as mounted, the other side)
+    source: str = ""
+
+    @property
+    def root(self) -> str:
+        return next(p.id for p in self.parts.values() if p.host is None)
+
+    def screws(self) -> list[ModelPart]:
+        return [p for p in self.parts.values() if p.is_screw]
+
+    def children(self, part_id: str) -> list[str]:
+        return [p.id for p in self.parts.values() if p.host == part_id]
+
+
+_DEFAULT_MATERIAL = {"screw": "stainless_steel"}
+
+
+def available_models(pack: Pack) -> list[str]:
+    return [f.stem for f in model_files(locate_pack(pack.name).parent)]
+
+
+def locate_model(path_or_name: str | Path, pack: Pack) -> Path:
+    """A model file by path, or by name among the pack's ``models/``."""
+    candidate = Path(path_or_name)
+    if candidate.is_file():
+        return candidate
+    bundled = locate_pack(pack.name).parent / MODELS_DIR / f"{path_or_name}.yaml"
+    if bundled.is_file():
+        return bundled
+    names = available_models(pack)
+    raise UsageError(f"no device model file or model '{path_or_name}' for pack '{pack.name}'"
+                     f"{did_you_mean(str(path_or_name), names)} (models: {', '.join(names) or 'none'})")
+
+
+def load_device_model(path_or_name: str | Path, pack: Pack) -> DeviceModel:
+    """A validated device model of ``pack``, by path or by name (``seagate``)."""
+    file = locate_model(path_or_name, pack)
+    document = load_device_model_document(file, pack, display_name=display_path(file))
+    return build_device_model(document.data, pack, document.file)
+
+
+def build_device_model(data: Mapping[str, Any], pack: Pack, source: str = "") -> DeviceModel:
+    """Geometry from an already validated model document's data."""
+    sides = sides_in_order(pack)
+    if len(sides) != 2:
+        raise UsageError(f"the simulator turns a device over once: it needs a pack with two sides, pack "
+                         f"'{pack.name}' has {len(sides)} ({', '.join(sides)})")
+    variants = {name: ScrewVariant(name, v["head_diameter"], v["head_height"], v["shank_length"],
+                                   v["thread_pitch"], v["capture_tolerance"])
+                for name, v in data["screw_variants"].items()}
+    raw_parts: dict[str, Any] = data["parts"]
+    parts: dict[str, ModelPart] = {}
+    for part_id, raw in raw_parts.items():  # solids first: screws sit on them
+        if "variant" not in raw:
+            parts[part_id] = _solid(part_id, raw, pack, sides)
+    root = next(p for p, raw in raw_parts.items() if "host" not in raw)
+    for part_id, raw in raw_parts.items():
+        if "variant" in raw:
+            parts[part_id] = _screw(part_id, raw, pack, sides, variants[raw["variant"]], parts, root)
+    ordered = {p: parts[p] for p in raw_parts}
+    return DeviceModel(data["name"], data.get("title", data["name"]), data["pack"], tuple(data["size"]),  # type: ignore[arg-type]
+                       frozen_map(ordered), (sides[0], sides[1]), source)
+
+
+def _outward(label: str, pack: Pack, sides: list[str]) -> int:
+    return 1 if pack.side_of(label) == sides[0] else -1
+
+
+def _solid(part_id: str, raw: Mapping[str, Any], pack: Pack, sides: list[str]) -> ModelPart:
+    hub = raw.get("hub")
+    return ModelPart(
+        part_id, raw["label"], pack.side_of(raw["label"]), _outward(raw["label"], pack, sides), raw["shape"],
+        tuple(raw["center"]), tuple(raw["size"]), raw.get("host"), raw.get("material", "aluminium"),  # type: ignore[arg-type]
+        wall=raw.get("wall", 0.0), floor=tuple(raw["floor"]) if "floor" in raw else None,  # type: ignore[arg-type]
+        hub=Hub(tuple(hub["at"]), hub["diameter"], hub["top"]) if hub else None,  # type: ignore[arg-type]
+        suction=tuple(SuctionRegion(r["face"], tuple(r["center"]), tuple(r["size"]))  # type: ignore[arg-type]
+                      for r in raw.get("suction", ())))
+
+
+def _screw(part_id: str, raw: Mapping[str, Any], pack: Pack, sides: list[str], variant: ScrewVariant,
+           solids: Mapping[str, ModelPart], root: str) -> ModelPart:
+    host = solids[raw["host"]]
+    outward = _outward(raw["label"], pack, sides)
+    face = host.center[2] + outward * host.size[2] / 2
+    z = face + outward * variant.head_height / 2
+    d = variant.head_diameter
+    return ModelPart(part_id, raw["label"], pack.side_of(raw["label"]), outward, "screw",
+                     (raw["at"][0], raw["at"][1], z), (d, d, variant.head_height), raw["host"],
+                     raw.get("material", _DEFAULT_MATERIAL["screw"]), variant=variant,
+                     threads_into=raw.get("threads_into", root))
