@@ -7,11 +7,16 @@ face for the other side.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
-from engine.device_model_check import MODELS_DIR, load_device_model_document, model_files
+from engine.device_model_check import (
+    MODELS_DIR,
+    load_device_model_document,
+    model_files,
+)
 from engine.errors import UsageError
 from engine.geometry import Vec3
 from engine.pack_loader import locate_pack

@@ -1,0 +1,186 @@
+"""The cell's cameras in the world: intrinsics, mounts on the tool, rendering with sensor effects.
+
+Frames come from pybullet's CPU renderer (ER_TINY_RENDERER, no GPU). The RGB-D
+camera gives metric z-depth with noise that grows with the square of the
+distance (a stereo sensor's error) and drop-outs on shiny metal; the
+micro-camera gives RGB only, blurred outside its focus range. Poses are given
+in the OpenCV convention: camera x right, y down, z along the view.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+
+from sim.poses import frame_looking
+
+DEPTH_NOISE_PER_M2 = 0.0042  # m of depth noise (1 sigma) per m² of distance: 0.08 px subpixel, 50 mm baseline
+DEPTH_RANGE = (0.11, 3.0)     # m: no depth closer than min-Z or beyond the useful range
+
+
+@dataclass(frozen=True, slots=True)
+class CameraSpec:
+    """One camera: image size, horizontal field of view, where it sits on its arm's tool."""
+
+    name: str
+    arm: str
+    width: int
+    height: int
+    hfov_deg: float
+    depth: bool
+    offset: tuple[float, float, float]     # in the tool frame (z along the tool axis, towards the work)
+    direction: tuple[float, float, float]  # view direction in the tool frame
+    focus: tuple[float, float] | None = None  # sharp range, m
+    near: float = 0.01
+    far: float = 3.0
+
+    @property
+    def fx(self) -> float:
+        return (self.width / 2) / math.tan(math.radians(self.hfov_deg) / 2)
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        """K for pixel-index coordinates (pixel (0, 0) is the top-left pixel's centre)."""
+        f = self.fx
+        return np.array([[f, 0.0, (self.width - 1) / 2], [0.0, f, (self.height - 1) / 2], [0.0, 0.0, 1.0]])
+
+    @property
+    def vfov_deg(self) -> float:
+        return math.degrees(2 * math.atan((self.height / 2) / self.fx))
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One rendered image with what perception needs to use it."""
+
+    camera: str
+    time: float                    # sim clock, s
+    rgb: np.ndarray                # (h, w, 3) uint8
+    depth: np.ndarray | None       # (h, w) float32 metres along the optical axis; 0 = no return
+    intrinsics: np.ndarray         # 3x3 K
+    camera_to_world: np.ndarray    # 4x4, OpenCV camera axes
+    segmentation: np.ndarray       # (h, w) int32 body id per pixel (-1: background); ground truth
+
+
+def camera_specs(cell_cameras: Mapping[str, Mapping[str, object]], arm_of: Mapping[str, str],
+                 tool_length_of: Mapping[str, float]) -> dict[str, CameraSpec]:
+    """Specs for the cameras the cell's arms carry; the mount on the tool follows the camera's kind."""
+    specs = {}
+    for name, raw in cell_cameras.items():
+        if name not in arm_of:
+            continue  # a fixed camera: not simulated yet
+        width, height = (int(v) for v in raw.get("resolution", (640, 480)))  # type: ignore[union-attr]
+        if raw["kind"] == "rgbd":
+            # D435i colour-aligned depth: 69 deg horizontal; on the tool housing, looking 30 deg ahead
+            tilt = math.radians(30)
+            specs[name] = CameraSpec(name, arm_of[name], width, height, float(raw.get("fov_deg", 69.4)), True,
+                                     (0.0, -0.045, 0.05), (0.0, -math.sin(tilt), math.cos(tilt)))
+        else:
+            # in the tool body, 8 mm off the driver axis, 40 mm behind the bit tip, aimed at the point on
+            # the axis 20 mm past the tip (where the screw head is during fine alignment)
+            offset = (0.008, 0.0, tool_length_of[arm_of[name]] - 0.04)
+            look = (-offset[0], 0.0, 0.06)
+            focus = raw.get("focus_range")
+            specs[name] = CameraSpec(name, arm_of[name], width, height, float(raw.get("fov_deg", 67.0)), False,
+                                     offset, look, tuple(focus) if focus else None, near=0.005)  # type: ignore[arg-type]
+    return specs
+
+
+def camera_pose(spec: CameraSpec, tool_position: np.ndarray, tool_rotation: np.ndarray) -> np.ndarray:
+    """4x4 camera-to-world (OpenCV axes) for a tool whose frame is at ``tool_position``/``tool_rotation``
+    (the flange; the tool axis is its z)."""
+    eye = tool_position + tool_rotation @ np.asarray(spec.offset)
+    look = tool_rotation @ np.asarray(spec.direction)
+    rotation = frame_looking(look, tool_rotation @ np.array([1.0, 0.0, 0.0]))
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = rotation, eye
+    return out
+
+
+def render(client: int, spec: CameraSpec, pose: np.ndarray, time: float, rng: np.random.Generator, *,
+           dropout_of: Mapping[int, float], light: float = 1.0, glare: bool = False) -> Frame:
+    """Render ``spec`` at ``pose``; ``dropout_of`` maps body ids to depth drop-out probabilities,
+    ``light`` scales the scene light (the micro-camera's ring light), ``glare`` adds a specular flare."""
+    eye, rotation = pose[:3, 3], pose[:3, :3]
+    target = eye + rotation[:, 2]
+    up = -rotation[:, 1]
+    view = pb.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist(), physicsClientId=client)
+    projection = pb.computeProjectionMatrixFOV(spec.vfov_deg, spec.width / spec.height, spec.near, spec.far,
+                                               physicsClientId=client)
+    light_direction = (-rotation[:, 2] + np.array([0.2, 0.1, 0.6])).tolist()
+    _, _, rgba, buffer, seg = pb.getCameraImage(
+        spec.width, spec.height, view, projection, renderer=pb.ER_TINY_RENDERER, shadow=0,
+        lightDirection=light_direction, lightAmbientCoeff=0.4 * light, lightDiffuseCoeff=0.45 * light,
+        lightSpecularCoeff=0.1 * light, physicsClientId=client)
+    rgb = np.asarray(rgba, dtype=np.uint8).reshape(spec.height, spec.width, 4)[:, :, :3].copy()
+    seg = np.asarray(seg, dtype=np.int32).reshape(spec.height, spec.width)
+    body = np.where(seg >= 0, seg, -1)
+    buffer = np.asarray(buffer, dtype=np.float32).reshape(spec.height, spec.width)
+    depth = None
+    if spec.depth:
+        depth = _sensor_depth(spec, buffer, body, rng, dropout_of, glare)
+    if glare:
+        _flare(rgb, spec, rng, centred=not spec.depth)
+    if spec.focus is not None:
+        rgb = _defocus(rgb, spec, buffer)
+    return Frame(spec.name, time, rgb, depth, spec.intrinsics, pose, body)
+
+
+def metric_depth(spec: CameraSpec, buffer: np.ndarray) -> np.ndarray:
+    """The OpenGL depth buffer turned into z-depth in metres."""
+    near, far = spec.near, spec.far
+    return (far * near / (far - (far - near) * buffer)).astype(np.float32)
+
+
+def _sensor_depth(spec: CameraSpec, buffer: np.ndarray, body: np.ndarray, rng: np.random.Generator,
+                  dropout_of: Mapping[int, float], glare: bool) -> np.ndarray:
+    z = metric_depth(spec, buffer)
+    z = z + rng.normal(0.0, 1.0, z.shape).astype(np.float32) * DEPTH_NOISE_PER_M2 * z * z
+    chance = np.zeros(z.shape, dtype=np.float32)
+    for body_id, p in dropout_of.items():
+        if p > 0:
+            chance[body == body_id] = min(1.0, p * (3.0 if glare else 1.0))
+    lost = rng.random(z.shape) < chance
+    lost |= (z < DEPTH_RANGE[0]) | (z > DEPTH_RANGE[1]) | (body < 0)
+    z[lost] = 0.0
+    return z
+
+
+def _flare(rgb: np.ndarray, spec: CameraSpec, rng: np.random.Generator, centred: bool) -> None:
+    """A saturated specular highlight: at the image centre for the on-axis ring light, anywhere else."""
+    h, w = rgb.shape[:2]
+    if centred:
+        cy, cx = h / 2 + rng.normal(0, h * 0.03), w / 2 + rng.normal(0, w * 0.03)
+    else:
+        cy, cx = rng.uniform(0.2, 0.8) * h, rng.uniform(0.2, 0.8) * w
+    radius = 0.12 * min(h, w)
+    yy, xx = np.ogrid[:h, :w]
+    rgb[(yy - cy) ** 2 + (xx - cx) ** 2 <= radius * radius] = 255
+
+
+def _defocus(rgb: np.ndarray, spec: CameraSpec, buffer: np.ndarray) -> np.ndarray:
+    """Box blur growing with how far the centre of view lies outside the focus range."""
+    near, far = spec.focus  # type: ignore[misc]
+    h, w = buffer.shape
+    centre = float(np.median(metric_depth(spec, buffer[h // 2 - 8:h // 2 + 8, w // 2 - 8:w // 2 + 8])))
+    miss = max(near - centre, centre - far, 0.0)
+    radius = int(min(12, round(miss / 0.01 * 3)))
+    if radius <= 0:
+        return rgb
+    return _box_blur(rgb, radius)
+
+
+def _box_blur(image: np.ndarray, radius: int) -> np.ndarray:
+    out = image.astype(np.float32)
+    for axis in (0, 1):
+        padded = np.concatenate([np.repeat(out.take([0], axis=axis), radius + 1, axis=axis), out,
+                                 np.repeat(out.take([-1], axis=axis), radius, axis=axis)], axis=axis)
+        summed = np.cumsum(padded, axis=axis)
+        n = out.shape[axis]
+        upper = summed.take(range(2 * radius + 1, 2 * radius + 1 + n), axis=axis)
+        lower = summed.take(range(n), axis=axis)
+        out = (upper - lower) / (2 * radius + 1)
+    return np.clip(out, 0, 255).astype(np.uint8)

@@ -1,0 +1,108 @@
+"""Contact checks run every tick in which something moved.
+
+Rules: arm against arm (links, tools and what they carry) within the cell's
+margin; an arm's links against the device and holder within the margin; a tool
+against the device by touch, except while the tool is at work on it (seat,
+rotate, pick, lift...). Axis-aligned boxes prune pairs before pybullet's
+closest-point queries; what the tools carry is not checked against the device
+it comes from.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import pybullet as pb
+
+from sim.events import Contact
+
+TOUCH = 1e-4  # m of penetration that counts as a tool touching the device
+Box = tuple[tuple[float, float, float], tuple[float, float, float]]
+
+
+@dataclass(frozen=True, slots=True)
+class ArmBodies:
+    name: str
+    arm: int                # the multibody
+    links: tuple[int, ...]  # its link indices (-1 = base)
+    tool: int
+    carried: tuple[int, ...]
+    tool_at_work: bool
+
+
+def meet(a: Box, b: Box, grow: float) -> bool:
+    return (a[0][0] - grow <= b[1][0] and b[0][0] - grow <= a[1][0] and a[0][1] - grow <= b[1][1]
+            and b[0][1] - grow <= a[1][1] and a[0][2] - grow <= b[1][2] and b[0][2] - grow <= a[1][2])
+
+
+def union(boxes: Sequence[Box]) -> Box:
+    return ((min(b[0][0] for b in boxes), min(b[0][1] for b in boxes), min(b[0][2] for b in boxes)),
+            (max(b[1][0] for b in boxes), max(b[1][1] for b in boxes), max(b[1][2] for b in boxes)))
+
+
+class CollisionMonitor:
+    def __init__(self, client: int, margin: float, names: Mapping[int, str]):
+        self.client, self.margin, self.names = client, margin, names
+        self.queries = 0
+
+    def box(self, body: int, link: int = -1) -> Box:
+        return pb.getAABB(body, link, physicsClientId=self.client)  # type: ignore[no-any-return]
+
+    def _closest(self, a: int, b: int, distance: float, link_a: int | None = None) -> float | None:
+        self.queries += 1
+        if link_a is None:
+            points = pb.getClosestPoints(a, b, distance, physicsClientId=self.client)
+        else:
+            points = pb.getClosestPoints(a, b, distance, linkIndexA=link_a, physicsClientId=self.client)
+        return min(p[8] for p in points) if points else None
+
+    def check(self, arms: Sequence[ArmBodies], device: Mapping[int, Box], time: float) -> Contact | None:
+        """The first contact found this tick, or None. ``device``: body -> its box, holder included."""
+        parts = {a.name: self._pieces(a) for a in arms}
+        for i, a in enumerate(arms):
+            for b in arms[i + 1:]:
+                found = self._arm_pair(parts[a.name], parts[b.name], time)
+                if found:
+                    return found
+        if not device:
+            return None
+        whole = union(list(device.values()))
+        for arm in arms:
+            for link in arm.links:
+                box = self.box(arm.arm, link)
+                if not meet(box, whole, self.margin):
+                    continue
+                for body, body_box in device.items():
+                    if meet(box, body_box, self.margin):
+                        d = self._closest(arm.arm, body, self.margin, link)
+                        if d is not None:
+                            return Contact(time, f"{arm.name} arm link {link}", self.names.get(body, str(body)),
+                                           d, self.margin)
+            if arm.tool_at_work:
+                continue
+            tool_box = self.box(arm.tool)
+            if not meet(tool_box, whole, 0.0):
+                continue
+            for body, body_box in device.items():
+                if meet(tool_box, body_box, 0.0):
+                    d = self._closest(arm.tool, body, 0.0)
+                    if d is not None and d < -TOUCH:
+                        return Contact(time, f"{arm.name} tool", self.names.get(body, str(body)), d, 0.0)
+        return None
+
+    def _pieces(self, arm: ArmBodies) -> list[tuple[int, str, Box]]:
+        arm_box = union([self.box(arm.arm, link) for link in arm.links])
+        pieces = [(arm.arm, f"{arm.name} arm", arm_box), (arm.tool, f"{arm.name} tool", self.box(arm.tool))]
+        pieces += [(c, f"{self.names.get(c, c)} held by {arm.name}", self.box(c)) for c in arm.carried]
+        return pieces
+
+    def _arm_pair(self, first: list[tuple[int, str, Box]], second: list[tuple[int, str, Box]],
+                  time: float) -> Contact | None:
+        for body_a, name_a, box_a in first:
+            for body_b, name_b, box_b in second:
+                if not meet(box_a, box_b, self.margin):
+                    continue
+                d = self._closest(body_a, body_b, self.margin)
+                if d is not None:
+                    return Contact(time, name_a, name_b, d, self.margin)
+        return None

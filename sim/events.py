@@ -1,0 +1,49 @@
+"""What the world reports: each action's end (success or why not) on the sim clock, and collisions."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from engine.executor import FailureReason, Outcome
+from engine.geometry import Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class SimEvent:
+    """An action finished (``success``) or stopped (``reason``), with sim-clock times in seconds."""
+
+    action: str
+    arm: str
+    success: bool
+    started: float
+    finished: float
+    end_pose: Vec3
+    reason: FailureReason | None = None
+    detail: str = ""
+    primitive: str | None = None  # the step that failed
+
+    def __post_init__(self) -> None:
+        if self.success == (self.reason is not None):
+            raise ValueError("a SimEvent has a reason exactly when it is a failure")
+
+    @property
+    def duration(self) -> float:
+        return self.finished - self.started
+
+    def outcome(self) -> Outcome:
+        """The engine's Outcome for this event (duration on the sim clock)."""
+        return Outcome(self.action, self.arm, self.success, self.duration, self.end_pose, self.reason, self.detail)
+
+
+@dataclass(frozen=True, slots=True)
+class Contact:
+    """Two bodies closer than allowed: arm against arm (within the cell's margin) or arm against device."""
+
+    time: float
+    first: str
+    second: str
+    distance: float
+    allowed: float
+
+    def describe(self) -> str:
+        return (f"{self.first} came within {self.distance * 1000:.1f} mm of {self.second} "
+                f"(allowed {self.allowed * 1000:.1f} mm) at t={self.time:.2f} s")

@@ -1,0 +1,167 @@
+"""An arm in the world: the xArm6 stand-in at the cell's base pose, its tool body, IK and tool-path planning.
+
+The arm is kinematic: joints are set, never driven. The tool is its own body
+kept on the flange; the tool frame is the flange frame, its z axis the tool
+axis, pointing from the flange to the tip (bit tip or suction cup).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as pb
+import pybullet_data
+
+from engine.cell import Arm
+from engine.geometry import Vec3
+from sim.build import Shape, box, cylinder, make_body
+from sim.materials import Material
+from sim.motion import JointPath
+from sim.poses import Pose, angle_between, frame_looking, quaternion, slerp
+
+ARM_URDF = "xarm/xarm6_robot_white.urdf"
+FLANGE_LINK = 6
+JOINTS = (1, 2, 3, 4, 5, 6)
+WAYPOINT_SPACING = 0.02     # m between IK waypoints along a tool path
+WAYPOINT_TURN = math.radians(10)
+WAYPOINT_SLACK = 0.01      # m a waypoint between the ends may miss the line by
+IK_TOLERANCE = 2e-5         # m
+IK_ROUNDS = 20
+_TOOL_MATERIAL = Material((0.16, 0.17, 0.19, 1.0), 0.0, False)
+_BIT_RGBA = (0.78, 0.78, 0.80, 1.0)
+_CUP_RGBA = (0.85, 0.45, 0.10, 1.0)
+_CAMERA_RGBA = (0.05, 0.05, 0.05, 1.0)
+
+
+def tool_shapes(arm: Arm) -> list[Shape]:
+    """The tool as pieces along its axis: a screwdriver (housing, nose, bit, RGB-D camera) or a vacuum
+    gripper (body, stem, cup); the housing has the cell's tool radius."""
+    length, radius = arm.tool.length, arm.tool.radius
+    if "screwdriver" in arm.capabilities:
+        housing = length - 0.05
+        shapes = [cylinder((0, 0, housing / 2), radius, housing),
+                  cylinder((0, 0, housing + 0.0175), 0.009, 0.035),
+                  cylinder((0, 0, length - 0.0075), 0.002, 0.015, rgba=_BIT_RGBA)]
+        if arm.cameras:  # the RGB-D camera on the housing (see sim.cameras for its mount)
+            shapes.append(box((0, -0.045, 0.05), (0.025, 0.025, 0.09), rgba=_CAMERA_RGBA))
+        return shapes
+    body = length - 0.06
+    return [cylinder((0, 0, body / 2), radius, body),
+            cylinder((0, 0, body + 0.025), 0.006, 0.05),
+            cylinder((0, 0, length - 0.005), 0.009, 0.01, rgba=_CUP_RGBA)]
+
+
+def down_orientation(lean: np.ndarray | None = None, tilt: float = 0.0) -> tuple[float, float, float, float]:
+    """Tool axis straight down (x of the tool along world x); with ``lean`` (a horizontal unit vector)
+    and ``tilt``, the tool body leans that way by ``tilt`` radians."""
+    direction = np.array([0.0, 0.0, -1.0])
+    if lean is not None and tilt:
+        direction = np.array([-lean[0] * math.sin(tilt), -lean[1] * math.sin(tilt), -math.cos(tilt)])
+    return quaternion(frame_looking(direction, [1.0, 0.0, 0.0]))
+
+
+@dataclass
+class Timers:
+    """Wall-clock seconds the world spends per kind of work (for the benchmark)."""
+
+    ik: float = 0.0
+    render: float = 0.0
+    step: float = 0.0
+    frames: int = 0
+    ik_calls: int = 0
+    contact_checks: int = 0
+    ticks: int = 0
+    by_camera: dict[str, int] = field(default_factory=dict)
+
+
+class ArmRig:
+    def __init__(self, client: int, arm: Arm, holder: Vec3, timers: Timers):
+        self.client, self.arm, self.timers = client, arm, timers
+        base = np.asarray(arm.base, dtype=float)
+        yaw = math.atan2(holder[1] - base[1], holder[0] - base[0])
+        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
+        self.body = pb.loadURDF(ARM_URDF, arm.base, pb.getQuaternionFromEuler((0, 0, yaw)), useFixedBase=True,
+                                flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES, physicsClientId=client)
+        info = [pb.getJointInfo(self.body, j, physicsClientId=client) for j in JOINTS]
+        self.lower = [i[8] for i in info]
+        self.upper = [i[9] for i in info]
+        self.ranges = [u - lo for lo, u in zip(self.lower, self.upper)]
+        self.length = arm.tool.length
+        self.tool = make_body(client, tool_shapes(arm), _TOOL_MATERIAL, ((0, 0, 0), (0, 0, 0, 1)))
+        self.joints = np.zeros(len(JOINTS))
+        self.rest = np.zeros(len(JOINTS))
+
+    # --- state ---------------------------------------------------------------------------------
+    def set_joints(self, q: np.ndarray) -> None:
+        for j, v in zip(JOINTS, q):
+            pb.resetJointState(self.body, j, float(v), physicsClientId=self.client)
+        self.joints = np.asarray(q, dtype=float)
+        pb.resetBasePositionAndOrientation(self.tool, *self.flange(), physicsClientId=self.client)
+
+    def flange(self) -> Pose:
+        state = pb.getLinkState(self.body, FLANGE_LINK, computeForwardKinematics=True, physicsClientId=self.client)
+        return (tuple(state[4]), tuple(state[5]))  # type: ignore[return-value]
+
+    def tip(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+        """Tool tip position and the tool orientation."""
+        position, orientation = pb.getBasePositionAndOrientation(self.tool, physicsClientId=self.client)
+        axis = np.asarray(pb.getMatrixFromQuaternion(orientation)).reshape(3, 3)[:, 2]
+        return np.asarray(position) + axis * self.length, tuple(orientation)  # type: ignore[return-value]
+
+    def axis(self) -> np.ndarray:
+        _, orientation = pb.getBasePositionAndOrientation(self.tool, physicsClientId=self.client)
+        return np.asarray(pb.getMatrixFromQuaternion(orientation)).reshape(3, 3)[:, 2]
+
+    # --- inverse kinematics ----------------------------------------------------------------------
+    def solve(self, tip: np.ndarray, orientation: tuple[float, float, float, float]) -> tuple[np.ndarray, float]:
+        """Joints that put the tool tip at ``tip`` with ``orientation``, searched from the current joints
+        (then from the rest pose); with the remaining position error. Leaves the arm at the solution."""
+        started = time.perf_counter()
+        axis = np.asarray(pb.getMatrixFromQuaternion(orientation)).reshape(3, 3)[:, 2]
+        flange = (np.asarray(tip) - axis * self.length).tolist()
+        best, best_error = self.joints, math.inf
+        for seed in (self.joints, self.rest):
+            self.set_joints(seed)
+            q, error = self._refine(flange, orientation)
+            if error < best_error:
+                best, best_error = q, error
+            if error < IK_TOLERANCE:
+                break
+        self.set_joints(best)
+        self.timers.ik += time.perf_counter() - started
+        return best, best_error
+
+    def _refine(self, flange: list[float], orientation: tuple[float, float, float, float]) -> tuple[np.ndarray, float]:
+        error, q = math.inf, self.joints
+        for _ in range(IK_ROUNDS):
+            q = np.asarray(pb.calculateInverseKinematics(
+                self.body, FLANGE_LINK, flange, orientation, maxNumIterations=60, residualThreshold=1e-6,
+                physicsClientId=self.client))[:len(JOINTS)]
+            q = np.clip(q, self.lower, self.upper)
+            self.set_joints(q)
+            error = float(np.linalg.norm(np.asarray(self.flange()[0]) - flange))
+            self.timers.ik_calls += 1
+            if error < IK_TOLERANCE:
+                break
+        return q, error
+
+    def plan(self, tip: np.ndarray, orientation: tuple[float, float, float, float]) -> tuple[JointPath, float, float]:
+        """A joint path along the straight tool-tip line from here to ``tip`` (orientation slerped);
+        returns it with the line's length and the IK error at the end (waypoints on the way may stray by
+        up to WAYPOINT_SLACK, near wrist singularities). The arm is left where it was."""
+        start_q = self.joints.copy()
+        here, start_orientation = self.tip()
+        distance = float(np.linalg.norm(np.asarray(tip) - here))
+        turn = angle_between(start_orientation, orientation)
+        n = max(1, math.ceil(distance / WAYPOINT_SPACING), math.ceil(turn / WAYPOINT_TURN))
+        fractions, joints, worst = [0.0], [start_q], 0.0
+        for i in range(1, n + 1):
+            s = i / n
+            q, error = self.solve(here + s * (np.asarray(tip) - here), slerp(start_orientation, orientation, s))
+            fractions.append(s)
+            joints.append(q)
+            worst = max(worst, error if i == n else max(0.0, error - WAYPOINT_SLACK))
+        self.set_joints(start_q)
+        return JointPath(np.asarray(fractions), np.asarray(joints)), distance, worst

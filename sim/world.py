@@ -1,0 +1,825 @@
+"""The pybullet world of the paper's testbed: device, holder, bins, two arms, tools, cameras, faults.
+
+Construction connects to nothing; ``setup()`` builds the world (headless, or a
+window with ``gui=True``) and ``shutdown()`` tears it down. An executor starts an
+action on an arm with ``begin()`` and calls ``step()`` to advance every running
+action by one tick of the shared sim clock; ``step()`` returns the actions that
+ended in that tick. Every tick in which something moved is checked for contacts
+(see sim.collisions); a contact stops both arms and ends each running action
+with a collision.
+"""
+from __future__ import annotations
+
+import math
+import time as wallclock
+from collections.abc import Generator, Iterable
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+import pybullet as pb
+
+from engine.actions import HOLD_TEMPLATE, RELEASE_TEMPLATE, Action, ResolvedStep
+from engine.cell import Cell
+from engine.errors import EgrapError, UsageError
+from engine.executor import FailureReason
+from engine.pack_model import RetryPolicy
+from engine.primitives import CORE_PRIMITIVES
+from engine.yaml_source import load_document
+from sim.build import (
+    BinBody,
+    aabb,
+    build_bin,
+    build_holder,
+    build_part,
+    device_pose,
+    part_pose,
+)
+from sim.cameras import CameraSpec, Frame, camera_pose, camera_specs, render
+from sim.collisions import ArmBodies, Box, CollisionMonitor
+from sim.events import Contact, SimEvent
+from sim.faults import FaultDice, SimFaults
+from sim.materials import MATERIALS
+from sim.model import DeviceModel, ModelPart
+from sim.motion import Trapezoid
+from sim.poses import Pose, axis_angle, compose, invert, matrix, rotate_about
+from sim.rig import JOINTS, ArmRig, Timers, down_orientation
+
+Failure = tuple[FailureReason, str]
+Task = Generator[None, None, "Failure | None"]
+UNREACHABLE = 1e-3  # m of IK error beyond which a target counts as out of reach
+HOME_TEMPLATE = "home"  # the world's own action that clears an arm out of the way
+
+
+class SimError(EgrapError):
+    """The world was asked for something it cannot do (not set up, busy arm, unreachable pose...)."""
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Nominal physical and timing constants of the world (see docs/sim.md for how they were chosen)."""
+
+    tick: float = 1 / 60                 # s per step()
+    coarse_error: float = 0.00045        # m, 1 sigma per axis: perception + calibration error of a coarse pose
+    measure_noise: float = 0.00005       # m, 1 sigma: micro-camera recess-centre measurement
+    align_iteration_s: float = 6.0       # capture, detect, settle per fine-alignment iteration
+    align_speed: float = 0.005           # m/s of a fine correction
+    button_press_s: float = 0.6          # the servo presses the driver's reverse button, and again to stop
+    cup_radius: float = 0.008            # m, the suction cup
+    pick_search: float = 0.03            # m a guarded pick or seat may travel past its target looking for contact
+    guarded_speed: float = 0.01          # m/s of a guarded descent
+    flip_max_deg_per_s: float = 60.0
+    hold_tilt_deg: float = 60.0          # the holding arm leans away from the part it holds for
+    scan_s: float = 0.5
+    min_light: float = 35.0              # mean grey level the recess detector needs at the image centre
+    slip_jitter: float = 0.0015          # m: how far a slipped part lands from where it lay
+    render_frames: bool = True           # render the frames the run takes (align, scan)
+
+
+@dataclass
+class _Attachment:
+    parent: int
+    kind: str      # "seat" (rests on), "thread" (screw still in), "grip" (vacuum), "bit" (on the driver bit)
+    relative: Pose
+    constraint: int
+
+
+@dataclass
+class _Running:
+    action: Action
+    started: float
+    cursor: float                     # sim time the work so far has taken the arm up to
+    task: Task
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    orientation: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    primitive: str | None = None
+    engaged: str | None = None        # screw the bit sits in
+    grasp: int | None = None          # body under a sealed cup (before the lift takes it)
+    leaking: bool = False
+    seated: bool = False              # the held drive was set back into the holder
+    at_work: bool = False             # tool in intended contact with the device
+
+
+class SimWorld:
+    """The testbed in pybullet; see the module docstring for the protocol."""
+
+    primitives = CORE_PRIMITIVES
+
+    def __init__(self, cell: Cell, model: DeviceModel, *, seed: int = 0, faults: SimFaults | None = None,
+                 gui: bool = False, settings: SimSettings | None = None):
+        self.cell, self.model, self.seed, self.gui = cell, model, seed, gui
+        self.faults = faults or SimFaults()
+        self.settings = settings or SimSettings()
+        self.client: int | None = None
+        self.timers = Timers()
+
+    # --- life cycle -----------------------------------------------------------------------------
+    def setup(self) -> None:
+        if self.client is not None:
+            raise SimError("the world is already set up")
+        self.client = pb.connect(pb.GUI if self.gui else pb.DIRECT)
+        if self.gui:
+            pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=self.client)
+        self.rng = np.random.default_rng(self.seed)
+        self.dice = FaultDice(self.faults, self.rng)
+        self.tick, self.time = 0, 0.0
+        self.first_side_up = True
+        self.names: dict[int, str] = {}
+        self.attachments: dict[int, _Attachment] = {}
+        self.children: dict[int, set[int]] = {}
+        self.running: dict[str, _Running] = {}
+        self.collisions: list[Contact] = []
+        self.bin_of: dict[str, str] = {}
+        self.stack: dict[str, float] = {}
+        self._moved = True
+        self._boxes: dict[int, Box] | None = None
+        self.resting: set[str] = set()  # arms whose tool rests on the device between actions (a hold)
+        self._build()
+
+    def shutdown(self) -> None:
+        """Stop every arm and disconnect; safe to call twice."""
+        if self.client is None:
+            return
+        self.running = {}
+        pb.disconnect(physicsClientId=self.client)
+        self.client = None
+
+    def __enter__(self) -> SimWorld:
+        self.setup()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()
+
+    def _build(self) -> None:
+        c = self.client
+        holder = self.cell.holder
+        self.holder = build_holder(c, self.model, holder)
+        self.names[self.holder] = "holder"
+        self.bins: dict[str, BinBody] = {}
+        for name, position in self.cell.bins.items():
+            self.bins[name] = build_bin(c, name, position, holder, small=(name == "screws"))
+            self.names[self.bins[name].body] = f"bin {name}"
+        pose = device_pose(self.model, holder, True)
+        self.body_of: dict[str, int] = {}
+        self.part_of: dict[int, str] = {}
+        self.missing: set[str] = set()
+        for part in self.model.parts.values():
+            if part.is_screw and self.dice.roll("missing_screw", part.id):
+                self.missing.add(part.id)
+                continue
+            body = build_part(c, part, pose)
+            self.body_of[part.id], self.part_of[body] = body, part.id
+            self.names[body] = part.id
+        for part in self.model.parts.values():
+            if part.id in self.missing:
+                continue
+            parent = self.holder if part.host is None else self.body_of[part.host]
+            self._attach(self.body_of[part.id], parent, "thread" if part.is_screw else "seat")
+        self.rigs: dict[str, ArmRig] = {}
+        for name, arm in self.cell.arms.items():
+            rig = ArmRig(c, arm, holder, self.timers)
+            self.names[rig.tool] = f"{name} tool"
+            self.rigs[name] = rig
+            q, error = rig.solve(np.asarray(arm.home), down_orientation())
+            if error > UNREACHABLE:
+                raise SimError(f"arm '{name}' cannot reach its home {arm.home} ({error * 1000:.1f} mm off)")
+            rig.rest = q.copy()
+        arm_of = {camera: arm.name for arm in self.cell.arms.values() for camera in arm.cameras}
+        raw = load_document(self.cell.source).data.get("cameras", {}) if self.cell.source else {}
+        self.cameras: dict[str, CameraSpec] = camera_specs(
+            {n: v for n, v in raw.items() if n in arm_of}, arm_of,
+            {a.name: a.tool.length for a in self.cell.arms.values()})
+        self.monitor = CollisionMonitor(c, self.cell.margin, self.names)
+        self.dropout = {body: MATERIALS[self.model.parts[p].material].depth_dropout
+                        for body, p in self.part_of.items()}
+
+    # --- bodies and attachments -----------------------------------------------------------------
+    def _pose(self, body: int) -> Pose:
+        p, q = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        return (tuple(p), tuple(q))  # type: ignore[return-value]
+
+    def _set_pose(self, body: int, pose: Pose) -> None:
+        pb.resetBasePositionAndOrientation(body, pose[0], pose[1], physicsClientId=self.client)
+
+    def _attach(self, child: int, parent: int, kind: str) -> None:
+        relative = compose(invert(self._pose(parent)), self._pose(child))
+        constraint = pb.createConstraint(parent, -1, child, -1, pb.JOINT_FIXED, (0, 0, 0), relative[0], (0, 0, 0),
+                                         relative[1], physicsClientId=self.client)
+        self.attachments[child] = _Attachment(parent, kind, relative, constraint)
+        self.children.setdefault(parent, set()).add(child)
+        self._boxes = None
+
+    def _detach(self, child: int) -> _Attachment:
+        record = self.attachments.pop(child)
+        pb.removeConstraint(record.constraint, physicsClientId=self.client)
+        self.children[record.parent].discard(child)
+        self._boxes = None
+        return record
+
+    def _carry(self, parent: int) -> None:
+        """Put everything attached under ``parent`` where its attachment says."""
+        pending = [parent]
+        while pending:
+            here = pending.pop()
+            pose = self._pose(here)
+            for child in self.children.get(here, ()):
+                self._set_pose(child, compose(pose, self.attachments[child].relative))
+                pending.append(child)
+
+    def _subtree(self, body: int) -> set[int]:
+        found, pending = {body}, [body]
+        while pending:
+            for child in self.children.get(pending.pop(), ()):
+                found.add(child)
+                pending.append(child)
+        return found
+
+    def _root_of(self, body: int) -> int:
+        while body in self.attachments:
+            body = self.attachments[body].parent
+        return body
+
+    # --- queries ----------------------------------------------------------------------------------
+    def location(self, part_id: str) -> str:
+        """``device``, ``tool:<arm>``, ``bin:<name>``, ``loose`` or ``missing``."""
+        if part_id not in self.model.parts:
+            raise UsageError(f"no part '{part_id}' in model '{self.model.name}'")
+        if part_id in self.missing:
+            return "missing"
+        if part_id in self.bin_of:
+            return f"bin:{self.bin_of[part_id]}"
+        root = self._root_of(self.body_of[part_id])
+        if root == self.holder:
+            return "device"
+        for name, rig in self.rigs.items():
+            if root == rig.tool:
+                return f"tool:{name}"
+        return "loose"
+
+    def locations(self) -> dict[str, str]:
+        return {p: self.location(p) for p in self.model.parts}
+
+    def part_position(self, part_id: str) -> tuple[float, float, float] | None:
+        body = self.body_of.get(part_id)
+        return None if body is None else self._pose(body)[0]
+
+    def screw_held(self, part_id: str) -> bool:
+        """Whether the screw is still threaded into the device (ground truth)."""
+        body = self.body_of.get(part_id)
+        return body is not None and body in self.attachments and self.attachments[body].kind == "thread"
+
+    def tool_tip(self, arm: str) -> tuple[float, float, float]:
+        return tuple(float(v) for v in self.rigs[arm].tip()[0])  # type: ignore[return-value]
+
+    def busy(self, arm: str) -> bool:
+        return arm in self.running
+
+    @property
+    def side_up(self) -> str:
+        return self.model.sides[0] if self.first_side_up else self.model.sides[1]
+
+    # --- the protocol -----------------------------------------------------------------------------
+    def _require_setup(self) -> None:
+        if self.client is None:
+            raise SimError("the world is not set up; call setup() first")
+
+    def begin(self, arm: str, action: Action) -> None:
+        """Start ``action`` on ``arm`` at the current sim time; it runs as ``step()`` is called."""
+        self._require_setup()
+        if arm not in self.rigs:
+            raise UsageError(f"no arm '{arm}' in cell '{self.cell.name}' (arms: {', '.join(self.rigs)})")
+        if arm in self.running:
+            raise SimError(f"arm '{arm}' is busy with {self.running[arm].action.id}")
+        unknown = sorted({s.primitive for s in action.steps} - self.primitives)
+        if unknown:
+            raise SimError(f"the sim cannot run {', '.join(unknown)} (action {action.id})")
+        if action.capability not in self.cell.arms[arm].capabilities:
+            raise SimError(f"arm '{arm}' lacks capability '{action.capability}' for {action.id}")
+        run = _Running(action, self.time, self.time, iter(()))  # type: ignore[arg-type]
+        run.orientation = self._orientation_for(arm, action)
+        run.task = self._run(arm, run)
+        self.running[arm] = run
+
+    def step(self) -> list[SimEvent]:
+        """Advance the clock one tick and every running action with it; the actions that ended."""
+        self._require_setup()
+        started = wallclock.perf_counter()
+        render_before, ik_before = self.timers.render, self.timers.ik
+        self.tick += 1
+        self.time = self.tick * self.settings.tick
+        self.timers.ticks += 1
+        events = []
+        for arm, run in list(self.running.items()):
+            try:
+                next(run.task)
+            except StopIteration as stop:
+                del self.running[arm]
+                events.append(self._event(arm, run, stop.value))
+        if self._moved:
+            self._moved = False
+            contact = self.monitor.check(self._arm_bodies(), self._device_boxes(), self.time)
+            if contact is not None:
+                events += self._stop_for(contact)
+        spent = wallclock.perf_counter() - started
+        self.timers.step += spent - (self.timers.render - render_before) - (self.timers.ik - ik_before)
+        return events
+
+    def run(self, arm: str, action: Action, limit: float = 600.0) -> SimEvent:
+        """Run one action to its end while nothing else starts (for tests and one-arm scripts)."""
+        self.begin(arm, action)
+        deadline = self.time + limit
+        while self.time < deadline:
+            for event in self.step():
+                if event.action == action.id:
+                    return event
+        raise SimError(f"action {action.id} did not end within {limit} s of sim time")
+
+    def stop_all(self, detail: str = "stopped") -> list[SimEvent]:
+        """Stop every running action now (Ctrl-C, a safety stop); each ends as a timeout."""
+        events = [self._event(arm, run, (FailureReason.TIMEOUT, detail)) for arm, run in self.running.items()]
+        for run in self.running.values():
+            run.task.close()
+        self.running = {}
+        return events
+
+    def _stop_for(self, contact: Contact) -> list[SimEvent]:
+        self.collisions.append(contact)
+        events = [self._event(arm, run, (FailureReason.COLLISION, contact.describe()), cursor=self.time)
+                  for arm, run in self.running.items()]
+        for run in self.running.values():
+            run.task.close()
+        self.running = {}
+        return events
+
+    def _event(self, arm: str, run: _Running, failure: Failure | None, cursor: float | None = None) -> SimEvent:
+        end = self.tool_tip(arm)
+        finished = max(cursor if cursor is not None else run.cursor, run.started)
+        if failure is None:
+            return SimEvent(run.action.id, arm, True, run.started, finished, end)
+        return SimEvent(run.action.id, arm, False, run.started, finished, end, failure[0], failure[1], run.primitive)
+
+    def _arm_bodies(self) -> list[ArmBodies]:
+        out = []
+        for name, rig in self.rigs.items():
+            run = self.running.get(name)
+            carried = tuple(sorted(self._subtree(rig.tool) - {rig.tool}))
+            at_work = bool(run and run.at_work) or name in self.resting
+            out.append(ArmBodies(name, rig.body, (-1, *JOINTS), rig.tool, carried, at_work))
+        return out
+
+    def _device_boxes(self) -> dict[int, Box]:
+        """Boxes of the holder and everything seated in it, recomputed only after the device changed."""
+        if self._boxes is None:
+            self._boxes = {b: self.monitor.box(b) for b in sorted(self._subtree(self.holder))}
+        return self._boxes
+
+    # --- running an action ------------------------------------------------------------------------
+    def _orientation_for(self, arm: str, action: Action) -> tuple[float, float, float, float]:
+        if action.template in (RELEASE_TEMPLATE, HOME_TEMPLATE):
+            return self.rigs[arm].tip()[1]
+        if action.template == HOLD_TEMPLATE and action.part in self.body_of:
+            # lean away from the part being worked on and towards the holding arm's own base
+            part = np.asarray(self._pose(self.body_of[action.part])[0])
+            target = np.asarray(action.target)
+            away, home = target - part, np.asarray(self.cell.arms[arm].base) - target
+            lean = np.zeros(3)
+            for v in (away, home):
+                v = np.array([v[0], v[1], 0.0])
+                n = float(np.linalg.norm(v))
+                lean += v / n if n > 1e-6 else 0.0
+            norm = float(np.linalg.norm(lean))
+            lean = lean / norm if norm > 1e-6 else np.array([1.0, 0.0, 0.0])
+            return down_orientation(lean, math.radians(self.settings.hold_tilt_deg))
+        return down_orientation()
+
+    def _run(self, arm: str, run: _Running) -> Task:
+        handlers = {"approach": self._approach, "align": self._align, "seat": self._seat, "rotate": self._rotate,
+                    "retract": self._retract, "pick": self._pick, "lift": self._lift, "place": self._place,
+                    "release": self._release, "flip": self._flip, "scan": self._scan}
+        for step in run.action.steps:
+            run.primitive = step.primitive
+            run.at_work = step.primitive not in ("approach", "scan") and not (
+                step.primitive == "place" and step.bin is not None)
+            failure = yield from handlers[step.primitive](arm, run, step)
+            if failure is not None:
+                self._let_go_after_failure(arm, run)
+                return failure
+        run.at_work = False
+        return None
+
+    def _let_go_after_failure(self, arm: str, run: _Running) -> None:
+        """A failed action switches the vacuum off and leaves the part where it is."""
+        run.grasp = None
+        run.engaged = None
+
+    def _speed(self, arm: str, step: ResolvedStep | None, default: float | None = None) -> float:
+        limit = self.cell.arms[arm].speed
+        speed = float(step.params.get("speed", default or limit)) if step is not None else (default or limit)
+        speed = min(speed, limit)
+        return min(speed, self.cell.max_speed) if self.cell.max_speed else speed
+
+    def _wait(self, run: _Running, seconds: float) -> Generator[None, None, None]:
+        end = run.cursor + max(0.0, seconds)
+        while self.time < end:
+            yield
+        run.cursor = end
+
+    def _move(self, arm: str, run: _Running, tip: np.ndarray, speed: float,
+              orientation: tuple[float, float, float, float] | None = None) -> Generator[None, None, None]:
+        """Tool tip along a straight line to ``tip`` on a trapezoidal profile, joints from IK."""
+        rig = self.rigs[arm]
+        orientation = orientation or run.orientation
+        path, distance, error = rig.plan(np.asarray(tip, dtype=float), orientation)
+        if error > UNREACHABLE:
+            raise SimError(f"arm '{arm}' cannot reach {np.round(tip, 4).tolist()} for {run.action.id} "
+                           f"({error * 1000:.1f} mm off)")
+        turn_equivalent = 0.1 * (path.joints[-1] - path.joints[0]).__abs__().max()  # wrist turns cost time too
+        profile = Trapezoid(max(distance, turn_equivalent), speed, self.cell.arms[arm].acceleration)
+        start, duration = run.cursor, profile.duration
+        while True:
+            t = self.time - start
+            s = 1.0 if duration <= 0 else profile.position(min(t, duration)) / profile.distance
+            rig.set_joints(path.at(s))
+            self._carry(rig.tool)
+            self._moved = True
+            if t >= duration:
+                break
+            yield
+        run.cursor = start + duration
+
+    def _target(self, run: _Running, step: ResolvedStep) -> np.ndarray:
+        return np.asarray(step.pose, dtype=float) + run.offset
+
+    # --- primitives -------------------------------------------------------------------------------
+    def _approach(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        if step.pose is None:
+            return None
+        if step.params.get("upright"):
+            yield from self._move(arm, run, np.asarray(step.pose), self._speed(arm, step), down_orientation())
+            return None
+        if not run.offset.any() and run.action.template != HOME_TEMPLATE:
+            sigma = self.settings.coarse_error
+            run.offset = np.array([self.rng.normal(0, sigma), self.rng.normal(0, sigma), 0.0])
+        yield from self._move(arm, run, self._target(run, step), self._speed(arm, step))
+        return None
+
+    def _screw_body(self, run: _Running) -> int | None:
+        part = run.action.part
+        if part is None or part not in self.body_of or not self.model.parts[part].is_screw:
+            return None
+        return self.body_of[part]
+
+    def _align(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        """Fine alignment: per iteration a micro-camera frame; when the recess is found, correct by the
+        measured offset until it is within tolerance."""
+        tolerance = float(step.params.get("tolerance", 0.0003))
+        camera = str(step.params.get("camera", ""))
+        dwell = float(step.params.get("dwell", 0.0))
+        dim = self.dice.roll("dim_light", run.action.id)
+        screw = self._screw_body(run)
+        for _ in range(int(step.params.get("max_iterations", 3))):
+            frame = self._take(camera, light=0.1 if dim else 1.0) if camera in self.cameras else None
+            yield from self._wait(run, dwell + self.settings.align_iteration_s)
+            if screw is None or (frame is not None and not self._recess_visible(frame)):
+                continue
+            residual = self._lateral_error(arm, screw)
+            measured = residual + self.rng.normal(0, self.settings.measure_noise, 2)
+            if float(np.hypot(*measured)) <= tolerance:
+                break
+            tip, _ = self.rigs[arm].tip()
+            correction = np.array([-measured[0], -measured[1], 0.0])
+            run.offset = run.offset + correction
+            yield from self._move(arm, run, tip + correction, self.settings.align_speed)
+        return None
+
+    def _recess_visible(self, frame: Frame) -> bool:
+        h, w = frame.rgb.shape[:2]
+        centre = frame.rgb[h // 2 - 60:h // 2 + 60, w // 2 - 60:w // 2 + 60].astype(np.float32).mean(axis=2)
+        return float(centre.mean()) >= self.settings.min_light and float((centre >= 250).mean()) < 0.3
+
+    def _lateral_error(self, arm: str, screw: int) -> np.ndarray:
+        tip, _ = self.rigs[arm].tip()
+        return tip[:2] - np.asarray(self._pose(screw)[0][:2])
+
+    def _head_top(self, screw: int) -> float:
+        return float(aabb(self.client, screw)[1][2])
+
+    def _seat(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        """Guarded axial move: the bit drops into the recess only within the capture tolerance."""
+        depth = float(step.params.get("depth", 0.0015))
+        speed = self._speed(arm, step, self.settings.guarded_speed)
+        tip, _ = self.rigs[arm].tip()
+        target = self._target(run, step)
+        screw = self._screw_body(run)
+        if screw is None or not self.screw_held(run.action.part or ""):
+            yield from self._move(arm, run, np.array([tip[0], tip[1], target[2]]), speed)
+            return (FailureReason.FAILED_ENGAGEMENT, "no screw head under the bit: the seat found no contact")
+        variant = self.model.parts[run.action.part].variant  # type: ignore[index]
+        off = float(np.hypot(*self._lateral_error(arm, screw)))
+        top = self._head_top(screw)
+        if off > variant.head_diameter / 2 + 0.002:
+            yield from self._move(arm, run, np.array([tip[0], tip[1], target[2]]), speed)
+            return (FailureReason.FAILED_ENGAGEMENT, f"no screw head under the bit ({off * 1000:.2f} mm off "
+                                                     "its axis): the seat found no contact")
+        if off > variant.capture_tolerance:
+            yield from self._move(arm, run, np.array([tip[0], tip[1], top]), speed)
+            return (FailureReason.FAILED_ENGAGEMENT,
+                    f"cam-out: bit {off * 1000:.2f} mm off the screw axis, capture tolerance "
+                    f"{variant.capture_tolerance * 1000:.2f} mm")
+        yield from self._move(arm, run, np.array([tip[0], tip[1], top - depth]), speed)
+        run.engaged = run.action.part
+        return None
+
+    def _rotate(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        """Back the screw out: time from its thread length, pitch and the driver's rpm; the bit follows
+        the rising head; at the end the freed screw rides the bit."""
+        if run.engaged is None:
+            return (FailureReason.FAILED_ENGAGEMENT, "rotate without the bit seated in a recess")
+        part = self.model.parts[run.engaged]
+        variant = part.variant
+        screw = self.body_of[run.engaged]
+        rpm = self.cell.arms[arm].tool.rpm or 200.0
+        stuck = self.dice.roll("screw_not_out", run.engaged) if step.params.get("direction", "loosen") == "loosen" else False
+        rise = variant.shank_length - (variant.thread_pitch if stuck else 0.0)  # type: ignore[union-attr]
+        yield from self._wait(run, self.settings.button_press_s)
+        duration = (rise / variant.thread_pitch) * 60.0 / rpm  # type: ignore[union-attr]
+        outward = matrix(self._pose(screw)[1])[:, 2] * part.outward
+        record = self.attachments[screw]
+        seat_relative = record.relative
+        tip, _ = self.rigs[arm].tip()
+        start = run.cursor
+        rig = self.rigs[arm]
+        path, _, _ = rig.plan(tip + outward * rise, run.orientation)
+        while True:
+            f = min(1.0, (self.time - start) / duration)
+            lifted = compose(self._pose(record.parent), seat_relative)
+            lifted = ((np.asarray(lifted[0]) + outward * rise * f).tolist(), lifted[1])
+            record.relative = compose(invert(self._pose(record.parent)), lifted)  # type: ignore[arg-type]
+            self._set_pose(screw, lifted)  # type: ignore[arg-type]
+            self._boxes = None
+            rig.set_joints(path.at(f))
+            self._moved = True
+            if f >= 1.0:
+                break
+            yield
+        run.cursor = start + duration
+        yield from self._wait(run, self.settings.button_press_s)
+        run.engaged = None
+        if not stuck:
+            self._detach(screw)
+            self._attach(screw, rig.tool, "bit")
+        return None
+
+    def _retract(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        if step.pose is None:
+            return None
+        yield from self._move(arm, run, self._target(run, step), self._speed(arm, step))
+        return None
+
+    def _held(self, arm: str) -> list[int]:
+        return sorted(self.children.get(self.rigs[arm].tool, ()))
+
+    def _place(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        if step.bin is not None:
+            if step.pose is None:
+                raise SimError(f"{run.action.id}: bin '{step.bin}' has no pose")
+            yield from self._move(arm, run, np.asarray(step.pose, dtype=float), self._speed(arm, step))
+            return None
+        held = self._held(arm)
+        root = self.body_of[self.model.root]
+        if root in held and step.pose is not None:
+            # the drive goes back into the holder, which locates it; the tool keeps its grip
+            seated = device_pose(self.model, self.cell.holder, self.first_side_up)
+            root_pose = part_pose(seated, self.model.parts[self.model.root])
+            flange = compose(root_pose, invert(self.attachments[root].relative))
+            axis = matrix(flange[1])[:, 2]
+            tip = np.asarray(flange[0]) + axis * self.rigs[arm].length
+            yield from self._move(arm, run, tip, self._speed(arm, step), orientation=flange[1])
+            run.seated = True
+            return None
+        if step.pose is not None:
+            yield from self._move(arm, run, self._target(run, step), self._speed(arm, step))
+        return None
+
+    def _release(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        yield from self._wait(run, float(step.params.get("dwell", 0.0)))
+        tip, _ = self.rigs[arm].tip()
+        root = self.body_of[self.model.root]
+        for body in self._held(arm):
+            self._detach(body)
+            if body == root and run.seated:
+                self._attach(body, self.holder, "seat")
+                continue
+            target = next((b for b in self.bins.values() if b.contains(tip)), None)
+            self._drop(body, target)
+        run.grasp = None
+        self.resting.discard(arm)
+        return None
+
+    def _drop(self, body: int, into: BinBody | None) -> None:
+        """Let a body fall: into a bin it rests on the bin floor (or the pile there), else where it lands."""
+        pose = self._pose(body)
+        lo, hi = aabb(self.client, body)
+        below = pose[0][2] - lo[2]
+        part = self.part_of.get(body)
+        if into is not None:
+            jitter = self.rng.uniform(-0.5, 0.5, 2) * np.asarray(into.half)
+            small = max(hi[0] - lo[0], hi[1] - lo[1]) < 0.012
+            base = into.floor_z + (0.0 if small else self.stack.get(into.name, 0.0))
+            if not small:
+                self.stack[into.name] = self.stack.get(into.name, 0.0) + float(hi[2] - lo[2])
+                jitter = jitter * 0.1
+            self._set_pose(body, ((into.center[0] + jitter[0], into.center[1] + jitter[1], base + below), pose[1]))
+            if part is not None:
+                self.bin_of[part] = into.name
+        else:
+            start = (pose[0][0], pose[0][1], lo[2] - 1e-4)
+            hit = pb.rayTest(start, (start[0], start[1], start[2] - 1.0), physicsClientId=self.client)[0]
+            floor = hit[3][2] if hit[0] >= 0 else self.cell.holder[2] - 0.02
+            self._set_pose(body, ((pose[0][0], pose[0][1], floor + below), pose[1]))
+        self._carry(body)
+        self._moved = True
+
+    def _pick(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        """Guarded descent until the cup touches a part; with ``vacuum`` it must seal on a flat region,
+        without it the cup only presses (a hold)."""
+        rig = self.rigs[arm]
+        if step.pose is not None:
+            yield from self._move(arm, run, self._target(run, step), self.settings.guarded_speed * 5)
+        tip, _ = rig.tip()
+        axis = np.array([0.0, 0.0, -1.0])  # guarded descent straight down, whatever the tool's lean
+        reach = tip + axis * self.settings.pick_search
+        body, contact = self._first_below(arm, tip - axis * 0.002, reach)
+        if body not in self.part_of or self.location(self.part_of[body]) != "device":
+            what = self.names.get(body, "nothing")
+            yield from self._move(arm, run, reach, self.settings.guarded_speed)
+            return (FailureReason.LOST_SUCTION, f"the cup found no part to {'seal on' if 'vacuum' in step.params else 'press'}"
+                                                f" within {self.settings.pick_search * 1000:.0f} mm (touched {what})")
+        yield from self._move(arm, run, contact, self.settings.guarded_speed)
+        part = self.model.parts[self.part_of[body]]
+        if "vacuum" in step.params:
+            if not self._seals(part, body, contact):
+                return (FailureReason.LOST_SUCTION, f"no seal: the cup is not on a flat region of '{part.id}'")
+            run.leaking = self.dice.roll("vacuum_leak", run.action.id)
+            run.grasp = body
+        self.resting.add(arm)
+        yield from self._wait(run, float(step.params.get("dwell", 0.0)))
+        return None
+
+    def _first_below(self, arm: str, start: np.ndarray, end: np.ndarray) -> tuple[int, np.ndarray]:
+        """The first body (not the arm's own tool or load) on the segment, with the hit point."""
+        own = self._subtree(self.rigs[arm].tool)
+        for _ in range(4):
+            hit = pb.rayTest(start.tolist(), end.tolist(), physicsClientId=self.client)[0]
+            if hit[0] < 0 or hit[0] not in own:
+                return hit[0], np.asarray(hit[3]) if hit[0] >= 0 else end
+            start = np.asarray(hit[3]) + (end - start) / np.linalg.norm(end - start) * 1e-4
+        return -1, end
+
+    def _seals(self, part: ModelPart, body: int, contact: np.ndarray) -> bool:
+        pose = self._pose(body)
+        rotation = matrix(pose[1])
+        local = rotation.T @ (contact - np.asarray(pose[0]))
+        face = "top" if rotation[2, 2] > 0 else "bottom"
+        return any(r.face == face and r.holds_cup((float(local[0]), float(local[1])), self.settings.cup_radius)
+                   for r in part.suction)
+
+    def _resisting(self, body: int) -> list[str]:
+        """Screws still threaded into something that would stay behind if ``body`` were lifted."""
+        moving = self._subtree(body)
+        found = []
+        for b in moving:
+            record = self.attachments.get(b)
+            if record is None or record.kind != "thread":
+                continue
+            into = self.model.parts[self.part_of[b]].threads_into
+            if self.body_of.get(into) not in moving:  # type: ignore[arg-type]
+                found.append(self.part_of[b])
+        return sorted(found)
+
+    def _lift(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        """Guarded lift: stops on resistance while a screw still holds what is lifted; a leaking seal
+        lets the part slip back during the lift."""
+        if run.grasp is None:
+            return (FailureReason.LOST_SUCTION, "lift with no part sealed under the cup")
+        body = run.grasp
+        tip, _ = self.rigs[arm].tip()
+        speed = self._speed(arm, step)
+        holding = self._resisting(body)
+        if holding:
+            yield from self._move(arm, run, tip + np.array([0.0, 0.0, 0.0005]), speed)
+            limit = step.params.get("max_resistance")
+            return (FailureReason.RESISTANCE_STOP, f"resistance above {limit} N lifting '{self.part_of[body]}': "
+                                                   f"held by {', '.join(holding)}")
+        seat = self._detach(body)
+        self._attach(body, self.rigs[arm].tool, "grip")
+        target = np.array([tip[0], tip[1], step.pose[2] + run.offset[2]]) if step.pose is not None else tip
+        if run.leaking:
+            slip_at = self.rng.uniform(0.3, 0.9)
+            yield from self._move(arm, run, tip + (target - tip) * slip_at, speed)
+            self._detach(body)
+            before = compose(self._pose(seat.parent), seat.relative)
+            jitter = self.rng.uniform(-1, 1, 2) * self.settings.slip_jitter
+            self._set_pose(body, ((before[0][0] + jitter[0], before[0][1] + jitter[1], before[0][2]), before[1]))
+            self._attach(body, seat.parent, "seat")
+            self._carry(body)
+            run.grasp = None
+            return (FailureReason.LOST_SUCTION, f"vacuum seal leaked during the lift: '{self.part_of[body]}' slipped "
+                                                "back")
+        yield from self._move(arm, run, target, speed)
+        return None
+
+    def _flip(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        """Turn the held drive over about a world axis, in mid-air under the cup; the face that was
+        down ends at the cup."""
+        held = self._held(arm)
+        root = self.body_of[self.model.root]
+        if root not in held:
+            return (FailureReason.LOST_SUCTION, "flip without the drive held")
+        axis = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0)}[str(step.params.get("axis", "x"))]
+        angle = math.radians(float(step.params.get("angle", 180.0)))
+        tip, _ = self.rigs[arm].tip()
+        lo, hi = aabb(self.client, root)
+        pivot = np.array([tip[0], tip[1], (tip[2] + lo[2]) / 2])
+        radius = float(np.linalg.norm(np.maximum(np.abs(lo - pivot), np.abs(hi - pivot))))
+        rate = min(float(step.params.get("speed", 0.2)) / max(radius, 1e-3),
+                   math.radians(self.settings.flip_max_deg_per_s))
+        duration = angle / rate
+        start_pose = self._pose(root)
+        tool = self.rigs[arm].tool
+        record = self.attachments[root]
+        start = run.cursor
+        while True:
+            f = min(1.0, (self.time - start) / duration)
+            pose = rotate_about(start_pose, pivot, axis_angle(axis, angle * f))
+            record.relative = compose(invert(self._pose(tool)), pose)
+            self._set_pose(root, pose)
+            self._carry(root)
+            self._moved = True
+            if f >= 1.0:
+                break
+            yield
+        run.cursor = start + duration
+        if abs(angle - math.pi) < 1e-6:
+            self.first_side_up = not self.first_side_up
+        return None
+
+    def _scan(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
+        if step.pose is not None:
+            yield from self._move(arm, run, np.asarray(step.pose, dtype=float), self._speed(arm, step))
+        camera = str(step.params.get("camera", next(iter(self.cameras), "")))
+        if camera in self.cameras:
+            self._take(camera)
+        yield from self._wait(run, self.settings.scan_s)
+        return None
+
+    # --- cameras ----------------------------------------------------------------------------------
+    def _take(self, camera: str, light: float = 1.0) -> Frame | None:
+        """A frame the run itself takes (fine alignment, scans); rendered unless the settings say not."""
+        if not self.settings.render_frames:
+            return None
+        return self.render(camera, light=light)
+
+    def render(self, camera: str, *, light: float = 1.0) -> Frame:
+        """The camera's frame now: RGB (and depth for an RGB-D camera), K and camera-to-world."""
+        self._require_setup()
+        if camera not in self.cameras:
+            raise UsageError(f"no camera '{camera}' on an arm of cell '{self.cell.name}' "
+                             f"(cameras: {', '.join(self.cameras) or 'none'})")
+        spec = self.cameras[camera]
+        rig = self.rigs[spec.arm]
+        position, orientation = self._pose(rig.tool)
+        pose = camera_pose(spec, np.asarray(position), matrix(orientation))
+        glare = self.dice.roll("reflections", f"{camera}@{self.time:.2f}")
+        started = wallclock.perf_counter()
+        frame = render(self.client, spec, pose, self.time, self.rng, dropout_of=self.dropout, light=light,
+                       glare=glare)  # type: ignore[arg-type]
+        self.timers.render += wallclock.perf_counter() - started
+        self.timers.frames += 1
+        self.timers.by_camera[camera] = self.timers.by_camera.get(camera, 0) + 1
+        return frame
+
+    def home_action(self, arm: str) -> Action:
+        """An action that takes ``arm``'s tool back to its home pose (to clear the way for the other arm)."""
+        spec = self.cell.arms[arm]
+        tip = self.tool_tip(arm)
+        up = ResolvedStep("approach", (tip[0], tip[1], max(tip[2], spec.home[2])), MappingProxyType({}))
+        home = ResolvedStep("approach", spec.home, MappingProxyType({"upright": True}))
+        return Action(f"{arm}/home", HOME_TEMPLATE, min(spec.capabilities), (up, home), RetryPolicy(), None,
+                      None, None, spec.home)
+
+    def at_home(self, arm: str, tolerance: float = 0.005) -> bool:
+        return math.dist(self.tool_tip(arm), self.cell.arms[arm].home) <= tolerance
+
+    def move_tool(self, arm: str, tip: Iterable[float]) -> None:
+        """Put an idle arm's tool tip at ``tip`` at once (tool straight down), e.g. for a camera view."""
+        self._require_setup()
+        if arm in self.running:
+            raise SimError(f"arm '{arm}' is busy")
+        _, error = self.rigs[arm].solve(np.asarray(list(tip), dtype=float), down_orientation())
+        if error > UNREACHABLE:
+            raise SimError(f"arm '{arm}' cannot reach {list(tip)}")
+        self._carry(self.rigs[arm].tool)
+        self._moved = True
+
