@@ -100,10 +100,17 @@ def camera_pose(spec: CameraSpec, tool_position: np.ndarray, tool_rotation: np.n
     return out
 
 
+BENCH_RGB = np.array([140, 128, 108], dtype=np.float32)
+
+
 def render(client: int, spec: CameraSpec, pose: np.ndarray, time: float, rng: np.random.Generator, *,
-           dropout_of: Mapping[int, float], light: float = 1.0, glare: bool = False) -> Frame:
+           dropout_of: Mapping[int, float], bench_z: float, light: float = 1.0, glare: bool = False) -> Frame:
     """Render ``spec`` at ``pose``; ``dropout_of`` maps body ids to depth drop-out probabilities,
-    ``light`` scales the scene light (the micro-camera's ring light), ``glare`` adds a specular flare."""
+    ``light`` scales the scene light (the micro-camera's ring light), ``glare`` adds a specular flare.
+
+    The bench (the plane z = ``bench_z``) is not a body: where no body is hit, the pixel shows the
+    bench, coloured flat and with its depth from the plane (a full-frame body would cost the CPU
+    renderer more than everything else in view)."""
     eye, rotation = pose[:3, 3], pose[:3, :3]
     target = eye + rotation[:, 2]
     up = -rotation[:, 1]
@@ -119,13 +126,18 @@ def render(client: int, spec: CameraSpec, pose: np.ndarray, time: float, rng: np
     seg = np.asarray(seg, dtype=np.int32).reshape(spec.height, spec.width)
     body = np.where(seg >= 0, seg, -1)
     buffer = np.asarray(buffer, dtype=np.float32).reshape(spec.height, spec.width)
+    z = metric_depth(spec, buffer)
+    background = body < 0
+    if background.any():
+        rgb[background] = np.clip(BENCH_RGB * min(1.0, 0.85 * light), 0, 255).astype(np.uint8)
+        z[background] = _plane_depth(spec, pose, bench_z)[background]
     depth = None
     if spec.depth:
-        depth = _sensor_depth(spec, buffer, body, rng, dropout_of, glare)
+        depth = _sensor_depth(z, body, rng, dropout_of, glare)
     if glare:
         _flare(rgb, spec, rng, centred=not spec.depth)
     if spec.focus is not None:
-        rgb = _defocus(rgb, spec, buffer)
+        rgb = _defocus(rgb, spec, z)
     return Frame(spec.name, time, rgb, depth, spec.intrinsics, pose, body)
 
 
@@ -135,16 +147,26 @@ def metric_depth(spec: CameraSpec, buffer: np.ndarray) -> np.ndarray:
     return (far * near / (far - (far - near) * buffer)).astype(np.float32)
 
 
-def _sensor_depth(spec: CameraSpec, buffer: np.ndarray, body: np.ndarray, rng: np.random.Generator,
+def _plane_depth(spec: CameraSpec, pose: np.ndarray, plane_z: float) -> np.ndarray:
+    """z-depth of the horizontal plane z = ``plane_z`` for every pixel (inf where it is not ahead)."""
+    v, u = np.mgrid[0:spec.height, 0:spec.width]
+    k = spec.intrinsics
+    rays = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones(u.shape)], axis=-1)
+    down = rays @ pose[:3, :3].T[:, 2]  # world z of each ray (camera z = 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = (plane_z - pose[2, 3]) / down
+    return np.where(depth > 0, depth, np.inf).astype(np.float32)
+
+
+def _sensor_depth(z: np.ndarray, body: np.ndarray, rng: np.random.Generator,
                   dropout_of: Mapping[int, float], glare: bool) -> np.ndarray:
-    z = metric_depth(spec, buffer)
     z = z + rng.normal(0.0, 1.0, z.shape).astype(np.float32) * DEPTH_NOISE_PER_M2 * z * z
     chance = np.zeros(z.shape, dtype=np.float32)
     for body_id, p in dropout_of.items():
         if p > 0:
             chance[body == body_id] = min(1.0, p * (3.0 if glare else 1.0))
     lost = rng.random(z.shape) < chance
-    lost |= (z < DEPTH_RANGE[0]) | (z > DEPTH_RANGE[1]) | (body < 0)
+    lost |= (z < DEPTH_RANGE[0]) | (z > DEPTH_RANGE[1]) | ~np.isfinite(z)
     z[lost] = 0.0
     return z
 
@@ -161,11 +183,11 @@ def _flare(rgb: np.ndarray, spec: CameraSpec, rng: np.random.Generator, centred:
     rgb[(yy - cy) ** 2 + (xx - cx) ** 2 <= radius * radius] = 255
 
 
-def _defocus(rgb: np.ndarray, spec: CameraSpec, buffer: np.ndarray) -> np.ndarray:
+def _defocus(rgb: np.ndarray, spec: CameraSpec, z: np.ndarray) -> np.ndarray:
     """Box blur growing with how far the centre of view lies outside the focus range."""
     near, far = spec.focus  # type: ignore[misc]
-    h, w = buffer.shape
-    centre = float(np.median(metric_depth(spec, buffer[h // 2 - 8:h // 2 + 8, w // 2 - 8:w // 2 + 8])))
+    h, w = z.shape
+    centre = float(np.median(z[h // 2 - 8:h // 2 + 8, w // 2 - 8:w // 2 + 8]))
     miss = max(near - centre, centre - far, 0.0)
     radius = int(min(12, round(miss / 0.01 * 3)))
     if radius <= 0:

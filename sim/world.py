@@ -27,6 +27,7 @@ from engine.pack_model import RetryPolicy
 from engine.primitives import CORE_PRIMITIVES
 from engine.yaml_source import load_document
 from sim.build import (
+    BENCH_DROP,
     BinBody,
     aabb,
     build_bin,
@@ -794,7 +795,7 @@ class SimWorld:
         glare = self.dice.roll("reflections", f"{camera}@{self.time:.2f}")
         started = wallclock.perf_counter()
         frame = render(self.client, spec, pose, self.time, self.rng, dropout_of=self.dropout, light=light,
-                       glare=glare)  # type: ignore[arg-type]
+                       glare=glare, bench_z=self.cell.holder[2] - BENCH_DROP)
         self.timers.render += wallclock.perf_counter() - started
         self.timers.frames += 1
         self.timers.by_camera[camera] = self.timers.by_camera.get(camera, 0) + 1

@@ -105,8 +105,9 @@ def test_shape_errors_come_from_the_schema(hdd_pack: Pack) -> None:
 
 
 def test_validate_reports_a_broken_model_in_the_pack_folder(tmp_path: Path, hdd_pack: Pack) -> None:
-    from egrap.validation import validate_target
     import shutil
+
+    from egrap.validation import validate_target
     pack_dir = tmp_path / "hdd_3_5"
     shutil.copytree(locate_pack("hdd_3_5").parent, pack_dir)
     broken = pack_dir / "models" / "seagate.yaml"

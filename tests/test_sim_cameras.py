@@ -1,0 +1,94 @@
+"""Camera frames: sizes, intrinsics, poses that project the world where it is seen, metric depth."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from engine.cell import Cell, load_cell
+from engine.pack_model import Pack
+from sim.faults import SimFaults
+from sim.model import DeviceModel, load_device_model
+from sim.world import SimWorld
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return load_cell()
+
+
+@pytest.fixture(scope="module")
+def model(hdd_pack: Pack) -> DeviceModel:
+    return load_device_model("western_digital", hdd_pack)
+
+
+def _project(frame, point) -> tuple[int, int, float]:
+    world_to_camera = np.linalg.inv(frame.camera_to_world)
+    x, y, z = (world_to_camera @ np.append(point, 1.0))[:3]
+    u, v, _ = frame.intrinsics @ np.array([x / z, y / z, 1.0])
+    return int(round(u)), int(round(v)), float(z)
+
+
+def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell, model) -> None:
+    with SimWorld(cell, model, seed=2) as world:
+        world.move_tool("tooling", (0.0, -0.20, 0.30))
+        frame = world.render("rgbd_camera")
+        screw = world.part_position("lid_screw_5")
+        lid_body = world.body_of["lid"]
+        screw_body = world.body_of["lid_screw_5"]
+    assert frame.rgb.shape == (480, 640, 3) and frame.rgb.dtype == np.uint8
+    assert frame.depth.shape == (480, 640) and frame.depth.dtype == np.float32
+    fx = 320 / math.tan(math.radians(69.4 / 2))
+    assert frame.intrinsics[0, 0] == pytest.approx(fx) and frame.intrinsics[1, 1] == pytest.approx(fx)
+    assert frame.intrinsics[0, 2] == pytest.approx(319.5) and frame.intrinsics[1, 2] == pytest.approx(239.5)
+    u, v, z = _project(frame, screw)
+    assert 0 <= u < 640 and 0 <= v < 480
+    assert screw_body in frame.segmentation[v - 2:v + 3, u - 2:u + 3]
+    lid = frame.segmentation == lid_body
+    assert lid.mean() > 0.05
+    # depth on the lid: the z of each lid pixel's ray meeting the lid plane, within the sensor noise
+    vs, us = np.nonzero(lid & (frame.depth > 0))
+    rays = np.linalg.inv(frame.intrinsics) @ np.vstack([us, vs, np.ones_like(us)])
+    rotation, eye = frame.camera_to_world[:3, :3], frame.camera_to_world[:3, 3]
+    world_rays = rotation @ rays
+    top = model.parts["lid"].center[2] + model.parts["lid"].size[2] / 2
+    expected = (top - eye[2]) / world_rays[2]
+    assert np.median(np.abs(frame.depth[vs, us] - expected)) < 0.002
+    dropout = (frame.depth[lid] == 0).mean()
+    assert 0.15 < dropout < 0.35  # stainless steel lid: about a quarter of the pattern lost
+
+
+def test_depth_noise_grows_with_distance(cell, model) -> None:
+    spread = []
+    with SimWorld(cell, model, seed=2) as world:
+        for height in (0.25, 0.55):
+            world.move_tool("tooling", (0.0, -0.20, height))
+            frame = world.render("rgbd_camera")
+            lid = (frame.segmentation == world.body_of["lid"]) & (frame.depth > 0)
+            rows = np.nonzero(lid.any(axis=1))[0]
+            row = rows[len(rows) // 2]
+            values = frame.depth[row][lid[row]]
+            spread.append(float(np.std(np.diff(values))))
+    assert spread[1] > 2 * spread[0]
+
+
+def test_micro_camera_frame_and_dim_light(cell, model) -> None:
+    with SimWorld(cell, model, seed=2) as world:
+        screw = world.part_position("lid_screw_1")
+        world.move_tool("tooling", (screw[0], screw[1], screw[2] + 0.02))
+        frame = world.render("micro_camera")
+        dim = world.render("micro_camera", light=0.1)
+    assert frame.rgb.shape == (480, 640, 3) and frame.depth is None
+    assert frame.intrinsics[0, 0] == pytest.approx(320 / math.tan(math.radians(67 / 2)))
+    u, v, z = _project(frame, screw)
+    assert abs(u - 319.5) < 40 and abs(v - 239.5) < 40  # aimed at the screw under the bit
+    assert 0.03 <= z <= 0.10  # inside the focus range
+    assert dim.rgb.mean() < 0.4 * frame.rgb.mean()
+
+
+def test_reflections_fault_flares_the_frame(cell, model) -> None:
+    with SimWorld(cell, model, seed=2, faults=SimFaults.parse(["reflections=1"])) as world:
+        world.move_tool("tooling", (0.0, -0.20, 0.30))
+        frame = world.render("rgbd_camera")
+    assert (frame.rgb == 255).all(axis=2).mean() > 0.02
