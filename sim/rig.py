@@ -9,10 +9,10 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pybullet as pb
-import pybullet_data
 
 from engine.cell import Arm
 from engine.geometry import Vec3
@@ -22,6 +22,7 @@ from sim.motion import JointPath
 from sim.poses import Pose, angle_between, frame_looking, quaternion, slerp
 
 ARM_URDF = "xarm/xarm6_robot_white.urdf"
+PYBULLET_DATA = Path(pb.__file__).parent / "pybullet_data"  # the models shipped with pybullet
 FLANGE_LINK = 6
 JOINTS = (1, 2, 3, 4, 5, 6)
 WAYPOINT_SPACING = 0.02     # m between IK waypoints along a tool path
@@ -81,7 +82,9 @@ class ArmRig:
         self.client, self.arm, self.timers = client, arm, timers
         base = np.asarray(arm.base, dtype=float)
         yaw = math.atan2(holder[1] - base[1], holder[0] - base[0])
-        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
+        if not (PYBULLET_DATA / ARM_URDF).is_file():
+            raise FileNotFoundError(f"the arm stand-in {ARM_URDF} is not in {PYBULLET_DATA}; it ships with pybullet")
+        pb.setAdditionalSearchPath(str(PYBULLET_DATA), physicsClientId=client)
         self.body = pb.loadURDF(ARM_URDF, arm.base, pb.getQuaternionFromEuler((0, 0, yaw)), useFixedBase=True,
                                 flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES, physicsClientId=client)
         info = [pb.getJointInfo(self.body, j, physicsClientId=client) for j in JOINTS]

@@ -30,6 +30,9 @@ def test_bundled_pack_is_valid_by_name_and_by_path() -> None:
         "device_packs/hdd_3_5/tests/l1_lid.yaml: valid (6 rule tests)",
         "device_packs/hdd_3_5/tests/l2_internals.yaml: valid (6 rule tests)",
         "device_packs/hdd_3_5/tests/l3_bottom.yaml: valid (2 rule tests)",
+        "device_packs/hdd_3_5/models/samsung.yaml: valid (device model: 30 parts)",
+        "device_packs/hdd_3_5/models/seagate.yaml: valid (device model: 30 parts)",
+        "device_packs/hdd_3_5/models/western_digital.yaml: valid (device model: 30 parts)",
     ]
     assert by_name.stdout.splitlines() == expected
     assert by_path.stdout.splitlines() == expected
