@@ -7,7 +7,6 @@ from collections.abc import Sequence
 import numpy as np
 
 Pose = tuple[tuple[float, float, float], tuple[float, float, float, float]]
-IDENTITY_POSE: Pose = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
 FLIP_X = (1.0, 0.0, 0.0, 0.0)  # half a turn about x
 
 

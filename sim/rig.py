@@ -72,8 +72,8 @@ class Timers:
     step: float = 0.0
     frames: int = 0
     ik_calls: int = 0
-    contact_checks: int = 0
     ticks: int = 0
+    contact_queries: int = 0
     by_camera: dict[str, int] = field(default_factory=dict)
 
 
@@ -90,7 +90,6 @@ class ArmRig:
         info = [pb.getJointInfo(self.body, j, physicsClientId=client) for j in JOINTS]
         self.lower = [i[8] for i in info]
         self.upper = [i[9] for i in info]
-        self.ranges = [u - lo for lo, u in zip(self.lower, self.upper)]
         self.length = arm.tool.length
         self.tool = make_body(client, tool_shapes(arm), _TOOL_MATERIAL, ((0, 0, 0), (0, 0, 0, 1)))
         self.joints = np.zeros(len(JOINTS))
@@ -112,10 +111,6 @@ class ArmRig:
         position, orientation = pb.getBasePositionAndOrientation(self.tool, physicsClientId=self.client)
         axis = np.asarray(pb.getMatrixFromQuaternion(orientation)).reshape(3, 3)[:, 2]
         return np.asarray(position) + axis * self.length, tuple(orientation)  # type: ignore[return-value]
-
-    def axis(self) -> np.ndarray:
-        _, orientation = pb.getBasePositionAndOrientation(self.tool, physicsClientId=self.client)
-        return np.asarray(pb.getMatrixFromQuaternion(orientation)).reshape(3, 3)[:, 2]
 
     # --- inverse kinematics ----------------------------------------------------------------------
     def solve(self, tip: np.ndarray, orientation: tuple[float, float, float, float]) -> tuple[np.ndarray, float]:

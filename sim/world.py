@@ -35,6 +35,7 @@ from sim.build import (
     build_part,
     device_pose,
     part_pose,
+    part_shapes,
 )
 from sim.cameras import CameraSpec, Frame, camera_pose, camera_specs, render
 from sim.collisions import ArmBodies, Box, CollisionMonitor
@@ -63,7 +64,7 @@ class SimSettings:
     tick: float = 1 / 60                 # s per step()
     coarse_error: float = 0.00045        # m, 1 sigma per axis: perception + calibration error of a coarse pose
     measure_noise: float = 0.00005       # m, 1 sigma: micro-camera recess-centre measurement
-    align_iteration_s: float = 6.0       # capture, detect, settle per fine-alignment iteration
+    align_iteration_s: float = 20.0      # capture, detect, settle per fine-alignment iteration (docs/sim.md)
     align_speed: float = 0.005           # m/s of a fine correction
     button_press_s: float = 0.6          # the servo presses the driver's reverse button, and again to stop
     cup_radius: float = 0.008            # m, the suction cup
@@ -310,6 +311,7 @@ class SimWorld:
         self.tick += 1
         self.time = self.tick * self.settings.tick
         self.timers.ticks += 1
+        self.timers.contact_queries = self.monitor.queries
         events = []
         for arm, run in list(self.running.items()):
             try:
@@ -648,10 +650,9 @@ class SimWorld:
         rig = self.rigs[arm]
         if step.pose is not None:
             yield from self._move(arm, run, self._target(run, step), self.settings.guarded_speed * 5)
-        tip, _ = rig.tip()
-        axis = np.array([0.0, 0.0, -1.0])  # guarded descent straight down, whatever the tool's lean
-        reach = tip + axis * self.settings.pick_search
-        body, contact = self._first_below(arm, tip - axis * 0.002, reach)
+        tip, _ = rig.tip()  # the guarded descent goes straight down, whatever the tool's lean
+        body, contact = self._first_below(tip + np.array([0.0, 0.0, 0.002]), 0.002 + self.settings.pick_search)
+        reach = tip - np.array([0.0, 0.0, self.settings.pick_search])
         if body not in self.part_of or self.location(self.part_of[body]) != "device":
             what = self.names.get(body, "nothing")
             yield from self._move(arm, run, reach, self.settings.guarded_speed)
@@ -668,15 +669,31 @@ class SimWorld:
         yield from self._wait(run, float(step.params.get("dwell", 0.0)))
         return None
 
-    def _first_below(self, arm: str, start: np.ndarray, end: np.ndarray) -> tuple[int, np.ndarray]:
-        """The first body (not the arm's own tool or load) on the segment, with the hit point."""
-        own = self._subtree(self.rigs[arm].tool)
-        for _ in range(4):
-            hit = pb.rayTest(start.tolist(), end.tolist(), physicsClientId=self.client)[0]
-            if hit[0] < 0 or hit[0] not in own:
-                return hit[0], np.asarray(hit[3]) if hit[0] >= 0 else end
-            start = np.asarray(hit[3]) + (end - start) / np.linalg.norm(end - start) * 1e-4
-        return -1, end
+    def _first_below(self, start: np.ndarray, depth: float) -> tuple[int, np.ndarray]:
+        """The device part whose surface a vertical probe from ``start`` meets first within ``depth``,
+        with the contact point ((-1, end) if none); from the parts' own shapes, not a ray cast, so the
+        probe never sees the tool it starts in."""
+        best, best_z = -1, start[2] - depth
+        for body in self._device_boxes():
+            part_id = self.part_of.get(body)
+            if part_id is None:
+                continue
+            position, orientation = self._pose(body)
+            rotation = matrix(orientation)
+            for shape in part_shapes(self.model.parts[part_id]):
+                if not shape.collides:
+                    continue
+                local = rotation.T @ (np.asarray(start) - np.asarray(position)) - np.asarray(shape.offset)
+                hx, hy, hz = shape.half
+                inside = (local[0] ** 2 + local[1] ** 2 <= hx * hx) if shape.kind == pb.GEOM_CYLINDER \
+                    else (abs(local[0]) <= hx and abs(local[1]) <= hy)
+                if not inside:
+                    continue
+                centre_z = (np.asarray(position) + rotation @ np.asarray(shape.offset))[2]
+                top = float(centre_z + hz)
+                if best_z < top <= start[2] + 1e-9:
+                    best, best_z = body, top
+        return best, np.array([start[0], start[1], best_z])
 
     def _seals(self, part: ModelPart, body: int, contact: np.ndarray) -> bool:
         pose = self._pose(body)
