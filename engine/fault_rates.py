@@ -1,7 +1,7 @@
 """``name=rate`` fault options (``--fault failed_engagement=0.1``), shared by every simulated back-end."""
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 from engine.errors import UsageError
 from engine.suggest import did_you_mean

@@ -12,13 +12,13 @@ size: [0.147, 0.1016, 0.0261]
 
 screw_variants:
   t8_lid: {drive: torx_t8, head_diameter: 0.0055, head_height: 0.0012, shank_length: 0.0045,
-           thread_pitch: 0.00045, capture_tolerance: 0.0004, description: "M2.5 pan head, lid"}
+           thread_pitch: 0.00045, capture_tolerance: 0.0005, description: "M2.5 pan head, lid"}
   t8_clamp: {drive: torx_t8, head_diameter: 0.0045, head_height: 0.0010, shank_length: 0.0030,
-             thread_pitch: 0.00035, capture_tolerance: 0.00035, description: "M2 low head, platter clamp"}
+             thread_pitch: 0.00035, capture_tolerance: 0.00045, description: "M2 low head, platter clamp"}
   t8_pivot: {drive: torx_t8, head_diameter: 0.0060, head_height: 0.0014, shank_length: 0.0060,
-             thread_pitch: 0.0005, capture_tolerance: 0.00045, description: "M3 pan head, pivot and magnet"}
+             thread_pitch: 0.0005, capture_tolerance: 0.00055, description: "M3 pan head, pivot and magnet"}
   t8_pcb: {drive: torx_t8, head_diameter: 0.0050, head_height: 0.0010, shank_length: 0.0035,
-           thread_pitch: 0.00045, capture_tolerance: 0.0004, description: "M2.5 wafer head, board"}
+           thread_pitch: 0.00045, capture_tolerance: 0.0005, description: "M2.5 wafer head, board"}
 
 parts:
   case:
