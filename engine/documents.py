@@ -28,6 +28,7 @@ PACK = DocumentKind("egrap_pack", "pack.schema.json")
 SCENE = DocumentKind("egrap_scene", "scene.schema.json", limits=SCENE_LIMITS)
 CELL = DocumentKind("egrap_cell", "cell.schema.json")
 PACK_TEST = DocumentKind("egrap_pack_test", "pack-test.schema.json")
+DEVICE_MODEL = DocumentKind("egrap_device_model", "device-model.schema.json")
 
 
 def _is_version(value: object) -> bool:
