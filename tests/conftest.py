@@ -1,4 +1,8 @@
-"""Shared fixtures: the bundled HDD pack, the minimal example pack, and the CLI run in-process."""
+"""Shared fixtures: the bundled HDD pack, the test-owned packs under tests/data/, and the CLI run in-process.
+
+Engine tests use the test drive (tests/data/drive: pack, scenes, pack tests) or the minimal pack, never the
+shipped device_packs/hdd_3_5, so a pack author editing the shipped pack breaks no engine test; the tests
+that check the shipped files themselves use ``hdd_pack``."""
 from __future__ import annotations
 
 import contextlib
@@ -16,6 +20,8 @@ from engine.pack_model import Pack
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).parent / "data"
 MINIMAL_PACK = DATA / "minimal_pack.yaml"
+DRIVE = DATA / "drive"  # the test drive: a three-layer pack with every relation, see its pack.yaml
+DRIVE_SCENES = DRIVE / "scenes"
 
 
 @dataclass(frozen=True)
@@ -48,3 +54,8 @@ def hdd_pack() -> Pack:
 @pytest.fixture(scope="session")
 def minimal_pack() -> Pack:
     return load_pack(MINIMAL_PACK)
+
+
+@pytest.fixture(scope="session")
+def drive_pack() -> Pack:
+    return load_pack(DRIVE)
