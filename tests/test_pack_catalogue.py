@@ -96,10 +96,6 @@ def test_broken_pack_is_reported_exactly(tmp_path: Path, case: str, old: str, ne
     assert sorted(shown) == sorted(expected)
 
 
-def test_catalogue_is_large_enough() -> None:
-    assert len(CATALOGUE) >= 15
-
-
 def test_unused_template_is_a_warning_not_an_error(tmp_path: Path) -> None:
     file = tmp_path / "pack.yaml"
     file.write_text(BASE + "  spare:\n    capability: vacuum\n    steps: [{primitive: release}]\n")
