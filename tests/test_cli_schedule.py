@@ -1,23 +1,28 @@
-"""``egrap plan --schedule`` with its timeline and Gantt chart, as a user runs it."""
+"""``egrap plan --schedule`` with its timeline and Gantt chart, as a user runs it, on the test drive."""
 from __future__ import annotations
 
 import json
 import re
 from pathlib import Path
 
-from tests.conftest import egrap
+import yaml
+
+from tests.conftest import DRIVE_SCENES, egrap
+
+DRIVE = ("--pack", "tests/data/drive")
 
 
 def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) -> None:
     gantt, timeline = tmp_path / "gantt.png", tmp_path / "timeline.json"
-    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "full_teardown", "--schedule",
+    result = egrap("plan", *DRIVE, "--scene", "full_teardown", "--schedule",
                    "--gantt", str(gantt), "--timeline", str(timeline))
     assert result.returncode == 0, result.stderr
     table = result.stdout.split("Schedule (simulated by the 'kinematic' executor on cell 'paper_testbed'):")[1]
     for row in ("makespan", "tooling busy / idle", "manipulation busy / idle", "critical path",
                 "lower bound", "makespan / bound", "single-arm baseline", "speed-up"):
         assert f"  {row}" in table
-    assert re.search(r"\n  outcome +all 30 parts removed\n", table)
+    parts = len(yaml.safe_load((DRIVE_SCENES / "full_teardown.yaml").read_text())["instances"])
+    assert re.search(rf"\n  outcome +all {parts} parts removed\n", table)
     assert gantt.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     saved = json.loads(timeline.read_text())
     assert saved["meta"]["simulated"] is True and saved["meta"]["complete"] is True
@@ -28,22 +33,23 @@ def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) 
 
 def test_faults_reach_the_timeline_and_a_blocked_part_fails_the_command(tmp_path: Path) -> None:
     timeline = tmp_path / "timeline.json"
-    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--timeline", str(timeline),
+    result = egrap("plan", *DRIVE, "--scene", "l1_lid", "--timeline", str(timeline),
                    "--fault", "failed_engagement=1.0")
     assert result.returncode == 1
     saved = json.loads(timeline.read_text())
     assert saved["meta"]["complete"] is False
+    # every screw fails (rate 1.0); the drive's unscrew allows 4 tries, and the lid waits on its screws
     assert saved["meta"]["blocked"]["screw_1"] == "unscrew failed: failed_engagement on try 4 of 4"
     assert saved["meta"]["waiting"]["lid"].startswith("waits for screw_1")
 
 
 def test_bad_fault_options_are_usage_errors() -> None:
-    unknown = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--schedule", "--fault", "slipp=0.1")
+    unknown = egrap("plan", *DRIVE, "--scene", "l1_lid", "--schedule", "--fault", "slipp=0.1")
     assert unknown.returncode == 2
     assert "unknown fault 'slipp'; did you mean 'slip'?" in unknown.stderr
-    out_of_range = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--schedule", "--fault", "slip=2")
+    out_of_range = egrap("plan", *DRIVE, "--scene", "l1_lid", "--schedule", "--fault", "slip=2")
     assert out_of_range.returncode == 2 and "between 0 and 1" in out_of_range.stderr
-    no_such = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--schedule", "--executor", "kinematc")
+    no_such = egrap("plan", *DRIVE, "--scene", "l1_lid", "--schedule", "--executor", "kinematc")
     assert no_such.returncode == 2 and "no executor 'kinematc'; did you mean 'kinematic'?" in no_such.stderr
     assert unknown.stdout == out_of_range.stdout == no_such.stdout == ""  # refused before the plan
 
@@ -51,11 +57,12 @@ def test_bad_fault_options_are_usage_errors() -> None:
 def test_executors_command_lists_the_kinematic_executor() -> None:
     result = egrap("executors")
     assert result.returncode == 0
-    assert result.stdout.startswith("kinematic    built-in")
+    rows = {line.split()[0]: line.split()[1:] for line in result.stdout.splitlines()}
+    assert rows["kinematic"][0] == "built-in" and "primitives:" in rows["kinematic"]
 
 
 def test_json_output_carries_the_schedule_too() -> None:
-    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--schedule", "--json")
+    result = egrap("plan", *DRIVE, "--scene", "l1_lid", "--schedule", "--json")
     assert result.returncode == 0
     schedule = json.loads(result.stdout)["schedule"]
     assert schedule["simulated"] is True and schedule["complete"] is True
@@ -64,5 +71,5 @@ def test_json_output_carries_the_schedule_too() -> None:
 
 def test_the_gantt_file_keeps_the_name_it_was_given(tmp_path: Path) -> None:
     chart = tmp_path / "chart"
-    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l3_bottom", "--gantt", str(chart))
+    result = egrap("plan", *DRIVE, "--scene", "l3_bottom", "--gantt", str(chart))
     assert result.returncode == 0 and chart.read_bytes()[:4] == b"\x89PNG"
