@@ -22,6 +22,7 @@ DATA = Path(__file__).parent / "data"
 MINIMAL_PACK = DATA / "minimal_pack.yaml"
 DRIVE = DATA / "drive"  # the test drive: a three-layer pack with every relation, see its pack.yaml
 DRIVE_SCENES = DRIVE / "scenes"
+CELL = DATA / "cell.yaml"  # the tests' two-arm cell, modelled on the paper's testbed
 
 
 @dataclass(frozen=True)

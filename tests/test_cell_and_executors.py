@@ -18,13 +18,18 @@ from executors.kinematic import KinematicExecutor, KinematicSettings
 from executors.kinematic.executor import move_time
 from executors.registry import ENTRY_POINT_GROUP, load_registry
 from tests.plugin_samples import DryRunExecutor
-from tests.test_cli_validate import REPO, egrap
+from tests.conftest import CELL, DRIVE, egrap
 
-CELL = REPO / "device_packs" / "cells" / "paper_testbed.yaml"
+
+def _location(text: str, after: str, value: str) -> str:
+    """``line:col`` of the first ``value`` that follows ``after`` in ``text``, counted here."""
+    at = text.index(value, text.index(after))
+    return f"{text.count(chr(10), 0, at) + 1}:{at - text.rfind(chr(10), 0, at)}"
 
 
 def test_default_cell_is_the_papers_testbed() -> None:
     cell = load_cell()
+    assert cell.name == "paper_testbed"
     assert cell.arms["tooling"].model == "xArm5" and cell.arms["manipulation"].model == "UF850"
     assert cell.arms["tooling"].capabilities == {"screwdriver", "camera"}
     assert cell.arms["manipulation"].capabilities == {"vacuum"}
@@ -33,32 +38,35 @@ def test_default_cell_is_the_papers_testbed() -> None:
 
 def test_cell_errors_are_located(tmp_path: Path) -> None:
     broken = tmp_path / "cell.yaml"
-    broken.write_text(CELL.read_text().replace("cameras: [rgbd_camera, micro_camera]",
-                                               "cameras: [rgbd_camera, micro_camra]"))
+    text = CELL.read_text().replace("cameras: [rgbd_camera, micro_camera]", "cameras: [rgbd_camera, micro_camra]")
+    broken.write_text(text)
     with pytest.raises(InvalidInputError) as excinfo:
         load_cell(broken, display_name="cell.yaml")
     assert [p.format() for p in excinfo.value.problems] == [
-        "cell.yaml:26:28: arms.tooling.cameras[1]: undeclared camera 'micro_camra'; did you mean 'micro_camera'?"]
+        f"cell.yaml:{_location(text, 'cameras: [', 'micro_camra')}: arms.tooling.cameras[1]: undeclared camera "
+        "'micro_camra'; did you mean 'micro_camera'?"]
 
 
-def test_a_cell_without_a_vacuum_arm_does_not_fit_the_hdd_pack(tmp_path: Path, hdd_pack: Pack) -> None:
+def test_a_cell_without_a_vacuum_arm_does_not_fit_the_pack(tmp_path: Path, drive_pack: Pack) -> None:
     no_vacuum = tmp_path / "cell.yaml"
     no_vacuum.write_text(CELL.read_text().replace("capabilities: [vacuum]", "capabilities: [gripper]"))
-    problems = dict(check_pack_against_cell(hdd_pack, load_cell(no_vacuum)))
+    problems = dict(check_pack_against_cell(drive_pack, load_cell(no_vacuum)))
     assert problems[("templates", "lift_cover", "capability")] == (
-        "template 'lift_cover' needs capability 'vacuum', which no arm of cell 'paper_testbed' has "
+        "template 'lift_cover' needs capability 'vacuum', which no arm of cell 'test_cell' has "
         "(arms: tooling [camera, screwdriver], manipulation [gripper])")
-    assert ("templates", "unscrew_held", "hold") in problems
+    assert ("templates", "unscrew_held", "hold") in problems  # the drive's held unscrew grips by vacuum
+    assert ("templates", "unscrew", "capability") not in problems
 
 
 def test_validate_with_a_cell_names_the_template_and_the_cell(tmp_path: Path) -> None:
     no_vacuum = tmp_path / "cell.yaml"
     no_vacuum.write_text(CELL.read_text().replace("capabilities: [vacuum]", "capabilities: [gripper]"))
-    result = egrap("validate", "hdd_3_5", "--cell", str(no_vacuum))
+    result = egrap("validate", str(DRIVE), "--cell", str(no_vacuum))
     assert result.returncode == 1
-    assert ("device_packs/hdd_3_5/pack.yaml:169:17: templates.lift_cover.capability: template "
-            "'lift_cover' needs capability 'vacuum', which no arm of cell 'paper_testbed' has") in result.stdout
-    assert egrap("validate", "hdd_3_5", "--cell", "paper_testbed").returncode == 0
+    where = _location((DRIVE / "pack.yaml").read_text(), "  lift_cover:\n", "vacuum")
+    assert (f"tests/data/drive/pack.yaml:{where}: templates.lift_cover.capability: template "
+            "'lift_cover' needs capability 'vacuum', which no arm of cell 'test_cell' has") in result.stdout
+    assert egrap("validate", str(DRIVE), "--cell", str(CELL)).returncode == 0
 
 
 def test_move_time_follows_a_trapezoid_then_a_triangle() -> None:
@@ -73,27 +81,34 @@ SCREW = PartInstance.make("s1", "screw", (0.0, 0.0, 0.027))
 def _screw_action(pack: Pack):  # noqa: ANN202
     graph = PartGraph(pack)
     graph.add([SCREW])
-    return ActionFactory(pack, load_cell().bins).for_part(graph, "s1")[0]
+    return ActionFactory(pack, load_cell(CELL).bins).for_part(graph, "s1")[0]
 
 
-def test_kinematic_durations_add_travel_dwell_and_rotation(hdd_pack: Pack) -> None:
-    cell = load_cell()
+def test_kinematic_durations_add_travel_dwell_and_rotation(drive_pack: Pack) -> None:
+    cell = load_cell(CELL)
+    arm = cell.arms["tooling"]
+    assert (arm.speed, arm.acceleration) == (0.25, 1.0)
+    # the drive's unscrew: approach +25 mm; align with 0.2 s dwell and at most 4 iterations; seat 2 mm at
+    # 5 mm/s; rotate 5 s; retract +30 mm at 50 mm/s
+    assert [(s.primitive, s.params) for s in drive_pack.templates["unscrew"].steps][1:4] == [
+        ("align", {"camera": "micro_camera", "tolerance": 0.0003, "max_iterations": 4, "dwell": 0.2}),
+        ("seat", {"depth": 0.002, "force": 6.0, "speed": 0.005}),
+        ("rotate", {"direction": "loosen", "duration": 5.0, "torque": 0.35})]
     executor = KinematicExecutor()
     executor.setup(cell)
-    executor.load_device(hdd_pack, [SCREW])
-    action = _screw_action(hdd_pack)
-    arm = cell.arms["tooling"]
+    executor.load_device(drive_pack, [SCREW])
+    action = _screw_action(drive_pack)
     outcome = executor.execute(arm, action, action.steps[0].pose)  # start at the approach pose
-    expected = (0.4 + 3 * 0.25 + move_time(0.02, 0.25, 1.0)      # align: dwell, 3 of 6 iterations, descend
-                + move_time(0.0015, 0.005, 1.0) + 6.0             # seat, rotate 6 s
-                + move_time(0.0015, 0.25, 1.0) + move_time(0.03, 0.05, 1.0))  # rotate pose, retract
+    expected = (0.2 + 2 * 0.25 + move_time(0.025, 0.25, 1.0)    # align: dwell, 2 of 4 iterations, descend
+                + move_time(0.002, 0.005, 1.0) + 5.0              # seat, rotate 5 s
+                + move_time(0.002, 0.25, 1.0) + move_time(0.03, 0.05, 1.0))  # rotate pose, retract
     assert outcome.success and outcome.duration == pytest.approx(expected)
     assert outcome.end_pose == action.steps[-1].pose
 
 
-def test_executor_checks_setup_device_and_primitives(hdd_pack: Pack) -> None:
-    action = _screw_action(hdd_pack)
-    cell = load_cell()
+def test_executor_checks_setup_device_and_primitives(drive_pack: Pack) -> None:
+    action = _screw_action(drive_pack)
+    cell = load_cell(CELL)
     executor = KinematicExecutor()
     with pytest.raises(EgrapError, match="was not set up"):
         executor.execute(cell.arms["tooling"], action, (0, 0, 0))
@@ -103,7 +118,7 @@ def test_executor_checks_setup_device_and_primitives(hdd_pack: Pack) -> None:
         executor.execute(cell.arms["tooling"], action, (0, 0, 0))
     dry = DryRunExecutor()
     dry.setup(cell)
-    dry.load_device(hdd_pack, [SCREW])
+    dry.load_device(drive_pack, [SCREW])
     with pytest.raises(UnsupportedAction, match=r"executor 'dry_run' cannot run align, retract, rotate, seat"):
         dry.execute(cell.arms["tooling"], action, (0, 0, 0))
 
@@ -115,7 +130,7 @@ CORNER_SCREW = PartInstance.make("screw_1", "screw", (-0.068, -0.046, 0.027), (0
 
 def _loaded(pack: Pack, parts: list[PartInstance], **settings: object) -> KinematicExecutor:
     executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
-    executor.setup(load_cell())
+    executor.setup(load_cell(CELL))
     executor.load_device(pack, parts)
     return executor
 
@@ -124,33 +139,33 @@ def _chain(pack: Pack, part: PartInstance) -> tuple[Action, ...]:
     """The part's actions, resolved on a graph that holds the part alone (no rule in the way)."""
     graph = PartGraph(pack)
     graph.add([part])
-    return ActionFactory(pack, load_cell().bins).for_part(graph, part.id)
+    return ActionFactory(pack, load_cell(CELL).bins).for_part(graph, part.id)
 
 
 def _lift(executor: KinematicExecutor, pack: Pack, part: PartInstance) -> Outcome:
     """The part's first action (lift_cover) on the manipulation arm, alone, at the executor's clock."""
     action = _chain(pack, part)[0]
-    return executor.execute(load_cell().arms["manipulation"], action, action.steps[0].pose)
+    return executor.execute(load_cell(CELL).arms["manipulation"], action, action.steps[0].pose)
 
 
-def test_a_lift_while_a_fastener_still_overlaps_ends_in_a_resistance_stop(hdd_pack: Pack) -> None:
-    executor = _loaded(hdd_pack, [LID, CORNER_SCREW])
-    outcome = _lift(executor, hdd_pack, LID)
+def test_a_lift_while_a_fastener_still_overlaps_ends_in_a_resistance_stop(drive_pack: Pack) -> None:
+    executor = _loaded(drive_pack, [LID, CORNER_SCREW])
+    outcome = _lift(executor, drive_pack, LID)
     assert not outcome.success and outcome.reason is FailureReason.RESISTANCE_STOP
     assert outcome.detail == "simulated resistance_stop at lift: screw_1 still holds lid"
-    assert outcome.end_pose == _chain(hdd_pack, LID)[0].steps[2].pose  # it stopped at the lift
+    assert outcome.end_pose == _chain(drive_pack, LID)[0].steps[2].pose  # it stopped at the lift
 
 
-def test_the_screw_holds_until_its_drop_ends_then_the_lid_comes_free(hdd_pack: Pack) -> None:
-    cell = load_cell()
+def test_the_screw_holds_until_its_drop_ends_then_the_lid_comes_free(drive_pack: Pack) -> None:
+    cell = load_cell(CELL)
     tooling, manipulation = cell.arms["tooling"], cell.arms["manipulation"]
-    unscrew, drop = _chain(hdd_pack, CORNER_SCREW)
-    lift = _chain(hdd_pack, LID)[0]
-    probe = _loaded(hdd_pack, [LID, CORNER_SCREW])
+    unscrew, drop = _chain(drive_pack, CORNER_SCREW)
+    lift = _chain(drive_pack, LID)[0]
+    probe = _loaded(drive_pack, [LID, CORNER_SCREW])
     screw_gone = sum(probe.execute(tooling, a, a.steps[0].pose).duration for a in (unscrew, drop))
     # the lift step starts about 0.9 s into lift_cover: what counts is whether the screw is gone by then
     for lift_starts, expected in ((screw_gone - 1.5, FailureReason.RESISTANCE_STOP), (screw_gone - 0.5, None)):
-        executor = _loaded(hdd_pack, [LID, CORNER_SCREW])
+        executor = _loaded(drive_pack, [LID, CORNER_SCREW])
         assert executor.execute(tooling, unscrew, unscrew.steps[0].pose).success
         executor.start(tooling, drop, drop.steps[0].pose)  # both arms at once from here on
         assert executor.wait_next(timeout=lift_starts - executor.clock()) is None  # the drop still runs
@@ -166,34 +181,34 @@ def test_the_screw_holds_until_its_drop_ends_then_the_lid_comes_free(hdd_pack: P
     PartInstance.make("screw_1", "screw", (0.0, 0.0, 0.020)),             # below the lid
     PartInstance.make("screw_1", "case_bottom_screw", (0.0, 0.0, 0.028)),  # on the other side
 ], ids=["outside", "below", "other_side"])
-def test_a_fastener_that_does_not_hold_the_part_does_not_resist(hdd_pack: Pack, screw: PartInstance) -> None:
-    assert _lift(_loaded(hdd_pack, [LID, screw]), hdd_pack, LID).success
+def test_a_fastener_that_does_not_hold_the_part_does_not_resist(drive_pack: Pack, screw: PartInstance) -> None:
+    assert _lift(_loaded(drive_pack, [LID, screw]), drive_pack, LID).success
 
 
-def test_fasteners_are_the_parts_of_the_configured_categories(hdd_pack: Pack) -> None:
-    assert _lift(_loaded(hdd_pack, [LID, CORNER_SCREW], fastener_categories=frozenset({"board"})),
-                 hdd_pack, LID).success
+def test_fasteners_are_the_parts_of_the_configured_categories(drive_pack: Pack) -> None:
+    assert _lift(_loaded(drive_pack, [LID, CORNER_SCREW], fastener_categories=frozenset({"board"})),
+                 drive_pack, LID).success
     with pytest.raises(EgrapError, match=r"executor 'kinematic' takes parts of category fasteners as fasteners, "
-                                         r"but pack 'hdd_3_5' declares no such category \(categories: fastener, "):
-        _loaded(hdd_pack, [LID], fastener_categories=frozenset({"fasteners"}))
+                                         r"but pack 'test_drive' declares no such category \(categories: fastener, "):
+        _loaded(drive_pack, [LID], fastener_categories=frozenset({"fasteners"}))
 
 
-def test_a_fastener_revealed_later_is_there_from_the_start(hdd_pack: Pack) -> None:
-    executor = _loaded(hdd_pack, [LID], reveals={"other/drop_cover": [CORNER_SCREW]})
-    assert _lift(executor, hdd_pack, LID).reason is FailureReason.RESISTANCE_STOP
+def test_a_fastener_revealed_later_is_there_from_the_start(drive_pack: Pack) -> None:
+    executor = _loaded(drive_pack, [LID], reveals={"other/drop_cover": [CORNER_SCREW]})
+    assert _lift(executor, drive_pack, LID).reason is FailureReason.RESISTANCE_STOP
 
 
-def test_an_action_on_a_part_not_in_the_device_or_gone_is_refused(hdd_pack: Pack) -> None:
+def test_an_action_on_a_part_not_in_the_device_or_gone_is_refused(drive_pack: Pack) -> None:
     with pytest.raises(EgrapError, match=r"s1/unscrew works on 's1', which is not in the device it was given"):
-        _lift(_loaded(hdd_pack, [LID]), hdd_pack, SCREW)
-    executor = _loaded(hdd_pack, [LID, SCREW])
-    manipulation = load_cell().arms["manipulation"]
-    for action in _chain(hdd_pack, LID):
+        _lift(_loaded(drive_pack, [LID]), drive_pack, SCREW)
+    executor = _loaded(drive_pack, [LID, SCREW])
+    manipulation = load_cell(CELL).arms["manipulation"]
+    for action in _chain(drive_pack, LID):
         executor.execute(manipulation, action, action.steps[0].pose)
-    unscrew = _chain(hdd_pack, SCREW)[0]
-    executor.execute(load_cell().arms["tooling"], unscrew, unscrew.steps[0].pose)  # time goes by
+    unscrew = _chain(drive_pack, SCREW)[0]
+    executor.execute(load_cell(CELL).arms["tooling"], unscrew, unscrew.steps[0].pose)  # time goes by
     with pytest.raises(EgrapError, match=r"lid/lift_cover at .* works on 'lid', which left the device at "):
-        _lift(executor, hdd_pack, LID)
+        _lift(executor, drive_pack, LID)
 
 
 def test_an_outcome_has_a_reason_exactly_when_it_failed() -> None:
