@@ -4,7 +4,6 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import replace
-from pathlib import Path
 from types import MappingProxyType
 
 import pytest
@@ -20,7 +19,9 @@ from engine.sides import side_problem
 from engine.spatial import PointGrid
 from engine.tour import nearest_neighbour, path_length, short_tour, two_opt
 
-SCENES = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "scenes"
+from tests.conftest import DRIVE_SCENES, REPO
+
+SHIPPED_SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
 P = PartInstance.make
 
 
@@ -38,23 +39,25 @@ def test_short_tour_visits_a_row_in_order_from_its_near_end() -> None:
     assert nearest_neighbour((0.5, 0.0), points) == [2, 0, 3, 1]
 
 
-def test_fasteners_go_first_then_by_priority(hdd_pack: Pack) -> None:
-    scene = load_scene(SCENES / "l2_internals.yaml", hdd_pack)
-    graph = PartGraph(hdd_pack)
+def test_fasteners_go_first_then_by_priority(drive_pack: Pack) -> None:
+    scene = load_scene(DRIVE_SCENES / "l2_internals.yaml", drive_pack)
+    graph = PartGraph(drive_pack)
     graph.add(scene.instances)
-    order = Sequencer(hdd_pack).order(graph, scene.start)
+    order = Sequencer(drive_pack).order(graph, scene.start)
     labels = [graph.instance(p).label for p in order]
-    assert all(label.endswith("screw") for label in labels[:12])
-    assert sorted(labels[12:]) == ["actuator", "platter", "platter_holder"]
+    fasteners = sum(drive_pack.labels[p.label].category == "fastener" for p in scene.instances)
+    assert 0 < fasteners < len(labels)
+    assert all(drive_pack.labels[label].category == "fastener" for label in labels[:fasteners])
+    assert sorted(labels[fasteners:]) == ["actuator", "platter", "platter_holder"]  # priority 3, after 1
     assert order.index("platter_holder") < order.index("platter")
-    assert len(graph) == 15  # ordering does not consume the graph
+    assert len(graph) == len(scene.instances)  # ordering does not consume the graph
 
 
-def test_short_move_beats_label_order_for_the_lid_screws(hdd_pack: Pack) -> None:
-    scene = load_scene(SCENES / "l1_lid.yaml", hdd_pack)
-    graph = PartGraph(hdd_pack)
+def test_short_move_beats_label_order_for_the_lid_screws(drive_pack: Pack) -> None:
+    scene = load_scene(DRIVE_SCENES / "l1_lid.yaml", drive_pack)
+    graph = PartGraph(drive_pack)
     graph.add(scene.instances)
-    order = Sequencer(hdd_pack).order(graph, scene.start)
+    order = Sequencer(drive_pack).order(graph, scene.start)
     screws = [p for p in order if p.startswith("screw")]
     points = [graph.instance(p).position for p in screws]
     by_id = sorted(range(len(screws)), key=lambda i: screws[i])
@@ -72,49 +75,67 @@ def test_a_part_that_became_urgent_interrupts_a_tour(minimal_pack: Pack) -> None
     assert order == ["shell_a", "board", "shell_b"]  # not shell_a, shell_b, board: the tour was cut
 
 
-def test_actions_resolve_poses_offsets_and_bins(hdd_pack: Pack) -> None:
-    graph = PartGraph(hdd_pack)
+def test_actions_resolve_poses_offsets_and_bins(drive_pack: Pack) -> None:
+    # the drive's unscrew_held: approach +25 mm, seat 2 mm deep, hold 50 mm along +x, second retry
+    # offset -0.5 mm in x
+    graph = PartGraph(drive_pack)
     graph.add([P("s1", "actuator_screw", (0.1, 0.2, 0.03))])
-    factory = ActionFactory(hdd_pack, bin_poses={"screws": (0.3, -0.2, 0.1)})
+    factory = ActionFactory(drive_pack, bin_poses={"screws": (0.3, -0.2, 0.1)})
     unscrew, drop = factory.for_part(graph, "s1")
     assert unscrew.capability == "screwdriver" and drop.template == "drop_screw"
     approach = unscrew.steps[0]
-    assert approach.primitive == "approach" and approach.pose == pytest.approx((0.1, 0.2, 0.05))
-    assert unscrew.steps[2].pose == pytest.approx((0.1, 0.2, 0.0285))  # seat: 1.5 mm below the head
+    assert approach.primitive == "approach" and approach.pose == pytest.approx((0.1, 0.2, 0.055))
+    assert unscrew.steps[2].pose == pytest.approx((0.1, 0.2, 0.028))  # seat: 2 mm below the head
     assert unscrew.hold is not None and unscrew.hold.capability == "vacuum"
-    assert unscrew.hold.pose == pytest.approx((0.14, 0.2, 0.03))
+    assert unscrew.hold.pose == pytest.approx((0.15, 0.2, 0.03))
     assert drop.steps[0].pose == (0.3, -0.2, 0.1)
     retry = factory.for_part(graph, "s1", attempt=2)[0]
     assert retry.id == "s1/unscrew_held#3"
-    assert retry.steps[0].pose == pytest.approx((0.0996, 0.2, 0.05))  # second offset: -0.4 mm in x
+    assert retry.steps[0].pose == pytest.approx((0.0995, 0.2, 0.055))
 
 
-def test_a_lid_lift_is_refused_while_a_screw_remains(hdd_pack: Pack) -> None:
-    graph = PartGraph(hdd_pack)
+def test_a_lid_lift_is_refused_while_a_screw_remains(drive_pack: Pack) -> None:
+    graph = PartGraph(drive_pack)
     graph.add([P("lid", "lid", (0, 0, 0.026), (0.147, 0.1016)), P("s1", "screw", (0.06, 0.04, 0.027))])
     with pytest.raises(PreconditionError, match=r"cannot act on 'lid': 1 part must go first: "
                                                 r"s1 \(lid_screws_hold_lid\)"):
-        ActionFactory(hdd_pack).for_part(graph, "lid")
+        ActionFactory(drive_pack).for_part(graph, "lid")
 
 
-@pytest.mark.parametrize("scene, expected", [
-    ("l1_lid", ["screw"] * 7 + ["lid"]),
-    ("l3_bottom", ["case_bottom_screw"] * 5 + ["pcb", "case"]),
+@pytest.mark.parametrize("scene, screws, then, in_order", [
+    ("l1_lid", 7, ["lid"], ["lid"]),
+    ("l2_internals", 12, ["actuator", "platter", "platter_holder"], ["platter_holder", "platter"]),
+    ("l3_bottom", 5, ["case", "pcb"], ["pcb", "case"]),
 ])
-def test_plan_of_each_layer_follows_the_paper(hdd_pack: Pack, scene: str, expected: list[str]) -> None:
-    plan = plan_scene(hdd_pack, load_scene(SCENES / f"{scene}.yaml", hdd_pack))
-    assert [s.label for s in plan.steps] == expected
+def test_the_shipped_hdd_pack_plans_each_layer_in_the_papers_order(hdd_pack: Pack, scene: str, screws: int,
+                                                                   then: list[str], in_order: list[str]) -> None:
+    """The paper: L1 seven screws, then the lid; L2 twelve screws, then the platter holder before the
+    platter, and the actuator once its screws are out; L3 five screws, then the PCB, then the case."""
+    plan = plan_scene(hdd_pack, load_scene(SHIPPED_SCENES / f"{scene}.yaml", hdd_pack))
+    labels = [s.label for s in plan.steps]
+    assert all(hdd_pack.labels[label].category == "fastener" for label in labels[:screws])
+    assert sorted(labels[screws:]) == then  # exactly that many screws first, then these parts
+    assert [label for label in labels if label in in_order] == in_order
     assert not plan.unfinished
 
 
-def test_full_teardown_turns_the_drive_over_once_the_top_is_clear(hdd_pack: Pack) -> None:
-    plan = plan_scene(hdd_pack, load_scene(SCENES / "full_teardown.yaml", hdd_pack))
+def test_the_plan_takes_fasteners_then_their_hosts(drive_pack: Pack) -> None:
+    plan = plan_scene(drive_pack, load_scene(DRIVE_SCENES / "l1_lid.yaml", drive_pack))
+    assert [s.label for s in plan.steps] == ["screw"] * 7 + ["lid"]
+    plan = plan_scene(drive_pack, load_scene(DRIVE_SCENES / "l3_bottom.yaml", drive_pack))
+    assert [s.label for s in plan.steps] == ["case_bottom_screw"] * 5 + ["pcb", "case"]
+    assert not plan.unfinished
+
+
+def test_full_teardown_turns_the_drive_over_once_the_top_is_clear(drive_pack: Pack) -> None:
+    scene = load_scene(DRIVE_SCENES / "full_teardown.yaml", drive_pack)
+    plan = plan_scene(drive_pack, scene)
     kinds = [s.kind for s in plan.steps]
     flip = kinds.index("reorient")
-    assert kinds.count("reorient") == 1 and len(plan.steps) == 31
+    assert kinds.count("reorient") == 1 and len(plan.steps) == len(scene.instances) + 1
     assert {s.side for s in plan.steps[:flip + 1]} == {"top"}
-    assert {hdd_pack.side_of(s.label) for s in plan.steps[flip + 1:]} == {"bottom"}
-    assert plan.steps[flip].actions[0].template == "flip_over"
+    assert {drive_pack.side_of(s.label) for s in plan.steps[flip + 1:]} == {"bottom"}
+    assert plan.steps[flip].actions[0].template == drive_pack.reorientations[0].template == "flip_over"
     # the bottom-side parts entered the graph only after the flip: their edges are still recorded
     assert any(e.target == "pcb" for e in plan.edges)
 
@@ -130,10 +151,10 @@ def test_the_minimal_pack_plans_screw_shell_board(minimal_pack: Pack) -> None:
     (("priority", "short_move"), "actuator_screw"),                      # nearest to the start
     (("priority", "critical_path", "short_move"), "platter_holder_screw"),  # frees a longer chain
 ])
-def test_critical_path_tie_break(hdd_pack: Pack, tie_breaks: tuple, first_label: str) -> None:
-    pack = replace(hdd_pack, tie_breaks=tie_breaks)
+def test_critical_path_tie_break(drive_pack: Pack, tie_breaks: tuple, first_label: str) -> None:
+    pack = replace(drive_pack, tie_breaks=tie_breaks)
     graph = PartGraph(pack)
-    graph.add(load_scene(SCENES / "l2_internals.yaml", pack).instances)
+    graph.add(load_scene(DRIVE_SCENES / "l2_internals.yaml", pack).instances)
     order = Sequencer(pack).order(graph, (0.05, 0.03, 0.03))
     assert graph.instance(order[0]).label == first_label
 
@@ -183,9 +204,9 @@ def test_a_point_grid_lists_points_nearest_first_as_they_come_and_go() -> None:
     assert checked > 100 and len(grid) > 50
 
 
-def test_the_ordering_policy_reads_the_packs_tie_breaks_in_order(hdd_pack: Pack) -> None:
-    chain_first = OrderingPolicy(replace(hdd_pack, tie_breaks=("critical_path", "priority", "short_move")))
-    priority_only = OrderingPolicy(hdd_pack)
+def test_the_ordering_policy_reads_the_packs_tie_breaks_in_order(drive_pack: Pack) -> None:
+    chain_first = OrderingPolicy(replace(drive_pack, tie_breaks=("critical_path", "priority", "short_move")))
+    priority_only = OrderingPolicy(drive_pack)
     assert chain_first.part_key("lid", 5) == (-5, 2) and chain_first.uses_work and chain_first.short_move
     assert priority_only.part_key("lid", 5) == (2,) and not priority_only.uses_work
 
@@ -199,7 +220,7 @@ def test_a_retry_policy_retries_its_reasons_while_tries_remain() -> None:
     assert policy.gave_up("unscrew", "slip", 2) == "unscrew failed: slip on try 3 of 3"
 
 
-def test_one_side_check_names_the_sides(hdd_pack: Pack) -> None:
-    assert side_problem(hdd_pack, "top") is None
-    assert side_problem(hdd_pack, "botom") == ("side 'botom' is not a side of pack 'hdd_3_5' (sides: top, bottom); "
+def test_one_side_check_names_the_sides(drive_pack: Pack) -> None:
+    assert side_problem(drive_pack, "top") is None
+    assert side_problem(drive_pack, "botom") == ("side 'botom' is not a side of pack 'test_drive' (sides: top, bottom); "
                                                "did you mean 'bottom'?")
