@@ -1,8 +1,9 @@
-"""The dual-arm run on the HDD scenes, checked on the timeline itself."""
+"""The dual-arm run on the test drive's scenes (tests/data/drive), checked on the timeline itself."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
+from dataclasses import replace
+from types import MappingProxyType
 
 import pytest
 
@@ -10,22 +11,22 @@ from engine.actions import ActionFactory
 from engine.roles import Role
 from engine.cell import Cell, load_cell
 from engine.geometry import add, rotate
-from engine.pack_model import Pack
+from engine.pack_model import Pack, RetryPolicy
 from engine.quality import measure_quality
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
 from engine.sequencer import remaining_work
 from engine.timeline import Interval
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
+from tests.conftest import CELL, DATA, DRIVE_SCENES
 
-SCENES = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "scenes"
-DATA = Path(__file__).resolve().parent / "data"
+SCENES = DRIVE_SCENES
 LAYER_SCENES = ["l1_lid", "l2_internals", "l3_bottom", "full_teardown"]
 
 
 @pytest.fixture(scope="module")
 def cell() -> Cell:
-    return load_cell()
+    return load_cell(CELL)
 
 
 def run(pack: Pack, cell: Cell, scene: str | Scene, **settings: object) -> RunResult:
@@ -41,31 +42,31 @@ def _overlap_in_time(a: Interval, b: Interval) -> bool:
 
 
 @pytest.mark.parametrize("scene", LAYER_SCENES)
-def test_every_part_is_removed(hdd_pack: Pack, cell: Cell, scene: str) -> None:
-    result = run(hdd_pack, cell, scene)
+def test_every_part_is_removed(drive_pack: Pack, cell: Cell, scene: str) -> None:
+    result = run(drive_pack, cell, scene)
     assert result.complete, result.summary()
-    assert len(result.removed) == len(load_scene(SCENES / f"{scene}.yaml", hdd_pack).instances)
+    assert len(result.removed) == len(load_scene(SCENES / f"{scene}.yaml", drive_pack).instances)
 
 
 @pytest.mark.parametrize("scene", LAYER_SCENES)
-def test_no_arm_ever_does_two_things_at_once(hdd_pack: Pack, cell: Cell, scene: str) -> None:
-    result = run(hdd_pack, cell, scene)
+def test_no_arm_ever_does_two_things_at_once(drive_pack: Pack, cell: Cell, scene: str) -> None:
+    result = run(drive_pack, cell, scene)
     for arm in cell.arms:
         mine = sorted((i for i in result.intervals if i.arm == arm), key=lambda i: i.start)
         assert all(a.end <= b.start + 1e-9 for a, b in zip(mine, mine[1:])), arm
 
 
 @pytest.mark.parametrize("scene", LAYER_SCENES)
-def test_no_action_runs_on_an_arm_without_its_capability(hdd_pack: Pack, cell: Cell, scene: str) -> None:
-    result = run(hdd_pack, cell, scene)
+def test_no_action_runs_on_an_arm_without_its_capability(drive_pack: Pack, cell: Cell, scene: str) -> None:
+    result = run(drive_pack, cell, scene)
     assert result.intervals
     for interval in result.intervals:
         assert interval.capability in cell.arms[interval.arm].capabilities, interval
 
 
 @pytest.mark.parametrize("scene", LAYER_SCENES)
-def test_no_action_starts_before_its_predecessors_are_gone(hdd_pack: Pack, cell: Cell, scene: str) -> None:
-    result = run(hdd_pack, cell, scene)
+def test_no_action_starts_before_its_predecessors_are_gone(drive_pack: Pack, cell: Cell, scene: str) -> None:
+    result = run(drive_pack, cell, scene)
     by_part: dict[str, list[Interval]] = {}
     for interval in result.intervals:
         if interval.part is not None:
@@ -113,10 +114,10 @@ def _boxes_meet(a: tuple[list[float], list[float]], b: tuple[list[float], list[f
 
 
 @pytest.mark.parametrize("scene", [*LAYER_SCENES, "two_sites"])
-def test_concurrent_actions_never_share_workspace(hdd_pack: Pack, cell: Cell, scene: str) -> None:
+def test_concurrent_actions_never_share_workspace(drive_pack: Pack, cell: Cell, scene: str) -> None:
     path = DATA / f"{scene}.yaml" if scene == "two_sites" else SCENES / f"{scene}.yaml"
-    observed = {p.id: p for p in load_scene(path, hdd_pack).instances}
-    result = run(hdd_pack, cell, load_scene(path, hdd_pack))
+    observed = {p.id: p for p in load_scene(path, drive_pack).instances}
+    result = run(drive_pack, cell, load_scene(path, drive_pack))
     ops = [i for i in result.intervals if i.role is Role.OPERATE]
     assert ops and all(i.outcome == "success" for i in ops)
     concurrent = 0
@@ -124,8 +125,8 @@ def test_concurrent_actions_never_share_workspace(hdd_pack: Pack, cell: Cell, sc
         for b in ops:
             if a.arm < b.arm and _overlap_in_time(a, b):
                 concurrent += 1
-                assert not _boxes_meet(_swept_box(hdd_pack, cell, observed[a.part], a),  # type: ignore[index]
-                                       _swept_box(hdd_pack, cell, observed[b.part], b)), (a, b)  # type: ignore[index]
+                assert not _boxes_meet(_swept_box(drive_pack, cell, observed[a.part], a),  # type: ignore[index]
+                                       _swept_box(drive_pack, cell, observed[b.part], b)), (a, b)  # type: ignore[index]
     if scene == "two_sites":
         assert concurrent > 0  # the far actuator went while the holder screws came out
         near = next(i for i in ops if i.part == "near_actuator")
@@ -133,8 +134,8 @@ def test_concurrent_actions_never_share_workspace(hdd_pack: Pack, cell: Cell, sc
         assert near.start >= max(i.end for i in screws) - 1e-9  # too close to go while they did
 
 
-def test_a_held_unscrew_reserves_both_arms(hdd_pack: Pack, cell: Cell) -> None:
-    result = run(hdd_pack, cell, "l2_internals")
+def test_a_held_unscrew_reserves_both_arms(drive_pack: Pack, cell: Cell) -> None:
+    result = run(drive_pack, cell, "l2_internals")
     op = next(i for i in result.intervals if i.template == "unscrew_held")
     pieces = {i.role: i for i in result.intervals if i.held == op.action}
     assert set(pieces) == {Role.TAKE_HOLD, Role.HOLDING, Role.LET_GO}
@@ -145,9 +146,9 @@ def test_a_held_unscrew_reserves_both_arms(hdd_pack: Pack, cell: Cell) -> None:
     assert holding.end == pytest.approx(op.end) and release.start == pytest.approx(op.end)
 
 
-def test_failed_engagement_is_retried_with_the_next_offset_while_work_goes_on(hdd_pack: Pack,
+def test_failed_engagement_is_retried_with_the_next_offset_while_work_goes_on(drive_pack: Pack,
                                                                             cell: Cell) -> None:
-    result = run(hdd_pack, cell, "l1_lid",
+    result = run(drive_pack, cell, "l1_lid",
                  scripted={"screw_3/unscrew": ["failed_engagement", "failed_engagement"]})
     assert result.complete
     tries = [i for i in result.intervals if i.part == "screw_3" and i.template == "unscrew"]
@@ -156,14 +157,14 @@ def test_failed_engagement_is_retried_with_the_next_offset_while_work_goes_on(hd
         ("screw_3/unscrew#3", "success")]
     between = [i for i in result.intervals if tries[0].end <= i.start < tries[1].start]
     assert any(i.part != "screw_3" for i in between)  # other ready work ran before the retry
-    factory = ActionFactory(hdd_pack, cell.bins)
-    screw = next(p for p in load_scene(SCENES / "l1_lid.yaml", hdd_pack).instances if p.id == "screw_3")
-    first, second = (factory.resolve(hdd_pack.templates["unscrew"], screw, k) for k in (0, 1))
-    assert second.steps[0].pose[0] - first.steps[0].pose[0] == pytest.approx(0.0004)
+    factory = ActionFactory(drive_pack, cell.bins)
+    screw = next(p for p in load_scene(SCENES / "l1_lid.yaml", drive_pack).instances if p.id == "screw_3")
+    first, second = (factory.resolve(drive_pack.templates["unscrew"], screw, k) for k in (0, 1))
+    assert second.steps[0].pose[0] - first.steps[0].pose[0] == pytest.approx(0.0005)  # the drive: +0.5 mm in x
 
 
-def test_a_screw_that_never_engages_blocks_the_lid_and_ends_the_run(hdd_pack: Pack, cell: Cell) -> None:
-    result = run(hdd_pack, cell, "full_teardown", scripted={"screw_3/unscrew": ["failed_engagement"] * 4})
+def test_a_screw_that_never_engages_blocks_the_lid_and_ends_the_run(drive_pack: Pack, cell: Cell) -> None:
+    result = run(drive_pack, cell, "full_teardown", scripted={"screw_3/unscrew": ["failed_engagement"] * 4})
     assert not result.complete
     assert result.blocked == {"screw_3": "unscrew failed: failed_engagement on try 4 of 4"}
     assert result.waiting["lid"] == "waits for screw_3"
@@ -174,33 +175,33 @@ def test_a_screw_that_never_engages_blocks_the_lid_and_ends_the_run(hdd_pack: Pa
     assert "blocked  screw_3: unscrew failed: failed_engagement on try 4 of 4" in result.summary()
 
 
-def test_a_failure_outside_the_retry_policy_blocks_at_once(hdd_pack: Pack, cell: Cell) -> None:
+def test_a_failure_outside_the_retry_policy_blocks_at_once(drive_pack: Pack, cell: Cell) -> None:
     # the paper's resistance stop: the guarded lid lift meets a screw that still holds
-    result = run(hdd_pack, cell, "l1_lid", scripted={"lid/lift_cover": ["resistance_stop"]})
+    result = run(drive_pack, cell, "l1_lid", scripted={"lid/lift_cover": ["resistance_stop"]})
     assert result.blocked == {"lid": "lift_cover failed: resistance_stop on try 1 of 2"}
     assert [i.outcome for i in result.intervals if i.part == "lid"] == ["resistance_stop"]
 
 
-def test_a_slip_is_within_the_unscrew_retry_policy(hdd_pack: Pack, cell: Cell) -> None:
-    result = run(hdd_pack, cell, "l1_lid", scripted={"screw_2/unscrew": ["slip"]})
+def test_a_slip_is_within_the_unscrew_retry_policy(drive_pack: Pack, cell: Cell) -> None:
+    result = run(drive_pack, cell, "l1_lid", scripted={"screw_2/unscrew": ["slip"]})
     assert result.complete
     assert [i.outcome for i in result.intervals if i.template == "unscrew" and i.part == "screw_2"] == [
         "slip", "success"]
 
 
-def test_seeded_fault_rates_are_reproducible(hdd_pack: Pack, cell: Cell) -> None:
+def test_seeded_fault_rates_are_reproducible(drive_pack: Pack, cell: Cell) -> None:
     faults = FaultRates(failed_engagement=0.3)
-    first = run(hdd_pack, cell, "l2_internals", seed=7, faults=faults)
-    again = run(hdd_pack, cell, "l2_internals", seed=7, faults=faults)
-    other = run(hdd_pack, cell, "l2_internals", seed=8, faults=faults)
+    first = run(drive_pack, cell, "l2_internals", seed=7, faults=faults)
+    again = run(drive_pack, cell, "l2_internals", seed=7, faults=faults)
+    other = run(drive_pack, cell, "l2_internals", seed=8, faults=faults)
     assert first.intervals == again.intervals
     assert first.intervals != other.intervals
     assert any(i.outcome == "failed_engagement" for i in first.intervals)
 
 
 @pytest.mark.parametrize("scene", LAYER_SCENES)
-def test_quality_bound_is_below_the_makespan(hdd_pack: Pack, cell: Cell, scene: str) -> None:
-    result = run(hdd_pack, cell, scene)
+def test_quality_bound_is_below_the_makespan(drive_pack: Pack, cell: Cell, scene: str) -> None:
+    result = run(drive_pack, cell, scene)
     quality = measure_quality(result.intervals, result.edges, cell)
     assert quality.makespan == pytest.approx(result.makespan)
     assert 0 < quality.lower_bound <= quality.makespan + 1e-9
@@ -210,30 +211,31 @@ def test_quality_bound_is_below_the_makespan(hdd_pack: Pack, cell: Cell, scene: 
         assert quality.busy[arm] + quality.idle[arm] == pytest.approx(quality.makespan)
 
 
-def test_parts_revealed_during_the_run_are_scheduled_too(hdd_pack: Pack, cell: Cell) -> None:
-    internals = load_scene(SCENES / "l2_internals.yaml", hdd_pack).instances
-    result = run(hdd_pack, cell, "l1_lid", reveals={"lid/drop_cover": internals})
+def test_parts_revealed_during_the_run_are_scheduled_too(drive_pack: Pack, cell: Cell) -> None:
+    lid_layer = load_scene(SCENES / "l1_lid.yaml", drive_pack).instances
+    internals = load_scene(SCENES / "l2_internals.yaml", drive_pack).instances
+    result = run(drive_pack, cell, "l1_lid", reveals={"lid/drop_cover": internals})
     assert result.complete
-    assert len(result.removed) == 8 + len(internals)
+    assert set(result.removed) == {p.id for p in (*lid_layer, *internals)}
     lid_gone = max(i.end for i in result.intervals if i.part == "lid")
     assert all(i.start >= lid_gone for i in result.intervals if i.part in {p.id for p in internals})
     assert any(e.target == "platter" for e in result.edges)  # their edges were made when they appeared
 
 
-def _pack_variant(tmp_path: Path, old: str, new: str) -> Pack:
-    from engine.pack_loader import load_pack
-
-    source = (SCENES.parent / "pack.yaml").read_text()
-    assert source.count(old) == 1
-    folder = tmp_path / "variant"
-    folder.mkdir()
-    (folder / "pack.yaml").write_text(source.replace(old, new))
-    return load_pack(folder)
+def _with_actions(pack: Pack, label: str, actions: tuple[str, ...]) -> Pack:
+    """The pack with one label removed by other templates."""
+    changed = replace(pack.labels[label], actions=actions)
+    return replace(pack, labels=MappingProxyType({**pack.labels, label: changed}))
 
 
-def test_a_hold_on_a_later_action_starts_a_job_of_its_own(tmp_path: Path, cell: Cell) -> None:
-    pack = _pack_variant(tmp_path, "    layer: L1\n    actions: [unscrew, drop_screw]",
-                         "    layer: L1\n    actions: [unscrew, unscrew_held, drop_screw]")
+def _with_retry(pack: Pack, template: str, retry: RetryPolicy) -> Pack:
+    """The pack with one template retried by another policy."""
+    changed = replace(pack.templates[template], retry=retry)
+    return replace(pack, templates=MappingProxyType({**pack.templates, template: changed}))
+
+
+def test_a_hold_on_a_later_action_starts_a_job_of_its_own(drive_pack: Pack, cell: Cell) -> None:
+    pack = _with_actions(drive_pack, "screw", ("unscrew", "unscrew_held", "drop_screw"))
     result = run(pack, cell, "l1_lid")
     assert result.complete
     held = [i for i in result.intervals if i.part == "screw_1"]
@@ -242,10 +244,10 @@ def test_a_hold_on_a_later_action_starts_a_job_of_its_own(tmp_path: Path, cell: 
         (Role.HOLDING, "holding"), (Role.LET_GO, "unhold"), (Role.OPERATE, "drop_screw")]
 
 
-def test_a_failed_flip_is_retried_by_its_own_policy(tmp_path: Path, cell: Cell) -> None:
-    last_steps = "      - {primitive: place, offset: [0, 0, 0], speed: 0.05}\n      - {primitive: release, dwell: 0.5}\n"
-    pack = _pack_variant(tmp_path, last_steps,
-                         last_steps + "    retry: {tries: 2, on: [lost_suction], offsets: [[0.002, 0, 0]]}\n")
+def test_a_failed_flip_is_retried_by_its_own_policy(drive_pack: Pack, cell: Cell) -> None:
+    assert drive_pack.templates["flip_over"].retry.tries == 1
+    pack = _with_retry(drive_pack, "flip_over",
+                       RetryPolicy(tries=2, on=frozenset({"lost_suction"}), offsets=((0.002, 0.0, 0.0),)))
     result = run(pack, cell, "full_teardown", scripted={"device:top->bottom/flip_over": ["lost_suction"]})
     assert result.complete
     flips = [(i.action, i.outcome, i.from_side, i.to_side) for i in result.intervals if i.role is Role.REORIENT]
@@ -253,63 +255,63 @@ def test_a_failed_flip_is_retried_by_its_own_policy(tmp_path: Path, cell: Cell) 
                      ("device:top->bottom/flip_over#2", "success", "top", "bottom")]
 
 
-def test_a_flip_that_fails_for_good_ends_the_run_saying_why(hdd_pack: Pack, cell: Cell) -> None:
-    result = run(hdd_pack, cell, "full_teardown", scripted={"device:top->bottom/flip_over": ["lost_suction"]})
+def test_a_flip_that_fails_for_good_ends_the_run_saying_why(drive_pack: Pack, cell: Cell) -> None:
+    result = run(drive_pack, cell, "full_teardown", scripted={"device:top->bottom/flip_over": ["lost_suction"]})
     assert result.blocked == {"device:top->bottom": "flip_over failed: lost_suction on try 1 of 1"}
     assert result.waiting["pcb"] == ("on side 'bottom'; the device was not turned over "
                                      "(device:top->bottom)")
 
 
-def test_a_failed_grip_is_retried_and_reported_as_the_holds(hdd_pack: Pack, cell: Cell) -> None:
+def test_a_failed_grip_is_retried_and_reported_as_the_holds(drive_pack: Pack, cell: Cell) -> None:
     grip = "actuator_screw_1/unscrew_held/hold"
-    retried = run(hdd_pack, cell, "l2_internals", scripted={grip: ["lost_suction"]})
+    retried = run(drive_pack, cell, "l2_internals", scripted={grip: ["lost_suction"]})
     assert retried.complete
     assert [i.outcome for i in retried.intervals if i.action == grip] == ["lost_suction", "success"]
-    given_up = run(hdd_pack, cell, "l2_internals", scripted={grip: ["lost_suction"] * 4})
+    given_up = run(drive_pack, cell, "l2_internals", scripted={grip: ["lost_suction"] * 4})
     assert given_up.blocked == {"actuator_screw_1": "hold for unscrew_held failed: lost_suction, 4 times"}
 
 
-def test_a_scene_that_starts_on_a_side_with_no_way_back_says_so(hdd_pack: Pack, cell: Cell) -> None:
-    scene = load_scene(SCENES / "full_teardown.yaml", hdd_pack)
+def test_a_scene_that_starts_on_a_side_with_no_way_back_says_so(drive_pack: Pack, cell: Cell) -> None:
+    scene = load_scene(SCENES / "full_teardown.yaml", drive_pack)
     bottom_first = Scene(scene.instances, "bottom", scene.start)
-    result = run(hdd_pack, cell, bottom_first)
-    assert set(result.removed) == {"case", "pcb"} | {f"case_bottom_screw_{i}" for i in range(1, 6)}
-    assert result.blocked == {"device:bottom->top": "pack 'hdd_3_5' has no reorientation from 'bottom' to 'top'"}
+    result = run(drive_pack, cell, bottom_first)
+    assert set(result.removed) == {p.id for p in scene.instances if drive_pack.side_of(p.label) == "bottom"}
+    assert result.blocked == {"device:bottom->top": "pack 'test_drive' has no reorientation from 'bottom' to 'top'"}
     from engine.planner import plan_scene
 
-    plan = plan_scene(hdd_pack, bottom_first)
-    assert plan.unfinished["lid"] == "on side 'top'; pack 'hdd_3_5' has no reorientation from 'bottom' to 'top'"
+    plan = plan_scene(drive_pack, bottom_first)
+    assert plan.unfinished["lid"] == "on side 'top'; pack 'test_drive' has no reorientation from 'bottom' to 'top'"
 
 
-def test_scripts_reach_parts_named_by_default(hdd_pack: Pack, cell: Cell) -> None:
+def test_scripts_reach_parts_named_by_default(drive_pack: Pack, cell: Cell) -> None:
     from engine.scene import parse_scene
 
-    scene = parse_scene("egrap_scene: 1\ninstances:\n  - {label: screw, position: [0.0, 0.0, 0.027]}\n", hdd_pack)
-    result = run(hdd_pack, cell, scene, scripted={"screw#1/unscrew": ["failed_engagement"] * 4})
+    scene = parse_scene("egrap_scene: 1\ninstances:\n  - {label: screw, position: [0.0, 0.0, 0.027]}\n", drive_pack)
+    result = run(drive_pack, cell, scene, scripted={"screw#1/unscrew": ["failed_engagement"] * 4})
     assert result.blocked == {"screw#1": "unscrew failed: failed_engagement on try 4 of 4"}
 
 
-def test_a_part_revealed_on_the_other_side_waits_for_the_flip(hdd_pack: Pack, cell: Cell) -> None:
+def test_a_part_revealed_on_the_other_side_waits_for_the_flip(drive_pack: Pack, cell: Cell) -> None:
     underneath = PartInstance.make("hidden_screw", "case_bottom_screw", (0.0, 0.0, 0.028))
-    result = run(hdd_pack, cell, "l1_lid", reveals={"screw_1/drop_screw": [underneath]})
+    result = run(drive_pack, cell, "l1_lid", reveals={"screw_1/drop_screw": [underneath]})
     assert result.complete and "hidden_screw" in result.removed
     flip_end = next(i.end for i in result.intervals if i.role is Role.REORIENT)
     assert min(i.start for i in result.intervals if i.part == "hidden_screw") >= flip_end
 
 
-def test_a_part_no_arm_can_reach_is_reported(hdd_pack: Pack, cell: Cell) -> None:
+def test_a_part_no_arm_can_reach_is_reported(drive_pack: Pack, cell: Cell) -> None:
     far = Scene((PartInstance.make("far_screw", "screw", (2.5, 0.0, 0.027)),), "top")
-    result = run(hdd_pack, cell, far)
+    result = run(drive_pack, cell, far)
     assert result.waiting == {"far_screw": "out of reach of every arm with 'screwdriver'"}
 
 
-@pytest.mark.parametrize(("tie_breaks", "first"), [("[priority, short_move]", "loose_screw"),
-                                                   ("[priority, critical_path, short_move]", "chain_screw")])
-def test_the_packs_tie_breaks_order_the_schedule_as_they_order_the_plan(tmp_path: Path, cell: Cell,
-                                                                      tie_breaks: str, first: str) -> None:
+@pytest.mark.parametrize(("tie_breaks", "first"), [(("priority", "short_move"), "loose_screw"),
+                                                   (("priority", "critical_path", "short_move"), "chain_screw")])
+def test_the_packs_tie_breaks_order_the_schedule_as_they_order_the_plan(drive_pack: Pack, cell: Cell,
+                                                                      tie_breaks: tuple[str, ...], first: str) -> None:
     from engine.planner import plan_scene
 
-    pack = _pack_variant(tmp_path, "tie_breaks: [priority, short_move]", f"tie_breaks: {tie_breaks}")
+    pack = replace(drive_pack, tie_breaks=tie_breaks)
     scene = load_scene(DATA / "chain_or_near.yaml", pack)
     result = run(pack, cell, scene)
     screws = [i.part for i in sorted(result.intervals, key=lambda i: i.start) if i.template == "unscrew"]
@@ -317,19 +319,19 @@ def test_the_packs_tie_breaks_order_the_schedule_as_they_order_the_plan(tmp_path
     assert plan_scene(pack, scene, cell.bins).part_order[0] == first
 
 
-def test_without_short_move_ties_go_by_id_in_plan_and_schedule(tmp_path: Path, cell: Cell) -> None:
+def test_without_short_move_ties_go_by_id_in_plan_and_schedule(drive_pack: Pack, cell: Cell) -> None:
     from engine.planner import plan_scene
 
-    pack = _pack_variant(tmp_path, "tie_breaks: [priority, short_move]", "tie_breaks: [priority]")
+    pack = replace(drive_pack, tie_breaks=("priority",))
     scene = load_scene(SCENES / "l1_lid.yaml", pack)
     result = run(pack, cell, scene)
     screws = [i.part for i in sorted(result.intervals, key=lambda i: i.start) if i.template == "unscrew"]
-    assert screws == sorted(screws) == [f"screw_{k}" for k in range(1, 8)]
+    assert screws == sorted(p.id for p in scene.instances if p.label == "screw")
     assert plan_scene(pack, scene, cell.bins).part_order[:7] == screws
 
 
-def test_a_retry_goes_after_fresh_work_that_ties_on_the_packs_keys(hdd_pack: Pack, cell: Cell) -> None:
-    result = run(hdd_pack, cell, "l1_lid", scripted={"screw_1/unscrew": ["failed_engagement"]})
+def test_a_retry_goes_after_fresh_work_that_ties_on_the_packs_keys(drive_pack: Pack, cell: Cell) -> None:
+    result = run(drive_pack, cell, "l1_lid", scripted={"screw_1/unscrew": ["failed_engagement"]})
     unscrews = [i for i in sorted(result.intervals, key=lambda i: i.start) if i.template == "unscrew"]
     assert unscrews[0].part == "screw_1" and unscrews[0].outcome == "failed_engagement"
     assert unscrews[-1].part == "screw_1" and unscrews[-1].attempt == 1  # every fresh screw went first
@@ -374,14 +376,14 @@ def _progress():  # type: ignore[no-untyped-def]
     return _Progress()
 
 
-@pytest.mark.parametrize("tie_breaks", ["[priority, short_move]", "[priority, critical_path, short_move]",
-                                        "[critical_path, priority]"])
+@pytest.mark.parametrize("tie_breaks", [("priority", "short_move"), ("priority", "critical_path", "short_move"),
+                                        ("critical_path", "priority")])
 @pytest.mark.parametrize("seed", [1, 2])
-def test_the_indexed_decision_equals_sorting_every_candidate(tmp_path: Path, cell: Cell, tie_breaks: str,
-                                                             seed: int) -> None:
+def test_the_indexed_decision_equals_sorting_every_candidate(drive_pack: Pack, cell: Cell,
+                                                             tie_breaks: tuple[str, ...], seed: int) -> None:
     from benchmarks._synthetic import synthetic_scene
 
-    pack = _pack_variant(tmp_path, "tie_breaks: [priority, short_move]", f"tie_breaks: {tie_breaks}")
+    pack = replace(drive_pack, tie_breaks=tie_breaks)
     faults = FaultRates(failed_engagement=0.2, slip=0.1, lost_suction=0.2)
     internals = load_scene(SCENES / "l2_internals.yaml", pack)
     platter = next(p for p in internals.instances if p.label == "platter")

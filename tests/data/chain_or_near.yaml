@@ -1,8 +1,8 @@
 # yaml-language-server: $schema=../../device_packs/schema/scene.schema.json
-# Two hdd_3_5 screws of one priority: one near the tooling arm that holds nothing, one farther
+# Two test-drive (tests/data/drive) screws of one priority: one near the tooling arm that holds nothing, one farther
 # away that starts a chain of three parts (screw -> platter holder -> platter).
 egrap_scene: 1
-pack: hdd_3_5
+pack: test_drive
 side: top
 start: [0.0, -0.25, 0.20]
 instances:

@@ -1,8 +1,8 @@
 # yaml-language-server: $schema=../../device_packs/schema/scene.schema.json
-# hdd_3_5 parts at two sites: a platter holder and its screws (tooling work), a loose actuator
+# Test-drive (tests/data/drive) parts at two sites: a platter holder and its screws (tooling work), a loose actuator
 # beside them and one well away (vacuum work the other arm can do meanwhile).
 egrap_scene: 1
-pack: hdd_3_5
+pack: test_drive
 side: top
 start: [0.0, -0.25, 0.20]
 instances:
