@@ -7,10 +7,10 @@ from pathlib import Path
 from engine.folder_check import check_pack_folder
 from engine.pack_model import Pack
 from engine.pack_tests import run_test_file
-from tests.conftest import DATA
+from tests.conftest import DRIVE_SCENES
 
 HEAD = "egrap_pack_test: 1\ntests:\n"
-LID_SCENE = (DATA.parent.parent / "device_packs" / "hdd_3_5" / "scenes" / "l1_lid.yaml")
+LID_SCENE = DRIVE_SCENES / "l1_lid.yaml"  # the test drive's lid and its seven screws
 
 
 def _validate_tests(pack: Pack, tmp_path: Path, text: str) -> list[str]:
@@ -22,8 +22,8 @@ def _validate_tests(pack: Pack, tmp_path: Path, text: str) -> list[str]:
     return [p.format().removeprefix("t.yaml:") for p in results["t.yaml"]]
 
 
-def test_ids_the_scene_never_has_are_unknown_to_validate(hdd_pack: Pack, tmp_path: Path) -> None:
-    found = _validate_tests(hdd_pack, tmp_path, (
+def test_ids_the_scene_never_has_are_unknown_to_validate(drive_pack: Pack, tmp_path: Path) -> None:
+    found = _validate_tests(drive_pack, tmp_path, (
         "  - name: slips\n"
         "    scene: ../scenes/l1_lid.yaml\n"
         "    expect: {edges: [screw_9 -> lid], ready: [scerw_2], actions: {lid: [lift_cover]}}\n"
@@ -42,8 +42,8 @@ def test_ids_the_scene_never_has_are_unknown_to_validate(hdd_pack: Pack, tmp_pat
     ]
 
 
-def test_inline_instances_and_reorientation_steps_are_known_ids(hdd_pack: Pack, tmp_path: Path) -> None:
-    found = _validate_tests(hdd_pack, tmp_path, (
+def test_inline_instances_and_reorientation_steps_are_known_ids(drive_pack: Pack, tmp_path: Path) -> None:
+    found = _validate_tests(drive_pack, tmp_path, (
         "  - name: inline\n"
         "    instances: [{label: screw, position: [0, 0, 0.027]}, {label: pcb, position: [0, 0, 0.01], "
         "footprint: {extent: [0.1, 0.07]}}]\n"
@@ -52,7 +52,7 @@ def test_inline_instances_and_reorientation_steps_are_known_ids(hdd_pack: Pack, 
                      "did you mean 'pcb#1'?"]
 
 
-def test_events_without_expect_only_have_to_apply(hdd_pack: Pack, tmp_path: Path) -> None:
+def test_events_without_expect_only_have_to_apply(drive_pack: Pack, tmp_path: Path) -> None:
     text = ("  - name: remove the screws, then look\n"
             "    scene: ../scenes/l1_lid.yaml\n"
             "    then:\n"
@@ -65,15 +65,15 @@ def test_events_without_expect_only_have_to_apply(hdd_pack: Pack, tmp_path: Path
             "      - block: [lid]\n"
             "      - remove: [lid]\n"
             "      - remove: [lid]\n")
-    found = _validate_tests(hdd_pack, tmp_path, text)
+    found = _validate_tests(drive_pack, tmp_path, text)
     assert found == ["14:18: tests[1].then[2].remove[0]: unknown id 'lid': was removed by an earlier event"]
-    passed, failed = run_test_file(hdd_pack, tmp_path / "tests" / "t.yaml", "t.yaml")
+    passed, failed = run_test_file(drive_pack, tmp_path / "tests" / "t.yaml", "t.yaml")
     assert passed.passed
     assert [f.where for f in failed.failures] == ["t.yaml:14:9: tests[1].then[2]"]
 
 
-def test_a_test_with_neither_expect_nor_then_is_refused(hdd_pack: Pack, tmp_path: Path) -> None:
-    found = _validate_tests(hdd_pack, tmp_path, "  - name: nothing\n    scene: ../scenes/l1_lid.yaml\n"
+def test_a_test_with_neither_expect_nor_then_is_refused(drive_pack: Pack, tmp_path: Path) -> None:
+    found = _validate_tests(drive_pack, tmp_path, "  - name: nothing\n    scene: ../scenes/l1_lid.yaml\n"
                                                 "    then: [{}]\n  - name: idle\n    scene: ../scenes/l1_lid.yaml\n")
     assert found == ["5:12: tests[0].then[0]: needs at least one of: add, block, drop, expect, remove",
                      "6:5: tests[1]: needs 'expect' or 'then'"]
