@@ -17,8 +17,8 @@ from engine.scene import PartInstance
 from executors.kinematic import KinematicExecutor, KinematicSettings
 from executors.kinematic.executor import move_time
 from executors.registry import ENTRY_POINT_GROUP, load_registry
-from tests.plugin_samples import DryRunExecutor
 from tests.conftest import CELL, DRIVE, egrap
+from tests.plugin_samples import DryRunExecutor
 
 
 def _location(text: str, after: str, value: str) -> str:
@@ -78,7 +78,7 @@ def test_move_time_follows_a_trapezoid_then_a_triangle() -> None:
 SCREW = PartInstance.make("s1", "screw", (0.0, 0.0, 0.027))
 
 
-def _screw_action(pack: Pack):  # noqa: ANN202
+def _screw_action(pack: Pack):
     graph = PartGraph(pack)
     graph.add([SCREW])
     return ActionFactory(pack, load_cell(CELL).bins).for_part(graph, "s1")[0]

@@ -1,8 +1,8 @@
 """Packs, scenes, cells and pack tests are read the same way: limits, version key, then shape."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import pytest
 
@@ -28,7 +28,7 @@ def _problems(read: Callable[[Path], object], file: Path) -> list[str]:
 def _readers(pack: Pack) -> dict[str, tuple[str, str, Callable[[Path], object]]]:
     """kind -> (version key, a valid file's text, the loader the CLI uses)."""
     return {
-        "pack": ("egrap_pack", MINIMAL_PACK.read_text(), lambda f: load_pack(f)),
+        "pack": ("egrap_pack", MINIMAL_PACK.read_text(), load_pack),
         "scene": ("egrap_scene", SCENE, lambda f: load_scene(f, pack)),
         "cell": ("egrap_cell", CELL, lambda f: load_cell(f, display_name=str(f))),
         "pack test": ("egrap_pack_test", PACK_TEST, lambda f: load_test_document(f, str(f))),
@@ -57,8 +57,8 @@ def test_every_kind_of_file_checks_its_version_the_same_way(hdd_pack: Pack, tmp_
 def test_a_misplaced_version_key_and_shape_problems_come_out_together(hdd_pack: Pack, tmp_path: Path,
                                                                       kind: str) -> None:
     key, text, read = _readers(hdd_pack)[kind]
-    lines = [l for l in text.splitlines() if l != f"{key}: 1"]
-    first = next(i for i, l in enumerate(lines) if l and not l.startswith("#"))
+    lines = [line for line in text.splitlines() if line != f"{key}: 1"]
+    first = next(i for i, line in enumerate(lines) if line and not line.startswith("#"))
     lines[first:first] = ["surplus: 1"]
     file = tmp_path / "file.yaml"
     file.write_text("\n".join(lines) + f"\n{key}: 1\n")

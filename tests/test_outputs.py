@@ -102,7 +102,8 @@ def test_one_file_by_two_names_is_still_one_path(tmp_path: Path) -> None:
 
 
 def test_an_output_may_not_replace_the_scene_or_the_pack(tmp_path: Path) -> None:
-    scene = _scene(tmp_path, "\n  - {id: s, label: screw, position: [0, 0, 0.027], footprint: {extent: [0.006, 0.006]}}")
+    scene = _scene(tmp_path, "\n  - {id: s, label: screw, position: [0, 0, 0.027], "
+                             "footprint: {extent: [0.006, 0.006]}}")
     before = scene.read_text()
     result = egrap("plan", "--pack", "hdd_3_5", "--scene", str(scene), "--timeline", str(scene), cwd=tmp_path)
     assert result.returncode == 2

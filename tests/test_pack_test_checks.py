@@ -33,9 +33,12 @@ def test_ids_the_scene_never_has_are_unknown_to_validate(drive_pack: Pack, tmp_p
         "        add: [{id: screw_8, label: screw, position: [0, 0, 0.027]}]\n"
         "        expect: {not_ready: [screw_8, lidd], order_before: [[screw_1, lid]]}\n"))
     assert found == [
-        "5:22: tests[0].expect.edges[0]: unknown id 'screw_9': the test's scene has no such part; did you mean 'screw_7'?",
-        "5:47: tests[0].expect.ready[0]: unknown id 'scerw_2': the test's scene has no such part; did you mean 'screw_2'?",
-        "7:27: tests[0].then[0].remove[1]: unknown id 'screw_77': the test's scene has no such part; did you mean 'screw_7'?",
+        "5:22: tests[0].expect.edges[0]: unknown id 'screw_9': the test's scene has no such part; "
+        "did you mean 'screw_7'?",
+        "5:47: tests[0].expect.ready[0]: unknown id 'scerw_2': the test's scene has no such part; "
+        "did you mean 'screw_2'?",
+        "7:27: tests[0].then[0].remove[1]: unknown id 'screw_77': the test's scene has no such part; "
+        "did you mean 'screw_7'?",
         "8:16: tests[0].then[1].drop[0]: unknown id 'screw_1': was removed by an earlier event",
         "10:39: tests[0].then[1].expect.not_ready[1]: unknown id 'lidd': the test's scene has no such part; "
         "did you mean 'lid'?",

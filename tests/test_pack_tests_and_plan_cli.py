@@ -108,7 +108,8 @@ def test_a_pack_test_with_a_missing_scene_or_side_fails_without_a_traceback(tmp_
     assert ("drive_copy/tests/lost.yaml:4:12: tests[0].scene: no such scene file '../scenes/l1_lidd.yaml'"
             in result.stdout)
     validated = egrap("validate", str(folder), cwd=tmp_path)
-    assert "tests[0].scene: no such scene file '../scenes/l1_lidd.yaml'; did you mean 'l1_lid.yaml'?" in validated.stdout
+    assert ("tests[0].scene: no such scene file '../scenes/l1_lidd.yaml'; did you mean 'l1_lid.yaml'?"
+            in validated.stdout)
 
 
 def test_a_blocked_part_is_left_out_of_the_planned_order(tmp_path: Path) -> None:

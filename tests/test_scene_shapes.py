@@ -105,7 +105,7 @@ def test_the_live_graph_refuses_a_host_without_an_outline_and_adds_nothing(drive
 
 def test_the_covering_part_of_a_covers_rule_needs_an_outline_the_covered_one_not(drive_pack: Pack) -> None:
     graph = PartGraph(drive_pack)
-    with pytest.raises(InvalidPartError, match="part 'holder' \\(platter_holder\\) has no area.*"
+    with pytest.raises(InvalidPartError, match=r"part 'holder' \(platter_holder\) has no area.*"
                                                "'holder_clamps_platter' \\(covers\\) tests which parts its "
                                                "footprint lies over"):
         graph.add([P("holder", "platter_holder", (0, 0, 0.02), (0.0, 0.03))])

@@ -1,6 +1,7 @@
 """The dual-arm run on the test drive's scenes (tests/data/drive), checked on the timeline itself."""
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 from types import MappingProxyType
@@ -8,11 +9,11 @@ from types import MappingProxyType
 import pytest
 
 from engine.actions import ActionFactory
-from engine.roles import Role
 from engine.cell import Cell, load_cell
 from engine.geometry import add, rotate
 from engine.pack_model import Pack, RetryPolicy
 from engine.quality import measure_quality
+from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
 from engine.sequencer import remaining_work
@@ -53,7 +54,7 @@ def test_no_arm_ever_does_two_things_at_once(drive_pack: Pack, cell: Cell, scene
     result = run(drive_pack, cell, scene)
     for arm in cell.arms:
         mine = sorted((i for i in result.intervals if i.arm == arm), key=lambda i: i.start)
-        assert all(a.end <= b.start + 1e-9 for a, b in zip(mine, mine[1:])), arm
+        assert all(a.end <= b.start + 1e-9 for a, b in itertools.pairwise(mine)), arm
 
 
 @pytest.mark.parametrize("scene", LAYER_SCENES)

@@ -18,7 +18,6 @@ from engine.sequencer import OrderingPolicy, Sequencer
 from engine.sides import side_problem
 from engine.spatial import PointGrid
 from engine.tour import nearest_neighbour, path_length, short_tour, two_opt
-
 from tests.conftest import DRIVE_SCENES, REPO
 
 SHIPPED_SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
@@ -222,5 +221,6 @@ def test_a_retry_policy_retries_its_reasons_while_tries_remain() -> None:
 
 def test_one_side_check_names_the_sides(drive_pack: Pack) -> None:
     assert side_problem(drive_pack, "top") is None
-    assert side_problem(drive_pack, "botom") == ("side 'botom' is not a side of pack 'test_drive' (sides: top, bottom); "
+    assert side_problem(drive_pack, "botom") == ("side 'botom' is not a side of pack 'test_drive' "
+                                                 "(sides: top, bottom); "
                                                "did you mean 'bottom'?")

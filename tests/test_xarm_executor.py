@@ -2,6 +2,7 @@
 both arms at once, every injected fault stopping both arms, the CLI check and dry run."""
 from __future__ import annotations
 
+import itertools
 import time
 from pathlib import Path
 
@@ -10,13 +11,12 @@ from typer.testing import CliRunner
 
 from engine.cell import Cell, load_cell
 from engine.errors import EgrapError
-from engine.executor import FailureReason
+from engine.executor import ExecutorStopped, FailureReason
 from engine.pack_loader import load_pack
 from engine.scene import load_scene
 from engine.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.registry import load_registry
-from engine.executor import ExecutorStopped
 from executors.xarm import XArmExecutor
 from executors.xarm.dry_run import dry_run_executor
 from executors.xarm.fake import FakeWorld, FakeXArm
@@ -70,7 +70,7 @@ def test_safety_steps_run_in_order_before_any_motion(pack, cell, scene) -> None:
         assert tooling[:len(SAFETY_ORDER)] == SAFETY_ORDER
         assert tooling[len(SAFETY_ORDER):] == ["set_ft_sensor_enable", "get_state", "get_position"]
         manipulation = calls_of(world, "manipulation")  # joint-current force sensing: no F/T sensor
-        assert manipulation == SAFETY_ORDER + ["get_state", "get_position"]
+        assert manipulation == [*SAFETY_ORDER, "get_state", "get_position"]
     offsets = [c for c in world.calls if c.name == "set_tcp_offset"]
     assert offsets[0].args == ([0, 0, 140, 0, 0, 0],) and offsets[0].kwargs["is_radian"] is False
     loads = [c for c in world.calls if c.name == "set_tcp_load"]
@@ -170,7 +170,7 @@ def test_both_arms_run_at_once_and_outcomes_come_in_completion_order(pack, cell,
     assert first.started_at + first.duration <= second.started_at + second.duration
     assert elapsed < first.duration + second.duration  # they overlapped
     arms_in_order = [c.arm for c in world.calls[first_motion(world):]]
-    switches = sum(1 for a, b in zip(arms_in_order, arms_in_order[1:]) if a != b)
+    switches = sum(1 for a, b in itertools.pairwise(arms_in_order) if a != b)
     assert switches > 2  # the two arms' calls interleave
 
 
@@ -238,7 +238,7 @@ def test_a_stuck_lid_is_a_resistance_stop_put_back_and_let_go(pack, cell, scene)
 
 
 def test_a_slipping_driver_is_reported_by_its_alarm_input(pack, cell, scene) -> None:
-    executor, world = dry_run_executor(pack, scene, injections=[("tooling", "slip", 0)])
+    executor, _world = dry_run_executor(pack, scene, injections=[("tooling", "slip", 0)])
     screw, _ = _two_actions(pack, cell, scene, executor)
     with executor:
         executor.setup(cell)
@@ -252,7 +252,7 @@ def test_the_watchdog_stops_both_arms_when_a_call_stalls(pack, scene, tmp_path: 
     quick = tmp_path / "cell.yaml"
     quick.write_text(text)
     cell = load_cell(quick)
-    executor, world = dry_run_executor(pack, scene, injections=[("tooling", "stall", 0)])
+    executor, _world = dry_run_executor(pack, scene, injections=[("tooling", "stall", 0)])
     screw, _ = _two_actions(pack, cell, scene, executor)
     with executor:
         executor.setup(cell)
@@ -266,11 +266,10 @@ def test_the_watchdog_stops_both_arms_when_a_call_stalls(pack, scene, tmp_path: 
 
 def test_ctrl_c_stops_both_arms(pack, cell, scene) -> None:
     executor, world = dry_run_executor(pack, scene)
-    with pytest.raises(KeyboardInterrupt):
-        with executor:
-            executor.setup(cell)
-            executor.load_device(pack, scene.instances)
-            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt), executor:
+        executor.setup(cell)
+        executor.load_device(pack, scene.instances)
+        raise KeyboardInterrupt
     assert executor.stop_reason == "interrupted (Ctrl-C)"
     assert set(executor.stops) == {"tooling", "manipulation"}
     executor.shutdown()  # twice is safe
@@ -282,7 +281,7 @@ def test_a_lost_connection_while_idle_is_seen_by_the_watchdog(pack, scene, tmp_p
     cell_file = tmp_path / "cell.yaml"
     cell_file.write_text(text)
     cell = load_cell(cell_file)
-    executor, world = dry_run_executor(pack, scene)
+    executor, _world = dry_run_executor(pack, scene)
     with executor:
         executor.setup(cell)
         executor.load_device(pack, scene.instances)
