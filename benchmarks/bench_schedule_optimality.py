@@ -48,7 +48,7 @@ import statistics
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from graphlib import TopologicalSorter
 from typing import Any
 
@@ -199,6 +199,19 @@ def sole_arms(cell: Cell) -> dict[str, str]:
     return {c: arms[0] for c, arms in shared.items()}
 
 
+def _carried_on(op: Task, release: Interval, chain: list[Interval], tasks: dict[str, Task]) -> Task:
+    """The scheduler lets go once the operating arm has moved off the part (its next action of
+    the job has ended): model the operation and that next action as one task the hold wraps."""
+    if release.start - (op.start + op.duration) <= TOLERANCE:
+        return op
+    nxt = next((i for i in chain if abs(i.start - (op.start + op.duration)) <= TOLERANCE and i.arm == op.arm), None)
+    if nxt is None or abs(release.start - nxt.end) > TOLERANCE:
+        return op
+    chain.remove(nxt)
+    carried = tasks.pop(nxt.action)
+    return replace(op, duration=op.duration + carried.duration, boxes=op.boxes + carried.boxes)
+
+
 def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> RunResult:
     """One run with sequence-independent durations (no travel from the previous pose)."""
     executor = KinematicExecutor(KinematicSettings(include_travel=False))
@@ -258,6 +271,7 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
         op, take, release = tasks[operation], got[Role.TAKE_HOLD], got[Role.LET_GO]
         if arm_of[take.capability] != take.arm or take.arm == op.arm:
             raise RuntimeError(f"{operation}: held by {take.arm}, which the model cannot reproduce")
+        op = tasks[operation] = _carried_on(op, release, chains[op.part], tasks)  # type: ignore[index]
         if abs(take.end - op.start) > TOLERANCE or abs(release.start - op.end) > TOLERANCE:
             raise RuntimeError(f"{operation}: the hold does not wrap the operation as modelled")
         boxes = action_boxes(factory.hold_pair(resolved[operation]), cell.arms[take.arm].tool, cell.margin)

@@ -18,6 +18,7 @@ from egrap.validation import validate_target
 from egrap.xarm_cli import app as xarm_app
 from engine.atomic_file import write_text_atomic
 from engine.cell import DEFAULT_CELL, load_cell, locate_cell
+from engine.device_model_check import MODELS_DIR
 from engine.errors import EgrapError, InvalidInputError, UsageError
 from engine.folder_check import SCENES_DIR
 from engine.pack_loader import load_pack, locate_pack
@@ -27,6 +28,9 @@ from engine.scene import load_scene
 from engine.suggest import did_you_mean
 from engine.yaml_source import display_path
 from executors.registry import ExecutorRegistry, load_registry
+from executors.sim import DEFAULT_DEVICE
+from sim.ground_truth import ground_truth_scene
+from sim.model import load_device_model
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_UNEXPECTED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 DEFAULT_EXECUTOR = "kinematic"
@@ -64,8 +68,10 @@ def validate(
 @app.command()
 def plan(
     pack: str = typer.Option(..., "--pack", help="Pack folder, pack.yaml or bundled pack name."),
-    scene: str = typer.Option(..., "--scene", help="Scene file (YAML or JSON), or the name of one "
-                                                    "of the pack's scenes (e.g. full_teardown)."),
+    scene: str | None = typer.Option(None, "--scene", help="Scene file (YAML or JSON), or the name of one "
+                                                           "of the pack's scenes (e.g. full_teardown); with "
+                                                           "--executor sim, leave it out to plan the device "
+                                                           "model's ground truth."),
     json_out: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
     dot: Path | None = typer.Option(None, "--dot", help="Also write the part graph as Graphviz DOT."),
     cell: str = typer.Option(DEFAULT_CELL, "--cell", help="Cell file or bundled cell name (bin poses, arms)."),
@@ -76,26 +82,42 @@ def plan(
     executor: str | None = typer.Option(None, "--executor", help="Executor that runs the schedule "
                                                                    f"(default: {DEFAULT_EXECUTOR})."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the simulated faults (kinematic)."),
-    fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. "
-                                                        "failed_engagement=0.1 (kinematic; repeatable)."),
+    fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. failed_engagement=0.1 "
+                                                        "(kinematic) or vacuum_leak=0.2 (sim); repeatable."),
+    device: str | None = typer.Option(None, "--device", help="Device model the sim builds (sim executor; "
+                                                               f"default {DEFAULT_DEVICE})."),
+    gui: bool = typer.Option(False, "--gui", help="Open the sim's window (sim executor)."),
 ) -> None:
     """Plan a scene offline: nodes, edges with their rules, ready set, order and actions;
     with --schedule, run it on the cell's two arms and report the schedule's quality."""
     scheduling = schedule or gantt is not None or timeline is not None
     _refuse_unscheduled_options(scheduling, {"--executor": executor is not None, "--seed": seed is not None,
-                                             "--fault": bool(fault)})
+                                             "--fault": bool(fault), "--device": device is not None,
+                                             "--gui": gui})
     registry = _registry()
-    options = {"seed": seed, "faults": fault}
+    backend = executor or DEFAULT_EXECUTOR
+    options: dict[str, object] = {"seed": seed, "faults": fault}
+    options.update({"device": device} if device is not None else {})
+    options.update({"gui": gui} if gui else {})
     if scheduling:  # an unknown executor or a bad option is refused before any work, like bad paths
-        registry.get(executor or DEFAULT_EXECUTOR).from_options(options)
-    pack_file, scene_file = locate_pack(pack), locate_scene(pack, scene)
+        registry.get(backend).from_options(options)
+    if scene is None and backend != "sim":
+        raise UsageError("--scene is needed (a scene file or one of the pack's scenes), unless the sim "
+                         "executor plans its device model's ground truth (--schedule --executor sim)")
+    pack_file = locate_pack(pack)
+    scene_file = locate_scene(pack, scene) if scene is not None else None
     check_outputs({"--dot": dot, "--gantt": gantt, "--timeline": timeline},
-                  {"pack": pack_file, "scene": scene_file, "cell": locate_cell(cell)},
+                  {"pack": pack_file, "cell": locate_cell(cell), **({"scene": scene_file} if scene_file else {})},
                   {"the pack's scenes": pack_file.parent / SCENES_DIR,
-                   "the pack's tests": pack_file.parent / "tests"})
+                   "the pack's tests": pack_file.parent / "tests",
+                   "the pack's device models": pack_file.parent / MODELS_DIR})
     the_pack = load_pack(pack, registry.primitives())
-    observed = load_scene(scene_file, the_pack, display_name=display_path(scene_file))
     the_cell = load_cell(cell)
+    if scene_file is not None:
+        observed = load_scene(scene_file, the_pack, display_name=display_path(scene_file))
+    else:
+        observed = ground_truth_scene(load_device_model(device or DEFAULT_DEVICE, the_pack), the_pack, the_cell)
+        typer.echo(f"scene: {observed.source}", err=True)
     result = plan_scene(the_pack, observed, the_cell.bins)
     if not json_out:  # the plan shows while the schedule runs
         typer.echo(plan_as_text(result, the_pack))

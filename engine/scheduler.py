@@ -65,6 +65,7 @@ class _Job:
     holder: str | None = None         # the arm holding for the first action, if it needs a hold
     let_go: Action | None = None      # the holder's release
     held_since: float | None = None   # when the holder had taken hold
+    let_go_sent: bool = False          # the holder was told to let go
 
 
 Group = tuple[tuple[int, ...], int, str]  # (OrderingPolicy.part_key, try, template of the next job)
@@ -294,7 +295,8 @@ class Scheduler:
         return _travel(self.arms[arm].base, target) <= self.arms[arm].reach
 
     def _boxes(self, arm: str, actions: Iterable[Action]) -> tuple[Box, ...]:
-        return action_boxes(tuple(actions), self.arms[arm].tool, self.cell.margin)
+        """The space ``arm`` sweeps doing ``actions`` from where it is now, transit included."""
+        return action_boxes(tuple(actions), self.arms[arm].tool, self.cell.margin, self.pose[arm])
 
     def _decide(self, free: list[str]) -> list[_Start]:
         """The best jobs, one per arm, whose workspaces stay clear of every running job."""
@@ -385,9 +387,10 @@ class Scheduler:
             return True
         job = self.running[arm]
         job.outcomes.append((action, outcome))
-        if job.holder is not None and len(job.outcomes) == 1:  # the hold was for this action only
-            self._let_go(job)
-        if outcome.success and len(job.outcomes) < len(job.actions) and self.stopped is None:
+        more = outcome.success and len(job.outcomes) < len(job.actions) and self.stopped is None
+        if job.holder is not None and not job.let_go_sent and (len(job.outcomes) > 1 or not more):
+            self._let_go(job)  # the operating arm has moved off the part (or stops here): let go
+        if more:
             self._launch(arm, job.actions[len(job.outcomes)])
             return False
         self._finish(arm)
@@ -397,6 +400,7 @@ class Scheduler:
         """Record the holding interval (if the hold was taken), then let go."""
         holder, let_go = job.holder, job.let_go
         assert holder is not None and let_go is not None  # only a held job lets go
+        job.let_go_sent = True
         if job.held_since is not None and self.now > job.held_since:
             self.intervals.append(Interval.holding(holder, job.actions[0], job.held_since, self.now))
         if self.stopped is None:

@@ -1,4 +1,7 @@
-"""Workspaces: the boxes an action's tool poses sweep, grown by the tool and the safety margin."""
+"""Workspaces: the boxes an action's tool poses sweep, grown by the tool and the safety margin.
+
+Each box also covers where the tool comes from (the previous action's last pose, or the arm's
+pose when the job starts): the straight transit between two poses lies inside their box."""
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
@@ -18,13 +21,18 @@ class Box:
         return all(self.lo[i] < other.hi[i] and other.lo[i] < self.hi[i] for i in range(3))
 
 
-def action_boxes(actions: Sequence[Action], tool: Tool, margin: float) -> tuple[Box, ...]:
-    """One box per action: its step poses, widened by the tool radius and raised by its length."""
+def action_boxes(actions: Sequence[Action], tool: Tool, margin: float,
+                 start: Vec3 | None = None) -> tuple[Box, ...]:
+    """One box per action: its step poses and the pose the tool comes from (``start`` for the
+    first), widened by the tool radius and raised by its length."""
     boxes = []
     grow = tool.radius + margin
+    came_from = start
     for action in actions:
         poses = [s.pose for s in action.steps if s.pose is not None] or [action.target]
-        xs, ys, zs = zip(*poses, strict=True)
+        swept = poses if came_from is None else [came_from, *poses]
+        came_from = poses[-1]
+        xs, ys, zs = zip(*swept, strict=True)
         boxes.append(Box((min(xs) - grow, min(ys) - grow, min(zs) - margin),
                          (max(xs) + grow, max(ys) + grow, max(zs) + tool.length + margin)))
     return tuple(boxes)

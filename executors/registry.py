@@ -13,10 +13,11 @@ from engine.errors import UsageError
 from engine.executor import Executor
 from engine.suggest import did_you_mean
 from executors.kinematic import KinematicExecutor
+from executors.sim import SimExecutor
 from executors.xarm import XArmExecutor
 
 ENTRY_POINT_GROUP = "egrap.executors"
-BUILTIN: dict[str, type[Executor]] = {"kinematic": KinematicExecutor, "xarm": XArmExecutor}
+BUILTIN: dict[str, type[Executor]] = {"kinematic": KinematicExecutor, "sim": SimExecutor, "xarm": XArmExecutor}
 
 
 @dataclass

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as pb
+from sim.bullet import pb
 
 from engine.geometry import Vec3
 from sim.materials import BIN, FIXTURE, MATERIALS, Material

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as pb
+from sim.bullet import pb
 
 from sim.poses import frame_looking
 

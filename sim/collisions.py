@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-import pybullet as pb
+from sim.bullet import pb
 
 from sim.events import Contact
 

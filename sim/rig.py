@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
+from sim.bullet import pb
 
 from engine.cell import Arm
 from engine.geometry import Vec3

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
-import pybullet as pb
+from sim.bullet import pb
 
 from engine.actions import Action, ResolvedStep
 from engine.roles import Role

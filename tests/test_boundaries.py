@@ -13,7 +13,7 @@ THIRD_PARTY = {
     "executors": {"yaml", "networkx", "numpy", "xarm"},
     "sim": {"pybullet", "numpy"},
 }
-OWN = {"engine": {"engine"}, "executors": {"engine", "executors"}, "sim": {"engine", "sim"}}
+OWN = {"engine": {"engine"}, "executors": {"engine", "executors", "sim"}, "sim": {"engine", "sim"}}
 
 
 def _imports(file: Path) -> set[str]:

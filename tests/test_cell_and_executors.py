@@ -226,7 +226,7 @@ def test_registry_reports_broken_and_duplicate_plugins() -> None:
         EntryPoint("odd", "tests.plugin_samples:NOT_AN_EXECUTOR", ENTRY_POINT_GROUP),
     ]
     registry = load_registry(plugins)
-    assert sorted(registry.executors) == ["dry_run", "kinematic", "xarm"]
+    assert sorted(registry.executors) == ["dry_run", "kinematic", "sim", "xarm"]
     assert registry.get("kinematic") is KinematicExecutor
     assert registry.problems[0] == ("executor 'kinematic' from plugin tests.plugin_samples:DryRunExecutor is "
                                     "ignored: the name is already taken by built-in")

@@ -144,7 +144,10 @@ def test_a_held_unscrew_reserves_both_arms(drive_pack: Pack, cell: Cell) -> None
     assert all(i.part == op.part and i.category == "hold" for i in pieces.values())
     assert holding.arm == take.arm == release.arm == "manipulation" and op.arm == "tooling"
     assert take.end == pytest.approx(op.start) and holding.start == pytest.approx(op.start)
-    assert holding.end == pytest.approx(op.end) and release.start == pytest.approx(op.end)
+    # the holder lets go once the operating arm has moved off the part: its next action has ended
+    moved_off = next(i for i in result.intervals if i.arm == op.arm and i.start == pytest.approx(op.end))
+    assert moved_off.part == op.part and moved_off.template == "drop_screw"
+    assert holding.end == pytest.approx(moved_off.end) and release.start == pytest.approx(moved_off.end)
 
 
 def test_failed_engagement_is_retried_with_the_next_offset_while_work_goes_on(drive_pack: Pack,
@@ -242,7 +245,7 @@ def test_a_hold_on_a_later_action_starts_a_job_of_its_own(drive_pack: Pack, cell
     held = [i for i in result.intervals if i.part == "screw_1"]
     assert [(i.role, i.template) for i in held] == [
         (Role.OPERATE, "unscrew"), (Role.TAKE_HOLD, "hold"), (Role.OPERATE, "unscrew_held"),
-        (Role.HOLDING, "holding"), (Role.LET_GO, "unhold"), (Role.OPERATE, "drop_screw")]
+        (Role.OPERATE, "drop_screw"), (Role.HOLDING, "holding"), (Role.LET_GO, "unhold")]
 
 
 def test_a_failed_flip_is_retried_by_its_own_policy(drive_pack: Pack, cell: Cell) -> None:

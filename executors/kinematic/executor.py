@@ -22,11 +22,11 @@ from engine.actions import Action, ResolvedStep
 from engine.cell import Arm, Cell
 from engine.errors import EgrapError, UsageError
 from engine.executor import DiscreteEventExecutor, FailureReason, Outcome
+from engine.fault_rates import parse_rates
 from engine.geometry import Vec3
 from engine.pack_model import Pack
 from engine.primitives import CORE_PRIMITIVES
 from engine.scene import PartInstance
-from engine.suggest import did_you_mean
 from executors.kinematic.device import KinematicDevice
 
 # which primitive a failure reason can strike
@@ -80,19 +80,7 @@ def move_time(distance: float, speed: float, acceleration: float) -> float:
 
 def parse_fault_rates(items: Sequence[str]) -> FaultRates:
     """``["failed_engagement=0.1", ...]`` -> FaultRates; a usage error names the valid faults."""
-    names = [f.name for f in fields(FaultRates)]
-    rates: dict[str, float] = {}
-    for item in items:
-        name, _, value = item.partition("=")
-        if name not in names:
-            raise UsageError(f"unknown fault '{name}'{did_you_mean(name, names)} (faults: {', '.join(names)})")
-        try:
-            rates[name] = float(value)
-        except ValueError:
-            raise UsageError(f"fault rate for '{name}' must be a number between 0 and 1, got '{value}'") from None
-        if not 0 <= rates[name] <= 1:
-            raise UsageError(f"fault rate for '{name}' must be between 0 and 1, got {rates[name]}")
-    return FaultRates(**rates)
+    return FaultRates(**parse_rates(items, [f.name for f in fields(FaultRates)]))
 
 
 class KinematicExecutor(DiscreteEventExecutor):

@@ -1,0 +1,167 @@
+"""The pybullet executor: the concurrent Executor protocol on ``sim.world.SimWorld``.
+
+Both arms advance together on the world's one clock: ``start`` begins an action in the
+world and ``wait_next`` steps the world tick by tick until an action ends. The world is
+built from a device model of the pack (``--device seagate``) when the device is loaded,
+and the parts the scheduler was given are checked against it: a part the model does not
+have is an error, never a silent no-op.
+
+An arm that the scheduler would leave idle over the device (after a failed action, a
+let-go or a flip) is taken back home before its outcome is reported, the retreat counted
+in the action's time, so no idle arm stands where the other one works. A collision stops
+both arms (the world ends every running action with it) and nothing starts after it.
+Every time this executor reports is simulated.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from engine.actions import Action
+from engine.cell import Arm, Cell
+from engine.errors import EgrapError, UsageError
+from engine.executor import Executor, FailureReason, Outcome
+from engine.geometry import Vec3
+from engine.pack_model import Pack
+from engine.roles import Role
+from engine.scene import PartInstance
+from sim.events import SimEvent
+from sim.faults import SimFaults
+from sim.model import DeviceModel, load_device_model
+from sim.world import SimSettings, SimWorld
+
+DEFAULT_DEVICE = "seagate"
+_OPTIONS = ("seed", "faults", "device", "gui")
+_RETREAT_AFTER = (Role.LET_GO, Role.REORIENT)  # roles whose end leaves the arm over the device
+
+
+class SimExecutor(Executor):
+    name = "sim"
+    primitives = SimWorld.primitives
+    simulated = True
+
+    def __init__(self, device: str = DEFAULT_DEVICE, *, seed: int = 0, faults: SimFaults | None = None,
+                 gui: bool = False, settings: SimSettings | None = None):
+        super().__init__()
+        self.device_name, self.seed, self.gui = device, seed, gui
+        self.faults = faults or SimFaults()
+        self.settings = settings
+        self.world: SimWorld | None = None
+        self.model: DeviceModel | None = None
+        self._actions: dict[str, Action] = {}     # arm -> the action the scheduler started on it
+        self._retreating: dict[str, SimEvent] = {}  # arm -> its action's end, told once it is home
+        self._ready: deque[Outcome] = deque()
+        self._stop_reason = ""
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> SimExecutor:
+        """Options ``device`` (a model of the pack), ``seed``, ``faults`` (``name=rate``), ``gui``."""
+        unknown = sorted(k for k, v in options.items() if v and k not in _OPTIONS)
+        if unknown:
+            raise UsageError(f"executor 'sim' has no option {', '.join(unknown)} (options: {', '.join(_OPTIONS)})")
+        return cls(options.get("device") or DEFAULT_DEVICE, seed=int(options.get("seed") or 0),
+                   faults=SimFaults.parse(options.get("faults") or ()), gui=bool(options.get("gui")))
+
+    # -- life cycle ------------------------------------------------------------------------------
+    def load_device(self, pack: Pack, parts: Sequence[PartInstance]) -> None:
+        """Build the world with a whole device of ``pack``'s model ``device``; every given part
+        must be a part of that model, with the same label."""
+        if self.cell is None:
+            raise EgrapError("executor 'sim' was not set up; call setup(cell) first")
+        model = load_device_model(self.device_name, pack)
+        labels = {p.id: p.label for p in model.parts.values()}
+        strangers = [f"{p.id} ({p.label})" for p in parts if labels.get(p.id) != p.label]
+        if strangers:
+            raise EgrapError(f"executor 'sim': device model '{model.name}' has no part "
+                             f"{', '.join(strangers[:5])}{' ...' if len(strangers) > 5 else ''}; "
+                             f"plan on the model's own scene (leave out --scene) or pick its model with --device")
+        super().load_device(pack, parts)
+        self._close_world()
+        self.model, self.world = model, SimWorld(self.cell, model, seed=self.seed, faults=self.faults,
+                                                 gui=self.gui, settings=self.settings)
+        self._actions, self._retreating, self._ready, self._stop_reason = {}, {}, deque(), ""
+        self.world.setup()
+
+    def setup(self, cell: Cell) -> None:
+        super().setup(cell)
+        self._close_world()
+
+    def shutdown(self) -> None:
+        """Stop both arms and tear the world down; safe to call twice."""
+        if self.world is not None and self.world.running:
+            self.stop_all("shutdown")
+        self._close_world()
+
+    def _close_world(self) -> None:
+        if self.world is not None:
+            self.world.shutdown()
+            self.world = None
+
+    def _world(self) -> SimWorld:
+        if self.world is None:
+            raise EgrapError("executor 'sim' has no world yet; call load_device(pack, parts) first")
+        return self.world
+
+    # -- the concurrent protocol -----------------------------------------------------------------
+    def clock(self) -> float:
+        return self.world.time if self.world is not None else 0.0
+
+    def busy_arms(self) -> frozenset[str]:
+        return frozenset(self.world.running) if self.world is not None else frozenset()
+
+    @property
+    def stopped(self) -> bool:
+        return bool(self._stop_reason)
+
+    @property
+    def stop_reason(self) -> str:
+        return self._stop_reason
+
+    def _start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
+        self._world().begin(arm.name, action)  # the world knows where the arm is; start_pose is the plan's
+        self._actions[arm.name] = action
+
+    def wait_next(self, timeout: float | None = None) -> Outcome | None:
+        world = self._world()
+        deadline = math.inf if timeout is None else world.time + timeout
+        while not self._ready and world.running and world.time < deadline:
+            for event in world.step():
+                self._arrived(event)
+        return self._ready.popleft() if self._ready else None
+
+    def stop_all(self, reason: str) -> None:
+        """Both arms stop where they are; what ran ends as stopped."""
+        self._stop_reason = self._stop_reason or reason or "stopped"
+        world = self._world()
+        for event in world.stop_all(f"stopped: {reason}"):
+            began = self._retreating.pop(event.arm, event)
+            self._report(began, event.finished, event.end_pose, (FailureReason.STOPPED, f"stopped: {reason}"))
+
+    # -- outcomes --------------------------------------------------------------------------------
+    def _arrived(self, event: SimEvent) -> None:
+        if event.reason is FailureReason.COLLISION and not self._stop_reason:
+            self._stop_reason = f"collision: {event.detail}"
+        if event.arm in self._retreating:  # the arm is home (or the retreat was cut short)
+            began = self._retreating.pop(event.arm)
+            failure = None if event.success else (event.reason, f"on the way home: {event.detail}")
+            if failure is None and not began.success:
+                failure = (began.reason, began.detail)
+            self._report(began, event.finished, event.end_pose, failure)  # type: ignore[arg-type]
+            return
+        action = self._actions[event.arm]
+        if not self._stop_reason and (not event.success or action.role in _RETREAT_AFTER):
+            world = self._world()
+            world.begin(event.arm, world.home_action(event.arm))
+            self._retreating[event.arm] = event
+            return
+        failure = None if event.success else (event.reason, event.detail)
+        self._report(event, event.finished, event.end_pose, failure)  # type: ignore[arg-type]
+
+    def _report(self, began: SimEvent, finished: float, end_pose: Vec3,
+                failure: tuple[FailureReason, str] | None) -> None:
+        action = self._actions.pop(began.arm)
+        self._ready.append(Outcome(action.id, began.arm, failure is None, finished - began.started, end_pose,
+                                   None if failure is None else failure[0], "" if failure is None else failure[1],
+                                   started_at=began.started))
