@@ -9,9 +9,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from sim.bullet import pb
 
 from engine.geometry import Vec3
+from sim.bullet import pb
 from sim.materials import BIN, FIXTURE, MATERIALS, Material
 from sim.model import DeviceModel, ModelPart
 from sim.poses import FLIP_X, Pose, compose

@@ -13,8 +13,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from sim.bullet import pb
 
+from sim.bullet import pb
 from sim.poses import frame_looking
 
 DEPTH_NOISE_PER_M2 = 0.0042  # m of depth noise (1 sigma) per m² of distance: 0.08 px subpixel, 50 mm baseline

@@ -13,7 +13,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from sim.bullet import pb
-
 from sim.events import Contact
 
 TOUCH = 1e-4  # m of penetration that counts as a tool touching the device

@@ -12,11 +12,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from sim.bullet import pb
 
 from engine.cell import Arm
 from engine.geometry import Vec3
 from sim.build import Shape, box, cylinder, make_body
+from sim.bullet import pb
 from sim.materials import Material
 from sim.motion import JointPath
 from sim.poses import Pose, angle_between, frame_looking, quaternion, slerp

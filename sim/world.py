@@ -17,15 +17,14 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
-from sim.bullet import pb
 
 from engine.actions import Action, ResolvedStep
-from engine.roles import Role
 from engine.cell import Cell
 from engine.errors import EgrapError, UsageError
 from engine.executor import FailureReason
 from engine.pack_model import RetryPolicy
 from engine.primitives import CORE_PRIMITIVES
+from engine.roles import Role
 from engine.yaml_source import load_document
 from sim.build import (
     BENCH_DROP,
@@ -38,6 +37,7 @@ from sim.build import (
     part_pose,
     part_shapes,
 )
+from sim.bullet import pb
 from sim.cameras import CameraSpec, Frame, camera_pose, camera_specs, render
 from sim.collisions import ArmBodies, Box, CollisionMonitor
 from sim.events import Contact, SimEvent
@@ -340,8 +340,9 @@ class SimWorld:
         raise SimError(f"action {action.id} did not end within {limit} s of sim time")
 
     def stop_all(self, detail: str = "stopped") -> list[SimEvent]:
-        """Stop every running action now (Ctrl-C, a safety stop); each ends as a timeout."""
-        events = [self._event(arm, run, (FailureReason.TIMEOUT, detail)) for arm, run in self.running.items()]
+        """Stop every running action now (Ctrl-C, a safety stop); each ends as stopped, now."""
+        events = [self._event(arm, run, (FailureReason.STOPPED, detail), cursor=self.time)
+                  for arm, run in self.running.items()]
         for run in self.running.values():
             run.task.close()
         self.running = {}
