@@ -24,7 +24,8 @@ class DocumentKind:
     limits: Limits = PACK_LIMITS
 
 
-PACK = DocumentKind("egrap_pack", "pack.schema.json")
+PACK = DocumentKind("egrap_pack", "pack.schema.json", supported=(1, 2))
+"""Version 1 reads as version 2 unchanged: 2 adds features, never changes a meaning of 1."""
 SCENE = DocumentKind("egrap_scene", "scene.schema.json", limits=SCENE_LIMITS)
 CELL = DocumentKind("egrap_cell", "cell.schema.json")
 PACK_TEST = DocumentKind("egrap_pack_test", "pack-test.schema.json")
@@ -55,10 +56,11 @@ def check_version(document: Document, kind: DocumentKind) -> list[Problem]:
     value = data[key]
     if not _is_version(value):
         problems.append(document.problem((key,), f"the version must be a whole number such as "
-                                                 f"{kind.supported[-1]}; got {describe_value(value)}"))
+                                                 f"{kind.supported[0]}; got {describe_value(value)}"))
     elif value not in kind.supported:
-        problems.append(document.problem((key,), f"unsupported version {value}; this eGRAP reads "
-                                                 f"version {wanted}"))
+        versions = (f"versions {', '.join(str(v) for v in kind.supported[:-1])} and {kind.supported[-1]}"
+                    if len(kind.supported) > 1 else f"version {wanted}")
+        problems.append(document.problem((key,), f"unsupported version {value}; this eGRAP reads {versions}"))
     return problems
 
 

@@ -15,10 +15,12 @@ from typing import Any
 import networkx as nx
 
 from engine.errors import Problem
+from engine.primitives import FORMAT_1_PRIMITIVES, POSE_STEPS
 from engine.suggest import did_you_mean, is_name
 from engine.yaml_source import Document, JsonPath
 
 _SELECTOR_FIELDS = ("label", "category", "layer")
+_UNORDERED = ("covers", "sequence")  # relations whose edges can never close a cycle on their own
 
 
 def _map(value: Any) -> dict[str, Any]:
@@ -126,9 +128,12 @@ class PackMeaning:
         self.problems.append(self.doc.problem(path, message, key=key, severity="warning"))
 
     def run(self) -> list[Problem]:
+        self.check_version_features()
         self.check_layers()
         self.check_labels()
+        self.check_detector_classes()
         self.check_rules()
+        self.check_rule_sides()
         self.check_templates()
         self.check_reorientations()
         self.check_tie_breaks()
@@ -181,8 +186,18 @@ class PackMeaning:
         return index
 
     def selected(self, selector: Any) -> frozenset[str] | None:
-        """Labels a raw selector matches (every given field must match); None for a selector of
-        the wrong shape, which matches nothing here (the shape check reports it)."""
+        """Labels a raw selector matches (every given field must match, and ``except`` must not);
+        None for a selector of the wrong shape, which matches nothing here (the shape check
+        reports it)."""
+        if not isinstance(selector, dict):
+            return None
+        matched = self._selected_positive(selector)
+        if matched is None or "except" not in selector:
+            return matched
+        excluded = self._selected_positive(selector["except"])
+        return None if excluded is None else matched - excluded
+
+    def _selected_positive(self, selector: Any) -> frozenset[str] | None:
         if not isinstance(selector, dict):
             return None
         matched: set[str] | None = None
@@ -209,13 +224,58 @@ class PackMeaning:
             for side, end in enumerate(("before", "after")):
                 selector = _map(rule.get(end))
                 ok = True
-                for field, names in declared.items():
-                    value = selector.get(field)
-                    for j, item in enumerate(_names(value)):
-                        path = ("rules", i, end, field) + ((j,) if isinstance(value, list) else ())
-                        ok &= self.require_declared(path, item, names, field)
+                for where, part in (((end,), selector), ((end, "except"), _map(selector.get("except")))):
+                    for field, names in declared.items():
+                        value = part.get(field)
+                        for j, item in enumerate(_names(value)):
+                            path = ("rules", i, *where, field) + ((j,) if isinstance(value, list) else ())
+                            ok &= self.require_declared(path, item, names, field)
                 if ok and selector and self._ends[i][side] == frozenset():
-                    self.error(("rules", i, end), "selector matches no label")
+                    left_out = " once 'except' takes its labels out" if "except" in selector else ""
+                    self.error(("rules", i, end), f"selector matches no label{left_out}")
+            self.check_rule_relation(i, rule)
+
+    def check_rule_relation(self, i: int, rule: dict[str, Any]) -> None:
+        """A sequence orders parts among themselves; a safety rule guards against any part left."""
+        relation = _map(rule.get("relation")).get("type")
+        before, after = self._ends[i]
+        if relation == "sequence" and before is not None and after is not None and before != after:
+            self.error(("rules", i, "after"), "a 'sequence' rule orders parts among themselves, so "
+                       f"'before' and 'after' must select the same labels; before selects "
+                       f"{', '.join(sorted(before)) or 'none'}, after {', '.join(sorted(after)) or 'none'}")
+        if rule.get("kind") == "safety" and isinstance(relation, str) and relation != "all":
+            self.error(("rules", i, "relation", "type"), f"a 'safety' rule holds while any 'before' part "
+                       f"is left anywhere in the device, so its relation is 'all', not '{relation}'")
+
+    def check_rule_sides(self) -> None:
+        """Parts of different sides are never in one part graph: an ordering rule whose ends never
+        share a side would link nothing, and is refused; one that only partly does is warned of."""
+        side_of = {name: _name(_map(layer).get("side")) for layer in self.layers
+                   if (name := _name(layer.get("name")))}
+        label_side = {name: side_of.get(_name(_map(label).get("layer")) or "") for name, label in self.labels.items()}
+        for i, (before, after) in enumerate(self._ends):
+            rule = self.rules[i]
+            if rule.get("kind") == "safety" or not before or not after:
+                continue
+            sides_a = {label_side[a] for a in before if label_side.get(a)}
+            sides_b = {label_side[b] for b in after if label_side.get(b)}
+            if not sides_a or not sides_b:
+                continue
+            shared = sides_a & sides_b
+            name = rule.get("name")
+            if not shared:
+                self.error(("rules", i), f"rule '{name}' puts parts on side {_sides(sides_a)} before parts on "
+                           f"side {_sides(sides_b)}, but the device is taken apart one side at a time and "
+                           f"parts of different sides are never in one graph, so it would link nothing; "
+                           f"the layer order already decides which side goes first, and a 'safety' rule "
+                           f"holds across a reorientation")
+            elif len(sides_a | sides_b) > 1:
+                never = sorted(f"{a} -> {b}" for a in before for b in after
+                               if label_side.get(a) != label_side.get(b))
+                if never:
+                    self.warn(("rules", i), f"rule '{name}' links labels of different sides, which never "
+                              f"meet in one graph, so these pairs get no edge: {', '.join(never[:6])}"
+                              f"{' ...' if len(never) > 6 else ''}")
 
     def check_templates(self) -> None:
         for name, template in self.templates.items():
@@ -254,6 +314,66 @@ class PackMeaning:
                            f"{', '.join(sorted(self.known_primitives))})")
             if "bin" in step:
                 self.require_declared((*path, "bin"), step["bin"], self.bins, "bin")
+            self.check_step_vectors(path, step)
+
+    def check_step_vectors(self, path: JsonPath, step: dict[str, Any]) -> None:
+        """Directions must have a length; an approach axis is a whole orientation by itself."""
+        orientation = step.get("orientation")
+        if isinstance(orientation, dict) and "approach" in orientation:
+            angles = [k for k in ("roll", "pitch", "yaw") if k in orientation]
+            if angles:
+                self.error((*path, "orientation"), f"give the orientation as roll/pitch/yaw or as an "
+                           f"approach axis, not both (approach with {', '.join(angles)})")
+            if _is_zero(orientation["approach"]):
+                self.error((*path, "orientation", "approach"), "an approach axis needs a direction: "
+                           "[0, 0, 0] has none (e.g. [0, 0, -1]: straight down)")
+        if step.get("primitive") == "pull" and _is_zero(step.get("axis")):
+            self.error((*path, "axis"), "a pull needs a direction: [0, 0, 0] has none "
+                       "(e.g. [-1, 0, 0]: along the part's -x)")
+
+    def check_version_features(self) -> None:
+        """A version 1 pack reads as version 2; the features new in 2 need ``egrap_pack: 2``."""
+        if self.data.get("egrap_pack") != 1:
+            return
+        for path, feature in self.format_2_features():
+            self.error(path, f"{feature} is new in pack format 2; set 'egrap_pack: 2' (a version 1 pack "
+                       "means the same as version 2)", key=path[-1] in ("except", "expected_count", "tool",
+                                                                        "orientation", "detector_classes"))
+
+    def format_2_features(self) -> Iterable[tuple[JsonPath, str]]:
+        if "detector_classes" in self.data:
+            yield ("detector_classes",), "'detector_classes'"
+        for name, label in self.labels.items():
+            if "expected_count" in _map(label):
+                yield ("labels", name, "expected_count"), "'expected_count'"
+        for i, rule in enumerate(self.rules):
+            if rule.get("kind") == "safety":
+                yield ("rules", i, "kind"), "rule kind 'safety'"
+            if _map(rule.get("relation")).get("type") == "sequence":
+                yield ("rules", i, "relation", "type"), "relation 'sequence'"
+            for end in ("before", "after"):
+                if "except" in _map(rule.get(end)):
+                    yield ("rules", i, end, "except"), "'except' in a selector"
+        for name, template in self.templates.items():
+            template = _map(template)
+            if "tool" in template:
+                yield ("templates", name, "tool"), "a template's 'tool'"
+            for j, step in enumerate(_list(template.get("steps"))):
+                step = _map(step)
+                primitive = step.get("primitive")
+                if isinstance(primitive, str) and primitive in self.known_primitives \
+                        and primitive not in FORMAT_1_PRIMITIVES:
+                    yield ("templates", name, "steps", j, "primitive"), f"the '{primitive}' step"
+                if "orientation" in step:
+                    yield ("templates", name, "steps", j, "orientation"), "a step's 'orientation'"
+
+    def check_detector_classes(self) -> None:
+        for detector_class, label in _map(self.data.get("detector_classes")).items():
+            path = ("detector_classes", detector_class)
+            if self.require_declared(path, label, self.labels, "label") and isinstance(label, str) \
+                    and detector_class in self.labels and detector_class != label:
+                self.error(path, f"'{detector_class}' is a label of its own, so it cannot stand for "
+                           f"'{label}'", key=True)
 
     def check_reorientations(self) -> None:
         sides = {side for side in (_name(layer.get("side")) for layer in self.layers) if side}
@@ -297,8 +417,8 @@ class PackMeaning:
         'after' labels, so a rule over n and m labels costs n + m edges, not n * m."""
         graph = nx.DiGraph()
         for i, (before, after) in enumerate(self._ends):
-            if before is None or after is None:
-                continue
+            if before is None or after is None or self.rules[i].get("kind") == "safety":
+                continue  # a safety rule makes no edges: it stops the run instead of waiting
             node = ("rule", i)
             graph.add_node(node)
             graph.add_edges_from((("label", a), node) for a in before)
@@ -313,7 +433,7 @@ class PackMeaning:
         """
         graph = self.rule_graph()
         covers = {i for i, rule in enumerate(self.rules)
-                  if _map(rule.get("relation")).get("type") == "covers"}
+                  if _map(rule.get("relation")).get("type") in _UNORDERED}
         for component in nx.strongly_connected_components(graph):
             ordering = sorted(i for kind, i in component if kind == "rule" and i not in covers)
             if len(component) < 2 or not ordering:
@@ -343,6 +463,15 @@ class PackMeaning:
             if name not in used:
                 self.warn(("templates", name), f"template '{name}' is used by no label or "
                                                "reorientation", key=True)
+
+
+def _sides(sides: set[str]) -> str:
+    return " or ".join(f"'{s}'" for s in sorted(sides))
+
+
+def _is_zero(vector: Any) -> bool:
+    return isinstance(vector, list) and len(vector) == 3 and all(
+        isinstance(v, (int, float)) and v == 0 for v in vector)
 
 
 def _shortest_cycle(graph: nx.DiGraph, start: Any, within: set[Any]) -> list[Any]:

@@ -111,7 +111,9 @@ def _names(value: Any) -> frozenset[str]:
 
 
 def _selector(raw: dict[str, Any]) -> Selector:
-    return Selector(_names(raw.get("label")), _names(raw.get("category")), _names(raw.get("layer")))
+    excluded = raw.get("except")
+    return Selector(_names(raw.get("label")), _names(raw.get("category")), _names(raw.get("layer")),
+                    None if excluded is None else _selector(excluded))
 
 
 def _vec3(raw: Any) -> tuple[float, float, float]:
@@ -134,13 +136,18 @@ def _template(name: str, raw: dict[str, Any]) -> Template:
                           tuple(_vec3(o) for o in retry.get("offsets", ()))),
         hold=Hold(hold["capability"], _vec3(hold.get("offset", (0, 0, 0)))) if hold else None,
         description=raw.get("description", ""),
+        tool=raw.get("tool"),
     )
+
+
+def _relation(raw: dict[str, Any]) -> Relation:
+    numbers = ("margin", "max_distance", "min_overlap", "min_height")
+    return Relation(raw["type"], **{f: float(raw[f]) for f in numbers if f in raw}, by=raw.get("by", ""))
 
 
 def build_pack(document: Document) -> Pack:
     """Freeze a document that passed both validation layers."""
     data = document.data
-    relation_fields = ("margin", "max_distance", "min_overlap", "min_height")
     inheritance = TemplateInheritance(data["templates"])
     return Pack(
         name=data["name"],
@@ -153,15 +160,14 @@ def build_pack(document: Document) -> Pack:
         reorientations=tuple(Reorientation(r["from"], r["to"], r["template"])
                              for r in data.get("reorientations", ())),
         labels=frozen_map({n: Label(n, raw["category"], raw["priority"], raw["layer"], tuple(raw["actions"]),
-                                    raw.get("description", ""), _extent(raw.get("default_extent")))
+                                    raw.get("description", ""), _extent(raw.get("default_extent")),
+                                    raw.get("expected_count"))
                            for n, raw in data["labels"].items()}),
         rules=tuple(Rule(r["name"], r["kind"], _selector(r["before"]), _selector(r["after"]),
-                         Relation(r["relation"]["type"],
-                                  **{f: float(r["relation"][f]) for f in relation_fields
-                                     if f in r["relation"]}),
-                         r.get("description", "")) for r in data["rules"]),
+                         _relation(r["relation"]), r.get("description", "")) for r in data["rules"]),
         tie_breaks=tuple(data["tie_breaks"]),
         templates=frozen_map({n: _template(n, inheritance.resolved(n))
                               for n in data["templates"]}),
         source=document.file,
+        detector_classes=frozen_map(data.get("detector_classes", {})),
     )

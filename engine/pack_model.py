@@ -7,10 +7,9 @@ from types import MappingProxyType
 from typing import Any, Literal
 
 Vec3 = tuple[float, float, float]
-RuleKind = Literal["precedence", "access"]
-RelationType = Literal["all", "within_footprint", "nearest", "covers"]
-
-
+RuleKind = Literal["precedence", "access", "safety"]
+RelationType = Literal["all", "within_footprint", "nearest", "covers", "sequence"]
+SequenceKey = Literal["", "id", "sequence", "star", "angle", "x", "y"]
 
 def frozen_map(items: Mapping[str, Any]) -> Mapping[str, Any]:
     """A read-only view of a fresh copy of ``items``."""
@@ -49,20 +48,24 @@ class Label:
     actions: tuple[str, ...]
     description: str = ""
     default_extent: tuple[float, float] | None = None  # box (m) for a part reported without a footprint
+    expected_count: int | None = None  # how many a full device has, for "6 of 7 found"
 
 
 @dataclass(frozen=True, slots=True)
 class Selector:
-    """Matches a part when every given field matches (an empty field matches all)."""
+    """Matches a part when every given field matches (an empty field matches all) and the
+    ``excluded`` selector, if any, does not."""
 
     labels: frozenset[str] = frozenset()
     categories: frozenset[str] = frozenset()
     layers: frozenset[str] = frozenset()
+    excluded: Selector | None = None
 
     def matches(self, label: Label) -> bool:
         return ((not self.labels or label.name in self.labels)
                 and (not self.categories or label.category in self.categories)
-                and (not self.layers or label.layer in self.layers))
+                and (not self.layers or label.layer in self.layers)
+                and (self.excluded is None or not self.excluded.matches(label)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,6 +75,7 @@ class Relation:
     max_distance: float = 0.0
     min_overlap: float = 0.0
     min_height: float = 0.0
+    by: SequenceKey = ""  # sequence: what orders the parts
 
     @property
     def shaped_end(self) -> Literal["before", "after"] | None:
@@ -82,7 +86,7 @@ class Relation:
 
 
 _SHAPED_END: dict[str, Literal["before", "after"] | None] = {
-    "all": None, "nearest": None, "within_footprint": "after", "covers": "before"}
+    "all": None, "nearest": None, "within_footprint": "after", "covers": "before", "sequence": None}
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,6 +97,11 @@ class Rule:
     after: Selector
     relation: Relation
     description: str = ""
+
+    @property
+    def orders(self) -> bool:
+        """Whether the rule makes edges (precedence, access); a safety rule only guards starts."""
+        return self.kind != "safety"
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,6 +157,7 @@ class Template:
     retry: RetryPolicy = RetryPolicy()
     hold: Hold | None = None
     description: str = ""
+    tool: str | None = None  # the rack tool the arm must carry
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,6 +177,23 @@ class Pack:
     tie_breaks: tuple[str, ...]
     templates: Mapping[str, Template]
     source: str = ""
+    detector_classes: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
+
+    @property
+    def ordering_rules(self) -> tuple[Rule, ...]:
+        """The rules that make edges in the part graph."""
+        return tuple(rule for rule in self.rules if rule.orders)
+
+    @property
+    def safety_rules(self) -> tuple[Rule, ...]:
+        """The rules checked before an action starts, whose violation stops the run."""
+        return tuple(rule for rule in self.rules if not rule.orders)
+
+    def label_for(self, name: str) -> str | None:
+        """The label a detector class or label name stands for (None: neither)."""
+        if name in self.labels:
+            return name
+        return self.detector_classes.get(name)
 
     def layer(self, name: str) -> Layer:
         return next(layer for layer in self.layers if layer.name == name)

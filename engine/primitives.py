@@ -18,6 +18,17 @@ PRIMITIVES: dict[str, str] = {
     "release": "let go of what the tool holds",
     "flip": "turn the held device over about an axis",
     "scan": "capture a view with a camera so perception can update the graph",
+    "pry": "lever a snap-fit edge open at a point on the part, within a force limit, and check it let go",
+    "grasp": "close a parallel or finger gripper on the part at a width and force",
+    "pull": "guarded pull along an axis of the part, within a force limit and a travel",
+    "tool_change": "put the arm's tool back in the cell's tool rack and take another",
 }
 
+FORMAT_1_PRIMITIVES: frozenset[str] = frozenset(list(PRIMITIVES)[:11])
+"""The primitives of pack format 1; the others need ``egrap_pack: 2``."""
+
 CORE_PRIMITIVES: frozenset[str] = frozenset(PRIMITIVES)
+
+POSE_STEPS: frozenset[str] = frozenset({"approach", "align", "seat", "retract", "pick", "place", "scan",
+                                        "pry", "grasp", "pull"})
+"""Steps that may carry a tool ``orientation``."""

@@ -59,7 +59,7 @@ def test_json_format_is_machine_readable(tmp_path: Path) -> None:
     (entry,) = json.loads(result.stdout)
     assert entry["valid"] is False
     assert entry["problems"] == [{"file": "pack.yaml", "line": 38, "col": 11, "path": "rules[1].kind",
-                                  "message": "must be one of 'precedence', 'access'; got 'acces'; "
+                                  "message": "must be one of 'precedence', 'access', 'safety'; got 'acces'; "
                                              "did you mean 'access'?", "severity": "error"}]
 
 

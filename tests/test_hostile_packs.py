@@ -15,6 +15,9 @@ TWO_SIDED = (BASE.replace("layers:\n  - {name: top, side: front}\n",
                           "layers:\n  - {name: top, side: front}\n  - {name: under, side: back}\n"
                           "reorientations:\n  - {from: front, to: back, template: turn}\n")
              .replace("    priority: 3\n    layer: top\n", "    priority: 3\n    layer: under\n")
+             # a rule from the front only to the back would link nothing, and is refused: the covers
+             # rule keeps a front-side end (stacked covers), so the board is in a rule all the same
+             .replace("after: {category: board}", "after: {category: [cover, board]}")
              + "  turn:\n    capability: vacuum\n    steps:\n      - {primitive: flip, axis: x, angle: 180}\n")
 CHARACTER = "character U+{:04X} is not allowed in a YAML file; remove it (in a double-quoted string write it as \"\\x{:02x}\")"
 NO_HOLD = ("but a reorientation runs on one arm and no second arm is scheduled to hold for it; use a template "

@@ -33,8 +33,8 @@ CATALOGUE = [
      ["30:14: labels.board.actions: label 'board' has no action: list the templates that remove it"]),
     ("unknown_step", "{primitive: rotate, direction", "{primitive: rotat, direction",
      ["49:21: templates.unscrew.steps[2].primitive: no executor knows the step 'rotat'; did you "
-      "mean 'rotate'? (known: align, approach, flip, lift, pick, place, release, retract, rotate, "
-      "scan, seat)"]),
+      "mean 'rotate'? (known: align, approach, flip, grasp, lift, pick, place, pry, pull, release, "
+      "retract, rotate, scan, seat, tool_change)"]),
     ("rule_cycle", "tie_breaks:", "  - name: board_first\n    kind: precedence\n    before: {label: board}\n"
      "    after: {label: screw}\n    relation: {type: all}\ntie_breaks:",
      ["32:5: rules[0]: the rules form a cycle, so no order exists: screw -> shell (screws_hold_shell), "
@@ -48,7 +48,7 @@ CATALOGUE = [
     ("duplicate_key", "    priority: 1\n", "    priority: 1\n    priority: 2\n",
      ["19:5: labels.screw.priority: duplicate key 'priority' (first defined at line 18)"]),
     ("unsupported_version", "egrap_pack: 1", "egrap_pack: 7",
-     ["2:13: egrap_pack: unsupported version 7; this eGRAP reads version 1"]),
+     ["2:13: egrap_pack: unsupported version 7; this eGRAP reads versions 1 and 2"]),
     ("version_not_first", "egrap_pack: 1\nname: remote\n", "name: remote\negrap_pack: 1\n",
      ["3:1: egrap_pack: the version key 'egrap_pack' must be the first key"]),
     ("undeclared_template", "actions: [unscrew, drop_screw]", "actions: [unscrew, drop_scerw]",
@@ -61,7 +61,7 @@ CATALOGUE = [
      ["51:57: templates.unscrew.retry.offsets: retry allows 3 tries but gives 1 pose offset; give one for each "
       "retry (2)"]),
     ("enum_typo", "kind: access", "kind: acess",
-     ["38:11: rules[1].kind: must be one of 'precedence', 'access'; got 'acess'; did you mean 'access'?"]),
+     ["38:11: rules[1].kind: must be one of 'precedence', 'access', 'safety'; got 'acess'; did you mean 'access'?"]),
     ("bad_name", "  shell:\n", "  Shell:\n",
      ["21:3: labels.Shell: 'Shell' is not a valid name: use lower-case letters, digits and '_', "
       "starting with a letter; did you mean 'shell'?",
