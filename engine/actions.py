@@ -7,15 +7,30 @@ from types import MappingProxyType
 from typing import Any
 
 from engine.errors import PreconditionError
-from engine.geometry import IDENTITY, Quat, Vec3, add, rotate
+from engine.geometry import IDENTITY, TOOL_AXIS, Quat, Vec3, add, quat_between, quat_from_rpy, quat_mul, rotate, \
+    scale, unit
 from engine.pack_model import Pack, RetryPolicy, Step, Template
 from engine.part_graph import PartGraph
 from engine.roles import Role, piece_name
 from engine.scene import PartInstance
 
-_PART_RELATIVE = {"approach", "retract", "pick"}
+_PART_RELATIVE = {"approach", "retract", "pick", "grasp"}
 HOLD_CLEARANCE = 0.05  # m above the hold point the holding arm approaches from and retracts to
 _AT_PART = {"align", "seat", "rotate"}
+_AXES: dict[str, Vec3] = {"x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0),
+                          "-y": (0.0, -1.0, 0.0), "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
+TOOL_CHANGE = "tool_change"  # the template name of a tool change the scheduler inserts
+
+
+def step_rotation(orientation: Mapping[str, Any]) -> Quat:
+    """A step's ``orientation`` (part frame) as a rotation from the default tool-down pose:
+    roll/pitch/yaw, or the rotation that points the tool along its approach axis."""
+    if "approach" in orientation:
+        approach = orientation["approach"]
+        axis = _AXES[approach] if isinstance(approach, str) else tuple(float(v) for v in approach)
+        return quat_between(TOOL_AXIS, axis)  # type: ignore[arg-type]
+    return quat_from_rpy(float(orientation.get("roll", 0.0)), float(orientation.get("pitch", 0.0)),
+                         float(orientation.get("yaw", 0.0)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,10 +53,16 @@ class ResolvedStep:
     primitive: str
     pose: Vec3 | None
     params: Mapping[str, Any]
+    orientation: Quat | None = None  # world-frame tool rotation from tool-down (None: the tool's default)
 
     @property
     def bin(self) -> str | None:
         return self.params.get("bin")
+
+    @property
+    def tool(self) -> str | None:
+        """The tool a ``tool_change`` step mounts."""
+        return self.params.get("tool") if self.primitive == "tool_change" else None
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,6 +90,7 @@ class Action:
     held: str | None = None    # for a hold piece: the id of the operation it holds
     held_template: str | None = None  # and that operation's template
     base_id: str = ""          # the id without the try suffix: one for every try of an action
+    tool: str | None = None    # the rack tool the arm must carry (for a tool change: the one it mounts)
 
     def __post_init__(self) -> None:
         if not self.base_id:
@@ -80,11 +102,13 @@ class Action:
             "part": self.part, "label": self.label, "attempt": self.attempt, "role": self.role.value,
             **({"from_side": self.turn.from_side, "to_side": self.turn.to_side} if self.turn else {}),
             **({"held": self.held, "held_template": self.held_template} if self.held else {}),
+            **({"tool": self.tool} if self.tool else {}),
             "target": list(self.target),
             "hold": None if self.hold is None else {"capability": self.hold.capability,
                                                     "pose": list(self.hold.pose)},
             "retry": {"tries": self.retry.tries, "on": sorted(self.retry.on)},
             "steps": [{"primitive": s.primitive, "pose": None if s.pose is None else list(s.pose),
+                       **({"tool_orientation": list(s.orientation)} if s.orientation else {}),
                        **{k: _plain(v) for k, v in s.params.items()}} for s in self.steps],
         }
 
@@ -100,9 +124,11 @@ def _plain(value: Any) -> Any:
 class ActionFactory:
     """Makes the actions a part's label asks for, with every parameter resolved."""
 
-    def __init__(self, pack: Pack, bin_poses: Mapping[str, Vec3] | None = None):
+    def __init__(self, pack: Pack, bin_poses: Mapping[str, Vec3] | None = None,
+                 tool_poses: Mapping[str, Vec3] | None = None):
         self.pack = pack
         self.bin_poses = dict(bin_poses or {})
+        self.tool_poses = dict(tool_poses or {})  # the rack slot of each tool
 
     def for_part(self, graph: PartGraph, part_id: str, attempt: int = 0, first: int = 0) -> tuple[Action, ...]:
         """The part's actions from its ``first``-th on (that one at ``attempt``); refuses while
@@ -128,6 +154,13 @@ class ActionFactory:
         return (self.resolve(self.pack.templates[reorientation.template], None, attempt,
                              position=device_position, turn=turn),)
 
+    def tool_change(self, action: Action, tool: str) -> Action:
+        """An arm swapping to ``tool`` at the rack before ``action`` (the part's next one)."""
+        step = ResolvedStep("tool_change", self.tool_poses.get(tool), MappingProxyType({"tool": tool}))
+        base_id = f"{action.part or 'device'}/{TOOL_CHANGE}:{tool}"
+        return Action(base_id, TOOL_CHANGE, action.capability, (step,), RetryPolicy(), None, action.part,
+                      action.label, step.pose or action.target, 0, Role.TOOL_CHANGE, base_id=base_id, tool=tool)
+
     def hold_pair(self, action: Action) -> tuple[Action, Action]:
         """The other arm's actions around a held operation: take hold, then let go."""
         if action.hold is None:
@@ -152,10 +185,12 @@ class ActionFactory:
         orientation: Quat = part.orientation if part is not None else IDENTITY
         shift = rotate(orientation, template.retry.offset_for(attempt))
         base = add(origin, shift)
-        steps, here = [], None
+        steps, here, tool_rotation = [], None, None
         for step in template.steps:
             here = self._pose(step, base, orientation, here)
-            steps.append(ResolvedStep(step.primitive, here, step.params))
+            if "orientation" in step.params:
+                tool_rotation = quat_mul(orientation, step_rotation(step.params["orientation"]))
+            steps.append(ResolvedStep(step.primitive, here, step.params, tool_rotation))
         hold = None
         if template.hold is not None:
             hold = ResolvedHold(template.hold.capability, add(origin, rotate(orientation, template.hold.offset)))
@@ -165,7 +200,7 @@ class ActionFactory:
         return Action(f"{base_id}{suffix}", template.name, template.capability, tuple(steps),
                       template.retry, hold, part.id if part else None, part.label if part else None,
                       base, attempt, Role.REORIENT if turn is not None else Role.OPERATE, turn,
-                      base_id=base_id)
+                      base_id=base_id, tool=template.tool)
 
     def _pose(self, step: Step, base: Vec3, orientation: Quat, here: Vec3 | None) -> Vec3 | None:
         params = step.params
@@ -173,6 +208,13 @@ class ActionFactory:
             return add(base, rotate(orientation, step.offset or (0.0, 0.0, 0.0)))
         if step.primitive == "seat":
             return add(base, rotate(orientation, (0.0, 0.0, -float(params["depth"]))))
+        if step.primitive == "pry":
+            return add(base, rotate(orientation, tuple(params["point"])))  # type: ignore[arg-type]
+        if step.primitive == "pull":
+            axis = unit(tuple(float(v) for v in params["axis"]))  # type: ignore[arg-type]
+            return add(here or base, rotate(orientation, scale(axis, float(params["travel"]))))
+        if step.primitive == "tool_change":
+            return self.tool_poses.get(params["tool"])
         if step.primitive in _AT_PART:
             return base
         if step.primitive == "lift":

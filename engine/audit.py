@@ -28,6 +28,15 @@ cell's arms what a safe run must satisfy, and checks the intervals against it.
   first, then each successful reorientation, which must start from the side
   that is up and be one the pack declares), and never while the device is being
   turned.
+- **safety**: for every ``safety`` rule, no interval on a part it guards (its
+  ``after`` end) starts while a part of its ``before`` end is still in the
+  device, on any side (removed: the successful end of its label's last action).
+- **sequence**: ``sequence`` rules are re-derived here, with the audit's own
+  ordering of each side's parts, and checked pair by pair like the others.
+- **tools**: a tool change mounts a tool of the cell's rack that the arm may
+  carry; an operation whose template names a ``tool`` runs with that tool on the
+  arm (the cell's ``mounted_tool`` first, then each successful tool change or
+  ``tool_change`` step).
 
 It does not check workspaces (boxes and paths), reach, retry policies, or that
 the run is complete.
@@ -38,7 +47,7 @@ import bisect
 import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from engine.cell import Cell
 from engine.errors import SafetyViolation
@@ -48,7 +57,7 @@ from engine.timeline import Interval
 
 EPS = 1e-9  # seconds and metres: what two floats may differ by and still count as equal
 
-RoleKind = Literal["operate", "take_hold", "holding", "let_go", "reorient"]
+RoleKind = Literal["operate", "take_hold", "holding", "let_go", "reorient", "tool_change"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,6 +133,7 @@ class _Audit:
         self.timeline = sorted(intervals, key=lambda i: (i.start, i.end, i.arm))
         self.roles = read_roles(self.timeline)
         self.first_work: dict[str, Interval] = {}  # each part's first interval
+        self.removal: dict[str, Interval] = {}  # the interval that removed each part
         self.violations: list[Violation] = []
         self.checks = 0
 
@@ -140,6 +150,8 @@ class _Audit:
         self._check_holds(known)
         self._check_sides(known)
         self._check_precedence(known)
+        self._check_safety(known)
+        self._check_tools(known)
         in_time = sorted(self.violations, key=lambda v: (min((i.start for i in v.intervals), default=0.0),
                                                          v.check, v.message))
         return AuditReport(tuple(in_time), self.checks)
@@ -184,6 +196,8 @@ class _Audit:
         for interval, role in known:
             self.checks += 1
             has = self.cell.arms[interval.arm].capabilities
+            if role.kind == "tool_change":
+                continue  # judged by the tools check: the rack says which arm may carry what
             if role.kind in ("operate", "reorient"):
                 needed = self.pack.templates[interval.template].capability
                 rule = interval.template
@@ -251,8 +265,10 @@ class _Audit:
     # -- precedence ----------------------------------------------------------------------------
     def _check_precedence(self, known: list[tuple[Interval, IntervalRole]]) -> None:
         first_work = self.first_work
-        removal = self._removals(known)
+        removal = self.removal = self._removals(known)
         for rule in self.pack.rules:
+            if rule.kind == "safety":
+                continue  # checked on its own, across sides
             for a_parts, b_parts in self._sides(rule):
                 if rule.relation.type == "all":
                     self._check_all(rule, a_parts, b_parts, first_work, removal)
@@ -338,6 +354,9 @@ class _Audit:
         elif relation.type == "covers":
             uppers = self._with_area(rule, a_parts, "upper part")
             pairs = ((a, b) for a, b in _boxes_meeting(uppers, b_parts, 0.0) if _covers(rule, a, b))
+        elif relation.type == "sequence":
+            chain = _in_sequence(a_parts, relation.by)
+            pairs = zip(chain, chain[1:], strict=False)
         else:
             pairs = _nearest_pairs(a_parts, b_parts, relation.max_distance)
         return ((a, b) for a, b in pairs if a.id != b.id)
@@ -356,7 +375,93 @@ class _Audit:
         return fine
 
 
+    # -- safety rules --------------------------------------------------------------------------
+    def _check_safety(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        removal = self.removal  # the precedence check has worked it out
+        for rule in self.pack.rules:
+            if rule.kind != "safety":
+                continue
+            guards = [p for p in self.parts.values() if rule.before.matches(self.pack.labels[p.label])]
+            for interval, role in known:
+                if interval.part is None or role.kind in ("reorient", "tool_change"):
+                    continue
+                part = self.parts[interval.part]
+                if not rule.after.matches(self.pack.labels[part.label]):
+                    continue
+                self.checks += 1
+                left = [g for g in guards if g.id != part.id and (g.id not in removal or
+                                                                  removal[g.id].end > interval.start + EPS)]
+                if left:
+                    self.flag("safety", rule.name, [interval], f"{part.id} is touched at {interval.start:.2f} s "
+                              f"while {', '.join(g.id for g in left[:5])} {'is' if len(left) == 1 else 'are'} "
+                              f"still in the device; safety rule '{rule.name}' forbids it")
+
+    # -- tools ---------------------------------------------------------------------------------
+    def _check_tools(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        mounted = {name: arm.mounted_tool for name, arm in self.cell.arms.items()}
+        rack = self.cell.tool_rack
+        for interval, role in known:  # in start order
+            if role.kind == "tool_change":
+                self.checks += 1
+                tool = interval.tool
+                if rack is None or tool not in rack.tools or interval.arm not in rack.tools[tool].arms:
+                    self.flag("tool", f"tool_rack.{tool}", [interval], f"arm '{interval.arm}' mounts tool "
+                              f"'{tool}', which the rack of cell '{self.cell.name}' does not give it")
+                elif interval.outcome == "success":
+                    mounted[interval.arm] = tool
+                continue
+            if role.kind not in ("operate", "reorient"):
+                continue
+            template = self.pack.templates[interval.template]
+            if template.tool is not None:
+                self.checks += 1
+                if mounted[interval.arm] != template.tool:
+                    self.flag("tool", template.name, [interval], f"{interval.action} needs tool "
+                              f"'{template.tool}' and arm '{interval.arm}' carries "
+                              f"{repr(mounted[interval.arm]) if mounted[interval.arm] else 'none of the rack'}")
+            if interval.outcome == "success":
+                for step in template.steps:
+                    if step.primitive == "tool_change":
+                        mounted[interval.arm] = step.params["tool"]
+
+
 # -- relations, on their own -------------------------------------------------------------------
+def _in_sequence(parts: Sequence[PartInstance], by: str) -> list[PartInstance]:
+    """The order a sequence relation asks for, worked out here on its own (see the pack guide)."""
+    def natural(text: str) -> list[tuple[int, Any]]:
+        out: list[tuple[int, Any]] = []
+        digits = ""
+        for ch in text + "\0":
+            if ch.isdigit():
+                digits += ch
+                continue
+            if digits:
+                out.append((0, int(digits)))
+                digits = ""
+            if ch != "\0":
+                out.append((1, ch))
+        return out
+
+    ordered = sorted(parts, key=lambda p: natural(p.id))
+    if by == "sequence":
+        return sorted(ordered, key=lambda p: (p.sequence is None, p.sequence or 0))
+    if by in ("x", "y"):
+        return sorted(ordered, key=lambda p: p.position["xy".index(by)])
+    if by == "id" or not ordered:
+        return ordered
+    centre = (sum(p.position[0] for p in ordered) / len(ordered), sum(p.position[1] for p in ordered) / len(ordered))
+    ring = sorted(ordered, key=lambda p: round(math.degrees(math.atan2(p.position[1] - centre[1],
+                                                                        p.position[0] - centre[0])) % 360.0, 6) % 360.0)
+    if by == "angle" or len(ring) < 3:
+        return ring
+    n = len(ring)
+    if n % 2:
+        return [ring[(i * (n // 2)) % n] for i in range(n)]
+    out = []
+    for i in range(n // 2):
+        out += [ring[i], ring[i + n // 2]]
+    return out
+
 def _covers(rule: Rule, a: PartInstance, b: PartInstance) -> bool:
     """A lies more than min_height above B and overlaps at least min_overlap of B's area (B with no
     area: A's outline contains B's position)."""

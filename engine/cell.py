@@ -95,6 +95,25 @@ class Arm:
     tool: Tool
     cameras: tuple[str, ...] = ()
     controller: Controller | None = None
+    mounted_tool: str | None = None  # the rack tool on the arm when a run starts
+
+
+@dataclass(frozen=True, slots=True)
+class RackTool:
+    name: str
+    position: Vec3
+    arms: frozenset[str]
+
+
+@dataclass(frozen=True)
+class ToolRack:
+    """Tools an arm can swap; ``change_time`` is spent at the rack, the travel comes on top."""
+
+    change_time: float
+    tools: Mapping[str, RackTool]
+
+    def slots(self) -> dict[str, Vec3]:
+        return {name: tool.position for name, tool in self.tools.items()}
 
 
 @dataclass(frozen=True)
@@ -109,6 +128,15 @@ class Cell:
     source: str = ""
     box: SafetyBox | None = None  # every real-arm target must lie in it
     watchdog: float = 30.0        # s without progress before a real-arm run stops
+    tool_rack: ToolRack | None = None
+
+    def tool_slots(self) -> dict[str, Vec3]:
+        """Each rack tool's slot (empty without a rack)."""
+        return self.tool_rack.slots() if self.tool_rack else {}
+
+    def can_mount(self, arm: str, tool: str) -> bool:
+        rack = self.tool_rack
+        return rack is not None and tool in rack.tools and arm in rack.tools[tool].arms
 
     def arms_with(self, capability: str) -> list[Arm]:
         return [arm for arm in self.arms.values() if capability in arm.capabilities]
@@ -145,6 +173,32 @@ def _cell_problems(document: Document) -> list[Problem]:
                 problems.append(document.problem(("arms", name, "cameras", i), f"undeclared camera "
                                                  f"'{camera}'{did_you_mean(camera, cameras)}"))
     problems += _controller_problems(document)
+    problems += _rack_problems(document)
+    return problems
+
+
+def _rack_problems(document: Document) -> list[Problem]:
+    """Rack tools go on declared arms; an arm's mounted tool is one it can mount."""
+    data = document.data
+    problems: list[Problem] = []
+    tools = data.get("tool_rack", {}).get("tools", {})
+    for name, tool in tools.items():
+        for i, arm in enumerate(tool["arms"]):
+            if arm not in data["arms"]:
+                problems.append(document.problem(("tool_rack", "tools", name, "arms", i), f"undeclared arm "
+                                                 f"'{arm}'{did_you_mean(arm, data['arms'])}"))
+    for name, arm in data["arms"].items():
+        mounted = arm.get("mounted_tool")
+        if mounted is None:
+            continue
+        if mounted not in tools:
+            problems.append(document.problem(("arms", name, "mounted_tool"), f"'{mounted}' is not a tool of "
+                                             f"the tool_rack{did_you_mean(mounted, tools)} (tools: "
+                                             f"{', '.join(tools) or 'none'})"))
+        elif name not in tools[mounted]["arms"]:
+            problems.append(document.problem(("arms", name, "mounted_tool"), f"tool '{mounted}' does not go "
+                                             f"on arm '{name}' (tool_rack.tools.{mounted}.arms: "
+                                             f"{', '.join(tools[mounted]['arms'])})"))
     return problems
 
 
@@ -246,7 +300,9 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
         arms[name] = Arm(name, raw["model"], frozenset(raw["capabilities"]), tuple(raw["base"]),
                          raw["reach"], raw["speed"], raw["acceleration"], tuple(raw["home"]),
                          Tool(tool["name"], tool["radius"], tool["length"], tool.get("rpm")),
-                         tuple(raw.get("cameras", ())), _controller(raw.get("controller")))
+                         tuple(raw.get("cameras", ())), _controller(raw.get("controller")),
+                         raw.get("mounted_tool"))
+    rack = data.get("tool_rack")
     return Cell(
         name=data["name"],
         arms=frozen_map(arms),
@@ -259,6 +315,9 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
         box=None if "box" not in data["safety"] else SafetyBox(tuple(data["safety"]["box"]["min"]),
                                                                tuple(data["safety"]["box"]["max"])),
         watchdog=data["safety"].get("watchdog", 30.0),
+        tool_rack=None if rack is None else ToolRack(rack["change_time"], frozen_map({
+            name: RackTool(name, tuple(tool["position"]), frozenset(tool["arms"]))  # type: ignore[arg-type]
+            for name, tool in rack["tools"].items()})),
     )
 
 
@@ -278,6 +337,7 @@ def check_pack_against_cell(pack: Pack, cell: Cell) -> list[tuple[JsonPath, str]
                 found.append(((*path, "hold"), f"template '{template.name}' needs a second arm with "
                               f"'{template.hold.capability}' to hold while another operates; cell "
                               f"'{cell.name}' has none (arms: {arms})"))
+        found += _tool_misfits(template, cell, path, arms)
         for i, step in enumerate(template.steps):
             camera = step.params.get("camera")
             if camera and not any(camera in a.cameras for a in cell.arms_with(template.capability)):
@@ -286,6 +346,34 @@ def check_pack_against_cell(pack: Pack, cell: Cell) -> list[tuple[JsonPath, str]
                               f"'{cell.name}'"))
     for name in pack.bins:
         if name not in cell.bins:
-            found.append((("bins", name), f"bin '{name}' has no pose in cell '{cell.name}'"
-                          f"{did_you_mean(name, cell.bins)}"))
+            found.append((("bins", name), missing_bin(name, cell.name, cell.bins)))
+    return found
+
+
+def missing_bin(name: str, cell_name: str | None, bins: Mapping[str, Vec3]) -> str:
+    """The one sentence for a pack bin the cell gives no pose, listing the bins it has."""
+    where = f"cell '{cell_name}'" if cell_name else "the cell"
+    return (f"bin '{name}' has no pose in {where}{did_you_mean(name, bins)} "
+            f"(its bins: {', '.join(sorted(bins)) or 'none'})")
+
+
+def _tool_misfits(template: Any, cell: Cell, path: JsonPath, arms: str) -> list[tuple[JsonPath, str]]:
+    """Every tool a template needs or changes to is in the rack, for an arm with its capability."""
+    wanted: list[tuple[JsonPath, str]] = []
+    if template.tool:
+        wanted.append(((*path, "tool"), template.tool))
+    wanted += [((*path, "steps", i, "tool"), step.params["tool"])
+               for i, step in enumerate(template.steps) if step.primitive == "tool_change"]
+    rack = cell.tool_rack
+    found = []
+    for where, tool in wanted:
+        if rack is None or tool not in rack.tools:
+            tools = ", ".join(rack.tools) if rack else "none: it has no tool_rack"
+            found.append((where, f"template '{template.name}' needs tool '{tool}', which is not in the tool "
+                          f"rack of cell '{cell.name}'{did_you_mean(tool, rack.tools if rack else ())} "
+                          f"(tools: {tools})"))
+        elif not any(cell.can_mount(a.name, tool) for a in cell.arms_with(template.capability)):
+            found.append((where, f"template '{template.name}' needs tool '{tool}' on an arm with "
+                          f"'{template.capability}', but cell '{cell.name}' mounts it only on "
+                          f"{', '.join(sorted(rack.tools[tool].arms))} (arms: {arms})"))
     return found

@@ -142,3 +142,63 @@ def _intersection(p: Point, q: Point, a: Point, b: Point) -> Point:
     d1, d2 = _cross(a, b, p), _cross(a, b, q)
     t = d1 / (d1 - d2)
     return (p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1]))
+
+
+# -- orientations ------------------------------------------------------------------------------
+TOOL_AXIS: Vec3 = (0.0, 0.0, -1.0)  # the way a tool in its default pose points: straight down
+
+
+def quat_mul(a: Quat, b: Quat) -> Quat:
+    """The rotation ``b`` followed by ``a`` (Hamilton product, x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+def quat_from_rpy(roll: float, pitch: float, yaw: float) -> Quat:
+    """Roll about x, then pitch about y, then yaw about z (fixed axes, degrees): Rz·Ry·Rx."""
+    r, p, y = (math.radians(v) / 2 for v in (roll, pitch, yaw))
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+
+
+def rpy_of(q: Quat) -> Vec3:
+    """Roll, pitch, yaw (degrees) of a unit quaternion, the inverse of :func:`quat_from_rpy`."""
+    x, y, z, w = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return (math.degrees(roll), math.degrees(pitch), math.degrees(yaw))
+
+
+def quat_between(a: Vec3, b: Vec3) -> Quat:
+    """The shortest rotation turning direction ``a`` into direction ``b`` (neither zero)."""
+    na, nb = math.sqrt(sum(v * v for v in a)), math.sqrt(sum(v * v for v in b))
+    ua, ub = tuple(v / na for v in a), tuple(v / nb for v in b)
+    dot = sum(ua[i] * ub[i] for i in range(3))
+    if dot < -1 + 1e-12:  # opposite: half a turn about any axis square to a
+        axis = (1.0, 0.0, 0.0) if abs(ua[0]) < 0.9 else (0.0, 1.0, 0.0)
+        cx = (ua[1] * axis[2] - ua[2] * axis[1], ua[2] * axis[0] - ua[0] * axis[2], ua[0] * axis[1] - ua[1] * axis[0])
+        n = math.sqrt(sum(v * v for v in cx))
+        return (cx[0] / n, cx[1] / n, cx[2] / n, 0.0)
+    cross = (ua[1] * ub[2] - ua[2] * ub[1], ua[2] * ub[0] - ua[0] * ub[2], ua[0] * ub[1] - ua[1] * ub[0])
+    q = (*cross, 1 + dot)
+    n = math.sqrt(sum(v * v for v in q))
+    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+
+
+def angle_between(a: Quat, b: Quat) -> float:
+    """The angle (degrees) of the rotation taking orientation ``a`` to ``b``."""
+    dot = abs(sum(a[i] * b[i] for i in range(4)))
+    return math.degrees(2 * math.acos(min(1.0, dot)))
+
+
+def unit(v: Vec3) -> Vec3:
+    n = math.sqrt(sum(c * c for c in v))
+    return (v[0] / n, v[1] / n, v[2] / n)
+
+
+def scale(v: Vec3, k: float) -> Vec3:
+    return (v[0] * k, v[1] * k, v[2] * k)

@@ -139,6 +139,8 @@ class PartGraph:
         footprint a rule tests must have one with an area (InvalidPartError, nothing added)."""
         new = list(parts)
         require_shapes(self.pack, new)
+        for rule in self.rules:
+            rule.require(new)
         with _collector_paused(len(new) > _LARGE_BATCH):
             self._add(new)
 

@@ -12,6 +12,7 @@ class Role(StrEnum):
     HOLDING = "holding"      # the holding arm holds while the operation runs (timeline only)
     LET_GO = "let_go"        # the holding arm lets go after it
     REORIENT = "reorient"    # the whole device is turned from one side to another
+    TOOL_CHANGE = "tool_change"  # an arm swaps its tool at the cell's rack before working a part
 
     @property
     def is_hold(self) -> bool:

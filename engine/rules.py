@@ -6,10 +6,13 @@ from a spatial index, never from an all-pairs loop.
 """
 from __future__ import annotations
 
+import math
+import re
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
+from engine.errors import EgrapError, InvalidPartError
 from engine.geometry import distance
 from engine.pack_model import Pack, Rule
 from engine.scene import PartInstance
@@ -88,6 +91,9 @@ class CompiledRule(ABC):
     def on_removed(self, index: PartIndex, gone: Sequence[PartInstance]) -> EdgeDelta:
         """Edges that appear because ``gone`` left (edges *of* ``gone`` vanish with them)."""
         return EdgeDelta()
+
+    def require(self, new: Sequence[PartInstance]) -> None:
+        """Refuse (InvalidPartError) parts this rule cannot order, before any of them is added."""
 
     def edges_among(self, instances: Iterable[PartInstance], cell_size: float = 0.05) -> list[Pair]:
         """Apply this rule alone to a handful of instances (for unit tests of a pack rule)."""
@@ -240,21 +246,106 @@ class NearestRule(CompiledRule):
         return delta
 
 
+def _natural(text: str) -> tuple[tuple[int, int | str], ...]:
+    """``screw_2`` before ``screw_10``: digit runs compare as numbers."""
+    return tuple((0, int(piece)) if piece.isdigit() else (1, piece) for piece in re.findall(r"\d+|\D+", text))
+
+
+def sequence_order(parts: Sequence[PartInstance], by: str) -> list[PartInstance]:
+    """``parts`` in the order a ``sequence`` relation asks for (ties by id).
+
+    ``id``: natural order of the ids; ``sequence``: the scene's numbers; ``x``, ``y``: along that
+    world axis; ``angle``: counter-clockwise round the parts' centre, from +x; ``star``: the angular
+    order taken as a star: for an even count each part is followed by the one opposite it (1, 3,
+    2, 4 for four), for an odd count every (n // 2)-th part (1, 3, 5, 2, 4 for five).
+    """
+    by_id = sorted(parts, key=lambda p: _natural(p.id))
+    if by == "id":
+        return by_id
+    if by == "sequence":
+        return sorted(by_id, key=lambda p: p.sequence if p.sequence is not None else math.inf)
+    if by in ("x", "y"):
+        axis = 0 if by == "x" else 1
+        return sorted(by_id, key=lambda p: p.position[axis])
+    cx = sum(p.position[0] for p in parts) / max(len(parts), 1)
+    cy = sum(p.position[1] for p in parts) / max(len(parts), 1)
+
+    def angle(p: PartInstance) -> float:
+        turn = math.atan2(p.position[1] - cy, p.position[0] - cx)
+        return turn + math.tau if turn < -1e-9 else max(turn, 0.0)  # [0, 2 pi), rounding noise on +x at 0
+
+    around = sorted(by_id, key=angle)
+    if by == "angle" or len(around) < 3:
+        return around
+    n = len(around)
+    if n % 2 == 0:
+        return [around[k + half] for k in range(n // 2) for half in (0, n // 2)]
+    return [around[(k * (n // 2)) % n] for k in range(n)]
+
+
+class SequenceRule(CompiledRule):
+    """The parts of its labels one after another: each waits for the one before it in the order.
+
+    The order is worked out over every part of the labels seen so far (removed ones included),
+    so it stays the same as parts go; parts seen later take their place in it."""
+
+    def __init__(self, rule: Rule, before: frozenset[str], after: frozenset[str]):
+        super().__init__(rule, before, after)
+        self.seen: dict[str, PartInstance] = {}
+        self.linked: set[Pair] = set()
+
+    def require(self, new: Sequence[PartInstance]) -> None:
+        if self.rule.relation.by != "sequence":
+            return
+        unnumbered = [p.id for p in new if p.label in self.before and p.sequence is None]
+        if unnumbered:
+            raise InvalidPartError(f"rule '{self.name}' orders {', '.join(sorted(self.before))} parts by "
+                                   f"their sequence number, and {', '.join(unnumbered)} "
+                                   f"{'has' if len(unnumbered) == 1 else 'have'} none; give each its number")
+
+    def on_added(self, index: PartIndex, new: Sequence[PartInstance]) -> EdgeDelta:
+        mine = [part for part in new if part.label in self.before]
+        if not mine:
+            return EdgeDelta()
+        self.require(mine)
+        self.seen.update((part.id, part) for part in mine)
+        return self._relink(index)
+
+    def on_removed(self, index: PartIndex, gone: Sequence[PartInstance]) -> EdgeDelta:
+        gone_ids = {part.id for part in gone}
+        if not gone_ids & self.seen.keys():
+            return EdgeDelta()
+        self.linked = {pair for pair in self.linked if not gone_ids & set(pair)}  # left with their parts
+        return self._relink(index)
+
+    def _relink(self, index: PartIndex) -> EdgeDelta:
+        present = [p.id for p in sequence_order(list(self.seen.values()), self.rule.relation.by) if p.id in index]
+        wanted = set(zip(present, present[1:], strict=False))
+        delta = EdgeDelta(add=wanted - self.linked, remove=self.linked - wanted)
+        self.linked = wanted
+        return delta
+
+
 _RELATIONS: dict[str, type[CompiledRule]] = {
     "all": AllRule,
     "within_footprint": WithinFootprintRule,
     "covers": CoversRule,
     "nearest": NearestRule,
+    "sequence": SequenceRule,
 }
 
 
 def compile_rule(pack: Pack, name: str) -> CompiledRule:
     """One named rule of a pack, compiled on its own (fresh state)."""
     rule = pack.rule(name)
+    if not rule.orders:
+        raise EgrapError(f"rule '{name}' of pack '{pack.name}' is a safety rule: it makes no edges, "
+                         f"the scheduler checks it before each action starts")
     return _RELATIONS[rule.relation.type](rule, frozenset(pack.labels_matching(rule.before)),
                                           frozenset(pack.labels_matching(rule.after)))
 
 
 def compile_rules(pack: Pack) -> list[CompiledRule]:
-    """Every rule of a pack, in pack order, each with fresh state."""
-    return [compile_rule(pack, rule.name) for rule in pack.rules]
+    """Every rule of a pack that makes edges, in pack order, each with fresh state (a safety rule
+    makes none: the scheduler checks it before an action starts)."""
+    return [compile_rule(pack, rule.name) for rule in pack.ordering_rules]

@@ -47,6 +47,7 @@ class PartInstance:
     footprint: Footprint
     orientation: Quat = IDENTITY
     confidence: float = 1.0
+    sequence: int | None = None  # its number in a documented order (a 'sequence' rule by: sequence)
 
     @property
     def xy(self) -> tuple[float, float]:
@@ -55,7 +56,7 @@ class PartInstance:
     @staticmethod
     def make(id: str, label: str, position: Iterable[float], extent: Iterable[float] | None = None,
              *, polygon: Iterable[Iterable[float]] | None = None, orientation: Iterable[float] = IDENTITY,
-             confidence: float = 1.0) -> PartInstance:
+             confidence: float = 1.0, sequence: int | None = None) -> PartInstance:
         """Build an instance from plain numbers (the shape a scene file or a detector gives); the
         orientation is normalised, or refused with InvalidPartError when it is far from unit length."""
         pos = tuple(float(v) for v in position)
@@ -67,7 +68,7 @@ class PartInstance:
         else:
             ex, ey = (float(v) for v in (extent or (0.0, 0.0)))
             footprint = Footprint.box((pos[0], pos[1]), (ex, ey), yaw_of(quat))
-        return PartInstance(id, label, pos, footprint, quat, float(confidence))  # type: ignore[arg-type]
+        return PartInstance(id, label, pos, footprint, quat, float(confidence), sequence)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -91,10 +92,11 @@ def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("insta
         raw_list = raw_list[part]
     for i, raw in enumerate(raw_list):
         path = (*base, i)
-        label = raw["label"]
-        if label not in pack.labels:
-            problems.append(document.problem((*path, "label"), f"label '{label}' is not declared by pack "
-                                             f"'{pack.name}'{did_you_mean(label, pack.labels)}"))
+        label = pack.label_for(raw["label"])  # a label, or a detector class the pack maps to one
+        if label is None:
+            names = [*pack.labels, *pack.detector_classes]
+            problems.append(document.problem((*path, "label"), f"label '{raw['label']}' is not declared by "
+                                             f"pack '{pack.name}'{did_you_mean(raw['label'], names)}"))
             continue
         if "id" in raw:
             part_id = raw["id"]
@@ -117,13 +119,30 @@ def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("insta
         extent = footprint.get("extent") if footprint else default
         instance = PartInstance.make(part_id, label, raw["position"], extent,
                                      polygon=footprint.get("polygon") if footprint else None,
-                                     orientation=orientation, confidence=raw.get("confidence", 1.0))
+                                     orientation=orientation, confidence=raw.get("confidence", 1.0),
+                                     sequence=raw.get("sequence"))
         fault = shape_fault(pack, instance, given=footprint is not None or default is not None)
         if fault:
             problems.append(document.problem((*path, "footprint") if footprint else path, fault))
             continue
+        unnumbered = sequence_fault(pack, instance)
+        if unnumbered:
+            problems.append(document.problem(path, unnumbered))
+            continue
         instances.append(instance)
     return tuple(instances), problems
+
+
+def sequence_fault(pack: Pack, part: PartInstance) -> str | None:
+    """Why ``part`` cannot be put in the order a 'sequence' rule by scene number asks for."""
+    if part.sequence is not None:
+        return None
+    rules = [r.name for r in pack.ordering_rules if r.relation.type == "sequence" and r.relation.by == "sequence"
+             and r.before.matches(pack.labels[part.label])]
+    if not rules:
+        return None
+    return (f"part '{part.id}' ({part.label}) has no 'sequence' number, but rule '{rules[0]}' orders "
+            f"{part.label} parts by it; give each one its number (sequence: 1, 2, ...)")
 
 
 def scene_from_document(document: Document, pack: Pack) -> Scene:

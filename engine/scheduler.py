@@ -17,13 +17,13 @@ import heapq
 import itertools
 import math
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
 from engine.actions import Action, ActionFactory, Turn
 from engine.cell import Arm, Cell
-from engine.executor import Executor, ExecutorStopped, FailureReason, Outcome
+from engine.executor import Executor, ExecutorStopped, FailureReason, Outcome, UnsupportedAction
 from engine.geometry import Vec3, add, rotate
 from engine.pack_model import Pack
 from engine.part_graph import Edge, PartGraph
@@ -66,6 +66,8 @@ class _Job:
     let_go: Action | None = None      # the holder's release
     held_since: float | None = None   # when the holder had taken hold
 
+
+TOOL_CHANGE_PENALTY = 10.0  # m of travel a tool change is worth when choosing among equal parts
 
 Group = tuple[tuple[int, ...], int, str]  # (OrderingPolicy.part_key, try, template of the next job)
 
@@ -110,6 +112,7 @@ class RunResult:
     edges: tuple[Edge, ...]
     decision_seconds: tuple[float, ...]
     simulated: bool
+    safety_stop: str | None = None  # the safety rule that stopped the run, and why
 
     @property
     def makespan(self) -> float:
@@ -137,7 +140,7 @@ class Scheduler:
 
     def __init__(self, pack: Pack, cell: Cell, executor: Executor, factory: ActionFactory | None = None):
         self.pack, self.cell, self.executor = pack, cell, executor
-        self.factory = factory or ActionFactory(pack, cell.bins)
+        self.factory = factory or ActionFactory(pack, cell.bins, cell.tool_slots())
         self.arms: dict[str, Arm] = dict(cell.arms)
         self.policy = OrderingPolicy(pack)
 
@@ -145,6 +148,7 @@ class Scheduler:
     def run(self, scene: Scene) -> RunResult:
         """Dispatch on the executor's concurrent protocol and take each outcome back as it comes,
         until nothing runs and nothing more can start."""
+        self._refuse_unsupported()
         self._reset(scene)
         self._dispatch()
         while (outcome := self._next_outcome()) is not None:
@@ -152,6 +156,20 @@ class Scheduler:
             if self._take(outcome):  # an arm came free or the graph changed: decide again
                 self._dispatch()
         return self._result()
+
+    def _refuse_unsupported(self) -> None:
+        """Refuse, before anything moves, a pack whose templates need steps the executor lacks."""
+        needs: dict[str, set[str]] = {}
+        for template in self.pack.templates.values():
+            for step in template.steps:
+                needs.setdefault(step.primitive, set()).add(template.name)
+            if template.tool is not None:
+                needs.setdefault("tool_change", set()).add(f"{template.name} (its tool)")
+        missing = sorted(set(needs) - self.executor.primitives)
+        if missing:
+            shown = "; ".join(f"{m} (in {', '.join(sorted(needs[m]))})" for m in missing)
+            raise UnsupportedAction(f"executor '{self.executor.name}' cannot run {shown}; it runs "
+                                    f"{', '.join(sorted(self.executor.primitives))}")
 
     def _next_outcome(self) -> Outcome | None:
         return self.refused.popleft() if self.refused else self.executor.wait_next()
@@ -173,6 +191,9 @@ class Scheduler:
         self.hold_failures: dict[str, int] = {}
         self.now = self.executor.clock()
         self.pose = {name: arm.home for name, arm in self.arms.items()}
+        self.tools = {name: arm.mounted_tool for name, arm in self.arms.items()}  # what each arm carries
+        self.present = Counter(p.label for p in scene.instances)  # parts in the device, every side
+        self.safety_stop: str | None = None
         self.running: dict[str, _Job] = {}   # arm -> job it is operating
         self.holding: dict[str, _Job] = {}   # holding arm -> job it holds for
         self.in_flight: dict[str, Action] = {}  # arm -> the action the executor runs on it now
@@ -221,7 +242,7 @@ class Scheduler:
                                        and template.hold.capability in self.arms[h].capabilities), None)
                         if holder is None:
                             continue
-                    streams.append((self._nearest_first(grid, arm), arm, holder))
+                    streams.append((self._nearest_first(grid, arm, template.tool), arm, holder))
                     self._advance_stream(heads, streams, len(streams) - 1)
             heapq.heapify(heads)
             while heads:
@@ -232,13 +253,15 @@ class Scheduler:
                 yield arm, part_id, holder
                 self._advance_stream(heads, streams, k, push=True)
 
-    def _nearest_first(self, grid: PointGrid[str], arm: str) -> Iterator[tuple[float, str]]:
-        """The grid's parts the arm reaches, least travel first (by id without short_move)."""
+    def _nearest_first(self, grid: PointGrid[str], arm: str, tool: str | None) -> Iterator[tuple[float, str]]:
+        """The grid's parts the arm reaches, least travel first (by id without short_move); parts
+        whose template needs another tool than the arm carries come after those that do not."""
         if self.policy.short_move:
             ordered: Iterable[tuple[float, str]] = grid.nearest_first(self.pose[arm])
         else:
             ordered = ((0.0, p) for p in sorted(grid))
-        return ((travel, p) for travel, p in ordered if self._reaches(arm, grid.point(p)))
+        change = TOOL_CHANGE_PENALTY if tool is not None and tool != self.tools[arm] else 0.0
+        return ((travel + change, p) for travel, p in ordered if self._reaches(arm, grid.point(p)))
 
     @staticmethod
     def _advance_stream(heads: list[tuple[float, str, str, int]],
@@ -286,7 +309,8 @@ class Scheduler:
             chain = self.factory.for_part(self.graph, part_id, progress.attempt, progress.index)
             # one arm, back to back; an action that needs a hold starts a job of its own
             job = chain[:1] + tuple(itertools.takewhile(
-                lambda a: a.capability == chain[0].capability and a.hold is None, chain[1:]))
+                lambda a: a.capability == chain[0].capability and a.hold is None
+                and a.tool in (None, chain[0].tool), chain[1:]))
             cached = self.jobs[part_id] = (step, job)
         return cached[1]
 
@@ -308,6 +332,8 @@ class Scheduler:
             if part_id in taken_parts:
                 continue
             job = self._next_job(part_id)
+            if job[0].tool is not None and job[0].tool != self.tools[arm]:
+                job, holder = (self.factory.tool_change(job[0], job[0].tool),), None  # a job of its own
             boxes = self._boxes(arm, job)
             if holder is not None:
                 boxes += self._boxes(holder, self.factory.hold_pair(job[0]))
@@ -340,7 +366,14 @@ class Scheduler:
 
     # -- running a job ---------------------------------------------------------------------------
     def _start(self, start: _Start) -> None:
-        """Reserve the arms and the space, then start the job's first action (or the grip)."""
+        """Reserve the arms and the space, then start the job's first action (or the grip); a job
+        a safety rule forbids now stops the run instead."""
+        if self.stopped is not None:
+            return
+        breach = self._safety_breach(start.actions[0])
+        if breach is not None:
+            self._safety_halt(*breach)
+            return
         record = _Job(start.arm, start.part, start.actions, start.boxes, start.to_side)
         if start.part is not None:
             self.queue.drop(start.part)
@@ -361,6 +394,31 @@ class Scheduler:
             self.refused.append(Outcome(action.id, arm, False, 0.0, None, FailureReason.STOPPED, str(exc),
                                         started_at=self.executor.clock()))
 
+    def _safety_breach(self, action: Action) -> tuple[str, str] | None:
+        """Why a safety rule forbids ``action`` now: a part it guards would be touched while a part
+        that must be gone first is still in the device (on any side); None when none does."""
+        if action.part is None or action.role is Role.TOOL_CHANGE:
+            return None
+        label = self.pack.labels[action.label or ""]
+        for rule in self.pack.safety_rules:
+            if not rule.after.matches(label):
+                continue
+            left = sorted(name for name, count in self.present.items()
+                          if count - (name == label.name) > 0 and rule.before.matches(self.pack.labels[name]))
+            if left:
+                count = sum(self.present[n] for n in left)
+                shown = ", ".join(f"{self.present[n] - (n == label.name)} {n}" for n in left)
+                return rule.name, (f"safety rule '{rule.name}': {action.id} would touch {action.part} "
+                                   f"({label.name}) while {shown} {'is' if count == 1 else 'are'} still in the "
+                                   f"device; the run stops rather than wait")
+        return None
+
+    def _safety_halt(self, rule: str, why: str) -> None:
+        """Stop every arm and start nothing more: a safety rule does not wait, it stops the run."""
+        self.safety_stop = self.stopped = why
+        self.blocked[f"safety:{rule}"] = why
+        self.executor.stop_all(why)
+
     def _take(self, outcome: Outcome) -> bool:
         """Record an outcome and start what follows in its job; True when an arm came free."""
         arm = outcome.arm
@@ -370,6 +428,8 @@ class Scheduler:
                                           "success" if outcome.success else outcome.reason.value))  # type: ignore[union-attr]
         if outcome.reason is FailureReason.STOPPED and self.stopped is None:
             self.stopped = outcome.detail or "the executor stopped every arm"
+        if outcome.success:
+            self._mount(arm, action)
         if action.role is Role.LET_GO:
             del self.holding[arm]
             return True
@@ -392,6 +452,12 @@ class Scheduler:
             return False
         self._finish(arm)
         return True
+
+    def _mount(self, arm: str, action: Action) -> None:
+        """What the arm carries after a successful tool change (inserted, or a step of a template)."""
+        for step in action.steps:
+            if step.tool is not None:
+                self.tools[arm] = step.tool
 
     def _let_go(self, job: _Job) -> None:
         """Record the holding interval (if the hold was taken), then let go."""
@@ -417,6 +483,11 @@ class Scheduler:
                 self.graph.mark_blocked(job.part, self.blocked[job.part])
         elif job.part is None:
             self._finish_reorientation(job, action, outcome)
+        elif action.role is Role.TOOL_CHANGE:
+            if not outcome.success:
+                why = f"{action.id} failed: {outcome.reason.value}"  # type: ignore[union-attr]
+                self.blocked[job.part] = why
+                self.graph.mark_blocked(job.part, why)
         elif outcome.success:
             self._advance(job.part, len(job.outcomes))
         elif action.role is Role.TAKE_HOLD:
@@ -426,6 +497,8 @@ class Scheduler:
 
     def _observe(self, parts: Iterable[PartInstance]) -> None:
         """Parts seen for the first time: into the graph if their side is up, else held back."""
+        parts = list(parts)
+        self.present.update(p.label for p in parts)
         for side, seen in split_by_side(self.pack, parts).items():
             if side == self.side:
                 self.graph.add(seen)
@@ -436,7 +509,9 @@ class Scheduler:
         progress = self.progress[part_id]
         progress.index += done
         progress.attempt = 0
-        if progress.index >= len(self.pack.labels[self.graph.instance(part_id).label].actions):
+        label = self.graph.instance(part_id).label
+        if progress.index >= len(self.pack.labels[label].actions):
+            self.present[label] -= 1
             self.graph.remove([part_id])
             self.removed.append(part_id)
             del self.progress[part_id]
@@ -503,4 +578,5 @@ class Scheduler:
             for part in parts:
                 waiting[part.id] = f"on side '{side}'; the device was not turned over ({why_not_turned})"
         return RunResult(tuple(self.intervals), tuple(self.removed), blocked, waiting,
-                         tuple(self.graph.edge_record()), tuple(self.decisions), self.executor.simulated)
+                         tuple(self.graph.edge_record()), tuple(self.decisions), self.executor.simulated,
+                         self.safety_stop)

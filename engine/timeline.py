@@ -13,15 +13,17 @@ from engine.roles import Role, piece_name
 
 
 def action_category(action: Action) -> str:
-    """unscrew, remove, drop, reorient or hold, read off the role and the primitives (never the names)."""
+    """unscrew, remove, drop, reorient, hold or tool_change, read off the role and the primitives (never the names)."""
     primitives = {s.primitive for s in action.steps}
     if action.role.is_hold:
         return "hold"
+    if action.role is Role.TOOL_CHANGE:
+        return "tool_change"
     if action.role is Role.REORIENT or "flip" in primitives:
         return "reorient"
     if "rotate" in primitives:
         return "unscrew"
-    if "pick" in primitives or "lift" in primitives:
+    if primitives & {"pick", "lift", "pry", "grasp", "pull"}:
         return "remove"
     if any(s.primitive == "place" and s.bin for s in action.steps):
         return "drop"
@@ -47,6 +49,7 @@ class Interval:
     to_side: str | None = None
     held: str | None = None       # a hold piece's operation (its action id)
     held_template: str | None = None  # and that operation's template
+    tool: str | None = None       # a tool change's tool (the one mounted), or the tool an operation needs
 
     @classmethod
     def of(cls, arm: str, action: Action, start: float, end: float, outcome: str) -> Interval:
@@ -55,7 +58,7 @@ class Interval:
         return cls(arm, action.id, action.template, action.capability, action.part, action_category(action),
                    start, end, outcome, action.attempt, action.role,
                    turn.from_side if turn else None, turn.to_side if turn else None, action.held,
-                   action.held_template)
+                   action.held_template, action.tool)
 
     @classmethod
     def holding(cls, arm: str, held: Action, start: float, end: float) -> Interval:

@@ -2,12 +2,15 @@
 
 Travel takes a trapezoidal velocity profile (the step's speed, capped by the
 arm's and the cell's limits, and the arm's acceleration); each primitive adds
-its own time (rotation, visual-servo iterations, flip) and its dwell. Every
-number this executor reports is simulated, never measured.
+its own time (rotation, visual-servo iterations, flip, the lever of a pry, a
+gripper closing, a tool change at the rack, turning the tool to a new
+orientation) and its dwell. Every number this executor reports is simulated,
+never measured.
 
 The device it is given (``load_device``) is its ground truth: lifting a part
 (a ``lift``, or a ``place`` of a picked part) that a fastener still in place
-holds ends in a resistance stop, as on the real cell (see ``device``).
+holds ends in a resistance stop, as on the real cell (see ``device``); so does
+prying it open or pulling it while one holds it.
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from engine.actions import Action, ResolvedStep
 from engine.cell import Arm, Cell
 from engine.errors import EgrapError, UsageError
 from engine.executor import DiscreteEventExecutor, FailureReason, Outcome
-from engine.geometry import Vec3
+from engine.geometry import IDENTITY, Vec3, angle_between
 from engine.pack_model import Pack
 from engine.primitives import CORE_PRIMITIVES
 from engine.scene import PartInstance
@@ -35,7 +38,11 @@ _FAULT_SITES: dict[str, FailureReason] = {
     "rotate": FailureReason.SLIP,
     "pick": FailureReason.LOST_SUCTION,
     "lift": FailureReason.RESISTANCE_STOP,
+    "pry": FailureReason.RESISTANCE_STOP,
+    "pull": FailureReason.RESISTANCE_STOP,
+    "grasp": FailureReason.SLIP,
 }
+_MOVES_THE_PART = ("lift", "pry", "pull")  # steps that meet a fastener still holding the part
 
 
 @dataclass(frozen=True)
@@ -43,9 +50,9 @@ class FaultRates:
     """Probability that one execution of the named primitive fails with the matching reason."""
 
     failed_engagement: float = 0.0  # at seat
-    slip: float = 0.0               # at rotate
+    slip: float = 0.0               # at rotate and grasp
     lost_suction: float = 0.0       # at pick
-    resistance_stop: float = 0.0    # at lift
+    resistance_stop: float = 0.0    # at lift, pry and pull
 
     def rate(self, reason: FailureReason) -> float:
         return float(getattr(self, reason.value, 0.0))
@@ -67,6 +74,12 @@ class KinematicSettings:
     flip_deg_per_s: float = 90.0
     scan_s: float = 0.5
     default_rpm: float = 200.0
+    turn_deg_per_s: float = 90.0       # turning the tool to a step's orientation
+    lever_deg_per_s: float = 30.0      # a pry's lever swing, through its angle
+    insert_m_per_s: float = 0.01       # a pry's tip going in under the edge
+    gripper_m_per_s: float = 0.05      # a gripper closing from its opening width
+    grip_settle_s: float = 0.3         # a gripper's force building up
+    default_change_s: float = 5.0      # a tool change in a cell whose rack gives no time
 
 
 def move_time(distance: float, speed: float, acceleration: float) -> float:
@@ -146,7 +159,22 @@ class KinematicExecutor(DiscreteEventExecutor):
             seconds += float(params.get("angle", 180)) / self.settings.flip_deg_per_s
         elif step.primitive == "scan":
             seconds += self.settings.scan_s
+        elif step.primitive == "pry":
+            seconds += float(params["depth"]) / self.settings.insert_m_per_s
+            seconds += float(params["angle"]) / self.settings.lever_deg_per_s
+        elif step.primitive == "grasp":
+            seconds += float(params["width"]) / self.settings.gripper_m_per_s + self.settings.grip_settle_s
+        elif step.primitive == "tool_change":
+            rack = self.cell.tool_rack if self.cell else None
+            seconds += rack.change_time if rack else self.settings.default_change_s
         return seconds
+
+    def turn_time(self, before: tuple[float, float, float, float] | None,
+                  after: tuple[float, float, float, float] | None) -> float:
+        """Seconds to turn the tool from one orientation to the next (None: the default pose)."""
+        if before == after:
+            return 0.0
+        return angle_between(before or IDENTITY, after or IDENTITY) / self.settings.turn_deg_per_s
 
     def _fault(self, action: Action, step: ResolvedStep, rng: random.Random, run: int) -> FailureReason | None:
         if action.base_id in self.settings.scripted:
@@ -167,17 +195,19 @@ class KinematicExecutor(DiscreteEventExecutor):
         run = self._runs[action.base_id] = self._runs.get(action.base_id, -1) + 1
         seed = zlib.crc32(f"{self.settings.seed}:{action.id}:{run}".encode())
         rng = random.Random(seed)
-        here, elapsed = start_pose, 0.0
+        here, elapsed, turned = start_pose, 0.0, None
         first, picked, lifted = True, False, False
         for step in action.steps:
             travel = self.settings.include_travel or not first
             step_starts = start_time + elapsed
-            elapsed += self.step_time(arm, step, here, travel)
+            elapsed += self.step_time(arm, step, here, travel) + self.turn_time(turned, step.orientation)
+            turned = step.orientation
             if step.pose is not None:
                 here = step.pose
                 first = False
-            picked = picked or step.primitive == "pick"
-            if part is not None and picked and not lifted and step.primitive in ("lift", "place"):
+            picked = picked or step.primitive in ("pick", "grasp")
+            moves = step.primitive in _MOVES_THE_PART or (picked and step.primitive == "place")
+            if part is not None and moves and not lifted:
                 lifted = True
                 holders = device.holding(part, step_starts)  # felt as the part starts to move
                 if holders:

@@ -53,7 +53,7 @@ def xarm_cell_problems(cell: Cell) -> list[str]:
 
 class XArmExecutor(ThreadedExecutor):
     name = "xarm"
-    primitives = CORE_PRIMITIVES
+    primitives = CORE_PRIMITIVES - {"pry", "grasp", "tool_change"}  # no lever, gripper or tool changer driven
     simulated = False
 
     def __init__(self, controller_factory: ControllerFactory | None = None, *, simulated: bool = False):

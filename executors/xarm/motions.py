@@ -9,6 +9,12 @@ sensor or from the rise of the summed joint currents.
 Perception is not part of this executor: ``align`` moves to the perceived pose without camera
 feedback (the seat's engagement check then catches a miss), and ``scan`` is a move to the view
 pose. Each says so in the outcome's detail.
+
+A step's tool orientation (relative to the part, resolved to the world frame by the action
+factory) turns the cell's ``tool_orientation`` by that rotation, expressed in the arm's frame.
+``pull`` is a guarded move along its axis like a lift. ``pry``, ``grasp`` and ``tool_change``
+need tools the SDK does not drive here (a lever, a gripper, a tool changer), so the executor
+does not declare them and refuses such an action before it starts.
 """
 from __future__ import annotations
 
@@ -20,7 +26,7 @@ from engine.actions import ResolvedStep
 from engine.cell import Arm, Cell, IOPoint
 from engine.errors import EgrapError
 from engine.executor import FailureReason
-from engine.geometry import Vec3
+from engine.geometry import Quat, Vec3, quat_from_rpy, quat_mul, rpy_of
 from executors.xarm.frames import MM, check_target, to_arm_mm
 from executors.xarm.link import ControllerFault, Link
 
@@ -34,6 +40,14 @@ class StepFailed(EgrapError):
     def __init__(self, reason: FailureReason, detail: str):
         self.reason, self.detail = reason, detail
         super().__init__(detail)
+
+
+def tool_rpy(arm: Arm, default: Vec3, rotation: Quat) -> list[float]:
+    """The [roll, pitch, yaw] (degrees, arm frame) of the tool turned by a world-frame ``rotation``
+    from its ``default`` orientation."""
+    yaw = arm.controller.base_yaw if arm.controller else 0.0
+    in_arm = quat_mul(quat_mul(quat_from_rpy(0.0, 0.0, -yaw), rotation), quat_from_rpy(0.0, 0.0, yaw))
+    return list(rpy_of(quat_mul(in_arm, quat_from_rpy(*default))))
 
 
 def _wrap(deg: float) -> float:
@@ -56,13 +70,16 @@ class Motions:
         handler: Callable[[ResolvedStep], None] = getattr(self, f"_{step.primitive}", None)  # type: ignore[assignment]
         if handler is None:
             raise EgrapError(f"the xarm executor has no primitive '{step.primitive}'")
+        if step.orientation is not None:
+            self.orientation = tool_rpy(self.arm, self.config.tool_orientation, step.orientation)
+        elif step.primitive == "approach":
+            self.orientation = list(self.config.tool_orientation)
         handler(step)
         dwell = float(step.params.get("dwell", 0.0))
         if dwell > 0:
             self.link.call("set_pause_time", dwell, wait=True)
 
     def _approach(self, step: ResolvedStep) -> None:
-        self.orientation = list(self.config.tool_orientation)
         self._move(self._target(step), self._speed(step))
 
     def _retract(self, step: ResolvedStep) -> None:
@@ -148,22 +165,35 @@ class Motions:
 
     def _lift(self, step: ResolvedStep) -> None:
         """Guarded lift holding the part; a resistance stop puts it back and lets go."""
-        height = float(step.params["height"])
-        limit = float(step.params.get("max_resistance", math.inf))
-        step_m = self.config.force.step * LIFT_STEP_FACTOR
         start = self.pose
+        target = (start[0], start[1], start[2] + float(step.params["height"]))
+        self._guarded(step, target, float(step.params.get("max_resistance", math.inf)), "lift")
+
+    def _pull(self, step: ResolvedStep) -> None:
+        """Guarded pull along the step's axis holding the part; above the force limit the part is
+        put back and let go (resistance_stop)."""
+        if step.pose is None:
+            raise EgrapError(f"arm '{self.arm.name}': a pull has no target")
+        self._guarded(step, step.pose, float(step.params["force"]), "pull")
+
+    def _guarded(self, step: ResolvedStep, target: Vec3, limit: float, what: str) -> None:
+        start = self.pose
+        length = math.dist(start, target)
+        step_m = self.config.force.step * LIFT_STEP_FACTOR
         self._zero_force()
-        risen = 0.0
-        while risen < height - 1e-9:
-            risen = min(height, risen + step_m)
-            self._move((start[0], start[1], start[2] + risen), self._speed(step))
-            self._check_held("lift")
+        moved = 0.0
+        while moved < length - 1e-9:
+            moved = min(length, moved + step_m)
+            k = moved / length
+            self._move(tuple(start[i] + k * (target[i] - start[i]) for i in range(3)),  # type: ignore[arg-type]
+                       self._speed(step))
+            self._check_held(what)
             force = self._force()
             if force > limit:
                 self._move(start, self._speed(step))
                 self._vacuum_off()
                 raise StepFailed(FailureReason.RESISTANCE_STOP,
-                                 f"lift: resistance {force:.1f} N > {limit:g} N after {risen * MM:.1f} mm; "
+                                 f"{what}: resistance {force:.1f} N > {limit:g} N after {moved * MM:.1f} mm; "
                                  f"the part was put back and let go")
 
     def _place(self, step: ResolvedStep) -> None:
