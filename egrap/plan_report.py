@@ -4,11 +4,21 @@ from __future__ import annotations
 from typing import Any
 
 from engine.pack_model import Pack
-from engine.planner import Plan
+from engine.planner import Plan, label_counts
 
 
 def _xyz(v: Any) -> str:
-    return "(" + ", ".join(f"{c:+.4f}" for c in v) + ")" if v is not None else "(bin pose from the cell)"
+    return "(" + ", ".join(f"{c:+.4f}" for c in v) + ")" if v is not None else "(no pose)"
+
+
+def _found(plan: Plan, pack: Pack) -> list[str]:
+    """"6 of 7 screw found" for every label that declares how many a full device has."""
+    lines = []
+    for label, (found, expected) in label_counts(pack, plan.instances).items():
+        note = "" if found == expected else (" (fewer than a full device has: look again before what they "
+                                             "hold is lifted)" if found < expected else " (more than expected)")
+        lines.append(f"  {found} of {expected} {label} found{note}")
+    return lines
 
 
 def plan_as_dict(plan: Plan, pack: Pack) -> dict[str, Any]:
@@ -23,6 +33,9 @@ def plan_as_dict(plan: Plan, pack: Pack) -> dict[str, Any]:
         "steps": [{"kind": s.kind, "part": s.part, "label": s.label, "side": s.side,
                    "actions": [a.as_dict() for a in s.actions]} for s in plan.steps],
         "unfinished": dict(plan.unfinished),
+        "counts": {label: {"found": found, "expected": expected}
+                   for label, (found, expected) in label_counts(pack, plan.instances).items()},
+        "missing_bins": dict(plan.missing_bins),
     }
 
 
@@ -30,6 +43,9 @@ def plan_as_text(plan: Plan, pack: Pack) -> str:
     lines = [f"Plan for pack '{plan.pack}': {len(plan.instances)} parts, {len(plan.edges)} edges", "", "Nodes:"]
     for p in plan.instances:
         lines.append(f"  {p.id:<24} {p.label:<22} {pack.labels[p.label].layer:<4} {_xyz(p.position)}")
+    counts = _found(plan, pack)
+    if counts:
+        lines += ["", "Found:", *counts]
     lines += ["", "Edges (first -> then, rule):"]
     lines += [f"  {e.source} -> {e.target}  [{', '.join(e.rules)}]" for e in plan.edges]
     lines += ["", "Ready now: " + ", ".join(plan.initial_ready), "", "Order:"]
@@ -44,7 +60,13 @@ def plan_as_text(plan: Plan, pack: Pack) -> str:
             lines.append(f"  {action.id}  [{action.capability}{hold}; tries {action.retry.tries}]")
             for s in action.steps:
                 params = ", ".join(f"{k}={v}" for k, v in s.params.items() if k != "offset")
-                lines.append(f"      {s.primitive:<9} {_xyz(s.pose) if s.pose or s.bin else '':<32} {params}")
+                where = _xyz(s.pose) if s.pose or s.bin or s.tool else ""
+                if s.pose is None and s.bin in plan.missing_bins:
+                    where = f"(bin '{s.bin}': no pose in the cell)"
+                lines.append(f"      {s.primitive:<9} {where:<32} {params}")
+    if plan.missing_bins:
+        lines += ["", "Bins without a pose (egrap validate PACK --cell CELL says the same):"]
+        lines += [f"  {why}" for why in plan.missing_bins.values()]
     if plan.unfinished:
         lines += ["", "Not planned:"]
         lines += [f"  {p}: {why}" for p, why in plan.unfinished.items()]

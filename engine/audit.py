@@ -248,10 +248,10 @@ class _Audit:
                 turned_at.append(interval.end)
                 sides.append(up)
         for interval, role in known:
-            if role.kind == "reorient":
-                continue
+            if role.kind == "reorient" or interval.part is None:
+                continue  # a tool change for a turn is at the rack, before the device is touched
             self.checks += 1
-            part = self.parts[interval.part]  # type: ignore[index]
+            part = self.parts[interval.part]
             side = self.pack.side_of(part.label)
             now_up = sides[bisect.bisect_right(turned_at, interval.start + EPS) - 1]
             if now_up != side:

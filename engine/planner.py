@@ -1,10 +1,12 @@
 """Offline planning of a whole scene: the order, the flips between sides, the actions."""
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections import Counter
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 from engine.actions import Action, ActionFactory
+from engine.cell import missing_bin
 from engine.geometry import Vec3
 from engine.pack_model import Pack
 from engine.part_graph import Edge, PartGraph
@@ -33,6 +35,7 @@ class Plan:
     initial_ready: tuple[str, ...]
     steps: tuple[PlanStep, ...]
     unfinished: Mapping[str, str] = field(default_factory=dict)
+    missing_bins: Mapping[str, str] = field(default_factory=dict)  # bin -> why it has no pose
 
     @property
     def order(self) -> list[str]:
@@ -41,6 +44,15 @@ class Plan:
     @property
     def part_order(self) -> list[str]:
         return [step.part for step in self.steps if step.part is not None]
+
+
+def label_counts(pack: Pack, instances: Iterable[PartInstance]) -> dict[str, tuple[int, int]]:
+    """For each label that declares an ``expected_count`` and whose layer is in view (some part of
+    that layer was found): (parts found, parts expected)."""
+    found = Counter(part.label for part in instances)
+    layers = {pack.labels[label].layer for label in found}
+    return {name: (found[name], label.expected_count) for name, label in pack.labels.items()
+            if label.expected_count is not None and label.layer in layers}
 
 
 def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = None,
@@ -86,5 +98,8 @@ def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = 
     unfinished = {p: graph.why_not_ready(p) or "not reachable from the current side" for p in sorted(graph.graph.nodes)}
     unfinished.update({p.id: f"on side '{s}', never reached" for s, parts in pending.items() for p in parts})
     unfinished.update(stuck)
-    return Plan(pack.name, scene.instances, tuple(graph.edge_record()), initial_ready, tuple(steps), unfinished)
+    missing = {} if bin_poses is None else {
+        name: missing_bin(name, None, bin_poses) for name in sorted(pack.bins) if name not in bin_poses}
+    return Plan(pack.name, scene.instances, tuple(graph.edge_record()), initial_ready, tuple(steps), unfinished,
+                missing)
 

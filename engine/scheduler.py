@@ -362,6 +362,9 @@ class Scheduler:
         if arm is None:
             self.turn_stopped = (name, f"no arm of cell '{self.cell.name}' has '{flip.capability}'")
             return []
+        if flip.tool is not None and flip.tool != self.tools[arm]:
+            change = self.factory.tool_change(flip, flip.tool)
+            return [_Start(arm, None, (change,), None, self._boxes(arm, (change,)))]
         return [_Start(arm, None, (flip,), None, self._boxes(arm, (flip,)), to_side=turn_to)]
 
     # -- running a job ---------------------------------------------------------------------------
@@ -481,19 +484,26 @@ class Scheduler:
             self.blocked[job.part or action.id] = f"{action.template} stopped: {outcome.detail}"
             if job.part is not None:
                 self.graph.mark_blocked(job.part, self.blocked[job.part])
-        elif job.part is None:
-            self._finish_reorientation(job, action, outcome)
         elif action.role is Role.TOOL_CHANGE:
             if not outcome.success:
-                why = f"{action.id} failed: {outcome.reason.value}"  # type: ignore[union-attr]
-                self.blocked[job.part] = why
-                self.graph.mark_blocked(job.part, why)
+                self._tool_change_failed(job.part, action, outcome)
+        elif job.part is None:
+            self._finish_reorientation(job, action, outcome)
         elif outcome.success:
             self._advance(job.part, len(job.outcomes))
         elif action.role is Role.TAKE_HOLD:
             self._hold_failed(job.part, job.actions[0], outcome)
         else:
             self._failed(job.part, action, outcome, succeeded=len(job.outcomes) - 1)
+
+    def _tool_change_failed(self, part_id: str | None, action: Action, outcome: Outcome) -> None:
+        """A tool change that fails blocks what it was for (a part, or the turn of the device)."""
+        why = f"{action.id} failed: {outcome.reason.value}"  # type: ignore[union-attr]
+        if part_id is None:
+            self.turn_stopped = (Turn(self.side, next_side(self.pack, self.side, self.pending) or self.side).name, why)
+            return
+        self.blocked[part_id] = why
+        self.graph.mark_blocked(part_id, why)
 
     def _observe(self, parts: Iterable[PartInstance]) -> None:
         """Parts seen for the first time: into the graph if their side is up, else held back."""

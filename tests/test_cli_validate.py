@@ -67,7 +67,7 @@ def test_usage_errors_exit_2() -> None:
     missing = egrap("validate", "hdd_35")
     assert missing.returncode == 2
     assert missing.stderr.strip() == ("error: no such path or pack 'hdd_35'; did you mean 'hdd_3_5'? "
-                                      "(packs found: hdd_3_5)")
+                                      "(packs found: hdd_3_5, laptop_14)")
     assert egrap("validate").returncode == 2
     assert egrap("validate", "hdd_3_5", "--format", "xml").returncode == 2
 
