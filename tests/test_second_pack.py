@@ -1,0 +1,50 @@
+"""The second shipped pack (laptop_14) and its cell: validated, tested, planned and scheduled."""
+from __future__ import annotations
+
+import re
+
+from tests.conftest import egrap
+
+CELL = "device_packs/cells/laptop_cell.yaml"
+
+
+def test_the_laptop_pack_validates_against_its_cell() -> None:
+    result = egrap("validate", "laptop_14", "--cell", CELL)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "device_packs/laptop_14/pack.yaml: valid (pack 'laptop_14': 17 labels, 15 rules, 15 templates, " \
+           "3 layers, checked against cell 'laptop_cell')" in result.stdout
+    assert result.stdout.count(": valid") == 9 and "warning" not in result.stdout  # pack, 5 scenes, 3 test files
+
+
+def test_its_rule_tests_pass() -> None:
+    result = egrap("test", "laptop_14")
+    assert result.returncode == 0, result.stdout
+    assert result.stdout.strip().endswith("8 passed, 0 failed")
+
+
+def test_a_full_teardown_schedules_within_ten_percent_of_its_lower_bound() -> None:
+    result = egrap("plan", "--pack", "laptop_14", "--scene", "full_teardown", "--cell", CELL, "--schedule")
+    assert result.returncode == 0, result.stdout + result.stderr
+    ratio = float(re.search(r"makespan / bound\s+([\d.]+)", result.stdout).group(1))  # type: ignore[union-attr]
+    assert 1.0 <= ratio <= 1.10
+    assert "outcome                   all 33 parts removed" in result.stdout
+
+
+def test_a_laptop_delivered_keyboard_up_is_stopped_by_the_safety_rule() -> None:
+    result = egrap("plan", "--pack", "laptop_14", "--scene", "upside_down", "--cell", CELL, "--schedule")
+    assert "blocked  safety:battery_disconnected_before_boards: safety rule 'battery_disconnected_before_boards': " \
+           "keyboard_board/take_part would touch keyboard_board" in result.stdout
+
+
+def test_a_hidden_screw_shows_in_the_plan_as_seven_of_eight() -> None:
+    result = egrap("plan", "--pack", "laptop_14", "--scene", "hidden_screw", "--cell", CELL)
+    assert "  7 of 8 bottom_cover_screw found (fewer than a full device has: look again before what they hold " \
+           "is lifted)" in result.stdout
+    assert "battery_screw" not in result.stdout  # the internals are not in view yet: no count for them
+
+
+def test_a_plan_on_a_cell_without_the_packs_bins_says_which_it_has() -> None:
+    result = egrap("plan", "--pack", "laptop_14", "--scene", "l1_base_cover", "--cell", "paper_testbed")
+    assert "(bin 'covers': no pose in the cell)" not in result.stdout  # paper_testbed has covers
+    assert "bin 'batteries' has no pose in the cell (its bins: boards, chassis, components, covers, screws)" \
+        in result.stdout
