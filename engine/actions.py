@@ -7,8 +7,19 @@ from types import MappingProxyType
 from typing import Any
 
 from engine.errors import PreconditionError
-from engine.geometry import IDENTITY, TOOL_AXIS, Quat, Vec3, add, quat_between, quat_from_rpy, quat_mul, rotate, \
-    scale, unit
+from engine.geometry import (
+    IDENTITY,
+    TOOL_AXIS,
+    Quat,
+    Vec3,
+    add,
+    quat_between,
+    quat_from_rpy,
+    quat_mul,
+    rotate,
+    scale,
+    unit,
+)
 from engine.pack_model import Pack, RetryPolicy, Step, Template
 from engine.part_graph import PartGraph
 from engine.roles import Role, piece_name
@@ -209,7 +220,7 @@ class ActionFactory:
         if step.primitive == "seat":
             return add(base, rotate(orientation, (0.0, 0.0, -float(params["depth"]))))
         if step.primitive == "pry":
-            return add(base, rotate(orientation, tuple(params["point"])))  # type: ignore[arg-type]
+            return add(base, rotate(orientation, tuple(params["point"])))
         if step.primitive == "pull":
             axis = unit(tuple(float(v) for v in params["axis"]))  # type: ignore[arg-type]
             return add(here or base, rotate(orientation, scale(axis, float(params["travel"]))))

@@ -44,6 +44,7 @@ the run is complete.
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -356,7 +357,7 @@ class _Audit:
             pairs = ((a, b) for a, b in _boxes_meeting(uppers, b_parts, 0.0) if _covers(rule, a, b))
         elif relation.type == "sequence":
             chain = _in_sequence(a_parts, relation.by)
-            pairs = zip(chain, chain[1:], strict=False)
+            pairs = itertools.pairwise(chain)
         else:
             pairs = _nearest_pairs(a_parts, b_parts, relation.max_distance)
         return ((a, b) for a, b in pairs if a.id != b.id)
@@ -404,7 +405,8 @@ class _Audit:
             if role.kind == "tool_change":
                 self.checks += 1
                 tool = interval.tool
-                if rack is None or tool not in rack.tools or interval.arm not in rack.tools[tool].arms:
+                if rack is None or tool is None or tool not in rack.tools \
+                        or interval.arm not in rack.tools[tool].arms:
                     self.flag("tool", f"tool_rack.{tool}", [interval], f"arm '{interval.arm}' mounts tool "
                               f"'{tool}', which the rack of cell '{self.cell.name}' does not give it")
                 elif interval.outcome == "success":

@@ -11,7 +11,7 @@ from typing import Any
 from engine.documents import CELL, load_checked
 from engine.errors import InvalidInputError, Problem, UsageError
 from engine.geometry import Vec3
-from engine.pack_model import Pack, frozen_map
+from engine.pack_model import Pack, Template, frozen_map
 from engine.suggest import did_you_mean
 from engine.yaml_source import Document, JsonPath, display_path
 
@@ -316,7 +316,7 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
                                                                tuple(data["safety"]["box"]["max"])),
         watchdog=data["safety"].get("watchdog", 30.0),
         tool_rack=None if rack is None else ToolRack(rack["change_time"], frozen_map({
-            name: RackTool(name, tuple(tool["position"]), frozenset(tool["arms"]))  # type: ignore[arg-type]
+            name: RackTool(name, tuple(tool["position"]), frozenset(tool["arms"]))
             for name, tool in rack["tools"].items()})),
     )
 
@@ -357,7 +357,7 @@ def missing_bin(name: str, cell_name: str | None, bins: Mapping[str, Vec3]) -> s
             f"(its bins: {', '.join(sorted(bins)) or 'none'})")
 
 
-def _tool_misfits(template: Any, cell: Cell, path: JsonPath, arms: str) -> list[tuple[JsonPath, str]]:
+def _tool_misfits(template: Template, cell: Cell, path: JsonPath, arms: str) -> list[tuple[JsonPath, str]]:
     """Every tool a template needs or changes to is in the rack, for an arm with its capability."""
     wanted: list[tuple[JsonPath, str]] = []
     if template.tool:

@@ -15,7 +15,7 @@ from typing import Any
 import networkx as nx
 
 from engine.errors import Problem
-from engine.primitives import FORMAT_1_PRIMITIVES, POSE_STEPS
+from engine.primitives import FORMAT_1_PRIMITIVES
 from engine.suggest import did_you_mean, is_name
 from engine.yaml_source import Document, JsonPath
 
@@ -250,15 +250,19 @@ class PackMeaning:
     def check_rule_sides(self) -> None:
         """Parts of different sides are never in one part graph: an ordering rule whose ends never
         share a side would link nothing, and is refused; one that only partly does is warned of."""
-        side_of = {name: _name(_map(layer).get("side")) for layer in self.layers
-                   if (name := _name(layer.get("name")))}
-        label_side = {name: side_of.get(_name(_map(label).get("layer")) or "") for name, label in self.labels.items()}
+        side_of = {name: side for layer in self.layers
+                   if (name := _name(layer.get("name"))) and (side := _name(layer.get("side")))}
+        label_side: dict[str, str] = {}
+        for name, label in self.labels.items():
+            side = side_of.get(_name(_map(label).get("layer")) or "")
+            if side:
+                label_side[name] = side
         for i, (before, after) in enumerate(self._ends):
             rule = self.rules[i]
             if rule.get("kind") == "safety" or not before or not after:
                 continue
-            sides_a = {label_side[a] for a in before if label_side.get(a)}
-            sides_b = {label_side[b] for b in after if label_side.get(b)}
+            sides_a = {label_side[a] for a in before if a in label_side}
+            sides_b = {label_side[b] for b in after if b in label_side}
             if not sides_a or not sides_b:
                 continue
             shared = sides_a & sides_b

@@ -28,7 +28,3 @@ FORMAT_1_PRIMITIVES: frozenset[str] = frozenset(list(PRIMITIVES)[:11])
 """The primitives of pack format 1; the others need ``egrap_pack: 2``."""
 
 CORE_PRIMITIVES: frozenset[str] = frozenset(PRIMITIVES)
-
-POSE_STEPS: frozenset[str] = frozenset({"approach", "align", "seat", "retract", "pick", "place", "scan",
-                                        "pry", "grasp", "pull"})
-"""Steps that may carry a tool ``orientation``."""

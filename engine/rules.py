@@ -6,6 +6,7 @@ from a spatial index, never from an all-pairs loop.
 """
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from abc import ABC, abstractmethod
@@ -92,7 +93,7 @@ class CompiledRule(ABC):
         """Edges that appear because ``gone`` left (edges *of* ``gone`` vanish with them)."""
         return EdgeDelta()
 
-    def require(self, new: Sequence[PartInstance]) -> None:
+    def require(self, new: Sequence[PartInstance]) -> None:  # noqa: B027 - a hook: most rules order any part
         """Refuse (InvalidPartError) parts this rule cannot order, before any of them is added."""
 
     def edges_among(self, instances: Iterable[PartInstance], cell_size: float = 0.05) -> list[Pair]:
@@ -320,7 +321,7 @@ class SequenceRule(CompiledRule):
 
     def _relink(self, index: PartIndex) -> EdgeDelta:
         present = [p.id for p in sequence_order(list(self.seen.values()), self.rule.relation.by) if p.id in index]
-        wanted = set(zip(present, present[1:], strict=False))
+        wanted = set(itertools.pairwise(present))
         delta = EdgeDelta(add=wanted - self.linked, remove=self.linked - wanted)
         self.linked = wanted
         return delta

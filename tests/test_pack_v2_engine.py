@@ -66,7 +66,8 @@ def test_a_star_keeps_its_order_as_parts_go_and_come(laptop: Pack) -> None:
     screws = ring(4)
     graph.add(screws)
     rule = ("board_screws_in_a_star",)
-    assert [(e.source, e.target) for e in graph.edges() if e.rules == rule] == [("p0", "p2"), ("p1", "p3"), ("p2", "p1")]
+    chain = [(e.source, e.target) for e in graph.edges() if e.rules == rule]
+    assert chain == [("p0", "p2"), ("p1", "p3"), ("p2", "p1")]
     graph.remove(["p0"])
     assert graph.ready == {"p2"}
     graph.remove(["p1"])  # dropped from view out of turn: the chain closes round it
@@ -75,7 +76,7 @@ def test_a_star_keeps_its_order_as_parts_go_and_come(laptop: Pack) -> None:
 
 def test_parts_ordered_by_number_must_carry_one(laptop: Pack) -> None:
     graph = PartGraph(laptop)
-    with pytest.raises(InvalidPartError, match="heatsink_screw_in_their_order|heatsink_screws_in_their_order"):
+    with pytest.raises(InvalidPartError, match="rule 'heatsink_screws_in_their_order' orders heatsink_screw"):
         graph.add([PartInstance.make("h1", "heatsink_screw", (0, 0, 0))])
     assert len(graph) == 0  # refused whole, before anything was added
     text = ("egrap_scene: 1\nside: bottom\ninstances:\n"
@@ -93,7 +94,7 @@ def test_a_step_orientation_is_relative_to_the_part(laptop: Pack) -> None:
     turned = quat_from_rpy(0, 0, 90)
     part = PartInstance.make("ssd", "ssd", (0.1, 0, 0.01), (0.08, 0.02), orientation=turned)
     action = ActionFactory(laptop).resolve(laptop.templates["slide_out"], part)
-    approach, grasp, pull, lift = action.steps
+    approach, grasp, pull, _ = action.steps
     assert angle_between(approach.orientation, quat_from_rpy(0, 0, 180)) < 1e-6  # yaw 90 on a part at yaw 90
     assert grasp.orientation == approach.orientation  # it holds until a step sets another
     dx, dy, _ = (pull.pose[i] - grasp.pose[i] for i in range(3))  # type: ignore[index]

@@ -125,8 +125,9 @@ def test_a_rule_that_only_partly_crosses_sides_is_warned_of(tmp_path: Path) -> N
 
 
 def test_a_safety_rule_holds_across_sides_and_takes_only_all(tmp_path: Path) -> None:
-    safety = TWO_SIDES.replace("kind: access\n    before: {category: cover}", "kind: safety\n    before: {category: cover}"
-                               ).replace("relation: {type: covers}", "relation: {type: all}")
+    safety = (TWO_SIDES.replace("kind: access\n    before: {category: cover}",
+                                "kind: safety\n    before: {category: cover}")
+              .replace("relation: {type: covers}", "relation: {type: all}"))
     assert problems(tmp_path, safety) == []
     near = safety.replace("kind: safety\n    before: {category: cover}\n    after: {category: board}\n"
                           "    relation: {type: all}",
