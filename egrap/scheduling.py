@@ -56,8 +56,13 @@ def write_outputs(result: ScheduledRun, cell: Cell, timeline: Path | None, gantt
         from egrap.gantt import draw_gantt  # matplotlib loads only when a chart is asked for
 
         kind = "simulated" if result.run.simulated else "measured"
-        title = (f"{result.meta['pack']} on {cell.name}: {Path(str(result.meta['scene'])).name}, "
+        title = (f"{result.meta['pack']} on {cell.name}: {_scene_name(str(result.meta['scene']))}, "
                  f"makespan {result.quality.makespan:.1f} s ({kind})")
         draw_gantt(result.run.intervals, list(cell.arms), gantt, title)
         written.append(gantt)
     return written
+
+
+def _scene_name(source: str) -> str:
+    """A scene file's name, or the head of a description such as a sim's ground truth."""
+    return Path(source).name if Path(source).is_file() else source.split(" (")[0]
