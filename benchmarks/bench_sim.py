@@ -19,14 +19,11 @@ from __future__ import annotations
 
 import argparse
 import platform
-import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # runnable from a checkout without an install
-    sys.path.insert(0, str(ROOT))
-
+import _shared  # noqa: F401  (puts the checkout on sys.path: runnable without an install)
 from engine.actions import ActionFactory
 from engine.cell import load_cell
 from engine.pack_loader import load_pack
@@ -41,7 +38,27 @@ PAPER_MINUTES = {  # Table 3 of the paper: mean layer times with fine manipulati
 MODELS = tuple(PAPER_MINUTES)
 
 
-def run_model(name: str, steps: int | None, seed: int) -> dict[str, object]:
+@dataclass(frozen=True)
+class ModelRun:
+    """One model's teardown: wall-clock seconds (measured) and sim seconds (simulated)."""
+
+    model: str
+    wall: float
+    sim: float
+    frames: int
+    render: float
+    step: float
+    ik: float
+    ticks: int
+    by_camera: dict[str, int]
+    placed: int
+    parts: int
+    unfinished: list[str]
+    failures: int
+    layers: list[float]  # sim seconds per layer, in layer order, for the layers the run finished
+
+
+def run_model(name: str, steps: int | None, seed: int) -> ModelRun:
     pack, cell = load_pack("hdd_3_5"), load_cell()
     model = load_device_model(name, pack)
     scene = ground_truth_scene(model, pack, cell)
@@ -70,10 +87,8 @@ def run_model(name: str, steps: int | None, seed: int) -> dict[str, object]:
         if layer in layer_end:
             layers.append(layer_end[layer] - previous)
             previous = layer_end[layer]
-    return {"model": name, "wall": wall, "sim": world.time, "frames": timers.frames, "render": timers.render,
-            "step": timers.step, "ik": timers.ik, "ticks": timers.ticks, "by_camera": dict(timers.by_camera),
-            "placed": placed, "parts": len(model.parts), "unfinished": log.unfinished,
-            "failures": len(log.failures), "layers": layers}
+    return ModelRun(name, wall, world.time, timers.frames, timers.render, timers.step, timers.ik, timers.ticks,
+                    dict(timers.by_camera), placed, len(model.parts), log.unfinished, len(log.failures), layers)
 
 
 def write_images(folder: Path) -> list[Path]:
@@ -86,9 +101,13 @@ def write_images(folder: Path) -> list[Path]:
         world.move_tool("tooling", (0.0, -0.20, 0.30))
         frame = world.render("rgbd_camera")
         screw = world.part_position("lid_screw_1")
+        if screw is None:
+            raise RuntimeError("lid_screw_1 is not in the seagate world: no micro-camera view to write")
         world.move_tool("tooling", (screw[0], screw[1], screw[2] + 0.02))
         micro = world.render("micro_camera")
     depth = frame.depth
+    if depth is None:
+        raise RuntimeError("the rgbd_camera frame has no depth image: no sim_depth.png to write")
     valid = depth > 0
     lo, hi = np.percentile(depth[valid], [1, 99])
     scaled = np.clip((depth - lo) / (hi - lo) * 255, 0, 255).astype(np.uint8)
@@ -127,17 +146,16 @@ def main(argv: list[str] | None = None) -> int:
           "wall times measured, sim times simulated")
     for name in models:
         r = run_model(name, steps, args.seed)
-        print(f"\n{name}: {r['placed']}/{r['parts']} parts in bins, {r['failures']} failed tries, "
-              f"unfinished: {', '.join(r['unfinished']) or 'none'}")  # type: ignore[arg-type]
-        print(f"  wall {r['wall']:.2f} s   sim {r['sim']:.1f} s   sim/wall {r['sim'] / r['wall']:.1f}x   "  # type: ignore[operator]
-              f"ticks {r['ticks']}")
-        print(f"  frames {r['frames']} {r['by_camera']}   render {r['render']:.2f} s   step {r['step']:.2f} s   "
-              f"IK {r['ik']:.2f} s")
+        print(f"\n{name}: {r.placed}/{r.parts} parts in bins, {r.failures} failed tries, "
+              f"unfinished: {', '.join(r.unfinished) or 'none'}")
+        print(f"  wall {r.wall:.2f} s   sim {r.sim:.1f} s   sim/wall {r.sim / r.wall:.1f}x   ticks {r.ticks}")
+        print(f"  frames {r.frames} {r.by_camera}   render {r.render:.2f} s   step {r.step:.2f} s   IK {r.ik:.2f} s")
         if not args.smoke:
             paper = PAPER_MINUTES[name]
-            sim_min = [t / 60 for t in r["layers"]]  # type: ignore[attr-defined]
+            sim_min = [t / 60 for t in r.layers]
             print("  layer   sim (min, simulated)   paper Table 3 (min, measured)")
-            for layer, s, p in zip(("L1", "L2", "L3"), sim_min, paper):
+            # an unfinished run has fewer layers than the paper: only the layers it finished are compared
+            for layer, s, p in zip(("L1", "L2", "L3"), sim_min, paper, strict=False):
                 print(f"  {layer}      {s:5.1f}                  {p:5.1f}")
             print(f"  total   {sum(sim_min):5.1f}                  {sum(paper):5.1f}")
     return 0

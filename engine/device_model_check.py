@@ -40,7 +40,7 @@ def model_files(pack_dir: Path) -> list[Path]:
 
 
 def _inside(center: list[float], half: list[float], point: list[float], grow: float = 0.0) -> bool:
-    return all(abs(p - c) <= h + grow + _TOLERANCE for p, c, h in zip(point, center, half))
+    return all(abs(p - c) <= h + grow + _TOLERANCE for p, c, h in zip(point, center, half, strict=True))
 
 
 class _ModelMeaning:
@@ -90,8 +90,9 @@ class _ModelMeaning:
                                                     "and a screw threads into, a solid part")
         variant = part.get("variant")
         if variant is not None and variant not in self.data["screw_variants"]:
+            hint = did_you_mean(variant, self.data["screw_variants"])
             self.error(("parts", part_id, "variant"), f"screw variant '{variant}' is not declared under "
-                                                      f"screw_variants{did_you_mean(variant, self.data['screw_variants'])}")
+                                                      f"screw_variants{hint}")
 
     def check_screw_seat(self, part_id: str, part: dict[str, Any]) -> None:
         host = self.parts.get(part["host"])
@@ -100,9 +101,10 @@ class _ModelMeaning:
             return  # already reported
         center, half = host["center"][:2], [s / 2 for s in host["size"][:2]]
         if not _inside(center, half, part["at"]):
+            x_range = f"{center[0] - half[0]:.4f}..{center[0] + half[0]:.4f}"
+            y_range = f"{center[1] - half[1]:.4f}..{center[1] + half[1]:.4f}"
             self.error(("parts", part_id, "at"), f"screw at {part['at']} is outside its host "
-                                                 f"'{part['host']}' (x {center[0] - half[0]:.4f}..{center[0] + half[0]:.4f}, "
-                                                 f"y {center[1] - half[1]:.4f}..{center[1] + half[1]:.4f})")
+                                                 f"'{part['host']}' (x {x_range}, y {y_range})")
 
     def check_solid(self, part_id: str, part: dict[str, Any]) -> None:
         path = ("parts", part_id)
@@ -123,14 +125,14 @@ class _ModelMeaning:
             self.error((*path, tray_keys[0]), f"'{tray_keys[0]}' is only for shape 'tray', not '{shape}'")
         envelope = self.data["size"]
         env_center, env_half = [0.0, 0.0, envelope[2] / 2], [s / 2 for s in envelope]
-        corners = [[c + sx * s / 2 for c, s, sx in zip(center, size, signs)]
+        corners = [[c + sx * s / 2 for c, s, sx in zip(center, size, signs, strict=True)]
                    for signs in ((-1, -1, -1), (1, 1, 1))]
         if not all(_inside(env_center, env_half, corner) for corner in corners):
             self.error((*path, "center"), f"part '{part_id}' (centre {center}, size {size}) sticks out of the "
                                           f"device envelope {envelope}")
         for i, region in enumerate(part.get("suction", ())):
             half = [s / 2 for s in size[:2]]
-            corners2 = [[c + sx * s / 2 for c, s, sx in zip(region["center"], region["size"], signs)]
+            corners2 = [[c + sx * s / 2 for c, s, sx in zip(region["center"], region["size"], signs, strict=True)]
                         for signs in ((-1, -1), (1, 1))]
             if not all(_inside([0.0, 0.0], half, corner) for corner in corners2):
                 self.error((*path, "suction", i), f"suction region {region['center']} size {region['size']} is "
@@ -148,4 +150,4 @@ class _ModelMeaning:
                 seen.append(here)
                 here = self.parts[here].get("host")
             if here == part_id:
-                self.error(("parts", part_id, "host"), f"hosts form a cycle: {' -> '.join(seen + [part_id])}")
+                self.error(("parts", part_id, "host"), f"hosts form a cycle: {' -> '.join([*seen, part_id])}")

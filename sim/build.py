@@ -14,11 +14,12 @@ from engine.geometry import Vec3
 from sim.bullet import pb
 from sim.materials import BIN, FIXTURE, MATERIALS, Material
 from sim.model import DeviceModel, ModelPart
-from sim.poses import FLIP_X, Pose, compose
+from sim.poses import FLIP_X, Pose, Vector, compose, vec3
 
 BENCH_DROP = 0.02        # m: the bench top (where bins stand) lies this far below the holder's support plane
 BIN_WALL_HEIGHT = 0.03
 _RECESS_RGBA = (0.05, 0.05, 0.06, 1.0)
+Rgba = tuple[float, float, float, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -26,16 +27,17 @@ class Shape:
     kind: int                         # pb.GEOM_BOX or pb.GEOM_CYLINDER
     half: Vec3                        # box half extents, or (radius, radius, half length)
     offset: Vec3 = (0.0, 0.0, 0.0)
-    rgba: tuple[float, float, float, float] | None = None
+    rgba: Rgba | None = None
     collides: bool = True
 
 
-def box(center: Sequence[float], size: Sequence[float], **kw: object) -> Shape:
-    return Shape(pb.GEOM_BOX, (size[0] / 2, size[1] / 2, size[2] / 2), tuple(center), **kw)  # type: ignore[arg-type]
+def box(center: Sequence[float], size: Sequence[float], *, rgba: Rgba | None = None, collides: bool = True) -> Shape:
+    return Shape(pb.GEOM_BOX, (size[0] / 2, size[1] / 2, size[2] / 2), vec3(center), rgba, collides)
 
 
-def cylinder(center: Sequence[float], radius: float, length: float, **kw: object) -> Shape:
-    return Shape(pb.GEOM_CYLINDER, (radius, radius, length / 2), tuple(center), **kw)  # type: ignore[arg-type]
+def cylinder(center: Sequence[float], radius: float, length: float, *, rgba: Rgba | None = None,
+             collides: bool = True) -> Shape:
+    return Shape(pb.GEOM_CYLINDER, (radius, radius, length / 2), vec3(center), rgba, collides)
 
 
 def make_body(client: int, shapes: Sequence[Shape], material: Material, pose: Pose) -> int:
@@ -63,7 +65,7 @@ def device_pose(model: DeviceModel, holder: Vec3, first_side_up: bool) -> Pose:
 
     Turned over, the chassis's top rim rests on the holder (the parts above it are gone by then)."""
     if first_side_up:
-        return (tuple(holder), (0.0, 0.0, 0.0, 1.0))  # type: ignore[return-value]
+        return (vec3(holder), (0.0, 0.0, 0.0, 1.0))
     root = model.parts[model.root]
     rim = root.center[2] + root.size[2] / 2
     return ((holder[0], holder[1], holder[2] + rim), FLIP_X)
@@ -86,7 +88,7 @@ def part_shapes(part: ModelPart) -> list[Shape]:
                 box((0, 0, top), (sx * 0.14, sx * 0.55, 0.0002), rgba=_RECESS_RGBA, collides=False)]
         return [cylinder((0, 0, 0), sx / 2, sz), *star]
     # tray: floor, four walls, an optional hub
-    f0, f1 = part.floor  # type: ignore[misc]
+    f0, f1 = part.tray_floor()
     w = part.wall
     shapes = [box((0, 0, (f0 + f1) / 2 - part.center[2]), (sx, sy, f1 - f0)),
               box((0, sy / 2 - w / 2, 0), (sx, w, sz)), box((0, -sy / 2 + w / 2, 0), (sx, w, sz)),
@@ -110,7 +112,7 @@ def build_holder(client: int, model: DeviceModel, holder: Vec3) -> int:
               for s in (-1, 1)]
     shapes += [box((s * (length / 2 + 0.004), 0, -BENCH_DROP / 2 + 0.004), (0.006, width * 0.6, BENCH_DROP + 0.008))
                for s in (-1, 1)]
-    return make_body(client, shapes, FIXTURE, (tuple(holder), (0, 0, 0, 1)))  # type: ignore[arg-type]
+    return make_body(client, shapes, FIXTURE, (vec3(holder), (0, 0, 0, 1)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,7 +123,7 @@ class BinBody:
     floor_z: float
     half: tuple[float, float]  # inner half extents
 
-    def contains(self, point: Sequence[float]) -> bool:
+    def contains(self, point: Vector) -> bool:
         return all(abs(point[i] - self.center[i]) <= self.half[i] for i in range(2))
 
 
@@ -134,7 +136,7 @@ def build_bin(client: int, name: str, position: Vec3, holder: Vec3, small: bool)
               box((0, sy / 2, h / 2), (sx, w, h)), box((0, -sy / 2, h / 2), (sx, w, h)),
               box((sx / 2, 0, h / 2), (w, sy, h)), box((-sx / 2, 0, h / 2), (w, sy, h))]
     body = make_body(client, shapes, BIN, ((position[0], position[1], floor), (0, 0, 0, 1)))
-    return BinBody(name, body, tuple(position), floor + w, (sx / 2 - w, sy / 2 - w))  # type: ignore[arg-type]
+    return BinBody(name, body, vec3(position), floor + w, (sx / 2 - w, sy / 2 - w))
 
 
 def aabb(client: int, body: int) -> tuple[np.ndarray, np.ndarray]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -65,14 +66,14 @@ class Frame:
     segmentation: np.ndarray       # (h, w) int32 body id per pixel (-1: background); ground truth
 
 
-def camera_specs(cell_cameras: Mapping[str, Mapping[str, object]], arm_of: Mapping[str, str],
+def camera_specs(cell_cameras: Mapping[str, Mapping[str, Any]], arm_of: Mapping[str, str],
                  tool_length_of: Mapping[str, float]) -> dict[str, CameraSpec]:
     """Specs for the cameras the cell's arms carry; the mount on the tool follows the camera's kind."""
     specs = {}
     for name, raw in cell_cameras.items():
         if name not in arm_of:
             continue  # a fixed camera: not simulated yet
-        width, height = (int(v) for v in raw.get("resolution", (640, 480)))  # type: ignore[union-attr]
+        width, height = (int(v) for v in raw.get("resolution", (640, 480)))
         if raw["kind"] == "rgbd":
             # D435i colour-aligned depth: 69 deg horizontal; on the tool housing, looking 30 deg ahead
             tilt = math.radians(30)
@@ -85,7 +86,7 @@ def camera_specs(cell_cameras: Mapping[str, Mapping[str, object]], arm_of: Mappi
             look = (-offset[0], 0.0, 0.06)
             focus = raw.get("focus_range")
             specs[name] = CameraSpec(name, arm_of[name], width, height, float(raw.get("fov_deg", 67.0)), False,
-                                     offset, look, tuple(focus) if focus else None, near=0.005)  # type: ignore[arg-type]
+                                     offset, look, tuple(focus) if focus else None, near=0.005)
     return specs
 
 
@@ -137,7 +138,7 @@ def render(client: int, spec: CameraSpec, pose: np.ndarray, time: float, rng: np
     if glare:
         _flare(rgb, spec, rng, centred=not spec.depth)
     if spec.focus is not None:
-        rgb = _defocus(rgb, spec, z)
+        rgb = _defocus(rgb, spec.focus, z)
     return Frame(spec.name, time, rgb, depth, spec.intrinsics, pose, body)
 
 
@@ -183,9 +184,9 @@ def _flare(rgb: np.ndarray, spec: CameraSpec, rng: np.random.Generator, centred:
     rgb[(yy - cy) ** 2 + (xx - cx) ** 2 <= radius * radius] = 255
 
 
-def _defocus(rgb: np.ndarray, spec: CameraSpec, z: np.ndarray) -> np.ndarray:
-    """Box blur growing with how far the centre of view lies outside the focus range."""
-    near, far = spec.focus  # type: ignore[misc]
+def _defocus(rgb: np.ndarray, focus: tuple[float, float], z: np.ndarray) -> np.ndarray:
+    """Box blur growing with how far the centre of view lies outside the focus range (near, far)."""
+    near, far = focus
     h, w = z.shape
     centre = float(np.median(z[h // 2 - 8:h // 2 + 8, w // 2 - 8:w // 2 + 8]))
     miss = max(near - centre, centre - far, 0.0)

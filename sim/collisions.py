@@ -45,7 +45,7 @@ class CollisionMonitor:
         self.queries = 0
 
     def box(self, body: int, link: int = -1) -> Box:
-        return pb.getAABB(body, link, physicsClientId=self.client)  # type: ignore[no-any-return]
+        return pb.getAABB(body, link, physicsClientId=self.client)
 
     def _closest(self, a: int, b: int, distance: float, link_a: int | None = None) -> float | None:
         self.queries += 1

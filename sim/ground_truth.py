@@ -12,7 +12,7 @@ from engine.pack_model import Pack
 from engine.scene import PartInstance, Scene
 from sim.build import device_pose
 from sim.model import DeviceModel, ModelPart
-from sim.poses import transform
+from sim.poses import transform, vec3
 
 GROUND_TRUTH = "ground truth"
 
@@ -21,7 +21,7 @@ def _visible_z(part: ModelPart, first_side_up: bool) -> float:
     """Device-frame z of the part's surface seen from above at its centre."""
     up = 1 if first_side_up else -1
     if part.shape == "tray":
-        f0, f1 = part.floor  # type: ignore[misc]
+        f0, f1 = part.tray_floor()
         if up > 0 and part.hub is not None and abs(part.hub.at[0] - part.center[0]) < part.hub.diameter / 2 \
                 and abs(part.hub.at[1] - part.center[1]) < part.hub.diameter / 2:
             return part.hub.top
@@ -33,7 +33,7 @@ def visible_point(model: DeviceModel, part: ModelPart, holder: Vec3) -> Vec3:
     first_up = part.side == model.sides[0]
     pose = device_pose(model, holder, first_up)
     point = transform(pose, (part.center[0], part.center[1], _visible_z(part, first_up)))
-    return tuple(float(v) for v in point)  # type: ignore[return-value]
+    return vec3(point)
 
 
 def ground_truth_scene(model: DeviceModel, pack: Pack, cell: Cell) -> Scene:

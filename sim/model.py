@@ -83,6 +83,12 @@ class ModelPart:
     def is_screw(self) -> bool:
         return self.variant is not None
 
+    def tray_floor(self) -> tuple[float, float]:
+        """A tray's floor: device-frame z of its bottom and top; UsageError for a part without one."""
+        if self.floor is None:
+            raise UsageError(f"part '{self.id}' (shape '{self.shape}') has no floor: only a tray has one")
+        return self.floor
+
     @property
     def outer_z(self) -> float:
         """Device-frame z of the part's face on its own side (a screw's head top)."""
@@ -156,7 +162,7 @@ def build_device_model(data: Mapping[str, Any], pack: Pack, source: str = "") ->
         if "variant" in raw:
             parts[part_id] = _screw(part_id, raw, pack, sides, variants[raw["variant"]], parts, root)
     ordered = {p: parts[p] for p in raw_parts}
-    return DeviceModel(data["name"], data.get("title", data["name"]), data["pack"], tuple(data["size"]),  # type: ignore[arg-type]
+    return DeviceModel(data["name"], data.get("title", data["name"]), data["pack"], tuple(data["size"]),
                        frozen_map(ordered), (sides[0], sides[1]), source)
 
 
@@ -168,10 +174,10 @@ def _solid(part_id: str, raw: Mapping[str, Any], pack: Pack, sides: list[str]) -
     hub = raw.get("hub")
     return ModelPart(
         part_id, raw["label"], pack.side_of(raw["label"]), _outward(raw["label"], pack, sides), raw["shape"],
-        tuple(raw["center"]), tuple(raw["size"]), raw.get("host"), raw.get("material", "aluminium"),  # type: ignore[arg-type]
-        wall=raw.get("wall", 0.0), floor=tuple(raw["floor"]) if "floor" in raw else None,  # type: ignore[arg-type]
-        hub=Hub(tuple(hub["at"]), hub["diameter"], hub["top"]) if hub else None,  # type: ignore[arg-type]
-        suction=tuple(SuctionRegion(r["face"], tuple(r["center"]), tuple(r["size"]))  # type: ignore[arg-type]
+        tuple(raw["center"]), tuple(raw["size"]), raw.get("host"), raw.get("material", "aluminium"),
+        wall=raw.get("wall", 0.0), floor=tuple(raw["floor"]) if "floor" in raw else None,
+        hub=Hub(tuple(hub["at"]), hub["diameter"], hub["top"]) if hub else None,
+        suction=tuple(SuctionRegion(r["face"], tuple(r["center"]), tuple(r["size"]))
                       for r in raw.get("suction", ())))
 
 

@@ -22,7 +22,6 @@ from sim.motion import JointPath
 from sim.poses import Pose, angle_between, frame_looking, quaternion, slerp
 
 ARM_URDF = "xarm/xarm6_robot_white.urdf"
-PYBULLET_DATA = Path(pb.__file__).parent / "pybullet_data"  # the models shipped with pybullet
 FLANGE_LINK = 6
 JOINTS = (1, 2, 3, 4, 5, 6)
 WAYPOINT_SPACING = 0.02     # m between IK waypoints along a tool path
@@ -34,6 +33,17 @@ _TOOL_MATERIAL = Material((0.16, 0.17, 0.19, 1.0), 0.0, False)
 _BIT_RGBA = (0.78, 0.78, 0.80, 1.0)
 _CUP_RGBA = (0.85, 0.45, 0.10, 1.0)
 _CAMERA_RGBA = (0.05, 0.05, 0.05, 1.0)
+
+
+def _shipped_models() -> Path:
+    """The models shipped with pybullet: its ``pybullet_data`` folder, next to the module."""
+    if pb.__file__ is None:
+        raise FileNotFoundError("the pybullet module has no file location, so the models shipped with it "
+                                "(pybullet_data) cannot be found")
+    return Path(pb.__file__).parent / "pybullet_data"
+
+
+PYBULLET_DATA = _shipped_models()
 
 
 def tool_shapes(arm: Arm) -> list[Shape]:
@@ -97,20 +107,20 @@ class ArmRig:
 
     # --- state ---------------------------------------------------------------------------------
     def set_joints(self, q: np.ndarray) -> None:
-        for j, v in zip(JOINTS, q):
+        for j, v in zip(JOINTS, q, strict=True):
             pb.resetJointState(self.body, j, float(v), physicsClientId=self.client)
         self.joints = np.asarray(q, dtype=float)
         pb.resetBasePositionAndOrientation(self.tool, *self.flange(), physicsClientId=self.client)
 
     def flange(self) -> Pose:
         state = pb.getLinkState(self.body, FLANGE_LINK, computeForwardKinematics=True, physicsClientId=self.client)
-        return (tuple(state[4]), tuple(state[5]))  # type: ignore[return-value]
+        return (tuple(state[4]), tuple(state[5]))
 
     def tip(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
         """Tool tip position and the tool orientation."""
         position, orientation = pb.getBasePositionAndOrientation(self.tool, physicsClientId=self.client)
         axis = np.asarray(pb.getMatrixFromQuaternion(orientation)).reshape(3, 3)[:, 2]
-        return np.asarray(position) + axis * self.length, tuple(orientation)  # type: ignore[return-value]
+        return np.asarray(position) + axis * self.length, tuple(orientation)
 
     # --- inverse kinematics ----------------------------------------------------------------------
     def solve(self, tip: np.ndarray, orientation: tuple[float, float, float, float]) -> tuple[np.ndarray, float]:

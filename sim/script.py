@@ -9,6 +9,7 @@ from engine.actions import Action, ActionFactory
 from engine.planner import Plan, PlanStep
 from engine.scene import PartInstance
 from sim.events import SimEvent
+from sim.poses import vec3
 from sim.world import SimWorld
 
 
@@ -71,9 +72,8 @@ class PlanRunner:
         template = self.factory.pack.templates[action.template]
         if action.part is not None:
             return self.factory.resolve(template, self.instances[action.part], action.attempt + 1)
-        origin = tuple(a - b for a, b in zip(action.target, template.retry.offset_for(action.attempt), strict=True))
-        return self.factory.resolve(template, None, action.attempt + 1, position=origin,  # type: ignore[arg-type]
-                                    turn=action.turn)
+        origin = vec3([a - b for a, b in zip(action.target, template.retry.offset_for(action.attempt), strict=True)])
+        return self.factory.resolve(template, None, action.attempt + 1, position=origin, turn=action.turn)
 
     def run_plan(self, plan: Plan, after_step: Callable[[PlanStep], None] | None = None) -> ScriptLog:
         """Every step of ``plan`` in order; a step whose action fails for good is given up (and logged)."""

@@ -43,9 +43,9 @@ from sim.collisions import ArmBodies, Box, CollisionMonitor
 from sim.events import Contact, SimEvent
 from sim.faults import FaultDice, SimFaults
 from sim.materials import MATERIALS
-from sim.model import DeviceModel, ModelPart
+from sim.model import DeviceModel, ModelPart, ScrewVariant
 from sim.motion import Trapezoid
-from sim.poses import Pose, axis_angle, compose, invert, matrix, rotate_about
+from sim.poses import Pose, axis_angle, compose, invert, matrix, rotate_about, vec3
 from sim.rig import JOINTS, ArmRig, Timers, down_orientation
 
 Failure = tuple[FailureReason, str]
@@ -92,7 +92,7 @@ class _Running:
     action: Action
     started: float
     cursor: float                     # sim time the work so far has taken the arm up to
-    task: Task
+    task: Task = field(init=False)    # set once the run exists: the task works on the run
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     orientation: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
     primitive: str | None = None
@@ -155,7 +155,7 @@ class SimWorld:
         self.shutdown()
 
     def _build(self) -> None:
-        c = self.client
+        c = self._require_setup()
         holder = self.cell.holder
         self.holder = build_holder(c, self.model, holder)
         self.names[self.holder] = "holder"
@@ -200,7 +200,7 @@ class SimWorld:
     # --- bodies and attachments -----------------------------------------------------------------
     def _pose(self, body: int) -> Pose:
         p, q = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)
-        return (tuple(p), tuple(q))  # type: ignore[return-value]
+        return (tuple(p), tuple(q))
 
     def _set_pose(self, body: int, pose: Pose) -> None:
         pb.resetBasePositionAndOrientation(body, pose[0], pose[1], physicsClientId=self.client)
@@ -273,7 +273,7 @@ class SimWorld:
         return body is not None and body in self.attachments and self.attachments[body].kind == "thread"
 
     def tool_tip(self, arm: str) -> tuple[float, float, float]:
-        return tuple(float(v) for v in self.rigs[arm].tip()[0])  # type: ignore[return-value]
+        return vec3(self.rigs[arm].tip()[0])
 
     def busy(self, arm: str) -> bool:
         return arm in self.running
@@ -283,9 +283,11 @@ class SimWorld:
         return self.model.sides[0] if self.first_side_up else self.model.sides[1]
 
     # --- the protocol -----------------------------------------------------------------------------
-    def _require_setup(self) -> None:
+    def _require_setup(self) -> int:
+        """The pybullet client of the set-up world; SimError before ``setup()`` or after ``shutdown()``."""
         if self.client is None:
             raise SimError("the world is not set up; call setup() first")
+        return self.client
 
     def begin(self, arm: str, action: Action) -> None:
         """Start ``action`` on ``arm`` at the current sim time; it runs as ``step()`` is called."""
@@ -299,7 +301,7 @@ class SimWorld:
             raise SimError(f"the sim cannot run {', '.join(unknown)} (action {action.id})")
         if action.capability not in self.cell.arms[arm].capabilities:
             raise SimError(f"arm '{arm}' lacks capability '{action.capability}' for {action.id}")
-        run = _Running(action, self.time, self.time, iter(()))  # type: ignore[arg-type]
+        run = _Running(action, self.time, self.time)
         run.orientation = self._orientation_for(arm, action)
         run.task = self._run(arm, run)
         self.running[arm] = run
@@ -475,6 +477,13 @@ class SimWorld:
             return None
         return self.body_of[part]
 
+    def _variant(self, screw: str) -> ScrewVariant:
+        """The screw variant of part ``screw``; SimError for a part that is not a screw."""
+        variant = self.model.parts[screw].variant
+        if variant is None:
+            raise SimError(f"part '{screw}' is not a screw: it has no screw variant")
+        return variant
+
     def _align(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
         """Fine alignment: per iteration a micro-camera frame; when the recess is found, correct by the
         measured offset until it is within tolerance."""
@@ -508,7 +517,7 @@ class SimWorld:
         return tip[:2] - np.asarray(self._pose(screw)[0][:2])
 
     def _head_top(self, screw: int) -> float:
-        return float(aabb(self.client, screw)[1][2])
+        return float(aabb(self._require_setup(), screw)[1][2])
 
     def _seat(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
         """Guarded axial move: the bit drops into the recess only within the capture tolerance."""
@@ -516,11 +525,11 @@ class SimWorld:
         speed = self._speed(arm, step, self.settings.guarded_speed)
         tip, _ = self.rigs[arm].tip()
         target = self._target(run, step)
-        screw = self._screw_body(run)
-        if screw is None or not self.screw_held(run.action.part or ""):
+        part, screw = run.action.part, self._screw_body(run)
+        if part is None or screw is None or not self.screw_held(part):
             yield from self._move(arm, run, np.array([tip[0], tip[1], target[2]]), speed)
             return (FailureReason.FAILED_ENGAGEMENT, "no screw head under the bit: the seat found no contact")
-        variant = self.model.parts[run.action.part].variant  # type: ignore[index]
+        variant = self._variant(part)
         off = float(np.hypot(*self._lateral_error(arm, screw)))
         top = self._head_top(screw)
         if off > variant.head_diameter / 2 + 0.002:
@@ -542,13 +551,14 @@ class SimWorld:
         if run.engaged is None:
             return (FailureReason.FAILED_ENGAGEMENT, "rotate without the bit seated in a recess")
         part = self.model.parts[run.engaged]
-        variant = part.variant
+        variant = self._variant(run.engaged)
         screw = self.body_of[run.engaged]
         rpm = self.cell.arms[arm].tool.rpm or 200.0
-        stuck = self.dice.roll("screw_not_out", run.engaged) if step.params.get("direction", "loosen") == "loosen" else False
-        rise = variant.shank_length - (variant.thread_pitch if stuck else 0.0)  # type: ignore[union-attr]
+        loosen = step.params.get("direction", "loosen") == "loosen"
+        stuck = self.dice.roll("screw_not_out", run.engaged) if loosen else False
+        rise = variant.shank_length - (variant.thread_pitch if stuck else 0.0)
         yield from self._wait(run, self.settings.button_press_s)
-        duration = (rise / variant.thread_pitch) * 60.0 / rpm  # type: ignore[union-attr]
+        duration = (rise / variant.thread_pitch) * 60.0 / rpm
         outward = matrix(self._pose(screw)[1])[:, 2] * part.outward
         record = self.attachments[screw]
         seat_relative = record.relative
@@ -559,9 +569,9 @@ class SimWorld:
         while True:
             f = min(1.0, (self.time - start) / duration)
             lifted = compose(self._pose(record.parent), seat_relative)
-            lifted = ((np.asarray(lifted[0]) + outward * rise * f).tolist(), lifted[1])
-            record.relative = compose(invert(self._pose(record.parent)), lifted)  # type: ignore[arg-type]
-            self._set_pose(screw, lifted)  # type: ignore[arg-type]
+            lifted = (vec3(np.asarray(lifted[0]) + outward * rise * f), lifted[1])
+            record.relative = compose(invert(self._pose(record.parent)), lifted)
+            self._set_pose(screw, lifted)
             self._boxes = None
             rig.set_joints(path.at(f))
             self._moved = True
@@ -625,7 +635,7 @@ class SimWorld:
     def _drop(self, body: int, into: BinBody | None) -> None:
         """Let a body fall: into a bin it rests on the bin floor (or the pile there), else where it lands."""
         pose = self._pose(body)
-        lo, hi = aabb(self.client, body)
+        lo, hi = aabb(self._require_setup(), body)
         below = pose[0][2] - lo[2]
         part = self.part_of.get(body)
         if into is not None:
@@ -658,8 +668,9 @@ class SimWorld:
         if body not in self.part_of or self.location(self.part_of[body]) != "device":
             what = self.names.get(body, "nothing")
             yield from self._move(arm, run, reach, self.settings.guarded_speed)
-            return (FailureReason.LOST_SUCTION, f"the cup found no part to {'seal on' if 'vacuum' in step.params else 'press'}"
-                                                f" within {self.settings.pick_search * 1000:.0f} mm (touched {what})")
+            verb = "seal on" if "vacuum" in step.params else "press"
+            return (FailureReason.LOST_SUCTION, f"the cup found no part to {verb} within "
+                                                f"{self.settings.pick_search * 1000:.0f} mm (touched {what})")
         yield from self._move(arm, run, contact, self.settings.guarded_speed)
         part = self.model.parts[self.part_of[body]]
         if "vacuum" in step.params:
@@ -714,7 +725,7 @@ class SimWorld:
             if record is None or record.kind != "thread":
                 continue
             into = self.model.parts[self.part_of[b]].threads_into
-            if self.body_of.get(into) not in moving:  # type: ignore[arg-type]
+            if into is None or self.body_of.get(into) not in moving:
                 found.append(self.part_of[b])
         return sorted(found)
 
@@ -760,7 +771,7 @@ class SimWorld:
         axis = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0)}[str(step.params.get("axis", "x"))]
         angle = math.radians(float(step.params.get("angle", 180.0)))
         tip, _ = self.rigs[arm].tip()
-        lo, hi = aabb(self.client, root)
+        lo, hi = aabb(self._require_setup(), root)
         pivot = np.array([tip[0], tip[1], (tip[2] + lo[2]) / 2])
         radius = float(np.linalg.norm(np.maximum(np.abs(lo - pivot), np.abs(hi - pivot))))
         rate = min(float(step.params.get("speed", 0.2)) / max(radius, 1e-3),
@@ -803,7 +814,7 @@ class SimWorld:
 
     def render(self, camera: str, *, light: float = 1.0) -> Frame:
         """The camera's frame now: RGB (and depth for an RGB-D camera), K and camera-to-world."""
-        self._require_setup()
+        client = self._require_setup()
         if camera not in self.cameras:
             raise UsageError(f"no camera '{camera}' on an arm of cell '{self.cell.name}' "
                              f"(cameras: {', '.join(self.cameras) or 'none'})")
@@ -813,7 +824,7 @@ class SimWorld:
         pose = camera_pose(spec, np.asarray(position), matrix(orientation))
         glare = self.dice.roll("reflections", f"{camera}@{self.time:.2f}")
         started = wallclock.perf_counter()
-        frame = render(self.client, spec, pose, self.time, self.rng, dropout_of=self.dropout, light=light,
+        frame = render(client, spec, pose, self.time, self.rng, dropout_of=self.dropout, light=light,
                        glare=glare, bench_z=self.cell.holder[2] - BENCH_DROP)
         self.timers.render += wallclock.perf_counter() - started
         self.timers.frames += 1

@@ -112,7 +112,8 @@ def test_validate_reports_a_broken_model_in_the_pack_folder(tmp_path: Path, hdd_
     shutil.copytree(locate_pack("hdd_3_5").parent, pack_dir)
     broken = pack_dir / "models" / "seagate.yaml"
     broken.write_text(broken.read_text().replace("label: pcb", "label: pcbb"))
-    results = {Path(f).name: problems for f, problems, _ in validate_target(pack_dir / "pack.yaml", ["approach", "align", "seat", "rotate", "retract", "pick", "lift", "place", "release", "flip", "scan"], None)}
+    primitives = ["approach", "align", "seat", "rotate", "retract", "pick", "lift", "place", "release", "flip", "scan"]
+    results = {Path(f).name: problems for f, problems, _ in validate_target(pack_dir / "pack.yaml", primitives, None)}
     assert results["samsung.yaml"] == ()
     (problem,) = results["seagate.yaml"]
     assert "label 'pcbb' is not declared" in problem.message

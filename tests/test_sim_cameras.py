@@ -27,7 +27,7 @@ def _project(frame, point) -> tuple[int, int, float]:
     world_to_camera = np.linalg.inv(frame.camera_to_world)
     x, y, z = (world_to_camera @ np.append(point, 1.0))[:3]
     u, v, _ = frame.intrinsics @ np.array([x / z, y / z, 1.0])
-    return int(round(u)), int(round(v)), float(z)
+    return round(u), round(v), float(z)
 
 
 def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell, model) -> None:
@@ -42,7 +42,7 @@ def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell, model) -> None:
     fx = 320 / math.tan(math.radians(69.4 / 2))
     assert frame.intrinsics[0, 0] == pytest.approx(fx) and frame.intrinsics[1, 1] == pytest.approx(fx)
     assert frame.intrinsics[0, 2] == pytest.approx(319.5) and frame.intrinsics[1, 2] == pytest.approx(239.5)
-    u, v, z = _project(frame, screw)
+    u, v, _ = _project(frame, screw)
     assert 0 <= u < 640 and 0 <= v < 480
     assert screw_body in frame.segmentation[v - 2:v + 3, u - 2:u + 3]
     lid = frame.segmentation == lid_body

@@ -73,7 +73,8 @@ def test_a_stop_ends_what_runs_as_stopped_and_nothing_starts_after(hdd_pack: Pac
     with SimExecutor("seagate", settings=QUIET) as executor:
         executor.setup(cell)
         executor.load_device(hdd_pack, scene.instances)
-        home = executor.world.home_action("tooling")  # type: ignore[union-attr]
+        assert executor.world is not None
+        home = executor.world.home_action("tooling")
         far = dataclasses.replace(home, id="tooling/far", steps=(dataclasses.replace(home.steps[-1],
                                                                                    pose=(0.2, -0.3, 0.3)),))
         executor.start(cell.arms["tooling"], far, cell.arms["tooling"].home)
@@ -91,8 +92,9 @@ def test_two_arms_driven_into_each_other_stop_the_run_as_a_collision(hdd_pack: P
     with SimExecutor("seagate", settings=QUIET) as executor:
         executor.setup(cell)
         executor.load_device(hdd_pack, ground_truth_scene(model, hdd_pack, cell).instances)
+        assert executor.world is not None
         for arm in ("tooling", "manipulation"):
-            home = executor.world.home_action(arm)  # type: ignore[union-attr]
+            home = executor.world.home_action(arm)
             crash = dataclasses.replace(home, id=f"{arm}/crash",
                                         steps=(dataclasses.replace(home.steps[-1], pose=(0.0, 0.0, 0.2)),))
             executor.start(cell.arms[arm], crash, cell.arms[arm].home)
