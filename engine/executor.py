@@ -23,7 +23,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from enum import Enum
-from typing import Any
+from typing import Any, Self
 
 from engine.actions import Action
 from engine.cell import Arm, Cell
@@ -121,7 +121,7 @@ class Executor(ABC):
     def shutdown(self) -> None:  # noqa: B027 - a hook: a back-end with nothing to disconnect keeps it
         """Stop the arms and disconnect; safe to call twice."""
 
-    def __enter__(self) -> Executor:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: Any) -> None:
