@@ -20,7 +20,7 @@ from executors.registry import load_registry
 from executors.sim import SimExecutor
 from sim.ground_truth import GROUND_TRUTH, ground_truth_scene
 from sim.model import load_device_model
-from sim.world import SimSettings
+from sim.world import SimSettings, SimWorld
 from tests.conftest import egrap
 
 QUIET = SimSettings(render_frames=False)
@@ -146,3 +146,26 @@ def test_a_scene_that_is_not_the_models_is_refused_before_any_motion(hdd_pack: P
                    PartInstance.make("screw_1", "screw", (0.06, 0.04, 0.027), (0.005, 0.005))), "top")
     with pytest.raises(EgrapError, match="has no part screw_1"):
         schedule_scene(hdd_pack, cell, scene, load_registry(), "sim", {"device": "seagate"})
+
+
+def test_ctrl_c_in_a_sim_run_stops_both_arms_and_exits_130(monkeypatch: pytest.MonkeyPatch,
+                                                           tmp_path: Path) -> None:
+    stops: list[tuple[str, frozenset[str]]] = []
+    real_step, real_stop = SimWorld.step, SimExecutor.stop_all
+
+    def step(world: SimWorld) -> list[object]:
+        if world.time > 30.0:  # half a minute into the teardown, the user presses Ctrl-C
+            raise KeyboardInterrupt
+        return real_step(world)  # type: ignore[return-value]
+
+    def stop_all(executor: SimExecutor, reason: str) -> None:  # the real stop, noted
+        stops.append((reason, executor.busy_arms()))
+        real_stop(executor, reason)
+
+    monkeypatch.setattr(SimWorld, "step", step)
+    monkeypatch.setattr(SimExecutor, "stop_all", stop_all)
+    timeline = tmp_path / "timeline.json"
+    result = egrap("plan", "--pack", "hdd_3_5", "--schedule", "--executor", "sim", "--timeline", str(timeline))
+    assert result.returncode == 130 and result.stderr.splitlines()[-1] == "interrupted"
+    assert stops and stops[0][1], "the arms that were moving were stopped"
+    assert not timeline.exists()
