@@ -33,7 +33,8 @@ from engine.sequencer import OrderingPolicy, WorkCache
 from engine.sides import centroid, next_side, split_by_side, starting_side
 from engine.spatial import PointGrid
 from engine.timeline import Interval
-from engine.workspace import Box, action_boxes, any_overlap
+from engine.travel import end_pose
+from engine.workspace import Box, action_space, any_overlap
 
 
 @dataclass
@@ -50,8 +51,13 @@ class _Start:
     part: str | None
     actions: tuple[Action, ...]
     holder: str | None
-    boxes: tuple[Box, ...]
+    spaces: tuple[tuple[Box, ...], ...]       # each action's space, the move onto it included
+    hold_spaces: tuple[tuple[Box, ...], ...] = ()  # the holder's: take hold, then hold and let go
     to_side: str | None = None
+
+    @property
+    def boxes(self) -> tuple[Box, ...]:
+        return tuple(box for space in (*self.spaces, *self.hold_spaces) for box in space)
 
 
 @dataclass
@@ -59,7 +65,6 @@ class _Job:
     arm: str
     part: str | None
     actions: tuple[Action, ...]
-    boxes: tuple[Box, ...]
     to_side: str | None = None  # set for a reorientation
     outcomes: list[tuple[Action, Outcome]] = field(default_factory=list)
     holder: str | None = None         # the arm holding for the first action, if it needs a hold
@@ -176,6 +181,7 @@ class Scheduler:
         self.running: dict[str, _Job] = {}   # arm -> job it is operating
         self.holding: dict[str, _Job] = {}   # holding arm -> job it holds for
         self.in_flight: dict[str, Action] = {}  # arm -> the action the executor runs on it now
+        self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
         self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
         self.stopped: str | None = None  # why the executor stopped every arm, once it has
         self.progress: dict[str, _Progress] = {}
@@ -293,27 +299,36 @@ class Scheduler:
     def _reaches(self, arm: str, target: Vec3) -> bool:
         return _travel(self.arms[arm].base, target) <= self.arms[arm].reach
 
-    def _boxes(self, arm: str, actions: Iterable[Action]) -> tuple[Box, ...]:
-        return action_boxes(tuple(actions), self.arms[arm].tool, self.cell.margin)
+    def _spaces(self, arm: str, actions: Iterable[Action]) -> tuple[tuple[Box, ...], ...]:
+        """Each action's space when ``arm`` runs them back to back from where it is now."""
+        here, tool, spaces = self.pose[arm], self.arms[arm].tool, []
+        for action in actions:
+            spaces.append(action_space(action, here, tool, self.cell.margin))
+            here = end_pose(action, here)
+        return tuple(spaces)
+
+    def _busy(self) -> list[Box]:
+        """The space every arm has reserved: what its running and owed actions sweep."""
+        return [box for spaces in self.reserved.values() for space in spaces for box in space]
 
     def _decide(self, free: list[str]) -> list[_Start]:
         """The best jobs, one per arm, whose workspaces stay clear of every running job."""
         taken_arms: set[str] = set()
         taken_parts: set[str] = set()
         decided: list[_Start] = []
-        busy = [box for job in self.running.values() for box in job.boxes]
+        busy = self._busy()
         for arm, part_id, holder in self._candidates(free, taken_arms):
             if len(taken_arms) >= len(free):
                 break  # every free arm has its job
             if part_id in taken_parts:
                 continue
             job = self._next_job(part_id)
-            boxes = self._boxes(arm, job)
-            if holder is not None:
-                boxes += self._boxes(holder, self.factory.hold_pair(job[0]))
+            start = _Start(arm, part_id, job, holder, self._spaces(arm, job),
+                           self._spaces(holder, self.factory.hold_pair(job[0])) if holder else ())
+            boxes = start.boxes
             if any_overlap(boxes, busy):
                 continue  # wait: another arm works in that space now
-            decided.append(_Start(arm, part_id, job, holder, boxes))
+            decided.append(start)
             busy.extend(boxes)
             taken_arms.update(a for a in (arm, holder) if a)
             taken_parts.add(part_id)
@@ -336,21 +351,23 @@ class Scheduler:
         if arm is None:
             self.turn_stopped = (name, f"no arm of cell '{self.cell.name}' has '{flip.capability}'")
             return []
-        return [_Start(arm, None, (flip,), None, self._boxes(arm, (flip,)), to_side=turn_to)]
+        return [_Start(arm, None, (flip,), None, self._spaces(arm, (flip,)), to_side=turn_to)]
 
     # -- running a job ---------------------------------------------------------------------------
     def _start(self, start: _Start) -> None:
         """Reserve the arms and the space, then start the job's first action (or the grip)."""
-        record = _Job(start.arm, start.part, start.actions, start.boxes, start.to_side)
+        record = _Job(start.arm, start.part, start.actions, start.to_side)
         if start.part is not None:
             self.queue.drop(start.part)
         self.running[start.arm] = record
+        self.reserved[start.arm] = list(start.spaces)
         if start.holder is None:
             self._launch(start.arm, start.actions[0])
             return
         take, record.let_go = self.factory.hold_pair(start.actions[0])
         record.holder = start.holder
         self.holding[start.holder] = record
+        self.reserved[start.holder] = list(start.hold_spaces)
         self._launch(start.holder, take)
 
     def _launch(self, arm: str, action: Action) -> None:
@@ -370,15 +387,19 @@ class Scheduler:
                                           "success" if outcome.success else outcome.reason.value))  # type: ignore[union-attr]
         if outcome.reason is FailureReason.STOPPED and self.stopped is None:
             self.stopped = outcome.detail or "the executor stopped every arm"
+        owed = self.reserved.get(arm)
+        if owed:
+            owed.pop(0)  # that action is over: the space it swept is free again
         if action.role is Role.LET_GO:
             del self.holding[arm]
+            del self.reserved[arm]
             return True
         if action.role is Role.TAKE_HOLD:
             job = self.holding[arm]
             if outcome.success and self.stopped is None:
                 job.held_since = outcome.finished_at
                 self._launch(job.arm, job.actions[0])
-                return False
+                return self._space_freed()
             job.outcomes.append((action, outcome))
             self._let_go(job)
             self._finish(job.arm)
@@ -389,9 +410,13 @@ class Scheduler:
             self._let_go(job)
         if outcome.success and len(job.outcomes) < len(job.actions) and self.stopped is None:
             self._launch(arm, job.actions[len(job.outcomes)])
-            return False
+            return self._space_freed()
         self._finish(arm)
         return True
+
+    def _space_freed(self) -> bool:
+        """An action ended inside a job and gave back its space: worth a decision if an arm is free."""
+        return bool(self._free_arms())
 
     def _let_go(self, job: _Job) -> None:
         """Record the holding interval (if the hold was taken), then let go."""
@@ -403,9 +428,11 @@ class Scheduler:
             self._launch(holder, let_go)
         else:
             del self.holding[holder]
+            self.reserved.pop(holder, None)
 
     def _finish(self, arm: str) -> None:
         job = self.running.pop(arm)
+        self.reserved.pop(arm, None)  # what the job still owed is not run
         if job.part is not None:
             self.dirty.add(job.part)
         for _, outcome in job.outcomes:

@@ -27,6 +27,7 @@ from engine.pack_model import Pack
 from engine.primitives import CORE_PRIMITIVES
 from engine.scene import PartInstance
 from engine.suggest import did_you_mean
+from engine.travel import move_time, step_speed
 from executors.kinematic.device import KinematicDevice
 
 # which primitive a failure reason can strike
@@ -67,15 +68,6 @@ class KinematicSettings:
     flip_deg_per_s: float = 90.0
     scan_s: float = 0.5
     default_rpm: float = 200.0
-
-
-def move_time(distance: float, speed: float, acceleration: float) -> float:
-    """Time for a rest-to-rest move with a trapezoidal (or triangular) velocity profile."""
-    if distance <= 0:
-        return 0.0
-    if distance >= speed * speed / acceleration:
-        return distance / speed + speed / acceleration
-    return 2 * math.sqrt(distance / acceleration)
 
 
 def parse_fault_rates(items: Sequence[str]) -> FaultRates:
@@ -126,16 +118,11 @@ class KinematicExecutor(DiscreteEventExecutor):
         return cls(KinematicSettings(seed=int(options.get("seed") or 0),
                                      faults=parse_fault_rates(options.get("faults") or ())))
 
-    def _speed(self, arm: Arm, step: ResolvedStep) -> float:
-        speed = min(float(step.params.get("speed", arm.speed)), arm.speed)
-        cap = self.cell.max_speed if self.cell else None
-        return min(speed, cap) if cap else speed
-
     def step_time(self, arm: Arm, step: ResolvedStep, here: Vec3, travel: bool) -> float:
         """Seconds one step takes on ``arm`` from ``here``."""
         seconds = float(step.params.get("dwell", 0.0))
         if step.pose is not None and travel:
-            seconds += move_time(math.dist(here, step.pose), self._speed(arm, step), arm.acceleration)
+            seconds += move_time(math.dist(here, step.pose), step_speed(self.cell, arm, step), arm.acceleration)
         params = step.params
         if step.primitive == "rotate":
             rpm = arm.tool.rpm or self.settings.default_rpm
