@@ -38,7 +38,7 @@ def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegis
         run = Scheduler(pack, cell, backend).run(scene)
     audit = audit_run(pack, scene, cell, run.intervals)
     audit.raise_if_failed()
-    quality = measure_quality(run.intervals, run.edges, cell)
+    quality = measure_quality(run.intervals, run.edges, cell, run.moves)
     meta = {"pack": pack.name, "cell": cell.name, "scene": scene.source, "executor": executor,
             "simulated": run.simulated, "options": dict(options), "complete": run.complete,
             "blocked": dict(run.blocked), "waiting": dict(run.waiting),

@@ -115,6 +115,8 @@ class RunResult:
     edges: tuple[Edge, ...]
     decision_seconds: tuple[float, ...]
     simulated: bool
+    # for each interval, the action it ran and where its arm started it (None for a holding wait)
+    moves: tuple[tuple[Action, Vec3] | None, ...] = ()
 
     @property
     def makespan(self) -> float:
@@ -187,6 +189,7 @@ class Scheduler:
         self.progress: dict[str, _Progress] = {}
         self.jobs: dict[str, tuple[tuple[int, int], tuple[Action, ...]]] = {}
         self.intervals: list[Interval] = []
+        self.moves: list[tuple[Action, Vec3] | None] = []
         self.removed: list[str] = []
         self.blocked: dict[str, str] = {}
         self.decisions: list[float] = []
@@ -382,6 +385,7 @@ class Scheduler:
         """Record an outcome and start what follows in its job; True when an arm came free."""
         arm = outcome.arm
         action = self.in_flight.pop(arm)
+        self.moves.append((action, self.pose[arm]))
         self.pose[arm] = outcome.end_pose or self.pose[arm]
         self.intervals.append(Interval.of(arm, action, outcome.started_at, outcome.finished_at,
                                           "success" if outcome.success else outcome.reason.value))  # type: ignore[union-attr]
@@ -424,6 +428,7 @@ class Scheduler:
         assert holder is not None and let_go is not None  # only a held job lets go
         if job.held_since is not None and self.now > job.held_since:
             self.intervals.append(Interval.holding(holder, job.actions[0], job.held_since, self.now))
+            self.moves.append(None)
         if self.stopped is None:
             self._launch(holder, let_go)
         else:
@@ -530,4 +535,5 @@ class Scheduler:
             for part in parts:
                 waiting[part.id] = f"on side '{side}'; the device was not turned over ({why_not_turned})"
         return RunResult(tuple(self.intervals), tuple(self.removed), blocked, waiting,
-                         tuple(self.graph.edge_record()), tuple(self.decisions), self.executor.simulated)
+                         tuple(self.graph.edge_record()), tuple(self.decisions), self.executor.simulated,
+                         tuple(self.moves))
