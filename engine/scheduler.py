@@ -72,7 +72,13 @@ class _Job:
     held_since: float | None = None   # when the holder had taken hold
 
 
-Group = tuple[tuple[int, ...], int, str]  # (OrderingPolicy.part_key, try, template of the next job)
+# (the part's key: OrderingPolicy.part_key then what it unlocks; try; template of the next job;
+#  where that job leaves the arm when it ends at a bin, else None)
+Group = tuple[tuple[int, ...], int, str, Vec3 | None]
+Level = tuple[tuple[int, ...], int]
+_MOVES = {"approach", "retract", "pick", "seat", "align", "rotate", "lift", "place"}  # steps that move the tool
+ON_THE_SPOT = 1e-3  # m: an arm this close to where a job ends is there
+LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
 
 
 class _ReadyParts:
@@ -98,11 +104,11 @@ class _ReadyParts:
             if not len(grid):
                 del self.groups[group]
 
-    def levels(self) -> list[tuple[tuple[tuple[int, ...], int], list[tuple[str, PointGrid[str]]]]]:
-        """(part key, try) levels, best first, each with its templates' grids."""
-        by_level: dict[tuple[tuple[int, ...], int], list[tuple[str, PointGrid[str]]]] = {}
-        for (key, attempt, template), grid in self.groups.items():
-            by_level.setdefault((key, attempt), []).append((template, grid))
+    def levels(self) -> list[tuple[Level, list[tuple[str, Vec3 | None, PointGrid[str]]]]]:
+        """(part key, try) levels, best first, each with its groups' templates, job ends and grids."""
+        by_level: dict[Level, list[tuple[str, Vec3 | None, PointGrid[str]]]] = {}
+        for (key, attempt, template, end), grid in self.groups.items():
+            by_level.setdefault((key, attempt), []).append((template, end, grid))
         return sorted(by_level.items(), key=lambda item: item[0])
 
 
@@ -169,6 +175,7 @@ class Scheduler:
         self.graph.track_ready_changes()
         self.work = WorkCache(self.graph)
         self.queue = _ReadyParts()
+        self.job_ends: dict[tuple[str, int], Vec3 | None] = {}
         self.queued_with = -1  # the work version the queue's keys were made with
         self.dirty: set[str] = set()  # parts whose place in the queue may have changed
         self.side = starting_side(self.pack, scene.side)
@@ -219,7 +226,7 @@ class Scheduler:
         for _, groups in self.queue.levels():
             heads: list[tuple[float, str, str, int]] = []
             streams: list[tuple[Iterator[tuple[float, str]], str, str | None]] = []
-            for template_name, grid in groups:
+            for template_name, job_end, grid in groups:
                 template = self.pack.templates[template_name]
                 for arm in free:
                     if arm in taken or template.capability not in self.arms[arm].capabilities:
@@ -230,7 +237,7 @@ class Scheduler:
                                        and template.hold.capability in self.arms[h].capabilities), None)
                         if holder is None:
                             continue
-                    streams.append((self._nearest_first(grid, arm), arm, holder))
+                    streams.append((self._nearest_first(grid, arm, job_end), arm, holder))
                     self._advance_stream(heads, streams, len(streams) - 1)
             heapq.heapify(heads)
             while heads:
@@ -241,10 +248,20 @@ class Scheduler:
                 yield arm, part_id, holder
                 self._advance_stream(heads, streams, k, push=True)
 
-    def _nearest_first(self, grid: PointGrid[str], arm: str) -> Iterator[tuple[float, str]]:
-        """The grid's parts the arm reaches, least travel first (by id without short_move)."""
-        if self.policy.short_move:
-            ordered: Iterable[tuple[float, str]] = grid.nearest_first(self.pose[arm])
+    def _nearest_first(self, grid: PointGrid[str], arm: str, job_end: Vec3 | None) -> Iterator[tuple[float, str]]:
+        """The grid's parts the arm reaches, the shortest move first (by id without short_move).
+
+        A move is weighed by what it costs now less what it would cost later: when each of the
+        group's jobs ends at one place (a bin) and the arm is elsewhere, every job left after this
+        one will start from there, so the part worth taking now is the one that saves most against
+        being reached from there (near the arm, far from the bin). From that place itself every
+        part costs the same later, and the nearest goes first."""
+        here = self.pose[arm]
+        if self.policy.short_move and job_end is not None and math.dist(here, job_end) > ON_THE_SPOT:
+            ordered: Iterable[tuple[float, str]] = sorted(
+                (math.dist(here, grid.point(p)) - math.dist(job_end, grid.point(p)), p) for p in grid)
+        elif self.policy.short_move:
+            ordered = grid.nearest_first(here)
         else:
             ordered = ((0.0, p) for p in sorted(grid))
         return ((travel, p) for travel, p in ordered if self._reaches(arm, grid.point(p)))
@@ -266,7 +283,7 @@ class Scheduler:
         every key again when the critical path may have changed."""
         changed = self.graph.take_ready_changes() | self.dirty
         self.dirty = set()
-        if self.policy.uses_work and self.queued_with != self.work.version:
+        if self.queued_with != self.work.version:
             changed |= set(self.queue.group_of) | set(self.graph.ready)
             self.queued_with = self.work.version
         running = {job.part for job in self.running.values()}
@@ -283,8 +300,26 @@ class Scheduler:
         retry = self.pack.templates[template_name].retry
         target = part.position if progress.attempt == 0 else add(
             part.position, rotate(part.orientation, retry.offset_for(progress.attempt)))
-        key = self.policy.part_key(part.label, self.work(part_id) if self.policy.uses_work else 0)
-        self.queue.put(part_id, (key, progress.attempt, template_name), target)
+        work = self.work(part_id)
+        key = (*self.policy.part_key(part.label, work), -work)  # then what it unlocks: the longer chain
+        self.queue.put(part_id, (key, progress.attempt, template_name, self._job_end(part.label, progress.index)),
+                       target)
+
+    def _job_end(self, label: str, index: int) -> Vec3 | None:
+        """Where the job that starts at the label's ``index``-th action leaves the arm, when that is
+        a bin (the same for every part of the label); None when it ends at the part."""
+        found = self.job_ends.get((label, index), False)
+        if found is False:
+            names = self.pack.labels[label].actions[index:]
+            capability = self.pack.templates[names[0]].capability
+            job = (*names[:1], *itertools.takewhile(
+                lambda n: self.pack.templates[n].capability == capability and self.pack.templates[n].hold is None,
+                names[1:]))
+            last = next((step for step in reversed(self.pack.templates[job[-1]].steps)
+                         if step.primitive in _MOVES), None)
+            bin_name = last.params.get("bin") if last is not None and last.primitive == "place" else None
+            found = self.job_ends[(label, index)] = self.cell.bins.get(bin_name) if bin_name else None
+        return found
 
     def _next_job(self, part_id: str) -> tuple[Action, ...]:
         """The part's next actions that need one capability, resolved once per (step, try)."""
@@ -315,15 +350,48 @@ class Scheduler:
         return [box for spaces in self.reserved.values() for space in spaces for box in space]
 
     def _decide(self, free: list[str]) -> list[_Start]:
-        """The best jobs, one per arm, whose workspaces stay clear of every running job."""
+        """The best jobs, one per arm, whose workspaces stay clear of every running job.
+
+        First the greedy choice: candidates best first, each arm its best job whose space is clear.
+        If that leaves a free arm idle, the decision looks one step further: it tries each of the
+        first few candidates that would employ that arm as the first choice, the rest greedy after
+        it, and keeps the choice that employs more arms, then the one whose parts unlock longer
+        chains of work (a fastener that gates nothing waits while a part that opens the device goes).
+        """
+        busy = self._busy()
+        best = self._assign(free, busy, None)
+        idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
+        if not idle:
+            return best
+        value = self._value(best)
+        tried = 0
+        for candidate in self._candidates(free, set()):
+            if candidate[0] not in idle and candidate[2] not in idle:
+                continue
+            other = self._assign(free, busy, candidate)
+            if self._value(other) > value:
+                best, value = other, self._value(other)
+            tried += 1
+            if tried >= LOOKAHEAD_CANDIDATES:
+                break
+        return best
+
+    def _value(self, decided: list[_Start]) -> tuple[int, int]:
+        """How good a decision is: the arms it employs, then the chains of work its parts unlock."""
+        arms = sum(1 + (start.holder is not None) for start in decided)
+        return arms, sum(self.work(start.part) for start in decided if start.part is not None)
+
+    def _assign(self, free: list[str], busy: list[Box], first: tuple[str, str, str | None] | None) -> list[_Start]:
+        """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job."""
         taken_arms: set[str] = set()
         taken_parts: set[str] = set()
         decided: list[_Start] = []
-        busy = self._busy()
-        for arm, part_id, holder in self._candidates(free, taken_arms):
+        busy = list(busy)
+        candidates = self._candidates(free, taken_arms)
+        for arm, part_id, holder in itertools.chain([first] if first else [], candidates):
             if len(taken_arms) >= len(free):
                 break  # every free arm has its job
-            if part_id in taken_parts:
+            if part_id in taken_parts or arm in taken_arms or holder in taken_arms:
                 continue
             job = self._next_job(part_id)
             start = _Start(arm, part_id, job, holder, self._spaces(arm, job),
