@@ -12,7 +12,7 @@ def test_bundled_pack_is_valid_by_name_and_by_path() -> None:
     by_path = egrap("validate", "device_packs/hdd_3_5")
     assert by_name.returncode == 0 and by_path.returncode == 0
     expected = [
-        "device_packs/hdd_3_5/pack.yaml: valid (pack 'hdd_3_5': 10 labels, 7 rules, 10 templates, 3 layers)",
+        "device_packs/hdd_3_5/pack.yaml: valid (pack 'hdd_3_5': 10 labels, 8 rules, 10 templates, 3 layers)",
         "device_packs/hdd_3_5/scenes/full_teardown.yaml: valid (scene: 30 parts)",
         "device_packs/hdd_3_5/scenes/l1_lid.yaml: valid (scene: 8 parts)",
         "device_packs/hdd_3_5/scenes/l2_internals.yaml: valid (scene: 15 parts)",
@@ -21,6 +21,7 @@ def test_bundled_pack_is_valid_by_name_and_by_path() -> None:
         "device_packs/hdd_3_5/tests/l1_lid.yaml: valid (6 rule tests)",
         "device_packs/hdd_3_5/tests/l2_internals.yaml: valid (6 rule tests)",
         "device_packs/hdd_3_5/tests/l3_bottom.yaml: valid (2 rule tests)",
+        "device_packs/hdd_3_5/tests/stacked_platters.yaml: valid (2 rule tests)",
     ]
     assert by_name.stdout.splitlines() == expected
     assert by_path.stdout.splitlines() == expected

@@ -19,7 +19,7 @@ def _pack_copy(tmp_path: Path) -> Path:
 def test_hdd_pack_tests_pass() -> None:
     result = egrap("test", "hdd_3_5")
     assert result.returncode == 0, result.stdout
-    assert result.stdout.splitlines()[-1] == "15 passed, 0 failed"
+    assert result.stdout.splitlines()[-1] == "17 passed, 0 failed"
 
 
 def test_a_failing_expectation_is_shown_next_to_what_the_engine_made(tmp_path: Path) -> None:
@@ -36,7 +36,7 @@ def test_a_failing_expectation_is_shown_next_to_what_the_engine_made(tmp_path: P
         "        expected: edge lid -> screw_7",
         "        engine:   edges into screw_7: none",
     ]
-    assert lines[-1] == "14 passed, 1 failed"
+    assert lines[-1] == "16 passed, 1 failed"
 
 
 def test_plan_prints_the_paper_order_for_l3_and_is_deterministic() -> None:

@@ -112,6 +112,14 @@ rules:
     before: {label: platter_holder}
     after: {label: platter}
     relation: {type: covers, min_overlap: 0.05}
+  - name: upper_platter_first
+    kind: precedence
+    description: >-
+      L2 - platters are stacked on the spindle: one lying on another (above it, overlapping it)
+      comes off first, so the lower one is never pulled out from under it.
+    before: {label: platter}
+    after: {label: platter}
+    relation: {type: covers, min_overlap: 0.5, min_height: 0.001}
   - name: actuator_screws_hold_actuator
     kind: precedence
     before: {label: actuator_screw}
