@@ -40,6 +40,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+from engine.audit_space import SAMPLE, Paths, closest
 from engine.cell import Cell
 from engine.errors import SafetyViolation
 from engine.pack_model import Pack, Rule
@@ -49,6 +50,7 @@ from engine.timeline import Interval
 EPS = 1e-9  # seconds and metres: what two floats may differ by and still count as equal
 
 RoleKind = Literal["operate", "take_hold", "holding", "let_go", "reorient"]
+HOLD_KINDS = ("take_hold", "holding", "let_go")
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +142,7 @@ class _Audit:
         self._check_holds(known)
         self._check_sides(known)
         self._check_precedence(known)
+        self._check_workspaces(known)
         in_time = sorted(self.violations, key=lambda v: (min((i.start for i in v.intervals), default=0.0),
                                                          v.check, v.message))
         return AuditReport(tuple(in_time), self.checks)
@@ -247,6 +250,30 @@ class _Audit:
                 if turn.start < interval.end - EPS and interval.start < turn.end - EPS:
                     self.flag("side", turn.template, [interval, turn],
                               f"{part.id} is worked on while the device is being turned")
+
+    # -- workspaces ----------------------------------------------------------------------------
+    def _check_workspaces(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """Tools of two arms at work at once stay the cell's margin apart (engine.audit_space)."""
+        sweeps = Paths(self.pack, self.cell, self.parts).sweeps([(i, r.kind) for i, r in known])
+        margin = self.cell.margin
+        active: list[int] = []
+        for k in sorted(range(len(known)), key=lambda k: known[k][0].start):
+            interval, role = known[k]
+            active = [j for j in active if known[j][0].end > interval.start + EPS]
+            if interval.duration <= EPS or role.kind == "reorient":
+                continue  # nothing may run while the device turns: the side check sees to that
+            for j in active:
+                other, other_role = known[j]
+                if other.arm == interval.arm or (other.part == interval.part and other.part is not None
+                                                 and (role.kind in HOLD_KINDS or other_role.kind in HOLD_KINDS)):
+                    continue  # one arm; or a held part, worked by both arms together
+                self.checks += 1
+                gap = closest(sweeps[j], sweeps[k], margin + SAMPLE)
+                if gap is not None:
+                    self.flag("workspace", "cell margin", [other, interval],
+                              f"the tools of '{other.arm}' and '{interval.arm}' come within {gap * 1000:.0f} mm "
+                              f"of each other while both work; the cell's margin is {margin * 1000:.0f} mm")
+            active.append(k)
 
     # -- precedence ----------------------------------------------------------------------------
     def _check_precedence(self, known: list[tuple[Interval, IntervalRole]]) -> None:
