@@ -8,8 +8,9 @@ action that continues its part's job on the same arm always follows the one befo
 """
 from __future__ import annotations
 
+import bisect
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import networkx as nx
@@ -76,14 +77,16 @@ def _counts(interval: Interval) -> bool:
 
 @dataclass(frozen=True)
 class _Floor:
-    """The least time an interval can take in any order: ``any`` (it may start from the arm's
-    home) and ``after_work`` (it starts where another of the arm's actions ends), with ``home``
-    what it takes from the home pose; all equal where its predecessor is fixed."""
+    """The least time an interval can take in any order: ``any`` (from anywhere it may start);
+    ``own`` its time less its arrival, ``home`` its arrival from the arm's home and ``after`` its
+    arrival from where each of the arm's other actions ends (by that action's index); ``fixed``
+    where its predecessor is fixed (then ``any`` is its own duration)."""
 
     any: float
-    after_work: float
-    home: float
     fixed: bool
+    own: float = 0.0
+    home: float = 0.0
+    after: Mapping[int, float] | None = None
 
 
 def _continues_job(previous: Interval | None, interval: Interval, previous_move: Move, move: Move) -> bool:
@@ -117,46 +120,119 @@ def _floors(intervals: Sequence[Interval], moves: Sequence[Move], cell: Cell) ->
     for k in sorted(range(len(intervals)), key=lambda k: intervals[k].start):
         if moves[k] is not None:
             by_arm.setdefault(intervals[k].arm, []).append(k)
-    floors = [_Floor(i.duration, i.duration, i.duration, True) for i in intervals]
+    floors = [_Floor(i.duration, True) for i in intervals]
     for arm_name, mine in by_arm.items():
         arm = cell.arms[arm_name]
-        ends: dict[Vec3, list[int]] = {}  # where the arm's actions leave it, and which end there
+        ends: dict[int, list[Vec3]] = {}  # where each of the arm's actions may leave it
         followed = _followed(intervals, moves, mine)
         for n, k in enumerate(mine):
             action, start = moves[k]  # type: ignore[misc]
             if n in followed:
                 continue  # what comes next is fixed: no other action starts where this one ends
             if n + 1 < len(mine):
-                places = [moves[mine[n + 1]][1]]  # type: ignore[index]
+                ends[k] = [moves[mine[n + 1]][1]]  # type: ignore[index]
             elif intervals[k].outcome == "success":
-                places = [end_pose(action, start)]
+                ends[k] = [end_pose(action, start)]
             else:  # stopped somewhere on its way
-                places = [start, *(s.pose for s in action.steps if s.pose is not None)]
-            for place in places:
-                ends.setdefault(tuple(place), []).append(k)  # type: ignore[arg-type]
+                ends[k] = [start, *(s.pose for s in action.steps if s.pose is not None)]
+        last_of: dict[int, int] = {}  # the first action of each job -> the job's last
+        for n in range(len(mine) - 1, -1, -1):
+            last_of[mine[n]] = last_of[mine[n + 1]] if n in followed else mine[n]
+        cache: dict[tuple[int, Vec3], float] = {}
         for n, k in enumerate(mine):
             interval, (action, start) = intervals[k], moves[k]  # type: ignore[misc]
             arrived = arrival_time(cell, arm, action, start)
             own = max(interval.duration - arrived, 0.0)
             if n - 1 in followed:
-                floors[k] = _Floor(own + arrived, own + arrived, own + arrived, True)
+                floors[k] = _Floor(interval.duration, True)
                 continue
-            home = own + arrival_time(cell, arm, action, arm.home)
-            after = min((own + arrival_time(cell, arm, action, place) for place, who in ends.items()
-                         if who != [k]), default=math.inf)
-            floors[k] = _Floor(min(home, after), after, home, False)
+            group = (action.template, action.target)  # same template, same place: the same arrivals
+
+            def arrive(place: Vec3, action: Action = action, key: tuple[str, Vec3] = group) -> float:
+                found = cache.get((hash(key), place))
+                if found is None:
+                    found = cache[(hash(key), place)] = arrival_time(cell, arm, action, place)
+                return found
+            home = arrive(arm.home)
+            after = {j: min(arrive(p) for p in places) for j, places in ends.items() if j != last_of[k]}
+            floors[k] = _Floor(own + min([home, *after.values()]), False, own, home, after)
     return floors
 
 
-def _arm_load(floors: Sequence[_Floor]) -> float:
-    """The least time an arm needs for these intervals in any order: each starts where another
-    ends, except one, which may start from home."""
-    free = [f for f in floors if not f.fixed]
-    load = sum(f.any for f in floors if f.fixed)
-    if len(free) == 1:
-        return load + free[0].any
-    return load + sum(f.after_work for f in free) + min((min(f.home - f.after_work, 0.0) for f in free),
-                                                         default=0.0)
+def _arm_load(floors: Mapping[int, _Floor]) -> float:
+    """The least time an arm needs for these intervals in any order: each job starts from home
+    or where another job ends, each such place used once (an assignment, which no order can
+    beat)."""
+    free = {k: f for k, f in floors.items() if not f.fixed}
+    load = sum(f.any for f in floors.values() if f.fixed) + sum(f.own for f in free.values())
+    if not free:
+        return load
+    rows = list(free)
+    columns: list[int | None] = [None, *sorted({j for f in free.values() for j in (f.after or {})})]
+    cost = [[free[k].home if j is None else (free[k].after or {}).get(j, math.inf) for j in columns]
+            for k in rows]
+    cost += [[0.0] * len(columns) for _ in range(len(columns) - len(rows))]  # ends nobody starts from
+    return load + min_assignment(cost) if len(cost) == len(columns) else load + sum(f.any - f.own for f in
+                                                                                    free.values())
+
+
+def _by_side(intervals: Sequence[Interval], work: Sequence[int], floors: Sequence[_Floor],
+             node: Callable[[Interval], Node], first_start: Mapping[Node, float]) -> float:
+    """The flips split the run into sides that cannot overlap in time: the sum over the sides of
+    the busiest arm's load there, plus the flips."""
+    flips = sorted(first_start[n] for n in first_start if isinstance(n, tuple))
+    if not flips:
+        return 0.0
+    loads: dict[tuple[int, str], dict[int, _Floor]] = {}
+    turned = 0.0
+    for k in work:
+        n = node(intervals[k])
+        if isinstance(n, tuple):
+            turned += floors[k].any
+            continue
+        side = bisect.bisect_right(flips, first_start[n])
+        loads.setdefault((side, intervals[k].arm), {})[k] = floors[k]
+    per_side: dict[int, float] = {}
+    for (side, _), mine in loads.items():
+        per_side[side] = max(per_side.get(side, 0.0), _arm_load(mine))
+    return turned + sum(per_side.values())
+
+
+def min_assignment(cost: Sequence[Sequence[float]]) -> float:
+    """The least total cost of giving each row of a square matrix its own column (Hungarian
+    method, O(n^3)); ``math.inf`` marks a pair that cannot be."""
+    n = len(cost)
+    big = 1.0 + sum(max((c for c in row if c < math.inf), default=0.0) for row in cost)
+    a = [[c if c < math.inf else big for c in row] for row in cost]
+    u, v = [0.0] * (n + 1), [0.0] * (n + 1)
+    owner, way = [0] * (n + 1), [0] * (n + 1)
+    for i in range(1, n + 1):
+        owner[0], j0 = i, 0
+        least, used = [math.inf] * (n + 1), [False] * (n + 1)
+        while True:
+            used[j0] = True
+            i0, delta, j1 = owner[j0], math.inf, 0
+            for j in range(1, n + 1):
+                if not used[j]:
+                    reduced = a[i0 - 1][j - 1] - u[i0] - v[j]
+                    if reduced < least[j]:
+                        least[j], way[j] = reduced, j0
+                    if least[j] < delta:
+                        delta, j1 = least[j], j
+            for j in range(n + 1):
+                if used[j]:
+                    u[owner[j]] += delta
+                    v[j] -= delta
+                else:
+                    least[j] -= delta
+            j0 = j1
+            if owner[j0] == 0:
+                break
+        while j0:
+            j1 = way[j0]
+            owner[j0] = owner[j1]
+            j0 = j1
+    return sum(a[owner[j] - 1][j - 1] for j in range(1, n + 1))
 
 
 def _together(intervals: Sequence[Interval]) -> float:
@@ -202,7 +278,7 @@ def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: 
     if moves is not None and len(moves) != len(intervals):
         raise ValueError(f"{len(moves)} moves for {len(intervals)} intervals")
     floors = (_floors(intervals, moves, cell) if moves is not None
-              else [_Floor(i.duration, i.duration, i.duration, True) for i in intervals])
+              else [_Floor(i.duration, True) for i in intervals])
     work = [k for k, i in enumerate(intervals) if _counts(i)]
 
     def node(i: Interval) -> Node:
@@ -238,10 +314,10 @@ def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: 
     for arm in cell.arms:
         mine = [n for n in order if arm in arms_of[n]]
         if mine:
-            load = _arm_load([floors[k] for k in work if intervals[k].arm == arm])
+            load = _arm_load({k: floors[k] for k in work if intervals[k].arm == arm})
             arm_bound = max(arm_bound, min(head[n] for n in mine) + load + min(tail[n] for n in mine))
     total = sum(floors[k].any for k in work)
-    arm_bound = max(arm_bound, total / max(len(cell.arms), 1))
+    arm_bound = max(arm_bound, total / max(len(cell.arms), 1), _by_side(intervals, work, floors, node, first_start))
     serial = sum(i.duration for i in intervals if not _is_wait(i))
     return ScheduleQuality(makespan, busy, idle, critical, arm_bound, max(critical, arm_bound), serial,
                            _together(intervals))

@@ -1,0 +1,59 @@
+"""The audit's own workspace check: tools of two arms at work at once stay the cell's margin apart."""
+from __future__ import annotations
+
+import pytest
+
+from engine.audit import audit_run
+from engine.audit_space import SAMPLE, Sweep, closest
+from engine.cell import Cell, load_cell
+from engine.pack_model import Pack
+from engine.scene import PartInstance, Scene
+from engine.scheduler import Scheduler
+from executors.kinematic import KinematicExecutor
+
+# a small lid with no screws of its own, and a screw beside it (it holds nothing)
+SCENE = Scene((PartInstance.make("lid", "lid", (0.0, 0.0, 0.026), (0.08, 0.08)),
+               PartInstance.make("stray", "screw", (0.05, 0.0, 0.027), (0.006, 0.006))), "top")
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return load_cell()
+
+
+class _ReservesNothing(Scheduler):
+    """A scheduler that forgets workspaces: both arms start at once, side by side."""
+
+    def _spaces(self, arm, actions):  # type: ignore[no-untyped-def]
+        return tuple(() for _ in actions)
+
+
+def _run(kind: type[Scheduler], pack: Pack, cell: Cell) -> list:  # type: ignore[type-arg]
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    return list(kind(pack, cell, executor).run(SCENE).intervals)
+
+
+def test_tools_that_come_too_close_are_a_violation(hdd_pack: Pack, cell: Cell) -> None:
+    report = audit_run(hdd_pack, SCENE, cell, _run(_ReservesNothing, hdd_pack, cell))
+    found = [v for v in report.violations if v.check == "workspace"]
+    assert found and not report.passed
+    assert {i.part for i in found[0].intervals} == {"lid", "stray"}
+    assert "the cell's margin is 20 mm" in found[0].message
+
+
+def test_the_scheduler_keeps_them_apart(hdd_pack: Pack, cell: Cell) -> None:
+    intervals = _run(Scheduler, hdd_pack, cell)
+    assert audit_run(hdd_pack, SCENE, cell, intervals).passed
+    lid = next(i for i in intervals if i.part == "lid")
+    unscrew = next(i for i in intervals if i.part == "stray" and i.template == "unscrew")
+    assert lid.start >= unscrew.end - 1e-9 or unscrew.start >= lid.end - 1e-9
+
+
+def test_clearance_counts_the_tool_radius_length_and_height() -> None:
+    tip = Sweep(((0.0, 0.0, 0.0),), 0.01, 0.1)
+    beside = Sweep(((0.05, 0.0, 0.0),), 0.01, 0.1)
+    above = Sweep(((0.0, 0.0, 0.13),), 0.01, 0.1)
+    assert closest(tip, beside, 1.0) == pytest.approx(0.03)   # 5 cm between axes, less two radii
+    assert closest(tip, above, 1.0) == pytest.approx(0.03)    # the upper tip 3 cm over the lower tool's top
+    assert closest(tip, beside, 0.02 + SAMPLE) is None        # farther than asked: clear

@@ -1,0 +1,89 @@
+"""engine.quality's lower bound is a bound: no valid order of the same actions beats it."""
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+
+from benchmarks._hdd_instances import KINDS, random_scene
+from engine.cell import Cell, load_cell
+from engine.pack_model import Pack
+from engine.quality import measure_quality, min_assignment
+from engine.scene import PartInstance, Scene
+from engine.scheduler import RunResult, Scheduler
+from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return load_cell()
+
+
+def _run(pack: Pack, cell: Cell, scene: Scene, **settings: object) -> RunResult:
+    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+    executor.setup(cell)
+    return Scheduler(pack, cell, executor).run(scene)
+
+
+@pytest.mark.parametrize("seed", range(len(KINDS)))
+def test_the_bound_never_exceeds_the_runs_own_makespan(hdd_pack: Pack, cell: Cell, seed: int) -> None:
+    rng = random.Random(seed)
+    scene = random_scene(rng, KINDS[seed], rng.randint(4, 12))
+    faults = FaultRates(failed_engagement=0.15, lost_suction=0.1)
+    for settings in ({}, {"seed": seed, "faults": faults}):
+        result = _run(hdd_pack, cell, scene, **settings)
+        quality = measure_quality(result.intervals, result.edges, cell, result.moves)
+        assert 0 < quality.lower_bound <= quality.makespan + 1e-9
+
+
+class _FarthestFirst(Scheduler):
+    """Takes the screw farthest from the arm first: a valid, needlessly long order."""
+
+    def _nearest_first(self, grid, arm, job_end):  # type: ignore[no-untyped-def]
+        here = self.pose[arm]
+        return iter(sorted(((0.0, p) for p in grid), key=lambda item: -math.dist(here, grid.point(item[1]))))
+
+
+def test_the_bound_of_a_poor_run_lies_below_a_better_schedule(hdd_pack: Pack, cell: Cell) -> None:
+    """The bound of the run's own durations calls a needlessly long order optimal (1.000); the
+    bound from travel no order can beat lies below the better schedule."""
+    screws = tuple(PartInstance.make(f"s{k}", "screw", (x, y, 0.027), (0.006, 0.006))
+                   for k, (x, y) in enumerate([(0.05, -0.04), (-0.06, -0.02), (0.0, 0.04), (0.06, 0.04)]))
+    scene = Scene(screws, "top")
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    poor = _FarthestFirst(hdd_pack, cell, executor).run(scene)
+    better = _run(hdd_pack, cell, scene)
+    assert better.makespan < poor.makespan - 0.1
+    own_durations = measure_quality(poor.intervals, poor.edges, cell)
+    assert own_durations.ratio == pytest.approx(1.0)  # "optimal", though a shorter schedule exists
+    any_order = measure_quality(poor.intervals, poor.edges, cell, poor.moves)
+    assert any_order.lower_bound <= better.makespan + 1e-9 and any_order.ratio > 1.0
+
+
+def test_the_bound_lies_below_every_schedule_cp_sat_finds(hdd_pack: Pack, cell: Cell) -> None:
+    pytest.importorskip("ortools")
+    from benchmarks._schedule_model import build_problem, schedule_violations, solve
+
+    rng = random.Random(1)
+    proven = 0
+    for kind in KINDS:
+        scene = random_scene(rng, kind, rng.randint(1, 3))
+        result = _run(hdd_pack, cell, scene)
+        bound = measure_quality(result.intervals, result.edges, cell, result.moves).lower_bound
+        problem = build_problem(kind, hdd_pack, cell, scene, result)
+        assert schedule_violations(problem) == []  # the model admits the scheduler's own schedule
+        solution = solve(problem, time_limit=2.0, workers=2, seed=0)
+        assert solution.best is not None
+        assert bound <= solution.best + 0.01  # times are rounded to 1 ms in the model
+        assert solution.best <= result.makespan + 0.01
+        proven += solution.optimal
+    assert proven >= len(KINDS) - 2  # most of these small ones are solved to proven optimality
+
+
+def test_the_assignment_gives_each_row_its_own_column() -> None:
+    inf = float("inf")
+    assert min_assignment([[4, 1, 3], [2, 0, 5], [3, 2, 2]]) == 5  # 1 + 2 + 2
+    assert min_assignment([[inf, 1], [1, inf]]) == 2
+    assert min_assignment([[0]]) == 0

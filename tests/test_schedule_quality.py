@@ -1,0 +1,92 @@
+"""Schedule quality past greedy: decisions that look ahead, reservations per action, stacked parts."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from engine.audit import audit_run
+from engine.cell import Cell, load_cell
+from engine.pack_model import Pack
+from engine.scene import PartInstance, Scene, load_scene
+from engine.scheduler import RunResult, Scheduler
+from engine.workspace import Box, any_overlap, transit_boxes
+from executors.kinematic import KinematicExecutor
+
+SCENES = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "scenes"
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return load_cell()
+
+
+def _run(pack: Pack, cell: Cell, scene: Scene) -> RunResult:
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    result = Scheduler(pack, cell, executor).run(scene)
+    assert result.complete, result.summary()
+    audit = audit_run(pack, scene, cell, result.intervals)
+    assert audit.passed, [v.format() for v in audit.violations]
+    return result
+
+
+def _first_start(result: RunResult, part: str) -> float:
+    return min(i.start for i in result.intervals if i.part == part)
+
+
+def _removed_at(result: RunResult, part: str) -> float:
+    return max(i.end for i in result.intervals if i.part == part)
+
+
+def _screw(part_id: str, x: float, y: float) -> PartInstance:
+    return PartInstance.make(part_id, "screw", (x, y, 0.027), (0.006, 0.006))
+
+
+def test_a_stray_screw_that_gates_nothing_waits_for_the_lid(hdd_pack: Pack, cell: Cell) -> None:
+    teardown = load_scene(SCENES / "full_teardown.yaml", hdd_pack)
+    strays = (_screw("stray_1", 0.1, 0.03), _screw("stray_2", -0.1, -0.02))  # beside the drive
+    result = _run(hdd_pack, cell, Scene(teardown.instances + strays, "top"))
+    lid_screws = [p.id for p in teardown.instances if p.label == "screw"]
+    lifted = _first_start(result, "lid")
+    assert lifted == pytest.approx(max(_removed_at(result, s) for s in lid_screws))  # right after its own screws
+    assert all(_first_start(result, s) >= lifted - 1e-9 for s in ("stray_1", "stray_2"))
+
+
+def test_the_first_screw_is_the_one_that_saves_most_against_coming_from_the_bin(hdd_pack: Pack,
+                                                                              cell: Cell) -> None:
+    home, screw_bin = cell.arms["tooling"].home, cell.bins["screws"]
+    screws = (_screw("near_home", 0.05, -0.04), _screw("far_from_bin", -0.06, -0.02), _screw("c", 0.0, 0.04))
+    nearest = min(screws, key=lambda p: math.dist(home, p.position))
+    saves_most = min(screws, key=lambda p: math.dist(home, p.position) - math.dist(screw_bin, p.position))
+    assert nearest.id != saves_most.id  # the scene tells the two rules apart
+    result = _run(hdd_pack, cell, Scene(screws, "top"))
+    first = min((i for i in result.intervals if i.template == "unscrew"), key=lambda i: i.start)
+    assert first.part == saves_most.id
+
+
+def test_the_move_onto_an_action_is_part_of_its_space(cell: Cell) -> None:
+    tool, margin = cell.arms["tooling"].tool, cell.margin
+    start, end = (0.22, -0.28, 0.05), (-0.03, 0.0, 0.048)
+    boxes = transit_boxes(start, end, tool, margin)
+    for k in range(11):  # every point of the straight line lies in a box
+        point = tuple(a + (b - a) * k / 10 for a, b in zip(start, end, strict=True))
+        assert any(all(box.lo[i] <= point[i] <= box.hi[i] for i in range(3)) for box in boxes), point
+    off_the_line = (0.22, 0.0, 0.05)  # a corner of the bounding box of the whole move
+    assert not any(all(box.lo[i] <= off_the_line[i] <= box.hi[i] for i in range(3)) for box in boxes)
+    far = Box((0.0, -0.2, 0.0), (0.01, -0.19, 0.01))
+    assert not any_overlap([far], boxes)
+
+
+def test_a_platter_is_never_taken_from_under_another(hdd_pack: Pack, cell: Cell) -> None:
+    internals = load_scene(SCENES / "l2_internals.yaml", hdd_pack)
+    lower = PartInstance.make("lower_platter", "platter", (-0.02, 0.01, 0.012), (0.095, 0.095))
+    result = _run(hdd_pack, cell, Scene((lower, *internals.instances), "top"))  # the lower one nearer
+    assert _first_start(result, "lower_platter") >= _removed_at(result, "platter") - 1e-9
+
+
+@pytest.mark.parametrize("scene", ["l1_lid", "l2_internals", "l3_bottom", "full_teardown"])
+def test_the_shipped_scenes_pass_the_audit_with_per_action_reservations(hdd_pack: Pack, cell: Cell,
+                                                                        scene: str) -> None:
+    _run(hdd_pack, cell, load_scene(SCENES / f"{scene}.yaml", hdd_pack))  # complete, and audited
