@@ -299,14 +299,14 @@ def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solut
             interval[piece.name] = model.new_interval_var(s, size, e, f"i {piece.name}")
             model.add_hint(s, _ticks(piece.start))
             previous_end = e
-    for name, unit in units.items():
+    for unit in units.values():
         if unit.held_operation is not None:  # the wait ends, and the let-go starts, with the operation
             operation = next(p.name for p in pieces.values()
                              if p.role is Role.OPERATE and p.name.split("@")[0] == unit.held_operation)
             wait = next(p.name for p in unit.pieces if p.role is Role.HOLDING)
             model.add(end[wait] == end[operation])
             model.add(start[wait] <= start[operation])
-    for arm, mine in by_arm.items():
+    for mine in by_arm.values():
         index = {u: k + 1 for k, u in enumerate(mine)}
         arcs = []
         for v in mine:

@@ -10,11 +10,10 @@ from engine.errors import PreconditionError
 from engine.geometry import IDENTITY, Quat, Vec3, add, rotate
 from engine.pack_model import Pack, RetryPolicy, Step, Template
 from engine.part_graph import PartGraph
-from engine.roles import Role, piece_name
+from engine.roles import HOLD_CLEARANCE, Role, piece_name
 from engine.scene import PartInstance
 
 _PART_RELATIVE = {"approach", "retract", "pick"}
-HOLD_CLEARANCE = 0.05  # m above the hold point the holding arm approaches from and retracts to
 _AT_PART = {"align", "seat", "rotate"}
 
 

@@ -29,8 +29,13 @@ cell's arms what a safe run must satisfy, and checks the intervals against it.
   that is up and be one the pack declares), and never while the device is being
   turned.
 
-It does not check workspaces (boxes and paths), reach, retry policies, or that
-the run is complete.
+- **workspace**: the tools of two arms at work at once stay the cell's margin
+  apart over their whole paths, re-derived on their own (``engine.audit_space``);
+  a held part's hold and its actions on the other arm work together and are not
+  checked against each other.
+
+It does not check reach, retry policies, where an idle arm waits, or that the
+run is complete.
 """
 from __future__ import annotations
 

@@ -16,14 +16,15 @@ the check asks for ``SAMPLE`` more clearance than the margin, so sampling cannot
 """
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
-from engine.actions import HOLD_CLEARANCE  # where the holding arm approaches from: a fixed convention
 from engine.cell import Cell
 from engine.geometry import IDENTITY, Vec3, add, rotate
 from engine.pack_model import Pack, Template
+from engine.roles import HOLD_CLEARANCE  # where the holding arm approaches from: a fixed convention
 from engine.scene import PartInstance
 from engine.sides import centroid
 from engine.timeline import Interval
@@ -55,7 +56,7 @@ def template_poses(template: Template, part: PartInstance | None, at: Vec3, atte
     for step in template.steps:
         params = step.params
         if step.primitive in ("approach", "retract", "pick") or (step.primitive == "place" and "offset" in params):
-            here = add(base, rotate(orientation, tuple(params.get("offset", (0.0, 0.0, 0.0)))))  # type: ignore[arg-type]
+            here = add(base, rotate(orientation, tuple(params.get("offset", (0.0, 0.0, 0.0)))))
         elif step.primitive == "seat":
             here = add(base, rotate(orientation, (0.0, 0.0, -float(params["depth"]))))
         elif step.primitive in ("align", "rotate"):
@@ -72,7 +73,7 @@ def template_poses(template: Template, part: PartInstance | None, at: Vec3, atte
 
 def _sampled(path: Sequence[Vec3]) -> Iterator[Point]:
     yield path[0]
-    for a, b in zip(path, path[1:], strict=False):
+    for a, b in itertools.pairwise(path):
         pieces = max(1, math.ceil(math.dist(a, b) / SAMPLE))
         for k in range(1, pieces + 1):
             yield (a[0] + (b[0] - a[0]) * k / pieces, a[1] + (b[1] - a[1]) * k / pieces,

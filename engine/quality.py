@@ -23,6 +23,7 @@ from engine.roles import Role
 from engine.timeline import Interval
 from engine.travel import arrival_time, end_pose
 
+ASSIGNMENT_LIMIT = 300  # jobs on one arm above which the arm's load is bounded without the assignment
 Node = str | tuple[str, float]  # a part id, or a reorientation: (its name, its start)
 Move = tuple[Action, Vec3] | None  # an interval's action and its arm's pose when it began
 
@@ -138,23 +139,17 @@ def _floors(intervals: Sequence[Interval], moves: Sequence[Move], cell: Cell) ->
         last_of: dict[int, int] = {}  # the first action of each job -> the job's last
         for n in range(len(mine) - 1, -1, -1):
             last_of[mine[n]] = last_of[mine[n + 1]] if n in followed else mine[n]
-        cache: dict[tuple[int, Vec3], float] = {}
+        places = {tuple(p) for spots in ends.values() for p in spots}
         for n, k in enumerate(mine):
             interval, (action, start) = intervals[k], moves[k]  # type: ignore[misc]
-            arrived = arrival_time(cell, arm, action, start)
-            own = max(interval.duration - arrived, 0.0)
             if n - 1 in followed:
                 floors[k] = _Floor(interval.duration, True)
                 continue
-            group = (action.template, action.target)  # same template, same place: the same arrivals
-
-            def arrive(place: Vec3, action: Action = action, key: tuple[str, Vec3] = group) -> float:
-                found = cache.get((hash(key), place))
-                if found is None:
-                    found = cache[(hash(key), place)] = arrival_time(cell, arm, action, place)
-                return found
-            home = arrive(arm.home)
-            after = {j: min(arrive(p) for p in places) for j, places in ends.items() if j != last_of[k]}
+            own = max(interval.duration - arrival_time(cell, arm, action, start), 0.0)
+            from_place = {p: arrival_time(cell, arm, action, p) for p in places}  # type: ignore[arg-type]
+            home = arrival_time(cell, arm, action, arm.home)
+            after = {j: min(from_place[tuple(p)] for p in spots)
+                     for j, spots in ends.items() if j != last_of[k]}
             floors[k] = _Floor(own + min([home, *after.values()]), False, own, home, after)
     return floors
 
@@ -167,6 +162,9 @@ def _arm_load(floors: Mapping[int, _Floor]) -> float:
     load = sum(f.any for f in floors.values() if f.fixed) + sum(f.own for f in free.values())
     if not free:
         return load
+    if len(free) > ASSIGNMENT_LIMIT:  # too many for O(n^3): each its cheapest start, one from home
+        cheapest = [min((f.after or {}).values(), default=f.home) for f in free.values()]
+        return load + sum(cheapest) + min(0.0, *(f.home - c for f, c in zip(free.values(), cheapest, strict=True)))
     rows = list(free)
     columns: list[int | None] = [None, *sorted({j for f in free.values() for j in (f.after or {})})]
     cost = [[free[k].home if j is None else (free[k].after or {}).get(j, math.inf) for j in columns]

@@ -18,6 +18,8 @@ class Role(StrEnum):
         return self in (Role.TAKE_HOLD, Role.HOLDING, Role.LET_GO)
 
 
+HOLD_CLEARANCE = 0.05  # m above the hold point the holding arm approaches from and retracts to
+
 # the names people read for the holding arm's pieces (ids and the template column, never parsed)
 _PIECE_NAMES = {Role.TAKE_HOLD: "hold", Role.HOLDING: "holding", Role.LET_GO: "unhold"}
 

@@ -308,8 +308,7 @@ class Scheduler:
     def _job_end(self, label: str, index: int) -> Vec3 | None:
         """Where the job that starts at the label's ``index``-th action leaves the arm, when that is
         a bin (the same for every part of the label); None when it ends at the part."""
-        found = self.job_ends.get((label, index), False)
-        if found is False:
+        if (label, index) not in self.job_ends:
             names = self.pack.labels[label].actions[index:]
             capability = self.pack.templates[names[0]].capability
             job = (*names[:1], *itertools.takewhile(
@@ -318,8 +317,8 @@ class Scheduler:
             last = next((step for step in reversed(self.pack.templates[job[-1]].steps)
                          if step.primitive in _MOVES), None)
             bin_name = last.params.get("bin") if last is not None and last.primitive == "place" else None
-            found = self.job_ends[(label, index)] = self.cell.bins.get(bin_name) if bin_name else None
-        return found
+            self.job_ends[(label, index)] = self.cell.bins.get(bin_name) if bin_name else None
+        return self.job_ends[(label, index)]
 
     def _next_job(self, part_id: str) -> tuple[Action, ...]:
         """The part's next actions that need one capability, resolved once per (step, try)."""

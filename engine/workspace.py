@@ -7,6 +7,7 @@ between its ends.
 """
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -51,7 +52,7 @@ def transit_boxes(start: Vec3, end: Vec3, tool: Tool, margin: float) -> tuple[Bo
     pieces = max(1, math.ceil(length / max(2 * (tool.radius + margin), 1e-3)))
     points = [tuple(start[i] + (end[i] - start[i]) * k / pieces for i in range(3)) for k in range(pieces + 1)]
     return tuple(_grown(tuple(map(min, a, b)), tuple(map(max, a, b)), tool, margin)  # type: ignore[arg-type]
-                 for a, b in zip(points, points[1:], strict=False))
+                 for a, b in itertools.pairwise(points))
 
 
 def action_space(action: Action, start: Vec3, tool: Tool, margin: float) -> tuple[Box, ...]:

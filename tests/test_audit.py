@@ -122,7 +122,8 @@ def test_a_lid_lifted_before_its_screw_is_out_breaks_the_screw_rule(hdd_pack: Pa
     scene = Scene(tuple(p for p in full_scene(hdd_pack).instances if p.id in {"lid", "screw_1"}), "top")
     timeline = screw_chain("tooling", "screw_1", 0) + part_chain("manipulation", "lid", "lift_cover",
                                                                   "drop_cover", 3)
-    assert messages(audit(hdd_pack, cell, timeline, scene)) == [
+    found = messages(audit(hdd_pack, cell, timeline, scene))
+    assert [m for m in found if not m.startswith("workspace")] == [
         "precedence [lid_screws_hold_lid]: lid is worked on at 3.00 s while screw_1 is in place (removed at "
         "7.00 s); rule 'lid_screws_hold_lid' puts screw_1 first [manipulation lid/lift_cover 3.00-6.00 s; "
         "tooling screw_1/drop_screw 5.00-7.00 s]"]
@@ -260,8 +261,12 @@ def test_the_audit_shares_no_code_with_the_scheduler() -> None:
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     engine = {m for m in imported if m and m.startswith("engine")}
-    assert engine <= {"engine.cell", "engine.errors", "engine.pack_model", "engine.roles", "engine.scene",
-                      "engine.timeline", "engine.geometry"}, engine
+    allowed = {"engine.cell", "engine.errors", "engine.pack_model", "engine.roles", "engine.scene",
+               "engine.timeline", "engine.geometry", "engine.sides", "engine.audit_space"}
+    assert engine <= allowed, engine
+    tree = ast.parse((REPO / "engine" / "audit_space.py").read_text())  # its own workspace check
+    imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    assert {m for m in imported if m and m.startswith("engine")} <= allowed
 
 
 # -- a real violation, from a scheduler that was told other rules --------------------------------

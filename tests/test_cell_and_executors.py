@@ -56,7 +56,7 @@ def test_validate_with_a_cell_names_the_template_and_the_cell(tmp_path: Path) ->
     no_vacuum.write_text(CELL.read_text().replace("capabilities: [vacuum]", "capabilities: [gripper]"))
     result = egrap("validate", "hdd_3_5", "--cell", str(no_vacuum))
     assert result.returncode == 1
-    assert ("device_packs/hdd_3_5/pack.yaml:169:17: templates.lift_cover.capability: template "
+    assert ("device_packs/hdd_3_5/pack.yaml:177:17: templates.lift_cover.capability: template "
             "'lift_cover' needs capability 'vacuum', which no arm of cell 'paper_testbed' has") in result.stdout
     assert egrap("validate", "hdd_3_5", "--cell", "paper_testbed").returncode == 0
 

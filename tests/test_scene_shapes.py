@@ -1,6 +1,8 @@
 """A part whose footprint a rule tests must have one: refused where it is read, or by the live graph."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 from pathlib import Path
 
 import pytest
@@ -104,7 +106,9 @@ def test_the_live_graph_refuses_a_host_without_an_outline_and_adds_nothing(hdd_p
 
 
 def test_the_covering_part_of_a_covers_rule_needs_an_outline_the_covered_one_not(hdd_pack: Pack) -> None:
-    graph = PartGraph(hdd_pack)
+    # without the stacking rule, in which a platter covers another and so needs an outline itself
+    unstacked = replace(hdd_pack, rules=tuple(r for r in hdd_pack.rules if r.name != "upper_platter_first"))
+    graph = PartGraph(unstacked)
     with pytest.raises(InvalidPartError, match="part 'holder' \\(platter_holder\\) has no area.*"
                                                "'holder_clamps_platter' \\(covers\\) tests which parts its "
                                                "footprint lies over"):
