@@ -1,15 +1,17 @@
 """The dual-arm scheduler: runs a scene on an Executor's concurrent protocol, on its clock.
 
-At every decision point (an arm frees up, the graph changes) it takes the ready
-parts, filters their next actions by each free arm's capabilities, and assigns
-the best by the pack's tie-breaks (``engine.sequencer.OrderingPolicy``, the same
-ordering ``egrap plan`` uses), retries after fresh work, travel for ``short_move``,
-then id and arm. Ready parts wait in an index kept up to date as the graph
-changes, grouped by key and on a grid, so a decision looks at a few parts, not
-all of them. Two
-jobs run at once only if their parts are independent in the graph and their
-workspaces (tool-swept boxes plus the cell's margin) do not overlap. A template
-that needs a hold reserves a second arm around the operation (hold-operate).
+At every decision point (an arm frees up, the graph changes, an action ends inside a job) it
+takes the ready parts, filters their next actions by each free arm's capabilities, and assigns
+the best by the pack's tie-breaks (``engine.sequencer.OrderingPolicy``, the same ordering
+``egrap plan`` uses), then its own look-ahead (the part that unlocks the longer chain), retries
+after fresh work, the move that saves most for ``short_move``, then id and arm; an arm that
+choice leaves idle gets a second look (the choice that employs more arms, then unlocks more).
+Ready parts wait in an index kept up to date as the graph changes, grouped by key and on a
+grid, so a decision looks at a few parts, not all of them. Two jobs run at once only if their
+parts are independent in the graph and their spaces do not overlap: each arm reserves the space
+of every action it owes (tool-swept boxes plus the cell's margin, the move onto each action
+included) and gives each back when that action ends. A template that needs a hold reserves a
+second arm around the operation (hold-operate).
 """
 from __future__ import annotations
 

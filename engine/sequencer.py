@@ -46,9 +46,11 @@ class OrderingPolicy:
     ``short_move`` (the planner: a short tour from the tool; the scheduler: the least travel from
     the arm's pose), and then by id.
 
-    The scheduler adds two keys of its own, nowhere else: among parts that tie on ``part_key``,
-    fresh work before retries (a part's try count, right after ``part_key``), and after the id,
-    the arm's name, so that one part offered to two arms is decided the same way every run.
+    The scheduler adds keys of its own, nowhere else: among parts that tie on ``part_key``, the
+    one that unlocks the longer chain of parts (its look-ahead), then fresh work before retries
+    (a part's try count); its ``short_move`` weighs a move against the one it saves later; and
+    after the id, the arm's name, so that one part offered to two arms is decided the same way
+    every run.
     """
 
     def __init__(self, pack: Pack):
