@@ -22,11 +22,10 @@ from engine.geometry import (
 )
 from engine.pack_model import Pack, RetryPolicy, Step, Template
 from engine.part_graph import PartGraph
-from engine.roles import Role, piece_name
+from engine.roles import HOLD_CLEARANCE, Role, piece_name
 from engine.scene import PartInstance
 
 _PART_RELATIVE = {"approach", "retract", "pick", "grasp"}
-HOLD_CLEARANCE = 0.05  # m above the hold point the holding arm approaches from and retracts to
 _AT_PART = {"align", "seat", "rotate"}
 _AXES: dict[str, Vec3] = {"x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0),
                           "-y": (0.0, -1.0, 0.0), "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}

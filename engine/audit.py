@@ -38,8 +38,13 @@ cell's arms what a safe run must satisfy, and checks the intervals against it.
   arm (the cell's ``mounted_tool`` first, then each successful tool change or
   ``tool_change`` step).
 
-It does not check workspaces (boxes and paths), reach, retry policies, or that
-the run is complete.
+- **workspace**: the tools of two arms at work at once stay the cell's margin
+  apart over their whole paths, re-derived on their own (``engine.audit_space``);
+  a held part's hold and its actions on the other arm work together and are not
+  checked against each other.
+
+It does not check reach, retry policies, where an idle arm waits, or that the
+run is complete.
 """
 from __future__ import annotations
 
@@ -50,6 +55,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from engine.audit_space import SAMPLE, Paths, closest
 from engine.cell import Cell
 from engine.errors import SafetyViolation
 from engine.pack_model import Pack, Rule
@@ -59,6 +65,7 @@ from engine.timeline import Interval
 EPS = 1e-9  # seconds and metres: what two floats may differ by and still count as equal
 
 RoleKind = Literal["operate", "take_hold", "holding", "let_go", "reorient", "tool_change"]
+HOLD_KINDS = ("take_hold", "holding", "let_go")
 
 
 @dataclass(frozen=True, slots=True)
@@ -153,6 +160,7 @@ class _Audit:
         self._check_precedence(known)
         self._check_safety(known)
         self._check_tools(known)
+        self._check_workspaces(known)
         in_time = sorted(self.violations, key=lambda v: (min((i.start for i in v.intervals), default=0.0),
                                                          v.check, v.message))
         return AuditReport(tuple(in_time), self.checks)
@@ -262,6 +270,30 @@ class _Audit:
                 if turn.start < interval.end - EPS and interval.start < turn.end - EPS:
                     self.flag("side", turn.template, [interval, turn],
                               f"{part.id} is worked on while the device is being turned")
+
+    # -- workspaces ----------------------------------------------------------------------------
+    def _check_workspaces(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """Tools of two arms at work at once stay the cell's margin apart (engine.audit_space)."""
+        sweeps = Paths(self.pack, self.cell, self.parts).sweeps([(i, r.kind) for i, r in known])
+        margin = self.cell.margin
+        active: list[int] = []
+        for k in sorted(range(len(known)), key=lambda k: known[k][0].start):
+            interval, role = known[k]
+            active = [j for j in active if known[j][0].end > interval.start + EPS]
+            if interval.duration <= EPS or role.kind == "reorient":
+                continue  # nothing may run while the device turns: the side check sees to that
+            for j in active:
+                other, other_role = known[j]
+                if other.arm == interval.arm or (other.part == interval.part and other.part is not None
+                                                 and (role.kind in HOLD_KINDS or other_role.kind in HOLD_KINDS)):
+                    continue  # one arm; or a held part, worked by both arms together
+                self.checks += 1
+                gap = closest(sweeps[j], sweeps[k], margin + SAMPLE)
+                if gap is not None:
+                    self.flag("workspace", "cell margin", [other, interval],
+                              f"the tools of '{other.arm}' and '{interval.arm}' come within {gap * 1000:.0f} mm "
+                              f"of each other while both work; the cell's margin is {margin * 1000:.0f} mm")
+            active.append(k)
 
     # -- precedence ----------------------------------------------------------------------------
     def _check_precedence(self, known: list[tuple[Interval, IntervalRole]]) -> None:

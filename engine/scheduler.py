@@ -1,15 +1,17 @@
 """The dual-arm scheduler: runs a scene on an Executor's concurrent protocol, on its clock.
 
-At every decision point (an arm frees up, the graph changes) it takes the ready
-parts, filters their next actions by each free arm's capabilities, and assigns
-the best by the pack's tie-breaks (``engine.sequencer.OrderingPolicy``, the same
-ordering ``egrap plan`` uses), retries after fresh work, travel for ``short_move``,
-then id and arm. Ready parts wait in an index kept up to date as the graph
-changes, grouped by key and on a grid, so a decision looks at a few parts, not
-all of them. Two
-jobs run at once only if their parts are independent in the graph and their
-workspaces (tool-swept boxes plus the cell's margin) do not overlap. A template
-that needs a hold reserves a second arm around the operation (hold-operate).
+At every decision point (an arm frees up, the graph changes, an action ends inside a job) it
+takes the ready parts, filters their next actions by each free arm's capabilities, and assigns
+the best by the pack's tie-breaks (``engine.sequencer.OrderingPolicy``, the same ordering
+``egrap plan`` uses), then its own look-ahead (the part that unlocks the longer chain), retries
+after fresh work, the move that saves most for ``short_move``, then id and arm; an arm that
+choice leaves idle gets a second look (the choice that employs more arms, then unlocks more).
+Ready parts wait in an index kept up to date as the graph changes, grouped by key and on a
+grid, so a decision looks at a few parts, not all of them. Two jobs run at once only if their
+parts are independent in the graph and their spaces do not overlap: each arm reserves the space
+of every action it owes (tool-swept boxes plus the cell's margin, the move onto each action
+included) and gives each back when that action ends. A template that needs a hold reserves a
+second arm around the operation (hold-operate).
 """
 from __future__ import annotations
 
@@ -33,7 +35,8 @@ from engine.sequencer import OrderingPolicy, WorkCache
 from engine.sides import centroid, next_side, split_by_side, starting_side
 from engine.spatial import PointGrid
 from engine.timeline import Interval
-from engine.workspace import Box, action_boxes, any_overlap
+from engine.travel import end_pose
+from engine.workspace import Box, action_space, any_overlap
 
 
 @dataclass
@@ -50,8 +53,13 @@ class _Start:
     part: str | None
     actions: tuple[Action, ...]
     holder: str | None
-    boxes: tuple[Box, ...]
+    spaces: tuple[tuple[Box, ...], ...]       # each action's space, the move onto it included
+    hold_spaces: tuple[tuple[Box, ...], ...] = ()  # the holder's: take hold, then hold and let go
     to_side: str | None = None
+
+    @property
+    def boxes(self) -> tuple[Box, ...]:
+        return tuple(box for space in (*self.spaces, *self.hold_spaces) for box in space)
 
 
 @dataclass
@@ -59,7 +67,6 @@ class _Job:
     arm: str
     part: str | None
     actions: tuple[Action, ...]
-    boxes: tuple[Box, ...]
     to_side: str | None = None  # set for a reorientation
     outcomes: list[tuple[Action, Outcome]] = field(default_factory=list)
     holder: str | None = None         # the arm holding for the first action, if it needs a hold
@@ -75,7 +82,13 @@ class _Job:
 
 TOOL_CHANGE_PENALTY = 10.0  # m of travel a tool change is worth when choosing among equal parts
 
-Group = tuple[tuple[int, ...], int, str]  # (OrderingPolicy.part_key, try, template of the next job)
+# (the part's key: OrderingPolicy.part_key then what it unlocks; try; template of the next job;
+#  where that job leaves the arm when it ends at a bin, else None)
+Group = tuple[tuple[int, ...], int, str, Vec3 | None]
+Level = tuple[tuple[int, ...], int]
+_MOVES = {"approach", "retract", "pick", "seat", "align", "rotate", "lift", "place"}  # steps that move the tool
+ON_THE_SPOT = 1e-3  # m: an arm this close to where a job ends is there
+LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
 
 
 class _ReadyParts:
@@ -101,11 +114,11 @@ class _ReadyParts:
             if not len(grid):
                 del self.groups[group]
 
-    def levels(self) -> list[tuple[tuple[tuple[int, ...], int], list[tuple[str, PointGrid[str]]]]]:
-        """(part key, try) levels, best first, each with its templates' grids."""
-        by_level: dict[tuple[tuple[int, ...], int], list[tuple[str, PointGrid[str]]]] = {}
-        for (key, attempt, template), grid in self.groups.items():
-            by_level.setdefault((key, attempt), []).append((template, grid))
+    def levels(self) -> list[tuple[Level, list[tuple[str, Vec3 | None, PointGrid[str]]]]]:
+        """(part key, try) levels, best first, each with its groups' templates, job ends and grids."""
+        by_level: dict[Level, list[tuple[str, Vec3 | None, PointGrid[str]]]] = {}
+        for (key, attempt, template, end), grid in self.groups.items():
+            by_level.setdefault((key, attempt), []).append((template, end, grid))
         return sorted(by_level.items(), key=lambda item: item[0])
 
 
@@ -119,6 +132,8 @@ class RunResult:
     decision_seconds: tuple[float, ...]
     simulated: bool
     safety_stop: str | None = None  # the safety rule that stopped the run, and why
+    # for each interval, the action it ran and where its arm started it (None for a holding wait)
+    moves: tuple[tuple[Action, Vec3] | None, ...] = ()
 
     @property
     def makespan(self) -> float:
@@ -186,6 +201,7 @@ class Scheduler:
         self.graph.track_ready_changes()
         self.work = WorkCache(self.graph)
         self.queue = _ReadyParts()
+        self.job_ends: dict[tuple[str, int], Vec3 | None] = {}
         self.queued_with = -1  # the work version the queue's keys were made with
         self.dirty: set[str] = set()  # parts whose place in the queue may have changed
         self.side = starting_side(self.pack, scene.side)
@@ -203,11 +219,13 @@ class Scheduler:
         self.running: dict[str, _Job] = {}   # arm -> job it is operating
         self.holding: dict[str, _Job] = {}   # holding arm -> job it holds for
         self.in_flight: dict[str, Action] = {}  # arm -> the action the executor runs on it now
+        self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
         self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
         self.stopped: str | None = None  # why the executor stopped every arm, once it has
         self.progress: dict[str, _Progress] = {}
         self.jobs: dict[str, tuple[tuple[int, int], tuple[Action, ...]]] = {}
         self.intervals: list[Interval] = []
+        self.moves: list[tuple[Action, Vec3] | None] = []
         self.removed: list[str] = []
         self.blocked: dict[str, str] = {}
         self.decisions: list[float] = []
@@ -237,7 +255,7 @@ class Scheduler:
         for _, groups in self.queue.levels():
             heads: list[tuple[float, str, str, int]] = []
             streams: list[tuple[Iterator[tuple[float, str]], str, str | None]] = []
-            for template_name, grid in groups:
+            for template_name, job_end, grid in groups:
                 template = self.pack.templates[template_name]
                 for arm in free:
                     if arm in taken or template.capability not in self.arms[arm].capabilities:
@@ -248,7 +266,7 @@ class Scheduler:
                                        and template.hold.capability in self.arms[h].capabilities), None)
                         if holder is None:
                             continue
-                    streams.append((self._nearest_first(grid, arm, template.tool), arm, holder))
+                    streams.append((self._nearest_first(grid, arm, job_end, template.tool), arm, holder))
                     self._advance_stream(heads, streams, len(streams) - 1)
             heapq.heapify(heads)
             while heads:
@@ -259,11 +277,22 @@ class Scheduler:
                 yield arm, part_id, holder
                 self._advance_stream(heads, streams, k, push=True)
 
-    def _nearest_first(self, grid: PointGrid[str], arm: str, tool: str | None) -> Iterator[tuple[float, str]]:
-        """The grid's parts the arm reaches, least travel first (by id without short_move); parts
-        whose template needs another tool than the arm carries come after those that do not."""
-        if self.policy.short_move:
-            ordered: Iterable[tuple[float, str]] = grid.nearest_first(self.pose[arm])
+    def _nearest_first(self, grid: PointGrid[str], arm: str, job_end: Vec3 | None,
+                       tool: str | None) -> Iterator[tuple[float, str]]:
+        """The grid's parts the arm reaches, the shortest move first (by id without short_move).
+
+        A move is weighed by what it costs now less what it would cost later: when each of the
+        group's jobs ends at one place (a bin) and the arm is elsewhere, every job left after this
+        one will start from there, so the part worth taking now is the one that saves most against
+        being reached from there (near the arm, far from the bin). From that place itself every
+        part costs the same later, and the nearest goes first. Parts whose template needs another
+        tool than the arm carries come after those that do not."""
+        here = self.pose[arm]
+        if self.policy.short_move and job_end is not None and math.dist(here, job_end) > ON_THE_SPOT:
+            ordered: Iterable[tuple[float, str]] = sorted(
+                (math.dist(here, grid.point(p)) - math.dist(job_end, grid.point(p)), p) for p in grid)
+        elif self.policy.short_move:
+            ordered = grid.nearest_first(here)
         else:
             ordered = ((0.0, p) for p in sorted(grid))
         change = TOOL_CHANGE_PENALTY if tool is not None and tool != self.tools[arm] else 0.0
@@ -286,7 +315,7 @@ class Scheduler:
         every key again when the critical path may have changed."""
         changed = self.graph.take_ready_changes() | self.dirty
         self.dirty = set()
-        if self.policy.uses_work and self.queued_with != self.work.version:
+        if self.queued_with != self.work.version:
             changed |= set(self.queue.group_of) | set(self.graph.ready)
             self.queued_with = self.work.version
         running = {job.part for job in self.running.values()}
@@ -303,8 +332,25 @@ class Scheduler:
         retry = self.pack.templates[template_name].retry
         target = part.position if progress.attempt == 0 else add(
             part.position, rotate(part.orientation, retry.offset_for(progress.attempt)))
-        key = self.policy.part_key(part.label, self.work(part_id) if self.policy.uses_work else 0)
-        self.queue.put(part_id, (key, progress.attempt, template_name), target)
+        work = self.work(part_id)
+        key = (*self.policy.part_key(part.label, work), -work)  # then what it unlocks: the longer chain
+        self.queue.put(part_id, (key, progress.attempt, template_name, self._job_end(part.label, progress.index)),
+                       target)
+
+    def _job_end(self, label: str, index: int) -> Vec3 | None:
+        """Where the job that starts at the label's ``index``-th action leaves the arm, when that is
+        a bin (the same for every part of the label); None when it ends at the part."""
+        if (label, index) not in self.job_ends:
+            names = self.pack.labels[label].actions[index:]
+            capability = self.pack.templates[names[0]].capability
+            job = (*names[:1], *itertools.takewhile(
+                lambda n: self.pack.templates[n].capability == capability and self.pack.templates[n].hold is None,
+                names[1:]))
+            last = next((step for step in reversed(self.pack.templates[job[-1]].steps)
+                         if step.primitive in _MOVES), None)
+            bin_name = last.params.get("bin") if last is not None and last.primitive == "place" else None
+            self.job_ends[(label, index)] = self.cell.bins.get(bin_name) if bin_name else None
+        return self.job_ends[(label, index)]
 
     def _next_job(self, part_id: str) -> tuple[Action, ...]:
         """The part's next actions that need one capability, resolved once per (step, try)."""
@@ -323,20 +369,61 @@ class Scheduler:
     def _reaches(self, arm: str, target: Vec3) -> bool:
         return _travel(self.arms[arm].base, target) <= self.arms[arm].reach
 
-    def _boxes(self, arm: str, actions: Iterable[Action]) -> tuple[Box, ...]:
-        """The space ``arm`` sweeps doing ``actions`` from where it is now, transit included."""
-        return action_boxes(tuple(actions), self.arms[arm].tool, self.cell.margin, self.pose[arm])
+    def _spaces(self, arm: str, actions: Iterable[Action]) -> tuple[tuple[Box, ...], ...]:
+        """Each action's space when ``arm`` runs them back to back from where it is now."""
+        here, tool, spaces = self.pose[arm], self.arms[arm].tool, []
+        for action in actions:
+            spaces.append(action_space(action, here, tool, self.cell.margin))
+            here = end_pose(action, here)
+        return tuple(spaces)
+
+    def _busy(self) -> list[Box]:
+        """The space every arm has reserved: what its running and owed actions sweep."""
+        return [box for spaces in self.reserved.values() for space in spaces for box in space]
 
     def _decide(self, free: list[str]) -> list[_Start]:
-        """The best jobs, one per arm, whose workspaces stay clear of every running job."""
+        """The best jobs, one per arm, whose workspaces stay clear of every running job.
+
+        First the greedy choice: candidates best first, each arm its best job whose space is clear.
+        If that leaves a free arm idle, the decision looks one step further: it tries each of the
+        first few candidates that would employ that arm as the first choice, the rest greedy after
+        it, and keeps the choice that employs more arms, then the one whose parts unlock longer
+        chains of work (a fastener that gates nothing waits while a part that opens the device goes).
+        """
+        busy = self._busy()
+        best = self._assign(free, busy, None)
+        idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
+        if not idle:
+            return best
+        value = self._value(best)
+        tried = 0
+        for candidate in self._candidates(free, set()):
+            if candidate[0] not in idle and candidate[2] not in idle:
+                continue
+            other = self._assign(free, busy, candidate)
+            if self._value(other) > value:
+                best, value = other, self._value(other)
+            tried += 1
+            if tried >= LOOKAHEAD_CANDIDATES:
+                break
+        return best
+
+    def _value(self, decided: list[_Start]) -> tuple[int, int]:
+        """How good a decision is: the arms it employs, then the chains of work its parts unlock."""
+        arms = sum(1 + (start.holder is not None) for start in decided)
+        return arms, sum(self.work(start.part) for start in decided if start.part is not None)
+
+    def _assign(self, free: list[str], busy: list[Box], first: tuple[str, str, str | None] | None) -> list[_Start]:
+        """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job."""
         taken_arms: set[str] = set()
         taken_parts: set[str] = set()
         decided: list[_Start] = []
-        busy = [box for job in self.running.values() for box in job.boxes]
-        for arm, part_id, holder in self._candidates(free, taken_arms):
+        busy = list(busy)
+        candidates = self._candidates(free, taken_arms)
+        for arm, part_id, holder in itertools.chain([first] if first else [], candidates):
             if len(taken_arms) >= len(free):
                 break  # every free arm has its job
-            if part_id in taken_parts:
+            if part_id in taken_parts or arm in taken_arms or holder in taken_arms:
                 continue
             job = self._next_job(part_id)
             if job[0].tool is not None and job[0].tool != self.tools[arm]:
@@ -344,12 +431,12 @@ class Scheduler:
                 # the change and the work it is for go together, so the arm does not change back; a
                 # held operation's change is a job of its own (the hold wraps the operation alone)
                 job, holder = ((change,), None) if holder is not None else ((change, *job), None)
-            boxes = self._boxes(arm, job)
-            if holder is not None:
-                boxes += self._boxes(holder, self.factory.hold_pair(job[0]))
+            start = _Start(arm, part_id, job, holder, self._spaces(arm, job),
+                           self._spaces(holder, self.factory.hold_pair(job[0])) if holder else ())
+            boxes = start.boxes
             if any_overlap(boxes, busy):
                 continue  # wait: another arm works in that space now
-            decided.append(_Start(arm, part_id, job, holder, boxes))
+            decided.append(start)
             busy.extend(boxes)
             taken_arms.update(a for a in (arm, holder) if a)
             taken_parts.add(part_id)
@@ -374,8 +461,8 @@ class Scheduler:
             return []
         if flip.tool is not None and flip.tool != self.tools[arm]:
             change = self.factory.tool_change(flip, flip.tool)
-            return [_Start(arm, None, (change,), None, self._boxes(arm, (change,)))]
-        return [_Start(arm, None, (flip,), None, self._boxes(arm, (flip,)), to_side=turn_to)]
+            return [_Start(arm, None, (change,), None, self._spaces(arm, (change,)))]
+        return [_Start(arm, None, (flip,), None, self._spaces(arm, (flip,)), to_side=turn_to)]
 
     # -- running a job ---------------------------------------------------------------------------
     def _start(self, start: _Start) -> None:
@@ -387,16 +474,18 @@ class Scheduler:
         if breach is not None:
             self._safety_halt(*breach)
             return
-        record = _Job(start.arm, start.part, start.actions, start.boxes, start.to_side)
+        record = _Job(start.arm, start.part, start.actions, start.to_side)
         if start.part is not None:
             self.queue.drop(start.part)
         self.running[start.arm] = record
+        self.reserved[start.arm] = list(start.spaces)
         if start.holder is None:
             self._launch(start.arm, start.actions[0])
             return
         take, record.let_go = self.factory.hold_pair(start.actions[0])
         record.holder = start.holder
         self.holding[start.holder] = record
+        self.reserved[start.holder] = list(start.hold_spaces)
         self._launch(start.holder, take)
 
     def _launch(self, arm: str, action: Action) -> None:
@@ -436,6 +525,7 @@ class Scheduler:
         """Record an outcome and start what follows in its job; True when an arm came free."""
         arm = outcome.arm
         action = self.in_flight.pop(arm)
+        self.moves.append((action, self.pose[arm]))
         self.pose[arm] = outcome.end_pose or self.pose[arm]
         self.intervals.append(Interval.of(arm, action, outcome.started_at, outcome.finished_at,
                                           "success" if outcome.success else outcome.reason.value))  # type: ignore[union-attr]
@@ -443,15 +533,19 @@ class Scheduler:
             self.stopped = outcome.detail or "the executor stopped every arm"
         if outcome.success:
             self._mount(arm, action)
+        owed = self.reserved.get(arm)
+        if owed:
+            owed.pop(0)  # that action is over: the space it swept is free again
         if action.role is Role.LET_GO:
             del self.holding[arm]
+            del self.reserved[arm]
             return True
         if action.role is Role.TAKE_HOLD:
             job = self.holding[arm]
             if outcome.success and self.stopped is None:
                 job.held_since = outcome.finished_at
                 self._launch(job.arm, job.actions[0])
-                return False
+                return self._space_freed()
             job.outcomes.append((action, outcome))
             self._let_go(job)
             self._finish(job.arm)
@@ -463,7 +557,7 @@ class Scheduler:
             self._let_go(job)  # the operating arm has moved off the part (or stops here): let go
         if more:
             self._launch(arm, job.actions[len(job.outcomes)])
-            return False
+            return self._space_freed()
         self._finish(arm)
         return True
 
@@ -473,6 +567,10 @@ class Scheduler:
             if step.tool is not None:
                 self.tools[arm] = step.tool
 
+    def _space_freed(self) -> bool:
+        """An action ended inside a job and gave back its space: worth a decision if an arm is free."""
+        return bool(self._free_arms())
+
     def _let_go(self, job: _Job) -> None:
         """Record the holding interval (if the hold was taken), then let go."""
         holder, let_go = job.holder, job.let_go
@@ -480,13 +578,16 @@ class Scheduler:
         job.let_go_sent = True
         if job.held_since is not None and self.now > job.held_since:
             self.intervals.append(Interval.holding(holder, job.actions[0], job.held_since, self.now))
+            self.moves.append(None)
         if self.stopped is None:
             self._launch(holder, let_go)
         else:
             del self.holding[holder]
+            self.reserved.pop(holder, None)
 
     def _finish(self, arm: str) -> None:
         job = self.running.pop(arm)
+        self.reserved.pop(arm, None)  # what the job still owed is not run
         if job.part is not None:
             self.dirty.add(job.part)
         for _, outcome in job.outcomes:
@@ -601,4 +702,4 @@ class Scheduler:
                 waiting[part.id] = f"on side '{side}'; the device was not turned over ({why_not_turned})"
         return RunResult(tuple(self.intervals), tuple(self.removed), blocked, waiting,
                          tuple(self.graph.edge_record()), tuple(self.decisions), self.executor.simulated,
-                         self.safety_stop)
+                         self.safety_stop, tuple(self.moves))
