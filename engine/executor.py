@@ -21,6 +21,7 @@ import heapq
 import itertools
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any, Self
@@ -166,7 +167,7 @@ class Executor(ABC):
         """This executor's time in seconds since ``setup``: simulated or the wall clock."""
 
     @abstractmethod
-    def busy_arms(self) -> frozenset[str]:
+    def busy_arms(self) -> AbstractSet[str]:
         """The arms running an action now."""
 
     @property
@@ -200,12 +201,13 @@ class DiscreteEventExecutor(Executor):
         super().__init__()
         self._now = 0.0
         self._queued: list[tuple[float, int, Outcome]] = []
+        self._running: dict[str, int] = {}  # arm -> its queued outcomes (one while it runs)
         self._order = itertools.count()
         self._stopped = ""
 
     def setup(self, cell: Cell) -> None:
         super().setup(cell)
-        self._now, self._queued, self._stopped = 0.0, [], ""
+        self._now, self._queued, self._running, self._stopped = 0.0, [], {}, ""
 
     @property
     def stopped(self) -> bool:
@@ -218,14 +220,15 @@ class DiscreteEventExecutor(Executor):
     def clock(self) -> float:
         return self._now
 
-    def busy_arms(self) -> frozenset[str]:
-        return frozenset(outcome.arm for _, _, outcome in self._queued)
+    def busy_arms(self) -> AbstractSet[str]:
+        return self._running.keys()
 
     def _start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
         outcome = self._simulate(arm, action, start_pose, self._now)
         if outcome.started_at != self._now:  # a back-end may leave the start time to this layer
             outcome = replace(outcome, started_at=self._now)
         heapq.heappush(self._queued, (outcome.finished_at, next(self._order), outcome))
+        self._running[outcome.arm] = self._running.get(outcome.arm, 0) + 1
 
     def wait_next(self, timeout: float | None = None) -> Outcome | None:
         if not self._queued:
@@ -236,6 +239,9 @@ class DiscreteEventExecutor(Executor):
             return None
         _, _, outcome = heapq.heappop(self._queued)
         self._now = max(self._now, ends)
+        left = self._running.pop(outcome.arm) - 1
+        if left:
+            self._running[outcome.arm] = left
         return outcome
 
     def stop_all(self, reason: str) -> None:

@@ -36,7 +36,7 @@ from engine.sides import centroid, next_side, split_by_side, starting_side
 from engine.spatial import PointGrid
 from engine.timeline import Interval
 from engine.travel import end_pose
-from engine.workspace import Box, action_space, any_overlap
+from engine.workspace import Box, action_boxes, action_space, any_overlap
 
 
 @dataclass
@@ -89,6 +89,9 @@ Level = tuple[tuple[int, ...], int]
 _MOVES = {"approach", "retract", "pick", "seat", "align", "rotate", "lift", "place"}  # steps that move the tool
 ON_THE_SPOT = 1e-3  # m: an arm this close to where a job ends is there
 LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
+SPACE_REJECTIONS = 16  # candidates an arm may find in taken space before it waits for the next decision
+LOOKAHEAD_MAX_READY = 200  # with more parts ready than this, the greedy choice stands (decision time)
+WEIGHED_NEAREST = 48  # parts nearest an arm whose move now is weighed against the move it saves later
 
 
 class _ReadyParts:
@@ -219,6 +222,7 @@ class Scheduler:
         self.running: dict[str, _Job] = {}   # arm -> job it is operating
         self.holding: dict[str, _Job] = {}   # holding arm -> job it holds for
         self.in_flight: dict[str, Action] = {}  # arm -> the action the executor runs on it now
+        self.own_boxes: dict[tuple[str, str], tuple[Box, ...]] = {}  # (arm, action id) -> its own box
         self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
         self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
         self.stopped: str | None = None  # why the executor stopped every arm, once it has
@@ -246,11 +250,13 @@ class Scheduler:
         for start in decided:
             self._start(start)
 
-    def _candidates(self, free: list[str], taken: set[str]) -> Iterator[tuple[str, str, str | None]]:
+    def _candidates(self, free: list[str], taken: set[str],
+                    employing: set[str] | None = None) -> Iterator[tuple[str, str, str | None]]:
         """(arm, part, holding arm) for every free arm that could take a ready part's next job, best
         first by (part key, try, travel if the pack lists short_move, part id, arm); keys come from
         the templates and the part's pose, nothing is resolved yet. Arms the caller adds to
-        ``taken`` between items are offered nothing more."""
+        ``taken`` between items are offered nothing more; with ``employing``, only jobs that
+        employ one of those arms (as the operating or the holding arm) are offered."""
         self._sync()
         for _, groups in self.queue.levels():
             heads: list[tuple[float, str, str, int]] = []
@@ -266,6 +272,8 @@ class Scheduler:
                                        and template.hold.capability in self.arms[h].capabilities), None)
                         if holder is None:
                             continue
+                    if employing is not None and arm not in employing and holder not in employing:
+                        continue
                     streams.append((self._nearest_first(grid, arm, job_end, template.tool), arm, holder))
                     self._advance_stream(heads, streams, len(streams) - 1)
             heapq.heapify(heads)
@@ -285,18 +293,30 @@ class Scheduler:
         group's jobs ends at one place (a bin) and the arm is elsewhere, every job left after this
         one will start from there, so the part worth taking now is the one that saves most against
         being reached from there (near the arm, far from the bin). From that place itself every
-        part costs the same later, and the nearest goes first. Parts whose template needs another
-        tool than the arm carries come after those that do not."""
+        part costs the same later, and the nearest goes first. Only the WEIGHED_NEAREST parts
+        nearest the arm are weighed so (all of them in a device of usual size); the rest follow
+        nearest first, so a decision among thousands of parts stays short. Parts whose template
+        needs another tool than the arm carries come after those that do not."""
         here = self.pose[arm]
         if self.policy.short_move and job_end is not None and math.dist(here, job_end) > ON_THE_SPOT:
-            ordered: Iterable[tuple[float, str]] = sorted(
-                (math.dist(here, grid.point(p)) - math.dist(job_end, grid.point(p)), p) for p in grid)
+            ordered: Iterable[tuple[float, str]] = self._weighed(grid, here, job_end)
         elif self.policy.short_move:
             ordered = grid.nearest_first(here)
         else:
             ordered = ((0.0, p) for p in sorted(grid))
         change = TOOL_CHANGE_PENALTY if tool is not None and tool != self.tools[arm] else 0.0
         return ((travel + change, p) for travel, p in ordered if self._reaches(arm, grid.point(p)))
+
+    @staticmethod
+    def _weighed(grid: PointGrid[str], here: Vec3, job_end: Vec3) -> Iterator[tuple[float, str]]:
+        """The nearest parts by move now less move later (from ``job_end``), then the others."""
+        nearest = grid.nearest_first(here)
+        weighed = sorted((d - math.dist(job_end, grid.point(p)), p)
+                         for d, p in itertools.islice(nearest, WEIGHED_NEAREST))
+        yield from weighed
+        floor = weighed[-1][0] if weighed else -math.inf
+        for d, p in nearest:  # never ahead of a weighed part
+            yield max(floor, d - math.dist(job_end, grid.point(p))), p
 
     @staticmethod
     def _advance_stream(heads: list[tuple[float, str, str, int]],
@@ -373,9 +393,17 @@ class Scheduler:
         """Each action's space when ``arm`` runs them back to back from where it is now."""
         here, tool, spaces = self.pose[arm], self.arms[arm].tool, []
         for action in actions:
-            spaces.append(action_space(action, here, tool, self.cell.margin))
+            spaces.append(action_space(action, here, tool, self.cell.margin, self._own_boxes(arm, action)))
             here = end_pose(action, here)
         return tuple(spaces)
+
+    def _own_boxes(self, arm: str, action: Action) -> tuple[Box, ...]:
+        """The box round ``action``'s own poses on ``arm`` (an action id always resolves alike)."""
+        key = (arm, action.id)
+        boxes = self.own_boxes.get(key)
+        if boxes is None:
+            boxes = self.own_boxes[key] = action_boxes((action,), self.arms[arm].tool, self.cell.margin)
+        return boxes
 
     def _busy(self) -> list[Box]:
         """The space every arm has reserved: what its running and owed actions sweep."""
@@ -393,19 +421,13 @@ class Scheduler:
         busy = self._busy()
         best = self._assign(free, busy, None)
         idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
-        if not idle:
+        if not idle or len(self.queue.group_of) > LOOKAHEAD_MAX_READY:
             return best
         value = self._value(best)
-        tried = 0
-        for candidate in self._candidates(free, set()):
-            if candidate[0] not in idle and candidate[2] not in idle:
-                continue
+        for candidate in itertools.islice(self._candidates(free, set(), employing=idle), LOOKAHEAD_CANDIDATES):
             other = self._assign(free, busy, candidate)
             if self._value(other) > value:
                 best, value = other, self._value(other)
-            tried += 1
-            if tried >= LOOKAHEAD_CANDIDATES:
-                break
         return best
 
     def _value(self, decided: list[_Start]) -> tuple[int, int]:
@@ -414,15 +436,18 @@ class Scheduler:
         return arms, sum(self.work(start.part) for start in decided if start.part is not None)
 
     def _assign(self, free: list[str], busy: list[Box], first: tuple[str, str, str | None] | None) -> list[_Start]:
-        """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job."""
-        taken_arms: set[str] = set()
+        """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job.
+        An arm whose best SPACE_REJECTIONS candidates all lie in taken space waits for the next
+        decision (an arm comes free or the space does), so a decision stays short at any size."""
+        taken_arms: set[str] = set()  # arms with a job, or that wait
         taken_parts: set[str] = set()
         decided: list[_Start] = []
+        rejected: dict[str, int] = {}
         busy = list(busy)
         candidates = self._candidates(free, taken_arms)
         for arm, part_id, holder in itertools.chain([first] if first else [], candidates):
             if len(taken_arms) >= len(free):
-                break  # every free arm has its job
+                break  # every free arm has its job, or waits
             if part_id in taken_parts or arm in taken_arms or holder in taken_arms:
                 continue
             job = self._next_job(part_id)
@@ -431,11 +456,16 @@ class Scheduler:
                 # the change and the work it is for go together, so the arm does not change back; a
                 # held operation's change is a job of its own (the hold wraps the operation alone)
                 job, holder = ((change,), None) if holder is not None else ((change, *job), None)
-            start = _Start(arm, part_id, job, holder, self._spaces(arm, job),
-                           self._spaces(holder, self.factory.hold_pair(job[0])) if holder else ())
+            start = None
+            if not any_overlap([box for action in job for box in self._own_boxes(arm, action)], busy):
+                start = _Start(arm, part_id, job, holder, self._spaces(arm, job),
+                               self._spaces(holder, self.factory.hold_pair(job[0])) if holder else ())
+            if start is None or any_overlap(start.boxes, busy):  # another arm works in that space now
+                rejected[arm] = rejected.get(arm, 0) + 1
+                if rejected[arm] >= SPACE_REJECTIONS:
+                    taken_arms.add(arm)
+                continue
             boxes = start.boxes
-            if any_overlap(boxes, busy):
-                continue  # wait: another arm works in that space now
             decided.append(start)
             busy.extend(boxes)
             taken_arms.update(a for a in (arm, holder) if a)

@@ -344,7 +344,7 @@ def test_a_retry_goes_after_fresh_work_that_ties_on_the_packs_keys(drive_pack: P
 class _FullSortScheduler(Scheduler):
     """The decision as first written: every (part, arm) pair keyed and sorted, at every decision."""
 
-    def _candidates(self, free, taken):  # type: ignore[no-untyped-def]
+    def _candidates(self, free, taken, employing=None):  # type: ignore[no-untyped-def]
         running = {job.part for job in self.running.values()}
         policy = self.policy
         found = []
@@ -367,6 +367,8 @@ class _FullSortScheduler(Scheduler):
                                    and template.hold.capability in self.arms[h].capabilities), None)
                     if holder is None:
                         continue
+                if employing is not None and arm not in employing and holder not in employing:
+                    continue
                 travel = math.dist(self.pose[arm], target) if policy.short_move else 0.0
                 if policy.short_move and job_end is not None and math.dist(self.pose[arm], job_end) > 1e-3:
                     travel -= math.dist(job_end, target)  # what taking it now saves against later
