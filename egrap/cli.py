@@ -14,6 +14,7 @@ from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
 from egrap.problem_report import render
 from egrap.schedule_report import schedule_as_dict, schedule_as_text
 from egrap.scheduling import schedule_scene, write_outputs
+from egrap.teardown_cli import teardown
 from egrap.validation import validate_target
 from egrap.xarm_cli import app as xarm_app
 from engine.atomic_file import write_text_atomic
@@ -39,6 +40,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="eGRAP: graph-based adaptive planning for dual-arm robotic disassembly.")
 log = logging.getLogger("egrap")
 app.add_typer(xarm_app, name="xarm")
+app.command("teardown")(teardown)
 
 
 @app.callback()

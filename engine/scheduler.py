@@ -25,14 +25,16 @@ from dataclasses import dataclass, field
 
 from engine.actions import Action, ActionFactory, Turn
 from engine.cell import Arm, Cell
+from engine.errors import EgrapError
 from engine.executor import Executor, ExecutorStopped, FailureReason, Outcome, UnsupportedAction
 from engine.geometry import Vec3, add, rotate
 from engine.pack_model import Pack
 from engine.part_graph import Edge, PartGraph
 from engine.roles import Role
+from engine.scanner import RunListener, Scanner
 from engine.scene import PartInstance, Scene
 from engine.sequencer import OrderingPolicy, WorkCache
-from engine.sides import centroid, next_side, split_by_side, starting_side
+from engine.sides import centroid, next_side, sides_in_order, split_by_side, starting_side
 from engine.spatial import PointGrid
 from engine.timeline import Interval
 from engine.travel import end_pose
@@ -89,6 +91,19 @@ Level = tuple[tuple[int, ...], int]
 _MOVES = {"approach", "retract", "pick", "seat", "align", "rotate", "lift", "place"}  # steps that move the tool
 ON_THE_SPOT = 1e-3  # m: an arm this close to where a job ends is there
 LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
+MOVED = 5e-4  # m: an untouched part a scan sees this far from where the graph has it has moved
+MAX_RECOVERIES = 3  # failures of one part a re-scan may explain before the retry policy decides alone
+REPICK_ON = frozenset({FailureReason.LOST_SUCTION.value, FailureReason.SLIP.value})  # re-scan, pick again
+
+
+@dataclass(frozen=True)
+class Resumed:
+    """Where a perceived run picks up (from its journal): the side up, the sides already turned
+    up, and the parts whose removal completed, in order."""
+
+    side: str | None = None
+    visited: frozenset[str] = frozenset()
+    removed: tuple[str, ...] = ()
 
 
 class _ReadyParts:
@@ -134,6 +149,12 @@ class RunResult:
     safety_stop: str | None = None  # the safety rule that stopped the run, and why
     # for each interval, the action it ran and where its arm started it (None for a holding wait)
     moves: tuple[tuple[Action, Vec3] | None, ...] = ()
+    # a perceived run (run_perceived): every part its scans saw, and how it adapted
+    seen: tuple[PartInstance, ...] = ()
+    scans: int = 0
+    reopened: tuple[tuple[str, str], ...] = ()    # (part, why): reported done, still seen
+    recoveries: tuple[tuple[str, str], ...] = ()  # (part, how): a failure a re-scan explained
+    vanished: tuple[str, ...] = ()                # parts that left the view with nothing done to them
 
     @property
     def makespan(self) -> float:
@@ -164,13 +185,39 @@ class Scheduler:
         self.factory = factory or ActionFactory(pack, cell.bins, cell.tool_slots())
         self.arms: dict[str, Arm] = dict(cell.arms)
         self.policy = OrderingPolicy(pack)
+        self.scanner: Scanner | None = None
+        self.listener = RunListener()
 
     # -- the run ---------------------------------------------------------------------------------
     def run(self, scene: Scene) -> RunResult:
         """Dispatch on the executor's concurrent protocol and take each outcome back as it comes,
         until nothing runs and nothing more can start."""
         self._refuse_unsupported()
+        self.scanner = None
         self._reset(scene)
+        return self._loop()
+
+    def run_perceived(self, scanner: Scanner, *, listener: RunListener | None = None,
+                      resume: Resumed | None = None) -> RunResult:
+        """The closed loop: parts enter the graph from ``scanner``'s scans only (at the start, after
+        every turn, after a failed job, whenever the arms run out of ready work), parts reported done
+        but still seen are re-opened, a failure a re-scan explains waits for what it found and is
+        tried again. The device must already be loaded into the executor (the loop does not know it);
+        ``resume`` continues a run from what its journal says was done."""
+        self._refuse_unsupported()
+        if self.executor.device is None:
+            raise EgrapError(f"executor '{self.executor.name}' has no device in the cell: load it "
+                             f"(load_device) before a perceived run")
+        self.scanner, self.listener = scanner, listener or RunListener()
+        resume = resume or Resumed()
+        self._reset(Scene((), resume.side, source=scanner.source), load=False)
+        self.removed.extend(resume.removed)
+        order = sides_in_order(self.pack)
+        self.pending = {s: list[PartInstance]() for s in order[order.index(self.side) + 1:] if s not in resume.visited}
+        self._rescan()
+        return self._loop()
+
+    def _loop(self) -> RunResult:
         self._dispatch()
         while (outcome := self._next_outcome()) is not None:
             self.now = self.executor.clock()
@@ -195,8 +242,9 @@ class Scheduler:
     def _next_outcome(self) -> Outcome | None:
         return self.refused.popleft() if self.refused else self.executor.wait_next()
 
-    def _reset(self, scene: Scene) -> None:
-        self.executor.load_device(self.pack, scene.instances)  # every part there, on every side
+    def _reset(self, scene: Scene, load: bool = True) -> None:
+        if load:
+            self.executor.load_device(self.pack, scene.instances)  # every part there, on every side
         self.graph = PartGraph(self.pack)
         self.graph.track_ready_changes()
         self.work = WorkCache(self.graph)
@@ -229,6 +277,13 @@ class Scheduler:
         self.removed: list[str] = []
         self.blocked: dict[str, str] = {}
         self.decisions: list[float] = []
+        self.seen: dict[str, PartInstance] = {}
+        self.scans = 0
+        self.reopened: list[tuple[str, str]] = []
+        self.recoveries: list[tuple[str, str]] = []
+        self.recovered: Counter[str] = Counter()
+        self.repicked: Counter[str] = Counter()
+        self.vanished: list[str] = []
 
     # -- decisions -------------------------------------------------------------------------------
     def _free_arms(self) -> list[str]:
@@ -490,6 +545,7 @@ class Scheduler:
 
     def _launch(self, arm: str, action: Action) -> None:
         self.in_flight[arm] = action
+        self.listener.started(arm, action, self.executor.clock())
         try:
             self.executor.start(self.arms[arm], action, self.pose[arm])
         except ExecutorStopped as exc:  # stopped between an outcome and this start: nothing is sent
@@ -529,6 +585,7 @@ class Scheduler:
         self.pose[arm] = outcome.end_pose or self.pose[arm]
         self.intervals.append(Interval.of(arm, action, outcome.started_at, outcome.finished_at,
                                           "success" if outcome.success else outcome.reason.value))  # type: ignore[union-attr]
+        self.listener.finished(action, outcome)
         if outcome.reason is FailureReason.STOPPED and self.stopped is None:
             self.stopped = outcome.detail or "the executor stopped every arm"
         if outcome.success:
@@ -579,6 +636,7 @@ class Scheduler:
         if job.held_since is not None and self.now > job.held_since:
             self.intervals.append(Interval.holding(holder, job.actions[0], job.held_since, self.now))
             self.moves.append(None)
+            self.listener.held(self.intervals[-1])
         if self.stopped is None:
             self._launch(holder, let_go)
         else:
@@ -593,6 +651,9 @@ class Scheduler:
         for _, outcome in job.outcomes:
             self._observe(outcome.observations)
         action, outcome = job.outcomes[-1]
+        if self.scanner is not None and not outcome.success and outcome.reason is not FailureReason.STOPPED \
+                and job.part is not None:
+            self._rescan()  # a failure: look again before deciding what it means
         if outcome.reason is FailureReason.STOPPED:
             self.blocked[job.part or action.id] = f"{action.template} stopped: {outcome.detail}"
             if job.part is not None:
@@ -608,6 +669,78 @@ class Scheduler:
             self._hold_failed(job.part, job.actions[0], outcome)
         else:
             self._failed(job.part, action, outcome, succeeded=job.operations_done)
+        if self.scanner is not None and outcome.success and self.stopped is None and not self._ready_left():
+            self._rescan()  # out of ready work: what is there to see now?
+
+    def _ready_left(self) -> bool:
+        working = {job.part for job in (*self.running.values(), *self.holding.values())}
+        return any(p not in working for p in self.graph.ready)
+
+    def _rescan(self) -> None:
+        """Scan the side that is up and reconcile: new parts enter the graph, a part reported done
+        but still seen is re-opened, an untouched part that moved is replaced at its new pose, an
+        untouched part no longer seen leaves. Parts an arm works on now are left alone."""
+        assert self.scanner is not None
+        at = self.executor.clock()
+        view = {p.id: p for p in self.scanner.scan(self.side)}
+        self.scans += 1
+        working = {job.part for job in (*self.running.values(), *self.holding.values())}
+        done = set(self.removed)
+        fresh: list[PartInstance] = []
+        for part in view.values():
+            if part.id in working:
+                continue
+            if part.id in self.graph:
+                if self._untouched(part.id) and math.dist(part.position, self.graph.instance(part.id).position) > MOVED:
+                    self.graph.remove([part.id])  # it moved (a slip): replaced where it is now
+                    self.graph.add([part])
+                    self.jobs.pop(part.id, None)
+                    self.dirty.add(part.id)
+                continue
+            if part.id in done:
+                why = "still in the device after its removal was reported"
+                self.removed.remove(part.id)
+                self.progress.pop(part.id, None)
+                self.reopened.append((part.id, why))
+                self.listener.reopened(part.id, why, at)
+            fresh.append(part)
+        for part_id in [p for p in self.graph.ready if p not in view and p not in working and self._untouched(p)]:
+            self.present[self.graph.instance(part_id).label] -= 1
+            self.graph.remove([part_id])
+            self.progress.pop(part_id, None)
+            self.vanished.append(part_id)
+            self.listener.vanished(part_id, at)
+        if fresh:
+            first = [p for p in fresh if p.id not in self.seen]
+            self.seen.update((p.id, p) for p in fresh)
+            self.visible.extend(fresh)
+            self._observe(fresh)
+            if first:
+                self.listener.seen(first, at)
+
+    def _untouched(self, part_id: str) -> bool:
+        """No action of the part's chain has succeeded yet (it still lies where the scan sees it)."""
+        return self.progress.get(part_id, _Progress()).index == 0
+
+    def _recover(self, part_id: str, reason: str) -> bool:
+        """A failure that a re-scan explains, tried again without counting as a try: the part now
+        waits for a part found since it started (a fastener that still holds it), or it slipped
+        from the cup and is picked again, once, at the pose the re-scan gives."""
+        if self.scanner is None or self.recovered[part_id] >= MAX_RECOVERIES:
+            return False
+        waits = [e.source for e in self.graph.predecessors(part_id)]
+        if waits:
+            how = f"{reason}: re-scan found {', '.join(waits)} still in the way; {part_id} waits and is tried again"
+        elif reason in REPICK_ON and not self.repicked[part_id]:
+            self.repicked[part_id] += 1  # once: the policy's offsets are for a pick that missed
+            how = f"{reason}: re-scan; {part_id} is picked again where it is seen now"
+        else:
+            return False
+        self.recovered[part_id] += 1
+        self.recoveries.append((part_id, how))
+        self.listener.recovered(part_id, how, self.executor.clock())
+        self.graph.mark_failed(part_id, reason)
+        return True
 
     def _tool_change_failed(self, part_id: str | None, action: Action, outcome: Outcome) -> None:
         """A tool change that fails blocks what it was for (a part, or the turn of the device)."""
@@ -639,12 +772,15 @@ class Scheduler:
             self.removed.append(part_id)
             del self.progress[part_id]
             self.jobs.pop(part_id, None)
+            self.listener.removed(part_id, self.executor.clock())
 
     def _failed(self, part_id: str, action: Action, outcome: Outcome, succeeded: int) -> None:
         """Re-queue with the next pose offset while tries remain; else block the part."""
         progress = self.progress[part_id]
         progress.index += succeeded
         reason = outcome.reason.value  # type: ignore[union-attr]
+        if self._recover(part_id, reason):
+            return
         if action.retry.may_retry(reason, action.attempt):
             progress.attempt = action.attempt + 1
             self.graph.mark_failed(part_id, reason)
@@ -676,6 +812,9 @@ class Scheduler:
         self.side, self.turn_attempt = job.to_side, 0  # type: ignore[assignment]
         self.visible = self.pending.pop(self.side, [])
         self.graph.add(self.visible)
+        self.listener.turned(self.side, self.executor.clock())
+        if self.scanner is not None:
+            self._rescan()
 
     # -- the end ---------------------------------------------------------------------------------
     def _why_waiting(self, part: PartInstance) -> str:
@@ -700,6 +839,9 @@ class Scheduler:
         for side, parts in self.pending.items():
             for part in parts:
                 waiting[part.id] = f"on side '{side}'; the device was not turned over ({why_not_turned})"
+            if not parts:  # a perceived run: what that side holds is seen only once it is up
+                waiting[f"side:{side}"] = f"side '{side}' was never turned up ({why_not_turned})"
         return RunResult(tuple(self.intervals), tuple(self.removed), blocked, waiting,
                          tuple(self.graph.edge_record()), tuple(self.decisions), self.executor.simulated,
-                         self.safety_stop, tuple(self.moves))
+                         self.safety_stop, tuple(self.moves), tuple(self.seen.values()), self.scans,
+                         tuple(self.reopened), tuple(self.recoveries), tuple(self.vanished))

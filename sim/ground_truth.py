@@ -17,7 +17,7 @@ from sim.poses import transform, vec3
 GROUND_TRUTH = "ground truth"
 
 
-def _visible_z(part: ModelPart, first_side_up: bool) -> float:
+def visible_z(part: ModelPart, first_side_up: bool) -> float:
     """Device-frame z of the part's surface seen from above at its centre."""
     up = 1 if first_side_up else -1
     if part.shape == "tray":
@@ -32,7 +32,7 @@ def _visible_z(part: ModelPart, first_side_up: bool) -> float:
 def visible_point(model: DeviceModel, part: ModelPart, holder: Vec3) -> Vec3:
     first_up = part.side == model.sides[0]
     pose = device_pose(model, holder, first_up)
-    point = transform(pose, (part.center[0], part.center[1], _visible_z(part, first_up)))
+    point = transform(pose, (part.center[0], part.center[1], visible_z(part, first_up)))
     return vec3(point)
 
 

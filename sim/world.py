@@ -267,6 +267,39 @@ class SimWorld:
         body = self.body_of.get(part_id)
         return None if body is None else self._pose(body)[0]
 
+    def pose_of(self, part_id: str) -> Pose:
+        """The part's body pose now (world frame); SimError for a part this device lacks."""
+        body = self.body_of.get(part_id)
+        if body is None:
+            raise SimError(f"part '{part_id}' is not in this device ({self.location(part_id)})")
+        return self._pose(body)
+
+    # --- rebuilding a run's state (a resumed run) ----------------------------------------------
+    def put_in_bin(self, part_id: str, bin_name: str | None) -> None:
+        """The part leaves the device at once into ``bin_name`` (or falls beside it): a completed
+        removal of an earlier run replayed into a fresh world. Only a part in the device moves."""
+        self._require_setup()
+        where = self.location(part_id)
+        if where != "device":
+            raise SimError(f"cannot replay the removal of '{part_id}': it is {where}, not in the device")
+        if bin_name is not None and bin_name not in self.bins:
+            raise SimError(f"cannot replay the removal of '{part_id}': no bin '{bin_name}' in the cell")
+        body = self.body_of[part_id]
+        self._detach(body)
+        self._drop(body, self.bins[bin_name] if bin_name else None)
+
+    def turn_over(self) -> None:
+        """Seat the device in the holder the other way up at once: a completed flip replayed."""
+        self._require_setup()
+        root = self.body_of[self.model.root]
+        self._detach(root)
+        self.first_side_up = not self.first_side_up
+        seated = device_pose(self.model, self.cell.holder, self.first_side_up)
+        self._set_pose(root, part_pose(seated, self.model.parts[self.model.root]))
+        self._carry(root)
+        self._attach(root, self.holder, "seat")
+        self._moved = True
+
     def screw_held(self, part_id: str) -> bool:
         """Whether the screw is still threaded into the device (ground truth)."""
         body = self.body_of.get(part_id)

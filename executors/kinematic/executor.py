@@ -27,6 +27,7 @@ from engine.errors import EgrapError, UsageError
 from engine.executor import DiscreteEventExecutor, FailureReason, Outcome
 from engine.fault_rates import parse_rates
 from engine.geometry import IDENTITY, Vec3, angle_between
+from engine.journal import JournalState
 from engine.pack_model import Pack
 from engine.primitives import CORE_PRIMITIVES
 from engine.scene import PartInstance
@@ -109,6 +110,19 @@ class KinematicExecutor(DiscreteEventExecutor):
         hidden = [part for revealed in self.settings.reveals.values() for part in revealed]
         self._device = KinematicDevice(pack, [*parts, *hidden], self.settings.fastener_categories)
         self._runs = {}
+
+    @property
+    def kinematic_device(self) -> KinematicDevice | None:
+        """The device as this executor holds it: its parts and which are gone."""
+        return self._device
+
+    def replay(self, state: JournalState) -> None:
+        """Rebuild to a journal: every part whose removal it completed is gone from the start."""
+        if self._device is None:
+            raise EgrapError("executor 'kinematic' has no device to replay a journal into")
+        for part_id in state.removed:
+            self._device.require(part_id, "replaying the journal", self.clock())
+            self._device.remove(part_id, self.clock() - 1.0)
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> KinematicExecutor:

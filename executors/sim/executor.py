@@ -24,6 +24,7 @@ from engine.cell import Arm, Cell
 from engine.errors import EgrapError, UsageError
 from engine.executor import Executor, FailureReason, Outcome
 from engine.geometry import Vec3
+from engine.journal import JournalState
 from engine.pack_model import Pack
 from engine.roles import Role
 from engine.scene import PartInstance
@@ -33,6 +34,7 @@ from sim.model import DeviceModel, load_device_model
 from sim.world import SimSettings, SimWorld
 
 DEFAULT_DEVICE = "seagate"
+HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
 _OPTIONS = ("seed", "faults", "device", "gui")
 _RETREAT_AFTER = (Role.LET_GO, Role.REORIENT)  # roles whose end leaves the arm over the device
 
@@ -138,6 +140,33 @@ class SimExecutor(Executor):
         for event in world.stop_all(f"stopped: {reason}"):
             began = self._retreating.pop(event.arm, event)
             self._report(began, event.finished, event.end_pose, (FailureReason.STOPPED, f"stopped: {reason}"))
+
+    # -- after a stop, and a resumed run -------------------------------------------------------
+    def home_all(self) -> list[str]:
+        """Take every idle arm that is not home back home (after ``stop_all``); the arms moved.
+        A contact on the way stops that move where it is."""
+        world = self._world()
+        moved = [arm for arm in world.rigs if arm not in world.running and not world.at_home(arm)]
+        for arm in moved:
+            world.begin(arm, world.home_action(arm))
+        limit = world.time + HOME_LIMIT_S
+        while world.running and world.time < limit:
+            world.step()
+        return moved
+
+    def replay(self, state: JournalState) -> None:
+        """Rebuild the world to a journal: the removals it completed on the first side, the flip if
+        it was turned, then the rest, each part straight into the bin its removal ended in."""
+        world = self._world()
+        first = world.model.sides[0]
+        for part_id in state.removed:
+            if world.model.parts[part_id].side == first:
+                world.put_in_bin(part_id, state.bins.get(part_id))
+        if state.side is not None and state.side != first:
+            world.turn_over()
+        for part_id in state.removed:
+            if world.model.parts[part_id].side != first:
+                world.put_in_bin(part_id, state.bins.get(part_id))
 
     # -- outcomes --------------------------------------------------------------------------------
     def _arrived(self, event: SimEvent) -> None:

@@ -1,0 +1,82 @@
+"""What a teardown leaves in its run folder besides the journal: the report, the per-layer part
+graphs (DOT) and the summary table. Every figure here is simulated when the executor is."""
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+from engine.loop import TeardownResult
+from engine.pack_model import Pack
+from engine.part_graph import Edge
+from engine.roles import Role
+from engine.scene import PartInstance
+from engine.timeline import Interval
+
+
+def layer_times(pack: Pack, intervals: Iterable[Interval], seen: Mapping[str, PartInstance]) -> dict[str, float]:
+    """Seconds from the first start to the last end of the work on each layer's parts, in the
+    pack's layer order (a turn of the device belongs to no layer)."""
+    spans: dict[str, list[float]] = {}
+    for i in intervals:
+        part = seen.get(i.part or "")
+        if part is None or i.role is Role.REORIENT:
+            continue
+        span = spans.setdefault(pack.labels[part.label].layer, [i.start, i.end])
+        span[0], span[1] = min(span[0], i.start), max(span[1], i.end)
+    order = [layer.name for layer in pack.layers]
+    return {name: spans[name][1] - spans[name][0] for name in order if name in spans}
+
+
+def summary(pack: Pack, result: TeardownResult, struck: Iterable[tuple[str, str]] = ()) -> dict[str, Any]:
+    seen = {p.id: p for p in result.seen.instances}
+    fasteners = {p for p, part in seen.items() if pack.labels[part.label].category == "fastener"}
+    run = result.run
+    return {
+        "result": "complete" if result.complete else ("audit failed" if not result.audit.passed else "incomplete"),
+        "makespan_s": round(result.makespan, 3),
+        "layers_s": {k: round(v, 3) for k, v in layer_times(pack, result.intervals, seen).items()},
+        "parts_seen": len(seen),
+        "parts_removed": len(result.removed),
+        "screws_cleared": f"{len(fasteners & set(result.removed))} of {len(fasteners)} seen",
+        "retries": sum(1 for i in result.intervals if i.attempt > 0 and i.role is Role.OPERATE),
+        "failed_actions": sum(1 for i in result.intervals if i.outcome != "success"),
+        "recoveries": [{"part": p, "how": how} for p, how in run.recoveries],
+        "reopened": [{"part": p, "why": why} for p, why in run.reopened],
+        "vanished": list(run.vanished),
+        "blocked": dict(run.blocked),
+        "waiting": dict(run.waiting),
+        "stopped": result.stopped,
+        "arms_parked": list(result.parked),
+        "audit": result.audit.summary(),
+        "scans": run.scans,
+        "faults_struck": [{"fault": f, "where": w} for f, w in struck],
+    }
+
+
+def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
+    kind = "simulated" if simulated else "measured"
+    rows = [(f"layer {name}", f"{seconds / 60:.1f} min") for name, seconds in data["layers_s"].items()]
+    rows += [("makespan", f"{data['makespan_s'] / 60:.1f} min"), ("screws cleared", data["screws_cleared"]),
+             ("retries", str(data["retries"])), ("recoveries", str(len(data["recoveries"]) + len(data["reopened"]))),
+             ("audit", data["audit"]), ("result", data["result"])]
+    width = max(len(k) for k, _ in rows)
+    lines = [f"teardown summary ({kind})", "-" * (width + 30)]
+    lines += [f"{k:<{width}}  {v}" for k, v in rows]
+    return "\n".join(lines)
+
+
+def layer_dot(pack: Pack, layer: str, parts: Iterable[PartInstance], edges: Iterable[Edge],
+              removed: set[str]) -> str:
+    """The part graph of one layer as Graphviz DOT: its parts (removed ones filled) and the edges
+    among them and into them, each labelled with its rules."""
+    mine = sorted((p for p in parts if pack.labels[p.label].layer == layer), key=lambda p: p.id)
+    ids = {p.id for p in mine}
+    lines = [f'digraph "{layer}" {{', "  rankdir=LR;", "  node [shape=box, fontsize=10];"]
+    for part in mine:
+        fill = ', style=filled, fillcolor="#d9ead3"' if part.id in removed else ""
+        lines.append(f'  "{part.id}" [label="{part.id}\\n{part.label}"{fill}];')
+    for edge in edges:
+        if edge.target in ids:
+            lines.append(f'  "{edge.source}" -> "{edge.target}" [label="{", ".join(edge.rules)}", fontsize=8];')
+    lines.append("}")
+    return "\n".join(lines) + "\n"
