@@ -137,6 +137,7 @@ class JournalState:
     reopened: list[tuple[str, str]] = field(default_factory=list)
     recoveries: list[tuple[str, str]] = field(default_factory=list)
     sessions: int = 0
+    done_actions: dict[str, tuple[int, str]] = field(default_factory=dict)  # part -> (actions done, arm)
     ended: dict[str, Any] | None = None
     torn_line: bool = False
 
@@ -146,7 +147,13 @@ class JournalState:
         return max((i.end for i in self.intervals), default=0.0)
 
     def resumed(self) -> Resumed:
-        return Resumed(self.side, frozenset(self.visited), tuple(self.removed))
+        underway = tuple((self.seen[p], n) for p, (n, _) in self.done_actions.items()
+                         if p not in self.removed and p in self.seen and n > 0)
+        return Resumed(self.side, frozenset(self.visited), tuple(self.removed), underway)
+
+    def underway_on(self) -> dict[str, str]:
+        """Parts part-way through their chain and the arm whose last action left them where they are."""
+        return {p: arm for p, (n, arm) in self.done_actions.items() if p not in self.removed and n > 0}
 
 
 def _lines(path: Path) -> Iterator[tuple[int, dict[str, Any] | None, bool]]:
@@ -199,9 +206,13 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         state.in_flight[r["arm"]] = r["action"]
     elif kind == "outcome":
         state.in_flight.pop(r["arm"], None)
-        state.intervals.append(_interval_from(r["interval"]))
+        interval = _interval_from(r["interval"])
+        state.intervals.append(interval)
         if r.get("part") and r.get("bin") and r["success"]:
             state.bins[r["part"]] = r["bin"]
+        if interval.part and interval.role is Role.OPERATE and r["success"]:
+            done, _ = state.done_actions.get(interval.part, (0, ""))
+            state.done_actions[interval.part] = (done + 1, interval.arm)
     elif kind == "holding":
         state.intervals.append(_interval_from(r["interval"]))
     elif kind == "removed":
@@ -210,6 +221,7 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
     elif kind == "reopened":
         if r["part"] in state.removed:
             state.removed.remove(r["part"])
+        state.done_actions.pop(r["part"], None)
         state.reopened.append((r["part"], r["why"]))
     elif kind == "turned":
         state.side = r["side"]

@@ -104,6 +104,7 @@ class Resumed:
     side: str | None = None
     visited: frozenset[str] = frozenset()
     removed: tuple[str, ...] = ()
+    underway: tuple[tuple[PartInstance, int], ...] = ()  # parts part-way through their chain, actions done
 
 
 class _ReadyParts:
@@ -214,6 +215,14 @@ class Scheduler:
         self.removed.extend(resume.removed)
         order = sides_in_order(self.pack)
         self.pending = {s: list[PartInstance]() for s in order[order.index(self.side) + 1:] if s not in resume.visited}
+        for part, done in resume.underway:  # known from the record; a scan may not see it (on a tool)
+            if done >= len(self.pack.labels[part.label].actions):  # its last action was on record
+                self.removed.append(part.id)
+                self.listener.removed(part.id, self.executor.clock())
+                continue
+            self.progress[part.id] = _Progress(done)
+            self.seen[part.id] = part
+            self._observe([part])
         self._rescan()
         return self._loop()
 

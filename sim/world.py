@@ -288,6 +288,21 @@ class SimWorld:
         self._detach(body)
         self._drop(body, self.bins[bin_name] if bin_name else None)
 
+    def put_on_tool(self, part_id: str, arm: str) -> None:
+        """The part rides ``arm``'s tool at once, under its tip: an earlier run's unscrew (or lift)
+        that completed before the part was dropped, replayed into a fresh world."""
+        self._require_setup()
+        where = self.location(part_id)
+        if where != "device":
+            raise SimError(f"cannot put '{part_id}' on the {arm} tool: it is {where}, not in the device")
+        body = self.body_of[part_id]
+        self._detach(body)
+        tip, _ = self.rigs[arm].tip()
+        half = self.model.parts[part_id].size[2] / 2
+        self._set_pose(body, ((float(tip[0]), float(tip[1]), float(tip[2]) - half), self._pose(body)[1]))
+        self._attach(body, self.rigs[arm].tool, "bit" if self.model.parts[part_id].is_screw else "grip")
+        self._moved = True
+
     def turn_over(self) -> None:
         """Seat the device in the holder the other way up at once: a completed flip replayed."""
         self._require_setup()

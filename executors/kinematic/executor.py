@@ -117,10 +117,12 @@ class KinematicExecutor(DiscreteEventExecutor):
         return self._device
 
     def replay(self, state: JournalState) -> None:
-        """Rebuild to a journal: every part whose removal it completed is gone from the start."""
+        """Rebuild to a journal: every part whose removal completed (or whose drop into a bin is on
+        record) is gone from the start."""
         if self._device is None:
             raise EgrapError("executor 'kinematic' has no device to replay a journal into")
-        for part_id in state.removed:
+        dropped = [p for p in state.underway_on() if p in state.bins]  # in its bin, removal not on record
+        for part_id in [*state.removed, *dropped]:
             self._device.require(part_id, "replaying the journal", self.clock())
             self._device.remove(part_id, self.clock() - 1.0)
 

@@ -156,7 +156,8 @@ class SimExecutor(Executor):
 
     def replay(self, state: JournalState) -> None:
         """Rebuild the world to a journal: the removals it completed on the first side, the flip if
-        it was turned, then the rest, each part straight into the bin its removal ended in."""
+        it was turned, then the rest, each part straight into the bin its removal ended in; a part
+        part-way through its chain (unscrewed, not yet dropped) onto the tool of the arm that did it."""
         world = self._world()
         first = world.model.sides[0]
         for part_id in state.removed:
@@ -167,6 +168,11 @@ class SimExecutor(Executor):
         for part_id in state.removed:
             if world.model.parts[part_id].side != first:
                 world.put_in_bin(part_id, state.bins.get(part_id))
+        for part_id, arm in state.underway_on().items():  # e.g. a screw out, not yet dropped
+            if part_id in state.bins:  # its drop was on record, its removal not yet
+                world.put_in_bin(part_id, state.bins[part_id])
+            else:
+                world.put_on_tool(part_id, arm)
 
     # -- outcomes --------------------------------------------------------------------------------
     def _arrived(self, event: SimEvent) -> None:

@@ -1,0 +1,96 @@
+"""`egrap teardown`: the run folder, the journal, and resuming runs killed at random points."""
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from egrap.cli import main
+from engine.journal import JOURNAL_NAME, JournalError, read_journal
+
+ROOT = Path(__file__).resolve().parents[1]
+KILLER = ROOT / "tests" / "data" / "kill_teardown.py"
+
+
+def _killed_run(folder: Path, n: int, where: str, *args: str) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(KILLER), str(n), where, "teardown", "--run-dir", str(folder), *args],
+                          check=False, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
+
+
+def _removals(folder: Path) -> Counter[str]:
+    lines = [json.loads(line) for line in (folder / JOURNAL_NAME).read_text().splitlines() if line.strip()]
+    return Counter(r["part"] for r in lines if r["kind"] == "removed")
+
+
+def test_a_complete_kinematic_teardown_writes_its_run_folder(tmp_path: Path, capsys) -> None:
+    folder = tmp_path / "run"
+    assert main(["teardown", "--executor", "kinematic", "--device", "samsung", "--seed", "5",
+                 "--run-dir", str(folder)]) == 0
+    out = capsys.readouterr()
+    assert "result          complete" in out.out and f"run folder: {folder}" in out.out
+    assert "seed 5" in out.err and "/unscrew" in out.err
+    names = {p.name for p in folder.iterdir()}
+    assert {"report.json", "timeline.json", "gantt.png", JOURNAL_NAME, "teardown.log",
+            "graph_L1.dot", "graph_L2.dot", "graph_L3.dot"} <= names
+    report = json.loads((folder / "report.json").read_text())
+    assert report["simulated"] is True and report["result"] == "complete"
+    assert report["scanner"].startswith("oracle (simulated ground truth)")
+    assert report["parts_removed"] == report["parts_seen"] == len(report["removed"])
+    assert "lid" in (folder / "graph_L1.dot").read_text()
+    assert main(["teardown", "--resume", str(folder)]) == 2  # complete: nothing to resume
+
+
+@pytest.mark.parametrize("trial", range(3))
+def test_a_kinematic_run_sigkilled_at_a_random_point_resumes_to_a_complete_teardown(tmp_path: Path, trial: int) -> None:
+    rng = random.Random(trial)
+    folder = tmp_path / "run"
+    seed = str(rng.randrange(1000))
+    _killed_run(folder, rng.randrange(1, 70), rng.choice(["started", "finished"]),
+                "--executor", "kinematic", "--seed", seed)
+    before = read_journal(folder / JOURNAL_NAME)
+    assert before.ended is None
+    assert main(["teardown", "--resume", str(folder)]) == 0
+    removals = _removals(folder)
+    assert max(removals.values()) == 1  # no part taken out twice
+    assert set(before.removed) <= set(removals)  # nothing done forgotten
+    after = read_journal(folder / JOURNAL_NAME)
+    assert after.sessions == 2 and after.ended and after.ended["result"] == "complete"
+    report = json.loads((folder / "report.json").read_text())
+    assert sorted(report["removed"]) == sorted(removals) and report["parts_removed"] == report["parts_seen"]
+
+
+def test_a_sim_run_killed_after_the_lid_resumes_in_a_rebuilt_world(tmp_path: Path) -> None:
+    folder = tmp_path / "run"
+    _killed_run(folder, 20, "finished", "--device", "seagate", "--seed", "2")
+    before = read_journal(folder / JOURNAL_NAME)
+    assert "lid" in before.removed
+    assert main(["teardown", "--resume", str(folder)]) == 0
+    assert max(_removals(folder).values()) == 1
+    report = json.loads((folder / "report.json").read_text())
+    assert report["result"] == "complete" and set(before.removed) <= set(report["removed"])
+    timeline = json.loads((folder / "timeline.json").read_text())["intervals"]
+    lid_lifts = [i for i in timeline if i["part"] == "lid" and i["template"] == "lift_cover"]
+    assert len(lid_lifts) == 1  # the lid came off in the first session and was never touched again
+
+
+def test_the_journal_forgives_a_torn_last_line_and_nothing_else(tmp_path: Path) -> None:
+    path = tmp_path / JOURNAL_NAME
+    head = json.dumps({"kind": "run", "version": 1, "config": {"device": "x"}, "side": "top"})
+    path.write_text(head + "\n" + json.dumps({"kind": "removed", "part": "a", "t": 1.0}) + '\n{"kind": "remo')
+    state = read_journal(path)
+    assert state.removed == ["a"] and state.torn_line
+    path.write_text(head + "\n{oops\n" + json.dumps({"kind": "removed", "part": "a", "t": 1.0}) + "\n")
+    with pytest.raises(JournalError, match=r":2:2: not a JSON line"):
+        read_journal(path)
+    path.write_text(json.dumps({"kind": "removed", "part": "a"}) + "\n")
+    with pytest.raises(JournalError, match=r":1:1: kind: a journal starts with a 'run' record"):
+        read_journal(path)
