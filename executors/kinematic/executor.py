@@ -27,6 +27,7 @@ from engine.errors import EgrapError, UsageError
 from engine.executor import DiscreteEventExecutor, FailureReason, Outcome
 from engine.fault_rates import parse_rates
 from engine.geometry import IDENTITY, Vec3, angle_between
+from engine.journal import JournalState
 from engine.pack_model import Pack
 from engine.primitives import CORE_PRIMITIVES
 from engine.scene import PartInstance
@@ -109,6 +110,21 @@ class KinematicExecutor(DiscreteEventExecutor):
         hidden = [part for revealed in self.settings.reveals.values() for part in revealed]
         self._device = KinematicDevice(pack, [*parts, *hidden], self.settings.fastener_categories)
         self._runs = {}
+
+    @property
+    def kinematic_device(self) -> KinematicDevice | None:
+        """The device as this executor holds it: its parts and which are gone."""
+        return self._device
+
+    def replay(self, state: JournalState) -> None:
+        """Rebuild to a journal: every part whose removal completed (or whose drop into a bin is on
+        record) is gone from the start."""
+        if self._device is None:
+            raise EgrapError("executor 'kinematic' has no device to replay a journal into")
+        dropped = [p for p in state.underway_on() if p in state.bins]  # in its bin, removal not on record
+        for part_id in [*state.removed, *dropped]:
+            self._device.require(part_id, "replaying the journal", self.clock())
+            self._device.remove(part_id, self.clock() - 1.0)
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> KinematicExecutor:
