@@ -10,6 +10,7 @@ from pathlib import Path
 import typer
 
 from egrap.output_paths import check_outputs
+from egrap.perception_cli import register as register_perception
 from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
 from egrap.problem_report import render
 from egrap.schedule_report import schedule_as_dict, schedule_as_text
@@ -39,6 +40,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="eGRAP: graph-based adaptive planning for dual-arm robotic disassembly.")
 log = logging.getLogger("egrap")
 app.add_typer(xarm_app, name="xarm")
+register_perception(app)
 
 
 @app.callback()

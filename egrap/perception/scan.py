@@ -1,0 +1,101 @@
+"""A scan of one layer in the sim: the eye-in-hand RGB-D camera over the drive from a few poses,
+every frame detected, lifted to the world frame and tracked; the confirmed parts of that layer
+become the engine's Scene, which can be written as a scene file for ``egrap plan``."""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from egrap.perception.lifting import lift
+from egrap.perception.sim_views import RGBD
+from egrap.perception.tracking import Tracker
+from engine.actions import ActionFactory
+from engine.errors import UsageError
+from engine.pack_model import Pack
+from engine.perception import Detector, PartEvent, TrackedPart
+from engine.planner import plan_scene
+from engine.scene import PartInstance, Scene
+from sim.cameras import Frame
+from sim.ground_truth import ground_truth_scene
+from sim.script import PlanRunner
+from sim.world import SimWorld
+
+# tool-tip offsets from the holder (m) of the scan poses: two rows ahead of the drive, three across
+SCAN_POSES = tuple((x, y, 0.26) for y in (-0.19, -0.15) for x in (-0.03, 0.0, 0.03))
+DEVICE_REACH = (0.11, 0.08)  # m: half-sides of the region around the holder where parts of the device lie
+
+
+@dataclass(frozen=True)
+class LayerScan:
+    layer: str
+    parts: list[TrackedPart]
+    events: list[PartEvent]
+    frames: int
+
+
+def scan_layer(world: SimWorld, detector: Detector, pack: Pack, layer: str,
+               poses: Sequence[tuple[float, float, float]] = SCAN_POSES, camera: str = RGBD) -> LayerScan:
+    """Scan the drive as it is now in ``world``; the confirmed parts whose label belongs to ``layer``."""
+    layers = [entry.name for entry in pack.layers]
+    if layer not in layers:
+        raise UsageError(f"no layer '{layer}' in pack '{pack.name}' (layers: {', '.join(layers)})")
+    arm = world.cameras[camera].arm
+    for other in world.cell.arms:  # clear the view: the other arms go home first
+        if other != arm and not world.at_home(other):
+            world.run(other, world.home_action(other))
+    h = np.asarray(world.cell.holder)
+    tracker, events, frames = Tracker(), [], 0
+    for offset in poses:
+        world.move_tool(arm, tuple((h + np.asarray(offset)).tolist()))
+        frame = world.render(camera)
+        frames += 1
+        if frame.depth is None:
+            raise UsageError(f"camera '{camera}' gives no depth: a scan needs an RGB-D camera")
+        found = [p for p in (lift(d, frame.depth, frame.intrinsics, frame.camera_to_world)
+                             for d in detector.detect(frame)) if p is not None and _on_device(p.position, h)]
+
+        def in_view(point: np.ndarray, f: Frame = frame) -> bool:
+            x, y, z = (np.linalg.inv(f.camera_to_world) @ np.append(point, 1.0))[:3]
+            u, v = f.intrinsics[0, 0] * x / z + f.intrinsics[0, 2], f.intrinsics[1, 1] * y / z + f.intrinsics[1, 2]
+            return bool(z > 0 and 0 <= u < f.rgb.shape[1] and 0 <= v < f.rgb.shape[0])
+
+        events += tracker.update(found, frame.time, in_view)
+    parts = [p for p in tracker.parts() if pack.labels[p.label].layer == layer]
+    return LayerScan(layer, parts, events, frames)
+
+
+def _on_device(point: np.ndarray, holder: np.ndarray) -> bool:
+    return bool(abs(point[0] - holder[0]) <= DEVICE_REACH[0] and abs(point[1] - holder[1]) <= DEVICE_REACH[1])
+
+
+def advance_to_layer(world: SimWorld, pack: Pack, layer: str) -> None:
+    """Take the simulated drive apart (the reference runner on the model's ground-truth plan) up to
+    the first part of ``layer``: how the benchmark and ``egrap scan`` reach a later layer."""
+    scene = ground_truth_scene(world.model, pack, world.cell)
+    plan = plan_scene(pack, scene, world.cell.bins)
+    runner = PlanRunner(world, ActionFactory(pack, world.cell.bins), scene.instances)
+    target_side = pack.layer(layer).side
+    for step in plan.steps:
+        if step.label is not None and pack.labels[step.label].layer == layer:
+            return
+        if (step.part is not None and world.location(step.part) != "device") or \
+                (step.kind == "reorient" and world.side_up == target_side):
+            continue  # done already
+        for action in step.actions:
+            if not runner.run_action(action):
+                raise UsageError(f"the sim could not take the drive to layer {layer}: {step.name} failed")
+    raise UsageError(f"no part of layer {layer} in the ground-truth plan of model '{world.model.name}'")
+
+
+def scan_scene(scan: LayerScan, pack: Pack, start: tuple[float, float, float], source: str) -> Scene:
+    """The scan's parts as the engine's Scene (ids ``label#n`` in the order of x, then y)."""
+    side = pack.layer(scan.layer).side
+    counts: dict[str, int] = {}
+    instances = []
+    for part in sorted(scan.parts, key=lambda p: (p.label, round(p.position[0], 3), p.position[1])):
+        counts[part.label] = counts.get(part.label, 0) + 1
+        instances.append(PartInstance.make(f"{part.label}#{counts[part.label]}", part.label, part.position,
+                                           part.extent, confidence=part.confidence))
+    return Scene(tuple(instances), side, start, source)

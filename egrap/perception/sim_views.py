@@ -1,0 +1,86 @@
+"""Camera views of a simulated teardown: the RGB-D camera moved over the drive at every state a
+real teardown passes through, with varied poses and light, each frame with its ground truth.
+
+The world runs the device model's ground-truth plan step by step (sim.script.PlanRunner); after
+each step the eye-in-hand camera takes views from random poses above the holder, then the tool
+goes back where it was, so the teardown continues as if nothing happened."""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from engine.actions import ActionFactory
+from engine.cell import Cell
+from engine.pack_model import Pack
+from engine.planner import PlanStep, plan_scene
+from sim.cameras import Frame
+from sim.ground_truth import ground_truth_scene
+from sim.model import load_device_model
+from sim.script import PlanRunner
+from sim.world import SimError, SimSettings, SimWorld
+
+RGBD = "rgbd_camera"
+# tool-tip offsets from the holder for the views (m): ahead of the drive along -y, since the camera
+# looks 30 degrees ahead of the tool axis
+VIEW_X = (-0.045, 0.045)
+VIEW_Y = (-0.23, -0.13)
+VIEW_Z = (0.21, 0.31)
+LIGHT = (0.7, 1.3)
+
+
+@dataclass(frozen=True)
+class View:
+    """A rendered frame, the family it shows and which body is which label (ground truth)."""
+
+    family: str
+    frame: Frame
+    label_of_body: dict[int, str]
+    layer_state: str  # the plan step after which it was taken ('start' before the first)
+
+
+def label_map(world: SimWorld) -> dict[int, str]:
+    """Body id -> part label for the device's parts in ``world`` (ground truth)."""
+    return {body: world.model.parts[part].label for body, part in world.part_of.items()}
+
+
+def random_view(world: SimWorld, rng: np.random.Generator, camera: str = RGBD) -> Frame | None:
+    """A frame from a random pose over the holder with random light; None if the pose is out of reach.
+    The tool is put back where it was."""
+    arm = world.cameras[camera].arm
+    back = world.tool_tip(arm)
+    h = world.cell.holder
+    tip = (h[0] + rng.uniform(*VIEW_X), h[1] + rng.uniform(*VIEW_Y), h[2] + rng.uniform(*VIEW_Z))
+    try:
+        world.move_tool(arm, tip)
+    except SimError:
+        return None
+    frame = world.render(camera, light=float(rng.uniform(*LIGHT)))
+    world.move_tool(arm, back)
+    return frame
+
+
+def teardown_views(pack: Pack, cell: Cell, device: str, seed: int, per_state: int,
+                   sink: Callable[[View], None]) -> None:
+    """``per_state`` views before the first step and after every step of a teardown of ``device``,
+    each handed to ``sink`` as it is taken."""
+    model = load_device_model(device, pack)
+    scene = ground_truth_scene(model, pack, cell)
+    plan = plan_scene(pack, scene, cell.bins)
+    rng = np.random.default_rng(seed)
+    with SimWorld(cell, model, seed=seed, settings=SimSettings(render_frames=False)) as world:
+        labels = label_map(world)
+
+        def take(state: str) -> None:
+            for _ in range(per_state):
+                frame = random_view(world, rng)
+                if frame is not None:
+                    sink(View(device, frame, labels, state))
+
+        take("start")
+
+        def after(step: PlanStep) -> None:
+            take(step.name)
+
+        PlanRunner(world, ActionFactory(pack, cell.bins), scene.instances).run_plan(plan, after)

@@ -1,0 +1,117 @@
+"""Parts kept across frames: duplicates in a frame merged inside a spatial gate (averaged), then
+class-consistent nearest-neighbour association with the tracks, a light exponential moving average
+of each track's position, and appear / disappear events for the part graph.
+
+Association is done on world positions (the lifted centroids), which is the image-space matching
+of the paper once the camera moves between frames."""
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from egrap.perception.lifting import Lifted
+from engine.perception import PartEvent, TrackedPart, TrackEvent
+
+MIN_GATE = 0.004        # m: the smallest association / merge gate (screws 8 mm apart stay apart)
+GATE_FRACTION = 0.3     # of a part's smaller extent: big parts get a wider gate
+
+
+@dataclass(frozen=True, slots=True)
+class TrackSettings:
+    ema: float = 0.4         # weight of a new observation in the smoothed position
+    min_hits: int = 2        # observations before a track counts as a part
+    max_missed: int = 3      # frames a part in view may go unseen before it disappears
+
+
+@dataclass
+class _Track:
+    id: int
+    label: str
+    position: np.ndarray
+    extent: np.ndarray
+    confidence: float
+    hits: int = 1
+    missed: int = 0
+    last_seen: float = 0.0
+    announced: bool = False
+
+
+def gate(extent: Sequence[float] | np.ndarray) -> float:
+    return max(MIN_GATE, GATE_FRACTION * float(min(extent)))
+
+
+def merge_duplicates(found: Sequence[Lifted]) -> list[Lifted]:
+    """Detections of one frame with the same label inside each other's gate, averaged into one."""
+    out: list[list[Lifted]] = []
+    for item in sorted(found, key=lambda d: -d.confidence):
+        for group in out:
+            head = group[0]
+            if head.label == item.label and np.linalg.norm(head.position - item.position) <= gate(head.extent):
+                group.append(item)
+                break
+        else:
+            out.append([item])
+    return [Lifted(g[0].label, max(d.confidence for d in g), np.mean([d.position for d in g], axis=0),
+                   _pair(np.mean([d.extent for d in g], axis=0))) for g in out]
+
+
+@dataclass
+class Tracker:
+    settings: TrackSettings = field(default_factory=TrackSettings)
+    tracks: list[_Track] = field(default_factory=list)
+    _next: int = 1
+
+    def update(self, found: Sequence[Lifted], time: float,
+               in_view: Callable[[np.ndarray], bool] = lambda _: True) -> list[PartEvent]:
+        """Fold one frame's lifted detections in; ``in_view`` says whether a point is in this frame
+        (a part out of view is not missed)."""
+        s = self.settings
+        merged = merge_duplicates(found)
+        pairs = sorted(((float(np.linalg.norm(t.position - d.position)), ti, di)
+                        for ti, t in enumerate(self.tracks) for di, d in enumerate(merged) if t.label == d.label),
+                       key=lambda p: p[0])
+        used_t, used_d = set(), set()
+        for distance, ti, di in pairs:
+            track = self.tracks[ti]
+            if ti in used_t or di in used_d or distance > gate(track.extent):
+                continue
+            used_t.add(ti)
+            used_d.add(di)
+            d = merged[di]
+            track.position = (1 - s.ema) * track.position + s.ema * d.position
+            track.extent = (1 - s.ema) * track.extent + s.ema * np.asarray(d.extent)
+            track.confidence = max(track.confidence, d.confidence)
+            track.hits, track.missed, track.last_seen = track.hits + 1, 0, time
+        events = []
+        for di, d in enumerate(merged):
+            if di not in used_d:
+                self.tracks.append(_Track(self._next, d.label, d.position.copy(), np.asarray(d.extent, float),
+                                          d.confidence, last_seen=time))
+                self._next += 1
+        for ti, track in enumerate(list(self.tracks)):
+            if ti not in used_t and track.last_seen != time and in_view(track.position):
+                track.missed += 1
+            if not track.announced and track.hits >= s.min_hits:
+                track.announced = True
+                events.append(PartEvent(TrackEvent.appeared, track.id, track.label, _vec(track.position), time))
+        for track in [t for t in self.tracks if t.missed > s.max_missed]:
+            self.tracks.remove(track)
+            if track.announced:
+                events.append(PartEvent(TrackEvent.disappeared, track.id, track.label, _vec(track.position), time))
+        return events
+
+    def parts(self) -> list[TrackedPart]:
+        """The confirmed parts (seen at least ``min_hits`` times)."""
+        return [TrackedPart(t.id, t.label, _vec(t.position), (float(t.extent[0]), float(t.extent[1])),
+                            t.confidence, t.hits, t.last_seen)
+                for t in self.tracks if t.hits >= self.settings.min_hits]
+
+
+def _pair(p: np.ndarray) -> tuple[float, float]:
+    return (float(p[0]), float(p[1]))
+
+
+def _vec(p: np.ndarray) -> tuple[float, float, float]:
+    return (float(p[0]), float(p[1]), float(p[2]))

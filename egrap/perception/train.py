@@ -1,0 +1,132 @@
+"""Training the compact detector from scratch on YOLO data sets (CPU, a few threads).
+
+The images are loaded once at the network's input size; every epoch reshuffles them. The weights
+file holds the class names, the network's width and input size next to the parameters (float16:
+the file stays about 1 MB)."""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from egrap.perception.centernet import INPUT, STRIDE, CenterNet, encode, loss, shrink, to_input
+from egrap.perception.yolo_dataset import CANVAS, read_dataset, read_rgb
+from engine.atomic_file import atomic_path
+from engine.errors import UsageError
+
+
+@dataclass(frozen=True, slots=True)
+class TrainSettings:
+    epochs: int = 30
+    batch: int = 16
+    learning_rate: float = 3e-3
+    width: int = 16
+    threads: int = 1
+    seed: int = 0
+    time_limit_s: float | None = None  # stop after the epoch that passes it; the schedule follows it
+    crop: int = 192                     # training crops (input px, a multiple of the stride)
+
+
+def load_training_set(roots: Sequence[Path]) -> tuple[list[str], np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+    """Class names, images (n, INPUT, INPUT, 3) uint8, and (boxes in input px, classes) per image,
+    from every split of every data set in ``roots`` (their class lists must agree)."""
+    names: list[str] | None = None
+    images, targets = [], []
+    scale = INPUT / CANVAS
+    for root in roots:
+        found, samples = read_dataset(root)
+        if names is not None and found != names:
+            raise UsageError(f"{root}: classes {found} differ from the first data set's {names}")
+        names = found
+        for s in samples:
+            images.append(shrink(read_rgb(s.image)))
+            targets.append((s.boxes * scale, s.classes))
+    if not images or names is None:
+        raise UsageError(f"no images in {', '.join(map(str, roots))}")
+    return names, np.stack(images), targets
+
+
+def train(roots: Sequence[Path], out: Path, settings: TrainSettings = TrainSettings(),
+          report: Callable[[str], None] = print) -> dict[str, float]:
+    """Train from scratch and write the weights to ``out`` (atomically); returns a summary."""
+    torch.manual_seed(settings.seed)
+    torch.set_num_threads(settings.threads)
+    names, images, targets = load_training_set(roots)
+    nc = len(names)
+    encoded = [encode(b, c, nc) for b, c in targets]
+    heat = torch.from_numpy(np.stack([e[0] for e in encoded]))
+    reg = torch.from_numpy(np.stack([e[1] for e in encoded]))
+    mask = torch.from_numpy(np.stack([e[2] for e in encoded]))
+    model = CenterNet(nc, settings.width)
+    optimiser = torch.optim.AdamW(model.parameters(), lr=settings.learning_rate, weight_decay=1e-4)
+    per_epoch = max(1, len(images) // settings.batch)
+    steps = settings.epochs * per_epoch
+    rng = np.random.default_rng(settings.seed)
+    started, last, done, epoch = time.perf_counter(), float("nan"), 0, 0
+    while True:
+        order = rng.permutation(len(images))
+        model.train()
+        total = 0.0
+        for i in range(per_epoch):
+            elapsed = time.perf_counter() - started
+            done_by_time = elapsed / settings.time_limit_s if settings.time_limit_s else 0.0
+            for group in optimiser.param_groups:
+                group["lr"] = learning_rate(max(done / steps, done_by_time), settings.learning_rate)
+            pick = order[i * settings.batch:(i + 1) * settings.batch]
+            x, h, r, m = _crops(rng, pick, images, heat, reg, mask, settings.crop)
+            value = loss(model(to_input(x)), h, r, m)
+            optimiser.zero_grad()
+            value.backward()
+            optimiser.step()
+            done += 1
+            total += float(value.detach())
+        epoch += 1
+        last = total / per_epoch
+        elapsed = time.perf_counter() - started
+        report(f"epoch {epoch}/{settings.epochs}: loss {last:.3f}, {elapsed:.0f} s")
+        if done >= steps:
+            break
+        if settings.time_limit_s is not None and elapsed >= settings.time_limit_s:
+            report(f"time limit {settings.time_limit_s:.0f} s reached after epoch {epoch} (the learning rate "
+                   "followed the time left)")
+            break
+    save_weights(model, names, settings.width, out)
+    return {"images": float(len(images)), "loss": last, "seconds": time.perf_counter() - started}
+
+
+def learning_rate(progress: float, peak: float) -> float:
+    """A short linear warm-up, then a cosine down to 2 % of ``peak`` at ``progress`` 1."""
+    if progress < 0.05:
+        return peak * (0.1 + 0.9 * progress / 0.05)
+    return peak * (0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * min(1.0, (progress - 0.05) / 0.95))))
+
+
+def _crops(rng: np.random.Generator, pick: np.ndarray, images: np.ndarray, heat: torch.Tensor, reg: torch.Tensor,
+           mask: torch.Tensor, crop: int) -> tuple[np.ndarray, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A ``crop`` x ``crop`` window of each picked image and its targets, around a random part's
+    centre (the network is fully convolutional; a window costs a fraction of the whole image)."""
+    g, n = INPUT // STRIDE, crop // STRIDE
+    xs, hs, rs, ms = [], [], [], []
+    for k in pick:
+        cells = torch.nonzero(mask[k])
+        iy, ix = cells[rng.integers(len(cells))].tolist() if len(cells) else (g // 2, g // 2)
+        oy = int(np.clip(iy - rng.integers(0, n), 0, g - n))
+        ox = int(np.clip(ix - rng.integers(0, n), 0, g - n))
+        xs.append(images[k, oy * STRIDE:(oy + n) * STRIDE, ox * STRIDE:(ox + n) * STRIDE])
+        hs.append(heat[k, :, oy:oy + n, ox:ox + n])
+        rs.append(reg[k, :, oy:oy + n, ox:ox + n])
+        ms.append(mask[k, oy:oy + n, ox:ox + n])
+    return np.stack(xs), torch.stack(hs), torch.stack(rs), torch.stack(ms)
+
+
+def save_weights(model: CenterNet, names: Sequence[str], width: int, out: Path) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
+    with atomic_path(out) as temporary:
+        torch.save({"format": "egrap-centernet-1", "names": list(names), "width": width, "input": INPUT,
+                    "state": state}, temporary)

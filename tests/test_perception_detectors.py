@@ -1,0 +1,137 @@
+"""Detector back-ends: the registry and its plugins, the ONNX back-end on a YOLO-layout model the
+test writes, the oracle (labelled, noise model), the shipped torch detector on a rendered frame."""
+from __future__ import annotations
+
+from importlib.metadata import EntryPoint
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from egrap.perception.backends import make_detector
+from egrap.perception.letterbox import letterbox
+from egrap.perception.onnx_detector import OnnxDetector
+from egrap.perception.oracle import OracleDetector, OracleNoise
+from egrap.perception.registry import ENTRY_POINT_GROUP, load_detector_registry
+from egrap.perception.sim_views import label_map
+from egrap.perception.torch_detector import WEIGHTS, TorchDetector
+from egrap.perception.truth_boxes import truth_boxes
+from engine.cell import load_cell
+from engine.errors import UsageError
+from engine.perception import Image, provenance
+from sim.model import load_device_model
+from sim.world import SimWorld
+from tests.onnx_writer import yolo_layout_model
+
+
+@pytest.fixture(scope="module")
+def lid_frame(hdd_pack):
+    """An RGB-D frame of the Seagate model's lid layer from the scan height, with its ground truth."""
+    with SimWorld(load_cell(), load_device_model("seagate", hdd_pack), seed=1) as world:
+        world.move_tool("tooling", (0.0, -0.17, 0.26))
+        return world.render("rgbd_camera"), label_map(world)
+
+
+def test_registry_has_the_builtins_and_reports_every_bad_plugin() -> None:
+    registry = load_detector_registry([
+        EntryPoint("bright_spot", "tests.detector_plugin_samples:BrightSpotDetector", ENTRY_POINT_GROUP),
+        EntryPoint("torch", "tests.detector_plugin_samples:BrightSpotDetector", ENTRY_POINT_GROUP),
+        EntryPoint("ghost", "tests.no_such_module:Detector", ENTRY_POINT_GROUP),
+        EntryPoint("odd", "tests.detector_plugin_samples:NOT_A_DETECTOR", ENTRY_POINT_GROUP),
+    ])
+    assert sorted(registry.detectors) == ["bright_spot", "onnx", "oracle", "torch"]
+    assert registry.detectors["torch"] is TorchDetector  # the built-in keeps its name
+    assert registry.problems[0] == ("detector 'torch' from plugin tests.detector_plugin_samples:BrightSpotDetector "
+                                    "is ignored: the name is already taken by built-in")
+    assert registry.problems[1].startswith("detector 'ghost' from plugin tests.no_such_module:Detector failed to "
+                                           "load: ModuleNotFoundError")
+    assert registry.problems[2].startswith("detector 'odd' from plugin tests.detector_plugin_samples:NOT_A_DETECTOR "
+                                           "is not a Detector subclass")
+    assert len(registry.problems) == 3
+    spot = registry.get("bright_spot")()
+    image = np.zeros((20, 30, 3), np.uint8)
+    image[7, 11] = 255
+    assert spot.detect(Image(image))[0].center == (11.0, 7.0)
+    with pytest.raises(UsageError, match="no detector 'torh'; did you mean 'torch'"):
+        registry.get("torh")
+
+
+def _yolo_predictions() -> np.ndarray:
+    """[1, 4 + 2, N] in canvas px: a screw box twice (NMS keeps the better), a lid, a weak screw."""
+    rows = [  # cx, cy, w, h, score screw, score lid
+        (100.0, 200.0, 20.0, 10.0, 0.90, 0.05),
+        (101.0, 201.0, 20.0, 10.0, 0.80, 0.05),
+        (320.0, 320.0, 200.0, 100.0, 0.10, 0.70),
+        (500.0, 400.0, 10.0, 10.0, 0.10, 0.02),
+    ]
+    return np.asarray(rows, np.float32).T[None]
+
+
+def test_onnx_detector_letterboxes_thresholds_and_suppresses(tmp_path: Path) -> None:
+    model = tmp_path / "yolo.onnx"
+    model.write_bytes(yolo_layout_model(_yolo_predictions()))
+    detector = OnnxDetector(model, ["screw", "lid"])
+    found = detector.detect(Image(np.zeros((480, 640, 3), np.uint8)))  # letterboxed: 80 px pad above
+    assert [(d.label, round(d.confidence, 2)) for d in found] == [("screw", 0.9), ("lid", 0.7)]
+    assert found[0].box == pytest.approx((90.0, 115.0, 110.0, 125.0))
+    assert found[1].box == pytest.approx((220.0, 190.0, 420.0, 290.0))
+    small = detector.detect(Image(np.zeros((240, 320, 3), np.uint8)))  # scaled by 2 into the canvas
+    assert small[0].box == pytest.approx((45.0, 57.5, 55.0, 62.5))
+
+
+def test_onnx_detector_refuses_a_label_map_that_does_not_fit(tmp_path: Path) -> None:
+    model = tmp_path / "yolo.onnx"
+    model.write_bytes(yolo_layout_model(_yolo_predictions()))
+    with pytest.raises(UsageError, match=r"output shape \[1, 6, 4\] is not the YOLOv8/YOLO11 layout .* the 3 labels"):
+        OnnxDetector(model, ["screw", "lid", "pcb"]).detect(Image(np.zeros((64, 64, 3), np.uint8)))
+    with pytest.raises(UsageError, match="needs its model file"):
+        make_detector("onnx", weights=model)
+
+
+def test_oracle_is_the_truth_labelled_as_an_oracle(lid_frame) -> None:
+    frame, labels = lid_frame
+    oracle = OracleDetector(labels)
+    truth = truth_boxes(frame.segmentation, labels)
+    assert sorted(d.label for d in oracle.detect(frame)) == sorted(d.label for d in truth)
+    assert sorted(d.label for d in truth).count("screw") == 7
+    assert "oracle" in provenance(oracle) and "not a detector" in oracle.describe()
+    assert "oracle" not in TorchDetector().describe()
+    with pytest.raises(UsageError, match="needs a simulator frame with its segmentation"):
+        oracle.detect(Image(frame.rgb))
+    with pytest.raises(UsageError, match="runs only on simulated frames"):
+        make_detector("oracle")
+
+
+def test_oracle_noise_model(lid_frame) -> None:
+    frame, labels = lid_frame
+    truth = {d.label: d for d in truth_boxes(frame.segmentation, labels) if d.label == "lid"}
+    noisy = OracleDetector(labels, OracleNoise(centre_px=2.0), seed=3).detect(frame)
+    lid = next(d for d in noisy if d.label == "lid")
+    shift = np.subtract(lid.center, truth["lid"].center)
+    assert 0 < np.hypot(*shift) < 10
+    assert OracleDetector(labels, OracleNoise(miss=1.0)).detect(frame) == []
+    assert OracleNoise.parse("centre_px=1.5, miss=0.1") == OracleNoise(centre_px=1.5, miss=0.1)
+    with pytest.raises(UsageError, match="expected name=value with name one of"):
+        OracleNoise.parse("jitter=2")
+    with pytest.raises(UsageError, match="miss must be between 0 and 1"):
+        OracleNoise.parse("miss=2")
+
+
+def test_shipped_torch_detector_is_small_and_finds_the_lid_layer(lid_frame) -> None:
+    assert WEIGHTS.stat().st_size < 3 * 1024 * 1024
+    frame, labels = lid_frame
+    truth = [d for d in truth_boxes(frame.segmentation, labels) if d.label == "screw"]
+    found = [d for d in TorchDetector().detect(frame) if d.label == "screw"]
+    assert len(found) == len(truth) == 7
+    for t in truth:
+        nearest = min(np.hypot(*np.subtract(d.center, t.center)) for d in found)
+        assert nearest < 3.0
+    assert any(d.label == "lid" for d in TorchDetector().detect(frame))
+
+
+def test_letterbox_maps_boxes_both_ways() -> None:
+    canvas, fit = letterbox(np.zeros((480, 640, 3), np.uint8), 640)
+    assert canvas.shape == (640, 640, 3) and (fit.pad_x, fit.pad_y, fit.scale) == (0.0, 80.0, 1.0)
+    box = (10.0, 20.0, 30.0, 40.0)
+    assert fit.to_image(fit.to_canvas(box)) == pytest.approx(box)
+    assert canvas[0, 0].tolist() == [114, 114, 114] and canvas[80, 0].tolist() == [0, 0, 0]

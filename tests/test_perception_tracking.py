@@ -1,0 +1,71 @@
+"""From boxes to parts: depth lifting through K and the camera pose, duplicate merging, class-
+consistent association with EMA smoothing, appear / disappear events."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from egrap.perception.lifting import Lifted, lift, median_depth
+from egrap.perception.tracking import Tracker, TrackSettings, merge_duplicates
+from engine.perception import Detection, TrackEvent
+
+K = np.array([[500.0, 0, 319.5], [0, 500.0, 239.5], [0, 0, 1]])
+
+
+def _looking_down(eye: tuple[float, float, float]) -> np.ndarray:
+    """Camera-to-world for a camera at ``eye`` looking straight down (image x = world x, image y = -y)."""
+    pose = np.eye(4)
+    pose[:3, :3] = np.array([[1, 0, 0], [0, -1, 0], [0, 0, -1]])
+    pose[:3, 3] = eye
+    return pose
+
+
+def test_lift_back_projects_the_box_centre_at_its_depth() -> None:
+    depth = np.full((480, 640), 0.3, np.float32)
+    pose = _looking_down((0.1, 0.2, 0.3))  # the table z = 0 is 0.3 m below
+    box = (319.5 + 50 - 5, 239.5 - 100 - 5, 319.5 + 50 + 5, 239.5 - 100 + 5)
+    found = lift(Detection("screw", 0.9, box), depth, K, pose)
+    assert found is not None
+    assert found.position == pytest.approx((0.1 + 0.03, 0.2 + 0.06, 0.0), abs=1e-7)  # float32 depth
+    assert found.extent == pytest.approx((0.006, 0.006))
+
+
+def test_median_depth_widens_past_drop_outs_and_gives_up() -> None:
+    depth = np.full((100, 100), 0.5, np.float32)
+    depth[44:57, 44:57] = 0.0  # no returns over the neighbourhoods of 3 and 6 px
+    depth[50, 50] = 9.0        # one outlier inside does not count
+    assert median_depth(depth, 50, 50) == pytest.approx(0.5)
+    depth[:, :] = 0.0
+    assert median_depth(depth, 50, 50) is None
+    assert lift(Detection("lid", 0.5, (40, 40, 60, 60)), depth, K, np.eye(4)) is None
+
+
+def _at(label: str, x: float, y: float, size: float = 0.006, confidence: float = 0.9) -> Lifted:
+    return Lifted(label, confidence, np.array([x, y, 0.02]), (size, size))
+
+
+def test_duplicates_inside_the_gate_are_averaged_per_class() -> None:
+    merged = merge_duplicates([_at("screw", 0.0, 0.0), _at("screw", 0.002, 0.0, confidence=0.95),
+                               _at("screw", 0.010, 0.0), _at("lid", 0.001, 0.0, 0.1)])
+    screws = sorted((m for m in merged if m.label == "screw"), key=lambda m: m.position[0])
+    assert [round(float(m.position[0]), 4) for m in screws] == [0.001, 0.010]
+    assert screws[0].confidence == 0.95
+    assert [m.label for m in merged].count("lid") == 1
+
+
+def test_tracks_associate_smooth_appear_and_disappear() -> None:
+    tracker = Tracker(TrackSettings(ema=0.5, min_hits=2, max_missed=1))
+    assert tracker.update([_at("screw", 0.0, 0.0), _at("lid", 0.0, 0.0, 0.1)], 1.0) == []
+    events = tracker.update([_at("screw", 0.002, 0.0), _at("lid", 0.0, 0.001, 0.1)], 2.0)
+    assert sorted((e.kind, e.label) for e in events) == [(TrackEvent.appeared, "lid"), (TrackEvent.appeared, "screw")]
+    screw = next(p for p in tracker.parts() if p.label == "screw")
+    assert screw.position[0] == pytest.approx(0.001) and screw.hits == 2
+    tracker.update([_at("screw", 0.0, 0.0), _at("screw", 0.05, 0.0)], 3.0)  # a new screw, far away
+    assert len(tracker.parts()) == 2  # the new one is not confirmed yet
+    out_of_view = tracker.update([], 4.0, in_view=lambda p: False)
+    assert out_of_view == [] and len(tracker.tracks) == 3
+    gone = tracker.update([], 5.0)
+    gone += tracker.update([], 6.0)
+    assert sorted((e.kind, e.label) for e in gone) == [(TrackEvent.disappeared, "lid"),
+                                                       (TrackEvent.disappeared, "screw")]
+    assert tracker.parts() == []
