@@ -40,7 +40,6 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="eGRAP: graph-based adaptive planning for dual-arm robotic disassembly.")
 log = logging.getLogger("egrap")
 app.add_typer(xarm_app, name="xarm")
-register_perception(app)
 
 
 @app.callback()
@@ -194,6 +193,9 @@ def locate_scene(pack: str, scene: str) -> Path:
     names = sorted({p.stem for p in folder.glob("*.yaml")} | {p.stem for p in folder.glob("*.json")})
     raise UsageError(f"no such scene file or pack scene '{scene}'{did_you_mean(scene, names)} "
                      f"(the pack's scenes: {', '.join(names) or 'none'})")
+
+
+register_perception(app)  # dataset, train-detector, eval-detector, scan (egrap/perception_cli.py)
 
 
 def _registry() -> ExecutorRegistry:

@@ -109,13 +109,14 @@ def scan(
     """Scan a layer of a simulated drive with the RGB-D camera and write what was perceived as a scene
     file, for 'egrap plan --scene'."""
     from egrap.perception.backends import make_detector
-    from egrap.perception.scan import advance_to_layer, scan_layer, scan_scene
+    from egrap.perception.scan import advance_to_layer, check_layer, scan_layer, scan_scene
     from egrap.perception.scene_file import write_scene
     from egrap.perception.sim_views import label_map
     from sim.model import load_device_model
     from sim.world import SimSettings, SimWorld
 
     the_pack, the_cell = load_pack(pack), load_cell(cell)
+    check_layer(the_pack, layer)
     model = load_device_model(device, the_pack)
     with SimWorld(the_cell, model, seed=seed, settings=SimSettings(render_frames=False)) as world:
         the_detector = make_detector(detector, weights=weights, labels=_names(labels) if labels else None,

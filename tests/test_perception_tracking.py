@@ -7,7 +7,9 @@ import pytest
 
 from egrap.perception.lifting import Lifted, lift, median_depth
 from egrap.perception.tracking import Tracker, TrackSettings, merge_duplicates
-from engine.perception import Detection, TrackEvent
+from egrap.perception.truth_match import match_parts
+from engine.perception import Detection, TrackedPart, TrackEvent
+from engine.scene import PartInstance
 
 K = np.array([[500.0, 0, 319.5], [0, 500.0, 239.5], [0, 0, 1]])
 
@@ -69,3 +71,13 @@ def test_tracks_associate_smooth_appear_and_disappear() -> None:
     assert sorted((e.kind, e.label) for e in gone) == [(TrackEvent.disappeared, "lid"),
                                                        (TrackEvent.disappeared, "screw")]
     assert tracker.parts() == []
+
+
+def test_scan_scoring_matches_one_to_one() -> None:
+    truth = [PartInstance.make("a", "screw", (0.0, 0.0, 0.0)), PartInstance.make("b", "screw", (0.008, 0.0, 0.0)),
+             PartInstance.make("c", "lid", (0.0, 0.0, 0.0))]
+    seen = [TrackedPart(1, "screw", (0.001, 0.0, 0.0), (0.006, 0.006), 0.9, 3, 1.0),
+            TrackedPart(2, "lid", (0.05, 0.0, 0.0), (0.1, 0.1), 0.9, 3, 1.0)]
+    matched = match_parts(seen, truth)
+    assert matched.error == {"a": pytest.approx(0.001)}  # one perceived screw stands for one true screw
+    assert matched.missed == ["b", "c"] and matched.spurious == 1  # the lid is 5 cm off

@@ -1,8 +1,8 @@
 """The project's compact detector: a CenterNet-style head on a tiny convolutional backbone.
 
 The 640 x 640 letterboxed frame is scaled to ``INPUT`` pixels; the network predicts, on a grid of
-stride ``STRIDE``, one centre heat map per class, a sub-cell offset of the centre and the box size
-(log pixels of the input). Peaks of the heat map (a 3 x 3 max-pool keeps local maxima) are the
+stride ``STRIDE``, one centre heat map per class, a sub-cell offset of the centre and, per class, the
+box size (log pixels of the input). Peaks of the heat map (a 3 x 3 max-pool keeps local maxima) are the
 detections, so no separate non-maximum suppression is needed.
 """
 from __future__ import annotations
@@ -48,7 +48,7 @@ class CenterNet(nn.Module):
         self.smooth16, self.smooth8 = _block(3 * w, 3 * w), _block(3 * w, 3 * w)
         self.lat4, self.down_from8 = nn.Conv2d(2 * w, 2 * w, 1), nn.Conv2d(3 * w, 2 * w, 1)
         self.smooth4 = nn.Sequential(_separable(2 * w), _separable(2 * w))
-        self.head = nn.Conv2d(2 * w, classes + 4, 1)
+        self.head = nn.Conv2d(2 * w, 3 * classes + 2, 1)  # heat maps, offset, a size per class
         bias = self.head.bias
         if bias is None:
             raise ValueError("the head convolution has no bias")
@@ -104,12 +104,14 @@ def gaussian_sigma(w: float, h: float) -> float:
 
 
 def encode(boxes: np.ndarray, classes: np.ndarray, nc: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Targets for boxes (n, 4: x0 y0 x1 y1 in input px): heat maps (nc, g, g), regression (4, g, g:
-    offset x, offset y, log w, log h) and the mask of cells that carry a centre."""
+    """Targets for boxes (n, 4: x0 y0 x1 y1 in input px): heat maps (nc, g, g), regression (2 + 2 nc,
+    g, g: the centre's sub-cell offset, then log w and log h per class) and masks (1 + nc, g, g: cells
+    that carry a centre, then those that carry one of each class). Sizes are per class, because parts
+    of different classes share a centre (a platter and its clamp, a lid and its case)."""
     g = INPUT // STRIDE
     heat = np.zeros((nc, g, g), np.float32)
-    reg = np.zeros((4, g, g), np.float32)
-    mask = np.zeros((g, g), np.float32)
+    reg = np.zeros((2 + 2 * nc, g, g), np.float32)
+    mask = np.zeros((1 + nc, g, g), np.float32)
     ys, xs = np.mgrid[0:g, 0:g]
     for (x0, y0, x1, y1), c in zip(boxes, classes, strict=True):
         w, h = x1 - x0, y1 - y0
@@ -120,8 +122,9 @@ def encode(boxes: np.ndarray, classes: np.ndarray, nc: int) -> tuple[np.ndarray,
         s = gaussian_sigma(w, h)
         heat[c] = np.maximum(heat[c], np.exp(-((xs - ix) ** 2 + (ys - iy) ** 2) / (2 * s * s)))
         heat[c, iy, ix] = 1.0
-        reg[:, iy, ix] = (cx - ix, cy - iy, math.log(w), math.log(h))
-        mask[iy, ix] = 1.0
+        reg[0:2, iy, ix] = (cx - ix, cy - iy)
+        reg[2 + 2 * c:4 + 2 * c, iy, ix] = (math.log(w), math.log(h))
+        mask[0, iy, ix] = mask[1 + c, iy, ix] = 1.0
     return heat, reg, mask
 
 
@@ -134,14 +137,14 @@ def loss(output: torch.Tensor, heat: torch.Tensor, reg: torch.Tensor, mask: torc
     neg_loss = torch.log(1 - pred) * pred ** 2 * (1 - heat) ** 4 * (1 - positive)
     n = positive.sum().clamp(min=1.0)
     focal = -(pos_loss.sum() + neg_loss.sum()) / n
-    m = mask[:, None]
-    l1 = (nn.functional.l1_loss(output[:, nc:] * m, reg * m, reduction="sum")) / mask.sum().clamp(min=1.0)
+    m = torch.cat([mask[:, :1].expand(-1, 2, -1, -1), mask[:, 1:].repeat_interleave(2, dim=1)], dim=1)
+    l1 = nn.functional.l1_loss(output[:, nc:] * m, reg * m, reduction="sum") / mask[:, 0].sum().clamp(min=1.0)
     return focal + l1
 
 
 def decode(output: torch.Tensor, threshold: float, top_k: int = 100) -> list[tuple[int, float, PixelBox]]:
-    """Detections of one image's output (nc + 4, g, g) as (class, score, box in input px)."""
-    nc = output.shape[0] - 4
+    """Detections of one image's output (3 nc + 2, g, g) as (class, score, box in input px)."""
+    nc = (output.shape[0] - 2) // 3
     heat = output[:nc].sigmoid()
     peaks = heat * (nn.functional.max_pool2d(heat[None], 3, 1, 1)[0] == heat)
     g = heat.shape[-1]
@@ -152,7 +155,8 @@ def decode(output: torch.Tensor, threshold: float, top_k: int = 100) -> list[tup
             break
         c, rest = divmod(i, g * g)
         iy, ix = divmod(rest, g)
-        ox, oy, lw, lh = output[nc:, iy, ix].tolist()
+        ox, oy = output[nc:nc + 2, iy, ix].tolist()
+        lw, lh = output[nc + 2 + 2 * c:nc + 4 + 2 * c, iy, ix].tolist()
         cx, cy = (ix + ox) * STRIDE, (iy + oy) * STRIDE
         w, h = math.exp(min(lw, 8.0)), math.exp(min(lh, 8.0))
         out.append((c, score, (cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2)))

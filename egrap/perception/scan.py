@@ -17,6 +17,7 @@ from engine.pack_model import Pack
 from engine.perception import Detector, PartEvent, TrackedPart
 from engine.planner import plan_scene
 from engine.scene import PartInstance, Scene
+from engine.suggest import did_you_mean
 from sim.cameras import Frame
 from sim.ground_truth import ground_truth_scene
 from sim.script import PlanRunner
@@ -38,9 +39,7 @@ class LayerScan:
 def scan_layer(world: SimWorld, detector: Detector, pack: Pack, layer: str,
                poses: Sequence[tuple[float, float, float]] = SCAN_POSES, camera: str = RGBD) -> LayerScan:
     """Scan the drive as it is now in ``world``; the confirmed parts whose label belongs to ``layer``."""
-    layers = [entry.name for entry in pack.layers]
-    if layer not in layers:
-        raise UsageError(f"no layer '{layer}' in pack '{pack.name}' (layers: {', '.join(layers)})")
+    check_layer(pack, layer)
     arm = world.cameras[camera].arm
     for other in world.cell.arms:  # clear the view: the other arms go home first
         if other != arm and not world.at_home(other):
@@ -66,6 +65,13 @@ def scan_layer(world: SimWorld, detector: Detector, pack: Pack, layer: str,
     return LayerScan(layer, parts, events, frames)
 
 
+def check_layer(pack: Pack, layer: str) -> None:
+    layers = [entry.name for entry in pack.layers]
+    if layer not in layers:
+        raise UsageError(f"no layer '{layer}' in pack '{pack.name}'{did_you_mean(layer, layers)} "
+                         f"(layers: {', '.join(layers)})")
+
+
 def _on_device(point: np.ndarray, holder: np.ndarray) -> bool:
     return bool(abs(point[0] - holder[0]) <= DEVICE_REACH[0] and abs(point[1] - holder[1]) <= DEVICE_REACH[1])
 
@@ -73,6 +79,7 @@ def _on_device(point: np.ndarray, holder: np.ndarray) -> bool:
 def advance_to_layer(world: SimWorld, pack: Pack, layer: str) -> None:
     """Take the simulated drive apart (the reference runner on the model's ground-truth plan) up to
     the first part of ``layer``: how the benchmark and ``egrap scan`` reach a later layer."""
+    check_layer(pack, layer)
     scene = ground_truth_scene(world.model, pack, world.cell)
     plan = plan_scene(pack, scene, world.cell.bins)
     runner = PlanRunner(world, ActionFactory(pack, world.cell.bins), scene.instances)

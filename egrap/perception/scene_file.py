@@ -19,7 +19,8 @@ def scene_text(scene: Scene, pack: str, schema: str) -> str:
                            "footprint": {"extent": [round(p.footprint.bbox[2] - p.footprint.bbox[0], 4),
                                                     round(p.footprint.bbox[3] - p.footprint.bbox[1], 4)]},
                            "confidence": round(p.confidence, 3)} for p in scene.instances]}
-    return f"# yaml-language-server: $schema={schema}\n" + yaml.safe_dump(data, sort_keys=False)
+    return f"# yaml-language-server: $schema={schema}\n" + yaml.safe_dump(data, sort_keys=False, width=200,
+                                                                          default_flow_style=None)
 
 
 def write_scene(scene: Scene, pack: str, out: Path) -> None:

@@ -29,8 +29,8 @@ class TorchDetector(Detector):
             saved = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as exc:
             raise UsageError(f"{path}: not a weights file of 'egrap train-detector': {exc}") from None
-        if not isinstance(saved, dict) or saved.get("format") != "egrap-centernet-1" or saved.get("input") != INPUT:
-            raise UsageError(f"{path}: not a weights file of 'egrap train-detector' (format egrap-centernet-1, "
+        if not isinstance(saved, dict) or saved.get("format") != "egrap-centernet-2" or saved.get("input") != INPUT:
+            raise UsageError(f"{path}: not a weights file of 'egrap train-detector' (format egrap-centernet-2, "
                              f"input {INPUT})")
         if threads is not None:
             torch.set_num_threads(threads)

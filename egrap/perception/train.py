@@ -113,14 +113,14 @@ def _crops(rng: np.random.Generator, pick: np.ndarray, images: np.ndarray, heat:
     g, n = INPUT // STRIDE, crop // STRIDE
     xs, hs, rs, ms = [], [], [], []
     for k in pick:
-        cells = torch.nonzero(mask[k])
+        cells = torch.nonzero(mask[k, 0])
         iy, ix = cells[rng.integers(len(cells))].tolist() if len(cells) else (g // 2, g // 2)
         oy = int(np.clip(iy - rng.integers(0, n), 0, g - n))
         ox = int(np.clip(ix - rng.integers(0, n), 0, g - n))
         xs.append(images[k, oy * STRIDE:(oy + n) * STRIDE, ox * STRIDE:(ox + n) * STRIDE])
         hs.append(heat[k, :, oy:oy + n, ox:ox + n])
         rs.append(reg[k, :, oy:oy + n, ox:ox + n])
-        ms.append(mask[k, oy:oy + n, ox:ox + n])
+        ms.append(mask[k, :, oy:oy + n, ox:ox + n])
     return np.stack(xs), torch.stack(hs), torch.stack(rs), torch.stack(ms)
 
 
@@ -128,5 +128,5 @@ def save_weights(model: CenterNet, names: Sequence[str], width: int, out: Path) 
     out.parent.mkdir(parents=True, exist_ok=True)
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
     with atomic_path(out) as temporary:
-        torch.save({"format": "egrap-centernet-1", "names": list(names), "width": width, "input": INPUT,
+        torch.save({"format": "egrap-centernet-2", "names": list(names), "width": width, "input": INPUT,
                     "state": state}, temporary)

@@ -1,0 +1,59 @@
+"""Fine alignment on the micro-camera frame, against the sim's truth: a tool a few millimetres off a
+lid screw is brought within the capture tolerance; a view with no head in it gives no correction."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from egrap.perception.fine_align import align, correction
+from engine.cell import load_cell
+from sim.model import load_device_model
+from sim.world import SimWorld
+
+
+@pytest.fixture(scope="module")
+def world(hdd_pack):
+    with SimWorld(load_cell(), load_device_model("seagate", hdd_pack), seed=0) as w:
+        yield w
+
+
+def _head_top(world: SimWorld, screw: str) -> tuple[np.ndarray, float]:
+    centre = np.array(world.part_position(screw))
+    return centre, float(centre[2] + world.model.parts[screw].size[2] / 2)
+
+
+@pytest.mark.parametrize("screw, start", [("lid_screw_5", (0.0025, 0.0015)), ("lid_screw_6", (-0.002, 0.002)),
+                                          ("lid_screw_5", (-0.003, -0.001))])
+def test_alignment_brings_a_coarse_pose_within_capture(world: SimWorld, screw: str, start) -> None:
+    centre, top = _head_top(world, screw)
+    world.move_tool("tooling", (centre[0] + start[0], centre[1] + start[1], top + 0.02))
+
+    def frame_at():
+        return world.render("micro_camera"), np.array(world.tool_tip("tooling"))
+
+    def move(shift: np.ndarray) -> None:
+        tip = world.tool_tip("tooling")
+        world.move_tool("tooling", (tip[0] + shift[0], tip[1] + shift[1], tip[2]))
+
+    result = align(frame_at, move, top, tolerance=0.0003, tries=6)
+    assert result.aligned and result.iterations >= 2  # it had to move at least once
+    off = np.hypot(*(np.array(world.tool_tip("tooling"))[:2] - centre[:2]))  # the world's truth
+    assert off <= world.model.parts[screw].variant.capture_tolerance
+    assert off < 0.0003
+
+
+def test_the_measured_offset_matches_the_truth(world: SimWorld) -> None:
+    centre, top = _head_top(world, "lid_screw_5")
+    for dx, dy in ((0.0, 0.0), (0.0015, 0.0), (-0.0015, -0.001)):
+        world.move_tool("tooling", (centre[0] + dx, centre[1] + dy, top + 0.02))
+        tip = np.array(world.tool_tip("tooling"))
+        shift = correction(world.render("micro_camera"), tip, top)
+        assert shift is not None
+        assert np.hypot(*(shift - (centre[:2] - tip[:2]))) < 0.0002
+
+
+def test_no_head_in_view_gives_no_correction(world: SimWorld) -> None:
+    world.move_tool("tooling", (0.0, -0.09, 0.05))  # over the bench in front of the drive
+    assert correction(world.render("micro_camera"), np.array(world.tool_tip("tooling")), 0.0) is None
+    assert align(lambda: (world.render("micro_camera"), np.array(world.tool_tip("tooling"))),
+                 lambda shift: None, 0.0).aligned is False
