@@ -21,7 +21,6 @@ from sim.model import load_device_model
 from sim.world import SimSettings, SimWorld
 from tests.conftest import egrap
 
-
 # L2's small screws are the shipped detector's weak classes (docs/perception.md): a scan may miss
 # a few of them; L1 and L3 are perceived whole
 ALLOWED_MISSES = {"L1": 0, "L2": 3, "L3": 0}
