@@ -10,6 +10,7 @@ from pathlib import Path
 import typer
 
 from egrap.output_paths import check_outputs
+from egrap.perception_cli import register as register_perception
 from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
 from egrap.problem_report import render
 from egrap.schedule_report import schedule_as_dict, schedule_as_text
@@ -194,6 +195,9 @@ def locate_scene(pack: str, scene: str) -> Path:
     names = sorted({p.stem for p in folder.glob("*.yaml")} | {p.stem for p in folder.glob("*.json")})
     raise UsageError(f"no such scene file or pack scene '{scene}'{did_you_mean(scene, names)} "
                      f"(the pack's scenes: {', '.join(names) or 'none'})")
+
+
+register_perception(app)  # dataset, train-detector, eval-detector, scan (egrap/perception_cli.py)
 
 
 def _registry() -> ExecutorRegistry:
