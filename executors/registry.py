@@ -7,10 +7,11 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from importlib.metadata import EntryPoint, entry_points
+from importlib.metadata import EntryPoint
 
 from engine.errors import UsageError
 from engine.executor import Executor
+from engine.plugins import load_plugins
 from engine.suggest import did_you_mean
 from executors.kinematic import KinematicExecutor
 from executors.sim import SimExecutor
@@ -38,24 +39,5 @@ class ExecutorRegistry:
 
 
 def load_registry(plugins: Iterable[EntryPoint] | None = None) -> ExecutorRegistry:
-    registry = ExecutorRegistry(dict(BUILTIN), {name: "built-in" for name in BUILTIN})
-    found = entry_points(group=ENTRY_POINT_GROUP) if plugins is None else plugins
-    for plugin in found:
-        origin = f"plugin {plugin.value}"
-        if plugin.name in registry.executors:
-            registry.problems.append(f"executor '{plugin.name}' from {origin} is ignored: the name is "
-                                     f"already taken by {registry.origins[plugin.name]}")
-            continue
-        try:
-            loaded = plugin.load()
-        except Exception as exc:
-            registry.problems.append(f"executor '{plugin.name}' from {origin} failed to load: "
-                                     f"{type(exc).__name__}: {exc}")
-            continue
-        if not (isinstance(loaded, type) and issubclass(loaded, Executor)):
-            registry.problems.append(f"executor '{plugin.name}' from {origin} is not an Executor "
-                                     f"subclass (got {loaded!r})")
-            continue
-        registry.executors[plugin.name] = loaded
-        registry.origins[plugin.name] = origin
-    return registry
+    found = load_plugins("executor", Executor, "an Executor", BUILTIN, ENTRY_POINT_GROUP, plugins)
+    return ExecutorRegistry(found.found, found.origins, found.problems)

@@ -6,13 +6,14 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from importlib.metadata import EntryPoint, entry_points
+from importlib.metadata import EntryPoint
 
 from egrap.perception.onnx_detector import OnnxDetector
 from egrap.perception.oracle import OracleDetector
 from egrap.perception.torch_detector import TorchDetector
 from engine.errors import UsageError
 from engine.perception import Detector
+from engine.plugins import load_plugins
 from engine.suggest import did_you_mean
 
 ENTRY_POINT_GROUP = "egrap.detectors"
@@ -34,24 +35,5 @@ class DetectorRegistry:
 
 
 def load_detector_registry(plugins: Iterable[EntryPoint] | None = None) -> DetectorRegistry:
-    registry = DetectorRegistry(dict(BUILTIN), {name: "built-in" for name in BUILTIN})
-    found = entry_points(group=ENTRY_POINT_GROUP) if plugins is None else plugins
-    for plugin in found:
-        origin = f"plugin {plugin.value}"
-        if plugin.name in registry.detectors:
-            registry.problems.append(f"detector '{plugin.name}' from {origin} is ignored: the name is "
-                                     f"already taken by {registry.origins[plugin.name]}")
-            continue
-        try:
-            loaded = plugin.load()
-        except Exception as exc:
-            registry.problems.append(f"detector '{plugin.name}' from {origin} failed to load: "
-                                     f"{type(exc).__name__}: {exc}")
-            continue
-        if not (isinstance(loaded, type) and issubclass(loaded, Detector)):
-            registry.problems.append(f"detector '{plugin.name}' from {origin} is not a Detector "
-                                     f"subclass (got {loaded!r})")
-            continue
-        registry.detectors[plugin.name] = loaded
-        registry.origins[plugin.name] = origin
-    return registry
+    found = load_plugins("detector", Detector, "a Detector", BUILTIN, ENTRY_POINT_GROUP, plugins)
+    return DetectorRegistry(found.found, found.origins, found.problems)
