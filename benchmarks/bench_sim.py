@@ -25,6 +25,7 @@ from pathlib import Path
 
 import _shared  # noqa: F401  (puts the checkout on sys.path: runnable without an install)
 from engine.actions import ActionFactory
+from engine.atomic_file import write_bytes_atomic
 from engine.cell import load_cell
 from engine.pack_loader import load_pack
 from engine.planner import PlanStep, plan_scene
@@ -121,9 +122,7 @@ def write_images(folder: Path) -> list[Path]:
         ok, data = cv2.imencode(".png", image)
         if not ok:
             raise RuntimeError(f"could not encode {name}")
-        tmp = path.with_suffix(".png.tmp")
-        tmp.write_bytes(data.tobytes())
-        tmp.replace(path)
+        write_bytes_atomic(path, data.tobytes())
         written.append(path)
     return written
 

@@ -9,6 +9,9 @@ from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from typing import Generic, TypeVar, cast
 
+from engine.errors import UsageError
+from engine.suggest import did_you_mean
+
 T = TypeVar("T")
 
 
@@ -16,9 +19,17 @@ T = TypeVar("T")
 class Plugins(Generic[T]):
     """What was found: each name's class, where it came from, and every plugin that was refused."""
 
+    kind: str  # "executor", "detector": how messages name one
     found: dict[str, type[T]]
     origins: dict[str, str]
     problems: list[str]
+
+    def get(self, name: str) -> type[T]:
+        """The back-end called ``name``; a usage error names the ones there are."""
+        if name not in self.found:
+            raise UsageError(f"no {self.kind} '{name}'{did_you_mean(name, self.found)} "
+                             f"(available: {', '.join(sorted(self.found))})")
+        return self.found[name]
 
 
 def load_plugins(kind: str, base: type, base_name: str, builtin: Mapping[str, type[T]], group: str,
@@ -26,7 +37,7 @@ def load_plugins(kind: str, base: type, base_name: str, builtin: Mapping[str, ty
     """The built-ins, then each plugin of ``group`` (or the ``plugins`` given, for tests) that is a
     subclass of ``base`` (the protocol's abstract base, so typed plainly as a class); ``kind``
     (``executor``) and ``base_name`` (``an Executor``) word the problems."""
-    result = Plugins(dict(builtin), {name: "built-in" for name in builtin}, [])
+    result = Plugins(kind, dict(builtin), {name: "built-in" for name in builtin}, [])
     for plugin in entry_points(group=group) if plugins is None else plugins:
         origin = f"plugin {plugin.value}"
         if plugin.name in result.found:

@@ -6,13 +6,10 @@ Executor is reported in ``problems``; it is never dropped in silence.
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, field
 from importlib.metadata import EntryPoint
 
-from engine.errors import UsageError
 from engine.executor import Executor
-from engine.plugins import load_plugins
-from engine.suggest import did_you_mean
+from engine.plugins import Plugins, load_plugins
 from executors.kinematic import KinematicExecutor
 from executors.sim import SimExecutor
 from executors.xarm import XArmExecutor
@@ -21,23 +18,18 @@ ENTRY_POINT_GROUP = "egrap.executors"
 BUILTIN: dict[str, type[Executor]] = {"kinematic": KinematicExecutor, "sim": SimExecutor, "xarm": XArmExecutor}
 
 
-@dataclass
-class ExecutorRegistry:
-    executors: dict[str, type[Executor]] = field(default_factory=dict)
-    origins: dict[str, str] = field(default_factory=dict)
-    problems: list[str] = field(default_factory=list)
+class ExecutorRegistry(Plugins[Executor]):
+    """The executors by name (``get``), where each came from, and the plugins refused."""
 
-    def get(self, name: str) -> type[Executor]:
-        if name not in self.executors:
-            raise UsageError(f"no executor '{name}'{did_you_mean(name, self.executors)} "
-                             f"(available: {', '.join(sorted(self.executors))})")
-        return self.executors[name]
+    @property
+    def executors(self) -> dict[str, type[Executor]]:
+        return self.found
 
     def primitives(self) -> frozenset[str]:
         """Every primitive some registered executor can run."""
-        return frozenset().union(*(e.primitives for e in self.executors.values()))
+        return frozenset().union(*(e.primitives for e in self.found.values()))
 
 
 def load_registry(plugins: Iterable[EntryPoint] | None = None) -> ExecutorRegistry:
     found = load_plugins("executor", Executor, "an Executor", BUILTIN, ENTRY_POINT_GROUP, plugins)
-    return ExecutorRegistry(found.found, found.origins, found.problems)
+    return ExecutorRegistry(found.kind, found.found, found.origins, found.problems)

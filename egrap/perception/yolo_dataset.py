@@ -18,7 +18,7 @@ from egrap.perception.augment import augment
 from egrap.perception.letterbox import letterbox
 from egrap.perception.sim_views import View, teardown_views
 from egrap.perception.truth_boxes import truth_boxes
-from engine.atomic_file import write_text_atomic
+from engine.atomic_file import write_bytes_atomic, write_text_atomic
 from engine.cell import Cell
 from engine.errors import UsageError
 from engine.pack_model import Pack
@@ -69,7 +69,10 @@ class DatasetWriter:
         for copy in range(self.augmented + 1):
             image, ids = (canvas, seg) if copy == 0 else augment(canvas, seg, self.rng)
             name = f"{base}_{copy}"
-            cv2.imwrite(str(self.out / "images" / split / f"{name}.png"), image[:, :, ::-1])
+            ok, png = cv2.imencode(".png", image[:, :, ::-1])
+            if not ok:
+                raise RuntimeError(f"could not encode image {name}")
+            write_bytes_atomic(self.out / "images" / split / f"{name}.png", png.tobytes())
             boxes = truth_boxes(ids, view.label_of_body)
             write_text_atomic(self.out / "labels" / split / f"{name}.txt", label_lines(boxes, self.names))
         self.counts[split] += self.augmented + 1
