@@ -77,6 +77,7 @@ class SimSettings:
     min_light: float = 35.0              # mean grey level the recess detector needs at the image centre
     slip_jitter: float = 0.0015          # m: how far a slipped part lands from where it lay
     render_frames: bool = True           # render the frames the run takes (align, scan)
+    coarse_only: bool = False            # skip fine alignment: the bit seats at the coarse pose (ablation)
 
 
 @dataclass
@@ -534,7 +535,9 @@ class SimWorld:
 
     def _align(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
         """Fine alignment: per iteration a micro-camera frame; when the recess is found, correct by the
-        measured offset until it is within tolerance."""
+        measured offset until it is within tolerance. Coarse-only settings skip it (no frame, no time)."""
+        if self.settings.coarse_only:
+            return None
         tolerance = float(step.params.get("tolerance", 0.0003))
         camera = str(step.params.get("camera", ""))
         dwell = float(step.params.get("dwell", 0.0))

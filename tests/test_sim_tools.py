@@ -70,6 +70,19 @@ def test_fine_alignment_recovers_a_coarse_pose_outside_the_tolerance(hdd_pack, c
     assert event.success, event.detail
 
 
+def test_coarse_only_skips_alignment_and_cams_out_where_fine_alignment_engages(hdd_pack, cell, model, parts) -> None:
+    action = _action(hdd_pack, cell, "unscrew", parts["lid_screw_1"], shift=0.0012)
+    coarse = dataclasses.replace(EXACT, coarse_only=True)
+    with _world(cell, model, settings=coarse) as world:
+        event = world.run("tooling", action)
+    assert event.reason is FailureReason.FAILED_ENGAGEMENT and "cam-out" in event.detail
+    without_align = _action(hdd_pack, cell, "unscrew", parts["lid_screw_1"], without=("align",))
+    with _world(cell, model, settings=coarse) as world:
+        coarse_time = world.run("tooling", _action(hdd_pack, cell, "unscrew", parts["lid_screw_1"])).duration
+    with _world(cell, model) as world:
+        assert coarse_time == pytest.approx(world.run("tooling", without_align).duration, abs=1e-6)
+
+
 def test_rotation_time_follows_the_thread(hdd_pack, cell, model, parts) -> None:
     durations = {}
     for screw in ("lid_screw_1", "lid_screw_5"):  # t8_lid (4.5 mm) and t8_pivot (6 mm)

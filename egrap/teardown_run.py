@@ -1,0 +1,154 @@
+"""One teardown run into its run folder: the run's config, the executor and scanner it names, the
+loop with its journal, and the folder written at the end. ``egrap teardown`` and ``egrap bench``
+both run through here.
+
+A config is a plain dict (it is journaled as is, so ``--resume`` rebuilds the run from it): pack,
+cell, device, seed, executor, faults, gui, scanner, coarse_only.
+"""
+from __future__ import annotations
+
+import json
+import random
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from egrap.teardown_progress import Progress
+from egrap.teardown_report import layer_dot, summary, summary_table
+from engine.atomic_file import write_text_atomic
+from engine.cell import Cell, check_pack_against_cell, load_cell
+from engine.errors import EgrapError, UsageError
+from engine.executor import Executor
+from engine.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState
+from engine.loop import Listeners, TeardownResult, run_teardown
+from engine.pack_loader import load_pack
+from engine.pack_model import Pack
+from engine.scanner import RunListener, Scanner
+from engine.sides import sides_in_order
+from engine.suggest import did_you_mean
+from engine.timeline import save_timeline
+from executors.kinematic import KinematicExecutor
+from executors.kinematic.executor import KinematicSettings, parse_fault_rates
+from executors.kinematic.scanner import KinematicOracleScanner
+from executors.sim import SimExecutor
+from sim.faults import SimFaults
+from sim.ground_truth import ground_truth_scene
+from sim.model import available_models, load_device_model
+from sim.scanner import OracleScanner
+from sim.world import SimSettings
+
+EXECUTORS = ("sim", "kinematic")
+SCANNERS = ("oracle",)
+
+
+def new_config(pack: str, device: str | None, seed: int | None, cell: str, executor: str, faults: list[str],
+               gui: bool = False, scanner: str = "oracle", coarse_only: bool = False) -> dict[str, Any]:
+    """A checked config for a new run: a random seed and a device drawn by it where none is given."""
+    if executor not in EXECUTORS:
+        raise UsageError(f"no executor '{executor}' for a teardown{did_you_mean(executor, list(EXECUTORS))} "
+                         f"(executors: {', '.join(EXECUTORS)})")
+    if scanner not in SCANNERS:
+        raise UsageError(f"no scanner '{scanner}'{did_you_mean(scanner, list(SCANNERS))} (scanners: "
+                         f"{', '.join(SCANNERS)})")
+    if gui and executor != "sim":
+        raise UsageError("--gui opens the sim's window: it needs --executor sim")
+    if coarse_only and executor != "sim":
+        raise UsageError("--coarse-only skips the sim's fine alignment on the micro-camera: it needs --executor sim")
+    the_pack = load_pack(pack)
+    seed = random.SystemRandom().randrange(2**31) if seed is None else seed
+    models = available_models(the_pack)
+    if not models:
+        raise UsageError(f"pack '{the_pack.name}' has no device models to take apart in simulation")
+    if device is not None and device not in models:
+        raise UsageError(f"pack '{the_pack.name}' has no device model '{device}'{did_you_mean(device, list(models))} "
+                         f"(models: {', '.join(sorted(models))})")
+    device = device or random.Random(seed).choice(sorted(models))
+    SimFaults.parse(faults) if executor == "sim" else parse_fault_rates(faults)  # a bad fault is refused now
+    return {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
+            "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only}
+
+
+def default_run_folder(config: dict[str, Any]) -> Path:
+    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{config['device']}-s{config['seed']}"
+
+
+def build_executor(config: dict[str, Any], pack: Pack, cell: Cell) -> tuple[Executor, Scanner]:
+    """The executor and scanner a run's config names, set up with the device loaded."""
+    model = load_device_model(config["device"], pack)
+    if config["executor"] == "sim":
+        settings = SimSettings(coarse_only=bool(config.get("coarse_only", False)))
+        sim = SimExecutor(config["device"], seed=config["seed"], faults=SimFaults.parse(config["faults"]),
+                          gui=config["gui"], settings=settings)
+        sim.setup(cell)
+        sim.load_device(pack, ())  # the world is the whole model; the loop learns it by scanning
+        return sim, OracleScanner(lambda: sim.world, pack)
+    kinematic = KinematicExecutor(KinematicSettings(seed=config["seed"], faults=parse_fault_rates(config["faults"])))
+    kinematic.setup(cell)
+    kinematic.load_device(pack, ground_truth_scene(model, pack, cell).instances)  # the device's truth
+    return kinematic, KinematicOracleScanner(kinematic)
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """A finished run: the loop's result and the report's figures (``summary``)."""
+
+    result: TeardownResult
+    data: dict[str, Any]
+    folder: Path
+
+
+def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, state: JournalState | None = None,
+                  *extra: RunListener) -> RunRecord:
+    """Run the teardown ``config`` names (or resume the one ``state`` records) with its journal in
+    ``folder``; write the folder's report, timeline, Gantt chart, graphs and log at the end.
+    A KeyboardInterrupt stops the run with the record kept (journal ``end``: interrupted, the log)."""
+    the_pack, the_cell = load_pack(config["pack"]), load_cell(config["cell"])
+    misfits = check_pack_against_cell(the_pack, the_cell)
+    if misfits:
+        raise EgrapError(f"pack '{the_pack.name}' does not fit cell '{the_cell.name}':\n  "
+                         + "\n  ".join(m for _, m in misfits))
+    journal = Journal(folder / JOURNAL_NAME, progress.offset).open()
+    backend, scanner = build_executor(config, the_pack, the_cell)
+    try:
+        if state is None:
+            journal.write("run", version=JOURNAL_VERSION, config=config, side=sides_in_order(the_pack)[0])
+        journal.write("session", offset=progress.offset, resumed=state is not None,
+                      interrupted=sorted(state.in_flight.values()) if state else [])
+        try:
+            result = run_teardown(the_pack, the_cell, backend, scanner,
+                                  listener=Listeners(journal, progress, *extra), resume=state)
+        except KeyboardInterrupt:
+            journal.write("end", result={"result": "interrupted"})
+            write_text_atomic(folder / "teardown.log", "\n".join(progress.lines) + "\ninterrupted\n")
+            raise
+        struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
+        data = summary(the_pack, result, struck)
+        journal.write("end", result={k: data[k] for k in ("result", "makespan_s", "parts_removed")})
+    finally:
+        journal.close()
+        backend.shutdown()
+    _write_folder(folder, the_pack, the_cell, config, result, data, progress)
+    return RunRecord(result, data, folder)
+
+
+def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
+                  data: dict[str, Any], progress: Progress) -> None:
+    """report.json, timeline.json, gantt.png, graph_<layer>.dot and teardown.log, each written whole."""
+    kind = "simulated" if result.run.simulated else "measured"
+    report = {"simulated": result.run.simulated, "scanner": result.seen.source, "config": config, **data,
+              "removed": list(result.removed)}
+    write_text_atomic(folder / "report.json", json.dumps(report, indent=2))
+    save_timeline(folder / "timeline.json", result.intervals,
+                  {"pack": pack.name, "cell": cell.name, "scene": result.seen.source, "executor": config["executor"],
+                   "simulated": result.run.simulated, "complete": result.complete, "audit": result.audit.summary()})
+    from egrap.gantt import draw_gantt  # matplotlib loads only here
+
+    draw_gantt(result.intervals, list(cell.arms), folder / "gantt.png",
+               f"{pack.name}: teardown of {config['device']} (seed {config['seed']}), makespan "
+               f"{result.makespan / 60:.1f} min ({kind})")
+    removed = set(result.removed)
+    for layer in pack.layers:
+        write_text_atomic(folder / f"graph_{layer.name}.dot",
+                          layer_dot(pack, layer.name, result.seen.instances, result.run.edges, removed))
+    write_text_atomic(folder / "teardown.log", "\n".join(progress.lines) + "\n" + summary_table(data, True) + "\n")
