@@ -210,14 +210,15 @@ def test_a_controller_fault_mid_run_stops_both_arms(pack, cell, scene, fault, ar
 
 
 def test_the_vacuum_that_never_reaches_pressure_is_lost_suction_and_retried(pack, cell, scene) -> None:
-    executor, world = dry_run_executor(pack, scene, injections=[("manipulation", "no_vacuum", 0)] * 2)
+    tries = pack.templates["lift_cover"].retry.tries
+    executor, world = dry_run_executor(pack, scene, injections=[("manipulation", "no_vacuum", 0)] * tries)
     with executor:
         executor.setup(cell)
         executor.load_device(pack, scene.instances)
         run = Scheduler(pack, cell, executor).run(scene)
     lid = [i for i in run.intervals if i.action.startswith("lid/lift_cover")]
-    assert [i.outcome for i in lid] == ["lost_suction", "lost_suction"]
-    assert run.blocked == {"lid": "lift_cover failed: lost_suction on try 2 of 2"}
+    assert tries > 1 and [i.outcome for i in lid] == ["lost_suction"] * tries
+    assert run.blocked == {"lid": f"lift_cover failed: lost_suction on try {tries} of {tries}"}
     vacuum_offs = [c for c in world.calls if c.name == "set_vacuum_gripper" and c.args == (False,)]
     assert vacuum_offs  # a failed pick leaves the gripper off
     stop_index = max(i for i, c in enumerate(world.calls) if c.name == "set_state" and c.args == (4,))
@@ -349,7 +350,7 @@ def test_dry_run_prints_every_call_and_completes() -> None:
     (["manipulation:collision@5"], "C31 Collision Caused Abnormal Current"),
     (["tooling:joint_limit@3"], "C23 Joints Angle Exceed Limit"),
     (["tooling:lost_connection@3"], "not connected (the connection to the control box is lost)"),
-    (["manipulation:no_vacuum"] * 2, "lift_cover failed: lost_suction on try 2 of 2"),
+    (["manipulation:no_vacuum"] * 3, "lift_cover failed: lost_suction on try 3 of 3"),
     (["stuck:lid"], "lift_cover failed: resistance_stop")])
 def test_dry_run_with_a_fault_exits_1_with_the_reason(inject: list[str], reason: str) -> None:
     options = [arg for item in inject for arg in ("--inject", item)]

@@ -179,7 +179,7 @@ templates:
       - {primitive: approach, offset: [0, 0, 0.05], speed: 0.15}
       - {primitive: pick, offset: [0, 0, 0], vacuum: 40, dwell: 0.5}
       - {primitive: lift, height: 0.04, speed: 0.02, max_resistance: 15}
-    retry: {tries: 2, on: [lost_suction], offsets: [[0.01, 0, 0]]}
+    retry: {tries: 3, on: [lost_suction], offsets: [[0, 0, 0], [0.01, 0, 0]]}
   drop_cover:
     capability: vacuum
     steps:
@@ -192,7 +192,7 @@ templates:
       - {primitive: approach, offset: [0, 0, 0.05], speed: 0.15}
       - {primitive: pick, offset: [0, 0, 0], vacuum: 40, dwell: 0.5}
       - {primitive: lift, height: 0.05, speed: 0.02, max_resistance: 20}
-    retry: {tries: 2, on: [lost_suction, slip], offsets: [[0.005, 0, 0]]}
+    retry: {tries: 3, on: [lost_suction, slip], offsets: [[0, 0, 0], [0, 0, 0]]}
   drop_component:
     capability: vacuum
     steps:
@@ -218,3 +218,4 @@ templates:
       - {primitive: flip, axis: x, angle: 180, speed: 0.2}
       - {primitive: place, offset: [0, 0, 0], speed: 0.05}
       - {primitive: release, dwell: 0.5}
+    retry: {tries: 3, on: [lost_suction, slip], offsets: [[0, 0, 0], [0, 0, 0]]}
