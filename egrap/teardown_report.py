@@ -1,14 +1,16 @@
 """What a teardown leaves in its run folder besides the journal: the report, the per-layer part
-graphs (DOT) and the summary table. Every figure here is simulated when the executor is."""
+graphs (DOT; the PNGs are drawn by egrap.graph_png), the parts seen as each layer began
+(``LayerStarts``) and the summary table. Every figure here is simulated when the executor is."""
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from engine.loop import TeardownResult
 from engine.pack_model import Pack
 from engine.part_graph import Edge
 from engine.roles import Role
+from engine.scanner import RunListener
 from engine.scene import PartInstance
 from engine.timeline import Interval
 
@@ -54,10 +56,14 @@ def summary(pack: Pack, result: TeardownResult, struck: Iterable[tuple[str, str]
 
 
 def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
+    """The table printed at the end of a run: time per layer, makespan, screws cleared, failed
+    actions, retries (tries the retry policy made again), recoveries (failures a re-scan
+    explained), re-opened parts (reported done, still seen), the audit and the result."""
     kind = "simulated" if simulated else "measured"
     rows = [(f"layer {name}", f"{seconds / 60:.1f} min") for name, seconds in data["layers_s"].items()]
     rows += [("makespan", f"{data['makespan_s'] / 60:.1f} min"), ("screws cleared", data["screws_cleared"]),
-             ("retries", str(data["retries"])), ("recoveries", str(len(data["recoveries"]) + len(data["reopened"]))),
+             ("failed actions", str(data["failed_actions"])), ("retries", str(data["retries"])),
+             ("recoveries", str(len(data["recoveries"]))), ("re-opened", str(len(data["reopened"]))),
              ("audit", data["audit"]), ("result", data["result"])]
     width = max(len(k) for k, _ in rows)
     lines = [f"teardown summary ({kind})", "-" * (width + 30)]
@@ -80,3 +86,31 @@ def layer_dot(pack: Pack, layer: str, parts: Iterable[PartInstance], edges: Iter
             lines.append(f'  "{edge.source}" -> "{edge.target}" [label="{", ".join(edge.rules)}", fontsize=8];')
     lines.append("}")
     return "\n".join(lines) + "\n"
+
+
+class LayerStarts(RunListener):
+    """For each layer that begins in this session (its first part seen), the parts seen by that
+    moment and those removed by then. Layers begun in an earlier session are left out."""
+
+    def __init__(self, pack: Pack, seen_before: Sequence[PartInstance] = (), removed_before: Iterable[str] = ()):
+        self.pack = pack
+        self.known = {p.id: p for p in seen_before}
+        self.removed_ids = set(removed_before)
+        self.begun = {pack.labels[p.label].layer for p in seen_before}
+        self.starts: dict[str, tuple[tuple[PartInstance, ...], frozenset[str]]] = {}
+
+    def seen(self, parts: Sequence[PartInstance], at: float) -> None:
+        self.known.update((p.id, p) for p in parts)
+        for layer in dict.fromkeys(self.pack.labels[p.label].layer for p in parts):
+            if layer not in self.begun:
+                self.begun.add(layer)
+                self.starts[layer] = (tuple(self.known.values()), frozenset(self.removed_ids))
+
+    def removed(self, part_id: str, at: float) -> None:
+        self.removed_ids.add(part_id)
+
+    def reopened(self, part_id: str, why: str, at: float) -> None:
+        self.removed_ids.discard(part_id)
+
+    def vanished(self, part_id: str, at: float) -> None:
+        self.known.pop(part_id, None)

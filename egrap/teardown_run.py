@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from egrap.teardown_progress import Progress
-from egrap.teardown_report import layer_dot, summary, summary_table
+from egrap.teardown_report import LayerStarts, layer_dot, summary, summary_table
 from engine.atomic_file import write_text_atomic
 from engine.cell import Cell, check_pack_against_cell, load_cell
 from engine.errors import EgrapError, UsageError
@@ -110,6 +110,7 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
                          + "\n  ".join(m for _, m in misfits))
     journal = Journal(folder / JOURNAL_NAME, progress.offset).open()
     backend, scanner = build_executor(config, the_pack, the_cell)
+    starts = LayerStarts(the_pack, list(state.seen.values()) if state else (), state.removed if state else ())
     try:
         if state is None:
             journal.write("run", version=JOURNAL_VERSION, config=config, side=sides_in_order(the_pack)[0])
@@ -117,38 +118,55 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
                       interrupted=sorted(state.in_flight.values()) if state else [])
         try:
             result = run_teardown(the_pack, the_cell, backend, scanner,
-                                  listener=Listeners(journal, progress, *extra), resume=state)
+                                  listener=Listeners(journal, progress, starts, *extra), resume=state)
+            struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
+            data = summary(the_pack, result, struck)
         except KeyboardInterrupt:
-            journal.write("end", result={"result": "interrupted"})
-            write_text_atomic(folder / "teardown.log", "\n".join(progress.lines) + "\ninterrupted\n")
+            _keep_interrupted(folder, journal, progress, backend)
             raise
-        struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
-        data = summary(the_pack, result, struck)
         journal.write("end", result={k: data[k] for k in ("result", "makespan_s", "parts_removed")})
     finally:
         journal.close()
         backend.shutdown()
-    _write_folder(folder, the_pack, the_cell, config, result, data, progress)
+    _write_folder(folder, the_pack, the_cell, config, result, data, progress, starts)
     return RunRecord(result, data, folder)
 
 
+def _keep_interrupted(folder: Path, journal: Journal, progress: Progress, backend: Executor) -> None:
+    """After Ctrl-C: the journal's ``end`` record (interrupted, and why the arms stopped) and the log."""
+    journal.write("end", result={"result": "interrupted", "arms_stopped": backend.stop_reason})
+    write_text_atomic(folder / "teardown.log", "\n".join(progress.lines) + "\ninterrupted\n")
+
+
 def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
-                  data: dict[str, Any], progress: Progress) -> None:
-    """report.json, timeline.json, gantt.png, graph_<layer>.dot and teardown.log, each written whole."""
-    kind = "simulated" if result.run.simulated else "measured"
-    report = {"simulated": result.run.simulated, "scanner": result.seen.source, "config": config, **data,
+                  data: dict[str, Any], progress: Progress, starts: LayerStarts) -> None:
+    """report.json, timeline.json, gantt.png, graph_<layer>.dot and .png (and _start.png for a layer
+    begun in this session) and teardown.log, each written whole."""
+    simulated = result.run.simulated
+    kind = "simulated" if simulated else "measured"
+    report = {"simulated": simulated, "scanner": result.seen.source, "config": config, **data,
               "removed": list(result.removed)}
     write_text_atomic(folder / "report.json", json.dumps(report, indent=2))
     save_timeline(folder / "timeline.json", result.intervals,
                   {"pack": pack.name, "cell": cell.name, "scene": result.seen.source, "executor": config["executor"],
-                   "simulated": result.run.simulated, "complete": result.complete, "audit": result.audit.summary()})
+                   "simulated": simulated, "complete": result.complete, "audit": result.audit.summary()})
     from egrap.gantt import draw_gantt  # matplotlib loads only here
+    from egrap.graph_png import draw_layer_graph, layer_graph
 
+    run_name = f"{config['device']} (seed {config['seed']})"
     draw_gantt(result.intervals, list(cell.arms), folder / "gantt.png",
-               f"{pack.name}: teardown of {config['device']} (seed {config['seed']}), makespan "
-               f"{result.makespan / 60:.1f} min ({kind})")
+               f"{pack.name}: teardown of {run_name}, makespan {result.makespan / 60:.1f} min ({kind})")
     removed = set(result.removed)
+    edges = result.run.edges
     for layer in pack.layers:
-        write_text_atomic(folder / f"graph_{layer.name}.dot",
-                          layer_dot(pack, layer.name, result.seen.instances, result.run.edges, removed))
-    write_text_atomic(folder / "teardown.log", "\n".join(progress.lines) + "\n" + summary_table(data, True) + "\n")
+        name = layer.name
+        write_text_atomic(folder / f"graph_{name}.dot",
+                          layer_dot(pack, name, result.seen.instances, edges, removed))
+        draw_layer_graph(layer_graph(pack, name, result.seen.instances, edges, removed), folder / f"graph_{name}.png",
+                         f"{pack.name}: layer {name} of {run_name} at the end ({kind})")
+        if name in starts.starts:
+            parts, removed_then = starts.starts[name]
+            draw_layer_graph(layer_graph(pack, name, parts, edges, set(removed_then)),
+                             folder / f"graph_{name}_start.png",
+                             f"{pack.name}: layer {name} of {run_name} as it began ({kind})")
+    write_text_atomic(folder / "teardown.log", "\n".join(progress.lines) + "\n" + summary_table(data, simulated) + "\n")
