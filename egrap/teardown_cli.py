@@ -2,17 +2,21 @@
 
 By default the sim executor, headless, the oracle scanner (simulated ground truth; the learned
 detector plugs in as another Scanner), a random device family of the pack and a random seed, both
-printed so the run can be repeated. A line per finished action goes to stderr as it runs. The run
-folder holds the journal (appended and fsync'd line by line), and, written whole at the end,
-report.json, timeline.json, gantt.png, one DOT graph per layer and teardown.log.
-``--resume RUN_DIR`` continues a run that was killed, from its journal.
+printed so the run can be repeated. On a terminal a live display (rich) shows the run; otherwise
+(a pipe, CI, ``--no-live``) a line per finished action goes to stderr. The run folder holds the
+journal (appended and fsync'd line by line), and, written whole at the end, report.json,
+timeline.json, gantt.png, the part graph per layer (DOT and PNG) and teardown.log.
+``--resume RUN_DIR`` continues a run that was killed or interrupted, from its journal.
 """
 from __future__ import annotations
 
+import sys
+from contextlib import nullcontext
 from pathlib import Path
 
 import typer
 
+from egrap.live_display import display_for
 from egrap.teardown_progress import Progress
 from egrap.teardown_report import summary_table
 from egrap.teardown_run import EXECUTORS, default_run_folder, new_config, run_in_folder
@@ -39,6 +43,8 @@ def teardown(
     run_dir: Path | None = typer.Option(None, "--run-dir", help="Run folder to create (default: "
                                                                 "runs/<time>-<device>-s<seed>)."),
     resume: Path | None = typer.Option(None, "--resume", help="Continue the killed run in this run folder."),
+    live: bool | None = typer.Option(None, "--live/--no-live", help="The live display on stderr (default: when "
+                                                                    "stderr is a terminal; else a line per action)."),
 ) -> None:
     """Take a device apart in the closed loop: scan, plan, run both arms, re-scan, until it is empty."""
     if resume is not None:
@@ -57,9 +63,11 @@ def teardown(
                f"executor {config['executor']}, scanner {config['scanner']}"
                f"{', coarse only' if config.get('coarse_only') else ''} (simulated)"
                f"{', resuming ' + str(run_folder) if state else ''}", err=True)
-    progress = Progress(state.offset if state else 0.0)
+    display = display_for(config, state) if (sys.stderr.isatty() if live is None else live) else None
+    progress = Progress(state.offset if state else 0.0, echo=display.line if display else None)
     try:
-        record = run_in_folder(config, run_folder, progress, state)
+        with display or nullcontext():
+            record = run_in_folder(config, run_folder, progress, state, *([display] if display else []))
     except KeyboardInterrupt:
         typer.echo(f"interrupted: both arms stopped; the record is in {run_folder} "
                    f"(egrap teardown --resume {run_folder})", err=True)

@@ -111,6 +111,7 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     journal = Journal(folder / JOURNAL_NAME, progress.offset).open()
     backend, scanner = build_executor(config, the_pack, the_cell)
     starts = LayerStarts(the_pack, list(state.seen.values()) if state else (), state.removed if state else ())
+    earlier = _earlier_log(folder, state)
     try:
         if state is None:
             journal.write("run", version=JOURNAL_VERSION, config=config, side=sides_in_order(the_pack)[0])
@@ -122,24 +123,41 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
             struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
             data = summary(the_pack, result, struck)
         except KeyboardInterrupt:
-            _keep_interrupted(folder, journal, progress, backend)
+            _keep_interrupted(folder, journal, earlier, progress, backend)
             raise
         journal.write("end", result={k: data[k] for k in ("result", "makespan_s", "parts_removed")})
     finally:
         journal.close()
         backend.shutdown()
-    _write_folder(folder, the_pack, the_cell, config, result, data, progress, starts)
+    _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress, starts)
     return RunRecord(result, data, folder)
 
 
-def _keep_interrupted(folder: Path, journal: Journal, progress: Progress, backend: Executor) -> None:
+LOG_NAME = "teardown.log"
+
+
+def _earlier_log(folder: Path, state: JournalState | None) -> str:
+    """What the log of a resumed run starts with: the earlier sessions' log (none after a SIGKILL)
+    and a line saying where this session takes up; nothing for a new run."""
+    if state is None:
+        return ""
+    log = folder / LOG_NAME
+    before = log.read_text(encoding="utf-8") if log.is_file() else ""
+    return f"{before}resumed at {state.offset:.1f} s sim\n"
+
+
+def _write_log(folder: Path, earlier: str, progress: Progress, ending: str) -> None:
+    write_text_atomic(folder / LOG_NAME, earlier + "".join(f"{line}\n" for line in progress.lines) + ending + "\n")
+
+
+def _keep_interrupted(folder: Path, journal: Journal, earlier: str, progress: Progress, backend: Executor) -> None:
     """After Ctrl-C: the journal's ``end`` record (interrupted, and why the arms stopped) and the log."""
     journal.write("end", result={"result": "interrupted", "arms_stopped": backend.stop_reason})
-    write_text_atomic(folder / "teardown.log", "\n".join(progress.lines) + "\ninterrupted\n")
+    _write_log(folder, earlier, progress, "interrupted")
 
 
 def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
-                  data: dict[str, Any], progress: Progress, starts: LayerStarts) -> None:
+                  data: dict[str, Any], earlier: str, progress: Progress, starts: LayerStarts) -> None:
     """report.json, timeline.json, gantt.png, graph_<layer>.dot and .png (and _start.png for a layer
     begun in this session) and teardown.log, each written whole."""
     simulated = result.run.simulated
@@ -169,4 +187,4 @@ def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], 
             draw_layer_graph(layer_graph(pack, name, parts, edges, set(removed_then)),
                              folder / f"graph_{name}_start.png",
                              f"{pack.name}: layer {name} of {run_name} as it began ({kind})")
-    write_text_atomic(folder / "teardown.log", "\n".join(progress.lines) + "\n" + summary_table(data, simulated) + "\n")
+    _write_log(folder, earlier, progress, summary_table(data, simulated))

@@ -117,7 +117,8 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
 
     ``resume`` is an earlier, killed run's journal: the executor rebuilds the device to it when it
     can (``Rebuilds``), the run goes on from its side and its completed removals, and the re-scan
-    reconciles the record with what is seen. Ctrl-C stops every arm and re-raises."""
+    reconciles the record with what is seen. Ctrl-C stops every arm, tells ``listener`` how each
+    action in flight ended (stopped), and re-raises."""
     if executor.device is None:
         raise EgrapError(f"executor '{executor.name}' has no device: load_device before the loop")
     state = resume or JournalState()
@@ -128,6 +129,7 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
         run = scheduler.run_perceived(scanner, listener=listener, resume=state.resumed())
     except KeyboardInterrupt:
         executor.stop_all("interrupted (Ctrl-C)")
+        _report_stopped(executor, scheduler.in_flight, listener)
         raise
     stopped: str | None = None
     parked: tuple[str, ...] = ()
@@ -143,3 +145,11 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
     removed = tuple(dict.fromkeys((*state.removed, *run.removed)))
     audit = audit_run(pack, scene, cell, intervals)
     return TeardownResult(run, intervals, removed, scene, audit, stopped, parked)
+
+
+def _report_stopped(executor: Executor, in_flight: dict[str, Action], listener: RunListener | None) -> None:
+    """The outcomes of the actions ``stop_all`` ended, told to ``listener`` (the journal keeps them)."""
+    while (outcome := executor.wait_next(0.0)) is not None:
+        action = in_flight.pop(outcome.arm, None)
+        if action is not None and listener is not None:
+            listener.finished(action, outcome)
