@@ -135,13 +135,13 @@ class LiveDisplay(RunListener):
         self._changed(at)
 
 
-def display_for(config: dict[str, Any], state: JournalState | None) -> LiveDisplay:
-    """The live display, on stderr, of the run ``config`` names (every teardown executor is a
-    simulation), carrying on from a resumed run's ``state``."""
+def display_for(config: dict[str, Any], state: JournalState | None, console: Console | None = None) -> LiveDisplay:
+    """The live display of the run ``config`` names (every teardown executor is a simulation), on
+    ``console`` (default: stderr), carrying on from a resumed run's ``state``."""
     pack, cell = load_pack(config["pack"]), load_cell(config["cell"])
     title = f"egrap teardown: {pack.name}, {config['device']}, seed {config['seed']}, executor {config['executor']}"
     side = (state.side if state else None) or sides_in_order(pack)[0]
     if state is None:
-        return LiveDisplay(pack, list(cell.arms), title, side=side, simulated=True)
+        return LiveDisplay(pack, list(cell.arms), title, side=side, simulated=True, console=console)
     return LiveDisplay(pack, list(cell.arms), title, offset=state.offset, side=side, seen_before=state.seen,
-                       removed_before=state.removed, simulated=True)
+                       removed_before=state.removed, simulated=True, console=console)
