@@ -1,7 +1,9 @@
-"""Ctrl-C at any moment: exit 130, "interrupted" on stderr, no traceback and no torn output file."""
+"""Ctrl-C at any moment: exit 130, "interrupted" on stderr, no traceback and no torn output file;
+a teardown stops both arms and keeps its record, and resumes from it."""
 from __future__ import annotations
 
 import importlib
+import json
 import os
 import signal
 import subprocess
@@ -9,12 +11,14 @@ import sys
 import threading
 import time
 import tomllib
+from collections import Counter
 from pathlib import Path
 
 import pytest
 import typer
 
 from egrap.cli import app
+from engine.journal import JOURNAL_NAME, read_journal
 from tests.conftest import REPO, egrap
 
 TIMELINE_BEFORE = '{"an": "earlier run"}'
@@ -143,3 +147,54 @@ def test_the_console_script_exits_with_the_code_of_main(monkeypatch: pytest.Monk
         getattr(importlib.import_module(module), function)()
     assert exit_.value.code == 2
     assert capsys.readouterr().err.startswith("error: no such path or pack 'hdd_35'")
+
+
+# -- `egrap teardown` ------------------------------------------------------------------------------
+
+def test_sigint_to_a_running_teardown_stops_both_arms_keeps_the_record_and_resumes(tmp_path: Path) -> None:
+    folder = tmp_path / "run"
+    child = subprocess.Popen([*_console_script(), "teardown", "--device", "seagate", "--seed", "2",
+                              "--run-dir", str(folder)], cwd=tmp_path, text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert child.stdout is not None and child.stderr is not None
+    seen: list[str] = []
+    try:
+        for line in child.stderr:  # a line per finished action: wait for the second screw's drop
+            seen.append(line)
+            if sum("/drop_screw" in s and s.rstrip().endswith(" ok") for s in seen) == 2:
+                break
+        time.sleep(0.2)  # into the next unscrew (about a second of wall time)
+        child.send_signal(signal.SIGINT)
+        stderr = "".join(seen) + child.stderr.read()
+        stdout = child.stdout.read()
+        assert child.wait(60) == 130, stderr[-3000:]
+    finally:
+        child.kill()
+    assert "Traceback" not in stderr and stdout == ""
+    assert stderr.endswith(f"interrupted: both arms stopped; the record is in {folder} "
+                           f"(egrap teardown --resume {folder})\ninterrupted\n")
+    records = [json.loads(line) for line in (folder / JOURNAL_NAME).read_text().splitlines()]
+    assert records[-1] == {"kind": "end", "result": {"result": "interrupted", "arms_stopped": "interrupted (Ctrl-C)"}}
+    running: dict[str, str] = {}
+    stopped = []
+    for record in records:  # every action sent to an arm ended, the one running then as stopped
+        if record["kind"] == "intent":
+            running[record["arm"]] = record["action"]
+        elif record["kind"] == "outcome":
+            assert running.pop(record["arm"]) == record["action"]
+            stopped += [record["action"]] if record["reason"] == "stopped" else []
+    assert running == {} and len(stopped) == 1 and stopped[0].endswith("/unscrew")
+    log = (folder / "teardown.log").read_text()
+    assert log.endswith("interrupted\n") and f"{stopped[0]:<40} FAILED stopped" in log
+    before = read_journal(folder / JOURNAL_NAME)
+
+    assert egrap("teardown", "--resume", str(folder)).returncode == 0
+    after = read_journal(folder / JOURNAL_NAME)
+    assert after.ended is not None and after.ended["result"] == "complete" and after.sessions == 2
+    removals = Counter(r["part"] for r in map(json.loads, (folder / JOURNAL_NAME).read_text().splitlines())
+                       if r["kind"] == "removed")
+    assert max(removals.values()) == 1 and set(before.removed) <= set(removals)
+    report = json.loads((folder / "report.json").read_text())
+    assert report["result"] == "complete" and report["parts_removed"] == report["parts_seen"]
+    assert (folder / "teardown.log").read_text().startswith(log + f"resumed at {before.offset:.1f} s sim\n")
