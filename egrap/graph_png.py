@@ -66,7 +66,8 @@ def draw_layer_graph(graph: nx.DiGraph, path: Path, title: str) -> None:
     tallest = max((len(nodes) for nodes in by_rank.values()), default=1)
     position = {node: (r * RANK_GAP, (len(nodes) - 1) / 2 * ROW_GAP - i * ROW_GAP)
                 for r, nodes in by_rank.items() for i, node in enumerate(nodes)}
-    fig, ax = plt.subplots(figsize=(max(6.0, 2.6 * len(by_rank) + 1.5), max(3.0, 0.55 * tallest + 1.6)))
+    height = max(3.0, 0.55 * tallest + 1.6)
+    fig, ax = plt.subplots(figsize=(max(6.0, 2.6 * len(by_rank) + 1.5), height))
     try:
         nx.draw_networkx_edges(graph, position, ax=ax, arrows=True, arrowstyle="-|>", arrowsize=10,
                                edge_color="#7f8c8d", width=0.8, node_size=1800, node_shape="s")
@@ -90,9 +91,8 @@ def draw_layer_graph(graph: nx.DiGraph, path: Path, title: str) -> None:
         legend = [Patch(fc=fill, ec=outline, ls=line, label=label)
                   for kind, (fill, outline, line, _, label) in NODE_STYLES.items() if kind in kinds.values()]
         if legend:
-            ax.legend(handles=legend, loc="lower center", bbox_to_anchor=(0.5, -0.12), ncol=len(legend),
-                      frameon=False, fontsize=8)
-        fig.tight_layout()
+            fig.legend(handles=legend, loc="lower center", ncol=len(legend), frameon=False, fontsize=8)
+        fig.subplots_adjust(left=0.02, right=0.98, top=1 - 0.5 / height, bottom=0.45 / height)  # no second draw
         png = BytesIO()
         fig.savefig(png, dpi=110, format="png")
     finally:

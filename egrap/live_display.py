@@ -4,7 +4,7 @@ sim time and the latest progress lines. A RunListener that only shows: the journ
 are written by others, the same with or without it."""
 from __future__ import annotations
 
-import time
+import threading
 from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -28,7 +28,7 @@ from engine.scene import PartInstance
 from engine.sides import sides_in_order
 
 RECENT_LINES = 8
-REFRESH_EVERY_S = 0.05  # wall seconds between redraws at most (the last state is drawn on exit)
+REFRESH_PER_S = 4  # redraws a wall second (and the last state on exit)
 
 
 @dataclass
@@ -40,8 +40,9 @@ class _Arm:
 
 
 class LiveDisplay(RunListener):
-    """Redrawn on every event, at most every ``REFRESH_EVERY_S`` wall seconds; use as a context
-    (``with display:``) around the run, and pass ``line`` as the progress lines' echo."""
+    """Redrawn ``REFRESH_PER_S`` times a wall second by rich's refresh thread (the run's events
+    and the drawing take turns on a lock); use as a context (``with display:``) around the run,
+    and pass ``line`` as the progress lines' echo."""
 
     def __init__(self, pack: Pack, arms: Iterable[str], title: str, *, offset: float = 0.0, side: str = "",
                  seen_before: Iterable[str] = (), removed_before: Iterable[str] = (), simulated: bool,
@@ -56,23 +57,25 @@ class LiveDisplay(RunListener):
         self.now = offset
         self.lines: deque[str] = deque(maxlen=recent)
         self.console = console or Console(stderr=True)
-        self._live = Live(get_renderable=self.render, console=self.console, auto_refresh=False,
+        self._lock = threading.Lock()
+        self._live = Live(get_renderable=self.render, console=self.console, refresh_per_second=REFRESH_PER_S,
                           redirect_stdout=False, redirect_stderr=True)
-        self._drawn = 0.0
 
     # -- the display -----------------------------------------------------------------------------
     def render(self) -> Group:
         """What the display shows now."""
-        head = Text(f"{self.title} ({self.kind})", style="bold")
-        state = Text(f"layer {self.layer or '-'}   side {self.side or '-'} up   parts left {len(self.left)} "
-                     f"of {len(self.seen_ids)} seen   {self.now:.1f} s sim elapsed")
-        arms = Table(box=None, pad_edge=False, header_style="bold")
-        for column in ("arm", "now", "layer", "since (s sim)", "last"):
-            arms.add_column(column)
-        for name, arm in self.arms.items():
-            arms.add_row(name, arm.action or "idle", arm.layer, f"{arm.since:.1f}" if arm.action else "", arm.last)
-        recent = Panel(Text("\n".join(self.lines), no_wrap=True, overflow="ellipsis"), title="recent",
-                       title_align="left", border_style="dim")
+        with self._lock:
+            head = Text(f"{self.title} ({self.kind})", style="bold")
+            state = Text(f"layer {self.layer or '-'}   side {self.side or '-'} up   parts left {len(self.left)} "
+                         f"of {len(self.seen_ids)} seen   {self.now:.1f} s sim elapsed")
+            arms = Table(box=None, pad_edge=False, header_style="bold")
+            for column in ("arm", "now", "layer", "since (s sim)", "last"):
+                arms.add_column(column)
+            for name, arm in self.arms.items():
+                arms.add_row(name, arm.action or "idle", arm.layer, f"{arm.since:.1f}" if arm.action else "",
+                             arm.last)
+            recent = Panel(Text("\n".join(self.lines), no_wrap=True, overflow="ellipsis"), title="recent",
+                           title_align="left", border_style="dim")
         return Group(head, state, arms, recent)
 
     def __enter__(self) -> LiveDisplay:
@@ -83,56 +86,57 @@ class LiveDisplay(RunListener):
                  trace: TracebackType | None) -> None:
         self._live.stop()  # draws the last state
 
-    def _changed(self, at: float | None = None) -> None:
-        if at is not None:
-            self.now = max(self.now, at + self.offset)
-        if time.monotonic() - self._drawn >= REFRESH_EVERY_S:
-            self._drawn = time.monotonic()
-            self._live.refresh()
+    def _at(self, at: float) -> None:
+        self.now = max(self.now, at + self.offset)
 
     def line(self, text: str) -> None:
         """A progress line, shown among the recent ones."""
-        self.lines.append(text)
-        self._changed()
+        with self._lock:
+            self.lines.append(text)
 
     # -- RunListener -----------------------------------------------------------------------------
     def started(self, arm: str, action: Action, at: float) -> None:
         label = self.pack.labels.get(action.label or "")
         layer = label.layer if label is not None else "turning over" if action.turn is not None else ""
-        self.layer = layer or self.layer
-        self.arms.setdefault(arm, _Arm())
-        self.arms[arm].action, self.arms[arm].layer, self.arms[arm].since = action.id, layer, at + self.offset
-        self._changed(at)
+        with self._lock:
+            self.layer = layer or self.layer
+            self.arms[arm] = _Arm(action.id, layer, at + self.offset, self.arms.get(arm, _Arm()).last)
+            self._at(at)
 
     def finished(self, action: Action, outcome: Outcome) -> None:
-        arm = self.arms.setdefault(outcome.arm, _Arm())
-        arm.action, arm.layer = "", ""
-        arm.last = f"{action.id} ok" if outcome.success else f"{action.id} FAILED {outcome.reason.value}"  # type: ignore[union-attr]
-        self._changed(outcome.finished_at)
+        last = f"{action.id} ok" if outcome.success else f"{action.id} FAILED {outcome.reason.value}"  # type: ignore[union-attr]
+        with self._lock:
+            self.arms[outcome.arm] = _Arm(last=last)
+            self._at(outcome.finished_at)
 
     def removed(self, part_id: str, at: float) -> None:
-        self.removed_ids.add(part_id)
-        self.left.discard(part_id)
-        self._changed(at)
+        with self._lock:
+            self.removed_ids.add(part_id)
+            self.left.discard(part_id)
+            self._at(at)
 
     def turned(self, side: str, at: float) -> None:
-        self.side = side
-        self._changed(at)
+        with self._lock:
+            self.side = side
+            self._at(at)
 
     def seen(self, parts: Sequence[PartInstance], at: float) -> None:
-        self.seen_ids.update(p.id for p in parts)
-        self.left.update(p.id for p in parts if p.id not in self.removed_ids)
-        self._changed(at)
+        with self._lock:
+            self.seen_ids.update(p.id for p in parts)
+            self.left.update(p.id for p in parts if p.id not in self.removed_ids)
+            self._at(at)
 
     def reopened(self, part_id: str, why: str, at: float) -> None:
-        self.removed_ids.discard(part_id)
-        self.left.add(part_id)
-        self._changed(at)
+        with self._lock:
+            self.removed_ids.discard(part_id)
+            self.left.add(part_id)
+            self._at(at)
 
     def vanished(self, part_id: str, at: float) -> None:
-        self.seen_ids.discard(part_id)
-        self.left.discard(part_id)
-        self._changed(at)
+        with self._lock:
+            self.seen_ids.discard(part_id)
+            self.left.discard(part_id)
+            self._at(at)
 
 
 def display_for(config: dict[str, Any], state: JournalState | None, console: Console | None = None) -> LiveDisplay:
