@@ -12,7 +12,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import networkx as nx
-from matplotlib.patches import Patch
+from matplotlib.patches import FancyArrowPatch, Patch
 
 from engine.atomic_file import write_bytes_atomic
 from engine.pack_model import Pack
@@ -29,8 +29,9 @@ RANK_GAP, ROW_GAP = 3.2, 1.0  # layout units between precedence ranks and betwee
 def layer_graph(pack: Pack, layer: str, parts: Iterable[PartInstance], edges: Iterable[Edge],
                 removed: set[str]) -> nx.DiGraph:
     """The layer's parts among ``parts`` (``removed``, ``label``, ``outside=False``), the parts of
-    other layers with an edge into it (``outside=True``), and the edges among them (``rules``):
-    what the PNG draws. An edge from or to a part not among ``parts`` is left out."""
+    other layers with an edge into it (``outside=True``, the label naming their layer), and the
+    edges among them (``rules``): what the PNG draws. An edge from or to a part not among
+    ``parts`` is left out."""
     known = {p.id: p for p in parts}
     graph = nx.DiGraph()
     for part in sorted(known.values(), key=lambda p: p.id):
@@ -41,8 +42,9 @@ def layer_graph(pack: Pack, layer: str, parts: Iterable[PartInstance], edges: It
         if edge.target not in mine or edge.source not in known:
             continue
         if edge.source not in graph:
-            graph.add_node(edge.source, label=known[edge.source].label, removed=edge.source in removed,
-                           outside=True)
+            source = known[edge.source].label
+            graph.add_node(edge.source, label=f"{source} ({pack.labels[source].layer})",
+                           removed=edge.source in removed, outside=True)
         graph.add_edge(edge.source, edge.target, rules=", ".join(edge.rules))
     return graph
 
@@ -69,16 +71,21 @@ def draw_layer_graph(graph: nx.DiGraph, path: Path, title: str) -> None:
     height = max(3.0, 0.55 * tallest + 1.6)
     fig, ax = plt.subplots(figsize=(max(6.0, 2.6 * len(by_rank) + 1.5), height))
     try:
-        nx.draw_networkx_edges(graph, position, ax=ax, arrows=True, arrowstyle="-|>", arrowsize=10,
-                               edge_color="#7f8c8d", width=0.8, node_size=1800, node_shape="s")
         nx.draw_networkx_edge_labels(graph, position, ax=ax, font_size=6, font_color="#34495e", rotate=False,
                                      edge_labels={(a, b): d["rules"] for a, b, d in graph.edges(data=True)},
                                      bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.8})
         kinds = {node: _kind(data) for node, data in graph.nodes(data=True)}
+        boxes = {}
         for node, data in graph.nodes(data=True):
             fill, outline, line, text, _ = NODE_STYLES[kinds[node]]
-            ax.text(*position[node], f"{node}\n{data['label']}", ha="center", va="center", fontsize=7, color=text,
-                    bbox={"boxstyle": "round,pad=0.3", "fc": fill, "ec": outline, "linestyle": line})
+            label = ax.text(*position[node], f"{node}\n{data['label']}", ha="center", va="center", fontsize=7,
+                            color=text, zorder=3,
+                            bbox={"boxstyle": "round,pad=0.3", "fc": fill, "ec": outline, "linestyle": line})
+            boxes[node] = label.get_bbox_patch()
+        for a, b in graph.edges:  # drawn after the boxes (zorder), so each arrow runs from box edge to box edge
+            ax.add_patch(FancyArrowPatch(position[a], position[b], patchA=boxes[a], patchB=boxes[b], shrinkA=1,
+                                         shrinkB=1, arrowstyle="-|>", mutation_scale=9, color="#7f8c8d", lw=0.8,
+                                         zorder=4))
         if not graph:
             ax.text(0.5, 0.5, "no part of this layer was seen", transform=ax.transAxes, ha="center",
                     va="center", fontsize=10, color="#7f8c8d")
@@ -101,4 +108,4 @@ def draw_layer_graph(graph: nx.DiGraph, path: Path, title: str) -> None:
 
 
 def _kind(node: dict[str, object]) -> str:
-    return "removed" if node["removed"] else "outside" if node["outside"] else "present"
+    return "outside" if node["outside"] else "removed" if node["removed"] else "present"

@@ -195,7 +195,7 @@ def test_a_layer_graph_has_its_parts_the_outside_sources_and_the_rules(hdd_pack:
              Edge("never_seen", "holder", ("some_rule",))]
     graph = layer_graph(hdd_pack, "L2", parts, edges, removed={"lid", "holder_screw_1"})
     assert set(graph.nodes) == {"holder", "holder_screw_1", "lid"}  # never_seen is not among the parts
-    assert graph.nodes["lid"] == {"label": "lid", "removed": True, "outside": True}
+    assert graph.nodes["lid"] == {"label": "lid (L1)", "removed": True, "outside": True}
     assert graph.nodes["holder"] == {"label": "platter_holder", "removed": False, "outside": False}
     assert graph.edges["lid", "holder"]["rules"] == "lid_covers_internals"
     assert ("lid_screw_1", "lid") not in graph.edges  # into L1, not this layer
