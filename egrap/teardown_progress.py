@@ -26,7 +26,11 @@ class Progress(RunListener):
         self.echo(line)
 
     def finished(self, action: Action, outcome: Outcome) -> None:
-        result = "ok" if outcome.success else f"FAILED {outcome.reason.value}: {outcome.detail}"  # type: ignore[union-attr]
+        if outcome.success:
+            result = "ok"
+        else:  # a detail that starts with the reason ("stopped: ...") does not say it twice
+            reason = outcome.reason.value  # type: ignore[union-attr]
+            result = f"FAILED {reason}: {outcome.detail.removeprefix(reason + ': ')}"
         self._say(outcome.finished_at, f"{outcome.arm:<13} {action.id:<40} {result}")
 
     def removed(self, part_id: str, at: float) -> None:

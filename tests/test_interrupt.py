@@ -186,7 +186,7 @@ def test_sigint_to_a_running_teardown_stops_both_arms_keeps_the_record_and_resum
             stopped += [record["action"]] if record["reason"] == "stopped" else []
     assert running == {} and len(stopped) == 1 and stopped[0].endswith("/unscrew")
     log = (folder / "teardown.log").read_text()
-    assert log.endswith("interrupted\n") and f"{stopped[0]:<40} FAILED stopped" in log
+    assert log.endswith("interrupted\n") and f"{stopped[0]:<40} FAILED stopped: interrupted (Ctrl-C)" in log
     before = read_journal(folder / JOURNAL_NAME)
 
     assert egrap("teardown", "--resume", str(folder)).returncode == 0
