@@ -19,7 +19,7 @@ from sim.build import Shape, box, cylinder, make_body
 from sim.bullet import pb
 from sim.materials import Material
 from sim.motion import JointPath
-from sim.poses import Pose, angle_between, frame_looking, quaternion, slerp
+from sim.poses import Pose, angle_between, frame_looking, quat, quaternion, slerp, vec3
 
 ARM_URDF = "xarm/xarm6_robot_white.urdf"
 FLANGE_LINK = 6
@@ -95,7 +95,8 @@ class ArmRig:
         if not (PYBULLET_DATA / ARM_URDF).is_file():
             raise FileNotFoundError(f"the arm stand-in {ARM_URDF} is not in {PYBULLET_DATA}; it ships with pybullet")
         pb.setAdditionalSearchPath(str(PYBULLET_DATA), physicsClientId=client)
-        self.body = pb.loadURDF(ARM_URDF, arm.base, pb.getQuaternionFromEuler((0, 0, yaw)), useFixedBase=True,
+        self.base: Pose = (vec3(base), quat(pb.getQuaternionFromEuler((0, 0, yaw))))  # the arm's base frame
+        self.body = pb.loadURDF(ARM_URDF, arm.base, self.base[1], useFixedBase=True,
                                 flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES, physicsClientId=client)
         info = [pb.getJointInfo(self.body, j, physicsClientId=client) for j in JOINTS]
         self.lower = [i[8] for i in info]

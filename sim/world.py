@@ -891,12 +891,14 @@ class SimWorld:
     def at_home(self, arm: str, tolerance: float = 0.005) -> bool:
         return math.dist(self.tool_tip(arm), self.cell.arms[arm].home) <= tolerance
 
-    def move_tool(self, arm: str, tip: Iterable[float]) -> None:
-        """Put an idle arm's tool tip at ``tip`` at once (tool straight down), e.g. for a camera view."""
+    def move_tool(self, arm: str, tip: Iterable[float],
+                  orientation: tuple[float, float, float, float] | None = None) -> None:
+        """Put an idle arm's tool tip at ``tip`` at once (tool straight down, or turned to ``orientation``,
+        an x, y, z, w quaternion of the tool frame), e.g. for a camera view."""
         self._require_setup()
         if arm in self.running:
             raise SimError(f"arm '{arm}' is busy")
-        _, error = self.rigs[arm].solve(np.asarray(list(tip), dtype=float), down_orientation())
+        _, error = self.rigs[arm].solve(np.asarray(list(tip), dtype=float), orientation or down_orientation())
         if error > UNREACHABLE:
             raise SimError(f"arm '{arm}' cannot reach {list(tip)}")
         self._carry(self.rigs[arm].tool)
