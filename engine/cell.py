@@ -8,6 +8,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from engine.calibration import calibrated_arm, read_cell_calibration
 from engine.documents import CELL, load_checked
 from engine.errors import InvalidInputError, Problem, UsageError
 from engine.geometry import Vec3
@@ -129,6 +130,7 @@ class Cell:
     box: SafetyBox | None = None  # every real-arm target must lie in it
     watchdog: float = 30.0        # s without progress before a real-arm run stops
     tool_rack: ToolRack | None = None
+    calibration: str | None = None  # the calibration file the arm bases come from
 
     def tool_slots(self) -> dict[str, Vec3]:
         """Each rack tool's slot (empty without a rack)."""
@@ -291,17 +293,19 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
     file = locate_cell(path_or_name)
     document = load_checked(file, CELL, display_name=display_name or display_path(file))
     problems = _cell_problems(document)
+    calibration, calibration_problems = read_cell_calibration(document, file)
+    problems += calibration_problems
     if problems:
         raise InvalidInputError(problems)
     data = document.data
     arms = {}
     for name, raw in data["arms"].items():
         tool = raw["tool"]
-        arms[name] = Arm(name, raw["model"], frozenset(raw["capabilities"]), tuple(raw["base"]),
+        arms[name] = calibrated_arm(Arm(name, raw["model"], frozenset(raw["capabilities"]), tuple(raw["base"]),
                          raw["reach"], raw["speed"], raw["acceleration"], tuple(raw["home"]),
                          Tool(tool["name"], tool["radius"], tool["length"], tool.get("rpm")),
                          tuple(raw.get("cameras", ())), _controller(raw.get("controller")),
-                         raw.get("mounted_tool"))
+                         raw.get("mounted_tool")), calibration)
     rack = data.get("tool_rack")
     return Cell(
         name=data["name"],
@@ -318,6 +322,7 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
         tool_rack=None if rack is None else ToolRack(rack["change_time"], frozen_map({
             name: RackTool(name, tuple(tool["position"]), frozenset(tool["arms"]))
             for name, tool in rack["tools"].items()})),
+        calibration=calibration.file if calibration else None,
     )
 
 

@@ -30,6 +30,7 @@ SCENE = DocumentKind("egrap_scene", "scene.schema.json", limits=SCENE_LIMITS)
 CELL = DocumentKind("egrap_cell", "cell.schema.json")
 PACK_TEST = DocumentKind("egrap_pack_test", "pack-test.schema.json")
 DEVICE_MODEL = DocumentKind("egrap_device_model", "device-model.schema.json")
+CALIBRATION = DocumentKind("egrap_calibration", "calibration.schema.json")
 
 
 def _is_version(value: object) -> bool:

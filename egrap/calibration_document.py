@@ -1,0 +1,70 @@
+"""A calibration as the versioned document a cell refers to (device_packs/schema/calibration.schema.json)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from egrap.perception.calibration import MarkerBoard, Residual
+from egrap.sim_calibration import CellCalibration
+from engine.atomic_file import write_text_atomic
+from engine.documents import CALIBRATION, parse_checked
+from engine.geometry import rpy_of
+from sim.poses import quaternion
+
+
+def pose_entry(pose: np.ndarray) -> dict[str, list[float]]:
+    """A 4x4 pose as ``position`` (m) and ``rpy_deg`` (R = Rz Ry Rx)."""
+    return {"position": [round(float(v), 6) for v in pose[:3, 3]],
+            "rpy_deg": [round(v, 4) for v in rpy_of(quaternion(pose[:3, :3]))]}
+
+
+def _markers(board: MarkerBoard) -> dict[str, Any]:
+    return {"dictionary": board.dictionary, "columns": board.columns, "rows": board.rows, "marker": board.marker,
+            "gap": board.gap, "first_id": board.first_id, "margin": board.margin}
+
+
+def _residual(residual: Residual, rms_px: float) -> dict[str, float]:
+    return {"position_mm": round(residual.position * 1000, 4), "rotation_deg": round(residual.rotation, 4),
+            "reprojection_px": round(rms_px, 4)}
+
+
+def calibration_document(result: CellCalibration) -> dict[str, Any]:
+    camera = result.camera
+    k = camera.camera.matrix
+    arms: dict[str, Any] = {camera.arm: {
+        "base": pose_entry(camera.solution.world_from_base), "method": "eye_in_hand",
+        "views": camera.solution.views, "residual": _residual(camera.solution.residual, camera.solution.rms_px)}}
+    for name, plate in result.plates.items():
+        arms[name] = {"base": pose_entry(plate.world_from_base), "method": "plate",
+                      "plate_mount": pose_entry(plate.flange_from_plate), "views": plate.views,
+                      "residual": _residual(plate.residual, plate.rms_px)}
+    document: dict[str, Any] = {
+        CALIBRATION.version_key: CALIBRATION.supported[-1],
+        "cell": result.cell,
+        "source": result.source,
+        "board": {**_markers(result.board), "pose": pose_entry(result.world_from_board)},
+        **({"plate": _markers(result.plate)} if result.plates else {}),
+        "camera": {"name": camera.name, "arm": camera.arm,
+                   "intrinsics": {"width": camera.camera.width, "height": camera.camera.height,
+                                  "fx": float(k[0, 0]), "fy": float(k[1, 1]), "cx": float(k[0, 2]),
+                                  "cy": float(k[1, 2]),
+                                  "distortion": [float(v) for v in camera.camera.distortion]},
+                   "hand_eye": pose_entry(camera.solution.flange_from_camera), "views": camera.solution.views,
+                   "reprojection_rms_px": round(camera.rms_px, 4)},
+        "arms": arms,
+    }
+    if result.truth_error:
+        document["truth_error"] = {name: {"position_mm": round(m * 1000, 4), "rotation_deg": round(d, 4)}
+                                   for name, (m, d) in result.truth_error.items()}
+    return document
+
+
+def write_calibration(path: Path, result: CellCalibration) -> None:
+    """Write the calibration whole or not at all, checked against its schema first."""
+    text = (f"# eGRAP calibration of cell '{result.cell}' ({result.source}); see docs/calibration.md\n"
+            + yaml.safe_dump(calibration_document(result), sort_keys=False, width=120, default_flow_style=None))
+    parse_checked(text, str(path), CALIBRATION)
+    write_text_atomic(path, text)
