@@ -13,8 +13,8 @@ import numpy as np
 
 from egrap.perception.calibration import (
     BoardView,
-    Camera,
     CalibrationError,
+    Camera,
     CarriedPlate,
     EyeInHand,
     MarkerBoard,
@@ -41,7 +41,8 @@ BOARD_AT = (0.0, -0.13, 0.0)              # x, y (m) and yaw (rad) of the board'
 PLATE_MOUNT: Pose = ((0.0, 0.05, 0.055), quaternion(frame_looking((0.0, 0.7071, -0.7071), (1.0, 0.0, 0.0))))
 # where the plate is shown to the camera (from the holder, m)
 PLATE_ZONE = (0.0, -0.05, 0.12)
-PLATE_SPREAD = (0.04, 0.02, 0.03)
+PLATE_SPREAD = (0.08, 0.04, 0.05)
+PLATE_TILT_DEG = (20.0, 40.0)            # the plate turned this far from facing the camera
 PLATE_CAMERA = (0.0, -0.25, 0.22)         # the camera, from the zone, give or take PLATE_CAMERA_SPREAD
 PLATE_CAMERA_SPREAD = (0.08, 0.04, 0.04)
 PLATE_AIM = (0.0, -0.05, -0.08)           # where it looks, from the zone
@@ -49,8 +50,8 @@ PLATE_AIM = (0.0, -0.05, -0.08)           # where it looks, from the zone
 
 @dataclass(frozen=True)
 class SimCalibrationSettings:
-    views: int = 10           # eye-in-hand poses looking at the board
-    plate_views: int = 8      # poses of each camera-less arm showing its plate
+    views: int = 12           # eye-in-hand poses looking at the board
+    plate_views: int = 20     # poses of each camera-less arm showing its plate
     seed: int = 0
     device: str = "seagate"
     board: MarkerBoard = TABLE_BOARD
@@ -102,6 +103,14 @@ def _tip_for(flange_rotation: np.ndarray, flange: np.ndarray, length: float) -> 
     return flange + flange_rotation[:, 2] * length
 
 
+def _tilted(direction: np.ndarray, angle: float, rng: np.random.Generator) -> np.ndarray:
+    """``direction`` turned by ``angle`` towards a random side (a plate seen obliquely gives a better pose)."""
+    d = direction / np.linalg.norm(direction)
+    side = np.cross(d, rng.normal(size=3))
+    side /= np.linalg.norm(side)
+    return np.cos(angle) * d + np.sin(angle) * side
+
+
 def _looking(eye: np.ndarray, target: np.ndarray, roll: float) -> np.ndarray:
     """A camera rotation (OpenCV axes) at ``eye`` looking at ``target``, turned ``roll`` rad about its axis."""
     return frame_looking(target - eye, (np.cos(roll), np.sin(roll), 0.0))
@@ -127,7 +136,9 @@ class _Session:
     def board_views(self) -> tuple[list[np.ndarray], list[BoardView], Camera]:
         s = self.settings
         centre = _pose_matrix(self.stage.board_pose)[:3, 3]
-        flanges, views, camera = [], [], None
+        flanges: list[np.ndarray] = []
+        views: list[BoardView] = []
+        camera: Camera | None = None
         for _ in range(6 * s.views):
             if len(views) == s.views:
                 break
@@ -149,13 +160,17 @@ class _Session:
                                    f"from any of its poses")
         return flanges, views, camera
 
-    def plate_views(self, arm: str, hand_eye: EyeInHand) -> tuple[list[np.ndarray], list[np.ndarray], list[BoardView], Camera]:
+    def plate_views(self, arm: str, hand_eye: EyeInHand
+                    ) -> tuple[list[np.ndarray], list[np.ndarray], list[BoardView], Camera]:
         """Poses of ``arm`` showing its plate to the calibrated camera (``hand_eye``), which moves between
         views, with the camera's pose in the world each time (its arm's chain)."""
         s = self.settings
         zone = np.asarray(self.cell.holder) + np.asarray(PLATE_ZONE)
         mount = _pose_matrix(self.stage.true_plate_mount())  # the nominal mount: aims the views only
-        flanges, watching, views, camera = [], [], [], None
+        flanges: list[np.ndarray] = []
+        watching: list[np.ndarray] = []
+        views: list[BoardView] = []
+        camera: Camera | None = None
         for _ in range(6 * s.plate_views):
             if len(views) == s.plate_views:
                 break
@@ -163,7 +178,7 @@ class _Session:
             if not self.aim(eye, _looking(eye, zone + np.asarray(PLATE_AIM), self.rng.uniform(-0.3, 0.3))):
                 continue
             centre = zone + self.rng.uniform(-1, 1, 3) * np.asarray(PLATE_SPREAD)
-            facing = eye - centre + self.rng.normal(0.0, 0.1, 3)
+            facing = _tilted(eye - centre, np.radians(self.rng.uniform(*PLATE_TILT_DEG)), self.rng)
             roll = self.rng.uniform(-0.5, 0.5)
             tool = frame_looking(facing, (np.cos(roll), np.sin(roll), 0.0)) @ mount[:3, :3].T
             flange = centre - tool @ mount[:3, 3]
@@ -219,12 +234,12 @@ def calibrate_in_sim(cell: Cell, pack: Pack, settings: SimCalibrationSettings | 
                                f"camera '{name}' on arm '{session.arm}'")
         report(f"{name}: {len(views)} views of the board, hand-eye solved")
         plates = {}
-        for arm in carriers:
-            stage.plate = Plate(arm.name, plate, PLATE_MOUNT)
-            plate_flanges, watching, seen, plate_camera = session.plate_views(arm.name, solution)
-            plates[arm.name] = carried_plate(plate_flanges, watching, seen, plate_camera,
-                                             f"plate on arm '{arm.name}'")
-            report(f"{arm.name}: {len(seen)} views of its plate, base solved")
+        for carrier in carriers:
+            stage.plate = Plate(carrier.name, plate, PLATE_MOUNT)
+            plate_flanges, watching, seen, plate_camera = session.plate_views(carrier.name, solution)
+            plates[carrier.name] = carried_plate(plate_flanges, watching, seen, plate_camera,
+                                                 f"plate on arm '{carrier.name}'")
+            report(f"{carrier.name}: {len(seen)} views of its plate, base solved")
         result = CellCalibration(cell.name, "simulated", s.board, world_from_board, s.plate,
                                  CameraCalibration(name, session.arm, intrinsics, solution,
                                                    float(np.mean([v.rms_px for v in views]))), plates)

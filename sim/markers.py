@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from sim.bullet import pb
-from sim.poses import Pose, compose
+from sim.poses import Pose, compose, quat, vec3
 
 SHEET_THICKNESS = 0.0005  # m: paper on a backing card
 
@@ -80,4 +80,4 @@ def move_sheet(client: int, body: int, pose: Pose) -> None:
 def on_tool(client: int, body: int, tool_body: int, mount: Pose) -> None:
     """Put a sheet body at ``mount`` in the frame of ``tool_body`` (a plate fixed to the tool)."""
     position, orientation = pb.getBasePositionAndOrientation(tool_body, physicsClientId=client)
-    move_sheet(client, body, compose((tuple(position), tuple(orientation)), mount))  # type: ignore[arg-type]
+    move_sheet(client, body, compose((vec3(position), quat(orientation)), mount))

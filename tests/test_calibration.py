@@ -66,8 +66,7 @@ OFF = {"tooling": (0.012, -0.008), "manipulation": (-0.01, 0.015)}
 @pytest.fixture(scope="module")
 def calibrated(hdd_pack: Pack) -> tuple[CellCalibration, Cell]:
     truth = _shifted(load_cell(), OFF)
-    settings = SimCalibrationSettings(views=10, plate_views=12)
-    return calibrate_in_sim(load_cell(), hdd_pack, settings, truth_cell=truth), truth
+    return calibrate_in_sim(load_cell(), hdd_pack, SimCalibrationSettings(), truth_cell=truth), truth
 
 
 def test_the_board_on_the_bench_is_detected_where_it_lies(hdd_pack: Pack) -> None:
@@ -100,8 +99,7 @@ def test_the_camera_arm_and_its_hand_eye_are_within_the_targets(calibrated: tupl
 def test_the_plate_carrying_arm_is_brought_into_the_same_frame(calibrated: tuple[CellCalibration, Cell]) -> None:
     result, truth = calibrated
     metres, degrees = pose_difference(result.world_from_base("manipulation"), _base_truth(truth, "manipulation"))
-    # within the angle target; the position is not yet within 1 mm on every seed (docs/calibration.md)
-    assert degrees <= TARGET_DEG and metres <= 0.003, (metres, degrees)
+    assert metres <= TARGET_M and degrees <= TARGET_DEG, (metres, degrees)
 
 
 def test_the_calibration_file_sets_the_bases_of_a_cell_that_refers_to_it(

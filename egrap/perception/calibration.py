@@ -122,7 +122,7 @@ def detect_markers(image: np.ndarray, board: MarkerBoard) -> dict[int, np.ndarra
     if ids is None:
         return {}
     found: dict[int, list[np.ndarray]] = {}
-    for marker_id, quad in zip(ids.ravel().tolist(), corners, strict=True):
+    for marker_id, quad in zip((int(i) for i in ids.ravel()), corners, strict=True):
         if marker_id in board.ids:
             found.setdefault(marker_id, []).append(quad.reshape(4, 2).astype(np.float64))
     return {i: quads[0] for i, quads in found.items() if len(quads) == 1}  # an id seen twice is ambiguous

@@ -1,0 +1,61 @@
+"""Calibration in the sim: each arm's base and the eye-in-hand camera's hand-eye transform against the
+sim's truth, over several seeds (different view poses), with the time one calibration takes.
+
+Printed per seed: the distance (mm) and angle (deg) from the truth of the camera arm's base, of the
+hand-eye transform, of the plate-carrying arm's base and of its plate mount; then the worst of each.
+Everything is simulated. Checks (issue 8): both arms' bases and the hand-eye transform within 1 mm
+and 0.5 deg of the truth on every seed (the plate mount is printed, not checked: it is a by-product).
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/bench_calibration.py              # 6 seeds, 12 + 20 views, a few minutes
+    .venv/bin/python benchmarks/bench_calibration.py --smoke      # 1 seed, fewer views
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from _shared import SMOKE_HELP, finish
+from egrap.sim_calibration import SimCalibrationSettings, calibrate_in_sim
+from engine.cell import load_cell
+from engine.pack_loader import load_pack
+
+TARGET_MM, TARGET_DEG = 1.0, 0.5
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--smoke", action="store_true", help=SMOKE_HELP)
+    parser.add_argument("--seeds", type=int, default=6, help="seeds (view poses) to calibrate with")
+    parser.add_argument("--views", type=int, default=12, help="eye-in-hand views of the board")
+    parser.add_argument("--plate-views", type=int, default=20, help="views of the plate on the other arm")
+    args = parser.parse_args()
+    seeds, views, plate_views = (1, 12, 20) if args.smoke else (args.seeds, args.views, args.plate_views)
+    cell, pack = load_cell(), load_pack("hdd_3_5")
+    failures: list[str] = []
+    worst: dict[str, tuple[float, float]] = {}
+    print(f"cell {cell.name}, {views} board views, {plate_views} plate views (simulated)")
+    for seed in range(seeds):
+        started = time.perf_counter()
+        result = calibrate_in_sim(cell, pack, SimCalibrationSettings(views=views, plate_views=plate_views, seed=seed))
+        seconds = time.perf_counter() - started
+        print(f"seed {seed}: {seconds:.1f} s, reprojection {result.camera.rms_px:.3f} px")
+        for name, (metres, degrees) in result.truth_error.items():
+            mm = metres * 1000
+            print(f"  {name:<28} {mm:7.3f} mm {degrees:7.3f} deg")
+            w = worst.get(name, (0.0, 0.0))
+            worst[name] = (max(w[0], mm), max(w[1], degrees))
+            if not name.startswith("plate mount") and (mm > TARGET_MM or degrees > TARGET_DEG):
+                failures.append(f"seed {seed}: {name} {mm:.3f} mm / {degrees:.3f} deg > {TARGET_MM} mm / "
+                                f"{TARGET_DEG} deg")
+    print(f"worst over {seeds} seed(s) (target {TARGET_MM} mm, {TARGET_DEG} deg):")
+    for name, (mm, degrees) in worst.items():
+        met = "met" if mm <= TARGET_MM and degrees <= TARGET_DEG else "MISSED"
+        print(f"  {name:<28} {mm:7.3f} mm {degrees:7.3f} deg  {'' if name.startswith('plate mount') else met}")
+    return finish(failures)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
