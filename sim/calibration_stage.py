@@ -68,16 +68,16 @@ class CalibrationStage:
         leaves marker edges aliased)."""
         world = self.world
         spec = world.cameras[camera]
-        fine = replace(spec, width=spec.width * self.supersample, height=spec.height * self.supersample)
+        fine = replace(spec, width=spec.width * self.supersample, height=spec.height * self.supersample, depth=False)
         position, orientation = pb.getBasePositionAndOrientation(world.rigs[spec.arm].tool,
                                                                  physicsClientId=self.client)
         pose = camera_pose(spec, np.asarray(position), matrix(orientation))
         frame = render(self.client, fine, pose, world.time, world.rng, dropout_of=world.dropout,
                        bench_z=world.cell.holder[2] - BENCH_DROP)
         n = self.supersample
-        rgb = frame.rgb.reshape(spec.height, n, spec.width, n, 3).mean(axis=(1, 3))
-        return Frame(camera, frame.time, np.round(rgb).astype(np.uint8), None, spec.intrinsics, pose,
-                     frame.segmentation[::n, ::n])
+        summed = frame.rgb.reshape(spec.height, n, spec.width, n, 3).astype(np.uint32).sum(axis=(1, 3))
+        rgb = ((summed + n * n // 2) // (n * n)).astype(np.uint8)
+        return Frame(camera, frame.time, rgb, None, spec.intrinsics, pose, frame.segmentation[::n, ::n])
 
     def flange_in_base(self, arm: str) -> Pose:
         """The flange pose in the arm's base frame: what the arm's controller reports."""

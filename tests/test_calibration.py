@@ -6,13 +6,16 @@ import dataclasses
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import yaml
 
 from egrap.calibration_document import write_calibration
 from egrap.perception.calibration import (
+    BoardView,
     CalibrationError,
+    Camera,
     board_pose,
     detect_markers,
     eye_in_hand,
@@ -77,11 +80,10 @@ def test_the_board_on_the_bench_is_detected_where_it_lies(hdd_pack: Pack) -> Non
         world.move_tool("tooling", (0.0, -0.33, 0.25))
         frame = stage.render("rgbd_camera")
     assert sorted(detect_markers(frame.rgb, TABLE_BOARD)) == list(range(12))
-    from egrap.perception.calibration import Camera
     view = board_pose(frame.rgb, TABLE_BOARD, Camera(frame.intrinsics, np.zeros(5), 640, 480))
     assert view is not None and view.markers == 12
     world_from_board = np.eye(4)
-    world_from_board[:3, 3] = (0.0, -0.13, cell.holder[2] - 0.02 + 0.0005)
+    world_from_board[:3, 3] = (0.0, -0.13, cell.holder[2] - 0.02 + 0.0005)  # on the bench, 20 mm below the holder
     metres, degrees = pose_difference(frame.camera_to_world @ view.camera_from_board, world_from_board)
     assert metres < 0.003 and degrees < 0.5, (metres, degrees)  # one view; the calibration uses many
 
@@ -137,7 +139,6 @@ def test_a_board_out_of_view_is_refused(hdd_pack: Pack) -> None:
 
 
 def _turn(axis: tuple[float, float, float], degrees: float, at: tuple[float, float, float]) -> np.ndarray:
-    import cv2
     out = np.eye(4)
     out[:3, :3] = cv2.Rodrigues(np.radians(degrees) * np.asarray(axis, dtype=float))[0]
     out[:3, 3] = at
@@ -145,7 +146,6 @@ def _turn(axis: tuple[float, float, float], degrees: float, at: tuple[float, flo
 
 
 def test_too_few_or_too_alike_poses_are_refused() -> None:
-    from egrap.perception.calibration import BoardView, Camera
     camera = Camera(np.eye(3), np.zeros(5), 640, 480)
     view = BoardView(np.eye(4), 12, 0.1, np.zeros((4, 3)), np.zeros((4, 2)))
     with pytest.raises(CalibrationError, match="2 usable pose"):
