@@ -222,7 +222,7 @@ def calibrate_in_sim(cell: Cell, pack: Pack, settings: SimCalibrationSettings | 
     rng = np.random.default_rng(s.seed)
     board, plate = Sheet(s.board.image(PRINT_PIXEL), PRINT_PIXEL), Sheet(s.plate.image(PRINT_PIXEL), PRINT_PIXEL)
     world_cell = truth_cell or cell
-    carriers = [a for a in cell.arms.values() if not a.cameras]
+    carriers = [a for a in cell.arms.values() if name not in a.cameras]  # each will carry the plate
     with SimWorld(world_cell, load_device_model(s.device, pack), seed=s.seed,
                   settings=SimSettings(render_frames=False)) as world:
         stage = CalibrationStage(world, board, s.board_at,
@@ -235,7 +235,7 @@ def calibrate_in_sim(cell: Cell, pack: Pack, settings: SimCalibrationSettings | 
         report(f"{name}: {len(views)} views of the board, hand-eye solved")
         plates = {}
         for carrier in carriers:
-            stage.plate = Plate(carrier.name, plate, PLATE_MOUNT)
+            stage.carry_plate(carrier.name)
             plate_flanges, watching, seen, plate_camera = session.plate_views(carrier.name, solution)
             plates[carrier.name] = carried_plate(plate_flanges, watching, seen, plate_camera,
                                                  f"plate on arm '{carrier.name}'")

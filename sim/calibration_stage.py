@@ -48,7 +48,7 @@ class CalibrationStage:
 
     def move(self, arm: str, tip: np.ndarray, rotation: np.ndarray) -> bool:
         """Put ``arm``'s tool tip at ``tip`` with the tool frame turned to ``rotation`` (3x3, world);
-        False (and the arm where it was) when the pose is out of its reach."""
+        False when the pose is out of its reach (the arm is then left at its nearest try)."""
         try:
             self.world.move_tool(arm, tip, quaternion(rotation))
         except SimError:
@@ -56,6 +56,13 @@ class CalibrationStage:
         finally:
             self._follow()
         return True
+
+    def carry_plate(self, arm: str) -> None:
+        """Move the plate to ``arm``'s tool, at the same mount."""
+        if self.plate is None:
+            raise SimError("no marker plate was placed in the world")
+        self.plate = replace(self.plate, arm=arm)
+        self._follow()
 
     def _follow(self) -> None:
         if self.plate is not None and self._plate_body is not None:
