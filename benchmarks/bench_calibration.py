@@ -9,20 +9,59 @@ and 0.5 deg of the truth on every seed (the plate mount is printed, not checked:
 Run from the repository root::
 
     .venv/bin/python benchmarks/bench_calibration.py              # 6 seeds, 12 + 20 views, a few minutes
-    .venv/bin/python benchmarks/bench_calibration.py --smoke      # 1 seed, fewer views
+    .venv/bin/python benchmarks/bench_calibration.py --smoke      # 1 seed
+    .venv/bin/python benchmarks/bench_calibration.py --images docs/images   # only write the docs' frames
 """
 from __future__ import annotations
 
 import argparse
 import sys
 import time
+from pathlib import Path
 
 from _shared import SMOKE_HELP, finish
-from egrap.sim_calibration import SimCalibrationSettings, calibrate_in_sim
+from egrap.sim_calibration import TABLE_BOARD, TOOL_PLATE, SimCalibrationSettings, calibrate_in_sim
+from engine.atomic_file import write_bytes_atomic
 from engine.cell import load_cell
 from engine.pack_loader import load_pack
+from sim.cameras import Frame
 
 TARGET_MM, TARGET_DEG = 1.0, 0.5
+
+
+def write_images(folder: Path) -> list[Path]:
+    """calibration_board.png and calibration_plate.png: the first frame of each kind of a calibration,
+    the markers found outlined with their ids."""
+    import cv2
+    import numpy as np
+
+    from egrap.perception.calibration import detect_markers
+
+    first: dict[str, np.ndarray] = {}
+
+    def keep(what: str, frame: Frame) -> None:
+        kind = what.split()[0]
+        if kind not in first:
+            board = TABLE_BOARD if kind == "board" else TOOL_PLATE
+            found = detect_markers(frame.rgb, board)
+            image = np.ascontiguousarray(frame.rgb[:, :, ::-1])
+            if found:
+                ids = sorted(found)
+                cv2.aruco.drawDetectedMarkers(image, [found[i].reshape(1, 4, 2).astype(np.float32) for i in ids],
+                                              np.array(ids, dtype=np.int32).reshape(-1, 1))
+            first[kind] = image
+
+    calibrate_in_sim(load_cell(), load_pack("hdd_3_5"), SimCalibrationSettings(), on_frame=keep)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for kind, image in first.items():
+        ok, data = cv2.imencode(".png", image)
+        if not ok:
+            raise RuntimeError(f"could not encode the {kind} frame")
+        path = folder / f"calibration_{kind}.png"
+        write_bytes_atomic(path, data.tobytes())
+        written.append(path)
+    return written
 
 
 def main() -> int:
@@ -31,7 +70,13 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=6, help="seeds (view poses) to calibrate with")
     parser.add_argument("--views", type=int, default=12, help="eye-in-hand views of the board")
     parser.add_argument("--plate-views", type=int, default=20, help="views of the plate on the other arm")
+    parser.add_argument("--images", type=Path, metavar="DIR",
+                        help="write calibration_board.png and calibration_plate.png into DIR and stop")
     args = parser.parse_args()
+    if args.images is not None:
+        for path in write_images(args.images):
+            print(f"wrote {path}")
+        return 0
     seeds, views, plate_views = (1, 12, 20) if args.smoke else (args.seeds, args.views, args.plate_views)
     cell, pack = load_cell(), load_pack("hdd_3_5")
     failures: list[str] = []

@@ -19,7 +19,7 @@ def calibrate(
     camera: str | None = typer.Option(None, "--camera", help="Eye-in-hand camera (default: the cell's first "
                                                             "RGB-D camera on an arm)."),
     views: int = typer.Option(12, "--views", min=3, help="Poses of the camera's arm looking at the board."),
-    plate_views: int = typer.Option(20, "--plate-views", min=3, help="Poses of each camera-less arm showing "
+    plate_views: int = typer.Option(20, "--plate-views", min=3, help="Poses of each other arm showing "
                                                                      "its marker plate."),
     seed: int = typer.Option(0, "--seed", help="Seed of the sim and of the view poses."),
     device: str = typer.Option("seagate", "--device", help="Device model on the holder in the sim."),

@@ -1,4 +1,4 @@
-"""Calibrating the simulated cell: the board rendered on the bench, a plate on the camera-less arm.
+"""Calibrating the simulated cell: the board rendered on the bench, a plate on each other arm.
 
 The views are planned with the sim's nominal camera mount (as an operator aims a camera roughly);
 the calibration itself sees only the rendered images and the flange poses the arms report. The
@@ -37,8 +37,8 @@ TABLE_BOARD = MarkerBoard("DICT_5X5_100", columns=4, rows=3, marker=0.04, gap=0.
 TOOL_PLATE = MarkerBoard("DICT_5X5_100", columns=2, rows=2, marker=0.035, gap=0.005, first_id=20, margin=0.005)
 PRINT_PIXEL = 0.0005                      # m per printed pixel (0.5 mm)
 BOARD_AT = (0.0, -0.13, 0.0)              # x, y (m) and yaw (rad) of the board's frame on the bench
-# the plate on a camera-less arm's tool: beside the tool body, facing sideways and back up (tool frame)
-PLATE_MOUNT: Pose = ((0.0, 0.05, 0.055), quaternion(frame_looking((0.0, 0.7071, -0.7071), (1.0, 0.0, 0.0))))
+# the plate on another arm's tool: clear of the tool body, facing sideways and back up (tool frame)
+PLATE_MOUNT: Pose = ((0.0, 0.075, 0.06), quaternion(frame_looking((0.0, 0.7071, -0.7071), (1.0, 0.0, 0.0))))
 # where the plate is shown to the camera (from the holder, m)
 PLATE_ZONE = (0.0, -0.05, 0.12)
 PLATE_SPREAD = (0.08, 0.04, 0.05)
@@ -48,10 +48,13 @@ PLATE_CAMERA_SPREAD = (0.08, 0.04, 0.04)
 PLATE_AIM = (0.0, -0.05, -0.08)           # where it looks, from the zone
 
 
+FrameSink = Callable[[str, Frame], None]
+
+
 @dataclass(frozen=True)
 class SimCalibrationSettings:
     views: int = 12           # eye-in-hand poses looking at the board
-    plate_views: int = 20     # poses of each camera-less arm showing its plate
+    plate_views: int = 20     # poses of each other arm showing its plate
     seed: int = 0
     device: str = "seagate"
     board: MarkerBoard = TABLE_BOARD
@@ -111,17 +114,22 @@ def _tilted(direction: np.ndarray, angle: float, rng: np.random.Generator) -> np
     return np.cos(angle) * d + np.sin(angle) * side
 
 
+def _where(point: np.ndarray) -> str:
+    return "(" + ", ".join(f"{v:.3f}" for v in point) + ") m"
+
+
 def _looking(eye: np.ndarray, target: np.ndarray, roll: float) -> np.ndarray:
     """A camera rotation (OpenCV axes) at ``eye`` looking at ``target``, turned ``roll`` rad about its axis."""
     return frame_looking(target - eye, (np.cos(roll), np.sin(roll), 0.0))
 
 
-class _Session:
-    """One calibration run on a stage: the eye-in-hand views first, then each plate."""
+class CalibrationSession:
+    """One calibration run on a stage: the eye-in-hand views of the board, then each arm's plate."""
 
     def __init__(self, stage: CalibrationStage, cell: Cell, camera: str, settings: SimCalibrationSettings,
-                 rng: np.random.Generator):
+                 rng: np.random.Generator, on_frame: FrameSink | None = None):
         self.stage, self.cell, self.camera, self.settings, self.rng = stage, cell, camera, settings, rng
+        self.on_frame = on_frame or (lambda what, frame: None)
         self.spec = stage.world.cameras[camera]
         self.arm = self.spec.arm
         mount = stage.true_hand_eye(camera)  # the nominal mount: aims the views only
@@ -149,15 +157,19 @@ class _Session:
             if not self.aim(eye, _looking(eye, centre, self.rng.uniform(-0.6, 0.6))):
                 continue
             frame = self.stage.render(self.camera)
+            self.on_frame("board", frame)
             camera = _camera(frame)
             view = board_pose(frame.rgb, s.board, camera, s.min_markers)
             if view is not None:
                 flanges.append(_pose_matrix(self.stage.flange_in_base(self.arm)))
                 views.append(view)
-        if camera is None or not views:
+        if camera is None:
+            raise CalibrationError(f"arm '{self.arm}' could reach none of the {6 * s.views} poses aimed at the "
+                                   f"board at {_where(centre)}: is the board within its reach?")
+        if not views:
             raise CalibrationError(f"camera '{self.camera}' saw no marker of the board "
                                    f"({s.board.dictionary}, ids {s.board.ids.start}..{s.board.ids.stop - 1}) "
-                                   f"from any of its poses")
+                                   f"in any of its frames")
         return flanges, views, camera
 
     def plate_views(self, arm: str, hand_eye: EyeInHand
@@ -185,6 +197,7 @@ class _Session:
             if not self.stage.move(arm, _tip_for(tool, flange, self.cell.arms[arm].tool.length), tool):
                 continue
             frame = self.stage.render(self.camera)
+            self.on_frame(f"plate {arm}", frame)
             camera = _camera(frame)
             plate = board_pose(frame.rgb, s.plate, camera, 2)
             if plate is not None:
@@ -192,7 +205,10 @@ class _Session:
                 watching.append(inverse(hand_eye.world_from_base @ _pose_matrix(self.stage.flange_in_base(self.arm))
                                         @ hand_eye.flange_from_camera))
                 views.append(plate)
-        if camera is None or not views:
+        if camera is None:
+            raise CalibrationError(f"arms '{self.arm}' and '{arm}' could reach none of the {6 * s.plate_views} "
+                                   f"poses that show the plate near {_where(zone)}")
+        if not views:
             raise CalibrationError(f"camera '{self.camera}' on arm '{self.arm}' never saw the plate on arm "
                                    f"'{arm}' ({s.plate.dictionary}, ids {s.plate.ids.start}..{s.plate.ids.stop - 1})")
         return flanges, watching, views, camera
@@ -214,9 +230,11 @@ def eye_in_hand_camera(cell: Cell, camera: str | None) -> str:
 
 def calibrate_in_sim(cell: Cell, pack: Pack, settings: SimCalibrationSettings | None = None, *,
                      camera: str | None = None, truth_cell: Cell | None = None,
-                     report: Callable[[str], None] = lambda _: None) -> CellCalibration:
+                     report: Callable[[str], None] = lambda _: None,
+                     on_frame: FrameSink | None = None) -> CellCalibration:
     """Calibrate ``cell`` in the sim: the world is built from ``truth_cell`` (default: ``cell``), so a
-    cell whose declared bases are off is calibrated against where the arms really are."""
+    cell whose declared bases are off is calibrated against where the arms really are. ``on_frame``
+    gets every frame rendered, with what it was taken for ('board', 'plate <arm>')."""
     s = settings or SimCalibrationSettings()
     name = eye_in_hand_camera(cell, camera)
     rng = np.random.default_rng(s.seed)
@@ -227,7 +245,7 @@ def calibrate_in_sim(cell: Cell, pack: Pack, settings: SimCalibrationSettings | 
                   settings=SimSettings(render_frames=False)) as world:
         stage = CalibrationStage(world, board, s.board_at,
                                  Plate(carriers[0].name, plate, PLATE_MOUNT) if carriers else None)
-        session = _Session(stage, cell, name, s, rng)
+        session = CalibrationSession(stage, cell, name, s, rng, on_frame)
         flanges, views, intrinsics = session.board_views()
         world_from_board = _pose_matrix(stage.board_pose)
         solution = eye_in_hand(flanges, views, intrinsics, world_from_board,

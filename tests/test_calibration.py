@@ -24,6 +24,7 @@ from egrap.perception.calibration import (
 from egrap.sim_calibration import (
     PRINT_PIXEL,
     TABLE_BOARD,
+    CalibrationSession,
     CellCalibration,
     SimCalibrationSettings,
     calibrate_in_sim,
@@ -132,10 +133,25 @@ def test_egrap_calibrate_writes_a_file_whose_poses_a_cell_takes(tmp_path: Path) 
     assert load_cell(tmp_path / "cell.yaml").arms["tooling"].base == tuple(data["arms"]["tooling"]["base"]["position"])
 
 
-def test_a_board_out_of_view_is_refused(hdd_pack: Pack) -> None:
+def test_a_board_out_of_reach_is_refused(hdd_pack: Pack) -> None:
     settings = SimCalibrationSettings(views=3, board_at=(1.5, 1.5, 0.0))
-    with pytest.raises(CalibrationError, match="saw no marker of the board"):
+    with pytest.raises(CalibrationError, match=r"arm 'tooling' could reach none of the 18 poses aimed at the "
+                                               r"board at \(1.500, 1.500, "):
         calibrate_in_sim(load_cell(), hdd_pack, settings)
+
+
+def test_a_board_whose_markers_are_not_seen_is_refused(hdd_pack: Pack) -> None:
+    """The camera looks at the printed board, but the board it is told to find has other ids."""
+    printed = Sheet(TABLE_BOARD.image(PRINT_PIXEL), PRINT_PIXEL)
+    expected = dataclasses.replace(TABLE_BOARD, first_id=40)
+    settings = SimCalibrationSettings(views=1, board=expected)
+    model = load_device_model("seagate", hdd_pack)
+    with SimWorld(load_cell(), model, settings=SimSettings(render_frames=False)) as world:
+        stage = CalibrationStage(world, printed, settings.board_at)
+        session = CalibrationSession(stage, load_cell(), "rgbd_camera", settings, np.random.default_rng(0))
+        with pytest.raises(CalibrationError, match=r"camera 'rgbd_camera' saw no marker of the board "
+                                                   r"\(DICT_5X5_100, ids 40..51\) in any of its frames"):
+            session.board_views()
 
 
 def _turn(axis: tuple[float, float, float], degrees: float, at: tuple[float, float, float]) -> np.ndarray:

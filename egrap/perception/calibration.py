@@ -3,10 +3,11 @@
 A board of markers on the bench defines where the world frame is (its pose in the world is
 declared). The arm carrying the camera looks at it from several poses: with the flange poses its
 controller reports, ``cv2.calibrateHandEye`` solves AX = XB for the camera on the flange, and the
-closed chain base -> flange -> camera -> board gives the base in the world. An arm without a camera
-carries a small plate of markers on its tool; the calibrated camera sees it from a fixed pose while
-that arm moves, and the same solver, in its eye-to-hand form, gives that arm's base and the plate's
-mount. Poses are 4x4 matrices; ``a_from_b`` maps coordinates in frame b to frame a.
+closed chain base -> flange -> camera -> board gives the base in the world; both are then refined on
+the corners' reprojection error. Every other arm carries a small plate of markers on its tool; the
+calibrated camera (whose pose in the world is known from its arm) sees it while that arm moves, and
+the same solver, in its eye-to-hand form, gives that arm's base and the plate's mount. Poses are 4x4
+matrices; ``a_from_b`` maps coordinates in frame b to frame a.
 """
 from __future__ import annotations
 
