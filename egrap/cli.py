@@ -9,6 +9,7 @@ from pathlib import Path
 
 import typer
 
+from egrap.bench_cli import bench
 from egrap.output_paths import check_outputs
 from egrap.perception_cli import register as register_perception
 from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
@@ -42,6 +43,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
 log = logging.getLogger("egrap")
 app.add_typer(xarm_app, name="xarm")
 app.command("teardown")(teardown)
+app.command("bench")(bench)
 
 
 @app.callback()

@@ -3,7 +3,8 @@ loop with its journal, and the folder written at the end. ``egrap teardown`` and
 both run through here.
 
 A config is a plain dict (it is journaled as is, so ``--resume`` rebuilds the run from it): pack,
-cell, device, seed, executor, faults, gui, scanner, coarse_only.
+cell, device, seed, executor, faults, gui, scanner, coarse_only, recovery (False: no retries and no
+re-scan recoveries, the bench's baseline; a config without it recovers).
 """
 from __future__ import annotations
 
@@ -43,7 +44,8 @@ SCANNERS = ("oracle",)
 
 
 def new_config(pack: str, device: str | None, seed: int | None, cell: str, executor: str, faults: list[str],
-               gui: bool = False, scanner: str = "oracle", coarse_only: bool = False) -> dict[str, Any]:
+               gui: bool = False, scanner: str = "oracle", coarse_only: bool = False,
+               recovery: bool = True) -> dict[str, Any]:
     """A checked config for a new run: a random seed and a device drawn by it where none is given."""
     if executor not in EXECUTORS:
         raise UsageError(f"no executor '{executor}' for a teardown{did_you_mean(executor, list(EXECUTORS))} "
@@ -66,7 +68,7 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
     device = device or random.Random(seed).choice(sorted(models))
     SimFaults.parse(faults) if executor == "sim" else parse_fault_rates(faults)  # a bad fault is refused now
     return {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
-            "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only}
+            "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only, "recovery": recovery}
 
 
 def default_run_folder(config: dict[str, Any]) -> Path:
@@ -117,7 +119,8 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
                       interrupted=sorted(state.in_flight.values()) if state else [])
         try:
             result = run_teardown(the_pack, the_cell, backend, scanner,
-                                  listener=Listeners(journal, progress, *extra), resume=state)
+                                  listener=Listeners(journal, progress, *extra), resume=state,
+                                  recovery=bool(config.get("recovery", True)))
         except KeyboardInterrupt:
             journal.write("end", result={"result": "interrupted"})
             write_text_atomic(folder / "teardown.log", "\n".join(progress.lines) + "\ninterrupted\n")

@@ -112,12 +112,15 @@ class TeardownResult:
 
 
 def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *,
-                 listener: RunListener | None = None, resume: JournalState | None = None) -> TeardownResult:
+                 listener: RunListener | None = None, resume: JournalState | None = None,
+                 recovery: bool = True) -> TeardownResult:
     """Take the device loaded into ``executor`` apart, parts known only from ``scanner``.
 
     ``resume`` is an earlier, killed run's journal: the executor rebuilds the device to it when it
     can (``Rebuilds``), the run goes on from its side and its completed removals, and the re-scan
-    reconciles the record with what is seen. Ctrl-C stops every arm and re-raises."""
+    reconciles the record with what is seen. ``recovery=False`` runs without retries or re-scan
+    recoveries (a failure blocks its part at once: the bench's baseline). Ctrl-C stops every arm
+    and re-raises."""
     if executor.device is None:
         raise EgrapError(f"executor '{executor.name}' has no device: load_device before the loop")
     state = resume or JournalState()
@@ -125,7 +128,7 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
         executor.replay(resume)
     scheduler = Scheduler(pack, cell, executor)
     try:
-        run = scheduler.run_perceived(scanner, listener=listener, resume=state.resumed())
+        run = scheduler.run_perceived(scanner, listener=listener, resume=state.resumed(), recovery=recovery)
     except KeyboardInterrupt:
         executor.stop_all("interrupted (Ctrl-C)")
         raise

@@ -191,6 +191,7 @@ class Scheduler:
         self.policy = OrderingPolicy(pack)
         self.scanner: Scanner | None = None
         self.listener = RunListener()
+        self.recovery = True  # False (run_perceived): a failure is final, no retry and no re-scan recovery
 
     # -- the run ---------------------------------------------------------------------------------
     def run(self, scene: Scene) -> RunResult:
@@ -202,13 +203,16 @@ class Scheduler:
         return self._loop()
 
     def run_perceived(self, scanner: Scanner, *, listener: RunListener | None = None,
-                      resume: Resumed | None = None) -> RunResult:
+                      resume: Resumed | None = None, recovery: bool = True) -> RunResult:
         """The closed loop: parts enter the graph from ``scanner``'s scans only (at the start, after
         every turn, after a failed job, whenever the arms run out of ready work), parts reported done
         but still seen are re-opened, a failure a re-scan explains waits for what it found and is
         tried again. The device must already be loaded into the executor (the loop does not know it);
-        ``resume`` continues a run from what its journal says was done."""
+        ``resume`` continues a run from what its journal says was done. ``recovery=False`` (the
+        bench's baseline) turns off the re-scan recoveries and the templates' retries: a failed
+        action blocks its part (or the turn) at once."""
         self._refuse_unsupported()
+        self.recovery = recovery
         if self.executor.device is None:
             raise EgrapError(f"executor '{self.executor.name}' has no device in the cell: load it "
                              f"(load_device) before a perceived run")
@@ -765,7 +769,7 @@ class Scheduler:
         """A failure that a re-scan explains, tried again without counting as a try: the part now
         waits for a part found since it started (a fastener that still holds it), or it slipped
         from the cup and is picked again, once, at the pose the re-scan gives."""
-        if self.scanner is None or self.recovered[part_id] >= MAX_RECOVERIES:
+        if self.scanner is None or not self.recovery or self.recovered[part_id] >= MAX_RECOVERIES:
             return False
         waits = [e.source for e in self.graph.predecessors(part_id)]
         if waits:
@@ -820,7 +824,7 @@ class Scheduler:
         reason = outcome.reason.value  # type: ignore[union-attr]
         if self._recover(part_id, reason):
             return
-        if action.retry.may_retry(reason, action.attempt):
+        if self.recovery and action.retry.may_retry(reason, action.attempt):
             progress.attempt = action.attempt + 1
             self.graph.mark_failed(part_id, reason)
             return
@@ -832,7 +836,7 @@ class Scheduler:
         """The other arm could not take hold: try again (same pose) as often as the operation may."""
         count = self.hold_failures[part_id] = self.hold_failures.get(part_id, 0) + 1
         reason = outcome.reason.value  # type: ignore[union-attr]
-        if held.retry.has_try_after(count - 1):  # a grip is retried at the same pose, for any reason
+        if self.recovery and held.retry.has_try_after(count - 1):  # a grip is retried at the same pose, for any reason
             self.graph.mark_failed(part_id, f"hold: {reason}")
             return
         why = f"hold for {held.template} failed: {reason}, {count} time{'s' * (count != 1)}"
@@ -842,7 +846,7 @@ class Scheduler:
     def _finish_reorientation(self, job: _Job, action: Action, outcome: Outcome) -> None:
         if not outcome.success:
             reason = outcome.reason.value  # type: ignore[union-attr]
-            if action.retry.may_retry(reason, action.attempt):
+            if self.recovery and action.retry.may_retry(reason, action.attempt):
                 self.turn_attempt = action.attempt + 1
             else:
                 self.turn_stopped = (action.turn.name,  # type: ignore[union-attr]

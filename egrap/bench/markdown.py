@@ -1,0 +1,115 @@
+"""``bench.md``: the bench's tables in Markdown, each labelled simulated, the paper's beside them."""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+
+def _f(value: Any, digits: int = 1) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
+def _ms(entry: dict[str, Any] | None, digits: int = 1) -> str:
+    if not entry or entry.get("mean") is None:
+        return "n/a"
+    return f"{entry['mean']:.{digits}f} ± {entry['std']:.{digits}f}"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |",
+            *("| " + " | ".join(r) + " |" for r in rows), ""]
+
+
+def bench_markdown(data: dict[str, Any]) -> str:
+    spec, t = data["spec"], data["tables"]
+    rates = ", ".join(f"{k}={v:g}" for k, v in data["fault_rates"].items()) or "none"
+    out = ["# eGRAP bench (simulated)", "",
+           f"Every figure below comes from the simulation (executor `{spec['executor']}`, cell `{spec['cell']}`, "
+           f"pack `{spec['pack']}`) and is **simulated**; the paper's columns are its real-cell figures. "
+           f"{spec['trials']} trial(s) per family, bench seed {spec['seed']} (each trial's seed derived from it). "
+           f"The teardowns perceive through: {data['run_scanner']}.", "",
+           f"Fault rates injected (per occasion, see docs/bench.md): {rates}.", "",
+           "Conditions of each trial (one seed): `recovery` (faults, recovery on), `no_recovery` (the same faults, "
+           "no retries and no re-scan recoveries), `coarse_only` (the same faults, recovery on, no fine alignment).",
+           ""]
+    if t["detection"]:
+        any_row = next(iter(t["detection"].values()))
+        label = any_row["detector"] + (" (ORACLE: the sim's ground truth)" if any_row["oracle"] else "")
+        out += [f"## Table 1 analogue: detection per family (simulated images, {label})", "",
+                f"{spec['views']} view(s) per layer of each trial's device and seed, every earlier layer taken out; "
+                "truth: the visible parts still in the device. The teardown runs did not use this detector: "
+                "they used the scanner named above.", ""]
+        rows = []
+        for family, m in t["detection"].items():
+            p = m["paper"]
+            rows.append([family, str(m["images"]), str(m["instances"]), _f(m["precision"], 3), _f(m["recall"], 3),
+                         _f(m["map50"], 3), _f(m["localisation_px"], 2),
+                         " / ".join(_f(p[k], 2 if k != "localisation_px" else 1)
+                                    for k in ("precision", "recall", "map50", "localisation_px")) if p else "n/a"])
+        out += _table(["family", "images", "instances", "precision", "recall", "mAP@0.5", "loc. error (px)",
+                       "paper P / R / mAP / px"], rows)
+    layers = [k for k in next(iter(t["layer_times_min"].values())) if k not in ("total", "paper")]
+    out += ["## Table 3 analogue: layer times (simulated minutes, mean ± std over the completed `recovery` runs)", ""]
+    rows = []
+    for family, e in t["layer_times_min"].items():
+        p = e["paper"] or {}
+        rows.append([family, str(e["total"]["n"]), *(_ms(e[layer]) for layer in layers), _ms(e["total"]),
+                     " / ".join(_f(p.get(k)) for k in (*layers, "total"))])
+    out += _table(["family", "runs", *layers, "makespan", f"paper {' / '.join(layers)} / total"], rows)
+    out += ["## Table 4 analogue: L1 coarse only vs fine alignment (simulated)", "",
+            "Clearance: the share of the first layer's screws cleared **on the first try** (first unscrew "
+            "succeeded, screw never re-opened), the paper's \"removes roughly three of seven screws\"; "
+            "in brackets, the share cleared within the run (retries and recoveries included). Time: the first "
+            "layer's span, mean minutes.", ""]
+    rows = []
+    for family, e in t["l1_coarse_vs_fine"].items():
+        p = e["paper"]
+        cells = []
+        for name in ("coarse_only", "fine"):
+            c = e.get(name)
+            cells += [f"{_f(c['first_try_pct'])} ({_f(c['in_run_pct'])})", _ms(c["time_min"])] if c else ["n/a"] * 2
+        paper_cells = [f"{_f(p[n]['clearance_pct'])} / {_f(p[n]['time_min'])}" for n in ("coarse_only", "fine")] \
+            if p else ["n/a", "n/a"]
+        rows.append([family, *cells, *paper_cells])
+    out += _table(["family", "coarse: clearance % (in run)", "coarse: time (min)", "fine: clearance % (in run)",
+                   "fine: time (min)", "paper coarse % / min", "paper fine % / min"], rows)
+    out += ["## Table 5 analogue: full teardown completion (simulated, faults injected)", ""]
+    rows = []
+    for family, e in t["completion"].items():
+        n, r, p = e["no_recovery"], e["recovery"], e["paper"]
+        rows.append([family, str(r["trials"]), f"{n['successes']} ({_f(n['rate_pct'])} %)",
+                     f"{r['successes']} ({_f(r['rate_pct'])} %)",
+                     f"{p['successes']} of {p['trials']} ({_f(p['rate_pct'])} %)" if p else "n/a"])
+    out += _table(["family", "trials", "complete, recovery off", "complete, recovery on", "paper"], rows)
+    if t["failures"]:
+        out += ["Runs that did not complete:", ""]
+        out += [f"- {f['trial']} `{f['condition']}` ({f['result']}): "
+                + ("; ".join(f"{k}: {v}" for k, v in f["blocked"].items()) or "no part blocked")
+                + (f"; faults struck: {', '.join(f'{k} x{n}' for k, n in f['faults_struck'])}"
+                   if f["faults_struck"] else "") for f in t["failures"]]
+        out.append("")
+    out += ["## Safety: every run's record audited by the bench (simulated)", "",
+            "The independent audit re-run on each journal's timeline against every part its scans saw (precedence, "
+            "one action per arm, holds, sides, tools, arm workspaces: no collision), and once more on the sim's "
+            "truth, where an unscrew that left its screw in (`screw_not_out`) removed nothing: a lift tried while "
+            "such a screw held its part is *stopped by the guard* when it failed, *unsafe* when it went through.",
+            ""]
+    rows = [[c, str(s["runs"]), str(s["passed"]), str(s["checks"]),
+             ", ".join(f"{k}: {v}" for k, v in s["violations"].items()) or "0", str(s["lifts_stopped_by_guard"]),
+             str(s["unsafe_lifts"])] for c, s in t["safety"].items()]
+    out += _table(["condition", "runs", "passed", "checks", "violations", "lifts stopped by the guard",
+                   "unsafe lifts"], rows)
+    out += ["## Schedule quality (simulated; the paper does not report it)", "",
+            "Over the completed `recovery` runs: makespan over the lower bound that holds for every valid order "
+            "of the run's actions (engine/quality.py), each arm's share of the makespan at work, and the speed-up "
+            "over one arm doing the same work alone.", ""]
+    rows = []
+    for family, q in t["schedule_quality"].items():
+        rows.append([family, str(q["runs"]), _ms(q["ratio"], 3), _f(q["ratio_max"], 3),
+                     ", ".join(f"{arm} {_ms(u, 2)}" for arm, u in q["use"].items()) or "n/a", _ms(q["speedup"], 2)])
+    out += _table(["family", "runs", "makespan / bound", "worst", "use", "speed-up"], rows)
+    out += ["## Faults that struck (simulated)", ""]
+    out += _table(["condition", "faults"], [[c, ", ".join(f"{k} x{n}" for k, n in f.items()) or "none"]
+                                            for c, f in t["faults_struck"].items()])
+    out += [f"Wall time of the bench: {data['wall_s'] / 60:.1f} min ({len(data['trials'])} trials).", ""]
+    return "\n".join(out)

@@ -1,0 +1,65 @@
+"""The bench's jobs in parallel: worker processes of this machine (``forkserver`` start, so no
+worker is forked from a process that has pybullet loaded), or Ray tasks on a cluster.
+
+Either way each job runs ``egrap.bench.trial.run_job`` and hands back plain data; the results come
+in the order the jobs finish and are told to ``done`` as they come.
+"""
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any
+
+from egrap.bench.spec import Job
+from egrap.bench.trial import run_job
+from engine.errors import UsageError
+
+Done = Callable[[dict[str, Any]], None]
+RAY_HINT = 'Ray is an optional extra: pip install -e ".[ray]" (or ray==2.60.0)'
+
+
+def start_method() -> str:
+    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+
+
+def run_on_pool(jobs: Sequence[Job], workers: int, done: Done) -> None:
+    """Every job on ``workers`` processes; ``done`` is called in this process as each finishes.
+    The first job that raises stops the bench (the rest are cancelled) and its error is raised."""
+    context = multiprocessing.get_context(start_method())
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        pending: set[Future[dict[str, Any]]] = {pool.submit(run_job, job) for job in jobs}
+        try:
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    done(future.result())
+        except BaseException:
+            for future in pending:
+                future.cancel()
+            raise
+
+
+def run_on_ray(jobs: Sequence[Job], address: str, workers: int, done: Done) -> None:
+    """Every job as a Ray task: on the cluster at ``address``, or (``local``) on one started in
+    this process with ``workers`` CPUs. The cluster's nodes need eGRAP importable (the same version)."""
+    try:
+        import ray
+    except ImportError:
+        raise UsageError(f"--ray needs Ray, which is not installed. {RAY_HINT}") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address == "local":
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1)(run_job)
+        pending = [task.remote(job) for job in jobs]
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1)
+            for ref in finished:
+                done(ray.get(ref))
+    finally:
+        if started_here:
+            ray.shutdown()
