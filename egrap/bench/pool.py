@@ -40,13 +40,19 @@ def run_on_pool(jobs: Sequence[Job], workers: int, done: Done) -> None:
             raise
 
 
-def run_on_ray(jobs: Sequence[Job], address: str, workers: int, done: Done) -> None:
-    """Every job as a Ray task: on the cluster at ``address``, or (``local``) on one started in
-    this process with ``workers`` CPUs. The cluster's nodes need eGRAP importable (the same version)."""
+def require_ray() -> Any:
+    """The ray module; a usage error saying how to install it where it is missing."""
     try:
         import ray
     except ImportError:
         raise UsageError(f"--ray needs Ray, which is not installed. {RAY_HINT}") from None
+    return ray
+
+
+def run_on_ray(jobs: Sequence[Job], address: str, workers: int, done: Done) -> None:
+    """Every job as a Ray task: on the cluster at ``address``, or (``local``) on one started in
+    this process with ``workers`` CPUs. The cluster's nodes need eGRAP importable (the same version)."""
+    ray = require_ray()
     started_here = not ray.is_initialized()
     if started_here:
         if address == "local":
