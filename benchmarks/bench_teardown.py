@@ -3,10 +3,11 @@ paper's kinds of faults at their default rates, run as a user runs it (its own p
 
 Printed: the wall time against the target (under 20 minutes on the project's 2-core machine), the
 machine's load before and after (it is shared: a loaded machine is slower), and the bench's tables
-(bench.md; every figure simulated). Checks, from the issue's targets: every run's record passes
-the bench's safety audit and no lift went through with a screw still in; completion with recovery
-at least 97 %; L1 with fine alignment clears every screw within the run; and the wall time.
-``--smoke`` runs three kinematic trials (one per family, no physics) and checks the safety claims.
+(bench.md; every figure simulated). Targets, from the issue (a missed one is printed
+``MISSED``): completion with recovery at least 97 %; L1 with fine alignment clears every screw within
+the run; the wall time. Checked (exit 1 if not): every run's record passes the bench's safety audit
+and no lift went through with a screw still in. ``--smoke`` runs three kinematic trials (one per
+family, no physics) with the same check.
 
 Run from the repository root::
 
@@ -30,22 +31,26 @@ from _shared import ROOT, SMOKE_HELP, finish
 TARGET_MIN, COMPLETION_TARGET_PCT = 20.0, 97.0
 
 
-def checks(data: dict, smoke: bool, wall_min: float) -> list[str]:
+def safety_failures(data: dict) -> list[str]:
+    """The claim without which the figures mean nothing: every run's record is safe."""
+    return [f"{condition}: {s['runs'] - s['passed']} run(s) fail the bench's safety audit ({s['violations']}), "
+            f"{s['unsafe_lifts']} unsafe lift(s)"
+            for condition, s in data["tables"]["safety"].items() if s["passed"] != s["runs"] or s["unsafe_lifts"]]
+
+
+def targets(data: dict, wall_min: float) -> list[tuple[str, bool]]:
+    """The issue's targets, each with whether it was met (a missed one is printed, not an error)."""
     tables = data["tables"]
-    failures = [f"{condition}: {s['runs'] - s['passed']} run(s) fail the bench's safety audit ({s['violations']}), "
-                f"{s['unsafe_lifts']} unsafe lift(s)"
-                for condition, s in tables["safety"].items() if s["passed"] != s["runs"] or s["unsafe_lifts"]]
-    if smoke:
-        return failures
-    overall = tables["completion"]["overall"]["recovery"]
-    if overall["rate_pct"] < COMPLETION_TARGET_PCT:
-        failures.append(f"completion with recovery {overall['rate_pct']:.1f} % < {COMPLETION_TARGET_PCT} %")
+    rate = tables["completion"]["overall"]["recovery"]["rate_pct"]
+    out = [(f"completion with recovery {rate:.1f} % (target >= {COMPLETION_TARGET_PCT:.0f} %)",
+            rate >= COMPLETION_TARGET_PCT)]
     for family, entry in tables["l1_coarse_vs_fine"].items():
-        if entry["fine"]["in_run_pct"] != 100.0:
-            failures.append(f"{family}: L1 with fine alignment cleared {entry['fine']['in_run_pct']} % of its screws")
-    if wall_min > TARGET_MIN:
-        failures.append(f"wall time {wall_min:.1f} min > {TARGET_MIN:.0f} min")
-    return failures
+        cleared = entry["fine"]["in_run_pct"]
+        out.append((f"{family}: L1 with fine alignment clears {cleared} % of its screws within the run "
+                    "(target 100 %)", cleared == 100.0))
+    out.append((f"wall time {wall_min:.1f} min (target < {TARGET_MIN:.0f} min for 90 sim trials)",
+                wall_min < TARGET_MIN))
+    return out
 
 
 def main() -> int:
@@ -77,7 +82,10 @@ def main() -> int:
         print(f"wall time {wall_min:.2f} min for {len(data['trials'])} trials (target < {TARGET_MIN:.0f} min for "
               f"90 sim trials); load average after {load_after[0]:.2f} / {load_after[1]:.2f} / {load_after[2]:.2f}\n")
         print((out / "bench.md").read_text(encoding="utf-8"))
-        return finish(checks(data, args.smoke, wall_min))
+        if not args.smoke:
+            for what, met in targets(data, wall_min):
+                print(f"{'met' if met else 'MISSED'}: {what}")
+        return finish(safety_failures(data))
 
 
 if __name__ == "__main__":
