@@ -79,8 +79,12 @@ def main() -> int:
             print(result.stdout + result.stderr[-3000:], file=sys.stderr)
             return finish([f"egrap bench exited {result.returncode}"])
         data = json.loads((out / "bench.json").read_text(encoding="utf-8"))
+        cpus = os.cpu_count() or 1
         print(f"wall time {wall_min:.2f} min for {len(data['trials'])} trials (target < {TARGET_MIN:.0f} min for "
-              f"90 sim trials); load average after {load_after[0]:.2f} / {load_after[1]:.2f} / {load_after[2]:.2f}\n")
+              f"90 sim trials); load average after {load_after[0]:.2f} / {load_after[1]:.2f} / {load_after[2]:.2f}")
+        print(f"the jobs' own CPU time {data['cpu_s'] / 60:.2f} min: {data['cpu_s'] / 60 / cpus:.2f} min of wall "
+              f"time on {cpus} idle CPUs, {data['cpu_s'] / 60 / cpus * 90 / len(data['trials']):.2f} min for 90 "
+              "trials at that rate (measured)\n")
         print((out / "bench.md").read_text(encoding="utf-8"))
         if not args.smoke:
             for what, met in targets(data, wall_min):

@@ -80,7 +80,8 @@ def test_recovery_off_means_no_retry_and_no_rescan_recovery(bench: tuple[Path, d
         state = read_journal(folder / "journal.jsonl")
         assert state.config["recovery"] is False
         assert all(i.attempt == 0 for i in state.intervals) and not state.recoveries
-    blocked = [why for f in data["tables"]["failures"] if f["condition"] == "no_recovery" for why in f["blocked"].values()]
+    blocked = [why for f in data["tables"]["failures"] if f["condition"] == "no_recovery"
+               for why in f["blocked"].values()]
     assert blocked and all("on try 1 of" in why for why in blocked)
     for folder in _runs(out, "recovery"):
         assert read_journal(folder / "journal.jsonl").config["recovery"] is True

@@ -111,5 +111,6 @@ def bench_markdown(data: dict[str, Any]) -> str:
     out += ["## Faults that struck (simulated)", ""]
     out += _table(["condition", "faults"], [[c, ", ".join(f"{k} x{n}" for k, n in f.items()) or "none"]
                                             for c, f in t["faults_struck"].items()])
-    out += [f"Wall time of the bench: {data['wall_s'] / 60:.1f} min ({len(data['trials'])} trials).", ""]
+    out += [f"Wall time of the bench (measured): {data['wall_s'] / 60:.1f} min for {len(data['trials'])} trials; "
+            f"the jobs' own CPU time: {data['cpu_s'] / 60:.1f} min.", ""]
     return "\n".join(out)

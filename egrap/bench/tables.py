@@ -41,7 +41,7 @@ def trial_rows(spec: BenchSpec, results: Iterable[Result]) -> list[dict[str, Any
         job = r["job"]
         key = (spec.families.index(job["family"]), job["index"])
         row = rows.setdefault(key, {"trial": job["trial"], "family": job["family"], "index": job["index"],
-                                    "seed": job["seed"], "runs": {}, "wall_s": {}})
+                                    "seed": job["seed"], "runs": {}, "wall_s": {}, "cpu_s": {}})
         figures = dict(r["figures"])
         if job["condition"] == DETECTION:
             images = figures.pop("images")
@@ -52,6 +52,7 @@ def trial_rows(spec: BenchSpec, results: Iterable[Result]) -> list[dict[str, Any
                        "_classes": figures["classes"]}
         row["runs"][job["condition"]] = figures
         row["wall_s"][job["condition"]] = round(r["wall_s"], 2)
+        row["cpu_s"][job["condition"]] = round(r["cpu_s"], 2)
     order = [*RUN_CONDITIONS, DETECTION]
     for row in rows.values():
         row["runs"] = {c: row["runs"][c] for c in order if c in row["runs"]}
@@ -192,13 +193,15 @@ def bench_data(spec: BenchSpec, results: Iterable[Result], wall_s: float) -> dic
             detection.pop("_images")
             detection.pop("_classes")
     return {"simulated": True, "spec": spec.as_dict(), "fault_rates": fault_rates(spec),
-            "run_scanner": "; ".join(scanners), "tables": tables, "trials": rows, "wall_s": round(wall_s, 1)}
+            "run_scanner": "; ".join(scanners), "tables": tables, "trials": rows, "wall_s": round(wall_s, 1),
+            "cpu_s": round(sum(sum(row["cpu_s"].values()) for row in rows), 1)}
 
 
 def without_wall_times(data: Any) -> Any:
-    """``data`` less every ``wall_s`` entry: what two benches of the same seeds must agree on."""
+    """``data`` less every ``wall_s`` and ``cpu_s`` entry (measured, not simulated): what two benches
+    of the same seeds must agree on."""
     if isinstance(data, dict):
-        return {k: without_wall_times(v) for k, v in data.items() if k != "wall_s"}
+        return {k: without_wall_times(v) for k, v in data.items() if k not in ("wall_s", "cpu_s")}
     if isinstance(data, list):
         return [without_wall_times(v) for v in data]
     return data

@@ -21,8 +21,9 @@ from engine.quality import measure_quality
 
 
 def run_job(job: Job) -> dict[str, Any]:
-    """The job's figures and files: ``{"job": ..., "figures": ..., "files": {name: bytes}, "wall_s": ...}``."""
-    started = time.perf_counter()
+    """The job's figures and files: ``{"job": ..., "figures": ..., "files": {name: bytes}, "wall_s": ...,
+    "cpu_s": ...}`` (the worker's own CPU seconds for the job: what a loaded machine does not inflate)."""
+    started, cpu = time.perf_counter(), time.process_time()
     if job.condition == DETECTION:
         import torch  # the detector's; on one thread, since the workers are the parallelism
 
@@ -33,7 +34,8 @@ def run_job(job: Job) -> dict[str, Any]:
         files = {"detection.json": json.dumps(data, indent=1).encode("utf-8")}
     else:
         figures, files = _teardown(job)
-    return {"job": _job_dict(job), "figures": figures, "files": files, "wall_s": time.perf_counter() - started}
+    return {"job": _job_dict(job), "figures": figures, "files": files, "wall_s": time.perf_counter() - started,
+            "cpu_s": time.process_time() - cpu}
 
 
 def _teardown(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
