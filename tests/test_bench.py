@@ -6,6 +6,7 @@ work) with faults high enough that recovery matters; the sim is exercised by two
 """
 from __future__ import annotations
 
+import io
 import json
 import statistics
 from pathlib import Path
@@ -13,6 +14,7 @@ from typing import Any
 
 import pytest
 
+from egrap.bench.progress import BenchProgress
 from egrap.bench.run import run_bench
 from egrap.bench.run_figures import safety_check
 from egrap.bench.spec import BenchSpec, Job, jobs, make_spec, trial_seed
@@ -168,3 +170,13 @@ def test_jobs_are_one_per_condition_and_the_seed_is_the_trials() -> None:
     assert [(j.index, j.condition) for j in todo] == [(0, "recovery"), (0, "no_recovery"), (1, "recovery"),
                                                      (1, "no_recovery")]
     assert all(isinstance(j, Job) and j.config["seed"] == j.seed for j in todo)
+
+
+def test_progress_off_a_terminal_is_a_plain_line_per_job() -> None:
+    stream = io.StringIO()
+    with BenchProgress(2, stream) as progress:
+        progress.advance("seagate-00-s1 recovery")
+        progress.advance("seagate-00-s1 no_recovery")
+    lines = stream.getvalue().splitlines()
+    assert [line.split(" (")[0] for line in lines] == ["bench: 1/2 jobs done", "bench: 2/2 jobs done"]
+    assert "seagate-00-s1 recovery" in lines[0] and lines[1].endswith("about 0.0 min left")
