@@ -9,6 +9,7 @@ from pathlib import Path
 
 import typer
 
+from egrap.bench_cli import bench
 from egrap.calibrate_cli import calibrate
 from egrap.output_paths import check_outputs
 from egrap.perception_cli import register as register_perception
@@ -44,6 +45,7 @@ log = logging.getLogger("egrap")
 app.add_typer(xarm_app, name="xarm")
 app.command("teardown")(teardown)
 app.command("calibrate")(calibrate)
+app.command("bench")(bench)
 
 
 @app.callback()

@@ -3,7 +3,8 @@ loop with its journal, and the folder written at the end. ``egrap teardown`` and
 both run through here.
 
 A config is a plain dict (it is journaled as is, so ``--resume`` rebuilds the run from it): pack,
-cell, device, seed, executor, faults, gui, scanner, coarse_only.
+cell, device, seed, executor, faults, gui, scanner, coarse_only, recovery (False: no retries and no
+re-scan recoveries, the bench's baseline; a config without it recovers).
 """
 from __future__ import annotations
 
@@ -43,7 +44,8 @@ SCANNERS = ("oracle",)
 
 
 def new_config(pack: str, device: str | None, seed: int | None, cell: str, executor: str, faults: list[str],
-               gui: bool = False, scanner: str = "oracle", coarse_only: bool = False) -> dict[str, Any]:
+               gui: bool = False, scanner: str = "oracle", coarse_only: bool = False,
+               recovery: bool = True) -> dict[str, Any]:
     """A checked config for a new run: a random seed and a device drawn by it where none is given."""
     if executor not in EXECUTORS:
         raise UsageError(f"no executor '{executor}' for a teardown{did_you_mean(executor, list(EXECUTORS))} "
@@ -66,7 +68,7 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
     device = device or random.Random(seed).choice(sorted(models))
     SimFaults.parse(faults) if executor == "sim" else parse_fault_rates(faults)  # a bad fault is refused now
     return {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
-            "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only}
+            "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only, "recovery": recovery}
 
 
 def default_run_folder(config: dict[str, Any]) -> Path:
@@ -99,7 +101,7 @@ class RunRecord:
 
 
 def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, state: JournalState | None = None,
-                  *extra: RunListener) -> RunRecord:
+                  *extra: RunListener, drawings: bool = True) -> RunRecord:
     """Run the teardown ``config`` names (or resume the one ``state`` records) with its journal in
     ``folder``; write the folder's report, timeline, Gantt chart, graphs and log at the end.
     A KeyboardInterrupt stops the run with the record kept (journal ``end``: interrupted, the log)."""
@@ -119,7 +121,8 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
                       interrupted=sorted(state.in_flight.values()) if state else [])
         try:
             result = run_teardown(the_pack, the_cell, backend, scanner,
-                                  listener=Listeners(journal, progress, starts, *extra), resume=state)
+                                  listener=Listeners(journal, progress, starts, *extra), resume=state,
+                                  recovery=bool(config.get("recovery", True)))
             struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
             data = summary(the_pack, result, struck)
         except KeyboardInterrupt:
@@ -129,7 +132,7 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     finally:
         journal.close()
         backend.shutdown()
-    _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress, starts)
+    _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress, starts, drawings)
     return RunRecord(result, data, folder)
 
 
@@ -157,9 +160,11 @@ def _keep_interrupted(folder: Path, journal: Journal, earlier: str, progress: Pr
 
 
 def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
-                  data: dict[str, Any], earlier: str, progress: Progress, starts: LayerStarts) -> None:
-    """report.json, timeline.json, gantt.png, graph_<layer>.dot and .png (and _start.png for a layer
-    begun in this session) and teardown.log, each written whole."""
+                  data: dict[str, Any], earlier: str, progress: Progress, starts: LayerStarts,
+                  drawings: bool) -> None:
+    """report.json, timeline.json, graph_<layer>.dot and teardown.log, each written whole; with
+    ``drawings`` also gantt.png and graph_<layer>.png (and _start.png for a layer begun in this
+    session): about a second each, which a bench of many runs leaves out."""
     simulated = result.run.simulated
     kind = "simulated" if simulated else "measured"
     report = {"simulated": simulated, "scanner": result.seen.source, "config": config, **data,
@@ -168,18 +173,28 @@ def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], 
     save_timeline(folder / "timeline.json", result.intervals,
                   {"pack": pack.name, "cell": cell.name, "scene": result.seen.source, "executor": config["executor"],
                    "simulated": simulated, "complete": result.complete, "audit": result.audit.summary()})
+    removed = set(result.removed)
+    edges = result.run.edges
+    for layer in pack.layers:
+        write_text_atomic(folder / f"graph_{layer.name}.dot",
+                          layer_dot(pack, layer.name, result.seen.instances, edges, removed))
+    if drawings:
+        _draw(folder, pack, cell, config, result, starts, kind)
+    _write_log(folder, earlier, progress, summary_table(data, simulated))
+
+
+def _draw(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
+          starts: LayerStarts, kind: str) -> None:
+    """gantt.png and each layer's graph PNGs (at the end, and as the layer began)."""
     from egrap.gantt import draw_gantt  # matplotlib loads only here
     from egrap.graph_png import draw_layer_graph, layer_graph
 
     run_name = f"{config['device']} (seed {config['seed']})"
     draw_gantt(result.intervals, list(cell.arms), folder / "gantt.png",
                f"{pack.name}: teardown of {run_name}, makespan {result.makespan / 60:.1f} min ({kind})")
-    removed = set(result.removed)
-    edges = result.run.edges
+    removed, edges = set(result.removed), result.run.edges
     for layer in pack.layers:
         name = layer.name
-        write_text_atomic(folder / f"graph_{name}.dot",
-                          layer_dot(pack, name, result.seen.instances, edges, removed))
         draw_layer_graph(layer_graph(pack, name, result.seen.instances, edges, removed), folder / f"graph_{name}.png",
                          f"{pack.name}: layer {name} of {run_name} at the end ({kind})")
         if name in starts.starts:
@@ -187,4 +202,3 @@ def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], 
             draw_layer_graph(layer_graph(pack, name, parts, edges, set(removed_then)),
                              folder / f"graph_{name}_start.png",
                              f"{pack.name}: layer {name} of {run_name} as it began ({kind})")
-    _write_log(folder, earlier, progress, summary_table(data, simulated))
