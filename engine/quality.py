@@ -24,6 +24,9 @@ from engine.timeline import Interval
 from engine.travel import arrival_time, end_pose
 
 ASSIGNMENT_LIMIT = 300  # jobs on one arm above which the arm's load is bounded without the assignment
+REFINED_NODES = 1000  # parts (and flips) above which heads and tails are the longest chains alone
+THRESHOLD_NODES = 300  # nodes of one arm above which its work is bounded from its earliest head only
+REASSIGNED = 3  # the best sets of an arm's work whose load is taken again with the arrival assignment
 Node = str | tuple[str, float]  # a part id, or a reorientation: (its name, its start)
 Move = tuple[Action, Vec3] | None  # an interval's action and its arm's pose when it began
 
@@ -92,14 +95,18 @@ class _Floor:
 
 def _continues_job(previous: Interval | None, interval: Interval, previous_move: Move, move: Move) -> bool:
     """Whether ``interval`` continues the job of the one before it on its arm: the next action of
-    the same part, needing no hold, right after a success; such a pair runs back to back in any
-    schedule the scheduler's rules allow, so its move is the same in every order."""
+    the same part, needing no hold, right after a success (or the part's first action right after
+    the tool change made for it); such a pair runs back to back in any schedule the scheduler's
+    rules allow, so its move is the same in every order."""
     if previous is None or move is None or previous_move is None:
         return False
     action = move[0]
-    return (previous.outcome == "success" and previous.part is not None and previous.part == interval.part
-            and previous.role is Role.OPERATE and interval.role is Role.OPERATE and action.attempt == 0
-            and action.hold is None and previous_move[0].capability == action.capability)
+    if previous.outcome != "success" or previous.part is None or previous.part != interval.part \
+            or interval.role is not Role.OPERATE or action.hold is not None:
+        return False
+    if previous.role is Role.TOOL_CHANGE:
+        return action.tool is not None and action.tool == previous_move[0].tool
+    return previous.role is Role.OPERATE and action.attempt == 0 and previous_move[0].capability == action.capability
 
 
 def _followed(intervals: Sequence[Interval], moves: Sequence[Move], mine: Sequence[int]) -> set[int]:
@@ -196,6 +203,60 @@ def _by_side(intervals: Sequence[Interval], work: Sequence[int], floors: Sequenc
     return turned + sum(per_side.values())
 
 
+def _heads_and_tails(dag: nx.DiGraph, order: Sequence[Node], weight: Mapping[Node, float],
+                     load_of: Mapping[str, Mapping[Node, float]]) -> tuple[dict[Node, float], dict[Node, float]]:
+    """The least time before each node can start (its head) and after it ends (its tail).
+
+    A head is at least the longest chain of work before the node; and, for every arm, the earliest
+    head among the node's ancestors the arm works on plus the arm's work on all of them, one job at
+    a time (they all end before the node starts). Tails likewise, with descendants: the arm's work
+    on them after the node ends, then the least tail among them. So a stretch an arm cannot fill
+    (its screws wait while the other arm opens the cover) counts, as no chain alone counts it.
+    """
+    head = {n: 0.0 for n in order}
+    tail = {n: 0.0 for n in order}
+    refine = len(order) <= REFINED_NODES
+    for ahead, after, edges in ((head, order, dag.predecessors), (tail, list(reversed(order)), dag.successors)):
+        seen: dict[Node, set[Node]] = {}
+        for n in after:
+            near = list(edges(n))
+            for m in near:
+                ahead[n] = max(ahead[n], ahead[m] + weight[m])
+            if not refine:
+                continue
+            reach = seen[n] = set(near).union(*(seen[m] for m in near))
+            for mine in load_of.values():
+                worked = [m for m in reach if m in mine]
+                if worked:
+                    ahead[n] = max(ahead[n], min(ahead[m] for m in worked) + sum(mine[m] for m in worked))
+    return head, tail
+
+
+def _head_body_tail(mine: Mapping[Node, float], head: Mapping[Node, float], tail: Mapping[Node, float],
+                    floors: Mapping[int, _Floor], node_of: Callable[[int], Node]) -> float:
+    """The least time one arm's work needs: for a set of the nodes it works on, the earliest head
+    among them, the arm's work on them one job at a time, and the least tail among them; the best
+    over the sets {head >= h, tail >= t}, the best few (and the whole) with the load taken again as
+    an assignment of arrivals (``_arm_load``)."""
+    nodes = list(mine)
+    heads = sorted({head[n] for n in nodes}) if len(nodes) <= THRESHOLD_NODES else [min(head[n] for n in nodes)]
+    candidates: list[tuple[float, float, float]] = []
+    for h in heads:
+        chosen = sorted((n for n in nodes if head[n] >= h), key=lambda n: -tail[n])
+        total = 0.0
+        for i, n in enumerate(chosen):
+            total += mine[n]
+            if i + 1 == len(chosen) or tail[chosen[i + 1]] < tail[n]:
+                candidates.append((h + total + tail[n], h, tail[n]))
+    candidates.sort(reverse=True)
+    whole = (0.0, heads[0], min(tail[n] for n in nodes))
+    best = candidates[0][0]
+    for _, h, t in (whole, *candidates[:REASSIGNED]):
+        chosen_floors = {k: f for k, f in floors.items() if head[node_of(k)] >= h and tail[node_of(k)] >= t}
+        best = max(best, h + _arm_load(chosen_floors) + t)
+    return best
+
+
 def min_assignment(cost: Sequence[Sequence[float]]) -> float:
     """The least total cost of giving each row of a square matrix its own column (Hungarian
     method, O(n^3)); ``math.inf`` marks a pair that cannot be."""
@@ -283,12 +344,10 @@ def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: 
         return (i.action, i.start) if i.role is Role.REORIENT or i.part is None else i.part
 
     weight: dict[Node, float] = {}
-    arms_of: dict[Node, set[str]] = {}
     first_start: dict[Node, float] = {}
     for k in work:
         i = intervals[k]
         weight[node(i)] = weight.get(node(i), 0.0) + floors[k].any
-        arms_of.setdefault(node(i), set()).add(i.arm)
         first_start[node(i)] = min(first_start.get(node(i), i.start), i.start)
     dag = nx.DiGraph()
     dag.add_nodes_from(weight)
@@ -298,22 +357,19 @@ def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: 
             if other != flip:
                 dag.add_edge(*((other, flip) if first_start[other] < first_start[flip] else (flip, other)))
     order = list(nx.topological_sort(dag))
-    head = {n: 0.0 for n in order}
-    for n in order:
-        for s in dag.successors(n):
-            head[s] = max(head[s], head[n] + weight[n])
-    tail = {n: 0.0 for n in order}
-    for n in reversed(order):
-        for s in dag.successors(n):
-            tail[n] = max(tail[n], weight[s] + tail[s])
+    load_of: dict[str, dict[Node, float]] = {arm: {} for arm in cell.arms}  # each arm's own work per node
+    for k in work:
+        mine = load_of[intervals[k].arm]
+        mine[node(intervals[k])] = mine.get(node(intervals[k]), 0.0) + floors[k].any
+    head, tail = _heads_and_tails(dag, order, weight, load_of)
     critical = max((head[n] + weight[n] + tail[n] for n in order), default=0.0)
 
     arm_bound = 0.0
     for arm in cell.arms:
-        mine = [n for n in order if arm in arms_of[n]]
-        if mine:
-            load = _arm_load({k: floors[k] for k in work if intervals[k].arm == arm})
-            arm_bound = max(arm_bound, min(head[n] for n in mine) + load + min(tail[n] for n in mine))
+        if load_of[arm]:
+            arm_floors = {k: floors[k] for k in work if intervals[k].arm == arm}
+            arm_bound = max(arm_bound, _head_body_tail(load_of[arm], head, tail, arm_floors,
+                                                       lambda k: node(intervals[k])))
     total = sum(floors[k].any for k in work)
     arm_bound = max(arm_bound, total / max(len(cell.arms), 1), _by_side(intervals, work, floors, node, first_start))
     serial = sum(i.duration for i in intervals if not _is_wait(i))
