@@ -233,7 +233,8 @@ class Scheduler:
         self._dispatch()
         while (outcome := self._next_outcome()) is not None:
             self.now = self.executor.clock()
-            if self._take(outcome):  # an arm came free or the graph changed: decide again
+            changed = self._take(outcome)
+            if self._go_on_waiting() or changed:  # an arm came free or the graph changed: decide again
                 self._dispatch()
         return self._result()
 
@@ -281,6 +282,7 @@ class Scheduler:
         self.in_flight: dict[str, Action] = {}  # arm -> the action the executor runs on it now
         self.own_boxes: dict[tuple[str, str], tuple[Box, ...]] = {}  # (arm, action id) -> its own box
         self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
+        self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
         self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
         self.stopped: str | None = None  # why the executor stopped every arm, once it has
         self.progress: dict[str, _Progress] = {}
@@ -470,8 +472,10 @@ class Scheduler:
         return boxes
 
     def _busy(self) -> list[Box]:
-        """The space every arm has reserved: what its running and owed actions sweep."""
-        return [box for spaces in self.reserved.values() for space in spaces for box in space]
+        """The space every arm has reserved (what its running and owed actions sweep), and the space
+        an arm waits for at the rack (so no new job takes it first)."""
+        return [box for owed in (self.reserved, self.claimed) for spaces in owed.values() for space in spaces
+                for box in space]
 
     def _decide(self, free: list[str]) -> list[_Start]:
         """The best jobs, one per arm, whose workspaces stay clear of every running job.
@@ -520,11 +524,10 @@ class Scheduler:
                 # the change and the work it is for go together, so the arm does not change back; a
                 # held operation's change is a job of its own (the hold wraps the operation alone)
                 job, holder = ((change,), None) if holder is not None else ((change, *job), None)
-            start = None
-            if not any_overlap([box for action in job for box in self._own_boxes(arm, action)], busy):
-                start = _Start(arm, part_id, job, holder, self._spaces(arm, job),
-                               self._spaces(holder, self.factory.hold_pair(job[0])) if holder else ())
-            if start is None or any_overlap(start.boxes, busy):  # another arm works in that space now
+            start = self._clear_start(arm, part_id, job, holder, busy, len(job))
+            if start is None and job[0].role is Role.TOOL_CHANGE and len(job) > 1 and not rejected.get(arm):
+                start = self._clear_start(arm, part_id, job, holder, busy, 1)  # the rest waits at the rack
+            if start is None:  # another arm works in that space now
                 rejected[arm] = rejected.get(arm, 0) + 1
                 if rejected[arm] >= SPACE_REJECTIONS:
                     taken_arms.add(arm)
@@ -535,6 +538,17 @@ class Scheduler:
             taken_arms.update(a for a in (arm, holder) if a)
             taken_parts.add(part_id)
         return decided
+
+    def _clear_start(self, arm: str, part_id: str, job: tuple[Action, ...], holder: str | None,
+                     busy: list[Box], reserve: int) -> _Start | None:
+        """The job as a start reserving the space of its first ``reserve`` actions (and its holder's),
+        if that space is clear of ``busy``; else None."""
+        now = job[:reserve]
+        if any_overlap([box for action in now for box in self._own_boxes(arm, action)], busy):
+            return None
+        start = _Start(arm, part_id, job, holder, self._spaces(arm, now),
+                       self._spaces(holder, self.factory.hold_pair(job[0])) if holder else ())
+        return None if any_overlap(start.boxes, busy) else start
 
     def _decide_reorientation(self, free: list[str]) -> list[_Start]:
         """Turn the device once every arm is free, if another side has parts waiting."""
@@ -652,10 +666,42 @@ class Scheduler:
         if job.holder is not None and not job.let_go_sent and (len(job.outcomes) > 1 or not more):
             self._let_go(job)  # the operating arm has moved off the part (or stops here): let go
         if more:
-            self._launch(arm, job.actions[len(job.outcomes)])
+            if owed:
+                self._launch(arm, job.actions[len(job.outcomes)])
+            else:  # after a tool change: the rest of the job reserves its space now
+                self._go_on(arm)
             return self._space_freed()
         self._finish(arm)
         return True
+
+    def _go_on(self, arm: str) -> bool:
+        """After a tool change, the rest of the arm's job reserves its space (from the rack) and
+        starts, or, where another arm's reservation overlaps it, the arm waits at the rack with that
+        space claimed until it is clear. True when the arm waits."""
+        job = self.running[arm]
+        rest = job.actions[len(job.outcomes):]
+        spaces = self._spaces(arm, rest)
+        others = [box for other, owed in self.reserved.items() if other != arm for space in owed for box in space]
+        if any_overlap([box for space in spaces for box in space], others):
+            self.claimed[arm] = list(spaces)
+            return True
+        self.claimed.pop(arm, None)
+        self.reserved[arm] = list(spaces)
+        self._launch(arm, rest[0])
+        return False
+
+    def _go_on_waiting(self) -> bool:
+        """Start the jobs waiting at the rack whose space is clear now (none once the executor has
+        stopped: those jobs end there); True when one ended."""
+        ended = False
+        for arm in list(self.claimed):
+            if self.stopped is not None:
+                del self.claimed[arm]
+                self._finish(arm)
+                ended = True
+            else:
+                self._go_on(arm)
+        return ended
 
     def _mount(self, arm: str, action: Action) -> None:
         """What the arm carries after a successful tool change (inserted, or a step of a template)."""
