@@ -8,11 +8,13 @@ import pytest
 
 from benchmarks._hdd_instances import KINDS, random_scene
 from engine.cell import Cell, load_cell
+from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.quality import measure_quality, min_assignment
-from engine.scene import PartInstance, Scene
+from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
+from tests.conftest import REPO
 
 
 @pytest.fixture(scope="module")
@@ -87,3 +89,15 @@ def test_the_assignment_gives_each_row_its_own_column() -> None:
     assert min_assignment([[4, 1, 3], [2, 0, 5], [3, 2, 2]]) == 5  # 1 + 2 + 2
     assert min_assignment([[inf, 1], [1, inf]]) == 2
     assert min_assignment([[0]]) == 0
+
+
+def test_the_bound_counts_the_stretch_an_arm_cannot_fill() -> None:
+    """On the laptop, every internal screw waits for the base cover and the battery plug, which only
+    the manipulation arm can take: the tooling arm's screws before and after that stretch cannot
+    overlap it. The bound counts it (and the tool changes before the work they are for), so it lies
+    above the longest arm's load plus the least tail alone (173.9 s on this run), and below the run."""
+    pack, laptop_cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
+    scene = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
+    result = _run(pack, laptop_cell, scene)
+    quality = measure_quality(result.intervals, result.edges, laptop_cell, result.moves)
+    assert 185.0 < quality.lower_bound <= quality.makespan

@@ -9,8 +9,10 @@ from types import MappingProxyType
 import pytest
 
 from engine.actions import ActionFactory
+from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.geometry import add, rotate
+from engine.pack_loader import load_pack
 from engine.pack_model import Pack, RetryPolicy
 from engine.quality import measure_quality
 from engine.roles import Role
@@ -19,7 +21,7 @@ from engine.scheduler import RunResult, Scheduler
 from engine.sequencer import remaining_work
 from engine.timeline import Interval
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
-from tests.conftest import CELL, DATA, DRIVE_SCENES
+from tests.conftest import CELL, DATA, DRIVE_SCENES, REPO
 
 SCENES = DRIVE_SCENES
 LAYER_SCENES = ["l1_lid", "l2_internals", "l3_bottom", "full_teardown"]
@@ -411,3 +413,21 @@ def test_the_indexed_decision_equals_sorting_every_candidate(drive_pack: Pack, c
             runs.append(kind(pack, cell, executor).run(scene))
         assert runs[0].intervals == runs[1].intervals
         assert len(runs[0].intervals) > 20
+
+
+def test_a_tool_change_goes_ahead_while_the_other_arm_works_where_the_job_goes_next() -> None:
+    """On the laptop, the tooling arm's change to the Torx bit does not wait for the space its board
+    screw needs: it runs while the manipulation arm takes the battery, and the screw is unscrewed
+    (from the rack) once that space is clear; the audit passes."""
+    pack, cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
+    scene = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    result = Scheduler(pack, cell, executor).run(scene)
+    assert result.complete and audit_run(pack, scene, cell, result.intervals).passed
+    change = next(i for i in result.intervals if i.role is Role.TOOL_CHANGE and i.tool == "torx_t5")
+    meanwhile = [i for i in result.intervals if i.arm == "manipulation" and i.start < change.end and i.end > change.start]
+    assert meanwhile, "the manipulation arm stood idle through the tool change"
+    after = min((i for i in result.intervals if i.arm == "tooling" and i.start >= change.end - 1e-9),
+                key=lambda i: i.start)
+    assert after.part == change.part and after.role is Role.OPERATE
