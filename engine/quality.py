@@ -40,7 +40,7 @@ class ScheduleQuality:
     max_arm_load: float
     lower_bound: float
     serial: float  # the same work done one action at a time
-    parallel: float = 0.0  # seconds in which two arms or more are busy at once
+    parallel: float = 0.0  # seconds in which two arms or more work at once (holding while the other works aside)
 
     @property
     def ratio(self) -> float:
@@ -60,7 +60,7 @@ class ScheduleQuality:
         for arm in self.busy:
             share = self.busy[arm] / self.makespan if self.makespan else 0.0
             rows.append((f"{arm} busy / idle", f"{self.busy[arm]:.1f} s / {self.idle[arm]:.1f} s ({share:.0%} busy)"))
-        rows += [("arms busy together", f"{self.parallel:.1f} s ({self.parallel_share:.0%} of the makespan)"),
+        rows += [("arms working together", f"{self.parallel:.1f} s ({self.parallel_share:.0%} of the makespan)"),
                  ("critical path", f"{self.critical_path:.1f} s"),
                  ("arm-load bound", f"{self.max_arm_load:.1f} s"),
                  ("lower bound", f"{self.lower_bound:.1f} s"),
@@ -295,10 +295,13 @@ def min_assignment(cost: Sequence[Sequence[float]]) -> float:
 
 
 def _together(intervals: Sequence[Interval]) -> float:
-    """Seconds in which two arms or more have an interval."""
+    """Seconds in which two arms or more work (an arm holding a part while the other works it does
+    not count: that is one job, as the single-arm baseline has it)."""
     events: list[tuple[float, int]] = []
     by_arm: dict[str, list[tuple[float, float]]] = {}
     for i in intervals:
+        if _is_wait(i):
+            continue
         by_arm.setdefault(i.arm, []).append((i.start, i.end))
     for spans in by_arm.values():  # merge each arm's own spans first
         spans.sort()
