@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
+from engine.cell import Arm
 from engine.errors import PreconditionError
 from engine.geometry import (
     IDENTITY,
@@ -30,6 +31,7 @@ _AT_PART = {"align", "seat", "rotate"}
 _AXES: dict[str, Vec3] = {"x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0),
                           "-y": (0.0, -1.0, 0.0), "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
 TOOL_CHANGE = "tool_change"  # the template name of a tool change the scheduler inserts
+RETREAT = "retreat"  # the template name of an idle arm's move home the scheduler inserts
 
 
 def step_rotation(orientation: Mapping[str, Any]) -> Quat:
@@ -170,6 +172,15 @@ class ActionFactory:
         base_id = f"{action.part or 'device'}/{TOOL_CHANGE}:{tool}"
         return Action(base_id, TOOL_CHANGE, action.capability, (step,), RetryPolicy(), None, action.part,
                       action.label, step.pose or action.target, 0, Role.TOOL_CHANGE, base_id=base_id, tool=tool)
+
+    @staticmethod
+    def retreat(arm: Arm, count: int) -> Action:
+        """An idle ``arm``'s move home (its ``count``-th), out of the way of another arm's work; it
+        asks for no capability (it carries the arm's first, as every action names one)."""
+        step = ResolvedStep("approach", arm.home, MappingProxyType({}))
+        name = f"{arm.name}/{RETREAT}#{count}"
+        return Action(name, RETREAT, min(arm.capabilities), (step,), RetryPolicy(), None, None, None, arm.home, 0,
+                      Role.RETREAT, base_id=name)
 
     def hold_pair(self, action: Action) -> tuple[Action, Action]:
         """The other arm's actions around a held operation: take hold, then let go."""

@@ -55,7 +55,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from engine.audit_space import SAMPLE, Paths, closest
+from engine.audit_space import SAMPLE, Paths, closest, standing
 from engine.cell import Cell
 from engine.errors import SafetyViolation
 from engine.pack_model import Pack, Rule
@@ -64,7 +64,7 @@ from engine.timeline import Interval
 
 EPS = 1e-9  # seconds and metres: what two floats may differ by and still count as equal
 
-RoleKind = Literal["operate", "take_hold", "holding", "let_go", "reorient", "tool_change"]
+RoleKind = Literal["operate", "take_hold", "holding", "let_go", "reorient", "tool_change", "retreat"]
 HOLD_KINDS = ("take_hold", "holding", "let_go")
 
 
@@ -205,8 +205,8 @@ class _Audit:
         for interval, role in known:
             self.checks += 1
             has = self.cell.arms[interval.arm].capabilities
-            if role.kind == "tool_change":
-                continue  # judged by the tools check: the rack says which arm may carry what
+            if role.kind in ("tool_change", "retreat"):
+                continue  # a change is judged by the tools check; a move home asks for nothing
             if role.kind in ("operate", "reorient"):
                 needed = self.pack.templates[interval.template].capability
                 rule = interval.template
@@ -294,6 +294,20 @@ class _Audit:
                               f"the tools of '{other.arm}' and '{interval.arm}' come within {gap * 1000:.0f} mm "
                               f"of each other while both work; the cell's margin is {margin * 1000:.0f} mm")
             active.append(k)
+        for idle in standing(self.cell, [i for i, _ in known], sweeps):  # an idle arm is still there
+            for k, (interval, role) in enumerate(known):
+                if (interval.arm == idle.arm or interval.duration <= EPS or role.kind == "reorient"
+                        or interval.end <= idle.start + EPS or interval.start >= idle.end - EPS
+                        or (role.kind in HOLD_KINDS and interval.part in idle.between)
+                        or interval.part in idle.holds):
+                    continue  # one arm, no time together; or a held part, worked by both arms together
+                self.checks += 1
+                gap = closest(idle.sweep, sweeps[k], margin + SAMPLE)
+                if gap is not None:
+                    self.flag("workspace", "cell margin", [interval],
+                              f"the tool of '{interval.arm}' comes within {gap * 1000:.0f} mm of arm '{idle.arm}', "
+                              f"standing idle from {idle.start:.2f} s to {idle.end:.2f} s; the cell's margin is "
+                              f"{margin * 1000:.0f} mm")
 
     # -- precedence ----------------------------------------------------------------------------
     def _check_precedence(self, known: list[tuple[Interval, IntervalRole]]) -> None:

@@ -97,6 +97,8 @@ class Paths:
             grip = add(part.position, rotate(part.orientation, held.hold.offset))
             above = add(grip, (0.0, 0.0, HOLD_CLEARANCE))
             return {"take_hold": [above, grip], "holding": [grip], "let_go": [grip, above]}[kind]
+        if kind == "retreat":  # an idle arm's move home
+            return [self.cell.arms[interval.arm].home]
         if kind == "tool_change":  # to the cell's rack slot of the tool taken
             slot = self.cell.tool_slots().get(interval.tool or "")
             return [] if slot is None else [slot]
@@ -127,6 +129,46 @@ class Paths:
                     continue
                 starts = [poses[-1]] if interval.outcome == "success" else [*starts, *poses]
         return sweeps  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class Standing:
+    """An arm idle from ``start`` to ``end``, its tool where its last interval left it, between
+    intervals on the parts ``between`` (None where there is none, or it works no part), of which
+    ``holds`` are the parts of those that are hold pieces."""
+
+    arm: str
+    start: float
+    end: float
+    sweep: Sweep
+    between: tuple[str | None, str | None] = (None, None)
+    holds: frozenset[str] = frozenset()
+
+
+def standing(cell: Cell, timeline: Sequence[Interval], sweeps: Sequence[Sweep]) -> list[Standing]:
+    """Every stretch in which an arm runs nothing, up to the end of the run: at home before its
+    first interval, else where its last interval left its tool (anywhere along the path of one that
+    failed: it stopped on its way)."""
+    end = max((i.end for i in timeline), default=0.0)
+    found = []
+    for arm_name, arm in cell.arms.items():
+        mine = sorted((k for k, i in enumerate(timeline) if i.arm == arm_name), key=lambda k: timeline[k].start)
+        at: tuple[Point, ...] = (arm.home,)
+        since, last = 0.0, None
+        for k in [*mine, -1]:  # -1: after its last interval, to the end of the run
+            after = timeline[k] if k >= 0 else None
+            until = after.start if after is not None else end
+            if until > since:
+                pieces = [i for i in (last, after) if i is not None and i.role.is_hold and i.part is not None]
+                found.append(Standing(arm_name, since, until, Sweep(at, arm.tool.radius, arm.tool.length),
+                                      (last.part if last else None, after.part if after else None),
+                                      frozenset(i.part for i in pieces if i.part is not None)))
+            if after is None:
+                break
+            since, last = max(since, after.end), after
+            if sweeps[k].points:
+                at = (sweeps[k].points[-1],) if after.outcome == "success" else sweeps[k].points
+    return found
 
 
 def clearance(a: Point, b: Point, first: Sweep, second: Sweep) -> float:

@@ -71,12 +71,15 @@ class ScheduleQuality:
 
 
 def _is_wait(interval: Interval) -> bool:
-    return interval.role is Role.HOLDING
+    """Time that does no work of its own: holding while the other arm works, going out of its way."""
+    return interval.role in (Role.HOLDING, Role.RETREAT)
+
 
 
 def _counts(interval: Interval) -> bool:
-    """Work that delays what comes after: not waiting while holding, not letting go."""
-    return interval.role not in (Role.HOLDING, Role.LET_GO)
+    """Work that delays what comes after in any order: not waiting while holding, not letting go,
+    not an idle arm's move home (another order may need none)."""
+    return interval.role not in (Role.HOLDING, Role.LET_GO, Role.RETREAT)
 
 
 @dataclass(frozen=True)
@@ -295,8 +298,8 @@ def min_assignment(cost: Sequence[Sequence[float]]) -> float:
 
 
 def _together(intervals: Sequence[Interval]) -> float:
-    """Seconds in which two arms or more work (an arm holding a part while the other works it does
-    not count: that is one job, as the single-arm baseline has it)."""
+    """Seconds in which two arms or more work (an arm holding a part while the other works it, or
+    going home out of its way, does not count, as the single-arm baseline has it)."""
     events: list[tuple[float, int]] = []
     by_arm: dict[str, list[tuple[float, float]]] = {}
     for i in intervals:
@@ -375,6 +378,6 @@ def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: 
                                                        lambda k: node(intervals[k])))
     total = sum(floors[k].any for k in work)
     arm_bound = max(arm_bound, total / max(len(cell.arms), 1), _by_side(intervals, work, floors, node, first_start))
-    serial = sum(i.duration for i in intervals if not _is_wait(i))
+    serial = sum(i.duration for i in intervals if i.role is not Role.HOLDING)
     return ScheduleQuality(makespan, busy, idle, critical, arm_bound, max(critical, arm_bound), serial,
                            _together(intervals))

@@ -13,6 +13,7 @@ class Role(StrEnum):
     LET_GO = "let_go"        # the holding arm lets go after it
     REORIENT = "reorient"    # the whole device is turned from one side to another
     TOOL_CHANGE = "tool_change"  # an arm swaps its tool at the cell's rack before working a part
+    RETREAT = "retreat"      # an idle arm goes home, out of the space another arm's work needs
 
     @property
     def is_hold(self) -> bool:

@@ -10,8 +10,9 @@ Ready parts wait in an index kept up to date as the graph changes, grouped by ke
 grid, so a decision looks at a few parts, not all of them. Two jobs run at once only if their
 parts are independent in the graph and their spaces do not overlap: each arm reserves the space
 of every action it owes (tool-swept boxes plus the cell's margin, the move onto each action
-included) and gives each back when that action ends. A template that needs a hold reserves a
-second arm around the operation (hold-operate).
+included) and gives each back when that action ends; a job that starts with a tool change may
+start the change alone, the rest reserving its space at the rack once clear (meanwhile claimed).
+A template that needs a hold reserves a second arm around the operation (hold-operate).
 """
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ from engine.sides import centroid, next_side, sides_in_order, split_by_side, sta
 from engine.spatial import PointGrid
 from engine.timeline import Interval
 from engine.travel import end_pose
-from engine.workspace import Box, action_boxes, action_space, any_overlap
+from engine.workspace import Box, action_boxes, action_space, any_overlap, standing_box
 
 
 @dataclass
@@ -283,6 +284,8 @@ class Scheduler:
         self.own_boxes: dict[tuple[str, str], tuple[Box, ...]] = {}  # (arm, action id) -> its own box
         self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
         self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
+        self.in_the_way: set[str] = set()  # idle arms standing where a job waiting at the rack must go
+        self.retreats = 0
         self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
         self.stopped: str | None = None  # why the executor stopped every arm, once it has
         self.progress: dict[str, _Progress] = {}
@@ -487,24 +490,53 @@ class Scheduler:
         chains of work (a fastener that gates nothing waits while a part that opens the device goes).
         """
         busy = self._busy()
-        best = self._assign(free, busy, None)
+        best, in_the_way = self._assign(free, busy, None)
         idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
-        if not idle or len(self.queue.group_of) > LOOKAHEAD_MAX_READY:
-            return best
-        value = self._value(best)
-        for candidate in itertools.islice(self._candidates(free, set(), employing=idle), LOOKAHEAD_CANDIDATES):
-            other = self._assign(free, busy, candidate)
-            if self._value(other) > value:
-                best, value = other, self._value(other)
-        return best
+        if idle and len(self.queue.group_of) <= LOOKAHEAD_MAX_READY:
+            value = self._value(best)
+            for candidate in itertools.islice(self._candidates(free, set(), employing=idle), LOOKAHEAD_CANDIDATES):
+                other, other_in_the_way = self._assign(free, busy, candidate)
+                if self._value(other) > value:
+                    best, value, in_the_way = other, self._value(other), other_in_the_way
+        return best + self._retreats(free, best, in_the_way | self.in_the_way, busy)
+
+    def _standing(self) -> dict[str, Box]:
+        """Where each arm that runs no action and holds nothing stands: its tool's space at its pose
+        (an idle arm, or one waiting at the rack). No other arm's job may sweep through it."""
+        return {a: standing_box(self.pose[a], self.arms[a].tool, self.cell.margin) for a in self.arms
+                if a not in self.in_flight and a not in self.holding}
+
+    def _retreats(self, free: list[str], decided: list[_Start], in_the_way: set[str],
+                  busy: list[Box]) -> list[_Start]:
+        """Idle arms that stand where a job of another arm must go, and that this decision leaves
+        idle, go home (unless they are there), where their move home is clear."""
+        self.in_the_way = set()
+        moving = {a for start in decided for a in (start.arm, start.holder) if a}
+        taken = [*busy, *(box for start in decided for box in start.boxes)]
+        standing = self._standing()
+        retreats = []
+        for arm in sorted(in_the_way):
+            if arm not in free or arm in moving or math.dist(self.pose[arm], self.arms[arm].home) <= ON_THE_SPOT:
+                continue
+            self.retreats += 1
+            retreat = self.factory.retreat(self.arms[arm], self.retreats)
+            spaces = self._spaces(arm, (retreat,))
+            others = [box for a, box in standing.items() if a != arm and a not in moving]
+            boxes = [box for space in spaces for box in space]
+            if not any_overlap(boxes, [*taken, *others]):
+                retreats.append(_Start(arm, None, (retreat,), None, spaces))
+                taken.extend(boxes)
+        return retreats
 
     def _value(self, decided: list[_Start]) -> tuple[int, int]:
         """How good a decision is: the arms it employs, then the chains of work its parts unlock."""
         arms = sum(1 + (start.holder is not None) for start in decided)
         return arms, sum(self.work(start.part) for start in decided if start.part is not None)
 
-    def _assign(self, free: list[str], busy: list[Box], first: tuple[str, str, str | None] | None) -> list[_Start]:
-        """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job.
+    def _assign(self, free: list[str], busy: list[Box],
+                first: tuple[str, str, str | None] | None) -> tuple[list[_Start], set[str]]:
+        """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job;
+        with the idle arms that stood in the way of a job that was otherwise clear.
         An arm whose best SPACE_REJECTIONS candidates all lie in taken space waits for the next
         decision (an arm comes free or the space does), so a decision stays short at any size."""
         taken_arms: set[str] = set()  # arms with a job, or that wait
@@ -512,6 +544,7 @@ class Scheduler:
         decided: list[_Start] = []
         rejected: dict[str, int] = {}
         busy = list(busy)
+        standing, in_the_way = self._standing(), set[str]()
         candidates = self._candidates(free, taken_arms)
         for arm, part_id, holder in itertools.chain([first] if first else [], candidates):
             if len(taken_arms) >= len(free):
@@ -524,10 +557,11 @@ class Scheduler:
                 # the change and the work it is for go together, so the arm does not change back; a
                 # held operation's change is a job of its own (the hold wraps the operation alone)
                 job, holder = ((change,), None) if holder is not None else ((change, *job), None)
-            start = self._clear_start(arm, part_id, job, holder, busy, len(job))
+            start = self._clear_start(arm, part_id, job, holder, busy, len(job), standing, in_the_way)
             if start is None and job[0].role is Role.TOOL_CHANGE and len(job) > 1 and not rejected.get(arm):
-                start = self._clear_start(arm, part_id, job, holder, busy, 1)  # the rest waits at the rack
-            if start is None:  # another arm works in that space now
+                start = self._clear_start(arm, part_id, job, holder, busy, 1,  # the rest waits at the rack
+                                          standing, in_the_way)
+            if start is None:  # another arm works (or stands) in that space now
                 rejected[arm] = rejected.get(arm, 0) + 1
                 if rejected[arm] >= SPACE_REJECTIONS:
                     taken_arms.add(arm)
@@ -537,18 +571,26 @@ class Scheduler:
             busy.extend(boxes)
             taken_arms.update(a for a in (arm, holder) if a)
             taken_parts.add(part_id)
-        return decided
+            for moved in (arm, holder):
+                standing.pop(moved or "", None)  # it leaves where it stands: its move is in its space
+        return decided, in_the_way
 
     def _clear_start(self, arm: str, part_id: str, job: tuple[Action, ...], holder: str | None,
-                     busy: list[Box], reserve: int) -> _Start | None:
+                     busy: list[Box], reserve: int, standing: Mapping[str, Box],
+                     in_the_way: set[str]) -> _Start | None:
         """The job as a start reserving the space of its first ``reserve`` actions (and its holder's),
-        if that space is clear of ``busy``; else None."""
+        if that space is clear of ``busy`` and of where the other arms stand; else None (an arm
+        standing in a space otherwise clear is added to ``in_the_way``)."""
         now = job[:reserve]
         if any_overlap([box for action in now for box in self._own_boxes(arm, action)], busy):
             return None
         start = _Start(arm, part_id, job, holder, self._spaces(arm, now),
                        self._spaces(holder, self.factory.hold_pair(job[0])) if holder else ())
-        return None if any_overlap(start.boxes, busy) else start
+        if any_overlap(start.boxes, busy):
+            return None
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap(start.boxes, [box])}
+        in_the_way |= blocking
+        return None if blocking else start
 
     def _decide_reorientation(self, free: list[str]) -> list[_Start]:
         """Turn the device once every arm is free, if another side has parts waiting."""
@@ -570,7 +612,10 @@ class Scheduler:
         if flip.tool is not None and flip.tool != self.tools[arm]:
             change = self.factory.tool_change(flip, flip.tool)
             return [_Start(arm, None, (change,), None, self._spaces(arm, (change,)))]
-        return [_Start(arm, None, (flip,), None, self._spaces(arm, (flip,)), to_side=turn_to)]
+        start = _Start(arm, None, (flip,), None, self._spaces(arm, (flip,)), to_side=turn_to)
+        in_the_way = {a for a, box in self._standing().items() if a != arm and any_overlap(start.boxes, [box])}
+        retreats = self._retreats(free, [], in_the_way, [])
+        return retreats or [start]  # with an arm in the way, the turn waits for it to be home
 
     # -- running a job ---------------------------------------------------------------------------
     def _start(self, start: _Start) -> None:
@@ -643,12 +688,18 @@ class Scheduler:
             self.stopped = outcome.detail or "the executor stopped every arm"
         if outcome.success:
             self._mount(arm, action)
+        elif outcome.reason is not FailureReason.STOPPED:
+            self.in_the_way.add(arm)  # it stopped somewhere on its way: it goes home unless it works on
         owed = self.reserved.get(arm)
         if owed:
             owed.pop(0)  # that action is over: the space it swept is free again
         if action.role is Role.LET_GO:
             del self.holding[arm]
             del self.reserved[arm]
+            return True
+        if action.role is Role.RETREAT:
+            del self.running[arm]
+            self.reserved.pop(arm, None)
             return True
         if action.role is Role.TAKE_HOLD:
             job = self.holding[arm]
@@ -682,8 +733,11 @@ class Scheduler:
         rest = job.actions[len(job.outcomes):]
         spaces = self._spaces(arm, rest)
         others = [box for other, owed in self.reserved.items() if other != arm for space in owed for box in space]
-        if any_overlap([box for space in spaces for box in space], others):
+        boxes = [box for space in spaces for box in space]
+        in_the_way = {a for a, box in self._standing().items() if a != arm and any_overlap(boxes, [box])}
+        if in_the_way or any_overlap(boxes, others):
             self.claimed[arm] = list(spaces)
+            self.in_the_way |= in_the_way
             return True
         self.claimed.pop(arm, None)
         self.reserved[arm] = list(spaces)
@@ -692,7 +746,7 @@ class Scheduler:
 
     def _go_on_waiting(self) -> bool:
         """Start the jobs waiting at the rack whose space is clear now (none once the executor has
-        stopped: those jobs end there); True when one ended."""
+        stopped: those jobs end there); True when one ended or an idle arm stands in the way."""
         ended = False
         for arm in list(self.claimed):
             if self.stopped is not None:
@@ -701,7 +755,7 @@ class Scheduler:
                 ended = True
             else:
                 self._go_on(arm)
-        return ended
+        return ended or bool(self.in_the_way)
 
     def _mount(self, arm: str, action: Action) -> None:
         """What the arm carries after a successful tool change (inserted, or a step of a template)."""

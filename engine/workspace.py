@@ -39,6 +39,11 @@ def action_boxes(actions: Sequence[Action], tool: Tool, margin: float) -> tuple[
     return tuple(boxes)
 
 
+def standing_box(pose: Vec3, tool: Tool, margin: float) -> Box:
+    """The space of an idle arm's tool standing at ``pose``."""
+    return _grown(pose, pose, tool, margin)
+
+
 def _grown(lo: Vec3, hi: Vec3, tool: Tool, margin: float) -> Box:
     grow = tool.radius + margin
     return Box((lo[0] - grow, lo[1] - grow, lo[2] - margin), (hi[0] + grow, hi[1] + grow, hi[2] + tool.length + margin))

@@ -426,7 +426,8 @@ def test_a_tool_change_goes_ahead_while_the_other_arm_works_where_the_job_goes_n
     result = Scheduler(pack, cell, executor).run(scene)
     assert result.complete and audit_run(pack, scene, cell, result.intervals).passed
     change = next(i for i in result.intervals if i.role is Role.TOOL_CHANGE and i.tool == "torx_t5")
-    meanwhile = [i for i in result.intervals if i.arm == "manipulation" and i.start < change.end and i.end > change.start]
+    meanwhile = [i for i in result.intervals
+                 if i.arm == "manipulation" and i.start < change.end and i.end > change.start]
     assert meanwhile, "the manipulation arm stood idle through the tool change"
     after = min((i for i in result.intervals if i.arm == "tooling" and i.start >= change.end - 1e-9),
                 key=lambda i: i.start)

@@ -6,10 +6,10 @@ built from a device model of the pack (``--device seagate``) when the device is 
 and the parts the scheduler was given are checked against it: a part the model does not
 have is an error, never a silent no-op.
 
-An arm that the scheduler would leave idle over the device (after a failed action, a
-let-go or a flip) is taken back home before its outcome is reported, the retreat counted
-in the action's time, so no idle arm stands where the other one works. A collision stops
-both arms (the world ends every running action with it) and nothing starts after it.
+An arm stays where its action leaves it: the scheduler reserves where an idle arm stands and
+sends it home (a ``retreat`` action, run like any other) when it is in the other arm's way, so
+the timeline shows every move and the audit checks it. A collision stops both arms (the world
+ends every running action with it) and nothing starts after it.
 Every time this executor reports is simulated.
 """
 from __future__ import annotations
@@ -26,7 +26,6 @@ from engine.executor import Executor, FailureReason, Outcome
 from engine.geometry import Vec3
 from engine.journal import JournalState
 from engine.pack_model import Pack
-from engine.roles import Role
 from engine.scene import PartInstance
 from sim.events import SimEvent
 from sim.faults import SimFaults
@@ -36,7 +35,6 @@ from sim.world import SimSettings, SimWorld
 DEFAULT_DEVICE = "seagate"
 HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
 _OPTIONS = ("seed", "faults", "device", "gui")
-_RETREAT_AFTER = (Role.LET_GO, Role.REORIENT)  # roles whose end leaves the arm over the device
 
 
 class SimExecutor(Executor):
@@ -53,7 +51,6 @@ class SimExecutor(Executor):
         self.world: SimWorld | None = None
         self.model: DeviceModel | None = None
         self._actions: dict[str, Action] = {}     # arm -> the action the scheduler started on it
-        self._retreating: dict[str, SimEvent] = {}  # arm -> its action's end, told once it is home
         self._ready: deque[Outcome] = deque()
         self._stop_reason = ""
 
@@ -83,7 +80,7 @@ class SimExecutor(Executor):
         self._close_world()
         self.model, self.world = model, SimWorld(self.cell, model, seed=self.seed, faults=self.faults,
                                                  gui=self.gui, settings=self.settings)
-        self._actions, self._retreating, self._ready, self._stop_reason = {}, {}, deque(), ""
+        self._actions, self._ready, self._stop_reason = {}, deque(), ""
         self.world.setup()
 
     def setup(self, cell: Cell) -> None:
@@ -138,8 +135,7 @@ class SimExecutor(Executor):
         self._stop_reason = self._stop_reason or reason or "stopped"
         world = self._world()
         for event in world.stop_all(f"stopped: {reason}"):
-            began = self._retreating.pop(event.arm, event)
-            self._report(began, event.finished, event.end_pose, (FailureReason.STOPPED, f"stopped: {reason}"))
+            self._report(event, event.finished, event.end_pose, (FailureReason.STOPPED, f"stopped: {reason}"))
 
     # -- after a stop, and a resumed run -------------------------------------------------------
     def home_all(self) -> list[str]:
@@ -178,19 +174,6 @@ class SimExecutor(Executor):
     def _arrived(self, event: SimEvent) -> None:
         if event.reason is FailureReason.COLLISION and not self._stop_reason:
             self._stop_reason = f"collision: {event.detail}"
-        if event.arm in self._retreating:  # the arm is home (or the retreat was cut short)
-            began = self._retreating.pop(event.arm)
-            failure = None if event.success else (event.reason, f"on the way home: {event.detail}")
-            if failure is None and not began.success:
-                failure = (began.reason, began.detail)
-            self._report(began, event.finished, event.end_pose, failure)  # type: ignore[arg-type]
-            return
-        action = self._actions[event.arm]
-        if not self._stop_reason and (not event.success or action.role in _RETREAT_AFTER):
-            world = self._world()
-            world.begin(event.arm, world.home_action(event.arm))
-            self._retreating[event.arm] = event
-            return
         failure = None if event.success else (event.reason, event.detail)
         self._report(event, event.finished, event.end_pose, failure)  # type: ignore[arg-type]
 
