@@ -458,9 +458,9 @@ class Scheduler:
     def _reaches(self, arm: str, target: Vec3) -> bool:
         return _travel(self.arms[arm].base, target) <= self.arms[arm].reach
 
-    def _spaces(self, arm: str, actions: Iterable[Action]) -> tuple[tuple[Box, ...], ...]:
-        """Each action's space when ``arm`` runs them back to back from where it is now."""
-        here, tool, spaces = self.pose[arm], self.arms[arm].tool, []
+    def _spaces(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> tuple[tuple[Box, ...], ...]:
+        """Each action's space when ``arm`` runs them back to back from where it is now (or ``here``)."""
+        here, tool, spaces = here or self.pose[arm], self.arms[arm].tool, []
         for action in actions:
             spaces.append(action_space(action, here, tool, self.cell.margin, self._own_boxes(arm, action)))
             here = end_pose(action, here)
@@ -545,6 +545,7 @@ class Scheduler:
         rejected: dict[str, int] = {}
         busy = list(busy)
         standing, in_the_way = self._standing(), set[str]()
+        first_blocked: dict[str, tuple[Action, ...]] = {}  # each arm's best job that its space held back
         candidates = self._candidates(free, taken_arms)
         for arm, part_id, holder in itertools.chain([first] if first else [], candidates):
             if len(taken_arms) >= len(free):
@@ -562,6 +563,8 @@ class Scheduler:
                 start = self._clear_start(arm, part_id, job, holder, busy, 1,  # the rest waits at the rack
                                           standing, in_the_way)
             if start is None:  # another arm works (or stands) in that space now
+                if arm not in rejected and holder is None:
+                    first_blocked[arm] = job
                 rejected[arm] = rejected.get(arm, 0) + 1
                 if rejected[arm] >= SPACE_REJECTIONS:
                     taken_arms.add(arm)
@@ -573,6 +576,14 @@ class Scheduler:
             taken_parts.add(part_id)
             for moved in (arm, holder):
                 standing.pop(moved or "", None)  # it leaves where it stands: its move is in its space
+        moving = {a for start in decided for a in (start.arm, start.holder) if a}
+        others = [*busy, *(box for a, box in standing.items() if a not in moving)]
+        for arm, job in first_blocked.items():  # clear from home, not from where it waits: go home first
+            home = self.arms[arm].home
+            if arm not in moving and math.dist(self.pose[arm], home) > ON_THE_SPOT and not any_overlap(
+                    [box for space in self._spaces(arm, job, home) for box in space],
+                    [box for box in others if box is not standing.get(arm)]):
+                in_the_way.add(arm)
         return decided, in_the_way
 
     def _clear_start(self, arm: str, part_id: str, job: tuple[Action, ...], holder: str | None,
