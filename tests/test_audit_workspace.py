@@ -7,9 +7,11 @@ from engine.audit import audit_run
 from engine.audit_space import SAMPLE, Sweep, closest
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
-from engine.scene import PartInstance, Scene
+from engine.roles import Role
+from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
+from tests.conftest import REPO
 
 # a small lid with no screws of its own, and a screw beside it (it holds nothing)
 SCENE = Scene((PartInstance.make("lid", "lid", (0.0, 0.0, 0.026), (0.08, 0.08)),
@@ -57,3 +59,36 @@ def test_clearance_counts_the_tool_radius_length_and_height() -> None:
     assert closest(tip, beside, 1.0) == pytest.approx(0.03)   # 5 cm between axes, less two radii
     assert closest(tip, above, 1.0) == pytest.approx(0.03)    # the upper tip 3 cm over the lower tool's top
     assert closest(tip, beside, 0.02 + SAMPLE) is None        # farther than asked: clear
+
+
+class _ForgetsIdleArms(Scheduler):
+    """A scheduler that forgets where an idle arm stands (as the scheduler did before)."""
+
+    def _standing(self):  # type: ignore[no-untyped-def]
+        return {}
+
+
+def _teardown(kind: type[Scheduler], pack: Pack, cell: Cell) -> tuple[Scene, list]:  # type: ignore[type-arg]
+    scene = load_scene(REPO / "device_packs" / "hdd_3_5" / "scenes" / "full_teardown.yaml", pack)
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    return scene, list(kind(pack, cell, executor).run(scene).intervals)
+
+
+def test_an_idle_arm_standing_where_the_other_works_is_a_violation(hdd_pack: Pack, cell: Cell) -> None:
+    """After the flip the vacuum arm stands over the drive; the screwdriver's tool must keep the
+    margin from it too, not only from an arm at work."""
+    scene, intervals = _teardown(_ForgetsIdleArms, hdd_pack, cell)
+    found = [v for v in audit_run(hdd_pack, scene, cell, intervals).violations if v.check == "workspace"]
+    assert found
+    assert "of arm 'manipulation', standing idle from" in found[0].message
+    assert found[0].intervals[0].arm == "tooling"
+
+
+def test_the_scheduler_sends_an_idle_arm_in_the_way_home(hdd_pack: Pack, cell: Cell) -> None:
+    scene, intervals = _teardown(Scheduler, hdd_pack, cell)
+    assert audit_run(hdd_pack, scene, cell, intervals).passed
+    flip = next(i for i in intervals if i.role is Role.REORIENT)
+    home = [i for i in intervals if i.role is Role.RETREAT]
+    assert [i.arm for i in home] == ["manipulation"] and home[0].start == pytest.approx(flip.end)
+    assert all(i.start >= home[0].end - 1e-9 for i in intervals if i.arm == "tooling" and i.start > flip.start)
