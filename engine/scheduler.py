@@ -59,6 +59,7 @@ class _Start:
     spaces: tuple[tuple[Box, ...], ...]       # each action's space, the move onto it included
     hold_spaces: tuple[tuple[Box, ...], ...] = ()  # the holder's: take hold, then hold and let go
     to_side: str | None = None
+    queued: bool = False  # decided while its arm finishes a job: the holder takes hold meanwhile
 
     @property
     def boxes(self) -> tuple[Box, ...]:
@@ -285,6 +286,7 @@ class Scheduler:
         self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
         self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
         self.in_the_way: set[str] = set()  # idle arms standing where a job waiting at the rack must go
+        self.queued: dict[str, tuple[_Job, list[tuple[Box, ...]]]] = {}  # arm -> held job (and its space) next
         self.retreats = 0
         self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
         self.stopped: str | None = None  # why the executor stopped every arm, once it has
@@ -314,25 +316,36 @@ class Scheduler:
         started = time.perf_counter()
         free = self._free_arms()
         side_cleared = not len(self.graph)  # the graph holds only the side that is up
-        decided = (self._decide_reorientation(free) if side_cleared else self._decide(free)) if free else []
+        decided = (self._decide_reorientation(free) if side_cleared else self._decide(free, self._finishing())) \
+            if free else []
         self.decisions.append(time.perf_counter() - started)
         for start in decided:
             self._start(start)
 
-    def _candidates(self, free: list[str], taken: set[str],
-                    employing: set[str] | None = None) -> Iterator[tuple[str, str, str | None]]:
+    def _finishing(self) -> list[str]:
+        """Arms on the last action of a job that leaves nothing open (no hold to let go of, no job
+        queued after it): a held job may be decided for them now, the other arm taking hold while
+        they finish."""
+        return [arm for arm, job in self.running.items()
+                if arm in self.in_flight and arm not in self.queued and arm not in self.claimed
+                and len(job.outcomes) == len(job.actions) - 1 and (job.holder is None or job.let_go_sent)]
+
+    def _candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
+                    finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
         """(arm, part, holding arm) for every free arm that could take a ready part's next job, best
         first by (part key, try, travel if the pack lists short_move, part id, arm); keys come from
         the templates and the part's pose, nothing is resolved yet. Arms the caller adds to
         ``taken`` between items are offered nothing more; with ``employing``, only jobs that
-        employ one of those arms (as the operating or the holding arm) are offered."""
+        employ one of those arms (as the operating or the holding arm) are offered. Arms ``finishing``
+        a job are offered held jobs only (their holder free now)."""
         self._sync()
+        finishing = [a for a in finishing if a not in free]
         for _, groups in self.queue.levels():
             heads: list[tuple[float, str, str, int]] = []
             streams: list[tuple[Iterator[tuple[float, str]], str, str | None]] = []
             for template_name, job_end, grid in groups:
                 template = self.pack.templates[template_name]
-                for arm in free:
+                for arm in (*free, *finishing) if template.hold is not None else free:
                     if arm in taken or template.capability not in self.arms[arm].capabilities:
                         continue
                     holder = None
@@ -407,7 +420,7 @@ class Scheduler:
         if self.queued_with != self.work.version:
             changed |= set(self.queue.group_of) | set(self.graph.ready)
             self.queued_with = self.work.version
-        running = {job.part for job in self.running.values()}
+        running = {job.part for job in (*self.running.values(), *self.holding.values())}  # a queued job's too
         for part_id in changed:
             if part_id in self.graph.ready and part_id not in running:
                 self._enqueue(part_id)
@@ -477,10 +490,11 @@ class Scheduler:
     def _busy(self) -> list[Box]:
         """The space every arm has reserved (what its running and owed actions sweep), and the space
         an arm waits for at the rack (so no new job takes it first)."""
-        return [box for owed in (self.reserved, self.claimed) for spaces in owed.values() for space in spaces
+        queued = {arm: spaces for arm, (_, spaces) in self.queued.items()}
+        return [box for owed in (self.reserved, self.claimed, queued) for spaces in owed.values() for space in spaces
                 for box in space]
 
-    def _decide(self, free: list[str]) -> list[_Start]:
+    def _decide(self, free: list[str], finishing: list[str] | None = None) -> list[_Start]:
         """The best jobs, one per arm, whose workspaces stay clear of every running job.
 
         First the greedy choice: candidates best first, each arm its best job whose space is clear.
@@ -490,15 +504,38 @@ class Scheduler:
         chains of work (a fastener that gates nothing waits while a part that opens the device goes).
         """
         busy = self._busy()
+        self.finishing = finishing or []
+        self.held_back: list[tuple[str, set[str]]] = []
         best, in_the_way = self._assign(free, busy, None)
+        held_back = self.held_back
         idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
         if idle and len(self.queue.group_of) <= LOOKAHEAD_MAX_READY:
             value = self._value(best)
-            for candidate in itertools.islice(self._candidates(free, set(), employing=idle), LOOKAHEAD_CANDIDATES):
+            for candidate in itertools.islice(self._candidates(free, set(), employing=idle, finishing=self.finishing),
+                                              LOOKAHEAD_CANDIDATES):
                 other, other_in_the_way = self._assign(free, busy, candidate)
                 if self._value(other) > value:
                     best, value, in_the_way = other, self._value(other), other_in_the_way
-        return best + self._retreats(free, best, in_the_way | self.in_the_way, busy)
+        best, loiterers = self._give_way(best, held_back)
+        return best + self._retreats(free, best, in_the_way | self.in_the_way | loiterers, busy)
+
+    def _give_way(self, decided: list[_Start], held_back: list[tuple[str, set[str]]]) -> tuple[list[_Start], set[str]]:
+        """An arm standing where a better job (by the pack's keys) of another arm would go, on a part
+        that lies on the part of its own job, gives way: it goes home instead, and does not lift a
+        part with another still on it (a screw on the case, though no rule of the pack says so)."""
+        loiterers = set()
+        for waiting, blockers in held_back:
+            on = self.graph.instance(waiting).xy
+            for start in decided:
+                if start.arm in blockers and start.holder is None and start.part is not None \
+                        and self._level(start.part) > self._level(waiting) \
+                        and self.graph.instance(start.part).footprint.distance_outside(on) == 0.0:
+                    loiterers.add(start.arm)
+        return [start for start in decided if start.arm not in loiterers], loiterers
+
+    def _level(self, part_id: str) -> Level:
+        group = self.queue.group_of.get(part_id)
+        return (group[0], group[1]) if group is not None else ((math.inf,), 0)  # type: ignore[return-value]
 
     def _standing(self) -> dict[str, Box]:
         """Where each arm that runs no action and holds nothing stands: its tool's space at its pose
@@ -546,19 +583,24 @@ class Scheduler:
         busy = list(busy)
         standing, in_the_way = self._standing(), set[str]()
         first_blocked: dict[str, tuple[Action, ...]] = {}  # each arm's best job that its space held back
-        candidates = self._candidates(free, taken_arms)
+        candidates = self._candidates(free, taken_arms, finishing=self.finishing)
         for arm, part_id, holder in itertools.chain([first] if first else [], candidates):
             if len(taken_arms) >= len(free):
                 break  # every free arm has its job, or waits
             if part_id in taken_parts or arm in taken_arms or holder in taken_arms:
                 continue
             job = self._next_job(part_id)
+            if arm in self.finishing and (holder is None or job[0].tool not in (None, self.tools[arm])):
+                continue  # an arm still at work is given a held job only, with its tool on
             if job[0].tool is not None and job[0].tool != self.tools[arm]:
                 change = self.factory.tool_change(job[0], job[0].tool)
                 # the change and the work it is for go together, so the arm does not change back; a
                 # held operation's change is a job of its own (the hold wraps the operation alone)
                 job, holder = ((change,), None) if holder is not None else ((change, *job), None)
+            before = set(in_the_way)
             start = self._clear_start(arm, part_id, job, holder, busy, len(job), standing, in_the_way)
+            if start is None and in_the_way - before:
+                self.held_back.append((part_id, in_the_way - before))
             if start is None and job[0].role is Role.TOOL_CHANGE and len(job) > 1 and not rejected.get(arm):
                 start = self._clear_start(arm, part_id, job, holder, busy, 1,  # the rest waits at the rack
                                           standing, in_the_way)
@@ -592,12 +634,17 @@ class Scheduler:
         """The job as a start reserving the space of its first ``reserve`` actions (and its holder's),
         if that space is clear of ``busy`` and of where the other arms stand; else None (an arm
         standing in a space otherwise clear is added to ``in_the_way``)."""
-        now = job[:reserve]
-        if any_overlap([box for action in now for box in self._own_boxes(arm, action)], busy):
+        now, here, others = job[:reserve], None, busy
+        if arm in self.finishing:  # its job starts where its last action ends; its own space is no bar
+            here = end_pose(self.in_flight[arm], self.pose[arm])
+            mine = {id(box) for space in self.reserved.get(arm, ()) for box in space}
+            others = [box for box in busy if id(box) not in mine]
+        if any_overlap([box for action in now for box in self._own_boxes(arm, action)], others):
             return None
-        start = _Start(arm, part_id, job, holder, self._spaces(arm, now),
-                       self._spaces(holder, self.factory.hold_pair(job[0])) if holder else ())
-        if any_overlap(start.boxes, busy):
+        start = _Start(arm, part_id, job, holder, self._spaces(arm, now, here),
+                       self._spaces(holder, self.factory.hold_pair(job[0])) if holder else (), queued=here is not None)
+        if any_overlap([box for space in start.spaces for box in space], others) or any_overlap(
+                [box for space in start.hold_spaces for box in space], busy):
             return None
         blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap(start.boxes, [box])}
         in_the_way |= blocking
@@ -641,8 +688,11 @@ class Scheduler:
         record = _Job(start.arm, start.part, start.actions, start.to_side)
         if start.part is not None:
             self.queue.drop(start.part)
-        self.running[start.arm] = record
-        self.reserved[start.arm] = list(start.spaces)
+        if start.queued:  # the arm finishes its job first; its space is kept for it meanwhile
+            self.queued[start.arm] = (record, list(start.spaces))
+        else:
+            self.running[start.arm] = record
+            self.reserved[start.arm] = list(start.spaces)
         if start.holder is None:
             self._launch(start.arm, start.actions[0])
             return
@@ -705,8 +755,10 @@ class Scheduler:
         if owed:
             owed.pop(0)  # that action is over: the space it swept is free again
         if action.role is Role.LET_GO:
-            del self.holding[arm]
+            held = self.holding.pop(arm)
             del self.reserved[arm]
+            if held.part is not None:
+                self.dirty.add(held.part)  # no longer worked on: back in the queue if still ready
             return True
         if action.role is Role.RETREAT:
             del self.running[arm]
@@ -716,11 +768,16 @@ class Scheduler:
             job = self.holding[arm]
             if outcome.success and self.stopped is None:
                 job.held_since = outcome.finished_at
-                self._launch(job.arm, job.actions[0])
+                if self.running.get(job.arm) is job:  # else its arm is finishing a job: it starts then
+                    self._launch(job.arm, job.actions[0])
                 return self._space_freed()
             job.outcomes.append((action, outcome))
             self._let_go(job)
-            self._finish(job.arm)
+            if self.running.get(job.arm) is job:
+                self._finish(job.arm)
+            else:
+                del self.queued[job.arm]
+                self._close(job)
             return True
         job = self.running[arm]
         job.outcomes.append((action, outcome))
@@ -796,6 +853,15 @@ class Scheduler:
     def _finish(self, arm: str) -> None:
         job = self.running.pop(arm)
         self.reserved.pop(arm, None)  # what the job still owed is not run
+        self._close(job)
+        if arm in self.queued:  # the held job decided while it finished: on now, once the hold is taken
+            queued, spaces = self.queued.pop(arm)
+            self.running[arm], self.reserved[arm] = queued, spaces
+            if queued.held_since is not None and self.stopped is None:
+                self._launch(arm, queued.actions[0])
+
+    def _close(self, job: _Job) -> None:
+        """What a job that ended leaves: its part's progress, a failure's retry or block, a re-scan."""
         if job.part is not None:
             self.dirty.add(job.part)
         for _, outcome in job.outcomes:

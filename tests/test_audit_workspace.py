@@ -26,7 +26,7 @@ def cell() -> Cell:
 class _ReservesNothing(Scheduler):
     """A scheduler that forgets workspaces: both arms start at once, side by side."""
 
-    def _spaces(self, arm, actions):  # type: ignore[no-untyped-def]
+    def _spaces(self, arm, actions, here=None):  # type: ignore[no-untyped-def]
         return tuple(() for _ in actions)
 
 

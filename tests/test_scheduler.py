@@ -346,8 +346,9 @@ def test_a_retry_goes_after_fresh_work_that_ties_on_the_packs_keys(drive_pack: P
 class _FullSortScheduler(Scheduler):
     """The decision as first written: every (part, arm) pair keyed and sorted, at every decision."""
 
-    def _candidates(self, free, taken, employing=None):  # type: ignore[no-untyped-def]
-        running = {job.part for job in self.running.values()}
+    def _candidates(self, free, taken, employing=None, finishing=()):  # type: ignore[no-untyped-def]
+        running = {job.part for job in (*self.running.values(), *self.holding.values())}
+        finishing = [a for a in finishing if a not in free]
         policy = self.policy
         found = []
         for part_id in self.graph.ready:
@@ -360,7 +361,7 @@ class _FullSortScheduler(Scheduler):
                 part.position, rotate(part.orientation, template.retry.offset_for(progress.attempt)))
             work = remaining_work(self.graph, [part_id])[part_id]
             job_end = self._job_end(part.label, progress.index)
-            for arm in free:
+            for arm in (*free, *finishing) if template.hold is not None else free:  # finishing: held jobs only
                 if template.capability not in self.arms[arm].capabilities or not self._reaches(arm, target):
                     continue
                 holder = None
