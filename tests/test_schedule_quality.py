@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import random
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,7 @@ import pytest
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
+from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
 from engine.workspace import Box, any_overlap, transit_boxes
@@ -90,3 +92,20 @@ def test_a_platter_is_never_taken_from_under_another(hdd_pack: Pack, cell: Cell)
 def test_the_shipped_scenes_pass_the_audit_with_per_action_reservations(hdd_pack: Pack, cell: Cell,
                                                                         scene: str) -> None:
     _run(hdd_pack, cell, load_scene(SCENES / f"{scene}.yaml", hdd_pack))  # complete, and audited
+
+
+def test_the_holder_takes_hold_while_the_operating_arm_finishes_its_job(hdd_pack: Pack, cell: Cell) -> None:
+    """The screwdriver drops a stray screw while the vacuum arm takes hold for the actuator screw
+    it unscrews next; the unscrew starts once both are done, and the audit passes."""
+    from benchmarks._hdd_instances import random_scene
+
+    rng = random.Random(0)
+    result = _run(hdd_pack, cell, random_scene(rng, "stray", rng.randint(4, 12)))
+    takes = [i for i in result.intervals if i.role is Role.TAKE_HOLD]
+    meanwhile = [(take, other) for take in takes for other in result.intervals
+                 if other.arm != take.arm and other.part != take.part and other.start < take.end - 1e-9
+                 and other.end > take.start + 1e-9]
+    assert meanwhile, "the operating arm stood still while the other arm took hold"
+    take, other = meanwhile[0]
+    held = next(i for i in result.intervals if i.action == take.held)
+    assert held.arm == other.arm and held.start >= max(take.end, other.end) - 1e-9
