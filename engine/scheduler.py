@@ -620,7 +620,7 @@ class Scheduler:
                 standing.pop(moved or "", None)  # it leaves where it stands: its move is in its space
         moving = {a for start in decided for a in (start.arm, start.holder) if a}
         others = [*busy, *(box for a, box in standing.items() if a not in moving)]
-        for arm, job in first_blocked.items():  # clear from home, not from where it waits: go home first
+        for arm, job in first_blocked.items() if first is None else ():  # clear from home: go home first
             home = self.arms[arm].home
             if arm not in moving and math.dist(self.pose[arm], home) > ON_THE_SPOT and not any_overlap(
                     [box for space in self._spaces(arm, job, home) for box in space],
@@ -639,14 +639,20 @@ class Scheduler:
             here = end_pose(self.in_flight[arm], self.pose[arm])
             mine = {id(box) for space in self.reserved.get(arm, ()) for box in space}
             others = [box for box in busy if id(box) not in mine]
-        if any_overlap([box for action in now for box in self._own_boxes(arm, action)], others):
+        own = [box for action in now for box in self._own_boxes(arm, action)]
+        if any_overlap(own, others):
+            return None
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap([box], own)}
+        if blocking:  # an idle arm stands right where the job works: no need to work out its moves
+            in_the_way |= blocking
             return None
         start = _Start(arm, part_id, job, holder, self._spaces(arm, now, here),
                        self._spaces(holder, self.factory.hold_pair(job[0])) if holder else (), queued=here is not None)
         if any_overlap([box for space in start.spaces for box in space], others) or any_overlap(
                 [box for space in start.hold_spaces for box in space], busy):
             return None
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap(start.boxes, [box])}
+        boxes = start.boxes
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap([box], boxes)}
         in_the_way |= blocking
         return None if blocking else start
 
