@@ -10,8 +10,9 @@ Ready parts wait in an index kept up to date as the graph changes, grouped by ke
 grid, so a decision looks at a few parts, not all of them. Two jobs run at once only if their
 parts are independent in the graph and their spaces do not overlap: each arm reserves the space
 of every action it owes (tool-swept boxes plus the cell's margin, the move onto each action
-included) and gives each back when that action ends. A template that needs a hold reserves a
-second arm around the operation (hold-operate).
+included) and gives each back when that action ends; a job that starts with a tool change may
+start the change alone, the rest reserving its space at the rack once clear (meanwhile claimed).
+A template that needs a hold reserves a second arm around the operation (hold-operate).
 """
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ from engine.sides import centroid, next_side, sides_in_order, split_by_side, sta
 from engine.spatial import PointGrid
 from engine.timeline import Interval
 from engine.travel import end_pose
-from engine.workspace import Box, action_boxes, action_space, any_overlap
+from engine.workspace import Box, action_boxes, action_space, any_overlap, standing_box
 
 
 @dataclass
@@ -58,6 +59,7 @@ class _Start:
     spaces: tuple[tuple[Box, ...], ...]       # each action's space, the move onto it included
     hold_spaces: tuple[tuple[Box, ...], ...] = ()  # the holder's: take hold, then hold and let go
     to_side: str | None = None
+    queued: bool = False  # decided while its arm finishes a job: the holder takes hold meanwhile
 
     @property
     def boxes(self) -> tuple[Box, ...]:
@@ -237,7 +239,8 @@ class Scheduler:
         self._dispatch()
         while (outcome := self._next_outcome()) is not None:
             self.now = self.executor.clock()
-            if self._take(outcome):  # an arm came free or the graph changed: decide again
+            changed = self._take(outcome)
+            if self._go_on_waiting() or changed:  # an arm came free or the graph changed: decide again
                 self._dispatch()
         return self._result()
 
@@ -285,6 +288,10 @@ class Scheduler:
         self.in_flight: dict[str, Action] = {}  # arm -> the action the executor runs on it now
         self.own_boxes: dict[tuple[str, str], tuple[Box, ...]] = {}  # (arm, action id) -> its own box
         self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
+        self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
+        self.in_the_way: set[str] = set()  # idle arms standing where a job waiting at the rack must go
+        self.queued: dict[str, tuple[_Job, list[tuple[Box, ...]]]] = {}  # arm -> held job (and its space) next
+        self.retreats = 0
         self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
         self.stopped: str | None = None  # why the executor stopped every arm, once it has
         self.progress: dict[str, _Progress] = {}
@@ -313,25 +320,36 @@ class Scheduler:
         started = time.perf_counter()
         free = self._free_arms()
         side_cleared = not len(self.graph)  # the graph holds only the side that is up
-        decided = (self._decide_reorientation(free) if side_cleared else self._decide(free)) if free else []
+        decided = (self._decide_reorientation(free) if side_cleared else self._decide(free, self._finishing())) \
+            if free else []
         self.decisions.append(time.perf_counter() - started)
         for start in decided:
             self._start(start)
 
-    def _candidates(self, free: list[str], taken: set[str],
-                    employing: set[str] | None = None) -> Iterator[tuple[str, str, str | None]]:
+    def _finishing(self) -> list[str]:
+        """Arms on the last action of a job that leaves nothing open (no hold to let go of, no job
+        queued after it): a held job may be decided for them now, the other arm taking hold while
+        they finish."""
+        return [arm for arm, job in self.running.items()
+                if arm in self.in_flight and arm not in self.queued and arm not in self.claimed
+                and len(job.outcomes) == len(job.actions) - 1 and (job.holder is None or job.let_go_sent)]
+
+    def _candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
+                    finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
         """(arm, part, holding arm) for every free arm that could take a ready part's next job, best
         first by (part key, try, travel if the pack lists short_move, part id, arm); keys come from
         the templates and the part's pose, nothing is resolved yet. Arms the caller adds to
         ``taken`` between items are offered nothing more; with ``employing``, only jobs that
-        employ one of those arms (as the operating or the holding arm) are offered."""
+        employ one of those arms (as the operating or the holding arm) are offered. Arms ``finishing``
+        a job are offered held jobs only (their holder free now)."""
         self._sync()
+        finishing = [a for a in finishing if a not in free]
         for _, groups in self.queue.levels():
             heads: list[tuple[float, str, str, int]] = []
             streams: list[tuple[Iterator[tuple[float, str]], str, str | None]] = []
             for template_name, job_end, grid in groups:
                 template = self.pack.templates[template_name]
-                for arm in free:
+                for arm in (*free, *finishing) if template.hold is not None else free:
                     if arm in taken or template.capability not in self.arms[arm].capabilities:
                         continue
                     holder = None
@@ -406,7 +424,7 @@ class Scheduler:
         if self.queued_with != self.work.version:
             changed |= set(self.queue.group_of) | set(self.graph.ready)
             self.queued_with = self.work.version
-        running = {job.part for job in self.running.values()}
+        running = {job.part for job in (*self.running.values(), *self.holding.values())}  # a queued job's too
         for part_id in changed:
             if part_id in self.graph.ready and part_id not in running:
                 self._enqueue(part_id)
@@ -457,9 +475,9 @@ class Scheduler:
     def _reaches(self, arm: str, target: Vec3) -> bool:
         return _travel(self.arms[arm].base, target) <= self.arms[arm].reach
 
-    def _spaces(self, arm: str, actions: Iterable[Action]) -> tuple[tuple[Box, ...], ...]:
-        """Each action's space when ``arm`` runs them back to back from where it is now."""
-        here, tool, spaces = self.pose[arm], self.arms[arm].tool, []
+    def _spaces(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> tuple[tuple[Box, ...], ...]:
+        """Each action's space when ``arm`` runs them back to back from where it is now (or ``here``)."""
+        here, tool, spaces = here or self.pose[arm], self.arms[arm].tool, []
         for action in actions:
             spaces.append(action_space(action, here, tool, self.cell.margin, self._own_boxes(arm, action)))
             here = end_pose(action, here)
@@ -474,10 +492,13 @@ class Scheduler:
         return boxes
 
     def _busy(self) -> list[Box]:
-        """The space every arm has reserved: what its running and owed actions sweep."""
-        return [box for spaces in self.reserved.values() for space in spaces for box in space]
+        """The space every arm has reserved (what its running and owed actions sweep), and the space
+        an arm waits for at the rack (so no new job takes it first)."""
+        queued = {arm: spaces for arm, (_, spaces) in self.queued.items()}
+        return [box for owed in (self.reserved, self.claimed, queued) for spaces in owed.values() for space in spaces
+                for box in space]
 
-    def _decide(self, free: list[str]) -> list[_Start]:
+    def _decide(self, free: list[str], finishing: list[str] | None = None) -> list[_Start]:
         """The best jobs, one per arm, whose workspaces stay clear of every running job.
 
         First the greedy choice: candidates best first, each arm its best job whose space is clear.
@@ -487,24 +508,76 @@ class Scheduler:
         chains of work (a fastener that gates nothing waits while a part that opens the device goes).
         """
         busy = self._busy()
-        best = self._assign(free, busy, None)
+        self.finishing = finishing or []
+        self.held_back: list[tuple[str, set[str]]] = []
+        best, in_the_way = self._assign(free, busy, None)
+        held_back = self.held_back
         idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
-        if not idle or len(self.queue.group_of) > LOOKAHEAD_MAX_READY:
-            return best
-        value = self._value(best)
-        for candidate in itertools.islice(self._candidates(free, set(), employing=idle), LOOKAHEAD_CANDIDATES):
-            other = self._assign(free, busy, candidate)
-            if self._value(other) > value:
-                best, value = other, self._value(other)
-        return best
+        if idle and len(self.queue.group_of) <= LOOKAHEAD_MAX_READY:
+            value = self._value(best)
+            for candidate in itertools.islice(self._candidates(free, set(), employing=idle, finishing=self.finishing),
+                                              LOOKAHEAD_CANDIDATES):
+                other, other_in_the_way = self._assign(free, busy, candidate)
+                if self._value(other) > value:
+                    best, value, in_the_way = other, self._value(other), other_in_the_way
+        best, loiterers = self._give_way(best, held_back)
+        return best + self._retreats(free, best, in_the_way | self.in_the_way | loiterers, busy)
+
+    def _give_way(self, decided: list[_Start], held_back: list[tuple[str, set[str]]]) -> tuple[list[_Start], set[str]]:
+        """An arm standing where a better job (by the pack's keys) of another arm would go, on a part
+        that lies on the part of its own job, gives way: it goes home instead, and does not lift a
+        part with another still on it (a screw on the case, though no rule of the pack says so)."""
+        loiterers = set()
+        for waiting, blockers in held_back:
+            on = self.graph.instance(waiting).xy
+            for start in decided:
+                if start.arm in blockers and start.holder is None and start.part is not None \
+                        and self._level(start.part) > self._level(waiting) \
+                        and self.graph.instance(start.part).footprint.distance_outside(on) == 0.0:
+                    loiterers.add(start.arm)
+        return [start for start in decided if start.arm not in loiterers], loiterers
+
+    def _level(self, part_id: str) -> Level:
+        group = self.queue.group_of.get(part_id)
+        return (group[0], group[1]) if group is not None else ((math.inf,), 0)  # type: ignore[return-value]
+
+    def _standing(self) -> dict[str, Box]:
+        """Where each arm that runs no action and holds nothing stands: its tool's space at its pose
+        (an idle arm, or one waiting at the rack). No other arm's job may sweep through it."""
+        return {a: standing_box(self.pose[a], self.arms[a].tool, self.cell.margin) for a in self.arms
+                if a not in self.in_flight and a not in self.holding}
+
+    def _retreats(self, free: list[str], decided: list[_Start], in_the_way: set[str],
+                  busy: list[Box]) -> list[_Start]:
+        """Idle arms that stand where a job of another arm must go, and that this decision leaves
+        idle, go home (unless they are there), where their move home is clear."""
+        self.in_the_way = set()
+        moving = {a for start in decided for a in (start.arm, start.holder) if a}
+        taken = [*busy, *(box for start in decided for box in start.boxes)]
+        standing = self._standing()
+        retreats = []
+        for arm in sorted(in_the_way):
+            if arm not in free or arm in moving or math.dist(self.pose[arm], self.arms[arm].home) <= ON_THE_SPOT:
+                continue
+            self.retreats += 1
+            retreat = self.factory.retreat(self.arms[arm], self.retreats)
+            spaces = self._spaces(arm, (retreat,))
+            others = [box for a, box in standing.items() if a != arm and a not in moving]
+            boxes = [box for space in spaces for box in space]
+            if not any_overlap(boxes, [*taken, *others]):
+                retreats.append(_Start(arm, None, (retreat,), None, spaces))
+                taken.extend(boxes)
+        return retreats
 
     def _value(self, decided: list[_Start]) -> tuple[int, int]:
         """How good a decision is: the arms it employs, then the chains of work its parts unlock."""
         arms = sum(1 + (start.holder is not None) for start in decided)
         return arms, sum(self.work(start.part) for start in decided if start.part is not None)
 
-    def _assign(self, free: list[str], busy: list[Box], first: tuple[str, str, str | None] | None) -> list[_Start]:
-        """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job.
+    def _assign(self, free: list[str], busy: list[Box],
+                first: tuple[str, str, str | None] | None) -> tuple[list[_Start], set[str]]:
+        """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job;
+        with the idle arms that stood in the way of a job that was otherwise clear.
         An arm whose best SPACE_REJECTIONS candidates all lie in taken space waits for the next
         decision (an arm comes free or the space does), so a decision stays short at any size."""
         taken_arms: set[str] = set()  # arms with a job, or that wait
@@ -512,23 +585,32 @@ class Scheduler:
         decided: list[_Start] = []
         rejected: dict[str, int] = {}
         busy = list(busy)
-        candidates = self._candidates(free, taken_arms)
+        standing, in_the_way = self._standing(), set[str]()
+        first_blocked: dict[str, tuple[Action, ...]] = {}  # each arm's best job that its space held back
+        candidates = self._candidates(free, taken_arms, finishing=self.finishing)
         for arm, part_id, holder in itertools.chain([first] if first else [], candidates):
             if len(taken_arms) >= len(free):
                 break  # every free arm has its job, or waits
             if part_id in taken_parts or arm in taken_arms or holder in taken_arms:
                 continue
             job = self._next_job(part_id)
+            if arm in self.finishing and (holder is None or job[0].tool not in (None, self.tools[arm])):
+                continue  # an arm still at work is given a held job only, with its tool on
             if job[0].tool is not None and job[0].tool != self.tools[arm]:
                 change = self.factory.tool_change(job[0], job[0].tool)
                 # the change and the work it is for go together, so the arm does not change back; a
                 # held operation's change is a job of its own (the hold wraps the operation alone)
                 job, holder = ((change,), None) if holder is not None else ((change, *job), None)
-            start = None
-            if not any_overlap([box for action in job for box in self._own_boxes(arm, action)], busy):
-                start = _Start(arm, part_id, job, holder, self._spaces(arm, job),
-                               self._spaces(holder, self.factory.hold_pair(job[0])) if holder else ())
-            if start is None or any_overlap(start.boxes, busy):  # another arm works in that space now
+            before = set(in_the_way)
+            start = self._clear_start(arm, part_id, job, holder, busy, len(job), standing, in_the_way)
+            if start is None and in_the_way - before:
+                self.held_back.append((part_id, in_the_way - before))
+            if start is None and job[0].role is Role.TOOL_CHANGE and len(job) > 1 and not rejected.get(arm):
+                start = self._clear_start(arm, part_id, job, holder, busy, 1,  # the rest waits at the rack
+                                          standing, in_the_way)
+            if start is None:  # another arm works (or stands) in that space now
+                if arm not in rejected and holder is None:
+                    first_blocked[arm] = job
                 rejected[arm] = rejected.get(arm, 0) + 1
                 if rejected[arm] >= SPACE_REJECTIONS:
                     taken_arms.add(arm)
@@ -538,7 +620,45 @@ class Scheduler:
             busy.extend(boxes)
             taken_arms.update(a for a in (arm, holder) if a)
             taken_parts.add(part_id)
-        return decided
+            for moved in (arm, holder):
+                standing.pop(moved or "", None)  # it leaves where it stands: its move is in its space
+        moving = {a for start in decided for a in (start.arm, start.holder) if a}
+        others = [*busy, *(box for a, box in standing.items() if a not in moving)]
+        for arm, job in first_blocked.items() if first is None else ():  # clear from home: go home first
+            home = self.arms[arm].home
+            if arm not in moving and math.dist(self.pose[arm], home) > ON_THE_SPOT and not any_overlap(
+                    [box for space in self._spaces(arm, job, home) for box in space],
+                    [box for box in others if box is not standing.get(arm)]):
+                in_the_way.add(arm)
+        return decided, in_the_way
+
+    def _clear_start(self, arm: str, part_id: str, job: tuple[Action, ...], holder: str | None,
+                     busy: list[Box], reserve: int, standing: Mapping[str, Box],
+                     in_the_way: set[str]) -> _Start | None:
+        """The job as a start reserving the space of its first ``reserve`` actions (and its holder's),
+        if that space is clear of ``busy`` and of where the other arms stand; else None (an arm
+        standing in a space otherwise clear is added to ``in_the_way``)."""
+        now, here, others = job[:reserve], None, busy
+        if arm in self.finishing:  # its job starts where its last action ends; its own space is no bar
+            here = end_pose(self.in_flight[arm], self.pose[arm])
+            mine = {id(box) for space in self.reserved.get(arm, ()) for box in space}
+            others = [box for box in busy if id(box) not in mine]
+        own = [box for action in now for box in self._own_boxes(arm, action)]
+        if any_overlap(own, others):
+            return None
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap([box], own)}
+        if blocking:  # an idle arm stands right where the job works: no need to work out its moves
+            in_the_way |= blocking
+            return None
+        start = _Start(arm, part_id, job, holder, self._spaces(arm, now, here),
+                       self._spaces(holder, self.factory.hold_pair(job[0])) if holder else (), queued=here is not None)
+        if any_overlap([box for space in start.spaces for box in space], others) or any_overlap(
+                [box for space in start.hold_spaces for box in space], busy):
+            return None
+        boxes = start.boxes
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap([box], boxes)}
+        in_the_way |= blocking
+        return None if blocking else start
 
     def _decide_reorientation(self, free: list[str]) -> list[_Start]:
         """Turn the device once every arm is free, if another side has parts waiting."""
@@ -560,7 +680,10 @@ class Scheduler:
         if flip.tool is not None and flip.tool != self.tools[arm]:
             change = self.factory.tool_change(flip, flip.tool)
             return [_Start(arm, None, (change,), None, self._spaces(arm, (change,)))]
-        return [_Start(arm, None, (flip,), None, self._spaces(arm, (flip,)), to_side=turn_to)]
+        start = _Start(arm, None, (flip,), None, self._spaces(arm, (flip,)), to_side=turn_to)
+        in_the_way = {a for a, box in self._standing().items() if a != arm and any_overlap(start.boxes, [box])}
+        retreats = self._retreats(free, [], in_the_way, [])
+        return retreats or [start]  # with an arm in the way, the turn waits for it to be home
 
     # -- running a job ---------------------------------------------------------------------------
     def _start(self, start: _Start) -> None:
@@ -575,8 +698,11 @@ class Scheduler:
         record = _Job(start.arm, start.part, start.actions, start.to_side)
         if start.part is not None:
             self.queue.drop(start.part)
-        self.running[start.arm] = record
-        self.reserved[start.arm] = list(start.spaces)
+        if start.queued:  # the arm finishes its job first; its space is kept for it meanwhile
+            self.queued[start.arm] = (record, list(start.spaces))
+        else:
+            self.running[start.arm] = record
+            self.reserved[start.arm] = list(start.spaces)
         if start.holder is None:
             self._launch(start.arm, start.actions[0])
             return
@@ -633,22 +759,35 @@ class Scheduler:
             self.stopped = outcome.detail or "the executor stopped every arm"
         if outcome.success:
             self._mount(arm, action)
+        elif outcome.reason is not FailureReason.STOPPED:
+            self.in_the_way.add(arm)  # it stopped somewhere on its way: it goes home unless it works on
         owed = self.reserved.get(arm)
         if owed:
             owed.pop(0)  # that action is over: the space it swept is free again
         if action.role is Role.LET_GO:
-            del self.holding[arm]
+            held = self.holding.pop(arm)
             del self.reserved[arm]
+            if held.part is not None:
+                self.dirty.add(held.part)  # no longer worked on: back in the queue if still ready
+            return True
+        if action.role is Role.RETREAT:
+            del self.running[arm]
+            self.reserved.pop(arm, None)
             return True
         if action.role is Role.TAKE_HOLD:
             job = self.holding[arm]
             if outcome.success and self.stopped is None:
                 job.held_since = outcome.finished_at
-                self._launch(job.arm, job.actions[0])
+                if self.running.get(job.arm) is job:  # else its arm is finishing a job: it starts then
+                    self._launch(job.arm, job.actions[0])
                 return self._space_freed()
             job.outcomes.append((action, outcome))
             self._let_go(job)
-            self._finish(job.arm)
+            if self.running.get(job.arm) is job:
+                self._finish(job.arm)
+            else:
+                del self.queued[job.arm]
+                self._close(job)
             return True
         job = self.running[arm]
         job.outcomes.append((action, outcome))
@@ -656,10 +795,45 @@ class Scheduler:
         if job.holder is not None and not job.let_go_sent and (len(job.outcomes) > 1 or not more):
             self._let_go(job)  # the operating arm has moved off the part (or stops here): let go
         if more:
-            self._launch(arm, job.actions[len(job.outcomes)])
+            if owed:
+                self._launch(arm, job.actions[len(job.outcomes)])
+            else:  # after a tool change: the rest of the job reserves its space now
+                self._go_on(arm)
             return self._space_freed()
         self._finish(arm)
         return True
+
+    def _go_on(self, arm: str) -> bool:
+        """After a tool change, the rest of the arm's job reserves its space (from the rack) and
+        starts, or, where another arm's reservation overlaps it, the arm waits at the rack with that
+        space claimed until it is clear. True when the arm waits."""
+        job = self.running[arm]
+        rest = job.actions[len(job.outcomes):]
+        spaces = self._spaces(arm, rest)
+        others = [box for other, owed in self.reserved.items() if other != arm for space in owed for box in space]
+        boxes = [box for space in spaces for box in space]
+        in_the_way = {a for a, box in self._standing().items() if a != arm and any_overlap(boxes, [box])}
+        if in_the_way or any_overlap(boxes, others):
+            self.claimed[arm] = list(spaces)
+            self.in_the_way |= in_the_way
+            return True
+        self.claimed.pop(arm, None)
+        self.reserved[arm] = list(spaces)
+        self._launch(arm, rest[0])
+        return False
+
+    def _go_on_waiting(self) -> bool:
+        """Start the jobs waiting at the rack whose space is clear now (none once the executor has
+        stopped: those jobs end there); True when one ended or an idle arm stands in the way."""
+        ended = False
+        for arm in list(self.claimed):
+            if self.stopped is not None:
+                del self.claimed[arm]
+                self._finish(arm)
+                ended = True
+            else:
+                self._go_on(arm)
+        return ended or bool(self.in_the_way)
 
     def _mount(self, arm: str, action: Action) -> None:
         """What the arm carries after a successful tool change (inserted, or a step of a template)."""
@@ -689,6 +863,15 @@ class Scheduler:
     def _finish(self, arm: str) -> None:
         job = self.running.pop(arm)
         self.reserved.pop(arm, None)  # what the job still owed is not run
+        self._close(job)
+        if arm in self.queued:  # the held job decided while it finished: on now, once the hold is taken
+            queued, spaces = self.queued.pop(arm)
+            self.running[arm], self.reserved[arm] = queued, spaces
+            if queued.held_since is not None and self.stopped is None:
+                self._launch(arm, queued.actions[0])
+
+    def _close(self, job: _Job) -> None:
+        """What a job that ended leaves: its part's progress, a failure's retry or block, a re-scan."""
         if job.part is not None:
             self.dirty.add(job.part)
         for _, outcome in job.outcomes:
