@@ -33,7 +33,7 @@ from engine.scanner import RunListener
 from engine.scene import PartInstance
 from tests.conftest import REPO, egrap
 
-FAULTED = ["screw_not_out=0.2", "vacuum_leak=0.2"]  # seed 3 on the seagate: re-opens and recoveries
+FAULTED = ["screw_not_out=0.2", "vacuum_leak=0.2"]  # seed 4 on the seagate: re-opens and recoveries
 
 
 def _text(display: LiveDisplay) -> str:
@@ -95,7 +95,7 @@ def faulted_run(tmp_path_factory: pytest.TempPathFactory, hdd_pack: Pack) -> dic
     display (on a console of its own), a watcher behind it and a second LayerStarts."""
     folder = tmp_path_factory.mktemp("faulted") / "run"
     folder.mkdir()
-    config = new_config("hdd_3_5", "seagate", 3, "paper_testbed", "sim", FAULTED)
+    config = new_config("hdd_3_5", "seagate", 4, "paper_testbed", "sim", FAULTED)
     display = display_for(config, None, Console(file=io.StringIO(), width=160))
     progress = Progress(echo=display.line)
     watcher, starts = _Watcher(display, hdd_pack, progress), LayerStarts(hdd_pack)
@@ -115,9 +115,17 @@ def test_the_live_display_shows_each_arms_action_the_layer_parts_left_and_sim_ti
     assert watcher.reopens > 0  # the run re-opened parts: parts left went up again
     assert len(watcher.checked) > 50 and not watcher.wrong, "\n\n".join(watcher.wrong[:3])
     final = _text(faulted_run["display"])
-    journal = _journal(faulted_run["folder"])
-    removed = {r["part"] for r in journal if r["kind"] == "removed"}
-    assert f"parts left 0 of {len(removed)} seen" in final
+    seen, removed = set(), set()  # replayed from the journal, in order
+    for r in _journal(faulted_run["folder"]):
+        if r["kind"] == "seen":
+            seen.update(p["id"] for p in r["parts"])
+        elif r["kind"] == "removed":
+            removed.add(r["part"])
+        elif r["kind"] == "reopened":
+            removed.discard(r["part"])
+        elif r["kind"] == "vanished":
+            seen.discard(r["part"])
+    assert f"parts left {len(seen - removed)} of {len(seen)} seen" in final
     assert "idle" in final and "side bottom up" in final
 
 
