@@ -15,7 +15,7 @@ import typer
 
 from egrap.teardown_progress import Progress
 from egrap.teardown_report import summary_table
-from egrap.teardown_run import EXECUTORS, default_run_folder, new_config, run_in_folder
+from egrap.teardown_run import DEFAULT_SCANNER, EXECUTORS, default_run_folder, new_config, run_in_folder
 from engine.cell import DEFAULT_CELL
 from engine.errors import UsageError
 from engine.journal import JOURNAL_NAME, read_journal
@@ -31,8 +31,14 @@ def teardown(
     fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. vacuum_leak=0.2 (sim) "
                                                         "or failed_engagement=0.1 (kinematic); repeatable."),
     gui: bool = typer.Option(False, "--gui", help="Open the sim's window."),
-    scanner: str = typer.Option("oracle", "--scanner", help="What sees the parts: oracle (simulated ground "
-                                                            "truth)."),
+    scanner: str = typer.Option(DEFAULT_SCANNER, "--scanner", help="What sees the parts: detector (the RGB-D "
+                                                                   "camera through --detector) or oracle "
+                                                                   "(simulated ground truth)."),
+    detector: str = typer.Option("torch", "--detector", help="With --scanner detector: torch (the learned "
+                                                             "detector) or oracle (the sim's ground truth "
+                                                             "boxes, labelled so)."),
+    weights: Path | None = typer.Option(None, "--weights", help="With --detector torch: weights other than "
+                                                                "the shipped ones."),
     coarse_only: bool = typer.Option(False, "--coarse-only", help="Skip fine alignment on the micro-camera: "
                                                                   "the bit seats at the coarse pose (the paper's "
                                                                   "ablation; sim only)."),
@@ -48,7 +54,8 @@ def teardown(
         config = state.config
     else:
         state = None
-        config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only)
+        config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only, detector,
+                            str(weights) if weights else None)
         run_folder = run_dir or default_run_folder(config)
         if run_folder.exists() and any(run_folder.iterdir()):
             raise UsageError(f"run folder {run_folder} is not empty; pick another --run-dir or --resume it")

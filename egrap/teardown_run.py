@@ -3,7 +3,8 @@ loop with its journal, and the folder written at the end. ``egrap teardown`` and
 both run through here.
 
 A config is a plain dict (it is journaled as is, so ``--resume`` rebuilds the run from it): pack,
-cell, device, seed, executor, faults, gui, scanner, coarse_only.
+cell, device, seed, executor, faults, gui, scanner, coarse_only, and for the detector scanner
+detector (``torch`` or ``oracle``) and weights.
 """
 from __future__ import annotations
 
@@ -14,6 +15,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from egrap.perception.backends import make_detector
+from egrap.perception.fine_align import recess_locator
+from egrap.perception.loop_scanner import DetectorScanner
+from egrap.perception.sim_views import label_map
 from egrap.teardown_progress import Progress
 from egrap.teardown_report import layer_dot, summary, summary_table
 from engine.atomic_file import write_text_atomic
@@ -39,11 +44,14 @@ from sim.scanner import OracleScanner
 from sim.world import SimSettings
 
 EXECUTORS = ("sim", "kinematic")
-SCANNERS = ("oracle",)
+SCANNERS = ("detector", "oracle")
+DEFAULT_SCANNER = "oracle"
+DETECTOR_BACKENDS = ("torch", "oracle")  # what --detector may name for a teardown (sim frames)
 
 
 def new_config(pack: str, device: str | None, seed: int | None, cell: str, executor: str, faults: list[str],
-               gui: bool = False, scanner: str = "oracle", coarse_only: bool = False) -> dict[str, Any]:
+               gui: bool = False, scanner: str = DEFAULT_SCANNER, coarse_only: bool = False,
+               detector: str = "torch", weights: str | None = None) -> dict[str, Any]:
     """A checked config for a new run: a random seed and a device drawn by it where none is given."""
     if executor not in EXECUTORS:
         raise UsageError(f"no executor '{executor}' for a teardown{did_you_mean(executor, list(EXECUTORS))} "
@@ -51,6 +59,16 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
     if scanner not in SCANNERS:
         raise UsageError(f"no scanner '{scanner}'{did_you_mean(scanner, list(SCANNERS))} (scanners: "
                          f"{', '.join(SCANNERS)})")
+    if scanner == "detector" and executor != "sim":
+        raise UsageError("--scanner detector looks through the sim's RGB-D camera: it needs --executor sim")
+    if scanner == "detector" and detector not in DETECTOR_BACKENDS:
+        raise UsageError(f"no detector '{detector}' for a teardown scan{did_you_mean(detector, list(DETECTOR_BACKENDS))} "
+                         f"(detectors: {', '.join(DETECTOR_BACKENDS)}; oracle is the sim's ground truth, labelled so)")
+    if scanner != "detector" and (detector != "torch" or weights is not None):
+        raise UsageError("--detector and --weights choose what the detector scanner sees with: they need "
+                         "--scanner detector")
+    if weights is not None and not Path(weights).is_file():
+        raise UsageError(f"--weights {weights}: no such file")
     if gui and executor != "sim":
         raise UsageError("--gui opens the sim's window: it needs --executor sim")
     if coarse_only and executor != "sim":
@@ -66,22 +84,32 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
     device = device or random.Random(seed).choice(sorted(models))
     SimFaults.parse(faults) if executor == "sim" else parse_fault_rates(faults)  # a bad fault is refused now
     return {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
-            "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only}
+            "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only,
+            **({"detector": detector, "weights": weights} if scanner == "detector" else {})}
 
 
 def default_run_folder(config: dict[str, Any]) -> Path:
     return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{config['device']}-s{config['seed']}"
 
 
-def build_executor(config: dict[str, Any], pack: Pack, cell: Cell) -> tuple[Executor, Scanner]:
-    """The executor and scanner a run's config names, set up with the device loaded."""
+def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
+                   state: JournalState | None = None) -> tuple[Executor, Scanner]:
+    """The executor and scanner a run's config names, set up with the device loaded; a resumed
+    run's ``state`` gives the detector scanner the parts (and ids) its journal saw."""
     model = load_device_model(config["device"], pack)
     if config["executor"] == "sim":
+        detecting = config.get("scanner") == "detector"
         settings = SimSettings(coarse_only=bool(config.get("coarse_only", False)))
         sim = SimExecutor(config["device"], seed=config["seed"], faults=SimFaults.parse(config["faults"]),
-                          gui=config["gui"], settings=settings)
+                          gui=config["gui"], settings=settings, recess_locator=recess_locator if detecting else None)
         sim.setup(cell)
         sim.load_device(pack, ())  # the world is the whole model; the loop learns it by scanning
+        if detecting:
+            assert sim.world is not None
+            weights = config.get("weights")
+            detector = make_detector(str(config.get("detector", "torch")), weights=Path(weights) if weights else None,
+                                     label_of_body=label_map(sim.world), seed=int(config["seed"]))
+            return sim, DetectorScanner(sim, detector, pack, known=state.seen if state else None)
         return sim, OracleScanner(lambda: sim.world, pack)
     kinematic = KinematicExecutor(KinematicSettings(seed=config["seed"], faults=parse_fault_rates(config["faults"])))
     kinematic.setup(cell)
@@ -109,7 +137,7 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
         raise EgrapError(f"pack '{the_pack.name}' does not fit cell '{the_cell.name}':\n  "
                          + "\n  ".join(m for _, m in misfits))
     journal = Journal(folder / JOURNAL_NAME, progress.offset).open()
-    backend, scanner = build_executor(config, the_pack, the_cell)
+    backend, scanner = build_executor(config, the_pack, the_cell, state)
     try:
         if state is None:
             journal.write("run", version=JOURNAL_VERSION, config=config, side=sides_in_order(the_pack)[0])

@@ -692,7 +692,7 @@ class Scheduler:
         action, outcome = job.outcomes[-1]
         if self.scanner is not None and not outcome.success and outcome.reason is not FailureReason.STOPPED \
                 and job.part is not None:
-            self._rescan()  # a failure: look again before deciding what it means
+            self._rescan(job.part)  # a failure: look again before deciding what it means
         if outcome.reason is FailureReason.STOPPED:
             self.blocked[job.part or action.id] = f"{action.template} stopped: {outcome.detail}"
             if job.part is not None:
@@ -715,10 +715,11 @@ class Scheduler:
         working = {job.part for job in (*self.running.values(), *self.holding.values())}
         return any(p not in working for p in self.graph.ready)
 
-    def _rescan(self) -> None:
+    def _rescan(self, failed: str | None = None) -> None:
         """Scan the side that is up and reconcile: new parts enter the graph, a part reported done
         but still seen is re-opened, an untouched part that moved is replaced at its new pose, an
-        untouched part no longer seen leaves. Parts an arm works on now are left alone."""
+        untouched part no longer seen leaves. Parts an arm works on now are left alone; ``failed``, the
+        part whose failure the scan is for, does not leave unseen (its failure is decided on next)."""
         assert self.scanner is not None
         at = self.executor.clock()
         view = {p.id: p for p in self.scanner.scan(self.side)}
@@ -743,7 +744,8 @@ class Scheduler:
                 self.reopened.append((part.id, why))
                 self.listener.reopened(part.id, why, at)
             fresh.append(part)
-        for part_id in [p for p in self.graph.ready if p not in view and p not in working and self._untouched(p)]:
+        for part_id in [p for p in self.graph.ready
+                        if p not in view and p not in working and p != failed and self._untouched(p)]:
             self.present[self.graph.instance(part_id).label] -= 1
             self.graph.remove([part_id])
             self.progress.pop(part_id, None)

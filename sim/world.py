@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import time as wallclock
-from collections.abc import Generator, Iterable
+from collections.abc import Callable, Generator, Iterable
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -49,9 +49,13 @@ from sim.poses import Pose, axis_angle, compose, invert, matrix, rotate_about, v
 from sim.rig import JOINTS, ArmRig, Timers, down_orientation
 
 Failure = tuple[FailureReason, str]
+# (micro-camera frame, tool tip, head-top z) -> the tip's lateral offset from the screw axis, or None
+RecessLocator = Callable[[Frame, np.ndarray, float], "np.ndarray | None"]
 Task = Generator[None, None, "Failure | None"]
 UNREACHABLE = 1e-3  # m of IK error beyond which a target counts as out of reach
 HOME_TEMPLATE = "home"  # the world's own action that clears an arm out of the way
+SCREW_SEARCH = 0.005  # m: for a perceived screw, the threaded screw this near the bit's axis is the one it meets
+PART_SEARCH = 0.06    # m: for a perceived part, the part of its label this near the action's target is the one
 
 
 class SimError(EgrapError):
@@ -110,8 +114,11 @@ class SimWorld:
     primitives = CORE_PRIMITIVES
 
     def __init__(self, cell: Cell, model: DeviceModel, *, seed: int = 0, faults: SimFaults | None = None,
-                 gui: bool = False, settings: SimSettings | None = None):
+                 gui: bool = False, settings: SimSettings | None = None, recess_locator: RecessLocator | None = None):
+        """``recess_locator`` measures fine alignment from the micro-camera frame (perception's, built
+        outside ``sim``); without one the world measures it from its own truth plus noise."""
         self.cell, self.model, self.seed, self.gui = cell, model, seed, gui
+        self.recess_locator = recess_locator
         self.faults = faults or SimFaults()
         self.settings = settings or SimSettings()
         self.client: int | None = None
@@ -434,9 +441,10 @@ class SimWorld:
     def _orientation_for(self, arm: str, action: Action) -> tuple[float, float, float, float]:
         if action.role is Role.LET_GO or action.template == HOME_TEMPLATE:
             return self.rigs[arm].tip()[1]
-        if action.role is Role.TAKE_HOLD and action.part in self.body_of:
+        body = self._body_for(action)
+        if action.role is Role.TAKE_HOLD and body is not None:
             # lean away from the part being worked on and towards the holding arm's own base
-            part = np.asarray(self._pose(self.body_of[action.part])[0])
+            part = np.asarray(self._pose(body)[0])
             target = np.asarray(action.target)
             away, home = target - part, np.asarray(self.cell.arms[arm].base) - target
             lean = np.zeros(3)
@@ -448,6 +456,15 @@ class SimWorld:
             lean = lean / norm if norm > 1e-6 else np.array([1.0, 0.0, 0.0])
             return down_orientation(lean, math.radians(self.settings.hold_tilt_deg))
         return down_orientation()
+
+    def _body_for(self, action: Action) -> int | None:
+        """The body of the part ``action`` is for: by the model's id, or for a perceived id the part
+        of its label nearest the action's target within ``PART_SEARCH``."""
+        if action.part in self.body_of:
+            return self.body_of[action.part]
+        near = sorted((math.dist(self._pose(body)[0], action.target), body) for p, body in self.body_of.items()
+                      if self.model.parts[p].label == action.label and self.location(p) == "device")
+        return near[0][1] if near and near[0][0] <= PART_SEARCH else None
 
     def _run(self, arm: str, run: _Running) -> Task:
         handlers = {"approach": self._approach, "align": self._align, "seat": self._seat, "rotate": self._rotate,
@@ -520,11 +537,19 @@ class SimWorld:
         yield from self._move(arm, run, self._target(run, step), self._speed(arm, step))
         return None
 
-    def _screw_body(self, run: _Running) -> int | None:
+    def _screw_body(self, arm: str, run: _Running) -> int | None:
+        """The screw the action is for: the model's part of that id, or, for an id the model does
+        not know (a perceived part), the threaded screw whose axis is nearest the bit within
+        ``SCREW_SEARCH`` (what the bit would meet)."""
         part = run.action.part
-        if part is None or part not in self.body_of or not self.model.parts[part].is_screw:
+        if part is None:
             return None
-        return self.body_of[part]
+        if part in self.model.parts:
+            return self.body_of[part] if part in self.body_of and self.model.parts[part].is_screw else None
+        tip = np.asarray(self.rigs[arm].tip()[0])
+        near = sorted((float(np.hypot(*(tip[:2] - np.asarray(self._pose(body)[0][:2])))), body)
+                      for p, body in self.body_of.items() if self.model.parts[p].is_screw and self.screw_held(p))
+        return near[0][1] if near and near[0][0] <= SCREW_SEARCH else None
 
     def _variant(self, screw: str) -> ScrewVariant:
         """The screw variant of part ``screw``; SimError for a part that is not a screw."""
@@ -535,21 +560,24 @@ class SimWorld:
 
     def _align(self, arm: str, run: _Running, step: ResolvedStep) -> Task:
         """Fine alignment: per iteration a micro-camera frame; when the recess is found, correct by the
-        measured offset until it is within tolerance. Coarse-only settings skip it (no frame, no time)."""
+        measured offset until it is within tolerance. The offset is the ``recess_locator``'s reading of
+        the frame when the world has one, else the truth plus ``measure_noise`` (an emulation).
+        Coarse-only settings skip it (no frame, no time)."""
         if self.settings.coarse_only:
             return None
         tolerance = float(step.params.get("tolerance", 0.0003))
         camera = str(step.params.get("camera", ""))
         dwell = float(step.params.get("dwell", 0.0))
         dim = self.dice.roll("dim_light", run.action.id)
-        screw = self._screw_body(run)
+        screw = self._screw_body(arm, run)
         for _ in range(int(step.params.get("max_iterations", 3))):
             frame = self._take(camera, light=0.1 if dim else 1.0) if camera in self.cameras else None
             yield from self._wait(run, dwell + self.settings.align_iteration_s)
             if screw is None or (frame is not None and not self._recess_visible(frame)):
                 continue
-            residual = self._lateral_error(arm, screw)
-            measured = residual + self.rng.normal(0, self.settings.measure_noise, 2)
+            measured = self._measure_offset(arm, screw, frame, run.action.target[2])
+            if measured is None:
+                break  # the locator finds no head from here: the seat goes at the pose it has
             if float(np.hypot(*measured)) <= tolerance:
                 break
             tip, _ = self.rigs[arm].tip()
@@ -557,6 +585,16 @@ class SimWorld:
             run.offset = run.offset + correction
             yield from self._move(arm, run, tip + correction, self.settings.align_speed)
         return None
+
+    def _measure_offset(self, arm: str, screw: int, frame: Frame | None, head_z: float) -> np.ndarray | None:
+        """The tip's lateral offset from the screw axis as fine alignment measures it: from the frame
+        by the recess locator (None: the head was not found, or no frame), else the truth plus noise."""
+        if self.recess_locator is None:
+            return self._lateral_error(arm, screw) + self.rng.normal(0, self.settings.measure_noise, 2)
+        if frame is None:
+            return None
+        found = self.recess_locator(frame, np.asarray(self.rigs[arm].tip()[0]), head_z)
+        return None if found is None else np.asarray(found, dtype=float)[:2]
 
     def _recess_visible(self, frame: Frame) -> bool:
         h, w = frame.rgb.shape[:2]
@@ -576,7 +614,8 @@ class SimWorld:
         speed = self._speed(arm, step, self.settings.guarded_speed)
         tip, _ = self.rigs[arm].tip()
         target = self._target(run, step)
-        part, screw = run.action.part, self._screw_body(run)
+        screw = self._screw_body(arm, run)
+        part = None if screw is None else self.part_of[screw]
         if part is None or screw is None or not self.screw_held(part):
             yield from self._move(arm, run, np.array([tip[0], tip[1], target[2]]), speed)
             return (FailureReason.FAILED_ENGAGEMENT, "no screw head under the bit: the seat found no contact")
@@ -593,7 +632,7 @@ class SimWorld:
                     f"cam-out: bit {off * 1000:.2f} mm off the screw axis, capture tolerance "
                     f"{variant.capture_tolerance * 1000:.2f} mm")
         yield from self._move(arm, run, np.array([tip[0], tip[1], top - depth]), speed)
-        run.engaged = run.action.part
+        run.engaged = part
         return None
 
     def _rotate(self, arm: str, run: _Running, step: ResolvedStep) -> Task:

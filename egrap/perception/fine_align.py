@@ -99,6 +99,14 @@ def correction(frame: Frame, tip: np.ndarray, head_z: float) -> np.ndarray | Non
     return head[:2] - np.asarray(tip)[:2]
 
 
+def recess_locator(frame: Frame, tip: np.ndarray, head_z: float) -> np.ndarray | None:
+    """The tool tip's lateral offset (m) from the screw head seen in the micro-camera ``frame``
+    (minus the correction), or None: what the sim's world measures fine alignment with when it is
+    given one (``sim.world.RecessLocator``)."""
+    shift = correction(frame, tip, head_z)
+    return None if shift is None else -shift
+
+
 @dataclass(frozen=True, slots=True)
 class Alignment:
     aligned: bool

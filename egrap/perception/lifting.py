@@ -1,15 +1,22 @@
 """From a box in an RGB-D frame to a point in the world frame: back-projection through the camera
 intrinsics with the median depth of a small neighbourhood at the box centre, then the camera pose
-(the hand-eye transform composed with the arm's pose; the sim gives it with every frame)."""
+(the hand-eye transform composed with the arm's pose; the sim gives it with every frame). A large
+part's footprint is its top face as the depth shows it around the box (a regressed box size can
+fall short of the face or pass it); a small part's is its box cast onto the part's plane."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from engine.perception import Detection
 
 RADII = (3, 6, 10)  # px: half-sides of the depth neighbourhoods tried, smallest first
+LARGE_PART = 0.02   # m: a part whose box is wider than this gets its footprint from the depth as well
+PLANE_TOLERANCE = 0.0015  # m: depth points this close to the part's height lie on its top face
+BORDER_PX = 2       # a box this near the image's border is clipped by it
+GROW = 0.25         # of the box's size on each side: how far past the box the top face is followed
 
 
 @dataclass(frozen=True, slots=True)
@@ -18,6 +25,7 @@ class Lifted:
     confidence: float
     position: np.ndarray          # (3,) world, m
     extent: tuple[float, float]   # box size at that depth, m
+    clipped: bool = False         # the box touches the image's border: the part may reach past the view
 
 
 def median_depth(depth: np.ndarray, u: float, v: float) -> float | None:
@@ -42,8 +50,46 @@ def lift(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray, camera
     fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
     camera = np.array([(u - cx) / fx * z, (v - cy) / fy * z, z, 1.0])
     world = (camera_to_world @ camera)[:3]
-    return Lifted(detection.label, detection.confidence, world, _footprint(detection, world[2], intrinsics,
-                                                                           camera_to_world))
+    extent = _footprint(detection, world[2], intrinsics, camera_to_world)
+    if max(extent) > LARGE_PART:  # a box's size is a regression: the top face in the depth measures it
+        face = _face_extent(detection, depth, intrinsics, camera_to_world, world[2])
+        extent = face or extent
+    x0, y0, x1, y1 = detection.box
+    clipped = x0 <= BORDER_PX or y0 <= BORDER_PX or x1 >= depth.shape[1] - 1 - BORDER_PX \
+        or y1 >= depth.shape[0] - 1 - BORDER_PX
+    return Lifted(detection.label, detection.confidence, world, extent, bool(clipped))
+
+
+def _face_extent(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray, camera_to_world: np.ndarray,
+                 plane_z: float) -> tuple[float, float] | None:
+    """World x and y extent of the top face the box centre lies on: the depth points within
+    ``PLANE_TOLERANCE`` of the part's height, connected to the centre, in the box grown by ``GROW``."""
+    h, w = depth.shape
+    x0, y0, x1, y1 = detection.box
+    gx, gy = GROW * (x1 - x0), GROW * (y1 - y0)
+    u0, v0 = max(0, int(x0 - gx)), max(0, int(y0 - gy))
+    u1, v1 = min(w, int(np.ceil(x1 + gx)) + 1), min(h, int(np.ceil(y1 + gy)) + 1)
+    z = depth[v0:v1, u0:u1].astype(np.float64)
+    if z.size == 0:
+        return None
+    vs, us = np.mgrid[v0:v1, u0:u1]
+    rays = np.stack([(us - intrinsics[0, 2]) / intrinsics[0, 0], (vs - intrinsics[1, 2]) / intrinsics[1, 1],
+                     np.ones_like(z)], axis=-1) * z[..., None]
+    points = rays @ camera_to_world[:3, :3].T + camera_to_world[:3, 3]
+    on_face = ((z > 0) & (np.abs(points[..., 2] - plane_z) <= PLANE_TOLERANCE)).astype(np.uint8)
+    cu, cv = round(detection.center[0]) - u0, round(detection.center[1]) - v0
+    if not (0 <= cv < on_face.shape[0] and 0 <= cu < on_face.shape[1]):
+        return None
+    _, labels = cv2.connectedComponents(on_face)
+    centre = labels[max(0, cv - 3):cv + 4, max(0, cu - 3):cu + 4]
+    ids = centre[centre > 0]
+    if ids.size == 0:
+        return None
+    face = points[labels == np.bincount(ids).argmax()]
+    if len(face) < 20:
+        return None
+    lo, hi = np.percentile(face[:, :2], 0.5, axis=0), np.percentile(face[:, :2], 99.5, axis=0)
+    return (float(hi[0] - lo[0]), float(hi[1] - lo[1]))
 
 
 def _footprint(detection: Detection, plane_z: float, intrinsics: np.ndarray,

@@ -1,9 +1,11 @@
-"""A scan of one layer in the sim: the eye-in-hand RGB-D camera over the drive from a few poses,
-every frame detected, lifted to the world frame and tracked; the confirmed parts of that layer
-become the engine's Scene, which can be written as a scene file for ``egrap plan``."""
+"""A scan in the sim: the eye-in-hand RGB-D camera over the drive from a few poses, every frame
+detected, lifted to the world frame and tracked (``track_views``). ``scan_layer`` puts the camera at
+each pose at once and gives a layer's confirmed parts, the engine's Scene, which can be written as
+a scene file for ``egrap plan``; the loop's scanner (``loop_scanner``) moves the arm there on the
+world's clock instead."""
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +27,10 @@ from sim.world import SimWorld
 
 # tool-tip offsets from the holder (m) of the scan poses: two rows ahead of the drive, three across
 SCAN_POSES = tuple((x, y, 0.26) for y in (-0.19, -0.15) for x in (-0.03, 0.0, 0.03))
+# closer views, three rows nearer the drive and lower: the small L2 screws the far rows miss
+CLOSE_POSES = tuple((x, y, 0.22) for y in (-0.17, -0.13, -0.09) for x in (-0.035, 0.0, 0.035))
 DEVICE_REACH = (0.11, 0.08)  # m: half-sides of the region around the holder where parts of the device lie
+DEVICE_HEIGHT = 0.045  # m above the holder: higher points are not in the device (a part on a tool)
 
 
 @dataclass(frozen=True)
@@ -36,24 +41,17 @@ class LayerScan:
     frames: int
 
 
-def scan_layer(world: SimWorld, detector: Detector, pack: Pack, layer: str,
-               poses: Sequence[tuple[float, float, float]] = SCAN_POSES, camera: str = RGBD) -> LayerScan:
-    """Scan the drive as it is now in ``world``; the confirmed parts whose label belongs to ``layer``."""
-    check_layer(pack, layer)
-    arm = world.cameras[camera].arm
-    for other in world.cell.arms:  # clear the view: the other arms go home first
-        if other != arm and not world.at_home(other):
-            world.run(other, world.home_action(other))
-    h = np.asarray(world.cell.holder)
-    tracker, events, frames = Tracker(), [], 0
-    for offset in poses:
-        world.move_tool(arm, tuple((h + np.asarray(offset)).tolist()))
-        frame = world.render(camera)
-        frames += 1
+def track_views(frames: Iterable[Frame], detector: Detector, holder: Sequence[float]) -> tuple[Tracker, list[PartEvent], int]:
+    """Detect in every RGB-D frame, lift each box to the world frame, keep the points that lie in
+    the device (around ``holder``, not above it) and track them across the frames."""
+    h = np.asarray(holder, dtype=float)
+    tracker, events, count = Tracker(), list[PartEvent](), 0
+    for frame in frames:
+        count += 1
         if frame.depth is None:
-            raise UsageError(f"camera '{camera}' gives no depth: a scan needs an RGB-D camera")
+            raise UsageError(f"camera '{frame.camera}' gives no depth: a scan needs an RGB-D camera")
         found = [p for p in (lift(d, frame.depth, frame.intrinsics, frame.camera_to_world)
-                             for d in detector.detect(frame)) if p is not None and _on_device(p.position, h)]
+                             for d in detector.detect(frame)) if p is not None and in_device(p.position, h)]
 
         def in_view(point: np.ndarray, f: Frame = frame) -> bool:
             x, y, z = (np.linalg.inv(f.camera_to_world) @ np.append(point, 1.0))[:3]
@@ -61,6 +59,26 @@ def scan_layer(world: SimWorld, detector: Detector, pack: Pack, layer: str,
             return bool(z > 0 and 0 <= u < f.rgb.shape[1] and 0 <= v < f.rgb.shape[0])
 
         events += tracker.update(found, frame.time, in_view)
+    return tracker, events, count
+
+
+def scan_layer(world: SimWorld, detector: Detector, pack: Pack, layer: str,
+               poses: Sequence[tuple[float, float, float]] = SCAN_POSES, camera: str = RGBD) -> LayerScan:
+    """Scan the drive as it is now in ``world``; the confirmed parts whose label belongs to ``layer``.
+    The camera is put at each pose at once (no sim time: a scan for a scene file, not in a run)."""
+    check_layer(pack, layer)
+    arm = world.cameras[camera].arm
+    for other in world.cell.arms:  # clear the view: the other arms go home first
+        if other != arm and not world.at_home(other):
+            world.run(other, world.home_action(other))
+    h = np.asarray(world.cell.holder)
+
+    def views() -> Iterator[Frame]:
+        for offset in poses:
+            world.move_tool(arm, tuple((h + np.asarray(offset)).tolist()))
+            yield world.render(camera)
+
+    tracker, events, frames = track_views(views(), detector, world.cell.holder)
     parts = [p for p in tracker.parts() if pack.labels[p.label].layer == layer]
     return LayerScan(layer, parts, events, frames)
 
@@ -72,8 +90,10 @@ def check_layer(pack: Pack, layer: str) -> None:
                          f"(layers: {', '.join(layers)})")
 
 
-def _on_device(point: np.ndarray, holder: np.ndarray) -> bool:
-    return bool(abs(point[0] - holder[0]) <= DEVICE_REACH[0] and abs(point[1] - holder[1]) <= DEVICE_REACH[1])
+def in_device(point: np.ndarray, holder: np.ndarray) -> bool:
+    """Whether a world point lies where the device's parts can be: over the holder, not above it."""
+    return bool(abs(point[0] - holder[0]) <= DEVICE_REACH[0] and abs(point[1] - holder[1]) <= DEVICE_REACH[1]
+                and point[2] - holder[2] <= DEVICE_HEIGHT)
 
 
 def advance_to_layer(world: SimWorld, pack: Pack, layer: str) -> None:

@@ -36,6 +36,7 @@ class _Track:
     missed: int = 0
     last_seen: float = 0.0
     announced: bool = False
+    clipped: bool = False  # every view of it so far was cut off by the image's border
 
 
 def gate(extent: Sequence[float] | np.ndarray) -> float:
@@ -54,7 +55,7 @@ def merge_duplicates(found: Sequence[Lifted]) -> list[Lifted]:
         else:
             out.append([item])
     return [Lifted(g[0].label, max(d.confidence for d in g), np.mean([d.position for d in g], axis=0),
-                   _pair(np.mean([d.extent for d in g], axis=0))) for g in out]
+                   _pair(np.mean([d.extent for d in g], axis=0)), all(d.clipped for d in g)) for g in out]
 
 
 @dataclass
@@ -81,14 +82,17 @@ class Tracker:
             used_d.add(di)
             d = merged[di]
             track.position = (1 - s.ema) * track.position + s.ema * d.position
-            track.extent = (1 - s.ema) * track.extent + s.ema * np.asarray(d.extent)
+            if not d.clipped or track.clipped:  # a view that cuts the part off says less of its size
+                weight = 1.0 if track.clipped and not d.clipped else s.ema
+                track.extent = (1 - weight) * track.extent + weight * np.asarray(d.extent)
+                track.clipped = d.clipped
             track.confidence = max(track.confidence, d.confidence)
             track.hits, track.missed, track.last_seen = track.hits + 1, 0, time
         events = []
         for di, d in enumerate(merged):
             if di not in used_d:
                 self.tracks.append(_Track(self._next, d.label, d.position.copy(), np.asarray(d.extent, float),
-                                          d.confidence, last_seen=time))
+                                          d.confidence, last_seen=time, clipped=d.clipped))
                 self._next += 1
         for ti, track in enumerate(list(self.tracks)):
             if ti not in used_t and track.last_seen != time and in_view(track.position):

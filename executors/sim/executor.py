@@ -17,9 +17,11 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from types import MappingProxyType
 from typing import Any
 
-from engine.actions import Action
+from engine.actions import Action, ResolvedStep
 from engine.cell import Arm, Cell
 from engine.errors import EgrapError, UsageError
 from engine.executor import Executor, FailureReason, Outcome
@@ -31,10 +33,11 @@ from engine.scene import PartInstance
 from sim.events import SimEvent
 from sim.faults import SimFaults
 from sim.model import DeviceModel, load_device_model
-from sim.world import SimSettings, SimWorld
+from sim.world import RecessLocator, SimSettings, SimWorld
 
 DEFAULT_DEVICE = "seagate"
 HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
+LIFT_OFF = 0.01  # m the tool rises straight up after a failure before it goes home
 _OPTIONS = ("seed", "faults", "device", "gui")
 _RETREAT_AFTER = (Role.LET_GO, Role.REORIENT)  # roles whose end leaves the arm over the device
 
@@ -45,8 +48,11 @@ class SimExecutor(Executor):
     simulated = True
 
     def __init__(self, device: str = DEFAULT_DEVICE, *, seed: int = 0, faults: SimFaults | None = None,
-                 gui: bool = False, settings: SimSettings | None = None):
+                 gui: bool = False, settings: SimSettings | None = None, recess_locator: RecessLocator | None = None):
+        """``recess_locator``: fine alignment measured from the micro-camera frame (the world's
+        truth plus noise without one); see ``sim.world.SimWorld``."""
         super().__init__()
+        self.recess_locator = recess_locator
         self.device_name, self.seed, self.gui = device, seed, gui
         self.faults = faults or SimFaults()
         self.settings = settings
@@ -82,7 +88,8 @@ class SimExecutor(Executor):
         super().load_device(pack, parts)
         self._close_world()
         self.model, self.world = model, SimWorld(self.cell, model, seed=self.seed, faults=self.faults,
-                                                 gui=self.gui, settings=self.settings)
+                                                 gui=self.gui, settings=self.settings,
+                                                 recess_locator=self.recess_locator)
         self._actions, self._retreating, self._ready, self._stop_reason = {}, {}, deque(), ""
         self.world.setup()
 
@@ -141,6 +148,37 @@ class SimExecutor(Executor):
             began = self._retreating.pop(event.arm, event)
             self._report(began, event.finished, event.end_pose, (FailureReason.STOPPED, f"stopped: {reason}"))
 
+    # -- the executor's own moves (a camera scan) -----------------------------------------------
+    def settle(self) -> None:
+        """Let every running action (the scheduler's, and the retreats home after them) run to its
+        end on the world's clock; their outcomes are queued for ``wait_next`` as usual."""
+        world = self._world()
+        while world.running:
+            for event in world.step():
+                self._arrived(event)
+
+    def run_own(self, arm: str, action: Action) -> SimEvent:
+        """Run ``action``, one of the executor's own (not the scheduler's: a camera move, a trip
+        home), on the idle ``arm`` to its end on the world's clock, every tick checked for contacts
+        like any other; whatever else ends meanwhile is queued for ``wait_next``. A collision stops
+        the executor (``stopped``)."""
+        world = self._world()
+        if self._stop_reason:
+            raise EgrapError(f"executor 'sim' is stopped ({self._stop_reason}): it runs nothing more")
+        if arm in self._actions or arm in world.running:
+            raise EgrapError(f"executor 'sim': arm '{arm}' is busy; settle() first")
+        world.begin(arm, action)
+        own: SimEvent | None = None
+        while own is None:
+            for event in world.step():
+                if event.action == action.id and event.arm == arm:
+                    own = event
+                else:
+                    self._arrived(event)
+        if own.reason is FailureReason.COLLISION and not self._stop_reason:
+            self._stop_reason = f"collision: {own.detail}"
+        return own
+
     # -- after a stop, and a resumed run -------------------------------------------------------
     def home_all(self) -> list[str]:
         """Take every idle arm that is not home back home (after ``stop_all``); the arms moved.
@@ -188,11 +226,21 @@ class SimExecutor(Executor):
         action = self._actions[event.arm]
         if not self._stop_reason and (not event.success or action.role in _RETREAT_AFTER):
             world = self._world()
-            world.begin(event.arm, world.home_action(event.arm))
+            world.begin(event.arm, world.home_action(event.arm) if event.success else self._lift_off_home(event.arm))
             self._retreating[event.arm] = event
             return
         failure = None if event.success else (event.reason, event.detail)
         self._report(event, event.finished, event.end_pose, failure)  # type: ignore[arg-type]
+
+    def _lift_off_home(self, arm: str) -> Action:
+        """The trip home after a failure, from a lift straight up off what the tool may rest on (a
+        seat that missed leaves the bit on a screw head): the lift is work at the device, so the
+        contact it starts in is no collision; the rest is the world's way home."""
+        world = self._world()
+        home = world.home_action(arm)
+        tip = world.tool_tip(arm)
+        off = ResolvedStep("retract", (tip[0], tip[1], tip[2] + LIFT_OFF), MappingProxyType({}))
+        return replace(home, steps=(off, *home.steps))
 
     def _report(self, began: SimEvent, finished: float, end_pose: Vec3,
                 failure: tuple[FailureReason, str] | None) -> None:

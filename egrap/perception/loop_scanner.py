@@ -1,0 +1,195 @@
+"""The loop's scanner on the sim from what the eye-in-hand RGB-D camera sees: ``DetectorScanner``.
+
+A scan is a real piece of work on the world's clock: every running action is let run to its end
+(their outcomes wait for the loop as usual), an idle arm other than the camera's that is not home,
+holds nothing and rests on nothing is taken home, and the camera's arm moves through the scan poses
+(``scan.SCAN_POSES`` then the closer ``scan.CLOSE_POSES``), each move an action of the executor's own
+with the world's contact checks, each view an exposure of ``SimSettings.scan_s``; then it goes back
+where it was. Every frame is detected, lifted and tracked (``scan.track_views``).
+
+The scan's confirmed parts become the loop's parts (``KnownParts``): same-label duplicates lying on
+each other are merged, a part under a higher part's footprint is left out (it is covered), and each
+is matched by label and a spatial gate to the parts earlier scans reported, so a part keeps its id
+from one scan to the next (a part reported done and seen again comes back under its id: the loop
+re-opens it). A new part gets the next ``label#n``. Poses are in the world frame, footprints the
+detected boxes cast onto the part's plane (never smaller than the label's ``default_extent``).
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from egrap.perception.scan import CLOSE_POSES, SCAN_POSES, track_views
+from egrap.perception.sim_views import RGBD
+from egrap.perception.tracking import gate
+from engine.actions import Action, ResolvedStep
+from engine.errors import EgrapError
+from engine.pack_model import Pack, RetryPolicy
+from engine.perception import Detector, TrackedPart
+from engine.scene import PartInstance
+from executors.sim import SimExecutor
+from sim.cameras import Frame
+
+SCAN_TEMPLATE = "scan"       # the executor's own camera moves
+MOVED = 0.0025               # m: a part seen farther than this from its known pose has moved (slip)
+MOVED_FRACTION = 0.1         # of a part's smaller extent: a large part's centre wanders more between views
+COVER_HEIGHT = 0.002         # m: a part this much higher whose footprint holds a point covers it
+SAME_PLANE = 0.003           # m: two detections of one label this close in height can be one part
+
+
+@dataclass
+class Known:
+    """A part some scan reported: its id, label, mean pose over the scans that saw it where it is."""
+
+    id: str
+    label: str
+    position: np.ndarray
+    extent: np.ndarray
+    confidence: float
+    scans: int = 1
+
+
+class KnownParts:
+    """Parts across scans: each scan's confirmed parts matched to the known ones, closest same-label
+    pairs first, inside the known part's gate (the tracker's); the rest get new ids."""
+
+    def __init__(self, pack: Pack, known: Mapping[str, PartInstance] | None = None):
+        self.pack = pack
+        self.parts: dict[str, Known] = {}
+        self.counts: dict[str, int] = {}
+        for part in (known or {}).values():  # a resumed run: the parts its journal saw
+            box = part.footprint.bbox
+            self.parts[part.id] = Known(part.id, part.label, np.asarray(part.position, float),
+                                        np.array([box[2] - box[0], box[3] - box[1]]), part.confidence)
+            name, _, number = part.id.rpartition("#")
+            if name == part.label and number.isdigit():
+                self.counts[part.label] = max(self.counts.get(part.label, 0), int(number))
+
+    def update(self, seen: Sequence[TrackedPart]) -> list[Known]:
+        """Match one scan's parts to the known ones; the known parts this scan saw, poses updated."""
+        pairs = sorted((float(np.linalg.norm(np.subtract(s.position, k.position))), si, k.id)
+                       for si, s in enumerate(seen) for k in self.parts.values() if k.label == s.label)
+        matched: dict[int, str] = {}
+        for distance, si, kid in pairs:
+            if si in matched or kid in matched.values() or distance > gate(self.parts[kid].extent):
+                continue
+            matched[si] = kid
+        out = []
+        for si, part in enumerate(seen):
+            position, extent = np.asarray(part.position, float), np.asarray(part.extent, float)
+            if si in matched:
+                k = self.parts[matched[si]]
+                if np.linalg.norm(position - k.position) > max(MOVED, MOVED_FRACTION * float(min(k.extent))):  # it moved: where it is seen now
+                    k.position, k.extent, k.scans = position, extent, 1
+                else:  # the mean of the scans that saw it here
+                    k.scans += 1
+                    k.position = k.position + (position - k.position) / k.scans
+                    k.extent = k.extent + (extent - k.extent) / k.scans
+                k.confidence = max(k.confidence, part.confidence)
+            else:
+                self.counts[part.label] = self.counts.get(part.label, 0) + 1
+                k = Known(f"{part.label}#{self.counts[part.label]}", part.label, position, extent, part.confidence)
+                self.parts[k.id] = k
+            out.append(k)
+        return out
+
+    def instance(self, part: Known) -> PartInstance:
+        default = self.pack.labels[part.label].default_extent
+        extent = part.extent if default is None else np.maximum(part.extent, default)
+        return PartInstance.make(part.id, part.label, part.position.tolist(), extent.tolist(),
+                                 confidence=part.confidence)
+
+
+def merge_overlapping(parts: Sequence[TrackedPart]) -> list[TrackedPart]:
+    """Same-label parts whose centre lies in the other's footprint, at about one height, are one
+    part seen twice (a large part whose visible pixels split): the one seen more often stays."""
+    kept: list[TrackedPart] = []
+    for part in sorted(parts, key=lambda p: (-p.hits, -p.confidence)):
+        if not any(k.label == part.label and abs(k.position[2] - part.position[2]) <= SAME_PLANE
+                   and (_inside(part.position, k) or _inside(k.position, part)) for k in kept):
+            kept.append(part)
+    return kept
+
+
+def uncovered(parts: Sequence[TrackedPart]) -> list[TrackedPart]:
+    """The parts no other, higher part lies over (its footprint holds their point)."""
+    return [p for p in parts if not any(o is not p and o.position[2] > p.position[2] + COVER_HEIGHT
+                                        and _inside(p.position, o) for o in parts)]
+
+
+def _inside(point: Sequence[float], part: TrackedPart) -> bool:
+    return bool(abs(point[0] - part.position[0]) < part.extent[0] / 2
+                and abs(point[1] - part.position[1]) < part.extent[1] / 2)
+
+
+class DetectorScanner:
+    """A Scanner from the sim's RGB-D frames through ``detector`` (see the module docstring)."""
+
+    def __init__(self, executor: SimExecutor, detector: Detector, pack: Pack, *,
+                 poses: Sequence[tuple[float, float, float]] = SCAN_POSES + CLOSE_POSES, camera: str = RGBD,
+                 known: Mapping[str, PartInstance] | None = None):
+        self.executor, self.detector, self.pack = executor, detector, pack
+        self.poses, self.camera = tuple(poses), camera
+        self.known = KnownParts(pack, known)
+        self.frames = 0
+        self.scans = 0
+        self.last: list[PartInstance] = []  # what the last whole scan reported
+        self.source = f"perceived: {detector.describe()}, RGB-D scans on the sim's eye-in-hand camera, simulated"
+
+    def scan(self, side: str) -> list[PartInstance]:
+        """Look at the device now (on the world's clock) and report the parts seen on ``side``."""
+        world = self.executor.world
+        if world is None:
+            raise EgrapError("detector scanner: the sim has no world yet (the device is not loaded)")
+        if self.camera not in world.cameras:
+            raise EgrapError(f"detector scanner: no camera '{self.camera}' on an arm of cell '{world.cell.name}'")
+        if side != world.side_up:
+            return []  # the camera sees the side that is up
+        self.executor.settle()
+        if self.executor.stopped:
+            return self.last  # nothing moves after a stop: no new look, nothing new known
+        arm = world.cameras[self.camera].arm
+        for other in world.cell.arms:  # clear the view: an idle arm holding nothing goes home
+            if other != arm and not world.at_home(other) and other not in world.resting \
+                    and not world.children.get(world.rigs[other].tool):
+                self.executor.run_own(other, world.home_action(other))
+        tracker, _, frames = track_views(self._views(arm), self.detector, world.cell.holder)
+        self.frames += frames
+        self.scans += 1
+        confirmed = [p for p in tracker.parts() if self._side(p.label) == side]
+        if self.executor.stopped:  # the scan's own move met something: what it saw is not a whole view
+            return self.last
+        parts = self.known.update(uncovered(merge_overlapping(confirmed)))
+        self.last = [self.known.instance(p) for p in parts]
+        return self.last
+
+    def _side(self, label: str) -> str:
+        return self.pack.layer(self.pack.labels[label].layer).side
+
+    def _views(self, arm: str) -> Iterator[Frame]:
+        """Move ``arm`` through the scan poses (up first, then across), a frame at each; then back."""
+        world = self.executor.world
+        assert world is not None
+        h = np.asarray(world.cell.holder, dtype=float)
+        start = world.tool_tip(arm)
+        targets = [tuple((h + np.asarray(p)).tolist()) for p in self.poses]
+        for n, target in enumerate(targets):
+            path = [(start[0], start[1], max(start[2], target[2])), target] if n == 0 else [target]
+            if not self._move(arm, f"view {n + 1}", path, expose=True):
+                return
+            yield world.render(self.camera)
+        high = max(t[2] for t in targets)
+        self._move(arm, "back", [(targets[-1][0], targets[-1][1], high), (start[0], start[1], high), start])
+
+    def _move(self, arm: str, name: str, path: Sequence[tuple[float, float, float]], expose: bool = False) -> bool:
+        """One of the scan's own actions: the tool along ``path`` upright, then (``expose``) a frame's
+        exposure; False when it did not end well (a contact stops the executor)."""
+        steps = [ResolvedStep("approach", tuple(p), MappingProxyType({"upright": True})) for p in path]
+        if expose:
+            steps.append(ResolvedStep("scan", None, MappingProxyType({"camera": ""})))  # the exposure's time
+        action = Action(f"{arm}/scan {self.scans + 1} {name}", SCAN_TEMPLATE, "camera", tuple(steps), RetryPolicy(),
+                        None, None, None, tuple(path[-1]))
+        return self.executor.run_own(arm, action).success
