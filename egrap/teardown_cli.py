@@ -39,6 +39,9 @@ def teardown(
                                                              "boxes, labelled so)."),
     weights: Path | None = typer.Option(None, "--weights", help="With --detector torch: weights other than "
                                                                 "the shipped ones."),
+    align: str | None = typer.Option(None, "--align", help="Fine alignment measured from the micro-camera "
+                                                           "frame (image; the detector scanner's default) or "
+                                                           "the sim's truth plus noise (truth; the oracle's)."),
     coarse_only: bool = typer.Option(False, "--coarse-only", help="Skip fine alignment on the micro-camera: "
                                                                   "the bit seats at the coarse pose (the paper's "
                                                                   "ablation; sim only)."),
@@ -55,7 +58,7 @@ def teardown(
     else:
         state = None
         config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only, detector,
-                            str(weights) if weights else None)
+                            str(weights) if weights else None, align)
         run_folder = run_dir or default_run_folder(config)
         if run_folder.exists() and any(run_folder.iterdir()):
             raise UsageError(f"run folder {run_folder} is not empty; pick another --run-dir or --resume it")

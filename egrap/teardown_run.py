@@ -4,7 +4,8 @@ both run through here.
 
 A config is a plain dict (it is journaled as is, so ``--resume`` rebuilds the run from it): pack,
 cell, device, seed, executor, faults, gui, scanner, coarse_only, and for the detector scanner
-detector (``torch`` or ``oracle``) and weights.
+detector (``torch`` or ``oracle``) and weights; align (``image``: fine alignment measured from the
+micro-camera frame, the detector scanner's default; ``truth``: the sim's truth plus noise, the oracle's).
 """
 from __future__ import annotations
 
@@ -47,11 +48,12 @@ EXECUTORS = ("sim", "kinematic")
 SCANNERS = ("detector", "oracle")
 DEFAULT_SCANNER = "oracle"
 DETECTOR_BACKENDS = ("torch", "oracle")  # what --detector may name for a teardown (sim frames)
+ALIGNMENTS = ("image", "truth")  # fine alignment from the micro-camera frame, or the sim's truth plus noise
 
 
 def new_config(pack: str, device: str | None, seed: int | None, cell: str, executor: str, faults: list[str],
                gui: bool = False, scanner: str = DEFAULT_SCANNER, coarse_only: bool = False,
-               detector: str = "torch", weights: str | None = None) -> dict[str, Any]:
+               detector: str = "torch", weights: str | None = None, align: str | None = None) -> dict[str, Any]:
     """A checked config for a new run: a random seed and a device drawn by it where none is given."""
     if executor not in EXECUTORS:
         raise UsageError(f"no executor '{executor}' for a teardown{did_you_mean(executor, list(EXECUTORS))} "
@@ -62,11 +64,17 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
     if scanner == "detector" and executor != "sim":
         raise UsageError("--scanner detector looks through the sim's RGB-D camera: it needs --executor sim")
     if scanner == "detector" and detector not in DETECTOR_BACKENDS:
-        raise UsageError(f"no detector '{detector}' for a teardown scan{did_you_mean(detector, list(DETECTOR_BACKENDS))} "
-                         f"(detectors: {', '.join(DETECTOR_BACKENDS)}; oracle is the sim's ground truth, labelled so)")
+        raise UsageError(f"no detector '{detector}' for a teardown scan"
+                         f"{did_you_mean(detector, list(DETECTOR_BACKENDS))} (detectors: "
+                         f"{', '.join(DETECTOR_BACKENDS)}; oracle is the sim's ground truth, labelled so)")
     if scanner != "detector" and (detector != "torch" or weights is not None):
         raise UsageError("--detector and --weights choose what the detector scanner sees with: they need "
                          "--scanner detector")
+    if align is not None and align not in ALIGNMENTS:
+        raise UsageError(f"no fine alignment '{align}'{did_you_mean(align, list(ALIGNMENTS))} "
+                         f"(alignments: {', '.join(ALIGNMENTS)})")
+    if align is not None and executor != "sim":
+        raise UsageError("--align chooses how the sim measures fine alignment: it needs --executor sim")
     if weights is not None and not Path(weights).is_file():
         raise UsageError(f"--weights {weights}: no such file")
     if gui and executor != "sim":
@@ -85,6 +93,7 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
     SimFaults.parse(faults) if executor == "sim" else parse_fault_rates(faults)  # a bad fault is refused now
     return {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
             "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only,
+            **({"align": align or ("image" if scanner == "detector" else "truth")} if executor == "sim" else {}),
             **({"detector": detector, "weights": weights} if scanner == "detector" else {})}
 
 
@@ -101,7 +110,8 @@ def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
         detecting = config.get("scanner") == "detector"
         settings = SimSettings(coarse_only=bool(config.get("coarse_only", False)))
         sim = SimExecutor(config["device"], seed=config["seed"], faults=SimFaults.parse(config["faults"]),
-                          gui=config["gui"], settings=settings, recess_locator=recess_locator if detecting else None)
+                          gui=config["gui"], settings=settings,
+                          recess_locator=recess_locator if config.get("align") == "image" else None)
         sim.setup(cell)
         sim.load_device(pack, ())  # the world is the whole model; the loop learns it by scanning
         if detecting:
@@ -109,7 +119,8 @@ def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
             weights = config.get("weights")
             detector = make_detector(str(config.get("detector", "torch")), weights=Path(weights) if weights else None,
                                      label_of_body=label_map(sim.world), seed=int(config["seed"]))
-            return sim, DetectorScanner(sim, detector, pack, known=state.seen if state else None)
+            return sim, DetectorScanner(sim, detector, pack, known=state.seen if state else None,
+                                        removed=state.removed if state else ())
         return sim, OracleScanner(lambda: sim.world, pack)
     kinematic = KinematicExecutor(KinematicSettings(seed=config["seed"], faults=parse_fault_rates(config["faults"])))
     kinematic.setup(cell)

@@ -1,14 +1,18 @@
 """Fine alignment on the micro-camera frame, against the sim's truth: a tool a few millimetres off a
-lid screw is brought within the capture tolerance; a view with no head in it gives no correction."""
+lid screw is brought within the capture tolerance; a view with no head in it gives no correction;
+the world's align step measuring from the frames (the recess locator) engages a screw whose coarse
+pose is several millimetres off, where coarse-only cams out."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from egrap.perception.fine_align import align, correction
+from egrap.perception.fine_align import align, correction, recess_locator
+from engine.actions import ActionFactory
 from engine.cell import load_cell
+from engine.scene import PartInstance
 from sim.model import load_device_model
-from sim.world import SimWorld
+from sim.world import SimSettings, SimWorld
 
 
 @pytest.fixture(scope="module")
@@ -57,3 +61,40 @@ def test_no_head_in_view_gives_no_correction(world: SimWorld) -> None:
     assert correction(world.render("micro_camera"), np.array(world.tool_tip("tooling")), 0.0) is None
     assert align(lambda: (world.render("micro_camera"), np.array(world.tool_tip("tooling"))),
                  lambda shift: None, 0.0).aligned is False
+
+
+def _unscrew_from(hdd_pack, world: SimWorld, screw: str, off: tuple[float, float]):
+    """The pack's unscrew, for a perceived screw (an id the model does not know) whose coarse pose is
+    ``off`` (m) from the head; run to its end in ``world``."""
+    centre, top = _head_top(world, screw)
+    coarse = PartInstance.make("screw#1", "screw", (centre[0] + off[0], centre[1] + off[1], top), (0.006, 0.006))
+    action = ActionFactory(hdd_pack, world.cell.bins).resolve(hdd_pack.templates["unscrew"], coarse)
+    return world.run("tooling", action)
+
+
+# the micro-camera sits on the +x side of the bit: from farther than about 2 mm that way the bit hides
+# the head and the locator finds none (docs/perception.md), so the coarse poses here lie the other ways
+@pytest.mark.parametrize("off", [(-0.003, 0.0), (0.0, 0.0025), (-0.002, -0.0015)])
+def test_image_measured_alignment_engages_a_screw_several_mm_off(hdd_pack, off) -> None:
+    cell, model = load_cell(), load_device_model("seagate", hdd_pack)
+    with SimWorld(cell, model, seed=3, recess_locator=recess_locator) as world:
+        event = _unscrew_from(hdd_pack, world, "lid_screw_5", off)
+        assert event.success, event.detail  # aligned from the frames, seated, backed out
+        assert world.location("lid_screw_5") == "tool:tooling"
+    with SimWorld(cell, model, seed=3, settings=SimSettings(coarse_only=True)) as world:
+        event = _unscrew_from(hdd_pack, world, "lid_screw_5", off)
+        assert not event.success and "off the screw axis" in event.detail  # the same pose, no alignment
+        assert world.screw_held("lid_screw_5")
+
+
+def test_a_locator_that_finds_no_head_leaves_the_coarse_pose(hdd_pack) -> None:
+    calls = []
+
+    def blind(frame, tip, head_z):
+        calls.append(head_z)
+        return None
+
+    with SimWorld(load_cell(), load_device_model("seagate", hdd_pack), seed=3, recess_locator=blind) as world:
+        event = _unscrew_from(hdd_pack, world, "lid_screw_5", (0.0025, 0.0))
+        assert not event.success and "off the screw axis" in event.detail
+        assert len(calls) == 1  # no head from here: no more frames, the seat goes at the coarse pose

@@ -1,8 +1,9 @@
 """From a box in an RGB-D frame to a point in the world frame: back-projection through the camera
 intrinsics with the median depth of a small neighbourhood at the box centre, then the camera pose
 (the hand-eye transform composed with the arm's pose; the sim gives it with every frame). A large
-part's footprint is its top face as the depth shows it around the box (a regressed box size can
-fall short of the face or pass it); a small part's is its box cast onto the part's plane."""
+part's height is the most common one over its box (the centre may be a small part on it) and its
+footprint its top face as the depth shows it around the box (a regressed box size can fall short
+of the face or pass it); a small part's is its box cast onto the part's plane."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -15,6 +16,7 @@ from engine.perception import Detection
 RADII = (3, 6, 10)  # px: half-sides of the depth neighbourhoods tried, smallest first
 LARGE_PART = 0.02   # m: a part whose box is wider than this gets its footprint from the depth as well
 PLANE_TOLERANCE = 0.0015  # m: depth points this close to the part's height lie on its top face
+HEIGHT_BIN = 0.001  # m: the bins a large part's height is the most common one of
 BORDER_PX = 2       # a box this near the image's border is clipped by it
 GROW = 0.25         # of the box's size on each side: how far past the box the top face is followed
 
@@ -51,13 +53,46 @@ def lift(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray, camera
     camera = np.array([(u - cx) / fx * z, (v - cy) / fy * z, z, 1.0])
     world = (camera_to_world @ camera)[:3]
     extent = _footprint(detection, world[2], intrinsics, camera_to_world)
-    if max(extent) > LARGE_PART:  # a box's size is a regression: the top face in the depth measures it
-        face = _face_extent(detection, depth, intrinsics, camera_to_world, world[2])
-        extent = face or extent
+    if max(extent) > LARGE_PART:
+        # the depth at a large part's centre can be a small part's lying on it (a clamp on its platter):
+        # its height is the most common one over its box; its footprint, since a box's size is a
+        # regression, its top face in the depth
+        world[2] = _face_height(detection, depth, intrinsics, camera_to_world) or world[2]
+        extent = _face_extent(detection, depth, intrinsics, camera_to_world, world[2]) or extent
     x0, y0, x1, y1 = detection.box
     clipped = x0 <= BORDER_PX or y0 <= BORDER_PX or x1 >= depth.shape[1] - 1 - BORDER_PX \
         or y1 >= depth.shape[0] - 1 - BORDER_PX
     return Lifted(detection.label, detection.confidence, world, extent, bool(clipped))
+
+
+def _points(depth: np.ndarray, intrinsics: np.ndarray, camera_to_world: np.ndarray,
+            u0: int, v0: int, u1: int, v1: int) -> tuple[np.ndarray, np.ndarray]:
+    """World points of the pixels [v0:v1, u0:u1] (h, w, 3) and the depths they come from (h, w)."""
+    z = depth[v0:v1, u0:u1].astype(np.float64)
+    vs, us = np.mgrid[v0:v1, u0:u1]
+    rays = np.stack([(us - intrinsics[0, 2]) / intrinsics[0, 0], (vs - intrinsics[1, 2]) / intrinsics[1, 1],
+                     np.ones_like(z)], axis=-1) * z[..., None]
+    return rays @ camera_to_world[:3, :3].T + camera_to_world[:3, 3], z
+
+
+def _face_height(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray,
+                 camera_to_world: np.ndarray) -> float | None:
+    """The most common height (in 1 mm bins, three bins at a time) of the depth points in the box."""
+    h, w = depth.shape
+    x0, y0, x1, y1 = detection.box
+    u0, v0, u1, v1 = max(0, int(x0)), max(0, int(y0)), min(w, int(x1) + 1), min(h, int(y1) + 1)
+    if u1 <= u0 or v1 <= v0:
+        return None
+    points, z = _points(depth, intrinsics, camera_to_world, u0, v0, u1, v1)
+    heights = points[..., 2][z > 0]
+    if heights.size < 20:
+        return None
+    bins = np.round(heights / HEIGHT_BIN).astype(int)
+    first = bins.min()
+    counts = np.bincount(bins - first)
+    triples = np.convolve(counts, np.ones(3, dtype=int), mode="same")
+    mode = first + int(np.argmax(triples))
+    return float(np.median(heights[np.abs(bins - mode) <= 1]))
 
 
 def _face_extent(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray, camera_to_world: np.ndarray,
@@ -69,13 +104,9 @@ def _face_extent(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray
     gx, gy = GROW * (x1 - x0), GROW * (y1 - y0)
     u0, v0 = max(0, int(x0 - gx)), max(0, int(y0 - gy))
     u1, v1 = min(w, int(np.ceil(x1 + gx)) + 1), min(h, int(np.ceil(y1 + gy)) + 1)
-    z = depth[v0:v1, u0:u1].astype(np.float64)
-    if z.size == 0:
+    if u1 <= u0 or v1 <= v0:
         return None
-    vs, us = np.mgrid[v0:v1, u0:u1]
-    rays = np.stack([(us - intrinsics[0, 2]) / intrinsics[0, 0], (vs - intrinsics[1, 2]) / intrinsics[1, 1],
-                     np.ones_like(z)], axis=-1) * z[..., None]
-    points = rays @ camera_to_world[:3, :3].T + camera_to_world[:3, 3]
+    points, z = _points(depth, intrinsics, camera_to_world, u0, v0, u1, v1)
     on_face = ((z > 0) & (np.abs(points[..., 2] - plane_z) <= PLANE_TOLERANCE)).astype(np.uint8)
     cu, cv = round(detection.center[0]) - u0, round(detection.center[1]) - v0
     if not (0 <= cv < on_face.shape[0] and 0 <= cu < on_face.shape[1]):

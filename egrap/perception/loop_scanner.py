@@ -3,28 +3,31 @@
 A scan is a real piece of work on the world's clock: every running action is let run to its end
 (their outcomes wait for the loop as usual), an idle arm other than the camera's that is not home,
 holds nothing and rests on nothing is taken home, and the camera's arm moves through the scan poses
-(``scan.SCAN_POSES`` then the closer ``scan.CLOSE_POSES``), each move an action of the executor's own
-with the world's contact checks, each view an exposure of ``SimSettings.scan_s``; then it goes back
-where it was. Every frame is detected, lifted and tracked (``scan.track_views``).
+(``scan.SCAN_POSES`` then the closer ``scan.CLOSE_POSES``; when they show a part not known yet, a
+second look from ``scan.CLOSER_POSES``), each move an action of the executor's own with the world's
+contact checks, each view an exposure of ``SimSettings.scan_s``; then it goes back where it was.
+Every frame is detected, lifted and tracked (``scan.track_views``).
 
 The scan's confirmed parts become the loop's parts (``KnownParts``): same-label duplicates lying on
 each other are merged, a part under a higher part's footprint is left out (it is covered), and each
-is matched by label and a spatial gate to the parts earlier scans reported, so a part keeps its id
-from one scan to the next (a part reported done and seen again comes back under its id: the loop
-re-opens it). A new part gets the next ``label#n``. Poses are in the world frame, footprints the
-detected boxes cast onto the part's plane (never smaller than the label's ``default_extent``).
+is matched by label, a spatial gate and its height to the parts earlier scans reported, so a part
+keeps its id from one scan to the next (a part reported done and seen again comes back under its id:
+the loop re-opens it); but a part an arm lifted out and dropped (not a fastener) is not reported
+again: what is seen where it lay is what lay under it. A new part gets the next ``label#n``. Poses
+are in the world frame; footprints as ``lifting`` measures them (never smaller than the label's
+``default_extent``).
 """
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
 
-from egrap.perception.scan import CLOSE_POSES, SCAN_POSES, track_views
+from egrap.perception.scan import CLOSE_POSES, CLOSER_POSES, SCAN_POSES, track_views
 from egrap.perception.sim_views import RGBD
-from egrap.perception.tracking import gate
+from egrap.perception.tracking import Tracker, gate
 from engine.actions import Action, ResolvedStep
 from engine.errors import EgrapError
 from engine.pack_model import Pack, RetryPolicy
@@ -36,7 +39,9 @@ from sim.cameras import Frame
 SCAN_TEMPLATE = "scan"       # the executor's own camera moves
 MOVED = 0.0025               # m: a part seen farther than this from its known pose has moved (slip)
 MOVED_FRACTION = 0.1         # of a part's smaller extent: a large part's centre wanders more between views
-COVER_HEIGHT = 0.002         # m: a part this much higher whose footprint holds a point covers it
+COVER_HEIGHT = 0.001         # m: a part this much higher whose footprint holds a point covers it
+FASTENER = "fastener"        # the pack category whose parts can be reported out while still in
+MATCH_HEIGHT = 0.002         # m: a part seen again is at the height it was known at, within this
 SAME_PLANE = 0.003           # m: two detections of one label this close in height can be one part
 
 
@@ -54,12 +59,13 @@ class Known:
 
 class KnownParts:
     """Parts across scans: each scan's confirmed parts matched to the known ones, closest same-label
-    pairs first, inside the known part's gate (the tracker's); the rest get new ids."""
+    pairs first, inside the known part's gate (the tracker's) and at its height; the rest get new ids."""
 
     def __init__(self, pack: Pack, known: Mapping[str, PartInstance] | None = None):
         self.pack = pack
         self.parts: dict[str, Known] = {}
         self.counts: dict[str, int] = {}
+        self.carried_off: set[str] = set()  # known parts an arm lifted out and dropped (never fasteners)
         for part in (known or {}).values():  # a resumed run: the parts its journal saw
             box = part.footprint.bbox
             self.parts[part.id] = Known(part.id, part.label, np.asarray(part.position, float),
@@ -73,16 +79,25 @@ class KnownParts:
         pairs = sorted((float(np.linalg.norm(np.subtract(s.position, k.position))), si, k.id)
                        for si, s in enumerate(seen) for k in self.parts.values() if k.label == s.label)
         matched: dict[int, str] = {}
+        ghosts = {si for distance, si, kid in pairs if kid in self.carried_off
+                  and distance <= gate(self.parts[kid].extent)}
         for distance, si, kid in pairs:
-            if si in matched or kid in matched.values() or distance > gate(self.parts[kid].extent):
+            known = self.parts[kid]
+            if si in ghosts or kid in self.carried_off:
+                continue
+            if si in matched or kid in matched.values() or distance > gate(known.extent) \
+                    or abs(seen[si].position[2] - known.position[2]) > MATCH_HEIGHT:
                 continue
             matched[si] = kid
         out = []
         for si, part in enumerate(seen):
+            if si in ghosts:
+                continue
             position, extent = np.asarray(part.position, float), np.asarray(part.extent, float)
             if si in matched:
                 k = self.parts[matched[si]]
-                if np.linalg.norm(position - k.position) > max(MOVED, MOVED_FRACTION * float(min(k.extent))):  # it moved: where it is seen now
+                if np.linalg.norm(position - k.position) > max(MOVED, MOVED_FRACTION * float(min(k.extent))):
+                    # it moved: where it is seen now
                     k.position, k.extent, k.scans = position, extent, 1
                 else:  # the mean of the scans that saw it here
                     k.scans += 1
@@ -95,6 +110,18 @@ class KnownParts:
                 self.parts[k.id] = k
             out.append(k)
         return out
+
+    def novel(self, seen: Sequence[TrackedPart]) -> bool:
+        """Whether any of ``seen`` is no part known yet (nor one carried off)."""
+        return any(not any(k.label == s.label and np.linalg.norm(np.subtract(s.position, k.position)) <= gate(k.extent)
+                           for k in self.parts.values()) for s in seen)
+
+    def carried(self, part_ids: Iterable[str]) -> None:
+        """These parts were lifted out and dropped: a sighting of their label where one lay is what
+        lay under it, or a false detection, not the part (a fastener is not so sure: an unscrew can
+        report success with the screw still in, and the loop re-opens a screw seen again)."""
+        self.carried_off |= {p for p in part_ids if p in self.parts
+                             and self.pack.labels[self.parts[p].label].category != FASTENER}
 
     def instance(self, part: Known) -> PartInstance:
         default = self.pack.labels[part.label].default_extent
@@ -129,11 +156,13 @@ class DetectorScanner:
     """A Scanner from the sim's RGB-D frames through ``detector`` (see the module docstring)."""
 
     def __init__(self, executor: SimExecutor, detector: Detector, pack: Pack, *,
-                 poses: Sequence[tuple[float, float, float]] = SCAN_POSES + CLOSE_POSES, camera: str = RGBD,
-                 known: Mapping[str, PartInstance] | None = None):
+                 poses: Sequence[tuple[float, float, float]] = SCAN_POSES + CLOSE_POSES,
+                 second_look: Sequence[tuple[float, float, float]] = CLOSER_POSES, camera: str = RGBD,
+                 known: Mapping[str, PartInstance] | None = None, removed: Iterable[str] = ()):
         self.executor, self.detector, self.pack = executor, detector, pack
-        self.poses, self.camera = tuple(poses), camera
+        self.poses, self.second_look, self.camera = tuple(poses), tuple(second_look), camera
         self.known = KnownParts(pack, known)
+        self.known.carried(removed)
         self.frames = 0
         self.scans = 0
         self.last: list[PartInstance] = []  # what the last whole scan reported
@@ -156,26 +185,39 @@ class DetectorScanner:
             if other != arm and not world.at_home(other) and other not in world.resting \
                     and not world.children.get(world.rigs[other].tool):
                 self.executor.run_own(other, world.home_action(other))
-        tracker, _, frames = track_views(self._views(arm), self.detector, world.cell.holder)
+        self.known.carried(a.part for a in self.executor.succeeded
+                           if a.part is not None and a.label is not None and a.template == self._last(a.label))
+        tracker, _, frames = track_views(self._views(arm, self.poses), self.detector, world.cell.holder)
+        if self.second_look and not self.executor.stopped and self.known.novel(self._confirmed(tracker, side)):
+            # something new in view (a layer just revealed): look again, closer, before it counts
+            tracker, _, more = track_views(self._views(arm, self.second_look), self.detector, world.cell.holder,
+                                           tracker)
+            frames += more
         self.frames += frames
         self.scans += 1
-        confirmed = [p for p in tracker.parts() if self._side(p.label) == side]
+        confirmed = self._confirmed(tracker, side)
         if self.executor.stopped:  # the scan's own move met something: what it saw is not a whole view
             return self.last
-        parts = self.known.update(uncovered(merge_overlapping(confirmed)))
+        parts = self.known.update(confirmed)
         self.last = [self.known.instance(p) for p in parts]
         return self.last
+
+    def _confirmed(self, tracker: Tracker, side: str) -> list[TrackedPart]:
+        return uncovered(merge_overlapping([p for p in tracker.parts() if self._side(p.label) == side]))
+
+    def _last(self, label: str) -> str:
+        return self.pack.labels[label].actions[-1]
 
     def _side(self, label: str) -> str:
         return self.pack.layer(self.pack.labels[label].layer).side
 
-    def _views(self, arm: str) -> Iterator[Frame]:
-        """Move ``arm`` through the scan poses (up first, then across), a frame at each; then back."""
+    def _views(self, arm: str, poses: Sequence[tuple[float, float, float]]) -> Iterator[Frame]:
+        """Move ``arm`` through ``poses`` (up first, then across), a frame at each; then back."""
         world = self.executor.world
         assert world is not None
         h = np.asarray(world.cell.holder, dtype=float)
         start = world.tool_tip(arm)
-        targets = [tuple((h + np.asarray(p)).tolist()) for p in self.poses]
+        targets = [(float(h[0] + p[0]), float(h[1] + p[1]), float(h[2] + p[2])) for p in poses]
         for n, target in enumerate(targets):
             path = [(start[0], start[1], max(start[2], target[2])), target] if n == 0 else [target]
             if not self._move(arm, f"view {n + 1}", path, expose=True):
@@ -187,9 +229,9 @@ class DetectorScanner:
     def _move(self, arm: str, name: str, path: Sequence[tuple[float, float, float]], expose: bool = False) -> bool:
         """One of the scan's own actions: the tool along ``path`` upright, then (``expose``) a frame's
         exposure; False when it did not end well (a contact stops the executor)."""
-        steps = [ResolvedStep("approach", tuple(p), MappingProxyType({"upright": True})) for p in path]
+        steps = [ResolvedStep("approach", p, MappingProxyType({"upright": True})) for p in path]
         if expose:
             steps.append(ResolvedStep("scan", None, MappingProxyType({"camera": ""})))  # the exposure's time
         action = Action(f"{arm}/scan {self.scans + 1} {name}", SCAN_TEMPLATE, "camera", tuple(steps), RetryPolicy(),
-                        None, None, None, tuple(path[-1]))
+                        None, None, None, path[-1])
         return self.executor.run_own(arm, action).success

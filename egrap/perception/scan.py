@@ -29,6 +29,8 @@ from sim.world import SimWorld
 SCAN_POSES = tuple((x, y, 0.26) for y in (-0.19, -0.15) for x in (-0.03, 0.0, 0.03))
 # closer views, three rows nearer the drive and lower: the small L2 screws the far rows miss
 CLOSE_POSES = tuple((x, y, 0.22) for y in (-0.17, -0.13, -0.09) for x in (-0.035, 0.0, 0.035))
+# closer still, lower and nearer: a second look when a scan finds parts it did not know
+CLOSER_POSES = tuple((x, y, 0.19) for y in (-0.12, -0.08) for x in (-0.04, 0.0, 0.04))
 DEVICE_REACH = (0.11, 0.08)  # m: half-sides of the region around the holder where parts of the device lie
 DEVICE_HEIGHT = 0.045  # m above the holder: higher points are not in the device (a part on a tool)
 
@@ -41,11 +43,13 @@ class LayerScan:
     frames: int
 
 
-def track_views(frames: Iterable[Frame], detector: Detector, holder: Sequence[float]) -> tuple[Tracker, list[PartEvent], int]:
+def track_views(frames: Iterable[Frame], detector: Detector, holder: Sequence[float],
+                tracker: Tracker | None = None) -> tuple[Tracker, list[PartEvent], int]:
     """Detect in every RGB-D frame, lift each box to the world frame, keep the points that lie in
-    the device (around ``holder``, not above it) and track them across the frames."""
+    the device (around ``holder``, not above it) and track them across the frames (on ``tracker``,
+    to go on with an earlier pass of views)."""
     h = np.asarray(holder, dtype=float)
-    tracker, events, count = Tracker(), list[PartEvent](), 0
+    tracker, events, count = tracker or Tracker(), list[PartEvent](), 0
     for frame in frames:
         count += 1
         if frame.depth is None:

@@ -32,11 +32,13 @@ from engine.roles import Role
 from engine.scene import PartInstance
 from sim.events import SimEvent
 from sim.faults import SimFaults
+from sim.ground_truth import ground_truth_scene
 from sim.model import DeviceModel, load_device_model
 from sim.world import RecessLocator, SimSettings, SimWorld
 
 DEFAULT_DEVICE = "seagate"
 HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
+REPLAY_MATCH = 0.01  # m: a perceived part on record is the model's part of its label this near where it was seen
 LIFT_OFF = 0.01  # m the tool rises straight up after a failure before it goes home
 _OPTIONS = ("seed", "faults", "device", "gui")
 _RETREAT_AFTER = (Role.LET_GO, Role.REORIENT)  # roles whose end leaves the arm over the device
@@ -62,6 +64,7 @@ class SimExecutor(Executor):
         self._retreating: dict[str, SimEvent] = {}  # arm -> its action's end, told once it is home
         self._ready: deque[Outcome] = deque()
         self._stop_reason = ""
+        self.succeeded: list[Action] = []  # the scheduler's actions that ended well, in order
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> SimExecutor:
@@ -91,6 +94,7 @@ class SimExecutor(Executor):
                                                  gui=self.gui, settings=self.settings,
                                                  recess_locator=self.recess_locator)
         self._actions, self._retreating, self._ready, self._stop_reason = {}, {}, deque(), ""
+        self.succeeded = []
         self.world.setup()
 
     def setup(self, cell: Cell) -> None:
@@ -194,23 +198,58 @@ class SimExecutor(Executor):
 
     def replay(self, state: JournalState) -> None:
         """Rebuild the world to a journal: the removals it completed on the first side, the flip if
-        it was turned, then the rest, each part straight into the bin its removal ended in; a part
+        it was turned, then the rest, each part straight into the bin its removal ended in (a part
+        before the part it lies on, whatever order the run took them off in); a part
         part-way through its chain (unscrewed, not yet dropped) onto the tool of the arm that did it."""
         world = self._world()
         first = world.model.sides[0]
-        for part_id in state.removed:
-            if world.model.parts[part_id].side == first:
-                world.put_in_bin(part_id, state.bins.get(part_id))
+        model_id = self._model_ids(state)
+        removed = sorted(state.removed, key=lambda p: -self._depth(model_id[p]))  # what lies on a part first
+        for part_id in removed:
+            if world.model.parts[model_id[part_id]].side == first:
+                world.put_in_bin(model_id[part_id], state.bins.get(part_id))
         if state.side is not None and state.side != first:
             world.turn_over()
-        for part_id in state.removed:
-            if world.model.parts[part_id].side != first:
-                world.put_in_bin(part_id, state.bins.get(part_id))
+        for part_id in removed:
+            if world.model.parts[model_id[part_id]].side != first:
+                world.put_in_bin(model_id[part_id], state.bins.get(part_id))
         for part_id, arm in state.underway_on().items():  # e.g. a screw out, not yet dropped
             if part_id in state.bins:  # its drop was on record, its removal not yet
-                world.put_in_bin(part_id, state.bins[part_id])
+                world.put_in_bin(model_id[part_id], state.bins[part_id])
             else:
-                world.put_on_tool(part_id, arm)
+                world.put_on_tool(model_id[part_id], arm)
+
+    def _depth(self, part_id: str) -> int:
+        """How many hosts down the part sits from the device's root."""
+        parts, depth = self._world().model.parts, 0
+        while parts[part_id].host is not None:
+            part_id, depth = parts[part_id].host, depth + 1  # type: ignore[assignment]
+        return depth
+
+    def _model_ids(self, state: JournalState) -> dict[str, str]:
+        """The model's part for each part the journal worked on: its own id, or for a perceived id
+        (``screw#3``) the model part of that label nearest where the journal saw it, as the device
+        was then (the side it was seen on up), each model part taken once."""
+        world = self._world()
+        model = world.model
+        wanted = [*state.removed, *state.underway_on()]
+        out = {p: p for p in wanted if p in model.parts}
+        rest = [p for p in wanted if p not in out and p in state.seen]
+        lost = sorted(set(wanted) - set(out) - set(rest))
+        if lost:
+            raise EgrapError(f"executor 'sim': the journal worked on {', '.join(lost)}, which it never saw")
+        assert self.device is not None and self.cell is not None  # a world exists only once both are
+        truth = {p.id: p for p in ground_truth_scene(model, self.device.pack, self.cell).instances} if rest else {}
+        pairs = sorted((math.dist(state.seen[p].position, truth[q].position), p, q) for p in rest for q in truth
+                       if truth[q].label == state.seen[p].label and q not in world.missing)
+        for distance, p, q in pairs:
+            if p not in out and q not in out.values() and distance <= REPLAY_MATCH:
+                out[p] = q
+        unmatched = [p for p in rest if p not in out]
+        if unmatched:
+            raise EgrapError(f"executor 'sim': no part of the model '{model.name}' lies where the journal saw "
+                             f"{', '.join(unmatched)}: the journal is not of this device")
+        return out
 
     # -- outcomes --------------------------------------------------------------------------------
     def _arrived(self, event: SimEvent) -> None:
@@ -245,6 +284,8 @@ class SimExecutor(Executor):
     def _report(self, began: SimEvent, finished: float, end_pose: Vec3,
                 failure: tuple[FailureReason, str] | None) -> None:
         action = self._actions.pop(began.arm)
+        if failure is None:
+            self.succeeded.append(action)
         self._ready.append(Outcome(action.id, began.arm, failure is None, finished - began.started, end_pose,
                                    None if failure is None else failure[0], "" if failure is None else failure[1],
                                    started_at=began.started))

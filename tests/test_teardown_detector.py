@@ -1,0 +1,142 @@
+"""The loop with the learned detector as its scanner: timed scans on the sim's camera arm whose ids
+hold from one scan to the next, and whole teardowns checked against the world's final state.
+
+The whole teardowns are the slow tests of this file (about a minute each on the project's 2-core
+machine): every part in a bin, none left in the device, the audit passed."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from egrap.cli import main
+from egrap.perception.loop_scanner import DetectorScanner
+from egrap.perception.scan import CLOSE_POSES, SCAN_POSES
+from egrap.perception.torch_detector import TorchDetector
+from egrap.teardown_run import build_executor, new_config
+from engine.cell import load_cell
+from engine.errors import UsageError
+from executors.sim import SimExecutor
+from sim.ground_truth import ground_truth_scene
+from sim.model import load_device_model
+from sim.world import SimSettings
+
+
+@pytest.fixture(scope="module")
+def detector() -> TorchDetector:
+    return TorchDetector()
+
+
+def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack, detector) -> None:
+    cell = load_cell()
+    executor = SimExecutor("seagate", seed=4)
+    executor.setup(cell)
+    executor.load_device(hdd_pack, ())
+    world = executor.world
+    assert world is not None
+    scanner = DetectorScanner(executor, detector, hdd_pack)
+    assert scanner.source.startswith("perceived: detector 'torch'") and "simulated" in scanner.source
+    start, tip = executor.clock(), world.tool_tip("tooling")
+    first = scanner.scan("top")
+    frames = len(SCAN_POSES) + len(CLOSE_POSES)
+    assert scanner.frames == frames
+    assert executor.clock() - start >= frames * SimSettings().scan_s  # every view's exposure on the clock
+    assert math.dist(world.tool_tip("tooling"), tip) < 1e-3  # the camera's arm is back where it was
+    assert not world.collisions and not executor.stopped
+    truth = {p.id: p for p in ground_truth_scene(world.model, hdd_pack, cell).instances}
+    lid_layer = sorted(t for t, p in truth.items() if hdd_pack.labels[p.label].layer == "L1")
+    assert sorted(p.label for p in first) == sorted(truth[t].label for t in lid_layer)  # the lid and its screws
+    for part in first:  # each near a true part of its label, in the world frame
+        nearest = min(math.dist(part.position, truth[t].position) for t in lid_layer if truth[t].label == part.label)
+        assert nearest < (0.002 if part.label == "screw" else 0.005), part.id
+    lid = next(p for p in first if p.label == "lid")
+    box = lid.footprint.bbox
+    assert box[2] - box[0] > 0.14 and box[3] - box[1] > 0.095  # the lid's top face, not a regressed box
+    # a screw taken out between the scans leaves; the others keep their ids and poses
+    screw = min((p for p in first if p.label == "screw"), key=lambda p: p.position[0])
+    model_screw = min((t for t in lid_layer if truth[t].label == "screw"),
+                      key=lambda t: math.dist(truth[t].position, screw.position))
+    world.put_in_bin(model_screw, "screws")
+    second = {p.id: p for p in scanner.scan("top")}
+    assert set(second) == {p.id for p in first} - {screw.id}
+    assert all(math.dist(second[p.id].position, p.position) < 0.001 for p in first if p.id in second)
+    assert scanner.scan("bottom") == []  # the camera sees the side that is up
+    executor.shutdown()
+
+
+def test_a_resumed_run_keeps_the_ids_its_journal_saw(hdd_pack, detector) -> None:
+    cell = load_cell()
+    config = new_config("hdd_3_5", "samsung", 3, "paper_testbed", "sim", [], scanner="detector")
+    executor, scanner = build_executor(config, hdd_pack, cell)
+    assert isinstance(scanner, DetectorScanner)
+    seen = {p.id: p for p in scanner.scan("top")}
+    executor.shutdown()
+    from engine.journal import JournalState
+
+    again, rescanner = build_executor(config, hdd_pack, cell, JournalState(config=config, seen=seen))
+    assert {p.id for p in rescanner.scan("top")} == set(seen)
+    again.shutdown()
+
+
+def test_the_detector_scanner_options_are_checked() -> None:
+    with pytest.raises(UsageError, match="needs --executor sim"):
+        new_config("hdd_3_5", None, 1, "paper_testbed", "kinematic", [], scanner="detector")
+    with pytest.raises(UsageError, match="no detector 'onnx' for a teardown scan"):
+        new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="detector", detector="onnx")
+    with pytest.raises(UsageError, match="need --scanner detector"):
+        new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], detector="oracle")
+    with pytest.raises(UsageError, match="no fine alignment 'pixels'"):
+        new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="detector", align="pixels")
+    config = new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="detector")
+    assert (config["scanner"], config["detector"], config["align"]) == ("detector", "torch", "image")
+
+
+def _check_against_the_world(folder: Path, device: str, hdd_pack) -> None:
+    """The report against the world's final state, rebuilt from the journal: every part of the
+    model (but a missing screw) in a bin, none in the device, the audit passed."""
+    report = json.loads((folder / "report.json").read_text())
+    assert report["result"] == "complete" and report["audit"].startswith("passed"), report
+    assert report["scanner"].startswith("perceived: detector 'torch'")
+    from engine.journal import JOURNAL_NAME, read_journal
+
+    state = read_journal(folder / JOURNAL_NAME)
+    config = state.config
+    executor, _ = build_executor(config, hdd_pack, load_cell(config["cell"]))
+    assert isinstance(executor, SimExecutor) and executor.world is not None
+    executor.replay(state)  # the world as the run left it
+    where = executor.world.locations()
+    executor.shutdown()
+    model = load_device_model(device, hdd_pack)
+    assert len(report["removed"]) == len(set(report["removed"])) == report["parts_removed"]
+    assert [p for p, w in where.items() if w == "device"] == []
+    assert all(w.startswith("bin:") or w == "missing" for w in where.values()), where
+    assert sum(w.startswith("bin:") for w in where.values()) == report["parts_removed"] <= len(model.parts)
+
+
+@pytest.mark.parametrize("device, seed", [("seagate", 1), ("western_digital", 1)])
+def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack, device: str, seed: int) -> None:
+    folder = tmp_path / "run"
+    code = main(["teardown", "--device", device, "--seed", str(seed), "--scanner", "detector", "--align", "truth",
+                 "--run-dir", str(folder)])
+    assert code == 0
+    _check_against_the_world(folder, device, hdd_pack)
+
+
+def test_the_world_rebuilt_from_a_detector_journal_finds_its_parts(hdd_pack) -> None:
+    """A journal's perceived ids are the model's parts that lay where they were seen."""
+    from engine.journal import JournalState
+
+    config = new_config("hdd_3_5", "seagate", 2, "paper_testbed", "sim", [], scanner="detector")
+    executor, scanner = build_executor(config, hdd_pack, load_cell())
+    seen = {p.id: p for p in scanner.scan("top")}
+    screws = sorted(p for p in seen if seen[p].label == "screw")[:3]
+    executor.replay(JournalState(config=config, seen=seen, removed=screws, bins={s: "screws" for s in screws}))
+    assert executor.world is not None
+    binned = {p for p, w in executor.world.locations().items() if w == "bin:screws"}
+    truth = ground_truth_scene(executor.world.model, hdd_pack, load_cell()).instances
+    nearest = {min((t for t in truth if t.label == "screw"), key=lambda t: math.dist(t.position, seen[s].position)).id
+               for s in screws}
+    assert binned == nearest  # the screws the journal saw, each the model's screw that lay there
+    executor.shutdown()
