@@ -13,7 +13,7 @@ import pytest
 
 from egrap.cli import main
 from egrap.perception.loop_scanner import DetectorScanner
-from egrap.perception.scan import CLOSE_POSES, SCAN_POSES
+from egrap.perception.scan import CLOSE_POSES, CLOSER_POSES, SCAN_POSES
 from egrap.perception.torch_detector import TorchDetector
 from egrap.teardown_run import build_executor, new_config
 from engine.cell import load_cell
@@ -41,7 +41,7 @@ def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack, detector) -> None:
     start, tip = executor.clock(), world.tool_tip("tooling")
     first = scanner.scan("top")
     frames = len(SCAN_POSES) + len(CLOSE_POSES)
-    assert scanner.frames == frames
+    assert scanner.frames == frames + len(CLOSER_POSES)  # all new: a second, closer look
     assert executor.clock() - start >= frames * SimSettings().scan_s  # every view's exposure on the clock
     assert math.dist(world.tool_tip("tooling"), tip) < 1e-3  # the camera's arm is back where it was
     assert not world.collisions and not executor.stopped
@@ -60,6 +60,7 @@ def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack, detector) -> None:
                       key=lambda t: math.dist(truth[t].position, screw.position))
     world.put_in_bin(model_screw, "screws")
     second = {p.id: p for p in scanner.scan("top")}
+    assert scanner.frames == 2 * frames + len(CLOSER_POSES)  # nothing new: no second look
     assert set(second) == {p.id for p in first} - {screw.id}
     assert all(math.dist(second[p.id].position, p.position) < 0.001 for p in first if p.id in second)
     assert scanner.scan("bottom") == []  # the camera sees the side that is up
@@ -115,7 +116,7 @@ def _check_against_the_world(folder: Path, device: str, hdd_pack) -> None:
     assert sum(w.startswith("bin:") for w in where.values()) == report["parts_removed"] <= len(model.parts)
 
 
-@pytest.mark.parametrize("device, seed", [("seagate", 1), ("western_digital", 1)])
+@pytest.mark.parametrize("device, seed", [("samsung", 1), ("seagate", 1), ("western_digital", 1)])
 def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack, device: str, seed: int) -> None:
     folder = tmp_path / "run"
     code = main(["teardown", "--device", device, "--seed", str(seed), "--scanner", "detector", "--align", "truth",

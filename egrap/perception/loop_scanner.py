@@ -27,7 +27,7 @@ import numpy as np
 
 from egrap.perception.scan import CLOSE_POSES, CLOSER_POSES, SCAN_POSES, track_views
 from egrap.perception.sim_views import RGBD
-from egrap.perception.tracking import Tracker, gate
+from egrap.perception.tracking import Tracker, TrackSettings, gate
 from engine.actions import Action, ResolvedStep
 from engine.errors import EgrapError
 from engine.pack_model import Pack, RetryPolicy
@@ -187,7 +187,9 @@ class DetectorScanner:
                 self.executor.run_own(other, world.home_action(other))
         self.known.carried(a.part for a in self.executor.succeeded
                            if a.part is not None and a.label is not None and a.template == self._last(a.label))
-        tracker, _, frames = track_views(self._views(arm, self.poses), self.detector, world.cell.holder)
+        # nothing moves while the camera looks: a part confirmed in the scan stays, however many views miss it
+        still = Tracker(TrackSettings(max_missed=len(self.poses) + len(self.second_look)))
+        tracker, _, frames = track_views(self._views(arm, self.poses), self.detector, world.cell.holder, still)
         if self.second_look and not self.executor.stopped and self.known.novel(self._confirmed(tracker, side)):
             # something new in view (a layer just revealed): look again, closer, before it counts
             tracker, _, more = track_views(self._views(arm, self.second_look), self.detector, world.cell.holder,
