@@ -62,7 +62,9 @@ def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack, detector) -> None:
     second = {p.id: p for p in scanner.scan("top")}
     assert scanner.frames == 2 * frames + len(CLOSER_POSES)  # nothing new: no second look
     assert set(second) == {p.id for p in first} - {screw.id}
-    assert all(math.dist(second[p.id].position, p.position) < 0.001 for p in first if p.id in second)
+    for part in first:  # the mean of the scans that saw it: within the detector's scatter of the first
+        if part.id in second:
+            assert math.dist(second[part.id].position, part.position) < (0.001 if part.label == "screw" else 0.003)
     assert scanner.scan("bottom") == []  # the camera sees the side that is up
     executor.shutdown()
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from egrap.perception.scan import CLOSE_POSES, CLOSER_POSES, SCAN_POSES, track_views
 from egrap.perception.sim_views import RGBD
-from egrap.perception.tracking import Tracker, TrackSettings, gate
+from egrap.perception.tracking import gate
 from engine.actions import Action, ResolvedStep
 from engine.errors import EgrapError
 from engine.pack_model import Pack, RetryPolicy
@@ -187,25 +187,26 @@ class DetectorScanner:
                 self.executor.run_own(other, world.home_action(other))
         self.known.carried(a.part for a in self.executor.succeeded
                            if a.part is not None and a.label is not None and a.template == self._last(a.label))
-        # nothing moves while the camera looks: a part confirmed in the scan stays, however many views miss it
-        still = Tracker(TrackSettings(max_missed=len(self.poses) + len(self.second_look)))
-        tracker, _, frames = track_views(self._views(arm, self.poses), self.detector, world.cell.holder, still)
-        if self.second_look and not self.executor.stopped and self.known.novel(self._confirmed(tracker, side)):
-            # something new in view (a layer just revealed): look again, closer, before it counts
+        tracker, _, frames = track_views(self._views(arm, self.poses), self.detector, world.cell.holder)
+        found = {p.track: p for p in tracker.parts()}
+        if self.second_look and not self.executor.stopped and self.known.novel(self._confirmed(found.values(), side)):
+            # something new in view (a layer just revealed): look again, closer, before it counts; nothing
+            # moved meanwhile, so a part the first views confirmed stays even if the closer ones miss it
             tracker, _, more = track_views(self._views(arm, self.second_look), self.detector, world.cell.holder,
                                            tracker)
+            found.update((p.track, p) for p in tracker.parts())
             frames += more
         self.frames += frames
         self.scans += 1
-        confirmed = self._confirmed(tracker, side)
+        confirmed = self._confirmed(found.values(), side)
         if self.executor.stopped:  # the scan's own move met something: what it saw is not a whole view
             return self.last
         parts = self.known.update(confirmed)
         self.last = [self.known.instance(p) for p in parts]
         return self.last
 
-    def _confirmed(self, tracker: Tracker, side: str) -> list[TrackedPart]:
-        return uncovered(merge_overlapping([p for p in tracker.parts() if self._side(p.label) == side]))
+    def _confirmed(self, parts: Iterable[TrackedPart], side: str) -> list[TrackedPart]:
+        return uncovered(merge_overlapping([p for p in parts if self._side(p.label) == side]))
 
     def _last(self, label: str) -> str:
         return self.pack.labels[label].actions[-1]

@@ -81,9 +81,9 @@ class Tracker:
             used_t.add(ti)
             used_d.add(di)
             d = merged[di]
-            track.position = (1 - s.ema) * track.position + s.ema * d.position
-            if not d.clipped or track.clipped:  # a view that cuts the part off says less of its size
+            if not d.clipped or track.clipped:  # a view that cuts the part off says less of its size and centre
                 weight = 1.0 if track.clipped and not d.clipped else s.ema
+                track.position = (1 - weight) * track.position + weight * d.position
                 track.extent = (1 - weight) * track.extent + weight * np.asarray(d.extent)
                 track.clipped = d.clipped
             track.confidence = max(track.confidence, d.confidence)

@@ -38,7 +38,8 @@ from sim.world import RecessLocator, SimSettings, SimWorld
 
 DEFAULT_DEVICE = "seagate"
 HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
-REPLAY_MATCH = 0.01  # m: a perceived part on record is the model's part of its label this near where it was seen
+REPLAY_MATCH = 0.01  # m: a perceived part on record is the model's part of its label this near where it was
+# seen (or within 30 % of its smaller size, for a large part)
 LIFT_OFF = 0.01  # m the tool rises straight up after a failure before it goes home
 _OPTIONS = ("seed", "faults", "device", "gui")
 _RETREAT_AFTER = (Role.LET_GO, Role.REORIENT)  # roles whose end leaves the arm over the device
@@ -243,7 +244,9 @@ class SimExecutor(Executor):
         pairs = sorted((math.dist(state.seen[p].position, truth[q].position), p, q) for p in rest for q in truth
                        if truth[q].label == state.seen[p].label and q not in world.missing)
         for distance, p, q in pairs:
-            if p not in out and q not in out.values() and distance <= REPLAY_MATCH:
+            box = state.seen[p].footprint.bbox
+            if p not in out and q not in out.values() and distance <= max(REPLAY_MATCH, 0.3 * min(
+                    box[2] - box[0], box[3] - box[1])):
                 out[p] = q
         unmatched = [p for p in rest if p not in out]
         if unmatched:
