@@ -29,11 +29,14 @@ from engine.pack_model import Pack
 from engine.scene import PartInstance
 from sim.events import SimEvent
 from sim.faults import SimFaults
+from sim.ground_truth import ground_truth_scene
 from sim.model import DeviceModel, load_device_model
-from sim.world import SimSettings, SimWorld
+from sim.world import RecessLocator, SimSettings, SimWorld
 
 DEFAULT_DEVICE = "seagate"
 HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
+REPLAY_MATCH = 0.01  # m: a perceived part on record is the model's part of its label this near where it was
+# seen (or within 30 % of its smaller size, for a large part)
 _OPTIONS = ("seed", "faults", "device", "gui")
 
 
@@ -43,8 +46,11 @@ class SimExecutor(Executor):
     simulated = True
 
     def __init__(self, device: str = DEFAULT_DEVICE, *, seed: int = 0, faults: SimFaults | None = None,
-                 gui: bool = False, settings: SimSettings | None = None):
+                 gui: bool = False, settings: SimSettings | None = None, recess_locator: RecessLocator | None = None):
+        """``recess_locator``: fine alignment measured from the micro-camera frame (the world's
+        truth plus noise without one); see ``sim.world.SimWorld``."""
         super().__init__()
+        self.recess_locator = recess_locator
         self.device_name, self.seed, self.gui = device, seed, gui
         self.faults = faults or SimFaults()
         self.settings = settings
@@ -53,6 +59,7 @@ class SimExecutor(Executor):
         self._actions: dict[str, Action] = {}     # arm -> the action the scheduler started on it
         self._ready: deque[Outcome] = deque()
         self._stop_reason = ""
+        self.succeeded: list[Action] = []  # the scheduler's actions that ended well, in order
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> SimExecutor:
@@ -79,8 +86,10 @@ class SimExecutor(Executor):
         super().load_device(pack, parts)
         self._close_world()
         self.model, self.world = model, SimWorld(self.cell, model, seed=self.seed, faults=self.faults,
-                                                 gui=self.gui, settings=self.settings)
+                                                 gui=self.gui, settings=self.settings,
+                                                 recess_locator=self.recess_locator)
         self._actions, self._ready, self._stop_reason = {}, deque(), ""
+        self.succeeded = []
         self.world.setup()
 
     def setup(self, cell: Cell) -> None:
@@ -137,6 +146,37 @@ class SimExecutor(Executor):
         for event in world.stop_all(f"stopped: {reason}"):
             self._report(event, event.finished, event.end_pose, (FailureReason.STOPPED, f"stopped: {reason}"))
 
+    # -- the executor's own moves (a camera scan) -----------------------------------------------
+    def settle(self) -> None:
+        """Let every running action run to its end on the world's clock; their outcomes are queued
+        for ``wait_next`` as usual."""
+        world = self._world()
+        while world.running:
+            for event in world.step():
+                self._arrived(event)
+
+    def run_own(self, arm: str, action: Action) -> SimEvent:
+        """Run ``action``, one of the executor's own (not the scheduler's: a camera move, a trip
+        home), on the idle ``arm`` to its end on the world's clock, every tick checked for contacts
+        like any other; whatever else ends meanwhile is queued for ``wait_next``. A collision stops
+        the executor (``stopped``)."""
+        world = self._world()
+        if self._stop_reason:
+            raise EgrapError(f"executor 'sim' is stopped ({self._stop_reason}): it runs nothing more")
+        if arm in self._actions or arm in world.running:
+            raise EgrapError(f"executor 'sim': arm '{arm}' is busy; settle() first")
+        world.begin(arm, action)
+        own: SimEvent | None = None
+        while own is None:
+            for event in world.step():
+                if event.action == action.id and event.arm == arm:
+                    own = event
+                else:
+                    self._arrived(event)
+        if own.reason is FailureReason.COLLISION and not self._stop_reason:
+            self._stop_reason = f"collision: {own.detail}"
+        return own
+
     # -- after a stop, and a resumed run -------------------------------------------------------
     def home_all(self) -> list[str]:
         """Take every idle arm that is not home back home (after ``stop_all``); the arms moved.
@@ -152,23 +192,60 @@ class SimExecutor(Executor):
 
     def replay(self, state: JournalState) -> None:
         """Rebuild the world to a journal: the removals it completed on the first side, the flip if
-        it was turned, then the rest, each part straight into the bin its removal ended in; a part
+        it was turned, then the rest, each part straight into the bin its removal ended in (a part
+        before the part it lies on, whatever order the run took them off in); a part
         part-way through its chain (unscrewed, not yet dropped) onto the tool of the arm that did it."""
         world = self._world()
         first = world.model.sides[0]
-        for part_id in state.removed:
-            if world.model.parts[part_id].side == first:
-                world.put_in_bin(part_id, state.bins.get(part_id))
+        model_id = self._model_ids(state)
+        removed = sorted(state.removed, key=lambda p: -self._depth(model_id[p]))  # what lies on a part first
+        for part_id in removed:
+            if world.model.parts[model_id[part_id]].side == first:
+                world.put_in_bin(model_id[part_id], state.bins.get(part_id))
         if state.side is not None and state.side != first:
             world.turn_over()
-        for part_id in state.removed:
-            if world.model.parts[part_id].side != first:
-                world.put_in_bin(part_id, state.bins.get(part_id))
+        for part_id in removed:
+            if world.model.parts[model_id[part_id]].side != first:
+                world.put_in_bin(model_id[part_id], state.bins.get(part_id))
         for part_id, arm in state.underway_on().items():  # e.g. a screw out, not yet dropped
             if part_id in state.bins:  # its drop was on record, its removal not yet
-                world.put_in_bin(part_id, state.bins[part_id])
+                world.put_in_bin(model_id[part_id], state.bins[part_id])
             else:
-                world.put_on_tool(part_id, arm)
+                world.put_on_tool(model_id[part_id], arm)
+
+    def _depth(self, part_id: str) -> int:
+        """How many hosts down the part sits from the device's root."""
+        parts, depth = self._world().model.parts, 0
+        while parts[part_id].host is not None:
+            part_id, depth = parts[part_id].host, depth + 1  # type: ignore[assignment]
+        return depth
+
+    def _model_ids(self, state: JournalState) -> dict[str, str]:
+        """The model's part for each part the journal worked on: its own id, or for a perceived id
+        (``screw#3``) the model part of that label nearest where the journal saw it, as the device
+        was then (the side it was seen on up), each model part taken once."""
+        world = self._world()
+        model = world.model
+        wanted = [*state.removed, *state.underway_on()]
+        out = {p: p for p in wanted if p in model.parts}
+        rest = [p for p in wanted if p not in out and p in state.seen]
+        lost = sorted(set(wanted) - set(out) - set(rest))
+        if lost:
+            raise EgrapError(f"executor 'sim': the journal worked on {', '.join(lost)}, which it never saw")
+        assert self.device is not None and self.cell is not None  # a world exists only once both are
+        truth = {p.id: p for p in ground_truth_scene(model, self.device.pack, self.cell).instances} if rest else {}
+        pairs = sorted((math.dist(state.seen[p].position, truth[q].position), p, q) for p in rest for q in truth
+                       if truth[q].label == state.seen[p].label and q not in world.missing)
+        for distance, p, q in pairs:
+            box = state.seen[p].footprint.bbox
+            if p not in out and q not in out.values() and distance <= max(REPLAY_MATCH, 0.3 * min(
+                    box[2] - box[0], box[3] - box[1])):
+                out[p] = q
+        unmatched = [p for p in rest if p not in out]
+        if unmatched:
+            raise EgrapError(f"executor 'sim': no part of the model '{model.name}' lies where the journal saw "
+                             f"{', '.join(unmatched)}: the journal is not of this device")
+        return out
 
     # -- outcomes --------------------------------------------------------------------------------
     def _arrived(self, event: SimEvent) -> None:
@@ -180,6 +257,8 @@ class SimExecutor(Executor):
     def _report(self, began: SimEvent, finished: float, end_pose: Vec3,
                 failure: tuple[FailureReason, str] | None) -> None:
         action = self._actions.pop(began.arm)
+        if failure is None:
+            self.succeeded.append(action)
         self._ready.append(Outcome(action.id, began.arm, failure is None, finished - began.started, end_pose,
                                    None if failure is None else failure[0], "" if failure is None else failure[1],
                                    started_at=began.started))
