@@ -181,9 +181,11 @@ class DetectorScanner:
         if self.executor.stopped:
             return self.last  # nothing moves after a stop: no new look, nothing new known
         arm = world.cameras[self.camera].arm
+        cleared: dict[str, tuple[float, float, float]] = {}  # arm -> where it stood before the scan
         for other in world.cell.arms:  # clear the view: an idle arm holding nothing goes home
             if other != arm and not world.at_home(other) and other not in world.resting \
                     and not world.children.get(world.rigs[other].tool):
+                cleared[other] = tuple(float(v) for v in world.tool_tip(other))  # type: ignore[assignment]
                 self.executor.run_own(other, world.home_action(other))
         self.known.carried(a.part for a in self.executor.succeeded
                            if a.part is not None and a.label is not None and a.template == self._last(a.label))
@@ -198,6 +200,10 @@ class DetectorScanner:
             frames += more
         self.frames += frames
         self.scans += 1
+        for other, spot in cleared.items():  # back where the scheduler left it (it plans from there)
+            if not self.executor.stopped:
+                high = max(spot[2], world.cell.arms[other].home[2])
+                self._move(other, "back", [(spot[0], spot[1], high), spot])
         confirmed = self._confirmed(found.values(), side)
         if self.executor.stopped:  # the scan's own move met something: what it saw is not a whole view
             return self.last
@@ -235,6 +241,9 @@ class DetectorScanner:
         steps = [ResolvedStep("approach", p, MappingProxyType({"upright": True})) for p in path]
         if expose:
             steps.append(ResolvedStep("scan", None, MappingProxyType({"camera": ""})))  # the exposure's time
-        action = Action(f"{arm}/scan {self.scans + 1} {name}", SCAN_TEMPLATE, "camera", tuple(steps), RetryPolicy(),
+        world = self.executor.world
+        assert world is not None
+        capability = "camera" if world.cameras[self.camera].arm == arm else min(world.cell.arms[arm].capabilities)
+        action = Action(f"{arm}/scan {self.scans + 1} {name}", SCAN_TEMPLATE, capability, tuple(steps), RetryPolicy(),
                         None, None, None, path[-1])
         return self.executor.run_own(arm, action).success
