@@ -62,7 +62,7 @@ def train_detector(
     epochs: int = typer.Option(30, "--epochs", min=1),
     batch: int = typer.Option(16, "--batch", min=1),
     threads: int = typer.Option(2, "--threads", min=1, help="CPU threads for torch."),
-    time_limit: float | None = typer.Option(None, "--time-limit", help="Stop after the epoch that passes "
+    time_limit: float | None = typer.Option(None, "--time-limit", help="Stop at the training step that passes "
                                                                        "this many seconds."),
     seed: int = typer.Option(0, "--seed"),
 ) -> None:

@@ -10,7 +10,7 @@ import pytest
 from egrap.perception.augment import Augmentation, augment
 from egrap.perception.evaluate import evaluate
 from egrap.perception.metrics import Scored, average_precision, score
-from egrap.perception.sim_views import View, label_map
+from egrap.perception.sim_views import View, device_label_map, label_map
 from egrap.perception.torch_detector import TorchDetector
 from egrap.perception.train import TrainSettings, train
 from egrap.perception.truth_boxes import truth_boxes
@@ -51,6 +51,19 @@ def test_dataset_is_in_the_yolo_layout(tmp_path: Path, views, hdd_pack) -> None:
     assert got == pytest.approx(np.add(lid.box, (0, 80, 0, 80)), abs=0.01)  # letterboxed: 80 px pad above
     with pytest.raises(UsageError, match=r"no data\.yaml: not a YOLO data set"):
         read_dataset(tmp_path / "images")
+
+
+def test_only_the_parts_still_in_the_device_are_labelled(hdd_pack) -> None:
+    with SimWorld(load_cell(), load_device_model("samsung", hdd_pack), seed=4) as world:
+        everything = label_map(world)
+        assert device_label_map(world) == everything  # nothing taken off yet
+        screws = sorted(p for p, part in world.model.parts.items() if part.label == "screw")[:2]
+        for part in screws:
+            world.put_in_bin(part, "screws")
+        binned = {world.body_of[p] for p in screws}
+        labelled = device_label_map(world)
+        assert binned <= set(label_map(world)) and binned.isdisjoint(labelled)
+        assert labelled == {b: label for b, label in everything.items() if b not in binned}
 
 
 def test_augmentations_stay_in_the_papers_ranges(views) -> None:

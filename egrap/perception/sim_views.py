@@ -3,7 +3,9 @@ real teardown passes through, with varied poses and light, each frame with its g
 
 The world runs the device model's ground-truth plan step by step (sim.script.PlanRunner); after
 each step the eye-in-hand camera takes views from random poses above the holder, then the tool
-goes back where it was, so the teardown continues as if nothing happened."""
+goes back where it was, so the teardown continues as if nothing happened. Only the parts still in
+the device are labelled: a part taken off (in a bin, on a tool) no longer shows which one it was
+(a screw in the bin is any of the drive's screw classes), and no scan wants it."""
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -36,13 +38,19 @@ class View:
 
     family: str
     frame: Frame
-    label_of_body: dict[int, str]
+    label_of_body: dict[int, str]  # the bodies to label: the parts still in the device
     layer_state: str  # the plan step after which it was taken ('start' before the first)
 
 
 def label_map(world: SimWorld) -> dict[int, str]:
     """Body id -> part label for the device's parts in ``world`` (ground truth)."""
     return {body: world.model.parts[part].label for body, part in world.part_of.items()}
+
+
+def device_label_map(world: SimWorld) -> dict[int, str]:
+    """Body id -> part label for the parts still in the device now (ground truth)."""
+    return {body: label for body, label in label_map(world).items()
+            if world.location(world.part_of[body]) == "device"}
 
 
 def random_view(world: SimWorld, rng: np.random.Generator, camera: str = RGBD) -> Frame | None:
@@ -70,9 +78,9 @@ def teardown_views(pack: Pack, cell: Cell, device: str, seed: int, per_state: in
     plan = plan_scene(pack, scene, cell.bins)
     rng = np.random.default_rng(seed)
     with SimWorld(cell, model, seed=seed, settings=SimSettings(render_frames=False)) as world:
-        labels = label_map(world)
 
         def take(state: str) -> None:
+            labels = device_label_map(world)
             for _ in range(per_state):
                 frame = random_view(world, rng)
                 if frame is not None:
