@@ -10,19 +10,17 @@ import pytest
 
 from egrap.perception.backends import make_detector
 from egrap.perception.letterbox import letterbox
-from egrap.perception.metrics import iou
 from egrap.perception.onnx_detector import OnnxDetector
 from egrap.perception.oracle import OracleDetector, OracleNoise
 from egrap.perception.registry import ENTRY_POINT_GROUP, load_detector_registry
-from egrap.perception.scan import advance_to_layer
-from egrap.perception.sim_views import device_label_map, label_map
+from egrap.perception.sim_views import label_map
 from egrap.perception.torch_detector import WEIGHTS, TorchDetector
 from egrap.perception.truth_boxes import truth_boxes
 from engine.cell import load_cell
 from engine.errors import UsageError
 from engine.perception import Image, provenance
 from sim.model import load_device_model
-from sim.world import SimSettings, SimWorld
+from sim.world import SimWorld
 from tests.onnx_writer import yolo_layout_model
 
 
@@ -129,26 +127,6 @@ def test_shipped_torch_detector_is_small_and_finds_the_lid_layer(lid_frame) -> N
         nearest = min(np.hypot(*np.subtract(d.center, t.center)) for d in found)
         assert nearest < 3.0
     assert any(d.label == "lid" for d in TorchDetector().detect(frame))
-
-
-def test_shipped_torch_detector_finds_each_small_screw_of_the_platter_layer(hdd_pack) -> None:
-    """L2's actuator screws sit in a row about 10 canvas px apart, its holder screws are 8 px heads:
-    each needs its own peak and a box within IoU 0.5 (the old stride-8 grid merged neighbours)."""
-    detector = TorchDetector()
-    with SimWorld(load_cell(), load_device_model("seagate", hdd_pack), seed=1,
-                  settings=SimSettings(render_frames=False)) as world:
-        advance_to_layer(world, hdd_pack, "L2")
-        labels = device_label_map(world)
-        for tip in ((0.0, -0.17, 0.26), (0.03, -0.19, 0.26)):
-            world.move_tool("tooling", tip)
-            frame = world.render("rgbd_camera")
-            truth = [d for d in truth_boxes(frame.segmentation, labels)
-                     if d.label in ("actuator_screw", "platter_holder_screw")]
-            found = detector.detect(frame)
-            assert len(truth) == 12
-            for t in truth:
-                same = np.array([d.box for d in found if d.label == t.label]).reshape(-1, 4)
-                assert iou(np.array([t.box]), same).max(initial=0.0) >= 0.5, (tip, t)
 
 
 def test_letterbox_maps_boxes_both_ways() -> None:

@@ -136,3 +136,7 @@ def test_tiny_training_writes_weights_the_detector_loads(tmp_path: Path, views, 
     with pytest.raises(UsageError, match="not a weights file"):
         (tmp_path / "bad.pt").write_text("no")
         TorchDetector(tmp_path / "bad.pt")
+    lines: list[str] = []
+    train([data], tmp_path / "timed.pt", TrainSettings(epochs=10_000, batch=2, seed=1, time_limit_s=1.0), lines.append)
+    assert lines[-1].startswith("time limit 1 s reached after ")  # mid-run, not after 10,000 epochs
+    assert TorchDetector(tmp_path / "timed.pt").labels == tuple(hdd_pack.labels)

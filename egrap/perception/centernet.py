@@ -1,11 +1,9 @@
 """The project's compact detector: a CenterNet-style head on a tiny convolutional backbone.
 
-The network works in the coordinates of the 640 x 640 letterboxed frame halved (``INPUT`` pixels): it
-predicts, on a grid of stride ``STRIDE`` of them, one centre heat map per class, a sub-cell offset of
-the centre and, per class, the box size (log pixels). With a full-resolution stem it reads the 640 x
-640 frame itself (its first convolution strides over canvas pixels), so that small parts keep every
-pixel; otherwise the frame is first halved. Peaks of the heat map (a 3 x 3 max-pool keeps local
-maxima) are the detections; a peak whose box repeats a better one of its class is dropped.
+The 640 x 640 letterboxed frame is scaled to ``INPUT`` pixels; the network predicts, on a grid of
+stride ``STRIDE``, one centre heat map per class, a sub-cell offset of the centre and, per class, the
+box size (log pixels of the input). Peaks of the heat map (a 3 x 3 max-pool keeps local maxima) are the
+detections, so no separate non-maximum suppression is needed.
 """
 from __future__ import annotations
 
@@ -19,37 +17,29 @@ from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from engine.perception import PixelBox
 
-INPUT = 320   # working resolution, px (the 640 canvas halved): boxes and grid are in these px
-CORE = 0.5    # heat-map level down to which the cells around a centre regress its box
-DUPLICATE_IOU = 0.5  # a peak whose box overlaps a better one of its class this much is the same part
-STRIDE = 2    # output grid stride, working px: 4 canvas px, so that screws in a row keep a peak each
-WEIGHTS_FORMAT = "egrap-centernet-3"  # what 'egrap train-detector' writes
+INPUT = 320   # network input, px (the 640 canvas halved)
+STRIDE = 4    # output grid stride, input px
 
 
-def _block(cin: int, cout: int, stride: int = 1, kernel: int = 3) -> nn.Sequential:
-    return nn.Sequential(nn.Conv2d(cin, cout, kernel, stride, (kernel - 1) // 2, bias=False), nn.BatchNorm2d(cout),
-                         nn.ReLU(inplace=True))
+def _block(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
 
 
 def _separable(channels: int) -> nn.Sequential:
-    """Depthwise 3 x 3 then pointwise: the cheap block for the fine grids."""
+    """Depthwise 3 x 3 then pointwise: the cheap block for the fine, stride-4 grid."""
     return nn.Sequential(nn.Conv2d(channels, channels, 3, 1, 1, groups=channels, bias=False),
                          nn.Conv2d(channels, channels, 1, bias=False), nn.BatchNorm2d(channels),
                          nn.ReLU(inplace=True))
 
 
 class CenterNet(nn.Module):
-    """Backbone to stride 32, a top-down path back to stride 2, then the three heads. With
-    ``full_resolution`` the input is the canvas at twice ``INPUT`` (see ``input_side``)."""
+    """Backbone to stride 32, a top-down path back to stride 4, then the three heads."""
 
-    def __init__(self, classes: int, width: int = 16, full_resolution: bool = False):
+    def __init__(self, classes: int, width: int = 16):
         super().__init__()
         w = width
-        self.classes, self.full_resolution = classes, full_resolution
-        # full resolution: 6 x 6 canvas px at a stride of 4, the footprint of a 3 x 3 stride-2 convolution
-        # on the canvas halved, without the averaging that blurs a small screw head
-        self.stem2 = _block(3, w, 4, kernel=6) if full_resolution else _block(3, w, 2)          # /2
-        self.stem4 = nn.Sequential(_block(w, 2 * w, 2), _separable(2 * w))                       # /4
+        self.classes = classes
+        self.stem = nn.Sequential(_block(3, w, 2), _block(w, 2 * w, 2), _separable(2 * w))        # /4
         self.down8 = nn.Sequential(_block(2 * w, 4 * w, 2), _block(4 * w, 4 * w))               # /8
         self.down16 = nn.Sequential(_block(4 * w, 6 * w, 2), _block(6 * w, 6 * w))              # /16
         self.down32 = nn.Sequential(_block(6 * w, 8 * w, 2), _block(8 * w, 8 * w))              # /32
@@ -58,9 +48,7 @@ class CenterNet(nn.Module):
         self.smooth16, self.smooth8 = _block(3 * w, 3 * w), _block(3 * w, 3 * w)
         self.lat4, self.down_from8 = nn.Conv2d(2 * w, 2 * w, 1), nn.Conv2d(3 * w, 2 * w, 1)
         self.smooth4 = nn.Sequential(_separable(2 * w), _separable(2 * w))
-        self.lat2, self.down_from4 = nn.Conv2d(w, w, 1), nn.Conv2d(2 * w, w, 1)
-        self.smooth2 = nn.Sequential(_separable(w), _separable(w))
-        self.head = nn.Conv2d(w, 3 * classes + 2, 1)  # heat maps, offset, a size per class
+        self.head = nn.Conv2d(2 * w, 3 * classes + 2, 1)  # heat maps, offset, a size per class
         bias = self.head.bias
         if bias is None:
             raise ValueError("the head convolution has no bias")
@@ -69,8 +57,7 @@ class CenterNet(nn.Module):
             bias[:classes] = -4.6
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        c2 = self.stem2(x)
-        c4 = self.stem4(c2)
+        c4 = self.stem(x)
         c8 = self.down8(c4)
         c16 = self.down16(c8)
         c32 = self.down32(c16)
@@ -78,8 +65,7 @@ class CenterNet(nn.Module):
         p16 = self.smooth16(self.lat16(c16) + up(self.top(c32), scale_factor=2.0, mode="nearest"))
         p8 = self.smooth8(self.lat8(c8) + up(p16, scale_factor=2.0, mode="nearest"))
         p4 = self.smooth4(self.lat4(c4) + up(self.down_from8(p8), scale_factor=2.0, mode="nearest"))
-        p2 = self.smooth2(self.lat2(c2) + up(self.down_from4(p4), scale_factor=2.0, mode="nearest"))
-        return self.head(p2)
+        return self.head(p4)
 
 
 def fused(model: CenterNet) -> CenterNet:
@@ -98,20 +84,15 @@ def fused(model: CenterNet) -> CenterNet:
     return model
 
 
-def input_side(full_resolution: bool) -> int:
-    """The side of the square image the network reads: the canvas itself, or halved."""
-    return 2 * INPUT if full_resolution else INPUT
-
-
-def shrink(canvas: np.ndarray, side: int = INPUT) -> np.ndarray:
-    """A square uint8 canvas scaled to ``side`` (the network's input side)."""
-    if canvas.shape[0] == side:
+def shrink(canvas: np.ndarray) -> np.ndarray:
+    """A square uint8 canvas scaled to the network's ``INPUT`` side."""
+    if canvas.shape[0] == INPUT:
         return canvas
-    return cv2.resize(canvas, (side, side), interpolation=cv2.INTER_AREA)
+    return cv2.resize(canvas, (INPUT, INPUT), interpolation=cv2.INTER_AREA)
 
 
 def to_input(batch: np.ndarray) -> torch.Tensor:
-    """(n, side, side, 3) uint8 RGB as the network's normalised float input."""
+    """(n, INPUT, INPUT, 3) uint8 RGB as the network's normalised float input."""
     t = torch.from_numpy(np.ascontiguousarray(batch)).permute(0, 3, 1, 2).float()
     return t.mul_(1 / 63.75).sub_(2.0)  # (x / 255 - 0.5) / 0.25
 
@@ -122,46 +103,33 @@ def gaussian_sigma(w: float, h: float) -> float:
     return max(0.5, min(w, h) / STRIDE / 6)
 
 
-def encode(boxes: np.ndarray, classes: np.ndarray, nc: int, cells: int = INPUT // STRIDE
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Targets on a grid of ``cells`` x ``cells`` for boxes (n, 4: x0 y0 x1 y1 in working px from the
-    grid's corner): heat maps (nc, g, g), regression (2 + 2 nc, g, g: the offset from the cell to the
-    centre, then log w and log h per class) and regression weights (1 + nc, g, g: for the offsets,
-    then for each class's sizes). The box is regressed from every cell of the core of its peak (its
-    heat above ``CORE``, weighted by it), so that a peak a cell off the centre still gives the box; a
-    cell in two cores belongs to the nearer centre. A box centred off the grid (a training crop's
-    neighbour) adds only its heat-map tail. Sizes are per class, because parts of different classes
-    share a centre (a platter and its clamp, a lid and its case)."""
-    g = cells
+def encode(boxes: np.ndarray, classes: np.ndarray, nc: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Targets for boxes (n, 4: x0 y0 x1 y1 in input px): heat maps (nc, g, g), regression (2 + 2 nc,
+    g, g: the centre's sub-cell offset, then log w and log h per class) and masks (1 + nc, g, g: cells
+    that carry a centre, then those that carry one of each class). Sizes are per class, because parts
+    of different classes share a centre (a platter and its clamp, a lid and its case)."""
+    g = INPUT // STRIDE
     heat = np.zeros((nc, g, g), np.float32)
     reg = np.zeros((2 + 2 * nc, g, g), np.float32)
     mask = np.zeros((1 + nc, g, g), np.float32)
-    nearest = np.full((g, g), np.inf, np.float32)  # distance (cells) to the centre a cell regresses
     ys, xs = np.mgrid[0:g, 0:g]
     for (x0, y0, x1, y1), c in zip(boxes, classes, strict=True):
         w, h = x1 - x0, y1 - y0
         if w <= 0 or h <= 0:
             continue
         cx, cy = (x0 + x1) / 2 / STRIDE, (y0 + y1) / 2 / STRIDE
-        ix, iy = math.floor(cx), math.floor(cy)
+        ix, iy = min(g - 1, int(cx)), min(g - 1, int(cy))
         s = gaussian_sigma(w, h)
-        bump = np.exp(-((xs - ix) ** 2 + (ys - iy) ** 2) / (2 * s * s))
-        heat[c] = np.maximum(heat[c], bump)
-        if not (0 <= ix < g and 0 <= iy < g):
-            continue
+        heat[c] = np.maximum(heat[c], np.exp(-((xs - ix) ** 2 + (ys - iy) ** 2) / (2 * s * s)))
         heat[c, iy, ix] = 1.0
-        distance = np.hypot(xs + 0.5 - cx, ys + 0.5 - cy)
-        core = (bump >= CORE) & (distance < nearest)
-        nearest[core] = distance[core]
-        reg[0][core], reg[1][core] = cx - xs[core], cy - ys[core]
-        reg[2 + 2 * c][core], reg[3 + 2 * c][core] = math.log(w), math.log(h)
-        mask[0][core] = mask[1 + c][core] = bump[core]
+        reg[0:2, iy, ix] = (cx - ix, cy - iy)
+        reg[2 + 2 * c:4 + 2 * c, iy, ix] = (math.log(w), math.log(h))
+        mask[0, iy, ix] = mask[1 + c, iy, ix] = 1.0
     return heat, reg, mask
 
 
 def loss(output: torch.Tensor, heat: torch.Tensor, reg: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """CenterNet's penalty-reduced focal loss on the heat maps plus L1 on offsets and log sizes (weighted
-    per cell, normalised by the weights)."""
+    """CenterNet's penalty-reduced focal loss on the heat maps plus L1 on offsets and log sizes."""
     nc = heat.shape[1]
     pred = output[:, :nc].sigmoid().clamp(1e-4, 1 - 1e-4)
     positive = heat.eq(1).float()
@@ -192,14 +160,4 @@ def decode(output: torch.Tensor, threshold: float, top_k: int = 100) -> list[tup
         cx, cy = (ix + ox) * STRIDE, (iy + oy) * STRIDE
         w, h = math.exp(min(lw, 8.0)), math.exp(min(lh, 8.0))
         out.append((c, score, (cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2)))
-    return suppressed(out)
-
-
-def suppressed(found: list[tuple[int, float, PixelBox]]) -> list[tuple[int, float, PixelBox]]:
-    """``found`` (best first) without the boxes that overlap a better one of their class by IoU
-    ``DUPLICATE_IOU`` or more: a large part's broad peak can crest on two neighbouring cells."""
-    if len(found) < 2:
-        return found
-    boxes = [[b[0], b[1], b[2] - b[0], b[3] - b[1]] for _, _, b in found]
-    keep = cv2.dnn.NMSBoxesBatched(boxes, [s for _, s, _ in found], [c for c, _, _ in found], 0.0, DUPLICATE_IOU)
-    return [found[i] for i in sorted(np.asarray(keep, dtype=int).reshape(-1).tolist())]
+    return out

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from egrap.perception.centernet import INPUT, WEIGHTS_FORMAT, CenterNet, decode, fused, input_side, shrink, to_input
+from egrap.perception.centernet import INPUT, CenterNet, decode, fused, shrink, to_input
 from egrap.perception.letterbox import letterbox
 from egrap.perception.yolo_dataset import CANVAS
 from engine.errors import UsageError
@@ -17,8 +17,7 @@ THRESHOLD = 0.3
 
 
 class TorchDetector(Detector):
-    """Letterbox to 640 x 640 (halved unless the network reads it whole), run the network (one thread
-    by default), decode the peaks."""
+    """Letterbox to 640 x 640, halve, run the network (one thread by default), decode the peaks."""
 
     name = "torch"
 
@@ -30,16 +29,14 @@ class TorchDetector(Detector):
             saved = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as exc:
             raise UsageError(f"{path}: not a weights file of 'egrap train-detector': {exc}") from None
-        if not isinstance(saved, dict) or saved.get("format") != WEIGHTS_FORMAT or saved.get("input") != INPUT:
-            raise UsageError(f"{path}: not a weights file of 'egrap train-detector' (format {WEIGHTS_FORMAT}, "
+        if not isinstance(saved, dict) or saved.get("format") != "egrap-centernet-2" or saved.get("input") != INPUT:
+            raise UsageError(f"{path}: not a weights file of 'egrap train-detector' (format egrap-centernet-2, "
                              f"input {INPUT})")
         if threads is not None:
             torch.set_num_threads(threads)
         self.path, self.threshold = path, threshold
         self._names = tuple(saved["names"])
-        full_resolution = bool(saved["full_resolution"])
-        self._side = input_side(full_resolution)
-        model = CenterNet(len(self._names), int(saved["width"]), full_resolution)
+        model = CenterNet(len(self._names), int(saved["width"]))
         model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in saved["state"].items()})
         self.model = fused(model)
 
@@ -54,6 +51,6 @@ class TorchDetector(Detector):
     def detect_canvas(self, canvas: np.ndarray) -> list[tuple[int, float, tuple[float, float, float, float]]]:
         """Detections on a 640 x 640 canvas, boxes in canvas px (what the metrics score)."""
         with torch.inference_mode():
-            output = self.model(to_input(shrink(canvas, self._side)[None]))[0]
+            output = self.model(to_input(shrink(canvas)[None]))[0]
         k = CANVAS / INPUT
         return [(c, s, (b[0] * k, b[1] * k, b[2] * k, b[3] * k)) for c, s, b in decode(output, self.threshold)]
