@@ -28,7 +28,7 @@ class TrainSettings:
     width: int = 16
     threads: int = 1
     seed: int = 0
-    time_limit_s: float | None = None  # stop after the epoch that passes it; the schedule follows it
+    time_limit_s: float | None = None  # stop at the step that passes it; the schedule follows it
     crop: int = 192                     # training crops (input px, a multiple of the stride)
 
 
@@ -68,12 +68,16 @@ def train(roots: Sequence[Path], out: Path, settings: TrainSettings = TrainSetti
     steps = settings.epochs * per_epoch
     rng = np.random.default_rng(settings.seed)
     started, last, done, epoch = time.perf_counter(), float("nan"), 0, 0
-    while True:
+    out_of_time = False
+    while not out_of_time and done < steps:
         order = rng.permutation(len(images))
         model.train()
-        total = 0.0
+        total, taken = 0.0, 0
         for i in range(per_epoch):
             elapsed = time.perf_counter() - started
+            if settings.time_limit_s is not None and elapsed >= settings.time_limit_s:
+                out_of_time = True
+                break
             done_by_time = elapsed / settings.time_limit_s if settings.time_limit_s else 0.0
             for group in optimiser.param_groups:
                 group["lr"] = learning_rate(max(done / steps, done_by_time), settings.learning_rate)
@@ -84,17 +88,16 @@ def train(roots: Sequence[Path], out: Path, settings: TrainSettings = TrainSetti
             value.backward()
             optimiser.step()
             done += 1
+            taken += 1
             total += float(value.detach())
-        epoch += 1
-        last = total / per_epoch
-        elapsed = time.perf_counter() - started
-        report(f"epoch {epoch}/{settings.epochs}: loss {last:.3f}, {elapsed:.0f} s")
-        if done >= steps:
-            break
-        if settings.time_limit_s is not None and elapsed >= settings.time_limit_s:
-            report(f"time limit {settings.time_limit_s:.0f} s reached after epoch {epoch} (the learning rate "
+        if taken:
+            epoch += 1
+            last = total / taken
+            part = "" if taken == per_epoch else f" ({taken} of {per_epoch} steps)"
+            report(f"epoch {epoch}/{settings.epochs}{part}: loss {last:.3f}, {time.perf_counter() - started:.0f} s")
+        if out_of_time:
+            report(f"time limit {settings.time_limit_s:.0f} s reached after {done} steps (the learning rate "
                    "followed the time left)")
-            break
     save_weights(model, names, settings.width, out)
     return {"images": float(len(images)), "loss": last, "seconds": time.perf_counter() - started}
 
