@@ -481,6 +481,7 @@ class SimWorld:
                 if run.at_work:  # a tool left on the device (a bit on a screw head) lifts straight off it
                     tip, _ = self.rigs[arm].tip()
                     yield from self._move(arm, run, tip + np.array([0.0, 0.0, LIFT_OFF]), self.settings.guarded_speed)
+                    self.resting.discard(arm)  # off the device now: an idle arm like any other
                 return failure
         run.at_work = False
         return None

@@ -118,6 +118,9 @@ def test_lift_with_a_screw_left_stops_with_resistance(hdd_pack, cell, model, par
         assert event.reason is FailureReason.RESISTANCE_STOP and event.primitive == "lift"
         assert "held by lid_screw_1, lid_screw_2" in event.detail
         assert world.location("lid") == "device"
+        # the cup lifted straight off the lid: the arm no longer rests on the device (it may be cleared away)
+        assert "manipulation" not in world.resting
+        assert world.tool_tip("manipulation")[2] > parts["lid"].position[2] + 0.005
 
 
 def test_a_screw_not_fully_out_holds_the_lid(hdd_pack, cell, model, parts) -> None:
