@@ -906,11 +906,16 @@ class Scheduler:
         """Scan the side that is up and reconcile: new parts enter the graph, a part reported done
         but still seen is re-opened, an untouched part that moved is replaced at its new pose, an
         untouched part no longer seen leaves. Parts an arm works on now are left alone; ``failed``, the
-        part whose failure the scan is for, does not leave unseen (its failure is decided on next)."""
+        part whose failure the scan is for, does not leave unseen (its failure is decided on next).
+        A scan the executor's stop cut short (or found stopped) is no view of the device: nothing is
+        reconciled from it, and the run stops."""
         assert self.scanner is not None
         at = self.executor.clock()
         view = {p.id: p for p in self.scanner.scan(self.side)}
         self.scans += 1
+        if self.executor.stopped:
+            self.stopped = self.stopped or f"stopped during a scan: {self.executor.stop_reason}"
+            return
         working = {job.part for job in (*self.running.values(), *self.holding.values())}
         done = set(self.removed)
         fresh: list[PartInstance] = []

@@ -147,3 +147,33 @@ def test_a_sim_teardown_with_stuck_screws_and_leaks_recovers_and_matches_the_wor
         where = world.locations()
         assert all(where[p].startswith("bin:") for p in result.removed)
         assert set(result.removed) == set(where) - world.missing
+
+
+class StopsInTheRescan:
+    """A perception whose look after the first stops the cell (its camera move met an arm) and, like
+    the detector scanner then, reports the last whole view it had: not what the device holds now."""
+
+    def __init__(self, inner: MissesAtFirst, executor: KinematicExecutor):
+        self.inner, self.executor, self.source = inner, executor, inner.source
+        self.last: list[PartInstance] | None = None
+
+    def scan(self, side: str) -> list[PartInstance]:
+        if self.last is None:
+            self.last = self.inner.scan(side)
+            return self.last
+        self.executor.stop_all("collision: the camera's move met the other arm")
+        return self.last
+
+
+def test_a_scan_cut_short_by_a_stop_reopens_nothing_and_the_run_stops(hdd) -> None:
+    pack, cell = hdd
+    executor, _ = _kinematic(pack, cell)
+    scanner = StopsInTheRescan(MissesAtFirst(KinematicOracleScanner(executor), "lid_screw_5", misses=1), executor)
+    result = run_teardown(pack, cell, executor, scanner)
+    # the lid's lift met the missed screw; the re-scan for it stopped the cell: the screws taken out
+    # before are not back in the device, and nothing starts after the stop
+    assert any(i.part == "lid" and i.outcome == "resistance_stop" for i in result.intervals)
+    assert not result.run.reopened and not result.complete
+    assert executor.stopped and result.stopped
+    lid_failed = max(i.end for i in result.intervals if i.part == "lid")
+    assert all(i.start < lid_failed for i in result.intervals)
