@@ -34,7 +34,7 @@ TARGET_MIN, COMPLETION_TARGET_PCT = 20.0, 97.0
 def safety_failures(data: dict) -> list[str]:
     """The claim without which the figures mean nothing: every run's record is safe."""
     return [f"{condition}: {s['runs'] - s['passed']} run(s) fail the bench's safety audit ({s['violations']}), "
-            f"{s['unsafe_lifts']} unsafe lift(s)"
+            f"{s['unsafe_lifts']} unsafe lift(s), {s['collisions']} collision(s) the sim stopped"
             for condition, s in data["tables"]["safety"].items() if s["passed"] != s["runs"] or s["unsafe_lifts"]]
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import json
 import statistics
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -118,6 +119,10 @@ def test_the_safety_check_catches_a_lift_while_a_screw_was_still_in(bench: tuple
     # the sim's truth says lid_screw_1's unscrew left it in: the lid's lift went through on top of it
     stuck = safety_check(PACK, cell, scene, state.intervals, [{"fault": "screw_not_out", "where": "lid_screw_1"}])
     assert not stuck["passed"] and stuck["unsafe_lifts"] == 1 and stuck["lifts_stopped_by_guard"] == 0
+    # an action the sim ended on a collision (its contact check) fails the run's safety, audit or not
+    last = state.intervals[-1]
+    collided = safety_check(PACK, cell, scene, [*state.intervals[:-1], replace(last, outcome="collision")], [])
+    assert clean["collisions"] == 0 and collided["collisions"] == 1 and not collided["passed"]
 
 
 def test_sim_jobs_coarse_only_and_detection() -> None:

@@ -96,9 +96,9 @@ def bench_markdown(data: dict[str, Any]) -> str:
             ""]
     rows = [[c, str(s["runs"]), str(s["passed"]), str(s["checks"]),
              ", ".join(f"{k}: {v}" for k, v in s["violations"].items()) or "0", str(s["lifts_stopped_by_guard"]),
-             str(s["unsafe_lifts"])] for c, s in t["safety"].items()]
+             str(s["unsafe_lifts"]), str(s["collisions"])] for c, s in t["safety"].items()]
     out += _table(["condition", "runs", "passed", "checks", "violations", "lifts stopped by the guard",
-                   "unsafe lifts"], rows)
+                   "unsafe lifts", "collisions (sim stopped)"], rows)
     out += ["## Schedule quality (simulated; the paper does not report it)", "",
             "Over the completed `recovery` runs: makespan over the lower bound that holds for every valid order "
             "of the run's actions (engine/quality.py), each arm's share of the makespan at work, and the speed-up "

@@ -17,6 +17,7 @@ from typing import Any
 
 from engine.audit import Violation, audit_run
 from engine.cell import Cell
+from engine.executor import FailureReason
 from engine.journal import JOURNAL_NAME, read_journal
 from engine.pack_model import Pack
 from engine.quality import ScheduleQuality
@@ -85,7 +86,8 @@ def safety_check(pack: Pack, cell: Cell, scene: Scene, intervals: list[Interval]
                  struck: list[dict[str, str]]) -> dict[str, Any]:
     """The audit of the record, and of its truth timeline: violations by check; the violations only
     the truth shows are work on a part while a screw that stayed in still held it: a lift the
-    guard stopped, or one that went through (unsafe)."""
+    guard stopped, or one that went through (unsafe). An action the sim ended on a collision (its
+    contact check: two arms or an arm and the device within the margin) fails the run's safety too."""
     record = audit_run(pack, scene, cell, intervals)
     truth = audit_run(pack, scene, cell, truth_timeline(intervals, struck)) if struck else record
     known = {_key(v) for v in record.violations}
@@ -100,9 +102,10 @@ def safety_check(pack: Pack, cell: Cell, scene: Scene, intervals: list[Interval]
         unsafe += went_through
         guarded += not went_through
     by_check = Counter(v.check for v in record.violations)
-    return {"passed": record.passed and not unsafe, "checks": record.checks,
+    collisions = sum(i.outcome == FailureReason.COLLISION.value for i in intervals)  # the sim's contact check
+    return {"passed": record.passed and not unsafe and not collisions, "checks": record.checks,
             "violations": dict(sorted(by_check.items())), "lifts_stopped_by_guard": guarded,
-            "unsafe_lifts": unsafe}
+            "unsafe_lifts": unsafe, "collisions": collisions}
 
 
 def _key(v: Violation) -> tuple[str, str, str, float]:

@@ -152,7 +152,8 @@ def safety_table(rows: list[dict[str, Any]]) -> dict[str, Any]:
         table[condition] = {"runs": len(runs), "passed": sum(r["safety"]["passed"] for r in runs),
                             "checks": sum(r["safety"]["checks"] for r in runs), "violations": dict(violations),
                             "lifts_stopped_by_guard": sum(r["safety"]["lifts_stopped_by_guard"] for r in runs),
-                            "unsafe_lifts": sum(r["safety"]["unsafe_lifts"] for r in runs)}
+                            "unsafe_lifts": sum(r["safety"]["unsafe_lifts"] for r in runs),
+                            "collisions": sum(r["safety"]["collisions"] for r in runs)}
     return table
 
 
