@@ -20,6 +20,7 @@ from sim.poses import frame_looking
 
 DEPTH_NOISE_PER_M2 = 0.0042  # m of depth noise (1 sigma) per m² of distance: 0.08 px subpixel, 50 mm baseline
 DEPTH_RANGE = (0.11, 3.0)     # m: no depth closer than min-Z or beyond the useful range
+MAX_DEFOCUS_RADIUS = 12       # px: the widest box blur of the micro-camera out of focus
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,42 +105,87 @@ def camera_pose(spec: CameraSpec, tool_position: np.ndarray, tool_rotation: np.n
 BENCH_RGB = np.array([140, 128, 108], dtype=np.float32)
 
 
+@dataclass(frozen=True, slots=True)
+class Window:
+    """A rectangle of a camera's full frame, in pixels: columns ``left`` to ``left + width``, rows
+    ``top`` to ``top + height``."""
+
+    left: int
+    top: int
+    width: int
+    height: int
+
+    @classmethod
+    def full(cls, spec: CameraSpec) -> Window:
+        return cls(0, 0, spec.width, spec.height)
+
+    @classmethod
+    def centred(cls, spec: CameraSpec, side: int) -> Window:
+        """The ``side`` × ``side`` square at the centre of the frame (all of it where it is smaller)."""
+        width, height = min(side, spec.width), min(side, spec.height)
+        return cls((spec.width - width) // 2, (spec.height - height) // 2, width, height)
+
+
 def render(client: int, spec: CameraSpec, pose: np.ndarray, time: float, rng: np.random.Generator, *,
-           dropout_of: Mapping[int, float], bench_z: float, light: float = 1.0, glare: bool = False) -> Frame:
+           dropout_of: Mapping[int, float], bench_z: float, light: float = 1.0, glare: bool = False,
+           window: Window | None = None) -> Frame:
     """Render ``spec`` at ``pose``; ``dropout_of`` maps body ids to depth drop-out probabilities,
     ``light`` scales the scene light (the micro-camera's ring light), ``glare`` adds a specular flare.
+    ``window`` renders only that part of the frame (the pixels are those of the full frame, K is
+    shifted to the window; the CPU renderer's cost falls with the pixels it fills).
 
     The bench (the plane z = ``bench_z``) is not a body: where no body is hit, the pixel shows the
     bench, coloured flat and with its depth from the plane (a full-frame body would cost the CPU
     renderer more than everything else in view)."""
+    window = window or Window.full(spec)
     eye, rotation = pose[:3, 3], pose[:3, :3]
     target = eye + rotation[:, 2]
     up = -rotation[:, 1]
     view = pb.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist(), physicsClientId=client)
-    projection = pb.computeProjectionMatrixFOV(spec.vfov_deg, spec.width / spec.height, spec.near, spec.far,
-                                               physicsClientId=client)
     light_direction = (-rotation[:, 2] + np.array([0.2, 0.1, 0.6])).tolist()
+    h, w = window.height, window.width
     _, _, rgba, buffer, seg = pb.getCameraImage(
-        spec.width, spec.height, view, projection, renderer=pb.ER_TINY_RENDERER, shadow=0,
+        w, h, view, _projection(spec, window), renderer=pb.ER_TINY_RENDERER, shadow=0,
         lightDirection=light_direction, lightAmbientCoeff=0.4 * light, lightDiffuseCoeff=0.45 * light,
         lightSpecularCoeff=0.1 * light, physicsClientId=client)
-    rgb = np.asarray(rgba, dtype=np.uint8).reshape(spec.height, spec.width, 4)[:, :, :3].copy()
-    seg = np.asarray(seg, dtype=np.int32).reshape(spec.height, spec.width)
+    rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
+    seg = np.asarray(seg, dtype=np.int32).reshape(h, w)
     body = np.where(seg >= 0, seg, -1)
-    buffer = np.asarray(buffer, dtype=np.float32).reshape(spec.height, spec.width)
+    buffer = np.asarray(buffer, dtype=np.float32).reshape(h, w)
     z = metric_depth(spec, buffer)
+    intrinsics = spec.intrinsics
+    intrinsics[0, 2] -= window.left
+    intrinsics[1, 2] -= window.top
     background = body < 0
     if background.any():
         rgb[background] = np.clip(BENCH_RGB * min(1.0, 0.85 * light), 0, 255).astype(np.uint8)
-        z[background] = _plane_depth(spec, pose, bench_z)[background]
+        z[background] = _plane_depth(intrinsics, z.shape, pose, bench_z)[background]
     depth = None
     if spec.depth:
         depth = _sensor_depth(z, body, rng, dropout_of, glare)
     if glare:
-        _flare(rgb, spec, rng, centred=not spec.depth)
+        _flare(rgb, spec, window, rng, centred=not spec.depth)
     if spec.focus is not None:
         rgb = _defocus(rgb, spec.focus, z)
-    return Frame(spec.name, time, rgb, depth, spec.intrinsics, pose, body)
+    return Frame(spec.name, time, rgb, depth, intrinsics, pose, body)
+
+
+def _projection(spec: CameraSpec, window: Window) -> list[float]:
+    """The OpenGL projection (column-major) of the window's part of the camera's frustum: the full
+    frame's symmetric frustum, cut to the window's columns and rows (row 0 at the top)."""
+    near, far = spec.near, spec.far
+    half_height = near * math.tan(math.radians(spec.vfov_deg) / 2)
+    half_width = half_height * spec.width / spec.height
+    left = half_width * (2 * window.left / spec.width - 1)
+    right = half_width * (2 * (window.left + window.width) / spec.width - 1)
+    top = half_height * (1 - 2 * window.top / spec.height)
+    bottom = half_height * (1 - 2 * (window.top + window.height) / spec.height)
+    matrix = np.zeros((4, 4))
+    matrix[0, 0], matrix[0, 2] = 2 * near / (right - left), (right + left) / (right - left)
+    matrix[1, 1], matrix[1, 2] = 2 * near / (top - bottom), (top + bottom) / (top - bottom)
+    matrix[2, 2], matrix[2, 3] = -(far + near) / (far - near), -2 * far * near / (far - near)
+    matrix[3, 2] = -1.0
+    return matrix.T.reshape(-1).tolist()
 
 
 def metric_depth(spec: CameraSpec, buffer: np.ndarray) -> np.ndarray:
@@ -148,10 +194,10 @@ def metric_depth(spec: CameraSpec, buffer: np.ndarray) -> np.ndarray:
     return (far * near / (far - (far - near) * buffer)).astype(np.float32)
 
 
-def _plane_depth(spec: CameraSpec, pose: np.ndarray, plane_z: float) -> np.ndarray:
-    """z-depth of the horizontal plane z = ``plane_z`` for every pixel (inf where it is not ahead)."""
-    v, u = np.mgrid[0:spec.height, 0:spec.width]
-    k = spec.intrinsics
+def _plane_depth(k: np.ndarray, shape: tuple[int, ...], pose: np.ndarray, plane_z: float) -> np.ndarray:
+    """z-depth of the horizontal plane z = ``plane_z`` for every pixel of an image of ``shape`` seen
+    through ``k`` (inf where it is not ahead)."""
+    v, u = np.mgrid[0:shape[0], 0:shape[1]]
     rays = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones(u.shape)], axis=-1)
     down = rays @ pose[:3, :3].T[:, 2]  # world z of each ray (camera z = 1)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -172,25 +218,27 @@ def _sensor_depth(z: np.ndarray, body: np.ndarray, rng: np.random.Generator,
     return z
 
 
-def _flare(rgb: np.ndarray, spec: CameraSpec, rng: np.random.Generator, centred: bool) -> None:
-    """A saturated specular highlight: at the image centre for the on-axis ring light, anywhere else."""
-    h, w = rgb.shape[:2]
+def _flare(rgb: np.ndarray, spec: CameraSpec, window: Window, rng: np.random.Generator, centred: bool) -> None:
+    """A saturated specular highlight, placed on the full frame (of which ``rgb`` is the window): at
+    the centre for the on-axis ring light, anywhere else."""
+    h, w = spec.height, spec.width
     if centred:
         cy, cx = h / 2 + rng.normal(0, h * 0.03), w / 2 + rng.normal(0, w * 0.03)
     else:
         cy, cx = rng.uniform(0.2, 0.8) * h, rng.uniform(0.2, 0.8) * w
     radius = 0.12 * min(h, w)
-    yy, xx = np.ogrid[:h, :w]
+    yy, xx = np.ogrid[window.top:window.top + window.height, window.left:window.left + window.width]
     rgb[(yy - cy) ** 2 + (xx - cx) ** 2 <= radius * radius] = 255
 
 
 def _defocus(rgb: np.ndarray, focus: tuple[float, float], z: np.ndarray) -> np.ndarray:
-    """Box blur growing with how far the centre of view lies outside the focus range (near, far)."""
+    """Box blur growing with how far the centre of view lies outside the focus range (near, far); the
+    centre is the rendered image's (a window's own: the windows the world renders are centred)."""
     near, far = focus
     h, w = z.shape
     centre = float(np.median(z[h // 2 - 8:h // 2 + 8, w // 2 - 8:w // 2 + 8]))
     miss = max(near - centre, centre - far, 0.0)
-    radius = int(min(12, round(miss / 0.01 * 3)))
+    radius = int(min(MAX_DEFOCUS_RADIUS, round(miss / 0.01 * 3)))
     if radius <= 0:
         return rgb
     return _box_blur(rgb, radius)

@@ -38,7 +38,7 @@ from sim.build import (
     part_shapes,
 )
 from sim.bullet import pb
-from sim.cameras import CameraSpec, Frame, camera_pose, camera_specs, render
+from sim.cameras import MAX_DEFOCUS_RADIUS, CameraSpec, Frame, Window, camera_pose, camera_specs, render
 from sim.collisions import ArmBodies, Box, CollisionMonitor
 from sim.events import Contact, SimEvent
 from sim.faults import FaultDice, SimFaults
@@ -56,6 +56,7 @@ UNREACHABLE = 1e-3  # m of IK error beyond which a target counts as out of reach
 HOME_TEMPLATE = "home"  # the world's own action that clears an arm out of the way
 SCREW_SEARCH = 0.005  # m: for a perceived screw, the threaded screw this near the bit's axis is the one it meets
 PART_SEARCH = 0.06    # m: for a perceived part, the part of its label this near the action's target is the one
+RECESS_CHECK_SIDE = 120  # px: the centre square of a micro-camera frame whose light shows the recess
 LIFT_OFF = 0.01  # m a tool left in contact by a failed action rises straight up before the action ends
 
 
@@ -575,8 +576,11 @@ class SimWorld:
         dwell = float(step.params.get("dwell", 0.0))
         dim = self.dice.roll("dim_light", run.action.id)
         screw = self._screw_body(arm, run)
+        # without a recess locator the frame is read only for its light at the centre: render just that
+        window = None if self.recess_locator is not None or camera not in self.cameras \
+            else Window.centred(self.cameras[camera], RECESS_CHECK_SIDE + 2 * MAX_DEFOCUS_RADIUS)
         for _ in range(int(step.params.get("max_iterations", 3))):
-            frame = self._take(camera, light=0.1 if dim else 1.0) if camera in self.cameras else None
+            frame = self._take(camera, light=0.1 if dim else 1.0, window=window) if camera in self.cameras else None
             yield from self._wait(run, dwell + self.settings.align_iteration_s)
             if screw is None or (frame is not None and not self._recess_visible(frame)):
                 continue
@@ -602,8 +606,10 @@ class SimWorld:
         return None if found is None else np.asarray(found, dtype=float)[:2]
 
     def _recess_visible(self, frame: Frame) -> bool:
+        """Light enough and not flared at the centre of the frame for the recess to show."""
         h, w = frame.rgb.shape[:2]
-        centre = frame.rgb[h // 2 - 60:h // 2 + 60, w // 2 - 60:w // 2 + 60].astype(np.float32).mean(axis=2)
+        half = RECESS_CHECK_SIDE // 2
+        centre = frame.rgb[h // 2 - half:h // 2 + half, w // 2 - half:w // 2 + half].astype(np.float32).mean(axis=2)
         return float(centre.mean()) >= self.settings.min_light and float((centre >= 250).mean()) < 0.3
 
     def _lateral_error(self, arm: str, screw: int) -> np.ndarray:
@@ -901,14 +907,15 @@ class SimWorld:
         return None
 
     # --- cameras ----------------------------------------------------------------------------------
-    def _take(self, camera: str, light: float = 1.0) -> Frame | None:
+    def _take(self, camera: str, light: float = 1.0, window: Window | None = None) -> Frame | None:
         """A frame the run itself takes (fine alignment, scans); rendered unless the settings say not."""
         if not self.settings.render_frames:
             return None
-        return self.render(camera, light=light)
+        return self.render(camera, light=light, window=window)
 
-    def render(self, camera: str, *, light: float = 1.0) -> Frame:
-        """The camera's frame now: RGB (and depth for an RGB-D camera), K and camera-to-world."""
+    def render(self, camera: str, *, light: float = 1.0, window: Window | None = None) -> Frame:
+        """The camera's frame now: RGB (and depth for an RGB-D camera), K and camera-to-world; only
+        ``window``'s part of it when given."""
         client = self._require_setup()
         if camera not in self.cameras:
             raise UsageError(f"no camera '{camera}' on an arm of cell '{self.cell.name}' "
@@ -920,7 +927,7 @@ class SimWorld:
         glare = self.dice.roll("reflections", f"{camera}@{self.time:.2f}")
         started = wallclock.perf_counter()
         frame = render(client, spec, pose, self.time, self.rng, dropout_of=self.dropout, light=light,
-                       glare=glare, bench_z=self.cell.holder[2] - BENCH_DROP)
+                       glare=glare, bench_z=self.cell.holder[2] - BENCH_DROP, window=window)
         self.timers.render += wallclock.perf_counter() - started
         self.timers.frames += 1
         self.timers.by_camera[camera] = self.timers.by_camera.get(camera, 0) + 1

@@ -1,6 +1,7 @@
 """Camera frames: sizes, intrinsics, poses that project the world where it is seen, metric depth."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
+from sim.cameras import MAX_DEFOCUS_RADIUS, Window
 from sim.faults import SimFaults
 from sim.model import DeviceModel, load_device_model
 from sim.world import SimWorld
@@ -92,3 +94,33 @@ def test_reflections_fault_flares_the_frame(cell, model) -> None:
         world.move_tool("tooling", (0.0, -0.20, 0.30))
         frame = world.render("rgbd_camera")
     assert (frame.rgb == 255).all(axis=2).mean() > 0.02
+
+
+@pytest.mark.parametrize("faults,blurred", [([], False), (["reflections=1"], True)])
+def test_a_window_renders_the_full_frames_pixels(cell, model, faults, blurred) -> None:
+    """A centred window is the full frame's crop, pixel for pixel (flared or not), seen through the
+    same camera with K shifted to the window; blurred out of focus, so is its centre, inside the
+    widest blur's margin."""
+    with SimWorld(cell, model, seed=2, faults=SimFaults.parse(faults)) as world:
+        if blurred:  # a focus range the bit's distance misses: the widest blur
+            spec = world.cameras["micro_camera"]
+            world.cameras["micro_camera"] = dataclasses.replace(spec, focus=(1.0, 2.0))
+        screw = world.part_position("lid_screw_1")
+        world.move_tool("tooling", (screw[0] + 0.001, screw[1], screw[2] + 0.02))
+        state = world.rng.bit_generator.state
+        full = world.render("micro_camera")
+        world.rng.bit_generator.state = state  # the same draws for the flare
+        window = Window.centred(world.cameras["micro_camera"], 144)
+        part = world.render("micro_camera", window=window)
+    rows, cols = slice(window.top, window.top + 144), slice(window.left, window.left + 144)
+    assert (window.left, window.top) == (248, 168) and part.rgb.shape == (144, 144, 3)
+    margin = MAX_DEFOCUS_RADIUS if blurred else 0
+    inner = (slice(margin, 144 - margin), slice(margin, 144 - margin))
+    difference = np.abs(part.rgb[inner].astype(int) - full.rgb[rows, cols][inner])
+    assert difference.max() <= (1 if blurred else 0)  # the blur's float sums round a level apart at most
+    assert np.array_equal(part.segmentation, full.segmentation[rows, cols])
+    if faults:
+        assert (part.rgb == 255).all(axis=2).any()  # the flare shows in the window too
+    u, v, _ = _project(full, screw)
+    u_window, v_window, _ = _project(part, screw)
+    assert (u_window, v_window) == (u - window.left, v - window.top)
