@@ -140,16 +140,17 @@ class RunRecord:
 
 
 def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, state: JournalState | None = None,
-                  *extra: RunListener, drawings: bool = True) -> RunRecord:
+                  *extra: RunListener, drawings: bool = True, durable: bool = True) -> RunRecord:
     """Run the teardown ``config`` names (or resume the one ``state`` records) with its journal in
     ``folder``; write the folder's report, timeline, Gantt chart, graphs and log at the end.
+    ``durable=False`` leaves the journal's lines to the OS to sync (a scratch folder: see Journal).
     A KeyboardInterrupt stops the run with the record kept (journal ``end``: interrupted, the log)."""
     the_pack, the_cell = load_pack(config["pack"]), load_cell(config["cell"])
     misfits = check_pack_against_cell(the_pack, the_cell)
     if misfits:
         raise EgrapError(f"pack '{the_pack.name}' does not fit cell '{the_cell.name}':\n  "
                          + "\n  ".join(m for _, m in misfits))
-    journal = Journal(folder / JOURNAL_NAME, progress.offset).open()
+    journal = Journal(folder / JOURNAL_NAME, progress.offset, durable).open()
     backend, scanner = build_executor(config, the_pack, the_cell, state)
     starts = LayerStarts(the_pack, list(state.seen.values()) if state else (), state.removed if state else ())
     earlier = _earlier_log(folder, state)

@@ -48,11 +48,13 @@ def part_from_record(data: dict[str, Any]) -> PartInstance:
 
 
 class Journal(RunListener):
-    """Appends a run's events to ``path``; every line reaches the disk before the call returns.
-    Times are the executor's clock plus ``offset`` (a resumed run goes on from where it stopped)."""
+    """Appends a run's events to ``path``; every line reaches the disk before the call returns
+    (``durable=False``: every line is flushed to the OS, not synced: for a scratch folder that no
+    crash needs to outlive). Times are the executor's clock plus ``offset`` (a resumed run goes on
+    from where it stopped)."""
 
-    def __init__(self, path: Path, offset: float = 0.0):
-        self.path, self.offset = Path(path), offset
+    def __init__(self, path: Path, offset: float = 0.0, durable: bool = True):
+        self.path, self.offset, self.durable = Path(path), offset, durable
         self._file: IO[str] | None = None
 
     def open(self) -> Journal:
@@ -69,7 +71,8 @@ class Journal(RunListener):
             raise EgrapError(f"journal {self.path} is not open")
         self._file.write(json.dumps({"kind": kind, **fields}, sort_keys=True) + "\n")
         self._file.flush()
-        os.fsync(self._file.fileno())
+        if self.durable:
+            os.fsync(self._file.fileno())
 
     def _t(self, at: float) -> float:
         return round(at + self.offset, 6)

@@ -35,14 +35,17 @@ def meet(a: Box, b: Box, grow: float) -> bool:
 
 
 def union(boxes: Sequence[Box]) -> Box:
-    return ((min(b[0][0] for b in boxes), min(b[0][1] for b in boxes), min(b[0][2] for b in boxes)),
-            (max(b[1][0] for b in boxes), max(b[1][1] for b in boxes), max(b[1][2] for b in boxes)))
+    lows, highs = zip(*boxes, strict=True)
+    low_x, low_y, low_z = zip(*lows, strict=True)
+    high_x, high_y, high_z = zip(*highs, strict=True)
+    return (min(low_x), min(low_y), min(low_z)), (max(high_x), max(high_y), max(high_z))
 
 
 class CollisionMonitor:
     def __init__(self, client: int, margin: float, names: Mapping[int, str]):
         self.client, self.margin, self.names = client, margin, names
         self.queries = 0
+        self._whole: tuple[Mapping[int, Box], Box] | None = None  # the last device's boxes and their union
 
     def box(self, body: int, link: int = -1) -> Box:
         return pb.getAABB(body, link, physicsClientId=self.client)
@@ -57,7 +60,9 @@ class CollisionMonitor:
 
     def check(self, arms: Sequence[ArmBodies], device: Mapping[int, Box], time: float) -> Contact | None:
         """The first contact found this tick, or None. ``device``: body -> its box, holder included."""
-        parts = {a.name: self._pieces(a) for a in arms}
+        links = {a.name: [self.box(a.arm, link) for link in a.links] for a in arms}  # each box once a tick
+        tools = {a.name: self.box(a.tool) for a in arms}
+        parts = {a.name: self._pieces(a, links[a.name], tools[a.name]) for a in arms}
         for i, a in enumerate(arms):
             for b in arms[i + 1:]:
                 found = self._arm_pair(parts[a.name], parts[b.name], time)
@@ -65,10 +70,9 @@ class CollisionMonitor:
                     return found
         if not device:
             return None
-        whole = union(list(device.values()))
+        whole = self._union_of(device)
         for arm in arms:
-            for link in arm.links:
-                box = self.box(arm.arm, link)
+            for link, box in zip(arm.links, links[arm.name], strict=True):
                 if not meet(box, whole, self.margin):
                     continue
                 for body, body_box in device.items():
@@ -79,7 +83,7 @@ class CollisionMonitor:
                                            d, self.margin)
             if arm.tool_at_work:
                 continue
-            tool_box = self.box(arm.tool)
+            tool_box = tools[arm.name]
             if not meet(tool_box, whole, 0.0):
                 continue
             for body, body_box in device.items():
@@ -89,9 +93,15 @@ class CollisionMonitor:
                         return Contact(time, f"{arm.name} tool", self.names.get(body, str(body)), d, 0.0)
         return None
 
-    def _pieces(self, arm: ArmBodies) -> list[tuple[int, str, Box]]:
-        arm_box = union([self.box(arm.arm, link) for link in arm.links])
-        pieces = [(arm.arm, f"{arm.name} arm", arm_box), (arm.tool, f"{arm.name} tool", self.box(arm.tool))]
+    def _union_of(self, device: Mapping[int, Box]) -> Box:
+        """The box around the device's boxes; the world hands the same mapping until the device changes."""
+        if self._whole is None or self._whole[0] is not device:
+            self._whole = device, union(list(device.values()))
+        return self._whole[1]
+
+    def _pieces(self, arm: ArmBodies, links: Sequence[Box], tool: Box) -> list[tuple[int, str, Box]]:
+        """What of an arm another arm must keep clear of: its links as one box, its tool, what it carries."""
+        pieces = [(arm.arm, f"{arm.name} arm", union(links)), (arm.tool, f"{arm.name} tool", tool)]
         pieces += [(c, f"{self.names.get(c, c)} held by {arm.name}", self.box(c)) for c in arm.carried]
         return pieces
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from egrap.cli import main
-from engine.journal import JOURNAL_NAME, JournalError, read_journal
+from engine.journal import JOURNAL_NAME, Journal, JournalError, read_journal
 
 ROOT = Path(__file__).resolve().parents[1]
 KILLER = ROOT / "tests" / "data" / "kill_teardown.py"
@@ -94,3 +94,16 @@ def test_the_journal_forgives_a_torn_last_line_and_nothing_else(tmp_path: Path) 
     path.write_text(json.dumps({"kind": "removed", "part": "a"}) + "\n")
     with pytest.raises(JournalError, match=r":1:1: kind: a journal starts with a 'run' record"):
         read_journal(path)
+
+
+@pytest.mark.parametrize("durable", [True, False])
+def test_a_journal_syncs_every_line_unless_it_is_a_scratch_one(tmp_path: Path, monkeypatch, durable: bool) -> None:
+    synced: list[int] = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real_fsync(fd)))
+    journal = Journal(tmp_path / JOURNAL_NAME, durable=durable).open()
+    journal.write("run", version=1, config={"device": "x"}, side="top")
+    journal.removed("a", 1.0)
+    journal.close()
+    assert len(synced) == (2 if durable else 0)
+    assert read_journal(tmp_path / JOURNAL_NAME).removed == ["a"]  # flushed whole either way
