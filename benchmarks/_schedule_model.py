@@ -1,9 +1,10 @@
-"""An exact CP-SAT model of a dual-arm run, with travel, read off the run's own data.
+"""An exact CP-SAT model of a dual-arm run, with travel and idle arms, read off the run's own data.
 
 Not a benchmark itself: ``bench_schedule_optimality.py`` and ``tests/test_lower_bound.py`` share it.
 Importable as ``_schedule_model`` (from a benchmark) and as ``benchmarks._schedule_model`` (tests).
 
-What it keeps of the scheduler's rules (``docs/benchmarks.md`` lists where it is looser):
+What it keeps of the cell's rules (``docs/benchmarks.md`` says the same, and where it differs from
+the scheduler):
 
 * every action on the arm that ran it; each action's time is its *arrival* (the move from where
   the arm was, ``engine.travel``: the kinematic executor's own motion model) plus the rest, which
@@ -11,24 +12,32 @@ What it keeps of the scheduler's rules (``docs/benchmarks.md`` lists where it is
 * a *unit* is what an arm does without a choice in between: a job (a part's next actions on one
   arm, back to back: unscrew, then drop the screw held on the bit) or the holding arm's take /
   hold / let-go round a held operation, or the flip. Per arm, the units form one sequence (a
-  CP-SAT circuit from the arm's home); a unit's arrival is the travel from the end of the unit
-  before it (from home for the first);
+  CP-SAT circuit from the arm's home); between two units the arm either stands where the unit
+  before left it, or *retreats* (an optional move home, on the same motion model, the scheduler's
+  ``retreat``) and stands at home; a unit's arrival is the travel from where the arm stands;
 * a part's actions run in order; part edges (``RunResult.edges``): the target's first activity
   (for a held action, the take) starts after the source's last action ends;
 * hold-operate: the take ends before the operation starts, the holder lets go when it ends;
-* workspaces: two actions of different arms whose own boxes (``engine.workspace``; the fixed move
-  inside a job included) overlap do not overlap in time, except a held part's actions and its hold;
-* the flip: after everything of the first side, before everything of the second.
+* workspaces, the boxes of ``engine.workspace`` (the tool's radius and length, the cell's margin):
+  two things on different arms whose boxes overlap do not overlap in time. Each action sweeps its
+  own box and the move onto it (``action_space``; for a unit's first action, the move from where
+  its arm stood, so it depends on the order), a retreat its move home, and an idle arm the box of
+  its tool where it stands, from the end of its unit until it leaves (to the end of the run after
+  its last). As in ``engine.audit``: a held part's actions and its hold are not kept apart, nor is
+  an arm standing next to a unit of its own on a held part from that part's work;
+* the flip: after everything of the first side, before everything of the second; an arm standing
+  in its way must leave first, as the scheduler's does.
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from graphlib import TopologicalSorter
 from typing import Any
 
-from engine.actions import Action
+from engine.actions import Action, ActionFactory
 from engine.cell import Cell
 from engine.geometry import Vec3
 from engine.pack_model import Pack
@@ -36,11 +45,12 @@ from engine.roles import Role
 from engine.scene import Scene
 from engine.scheduler import RunResult
 from engine.timeline import Interval
-from engine.travel import arrival_time, end_pose
-from engine.workspace import Box, action_boxes, action_space, any_overlap
+from engine.travel import arrival_time, end_pose, first_move
+from engine.workspace import Box, action_boxes, action_space, any_overlap, standing_box, transit_boxes
 
 SCALE = 1000  # CP-SAT time unit: 1 ms
 TOLERANCE = 1e-6  # s, when checking the scheduler's own schedule against the model
+SAME_PLACE = 1e-6  # m: two poses this close are one place an arm can stand
 
 
 @dataclass
@@ -55,6 +65,7 @@ class Piece:
     duration: float   # as run (simulated)
     start: float      # as run
     boxes: tuple[Box, ...]
+    interval: Interval  # as run
     own: float = 0.0  # the duration less the arrival, for the first action of a unit
 
 
@@ -73,6 +84,23 @@ class Unit:
     def start(self) -> float:
         return self.pieces[0].start
 
+    @property
+    def part(self) -> str | None:
+        return self.pieces[0].part
+
+    @property
+    def holds(self) -> bool:
+        return self.held_operation is not None
+
+
+@dataclass(frozen=True)
+class Retreat:
+    """The scheduler's move home after a unit, as run."""
+
+    after: str     # the unit it follows
+    start: float
+    duration: float
+
 
 @dataclass
 class Problem:
@@ -81,17 +109,50 @@ class Problem:
     units: dict[str, Unit]
     pieces: dict[str, Piece]
     after: list[tuple[str, str]]        # (a, b): piece b starts after piece a ends
-    conflicts: list[tuple[str, str]]    # pieces that must not overlap in time
+    conflicts: list[tuple[str, str]]    # pieces whose fixed boxes overlap: they must not overlap in time
     actions: int                        # part actions (flips and holds not counted)
     flips: int
     scheduler_makespan: float
     unit_of: dict[str, str] = field(default_factory=dict)  # piece -> its unit
+    retreats: dict[str, Retreat] = field(default_factory=dict)  # the scheduler's, by the unit they follow
+    reach: dict[str, set[str]] = field(default_factory=dict)    # piece -> pieces that start after it ends
 
     def travel(self, unit: Unit, start: Vec3) -> float:
         """The arrival of ``unit`` when its arm comes from ``start``."""
         if unit.first is None:
             return 0.0
         return arrival_time(self.cell, self.cell.arms[unit.arm], unit.first, start)
+
+    def home(self, arm: str) -> Vec3:
+        return self.cell.arms[arm].home
+
+    def may_retreat(self, unit: Unit) -> bool:
+        """An arm that is not home after ``unit`` may go home."""
+        return not _same_place(unit.end, self.home(unit.arm))
+
+    def retreat_time(self, unit: Unit) -> float:
+        """The move home from where ``unit`` leaves its arm (the scheduler's retreat)."""
+        arm = self.cell.arms[unit.arm]
+        return arrival_time(self.cell, arm, ActionFactory.retreat(arm, 0), unit.end)
+
+    def retreat_boxes(self, unit: Unit) -> tuple[Box, ...]:
+        arm = self.cell.arms[unit.arm]
+        return action_space(ActionFactory.retreat(arm, 0), unit.end, arm.tool, self.cell.margin)
+
+    def transit(self, unit: Unit, start: Vec3) -> tuple[Box, ...]:
+        """What the move onto ``unit``'s first action sweeps when its arm comes from ``start``."""
+        step = first_move(unit.first) if unit.first is not None else None
+        if step is None or step.pose is None:
+            return ()
+        tool = self.cell.arms[unit.arm].tool
+        return transit_boxes(start, step.pose, tool, self.cell.margin)
+
+    def standing(self, arm: str, pose: Vec3) -> tuple[Box, ...]:
+        return (standing_box(pose, self.cell.arms[arm].tool, self.cell.margin),)
+
+
+def _same_place(a: Vec3, b: Vec3) -> bool:
+    return max(abs(x - y) for x, y in zip(a, b, strict=True)) <= SAME_PLACE
 
 
 def _continues(previous: Interval, interval: Interval, action: Action, previous_action: Action) -> bool:
@@ -113,6 +174,7 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
     pieces: dict[str, Piece] = {}
     units: dict[str, Unit] = {}
     unit_of: dict[str, str] = {}
+    retreats: dict[str, Retreat] = {}
     last: dict[str, tuple[Interval, Action, Unit]] = {}  # arm -> its last action, and its unit
     holds_open: dict[str, Unit] = {}  # held operation -> the holder's unit
     for k in order:
@@ -121,7 +183,7 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
         name_k = f"{iv.action}@{iv.start:.6f}"
         if move is None:  # the holder's wait
             unit = holds_open[iv.held]  # type: ignore[index]
-            piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start, unit.pieces[0].boxes)
+            piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start, unit.pieces[0].boxes, iv)
             unit.pieces.append(piece)
             pieces[name_k], unit_of[name_k] = piece, unit.name
             continue
@@ -129,20 +191,26 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
         tool = cell.arms[iv.arm].tool
         arm = cell.arms[iv.arm]
         previous = last.get(iv.arm)
+        if iv.role is Role.RETREAT:  # not a unit: the model decides on its own where an arm goes home
+            if previous is None or previous[2].name in retreats:
+                raise RuntimeError(f"{iv.action}: a retreat that follows no unit of its arm: not modelled")
+            retreats[previous[2].name] = Retreat(previous[2].name, iv.start, iv.duration)
+            last[iv.arm] = (iv, action, previous[2])
+            continue
         if iv.role is Role.LET_GO:
             unit = holds_open.pop(iv.held)  # type: ignore[arg-type]
             piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start,
-                          action_space(action, start_pose, tool, cell.margin))
+                          action_space(action, start_pose, tool, cell.margin), iv)
             unit.end = end_pose(action, start_pose)
         elif previous is not None and _continues(previous[0], iv, action, previous[1]):
             unit = previous[2]
             piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start,
-                          action_space(action, start_pose, tool, cell.margin))
+                          action_space(action, start_pose, tool, cell.margin), iv)
             unit.end = end_pose(action, start_pose)
         else:
             own = iv.duration - arrival_time(cell, arm, action, start_pose)
             piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start,
-                          action_boxes((action,), tool, cell.margin), own)
+                          action_boxes((action,), tool, cell.margin), iv, own)
             unit = Unit(name_k, iv.arm, [], action, end_pose(action, start_pose))
             units[unit.name] = unit
             if iv.role is Role.TAKE_HOLD:
@@ -183,18 +251,30 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
                 after.append((piece.name, flip.name) if piece.side == first_side else (flip.name, piece.name))
 
     reach = _closure(pieces, after)
-
-    def together(a: Piece, b: Piece) -> bool:
-        """The holder and the operating arm work one part together (hold-operate): its hold's
-        pieces and that part's actions share space by design."""
-        return a.part is not None and a.part == b.part and (a.role.is_hold or b.role.is_hold)
-
     names = sorted(n for n in pieces if pieces[n].boxes)
     conflicts = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
-                 if pieces[a].arm != pieces[b].arm and b not in reach[a] and a not in reach[b]
-                 and not together(pieces[a], pieces[b]) and any_overlap(pieces[a].boxes, pieces[b].boxes)]
+                 if _may_meet(pieces[a], pieces[b], reach) and any_overlap(pieces[a].boxes, pieces[b].boxes)]
     actions = sum(1 for p in pieces.values() if p.role is Role.OPERATE)
-    return Problem(name, cell, units, pieces, after, conflicts, actions, len(flips), run.makespan, unit_of)
+    return Problem(name, cell, units, pieces, after, conflicts, actions, len(flips), run.makespan, unit_of,
+                   retreats, reach)
+
+
+def _together(a: Piece, b: Piece) -> bool:
+    """The holder and the operating arm work one part together (hold-operate): its hold's pieces
+    and that part's actions share space by design."""
+    return a.part is not None and a.part == b.part and (a.role.is_hold or b.role.is_hold)
+
+
+def _may_meet(a: Piece, b: Piece, reach: dict[str, set[str]]) -> bool:
+    """Two pieces of different arms that the precedences do not keep apart, and not worked together."""
+    return a.arm != b.arm and b.name not in reach[a.name] and a.name not in reach[b.name] and not _together(a, b)
+
+
+def _stands_by(neighbour: Unit | None, piece: Piece) -> bool:
+    """An arm standing next to ``neighbour`` (the unit before or after the stretch) is not kept out
+    of ``piece`` when the two work one held part together (as ``engine.audit`` has it)."""
+    return (neighbour is not None and piece.part is not None and neighbour.part == piece.part
+            and (piece.role.is_hold or neighbour.holds))
 
 
 def _closure(pieces: dict[str, Piece], after: Sequence[tuple[str, str]]) -> dict[str, set[str]]:
@@ -208,35 +288,176 @@ def _closure(pieces: dict[str, Piece], after: Sequence[tuple[str, str]]) -> dict
     return reach
 
 
+# -- what sweeps where: the same for the scheduler's schedule and the model ---------------------
+@dataclass(frozen=True)
+class Sweep:
+    """Something of one arm that takes space for a stretch of time: a piece's own boxes
+    (``piece``), the move onto a unit's first action from one place (``unit``, ``start``), a
+    retreat after a unit (``unit``), or an arm standing idle (the unit and its neighbours are
+    given where it is checked)."""
+
+    kind: str                  # "piece", "transit", "retreat", "standing"
+    arm: str
+    boxes: tuple[Box, ...]
+    piece: Piece | None = None
+    unit: Unit | None = None
+    start: Vec3 | None = None
+
+    @property
+    def part_piece(self) -> Piece | None:
+        """The piece whose part and role decide what it may share space with."""
+        if self.piece is not None:
+            return self.piece
+        return self.unit.pieces[0] if self.kind == "transit" and self.unit is not None else None
+
+
+def moving_sweeps(problem: Problem) -> Iterator[Sweep]:
+    """Every piece's own boxes; every unit's move from each place its arm may stand (home, or where
+    a unit of its arm ends); every retreat the model may make."""
+    for piece in problem.pieces.values():
+        if piece.boxes:
+            yield Sweep("piece", piece.arm, piece.boxes, piece=piece)
+    for arm, places in _places(problem).items():
+        for unit in (u for u in problem.units.values() if u.arm == arm):
+            for place in places:
+                boxes = problem.transit(unit, place)
+                if boxes:
+                    yield Sweep("transit", arm, boxes, unit=unit, start=place)
+            if problem.may_retreat(unit):
+                yield Sweep("retreat", arm, problem.retreat_boxes(unit), unit=unit)
+
+
+def _places(problem: Problem) -> dict[str, list[Vec3]]:
+    """Where each arm may stand between two units: home, and where each of its units ends."""
+    places: dict[str, list[Vec3]] = {arm: [problem.home(arm)] for arm in problem.cell.arms}
+    for unit in problem.units.values():
+        if not any(_same_place(unit.end, p) for p in places[unit.arm]):
+            places[unit.arm].append(unit.end)
+    return places
+
+
+def clash(problem: Problem, mover: Sweep, other: Sweep) -> bool:
+    """Whether two moving sweeps of different arms take one space (so may not overlap in time)."""
+    a, b = mover.part_piece, other.part_piece
+    if mover.arm == other.arm:
+        return False
+    if a is not None and b is not None and not _may_meet(a, b, problem.reach):
+        return False
+    return any_overlap(mover.boxes, other.boxes)
+
+
+def standing_clash(standing: Sweep, before: Unit | None, after: Unit | None, mover: Sweep) -> bool:
+    """Whether ``mover`` (of another arm) sweeps where an arm stands idle between ``before`` and
+    ``after`` (either None: the start or the end of its run, or a retreat between)."""
+    piece = mover.part_piece
+    if mover.arm == standing.arm:
+        return False
+    if piece is not None and (_stands_by(before, piece) or _stands_by(after, piece)):
+        return False
+    return any_overlap(standing.boxes, mover.boxes)
+
+
 # -- the scheduler's own schedule against the model ---------------------------------------------
 def schedule_violations(problem: Problem) -> list[str]:
     """Where the scheduler's own schedule breaks the model (empty: the model admits it)."""
     found = []
     pieces = problem.pieces
     for unit in problem.units.values():
-        for a, b in itertools.pairwise(unit.pieces):
-            if abs(b.start - (a.start + a.duration)) > TOLERANCE:
-                found.append(f"{b.name} does not follow {a.name} at once")
-    by_arm: dict[str, list[Unit]] = {}
-    for unit in problem.units.values():
-        by_arm.setdefault(unit.arm, []).append(unit)
-    for arm, mine in by_arm.items():
-        mine.sort(key=lambda u: u.start)
-        here = problem.cell.arms[arm].home
-        for unit in mine:
-            first = unit.pieces[0]
-            if abs(first.own + problem.travel(unit, here) - first.duration) > TOLERANCE:
-                found.append(f"{first.name}: its arrival from the unit before is not the one it had")
-            here = unit.end
+        for one, two in itertools.pairwise(unit.pieces):
+            if abs(two.start - (one.start + one.duration)) > TOLERANCE:
+                found.append(f"{two.name} does not follow {one.name} at once")
+    # each arm's stretches: (start, end, sweep, before, after) as run
+    spans: list[tuple[float, float, Sweep, Unit | None, Unit | None]] = []
+    moving: list[tuple[float, float, Sweep]] = []
+    for piece in pieces.values():
+        if piece.boxes:
+            moving.append((piece.start, piece.start + piece.duration, Sweep("piece", piece.arm, piece.boxes,
+                                                                            piece=piece)))
+    end_of_run = problem.scheduler_makespan
+    for arm in problem.cell.arms:
+        mine = sorted((u for u in problem.units.values() if u.arm == arm), key=lambda u: u.start)
+        here, free_since, before = problem.home(arm), 0.0, None
+        for nxt in [*mine, None]:  # the next unit, None after the last
+            until = nxt.start if nxt is not None else end_of_run
+            if until < free_since - TOLERANCE:
+                found.append(f"{nxt.name if nxt else arm} starts before its arm is free")
+            spans.append((free_since, until, Sweep("standing", arm, problem.standing(arm, here)), before, nxt))
+            if nxt is None:
+                break
+            first = nxt.pieces[0]
+            if abs(first.own + problem.travel(nxt, here) - first.duration) > TOLERANCE:
+                found.append(f"{first.name}: its arrival from where its arm stood is not the one it had")
+            transit = problem.transit(nxt, here)
+            if transit:
+                moving.append((first.start, first.start + first.duration,
+                               Sweep("transit", arm, transit, unit=nxt, start=here)))
+            last = nxt.pieces[-1]
+            here, free_since, before = nxt.end, last.start + last.duration, nxt
+            retreat = problem.retreats.get(nxt.name)
+            if retreat is not None:
+                if abs(retreat.duration - problem.retreat_time(nxt)) > TOLERANCE:
+                    found.append(f"the retreat after {nxt.name} takes {retreat.duration:.3f} s, not the "
+                                 f"model's {problem.retreat_time(nxt):.3f} s")
+                spans.append((free_since, retreat.start, Sweep("standing", arm, problem.standing(arm, here)),
+                              nxt, None))
+                moving.append((retreat.start, retreat.start + retreat.duration,
+                               Sweep("retreat", arm, problem.retreat_boxes(nxt), unit=nxt)))
+                here, free_since, before = problem.home(arm), retreat.start + retreat.duration, None
     for a, b in problem.after:
         gap = pieces[b].start - (pieces[a].start + pieces[a].duration)
         if gap < -TOLERANCE:
             found.append(f"{b} starts {gap:+.3f} s after {a} ends")
+    for unit in problem.units.values():
+        if unit.holds:
+            wait, operation = (pieces[n] for n in _hold_of(problem, unit))
+            if wait.start > operation.start + TOLERANCE or \
+                    wait.start + wait.duration < operation.start + operation.duration - TOLERANCE:
+                found.append(f"{wait.name} does not cover {operation.name}")
     for a, b in problem.conflicts:
         x, y = pieces[a], pieces[b]
-        if x.start < y.start + y.duration - TOLERANCE and y.start < x.start + x.duration - TOLERANCE:
+        if _overlap(x.start, x.start + x.duration, y.start, y.start + y.duration):
             found.append(f"{a} and {b} share workspace and overlap in time")
+    for (s1, e1, m1), (s2, e2, m2) in itertools.combinations(moving, 2):
+        if m1.kind == m2.kind == "piece":
+            continue  # the fixed conflicts, above
+        if _overlap(s1, e1, s2, e2) and clash(problem, m1, m2):
+            found.append(f"{_label(m1)} and {_label(m2)} share workspace and overlap in time")
+    for s1, e1, stand, before, after in spans:
+        for s2, e2, mover in moving:
+            if _overlap(s1, e1, s2, e2) and standing_clash(stand, before, after, mover):
+                found.append(f"{_label(mover)} sweeps where arm '{stand.arm}' stands idle ({s1:.3f}-{e1:.3f} s)")
     return found
+
+
+def _covered(problem: Problem, one: Sweep, two: Sweep, own: dict[str, Sweep]) -> bool:
+    """Whether a clash of two sweeps needs no constraint of its own: a move onto a unit's first action
+    takes the time of that action, so where the action's own boxes clash already, so does its move."""
+    def own_of(sweep: Sweep) -> Sweep:
+        if sweep.kind != "transit":
+            return sweep
+        assert sweep.unit is not None
+        return own.get(sweep.unit.pieces[0].name, sweep)
+
+    pairs = [(own_of(one), two), (one, own_of(two)), (own_of(one), own_of(two))]
+    return any((a, b) != (one, two) and clash(problem, a, b) for a, b in pairs)
+
+
+def _hold_of(problem: Problem, unit: Unit) -> tuple[str, str]:
+    """The holder's wait in ``unit`` and the operation it holds for."""
+    operation = next(p.name for p in problem.pieces.values()
+                     if p.role is Role.OPERATE and p.name.split("@")[0] == unit.held_operation)
+    return next(p.name for p in unit.pieces if p.role is Role.HOLDING), operation
+
+
+def _overlap(s1: float, e1: float, s2: float, e2: float) -> bool:
+    return s1 < e2 - TOLERANCE and s2 < e1 - TOLERANCE
+
+
+def _label(sweep: Sweep) -> str:
+    if sweep.piece is not None:
+        return sweep.piece.name
+    assert sweep.unit is not None
+    return f"the {sweep.kind} of {sweep.unit.name}"
 
 
 # -- the exact model ---------------------------------------------------------------------------
@@ -246,6 +467,7 @@ class Solution:
     best: float | None   # s: the best makespan found
     bound: float         # s: the best proven lower bound
     seconds: float       # solver wall time
+    schedule: tuple[Interval, ...] = ()  # the best schedule found, as intervals (retreats included)
 
     @property
     def optimal(self) -> bool:
@@ -256,27 +478,58 @@ def _ticks(seconds: float) -> int:
     return round(seconds * SCALE)
 
 
+def _as_run(start: float, duration: float) -> int:
+    """A length as run, in ticks between its rounded ends (so the run's own times fit the model)."""
+    return _ticks(start + duration) - _ticks(start)
+
+
+# a circuit's node: a unit; ("home after", unit): the retreat after it; None: the arm's home at the start and end
+Node = str | tuple[str, str] | None
+
+
+def _run_arcs(problem: Problem, arm: str) -> set[tuple[Node, Node]]:
+    """The arcs of ``arm``'s circuit that the scheduler's own schedule takes (for the solver's hint)."""
+    arcs: set[tuple[Node, Node]] = set()
+    here: Node = None
+    for unit in sorted((u for u in problem.units.values() if u.arm == arm), key=lambda u: u.start):
+        arcs.add((here, unit.name))
+        here = unit.name
+        if unit.name in problem.retreats:
+            arcs.add((here, ("home after", unit.name)))
+            here = ("home after", unit.name)
+    arcs.add((here, None))
+    return arcs
+
+
 def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solution:
     """Minimise the makespan of ``problem`` with CP-SAT (times rounded to 1 ms)."""
     from ortools.sat.python import cp_model
 
     model = cp_model.CpModel()
     pieces, units = problem.pieces, problem.units
-    travel: dict[tuple[str | None, str], int] = {}  # (unit before or None for home, unit) -> ticks
-    by_arm: dict[str, list[str]] = {}
+    by_arm: dict[str, list[str]] = {arm: [] for arm in problem.cell.arms}
     for name, unit in units.items():
-        by_arm.setdefault(unit.arm, []).append(name)
+        by_arm[unit.arm].append(name)
+
+    def place(node: Node, arm: str) -> Vec3:
+        return units[node].end if isinstance(node, str) else problem.home(arm)
+
+    travel: dict[tuple[Node, str], int] = {}  # (where the arm comes from, unit) -> ticks
     for arm, mine in by_arm.items():
-        home = problem.cell.arms[arm].home
+        sources: list[Node] = [None, *mine, *(("home after", u) for u in mine if problem.may_retreat(units[u]))]
         for v in mine:
-            travel[(None, v)] = _ticks(problem.travel(units[v], home))
-            for u in mine:
-                if u != v:
-                    travel[(u, v)] = _ticks(problem.travel(units[v], units[u].end))
-    horizon = sum(_ticks(p.duration) for p in pieces.values()) + sum(
+            for u in sources:
+                if u != v and u != ("home after", v):
+                    travel[(u, v)] = _ticks(problem.travel(units[v], place(u, arm)))
+    retreat_ticks = {u: _ticks(problem.retreat_time(units[u])) for u in units if problem.may_retreat(units[u])}
+    # the run's own schedule, in ticks, is one the model admits: each fixed length is as run, rounded
+    came_from = {b: a for arm in by_arm for a, b in _run_arcs(problem, arm) if isinstance(b, str)}
+    retreat_ticks |= {u: _as_run(r.start, r.duration) for u, r in problem.retreats.items()}
+    horizon = sum(_ticks(p.duration) for p in pieces.values()) + sum(retreat_ticks.values()) + sum(
         max(t for (u, w), t in travel.items() if w == v) for v in units) + 1
     start: dict[str, Any] = {}
     end: dict[str, Any] = {}
+    size: dict[str, Any] = {}
     interval: dict[str, Any] = {}
     arrival: dict[str, Any] = {}
     for name, unit in units.items():
@@ -286,64 +539,201 @@ def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solut
         for n, piece in enumerate(unit.pieces):
             s = model.new_int_var(0, horizon, f"s {piece.name}")
             if n == 0:
-                size: Any = model.new_int_var(0, horizon, f"d {piece.name}")
-                model.add(size == arrival[name] + _ticks(piece.own))
+                d: Any = model.new_int_var(0, horizon, f"d {piece.name}")
+                model.add(d == arrival[name] + _as_run(piece.start, piece.duration) - travel[(came_from[name], name)])
             elif piece.role is Role.HOLDING:
-                size = model.new_int_var(0, horizon, f"d {piece.name}")
+                d = model.new_int_var(0, horizon, f"d {piece.name}")
             else:
-                size = _ticks(piece.duration)
+                d = _as_run(piece.start, piece.duration)
             e = model.new_int_var(0, horizon, f"e {piece.name}")
             if previous_end is not None:
                 model.add(s == previous_end)
-            start[piece.name], end[piece.name] = s, e
-            interval[piece.name] = model.new_interval_var(s, size, e, f"i {piece.name}")
+            start[piece.name], end[piece.name], size[piece.name] = s, e, d
+            interval[piece.name] = model.new_interval_var(s, d, e, f"i {piece.name}")
             model.add_hint(s, _ticks(piece.start))
             previous_end = e
+    makespan = model.new_int_var(0, horizon, "makespan")
+    for name in pieces:
+        model.add(makespan >= end[name])
     for unit in units.values():
-        if unit.held_operation is not None:  # the wait ends, and the let-go starts, with the operation
-            operation = next(p.name for p in pieces.values()
-                             if p.role is Role.OPERATE and p.name.split("@")[0] == unit.held_operation)
-            wait = next(p.name for p in unit.pieces if p.role is Role.HOLDING)
-            model.add(end[wait] == end[operation])
+        if unit.held_operation is not None:  # the holder holds from before the operation to its end, or later
+            wait, operation = _hold_of(problem, unit)
+            model.add(end[wait] >= end[operation])
             model.add(start[wait] <= start[operation])
-    for mine in by_arm.values():
-        index = {u: k + 1 for k, u in enumerate(mine)}
-        arcs = []
+
+    # each arm's circuit: home -> units (each maybe followed by its retreat) -> home
+    lit: dict[tuple[Node, Node], Any] = {}
+    retreat: dict[str, Any] = {}      # unit -> the retreat's interval (present when it is made)
+    r_start: dict[str, Any] = {}
+    r_end: dict[str, Any] = {}
+    for arm, mine in by_arm.items():
+        if not mine:
+            continue
+        hinted = _run_arcs(problem, arm)
+        index: dict[Node, int] = {None: 0}
+        for k, u in enumerate(mine):
+            index[u] = k + 1
+            if u in retreat_ticks:
+                index[("home after", u)] = len(mine) + 1 + k
+        arcs: list[tuple[int, int, Any]] = []
+
+        def arc(a: Node, b: Node, arcs: list[Any] = arcs, index: dict[Node, int] = index,
+                hinted: set[tuple[Node, Node]] = hinted) -> Any:
+            literal = lit[(a, b)] = model.new_bool_var(f"{a}->{b}")
+            arcs.append((index[a], index[b], literal))
+            model.add_hint(literal, (a, b) in hinted)
+            return literal
+
         for v in mine:
             first = units[v].pieces[0].name
-            lit = model.new_bool_var(f"home->{v}")
-            arcs.append((0, index[v], lit))
-            model.add(arrival[v] == travel[(None, v)]).only_enforce_if(lit)
-            lit = model.new_bool_var(f"{v}->home")
-            arcs.append((index[v], 0, lit))
+            model.add(arrival[v] == travel[(None, v)]).only_enforce_if(arc(None, v))
+            arc(v, None)
             for u in mine:
-                if u == v:
-                    continue
-                lit = model.new_bool_var(f"{u}->{v}")
-                arcs.append((index[u], index[v], lit))
-                model.add(start[first] >= end[units[u].pieces[-1].name]).only_enforce_if(lit)
-                model.add(arrival[v] == travel[(u, v)]).only_enforce_if(lit)
+                if u != v:
+                    literal = arc(u, v)
+                    model.add(start[first] >= end[units[u].pieces[-1].name]).only_enforce_if(literal)
+                    model.add(arrival[v] == travel[(u, v)]).only_enforce_if(literal)
+        for u in mine:
+            if u not in retreat_ticks:
+                continue
+            home_after: Node = ("home after", u)
+            r_start[u] = model.new_int_var(0, horizon, f"s retreat {u}")
+            r_end[u] = model.new_int_var(0, horizon, f"e retreat {u}")
+            goes = arc(u, home_after)
+            retreat[u] = model.new_optional_interval_var(r_start[u], retreat_ticks[u], r_end[u], goes, f"retreat {u}")
+            model.add(r_start[u] >= end[units[u].pieces[-1].name]).only_enforce_if(goes)
+            model.add(makespan >= r_end[u]).only_enforce_if(goes)
+            if u in problem.retreats:
+                model.add_hint(r_start[u], _ticks(problem.retreats[u].start))
+            literal = model.new_bool_var(f"no retreat after {u}")
+            arcs.append((index[home_after], index[home_after], literal))
+            model.add_hint(literal, u not in problem.retreats)
+            arc(home_after, None)
+            for v in mine:
+                if v != u:
+                    literal = arc(home_after, v)
+                    model.add(start[units[v].pieces[0].name] >= r_end[u]).only_enforce_if(literal)
+                    model.add(arrival[v] == travel[(home_after, v)]).only_enforce_if(literal)
         model.add_circuit(arcs)
         spans = []
         for u in mine:
             first, last = start[units[u].pieces[0].name], end[units[u].pieces[-1].name]
             span = model.new_int_var(0, horizon, f"span {u}")
             spans.append(model.new_interval_var(first, span, last, f"span {u}"))
-        model.add_no_overlap(spans)
-    for a, b in problem.after:
-        model.add(start[b] >= end[a])
+        model.add_no_overlap([*spans, *(retreat[u] for u in mine if u in retreat)])
+
+    def any_of(literals: list[Any], label: str) -> Any:
+        if len(literals) == 1:
+            return literals[0]
+        either = model.new_bool_var(label)
+        model.add_bool_or(literals).only_enforce_if(either)
+        for literal in literals:
+            model.add_implication(literal, either)
+        return either
+
+    # the model's interval of each moving sweep, present when the sweep happens
+    moving: list[tuple[Sweep, Any]] = []
+    for sweep in moving_sweeps(problem):
+        if sweep.kind == "piece":
+            assert sweep.piece is not None
+            moving.append((sweep, interval[sweep.piece.name]))
+            continue
+        assert sweep.unit is not None
+        u = sweep.unit.name
+        if sweep.kind == "retreat":
+            moving.append((sweep, retreat[u]))
+            continue
+        assert sweep.start is not None
+        sources = [a for (a, b) in lit if b == u and _same_place(place(a, sweep.arm), sweep.start)]
+        if not sources:
+            continue
+        first = sweep.unit.pieces[0].name
+        present = any_of([lit[(a, u)] for a in sources], f"{u} from {sweep.start}")
+        moving.append((sweep, model.new_optional_interval_var(start[first], size[first], end[first], present,
+                                                              f"transit {u} from {sweep.start}")))
     for a, b in problem.conflicts:
         model.add_no_overlap([interval[a], interval[b]])
-    makespan = model.new_int_var(0, horizon, "makespan")
-    for name in pieces:
-        model.add(makespan >= end[name])
+    first_sweep = {sweep.piece.name: sweep for sweep, _ in moving if sweep.piece is not None}
+    for (one, x), (two, y) in itertools.combinations(moving, 2):
+        if one.kind == two.kind == "piece":
+            continue  # the fixed conflicts, above
+        if clash(problem, one, two) and not _covered(problem, one, two, first_sweep):
+            model.add_no_overlap([x, y])
+
+    # idle arms: where each stands, from the end of a unit (or its retreat, or the start) until it leaves
+    for arm, mine in by_arm.items():
+        others = [(sweep, iv) for sweep, iv in moving if sweep.arm != arm]
+        stands: list[tuple[Node, Vec3]] = [(None, problem.home(arm))]
+        stands += [(u, units[u].end) for u in mine]
+        stands += [(("home after", u), problem.home(arm)) for u in mine if u in retreat]
+        for node, pose in stands:
+            stand = Sweep("standing", arm, problem.standing(arm, pose))
+            before = units[node] if isinstance(node, str) else None
+            clashing = [(m, iv) for m, iv in others if standing_clash(stand, before, None, m)]
+            clashing_pieces = {m.piece.name for m, _ in clashing if m.piece is not None}
+            clashing = [(m, iv) for m, iv in clashing  # a move onto an action the arm stands in the way of: no more
+                     if m.kind != "transit" or m.unit.pieces[0].name not in clashing_pieces]  # type: ignore[union-attr]
+            if not clashing:
+                continue
+            leave = model.new_int_var(0, horizon, f"leave {node}")
+            since: Any
+            alive: Any = None  # whether the arm stands there at all (after a retreat: if it is made)
+            if node is None:
+                since = 0
+                if not mine:
+                    model.add(leave >= makespan)
+            elif isinstance(node, str):
+                since = end[units[node].pieces[-1].name]
+                if node in retreat:
+                    model.add(leave >= r_start[node]).only_enforce_if(lit[(node, ("home after", node))])
+            else:
+                since, alive = r_end[node[1]], lit[(node[1], node)]
+            if node is not None:
+                model.add(leave >= makespan).only_enforce_if(lit[(node, None)])
+            for v in mine:
+                if (node, v) in lit:
+                    model.add(leave >= start[units[v].pieces[0].name]).only_enforce_if(lit[(node, v)])
+            length = model.new_int_var(0, horizon, f"stand {node}")
+            model.add(length == leave - since)
+            for mover, iv in clashing:
+                excused = [lit[(node, w)] for w in mine if (node, w) in lit
+                           and not standing_clash(stand, before, units[w], mover)]
+                conditions = [alive] if alive is not None else []
+                if excused or conditions:
+                    on = model.new_bool_var(f"stands {node} against {mover.kind}")
+                    model.add_bool_or([*excused, *(c.Not() for c in conditions), on])
+                    standing_iv = model.new_optional_interval_var(since, length, leave, on, f"standing {node}")
+                else:
+                    standing_iv = model.new_interval_var(since, length, leave, f"standing {node}")
+                model.add_no_overlap([standing_iv, iv])
+    for a, b in problem.after:
+        model.add(start[b] >= end[a])
     model.minimize(makespan)
 
+    # first the run's own schedule, completed to every variable of the model, as the solver's start
     solver = cp_model.CpSolver()
+    solver.parameters.fix_variables_to_their_hinted_value = True
+    solver.parameters.num_workers = 1
     solver.parameters.max_time_in_seconds = time_limit
+    if solver.solve(model) in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        values = [solver.value(model.get_int_var_from_proto_index(k)) for k in range(len(model.proto.variables))]
+        model.clear_hints()
+        for k, value in enumerate(values):
+            model.add_hint(model.get_int_var_from_proto_index(k), value)
+    spent = solver.wall_time
+    solver = cp_model.CpSolver()
+    solver.parameters.max_time_in_seconds = max(time_limit - spent, 0.01)
     solver.parameters.num_workers = workers
     solver.parameters.random_seed = seed
+    solver.parameters.cp_model_probing_level = 0  # probing the many optional intervals costs most of a short solve
     status = solver.solve(model)
-    found = status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
-    return Solution(solver.status_name(status), solver.objective_value / SCALE if found else None,
-                    solver.best_objective_bound / SCALE, solver.wall_time)
+    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        return Solution(solver.status_name(status), None, solver.best_objective_bound / SCALE, solver.wall_time + spent)
+    schedule = [dataclasses.replace(p.interval, start=solver.value(start[n]) / SCALE, end=solver.value(end[n]) / SCALE)
+                for n, p in pieces.items()]
+    for count, u in enumerate(u for u in retreat if solver.boolean_value(lit[(u, ("home after", u))])):
+        arm_of_u = problem.cell.arms[units[u].arm]
+        schedule.append(Interval.of(arm_of_u.name, ActionFactory.retreat(arm_of_u, count + 1), solver.value(r_start[u]) / SCALE,
+                                    solver.value(r_end[u]) / SCALE, "success"))
+    return Solution(solver.status_name(status), solver.objective_value / SCALE, solver.best_objective_bound / SCALE,
+                    solver.wall_time + spent, tuple(sorted(schedule, key=lambda i: (i.start, i.arm))))

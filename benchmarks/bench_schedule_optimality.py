@@ -5,8 +5,16 @@ produces (stray screws, two actuators, stacked platters, missing parts, shifted 
 devices, and mixes of them; ``_hdd_instances``), it runs ``engine.scheduler.Scheduler`` over the
 kinematic executor with travel (an action's time depends on where its arm comes from) and the
 pack's own rules, then builds an exact CP-SAT model of the same problem from the run's data
-(``_schedule_model``: per-arm sequences with the travel between them, part order and edges,
-holds, workspaces, the flip) and minimises the makespan.
+(``_schedule_model``) and minimises the makespan. The model is like for like with the cell: what
+an arm does is what the scheduler's arm did (the same jobs, holds and flip, per-arm sequences with
+the travel between them), under the same safety rules the scheduler obeys: part order and edges,
+the flip between the sides, and workspaces as ``engine.workspace`` boxes them (tool radius and
+length, the cell's margin): two things of different arms whose boxes overlap never run at once,
+where each action sweeps its own box and the move onto it from where its arm stood, a retreat its
+move home, and an idle arm the box of its tool where it stands, from the end of its last unit
+until it leaves. An arm in the way of the other must move: on to its next unit, or home by a
+retreat (an optional move home the model places where it helps, as the scheduler's
+``retreat``). As in ``engine.audit``, a held part's own actions and its hold may share space.
 
 It prints one row per instance: the scheduler's makespan, the solver's best and its proven bound,
 whether the optimum is proven, the ratio to the best and to the bound, engine.quality's lower
@@ -16,10 +24,11 @@ proven optima and, separately, against the solver's bound for the unproven ones.
 is simulated by the kinematic executor; solver times are measured.
 
 Checks (exit status 1 if one fails): every run finishes cleanly and passes the safety audit; the
-model admits the scheduler's own schedule (so no optimum can lie above it); the solver finds the
-model valid and feasible; no schedule the solver finds lies below engine.quality's lower bound
-(the bound is a bound). Needs OR-Tools (``pip install -e .[test]``); without it the script says so
-and exits 0. Run from the repository root::
+model admits the scheduler's own schedule (its units, arrivals, retreats, where its idle arms
+stood), so no optimum can lie above it; the solver finds the model valid and feasible; no
+schedule the solver finds lies below engine.quality's lower bound (the bound is a bound). Needs
+OR-Tools (``pip install -e .[test]``); without it the script says so and exits 0. CP-SAT runs on
+the CPU: keep ``--workers`` low on a shared machine. Run from the repository root::
 
     .venv/bin/python benchmarks/bench_schedule_optimality.py                 # 100 random + 4 HDD scenes
     .venv/bin/python benchmarks/bench_schedule_optimality.py --instances 20 --time-limit 5 --seed 3
@@ -43,7 +52,7 @@ try:
 except ImportError as exc:  # OR-Tools (in the "test" and "bench" extras) is not installed
     ORTOOLS_MISSING = str(exc)
 
-from engine.audit import audit_run
+from engine.audit import AuditReport, audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
@@ -79,6 +88,7 @@ class Row:
     quality: ScheduleQuality
     solution: Solution
     violations: tuple[str, ...]
+    solver_audit: AuditReport  # the safety audit of the solver's best schedule
 
     @property
     def ratio(self) -> float | None:
@@ -100,17 +110,17 @@ def print_header(cell: Cell, args: argparse.Namespace) -> None:
         "",
         "All makespans are SIMULATED by the kinematic executor, with travel (an action's time includes the",
         "move from where its arm was). The model has the same travel (per-arm sequences from the arm's home),",
-        "the same jobs, part order, edges, holds and flip; where it is looser than the scheduler:",
-        "  * workspaces: each action keeps its own box clear while it runs; the scheduler also reserves the",
-        "    move onto a job's first action and a job's later actions from the job's start;",
-        "  * holds: the holder lets go when the operation ends (the scheduler waits for the operating arm to",
-        "    move off the part), and the operating arm may do any other work while the other arm takes",
+        "the same jobs, part order, edges, holds and flip, and the cell's safety rules as the scheduler keeps",
+        "them: workspace boxes of two arms never overlap in time, each action's box with the move onto it",
+        "from where its arm stood, and an idle arm's tool where it stands; an arm in the way moves on or",
+        "retreats home (optional moves the model places itself). Where it leaves the scheduler more room:",
+        "  * reservations: the scheduler also reserves a job's later actions from the job's start;",
+        "  * holds: the holder may let go as the operation ends (the scheduler waits for the operating arm",
+        "    to move off the part), and the operating arm may do any other work while the other arm takes",
         "    hold (the scheduler lets it finish the job it is on, no more);",
-        "  * idle arms: nothing keeps another arm out of where an idle arm stands (the scheduler does, and",
-        "    sends an arm in the way home: those moves are units of the model too, so it must make them);",
         "  * it may delay or reorder anything the rules allow (the scheduler decides when an arm frees up).",
-        "So the model admits every schedule the scheduler can make ('sched ok'), and the ratio is an upper",
-        "bound of what the scheduler loses against any schedule that obeys the same rules.",
+        "So the model admits every schedule the scheduler can make ('ok'), and the ratio is an upper",
+        "bound of what the scheduler's decisions and reservations lose against any schedule the cell could run.",
         "",
     ]
     print("\n".join(lines))
@@ -189,6 +199,9 @@ def row_failures(row: Row) -> list[str]:
     if s.optimal and s.best is not None and s.best > p.scheduler_makespan + slack and not row.violations:
         found.append(f"{p.name}: proven optimum {s.best:.3f} s above the scheduler's {p.scheduler_makespan:.3f} s, "
                      "though the model admits the scheduler's schedule")
+    if s.schedule and not row.solver_audit.passed:
+        found.append(f"{p.name}: the solver's best schedule fails the safety audit: "
+                     f"{row.solver_audit.violations[0].format()}")
     if s.best is not None and s.best < row.quality.lower_bound - slack:
         found.append(f"{p.name}: CP-SAT found a schedule of {s.best:.3f} s, below engine.quality's lower bound "
                      f"{row.quality.lower_bound:.3f} s")
@@ -245,7 +258,8 @@ def main(argv: list[str] | None = None) -> int:
             continue
         quality = measure_quality(run.intervals, run.edges, cell, run.moves)
         solution = solve(problem, args.time_limit, args.workers, args.seed)
-        rows.append(Row(kind, problem, quality, solution, tuple(schedule_violations(problem))))
+        rows.append(Row(kind, problem, quality, solution, tuple(schedule_violations(problem)),
+                        audit_run(pack, scene, cell, solution.schedule)))
     print_table(rows)
     if rows:
         print_summary(rows)
