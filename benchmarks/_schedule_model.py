@@ -50,6 +50,7 @@ from engine.workspace import Box, action_boxes, action_space, any_overlap, stand
 
 SCALE = 1000  # CP-SAT time unit: 1 ms
 TOLERANCE = 1e-6  # s, when checking the scheduler's own schedule against the model
+MAX_CLIQUES = 8  # redundant no-overlaps over pieces that can never run at once
 SAME_PLACE = 1e-6  # m: two poses this close are one place an arm can stand
 
 
@@ -442,6 +443,34 @@ def _covered(problem: Problem, one: Sweep, two: Sweep, own: dict[str, Sweep]) ->
     return any((a, b) != (one, two) and clash(problem, a, b) for a, b in pairs)
 
 
+def _apart_cliques(problem: Problem) -> list[list[str]]:
+    """Sets of pieces no two of which can ever run at once (one arm; one before the other; or
+    overlapping boxes), found greedily from the longest piece: one no-overlap over each gives the
+    solver the load it must run one after another, which pairwise constraints do not."""
+    pieces = problem.pieces
+    conflicts = {frozenset(pair) for pair in problem.conflicts}
+
+    def apart(a: str, b: str) -> bool:
+        x, y = pieces[a], pieces[b]
+        return (x.arm == y.arm or b in problem.reach[a] or a in problem.reach[b]
+                or frozenset((a, b)) in conflicts)
+
+    by_length = sorted(pieces, key=lambda n: -pieces[n].duration)
+    covered: set[str] = set()
+    cliques = []
+    for seed in by_length:
+        if seed in covered or len(cliques) >= MAX_CLIQUES:
+            continue
+        clique = [seed]
+        for other in by_length:
+            if other != seed and all(apart(other, member) for member in clique):
+                clique.append(other)
+        covered.update(clique)
+        if len({pieces[n].arm for n in clique}) > 1:  # one arm's pieces are kept apart already
+            cliques.append(clique)
+    return cliques
+
+
 def _hold_of(problem: Problem, unit: Unit) -> tuple[str, str]:
     """The holder's wait in ``unit`` and the operation it holds for."""
     operation = next(p.name for p in problem.pieces.values()
@@ -653,6 +682,8 @@ def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solut
                                                               f"transit {u} from {sweep.start}")))
     for a, b in problem.conflicts:
         model.add_no_overlap([interval[a], interval[b]])
+    for clique in _apart_cliques(problem):  # redundant, for the bound: what can never run at once, together
+        model.add_no_overlap([interval[n] for n in clique])
     first_sweep = {sweep.piece.name: sweep for sweep, _ in moving if sweep.piece is not None}
     for (one, x), (two, y) in itertools.combinations(moving, 2):
         if one.kind == two.kind == "piece":

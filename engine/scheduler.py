@@ -570,9 +570,11 @@ class Scheduler:
         return retreats
 
     def _value(self, decided: list[_Start]) -> tuple[int, int]:
-        """How good a decision is: the arms it employs, then the chains of work its parts unlock."""
+        """How good a decision is: the chains of work its parts unlock, then the arms it employs. A
+        job that keeps both arms on one part (a hold) is worth no more than a job of one arm that
+        opens more of the device: holding first would leave that work, and the other arm, waiting."""
         arms = sum(1 + (start.holder is not None) for start in decided)
-        return arms, sum(self.work(start.part) for start in decided if start.part is not None)
+        return sum(self.work(start.part) for start in decided if start.part is not None), arms
 
     def _assign(self, free: list[str], busy: list[Box],
                 first: tuple[str, str, str | None] | None) -> tuple[list[_Start], set[str]]:
