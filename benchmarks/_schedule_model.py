@@ -764,7 +764,7 @@ def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solut
                 for n, p in pieces.items()]
     for count, u in enumerate(u for u in retreat if solver.boolean_value(lit[(u, ("home after", u))])):
         arm_of_u = problem.cell.arms[units[u].arm]
-        schedule.append(Interval.of(arm_of_u.name, ActionFactory.retreat(arm_of_u, count + 1), solver.value(r_start[u]) / SCALE,
-                                    solver.value(r_end[u]) / SCALE, "success"))
+        schedule.append(Interval.of(arm_of_u.name, ActionFactory.retreat(arm_of_u, count + 1),
+                                    solver.value(r_start[u]) / SCALE, solver.value(r_end[u]) / SCALE, "success"))
     return Solution(solver.status_name(status), solver.objective_value / SCALE, solver.best_objective_bound / SCALE,
                     solver.wall_time + spent, tuple(sorted(schedule, key=lambda i: (i.start, i.arm))))

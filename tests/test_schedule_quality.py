@@ -109,3 +109,64 @@ def test_the_holder_takes_hold_while_the_operating_arm_finishes_its_job(hdd_pack
     take, other = meanwhile[0]
     held = next(i for i in result.intervals if i.action == take.held)
     assert held.arm == other.arm and held.start >= max(take.end, other.end) - 1e-9
+
+
+def test_a_screw_that_opens_more_goes_before_a_held_one(hdd_pack: Pack, cell: Cell) -> None:
+    """Both arms free, a platter-holder screw (it frees the holder, which frees the platter) and an
+    actuator screw that needs the vacuum arm to hold: the holder's screw goes first, though the held
+    screw would keep both arms busy at once."""
+    parts = (PartInstance.make("holder", "platter_holder", (-0.035, 0.0, 0.021), (0.032, 0.032)),
+             PartInstance.make("holder_screw", "platter_holder_screw", (-0.03, 0.005, 0.022), (0.005, 0.005)),
+             PartInstance.make("platter", "platter", (-0.035, 0.0, 0.016), (0.095, 0.095)),
+             PartInstance.make("actuator", "actuator", (0.04, 0.018, 0.018), (0.06, 0.034)),
+             PartInstance.make("actuator_screw", "actuator_screw", (0.05, 0.02, 0.020), (0.005, 0.005)))
+    result = _run(hdd_pack, cell, Scene(parts, "top"))
+    first = min((i for i in result.intervals if i.arm == "tooling"), key=lambda i: i.start)
+    assert first.part == "holder_screw"
+    assert _first_start(result, "actuator_screw") >= _removed_at(result, "holder_screw") - 1e-9
+
+
+def _two_sided(pack: Pack) -> Scene:
+    """A lid with one screw on top; a PCB with one screw, and the case, underneath."""
+    keep = {"lid", "screw_1", "pcb", "case_bottom_screw_5", "case"}
+    teardown = load_scene(SCENES / "full_teardown.yaml", pack)
+    return Scene(tuple(p for p in teardown.instances if p.id in keep), "top")
+
+
+def test_the_models_best_schedule_is_one_the_cell_could_run(hdd_pack: Pack, cell: Cell) -> None:
+    """After the flip the vacuum arm stands on the device: in the exact model, as in the cell, the
+    screwdriver cannot reach the PCB screw until that arm has gone (here: retreated home). The
+    model admits the scheduler's own schedule, and its optimum passes the safety audit."""
+    pytest.importorskip("ortools")
+    from benchmarks._schedule_model import build_problem, schedule_violations, solve
+
+    scene = _two_sided(hdd_pack)
+    result = _run(hdd_pack, cell, scene)
+    problem = build_problem("two_sided", hdd_pack, cell, scene, result)
+    assert schedule_violations(problem) == []
+    solution = solve(problem, time_limit=10.0, workers=1, seed=0)
+    assert solution.optimal and solution.best is not None
+    assert solution.best <= result.makespan + 0.01
+    audit = audit_run(hdd_pack, scene, cell, solution.schedule)
+    assert audit.passed, [v.format() for v in audit.violations]
+    flip = next(i for i in solution.schedule if i.role is Role.REORIENT)
+    screw = next(i for i in solution.schedule if i.part == "case_bottom_screw_5")
+    gone = min(i.start for i in solution.schedule if i.arm == flip.arm and i.start >= flip.end - 1e-9)
+    retreats = [i for i in solution.schedule if i.arm == flip.arm and i.role is Role.RETREAT and i.start >= gone]
+    assert retreats and screw.start >= retreats[0].end - 1e-3  # the arm left the device first
+
+
+def test_the_model_keeps_an_idle_arm_in_the_way(hdd_pack: Pack, cell: Cell) -> None:
+    """The scheduler's schedule with its retreat taken out (the vacuum arm stays on the device
+    while the screwdriver works under it) breaks the model: an idle arm takes its tool's space."""
+    pytest.importorskip("ortools")
+    from benchmarks._schedule_model import build_problem, schedule_violations
+
+    scene = _two_sided(hdd_pack)
+    result = _run(hdd_pack, cell, scene)
+    problem = build_problem("two_sided", hdd_pack, cell, scene, result)
+    (after, retreat), = problem.retreats.items()
+    del problem.retreats[after]
+    found = schedule_violations(problem)
+    assert any("stands idle" in v for v in found), found
+    assert retreat.duration == pytest.approx(problem.retreat_time(problem.units[after]))
