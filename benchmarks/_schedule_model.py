@@ -457,7 +457,7 @@ def _apart_cliques(problem: Problem) -> list[list[str]]:
 
     by_length = sorted(pieces, key=lambda n: -pieces[n].duration)
     covered: set[str] = set()
-    cliques = []
+    cliques: list[list[str]] = []
     for seed in by_length:
         if seed in covered or len(cliques) >= MAX_CLIQUES:
             continue
@@ -532,82 +532,107 @@ def _run_arcs(problem: Problem, arm: str) -> set[tuple[Node, Node]]:
 
 def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solution:
     """Minimise the makespan of ``problem`` with CP-SAT (times rounded to 1 ms)."""
-    from ortools.sat.python import cp_model
+    return _CpModel(problem).solve(time_limit, workers, seed)
 
-    model = cp_model.CpModel()
-    pieces, units = problem.pieces, problem.units
-    by_arm: dict[str, list[str]] = {arm: [] for arm in problem.cell.arms}
-    for name, unit in units.items():
-        by_arm[unit.arm].append(name)
 
-    def place(node: Node, arm: str) -> Vec3:
-        return units[node].end if isinstance(node, str) else problem.home(arm)
+class _CpModel:
+    """The CP-SAT model of a problem, built in parts: timing, circuits, workspaces, idle arms."""
 
-    travel: dict[tuple[Node, str], int] = {}  # (where the arm comes from, unit) -> ticks
-    for arm, mine in by_arm.items():
-        sources: list[Node] = [None, *mine, *(("home after", u) for u in mine if problem.may_retreat(units[u]))]
-        for v in mine:
-            for u in sources:
-                if u != v and u != ("home after", v):
-                    travel[(u, v)] = _ticks(problem.travel(units[v], place(u, arm)))
-    retreat_ticks = {u: _ticks(problem.retreat_time(units[u])) for u in units if problem.may_retreat(units[u])}
-    # the run's own schedule, in ticks, is one the model admits: each fixed length is as run, rounded
-    came_from = {b: a for arm in by_arm for a, b in _run_arcs(problem, arm) if isinstance(b, str)}
-    retreat_ticks |= {u: _as_run(r.start, r.duration) for u, r in problem.retreats.items()}
-    horizon = sum(_ticks(p.duration) for p in pieces.values()) + sum(retreat_ticks.values()) + sum(
-        max(t for (u, w), t in travel.items() if w == v) for v in units) + 1
-    start: dict[str, Any] = {}
-    end: dict[str, Any] = {}
-    size: dict[str, Any] = {}
-    interval: dict[str, Any] = {}
-    arrival: dict[str, Any] = {}
-    for name, unit in units.items():
-        options = [t for (u, w), t in travel.items() if w == name]
-        arrival[name] = model.new_int_var(min(options), max(options), f"arrival {name}")
-        previous_end = None
-        for n, piece in enumerate(unit.pieces):
-            s = model.new_int_var(0, horizon, f"s {piece.name}")
-            if n == 0:
-                d: Any = model.new_int_var(0, horizon, f"d {piece.name}")
-                model.add(d == arrival[name] + _as_run(piece.start, piece.duration) - travel[(came_from[name], name)])
-            elif piece.role is Role.HOLDING:
-                d = model.new_int_var(0, horizon, f"d {piece.name}")
-            else:
-                d = _as_run(piece.start, piece.duration)
-            e = model.new_int_var(0, horizon, f"e {piece.name}")
-            if previous_end is not None:
-                model.add(s == previous_end)
-            start[piece.name], end[piece.name], size[piece.name] = s, e, d
-            interval[piece.name] = model.new_interval_var(s, d, e, f"i {piece.name}")
-            model.add_hint(s, _ticks(piece.start))
-            previous_end = e
-    makespan = model.new_int_var(0, horizon, "makespan")
-    for name in pieces:
-        model.add(makespan >= end[name])
-    for unit in units.values():
-        if unit.held_operation is not None:  # the holder holds from before the operation to its end, or later
-            wait, operation = _hold_of(problem, unit)
-            model.add(end[wait] >= end[operation])
-            model.add(start[wait] <= start[operation])
+    def __init__(self, problem: Problem):
+        from ortools.sat.python import cp_model
 
-    # each arm's circuit: home -> units (each maybe followed by its retreat) -> home
-    lit: dict[tuple[Node, Node], Any] = {}
-    retreat: dict[str, Any] = {}      # unit -> the retreat's interval (present when it is made)
-    r_start: dict[str, Any] = {}
-    r_end: dict[str, Any] = {}
-    for arm, mine in by_arm.items():
-        if not mine:
-            continue
+        self.cp_model = cp_model
+        self.problem = problem
+        self.model = model = cp_model.CpModel()
+        self.units = units = problem.units
+        self.by_arm: dict[str, list[str]] = {arm: [] for arm in problem.cell.arms}
+        for name, unit in units.items():
+            self.by_arm[unit.arm].append(name)
+        self.travel: dict[tuple[Node, str], int] = {}  # (where the arm comes from, unit) -> ticks
+        for arm, mine in self.by_arm.items():
+            sources: list[Node] = [None, *mine, *(("home after", u) for u in mine if problem.may_retreat(units[u]))]
+            for v in mine:
+                for u in sources:
+                    if u != v and u != ("home after", v):
+                        self.travel[(u, v)] = _ticks(problem.travel(units[v], self.place(u, arm)))
+        # the run's own schedule, in ticks, is one the model admits: each fixed length is as run, rounded
+        self.retreat_ticks = {u: _ticks(problem.retreat_time(units[u])) for u in units if problem.may_retreat(units[u])}
+        self.retreat_ticks |= {u: _as_run(r.start, r.duration) for u, r in problem.retreats.items()}
+        longest_arrivals = sum(max(t for (u, w), t in self.travel.items() if w == v) for v in units)
+        self.horizon = (sum(_ticks(p.duration) for p in problem.pieces.values()) + sum(self.retreat_ticks.values())
+                        + longest_arrivals + 1)
+        self.start: dict[str, Any] = {}
+        self.end: dict[str, Any] = {}
+        self.size: dict[str, Any] = {}
+        self.interval: dict[str, Any] = {}
+        self.arrival: dict[str, Any] = {}
+        self.lit: dict[tuple[Node, Node], Any] = {}
+        self.retreat: dict[str, Any] = {}      # unit -> the retreat's interval (present when it is made)
+        self.r_start: dict[str, Any] = {}
+        self.r_end: dict[str, Any] = {}
+        self.makespan = model.new_int_var(0, self.horizon, "makespan")
+        self._timing()
+        for arm, mine in self.by_arm.items():
+            if mine:
+                self._circuit(arm, mine)
+        moving = self._moving()
+        self._workspaces(moving)
+        for arm, mine in self.by_arm.items():
+            self._idle(arm, mine, [(sweep, iv) for sweep, iv in moving if sweep.arm != arm])
+        model.minimize(self.makespan)
+
+    def place(self, node: Node, arm: str) -> Vec3:
+        """Where an arm stands at a node of its circuit."""
+        return self.units[node].end if isinstance(node, str) else self.problem.home(arm)
+
+    def _timing(self) -> None:
+        """Every piece's interval (a unit's pieces back to back, its first one arriving), the holds,
+        the precedences and the makespan."""
+        model, problem, horizon = self.model, self.problem, self.horizon
+        came_from = {b: a for arm in self.by_arm for a, b in _run_arcs(problem, arm) if isinstance(b, str)}
+        for name, unit in self.units.items():
+            options = [t for (u, w), t in self.travel.items() if w == name]
+            self.arrival[name] = model.new_int_var(min(options), max(options), f"arrival {name}")
+            previous_end = None
+            for n, piece in enumerate(unit.pieces):
+                s = model.new_int_var(0, horizon, f"s {piece.name}")
+                if n == 0:
+                    d: Any = model.new_int_var(0, horizon, f"d {piece.name}")
+                    own = _as_run(piece.start, piece.duration) - self.travel[(came_from[name], name)]
+                    model.add(d == self.arrival[name] + own)
+                elif piece.role is Role.HOLDING:
+                    d = model.new_int_var(0, horizon, f"d {piece.name}")
+                else:
+                    d = _as_run(piece.start, piece.duration)
+                e = model.new_int_var(0, horizon, f"e {piece.name}")
+                if previous_end is not None:
+                    model.add(s == previous_end)
+                self.start[piece.name], self.end[piece.name], self.size[piece.name] = s, e, d
+                self.interval[piece.name] = model.new_interval_var(s, d, e, f"i {piece.name}")
+                model.add_hint(s, _ticks(piece.start))
+                previous_end = e
+                model.add(self.makespan >= e)
+        for unit in self.units.values():
+            if unit.held_operation is not None:  # the holder holds from before the operation to its end, or later
+                wait, operation = _hold_of(problem, unit)
+                model.add(self.end[wait] >= self.end[operation])
+                model.add(self.start[wait] <= self.start[operation])
+        for a, b in problem.after:
+            model.add(self.start[b] >= self.end[a])
+
+    def _circuit(self, arm: str, mine: list[str]) -> None:
+        """The arm's circuit: home -> units, each maybe followed by its retreat -> home."""
+        model, problem, units, travel = self.model, self.problem, self.units, self.travel
+        start, end, arrival, lit = self.start, self.end, self.arrival, self.lit
         hinted = _run_arcs(problem, arm)
         index: dict[Node, int] = {None: 0}
         for k, u in enumerate(mine):
             index[u] = k + 1
-            if u in retreat_ticks:
+            if u in self.retreat_ticks:
                 index[("home after", u)] = len(mine) + 1 + k
         arcs: list[tuple[int, int, Any]] = []
 
-        def arc(a: Node, b: Node, arcs: list[Any] = arcs, index: dict[Node, int] = index,
-                hinted: set[tuple[Node, Node]] = hinted) -> Any:
+        def arc(a: Node, b: Node) -> Any:
             literal = lit[(a, b)] = model.new_bool_var(f"{a}->{b}")
             arcs.append((index[a], index[b], literal))
             model.add_hint(literal, (a, b) in hinted)
@@ -623,17 +648,18 @@ def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solut
                     model.add(start[first] >= end[units[u].pieces[-1].name]).only_enforce_if(literal)
                     model.add(arrival[v] == travel[(u, v)]).only_enforce_if(literal)
         for u in mine:
-            if u not in retreat_ticks:
+            if u not in self.retreat_ticks:
                 continue
             home_after: Node = ("home after", u)
-            r_start[u] = model.new_int_var(0, horizon, f"s retreat {u}")
-            r_end[u] = model.new_int_var(0, horizon, f"e retreat {u}")
+            r_start = self.r_start[u] = model.new_int_var(0, self.horizon, f"s retreat {u}")
+            r_end = self.r_end[u] = model.new_int_var(0, self.horizon, f"e retreat {u}")
             goes = arc(u, home_after)
-            retreat[u] = model.new_optional_interval_var(r_start[u], retreat_ticks[u], r_end[u], goes, f"retreat {u}")
-            model.add(r_start[u] >= end[units[u].pieces[-1].name]).only_enforce_if(goes)
-            model.add(makespan >= r_end[u]).only_enforce_if(goes)
+            self.retreat[u] = model.new_optional_interval_var(r_start, self.retreat_ticks[u], r_end, goes,
+                                                              f"retreat {u}")
+            model.add(r_start >= end[units[u].pieces[-1].name]).only_enforce_if(goes)
+            model.add(self.makespan >= r_end).only_enforce_if(goes)
             if u in problem.retreats:
-                model.add_hint(r_start[u], _ticks(problem.retreats[u].start))
+                model.add_hint(r_start, _ticks(problem.retreats[u].start))
             literal = model.new_bool_var(f"no retreat after {u}")
             arcs.append((index[home_after], index[home_after], literal))
             model.add_hint(literal, u not in problem.retreats)
@@ -641,90 +667,98 @@ def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solut
             for v in mine:
                 if v != u:
                     literal = arc(home_after, v)
-                    model.add(start[units[v].pieces[0].name] >= r_end[u]).only_enforce_if(literal)
+                    model.add(start[units[v].pieces[0].name] >= r_end).only_enforce_if(literal)
                     model.add(arrival[v] == travel[(home_after, v)]).only_enforce_if(literal)
         model.add_circuit(arcs)
         spans = []
         for u in mine:
             first, last = start[units[u].pieces[0].name], end[units[u].pieces[-1].name]
-            span = model.new_int_var(0, horizon, f"span {u}")
+            span = model.new_int_var(0, self.horizon, f"span {u}")
             spans.append(model.new_interval_var(first, span, last, f"span {u}"))
-        model.add_no_overlap([*spans, *(retreat[u] for u in mine if u in retreat)])
+        model.add_no_overlap([*spans, *(self.retreat[u] for u in mine if u in self.retreat)])
 
-    def any_of(literals: list[Any], label: str) -> Any:
+    def _any_of(self, literals: list[Any], label: str) -> Any:
         if len(literals) == 1:
             return literals[0]
-        either = model.new_bool_var(label)
-        model.add_bool_or(literals).only_enforce_if(either)
+        either = self.model.new_bool_var(label)
+        self.model.add_bool_or(literals).only_enforce_if(either)
         for literal in literals:
-            model.add_implication(literal, either)
+            self.model.add_implication(literal, either)
         return either
 
-    # the model's interval of each moving sweep, present when the sweep happens
-    moving: list[tuple[Sweep, Any]] = []
-    for sweep in moving_sweeps(problem):
-        if sweep.kind == "piece":
-            assert sweep.piece is not None
-            moving.append((sweep, interval[sweep.piece.name]))
-            continue
-        assert sweep.unit is not None
-        u = sweep.unit.name
-        if sweep.kind == "retreat":
-            moving.append((sweep, retreat[u]))
-            continue
-        assert sweep.start is not None
-        sources = [a for (a, b) in lit if b == u and _same_place(place(a, sweep.arm), sweep.start)]
-        if not sources:
-            continue
-        first = sweep.unit.pieces[0].name
-        present = any_of([lit[(a, u)] for a in sources], f"{u} from {sweep.start}")
-        moving.append((sweep, model.new_optional_interval_var(start[first], size[first], end[first], present,
-                                                              f"transit {u} from {sweep.start}")))
-    for a, b in problem.conflicts:
-        model.add_no_overlap([interval[a], interval[b]])
-    for clique in _apart_cliques(problem):  # redundant, for the bound: what can never run at once, together
-        model.add_no_overlap([interval[n] for n in clique])
-    first_sweep = {sweep.piece.name: sweep for sweep, _ in moving if sweep.piece is not None}
-    for (one, x), (two, y) in itertools.combinations(moving, 2):
-        if one.kind == two.kind == "piece":
-            continue  # the fixed conflicts, above
-        if clash(problem, one, two) and not _covered(problem, one, two, first_sweep):
-            model.add_no_overlap([x, y])
+    def _moving(self) -> list[tuple[Sweep, Any]]:
+        """Each moving sweep with its interval, present when the sweep happens (a move onto a unit
+        from one place: when its arm comes from there)."""
+        moving: list[tuple[Sweep, Any]] = []
+        for sweep in moving_sweeps(self.problem):
+            if sweep.kind == "piece":
+                assert sweep.piece is not None
+                moving.append((sweep, self.interval[sweep.piece.name]))
+                continue
+            assert sweep.unit is not None
+            u = sweep.unit.name
+            if sweep.kind == "retreat":
+                moving.append((sweep, self.retreat[u]))
+                continue
+            assert sweep.start is not None
+            sources = [a for (a, b) in self.lit if b == u and _same_place(self.place(a, sweep.arm), sweep.start)]
+            if not sources:
+                continue
+            first = sweep.unit.pieces[0].name
+            present = self._any_of([self.lit[(a, u)] for a in sources], f"{u} from {sweep.start}")
+            moving.append((sweep, self.model.new_optional_interval_var(
+                self.start[first], self.size[first], self.end[first], present, f"transit {u} from {sweep.start}")))
+        return moving
 
-    # idle arms: where each stands, from the end of a unit (or its retreat, or the start) until it leaves
-    for arm, mine in by_arm.items():
-        others = [(sweep, iv) for sweep, iv in moving if sweep.arm != arm]
-        stands: list[tuple[Node, Vec3]] = [(None, problem.home(arm))]
+    def _workspaces(self, moving: list[tuple[Sweep, Any]]) -> None:
+        """Moving sweeps of two arms that clash never run at once."""
+        model, problem = self.model, self.problem
+        for a, b in problem.conflicts:
+            model.add_no_overlap([self.interval[a], self.interval[b]])
+        for clique in _apart_cliques(problem):  # redundant, for the bound: what can never run at once, together
+            model.add_no_overlap([self.interval[n] for n in clique])
+        first_sweep = {sweep.piece.name: sweep for sweep, _ in moving if sweep.piece is not None}
+        for (one, x), (two, y) in itertools.combinations(moving, 2):
+            if one.kind == two.kind == "piece":
+                continue  # the fixed conflicts, above
+            if clash(problem, one, two) and not _covered(problem, one, two, first_sweep):
+                model.add_no_overlap([x, y])
+
+    def _idle(self, arm: str, mine: list[str], others: list[tuple[Sweep, Any]]) -> None:
+        """Where the arm stands idle, from the end of a unit (or its retreat, or the start) until it
+        leaves, no moving sweep of another arm that clashes with its tool there may run."""
+        model, units, lit = self.model, self.units, self.lit
+        stands: list[tuple[Node, Vec3]] = [(None, self.problem.home(arm))]
         stands += [(u, units[u].end) for u in mine]
-        stands += [(("home after", u), problem.home(arm)) for u in mine if u in retreat]
+        stands += [(("home after", u), self.problem.home(arm)) for u in mine if u in self.retreat]
         for node, pose in stands:
-            stand = Sweep("standing", arm, problem.standing(arm, pose))
+            stand = Sweep("standing", arm, self.problem.standing(arm, pose))
             before = units[node] if isinstance(node, str) else None
             clashing = [(m, iv) for m, iv in others if standing_clash(stand, before, None, m)]
             clashing_pieces = {m.piece.name for m, _ in clashing if m.piece is not None}
             clashing = [(m, iv) for m, iv in clashing  # a move onto an action the arm stands in the way of: no more
-                     if m.kind != "transit" or m.unit.pieces[0].name not in clashing_pieces]  # type: ignore[union-attr]
+                        if m.kind != "transit" or m.unit.pieces[0].name not in clashing_pieces]  # type: ignore[union-attr]
             if not clashing:
                 continue
-            leave = model.new_int_var(0, horizon, f"leave {node}")
+            leave = model.new_int_var(0, self.horizon, f"leave {node}")
             since: Any
             alive: Any = None  # whether the arm stands there at all (after a retreat: if it is made)
             if node is None:
                 since = 0
                 if not mine:
-                    model.add(leave >= makespan)
+                    model.add(leave >= self.makespan)
             elif isinstance(node, str):
-                since = end[units[node].pieces[-1].name]
-                if node in retreat:
-                    model.add(leave >= r_start[node]).only_enforce_if(lit[(node, ("home after", node))])
+                since = self.end[units[node].pieces[-1].name]
+                if node in self.retreat:
+                    model.add(leave >= self.r_start[node]).only_enforce_if(lit[(node, ("home after", node))])
             else:
-                since, alive = r_end[node[1]], lit[(node[1], node)]
+                since, alive = self.r_end[node[1]], lit[(node[1], node)]
             if node is not None:
-                model.add(leave >= makespan).only_enforce_if(lit[(node, None)])
+                model.add(leave >= self.makespan).only_enforce_if(lit[(node, None)])
             for v in mine:
                 if (node, v) in lit:
-                    model.add(leave >= start[units[v].pieces[0].name]).only_enforce_if(lit[(node, v)])
-            length = model.new_int_var(0, horizon, f"stand {node}")
+                    model.add(leave >= self.start[units[v].pieces[0].name]).only_enforce_if(lit[(node, v)])
+            length = model.new_int_var(0, self.horizon, f"stand {node}")
             model.add(length == leave - since)
             for mover, iv in clashing:
                 excused = [lit[(node, w)] for w in mine if (node, w) in lit
@@ -737,34 +771,42 @@ def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solut
                 else:
                     standing_iv = model.new_interval_var(since, length, leave, f"standing {node}")
                 model.add_no_overlap([standing_iv, iv])
-    for a, b in problem.after:
-        model.add(start[b] >= end[a])
-    model.minimize(makespan)
 
-    # first the run's own schedule, completed to every variable of the model, as the solver's start
-    solver = cp_model.CpSolver()
-    solver.parameters.fix_variables_to_their_hinted_value = True
-    solver.parameters.num_workers = 1
-    solver.parameters.max_time_in_seconds = time_limit
-    if solver.solve(model) in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        values = [solver.value(model.get_int_var_from_proto_index(k)) for k in range(len(model.proto.variables))]
-        model.clear_hints()
-        for k, value in enumerate(values):
-            model.add_hint(model.get_int_var_from_proto_index(k), value)
-    spent = solver.wall_time
-    solver = cp_model.CpSolver()
-    solver.parameters.max_time_in_seconds = max(time_limit - spent, 0.01)
-    solver.parameters.num_workers = workers
-    solver.parameters.random_seed = seed
-    solver.parameters.cp_model_probing_level = 0  # probing the many optional intervals costs most of a short solve
-    status = solver.solve(model)
-    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        return Solution(solver.status_name(status), None, solver.best_objective_bound / SCALE, solver.wall_time + spent)
-    schedule = [dataclasses.replace(p.interval, start=solver.value(start[n]) / SCALE, end=solver.value(end[n]) / SCALE)
-                for n, p in pieces.items()]
-    for count, u in enumerate(u for u in retreat if solver.boolean_value(lit[(u, ("home after", u))])):
-        arm_of_u = problem.cell.arms[units[u].arm]
-        schedule.append(Interval.of(arm_of_u.name, ActionFactory.retreat(arm_of_u, count + 1),
-                                    solver.value(r_start[u]) / SCALE, solver.value(r_end[u]) / SCALE, "success"))
-    return Solution(solver.status_name(status), solver.objective_value / SCALE, solver.best_objective_bound / SCALE,
-                    solver.wall_time + spent, tuple(sorted(schedule, key=lambda i: (i.start, i.arm))))
+    def solve(self, time_limit: float, workers: int, seed: int) -> Solution:
+        """First the run's own schedule, completed to every variable of the model, as the solver's
+        start; then the search."""
+        cp_model, model = self.cp_model, self.model
+        solver = cp_model.CpSolver()
+        solver.parameters.fix_variables_to_their_hinted_value = True
+        solver.parameters.num_workers = 1
+        solver.parameters.max_time_in_seconds = time_limit
+        if solver.solve(model) in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+            values = [solver.value(model.get_int_var_from_proto_index(k)) for k in range(len(model.proto.variables))]
+            model.clear_hints()
+            for k, value in enumerate(values):
+                model.add_hint(model.get_int_var_from_proto_index(k), value)
+        spent = solver.wall_time
+        solver = cp_model.CpSolver()
+        solver.parameters.max_time_in_seconds = max(time_limit - spent, 0.01)
+        solver.parameters.num_workers = workers
+        solver.parameters.random_seed = seed
+        solver.parameters.cp_model_probing_level = 0  # probing the many optional intervals costs most of a short solve
+        status = solver.solve(model)
+        if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+            return Solution(solver.status_name(status), None, solver.best_objective_bound / SCALE,
+                            solver.wall_time + spent)
+        return Solution(solver.status_name(status), solver.objective_value / SCALE,
+                        solver.best_objective_bound / SCALE, solver.wall_time + spent, self._schedule(solver))
+
+    def _schedule(self, solver: Any) -> tuple[Interval, ...]:
+        """The solver's schedule as intervals: the run's, re-timed, and the retreats it makes."""
+        schedule = [dataclasses.replace(p.interval, start=solver.value(self.start[n]) / SCALE,
+                                        end=solver.value(self.end[n]) / SCALE)
+                    for n, p in self.problem.pieces.items()]
+        made = [u for u in self.retreat if solver.boolean_value(self.lit[(u, ("home after", u))])]
+        for count, u in enumerate(made):
+            arm = self.problem.cell.arms[self.units[u].arm]
+            schedule.append(Interval.of(arm.name, ActionFactory.retreat(arm, count + 1),
+                                        solver.value(self.r_start[u]) / SCALE, solver.value(self.r_end[u]) / SCALE,
+                                        "success"))
+        return tuple(sorted(schedule, key=lambda i: (i.start, i.arm)))

@@ -5,7 +5,7 @@ takes the ready parts, filters their next actions by each free arm's capabilitie
 the best by the pack's tie-breaks (``engine.sequencer.OrderingPolicy``, the same ordering
 ``egrap plan`` uses), then its own look-ahead (the part that unlocks the longer chain), retries
 after fresh work, the move that saves most for ``short_move``, then id and arm; an arm that
-choice leaves idle gets a second look (the choice that employs more arms, then unlocks more).
+choice leaves idle gets a second look (the choice that unlocks more, then employs more arms).
 Ready parts wait in an index kept up to date as the graph changes, grouped by key and on a
 grid, so a decision looks at a few parts, not all of them. Two jobs run at once only if their
 parts are independent in the graph and their spaces do not overlap: each arm reserves the space
@@ -504,8 +504,9 @@ class Scheduler:
         First the greedy choice: candidates best first, each arm its best job whose space is clear.
         If that leaves a free arm idle, the decision looks one step further: it tries each of the
         first few candidates that would employ that arm as the first choice, the rest greedy after
-        it, and keeps the choice that employs more arms, then the one whose parts unlock longer
-        chains of work (a fastener that gates nothing waits while a part that opens the device goes).
+        it, and keeps the choice whose parts unlock longer chains of work, then the one that employs
+        more arms (a fastener that gates nothing waits while a part that opens the device goes; a
+        held screw waits for a screw that opens more).
         """
         busy = self._busy()
         self.finishing = finishing or []
