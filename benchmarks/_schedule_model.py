@@ -780,7 +780,9 @@ class _CpModel:
         solver.parameters.fix_variables_to_their_hinted_value = True
         solver.parameters.num_workers = 1
         solver.parameters.max_time_in_seconds = time_limit
+        first: Any = None  # the solve that completed the run's schedule, if it did
         if solver.solve(model) in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+            first = solver
             values = [solver.value(model.get_int_var_from_proto_index(k)) for k in range(len(model.proto.variables))]
             model.clear_hints()
             for k, value in enumerate(values):
@@ -793,8 +795,12 @@ class _CpModel:
         solver.parameters.cp_model_probing_level = 0  # probing the many optional intervals costs most of a short solve
         status = solver.solve(model)
         if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-            return Solution(solver.status_name(status), None, solver.best_objective_bound / SCALE,
-                            solver.wall_time + spent)
+            if first is None:
+                return Solution(solver.status_name(status), None, solver.best_objective_bound / SCALE,
+                                solver.wall_time + spent)
+            # out of time before the search found one: the completed run's schedule is the best found
+            return Solution("FEASIBLE", first.objective_value / SCALE, solver.best_objective_bound / SCALE,
+                            solver.wall_time + spent, self._schedule(first))
         return Solution(solver.status_name(status), solver.objective_value / SCALE,
                         solver.best_objective_bound / SCALE, solver.wall_time + spent, self._schedule(solver))
 
