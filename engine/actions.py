@@ -174,12 +174,13 @@ class ActionFactory:
                       action.label, step.pose or action.target, 0, Role.TOOL_CHANGE, base_id=base_id, tool=tool)
 
     @staticmethod
-    def retreat(arm: Arm, count: int) -> Action:
+    def retreat(arm: Arm, count: int, part: str | None = None) -> Action:
         """An idle ``arm``'s move home (its ``count``-th), out of the way of another arm's work; it
-        asks for no capability (it carries the arm's first, as every action names one)."""
+        asks for no capability (it carries the arm's first, as every action names one). ``part``:
+        the held part it gets clear of, after its action on that part failed."""
         step = ResolvedStep("approach", arm.home, MappingProxyType({}))
         name = f"{arm.name}/{RETREAT}#{count}"
-        return Action(name, RETREAT, min(arm.capabilities), (step,), RetryPolicy(), None, None, None, arm.home, 0,
+        return Action(name, RETREAT, min(arm.capabilities), (step,), RetryPolicy(), None, part, None, arm.home, 0,
                       Role.RETREAT, base_id=name)
 
     def hold_pair(self, action: Action) -> tuple[Action, Action]:

@@ -41,7 +41,8 @@ cell's arms what a safe run must satisfy, and checks the intervals against it.
 - **workspace**: the tools of two arms at work at once stay the cell's margin
   apart over their whole paths, re-derived on their own (``engine.audit_space``);
   a held part's hold and its actions on the other arm work together and are not
-  checked against each other.
+  checked against each other, unless that arm's action on the part failed and it
+  stands where it stopped: a let-go (or a new hold) then is checked against it.
 
 It does not check reach, retry policies, where an idle arm waits, or that the
 run is complete.
@@ -55,7 +56,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from engine.audit_space import SAMPLE, Paths, closest, standing
+from engine.audit_space import SAMPLE, Paths, Standing, closest, standing
 from engine.cell import Cell
 from engine.errors import SafetyViolation
 from engine.pack_model import Pack, Rule
@@ -85,6 +86,19 @@ def read_roles(timeline: Sequence[Interval]) -> list[IntervalRole]:
         turn = (interval.from_side, interval.to_side) if interval.from_side and interval.to_side else None
         roles.append(IntervalRole(interval.role.value, interval.held, interval.held_template, turn))
     return roles
+
+
+def _held_with(idle: Standing, interval: Interval, role: IntervalRole) -> bool:
+    """A hold piece working together with an idle arm on a held part: one of the part the arm
+    worked last, or waits to work next. Where the arm's last interval, on that part, failed, its
+    tool stopped anywhere on its way, beside the hold, not where its template takes it: only the
+    holding itself (the holder keeps still where the operation worked) goes together with it; a
+    let-go, or a new hold, is checked against where it stands."""
+    if role.kind not in HOLD_KINDS or interval.part is None:
+        return False
+    if interval.part == idle.between[0] and idle.failed:
+        return role.kind == "holding"
+    return interval.part in idle.between
 
 
 @dataclass(frozen=True, slots=True)
@@ -298,8 +312,7 @@ class _Audit:
             for k, (interval, role) in enumerate(known):
                 if (interval.arm == idle.arm or interval.duration <= EPS or role.kind == "reorient"
                         or interval.end <= idle.start + EPS or interval.start >= idle.end - EPS
-                        or (role.kind in HOLD_KINDS and interval.part in idle.between)
-                        or interval.part in idle.holds):
+                        or _held_with(idle, interval, role) or interval.part in idle.holds):
                     continue  # one arm, no time together; or a held part, worked by both arms together
                 self.checks += 1
                 gap = closest(idle.sweep, sweeps[k], margin + SAMPLE)

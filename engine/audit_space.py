@@ -11,8 +11,9 @@ cylinder of its ``radius`` and ``length`` standing on the tip. Two intervals on 
 that overlap in time must keep their tools at least the cell's ``margin`` apart over their
 whole paths (each interval is taken to sweep its whole path for its whole time). A held part is
 worked by both arms together: its hold (take, holding, let go) and the part's own actions on
-the other arm are not checked against each other. Paths are sampled every ``SAMPLE`` metres, and
-the check asks for ``SAMPLE`` more clearance than the margin, so sampling cannot hide a contact.
+the other arm (a move home naming the part included) are not checked against each other.
+Paths are sampled every ``SAMPLE`` metres, and the check asks for ``SAMPLE`` more clearance than
+the margin, so sampling cannot hide a contact.
 """
 from __future__ import annotations
 
@@ -135,7 +136,8 @@ class Paths:
 class Standing:
     """An arm idle from ``start`` to ``end``, its tool where its last interval left it, between
     intervals on the parts ``between`` (None where there is none, or it works no part), of which
-    ``holds`` are the parts of those that are hold pieces."""
+    ``holds`` are the parts of those that are hold pieces; ``failed``: its last interval failed
+    (the tool stopped anywhere on that interval's path, not where its template ends)."""
 
     arm: str
     start: float
@@ -143,6 +145,7 @@ class Standing:
     sweep: Sweep
     between: tuple[str | None, str | None] = (None, None)
     holds: frozenset[str] = frozenset()
+    failed: bool = False
 
 
 def standing(cell: Cell, timeline: Sequence[Interval], sweeps: Sequence[Sweep]) -> list[Standing]:
@@ -162,7 +165,8 @@ def standing(cell: Cell, timeline: Sequence[Interval], sweeps: Sequence[Sweep]) 
                 pieces = [i for i in (last, after) if i is not None and i.role.is_hold and i.part is not None]
                 found.append(Standing(arm_name, since, until, Sweep(at, arm.tool.radius, arm.tool.length),
                                       (last.part if last else None, after.part if after else None),
-                                      frozenset(i.part for i in pieces if i.part is not None)))
+                                      frozenset(i.part for i in pieces if i.part is not None),
+                                      last is not None and last.outcome != "success"))
             if after is None:
                 break
             since, last = max(since, after.end), after

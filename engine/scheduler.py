@@ -12,7 +12,8 @@ parts are independent in the graph and their spaces do not overlap: each arm res
 of every action it owes (tool-swept boxes plus the cell's margin, the move onto each action
 included) and gives each back when that action ends; a job that starts with a tool change may
 start the change alone, the rest reserving its space at the rack once clear (meanwhile claimed).
-A template that needs a hold reserves a second arm around the operation (hold-operate).
+A template that needs a hold reserves a second arm around the operation (hold-operate); after a
+failed held action the operating arm goes home before the holder lets go.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
-from engine.actions import Action, ActionFactory, Turn
+from engine.actions import RETREAT, Action, ActionFactory, Turn
 from engine.cell import Arm, Cell
 from engine.errors import EgrapError
 from engine.executor import Executor, ExecutorStopped, FailureReason, Outcome, UnsupportedAction
@@ -291,6 +292,7 @@ class Scheduler:
         self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
         self.in_the_way: set[str] = set()  # idle arms standing where a job waiting at the rack must go
         self.queued: dict[str, tuple[_Job, list[tuple[Box, ...]]]] = {}  # arm -> held job (and its space) next
+        self.clearing: set[str] = set()  # arms waiting for a clear move home after a held job's failure
         self.retreats = 0
         self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
         self.stopped: str | None = None  # why the executor stopped every arm, once it has
@@ -771,6 +773,9 @@ class Scheduler:
                 self.dirty.add(held.part)  # no longer worked on: back in the queue if still ready
             return True
         if action.role is Role.RETREAT:
+            if self.running[arm].holder is not None:  # it got clear of a held part after a failure
+                self._cleared(arm, outcome)
+                return True
             del self.running[arm]
             self.reserved.pop(arm, None)
             return True
@@ -792,6 +797,9 @@ class Scheduler:
         job = self.running[arm]
         job.outcomes.append((action, outcome))
         more = outcome.success and len(job.outcomes) < len(job.actions) and self.stopped is None
+        if job.holder is not None and not job.let_go_sent and not outcome.success \
+                and outcome.reason is not FailureReason.STOPPED and self.stopped is None:
+            return self._get_clear(arm)  # it stopped beside the holding arm: home first, then the holder lets go
         if job.holder is not None and not job.let_go_sent and (len(job.outcomes) > 1 or not more):
             self._let_go(job)  # the operating arm has moved off the part (or stops here): let go
         if more:
@@ -824,8 +832,11 @@ class Scheduler:
 
     def _go_on_waiting(self) -> bool:
         """Start the jobs waiting at the rack whose space is clear now (none once the executor has
-        stopped: those jobs end there); True when one ended or an idle arm stands in the way."""
+        stopped: those jobs end there), and the moves home of arms waiting to get clear of a held
+        part; True when a job ended or an idle arm stands in the way."""
         ended = False
+        for arm in sorted(self.clearing):
+            ended = self._get_clear(arm) or ended
         for arm in list(self.claimed):
             if self.stopped is not None:
                 del self.claimed[arm]
@@ -840,6 +851,54 @@ class Scheduler:
         for step in action.steps:
             if step.tool is not None:
                 self.tools[arm] = step.tool
+
+    def _get_clear(self, arm: str) -> bool:
+        """After an action of a held job failed, its arm goes home before the holding arm lets go:
+        its tool stands wherever the failure left it (beside the hold: a bit lifted off a screw
+        head), where the let-go would sweep past it. The move home goes once it is clear of every
+        other arm's reserved space and of where idle arms stand (the holder aside: the move leaves
+        the part they share); until then the arm waits there and the holder holds. An arm home
+        already, or a run the executor has stopped, lets go now and the job ends (True)."""
+        job = self.running[arm]
+        if self.stopped is not None or math.dist(self.pose[arm], self.arms[arm].home) <= ON_THE_SPOT:
+            self.clearing.discard(arm)
+            self._let_go(job)
+            self._finish(arm)
+            return True
+        retreat = self.factory.retreat(self.arms[arm], self.retreats + 1, job.part)
+        spaces = self._spaces(arm, (retreat,))
+        mine, apart = [box for space in spaces for box in space], {arm, job.holder}
+        owed = [*self.reserved.items(), *((other, kept) for other, (_, kept) in self.queued.items())]
+        others = [box for other, kept in owed if other not in apart for space in kept for box in space]
+        in_the_way = {a for a, box in self._standing().items() if a not in apart and any_overlap(mine, [box])}
+        if in_the_way or any_overlap(mine, others):
+            self.clearing.add(arm)
+            self.in_the_way |= in_the_way
+            self.reserved[arm] = []  # it stands where it stopped (the other arms' decisions see that)
+            return False
+        self.clearing.discard(arm)
+        self.retreats += 1
+        self.reserved[arm] = list(spaces)
+        self._launch(arm, retreat)
+        return False
+
+    def _cleared(self, arm: str, outcome: Outcome) -> None:
+        """The move home after a failed held action ended: the holder lets go and the job ends. A
+        move home that failed leaves the arm somewhere on its way, where letting go may not be
+        safe: the run stops there, the holder keeps its hold, the part is blocked with why."""
+        job = self.running[arm]
+        why = f"{RETREAT} stopped: {outcome.detail}"
+        if not outcome.success and self.stopped is None:
+            why = (f"{arm} could not get clear of {job.part} after {job.outcomes[-1][0].id} failed "
+                   f"({outcome.reason.value}: {outcome.detail}); the holding arm keeps its hold")  # type: ignore[union-attr]
+            self.stopped = why
+            self.executor.stop_all(why)
+        self._let_go(job)
+        self._finish(arm)
+        if not outcome.success:
+            self.blocked[job.part or job.actions[0].id] = why
+            if job.part is not None:
+                self.graph.mark_blocked(job.part, why)
 
     def _space_freed(self) -> bool:
         """An action ended inside a job and gave back its space: worth a decision if an arm is free."""

@@ -10,6 +10,7 @@ from engine.pack_model import Pack
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import Scheduler
+from engine.timeline import Interval
 from executors.kinematic import KinematicExecutor
 from tests.conftest import REPO
 
@@ -92,3 +93,38 @@ def test_the_scheduler_sends_an_idle_arm_in_the_way_home(hdd_pack: Pack, cell: C
     home = [i for i in intervals if i.role is Role.RETREAT]
     assert [i.arm for i in home] == ["manipulation"] and home[0].start == pytest.approx(flip.end)
     assert all(i.start >= home[0].end - 1e-9 for i in intervals if i.arm == "tooling" and i.start > flip.start)
+
+
+# one actuator screw (held while it is loosened: template unscrew_held), and its held unscrew failing
+HELD_SCENE = Scene((PartInstance.make("pivot", "actuator_screw", (0.0, 0.0, 0.03), (0.006, 0.006)),), "top")
+OP = "pivot/unscrew_held"
+
+
+def _piece(role: Role, start: float, end: float) -> Interval:
+    name = {Role.TAKE_HOLD: "hold", Role.HOLDING: "holding", Role.LET_GO: "unhold"}[role]
+    return Interval("manipulation", f"{OP}/{name}", name, "vacuum", "pivot", "hold", start, end, "success",
+                    role=role, held=OP, held_template="unscrew_held")
+
+
+def _failed_hold(clear_first: bool) -> list[Interval]:
+    """Hold, the held unscrew failing at 20 s, then (``clear_first``) the screwdriver going home
+    before the let-go, or the let-go at once with the screwdriver still where it stopped."""
+    let_go_at = 22.0 if clear_first else 20.0
+    timeline = [_piece(Role.TAKE_HOLD, 0.0, 2.0),
+                Interval("tooling", OP, "unscrew_held", "screwdriver", "pivot", "unscrew", 2.0, 20.0,
+                         "failed_engagement"),
+                _piece(Role.HOLDING, 2.0, let_go_at), _piece(Role.LET_GO, let_go_at, let_go_at + 1.0)]
+    if clear_first:
+        timeline.append(Interval("tooling", "tooling/retreat#1", "retreat", "camera", "pivot", "other", 20.0, 22.0,
+                                 "success", role=Role.RETREAT))
+    return timeline
+
+
+def test_a_let_go_beside_an_arm_whose_held_action_failed_is_a_violation(hdd_pack: Pack, cell: Cell) -> None:
+    """Issue 11: the let-go swept past the screwdriver that had stopped beside the hold; the audit
+    sees it on its own, from where the failed unscrew may have left the tool."""
+    report = audit_run(hdd_pack, HELD_SCENE, cell, _failed_hold(clear_first=False))
+    found = [v for v in report.violations if v.check == "workspace"]
+    assert len(found) == 1 and found[0].intervals[0].role is Role.LET_GO
+    assert "of arm 'tooling', standing idle from 20.00 s" in found[0].message
+    assert audit_run(hdd_pack, HELD_SCENE, cell, _failed_hold(clear_first=True)).passed

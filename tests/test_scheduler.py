@@ -152,6 +152,50 @@ def test_a_held_unscrew_reserves_both_arms(drive_pack: Pack, cell: Cell) -> None
     assert holding.end == pytest.approx(moved_off.end) and release.start == pytest.approx(moved_off.end)
 
 
+HELD = "actuator_screw_1/unscrew_held"
+
+
+def test_after_a_failed_held_unscrew_the_arm_gets_clear_before_the_holder_lets_go(drive_pack: Pack,
+                                                                                  cell: Cell) -> None:
+    """A failed held unscrew leaves the bit beside the hold (issue 11: in the sim the holder let go at
+    once and its tool swept into the screwdriver's): the failed arm goes home first, the holder
+    keeps its hold meanwhile and lets go once the arm is home; the next try holds again."""
+    result = run(drive_pack, cell, "l2_internals", scripted={HELD: ["failed_engagement"]})
+    assert result.complete, result.summary()
+    failed = next(i for i in result.intervals if i.action == HELD)
+    assert failed.outcome == "failed_engagement"
+    after = min((i for i in result.intervals if i.arm == failed.arm and i.start >= failed.end - 1e-9),
+                key=lambda i: i.start)
+    assert after.role is Role.RETREAT and after.part == failed.part and after.outcome == "success"
+    assert after.start == pytest.approx(failed.end)
+    pieces = {i.role: i for i in result.intervals if i.held == HELD}
+    holding, release = pieces[Role.HOLDING], pieces[Role.LET_GO]
+    assert holding.end == pytest.approx(after.end) and release.start == pytest.approx(after.end)
+    assert any(i.action == f"{HELD}#2" and i.outcome == "success" for i in result.intervals)
+    scene = load_scene(SCENES / "l2_internals.yaml", drive_pack)
+    assert audit_run(drive_pack, scene, cell, result.intervals).passed
+
+
+class _StopsOnItsWayHome(KinematicExecutor):
+    """Ctrl-C while an arm goes home (the stop every executor has, at that moment)."""
+
+    def start(self, arm, action, start_pose):  # type: ignore[no-untyped-def]
+        super().start(arm, action, start_pose)
+        if action.role is Role.RETREAT:
+            self.stop_all("Ctrl-C")
+
+
+def test_a_stop_while_the_failed_arm_gets_clear_leaves_no_hold_open(drive_pack: Pack, cell: Cell) -> None:
+    executor = _StopsOnItsWayHome(KinematicSettings(scripted={HELD: ["failed_engagement"]}))
+    executor.setup(cell)
+    scheduler = Scheduler(drive_pack, cell, executor)
+    result = scheduler.run(load_scene(SCENES / "l2_internals.yaml", drive_pack))
+    assert not scheduler.holding and not scheduler.running and not scheduler.clearing
+    assert result.blocked["actuator_screw_1"] == "retreat stopped: stopped: Ctrl-C"
+    pieces = {i.role for i in result.intervals if i.held == HELD}
+    assert pieces == {Role.TAKE_HOLD, Role.HOLDING}  # nothing is sent after a stop: no let-go
+
+
 def test_failed_engagement_is_retried_with_the_next_offset_while_work_goes_on(drive_pack: Pack,
                                                                             cell: Cell) -> None:
     result = run(drive_pack, cell, "l1_lid",
