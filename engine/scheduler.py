@@ -493,12 +493,12 @@ class Scheduler:
             boxes = self.own_boxes[key] = action_boxes((action,), self.arms[arm].tool, self.cell.margin)
         return boxes
 
-    def _busy(self) -> list[Box]:
-        """The space every arm has reserved (what its running and owed actions sweep), and the space
-        an arm waits for at the rack (so no new job takes it first)."""
+    def _busy(self, claims: bool = True) -> list[Box]:
+        """The space every arm has reserved (what its running and owed actions sweep), and (with
+        ``claims``) the space an arm waits for at the rack (so no new job takes it first)."""
         queued = {arm: spaces for arm, (_, spaces) in self.queued.items()}
-        return [box for owed in (self.reserved, self.claimed, queued) for spaces in owed.values() for space in spaces
-                for box in space]
+        owed = (self.reserved, self.claimed, queued) if claims else (self.reserved, queued)
+        return [box for kept in owed for spaces in kept.values() for space in spaces for box in space]
 
     def _decide(self, free: list[str], finishing: list[str] | None = None) -> list[_Start]:
         """The best jobs, one per arm, whose workspaces stay clear of every running job.
@@ -523,7 +523,7 @@ class Scheduler:
                 if self._value(other) > value:
                     best, value, in_the_way = other, self._value(other), other_in_the_way
         best, loiterers = self._give_way(best, held_back)
-        return best + self._retreats(free, best, in_the_way | self.in_the_way | loiterers, busy)
+        return best + self._retreats(free, best, in_the_way | self.in_the_way | loiterers)
 
     def _give_way(self, decided: list[_Start], held_back: list[tuple[str, set[str]]]) -> tuple[list[_Start], set[str]]:
         """An arm standing where a better job (by the pack's keys) of another arm would go, on a part
@@ -549,13 +549,14 @@ class Scheduler:
         return {a: standing_box(self.pose[a], self.arms[a].tool, self.cell.margin) for a in self.arms
                 if a not in self.in_flight and a not in self.holding}
 
-    def _retreats(self, free: list[str], decided: list[_Start], in_the_way: set[str],
-                  busy: list[Box]) -> list[_Start]:
+    def _retreats(self, free: list[str], decided: list[_Start], in_the_way: set[str]) -> list[_Start]:
         """Idle arms that stand where a job of another arm must go, and that this decision leaves
-        idle, go home (unless they are there), where their move home is clear."""
+        idle, go home (unless they are there), where their move home is clear of every reserved
+        space (the space a job waiting at the rack claims aside: that job waits for this arm to
+        leave it, so it may cross it) and of where the other arms stand."""
         self.in_the_way = set()
         moving = {a for start in decided for a in (start.arm, start.holder) if a}
-        taken = [*busy, *(box for start in decided for box in start.boxes)]
+        taken = [*self._busy(claims=False), *(box for start in decided for box in start.boxes)]
         standing = self._standing()
         retreats = []
         for arm in sorted(in_the_way):
@@ -684,7 +685,7 @@ class Scheduler:
             return [_Start(arm, None, (change,), None, self._spaces(arm, (change,)))]
         start = _Start(arm, None, (flip,), None, self._spaces(arm, (flip,)), to_side=turn_to)
         in_the_way = {a for a, box in self._standing().items() if a != arm and any_overlap(start.boxes, [box])}
-        retreats = self._retreats(free, [], in_the_way, [])
+        retreats = self._retreats(free, [], in_the_way)
         return retreats or [start]  # with an arm in the way, the turn waits for it to be home
 
     # -- running a job ---------------------------------------------------------------------------

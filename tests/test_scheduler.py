@@ -477,3 +477,22 @@ def test_a_tool_change_goes_ahead_while_the_other_arm_works_where_the_job_goes_n
     after = min((i for i in result.intervals if i.arm == "tooling" and i.start >= change.end - 1e-9),
                 key=lambda i: i.start)
     assert after.part == change.part and after.role is Role.OPERATE
+
+
+def test_an_arm_standing_in_the_space_a_job_waits_for_at_the_rack_goes_home() -> None:
+    """The laptop's tooling arm changes to its Torx bit while the vacuum arm unplugs the fan and
+    then stands where the screwdriver must go: the screwdriver waits at the rack with that space
+    claimed, and the vacuum arm's move home crosses it. The move goes (the waiting arm does not
+    move until it is clear); before, neither went and the board screw was never unscrewed."""
+    pack, cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
+    full = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
+    scene = Scene(tuple(p for p in full.instances if p.id in {"battery_connector", "fan_connector", "board_screw_3"}),
+                  full.side)
+    result = run(pack, cell, scene)
+    assert result.complete, result.summary()
+    change = next(i for i in result.intervals if i.role is Role.TOOL_CHANGE and i.arm == "tooling")
+    home = next(i for i in result.intervals if i.role is Role.RETREAT)
+    unscrew = next(i for i in result.intervals if i.template == "unscrew_t5")
+    assert home.arm == "manipulation" and home.start == pytest.approx(change.end)
+    assert unscrew.start == pytest.approx(home.end)
+    assert audit_run(pack, scene, cell, result.intervals).passed
