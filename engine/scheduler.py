@@ -91,8 +91,10 @@ TOOL_CHANGE_PENALTY = 10.0  # m of travel a tool change is worth when choosing a
 #  where that job leaves the arm when it ends at a bin, else None)
 Group = tuple[tuple[int, ...], int, str, Vec3 | None]
 Level = tuple[tuple[int, ...], int]
+Spaces = tuple[tuple[Box, ...], ...]  # each action's space, in order
 _MOVES = {"approach", "retract", "pick", "seat", "align", "rotate", "lift", "place"}  # steps that move the tool
 ON_THE_SPOT = 1e-3  # m: an arm this close to where a job ends is there
+SPACE_MEMO = 4096  # spaces of jobs kept from one decision to the next (dropped all at once beyond)
 LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
 SPACE_REJECTIONS = 16  # candidates an arm may find in taken space before it waits for the next decision
 LOOKAHEAD_MAX_READY = 200  # with more parts ready than this, the greedy choice stands (decision time)
@@ -288,6 +290,7 @@ class Scheduler:
         self.holding: dict[str, _Job] = {}   # holding arm -> job it holds for
         self.in_flight: dict[str, Action] = {}  # arm -> the action the executor runs on it now
         self.own_boxes: dict[tuple[str, str], tuple[Box, ...]] = {}  # (arm, action id) -> its own box
+        self.space_memo: dict[tuple[str, Vec3, tuple[int, ...]], tuple[tuple[Action, ...], Spaces]] = {}
         self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
         self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
         self.in_the_way: set[str] = set()  # idle arms standing where a job waiting at the rack must go
@@ -477,13 +480,23 @@ class Scheduler:
     def _reaches(self, arm: str, target: Vec3) -> bool:
         return _travel(self.arms[arm].base, target) <= self.arms[arm].reach
 
-    def _spaces(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> tuple[tuple[Box, ...], ...]:
-        """Each action's space when ``arm`` runs them back to back from where it is now (or ``here``)."""
-        here, tool, spaces = here or self.pose[arm], self.arms[arm].tool, []
+    def _spaces(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> Spaces:
+        """Each action's space when ``arm`` runs them back to back from where it is now (or ``here``).
+        Kept for the same actions (these very objects) from the same place: an arm that waits is
+        offered the same jobs decision after decision."""
+        actions, here = tuple(actions), here or self.pose[arm]
+        key = (arm, here, tuple(map(id, actions)))
+        kept = self.space_memo.get(key)
+        if kept is not None and all(a is b for a, b in zip(kept[0], actions, strict=True)):
+            return kept[1]
+        tool, spaces = self.arms[arm].tool, []
         for action in actions:
             spaces.append(action_space(action, here, tool, self.cell.margin, self._own_boxes(arm, action)))
             here = end_pose(action, here)
-        return tuple(spaces)
+        if len(self.space_memo) >= SPACE_MEMO:
+            self.space_memo.clear()
+        kept = self.space_memo[key] = (actions, tuple(spaces))
+        return kept[1]
 
     def _own_boxes(self, arm: str, action: Action) -> tuple[Box, ...]:
         """The box round ``action``'s own poses on ``arm`` (an action id always resolves alike)."""
