@@ -94,7 +94,7 @@ Level = tuple[tuple[int, ...], int]
 Spaces = tuple[tuple[Box, ...], ...]  # each action's space, in order
 _MOVES = {"approach", "retract", "pick", "seat", "align", "rotate", "lift", "place"}  # steps that move the tool
 ON_THE_SPOT = 1e-3  # m: an arm this close to where a job ends is there
-SPACE_MEMO = 4096  # spaces of jobs kept from one decision to the next (dropped all at once beyond)
+SPACE_MEMO = 4096  # spaces (and hold pieces) of jobs kept from one decision to the next (dropped all at once beyond)
 LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
 SPACE_REJECTIONS = 16  # candidates an arm may find in taken space before it waits for the next decision
 LOOKAHEAD_MAX_READY = 200  # with more parts ready than this, the greedy choice stands (decision time)
@@ -184,6 +184,11 @@ class RunResult:
 
 def _travel(a: Vec3, b: Vec3) -> float:
     return math.dist(a, b)
+
+
+def _touches(box: Box, boxes: Iterable[Box]) -> bool:
+    """Whether one box (where an idle arm stands) overlaps any of ``boxes``."""
+    return any(box.overlaps(other) for other in boxes)
 
 
 class Scheduler:
@@ -295,6 +300,7 @@ class Scheduler:
         self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
         self.in_the_way: set[str] = set()  # idle arms standing where a job waiting at the rack must go
         self.queued: dict[str, tuple[_Job, list[tuple[Box, ...]]]] = {}  # arm -> held job (and its space) next
+        self.hold_pairs: dict[int, tuple[Action, tuple[Action, Action]]] = {}  # id(held action) -> its hold pieces
         self.clearing: set[str] = set()  # arms waiting for a clear move home after a held job's failure
         self.retreats = 0
         self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
@@ -498,6 +504,16 @@ class Scheduler:
         kept = self.space_memo[key] = (actions, tuple(spaces))
         return kept[1]
 
+    def _hold_pair(self, action: Action) -> tuple[Action, Action]:
+        """The holding arm's take-hold and let-go around ``action``, made once for that very action
+        (so their spaces are kept too, ``_spaces``)."""
+        kept = self.hold_pairs.get(id(action))
+        if kept is None or kept[0] is not action:
+            if len(self.hold_pairs) >= SPACE_MEMO:
+                self.hold_pairs.clear()
+            kept = self.hold_pairs[id(action)] = (action, self.factory.hold_pair(action))
+        return kept[1]
+
     def _own_boxes(self, arm: str, action: Action) -> tuple[Box, ...]:
         """The box round ``action``'s own poses on ``arm`` (an action id always resolves alike)."""
         key = (arm, action.id)
@@ -662,17 +678,17 @@ class Scheduler:
         own = [box for action in now for box in self._own_boxes(arm, action)]
         if any_overlap(own, others):
             return None
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap([box], own)}
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and _touches(box, own)}
         if blocking:  # an idle arm stands right where the job works: no need to work out its moves
             in_the_way |= blocking
             return None
         start = _Start(arm, part_id, job, holder, self._spaces(arm, now, here),
-                       self._spaces(holder, self.factory.hold_pair(job[0])) if holder else (), queued=here is not None)
+                       self._spaces(holder, self._hold_pair(job[0])) if holder else (), queued=here is not None)
         if any_overlap([box for space in start.spaces for box in space], others) or any_overlap(
                 [box for space in start.hold_spaces for box in space], busy):
             return None
         boxes = start.boxes
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap([box], boxes)}
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and _touches(box, boxes)}
         in_the_way |= blocking
         return None if blocking else start
 
@@ -722,7 +738,7 @@ class Scheduler:
         if start.holder is None:
             self._launch(start.arm, start.actions[0])
             return
-        take, record.let_go = self.factory.hold_pair(start.actions[0])
+        take, record.let_go = self._hold_pair(start.actions[0])
         record.holder = start.holder
         self.holding[start.holder] = record
         self.reserved[start.holder] = list(start.hold_spaces)
