@@ -32,6 +32,7 @@ _AXES: dict[str, Vec3] = {"x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "y": (0.
                           "-y": (0.0, -1.0, 0.0), "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
 TOOL_CHANGE = "tool_change"  # the template name of a tool change the scheduler inserts
 RETREAT = "retreat"  # the template name of an idle arm's move home the scheduler inserts
+TRANSIT = "transit"  # the template name of a move onto an action's first pose the scheduler makes alone
 
 
 def step_rotation(orientation: Mapping[str, Any]) -> Quat:
@@ -99,7 +100,7 @@ class Action:
     attempt: int = 0
     role: Role = Role.OPERATE
     turn: Turn | None = None   # set for a reorientation
-    held: str | None = None    # for a hold piece: the id of the operation it holds
+    held: str | None = None    # for a hold piece: the id of the operation it holds (a transit: it moves onto)
     held_template: str | None = None  # and that operation's template
     base_id: str = ""          # the id without the try suffix: one for every try of an action
     tool: str | None = None    # the rack tool the arm must carry (for a tool change: the one it mounts)
@@ -182,6 +183,18 @@ class ActionFactory:
         name = f"{arm.name}/{RETREAT}#{count}"
         return Action(name, RETREAT, min(arm.capabilities), (step,), RetryPolicy(), None, part, None, arm.home, 0,
                       Role.RETREAT, base_id=name)
+
+    @staticmethod
+    def transit(action: Action) -> Action:
+        """The move onto ``action``'s first pose made as an action of its own (at the speed of the
+        action's first step), so the space it sweeps is given back once the arm is there."""
+        first = next(s for s in action.steps if s.pose is not None)
+        speed = {"speed": first.params["speed"]} if "speed" in first.params else {}
+        step = ResolvedStep("approach", first.pose, MappingProxyType(speed))
+        name = f"{action.id}/{TRANSIT}"
+        return Action(name, TRANSIT, action.capability, (step,), RetryPolicy(), None, action.part, action.label,
+                      first.pose, action.attempt, Role.TRANSIT, held=action.id,  # type: ignore[arg-type]
+                      held_template=action.template, base_id=f"{action.base_id}/{TRANSIT}", tool=action.tool)
 
     def hold_pair(self, action: Action) -> tuple[Action, Action]:
         """The other arm's actions around a held operation: take hold, then let go."""

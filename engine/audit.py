@@ -65,7 +65,7 @@ from engine.timeline import Interval
 
 EPS = 1e-9  # seconds and metres: what two floats may differ by and still count as equal
 
-RoleKind = Literal["operate", "take_hold", "holding", "let_go", "reorient", "tool_change", "retreat"]
+RoleKind = Literal["operate", "take_hold", "holding", "let_go", "reorient", "tool_change", "retreat", "transit"]
 HOLD_KINDS = ("take_hold", "holding", "let_go")
 
 
@@ -221,6 +221,16 @@ class _Audit:
             has = self.cell.arms[interval.arm].capabilities
             if role.kind in ("tool_change", "retreat"):
                 continue  # a change is judged by the tools check; a move home asks for nothing
+            if role.kind == "transit":  # a move onto an action: the arm may run that action
+                template = self.pack.templates.get(role.held_template or "")
+                if template is None:
+                    self.flag("capability", role.held_template or "?", [interval], f"{interval.action} moves "
+                              f"onto an action of template '{role.held_template}', which the pack does not have")
+                elif template.capability not in has:
+                    self.flag("capability", template.name, [interval], f"arm '{interval.arm}' "
+                              f"[{', '.join(sorted(has))}] has no '{template.capability}', which "
+                              f"{template.name} asks for")
+                continue
             if role.kind in ("operate", "reorient"):
                 needed = self.pack.templates[interval.template].capability
                 rule = interval.template
@@ -443,7 +453,7 @@ class _Audit:
                 continue
             guards = [p for p in self.parts.values() if rule.before.matches(self.pack.labels[p.label])]
             for interval, role in known:
-                if interval.part is None or role.kind in ("reorient", "tool_change"):
+                if interval.part is None or role.kind in ("reorient", "tool_change", "transit"):
                     continue
                 part = self.parts[interval.part]
                 if not rule.after.matches(self.pack.labels[part.label]):

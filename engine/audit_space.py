@@ -98,6 +98,11 @@ class Paths:
             grip = add(part.position, rotate(part.orientation, held.hold.offset))
             above = add(grip, (0.0, 0.0, HOLD_CLEARANCE))
             return {"take_hold": [above, grip], "holding": [grip], "let_go": [grip, above]}[kind]
+        if kind == "transit":  # the move onto the first pose of the action it names
+            template = self.pack.templates.get(interval.held_template or "")
+            if template is None:
+                return []  # the capability check has flagged it
+            return template_poses(template, part, self.cell.holder, interval.attempt, self.bins, here)[:1]
         if kind == "retreat":  # an idle arm's move home
             return [self.cell.arms[interval.arm].home]
         if kind == "tool_change":  # to the cell's rack slot of the tool taken

@@ -98,15 +98,18 @@ class _Floor:
 
 def _continues_job(previous: Interval | None, interval: Interval, previous_move: Move, move: Move) -> bool:
     """Whether ``interval`` continues the job of the one before it on its arm: the next action of
-    the same part, needing no hold, right after a success (or the part's first action right after
-    the tool change made for it); such a pair runs back to back in any schedule the scheduler's
-    rules allow, so its move is the same in every order."""
+    the same part, needing no hold, right after a success (or the part's first action, or the
+    transit onto it, right after the tool change made for it; or the action a transit moved onto);
+    such a pair runs back to back in any schedule the scheduler's rules allow, so its move is the
+    same in every order."""
     if previous is None or move is None or previous_move is None:
         return False
     action = move[0]
     if previous.outcome != "success" or previous.part is None or previous.part != interval.part \
-            or interval.role is not Role.OPERATE or action.hold is not None:
+            or interval.role not in (Role.OPERATE, Role.TRANSIT) or action.hold is not None:
         return False
+    if previous.role is Role.TRANSIT:  # the action it moved onto
+        return interval.role is Role.OPERATE and previous_move[0].held == action.id
     if previous.role is Role.TOOL_CHANGE:
         return action.tool is not None and action.tool == previous_move[0].tool
     return previous.role is Role.OPERATE and action.attempt == 0 and previous_move[0].capability == action.capability

@@ -14,6 +14,7 @@ class Role(StrEnum):
     REORIENT = "reorient"    # the whole device is turned from one side to another
     TOOL_CHANGE = "tool_change"  # an arm swaps its tool at the cell's rack before working a part
     RETREAT = "retreat"      # an idle arm goes home, out of the space another arm's work needs
+    TRANSIT = "transit"      # an arm moves alone to where its next action starts (from the rack)
 
     @property
     def is_hold(self) -> bool:

@@ -25,7 +25,7 @@ from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
-from engine.actions import RETREAT, Action, ActionFactory, Turn
+from engine.actions import RETREAT, TRANSIT, Action, ActionFactory, Turn
 from engine.cell import Arm, Cell
 from engine.errors import EgrapError
 from engine.executor import Executor, ExecutorStopped, FailureReason, Outcome, UnsupportedAction
@@ -343,7 +343,7 @@ class Scheduler:
         they finish."""
         return [arm for arm, job in self.running.items()
                 if arm in self.in_flight and arm not in self.queued and arm not in self.claimed
-                and len(job.outcomes) == len(job.actions) - 1 and (job.holder is None or job.let_go_sent)]
+                and self.in_flight[arm] is job.actions[-1] and (job.holder is None or job.let_go_sent)]
 
     def _candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
                     finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
@@ -802,6 +802,8 @@ class Scheduler:
             if held.part is not None:
                 self.dirty.add(held.part)  # no longer worked on: back in the queue if still ready
             return True
+        if action.role is Role.TRANSIT:
+            return self._arrived(arm, outcome)
         if action.role is Role.RETREAT:
             if self.running[arm].holder is not None:  # it got clear of a held part after a failure
                 self._cleared(arm, outcome)
@@ -833,7 +835,11 @@ class Scheduler:
         if job.holder is not None and not job.let_go_sent and (len(job.outcomes) > 1 or not more):
             self._let_go(job)  # the operating arm has moved off the part (or stops here): let go
         if more:
-            if owed:
+            if owed and action.role is Role.TOOL_CHANGE:  # its space was kept: the move onto the rest goes alone
+                rest = job.actions[len(job.outcomes):]
+                self.reserved[arm] = list(self._spaces(arm, (self.factory.transit(rest[0]), *rest)))
+                self._launch(arm, self.factory.transit(rest[0]))
+            elif owed:
                 self._launch(arm, job.actions[len(job.outcomes)])
             else:  # after a tool change: the rest of the job reserves its space now
                 self._go_on(arm)
@@ -844,10 +850,12 @@ class Scheduler:
     def _go_on(self, arm: str) -> bool:
         """After a tool change, the rest of the arm's job reserves its space (from the rack) and
         starts, or, where another arm's reservation overlaps it, the arm waits at the rack with that
-        space claimed until it is clear. True when the arm waits."""
+        space claimed until it is clear. True when the arm waits. The move from the rack onto the
+        rest goes alone (a transit), so its space is given back once the arm is there."""
         job = self.running[arm]
         rest = job.actions[len(job.outcomes):]
-        spaces = self._spaces(arm, rest)
+        transit = self.factory.transit(rest[0])
+        spaces = self._spaces(arm, (transit, *rest))
         others = [box for other, owed in self.reserved.items() if other != arm for space in owed for box in space]
         boxes = [box for space in spaces for box in space]
         in_the_way = {a for a, box in self._standing().items() if a != arm and any_overlap(boxes, [box])}
@@ -857,8 +865,22 @@ class Scheduler:
             return True
         self.claimed.pop(arm, None)
         self.reserved[arm] = list(spaces)
-        self._launch(arm, rest[0])
+        self._launch(arm, transit)
         return False
+
+    def _arrived(self, arm: str, outcome: Outcome) -> bool:
+        """A transit ended: the job's next action starts where it left the arm (its space is
+        reserved already); a transit stopped, or stopped on its way, ends the job there (its part
+        back in the queue, or blocked by the stop). True when the arm came free."""
+        job = self.running[arm]
+        if outcome.success and self.stopped is None:
+            self._launch(arm, job.actions[len(job.outcomes)])
+            return self._space_freed()
+        self._finish(arm)
+        if outcome.reason is FailureReason.STOPPED and job.part is not None:
+            self.blocked[job.part] = f"{TRANSIT} stopped: {outcome.detail}"
+            self.graph.mark_blocked(job.part, self.blocked[job.part])
+        return True
 
     def _go_on_waiting(self) -> bool:
         """Start the jobs waiting at the rack whose space is clear now (none once the executor has

@@ -1,6 +1,8 @@
 """The audit's own workspace check: tools of two arms at work at once stay the cell's margin apart."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from engine.audit import audit_run
@@ -128,3 +130,22 @@ def test_a_let_go_beside_an_arm_whose_held_action_failed_is_a_violation(hdd_pack
     assert len(found) == 1 and found[0].intervals[0].role is Role.LET_GO
     assert "of arm 'tooling', standing idle from 20.00 s" in found[0].message
     assert audit_run(hdd_pack, HELD_SCENE, cell, _failed_hold(clear_first=True)).passed
+
+
+def test_a_transit_sweeps_the_move_onto_the_action_it_names(cell: Cell) -> None:
+    """The laptop's move from the rack to its first board screw crosses the battery: the audit works
+    that path out from the action the transit names; a battery lift moved into that time is a
+    violation, where the schedule itself passes."""
+    from engine.pack_loader import load_pack
+    pack, laptop = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
+    scene = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
+    executor = KinematicExecutor()
+    executor.setup(laptop)
+    intervals = list(Scheduler(pack, laptop, executor).run(scene).intervals)
+    assert audit_run(pack, scene, laptop, intervals).passed
+    transit = next(i for i in intervals if i.role is Role.TRANSIT and i.part == "board_screw_3")
+    lift = next(i for i in intervals if i.part == "battery" and i.template == "take_part")
+    moved = [replace(i, start=transit.start, end=transit.end) if i is lift else i for i in intervals]
+    found = [v for v in audit_run(pack, scene, laptop, moved).violations
+             if v.check == "workspace" and transit in v.intervals]
+    assert found and lift.action in {i.action for i in found[0].intervals}

@@ -462,8 +462,8 @@ def test_the_indexed_decision_equals_sorting_every_candidate(drive_pack: Pack, c
 
 def test_a_tool_change_goes_ahead_while_the_other_arm_works_where_the_job_goes_next() -> None:
     """On the laptop, the tooling arm's change to the Torx bit does not wait for the space its board
-    screw needs: it runs while the manipulation arm takes the battery, and the screw is unscrewed
-    (from the rack) once that space is clear; the audit passes."""
+    screw needs: it runs while the manipulation arm works, and the screw is unscrewed once that
+    space is clear, the move from the rack made alone first (a transit); the audit passes."""
     pack, cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
     scene = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
     executor = KinematicExecutor()
@@ -474,9 +474,26 @@ def test_a_tool_change_goes_ahead_while_the_other_arm_works_where_the_job_goes_n
     meanwhile = [i for i in result.intervals
                  if i.arm == "manipulation" and i.start < change.end and i.end > change.start]
     assert meanwhile, "the manipulation arm stood idle through the tool change"
-    after = min((i for i in result.intervals if i.arm == "tooling" and i.start >= change.end - 1e-9),
-                key=lambda i: i.start)
-    assert after.part == change.part and after.role is Role.OPERATE
+    transit, op = sorted((i for i in result.intervals if i.arm == "tooling" and i.start >= change.end - 1e-9),
+                         key=lambda i: i.start)[:2]
+    assert transit.part == op.part == change.part and transit.role is Role.TRANSIT and op.role is Role.OPERATE
+    assert transit.held == op.action and op.start == pytest.approx(transit.end)
+
+
+def test_the_move_from_the_rack_gives_its_space_back_once_the_arm_is_there() -> None:
+    """The laptop's move from the rack to the first board screw crosses the battery: made alone, its
+    space is free once the screwdriver is at the screw, and the vacuum arm sets off for the battery
+    while the screw is still being loosened (before, it waited for the unscrew to end: 209.1 s, now
+    207.3 s simulated); the bound is the same, a bound still."""
+    pack, cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
+    scene = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
+    result = run(pack, cell, scene)
+    assert result.complete and audit_run(pack, scene, cell, result.intervals).passed
+    transit = next(i for i in result.intervals if i.role is Role.TRANSIT and i.part == "board_screw_3")
+    op = next(i for i in result.intervals if i.action == transit.held)
+    assert any(i.arm == "manipulation" and transit.end - 1e-9 <= i.start < op.end for i in result.intervals)
+    quality = measure_quality(result.intervals, result.edges, cell, result.moves)
+    assert quality.lower_bound <= quality.makespan
 
 
 def test_an_arm_standing_in_the_space_a_job_waits_for_at_the_rack_goes_home() -> None:
@@ -492,7 +509,7 @@ def test_an_arm_standing_in_the_space_a_job_waits_for_at_the_rack_goes_home() ->
     assert result.complete, result.summary()
     change = next(i for i in result.intervals if i.role is Role.TOOL_CHANGE and i.arm == "tooling")
     home = next(i for i in result.intervals if i.role is Role.RETREAT)
-    unscrew = next(i for i in result.intervals if i.template == "unscrew_t5")
+    transit = next(i for i in result.intervals if i.role is Role.TRANSIT and i.arm == "tooling")  # from the rack
     assert home.arm == "manipulation" and home.start == pytest.approx(change.end)
-    assert unscrew.start == pytest.approx(home.end)
+    assert transit.start == pytest.approx(home.end)
     assert audit_run(pack, scene, cell, result.intervals).passed
