@@ -12,7 +12,8 @@ parts are independent in the graph and their spaces do not overlap: each arm res
 of every action it owes (tool-swept boxes plus the cell's margin, the move onto each action
 included) and gives each back when that action ends; a job that starts with a tool change may
 start the change alone, the rest reserving its space at the rack once clear (meanwhile claimed).
-A template that needs a hold reserves a second arm around the operation (hold-operate).
+A template that needs a hold reserves a second arm around the operation (hold-operate); after a
+failed held action the operating arm goes home before the holder lets go.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
-from engine.actions import Action, ActionFactory, Turn
+from engine.actions import RETREAT, TRANSIT, Action, ActionFactory, Turn
 from engine.cell import Arm, Cell
 from engine.errors import EgrapError
 from engine.executor import Executor, ExecutorStopped, FailureReason, Outcome, UnsupportedAction
@@ -90,8 +91,10 @@ TOOL_CHANGE_PENALTY = 10.0  # m of travel a tool change is worth when choosing a
 #  where that job leaves the arm when it ends at a bin, else None)
 Group = tuple[tuple[int, ...], int, str, Vec3 | None]
 Level = tuple[tuple[int, ...], int]
+Spaces = tuple[tuple[Box, ...], ...]  # each action's space, in order
 _MOVES = {"approach", "retract", "pick", "seat", "align", "rotate", "lift", "place"}  # steps that move the tool
 ON_THE_SPOT = 1e-3  # m: an arm this close to where a job ends is there
+SPACE_MEMO = 4096  # spaces (and hold pieces) of jobs kept from one decision to the next (dropped all at once beyond)
 LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
 SPACE_REJECTIONS = 16  # candidates an arm may find in taken space before it waits for the next decision
 LOOKAHEAD_MAX_READY = 200  # with more parts ready than this, the greedy choice stands (decision time)
@@ -181,6 +184,11 @@ class RunResult:
 
 def _travel(a: Vec3, b: Vec3) -> float:
     return math.dist(a, b)
+
+
+def _touches(box: Box, boxes: Iterable[Box]) -> bool:
+    """Whether one box (where an idle arm stands) overlaps any of ``boxes``."""
+    return any(box.overlaps(other) for other in boxes)
 
 
 class Scheduler:
@@ -287,10 +295,13 @@ class Scheduler:
         self.holding: dict[str, _Job] = {}   # holding arm -> job it holds for
         self.in_flight: dict[str, Action] = {}  # arm -> the action the executor runs on it now
         self.own_boxes: dict[tuple[str, str], tuple[Box, ...]] = {}  # (arm, action id) -> its own box
+        self.space_memo: dict[tuple[str, Vec3, tuple[int, ...]], tuple[tuple[Action, ...], Spaces]] = {}
         self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
         self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
         self.in_the_way: set[str] = set()  # idle arms standing where a job waiting at the rack must go
         self.queued: dict[str, tuple[_Job, list[tuple[Box, ...]]]] = {}  # arm -> held job (and its space) next
+        self.hold_pairs: dict[int, tuple[Action, tuple[Action, Action]]] = {}  # id(held action) -> its hold pieces
+        self.clearing: set[str] = set()  # arms waiting for a clear move home after a held job's failure
         self.retreats = 0
         self.refused: deque[Outcome] = deque()  # starts the executor refused after a stop
         self.stopped: str | None = None  # why the executor stopped every arm, once it has
@@ -332,7 +343,7 @@ class Scheduler:
         they finish."""
         return [arm for arm, job in self.running.items()
                 if arm in self.in_flight and arm not in self.queued and arm not in self.claimed
-                and len(job.outcomes) == len(job.actions) - 1 and (job.holder is None or job.let_go_sent)]
+                and self.in_flight[arm] is job.actions[-1] and (job.holder is None or job.let_go_sent)]
 
     def _candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
                     finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
@@ -475,13 +486,33 @@ class Scheduler:
     def _reaches(self, arm: str, target: Vec3) -> bool:
         return _travel(self.arms[arm].base, target) <= self.arms[arm].reach
 
-    def _spaces(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> tuple[tuple[Box, ...], ...]:
-        """Each action's space when ``arm`` runs them back to back from where it is now (or ``here``)."""
-        here, tool, spaces = here or self.pose[arm], self.arms[arm].tool, []
+    def _spaces(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> Spaces:
+        """Each action's space when ``arm`` runs them back to back from where it is now (or ``here``).
+        Kept for the same actions (these very objects) from the same place: an arm that waits is
+        offered the same jobs decision after decision."""
+        actions, here = tuple(actions), here or self.pose[arm]
+        key = (arm, here, tuple(map(id, actions)))
+        kept = self.space_memo.get(key)
+        if kept is not None and all(a is b for a, b in zip(kept[0], actions, strict=True)):
+            return kept[1]
+        tool, spaces = self.arms[arm].tool, []
         for action in actions:
             spaces.append(action_space(action, here, tool, self.cell.margin, self._own_boxes(arm, action)))
             here = end_pose(action, here)
-        return tuple(spaces)
+        if len(self.space_memo) >= SPACE_MEMO:
+            self.space_memo.clear()
+        kept = self.space_memo[key] = (actions, tuple(spaces))
+        return kept[1]
+
+    def _hold_pair(self, action: Action) -> tuple[Action, Action]:
+        """The holding arm's take-hold and let-go around ``action``, made once for that very action
+        (so their spaces are kept too, ``_spaces``)."""
+        kept = self.hold_pairs.get(id(action))
+        if kept is None or kept[0] is not action:
+            if len(self.hold_pairs) >= SPACE_MEMO:
+                self.hold_pairs.clear()
+            kept = self.hold_pairs[id(action)] = (action, self.factory.hold_pair(action))
+        return kept[1]
 
     def _own_boxes(self, arm: str, action: Action) -> tuple[Box, ...]:
         """The box round ``action``'s own poses on ``arm`` (an action id always resolves alike)."""
@@ -491,12 +522,12 @@ class Scheduler:
             boxes = self.own_boxes[key] = action_boxes((action,), self.arms[arm].tool, self.cell.margin)
         return boxes
 
-    def _busy(self) -> list[Box]:
-        """The space every arm has reserved (what its running and owed actions sweep), and the space
-        an arm waits for at the rack (so no new job takes it first)."""
+    def _busy(self, claims: bool = True) -> list[Box]:
+        """The space every arm has reserved (what its running and owed actions sweep), and (with
+        ``claims``) the space an arm waits for at the rack (so no new job takes it first)."""
         queued = {arm: spaces for arm, (_, spaces) in self.queued.items()}
-        return [box for owed in (self.reserved, self.claimed, queued) for spaces in owed.values() for space in spaces
-                for box in space]
+        owed = (self.reserved, self.claimed, queued) if claims else (self.reserved, queued)
+        return [box for kept in owed for spaces in kept.values() for space in spaces for box in space]
 
     def _decide(self, free: list[str], finishing: list[str] | None = None) -> list[_Start]:
         """The best jobs, one per arm, whose workspaces stay clear of every running job.
@@ -522,7 +553,7 @@ class Scheduler:
                 if self._value(other) > value:
                     best, value, in_the_way = other, self._value(other), other_in_the_way
         best, loiterers = self._give_way(best, held_back)
-        return best + self._retreats(free, best, in_the_way | self.in_the_way | loiterers, busy)
+        return best + self._retreats(free, best, in_the_way | self.in_the_way | loiterers)
 
     def _give_way(self, decided: list[_Start], held_back: list[tuple[str, set[str]]]) -> tuple[list[_Start], set[str]]:
         """An arm standing where a better job (by the pack's keys) of another arm would go, on a part
@@ -548,13 +579,14 @@ class Scheduler:
         return {a: standing_box(self.pose[a], self.arms[a].tool, self.cell.margin) for a in self.arms
                 if a not in self.in_flight and a not in self.holding}
 
-    def _retreats(self, free: list[str], decided: list[_Start], in_the_way: set[str],
-                  busy: list[Box]) -> list[_Start]:
+    def _retreats(self, free: list[str], decided: list[_Start], in_the_way: set[str]) -> list[_Start]:
         """Idle arms that stand where a job of another arm must go, and that this decision leaves
-        idle, go home (unless they are there), where their move home is clear."""
+        idle, go home (unless they are there), where their move home is clear of every reserved
+        space (the space a job waiting at the rack claims aside: that job waits for this arm to
+        leave it, so it may cross it) and of where the other arms stand."""
         self.in_the_way = set()
         moving = {a for start in decided for a in (start.arm, start.holder) if a}
-        taken = [*busy, *(box for start in decided for box in start.boxes)]
+        taken = [*self._busy(claims=False), *(box for start in decided for box in start.boxes)]
         standing = self._standing()
         retreats = []
         for arm in sorted(in_the_way):
@@ -649,17 +681,17 @@ class Scheduler:
         own = [box for action in now for box in self._own_boxes(arm, action)]
         if any_overlap(own, others):
             return None
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap([box], own)}
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and _touches(box, own)}
         if blocking:  # an idle arm stands right where the job works: no need to work out its moves
             in_the_way |= blocking
             return None
         start = _Start(arm, part_id, job, holder, self._spaces(arm, now, here),
-                       self._spaces(holder, self.factory.hold_pair(job[0])) if holder else (), queued=here is not None)
+                       self._spaces(holder, self._hold_pair(job[0])) if holder else (), queued=here is not None)
         if any_overlap([box for space in start.spaces for box in space], others) or any_overlap(
                 [box for space in start.hold_spaces for box in space], busy):
             return None
         boxes = start.boxes
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and any_overlap([box], boxes)}
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and _touches(box, boxes)}
         in_the_way |= blocking
         return None if blocking else start
 
@@ -685,7 +717,7 @@ class Scheduler:
             return [_Start(arm, None, (change,), None, self._spaces(arm, (change,)))]
         start = _Start(arm, None, (flip,), None, self._spaces(arm, (flip,)), to_side=turn_to)
         in_the_way = {a for a, box in self._standing().items() if a != arm and any_overlap(start.boxes, [box])}
-        retreats = self._retreats(free, [], in_the_way, [])
+        retreats = self._retreats(free, [], in_the_way)
         return retreats or [start]  # with an arm in the way, the turn waits for it to be home
 
     # -- running a job ---------------------------------------------------------------------------
@@ -709,7 +741,7 @@ class Scheduler:
         if start.holder is None:
             self._launch(start.arm, start.actions[0])
             return
-        take, record.let_go = self.factory.hold_pair(start.actions[0])
+        take, record.let_go = self._hold_pair(start.actions[0])
         record.holder = start.holder
         self.holding[start.holder] = record
         self.reserved[start.holder] = list(start.hold_spaces)
@@ -773,7 +805,12 @@ class Scheduler:
             if held.part is not None:
                 self.dirty.add(held.part)  # no longer worked on: back in the queue if still ready
             return True
+        if action.role is Role.TRANSIT:
+            return self._arrived(arm, outcome)
         if action.role is Role.RETREAT:
+            if self.running[arm].holder is not None:  # it got clear of a held part after a failure
+                self._cleared(arm, outcome)
+                return True
             del self.running[arm]
             self.reserved.pop(arm, None)
             return True
@@ -795,10 +832,17 @@ class Scheduler:
         job = self.running[arm]
         job.outcomes.append((action, outcome))
         more = outcome.success and len(job.outcomes) < len(job.actions) and self.stopped is None
+        if job.holder is not None and not job.let_go_sent and not outcome.success \
+                and outcome.reason is not FailureReason.STOPPED and self.stopped is None:
+            return self._get_clear(arm)  # it stopped beside the holding arm: home first, then the holder lets go
         if job.holder is not None and not job.let_go_sent and (len(job.outcomes) > 1 or not more):
             self._let_go(job)  # the operating arm has moved off the part (or stops here): let go
         if more:
-            if owed:
+            if owed and action.role is Role.TOOL_CHANGE:  # its space was kept: the move onto the rest goes alone
+                rest = job.actions[len(job.outcomes):]
+                self.reserved[arm] = list(self._spaces(arm, (self.factory.transit(rest[0]), *rest)))
+                self._launch(arm, self.factory.transit(rest[0]))
+            elif owed:
                 self._launch(arm, job.actions[len(job.outcomes)])
             else:  # after a tool change: the rest of the job reserves its space now
                 self._go_on(arm)
@@ -809,10 +853,12 @@ class Scheduler:
     def _go_on(self, arm: str) -> bool:
         """After a tool change, the rest of the arm's job reserves its space (from the rack) and
         starts, or, where another arm's reservation overlaps it, the arm waits at the rack with that
-        space claimed until it is clear. True when the arm waits."""
+        space claimed until it is clear. True when the arm waits. The move from the rack onto the
+        rest goes alone (a transit), so its space is given back once the arm is there."""
         job = self.running[arm]
         rest = job.actions[len(job.outcomes):]
-        spaces = self._spaces(arm, rest)
+        transit = self.factory.transit(rest[0])
+        spaces = self._spaces(arm, (transit, *rest))
         others = [box for other, owed in self.reserved.items() if other != arm for space in owed for box in space]
         boxes = [box for space in spaces for box in space]
         in_the_way = {a for a, box in self._standing().items() if a != arm and any_overlap(boxes, [box])}
@@ -822,13 +868,30 @@ class Scheduler:
             return True
         self.claimed.pop(arm, None)
         self.reserved[arm] = list(spaces)
-        self._launch(arm, rest[0])
+        self._launch(arm, transit)
         return False
+
+    def _arrived(self, arm: str, outcome: Outcome) -> bool:
+        """A transit ended: the job's next action starts where it left the arm (its space is
+        reserved already); a transit stopped, or stopped on its way, ends the job there (its part
+        back in the queue, or blocked by the stop). True when the arm came free."""
+        job = self.running[arm]
+        if outcome.success and self.stopped is None:
+            self._launch(arm, job.actions[len(job.outcomes)])
+            return self._space_freed()
+        self._finish(arm)
+        if outcome.reason is FailureReason.STOPPED and job.part is not None:
+            self.blocked[job.part] = f"{TRANSIT} stopped: {outcome.detail}"
+            self.graph.mark_blocked(job.part, self.blocked[job.part])
+        return True
 
     def _go_on_waiting(self) -> bool:
         """Start the jobs waiting at the rack whose space is clear now (none once the executor has
-        stopped: those jobs end there); True when one ended or an idle arm stands in the way."""
+        stopped: those jobs end there), and the moves home of arms waiting to get clear of a held
+        part; True when a job ended or an idle arm stands in the way."""
         ended = False
+        for arm in sorted(self.clearing):
+            ended = self._get_clear(arm) or ended
         for arm in list(self.claimed):
             if self.stopped is not None:
                 del self.claimed[arm]
@@ -843,6 +906,54 @@ class Scheduler:
         for step in action.steps:
             if step.tool is not None:
                 self.tools[arm] = step.tool
+
+    def _get_clear(self, arm: str) -> bool:
+        """After an action of a held job failed, its arm goes home before the holding arm lets go:
+        its tool stands wherever the failure left it (beside the hold: a bit lifted off a screw
+        head), where the let-go would sweep past it. The move home goes once it is clear of every
+        other arm's reserved space and of where idle arms stand (the holder aside: the move leaves
+        the part they share); until then the arm waits there and the holder holds. An arm home
+        already, or a run the executor has stopped, lets go now and the job ends (True)."""
+        job = self.running[arm]
+        if self.stopped is not None or math.dist(self.pose[arm], self.arms[arm].home) <= ON_THE_SPOT:
+            self.clearing.discard(arm)
+            self._let_go(job)
+            self._finish(arm)
+            return True
+        retreat = self.factory.retreat(self.arms[arm], self.retreats + 1, job.part)
+        spaces = self._spaces(arm, (retreat,))
+        mine, apart = [box for space in spaces for box in space], {arm, job.holder}
+        owed = [*self.reserved.items(), *((other, kept) for other, (_, kept) in self.queued.items())]
+        others = [box for other, kept in owed if other not in apart for space in kept for box in space]
+        in_the_way = {a for a, box in self._standing().items() if a not in apart and any_overlap(mine, [box])}
+        if in_the_way or any_overlap(mine, others):
+            self.clearing.add(arm)
+            self.in_the_way |= in_the_way
+            self.reserved[arm] = []  # it stands where it stopped (the other arms' decisions see that)
+            return False
+        self.clearing.discard(arm)
+        self.retreats += 1
+        self.reserved[arm] = list(spaces)
+        self._launch(arm, retreat)
+        return False
+
+    def _cleared(self, arm: str, outcome: Outcome) -> None:
+        """The move home after a failed held action ended: the holder lets go and the job ends. A
+        move home that failed leaves the arm somewhere on its way, where letting go may not be
+        safe: the run stops there, the holder keeps its hold, the part is blocked with why."""
+        job = self.running[arm]
+        why = f"{RETREAT} stopped: {outcome.detail}"
+        if not outcome.success and self.stopped is None:
+            why = (f"{arm} could not get clear of {job.part} after {job.outcomes[-1][0].id} failed "
+                   f"({outcome.reason.value}: {outcome.detail}); the holding arm keeps its hold")  # type: ignore[union-attr]
+            self.stopped = why
+            self.executor.stop_all(why)
+        self._let_go(job)
+        self._finish(arm)
+        if not outcome.success:
+            self.blocked[job.part or job.actions[0].id] = why
+            if job.part is not None:
+                self.graph.mark_blocked(job.part, why)
 
     def _space_freed(self) -> bool:
         """An action ended inside a job and gave back its space: worth a decision if an arm is free."""

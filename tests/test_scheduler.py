@@ -152,6 +152,50 @@ def test_a_held_unscrew_reserves_both_arms(drive_pack: Pack, cell: Cell) -> None
     assert holding.end == pytest.approx(moved_off.end) and release.start == pytest.approx(moved_off.end)
 
 
+HELD = "actuator_screw_1/unscrew_held"
+
+
+def test_after_a_failed_held_unscrew_the_arm_gets_clear_before_the_holder_lets_go(drive_pack: Pack,
+                                                                                  cell: Cell) -> None:
+    """A failed held unscrew leaves the bit beside the hold (issue 11: in the sim the holder let go at
+    once and its tool swept into the screwdriver's): the failed arm goes home first, the holder
+    keeps its hold meanwhile and lets go once the arm is home; the next try holds again."""
+    result = run(drive_pack, cell, "l2_internals", scripted={HELD: ["failed_engagement"]})
+    assert result.complete, result.summary()
+    failed = next(i for i in result.intervals if i.action == HELD)
+    assert failed.outcome == "failed_engagement"
+    after = min((i for i in result.intervals if i.arm == failed.arm and i.start >= failed.end - 1e-9),
+                key=lambda i: i.start)
+    assert after.role is Role.RETREAT and after.part == failed.part and after.outcome == "success"
+    assert after.start == pytest.approx(failed.end)
+    pieces = {i.role: i for i in result.intervals if i.held == HELD}
+    holding, release = pieces[Role.HOLDING], pieces[Role.LET_GO]
+    assert holding.end == pytest.approx(after.end) and release.start == pytest.approx(after.end)
+    assert any(i.action == f"{HELD}#2" and i.outcome == "success" for i in result.intervals)
+    scene = load_scene(SCENES / "l2_internals.yaml", drive_pack)
+    assert audit_run(drive_pack, scene, cell, result.intervals).passed
+
+
+class _StopsOnItsWayHome(KinematicExecutor):
+    """Ctrl-C while an arm goes home (the stop every executor has, at that moment)."""
+
+    def start(self, arm, action, start_pose):  # type: ignore[no-untyped-def]
+        super().start(arm, action, start_pose)
+        if action.role is Role.RETREAT:
+            self.stop_all("Ctrl-C")
+
+
+def test_a_stop_while_the_failed_arm_gets_clear_leaves_no_hold_open(drive_pack: Pack, cell: Cell) -> None:
+    executor = _StopsOnItsWayHome(KinematicSettings(scripted={HELD: ["failed_engagement"]}))
+    executor.setup(cell)
+    scheduler = Scheduler(drive_pack, cell, executor)
+    result = scheduler.run(load_scene(SCENES / "l2_internals.yaml", drive_pack))
+    assert not scheduler.holding and not scheduler.running and not scheduler.clearing
+    assert result.blocked["actuator_screw_1"] == "retreat stopped: stopped: Ctrl-C"
+    pieces = {i.role for i in result.intervals if i.held == HELD}
+    assert pieces == {Role.TAKE_HOLD, Role.HOLDING}  # nothing is sent after a stop: no let-go
+
+
 def test_failed_engagement_is_retried_with_the_next_offset_while_work_goes_on(drive_pack: Pack,
                                                                             cell: Cell) -> None:
     result = run(drive_pack, cell, "l1_lid",
@@ -418,8 +462,8 @@ def test_the_indexed_decision_equals_sorting_every_candidate(drive_pack: Pack, c
 
 def test_a_tool_change_goes_ahead_while_the_other_arm_works_where_the_job_goes_next() -> None:
     """On the laptop, the tooling arm's change to the Torx bit does not wait for the space its board
-    screw needs: it runs while the manipulation arm takes the battery, and the screw is unscrewed
-    (from the rack) once that space is clear; the audit passes."""
+    screw needs: it runs while the manipulation arm works, and the screw is unscrewed once that
+    space is clear, the move from the rack made alone first (a transit); the audit passes."""
     pack, cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
     scene = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
     executor = KinematicExecutor()
@@ -430,6 +474,42 @@ def test_a_tool_change_goes_ahead_while_the_other_arm_works_where_the_job_goes_n
     meanwhile = [i for i in result.intervals
                  if i.arm == "manipulation" and i.start < change.end and i.end > change.start]
     assert meanwhile, "the manipulation arm stood idle through the tool change"
-    after = min((i for i in result.intervals if i.arm == "tooling" and i.start >= change.end - 1e-9),
-                key=lambda i: i.start)
-    assert after.part == change.part and after.role is Role.OPERATE
+    transit, op = sorted((i for i in result.intervals if i.arm == "tooling" and i.start >= change.end - 1e-9),
+                         key=lambda i: i.start)[:2]
+    assert transit.part == op.part == change.part and transit.role is Role.TRANSIT and op.role is Role.OPERATE
+    assert transit.held == op.action and op.start == pytest.approx(transit.end)
+
+
+def test_the_move_from_the_rack_gives_its_space_back_once_the_arm_is_there() -> None:
+    """The laptop's move from the rack to the first board screw crosses the battery: made alone, its
+    space is free once the screwdriver is at the screw, and the vacuum arm sets off for the battery
+    while the screw is still being loosened (before, it waited for the unscrew to end: 209.1 s, now
+    207.3 s simulated); the bound is the same, a bound still."""
+    pack, cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
+    scene = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
+    result = run(pack, cell, scene)
+    assert result.complete and audit_run(pack, scene, cell, result.intervals).passed
+    transit = next(i for i in result.intervals if i.role is Role.TRANSIT and i.part == "board_screw_3")
+    op = next(i for i in result.intervals if i.action == transit.held)
+    assert any(i.arm == "manipulation" and transit.end - 1e-9 <= i.start < op.end for i in result.intervals)
+    quality = measure_quality(result.intervals, result.edges, cell, result.moves)
+    assert quality.lower_bound <= quality.makespan
+
+
+def test_an_arm_standing_in_the_space_a_job_waits_for_at_the_rack_goes_home() -> None:
+    """The laptop's tooling arm changes to its Torx bit while the vacuum arm unplugs the fan and
+    then stands where the screwdriver must go: the screwdriver waits at the rack with that space
+    claimed, and the vacuum arm's move home crosses it. The move goes (the waiting arm does not
+    move until it is clear); before, neither went and the board screw was never unscrewed."""
+    pack, cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
+    full = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
+    scene = Scene(tuple(p for p in full.instances if p.id in {"battery_connector", "fan_connector", "board_screw_3"}),
+                  full.side)
+    result = run(pack, cell, scene)
+    assert result.complete, result.summary()
+    change = next(i for i in result.intervals if i.role is Role.TOOL_CHANGE and i.arm == "tooling")
+    home = next(i for i in result.intervals if i.role is Role.RETREAT)
+    transit = next(i for i in result.intervals if i.role is Role.TRANSIT and i.arm == "tooling")  # from the rack
+    assert home.arm == "manipulation" and home.start == pytest.approx(change.end)
+    assert transit.start == pytest.approx(home.end)
+    assert audit_run(pack, scene, cell, result.intervals).passed
