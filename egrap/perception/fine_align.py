@@ -22,7 +22,10 @@ ARC_DEGREES = 100
 MIN_AREA_PX = 30       # dark specks smaller than this are no head
 MAX_OFF_CENTRE_PX = 120  # a head farther from the centre is not the one under the bit
 RADIUS_PX = (15.0, 60.0)  # T8 heads of 4-7 mm seen from 5-8 cm
-MAX_RESIDUAL_PX = 1.5   # half-width of the visible arc used for the circle fit, away from the tip
+EDGE_STEP_PX = 3       # how far across the boundary its two sides are sampled
+INLIER_PX = 1.5        # a boundary point this near a circle lies on it
+CONSENSUS_DRAWS = 200  # circles tried through three boundary points
+MIN_ARC_DEGREES = 60   # of a head's rim the points on its circle must span
 
 
 def project(frame: Frame, point: np.ndarray) -> np.ndarray:
@@ -36,7 +39,10 @@ def head_centre(frame: Frame, tip: np.ndarray) -> tuple[np.ndarray, float] | Non
     """The screw head's centre (u, v) and radius in px, or None when no head is in view."""
     grey = frame.rgb.astype(np.float32).mean(axis=2)
     h, w = grey.shape
-    surround = cv2.blur(grey, (SURROUND_PX, SURROUND_PX), borderType=cv2.BORDER_REFLECT)
+    # what surrounds a pixel on every side (a grey closing): the lid around a head; a dark surface
+    # larger than the box (the bench past the lid's edge) is its own surroundings, not a head
+    box = cv2.getStructuringElement(cv2.MORPH_RECT, (SURROUND_PX, SURROUND_PX))
+    surround = cv2.morphologyEx(grey, cv2.MORPH_CLOSE, box, borderType=cv2.BORDER_REPLICATE)
     dark = (grey < surround - DARKER).astype(np.uint8)
     count, labels, stats, centroids = cv2.connectedComponentsWithStats(dark)
     if count <= 1:
@@ -48,30 +54,77 @@ def head_centre(frame: Frame, tip: np.ndarray) -> tuple[np.ndarray, float] | Non
     if not np.isfinite(distance[pick - 1]):
         return None
     contours, _ = cv2.findContours((labels == pick).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    points = max(contours, key=len)[:, 0, :].astype(float)
+    points = _contrast_edge(grey, max(contours, key=len)[:, 0, :].astype(float), centroids[pick])
     away = centroids[pick] - project(frame, tip)
     away /= max(np.linalg.norm(away), 1e-9)
-    fitted = None
+    fitted: tuple[np.ndarray, float] | None = None
     guess = centroids[pick]
-    for _ in range(3):  # the arc facing away from the tip, then refit around the fitted centre
+    for _ in range(3):  # the arc facing away from the tip, then again around the fitted centre
         rel = points - guess
         angle = np.degrees(np.arccos(np.clip((rel @ away) / np.maximum(np.linalg.norm(rel, axis=1), 1e-9), -1, 1)))
-        arc = points[angle <= ARC_DEGREES]
-        if len(arc) < 8:
+        found = _consensus_circle(points[angle <= ARC_DEGREES], centre)
+        if found is None:
             break
-        fitted = _circle(arc)
+        fitted = found
         guess = fitted[0]
-    if fitted is None or not _plausible(fitted, arc, centre):
-        return None
     return fitted
 
 
-def _plausible(circle: tuple[np.ndarray, float], arc: np.ndarray, centre: np.ndarray) -> bool:
-    """A head, not an edge of something else: near the view's centre, head-sized, and the arc round."""
+def _contrast_edge(grey: np.ndarray, points: np.ndarray, inside: np.ndarray) -> np.ndarray:
+    """The boundary points where the dark region meets something brighter by ``DARKER`` (the head
+    against the lid), not where it only ends (the head against the darker bench past the lid's edge)."""
+    normal = points - inside
+    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-9)[:, None]
+    h, w = grey.shape
+
+    def at(p: np.ndarray) -> np.ndarray:
+        return grey[np.clip(np.round(p[:, 1]).astype(int), 0, h - 1), np.clip(np.round(p[:, 0]).astype(int), 0, w - 1)]
+
+    return points[at(points + EDGE_STEP_PX * normal) - at(points - EDGE_STEP_PX * normal) >= DARKER]
+
+
+def _consensus_circle(points: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """The head-sized circle near the view's centre that most of ``points`` lie on (within
+    ``INLIER_PX``; circles through three of them, a fixed sequence of draws), least-squares refitted
+    on those; None unless they cover ``MIN_ARC_DEGREES`` of it (the rest is the edge of something else:
+    the bit's shaded rim, a lid edge)."""
+    if len(points) < 8:
+        return None
+    rng = np.random.default_rng(0)
+    best: np.ndarray | None = None
+    for _ in range(CONSENSUS_DRAWS):
+        three = points[rng.choice(len(points), 3, replace=False)]
+        circle = _through(three)
+        if circle is None or not _plausible(circle, centre):
+            continue
+        near = np.abs(np.linalg.norm(points - circle[0], axis=1) - circle[1]) <= INLIER_PX
+        if best is None or near.sum() > best.sum():
+            best = near
+    if best is None or best.sum() < 8:
+        return None
+    fitted = _circle(points[best])
+    rel = points[best] - fitted[0]
+    angles = np.sort(np.degrees(np.arctan2(rel[:, 1], rel[:, 0])))
+    spread = 360.0 - float(np.max(np.diff(angles, append=angles[0] + 360.0)))  # less the widest gap
+    return fitted if _plausible(fitted, centre) and spread >= MIN_ARC_DEGREES else None
+
+
+def _through(three: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """The circle through three points (None when they lie on a line)."""
+    (ax, ay), (bx, by), (cx, cy) = three
+    d = 2 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
+    if abs(d) < 1e-9:
+        return None
+    a2, b2, c2 = ax * ax + ay * ay, bx * bx + by * by, cx * cx + cy * cy
+    middle = np.array([(a2 * (by - cy) + b2 * (cy - ay) + c2 * (ay - by)) / d,
+                       (a2 * (cx - bx) + b2 * (ax - cx) + c2 * (bx - ax)) / d])
+    return middle, float(np.linalg.norm(three[0] - middle))
+
+
+def _plausible(circle: tuple[np.ndarray, float], centre: np.ndarray) -> bool:
+    """A head, not an edge of something else: near the view's centre and head-sized."""
     middle, radius = circle
-    residual = float(np.sqrt(np.mean((np.linalg.norm(arc - middle, axis=1) - radius) ** 2)))
-    return bool(np.linalg.norm(middle - centre) <= MAX_OFF_CENTRE_PX and RADIUS_PX[0] <= radius <= RADIUS_PX[1]
-                and residual <= MAX_RESIDUAL_PX)
+    return bool(np.linalg.norm(middle - centre) <= MAX_OFF_CENTRE_PX and RADIUS_PX[0] <= radius <= RADIUS_PX[1])
 
 
 def _circle(points: np.ndarray) -> tuple[np.ndarray, float]:
