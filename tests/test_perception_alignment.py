@@ -56,6 +56,19 @@ def test_the_measured_offset_matches_the_truth(world: SimWorld) -> None:
         assert np.hypot(*(shift - (centre[:2] - tip[:2]))) < 0.0002
 
 
+@pytest.mark.parametrize("screw", ["lid_screw_1", "lid_screw_2", "lid_screw_3", "lid_screw_4", "lid_screw_7"])
+def test_a_head_by_the_lid_edge_is_found(world: SimWorld, screw: str) -> None:
+    """The corner and edge screws: the darker bench a few millimetres past the lid's edge is in view
+    and the head's rim runs into the edge's shade; the correction still matches the truth."""
+    centre, top = _head_top(world, screw)
+    for dx, dy in ((0.0, 0.0), (0.001, -0.001), (-0.002, 0.001), (0.0, 0.002), (-0.0015, -0.0015)):
+        world.move_tool("tooling", (centre[0] + dx, centre[1] + dy, top + 0.02))
+        tip = np.array(world.tool_tip("tooling"))
+        shift = correction(world.render("micro_camera"), tip, top)
+        assert shift is not None, (dx, dy)
+        assert np.hypot(*(shift - (centre[:2] - tip[:2]))) < 0.0003, (dx, dy)
+
+
 def test_no_head_in_view_gives_no_correction(world: SimWorld) -> None:
     world.move_tool("tooling", (0.0, -0.09, 0.05))  # over the bench in front of the drive
     assert correction(world.render("micro_camera"), np.array(world.tool_tip("tooling")), 0.0) is None

@@ -81,3 +81,24 @@ def test_scan_scoring_matches_one_to_one() -> None:
     matched = match_parts(seen, truth)
     assert matched.error == {"a": pytest.approx(0.001)}  # one perceived screw stands for one true screw
     assert matched.missed == ["b", "c"] and matched.spurious == 1  # the lid is 5 cm off
+
+
+def test_a_part_lost_and_seen_again_comes_back_under_its_id() -> None:
+    """A weak class the detector misses in a row of views: the track is lost (not a part now), and a
+    later sighting inside its gate brings it back with its evidence, not as a new, unconfirmed track;
+    two later sightings farther apart than the gate (one each side of the screw) both join it."""
+    tracker = Tracker(TrackSettings(ema=0.4, min_hits=2, max_missed=3))
+    for t in (1.0, 2.0, 3.0):
+        tracker.update([_at("screw", 0.0, 0.0)], t)
+    lost = [e for t in (4.0, 5.0, 6.0, 7.0) for e in tracker.update([], t)]
+    assert [(e.kind, e.track) for e in lost] == [(TrackEvent.disappeared, 1)]
+    assert tracker.parts() == []
+    tracker.update([], 8.0, in_view=lambda p: False)  # nothing comes back on its own
+    assert tracker.parts() == []
+    back = tracker.update([_at("screw", 0.0028, 0.0)], 9.0)
+    assert [(e.kind, e.track) for e in back] == [(TrackEvent.appeared, 1)]
+    tracker.update([_at("screw", -0.0018, 0.0005)], 10.0)  # 4.6 mm from the sighting before
+    (screw,) = tracker.parts()
+    assert screw.track == 1 and screw.hits == 5 and abs(screw.position[0]) < 0.001
+    far = tracker.update([_at("screw", 0.007, 0.0)], 11.0)  # the next screw along: a track of its own
+    assert far == [] and len(tracker.tracks) == 2

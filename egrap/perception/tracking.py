@@ -22,7 +22,7 @@ GATE_FRACTION = 0.3     # of a part's smaller extent: big parts get a wider gate
 class TrackSettings:
     ema: float = 0.4         # weight of a new observation in the smoothed position
     min_hits: int = 2        # observations before a track counts as a part
-    max_missed: int = 3      # frames a part in view may go unseen before it disappears
+    max_missed: int = 3      # frames a part in view may go unseen before it disappears (it can come back)
 
 
 @dataclass
@@ -37,6 +37,7 @@ class _Track:
     last_seen: float = 0.0
     announced: bool = False
     clipped: bool = False  # every view of it so far was cut off by the image's border
+    lost: bool = False     # missed too often: not a part now, but a sighting in its gate brings it back
 
 
 def gate(extent: Sequence[float] | np.ndarray) -> float:
@@ -89,28 +90,37 @@ class Tracker:
             track.confidence = max(track.confidence, d.confidence)
             track.hits, track.missed, track.last_seen = track.hits + 1, 0, time
         events = []
+        for ti in used_t:  # a lost track seen again: the same part, back under its id with its evidence
+            track = self.tracks[ti]
+            if track.lost:
+                track.lost = False
+                if track.announced:
+                    events.append(PartEvent(TrackEvent.appeared, track.id, track.label, _vec(track.position), time))
         for di, d in enumerate(merged):
             if di not in used_d:
                 self.tracks.append(_Track(self._next, d.label, d.position.copy(), np.asarray(d.extent, float),
                                           d.confidence, last_seen=time, clipped=d.clipped))
                 self._next += 1
-        for ti, track in enumerate(list(self.tracks)):
+        for ti, track in enumerate(self.tracks):
+            if track.lost:
+                continue
             if ti not in used_t and track.last_seen != time and in_view(track.position):
                 track.missed += 1
             if not track.announced and track.hits >= s.min_hits:
                 track.announced = True
                 events.append(PartEvent(TrackEvent.appeared, track.id, track.label, _vec(track.position), time))
-        for track in [t for t in self.tracks if t.missed > s.max_missed]:
-            self.tracks.remove(track)
-            if track.announced:
-                events.append(PartEvent(TrackEvent.disappeared, track.id, track.label, _vec(track.position), time))
+            if track.missed > s.max_missed:
+                track.lost = True
+                if track.announced:
+                    events.append(PartEvent(TrackEvent.disappeared, track.id, track.label, _vec(track.position),
+                                            time))
         return events
 
     def parts(self) -> list[TrackedPart]:
         """The confirmed parts (seen at least ``min_hits`` times)."""
         return [TrackedPart(t.id, t.label, _vec(t.position), (float(t.extent[0]), float(t.extent[1])),
                             t.confidence, t.hits, t.last_seen)
-                for t in self.tracks if t.hits >= self.settings.min_hits]
+                for t in self.tracks if t.hits >= self.settings.min_hits and not t.lost]
 
 
 def _pair(p: np.ndarray) -> tuple[float, float]:
