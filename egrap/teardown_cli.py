@@ -1,9 +1,11 @@
 """``egrap teardown``: the closed loop on a whole device, with its run folder.
 
-By default the sim executor, headless, the oracle scanner (simulated ground truth; the learned
-detector plugs in as another Scanner), a random device family of the pack and a random seed, both
-printed so the run can be repeated. On a terminal a live display (rich) shows the run; otherwise
-(a pipe, CI, ``--no-live``) a line per finished action goes to stderr. The run folder holds the
+By default the sim executor, headless, the learned detector on the sim's RGB-D camera as the scanner
+(``--scanner oracle``: the sim's ground truth, labelled so) with fine alignment from the sim's truth
+plus noise (labelled so; ``--align image`` measures it from the micro-camera frame), a random device
+family of the pack and a random seed, both printed so the run can be repeated. On a terminal a live
+display (rich) shows the run; otherwise (a pipe, CI, ``--no-live``) a line per finished action goes
+to stderr. The run folder holds the
 journal (appended and fsync'd line by line), and, written whole at the end, report.json,
 timeline.json, gantt.png, the part graph per layer (DOT and PNG) and teardown.log.
 ``--resume RUN_DIR`` continues a run that was killed or interrupted, from its journal.
@@ -19,7 +21,13 @@ import typer
 from egrap.live_display import display_for
 from egrap.teardown_progress import Progress
 from egrap.teardown_report import summary_table
-from egrap.teardown_run import DEFAULT_SCANNER, EXECUTORS, default_run_folder, new_config, run_in_folder
+from egrap.teardown_run import (
+    EXECUTORS,
+    alignment_source,
+    default_run_folder,
+    new_config,
+    run_in_folder,
+)
 from engine.cell import DEFAULT_CELL
 from engine.errors import UsageError
 from engine.journal import JOURNAL_NAME, read_journal
@@ -35,17 +43,18 @@ def teardown(
     fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. vacuum_leak=0.2 (sim) "
                                                         "or failed_engagement=0.1 (kinematic); repeatable."),
     gui: bool = typer.Option(False, "--gui", help="Open the sim's window."),
-    scanner: str = typer.Option(DEFAULT_SCANNER, "--scanner", help="What sees the parts: detector (the RGB-D "
-                                                                   "camera through --detector) or oracle "
-                                                                   "(simulated ground truth)."),
+    scanner: str | None = typer.Option(None, "--scanner", help="What sees the parts: detector (the RGB-D camera "
+                                                               "through --detector; the default with --executor "
+                                                               "sim) or oracle (simulated ground truth; the "
+                                                               "default with --executor kinematic)."),
     detector: str = typer.Option("torch", "--detector", help="With --scanner detector: torch (the learned "
                                                              "detector) or oracle (the sim's ground truth "
                                                              "boxes, labelled so)."),
     weights: Path | None = typer.Option(None, "--weights", help="With --detector torch: weights other than "
                                                                 "the shipped ones."),
     align: str | None = typer.Option(None, "--align", help="Fine alignment measured from the micro-camera "
-                                                           "frame (image; the detector scanner's default) or "
-                                                           "the sim's truth plus noise (truth; the oracle's)."),
+                                                           "frame (image) or the sim's truth plus noise (truth, "
+                                                           "the default; labelled so)."),
     coarse_only: bool = typer.Option(False, "--coarse-only", help="Skip fine alignment on the micro-camera: "
                                                                   "the bit seats at the coarse pose (the paper's "
                                                                   "ablation; sim only)."),
@@ -69,9 +78,10 @@ def teardown(
         if run_folder.exists() and any(run_folder.iterdir()):
             raise UsageError(f"run folder {run_folder} is not empty; pick another --run-dir or --resume it")
         run_folder.mkdir(parents=True, exist_ok=True)
+    aligned = alignment_source(config)
     typer.echo(f"teardown: pack {config['pack']}, device {config['device']}, seed {config['seed']}, "
-               f"executor {config['executor']}, scanner {config['scanner']}"
-               f"{', coarse only' if config.get('coarse_only') else ''} (simulated)"
+               f"executor {config['executor']}, scanner {_scanner_name(config)}"
+               f"{', fine alignment ' + aligned if aligned else ' (simulated)'}"
                f"{', resuming ' + str(run_folder) if state else ''}", err=True)
     display = display_for(config, state) if (sys.stderr.isatty() if live is None else live) else None
     progress = Progress(state.offset if state else 0.0, echo=display.line if display else None)
@@ -85,3 +95,10 @@ def teardown(
     typer.echo(summary_table(record.data, record.result.run.simulated))
     typer.echo(f"run folder: {run_folder}")
     raise typer.Exit(0 if record.result.complete else 1)
+
+
+def _scanner_name(config: dict[str, object]) -> str:
+    if config["scanner"] == "oracle":
+        return "oracle (simulated ground truth)"
+    return f"detector '{config.get('detector', 'torch')}'" + (" (the sim's ground truth boxes)"
+                                                               if config.get("detector") == "oracle" else "")

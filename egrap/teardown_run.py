@@ -6,7 +6,8 @@ A config is a plain dict (it is journaled as is, so ``--resume`` rebuilds the ru
 cell, device, seed, executor, faults, gui, scanner, coarse_only, recovery (False: no retries and no
 re-scan recoveries, the bench's baseline; a config without it recovers), and for the detector scanner
 detector (``torch`` or ``oracle``) and weights; align (``image``: fine alignment measured from the
-micro-camera frame, the detector scanner's default; ``truth``: the sim's truth plus noise, the oracle's).
+micro-camera frame; ``truth``: the sim's truth plus noise, the default, labelled so in the header and
+the report's ``fine_alignment``).
 """
 from __future__ import annotations
 
@@ -47,19 +48,26 @@ from sim.world import SimSettings
 
 EXECUTORS = ("sim", "kinematic")
 SCANNERS = ("detector", "oracle")
-DEFAULT_SCANNER = "oracle"
+DEFAULT_SCANNER = {"sim": "detector", "kinematic": "oracle"}  # per executor: the kinematic one has no camera
 DETECTOR_BACKENDS = ("torch", "oracle")  # what --detector may name for a teardown (sim frames)
 ALIGNMENTS = ("image", "truth")  # fine alignment from the micro-camera frame, or the sim's truth plus noise
+# the default is the sim's truth, labelled so: from the image, the held actuator screws (small heads
+# between larger neighbours, half hidden by the bit) are measured up to a millimetre off (docs/teardown.md)
+DEFAULT_ALIGNMENT = "truth"
+ALIGNMENT_SOURCES = {"image": "measured from the micro-camera frame (simulated)",
+                     "truth": "the sim's truth plus noise (simulated ground truth, not measured)"}
 
 
 def new_config(pack: str, device: str | None, seed: int | None, cell: str, executor: str, faults: list[str],
-               gui: bool = False, scanner: str = DEFAULT_SCANNER, coarse_only: bool = False,
+               gui: bool = False, scanner: str | None = None, coarse_only: bool = False,
                recovery: bool = True, detector: str = "torch", weights: str | None = None,
                align: str | None = None) -> dict[str, Any]:
-    """A checked config for a new run: a random seed and a device drawn by it where none is given."""
+    """A checked config for a new run: a random seed and a device drawn by it where none is given; the
+    scanner by default the executor's (``DEFAULT_SCANNER``: the learned detector on the sim)."""
     if executor not in EXECUTORS:
         raise UsageError(f"no executor '{executor}' for a teardown{did_you_mean(executor, list(EXECUTORS))} "
                          f"(executors: {', '.join(EXECUTORS)})")
+    scanner = DEFAULT_SCANNER[executor] if scanner is None else scanner
     if scanner not in SCANNERS:
         raise UsageError(f"no scanner '{scanner}'{did_you_mean(scanner, list(SCANNERS))} (scanners: "
                          f"{', '.join(SCANNERS)})")
@@ -95,8 +103,17 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
     SimFaults.parse(faults) if executor == "sim" else parse_fault_rates(faults)  # a bad fault is refused now
     return {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
             "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only, "recovery": recovery,
-            **({"align": align or ("image" if scanner == "detector" else "truth")} if executor == "sim" else {}),
+            **({"align": align or DEFAULT_ALIGNMENT} if executor == "sim" else {}),
             **({"detector": detector, "weights": weights} if scanner == "detector" else {})}
+
+
+def alignment_source(config: dict[str, Any]) -> str | None:
+    """What the run's fine alignment measured from, as its report and header say it (None: no sim)."""
+    if config["executor"] != "sim":
+        return None
+    if config.get("coarse_only"):
+        return "none (coarse only: the bit seats at the coarse pose)"
+    return ALIGNMENT_SOURCES[str(config.get("align", "truth"))]
 
 
 def default_run_folder(config: dict[str, Any]) -> Path:
@@ -206,7 +223,8 @@ def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], 
     session): about a second each, which a bench of many runs leaves out."""
     simulated = result.run.simulated
     kind = "simulated" if simulated else "measured"
-    report = {"simulated": simulated, "scanner": result.seen.source, "config": config, **data,
+    report = {"simulated": simulated, "scanner": result.seen.source, "fine_alignment": alignment_source(config),
+              "config": config, **data,
               "removed": list(result.removed)}
     write_text_atomic(folder / "report.json", json.dumps(report, indent=2))
     save_timeline(folder / "timeline.json", result.intervals,

@@ -154,7 +154,7 @@ def test_the_console_script_exits_with_the_code_of_main(monkeypatch: pytest.Monk
 def test_sigint_to_a_running_teardown_stops_both_arms_keeps_the_record_and_resumes(tmp_path: Path) -> None:
     folder = tmp_path / "run"
     child = subprocess.Popen([*_console_script(), "teardown", "--device", "seagate", "--seed", "2",
-                              "--run-dir", str(folder)], cwd=tmp_path, text=True,
+                              "--scanner", "oracle", "--run-dir", str(folder)], cwd=tmp_path, text=True,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              env={**os.environ, "PYTHONPATH": str(REPO)})
     assert child.stdout is not None and child.stderr is not None

@@ -1,8 +1,9 @@
 """The loop with the learned detector as its scanner: timed scans on the sim's camera arm whose ids
 hold from one scan to the next, and whole teardowns checked against the world's final state.
 
-The whole teardowns are the slow tests of this file (about a minute each on the project's 2-core
-machine): every part in a bin, none left in the device, the audit passed."""
+The whole teardowns, one per device family with ``egrap teardown``'s defaults (the learned detector;
+fine alignment from the sim's truth), are the slow tests of this file (about a minute each on
+the project's 2-core machine): every part in a bin, none left in the device, the audit passed."""
 from __future__ import annotations
 
 import json
@@ -15,7 +16,7 @@ from egrap.cli import main
 from egrap.perception.loop_scanner import DetectorScanner
 from egrap.perception.scan import CLOSE_POSES, CLOSER_POSES, SCAN_POSES
 from egrap.perception.torch_detector import TorchDetector
-from egrap.teardown_run import build_executor, new_config
+from egrap.teardown_run import alignment_source, build_executor, new_config
 from engine.cell import load_cell
 from engine.errors import UsageError
 from executors.sim import SimExecutor
@@ -89,11 +90,18 @@ def test_the_detector_scanner_options_are_checked() -> None:
     with pytest.raises(UsageError, match="no detector 'onnx' for a teardown scan"):
         new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="detector", detector="onnx")
     with pytest.raises(UsageError, match="need --scanner detector"):
-        new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], detector="oracle")
+        new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="oracle", detector="oracle")
     with pytest.raises(UsageError, match="no fine alignment 'pixels'"):
-        new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="detector", align="pixels")
-    config = new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="detector")
-    assert (config["scanner"], config["detector"], config["align"]) == ("detector", "torch", "image")
+        new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], align="pixels")
+    config = new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [])  # the defaults on the sim
+    assert (config["scanner"], config["detector"], config["align"]) == ("detector", "torch", "truth")
+    assert "ground truth" in str(alignment_source(config))  # labelled as the sim's truth
+    image = new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], align="image")
+    assert alignment_source(image) == "measured from the micro-camera frame (simulated)"
+    oracle = new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="oracle")
+    assert (oracle["scanner"], oracle["align"]) == ("oracle", "truth") and "detector" not in oracle
+    kinematic = new_config("hdd_3_5", None, 1, "paper_testbed", "kinematic", [])  # no camera: the oracle
+    assert kinematic["scanner"] == "oracle" and alignment_source(kinematic) is None
 
 
 def _check_against_the_world(folder: Path, device: str, hdd_pack) -> None:
@@ -118,18 +126,17 @@ def _check_against_the_world(folder: Path, device: str, hdd_pack) -> None:
     assert sum(w.startswith("bin:") for w in where.values()) == report["parts_removed"] <= len(model.parts)
 
 
-@pytest.mark.parametrize("device, seed", [
-    pytest.param("samsung", 1, marks=pytest.mark.xfail(strict=True, reason=(
-        "known limit (docs/teardown.md): every scan before the actuator's lift misses actuator_screw_3 (the "
-        "tracker drops it after four missed views; the closer look's two sightings lie 4.2 mm apart, past "
-        "the 4 mm gate), so the lift is tried with the screw in: an audit violation"))),
-    ("seagate", 1), ("western_digital", 1)])
-def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack, device: str, seed: int) -> None:
+@pytest.mark.parametrize("device", ["samsung", "seagate", "western_digital"])
+def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack, device: str) -> None:
+    """The README's command for one family: the default scanner is the learned detector (samsung's
+    weak actuator screws), fine alignment the sim's truth, labelled so."""
     folder = tmp_path / "run"
-    code = main(["teardown", "--device", device, "--seed", str(seed), "--scanner", "detector", "--align", "truth",
-                 "--run-dir", str(folder)])
-    assert code == 0
+    assert main(["teardown", "--device", device, "--seed", "1", "--run-dir", str(folder)]) == 0
     _check_against_the_world(folder, device, hdd_pack)
+    report = json.loads((folder / "report.json").read_text())
+    assert (report["config"]["scanner"], report["config"]["detector"], report["config"]["align"]) == \
+        ("detector", "torch", "truth")
+    assert report["fine_alignment"] == "the sim's truth plus noise (simulated ground truth, not measured)"
 
 
 def test_the_world_rebuilt_from_a_detector_journal_finds_its_parts(hdd_pack) -> None:

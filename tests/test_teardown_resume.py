@@ -70,7 +70,7 @@ def test_a_kinematic_run_sigkilled_at_a_random_point_resumes_to_a_complete_teard
 
 def test_a_sim_run_killed_after_the_lid_resumes_in_a_rebuilt_world(tmp_path: Path) -> None:
     folder = tmp_path / "run"
-    _killed_run(folder, 20, "finished", "--device", "seagate", "--seed", "2")
+    _killed_run(folder, 20, "finished", "--device", "seagate", "--seed", "2", "--scanner", "oracle")
     before = read_journal(folder / JOURNAL_NAME)
     assert "lid" in before.removed
     assert main(["teardown", "--resume", str(folder)]) == 0

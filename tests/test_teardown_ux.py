@@ -95,7 +95,7 @@ def faulted_run(tmp_path_factory: pytest.TempPathFactory, hdd_pack: Pack) -> dic
     display (on a console of its own), a watcher behind it and a second LayerStarts."""
     folder = tmp_path_factory.mktemp("faulted") / "run"
     folder.mkdir()
-    config = new_config("hdd_3_5", "seagate", 4, "paper_testbed", "sim", FAULTED)
+    config = new_config("hdd_3_5", "seagate", 4, "paper_testbed", "sim", FAULTED, scanner="oracle")
     display = display_for(config, None, Console(file=io.StringIO(), width=160))
     progress = Progress(echo=display.line)
     watcher, starts = _Watcher(display, hdd_pack, progress), LayerStarts(hdd_pack)

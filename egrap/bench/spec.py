@@ -128,6 +128,7 @@ def jobs(spec: BenchSpec) -> list[Job]:
             seed = trial_seed(spec.seed, family, index)
             for condition in spec.conditions:
                 config = new_config(spec.pack, family, seed, spec.cell, spec.executor, list(spec.faults),
+                                    scanner="oracle",  # the bench's teardowns see through the oracle (faster)
                                     coarse_only=condition == "coarse_only", recovery=condition != "no_recovery")
                 out.append(Job(family, index, seed, condition, spec.pack, spec.cell, config))
             if spec.views:

@@ -20,7 +20,8 @@ DARKER = 30.0       # grey levels under the surroundings that make a pixel part 
 SURROUND_PX = 121   # side of the box that gives each pixel's surroundings (several head diameters)
 ARC_DEGREES = 100
 MIN_AREA_PX = 30       # dark specks smaller than this are no head
-MAX_OFF_CENTRE_PX = 120  # a head farther from the centre is not the one under the bit
+MAX_OFF_CENTRE_PX = 38  # a head farther from the centre is a neighbour (about 4 mm at the alignment height;
+                        # the heads of an actuator stand 7-7.5 mm apart, 50-55 px)
 RADIUS_PX = (15.0, 60.0)  # T8 heads of 4-7 mm seen from 5-8 cm
 EDGE_STEP_PX = 3       # how far across the boundary its two sides are sampled
 INLIER_PX = 1.5        # a boundary point this near a circle lies on it
@@ -44,22 +45,20 @@ def head_centre(frame: Frame, tip: np.ndarray) -> tuple[np.ndarray, float] | Non
     box = cv2.getStructuringElement(cv2.MORPH_RECT, (SURROUND_PX, SURROUND_PX))
     surround = cv2.morphologyEx(grey, cv2.MORPH_CLOSE, box, borderType=cv2.BORDER_REPLICATE)
     dark = (grey < surround - DARKER).astype(np.uint8)
-    count, labels, stats, centroids = cv2.connectedComponentsWithStats(dark)
-    if count <= 1:
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(dark)
+    dark[stats[labels, cv2.CC_STAT_AREA] < MIN_AREA_PX] = 0  # specks
+    contours, _ = cv2.findContours(dark, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
         return None
-    centre = np.array([(w - 1) / 2, (h - 1) / 2])
-    distance = np.linalg.norm(centroids[1:] - centre, axis=1)
-    distance[stats[1:, cv2.CC_STAT_AREA] < MIN_AREA_PX] = np.inf
-    pick = 1 + int(np.argmin(distance))
-    if not np.isfinite(distance[pick - 1]):
-        return None
-    contours, _ = cv2.findContours((labels == pick).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    points = _contrast_edge(grey, max(contours, key=len)[:, 0, :].astype(float), centroids[pick])
-    away = centroids[pick] - project(frame, tip)
+    points = np.concatenate([c[:, 0, :] for c in contours]).astype(float)
+    centre = np.array([(w - 1) / 2, (h - 1) / 2])  # where the tool axis meets the head's plane
+    points = points[np.linalg.norm(points - centre, axis=1) <= MAX_OFF_CENTRE_PX + RADIUS_PX[1]]
+    points = _contrast_edge(grey, points)
+    away = centre - project(frame, tip)
     away /= max(np.linalg.norm(away), 1e-9)
     fitted: tuple[np.ndarray, float] | None = None
-    guess = centroids[pick]
-    for _ in range(3):  # the arc facing away from the tip, then again around the fitted centre
+    guess = centre
+    for _ in range(3):  # the rim facing away from the tip, then again around the fitted centre
         rel = points - guess
         angle = np.degrees(np.arccos(np.clip((rel @ away) / np.maximum(np.linalg.norm(rel, axis=1), 1e-9), -1, 1)))
         found = _consensus_circle(points[angle <= ARC_DEGREES], centre)
@@ -70,43 +69,53 @@ def head_centre(frame: Frame, tip: np.ndarray) -> tuple[np.ndarray, float] | Non
     return fitted
 
 
-def _contrast_edge(grey: np.ndarray, points: np.ndarray, inside: np.ndarray) -> np.ndarray:
-    """The boundary points where the dark region meets something brighter by ``DARKER`` (the head
-    against the lid), not where it only ends (the head against the darker bench past the lid's edge)."""
-    normal = points - inside
-    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-9)[:, None]
-    h, w = grey.shape
-
-    def at(p: np.ndarray) -> np.ndarray:
-        return grey[np.clip(np.round(p[:, 1]).astype(int), 0, h - 1), np.clip(np.round(p[:, 0]).astype(int), 0, w - 1)]
-
-    return points[at(points + EDGE_STEP_PX * normal) - at(points - EDGE_STEP_PX * normal) >= DARKER]
+def _contrast_edge(grey: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The outline points where the dark region meets something brighter by ``DARKER`` within
+    ``EDGE_STEP_PX`` (the head against the lid), not where it only ends (the head's image against
+    the darker bench past the lid's edge)."""
+    side = 2 * EDGE_STEP_PX + 1
+    spread = cv2.morphologyEx(grey, cv2.MORPH_GRADIENT, cv2.getStructuringElement(cv2.MORPH_RECT, (side, side)))
+    return points[spread[points[:, 1].astype(int), points[:, 0].astype(int)] >= DARKER]
 
 
 def _consensus_circle(points: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """The head-sized circle near the view's centre that most of ``points`` lie on (within
-    ``INLIER_PX``; circles through three of them, a fixed sequence of draws), least-squares refitted
-    on those; None unless they cover ``MIN_ARC_DEGREES`` of it (the rest is the edge of something else:
-    the bit's shaded rim, a lid edge)."""
+    """The head: of the head-sized circles near the view's centre that the outline ``points`` bear
+    out (``_rim``), the one most of them lie on, least-squares refitted on its points; None when no
+    circle is borne out (the rest is the edge of something else: the bit's shaded rim, a lid edge).
+    The circles are those through three of the points, a fixed sequence of ``CONSENSUS_DRAWS`` draws."""
     if len(points) < 8:
         return None
     rng = np.random.default_rng(0)
-    best: np.ndarray | None = None
+    best: tuple[float, np.ndarray] | None = None
     for _ in range(CONSENSUS_DRAWS):
-        three = points[rng.choice(len(points), 3, replace=False)]
-        circle = _through(three)
+        circle = _through(points[rng.choice(len(points), 3, replace=False)])
         if circle is None or not _plausible(circle, centre):
             continue
-        near = np.abs(np.linalg.norm(points - circle[0], axis=1) - circle[1]) <= INLIER_PX
-        if best is None or near.sum() > best.sum():
-            best = near
-    if best is None or best.sum() < 8:
+        on = _rim(points, circle)
+        if on is not None and (best is None or on.sum() > best[0]):
+            best = (float(on.sum()), on)
+    if best is None:
         return None
-    fitted = _circle(points[best])
-    rel = points[best] - fitted[0]
+    fitted = _circle(points[best[1]])
+    for _ in range(2):  # the refitted circle's own points, and again
+        on = _rim(points, fitted)
+        if on is None or not _plausible(fitted, centre):
+            return None
+        fitted = _circle(points[on])
+    return fitted if _plausible(fitted, centre) else None
+
+
+def _rim(points: np.ndarray, circle: tuple[np.ndarray, float]) -> np.ndarray | None:
+    """Which ``points`` lie on ``circle`` (within ``INLIER_PX``), when they bear it out: they span
+    ``MIN_ARC_DEGREES`` of it, about a point per pixel of rim; else None."""
+    middle, radius = circle
+    on = np.abs(np.linalg.norm(points - middle, axis=1) - radius) <= INLIER_PX
+    if on.sum() < max(8, 0.5 * radius * np.radians(MIN_ARC_DEGREES)):
+        return None
+    rel = points[on] - middle
     angles = np.sort(np.degrees(np.arctan2(rel[:, 1], rel[:, 0])))
     spread = 360.0 - float(np.max(np.diff(angles, append=angles[0] + 360.0)))  # less the widest gap
-    return fitted if _plausible(fitted, centre) and spread >= MIN_ARC_DEGREES else None
+    return on if spread >= MIN_ARC_DEGREES else None
 
 
 def _through(three: np.ndarray) -> tuple[np.ndarray, float] | None:
