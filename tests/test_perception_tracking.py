@@ -102,3 +102,8 @@ def test_a_part_lost_and_seen_again_comes_back_under_its_id() -> None:
     assert screw.track == 1 and screw.hits == 5 and abs(screw.position[0]) < 0.001
     far = tracker.update([_at("screw", 0.007, 0.0)], 11.0)  # the next screw along: a track of its own
     assert far == [] and len(tracker.tracks) == 2
+    for t in (12.0, 13.0, 14.0, 15.0):  # seen once, then missed: a stray detection, dropped for good
+        tracker.update([_at("screw", 0.0, 0.0)], t)
+    assert [t.id for t in tracker.tracks] == [1]
+    tracker.update([_at("screw", 0.007, 0.0)], 16.0)  # seen there again: a new track, one sighting
+    assert [(t.id, t.hits) for t in tracker.tracks] == [(1, 9), (3, 1)]

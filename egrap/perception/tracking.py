@@ -37,7 +37,7 @@ class _Track:
     last_seen: float = 0.0
     announced: bool = False
     clipped: bool = False  # every view of it so far was cut off by the image's border
-    lost: bool = False     # missed too often: not a part now, but a sighting in its gate brings it back
+    lost: bool = False     # missed too often: not a part now; if it was one, a sighting in its gate brings it back
 
 
 def gate(extent: Sequence[float] | np.ndarray) -> float:
@@ -94,8 +94,7 @@ class Tracker:
             track = self.tracks[ti]
             if track.lost:
                 track.lost = False
-                if track.announced:
-                    events.append(PartEvent(TrackEvent.appeared, track.id, track.label, _vec(track.position), time))
+                events.append(PartEvent(TrackEvent.appeared, track.id, track.label, _vec(track.position), time))
         for di, d in enumerate(merged):
             if di not in used_d:
                 self.tracks.append(_Track(self._next, d.label, d.position.copy(), np.asarray(d.extent, float),
@@ -114,6 +113,8 @@ class Tracker:
                 if track.announced:
                     events.append(PartEvent(TrackEvent.disappeared, track.id, track.label, _vec(track.position),
                                             time))
+        # a lost track that was never a part is dropped (a stray detection's sightings do not pile up)
+        self.tracks = [t for t in self.tracks if t.announced or not t.lost]
         return events
 
     def parts(self) -> list[TrackedPart]:
