@@ -7,8 +7,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from egrap.perception.backends import make_detector
+from egrap.perception.centernet import (
+    FINE_STRIDE,
+    INPUT,
+    STRIDE,
+    CenterNet,
+    decode,
+    encode,
+    encode_fine,
+    fine_classes,
+)
 from egrap.perception.letterbox import letterbox
 from egrap.perception.onnx_detector import OnnxDetector
 from egrap.perception.oracle import OracleDetector, OracleNoise
@@ -135,3 +146,57 @@ def test_letterbox_maps_boxes_both_ways() -> None:
     box = (10.0, 20.0, 30.0, 40.0)
     assert fit.to_image(fit.to_canvas(box)) == pytest.approx(box)
     assert canvas[0, 0].tolist() == [114, 114, 114] and canvas[80, 0].tolist() == [0, 0, 0]
+
+
+def _network_like(boxes: np.ndarray, classes: np.ndarray, scores: list[float], nc: int,
+                  fine: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+    """The outputs a well-trained network gives for these boxes (input px): each part's heat-map peak
+    at its own score over its own spread, exact offsets and sizes, on both grids."""
+    coarse = np.zeros((3 * nc + 2, INPUT // STRIDE, INPUT // STRIDE), np.float32)
+    fine_out = np.zeros((5 * len(fine), INPUT // FINE_STRIDE, INPUT // FINE_STRIDE), np.float32)
+    for box, c, s in zip(boxes, classes, scores, strict=True):
+        heat, reg, _ = encode(box[None], np.array([c]), nc)
+        coarse[:nc] = np.maximum(coarse[:nc], s * heat)
+        coarse[nc:] += reg
+        heat, reg, _ = encode_fine(box[None], np.array([c]), fine, INPUT)
+        fine_out[:len(fine)] = np.maximum(fine_out[:len(fine)], s * heat)
+        fine_out[len(fine):] += reg
+
+    def logits(p: np.ndarray) -> np.ndarray:
+        p = np.clip(p, 1e-6, 1 - 1e-6)
+        return np.log(p / (1 - p))
+
+    coarse[:nc], fine_out[:len(fine)] = logits(coarse[:nc]), logits(fine_out[:len(fine)])
+    return torch.from_numpy(coarse), torch.from_numpy(fine_out)
+
+
+def test_decoding_tells_apart_screws_10_canvas_px_apart() -> None:
+    """The actuator's screws sit about 10 canvas px (5 input px) apart: on the stride-4 grid they fall
+    in adjacent cells and the 3 x 3 peak search keeps one; the fine grid keeps both, each boxed at its
+    own centre, while a large part with a centre of its own still comes from the coarse grid."""
+    nc, screw, lid, fine = 10, 3, 1, (0, 2, 3, 7)
+    boxes = np.array([[100.0, 100.0, 104.5, 104.5], [105.0, 100.0, 109.5, 104.5],  # 5 input px apart
+                      [40.0, 150.0, 240.0, 290.0]], np.float32)
+    classes = np.array([screw, screw, lid])
+    coarse, fine_out = _network_like(boxes, classes, [0.9, 0.8, 0.95], nc, fine)
+    found = decode(coarse, 0.3, fine_out, fine)
+    assert sorted(c for c, _, _ in found) == [lid, screw, screw]
+    for (x0, y0, x1, y1), c in zip(boxes, classes, strict=True):
+        match = [b for k, _, b in found if k == c and abs((b[0] + b[2]) / 2 - (x0 + x1) / 2) < 0.01]
+        assert len(match) == 1 and match[0] == pytest.approx((x0, y0, x1, y1), abs=0.01)
+    assert [c for c, _, _ in decode(coarse, 0.3)] == [lid, screw]  # the coarse grid alone merges the two
+    assert found == sorted(found, key=lambda d: -d[1])
+
+
+def test_small_classes_go_on_the_fine_grid_and_old_weights_still_load(tmp_path: Path, lid_frame) -> None:
+    sides = [np.array([5.0, 4.0, 6.0]), np.array([100.0, 120.0]), np.array([]), np.array([4.0, 30.0, 30.0])]
+    assert fine_classes(sides) == (0,)  # a median under FINE_SIDE; a class never seen stays coarse
+    with pytest.raises(ValueError, match="not distinct classes"):
+        CenterNet(4, 4, (0, 4))
+    names = ["screw", "lid"]
+    model = CenterNet(len(names), 4)  # weights written before the fine grid: format 2, no fine classes
+    torch.save({"format": "egrap-centernet-2", "names": names, "width": 4, "input": INPUT,
+                "state": model.state_dict()}, tmp_path / "old.pt")
+    old = TorchDetector(tmp_path / "old.pt", threshold=0.0)
+    assert old.model.fine == () and old.labels == tuple(names)
+    assert all(d.label in names for d in old.detect(lid_frame[0]))

@@ -2,12 +2,15 @@
 
 The 640 x 640 letterboxed frame is scaled to ``INPUT`` pixels; the network predicts, on a grid of
 stride ``STRIDE``, one centre heat map per class, a sub-cell offset of the centre and, per class, the
-box size (log pixels of the input). Peaks of the heat map (a 3 x 3 max-pool keeps local maxima) are the
+box size (log pixels of the input). The small classes (``fine`` ones: screws) are found instead on a
+second grid of stride ``FINE_STRIDE`` with an offset and a size per class, so that screws a cell of the
+coarse grid apart are told apart. Peaks of the heat maps (a 3 x 3 max-pool keeps local maxima) are the
 detections, so no separate non-maximum suppression is needed.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -19,6 +22,10 @@ from engine.perception import PixelBox
 
 INPUT = 320   # network input, px (the 640 canvas halved)
 STRIDE = 4    # output grid stride, input px
+FINE_STRIDE = 2   # the small classes' grid stride, input px
+FINE_SIDE = 12.0  # a class whose boxes' median smaller side (input px) is under it goes on the fine grid
+Box = tuple[float, float, float, float]
+FORMAT = "egrap-centernet-3"  # of the weights files
 
 
 def _block(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
@@ -33,12 +40,16 @@ def _separable(channels: int) -> nn.Sequential:
 
 
 class CenterNet(nn.Module):
-    """Backbone to stride 32, a top-down path back to stride 4, then the three heads."""
+    """Backbone to stride 32, a top-down path back to stride 4, then the three heads; with ``fine``
+    classes, a sub-pixel head gives their heat maps, offsets and sizes on the stride-2 grid."""
 
-    def __init__(self, classes: int, width: int = 16):
+    def __init__(self, classes: int, width: int = 16, fine: Sequence[int] = ()):
         super().__init__()
         w = width
         self.classes = classes
+        self.fine = tuple(fine)
+        if any(not 0 <= c < classes for c in self.fine) or len(set(self.fine)) != len(self.fine):
+            raise ValueError(f"fine classes {self.fine} are not distinct classes of 0..{classes - 1}")
         self.stem = nn.Sequential(_block(3, w, 2), _block(w, 2 * w, 2), _separable(2 * w))        # /4
         self.down8 = nn.Sequential(_block(2 * w, 4 * w, 2), _block(4 * w, 4 * w))               # /8
         self.down16 = nn.Sequential(_block(4 * w, 6 * w, 2), _block(6 * w, 6 * w))              # /16
@@ -52,11 +63,17 @@ class CenterNet(nn.Module):
         bias = self.head.bias
         if bias is None:
             raise ValueError("the head convolution has no bias")
-        with torch.no_grad():  # heat maps start near 1 % (CenterNet's prior), offsets and sizes near 0
-            bias.zero_()
-            bias[:classes] = -4.6
+        _prior(bias, classes)
+        self.fine_head: nn.Conv2d | None = None
+        if self.fine:  # each stride-4 cell predicts its 2 x 2 fine cells: heat maps, an offset and a size per class
+            self.fine_head = nn.Conv2d(2 * w, 4 * 5 * len(self.fine), 1)
+            if self.fine_head.bias is None:
+                raise ValueError("the fine head convolution has no bias")
+            _prior(self.fine_head.bias, 4 * len(self.fine))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The stride-4 output (3 classes + 2 channels) and, with fine classes, the stride-2 one
+        (5 fine classes channels)."""
         c4 = self.stem(x)
         c8 = self.down8(c4)
         c16 = self.down16(c8)
@@ -65,7 +82,22 @@ class CenterNet(nn.Module):
         p16 = self.smooth16(self.lat16(c16) + up(self.top(c32), scale_factor=2.0, mode="nearest"))
         p8 = self.smooth8(self.lat8(c8) + up(p16, scale_factor=2.0, mode="nearest"))
         p4 = self.smooth4(self.lat4(c4) + up(self.down_from8(p8), scale_factor=2.0, mode="nearest"))
-        return self.head(p4)
+        if self.fine_head is None:
+            return self.head(p4), None
+        return self.head(p4), nn.functional.pixel_shuffle(self.fine_head(p4), STRIDE // FINE_STRIDE)
+
+
+def _prior(bias: torch.Tensor, heat_maps: int) -> None:
+    """Heat maps start near 1 % (CenterNet's prior), offsets and sizes near 0."""
+    with torch.no_grad():
+        bias.zero_()
+        bias[:heat_maps] = -4.6
+
+
+def fine_classes(sides: Sequence[np.ndarray]) -> tuple[int, ...]:
+    """The classes whose boxes' median smaller side (input px; ``sides[c]`` for class ``c``) is under
+    ``FINE_SIDE``: those found on the fine grid."""
+    return tuple(c for c, s in enumerate(sides) if len(s) and float(np.median(s)) < FINE_SIDE)
 
 
 def fused(model: CenterNet) -> CenterNet:
@@ -97,10 +129,10 @@ def to_input(batch: np.ndarray) -> torch.Tensor:
     return t.mul_(1 / 63.75).sub_(2.0)  # (x / 255 - 0.5) / 0.25
 
 
-def gaussian_sigma(w: float, h: float) -> float:
-    """Heat-map spread (grid cells) for a box of w x h input px: a third of its smaller half-side,
-    at least half a cell."""
-    return max(0.5, min(w, h) / STRIDE / 6)
+def gaussian_sigma(w: float, h: float, stride: int = STRIDE) -> float:
+    """Heat-map spread (cells of a grid of ``stride``) for a box of w x h input px: a third of its
+    smaller half-side, at least half a cell."""
+    return max(0.5, min(w, h) / stride / 6)
 
 
 def encode(boxes: np.ndarray, classes: np.ndarray, nc: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -128,36 +160,105 @@ def encode(boxes: np.ndarray, classes: np.ndarray, nc: int) -> tuple[np.ndarray,
     return heat, reg, mask
 
 
-def loss(output: torch.Tensor, heat: torch.Tensor, reg: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """CenterNet's penalty-reduced focal loss on the heat maps plus L1 on offsets and log sizes."""
-    nc = heat.shape[1]
-    pred = output[:, :nc].sigmoid().clamp(1e-4, 1 - 1e-4)
+def encode_fine(boxes: np.ndarray, classes: np.ndarray, fine: Sequence[int], side: int,
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fine-grid targets for the boxes of the ``fine`` classes (n, 4: x0 y0 x1 y1 in px of a window
+    ``side`` input px wide): heat maps (nf, s, s) on the grid of ``FINE_STRIDE``, regression (4 nf, s,
+    s: per fine class the centre's sub-cell offset, then log w and log h) and masks (nf, s, s). A box
+    whose centre lies outside the window adds only its heat map's tail."""
+    g, slot = side // FINE_STRIDE, {c: k for k, c in enumerate(fine)}
+    heat = np.zeros((len(fine), g, g), np.float32)
+    reg = np.zeros((4 * len(fine), g, g), np.float32)
+    mask = np.zeros((len(fine), g, g), np.float32)
+    for (x0, y0, x1, y1), c in zip(boxes, classes, strict=True):
+        w, h, k = x1 - x0, y1 - y0, slot.get(int(c))
+        if k is None or w <= 0 or h <= 0:
+            continue
+        cx, cy = (x0 + x1) / 2 / FINE_STRIDE, (y0 + y1) / 2 / FINE_STRIDE
+        ix, iy = math.floor(cx), math.floor(cy)
+        s = gaussian_sigma(w, h, FINE_STRIDE)
+        r = math.ceil(3 * s)
+        ya, yb, xa, xb = max(0, iy - r), min(g, iy + r + 1), max(0, ix - r), min(g, ix + r + 1)
+        if ya >= yb or xa >= xb:
+            continue
+        ys, xs = np.mgrid[ya:yb, xa:xb]
+        spot = np.exp(-((xs - ix) ** 2 + (ys - iy) ** 2) / (2 * s * s))
+        heat[k, ya:yb, xa:xb] = np.maximum(heat[k, ya:yb, xa:xb], spot)
+        if 0 <= ix < g and 0 <= iy < g:
+            heat[k, iy, ix] = 1.0
+            reg[4 * k:4 * k + 4, iy, ix] = (cx - ix, cy - iy, math.log(w), math.log(h))
+            mask[k, iy, ix] = 1.0
+    return heat, reg, mask
+
+
+def _focal(logits: torch.Tensor, heat: torch.Tensor) -> torch.Tensor:
+    """CenterNet's penalty-reduced focal loss, over the positives' count."""
+    pred = logits.sigmoid().clamp(1e-4, 1 - 1e-4)
     positive = heat.eq(1).float()
     pos_loss = torch.log(pred) * (1 - pred) ** 2 * positive
     neg_loss = torch.log(1 - pred) * pred ** 2 * (1 - heat) ** 4 * (1 - positive)
-    n = positive.sum().clamp(min=1.0)
-    focal = -(pos_loss.sum() + neg_loss.sum()) / n
+    return -(pos_loss.sum() + neg_loss.sum()) / positive.sum().clamp(min=1.0)
+
+
+def loss(output: torch.Tensor, heat: torch.Tensor, reg: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """CenterNet's penalty-reduced focal loss on the heat maps plus L1 on offsets and log sizes."""
+    nc = heat.shape[1]
     m = torch.cat([mask[:, :1].expand(-1, 2, -1, -1), mask[:, 1:].repeat_interleave(2, dim=1)], dim=1)
     l1 = nn.functional.l1_loss(output[:, nc:] * m, reg * m, reduction="sum") / mask[:, 0].sum().clamp(min=1.0)
-    return focal + l1
+    return _focal(output[:, :nc], heat) + l1
 
 
-def decode(output: torch.Tensor, threshold: float, top_k: int = 100) -> list[tuple[int, float, PixelBox]]:
-    """Detections of one image's output (3 nc + 2, g, g) as (class, score, box in input px)."""
+def fine_loss(output: torch.Tensor, heat: torch.Tensor, reg: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """The same losses on the fine grid's output (5 nf channels) and ``encode_fine``'s targets."""
+    nf = heat.shape[1]
+    m = mask.repeat_interleave(4, dim=1)
+    l1 = nn.functional.l1_loss(output[:, nf:] * m, reg * m, reduction="sum") / mask.sum().clamp(min=1.0)
+    return _focal(output[:, :nf], heat) + l1
+
+
+_AROUND = torch.tensor([(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
+
+
+def _peaks(heat: torch.Tensor, threshold: float, top_k: int) -> list[tuple[int, int, int, float]]:
+    """Local maxima (none higher in their 3 x 3 neighbourhood) of heat maps (c, g, g) at or over
+    ``threshold``, best first, as (map, row, column, score). Only the cells over the threshold are
+    looked at: a max-pool over the whole fine grid costs more than the rest of the decoding."""
+    cells = torch.nonzero(heat >= threshold)
+    if not len(cells):
+        return []
+    padded = nn.functional.pad(heat, (1, 1, 1, 1), value=-1.0)
+    c, y, x = cells.unbind(1)
+    around = padded[c[:, None], y[:, None] + 1 + _AROUND[:, 0], x[:, None] + 1 + _AROUND[:, 1]]
+    scores = heat[c, y, x]
+    keep = scores >= around.max(dim=1).values
+    scores, order = scores[keep].sort(descending=True)
+    cells = cells[keep][order[:top_k]]
+    return [(k, i, j, s) for (k, i, j), s in zip(cells.tolist(), scores[:top_k].tolist(), strict=True)]
+
+
+def _box(cx: float, cy: float, lw: float, lh: float) -> Box:
+    w, h = math.exp(min(lw, 8.0)), math.exp(min(lh, 8.0))
+    return cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2
+
+
+def decode(output: torch.Tensor, threshold: float, fine_output: torch.Tensor | None = None,
+           fine: Sequence[int] = (), top_k: int = 100) -> list[tuple[int, float, PixelBox]]:
+    """Detections of one image's outputs as (class, score, box in input px), best first: the
+    coarse output (3 nc + 2, g, g) gives every class but the ``fine`` ones, which come from the fine
+    output (5 nf, 2 g, 2 g), peaks a fine cell apart (``FINE_STRIDE`` input px) kept apart."""
     nc = (output.shape[0] - 2) // 3
     heat = output[:nc].sigmoid()
-    peaks = heat * (nn.functional.max_pool2d(heat[None], 3, 1, 1)[0] == heat)
-    g = heat.shape[-1]
-    scores, index = peaks.flatten().topk(min(top_k, peaks.numel()))
+    if fine_output is not None and fine:
+        heat[list(fine)] = 0.0
     out: list[tuple[int, float, PixelBox]] = []
-    for score, i in zip(scores.tolist(), index.tolist(), strict=True):
-        if score < threshold:
-            break
-        c, rest = divmod(i, g * g)
-        iy, ix = divmod(rest, g)
+    for c, iy, ix, score in _peaks(heat, threshold, top_k):
         ox, oy = output[nc:nc + 2, iy, ix].tolist()
         lw, lh = output[nc + 2 + 2 * c:nc + 4 + 2 * c, iy, ix].tolist()
-        cx, cy = (ix + ox) * STRIDE, (iy + oy) * STRIDE
-        w, h = math.exp(min(lw, 8.0)), math.exp(min(lh, 8.0))
-        out.append((c, score, (cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2)))
-    return out
+        out.append((c, score, _box((ix + ox) * STRIDE, (iy + oy) * STRIDE, lw, lh)))
+    if fine_output is not None and fine:
+        nf = len(fine)
+        for k, iy, ix, score in _peaks(fine_output[:nf].sigmoid(), threshold, top_k):
+            ox, oy, lw, lh = fine_output[nf + 4 * k:nf + 4 * k + 4, iy, ix].tolist()
+            out.append((fine[k], score, _box((ix + ox) * FINE_STRIDE, (iy + oy) * FINE_STRIDE, lw, lh)))
+        out.sort(key=lambda d: -d[1])
+    return out[:top_k]

@@ -6,12 +6,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from egrap.perception.centernet import INPUT, CenterNet, decode, fused, shrink, to_input
+from egrap.perception.centernet import FORMAT, INPUT, CenterNet, decode, fused, shrink, to_input
 from egrap.perception.letterbox import letterbox
 from egrap.perception.yolo_dataset import CANVAS
 from engine.errors import UsageError
 from engine.perception import Detection, Detector, HasImage
 
+FORMATS = (FORMAT, "egrap-centernet-2")  # the latter: weights without a fine grid
 WEIGHTS = Path(__file__).resolve().parent / "weights" / "hdd_centernet.pt"
 THRESHOLD = 0.3
 
@@ -29,14 +30,14 @@ class TorchDetector(Detector):
             saved = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as exc:
             raise UsageError(f"{path}: not a weights file of 'egrap train-detector': {exc}") from None
-        if not isinstance(saved, dict) or saved.get("format") != "egrap-centernet-2" or saved.get("input") != INPUT:
-            raise UsageError(f"{path}: not a weights file of 'egrap train-detector' (format egrap-centernet-2, "
-                             f"input {INPUT})")
+        if not isinstance(saved, dict) or saved.get("format") not in FORMATS or saved.get("input") != INPUT:
+            raise UsageError(f"{path}: not a weights file of 'egrap train-detector' (format "
+                             f"{' or '.join(FORMATS)}, input {INPUT})")
         if threads is not None:
             torch.set_num_threads(threads)
         self.path, self.threshold = path, threshold
         self._names = tuple(saved["names"])
-        model = CenterNet(len(self._names), int(saved["width"]))
+        model = CenterNet(len(self._names), int(saved["width"]), [int(c) for c in saved.get("fine", ())])
         model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in saved["state"].items()})
         self.model = fused(model)
 
@@ -51,6 +52,7 @@ class TorchDetector(Detector):
     def detect_canvas(self, canvas: np.ndarray) -> list[tuple[int, float, tuple[float, float, float, float]]]:
         """Detections on a 640 x 640 canvas, boxes in canvas px (what the metrics score)."""
         with torch.inference_mode():
-            output = self.model(to_input(shrink(canvas)[None]))[0]
+            coarse, fine = self.model(to_input(shrink(canvas)[None]))
+            found = decode(coarse[0], self.threshold, None if fine is None else fine[0], self.model.fine)
         k = CANVAS / INPUT
-        return [(c, s, (b[0] * k, b[1] * k, b[2] * k, b[3] * k)) for c, s, b in decode(output, self.threshold)]
+        return [(c, s, (b[0] * k, b[1] * k, b[2] * k, b[3] * k)) for c, s, b in found]

@@ -1,7 +1,8 @@
 """Training the compact detector from scratch on YOLO data sets (CPU, a few threads).
 
-The images are loaded once at the network's input size; every epoch reshuffles them. The weights
-file holds the class names, the network's width and input size next to the parameters (float16:
+The images are loaded once at the network's input size; every epoch reshuffles them. The small
+classes (the median box under ``FINE_SIDE``) are learnt on the fine grid. The weights file holds the
+class names, the fine classes, the network's width and input size next to the parameters (float16:
 the file stays about 1 MB)."""
 from __future__ import annotations
 
@@ -14,7 +15,19 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from egrap.perception.centernet import INPUT, STRIDE, CenterNet, encode, loss, shrink, to_input
+from egrap.perception.centernet import (
+    FORMAT,
+    INPUT,
+    STRIDE,
+    CenterNet,
+    encode,
+    encode_fine,
+    fine_classes,
+    fine_loss,
+    loss,
+    shrink,
+    to_input,
+)
 from egrap.perception.yolo_dataset import CANVAS, read_dataset, read_rgb
 from engine.atomic_file import atomic_path
 from engine.errors import UsageError
@@ -62,7 +75,12 @@ def train(roots: Sequence[Path], out: Path, settings: TrainSettings = TrainSetti
     heat = torch.from_numpy(np.stack([e[0] for e in encoded]))
     reg = torch.from_numpy(np.stack([e[1] for e in encoded]))
     mask = torch.from_numpy(np.stack([e[2] for e in encoded]))
-    model = CenterNet(nc, settings.width)
+    boxes = np.concatenate([b for b, _ in targets]).reshape(-1, 4)
+    labels = np.concatenate([c for _, c in targets]).astype(int)
+    sides = np.minimum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
+    fine = fine_classes([sides[labels == c] for c in range(nc)])
+    report(f"fine grid for {', '.join(names[c] for c in fine) or 'no class'}")
+    model = CenterNet(nc, settings.width, fine)
     optimiser = torch.optim.AdamW(model.parameters(), lr=settings.learning_rate, weight_decay=1e-4)
     per_epoch = max(1, len(images) // settings.batch)
     steps = settings.epochs * per_epoch
@@ -82,8 +100,11 @@ def train(roots: Sequence[Path], out: Path, settings: TrainSettings = TrainSetti
             for group in optimiser.param_groups:
                 group["lr"] = learning_rate(max(done / steps, done_by_time), settings.learning_rate)
             pick = order[i * settings.batch:(i + 1) * settings.batch]
-            x, h, r, m = _crops(rng, pick, images, heat, reg, mask, settings.crop)
-            value = loss(model(to_input(x)), h, r, m)
+            x, h, r, m, origins = _crops(rng, pick, images, heat, reg, mask, settings.crop)
+            coarse, fine_output = model(to_input(x))
+            value = loss(coarse, h, r, m)
+            if fine_output is not None:
+                value = value + fine_loss(fine_output, *_fine_targets(pick, origins, targets, fine, settings.crop))
             optimiser.zero_grad()
             value.backward()
             optimiser.step()
@@ -110,11 +131,13 @@ def learning_rate(progress: float, peak: float) -> float:
 
 
 def _crops(rng: np.random.Generator, pick: np.ndarray, images: np.ndarray, heat: torch.Tensor, reg: torch.Tensor,
-           mask: torch.Tensor, crop: int) -> tuple[np.ndarray, torch.Tensor, torch.Tensor, torch.Tensor]:
+           mask: torch.Tensor, crop: int,
+           ) -> tuple[np.ndarray, torch.Tensor, torch.Tensor, torch.Tensor, list[tuple[int, int]]]:
     """A ``crop`` x ``crop`` window of each picked image and its targets, around a random part's
-    centre (the network is fully convolutional; a window costs a fraction of the whole image)."""
+    centre (the network is fully convolutional; a window costs a fraction of the whole image), and
+    each window's corner (x, y input px)."""
     g, n = INPUT // STRIDE, crop // STRIDE
-    xs, hs, rs, ms = [], [], [], []
+    xs, hs, rs, ms, origins = [], [], [], [], []
     for k in pick:
         cells = torch.nonzero(mask[k, 0])
         iy, ix = cells[rng.integers(len(cells))].tolist() if len(cells) else (g // 2, g // 2)
@@ -124,12 +147,25 @@ def _crops(rng: np.random.Generator, pick: np.ndarray, images: np.ndarray, heat:
         hs.append(heat[k, :, oy:oy + n, ox:ox + n])
         rs.append(reg[k, :, oy:oy + n, ox:ox + n])
         ms.append(mask[k, :, oy:oy + n, ox:ox + n])
-    return np.stack(xs), torch.stack(hs), torch.stack(rs), torch.stack(ms)
+        origins.append((ox * STRIDE, oy * STRIDE))
+    return np.stack(xs), torch.stack(hs), torch.stack(rs), torch.stack(ms), origins
+
+
+def _fine_targets(pick: np.ndarray, origins: list[tuple[int, int]], targets: list[tuple[np.ndarray, np.ndarray]],
+                  fine: tuple[int, ...], crop: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The fine grid's targets of each window (encoded per window: the whole images' would not fit
+    in memory)."""
+    encoded = []
+    for k, (x, y) in zip(pick, origins, strict=True):
+        boxes, classes = targets[k]
+        encoded.append(encode_fine(boxes - np.array([x, y, x, y], np.float32), classes, fine, crop))
+    heat, reg, mask = (torch.from_numpy(np.stack(parts)) for parts in zip(*encoded, strict=True))
+    return heat, reg, mask
 
 
 def save_weights(model: CenterNet, names: Sequence[str], width: int, out: Path) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
     with atomic_path(out) as temporary:
-        torch.save({"format": "egrap-centernet-2", "names": list(names), "width": width, "input": INPUT,
-                    "state": state}, temporary)
+        torch.save({"format": FORMAT, "names": list(names), "fine": list(model.fine), "width": width,
+                    "input": INPUT, "state": state}, temporary)
