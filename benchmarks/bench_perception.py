@@ -2,12 +2,12 @@
 freshly rendered images, and the poses a scan of each layer perceives against the model's truth.
 
 Printed: median (and 90th percentile) ms per 640 x 640 frame for the default ``torch`` detector on
-one thread; precision, recall, mAP@0.5 and localisation error (px) per family on teardown views the
-detector never saw (seeds it was not trained on; ``--weights`` scores another weights file, e.g. one
-trained with a family held out); and per model and layer the parts found, missed and spurious, and
-the median and worst distance of a perceived part to its true pose (one-to-one, same label, within
-1 cm). Everything is simulated; the
-``oracle`` rows (the sim's ground truth through the same lifting and tracking) are labelled so.
+one thread; precision, recall, mAP@0.5 and localisation error (px) per family (and the AP of each
+class) on teardown views the detector never saw (seeds it was not trained on; ``--weights`` scores
+another weights file, e.g. one trained with a family held out); and per model and layer the parts
+found, missed and spurious, and the median and worst distance of a perceived part to its true pose
+(one-to-one, same label, within 1 cm). Everything is simulated; the ``oracle`` rows (the sim's
+ground truth through the same lifting and tracking) are labelled so.
 Checks: 25 ms median per frame, mAP@0.5 >= 0.95 and <= 3 px per family, every part of every layer
 found, median pose error <= 2 mm.
 
@@ -123,6 +123,8 @@ def main() -> int:
             metrics = evaluate(detector, [data])
         print("\n" + metrics_table(metrics, f"{detector.describe()} on unseen views, seeds {args.seed}-"
                                              f"{args.seed + 1} (simulated images)"))
+        print("\nAP@0.5 per class, all families: " + ", ".join(
+            f"{name} {ap:.3f}" for name, ap in sorted(metrics["all"].per_class_ap.items(), key=lambda kv: -kv[1])))
         for family, m in metrics.items():
             if m.map50 < MAP_TARGET or m.localisation_px > LOC_TARGET_PX:
                 missed.append(f"{family}: mAP@0.5 {m.map50:.3f} (target {MAP_TARGET}), localisation "

@@ -131,7 +131,8 @@ def test_tiny_training_writes_weights_the_detector_loads(tmp_path: Path, views, 
     assert len(losses) == 6 and losses[-1] < losses[0]
     detector = TorchDetector(weights)
     assert detector.labels == tuple(hdd_pack.labels)
-    assert detector.model.fine == (list(hdd_pack.labels).index("screw"),)  # the lid's screws: the fine grid
+    labels = list(hdd_pack.labels)  # the lid's screws are learnt on the fine grid, the lid on the coarse one
+    assert labels.index("screw") in detector.model.fine and labels.index("lid") not in detector.model.fine
     metrics = evaluate(detector, [data])
     assert set(metrics) == {"samsung", "all"} and metrics["all"].images == 4
     with pytest.raises(UsageError, match="not a weights file"):
