@@ -80,7 +80,8 @@ def train(roots: Sequence[Path], out: Path, settings: TrainSettings = TrainSetti
     sides = np.minimum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
     fine = fine_classes([sides[labels == c] for c in range(nc)])
     report(f"fine grid for {', '.join(names[c] for c in fine) or 'no class'}")
-    model = CenterNet(nc, settings.width, fine).to(memory_format=torch.channels_last)  # a fifth faster on the CPU
+    model = CenterNet(nc, settings.width, fine)
+    model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # a fifth faster; not in the stubs
     optimiser = torch.optim.AdamW(model.parameters(), lr=settings.learning_rate, weight_decay=1e-4)
     per_epoch = max(1, len(images) // settings.batch)
     steps = settings.epochs * per_epoch
