@@ -12,6 +12,7 @@ import threading
 import time
 import tomllib
 from collections import Counter
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -31,8 +32,12 @@ def _ctrl_c() -> None:
 
 
 @pytest.fixture(autouse=True)
-def _default_sigint() -> None:
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+def _default_sigint() -> Iterator[None]:
+    """Ctrl-C as a terminal's foreground process gets it, even where the tests run in the background
+    (a shell starts background jobs with SIGINT ignored, and children inherit an ignored signal)."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
 
 
 def test_ctrl_c_while_the_options_are_parsed(monkeypatch: pytest.MonkeyPatch) -> None:
