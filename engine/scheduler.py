@@ -40,7 +40,7 @@ from engine.sides import centroid, next_side, sides_in_order, split_by_side, sta
 from engine.spatial import PointGrid
 from engine.timeline import Interval
 from engine.travel import end_pose
-from engine.workspace import Box, action_boxes, action_space, any_overlap, standing_box
+from engine.workspace import Box, action_boxes, action_space, any_overlap, box_overlaps, standing_box
 
 
 @dataclass
@@ -184,11 +184,6 @@ class RunResult:
 
 def _travel(a: Vec3, b: Vec3) -> float:
     return math.dist(a, b)
-
-
-def _touches(box: Box, boxes: Iterable[Box]) -> bool:
-    """Whether one box (where an idle arm stands) overlaps any of ``boxes``."""
-    return any(box.overlaps(other) for other in boxes)
 
 
 class Scheduler:
@@ -681,7 +676,7 @@ class Scheduler:
         own = [box for action in now for box in self._own_boxes(arm, action)]
         if any_overlap(own, others):
             return None
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and _touches(box, own)}
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and box_overlaps(box, own)}
         if blocking:  # an idle arm stands right where the job works: no need to work out its moves
             in_the_way |= blocking
             return None
@@ -691,7 +686,7 @@ class Scheduler:
                 [box for space in start.hold_spaces for box in space], busy):
             return None
         boxes = start.boxes
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and _touches(box, boxes)}
+        blocking = {a for a, box in standing.items() if a not in (arm, holder) and box_overlaps(box, boxes)}
         in_the_way |= blocking
         return None if blocking else start
 
@@ -716,7 +711,7 @@ class Scheduler:
             change = self.factory.tool_change(flip, flip.tool)
             return [_Start(arm, None, (change,), None, self._spaces(arm, (change,)))]
         start = _Start(arm, None, (flip,), None, self._spaces(arm, (flip,)), to_side=turn_to)
-        in_the_way = {a for a, box in self._standing().items() if a != arm and any_overlap(start.boxes, [box])}
+        in_the_way = {a for a, box in self._standing().items() if a != arm and box_overlaps(box, start.boxes)}
         retreats = self._retreats(free, [], in_the_way)
         return retreats or [start]  # with an arm in the way, the turn waits for it to be home
 
@@ -861,7 +856,7 @@ class Scheduler:
         spaces = self._spaces(arm, (transit, *rest))
         others = [box for other, owed in self.reserved.items() if other != arm for space in owed for box in space]
         boxes = [box for space in spaces for box in space]
-        in_the_way = {a for a, box in self._standing().items() if a != arm and any_overlap(boxes, [box])}
+        in_the_way = {a for a, box in self._standing().items() if a != arm and box_overlaps(box, boxes)}
         if in_the_way or any_overlap(boxes, others):
             self.claimed[arm] = list(spaces)
             self.in_the_way |= in_the_way

@@ -88,6 +88,12 @@ def _hull(boxes: Sequence[Box]) -> Box:
     return Box(lo, hi)
 
 
+def box_overlaps(box: Box, boxes: Iterable[Box]) -> bool:
+    """Whether one box (where an idle arm stands) overlaps any of ``boxes``: ``any_overlap`` for a
+    single box, without the hull."""
+    return any(box.overlaps(other) for other in boxes)
+
+
 def any_overlap(a: Iterable[Box], b: Iterable[Box]) -> bool:
     """Whether a box of ``a`` overlaps a box of ``b``; boxes of ``b`` clear of ``a``'s hull are
     passed over at once."""
