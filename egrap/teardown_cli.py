@@ -1,8 +1,8 @@
 """``egrap teardown``: the closed loop on a whole device, with its run folder.
 
 By default the sim executor, headless, the learned detector on the sim's RGB-D camera as the scanner
-(``--scanner oracle``: the sim's ground truth, labelled so) with fine alignment from the sim's truth
-plus noise (labelled so; ``--align image`` measures it from the micro-camera frame), a random device
+(``--scanner oracle``: the sim's ground truth, labelled so) with fine alignment measured from the
+micro-camera frame (``--align truth``: the sim's truth plus noise, labelled so), a random device
 family of the pack and a random seed, both printed so the run can be repeated. On a terminal a live
 display (rich) shows the run; otherwise (a pipe, CI, ``--no-live``) a line per finished action goes
 to stderr. The run folder holds the
@@ -53,8 +53,8 @@ def teardown(
     weights: Path | None = typer.Option(None, "--weights", help="With --detector torch: weights other than "
                                                                 "the shipped ones."),
     align: str | None = typer.Option(None, "--align", help="Fine alignment measured from the micro-camera "
-                                                           "frame (image) or the sim's truth plus noise (truth, "
-                                                           "the default; labelled so)."),
+                                                           "frame (image, the default) or the sim's truth plus "
+                                                           "noise (truth; labelled so)."),
     coarse_only: bool = typer.Option(False, "--coarse-only", help="Skip fine alignment on the micro-camera: "
                                                                   "the bit seats at the coarse pose (the paper's "
                                                                   "ablation; sim only)."),

@@ -6,7 +6,7 @@ A config is a plain dict (it is journaled as is, so ``--resume`` rebuilds the ru
 cell, device, seed, executor, faults, gui, scanner, coarse_only, recovery (False: no retries and no
 re-scan recoveries, the bench's baseline; a config without it recovers), and for the detector scanner
 detector (``torch`` or ``oracle``) and weights; align (``image``: fine alignment measured from the
-micro-camera frame; ``truth``: the sim's truth plus noise, the default, labelled so in the header and
+micro-camera frame, the default; ``truth``: the sim's truth plus noise, labelled so in the header and
 the report's ``fine_alignment``).
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from egrap.perception.backends import make_detector
-from egrap.perception.fine_align import recess_locator
+from egrap.perception.fine_align import MicroCameraLocator
 from egrap.perception.loop_scanner import DetectorScanner
 from egrap.perception.sim_views import label_map
 from egrap.teardown_progress import Progress
@@ -51,9 +51,7 @@ SCANNERS = ("detector", "oracle")
 DEFAULT_SCANNER = {"sim": "detector", "kinematic": "oracle"}  # per executor: the kinematic one has no camera
 DETECTOR_BACKENDS = ("torch", "oracle")  # what --detector may name for a teardown (sim frames)
 ALIGNMENTS = ("image", "truth")  # fine alignment from the micro-camera frame, or the sim's truth plus noise
-# the default is the sim's truth, labelled so: from the image, the held actuator screws (small heads
-# between larger neighbours, half hidden by the bit) are measured up to a millimetre off (docs/teardown.md)
-DEFAULT_ALIGNMENT = "truth"
+DEFAULT_ALIGNMENT = "image"
 ALIGNMENT_SOURCES = {"image": "measured from the micro-camera frame (simulated)",
                      "truth": "the sim's truth plus noise (simulated ground truth, not measured)"}
 
@@ -130,7 +128,7 @@ def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
         settings = SimSettings(coarse_only=bool(config.get("coarse_only", False)))
         sim = SimExecutor(config["device"], seed=config["seed"], faults=SimFaults.parse(config["faults"]),
                           gui=config["gui"], settings=settings,
-                          recess_locator=recess_locator if config.get("align") == "image" else None)
+                          recess_locator=MicroCameraLocator() if config.get("align") == "image" else None)
         sim.setup(cell)
         sim.load_device(pack, ())  # the world is the whole model; the loop learns it by scanning
         if detecting:

@@ -33,6 +33,8 @@ _TOOL_MATERIAL = Material((0.16, 0.17, 0.19, 1.0), 0.0, False)
 _BIT_RGBA = (0.78, 0.78, 0.80, 1.0)
 _CUP_RGBA = (0.85, 0.45, 0.10, 1.0)
 _CAMERA_RGBA = (0.05, 0.05, 0.05, 1.0)
+BIT_RADIUS = 0.002   # m: the screwdriver's bit, a cylinder up the tool axis from the tip
+BIT_LENGTH = 0.015   # m
 
 
 def _shipped_models() -> Path:
@@ -54,7 +56,7 @@ def tool_shapes(arm: Arm) -> list[Shape]:
         housing = length - 0.05
         shapes = [cylinder((0, 0, housing / 2), radius, housing),
                   cylinder((0, 0, housing + 0.0175), 0.009, 0.035),
-                  cylinder((0, 0, length - 0.0075), 0.002, 0.015, rgba=_BIT_RGBA)]
+                  cylinder((0, 0, length - BIT_LENGTH / 2), BIT_RADIUS, BIT_LENGTH, rgba=_BIT_RGBA)]
         if arm.cameras:  # the RGB-D camera on the housing (see sim.cameras for its mount)
             shapes.append(box((0, -0.045, 0.05), (0.025, 0.025, 0.09), rgba=_CAMERA_RGBA))
         return shapes

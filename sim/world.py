@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import math
 import time as wallclock
-from collections.abc import Callable, Generator, Iterable
+from collections.abc import Generator, Iterable
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Protocol
 
 import numpy as np
 
@@ -49,8 +50,19 @@ from sim.poses import Pose, axis_angle, compose, invert, matrix, rotate_about, v
 from sim.rig import JOINTS, ArmRig, Timers, down_orientation
 
 Failure = tuple[FailureReason, str]
-# (micro-camera frame, tool tip, head-top z) -> the tip's lateral offset from the screw axis, or None
-RecessLocator = Callable[[Frame, np.ndarray, float], "np.ndarray | None"]
+
+
+class RecessLocator(Protocol):
+    """Measures fine alignment from a micro-camera frame (perception's, injected from outside ``sim``)."""
+
+    window_side: int | None  # px: the centre square of the frame it reads (None: the whole frame)
+
+    def __call__(self, frame: Frame, tip: np.ndarray, head_z: float) -> np.ndarray | None:
+        """The tool ``tip``'s lateral offset (m) from the screw axis seen in ``frame`` (the head's
+        top at ``head_z``), or None when no head is found."""
+        ...
+
+
 Task = Generator[None, None, "Failure | None"]
 UNREACHABLE = 1e-3  # m of IK error beyond which a target counts as out of reach
 HOME_TEMPLATE = "home"  # the world's own action that clears an arm out of the way
@@ -576,9 +588,7 @@ class SimWorld:
         dwell = float(step.params.get("dwell", 0.0))
         dim = self.dice.roll("dim_light", run.action.id)
         screw = self._screw_body(arm, run)
-        # without a recess locator the frame is read only for its light at the centre: render just that
-        window = None if self.recess_locator is not None or camera not in self.cameras \
-            else Window.centred(self.cameras[camera], RECESS_CHECK_SIDE + 2 * MAX_DEFOCUS_RADIUS)
+        window = self._align_window(camera)
         for _ in range(int(step.params.get("max_iterations", 3))):
             frame = self._take(camera, light=0.1 if dim else 1.0, window=window) if camera in self.cameras else None
             yield from self._wait(run, dwell + self.settings.align_iteration_s)
@@ -594,6 +604,15 @@ class SimWorld:
             run.offset = run.offset + correction
             yield from self._move(arm, run, tip + correction, self.settings.align_speed)
         return None
+
+    def _align_window(self, camera: str) -> Window | None:
+        """What of the alignment frame to render: the centre square the recess locator reads, or,
+        without one, the square whose light the world checks (None: the whole frame, or no camera)."""
+        if camera not in self.cameras:
+            return None
+        least = RECESS_CHECK_SIDE + 2 * MAX_DEFOCUS_RADIUS  # the light check's square and its blur
+        side = least if self.recess_locator is None else self.recess_locator.window_side
+        return None if side is None else Window.centred(self.cameras[camera], max(side, least))
 
     def _measure_offset(self, arm: str, screw: int, frame: Frame | None, head_z: float) -> np.ndarray | None:
         """The tip's lateral offset from the screw axis as fine alignment measures it: from the frame

@@ -1,16 +1,19 @@
 """Fine alignment on the micro-camera frame, against the sim's truth: a tool a few millimetres off a
 lid screw is brought within the capture tolerance; a view with no head in it gives no correction;
 the world's align step measuring from the frames (the recess locator) engages a screw whose coarse
-pose is several millimetres off, where coarse-only cams out."""
+pose is several millimetres off, where coarse-only cams out; heads lighter than what they stand on
+(the platter clamp's, the board's after the flip) and heads in a row are measured as well."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from egrap.perception.fine_align import align, correction, recess_locator
+from egrap.perception.fine_align import MicroCameraLocator, align, bit_outline, correction
+from egrap.perception.sim_views import exposed_layers
 from engine.actions import ActionFactory
 from engine.cell import load_cell
 from engine.scene import PartInstance
+from sim.cameras import Window
 from sim.model import load_device_model
 from sim.world import SimSettings, SimWorld
 
@@ -90,7 +93,7 @@ def _unscrew_from(hdd_pack, world: SimWorld, screw: str, off: tuple[float, float
 @pytest.mark.parametrize("off", [(-0.003, 0.0), (0.0, 0.0025), (-0.002, -0.0015)])
 def test_image_measured_alignment_engages_a_screw_several_mm_off(hdd_pack, off) -> None:
     cell, model = load_cell(), load_device_model("seagate", hdd_pack)
-    with SimWorld(cell, model, seed=3, recess_locator=recess_locator) as world:
+    with SimWorld(cell, model, seed=3, recess_locator=MicroCameraLocator()) as world:
         event = _unscrew_from(hdd_pack, world, "lid_screw_5", off)
         assert event.success, event.detail  # aligned from the frames, seated, backed out
         assert world.location("lid_screw_5") == "tool:tooling"
@@ -103,11 +106,95 @@ def test_image_measured_alignment_engages_a_screw_several_mm_off(hdd_pack, off) 
 def test_a_locator_that_finds_no_head_leaves_the_coarse_pose(hdd_pack) -> None:
     calls = []
 
-    def blind(frame, tip, head_z):
-        calls.append(head_z)
-        return None
+    class Blind:
+        window_side = None  # the whole frame
 
-    with SimWorld(load_cell(), load_device_model("seagate", hdd_pack), seed=3, recess_locator=blind) as world:
+        def __call__(self, frame, tip, head_z):
+            calls.append(frame.rgb.shape)
+            return None
+
+    with SimWorld(load_cell(), load_device_model("seagate", hdd_pack), seed=3, recess_locator=Blind()) as world:
         event = _unscrew_from(hdd_pack, world, "lid_screw_5", (0.0025, 0.0))
         assert not event.success and "off the screw axis" in event.detail
-        assert len(calls) == 1  # no head from here: no more frames, the seat goes at the coarse pose
+        assert calls == [(480, 640, 3)]  # no head from here: no more frames, the seat goes at the coarse pose
+
+
+def _at_layer(world: SimWorld, pack, name: str) -> None:
+    """``world`` as a teardown finds layer ``name``: earlier layers' parts out, the layer's side up."""
+    assert any(layer.name == name for layer in exposed_layers(world, pack))
+
+
+def _measurement_errors(world: SimWorld, label: str, offsets) -> dict[tuple[str, tuple[float, float]], float | None]:
+    """Per screw of ``label`` and tool offset: how far (m) the measured correction lies from the truth
+    (None: no head found)."""
+    errors: dict[tuple[str, tuple[float, float]], float | None] = {}
+    for screw in sorted(p for p, part in world.model.parts.items() if part.label == label):
+        centre, top = _head_top(world, screw)
+        for dx, dy in offsets:
+            world.move_tool("tooling", (centre[0] + dx, centre[1] + dy, top + 0.02))
+            tip = np.array(world.tool_tip("tooling"))
+            shift = correction(world.render("micro_camera"), tip, top)
+            errors[(screw, (dx, dy))] = None if shift is None else float(np.hypot(*(shift - (centre[:2] - tip[:2]))))
+    return errors
+
+
+OFFSETS = ((0.0, 0.0), (0.001, -0.001), (-0.002, 0.001), (0.0, 0.002), (0.0015, 0.0), (-0.003, 0.0))
+
+
+@pytest.mark.parametrize("family", ["samsung", "seagate"])
+def test_a_clamp_screw_lighter_than_its_clamp_is_found(hdd_pack, family: str) -> None:
+    """The platter clamp's heads are lighter than the clamp ring, and the ring's other heads stand
+    around them; each is measured within its capture tolerance from every offset."""
+    with SimWorld(load_cell(), load_device_model(family, hdd_pack), seed=0) as world:
+        _at_layer(world, hdd_pack, "L2")
+        errors = _measurement_errors(world, "platter_holder_screw", OFFSETS)
+    capture = min(p.variant.capture_tolerance for p in world.model.parts.values()
+                  if p.label == "platter_holder_screw" and p.variant)
+    assert all(e is not None and e < capture for e in errors.values()), errors
+
+
+def test_a_board_screw_on_the_turned_over_drive_is_found(hdd_pack) -> None:
+    """After the flip the heads stand on the green board, lighter than it."""
+    with SimWorld(load_cell(), load_device_model("western_digital", hdd_pack), seed=0) as world:
+        _at_layer(world, hdd_pack, "L3")
+        errors = _measurement_errors(world, "case_bottom_screw", OFFSETS)
+    assert all(e is not None and e < 0.0003 for e in errors.values()), errors
+
+
+def test_a_head_in_a_row_is_not_taken_for_its_neighbour(hdd_pack) -> None:
+    """The actuator's heads stand 7 mm apart in a row; a tool 2 mm off along the row still measures
+    its own head, though the neighbour on that side is in full view and its own is half hidden."""
+    with SimWorld(load_cell(), load_device_model("samsung", hdd_pack), seed=0) as world:
+        _at_layer(world, hdd_pack, "L2")
+        errors = _measurement_errors(world, "actuator_screw", ((0.0, 0.002), (0.0, -0.002), (0.0, 0.0)))
+    assert all(e is not None and e < 0.0005 for e in errors.values()), errors
+
+
+def test_the_bit_outline_covers_the_bit_in_the_frame(world: SimWorld) -> None:
+    """The masked outline holds every pixel the sim draws the tool at (its segmentation, the truth),
+    with little to spare, from any height."""
+    centre, top = _head_top(world, "lid_screw_5")
+    tool = world.rigs["tooling"].tool
+    for height in (0.015, 0.02, 0.03):
+        world.move_tool("tooling", (centre[0], centre[1], top + height))
+        frame = world.render("micro_camera")
+        drawn = frame.segmentation == tool
+        outline = bit_outline(frame, np.array(world.tool_tip("tooling")))
+        assert drawn.any() and not (drawn & ~outline).any()
+        assert outline.sum() < 1.6 * drawn.sum()
+
+
+def test_the_locator_reads_the_same_from_its_window_as_from_the_whole_frame(world: SimWorld) -> None:
+    """The world renders only the square the locator reads; what it measures there is what it
+    measures on the whole frame."""
+    locator = MicroCameraLocator()
+    assert locator.window_side is not None
+    centre, top = _head_top(world, "lid_screw_6")
+    world.move_tool("tooling", (centre[0] - 0.0015, centre[1] + 0.001, top + 0.02))
+    tip = np.array(world.tool_tip("tooling"))
+    window = Window.centred(world.cameras["micro_camera"], locator.window_side)
+    whole = locator(world.render("micro_camera"), tip, top)
+    part = locator(world.render("micro_camera", window=window), tip, top)
+    part = locator(world.render("micro_camera", window=window), tip, top)
+    assert whole is not None and part is not None
+    assert np.allclose(whole, part, atol=1e-6)

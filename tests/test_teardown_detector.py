@@ -2,7 +2,7 @@
 hold from one scan to the next, and whole teardowns checked against the world's final state.
 
 The whole teardowns, one per device family with ``egrap teardown``'s defaults (the learned detector;
-fine alignment from the sim's truth), are the slow tests of this file (about a minute each on
+fine alignment measured from the micro-camera frame), are the slow tests of this file (about a minute each on
 the project's 2-core machine): every part in a bin, none left in the device, the audit passed."""
 from __future__ import annotations
 
@@ -94,12 +94,12 @@ def test_the_detector_scanner_options_are_checked() -> None:
     with pytest.raises(UsageError, match="no fine alignment 'pixels'"):
         new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], align="pixels")
     config = new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [])  # the defaults on the sim
-    assert (config["scanner"], config["detector"], config["align"]) == ("detector", "torch", "truth")
-    assert "ground truth" in str(alignment_source(config))  # labelled as the sim's truth
-    image = new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], align="image")
-    assert alignment_source(image) == "measured from the micro-camera frame (simulated)"
+    assert (config["scanner"], config["detector"], config["align"]) == ("detector", "torch", "image")
+    assert alignment_source(config) == "measured from the micro-camera frame (simulated)"
+    truth = new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], align="truth")
+    assert "ground truth" in str(alignment_source(truth))  # labelled as the sim's truth
     oracle = new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="oracle")
-    assert (oracle["scanner"], oracle["align"]) == ("oracle", "truth") and "detector" not in oracle
+    assert (oracle["scanner"], oracle["align"]) == ("oracle", "image") and "detector" not in oracle
     kinematic = new_config("hdd_3_5", None, 1, "paper_testbed", "kinematic", [])  # no camera: the oracle
     assert kinematic["scanner"] == "oracle" and alignment_source(kinematic) is None
 
@@ -129,14 +129,15 @@ def _check_against_the_world(folder: Path, device: str, hdd_pack) -> None:
 @pytest.mark.parametrize("device", ["samsung", "seagate", "western_digital"])
 def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack, device: str) -> None:
     """The README's command for one family: the default scanner is the learned detector (samsung's
-    weak actuator screws), fine alignment the sim's truth, labelled so."""
+    weak actuator screws), fine alignment measured from the micro-camera frame (the clamp's light
+    heads, the board's after the flip, the actuator's in a row)."""
     folder = tmp_path / "run"
     assert main(["teardown", "--device", device, "--seed", "1", "--run-dir", str(folder)]) == 0
     _check_against_the_world(folder, device, hdd_pack)
     report = json.loads((folder / "report.json").read_text())
     assert (report["config"]["scanner"], report["config"]["detector"], report["config"]["align"]) == \
-        ("detector", "torch", "truth")
-    assert report["fine_alignment"] == "the sim's truth plus noise (simulated ground truth, not measured)"
+        ("detector", "torch", "image")
+    assert report["fine_alignment"] == "measured from the micro-camera frame (simulated)"
 
 
 def test_the_world_rebuilt_from_a_detector_journal_finds_its_parts(hdd_pack) -> None:

@@ -15,7 +15,7 @@ import numpy as np
 
 from egrap.perception.backends import make_detector
 from egrap.perception.metrics import IOU_MATCH, Scored, iou
-from egrap.perception.sim_views import label_map, random_view
+from egrap.perception.sim_views import exposed_layers, label_map, random_view
 from egrap.perception.truth_boxes import truth_boxes
 from engine.cell import load_cell
 from engine.pack_loader import load_pack
@@ -25,12 +25,6 @@ from sim.model import load_device_model
 from sim.world import SimSettings, SimWorld
 
 MAX_TRIES = 5  # random poses tried per wanted view (a pose out of reach gives none)
-
-
-def _bin_of(pack: Pack, label: str) -> str | None:
-    """The bin the label's last action puts its parts in."""
-    steps = pack.templates[pack.labels[label].actions[-1]].steps
-    return next((str(s.params["bin"]) for s in steps if s.primitive == "place" and "bin" in s.params), None)
 
 
 def detection_views(pack_name: str, cell_name: str, device: str, seed: int, views: int,
@@ -45,11 +39,7 @@ def detection_views(pack_name: str, cell_name: str, device: str, seed: int, view
     with SimWorld(cell, load_device_model(device, pack), seed=seed, settings=SimSettings(render_frames=False)) as world:
         labels = label_map(world)
         detector = make_detector(detector_name, label_of_body=labels, seed=seed)
-        side = pack.layers[0].side
-        for layer in pack.layers:
-            if layer.side != side:
-                world.turn_over()
-                side = layer.side
+        for layer in exposed_layers(world, pack):
             for _ in range(views):
                 frame = next((f for f in (random_view(world, rng) for _ in range(MAX_TRIES)) if f is not None), None)
                 if frame is None:
@@ -61,10 +51,6 @@ def detection_views(pack_name: str, cell_name: str, device: str, seed: int, view
                 images.append({"layer": layer.name,
                                "pred": [[*d.box, index[d.label], d.confidence] for d in found],
                                "true": [[*t.box, index[t.label]] for t in truth]})
-            for part_id, part in world.model.parts.items():
-                if pack.labels[part.label].layer == layer.name and world.location(part_id) == "device" \
-                        and part_id != world.model.root:
-                    world.put_in_bin(part_id, _bin_of(pack, part.label))
     return {"detector": detector.describe(), "oracle": detector.oracle, "classes": names, "images": images}
 
 

@@ -27,7 +27,8 @@ def bench_markdown(data: dict[str, Any]) -> str:
            f"Every figure below comes from the simulation (executor `{spec['executor']}`, cell `{spec['cell']}`, "
            f"pack `{spec['pack']}`) and is **simulated**; the paper's columns are its real-cell figures. "
            f"{spec['trials']} trial(s) per family, bench seed {spec['seed']} (each trial's seed derived from it). "
-           f"The teardowns perceive through: {data['run_scanner']}.", "",
+           f"The teardowns perceive through: {data['run_scanner']}; their fine alignment (the `recovery` and "
+           f"`no_recovery` runs): {data['run_alignment']}.", "",
            f"Fault rates injected (per occasion, see docs/bench.md): {rates}.", "",
            "Conditions of each trial (one seed): `recovery` (faults, recovery on), `no_recovery` (the same faults, "
            "no retries and no re-scan recoveries), `coarse_only` (the same faults, recovery on, no fine alignment).",

@@ -38,7 +38,7 @@ def run_figures(folder: Path, pack: Pack, cell: Cell) -> dict[str, Any]:
     safety = safety_check(pack, cell, scene, state.intervals, report["faults_struck"])
     complete = report["result"] == "complete" and safety["passed"]
     return {"result": report["result"], "complete": complete, "scanner": report["scanner"],
-            "makespan_s": report["makespan_s"],
+            "fine_alignment": report["fine_alignment"], "makespan_s": report["makespan_s"],
             "layers_s": report["layers_s"], **first_layer_clearance(pack, scene, state.intervals, report),
             "retries": report["retries"], "recoveries": len(report["recoveries"]), "reopened": len(report["reopened"]),
             "faults_struck": sorted(Counter(f["fault"] for f in report["faults_struck"]).items()),

@@ -128,7 +128,9 @@ def jobs(spec: BenchSpec) -> list[Job]:
             seed = trial_seed(spec.seed, family, index)
             for condition in spec.conditions:
                 config = new_config(spec.pack, family, seed, spec.cell, spec.executor, list(spec.faults),
-                                    scanner="oracle",  # the bench's teardowns see through the oracle (faster)
+                                    # the bench's teardowns see through the oracle and align from the sim's
+                                    # truth plus noise: a tenth of the cost of the detector and the frames
+                                    scanner="oracle", align="truth" if spec.executor == "sim" else None,
                                     coarse_only=condition == "coarse_only", recovery=condition != "no_recovery")
                 out.append(Job(family, index, seed, condition, spec.pack, spec.cell, config))
             if spec.views:

@@ -1,11 +1,16 @@
 """Fine alignment on the micro-camera: find the screw head near the view's centre, turn its pixel
 position into an in-plane correction of the tool, and iterate until within tolerance or out of tries.
 
-The head is the dark disc near the image centre (the screw's steel is shaded darker than its
-surroundings). The bit, between the camera and the head, hides the side of the head towards the tool
-tip, so the centre comes from a circle fitted to the visible arc: the boundary points facing away
-from the tip's image. The head's pixel centre, cast onto the horizontal plane of the head (its z
-from the coarse RGB-D pose), against where the tool axis meets that plane, is the correction."""
+The head is a circle of edges near the image centre, against whatever surrounds it: darker than a
+lid, lighter than a board or a clamp ring, so edges of either polarity count. The bit, between the
+camera and the head, hides part of it; its outline in the frame (the bit's cylinder projected from
+the tool tip, grown by a margin) is masked out, so the bit's own rim is never taken for a head.
+Each edge point votes for the centres of the head-sized circles through it (along its intensity
+gradient); the best-voted centre near the view's centre (votes discounted with the distance from
+it, so a neighbour in full view does not outscore a head the bit half hides) is the head, when the
+points that bear its circle out (gradient along the radius, of one polarity) span enough of its
+rim. The head's pixel centre, cast onto the horizontal plane of the head (its z from the coarse
+RGB-D pose), against where the tool axis meets that plane, is the correction."""
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -15,18 +20,22 @@ import cv2
 import numpy as np
 
 from sim.cameras import Frame
+from sim.rig import BIT_LENGTH, BIT_RADIUS
 
-DARKER = 30.0       # grey levels under the surroundings that make a pixel part of the head
-SURROUND_PX = 121   # side of the box that gives each pixel's surroundings (several head diameters)
-ARC_DEGREES = 100
-MIN_AREA_PX = 30       # dark specks smaller than this are no head
+EDGE_THRESHOLDS = (15, 40)  # Canny's hysteresis thresholds on the lightly blurred grey image
+BIT_MARGIN = 0.001      # m the bit's outline is grown by: its rendered rim and the lens blur at it
+BIT_PAD_PX = 3          # px more: the edge detector's reach past an outline
 MAX_OFF_CENTRE_PX = 38  # a head farther from the centre is a neighbour (about 4 mm at the alignment height;
                         # the heads of an actuator stand 7-7.5 mm apart, 50-55 px)
-RADIUS_PX = (15.0, 60.0)  # T8 heads of 4-7 mm seen from 5-8 cm
-EDGE_STEP_PX = 3       # how far across the boundary its two sides are sampled
-INLIER_PX = 1.5        # a boundary point this near a circle lies on it
-CONSENSUS_DRAWS = 200  # circles tried through three boundary points
-MIN_ARC_DEGREES = 60   # of a head's rim the points on its circle must span
+RADIUS_PX = (15.0, 45.0)  # T8 heads of 4-7 mm seen from 5-8 cm
+INLIER_PX = 1.5         # an edge point this near a circle lies on it...
+RADIAL_COS = 0.8        # ...when its gradient runs this close to the circle's radius
+PEAKS = 3               # best-voted centres tried before giving up
+READ_SIDE_PX = 200      # the centre square the finder reads: the gate, the largest head and the edge
+                        # detector's reach ((38 + 45 + 2) px each way), with room to spare
+MIN_ARC_DEGREES = 60    # of a head's rim the points on its circle must span
+FAR_DISCOUNT = 0.5      # a circle's support counts this much less at the edge of the gate than at the
+                        # centre (a neighbour in full view must not outscore a head the bit half hides)
 
 
 def project(frame: Frame, point: np.ndarray) -> np.ndarray:
@@ -36,98 +45,114 @@ def project(frame: Frame, point: np.ndarray) -> np.ndarray:
     return np.array([k[0, 0] * x / z + k[0, 2], k[1, 1] * y / z + k[1, 2]])
 
 
+@dataclass(frozen=True, slots=True)
+class _Edges:
+    """Edge points (n, 2) in px and their unit intensity gradients (n, 2)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+
+
 def head_centre(frame: Frame, tip: np.ndarray) -> tuple[np.ndarray, float] | None:
     """The screw head's centre (u, v) and radius in px, or None when no head is in view."""
-    grey = frame.rgb.astype(np.float32).mean(axis=2)
-    h, w = grey.shape
-    # what surrounds a pixel on every side (a grey closing): the lid around a head; a dark surface
-    # larger than the box (the bench past the lid's edge) is its own surroundings, not a head
-    box = cv2.getStructuringElement(cv2.MORPH_RECT, (SURROUND_PX, SURROUND_PX))
-    surround = cv2.morphologyEx(grey, cv2.MORPH_CLOSE, box, borderType=cv2.BORDER_REPLICATE)
-    dark = (grey < surround - DARKER).astype(np.uint8)
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(dark)
-    dark[stats[labels, cv2.CC_STAT_AREA] < MIN_AREA_PX] = 0  # specks
-    contours, _ = cv2.findContours(dark, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if not contours:
-        return None
-    points = np.concatenate([c[:, 0, :] for c in contours]).astype(float)
+    h, w = frame.rgb.shape[:2]
     centre = np.array([(w - 1) / 2, (h - 1) / 2])  # where the tool axis meets the head's plane
-    points = points[np.linalg.norm(points - centre, axis=1) <= MAX_OFF_CENTRE_PX + RADIUS_PX[1]]
-    points = _contrast_edge(grey, points)
-    away = centre - project(frame, tip)
-    away /= max(np.linalg.norm(away), 1e-9)
-    fitted: tuple[np.ndarray, float] | None = None
-    guess = centre
-    for _ in range(3):  # the rim facing away from the tip, then again around the fitted centre
-        rel = points - guess
-        angle = np.degrees(np.arccos(np.clip((rel @ away) / np.maximum(np.linalg.norm(rel, axis=1), 1e-9), -1, 1)))
-        found = _consensus_circle(points[angle <= ARC_DEGREES], centre)
-        if found is None:
-            break
-        fitted = found
-        guess = fitted[0]
-    return fitted
+    edges = _edges(frame, tip)
+    near = np.linalg.norm(edges.points - centre, axis=1) <= MAX_OFF_CENTRE_PX + RADIUS_PX[1] + INLIER_PX
+    return _voted_circle(_Edges(edges.points[near], edges.normals[near]), centre)
 
 
-def _contrast_edge(grey: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """The outline points where the dark region meets something brighter by ``DARKER`` within
-    ``EDGE_STEP_PX`` (the head against the lid), not where it only ends (the head's image against
-    the darker bench past the lid's edge)."""
-    side = 2 * EDGE_STEP_PX + 1
-    spread = cv2.morphologyEx(grey, cv2.MORPH_GRADIENT, cv2.getStructuringElement(cv2.MORPH_RECT, (side, side)))
-    return points[spread[points[:, 1].astype(int), points[:, 0].astype(int)] >= DARKER]
+def _edges(frame: Frame, tip: np.ndarray) -> _Edges:
+    """The frame's edge points outside the bit's outline, with their gradient directions."""
+    grey = cv2.GaussianBlur(frame.rgb.astype(np.float32).mean(axis=2), (5, 5), 1.0)
+    found = cv2.Canny(np.clip(grey, 0, 255).astype(np.uint8), *EDGE_THRESHOLDS, L2gradient=True)
+    found[bit_outline(frame, tip)] = 0
+    v, u = np.nonzero(found)
+    gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3)[v, u]
+    gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)[v, u]
+    normals = np.column_stack([gx, gy]) / np.maximum(np.hypot(gx, gy), 1e-9)[:, None]
+    return _Edges(np.column_stack([u, v]).astype(float), normals)
 
 
-def _consensus_circle(points: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """The head: of the head-sized circles near the view's centre that the outline ``points`` bear
-    out (``_rim``), the one most of them lie on, least-squares refitted on its points; None when no
-    circle is borne out (the rest is the edge of something else: the bit's shaded rim, a lid edge).
-    The circles are those through three of the points, a fixed sequence of ``CONSENSUS_DRAWS`` draws."""
-    if len(points) < 8:
+def bit_outline(frame: Frame, tip: np.ndarray) -> np.ndarray:
+    """Which pixels of ``frame`` the bit may cover (bool, h x w): its cylinder, grown by
+    ``BIT_MARGIN``, from the ``tip`` up the tool axis (vertical), projected, and ``BIT_PAD_PX`` more."""
+    h, w = frame.rgb.shape[:2]
+    around = np.linspace(0.0, 2 * np.pi, 32, endpoint=False)
+    rim = (BIT_RADIUS + BIT_MARGIN) * np.column_stack([np.cos(around), np.sin(around), np.zeros_like(around)])
+    ends = [np.asarray(tip, dtype=float) + rim + (0.0, 0.0, z) for z in (0.0, BIT_LENGTH)]
+    corners = np.array([project(frame, p) for p in np.concatenate(ends)], dtype=np.float32)
+    mask = np.zeros((h, w), np.uint8)
+    cv2.fillConvexPoly(mask, cv2.convexHull(corners).astype(np.int32), 1)
+    pad = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * BIT_PAD_PX + 1, 2 * BIT_PAD_PX + 1))
+    return cv2.dilate(mask, pad).astype(bool)
+
+
+def _voted_circle(edges: _Edges, centre: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """The head: each edge point votes for the centres a head-sized circle through it could have
+    (along its gradient, either way); the best-voted centre within the gate (votes discounted by
+    ``FAR_DISCOUNT`` towards its edge) and the radius most of its voters agree on make a circle,
+    least-squares refitted on the points that lie on it (``_rim``); None when none bears one out.
+    The ``PEAKS`` best-voted centres are tried in turn."""
+    if len(edges.points) < 8:
         return None
-    rng = np.random.default_rng(0)
-    best: tuple[float, np.ndarray] | None = None
-    for _ in range(CONSENSUS_DRAWS):
-        circle = _through(points[rng.choice(len(points), 3, replace=False)])
-        if circle is None or not _plausible(circle, centre):
-            continue
-        on = _rim(points, circle)
-        if on is not None and (best is None or on.sum() > best[0]):
-            best = (float(on.sum()), on)
-    if best is None:
-        return None
-    fitted = _circle(points[best[1]])
-    for _ in range(2):  # the refitted circle's own points, and again
-        on = _rim(points, fitted)
-        if on is None or not _plausible(fitted, centre):
+    size = int(2 * (MAX_OFF_CENTRE_PX + 2)) + 1
+    origin = np.rint(centre) - size // 2
+    radii = np.arange(RADIUS_PX[0], RADIUS_PX[1] + 1.0)
+    tally = np.zeros((size, size), np.float32)
+    for sign in (1.0, -1.0):
+        cells = np.rint(edges.points[:, None, :] + sign * radii[None, :, None] * edges.normals[:, None, :]
+                        - origin).reshape(-1, 2).astype(int)
+        inside = (cells >= 0).all(axis=1) & (cells < size).all(axis=1)
+        np.add.at(tally, (cells[inside, 1], cells[inside, 0]), 1.0)
+    votes = cv2.GaussianBlur(tally, (5, 5), 1.0)
+    yy, xx = np.mgrid[0:size, 0:size]
+    off = np.hypot(xx + origin[0] - centre[0], yy + origin[1] - centre[1]) / MAX_OFF_CENTRE_PX
+    votes *= np.where(off <= 1.0, 1.0 - FAR_DISCOUNT * off ** 2, 0.0)
+    for _ in range(PEAKS):
+        v, u = np.unravel_index(int(np.argmax(votes)), votes.shape)
+        if votes[v, u] <= 0:
             return None
-        fitted = _circle(points[on])
+        found = _circle_at(edges, origin + np.array([u, v]), radii, centre)
+        if found is not None:
+            return found
+        votes[max(v - 8, 0):v + 9, max(u - 8, 0):u + 9] = 0  # on to the next peak
+    return None
+
+
+def _circle_at(edges: _Edges, middle: np.ndarray, radii: np.ndarray,
+               centre: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """The circle about ``middle`` with the radius (of ``radii``) most edge points bear out, refitted
+    on its own points until stable; None when its points do not bear it out (``_rim``)."""
+    rel = edges.points - middle
+    distance = np.linalg.norm(rel, axis=1)
+    radial = np.abs(np.einsum("ij,ij->i", edges.normals, rel)) >= RADIAL_COS * np.maximum(distance, 1e-9)
+    counts = [int((radial & (np.abs(distance - r) <= INLIER_PX)).sum()) for r in radii]
+    fitted = (middle, float(radii[int(np.argmax(counts))]))
+    for _ in range(3):  # the circle's own points, refitted, and again
+        on = _rim(edges, fitted)
+        if on is None:
+            return None
+        fitted = _circle(edges.points[on])
     return fitted if _plausible(fitted, centre) else None
 
 
-def _rim(points: np.ndarray, circle: tuple[np.ndarray, float]) -> np.ndarray | None:
-    """Which ``points`` lie on ``circle`` (within ``INLIER_PX``), when they bear it out: they span
-    ``MIN_ARC_DEGREES`` of it, about a point per pixel of rim; else None."""
+def _rim(edges: _Edges, circle: tuple[np.ndarray, float]) -> np.ndarray | None:
+    """Which edge points lie on ``circle`` (within ``INLIER_PX``, gradient along the radius, of the
+    polarity most of them share), when they bear it out: they span ``MIN_ARC_DEGREES`` of it, about
+    a point per pixel of rim; else None."""
     middle, radius = circle
-    on = np.abs(np.linalg.norm(points - middle, axis=1) - radius) <= INLIER_PX
+    rel = edges.points - middle
+    distance = np.linalg.norm(rel, axis=1)
+    along = np.einsum("ij,ij->i", edges.normals, rel) / np.maximum(distance, 1e-9)
+    near = np.abs(distance - radius) <= INLIER_PX
+    outward, inward = near & (along >= RADIAL_COS), near & (along <= -RADIAL_COS)
+    on = outward if outward.sum() >= inward.sum() else inward
     if on.sum() < max(8, 0.5 * radius * np.radians(MIN_ARC_DEGREES)):
         return None
-    rel = points[on] - middle
-    angles = np.sort(np.degrees(np.arctan2(rel[:, 1], rel[:, 0])))
+    angles = np.sort(np.degrees(np.arctan2(rel[on, 1], rel[on, 0])))
     spread = 360.0 - float(np.max(np.diff(angles, append=angles[0] + 360.0)))  # less the widest gap
     return on if spread >= MIN_ARC_DEGREES else None
-
-
-def _through(three: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """The circle through three points (None when they lie on a line)."""
-    (ax, ay), (bx, by), (cx, cy) = three
-    d = 2 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
-    if abs(d) < 1e-9:
-        return None
-    a2, b2, c2 = ax * ax + ay * ay, bx * bx + by * by, cx * cx + cy * cy
-    middle = np.array([(a2 * (by - cy) + b2 * (cy - ay) + c2 * (ay - by)) / d,
-                       (a2 * (cx - bx) + b2 * (ax - cx) + c2 * (bx - ax)) / d])
-    return middle, float(np.linalg.norm(three[0] - middle))
 
 
 def _plausible(circle: tuple[np.ndarray, float], centre: np.ndarray) -> bool:
@@ -161,12 +186,16 @@ def correction(frame: Frame, tip: np.ndarray, head_z: float) -> np.ndarray | Non
     return head[:2] - np.asarray(tip)[:2]
 
 
-def recess_locator(frame: Frame, tip: np.ndarray, head_z: float) -> np.ndarray | None:
-    """The tool tip's lateral offset (m) from the screw head seen in the micro-camera ``frame``
-    (minus the correction), or None: what the sim's world measures fine alignment with when it is
-    given one (``sim.world.RecessLocator``)."""
-    shift = correction(frame, tip, head_z)
-    return None if shift is None else -shift
+class MicroCameraLocator:
+    """The sim world's recess locator (``sim.world.RecessLocator``) from this module's head finder:
+    the tool tip's lateral offset (m) from the head seen in the micro-camera frame (minus the
+    correction), or None. It reads the ``READ_SIDE_PX`` square at the frame's centre."""
+
+    window_side: int | None = READ_SIDE_PX
+
+    def __call__(self, frame: Frame, tip: np.ndarray, head_z: float) -> np.ndarray | None:
+        shift = correction(frame, tip, head_z)
+        return None if shift is None else -shift
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,14 +8,14 @@ the device are labelled: a part taken off (in a bin, on a tool) no longer shows 
 (a screw in the bin is any of the drive's screw classes), and no scan wants it."""
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 from engine.actions import ActionFactory
 from engine.cell import Cell
-from engine.pack_model import Pack
+from engine.pack_model import Layer, Pack
 from engine.planner import PlanStep, plan_scene
 from sim.cameras import Frame
 from sim.ground_truth import ground_truth_scene
@@ -92,3 +92,26 @@ def teardown_views(pack: Pack, cell: Cell, device: str, seed: int, per_state: in
             take(step.name)
 
         PlanRunner(world, ActionFactory(pack, cell.bins), scene.instances).run_plan(plan, after)
+
+
+def bin_of(pack: Pack, label: str) -> str | None:
+    """The bin the label's last action puts its parts in (None: it falls beside the device)."""
+    steps = pack.templates[pack.labels[label].actions[-1]].steps
+    return next((str(s.params["bin"]) for s in steps if s.primitive == "place" and "bin" in s.params), None)
+
+
+def exposed_layers(world: SimWorld, pack: Pack) -> Iterator[Layer]:
+    """The pack's layers in order, each with ``world`` as a teardown finds it: the layer's side up,
+    every earlier layer's parts out in their bins (moved there at once, not by running the plan).
+    The caller works on the world while it holds a layer; the layer's own parts go out when it asks
+    for the next."""
+    side = pack.layers[0].side
+    for layer in pack.layers:
+        if layer.side != side:
+            world.turn_over()
+            side = layer.side
+        yield layer
+        for part_id, part in world.model.parts.items():
+            if pack.labels[part.label].layer == layer.name and world.location(part_id) == "device" \
+                    and part_id != world.model.root:
+                world.put_in_bin(part_id, bin_of(pack, part.label))
