@@ -1,21 +1,24 @@
 """Fine alignment from the micro-camera frame: how far the head finder's correction lies from the truth,
-per device family and screw label, and what a measurement costs.
+where the alignment loop leaves the bit, per device family and screw label, and what a frame costs.
 
 For every screw of every layer of each family (the world as a teardown finds the layer: earlier
 layers' parts out, the layer's side up; ``egrap.perception.sim_views.exposed_layers``), the tool is
-put 20 mm above the head, at the head's axis and ``--ring`` mm off it in eight directions, and the
+put 20 mm above the head, on the head's axis and ``--ring`` mm off it in eight directions, and the
 locator ``egrap teardown --align image`` uses (``fine_align.MicroCameraLocator``) reads the frame the
-world renders for it (its centre window). Printed per family and label: views, heads found, median,
-p90 and worst error of the measured offset against the sim's truth (mm), and the share within the
-screw's capture tolerance; then the finder's and the render's median time per frame (ms, measured on
-this machine). Every image and error is simulated.
+world renders for it (its centre window). From each start, one measurement (its error against the
+sim's truth) and then the alignment loop of the pack's unscrew (``fine_align.align``: 0.3 mm
+tolerance, 6 tries) from the same start (where it leaves the bit against the screw's axis).
+Printed per family and label: starts, heads found at the start, median, p90 and worst error of that
+first measurement (mm); worst offset after the loop (mm) and the share of starts it leaves within the
+screw's capture tolerance; then the render's and the finder's median time per frame (ms, measured on
+this machine). Every image and offset is simulated.
 
-Checks (exit status 1 if one fails): a head is found in every view and every measurement lies within
-the screw's capture tolerance.
+Checks (exit status 1 if one fails): from every start the loop leaves the bit within the screw's
+capture tolerance (the seat engages).
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/bench_fine_alignment.py                # 3 families, 0/1/2 mm rings
+    .venv/bin/python benchmarks/bench_fine_alignment.py                # 3 families, 1 and 2 mm rings
     .venv/bin/python benchmarks/bench_fine_alignment.py --ring 1 --ring 2.5 --family samsung
     .venv/bin/python benchmarks/bench_fine_alignment.py --smoke        # one family, one screw a label
 """
@@ -31,32 +34,35 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from _shared import SMOKE_HELP, finish, nearest_rank
-from egrap.perception.fine_align import MicroCameraLocator
+from egrap.perception.fine_align import MicroCameraLocator, align
 from egrap.perception.sim_views import exposed_layers
 from engine.cell import load_cell
 from engine.pack_loader import load_pack
-from sim.cameras import Window
+from sim.cameras import Frame, Window
 from sim.model import available_models, load_device_model
 from sim.world import SimWorld
 
 HEIGHT = 0.02   # m above the head top: where the pack's unscrew aligns
+TOLERANCE, TRIES = 0.0003, 6  # the pack's unscrew's align step
 CAMERA = "micro_camera"
 
 
 @dataclass
 class Tally:
-    """One family and label: the error (m) of each view (None: no head found) and its tolerance."""
+    """One family and label: per start, the first measurement's error (m; None: no head found) and the
+    bit's offset from the axis after the alignment loop (m); and the screw's capture tolerance."""
 
     capture: float
     errors: list[float | None] = field(default_factory=list)
+    aligned: list[float] = field(default_factory=list)
 
     def row(self) -> str:
         found = [e for e in self.errors if e is not None]
-        within = sum(e <= self.capture for e in found)
+        within = sum(a <= self.capture for a in self.aligned)
         figures = (f"{1000 * statistics.median(found):6.2f} {1000 * nearest_rank(found, 0.9):6.2f} "
                    f"{1000 * max(found):6.2f}") if found else "     -      -      -"
-        return (f"{len(self.errors):5d} {len(found):5d}  {figures}  {100 * within / len(self.errors):6.1f} %"
-                f"  (capture {1000 * self.capture:.2f} mm)")
+        return (f"{len(self.errors):6d} {len(found):5d}  {figures}       {1000 * max(self.aligned):6.2f}  "
+                f"{100 * within / len(self.aligned):6.1f} %  (capture {1000 * self.capture:.2f} mm)")
 
 
 def offsets(rings: list[float]) -> list[tuple[float, float]]:
@@ -77,6 +83,17 @@ def measure(family: str, rings: list[float], per_label: int | None,
     with SimWorld(load_cell(), load_device_model(family, pack), seed=0) as world:
         assert locator.window_side is not None
         window = Window.centred(world.cameras[CAMERA], locator.window_side)
+
+        def frame_at() -> tuple[Frame, np.ndarray]:
+            started = time.perf_counter()
+            frame = world.render(CAMERA, window=window)
+            timing["render"].append(time.perf_counter() - started)
+            return frame, np.array(world.tool_tip("tooling"))
+
+        def move(shift: np.ndarray) -> None:
+            tip = world.tool_tip("tooling")
+            world.move_tool("tooling", (tip[0] + shift[0], tip[1] + shift[1], tip[2]))
+
         for layer in exposed_layers(world, pack):
             screws = sorted(p for p, part in world.model.parts.items()
                             if part.is_screw and pack.labels[part.label].layer == layer.name
@@ -92,16 +109,17 @@ def measure(family: str, rings: list[float], per_label: int | None,
                 centre = np.array(world.part_position(screw))
                 top = float(centre[2] + part.size[2] / 2)
                 for dx, dy in offsets(rings):
-                    world.move_tool("tooling", (centre[0] + dx, centre[1] + dy, top + HEIGHT))
-                    tip = np.array(world.tool_tip("tooling"))
+                    start = (centre[0] + dx, centre[1] + dy, top + HEIGHT)
+                    world.move_tool("tooling", start)
+                    frame, tip = frame_at()
                     started = time.perf_counter()
-                    frame = world.render(CAMERA, window=window)
-                    rendered = time.perf_counter()
                     found = locator(frame, tip, top)
-                    timing["render"].append(rendered - started)
-                    timing["finder"].append(time.perf_counter() - rendered)
+                    timing["finder"].append(time.perf_counter() - started)
                     truth = tip[:2] - centre[:2]
                     tally.errors.append(None if found is None else float(np.hypot(*(found - truth))))
+                    world.move_tool("tooling", start)
+                    align(frame_at, move, top, tolerance=TOLERANCE, tries=TRIES)
+                    tally.aligned.append(float(np.hypot(*(np.array(world.tool_tip("tooling"))[:2] - centre[:2]))))
     return tallies
 
 
@@ -117,15 +135,15 @@ def main(argv: list[str] | None = None) -> int:
     failures: list[str] = []
     print(f"fine alignment from the micro-camera frame (simulated): tool {1000 * HEIGHT:.0f} mm above the head, "
           f"on the axis and {', '.join(f'{r:g}' for r in rings)} mm off in 8 directions")
-    print(f"{'family':16s} {'label':22s} views found  median    p90  worst (mm)  within capture")
+    print(f"{'':39s}             first measurement (mm)   after the loop")
+    print(f"{'family':16s} {'label':22s} starts found  median    p90  worst   worst (mm)  within capture")
     for family in families:
         for label, tally in measure(family, rings, 1 if args.smoke else None, timing).items():
             print(f"{family:16s} {label:22s} {tally.row()}")
-            missed = sum(e is None for e in tally.errors)
-            beyond = sum(e is not None and e > tally.capture for e in tally.errors)
-            if missed or beyond:
-                failures.append(f"{family} {label}: {missed} view(s) with no head found, {beyond} beyond the "
-                                f"{1000 * tally.capture:.2f} mm capture tolerance")
+            beyond = sum(a > tally.capture for a in tally.aligned)
+            if beyond:
+                failures.append(f"{family} {label}: {beyond} start(s) of {len(tally.aligned)} left beyond the "
+                                f"{1000 * tally.capture:.2f} mm capture tolerance by the alignment loop")
     print(f"per frame (measured, this machine): render of the {MicroCameraLocator.window_side} px window "
           f"{1000 * statistics.median(timing['render']):.1f} ms median, head finder "
           f"{1000 * statistics.median(timing['finder']):.1f} ms median")

@@ -31,10 +31,11 @@ RADIUS_PX = (15.0, 45.0)  # T8 heads of 4-7 mm seen from 5-8 cm
 INLIER_PX = 1.5         # an edge point this near a circle lies on it...
 RADIAL_COS = 0.8        # ...when its gradient runs this close to the circle's radius
 PEAKS = 3               # best-voted centres tried before giving up
+FIT_STEPS = 10          # Gauss-Newton steps of the circle fit at most
 READ_SIDE_PX = 200      # the centre square the finder reads: the gate, the largest head and the edge
                         # detector's reach ((38 + 45 + 2) px each way), with room to spare
 MIN_ARC_DEGREES = 60    # of a head's rim the points on its circle must span
-FAR_DISCOUNT = 0.5      # a circle's support counts this much less at the edge of the gate than at the
+FAR_DISCOUNT = 0.75     # a circle's support counts this much less at the edge of the gate than at the
                         # centre (a neighbour in full view must not outscore a head the bit half hides)
 
 
@@ -162,11 +163,21 @@ def _plausible(circle: tuple[np.ndarray, float], centre: np.ndarray) -> bool:
 
 
 def _circle(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least-squares circle through ``points`` (n, 2): centre and radius."""
+    """The circle through ``points`` (n, 2) nearest them (least squares of their distances to it):
+    centre and radius. The algebraic fit it starts from pulls a short arc's circle in, towards the
+    arc (a head the bit half hides); a few Gauss-Newton steps on the distances undo that."""
     a = np.column_stack([2 * points, np.ones(len(points))])
-    b = (points ** 2).sum(axis=1)
-    (cx, cy, c), *_ = np.linalg.lstsq(a, b, rcond=None)
-    return np.array([cx, cy]), float(np.sqrt(max(c + cx * cx + cy * cy, 0.0)))
+    (cx, cy, c), *_ = np.linalg.lstsq(a, (points ** 2).sum(axis=1), rcond=None)
+    middle, radius = np.array([cx, cy]), float(np.sqrt(max(c + cx * cx + cy * cy, 0.0)))
+    for _ in range(FIT_STEPS):
+        rel = points - middle
+        distance = np.maximum(np.linalg.norm(rel, axis=1), 1e-9)
+        jacobian = np.column_stack([-rel / distance[:, None], -np.ones(len(points))])
+        step, *_ = np.linalg.lstsq(jacobian, radius - distance, rcond=None)
+        middle, radius = middle + step[:2], radius + float(step[2])
+        if np.abs(step).max() < 1e-4:
+            break
+    return middle, radius
 
 
 def on_plane(frame: Frame, pixel: np.ndarray, z: float) -> np.ndarray:
