@@ -123,7 +123,8 @@ class _ReadyParts:
         self.groups: dict[Group, PointGrid[str]] = {}
 
     def put(self, part_id: str, group: Group, target: Vec3) -> None:
-        self.drop(part_id)
+        if part_id in self.group_of:
+            self.drop(part_id)
         self.group_of[part_id] = group
         grid = self.groups.get(group)
         if grid is None:
@@ -272,6 +273,7 @@ class Scheduler:
         self.work = WorkCache(self.graph)
         self.queue = _ReadyParts()
         self.job_ends: dict[tuple[str, int], Vec3 | None] = {}
+        self.part_keys: dict[tuple[str, int], tuple[int, ...]] = {}
         self.queued_with = -1  # the work version the queue's keys were made with
         self.dirty: set[str] = set()  # parts whose place in the queue may have changed
         self.side = starting_side(self.pack, scene.side)
@@ -431,23 +433,32 @@ class Scheduler:
             changed |= set(self.queue.group_of) | set(self.graph.ready)
             self.queued_with = self.work.version
         running = {job.part for job in (*self.running.values(), *self.holding.values())}  # a queued job's too
+        ready = self.graph.ready
         for part_id in changed:
-            if part_id in self.graph.ready and part_id not in running:
+            if part_id in ready and part_id not in running:
                 self._enqueue(part_id)
             else:
                 self.queue.drop(part_id)
 
     def _enqueue(self, part_id: str) -> None:
         part = self.graph.instance(part_id)
-        progress = self.progress.setdefault(part_id, _Progress())
+        progress = self.progress.get(part_id)
+        if progress is None:
+            progress = self.progress[part_id] = _Progress()
         template_name = self.pack.labels[part.label].actions[progress.index]
-        retry = self.pack.templates[template_name].retry
-        target = part.position if progress.attempt == 0 else add(
-            part.position, rotate(part.orientation, retry.offset_for(progress.attempt)))
-        work = self.work(part_id)
-        key = (*self.policy.part_key(part.label, work), -work)  # then what it unlocks: the longer chain
+        target = part.position if progress.attempt == 0 else add(part.position, rotate(
+            part.orientation, self.pack.templates[template_name].retry.offset_for(progress.attempt)))
+        key = self._part_key(part.label, self.work(part_id))
         self.queue.put(part_id, (key, progress.attempt, template_name, self._job_end(part.label, progress.index)),
                        target)
+
+    def _part_key(self, label: str, work: int) -> tuple[int, ...]:
+        """The queue's key of a part of ``label`` that starts a chain of ``work`` parts: the pack's
+        keys, then what it unlocks (the longer chain first); made once per (label, work)."""
+        key = self.part_keys.get((label, work))
+        if key is None:
+            key = self.part_keys[(label, work)] = (*self.policy.part_key(label, work), -work)
+        return key
 
     def _job_end(self, label: str, index: int) -> Vec3 | None:
         """Where the job that starts at the label's ``index``-th action leaves the arm, when that is

@@ -151,14 +151,24 @@ class PointGrid(Generic[K]):
         self._points[key] = point
         for order in self._orders.values():
             order.add(key, point)
-        cell = self._cell(point)
-        self._cells.setdefault(cell, set()).add(key)
+        i, j = cell = self._cell(point)
+        items = self._cells.get(cell)
+        if items is None:
+            self._cells[cell] = {key}
+        else:
+            items.add(key)
         span = self._span
         if span is None:
-            self._span = [cell[0], cell[1], cell[0], cell[1]]
-        else:
-            span[0], span[1] = min(span[0], cell[0]), min(span[1], cell[1])
-            span[2], span[3] = max(span[2], cell[0]), max(span[3], cell[1])
+            self._span = [i, j, i, j]
+            return
+        if i < span[0]:
+            span[0] = i
+        elif i > span[2]:
+            span[2] = i
+        if j < span[1]:
+            span[1] = j
+        elif j > span[3]:
+            span[3] = j
 
     def remove(self, key: K) -> None:
         cell = self._cell(self._points.pop(key))

@@ -22,8 +22,8 @@ class Box:
     hi: Vec3
 
     def overlaps(self, other: Box) -> bool:
-        a, b, c, d = self.lo, self.hi, other.lo, other.hi
-        return a[0] < d[0] and c[0] < b[0] and a[1] < d[1] and c[1] < b[1] and a[2] < d[2] and c[2] < b[2]
+        """Whether the two boxes share inner space (boxes that only touch do not)."""
+        return box_overlaps(self, (other,))
 
 
 def action_boxes(actions: Sequence[Action], tool: Tool, margin: float) -> tuple[Box, ...]:
@@ -80,26 +80,43 @@ def action_space(action: Action, start: Vec3, tool: Tool, margin: float,
     return own if first is None else transit_boxes(start, first, tool, margin) + own
 
 
+HULL_ABOVE = 2  # a side of more boxes than this is first tested as its hull (fewer pairs to test)
+
+
 def _hull(boxes: Sequence[Box]) -> Box:
-    lo, hi = boxes[0].lo, boxes[0].hi
-    for box in boxes[1:]:
-        lo = (min(lo[0], box.lo[0]), min(lo[1], box.lo[1]), min(lo[2], box.lo[2]))
-        hi = (max(hi[0], box.hi[0]), max(hi[1], box.hi[1]), max(hi[2], box.hi[2]))
-    return Box(lo, hi)
+    (x0, y0, z0), (x1, y1, z1) = boxes[0].lo, boxes[0].hi
+    for box in boxes:
+        (a, b, c), (d, e, f) = box.lo, box.hi
+        x0, y0, z0 = (a if a < x0 else x0), (b if b < y0 else y0), (c if c < z0 else z0)
+        x1, y1, z1 = (d if d > x1 else x1), (e if e > y1 else y1), (f if f > z1 else z1)
+    return Box((x0, y0, z0), (x1, y1, z1))
+
+
+def _meeting(box: Box, boxes: Iterable[Box], first: bool = False) -> list[Box]:
+    """The boxes of ``boxes`` that overlap ``box``, or only the first of them (``Box.overlaps``
+    written out: it runs for every pair, where a call per pair would cost more than the test)."""
+    (a0, a1, a2), (b0, b1, b2) = box.lo, box.hi
+    found = []
+    for other in boxes:
+        (c0, c1, c2), (d0, d1, d2) = other.lo, other.hi
+        if a0 < d0 and c0 < b0 and a1 < d1 and c1 < b1 and a2 < d2 and c2 < b2:
+            found.append(other)
+            if first:
+                break
+    return found
 
 
 def box_overlaps(box: Box, boxes: Iterable[Box]) -> bool:
-    """Whether one box (where an idle arm stands) overlaps any of ``boxes``: ``any_overlap`` for a
-    single box, without the hull."""
-    return any(box.overlaps(other) for other in boxes)
+    """Whether one box (where an idle arm stands) overlaps any of ``boxes``."""
+    return bool(_meeting(box, boxes, first=True))
 
 
 def any_overlap(a: Iterable[Box], b: Iterable[Box]) -> bool:
-    """Whether a box of ``a`` overlaps a box of ``b``; boxes of ``b`` clear of ``a``'s hull are
-    passed over at once."""
-    a = list(a)
-    if not a:
-        return False
-    hull = _hull(a)
-    near = [y for y in b if hull.overlaps(y)]
-    return any(x.overlaps(y) for x in a for y in near)
+    """Whether a box of ``a`` overlaps a box of ``b``. With more than HULL_ABOVE boxes in ``a``,
+    boxes of ``b`` clear of ``a``'s hull are passed over at once."""
+    a = a if isinstance(a, (list, tuple)) else list(a)
+    if len(a) > HULL_ABOVE:
+        b = _meeting(_hull(a), b)
+    elif not isinstance(b, (list, tuple)):
+        b = list(b)
+    return bool(b) and any(_meeting(box, b, first=True) for box in a)

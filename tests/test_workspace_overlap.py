@@ -1,0 +1,55 @@
+"""The workspace overlap tests the scheduler runs for every candidate job: the same answer as
+testing every pair of boxes axis by axis, however many boxes, whatever their layout."""
+from __future__ import annotations
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from engine.workspace import HULL_ABOVE, Box, any_overlap, box_overlaps
+
+# coordinates on a coarse grid, so that boxes often touch (face to face: no overlap) or coincide
+_coordinate = st.integers(-6, 6).map(lambda k: k * 0.01)
+
+
+@st.composite
+def _boxes(draw: st.DrawFn) -> Box:
+    lo = tuple(draw(_coordinate) for _ in range(3))
+    size = tuple(draw(st.integers(1, 4)) * 0.01 for _ in range(3))
+    return Box(lo, tuple(a + s for a, s in zip(lo, size, strict=True)))  # type: ignore[arg-type]
+
+
+def _meet(x: Box, y: Box) -> bool:
+    """Open intervals that share a stretch on every axis."""
+    return all(max(x.lo[k], y.lo[k]) < min(x.hi[k], y.hi[k]) for k in range(3))
+
+
+def _every_pair(a: list[Box], b: list[Box]) -> bool:
+    return any(_meet(x, y) for x in a for y in b)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(_boxes(), max_size=8), st.lists(_boxes(), max_size=12))
+def test_any_overlap_answers_as_every_pair_does(a: list[Box], b: list[Box]) -> None:
+    expected = _every_pair(a, b)
+    assert any_overlap(a, b) is expected
+    assert any_overlap(iter(a), iter(b)) is expected  # one pass over each, as from a generator
+    assert any_overlap(tuple(b), tuple(a)) is expected
+
+
+@settings(max_examples=300, deadline=None)
+@given(_boxes(), st.lists(_boxes(), max_size=12))
+def test_box_overlaps_answers_as_every_pair_does(box: Box, boxes: list[Box]) -> None:
+    assert box_overlaps(box, boxes) is _every_pair([box], boxes)
+    assert box_overlaps(box, iter(boxes)) is _every_pair([box], boxes)
+    assert [box.overlaps(other) for other in boxes] == [_meet(box, other) for other in boxes]
+
+
+def test_boxes_far_apart_but_inside_the_hull_do_not_overlap() -> None:
+    """A box between the corners of the other side's hull, touching none of its boxes."""
+    corners = [Box((0.0, 0.0, 0.0), (0.01, 0.01, 0.01)), Box((0.1, 0.1, 0.0), (0.11, 0.11, 0.01)),
+               Box((0.0, 0.1, 0.0), (0.01, 0.11, 0.01))]
+    assert len(corners) > HULL_ABOVE  # the hull is in play
+    middle = Box((0.04, 0.04, 0.0), (0.06, 0.06, 0.01))
+    touching = Box((0.01, 0.0, 0.0), (0.02, 0.01, 0.01))  # face to face with the first corner
+    assert not any_overlap(corners, [middle, touching])
+    assert any_overlap(corners, [middle, Box((0.105, 0.105, 0.005), (0.2, 0.2, 0.2))])
