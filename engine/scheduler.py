@@ -691,15 +691,16 @@ class Scheduler:
         if blocking:  # an idle arm stands right where the job works: no need to work out its moves
             in_the_way |= blocking
             return None
-        start = _Start(arm, part_id, job, holder, self._spaces(arm, now, here),
-                       self._spaces(holder, self._hold_pair(job[0])) if holder else (), queued=here is not None)
-        if any_overlap([box for space in start.spaces for box in space], others) or any_overlap(
-                [box for space in start.hold_spaces for box in space], busy):
+        spaces = self._spaces(arm, now, here)
+        hold_spaces = self._spaces(holder, self._hold_pair(job[0])) if holder else ()
+        moves = [box for space in spaces for box in space]
+        holds = [box for space in hold_spaces for box in space]
+        if any_overlap(moves, others) or any_overlap(holds, busy):
             return None
-        boxes = start.boxes
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and box_overlaps(box, boxes)}
+        blocking = {a for a, box in standing.items()
+                    if a not in (arm, holder) and (box_overlaps(box, moves) or box_overlaps(box, holds))}
         in_the_way |= blocking
-        return None if blocking else start
+        return None if blocking else _Start(arm, part_id, job, holder, spaces, hold_spaces, queued=here is not None)
 
     def _decide_reorientation(self, free: list[str]) -> list[_Start]:
         """Turn the device once every arm is free, if another side has parts waiting."""

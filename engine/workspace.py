@@ -7,17 +7,19 @@ between its ends.
 """
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from engine.actions import Action
 from engine.cell import Tool
 from engine.geometry import Vec3
 
 
-@dataclass(frozen=True, slots=True)
-class Box:
+class Box(NamedTuple):
+    """An axis-aligned box (a named pair of corners: made and read many times per decision)."""
+
     lo: Vec3
     hi: Vec3
 
@@ -61,13 +63,13 @@ def transit_boxes(start: Vec3, end: Vec3, tool: Tool, margin: float) -> tuple[Bo
         return ()
     pieces = min(MAX_TRANSIT_PIECES, max(1, math.ceil(length / max(2 * (tool.radius + margin), 1e-3))))
     (sx, sy, sz), (dx, dy, dz) = start, (end[0] - start[0], end[1] - start[1], end[2] - start[2])
+    cuts = [(sx + dx * t, sy + dy * t, sz + dz * t) for t in (k / pieces for k in range(pieces + 1))]
+    grow, length_up = tool.radius + margin, tool.length
     boxes = []
-    for k in range(pieces):
-        t0, t1 = k / pieces, (k + 1) / pieces
-        a = (sx + dx * t0, sy + dy * t0, sz + dz * t0)
-        b = (sx + dx * t1, sy + dy * t1, sz + dz * t1)
-        boxes.append(_grown((min(a[0], b[0]), min(a[1], b[1]), min(a[2], b[2])),
-                            (max(a[0], b[0]), max(a[1], b[1]), max(a[2], b[2])), tool, margin))
+    for (ax, ay, az), (bx, by, bz) in itertools.pairwise(cuts):  # each piece's corners, lowest first
+        (lx, hx), (ly, hy), (lz, hz) = ((ax, bx) if ax <= bx else (bx, ax), (ay, by) if ay <= by else (by, ay),
+                                        (az, bz) if az <= bz else (bz, az))
+        boxes.append(Box((lx - grow, ly - grow, lz - margin), (hx + grow, hy + grow, hz + length_up + margin)))
     return tuple(boxes)
 
 
@@ -84,9 +86,8 @@ HULL_ABOVE = 2  # a side of more boxes than this is first tested as its hull (fe
 
 
 def _hull(boxes: Sequence[Box]) -> Box:
-    (x0, y0, z0), (x1, y1, z1) = boxes[0].lo, boxes[0].hi
-    for box in boxes:
-        (a, b, c), (d, e, f) = box.lo, box.hi
+    (x0, y0, z0), (x1, y1, z1) = boxes[0]
+    for (a, b, c), (d, e, f) in boxes:
         x0, y0, z0 = (a if a < x0 else x0), (b if b < y0 else y0), (c if c < z0 else z0)
         x1, y1, z1 = (d if d > x1 else x1), (e if e > y1 else y1), (f if f > z1 else z1)
     return Box((x0, y0, z0), (x1, y1, z1))
@@ -95,10 +96,10 @@ def _hull(boxes: Sequence[Box]) -> Box:
 def _meeting(box: Box, boxes: Iterable[Box], first: bool = False) -> list[Box]:
     """The boxes of ``boxes`` that overlap ``box``, or only the first of them (``Box.overlaps``
     written out: it runs for every pair, where a call per pair would cost more than the test)."""
-    (a0, a1, a2), (b0, b1, b2) = box.lo, box.hi
+    (a0, a1, a2), (b0, b1, b2) = box
     found = []
     for other in boxes:
-        (c0, c1, c2), (d0, d1, d2) = other.lo, other.hi
+        (c0, c1, c2), (d0, d1, d2) = other
         if a0 < d0 and c0 < b0 and a1 < d1 and c1 < b1 and a2 < d2 and c2 < b2:
             found.append(other)
             if first:
