@@ -20,6 +20,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import operator
 import time
 from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Mapping
@@ -399,7 +400,8 @@ class Scheduler:
         else:
             ordered = ((0.0, p) for p in sorted(grid))
         change = TOOL_CHANGE_PENALTY if tool is not None and tool != self.tools[arm] else 0.0
-        return ((travel + change, p) for travel, p in ordered if self._reaches(arm, grid.point(p)))
+        base, reach, point = self.arms[arm].base, self.arms[arm].reach, grid.point
+        return ((travel + change, p) for travel, p in ordered if _travel(base, point(p)) <= reach)  # _reaches
 
     @staticmethod
     def _weighed(grid: PointGrid[str], here: Vec3, job_end: Vec3) -> Iterator[tuple[float, str]]:
@@ -499,7 +501,7 @@ class Scheduler:
         actions, here = tuple(actions), here or self.pose[arm]
         key = (arm, here, tuple(map(id, actions)))
         kept = self.space_memo.get(key)
-        if kept is not None and all(a is b for a, b in zip(kept[0], actions, strict=True)):
+        if kept is not None and all(map(operator.is_, kept[0], actions)):  # the ids matched: these very actions
             return kept[1]
         tool, spaces = self.arms[arm].tool, []
         for action in actions:
@@ -692,10 +694,12 @@ class Scheduler:
             in_the_way |= blocking
             return None
         spaces = self._spaces(arm, now, here)
-        hold_spaces = self._spaces(holder, self._hold_pair(job[0])) if holder else ()
         moves = [box for space in spaces for box in space]
+        if any_overlap(moves, others):
+            return None
+        hold_spaces = self._spaces(holder, self._hold_pair(job[0])) if holder else ()
         holds = [box for space in hold_spaces for box in space]
-        if any_overlap(moves, others) or any_overlap(holds, busy):
+        if any_overlap(holds, busy):
             return None
         blocking = {a for a, box in standing.items()
                     if a not in (arm, holder) and (box_overlaps(box, moves) or box_overlaps(box, holds))}

@@ -85,17 +85,20 @@ def action_space(action: Action, start: Vec3, tool: Tool, margin: float,
 HULL_ABOVE = 2  # a side of more boxes than this is first tested as its hull (fewer pairs to test)
 
 
-def _hull(boxes: Sequence[Box]) -> Box:
+def _hull(boxes: Sequence[Box]) -> tuple[Vec3, Vec3]:
+    """The corners of the smallest box round ``boxes``."""
     (x0, y0, z0), (x1, y1, z1) = boxes[0]
     for (a, b, c), (d, e, f) in boxes:
         x0, y0, z0 = (a if a < x0 else x0), (b if b < y0 else y0), (c if c < z0 else z0)
         x1, y1, z1 = (d if d > x1 else x1), (e if e > y1 else y1), (f if f > z1 else z1)
-    return Box((x0, y0, z0), (x1, y1, z1))
+    return (x0, y0, z0), (x1, y1, z1)
 
 
-def _meeting(box: Box, boxes: Iterable[Box], first: bool = False) -> list[Box]:
-    """The boxes of ``boxes`` that overlap ``box``, or only the first of them (``Box.overlaps``
-    written out: it runs for every pair, where a call per pair would cost more than the test)."""
+def _meeting(box: tuple[Vec3, Vec3], boxes: Iterable[Box], first: bool = False) -> list[Box]:
+    """The boxes of ``boxes`` that overlap ``box`` (corners), or only the first of them: open
+    intervals that meet on every axis, so boxes that only touch do not (the test written out in
+    one loop: it runs for every pair of boxes a decision compares, where a call per pair costs
+    more than the test)."""
     (a0, a1, a2), (b0, b1, b2) = box
     found = []
     for other in boxes:
