@@ -1,11 +1,16 @@
-"""The workspace overlap tests the scheduler runs for every candidate job: the same answer as
-testing every pair of boxes axis by axis, however many boxes, whatever their layout."""
+"""The workspace tests the scheduler runs for every candidate job: overlaps answer as testing every
+pair of boxes axis by axis does, however many boxes, whatever their layout; a move's boxes cover
+it whichever way it goes."""
 from __future__ import annotations
+
+import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine.workspace import HULL_ABOVE, Box, any_overlap, box_overlaps
+from engine.cell import Tool
+from engine.geometry import Vec3
+from engine.workspace import HULL_ABOVE, MAX_TRANSIT_PIECES, Box, any_overlap, box_overlaps, transit_boxes
 
 # coordinates on a coarse grid, so that boxes often touch (face to face: no overlap) or coincide
 _coordinate = st.integers(-6, 6).map(lambda k: k * 0.01)
@@ -53,3 +58,29 @@ def test_boxes_far_apart_but_inside_the_hull_do_not_overlap() -> None:
     touching = Box((0.01, 0.0, 0.0), (0.02, 0.01, 0.01))  # face to face with the first corner
     assert not any_overlap(corners, [middle, touching])
     assert any_overlap(corners, [middle, Box((0.105, 0.105, 0.005), (0.2, 0.2, 0.2))])
+
+
+_points = st.tuples(*(st.floats(-0.5, 0.5, allow_nan=False) for _ in range(3)))
+
+
+@settings(max_examples=300, deadline=None)
+@given(_points, _points)
+def test_a_move_in_any_direction_is_covered_piece_by_piece(start: Vec3, end: Vec3) -> None:
+    """Each piece is a proper box round its stretch of the line (lowest corner first, whichever
+    way the move goes), the pieces follow one another, and every point of the line is inside."""
+    tool, margin = Tool("bit", radius=0.004, length=0.05), 0.01
+    boxes = transit_boxes(start, end, tool, margin)
+    if math.dist(start, end) == 0:
+        assert boxes == ()
+        return
+    assert 1 <= len(boxes) <= MAX_TRANSIT_PIECES
+    grow = tool.radius + margin
+    for box in boxes:
+        assert all(box.lo[k] < box.hi[k] for k in range(3))
+        assert box.hi[0] - box.lo[0] >= 2 * grow - 1e-12 and box.hi[2] - box.lo[2] >= tool.length + 2 * margin - 1e-12
+    for k in range(21):
+        point = tuple(a + (b - a) * k / 20 for a, b in zip(start, end, strict=True))
+        assert any(all(box.lo[i] - 1e-12 <= point[i] <= box.hi[i] + 1e-12 for i in range(3)) for box in boxes)
+    first, last = boxes[0], boxes[-1]
+    assert all(first.lo[i] + grow - 1e-12 <= start[i] <= first.hi[i] - grow + 1e-12 for i in range(2))
+    assert all(last.lo[i] + grow - 1e-12 <= end[i] <= last.hi[i] - grow + 1e-12 for i in range(2))
