@@ -41,7 +41,7 @@ from engine.sides import centroid, next_side, sides_in_order, split_by_side, sta
 from engine.spatial import PointGrid
 from engine.timeline import Interval
 from engine.travel import end_pose
-from engine.workspace import Box, action_boxes, action_space, any_overlap, box_overlaps, standing_box
+from engine.workspace import Box, action_boxes, action_space, any_overlap, box_overlaps, first_overlap, standing_box
 
 
 @dataclass
@@ -550,6 +550,9 @@ class Scheduler:
         busy = self._busy()
         self.finishing = finishing or []
         self.held_back: list[tuple[str, set[str]]] = []
+        # (arm, part, holder, actions reserved) -> a taken box its space met, and the idle arms it
+        # stood clear of (None: its own box met the taken one, before they were looked at)
+        self.turned_down: dict[tuple[str, str, str | None, int], tuple[Box, frozenset[str] | None]] = {}
         best, in_the_way = self._assign(free, busy, None)
         held_back = self.held_back
         idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
@@ -681,30 +684,51 @@ class Scheduler:
         """The job as a start reserving the space of its first ``reserve`` actions (and its holder's),
         if that space is clear of ``busy`` and of where the other arms stand; else None (an arm
         standing in a space otherwise clear is added to ``in_the_way``)."""
+        key, stands = (arm, part_id, holder, reserve), {a for a in standing if a not in (arm, holder)}
+        if self._still_turned_down(key, busy, stands):
+            return None
         now, here, others = job[:reserve], None, busy
         if arm in self.finishing:  # its job starts where its last action ends; its own space is no bar
             here = end_pose(self.in_flight[arm], self.pose[arm])
             mine = {id(box) for space in self.reserved.get(arm, ()) for box in space}
             others = [box for box in busy if id(box) not in mine]
         own = [box for action in now for box in self._own_boxes(arm, action)]
-        if any_overlap(own, others):
+        met = first_overlap(own, others)
+        if met is not None:
+            self.turned_down[key] = (met, None)
             return None
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and box_overlaps(box, own)}
+        blocking = {a for a in stands if box_overlaps(standing[a], own)}
         if blocking:  # an idle arm stands right where the job works: no need to work out its moves
             in_the_way |= blocking
             return None
         spaces = self._spaces(arm, now, here)
         moves = [box for space in spaces for box in space]
-        if any_overlap(moves, others):
+        met = first_overlap(moves, others)
+        hold_spaces: Spaces = ()
+        holds: list[Box] = []
+        if met is None and holder:  # the holder's space matters only once the operating arm's is clear
+            hold_spaces = self._spaces(holder, self._hold_pair(job[0]))
+            holds = [box for space in hold_spaces for box in space]
+            met = first_overlap(holds, busy)
+        if met is not None:
+            self.turned_down[key] = (met, frozenset(stands))
             return None
-        hold_spaces = self._spaces(holder, self._hold_pair(job[0])) if holder else ()
-        holds = [box for space in hold_spaces for box in space]
-        if any_overlap(holds, busy):
-            return None
-        blocking = {a for a, box in standing.items()
-                    if a not in (arm, holder) and (box_overlaps(box, moves) or box_overlaps(box, holds))}
+        blocking = {a for a in stands if box_overlaps(standing[a], moves) or box_overlaps(standing[a], holds)}
         in_the_way |= blocking
         return None if blocking else _Start(arm, part_id, job, holder, spaces, hold_spaces, queued=here is not None)
+
+    def _still_turned_down(self, key: tuple[str, str, str | None, int], busy: list[Box], stands: set[str]) -> bool:
+        """Whether a job this decision found in taken space would be found there again, with nothing
+        added to ``in_the_way``: a taken box it met is taken still, and every idle arm that stands
+        now stood clear of the job's own box then (or that box met the taken one, which is tested
+        first). Within one decision a job, its space and where each idle arm stands do not change
+        (the looks ahead only take space and move arms in different ways), so the full test would
+        turn it down again the same way."""
+        kept = self.turned_down.get(key)
+        if kept is None:
+            return False
+        met, clear_of = kept
+        return any(box is met for box in busy) and (clear_of is None or stands <= clear_of)
 
     def _decide_reorientation(self, free: list[str]) -> list[_Start]:
         """Turn the device once every arm is free, if another side has parts waiting."""

@@ -116,11 +116,20 @@ def box_overlaps(box: Box, boxes: Iterable[Box]) -> bool:
 
 
 def any_overlap(a: Iterable[Box], b: Iterable[Box]) -> bool:
-    """Whether a box of ``a`` overlaps a box of ``b``. With more than HULL_ABOVE boxes in ``a``,
-    boxes of ``b`` clear of ``a``'s hull are passed over at once."""
+    """Whether a box of ``a`` overlaps a box of ``b``."""
+    return first_overlap(a, b) is not None
+
+
+def first_overlap(a: Iterable[Box], b: Iterable[Box]) -> Box | None:
+    """A box of ``b`` that overlaps a box of ``a`` (the first found), or None. With more than
+    HULL_ABOVE boxes in ``a``, boxes of ``b`` clear of ``a``'s hull are passed over at once."""
     a = a if isinstance(a, (list, tuple)) else list(a)
     if len(a) > HULL_ABOVE:
         b = _meeting(_hull(a), b)
     elif not isinstance(b, (list, tuple)):
         b = list(b)
-    return bool(b) and any(_meeting(box, b, first=True) for box in a)
+    for box in a if b else ():
+        met = _meeting(box, b, first=True)
+        if met:
+            return met[0]
+    return None
