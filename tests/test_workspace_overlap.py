@@ -10,7 +10,15 @@ from hypothesis import strategies as st
 
 from engine.cell import Tool
 from engine.geometry import Vec3
-from engine.workspace import HULL_ABOVE, MAX_TRANSIT_PIECES, Box, any_overlap, box_overlaps, transit_boxes
+from engine.workspace import (
+    HULL_ABOVE,
+    MAX_TRANSIT_PIECES,
+    Box,
+    any_overlap,
+    box_overlaps,
+    first_overlap,
+    transit_boxes,
+)
 
 # coordinates on a coarse grid, so that boxes often touch (face to face: no overlap) or coincide
 _coordinate = st.integers(-6, 6).map(lambda k: k * 0.01)
@@ -39,6 +47,9 @@ def test_any_overlap_answers_as_every_pair_does(a: list[Box], b: list[Box]) -> N
     assert any_overlap(a, b) is expected
     assert any_overlap(iter(a), iter(b)) is expected  # one pass over each, as from a generator
     assert any_overlap(tuple(b), tuple(a)) is expected
+    met = first_overlap(a, b)  # the box of b that was met: one of b's own, overlapping a box of a
+    assert (met is not None) is expected
+    assert met is None or (any(met is y for y in b) and any(_meet(x, met) for x in a))
 
 
 @settings(max_examples=300, deadline=None)
