@@ -20,6 +20,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import operator
 import time
 from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Mapping
@@ -40,7 +41,7 @@ from engine.sides import centroid, next_side, sides_in_order, split_by_side, sta
 from engine.spatial import PointGrid
 from engine.timeline import Interval
 from engine.travel import end_pose
-from engine.workspace import Box, action_boxes, action_space, any_overlap, box_overlaps, standing_box
+from engine.workspace import Box, action_boxes, action_space, any_overlap, box_overlaps, first_overlap, standing_box
 
 
 @dataclass
@@ -123,7 +124,8 @@ class _ReadyParts:
         self.groups: dict[Group, PointGrid[str]] = {}
 
     def put(self, part_id: str, group: Group, target: Vec3) -> None:
-        self.drop(part_id)
+        if part_id in self.group_of:
+            self.drop(part_id)
         self.group_of[part_id] = group
         grid = self.groups.get(group)
         if grid is None:
@@ -272,6 +274,7 @@ class Scheduler:
         self.work = WorkCache(self.graph)
         self.queue = _ReadyParts()
         self.job_ends: dict[tuple[str, int], Vec3 | None] = {}
+        self.part_keys: dict[tuple[str, int], tuple[int, ...]] = {}
         self.queued_with = -1  # the work version the queue's keys were made with
         self.dirty: set[str] = set()  # parts whose place in the queue may have changed
         self.side = starting_side(self.pack, scene.side)
@@ -397,7 +400,8 @@ class Scheduler:
         else:
             ordered = ((0.0, p) for p in sorted(grid))
         change = TOOL_CHANGE_PENALTY if tool is not None and tool != self.tools[arm] else 0.0
-        return ((travel + change, p) for travel, p in ordered if self._reaches(arm, grid.point(p)))
+        base, reach, point = self.arms[arm].base, self.arms[arm].reach, grid.point
+        return ((travel + change, p) for travel, p in ordered if _travel(base, point(p)) <= reach)  # _reaches
 
     @staticmethod
     def _weighed(grid: PointGrid[str], here: Vec3, job_end: Vec3) -> Iterator[tuple[float, str]]:
@@ -431,23 +435,32 @@ class Scheduler:
             changed |= set(self.queue.group_of) | set(self.graph.ready)
             self.queued_with = self.work.version
         running = {job.part for job in (*self.running.values(), *self.holding.values())}  # a queued job's too
+        ready = self.graph.ready
         for part_id in changed:
-            if part_id in self.graph.ready and part_id not in running:
+            if part_id in ready and part_id not in running:
                 self._enqueue(part_id)
             else:
                 self.queue.drop(part_id)
 
     def _enqueue(self, part_id: str) -> None:
         part = self.graph.instance(part_id)
-        progress = self.progress.setdefault(part_id, _Progress())
+        progress = self.progress.get(part_id)
+        if progress is None:
+            progress = self.progress[part_id] = _Progress()
         template_name = self.pack.labels[part.label].actions[progress.index]
-        retry = self.pack.templates[template_name].retry
-        target = part.position if progress.attempt == 0 else add(
-            part.position, rotate(part.orientation, retry.offset_for(progress.attempt)))
-        work = self.work(part_id)
-        key = (*self.policy.part_key(part.label, work), -work)  # then what it unlocks: the longer chain
+        target = part.position if progress.attempt == 0 else add(part.position, rotate(
+            part.orientation, self.pack.templates[template_name].retry.offset_for(progress.attempt)))
+        key = self._part_key(part.label, self.work(part_id))
         self.queue.put(part_id, (key, progress.attempt, template_name, self._job_end(part.label, progress.index)),
                        target)
+
+    def _part_key(self, label: str, work: int) -> tuple[int, ...]:
+        """The queue's key of a part of ``label`` that starts a chain of ``work`` parts: the pack's
+        keys, then what it unlocks (the longer chain first); made once per (label, work)."""
+        key = self.part_keys.get((label, work))
+        if key is None:
+            key = self.part_keys[(label, work)] = (*self.policy.part_key(label, work), -work)
+        return key
 
     def _job_end(self, label: str, index: int) -> Vec3 | None:
         """Where the job that starts at the label's ``index``-th action leaves the arm, when that is
@@ -488,7 +501,7 @@ class Scheduler:
         actions, here = tuple(actions), here or self.pose[arm]
         key = (arm, here, tuple(map(id, actions)))
         kept = self.space_memo.get(key)
-        if kept is not None and all(a is b for a, b in zip(kept[0], actions, strict=True)):
+        if kept is not None and all(map(operator.is_, kept[0], actions)):  # the ids matched: these very actions
             return kept[1]
         tool, spaces = self.arms[arm].tool, []
         for action in actions:
@@ -537,6 +550,9 @@ class Scheduler:
         busy = self._busy()
         self.finishing = finishing or []
         self.held_back: list[tuple[str, set[str]]] = []
+        # (arm, part, holder, actions reserved) -> a taken box its space met, and the idle arms it
+        # stood clear of (None: its own box met the taken one, before they were looked at)
+        self.turned_down: dict[tuple[str, str, str | None, int], tuple[Box, frozenset[str] | None]] = {}
         best, in_the_way = self._assign(free, busy, None)
         held_back = self.held_back
         idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
@@ -668,27 +684,51 @@ class Scheduler:
         """The job as a start reserving the space of its first ``reserve`` actions (and its holder's),
         if that space is clear of ``busy`` and of where the other arms stand; else None (an arm
         standing in a space otherwise clear is added to ``in_the_way``)."""
+        key, stands = (arm, part_id, holder, reserve), {a for a in standing if a not in (arm, holder)}
+        if self._still_turned_down(key, busy, stands):
+            return None
         now, here, others = job[:reserve], None, busy
         if arm in self.finishing:  # its job starts where its last action ends; its own space is no bar
             here = end_pose(self.in_flight[arm], self.pose[arm])
             mine = {id(box) for space in self.reserved.get(arm, ()) for box in space}
             others = [box for box in busy if id(box) not in mine]
         own = [box for action in now for box in self._own_boxes(arm, action)]
-        if any_overlap(own, others):
+        met = first_overlap(own, others)
+        if met is not None:
+            self.turned_down[key] = (met, None)
             return None
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and box_overlaps(box, own)}
+        blocking = {a for a in stands if box_overlaps(standing[a], own)}
         if blocking:  # an idle arm stands right where the job works: no need to work out its moves
             in_the_way |= blocking
             return None
-        start = _Start(arm, part_id, job, holder, self._spaces(arm, now, here),
-                       self._spaces(holder, self._hold_pair(job[0])) if holder else (), queued=here is not None)
-        if any_overlap([box for space in start.spaces for box in space], others) or any_overlap(
-                [box for space in start.hold_spaces for box in space], busy):
+        spaces = self._spaces(arm, now, here)
+        moves = [box for space in spaces for box in space]
+        met = first_overlap(moves, others)
+        hold_spaces: Spaces = ()
+        holds: list[Box] = []
+        if met is None and holder:  # the holder's space matters only once the operating arm's is clear
+            hold_spaces = self._spaces(holder, self._hold_pair(job[0]))
+            holds = [box for space in hold_spaces for box in space]
+            met = first_overlap(holds, busy)
+        if met is not None:
+            self.turned_down[key] = (met, frozenset(stands))
             return None
-        boxes = start.boxes
-        blocking = {a for a, box in standing.items() if a not in (arm, holder) and box_overlaps(box, boxes)}
+        blocking = {a for a in stands if box_overlaps(standing[a], moves) or box_overlaps(standing[a], holds)}
         in_the_way |= blocking
-        return None if blocking else start
+        return None if blocking else _Start(arm, part_id, job, holder, spaces, hold_spaces, queued=here is not None)
+
+    def _still_turned_down(self, key: tuple[str, str, str | None, int], busy: list[Box], stands: set[str]) -> bool:
+        """Whether a job this decision found in taken space would be found there again, with nothing
+        added to ``in_the_way``: a taken box it met is taken still, and every idle arm that stands
+        now stood clear of the job's own box then (or that box met the taken one, which is tested
+        first). Within one decision a job, its space and where each idle arm stands do not change
+        (the looks ahead only take space and move arms in different ways), so the full test would
+        turn it down again the same way."""
+        kept = self.turned_down.get(key)
+        if kept is None:
+            return False
+        met, clear_of = kept
+        return any(box is met for box in busy) and (clear_of is None or stands <= clear_of)
 
     def _decide_reorientation(self, free: list[str]) -> list[_Start]:
         """Turn the device once every arm is free, if another side has parts waiting."""

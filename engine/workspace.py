@@ -7,23 +7,25 @@ between its ends.
 """
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from engine.actions import Action
 from engine.cell import Tool
 from engine.geometry import Vec3
 
 
-@dataclass(frozen=True, slots=True)
-class Box:
+class Box(NamedTuple):
+    """An axis-aligned box (a named pair of corners: made and read many times per decision)."""
+
     lo: Vec3
     hi: Vec3
 
     def overlaps(self, other: Box) -> bool:
-        a, b, c, d = self.lo, self.hi, other.lo, other.hi
-        return a[0] < d[0] and c[0] < b[0] and a[1] < d[1] and c[1] < b[1] and a[2] < d[2] and c[2] < b[2]
+        """Whether the two boxes share inner space (boxes that only touch do not)."""
+        return box_overlaps(self, (other,))
 
 
 def action_boxes(actions: Sequence[Action], tool: Tool, margin: float) -> tuple[Box, ...]:
@@ -61,13 +63,13 @@ def transit_boxes(start: Vec3, end: Vec3, tool: Tool, margin: float) -> tuple[Bo
         return ()
     pieces = min(MAX_TRANSIT_PIECES, max(1, math.ceil(length / max(2 * (tool.radius + margin), 1e-3))))
     (sx, sy, sz), (dx, dy, dz) = start, (end[0] - start[0], end[1] - start[1], end[2] - start[2])
+    cuts = [(sx + dx * t, sy + dy * t, sz + dz * t) for t in (k / pieces for k in range(pieces + 1))]
+    grow, length_up = tool.radius + margin, tool.length
     boxes = []
-    for k in range(pieces):
-        t0, t1 = k / pieces, (k + 1) / pieces
-        a = (sx + dx * t0, sy + dy * t0, sz + dz * t0)
-        b = (sx + dx * t1, sy + dy * t1, sz + dz * t1)
-        boxes.append(_grown((min(a[0], b[0]), min(a[1], b[1]), min(a[2], b[2])),
-                            (max(a[0], b[0]), max(a[1], b[1]), max(a[2], b[2])), tool, margin))
+    for (ax, ay, az), (bx, by, bz) in itertools.pairwise(cuts):  # each piece's corners, lowest first
+        (lx, hx), (ly, hy), (lz, hz) = ((ax, bx) if ax <= bx else (bx, ax), (ay, by) if ay <= by else (by, ay),
+                                        (az, bz) if az <= bz else (bz, az))
+        boxes.append(Box((lx - grow, ly - grow, lz - margin), (hx + grow, hy + grow, hz + length_up + margin)))
     return tuple(boxes)
 
 
@@ -80,26 +82,54 @@ def action_space(action: Action, start: Vec3, tool: Tool, margin: float,
     return own if first is None else transit_boxes(start, first, tool, margin) + own
 
 
-def _hull(boxes: Sequence[Box]) -> Box:
-    lo, hi = boxes[0].lo, boxes[0].hi
-    for box in boxes[1:]:
-        lo = (min(lo[0], box.lo[0]), min(lo[1], box.lo[1]), min(lo[2], box.lo[2]))
-        hi = (max(hi[0], box.hi[0]), max(hi[1], box.hi[1]), max(hi[2], box.hi[2]))
-    return Box(lo, hi)
+HULL_ABOVE = 2  # a side of more boxes than this is first tested as its hull (fewer pairs to test)
+
+
+def _hull(boxes: Sequence[Box]) -> tuple[Vec3, Vec3]:
+    """The corners of the smallest box round ``boxes``."""
+    (x0, y0, z0), (x1, y1, z1) = boxes[0]
+    for (a, b, c), (d, e, f) in boxes:
+        x0, y0, z0 = (a if a < x0 else x0), (b if b < y0 else y0), (c if c < z0 else z0)
+        x1, y1, z1 = (d if d > x1 else x1), (e if e > y1 else y1), (f if f > z1 else z1)
+    return (x0, y0, z0), (x1, y1, z1)
+
+
+def _meeting(box: tuple[Vec3, Vec3], boxes: Iterable[Box], first: bool = False) -> list[Box]:
+    """The boxes of ``boxes`` that overlap ``box`` (corners), or only the first of them: open
+    intervals that meet on every axis, so boxes that only touch do not (the test written out in
+    one loop: it runs for every pair of boxes a decision compares, where a call per pair costs
+    more than the test)."""
+    (a0, a1, a2), (b0, b1, b2) = box
+    found = []
+    for other in boxes:
+        (c0, c1, c2), (d0, d1, d2) = other
+        if a0 < d0 and c0 < b0 and a1 < d1 and c1 < b1 and a2 < d2 and c2 < b2:
+            found.append(other)
+            if first:
+                break
+    return found
 
 
 def box_overlaps(box: Box, boxes: Iterable[Box]) -> bool:
-    """Whether one box (where an idle arm stands) overlaps any of ``boxes``: ``any_overlap`` for a
-    single box, without the hull."""
-    return any(box.overlaps(other) for other in boxes)
+    """Whether one box (where an idle arm stands) overlaps any of ``boxes``."""
+    return bool(_meeting(box, boxes, first=True))
 
 
 def any_overlap(a: Iterable[Box], b: Iterable[Box]) -> bool:
-    """Whether a box of ``a`` overlaps a box of ``b``; boxes of ``b`` clear of ``a``'s hull are
-    passed over at once."""
-    a = list(a)
-    if not a:
-        return False
-    hull = _hull(a)
-    near = [y for y in b if hull.overlaps(y)]
-    return any(x.overlaps(y) for x in a for y in near)
+    """Whether a box of ``a`` overlaps a box of ``b``."""
+    return first_overlap(a, b) is not None
+
+
+def first_overlap(a: Iterable[Box], b: Iterable[Box]) -> Box | None:
+    """A box of ``b`` that overlaps a box of ``a`` (the first found), or None. With more than
+    HULL_ABOVE boxes in ``a``, boxes of ``b`` clear of ``a``'s hull are passed over at once."""
+    a = a if isinstance(a, (list, tuple)) else list(a)
+    if len(a) > HULL_ABOVE:
+        b = _meeting(_hull(a), b)
+    elif not isinstance(b, (list, tuple)):
+        b = list(b)
+    for box in a if b else ():
+        met = _meeting(box, b, first=True)
+        if met:
+            return met[0]
+    return None
