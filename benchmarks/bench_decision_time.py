@@ -90,8 +90,8 @@ class InstrumentedScheduler(Scheduler):
         super().__init__(pack, cell, executor)
         self.limit = limit
 
-    def _reset(self, scene: Scene) -> None:
-        super()._reset(scene)
+    def _reset(self, scene: Scene, load: bool = True) -> None:
+        super()._reset(scene, load)
         self.had_free: list[bool] = []
         self.ready_counts: list[int] = []
         self.executor_seconds: list[float] = []

@@ -24,6 +24,7 @@ import platform
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -62,7 +63,8 @@ def speed(detector: TorchDetector, frames: int) -> tuple[float, float]:
     return float(np.median(times)), nearest_rank(times, 0.9)
 
 
-def scan_rows(detector_of, families: list[str], layers: list[str], seed: int) -> list[dict[str, object]]:
+def scan_rows(detector_of: Callable[[SimWorld], Detector], families: list[str], layers: list[str],
+              seed: int) -> list[dict[str, object]]:
     pack, cell = load_pack("hdd_3_5"), load_cell()
     rows = []
     for family in families:
