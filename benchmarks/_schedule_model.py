@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from graphlib import TopologicalSorter
 from typing import Any
@@ -404,6 +404,16 @@ def schedule_violations(problem: Problem) -> list[str]:
                 moving.append((retreat.start, retreat.start + retreat.duration,
                                Sweep("retreat", arm, problem.retreat_boxes(nxt), unit=nxt)))
                 here, free_since, before = problem.home(arm), retreat.start + retreat.duration, None
+    bounds = implied_bounds(problem)
+    for name, piece in pieces.items():  # the redundant bounds hold for it too
+        if _ticks(piece.start) < bounds.head[name]:
+            found.append(f"{name} starts at {piece.start:.3f} s, before its implied earliest start "
+                         f"{bounds.head[name] / SCALE:.3f} s")
+        if _ticks(piece.start + piece.duration) + bounds.tail[name] > _ticks(end_of_run):
+            found.append(f"{name} ends {end_of_run - piece.start - piece.duration:.3f} s before the run does, "
+                         f"less than its implied tail {bounds.tail[name] / SCALE:.3f} s")
+    if bounds.makespan > _ticks(end_of_run):
+        found.append(f"the run lasts {end_of_run:.3f} s, less than the implied bound {bounds.makespan / SCALE:.3f} s")
     for a, b in problem.after:
         gap = pieces[b].start - (pieces[a].start + pieces[a].duration)
         if gap < -TOLERANCE:
@@ -471,6 +481,159 @@ def _apart_cliques(problem: Problem) -> list[list[str]]:
     return cliques
 
 
+# -- bounds every schedule of the model obeys (redundant: they forbid nothing the rules allow) ---
+@dataclass(frozen=True)
+class ImpliedBounds:
+    """In ticks: each piece's earliest start (``head``) and the least time from its end to the end
+    of the run (``tail``), and a lower bound of the makespan.
+
+    Each rests on three facts of the model alone: a piece lasts at least its least length (a unit's
+    first action: the rest of the action and its cheapest arrival from anywhere its arm may stand;
+    the holder's wait: the operation it covers; anything else: its length as run); a precedence
+    ``(a, b)`` of ``Problem.after`` starts ``b`` after ``a`` ends (so does the closure ``reach``),
+    and a holder's wait ends no sooner than the operation it covers; and the pieces of one *group*
+    never run at once: one arm's pieces (its units form one sequence, a unit's pieces back to back),
+    or a set of pieces of which no two may meet (``_apart_cliques``). From these:
+
+    * a piece starts after the longest chain of least lengths before it, and after every set of
+      one group's pieces that must all end before it: its earliest head plus their lengths;
+    * likewise, after a piece ends, the longest chain after it, or a group's later pieces one after
+      another, must still run;
+    * the run lasts at least a piece's earliest end plus its tail, and for every group and every
+      set of its pieces, the least head among them, plus their lengths, plus the least tail
+      (a one-machine bound: the set runs one piece after another, none before the least head, and
+      after the last ends at least the least tail remains).
+    """
+
+    head: dict[str, int]
+    tail: dict[str, int]
+    makespan: int
+
+
+def least_lengths(problem: Problem, travel: dict[tuple[Node, str], int]) -> dict[str, int]:
+    """Each piece's least length in ticks, as the model's own lengths (``travel``: its arrivals) have it."""
+    came_from = {b: a for arm in problem.cell.arms for a, b in _run_arcs(problem, arm) if isinstance(b, str)}
+    least: dict[str, int] = {}
+    for name, unit in problem.units.items():
+        cheapest = min(t for (u, w), t in travel.items() if w == name)
+        for n, piece in enumerate(unit.pieces):
+            as_run = _as_run(piece.start, piece.duration)
+            least[piece.name] = as_run - travel[(came_from[name], name)] + cheapest if n == 0 else as_run
+    for unit in problem.units.values():
+        if unit.holds:
+            wait, operation = _hold_of(problem, unit)
+            least[wait] = least[operation]  # it covers the operation
+    return least
+
+
+class _Arrivals:
+    """What a set of one arm's units pays in arrivals beyond each one's cheapest: each unit of the
+    arm enters its circuit by its own arc, so no two units arrive from the same unit (or both from
+    the start); coming home by a retreat counts as coming from the unit before it. The least total
+    is an assignment of units to distinct places they come from."""
+
+    def __init__(self, problem: Problem, travel: dict[tuple[Node, str], int]):
+        self.cost: dict[str, dict[Node, int]] = {v: {} for v in problem.units}
+        for (source, v), ticks in travel.items():
+            before = source[1] if isinstance(source, tuple) else source
+            self.cost[v][before] = min(ticks, self.cost[v].get(before, ticks))
+        self.cheapest = {v: min(costs.values()) for v, costs in self.cost.items()}
+        self.memo: dict[frozenset[str], int] = {}
+
+    def surplus(self, units: frozenset[str]) -> int:
+        """The least total arrival of ``units`` (all of one arm) less the sum of their cheapest."""
+        if len(units) < 2:
+            return 0
+        if units not in self.memo:
+            from ortools.graph.python import linear_sum_assignment
+
+            rows = sorted(units)
+            columns = sorted({s for v in rows for s in self.cost[v]}, key=repr)
+            solver = linear_sum_assignment.SimpleLinearSumAssignment()
+            for i, v in enumerate(rows):
+                for j, source in enumerate(columns):
+                    if source in self.cost[v]:
+                        solver.add_arc_with_cost(i, j, self.cost[v][source])
+            for i in range(len(rows), len(columns)):  # the places no unit of the set comes from
+                for j in range(len(columns)):
+                    solver.add_arc_with_cost(i, j, 0)
+            if solver.solve() != solver.OPTIMAL:
+                raise RuntimeError(f"no assignment of arrivals to {rows}")
+            self.memo[units] = solver.optimal_cost() - sum(self.cheapest[v] for v in rows)
+        return self.memo[units]
+
+
+def implied_bounds(problem: Problem) -> ImpliedBounds:
+    """The heads, tails and makespan bound of ``ImpliedBounds`` (in ticks)."""
+    travel = _travel_ticks(problem)
+    least = least_lengths(problem, travel)
+    arrivals = _Arrivals(problem, travel)
+    arm_groups = [[n for n, p in problem.pieces.items() if p.arm == arm] for arm in problem.cell.arms]
+    groups = [(g, True) for g in arm_groups] + [(g, False) for g in _apart_cliques(problem)]
+    arriving = {u.pieces[0].name: n for n, u in problem.units.items()}  # a unit's first piece -> the unit
+
+    def span(jobs: list[tuple[int, int, int, str]], one_arm: bool) -> int:
+        def surplus(names: Sequence[str]) -> int:
+            return arrivals.surplus(frozenset(arriving[n] for n in names if n in arriving)) if one_arm else 0
+        return _one_after_another(jobs, surplus)
+
+    covers = {_hold_of(problem, u) for u in problem.units.values() if u.holds}  # (wait, operation)
+    before: dict[str, set[str]] = {n: set() for n in problem.pieces}
+    following: dict[str, set[str]] = {n: set() for n in problem.pieces}
+    for a, b in problem.after:
+        before[b].add(a)
+        following[a].add(b)
+    order = list(TopologicalSorter(before).static_order())  # predecessors first
+    head = dict.fromkeys(problem.pieces, 0)
+    tail = dict.fromkeys(problem.pieces, 0)
+    end = dict.fromkeys(problem.pieces, 0)
+    for _ in range(len(covers) + 2):  # a cover may lift a wait's end, and so what follows it
+        changed = False
+        for name in order:
+            start = max([head[name], *(end[a] for a in before[name])])
+            for group, one_arm in groups:
+                start = max(start, span([(head[p], least[p], 0, p) for p in group if name in problem.reach[p]],
+                                        one_arm))
+            finish = max([start + least[name], *(end[op] for w, op in covers if w == name)])
+            changed |= (start, finish) != (head[name], end[name])
+            head[name], end[name] = start, finish
+        if not changed:
+            break
+    for _ in range(len(covers) + 2):
+        changed = False
+        for name in reversed(order):
+            after = max([tail[name], *(least[b] + tail[b] for b in following[name]),
+                         *(tail[w] for w, op in covers if op == name)])
+            for group, one_arm in groups:
+                after = max(after, span([(0, least[p], tail[p], p) for p in group if p in problem.reach[name]],
+                                        one_arm))
+            changed |= after != tail[name]
+            tail[name] = after
+        if not changed:
+            break
+    makespan = max(end[n] + tail[n] for n in problem.pieces)
+    for group, one_arm in groups:
+        makespan = max(makespan, span([(head[p], least[p], tail[p], p) for p in group], one_arm))
+    return ImpliedBounds(head, tail, makespan)
+
+
+def _one_after_another(jobs: Sequence[tuple[int, int, int, str]],
+                       surplus: Callable[[Sequence[str]], int]) -> int:
+    """The least span of ``(head, length, tail, name)`` jobs run one at a time: for every set of
+    them, the least head, plus their lengths, plus the least tail (Carlier's one-machine bound);
+    the sets tried are those of every head threshold, taken by falling tails; the whole set of each
+    threshold also pays ``surplus`` (what its arrivals cost beyond the lengths' cheapest)."""
+    best = 0
+    for threshold in {h for h, _, _, _ in jobs}:
+        chosen = sorted((j for j in jobs if j[0] >= threshold), key=lambda j: -j[2])
+        total = 0
+        for _, length, tail, _ in chosen:
+            total += length
+            best = max(best, threshold + total + tail)
+        best = max(best, threshold + total + surplus([j[3] for j in chosen]) + chosen[-1][2])
+    return best
+
+
 def _hold_of(problem: Problem, unit: Unit) -> tuple[str, str]:
     """The holder's wait in ``unit`` and the operation it holds for."""
     operation = next(p.name for p in problem.pieces.values()
@@ -497,6 +660,7 @@ class Solution:
     bound: float         # s: the best proven lower bound
     seconds: float       # solver wall time
     schedule: tuple[Interval, ...] = ()  # the best schedule found, as intervals (retreats included)
+    admits_run: bool = True  # whether the model, redundant constraints and all, took the run's own schedule
 
     @property
     def optimal(self) -> bool:
@@ -530,6 +694,24 @@ def _run_arcs(problem: Problem, arm: str) -> set[tuple[Node, Node]]:
     return arcs
 
 
+def _place(problem: Problem, node: Node, arm: str) -> Vec3:
+    """Where an arm stands at a node of its circuit."""
+    return problem.units[node].end if isinstance(node, str) else problem.home(arm)
+
+
+def _travel_ticks(problem: Problem) -> dict[tuple[Node, str], int]:
+    """(where the arm comes from, unit) -> the unit's arrival in ticks, for every node of its arm's circuit."""
+    travel: dict[tuple[Node, str], int] = {}
+    for arm in problem.cell.arms:
+        mine = [n for n, u in problem.units.items() if u.arm == arm]
+        sources: list[Node] = [None, *mine, *(("home after", u) for u in mine if problem.may_retreat(problem.units[u]))]
+        for v in mine:
+            for u in sources:
+                if u != v and u != ("home after", v):
+                    travel[(u, v)] = _ticks(problem.travel(problem.units[v], _place(problem, u, arm)))
+    return travel
+
+
 def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solution:
     """Minimise the makespan of ``problem`` with CP-SAT (times rounded to 1 ms)."""
     return _CpModel(problem).solve(time_limit, workers, seed)
@@ -548,13 +730,7 @@ class _CpModel:
         self.by_arm: dict[str, list[str]] = {arm: [] for arm in problem.cell.arms}
         for name, unit in units.items():
             self.by_arm[unit.arm].append(name)
-        self.travel: dict[tuple[Node, str], int] = {}  # (where the arm comes from, unit) -> ticks
-        for arm, mine in self.by_arm.items():
-            sources: list[Node] = [None, *mine, *(("home after", u) for u in mine if problem.may_retreat(units[u]))]
-            for v in mine:
-                for u in sources:
-                    if u != v and u != ("home after", v):
-                        self.travel[(u, v)] = _ticks(problem.travel(units[v], self.place(u, arm)))
+        self.travel = _travel_ticks(problem)
         # the run's own schedule, in ticks, is one the model admits: each fixed length is as run, rounded
         self.retreat_ticks = {u: _ticks(problem.retreat_time(units[u])) for u in units if problem.may_retreat(units[u])}
         self.retreat_ticks |= {u: _as_run(r.start, r.duration) for u, r in problem.retreats.items()}
@@ -575,6 +751,7 @@ class _CpModel:
         for arm, mine in self.by_arm.items():
             if mine:
                 self._circuit(arm, mine)
+        self._implied()
         moving = self._moving()
         self._workspaces(moving)
         for arm, mine in self.by_arm.items():
@@ -583,7 +760,7 @@ class _CpModel:
 
     def place(self, node: Node, arm: str) -> Vec3:
         """Where an arm stands at a node of its circuit."""
-        return self.units[node].end if isinstance(node, str) else self.problem.home(arm)
+        return _place(self.problem, node, arm)
 
     def _timing(self) -> None:
         """Every piece's interval (a unit's pieces back to back, its first one arriving), the holds,
@@ -676,6 +853,57 @@ class _CpModel:
             span = model.new_int_var(0, self.horizon, f"span {u}")
             spans.append(model.new_interval_var(first, span, last, f"span {u}"))
         model.add_no_overlap([*spans, *(self.retreat[u] for u in mine if u in self.retreat)])
+
+    def _implied(self) -> None:
+        """Redundant constraints for the bound (they forbid nothing the rest allows): a unit's
+        arrival is the travel of the one arc its circuit enters it by, as a sum over those arcs (the
+        linear relaxation then pays each unit one arrival from its own predecessor); an arm's pieces
+        and retreats fit one after another in the run; the heads, tails and makespan bound of
+        ``implied_bounds``."""
+        model, problem = self.model, self.problem
+        for v in self.units:
+            entries = [(literal, self.travel[(a, b)]) for (a, b), literal in self.lit.items() if b == v]
+            model.add(self.arrival[v] == sum(t * literal for literal, t in entries))
+        for mine in self.by_arm.values():
+            sizes = [self.size[p.name] for u in mine for p in self.units[u].pieces]
+            retreats = [self.retreat_ticks[u] * self.lit[(u, ("home after", u))] for u in mine if u in self.retreat]
+            model.add(self.makespan >= sum(sizes) + sum(retreats))
+        self._overlaps()
+        bounds = implied_bounds(problem)
+        for name in problem.pieces:
+            model.add(self.start[name] >= bounds.head[name])
+            model.add(self.makespan >= self.end[name] + bounds.tail[name])
+        model.add(self.makespan >= bounds.makespan)
+
+    def _overlaps(self) -> None:
+        """With two arms, the run lasts at least both arms' pieces less the time they overlap, and
+        that is the sum of each pair's overlap (one arm's pieces never overlap each other): a piece
+        overlaps the other arm's pieces for at most its own length, and only pieces that may run at
+        once (not ordered, boxes apart) overlap at all. A variable per such pair lets the linear
+        relaxation bound the time both arms work at once (a flow from one arm's pieces to the other's)."""
+        problem, model = self.problem, self.model
+        arms = sorted(self.by_arm)
+        if len(arms) != 2:
+            return
+        conflicts = {frozenset(pair) for pair in problem.conflicts}
+        ones = [n for n, p in problem.pieces.items() if p.arm == arms[0]]
+        twos = [n for n, p in problem.pieces.items() if p.arm == arms[1]]
+        shared: dict[str, list[Any]] = {n: [] for n in problem.pieces}
+        for x in ones:
+            for y in twos:
+                if y in problem.reach[x] or x in problem.reach[y] or frozenset((x, y)) in conflicts:
+                    continue
+                overlap = model.new_int_var(0, self.horizon, f"overlap {x} {y}")
+                hint = max(0, min(_ticks(problem.pieces[x].interval.end), _ticks(problem.pieces[y].interval.end))
+                           - max(_ticks(problem.pieces[x].start), _ticks(problem.pieces[y].start)))
+                model.add_hint(overlap, hint)
+                shared[x].append(overlap)
+                shared[y].append(overlap)
+        for name, overlaps in shared.items():
+            if overlaps:
+                model.add(sum(overlaps) <= self.size[name])
+        both = [o for x in ones for o in shared[x]]
+        model.add(self.makespan >= sum(self.size[n] for n in problem.pieces) - sum(both))
 
     def _any_of(self, literals: list[Any], label: str) -> Any:
         if len(literals) == 1:
@@ -797,12 +1025,13 @@ class _CpModel:
         if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
             if first is None:
                 return Solution(solver.status_name(status), None, solver.best_objective_bound / SCALE,
-                                solver.wall_time + spent)
+                                solver.wall_time + spent, admits_run=False)
             # out of time before the search found one: the completed run's schedule is the best found
             return Solution("FEASIBLE", first.objective_value / SCALE, solver.best_objective_bound / SCALE,
                             solver.wall_time + spent, self._schedule(first))
         return Solution(solver.status_name(status), solver.objective_value / SCALE,
-                        solver.best_objective_bound / SCALE, solver.wall_time + spent, self._schedule(solver))
+                        solver.best_objective_bound / SCALE, solver.wall_time + spent, self._schedule(solver),
+                        first is not None)
 
     def _schedule(self, solver: Any) -> tuple[Interval, ...]:
         """The solver's schedule as intervals: the run's, re-timed, and the retreats it makes."""

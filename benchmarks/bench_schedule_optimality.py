@@ -194,6 +194,9 @@ def row_failures(row: Row) -> list[str]:
     if row.violations:
         found.append(f"{p.name}: the scheduler's schedule breaks the model in {len(row.violations)} "
                      f"place(s), e.g. {row.violations[0]}")
+    if not s.admits_run:
+        found.append(f"{p.name}: the CP-SAT model (its redundant bounds included) did not take the scheduler's "
+                     "own schedule as a solution")
     if s.status in ("MODEL_INVALID", "INFEASIBLE"):
         found.append(f"{p.name}: CP-SAT says {s.status}, though the scheduler found a schedule")
     if s.optimal and s.best is not None and s.best > p.scheduler_makespan + slack and not row.violations:

@@ -101,3 +101,60 @@ def test_the_bound_counts_the_stretch_an_arm_cannot_fill() -> None:
     result = _run(pack, laptop_cell, scene)
     quality = measure_quality(result.intervals, result.edges, laptop_cell, result.moves)
     assert 185.0 < quality.lower_bound <= quality.makespan
+
+
+def test_one_after_another_takes_the_best_set_of_heads_lengths_and_tails() -> None:
+    from benchmarks._schedule_model import _one_after_another
+
+    def nothing(names: object) -> int:
+        return 0
+
+    # all three: 0 + 15 + 0; the two late ones: 10 + 10 + 10 (Carlier's set beats the whole)
+    jobs = [(0, 5, 0, "a"), (10, 5, 10, "b"), (10, 5, 12, "c")]
+    assert _one_after_another(jobs, nothing) == 30
+    # the whole set of a threshold also pays what its arrivals cost beyond the cheapest
+    assert _one_after_another([(0, 5, 0, "a"), (0, 5, 0, "b")], lambda names: 3 if len(names) == 2 else 0) == 13
+
+
+def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_load(hdd_pack: Pack,
+                                                                                   cell: Cell) -> None:
+    """The redundant bounds the CP-SAT model is given: every piece of the scheduler's own run starts
+    no sooner than its head and leaves at least its tail; the makespan bound lies below the run and
+    above each arm's least load; the arrivals the run's units paid are no less than the assignment's."""
+    pytest.importorskip("ortools")
+    from benchmarks._schedule_model import (SCALE, _Arrivals, _travel_ticks, build_problem, implied_bounds,
+                                            least_lengths)
+
+    rng = random.Random(4)
+    scene = random_scene(rng, "mixed", 10)
+    result = _run(hdd_pack, cell, scene)
+    problem = build_problem("mixed", hdd_pack, cell, scene, result)
+    bounds = implied_bounds(problem)
+    end = round(result.makespan * SCALE)
+    for name, piece in problem.pieces.items():
+        assert bounds.head[name] <= round(piece.start * SCALE)
+        assert round((piece.start + piece.duration) * SCALE) + bounds.tail[name] <= end
+    travel = _travel_ticks(problem)
+    least = least_lengths(problem, travel)
+    loads = [sum(least[n] for n, p in problem.pieces.items() if p.arm == arm) for arm in cell.arms]
+    assert max(loads) < bounds.makespan <= end
+    arrivals = _Arrivals(problem, travel)
+    for arm in cell.arms:
+        mine = [u for u in problem.units.values() if u.arm == arm]
+        paid = sum(round((u.pieces[0].duration - u.pieces[0].own) * SCALE) for u in mine)
+        cheapest = sum(arrivals.cheapest[u.name] for u in mine)
+        assert cheapest + arrivals.surplus(frozenset(u.name for u in mine)) <= paid + len(mine)  # 1 ms rounding
+
+
+def test_a_run_that_starts_a_piece_before_its_head_breaks_the_model(hdd_pack: Pack, cell: Cell) -> None:
+    pytest.importorskip("ortools")
+    from benchmarks._schedule_model import SCALE, build_problem, implied_bounds, schedule_violations
+
+    rng = random.Random(4)
+    scene = random_scene(rng, "mixed", 10)
+    result = _run(hdd_pack, cell, scene)
+    problem = build_problem("mixed", hdd_pack, cell, scene, result)
+    bounds = implied_bounds(problem)
+    name = max(problem.pieces, key=lambda n: bounds.head[n])
+    problem.pieces[name].start = bounds.head[name] / SCALE - 1.0
+    assert any("before its implied earliest start" in v for v in schedule_violations(problem))
