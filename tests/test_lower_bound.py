@@ -122,8 +122,7 @@ def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_lo
     no sooner than its head and leaves at least its tail; the makespan bound lies below the run and
     above each arm's least load; the arrivals the run's units paid are no less than the assignment's."""
     pytest.importorskip("ortools")
-    from benchmarks._schedule_model import (SCALE, _Arrivals, _travel_ticks, build_problem, implied_bounds,
-                                            least_lengths)
+    from benchmarks._schedule_model import SCALE, _Arrivals, _travel_ticks, build_problem, implied_bounds, least_lengths
 
     rng = random.Random(4)
     scene = random_scene(rng, "mixed", 10)
