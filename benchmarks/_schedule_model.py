@@ -453,17 +453,31 @@ def _covered(problem: Problem, one: Sweep, two: Sweep, own: dict[str, Sweep]) ->
     return any((a, b) != (one, two) and clash(problem, a, b) for a, b in pairs)
 
 
-def _apart_cliques(problem: Problem) -> list[list[str]]:
-    """Sets of pieces no two of which can ever run at once (one arm; one before the other; or
-    overlapping boxes), found greedily from the longest piece: one no-overlap over each gives the
-    solver the load it must run one after another, which pairwise constraints do not."""
+def _apart_test(problem: Problem) -> Callable[[str, str], bool]:
+    """Whether two pieces can never run at once: one arm's; one before the other; boxes that clash;
+    or a held operation and any piece of its holder's arm but the holder's wait (the wait covers the
+    operation, and an arm does one thing at a time)."""
     pieces = problem.pieces
     conflicts = {frozenset(pair) for pair in problem.conflicts}
+    holder = {operation: wait for wait, operation in (_hold_of(problem, u) for u in problem.units.values() if u.holds)}
+
+    def held_apart(operation: str, other: str) -> bool:
+        wait = holder.get(operation)
+        return wait is not None and wait != other and pieces[wait].arm == pieces[other].arm
 
     def apart(a: str, b: str) -> bool:
-        x, y = pieces[a], pieces[b]
-        return (x.arm == y.arm or b in problem.reach[a] or a in problem.reach[b]
-                or frozenset((a, b)) in conflicts)
+        return (pieces[a].arm == pieces[b].arm or b in problem.reach[a] or a in problem.reach[b]
+                or frozenset((a, b)) in conflicts or held_apart(a, b) or held_apart(b, a))
+
+    return apart
+
+
+def _apart_cliques(problem: Problem) -> list[list[str]]:
+    """Sets of pieces no two of which can ever run at once (``_apart_test``), found greedily from
+    the longest piece: one no-overlap over each gives the solver the load it must run one after
+    another, which pairwise constraints do not."""
+    pieces = problem.pieces
+    apart = _apart_test(problem)
 
     by_length = sorted(pieces, key=lambda n: -pieces[n].duration)
     covered: set[str] = set()
@@ -614,6 +628,11 @@ def implied_bounds(problem: Problem) -> ImpliedBounds:
     makespan = max(end[n] + tail[n] for n in problem.pieces)
     for group, one_arm in groups:
         makespan = max(makespan, span([(head[p], least[p], tail[p], p) for p in group], one_arm))
+    apart = _apart_test(problem)
+    for arm, group in zip(problem.cell.arms, arm_groups, strict=True):
+        alone = [x for x, piece in problem.pieces.items() if piece.arm != arm and all(apart(x, p) for p in group)]
+        busy = sum(least[p] for p in group) + arrivals.surplus(frozenset(arriving[p] for p in group if p in arriving))
+        makespan = max(makespan, busy + sum(least[x] for x in alone))
     return ImpliedBounds(head, tail, makespan)
 
 
@@ -699,17 +718,39 @@ def _place(problem: Problem, node: Node, arm: str) -> Vec3:
     return problem.units[node].end if isinstance(node, str) else problem.home(arm)
 
 
+def _must_start_before(problem: Problem, v: str, u: str) -> bool:
+    """Whether a piece of unit ``u`` waits for a piece of unit ``v`` to end (so ``u`` cannot run
+    wholly before ``v``: every piece lasts a while). A unit's first piece comes before its others,
+    so what follows any of them follows the first."""
+    after_v = problem.reach[problem.units[v].pieces[0].name]
+    return any(p.name in after_v for p in problem.units[u].pieces)
+
+
 def _travel_ticks(problem: Problem) -> dict[tuple[Node, str], int]:
-    """(where the arm comes from, unit) -> the unit's arrival in ticks, for every node of its arm's circuit."""
+    """(where the arm comes from, unit) -> the unit's arrival in ticks, for every arc into it that
+    some schedule may take: not from a unit (or the retreat after it) that must wait for it, and not
+    from the start where another unit of its arm must go first."""
     travel: dict[tuple[Node, str], int] = {}
     for arm in problem.cell.arms:
         mine = [n for n, u in problem.units.items() if u.arm == arm]
         sources: list[Node] = [None, *mine, *(("home after", u) for u in mine if problem.may_retreat(problem.units[u]))]
         for v in mine:
             for u in sources:
-                if u != v and u != ("home after", v):
-                    travel[(u, v)] = _ticks(problem.travel(problem.units[v], _place(problem, u, arm)))
+                before = u[1] if isinstance(u, tuple) else u
+                if before == v:
+                    continue
+                if before is None and any(_must_start_before(problem, w, v) for w in mine if w != v):
+                    continue
+                if before is not None and _must_start_before(problem, v, before):
+                    continue
+                travel[(u, v)] = _ticks(problem.travel(problem.units[v], _place(problem, u, arm)))
     return travel
+
+
+def _may_end(problem: Problem, u: str) -> bool:
+    """Whether unit ``u`` may be its arm's last: no other unit of its arm waits for it."""
+    arm = problem.units[u].arm
+    return not any(_must_start_before(problem, u, w) for w, unit in problem.units.items() if unit.arm == arm and w != u)
 
 
 def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solution:
@@ -815,12 +856,14 @@ class _CpModel:
             model.add_hint(literal, (a, b) in hinted)
             return literal
 
-        for v in mine:
+        for v in mine:  # the arcs no schedule can take (see _travel_ticks, _may_end) are left out
             first = units[v].pieces[0].name
-            model.add(arrival[v] == travel[(None, v)]).only_enforce_if(arc(None, v))
-            arc(v, None)
+            if (None, v) in travel:
+                model.add(arrival[v] == travel[(None, v)]).only_enforce_if(arc(None, v))
+            if _may_end(problem, v):
+                arc(v, None)
             for u in mine:
-                if u != v:
+                if (u, v) in travel:
                     literal = arc(u, v)
                     model.add(start[first] >= end[units[u].pieces[-1].name]).only_enforce_if(literal)
                     model.add(arrival[v] == travel[(u, v)]).only_enforce_if(literal)
@@ -840,9 +883,10 @@ class _CpModel:
             literal = model.new_bool_var(f"no retreat after {u}")
             arcs.append((index[home_after], index[home_after], literal))
             model.add_hint(literal, u not in problem.retreats)
-            arc(home_after, None)
+            if _may_end(problem, u):
+                arc(home_after, None)
             for v in mine:
-                if v != u:
+                if (home_after, v) in travel:
                     literal = arc(home_after, v)
                     model.add(start[units[v].pieces[0].name] >= r_end).only_enforce_if(literal)
                     model.add(arrival[v] == travel[(home_after, v)]).only_enforce_if(literal)
@@ -885,15 +929,18 @@ class _CpModel:
         arms = sorted(self.by_arm)
         if len(arms) != 2:
             return
-        conflicts = {frozenset(pair) for pair in problem.conflicts}
+        apart = _apart_test(problem)
+        covers = {frozenset(_hold_of(problem, u)) for u in problem.units.values() if u.holds}
         ones = [n for n, p in problem.pieces.items() if p.arm == arms[0]]
         twos = [n for n, p in problem.pieces.items() if p.arm == arms[1]]
         shared: dict[str, list[Any]] = {n: [] for n in problem.pieces}
         for x in ones:
             for y in twos:
-                if y in problem.reach[x] or x in problem.reach[y] or frozenset((x, y)) in conflicts:
+                if apart(x, y):
                     continue
                 overlap = model.new_int_var(0, self.horizon, f"overlap {x} {y}")
+                if frozenset((x, y)) in covers:  # the wait covers the operation: they overlap all of it
+                    model.add(overlap == self.size[x if problem.pieces[x].role is not Role.HOLDING else y])
                 hint = max(0, min(_ticks(problem.pieces[x].interval.end), _ticks(problem.pieces[y].interval.end))
                            - max(_ticks(problem.pieces[x].start), _ticks(problem.pieces[y].start)))
                 model.add_hint(overlap, hint)
@@ -981,7 +1028,7 @@ class _CpModel:
                     model.add(leave >= self.r_start[node]).only_enforce_if(lit[(node, ("home after", node))])
             else:
                 since, alive = self.r_end[node[1]], lit[(node[1], node)]
-            if node is not None:
+            if node is not None and (node, None) in lit:
                 model.add(leave >= self.makespan).only_enforce_if(lit[(node, None)])
             for v in mine:
                 if (node, v) in lit:
