@@ -543,52 +543,69 @@ def least_lengths(problem: Problem, travel: dict[tuple[Node, str], int]) -> dict
 class _Arrivals:
     """What a set of one arm's units pays in arrivals beyond each one's cheapest: each unit of the
     arm enters its circuit by its own arc, so no two units arrive from the same unit (or both from
-    the start); coming home by a retreat counts as coming from the unit before it. The least total
-    is an assignment of units to distinct places they come from."""
+    the start). Coming home by a retreat after a unit counts as coming from that unit; with
+    ``retreats``, where that unit is in the set too, its retreat is paid as well (the arm makes it
+    between the two, inside any stretch that holds both). The least total is an assignment of units
+    to distinct places they come from."""
 
-    def __init__(self, problem: Problem, travel: dict[tuple[Node, str], int]):
-        self.cost: dict[str, dict[Node, int]] = {v: {} for v in problem.units}
+    def __init__(self, problem: Problem, travel: dict[tuple[Node, str], int], retreat: dict[str, int]):
+        self.direct: dict[str, dict[Node, int]] = {v: {} for v in problem.units}
+        self.via_home: dict[str, dict[str, int]] = {v: {} for v in problem.units}
         for (source, v), ticks in travel.items():
-            before = source[1] if isinstance(source, tuple) else source
-            self.cost[v][before] = min(ticks, self.cost[v].get(before, ticks))
-        self.cheapest = {v: min(costs.values()) for v, costs in self.cost.items()}
-        self.memo: dict[frozenset[str], int] = {}
+            if isinstance(source, tuple):
+                self.via_home[v][source[1]] = ticks
+            else:
+                self.direct[v][source] = ticks
+        self.retreat = retreat
+        self.cheapest = {v: min([*self.direct[v].values(), *self.via_home[v].values()]) for v in problem.units}
+        self.memo: dict[tuple[frozenset[str], bool], int] = {}
 
-    def surplus(self, units: frozenset[str]) -> int:
+    def cost(self, v: str, source: Node, units: frozenset[str], retreats: bool) -> int | None:
+        """The least arrival of ``v`` from ``source`` (None: it cannot come from there)."""
+        options = [self.direct[v][source]] if source in self.direct[v] else []
+        if isinstance(source, str) and source in self.via_home[v]:
+            paid = self.retreat[source] if retreats and source in units else 0
+            options.append(self.via_home[v][source] + paid)
+        return min(options) if options else None
+
+    def surplus(self, units: frozenset[str], retreats: bool = False) -> int:
         """The least total arrival of ``units`` (all of one arm) less the sum of their cheapest."""
         if len(units) < 2:
             return 0
-        if units not in self.memo:
+        key = (units, retreats)
+        if key not in self.memo:
             from ortools.graph.python import linear_sum_assignment
 
             rows = sorted(units)
-            columns = sorted({s for v in rows for s in self.cost[v]}, key=repr)
+            columns = sorted({s for v in rows for s in (*self.direct[v], *self.via_home[v])}, key=repr)
             solver = linear_sum_assignment.SimpleLinearSumAssignment()
             for i, v in enumerate(rows):
                 for j, source in enumerate(columns):
-                    if source in self.cost[v]:
-                        solver.add_arc_with_cost(i, j, self.cost[v][source])
+                    cost = self.cost(v, source, units, retreats)
+                    if cost is not None:
+                        solver.add_arc_with_cost(i, j, cost)
             for i in range(len(rows), len(columns)):  # the places no unit of the set comes from
                 for j in range(len(columns)):
                     solver.add_arc_with_cost(i, j, 0)
             if solver.solve() != solver.OPTIMAL:
                 raise RuntimeError(f"no assignment of arrivals to {rows}")
-            self.memo[units] = solver.optimal_cost() - sum(self.cheapest[v] for v in rows)
-        return self.memo[units]
+            self.memo[key] = solver.optimal_cost() - sum(self.cheapest[v] for v in rows)
+        return self.memo[key]
 
 
 def implied_bounds(problem: Problem) -> ImpliedBounds:
     """The heads, tails and makespan bound of ``ImpliedBounds`` (in ticks)."""
     travel = _travel_ticks(problem)
     least = least_lengths(problem, travel)
-    arrivals = _Arrivals(problem, travel)
+    retreat = _retreat_ticks(problem)
+    arrivals = _Arrivals(problem, travel, retreat)
     arm_groups = [[n for n, p in problem.pieces.items() if p.arm == arm] for arm in problem.cell.arms]
     groups = [(g, True) for g in arm_groups] + [(g, False) for g in _apart_cliques(problem)]
     arriving = {u.pieces[0].name: n for n, u in problem.units.items()}  # a unit's first piece -> the unit
 
     def span(jobs: list[tuple[int, int, int, str]], one_arm: bool) -> int:
         def surplus(names: Sequence[str]) -> int:
-            return arrivals.surplus(frozenset(arriving[n] for n in names if n in arriving)) if one_arm else 0
+            return arrivals.surplus(frozenset(arriving[n] for n in names if n in arriving), True) if one_arm else 0
         return _one_after_another(jobs, surplus)
 
     covers = {_hold_of(problem, u) for u in problem.units.values() if u.holds}  # (wait, operation)
@@ -630,10 +647,24 @@ def implied_bounds(problem: Problem) -> ImpliedBounds:
         makespan = max(makespan, span([(head[p], least[p], tail[p], p) for p in group], one_arm))
     apart = _apart_test(problem)
     for arm, group in zip(problem.cell.arms, arm_groups, strict=True):
+        mine = frozenset(arriving[p] for p in group if p in arriving)
         alone = [x for x, piece in problem.pieces.items() if piece.arm != arm and all(apart(x, p) for p in group)]
-        busy = sum(least[p] for p in group) + arrivals.surplus(frozenset(arriving[p] for p in group if p in arriving))
-        makespan = max(makespan, busy + sum(least[x] for x in alone))
+        load = sum(least[p] for p in group)
+        makespan = max(makespan, load + arrivals.surplus(mine) + sum(least[x] for x in alone))
+        away = [x for x in alone if all(_kept_from_retreat(problem, x, u) for u in mine if u in retreat)]
+        makespan = max(makespan, load + arrivals.surplus(mine, True) + sum(least[x] for x in away))
     return ImpliedBounds(head, tail, makespan)
+
+
+def _kept_from_retreat(problem: Problem, piece: str, unit: str) -> bool:
+    """Whether ``piece`` (of another arm) never runs while the arm retreats after ``unit``: it ends
+    before the unit starts, or its boxes clash with the retreat's."""
+    x = problem.pieces[piece]
+    if problem.units[unit].pieces[0].name in problem.reach[piece]:
+        return True
+    after = problem.units[unit]
+    retreat = Sweep("retreat", after.arm, problem.retreat_boxes(after), unit=after)
+    return clash(problem, retreat, Sweep("piece", x.arm, x.boxes, piece=x))
 
 
 def _one_after_another(jobs: Sequence[tuple[int, int, int, str]],
@@ -747,6 +778,13 @@ def _travel_ticks(problem: Problem) -> dict[tuple[Node, str], int]:
     return travel
 
 
+def _retreat_ticks(problem: Problem) -> dict[str, int]:
+    """unit -> the length of the retreat after it, in ticks (the run's own, as run, so its schedule fits)."""
+    units = problem.units
+    ticks = {u: _ticks(problem.retreat_time(units[u])) for u in units if problem.may_retreat(units[u])}
+    return ticks | {u: _as_run(r.start, r.duration) for u, r in problem.retreats.items()}
+
+
 def _may_end(problem: Problem, u: str) -> bool:
     """Whether unit ``u`` may be its arm's last: no other unit of its arm waits for it."""
     arm = problem.units[u].arm
@@ -773,8 +811,7 @@ class _CpModel:
             self.by_arm[unit.arm].append(name)
         self.travel = _travel_ticks(problem)
         # the run's own schedule, in ticks, is one the model admits: each fixed length is as run, rounded
-        self.retreat_ticks = {u: _ticks(problem.retreat_time(units[u])) for u in units if problem.may_retreat(units[u])}
-        self.retreat_ticks |= {u: _as_run(r.start, r.duration) for u, r in problem.retreats.items()}
+        self.retreat_ticks = _retreat_ticks(problem)
         longest_arrivals = sum(max(t for (u, w), t in self.travel.items() if w == v) for v in units)
         self.horizon = (sum(_ticks(p.duration) for p in problem.pieces.values()) + sum(self.retreat_ticks.values())
                         + longest_arrivals + 1)
@@ -1068,6 +1105,7 @@ class _CpModel:
         solver.parameters.num_workers = workers
         solver.parameters.random_seed = seed
         solver.parameters.cp_model_probing_level = 0  # probing the many optional intervals costs most of a short solve
+        solver.parameters.interleave_search = True  # the whole portfolio (LNS and all) in turn on few workers
         status = solver.solve(model)
         if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
             if first is None:

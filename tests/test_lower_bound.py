@@ -122,7 +122,15 @@ def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_lo
     no sooner than its head and leaves at least its tail; the makespan bound lies below the run and
     above each arm's least load; the arrivals the run's units paid are no less than the assignment's."""
     pytest.importorskip("ortools")
-    from benchmarks._schedule_model import SCALE, _Arrivals, _travel_ticks, build_problem, implied_bounds, least_lengths
+    from benchmarks._schedule_model import (
+        SCALE,
+        _Arrivals,
+        _retreat_ticks,
+        _travel_ticks,
+        build_problem,
+        implied_bounds,
+        least_lengths,
+    )
 
     rng = random.Random(4)
     scene = random_scene(rng, "mixed", 10)
@@ -137,12 +145,15 @@ def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_lo
     least = least_lengths(problem, travel)
     loads = [sum(least[n] for n, p in problem.pieces.items() if p.arm == arm) for arm in cell.arms]
     assert max(loads) < bounds.makespan <= end
-    arrivals = _Arrivals(problem, travel)
+    arrivals = _Arrivals(problem, travel, _retreat_ticks(problem))
     for arm in cell.arms:
         mine = [u for u in problem.units.values() if u.arm == arm]
         paid = sum(round((u.pieces[0].duration - u.pieces[0].own) * SCALE) for u in mine)
+        retreated = sum(round(r.duration * SCALE) for u, r in problem.retreats.items() if problem.units[u].arm == arm)
         cheapest = sum(arrivals.cheapest[u.name] for u in mine)
-        assert cheapest + arrivals.surplus(frozenset(u.name for u in mine)) <= paid + len(mine)  # 1 ms rounding
+        names = frozenset(u.name for u in mine)
+        assert cheapest + arrivals.surplus(names) <= paid + len(mine)  # 1 ms rounding each
+        assert cheapest + arrivals.surplus(names, retreats=True) <= paid + retreated + 2 * len(mine)
 
 
 def test_a_run_that_starts_a_piece_before_its_head_breaks_the_model(hdd_pack: Pack, cell: Cell) -> None:
