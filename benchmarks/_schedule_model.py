@@ -501,22 +501,28 @@ class ImpliedBounds:
     """In ticks: each piece's earliest start (``head``) and the least time from its end to the end
     of the run (``tail``), and a lower bound of the makespan.
 
-    Each rests on three facts of the model alone: a piece lasts at least its least length (a unit's
-    first action: the rest of the action and its cheapest arrival from anywhere its arm may stand;
-    the holder's wait: the operation it covers; anything else: its length as run); a precedence
-    ``(a, b)`` of ``Problem.after`` starts ``b`` after ``a`` ends (so does the closure ``reach``),
-    and a holder's wait ends no sooner than the operation it covers; and the pieces of one *group*
-    never run at once: one arm's pieces (its units form one sequence, a unit's pieces back to back),
-    or a set of pieces of which no two may meet (``_apart_cliques``). From these:
+    Each rests on facts of the model alone, true of every schedule it admits: a piece lasts at
+    least its least length (a unit's first action: the rest of the action and its cheapest arrival
+    over the arcs some schedule may take; the holder's wait: the operation it covers; anything else:
+    its length as run); a precedence ``(a, b)`` of ``Problem.after`` starts ``b`` after ``a`` ends
+    (so does the closure ``reach``), and a holder's wait ends no sooner than the operation it covers;
+    the pieces of one *group* never run at once: one arm's pieces and retreats (its units form one
+    sequence, a unit's pieces back to back), or a set of pieces no two of which may meet
+    (``_apart_cliques``); and no two units of an arm arrive from the same place in its sequence
+    (``_Arrivals``). From these:
 
     * a piece starts after the longest chain of least lengths before it, and after every set of
-      one group's pieces that must all end before it: its earliest head plus their lengths;
+      one group's pieces that must all end before it: their least head plus their lengths (for one
+      arm's, plus what their arrivals cost beyond the cheapest, the retreats between them included);
     * likewise, after a piece ends, the longest chain after it, or a group's later pieces one after
       another, must still run;
     * the run lasts at least a piece's earliest end plus its tail, and for every group and every
       set of its pieces, the least head among them, plus their lengths, plus the least tail
-      (a one-machine bound: the set runs one piece after another, none before the least head, and
-      after the last ends at least the least tail remains).
+      (Carlier's one-machine bound: the set runs one piece after another, none before the least
+      head, and after the last ends at least the least tail remains);
+    * the run lasts at least one arm's load (with its arrivals' assignment) plus the pieces of
+      another arm that can never run beside any of its pieces (with the retreats the assignment
+      needs: plus those that can never run beside its retreats either).
     """
 
     head: dict[str, int]
@@ -646,9 +652,9 @@ def implied_bounds(problem: Problem) -> ImpliedBounds:
     for group, one_arm in groups:
         makespan = max(makespan, span([(head[p], least[p], tail[p], p) for p in group], one_arm))
     apart = _apart_test(problem)
-    for arm, group in zip(problem.cell.arms, arm_groups, strict=True):
+    for group, other in itertools.permutations(arm_groups, 2):
         mine = frozenset(arriving[p] for p in group if p in arriving)
-        alone = [x for x, piece in problem.pieces.items() if piece.arm != arm and all(apart(x, p) for p in group)]
+        alone = [x for x in other if all(apart(x, p) for p in group)]  # one arm's: one at a time too
         load = sum(least[p] for p in group)
         makespan = max(makespan, load + arrivals.surplus(mine) + sum(least[x] for x in alone))
         away = [x for x in alone if all(_kept_from_retreat(problem, x, u) for u in mine if u in retreat)]
