@@ -27,6 +27,15 @@ the scheduler):
   an arm standing next to a unit of its own on a held part from that part's work;
 * the flip: after everything of the first side, before everything of the second; an arm standing
   in its way must leave first, as the scheduler's does.
+
+For the solver's bound it adds what follows from these rules and forbids nothing they allow: arcs
+of a circuit that no schedule can take (the precedences put the later unit first) are left out; a
+unit's arrival is the travel of its one arc in, as a sum over the arcs; each arm's pieces and
+retreats fit in the run; with two arms, the run lasts both arms' pieces less their pairwise
+overlaps, and only pieces that may run at once overlap (a holder's wait all of its operation);
+no-overlaps over sets of pieces that can never run at once; and the heads, tails and makespan
+bound of ``ImpliedBounds``. ``schedule_violations`` checks the run's own schedule against these
+bounds too, and ``solve`` reports whether the model, all of it, took the run's schedule.
 """
 from __future__ import annotations
 
