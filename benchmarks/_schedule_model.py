@@ -462,12 +462,13 @@ def _covered(problem: Problem, one: Sweep, two: Sweep, own: dict[str, Sweep]) ->
     return any((a, b) != (one, two) and clash(problem, a, b) for a, b in pairs)
 
 
-def _apart_test(problem: Problem) -> Callable[[str, str], bool]:
+def _apart_test(problem: Problem, moves: bool = True) -> Callable[[str, str], bool]:
     """Whether two pieces can never run at once: one arm's; one before the other; boxes that clash;
-    or a held operation and any piece of its holder's arm but the holder's wait (the wait covers the
-    operation, and an arm does one thing at a time)."""
+    with ``moves``, a unit's first action and a piece that clashes with the move onto it from every
+    place its arm may come from (``_always_crossed``); or a held operation and any piece of its holder's arm but
+    the holder's wait (the wait covers the operation, and an arm does one thing at a time)."""
     pieces = problem.pieces
-    conflicts = {frozenset(pair) for pair in problem.conflicts}
+    conflicts = {frozenset(pair) for pair in problem.conflicts} | (_always_crossed(problem) if moves else set())
     holder = {operation: wait for wait, operation in (_hold_of(problem, u) for u in problem.units.values() if u.holds)}
 
     def held_apart(operation: str, other: str) -> bool:
@@ -481,13 +482,42 @@ def _apart_test(problem: Problem) -> Callable[[str, str], bool]:
     return apart
 
 
+def _always_crossed(problem: Problem) -> set[frozenset[str]]:
+    """Pairs (a unit's first piece, a piece of another arm) where the move onto the first piece,
+    from every place its arm may come from by an arc of its circuit, clashes with the other piece's
+    boxes: the move is part of the piece's interval, so the two never run at once."""
+    sources: dict[str, list[Vec3]] = {}
+    for u, v in _travel_ticks(problem):
+        place = _place(problem, u, problem.units[v].arm)
+        if not any(_same_place(place, p) for p in sources.setdefault(v, [])):
+            sources[v].append(place)
+    crossed: set[frozenset[str]] = set()
+    for v, places in sources.items():
+        unit = problem.units[v]
+        moves = [Sweep("transit", unit.arm, problem.transit(unit, place), unit=unit, start=place) for place in places]
+        if not all(move.boxes for move in moves):
+            continue
+        for name, piece in problem.pieces.items():
+            if piece.arm != unit.arm and piece.boxes:
+                other = Sweep("piece", piece.arm, piece.boxes, piece=piece)
+                if all(clash(problem, move, other) for move in moves):
+                    crossed.add(frozenset((unit.pieces[0].name, name)))
+    return crossed
+
+
 def _apart_cliques(problem: Problem) -> list[list[str]]:
     """Sets of pieces no two of which can ever run at once (``_apart_test``), found greedily from
-    the longest piece: one no-overlap over each gives the solver the load it must run one after
-    another, which pairwise constraints do not."""
-    pieces = problem.pieces
-    apart = _apart_test(problem)
+    the longest piece, once with the moves onto actions and once without (the greedy choice differs):
+    one no-overlap over each gives the solver the load it must run one after another, which pairwise
+    constraints do not."""
+    cliques: list[list[str]] = []
+    for moves in (False, True):
+        cliques += [c for c in _greedy_cliques(problem, _apart_test(problem, moves)) if c not in cliques]
+    return cliques
 
+
+def _greedy_cliques(problem: Problem, apart: Callable[[str, str], bool]) -> list[list[str]]:
+    pieces = problem.pieces
     by_length = sorted(pieces, key=lambda n: -pieces[n].duration)
     covered: set[str] = set()
     cliques: list[list[str]] = []
