@@ -15,6 +15,11 @@ move home, and an idle arm the box of its tool where it stands, from the end of 
 until it leaves. An arm in the way of the other must move: on to its next unit, or home by a
 retreat (an optional move home the model places where it helps, as the scheduler's
 ``retreat``). As in ``engine.audit``, a held part's own actions and its hold may share space.
+For the solver's bound the model also carries redundant constraints that forbid nothing these
+rules allow (``_schedule_model.ImpliedBounds`` and the module's docstring): arcs no schedule can
+take left out, each arrival as a sum over the arcs into its unit, each arm's load, the two arms'
+overlaps, no-overlaps over pieces that can never run at once, and heads, tails and one-machine
+bounds with the arrivals' assignment. CP-SAT interleaves its portfolio on the workers it gets.
 
 It prints one row per instance: the scheduler's makespan, the solver's best and its proven bound,
 whether the optimum is proven, the ratio to the best and to the bound, engine.quality's lower
@@ -25,10 +30,11 @@ is simulated by the kinematic executor; solver times are measured.
 
 Checks (exit status 1 if one fails): every run finishes cleanly and passes the safety audit; the
 model admits the scheduler's own schedule (its units, arrivals, retreats, where its idle arms
-stood), so no optimum can lie above it; the solver finds the model valid and feasible; no
-schedule the solver finds lies below engine.quality's lower bound (the bound is a bound). Needs
-OR-Tools (``pip install -e .[test]``); without it the script says so and exits 0. CP-SAT runs on
-the CPU: keep ``--workers`` low on a shared machine. Run from the repository root::
+stood, and the redundant heads, tails and bound), so no optimum can lie above it, and the CP-SAT
+model, redundant constraints included, takes it as a solution; the solver finds the model valid
+and feasible; no schedule the solver finds lies below engine.quality's lower bound (the bound is
+a bound). Needs OR-Tools (``pip install -e .[test]``); without it the script says so and exits 0.
+CP-SAT runs on the CPU: keep ``--workers`` low on a shared machine. Run from the repository root::
 
     .venv/bin/python benchmarks/bench_schedule_optimality.py                 # 100 random + 4 HDD scenes
     .venv/bin/python benchmarks/bench_schedule_optimality.py --instances 20 --time-limit 5 --seed 3
