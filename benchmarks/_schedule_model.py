@@ -465,8 +465,9 @@ def _covered(problem: Problem, one: Sweep, two: Sweep, own: dict[str, Sweep]) ->
 def _apart_test(problem: Problem, moves: bool = True) -> Callable[[str, str], bool]:
     """Whether two pieces can never run at once: one arm's; one before the other; boxes that clash;
     with ``moves``, a unit's first action and a piece that clashes with the move onto it from every
-    place its arm may come from (``_always_crossed``); or a held operation and any piece of its holder's arm but
-    the holder's wait (the wait covers the operation, and an arm does one thing at a time)."""
+    place its arm may come from (``_always_crossed``); or a held operation and any piece of its
+    holder's arm but the holder's wait (the wait covers the operation, and an arm does one thing at
+    a time)."""
     pieces = problem.pieces
     conflicts = {frozenset(pair) for pair in problem.conflicts} | (_always_crossed(problem) if moves else set())
     holder = {operation: wait for wait, operation in (_hold_of(problem, u) for u in problem.units.values() if u.holds)}
@@ -517,6 +518,8 @@ def _apart_cliques(problem: Problem) -> list[list[str]]:
 
 
 def _greedy_cliques(problem: Problem, apart: Callable[[str, str], bool]) -> list[list[str]]:
+    """Up to ``MAX_CLIQUES`` sets of pieces pairwise ``apart`` and of more than one arm, each grown
+    from the longest piece no set holds yet."""
     pieces = problem.pieces
     by_length = sorted(pieces, key=lambda n: -pieces[n].duration)
     covered: set[str] = set()
