@@ -27,12 +27,21 @@ the scheduler):
   an arm standing next to a unit of its own on a held part from that part's work;
 * the flip: after everything of the first side, before everything of the second; an arm standing
   in its way must leave first, as the scheduler's does.
+
+For the solver's bound it adds what follows from these rules and forbids nothing they allow: arcs
+of a circuit that no schedule can take (the precedences put the later unit first) are left out; a
+unit's arrival is the travel of its one arc in, as a sum over the arcs; each arm's pieces and
+retreats fit in the run; with two arms, the run lasts both arms' pieces less their pairwise
+overlaps, and only pieces that may run at once overlap (a holder's wait all of its operation);
+no-overlaps over sets of pieces that can never run at once; and the heads, tails and makespan
+bound of ``ImpliedBounds``. ``schedule_violations`` checks the run's own schedule against these
+bounds too, and ``solve`` reports whether the model, all of it, took the run's schedule.
 """
 from __future__ import annotations
 
 import dataclasses
 import itertools
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from graphlib import TopologicalSorter
 from typing import Any
@@ -404,6 +413,16 @@ def schedule_violations(problem: Problem) -> list[str]:
                 moving.append((retreat.start, retreat.start + retreat.duration,
                                Sweep("retreat", arm, problem.retreat_boxes(nxt), unit=nxt)))
                 here, free_since, before = problem.home(arm), retreat.start + retreat.duration, None
+    bounds = implied_bounds(problem)
+    for name, piece in pieces.items():  # the redundant bounds hold for it too
+        if _ticks(piece.start) < bounds.head[name]:
+            found.append(f"{name} starts at {piece.start:.3f} s, before its implied earliest start "
+                         f"{bounds.head[name] / SCALE:.3f} s")
+        if _ticks(piece.start + piece.duration) + bounds.tail[name] > _ticks(end_of_run):
+            found.append(f"{name} ends {end_of_run - piece.start - piece.duration:.3f} s before the run does, "
+                         f"less than its implied tail {bounds.tail[name] / SCALE:.3f} s")
+    if bounds.makespan > _ticks(end_of_run):
+        found.append(f"the run lasts {end_of_run:.3f} s, less than the implied bound {bounds.makespan / SCALE:.3f} s")
     for a, b in problem.after:
         gap = pieces[b].start - (pieces[a].start + pieces[a].duration)
         if gap < -TOLERANCE:
@@ -443,18 +462,65 @@ def _covered(problem: Problem, one: Sweep, two: Sweep, own: dict[str, Sweep]) ->
     return any((a, b) != (one, two) and clash(problem, a, b) for a, b in pairs)
 
 
-def _apart_cliques(problem: Problem) -> list[list[str]]:
-    """Sets of pieces no two of which can ever run at once (one arm; one before the other; or
-    overlapping boxes), found greedily from the longest piece: one no-overlap over each gives the
-    solver the load it must run one after another, which pairwise constraints do not."""
+def _apart_test(problem: Problem, moves: bool = True) -> Callable[[str, str], bool]:
+    """Whether two pieces can never run at once: one arm's; one before the other; boxes that clash;
+    with ``moves``, a unit's first action and a piece that clashes with the move onto it from every
+    place its arm may come from (``_always_crossed``); or a held operation and any piece of its
+    holder's arm but the holder's wait (the wait covers the operation, and an arm does one thing at
+    a time)."""
     pieces = problem.pieces
-    conflicts = {frozenset(pair) for pair in problem.conflicts}
+    conflicts = {frozenset(pair) for pair in problem.conflicts} | (_always_crossed(problem) if moves else set())
+    holder = {operation: wait for wait, operation in (_hold_of(problem, u) for u in problem.units.values() if u.holds)}
+
+    def held_apart(operation: str, other: str) -> bool:
+        wait = holder.get(operation)
+        return wait is not None and wait != other and pieces[wait].arm == pieces[other].arm
 
     def apart(a: str, b: str) -> bool:
-        x, y = pieces[a], pieces[b]
-        return (x.arm == y.arm or b in problem.reach[a] or a in problem.reach[b]
-                or frozenset((a, b)) in conflicts)
+        return (pieces[a].arm == pieces[b].arm or b in problem.reach[a] or a in problem.reach[b]
+                or frozenset((a, b)) in conflicts or held_apart(a, b) or held_apart(b, a))
 
+    return apart
+
+
+def _always_crossed(problem: Problem) -> set[frozenset[str]]:
+    """Pairs (a unit's first piece, a piece of another arm) where the move onto the first piece,
+    from every place its arm may come from by an arc of its circuit, clashes with the other piece's
+    boxes: the move is part of the piece's interval, so the two never run at once."""
+    sources: dict[str, list[Vec3]] = {}
+    for u, v in _travel_ticks(problem):
+        place = _place(problem, u, problem.units[v].arm)
+        if not any(_same_place(place, p) for p in sources.setdefault(v, [])):
+            sources[v].append(place)
+    crossed: set[frozenset[str]] = set()
+    for v, places in sources.items():
+        unit = problem.units[v]
+        moves = [Sweep("transit", unit.arm, problem.transit(unit, place), unit=unit, start=place) for place in places]
+        if not all(move.boxes for move in moves):
+            continue
+        for name, piece in problem.pieces.items():
+            if piece.arm != unit.arm and piece.boxes:
+                other = Sweep("piece", piece.arm, piece.boxes, piece=piece)
+                if all(clash(problem, move, other) for move in moves):
+                    crossed.add(frozenset((unit.pieces[0].name, name)))
+    return crossed
+
+
+def _apart_cliques(problem: Problem) -> list[list[str]]:
+    """Sets of pieces no two of which can ever run at once (``_apart_test``), found greedily from
+    the longest piece, once with the moves onto actions and once without (the greedy choice differs):
+    one no-overlap over each gives the solver the load it must run one after another, which pairwise
+    constraints do not."""
+    cliques: list[list[str]] = []
+    for moves in (False, True):
+        cliques += [c for c in _greedy_cliques(problem, _apart_test(problem, moves)) if c not in cliques]
+    return cliques
+
+
+def _greedy_cliques(problem: Problem, apart: Callable[[str, str], bool]) -> list[list[str]]:
+    """Up to ``MAX_CLIQUES`` sets of pieces pairwise ``apart`` and of more than one arm, each grown
+    from the longest piece no set holds yet."""
+    pieces = problem.pieces
     by_length = sorted(pieces, key=lambda n: -pieces[n].duration)
     covered: set[str] = set()
     cliques: list[list[str]] = []
@@ -469,6 +535,201 @@ def _apart_cliques(problem: Problem) -> list[list[str]]:
         if len({pieces[n].arm for n in clique}) > 1:  # one arm's pieces are kept apart already
             cliques.append(clique)
     return cliques
+
+
+# -- bounds every schedule of the model obeys (redundant: they forbid nothing the rules allow) ---
+@dataclass(frozen=True)
+class ImpliedBounds:
+    """In ticks: each piece's earliest start (``head``) and the least time from its end to the end
+    of the run (``tail``), and a lower bound of the makespan.
+
+    Each rests on facts of the model alone, true of every schedule it admits: a piece lasts at
+    least its least length (a unit's first action: the rest of the action and its cheapest arrival
+    over the arcs some schedule may take; the holder's wait: the operation it covers; anything else:
+    its length as run); a precedence ``(a, b)`` of ``Problem.after`` starts ``b`` after ``a`` ends
+    (so does the closure ``reach``), and a holder's wait ends no sooner than the operation it covers;
+    the pieces of one *group* never run at once: one arm's pieces and retreats (its units form one
+    sequence, a unit's pieces back to back), or a set of pieces no two of which may meet
+    (``_apart_cliques``); and no two units of an arm arrive from the same place in its sequence
+    (``_Arrivals``). From these:
+
+    * a piece starts after the longest chain of least lengths before it, and after every set of
+      one group's pieces that must all end before it: their least head plus their lengths (for one
+      arm's, plus what their arrivals cost beyond the cheapest, the retreats between them included);
+    * likewise, after a piece ends, the longest chain after it, or a group's later pieces one after
+      another, must still run;
+    * the run lasts at least a piece's earliest end plus its tail, and for every group and every
+      set of its pieces, the least head among them, plus their lengths, plus the least tail
+      (Carlier's one-machine bound: the set runs one piece after another, none before the least
+      head, and after the last ends at least the least tail remains);
+    * the run lasts at least one arm's load (with its arrivals' assignment) plus the pieces of
+      another arm that can never run beside any of its pieces (with the retreats the assignment
+      needs: plus those that can never run beside its retreats either).
+    """
+
+    head: dict[str, int]
+    tail: dict[str, int]
+    makespan: int
+
+
+def least_lengths(problem: Problem, travel: dict[tuple[Node, str], int]) -> dict[str, int]:
+    """Each piece's least length in ticks, as the model's own lengths (``travel``: its arrivals) have it."""
+    came_from = {b: a for arm in problem.cell.arms for a, b in _run_arcs(problem, arm) if isinstance(b, str)}
+    least: dict[str, int] = {}
+    for name, unit in problem.units.items():
+        cheapest = min(t for (u, w), t in travel.items() if w == name)
+        for n, piece in enumerate(unit.pieces):
+            as_run = _as_run(piece.start, piece.duration)
+            least[piece.name] = as_run - travel[(came_from[name], name)] + cheapest if n == 0 else as_run
+    for unit in problem.units.values():
+        if unit.holds:
+            wait, operation = _hold_of(problem, unit)
+            least[wait] = least[operation]  # it covers the operation
+    return least
+
+
+class _Arrivals:
+    """What a set of one arm's units pays in arrivals beyond each one's cheapest: each unit of the
+    arm enters its circuit by its own arc, so no two units arrive from the same unit (or both from
+    the start). Coming home by a retreat after a unit counts as coming from that unit; with
+    ``retreats``, where that unit is in the set too, its retreat is paid as well (the arm makes it
+    between the two, inside any stretch that holds both). The least total is an assignment of units
+    to distinct places they come from."""
+
+    def __init__(self, problem: Problem, travel: dict[tuple[Node, str], int], retreat: dict[str, int]):
+        self.direct: dict[str, dict[Node, int]] = {v: {} for v in problem.units}
+        self.via_home: dict[str, dict[str, int]] = {v: {} for v in problem.units}
+        for (source, v), ticks in travel.items():
+            if isinstance(source, tuple):
+                self.via_home[v][source[1]] = ticks
+            else:
+                self.direct[v][source] = ticks
+        self.retreat = retreat
+        self.cheapest = {v: min([*self.direct[v].values(), *self.via_home[v].values()]) for v in problem.units}
+        self.memo: dict[tuple[frozenset[str], bool], int] = {}
+
+    def cost(self, v: str, source: Node, units: frozenset[str], retreats: bool) -> int | None:
+        """The least arrival of ``v`` from ``source`` (None: it cannot come from there)."""
+        options = [self.direct[v][source]] if source in self.direct[v] else []
+        if isinstance(source, str) and source in self.via_home[v]:
+            paid = self.retreat[source] if retreats and source in units else 0
+            options.append(self.via_home[v][source] + paid)
+        return min(options) if options else None
+
+    def surplus(self, units: frozenset[str], retreats: bool = False) -> int:
+        """The least total arrival of ``units`` (all of one arm) less the sum of their cheapest."""
+        if len(units) < 2:
+            return 0
+        key = (units, retreats)
+        if key not in self.memo:
+            from ortools.graph.python import linear_sum_assignment
+
+            rows = sorted(units)
+            columns = sorted({s for v in rows for s in (*self.direct[v], *self.via_home[v])}, key=repr)
+            solver = linear_sum_assignment.SimpleLinearSumAssignment()
+            for i, v in enumerate(rows):
+                for j, source in enumerate(columns):
+                    cost = self.cost(v, source, units, retreats)
+                    if cost is not None:
+                        solver.add_arc_with_cost(i, j, cost)
+            for i in range(len(rows), len(columns)):  # the places no unit of the set comes from
+                for j in range(len(columns)):
+                    solver.add_arc_with_cost(i, j, 0)
+            if solver.solve() != solver.OPTIMAL:
+                raise RuntimeError(f"no assignment of arrivals to {rows}")
+            self.memo[key] = solver.optimal_cost() - sum(self.cheapest[v] for v in rows)
+        return self.memo[key]
+
+
+def implied_bounds(problem: Problem) -> ImpliedBounds:
+    """The heads, tails and makespan bound of ``ImpliedBounds`` (in ticks)."""
+    travel = _travel_ticks(problem)
+    least = least_lengths(problem, travel)
+    retreat = _retreat_ticks(problem)
+    arrivals = _Arrivals(problem, travel, retreat)
+    arm_groups = [[n for n, p in problem.pieces.items() if p.arm == arm] for arm in problem.cell.arms]
+    groups = [(g, True) for g in arm_groups] + [(g, False) for g in _apart_cliques(problem)]
+    arriving = {u.pieces[0].name: n for n, u in problem.units.items()}  # a unit's first piece -> the unit
+
+    def span(jobs: list[tuple[int, int, int, str]], one_arm: bool) -> int:
+        def surplus(names: Sequence[str]) -> int:
+            return arrivals.surplus(frozenset(arriving[n] for n in names if n in arriving), True) if one_arm else 0
+        return _one_after_another(jobs, surplus)
+
+    covers = {_hold_of(problem, u) for u in problem.units.values() if u.holds}  # (wait, operation)
+    before: dict[str, set[str]] = {n: set() for n in problem.pieces}
+    following: dict[str, set[str]] = {n: set() for n in problem.pieces}
+    for a, b in problem.after:
+        before[b].add(a)
+        following[a].add(b)
+    order = list(TopologicalSorter(before).static_order())  # predecessors first
+    head = dict.fromkeys(problem.pieces, 0)
+    tail = dict.fromkeys(problem.pieces, 0)
+    end = dict.fromkeys(problem.pieces, 0)
+    for _ in range(len(covers) + 2):  # a cover may lift a wait's end, and so what follows it
+        changed = False
+        for name in order:
+            start = max([head[name], *(end[a] for a in before[name])])
+            for group, one_arm in groups:
+                start = max(start, span([(head[p], least[p], 0, p) for p in group if name in problem.reach[p]],
+                                        one_arm))
+            finish = max([start + least[name], *(end[op] for w, op in covers if w == name)])
+            changed |= (start, finish) != (head[name], end[name])
+            head[name], end[name] = start, finish
+        if not changed:
+            break
+    for _ in range(len(covers) + 2):
+        changed = False
+        for name in reversed(order):
+            after = max([tail[name], *(least[b] + tail[b] for b in following[name]),
+                         *(tail[w] for w, op in covers if op == name)])
+            for group, one_arm in groups:
+                after = max(after, span([(0, least[p], tail[p], p) for p in group if p in problem.reach[name]],
+                                        one_arm))
+            changed |= after != tail[name]
+            tail[name] = after
+        if not changed:
+            break
+    makespan = max(end[n] + tail[n] for n in problem.pieces)
+    for group, one_arm in groups:
+        makespan = max(makespan, span([(head[p], least[p], tail[p], p) for p in group], one_arm))
+    apart = _apart_test(problem)
+    for group, other in itertools.permutations(arm_groups, 2):
+        mine = frozenset(arriving[p] for p in group if p in arriving)
+        alone = [x for x in other if all(apart(x, p) for p in group)]  # one arm's: one at a time too
+        load = sum(least[p] for p in group)
+        makespan = max(makespan, load + arrivals.surplus(mine) + sum(least[x] for x in alone))
+        away = [x for x in alone if all(_kept_from_retreat(problem, x, u) for u in mine if u in retreat)]
+        makespan = max(makespan, load + arrivals.surplus(mine, True) + sum(least[x] for x in away))
+    return ImpliedBounds(head, tail, makespan)
+
+
+def _kept_from_retreat(problem: Problem, piece: str, unit: str) -> bool:
+    """Whether ``piece`` (of another arm) never runs while the arm retreats after ``unit``: it ends
+    before the unit starts, or its boxes clash with the retreat's."""
+    x = problem.pieces[piece]
+    if problem.units[unit].pieces[0].name in problem.reach[piece]:
+        return True
+    after = problem.units[unit]
+    retreat = Sweep("retreat", after.arm, problem.retreat_boxes(after), unit=after)
+    return clash(problem, retreat, Sweep("piece", x.arm, x.boxes, piece=x))
+
+
+def _one_after_another(jobs: Sequence[tuple[int, int, int, str]],
+                       surplus: Callable[[Sequence[str]], int]) -> int:
+    """The least span of ``(head, length, tail, name)`` jobs run one at a time: for every set of
+    them, the least head, plus their lengths, plus the least tail (Carlier's one-machine bound);
+    the sets tried are those of every head threshold, taken by falling tails; the whole set of each
+    threshold also pays ``surplus`` (what its arrivals cost beyond the lengths' cheapest)."""
+    best = 0
+    for threshold in {h for h, _, _, _ in jobs}:
+        chosen = sorted((j for j in jobs if j[0] >= threshold), key=lambda j: -j[2])
+        total = 0
+        for _, length, tail, _ in chosen:
+            total += length
+            best = max(best, threshold + total + tail)
+        best = max(best, threshold + total + surplus([j[3] for j in chosen]) + chosen[-1][2])
+    return best
 
 
 def _hold_of(problem: Problem, unit: Unit) -> tuple[str, str]:
@@ -497,6 +758,7 @@ class Solution:
     bound: float         # s: the best proven lower bound
     seconds: float       # solver wall time
     schedule: tuple[Interval, ...] = ()  # the best schedule found, as intervals (retreats included)
+    admits_run: bool = True  # whether the model, redundant constraints and all, took the run's own schedule
 
     @property
     def optimal(self) -> bool:
@@ -530,6 +792,53 @@ def _run_arcs(problem: Problem, arm: str) -> set[tuple[Node, Node]]:
     return arcs
 
 
+def _place(problem: Problem, node: Node, arm: str) -> Vec3:
+    """Where an arm stands at a node of its circuit."""
+    return problem.units[node].end if isinstance(node, str) else problem.home(arm)
+
+
+def _must_start_before(problem: Problem, v: str, u: str) -> bool:
+    """Whether a piece of unit ``u`` waits for a piece of unit ``v`` to end (so ``u`` cannot run
+    wholly before ``v``: every piece lasts a while). A unit's first piece comes before its others,
+    so what follows any of them follows the first."""
+    after_v = problem.reach[problem.units[v].pieces[0].name]
+    return any(p.name in after_v for p in problem.units[u].pieces)
+
+
+def _travel_ticks(problem: Problem) -> dict[tuple[Node, str], int]:
+    """(where the arm comes from, unit) -> the unit's arrival in ticks, for every arc into it that
+    some schedule may take: not from a unit (or the retreat after it) that must wait for it, and not
+    from the start where another unit of its arm must go first."""
+    travel: dict[tuple[Node, str], int] = {}
+    for arm in problem.cell.arms:
+        mine = [n for n, u in problem.units.items() if u.arm == arm]
+        sources: list[Node] = [None, *mine, *(("home after", u) for u in mine if problem.may_retreat(problem.units[u]))]
+        for v in mine:
+            for u in sources:
+                before = u[1] if isinstance(u, tuple) else u
+                if before == v:
+                    continue
+                if before is None and any(_must_start_before(problem, w, v) for w in mine if w != v):
+                    continue
+                if before is not None and _must_start_before(problem, v, before):
+                    continue
+                travel[(u, v)] = _ticks(problem.travel(problem.units[v], _place(problem, u, arm)))
+    return travel
+
+
+def _retreat_ticks(problem: Problem) -> dict[str, int]:
+    """unit -> the length of the retreat after it, in ticks (the run's own, as run, so its schedule fits)."""
+    units = problem.units
+    ticks = {u: _ticks(problem.retreat_time(units[u])) for u in units if problem.may_retreat(units[u])}
+    return ticks | {u: _as_run(r.start, r.duration) for u, r in problem.retreats.items()}
+
+
+def _may_end(problem: Problem, u: str) -> bool:
+    """Whether unit ``u`` may be its arm's last: no other unit of its arm waits for it."""
+    arm = problem.units[u].arm
+    return not any(_must_start_before(problem, u, w) for w, unit in problem.units.items() if unit.arm == arm and w != u)
+
+
 def solve(problem: Problem, time_limit: float, workers: int, seed: int) -> Solution:
     """Minimise the makespan of ``problem`` with CP-SAT (times rounded to 1 ms)."""
     return _CpModel(problem).solve(time_limit, workers, seed)
@@ -548,16 +857,9 @@ class _CpModel:
         self.by_arm: dict[str, list[str]] = {arm: [] for arm in problem.cell.arms}
         for name, unit in units.items():
             self.by_arm[unit.arm].append(name)
-        self.travel: dict[tuple[Node, str], int] = {}  # (where the arm comes from, unit) -> ticks
-        for arm, mine in self.by_arm.items():
-            sources: list[Node] = [None, *mine, *(("home after", u) for u in mine if problem.may_retreat(units[u]))]
-            for v in mine:
-                for u in sources:
-                    if u != v and u != ("home after", v):
-                        self.travel[(u, v)] = _ticks(problem.travel(units[v], self.place(u, arm)))
+        self.travel = _travel_ticks(problem)
         # the run's own schedule, in ticks, is one the model admits: each fixed length is as run, rounded
-        self.retreat_ticks = {u: _ticks(problem.retreat_time(units[u])) for u in units if problem.may_retreat(units[u])}
-        self.retreat_ticks |= {u: _as_run(r.start, r.duration) for u, r in problem.retreats.items()}
+        self.retreat_ticks = _retreat_ticks(problem)
         longest_arrivals = sum(max(t for (u, w), t in self.travel.items() if w == v) for v in units)
         self.horizon = (sum(_ticks(p.duration) for p in problem.pieces.values()) + sum(self.retreat_ticks.values())
                         + longest_arrivals + 1)
@@ -575,6 +877,7 @@ class _CpModel:
         for arm, mine in self.by_arm.items():
             if mine:
                 self._circuit(arm, mine)
+        self._implied()
         moving = self._moving()
         self._workspaces(moving)
         for arm, mine in self.by_arm.items():
@@ -583,7 +886,7 @@ class _CpModel:
 
     def place(self, node: Node, arm: str) -> Vec3:
         """Where an arm stands at a node of its circuit."""
-        return self.units[node].end if isinstance(node, str) else self.problem.home(arm)
+        return _place(self.problem, node, arm)
 
     def _timing(self) -> None:
         """Every piece's interval (a unit's pieces back to back, its first one arriving), the holds,
@@ -638,12 +941,14 @@ class _CpModel:
             model.add_hint(literal, (a, b) in hinted)
             return literal
 
-        for v in mine:
+        for v in mine:  # the arcs no schedule can take (see _travel_ticks, _may_end) are left out
             first = units[v].pieces[0].name
-            model.add(arrival[v] == travel[(None, v)]).only_enforce_if(arc(None, v))
-            arc(v, None)
+            if (None, v) in travel:
+                model.add(arrival[v] == travel[(None, v)]).only_enforce_if(arc(None, v))
+            if _may_end(problem, v):
+                arc(v, None)
             for u in mine:
-                if u != v:
+                if (u, v) in travel:
                     literal = arc(u, v)
                     model.add(start[first] >= end[units[u].pieces[-1].name]).only_enforce_if(literal)
                     model.add(arrival[v] == travel[(u, v)]).only_enforce_if(literal)
@@ -663,9 +968,10 @@ class _CpModel:
             literal = model.new_bool_var(f"no retreat after {u}")
             arcs.append((index[home_after], index[home_after], literal))
             model.add_hint(literal, u not in problem.retreats)
-            arc(home_after, None)
+            if _may_end(problem, u):
+                arc(home_after, None)
             for v in mine:
-                if v != u:
+                if (home_after, v) in travel:
                     literal = arc(home_after, v)
                     model.add(start[units[v].pieces[0].name] >= r_end).only_enforce_if(literal)
                     model.add(arrival[v] == travel[(home_after, v)]).only_enforce_if(literal)
@@ -676,6 +982,60 @@ class _CpModel:
             span = model.new_int_var(0, self.horizon, f"span {u}")
             spans.append(model.new_interval_var(first, span, last, f"span {u}"))
         model.add_no_overlap([*spans, *(self.retreat[u] for u in mine if u in self.retreat)])
+
+    def _implied(self) -> None:
+        """Redundant constraints for the bound (they forbid nothing the rest allows): a unit's
+        arrival is the travel of the one arc its circuit enters it by, as a sum over those arcs (the
+        linear relaxation then pays each unit one arrival from its own predecessor); an arm's pieces
+        and retreats fit one after another in the run; the heads, tails and makespan bound of
+        ``implied_bounds``."""
+        model, problem = self.model, self.problem
+        for v in self.units:
+            entries = [(literal, self.travel[(a, b)]) for (a, b), literal in self.lit.items() if b == v]
+            model.add(self.arrival[v] == sum(t * literal for literal, t in entries))
+        for mine in self.by_arm.values():
+            sizes = [self.size[p.name] for u in mine for p in self.units[u].pieces]
+            retreats = [self.retreat_ticks[u] * self.lit[(u, ("home after", u))] for u in mine if u in self.retreat]
+            model.add(self.makespan >= sum(sizes) + sum(retreats))
+        self._overlaps()
+        bounds = implied_bounds(problem)
+        for name in problem.pieces:
+            model.add(self.start[name] >= bounds.head[name])
+            model.add(self.makespan >= self.end[name] + bounds.tail[name])
+        model.add(self.makespan >= bounds.makespan)
+
+    def _overlaps(self) -> None:
+        """With two arms, the run lasts at least both arms' pieces less the time they overlap, and
+        that is the sum of each pair's overlap (one arm's pieces never overlap each other): a piece
+        overlaps the other arm's pieces for at most its own length, and only pieces that may run at
+        once (not ordered, boxes apart) overlap at all. A variable per such pair lets the linear
+        relaxation bound the time both arms work at once (a flow from one arm's pieces to the other's)."""
+        problem, model = self.problem, self.model
+        arms = sorted(self.by_arm)
+        if len(arms) != 2:
+            return
+        apart = _apart_test(problem)
+        covers = {frozenset(_hold_of(problem, u)) for u in problem.units.values() if u.holds}
+        ones = [n for n, p in problem.pieces.items() if p.arm == arms[0]]
+        twos = [n for n, p in problem.pieces.items() if p.arm == arms[1]]
+        shared: dict[str, list[Any]] = {n: [] for n in problem.pieces}
+        for x in ones:
+            for y in twos:
+                if apart(x, y):
+                    continue
+                overlap = model.new_int_var(0, self.horizon, f"overlap {x} {y}")
+                if frozenset((x, y)) in covers:  # the wait covers the operation: they overlap all of it
+                    model.add(overlap == self.size[x if problem.pieces[x].role is not Role.HOLDING else y])
+                hint = max(0, min(_ticks(problem.pieces[x].interval.end), _ticks(problem.pieces[y].interval.end))
+                           - max(_ticks(problem.pieces[x].start), _ticks(problem.pieces[y].start)))
+                model.add_hint(overlap, hint)
+                shared[x].append(overlap)
+                shared[y].append(overlap)
+        for name, overlaps in shared.items():
+            if overlaps:
+                model.add(sum(overlaps) <= self.size[name])
+        both = [o for x in ones for o in shared[x]]
+        model.add(self.makespan >= sum(self.size[n] for n in problem.pieces) - sum(both))
 
     def _any_of(self, literals: list[Any], label: str) -> Any:
         if len(literals) == 1:
@@ -753,7 +1113,7 @@ class _CpModel:
                     model.add(leave >= self.r_start[node]).only_enforce_if(lit[(node, ("home after", node))])
             else:
                 since, alive = self.r_end[node[1]], lit[(node[1], node)]
-            if node is not None:
+            if node is not None and (node, None) in lit:
                 model.add(leave >= self.makespan).only_enforce_if(lit[(node, None)])
             for v in mine:
                 if (node, v) in lit:
@@ -793,16 +1153,18 @@ class _CpModel:
         solver.parameters.num_workers = workers
         solver.parameters.random_seed = seed
         solver.parameters.cp_model_probing_level = 0  # probing the many optional intervals costs most of a short solve
+        solver.parameters.interleave_search = True  # the whole portfolio (LNS and all) in turn on few workers
         status = solver.solve(model)
         if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
             if first is None:
                 return Solution(solver.status_name(status), None, solver.best_objective_bound / SCALE,
-                                solver.wall_time + spent)
+                                solver.wall_time + spent, admits_run=False)
             # out of time before the search found one: the completed run's schedule is the best found
             return Solution("FEASIBLE", first.objective_value / SCALE, solver.best_objective_bound / SCALE,
                             solver.wall_time + spent, self._schedule(first))
         return Solution(solver.status_name(status), solver.objective_value / SCALE,
-                        solver.best_objective_bound / SCALE, solver.wall_time + spent, self._schedule(solver))
+                        solver.best_objective_bound / SCALE, solver.wall_time + spent, self._schedule(solver),
+                        first is not None)
 
     def _schedule(self, solver: Any) -> tuple[Interval, ...]:
         """The solver's schedule as intervals: the run's, re-timed, and the retreats it makes."""
