@@ -4,26 +4,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
-from egrap.perception.calibration import MarkerBoard, Residual
-from egrap.sim_calibration import CellCalibration
+from egrap.calibration_session import CellCalibration, markers_entry, pose_entry
+from egrap.perception.calibration import Residual
 from engine.atomic_file import write_text_atomic
 from engine.documents import CALIBRATION, parse_checked
-from engine.geometry import rpy_of
-from sim.poses import quaternion
-
-
-def pose_entry(pose: np.ndarray) -> dict[str, list[float]]:
-    """A 4x4 pose as ``position`` (m) and ``rpy_deg`` (R = Rz Ry Rx)."""
-    return {"position": [round(float(v), 6) for v in pose[:3, 3]],
-            "rpy_deg": [round(v, 4) for v in rpy_of(quaternion(pose[:3, :3]))]}
-
-
-def _markers(board: MarkerBoard) -> dict[str, Any]:
-    return {"dictionary": board.dictionary, "columns": board.columns, "rows": board.rows, "marker": board.marker,
-            "gap": board.gap, "first_id": board.first_id, "margin": board.margin}
 
 
 def _residual(residual: Residual, rms_px: float) -> dict[str, float]:
@@ -45,8 +31,10 @@ def calibration_document(result: CellCalibration) -> dict[str, Any]:
         CALIBRATION.version_key: CALIBRATION.supported[-1],
         "cell": result.cell,
         "source": result.source,
-        "board": {**_markers(result.board), "pose": pose_entry(result.world_from_board)},
-        **({"plate": _markers(result.plate)} if result.plates else {}),
+        "recorded_in": result.recorded_in,
+        **({"session": result.session} if result.session is not None else {}),
+        "board": {**markers_entry(result.board), "pose": pose_entry(result.world_from_board)},
+        **({"plate": markers_entry(result.plate)} if result.plates else {}),
         "camera": {"name": camera.name, "arm": camera.arm,
                    "intrinsics": {"width": camera.camera.width, "height": camera.camera.height,
                                   "fx": float(k[0, 0]), "fy": float(k[1, 1]), "cx": float(k[0, 2]),

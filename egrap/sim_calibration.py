@@ -1,29 +1,26 @@
 """Calibrating the simulated cell: the board rendered on the bench, a plate on each other arm.
 
-The views are planned with the sim's nominal camera mount (as an operator aims a camera roughly);
-the calibration itself sees only the rendered images and the flange poses the arms report. The
-sim's truth scores the result afterwards; every figure is simulated.
+The views are planned with the sim's nominal camera mount (as an operator aims a camera roughly) and
+recorded as a session in memory (``egrap/calibration_session.py``): the rendered images, the camera's
+intrinsics and the flange poses the arms report. The session is solved as a recorded one is, and
+the sim's truth scores the result afterwards; every figure is simulated.
 """
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from egrap.perception.calibration import (
-    BoardView,
-    CalibrationError,
-    Camera,
-    CarriedPlate,
-    EyeInHand,
-    MarkerBoard,
-    board_pose,
-    carried_plate,
-    eye_in_hand,
-    inverse,
-    pose_difference,
+from egrap.calibration_session import (
+    BOARD_MIN_MARKERS,
+    PLATE_MIN_MARKERS,
+    CellCalibration,
+    RecordedSession,
+    SessionView,
+    solve_session,
 )
+from egrap.perception.calibration import CalibrationError, Camera, MarkerBoard, board_pose, pose_difference
 from engine.cell import Cell
 from engine.pack_model import Pack
 from sim.calibration_stage import CalibrationStage, Plate
@@ -60,35 +57,7 @@ class SimCalibrationSettings:
     board: MarkerBoard = TABLE_BOARD
     plate: MarkerBoard = TOOL_PLATE
     board_at: tuple[float, float, float] = BOARD_AT
-    min_markers: int = 4      # board markers a view must show to count
-
-
-@dataclass(frozen=True)
-class CameraCalibration:
-    name: str
-    arm: str
-    camera: Camera
-    solution: EyeInHand
-    rms_px: float             # mean over the views of each view's RMS corner reprojection error
-
-
-@dataclass(frozen=True)
-class CellCalibration:
-    """Everything one calibration found, with where the board was declared to lie."""
-
-    cell: str
-    source: str                              # "simulated" or "measured"
-    board: MarkerBoard
-    world_from_board: np.ndarray
-    plate: MarkerBoard
-    camera: CameraCalibration
-    plates: dict[str, CarriedPlate]
-    truth_error: dict[str, tuple[float, float]] = field(default_factory=dict)  # (m, deg), simulated only
-
-    def world_from_base(self, arm: str) -> np.ndarray:
-        if arm == self.camera.arm:
-            return self.camera.solution.world_from_base
-        return self.plates[arm].world_from_base
+    min_markers: int = BOARD_MIN_MARKERS  # board markers a view must show to count
 
 
 def _pose_matrix(pose: Pose) -> np.ndarray:
@@ -123,8 +92,9 @@ def _looking(eye: np.ndarray, target: np.ndarray, roll: float) -> np.ndarray:
     return frame_looking(target - eye, (np.cos(roll), np.sin(roll), 0.0))
 
 
-class CalibrationSession:
-    """One calibration run on a stage: the eye-in-hand views of the board, then each arm's plate."""
+class ViewRecorder:
+    """Records a calibration's views on a stage: the eye-in-hand views of the board, then each arm's plate.
+    A view is kept when its markers are found in it (as an operator keeps the views that show the board)."""
 
     def __init__(self, stage: CalibrationStage, cell: Cell, camera: str, settings: SimCalibrationSettings,
                  rng: np.random.Generator, on_frame: FrameSink | None = None):
@@ -141,11 +111,10 @@ class CalibrationSession:
         flange = eye - tool @ self.nominal[:3, 3]
         return self.stage.move(self.arm, _tip_for(tool, flange, self.cell.arms[self.arm].tool.length), tool)
 
-    def board_views(self) -> tuple[list[np.ndarray], list[BoardView], Camera]:
+    def board_views(self) -> tuple[list[SessionView], Camera]:
         s = self.settings
         centre = _pose_matrix(self.stage.board_pose)[:3, 3]
-        flanges: list[np.ndarray] = []
-        views: list[BoardView] = []
+        views: list[SessionView] = []
         camera: Camera | None = None
         for _ in range(6 * s.views):
             if len(views) == s.views:
@@ -159,10 +128,9 @@ class CalibrationSession:
             frame = self.stage.render(self.camera)
             self.on_frame("board", frame)
             camera = _camera(frame)
-            view = board_pose(frame.rgb, s.board, camera, s.min_markers)
-            if view is not None:
-                flanges.append(_pose_matrix(self.stage.flange_in_base(self.arm)))
-                views.append(view)
+            if board_pose(frame.rgb, s.board, camera, s.min_markers) is not None:
+                views.append(SessionView("board", self.arm, frame.rgb,
+                                         _pose_matrix(self.stage.flange_in_base(self.arm))))
         if camera is None:
             raise CalibrationError(f"arm '{self.arm}' could reach none of the {6 * s.views} poses aimed at the "
                                    f"board at {_where(centre)}: is the board within its reach?")
@@ -170,19 +138,16 @@ class CalibrationSession:
             raise CalibrationError(f"camera '{self.camera}' saw no marker of the board "
                                    f"({s.board.dictionary}, ids {s.board.ids.start}..{s.board.ids.stop - 1}) "
                                    f"in any of its frames")
-        return flanges, views, camera
+        return views, camera
 
-    def plate_views(self, arm: str, hand_eye: EyeInHand
-                    ) -> tuple[list[np.ndarray], list[np.ndarray], list[BoardView], Camera]:
-        """Poses of ``arm`` showing its plate to the calibrated camera (``hand_eye``), which moves between
-        views, with the camera's pose in the world each time (its arm's chain)."""
+    def plate_views(self, arm: str) -> list[SessionView]:
+        """Poses of ``arm`` showing its plate to the camera, which moves between views, with the flange
+        poses of both arms each time."""
         s = self.settings
         zone = np.asarray(self.cell.holder) + np.asarray(PLATE_ZONE)
         mount = _pose_matrix(self.stage.true_plate_mount())  # the nominal mount: aims the views only
-        flanges: list[np.ndarray] = []
-        watching: list[np.ndarray] = []
-        views: list[BoardView] = []
-        camera: Camera | None = None
+        views: list[SessionView] = []
+        rendered = False
         for _ in range(6 * s.plate_views):
             if len(views) == s.plate_views:
                 break
@@ -198,20 +163,17 @@ class CalibrationSession:
                 continue
             frame = self.stage.render(self.camera)
             self.on_frame(f"plate {arm}", frame)
-            camera = _camera(frame)
-            plate = board_pose(frame.rgb, s.plate, camera, 2)
-            if plate is not None:
-                flanges.append(_pose_matrix(self.stage.flange_in_base(arm)))
-                watching.append(inverse(hand_eye.world_from_base @ _pose_matrix(self.stage.flange_in_base(self.arm))
-                                        @ hand_eye.flange_from_camera))
-                views.append(plate)
-        if camera is None:
+            rendered = True
+            if board_pose(frame.rgb, s.plate, _camera(frame), PLATE_MIN_MARKERS) is not None:
+                views.append(SessionView("plate", arm, frame.rgb, _pose_matrix(self.stage.flange_in_base(arm)),
+                                         _pose_matrix(self.stage.flange_in_base(self.arm))))
+        if not rendered:
             raise CalibrationError(f"arms '{self.arm}' and '{arm}' could reach none of the {6 * s.plate_views} "
                                    f"poses that show the plate near {_where(zone)}")
         if not views:
             raise CalibrationError(f"camera '{self.camera}' on arm '{self.arm}' never saw the plate on arm "
                                    f"'{arm}' ({s.plate.dictionary}, ids {s.plate.ids.start}..{s.plate.ids.stop - 1})")
-        return flanges, watching, views, camera
+        return views
 
 
 def eye_in_hand_camera(cell: Cell, camera: str | None) -> str:
@@ -228,43 +190,59 @@ def eye_in_hand_camera(cell: Cell, camera: str | None) -> str:
     return camera
 
 
-def calibrate_in_sim(cell: Cell, pack: Pack, settings: SimCalibrationSettings | None = None, *,
-                     camera: str | None = None, truth_cell: Cell | None = None,
-                     report: Callable[[str], None] = lambda _: None,
-                     on_frame: FrameSink | None = None) -> CellCalibration:
-    """Calibrate ``cell`` in the sim: the world is built from ``truth_cell`` (default: ``cell``), so a
-    cell whose declared bases are off is calibrated against where the arms really are. ``on_frame``
-    gets every frame rendered, with what it was taken for ('board', 'plate <arm>')."""
+@dataclass(frozen=True)
+class SimTruth:
+    """Where the sim put what a calibration finds: each arm's base, the camera and the plate on their flanges."""
+
+    bases: dict[str, np.ndarray]
+    hand_eye: np.ndarray
+    plate_mount: np.ndarray
+
+    def errors(self, result: CellCalibration) -> dict[str, tuple[float, float]]:
+        """Distance (m) and angle (deg) of each of ``result``'s transforms from the truth."""
+        out = {f"base {a}": pose_difference(result.world_from_base(a), pose) for a, pose in self.bases.items()}
+        out[f"hand-eye {result.camera.name}"] = pose_difference(result.camera.solution.flange_from_camera,
+                                                                self.hand_eye)
+        for arm, found in result.plates.items():
+            out[f"plate mount {arm}"] = pose_difference(found.flange_from_plate, self.plate_mount)
+        return out
+
+
+def record_in_sim(cell: Cell, pack: Pack, settings: SimCalibrationSettings | None = None, *,
+                  camera: str | None = None, truth_cell: Cell | None = None,
+                  on_frame: FrameSink | None = None) -> tuple[RecordedSession, SimTruth]:
+    """Render the calibration views of ``cell`` into a session (``recorded_in: sim``), with the sim's truth
+    kept apart for scoring. The world is built from ``truth_cell`` (default: ``cell``), so a cell whose
+    declared bases are off is recorded where the arms really are. ``on_frame`` gets every frame rendered,
+    with what it was taken for ('board', 'plate <arm>')."""
     s = settings or SimCalibrationSettings()
     name = eye_in_hand_camera(cell, camera)
     rng = np.random.default_rng(s.seed)
     board, plate = Sheet(s.board.image(PRINT_PIXEL), PRINT_PIXEL), Sheet(s.plate.image(PRINT_PIXEL), PRINT_PIXEL)
-    world_cell = truth_cell or cell
     carriers = [a for a in cell.arms.values() if name not in a.cameras]  # each will carry the plate
-    with SimWorld(world_cell, load_device_model(s.device, pack), seed=s.seed,
+    with SimWorld(truth_cell or cell, load_device_model(s.device, pack), seed=s.seed,
                   settings=SimSettings(render_frames=False)) as world:
         stage = CalibrationStage(world, board, s.board_at,
                                  Plate(carriers[0].name, plate, PLATE_MOUNT) if carriers else None)
-        session = CalibrationSession(stage, cell, name, s, rng, on_frame)
-        flanges, views, intrinsics = session.board_views()
-        world_from_board = _pose_matrix(stage.board_pose)
-        solution = eye_in_hand(flanges, views, intrinsics, world_from_board,
-                               f"camera '{name}' on arm '{session.arm}'")
-        report(f"{name}: {len(views)} views of the board, hand-eye solved")
-        plates = {}
+        recorder = ViewRecorder(stage, cell, name, s, rng, on_frame)
+        views, intrinsics = recorder.board_views()
         for carrier in carriers:
             stage.carry_plate(carrier.name)
-            plate_flanges, watching, seen, plate_camera = session.plate_views(carrier.name, solution)
-            plates[carrier.name] = carried_plate(plate_flanges, watching, seen, plate_camera,
-                                                 f"plate on arm '{carrier.name}'")
-            report(f"{carrier.name}: {len(seen)} views of its plate, base solved")
-        result = CellCalibration(cell.name, "simulated", s.board, world_from_board, s.plate,
-                                 CameraCalibration(name, session.arm, intrinsics, solution,
-                                                   float(np.mean([v.rms_px for v in views]))), plates)
-        truth = {f"base {a}": pose_difference(result.world_from_base(a), _pose_matrix(stage.true_base(a)))
-                 for a in cell.arms}
-        truth[f"hand-eye {name}"] = pose_difference(solution.flange_from_camera,
-                                                    _pose_matrix(stage.true_hand_eye(name)))
-        for arm, found in plates.items():
-            truth[f"plate mount {arm}"] = pose_difference(found.flange_from_plate, _pose_matrix(PLATE_MOUNT))
-    return replace(result, truth_error=truth)
+            views += recorder.plate_views(carrier.name)
+        session = RecordedSession(cell.name, "sim", name, recorder.arm, intrinsics, s.board,
+                                  _pose_matrix(stage.board_pose), s.plate if carriers else None, tuple(views),
+                                  s.min_markers)
+        truth = SimTruth({a: _pose_matrix(stage.true_base(a)) for a in cell.arms},
+                         _pose_matrix(stage.true_hand_eye(name)), _pose_matrix(PLATE_MOUNT))
+    return session, truth
+
+
+def calibrate_in_sim(cell: Cell, pack: Pack, settings: SimCalibrationSettings | None = None, *,
+                     camera: str | None = None, truth_cell: Cell | None = None,
+                     report: Callable[[str], None] = lambda _: None,
+                     on_frame: FrameSink | None = None) -> CellCalibration:
+    """Calibrate ``cell`` in the sim: record its views (:func:`record_in_sim`), solve them as a recorded
+    session is solved, and score the result against the sim's truth (``truth_error``)."""
+    session, truth = record_in_sim(cell, pack, settings, camera=camera, truth_cell=truth_cell, on_frame=on_frame)
+    result = solve_session(session, report)
+    return replace(result, truth_error=truth.errors(result))

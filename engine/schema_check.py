@@ -32,7 +32,8 @@ def load_schema(name: str) -> dict[str, Any]:
     return json.loads(text)
 
 
-SCHEMAS = ("pack.schema.json", "scene.schema.json", "pack-test.schema.json", "cell.schema.json")
+SCHEMAS = ("pack.schema.json", "scene.schema.json", "pack-test.schema.json", "cell.schema.json",
+           "calibration.schema.json")
 
 
 @cache
