@@ -36,7 +36,7 @@ from egrap.perception.calibration import (
 )
 from engine.cell import Cell
 from engine.documents import DocumentKind, load_checked, parse_checked
-from engine.errors import EgrapError, InvalidInputError, Problem
+from engine.errors import EgrapError, InvalidInputError, Problem, UsageError
 from engine.geometry import quat_from_rpy, rpy_of
 from engine.suggest import did_you_mean
 from engine.yaml_source import Document, JsonPath, display_path
@@ -234,7 +234,7 @@ def write_session(folder: Path, session: RecordedSession) -> None:
     """``folder``/session.yaml and ``folder``/views/NN_<kind>_<arm>.png, written whole: into a temporary
     folder beside it, renamed into place. ``folder`` must not exist, or be empty."""
     if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
-        raise EgrapError(f"{folder} already exists and is not an empty folder; give a new folder for the session")
+        raise UsageError(f"{folder} already exists and is not an empty folder; give a new folder for the session")
     folder.parent.mkdir(parents=True, exist_ok=True)
     temporary = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=folder.parent))
     try:
@@ -382,9 +382,9 @@ def load_session(folder: Path, cell: Cell) -> RecordedSession:
     """The session recorded in ``folder`` for ``cell``, images loaded; InvalidInputError with every problem."""
     file = folder / SESSION_FILE
     if not folder.is_dir():
-        raise EgrapError(f"session folder {folder} not found")
+        raise UsageError(f"session folder {folder} not found")
     if not file.is_file():
-        raise EgrapError(f"{display_path(folder)} has no {SESSION_FILE}; a session folder holds session.yaml and "
+        raise UsageError(f"{display_path(folder)} has no {SESSION_FILE}; a session folder holds session.yaml and "
                          f"its images (docs/calibration.md)")
     document = load_checked(file, SESSION, display_name=display_path(file))
     data = document.data

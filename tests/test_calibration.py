@@ -21,14 +21,8 @@ from egrap.perception.calibration import (
     eye_in_hand,
     pose_difference,
 )
-from egrap.sim_calibration import (
-    PRINT_PIXEL,
-    TABLE_BOARD,
-    CalibrationSession,
-    CellCalibration,
-    SimCalibrationSettings,
-    calibrate_in_sim,
-)
+from egrap.calibration_session import CellCalibration
+from egrap.sim_calibration import PRINT_PIXEL, TABLE_BOARD, SimCalibrationSettings, ViewRecorder, calibrate_in_sim
 from engine.cell import Cell, load_cell
 from engine.errors import InvalidInputError
 from engine.pack_model import Pack
@@ -148,10 +142,10 @@ def test_a_board_whose_markers_are_not_seen_is_refused(hdd_pack: Pack) -> None:
     model = load_device_model("seagate", hdd_pack)
     with SimWorld(load_cell(), model, settings=SimSettings(render_frames=False)) as world:
         stage = CalibrationStage(world, printed, settings.board_at)
-        session = CalibrationSession(stage, load_cell(), "rgbd_camera", settings, np.random.default_rng(0))
+        recorder = ViewRecorder(stage, load_cell(), "rgbd_camera", settings, np.random.default_rng(0))
         with pytest.raises(CalibrationError, match=r"camera 'rgbd_camera' saw no marker of the board "
                                                    r"\(DICT_5X5_100, ids 40..51\) in any of its frames"):
-            session.board_views()
+            recorder.board_views()
 
 
 def _turn(axis: tuple[float, float, float], degrees: float, at: tuple[float, float, float]) -> np.ndarray:
@@ -222,6 +216,7 @@ def test_a_tilted_base_or_another_cell_is_refused(calibrated: tuple[CellCalibrat
     assert "cell: this calibration is for cell 'laptop_cell', not 'paper_testbed'" in message
 
 
-def test_calibrate_refuses_a_real_cell_and_a_folder(tmp_path: Path) -> None:
-    assert egrap("calibrate", "--out", str(tmp_path / "c.yaml"), "--real").returncode == 2
+def test_calibrate_refuses_a_folder_for_its_file_and_nothing_to_write(tmp_path: Path) -> None:
     assert egrap("calibrate", "--out", str(tmp_path)).returncode == 2
+    refused = egrap("calibrate")
+    assert refused.returncode == 2 and "give --out" in refused.stderr
