@@ -5,28 +5,63 @@ Printed per seed: the distance (mm) and angle (deg) from the truth of the camera
 hand-eye transform, of the plate-carrying arm's base and of its plate mount; then the worst of each.
 Everything is simulated. Checks (issue 8): both arms' bases and the hand-eye transform within 1 mm
 and 0.5 deg of the truth on every seed (the plate mount is printed, not checked: it is a by-product).
+With --session each seed's views are also saved as a session folder and solved from it (what
+``egrap calibrate --session`` does): the times to write, read and solve it are printed, and the solve
+from the folder must give the in-sim numbers (every matrix entry within 1e-9).
 
 Run from the repository root::
 
     .venv/bin/python benchmarks/bench_calibration.py              # 6 seeds, 12 + 20 views, a few minutes
     .venv/bin/python benchmarks/bench_calibration.py --smoke      # 1 seed
+    .venv/bin/python benchmarks/bench_calibration.py --smoke --session   # and through a session folder
     .venv/bin/python benchmarks/bench_calibration.py --images docs/images   # only write the docs' frames
 """
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 from _shared import SMOKE_HELP, finish
-from egrap.sim_calibration import TABLE_BOARD, TOOL_PLATE, SimCalibrationSettings, calibrate_in_sim
+from egrap.calibration_session import CellCalibration, RecordedSession, load_session, solve_session, write_session
+from egrap.sim_calibration import (
+    TABLE_BOARD,
+    TOOL_PLATE,
+    SimCalibrationSettings,
+    calibrate_in_sim,
+    record_in_sim,
+    solve_scored,
+)
 from engine.atomic_file import write_bytes_atomic
-from engine.cell import load_cell
+from engine.cell import Cell, load_cell
 from engine.pack_loader import load_pack
 from sim.cameras import Frame
 
 TARGET_MM, TARGET_DEG = 1.0, 0.5
+SAME = 1e-9  # a session folder's solve against the in-sim one, per matrix entry
+
+
+def through_folder(session: RecordedSession, cell: Cell, in_sim: CellCalibration) -> tuple[str, float]:
+    """Save ``session`` as a folder, solve it from there: the times, and the largest difference of any
+    matrix entry of the result from ``in_sim``'s."""
+    import numpy as np
+
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(scratch) / "session"
+        started = time.perf_counter()
+        write_session(folder, session)
+        written = time.perf_counter()
+        loaded = load_session(folder, cell)
+        read = time.perf_counter()
+        result = solve_session(loaded)
+        solved = time.perf_counter()
+    pairs = [(result.world_from_base(a), in_sim.world_from_base(a)) for a in cell.arms]
+    pairs.append((result.camera.solution.flange_from_camera, in_sim.camera.solution.flange_from_camera))
+    worst = max(float(np.abs(a - b).max()) for a, b in pairs)
+    return (f"session folder: written in {written - started:.2f} s, read in {read - written:.2f} s, solved in "
+            f"{solved - read:.2f} s; largest difference from the in-sim result {worst:.1e}"), worst
 
 
 def write_images(folder: Path) -> list[Path]:
@@ -70,6 +105,8 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=6, help="seeds (view poses) to calibrate with")
     parser.add_argument("--views", type=int, default=12, help="eye-in-hand views of the board")
     parser.add_argument("--plate-views", type=int, default=20, help="views of the plate on the other arm")
+    parser.add_argument("--session", action="store_true",
+                        help="also save each seed's views as a session folder and solve it from there")
     parser.add_argument("--images", type=Path, metavar="DIR",
                         help="write calibration_board.png and calibration_plate.png into DIR and stop")
     args = parser.parse_args()
@@ -84,9 +121,16 @@ def main() -> int:
     print(f"cell {cell.name}, {views} board views, {plate_views} plate views (simulated)")
     for seed in range(seeds):
         started = time.perf_counter()
-        result = calibrate_in_sim(cell, pack, SimCalibrationSettings(views=views, plate_views=plate_views, seed=seed))
+        settings = SimCalibrationSettings(views=views, plate_views=plate_views, seed=seed)
+        session, truth = record_in_sim(cell, pack, settings)
+        result = solve_scored(session, truth)
         seconds = time.perf_counter() - started
         print(f"seed {seed}: {seconds:.1f} s, reprojection {result.camera.rms_px:.3f} px")
+        if args.session:
+            line, apart = through_folder(session, cell, result)
+            print(f"  {line}")
+            if apart > SAME:
+                failures.append(f"seed {seed}: the session folder's solve differs from the in-sim one by {apart:.1e}")
         for name, (metres, degrees) in result.truth_error.items():
             mm = metres * 1000
             print(f"  {name:<28} {mm:7.3f} mm {degrees:7.3f} deg")

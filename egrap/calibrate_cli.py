@@ -5,7 +5,6 @@ a session folder. ``--session DIR`` solves a recorded session folder (a real cel
 """
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import typer
@@ -43,7 +42,7 @@ def calibrate(
     """Find each arm's base in the world frame and the eye-in-hand camera on its flange (ArUco board)."""
     from egrap.calibration_document import write_calibration
     from egrap.calibration_session import load_session, solve_session, write_session
-    from egrap.sim_calibration import SimCalibrationSettings, record_in_sim
+    from egrap.sim_calibration import SimCalibrationSettings, record_in_sim, solve_scored
 
     if out is not None and out.is_dir():
         raise UsageError(f"--out {out} is a folder; give the calibration file's path")
@@ -73,9 +72,7 @@ def calibrate(
             typer.echo(f"wrote session {save_session} ({len(recorded.views)} views, recorded in the sim)")
     if out is None:
         return
-    result = solve_session(recorded, report=typer.echo)
-    if truth is not None:
-        result = replace(result, truth_error=truth.errors(result))
+    result = solve_session(recorded, typer.echo) if truth is None else solve_scored(recorded, truth, typer.echo)
     write_calibration(out, result)
     label = "simulated" if result.source == "simulated" else "measured"
     for arm in the_cell.arms:

@@ -244,5 +244,11 @@ def calibrate_in_sim(cell: Cell, pack: Pack, settings: SimCalibrationSettings | 
     """Calibrate ``cell`` in the sim: record its views (:func:`record_in_sim`), solve them as a recorded
     session is solved, and score the result against the sim's truth (``truth_error``)."""
     session, truth = record_in_sim(cell, pack, settings, camera=camera, truth_cell=truth_cell, on_frame=on_frame)
+    return solve_scored(session, truth, report)
+
+
+def solve_scored(session: RecordedSession, truth: SimTruth,
+                 report: Callable[[str], None] = lambda _: None) -> CellCalibration:
+    """Solve a session the sim recorded, then score the result against the sim's truth (``truth_error``)."""
     result = solve_session(session, report)
     return replace(result, truth_error=truth.errors(result))

@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from egrap.calibration_document import write_calibration
+from egrap.calibration_session import CellCalibration
 from egrap.perception.calibration import (
     BoardView,
     CalibrationError,
@@ -21,7 +22,6 @@ from egrap.perception.calibration import (
     eye_in_hand,
     pose_difference,
 )
-from egrap.calibration_session import CellCalibration
 from egrap.sim_calibration import PRINT_PIXEL, TABLE_BOARD, SimCalibrationSettings, ViewRecorder, calibrate_in_sim
 from engine.cell import Cell, load_cell
 from engine.errors import InvalidInputError

@@ -15,10 +15,18 @@ import pytest
 import yaml
 
 from egrap.calibration_document import write_calibration
-from egrap.calibration_session import CellCalibration, RecordedSession, load_session, solve_session, write_session
+from egrap.calibration_session import (
+    SESSION,
+    CellCalibration,
+    RecordedSession,
+    load_session,
+    solve_session,
+    write_session,
+)
 from egrap.perception.calibration import pose_difference
 from egrap.sim_calibration import SimCalibrationSettings, SimTruth, record_in_sim
 from engine.cell import load_cell
+from engine.documents import load_checked
 from engine.errors import InvalidInputError, UsageError
 from engine.pack_model import Pack
 from tests.conftest import REPO, egrap
@@ -210,7 +218,15 @@ def test_a_session_of_another_cell_a_stray_camera_and_a_bad_kind_are_refused(
 
 
 def test_a_folder_without_a_session_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(UsageError, match="has no session.yaml"):
+    with pytest.raises(UsageError, match=r"has no session\.yaml"):
         load_session(tmp_path, load_cell())
     result = egrap("calibrate", "--session", str(tmp_path / "nowhere"), "--out", str(tmp_path / "c.yaml"))
     assert result.returncode == 2 and "session folder" in result.stderr and "not found" in result.stderr
+
+
+def test_the_session_in_the_docs_reads_against_the_schema(tmp_path: Path) -> None:
+    text = (REPO / "docs" / "calibration.md").read_text()
+    start = text.index("egrap_calibration_session: 1")
+    (tmp_path / "session.yaml").write_text(text[start:text.index("```", start)])
+    document = load_checked(tmp_path / "session.yaml", SESSION)
+    assert [v["kind"] for v in document.data["views"]] == ["board", "plate"]
