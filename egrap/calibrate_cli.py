@@ -30,12 +30,12 @@ def calibrate(
     camera: str | None = typer.Option(None, "--camera", help="Sim: the eye-in-hand camera (default: the cell's "
                                                             "first RGB-D camera on an arm)."),
     views: int | None = typer.Option(None, "--views", min=3, help=f"Sim: poses of the camera's arm looking at the "
-                                                                  f"board [default: {DEFAULT_VIEWS}]."),
+                                                                  f"board (default {DEFAULT_VIEWS})."),
     plate_views: int | None = typer.Option(None, "--plate-views", min=3, help=f"Sim: poses of each other arm "
                                                                               f"showing its marker plate "
-                                                                              f"[default: {DEFAULT_PLATE_VIEWS}]."),
+                                                                              f"(default {DEFAULT_PLATE_VIEWS})."),
     seed: int | None = typer.Option(None, "--seed", help=f"Sim: seed of the sim and of the view poses "
-                                                         f"[default: {DEFAULT_SEED}]."),
+                                                         f"(default {DEFAULT_SEED})."),
     device: str = typer.Option("seagate", "--device", help="Sim: device model on the holder."),
     pack: str = typer.Option("hdd_3_5", "--pack", help="Sim: pack of the device model."),
 ) -> None:

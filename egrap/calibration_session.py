@@ -253,6 +253,9 @@ def write_session(folder: Path, session: RecordedSession) -> None:
                                  default_flow_style=None))
         parse_checked(text, str(folder / SESSION_FILE), SESSION)
         (temporary / SESSION_FILE).write_text(text, encoding="utf-8")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o777 & ~umask)  # mkdtemp's folder is private; a session folder is not
         os.replace(temporary, folder)
     except BaseException:
         shutil.rmtree(temporary, ignore_errors=True)
