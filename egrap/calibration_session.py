@@ -400,6 +400,10 @@ def load_session(folder: Path, cell: Cell) -> RecordedSession:
     views = [reader.view(i, v, camera_arm, camera) for i, v in enumerate(data["views"])]
     if camera_arm:
         reader.counts(data["views"], camera_arm)
+    markers = data["board"]["columns"] * data["board"]["rows"]
+    if data.get("min_markers", BOARD_MIN_MARKERS) > markers:
+        reader.problem(("min_markers",), f"a board view cannot show {data['min_markers']} markers: the board has "
+                                         f"{markers}; give at most {markers}")
     if any(v["kind"] == "plate" for v in data["views"]) and "plate" not in data:
         reader.problem((), "the session has plate views but no 'plate': give the plate's markers")
     if reader.problems:

@@ -213,6 +213,8 @@ def test_a_session_of_another_cell_a_stray_camera_and_a_bad_kind_are_refused(
     message = _refusal(_edited(recorded[3], tmp_path, edit))
     assert "cell: this session was recorded on cell 'laptop_cell', not 'paper_testbed'" in message
     assert "camera.name: camera 'rgbd_camra' is not on an arm of cell 'paper_testbed'" in message
+    too_many = _refusal(_edited(recorded[3], tmp_path, lambda d: d.update(min_markers=13)))
+    assert "min_markers: a board view cannot show 13 markers: the board has 12; give at most 12" in too_many
     bad_kind = _edited(recorded[3], tmp_path, lambda d: d["views"][0].update(kind="bord"))
     assert "views[0].kind: must be one of 'board', 'plate'; got 'bord'; did you mean 'board'?" in _refusal(bad_kind)
 
