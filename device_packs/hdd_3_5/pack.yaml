@@ -131,6 +131,14 @@ rules:
     before: {label: case_bottom_screw}
     after: {label: pcb}
     relation: {type: within_footprint, margin: 0.003}
+  - name: case_bottom_screws_hold_case
+    kind: precedence
+    description: >-
+      L3 - the case-bottom screws thread into the case: it comes off after them, board or no board
+      (with no board to hold, they would gate nothing, and the case could go first with them in it).
+    before: {label: case_bottom_screw}
+    after: {label: case}
+    relation: {type: within_footprint, margin: 0.003}
   - name: pcb_before_case
     kind: access
     before: {label: pcb}
