@@ -401,7 +401,8 @@ class Scheduler:
             ordered = ((0.0, p) for p in sorted(grid))
         change = TOOL_CHANGE_PENALTY if tool is not None and tool != self.tools[arm] else 0.0
         base, reach, point = self.arms[arm].base, self.arms[arm].reach, grid.point
-        return ((travel + change, p) for travel, p in ordered if _travel(base, point(p)) <= reach)  # _reaches
+        # _reaches, with the arm's base and reach read once for the whole stream
+        return ((travel + change, p) for travel, p in ordered if _travel(base, point(p)) <= reach)
 
     @staticmethod
     def _weighed(grid: PointGrid[str], here: Vec3, job_end: Vec3) -> Iterator[tuple[float, str]]:

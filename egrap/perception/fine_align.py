@@ -39,11 +39,13 @@ FAR_DISCOUNT = 0.75     # a circle's support counts this much less at the edge o
                         # centre (a neighbour in full view must not outscore a head the bit half hides)
 
 
-def project(frame: Frame, point: np.ndarray) -> np.ndarray:
-    """Pixel (u, v) of a world point in ``frame``."""
-    x, y, z = (np.linalg.inv(frame.camera_to_world) @ np.append(point, 1.0))[:3]
+def project(frame: Frame, points: np.ndarray) -> np.ndarray:
+    """Pixels (u, v) of world points (..., 3) in ``frame``: (..., 2)."""
+    points = np.asarray(points, dtype=float)
+    world_to_camera = np.linalg.inv(frame.camera_to_world)
+    x, y, z = np.moveaxis(points @ world_to_camera[:3, :3].T + world_to_camera[:3, 3], -1, 0)
     k = frame.intrinsics
-    return np.array([k[0, 0] * x / z + k[0, 2], k[1, 1] * y / z + k[1, 2]])
+    return np.stack([k[0, 0] * x / z + k[0, 2], k[1, 1] * y / z + k[1, 2]], axis=-1)
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,7 +84,7 @@ def bit_outline(frame: Frame, tip: np.ndarray) -> np.ndarray:
     around = np.linspace(0.0, 2 * np.pi, 32, endpoint=False)
     rim = (BIT_RADIUS + BIT_MARGIN) * np.column_stack([np.cos(around), np.sin(around), np.zeros_like(around)])
     ends = [np.asarray(tip, dtype=float) + rim + (0.0, 0.0, z) for z in (0.0, BIT_LENGTH)]
-    corners = np.array([project(frame, p) for p in np.concatenate(ends)], dtype=np.float32)
+    corners = project(frame, np.concatenate(ends)).astype(np.float32)
     mask = np.zeros((h, w), np.uint8)
     cv2.fillConvexPoly(mask, cv2.convexHull(corners).astype(np.int32), 1)
     pad = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * BIT_PAD_PX + 1, 2 * BIT_PAD_PX + 1))
