@@ -721,7 +721,7 @@ class Scheduler:
             here = end_pose(self.in_flight[arm], self.pose[arm])
             mine = {id(box) for space in self.reserved.get(arm, ()) for box in space}
             others = [box for box in busy if id(box) not in mine]
-        deferring = self._may_defer(job, holder, reserve, here)
+        deferring = self._may_defer(job, holder, reserve, here, decided)
         checked = 1 if deferring else reserve
         own = [box for action in job[:checked] for box in self._own_boxes(arm, action)]
         met = first_overlap(own, others)
@@ -758,14 +758,16 @@ class Scheduler:
                 return None
         return _Start(arm, part_id, job, holder, spaces, hold_spaces, queued=here is not None)
 
-    def _may_defer(self, job: tuple[Action, ...], holder: str | None, reserve: int, here: Vec3 | None) -> bool:
+    def _may_defer(self, job: tuple[Action, ...], holder: str | None, reserve: int, here: Vec3 | None,
+                   decided: Sequence[_Start] = ()) -> bool:
         """Whether a job could reserve its later actions' space only when each is due: a job of one
         arm (no hold, here or elsewhere in the cell, no job queued behind a hold) of several actions
         on its part, none of them a tool change, decided for an arm that is free while no other arm
-        changes tools (an arm waiting at the rack could wait for it in turn)."""
+        changes tools, or is decided to (an arm waiting at the rack could wait for it in turn)."""
+        under_way = (*(j.actions for j in self.running.values()), *(d.actions for d in decided))
         return (holder is None and here is None and reserve == len(job) > 1 and not self.holding
                 and not self.queued and not self.claimed and all(action.role is Role.OPERATE for action in job)
-                and not any(running.actions[0].role is Role.TOOL_CHANGE for running in self.running.values()))
+                and not any(actions[0].role is Role.TOOL_CHANGE for actions in under_way))
 
     def _stops(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> list[Box]:
         """Where ``arm`` may stand still after each of ``actions`` (run from ``here``, else from where
