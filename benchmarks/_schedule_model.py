@@ -77,6 +77,7 @@ class Piece:
     boxes: tuple[Box, ...]
     interval: Interval  # as run
     own: float = 0.0  # the duration less the arrival, for the first action of a unit
+    rest: Vec3 | None = None  # where it leaves its arm's tool (an action's end pose; None: the holder's wait)
 
 
 @dataclass
@@ -101,6 +102,15 @@ class Unit:
     @property
     def holds(self) -> bool:
         return self.held_operation is not None
+
+    @property
+    def may_wait(self) -> bool:
+        """Whether its arm may wait between two of its pieces: a job of one arm with no hold (the
+        scheduler reserves each later action's space when it is due, and waits, its tool standing
+        where the action before left it, while that space is taken). A holder's take / holding /
+        let-go and a held operation's job run back to back."""
+        return (self.first is not None and self.first.hold is None and not self.holds
+                and all(p.role is Role.OPERATE for p in self.pieces))
 
 
 @dataclass(frozen=True)
@@ -207,21 +217,22 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
             retreats[previous[2].name] = Retreat(previous[2].name, iv.start, iv.duration)
             last[iv.arm] = (iv, action, previous[2])
             continue
+        rest = end_pose(action, start_pose)
         if iv.role is Role.LET_GO:
             unit = holds_open.pop(iv.held)  # type: ignore[arg-type]
             piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start,
-                          action_space(action, start_pose, tool, cell.margin), iv)
-            unit.end = end_pose(action, start_pose)
+                          action_space(action, start_pose, tool, cell.margin), iv, rest=rest)
+            unit.end = rest
         elif previous is not None and _continues(previous[0], iv, action, previous[1]):
             unit = previous[2]
             piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start,
-                          action_space(action, start_pose, tool, cell.margin), iv)
-            unit.end = end_pose(action, start_pose)
+                          action_space(action, start_pose, tool, cell.margin), iv, rest=rest)
+            unit.end = rest
         else:
             own = iv.duration - arrival_time(cell, arm, action, start_pose)
             piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start,
-                          action_boxes((action,), tool, cell.margin), iv, own)
-            unit = Unit(name_k, iv.arm, [], action, end_pose(action, start_pose))
+                          action_boxes((action,), tool, cell.margin), iv, own, rest)
+            unit = Unit(name_k, iv.arm, [], action, rest)
             units[unit.name] = unit
             if iv.role is Role.TAKE_HOLD:
                 unit.held_operation = iv.held
@@ -356,6 +367,20 @@ def clash(problem: Problem, mover: Sweep, other: Sweep) -> bool:
     return any_overlap(mover.boxes, other.boxes)
 
 
+def waits(problem: Problem, arm: str) -> Iterator[tuple[Unit, Piece, Piece]]:
+    """Every place ``arm`` may wait inside a unit of its own (``Unit.may_wait``): the unit, the
+    piece before (where the arm's tool stands, at its ``rest``) and the piece after."""
+    for unit in problem.units.values():
+        if unit.arm == arm and unit.may_wait:
+            yield from ((unit, one, two) for one, two in itertools.pairwise(unit.pieces))
+
+
+def waiting_sweep(problem: Problem, piece: Piece) -> Sweep:
+    """An arm waiting after ``piece`` inside its unit: its tool standing where the piece left it."""
+    assert piece.rest is not None
+    return Sweep("standing", piece.arm, problem.standing(piece.arm, piece.rest))
+
+
 def standing_clash(standing: Sweep, before: Unit | None, after: Unit | None, mover: Sweep) -> bool:
     """Whether ``mover`` (of another arm) sweeps where an arm stands idle between ``before`` and
     ``after`` (either None: the start or the end of its run, or a retreat between)."""
@@ -373,11 +398,13 @@ def schedule_violations(problem: Problem) -> list[str]:
     found = []
     pieces = problem.pieces
     for unit in problem.units.values():
+        if unit.may_wait:
+            continue  # its arm may wait between two pieces: each wait is a standing stretch, below
         for one, two in itertools.pairwise(unit.pieces):
             if abs(two.start - (one.start + one.duration)) > TOLERANCE:
                 found.append(f"{two.name} does not follow {one.name} at once")
-    # each arm's stretches: (start, end, sweep, before, after) as run
-    spans: list[tuple[float, float, Sweep, Unit | None, Unit | None]] = []
+    # each arm's standing stretches as run: (start, end, sweep, before, after, what the arm does)
+    spans: list[tuple[float, float, Sweep, Unit | None, Unit | None, str]] = []
     moving: list[tuple[float, float, Sweep]] = []
     for piece in pieces.values():
         if piece.boxes:
@@ -391,7 +418,8 @@ def schedule_violations(problem: Problem) -> list[str]:
             until = nxt.start if nxt is not None else end_of_run
             if until < free_since - TOLERANCE:
                 found.append(f"{nxt.name if nxt else arm} starts before its arm is free")
-            spans.append((free_since, until, Sweep("standing", arm, problem.standing(arm, here)), before, nxt))
+            spans.append((free_since, until, Sweep("standing", arm, problem.standing(arm, here)), before, nxt,
+                          "stands idle"))
             if nxt is None:
                 break
             first = nxt.pieces[0]
@@ -409,10 +437,13 @@ def schedule_violations(problem: Problem) -> list[str]:
                     found.append(f"the retreat after {nxt.name} takes {retreat.duration:.3f} s, not the "
                                  f"model's {problem.retreat_time(nxt):.3f} s")
                 spans.append((free_since, retreat.start, Sweep("standing", arm, problem.standing(arm, here)),
-                              nxt, None))
+                              nxt, None, "stands idle"))
                 moving.append((retreat.start, retreat.start + retreat.duration,
                                Sweep("retreat", arm, problem.retreat_boxes(nxt), unit=nxt)))
                 here, free_since, before = problem.home(arm), retreat.start + retreat.duration, None
+        for unit, one, two in waits(problem, arm):
+            spans.append((one.start + one.duration, two.start, waiting_sweep(problem, one), unit, unit,
+                          f"waits after {one.name}"))
     bounds = implied_bounds(problem)
     for name, piece in pieces.items():  # the redundant bounds hold for it too
         if _ticks(piece.start) < bounds.head[name]:
@@ -442,11 +473,22 @@ def schedule_violations(problem: Problem) -> list[str]:
             continue  # the fixed conflicts, above
         if _overlap(s1, e1, s2, e2) and clash(problem, m1, m2):
             found.append(f"{_label(m1)} and {_label(m2)} share workspace and overlap in time")
-    for s1, e1, stand, before, after in spans:
+    for s1, e1, stand, before, after, what in spans:
         for s2, e2, mover in moving:
             if _overlap(s1, e1, s2, e2) and standing_clash(stand, before, after, mover):
-                found.append(f"{_label(mover)} sweeps where arm '{stand.arm}' stands idle ({s1:.3f}-{e1:.3f} s)")
+                found.append(f"{_label(mover)} sweeps where arm '{stand.arm}' {what} ({s1:.3f}-{e1:.3f} s)")
     return found
+
+
+def _in_the_way(stand: Sweep, before: Unit | None, after: Unit | None,
+                movers: list[tuple[Sweep, Any]]) -> list[tuple[Sweep, Any]]:
+    """The ``movers`` (sweeps of other arms, each with its interval) that sweep where an arm stands
+    between ``before`` and ``after`` (``standing_clash``), less the moves onto an action whose own
+    boxes clash already (the move is part of that action's interval, kept apart as it is)."""
+    clashing = [(m, iv) for m, iv in movers if standing_clash(stand, before, after, m)]
+    clashing_pieces = {m.piece.name for m, _ in clashing if m.piece is not None}
+    return [(m, iv) for m, iv in clashing
+            if m.kind != "transit" or m.unit.pieces[0].name not in clashing_pieces]  # type: ignore[union-attr]
 
 
 def _covered(problem: Problem, one: Sweep, two: Sweep, own: dict[str, Sweep]) -> bool:
@@ -861,8 +903,8 @@ class _CpModel:
         # the run's own schedule, in ticks, is one the model admits: each fixed length is as run, rounded
         self.retreat_ticks = _retreat_ticks(problem)
         longest_arrivals = sum(max(t for (u, w), t in self.travel.items() if w == v) for v in units)
-        self.horizon = (sum(_ticks(p.duration) for p in problem.pieces.values()) + sum(self.retreat_ticks.values())
-                        + longest_arrivals + 1)
+        self.horizon = max(sum(_ticks(p.duration) for p in problem.pieces.values()) + sum(self.retreat_ticks.values())
+                           + longest_arrivals + 1, _ticks(problem.scheduler_makespan) + 1)  # a run with waits fits
         self.start: dict[str, Any] = {}
         self.end: dict[str, Any] = {}
         self.size: dict[str, Any] = {}
@@ -881,7 +923,9 @@ class _CpModel:
         moving = self._moving()
         self._workspaces(moving)
         for arm, mine in self.by_arm.items():
-            self._idle(arm, mine, [(sweep, iv) for sweep, iv in moving if sweep.arm != arm])
+            others = [(sweep, iv) for sweep, iv in moving if sweep.arm != arm]
+            self._idle(arm, mine, others)
+            self._waiting(arm, others)
         model.minimize(self.makespan)
 
     def place(self, node: Node, arm: str) -> Vec3:
@@ -889,8 +933,8 @@ class _CpModel:
         return _place(self.problem, node, arm)
 
     def _timing(self) -> None:
-        """Every piece's interval (a unit's pieces back to back, its first one arriving), the holds,
-        the precedences and the makespan."""
+        """Every piece's interval (a unit's pieces back to back, or with waits between where it
+        ``may_wait``; its first one arriving), the holds, the precedences and the makespan."""
         model, problem, horizon = self.model, self.problem, self.horizon
         came_from = {b: a for arm in self.by_arm for a, b in _run_arcs(problem, arm) if isinstance(b, str)}
         for name, unit in self.units.items():
@@ -908,7 +952,7 @@ class _CpModel:
                 else:
                     d = _as_run(piece.start, piece.duration)
                 e = model.new_int_var(0, horizon, f"e {piece.name}")
-                if previous_end is not None:
+                if previous_end is not None and not unit.may_wait:  # (else: after it ends, by Problem.after)
                     model.add(s == previous_end)
                 self.start[piece.name], self.end[piece.name], self.size[piece.name] = s, e, d
                 self.interval[piece.name] = model.new_interval_var(s, d, e, f"i {piece.name}")
@@ -1094,10 +1138,7 @@ class _CpModel:
         for node, pose in stands:
             stand = Sweep("standing", arm, self.problem.standing(arm, pose))
             before = units[node] if isinstance(node, str) else None
-            clashing = [(m, iv) for m, iv in others if standing_clash(stand, before, None, m)]
-            clashing_pieces = {m.piece.name for m, _ in clashing if m.piece is not None}
-            clashing = [(m, iv) for m, iv in clashing  # a move onto an action the arm stands in the way of: no more
-                        if m.kind != "transit" or m.unit.pieces[0].name not in clashing_pieces]  # type: ignore[union-attr]
+            clashing = _in_the_way(stand, before, None, others)
             if not clashing:
                 continue
             leave = model.new_int_var(0, self.horizon, f"leave {node}")
@@ -1131,6 +1172,27 @@ class _CpModel:
                 else:
                     standing_iv = model.new_interval_var(since, length, leave, f"standing {node}")
                 model.add_no_overlap([standing_iv, iv])
+
+    def _waiting(self, arm: str, others: list[tuple[Sweep, Any]]) -> None:
+        """Where the arm waits inside a unit (``waits``), from one piece's end to the next one's
+        start, its tool standing where the piece before left it: no moving sweep of another arm
+        that clashes with it there may run then (as for an idle arm). A wait of no length
+        constrains nothing: its interval is present only when it lasts."""
+        model = self.model
+        for unit, one, two in waits(self.problem, arm):
+            clashing = _in_the_way(waiting_sweep(self.problem, one), unit, unit, others)
+            if not clashing:
+                continue
+            since, until = self.end[one.name], self.start[two.name]
+            length = model.new_int_var(0, self.horizon, f"wait {two.name}")
+            model.add(length == until - since)
+            lasts = model.new_bool_var(f"waits before {two.name}")
+            model.add(length >= 1).only_enforce_if(lasts)
+            model.add(length == 0).only_enforce_if(lasts.Not())
+            model.add_hint(lasts, _ticks(two.start) > _ticks(one.start + one.duration))
+            wait = model.new_optional_interval_var(since, length, until, lasts, f"waiting {two.name}")
+            for _, iv in clashing:
+                model.add_no_overlap([wait, iv])
 
     def solve(self, time_limit: float, workers: int, seed: int) -> Solution:
         """First the run's own schedule, completed to every variable of the model, as the solver's

@@ -1,0 +1,98 @@
+"""The CP-SAT schedule model lets an arm wait inside a job of its own, its tool standing where the
+action before left it, and keeps the other arm's moves out of where it waits."""
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from engine.audit import audit_run
+from engine.cell import Cell, load_cell
+from engine.pack_model import Pack
+from engine.scene import Scene, load_scene
+from engine.scheduler import RunResult, Scheduler
+from executors.kinematic import KinematicExecutor
+from tests.conftest import REPO
+
+pytest.importorskip("ortools")
+from benchmarks._schedule_model import Problem, Unit, build_problem, schedule_violations, solve  # noqa: E402
+
+SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return load_cell()
+
+
+@pytest.fixture(scope="module")
+def lid(hdd_pack: Pack) -> Scene:
+    return load_scene(SCENES / "l1_lid.yaml", hdd_pack)
+
+
+@pytest.fixture(scope="module")
+def lid_run(hdd_pack: Pack, cell: Cell, lid: Scene) -> RunResult:
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    run = Scheduler(hdd_pack, cell, executor).run(lid)
+    assert run.complete and audit_run(hdd_pack, lid, cell, run.intervals).passed
+    return run
+
+
+def _job(problem: Problem, first_action: str) -> Unit:
+    """The unit that starts with the action of id ``first_action``."""
+    return next(u for u in problem.units.values() if u.pieces[0].interval.action == first_action)
+
+
+def _with_gap(run: RunResult, since: float, seconds: float, arms: set[str]) -> RunResult:
+    """A copy of ``run`` in which every interval of ``arms`` that starts at ``since`` or later runs
+    ``seconds`` later."""
+    intervals = tuple(dataclasses.replace(i, start=i.start + seconds, end=i.end + seconds)
+                      if i.arm in arms and i.start >= since - 1e-9 else i for i in run.intervals)
+    return dataclasses.replace(run, intervals=intervals)
+
+
+def _gap_after(problem: Problem, unit: Unit) -> float:
+    """When the first piece of ``unit`` ends (where the gap goes)."""
+    first = unit.pieces[0]
+    return first.start + first.duration
+
+
+def test_a_wait_inside_a_one_arm_job_is_admitted(hdd_pack: Pack, cell: Cell, lid: Scene,
+                                                  lid_run: RunResult) -> None:
+    """The lid's lift and its carry to the bin, 3 s apart, the whole cell waiting: no rule is broken,
+    the CP-SAT model takes that schedule, and its own best passes the safety audit."""
+    problem = build_problem("l1_lid", hdd_pack, cell, lid, lid_run)
+    lift = _job(problem, "lid/lift_cover")
+    assert len(lift.pieces) == 2
+    since = _gap_after(problem, lift)
+    assert not any(i.start < since - 1e-6 and i.end > since + 1e-6 for i in lid_run.intervals)  # nothing runs across
+    waited = _with_gap(lid_run, since, 3.0, set(cell.arms))
+    assert waited.makespan == pytest.approx(lid_run.makespan + 3.0)
+    problem = build_problem("l1_lid", hdd_pack, cell, lid, waited)
+    lift = _job(problem, "lid/lift_cover")
+    assert lift.pieces[1].start - _gap_after(problem, lift) == pytest.approx(3.0)
+    assert schedule_violations(problem) == []
+    solution = solve(problem, time_limit=2.0, workers=1, seed=0)
+    assert solution.admits_run
+    assert solution.best is not None and solution.best <= waited.makespan + 0.01
+    assert audit_run(hdd_pack, lid, cell, solution.schedule).passed
+
+
+def test_a_move_through_where_an_arm_waits_breaks_the_model(hdd_pack: Pack, cell: Cell, lid: Scene,
+                                                             lid_run: RunResult) -> None:
+    """The tooling arm waits above the last lid screw before carrying it off, while the manipulation
+    arm lifts the lid under it (the tooling arm's later work alone is put off): the lid's lift is
+    named as sweeping where the tooling arm waits."""
+    problem = build_problem("l1_lid", hdd_pack, cell, lid, lid_run)
+    lift = _job(problem, "lid/lift_cover")
+    last_screw = max((u for u in problem.units.values() if u.arm != lift.arm and u.start < lift.start),
+                     key=lambda u: u.start)
+    assert len(last_screw.pieces) == 2
+    since = _gap_after(problem, last_screw)
+    waiting = lift.pieces[0].start + lift.pieces[0].duration - since + 1.0  # until the lift is over
+    problem = build_problem("l1_lid", hdd_pack, cell, lid, _with_gap(lid_run, since, waiting, {last_screw.arm}))
+    unscrew, lifting = last_screw.pieces[0].interval.action, lift.pieces[0].interval.action
+    found = schedule_violations(problem)
+    assert any(v.startswith(f"{lifting}@") and f"'{last_screw.arm}' waits after {unscrew}@" in v for v in found), found
+
