@@ -10,8 +10,11 @@ the scheduler):
   the arm was, ``engine.travel``: the kinematic executor's own motion model) plus the rest, which
   no order changes;
 * a *unit* is what an arm does without a choice in between: a job (a part's next actions on one
-  arm, back to back: unscrew, then drop the screw held on the bit) or the holding arm's take /
-  hold / let-go round a held operation, or the flip. Per arm, the units form one sequence (a
+  arm: unscrew, then drop the screw held on the bit) or the holding arm's take / hold / let-go
+  round a held operation, or the flip. In a job of one arm with no hold (``Unit.may_wait``) the arm
+  may wait between two actions, its tool standing where the action before left it, as the
+  scheduler's arm waits while the next action's space is taken; anything else in a unit runs back
+  to back. Per arm, the units form one sequence (a
   CP-SAT circuit from the arm's home); between two units the arm either stands where the unit
   before left it, or *retreats* (an optional move home, on the same motion model, the scheduler's
   ``retreat``) and stands at home; a unit's arrival is the travel from where the arm stands;
@@ -23,7 +26,9 @@ the scheduler):
   own box and the move onto it (``action_space``; for a unit's first action, the move from where
   its arm stood, so it depends on the order), a retreat its move home, and an idle arm the box of
   its tool where it stands, from the end of its unit until it leaves (to the end of the run after
-  its last). As in ``engine.audit``: a held part's actions and its hold are not kept apart, nor is
+  its last), and an arm waiting inside a job the box of its tool where the action before left it,
+  while it waits (a wait of no length takes nothing). As in ``engine.audit``: a held part's
+  actions and its hold are not kept apart, nor is
   an arm standing next to a unit of its own on a held part from that part's work;
 * the flip: after everything of the first side, before everything of the second; an arm standing
   in its way must leave first, as the scheduler's does.
@@ -34,7 +39,10 @@ unit's arrival is the travel of its one arc in, as a sum over the arcs; each arm
 retreats fit in the run; with two arms, the run lasts both arms' pieces less their pairwise
 overlaps, and only pieces that may run at once overlap (a holder's wait all of its operation);
 no-overlaps over sets of pieces that can never run at once; and the heads, tails and makespan
-bound of ``ImpliedBounds``. ``schedule_violations`` checks the run's own schedule against these
+bound of ``ImpliedBounds``. None of these needs a unit's pieces back to back: each rests on the
+pieces' least lengths, their order and what can never run at once, and a wait inside a job only
+adds time between two of its pieces (an arm's pieces still run one at a time, a unit's first one
+still holds its arrival). ``schedule_violations`` checks the run's own schedule against these
 bounds too, and ``solve`` reports whether the model, all of it, took the run's schedule.
 """
 from __future__ import annotations
@@ -591,8 +599,9 @@ class ImpliedBounds:
     its length as run); a precedence ``(a, b)`` of ``Problem.after`` starts ``b`` after ``a`` ends
     (so does the closure ``reach``), and a holder's wait ends no sooner than the operation it covers;
     the pieces of one *group* never run at once: one arm's pieces and retreats (its units form one
-    sequence, a unit's pieces back to back), or a set of pieces no two of which may meet
-    (``_apart_cliques``); and no two units of an arm arrive from the same place in its sequence
+    sequence, a unit's pieces one after another: back to back, or with waits between that only add
+    time, so every bound here is a least span, never an exact one), or a set of pieces no two of
+    which may meet (``_apart_cliques``); and no two units of an arm arrive from the same place in its sequence
     (``_Arrivals``). From these:
 
     * a piece starts after the longest chain of least lengths before it, and after every set of
@@ -1031,8 +1040,8 @@ class _CpModel:
         """Redundant constraints for the bound (they forbid nothing the rest allows): a unit's
         arrival is the travel of the one arc its circuit enters it by, as a sum over those arcs (the
         linear relaxation then pays each unit one arrival from its own predecessor); an arm's pieces
-        and retreats fit one after another in the run; the heads, tails and makespan bound of
-        ``implied_bounds``."""
+        and retreats fit one after another in the run (its waits inside jobs, and where it stands,
+        only add to them); the heads, tails and makespan bound of ``implied_bounds``."""
         model, problem = self.model, self.problem
         for v in self.units:
             entries = [(literal, self.travel[(a, b)]) for (a, b), literal in self.lit.items() if b == v]
@@ -1050,7 +1059,8 @@ class _CpModel:
 
     def _overlaps(self) -> None:
         """With two arms, the run lasts at least both arms' pieces less the time they overlap, and
-        that is the sum of each pair's overlap (one arm's pieces never overlap each other): a piece
+        that is the sum of each pair's overlap (one arm's pieces never overlap each other; a wait
+        inside a job is no piece and only leaves more of the run uncovered): a piece
         overlaps the other arm's pieces for at most its own length, and only pieces that may run at
         once (not ordered, boxes apart) overlap at all. A variable per such pair lets the linear
         relaxation bound the time both arms work at once (a flow from one arm's pieces to the other's)."""

@@ -15,7 +15,7 @@ from executors.kinematic import KinematicExecutor
 from tests.conftest import REPO
 
 pytest.importorskip("ortools")
-from benchmarks._schedule_model import Problem, Unit, build_problem, schedule_violations, solve  # noqa: E402
+from benchmarks._schedule_model import Problem, Unit, build_problem, schedule_violations, solve
 
 SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
 
