@@ -3,9 +3,11 @@ action before left it, and keeps the other arm's moves out of where it waits."""
 from __future__ import annotations
 
 import dataclasses
+import random
 
 import pytest
 
+from benchmarks._hdd_instances import random_scene
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
@@ -15,7 +17,7 @@ from executors.kinematic import KinematicExecutor
 from tests.conftest import REPO
 
 pytest.importorskip("ortools")
-from benchmarks._schedule_model import Problem, Unit, build_problem, schedule_violations, solve
+from benchmarks._schedule_model import Problem, Unit, build_problem, schedule_violations, solve, waits
 
 SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
 
@@ -96,3 +98,27 @@ def test_a_move_through_where_an_arm_waits_breaks_the_model(hdd_pack: Pack, cell
     found = schedule_violations(problem)
     assert any(v.startswith(f"{lifting}@") and f"'{last_screw.arm}' waits after {unscrew}@" in v for v in found), found
 
+
+
+def test_waiting_inside_a_job_beats_every_back_to_back_schedule(hdd_pack: Pack, cell: Cell,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """A small stray-screw scene: the proven optimum has the tooling arm unscrew a stray screw and
+    wait above it while the manipulation arm carries the actuator to its bin, then drop the screw
+    (126.62 s); with every unit back to back (the model as it was: no unit may wait) the proven
+    optimum is longer (126.78 s). Both solves end on their proofs (a few seconds each)."""
+    rng = random.Random(7)
+    scene = random_scene(rng, "stray", rng.randint(1, 4))
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    problem = build_problem("stray", hdd_pack, cell, scene, Scheduler(hdd_pack, cell, executor).run(scene))
+    waiting = solve(problem, time_limit=60.0, workers=1, seed=0)
+    assert waiting.optimal and waiting.best is not None
+    assert audit_run(hdd_pack, scene, cell, waiting.schedule).passed
+    timed = {(i.arm, i.action): i for i in waiting.schedule}
+    gaps = [timed[(b.arm, b.interval.action)].start - timed[(a.arm, a.interval.action)].end
+            for arm in cell.arms for _, a, b in waits(problem, arm)]
+    assert max(gaps) > 1.0  # it waits inside a job
+    monkeypatch.setattr(Unit, "may_wait", property(lambda unit: False))
+    back_to_back = solve(problem, time_limit=60.0, workers=1, seed=0)
+    assert back_to_back.optimal and back_to_back.best is not None
+    assert waiting.best < back_to_back.best - 0.05
