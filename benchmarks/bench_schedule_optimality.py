@@ -43,10 +43,12 @@ CP-SAT runs on the CPU: keep ``--workers`` low on a shared machine. Run from the
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import statistics
 import sys
 import time
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 
 from _hdd_instances import KINDS, instances
 from _schedule_model import Problem, Solution, build_problem, schedule_violations, solve
@@ -105,6 +107,28 @@ class Row:
     def ratio_to_bound(self) -> float | None:
         bound = self.solution.bound
         return self.problem.scheduler_makespan / bound if bound > 0 else None
+
+
+def _solve_into(send: Connection, problem: Problem, time_limit: float, workers: int, seed: int) -> None:
+    send.send(solve(problem, time_limit, workers, seed))
+    send.close()
+
+
+def solve_apart(problem: Problem, time_limit: float, workers: int, seed: int) -> Solution | int:
+    """``solve`` in a child process (forked: the problem is not copied), so that an abort in
+    OR-Tools' native code (seen in long solves on a loaded machine: heap corruption, exit 134)
+    costs this instance's row, not the whole bench; the child's exit code when it aborted."""
+    context = multiprocessing.get_context("fork")
+    receive, send = context.Pipe(duplex=False)
+    child = context.Process(target=_solve_into, args=(send, problem, time_limit, workers, seed))
+    child.start()
+    send.close()
+    try:
+        solution: Solution | int = receive.recv()
+    except EOFError:  # it died before it could answer
+        solution = -1
+    child.join()
+    return solution if isinstance(solution, Solution) else (child.exitcode or solution)
 
 
 def print_header(cell: Cell, args: argparse.Namespace) -> None:
@@ -260,7 +284,9 @@ def main(argv: list[str] | None = None) -> int:
     cases += [(scene.source, name, scene)
               for name, scene in instances(args.instances, args.seed, args.min_screws, args.max_screws)]
     rows, failures = [], []
-    for kind, name, scene in cases:
+    for count, (kind, name, scene) in enumerate(cases, 1):
+        print(f"[{count}/{len(cases)}] {name}: scheduling, then CP-SAT for up to {args.time_limit:g} s",
+              file=sys.stderr, flush=True)  # progress (the table comes at the end)
         try:
             run = run_scheduler(pack, cell, scene)
             problem = build_problem(name, pack, cell, scene, run)
@@ -268,7 +294,10 @@ def main(argv: list[str] | None = None) -> int:
             failures.append(f"{name}: {exc}")
             continue
         quality = measure_quality(run.intervals, run.edges, cell, run.moves)
-        solution = solve(problem, args.time_limit, args.workers, args.seed)
+        solution = solve_apart(problem, args.time_limit, args.workers, args.seed)
+        if not isinstance(solution, Solution):
+            failures.append(f"{name}: CP-SAT aborted in OR-Tools' native code (exit {solution}); no row for it")
+            continue
         rows.append(Row(kind, problem, quality, solution, tuple(schedule_violations(problem)),
                         audit_run(pack, scene, cell, solution.schedule)))
     print_table(rows)

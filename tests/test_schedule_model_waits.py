@@ -3,7 +3,10 @@ action before left it, and keeps the other arm's moves out of where it waits."""
 from __future__ import annotations
 
 import dataclasses
+import faulthandler
+import os
 import random
+import signal
 
 import pytest
 
@@ -122,3 +125,17 @@ def test_waiting_inside_a_job_beats_every_back_to_back_schedule(hdd_pack: Pack, 
     back_to_back = solve(problem, time_limit=60.0, workers=1, seed=0)
     assert back_to_back.optimal and back_to_back.best is not None
     assert waiting.best < back_to_back.best - 0.05
+
+
+def test_an_abort_inside_cp_sat_costs_the_bench_one_row_not_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    """OR-Tools' native code has aborted long solves (heap corruption, exit 134): the optimality
+    bench solves each instance in a child process, and an abort there comes back as its exit code."""
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    import bench_schedule_optimality as bench
+
+    def abort(*_: object) -> None:
+        faulthandler.disable()  # pytest's: its dump of the child's stack is noise here
+        os.abort()
+
+    monkeypatch.setattr(bench, "solve", abort)
+    assert bench.solve_apart(problem=None, time_limit=1.0, workers=1, seed=0) == -signal.SIGABRT
