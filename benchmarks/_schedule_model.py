@@ -12,9 +12,9 @@ the scheduler):
 * a *unit* is what an arm does without a choice in between: a job (a part's next actions on one
   arm: unscrew, then drop the screw held on the bit) or the holding arm's take / hold / let-go
   round a held operation, or the flip. In a job of one arm with no hold (``Unit.may_wait``) the arm
-  may wait between two actions, its tool standing where the action before left it, as the
-  scheduler's arm waits while the next action's space is taken; anything else in a unit runs back
-  to back. Per arm, the units form one sequence (a
+  may wait between two actions, its tool standing where the action before left it (the cell's
+  rules allow it; today's scheduler never does, it reserves a job's space from its start);
+  anything else in a unit runs back to back. Per arm, the units form one sequence (a
   CP-SAT circuit from the arm's home); between two units the arm either stands where the unit
   before left it, or *retreats* (an optional move home, on the same motion model, the scheduler's
   ``retreat``) and stands at home; a unit's arrival is the travel from where the arm stands;
@@ -113,10 +113,10 @@ class Unit:
 
     @property
     def may_wait(self) -> bool:
-        """Whether its arm may wait between two of its pieces: a job of one arm with no hold (the
-        scheduler reserves each later action's space when it is due, and waits, its tool standing
-        where the action before left it, while that space is taken). A holder's take / holding /
-        let-go and a held operation's job run back to back."""
+        """Whether its arm may wait between two of its pieces, its tool standing where the piece
+        before left it: a job of one arm with no hold (a scheduler that reserves each later action's
+        space only when it is due would wait so). A holder's take / holding / let-go and a held
+        operation's job run back to back."""
         return (self.first is not None and self.first.hold is None and not self.holds
                 and all(p.role is Role.OPERATE for p in self.pieces))
 

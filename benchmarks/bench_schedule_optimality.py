@@ -117,7 +117,8 @@ def _solve_into(send: Connection, problem: Problem, time_limit: float, workers: 
 def solve_apart(problem: Problem, time_limit: float, workers: int, seed: int) -> Solution | int:
     """``solve`` in a child process (forked: the problem is not copied), so that an abort in
     OR-Tools' native code (seen in long solves on a loaded machine: heap corruption, exit 134)
-    costs this instance's row, not the whole bench; the child's exit code when it aborted."""
+    costs this instance's row, not the whole bench; the child's exit code when it died instead
+    (an error in the child prints its traceback there and exits 1)."""
     context = multiprocessing.get_context("fork")
     receive, send = context.Pipe(duplex=False)
     child = context.Process(target=_solve_into, args=(send, problem, time_limit, workers, seed))
@@ -295,7 +296,8 @@ def main(argv: list[str] | None = None) -> int:
         quality = measure_quality(run.intervals, run.edges, cell, run.moves)
         solution = solve_apart(problem, args.time_limit, args.workers, args.seed)
         if not isinstance(solution, Solution):
-            failures.append(f"{name}: CP-SAT aborted in OR-Tools' native code (exit {solution}); no row for it")
+            failures.append(f"{name}: the CP-SAT child process died (exit {solution}; -6 is an abort in "
+                            "OR-Tools' native code); no row for it")
             continue
         rows.append(Row(kind, problem, quality, solution, tuple(schedule_violations(problem)),
                         audit_run(pack, scene, cell, solution.schedule)))
