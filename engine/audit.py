@@ -43,6 +43,9 @@ cell's arms what a safe run must satisfy, and checks the intervals against it.
   a held part's hold and its actions on the other arm work together and are not
   checked against each other, unless that arm's action on the part failed and it
   stands where it stopped: a let-go (or a new hold) then is checked against it.
+  Where a failed action stopped is the executor's report (``Interval.stopped_at``),
+  taken where it lies on the path the audit re-derives for that action; without a
+  report, or off that path, the tool may be anywhere along it.
 
 It does not check reach, retry policies, where an idle arm waits, or that the
 run is complete.
@@ -91,7 +94,7 @@ def read_roles(timeline: Sequence[Interval]) -> list[IntervalRole]:
 def _held_with(idle: Standing, interval: Interval, role: IntervalRole) -> bool:
     """A hold piece working together with an idle arm on a held part: one of the part the arm
     worked last, or waits to work next. Where the arm's last interval, on that part, failed, its
-    tool stopped anywhere on its way, beside the hold, not where its template takes it: only the
+    tool stopped on its way, beside the hold, not where its template takes it: only the
     holding itself (the holder keeps still where the operation worked) goes together with it; a
     let-go, or a new hold, is checked against where it stands."""
     if role.kind not in HOLD_KINDS or interval.part is None:

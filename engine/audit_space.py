@@ -5,8 +5,9 @@ action factory and the workspace boxes the scheduler reserves: it reads the pack
 the scene's parts, the cell's bins, homes and tools, and the intervals, and nothing else.
 
 For every interval it works out the tool's path: from where the arm was (the end of its
-interval before, or its home; anywhere along the path of an interval that failed, since it
-stopped on its way) to each pose the template's steps reach, in order. The tool is a vertical
+interval before, or its home; after an interval that failed, where the executor reported the tool
+stopped if that lies on the interval's path, else anywhere along that path) to each pose the
+template's steps reach, in order. The tool is a vertical
 cylinder of its ``radius`` and ``length`` standing on the tip. Two intervals on different arms
 that overlap in time must keep their tools at least the cell's ``margin`` apart over their
 whole paths (each interval is taken to sweep its whole path for its whole time). A held part is
@@ -31,6 +32,7 @@ from engine.sides import centroid
 from engine.timeline import Interval
 
 SAMPLE = 0.005  # m between two sampled tool positions along a path
+STOP_TOLERANCE = SAMPLE  # m: a reported stop this close to a sampled point of its path lies on it
 Point = tuple[float, float, float]
 
 
@@ -133,8 +135,24 @@ class Paths:
                 sweeps[k] = Sweep(tuple(points), arm.tool.radius, arm.tool.length)
                 if not poses:
                     continue
-                starts = [poses[-1]] if interval.outcome == "success" else [*starts, *poses]
+                stop = reported_stop(interval, sweeps[k])
+                if interval.outcome == "success":
+                    starts = [poses[-1]]
+                else:
+                    starts = [stop] if stop is not None else [*starts, *poses]
         return sweeps  # type: ignore[return-value]
+
+
+def reported_stop(interval: Interval, sweep: Sweep) -> Point | None:
+    """Where a failed interval's tool stopped, as the executor reported it, where that lies on the
+    interval's own path (within ``STOP_TOLERANCE`` of a sampled point); None where no stop was
+    reported or the report is off the path: the tool may then be anywhere along it."""
+    stop = interval.stopped_at
+    if interval.outcome == "success" or stop is None:
+        return None
+    if any(math.dist(stop, p) <= STOP_TOLERANCE for p in sweep.points):
+        return stop
+    return None
 
 
 @dataclass(frozen=True)
@@ -142,7 +160,8 @@ class Standing:
     """An arm idle from ``start`` to ``end``, its tool where its last interval left it, between
     intervals on the parts ``between`` (None where there is none, or it works no part), of which
     ``holds`` are the parts of those that are hold pieces; ``failed``: its last interval failed
-    (the tool stopped anywhere on that interval's path, not where its template ends)."""
+    (the tool stopped on that interval's way, where it was reported or anywhere along it, not
+    where its template ends)."""
 
     arm: str
     start: float
@@ -155,8 +174,8 @@ class Standing:
 
 def standing(cell: Cell, timeline: Sequence[Interval], sweeps: Sequence[Sweep]) -> list[Standing]:
     """Every stretch in which an arm runs nothing, up to the end of the run: at home before its
-    first interval, else where its last interval left its tool (anywhere along the path of one that
-    failed: it stopped on its way)."""
+    first interval, else where its last interval left its tool (after one that failed, its reported
+    stop where that lies on the path, else anywhere along the path: it stopped on its way)."""
     end = max((i.end for i in timeline), default=0.0)
     found = []
     for arm_name, arm in cell.arms.items():
@@ -176,7 +195,11 @@ def standing(cell: Cell, timeline: Sequence[Interval], sweeps: Sequence[Sweep]) 
                 break
             since, last = max(since, after.end), after
             if sweeps[k].points:
-                at = (sweeps[k].points[-1],) if after.outcome == "success" else sweeps[k].points
+                stop = reported_stop(after, sweeps[k])
+                if after.outcome == "success":
+                    at = (sweeps[k].points[-1],)
+                else:
+                    at = (stop,) if stop is not None else sweeps[k].points
     return found
 
 

@@ -82,8 +82,7 @@ class Journal(RunListener):
         self.write("intent", arm=arm, action=action.id, part=action.part, template=action.template, t=self._t(at))
 
     def finished(self, action: Action, outcome: Outcome) -> None:
-        interval = Interval.of(outcome.arm, action, self._t(outcome.started_at), self._t(outcome.finished_at),
-                               "success" if outcome.success else outcome.reason.value)  # type: ignore[union-attr]
+        interval = Interval.ran(action, outcome, self._t(outcome.started_at), self._t(outcome.finished_at))
         self.write("outcome", arm=outcome.arm, action=action.id, part=action.part, success=outcome.success,
                    reason=None if outcome.reason is None else outcome.reason.value, detail=outcome.detail,
                    bin=_bin_of(action), interval=_interval_record(interval), t=interval.end)
@@ -122,7 +121,8 @@ def _interval_record(interval: Interval) -> dict[str, Any]:
 
 
 def _interval_from(data: dict[str, Any]) -> Interval:
-    return Interval(**{**data, "role": Role(data["role"])})
+    stop = data.get("stopped_at")
+    return Interval(**{**data, "role": Role(data["role"]), "stopped_at": None if stop is None else tuple(stop)})
 
 
 @dataclass

@@ -823,8 +823,7 @@ class Scheduler:
         action = self.in_flight.pop(arm)
         self.moves.append((action, self.pose[arm]))
         self.pose[arm] = outcome.end_pose or self.pose[arm]
-        self.intervals.append(Interval.of(arm, action, outcome.started_at, outcome.finished_at,
-                                          "success" if outcome.success else outcome.reason.value))  # type: ignore[union-attr]
+        self.intervals.append(Interval.ran(action, outcome, outcome.started_at, outcome.finished_at))
         self.listener.finished(action, outcome)
         if outcome.reason is FailureReason.STOPPED and self.stopped is None:
             self.stopped = outcome.detail or "the executor stopped every arm"

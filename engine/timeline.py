@@ -3,12 +3,14 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from engine.actions import Action
 from engine.atomic_file import write_text_atomic
+from engine.executor import Outcome
+from engine.geometry import Vec3
 from engine.roles import Role, piece_name
 
 
@@ -50,6 +52,7 @@ class Interval:
     held: str | None = None       # a hold piece's operation (its action id)
     held_template: str | None = None  # and that operation's template
     tool: str | None = None       # a tool change's tool (the one mounted), or the tool an operation needs
+    stopped_at: Vec3 | None = None  # a failure's tool position, as the executor reported it (None: unknown)
 
     @classmethod
     def of(cls, arm: str, action: Action, start: float, end: float, outcome: str) -> Interval:
@@ -59,6 +62,18 @@ class Interval:
                    start, end, outcome, action.attempt, action.role,
                    turn.from_side if turn else None, turn.to_side if turn else None, action.held,
                    action.held_template, action.tool)
+
+    @classmethod
+    def ran(cls, action: Action, outcome: Outcome, start: float, end: float) -> Interval:
+        """The interval of ``outcome`` (from ``start`` to ``end`` on the run's clock); a failure
+        keeps where the executor reported the tool stopped."""
+        if outcome.success:
+            return cls.of(outcome.arm, action, start, end, "success")
+        interval = cls.of(outcome.arm, action, start, end, outcome.reason.value)  # type: ignore[union-attr]
+        pose = outcome.end_pose
+        if pose is None:
+            return interval
+        return replace(interval, stopped_at=(float(pose[0]), float(pose[1]), float(pose[2])))
 
     @classmethod
     def holding(cls, arm: str, held: Action, start: float, end: float) -> Interval:

@@ -2,18 +2,21 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
 from engine.audit import audit_run
 from engine.audit_space import SAMPLE, Sweep, closest
 from engine.cell import Cell, load_cell
+from engine.journal import JOURNAL_VERSION, Journal, read_journal
 from engine.pack_model import Pack
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import Scheduler
 from engine.timeline import Interval
-from executors.kinematic import KinematicExecutor
+from executors.kinematic import KinematicExecutor, KinematicSettings
+from executors.kinematic.scanner import KinematicOracleScanner
 from tests.conftest import REPO
 
 # a small lid with no screws of its own, and a screw beside it (it holds nothing)
@@ -149,3 +152,57 @@ def test_a_transit_sweeps_the_move_onto_the_action_it_names(cell: Cell) -> None:
     found = [v for v in audit_run(pack, scene, laptop, moved).violations
              if v.check == "workspace" and transit in v.intervals]
     assert found and lift.action in {i.action for i in found[0].intervals}
+
+
+# an actuator whose lift fails (lost suction), and a loose screw that the vacuum arm's path from
+# home to the actuator passes over: the screwdriver unscrews it while the vacuum arm stands still
+STOP_SCENE = Scene((PartInstance.make("act", "actuator", (-0.15, 0.0, 0.03), (0.04, 0.04)),
+                    PartInstance.make("loose", "screw", (-0.075, 0.15, 0.027), (0.006, 0.006))), "top")
+LIFTED = (-0.15, 0.0, 0.08)  # where remove_component's lift takes the tool: 5 cm over the pick
+
+
+def _stopped_then_unscrew(stopped_at: tuple[float, float, float] | None) -> list[Interval]:
+    return [Interval("manipulation", "act/remove_component", "remove_component", "vacuum", "act", "remove",
+                     0.0, 4.0, "lost_suction", stopped_at=stopped_at),
+            Interval("tooling", "loose/unscrew", "unscrew", "screwdriver", "loose", "unscrew", 4.0, 10.0, "success")]
+
+
+def _workspace_violations(timeline: list[Interval], hdd_pack: Pack, cell: Cell) -> list:  # type: ignore[type-arg]
+    return [v for v in audit_run(hdd_pack, STOP_SCENE, cell, timeline).violations if v.check == "workspace"]
+
+
+def test_a_failed_action_stopped_where_the_executor_reported_it(hdd_pack: Pack, cell: Cell) -> None:
+    """The lift failed at its end, over the actuator, clear of the loose screw: the audit takes the
+    executor's report where it lies on the path it re-derives for the action."""
+    assert _workspace_violations(_stopped_then_unscrew(LIFTED), hdd_pack, cell) == []
+
+
+@pytest.mark.parametrize("stopped_at", [None, (0.5, 0.5, 0.5)], ids=["not reported", "off its path"])
+def test_an_unknown_stop_may_be_anywhere_on_the_failed_path(stopped_at: tuple[float, float, float] | None,
+                                                             hdd_pack: Pack, cell: Cell) -> None:
+    """Without a report, or with one that lies off the action's path, the tool may have stopped over
+    the loose screw on its way from home: the unscrew beside it is a violation."""
+    found = _workspace_violations(_stopped_then_unscrew(stopped_at), hdd_pack, cell)
+    assert len(found) == 1
+    assert "of arm 'manipulation', standing idle from 4.00 s" in found[0].message
+    assert found[0].intervals[0].part == "loose"
+
+
+def test_a_run_and_its_journal_keep_where_a_failed_action_stopped(hdd_pack: Pack, cell: Cell, tmp_path: Path) -> None:
+    """The scheduler records the executor's stop in the failed interval, the journal keeps it, and
+    the audit finds it on the action's path."""
+    executor = KinematicExecutor(KinematicSettings(scripted={"act/remove_component": ["lost_suction"]}))
+    executor.setup(cell)
+    executor.load_device(hdd_pack, STOP_SCENE.instances)
+    journal = Journal(tmp_path / "journal.jsonl", durable=False).open()
+    journal.write("run", version=JOURNAL_VERSION, config={}, side="top")
+    try:
+        result = Scheduler(hdd_pack, cell, executor).run_perceived(KinematicOracleScanner(executor), listener=journal)
+    finally:
+        journal.close()
+    failed = next(i for i in result.intervals if i.outcome == "lost_suction")
+    picked = (-0.15, 0.0, 0.03)  # lost suction strikes at the pick, on the actuator
+    assert failed.stopped_at == pytest.approx(picked)
+    journaled = next(i for i in read_journal(tmp_path / "journal.jsonl").intervals if i.outcome != "success")
+    assert (journaled.action, journaled.stopped_at) == (failed.action, failed.stopped_at)
+    assert audit_run(hdd_pack, STOP_SCENE, cell, result.intervals).passed
