@@ -132,10 +132,10 @@ class Paths:
                 points = [p for start in starts for p in _sampled([start, *poses[:1]])]
                 if len(poses) > 1:
                     points += list(_sampled(poses))
-                sweeps[k] = Sweep(tuple(points), arm.tool.radius, arm.tool.length)
+                sweep = sweeps[k] = Sweep(tuple(points), arm.tool.radius, arm.tool.length)
                 if not poses:
                     continue
-                stop = reported_stop(interval, sweeps[k])
+                stop = reported_stop(interval, sweep)
                 if interval.outcome == "success":
                     starts = [poses[-1]]
                 else:
