@@ -41,7 +41,16 @@ from engine.sides import centroid, next_side, sides_in_order, split_by_side, sta
 from engine.spatial import PointGrid
 from engine.timeline import Interval
 from engine.travel import end_pose
-from engine.workspace import Box, action_boxes, action_space, any_overlap, box_overlaps, first_overlap, standing_box
+from engine.workspace import (
+    Box,
+    action_boxes,
+    action_space,
+    any_overlap,
+    box_overlaps,
+    first_overlap,
+    move_passes,
+    standing_box,
+)
 
 
 @dataclass
@@ -599,7 +608,6 @@ class Scheduler:
         self.in_the_way = set()
         moving = {a for start in decided for a in (start.arm, start.holder) if a}
         taken = [*self._busy(claims=False), *(box for start in decided for box in start.boxes)]
-        standing = self._standing()
         retreats = []
         for arm in sorted(in_the_way):
             if arm not in free or arm in moving or math.dist(self.pose[arm], self.arms[arm].home) <= ON_THE_SPOT:
@@ -607,12 +615,21 @@ class Scheduler:
             self.retreats += 1
             retreat = self.factory.retreat(self.arms[arm], self.retreats)
             spaces = self._spaces(arm, (retreat,))
-            others = [box for a, box in standing.items() if a != arm and a not in moving]
             boxes = [box for space in spaces for box in space]
-            if not any_overlap(boxes, [*taken, *others]):
+            if not any_overlap(boxes, taken) and not self._home_crosses(arm, boxes, moving):
                 retreats.append(_Start(arm, None, (retreat,), None, spaces))
                 taken.extend(boxes)
         return retreats
+
+    def _home_crosses(self, arm: str, boxes: list[Box], apart: Iterable[str]) -> set[str]:
+        """The arms standing still (but ``apart``) that ``arm``'s straight move home, whose space is
+        ``boxes``, would pass too close to: where their boxes meet, the tools themselves are tested
+        (``move_passes``), so two idle arms whose boxes each meet the other's move home do not both
+        wait for ever when one of them can pass."""
+        here, home, tool, margin = self.pose[arm], self.arms[arm].home, self.arms[arm].tool, self.cell.margin
+        return {other for other, box in self._standing().items()
+                if other != arm and other not in apart and box_overlaps(box, boxes)
+                and not move_passes(here, home, tool, self.pose[other], self.arms[other].tool, margin)}
 
     def _value(self, decided: list[_Start]) -> tuple[int, int]:
         """How good a decision is: the chains of work its parts unlock, then the arms it employs. A
@@ -957,10 +974,10 @@ class Scheduler:
             return True
         retreat = self.factory.retreat(self.arms[arm], self.retreats + 1, job.part)
         spaces = self._spaces(arm, (retreat,))
-        mine, apart = [box for space in spaces for box in space], {arm, job.holder}
+        mine, apart = [box for space in spaces for box in space], {arm, job.holder or arm}
         owed = [*self.reserved.items(), *((other, kept) for other, (_, kept) in self.queued.items())]
         others = [box for other, kept in owed if other not in apart for space in kept for box in space]
-        in_the_way = {a for a, box in self._standing().items() if a not in apart and any_overlap(mine, [box])}
+        in_the_way = self._home_crosses(arm, mine, apart)
         if in_the_way or any_overlap(mine, others):
             self.clearing.add(arm)
             self.in_the_way |= in_the_way

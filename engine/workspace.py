@@ -3,7 +3,8 @@
 An action's space is the box round its own step poses (``action_boxes``) plus the move onto it
 (``transit_boxes``): the straight line from where the arm was to the action's first pose,
 covered by short boxes along it, so that a long diagonal move does not claim the whole box
-between its ends.
+between its ends. Where a move home meets the box of a tool standing still, ``move_passes``
+tests the two tools themselves.
 """
 from __future__ import annotations
 
@@ -133,3 +134,25 @@ def first_overlap(a: Iterable[Box], b: Iterable[Box]) -> Box | None:
         if met:
             return met[0]
     return None
+
+
+PASS_STEP = 0.002  # m between two tested tip positions along a move that passes a standing tool
+
+
+def tool_gap(tip: Vec3, tool: Tool, other_tip: Vec3, other_tool: Tool) -> float:
+    """How far apart two tools are, each a vertical cylinder of its radius and length on its tip."""
+    across = max(math.hypot(tip[0] - other_tip[0], tip[1] - other_tip[1]) - tool.radius - other_tool.radius, 0.0)
+    up = max(other_tip[2] - (tip[2] + tool.length), tip[2] - (other_tip[2] + other_tool.length), 0.0)
+    return math.hypot(across, up)
+
+
+def move_passes(start: Vec3, end: Vec3, tool: Tool, other_tip: Vec3, other_tool: Tool, margin: float) -> bool:
+    """Whether a tool moving straight from ``start`` to ``end`` keeps twice ``margin`` from a tool
+    standing at ``other_tip`` (each arm's margin, what two boxes grown by it keep apart along an
+    axis), on the tools themselves where their boxes meet. Tested every PASS_STEP along the move,
+    half a step more asked for: a gap changes no faster than the tip moves, so none is missed."""
+    pieces = max(1, math.ceil(math.dist(start, end) / PASS_STEP))
+    need = 2 * margin + PASS_STEP / 2
+    (sx, sy, sz), (dx, dy, dz) = start, (end[0] - start[0], end[1] - start[1], end[2] - start[2])
+    return all(tool_gap((sx + dx * f, sy + dy * f, sz + dz * f), tool, other_tip, other_tool) >= need
+               for f in (k / pieces for k in range(pieces + 1)))

@@ -10,6 +10,7 @@ import pytest
 
 from engine.actions import ActionFactory
 from engine.audit import audit_run
+from engine.audit_space import SAMPLE, Sweep, closest
 from engine.cell import Cell, load_cell
 from engine.geometry import add, rotate
 from engine.pack_loader import load_pack
@@ -513,3 +514,28 @@ def test_an_arm_standing_in_the_space_a_job_waits_for_at_the_rack_goes_home() ->
     assert home.arm == "manipulation" and home.start == pytest.approx(change.end)
     assert transit.start == pytest.approx(home.end)
     assert audit_run(pack, scene, cell, result.intervals).passed
+
+
+def test_two_idle_arms_each_in_the_way_of_the_others_move_home_do_not_both_wait(hdd_pack: Pack) -> None:
+    """Under many faults (a run of benchmarks/_hdd_instances) the screwdriver stopped on a screw it
+    could not engage, beside the vacuum arm that had let go of the actuator screw next to it: each
+    arm's move home met the other's box, both waited, and the run stalled with work ready. Where
+    the boxes meet, the tools themselves are tested: one arm passes and goes home."""
+    cell = load_cell()
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    scheduler = Scheduler(hdd_pack, cell, executor)
+    scheduler._reset(Scene((), "top"))
+    scheduler.pose.update(tooling=(0.045, 0.01, 0.02), manipulation=(-0.061, -0.026, 0.07))
+    standing = scheduler._standing()
+    for arm, other in (("tooling", "manipulation"), ("manipulation", "tooling")):
+        move_home = ActionFactory.retreat(cell.arms[arm], 1)
+        boxes = [box for space in scheduler._spaces(arm, (move_home,)) for box in space]
+        assert any(standing[other].overlaps(box) for box in boxes)  # what made both wait
+    (retreat,) = scheduler._retreats(["tooling", "manipulation"], [], {"tooling", "manipulation"})
+    other = "tooling" if retreat.arm == "manipulation" else "manipulation"  # it goes when the first is home
+    start, home, mover = scheduler.pose[retreat.arm], cell.arms[retreat.arm].home, cell.arms[retreat.arm].tool
+    line = tuple(tuple(a + (b - a) * k / 200 for a, b in zip(start, home, strict=True)) for k in range(201))
+    tool = cell.arms[other].tool
+    here = Sweep((scheduler.pose[other],), tool.radius, tool.length)
+    assert closest(Sweep(line, mover.radius, mover.length), here, cell.margin + SAMPLE) is None  # the audit's geometry

@@ -1,6 +1,6 @@
 """The workspace tests the scheduler runs for every candidate job: overlaps answer as testing every
 pair of boxes axis by axis does, however many boxes, whatever their layout; a move's boxes cover
-it whichever way it goes."""
+it whichever way it goes; a move home tested against a standing tool misses no close pass."""
 from __future__ import annotations
 
 import math
@@ -17,6 +17,7 @@ from engine.workspace import (
     any_overlap,
     box_overlaps,
     first_overlap,
+    move_passes,
     transit_boxes,
 )
 
@@ -95,3 +96,31 @@ def test_a_move_in_any_direction_is_covered_piece_by_piece(start: Vec3, end: Vec
     first, last = boxes[0], boxes[-1]
     assert all(first.lo[i] + grow - 1e-12 <= start[i] <= first.hi[i] - grow + 1e-12 for i in range(2))
     assert all(last.lo[i] + grow - 1e-12 <= end[i] <= last.hi[i] - grow + 1e-12 for i in range(2))
+
+
+def _fine_gap(start: Vec3, end: Vec3, tool: Tool, other: Vec3, other_tool: Tool) -> float:
+    """The least gap between the moving tool and the standing one, every 0.1 mm of the move (each a
+    vertical cylinder on its tip: apart sideways, or one above the other)."""
+    pieces = max(1, math.ceil(math.dist(start, end) / 1e-4))
+    least = math.inf
+    for k in range(pieces + 1):
+        x, y, z = (a + (b - a) * k / pieces for a, b in zip(start, end, strict=True))
+        side = math.hypot(x - other[0], y - other[1]) - tool.radius - other_tool.radius
+        up = max(other[2] - z - tool.length, z - other[2] - other_tool.length)
+        least = min(least, math.hypot(max(side, 0.0), max(up, 0.0)))
+    return least
+
+
+_near = st.tuples(*(st.floats(-0.15, 0.15) for _ in range(3)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(_near, _near, _near)
+def test_a_move_passes_a_standing_tool_only_where_it_keeps_both_margins(start: Vec3, end: Vec3, other: Vec3) -> None:
+    """A move said to pass keeps twice the margin at every point (none slips between two tested
+    points); one that keeps a step more than that is said to pass."""
+    tool, other_tool, margin = Tool("bit", radius=0.025, length=0.14), Tool("cup", radius=0.03, length=0.1), 0.02
+    gap = _fine_gap(start, end, tool, other, other_tool)
+    passes = move_passes(start, end, tool, other, other_tool, margin)
+    assert not passes or gap >= 2 * margin - 1e-4
+    assert passes or gap < 2 * margin + 0.002 + 1e-4
