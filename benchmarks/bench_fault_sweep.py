@@ -54,7 +54,7 @@ NEVER_STARTED = "never started"  # engine.scheduler's waiting reason for ready w
 
 
 @dataclass(frozen=True)
-class Outcome:
+class RunCheck:
     """What one run came to, and what is wrong with it."""
 
     complete: bool
@@ -89,15 +89,15 @@ def stall_of(name: str, run: RunResult) -> str | None:
     return None
 
 
-def run_scene(pack: Pack, cell: Cell, name: str, scene: Scene, seed: int, faults: FaultRates) -> Outcome:
+def run_scene(pack: Pack, cell: Cell, name: str, scene: Scene, executor_seed: int, faults: FaultRates) -> RunCheck:
     """One scene over a fresh kinematic executor with ``faults``, and its checks."""
-    executor = KinematicExecutor(KinematicSettings(seed=seed, faults=faults))
+    executor = KinematicExecutor(KinematicSettings(seed=executor_seed, faults=faults))
     executor.setup(cell)
     run = Scheduler(pack, cell, executor).run(scene)
     audit = audit_run(pack, scene, cell, run.intervals)
     audit_failure = None if audit.passed else (
         f"{name}: the safety audit failed ({len(audit.violations)} violation(s)): {audit.violations[0].format()}")
-    return Outcome(run.complete, sum(i.outcome != "success" for i in run.intervals), run.makespan, audit_failure,
+    return RunCheck(run.complete, sum(i.outcome != "success" for i in run.intervals), run.makespan, audit_failure,
                    stall_of(name, run),
                    f"{name}: a safety rule stopped the run: {run.safety_stop}" if run.safety_stop else None,
                    tuple(_shared.run_problems(name, run, scene, to_the_end=False)))
@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"Faults per primitive run: {rates}.")
     print("Makespans are SIMULATED by the kinematic executor (with travel); the wall time is measured.\n")
     started = time.perf_counter()
-    outcomes: list[Outcome] = []
+    outcomes: list[RunCheck] = []
     for seed in args.seeds:
         seed_started = time.perf_counter()
         these = [run_scene(pack, cell, f"seed {seed} {name}", scene, seed * 100 + k, faults)
