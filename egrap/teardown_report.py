@@ -50,6 +50,7 @@ def summary(pack: Pack, result: TeardownResult, struck: Iterable[tuple[str, str]
         "stopped": result.stopped,
         "arms_parked": list(result.parked),
         "audit": result.audit.summary(),
+        "audit_violations": [violation.format() for violation in result.audit.violations],
         "scans": run.scans,
         "faults_struck": [{"fault": f, "where": w} for f, w in struck],
     }
@@ -58,7 +59,8 @@ def summary(pack: Pack, result: TeardownResult, struck: Iterable[tuple[str, str]
 def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     """The table printed at the end of a run: time per layer, makespan, screws cleared, failed
     actions, retries (tries the retry policy made again), recoveries (failures a re-scan
-    explained), re-opened parts (reported done, still seen), the audit and the result."""
+    explained), re-opened parts (reported done, still seen), the audit and the result; below it,
+    every violation the audit found."""
     kind = "simulated" if simulated else "measured"
     rows = [(f"layer {name}", f"{seconds / 60:.1f} min") for name, seconds in data["layers_s"].items()]
     rows += [("makespan", f"{data['makespan_s'] / 60:.1f} min"), ("screws cleared", data["screws_cleared"]),
@@ -68,6 +70,9 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     width = max(len(k) for k, _ in rows)
     lines = [f"teardown summary ({kind})", "-" * (width + 30)]
     lines += [f"{k:<{width}}  {v}" for k, v in rows]
+    violations = data.get("audit_violations", [])
+    if violations:
+        lines += ["", "the audit found:", *(f"- {v}" for v in violations)]
     return "\n".join(lines)
 
 

@@ -271,3 +271,14 @@ def test_the_summary_table_counts_what_the_record_holds(faulted_run) -> None:
     assert rows["result"] == "complete"
     assert [k for k in rows if k.startswith("layer")] == ["layer L1", "layer L2", "layer L3"]
     assert (folder / "teardown.log").read_text().endswith(table + "\n")
+
+
+def test_the_summary_lists_every_violation_the_audit_found(faulted_run) -> None:
+    """A failed audit says what failed, not only how many: each violation under the table."""
+    found = ["precedence [lid_screws_hold_lid]: lid is worked on at 396.72 s while screw_8 is in place",
+             "workspace [cell margin]: the tools of 'manipulation' and 'tooling' come within 4 mm"]
+    data = {**faulted_run["record"].data, "audit": "failed, 2 violations in 465 checks", "audit_violations": found}
+    lines = summary_table(data, True).splitlines()
+    assert lines[-3:] == ["the audit found:", f"- {found[0]}", f"- {found[1]}"]
+    assert faulted_run["record"].data["audit_violations"] == []  # the faulted run passed: nothing listed
+    assert "the audit found:" not in summary_table(faulted_run["record"].data, True)
