@@ -865,6 +865,7 @@ class Scheduler:
                 return True
             del self.running[arm]
             self.reserved.pop(arm, None)
+            self._start_queued(arm)
             return True
         if action.role is Role.TAKE_HOLD:
             job = self.holding[arm]
@@ -1030,7 +1031,12 @@ class Scheduler:
         job = self.running.pop(arm)
         self.reserved.pop(arm, None)  # what the job still owed is not run
         self._close(job)
-        if arm in self.queued:  # the held job decided while it finished: on now, once the hold is taken
+        self._start_queued(arm)
+
+    def _start_queued(self, arm: str) -> None:
+        """The held job decided while the arm finished a job (or its move home): on now, once the
+        hold is taken."""
+        if arm in self.queued:
             queued, spaces = self.queued.pop(arm)
             self.running[arm], self.reserved[arm] = queued, spaces
             if queued.held_since is not None and self.stopped is None:

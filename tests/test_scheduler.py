@@ -18,7 +18,7 @@ from engine.pack_model import Pack, RetryPolicy
 from engine.quality import measure_quality
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import RunResult, Scheduler
+from engine.scheduler import RunResult, Scheduler, _Start
 from engine.sequencer import remaining_work
 from engine.timeline import Interval
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
@@ -539,3 +539,25 @@ def test_two_idle_arms_each_in_the_way_of_the_others_move_home_do_not_both_wait(
     tool = cell.arms[other].tool
     here = Sweep((scheduler.pose[other],), tool.radius, tool.length)
     assert closest(Sweep(line, mover.radius, mover.length), here, cell.margin + SAMPLE) is None  # the audit's geometry
+
+
+def test_a_held_job_decided_while_its_arm_goes_home_starts_once_it_is_home(hdd_pack: Pack) -> None:
+    """An arm on its move home counts as finishing a job, so a held job may be decided for it, the
+    other arm taking hold meanwhile. The job used to be left queued when the move home ended: it
+    never started, and the holder held for ever."""
+    cell = load_cell()
+    scene = Scene((PartInstance.make("pivot", "actuator_screw", (0.0, 0.0, 0.03), (0.006, 0.006)),), "top")
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    scheduler = Scheduler(hdd_pack, cell, executor)
+    scheduler._reset(scene)
+    scheduler.pose["tooling"] = (0.15, -0.1, 0.15)  # away from home, where a failure may leave it
+    home = ActionFactory.retreat(cell.arms["tooling"], 1)
+    scheduler.retreats = 1
+    scheduler._start(_Start("tooling", None, (home,), None, scheduler._spaces("tooling", (home,))))
+    result = scheduler._loop()
+    assert result.complete and result.removed == ("pivot",)
+    hold = next(i for i in result.intervals if i.role is Role.TAKE_HOLD)
+    unscrew = next(i for i in result.intervals if i.template == "unscrew_held")
+    assert hold.start < result.intervals[0].end <= unscrew.start  # taken while it went home
+    assert audit_run(hdd_pack, scene, cell, result.intervals).passed
