@@ -563,23 +563,25 @@ class Scheduler:
         # (arm, part, holder, actions reserved) -> a taken box its space met, and the idle arms it
         # stood clear of (None: its own box met the taken one, before they were looked at)
         self.turned_down: dict[tuple[str, str, str | None, int], tuple[Box, frozenset[str] | None]] = {}
-        best, in_the_way = self._assign(free, busy, None)
+        best = self._assign(free, busy, None)
         held_back = self.held_back
         idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
         if idle and len(self.queue.group_of) <= LOOKAHEAD_MAX_READY:
             value = self._value(best)
             for candidate in itertools.islice(self._candidates(free, set(), employing=idle, finishing=self.finishing),
                                               LOOKAHEAD_CANDIDATES):
-                other, other_in_the_way = self._assign(free, busy, candidate)
+                other = self._assign(free, busy, candidate)
                 if self._value(other) > value:
-                    best, value, in_the_way = other, self._value(other), other_in_the_way
-        best, loiterers = self._give_way(best, held_back)
-        return best + self._retreats(free, best, in_the_way | self.in_the_way | loiterers)
+                    best, value = other, self._value(other)
+        best = self._give_way(best, held_back)
+        employed = {a for start in best for a in (start.arm, start.holder) if a}
+        return best + self._retreats(free, best, {a for a in free if a not in employed})
 
-    def _give_way(self, decided: list[_Start], held_back: list[tuple[str, set[str]]]) -> tuple[list[_Start], set[str]]:
+    def _give_way(self, decided: list[_Start], held_back: list[tuple[str, set[str]]]) -> list[_Start]:
         """An arm standing where a better job (by the pack's keys) of another arm would go, on a part
-        that lies on the part of its own job, gives way: it goes home instead, and does not lift a
-        part with another still on it (a screw on the case, though no rule of the pack says so)."""
+        that lies on the part of its own job, gives way: it goes home instead (left idle), and does
+        not lift a part with another still on it (a screw on the case, though no rule of the pack
+        says so)."""
         loiterers = set()
         for waiting, blockers in held_back:
             on = self.graph.instance(waiting).xy
@@ -588,7 +590,7 @@ class Scheduler:
                         and self._level(start.part) > self._level(waiting) \
                         and self.graph.instance(start.part).footprint.distance_outside(on) == 0.0:
                     loiterers.add(start.arm)
-        return [start for start in decided if start.arm not in loiterers], loiterers
+        return [start for start in decided if start.arm not in loiterers]
 
     def _level(self, part_id: str) -> Level:
         group = self.queue.group_of.get(part_id)
@@ -600,16 +602,17 @@ class Scheduler:
         return {a: standing_box(self.pose[a], self.arms[a].tool, self.cell.margin) for a in self.arms
                 if a not in self.in_flight and a not in self.holding}
 
-    def _retreats(self, free: list[str], decided: list[_Start], in_the_way: set[str]) -> list[_Start]:
-        """Idle arms that stand where a job of another arm must go, and that this decision leaves
-        idle, go home (unless they are there), where their move home is clear of every reserved
-        space (the space a job waiting at the rack claims aside: that job waits for this arm to
-        leave it, so it may cross it) and of where the other arms stand."""
+    def _retreats(self, free: list[str], decided: list[_Start], idle: set[str]) -> list[_Start]:
+        """The free arms of ``idle`` that this decision gives nothing go home (unless they are
+        there), where their move home is clear of every reserved space (the space a job waiting at
+        the rack claims aside: that job waits for this arm to leave it, so it may cross it) and of
+        where the other arms stand: out of the other arm's way, and nearer their next job than a bin
+        at the edge of the cell."""
         self.in_the_way = set()
         moving = {a for start in decided for a in (start.arm, start.holder) if a}
         taken = [*self._busy(claims=False), *(box for start in decided for box in start.boxes)]
         retreats = []
-        for arm in sorted(in_the_way):
+        for arm in sorted(idle):
             if arm not in free or arm in moving or math.dist(self.pose[arm], self.arms[arm].home) <= ON_THE_SPOT:
                 continue
             self.retreats += 1
@@ -639,9 +642,8 @@ class Scheduler:
         return sum(self.work(start.part) for start in decided if start.part is not None), arms
 
     def _assign(self, free: list[str], busy: list[Box],
-                first: tuple[str, str, str | None] | None) -> tuple[list[_Start], set[str]]:
-        """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job;
-        with the idle arms that stood in the way of a job that was otherwise clear.
+                first: tuple[str, str, str | None] | None) -> list[_Start]:
+        """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job.
         An arm whose best SPACE_REJECTIONS candidates all lie in taken space waits for the next
         decision (an arm comes free or the space does), so a decision stays short at any size."""
         taken_arms: set[str] = set()  # arms with a job, or that wait
@@ -650,7 +652,6 @@ class Scheduler:
         rejected: dict[str, int] = {}
         busy = list(busy)
         standing, in_the_way = self._standing(), set[str]()
-        first_blocked: dict[str, tuple[Action, ...]] = {}  # each arm's best job that its space held back
         candidates = self._candidates(free, taken_arms, finishing=self.finishing)
         for arm, part_id, holder in itertools.chain([first] if first else [], candidates):
             if len(taken_arms) >= len(free):
@@ -673,8 +674,6 @@ class Scheduler:
                 start = self._clear_start(arm, part_id, job, holder, busy, 1,  # the rest waits at the rack
                                           standing, in_the_way)
             if start is None:  # another arm works (or stands) in that space now
-                if arm not in rejected and holder is None:
-                    first_blocked[arm] = job
                 rejected[arm] = rejected.get(arm, 0) + 1
                 if rejected[arm] >= SPACE_REJECTIONS:
                     taken_arms.add(arm)
@@ -686,15 +685,7 @@ class Scheduler:
             taken_parts.add(part_id)
             for moved in (arm, holder):
                 standing.pop(moved or "", None)  # it leaves where it stands: its move is in its space
-        moving = {a for start in decided for a in (start.arm, start.holder) if a}
-        others = [*busy, *(box for a, box in standing.items() if a not in moving)]
-        for arm, job in first_blocked.items() if first is None else ():  # clear from home: go home first
-            home = self.arms[arm].home
-            if arm not in moving and math.dist(self.pose[arm], home) > ON_THE_SPOT and not any_overlap(
-                    [box for space in self._spaces(arm, job, home) for box in space],
-                    [box for box in others if box is not standing.get(arm)]):
-                in_the_way.add(arm)
-        return decided, in_the_way
+        return decided
 
     def _clear_start(self, arm: str, part_id: str, job: tuple[Action, ...], holder: str | None,
                      busy: list[Box], reserve: int, standing: Mapping[str, Box],
@@ -846,8 +837,6 @@ class Scheduler:
             self.stopped = outcome.detail or "the executor stopped every arm"
         if outcome.success:
             self._mount(arm, action)
-        elif outcome.reason is not FailureReason.STOPPED:
-            self.in_the_way.add(arm)  # it stopped somewhere on its way: it goes home unless it works on
         owed = self.reserved.get(arm)
         if owed:
             owed.pop(0)  # that action is over: the space it swept is free again

@@ -95,9 +95,9 @@ def test_the_scheduler_sends_an_idle_arm_in_the_way_home(hdd_pack: Pack, cell: C
     scene, intervals = _teardown(Scheduler, hdd_pack, cell)
     assert audit_run(hdd_pack, scene, cell, intervals).passed
     flip = next(i for i in intervals if i.role is Role.REORIENT)
-    home = [i for i in intervals if i.role is Role.RETREAT]
-    assert [i.arm for i in home] == ["manipulation"] and home[0].start == pytest.approx(flip.end)
-    assert all(i.start >= home[0].end - 1e-9 for i in intervals if i.arm == "tooling" and i.start > flip.start)
+    home = next(i for i in intervals if i.role is Role.RETREAT and i.start >= flip.end - 1e-9)
+    assert home.arm == "manipulation" and home.start == pytest.approx(flip.end)
+    assert all(i.start >= home.end - 1e-9 for i in intervals if i.arm == "tooling" and i.start > flip.start)
 
 
 # one actuator screw (held while it is loosened: template unscrew_held), and its held unscrew failing

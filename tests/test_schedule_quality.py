@@ -157,16 +157,19 @@ def test_the_models_best_schedule_is_one_the_cell_could_run(hdd_pack: Pack, cell
 
 
 def test_the_model_keeps_an_idle_arm_in_the_way(hdd_pack: Pack, cell: Cell) -> None:
-    """The scheduler's schedule with its retreat taken out (the vacuum arm stays on the device
-    while the screwdriver works under it) breaks the model: an idle arm takes its tool's space."""
+    """The scheduler's schedule with its retreats taken out (the vacuum arm stays on the device
+    after the flip while the screwdriver works under it) breaks the model: an idle arm takes its
+    tool's space."""
     pytest.importorskip("ortools")
     from benchmarks._schedule_model import build_problem, schedule_violations
 
     scene = _two_sided(hdd_pack)
     result = _run(hdd_pack, cell, scene)
     problem = build_problem("two_sided", hdd_pack, cell, scene, result)
-    (after, retreat), = problem.retreats.items()
-    del problem.retreats[after]
+    retreats = dict(problem.retreats)
+    assert retreats and schedule_violations(problem) == []
+    for after, retreat in retreats.items():
+        assert retreat.duration == pytest.approx(problem.retreat_time(problem.units[after]))
+    problem.retreats.clear()
     found = schedule_violations(problem)
     assert any("stands idle" in v for v in found), found
-    assert retreat.duration == pytest.approx(problem.retreat_time(problem.units[after]))

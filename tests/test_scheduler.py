@@ -178,11 +178,12 @@ def test_after_a_failed_held_unscrew_the_arm_gets_clear_before_the_holder_lets_g
 
 
 class _StopsOnItsWayHome(KinematicExecutor):
-    """Ctrl-C while an arm goes home (the stop every executor has, at that moment)."""
+    """Ctrl-C while an arm goes home to get clear of a held part (the stop every executor has, at
+    that moment); an idle arm's move home, which names no part, goes on."""
 
     def start(self, arm, action, start_pose):  # type: ignore[no-untyped-def]
         super().start(arm, action, start_pose)
-        if action.role is Role.RETREAT:
+        if action.role is Role.RETREAT and action.part is not None:
             self.stop_all("Ctrl-C")
 
 
@@ -499,9 +500,9 @@ def test_the_move_from_the_rack_gives_its_space_back_once_the_arm_is_there() -> 
 
 def test_an_arm_standing_in_the_space_a_job_waits_for_at_the_rack_goes_home() -> None:
     """The laptop's tooling arm changes to its Torx bit while the vacuum arm unplugs the fan and
-    then stands where the screwdriver must go: the screwdriver waits at the rack with that space
-    claimed, and the vacuum arm's move home crosses it. The move goes (the waiting arm does not
-    move until it is clear); before, neither went and the board screw was never unscrewed."""
+    then stands where the screwdriver must go. Once a move home crossing the space the screwdriver
+    claimed at the rack did not go, and the board screw was never unscrewed; an idle arm now goes
+    home at once (before the claim), and the screwdriver leaves the rack only once it is home."""
     pack, cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
     full = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
     scene = Scene(tuple(p for p in full.instances if p.id in {"battery_connector", "fan_connector", "board_screw_3"}),
@@ -511,8 +512,8 @@ def test_an_arm_standing_in_the_space_a_job_waits_for_at_the_rack_goes_home() ->
     change = next(i for i in result.intervals if i.role is Role.TOOL_CHANGE and i.arm == "tooling")
     home = next(i for i in result.intervals if i.role is Role.RETREAT)
     transit = next(i for i in result.intervals if i.role is Role.TRANSIT and i.arm == "tooling")  # from the rack
-    assert home.arm == "manipulation" and home.start == pytest.approx(change.end)
-    assert transit.start == pytest.approx(home.end)
+    assert home.arm == "manipulation" and home.start < change.end  # idle, it went home at once
+    assert transit.start >= home.end - 1e-9
     assert audit_run(pack, scene, cell, result.intervals).passed
 
 

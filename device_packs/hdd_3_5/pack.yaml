@@ -107,6 +107,15 @@ rules:
     before: {label: platter_holder_screw}
     after: {label: platter_holder}
     relation: {type: within_footprint, margin: 0.003}
+  - name: holder_screws_hold_platter
+    kind: precedence
+    description: >-
+      L2 - the holder's screws go through the clamp into the spindle, inside the platter: it comes
+      out after them, holder or no holder (with the holder not seen they would gate nothing, and
+      the platter could be pulled with them in it).
+    before: {label: platter_holder_screw}
+    after: {label: platter}
+    relation: {type: within_footprint, margin: 0.003}
   - name: holder_clamps_platter
     kind: precedence
     before: {label: platter_holder}

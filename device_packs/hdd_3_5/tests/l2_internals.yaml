@@ -4,10 +4,12 @@ tests:
   - name: internal screws hold their own hosts, the holder clamps the platter
     scene: ../scenes/l2_internals.yaml
     expect:
-      edge_count: 13
+      edge_count: 19
       edges:
         - {from: holder_screw_1, to: platter_holder, rule: holder_screws_hold_holder}
         - holder_screw_6 -> platter_holder
+        - {from: holder_screw_1, to: platter, rule: holder_screws_hold_platter}
+        - holder_screw_6 -> platter
         - {from: actuator_screw_1, to: actuator, rule: actuator_screws_hold_actuator}
         - actuator_screw_6 -> actuator
         - {from: platter_holder, to: platter, rule: holder_clamps_platter}
@@ -29,6 +31,18 @@ tests:
         - [actuator_screw_1, actuator]
         - [actuator_screw_6, actuator]
         - [actuator_screw_6, platter_holder]
+
+  - name: with the holder not seen the platter still waits for the holder's screws
+    scene: ../scenes/l2_internals.yaml
+    then:
+      - remove: [platter_holder]
+        expect:
+          edges: [holder_screw_1 -> platter, holder_screw_6 -> platter]
+          not_ready: [platter]
+      - remove: [holder_screw_1, holder_screw_2, holder_screw_3, holder_screw_4, holder_screw_5, holder_screw_6]
+        expect:
+          ready: [platter, actuator_screw_1, actuator_screw_2, actuator_screw_3, actuator_screw_4, actuator_screw_5,
+                  actuator_screw_6]
 
   - name: the lid blocks access to every internal part
     scene: ../scenes/full_teardown.yaml

@@ -3,12 +3,12 @@ egrap_pack_test: 1
 tests:
   - name: a platter lying on another comes off first
     scene: ../scenes/l2_internals.yaml
-    expect: {edge_count: 13}
+    expect: {edge_count: 19}
     then:
       - add:
           - {id: lower_platter, label: platter, position: [-0.035, 0, 0.012], footprint: {extent: [0.095, 0.095]}}
         expect:
-          edge_count: 15
+          edge_count: 27
           edges:
             - {from: platter, to: lower_platter, rule: upper_platter_first}
             - {from: platter_holder, to: lower_platter, rule: holder_clamps_platter}
