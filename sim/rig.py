@@ -158,15 +158,17 @@ class ArmRig:
                 break
         return q, error
 
-    def plan(self, tip: np.ndarray, orientation: tuple[float, float, float, float]) -> tuple[JointPath, float, float]:
-        """A joint path along the straight tool-tip line from here to ``tip`` (orientation slerped);
-        returns it with the line's length and the IK error at the end (waypoints on the way may stray by
-        up to WAYPOINT_SLACK, near wrist singularities). The arm is left where it was."""
+    def plan(self, tip: np.ndarray, orientation: tuple[float, float, float, float],
+             spacing: float = WAYPOINT_SPACING) -> tuple[JointPath, float, float]:
+        """A joint path along the straight tool-tip line from here to ``tip`` (orientation slerped),
+        an IK waypoint every ``spacing``; returns it with the line's length and the IK error at the
+        end (waypoints on the way may stray by up to WAYPOINT_SLACK, near wrist singularities). The
+        arm is left where it was."""
         start_q = self.joints.copy()
         here, start_orientation = self.tip()
         distance = float(np.linalg.norm(np.asarray(tip) - here))
         turn = angle_between(start_orientation, orientation)
-        n = max(1, math.ceil(distance / WAYPOINT_SPACING), math.ceil(turn / WAYPOINT_TURN))
+        n = max(1, math.ceil(distance / spacing), math.ceil(turn / WAYPOINT_TURN * WAYPOINT_SPACING / spacing))
         fractions, joints, worst = [0.0], [start_q], 0.0
         for i in range(1, n + 1):
             s = i / n

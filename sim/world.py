@@ -47,7 +47,7 @@ from sim.materials import MATERIALS
 from sim.model import DeviceModel, ModelPart, ScrewVariant
 from sim.motion import Trapezoid
 from sim.poses import Pose, axis_angle, compose, invert, matrix, rotate_about, vec3
-from sim.rig import JOINTS, ArmRig, Timers, down_orientation
+from sim.rig import JOINTS, WAYPOINT_SPACING, ArmRig, Timers, down_orientation
 
 Failure = tuple[FailureReason, str]
 
@@ -65,6 +65,7 @@ class RecessLocator(Protocol):
 
 Task = Generator[None, None, "Failure | None"]
 UNREACHABLE = 1e-3  # m of IK error beyond which a target counts as out of reach
+FINER = 4  # a move the IK misses is planned again with this many times the waypoints
 HOME_TEMPLATE = "home"  # the world's own action that clears an arm out of the way
 SCREW_SEARCH = 0.005  # m: for a perceived screw, the threaded screw this near the bit's axis is the one it meets
 PART_SEARCH = 0.06    # m: for a perceived part, the part of its label this near the action's target is the one
@@ -522,6 +523,8 @@ class SimWorld:
         rig = self.rigs[arm]
         orientation = orientation or run.orientation
         path, distance, error = rig.plan(np.asarray(tip, dtype=float), orientation)
+        if error > UNREACHABLE:  # a wrist flip on the way can strand the IK: waypoints closer together
+            path, distance, error = rig.plan(np.asarray(tip, dtype=float), orientation, WAYPOINT_SPACING / FINER)
         if error > UNREACHABLE:
             raise SimError(f"arm '{arm}' cannot reach {np.round(tip, 4).tolist()} for {run.action.id} "
                            f"({error * 1000:.1f} mm off)")
