@@ -143,6 +143,14 @@ class JournalState:
     done_actions: dict[str, tuple[int, str]] = field(default_factory=dict)  # part -> (actions done, arm)
     ended: dict[str, Any] | None = None
     torn_line: bool = False
+    open_holds: dict[str, Interval] = field(default_factory=dict)  # held action -> its take-hold, not yet held
+
+    def close_open_holds(self) -> None:
+        """Holds taken and never recorded as held: the process stopped while the arm held, so it
+        held until the last interval on record ended (the record has no let-go: none was sent)."""
+        end = self.offset
+        self.intervals += [Interval.held_until(take, max(end, take.end)) for take in self.open_holds.values()]
+        self.open_holds.clear()
 
     @property
     def offset(self) -> float:
@@ -193,6 +201,7 @@ def read_journal(path: Path) -> JournalState:
             _apply(state, kind, record)
         except (KeyError, TypeError, ValueError) as exc:
             raise JournalError(f"{path}:{number}:1: {kind}: malformed record ({exc})") from None
+    state.close_open_holds()
     return state
 
 
@@ -203,6 +212,7 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         if state.side:
             state.visited.add(state.side)
     elif kind == "session":
+        state.close_open_holds()
         state.sessions += 1
         state.in_flight.clear()  # a new process: nothing of the old one is in flight any more
     elif kind == "intent":
@@ -213,11 +223,15 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         state.intervals.append(interval)
         if r.get("part") and r.get("bin") and r["success"]:
             state.bins[r["part"]] = r["bin"]
+        if interval.role is Role.TAKE_HOLD and r["success"] and interval.held:
+            state.open_holds[interval.held] = interval
         if interval.part and interval.role is Role.OPERATE and r["success"]:
             done, _ = state.done_actions.get(interval.part, (0, ""))
             state.done_actions[interval.part] = (done + 1, interval.arm)
     elif kind == "holding":
-        state.intervals.append(_interval_from(r["interval"]))
+        interval = _interval_from(r["interval"])
+        state.intervals.append(interval)
+        state.open_holds.pop(interval.held or "", None)
     elif kind == "removed":
         if r["part"] not in state.removed:
             state.removed.append(r["part"])

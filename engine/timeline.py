@@ -83,6 +83,14 @@ class Interval:
                    "hold", start, end, "success", held.attempt, Role.HOLDING, held=held.id,
                    held_template=held.template)
 
+    @classmethod
+    def held_until(cls, take: Interval, end: float) -> Interval:
+        """The holding arm's wait from the end of its take-hold ``take`` to ``end`` (a hold the
+        record never closed: the run stopped while the arm held)."""
+        name = piece_name(Role.HOLDING)
+        return cls(take.arm, f"{take.held}/{name}", name, take.capability, take.part, "hold", take.end, end,
+                   "success", take.attempt, Role.HOLDING, held=take.held, held_template=take.held_template)
+
     @property
     def duration(self) -> float:
         return self.end - self.start

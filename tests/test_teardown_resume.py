@@ -107,3 +107,34 @@ def test_a_journal_syncs_every_line_unless_it_is_a_scratch_one(tmp_path: Path, m
     journal.close()
     assert len(synced) == (2 if durable else 0)
     assert read_journal(tmp_path / JOURNAL_NAME).removed == ["a"]  # flushed whole either way
+
+
+def test_a_hold_the_run_was_killed_in_counts_as_held_until_the_kill(tmp_path: Path) -> None:
+    """Killed after a held unscrew and its drop, before the let-go: the journal has the take-hold
+    and the operation but no holding record (it is written at the let-go). Read back, the holder
+    held from its take-hold to the last interval on record, so the held operation stays covered."""
+    from dataclasses import asdict
+
+    from engine.journal import JOURNAL_VERSION
+    from engine.roles import Role
+    from engine.timeline import Interval
+
+    held = "actuator_screw_4/unscrew_held"
+    take = Interval("manipulation", f"{held}/hold", "hold", "vacuum", "actuator_screw_4", "hold", 10.0, 12.0,
+                    "success", role=Role.TAKE_HOLD, held=held, held_template="unscrew_held")
+    unscrew = Interval("tooling", held, "unscrew_held", "screwdriver", "actuator_screw_4", "unscrew", 12.0, 40.0,
+                       "success")
+    drop = Interval("tooling", "actuator_screw_4/drop_screw", "drop_screw", "screwdriver", "actuator_screw_4",
+                    "drop", 40.0, 42.5, "success")
+    path = tmp_path / JOURNAL_NAME
+    records = [{"kind": "run", "version": JOURNAL_VERSION, "config": {}, "side": "top"},
+               {"kind": "session", "offset": 0.0, "resumed": False, "interrupted": []},
+               *({"kind": "outcome", "arm": i.arm, "action": i.action, "part": i.part, "success": True,
+                  "reason": None, "detail": "", "bin": None, "t": i.end,
+                  "interval": {**asdict(i), "role": i.role.value}} for i in (take, unscrew, drop))]
+    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+    holding = [i for i in read_journal(path).intervals if i.role is Role.HOLDING]
+    assert [(i.arm, i.held, i.start, i.end) for i in holding] == [("manipulation", held, 12.0, 42.5)]
+    path.write_text(path.read_text() + json.dumps({"kind": "session", "offset": 42.5, "resumed": True,
+                                                   "interrupted": []}) + "\n")
+    assert len([i for i in read_journal(path).intervals if i.role is Role.HOLDING]) == 1  # closed once
