@@ -104,6 +104,7 @@ Level = tuple[tuple[int, ...], int]
 Spaces = tuple[tuple[Box, ...], ...]  # each action's space, in order
 _MOVES = {"approach", "retract", "pick", "seat", "align", "rotate", "lift", "place"}  # steps that move the tool
 ON_THE_SPOT = 1e-3  # m: an arm this close to where a job ends is there
+AT_HOME = 5e-3  # m: an arm this close to its home is home (a move home in the sim ends within millimetres)
 SPACE_MEMO = 4096  # spaces (and hold pieces) of jobs kept from one decision to the next (dropped all at once beyond)
 LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
 SPACE_REJECTIONS = 16  # candidates an arm may find in taken space before it waits for the next decision
@@ -613,7 +614,7 @@ class Scheduler:
         taken = [*self._busy(claims=False), *(box for start in decided for box in start.boxes)]
         retreats = []
         for arm in sorted(idle):
-            if arm not in free or arm in moving or math.dist(self.pose[arm], self.arms[arm].home) <= ON_THE_SPOT:
+            if arm not in free or arm in moving or math.dist(self.pose[arm], self.arms[arm].home) <= AT_HOME:
                 continue
             self.retreats += 1
             retreat = self.factory.retreat(self.arms[arm], self.retreats)
@@ -957,7 +958,7 @@ class Scheduler:
         the part they share); until then the arm waits there and the holder holds. An arm home
         already, or a run the executor has stopped, lets go now and the job ends (True)."""
         job = self.running[arm]
-        if self.stopped is not None or math.dist(self.pose[arm], self.arms[arm].home) <= ON_THE_SPOT:
+        if self.stopped is not None or math.dist(self.pose[arm], self.arms[arm].home) <= AT_HOME:
             self.clearing.discard(arm)
             self._let_go(job)
             self._finish(arm)
