@@ -135,10 +135,10 @@ class Paths:
                 sweep = sweeps[k] = Sweep(tuple(points), arm.tool.radius, arm.tool.length)
                 if not poses:
                     continue
-                stop = reported_stop(interval, sweep)
                 if interval.outcome == "success":
                     starts = [poses[-1]]
                 else:
+                    stop = reported_stop(interval, sweep)
                     starts = [stop] if stop is not None else [*starts, *poses]
         return sweeps  # type: ignore[return-value]
 
@@ -148,7 +148,7 @@ def reported_stop(interval: Interval, sweep: Sweep) -> Point | None:
     interval's own path (within ``STOP_TOLERANCE`` of a sampled point); None where no stop was
     reported or the report is off the path: the tool may then be anywhere along it."""
     stop = interval.stopped_at
-    if interval.outcome == "success" or stop is None:
+    if stop is None:
         return None
     if any(math.dist(stop, p) <= STOP_TOLERANCE for p in sweep.points):
         return stop
@@ -195,10 +195,10 @@ def standing(cell: Cell, timeline: Sequence[Interval], sweeps: Sequence[Sweep]) 
                 break
             since, last = max(since, after.end), after
             if sweeps[k].points:
-                stop = reported_stop(after, sweeps[k])
                 if after.outcome == "success":
                     at = (sweeps[k].points[-1],)
                 else:
+                    stop = reported_stop(after, sweeps[k])
                     at = (stop,) if stop is not None else sweeps[k].points
     return found
 

@@ -148,8 +148,8 @@ class JournalState:
     def close_open_holds(self) -> None:
         """Holds taken and never recorded as held: the process stopped while the arm held, so it
         held until the last interval on record ended (the record has no let-go: none was sent)."""
-        end = self.offset
-        self.intervals += [Interval.held_until(take, max(end, take.end)) for take in self.open_holds.values()]
+        end = self.offset  # the take-holds are on record: it ends no earlier than any of them
+        self.intervals += [Interval.held_until(take, end) for take in self.open_holds.values()]
         self.open_holds.clear()
 
     @property
