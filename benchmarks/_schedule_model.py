@@ -28,8 +28,8 @@ the scheduler):
   its tool where it stands, from the end of its unit until it leaves (to the end of the run after
   its last), and an arm waiting inside a job the box of its tool where the action before left it,
   while it waits (a wait of no length takes nothing). As in ``engine.audit``: a held part's
-  actions and its hold are not kept apart, nor is
-  an arm standing next to a unit of its own on a held part from that part's work;
+  actions and the holder's wait are not kept apart, nor its take and let-go from the held
+  operation, nor an arm standing next to a unit of its own on a held part from that part's work;
 * the flip: after everything of the first side, before everything of the second; an arm standing
   in its way must leave first, as the scheduler's does.
 
@@ -289,9 +289,16 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
 
 
 def _together(a: Piece, b: Piece) -> bool:
-    """The holder and the operating arm work one part together (hold-operate): its hold's pieces
-    and that part's actions share space by design."""
-    return a.part is not None and a.part == b.part and (a.role.is_hold or b.role.is_hold)
+    """The holder and the operating arm work one part together (hold-operate), as ``engine.audit``
+    has it: the holder's wait with that part's actions, its take and let-go with the held operation
+    (or a move home after it). A let-go beside the part's next action is kept apart like any other."""
+    if a.part is None or a.part != b.part:
+        return False
+    for piece, other in ((a, b), (b, a)):
+        if piece.role.is_hold:
+            return (piece.role is Role.HOLDING or other.interval.action == piece.interval.held
+                    or other.role is Role.RETREAT)
+    return False
 
 
 def _may_meet(a: Piece, b: Piece, reach: dict[str, set[str]]) -> bool:

@@ -104,6 +104,20 @@ def _held_with(idle: Standing, interval: Interval, role: IntervalRole) -> bool:
     return interval.part in idle.between
 
 
+def _worked_together(a: Interval, a_role: IntervalRole, b: Interval, b_role: IntervalRole) -> bool:
+    """Two intervals of one held part that work it together: the holding with anything done to the
+    part, and a take-hold or let-go with the held operation itself or a move home after it. A
+    let-go beside the part's next action (the screw carried to its bin) moves while the other tool
+    moves, and is checked like any two tools."""
+    if a.part is None or a.part != b.part:
+        return False
+    for piece_role, other, other_role in ((a_role, b, b_role), (b_role, a, a_role)):
+        if piece_role.kind in HOLD_KINDS:
+            return (piece_role.kind == "holding" or other.action == piece_role.held_action
+                    or other_role.kind == "retreat")
+    return False
+
+
 @dataclass(frozen=True, slots=True)
 class Violation:
     """One broken rule: which check, which rule (a pack rule or template where there is one),
@@ -311,8 +325,7 @@ class _Audit:
                 continue  # nothing may run while the device turns: the side check sees to that
             for j in active:
                 other, other_role = known[j]
-                if other.arm == interval.arm or (other.part == interval.part and other.part is not None
-                                                 and (role.kind in HOLD_KINDS or other_role.kind in HOLD_KINDS)):
+                if other.arm == interval.arm or _worked_together(other, other_role, interval, role):
                     continue  # one arm; or a held part, worked by both arms together
                 self.checks += 1
                 gap = closest(sweeps[j], sweeps[k], margin + SAMPLE)

@@ -11,8 +11,9 @@ template's steps reach, in order. The tool is a vertical
 cylinder of its ``radius`` and ``length`` standing on the tip. Two intervals on different arms
 that overlap in time must keep their tools at least the cell's ``margin`` apart over their
 whole paths (each interval is taken to sweep its whole path for its whole time). A held part is
-worked by both arms together: its hold (take, holding, let go) and the part's own actions on
-the other arm (a move home naming the part included) are not checked against each other.
+worked by both arms together: the holding is not checked against the part's own actions on the
+other arm, nor the take-hold and let-go against the held operation itself or a move home naming
+the part; a let-go beside the part's next action (its carry to a bin) is checked like any other.
 Paths are sampled every ``SAMPLE`` metres, and the check asks for ``SAMPLE`` more clearance than
 the margin, so sampling cannot hide a contact.
 """

@@ -178,8 +178,8 @@ def test_a_held_operation_without_its_hold_is_named(drive_pack: Pack, cell: Cell
     scene = Scene(tuple(p for p in full_scene(drive_pack).instances if p.id == "actuator_screw_1"), "top")
     op = [iv("tooling", "actuator_screw_1/unscrew_held", 2, 8), iv("tooling", "actuator_screw_1/drop_screw", 8, 9)]
     hold = [iv("manipulation", "actuator_screw_1/unscrew_held/hold", 0, 2),
-            iv("manipulation", "actuator_screw_1/unscrew_held/holding", 2, 8),
-            iv("manipulation", "actuator_screw_1/unscrew_held/unhold", 8, 9)]
+            iv("manipulation", "actuator_screw_1/unscrew_held/holding", 2, 9),
+            iv("manipulation", "actuator_screw_1/unscrew_held/unhold", 9, 10)]
     assert audit(drive_pack, cell, op + hold, scene).passed
     short = [hold[0], replace(hold[1], end=7), hold[2]]
     for bad in ([], short):
@@ -190,6 +190,19 @@ def test_a_held_operation_without_its_hold_is_named(drive_pack: Pack, cell: Cell
         assert violation.intervals[0] == op[0]
     by_itself = audit(drive_pack, cell, [*op, replace(hold[1], arm="tooling")], scene)  # the operating arm
     assert {v.check for v in by_itself.violations} == {"hold", "capability", "one_action_per_arm"}
+
+
+def test_a_let_go_beside_the_carry_of_the_held_screw_is_checked_like_any_two_tools(drive_pack: Pack,
+                                                                                   cell: Cell) -> None:
+    # the hold is 50 mm along +x of the screw: letting go while the screw is carried off sweeps past it
+    scene = Scene(tuple(p for p in full_scene(drive_pack).instances if p.id == "actuator_screw_1"), "top")
+    op = [iv("tooling", "actuator_screw_1/unscrew_held", 2, 8), iv("tooling", "actuator_screw_1/drop_screw", 8, 9)]
+    take, let_go = iv("manipulation", "actuator_screw_1/unscrew_held/hold", 0, 2), \
+        iv("manipulation", "actuator_screw_1/unscrew_held/unhold", 8, 9)
+    early = [take, iv("manipulation", "actuator_screw_1/unscrew_held/holding", 2, 8), let_go]
+    (violation,) = audit(drive_pack, cell, op + early, scene).violations
+    assert violation.check == "workspace" and set(violation.intervals) == {op[1], let_go}
+    assert audit(drive_pack, cell, op[:1] + early, scene).passed  # with the unscrew alone it works together
 
 
 def test_an_action_on_an_arm_without_the_templates_capability_is_named(drive_pack: Pack, cell: Cell) -> None:
