@@ -60,10 +60,12 @@ try:
 except ImportError as exc:  # OR-Tools (in the "test" and "bench" extras) is not installed
     ORTOOLS_MISSING = str(exc)
 
+from egrap.scheduling import rollout_order
 from engine.audit import AuditReport, audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
+from engine.pilot import PlannedOrder
 from engine.quality import ScheduleQuality, measure_quality
 from engine.scene import Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
@@ -76,17 +78,21 @@ TARGET_MEDIAN = 1.01
 TARGET_WORST = 1.05
 
 
-def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> RunResult:
-    """One run with travel and no faults; it must finish and pass the audit."""
+def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> tuple[RunResult, PlannedOrder, float]:
+    """One run with travel and no faults, following the order rollouts plan first (as ``egrap plan
+    --schedule`` does), with the plan and its planning time; it must finish and pass the audit."""
+    planning = time.perf_counter()
+    plan = rollout_order(pack, cell, scene)
+    planning = time.perf_counter() - planning
     executor = KinematicExecutor()
     executor.setup(cell)
-    run = Scheduler(pack, cell, executor).run(scene)
+    run = Scheduler(pack, cell, executor, order=plan.ranks).run(scene)
     if not run.complete or any(i.outcome != "success" for i in run.intervals):
         raise RuntimeError(f"the run did not finish cleanly:\n{run.summary()}")
     audit = audit_run(pack, scene, cell, run.intervals)
     if not audit.passed:
         raise RuntimeError(f"the safety audit failed: {audit.violations[0].format()}")
-    return run
+    return run, plan, planning
 
 
 @dataclass(frozen=True)
@@ -97,11 +103,18 @@ class Row:
     solution: Solution
     violations: tuple[str, ...]
     solver_audit: AuditReport  # the safety audit of the solver's best schedule
+    plan: PlannedOrder         # the order the run followed; its ``unplanned`` is the scheduler alone
+    planning: float            # seconds the rollouts took (measured)
 
     @property
     def ratio(self) -> float | None:
         best = self.solution.best
         return self.problem.scheduler_makespan / best if best else None
+
+    @property
+    def alone_ratio(self) -> float | None:
+        """The scheduler alone (no rollout order) against the solver's best."""
+        return self.plan.unplanned / self.solution.best if self.solution.best else None
 
     @property
     def ratio_to_bound(self) -> float | None:
@@ -147,9 +160,8 @@ def print_header(cell: Cell, args: argparse.Namespace) -> None:
         "retreats home (optional moves the model places itself). Where it leaves the scheduler more room:",
         "  * reservations: the scheduler reserves a job's later actions from the job's start, and never",
         "    waits inside a job (the model may wait between two actions of a job of one arm);",
-        "  * holds: the holder may let go as the operation ends (the scheduler waits for the operating arm",
-        "    to move off the part), and the operating arm may do any other work while the other arm takes",
-        "    hold (the scheduler lets it finish the job it is on, no more);",
+        "  * holds: the operating arm may do any other work while the other arm takes hold (the",
+        "    scheduler lets it finish the job it is on, no more);",
         "  * it may delay or reorder anything the rules allow (the scheduler decides when an arm frees up).",
         "So the model admits every schedule the scheduler can make ('ok'), and the ratio is an upper",
         "bound of what the scheduler's decisions and reservations lose against any schedule the cell could run.",
@@ -163,20 +175,23 @@ def _fmt(value: float | None, spec: str = ".1f") -> str:
 
 
 def print_table(rows: list[Row]) -> None:
-    header = (f"{'instance':<20} {'actions':>7} {'sched s':>8} {'CP-SAT s':>8} {'bound s':>8} {'proven':>6} "
-              f"{'ratio':>6} {'r/bound':>7} {'eng LB':>7} {'speedup':>7} {'both':>5} {'solve s':>7} {'ok':>3}")
+    header = (f"{'instance':<20} {'actions':>7} {'alone s':>8} {'sched s':>8} {'CP-SAT s':>8} {'bound s':>8} "
+              f"{'proven':>6} {'ratio':>6} {'r/bound':>7} {'eng LB':>7} {'speedup':>7} {'both':>5} {'solve s':>7} "
+              f"{'ok':>3}")
     print(header)
     print("-" * len(header))
     for r in rows:
         p, s, q = r.problem, r.solution, r.quality
         actions = f"{p.actions}{'+f' if p.flips else ''}"
-        print(f"{p.name:<20} {actions:>7} {p.scheduler_makespan:>8.1f} {_fmt(s.best):>8} {s.bound:>8.1f} "
-              f"{'yes' if s.optimal else 'no':>6} {_fmt(r.ratio, '.3f'):>6} {_fmt(r.ratio_to_bound, '.3f'):>7} "
+        print(f"{p.name:<20} {actions:>7} {r.plan.unplanned:>8.1f} {p.scheduler_makespan:>8.1f} {_fmt(s.best):>8} "
+              f"{s.bound:>8.1f} {'yes' if s.optimal else 'no':>6} {_fmt(r.ratio, '.3f'):>6} "
+              f"{_fmt(r.ratio_to_bound, '.3f'):>7} "
               f"{q.lower_bound:>7.1f} {q.speedup:>6.2f}x {q.parallel_share:>5.0%} {s.seconds:>7.2f} "
               f"{'yes' if not r.violations else 'NO':>3}")
     print()
     print("actions   part actions (+f: plus the flip); holds are not counted")
-    print("sched s   the scheduler's makespan; CP-SAT s: the best makespan the solver found")
+    print("alone s   the scheduler's makespan on its own; sched s: following the order rollouts planned")
+    print("CP-SAT s  the best makespan the solver found")
     print("bound s   the solver's proven lower bound (= CP-SAT s when proven)")
     print("ratio     sched / CP-SAT; r/bound: sched / the solver's bound (never better than the true ratio)")
     print("eng LB    engine.quality's lower bound (travel no order can beat); speedup: single arm / dual arm;")
@@ -204,6 +219,13 @@ def print_summary(rows: list[Row]) -> None:
         print(_line("unproven, against the best found", [r.ratio for r in unproven if r.ratio is not None]))
         print(_line("unproven, against the solver's bound", [r.ratio_to_bound for r in unproven
                                                               if r.ratio_to_bound is not None]))
+    alone = [r.alone_ratio for r in rows if r.alone_ratio is not None]
+    print(_line("no rollout order, against the best", alone))
+    gains = [r.plan.gain for r in rows]
+    times = [r.planning for r in rows]
+    print(f"  rollout order: shorter by median {statistics.median(gains):.2%}, at most {max(gains):.2%}; "
+          f"{statistics.median(r.plan.rollouts for r in rows):.0f} rollouts and {statistics.median(times):.2f} s "
+          f"to plan (median; at most {max(times):.2f} s, measured)")
     every = [r.ratio if r.solution.optimal else r.ratio_to_bound for r in rows]
     print(_line("all (proven: optimum; else: bound)", [x for x in every if x is not None]))
     print("\nPer kind (proven: against the optimum; unproven: against the solver's bound), speed-up, both busy")
@@ -288,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[{count}/{len(cases)}] {name}: scheduling, then CP-SAT for up to {args.time_limit:g} s",
               file=sys.stderr, flush=True)  # progress (the table comes at the end)
         try:
-            run = run_scheduler(pack, cell, scene)
+            run, plan, planning = run_scheduler(pack, cell, scene)
             problem = build_problem(name, pack, cell, scene, run)
         except RuntimeError as exc:  # the run failed, or the model cannot be read off it
             failures.append(f"{name}: {exc}")
@@ -300,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
                             "OR-Tools' native code); no row for it")
             continue
         rows.append(Row(kind, problem, quality, solution, tuple(schedule_violations(problem)),
-                        audit_run(pack, scene, cell, solution.schedule)))
+                        audit_run(pack, scene, cell, solution.schedule), plan, planning))
     print_table(rows)
     if rows:
         print_summary(rows)

@@ -94,13 +94,16 @@ def plan(
     device: str | None = typer.Option(None, "--device", help="Device model the sim builds (sim executor; "
                                                                f"default {DEFAULT_DEVICE})."),
     gui: bool = typer.Option(False, "--gui", help="Open the sim's window (sim executor)."),
+    no_rollout: bool = typer.Option(False, "--no-rollout", help="Schedule without first planning the order "
+                                                                "by rollouts on the motion model."),
 ) -> None:
     """Plan a scene offline: nodes, edges with their rules, ready set, order and actions;
-    with --schedule, run it on the cell's two arms and report the schedule's quality."""
+    with --schedule, plan the order by rollouts on the motion model, run it on the cell's two arms
+    and report the schedule's quality."""
     scheduling = schedule or gantt is not None or timeline is not None
     _refuse_unscheduled_options(scheduling, {"--executor": executor is not None, "--seed": seed is not None,
                                              "--fault": bool(fault), "--device": device is not None,
-                                             "--gui": gui})
+                                             "--gui": gui, "--no-rollout": no_rollout})
     registry = _registry()
     backend = executor or DEFAULT_EXECUTOR
     options: dict[str, object] = {"seed": seed, "faults": fault}
@@ -131,14 +134,15 @@ def plan(
     scheduled = None
     if scheduling:
         scheduled = schedule_scene(the_pack, the_cell, observed, registry, executor or DEFAULT_EXECUTOR,
-                                   options)
+                                   options, rollout=not no_rollout)
     if json_out:
         document = plan_as_dict(result, the_pack)
         if scheduled is not None:
             document["schedule"] = schedule_as_dict(scheduled.run, scheduled.quality, scheduled.meta)
         typer.echo(json.dumps(document, indent=2))
     elif scheduled is not None:
-        typer.echo(schedule_as_text(scheduled.run, scheduled.quality, scheduled.meta["executor"], the_cell.name))
+        typer.echo(schedule_as_text(scheduled.run, scheduled.quality, scheduled.meta["executor"], the_cell.name,
+                                    scheduled.meta["order"]))
     if dot is not None:
         write_text_atomic(dot, plan_as_dot(result, the_pack))
         typer.echo(f"wrote {dot}", err=True)

@@ -17,11 +17,17 @@ def schedule_as_dict(result: RunResult, quality: ScheduleQuality, meta: Mapping[
             "failed_tries": sum(i.outcome != "success" for i in result.intervals)}
 
 
-def schedule_as_text(result: RunResult, quality: ScheduleQuality, executor: str, cell: str) -> str:
+def schedule_as_text(result: RunResult, quality: ScheduleQuality, executor: str, cell: str,
+                     order: Mapping[str, Any] | None = None) -> str:
+    """The quality table, the order followed (``meta["order"]``: a rollout plan, or None) and the outcome."""
     label = "simulated" if result.simulated else "measured"
     lines = ["", f"Schedule ({label} by the '{executor}' executor on cell '{cell}'):"]
     width = max(len(name) for name, _ in quality.rows())
     lines += [f"  {name:<{width}}  {value}" for name, value in quality.rows()]
+    if order is not None:
+        lines.append(f"  {'order':<{width}}  planned by {order['rollouts']} rollouts on the motion model in "
+                     f"{order['seconds']:.1f} s (there, simulated: {order['model_unplanned_s']:.1f} s unplanned, "
+                     f"{order['model_planned_s']:.1f} s planned)")
     failures = [i for i in result.intervals if i.outcome != "success"]
     if failures:
         shown = ", ".join(f"{i.action} ({i.outcome})" for i in failures[:8])

@@ -1,6 +1,7 @@
 """Wiring for a scheduled run: executor from the registry, the scheduler, its files and report."""
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -9,11 +10,14 @@ from typing import Any
 from engine.audit import audit_run
 from engine.cell import Cell, check_pack_against_cell
 from engine.errors import EgrapError
+from engine.executor import Executor
 from engine.pack_model import Pack
+from engine.pilot import PlannedOrder, plan_order
 from engine.quality import ScheduleQuality, measure_quality
 from engine.scene import Scene
 from engine.scheduler import RunResult, Scheduler
 from engine.timeline import save_timeline
+from executors.kinematic import KinematicExecutor
 from executors.registry import ExecutorRegistry
 
 
@@ -24,25 +28,42 @@ class ScheduledRun:
     meta: Mapping[str, Any]
 
 
+def rollout_order(pack: Pack, cell: Cell, scene: Scene) -> PlannedOrder:
+    """The order to follow for ``scene``, searched by rollouts (``engine.pilot``) on the kinematic
+    executor's motion model, fault-free: the cell's nominal timing, whatever executor runs it."""
+    def model() -> Executor:
+        executor = KinematicExecutor()
+        executor.setup(cell)
+        return executor
+    return plan_order(pack, cell, scene, model)
+
+
 def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegistry, executor: str,
-                   options: Mapping[str, Any]) -> ScheduledRun:
+                   options: Mapping[str, Any], rollout: bool = True) -> ScheduledRun:
     """Run ``scene`` on ``cell`` with the named executor; the executor is shut down whatever happens.
-    The run is audited on its own (engine/audit.py): a violation raises SafetyViolation."""
+    With ``rollout`` the scheduler follows the order ``rollout_order`` plans first. The run is
+    audited on its own (engine/audit.py): a violation raises SafetyViolation."""
     misfits = check_pack_against_cell(pack, cell)
     if misfits:
         raise EgrapError(f"pack '{pack.name}' does not fit cell '{cell.name}':\n  "
                          + "\n  ".join(message for _, message in misfits))
     backend = registry.get(executor).from_options(options)
+    planning = time.perf_counter()
+    order = rollout_order(pack, cell, scene) if rollout else None
+    planning = time.perf_counter() - planning
     with backend:
         backend.setup(cell)
-        run = Scheduler(pack, cell, backend).run(scene)
+        run = Scheduler(pack, cell, backend, order=order.ranks if order else None).run(scene)
     audit = audit_run(pack, scene, cell, run.intervals)
     audit.raise_if_failed()
     quality = measure_quality(run.intervals, run.edges, cell, run.moves)
     meta = {"pack": pack.name, "cell": cell.name, "scene": scene.source, "executor": executor,
             "simulated": run.simulated, "options": dict(options), "complete": run.complete,
             "blocked": dict(run.blocked), "waiting": dict(run.waiting),
-            "audit": audit.summary()}
+            "audit": audit.summary(),
+            "order": None if order is None else {
+                "rollouts": order.rollouts, "seconds": round(planning, 3),
+                "model_unplanned_s": round(order.unplanned, 3), "model_planned_s": round(order.planned, 3)}}
     return ScheduledRun(run, quality, meta)
 
 

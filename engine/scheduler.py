@@ -12,8 +12,10 @@ parts are independent in the graph and their spaces do not overlap: each arm res
 of every action it owes (tool-swept boxes plus the cell's margin, the move onto each action
 included) and gives each back when that action ends; a job that starts with a tool change may
 start the change alone, the rest reserving its space at the rack once clear (meanwhile claimed).
-A template that needs a hold reserves a second arm around the operation (hold-operate); after a
-failed held action the operating arm goes home before the holder lets go.
+A template that needs a hold reserves a second arm around the operation (hold-operate); the holder
+lets go once the operating arm has moved off the part, or as the operation ends where the let-go's
+space is clear of what that arm still has reserved; after a failed held action the operating arm
+goes home before the holder lets go.
 """
 from __future__ import annotations
 
@@ -108,6 +110,7 @@ AT_HOME = 5e-3  # m: an arm this close to its home is home (a move home in the s
 SPACE_MEMO = 4096  # spaces (and hold pieces) of jobs kept from one decision to the next (dropped all at once beyond)
 LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
 SPACE_REJECTIONS = 16  # candidates an arm may find in taken space before it waits for the next decision
+PLANNED_CANDIDATES = 12  # candidates a decision looks through for the one a planned order ranks first
 LOOKAHEAD_MAX_READY = 200  # with more parts ready than this, the greedy choice stands (decision time)
 WEIGHED_NEAREST = 24  # parts nearest an arm whose move now is weighed against the move it saves later
 MOVED = 5e-4  # m: an untouched part a scan sees this far from where the graph has it has moved
@@ -176,6 +179,7 @@ class RunResult:
     reopened: tuple[tuple[str, str], ...] = ()    # (part, why): reported done, still seen
     recoveries: tuple[tuple[str, str], ...] = ()  # (part, how): a failure a re-scan explained
     vanished: tuple[str, ...] = ()                # parts that left the view with nothing done to them
+    started: tuple[tuple[str, str], ...] = ()     # (arm, part) of every part's job, in the order started
 
     @property
     def makespan(self) -> float:
@@ -201,8 +205,12 @@ def _travel(a: Vec3, b: Vec3) -> float:
 class Scheduler:
     """Runs every part of a scene to completion (or to a clear stop) on a cell's arms."""
 
-    def __init__(self, pack: Pack, cell: Cell, executor: Executor, factory: ActionFactory | None = None):
+    def __init__(self, pack: Pack, cell: Cell, executor: Executor, factory: ActionFactory | None = None,
+                 order: Mapping[tuple[str, str], int] | None = None):
+        """``order``: a planned order to follow (``engine.pilot``), a rank per (arm, part): at each
+        decision the ready job ranked first goes first, where its space is clear."""
         self.pack, self.cell, self.executor = pack, cell, executor
+        self.order: Mapping[tuple[str, str], int] = order or {}
         self.factory = factory or ActionFactory(pack, cell.bins, cell.tool_slots())
         self.arms: dict[str, Arm] = dict(cell.arms)
         self.policy = OrderingPolicy(pack)
@@ -327,6 +335,7 @@ class Scheduler:
         self.recovered: Counter[str] = Counter()
         self.repicked: Counter[str] = Counter()
         self.vanished: list[str] = []
+        self.started: list[tuple[str, str]] = []
 
     # -- decisions -------------------------------------------------------------------------------
     def _free_arms(self) -> list[str]:
@@ -564,10 +573,14 @@ class Scheduler:
         # (arm, part, holder, actions reserved) -> a taken box its space met, and the idle arms it
         # stood clear of (None: its own box met the taken one, before they were looked at)
         self.turned_down: dict[tuple[str, str, str | None, int], tuple[Box, frozenset[str] | None]] = {}
-        best = self._assign(free, busy, None)
+        planned = self._planned_first(free)
+        best = self._assign(free, busy, planned)
+        if planned is not None and not any((s.arm, s.part) == planned[:2] for s in best):
+            self.held_back, planned = [], None  # the planned job's space is taken: decide as if unplanned
+            best = self._assign(free, busy, None)
         held_back = self.held_back
         idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
-        if idle and len(self.queue.group_of) <= LOOKAHEAD_MAX_READY:
+        if idle and planned is None and len(self.queue.group_of) <= LOOKAHEAD_MAX_READY:
             value = self._value(best)
             for candidate in itertools.islice(self._candidates(free, set(), employing=idle, finishing=self.finishing),
                                               LOOKAHEAD_CANDIDATES):
@@ -577,6 +590,15 @@ class Scheduler:
         best = self._give_way(best, held_back)
         employed = {a for start in best for a in (start.arm, start.holder) if a}
         return best + self._retreats(free, best, {a for a in free if a not in employed})
+
+    def _planned_first(self, free: list[str]) -> tuple[str, str, str | None] | None:
+        """Of the first PLANNED_CANDIDATES candidates, the one the planned order ranks first."""
+        if not self.order:
+            return None
+        ranked = ((self.order.get(candidate[:2]), candidate) for candidate in itertools.islice(
+            self._candidates(free, set(), finishing=self.finishing), PLANNED_CANDIDATES))
+        return min(((rank, candidate) for rank, candidate in ranked if rank is not None),
+                   key=operator.itemgetter(0), default=(None, None))[1]
 
     def _give_way(self, decided: list[_Start], held_back: list[tuple[str, set[str]]]) -> list[_Start]:
         """An arm standing where a better job (by the pack's keys) of another arm would go, on a part
@@ -778,6 +800,7 @@ class Scheduler:
         record = _Job(start.arm, start.part, start.actions, start.to_side)
         if start.part is not None:
             self.queue.drop(start.part)
+            self.started.append((start.arm, start.part))
         if start.queued:  # the arm finishes its job first; its space is kept for it meanwhile
             self.queued[start.arm] = (record, list(start.spaces))
         else:
@@ -878,7 +901,8 @@ class Scheduler:
         if job.holder is not None and not job.let_go_sent and not outcome.success \
                 and outcome.reason is not FailureReason.STOPPED and self.stopped is None:
             return self._get_clear(arm)  # it stopped beside the holding arm: home first, then the holder lets go
-        if job.holder is not None and not job.let_go_sent and (len(job.outcomes) > 1 or not more):
+        if job.holder is not None and not job.let_go_sent and (len(job.outcomes) > 1 or not more
+                                                              or self._lets_go_apart(job)):
             self._let_go(job)  # the operating arm has moved off the part (or stops here): let go
         if more:
             if owed and action.role is Role.TOOL_CHANGE:  # its space was kept: the move onto the rest goes alone
@@ -1001,6 +1025,14 @@ class Scheduler:
     def _space_freed(self) -> bool:
         """An action ended inside a job and gave back its space: worth a decision if an arm is free."""
         return bool(self._free_arms())
+
+    def _lets_go_apart(self, job: _Job) -> bool:
+        """Whether the holder may let go as the held operation ends, while the operating arm goes
+        on with the job (the screw carried to its bin): the let-go's space is clear of what that
+        arm still has reserved."""
+        rest, hold = self.reserved.get(job.arm, []), self.reserved.get(job.holder or "", [])
+        return bool(rest and hold) and not any_overlap([box for space in hold for box in space],
+                                                       [box for space in rest for box in space])
 
     def _let_go(self, job: _Job) -> None:
         """Record the holding interval (if the hold was taken), then let go."""
@@ -1239,4 +1271,4 @@ class Scheduler:
         return RunResult(tuple(self.intervals), tuple(self.removed), blocked, waiting,
                          tuple(self.graph.edge_record()), tuple(self.decisions), self.executor.simulated,
                          self.safety_stop, tuple(self.moves), tuple(self.seen.values()), self.scans,
-                         tuple(self.reopened), tuple(self.recoveries), tuple(self.vanished))
+                         tuple(self.reopened), tuple(self.recoveries), tuple(self.vanished), tuple(self.started))

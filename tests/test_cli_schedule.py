@@ -5,6 +5,7 @@ import json
 import re
 from pathlib import Path
 
+import pytest
 import yaml
 
 from tests.conftest import DRIVE_SCENES, egrap
@@ -23,6 +24,8 @@ def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) 
         assert f"  {row}" in table
     parts = len(yaml.safe_load((DRIVE_SCENES / "full_teardown.yaml").read_text())["instances"])
     assert re.search(rf"\n  outcome +all {parts} parts removed\n", table)
+    assert re.search(r"\n  order +planned by \d+ rollouts on the motion model in \d+\.\d s \(there, simulated: "
+                     r"\d+\.\d s unplanned, \d+\.\d s planned\)\n", table)
     assert gantt.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     saved = json.loads(timeline.read_text())
     assert saved["meta"]["simulated"] is True and saved["meta"]["complete"] is True
@@ -67,6 +70,19 @@ def test_json_output_carries_the_schedule_too() -> None:
     schedule = json.loads(result.stdout)["schedule"]
     assert schedule["simulated"] is True and schedule["complete"] is True
     assert 0 < schedule["lower_bound_s"] <= schedule["makespan_s"]
+
+
+def test_no_rollout_schedules_without_a_planned_order_and_needs_a_schedule() -> None:
+    planned = json.loads(egrap("plan", *DRIVE, "--scene", "l2_internals", "--schedule", "--json").stdout)["schedule"]
+    unplanned = egrap("plan", *DRIVE, "--scene", "l2_internals", "--schedule", "--json", "--no-rollout")
+    assert unplanned.returncode == 0
+    schedule = json.loads(unplanned.stdout)["schedule"]
+    assert schedule["order"] is None and schedule["complete"] is True
+    assert planned["order"]["model_planned_s"] == pytest.approx(planned["makespan_s"], abs=1e-3)  # the model
+    assert planned["order"]["model_unplanned_s"] == pytest.approx(schedule["makespan_s"], abs=1e-3)
+    assert schedule["makespan_s"] > planned["makespan_s"]
+    alone = egrap("plan", *DRIVE, "--scene", "l2_internals", "--no-rollout")
+    assert alone.returncode == 2 and "--no-rollout only applies to a scheduled run" in alone.stderr
 
 
 def test_the_gantt_file_keeps_the_name_it_was_given(tmp_path: Path) -> None:

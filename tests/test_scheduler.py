@@ -562,3 +562,25 @@ def test_a_held_job_decided_while_its_arm_goes_home_starts_once_it_is_home(hdd_p
     unscrew = next(i for i in result.intervals if i.template == "unscrew_held")
     assert hold.start < result.intervals[0].end <= unscrew.start  # taken while it went home
     assert audit_run(hdd_pack, scene, cell, result.intervals).passed
+
+
+@pytest.mark.parametrize("hold_at", [(-0.12, 0.0, 0.0), (0.0, 0.12, 0.0)])  # away from the screw bin
+def test_a_holder_far_from_the_screw_lets_go_as_the_held_unscrew_ends(drive_pack: Pack, cell: Cell,
+                                                                      hold_at: tuple[float, float, float]) -> None:
+    """Where the let-go's space is clear of the screw's carry to its bin, the holder lets go as the
+    held unscrew ends, while the screw is carried off; the audit checks the two moves apart. (At the
+    drive's own 50 mm the two tools stand too close: the holder lets go after the carry.)"""
+    held = drive_pack.templates["unscrew_held"]
+    assert held.hold is not None
+    far = replace(held, hold=replace(held.hold, offset=hold_at))
+    pack = replace(drive_pack, templates=MappingProxyType({**drive_pack.templates, "unscrew_held": far}))
+    scene = load_scene(SCENES / "l2_internals.yaml", pack)
+    result = run(pack, cell, scene)
+    assert result.complete and audit_run(pack, scene, cell, result.intervals).passed
+    ops = [i for i in result.intervals if i.template == "unscrew_held"]
+    for op in ops:
+        pieces = {i.role: i for i in result.intervals if i.held == op.action}
+        carry = next(i for i in result.intervals if i.arm == op.arm and i.start == pytest.approx(op.end))
+        assert carry.template == "drop_screw"
+        assert pieces[Role.HOLDING].end == pytest.approx(op.end)
+        assert pieces[Role.LET_GO].start == pytest.approx(op.end) and op.end < carry.end

@@ -1,0 +1,98 @@
+"""A planned order: the scheduler's own decisions, searched by rollouts on a motion model.
+
+Before a run of a known scene, ``plan_order`` runs the scheduler on a *model* (an executor that
+simulates the cell, such as the kinematic executor, fault-free) and improves its choices one
+decision at a time, the pilot method: with the first ``k`` jobs of the best run so far fixed, it
+tries each of the next few jobs (on either arm) as job ``k + 1``, lets the scheduler decide the
+rest on its own, and keeps a rollout that ends sooner. The result is a rank per (arm, part), the
+order the best rollout started its jobs in, which the scheduler follows (``Scheduler(order=...)``):
+at each decision the ready job ranked first goes first where its space is clear, and the
+scheduler's own rules decide the rest. Safety never depends on the plan: every start still passes
+the scheduler's workspace, precedence and hold checks, whatever the order says.
+
+The makespans here are the model's (simulated); on another executor the plan is a good order,
+not a promise. The search is bounded by ``max_rollouts``, so planning time grows with the scene
+only up to that bound.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+from engine.cell import Cell
+from engine.executor import Executor
+from engine.pack_model import Pack
+from engine.scene import Scene
+from engine.scheduler import RunResult, Scheduler
+
+ALTERNATIVES = 3  # next jobs a step of the search tries in place of the best run's own
+MAX_ROLLOUTS = 240  # rollouts one plan may take (a 40-part HDD side needs about 150)
+SHORTER = 1e-6  # s: a rollout must end at least this much sooner to count as better
+
+Order = Mapping[tuple[str, str], int]
+
+
+@dataclass(frozen=True)
+class PlannedOrder:
+    """The order to follow, and what the search found on the model (simulated seconds)."""
+
+    ranks: Order
+    unplanned: float  # the model's makespan of the scheduler's own run, no plan followed
+    planned: float    # the model's makespan following ``ranks``
+    rollouts: int
+
+    @property
+    def gain(self) -> float:
+        """How much shorter the planned rollout is, as a share of the unplanned one."""
+        return 1.0 - self.planned / self.unplanned if self.unplanned > 0 else 0.0
+
+
+def ranks_of(started: Iterable[tuple[str, str]]) -> dict[tuple[str, str], int]:
+    """The rank of each part's first job (arm, part), in the order they started."""
+    ranks: dict[tuple[str, str], int] = {}
+    seen: set[str] = set()
+    for arm, part in started:
+        if part not in seen:
+            seen.add(part)
+            ranks[(arm, part)] = len(ranks)
+    return ranks
+
+
+def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executor], *,
+               alternatives: int = ALTERNATIVES, max_rollouts: int = MAX_ROLLOUTS) -> PlannedOrder:
+    """Search the order to follow for ``scene``; ``model`` makes a fresh, set-up executor per rollout.
+    Only complete rollouts count: a plan never trades finishing for speed."""
+    rollouts = 0
+
+    def rollout(order: Order) -> RunResult:
+        nonlocal rollouts
+        rollouts += 1
+        with model() as executor:
+            return Scheduler(pack, cell, executor, order=order).run(scene)
+
+    unplanned = best = rollout({})
+    if not best.complete:
+        return PlannedOrder({}, best.makespan, best.makespan, rollouts)
+    starts = list(ranks_of(best.started))
+    fixed = 0
+    while fixed < len(starts) and rollouts < max_rollouts:
+        for job in _alternatives(starts, fixed, cell, pack, scene, alternatives):
+            if rollouts >= max_rollouts:
+                break
+            tried = rollout(ranks_of([*starts[:fixed], job]))
+            if tried.complete and tried.makespan < best.makespan - SHORTER:
+                best = tried
+        starts = list(ranks_of(best.started))
+        fixed += 1
+    return PlannedOrder(ranks_of(starts), unplanned.makespan, best.makespan, rollouts)
+
+
+def _alternatives(starts: Sequence[tuple[str, str]], fixed: int, cell: Cell, pack: Pack, scene: Scene,
+                  alternatives: int) -> list[tuple[str, str]]:
+    """The jobs to try as the next one after the first ``fixed``: the best run's next few jobs after
+    its own next one, and its own next part on another arm that can start it."""
+    arm, part = starts[fixed]
+    label = next(p.label for p in scene.instances if p.id == part)
+    capability = pack.templates[pack.labels[label].actions[0]].capability
+    others = [(a, part) for a, spec in cell.arms.items() if a != arm and capability in spec.capabilities]
+    return [*starts[fixed + 1:fixed + 1 + alternatives], *others]

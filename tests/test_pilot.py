@@ -1,0 +1,89 @@
+"""The planned order (engine.pilot): rollouts on the kinematic motion model, followed by the scheduler."""
+from __future__ import annotations
+
+import pytest
+
+from engine.audit import audit_run
+from engine.cell import Cell, load_cell
+from engine.executor import Executor
+from engine.pack_model import Pack
+from engine.pilot import plan_order, ranks_of
+from engine.roles import Role
+from engine.scene import Scene, load_scene
+from engine.scheduler import RunResult, Scheduler
+from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
+from tests.conftest import CELL, DRIVE_SCENES
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return load_cell(CELL)
+
+
+def _model(cell: Cell, **settings: object) -> Executor:
+    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+    executor.setup(cell)
+    return executor
+
+
+def _run(pack: Pack, cell: Cell, scene: Scene, order: dict[tuple[str, str], int] | None = None,
+         **settings: object) -> RunResult:
+    with _model(cell, **settings) as executor:
+        return Scheduler(pack, cell, executor, order=order).run(scene)
+
+
+def _scene(pack: Pack, name: str) -> Scene:
+    return load_scene(DRIVE_SCENES / f"{name}.yaml", pack)
+
+
+def test_the_plan_ranks_every_part_once_and_following_it_ends_when_the_search_said(drive_pack: Pack,
+                                                                                  cell: Cell) -> None:
+    scene = _scene(drive_pack, "l2_internals")
+    plan = plan_order(drive_pack, cell, scene, lambda: _model(cell))
+    assert sorted(part for _, part in plan.ranks) == sorted(p.id for p in scene.instances)
+    assert sorted(plan.ranks.values()) == list(range(len(scene.instances)))
+    followed = _run(drive_pack, cell, scene, dict(plan.ranks))
+    assert followed.complete and followed.makespan == pytest.approx(plan.planned)
+    assert list(ranks_of(followed.started)) == list(plan.ranks)  # the jobs started in the planned order
+
+
+def test_the_plan_beats_the_scheduler_alone_where_its_first_choices_cost_time(drive_pack: Pack,
+                                                                             cell: Cell) -> None:
+    scene = _scene(drive_pack, "l2_internals")
+    unplanned = _run(drive_pack, cell, scene)
+    plan = plan_order(drive_pack, cell, scene, lambda: _model(cell))
+    assert plan.unplanned == pytest.approx(unplanned.makespan)
+    followed = _run(drive_pack, cell, scene, dict(plan.ranks))
+    assert followed.makespan < unplanned.makespan - 1.0  # over a second shorter on this scene
+    assert plan.gain == pytest.approx(1 - followed.makespan / unplanned.makespan)
+    assert audit_run(drive_pack, scene, cell, followed.intervals).passed
+
+
+def test_an_order_that_breaks_the_packs_rules_is_followed_only_as_far_as_they_allow(drive_pack: Pack,
+                                                                                   cell: Cell) -> None:
+    """Safety never rests on the plan: an order that ranks the lid before its screws, and the
+    platter before what lies on it, still runs the screws first and passes the audit."""
+    scene = _scene(drive_pack, "full_teardown")
+    order = {("manipulation", "lid"): 0, ("manipulation", "platter"): 1, ("tooling", "no_such_part"): 2,
+             ("no_such_arm", "screw_1"): 3}
+    run = _run(drive_pack, cell, scene, order)
+    assert run.complete and audit_run(drive_pack, scene, cell, run.intervals).passed
+    first_op = {}
+    for interval in sorted(run.intervals, key=lambda i: i.start):
+        if interval.role is Role.OPERATE and interval.part is not None:
+            first_op.setdefault(interval.part, interval.start)
+    assert all(first_op[f"screw_{i}"] < first_op["lid"] for i in range(1, 5))
+    assert run.started[0] != ("manipulation", "lid")
+
+
+def test_the_search_stops_at_its_rollout_budget(drive_pack: Pack, cell: Cell) -> None:
+    scene = _scene(drive_pack, "full_teardown")
+    plan = plan_order(drive_pack, cell, scene, lambda: _model(cell), max_rollouts=5)
+    assert plan.rollouts == 5 and plan.planned <= plan.unplanned
+    assert sorted(part for _, part in plan.ranks) == sorted(p.id for p in scene.instances)
+
+
+def test_a_scene_the_model_cannot_finish_gets_no_plan(drive_pack: Pack, cell: Cell) -> None:
+    scene = _scene(drive_pack, "l1_lid")
+    plan = plan_order(drive_pack, cell, scene, lambda: _model(cell, faults=FaultRates(failed_engagement=1.0)))
+    assert plan.ranks == {} and plan.rollouts == 1 and plan.gain == 0.0
