@@ -16,20 +16,18 @@ only up to that bound.
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 from engine.cell import Cell
 from engine.executor import Executor
 from engine.pack_model import Pack
 from engine.scene import Scene
-from engine.scheduler import RunResult, Scheduler
+from engine.scheduler import Order, RunResult, Scheduler
 
 ALTERNATIVES = 3  # next jobs a step of the search tries in place of the best run's own
 MAX_ROLLOUTS = 240  # rollouts one plan may take (a 40-part HDD side needs about 150)
 SHORTER = 1e-6  # s: a rollout must end at least this much sooner to count as better
-
-Order = Mapping[tuple[str, str], int]
 
 
 @dataclass(frozen=True)

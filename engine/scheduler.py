@@ -107,6 +107,7 @@ Spaces = tuple[tuple[Box, ...], ...]  # each action's space, in order
 _MOVES = {"approach", "retract", "pick", "seat", "align", "rotate", "lift", "place"}  # steps that move the tool
 ON_THE_SPOT = 1e-3  # m: an arm this close to where a job ends is there
 AT_HOME = 5e-3  # m: an arm this close to its home is home (a move home in the sim ends within millimetres)
+Order = Mapping[tuple[str, str], int]  # a planned order: the rank of each (arm, part) job
 SPACE_MEMO = 4096  # spaces (and hold pieces) of jobs kept from one decision to the next (dropped all at once beyond)
 LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
 SPACE_REJECTIONS = 16  # candidates an arm may find in taken space before it waits for the next decision
@@ -206,11 +207,11 @@ class Scheduler:
     """Runs every part of a scene to completion (or to a clear stop) on a cell's arms."""
 
     def __init__(self, pack: Pack, cell: Cell, executor: Executor, factory: ActionFactory | None = None,
-                 order: Mapping[tuple[str, str], int] | None = None):
+                 order: Order | None = None):
         """``order``: a planned order to follow (``engine.pilot``), a rank per (arm, part): at each
         decision the ready job ranked first goes first, where its space is clear."""
         self.pack, self.cell, self.executor = pack, cell, executor
-        self.order: Mapping[tuple[str, str], int] = order or {}
+        self.order: Order = order or {}
         self.factory = factory or ActionFactory(pack, cell.bins, cell.tool_slots())
         self.arms: dict[str, Arm] = dict(cell.arms)
         self.policy = OrderingPolicy(pack)
