@@ -4,7 +4,8 @@
 up or a job finished) and returns the times as ``RunResult.decision_seconds``. This script
 reports them (median, p99 by nearest rank, max, in milliseconds) for:
 
-1. the four hdd_3_5 scenes (l1_lid, l2_internals, l3_bottom, full_teardown) over the kinematic
+1. the four hdd_3_5 scenes (l1_lid, l2_internals, l3_bottom, full_teardown), following the order
+   rollouts planned (``egrap.scheduling.rollout_order``, as ``egrap plan --schedule``), over the kinematic
    executor with its default settings (travel included), ``--repeats`` fresh runs each;
    target <= 1 ms per decision;
 2. one large lid held by ``--screws`` lid screws (1,000 by default) on a grid, so that about
@@ -38,13 +39,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 from _shared import ROOT, SMOKE_HELP, finish, nearest_rank, run_problems
+from egrap.scheduling import rollout_order
 from engine.actions import Action
 from engine.cell import Arm, Cell, load_cell
 from engine.geometry import Vec3
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import RunResult, Scheduler
+from engine.scheduler import Order, RunResult, Scheduler
 from executors.kinematic.executor import KinematicExecutor, KinematicSettings
 
 PACK = "hdd_3_5"
@@ -86,8 +88,9 @@ class InstrumentedScheduler(Scheduler):
 
     executor: TimedKinematicExecutor
 
-    def __init__(self, pack: Pack, cell: Cell, executor: TimedKinematicExecutor, limit: int | None = None):
-        super().__init__(pack, cell, executor)
+    def __init__(self, pack: Pack, cell: Cell, executor: TimedKinematicExecutor, limit: int | None = None,
+                 order: Order | None = None):
+        super().__init__(pack, cell, executor, order=order)
         self.limit = limit
 
     def _reset(self, scene: Scene, load: bool = True) -> None:
@@ -133,11 +136,12 @@ class Decisions:
         return tuple(s - e for s, e in zip(self.seconds, self.executor, strict=True))
 
 
-def run_once(pack: Pack, cell: Cell, scene: Scene, limit: int | None = None) -> tuple[RunResult, Decisions]:
-    """One fresh scheduler and executor (default kinematic settings) over ``scene``."""
+def run_once(pack: Pack, cell: Cell, scene: Scene, limit: int | None = None,
+             order: Order | None = None) -> tuple[RunResult, Decisions]:
+    """One fresh scheduler and executor (default kinematic settings) over ``scene``, following ``order``."""
     executor = TimedKinematicExecutor(KinematicSettings())
     executor.setup(cell)
-    scheduler = InstrumentedScheduler(pack, cell, executor, limit)
+    scheduler = InstrumentedScheduler(pack, cell, executor, limit, order)
     run = scheduler.run(scene)
     if len(run.decision_seconds) != len(scheduler.had_free):
         raise RuntimeError("the scheduler's decision count and the instrumentation disagree")
@@ -193,12 +197,14 @@ def print_rows(label: str, d: Decisions, target_ms: float) -> None:
 def hdd_section(pack: Pack, cell: Cell, repeats: int) -> list[str]:
     """Decision times over the four HDD scenes; returns what is wrong with any of the runs."""
     print(f"1) hdd_3_5 scenes, kinematic executor with default settings (travel included), "
-          f"{repeats} fresh run(s) each; target <= {TARGET_HDD_MS:g} ms per decision")
+          f"{repeats} fresh run(s) each, following the order rollouts planned (as egrap plan --schedule); "
+          f"target <= {TARGET_HDD_MS:g} ms per decision")
     everything = []
     failures: list[str] = []
     for name in HDD_SCENES:
         scene = load_scene(SCENES_DIR / f"{name}.yaml", pack)
-        runs = [run_once(pack, cell, scene) for _ in range(repeats)]
+        order = rollout_order(pack, cell, scene).ranks  # planned once, not timed: the decisions follow it
+        runs = [run_once(pack, cell, scene, order=order) for _ in range(repeats)]
         failures += [problem for run, _ in runs for problem in run_problems(name, run, scene)]
         joined = Decisions.join([d for _, d in runs])
         everything.append(joined)

@@ -26,6 +26,7 @@ line per seed. Run from the repository root::
 
     .venv/bin/python benchmarks/bench_fault_sweep.py                    # seeds 0:100, 1,400 runs
     .venv/bin/python benchmarks/bench_fault_sweep.py --seeds 20:30 --faults slip=0.3,lost_suction=0.3
+    .venv/bin/python benchmarks/bench_fault_sweep.py --seeds 0:30 --rollout  # following rollout orders
     .venv/bin/python benchmarks/bench_fault_sweep.py --smoke            # a few seconds
 """
 from __future__ import annotations
@@ -38,6 +39,7 @@ from dataclasses import dataclass, fields
 
 import _shared  # first: it puts the checkout on sys.path
 from _hdd_instances import instances
+from egrap.scheduling import rollout_order
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.errors import UsageError
@@ -89,11 +91,14 @@ def stall_of(name: str, run: RunResult) -> str | None:
     return None
 
 
-def run_scene(pack: Pack, cell: Cell, name: str, scene: Scene, executor_seed: int, faults: FaultRates) -> RunCheck:
-    """One scene over a fresh kinematic executor with ``faults``, and its checks."""
+def run_scene(pack: Pack, cell: Cell, name: str, scene: Scene, executor_seed: int, faults: FaultRates,
+              rollout: bool = False) -> RunCheck:
+    """One scene over a fresh kinematic executor with ``faults``, and its checks; with ``rollout``
+    following the order rollouts plan on the fault-free model first (as ``egrap plan --schedule``)."""
+    order = rollout_order(pack, cell, scene).ranks if rollout else None
     executor = KinematicExecutor(KinematicSettings(seed=executor_seed, faults=faults))
     executor.setup(cell)
-    run = Scheduler(pack, cell, executor).run(scene)
+    run = Scheduler(pack, cell, executor, order=order).run(scene)
     audit = audit_run(pack, scene, cell, run.intervals)
     audit_failure = None if audit.passed else (
         f"{name}: the safety audit failed ({len(audit.violations)} violation(s)): {audit.violations[0].format()}")
@@ -127,6 +132,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--faults", default=DEFAULT_FAULTS, metavar="NAME=RATE,...",
                         help="fault rates per primitive run, comma-separated (default: %(default)s; faults: "
                              f"{', '.join(f.name for f in fields(FaultRates))})")
+    parser.add_argument("--rollout", action="store_true",
+                        help="follow the order rollouts plan on the fault-free model (as egrap plan --schedule)")
     parser.add_argument("--smoke", action="store_true", help=f"{_shared.SMOKE_HELP} (--seeds {SMOKE_SEEDS})")
     args = parser.parse_args(argv)
     if args.smoke:
@@ -147,13 +154,14 @@ def main(argv: list[str] | None = None) -> int:
     rates = ", ".join(f"{f.name} {getattr(faults, f.name):g}" for f in fields(FaultRates))
     print(f"eGRAP fault sweep: pack {PACK}, cell '{cell.name}', seeds {args.seeds.start}:{args.seeds.stop}, "
           f"{args.per_seed} scenes per seed, {args.min_screws}-{args.max_screws} screws each")
-    print(f"Faults per primitive run: {rates}.")
+    print(f"Faults per primitive run: {rates}." + (" Each run follows the order rollouts planned on the "
+                                                   "fault-free model." if args.rollout else ""))
     print("Makespans are SIMULATED by the kinematic executor (with travel); the wall time is measured.\n")
     started = time.perf_counter()
     outcomes: list[RunCheck] = []
     for seed in args.seeds:
         seed_started = time.perf_counter()
-        these = [run_scene(pack, cell, f"seed {seed} {name}", scene, seed * 100 + k, faults)
+        these = [run_scene(pack, cell, f"seed {seed} {name}", scene, seed * 100 + k, faults, args.rollout)
                  for k, (name, scene) in enumerate(instances(args.per_seed, seed, args.min_screws, args.max_screws))]
         outcomes += these
         print(f"seed {seed}: {len(these)} runs, {sum(o.complete for o in these)} complete, "

@@ -25,8 +25,9 @@ from engine.pack_model import Pack
 from engine.scene import Scene
 from engine.scheduler import Order, RunResult, Scheduler
 
-ALTERNATIVES = 3  # next jobs a step of the search tries in place of the best run's own
-MAX_ROLLOUTS = 240  # rollouts one plan may take (a 40-part HDD side needs about 150)
+ALTERNATIVES = 6  # later jobs a step of the search tries in place of the best run's own next one
+MAX_ROLLOUTS = 400  # rollouts one plan may take (a 30-part HDD scene takes about 170)
+MAX_PARTS = 150  # scenes with more parts are not planned: each rollout runs the whole scene
 SHORTER = 1e-6  # s: a rollout must end at least this much sooner to count as better
 
 
@@ -59,7 +60,8 @@ def ranks_of(started: Iterable[tuple[str, str]]) -> dict[tuple[str, str], int]:
 def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executor], *,
                alternatives: int = ALTERNATIVES, max_rollouts: int = MAX_ROLLOUTS) -> PlannedOrder:
     """Search the order to follow for ``scene``; ``model`` makes a fresh, set-up executor per rollout.
-    Only complete rollouts count: a plan never trades finishing for speed."""
+    Only complete rollouts count: a plan never trades finishing for speed. A scene the model cannot
+    finish, or of more than MAX_PARTS parts, gets no plan (the scheduler decides alone)."""
     rollouts = 0
 
     def rollout(order: Order) -> RunResult:
@@ -69,7 +71,7 @@ def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executo
             return Scheduler(pack, cell, executor, order=order).run(scene)
 
     unplanned = best = rollout({})
-    if not best.complete:
+    if not best.complete or len(scene.instances) > MAX_PARTS:
         return PlannedOrder({}, best.makespan, best.makespan, rollouts)
     starts = list(ranks_of(best.started))
     fixed = 0
