@@ -203,7 +203,8 @@ def hdd_section(pack: Pack, cell: Cell, repeats: int) -> list[str]:
     failures: list[str] = []
     for name in HDD_SCENES:
         scene = load_scene(SCENES_DIR / f"{name}.yaml", pack)
-        order = rollout_order(pack, cell, scene).ranks  # planned once, not timed: the decisions follow it
+        plan = rollout_order(pack, cell, scene)  # planned once, not timed: the decisions follow it
+        order = plan.ranks if plan else None
         runs = [run_once(pack, cell, scene, order=order) for _ in range(repeats)]
         failures += [problem for run, _ in runs for problem in run_problems(name, run, scene)]
         joined = Decisions.join([d for _, d in runs])

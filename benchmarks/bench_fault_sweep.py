@@ -95,7 +95,8 @@ def run_scene(pack: Pack, cell: Cell, name: str, scene: Scene, executor_seed: in
               rollout: bool = False) -> RunCheck:
     """One scene over a fresh kinematic executor with ``faults``, and its checks; with ``rollout``
     following the order rollouts plan on the fault-free model first (as ``egrap plan --schedule``)."""
-    order = rollout_order(pack, cell, scene).ranks if rollout else None
+    plan = rollout_order(pack, cell, scene) if rollout else None
+    order = plan.ranks if plan else None
     executor = KinematicExecutor(KinematicSettings(seed=executor_seed, faults=faults))
     executor.setup(cell)
     run = Scheduler(pack, cell, executor, order=order).run(scene)

@@ -65,7 +65,7 @@ from engine.audit import AuditReport, audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
-from engine.pilot import PlannedOrder
+from engine.pilot import MAX_PARTS, PlannedOrder
 from engine.quality import ScheduleQuality, measure_quality
 from engine.scene import Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
@@ -84,6 +84,8 @@ def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> tuple[RunResult, Plan
     planning = time.perf_counter()
     plan = rollout_order(pack, cell, scene)
     planning = time.perf_counter() - planning
+    if plan is None:
+        raise RuntimeError(f"no rollout plan: the scene has more than {MAX_PARTS} parts")
     executor = KinematicExecutor()
     executor.setup(cell)
     run = Scheduler(pack, cell, executor, order=plan.ranks).run(scene)

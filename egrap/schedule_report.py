@@ -24,7 +24,9 @@ def schedule_as_text(result: RunResult, quality: ScheduleQuality, executor: str,
     lines = ["", f"Schedule ({label} by the '{executor}' executor on cell '{cell}'):"]
     width = max(len(name) for name, _ in quality.rows())
     lines += [f"  {name:<{width}}  {value}" for name, value in quality.rows()]
-    if order is not None:
+    if order is not None and "skipped" in order:
+        lines.append(f"  {'order':<{width}}  not planned: {order['skipped']}")
+    elif order is not None:
         lines.append(f"  {'order':<{width}}  planned by {order['rollouts']} rollouts on the motion model in "
                      f"{order['seconds']:.1f} s (there, simulated: {order['model_unplanned_s']:.1f} s unplanned, "
                      f"{order['model_planned_s']:.1f} s planned)")

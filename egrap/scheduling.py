@@ -12,7 +12,7 @@ from engine.cell import Cell, check_pack_against_cell
 from engine.errors import EgrapError
 from engine.executor import Executor
 from engine.pack_model import Pack
-from engine.pilot import PlannedOrder, plan_order
+from engine.pilot import MAX_PARTS, PlannedOrder, plan_order
 from engine.quality import ScheduleQuality, measure_quality
 from engine.scene import Scene
 from engine.scheduler import RunResult, Scheduler
@@ -28,9 +28,10 @@ class ScheduledRun:
     meta: Mapping[str, Any]
 
 
-def rollout_order(pack: Pack, cell: Cell, scene: Scene) -> PlannedOrder:
+def rollout_order(pack: Pack, cell: Cell, scene: Scene) -> PlannedOrder | None:
     """The order to follow for ``scene``, searched by rollouts (``engine.pilot``) on the kinematic
-    executor's motion model, fault-free: the cell's nominal timing, whatever executor runs it."""
+    executor's motion model, fault-free: the cell's nominal timing, whatever executor runs it (None
+    for a scene over the pilot's part limit)."""
     def model() -> Executor:
         executor = KinematicExecutor()
         executor.setup(cell)
@@ -61,10 +62,18 @@ def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegis
             "simulated": run.simulated, "options": dict(options), "complete": run.complete,
             "blocked": dict(run.blocked), "waiting": dict(run.waiting),
             "audit": audit.summary(),
-            "order": None if order is None else {
-                "rollouts": order.rollouts, "seconds": round(planning, 3),
-                "model_unplanned_s": round(order.unplanned, 3), "model_planned_s": round(order.planned, 3)}}
+            "order": _order_meta(rollout, order, planning)}
     return ScheduledRun(run, quality, meta)
+
+
+def _order_meta(rollout: bool, order: PlannedOrder | None, seconds: float) -> dict[str, Any] | None:
+    """What the report says of the order followed: none asked for (None), none made, or the plan."""
+    if not rollout:
+        return None
+    if order is None:
+        return {"skipped": f"the scene has more than {MAX_PARTS} parts (each rollout runs it whole)"}
+    return {"rollouts": order.rollouts, "seconds": round(seconds, 3),
+            "model_unplanned_s": round(order.unplanned, 3), "model_planned_s": round(order.planned, 3)}
 
 
 def write_outputs(result: ScheduledRun, cell: Cell, timeline: Path | None, gantt: Path | None) -> list[Path]:

@@ -58,10 +58,13 @@ def ranks_of(started: Iterable[tuple[str, str]]) -> dict[tuple[str, str], int]:
 
 
 def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executor], *,
-               alternatives: int = ALTERNATIVES, max_rollouts: int = MAX_ROLLOUTS) -> PlannedOrder:
+               alternatives: int = ALTERNATIVES, max_rollouts: int = MAX_ROLLOUTS) -> PlannedOrder | None:
     """Search the order to follow for ``scene``; ``model`` makes a fresh, set-up executor per rollout.
     Only complete rollouts count: a plan never trades finishing for speed. A scene the model cannot
-    finish, or of more than MAX_PARTS parts, gets no plan (the scheduler decides alone)."""
+    finish gets an empty plan (the scheduler decides alone); one of more than MAX_PARTS parts none
+    at all (None), with no rollout run."""
+    if len(scene.instances) > MAX_PARTS:
+        return None
     rollouts = 0
 
     def rollout(order: Order) -> RunResult:
@@ -71,7 +74,7 @@ def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executo
             return Scheduler(pack, cell, executor, order=order).run(scene)
 
     unplanned = best = rollout({})
-    if not best.complete or len(scene.instances) > MAX_PARTS:
+    if not best.complete:
         return PlannedOrder({}, best.makespan, best.makespan, rollouts)
     starts = list(ranks_of(best.started))
     fixed = 0

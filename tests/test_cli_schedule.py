@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from engine.pilot import MAX_PARTS
 from tests.conftest import DRIVE_SCENES, egrap
 
 DRIVE = ("--pack", "tests/data/drive")
@@ -83,6 +84,20 @@ def test_no_rollout_schedules_without_a_planned_order_and_needs_a_schedule() -> 
     assert schedule["makespan_s"] > planned["makespan_s"]
     alone = egrap("plan", *DRIVE, "--scene", "l2_internals", "--no-rollout")
     assert alone.returncode == 2 and "--no-rollout only applies to a scheduled run" in alone.stderr
+
+
+def test_a_scene_over_the_rollout_part_limit_is_scheduled_unplanned_and_says_why(tmp_path: Path) -> None:
+    grid = [(-0.07 + 0.01 * (k % 15), -0.045 + 0.01 * (k // 15)) for k in range(MAX_PARTS)]  # lid + these: one over
+    screws = [{"id": f"screw_{k + 1}", "label": "screw", "position": [x, y, 0.027],
+               "footprint": {"extent": [0.006, 0.006]}} for k, (x, y) in enumerate(grid)]
+    lid = {"id": "lid", "label": "lid", "position": [0.0, 0.0, 0.026], "footprint": {"extent": [0.16, 0.11]}}
+    scene = tmp_path / "many_screws.yaml"
+    scene.write_text(yaml.safe_dump({"egrap_scene": 1, "pack": "test_drive", "side": "top",
+                                     "instances": [lid, *screws]}))
+    result = egrap("plan", *DRIVE, "--scene", str(scene), "--schedule")
+    assert result.returncode == 0, result.stderr
+    assert re.search(rf"\n  order +not planned: the scene has more than {MAX_PARTS} parts \(each rollout runs it "
+                     r"whole\)\n", result.stdout)
 
 
 def test_the_gantt_file_keeps_the_name_it_was_given(tmp_path: Path) -> None:

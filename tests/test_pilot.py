@@ -7,7 +7,7 @@ from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.executor import Executor
 from engine.pack_model import Pack
-from engine.pilot import plan_order, ranks_of
+from engine.pilot import MAX_ROLLOUTS, PlannedOrder, plan_order, ranks_of
 from engine.roles import Role
 from engine.scene import Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
@@ -36,10 +36,16 @@ def _scene(pack: Pack, name: str) -> Scene:
     return load_scene(DRIVE_SCENES / f"{name}.yaml", pack)
 
 
+def _plan(pack: Pack, cell: Cell, scene: Scene, max_rollouts: int = MAX_ROLLOUTS, **settings: object) -> PlannedOrder:
+    plan = plan_order(pack, cell, scene, lambda: _model(cell, **settings), max_rollouts=max_rollouts)
+    assert plan is not None  # the drive's scenes are well under the part limit
+    return plan
+
+
 def test_the_plan_ranks_every_part_once_and_following_it_ends_when_the_search_said(drive_pack: Pack,
                                                                                   cell: Cell) -> None:
     scene = _scene(drive_pack, "l2_internals")
-    plan = plan_order(drive_pack, cell, scene, lambda: _model(cell))
+    plan = _plan(drive_pack, cell, scene)
     assert sorted(part for _, part in plan.ranks) == sorted(p.id for p in scene.instances)
     assert sorted(plan.ranks.values()) == list(range(len(scene.instances)))
     followed = _run(drive_pack, cell, scene, dict(plan.ranks))
@@ -51,7 +57,7 @@ def test_the_plan_beats_the_scheduler_alone_where_its_first_choices_cost_time(dr
                                                                              cell: Cell) -> None:
     scene = _scene(drive_pack, "l2_internals")
     unplanned = _run(drive_pack, cell, scene)
-    plan = plan_order(drive_pack, cell, scene, lambda: _model(cell))
+    plan = _plan(drive_pack, cell, scene)
     assert plan.unplanned == pytest.approx(unplanned.makespan)
     followed = _run(drive_pack, cell, scene, dict(plan.ranks))
     assert followed.makespan < unplanned.makespan - 0.5  # about a second shorter on this scene
@@ -78,14 +84,14 @@ def test_an_order_that_breaks_the_packs_rules_is_followed_only_as_far_as_they_al
 
 def test_the_search_stops_at_its_rollout_budget(drive_pack: Pack, cell: Cell) -> None:
     scene = _scene(drive_pack, "full_teardown")
-    plan = plan_order(drive_pack, cell, scene, lambda: _model(cell), max_rollouts=5)
+    plan = _plan(drive_pack, cell, scene, max_rollouts=5)
     assert plan.rollouts == 5 and plan.planned <= plan.unplanned
     assert sorted(part for _, part in plan.ranks) == sorted(p.id for p in scene.instances)
 
 
 def test_a_scene_the_model_cannot_finish_gets_no_plan(drive_pack: Pack, cell: Cell) -> None:
     scene = _scene(drive_pack, "l1_lid")
-    plan = plan_order(drive_pack, cell, scene, lambda: _model(cell, faults=FaultRates(failed_engagement=1.0)))
+    plan = _plan(drive_pack, cell, scene, faults=FaultRates(failed_engagement=1.0))
     assert plan.ranks == {} and plan.rollouts == 1 and plan.gain == 0.0
 
 
@@ -93,14 +99,15 @@ def test_a_scene_over_the_part_limit_gets_no_plan(drive_pack: Pack, cell: Cell,
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     scene = _scene(drive_pack, "l2_internals")
     monkeypatch.setattr("engine.pilot.MAX_PARTS", len(scene.instances) - 1)
-    plan = plan_order(drive_pack, cell, scene, lambda: _model(cell))
-    assert plan.ranks == {} and plan.rollouts == 1 and plan.planned == plan.unplanned
+    made: list[Executor] = []
+    assert plan_order(drive_pack, cell, scene, lambda: made.append(_model(cell)) or made[-1]) is None
+    assert not made  # not even one rollout
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_a_plan_made_without_faults_is_followed_safely_through_them(drive_pack: Pack, cell: Cell, seed: int) -> None:
     scene = _scene(drive_pack, "full_teardown")
-    plan = plan_order(drive_pack, cell, scene, lambda: _model(cell))
+    plan = _plan(drive_pack, cell, scene)
     faults = FaultRates(failed_engagement=0.3, slip=0.1, lost_suction=0.2, resistance_stop=0.1)
     run = _run(drive_pack, cell, scene, dict(plan.ranks), seed=seed, faults=faults)
     assert any(i.outcome != "success" for i in run.intervals)  # the faults struck
