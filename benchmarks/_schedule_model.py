@@ -20,7 +20,8 @@ the scheduler):
   ``retreat``) and stands at home; a unit's arrival is the travel from where the arm stands;
 * a part's actions run in order; part edges (``RunResult.edges``): the target's first activity
   (for a held action, the take) starts after the source's last action ends;
-* hold-operate: the take ends before the operation starts, the holder lets go when it ends;
+* hold-operate: the take ends before the operation starts, the holder lets go when it ends or
+  later (its let-go kept apart from the part's next action, as any two pieces);
 * workspaces, the boxes of ``engine.workspace`` (the tool's radius and length, the cell's margin):
   two things on different arms whose boxes overlap do not overlap in time. Each action sweeps its
   own box and the move onto it (``action_space``; for a unit's first action, the move from where

@@ -2,24 +2,26 @@
 
 For the four hdd_3_5 scenes and ``--instances`` seeded random HDD scenes of every kind a detector
 produces (stray screws, two actuators, stacked platters, missing parts, shifted and rotated
-devices, and mixes of them; ``_hdd_instances``), it runs ``engine.scheduler.Scheduler`` over the
-kinematic executor with travel (an action's time depends on where its arm comes from) and the
-pack's own rules, then builds an exact CP-SAT model of the same problem from the run's data
-(``_schedule_model``) and minimises the makespan. The model is like for like with the cell: what
-an arm does is what the scheduler's arm did (the same jobs, holds and flip, per-arm sequences with
-the travel between them), under the same safety rules the scheduler obeys: part order and edges,
-the flip between the sides, and workspaces as ``engine.workspace`` boxes them (tool radius and
-length, the cell's margin): two things of different arms whose boxes overlap never run at once,
-where each action sweeps its own box and the move onto it from where its arm stood, a retreat its
-move home, and an idle arm the box of its tool where it stands, from the end of its last unit
-until it leaves. An arm in the way of the other must move: on to its next unit, or home by a
-retreat (an optional move home the model places where it helps, as the scheduler's
-``retreat``). As in ``engine.audit``, a held part's own actions and its hold may share space.
-For the solver's bound the model also carries redundant constraints that forbid nothing these
-rules allow (``_schedule_model.ImpliedBounds`` and the module's docstring): arcs no schedule can
-take left out, each arrival as a sum over the arcs into its unit, each arm's load, the two arms'
-overlaps, no-overlaps over pieces that can never run at once, and heads, tails and one-machine
-bounds with the arrivals' assignment. CP-SAT interleaves its portfolio on the workers it gets.
+devices, and mixes of them; ``_hdd_instances``), it runs ``engine.scheduler.Scheduler``, following
+the order rollouts plan first (``egrap.scheduling.rollout_order``, as ``egrap plan --schedule``;
+the scheduler alone is shown beside it), over the kinematic executor with travel (an action's time
+depends on where its arm comes from) and the pack's own rules, then builds an exact CP-SAT model of
+the same problem from the run's data (``_schedule_model``) and minimises the makespan. The model is
+like for like with the cell: what an arm does is what the scheduler's arm did (the same jobs, holds
+and flip, per-arm sequences with the travel between them), under the same safety rules the
+scheduler obeys: part order and edges, the flip between the sides, and workspaces as
+``engine.workspace`` boxes them (tool radius and length, the cell's margin): two things of
+different arms whose boxes overlap never run at once, where each action sweeps its own box and the
+move onto it from where its arm stood, a retreat its move home, and an idle arm the box of its tool
+where it stands, from the end of its last unit until it leaves. An arm in the way of the other must
+move: on to its next unit, or home by a retreat (an optional move home the model places where it
+helps, as the scheduler's ``retreat``). As in ``engine.audit``, a held part's own actions and its
+hold may share space. For the solver's bound the model also carries redundant constraints that
+forbid nothing these rules allow (``_schedule_model.ImpliedBounds`` and the module's docstring):
+arcs no schedule can take left out, each arrival as a sum over the arcs into its unit, each arm's
+load, the two arms' overlaps, no-overlaps over pieces that can never run at once, and heads, tails
+and one-machine bounds with the arrivals' assignment. CP-SAT interleaves its portfolio on the
+workers it gets.
 
 It prints one row per instance: the scheduler's makespan, the solver's best and its proven bound,
 whether the optimum is proven, the ratio to the best and to the bound, engine.quality's lower
