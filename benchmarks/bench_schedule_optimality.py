@@ -15,13 +15,13 @@ different arms whose boxes overlap never run at once, where each action sweeps i
 move onto it from where its arm stood, a retreat its move home, and an idle arm the box of its tool
 where it stands, from the end of its last unit until it leaves. An arm in the way of the other must
 move: on to its next unit, or home by a retreat (an optional move home the model places where it
-helps, as the scheduler's ``retreat``). As in ``engine.audit``, a held part's own actions and its
-hold may share space. For the solver's bound the model also carries redundant constraints that
-forbid nothing these rules allow (``_schedule_model.ImpliedBounds`` and the module's docstring):
-arcs no schedule can take left out, each arrival as a sum over the arcs into its unit, each arm's
-load, the two arms' overlaps, no-overlaps over pieces that can never run at once, and heads, tails
-and one-machine bounds with the arrivals' assignment. CP-SAT interleaves its portfolio on the
-workers it gets.
+helps, as the scheduler's ``retreat``). As in ``engine.audit``, the holder's wait and a held part's
+own actions, and its take and let-go and the held operation, may share space. For the solver's
+bound the model also carries redundant constraints that forbid nothing these rules allow
+(``_schedule_model.ImpliedBounds`` and the module's docstring): arcs no schedule can take left out,
+each arrival as a sum over the arcs into its unit, each arm's load, the two arms' overlaps,
+no-overlaps over pieces that can never run at once, and heads, tails and one-machine bounds with
+the arrivals' assignment. CP-SAT interleaves its portfolio on the workers it gets.
 
 It prints one row per instance: the scheduler's makespan, the solver's best and its proven bound,
 whether the optimum is proven, the ratio to the best and to the bound, engine.quality's lower
