@@ -27,7 +27,8 @@ def schedule_as_text(result: RunResult, quality: ScheduleQuality, executor: str,
     if order is not None and "skipped" in order:
         lines.append(f"  {'order':<{width}}  not planned: {order['skipped']}")
     elif order is not None:
-        lines.append(f"  {'order':<{width}}  planned by {order['rollouts']} rollouts on the motion model in "
+        rollouts = f"{order['rollouts']} rollout{'' if order['rollouts'] == 1 else 's'}"
+        lines.append(f"  {'order':<{width}}  planned by {rollouts} on the motion model in "
                      f"{order['seconds']:.1f} s (there, simulated: {order['model_unplanned_s']:.1f} s unplanned, "
                      f"{order['model_planned_s']:.1f} s planned)")
     failures = [i for i in result.intervals if i.outcome != "success"]
