@@ -27,8 +27,12 @@ It prints one row per instance: the scheduler's makespan, the solver's best and 
 whether the optimum is proven, the ratio to the best and to the bound, engine.quality's lower
 bound, the dual-arm speed-up over one arm and the share of the makespan in which both arms work;
 then the median, p90 and worst ratio against the targets (median <= 1.01, worst <= 1.05), over
-proven optima and, separately, against the solver's bound for the unproven ones. Every makespan
-is simulated by the kinematic executor; solver times are measured.
+proven optima and, separately, against the solver's bound for the unproven ones. The targets are
+judged over proven optima, and need at least 100 of them. By default the random scenes are small
+(4 to 6 screws, 6 to 16 parts; a full HDD has about 30), where CP-SAT proves most optima in 30 s; on
+larger ones (``--min-screws 8 --max-screws 30``) it proves few within minutes, and the figures there
+are against the best found and the bound. Every makespan is simulated by the kinematic executor;
+solver times are measured.
 
 Checks (exit status 1 if one fails): every run finishes cleanly and passes the safety audit; the
 model admits the scheduler's own schedule (its units, arrivals, retreats, where its idle arms
@@ -38,8 +42,8 @@ and feasible; no schedule the solver finds lies below engine.quality's lower bou
 a bound). Needs OR-Tools (``pip install -e .[test]``); without it the script says so and exits 0.
 CP-SAT runs on the CPU: keep ``--workers`` low on a shared machine. Run from the repository root::
 
-    .venv/bin/python benchmarks/bench_schedule_optimality.py                 # 100 random + 4 HDD scenes
-    .venv/bin/python benchmarks/bench_schedule_optimality.py --instances 20 --time-limit 5 --seed 3
+    .venv/bin/python benchmarks/bench_schedule_optimality.py --workers 1     # 120 random + 4 HDD scenes
+    .venv/bin/python benchmarks/bench_schedule_optimality.py --min-screws 8 --max-screws 30 --time-limit 5
     .venv/bin/python benchmarks/bench_schedule_optimality.py --smoke         # a few seconds
 """
 from __future__ import annotations
@@ -78,6 +82,7 @@ SCENES_DIR = ROOT / "device_packs" / PACK / "scenes"
 HDD_SCENES = ("l1_lid", "l2_internals", "l3_bottom", "full_teardown")
 TARGET_MEDIAN = 1.01
 TARGET_WORST = 1.05
+TARGET_PROVEN = 100  # proven optima the targets are judged over
 
 
 def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> tuple[RunResult, PlannedOrder, float]:
@@ -216,7 +221,8 @@ def print_summary(rows: list[Row]) -> None:
     print(f"\nRatio scheduler / CP-SAT (targets: median <= {TARGET_MEDIAN:.2f}, worst <= {TARGET_WORST:.2f})")
     proven = [r for r in rows if r.solution.optimal]
     unproven = [r for r in rows if not r.solution.optimal]
-    print(f"  proven optimal: {len(proven)} of {len(rows)}")
+    print(f"  proven optimal: {len(proven)} of {len(rows)} (the targets need at least {TARGET_PROVEN}) "
+          f"[{'met' if len(proven) >= TARGET_PROVEN else 'MISSED'}]")
     if proven:
         print(_line("against proven optima", [r.ratio for r in proven if r.ratio is not None]))
     if unproven:
@@ -273,11 +279,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="seed of the random instances (default: %(default)s)")
-    parser.add_argument("--instances", type=int, default=100,
+    parser.add_argument("--instances", type=int, default=120,
                         help="random instances besides the four HDD scenes (default: %(default)s)")
-    parser.add_argument("--min-screws", type=int, default=8, help="(default: %(default)s)")
-    parser.add_argument("--max-screws", type=int, default=30, help="(default: %(default)s)")
-    parser.add_argument("--time-limit", type=float, default=5.0,
+    parser.add_argument("--min-screws", type=int, default=4, help="(default: %(default)s)")
+    parser.add_argument("--max-screws", type=int, default=6, help="(default: %(default)s)")
+    parser.add_argument("--time-limit", type=float, default=30.0,
                         help="CP-SAT seconds per instance (default: %(default)s)")
     parser.add_argument("--workers", type=int, default=2, help="CP-SAT workers (default: %(default)s)")
     parser.add_argument("--no-hdd", action="store_true", help="leave out the four shipped HDD scenes")

@@ -28,7 +28,7 @@ def schedule_as_text(result: RunResult, quality: ScheduleQuality, executor: str,
         lines.append(f"  {'order':<{width}}  not planned: {order['skipped']}")
     elif order is not None:
         rollouts = f"{order['rollouts']} rollout{'' if order['rollouts'] == 1 else 's'}"
-        lines.append(f"  {'order':<{width}}  planned by {rollouts} on the motion model in "
+        lines.append(f"  {'order':<{width}}  planned by {rollouts} (a beam of {order['beam']}) on the motion model in "
                      f"{order['seconds']:.1f} s (there, simulated: {order['model_unplanned_s']:.1f} s unplanned, "
                      f"{order['model_planned_s']:.1f} s planned)")
     failures = [i for i in result.intervals if i.outcome != "success"]

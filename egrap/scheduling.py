@@ -72,7 +72,7 @@ def _order_meta(rollout: bool, order: PlannedOrder | None, seconds: float) -> di
         return None
     if order is None:
         return {"skipped": f"the scene has more than {MAX_PARTS} parts (each rollout runs it whole)"}
-    return {"rollouts": order.rollouts, "seconds": round(seconds, 3),
+    return {"rollouts": order.rollouts, "beam": order.width, "seconds": round(seconds, 3),
             "model_unplanned_s": round(order.unplanned, 3), "model_planned_s": round(order.planned, 3)}
 
 

@@ -2,10 +2,14 @@
 
 Before a run of a known scene, ``plan_order`` runs the scheduler on a *model* (an executor that
 simulates the cell, such as the kinematic executor, fault-free) and improves its choices one
-decision at a time, the pilot method: with the first ``k`` jobs of the best run so far fixed, it
-tries each of the next few jobs (on either arm) as job ``k + 1``, lets the scheduler decide the
-rest on its own, and keeps a rollout that ends sooner. The result is a rank per (arm, part), the
-order the best rollout started its jobs in, which the scheduler follows (``Scheduler(order=...)``):
+decision at a time, the pilot method with a beam: it keeps the few shortest complete rollouts found
+so far (the beam) and, with the first ``k`` jobs of each fixed, tries each of its next few jobs
+(on either arm) as job ``k + 1``, lets the scheduler decide the rest on its own, and keeps the
+shortest of all it has then. A beam of one is the plain pilot method; a wider beam follows a
+detour that pays only after two or three changed decisions (a component lifted between two screws
+near it), and is as wide as the rollout budget allows, up to ``MAX_WIDTH``. The result is a rank
+per (arm, part), the order the best rollout started its jobs in, which the scheduler follows
+(``Scheduler(order=...)``):
 at each decision the ready job ranked first goes first where its space is clear, and the
 scheduler's own rules decide the rest. Safety never depends on the plan: every start still passes
 the scheduler's workspace, precedence and hold checks, whatever the order says.
@@ -25,10 +29,10 @@ from engine.pack_model import Pack
 from engine.scene import Scene
 from engine.scheduler import Order, RunResult, Scheduler
 
-ALTERNATIVES = 6  # later jobs a step of the search tries in place of the best run's own next one
-MAX_ROLLOUTS = 400  # rollouts one plan may take (a 30-part HDD scene takes about 170)
+ALTERNATIVES = 6  # later jobs a step of the search tries in place of a rollout's own next one
+MAX_ROLLOUTS = 400  # rollouts one plan may take (a 30-part HDD scene takes about 170 a beam's rollout)
+MAX_WIDTH = 3  # rollouts the beam keeps at most
 MAX_PARTS = 150  # scenes with more parts are not planned: each rollout runs the whole scene
-SHORTER = 1e-6  # s: a rollout must end at least this much sooner to count as better
 
 
 @dataclass(frozen=True)
@@ -39,6 +43,7 @@ class PlannedOrder:
     unplanned: float  # the model's makespan of the scheduler's own run, no plan followed
     planned: float    # the model's makespan following ``ranks``
     rollouts: int
+    width: int = 1    # the beam's width
 
     @property
     def gain(self) -> float:
@@ -58,9 +63,11 @@ def ranks_of(started: Iterable[tuple[str, str]]) -> dict[tuple[str, str], int]:
 
 
 def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executor], *,
-               alternatives: int = ALTERNATIVES, max_rollouts: int = MAX_ROLLOUTS) -> PlannedOrder | None:
+               alternatives: int = ALTERNATIVES, max_rollouts: int = MAX_ROLLOUTS,
+               width: int | None = None) -> PlannedOrder | None:
     """Search the order to follow for ``scene``; ``model`` makes a fresh, set-up executor per rollout.
-    Only complete rollouts count: a plan never trades finishing for speed. A scene the model cannot
+    ``width`` is the beam's (None: as wide as ``max_rollouts`` allows, see ``beam_width``). Only
+    complete rollouts count: a plan never trades finishing for speed. A scene the model cannot
     finish gets an empty plan (the scheduler decides alone); one of more than MAX_PARTS parts none
     at all (None), with no rollout run."""
     if len(scene.instances) > MAX_PARTS:
@@ -73,21 +80,33 @@ def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executo
         with model() as executor:
             return Scheduler(pack, cell, executor, order=order).run(scene)
 
-    unplanned = best = rollout({})
-    if not best.complete:
-        return PlannedOrder({}, best.makespan, best.makespan, rollouts)
-    starts = list(ranks_of(best.started))
-    fixed = 0
-    while fixed < len(starts) and rollouts < max_rollouts:
-        for job in _alternatives(starts, fixed, cell, pack, scene, alternatives):
-            if rollouts >= max_rollouts:
-                break
-            tried = rollout(ranks_of([*starts[:fixed], job]))
-            if tried.complete and tried.makespan < best.makespan - SHORTER:
-                best = tried
-        starts = list(ranks_of(best.started))
-        fixed += 1
-    return PlannedOrder(ranks_of(starts), unplanned.makespan, best.makespan, rollouts)
+    unplanned = rollout({})
+    if not unplanned.complete:
+        return PlannedOrder({}, unplanned.makespan, unplanned.makespan, rollouts)
+    jobs = len(ranks_of(unplanned.started))  # every complete rollout starts the same parts
+    beam = width or beam_width(jobs, alternatives, max_rollouts)
+    kept = [unplanned]
+    for fixed in range(jobs):
+        if rollouts >= max_rollouts:
+            break
+        found = {tuple(ranks_of(run.started)): run for run in kept}
+        for run in kept:
+            starts = list(ranks_of(run.started))
+            for job in _alternatives(starts, fixed, cell, pack, scene, alternatives):
+                if rollouts >= max_rollouts:
+                    break
+                tried = rollout(ranks_of([*starts[:fixed], job]))
+                if tried.complete:
+                    found.setdefault(tuple(ranks_of(tried.started)), tried)
+        kept = sorted(found.values(), key=lambda run: run.makespan)[:beam]  # stable: ties keep the older
+    best = kept[0]
+    return PlannedOrder(ranks_of(best.started), unplanned.makespan, best.makespan, rollouts, beam)
+
+
+def beam_width(jobs: int, alternatives: int, max_rollouts: int) -> int:
+    """The widest beam, up to MAX_WIDTH, whose search fits ``max_rollouts``: a beam's rollout tries
+    up to ``alternatives + 1`` jobs at each of ``jobs`` steps."""
+    return max(1, min(MAX_WIDTH, max_rollouts // max(jobs * (alternatives + 1), 1)))
 
 
 def _alternatives(starts: Sequence[tuple[str, str]], fixed: int, cell: Cell, pack: Pack, scene: Scene,

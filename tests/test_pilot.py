@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import pytest
 
+from benchmarks._hdd_instances import instances
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.executor import Executor
 from engine.pack_model import Pack
-from engine.pilot import MAX_ROLLOUTS, PlannedOrder, plan_order, ranks_of
+from engine.pilot import MAX_ROLLOUTS, MAX_WIDTH, PlannedOrder, beam_width, plan_order, ranks_of
 from engine.roles import Role
 from engine.scene import Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
@@ -36,8 +37,9 @@ def _scene(pack: Pack, name: str) -> Scene:
     return load_scene(DRIVE_SCENES / f"{name}.yaml", pack)
 
 
-def _plan(pack: Pack, cell: Cell, scene: Scene, max_rollouts: int = MAX_ROLLOUTS, **settings: object) -> PlannedOrder:
-    plan = plan_order(pack, cell, scene, lambda: _model(cell, **settings), max_rollouts=max_rollouts)
+def _plan(pack: Pack, cell: Cell, scene: Scene, max_rollouts: int = MAX_ROLLOUTS, width: int | None = None,
+          **settings: object) -> PlannedOrder:
+    plan = plan_order(pack, cell, scene, lambda: _model(cell, **settings), max_rollouts=max_rollouts, width=width)
     assert plan is not None  # the drive's scenes are well under the part limit
     return plan
 
@@ -80,6 +82,27 @@ def test_an_order_that_breaks_the_packs_rules_is_followed_only_as_far_as_they_al
             first_op.setdefault(interval.part, interval.start)
     assert all(first_op[f"screw_{i}"] < first_op["lid"] for i in range(1, 5))
     assert run.started[0] != ("manipulation", "lid")
+
+
+def test_a_wider_beam_finds_a_detour_the_plain_search_misses(drive_pack: Pack, cell: Cell) -> None:
+    """On this small scene the plain search (a beam of one) lifts the platter holder only after both
+    actuator screws and a stray screw are out. The beam lifts it after the first actuator screw and
+    takes the second after a stray one, 2.4 s sooner: two decisions changed at once."""
+    scene = dict(instances(29, 0, 4, 6))["stray_028"]
+    plain, beam = _plan(drive_pack, cell, scene, width=1), _plan(drive_pack, cell, scene)
+    assert beam.width == MAX_WIDTH and plain.width == 1
+    assert beam.planned < plain.planned - 2.0
+    followed = _run(drive_pack, cell, scene, dict(beam.ranks))
+    assert followed.complete and followed.makespan == pytest.approx(beam.planned)
+    assert audit_run(drive_pack, scene, cell, followed.intervals).passed
+
+
+def test_the_beam_is_as_wide_as_the_rollout_budget_allows() -> None:
+    assert beam_width(jobs=12, alternatives=6, max_rollouts=400) == MAX_WIDTH  # 3 * 84 rollouts fit
+    assert beam_width(jobs=25, alternatives=6, max_rollouts=400) == 2          # 175 a beam's rollout
+    assert beam_width(jobs=40, alternatives=6, max_rollouts=400) == 1          # 280: the plain search
+    assert beam_width(jobs=200, alternatives=6, max_rollouts=400) == 1         # over the budget still 1
+    assert beam_width(jobs=0, alternatives=6, max_rollouts=400) == MAX_WIDTH   # an empty scene
 
 
 def test_the_search_stops_at_its_rollout_budget(drive_pack: Pack, cell: Cell) -> None:
