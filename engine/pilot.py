@@ -2,17 +2,18 @@
 
 Before a run of a known scene, ``plan_order`` runs the scheduler on a *model* (an executor that
 simulates the cell, such as the kinematic executor, fault-free) and improves its choices one
-decision at a time, the pilot method with a beam: it keeps the few shortest complete rollouts found
-so far (the beam) and, with the first ``k`` jobs of each fixed, tries each of its next few jobs
-(on either arm) as job ``k + 1``, lets the scheduler decide the rest on its own, and keeps the
-shortest of all it has then. A beam of one is the plain pilot method; a wider beam follows a
-detour that pays only after two or three changed decisions (a component lifted between two screws
-near it), and is as wide as the rollout budget allows, up to ``MAX_WIDTH``. The result is a rank
-per (arm, part), the order the best rollout started its jobs in, which the scheduler follows
-(``Scheduler(order=...)``):
-at each decision the ready job ranked first goes first where its space is clear, and the
-scheduler's own rules decide the rest. Safety never depends on the plan: every start still passes
-the scheduler's workspace, precedence and hold checks, whatever the order says.
+decision at a time, the pilot method with a beam. It keeps a few complete rollouts (the beam): with
+the first ``k`` jobs of each fixed, it tries each of its next few jobs (on either arm) as job
+``k + 1`` and lets the scheduler decide the rest on its own. The beam then holds the plain pilot's own
+best (the shortest rollout of its lead's tries, or the lead itself) and the shortest of all the
+others. A beam of one is the plain pilot method; since the wider beam walks the plain path too, it
+never ends later where the budget lets it finish, and it follows detours that pay only after two or
+three changed decisions (a component lifted between two screws near it). It is as wide as the
+rollout budget allows, up to ``MAX_WIDTH``. The result is a rank per (arm, part), the order the
+best rollout started its jobs in, which the scheduler follows (``Scheduler(order=...)``): at each
+decision the ready job ranked first goes first where its space is clear, and the scheduler's own
+rules decide the rest. Safety never depends on the plan: every start still passes the scheduler's
+workspace, precedence and hold checks, whatever the order says.
 
 The makespans here are the model's (simulated); on another executor the plan is a good order,
 not a promise. The search is bounded by ``max_rollouts``, so planning time grows with the scene
@@ -31,7 +32,7 @@ from engine.scheduler import Order, RunResult, Scheduler
 
 ALTERNATIVES = 6  # later jobs a step of the search tries in place of a rollout's own next one
 MAX_ROLLOUTS = 400  # rollouts one plan may take (a 30-part HDD scene takes about 170 a beam's rollout)
-MAX_WIDTH = 3  # rollouts the beam keeps at most
+MAX_WIDTH = 4  # rollouts the beam keeps at most
 MAX_PARTS = 150  # scenes with more parts are not planned: each rollout runs the whole scene
 
 
@@ -85,22 +86,33 @@ def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executo
         return PlannedOrder({}, unplanned.makespan, unplanned.makespan, rollouts)
     jobs = len(ranks_of(unplanned.started))  # every complete rollout starts the same parts
     beam = width or beam_width(jobs, alternatives, max_rollouts)
-    kept = [unplanned]
+    lead, kept = unplanned, [unplanned]  # lead: the plain pilot's own best, always kept
     for fixed in range(jobs):
         if rollouts >= max_rollouts:
             break
-        found = {tuple(ranks_of(run.started)): run for run in kept}
+        found = {_key(run): run for run in kept}
+        next_lead = lead
         for run in kept:
             starts = list(ranks_of(run.started))
             for job in _alternatives(starts, fixed, cell, pack, scene, alternatives):
                 if rollouts >= max_rollouts:
                     break
                 tried = rollout(ranks_of([*starts[:fixed], job]))
-                if tried.complete:
-                    found.setdefault(tuple(ranks_of(tried.started)), tried)
-        kept = sorted(found.values(), key=lambda run: run.makespan)[:beam]  # stable: ties keep the older
-    best = kept[0]
+                if not tried.complete:
+                    continue
+                found.setdefault(_key(tried), tried)
+                if run is lead and tried.makespan < next_lead.makespan:
+                    next_lead = tried
+        lead = next_lead
+        others = sorted((run for key, run in found.items() if key != _key(lead)), key=lambda run: run.makespan)
+        kept = [lead, *others[:beam - 1]]  # sorted is stable: of equal rollouts the older stays
+    best = min(kept, key=lambda run: run.makespan)
     return PlannedOrder(ranks_of(best.started), unplanned.makespan, best.makespan, rollouts, beam)
+
+
+def _key(run: RunResult) -> tuple[tuple[str, str], ...]:
+    """A rollout's order: its parts' first jobs as they started."""
+    return tuple(ranks_of(run.started))
 
 
 def beam_width(jobs: int, alternatives: int, max_rollouts: int) -> int:

@@ -97,9 +97,19 @@ def test_a_wider_beam_finds_a_detour_the_plain_search_misses(drive_pack: Pack, c
     assert audit_run(drive_pack, scene, cell, followed.intervals).passed
 
 
+def test_the_beam_never_ends_later_than_the_plain_search(drive_pack: Pack, cell: Cell) -> None:
+    """The beam keeps the plain search's own path: on this scene a beam of the three shortest
+    rollouts alone lost it, and ended 1.9 s later than the plain search (203.6 s against 201.7 s)."""
+    scene = dict(instances(7, 0, 8, 30))["mixed_006"]
+    plain, beam = _plan(drive_pack, cell, scene, width=1), _plan(drive_pack, cell, scene, width=3)
+    assert beam.rollouts > plain.rollouts
+    assert beam.planned <= plain.planned
+
+
 def test_the_beam_is_as_wide_as_the_rollout_budget_allows() -> None:
-    assert beam_width(jobs=12, alternatives=6, max_rollouts=400) == MAX_WIDTH  # 3 * 84 rollouts fit
-    assert beam_width(jobs=25, alternatives=6, max_rollouts=400) == 2          # 175 a beam's rollout
+    assert beam_width(jobs=12, alternatives=6, max_rollouts=400) == MAX_WIDTH  # 4 * 84 rollouts fit
+    assert beam_width(jobs=18, alternatives=6, max_rollouts=400) == 3          # 126 a beam's rollout
+    assert beam_width(jobs=25, alternatives=6, max_rollouts=400) == 2          # 175
     assert beam_width(jobs=40, alternatives=6, max_rollouts=400) == 1          # 280: the plain search
     assert beam_width(jobs=200, alternatives=6, max_rollouts=400) == 1         # over the budget still 1
     assert beam_width(jobs=0, alternatives=6, max_rollouts=400) == MAX_WIDTH   # an empty scene
