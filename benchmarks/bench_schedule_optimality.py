@@ -42,7 +42,7 @@ and feasible; no schedule the solver finds lies below engine.quality's lower bou
 a bound). Needs OR-Tools (``pip install -e .[test]``); without it the script says so and exits 0.
 CP-SAT runs on the CPU: keep ``--workers`` low on a shared machine. Run from the repository root::
 
-    .venv/bin/python benchmarks/bench_schedule_optimality.py --workers 1     # 120 random + 4 HDD scenes
+    .venv/bin/python benchmarks/bench_schedule_optimality.py --workers 1     # 160 random + 4 HDD scenes
     .venv/bin/python benchmarks/bench_schedule_optimality.py --min-screws 8 --max-screws 30 --time-limit 5
     .venv/bin/python benchmarks/bench_schedule_optimality.py --smoke         # a few seconds
 """
@@ -279,7 +279,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="seed of the random instances (default: %(default)s)")
-    parser.add_argument("--instances", type=int, default=120,
+    parser.add_argument("--instances", type=int, default=160,
                         help="random instances besides the four HDD scenes (default: %(default)s)")
     parser.add_argument("--min-screws", type=int, default=4, help="(default: %(default)s)")
     parser.add_argument("--max-screws", type=int, default=6, help="(default: %(default)s)")

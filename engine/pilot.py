@@ -31,7 +31,7 @@ from engine.scene import Scene
 from engine.scheduler import Order, RunResult, Scheduler
 
 ALTERNATIVES = 6  # later jobs a step of the search tries in place of a rollout's own next one
-MAX_ROLLOUTS = 400  # rollouts one plan may take (a 30-part HDD scene takes about 170 a beam's rollout)
+MAX_ROLLOUTS = 400  # rollouts one plan may take (the plain search of a 30-part HDD scene takes about 170)
 MAX_WIDTH = 4  # rollouts the beam keeps at most
 MAX_PARTS = 150  # scenes with more parts are not planned: each rollout runs the whole scene
 
