@@ -103,8 +103,8 @@ def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executo
                 found.setdefault(_key(tried), tried)
                 if run is lead and tried.makespan < next_lead.makespan:
                     next_lead = tried
-        lead = next_lead
-        others = sorted((run for key, run in found.items() if key != _key(lead)), key=lambda run: run.makespan)
+        lead, lead_key = next_lead, _key(next_lead)
+        others = sorted((run for key, run in found.items() if key != lead_key), key=lambda run: run.makespan)
         kept = [lead, *others[:beam - 1]]  # sorted is stable: of equal rollouts the older stays
     best = min(kept, key=lambda run: run.makespan)
     return PlannedOrder(ranks_of(best.started), unplanned.makespan, best.makespan, rollouts, beam)
