@@ -117,8 +117,10 @@ def _key(run: RunResult) -> tuple[tuple[str, str], ...]:
 
 def beam_width(jobs: int, alternatives: int, max_rollouts: int) -> int:
     """The widest beam, up to MAX_WIDTH, whose search fits ``max_rollouts``: a beam's rollout tries
-    up to ``alternatives + 1`` jobs at each of ``jobs`` steps."""
-    return max(1, min(MAX_WIDTH, max_rollouts // max(jobs * (alternatives + 1), 1)))
+    up to ``alternatives + 1`` jobs at each of ``jobs`` steps (none: nothing to search, a beam of one)."""
+    if jobs == 0:
+        return 1
+    return max(1, min(MAX_WIDTH, max_rollouts // (jobs * (alternatives + 1))))
 
 
 def _alternatives(starts: Sequence[tuple[str, str]], fixed: int, cell: Cell, pack: Pack, scene: Scene,

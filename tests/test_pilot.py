@@ -112,7 +112,7 @@ def test_the_beam_is_as_wide_as_the_rollout_budget_allows() -> None:
     assert beam_width(jobs=25, alternatives=6, max_rollouts=400) == 2          # 175
     assert beam_width(jobs=40, alternatives=6, max_rollouts=400) == 1          # 280: the plain search
     assert beam_width(jobs=200, alternatives=6, max_rollouts=400) == 1         # over the budget still 1
-    assert beam_width(jobs=0, alternatives=6, max_rollouts=400) == MAX_WIDTH   # an empty scene
+    assert beam_width(jobs=0, alternatives=6, max_rollouts=400) == 1           # an empty scene: no search
 
 
 def test_the_search_stops_at_its_rollout_budget(drive_pack: Pack, cell: Cell) -> None:
