@@ -207,13 +207,16 @@ def print_table(rows: list[Row]) -> None:
     print("both      the share of the makespan in which both arms work; ok: the model admits the schedule")
 
 
-def _line(label: str, ratios: list[float]) -> str:
+def _line(label: str, ratios: list[float], judged: bool = True) -> str:
+    """Median, p90 and worst of ``ratios``; ``judged``: marked against the targets (else shown only)."""
     if not ratios:
         return f"  {label:<34} n=0"
     median, p90, worst = statistics.median(ratios), nearest_rank(ratios, 0.9), max(ratios)
-    return (f"  {label:<34} n={len(ratios):<4} median {median:.3f} "
-            f"[{'met' if median <= TARGET_MEDIAN else 'MISSED'}]   p90 {p90:.3f}   worst {worst:.3f} "
-            f"[{'met' if worst <= TARGET_WORST else 'MISSED'}]")
+
+    def mark(met: bool) -> str:
+        return (" [met]" if met else " [MISSED]") if judged else ""
+    return (f"  {label:<34} n={len(ratios):<4} median {median:.3f}{mark(median <= TARGET_MEDIAN)}   "
+            f"p90 {p90:.3f}   worst {worst:.3f}{mark(worst <= TARGET_WORST)}")
 
 
 def print_summary(rows: list[Row]) -> None:
@@ -230,7 +233,7 @@ def print_summary(rows: list[Row]) -> None:
         print(_line("unproven, against the solver's bound", [r.ratio_to_bound for r in unproven
                                                               if r.ratio_to_bound is not None]))
     alone = [r.alone_ratio for r in rows if r.alone_ratio is not None]
-    print(_line("no rollout order, against the best", alone))
+    print(_line("no rollout order, against the best", alone, judged=False))  # what the plan adds: no target
     gains = [r.plan.gain for r in rows]
     times = [r.planning for r in rows]
     print(f"  rollout order: shorter by median {statistics.median(gains):.2%}, at most {max(gains):.2%}; "
