@@ -10,7 +10,10 @@ Ready parts wait in an index kept up to date as the graph changes, grouped by ke
 grid, so a decision looks at a few parts, not all of them. Two jobs run at once only if their
 parts are independent in the graph and their spaces do not overlap: each arm reserves the space
 of every action it owes (tool-swept boxes plus the cell's margin, the move onto each action
-included) and gives each back when that action ends; a job that starts with a tool change may
+included) and gives each back when that action ends. A job of one arm with no hold defers: it
+reserves each later action's space when that action is due, its arm waiting where it is while
+another arm has it (jobs decided first go first, and a job is decided only where no arm could
+wait for ever). A job that starts with a tool change may
 start the change alone, the rest reserving its space at the rack once clear (meanwhile claimed).
 A template that needs a hold reserves a second arm around the operation (hold-operate); after a
 failed held action the operating arm goes home before the holder lets go.
@@ -23,7 +26,7 @@ import math
 import operator
 import time
 from collections import Counter, deque
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from engine.actions import RETREAT, TRANSIT, Action, ActionFactory, Turn
@@ -71,6 +74,7 @@ class _Start:
     hold_spaces: tuple[tuple[Box, ...], ...] = ()  # the holder's: take hold, then hold and let go
     to_side: str | None = None
     queued: bool = False  # decided while its arm finishes a job: the holder takes hold meanwhile
+    defers: bool = False  # it reserves its first action's space alone, each later action's when due
 
     @property
     def boxes(self) -> tuple[Box, ...]:
@@ -106,6 +110,7 @@ _MOVES = {"approach", "retract", "pick", "seat", "align", "rotate", "lift", "pla
 ON_THE_SPOT = 1e-3  # m: an arm this close to where a job ends is there
 SPACE_MEMO = 4096  # spaces (and hold pieces) of jobs kept from one decision to the next (dropped all at once beyond)
 LOOKAHEAD_CANDIDATES = 6  # first choices a decision tries for an arm the greedy choice leaves idle
+HOME_FOR = 3  # best jobs held back by an arm's move from where it waits that may send it home, if clear from there
 SPACE_REJECTIONS = 16  # candidates an arm may find in taken space before it waits for the next decision
 LOOKAHEAD_MAX_READY = 200  # with more parts ready than this, the greedy choice stands (decision time)
 WEIGHED_NEAREST = 24  # parts nearest an arm whose move now is weighed against the move it saves later
@@ -251,12 +256,50 @@ class Scheduler:
 
     def _loop(self) -> RunResult:
         self._dispatch()
-        while (outcome := self._next_outcome()) is not None:
-            self.now = self.executor.clock()
-            changed = self._take(outcome)
-            if self._go_on_waiting() or changed:  # an arm came free or the graph changed: decide again
-                self._dispatch()
+        while True:
+            while (outcome := self._next_outcome()) is not None:
+                self.now = self.executor.clock()
+                changed = self._take(outcome)
+                if self._go_on_waiting() or changed:  # an arm came free or the graph changed: decide again
+                    self._dispatch()
+            if not self._make_way():
+                break
+        self._stalled()
         return self._result()
+
+    def _make_way(self) -> bool:
+        """Nothing runs, and a deferring job waits for space where an idle arm stands that cannot
+        get home past it (an arm stopped there by a failure): the waiting arm goes home first, its
+        part in hand, where that move is clear, and its job goes on from there. True when one went."""
+        if self.stopped is not None:
+            return False
+        for arm in sorted(self.waiting, key=self.rank.__getitem__):
+            if math.dist(self.pose[arm], self.arms[arm].home) <= ON_THE_SPOT:
+                continue
+            retreat = self.factory.retreat(self.arms[arm], self.retreats + 1)
+            spaces = self._spaces(arm, (retreat,))
+            boxes = [box for space in spaces for box in space]
+            others = [box for other, kept in self.reserved.items() if other != arm for space in kept for box in space]
+            if any_overlap(boxes, others) or self._home_crosses(arm, boxes, ()):
+                continue
+            self.retreats += 1
+            self.waiting.discard(arm)
+            self.making_way.add(arm)
+            self.reserved[arm] = list(spaces)
+            self._launch(arm, retreat)
+            return True
+        return False
+
+    def _stalled(self) -> None:
+        """Jobs still waiting for space once nothing runs can never go on: their parts are blocked,
+        saying what they waited for."""
+        for arm in sorted(self.waiting):
+            job = self.running[arm]
+            action = job.actions[len(job.outcomes)]
+            self._finish(arm)
+            if job.part is not None:
+                self.blocked[job.part] = f"{action.id} on {arm} waited for space no other arm gave up"
+                self.graph.mark_blocked(job.part, self.blocked[job.part])
 
     def _refuse_unsupported(self) -> None:
         """Refuse, before anything moves, a pack whose templates need steps the executor lacks."""
@@ -305,6 +348,11 @@ class Scheduler:
         self.space_memo: dict[tuple[str, Vec3, tuple[int, ...]], tuple[tuple[Action, ...], Spaces]] = {}
         self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
         self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
+        self.deferred: dict[str, list[tuple[Box, ...]]] = {}  # arm -> its job's later actions' spaces, taken when due
+        self.rank: dict[str, int] = {}  # arm -> when its deferring job was decided: earlier jobs go first
+        self.ranks = itertools.count()
+        self.waiting: set[str] = set()  # arms waiting in a job for the space of its next action
+        self.making_way: set[str] = set()  # arms of such jobs going home first (_make_way)
         self.in_the_way: set[str] = set()  # idle arms standing where a job waiting at the rack must go
         self.queued: dict[str, tuple[_Job, list[tuple[Box, ...]]]] = {}  # arm -> held job (and its space) next
         self.hold_pairs: dict[int, tuple[Action, tuple[Action, Action]]] = {}  # id(held action) -> its hold pieces
@@ -542,9 +590,10 @@ class Scheduler:
 
     def _busy(self, claims: bool = True) -> list[Box]:
         """The space every arm has reserved (what its running and owed actions sweep), and (with
-        ``claims``) the space an arm waits for at the rack (so no new job takes it first)."""
+        ``claims``) the space an arm waits for at the rack and the space the later actions of a
+        deferring job will take when due (so no new job takes it first)."""
         queued = {arm: spaces for arm, (_, spaces) in self.queued.items()}
-        owed = (self.reserved, self.claimed, queued) if claims else (self.reserved, queued)
+        owed = (self.reserved, self.claimed, self.deferred, queued) if claims else (self.reserved, queued)
         return [box for kept in owed for spaces in kept.values() for space in spaces for box in space]
 
     def _decide(self, free: list[str], finishing: list[str] | None = None) -> list[_Start]:
@@ -608,6 +657,7 @@ class Scheduler:
         self.in_the_way = set()
         moving = {a for start in decided for a in (start.arm, start.holder) if a}
         taken = [*self._busy(claims=False), *(box for start in decided for box in start.boxes)]
+        later = self._deferred_space(decided, "")
         retreats = []
         for arm in sorted(in_the_way):
             if arm not in free or arm in moving or math.dist(self.pose[arm], self.arms[arm].home) <= ON_THE_SPOT:
@@ -616,7 +666,8 @@ class Scheduler:
             retreat = self.factory.retreat(self.arms[arm], self.retreats)
             spaces = self._spaces(arm, (retreat,))
             boxes = [box for space in spaces for box in space]
-            if not any_overlap(boxes, taken) and not self._home_crosses(arm, boxes, moving):
+            if not any_overlap(boxes, taken) and not self._home_crosses(arm, boxes, moving) \
+                    and not any_overlap(self._stops(arm, (retreat,)), later):
                 retreats.append(_Start(arm, None, (retreat,), None, spaces))
                 taken.extend(boxes)
         return retreats
@@ -650,7 +701,7 @@ class Scheduler:
         rejected: dict[str, int] = {}
         busy = list(busy)
         standing, in_the_way = self._standing(), set[str]()
-        first_blocked: dict[str, tuple[Action, ...]] = {}  # each arm's best job that its space held back
+        held_back: dict[str, list[tuple[Action, ...]]] = {}  # each arm's best jobs that its space held back
         candidates = self._candidates(free, taken_arms, finishing=self.finishing)
         for arm, part_id, holder in itertools.chain([first] if first else [], candidates):
             if len(taken_arms) >= len(free):
@@ -666,15 +717,15 @@ class Scheduler:
                 # held operation's change is a job of its own (the hold wraps the operation alone)
                 job, holder = ((change,), None) if holder is not None else ((change, *job), None)
             before = set(in_the_way)
-            start = self._clear_start(arm, part_id, job, holder, busy, len(job), standing, in_the_way)
+            start = self._clear_start(arm, part_id, job, holder, busy, len(job), standing, in_the_way, decided)
             if start is None and in_the_way - before:
                 self.held_back.append((part_id, in_the_way - before))
             if start is None and job[0].role is Role.TOOL_CHANGE and len(job) > 1 and not rejected.get(arm):
                 start = self._clear_start(arm, part_id, job, holder, busy, 1,  # the rest waits at the rack
-                                          standing, in_the_way)
+                                          standing, in_the_way, decided)
             if start is None:  # another arm works (or stands) in that space now
-                if arm not in rejected and holder is None:
-                    first_blocked[arm] = job
+                if rejected.get(arm, 0) < HOME_FOR and holder is None:
+                    held_back.setdefault(arm, []).append(job)
                 rejected[arm] = rejected.get(arm, 0) + 1
                 if rejected[arm] >= SPACE_REJECTIONS:
                     taken_arms.add(arm)
@@ -688,29 +739,36 @@ class Scheduler:
                 standing.pop(moved or "", None)  # it leaves where it stands: its move is in its space
         moving = {a for start in decided for a in (start.arm, start.holder) if a}
         others = [*busy, *(box for a, box in standing.items() if a not in moving)]
-        for arm, job in first_blocked.items() if first is None else ():  # clear from home: go home first
+        for arm, jobs in held_back.items() if first is None else ():  # clear from home: go home first
             home = self.arms[arm].home
-            if arm not in moving and math.dist(self.pose[arm], home) > ON_THE_SPOT and not any_overlap(
-                    [box for space in self._spaces(arm, job, home) for box in space],
-                    [box for box in others if box is not standing.get(arm)]):
-                in_the_way.add(arm)
+            if arm in moving or math.dist(self.pose[arm], home) <= ON_THE_SPOT:
+                continue
+            around = [box for box in others if box is not standing.get(arm)]
+            for job in jobs:
+                checked = 1 if self._may_defer(job, None, len(job), None) else len(job)  # what must be clear now
+                if not any_overlap([box for space in self._spaces(arm, job, home)[:checked] for box in space], around):
+                    in_the_way.add(arm)
+                    break
         return decided, in_the_way
 
     def _clear_start(self, arm: str, part_id: str, job: tuple[Action, ...], holder: str | None,
                      busy: list[Box], reserve: int, standing: Mapping[str, Box],
-                     in_the_way: set[str]) -> _Start | None:
+                     in_the_way: set[str], decided: Sequence[_Start]) -> _Start | None:
         """The job as a start reserving the space of its first ``reserve`` actions (and its holder's),
         if that space is clear of ``busy`` and of where the other arms stand; else None (an arm
-        standing in a space otherwise clear is added to ``in_the_way``)."""
+        standing in a space otherwise clear is added to ``in_the_way``). A job of one arm with no
+        hold defers its later actions (``_deferral``): only its first action's space must be clear."""
         key, stands = (arm, part_id, holder, reserve), {a for a in standing if a not in (arm, holder)}
         if self._still_turned_down(key, busy, stands):
             return None
-        now, here, others = job[:reserve], None, busy
+        here, others = None, busy
         if arm in self.finishing:  # its job starts where its last action ends; its own space is no bar
             here = end_pose(self.in_flight[arm], self.pose[arm])
             mine = {id(box) for space in self.reserved.get(arm, ()) for box in space}
             others = [box for box in busy if id(box) not in mine]
-        own = [box for action in now for box in self._own_boxes(arm, action)]
+        deferring = self._may_defer(job, holder, reserve, here, decided)
+        checked = 1 if deferring else reserve
+        own = [box for action in job[:checked] for box in self._own_boxes(arm, action)]
         met = first_overlap(own, others)
         if met is not None:
             self.turned_down[key] = (met, None)
@@ -719,8 +777,8 @@ class Scheduler:
         if blocking:  # an idle arm stands right where the job works: no need to work out its moves
             in_the_way |= blocking
             return None
-        spaces = self._spaces(arm, now, here)
-        moves = [box for space in spaces for box in space]
+        spaces = self._spaces(arm, job[:reserve], here)
+        moves = [box for space in spaces[:checked] for box in space]
         met = first_overlap(moves, others)
         hold_spaces: Spaces = ()
         holds: list[Box] = []
@@ -733,7 +791,100 @@ class Scheduler:
             return None
         blocking = {a for a in stands if box_overlaps(standing[a], moves) or box_overlaps(standing[a], holds)}
         in_the_way |= blocking
-        return None if blocking else _Start(arm, part_id, job, holder, spaces, hold_spaces, queued=here is not None)
+        if blocking or self._stops_in_the_way(arm, job[:reserve], holder, decided, here):
+            return None
+        if deferring and self._deferral(arm, job, spaces, decided):
+            return _Start(arm, part_id, job, holder, spaces, defers=True)
+        if deferring:  # it may not defer: all of its space is reserved now, as for any other job
+            rest = [box for space in spaces[1:] for box in space]
+            blocking = {a for a in stands if box_overlaps(standing[a], rest)}
+            in_the_way |= blocking
+            if blocking or any_overlap(rest, others):
+                return None
+        return _Start(arm, part_id, job, holder, spaces, hold_spaces, queued=here is not None)
+
+    def _may_defer(self, job: tuple[Action, ...], holder: str | None, reserve: int, here: Vec3 | None,
+                   decided: Sequence[_Start] = ()) -> bool:
+        """Whether a job could reserve its later actions' space only when each is due: a job of one
+        arm (no hold, here or elsewhere in the cell, no job queued behind a hold) of several actions
+        on its part, none of them a tool change, decided for an arm that is free while no other arm
+        changes tools, or is decided to (an arm waiting at the rack could wait for it in turn)."""
+        under_way = (*(j.actions for j in self.running.values()), *(d.actions for d in decided))
+        return (holder is None and here is None and reserve == len(job) > 1 and not self.holding
+                and not self.queued and not self.claimed and all(action.role is Role.OPERATE for action in job)
+                and not any(actions[0].role is Role.TOOL_CHANGE for actions in under_way))
+
+    def _stops(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> list[Box]:
+        """Where ``arm`` may stand still after each of ``actions`` (run from ``here``, else from where
+        it is): its tool's box at each action's end, the last where it waits idle after them."""
+        here, tool, stops = here or self.pose[arm], self.arms[arm].tool, []
+        for action in actions:
+            here = end_pose(action, here)
+            stops.append(standing_box(here, tool, self.cell.margin))
+        return stops
+
+    def _deferred_space(self, decided: Sequence[_Start], but: str) -> list[Box]:
+        """The later actions' space of the deferring jobs of every arm but ``but`` (running, or
+        decided before in this decision): they were decided first, so they go first."""
+        owed = [*((a, spaces) for a, spaces in self.deferred.items()),
+                *((start.arm, start.spaces[1:]) for start in decided if start.defers)]
+        return [box for a, spaces in owed if a != but for space in spaces for box in space]
+
+    def _stops_in_the_way(self, arm: str, job: tuple[Action, ...], holder: str | None,
+                          decided: Sequence[_Start], here: Vec3 | None = None) -> bool:
+        """Whether the job would leave its arm (or its holder) standing, between its actions, after
+        them or where a failed step stops it, where a deferring job decided before it has yet to go:
+        that job would wait for an arm that waits for it, or for an idle arm that has nowhere else
+        to be."""
+        later = self._deferred_space(decided, arm)
+        if not later:
+            return False
+        stops = [*self._stops(arm, job, here), *self._failure_stops(arm, job)]
+        if holder is not None:
+            pair = self._hold_pair(job[0])
+            stops += [*self._stops(holder, pair), *self._failure_stops(holder, pair)]
+        return any_overlap(stops, later)
+
+    def _failure_stops(self, arm: str, actions: Iterable[Action]) -> list[Box]:
+        """Where a failure may leave ``arm`` standing: its tool's box at every step pose of
+        ``actions`` (a step that fails stops the tool where it took it)."""
+        tool = self.arms[arm].tool
+        return [standing_box(step.pose, tool, self.cell.margin)
+                for action in actions for step in action.steps if step.pose is not None]
+
+    def _deferral(self, arm: str, job: tuple[Action, ...], spaces: Spaces, decided: Sequence[_Start]) -> bool:
+        """Whether the job may defer its later actions' space (taken when each is due, the arm
+        waiting where the action before left it while another arm has it): only if every other arm
+        that may stand idle in that space (where its job ends, where a failed step of it would stop
+        it, or where it is now) can get out of it, by a move home that crosses none of the places
+        this job may wait at and ends clear of its space. Else it could wait there for ever."""
+        later = [box for space in spaces[1:] for box in space]
+        waits = self._stops(arm, job[:-1])
+        for other, places in self._idle_places(decided).items():
+            if other == arm:
+                continue
+            tool, home = self.arms[other].tool, self.arms[other].home
+            for place in places:
+                if not box_overlaps(standing_box(place, tool, self.cell.margin), later):
+                    continue
+                at_home = math.dist(place, home) <= ON_THE_SPOT
+                if at_home or box_overlaps(standing_box(home, tool, self.cell.margin), later):
+                    return False
+                retreat = self.factory.retreat(self.arms[other], self.retreats + 1)
+                if any_overlap([box for space in self._spaces(other, (retreat,), place) for box in space], waits):
+                    return False
+        return True
+
+    def _idle_places(self, decided: Sequence[_Start]) -> dict[str, list[Vec3]]:
+        """Where each arm may stand idle once what it runs, or was decided to run, now is over: where
+        that work ends, and every step pose of it (a failed step stops the tool there)."""
+        work = [*((arm, job.actions[len(job.outcomes):]) for arm, job in self.running.items()),
+                *((start.arm, start.actions) for start in decided)]
+        places: dict[str, list[Vec3]] = {}
+        for arm, actions in work:
+            places.setdefault(arm, []).extend(step.pose for action in actions for step in action.steps
+                                              if step.pose is not None)
+        return {arm: places.get(arm) or [pose] for arm, pose in self.pose.items()}
 
     def _still_turned_down(self, key: tuple[str, str, str | None, int], busy: list[Box], stands: set[str]) -> bool:
         """Whether a job this decision found in taken space would be found there again, with nothing
@@ -790,7 +941,9 @@ class Scheduler:
             self.queued[start.arm] = (record, list(start.spaces))
         else:
             self.running[start.arm] = record
-            self.reserved[start.arm] = list(start.spaces)
+            self.reserved[start.arm] = list(start.spaces[:1] if start.defers else start.spaces)
+        if start.defers:  # the later actions' space is taken when each is due (_take_turn)
+            self.deferred[start.arm], self.rank[start.arm] = list(start.spaces[1:]), next(self.ranks)
         if start.holder is None:
             self._launch(start.arm, start.actions[0])
             return
@@ -863,6 +1016,8 @@ class Scheduler:
             if self.running[arm].holder is not None:  # it got clear of a held part after a failure
                 self._cleared(arm, outcome)
                 return True
+            if arm in self.making_way:
+                return self._made_way(arm, outcome)
             del self.running[arm]
             self.reserved.pop(arm, None)
             return True
@@ -896,31 +1051,83 @@ class Scheduler:
                 self._launch(arm, self.factory.transit(rest[0]))
             elif owed:
                 self._launch(arm, job.actions[len(job.outcomes)])
+            elif arm in self.deferred:
+                self._take_turn(arm)
             else:  # after a tool change: the rest of the job reserves its space now
                 self._go_on(arm)
             return self._space_freed()
         self._finish(arm)
         return True
 
+    def _made_way(self, arm: str, outcome: Outcome) -> bool:
+        """A waiting arm's move home (``_make_way``) ended: its job waits there for its next action's
+        space again. A move that failed leaves it, part in hand, somewhere on its way: the run stops
+        there and the part is blocked with why. True: the other arms may go on."""
+        self.making_way.discard(arm)
+        self.reserved[arm] = []
+        if outcome.success or self.stopped is not None:
+            self.waiting.add(arm)
+            return True
+        job = self.running[arm]
+        why = (f"{arm} could not go home with {job.part} to make way "
+               f"({outcome.reason.value}: {outcome.detail}); the run stops")  # type: ignore[union-attr]
+        self.stopped = why
+        self.executor.stop_all(why)
+        self._finish(arm)
+        self.blocked[job.part or job.actions[0].id] = why
+        if job.part is not None:
+            self.graph.mark_blocked(job.part, why)
+        return True
+
     def _go_on(self, arm: str) -> bool:
         """After a tool change, the rest of the arm's job reserves its space (from the rack) and
         starts, or, where another arm's reservation overlaps it, the arm waits at the rack with that
         space claimed until it is clear. True when the arm waits. The move from the rack onto the
-        rest goes alone (a transit), so its space is given back once the arm is there."""
+        rest goes alone (a transit), so its space is given back once the arm is there. A deferring
+        job of another arm goes first: the rest neither crosses its later actions' space nor leaves
+        the arm standing in it."""
         job = self.running[arm]
         rest = job.actions[len(job.outcomes):]
         transit = self.factory.transit(rest[0])
         spaces = self._spaces(arm, (transit, *rest))
         others = [box for other, owed in self.reserved.items() if other != arm for space in owed for box in space]
+        later = self._deferred_space((), arm)
         boxes = [box for space in spaces for box in space]
         in_the_way = {a for a, box in self._standing().items() if a != arm and box_overlaps(box, boxes)}
-        if in_the_way or any_overlap(boxes, others):
+        if in_the_way or any_overlap(boxes, [*others, *later]) or any_overlap(self._stops(arm, rest), later):
             self.claimed[arm] = list(spaces)
             self.in_the_way |= in_the_way
             return True
         self.claimed.pop(arm, None)
         self.reserved[arm] = list(spaces)
         self._launch(arm, transit)
+        return False
+
+    def _take_turn(self, arm: str) -> bool:
+        """The next action of a deferring job, now due, reserves its space and starts, if that space
+        (its move from where the arm is included) is clear of every other arm's reserved space, of
+        the later actions of deferring jobs decided before it, and of where other arms stand; else
+        the arm waits where it is (other jobs keep clear of its tool there) and an idle arm in the
+        way goes home. True when it waits."""
+        job = self.running[arm]
+        action = job.actions[len(job.outcomes)]
+        space = self._spaces(arm, (action,))[0]
+        rank = self.rank[arm]
+        owed = [*(spaces for other, spaces in self.reserved.items() if other != arm),
+                *(spaces for other, (_, spaces) in self.queued.items() if other != arm),
+                *(spaces for other, spaces in self.deferred.items() if other != arm and self.rank[other] < rank)]
+        in_the_way = {a for a, box in self._standing().items() if a != arm and box_overlaps(box, space)}
+        if in_the_way or any_overlap(space, [box for spaces in owed for kept in spaces for box in kept]):
+            self.waiting.add(arm)
+            self.in_the_way |= in_the_way
+            return True
+        self.waiting.discard(arm)
+        later = self.deferred[arm]
+        later.pop(0)
+        if not later:
+            del self.deferred[arm], self.rank[arm]
+        self.reserved[arm] = [space]
+        self._launch(arm, action)
         return False
 
     def _arrived(self, arm: str, outcome: Outcome) -> bool:
@@ -938,12 +1145,19 @@ class Scheduler:
         return True
 
     def _go_on_waiting(self) -> bool:
-        """Start the jobs waiting at the rack whose space is clear now (none once the executor has
-        stopped: those jobs end there), and the moves home of arms waiting to get clear of a held
-        part; True when a job ended or an idle arm stands in the way."""
+        """Start the jobs waiting at the rack and the next actions of deferring jobs, where their
+        space is clear now (none once the executor has stopped: those jobs end there), and the moves
+        home of arms waiting to get clear of a held part; True when a job ended or an idle arm
+        stands in the way."""
         ended = False
         for arm in sorted(self.clearing):
             ended = self._get_clear(arm) or ended
+        for arm in sorted(self.waiting, key=self.rank.__getitem__):
+            if self.stopped is not None:  # the job ends where it waits
+                self._finish(arm)
+                ended = True
+            else:
+                self._take_turn(arm)
         for arm in list(self.claimed):
             if self.stopped is not None:
                 del self.claimed[arm]
@@ -1029,6 +1243,9 @@ class Scheduler:
     def _finish(self, arm: str) -> None:
         job = self.running.pop(arm)
         self.reserved.pop(arm, None)  # what the job still owed is not run
+        self.deferred.pop(arm, None)
+        self.rank.pop(arm, None)
+        self.waiting.discard(arm)
         self._close(job)
         if arm in self.queued:  # the held job decided while it finished: on now, once the hold is taken
             queued, spaces = self.queued.pop(arm)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from benchmarks._hdd_instances import instances
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
@@ -14,7 +15,7 @@ from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
 from engine.workspace import Box, any_overlap, transit_boxes
-from executors.kinematic import KinematicExecutor
+from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 
 SCENES = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "scenes"
 
@@ -170,3 +171,39 @@ def test_the_model_keeps_an_idle_arm_in_the_way(hdd_pack: Pack, cell: Cell) -> N
     found = schedule_violations(problem)
     assert any("stands idle" in v for v in found), found
     assert retreat.duration == pytest.approx(problem.retreat_time(problem.units[after]))
+
+
+def _strays_beside_the_drive() -> tuple[PartInstance, ...]:
+    return tuple(_screw(f"stray_{k}", x, y) for k, (x, y) in
+                 enumerate([(0.0912, -0.0369), (-0.0137, -0.0674), (-0.0218, 0.0784)], 1))
+
+
+def test_a_component_is_lifted_while_a_screw_beside_it_is_unscrewed(hdd_pack: Pack, cell: Cell) -> None:
+    """A job of one arm reserves each later action's space when it is due: the platter comes up
+    while a stray screw is loosened, and its carry to the bin waits for the screw's carry."""
+    teardown = load_scene(SCENES / "full_teardown.yaml", hdd_pack)
+    result = _run(hdd_pack, cell, Scene(teardown.instances + _strays_beside_the_drive(), "top"))
+    by = {(i.part, i.template): i for i in result.intervals if i.outcome == "success"}
+    lift, carry = by[("platter", "remove_component")], by[("platter", "drop_component")]
+    beside = [i for i in result.intervals if i.template == "unscrew" and (i.part or "").startswith("stray")
+              and i.start < lift.end and lift.start < i.end]
+    assert beside, "the platter's lift ran beside no stray screw's unscrew"
+    (unscrew,) = beside
+    drop = by[(unscrew.part, "drop_screw")]
+    assert carry.start >= drop.end - 1e-9  # the screw's job was decided first: its carry goes first
+    assert carry.start > lift.end + 1.0    # meanwhile the vacuum arm waited, the platter lifted
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_deferring_jobs_never_leave_an_arm_waiting_for_ever(hdd_pack: Pack, cell: Cell, seed: int) -> None:
+    """Scenes of every kind a detector produces, with faults: every run ends with its parts
+    removed or blocked for a fault, none for space no arm gave up, and passes the audit."""
+    faults = FaultRates(failed_engagement=0.15, slip=0.05, lost_suction=0.1)
+    for k, (name, scene) in enumerate(instances(14, seed, 8, 24)):
+        executor = KinematicExecutor(KinematicSettings(seed=seed * 100 + k, faults=faults))
+        executor.setup(cell)
+        result = Scheduler(hdd_pack, cell, executor).run(scene)
+        assert not [why for why in result.blocked.values() if "waited for space" in why], name
+        assert set(result.removed) | set(result.blocked) | set(result.waiting) >= {p.id for p in scene.instances}
+        audit = audit_run(hdd_pack, scene, cell, result.intervals)
+        assert audit.passed, (name, [v.format() for v in audit.violations])
