@@ -14,7 +14,8 @@ Checks (each failure named on stderr, exit status 1):
   the scene and the cell on its own, failed actions stopped where the executor reported it)
   passes;
 * no stall: a run that ends with work left leaves no part "never started" (ready, in reach, and
-  taken by no arm), and has a part blocked after its retries to explain why it stopped;
+  taken by no arm), has a part blocked after its retries to explain why it stopped, and none
+  blocked because its job waited for space no other arm gave up (``engine.scheduler.STALLED``);
 * no safety stop: the scheduler never starts an action a safety rule of the pack forbids (the run
   would stop rather than wait);
 * no arm runs two intervals at once.
@@ -46,7 +47,7 @@ from engine.errors import UsageError
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.scene import Scene
-from engine.scheduler import RunResult, Scheduler
+from engine.scheduler import STALLED, RunResult, Scheduler
 from executors.kinematic.executor import FaultRates, KinematicExecutor, KinematicSettings, parse_fault_rates
 
 PACK = "hdd_3_5"
@@ -88,6 +89,9 @@ def stall_of(name: str, run: RunResult) -> str | None:
                 f"{len(run.blocked)} blocked")
     if not run.blocked:
         return f"{name}: stalled: {len(run.waiting)} part(s) waiting, none blocked (e.g. {next(iter(run.waiting))})"
+    stuck = sorted(part for part, why in run.blocked.items() if why.endswith(STALLED))
+    if stuck:
+        return f"{name}: stalled: {stuck[0]} blocked, its job {STALLED}"
     return None
 
 

@@ -32,7 +32,7 @@ from engine.scheduler import Order, RunResult, Scheduler
 
 ALTERNATIVES = 6  # later jobs a step of the search tries in place of a rollout's own next one
 MAX_ROLLOUTS = 400  # rollouts one plan may take (the plain search of a 30-part HDD scene takes about 170)
-MAX_WIDTH = 4  # rollouts the beam keeps at most
+MAX_WIDTH = 8  # rollouts the beam keeps at most
 MAX_PARTS = 150  # scenes with more parts are not planned: each rollout runs the whole scene
 
 
@@ -84,8 +84,10 @@ def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executo
     unplanned = rollout({})
     if not unplanned.complete:
         return PlannedOrder({}, unplanned.makespan, unplanned.makespan, rollouts)
-    jobs = len(ranks_of(unplanned.started))  # every complete rollout starts the same parts
-    beam = width or beam_width(jobs, alternatives, max_rollouts)
+    own = list(ranks_of(unplanned.started))
+    jobs = len(own)  # every complete rollout starts the same parts
+    tries = [len(_alternatives(own, fixed, cell, pack, scene, alternatives)) for fixed in range(jobs)]
+    beam = width or beam_width(tries, max_rollouts)
     lead, kept = unplanned, [unplanned]  # lead: the plain pilot's own best, always kept
     for fixed in range(jobs):
         if rollouts >= max_rollouts:
@@ -115,12 +117,14 @@ def _key(run: RunResult) -> tuple[tuple[str, str], ...]:
     return tuple(ranks_of(run.started))
 
 
-def beam_width(jobs: int, alternatives: int, max_rollouts: int) -> int:
-    """The widest beam, up to MAX_WIDTH, whose search fits ``max_rollouts``: a beam's rollout tries
-    up to ``alternatives + 1`` jobs at each of ``jobs`` steps (none: nothing to search, a beam of one)."""
-    if jobs == 0:
+def beam_width(tries: Sequence[int], max_rollouts: int) -> int:
+    """The widest beam, up to MAX_WIDTH, whose search fits ``max_rollouts``: ``tries`` is how many
+    jobs a kept rollout tries at each step (as the scheduler's own rollout has them: fewer near its
+    end, and a part only one arm can take has no other arm to try). Nothing to try: a beam of one."""
+    per_rollout = sum(tries)
+    if per_rollout == 0:
         return 1
-    return max(1, min(MAX_WIDTH, max_rollouts // (jobs * (alternatives + 1))))
+    return max(1, min(MAX_WIDTH, max_rollouts // per_rollout))
 
 
 def _alternatives(starts: Sequence[tuple[str, str]], fixed: int, cell: Cell, pack: Pack, scene: Scene,

@@ -13,8 +13,12 @@ of every action it owes (tool-swept boxes plus the cell's margin, the move onto 
 included) and gives each back when that action ends. A job of one arm with no hold defers: it
 reserves each later action's space when that action is due, its arm waiting where it is while
 another arm has it (jobs decided first go first, and a job is decided only where no arm could
-wait for ever). A job that starts with a tool change may
-start the change alone, the rest reserving its space at the rack once clear (meanwhile claimed).
+wait for ever); a job reserved whole may go ahead through that later space while the deferring
+arm is still on its current action, where the wait it causes is sure to end. A job that starts
+with a tool change may start the change alone, the rest reserving its space at the rack once
+clear (meanwhile claimed). With a planned order (``engine.pilot``) the ready job it ranks first
+goes first where its space is clear, and a free arm leaves its space to a busy arm's job the plan
+ranks before its own.
 A template that needs a hold reserves a second arm around the operation (hold-operate); the holder
 lets go once the operating arm has moved off the part, or as the operation ends where the let-go's
 space is clear of what that arm still has reserved; after a failed held action the operating arm
@@ -120,6 +124,7 @@ LOOKAHEAD_MAX_READY = 200  # with more parts ready than this, the greedy choice 
 WEIGHED_NEAREST = 24  # parts nearest an arm whose move now is weighed against the move it saves later
 MOVED = 5e-4  # m: an untouched part a scan sees this far from where the graph has it has moved
 MAX_RECOVERIES = 3  # failures of one part a re-scan may explain before the retry policy decides alone
+STALLED = "waited for space no other arm gave up"  # why a part is blocked whose job could never go on
 REPICK_ON = frozenset({FailureReason.LOST_SUCTION.value, FailureReason.SLIP.value})  # re-scan, pick again
 
 
@@ -307,7 +312,7 @@ class Scheduler:
             action = job.actions[len(job.outcomes)]
             self._finish(arm)
             if job.part is not None:
-                self.blocked[job.part] = f"{action.id} on {arm} waited for space no other arm gave up"
+                self.blocked[job.part] = f"{action.id} on {arm} {STALLED}"
                 self.graph.mark_blocked(job.part, self.blocked[job.part])
 
     def _refuse_unsupported(self) -> None:
@@ -751,6 +756,9 @@ class Scheduler:
             if start is None and job[0].role is Role.TOOL_CHANGE and len(job) > 1 and not rejected.get(arm):
                 start = self._clear_start(arm, part_id, job, holder, busy, 1,  # the rest waits at the rack
                                           standing, in_the_way, decided)
+            if start is None and holder is None and arm not in self.finishing and self.deferred \
+                    and all(action.role is Role.OPERATE for action in job):
+                start = self._overtaking(arm, part_id, job, busy, standing, decided)
             if start is None:  # another arm works (or stands) in that space now
                 rejected[arm] = rejected.get(arm, 0) + 1
                 if rejected[arm] >= SPACE_REJECTIONS:
@@ -851,20 +859,22 @@ class Scheduler:
             stops.append(standing_box(here, tool, self.cell.margin))
         return stops
 
-    def _deferred_space(self, decided: Sequence[_Start], but: str) -> list[Box]:
+    def _deferred_space(self, decided: Sequence[_Start], but: str, passed: Iterable[str] = ()) -> list[Box]:
         """The later actions' space of the deferring jobs of every arm but ``but`` (running, or
-        decided before in this decision): they were decided first, so they go first."""
-        owed = [*((a, spaces) for a, spaces in self.deferred.items()),
+        decided before in this decision): they were decided first, so they go first (the running
+        ones of ``passed`` aside: the job in question goes ahead of them, ``_overtaking``)."""
+        passed = set(passed)
+        owed = [*((a, spaces) for a, spaces in self.deferred.items() if a not in passed),
                 *((start.arm, start.spaces[1:]) for start in decided if start.defers)]
         return [box for a, spaces in owed if a != but for space in spaces for box in space]
 
     def _stops_in_the_way(self, arm: str, job: tuple[Action, ...], holder: str | None,
-                          decided: Sequence[_Start], here: Vec3 | None = None) -> bool:
+                          decided: Sequence[_Start], here: Vec3 | None = None, passed: Iterable[str] = ()) -> bool:
         """Whether the job would leave its arm (or its holder) standing, between its actions, after
         them or where a failed step stops it, where a deferring job decided before it has yet to go:
         that job would wait for an arm that waits for it, or for an idle arm that has nowhere else
         to be."""
-        later = self._deferred_space(decided, arm)
+        later = self._deferred_space(decided, arm, passed)
         if not later:
             return False
         stops = [*self._stops(arm, job, here), *self._failure_stops(arm, job)]
@@ -872,6 +882,43 @@ class Scheduler:
             pair = self._hold_pair(job[0])
             stops += [*self._stops(holder, pair), *self._failure_stops(holder, pair)]
         return any_overlap(stops, later)
+
+    def _overtaking(self, arm: str, part_id: str, job: tuple[Action, ...], busy: list[Box],
+                    standing: Mapping[str, Box], decided: Sequence[_Start]) -> _Start | None:
+        """The job as a start that goes ahead of deferring jobs whose arms are still on their
+        current action: it reserves all its space now, clear of everything but their later
+        actions' space, and their next action waits for it (``_take_turn``). Only where that wait
+        ends: every place the job may leave its arm standing in their later space (a step pose,
+        where a failure stops it, or its end) has a move home that crosses none of the places
+        they may wait at, and home is clear of that space. None where it may not go ahead."""
+        ahead = {other: [box for space in later for box in space] for other, later in self.deferred.items()
+                 if other != arm and other in self.in_flight}
+        if not ahead:
+            return None
+        theirs = {id(box) for boxes in ahead.values() for box in boxes}
+        others = [box for box in busy if id(box) not in theirs]
+        spaces = self._spaces(arm, job)
+        boxes = [box for space in spaces for box in space]
+        if any_overlap(boxes, others) or any(box_overlaps(box, boxes) for a, box in standing.items() if a != arm) \
+                or self._stops_in_the_way(arm, job, None, decided, passed=ahead):
+            return None
+        tool, home, margin = self.arms[arm].tool, self.arms[arm].home, self.cell.margin
+        places = [step.pose for action in job for step in action.steps if step.pose is not None]
+        passes = False
+        for other, later in ahead.items():
+            stands = [place for place in places if box_overlaps(standing_box(place, tool, margin), later)]
+            if not stands and not any_overlap(boxes, later):
+                continue  # not in its way at all
+            passes = True
+            if stands and box_overlaps(standing_box(home, tool, margin), later):
+                return None
+            running = self.running[other]
+            waits = self._stops(other, running.actions[len(running.outcomes):-1])
+            for place in stands:
+                retreat = self.factory.retreat(self.arms[arm], self.retreats + 1)
+                if any_overlap([box for space in self._spaces(arm, (retreat,), place) for box in space], waits):
+                    return None
+        return _Start(arm, part_id, job, None, spaces) if passes else None
 
     def _failure_stops(self, arm: str, actions: Iterable[Action]) -> list[Box]:
         """Where a failure may leave ``arm`` standing: its tool's box at every step pose of

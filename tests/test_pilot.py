@@ -85,13 +85,14 @@ def test_an_order_that_breaks_the_packs_rules_is_followed_only_as_far_as_they_al
 
 
 def test_a_wider_beam_finds_a_detour_the_plain_search_misses(drive_pack: Pack, cell: Cell) -> None:
-    """On this small scene the plain search (a beam of one) lifts the platter holder only after both
-    actuator screws and a stray screw are out. The beam lifts it after the first actuator screw and
-    takes the second after a stray one, 2.4 s sooner: two decisions changed at once."""
-    scene = dict(instances(29, 0, 4, 6))["stray_028"]
+    """On this small scene the plain search (a beam of one) takes the second stray screw and both
+    actuator screws before the platter holder. The beam lifts the holder first, takes the platter
+    between the two actuator screws and leaves the stray screw for when the actuator comes up
+    beside it, 6.3 s sooner: several decisions changed at once."""
+    scene = dict(instances(22, 0, 4, 6))["stray_021"]
     plain, beam = _plan(drive_pack, cell, scene, width=1), _plan(drive_pack, cell, scene)
-    assert beam.width == MAX_WIDTH and plain.width == 1
-    assert beam.planned < plain.planned - 2.0
+    assert beam.width == 7 and plain.width == 1
+    assert beam.planned < plain.planned - 5.0
     followed = _run(drive_pack, cell, scene, dict(beam.ranks))
     assert followed.complete and followed.makespan == pytest.approx(beam.planned)
     assert audit_run(drive_pack, scene, cell, followed.intervals).passed
@@ -107,12 +108,21 @@ def test_the_beam_never_ends_later_than_the_plain_search(drive_pack: Pack, cell:
 
 
 def test_the_beam_is_as_wide_as_the_rollout_budget_allows() -> None:
-    assert beam_width(jobs=12, alternatives=6, max_rollouts=400) == MAX_WIDTH  # 4 * 84 rollouts fit
-    assert beam_width(jobs=18, alternatives=6, max_rollouts=400) == 3          # 126 a beam's rollout
-    assert beam_width(jobs=25, alternatives=6, max_rollouts=400) == 2          # 175
-    assert beam_width(jobs=40, alternatives=6, max_rollouts=400) == 1          # 280: the plain search
-    assert beam_width(jobs=200, alternatives=6, max_rollouts=400) == 1         # over the budget still 1
-    assert beam_width(jobs=0, alternatives=6, max_rollouts=400) == 1           # an empty scene: no search
+    assert beam_width([6] * 8 + [5, 4, 3, 2, 1, 0], max_rollouts=400) == 6  # 54 rollouts a kept rollout
+    assert beam_width([6] * 6, max_rollouts=400) == MAX_WIDTH               # 36: the widest
+    assert beam_width([7] * 40, max_rollouts=400) == 1                      # 280: the plain search
+    assert beam_width([7] * 200, max_rollouts=400) == 1                     # over the budget still 1
+    assert beam_width([], max_rollouts=400) == beam_width([0, 0], max_rollouts=400) == 1  # nothing to try
+
+
+def test_the_beam_finds_the_proven_optimum_of_a_stray_screw_scene(hdd_pack: Pack) -> None:
+    """On stray_091 of the optimality bench the optimum (proven by CP-SAT, 133.69 s) takes the
+    actuator screw before the platter, and the stray screw beside the actuator's lift and carry:
+    three decisions apart from the scheduler's own (144.4 s alone). The beam, seven wide, finds it."""
+    scene, cell = dict(instances(92, 0, 4, 6))["stray_091"], load_cell()
+    plan = _plan(hdd_pack, cell, scene)
+    assert plan.width == 7 and plan.rollouts <= MAX_ROLLOUTS
+    assert plan.planned < 133.69 * 1.001 < plan.unplanned - 5.0
 
 
 def test_the_search_stops_at_its_rollout_budget(drive_pack: Pack, cell: Cell) -> None:

@@ -13,7 +13,7 @@ from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import RunResult, Scheduler
+from engine.scheduler import STALLED, RunResult, Scheduler
 from engine.workspace import Box, any_overlap, transit_boxes
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 
@@ -197,6 +197,49 @@ def test_a_component_is_lifted_while_a_screw_beside_it_is_unscrewed(hdd_pack: Pa
     assert carry.start > lift.end + 1.0    # meanwhile the vacuum arm waited, the platter lifted
 
 
+# the order of the optimum of stray_091 on the optimality bench (CP-SAT proved it, 133.69 s)
+OPTIMUM_091 = [("tooling", "lid_screw_1"), ("manipulation", "lid"), ("tooling", "platter_holder_screw_2"),
+               ("tooling", "platter_holder_screw_1"), ("manipulation", "platter_holder"),
+               ("tooling", "actuator_screw_1"), ("manipulation", "platter"), ("tooling", "stray_screw_1"),
+               ("manipulation", "actuator"), ("tooling", "pcb_screw_1"), ("manipulation", "pcb"),
+               ("manipulation", "case")]
+
+
+def _follow(pack: Pack, cell: Cell, scene: Scene, order: list[tuple[str, str]]) -> RunResult:
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    result = Scheduler(pack, cell, executor, order={job: rank for rank, job in enumerate(order)}).run(scene)
+    assert result.complete, result.summary()
+    audit = audit_run(pack, scene, cell, result.intervals)
+    assert audit.passed, [v.format() for v in audit.violations]
+    return result
+
+
+def test_a_free_arm_leaves_its_space_to_a_busy_arms_job_planned_first(hdd_pack: Pack, cell: Cell) -> None:
+    """The plan has the platter out before the stray screw, whose space it overlaps: once the
+    actuator screw is out the screwdriver arm waits (it goes home) while the vacuum arm lets go of
+    the hold and lifts the platter, rather than take the stray screw at once."""
+    result = _follow(hdd_pack, cell, dict(instances(92, 0, 4, 6))["stray_091"], OPTIMUM_091)
+    by = {(i.part, i.template): i for i in result.intervals if i.outcome == "success"}
+    let_go = max(i.end for i in result.intervals if i.part == "actuator_screw_1" and i.arm == "manipulation")
+    assert by[("platter", "remove_component")].start == pytest.approx(let_go)
+    assert by[("stray_screw_1", "unscrew")].start >= by[("platter", "drop_component")].end - 1e-9
+
+
+def test_a_job_goes_ahead_of_a_deferred_carry_it_will_not_stand_in(hdd_pack: Pack, cell: Cell) -> None:
+    """The stray screw is loosened first, its carry to the bin deferred; the actuator's lift and
+    carry, which cross that carry's space, go ahead of it while the screwdriver turns (its arm has
+    a way home past the screwdriver), and the screw's carry waits for them. The run ends within
+    0.1 % of the proven optimum."""
+    result = _follow(hdd_pack, cell, dict(instances(92, 0, 4, 6))["stray_091"], OPTIMUM_091)
+    by = {(i.part, i.template): i for i in result.intervals if i.outcome == "success"}
+    unscrew, drop = by[("stray_screw_1", "unscrew")], by[("stray_screw_1", "drop_screw")]
+    lift, carry = by[("actuator", "remove_component")], by[("actuator", "drop_component")]
+    assert unscrew.start < lift.start and carry.end < unscrew.end  # both within the unscrew
+    assert drop.start >= carry.end
+    assert result.makespan < 133.69 * 1.001
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_deferring_jobs_never_leave_an_arm_waiting_for_ever(hdd_pack: Pack, cell: Cell, seed: int) -> None:
     """Scenes of every kind a detector produces, with faults: every run ends with its parts
@@ -206,7 +249,7 @@ def test_deferring_jobs_never_leave_an_arm_waiting_for_ever(hdd_pack: Pack, cell
         executor = KinematicExecutor(KinematicSettings(seed=seed * 100 + k, faults=faults))
         executor.setup(cell)
         result = Scheduler(hdd_pack, cell, executor).run(scene)
-        assert not [why for why in result.blocked.values() if "waited for space" in why], name
+        assert not [why for why in result.blocked.values() if why.endswith(STALLED)], name
         assert set(result.removed) | set(result.blocked) | set(result.waiting) >= {p.id for p in scene.instances}
         audit = audit_run(hdd_pack, scene, cell, result.intervals)
         assert audit.passed, (name, [v.format() for v in audit.violations])
