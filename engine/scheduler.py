@@ -902,23 +902,13 @@ class Scheduler:
         if any_overlap(boxes, others) or any(box_overlaps(box, boxes) for a, box in standing.items() if a != arm) \
                 or self._stops_in_the_way(arm, job, None, decided, passed=ahead):
             return None
-        tool, home, margin = self.arms[arm].tool, self.arms[arm].home, self.cell.margin
         places = [step.pose for action in job for step in action.steps if step.pose is not None]
-        passes = False
-        for other, later in ahead.items():
-            stands = [place for place in places if box_overlaps(standing_box(place, tool, margin), later)]
-            if not stands and not any_overlap(boxes, later):
-                continue  # not in its way at all
-            passes = True
-            if stands and box_overlaps(standing_box(home, tool, margin), later):
+        passed = [other for other, later in ahead.items() if any_overlap(boxes, later)]
+        for other in passed:
+            waits = self._stops(other, self.running[other].actions[len(self.running[other].outcomes):-1])
+            if not self._gets_out(arm, places, ahead[other], waits):
                 return None
-            running = self.running[other]
-            waits = self._stops(other, running.actions[len(running.outcomes):-1])
-            for place in stands:
-                retreat = self.factory.retreat(self.arms[arm], self.retreats + 1)
-                if any_overlap([box for space in self._spaces(arm, (retreat,), place) for box in space], waits):
-                    return None
-        return _Start(arm, part_id, job, None, spaces) if passes else None
+        return _Start(arm, part_id, job, None, spaces) if passed else None
 
     def _failure_stops(self, arm: str, actions: Iterable[Action]) -> list[Box]:
         """Where a failure may leave ``arm`` standing: its tool's box at every step pose of
@@ -935,20 +925,22 @@ class Scheduler:
         this job may wait at and ends clear of its space. Else it could wait there for ever."""
         later = [box for space in spaces[1:] for box in space]
         waits = self._stops(arm, job[:-1])
-        for other, places in self._idle_places(decided).items():
-            if other == arm:
-                continue
-            tool, home = self.arms[other].tool, self.arms[other].home
-            for place in places:
-                if not box_overlaps(standing_box(place, tool, self.cell.margin), later):
-                    continue
-                at_home = math.dist(place, home) <= ON_THE_SPOT
-                if at_home or box_overlaps(standing_box(home, tool, self.cell.margin), later):
-                    return False
-                retreat = self.factory.retreat(self.arms[other], self.retreats + 1)
-                if any_overlap([box for space in self._spaces(other, (retreat,), place) for box in space], waits):
-                    return False
-        return True
+        return all(self._gets_out(other, places, later, waits)
+                   for other, places in self._idle_places(decided).items() if other != arm)
+
+    def _gets_out(self, arm: str, places: Iterable[Vec3], space: list[Box], waits: list[Box]) -> bool:
+        """Whether ``arm``, left standing at any of ``places`` inside ``space``, can get out of it:
+        its home lies clear of that space, and its move home from each such place crosses none of
+        ``waits`` (where an arm that waits for that space may stand)."""
+        tool, home, margin = self.arms[arm].tool, self.arms[arm].home, self.cell.margin
+        inside = [place for place in places if box_overlaps(standing_box(place, tool, margin), space)]
+        if not inside:
+            return True
+        if box_overlaps(standing_box(home, tool, margin), space):
+            return False
+        retreat = self.factory.retreat(self.arms[arm], self.retreats + 1)
+        return not any(any_overlap([box for kept in self._spaces(arm, (retreat,), place) for box in kept], waits)
+                       for place in inside)
 
     def _idle_places(self, decided: Sequence[_Start]) -> dict[str, list[Vec3]]:
         """Where each arm may stand idle once what it runs, or was decided to run, now is over: where

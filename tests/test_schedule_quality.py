@@ -176,33 +176,13 @@ def test_the_model_keeps_an_idle_arm_in_the_way(hdd_pack: Pack, cell: Cell) -> N
     assert any("stands idle" in v for v in found), found
 
 
-def _strays_beside_the_drive() -> tuple[PartInstance, ...]:
-    return tuple(_screw(f"stray_{k}", x, y) for k, (x, y) in
-                 enumerate([(0.0912, -0.0369), (-0.0137, -0.0674), (-0.0218, 0.0784)], 1))
-
-
-def test_a_component_is_lifted_while_a_screw_beside_it_is_unscrewed(hdd_pack: Pack, cell: Cell) -> None:
-    """A job of one arm reserves each later action's space when it is due: the platter comes up
-    while a stray screw is loosened, and its carry to the bin waits for the screw's carry."""
-    teardown = load_scene(SCENES / "full_teardown.yaml", hdd_pack)
-    result = _run(hdd_pack, cell, Scene(teardown.instances + _strays_beside_the_drive(), "top"))
-    by = {(i.part, i.template): i for i in result.intervals if i.outcome == "success"}
-    lift, carry = by[("platter", "remove_component")], by[("platter", "drop_component")]
-    beside = [i for i in result.intervals if i.template == "unscrew" and (i.part or "").startswith("stray")
-              and i.start < lift.end and lift.start < i.end]
-    assert beside, "the platter's lift ran beside no stray screw's unscrew"
-    (unscrew,) = beside
-    drop = by[(unscrew.part, "drop_screw")]
-    assert carry.start >= drop.end - 1e-9  # the screw's job was decided first: its carry goes first
-    assert carry.start > lift.end + 1.0    # meanwhile the vacuum arm waited, the platter lifted
-
-
 # the order of the optimum of stray_091 on the optimality bench (CP-SAT proved it, 133.69 s)
 OPTIMUM_091 = [("tooling", "lid_screw_1"), ("manipulation", "lid"), ("tooling", "platter_holder_screw_2"),
                ("tooling", "platter_holder_screw_1"), ("manipulation", "platter_holder"),
-               ("tooling", "actuator_screw_1"), ("manipulation", "platter"), ("tooling", "stray_screw_1"),
-               ("manipulation", "actuator"), ("tooling", "pcb_screw_1"), ("manipulation", "pcb"),
+               ("tooling", "actuator_screw_1"), ("manipulation", "platter"), ("manipulation", "actuator"),
+               ("tooling", "stray_screw_1"), ("tooling", "pcb_screw_1"), ("manipulation", "pcb"),
                ("manipulation", "case")]
+STRAY_FIRST_091 = [*OPTIMUM_091[:7], OPTIMUM_091[8], OPTIMUM_091[7], *OPTIMUM_091[9:]]
 
 
 def _follow(pack: Pack, cell: Cell, scene: Scene, order: list[tuple[str, str]]) -> RunResult:
@@ -226,12 +206,26 @@ def test_a_free_arm_leaves_its_space_to_a_busy_arms_job_planned_first(hdd_pack: 
     assert by[("stray_screw_1", "unscrew")].start >= by[("platter", "drop_component")].end - 1e-9
 
 
+def test_a_screw_is_loosened_while_a_component_beside_it_is_lifted(hdd_pack: Pack, cell: Cell) -> None:
+    """A job of one arm reserves each later action's space when it is due: the actuator's job,
+    decided first, reserves its lift alone, so the stray screw beside it is loosened meanwhile,
+    and the screw's carry to the bin comes after the actuator's (the optimum's schedule, within
+    0.1 %)."""
+    result = _follow(hdd_pack, cell, dict(instances(92, 0, 4, 6))["stray_091"], OPTIMUM_091)
+    by = {(i.part, i.template): i for i in result.intervals if i.outcome == "success"}
+    unscrew, drop = by[("stray_screw_1", "unscrew")], by[("stray_screw_1", "drop_screw")]
+    lift, carry = by[("actuator", "remove_component")], by[("actuator", "drop_component")]
+    assert lift.start <= unscrew.start < lift.end and carry.end < unscrew.end
+    assert drop.start >= carry.end
+    assert result.makespan < 133.69 * 1.001
+
+
 def test_a_job_goes_ahead_of_a_deferred_carry_it_will_not_stand_in(hdd_pack: Pack, cell: Cell) -> None:
     """The stray screw is loosened first, its carry to the bin deferred; the actuator's lift and
     carry, which cross that carry's space, go ahead of it while the screwdriver turns (its arm has
     a way home past the screwdriver), and the screw's carry waits for them. The run ends within
     0.1 % of the proven optimum."""
-    result = _follow(hdd_pack, cell, dict(instances(92, 0, 4, 6))["stray_091"], OPTIMUM_091)
+    result = _follow(hdd_pack, cell, dict(instances(92, 0, 4, 6))["stray_091"], STRAY_FIRST_091)
     by = {(i.part, i.template): i for i in result.intervals if i.outcome == "success"}
     unscrew, drop = by[("stray_screw_1", "unscrew")], by[("stray_screw_1", "drop_screw")]
     lift, carry = by[("actuator", "remove_component")], by[("actuator", "drop_component")]
