@@ -25,8 +25,8 @@ def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) 
         assert f"  {row}" in table
     parts = len(yaml.safe_load((DRIVE_SCENES / "full_teardown.yaml").read_text())["instances"])
     assert re.search(rf"\n  outcome +all {parts} parts removed\n", table)
-    assert re.search(r"\n  order +planned by \d+ rollouts \(a beam of 1\) on the motion model in \d+\.\d s "
-                     r"\(there, simulated: \d+\.\d s unplanned, \d+\.\d s planned\)\n", table)  # 30 parts: 1
+    assert re.search(r"\n  order +planned by \d+ rollouts \(a beam of 2\) on the motion model in \d+\.\d s "
+                     r"\(there, simulated: \d+\.\d s unplanned, \d+\.\d s planned\)\n", table)  # 30 parts: 2
     assert gantt.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     saved = json.loads(timeline.read_text())
     assert saved["meta"]["simulated"] is True and saved["meta"]["complete"] is True
