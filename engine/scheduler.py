@@ -899,16 +899,17 @@ class Scheduler:
         others = [box for box in busy if id(box) not in theirs]
         spaces = self._spaces(arm, job)
         boxes = [box for space in spaces for box in space]
-        if any_overlap(boxes, others) or any(box_overlaps(box, boxes) for a, box in standing.items() if a != arm) \
-                or self._stops_in_the_way(arm, job, None, decided, passed=ahead):
-            return None
-        places = [step.pose for action in job for step in action.steps if step.pose is not None]
         passed = [other for other, later in ahead.items() if any_overlap(boxes, later)]
+        if not passed or any_overlap(boxes, others) \
+                or any(box_overlaps(box, boxes) for a, box in standing.items() if a != arm) \
+                or self._stops_in_the_way(arm, job, None, decided, passed=ahead):
+            return None  # not in their way at all (nothing to go ahead of), or in another's
+        places = [step.pose for action in job for step in action.steps if step.pose is not None]
         for other in passed:
             waits = self._stops(other, self.running[other].actions[len(self.running[other].outcomes):-1])
             if not self._gets_out(arm, places, ahead[other], waits):
                 return None
-        return _Start(arm, part_id, job, None, spaces) if passed else None
+        return _Start(arm, part_id, job, None, spaces)
 
     def _failure_stops(self, arm: str, actions: Iterable[Action]) -> list[Box]:
         """Where a failure may leave ``arm`` standing: its tool's box at every step pose of

@@ -13,6 +13,7 @@ from engine.cell import Cell, load_cell
 from engine.errors import EgrapError
 from engine.executor import ExecutorStopped, FailureReason
 from engine.pack_loader import load_pack
+from engine.roles import Role
 from engine.scene import load_scene
 from engine.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
@@ -115,8 +116,11 @@ def test_full_hdd_teardown_against_two_fake_controllers(pack, cell, scene) -> No
     kinematic_executor = KinematicExecutor()
     kinematic_executor.setup(cell)
     kinematic = Scheduler(pack, cell, kinematic_executor).run(scene)
-    assert sorted(i.action for i in run.intervals) == sorted(i.action for i in kinematic.intervals)
-    assert {i.action: i.arm for i in run.intervals} == {i.action: i.arm for i in kinematic.intervals}
+    # the same work on the same arms; the moves home in between follow the controllers' real timing
+    # (which job comes free first), so their number may differ from the kinematic run's
+    work, kinematic_work = ([i for i in r.intervals if i.role is not Role.RETREAT] for r in (run, kinematic))
+    assert sorted(i.action for i in work) == sorted(i.action for i in kinematic_work)
+    assert {i.action: i.arm for i in work} == {i.action: i.arm for i in kinematic_work}
     # the seat met each screw: a contact force from the world, not a timeout
     seats = [c for c in world.calls if c.name == "get_ft_sensor_data"]
     assert len(seats) >= 2 * 24  # 24 screws, at least a contact and a preload reading each
