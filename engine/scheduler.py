@@ -628,6 +628,7 @@ class Scheduler:
         # stood clear of (None: its own box met the taken one, before they were looked at)
         self.turned_down: dict[tuple[str, str, str | None, int], tuple[Box, frozenset[str] | None]] = {}
         planned = self._planned_first(free)
+        self.awaited = self._awaited(free)  # the same for every try of this decision
         best = self._assign(free, busy, planned)
         if planned is not None and not any((s.arm, s.part) == planned[:2] for s in best):
             self.held_back, planned = [], None  # the planned job's space is taken: decide as if unplanned
@@ -731,7 +732,7 @@ class Scheduler:
         rejected: dict[str, int] = {}
         busy = list(busy)
         standing, in_the_way = self._standing(), set[str]()
-        awaited = self._awaited(free)
+        awaited = self.awaited
         candidates = self._candidates(free, taken_arms, finishing=self.finishing)
         for arm, part_id, holder in itertools.chain([first] if first else [], candidates):
             if len(taken_arms) >= len(free):
