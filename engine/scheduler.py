@@ -208,6 +208,12 @@ class RunResult:
         return "\n".join(lines)
 
 
+def _step_poses(actions: Iterable[Action]) -> list[Vec3]:
+    """Every pose the steps of ``actions`` take the tool to, in order (a step that fails stops the
+    tool where it took it, so these are the places a failure may leave an arm)."""
+    return [step.pose for action in actions for step in action.steps if step.pose is not None]
+
+
 def _travel(a: Vec3, b: Vec3) -> float:
     return math.dist(a, b)
 
@@ -905,7 +911,7 @@ class Scheduler:
                 or any(box_overlaps(box, boxes) for a, box in standing.items() if a != arm) \
                 or self._stops_in_the_way(arm, job, None, decided, passed=ahead):
             return None  # not in their way at all (nothing to go ahead of), or in another's
-        places = [step.pose for action in job for step in action.steps if step.pose is not None]
+        places = _step_poses(job)
         for other in passed:
             waits = self._stops(other, self.running[other].actions[len(self.running[other].outcomes):-1])
             if not self._gets_out(arm, places, ahead[other], waits):
@@ -916,8 +922,7 @@ class Scheduler:
         """Where a failure may leave ``arm`` standing: its tool's box at every step pose of
         ``actions`` (a step that fails stops the tool where it took it)."""
         tool = self.arms[arm].tool
-        return [standing_box(step.pose, tool, self.cell.margin)
-                for action in actions for step in action.steps if step.pose is not None]
+        return [standing_box(pose, tool, self.cell.margin) for pose in _step_poses(actions)]
 
     def _deferral(self, arm: str, job: tuple[Action, ...], spaces: Spaces, decided: Sequence[_Start]) -> bool:
         """Whether the job may defer its later actions' space (taken when each is due, the arm
@@ -951,8 +956,7 @@ class Scheduler:
                 *((start.arm, start.actions) for start in decided)]
         places: dict[str, list[Vec3]] = {}
         for arm, actions in work:
-            places.setdefault(arm, []).extend(step.pose for action in actions for step in action.steps
-                                              if step.pose is not None)
+            places.setdefault(arm, []).extend(_step_poses(actions))
         return {arm: places.get(arm) or [pose] for arm, pose in self.pose.items()}
 
     def _still_turned_down(self, key: tuple[str, str, str | None, int], busy: list[Box], stands: set[str]) -> bool:
