@@ -763,8 +763,7 @@ class Scheduler:
             if start is None and job[0].role is Role.TOOL_CHANGE and len(job) > 1 and not rejected.get(arm):
                 start = self._clear_start(arm, part_id, job, holder, busy, 1,  # the rest waits at the rack
                                           standing, in_the_way, decided)
-            if start is None and holder is None and arm not in self.finishing and self.deferred \
-                    and all(action.role is Role.OPERATE for action in job):
+            if start is None and holder is None:
                 start = self._overtaking(arm, part_id, job, busy, standing, decided)
             if start is None:  # another arm works (or stands) in that space now
                 rejected[arm] = rejected.get(arm, 0) + 1
@@ -897,7 +896,10 @@ class Scheduler:
         actions' space, and their next action waits for it (``_take_turn``). Only where that wait
         ends: every place the job may leave its arm standing in their later space (a step pose,
         where a failure stops it, or its end) has a move home that crosses none of the places
-        they may wait at, and home is clear of that space. None where it may not go ahead."""
+        they may wait at, and home is clear of that space. None where it may not go ahead (a job
+        with a tool change, or for an arm still at work, never does)."""
+        if not self.deferred or arm in self.finishing or any(action.role is not Role.OPERATE for action in job):
+            return None
         ahead = {other: [box for space in later for box in space] for other, later in self.deferred.items()
                  if other != arm and other in self.in_flight}
         if not ahead:
@@ -1153,13 +1155,13 @@ class Scheduler:
             self.graph.mark_blocked(job.part, why)
         return True
 
-    def _go_on(self, arm: str) -> bool:
+    def _go_on(self, arm: str) -> None:
         """After a tool change, the rest of the arm's job reserves its space (from the rack) and
         starts, or, where another arm's reservation overlaps it, the arm waits at the rack with that
-        space claimed until it is clear. True when the arm waits. The move from the rack onto the
-        rest goes alone (a transit), so its space is given back once the arm is there. A deferring
-        job of another arm goes first: the rest neither crosses its later actions' space nor leaves
-        the arm standing in it."""
+        space claimed until it is clear. The move from the rack onto the rest goes alone (a
+        transit), so its space is given back once the arm is there. A deferring job of another arm
+        goes first: the rest neither crosses its later actions' space nor leaves the arm standing
+        in it."""
         job = self.running[arm]
         rest = job.actions[len(job.outcomes):]
         transit = self.factory.transit(rest[0])
@@ -1171,18 +1173,17 @@ class Scheduler:
         if in_the_way or any_overlap(boxes, [*others, *later]) or any_overlap(self._stops(arm, rest), later):
             self.claimed[arm] = list(spaces)
             self.in_the_way |= in_the_way
-            return True
+            return
         self.claimed.pop(arm, None)
         self.reserved[arm] = list(spaces)
         self._launch(arm, transit)
-        return False
 
-    def _take_turn(self, arm: str) -> bool:
+    def _take_turn(self, arm: str) -> None:
         """The next action of a deferring job, now due, reserves its space and starts, if that space
         (its move from where the arm is included) is clear of every other arm's reserved space, of
         the later actions of deferring jobs decided before it, and of where other arms stand; else
         the arm waits where it is (other jobs keep clear of its tool there) and an idle arm in the
-        way goes home. True when it waits."""
+        way goes home."""
         job = self.running[arm]
         action = job.actions[len(job.outcomes)]
         space = self._spaces(arm, (action,))[0]
@@ -1194,7 +1195,7 @@ class Scheduler:
         if in_the_way or any_overlap(space, [box for spaces in owed for kept in spaces for box in kept]):
             self.waiting.add(arm)
             self.in_the_way |= in_the_way
-            return True
+            return
         self.waiting.discard(arm)
         later = self.deferred[arm]
         later.pop(0)
@@ -1202,7 +1203,6 @@ class Scheduler:
             del self.deferred[arm], self.rank[arm]
         self.reserved[arm] = [space]
         self._launch(arm, action)
-        return False
 
     def _arrived(self, arm: str, outcome: Outcome) -> bool:
         """A transit ended: the job's next action starts where it left the arm (its space is
