@@ -32,7 +32,12 @@ the scheduler):
   actions and the holder's wait are not kept apart, nor its take and let-go from the held
   operation, nor an arm standing next to a unit of its own on a held part from that part's work;
 * the flip: after everything of the first side, before everything of the second; an arm standing
-  in its way must leave first, as the scheduler's does.
+  in its way must leave first, as the scheduler's does;
+* failures, as the scheduler guards against them though the model has none: no part's action on
+  one arm runs while a job of the other arm that may wait has started and not yet reached a later
+  action, where a failed step of the first (its tool stopped at a step pose) would leave that arm
+  in the later action's space with no way home past the waiting arm (``trapping``): each arm
+  would wait for the other.
 
 For the solver's bound it adds what follows from these rules and forbids nothing they allow: arcs
 of a circuit that no schedule can take (the precedences put the later unit first) are left out; a
@@ -87,6 +92,7 @@ class Piece:
     interval: Interval  # as run
     own: float = 0.0  # the duration less the arrival, for the first action of a unit
     rest: Vec3 | None = None  # where it leaves its arm's tool (an action's end pose; None: the holder's wait)
+    stops: tuple[Vec3, ...] = ()  # its step poses: where a failed step would leave its arm's tool standing
 
 
 @dataclass
@@ -179,6 +185,19 @@ class Problem:
     def standing(self, arm: str, pose: Vec3) -> tuple[Box, ...]:
         return (standing_box(pose, self.cell.arms[arm].tool, self.cell.margin),)
 
+    def gets_out(self, arm: str, places: Sequence[Vec3], space: Sequence[Box], waits: Sequence[Box]) -> bool:
+        """Whether ``arm``, its tool left standing at any of ``places`` inside ``space``, can get out:
+        its home lies clear of that space and its straight move home from each such place crosses
+        none of ``waits``."""
+        inside = [place for place in places if any_overlap(self.standing(arm, place), space)]
+        if not inside:
+            return True
+        if any_overlap(self.standing(arm, self.home(arm)), space):
+            return False
+        retreat = ActionFactory.retreat(self.cell.arms[arm], 0)
+        tool, margin = self.cell.arms[arm].tool, self.cell.margin
+        return not any(any_overlap(action_space(retreat, place, tool, margin), waits) for place in inside)
+
 
 def _same_place(a: Vec3, b: Vec3) -> bool:
     return max(abs(x - y) for x, y in zip(a, b, strict=True)) <= SAME_PLACE
@@ -227,20 +246,21 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
             last[iv.arm] = (iv, action, previous[2])
             continue
         rest = end_pose(action, start_pose)
+        stops = tuple(step.pose for step in action.steps if step.pose is not None)
         if iv.role is Role.LET_GO:
             unit = holds_open.pop(iv.held)  # type: ignore[arg-type]
             piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start,
-                          action_space(action, start_pose, tool, cell.margin), iv, rest=rest)
+                          action_space(action, start_pose, tool, cell.margin), iv, rest=rest, stops=stops)
             unit.end = rest
         elif previous is not None and _continues(previous[0], iv, action, previous[1]):
             unit = previous[2]
             piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start,
-                          action_space(action, start_pose, tool, cell.margin), iv, rest=rest)
+                          action_space(action, start_pose, tool, cell.margin), iv, rest=rest, stops=stops)
             unit.end = rest
         else:
             own = iv.duration - arrival_time(cell, arm, action, start_pose)
             piece = Piece(name_k, iv.arm, iv.part, side, iv.role, iv.duration, iv.start,
-                          action_boxes((action,), tool, cell.margin), iv, own, rest)
+                          action_boxes((action,), tool, cell.margin), iv, own, rest, stops)
             unit = Unit(name_k, iv.arm, [], action, rest)
             units[unit.name] = unit
             if iv.role is Role.TAKE_HOLD:
@@ -409,6 +429,31 @@ def standing_clash(standing: Sweep, before: Unit | None, after: Unit | None, mov
 
 
 # -- the scheduler's own schedule against the model ---------------------------------------------
+def trapping(problem: Problem) -> Iterator[tuple[Piece, Piece, Piece]]:
+    """The scheduler's guard against an arm waiting for ever, read on its own: (``first``,
+    ``later``, ``trap``) where ``later`` is a piece of a unit that may wait (``Unit.may_wait``)
+    whose first piece is ``first``, and ``trap`` a part's action on the other arm that may leave
+    that arm's tool standing (a failed step stops it at a step pose) in ``later``'s space, from
+    where the arm cannot get home while the first arm waits before ``later``: its home is in that
+    space, or its straight move home crosses where the first arm's tool then stands. A run where
+    ``trap`` ran while the first arm had started its unit and not yet ``later`` could end with each
+    arm waiting for the other after such a failure, so the scheduler never runs one (a unit
+    reserving its later space only when due may not be decided while such a piece is still to run,
+    and such a piece may not be decided while that space is still to be taken)."""
+    for unit in problem.units.values():
+        if not unit.may_wait:
+            continue
+        first = unit.pieces[0]
+        for before, later in itertools.pairwise(unit.pieces):
+            assert before.rest is not None
+            waits = problem.standing(unit.arm, before.rest)
+            for trap in problem.pieces.values():
+                if trap.arm != unit.arm and trap.role is Role.OPERATE \
+                        and first.name not in problem.reach[trap.name] and trap.name not in problem.reach[later.name] \
+                        and not problem.gets_out(trap.arm, trap.stops, later.boxes, waits):
+                    yield first, later, trap
+
+
 def schedule_violations(problem: Problem) -> list[str]:
     """Where the scheduler's own schedule breaks the model (empty: the model admits it)."""
     found = []
@@ -480,6 +525,10 @@ def schedule_violations(problem: Problem) -> list[str]:
             if wait.start > operation.start + TOLERANCE or \
                     wait.start + wait.duration < operation.start + operation.duration - TOLERANCE:
                 found.append(f"{wait.name} does not cover {operation.name}")
+    for first, later, trap in trapping(problem):
+        if _overlap(trap.start, trap.start + trap.duration, first.start, later.start):
+            found.append(f"{trap.name} runs after {first.name} starts and before {later.name} does, though a "
+                         f"failure of it could leave its arm where neither arm can go on")
     for a, b in problem.conflicts:
         x, y = pieces[a], pieces[b]
         if _overlap(x.start, x.start + x.duration, y.start, y.start + y.duration):
@@ -943,6 +992,7 @@ class _CpModel:
             others = [(sweep, iv) for sweep, iv in moving if sweep.arm != arm]
             self._idle(arm, mine, others)
             self._waiting(arm, others)
+        self._guarded()
         model.minimize(self.makespan)
 
     def place(self, node: Node, arm: str) -> Vec3:
@@ -1190,6 +1240,15 @@ class _CpModel:
                 else:
                     standing_iv = model.new_interval_var(since, length, leave, f"standing {node}")
                 model.add_no_overlap([standing_iv, iv])
+
+    def _guarded(self) -> None:
+        """No piece that could trap its arm (``trapping``) runs while the unit it could trap has
+        started and not reached the piece in whose space it would stand."""
+        model = self.model
+        for first, later, trap in trapping(self.problem):
+            before = model.new_bool_var(f"{trap.name} before {first.name}")
+            model.add(self.end[trap.name] <= self.start[first.name]).only_enforce_if(before)
+            model.add(self.start[trap.name] >= self.start[later.name]).only_enforce_if(before.Not())
 
     def _waiting(self, arm: str, others: list[tuple[Sweep, Any]]) -> None:
         """Where the arm waits inside a unit (``waits``), from one piece's end to the next one's

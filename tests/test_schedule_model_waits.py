@@ -7,20 +7,25 @@ import faulthandler
 import os
 import random
 import signal
+from collections.abc import Sequence
 
 import pytest
 
-from benchmarks._hdd_instances import random_scene
+from benchmarks._hdd_instances import instances, random_scene
+from engine.actions import ActionFactory
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
 from engine.scene import Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
+from engine.timeline import Interval
+from engine.travel import end_pose
+from engine.workspace import action_space, any_overlap, standing_box
 from executors.kinematic import KinematicExecutor
 from tests.conftest import REPO
 
 pytest.importorskip("ortools")
-from benchmarks._schedule_model import Problem, Unit, build_problem, schedule_violations, solve, waits
+from benchmarks._schedule_model import Problem, Unit, build_problem, schedule_violations, solve, trapping, waits
 
 SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
 
@@ -139,3 +144,48 @@ def test_an_abort_inside_cp_sat_costs_the_bench_one_row_not_the_run(monkeypatch:
 
     monkeypatch.setattr(bench, "solve", abort)
     assert bench.solve_apart(problem=None, time_limit=1.0, workers=1, seed=0) == -signal.SIGABRT
+
+
+def _trap_scene() -> Scene:
+    """``stray_140`` of the optimality bench's default run: a stray screw beside the platter holder."""
+    return dict(instances(160, 0, 4, 6))["stray_140"]
+
+
+def _runs_across(schedule: Sequence[Interval], trap: str, first: str, later: str) -> bool:
+    """Whether ``trap`` runs while the job that starts with ``first`` has started and not yet ``later``."""
+    by_action = {i.action: i for i in schedule}
+    return (by_action[trap].start < by_action[later].start - 1e-6
+            and by_action[trap].end > by_action[first].start + 1e-6)
+
+
+def test_no_schedule_leaves_an_arm_where_a_failure_would_trap_it(hdd_pack: Pack, cell: Cell) -> None:
+    """The stray screw lies in the holder's carry path, and the screwdriver's way home from it
+    crosses the lifted holder: had its unscrew failed while the vacuum arm waited, holder in hand,
+    for that path, each arm would wait for the other. The scheduler never runs that, nor do the
+    model's schedules (without this guard the model's proven optimum, 141.5 s, does; with it the
+    best is about 149 s, docs/benchmarks.md)."""
+    scene = _trap_scene()
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    run = Scheduler(hdd_pack, cell, executor).run(scene)
+    problem = build_problem("stray_140", hdd_pack, cell, scene, run)
+    first, later, trap = "platter_holder/remove_component", "platter_holder/drop_component", "stray_screw_2/unscrew"
+    # the trap, from the run's own actions: the screw's pose in the carry's space, the move home
+    # from it crossing the vacuum arm's tool where the lift left it
+    moves = {i.action: (i.arm, *move) for i, move in zip(run.intervals, run.moves, strict=True) if move}
+    (tooling, unscrew, _), (manipulation, lift, lifted_from), (_, carry, carried_from) = (
+        moves[trap], moves[first], moves[later])
+    screwdriver, vacuum = cell.arms[tooling], cell.arms[manipulation]
+    screw = next(step.pose for step in unscrew.steps if step.pose is not None)
+    carried = action_space(carry, carried_from, vacuum.tool, cell.margin)
+    assert any_overlap((standing_box(screw, screwdriver.tool, cell.margin),), carried)
+    lifted = standing_box(end_pose(lift, lifted_from), vacuum.tool, cell.margin)
+    way_home = action_space(ActionFactory.retreat(screwdriver, 0), screw, screwdriver.tool, cell.margin)
+    assert any_overlap(way_home, (lifted,))
+    traps = {(f.interval.action, lt.interval.action, t.interval.action) for f, lt, t in trapping(problem)}
+    assert (first, later, trap) in traps
+    assert schedule_violations(problem) == []
+    guarded = solve(problem, time_limit=5.0, workers=1, seed=0)
+    assert guarded.best is not None
+    for schedule in (run.intervals, guarded.schedule):
+        assert not any(_runs_across(schedule, t, f, lt) for f, lt, t in traps)
