@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from benchmarks._hdd_instances import KINDS, random_scene
+from _hdd_instances import KINDS, random_scene
 from engine.cell import Cell, load_cell
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
@@ -66,7 +66,7 @@ def test_the_bound_of_a_poor_run_lies_below_a_better_schedule(hdd_pack: Pack, ce
 
 def test_the_bound_lies_below_every_schedule_cp_sat_finds(hdd_pack: Pack, cell: Cell) -> None:
     pytest.importorskip("ortools")
-    from benchmarks._schedule_model import build_problem, schedule_violations, solve
+    from _schedule_model import build_problem, schedule_violations, solve
 
     rng = random.Random(1)
     proven = 0
@@ -104,7 +104,7 @@ def test_the_bound_counts_the_stretch_an_arm_cannot_fill() -> None:
 
 
 def test_one_after_another_takes_the_best_set_of_heads_lengths_and_tails() -> None:
-    from benchmarks._schedule_model import _one_after_another
+    from _schedule_model import _one_after_another
 
     def nothing(names: object) -> int:
         return 0
@@ -122,7 +122,7 @@ def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_lo
     no sooner than its head and leaves at least its tail; the makespan bound lies below the run and
     above each arm's least load; the arrivals the run's units paid are no less than the assignment's."""
     pytest.importorskip("ortools")
-    from benchmarks._schedule_model import (
+    from _schedule_model import (
         SCALE,
         _Arrivals,
         _retreat_ticks,
@@ -158,7 +158,7 @@ def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_lo
 
 def test_a_run_that_starts_a_piece_before_its_head_breaks_the_model(hdd_pack: Pack, cell: Cell) -> None:
     pytest.importorskip("ortools")
-    from benchmarks._schedule_model import SCALE, build_problem, implied_bounds, schedule_violations
+    from _schedule_model import SCALE, build_problem, implied_bounds, schedule_violations
 
     rng = random.Random(4)
     scene = random_scene(rng, "mixed", 10)

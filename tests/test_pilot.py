@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from benchmarks._hdd_instances import instances
+from _hdd_instances import instances
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.executor import Executor

@@ -10,7 +10,7 @@ import signal
 
 import pytest
 
-from benchmarks._hdd_instances import random_scene
+from _hdd_instances import random_scene
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
@@ -20,7 +20,7 @@ from executors.kinematic import KinematicExecutor
 from tests.conftest import REPO
 
 pytest.importorskip("ortools")
-from benchmarks._schedule_model import Problem, Unit, build_problem, schedule_violations, solve, waits
+from _schedule_model import Problem, Unit, build_problem, schedule_violations, solve, waits
 
 SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
 

@@ -439,7 +439,7 @@ def _progress():  # type: ignore[no-untyped-def]
 @pytest.mark.parametrize("seed", [1, 2])
 def test_the_indexed_decision_equals_sorting_every_candidate(drive_pack: Pack, cell: Cell,
                                                              tie_breaks: tuple[str, ...], seed: int) -> None:
-    from benchmarks._synthetic import synthetic_scene
+    from _synthetic import synthetic_scene
 
     pack = replace(drive_pack, tie_breaks=tie_breaks)
     faults = FaultRates(failed_engagement=0.2, slip=0.1, lost_suction=0.2)
