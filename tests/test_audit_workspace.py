@@ -1,20 +1,24 @@
 """The audit's own workspace check: tools of two arms at work at once stay the cell's margin apart."""
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from engine.audit import audit_run
+from engine.actions import Action
+from engine.audit import Violation, audit_run
 from engine.audit_space import SAMPLE, Sweep, closest
 from engine.cell import Cell, load_cell
+from engine.geometry import Vec3
 from engine.journal import JOURNAL_VERSION, Journal, read_journal
 from engine.pack_model import Pack
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import Scheduler
+from engine.scheduler import Scheduler, Spaces
 from engine.timeline import Interval
+from engine.workspace import Box
 from executors.kinematic import KinematicExecutor, KinematicSettings
 from executors.kinematic.scanner import KinematicOracleScanner
 from tests.conftest import REPO
@@ -32,11 +36,11 @@ def cell() -> Cell:
 class _ReservesNothing(Scheduler):
     """A scheduler that forgets workspaces: both arms start at once, side by side."""
 
-    def _spaces(self, arm, actions, here=None):  # type: ignore[no-untyped-def]
+    def _spaces(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> Spaces:
         return tuple(() for _ in actions)
 
 
-def _run(kind: type[Scheduler], pack: Pack, cell: Cell) -> list:  # type: ignore[type-arg]
+def _run(kind: type[Scheduler], pack: Pack, cell: Cell) -> list[Interval]:
     executor = KinematicExecutor()
     executor.setup(cell)
     return list(kind(pack, cell, executor).run(SCENE).intervals)
@@ -70,11 +74,11 @@ def test_clearance_counts_the_tool_radius_length_and_height() -> None:
 class _ForgetsIdleArms(Scheduler):
     """A scheduler that forgets where an idle arm stands (as the scheduler did before)."""
 
-    def _standing(self):  # type: ignore[no-untyped-def]
+    def _standing(self) -> dict[str, Box]:
         return {}
 
 
-def _teardown(kind: type[Scheduler], pack: Pack, cell: Cell) -> tuple[Scene, list]:  # type: ignore[type-arg]
+def _teardown(kind: type[Scheduler], pack: Pack, cell: Cell) -> tuple[Scene, list[Interval]]:
     scene = load_scene(REPO / "device_packs" / "hdd_3_5" / "scenes" / "full_teardown.yaml", pack)
     executor = KinematicExecutor()
     executor.setup(cell)
@@ -167,7 +171,7 @@ def _stopped_then_unscrew(stopped_at: tuple[float, float, float] | None) -> list
             Interval("tooling", "loose/unscrew", "unscrew", "screwdriver", "loose", "unscrew", 4.0, 10.0, "success")]
 
 
-def _workspace_violations(timeline: list[Interval], hdd_pack: Pack, cell: Cell) -> list:  # type: ignore[type-arg]
+def _workspace_violations(timeline: list[Interval], hdd_pack: Pack, cell: Cell) -> list[Violation]:
     return [v for v in audit_run(hdd_pack, STOP_SCENE, cell, timeline).violations if v.check == "workspace"]
 
 

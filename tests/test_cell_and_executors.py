@@ -78,7 +78,7 @@ def test_move_time_follows_a_trapezoid_then_a_triangle() -> None:
 SCREW = PartInstance.make("s1", "screw", (0.0, 0.0, 0.027))
 
 
-def _screw_action(pack: Pack):
+def _screw_action(pack: Pack) -> Action:
     graph = PartGraph(pack)
     graph.add([SCREW])
     return ActionFactory(pack, load_cell(CELL).bins).for_part(graph, "s1")[0]

@@ -1,7 +1,9 @@
 """Device models: the three bundled drives validate, match the paper's counts, and bad models are refused."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -50,7 +52,7 @@ def test_all_four_screw_variants_differ_in_head_and_shank() -> None:
     assert len({v["shank_length"] for v in variants}) == 4
 
 
-def _problems(pack: Pack, edit) -> list[str]:
+def _problems(pack: Pack, edit: Callable[[dict[str, Any]], None]) -> list[str]:
     data = yaml.safe_load((MODEL_DIR / "samsung.yaml").read_text())
     edit(data)
     document = parse_document(yaml.safe_dump(data, sort_keys=False), "model.yaml")
@@ -58,7 +60,7 @@ def _problems(pack: Pack, edit) -> list[str]:
 
 
 def test_undeclared_label_is_located_with_a_suggestion(hdd_pack: Pack) -> None:
-    def edit(d):
+    def edit(d: dict[str, Any]) -> None:
         d["parts"]["lid"]["label"] = "lidd"
     (message,) = _problems(hdd_pack, edit)
     assert "parts.lid.label: label 'lidd' is not declared by pack 'hdd_3_5'; did you mean 'lid'?" in message
@@ -66,7 +68,7 @@ def test_undeclared_label_is_located_with_a_suggestion(hdd_pack: Pack) -> None:
 
 
 def test_missing_host_and_variant_are_reported(hdd_pack: Pack) -> None:
-    def edit(d):
+    def edit(d: dict[str, Any]) -> None:
         d["parts"]["lid_screw_1"]["host"] = "lidd"
         d["parts"]["lid_screw_2"]["variant"] = "t8_nope"
     messages = _problems(hdd_pack, edit)
@@ -76,7 +78,7 @@ def test_missing_host_and_variant_are_reported(hdd_pack: Pack) -> None:
 
 
 def test_screw_off_its_host_and_part_outside_the_device(hdd_pack: Pack) -> None:
-    def edit(d):
+    def edit(d: dict[str, Any]) -> None:
         d["parts"]["holder_screw_1"]["at"] = [0.05, 0.05]
         d["parts"]["pcb"]["center"] = [0.06, 0.0, 0.0022]
     messages = _problems(hdd_pack, edit)
@@ -86,19 +88,19 @@ def test_screw_off_its_host_and_part_outside_the_device(hdd_pack: Pack) -> None:
 
 
 def test_host_cycle_and_two_roots(hdd_pack: Pack) -> None:
-    def cycle(d):
+    def cycle(d: dict[str, Any]) -> None:
         d["parts"]["case"]["host"] = "lid"
         d["parts"]["pcb"].pop("host")
     assert any("parts.case.host: hosts form a cycle: case -> lid -> case" in m for m in _problems(hdd_pack, cycle))
 
-    def two_roots(d):
+    def two_roots(d: dict[str, Any]) -> None:
         d["parts"]["pcb"].pop("host")
     (message,) = _problems(hdd_pack, two_roots)
     assert "exactly one part must have no host (the chassis that sits in the holder); found 2: case, pcb" in message
 
 
 def test_shape_errors_come_from_the_schema(hdd_pack: Pack) -> None:
-    def edit(d):
+    def edit(d: dict[str, Any]) -> None:
         d["parts"]["lid"]["colour"] = "red"
     (message,) = _problems(hdd_pack, edit)
     assert "parts.lid.colour: unknown key 'colour'; allowed keys:" in message

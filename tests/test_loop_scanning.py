@@ -1,13 +1,16 @@
 """The closed loop: parts enter the graph from scans only; late parts, re-opened and slipped parts."""
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import pytest
 
-from engine.cell import load_cell
+from engine.cell import Cell, load_cell
 from engine.loop import run_teardown
 from engine.pack_loader import load_pack
+from engine.pack_model import Pack
 from engine.scanner import RunListener
-from engine.scene import PartInstance
+from engine.scene import PartInstance, Scene
 from engine.sides import sides_in_order
 from executors.kinematic import KinematicExecutor
 from executors.kinematic.scanner import KinematicOracleScanner
@@ -22,16 +25,16 @@ class Record(RunListener):
     def __init__(self) -> None:
         self.events: list[tuple[str, str]] = []
 
-    def seen(self, parts, at):  # type: ignore[no-untyped-def]
+    def seen(self, parts: Sequence[PartInstance], at: float) -> None:
         self.events += [("seen", p.id) for p in parts]
 
-    def removed(self, part_id, at):  # type: ignore[no-untyped-def]
+    def removed(self, part_id: str, at: float) -> None:
         self.events.append(("removed", part_id))
 
-    def turned(self, side, at):  # type: ignore[no-untyped-def]
+    def turned(self, side: str, at: float) -> None:
         self.events.append(("turned", side))
 
-    def reopened(self, part_id, why, at):  # type: ignore[no-untyped-def]
+    def reopened(self, part_id: str, why: str, at: float) -> None:
         self.events.append(("reopened", part_id))
 
     def index(self, kind: str, what: str) -> int:
@@ -39,11 +42,11 @@ class Record(RunListener):
 
 
 @pytest.fixture(scope="module")
-def hdd():
+def hdd() -> tuple[Pack, Cell]:
     return load_pack("hdd_3_5"), load_cell()
 
 
-def _kinematic(pack, cell, device="seagate"):  # type: ignore[no-untyped-def]
+def _kinematic(pack: Pack, cell: Cell, device: str = "seagate") -> tuple[KinematicExecutor, Scene]:
     truth = ground_truth_scene(load_device_model(device, pack), pack, cell)
     executor = KinematicExecutor()
     executor.setup(cell)
@@ -51,7 +54,7 @@ def _kinematic(pack, cell, device="seagate"):  # type: ignore[no-untyped-def]
     return executor, truth
 
 
-def test_parts_enter_only_from_scans_lid_first_then_internals_then_bottom(hdd) -> None:
+def test_parts_enter_only_from_scans_lid_first_then_internals_then_bottom(hdd: tuple[Pack, Cell]) -> None:
     pack, cell = hdd
     executor, truth = _kinematic(pack, cell)
     record = Record()
@@ -82,7 +85,7 @@ class MissesAtFirst:
         return [p for p in self.inner.scan(side) if not (self.misses >= 0 and p.id == self.hidden)]
 
 
-def test_a_screw_found_late_is_inserted_before_what_it_holds_and_the_lift_recovers(hdd) -> None:
+def test_a_screw_found_late_is_inserted_before_what_it_holds_and_the_lift_recovers(hdd: tuple[Pack, Cell]) -> None:
     pack, cell = hdd
     executor, _ = _kinematic(pack, cell)
     scanner = MissesAtFirst(KinematicOracleScanner(executor), "lid_screw_5", misses=1)
@@ -100,7 +103,7 @@ def test_a_screw_found_late_is_inserted_before_what_it_holds_and_the_lift_recove
     assert screw_out <= lid_lifts[1].start
 
 
-def test_without_a_rescan_explanation_the_lift_stays_blocked_and_the_arms_stop(hdd) -> None:
+def test_without_a_rescan_explanation_the_lift_stays_blocked_and_the_arms_stop(hdd: tuple[Pack, Cell]) -> None:
     pack, cell = hdd
     executor, _ = _kinematic(pack, cell)
     scanner = MissesAtFirst(KinematicOracleScanner(executor), "lid_screw_5", misses=10**6)
@@ -110,7 +113,7 @@ def test_without_a_rescan_explanation_the_lift_stays_blocked_and_the_arms_stop(h
     assert result.stopped and executor.stopped and "no recovery left" in executor.stop_reason
 
 
-def test_the_sim_oracle_sees_what_is_uncovered_on_the_side_up_and_never_a_missing_screw(hdd) -> None:
+def test_the_sim_oracle_sees_what_is_uncovered_on_the_side_up_and_never_a_missing_screw(hdd: tuple[Pack, Cell]) -> None:
     pack, cell = hdd
     executor = SimExecutor("seagate", seed=0, faults=SimFaults.parse(["missing_screw=0.5"]))
     with executor:
@@ -130,7 +133,7 @@ def test_the_sim_oracle_sees_what_is_uncovered_on_the_side_up_and_never_a_missin
         assert OracleScanner(lambda: world, pack).scan(bottom) == []  # that side is down
 
 
-def test_a_sim_teardown_with_stuck_screws_and_leaks_recovers_and_matches_the_world(hdd) -> None:
+def test_a_sim_teardown_with_stuck_screws_and_leaks_recovers_and_matches_the_world(hdd: tuple[Pack, Cell]) -> None:
     pack, cell = hdd
     executor = SimExecutor("western_digital", seed=11,
                            faults=SimFaults.parse(["screw_not_out=0.2", "vacuum_leak=0.2"]))
@@ -165,7 +168,7 @@ class StopsInTheRescan:
         return self.last
 
 
-def test_a_scan_cut_short_by_a_stop_reopens_nothing_and_the_run_stops(hdd) -> None:
+def test_a_scan_cut_short_by_a_stop_reopens_nothing_and_the_run_stops(hdd: tuple[Pack, Cell]) -> None:
     pack, cell = hdd
     executor, _ = _kinematic(pack, cell)
     scanner = StopsInTheRescan(MissesAtFirst(KinematicOracleScanner(executor), "lid_screw_5", misses=1), executor)

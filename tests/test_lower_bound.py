@@ -3,16 +3,19 @@ from __future__ import annotations
 
 import math
 import random
+from collections.abc import Iterator
 
 import pytest
 
 from _hdd_instances import KINDS, random_scene
 from engine.cell import Cell, load_cell
+from engine.geometry import Vec3
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.quality import measure_quality, min_assignment
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
+from engine.spatial import PointGrid
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from tests.conftest import REPO
 
@@ -42,7 +45,8 @@ def test_the_bound_never_exceeds_the_runs_own_makespan(hdd_pack: Pack, cell: Cel
 class _FarthestFirst(Scheduler):
     """Takes the screw farthest from the arm first: a valid, needlessly long order."""
 
-    def _nearest_first(self, grid, arm, job_end, tool):  # type: ignore[no-untyped-def]
+    def _nearest_first(self, grid: PointGrid[str], arm: str, job_end: Vec3 | None,
+                       tool: str | None) -> Iterator[tuple[float, str]]:
         here = self.pose[arm]
         return iter(sorted(((0.0, p) for p in grid), key=lambda item: -math.dist(here, grid.point(item[1]))))
 

@@ -10,7 +10,7 @@ import pytest
 
 from engine.actions import ActionFactory
 from engine.audit import audit_run
-from engine.cell import check_pack_against_cell, load_cell
+from engine.cell import Cell, check_pack_against_cell, load_cell
 from engine.errors import InvalidInputError, InvalidPartError
 from engine.executor import UnsupportedAction
 from engine.geometry import angle_between, quat_from_rpy, rotate
@@ -20,7 +20,7 @@ from engine.part_graph import PartGraph
 from engine.planner import plan_scene
 from engine.rules import sequence_order
 from engine.scene import PartInstance, Scene, load_scene, parse_scene
-from engine.scheduler import Scheduler
+from engine.scheduler import RunResult, Scheduler
 from engine.timeline import Interval
 from executors.kinematic import KinematicExecutor
 from executors.xarm.executor import XArmExecutor
@@ -37,7 +37,7 @@ def laptop() -> Pack:
 
 
 @pytest.fixture(scope="module")
-def cell():  # type: ignore[no-untyped-def]
+def cell() -> Cell:
     return load_cell(CELL)
 
 
@@ -106,7 +106,7 @@ def test_a_step_orientation_is_relative_to_the_part(laptop: Pack) -> None:
                                            round(-0.87 / math.hypot(0.5, 0.87), 3)]
 
 
-def test_the_kinematic_times_of_the_new_steps(laptop: Pack, cell) -> None:  # type: ignore[no-untyped-def]
+def test_the_kinematic_times_of_the_new_steps(laptop: Pack, cell: Cell) -> None:
     executor = KinematicExecutor()
     executor.setup(cell)
     arm = cell.arms["manipulation"]
@@ -123,7 +123,7 @@ def test_the_kinematic_times_of_the_new_steps(laptop: Pack, cell) -> None:  # ty
     assert executor.turn_time(None, quat_from_rpy(0, 30, 0)) == pytest.approx(30 / 90)
 
 
-def test_a_pry_or_pull_on_a_part_still_screwed_down_meets_resistance(laptop: Pack, cell) -> None:  # type: ignore[no-untyped-def]
+def test_a_pry_or_pull_on_a_part_still_screwed_down_meets_resistance(laptop: Pack, cell: Cell) -> None:
     cover = PartInstance.make("bottom_cover", "bottom_cover", (0, 0, 0.02), (0.32, 0.22))
     screw = PartInstance.make("s1", "bottom_cover_screw", (0.15, 0.1, 0.021))
     executor = KinematicExecutor()
@@ -135,13 +135,13 @@ def test_a_pry_or_pull_on_a_part_still_screwed_down_meets_resistance(laptop: Pac
                                                       "still holds bottom_cover")
 
 
-def schedule(pack: Pack, cell, scene: Scene):  # type: ignore[no-untyped-def]
+def schedule(pack: Pack, cell: Cell, scene: Scene) -> RunResult:
     executor = KinematicExecutor()
     executor.setup(cell)
     return Scheduler(pack, cell, executor).run(scene)
 
 
-def test_the_scheduler_changes_tools_and_the_timeline_shows_it(laptop: Pack, cell) -> None:  # type: ignore[no-untyped-def]
+def test_the_scheduler_changes_tools_and_the_timeline_shows_it(laptop: Pack, cell: Cell) -> None:
     scene = load_scene(SCENES / "l2_internals.yaml", laptop)
     run = schedule(laptop, cell, scene)
     changes = [(i.arm, i.tool) for i in run.intervals if i.role.value == "tool_change"]
@@ -152,7 +152,7 @@ def test_the_scheduler_changes_tools_and_the_timeline_shows_it(laptop: Pack, cel
     assert run.complete and audit_run(laptop, scene, cell, run.intervals).passed
 
 
-def test_the_audit_names_an_operation_with_the_wrong_tool(laptop: Pack, cell) -> None:  # type: ignore[no-untyped-def]
+def test_the_audit_names_an_operation_with_the_wrong_tool(laptop: Pack, cell: Cell) -> None:
     scene = load_scene(SCENES / "l2_internals.yaml", laptop)
     run = schedule(laptop, cell, scene)
     without_swaps = [i for i in run.intervals if not (i.role.value == "tool_change" and i.tool == "torx_t5")]
@@ -162,7 +162,7 @@ def test_the_audit_names_an_operation_with_the_wrong_tool(laptop: Pack, cell) ->
                                                    "'torx_t5' and arm 'tooling' carries 'phillips_ph0'")
 
 
-def test_a_safety_rule_stops_the_run_instead_of_waiting(laptop: Pack, cell) -> None:  # type: ignore[no-untyped-def]
+def test_a_safety_rule_stops_the_run_instead_of_waiting(laptop: Pack, cell: Cell) -> None:
     scene = load_scene(SCENES / "upside_down.yaml", laptop)
     run = schedule(laptop, cell, scene)
     assert run.safety_stop == ("safety rule 'battery_disconnected_before_boards': keyboard_board/take_part would "
@@ -173,7 +173,7 @@ def test_a_safety_rule_stops_the_run_instead_of_waiting(laptop: Pack, cell) -> N
     assert run.removed == ("keyboard",) and audit_run(laptop, scene, cell, run.intervals).passed
 
 
-def test_the_audit_checks_a_safety_rule_on_its_own(laptop: Pack, cell) -> None:  # type: ignore[no-untyped-def]
+def test_the_audit_checks_a_safety_rule_on_its_own(laptop: Pack, cell: Cell) -> None:
     scene = load_scene(SCENES / "upside_down.yaml", laptop)
     touched = Interval("manipulation", "keyboard_board/take_part", "take_part", "gripper", "keyboard_board",
                        "remove", 12.0, 15.0, "success")
@@ -184,7 +184,7 @@ def test_the_audit_checks_a_safety_rule_on_its_own(laptop: Pack, cell) -> None: 
         "[manipulation keyboard_board/take_part 12.00-15.00 s]"]
 
 
-def test_the_audit_rederives_an_order_inside_a_label(laptop: Pack, cell) -> None:  # type: ignore[no-untyped-def]
+def test_the_audit_rederives_an_order_inside_a_label(laptop: Pack, cell: Cell) -> None:
     scene = load_scene(SCENES / "l2_internals.yaml", laptop)
     run = schedule(laptop, cell, scene)
     a = next(i for i in run.intervals if i.part == "heatsink_screw_a" and i.template == "unscrew_ph0")
@@ -196,7 +196,7 @@ def test_the_audit_rederives_an_order_inside_a_label(laptop: Pack, cell) -> None
     assert "heatsink_screws_in_their_order" in found
 
 
-def test_the_xarm_executor_refuses_what_it_cannot_drive_before_anything_moves(laptop: Pack, cell) -> None:  # type: ignore[no-untyped-def]
+def test_the_xarm_executor_refuses_what_it_cannot_drive_before_anything_moves(laptop: Pack, cell: Cell) -> None:
     assert {"pry", "grasp", "tool_change"}.isdisjoint(XArmExecutor.primitives) and "pull" in XArmExecutor.primitives
     scene = load_scene(SCENES / "l1_base_cover.yaml", laptop)
     with pytest.raises(UnsupportedAction, match=r"executor 'xarm' cannot run grasp \(in slide_out, take_part, "
@@ -205,7 +205,7 @@ def test_the_xarm_executor_refuses_what_it_cannot_drive_before_anything_moves(la
         Scheduler(laptop, cell, XArmExecutor(lambda arm: None)).run(scene)
 
 
-def test_an_xarm_tool_orientation_turns_the_default_in_the_arms_frame(cell) -> None:  # type: ignore[no-untyped-def]
+def test_an_xarm_tool_orientation_turns_the_default_in_the_arms_frame(cell: Cell) -> None:
     arm = cell.arms["tooling"]
     assert [round(v, 6) for v in tool_rpy(arm, (180.0, 0.0, 0.0), quat_from_rpy(0, 0, 0))] == [180.0, 0.0, 0.0]
     roll, pitch, yaw = tool_rpy(arm, (180.0, 0.0, 0.0), quat_from_rpy(0, 0, 90))

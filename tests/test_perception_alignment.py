@@ -5,6 +5,8 @@ pose is several millimetres off, where coarse-only cams out; heads lighter than 
 (the platter clamp's, the board's after the flip) and heads in a row are measured as well."""
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
+
 import numpy as np
 import pytest
 
@@ -12,14 +14,16 @@ from egrap.perception.fine_align import MicroCameraLocator, align, bit_outline, 
 from egrap.perception.sim_views import exposed_layers
 from engine.actions import ActionFactory
 from engine.cell import load_cell
+from engine.pack_model import Pack
 from engine.scene import PartInstance
-from sim.cameras import Window
+from sim.cameras import Frame, Window
+from sim.events import SimEvent
 from sim.model import load_device_model
 from sim.world import SimSettings, SimWorld
 
 
 @pytest.fixture(scope="module")
-def world(hdd_pack):
+def world(hdd_pack: Pack) -> Iterator[SimWorld]:
     with SimWorld(load_cell(), load_device_model("seagate", hdd_pack), seed=0) as w:
         yield w
 
@@ -31,11 +35,11 @@ def _head_top(world: SimWorld, screw: str) -> tuple[np.ndarray, float]:
 
 @pytest.mark.parametrize("screw, start", [("lid_screw_5", (0.0025, 0.0015)), ("lid_screw_6", (-0.002, 0.002)),
                                           ("lid_screw_5", (-0.003, -0.001))])
-def test_alignment_brings_a_coarse_pose_within_capture(world: SimWorld, screw: str, start) -> None:
+def test_alignment_brings_a_coarse_pose_within_capture(world: SimWorld, screw: str, start: tuple[float, float]) -> None:
     centre, top = _head_top(world, screw)
     world.move_tool("tooling", (centre[0] + start[0], centre[1] + start[1], top + 0.02))
 
-    def frame_at():
+    def frame_at() -> tuple[Frame, np.ndarray]:
         return world.render("micro_camera"), np.array(world.tool_tip("tooling"))
 
     def move(shift: np.ndarray) -> None:
@@ -79,7 +83,7 @@ def test_no_head_in_view_gives_no_correction(world: SimWorld) -> None:
                  lambda shift: None, 0.0).aligned is False
 
 
-def _unscrew_from(hdd_pack, world: SimWorld, screw: str, off: tuple[float, float]):
+def _unscrew_from(hdd_pack: Pack, world: SimWorld, screw: str, off: tuple[float, float]) -> SimEvent:
     """The pack's unscrew, for a perceived screw (an id the model does not know) whose coarse pose is
     ``off`` (m) from the head; run to its end in ``world``."""
     centre, top = _head_top(world, screw)
@@ -91,7 +95,7 @@ def _unscrew_from(hdd_pack, world: SimWorld, screw: str, off: tuple[float, float
 # the micro-camera sits on the +x side of the bit: from farther than about 2 mm that way the bit hides
 # the head and the locator finds none (docs/perception.md), so the coarse poses here lie the other ways
 @pytest.mark.parametrize("off", [(-0.003, 0.0), (0.0, 0.0025), (-0.002, -0.0015)])
-def test_image_measured_alignment_engages_a_screw_several_mm_off(hdd_pack, off) -> None:
+def test_image_measured_alignment_engages_a_screw_several_mm_off(hdd_pack: Pack, off: tuple[float, float]) -> None:
     cell, model = load_cell(), load_device_model("seagate", hdd_pack)
     with SimWorld(cell, model, seed=3, recess_locator=MicroCameraLocator()) as world:
         event = _unscrew_from(hdd_pack, world, "lid_screw_5", off)
@@ -103,13 +107,13 @@ def test_image_measured_alignment_engages_a_screw_several_mm_off(hdd_pack, off) 
         assert world.screw_held("lid_screw_5")
 
 
-def test_a_locator_that_finds_no_head_leaves_the_coarse_pose(hdd_pack) -> None:
-    calls = []
+def test_a_locator_that_finds_no_head_leaves_the_coarse_pose(hdd_pack: Pack) -> None:
+    calls: list[tuple[int, ...]] = []
 
     class Blind:
         window_side = None  # the whole frame
 
-        def __call__(self, frame, tip, head_z):
+        def __call__(self, frame: Frame, tip: np.ndarray, head_z: float) -> None:
             calls.append(frame.rgb.shape)
             return None
 
@@ -119,12 +123,13 @@ def test_a_locator_that_finds_no_head_leaves_the_coarse_pose(hdd_pack) -> None:
         assert calls == [(480, 640, 3)]  # no head from here: no more frames, the seat goes at the coarse pose
 
 
-def _at_layer(world: SimWorld, pack, name: str) -> None:
+def _at_layer(world: SimWorld, pack: Pack, name: str) -> None:
     """``world`` as a teardown finds layer ``name``: earlier layers' parts out, the layer's side up."""
     assert any(layer.name == name for layer in exposed_layers(world, pack))
 
 
-def _measurement_errors(world: SimWorld, label: str, offsets) -> dict[tuple[str, tuple[float, float]], float | None]:
+def _measurement_errors(world: SimWorld, label: str,
+                        offsets: Iterable[tuple[float, float]]) -> dict[tuple[str, tuple[float, float]], float | None]:
     """Per screw of ``label`` and tool offset: how far (m) the measured correction lies from the truth
     (None: no head found)."""
     errors: dict[tuple[str, tuple[float, float]], float | None] = {}
@@ -142,7 +147,7 @@ OFFSETS = ((0.0, 0.0), (0.001, -0.001), (-0.002, 0.001), (0.0, 0.002), (0.0015, 
 
 
 @pytest.mark.parametrize("family", ["samsung", "seagate"])
-def test_a_clamp_screw_lighter_than_its_clamp_is_found(hdd_pack, family: str) -> None:
+def test_a_clamp_screw_lighter_than_its_clamp_is_found(hdd_pack: Pack, family: str) -> None:
     """The platter clamp's heads are lighter than the clamp ring, and the ring's other heads stand
     around them; each is measured within its capture tolerance from every offset."""
     with SimWorld(load_cell(), load_device_model(family, hdd_pack), seed=0) as world:
@@ -153,7 +158,7 @@ def test_a_clamp_screw_lighter_than_its_clamp_is_found(hdd_pack, family: str) ->
     assert all(e is not None and e < capture for e in errors.values()), errors
 
 
-def test_a_board_screw_on_the_turned_over_drive_is_found(hdd_pack) -> None:
+def test_a_board_screw_on_the_turned_over_drive_is_found(hdd_pack: Pack) -> None:
     """After the flip the heads stand on the green board, lighter than it."""
     with SimWorld(load_cell(), load_device_model("western_digital", hdd_pack), seed=0) as world:
         _at_layer(world, hdd_pack, "L3")
@@ -161,7 +166,7 @@ def test_a_board_screw_on_the_turned_over_drive_is_found(hdd_pack) -> None:
     assert all(e is not None and e < 0.0003 for e in errors.values()), errors
 
 
-def test_a_head_in_a_row_is_not_taken_for_its_neighbour(hdd_pack) -> None:
+def test_a_head_in_a_row_is_not_taken_for_its_neighbour(hdd_pack: Pack) -> None:
     """The actuator's heads stand 7 mm apart in a row; a tool 2 mm off along the row still measures
     its own head, though the neighbour on that side is in full view and its own is half hidden."""
     with SimWorld(load_cell(), load_device_model("samsung", hdd_pack), seed=0) as world:

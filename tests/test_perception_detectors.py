@@ -29,14 +29,18 @@ from egrap.perception.torch_detector import WEIGHTS, TorchDetector
 from egrap.perception.truth_boxes import truth_boxes
 from engine.cell import load_cell
 from engine.errors import UsageError
+from engine.pack_model import Pack
 from engine.perception import Image, provenance
+from sim.cameras import Frame
 from sim.model import load_device_model
 from sim.world import SimWorld
 from tests.onnx_writer import yolo_layout_model
 
+LidFrame = tuple[Frame, dict[int, str]]  # a rendered frame and its ground truth: body id -> label
+
 
 @pytest.fixture(scope="module")
-def lid_frame(hdd_pack):
+def lid_frame(hdd_pack: Pack) -> LidFrame:
     """An RGB-D frame of the Seagate model's lid layer from the scan height, with its ground truth."""
     with SimWorld(load_cell(), load_device_model("seagate", hdd_pack), seed=1) as world:
         world.move_tool("tooling", (0.0, -0.17, 0.26))
@@ -99,7 +103,7 @@ def test_onnx_detector_refuses_a_label_map_that_does_not_fit(tmp_path: Path) -> 
         make_detector("onnx", weights=model)
 
 
-def test_oracle_is_the_truth_labelled_as_an_oracle(lid_frame) -> None:
+def test_oracle_is_the_truth_labelled_as_an_oracle(lid_frame: LidFrame) -> None:
     frame, labels = lid_frame
     oracle = OracleDetector(labels)
     truth = truth_boxes(frame.segmentation, labels)
@@ -113,7 +117,7 @@ def test_oracle_is_the_truth_labelled_as_an_oracle(lid_frame) -> None:
         make_detector("oracle")
 
 
-def test_oracle_noise_model(lid_frame) -> None:
+def test_oracle_noise_model(lid_frame: LidFrame) -> None:
     frame, labels = lid_frame
     truth = {d.label: d for d in truth_boxes(frame.segmentation, labels) if d.label == "lid"}
     noisy = OracleDetector(labels, OracleNoise(centre_px=2.0), seed=3).detect(frame)
@@ -128,7 +132,7 @@ def test_oracle_noise_model(lid_frame) -> None:
         OracleNoise.parse("miss=2")
 
 
-def test_shipped_torch_detector_is_small_and_finds_the_lid_layer(lid_frame) -> None:
+def test_shipped_torch_detector_is_small_and_finds_the_lid_layer(lid_frame: LidFrame) -> None:
     assert WEIGHTS.stat().st_size < 3 * 1024 * 1024
     frame, labels = lid_frame
     truth = [d for d in truth_boxes(frame.segmentation, labels) if d.label == "screw"]
@@ -188,7 +192,7 @@ def test_decoding_tells_apart_screws_10_canvas_px_apart() -> None:
     assert found == sorted(found, key=lambda d: -d[1])
 
 
-def test_small_classes_go_on_the_fine_grid_and_old_weights_still_load(tmp_path: Path, lid_frame) -> None:
+def test_small_classes_go_on_the_fine_grid_and_old_weights_still_load(tmp_path: Path, lid_frame: LidFrame) -> None:
     sides = [np.array([5.0, 4.0, 6.0]), np.array([100.0, 120.0]), np.array([]), np.array([4.0, 30.0, 30.0])]
     assert fine_classes(sides) == (0,)  # a median under FINE_SIDE; a class never seen stays coarse
     with pytest.raises(ValueError, match="not distinct classes"):

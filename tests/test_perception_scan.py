@@ -15,6 +15,7 @@ from egrap.perception.torch_detector import TorchDetector
 from egrap.perception.truth_match import match_parts
 from engine.cell import load_cell
 from engine.errors import UsageError
+from engine.pack_model import Pack
 from engine.scene import load_scene
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
@@ -26,7 +27,7 @@ from tests.conftest import egrap
 ALLOWED_MISSES = {"L1": 0, "L2": 3, "L3": 0}
 
 
-def test_each_layer_is_perceived_by_the_shipped_detector(hdd_pack) -> None:
+def test_each_layer_is_perceived_by_the_shipped_detector(hdd_pack: Pack) -> None:
     cell = load_cell()
     model = load_device_model("western_digital", hdd_pack)
     truth = ground_truth_scene(model, hdd_pack, cell).instances
@@ -47,7 +48,7 @@ def test_each_layer_is_perceived_by_the_shipped_detector(hdd_pack) -> None:
             assert {p.track for p in scan.parts} <= appeared
 
 
-def test_scan_cli_writes_a_scene_that_plan_runs_on(tmp_path: Path, hdd_pack) -> None:
+def test_scan_cli_writes_a_scene_that_plan_runs_on(tmp_path: Path, hdd_pack: Pack) -> None:
     out = tmp_path / "l1.yaml"
     result = egrap("scan", "--device", "seagate", "--layer", "L1", "--out", str(out))
     assert result.returncode == 0, result.stderr
@@ -70,7 +71,7 @@ def test_oracle_scan_says_it_is_an_oracle(tmp_path: Path) -> None:
     assert refused.returncode == 2 and "no layer 'L9'" in refused.stderr
 
 
-def test_scene_ids_follow_labels(hdd_pack) -> None:
+def test_scene_ids_follow_labels(hdd_pack: Pack) -> None:
     with SimWorld(load_cell(), load_device_model("samsung", hdd_pack), seed=2) as world:
         scan = scan_layer(world, OracleDetector(label_map(world)), hdd_pack, "L1")
     scene = scan_scene(scan, hdd_pack, (0.0, -0.25, 0.2), "test")

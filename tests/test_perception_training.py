@@ -17,12 +17,13 @@ from egrap.perception.truth_boxes import truth_boxes
 from egrap.perception.yolo_dataset import CANVAS, DatasetWriter, read_dataset
 from engine.cell import load_cell
 from engine.errors import UsageError
+from engine.pack_model import Pack
 from sim.model import load_device_model
 from sim.world import SimWorld
 
 
 @pytest.fixture(scope="module")
-def views(hdd_pack) -> list[View]:
+def views(hdd_pack: Pack) -> list[View]:
     out = []
     with SimWorld(load_cell(), load_device_model("samsung", hdd_pack), seed=4) as world:
         labels = label_map(world)
@@ -32,7 +33,7 @@ def views(hdd_pack) -> list[View]:
     return out
 
 
-def test_dataset_is_in_the_yolo_layout(tmp_path: Path, views, hdd_pack) -> None:
+def test_dataset_is_in_the_yolo_layout(tmp_path: Path, views: list[View], hdd_pack: Pack) -> None:
     writer = DatasetWriter(tmp_path, list(hdd_pack.labels), 0, augmented=2, val_fraction=0.0)
     for view in views:
         writer.write(view)
@@ -53,7 +54,7 @@ def test_dataset_is_in_the_yolo_layout(tmp_path: Path, views, hdd_pack) -> None:
         read_dataset(tmp_path / "images")
 
 
-def test_only_the_parts_still_in_the_device_are_labelled(hdd_pack) -> None:
+def test_only_the_parts_still_in_the_device_are_labelled(hdd_pack: Pack) -> None:
     with SimWorld(load_cell(), load_device_model("samsung", hdd_pack), seed=4) as world:
         everything = label_map(world)
         assert device_label_map(world) == everything  # nothing taken off yet
@@ -66,7 +67,7 @@ def test_only_the_parts_still_in_the_device_are_labelled(hdd_pack) -> None:
         assert labelled == {b: label for b, label in everything.items() if b not in binned}
 
 
-def test_augmentations_stay_in_the_papers_ranges(views) -> None:
+def test_augmentations_stay_in_the_papers_ranges(views: list[View]) -> None:
     canvas = np.full((CANVAS, CANVAS, 3), 114, np.uint8)
     canvas[80:560] = views[0].frame.rgb
     seg = np.full((CANVAS, CANVAS), -1, np.int32)
@@ -114,7 +115,7 @@ def test_metrics_count_hits_misses_and_centre_errors() -> None:
     assert average_precision([], 3) == 0.0
 
 
-def test_tiny_training_writes_weights_the_detector_loads(tmp_path: Path, views, hdd_pack) -> None:
+def test_tiny_training_writes_weights_the_detector_loads(tmp_path: Path, views: list[View], hdd_pack: Pack) -> None:
     data = tmp_path / "data"
     writer = DatasetWriter(data, list(hdd_pack.labels), 0, augmented=1, val_fraction=0.0)
     for view in views:

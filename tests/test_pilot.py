@@ -76,7 +76,7 @@ def test_an_order_that_breaks_the_packs_rules_is_followed_only_as_far_as_they_al
              ("no_such_arm", "screw_1"): 3}
     run = _run(drive_pack, cell, scene, order)
     assert run.complete and audit_run(drive_pack, scene, cell, run.intervals).passed
-    first_op = {}
+    first_op: dict[str, float] = {}
     for interval in sorted(run.intervals, key=lambda i: i.start):
         if interval.role is Role.OPERATE and interval.part is not None:
             first_op.setdefault(interval.part, interval.start)

@@ -3,22 +3,23 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterable, Iterator
 from dataclasses import replace
 from types import MappingProxyType
 
 import pytest
 
-from engine.actions import ActionFactory
+from engine.actions import Action, ActionFactory
 from engine.audit import audit_run
 from engine.audit_space import SAMPLE, Sweep, closest
-from engine.cell import Cell, load_cell
-from engine.geometry import add, rotate
+from engine.cell import Arm, Cell, load_cell
+from engine.geometry import Vec3, add, rotate
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack, RetryPolicy
 from engine.quality import measure_quality
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import RunResult, Scheduler, _Start
+from engine.scheduler import RunResult, Scheduler, _Progress, _Start
 from engine.sequencer import remaining_work
 from engine.timeline import Interval
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
@@ -181,7 +182,7 @@ class _StopsOnItsWayHome(KinematicExecutor):
     """Ctrl-C while an arm goes home to get clear of a held part (the stop every executor has, at
     that moment); an idle arm's move home, which names no part, goes on."""
 
-    def start(self, arm, action, start_pose):  # type: ignore[no-untyped-def]
+    def start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
         super().start(arm, action, start_pose)
         if action.role is Role.RETREAT and action.part is not None:
             self.stop_all("Ctrl-C")
@@ -392,7 +393,8 @@ def test_a_retry_goes_after_fresh_work_that_ties_on_the_packs_keys(drive_pack: P
 class _FullSortScheduler(Scheduler):
     """The decision as first written: every (part, arm) pair keyed and sorted, at every decision."""
 
-    def _candidates(self, free, taken, employing=None, finishing=()):  # type: ignore[no-untyped-def]
+    def _candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
+                    finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
         running = {job.part for job in (*self.running.values(), *self.holding.values())}
         finishing = [a for a in finishing if a not in free]
         policy = self.policy
@@ -428,9 +430,7 @@ class _FullSortScheduler(Scheduler):
                 yield arm, part_id, holder
 
 
-def _progress():  # type: ignore[no-untyped-def]
-    from engine.scheduler import _Progress
-
+def _progress() -> _Progress:
     return _Progress()
 
 

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from engine.cell import Cell, load_cell
+from engine.geometry import Vec3
 from engine.pack_model import Pack
-from sim.cameras import MAX_DEFOCUS_RADIUS, Window
+from sim.cameras import MAX_DEFOCUS_RADIUS, Frame, Window
 from sim.faults import SimFaults
 from sim.model import DeviceModel, load_device_model
 from sim.world import SimWorld
@@ -25,14 +26,14 @@ def model(hdd_pack: Pack) -> DeviceModel:
     return load_device_model("western_digital", hdd_pack)
 
 
-def _project(frame, point) -> tuple[int, int, float]:
+def _project(frame: Frame, point: Vec3) -> tuple[int, int, float]:
     world_to_camera = np.linalg.inv(frame.camera_to_world)
     x, y, z = (world_to_camera @ np.append(point, 1.0))[:3]
     u, v, _ = frame.intrinsics @ np.array([x / z, y / z, 1.0])
     return round(u), round(v), float(z)
 
 
-def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell, model) -> None:
+def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell: Cell, model: DeviceModel) -> None:
     with SimWorld(cell, model, seed=2) as world:
         world.move_tool("tooling", (0.0, -0.20, 0.30))
         frame = world.render("rgbd_camera")
@@ -61,7 +62,7 @@ def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell, model) -> None:
     assert 0.15 < dropout < 0.35  # stainless steel lid: about a quarter of the pattern lost
 
 
-def test_depth_noise_grows_with_distance(cell, model) -> None:
+def test_depth_noise_grows_with_distance(cell: Cell, model: DeviceModel) -> None:
     spread = []
     with SimWorld(cell, model, seed=2) as world:
         for height in (0.25, 0.55):
@@ -75,7 +76,7 @@ def test_depth_noise_grows_with_distance(cell, model) -> None:
     assert spread[1] > 2 * spread[0]
 
 
-def test_micro_camera_frame_and_dim_light(cell, model) -> None:
+def test_micro_camera_frame_and_dim_light(cell: Cell, model: DeviceModel) -> None:
     with SimWorld(cell, model, seed=2) as world:
         screw = world.part_position("lid_screw_1")
         world.move_tool("tooling", (screw[0], screw[1], screw[2] + 0.02))
@@ -89,7 +90,7 @@ def test_micro_camera_frame_and_dim_light(cell, model) -> None:
     assert dim.rgb.mean() < 0.4 * frame.rgb.mean()
 
 
-def test_reflections_fault_flares_the_frame(cell, model) -> None:
+def test_reflections_fault_flares_the_frame(cell: Cell, model: DeviceModel) -> None:
     with SimWorld(cell, model, seed=2, faults=SimFaults.parse(["reflections=1"])) as world:
         world.move_tool("tooling", (0.0, -0.20, 0.30))
         frame = world.render("rgbd_camera")
@@ -97,7 +98,8 @@ def test_reflections_fault_flares_the_frame(cell, model) -> None:
 
 
 @pytest.mark.parametrize("faults,blurred", [([], False), (["reflections=1"], True)])
-def test_a_window_renders_the_full_frames_pixels(cell, model, faults, blurred) -> None:
+def test_a_window_renders_the_full_frames_pixels(cell: Cell, model: DeviceModel, faults: list[str],
+                                                 blurred: bool) -> None:
     """A centred window is the full frame's crop, pixel for pixel (flared or not), seen through the
     same camera with K shifted to the window; blurred out of focus, so is its centre, inside the
     widest blur's margin."""

@@ -13,12 +13,14 @@ from engine.errors import UsageError
 from engine.executor import FailureReason
 from engine.pack_model import Pack
 from engine.scene import PartInstance
+from sim.events import SimEvent
 from sim.faults import SimFaults
 from sim.ground_truth import ground_truth_scene
 from sim.model import DeviceModel, load_device_model
 from sim.world import SimError, SimSettings, SimWorld
 
 EXACT = SimSettings(coarse_error=0.0, render_frames=False)
+Parts = dict[str, PartInstance]  # the model's parts by id, where the ground truth puts them
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +51,8 @@ def _action(pack: Pack, cell: Cell, template: str, part: PartInstance, *, shift:
 
 
 @pytest.mark.parametrize("fraction, engages", [(0.8, True), (1.2, False)])
-def test_seat_engages_only_within_the_capture_tolerance(hdd_pack, cell, model, parts, fraction, engages) -> None:
+def test_seat_engages_only_within_the_capture_tolerance(hdd_pack: Pack, cell: Cell, model: DeviceModel, parts: Parts,
+                                                        fraction: float, engages: bool) -> None:
     tolerance = model.parts["lid_screw_1"].variant.capture_tolerance
     action = _action(hdd_pack, cell, "unscrew", parts["lid_screw_1"], shift=fraction * tolerance, without=("align",))
     with _world(cell, model) as world:
@@ -63,14 +66,17 @@ def test_seat_engages_only_within_the_capture_tolerance(hdd_pack, cell, model, p
             assert world.screw_held("lid_screw_1")
 
 
-def test_fine_alignment_recovers_a_coarse_pose_outside_the_tolerance(hdd_pack, cell, model, parts) -> None:
+def test_fine_alignment_recovers_a_coarse_pose_outside_the_tolerance(hdd_pack: Pack, cell: Cell, model: DeviceModel,
+                                                                     parts: Parts) -> None:
     action = _action(hdd_pack, cell, "unscrew", parts["lid_screw_1"], shift=0.0012)
     with _world(cell, model) as world:
         event = world.run("tooling", action)
     assert event.success, event.detail
 
 
-def test_coarse_only_skips_alignment_and_cams_out_where_fine_alignment_engages(hdd_pack, cell, model, parts) -> None:
+def test_coarse_only_skips_alignment_and_cams_out_where_fine_alignment_engages(hdd_pack: Pack, cell: Cell,
+                                                                               model: DeviceModel,
+                                                                               parts: Parts) -> None:
     action = _action(hdd_pack, cell, "unscrew", parts["lid_screw_1"], shift=0.0012)
     coarse = dataclasses.replace(EXACT, coarse_only=True)
     with _world(cell, model, settings=coarse) as world:
@@ -83,7 +89,7 @@ def test_coarse_only_skips_alignment_and_cams_out_where_fine_alignment_engages(h
         assert coarse_time == pytest.approx(world.run("tooling", without_align).duration, abs=1e-6)
 
 
-def test_rotation_time_follows_the_thread(hdd_pack, cell, model, parts) -> None:
+def test_rotation_time_follows_the_thread(hdd_pack: Pack, cell: Cell, model: DeviceModel, parts: Parts) -> None:
     durations = {}
     for screw in ("lid_screw_1", "lid_screw_5"):  # t8_lid (4.5 mm) and t8_pivot (6 mm)
         for steps in (("rotate", "retract"), ("retract",)):
@@ -99,7 +105,8 @@ def test_rotation_time_follows_the_thread(hdd_pack, cell, model, parts) -> None:
     assert model.parts["lid_screw_5"].variant.turns > model.parts["lid_screw_1"].variant.turns
 
 
-def test_freed_screw_rides_the_bit_to_the_screw_bin(hdd_pack, cell, model, parts) -> None:
+def test_freed_screw_rides_the_bit_to_the_screw_bin(hdd_pack: Pack, cell: Cell, model: DeviceModel,
+                                                    parts: Parts) -> None:
     unscrew = _action(hdd_pack, cell, "unscrew", parts["lid_screw_2"], without=("align",))
     drop = _action(hdd_pack, cell, "drop_screw", parts["lid_screw_2"])
     with _world(cell, model) as world:
@@ -112,7 +119,8 @@ def test_freed_screw_rides_the_bit_to_the_screw_bin(hdd_pack, cell, model, parts
         assert world.location("lid_screw_1") == "device"
 
 
-def test_lift_with_a_screw_left_stops_with_resistance(hdd_pack, cell, model, parts) -> None:
+def test_lift_with_a_screw_left_stops_with_resistance(hdd_pack: Pack, cell: Cell, model: DeviceModel,
+                                                      parts: Parts) -> None:
     with _world(cell, model) as world:
         event = world.run("manipulation", _action(hdd_pack, cell, "lift_cover", parts["lid"]))
         assert event.reason is FailureReason.RESISTANCE_STOP and event.primitive == "lift"
@@ -123,7 +131,7 @@ def test_lift_with_a_screw_left_stops_with_resistance(hdd_pack, cell, model, par
         assert world.tool_tip("manipulation")[2] > parts["lid"].position[2] + 0.005
 
 
-def test_a_screw_not_fully_out_holds_the_lid(hdd_pack, cell, model, parts) -> None:
+def test_a_screw_not_fully_out_holds_the_lid(hdd_pack: Pack, cell: Cell, model: DeviceModel, parts: Parts) -> None:
     with _world(cell, model, ["screw_not_out=1", "missing_screw=0"]) as world:
         event = world.run("tooling", _action(hdd_pack, cell, "unscrew", parts["lid_screw_1"], without=("align",)))
         assert event.success  # the driver cannot tell
@@ -131,7 +139,7 @@ def test_a_screw_not_fully_out_holds_the_lid(hdd_pack, cell, model, parts) -> No
         assert ("screw_not_out", "lid_screw_1") in world.dice.struck
 
 
-def test_suction_holds_only_on_a_flat_region(hdd_pack, cell, model, parts) -> None:
+def test_suction_holds_only_on_a_flat_region(hdd_pack: Pack, cell: Cell, model: DeviceModel, parts: Parts) -> None:
     lid = parts["lid"]
     corner = dataclasses.replace(lid, position=(lid.position[0] + 0.06, lid.position[1] + 0.035, lid.position[2]))
     with _world(cell, model, ["missing_screw=1"]) as world:  # no screws: the lid is free
@@ -142,7 +150,7 @@ def test_suction_holds_only_on_a_flat_region(hdd_pack, cell, model, parts) -> No
         assert world.location("lid") == "tool:manipulation"
 
 
-def test_a_vacuum_leak_drops_the_part_back(hdd_pack, cell, model, parts) -> None:
+def test_a_vacuum_leak_drops_the_part_back(hdd_pack: Pack, cell: Cell, model: DeviceModel, parts: Parts) -> None:
     with _world(cell, model, ["missing_screw=1", "vacuum_leak=1"]) as world:
         event = world.run("manipulation", _action(hdd_pack, cell, "lift_cover", parts["lid"]))
         assert event.reason is FailureReason.LOST_SUCTION and event.primitive == "lift"
@@ -151,21 +159,21 @@ def test_a_vacuum_leak_drops_the_part_back(hdd_pack, cell, model, parts) -> None
         assert abs(world.part_position("lid")[2] - model.parts["lid"].center[2]) < 1e-6
 
 
-def test_a_missing_screw_gives_no_contact(hdd_pack, cell, model, parts) -> None:
+def test_a_missing_screw_gives_no_contact(hdd_pack: Pack, cell: Cell, model: DeviceModel, parts: Parts) -> None:
     with _world(cell, model, ["missing_screw=1"]) as world:
         assert world.location("lid_screw_3") == "missing"
         event = world.run("tooling", _action(hdd_pack, cell, "unscrew", parts["lid_screw_3"]))
         assert event.reason is FailureReason.FAILED_ENGAGEMENT and "no screw head" in event.detail
 
 
-def test_two_arms_driven_into_each_other_collide_and_both_stop(hdd_pack, cell, model) -> None:
+def test_two_arms_driven_into_each_other_collide_and_both_stop(hdd_pack: Pack, cell: Cell, model: DeviceModel) -> None:
     meeting = (0.0, 0.0, 0.20)
     with _world(cell, model) as world:
         for arm in ("tooling", "manipulation"):
             home = world.home_action(arm)
             crash = dataclasses.replace(home.steps[-1], pose=meeting)
             world.begin(arm, dataclasses.replace(home, id=f"{arm}/crash", steps=(crash,)))
-        events = []
+        events: list[SimEvent] = []
         while not events and world.time < 20:
             events = world.step()
         assert sorted(e.arm for e in events) == ["manipulation", "tooling"]
@@ -177,7 +185,8 @@ def test_two_arms_driven_into_each_other_collide_and_both_stop(hdd_pack, cell, m
         assert math.dist(world.tool_tip("tooling"), meeting) > 0.02  # stopped short of the meeting point
 
 
-def test_begin_refuses_a_busy_arm_and_a_missing_capability(hdd_pack, cell, model, parts) -> None:
+def test_begin_refuses_a_busy_arm_and_a_missing_capability(hdd_pack: Pack, cell: Cell, model: DeviceModel,
+                                                           parts: Parts) -> None:
     with _world(cell, model) as world:
         unscrew = _action(hdd_pack, cell, "unscrew", parts["lid_screw_1"])
         with pytest.raises(SimError, match="lacks capability 'screwdriver'"):
@@ -189,7 +198,7 @@ def test_begin_refuses_a_busy_arm_and_a_missing_capability(hdd_pack, cell, model
             world.begin("left", unscrew)
 
 
-def test_fault_names_are_checked(cell, model) -> None:
+def test_fault_names_are_checked(cell: Cell, model: DeviceModel) -> None:
     with pytest.raises(UsageError, match="unknown fault 'vacum_leak'; did you mean 'vacuum_leak'"):
         SimFaults.parse(["vacum_leak=0.1"])
     with pytest.raises(UsageError, match="between 0 and 1"):

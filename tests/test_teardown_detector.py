@@ -19,6 +19,7 @@ from egrap.perception.torch_detector import TorchDetector
 from egrap.teardown_run import alignment_source, build_executor, new_config
 from engine.cell import load_cell
 from engine.errors import UsageError
+from engine.pack_model import Pack
 from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
@@ -30,7 +31,7 @@ def detector() -> TorchDetector:
     return TorchDetector()
 
 
-def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack, detector) -> None:
+def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack: Pack, detector: TorchDetector) -> None:
     cell = load_cell()
     executor = SimExecutor("seagate", seed=4)
     executor.setup(cell)
@@ -70,7 +71,7 @@ def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack, detector) -> None:
     executor.shutdown()
 
 
-def test_a_resumed_run_keeps_the_ids_its_journal_saw(hdd_pack, detector) -> None:
+def test_a_resumed_run_keeps_the_ids_its_journal_saw(hdd_pack: Pack, detector: TorchDetector) -> None:
     cell = load_cell()
     config = new_config("hdd_3_5", "samsung", 3, "paper_testbed", "sim", [], scanner="detector")
     executor, scanner = build_executor(config, hdd_pack, cell)
@@ -104,7 +105,7 @@ def test_the_detector_scanner_options_are_checked() -> None:
     assert kinematic["scanner"] == "oracle" and alignment_source(kinematic) is None
 
 
-def _check_against_the_world(folder: Path, device: str, hdd_pack) -> None:
+def _check_against_the_world(folder: Path, device: str, hdd_pack: Pack) -> None:
     """The report against the world's final state, rebuilt from the journal: every part of the
     model (but a missing screw) in a bin, none in the device, the audit passed."""
     report = json.loads((folder / "report.json").read_text())
@@ -127,7 +128,7 @@ def _check_against_the_world(folder: Path, device: str, hdd_pack) -> None:
 
 
 @pytest.mark.parametrize("device", ["samsung", "seagate", "western_digital"])
-def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack, device: str) -> None:
+def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack: Pack, device: str) -> None:
     """The README's command for one family: the default scanner is the learned detector (samsung's
     weak actuator screws), fine alignment measured from the micro-camera frame (the clamp's light
     heads, the board's after the flip, the actuator's in a row)."""
@@ -140,7 +141,7 @@ def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack, de
     assert report["fine_alignment"] == "measured from the micro-camera frame (simulated)"
 
 
-def test_the_world_rebuilt_from_a_detector_journal_finds_its_parts(hdd_pack) -> None:
+def test_the_world_rebuilt_from_a_detector_journal_finds_its_parts(hdd_pack: Pack) -> None:
     """A journal's perceived ids are the model's parts that lay where they were seen."""
     from engine.journal import JournalState
 

@@ -31,7 +31,8 @@ def _removals(folder: Path) -> Counter[str]:
     return Counter(r["part"] for r in lines if r["kind"] == "removed")
 
 
-def test_a_complete_kinematic_teardown_writes_its_run_folder(tmp_path: Path, capsys) -> None:
+def test_a_complete_kinematic_teardown_writes_its_run_folder(tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
     folder = tmp_path / "run"
     assert main(["teardown", "--executor", "kinematic", "--device", "samsung", "--seed", "5",
                  "--run-dir", str(folder)]) == 0
@@ -97,7 +98,8 @@ def test_the_journal_forgives_a_torn_last_line_and_nothing_else(tmp_path: Path) 
 
 
 @pytest.mark.parametrize("durable", [True, False])
-def test_a_journal_syncs_every_line_unless_it_is_a_scratch_one(tmp_path: Path, monkeypatch, durable: bool) -> None:
+def test_a_journal_syncs_every_line_unless_it_is_a_scratch_one(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                               durable: bool) -> None:
     synced: list[int] = []
     real_fsync = os.fsync
     monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real_fsync(fd)))

@@ -110,12 +110,13 @@ def _journal(folder: Path) -> list[dict[str, Any]]:
 
 # -- the live display ------------------------------------------------------------------------------
 
-def test_the_live_display_shows_each_arms_action_the_layer_parts_left_and_sim_time(faulted_run) -> None:
+def test_the_live_display_shows_each_arms_action_the_layer_parts_left_and_sim_time(faulted_run: dict[str, Any]) -> None:
     watcher: _Watcher = faulted_run["watcher"]
     assert watcher.reopens > 0  # the run re-opened parts: parts left went up again
     assert len(watcher.checked) > 50 and not watcher.wrong, "\n\n".join(watcher.wrong[:3])
     final = _text(faulted_run["display"])
-    seen, removed = set(), set()  # replayed from the journal, in order
+    seen: set[str] = set()  # replayed from the journal, in order
+    removed: set[str] = set()
     for r in _journal(faulted_run["folder"]):
         if r["kind"] == "seen":
             seen.update(p["id"] for p in r["parts"])
@@ -232,7 +233,8 @@ def test_removed_parts_are_filled_and_the_png_is_written_whole(tmp_path: Path, h
     assert sorted(p.name for p in tmp_path.iterdir()) == ["none.png", "one.png"]  # no temporary file left
 
 
-def test_the_run_folder_has_each_layers_graph_at_the_end_and_as_it_began(faulted_run, hdd_pack: Pack) -> None:
+def test_the_run_folder_has_each_layers_graph_at_the_end_and_as_it_began(faulted_run: dict[str, Any],
+                                                                         hdd_pack: Pack) -> None:
     folder: Path = faulted_run["folder"]
     for layer in ("L1", "L2", "L3"):
         for name in (f"graph_{layer}.png", f"graph_{layer}_start.png"):
@@ -254,7 +256,7 @@ def test_the_run_folder_has_each_layers_graph_at_the_end_and_as_it_began(faulted
 
 # -- the summary table -------------------------------------------------------------------------------
 
-def test_the_summary_table_counts_what_the_record_holds(faulted_run) -> None:
+def test_the_summary_table_counts_what_the_record_holds(faulted_run: dict[str, Any]) -> None:
     folder: Path = faulted_run["folder"]
     journal = _journal(folder)
     intervals = json.loads((folder / "timeline.json").read_text())["intervals"]
@@ -273,7 +275,7 @@ def test_the_summary_table_counts_what_the_record_holds(faulted_run) -> None:
     assert (folder / "teardown.log").read_text().endswith(table + "\n")
 
 
-def test_the_summary_lists_every_violation_the_audit_found(faulted_run) -> None:
+def test_the_summary_lists_every_violation_the_audit_found(faulted_run: dict[str, Any]) -> None:
     """A failed audit says what failed, not only how many: each violation under the table."""
     found = ["precedence [lid_screws_hold_lid]: lid is worked on at 396.72 s while screw_8 is in place",
              "workspace [cell margin]: the tools of 'manipulation' and 'tooling' come within 4 mm"]

@@ -7,14 +7,16 @@ import time
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from typer.testing import CliRunner, Result
 
-from engine.cell import Cell, load_cell
+from engine.actions import Action
+from engine.cell import Arm, Cell, load_cell
 from engine.errors import EgrapError
 from engine.executor import ExecutorStopped, FailureReason
 from engine.pack_loader import load_pack
+from engine.pack_model import Pack
 from engine.roles import Role
-from engine.scene import load_scene
+from engine.scene import Scene, load_scene
 from engine.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.registry import load_registry
@@ -33,7 +35,7 @@ SAFETY_ORDER = ["connect", "get_version", "clean_error", "clean_warn", "get_err_
 
 
 @pytest.fixture(scope="module")
-def pack():
+def pack() -> Pack:
     return load_pack("hdd_3_5", load_registry().primitives())
 
 
@@ -43,7 +45,7 @@ def cell() -> Cell:
 
 
 @pytest.fixture(scope="module")
-def scene(pack):
+def scene(pack: Pack) -> Scene:
     return load_scene(SCENE, pack)
 
 
@@ -55,13 +57,13 @@ def first_motion(world: FakeWorld) -> int:
     return next(i for i, c in enumerate(world.calls) if c.name == "set_position")
 
 
-def test_construction_connects_to_nothing(pack, scene) -> None:
+def test_construction_connects_to_nothing(pack: Pack, scene: Scene) -> None:
     executor, world = dry_run_executor(pack, scene)
     assert world.calls == [] and executor.links == {}
     assert XArmExecutor().links == {}  # the real SDK factory is not even called
 
 
-def test_safety_steps_run_in_order_before_any_motion(pack, cell, scene) -> None:
+def test_safety_steps_run_in_order_before_any_motion(pack: Pack, cell: Cell, scene: Scene) -> None:
     executor, world = dry_run_executor(pack, scene)
     with executor:
         executor.setup(cell)
@@ -79,7 +81,7 @@ def test_safety_steps_run_in_order_before_any_motion(pack, cell, scene) -> None:
     assert [c.args for c in world.calls if c.name == "set_reduced_max_tcp_speed"] == [(50.0,), (50.0,)]  # mm/s
 
 
-def test_an_uncleared_controller_error_refuses_setup(pack, cell, scene) -> None:
+def test_an_uncleared_controller_error_refuses_setup(pack: Pack, cell: Cell, scene: Scene) -> None:
     world = FakeWorld.from_scene(scene, pack)
 
     class Jammed(FakeXArm):
@@ -87,7 +89,7 @@ def test_an_uncleared_controller_error_refuses_setup(pack, cell, scene) -> None:
             self._log("clean_error")
             return 0
 
-    def factory(arm):
+    def factory(arm: Arm) -> FakeXArm:
         fake = Jammed(do_not_open=True, world=world, arm=arm)
         fake.error_code = 1 if arm.name == "manipulation" else 0
         return fake
@@ -98,14 +100,14 @@ def test_an_uncleared_controller_error_refuses_setup(pack, cell, scene) -> None:
     assert [c.name for c in world.calls if c.arm == "tooling"][-2:] == ["set_state", "disconnect"]
 
 
-def test_a_cell_without_controllers_is_refused_before_connecting(pack, scene) -> None:
+def test_a_cell_without_controllers_is_refused_before_connecting(pack: Pack, scene: Scene) -> None:
     executor, world = dry_run_executor(pack, scene)
     with pytest.raises(EgrapError, match="arm 'tooling' has no controller"):
         executor.setup(load_cell("paper_testbed"))
     assert world.calls == []
 
 
-def test_full_hdd_teardown_against_two_fake_controllers(pack, cell, scene) -> None:
+def test_full_hdd_teardown_against_two_fake_controllers(pack: Pack, cell: Cell, scene: Scene) -> None:
     executor, world = dry_run_executor(pack, scene)
     with executor:
         executor.setup(cell)
@@ -128,7 +130,7 @@ def test_full_hdd_teardown_against_two_fake_controllers(pack, cell, scene) -> No
                                                                       "manipulation": "set_state(4)"}
 
 
-def test_a_target_outside_the_safety_box_is_refused_and_nothing_is_sent(pack, cell, scene) -> None:
+def test_a_target_outside_the_safety_box_is_refused_and_nothing_is_sent(pack: Pack, cell: Cell, scene: Scene) -> None:
     far = load_scene(SCENE, pack)
     executor, world = dry_run_executor(pack, far)
     factory_actions = Scheduler(pack, cell, executor).factory
@@ -146,7 +148,7 @@ def test_a_target_outside_the_safety_box_is_refused_and_nothing_is_sent(pack, ce
     assert executor.stopped
 
 
-def _two_actions(pack, cell, scene, executor):
+def _two_actions(pack: Pack, cell: Cell, scene: Scene, executor: XArmExecutor) -> tuple[Action, Action]:
     factory = Scheduler(pack, cell, executor).factory
     parts = {p.id: p for p in scene.instances}
     screw = factory.resolve(pack.templates["unscrew"], parts["screw_1"])
@@ -154,7 +156,7 @@ def _two_actions(pack, cell, scene, executor):
     return screw, lid
 
 
-def test_both_arms_run_at_once_and_outcomes_come_in_completion_order(pack, cell, scene) -> None:
+def test_both_arms_run_at_once_and_outcomes_come_in_completion_order(pack: Pack, cell: Cell, scene: Scene) -> None:
     executor, world = dry_run_executor(pack, scene, time_scale=0.02)
     screw, lid = _two_actions(pack, cell, scene, executor)
     with executor:
@@ -186,7 +188,8 @@ FAULTS = [
 
 
 @pytest.mark.parametrize(("fault", "arm", "after", "reason", "message"), FAULTS)
-def test_a_controller_fault_mid_run_stops_both_arms(pack, cell, scene, fault, arm, after, reason, message) -> None:
+def test_a_controller_fault_mid_run_stops_both_arms(pack: Pack, cell: Cell, scene: Scene, fault: str, arm: str,
+                                                    after: int, reason: FailureReason, message: str) -> None:
     executor, world = dry_run_executor(pack, scene, time_scale=0.01, injections=[(arm, fault, after)])
     screw, lid = _two_actions(pack, cell, scene, executor)
     other = "manipulation" if arm == "tooling" else "tooling"
@@ -213,7 +216,8 @@ def test_a_controller_fault_mid_run_stops_both_arms(pack, cell, scene, fault, ar
     assert {c.name for c in world.calls[stop_index + 1:]} <= {"disconnect"}
 
 
-def test_the_vacuum_that_never_reaches_pressure_is_lost_suction_and_retried(pack, cell, scene) -> None:
+def test_the_vacuum_that_never_reaches_pressure_is_lost_suction_and_retried(pack: Pack, cell: Cell,
+                                                                            scene: Scene) -> None:
     tries = pack.templates["lift_cover"].retry.tries
     executor, world = dry_run_executor(pack, scene, injections=[("manipulation", "no_vacuum", 0)] * tries)
     with executor:
@@ -230,7 +234,7 @@ def test_the_vacuum_that_never_reaches_pressure_is_lost_suction_and_retried(pack
                                                              "disconnect", "set_tgpio_digital"}
 
 
-def test_a_stuck_lid_is_a_resistance_stop_put_back_and_let_go(pack, cell, scene) -> None:
+def test_a_stuck_lid_is_a_resistance_stop_put_back_and_let_go(pack: Pack, cell: Cell, scene: Scene) -> None:
     executor, world = dry_run_executor(pack, scene)
     world.stuck.add("lid")
     _, lid = _two_actions(pack, cell, scene, executor)
@@ -242,7 +246,7 @@ def test_a_stuck_lid_is_a_resistance_stop_put_back_and_let_go(pack, cell, scene)
     assert "lid" not in world.taken and "lid" not in world.removed
 
 
-def test_a_slipping_driver_is_reported_by_its_alarm_input(pack, cell, scene) -> None:
+def test_a_slipping_driver_is_reported_by_its_alarm_input(pack: Pack, cell: Cell, scene: Scene) -> None:
     executor, _world = dry_run_executor(pack, scene, injections=[("tooling", "slip", 0)])
     screw, _ = _two_actions(pack, cell, scene, executor)
     with executor:
@@ -252,7 +256,7 @@ def test_a_slipping_driver_is_reported_by_its_alarm_input(pack, cell, scene) -> 
     assert outcome.reason is FailureReason.SLIP and "alarm input" in outcome.detail
 
 
-def test_the_watchdog_stops_both_arms_when_a_call_stalls(pack, scene, tmp_path: Path) -> None:
+def test_the_watchdog_stops_both_arms_when_a_call_stalls(pack: Pack, scene: Scene, tmp_path: Path) -> None:
     text = (REPO / "device_packs" / "cells" / "xarm_example.yaml").read_text().replace("watchdog: 30", "watchdog: 0.3")
     quick = tmp_path / "cell.yaml"
     quick.write_text(text)
@@ -269,7 +273,7 @@ def test_the_watchdog_stops_both_arms_when_a_call_stalls(pack, scene, tmp_path: 
     assert executor.stops["tooling"] == "set_state(4)" and "manipulation" in executor.stops
 
 
-def test_ctrl_c_stops_both_arms(pack, cell, scene) -> None:
+def test_ctrl_c_stops_both_arms(pack: Pack, cell: Cell, scene: Scene) -> None:
     executor, world = dry_run_executor(pack, scene)
     with pytest.raises(KeyboardInterrupt), executor:
         executor.setup(cell)
@@ -281,7 +285,7 @@ def test_ctrl_c_stops_both_arms(pack, cell, scene) -> None:
     assert [c.name for c in world.calls].count("disconnect") == 2
 
 
-def test_a_lost_connection_while_idle_is_seen_by_the_watchdog(pack, scene, tmp_path: Path) -> None:
+def test_a_lost_connection_while_idle_is_seen_by_the_watchdog(pack: Pack, scene: Scene, tmp_path: Path) -> None:
     text = (REPO / "device_packs" / "cells" / "xarm_example.yaml").read_text().replace("watchdog: 30", "watchdog: 0.2")
     cell_file = tmp_path / "cell.yaml"
     cell_file.write_text(text)
@@ -299,19 +303,19 @@ def test_a_lost_connection_while_idle_is_seen_by_the_watchdog(pack, scene, tmp_p
 
 
 # -- the CLI -------------------------------------------------------------------------------------
-def run_cli(*args: str):
+def run_cli(*args: str) -> Result:
     from egrap.cli import app
 
     return CliRunner().invoke(app, list(args))
 
 
-def test_xarm_check_reports_each_arm_and_moves_nothing(monkeypatch, cell) -> None:
+def test_xarm_check_reports_each_arm_and_moves_nothing(monkeypatch: pytest.MonkeyPatch, cell: Cell) -> None:
     import egrap.xarm_cli as xarm_cli
 
     world = FakeWorld()
     made: dict[str, FakeXArm] = {}
 
-    def factory(arm):
+    def factory(arm: Arm) -> FakeXArm:
         made[arm.name] = FakeXArm(arm.controller.ip, do_not_open=True, world=world, arm=arm)
         made[arm.name].warn_code = 14 if arm.name == "manipulation" else 0
         return made[arm.name]
@@ -325,10 +329,10 @@ def test_xarm_check_reports_each_arm_and_moves_nothing(monkeypatch, cell) -> Non
     assert sent == {"connect", "get_version", "get_state", "get_err_warn_code", "get_position", "disconnect"}
 
 
-def test_xarm_check_fails_on_a_controller_error(monkeypatch) -> None:
+def test_xarm_check_fails_on_a_controller_error(monkeypatch: pytest.MonkeyPatch) -> None:
     import egrap.xarm_cli as xarm_cli
 
-    def factory(arm):
+    def factory(arm: Arm) -> FakeXArm:
         fake = FakeXArm(do_not_open=True, world=FakeWorld(), arm=arm)
         fake.error_code = 22 if arm.name == "tooling" else 0
         return fake

@@ -8,7 +8,7 @@ from egrap import teardown_progress
 n, where = int(sys.argv[1]), sys.argv[2]
 count = [0]
 hook = getattr(teardown_progress.Progress, where)
-def killing(self, *args):
+def killing(self: teardown_progress.Progress, *args: object) -> None:
     hook(self, *args)
     count[0] += 1
     if count[0] == n:
