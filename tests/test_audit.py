@@ -4,6 +4,7 @@ from __future__ import annotations
 import ast
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -88,9 +89,9 @@ def test_the_schedules_of_the_shipped_scenes_pass(hdd_pack: Pack, name: str) -> 
     ("l2_internals", {"seed": 7, "faults": FaultRates(failed_engagement=0.3, lost_suction=0.2)}),
     ("full_teardown", {"seed": 3, "faults": FaultRates(failed_engagement=0.2, slip=0.1)}),
 ], ids=["retried_screw", "retried_grip", "seeded_faults", "seeded_full"])
-def test_runs_with_retries_pass_too(drive_pack: Pack, cell: Cell, name: str, settings: dict[str, object]) -> None:
+def test_runs_with_retries_pass_too(drive_pack: Pack, cell: Cell, name: str, settings: dict[str, Any]) -> None:
     scene = load_scene(SCENES / f"{name}.yaml", drive_pack)
-    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+    executor = KinematicExecutor(KinematicSettings(**settings))
     executor.setup(cell)
     run = Scheduler(drive_pack, cell, executor).run(scene)
     assert any(i.outcome != "success" for i in run.intervals)

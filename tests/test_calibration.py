@@ -49,7 +49,7 @@ def _base_truth(cell: Cell, arm: str) -> np.ndarray:
     base = np.asarray(cell.arms[arm].base)
     yaw = math.atan2(cell.holder[1] - base[1], cell.holder[0] - base[0])
     out = np.eye(4)
-    out[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
+    out[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
     out[:3, 3] = base
     return out
 

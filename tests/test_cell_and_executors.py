@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 from importlib.metadata import EntryPoint
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -128,8 +129,8 @@ LID = PartInstance.make("lid", "lid", (0.0, 0.0, 0.026), (0.147, 0.1016))
 CORNER_SCREW = PartInstance.make("screw_1", "screw", (-0.068, -0.046, 0.027), (0.006, 0.006))
 
 
-def _loaded(pack: Pack, parts: list[PartInstance], **settings: object) -> KinematicExecutor:
-    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+def _loaded(pack: Pack, parts: list[PartInstance], **settings: Any) -> KinematicExecutor:
+    executor = KinematicExecutor(KinematicSettings(**settings))
     executor.setup(load_cell(CELL))
     executor.load_device(pack, parts)
     return executor

@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 import random
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 
@@ -25,8 +26,8 @@ def cell() -> Cell:
     return load_cell()
 
 
-def _run(pack: Pack, cell: Cell, scene: Scene, **settings: object) -> RunResult:
-    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+def _run(pack: Pack, cell: Cell, scene: Scene, **settings: Any) -> RunResult:
+    executor = KinematicExecutor(KinematicSettings(**settings))
     executor.setup(cell)
     return Scheduler(pack, cell, executor).run(scene)
 

@@ -6,6 +6,7 @@ import os
 import stat
 import threading
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -198,7 +199,7 @@ def test_the_empty_chart_says_why_it_is_empty(tmp_path: Path, monkeypatch: pytes
     notes: list[str] = []
     save = Figure.savefig
 
-    def save_and_read_the_notes(figure: Figure, *args: object, **kwargs: object) -> None:
+    def save_and_read_the_notes(figure: Figure, *args: Any, **kwargs: Any) -> None:
         notes.extend(text.get_text() for ax in figure.axes for text in ax.texts)
         save(figure, *args, **kwargs)
 

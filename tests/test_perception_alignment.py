@@ -111,7 +111,7 @@ def test_a_locator_that_finds_no_head_leaves_the_coarse_pose(hdd_pack: Pack) -> 
     calls: list[tuple[int, ...]] = []
 
     class Blind:
-        window_side = None  # the whole frame
+        window_side: int | None = None  # the whole frame
 
         def __call__(self, frame: Frame, tip: np.ndarray, head_z: float) -> None:
             calls.append(frame.rgb.shape)

@@ -2,6 +2,7 @@
 tiny training run whose weights the torch back-end loads."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -94,7 +95,7 @@ def test_augmentations_stay_in_the_papers_ranges(views: list[View]) -> None:
     assert 0.75 < image.mean() / canvas.mean() < 1.25
 
 
-def _scored(pred: list[tuple[float, ...]], truth: list[tuple[float, ...]]) -> Scored:
+def _scored(pred: Sequence[tuple[float, ...]], truth: Sequence[tuple[float, ...]]) -> Scored:
     p = np.array([b[:4] for b in pred]).reshape(-1, 4)
     return Scored(p, np.array([int(b[4]) for b in pred], dtype=int), np.array([b[5] for b in pred]),
                   np.array([b[:4] for b in truth]).reshape(-1, 4), np.array([int(b[4]) for b in truth]))

@@ -1,6 +1,8 @@
 """The planned order (engine.pilot): rollouts on the kinematic motion model, followed by the scheduler."""
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
 from _hdd_instances import instances
@@ -21,14 +23,14 @@ def cell() -> Cell:
     return load_cell(CELL)
 
 
-def _model(cell: Cell, **settings: object) -> Executor:
-    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+def _model(cell: Cell, **settings: Any) -> Executor:
+    executor = KinematicExecutor(KinematicSettings(**settings))
     executor.setup(cell)
     return executor
 
 
 def _run(pack: Pack, cell: Cell, scene: Scene, order: dict[tuple[str, str], int] | None = None,
-         **settings: object) -> RunResult:
+         **settings: Any) -> RunResult:
     with _model(cell, **settings) as executor:
         return Scheduler(pack, cell, executor, order=order).run(scene)
 
@@ -38,7 +40,7 @@ def _scene(pack: Pack, name: str) -> Scene:
 
 
 def _plan(pack: Pack, cell: Cell, scene: Scene, max_rollouts: int = MAX_ROLLOUTS, width: int | None = None,
-          **settings: object) -> PlannedOrder:
+          **settings: Any) -> PlannedOrder:
     plan = plan_order(pack, cell, scene, lambda: _model(cell, **settings), max_rollouts=max_rollouts, width=width)
     assert plan is not None  # the drive's scenes are well under the part limit
     return plan
@@ -143,7 +145,12 @@ def test_a_scene_over_the_part_limit_gets_no_plan(drive_pack: Pack, cell: Cell,
     scene = _scene(drive_pack, "l2_internals")
     monkeypatch.setattr("engine.pilot.MAX_PARTS", len(scene.instances) - 1)
     made: list[Executor] = []
-    assert plan_order(drive_pack, cell, scene, lambda: made.append(_model(cell)) or made[-1]) is None
+
+    def model() -> Executor:
+        made.append(_model(cell))
+        return made[-1]
+
+    assert plan_order(drive_pack, cell, scene, model) is None
     assert not made  # not even one rollout
 
 

@@ -138,4 +138,6 @@ def test_an_abort_inside_cp_sat_costs_the_bench_one_row_not_the_run(monkeypatch:
         os.abort()
 
     monkeypatch.setattr(bench, "solve", abort)
-    assert bench.solve_apart(problem=None, time_limit=1.0, workers=1, seed=0) == -signal.SIGABRT
+    nothing = Problem("nothing", load_cell(), units={}, pieces={}, after=[], conflicts=[], actions=0, flips=0,
+                      scheduler_makespan=0.0)  # never solved: the child aborts first
+    assert bench.solve_apart(problem=nothing, time_limit=1.0, workers=1, seed=0) == -signal.SIGABRT

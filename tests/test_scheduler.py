@@ -6,6 +6,7 @@ import math
 from collections.abc import Iterable, Iterator
 from dataclasses import replace
 from types import MappingProxyType
+from typing import Any
 
 import pytest
 
@@ -34,8 +35,8 @@ def cell() -> Cell:
     return load_cell(CELL)
 
 
-def run(pack: Pack, cell: Cell, scene: str | Scene, **settings: object) -> RunResult:
-    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+def run(pack: Pack, cell: Cell, scene: str | Scene, **settings: Any) -> RunResult:
+    executor = KinematicExecutor(KinematicSettings(**settings))
     executor.setup(cell)
     if isinstance(scene, str):
         scene = load_scene(SCENES / f"{scene}.yaml", pack)
@@ -517,6 +518,12 @@ def test_an_arm_standing_in_the_space_a_job_waits_for_at_the_rack_goes_home() ->
     assert audit_run(pack, scene, cell, result.intervals).passed
 
 
+def _along(start: Vec3, end: Vec3, k: int, pieces: int) -> Vec3:
+    """The point ``k`` of ``pieces`` equal steps along the straight line from ``start`` to ``end``."""
+    x, y, z = (a + (b - a) * k / pieces for a, b in zip(start, end, strict=True))
+    return x, y, z
+
+
 def test_two_idle_arms_each_in_the_way_of_the_others_move_home_do_not_both_wait(hdd_pack: Pack) -> None:
     """Under many faults (a run of benchmarks/_hdd_instances) the screwdriver stopped on a screw it
     could not engage, beside the vacuum arm that had let go of the actuator screw next to it: each
@@ -536,7 +543,7 @@ def test_two_idle_arms_each_in_the_way_of_the_others_move_home_do_not_both_wait(
     (retreat,) = scheduler._retreats(["tooling", "manipulation"], [], {"tooling", "manipulation"})
     other = "tooling" if retreat.arm == "manipulation" else "manipulation"  # it goes when the first is home
     start, home, mover = scheduler.pose[retreat.arm], cell.arms[retreat.arm].home, cell.arms[retreat.arm].tool
-    line = tuple(tuple(a + (b - a) * k / 200 for a, b in zip(start, home, strict=True)) for k in range(201))
+    line = tuple(_along(start, home, k, 200) for k in range(201))
     tool = cell.arms[other].tool
     here = Sweep((scheduler.pose[other],), tool.radius, tool.length)
     assert closest(Sweep(line, mover.radius, mover.length), here, cell.margin + SAMPLE) is None  # the audit's geometry

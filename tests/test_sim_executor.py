@@ -18,6 +18,7 @@ from engine.scene import PartInstance, Scene
 from engine.scheduler import Scheduler
 from executors.registry import load_registry
 from executors.sim import SimExecutor
+from sim.events import SimEvent
 from sim.ground_truth import GROUND_TRUTH, ground_truth_scene
 from sim.model import load_device_model
 from sim.world import SimSettings, SimWorld
@@ -154,10 +155,10 @@ def test_ctrl_c_in_a_sim_run_stops_both_arms_and_exits_130(monkeypatch: pytest.M
     stops: list[tuple[str, frozenset[str]]] = []
     real_step, real_stop = SimWorld.step, SimExecutor.stop_all
 
-    def step(world: SimWorld) -> list[object]:
+    def step(world: SimWorld) -> list[SimEvent]:
         if world.time > 30.0:  # half a minute into the teardown, the user presses Ctrl-C
             raise KeyboardInterrupt
-        return real_step(world)  # type: ignore[return-value]
+        return real_step(world)
 
     def stop_all(executor: SimExecutor, reason: str) -> None:  # the real stop, noted
         stops.append((reason, executor.busy_arms()))

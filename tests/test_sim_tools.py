@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import pytest
 
@@ -38,7 +39,7 @@ def parts(hdd_pack: Pack, cell: Cell, model: DeviceModel) -> dict[str, PartInsta
     return {p.id: p for p in ground_truth_scene(model, hdd_pack, cell).instances}
 
 
-def _world(cell: Cell, model: DeviceModel, faults: list[str] = (), settings: SimSettings = EXACT) -> SimWorld:
+def _world(cell: Cell, model: DeviceModel, faults: Sequence[str] = (), settings: SimSettings = EXACT) -> SimWorld:
     return SimWorld(cell, model, seed=5, faults=SimFaults.parse(faults), settings=settings)
 
 

@@ -102,7 +102,12 @@ def test_a_journal_syncs_every_line_unless_it_is_a_scratch_one(tmp_path: Path, m
                                                                durable: bool) -> None:
     synced: list[int] = []
     real_fsync = os.fsync
-    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real_fsync(fd)))
+
+    def fsync(fd: int) -> None:
+        synced.append(fd)
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
     journal = Journal(tmp_path / JOURNAL_NAME, durable=durable).open()
     journal.write("run", version=1, config={"device": "x"}, side="top")
     journal.removed("a", 1.0)

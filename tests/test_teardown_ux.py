@@ -171,12 +171,13 @@ def _teardown_on(stderr_is_a_terminal: bool, folder: Path) -> str:
     reader = threading.Thread(target=drain)
     reader.start()
     try:
-        child = subprocess.run(command, env=env, stdout=subprocess.PIPE, stderr=follower, timeout=120, check=False)
+        on_a_terminal = subprocess.run(command, env=env, stdout=subprocess.PIPE, stderr=follower, timeout=120,
+                                       check=False)
     finally:
         os.close(follower)
         reader.join(30)
         os.close(leader)
-    assert child.returncode == 0
+    assert on_a_terminal.returncode == 0
     return b"".join(chunks).decode("utf-8", "replace")
 
 

@@ -27,9 +27,9 @@ _coordinate = st.integers(-6, 6).map(lambda k: k * 0.01)
 
 @st.composite
 def _boxes(draw: st.DrawFn) -> Box:
-    lo = tuple(draw(_coordinate) for _ in range(3))
-    size = tuple(draw(st.integers(1, 4)) * 0.01 for _ in range(3))
-    return Box(lo, tuple(a + s for a, s in zip(lo, size, strict=True)))  # type: ignore[arg-type]
+    x, y, z = (draw(_coordinate) for _ in range(3))
+    dx, dy, dz = (draw(st.integers(1, 4)) * 0.01 for _ in range(3))
+    return Box((x, y, z), (x + dx, y + dy, z + dz))
 
 
 def _meet(x: Box, y: Box) -> bool:
