@@ -14,8 +14,12 @@ from pathlib import Path
 import pytest
 
 from egrap.cli import main
+from engine.actions import Action
+from engine.executor import Executor, Outcome
+from engine.geometry import Vec3
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
+from sim.model import ModelPart, ScrewVariant
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).parent / "data"
@@ -45,6 +49,26 @@ def egrap(*args: str, cwd: Path = REPO) -> CliResult:
     finally:
         os.chdir(previous)
     return CliResult(code, out.getvalue(), err.getvalue())
+
+
+def first_pose(action: Action) -> Vec3:
+    """The pose of ``action``'s first step, where the tests start the arm that runs it."""
+    pose = action.steps[0].pose
+    assert pose is not None, f"{action.id} starts with a step that does not move"
+    return pose
+
+
+def next_outcome(executor: Executor, timeout: float | None = None) -> Outcome:
+    """The next outcome of ``executor``, which comes (within ``timeout`` s where one is given)."""
+    outcome = executor.wait_next(timeout=timeout)
+    assert outcome is not None, "no outcome came" if timeout is None else f"no outcome within {timeout} s"
+    return outcome
+
+
+def screw_variant(part: ModelPart) -> ScrewVariant:
+    """The variant of ``part``, a screw (every screw of a device model has one)."""
+    assert part.variant is not None, f"part '{part.id}' is not a screw"
+    return part.variant
 
 
 @pytest.fixture(scope="session")

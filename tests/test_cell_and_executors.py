@@ -18,7 +18,7 @@ from engine.scene import PartInstance
 from executors.kinematic import KinematicExecutor, KinematicSettings
 from executors.kinematic.executor import move_time
 from executors.registry import ENTRY_POINT_GROUP, load_registry
-from tests.conftest import CELL, DRIVE, egrap
+from tests.conftest import CELL, DRIVE, egrap, first_pose, next_outcome
 from tests.plugin_samples import DryRunExecutor
 
 
@@ -99,7 +99,7 @@ def test_kinematic_durations_add_travel_dwell_and_rotation(drive_pack: Pack) -> 
     executor.setup(cell)
     executor.load_device(drive_pack, [SCREW])
     action = _screw_action(drive_pack)
-    outcome = executor.execute(arm, action, action.steps[0].pose)  # start at the approach pose
+    outcome = executor.execute(arm, action, first_pose(action))  # start at the approach pose
     expected = (0.2 + 2 * 0.25 + move_time(0.025, 0.25, 1.0)    # align: dwell, 2 of 4 iterations, descend
                 + move_time(0.002, 0.005, 1.0) + 5.0              # seat, rotate 5 s
                 + move_time(0.002, 0.25, 1.0) + move_time(0.03, 0.05, 1.0))  # rotate pose, retract
@@ -146,7 +146,7 @@ def _chain(pack: Pack, part: PartInstance) -> tuple[Action, ...]:
 def _lift(executor: KinematicExecutor, pack: Pack, part: PartInstance) -> Outcome:
     """The part's first action (lift_cover) on the manipulation arm, alone, at the executor's clock."""
     action = _chain(pack, part)[0]
-    return executor.execute(load_cell(CELL).arms["manipulation"], action, action.steps[0].pose)
+    return executor.execute(load_cell(CELL).arms["manipulation"], action, first_pose(action))
 
 
 def test_a_lift_while_a_fastener_still_overlaps_ends_in_a_resistance_stop(drive_pack: Pack) -> None:
@@ -163,15 +163,15 @@ def test_the_screw_holds_until_its_drop_ends_then_the_lid_comes_free(drive_pack:
     unscrew, drop = _chain(drive_pack, CORNER_SCREW)
     lift = _chain(drive_pack, LID)[0]
     probe = _loaded(drive_pack, [LID, CORNER_SCREW])
-    screw_gone = sum(probe.execute(tooling, a, a.steps[0].pose).duration for a in (unscrew, drop))
+    screw_gone = sum(probe.execute(tooling, a, first_pose(a)).duration for a in (unscrew, drop))
     # the lift step starts about 0.9 s into lift_cover: what counts is whether the screw is gone by then
     for lift_starts, expected in ((screw_gone - 1.5, FailureReason.RESISTANCE_STOP), (screw_gone - 0.5, None)):
         executor = _loaded(drive_pack, [LID, CORNER_SCREW])
-        assert executor.execute(tooling, unscrew, unscrew.steps[0].pose).success
-        executor.start(tooling, drop, drop.steps[0].pose)  # both arms at once from here on
+        assert executor.execute(tooling, unscrew, first_pose(unscrew)).success
+        executor.start(tooling, drop, first_pose(drop))  # both arms at once from here on
         assert executor.wait_next(timeout=lift_starts - executor.clock()) is None  # the drop still runs
-        executor.start(manipulation, lift, lift.steps[0].pose)
-        outcomes = {o.arm: o for o in (executor.wait_next(), executor.wait_next())}
+        executor.start(manipulation, lift, first_pose(lift))
+        outcomes = {o.arm: o for o in (next_outcome(executor), next_outcome(executor))}
         assert outcomes["tooling"].success and outcomes["tooling"].finished_at == pytest.approx(screw_gone)
         assert outcomes["manipulation"].started_at == pytest.approx(lift_starts)
         assert outcomes["manipulation"].reason is expected
@@ -205,9 +205,9 @@ def test_an_action_on_a_part_not_in_the_device_or_gone_is_refused(drive_pack: Pa
     executor = _loaded(drive_pack, [LID, SCREW])
     manipulation = load_cell(CELL).arms["manipulation"]
     for action in _chain(drive_pack, LID):
-        executor.execute(manipulation, action, action.steps[0].pose)
+        executor.execute(manipulation, action, first_pose(action))
     unscrew = _chain(drive_pack, SCREW)[0]
-    executor.execute(load_cell(CELL).arms["tooling"], unscrew, unscrew.steps[0].pose)  # time goes by
+    executor.execute(load_cell(CELL).arms["tooling"], unscrew, first_pose(unscrew))  # time goes by
     with pytest.raises(EgrapError, match=r"lid/lift_cover at .* works on 'lid', which left the device at "):
         _lift(executor, drive_pack, LID)
 

@@ -14,6 +14,7 @@ from engine.pack_loader import locate_pack
 from engine.pack_model import Pack
 from engine.yaml_source import load_document, parse_document
 from sim.model import load_device_model
+from tests.conftest import screw_variant
 
 MODELS = ("samsung", "seagate", "western_digital")
 MODEL_DIR = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "models"
@@ -33,7 +34,7 @@ def test_model_matches_the_paper(hdd_pack: Pack, name: str) -> None:
     assert model.size == (0.147, 0.1016, 0.0261)
     assert {p.label for p in model.parts.values() if not p.is_screw} == {
         "lid", "platter_holder", "platter", "actuator", "pcb", "case"}
-    variants = {s.variant.name for s in screws}
+    variants = {screw_variant(s).name for s in screws}
     assert len(variants) <= 4
     assert all("torx_t8" in (MODEL_DIR / f"{name}.yaml").read_text() for _ in variants)
     first_line = (MODEL_DIR / f"{name}.yaml").read_text().splitlines()[0]

@@ -126,6 +126,7 @@ def test_a_deep_extends_chain_resolves_every_inherited_key(tmp_path: Path) -> No
     file.write_text(text)
     report = validate_pack_file(file)
     assert report.errors == ()
-    deepest = report.pack.templates["t_1500"]  # type: ignore[union-attr]
+    assert report.pack is not None
+    deepest = report.pack.templates["t_1500"]
     assert (deepest.capability, deepest.description) == ("vacuum", "one")
     assert [s.primitive for s in deepest.steps] == ["approach", "pick", "lift"]

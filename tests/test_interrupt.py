@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 import typer
+from typer.core import TyperGroup
 
 from egrap.cli import app
 from engine.journal import JOURNAL_NAME, read_journal
@@ -41,7 +42,9 @@ def _default_sigint() -> Iterator[None]:
 
 
 def test_ctrl_c_while_the_options_are_parsed(monkeypatch: pytest.MonkeyPatch) -> None:
-    command_class = type(typer.main.get_command(app).commands["plan"])  # type: ignore[attr-defined]
+    group = typer.main.get_command(app)
+    assert isinstance(group, TyperGroup)  # egrap has subcommands
+    command_class = type(group.commands["plan"])
     monkeypatch.setattr(command_class, "parse_args", lambda *args, **kwargs: _ctrl_c())
     result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid")
     assert (result.returncode, result.stderr, result.stdout) == (130, "interrupted\n", "")
@@ -96,11 +99,12 @@ def test_sigint_to_a_running_schedule_exits_130_and_writes_nothing(tmp_path: Pat
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              env={**os.environ, "PYTHONPATH": str(REPO)})
     assert child.stdout is not None and child.stderr is not None
+    stdout = child.stdout
     lines: list[str] = []
     planned = threading.Event()
 
     def read_stdout() -> None:  # keep the pipe drained so the child never waits on it
-        for line in child.stdout:  # type: ignore[union-attr]
+        for line in stdout:
             lines.append(line)
             if line == "Actions:\n":
                 planned.set()

@@ -95,13 +95,17 @@ def test_a_step_orientation_is_relative_to_the_part(laptop: Pack) -> None:
     part = PartInstance.make("ssd", "ssd", (0.1, 0, 0.01), (0.08, 0.02), orientation=turned)
     action = ActionFactory(laptop).resolve(laptop.templates["slide_out"], part)
     approach, grasp, pull, _ = action.steps
+    assert approach.orientation is not None
     assert angle_between(approach.orientation, quat_from_rpy(0, 0, 180)) < 1e-6  # yaw 90 on a part at yaw 90
     assert grasp.orientation == approach.orientation  # it holds until a step sets another
-    dx, dy, _ = (pull.pose[i] - grasp.pose[i] for i in range(3))  # type: ignore[index]
+    assert pull.pose is not None and grasp.pose is not None
+    dx, dy, _ = (pull.pose[i] - grasp.pose[i] for i in range(3))
     assert (round(dx, 6), round(dy, 6)) == (0.0, -0.02)  # the part's -x is the world's -y
     plug = ActionFactory(laptop).resolve(laptop.templates["pry_keyboard"], PartInstance.make(
         "k", "keyboard", (0, 0, 0.02), (0.28, 0.12)))
-    down = rotate(plug.steps[0].orientation, (0.0, 0.0, -1.0))  # type: ignore[arg-type]
+    tilted = plug.steps[0].orientation
+    assert tilted is not None
+    down = rotate(tilted, (0.0, 0.0, -1.0))
     assert [round(v, 3) for v in down] == [0.0, round(0.5 / math.hypot(0.5, 0.87), 3),
                                            round(-0.87 / math.hypot(0.5, 0.87), 3)]
 
@@ -113,12 +117,15 @@ def test_the_kinematic_times_of_the_new_steps(laptop: Pack, cell: Cell) -> None:
     factory = ActionFactory(laptop, cell.bins, cell.tool_slots())
     part = PartInstance.make("bottom_cover", "bottom_cover", (0, 0, 0.02), (0.32, 0.22))
     pry = factory.resolve(laptop.templates["pry_cover"], part).steps[1]
-    assert executor.step_time(arm, pry, pry.pose, travel=True) == pytest.approx(0.003 / 0.01 + 20 / 30)  # type: ignore[arg-type]
+    assert pry.pose is not None
+    assert executor.step_time(arm, pry, pry.pose, travel=True) == pytest.approx(0.003 / 0.01 + 20 / 30)
     grasp = factory.resolve(laptop.templates["take_part"], part).steps[1]
-    assert executor.step_time(arm, grasp, grasp.pose, travel=True) == pytest.approx(0.07 / 0.05 + 0.3)  # type: ignore[arg-type]
+    assert grasp.pose is not None
+    assert executor.step_time(arm, grasp, grasp.pose, travel=True) == pytest.approx(0.07 / 0.05 + 0.3)
     change = factory.tool_change(factory.resolve(laptop.templates["take_part"], part), "parallel_gripper")
     (step,) = change.steps
-    assert step.pose == cell.tool_rack.tools["parallel_gripper"].position
+    assert cell.tool_rack is not None
+    assert step.pose is not None and step.pose == cell.tool_rack.tools["parallel_gripper"].position
     assert executor.step_time(arm, step, step.pose, travel=True) == pytest.approx(3.0)  # at the slot: the rack's time
     assert executor.turn_time(None, quat_from_rpy(0, 30, 0)) == pytest.approx(30 / 90)
 
@@ -131,7 +138,8 @@ def test_a_pry_or_pull_on_a_part_still_screwed_down_meets_resistance(laptop: Pac
     executor.load_device(laptop, [cover, screw])
     action = ActionFactory(laptop, cell.bins).resolve(laptop.templates["pry_cover"], cover)
     outcome = executor.execute(cell.arms["manipulation"], action, cell.arms["manipulation"].home)
-    assert (outcome.reason.value, outcome.detail) == ("resistance_stop", "simulated resistance_stop at pry: s1 "  # type: ignore[union-attr]
+    assert outcome.reason is not None
+    assert (outcome.reason.value, outcome.detail) == ("resistance_stop", "simulated resistance_stop at pry: s1 "
                                                       "still holds bottom_cover")
 
 

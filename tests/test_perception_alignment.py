@@ -20,6 +20,7 @@ from sim.cameras import Frame, Window
 from sim.events import SimEvent
 from sim.model import load_device_model
 from sim.world import SimSettings, SimWorld
+from tests.conftest import screw_variant
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +50,7 @@ def test_alignment_brings_a_coarse_pose_within_capture(world: SimWorld, screw: s
     result = align(frame_at, move, top, tolerance=0.0003, tries=6)
     assert result.aligned and result.iterations >= 2  # it had to move at least once
     off = np.hypot(*(np.array(world.tool_tip("tooling"))[:2] - centre[:2]))  # the world's truth
-    assert off <= world.model.parts[screw].variant.capture_tolerance
+    assert off <= screw_variant(world.model.parts[screw]).capture_tolerance
     assert off < 0.0003
 
 

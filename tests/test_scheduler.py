@@ -24,7 +24,7 @@ from engine.scheduler import RunResult, Scheduler, _Progress, _Start
 from engine.sequencer import remaining_work
 from engine.timeline import Interval
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
-from tests.conftest import CELL, DATA, DRIVE_SCENES, REPO
+from tests.conftest import CELL, DATA, DRIVE_SCENES, REPO, first_pose
 
 SCENES = DRIVE_SCENES
 LAYER_SCENES = ["l1_lid", "l2_internals", "l3_bottom", "full_teardown"]
@@ -131,12 +131,13 @@ def test_concurrent_actions_never_share_workspace(drive_pack: Pack, cell: Cell, 
         for b in ops:
             if a.arm < b.arm and _overlap_in_time(a, b):
                 concurrent += 1
-                assert not _boxes_meet(_swept_box(drive_pack, cell, observed[a.part], a),  # type: ignore[index]
-                                       _swept_box(drive_pack, cell, observed[b.part], b)), (a, b)  # type: ignore[index]
+                assert a.part is not None and b.part is not None
+                assert not _boxes_meet(_swept_box(drive_pack, cell, observed[a.part], a),
+                                       _swept_box(drive_pack, cell, observed[b.part], b)), (a, b)
     if scene == "two_sites":
         assert concurrent > 0  # the far actuator went while the holder screws came out
         near = next(i for i in ops if i.part == "near_actuator")
-        screws = [i for i in ops if i.part.startswith("holder_screw")]  # type: ignore[union-attr]
+        screws = [i for i in ops if i.part is not None and i.part.startswith("holder_screw")]
         assert near.start >= max(i.end for i in screws) - 1e-9  # too close to go while they did
 
 
@@ -214,7 +215,7 @@ def test_failed_engagement_is_retried_with_the_next_offset_while_work_goes_on(dr
     factory = ActionFactory(drive_pack, cell.bins)
     screw = next(p for p in load_scene(SCENES / "l1_lid.yaml", drive_pack).instances if p.id == "screw_3")
     first, second = (factory.resolve(drive_pack.templates["unscrew"], screw, k) for k in (0, 1))
-    assert second.steps[0].pose[0] - first.steps[0].pose[0] == pytest.approx(0.0005)  # the drive: +0.5 mm in x
+    assert first_pose(second)[0] - first_pose(first)[0] == pytest.approx(0.0005)  # the drive: +0.5 mm in x
 
 
 def test_a_screw_that_never_engages_blocks_the_lid_and_ends_the_run(drive_pack: Pack, cell: Cell) -> None:

@@ -27,7 +27,9 @@ def test_a_full_teardown_schedules_completely_and_never_beats_its_lower_bound() 
     (benchmarks/bench_second_pack.py); here the run is whole, audited and the bound a bound."""
     result = egrap("plan", "--pack", "laptop_14", "--scene", "full_teardown", "--cell", CELL, "--schedule")
     assert result.returncode == 0, result.stdout + result.stderr
-    ratio = float(re.search(r"makespan / bound\s+([\d.]+)", result.stdout).group(1))  # type: ignore[union-attr]
+    found = re.search(r"makespan / bound\s+([\d.]+)", result.stdout)
+    assert found is not None, result.stdout
+    ratio = float(found.group(1))
     assert ratio >= 1.0
     assert "outcome                   all 33 parts removed" in result.stdout
 

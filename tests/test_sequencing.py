@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import random
+from collections.abc import Sequence
 from dataclasses import replace
 from types import MappingProxyType
 
@@ -12,7 +13,7 @@ from engine.actions import ActionFactory
 from engine.errors import PreconditionError
 from engine.pack_model import Pack, RetryPolicy
 from engine.part_graph import PartGraph
-from engine.planner import plan_scene
+from engine.planner import PlanStep, plan_scene
 from engine.scene import PartInstance, Scene, load_scene
 from engine.sequencer import OrderingPolicy, Sequencer
 from engine.sides import side_problem
@@ -22,6 +23,13 @@ from tests.conftest import DRIVE_SCENES, REPO
 
 SHIPPED_SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
 P = PartInstance.make
+
+
+def _part_labels(steps: Sequence[PlanStep]) -> list[str]:
+    """The labels of ``steps``, each a part's (no reorientation among them)."""
+    labels = [s.label for s in steps if s.label is not None]
+    assert len(labels) == len(steps), [s.name for s in steps]
+    return labels
 
 
 def test_two_opt_untangles_a_crossing_path() -> None:
@@ -111,7 +119,7 @@ def test_the_shipped_hdd_pack_plans_each_layer_in_the_papers_order(hdd_pack: Pac
     """The paper: L1 seven screws, then the lid; L2 twelve screws, then the platter holder before the
     platter, and the actuator once its screws are out; L3 five screws, then the PCB, then the case."""
     plan = plan_scene(hdd_pack, load_scene(SHIPPED_SCENES / f"{scene}.yaml", hdd_pack))
-    labels = [s.label for s in plan.steps]
+    labels = _part_labels(plan.steps)
     assert all(hdd_pack.labels[label].category == "fastener" for label in labels[:screws])
     assert sorted(labels[screws:]) == then  # exactly that many screws first, then these parts
     assert [label for label in labels if label in in_order] == in_order
@@ -133,7 +141,7 @@ def test_full_teardown_turns_the_drive_over_once_the_top_is_clear(drive_pack: Pa
     flip = kinds.index("reorient")
     assert kinds.count("reorient") == 1 and len(plan.steps) == len(scene.instances) + 1
     assert {s.side for s in plan.steps[:flip + 1]} == {"top"}
-    assert {drive_pack.side_of(s.label) for s in plan.steps[flip + 1:]} == {"bottom"}
+    assert {drive_pack.side_of(label) for label in _part_labels(plan.steps[flip + 1:])} == {"bottom"}
     assert plan.steps[flip].actions[0].template == drive_pack.reorientations[0].template == "flip_over"
     # the bottom-side parts entered the graph only after the flip: their edges are still recorded
     assert any(e.target == "pcb" for e in plan.edges)

@@ -41,10 +41,11 @@ def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell: Cell, model: Device
         lid_body = world.body_of["lid"]
         screw_body = world.body_of["lid_screw_5"]
     assert frame.rgb.shape == (480, 640, 3) and frame.rgb.dtype == np.uint8
-    assert frame.depth.shape == (480, 640) and frame.depth.dtype == np.float32
+    assert frame.depth is not None and frame.depth.shape == (480, 640) and frame.depth.dtype == np.float32
     fx = 320 / math.tan(math.radians(69.4 / 2))
     assert frame.intrinsics[0, 0] == pytest.approx(fx) and frame.intrinsics[1, 1] == pytest.approx(fx)
     assert frame.intrinsics[0, 2] == pytest.approx(319.5) and frame.intrinsics[1, 2] == pytest.approx(239.5)
+    assert screw is not None
     u, v, _ = _project(frame, screw)
     assert 0 <= u < 640 and 0 <= v < 480
     assert screw_body in frame.segmentation[v - 2:v + 3, u - 2:u + 3]
@@ -68,6 +69,7 @@ def test_depth_noise_grows_with_distance(cell: Cell, model: DeviceModel) -> None
         for height in (0.25, 0.55):
             world.move_tool("tooling", (0.0, -0.20, height))
             frame = world.render("rgbd_camera")
+            assert frame.depth is not None
             lid = (frame.segmentation == world.body_of["lid"]) & (frame.depth > 0)
             rows = np.nonzero(lid.any(axis=1))[0]
             row = rows[len(rows) // 2]
@@ -79,6 +81,7 @@ def test_depth_noise_grows_with_distance(cell: Cell, model: DeviceModel) -> None
 def test_micro_camera_frame_and_dim_light(cell: Cell, model: DeviceModel) -> None:
     with SimWorld(cell, model, seed=2) as world:
         screw = world.part_position("lid_screw_1")
+        assert screw is not None
         world.move_tool("tooling", (screw[0], screw[1], screw[2] + 0.02))
         frame = world.render("micro_camera")
         dim = world.render("micro_camera", light=0.1)
@@ -108,6 +111,7 @@ def test_a_window_renders_the_full_frames_pixels(cell: Cell, model: DeviceModel,
             spec = world.cameras["micro_camera"]
             world.cameras["micro_camera"] = dataclasses.replace(spec, focus=(1.0, 2.0))
         screw = world.part_position("lid_screw_1")
+        assert screw is not None
         world.move_tool("tooling", (screw[0] + 0.001, screw[1], screw[2] + 0.02))
         state = world.rng.bit_generator.state
         full = world.render("micro_camera")

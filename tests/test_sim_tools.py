@@ -19,6 +19,7 @@ from sim.faults import SimFaults
 from sim.ground_truth import ground_truth_scene
 from sim.model import DeviceModel, load_device_model
 from sim.world import SimError, SimSettings, SimWorld
+from tests.conftest import screw_variant
 
 EXACT = SimSettings(coarse_error=0.0, render_frames=False)
 Parts = dict[str, PartInstance]  # the model's parts by id, where the ground truth puts them
@@ -54,7 +55,7 @@ def _action(pack: Pack, cell: Cell, template: str, part: PartInstance, *, shift:
 @pytest.mark.parametrize("fraction, engages", [(0.8, True), (1.2, False)])
 def test_seat_engages_only_within_the_capture_tolerance(hdd_pack: Pack, cell: Cell, model: DeviceModel, parts: Parts,
                                                         fraction: float, engages: bool) -> None:
-    tolerance = model.parts["lid_screw_1"].variant.capture_tolerance
+    tolerance = screw_variant(model.parts["lid_screw_1"]).capture_tolerance
     action = _action(hdd_pack, cell, "unscrew", parts["lid_screw_1"], shift=fraction * tolerance, without=("align",))
     with _world(cell, model) as world:
         event = world.run("tooling", action)
@@ -98,12 +99,13 @@ def test_rotation_time_follows_the_thread(hdd_pack: Pack, cell: Cell, model: Dev
                 durations[screw, steps] = world.run("tooling", _action(hdd_pack, cell, "unscrew", parts[screw],
                                                                        without=("align", *steps))).duration
     rpm = cell.arms["tooling"].tool.rpm
+    assert rpm is not None  # a screwdriver's
     for screw in ("lid_screw_1", "lid_screw_5"):
-        variant = model.parts[screw].variant
+        variant = screw_variant(model.parts[screw])
         expected = variant.shank_length / variant.thread_pitch * 60 / rpm + 2 * EXACT.button_press_s
         measured = durations[screw, ("retract",)] - durations[screw, ("rotate", "retract")]
         assert measured == pytest.approx(expected, abs=0.02)
-    assert model.parts["lid_screw_5"].variant.turns > model.parts["lid_screw_1"].variant.turns
+    assert screw_variant(model.parts["lid_screw_5"]).turns > screw_variant(model.parts["lid_screw_1"]).turns
 
 
 def test_freed_screw_rides_the_bit_to_the_screw_bin(hdd_pack: Pack, cell: Cell, model: DeviceModel,
@@ -114,6 +116,7 @@ def test_freed_screw_rides_the_bit_to_the_screw_bin(hdd_pack: Pack, cell: Cell, 
         assert world.run("tooling", unscrew).success
         tip = world.tool_tip("tooling")
         head = world.part_position("lid_screw_2")
+        assert head is not None
         assert math.dist(tip[:2], head[:2]) < 1e-3 and head[2] > parts["lid_screw_2"].position[2]
         assert world.run("tooling", drop).success
         assert world.location("lid_screw_2") == "bin:screws"
@@ -157,7 +160,8 @@ def test_a_vacuum_leak_drops_the_part_back(hdd_pack: Pack, cell: Cell, model: De
         assert event.reason is FailureReason.LOST_SUCTION and event.primitive == "lift"
         assert "slipped back" in event.detail
         assert world.location("lid") == "device"
-        assert abs(world.part_position("lid")[2] - model.parts["lid"].center[2]) < 1e-6
+        lid = world.part_position("lid")
+        assert lid is not None and abs(lid[2] - model.parts["lid"].center[2]) < 1e-6
 
 
 def test_a_missing_screw_gives_no_contact(hdd_pack: Pack, cell: Cell, model: DeviceModel, parts: Parts) -> None:

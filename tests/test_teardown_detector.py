@@ -149,6 +149,7 @@ def test_the_world_rebuilt_from_a_detector_journal_finds_its_parts(hdd_pack: Pac
     executor, scanner = build_executor(config, hdd_pack, load_cell())
     seen = {p.id: p for p in scanner.scan("top")}
     screws = sorted(p for p in seen if seen[p].label == "screw")[:3]
+    assert isinstance(executor, SimExecutor)
     executor.replay(JournalState(config=config, seen=seen, removed=screws, bins={s: "screws" for s in screws}))
     assert executor.world is not None
     binned = {p for p, w in executor.world.locations().items() if w == "bin:screws"}

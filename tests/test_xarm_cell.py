@@ -15,13 +15,15 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "device_packs" / "cells" / "xarm
 def test_the_example_cell_reads_into_typed_fields() -> None:
     cell = load_cell("xarm_example")
     tooling = cell.arms["tooling"].controller
+    assert tooling is not None and tooling.screwdriver is not None
     assert tooling.ip == "192.168.1.201" and tooling.base_yaw == 90
     assert tooling.tcp_offset == (0, 0, 0.14, 0, 0, 0) and tooling.payload_mass == 0.9
     assert tooling.screwdriver.run == IOPoint("tool", 0) and tooling.screwdriver.release == IOPoint("controller", 0)
     assert tooling.vacuum is None and tooling.force.source == "ft_sensor"
     manipulation = cell.arms["manipulation"].controller
+    assert manipulation is not None and manipulation.vacuum is not None
     assert manipulation.vacuum.hardware_version == 1 and manipulation.force.amps_per_newton == 0.05
-    assert cell.box.lo == (-0.45, -0.45, -0.005) and cell.watchdog == 30
+    assert cell.box is not None and cell.box.lo == (-0.45, -0.45, -0.005) and cell.watchdog == 30
     assert load_cell("paper_testbed").arms["tooling"].controller is None
 
 

@@ -24,6 +24,7 @@ from executors.xarm import XArmExecutor
 from executors.xarm.dry_run import dry_run_executor
 from executors.xarm.fake import FakeWorld, FakeXArm
 from executors.xarm.frames import TargetRefused
+from tests.conftest import next_outcome
 
 REPO = Path(__file__).resolve().parents[1]
 SCENE = REPO / "device_packs" / "hdd_3_5" / "scenes" / "full_teardown.yaml"
@@ -167,8 +168,8 @@ def test_both_arms_run_at_once_and_outcomes_come_in_completion_order(pack: Pack,
         executor.start(cell.arms["manipulation"], lid, cell.arms["manipulation"].home)
         with pytest.raises(EgrapError, match="busy"):
             executor.start(cell.arms["tooling"], screw, cell.arms["tooling"].home)
-        first = executor.wait_next(timeout=10)
-        second = executor.wait_next(timeout=10)
+        first = next_outcome(executor, 10)
+        second = next_outcome(executor, 10)
         elapsed = time.monotonic() - started
         assert executor.wait_next(timeout=0.1) is None  # nothing left running
     assert (first.arm, second.arm) == ("manipulation", "tooling")
@@ -198,7 +199,7 @@ def test_a_controller_fault_mid_run_stops_both_arms(pack: Pack, cell: Cell, scen
         executor.load_device(pack, scene.instances)
         executor.start(cell.arms["tooling"], screw, cell.arms["tooling"].home)
         executor.start(cell.arms["manipulation"], lid, cell.arms["manipulation"].home)
-        outcomes = {o.arm: o for o in (executor.wait_next(timeout=10), executor.wait_next(timeout=10))}
+        outcomes = {o.arm: o for o in (next_outcome(executor, 10), next_outcome(executor, 10))}
         stop_at = len(world.calls)
         with pytest.raises(ExecutorStopped, match=message):
             executor.start(cell.arms[other], screw if other == "tooling" else lid, cell.arms[other].home)
@@ -267,7 +268,7 @@ def test_the_watchdog_stops_both_arms_when_a_call_stalls(pack: Pack, scene: Scen
         executor.setup(cell)
         executor.load_device(pack, scene.instances)
         executor.start(cell.arms["tooling"], screw, cell.arms["tooling"].home)
-        outcome = executor.wait_next(timeout=5)
+        outcome = next_outcome(executor, 5)
     assert outcome.reason is FailureReason.STOPPED
     assert "watchdog: arm 'tooling' made no progress" in executor.stop_reason
     assert executor.stops["tooling"] == "set_state(4)" and "manipulation" in executor.stops
@@ -316,6 +317,7 @@ def test_xarm_check_reports_each_arm_and_moves_nothing(monkeypatch: pytest.Monke
     made: dict[str, FakeXArm] = {}
 
     def factory(arm: Arm) -> FakeXArm:
+        assert arm.controller is not None  # each arm of xarm_example has one
         made[arm.name] = FakeXArm(arm.controller.ip, do_not_open=True, world=world, arm=arm)
         made[arm.name].warn_code = 14 if arm.name == "manipulation" else 0
         return made[arm.name]
