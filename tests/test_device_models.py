@@ -1,7 +1,9 @@
 """Device models: the three bundled drives validate, match the paper's counts, and bad models are refused."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -12,6 +14,7 @@ from engine.pack_loader import locate_pack
 from engine.pack_model import Pack
 from engine.yaml_source import load_document, parse_document
 from sim.model import load_device_model
+from tests.conftest import screw_variant
 
 MODELS = ("samsung", "seagate", "western_digital")
 MODEL_DIR = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "models"
@@ -31,7 +34,7 @@ def test_model_matches_the_paper(hdd_pack: Pack, name: str) -> None:
     assert model.size == (0.147, 0.1016, 0.0261)
     assert {p.label for p in model.parts.values() if not p.is_screw} == {
         "lid", "platter_holder", "platter", "actuator", "pcb", "case"}
-    variants = {s.variant.name for s in screws}
+    variants = {screw_variant(s).name for s in screws}
     assert len(variants) <= 4
     assert all("torx_t8" in (MODEL_DIR / f"{name}.yaml").read_text() for _ in variants)
     first_line = (MODEL_DIR / f"{name}.yaml").read_text().splitlines()[0]
@@ -50,7 +53,7 @@ def test_all_four_screw_variants_differ_in_head_and_shank() -> None:
     assert len({v["shank_length"] for v in variants}) == 4
 
 
-def _problems(pack: Pack, edit) -> list[str]:
+def _problems(pack: Pack, edit: Callable[[dict[str, Any]], None]) -> list[str]:
     data = yaml.safe_load((MODEL_DIR / "samsung.yaml").read_text())
     edit(data)
     document = parse_document(yaml.safe_dump(data, sort_keys=False), "model.yaml")
@@ -58,7 +61,7 @@ def _problems(pack: Pack, edit) -> list[str]:
 
 
 def test_undeclared_label_is_located_with_a_suggestion(hdd_pack: Pack) -> None:
-    def edit(d):
+    def edit(d: dict[str, Any]) -> None:
         d["parts"]["lid"]["label"] = "lidd"
     (message,) = _problems(hdd_pack, edit)
     assert "parts.lid.label: label 'lidd' is not declared by pack 'hdd_3_5'; did you mean 'lid'?" in message
@@ -66,7 +69,7 @@ def test_undeclared_label_is_located_with_a_suggestion(hdd_pack: Pack) -> None:
 
 
 def test_missing_host_and_variant_are_reported(hdd_pack: Pack) -> None:
-    def edit(d):
+    def edit(d: dict[str, Any]) -> None:
         d["parts"]["lid_screw_1"]["host"] = "lidd"
         d["parts"]["lid_screw_2"]["variant"] = "t8_nope"
     messages = _problems(hdd_pack, edit)
@@ -76,7 +79,7 @@ def test_missing_host_and_variant_are_reported(hdd_pack: Pack) -> None:
 
 
 def test_screw_off_its_host_and_part_outside_the_device(hdd_pack: Pack) -> None:
-    def edit(d):
+    def edit(d: dict[str, Any]) -> None:
         d["parts"]["holder_screw_1"]["at"] = [0.05, 0.05]
         d["parts"]["pcb"]["center"] = [0.06, 0.0, 0.0022]
     messages = _problems(hdd_pack, edit)
@@ -86,19 +89,19 @@ def test_screw_off_its_host_and_part_outside_the_device(hdd_pack: Pack) -> None:
 
 
 def test_host_cycle_and_two_roots(hdd_pack: Pack) -> None:
-    def cycle(d):
+    def cycle(d: dict[str, Any]) -> None:
         d["parts"]["case"]["host"] = "lid"
         d["parts"]["pcb"].pop("host")
     assert any("parts.case.host: hosts form a cycle: case -> lid -> case" in m for m in _problems(hdd_pack, cycle))
 
-    def two_roots(d):
+    def two_roots(d: dict[str, Any]) -> None:
         d["parts"]["pcb"].pop("host")
     (message,) = _problems(hdd_pack, two_roots)
     assert "exactly one part must have no host (the chassis that sits in the holder); found 2: case, pcb" in message
 
 
 def test_shape_errors_come_from_the_schema(hdd_pack: Pack) -> None:
-    def edit(d):
+    def edit(d: dict[str, Any]) -> None:
         d["parts"]["lid"]["colour"] = "red"
     (message,) = _problems(hdd_pack, edit)
     assert "parts.lid.colour: unknown key 'colour'; allowed keys:" in message

@@ -3,16 +3,20 @@ from __future__ import annotations
 
 import math
 import random
+from collections.abc import Iterator
+from typing import Any
 
 import pytest
 
-from benchmarks._hdd_instances import KINDS, random_scene
+from _hdd_instances import KINDS, random_scene
 from engine.cell import Cell, load_cell
+from engine.geometry import Vec3
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.quality import measure_quality, min_assignment
 from engine.scene import PartInstance, Scene, load_scene
 from engine.scheduler import RunResult, Scheduler
+from engine.spatial import PointGrid
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from tests.conftest import REPO
 
@@ -22,8 +26,8 @@ def cell() -> Cell:
     return load_cell()
 
 
-def _run(pack: Pack, cell: Cell, scene: Scene, **settings: object) -> RunResult:
-    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+def _run(pack: Pack, cell: Cell, scene: Scene, **settings: Any) -> RunResult:
+    executor = KinematicExecutor(KinematicSettings(**settings))
     executor.setup(cell)
     return Scheduler(pack, cell, executor).run(scene)
 
@@ -42,7 +46,8 @@ def test_the_bound_never_exceeds_the_runs_own_makespan(hdd_pack: Pack, cell: Cel
 class _FarthestFirst(Scheduler):
     """Takes the screw farthest from the arm first: a valid, needlessly long order."""
 
-    def _nearest_first(self, grid, arm, job_end, tool):  # type: ignore[no-untyped-def]
+    def _nearest_first(self, grid: PointGrid[str], arm: str, job_end: Vec3 | None,
+                       tool: str | None) -> Iterator[tuple[float, str]]:
         here = self.pose[arm]
         return iter(sorted(((0.0, p) for p in grid), key=lambda item: -math.dist(here, grid.point(item[1]))))
 
@@ -66,7 +71,7 @@ def test_the_bound_of_a_poor_run_lies_below_a_better_schedule(hdd_pack: Pack, ce
 
 def test_the_bound_lies_below_every_schedule_cp_sat_finds(hdd_pack: Pack, cell: Cell) -> None:
     pytest.importorskip("ortools")
-    from benchmarks._schedule_model import build_problem, schedule_violations, solve
+    from _schedule_model import build_problem, schedule_violations, solve
 
     rng = random.Random(1)
     proven = 0
@@ -104,7 +109,7 @@ def test_the_bound_counts_the_stretch_an_arm_cannot_fill() -> None:
 
 
 def test_one_after_another_takes_the_best_set_of_heads_lengths_and_tails() -> None:
-    from benchmarks._schedule_model import _one_after_another
+    from _schedule_model import _one_after_another
 
     def nothing(names: object) -> int:
         return 0
@@ -122,7 +127,7 @@ def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_lo
     no sooner than its head and leaves at least its tail; the makespan bound lies below the run and
     above each arm's least load; the arrivals the run's units paid are no less than the assignment's."""
     pytest.importorskip("ortools")
-    from benchmarks._schedule_model import (
+    from _schedule_model import (
         SCALE,
         _Arrivals,
         _retreat_ticks,
@@ -158,7 +163,7 @@ def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_lo
 
 def test_a_run_that_starts_a_piece_before_its_head_breaks_the_model(hdd_pack: Pack, cell: Cell) -> None:
     pytest.importorskip("ortools")
-    from benchmarks._schedule_model import SCALE, build_problem, implied_bounds, schedule_violations
+    from _schedule_model import SCALE, build_problem, implied_bounds, schedule_violations
 
     rng = random.Random(4)
     scene = random_scene(rng, "mixed", 10)

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import pytest
 
-from benchmarks._hdd_instances import instances, random_scene
+from _hdd_instances import instances, random_scene
 from engine.actions import ActionFactory
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
@@ -25,7 +25,7 @@ from executors.kinematic import KinematicExecutor
 from tests.conftest import REPO
 
 pytest.importorskip("ortools")
-from benchmarks._schedule_model import Problem, Unit, build_problem, schedule_violations, solve, trapping, waits
+from _schedule_model import Problem, Unit, build_problem, schedule_violations, solve, trapping, waits
 
 SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
 
@@ -143,7 +143,9 @@ def test_an_abort_inside_cp_sat_costs_the_bench_one_row_not_the_run(monkeypatch:
         os.abort()
 
     monkeypatch.setattr(bench, "solve", abort)
-    assert bench.solve_apart(problem=None, time_limit=1.0, workers=1, seed=0) == -signal.SIGABRT
+    nothing = Problem("nothing", load_cell(), units={}, pieces={}, after=[], conflicts=[], actions=0, flips=0,
+                      scheduler_makespan=0.0)  # never solved: the child aborts first
+    assert bench.solve_apart(problem=nothing, time_limit=1.0, workers=1, seed=0) == -signal.SIGABRT
 
 
 def _trap_scene() -> Scene:

@@ -3,26 +3,28 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterable, Iterator
 from dataclasses import replace
 from types import MappingProxyType
+from typing import Any
 
 import pytest
 
-from engine.actions import ActionFactory
+from engine.actions import Action, ActionFactory
 from engine.audit import audit_run
 from engine.audit_space import SAMPLE, Sweep, closest
-from engine.cell import Cell, load_cell
-from engine.geometry import add, rotate
+from engine.cell import Arm, Cell, load_cell
+from engine.geometry import Vec3, add, rotate
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack, RetryPolicy
 from engine.quality import measure_quality
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import RunResult, Scheduler, _Start
+from engine.scheduler import RunResult, Scheduler, _Progress, _Start
 from engine.sequencer import remaining_work
 from engine.timeline import Interval
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
-from tests.conftest import CELL, DATA, DRIVE_SCENES, REPO
+from tests.conftest import CELL, DATA, DRIVE_SCENES, REPO, first_pose
 
 SCENES = DRIVE_SCENES
 LAYER_SCENES = ["l1_lid", "l2_internals", "l3_bottom", "full_teardown"]
@@ -33,8 +35,8 @@ def cell() -> Cell:
     return load_cell(CELL)
 
 
-def run(pack: Pack, cell: Cell, scene: str | Scene, **settings: object) -> RunResult:
-    executor = KinematicExecutor(KinematicSettings(**settings))  # type: ignore[arg-type]
+def run(pack: Pack, cell: Cell, scene: str | Scene, **settings: Any) -> RunResult:
+    executor = KinematicExecutor(KinematicSettings(**settings))
     executor.setup(cell)
     if isinstance(scene, str):
         scene = load_scene(SCENES / f"{scene}.yaml", pack)
@@ -129,12 +131,13 @@ def test_concurrent_actions_never_share_workspace(drive_pack: Pack, cell: Cell, 
         for b in ops:
             if a.arm < b.arm and _overlap_in_time(a, b):
                 concurrent += 1
-                assert not _boxes_meet(_swept_box(drive_pack, cell, observed[a.part], a),  # type: ignore[index]
-                                       _swept_box(drive_pack, cell, observed[b.part], b)), (a, b)  # type: ignore[index]
+                assert a.part is not None and b.part is not None
+                assert not _boxes_meet(_swept_box(drive_pack, cell, observed[a.part], a),
+                                       _swept_box(drive_pack, cell, observed[b.part], b)), (a, b)
     if scene == "two_sites":
         assert concurrent > 0  # the far actuator went while the holder screws came out
         near = next(i for i in ops if i.part == "near_actuator")
-        screws = [i for i in ops if i.part.startswith("holder_screw")]  # type: ignore[union-attr]
+        screws = [i for i in ops if i.part is not None and i.part.startswith("holder_screw")]
         assert near.start >= max(i.end for i in screws) - 1e-9  # too close to go while they did
 
 
@@ -181,7 +184,7 @@ class _StopsOnItsWayHome(KinematicExecutor):
     """Ctrl-C while an arm goes home to get clear of a held part (the stop every executor has, at
     that moment); an idle arm's move home, which names no part, goes on."""
 
-    def start(self, arm, action, start_pose):  # type: ignore[no-untyped-def]
+    def start(self, arm: Arm, action: Action, start_pose: Vec3) -> None:
         super().start(arm, action, start_pose)
         if action.role is Role.RETREAT and action.part is not None:
             self.stop_all("Ctrl-C")
@@ -212,7 +215,7 @@ def test_failed_engagement_is_retried_with_the_next_offset_while_work_goes_on(dr
     factory = ActionFactory(drive_pack, cell.bins)
     screw = next(p for p in load_scene(SCENES / "l1_lid.yaml", drive_pack).instances if p.id == "screw_3")
     first, second = (factory.resolve(drive_pack.templates["unscrew"], screw, k) for k in (0, 1))
-    assert second.steps[0].pose[0] - first.steps[0].pose[0] == pytest.approx(0.0005)  # the drive: +0.5 mm in x
+    assert first_pose(second)[0] - first_pose(first)[0] == pytest.approx(0.0005)  # the drive: +0.5 mm in x
 
 
 def test_a_screw_that_never_engages_blocks_the_lid_and_ends_the_run(drive_pack: Pack, cell: Cell) -> None:
@@ -392,7 +395,8 @@ def test_a_retry_goes_after_fresh_work_that_ties_on_the_packs_keys(drive_pack: P
 class _FullSortScheduler(Scheduler):
     """The decision as first written: every (part, arm) pair keyed and sorted, at every decision."""
 
-    def _candidates(self, free, taken, employing=None, finishing=()):  # type: ignore[no-untyped-def]
+    def _candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
+                    finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
         running = {job.part for job in (*self.running.values(), *self.holding.values())}
         finishing = [a for a in finishing if a not in free]
         policy = self.policy
@@ -428,9 +432,7 @@ class _FullSortScheduler(Scheduler):
                 yield arm, part_id, holder
 
 
-def _progress():  # type: ignore[no-untyped-def]
-    from engine.scheduler import _Progress
-
+def _progress() -> _Progress:
     return _Progress()
 
 
@@ -439,7 +441,7 @@ def _progress():  # type: ignore[no-untyped-def]
 @pytest.mark.parametrize("seed", [1, 2])
 def test_the_indexed_decision_equals_sorting_every_candidate(drive_pack: Pack, cell: Cell,
                                                              tie_breaks: tuple[str, ...], seed: int) -> None:
-    from benchmarks._synthetic import synthetic_scene
+    from _synthetic import synthetic_scene
 
     pack = replace(drive_pack, tie_breaks=tie_breaks)
     faults = FaultRates(failed_engagement=0.2, slip=0.1, lost_suction=0.2)
@@ -517,6 +519,12 @@ def test_an_arm_standing_in_the_space_a_job_waits_for_at_the_rack_goes_home() ->
     assert audit_run(pack, scene, cell, result.intervals).passed
 
 
+def _along(start: Vec3, end: Vec3, k: int, pieces: int) -> Vec3:
+    """The point ``k`` of ``pieces`` equal steps along the straight line from ``start`` to ``end``."""
+    x, y, z = (a + (b - a) * k / pieces for a, b in zip(start, end, strict=True))
+    return x, y, z
+
+
 def test_two_idle_arms_each_in_the_way_of_the_others_move_home_do_not_both_wait(hdd_pack: Pack) -> None:
     """Under many faults (a run of benchmarks/_hdd_instances) the screwdriver stopped on a screw it
     could not engage, beside the vacuum arm that had let go of the actuator screw next to it: each
@@ -536,7 +544,7 @@ def test_two_idle_arms_each_in_the_way_of_the_others_move_home_do_not_both_wait(
     (retreat,) = scheduler._retreats(["tooling", "manipulation"], [], {"tooling", "manipulation"})
     other = "tooling" if retreat.arm == "manipulation" else "manipulation"  # it goes when the first is home
     start, home, mover = scheduler.pose[retreat.arm], cell.arms[retreat.arm].home, cell.arms[retreat.arm].tool
-    line = tuple(tuple(a + (b - a) * k / 200 for a, b in zip(start, home, strict=True)) for k in range(201))
+    line = tuple(_along(start, home, k, 200) for k in range(201))
     tool = cell.arms[other].tool
     here = Sweep((scheduler.pose[other],), tool.radius, tool.length)
     assert closest(Sweep(line, mover.radius, mover.length), here, cell.margin + SAMPLE) is None  # the audit's geometry

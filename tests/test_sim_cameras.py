@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from engine.cell import Cell, load_cell
+from engine.geometry import Vec3
 from engine.pack_model import Pack
-from sim.cameras import MAX_DEFOCUS_RADIUS, Window
+from sim.cameras import MAX_DEFOCUS_RADIUS, Frame, Window
 from sim.faults import SimFaults
 from sim.model import DeviceModel, load_device_model
 from sim.world import SimWorld
@@ -25,14 +26,14 @@ def model(hdd_pack: Pack) -> DeviceModel:
     return load_device_model("western_digital", hdd_pack)
 
 
-def _project(frame, point) -> tuple[int, int, float]:
+def _project(frame: Frame, point: Vec3) -> tuple[int, int, float]:
     world_to_camera = np.linalg.inv(frame.camera_to_world)
     x, y, z = (world_to_camera @ np.append(point, 1.0))[:3]
     u, v, _ = frame.intrinsics @ np.array([x / z, y / z, 1.0])
     return round(u), round(v), float(z)
 
 
-def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell, model) -> None:
+def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell: Cell, model: DeviceModel) -> None:
     with SimWorld(cell, model, seed=2) as world:
         world.move_tool("tooling", (0.0, -0.20, 0.30))
         frame = world.render("rgbd_camera")
@@ -40,10 +41,11 @@ def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell, model) -> None:
         lid_body = world.body_of["lid"]
         screw_body = world.body_of["lid_screw_5"]
     assert frame.rgb.shape == (480, 640, 3) and frame.rgb.dtype == np.uint8
-    assert frame.depth.shape == (480, 640) and frame.depth.dtype == np.float32
+    assert frame.depth is not None and frame.depth.shape == (480, 640) and frame.depth.dtype == np.float32
     fx = 320 / math.tan(math.radians(69.4 / 2))
     assert frame.intrinsics[0, 0] == pytest.approx(fx) and frame.intrinsics[1, 1] == pytest.approx(fx)
     assert frame.intrinsics[0, 2] == pytest.approx(319.5) and frame.intrinsics[1, 2] == pytest.approx(239.5)
+    assert screw is not None
     u, v, _ = _project(frame, screw)
     assert 0 <= u < 640 and 0 <= v < 480
     assert screw_body in frame.segmentation[v - 2:v + 3, u - 2:u + 3]
@@ -61,12 +63,13 @@ def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell, model) -> None:
     assert 0.15 < dropout < 0.35  # stainless steel lid: about a quarter of the pattern lost
 
 
-def test_depth_noise_grows_with_distance(cell, model) -> None:
+def test_depth_noise_grows_with_distance(cell: Cell, model: DeviceModel) -> None:
     spread = []
     with SimWorld(cell, model, seed=2) as world:
         for height in (0.25, 0.55):
             world.move_tool("tooling", (0.0, -0.20, height))
             frame = world.render("rgbd_camera")
+            assert frame.depth is not None
             lid = (frame.segmentation == world.body_of["lid"]) & (frame.depth > 0)
             rows = np.nonzero(lid.any(axis=1))[0]
             row = rows[len(rows) // 2]
@@ -75,9 +78,10 @@ def test_depth_noise_grows_with_distance(cell, model) -> None:
     assert spread[1] > 2 * spread[0]
 
 
-def test_micro_camera_frame_and_dim_light(cell, model) -> None:
+def test_micro_camera_frame_and_dim_light(cell: Cell, model: DeviceModel) -> None:
     with SimWorld(cell, model, seed=2) as world:
         screw = world.part_position("lid_screw_1")
+        assert screw is not None
         world.move_tool("tooling", (screw[0], screw[1], screw[2] + 0.02))
         frame = world.render("micro_camera")
         dim = world.render("micro_camera", light=0.1)
@@ -89,7 +93,7 @@ def test_micro_camera_frame_and_dim_light(cell, model) -> None:
     assert dim.rgb.mean() < 0.4 * frame.rgb.mean()
 
 
-def test_reflections_fault_flares_the_frame(cell, model) -> None:
+def test_reflections_fault_flares_the_frame(cell: Cell, model: DeviceModel) -> None:
     with SimWorld(cell, model, seed=2, faults=SimFaults.parse(["reflections=1"])) as world:
         world.move_tool("tooling", (0.0, -0.20, 0.30))
         frame = world.render("rgbd_camera")
@@ -97,7 +101,8 @@ def test_reflections_fault_flares_the_frame(cell, model) -> None:
 
 
 @pytest.mark.parametrize("faults,blurred", [([], False), (["reflections=1"], True)])
-def test_a_window_renders_the_full_frames_pixels(cell, model, faults, blurred) -> None:
+def test_a_window_renders_the_full_frames_pixels(cell: Cell, model: DeviceModel, faults: list[str],
+                                                 blurred: bool) -> None:
     """A centred window is the full frame's crop, pixel for pixel (flared or not), seen through the
     same camera with K shifted to the window; blurred out of focus, so is its centre, inside the
     widest blur's margin."""
@@ -106,6 +111,7 @@ def test_a_window_renders_the_full_frames_pixels(cell, model, faults, blurred) -
             spec = world.cameras["micro_camera"]
             world.cameras["micro_camera"] = dataclasses.replace(spec, focus=(1.0, 2.0))
         screw = world.part_position("lid_screw_1")
+        assert screw is not None
         world.move_tool("tooling", (screw[0] + 0.001, screw[1], screw[2] + 0.02))
         state = world.rng.bit_generator.state
         full = world.render("micro_camera")
