@@ -36,7 +36,8 @@ def test_model_matches_the_paper(hdd_pack: Pack, name: str) -> None:
         "lid", "platter_holder", "platter", "actuator", "pcb", "case"}
     variants = {screw_variant(s).name for s in screws}
     assert len(variants) <= 4
-    assert all("torx_t8" in (MODEL_DIR / f"{name}.yaml").read_text() for _ in variants)
+    declared = yaml.safe_load((MODEL_DIR / f"{name}.yaml").read_text())["screw_variants"]
+    assert {declared[variant]["drive"] for variant in variants} == {"torx_t8"}  # the paper's T8 screws
     first_line = (MODEL_DIR / f"{name}.yaml").read_text().splitlines()[0]
     assert first_line == "# yaml-language-server: $schema=../../schema/device-model.schema.json"
 

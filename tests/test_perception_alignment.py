@@ -201,6 +201,5 @@ def test_the_locator_reads_the_same_from_its_window_as_from_the_whole_frame(worl
     window = Window.centred(world.cameras["micro_camera"], locator.window_side)
     whole = locator(world.render("micro_camera"), tip, top)
     part = locator(world.render("micro_camera", window=window), tip, top)
-    part = locator(world.render("micro_camera", window=window), tip, top)
     assert whole is not None and part is not None
     assert np.allclose(whole, part, atol=1e-6)

@@ -19,7 +19,6 @@ from egrap.perception.sim_views import exposed_layers, label_map, random_view
 from egrap.perception.truth_boxes import truth_boxes
 from engine.cell import load_cell
 from engine.pack_loader import load_pack
-from engine.pack_model import Pack
 from engine.perception import Detection
 from sim.model import load_device_model
 from sim.world import SimSettings, SimWorld

@@ -184,7 +184,8 @@ def bench_data(spec: BenchSpec, results: Iterable[Result], wall_s: float) -> dic
     """The whole bench as one JSON-ready dict (per-trial figures without the detection images)."""
     rows = trial_rows(spec, results)
     scanners = sorted({run["scanner"] for row in rows for c, run in row["runs"].items() if c != DETECTION})
-    aligned = [run["fine_alignment"] for row in rows for c, run in row["runs"].items() if c not in (DETECTION, "coarse_only")]
+    aligned = [run["fine_alignment"] for row in rows for c, run in row["runs"].items()
+               if c not in (DETECTION, "coarse_only")]
     tables = {"detection": detection_table(spec, rows), "layer_times_min": layer_table(spec, rows),
               "l1_coarse_vs_fine": l1_table(spec, rows), "completion": completion_table(spec, rows),
               "failures": failures(rows), "safety": safety_table(rows), "schedule_quality": quality_table(spec, rows),
