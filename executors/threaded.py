@@ -137,9 +137,11 @@ class ThreadedExecutor(Executor):
         self._inboxes[arm.name].put((arm, action, start_pose))
 
     def wait_next(self, timeout: float | None = None) -> Outcome | None:
-        """The next Outcome of any running action; None after ``timeout`` s or if nothing runs."""
+        """The next Outcome of any running action; None after ``timeout`` s or if nothing runs. An
+        action a stop already answered for (its STOPPED outcome queued then) counts as over, though
+        its arm may still be finishing the call: no other outcome of it will come."""
         with self._lock:
-            if not self._running and self._outcomes.empty():
+            if self._outcomes.empty() and all(job.abandoned for job in self._running.values()):
                 return None
         try:
             _, result = self._outcomes.get(timeout=timeout)
