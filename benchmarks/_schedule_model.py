@@ -428,7 +428,6 @@ def standing_clash(standing: Sweep, before: Unit | None, after: Unit | None, mov
     return any_overlap(standing.boxes, mover.boxes)
 
 
-# -- the scheduler's own schedule against the model ---------------------------------------------
 def trapping(problem: Problem) -> Iterator[tuple[Piece, Piece, Piece]]:
     """The scheduler's guard against an arm waiting for ever, read on its own: (``first``,
     ``later``, ``trap``) where ``later`` is a piece of a unit that may wait (``Unit.may_wait``)
@@ -454,6 +453,7 @@ def trapping(problem: Problem) -> Iterator[tuple[Piece, Piece, Piece]]:
                     yield first, later, trap
 
 
+# -- the scheduler's own schedule against the model ---------------------------------------------
 def schedule_violations(problem: Problem) -> list[str]:
     """Where the scheduler's own schedule breaks the model (empty: the model admits it)."""
     found = []
