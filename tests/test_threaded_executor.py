@@ -10,6 +10,7 @@ from engine.executor import FailureReason, Outcome
 from engine.geometry import Vec3
 from engine.pack_model import Pack
 from executors.threaded import ThreadedExecutor
+from tests.conftest import next_outcome
 
 
 class SlowToStop(ThreadedExecutor):
@@ -43,8 +44,7 @@ def test_after_a_stop_nothing_is_waited_for_that_will_not_come(hdd_pack: Pack) -
         executor.start(arm, ActionFactory.retreat(arm, 1), arm.home)
         assert executor.entered.wait(timeout=5)
         executor.stop_all("an operator's stop")
-        stopped = executor.wait_next(timeout=5)
-        assert stopped is not None and stopped.reason is FailureReason.STOPPED
+        assert next_outcome(executor, timeout=5).reason is FailureReason.STOPPED
         assert sorted(executor.stops) == sorted(cell.arms)
         answer: list[Outcome | None] = []
         waiter = threading.Thread(target=lambda: answer.append(executor.wait_next()), daemon=True)
