@@ -224,7 +224,9 @@ class PackMeaning:
             for side, end in enumerate(("before", "after")):
                 selector = _map(rule.get(end))
                 ok = True
-                for where, part in (((end,), selector), ((end, "except"), _map(selector.get("except")))):
+                parts: tuple[tuple[JsonPath, dict[str, Any]], ...] = (
+                    ((end,), selector), ((end, "except"), _map(selector.get("except"))))
+                for where, part in parts:
                     for field, names in declared.items():
                         value = part.get(field)
                         for j, item in enumerate(_names(value)):
