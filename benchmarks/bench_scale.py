@@ -12,7 +12,9 @@ PCBs with their screws, about N instances in all. For each size it measures, in 
    (every other figure of the cell is the paper's);
 3. the process's peak resident memory (``resource.getrusage``) after both.
 
-Targets: at 10,000 parts, plan <= 2 s and schedule <= 10 s. Nothing is asserted.
+Targets: at 10,000 parts, plan <= 2 s and schedule <= 10 s (printed, not asserted: times depend on
+the machine). What is asserted is the work: every size must be planned whole and scheduled to the
+end, every part removed, no arm doing two things at once; else the script exits 1 naming the run.
 
 Run from the repository root::
 
@@ -37,6 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # runnable from a checkout without an install
     sys.path.insert(0, str(ROOT))
 
+from _shared import finish, run_problems  # noqa: E402
 from _synthetic import PACK, synthetic_scene  # noqa: E402
 from engine.cell import Cell, load_cell  # noqa: E402
 from engine.pack_loader import load_pack  # noqa: E402
@@ -63,6 +66,7 @@ class Figures:
     makespan_s: float
     decisions: int
     peak_rss_mib: float
+    problems: tuple[str, ...]  # what is wrong with the plan or the run (nothing: empty)
 
 
 def reaching_cell(scene: Scene) -> Cell:
@@ -95,8 +99,15 @@ def measure(size: int) -> Figures:
     started = time.perf_counter()
     result = Scheduler(pack, cell, executor).run(scene)
     schedule_s = time.perf_counter() - started
-    return Figures(size, len(scene.instances), plan_s, len(plan.part_order), schedule_s, len(result.removed),
-                   result.complete, result.makespan, len(result.decision_seconds), _peak_rss_mib())
+    name, parts = f"{size} parts", len(scene.instances)
+    problems = run_problems(name, result, scene, to_the_end=False)  # an arm doing two things at once
+    if len(plan.part_order) != parts:
+        problems.append(f"{name}: the plan orders {len(plan.part_order)} of {parts} parts")
+    if not result.complete or len(result.removed) != parts:  # counts, not the run's summary: it names every part
+        problems.append(f"{name}: the schedule removed {len(result.removed)} of {parts} parts "
+                        f"({len(result.blocked)} blocked, {len(result.waiting)} never started)")
+    return Figures(size, parts, plan_s, len(plan.part_order), schedule_s, len(result.removed), result.complete,
+                   result.makespan, len(result.decision_seconds), _peak_rss_mib(), tuple(problems))
 
 
 def print_table(rows: list[Figures]) -> None:
@@ -132,7 +143,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     print(f"eGRAP scale benchmark: pack {PACK}, kinematic executor (simulated makespans), "
           f"Python {platform.python_version()}, {platform.machine()} {platform.system()}")
@@ -142,7 +153,8 @@ def main(argv: list[str] | None = None) -> None:
         with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
             rows.append(pool.submit(measure, size).result())
     print_table(rows)
+    return finish([problem for row in rows for problem in row.problems])
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -409,6 +409,10 @@ class Scheduler:
         side_cleared = not len(self.graph)  # the graph holds only the side that is up
         decided = (self._decide_reorientation(free) if side_cleared else self._decide(free, self._finishing())) \
             if free else []
+        if not decided and free and not side_cleared and not self.in_flight:
+            # nothing runs, so no space will come free: an arm whose nearest jobs all lie in taken
+            # space (where the other, idle arm stands) looks past them instead of waiting for ever
+            decided = self._decide(free, self._finishing(), rejections=math.inf)
         self.decisions.append(time.perf_counter() - started)
         for start in decided:
             self._start(start)
@@ -617,7 +621,8 @@ class Scheduler:
         owed = (self.reserved, self.claimed, self.deferred, queued) if claims else (self.reserved, queued)
         return [box for kept in owed for spaces in kept.values() for space in spaces for box in space]
 
-    def _decide(self, free: list[str], finishing: list[str] | None = None) -> list[_Start]:
+    def _decide(self, free: list[str], finishing: list[str] | None = None,
+                rejections: float = SPACE_REJECTIONS) -> list[_Start]:
         """The best jobs, one per arm, whose workspaces stay clear of every running job.
 
         First the greedy choice: candidates best first, each arm its best job whose space is clear.
@@ -635,17 +640,17 @@ class Scheduler:
         self.turned_down: dict[tuple[str, str, str | None, int], tuple[Box, frozenset[str] | None]] = {}
         planned = self._planned_first(free)
         self.awaited = self._awaited(free)  # the same for every try of this decision
-        best = self._assign(free, busy, planned)
+        best = self._assign(free, busy, planned, rejections)
         if planned is not None and not any((s.arm, s.part) == planned[:2] for s in best):
             self.held_back, planned = [], None  # the planned job's space is taken: decide as if unplanned
-            best = self._assign(free, busy, None)
+            best = self._assign(free, busy, None, rejections)
         held_back = self.held_back
         idle = set(free) - {a for start in best for a in (start.arm, start.holder) if a}
         if idle and planned is None and len(self.queue.group_of) <= LOOKAHEAD_MAX_READY:
             value = self._value(best)
             for candidate in itertools.islice(self._candidates(free, set(), employing=idle, finishing=self.finishing),
                                               LOOKAHEAD_CANDIDATES):
-                other = self._assign(free, busy, candidate)
+                other = self._assign(free, busy, candidate, rejections)
                 if self._value(other) > value:
                     best, value = other, self._value(other)
         best = self._give_way(best, held_back)
@@ -727,8 +732,8 @@ class Scheduler:
         arms = sum(1 + (start.holder is not None) for start in decided)
         return sum(self.work(start.part) for start in decided if start.part is not None), arms
 
-    def _assign(self, free: list[str], busy: list[Box],
-                first: tuple[str, str, str | None] | None) -> list[_Start]:
+    def _assign(self, free: list[str], busy: list[Box], first: tuple[str, str, str | None] | None,
+                rejections: float = SPACE_REJECTIONS) -> list[_Start]:
         """Greedy: ``first`` (if its space is clear), then for every arm left its best clear job.
         An arm whose best SPACE_REJECTIONS candidates all lie in taken space waits for the next
         decision (an arm comes free or the space does), so a decision stays short at any size."""
@@ -767,7 +772,7 @@ class Scheduler:
                 start = self._overtaking(arm, part_id, job, busy, standing, decided)
             if start is None:  # another arm works (or stands) in that space now
                 rejected[arm] = rejected.get(arm, 0) + 1
-                if rejected[arm] >= SPACE_REJECTIONS:
+                if rejected[arm] >= rejections:
                     taken_arms.add(arm)
                 continue
             boxes = start.boxes
