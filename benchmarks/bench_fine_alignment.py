@@ -40,7 +40,7 @@ from engine.cell import load_cell
 from engine.pack_loader import load_pack
 from sim.cameras import Frame, Window
 from sim.model import available_models, load_device_model
-from sim.world import SimWorld
+from sim.testbed import SimWorld
 
 HEIGHT = 0.02   # m above the head top: where the pack's unscrew aligns
 TOLERANCE, TRIES = 0.0003, 6  # the pack's unscrew's align step

@@ -43,7 +43,8 @@ from engine.pack_loader import load_pack
 from engine.perception import Detector
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
-from sim.world import SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import SimSettings
 
 FAMILIES = ("samsung", "seagate", "western_digital")
 SPEED_TARGET_MS, MAP_TARGET, LOC_TARGET_PX, POSE_TARGET_M = 25.0, 0.95, 3.0, 0.002

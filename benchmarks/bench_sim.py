@@ -32,7 +32,7 @@ from engine.planner import PlanStep, plan_scene
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
 from sim.script import PlanRunner
-from sim.world import SimWorld
+from sim.testbed import SimWorld
 
 PAPER_MINUTES = {  # Table 3 of the paper: mean layer times with fine manipulation, minutes (measured)
     "samsung": (7.2, 9.9, 4.8), "seagate": (6.9, 9.7, 4.9), "western_digital": (6.8, 9.2, 4.9)}

@@ -113,7 +113,8 @@ def scan(
     from egrap.perception.scene_file import write_scene
     from egrap.perception.sim_views import label_map
     from sim.model import load_device_model
-    from sim.world import SimSettings, SimWorld
+    from sim.testbed import SimWorld
+    from sim.world import SimSettings
 
     the_pack, the_cell = load_pack(pack), load_cell(cell)
     check_layer(the_pack, layer)

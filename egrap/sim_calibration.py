@@ -28,7 +28,8 @@ from sim.cameras import Frame
 from sim.markers import Sheet
 from sim.model import load_device_model
 from sim.poses import Pose, frame_looking, matrix, quaternion
-from sim.world import SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import SimSettings
 
 TABLE_BOARD = MarkerBoard("DICT_5X5_100", columns=4, rows=3, marker=0.04, gap=0.01, first_id=0)
 TOOL_PLATE = MarkerBoard("DICT_5X5_100", columns=2, rows=2, marker=0.035, gap=0.005, first_id=20, margin=0.005)

@@ -16,7 +16,7 @@ from sim.bullet import pb
 from sim.cameras import Frame, camera_pose, render
 from sim.markers import SHEET_THICKNESS, Sheet, on_tool, place_sheet
 from sim.poses import Pose, compose, frame_looking, invert, matrix, quaternion, vec3
-from sim.world import SimError, SimWorld
+from sim.world import SimError, World
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,7 @@ class CalibrationStage:
     """Markers placed in a set-up ``world``; the board lies flat on the bench, ``board_at`` (x, y, yaw
     in radians) giving where its sheet frame is in the world."""
 
-    def __init__(self, world: SimWorld, board: Sheet, board_at: tuple[float, float, float],
+    def __init__(self, world: World, board: Sheet, board_at: tuple[float, float, float],
                  plate: Plate | None = None, supersample: int = 2):
         if world.client is None:
             raise SimError("set the world up before placing markers in it")

@@ -18,7 +18,7 @@ from engine.pack_model import Pack
 from engine.scene import PartInstance
 from sim.ground_truth import visible_z
 from sim.poses import matrix, transform, vec3
-from sim.world import SimWorld
+from sim.world import World
 
 ORACLE = "oracle (simulated ground truth)"
 _COVER_TOLERANCE = 1e-5  # m: a part whose underside is this close to a face lies on it
@@ -28,7 +28,7 @@ class OracleScanner:
     """A Scanner over the world ``world()`` returns (the executor builds the world when the device
     is loaded, so it is looked up at every scan)."""
 
-    def __init__(self, world: Callable[[], SimWorld | None], pack: Pack):
+    def __init__(self, world: Callable[[], World | None], pack: Pack):
         self._world, self.pack = world, pack
         self.source = f"{ORACLE}: the sim's world, seen from above"
 
@@ -53,7 +53,7 @@ class OracleScanner:
         return seen
 
     @staticmethod
-    def _box(world: SimWorld, part_id: str) -> tuple[np.ndarray, np.ndarray]:
+    def _box(world: World, part_id: str) -> tuple[np.ndarray, np.ndarray]:
         """The part's world-axis box from its model size and its body's pose now."""
         position, orientation = world.pose_of(part_id)
         half = np.abs(matrix(orientation)) @ (np.asarray(world.model.parts[part_id].size) / 2)

@@ -10,7 +10,7 @@ from engine.planner import Plan, PlanStep
 from engine.scene import PartInstance
 from sim.events import SimEvent
 from sim.poses import vec3
-from sim.world import SimWorld
+from sim.testbed import SimWorld
 
 
 @dataclass

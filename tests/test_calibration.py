@@ -29,7 +29,8 @@ from engine.pack_model import Pack
 from sim.calibration_stage import CalibrationStage
 from sim.markers import Sheet
 from sim.model import load_device_model
-from sim.world import SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import SimSettings
 from tests.conftest import REPO, egrap
 
 PAPER_CELL = REPO / "device_packs" / "cells" / "paper_testbed.yaml"

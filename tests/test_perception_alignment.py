@@ -19,7 +19,8 @@ from engine.scene import PartInstance
 from sim.cameras import Frame, Window
 from sim.events import SimEvent
 from sim.model import load_device_model
-from sim.world import SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import SimSettings
 from tests.conftest import screw_variant
 
 

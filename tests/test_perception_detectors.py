@@ -33,7 +33,7 @@ from engine.pack_model import Pack
 from engine.perception import Image, provenance
 from sim.cameras import Frame
 from sim.model import load_device_model
-from sim.world import SimWorld
+from sim.testbed import SimWorld
 from tests.onnx_writer import yolo_layout_model
 
 LidFrame = tuple[Frame, dict[int, str]]  # a rendered frame and its ground truth: body id -> label

@@ -19,7 +19,8 @@ from engine.pack_model import Pack
 from engine.scene import load_scene
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
-from sim.world import SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import SimSettings
 from tests.conftest import egrap
 
 # L2's small screws are the shipped detector's weak classes (docs/perception.md): a scan may miss

@@ -20,7 +20,7 @@ from engine.cell import load_cell
 from engine.errors import UsageError
 from engine.pack_model import Pack
 from sim.model import load_device_model
-from sim.world import SimWorld
+from sim.testbed import SimWorld
 
 
 @pytest.fixture(scope="module")

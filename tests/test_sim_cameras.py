@@ -13,7 +13,7 @@ from engine.pack_model import Pack
 from sim.cameras import MAX_DEFOCUS_RADIUS, Frame, Window
 from sim.faults import SimFaults
 from sim.model import DeviceModel, load_device_model
-from sim.world import SimWorld
+from sim.testbed import SimWorld
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,8 @@ from executors.sim import SimExecutor
 from sim.events import SimEvent
 from sim.ground_truth import GROUND_TRUTH, ground_truth_scene
 from sim.model import load_device_model
-from sim.world import SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import SimSettings
 from tests.conftest import egrap
 
 QUIET = SimSettings(render_frames=False)

@@ -10,7 +10,8 @@ from engine.planner import PlanStep, plan_scene
 from sim.ground_truth import GROUND_TRUTH, ground_truth_scene
 from sim.model import load_device_model
 from sim.script import PlanRunner
-from sim.world import SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import SimSettings
 
 MODELS = ("samsung", "seagate", "western_digital")
 

@@ -18,7 +18,8 @@ from sim.events import SimEvent
 from sim.faults import SimFaults
 from sim.ground_truth import ground_truth_scene
 from sim.model import DeviceModel, load_device_model
-from sim.world import SimError, SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import SimError, SimSettings
 from tests.conftest import screw_variant
 
 EXACT = SimSettings(coarse_error=0.0, render_frames=False)

@@ -21,7 +21,8 @@ from engine.cell import load_cell
 from engine.pack_loader import load_pack
 from engine.perception import Detection
 from sim.model import load_device_model
-from sim.world import SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import SimSettings
 
 MAX_TRIES = 5  # random poses tried per wanted view (a pose out of reach gives none)
 

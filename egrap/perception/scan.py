@@ -23,7 +23,7 @@ from engine.suggest import did_you_mean
 from sim.cameras import Frame
 from sim.ground_truth import ground_truth_scene
 from sim.script import PlanRunner
-from sim.world import SimWorld
+from sim.testbed import SimWorld
 
 # tool-tip offsets from the holder (m) of the scan poses: two rows ahead of the drive, three across
 SCAN_POSES = tuple((x, y, 0.26) for y in (-0.19, -0.15) for x in (-0.03, 0.0, 0.03))

@@ -21,7 +21,8 @@ from sim.cameras import Frame
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
 from sim.script import PlanRunner
-from sim.world import SimError, SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import SimError, SimSettings
 
 RGBD = "rgbd_camera"
 # tool-tip offsets from the holder for the views (m): ahead of the drive along -y, since the camera

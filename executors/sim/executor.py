@@ -1,4 +1,4 @@
-"""The pybullet executor: the concurrent Executor protocol on ``sim.world.SimWorld``.
+"""The pybullet executor: the concurrent Executor protocol on ``sim.testbed.SimWorld``.
 
 Both arms advance together on the world's one clock: ``start`` begins an action in the
 world and ``wait_next`` steps the world tick by tick until an action ends. The world is
@@ -31,7 +31,8 @@ from sim.events import SimEvent
 from sim.faults import SimFaults
 from sim.ground_truth import ground_truth_scene
 from sim.model import DeviceModel, load_device_model
-from sim.world import RecessLocator, SimSettings, SimWorld
+from sim.testbed import SimWorld
+from sim.world import RecessLocator, SimSettings
 
 DEFAULT_DEVICE = "seagate"
 HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
@@ -48,7 +49,7 @@ class SimExecutor(Executor):
     def __init__(self, device: str = DEFAULT_DEVICE, *, seed: int = 0, faults: SimFaults | None = None,
                  gui: bool = False, settings: SimSettings | None = None, recess_locator: RecessLocator | None = None):
         """``recess_locator``: fine alignment measured from the micro-camera frame (the world's
-        truth plus noise without one); see ``sim.world.SimWorld``."""
+        truth plus noise without one); see ``sim.testbed.SimWorld``."""
         super().__init__()
         self.recess_locator = recess_locator
         self.device_name, self.seed, self.gui = device, seed, gui

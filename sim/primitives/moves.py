@@ -1,0 +1,95 @@
+"""Moving the tool: straight-line moves on a trapezoid, waits and step speeds, and the primitives that
+only move it (approach, retract) or move it and take a frame (scan)."""
+from __future__ import annotations
+
+from collections.abc import Generator
+
+import numpy as np
+
+from engine.actions import ResolvedStep
+from sim.motion import Trapezoid
+from sim.rig import WAYPOINT_SPACING, down_orientation
+from sim.world import HOME_TEMPLATE, UNREACHABLE, Running, SimError, Task, World
+
+FINER = 4  # a move the IK misses is planned again with this many times the waypoints
+
+
+def speed_for(world: World, arm: str, step: ResolvedStep | None, default: float | None = None) -> float:
+    """The step's speed (or ``default``, else the arm's), capped by the arm's and the cell's limits."""
+    limit = world.cell.arms[arm].speed
+    speed = float(step.params.get("speed", default or limit)) if step is not None else (default or limit)
+    speed = min(speed, limit)
+    return min(speed, world.cell.max_speed) if world.cell.max_speed else speed
+
+
+def wait(world: World, run: Running, seconds: float) -> Generator[None, None, None]:
+    """Hold the arm still for ``seconds`` of sim time after its work so far."""
+    end = run.cursor + max(0.0, seconds)
+    while world.time < end:
+        yield
+    run.cursor = end
+
+
+def move_tip(world: World, arm: str, run: Running, tip: np.ndarray, speed: float,
+             orientation: tuple[float, float, float, float] | None = None) -> Generator[None, None, None]:
+    """Tool tip along a straight line to ``tip`` on a trapezoidal profile, joints from IK."""
+    rig = world.rigs[arm]
+    orientation = orientation or run.orientation
+    path, distance, error = rig.plan(np.asarray(tip, dtype=float), orientation)
+    if error > UNREACHABLE:  # a wrist flip on the way can strand the IK: waypoints closer together
+        path, distance, error = rig.plan(np.asarray(tip, dtype=float), orientation, WAYPOINT_SPACING / FINER)
+    if error > UNREACHABLE:
+        raise SimError(f"arm '{arm}' cannot reach {np.round(tip, 4).tolist()} for {run.action.id} "
+                       f"({error * 1000:.1f} mm off)")
+    turn_equivalent = 0.1 * (path.joints[-1] - path.joints[0]).__abs__().max()  # wrist turns cost time too
+    profile = Trapezoid(max(distance, turn_equivalent), speed, world.cell.arms[arm].acceleration)
+    start, duration = run.cursor, profile.duration
+    while True:
+        t = world.time - start
+        s = 1.0 if duration <= 0 else profile.position(min(t, duration)) / profile.distance
+        rig.set_joints(path.at(s))
+        world.carry(rig.tool)
+        world.moved = True
+        if t >= duration:
+            break
+        yield
+    run.cursor = start + duration
+
+
+def target_of(run: Running, step: ResolvedStep) -> np.ndarray:
+    """The step's pose shifted by the run's offset (the coarse-pose error and alignment's corrections)."""
+    return np.asarray(step.pose, dtype=float) + run.offset
+
+
+def approach(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
+    """Move to the step's pose, adding the coarse-pose error once per action (``upright``: the tool
+    straight down, no error)."""
+    if step.pose is None:
+        return None
+    if step.params.get("upright"):
+        yield from move_tip(world, arm, run, np.asarray(step.pose), speed_for(world, arm, step), down_orientation())
+        return None
+    if not run.offset.any() and run.action.template != HOME_TEMPLATE:
+        sigma = world.settings.coarse_error
+        run.offset = np.array([world.rng.normal(0, sigma), world.rng.normal(0, sigma), 0.0])
+    yield from move_tip(world, arm, run, target_of(run, step), speed_for(world, arm, step))
+    return None
+
+
+def retract(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
+    """Move back to the step's pose, keeping what the tool holds."""
+    if step.pose is None:
+        return None
+    yield from move_tip(world, arm, run, target_of(run, step), speed_for(world, arm, step))
+    return None
+
+
+def scan(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
+    """Move to the step's pose, take a frame with its camera, and dwell the scan's time."""
+    if step.pose is not None:
+        yield from move_tip(world, arm, run, np.asarray(step.pose, dtype=float), speed_for(world, arm, step))
+    camera = str(step.params.get("camera", next(iter(world.cameras), "")))
+    if camera in world.cameras:
+        world.take(camera)
+    yield from wait(world, run, world.settings.scan_s)
+    return None
