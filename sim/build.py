@@ -32,16 +32,22 @@ class Shape:
 
 
 def box(center: Sequence[float], size: Sequence[float], *, rgba: Rgba | None = None, collides: bool = True) -> Shape:
+    """A box piece of a body: ``center`` in the body's frame and ``size`` its full edges (m), ``rgba``
+    its colour (None: the body's material), ``collides`` whether it collides (else it is only seen)."""
     return Shape(pb.GEOM_BOX, (size[0] / 2, size[1] / 2, size[2] / 2), vec3(center), rgba, collides)
 
 
 def cylinder(center: Sequence[float], radius: float, length: float, *, rgba: Rgba | None = None,
              collides: bool = True) -> Shape:
+    """A cylinder piece along the body's z axis: ``center`` in the body's frame, ``radius`` and
+    ``length`` (m); ``rgba`` and ``collides`` as for ``box``."""
     return Shape(pb.GEOM_CYLINDER, (radius, radius, length / 2), vec3(center), rgba, collides)
 
 
 def make_body(client: int, shapes: Sequence[Shape], material: Material, pose: Pose) -> int:
-    """One static body from box/cylinder pieces (collision for those that collide, visual for all)."""
+    """One static body in pybullet ``client`` from the box/cylinder pieces ``shapes`` (collision for
+    those that collide, visual for all), coloured by ``material`` where a piece has no colour of its
+    own, its frame at ``pose`` in the world."""
     solid = [s for s in shapes if s.collides]
 
     def arrays(items: Sequence[Shape], visual: bool) -> dict[str, list]:
@@ -128,7 +134,9 @@ class BinBody:
 
 
 def build_bin(client: int, name: str, position: Vec3, holder: Vec3, small: bool) -> BinBody:
-    """An open tray on the bench under the bin's drop point."""
+    """An open tray on the bench under the bin's drop point, in pybullet ``client``: the cell's bin
+    ``name`` and drop point ``position``; ``holder`` is the device holder's position (the bench lies
+    ``BENCH_DROP`` below it); ``small``: the screws' smaller tray."""
     sx, sy = (0.10, 0.10) if small else (0.18, 0.14)
     floor = holder[2] - BENCH_DROP
     h, w = BIN_WALL_HEIGHT, 0.004

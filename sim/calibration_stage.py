@@ -34,6 +34,8 @@ class CalibrationStage:
 
     def __init__(self, world: World, board: Sheet, board_at: tuple[float, float, float],
                  plate: Plate | None = None, supersample: int = 2):
+        """``board`` is the sheet laid on the bench at ``board_at``, ``plate`` the sheet on a tool (None:
+        no plate), ``supersample`` how many times the resolution ``render`` renders at."""
         if world.client is None:
             raise SimError("set the world up before placing markers in it")
         self.world, self.plate, self.client, self.supersample = world, plate, world.client, supersample

@@ -129,7 +129,8 @@ class Window:
 def render(client: int, spec: CameraSpec, pose: np.ndarray, time: float, rng: np.random.Generator, *,
            dropout_of: Mapping[int, float], bench_z: float, light: float = 1.0, glare: bool = False,
            window: Window | None = None) -> Frame:
-    """Render ``spec`` at ``pose``; ``dropout_of`` maps body ids to depth drop-out probabilities,
+    """Render ``spec`` in pybullet ``client`` at ``pose`` (camera-to-world, 4×4), stamped with sim
+    ``time``, its noise drawn from ``rng``; ``dropout_of`` maps body ids to depth drop-out probabilities,
     ``light`` scales the scene light (the micro-camera's ring light), ``glare`` adds a specular flare.
     ``window`` renders only that part of the frame (the pixels are those of the full frame, K is
     shifted to the window; the CPU renderer's cost falls with the pixels it fills).

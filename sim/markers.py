@@ -78,6 +78,7 @@ def move_sheet(client: int, body: int, pose: Pose) -> None:
 
 
 def on_tool(client: int, body: int, tool_body: int, mount: Pose) -> None:
-    """Put a sheet body at ``mount`` in the frame of ``tool_body`` (a plate fixed to the tool)."""
+    """Put the sheet ``body`` at ``mount`` in the frame of ``tool_body`` (a plate fixed to the tool),
+    in pybullet ``client``."""
     position, orientation = pb.getBasePositionAndOrientation(tool_body, physicsClientId=client)
     move_sheet(client, body, compose((vec3(position), quat(orientation)), mount))

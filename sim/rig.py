@@ -91,6 +91,8 @@ class Timers:
 
 class ArmRig:
     def __init__(self, client: int, arm: Arm, holder: Vec3, timers: Timers):
+        """The cell's ``arm`` loaded into pybullet ``client`` at its base, turned to face the device
+        ``holder``; its IK time adds up in ``timers``."""
         self.client, self.arm, self.timers = client, arm, timers
         base = np.asarray(arm.base, dtype=float)
         yaw = math.atan2(holder[1] - base[1], holder[0] - base[0])

@@ -48,8 +48,9 @@ class SimExecutor(Executor):
 
     def __init__(self, device: str = DEFAULT_DEVICE, *, seed: int = 0, faults: SimFaults | None = None,
                  gui: bool = False, settings: SimSettings | None = None, recess_locator: RecessLocator | None = None):
-        """``recess_locator``: fine alignment measured from the micro-camera frame (the world's
-        truth plus noise without one); see ``sim.testbed.SimWorld``."""
+        """``device``: the pack's device model the world is built from; ``seed``, ``faults``, ``gui``,
+        ``settings`` go to the world; ``recess_locator``: fine alignment measured from the
+        micro-camera frame (the world's truth plus noise without one); see ``sim.testbed.SimWorld``."""
         super().__init__()
         self.recess_locator = recess_locator
         self.device_name, self.seed, self.gui = device, seed, gui

@@ -18,7 +18,8 @@ from sim.rig import down_orientation
 from sim.world import HOME_TEMPLATE, Running, Task, World
 
 Handler = Callable[[World, str, Running, ResolvedStep], Task]
-"""A primitive acting on the world: (world, arm, the running action, its step) to a task the world steps."""
+"""A primitive acting on the world: (world, arm, the running action, its step) to a task the world
+steps (the parameters: ``sim.primitives``' docstring)."""
 
 HANDLERS: Mapping[str, Handler] = MappingProxyType({
     "approach": approach, "align": align, "seat": seat, "rotate": rotate, "retract": retract, "pick": pick,

@@ -18,7 +18,8 @@ from sim.world import Running, SimError, Task, World
 
 def place(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     """Carry what the tool holds to the bin's drop pose, the held drive back into the holder, or
-    anything else to the step's pose."""
+    anything else to the step's pose. ``step``: ``bin`` (its drop pose is the step's pose), its
+    pose (none: no move), ``speed``."""
     if step.bin is not None:
         if step.pose is None:
             raise SimError(f"{run.action.id}: bin '{step.bin}' has no pose")
@@ -43,7 +44,7 @@ def place(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
 
 def release(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     """Let go of what the tool holds: the drive seats in the holder, anything else drops (into the
-    bin under the tip, if any)."""
+    bin under the tip, if any). ``step``: ``dwell`` (s before the cup lets go)."""
     yield from wait(world, run, float(step.params.get("dwell", 0.0)))
     tip, _ = world.rigs[arm].tip()
     root = world.body_of[world.model.root]
@@ -61,7 +62,8 @@ def release(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
 
 def pick(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     """Guarded descent until the cup touches a part; with ``vacuum`` it must seal on a flat region,
-    without it the cup only presses (a hold)."""
+    without it the cup only presses (a hold). ``step``: its pose (where the descent starts; none:
+    where the tool is), ``vacuum``, ``dwell`` (s after the contact)."""
     rig = world.rigs[arm]
     if step.pose is not None:
         yield from move_tip(world, arm, run, target_of(run, step), world.settings.guarded_speed * 5)
@@ -139,7 +141,8 @@ def _resisting(world: World, body: int) -> list[str]:
 
 def lift(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     """Guarded lift: stops on resistance while a screw still holds what is lifted; a leaking seal
-    lets the part slip back during the lift."""
+    lets the part slip back during the lift. ``step``: its pose (the height it lifts to; none: it
+    stays where it sealed), ``speed``, ``max_resistance`` (N, named in the stop)."""
     if run.grasp is None:
         return (FailureReason.LOST_SUCTION, "lift with no part sealed under the cup")
     body = run.grasp
@@ -172,7 +175,8 @@ def lift(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
 
 def flip(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     """Turn the held drive over about a world axis, in mid-air under the cup; the face that was
-    down ends at the cup."""
+    down ends at the cup. ``step``: ``axis`` (``x``, the default, or ``y``), ``angle`` (degrees,
+    default 180), ``speed`` (m/s of the drive's far edge, default 0.2: the turn's rate)."""
     held = world.held(arm)
     root = world.body_of[world.model.root]
     if root not in held:

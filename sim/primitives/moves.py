@@ -15,7 +15,8 @@ FINER = 4  # a move the IK misses is planned again with this many times the wayp
 
 
 def speed_for(world: World, arm: str, step: ResolvedStep | None, default: float | None = None) -> float:
-    """The step's speed (or ``default``, else the arm's), capped by the arm's and the cell's limits."""
+    """The speed of ``arm`` for ``step``: the step's ``speed`` (or ``default``, else the arm's; no
+    step: ``default`` or the arm's), capped by the arm's and ``world``'s cell's limits."""
     limit = world.cell.arms[arm].speed
     speed = float(step.params.get("speed", default or limit)) if step is not None else (default or limit)
     speed = min(speed, limit)
@@ -32,7 +33,9 @@ def wait(world: World, run: Running, seconds: float) -> Generator[None, None, No
 
 def move_tip(world: World, arm: str, run: Running, tip: np.ndarray, speed: float,
              orientation: tuple[float, float, float, float] | None = None) -> Generator[None, None, None]:
-    """Tool tip along a straight line to ``tip`` on a trapezoidal profile, joints from IK."""
+    """``arm``'s tool tip along a straight line to ``tip`` (world frame, m) at ``speed`` (m/s) on a
+    trapezoidal profile, joints from IK, the tool held at ``orientation`` (None: ``run``'s); from
+    ``run``'s cursor, which ends at the move's end. SimError when ``world``'s arm cannot reach it."""
     rig = world.rigs[arm]
     orientation = orientation or run.orientation
     path, distance, error = rig.plan(np.asarray(tip, dtype=float), orientation)
@@ -62,8 +65,8 @@ def target_of(run: Running, step: ResolvedStep) -> np.ndarray:
 
 
 def approach(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
-    """Move to the step's pose, adding the coarse-pose error once per action (``upright``: the tool
-    straight down, no error)."""
+    """Move to the step's pose, adding the coarse-pose error once per action. ``step``: its pose
+    (none: no move), ``upright`` (the tool straight down, no error), ``speed``."""
     if step.pose is None:
         return None
     if step.params.get("upright"):
@@ -77,7 +80,8 @@ def approach(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
 
 
 def retract(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
-    """Move back to the step's pose, keeping what the tool holds."""
+    """Move back to the step's pose, keeping what the tool holds. ``step``: its pose (none: no
+    move), ``speed``."""
     if step.pose is None:
         return None
     yield from move_tip(world, arm, run, target_of(run, step), speed_for(world, arm, step))
@@ -85,7 +89,8 @@ def retract(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
 
 
 def scan(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
-    """Move to the step's pose, take a frame with its camera, and dwell the scan's time."""
+    """Move to the step's pose, take a frame with its camera, and dwell the scan's time. ``step``:
+    its pose (none: from where the tool is), ``speed``, ``camera`` (default: the first)."""
     if step.pose is not None:
         yield from move_tip(world, arm, run, np.asarray(step.pose, dtype=float), speed_for(world, arm, step))
     camera = str(step.params.get("camera", next(iter(world.cameras), "")))

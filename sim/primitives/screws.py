@@ -44,7 +44,8 @@ def align(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     """Fine alignment: per iteration a micro-camera frame; when the recess is found, correct by the
     measured offset until it is within tolerance. The offset is the ``recess_locator``'s reading of
     the frame when the world has one, else the truth plus ``measure_noise`` (an emulation).
-    Coarse-only settings skip it (no frame, no time)."""
+    Coarse-only settings skip it (no frame, no time). ``step``: ``tolerance`` (m, default 0.3 mm),
+    ``camera``, ``dwell`` (s added to each iteration), ``max_iterations`` (default 3)."""
     if world.settings.coarse_only:
         return None
     tolerance = float(step.params.get("tolerance", 0.0003))
@@ -111,7 +112,9 @@ def _head_top(world: World, screw: int) -> float:
 
 
 def seat(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
-    """Guarded axial move: the bit drops into the recess only within the capture tolerance."""
+    """Guarded axial move: the bit drops into the recess only within the capture tolerance.
+    ``step``: its pose (how low the bit goes where no head stops it), ``depth`` (m into the recess,
+    default 1.5 mm), ``speed`` (default the guarded speed)."""
     depth = float(step.params.get("depth", 0.0015))
     speed = speed_for(world, arm, step, world.settings.guarded_speed)
     tip, _ = world.rigs[arm].tip()
@@ -140,7 +143,8 @@ def seat(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
 
 def rotate(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     """Back the screw out: time from its thread length, pitch and the driver's rpm; the bit follows
-    the rising head; at the end the freed screw rides the bit."""
+    the rising head; at the end the freed screw rides the bit. ``step``: ``direction`` (``loosen``,
+    the default, is the only way the ``screw_not_out`` fault strikes)."""
     if run.engaged is None:
         return (FailureReason.FAILED_ENGAGEMENT, "rotate without the bit seated in a recess")
     part = world.model.parts[run.engaged]
