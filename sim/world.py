@@ -120,11 +120,11 @@ class World:
 
     def __init__(self, cell: Cell, model: DeviceModel, *, seed: int = 0, faults: SimFaults | None = None,
                  gui: bool = False, settings: SimSettings | None = None, recess_locator: RecessLocator | None = None):
-        """The ``cell`` with the device of ``model`` in its holder, the faults' rates ``faults`` (None:
-        none) drawn from ``seed``, ``gui``: a window instead of headless, ``settings`` the physical and
-        timing constants (None: the nominal ones). ``recess_locator`` measures fine alignment from
-        the micro-camera frame (perception's, built outside ``sim``); without one the world measures
-        it from its own truth plus noise."""
+        """The ``cell`` with the device of ``model`` in its holder; ``seed`` seeds every draw (faults,
+        pose errors, noise), ``faults`` their rates (None: none), ``gui``: a window instead of headless,
+        ``settings`` the physical and timing constants (None: the nominal ones). ``recess_locator``
+        measures fine alignment from the micro-camera frame (perception's, built outside ``sim``);
+        without one the world measures it from its own truth plus noise."""
         self.cell, self.model, self.seed, self.gui = cell, model, seed, gui
         self.recess_locator = recess_locator
         self.faults = faults or SimFaults()
