@@ -150,7 +150,7 @@ class World:
         self.collisions: list[Contact] = []
         self.bin_of: dict[str, str] = {}
         self.stack: dict[str, float] = {}
-        self.moved = True
+        self.moved = True  # something moved since the last contact check: the next step() checks
         self._boxes: dict[int, Box] | None = None
         self.resting: set[str] = set()  # arms whose tool rests on the device between actions (a hold)
         self._build()
@@ -215,13 +215,16 @@ class World:
 
     # --- bodies and attachments -----------------------------------------------------------------
     def body_pose(self, body: int) -> Pose:
+        """Where ``body`` is now, in the world frame."""
         p, q = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)
         return (tuple(p), tuple(q))
 
     def set_body_pose(self, body: int, pose: Pose) -> None:
+        """Put ``body`` at ``pose`` at once; what is attached under it follows at ``carry``."""
         pb.resetBasePositionAndOrientation(body, pose[0], pose[1], physicsClientId=self.client)
 
     def attach(self, child: int, parent: int, kind: str) -> None:
+        """Fix ``child`` to ``parent`` where it is now, as ``kind`` (see ``Attachment``)."""
         relative = compose(invert(self.body_pose(parent)), self.body_pose(child))
         constraint = pb.createConstraint(parent, -1, child, -1, pb.JOINT_FIXED, (0, 0, 0), relative[0], (0, 0, 0),
                                          relative[1], physicsClientId=self.client)
@@ -230,6 +233,7 @@ class World:
         self._boxes = None
 
     def detach(self, child: int) -> Attachment:
+        """Free ``child`` from its parent; the attachment it had."""
         record = self.attachments.pop(child)
         pb.removeConstraint(record.constraint, physicsClientId=self.client)
         self.children[record.parent].discard(child)
@@ -247,6 +251,7 @@ class World:
                 pending.append(child)
 
     def subtree(self, body: int) -> set[int]:
+        """``body`` and everything attached under it."""
         found, pending = {body}, [body]
         while pending:
             for child in self.children.get(pending.pop(), ()):
@@ -285,6 +290,7 @@ class World:
 
     # --- queries ----------------------------------------------------------------------------------
     def held(self, arm: str) -> list[int]:
+        """The bodies on ``arm``'s tool: what its bit or cup holds."""
         return sorted(self.children.get(self.rigs[arm].tool, ()))
 
     def location(self, part_id: str) -> str:
