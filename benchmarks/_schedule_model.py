@@ -64,10 +64,9 @@ from engine.actions import Action, ActionFactory
 from engine.cell import Cell
 from engine.geometry import Vec3
 from engine.pack_model import Pack
+from engine.records import Interval, RunResult
 from engine.roles import Role
 from engine.scene import Scene
-from engine.scheduler import RunResult
-from engine.timeline import Interval
 from engine.travel import arrival_time, end_pose, first_move
 from engine.workspace import Box, action_boxes, action_space, any_overlap, standing_box, transit_boxes
 

@@ -16,8 +16,8 @@ if str(ROOT) not in sys.path:  # runnable from a checkout without an install
     sys.path.insert(0, str(ROOT))
 
 if TYPE_CHECKING:
+    from engine.records import RunResult
     from engine.scene import Scene
-    from engine.scheduler import RunResult
 
 SMOKE_HELP = "a run of a few seconds on small inputs: the same figures, and the same checks"
 OVERLAP_TOLERANCE = 1e-9  # s

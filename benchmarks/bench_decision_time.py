@@ -1,6 +1,6 @@
 """Decision time of the dual-arm scheduler: wall-clock seconds per scheduling decision.
 
-``engine.scheduler.Scheduler`` times every decision point it reaches (``_dispatch``: an arm freed
+``engine.scheduling.scheduler.Scheduler`` times every decision point it reaches (``dispatch``: an arm freed
 up or a job finished) and returns the times as ``RunResult.decision_seconds``. This script
 reports them (median, p99 by nearest rank, max, in milliseconds) for:
 
@@ -37,6 +37,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
+from typing import Any
 
 from _shared import ROOT, SMOKE_HELP, finish, nearest_rank, run_problems
 from egrap.scheduling import rollout_order
@@ -45,8 +46,11 @@ from engine.cell import Arm, Cell, load_cell
 from engine.geometry import Vec3
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
+from engine.records import RunResult
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import Order, RunResult, Scheduler
+from engine.scheduling.decisions import Order
+from engine.scheduling.scheduler import Scheduler
+from engine.scheduling.state import RunState
 from executors.kinematic.executor import KinematicExecutor, KinematicSettings
 
 PACK = "hdd_3_5"
@@ -93,21 +97,22 @@ class InstrumentedScheduler(Scheduler):
         super().__init__(pack, cell, executor, order=order)
         self.limit = limit
 
-    def _reset(self, scene: Scene, load: bool = True) -> None:
-        super()._reset(scene, load)
+    def reset(self, scene: Scene, **options: Any) -> RunState:
+        state = super().reset(scene, **options)
         self.had_free: list[bool] = []
         self.ready_counts: list[int] = []
         self.executor_seconds: list[float] = []
+        return state
 
-    def _dispatch(self) -> None:
-        if self.stopped is not None:  # after the limit: no more decisions
+    def dispatch(self) -> None:
+        if self.state.stopped is not None:  # after the limit: no more decisions
             return
-        self.had_free.append(bool(self._free_arms()))
-        self.ready_counts.append(len(self.graph.ready))
+        self.had_free.append(bool(self.state.free_arms()))
+        self.ready_counts.append(len(self.state.graph.ready))
         before = self.executor.spent
-        super()._dispatch()
+        super().dispatch()
         self.executor_seconds.append(self.executor.spent - before)
-        if self.limit is not None and len(self.decisions) >= self.limit:
+        if self.limit is not None and len(self.state.decision_seconds) >= self.limit:
             self.executor.stop_all("decision limit reached")  # the run ends after this decision
 
 

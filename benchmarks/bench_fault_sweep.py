@@ -46,8 +46,9 @@ from engine.cell import Cell, load_cell
 from engine.errors import UsageError
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
+from engine.records import RunResult
 from engine.scene import Scene
-from engine.scheduler import STALLED, RunResult, Scheduler
+from engine.scheduling.scheduler import STALLED, Scheduler
 from executors.kinematic.executor import FaultRates, KinematicExecutor, KinematicSettings, parse_fault_rates
 
 PACK = "hdd_3_5"

@@ -42,7 +42,7 @@ from engine.cell import Cell, load_cell  # noqa: E402
 from engine.pack_loader import load_pack  # noqa: E402
 from engine.planner import plan_scene  # noqa: E402
 from engine.scene import Scene  # noqa: E402
-from engine.scheduler import Scheduler  # noqa: E402
+from engine.scheduling.scheduler import Scheduler  # noqa: E402
 from executors.kinematic.executor import KinematicExecutor  # noqa: E402
 
 SIZES = (100, 1_000, 10_000)

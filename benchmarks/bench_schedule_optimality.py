@@ -73,8 +73,9 @@ from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.pilot import MAX_PARTS, PlannedOrder
 from engine.quality import ScheduleQuality, measure_quality
+from engine.records import RunResult
 from engine.scene import Scene, load_scene
-from engine.scheduler import RunResult, Scheduler
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic.executor import KinematicExecutor
 
 PACK = "hdd_3_5"

@@ -20,7 +20,7 @@ from engine.cell import load_cell
 from engine.pack_loader import load_pack
 from engine.quality import measure_quality
 from engine.scene import load_scene
-from engine.scheduler import Scheduler
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 
 PACK, CELL = "laptop_14", ROOT / "device_packs" / "cells" / "laptop_cell.yaml"

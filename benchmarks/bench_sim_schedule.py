@@ -26,9 +26,10 @@ from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
+from engine.records import RunResult
 from engine.roles import Role
 from engine.scene import Scene
-from engine.scheduler import RunResult, Scheduler
+from engine.scheduling.scheduler import Scheduler
 from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model

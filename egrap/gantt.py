@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt
 from matplotlib.patches import Patch
 
 from engine.atomic_file import write_bytes_atomic
-from engine.timeline import Interval
+from engine.records import Interval
 
 CATEGORY_COLOURS = {"unscrew": "#f4d03f", "remove": "#8e44ad", "drop": "#f39c12",
                     "hold": "#d5d8dc", "reorient": "#5dade2", "other": "#aab7b8"}

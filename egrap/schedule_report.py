@@ -5,7 +5,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from engine.quality import ScheduleQuality
-from engine.scheduler import RunResult
+from engine.records import RunResult
 
 
 def schedule_as_dict(result: RunResult, quality: ScheduleQuality, meta: Mapping[str, Any]) -> dict[str, Any]:

@@ -14,9 +14,9 @@ from engine.executor import Executor
 from engine.pack_model import Pack
 from engine.pilot import MAX_PARTS, PlannedOrder, plan_order
 from engine.quality import ScheduleQuality, measure_quality
+from engine.records import RunResult, save_timeline
 from engine.scene import Scene
-from engine.scheduler import RunResult, Scheduler
-from engine.timeline import save_timeline
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.registry import ExecutorRegistry
 

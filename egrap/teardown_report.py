@@ -9,10 +9,10 @@ from typing import Any
 from engine.loop import TeardownResult
 from engine.pack_model import Pack
 from engine.part_graph import Edge
+from engine.records import Interval
 from engine.roles import Role
 from engine.scanner import RunListener
 from engine.scene import PartInstance
-from engine.timeline import Interval
 
 
 def layer_times(pack: Pack, intervals: Iterable[Interval], seen: Mapping[str, PartInstance]) -> dict[str, float]:

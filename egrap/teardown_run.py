@@ -32,10 +32,10 @@ from engine.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState
 from engine.loop import Listeners, TeardownResult, run_teardown
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
+from engine.records import save_timeline
 from engine.scanner import RunListener, Scanner
 from engine.sides import sides_in_order
 from engine.suggest import did_you_mean
-from engine.timeline import save_timeline
 from executors.kinematic import KinematicExecutor
 from executors.kinematic.executor import KinematicSettings, parse_fault_rates
 from executors.kinematic.scanner import KinematicOracleScanner

@@ -12,7 +12,7 @@ from engine.errors import EgrapError, UsageError
 from engine.executor import ExecutorStopped
 from engine.pack_loader import load_pack
 from engine.scene import load_scene
-from engine.scheduler import Scheduler
+from engine.scheduling.scheduler import Scheduler
 from engine.yaml_source import display_path
 from executors.registry import load_registry
 from executors.xarm.codes import api_message, error_message, warning_message

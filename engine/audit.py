@@ -63,8 +63,8 @@ from engine.audit_space import SAMPLE, Paths, Standing, closest, standing
 from engine.cell import Cell
 from engine.errors import SafetyViolation
 from engine.pack_model import Pack, Rule
+from engine.records import Interval
 from engine.scene import PartInstance, Scene
-from engine.timeline import Interval
 
 EPS = 1e-9  # seconds and metres: what two floats may differ by and still count as equal
 

@@ -27,10 +27,10 @@ from dataclasses import dataclass
 from engine.cell import Cell
 from engine.geometry import IDENTITY, Vec3, add, rotate
 from engine.pack_model import Pack, Template
+from engine.records import Interval
 from engine.roles import HOLD_CLEARANCE  # where the holding arm approaches from: a fixed convention
 from engine.scene import PartInstance
 from engine.sides import centroid
-from engine.timeline import Interval
 
 SAMPLE = 0.005  # m between two sampled tool positions along a path
 STOP_TOLERANCE = SAMPLE  # m: a reported stop this close to a sampled point of its path lies on it

@@ -20,11 +20,10 @@ from typing import IO, Any
 from engine.actions import Action
 from engine.errors import EgrapError
 from engine.executor import Outcome
+from engine.records import Interval, Resumed
 from engine.roles import Role
 from engine.scanner import RunListener
 from engine.scene import PartInstance
-from engine.scheduler import Resumed
-from engine.timeline import Interval
 
 JOURNAL_NAME = "journal.jsonl"
 JOURNAL_VERSION = 1

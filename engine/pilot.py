@@ -27,8 +27,10 @@ from dataclasses import dataclass
 from engine.cell import Cell
 from engine.executor import Executor
 from engine.pack_model import Pack
+from engine.records import RunResult
 from engine.scene import Scene
-from engine.scheduler import Order, RunResult, Scheduler
+from engine.scheduling.decisions import Order
+from engine.scheduling.scheduler import Scheduler
 
 ALTERNATIVES = 6  # later jobs a step of the search tries in place of a rollout's own next one
 MAX_ROLLOUTS = 400  # rollouts one plan may take (the plain search of a 30-part HDD scene takes about 170)

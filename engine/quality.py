@@ -19,8 +19,8 @@ from engine.actions import Action
 from engine.cell import Cell
 from engine.geometry import Vec3
 from engine.part_graph import Edge
+from engine.records import Interval
 from engine.roles import Role
-from engine.timeline import Interval
 from engine.travel import arrival_time, end_pose
 
 ASSIGNMENT_LIMIT = 300  # jobs on one arm above which the arm's load is bounded without the assignment

@@ -16,8 +16,8 @@ from typing import Protocol, runtime_checkable
 
 from engine.actions import Action
 from engine.executor import Outcome
+from engine.records import Interval
 from engine.scene import PartInstance
-from engine.timeline import Interval
 
 
 @runtime_checkable

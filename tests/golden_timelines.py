@@ -24,9 +24,9 @@ from engine.loop import run_teardown
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.pilot import plan_order
+from engine.records import Interval
 from engine.scene import Scene, load_scene
-from engine.scheduler import Scheduler
-from engine.timeline import Interval
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.kinematic.executor import KinematicSettings, parse_fault_rates
 from executors.kinematic.scanner import KinematicOracleScanner

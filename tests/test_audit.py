@@ -14,10 +14,10 @@ from engine.cell import Cell, load_cell
 from engine.errors import InvalidPartError, SafetyViolation
 from engine.executor import FailureReason
 from engine.pack_model import Pack
+from engine.records import Interval
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import Scheduler
-from engine.timeline import Interval
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from executors.registry import load_registry
 from tests.conftest import CELL, DRIVE_SCENES, REPO, egrap

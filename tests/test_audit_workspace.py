@@ -1,24 +1,23 @@
 """The audit's own workspace check: tools of two arms at work at once stay the cell's margin apart."""
 from __future__ import annotations
 
-from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from engine.actions import Action
 from engine.audit import Violation, audit_run
 from engine.audit_space import SAMPLE, Sweep, closest
 from engine.cell import Cell, load_cell
-from engine.geometry import Vec3
 from engine.journal import JOURNAL_VERSION, Journal, read_journal
+from engine.loop import run_perceived
 from engine.pack_model import Pack
+from engine.records import Interval
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import Scheduler, Spaces
-from engine.timeline import Interval
-from engine.workspace import Box
+from engine.scheduling.doubles import ForgetsIdleArms, ReservesNothing
+from engine.scheduling.reservations import Reservations
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor, KinematicSettings
 from executors.kinematic.scanner import KinematicOracleScanner
 from tests.conftest import REPO
@@ -33,21 +32,14 @@ def cell() -> Cell:
     return load_cell()
 
 
-class _ReservesNothing(Scheduler):
-    """A scheduler that forgets workspaces: both arms start at once, side by side."""
-
-    def _spaces(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> Spaces:
-        return tuple(() for _ in actions)
-
-
-def _run(kind: type[Scheduler], pack: Pack, cell: Cell) -> list[Interval]:
+def _run(pack: Pack, cell: Cell, reservations: type[Reservations] = Reservations) -> list[Interval]:
     executor = KinematicExecutor()
     executor.setup(cell)
-    return list(kind(pack, cell, executor).run(SCENE).intervals)
+    return list(Scheduler(pack, cell, executor, reservations=reservations).run(SCENE).intervals)
 
 
 def test_tools_that_come_too_close_are_a_violation(hdd_pack: Pack, cell: Cell) -> None:
-    report = audit_run(hdd_pack, SCENE, cell, _run(_ReservesNothing, hdd_pack, cell))
+    report = audit_run(hdd_pack, SCENE, cell, _run(hdd_pack, cell, ReservesNothing))
     found = [v for v in report.violations if v.check == "workspace"]
     assert found and not report.passed
     assert {i.part for i in found[0].intervals} == {"lid", "stray"}
@@ -55,7 +47,7 @@ def test_tools_that_come_too_close_are_a_violation(hdd_pack: Pack, cell: Cell) -
 
 
 def test_the_scheduler_keeps_them_apart(hdd_pack: Pack, cell: Cell) -> None:
-    intervals = _run(Scheduler, hdd_pack, cell)
+    intervals = _run(hdd_pack, cell)
     assert audit_run(hdd_pack, SCENE, cell, intervals).passed
     lid = next(i for i in intervals if i.part == "lid")
     unscrew = next(i for i in intervals if i.part == "stray" and i.template == "unscrew")
@@ -71,24 +63,18 @@ def test_clearance_counts_the_tool_radius_length_and_height() -> None:
     assert closest(tip, beside, 0.02 + SAMPLE) is None        # farther than asked: clear
 
 
-class _ForgetsIdleArms(Scheduler):
-    """A scheduler that forgets where an idle arm stands (as the scheduler did before)."""
-
-    def _standing(self) -> dict[str, Box]:
-        return {}
-
-
-def _teardown(kind: type[Scheduler], pack: Pack, cell: Cell) -> tuple[Scene, list[Interval]]:
+def _teardown(pack: Pack, cell: Cell,
+              reservations: type[Reservations] = Reservations) -> tuple[Scene, list[Interval]]:
     scene = load_scene(REPO / "device_packs" / "hdd_3_5" / "scenes" / "full_teardown.yaml", pack)
     executor = KinematicExecutor()
     executor.setup(cell)
-    return scene, list(kind(pack, cell, executor).run(scene).intervals)
+    return scene, list(Scheduler(pack, cell, executor, reservations=reservations).run(scene).intervals)
 
 
 def test_an_idle_arm_standing_where_the_other_works_is_a_violation(hdd_pack: Pack, cell: Cell) -> None:
     """After the flip the vacuum arm stands over the drive; the screwdriver's tool must keep the
     margin from it too, not only from an arm at work."""
-    scene, intervals = _teardown(_ForgetsIdleArms, hdd_pack, cell)
+    scene, intervals = _teardown(hdd_pack, cell, ForgetsIdleArms)
     found = [v for v in audit_run(hdd_pack, scene, cell, intervals).violations if v.check == "workspace"]
     assert found
     assert "of arm 'manipulation', standing idle from" in found[0].message
@@ -96,7 +82,7 @@ def test_an_idle_arm_standing_where_the_other_works_is_a_violation(hdd_pack: Pac
 
 
 def test_the_scheduler_sends_an_idle_arm_in_the_way_home(hdd_pack: Pack, cell: Cell) -> None:
-    scene, intervals = _teardown(Scheduler, hdd_pack, cell)
+    scene, intervals = _teardown(hdd_pack, cell)
     assert audit_run(hdd_pack, scene, cell, intervals).passed
     flip = next(i for i in intervals if i.role is Role.REORIENT)
     home = next(i for i in intervals if i.role is Role.RETREAT and i.start >= flip.end - 1e-9)
@@ -201,7 +187,8 @@ def test_a_run_and_its_journal_keep_where_a_failed_action_stopped(hdd_pack: Pack
     journal = Journal(tmp_path / "journal.jsonl", durable=False).open()
     journal.write("run", version=JOURNAL_VERSION, config={}, side="top")
     try:
-        result = Scheduler(hdd_pack, cell, executor).run_perceived(KinematicOracleScanner(executor), listener=journal)
+        scheduler = Scheduler(hdd_pack, cell, executor)
+        result = run_perceived(scheduler, KinematicOracleScanner(executor), listener=journal)
     finally:
         journal.close()
     failed = next(i for i in result.intervals if i.outcome == "lost_suction")

@@ -18,8 +18,9 @@ import pytest
 
 from engine.cell import load_cell
 from engine.pack_model import Pack
+from engine.records import RunResult
 from engine.scene import Scene, load_scene
-from engine.scheduler import RunResult, Scheduler
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic.executor import KinematicExecutor, KinematicSettings
 
 REPO = Path(__file__).resolve().parents[1]

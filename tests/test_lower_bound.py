@@ -1,22 +1,20 @@
 """engine.quality's lower bound is a bound: no valid order of the same actions beats it."""
 from __future__ import annotations
 
-import math
 import random
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
 
 from _hdd_instances import KINDS, random_scene
 from engine.cell import Cell, load_cell
-from engine.geometry import Vec3
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.quality import measure_quality, min_assignment
+from engine.records import RunResult
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import RunResult, Scheduler
-from engine.spatial import PointGrid
+from engine.scheduling.doubles import FarthestFirst
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from tests.conftest import REPO
 
@@ -43,15 +41,6 @@ def test_the_bound_never_exceeds_the_runs_own_makespan(hdd_pack: Pack, cell: Cel
         assert 0 < quality.lower_bound <= quality.makespan + 1e-9
 
 
-class _FarthestFirst(Scheduler):
-    """Takes the screw farthest from the arm first: a valid, needlessly long order."""
-
-    def _nearest_first(self, grid: PointGrid[str], arm: str, job_end: Vec3 | None,
-                       tool: str | None) -> Iterator[tuple[float, str]]:
-        here = self.pose[arm]
-        return iter(sorted(((0.0, p) for p in grid), key=lambda item: -math.dist(here, grid.point(item[1]))))
-
-
 def test_the_bound_of_a_poor_run_lies_below_a_better_schedule(hdd_pack: Pack, cell: Cell) -> None:
     """The bound of the run's own durations calls a needlessly long order optimal (1.000); the
     bound from travel no order can beat lies below the better schedule."""
@@ -60,7 +49,7 @@ def test_the_bound_of_a_poor_run_lies_below_a_better_schedule(hdd_pack: Pack, ce
     scene = Scene(screws, "top")
     executor = KinematicExecutor()
     executor.setup(cell)
-    poor = _FarthestFirst(hdd_pack, cell, executor).run(scene)
+    poor = Scheduler(hdd_pack, cell, executor, decisions=FarthestFirst).run(scene)
     better = _run(hdd_pack, cell, scene)
     assert better.makespan < poor.makespan - 0.1
     own_durations = measure_quality(poor.intervals, poor.edges, cell)

@@ -18,10 +18,10 @@ from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.part_graph import PartGraph
 from engine.planner import plan_scene
+from engine.records import Interval, RunResult
 from engine.rules import sequence_order
 from engine.scene import PartInstance, Scene, load_scene, parse_scene
-from engine.scheduler import RunResult, Scheduler
-from engine.timeline import Interval
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.xarm.executor import XArmExecutor
 from executors.xarm.motions import tool_rpy

@@ -11,9 +11,10 @@ from engine.cell import Cell, load_cell
 from engine.executor import Executor
 from engine.pack_model import Pack
 from engine.pilot import MAX_ROLLOUTS, MAX_WIDTH, PlannedOrder, beam_width, plan_order, ranks_of
+from engine.records import RunResult
 from engine.roles import Role
 from engine.scene import Scene, load_scene
-from engine.scheduler import RunResult, Scheduler
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from tests.conftest import CELL, DRIVE_SCENES
 

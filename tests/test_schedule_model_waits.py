@@ -16,9 +16,9 @@ from engine.actions import ActionFactory
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
+from engine.records import Interval, RunResult
 from engine.scene import Scene, load_scene
-from engine.scheduler import RunResult, Scheduler
-from engine.timeline import Interval
+from engine.scheduling.scheduler import Scheduler
 from engine.travel import end_pose
 from engine.workspace import action_space, any_overlap, standing_box
 from executors.kinematic import KinematicExecutor

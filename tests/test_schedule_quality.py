@@ -11,9 +11,10 @@ from _hdd_instances import instances
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
+from engine.records import RunResult
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import STALLED, RunResult, Scheduler
+from engine.scheduling.scheduler import STALLED, Scheduler
 from engine.workspace import Box, any_overlap, transit_boxes
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 

@@ -18,11 +18,13 @@ from engine.geometry import Vec3, add, rotate
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack, RetryPolicy
 from engine.quality import measure_quality
+from engine.records import Interval, RunResult
 from engine.roles import Role
 from engine.scene import PartInstance, Scene, load_scene
-from engine.scheduler import RunResult, Scheduler, _Progress, _Start
+from engine.scheduling.decisions import Decisions
+from engine.scheduling.scheduler import Scheduler
+from engine.scheduling.state import Progress, Start
 from engine.sequencer import remaining_work
-from engine.timeline import Interval
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from tests.conftest import CELL, DATA, DRIVE_SCENES, REPO, first_pose
 
@@ -195,7 +197,7 @@ def test_a_stop_while_the_failed_arm_gets_clear_leaves_no_hold_open(drive_pack: 
     executor.setup(cell)
     scheduler = Scheduler(drive_pack, cell, executor)
     result = scheduler.run(load_scene(SCENES / "l2_internals.yaml", drive_pack))
-    assert not scheduler.holding and not scheduler.running and not scheduler.clearing
+    assert not scheduler.state.holding and not scheduler.state.running and not scheduler.state.clearing
     assert result.blocked["actuator_screw_1"] == "retreat stopped: stopped: Ctrl-C"
     pieces = {i.role for i in result.intervals if i.held == HELD}
     assert pieces == {Role.TAKE_HOLD, Role.HOLDING}  # nothing is sent after a stop: no let-go
@@ -392,48 +394,45 @@ def test_a_retry_goes_after_fresh_work_that_ties_on_the_packs_keys(drive_pack: P
     assert unscrews[-1].part == "screw_1" and unscrews[-1].attempt == 1  # every fresh screw went first
 
 
-class _FullSortScheduler(Scheduler):
+class _SortsEveryCandidate(Decisions):
     """The decision as first written: every (part, arm) pair keyed and sorted, at every decision."""
 
-    def _candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
-                    finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
-        running = {job.part for job in (*self.running.values(), *self.holding.values())}
+    def candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
+                   finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
+        state = self.state
+        running = state.worked_on()
         finishing = [a for a in finishing if a not in free]
         policy = self.policy
         found = []
-        for part_id in self.graph.ready:
+        for part_id in state.graph.ready:
             if part_id in running:
                 continue
-            part = self.graph.instance(part_id)
-            progress = self.progress.setdefault(part_id, _progress())
-            template = self.pack.templates[self.pack.labels[part.label].actions[progress.index]]
+            part = state.graph.instance(part_id)
+            progress = state.progress.setdefault(part_id, Progress())
+            template = state.pack.templates[state.pack.labels[part.label].actions[progress.index]]
             target = part.position if progress.attempt == 0 else add(
                 part.position, rotate(part.orientation, template.retry.offset_for(progress.attempt)))
-            work = remaining_work(self.graph, [part_id])[part_id]
-            job_end = self._job_end(part.label, progress.index)
+            work = remaining_work(state.graph, [part_id])[part_id]
+            job_end = self.job_end(part.label, progress.index)
             for arm in (*free, *finishing) if template.hold is not None else free:  # finishing: held jobs only
-                if template.capability not in self.arms[arm].capabilities or not self._reaches(arm, target):
+                if template.capability not in state.arms[arm].capabilities or not self.reaches(arm, target):
                     continue
                 holder = None
                 if template.hold is not None:
                     holder = next((h for h in free if h != arm
-                                   and template.hold.capability in self.arms[h].capabilities), None)
+                                   and template.hold.capability in state.arms[h].capabilities), None)
                     if holder is None:
                         continue
                 if employing is not None and arm not in employing and holder not in employing:
                     continue
-                travel = math.dist(self.pose[arm], target) if policy.short_move else 0.0
-                if policy.short_move and job_end is not None and math.dist(self.pose[arm], job_end) > 1e-3:
+                travel = math.dist(state.pose[arm], target) if policy.short_move else 0.0
+                if policy.short_move and job_end is not None and math.dist(state.pose[arm], job_end) > 1e-3:
                     travel -= math.dist(job_end, target)  # what taking it now saves against later
                 found.append(((*policy.part_key(part.label, work), -work, progress.attempt, travel, part_id, arm),
                               arm, part_id, holder))
         for _, arm, part_id, holder in sorted(found, key=lambda c: c[0]):
             if arm not in taken and holder not in taken:
                 yield arm, part_id, holder
-
-
-def _progress() -> _Progress:
-    return _Progress()
 
 
 @pytest.mark.parametrize("tie_breaks", [("priority", "short_move"), ("priority", "critical_path", "short_move"),
@@ -456,10 +455,10 @@ def test_the_indexed_decision_equals_sorting_every_candidate(drive_pack: Pack, c
              (without_platter, {f"{first}/drop_screw": [platter]})]
     for scene, reveals in cases:
         runs = []
-        for kind in (Scheduler, _FullSortScheduler):
+        for decisions in (Decisions, _SortsEveryCandidate):
             executor = KinematicExecutor(KinematicSettings(seed=seed, faults=faults, reveals=reveals))
             executor.setup(cell)
-            runs.append(kind(pack, cell, executor).run(scene))
+            runs.append(Scheduler(pack, cell, executor, decisions=decisions).run(scene))
         assert runs[0].intervals == runs[1].intervals
         assert len(runs[0].intervals) > 20
 
@@ -534,19 +533,20 @@ def test_two_idle_arms_each_in_the_way_of_the_others_move_home_do_not_both_wait(
     executor = KinematicExecutor()
     executor.setup(cell)
     scheduler = Scheduler(hdd_pack, cell, executor)
-    scheduler._reset(Scene((), "top"))
-    scheduler.pose.update(tooling=(0.045, 0.01, 0.02), manipulation=(-0.061, -0.026, 0.07))
-    standing = scheduler._standing()
+    state = scheduler.reset(Scene((), "top"))
+    state.pose.update(tooling=(0.045, 0.01, 0.02), manipulation=(-0.061, -0.026, 0.07))
+    reservations = scheduler.reservations
+    standing = reservations.standing()
     for arm, other in (("tooling", "manipulation"), ("manipulation", "tooling")):
         move_home = ActionFactory.retreat(cell.arms[arm], 1)
-        boxes = [box for space in scheduler._spaces(arm, (move_home,)) for box in space]
+        boxes = [box for space in reservations.spaces(arm, (move_home,)) for box in space]
         assert any(standing[other].overlaps(box) for box in boxes)  # what made both wait
-    (retreat,) = scheduler._retreats(["tooling", "manipulation"], [], {"tooling", "manipulation"})
+    (retreat,) = reservations.retreats(["tooling", "manipulation"], [], {"tooling", "manipulation"})
     other = "tooling" if retreat.arm == "manipulation" else "manipulation"  # it goes when the first is home
-    start, home, mover = scheduler.pose[retreat.arm], cell.arms[retreat.arm].home, cell.arms[retreat.arm].tool
+    start, home, mover = state.pose[retreat.arm], cell.arms[retreat.arm].home, cell.arms[retreat.arm].tool
     line = tuple(_along(start, home, k, 200) for k in range(201))
     tool = cell.arms[other].tool
-    here = Sweep((scheduler.pose[other],), tool.radius, tool.length)
+    here = Sweep((state.pose[other],), tool.radius, tool.length)
     assert closest(Sweep(line, mover.radius, mover.length), here, cell.margin + SAMPLE) is None  # the audit's geometry
 
 
@@ -559,12 +559,12 @@ def test_a_held_job_decided_while_its_arm_goes_home_starts_once_it_is_home(hdd_p
     executor = KinematicExecutor()
     executor.setup(cell)
     scheduler = Scheduler(hdd_pack, cell, executor)
-    scheduler._reset(scene)
-    scheduler.pose["tooling"] = (0.15, -0.1, 0.15)  # away from home, where a failure may leave it
+    state = scheduler.reset(scene)
+    state.pose["tooling"] = (0.15, -0.1, 0.15)  # away from home, where a failure may leave it
     home = ActionFactory.retreat(cell.arms["tooling"], 1)
-    scheduler.retreats = 1
-    scheduler._start(_Start("tooling", None, (home,), None, scheduler._spaces("tooling", (home,))))
-    result = scheduler._loop()
+    state.retreats = 1
+    scheduler.jobs.start(Start("tooling", None, (home,), None, scheduler.reservations.spaces("tooling", (home,))))
+    result = scheduler.cycle()
     assert result.complete and result.removed == ("pivot",)
     hold = next(i for i in result.intervals if i.role is Role.TAKE_HOLD)
     unscrew = next(i for i in result.intervals if i.template == "unscrew_held")

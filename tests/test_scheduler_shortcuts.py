@@ -11,25 +11,20 @@ from _hdd_instances import KINDS, random_scene
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
 from engine.scene import Scene, load_scene
-from engine.scheduler import Scheduler
+from engine.scheduling.doubles import ChecksInFull
+from engine.scheduling.reservations import Reservations
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 
 SCENES = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "scenes"
 FAULTY = KinematicSettings(seed=7, faults=FaultRates(0.25, 0.15, 0.2, 0.2))
 
 
-class _FullTests(Scheduler):
-    """The scheduler testing every candidate's space in full, however often it meets it."""
-
-    def _still_turned_down(self, *_: object) -> bool:
-        return False
-
-
-def _timeline(scheduler: type[Scheduler], pack: Pack, cell: Cell, scene: Scene,
-              settings: KinematicSettings) -> list[tuple[str, str, float, float, str]]:
+def _timeline(pack: Pack, cell: Cell, scene: Scene, settings: KinematicSettings,
+              reservations: type[Reservations] = Reservations) -> list[tuple[str, str, float, float, str]]:
     executor = KinematicExecutor(settings)
     executor.setup(cell)
-    result = scheduler(pack, cell, executor).run(scene)
+    result = Scheduler(pack, cell, executor, reservations=reservations).run(scene)
     return [(i.arm, i.action, i.start, i.end, i.outcome) for i in result.intervals]
 
 
@@ -46,7 +41,7 @@ def test_a_job_turned_down_again_without_its_full_test_is_decided_alike(hdd_pack
     scenes = _scenes(hdd_pack)
     looked_ahead = 0
     for scene in scenes:
-        fast = _timeline(Scheduler, hdd_pack, cell, scene, settings)
-        assert fast == _timeline(_FullTests, hdd_pack, cell, scene, settings), scene.source
+        fast = _timeline(hdd_pack, cell, scene, settings)
+        assert fast == _timeline(hdd_pack, cell, scene, settings, ChecksInFull), scene.source
         looked_ahead += len(fast)
     assert len(scenes) >= 4 + 2 * len(KINDS) and looked_ahead > 500

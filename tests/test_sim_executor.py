@@ -15,7 +15,7 @@ from engine.executor import ExecutorStopped, FailureReason
 from engine.pack_model import Pack
 from engine.roles import Role
 from engine.scene import PartInstance, Scene
-from engine.scheduler import Scheduler
+from engine.scheduling.scheduler import Scheduler
 from executors.registry import load_registry
 from executors.sim import SimExecutor
 from sim.events import SimEvent

@@ -123,8 +123,8 @@ def test_a_hold_the_run_was_killed_in_counts_as_held_until_the_kill(tmp_path: Pa
     from dataclasses import asdict
 
     from engine.journal import JOURNAL_VERSION
+    from engine.records import Interval
     from engine.roles import Role
-    from engine.timeline import Interval
 
     held = "actuator_screw_4/unscrew_held"
     take = Interval("manipulation", f"{held}/hold", "hold", "vacuum", "actuator_screw_4", "hold", 10.0, 12.0,

@@ -17,7 +17,7 @@ from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.roles import Role
 from engine.scene import Scene, load_scene
-from engine.scheduler import Scheduler
+from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.registry import load_registry
 from executors.xarm import XArmExecutor

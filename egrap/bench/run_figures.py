@@ -21,10 +21,10 @@ from engine.executor import FailureReason
 from engine.journal import JOURNAL_NAME, read_journal
 from engine.pack_model import Pack
 from engine.quality import ScheduleQuality
+from engine.records import Interval
 from engine.roles import Role
 from engine.scene import Scene
 from engine.sides import sides_in_order
-from engine.timeline import Interval
 
 SIM_TRUTH = "screw_not_out (sim truth: the screw stayed in)"
 

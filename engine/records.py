@@ -1,8 +1,9 @@
-"""The timeline of a run: every interval an arm spent on an action, saved as timeline.json."""
+"""The records of a run: every interval an arm spent on an action (saved as timeline.json), what a
+run left (``RunResult``) and where a perceived run picks up again (``Resumed``)."""
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,9 @@ from engine.actions import Action
 from engine.atomic_file import write_text_atomic
 from engine.executor import Outcome
 from engine.geometry import Vec3
+from engine.part_graph import Edge
 from engine.roles import Role, piece_name
+from engine.scene import PartInstance
 
 
 def action_category(action: Action) -> str:
@@ -94,6 +97,56 @@ class Interval:
     @property
     def duration(self) -> float:
         return self.end - self.start
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a run did (its intervals, in the order they ended) and left (parts blocked or waiting, and why)."""
+
+    intervals: tuple[Interval, ...]
+    removed: tuple[str, ...]
+    blocked: Mapping[str, str]
+    waiting: Mapping[str, str]
+    edges: tuple[Edge, ...]
+    decision_seconds: tuple[float, ...]
+    simulated: bool
+    safety_stop: str | None = None  # the safety rule that stopped the run, and why
+    # for each interval, the action it ran and where its arm started it (None for a holding wait)
+    moves: tuple[tuple[Action, Vec3] | None, ...] = ()
+    # a perceived run (engine.loop.run_perceived): every part its scans saw, and how it adapted
+    seen: tuple[PartInstance, ...] = ()
+    scans: int = 0
+    reopened: tuple[tuple[str, str], ...] = ()    # (part, why): reported done, still seen
+    recoveries: tuple[tuple[str, str], ...] = ()  # (part, how): a failure a re-scan explained
+    vanished: tuple[str, ...] = ()                # parts that left the view with nothing done to them
+    started: tuple[tuple[str, str], ...] = ()     # (arm, part) of every part's job, in the order started
+
+    @property
+    def makespan(self) -> float:
+        return max((i.end for i in self.intervals), default=0.0)
+
+    @property
+    def complete(self) -> bool:
+        return not self.blocked and not self.waiting
+
+    def summary(self) -> str:
+        if self.complete:
+            return f"all {len(self.removed)} parts removed"
+        lines = [f"{len(self.removed)} parts removed; the run stopped with work left:"]
+        lines += [f"  blocked  {p}: {why}" for p, why in self.blocked.items()]
+        lines += [f"  waiting  {p}: {why}" for p, why in self.waiting.items()]
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Resumed:
+    """Where a perceived run picks up (from its journal): the side up, the sides already turned
+    up, and the parts whose removal completed, in order."""
+
+    side: str | None = None
+    visited: frozenset[str] = frozenset()
+    removed: tuple[str, ...] = ()
+    underway: tuple[tuple[PartInstance, int], ...] = ()  # parts part-way through their chain, actions done
 
 
 def save_timeline(path: Path, intervals: Iterable[Interval], meta: dict[str, Any]) -> None:

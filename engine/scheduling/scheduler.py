@@ -1,0 +1,174 @@
+"""The dual-arm scheduler: runs a scene on an Executor's concurrent protocol, on its clock.
+
+Each decision point (an arm frees up, the graph changes, an action ends inside a job) goes round
+one cycle: decide (``decisions``), reserve and start (``jobs``, in the space ``reservations``
+keeps), take each outcome back (``Jobs.on_outcome``), release a job that ended (``endings``
+settles its part). The layers share one ``RunState``; the reservation and decision policies are
+collaborators, so a test can hand in others (``engine.scheduling.doubles``)."""
+from __future__ import annotations
+
+import math
+import time
+
+from engine.actions import ActionFactory
+from engine.cell import Cell
+from engine.executor import Executor, Outcome, UnsupportedAction
+from engine.pack_model import Pack
+from engine.records import RunResult
+from engine.scanner import RunListener
+from engine.scene import PartInstance, Scene
+from engine.scheduling.decisions import Decisions, Order
+from engine.scheduling.endings import JobEndings, Lookout
+from engine.scheduling.jobs import Jobs
+from engine.scheduling.reservations import Reservations
+from engine.scheduling.state import ON_THE_SPOT, Progress, RunState
+from engine.sequencer import OrderingPolicy
+from engine.workspace import any_overlap
+
+STALLED = "waited for space no other arm gave up"  # why a part is blocked whose job could never go on
+
+
+class Scheduler:
+    """Runs every part of a scene to completion (or to a clear stop) on a cell's arms."""
+
+    def __init__(self, pack: Pack, cell: Cell, executor: Executor, factory: ActionFactory | None = None,
+                 order: Order | None = None, *, reservations: type[Reservations] = Reservations,
+                 decisions: type[Decisions] = Decisions):
+        """``order``: a planned order to follow (``engine.pilot``), a rank per (arm, part): at each
+        decision the ready job ranked first goes first, where its space is clear. ``reservations``
+        and ``decisions``: the policies each run is made with (the tests hand in others)."""
+        self.pack, self.cell, self.executor = pack, cell, executor
+        self.order: Order = order or {}
+        self.factory = factory or ActionFactory(pack, cell.bins, cell.tool_slots())
+        self.policy = OrderingPolicy(pack)
+        self.reservations_kind, self.decisions_kind = reservations, decisions
+
+    def run(self, scene: Scene) -> RunResult:
+        """Dispatch on the executor's concurrent protocol and take each outcome back as it comes,
+        until nothing runs and nothing more can start."""
+        self.refuse_unsupported()
+        self.reset(scene)
+        return self.cycle()
+
+    def reset(self, scene: Scene, *, load: bool = True, listener: RunListener | None = None,
+              lookout: Lookout | None = None, recovery: bool = True) -> RunState:
+        """A fresh run of ``scene`` (loaded into the executor unless ``load`` is False), told to
+        ``listener``, its failures and lack of work reported to ``lookout``; ``recovery=False``:
+        a failure is final, no retry."""
+        if load:
+            self.executor.load_device(self.pack, scene.instances)  # every part there, on every side
+        self.state = RunState(self.pack, self.cell, self.executor, scene, listener or RunListener(), recovery)
+        self.reservations = self.reservations_kind(self.state, self.factory)
+        self.decisions = self.decisions_kind(self.state, self.reservations, self.factory, self.policy, self.order)
+        self.jobs = Jobs(self.state, self.reservations, self.factory, JobEndings(self.state, lookout or Lookout()))
+        return self.state
+
+    def cycle(self) -> RunResult:
+        """Decide, start, take the outcomes back and decide again, until nothing runs and nothing
+        more can start; then what the run did and left."""
+        self.dispatch()
+        while True:
+            while (outcome := self._next_outcome()) is not None:
+                self.state.now = self.executor.clock()
+                changed = self.jobs.on_outcome(outcome)
+                if self.jobs.go_on_waiting() or changed:  # an arm came free or the graph changed: decide again
+                    self.dispatch()
+            if not self._make_way():
+                break
+        self._stalled()
+        return self._result()
+
+    def dispatch(self) -> None:
+        """Decide (timed on its own), then start what was decided."""
+        state = self.state
+        if state.stopped is not None:
+            return
+        started = time.perf_counter()
+        free = state.free_arms()
+        side_cleared = not len(state.graph)  # the graph holds only the side that is up
+        decided = (self.decisions.decide_turn(free) if side_cleared else self.decisions.decide(free)) if free else []
+        state.decision_seconds.append(time.perf_counter() - started)
+        for start in decided:
+            self.jobs.start(start)
+
+    def refuse_unsupported(self) -> None:
+        """Refuse, before anything moves, a pack whose templates need steps the executor lacks."""
+        needs: dict[str, set[str]] = {}
+        for template in self.pack.templates.values():
+            for step in template.steps:
+                needs.setdefault(step.primitive, set()).add(template.name)
+            if template.tool is not None:
+                needs.setdefault("tool_change", set()).add(f"{template.name} (its tool)")
+        missing = sorted(set(needs) - self.executor.primitives)
+        if missing:
+            shown = "; ".join(f"{m} (in {', '.join(sorted(needs[m]))})" for m in missing)
+            raise UnsupportedAction(f"executor '{self.executor.name}' cannot run {shown}; it runs "
+                                    f"{', '.join(sorted(self.executor.primitives))}")
+
+    def _next_outcome(self) -> Outcome | None:
+        return self.state.refused.popleft() if self.state.refused else self.executor.wait_next()
+
+    def _make_way(self) -> bool:
+        """Nothing runs, and a deferring job waits for space where an idle arm stands that cannot
+        get home past it (an arm stopped there by a failure): the waiting arm goes home first, its
+        part in hand, where that move is clear, and its job goes on from there. True when one went."""
+        state = self.state
+        if state.stopped is not None:
+            return False
+        for arm in sorted(state.waiting, key=state.rank.__getitem__):
+            if math.dist(state.pose[arm], state.arms[arm].home) <= ON_THE_SPOT:
+                continue
+            retreat = self.factory.retreat(state.arms[arm], state.retreats + 1)
+            spaces = self.reservations.spaces(arm, (retreat,))
+            boxes = [box for space in spaces for box in space]
+            others = [box for other, kept in state.reserved.items() if other != arm for space in kept for box in space]
+            if any_overlap(boxes, others) or self.reservations.home_crosses(arm, boxes, ()):
+                continue
+            state.retreats += 1
+            state.waiting.discard(arm)
+            state.making_way.add(arm)
+            state.reserved[arm] = list(spaces)
+            self.jobs.send(arm, retreat)
+            return True
+        return False
+
+    def _stalled(self) -> None:
+        """Jobs still waiting for space once nothing runs can never go on: their parts are blocked,
+        saying what they waited for."""
+        state = self.state
+        for arm in sorted(state.waiting):
+            job = state.running[arm]
+            action = job.actions[len(job.outcomes)]
+            self.jobs.release(arm)
+            if job.part is not None:
+                state.blocked[job.part] = f"{action.id} on {arm} {STALLED}"
+                state.graph.mark_blocked(job.part, state.blocked[job.part])
+
+    def _why_waiting(self, part: PartInstance) -> str:
+        why = self.state.graph.why_not_ready(part.id)
+        if why:
+            return why
+        progress = self.state.progress.get(part.id, Progress())
+        capability = self.pack.templates[self.pack.labels[part.label].actions[progress.index]].capability
+        if not any(self.decisions.reaches(a.name, part.position) for a in self.cell.arms_with(capability)):
+            return f"out of reach of every arm with '{capability}'"
+        return "never started"
+
+    def _result(self) -> RunResult:
+        state = self.state
+        waiting: dict[str, str] = {}
+        for part in sorted(state.graph.instances(), key=lambda p: p.id):
+            if part.id not in state.blocked:
+                waiting[part.id] = self._why_waiting(part)
+        blocked = dict(state.blocked)
+        if state.turn_stopped:
+            blocked[state.turn_stopped[0]] = state.turn_stopped[1]
+        why_not_turned = ", ".join(sorted(blocked)) or f"parts left on side '{state.side}'"
+        for side, parts in state.pending.items():
+            for part in parts:
+                waiting[part.id] = f"on side '{side}'; the device was not turned over ({why_not_turned})"
+            if not parts:  # a perceived run: what that side holds is seen only once it is up
+                waiting[f"side:{side}"] = f"side '{side}' was never turned up ({why_not_turned})"
+        return RunResult(tuple(state.intervals), tuple(state.removed), blocked, waiting,
+                         tuple(state.graph.edge_record()), tuple(state.decision_seconds), self.executor.simulated,
+                         state.safety_stop, tuple(state.moves), started=tuple(state.started))
