@@ -2,7 +2,7 @@
 
 For every seed of ``--seeds A:B`` it takes ``--per-seed`` random HDD scenes of every kind a detector
 produces (``_hdd_instances.instances(per_seed, seed, min_screws, max_screws)``) and runs each with
-``engine.scheduler.Scheduler`` over the kinematic executor with travel and the ``--faults`` rates
+``engine.scheduling.scheduler.Scheduler`` over the kinematic executor with travel and the ``--faults`` rates
 (failed engagements at a seat, slips at a rotate or grasp, lost suction at a pick, resistance stops
 at a lift, pry or pull), the executor's seed ``seed * 100 + k`` for the k-th scene of the seed.
 A run may end with parts blocked after their retries: under these faults that is expected, and
@@ -15,7 +15,7 @@ Checks (each failure named on stderr, exit status 1):
   passes;
 * no stall: a run that ends with work left leaves no part "never started" (ready, in reach, and
   taken by no arm), has a part blocked after its retries to explain why it stopped, and none
-  blocked because its job waited for space no other arm gave up (``engine.scheduler.STALLED``);
+  blocked because its job waited for space no other arm gave up (``engine.scheduling.scheduler.STALLED``);
 * no safety stop: the scheduler never starts an action a safety rule of the pack forbids (the run
   would stop rather than wait);
 * no arm runs two intervals at once.
@@ -54,7 +54,7 @@ from executors.kinematic.executor import FaultRates, KinematicExecutor, Kinemati
 PACK = "hdd_3_5"
 DEFAULT_FAULTS = "failed_engagement=0.2,slip=0.1,lost_suction=0.15"
 SMOKE_SEEDS = "0:2"
-NEVER_STARTED = "never started"  # engine.scheduler's waiting reason for ready work no arm took
+NEVER_STARTED = "never started"  # the scheduler's waiting reason for ready work no arm took
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ PCBs with their screws, about N instances in all. For each size it measures, in 
 
 1. plan: ``engine.planner.plan_scene`` (part graph, sequencer, action factory) for the whole
    scene, both sides, in wall-clock seconds;
-2. schedule: ``engine.scheduler.Scheduler.run`` over the kinematic executor (default settings,
+2. schedule: ``engine.scheduling.scheduler.Scheduler.run`` over the kinematic executor (default settings,
    travel included) on the paper's cell, in wall-clock seconds; the makespan it prints is
    simulated. The synthetic drive is metres wide, so both arms' ``reach`` is widened to cover it
    (every other figure of the cell is the paper's);

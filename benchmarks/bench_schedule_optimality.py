@@ -2,7 +2,7 @@
 
 For the four hdd_3_5 scenes and ``--instances`` seeded random HDD scenes of every kind a detector
 produces (stray screws, two actuators, stacked platters, missing parts, shifted and rotated
-devices, and mixes of them; ``_hdd_instances``), it runs ``engine.scheduler.Scheduler``, following
+devices, and mixes of them; ``_hdd_instances``), it runs ``engine.scheduling.scheduler.Scheduler``, following
 the order rollouts plan first (``egrap.scheduling.rollout_order``, as ``egrap plan --schedule``;
 the scheduler alone is shown beside it), over the kinematic executor with travel (an action's time
 depends on where its arm comes from) and the pack's own rules, then builds an exact CP-SAT model of

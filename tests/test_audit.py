@@ -279,7 +279,7 @@ def test_the_audit_shares_no_code_with_the_scheduler() -> None:
     imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     engine = {m for m in imported if m and m.startswith("engine")}
     allowed = {"engine.cell", "engine.errors", "engine.pack_model", "engine.roles", "engine.scene",
-               "engine.timeline", "engine.geometry", "engine.sides", "engine.audit_space"}
+               "engine.records", "engine.geometry", "engine.sides", "engine.audit_space"}
     assert engine <= allowed, engine
     tree = ast.parse((REPO / "engine" / "audit_space.py").read_text())  # its own workspace check
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}

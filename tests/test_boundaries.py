@@ -32,3 +32,75 @@ def test_folder_imports_only_what_it_may(folder: str) -> None:
     allowed = THIRD_PARTY[folder] | OWN[folder] | set(sys.stdlib_module_names) | {"__future__"}
     for file in sorted((REPO / folder).rglob("*.py")):
         assert _imports(file) <= allowed, f"{file.relative_to(REPO)} imports {_imports(file) - allowed}"
+
+
+def _module(file: Path) -> str:
+    return ".".join(file.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__")
+
+
+def _engine_graph() -> dict[str, set[str]]:
+    """Each engine module and the engine modules it imports by name."""
+    graph: dict[str, set[str]] = {}
+    for file in sorted((REPO / "engine").rglob("*.py")):
+        found: set[str] = set()
+        for node in ast.walk(ast.parse(file.read_text())):
+            if isinstance(node, ast.Import):
+                found.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                found.add(node.module)
+        graph[_module(file)] = {name for name in found if name.split(".")[0] == "engine"}
+    return graph
+
+
+def _reached(graph: dict[str, set[str]], start: str) -> set[str]:
+    """Every engine module ``start`` imports, straight or through others."""
+    seen: set[str] = set()
+    todo = list(graph.get(start, ()))
+    while todo:
+        name = todo.pop()
+        if name not in seen:
+            seen.add(name)
+            todo.extend(graph.get(name, ()))
+    return seen
+
+
+def _within(name: str, place: str) -> bool:
+    return name == place or name.startswith(place + ".")
+
+
+NEVER = [  # (modules under this name, never reach this one, why)
+    ("engine.scheduling", "engine.loop", "the jobs report a failure or no ready work to the loop's Lookout"),
+    ("engine.scheduling.decisions", "engine.loop", "a decision knows nothing of re-scans"),
+    ("engine.audit", "engine.scheduling", "the audit re-derives what it checks from the records"),
+    ("engine.audit_space", "engine.scheduling", "the audit's own workspace check"),
+    ("engine.records", "engine.scheduling", "the journal and the audit read the records without the planner"),
+    ("engine.journal", "engine.scheduling", "a journal keeps records, it does not plan"),
+]
+
+
+@pytest.mark.parametrize(("place", "never", "why"), NEVER, ids=[f"{p} -/-> {n}" for p, n, _ in NEVER])
+def test_the_layers_keep_apart(place: str, never: str, why: str) -> None:
+    graph = _engine_graph()
+    for module in (m for m in graph if _within(m, place)):
+        assert not any(_within(name, never) for name in _reached(graph, module)), f"{module} reaches {never}: {why}"
+
+
+SCHEDULING_LAYERS = {  # each layer of engine.scheduling and the layers below it that it may import
+    "state": set(),
+    "reservations": {"state"},
+    "endings": {"state"},
+    "decisions": {"state", "reservations"},
+    "jobs": {"state", "reservations", "endings"},
+    "scheduler": {"state", "reservations", "endings", "decisions", "jobs"},
+    "doubles": {"state", "reservations", "decisions"},
+}
+
+
+def test_the_scheduling_layers_import_only_those_below() -> None:
+    graph = _engine_graph()
+    package = {m.removeprefix("engine.scheduling.") for m in graph if m.startswith("engine.scheduling.")}
+    assert package == set(SCHEDULING_LAYERS)
+    for layer, below in SCHEDULING_LAYERS.items():
+        used = {m.removeprefix("engine.scheduling.") for m in graph[f"engine.scheduling.{layer}"]
+                if m.startswith("engine.scheduling.")}
+        assert used <= below, f"engine.scheduling.{layer} imports {used - below}"

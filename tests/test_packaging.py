@@ -25,7 +25,7 @@ def test_wheel_contains_the_code_and_data_and_validates_the_bundled_pack(tmp_pat
     (wheel,) = (tmp_path / "dist").glob("egrap-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
     needed = _shipped_in_the_checkout()
-    assert f"{DATA}/schema/pack.schema.json" in needed and "engine/scheduler.py" in needed  # the tree was read
+    assert {f"{DATA}/schema/pack.schema.json", "engine/scheduling/scheduler.py"} <= needed  # the tree was read
     assert sorted(needed - names) == []
     assert not any(n.startswith(("tests/", "benchmarks/")) for n in names)
     site = tmp_path / "site"

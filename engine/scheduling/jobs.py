@@ -35,13 +35,18 @@ class Jobs:
     def start(self, start: Start) -> None:
         """Reserve the arms and the space, then start the job's first action (or the grip); a job
         a safety rule forbids now stops the run instead."""
-        state = self.state
-        if state.stopped is not None:
+        if self.state.stopped is not None:
             return
         breach = next((b for b in map(self._safety_breach, start.actions) if b is not None), None)
         if breach is not None:
             self._safety_halt(*breach)
             return
+        self.send(*self.reserve(start))
+
+    def reserve(self, start: Start) -> tuple[str, Action]:
+        """Record the decided job and reserve its arms and space; the arm that moves first and its
+        action (the holder's grip, for a held job)."""
+        state = self.state
         record = Job(start.arm, start.part, start.actions, start.to_side)
         if start.part is not None:
             state.queue.drop(start.part)
@@ -54,13 +59,12 @@ class Jobs:
         if start.defers:  # the later actions' space is taken when each is due (_take_turn)
             state.deferred[start.arm], state.rank[start.arm] = list(start.spaces[1:]), next(state.ranks)
         if start.holder is None:
-            self.send(start.arm, start.actions[0])
-            return
+            return start.arm, start.actions[0]
         take, record.let_go = self.reservations.hold_pair(start.actions[0])
         record.holder = start.holder
         state.holding[start.holder] = record
         state.reserved[start.holder] = list(start.hold_spaces)
-        self.send(start.holder, take)
+        return start.holder, take
 
     def send(self, arm: str, action: Action) -> None:
         """Start ``action`` on ``arm``; a start the stopped executor refuses comes back as a stopped outcome."""

@@ -256,7 +256,7 @@ class Reservations:
                     standing: Mapping[str, Box], decided: Sequence[Start]) -> Start | None:
         """The job as a start that goes ahead of deferring jobs whose arms are still on their
         current action: it reserves all its space now, clear of everything but their later
-        actions' space, and their next action waits for it (``Jobs``' turn). Only where that wait
+        actions' space, and their next action waits for it (``Jobs._take_turn``). Only where that wait
         ends: every place the job may leave its arm standing in their later space (a step pose,
         where a failure stops it, or its end) has a move home that crosses none of the places
         they may wait at, and home is clear of that space. None where it may not go ahead (a job
