@@ -116,6 +116,7 @@ class Reconciler(Lookout):
 
     @property
     def state(self) -> RunState:
+        """The run the scheduler is on (made when it starts)."""
         return self.scheduler.state
 
     def job_failed(self, part_id: str) -> None:

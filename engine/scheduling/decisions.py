@@ -62,7 +62,7 @@ class Decisions:
                 and state.in_flight[arm] is job.actions[-1] and (job.holder is None or job.let_go_sent)]
 
     def candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
-                    finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
+                   finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
         """(arm, part, holding arm) for every free arm that could take a ready part's next job, best
         first by (part key, try, travel if the pack lists short_move, part id, arm); keys come from
         the templates and the part's pose, nothing is resolved yet. Arms the caller adds to
@@ -99,7 +99,7 @@ class Decisions:
                 self._advance_stream(heads, streams, k, push=True)
 
     def nearest_first(self, grid: PointGrid[str], arm: str, job_end: Vec3 | None,
-                       tool: str | None) -> Iterator[tuple[float, str]]:
+                      tool: str | None) -> Iterator[tuple[float, str]]:
         """The grid's parts the arm reaches, the shortest move first (by id without short_move).
 
         A move is weighed by what it costs now less what it would cost later: when each of the
@@ -173,7 +173,7 @@ class Decisions:
             part.orientation, state.pack.templates[template_name].retry.offset_for(progress.attempt)))
         key = self._part_key(part.label, state.work(part_id))
         state.queue.put(part_id, (key, progress.attempt, template_name, self.job_end(part.label, progress.index)),
-                       target)
+                        target)
 
     def _part_key(self, label: str, work: int) -> tuple[int, ...]:
         """The queue's key of a part of ``label`` that starts a chain of ``work`` parts: the pack's
@@ -342,7 +342,7 @@ class Decisions:
         name = Turn(state.side, turn_to).name
         if state.pack.reorientation(state.side, turn_to) is None:
             state.turn_stopped = (name, f"pack '{state.pack.name}' has no reorientation from '{state.side}' "
-                                       f"to '{turn_to}'")
+                                  f"to '{turn_to}'")
             return []
         (flip,) = self.factory.for_reorientation(state.side, turn_to, centroid(state.visible, state.cell.holder),
                                                  state.turn_attempt)

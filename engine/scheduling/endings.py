@@ -124,7 +124,7 @@ class JobEndings:
                 state.turn_attempt = action.attempt + 1
             else:
                 state.turn_stopped = (action.turn.name,  # type: ignore[union-attr]
-                                     action.retry.gave_up(action.template, reason, action.attempt))
+                                      action.retry.gave_up(action.template, reason, action.attempt))
             return
         state.side, state.turn_attempt = job.to_side, 0  # type: ignore[assignment]
         state.visible = state.pending.pop(state.side, [])

@@ -75,7 +75,7 @@ class Jobs:
             state.executor.start(state.arms[arm], action, state.pose[arm])
         except ExecutorStopped as exc:  # stopped between an outcome and this start: nothing is sent
             state.refused.append(Outcome(action.id, arm, False, 0.0, None, FailureReason.STOPPED, str(exc),
-                                        started_at=state.executor.clock()))
+                                         started_at=state.executor.clock()))
 
     def _safety_breach(self, action: Action) -> tuple[str, str] | None:
         """Why a safety rule forbids ``action`` now: a part it guards would be touched while a part
@@ -171,7 +171,7 @@ class Jobs:
                 and outcome.reason is not FailureReason.STOPPED and state.stopped is None:
             return self._get_clear(arm)  # it stopped beside the holding arm: home first, then the holder lets go
         if job.holder is not None and not job.let_go_sent and (len(job.outcomes) > 1 or not more
-                                                              or self.reservations.lets_go_apart(job)):
+                                                               or self.reservations.lets_go_apart(job)):
             self._let_go(job)  # the operating arm has moved off the part (or stops here): let go
         if more:
             if owed and action.role is Role.TOOL_CHANGE:  # its space was kept: the move onto the rest goes alone
@@ -189,9 +189,9 @@ class Jobs:
         return True
 
     def _made_way(self, arm: str, outcome: Outcome) -> bool:
-        """A waiting arm's move home (``Scheduler._make_way``) ended: its job waits there for its next action's
-        space again. A move that failed leaves it, part in hand, somewhere on its way: the run stops
-        there and the part is blocked with why. True: the other arms may go on."""
+        """A waiting arm's move home (``Scheduler._make_way``) ended: its job waits there for its
+        next action's space again. A move that failed leaves it, part in hand, somewhere on its
+        way: the run stops there and the part is blocked with why. True: the other arms may go on."""
         state = self.state
         state.making_way.discard(arm)
         state.reserved[arm] = []

@@ -156,8 +156,8 @@ class Reservations:
                 and not move_passes(here, home, tool, state.pose[other], state.arms[other].tool, margin)}
 
     def clear_start(self, arm: str, part_id: str, job: tuple[Action, ...], holder: str | None,
-                     busy: list[Box], reserve: int, standing: Mapping[str, Box],
-                     in_the_way: set[str], decided: Sequence[Start]) -> Start | None:
+                    busy: list[Box], reserve: int, standing: Mapping[str, Box],
+                    in_the_way: set[str], decided: Sequence[Start]) -> Start | None:
         """The job as a start reserving the space of its first ``reserve`` actions (and its holder's),
         if that space is clear of ``busy`` and of where the other arms stand; else None (an arm
         standing in a space otherwise clear is added to ``in_the_way``). A job of one arm with no
@@ -253,7 +253,7 @@ class Reservations:
         return any_overlap(stops, later)
 
     def overtaking(self, arm: str, part_id: str, job: tuple[Action, ...], busy: list[Box],
-                    standing: Mapping[str, Box], decided: Sequence[Start]) -> Start | None:
+                   standing: Mapping[str, Box], decided: Sequence[Start]) -> Start | None:
         """The job as a start that goes ahead of deferring jobs whose arms are still on their
         current action: it reserves all its space now, clear of everything but their later
         actions' space, and their next action waits for it (``Jobs._take_turn``). Only where that wait

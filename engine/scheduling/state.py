@@ -34,6 +34,8 @@ AT_HOME = 5e-3  # m: an arm this close to its home is home (a move home in the s
 
 @dataclass
 class Progress:
+    """How far a part is along its chain of actions."""
+
     index: int = 0    # the next action of the part's chain
     attempt: int = 0  # which try of that action comes next
 
@@ -59,6 +61,8 @@ class Start:
 
 @dataclass
 class Job:
+    """A job under way: its arm's actions on one part (or the turn), their outcomes so far, its hold."""
+
     arm: str
     part: str | None
     actions: tuple[Action, ...]
