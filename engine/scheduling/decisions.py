@@ -52,6 +52,7 @@ class Decisions:
         self.finishing: list[str] = []
         self.held_back: list[tuple[str, set[str]]] = []
         self.awaited: tuple[int, list[Box]] | None = None
+
     def _finishing(self) -> list[str]:
         """Arms on the last action of a job that leaves nothing open (no hold to let go of, no job
         queued after it): a held job may be decided for them now, the other arm taking hold while

@@ -33,6 +33,7 @@ class JobEndings:
 
     def __init__(self, state: RunState, lookout: Lookout):
         self.state, self.lookout = state, lookout
+
     def close(self, job: Job) -> None:
         """What a job that ended leaves: its part's progress, a failure's retry or block, a re-scan."""
         state = self.state

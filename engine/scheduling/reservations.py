@@ -52,6 +52,7 @@ class Reservations:
         # (arm, part, holder, actions reserved) -> a taken box its space met, and the idle arms it
         # stood clear of (None: its own box met the taken one, before they were looked at)
         self.turned_down: dict[tuple[str, str, str | None, int], tuple[Box, frozenset[str] | None]] = {}
+
     def spaces(self, arm: str, actions: Iterable[Action], here: Vec3 | None = None) -> Spaces:
         """Each action's space when ``arm`` runs them back to back from where it is now (or ``here``).
         Kept for the same actions (these very objects) from the same place: an arm that waits is
