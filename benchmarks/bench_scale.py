@@ -6,7 +6,7 @@ PCBs with their screws, about N instances in all. For each size it measures, in 
 
 1. plan: ``engine.planner.plan_scene`` (part graph, sequencer, action factory) for the whole
    scene, both sides, in wall-clock seconds;
-2. schedule: ``engine.scheduler.Scheduler.run`` over the kinematic executor (default settings,
+2. schedule: ``engine.scheduling.scheduler.Scheduler.run`` over the kinematic executor (default settings,
    travel included) on the paper's cell, in wall-clock seconds; the makespan it prints is
    simulated. The synthetic drive is metres wide, so both arms' ``reach`` is widened to cover it
    (every other figure of the cell is the paper's);
@@ -45,7 +45,7 @@ from engine.cell import Cell, load_cell  # noqa: E402
 from engine.pack_loader import load_pack  # noqa: E402
 from engine.planner import plan_scene  # noqa: E402
 from engine.scene import Scene  # noqa: E402
-from engine.scheduler import Scheduler  # noqa: E402
+from engine.scheduling.scheduler import Scheduler  # noqa: E402
 from executors.kinematic.executor import KinematicExecutor  # noqa: E402
 
 SIZES = (100, 1_000, 10_000)

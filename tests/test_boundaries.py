@@ -53,3 +53,69 @@ def test_sim_layers_import_only_downwards(where: str) -> None:
     for file in sorted(path.rglob("*.py")) if path.is_dir() else [path]:
         above = {m for m in _modules(file) if m.startswith(SIM_LAYERS[where])}
         assert not above, f"{file.relative_to(REPO)} imports {above}, a layer above it"
+
+
+def _module(file: Path) -> str:
+    return ".".join(file.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__")
+
+
+def _engine_graph() -> dict[str, set[str]]:
+    """Each engine module and the engine modules it imports (``from engine.x import y`` is engine.x,
+    and engine.x.y too where that is a module)."""
+    files = sorted((REPO / "engine").rglob("*.py"))
+    modules = {_module(file) for file in files}
+    return {_module(file): _modules(file) & modules for file in files}
+
+
+def _reached(graph: dict[str, set[str]], start: str) -> set[str]:
+    """Every engine module ``start`` imports, straight or through others."""
+    seen: set[str] = set()
+    todo = list(graph.get(start, ()))
+    while todo:
+        name = todo.pop()
+        if name not in seen:
+            seen.add(name)
+            todo.extend(graph.get(name, ()))
+    return seen
+
+
+def _within(name: str, place: str) -> bool:
+    return name == place or name.startswith(place + ".")
+
+
+NEVER = [  # (modules under this name, never reach this one, why)
+    ("engine.scheduling", "engine.loop", "the jobs report a failure or no ready work to the loop's Lookout"),
+    ("engine.scheduling.decisions", "engine.loop", "a decision knows nothing of re-scans"),
+    ("engine.audit", "engine.scheduling", "the audit re-derives what it checks from the records"),
+    ("engine.audit_space", "engine.scheduling", "the audit's own workspace check"),
+    ("engine.records", "engine.scheduling", "the journal and the audit read the records without the planner"),
+    ("engine.journal", "engine.scheduling", "a journal keeps records, it does not plan"),
+]
+
+
+@pytest.mark.parametrize(("place", "never", "why"), NEVER, ids=[f"{p} -/-> {n}" for p, n, _ in NEVER])
+def test_the_layers_keep_apart(place: str, never: str, why: str) -> None:
+    graph = _engine_graph()
+    for module in (m for m in graph if _within(m, place)):
+        assert not any(_within(name, never) for name in _reached(graph, module)), f"{module} reaches {never}: {why}"
+
+
+SCHEDULING_LAYERS = {  # each layer of engine.scheduling and the layers below it that it may import
+    "state": set(),
+    "reservations": {"state"},
+    "endings": {"state"},
+    "decisions": {"state", "reservations"},
+    "jobs": {"state", "reservations", "endings"},
+    "scheduler": {"state", "reservations", "endings", "decisions", "jobs"},
+    "doubles": {"state", "reservations", "decisions"},
+}
+
+
+def test_the_scheduling_layers_import_only_those_below() -> None:
+    graph = _engine_graph()
+    package = {m.removeprefix("engine.scheduling.") for m in graph if m.startswith("engine.scheduling.")}
+    assert package == set(SCHEDULING_LAYERS)
+    for layer, below in SCHEDULING_LAYERS.items():
+        used = {m.removeprefix("engine.scheduling.") for m in graph[f"engine.scheduling.{layer}"]
+                if m.startswith("engine.scheduling.")}
+        assert used <= below, f"engine.scheduling.{layer} imports {used - below}"
