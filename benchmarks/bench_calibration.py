@@ -24,7 +24,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from _shared import SMOKE_HELP, finish
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
+
+from egrap.benchmark_checks import SMOKE_HELP, finish
 from egrap.calibration_session import CellCalibration, RecordedSession, load_session, solve_session, write_session
 from egrap.sim_calibration import (
     TABLE_BOARD,

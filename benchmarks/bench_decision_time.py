@@ -38,7 +38,9 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
-from _shared import ROOT, SMOKE_HELP, finish, nearest_rank, run_problems
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
+
+from egrap.benchmark_checks import ROOT, SMOKE_HELP, finish, nearest_rank, run_problems
 from egrap.scheduling import rollout_order
 from engine.actions import Action
 from engine.cell import Arm, Cell, load_cell

@@ -1,7 +1,7 @@
 """Fault sweep: the dual-arm scheduler's failure handling under heavy, seeded faults.
 
 For every seed of ``--seeds A:B`` it takes ``--per-seed`` random HDD scenes of every kind a detector
-produces (``_hdd_instances.instances(per_seed, seed, min_screws, max_screws)``) and runs each with
+produces (``random_hdd.instances(per_seed, seed, min_screws, max_screws)``) and runs each with
 ``engine.scheduler.Scheduler`` over the kinematic executor with travel and the ``--faults`` rates
 (failed engagements at a seat, slips at a rotate or grasp, lost suction at a pick, resistance stops
 at a lift, pry or pull), the executor's seed ``seed * 100 + k`` for the k-th scene of the seed.
@@ -38,8 +38,10 @@ import sys
 import time
 from dataclasses import dataclass, fields
 
-import _shared  # first: it puts the checkout on sys.path
-from _hdd_instances import instances
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
+
+from egrap.benchmark_checks import SMOKE_HELP, finish, run_problems
+from egrap.scene_generators.random_hdd import instances
 from egrap.scheduling import rollout_order
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
@@ -110,7 +112,7 @@ def run_scene(pack: Pack, cell: Cell, name: str, scene: Scene, executor_seed: in
     return RunCheck(run.complete, sum(i.outcome != "success" for i in run.intervals), run.makespan, audit_failure,
                    stall_of(name, run),
                    f"{name}: a safety rule stopped the run: {run.safety_stop}" if run.safety_stop else None,
-                   tuple(_shared.run_problems(name, run, scene, to_the_end=False)))
+                   tuple(run_problems(name, run, scene, to_the_end=False)))
 
 
 def parse_seeds(text: str) -> range:
@@ -129,7 +131,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0:100"), metavar="A:B",
-                        help="the seeds A to B-1 of _hdd_instances (default: 0:100)")
+                        help="the seeds A to B-1 of egrap.scene_generators.random_hdd (default: 0:100)")
     parser.add_argument("--per-seed", type=int, default=14,
                         help="scenes per seed, the kinds in turn (default: %(default)s)")
     parser.add_argument("--min-screws", type=int, default=8, help="fewest screws per scene (default: %(default)s)")
@@ -139,7 +141,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                              f"{', '.join(f.name for f in fields(FaultRates))})")
     parser.add_argument("--rollout", action="store_true",
                         help="follow the order rollouts plan on the fault-free model (as egrap plan --schedule)")
-    parser.add_argument("--smoke", action="store_true", help=f"{_shared.SMOKE_HELP} (--seeds {SMOKE_SEEDS})")
+    parser.add_argument("--smoke", action="store_true", help=f"{SMOKE_HELP} (--seeds {SMOKE_SEEDS})")
     args = parser.parse_args(argv)
     if args.smoke:
         args.seeds = parse_seeds(SMOKE_SEEDS)
@@ -187,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
             ("wall time (measured)", f"{wall:.1f} s, {wall / len(outcomes) * 1000:.0f} ms per run")]
     for label, value in rows:
         print(f"{label:<36}{value}")
-    return _shared.finish([failure for o in outcomes for failure in o.failures])
+    return finish([failure for o in outcomes for failure in o.failures])
 
 
 if __name__ == "__main__":

@@ -31,9 +31,10 @@ import sys
 import time
 from dataclasses import dataclass, field
 
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
 import numpy as np
 
-from _shared import SMOKE_HELP, finish, nearest_rank
+from egrap.benchmark_checks import SMOKE_HELP, finish, nearest_rank
 from egrap.perception.fine_align import MicroCameraLocator, align
 from egrap.perception.sim_views import exposed_layers
 from engine.cell import load_cell

@@ -39,10 +39,11 @@ import tracemalloc
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
 import networkx as nx
 
-from _shared import ROOT, SMOKE_HELP, finish, nearest_rank
-from _synthetic import PACK, SEED, plan_layout, synthetic_scene
+from egrap.benchmark_checks import ROOT, SMOKE_HELP, finish, nearest_rank
+from egrap.scene_generators.synthetic_drive import PACK, SEED, plan_layout, synthetic_scene
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
 from engine.part_graph import PartGraph

@@ -19,7 +19,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from _shared import SMOKE_HELP, finish
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
+
+from egrap.benchmark_checks import SMOKE_HELP, finish
 from engine.pack_loader import validate_pack_file
 
 TARGET_MS = 1000.0

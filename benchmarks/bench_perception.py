@@ -27,10 +27,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
 import numpy as np
 import torch
 
-from _shared import SMOKE_HELP, finish, nearest_rank
+from egrap.benchmark_checks import SMOKE_HELP, finish, nearest_rank
 from egrap.perception.evaluate import evaluate, metrics_table
 from egrap.perception.oracle import OracleDetector
 from egrap.perception.scan import advance_to_layer, scan_layer

@@ -31,19 +31,16 @@ import resource
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # runnable from a checkout without an install
-    sys.path.insert(0, str(ROOT))
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
 
-from _synthetic import PACK, synthetic_scene  # noqa: E402
-from engine.cell import Cell, load_cell  # noqa: E402
-from engine.pack_loader import load_pack  # noqa: E402
-from engine.planner import plan_scene  # noqa: E402
-from engine.scene import Scene  # noqa: E402
-from engine.scheduler import Scheduler  # noqa: E402
-from executors.kinematic.executor import KinematicExecutor  # noqa: E402
+from egrap.scene_generators.synthetic_drive import PACK, synthetic_scene
+from engine.cell import Cell, load_cell
+from engine.pack_loader import load_pack
+from engine.planner import plan_scene
+from engine.scene import Scene
+from engine.scheduler import Scheduler
+from executors.kinematic.executor import KinematicExecutor
 
 SIZES = (100, 1_000, 10_000)
 SMOKE_SIZES = (100, 1_000)

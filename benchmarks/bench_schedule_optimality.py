@@ -2,13 +2,14 @@
 
 For the four hdd_3_5 scenes and ``--instances`` seeded random HDD scenes of every kind a detector
 produces (stray screws, two actuators, stacked platters, missing parts, shifted and rotated
-devices, and mixes of them; ``_hdd_instances``), it runs ``engine.scheduler.Scheduler``, following
-the order rollouts plan first (``egrap.scheduling.rollout_order``, as ``egrap plan --schedule``;
-the scheduler alone is shown beside it), over the kinematic executor with travel (an action's time
-depends on where its arm comes from) and the pack's own rules, then builds an exact CP-SAT model of
-the same problem from the run's data (``_schedule_model``) and minimises the makespan. The model is
-like for like with the cell: what an arm does is what the scheduler's arm did (the same jobs, holds
-and flip, per-arm sequences with the travel between them), under the same safety rules the
+devices, and mixes of them; ``egrap.scene_generators.random_hdd``), it runs
+``engine.scheduler.Scheduler``, following the order rollouts plan first
+(``egrap.scheduling.rollout_order``, as ``egrap plan --schedule``; the scheduler alone is shown
+beside it), over the kinematic executor with travel (an action's time depends on where its arm
+comes from) and the pack's own rules, then builds an exact CP-SAT model of the same problem from
+the run's data (``egrap.cpsat``) and minimises the makespan. The model is like for like with the
+cell: what an arm does is what the scheduler's arm did (the same jobs, holds and flip, per-arm
+sequences with the travel between them), under the same safety rules the
 scheduler obeys: part order and edges, the flip between the sides, and workspaces as
 ``engine.workspace`` boxes them (tool radius and length, the cell's margin): two things of
 different arms whose boxes overlap never run at once, where each action sweeps its own box and the
@@ -18,7 +19,7 @@ move: on to its next unit, or home by a retreat (an optional move home the model
 helps, as the scheduler's ``retreat``). As in ``engine.audit``, the holder's wait and a held part's
 own actions, and its take and let-go and the held operation, may share space. For the solver's
 bound the model also carries redundant constraints that forbid nothing these rules allow
-(``_schedule_model.ImpliedBounds`` and the module's docstring): arcs no schedule can take left out,
+(``egrap.cpsat.ImpliedBounds`` and the package's docstring): arcs no schedule can take left out,
 each arrival as a sum over the arcs into its unit, each arm's load, the two arms' overlaps,
 no-overlaps over pieces that can never run at once, and heads, tails and one-machine bounds with
 the arrivals' assignment. CP-SAT interleaves its portfolio on the workers it gets.
@@ -49,16 +50,17 @@ CP-SAT runs on the CPU: keep ``--workers`` low on a shared machine. Run from the
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import statistics
 import sys
 import time
 from dataclasses import dataclass
-from multiprocessing.connection import Connection
 
-from _hdd_instances import KINDS, instances
-from _schedule_model import Problem, Solution, build_problem, schedule_violations, solve
-from _shared import ROOT, SMOKE_HELP, finish, nearest_rank
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
+
+from egrap.benchmark_checks import ROOT, SMOKE_HELP, finish, nearest_rank
+from egrap.cpsat import Problem, Solution, build_problem, schedule_violations
+from egrap.cpsat.child import solve_apart
+from egrap.scene_generators.random_hdd import KINDS, instances
 
 try:
     import ortools
@@ -129,29 +131,6 @@ class Row:
     def ratio_to_bound(self) -> float | None:
         bound = self.solution.bound
         return self.problem.scheduler_makespan / bound if bound > 0 else None
-
-
-def _solve_into(send: Connection, problem: Problem, time_limit: float, workers: int, seed: int) -> None:
-    send.send(solve(problem, time_limit, workers, seed))
-    send.close()
-
-
-def solve_apart(problem: Problem, time_limit: float, workers: int, seed: int) -> Solution | int:
-    """``solve`` in a child process (forked: the problem is not copied), so that an abort in
-    OR-Tools' native code (seen in long solves on a loaded machine: heap corruption, exit 134)
-    costs this instance's row, not the whole bench; the child's exit code when it died instead
-    (an error in the child prints its traceback there and exits 1)."""
-    context = multiprocessing.get_context("fork")
-    receive, send = context.Pipe(duplex=False)
-    child = context.Process(target=_solve_into, args=(send, problem, time_limit, workers, seed))
-    child.start()
-    send.close()
-    try:
-        solution: Solution | int = receive.recv()
-    except EOFError:  # it died before it could answer
-        solution = -1
-    child.join()
-    return solution if isinstance(solution, Solution) else (child.exitcode or solution)
 
 
 def print_header(cell: Cell, args: argparse.Namespace) -> None:

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import argparse
 
-from _shared import ROOT, SMOKE_HELP, finish
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
+
+from egrap.benchmark_checks import ROOT, SMOKE_HELP, finish
 from engine.audit import audit_run
 from engine.cell import load_cell
 from engine.pack_loader import load_pack

@@ -23,7 +23,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import _shared  # noqa: F401  (puts the checkout on sys.path: runnable without an install)
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
+
+from egrap.bench.paper import LAYER_TIMES
 from engine.actions import ActionFactory
 from engine.atomic_file import write_bytes_atomic
 from engine.cell import load_cell
@@ -34,8 +36,7 @@ from sim.model import load_device_model
 from sim.script import PlanRunner
 from sim.world import SimWorld
 
-PAPER_MINUTES = {  # Table 3 of the paper: mean layer times with fine manipulation, minutes (measured)
-    "samsung": (7.2, 9.9, 4.8), "seagate": (6.9, 9.7, 4.9), "western_digital": (6.8, 9.2, 4.9)}
+PAPER_MINUTES = LAYER_TIMES  # Table 3 of the paper: mean layer times with fine manipulation, minutes (measured)
 MODELS = tuple(PAPER_MINUTES)
 
 

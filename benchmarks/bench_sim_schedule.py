@@ -20,8 +20,10 @@ import platform
 import time
 from dataclasses import replace
 
-from _shared import SMOKE_HELP, finish
-from bench_sim import MODELS, PAPER_MINUTES
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
+
+from egrap.bench.paper import LAYER_TIMES
+from egrap.benchmark_checks import SMOKE_HELP, finish
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_loader import load_pack
@@ -98,7 +100,7 @@ def print_model(r: dict[str, object], smoke: bool) -> None:
           f"both arms busy {100 * float(r['both']):.0f}% of the makespan")  # type: ignore[arg-type]
     if smoke:
         return
-    paper = PAPER_MINUTES[str(r["model"])]
+    paper = LAYER_TIMES[str(r["model"])]
     print("  layer   sim (min, simulated)   paper Table 3 (min, measured)")
     for layer, s, p in zip(("L1", "L2", "L3"), r["layers"], paper, strict=True):  # type: ignore[call-overload]
         print(f"  {layer}      {s / 60:5.1f}                  {p:5.1f}")
@@ -112,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"eGRAP scheduled teardown in the sim: pack {pack.name}, cell '{cell.name}', Python "
           f"{platform.python_version()}; makespans and layer times simulated, wall times measured")
     failures: list[str] = []
-    for name in ("seagate",) if args.smoke else MODELS:
+    for name in ("seagate",) if args.smoke else tuple(LAYER_TIMES):
         figures, problems = run_model(pack, cell, name, args.smoke)
         print_model(figures, args.smoke)
         failures += problems

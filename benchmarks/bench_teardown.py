@@ -26,7 +26,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from _shared import ROOT, SMOKE_HELP, finish
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
+
+from egrap.benchmark_checks import ROOT, SMOKE_HELP, finish
 
 TARGET_MIN, COMPLETION_TARGET_PCT = 20.0, 97.0
 

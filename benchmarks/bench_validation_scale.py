@@ -25,11 +25,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # runnable from a checkout without an install
-    sys.path.insert(0, str(ROOT))
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
 
-from engine.pack_loader import validate_pack_file  # noqa: E402
+from engine.pack_loader import validate_pack_file
 
 TARGET_S = 1.0
 

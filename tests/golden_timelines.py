@@ -18,7 +18,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from _hdd_instances import random_scene
+from egrap.scene_generators.random_hdd import random_scene
 from engine.cell import Cell, load_cell
 from engine.loop import run_teardown
 from engine.pack_loader import load_pack

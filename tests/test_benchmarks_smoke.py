@@ -1,21 +1,20 @@
 """Every benchmark under benchmarks/ starts, has a working --help, and passes its own --smoke run.
 
-The scripts are found by glob (``benchmarks/*.py`` less the ``_``-prefixed shared modules), so a new
+The scripts are found by glob (``benchmarks/*.py`` less the ``_``-prefixed bootstrap), so a new
 benchmark is picked up without touching this file. Each runs in its own interpreter, as a user would
 run it; the timeout only guards against a hang: speed is what the benchmarks print, never asserted.
 """
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import re
 import subprocess
 import sys
 from pathlib import Path
-from types import ModuleType
 
 import pytest
 
+from egrap.benchmark_checks import finish, run_problems
 from engine.cell import load_cell
 from engine.pack_model import Pack
 from engine.scene import Scene, load_scene
@@ -43,7 +42,7 @@ def test_the_glob_finds_the_benchmarks() -> None:
     names = {p.name for p in SCRIPTS}
     assert {"bench_decision_time.py", "bench_graph.py", "bench_hostile_inputs.py",
             "bench_schedule_optimality.py"} <= names
-    assert "_shared.py" not in names
+    assert "_checkout.py" not in names
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
@@ -70,14 +69,6 @@ def test_a_bad_option_is_a_usage_error() -> None:
 
 
 # -- the checks the benchmarks make, shown to fail ----------------------------------------------
-def _shared() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("bench_shared", BENCHMARKS / "_shared.py")
-    assert spec and spec.loader
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def _remote_run(pack: Pack) -> tuple[RunResult, Scene]:
     """The minimal pack's remote (tests/data/remote_scene.yaml) run on the paper's cell."""
     scene = load_scene(REMOTE_SCENE, pack)
@@ -88,28 +79,25 @@ def _remote_run(pack: Pack) -> tuple[RunResult, Scene]:
 
 
 def test_run_checks_pass_a_clean_run_and_name_an_arm_doing_two_things(minimal_pack: Pack) -> None:
-    shared = _shared()
     run, scene = _remote_run(minimal_pack)
-    assert run.complete and shared.run_problems("remote", run, scene) == []
+    assert run.complete and run_problems("remote", run, scene) == []
 
     first, second = [i for i in run.intervals if i.arm == run.intervals[0].arm][:2]
     overlapping = dataclasses.replace(second, start=first.start, end=first.end)
-    found = shared.run_problems("remote", dataclasses.replace(run, intervals=(first, overlapping)), scene)
+    found = run_problems("remote", dataclasses.replace(run, intervals=(first, overlapping)), scene)
     assert len(found) == 1 and found[0].startswith(f"remote: {first.arm} runs "), found
     assert first.action in found[0] and second.action in found[0]
 
 
 def test_run_checks_name_parts_left_in_a_run_that_should_have_ended(minimal_pack: Pack) -> None:
-    shared = _shared()
     run, scene = _remote_run(minimal_pack)
     short = dataclasses.replace(run, removed=run.removed[:-1])
-    assert shared.run_problems("remote", short, scene) == [
+    assert run_problems("remote", short, scene) == [
         f"remote: 1 part(s) never removed, e.g. {run.removed[-1]}"]
-    assert shared.run_problems("remote", short, scene, to_the_end=False) == []
+    assert run_problems("remote", short, scene, to_the_end=False) == []
 
 
 def test_finish_is_zero_only_when_nothing_failed(capsys: pytest.CaptureFixture[str]) -> None:
-    shared = _shared()
-    assert shared.finish([]) == 0
-    assert shared.finish(["l1_lid: screw_1 never removed"]) == 1
+    assert finish([]) == 0
+    assert finish(["l1_lid: screw_1 never removed"]) == 1
     assert "l1_lid: screw_1 never removed" in capsys.readouterr().err

@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from _hdd_instances import KINDS, random_scene
+from egrap.scene_generators.random_hdd import KINDS, random_scene
 from engine.cell import Cell, load_cell
 from engine.geometry import Vec3
 from engine.pack_loader import load_pack
@@ -71,7 +71,7 @@ def test_the_bound_of_a_poor_run_lies_below_a_better_schedule(hdd_pack: Pack, ce
 
 def test_the_bound_lies_below_every_schedule_cp_sat_finds(hdd_pack: Pack, cell: Cell) -> None:
     pytest.importorskip("ortools")
-    from _schedule_model import build_problem, schedule_violations, solve
+    from egrap.cpsat import build_problem, schedule_violations, solve
 
     rng = random.Random(1)
     proven = 0
@@ -109,16 +109,16 @@ def test_the_bound_counts_the_stretch_an_arm_cannot_fill() -> None:
 
 
 def test_one_after_another_takes_the_best_set_of_heads_lengths_and_tails() -> None:
-    from _schedule_model import _one_after_another
+    from egrap.cpsat.bounds import one_after_another
 
     def nothing(names: object) -> int:
         return 0
 
     # all three: 0 + 15 + 0; the two late ones: 10 + 10 + 10 (Carlier's set beats the whole)
     jobs = [(0, 5, 0, "a"), (10, 5, 10, "b"), (10, 5, 12, "c")]
-    assert _one_after_another(jobs, nothing) == 30
+    assert one_after_another(jobs, nothing) == 30
     # the whole set of a threshold also pays what its arrivals cost beyond the cheapest
-    assert _one_after_another([(0, 5, 0, "a"), (0, 5, 0, "b")], lambda names: 3 if len(names) == 2 else 0) == 13
+    assert one_after_another([(0, 5, 0, "a"), (0, 5, 0, "b")], lambda names: 3 if len(names) == 2 else 0) == 13
 
 
 def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_load(hdd_pack: Pack,
@@ -127,15 +127,9 @@ def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_lo
     no sooner than its head and leaves at least its tail; the makespan bound lies below the run and
     above each arm's least load; the arrivals the run's units paid are no less than the assignment's."""
     pytest.importorskip("ortools")
-    from _schedule_model import (
-        SCALE,
-        _Arrivals,
-        _retreat_ticks,
-        _travel_ticks,
-        build_problem,
-        implied_bounds,
-        least_lengths,
-    )
+    from egrap.cpsat import SCALE, build_problem, implied_bounds
+    from egrap.cpsat.arcs import retreat_ticks, travel_ticks
+    from egrap.cpsat.bounds import Arrivals, least_lengths
 
     rng = random.Random(4)
     scene = random_scene(rng, "mixed", 10)
@@ -146,11 +140,11 @@ def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_lo
     for name, piece in problem.pieces.items():
         assert bounds.head[name] <= round(piece.start * SCALE)
         assert round((piece.start + piece.duration) * SCALE) + bounds.tail[name] <= end
-    travel = _travel_ticks(problem)
+    travel = travel_ticks(problem)
     least = least_lengths(problem, travel)
     loads = [sum(least[n] for n, p in problem.pieces.items() if p.arm == arm) for arm in cell.arms]
     assert max(loads) < bounds.makespan <= end
-    arrivals = _Arrivals(problem, travel, _retreat_ticks(problem))
+    arrivals = Arrivals(problem, travel, retreat_ticks(problem))
     for arm in cell.arms:
         mine = [u for u in problem.units.values() if u.arm == arm]
         paid = sum(round((u.pieces[0].duration - u.pieces[0].own) * SCALE) for u in mine)
@@ -163,7 +157,7 @@ def test_the_models_implied_bounds_hold_for_the_run_and_say_more_than_an_arms_lo
 
 def test_a_run_that_starts_a_piece_before_its_head_breaks_the_model(hdd_pack: Pack, cell: Cell) -> None:
     pytest.importorskip("ortools")
-    from _schedule_model import SCALE, build_problem, implied_bounds, schedule_violations
+    from egrap.cpsat import SCALE, build_problem, implied_bounds, schedule_violations
 
     rng = random.Random(4)
     scene = random_scene(rng, "mixed", 10)

@@ -5,7 +5,7 @@ from typing import Any
 
 import pytest
 
-from _hdd_instances import instances
+from egrap.scene_generators.random_hdd import instances
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.executor import Executor

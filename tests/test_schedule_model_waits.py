@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import pytest
 
-from _hdd_instances import instances, random_scene
+from egrap.scene_generators.random_hdd import instances, random_scene
 from engine.actions import ActionFactory
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
@@ -25,7 +25,7 @@ from executors.kinematic import KinematicExecutor
 from tests.conftest import REPO
 
 pytest.importorskip("ortools")
-from _schedule_model import Problem, Unit, build_problem, schedule_violations, solve, trapping, waits
+from egrap.cpsat import Problem, Unit, build_problem, schedule_violations, solve, trapping, waits
 
 SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
 
@@ -135,17 +135,16 @@ def test_waiting_inside_a_job_beats_every_back_to_back_schedule(hdd_pack: Pack, 
 def test_an_abort_inside_cp_sat_costs_the_bench_one_row_not_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
     """OR-Tools' native code has aborted long solves (heap corruption, exit 134): the optimality
     bench solves each instance in a child process, and an abort there comes back as its exit code."""
-    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
-    import bench_schedule_optimality as bench
+    from egrap.cpsat import child, solver
 
     def abort(*_: object) -> None:
         faulthandler.disable()  # pytest's: its dump of the child's stack is noise here
         os.abort()
 
-    monkeypatch.setattr(bench, "solve", abort)
+    monkeypatch.setattr(solver, "solve", abort)
     nothing = Problem("nothing", load_cell(), units={}, pieces={}, after=[], conflicts=[], actions=0, flips=0,
                       scheduler_makespan=0.0)  # never solved: the child aborts first
-    assert bench.solve_apart(problem=nothing, time_limit=1.0, workers=1, seed=0) == -signal.SIGABRT
+    assert child.solve_apart(problem=nothing, time_limit=1.0, workers=1, seed=0) == -signal.SIGABRT
 
 
 def _trap_scene() -> Scene:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from _hdd_instances import instances
+from egrap.scene_generators.random_hdd import instances
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
@@ -98,7 +98,7 @@ def test_the_shipped_scenes_pass_the_audit_with_per_action_reservations(hdd_pack
 def test_the_holder_takes_hold_while_the_operating_arm_finishes_its_job(hdd_pack: Pack, cell: Cell) -> None:
     """The screwdriver drops a stray screw while the vacuum arm takes hold for the actuator screw
     it unscrews next; the unscrew starts once both are done, and the audit passes."""
-    from _hdd_instances import random_scene
+    from egrap.scene_generators.random_hdd import random_scene
 
     rng = random.Random(0)
     result = _run(hdd_pack, cell, random_scene(rng, "stray", rng.randint(4, 12)))
@@ -139,7 +139,7 @@ def test_the_models_best_schedule_is_one_the_cell_could_run(hdd_pack: Pack, cell
     screwdriver cannot reach the PCB screw until that arm has gone (here: retreated home). The
     model admits the scheduler's own schedule, and its optimum passes the safety audit."""
     pytest.importorskip("ortools")
-    from _schedule_model import build_problem, schedule_violations, solve
+    from egrap.cpsat import build_problem, schedule_violations, solve
 
     scene = _two_sided(hdd_pack)
     result = _run(hdd_pack, cell, scene)
@@ -162,7 +162,7 @@ def test_the_model_keeps_an_idle_arm_in_the_way(hdd_pack: Pack, cell: Cell) -> N
     after the flip while the screwdriver works under it) breaks the model: an idle arm takes its
     tool's space."""
     pytest.importorskip("ortools")
-    from _schedule_model import build_problem, schedule_violations
+    from egrap.cpsat import build_problem, schedule_violations
 
     scene = _two_sided(hdd_pack)
     result = _run(hdd_pack, cell, scene)

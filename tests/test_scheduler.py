@@ -441,7 +441,7 @@ def _progress() -> _Progress:
 @pytest.mark.parametrize("seed", [1, 2])
 def test_the_indexed_decision_equals_sorting_every_candidate(drive_pack: Pack, cell: Cell,
                                                              tie_breaks: tuple[str, ...], seed: int) -> None:
-    from _synthetic import synthetic_scene
+    from egrap.scene_generators.synthetic_drive import synthetic_scene
 
     pack = replace(drive_pack, tie_breaks=tie_breaks)
     faults = FaultRates(failed_engagement=0.2, slip=0.1, lost_suction=0.2)
@@ -526,7 +526,7 @@ def _along(start: Vec3, end: Vec3, k: int, pieces: int) -> Vec3:
 
 
 def test_two_idle_arms_each_in_the_way_of_the_others_move_home_do_not_both_wait(hdd_pack: Pack) -> None:
-    """Under many faults (a run of benchmarks/_hdd_instances) the screwdriver stopped on a screw it
+    """Under many faults (a run of egrap/scene_generators/random_hdd.py) the screwdriver stopped on a screw it
     could not engage, beside the vacuum arm that had let go of the actuator screw next to it: each
     arm's move home met the other's box, both waited, and the run stalled with work ready. Where
     the boxes meet, the tools themselves are tested: one arm passes and goes home."""

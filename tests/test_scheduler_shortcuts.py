@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from _hdd_instances import KINDS, random_scene
+from egrap.scene_generators.random_hdd import KINDS, random_scene
 from engine.cell import Cell, load_cell
 from engine.pack_model import Pack
 from engine.scene import Scene, load_scene

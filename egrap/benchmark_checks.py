@@ -1,7 +1,4 @@
-"""What the benchmark scripts share: the checkout on sys.path, quantiles, run checks, the exit status.
-
-Not a benchmark itself (the leading underscore keeps it out of the CI smoke runner's glob).
-"""
+"""What the benchmark scripts under ``benchmarks/`` share: quantiles, run checks, the exit status."""
 from __future__ import annotations
 
 import itertools
@@ -11,9 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # runnable from a checkout without an install
-    sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[1]  # where egrap and device_packs lie: the checkout (or site-packages)
 
 if TYPE_CHECKING:
     from engine.scene import Scene

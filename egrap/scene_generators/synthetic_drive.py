@@ -1,8 +1,7 @@
 """A synthetic drive of any size with the hdd_3_5 rule mix, for benchmarks and scale tests.
 
 One lid and one case over a grid of L2 "modules" (platter holder, platter, actuator and their
-screws) with PCBs underneath; every part is placed as in ``scenes/full_teardown.yaml``. Importable
-both as ``_synthetic`` (from a benchmark script) and as ``benchmarks._synthetic`` (from the tests).
+screws) with PCBs underneath; every part is placed as in ``scenes/full_teardown.yaml``.
 """
 from __future__ import annotations
 

@@ -1,6 +1,4 @@
-"""Seeded random HDD scenes of the kinds a detector produces, for the optimality benchmark and tests.
-
-Not a benchmark itself. Importable as ``_hdd_instances`` and as ``benchmarks._hdd_instances``.
+"""Seeded random HDD scenes of the kinds a detector produces, for the benchmarks and tests.
 
 Every scene is two-sided like ``full_teardown``: a lid with its screws; under it a platter
 holder with its screws over a platter and an actuator with its screws; on the case bottom side a
