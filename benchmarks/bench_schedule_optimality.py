@@ -85,6 +85,7 @@ HDD_SCENES = ("l1_lid", "l2_internals", "l3_bottom", "full_teardown")
 TARGET_MEDIAN = 1.01
 TARGET_WORST = 1.05
 TARGET_PROVEN = 100  # proven optima the targets are judged over
+SMOKE_WORK = 0.1  # CP-SAT deterministic time per instance in a smoke run (about half a second on a quiet core)
 
 
 def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> tuple[RunResult, PlannedOrder, float]:
@@ -137,7 +138,7 @@ def print_header(cell: Cell, args: argparse.Namespace) -> None:
     lines = [
         (f"eGRAP schedule optimality: pack {PACK}, cell '{cell.name}', seed {args.seed}, {args.instances} random "
          f"instances ({', '.join(KINDS)} in turn), {args.min_screws}-{args.max_screws} screws each"),
-        (f"CP-SAT (OR-Tools {getattr(ortools, '__version__', '?')}): {args.time_limit:g} s and {args.workers} "
+        (f"CP-SAT (OR-Tools {getattr(ortools, '__version__', '?')}): {_limit(args)} and {args.workers} "
          "workers per solve, times rounded to 1 ms"),
         "",
         "All makespans are SIMULATED by the kinematic executor, with travel (an action's time includes the",
@@ -160,6 +161,13 @@ def print_header(cell: Cell, args: argparse.Namespace) -> None:
         "",
     ]
     print("\n".join(lines))
+
+
+def _limit(args: argparse.Namespace) -> str:
+    """What each solve may take, as the options set it."""
+    if args.work_limit is not None:
+        return f"{args.work_limit:g} of CP-SAT's deterministic time"
+    return f"{args.time_limit:g} s"
 
 
 def _fmt(value: float | None, spec: str = ".1f") -> str:
@@ -271,20 +279,25 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--max-screws", type=int, default=6, help="(default: %(default)s)")
     parser.add_argument("--time-limit", type=float, default=30.0,
                         help="CP-SAT seconds per instance (default: %(default)s)")
+    parser.add_argument("--work-limit", type=float, default=None,
+                        help="CP-SAT deterministic time per instance, in place of --time-limit: counted from the "
+                             "solver's work, not the clock, so with --workers 1 the figures are the same on any "
+                             "machine, loaded or not")
     parser.add_argument("--workers", type=int, default=2, help="CP-SAT workers (default: %(default)s)")
     parser.add_argument("--no-hdd", action="store_true", help="leave out the four shipped HDD scenes")
     parser.add_argument("--smoke", action="store_true",
                         help=f"{SMOKE_HELP} (--instances {len(KINDS)} --min-screws 5 --max-screws 8 "
-                             "--time-limit 0.3)")
+                             f"--work-limit {SMOKE_WORK} --workers 1: the same figures on any machine)")
     args = parser.parse_args(argv)
     if args.smoke:
-        args.instances, args.min_screws, args.max_screws, args.time_limit = len(KINDS), 5, 8, 0.3
+        args.instances, args.min_screws, args.max_screws = len(KINDS), 5, 8
+        args.work_limit, args.workers = SMOKE_WORK, 1
     if args.instances < 0:
         parser.error("--instances must be 0 or more")
     if args.min_screws < 1 or args.max_screws < args.min_screws:
         parser.error("need 1 <= --min-screws <= --max-screws")
-    if args.time_limit <= 0 or args.workers < 1:
-        parser.error("--time-limit must be positive and --workers at least 1")
+    if args.time_limit <= 0 or (args.work_limit is not None and args.work_limit <= 0) or args.workers < 1:
+        parser.error("--time-limit and --work-limit must be positive and --workers at least 1")
     return args
 
 
@@ -303,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
               for name, scene in instances(args.instances, args.seed, args.min_screws, args.max_screws)]
     rows, failures = [], []
     for count, (kind, name, scene) in enumerate(cases, 1):
-        print(f"[{count}/{len(cases)}] {name}: scheduling, then CP-SAT for up to {args.time_limit:g} s",
+        print(f"[{count}/{len(cases)}] {name}: scheduling, then CP-SAT for up to {_limit(args)}",
               file=sys.stderr, flush=True)  # progress (the table comes at the end)
         try:
             run, plan, planning = run_scheduler(pack, cell, scene)
@@ -312,7 +325,8 @@ def main(argv: list[str] | None = None) -> int:
             failures.append(f"{name}: {exc}")
             continue
         quality = measure_quality(run.intervals, run.edges, cell, run.moves)
-        solution = solve_apart(problem, args.time_limit, args.workers, args.seed)
+        wall_limit = None if args.work_limit is not None else args.time_limit
+        solution = solve_apart(problem, wall_limit, args.workers, args.seed, args.work_limit)
         if not isinstance(solution, Solution):
             failures.append(f"{name}: the CP-SAT child process died (exit {solution}; -6 is an abort in "
                             "OR-Tools' native code); no row for it")

@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[1]
 BENCHMARKS = REPO / "benchmarks"
 SCRIPTS = sorted(p for p in BENCHMARKS.glob("*.py") if not p.name.startswith("_"))
 REMOTE_SCENE = Path(__file__).parent / "data" / "remote_scene.yaml"
-HANG_GUARD_S = 180
+HANG_GUARD_S = 900  # a hang, not a slow machine: the optimality smoke run took 241 s at load 12
 A_FIGURE = re.compile(r"\d+\.\d+|\d{2,}")  # a decimal or a number of two or more digits
 
 

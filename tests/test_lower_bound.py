@@ -20,6 +20,10 @@ from engine.spatial import PointGrid
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from tests.conftest import REPO
 
+# CP-SAT's deterministic time per solve, one worker: the same search, so the same proofs, on any machine and
+# load. The five optima it proves take at most 0.33 units (0.3-9 s wall on a shared 2-core machine).
+WORK = 1.0
+
 
 @pytest.fixture(scope="module")
 def cell() -> Cell:
@@ -81,12 +85,12 @@ def test_the_bound_lies_below_every_schedule_cp_sat_finds(hdd_pack: Pack, cell: 
         bound = measure_quality(result.intervals, result.edges, cell, result.moves).lower_bound
         problem = build_problem(kind, hdd_pack, cell, scene, result)
         assert schedule_violations(problem) == []  # the model admits the scheduler's own schedule
-        solution = solve(problem, time_limit=3.0, workers=2, seed=0)
+        solution = solve(problem, time_limit=None, workers=1, seed=0, work_limit=WORK)
         assert solution.best is not None
         assert bound <= solution.best + 0.01  # times are rounded to 1 ms in the model
         assert solution.best <= result.makespan + 0.01
         proven += solution.optimal
-    assert proven >= len(KINDS) // 2  # about half of these small ones are proven optimal (idle arms, retreats)
+    assert proven >= len(KINDS) // 2  # 5 of 7 are proven optimal (the other two take over 12 units)
 
 
 def test_the_assignment_gives_each_row_its_own_column() -> None:

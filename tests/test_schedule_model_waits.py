@@ -28,6 +28,9 @@ pytest.importorskip("ortools")
 from egrap.cpsat import Problem, Unit, build_problem, schedule_violations, solve, trapping, waits
 
 SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
+# CP-SAT's deterministic time for a solve that must end on its proof, one worker: the same search on any
+# machine and load (the two proofs below take 2.2 and 0.8 units)
+PROOF_WORK = 10.0
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +86,7 @@ def test_a_wait_inside_a_one_arm_job_is_admitted(hdd_pack: Pack, cell: Cell, lid
     lift = _job(problem, "lid/lift_cover")
     assert lift.pieces[1].start - _gap_after(problem, lift) == pytest.approx(3.0)
     assert schedule_violations(problem) == []
-    solution = solve(problem, time_limit=2.0, workers=1, seed=0)
+    solution = solve(problem, time_limit=None, workers=1, seed=0, work_limit=1.0)
     assert solution.admits_run
     assert solution.best is not None and solution.best <= waited.makespan + 0.01
     assert audit_run(hdd_pack, lid, cell, solution.schedule).passed
@@ -112,14 +115,14 @@ def test_waiting_inside_a_job_beats_every_back_to_back_schedule(hdd_pack: Pack, 
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     """A small stray-screw scene: the proven optimum has the tooling arm unscrew a stray screw and
     wait above it while the manipulation arm carries the actuator to its bin, then drop the screw
-    (126.62 s); with every unit back to back (the model as it was: no unit may wait) the proven
-    optimum is longer (126.78 s). Both solves end on their proofs (a few seconds each)."""
+    (126.99 s); with every unit back to back (the model as it was: no unit may wait) the proven
+    optimum is longer (127.14 s). Both solves end on their proofs (a few seconds each)."""
     rng = random.Random(7)
     scene = random_scene(rng, "stray", rng.randint(1, 4))
     executor = KinematicExecutor()
     executor.setup(cell)
     problem = build_problem("stray", hdd_pack, cell, scene, Scheduler(hdd_pack, cell, executor).run(scene))
-    waiting = solve(problem, time_limit=60.0, workers=1, seed=0)
+    waiting = solve(problem, time_limit=None, workers=1, seed=0, work_limit=PROOF_WORK)
     assert waiting.optimal and waiting.best is not None
     assert audit_run(hdd_pack, scene, cell, waiting.schedule).passed
     timed = {(i.arm, i.action): i for i in waiting.schedule}
@@ -127,7 +130,7 @@ def test_waiting_inside_a_job_beats_every_back_to_back_schedule(hdd_pack: Pack, 
             for arm in cell.arms for _, a, b in waits(problem, arm)]
     assert max(gaps) > 1.0  # it waits inside a job
     monkeypatch.setattr(Unit, "may_wait", property(lambda unit: False))
-    back_to_back = solve(problem, time_limit=60.0, workers=1, seed=0)
+    back_to_back = solve(problem, time_limit=None, workers=1, seed=0, work_limit=PROOF_WORK)
     assert back_to_back.optimal and back_to_back.best is not None
     assert waiting.best < back_to_back.best - 0.05
 
@@ -186,7 +189,7 @@ def test_no_schedule_leaves_an_arm_where_a_failure_would_trap_it(hdd_pack: Pack,
     traps = {(f.interval.action, lt.interval.action, t.interval.action) for f, lt, t in trapping(problem)}
     assert (first, later, trap) in traps
     assert schedule_violations(problem) == []
-    guarded = solve(problem, time_limit=5.0, workers=1, seed=0)
+    guarded = solve(problem, time_limit=None, workers=1, seed=0, work_limit=1.0)
     assert guarded.best is not None
     for schedule in (run.intervals, guarded.schedule):
         assert not any(_runs_across(schedule, t, f, lt) for f, lt, t in traps)

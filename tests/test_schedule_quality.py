@@ -145,7 +145,7 @@ def test_the_models_best_schedule_is_one_the_cell_could_run(hdd_pack: Pack, cell
     result = _run(hdd_pack, cell, scene)
     problem = build_problem("two_sided", hdd_pack, cell, scene, result)
     assert schedule_violations(problem) == []
-    solution = solve(problem, time_limit=10.0, workers=1, seed=0)
+    solution = solve(problem, time_limit=None, workers=1, seed=0, work_limit=1.0)  # its proof takes almost none
     assert solution.optimal and solution.best is not None
     assert solution.best <= result.makespan + 0.01
     audit = audit_run(hdd_pack, scene, cell, solution.schedule)
