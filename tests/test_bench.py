@@ -15,6 +15,7 @@ from typing import Any
 
 import pytest
 
+from egrap.bench.pool import LOCAL_RAY_STARTS, start_local_ray
 from egrap.bench.progress import BenchProgress
 from egrap.bench.run import run_bench
 from egrap.bench.run_figures import safety_check
@@ -105,6 +106,34 @@ def test_ray_local_gives_the_process_pools_results(bench: tuple[Path, dict[str, 
     on_ray = run_bench(_spec(), tmp_path / "ray", workers=2, ray="local")
     assert without_wall_times(on_ray) == without_wall_times(data)
     assert (tmp_path / "ray" / "runs" / data["trials"][0]["trial"] / "recovery" / "journal.jsonl").is_file()
+
+
+class _SlowRay:
+    """Stands in for the ray module: its first ``timeouts`` starts time out as Ray's node does on a
+    loaded machine, or each start fails with ``error``."""
+
+    def __init__(self, timeouts: int, error: str = "The current node timed out during startup."):
+        self.timeouts, self.error, self.starts, self.shutdowns = timeouts, error, 0, 0
+
+    def init(self, **_: object) -> None:
+        self.starts += 1
+        if self.starts <= self.timeouts:
+            raise Exception(self.error)  # what Ray raises
+
+    def shutdown(self) -> None:
+        self.shutdowns += 1
+
+
+def test_a_local_ray_that_times_out_starting_starts_again_and_a_real_failure_is_raised() -> None:
+    slow = _SlowRay(timeouts=LOCAL_RAY_STARTS - 1)
+    start_local_ray(slow, workers=2)
+    assert slow.starts == LOCAL_RAY_STARTS and slow.shutdowns == LOCAL_RAY_STARTS - 1
+    with pytest.raises(Exception, match="timed out during startup"):
+        start_local_ray(_SlowRay(timeouts=LOCAL_RAY_STARTS), workers=2)
+    broken = _SlowRay(timeouts=1, error="raylet died: no such file")
+    with pytest.raises(Exception, match="raylet died"):
+        start_local_ray(broken, workers=2)
+    assert broken.starts == 1  # not a time out: no second start
 
 
 def test_the_safety_check_catches_a_lift_while_a_screw_was_still_in(bench: tuple[Path, dict[str, Any]]) -> None:

@@ -17,6 +17,7 @@ from engine.errors import UsageError
 
 Done = Callable[[dict[str, Any]], None]
 RAY_HINT = 'Ray is an optional extra: pip install -e ".[ray]" (or ray==2.60.0)'
+LOCAL_RAY_STARTS = 3  # Ray gives its local node 30 s to come up, which a loaded machine can miss: try again
 
 
 def start_method() -> str:
@@ -49,6 +50,20 @@ def require_ray() -> Any:
     return ray
 
 
+def start_local_ray(ray: Any, workers: int) -> None:
+    """A Ray cluster of ``workers`` CPUs in this process. Where its node does not come up in the time
+    Ray allows (Ray raises a bare Exception saying it timed out), it starts again, up to
+    ``LOCAL_RAY_STARTS`` times in all; any other failure, or the last time out, is raised."""
+    for start in range(1, LOCAL_RAY_STARTS + 1):
+        try:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            return
+        except Exception as exc:
+            if "timed out" not in str(exc).lower() or start == LOCAL_RAY_STARTS:
+                raise
+            ray.shutdown()
+
+
 def run_on_ray(jobs: Sequence[Job], address: str, workers: int, done: Done) -> None:
     """Every job as a Ray task: on the cluster at ``address``, or (``local``) on one started in
     this process with ``workers`` CPUs. The cluster's nodes need eGRAP importable (the same version)."""
@@ -56,7 +71,7 @@ def run_on_ray(jobs: Sequence[Job], address: str, workers: int, done: Done) -> N
     started_here = not ray.is_initialized()
     if started_here:
         if address == "local":
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            start_local_ray(ray, workers)
         else:
             ray.init(address=address, log_to_driver=False)
     try:
