@@ -59,6 +59,7 @@ def _layer_span(folder: Path, layer: str) -> float:
     return max(e for _, e in spans) - min(s for s, _ in spans)
 
 
+@pytest.mark.slow
 def test_the_tables_are_the_trials_own_figures(bench: tuple[Path, dict[str, Any]]) -> None:
     out, data = bench
     assert (out / "bench.md").read_text().startswith("# eGRAP bench (simulated)")
@@ -76,6 +77,7 @@ def test_the_tables_are_the_trials_own_figures(bench: tuple[Path, dict[str, Any]
     assert "paper" in data["tables"]["layer_times_min"]["seagate"]
 
 
+@pytest.mark.slow
 def test_recovery_off_means_no_retry_and_no_rescan_recovery(bench: tuple[Path, dict[str, Any]]) -> None:
     out, data = bench
     completion = data["tables"]["completion"]["seagate"]
@@ -91,6 +93,7 @@ def test_recovery_off_means_no_retry_and_no_rescan_recovery(bench: tuple[Path, d
         assert read_journal(folder / "journal.jsonl").config["recovery"] is True
 
 
+@pytest.mark.slow
 def test_a_bench_repeats_exactly_whatever_the_worker_count(bench: tuple[Path, dict[str, Any]],
                                                            tmp_path: Path) -> None:
     _, data = bench
@@ -100,6 +103,7 @@ def test_a_bench_repeats_exactly_whatever_the_worker_count(bench: tuple[Path, di
     assert seeds == [trial_seed(3, "seagate", 0), trial_seed(3, "seagate", 1)] and len(set(seeds)) == 2
 
 
+@pytest.mark.slow
 def test_ray_local_gives_the_process_pools_results(bench: tuple[Path, dict[str, Any]], tmp_path: Path) -> None:
     pytest.importorskip("ray")
     _, data = bench
@@ -136,6 +140,7 @@ def test_a_local_ray_that_times_out_starting_starts_again_and_a_real_failure_is_
     assert broken.starts == 1  # not a time out: no second start
 
 
+@pytest.mark.slow
 def test_the_safety_check_catches_a_lift_while_a_screw_was_still_in(bench: tuple[Path, dict[str, Any]]) -> None:
     out, _ = bench
     folder = next(p for p in _runs(out, "recovery") if json.loads((p / "report.json").read_text())["result"]
@@ -154,6 +159,7 @@ def test_the_safety_check_catches_a_lift_while_a_screw_was_still_in(bench: tuple
     assert clean["collisions"] == 0 and collided["collisions"] == 1 and not collided["passed"]
 
 
+@pytest.mark.slow
 def test_sim_jobs_coarse_only_and_detection() -> None:
     spec = make_spec("hdd_3_5", ["samsung"], 1, 5, ["vacuum_leak=0.0"], views=1)
     todo = {j.condition: j for j in jobs(spec)}

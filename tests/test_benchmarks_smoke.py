@@ -45,6 +45,7 @@ def test_the_glob_finds_the_benchmarks() -> None:
     assert "_checkout.py" not in names
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
 def test_help_names_the_smoke_mode(script: Path) -> None:
     result = _run(script, "--help")
@@ -53,6 +54,7 @@ def test_help_names_the_smoke_mode(script: Path) -> None:
     assert "--smoke" in result.stdout, f"{script.name} has no --smoke flag\n{_tail(result)}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
 def test_smoke_run_passes_and_prints_figures(script: Path) -> None:
     result = _run(script, "--smoke")

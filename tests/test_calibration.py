@@ -83,6 +83,7 @@ def test_the_board_on_the_bench_is_detected_where_it_lies(hdd_pack: Pack) -> Non
     assert metres < 0.003 and degrees < 0.5, (metres, degrees)  # one view; the calibration uses many
 
 
+@pytest.mark.slow
 def test_the_camera_arm_and_its_hand_eye_are_within_the_targets(calibrated: tuple[CellCalibration, Cell]) -> None:
     result, truth = calibrated
     base = pose_difference(result.world_from_base("tooling"), _base_truth(truth, "tooling"))
@@ -93,12 +94,14 @@ def test_the_camera_arm_and_its_hand_eye_are_within_the_targets(calibrated: tupl
     assert math.dist(result.world_from_base("tooling")[:3, 3], load_cell().arms["tooling"].base) > 0.01
 
 
+@pytest.mark.slow
 def test_the_plate_carrying_arm_is_brought_into_the_same_frame(calibrated: tuple[CellCalibration, Cell]) -> None:
     result, truth = calibrated
     metres, degrees = pose_difference(result.world_from_base("manipulation"), _base_truth(truth, "manipulation"))
     assert metres <= TARGET_M and degrees <= TARGET_DEG, (metres, degrees)
 
 
+@pytest.mark.slow
 def test_the_calibration_file_sets_the_bases_of_a_cell_that_refers_to_it(
         calibrated: tuple[CellCalibration, Cell], tmp_path: Path) -> None:
     result, truth = calibrated
@@ -113,6 +116,7 @@ def test_the_calibration_file_sets_the_bases_of_a_cell_that_refers_to_it(
     assert cell.arms["tooling"].home == load_cell().arms["tooling"].home  # nothing else changes
 
 
+@pytest.mark.slow
 def test_egrap_calibrate_writes_a_file_whose_poses_a_cell_takes(tmp_path: Path) -> None:
     out = tmp_path / "calibration.yaml"
     result = egrap("calibrate", "--out", str(out), "--views", "4", "--plate-views", "4")
@@ -134,6 +138,7 @@ def test_a_board_out_of_reach_is_refused(hdd_pack: Pack) -> None:
         calibrate_in_sim(load_cell(), hdd_pack, settings)
 
 
+@pytest.mark.slow
 def test_a_board_whose_markers_are_not_seen_is_refused(hdd_pack: Pack) -> None:
     """The camera looks at the printed board, but the board it is told to find has other ids."""
     printed = Sheet(TABLE_BOARD.image(PRINT_PIXEL), PRINT_PIXEL)
@@ -191,6 +196,7 @@ def test_a_missing_calibration_file_is_located_in_the_cell(tmp_path: Path) -> No
     assert "egrap calibrate" in message
 
 
+@pytest.mark.slow
 def test_a_wrong_version_is_refused(calibrated: tuple[CellCalibration, Cell], tmp_path: Path) -> None:
     data = _good(calibrated, tmp_path)
     data["egrap_calibration"] = 7
@@ -198,6 +204,7 @@ def test_a_wrong_version_is_refused(calibrated: tuple[CellCalibration, Cell], tm
     assert "cal.yaml:1:20: egrap_calibration: unsupported version 7; this eGRAP reads version 1" in message
 
 
+@pytest.mark.slow
 def test_an_arm_the_cell_lacks_and_an_arm_left_out_are_refused(
         calibrated: tuple[CellCalibration, Cell], tmp_path: Path) -> None:
     data = _good(calibrated, tmp_path)
@@ -207,6 +214,7 @@ def test_an_arm_the_cell_lacks_and_an_arm_left_out_are_refused(
     assert "has no base for arm(s) manipulation; every arm must be calibrated" in message
 
 
+@pytest.mark.slow
 def test_a_tilted_base_or_another_cell_is_refused(calibrated: tuple[CellCalibration, Cell], tmp_path: Path) -> None:
     data = _good(calibrated, tmp_path)
     data["arms"]["tooling"]["base"]["rpy_deg"][1] = 3.0

@@ -36,6 +36,8 @@ FEW = SimCalibrationSettings(views=4, plate_views=6)  # the fewest views that so
 SAME = 1e-9                         # a folder's solve against the in-memory one, per matrix entry: float noise
 
 
+pytestmark = pytest.mark.slow  # most of these read the session the module records in the sim (seconds)
+
 @pytest.fixture(scope="module")
 def recorded(hdd_pack: Pack, tmp_path_factory: pytest.TempPathFactory
              ) -> tuple[RecordedSession, SimTruth, CellCalibration, Path]:

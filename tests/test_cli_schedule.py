@@ -14,6 +14,7 @@ from tests.conftest import DRIVE_SCENES, egrap
 DRIVE = ("--pack", "tests/data/drive")
 
 
+@pytest.mark.slow
 def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) -> None:
     gantt, timeline = tmp_path / "gantt.png", tmp_path / "timeline.json"
     result = egrap("plan", *DRIVE, "--scene", "full_teardown", "--schedule",
@@ -35,6 +36,7 @@ def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) 
     assert {"arm", "action", "part", "start", "end", "outcome"} <= set(saved["intervals"][0])
 
 
+@pytest.mark.slow
 def test_faults_reach_the_timeline_and_a_blocked_part_fails_the_command(tmp_path: Path) -> None:
     timeline = tmp_path / "timeline.json"
     result = egrap("plan", *DRIVE, "--scene", "l1_lid", "--timeline", str(timeline),
@@ -73,6 +75,7 @@ def test_json_output_carries_the_schedule_too() -> None:
     assert 0 < schedule["lower_bound_s"] <= schedule["makespan_s"]
 
 
+@pytest.mark.slow
 def test_no_rollout_schedules_without_a_planned_order_and_needs_a_schedule() -> None:
     planned = json.loads(egrap("plan", *DRIVE, "--scene", "l2_internals", "--schedule", "--json").stdout)["schedule"]
     unplanned = egrap("plan", *DRIVE, "--scene", "l2_internals", "--schedule", "--json", "--no-rollout")

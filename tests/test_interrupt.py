@@ -90,6 +90,7 @@ def _lid_with_screws(folder: Path, count: int) -> Path:
     return scene
 
 
+@pytest.mark.slow
 def test_sigint_to_a_running_schedule_exits_130_and_writes_nothing(tmp_path: Path) -> None:
     scene = _lid_with_screws(tmp_path, 2000)
     timeline = tmp_path / "timeline.json"
@@ -160,6 +161,7 @@ def test_the_console_script_exits_with_the_code_of_main(monkeypatch: pytest.Monk
 
 # -- `egrap teardown` ------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_sigint_to_a_running_teardown_stops_both_arms_keeps_the_record_and_resumes(tmp_path: Path) -> None:
     folder = tmp_path / "run"
     child = subprocess.Popen([*_console_script(), "teardown", "--device", "seagate", "--seed", "2",

@@ -133,6 +133,7 @@ def test_the_sim_oracle_sees_what_is_uncovered_on_the_side_up_and_never_a_missin
         assert OracleScanner(lambda: world, pack).scan(bottom) == []  # that side is down
 
 
+@pytest.mark.slow
 def test_a_sim_teardown_with_stuck_screws_and_leaks_recovers_and_matches_the_world(hdd: tuple[Pack, Cell]) -> None:
     pack, cell = hdd
     executor = SimExecutor("western_digital", seed=11,

@@ -73,6 +73,7 @@ def test_the_bound_of_a_poor_run_lies_below_a_better_schedule(hdd_pack: Pack, ce
     assert any_order.lower_bound <= better.makespan + 1e-9 and any_order.ratio > 1.0
 
 
+@pytest.mark.slow
 def test_the_bound_lies_below_every_schedule_cp_sat_finds(hdd_pack: Pack, cell: Cell) -> None:
     pytest.importorskip("ortools")
     from egrap.cpsat import build_problem, schedule_violations, solve

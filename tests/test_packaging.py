@@ -7,6 +7,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 CODE = ("egrap", "engine", "executors", "sim")
 DATA = "device_packs"
@@ -19,6 +21,7 @@ def _shipped_in_the_checkout() -> set[str]:
     return {p.relative_to(REPO).as_posix() for p in modules | data if "__pycache__" not in p.parts}
 
 
+@pytest.mark.slow
 def test_wheel_contains_the_code_and_data_and_validates_the_bundled_pack(tmp_path: Path) -> None:
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
                     "-w", str(tmp_path / "dist"), str(REPO)], check=True, capture_output=True, timeout=300)

@@ -54,6 +54,7 @@ def test_alignment_brings_a_coarse_pose_within_capture(world: SimWorld, screw: s
     assert off < 0.0003
 
 
+@pytest.mark.slow
 def test_the_measured_offset_matches_the_truth(world: SimWorld) -> None:
     centre, top = _head_top(world, "lid_screw_5")
     for dx, dy in ((0.0, 0.0), (0.0015, 0.0), (-0.0015, -0.001)):
@@ -64,6 +65,7 @@ def test_the_measured_offset_matches_the_truth(world: SimWorld) -> None:
         assert np.hypot(*(shift - (centre[:2] - tip[:2]))) < 0.0002
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("screw", ["lid_screw_1", "lid_screw_2", "lid_screw_3", "lid_screw_4", "lid_screw_7"])
 def test_a_head_by_the_lid_edge_is_found(world: SimWorld, screw: str) -> None:
     """The corner and edge screws: the darker bench a few millimetres past the lid's edge is in view
@@ -95,6 +97,7 @@ def _unscrew_from(hdd_pack: Pack, world: SimWorld, screw: str, off: tuple[float,
 
 # the micro-camera sits on the +x side of the bit: from farther than about 2 mm that way the bit hides
 # the head and the locator finds none (docs/perception.md), so the coarse poses here lie the other ways
+@pytest.mark.slow
 @pytest.mark.parametrize("off", [(-0.003, 0.0), (0.0, 0.0025), (-0.002, -0.0015)])
 def test_image_measured_alignment_engages_a_screw_several_mm_off(hdd_pack: Pack, off: tuple[float, float]) -> None:
     cell, model = load_cell(), load_device_model("seagate", hdd_pack)
@@ -147,6 +150,7 @@ def _measurement_errors(world: SimWorld, label: str,
 OFFSETS = ((0.0, 0.0), (0.001, -0.001), (-0.002, 0.001), (0.0, 0.002), (0.0015, 0.0), (-0.003, 0.0))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("family", ["samsung", "seagate"])
 def test_a_clamp_screw_lighter_than_its_clamp_is_found(hdd_pack: Pack, family: str) -> None:
     """The platter clamp's heads are lighter than the clamp ring, and the ring's other heads stand
@@ -159,6 +163,7 @@ def test_a_clamp_screw_lighter_than_its_clamp_is_found(hdd_pack: Pack, family: s
     assert all(e is not None and e < capture for e in errors.values()), errors
 
 
+@pytest.mark.slow
 def test_a_board_screw_on_the_turned_over_drive_is_found(hdd_pack: Pack) -> None:
     """After the flip the heads stand on the green board, lighter than it."""
     with SimWorld(load_cell(), load_device_model("western_digital", hdd_pack), seed=0) as world:
@@ -167,6 +172,7 @@ def test_a_board_screw_on_the_turned_over_drive_is_found(hdd_pack: Pack) -> None
     assert all(e is not None and e < 0.0003 for e in errors.values()), errors
 
 
+@pytest.mark.slow
 def test_a_head_in_a_row_is_not_taken_for_its_neighbour(hdd_pack: Pack) -> None:
     """The actuator's heads stand 7 mm apart in a row; a tool 2 mm off along the row still measures
     its own head, though the neighbour on that side is in full view and its own is half hidden."""

@@ -27,6 +27,7 @@ from tests.conftest import egrap
 ALLOWED_MISSES = {"L1": 0, "L2": 3, "L3": 0}
 
 
+@pytest.mark.slow
 def test_each_layer_is_perceived_by_the_shipped_detector(hdd_pack: Pack) -> None:
     cell = load_cell()
     model = load_device_model("western_digital", hdd_pack)
@@ -48,6 +49,7 @@ def test_each_layer_is_perceived_by_the_shipped_detector(hdd_pack: Pack) -> None
             assert {p.track for p in scan.parts} <= appeared
 
 
+@pytest.mark.slow
 def test_scan_cli_writes_a_scene_that_plan_runs_on(tmp_path: Path, hdd_pack: Pack) -> None:
     out = tmp_path / "l1.yaml"
     result = egrap("scan", "--device", "seagate", "--layer", "L1", "--out", str(out))
@@ -61,6 +63,7 @@ def test_scan_cli_writes_a_scene_that_plan_runs_on(tmp_path: Path, hdd_pack: Pac
     assert "screw#7" in plan.stdout and "lid#1" in plan.stdout
 
 
+@pytest.mark.slow
 def test_oracle_scan_says_it_is_an_oracle(tmp_path: Path) -> None:
     out = tmp_path / "oracle.yaml"
     result = egrap("scan", "--device", "samsung", "--detector", "oracle", "--noise", "centre_px=1", "--out", str(out))
@@ -71,6 +74,7 @@ def test_oracle_scan_says_it_is_an_oracle(tmp_path: Path) -> None:
     assert refused.returncode == 2 and "no layer 'L9'" in refused.stderr
 
 
+@pytest.mark.slow
 def test_scene_ids_follow_labels(hdd_pack: Pack) -> None:
     with SimWorld(load_cell(), load_device_model("samsung", hdd_pack), seed=2) as world:
         scan = scan_layer(world, OracleDetector(label_map(world)), hdd_pack, "L1")

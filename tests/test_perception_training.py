@@ -116,6 +116,7 @@ def test_metrics_count_hits_misses_and_centre_errors() -> None:
     assert average_precision([], 3) == 0.0
 
 
+@pytest.mark.slow
 def test_tiny_training_writes_weights_the_detector_loads(tmp_path: Path, views: list[View], hdd_pack: Pack) -> None:
     data = tmp_path / "data"
     writer = DatasetWriter(data, list(hdd_pack.labels), 0, augmented=1, val_fraction=0.0)

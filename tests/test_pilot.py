@@ -46,6 +46,7 @@ def _plan(pack: Pack, cell: Cell, scene: Scene, max_rollouts: int = MAX_ROLLOUTS
     return plan
 
 
+@pytest.mark.slow
 def test_the_plan_ranks_every_part_once_and_following_it_ends_when_the_search_said(drive_pack: Pack,
                                                                                   cell: Cell) -> None:
     scene = _scene(drive_pack, "l2_internals")
@@ -57,6 +58,7 @@ def test_the_plan_ranks_every_part_once_and_following_it_ends_when_the_search_sa
     assert list(ranks_of(followed.started)) == list(plan.ranks)  # the jobs started in the planned order
 
 
+@pytest.mark.slow
 def test_the_plan_beats_the_scheduler_alone_where_its_first_choices_cost_time(drive_pack: Pack,
                                                                              cell: Cell) -> None:
     scene = _scene(drive_pack, "l2_internals")
@@ -86,6 +88,7 @@ def test_an_order_that_breaks_the_packs_rules_is_followed_only_as_far_as_they_al
     assert run.started[0] != ("manipulation", "lid")
 
 
+@pytest.mark.slow
 def test_a_wider_beam_finds_a_detour_the_plain_search_misses(drive_pack: Pack, cell: Cell) -> None:
     """On this small scene the plain search (a beam of one) takes the second stray screw and both
     actuator screws before the platter holder. The beam lifts the holder first, takes the platter
@@ -100,6 +103,7 @@ def test_a_wider_beam_finds_a_detour_the_plain_search_misses(drive_pack: Pack, c
     assert audit_run(drive_pack, scene, cell, followed.intervals).passed
 
 
+@pytest.mark.slow
 def test_the_beam_never_ends_later_than_the_plain_search(drive_pack: Pack, cell: Cell) -> None:
     """The beam keeps the plain search's own path: on this scene a beam of the three shortest
     rollouts alone lost it, and ended 1.9 s later than the plain search (203.6 s against 201.7 s)."""
@@ -117,6 +121,7 @@ def test_the_beam_is_as_wide_as_the_rollout_budget_allows() -> None:
     assert beam_width([], max_rollouts=400) == beam_width([0, 0], max_rollouts=400) == 1  # nothing to try
 
 
+@pytest.mark.slow
 def test_the_beam_finds_the_proven_optimum_of_a_stray_screw_scene(hdd_pack: Pack) -> None:
     """On stray_091 of the optimality bench the optimum (proven by CP-SAT, 133.69 s) takes the
     actuator screw before the platter, and the stray screw beside the actuator's lift and carry:
@@ -154,6 +159,7 @@ def test_a_scene_over_the_part_limit_gets_no_plan(drive_pack: Pack, cell: Cell,
     assert not made  # not even one rollout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(4))
 def test_a_plan_made_without_faults_is_followed_safely_through_them(drive_pack: Pack, cell: Cell, seed: int) -> None:
     scene = _scene(drive_pack, "full_teardown")

@@ -111,6 +111,7 @@ def test_a_move_through_where_an_arm_waits_breaks_the_model(hdd_pack: Pack, cell
 
 
 
+@pytest.mark.slow
 def test_waiting_inside_a_job_beats_every_back_to_back_schedule(hdd_pack: Pack, cell: Cell,
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     """A small stray-screw scene: the proven optimum has the tooling arm unscrew a stray screw and
@@ -162,6 +163,7 @@ def _runs_across(schedule: Sequence[Interval], trap: str, first: str, later: str
             and by_action[trap].end > by_action[first].start + 1e-6)
 
 
+@pytest.mark.slow
 def test_no_schedule_leaves_an_arm_where_a_failure_would_trap_it(hdd_pack: Pack, cell: Cell) -> None:
     """The stray screw lies in the holder's carry path, and the screwdriver's way home from it
     crosses the lifted holder: had its unscrew failed while the vacuum arm waited, holder in hand,

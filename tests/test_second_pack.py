@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import re
 
+import pytest
+
 from tests.conftest import egrap
 
 CELL = "device_packs/cells/laptop_cell.yaml"
@@ -22,6 +24,7 @@ def test_its_rule_tests_pass() -> None:
     assert result.stdout.strip().endswith("8 passed, 0 failed")
 
 
+@pytest.mark.slow
 def test_a_full_teardown_schedules_completely_and_never_beats_its_lower_bound() -> None:
     """The quality target (within 1.10 of the bound) is a benchmark's figure
     (benchmarks/bench_second_pack.py); here the run is whole, audited and the bound a bound."""

@@ -38,6 +38,7 @@ def _destinations(pack: Pack) -> dict[str, str]:
             for step in pack.templates[template].steps if step.primitive == "place" and "bin" in step.params}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("device", ["samsung", "seagate", "western_digital"])
 def test_the_scheduler_takes_each_model_apart_with_both_arms_in_the_sim(hdd_pack: Pack, cell: Cell,
                                                                          device: str) -> None:
@@ -108,6 +109,7 @@ def test_two_arms_driven_into_each_other_stop_the_run_as_a_collision(hdd_pack: P
             executor.start(cell.arms["tooling"], crash, cell.arms["tooling"].home)
 
 
+@pytest.mark.slow
 def test_schedule_scene_runs_the_sim_and_says_the_scene_is_ground_truth(hdd_pack: Pack, cell: Cell) -> None:
     scene = ground_truth_scene(load_device_model("western_digital", hdd_pack), hdd_pack, cell)
     result = schedule_scene(hdd_pack, cell, scene, load_registry(), "sim", {"device": "western_digital"})
@@ -115,6 +117,7 @@ def test_schedule_scene_runs_the_sim_and_says_the_scene_is_ground_truth(hdd_pack
     assert str(result.meta["scene"]).startswith(GROUND_TRUTH) and result.meta["audit"].startswith("passed")
 
 
+@pytest.mark.slow
 def test_plan_on_the_sim_without_a_scene_plans_the_models_ground_truth(tmp_path: Path) -> None:
     timeline = tmp_path / "timeline.json"
     result = egrap("plan", "--pack", "hdd_3_5", "--schedule", "--executor", "sim", "--device", "samsung",
@@ -150,6 +153,7 @@ def test_a_scene_that_is_not_the_models_is_refused_before_any_motion(hdd_pack: P
         schedule_scene(hdd_pack, cell, scene, load_registry(), "sim", {"device": "seagate"})
 
 
+@pytest.mark.slow
 def test_ctrl_c_in_a_sim_run_stops_both_arms_and_exits_130(monkeypatch: pytest.MonkeyPatch,
                                                            tmp_path: Path) -> None:
     stops: list[tuple[str, frozenset[str]]] = []

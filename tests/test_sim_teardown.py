@@ -41,6 +41,7 @@ def test_ground_truth_scene_is_labelled_and_plans_completely(hdd_pack: Pack, cel
     assert [s.kind for s in plan.steps].count("reorient") == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MODELS)
 def test_each_model_comes_apart_layer_by_layer(hdd_pack: Pack, cell: Cell, name: str) -> None:
     model = load_device_model(name, hdd_pack)

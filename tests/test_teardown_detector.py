@@ -31,6 +31,7 @@ def detector() -> TorchDetector:
     return TorchDetector()
 
 
+@pytest.mark.slow
 def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack: Pack, detector: TorchDetector) -> None:
     cell = load_cell()
     executor = SimExecutor("seagate", seed=4)
@@ -71,6 +72,7 @@ def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack: Pack, detector: Torch
     executor.shutdown()
 
 
+@pytest.mark.slow
 def test_a_resumed_run_keeps_the_ids_its_journal_saw(hdd_pack: Pack, detector: TorchDetector) -> None:
     cell = load_cell()
     config = new_config("hdd_3_5", "samsung", 3, "paper_testbed", "sim", [], scanner="detector")
@@ -127,6 +129,7 @@ def _check_against_the_world(folder: Path, device: str, hdd_pack: Pack) -> None:
     assert sum(w.startswith("bin:") for w in where.values()) == report["parts_removed"] <= len(model.parts)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("device", ["samsung", "seagate", "western_digital"])
 def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack: Pack, device: str) -> None:
     """The README's command for one family: the default scanner is the learned detector (samsung's
@@ -141,6 +144,7 @@ def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack: Pa
     assert report["fine_alignment"] == "measured from the micro-camera frame (simulated)"
 
 
+@pytest.mark.slow
 def test_the_world_rebuilt_from_a_detector_journal_finds_its_parts(hdd_pack: Pack) -> None:
     """A journal's perceived ids are the model's parts that lay where they were seen."""
     from engine.journal import JournalState

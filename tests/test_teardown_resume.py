@@ -31,6 +31,7 @@ def _removals(folder: Path) -> Counter[str]:
     return Counter(r["part"] for r in lines if r["kind"] == "removed")
 
 
+@pytest.mark.slow
 def test_a_complete_kinematic_teardown_writes_its_run_folder(tmp_path: Path,
                                                              capsys: pytest.CaptureFixture[str]) -> None:
     folder = tmp_path / "run"
@@ -50,6 +51,7 @@ def test_a_complete_kinematic_teardown_writes_its_run_folder(tmp_path: Path,
     assert main(["teardown", "--resume", str(folder)]) == 2  # complete: nothing to resume
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("trial", range(3))
 def test_a_kinematic_run_sigkilled_at_a_random_point_resumes_to_a_complete_teardown(tmp_path: Path, trial: int) -> None:
     rng = random.Random(trial)
@@ -69,6 +71,7 @@ def test_a_kinematic_run_sigkilled_at_a_random_point_resumes_to_a_complete_teard
     assert sorted(report["removed"]) == sorted(removals) and report["parts_removed"] == report["parts_seen"]
 
 
+@pytest.mark.slow
 def test_a_sim_run_killed_after_the_lid_resumes_in_a_rebuilt_world(tmp_path: Path) -> None:
     folder = tmp_path / "run"
     _killed_run(folder, 20, "finished", "--device", "seagate", "--seed", "2", "--scanner", "oracle")

@@ -110,6 +110,7 @@ def _journal(folder: Path) -> list[dict[str, Any]]:
 
 # -- the live display ------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_the_live_display_shows_each_arms_action_the_layer_parts_left_and_sim_time(faulted_run: dict[str, Any]) -> None:
     watcher: _Watcher = faulted_run["watcher"]
     assert watcher.reopens > 0  # the run re-opened parts: parts left went up again
@@ -130,6 +131,7 @@ def test_the_live_display_shows_each_arms_action_the_layer_parts_left_and_sim_ti
     assert "idle" in final and "side bottom up" in final
 
 
+@pytest.mark.slow
 def test_the_log_and_journal_are_the_same_with_and_without_the_live_display(tmp_path: Path) -> None:
     runs = {}
     for flag in ("--live", "--no-live"):
@@ -181,6 +183,7 @@ def _teardown_on(stderr_is_a_terminal: bool, folder: Path) -> str:
     return b"".join(chunks).decode("utf-8", "replace")
 
 
+@pytest.mark.slow
 def test_a_terminal_gets_the_live_display_and_a_pipe_the_plain_lines(tmp_path: Path) -> None:
     on_terminal = _teardown_on(True, tmp_path / "tty")
     assert "parts left 0 of 30 seen" in on_terminal and "manipulation" in on_terminal
@@ -234,6 +237,7 @@ def test_removed_parts_are_filled_and_the_png_is_written_whole(tmp_path: Path, h
     assert sorted(p.name for p in tmp_path.iterdir()) == ["none.png", "one.png"]  # no temporary file left
 
 
+@pytest.mark.slow
 def test_the_run_folder_has_each_layers_graph_at_the_end_and_as_it_began(faulted_run: dict[str, Any],
                                                                          hdd_pack: Pack) -> None:
     folder: Path = faulted_run["folder"]
@@ -257,6 +261,7 @@ def test_the_run_folder_has_each_layers_graph_at_the_end_and_as_it_began(faulted
 
 # -- the summary table -------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_the_summary_table_counts_what_the_record_holds(faulted_run: dict[str, Any]) -> None:
     folder: Path = faulted_run["folder"]
     journal = _journal(folder)
@@ -276,6 +281,7 @@ def test_the_summary_table_counts_what_the_record_holds(faulted_run: dict[str, A
     assert (folder / "teardown.log").read_text().endswith(table + "\n")
 
 
+@pytest.mark.slow
 def test_the_summary_lists_every_violation_the_audit_found(faulted_run: dict[str, Any]) -> None:
     """A failed audit says what failed, not only how many: each violation under the table."""
     found = ["precedence [lid_screws_hold_lid]: lid is worked on at 396.72 s while screw_8 is in place",
