@@ -23,6 +23,11 @@ def as_run(start: float, duration: float) -> int:
 Node = str | tuple[str, str] | None
 
 
+def home_after(unit: str) -> Node:
+    """The circuit's node of the retreat after ``unit``: the arm at home."""
+    return ("home after", unit)
+
+
 def run_arcs(problem: Problem, arm: str) -> set[tuple[Node, Node]]:
     """The arcs of ``arm``'s circuit that the scheduler's own schedule takes (for the solver's hint)."""
     arcs: set[tuple[Node, Node]] = set()
@@ -31,8 +36,8 @@ def run_arcs(problem: Problem, arm: str) -> set[tuple[Node, Node]]:
         arcs.add((here, unit.name))
         here = unit.name
         if unit.name in problem.retreats:
-            arcs.add((here, ("home after", unit.name)))
-            here = ("home after", unit.name)
+            arcs.add((here, home_after(unit.name)))
+            here = home_after(unit.name)
     arcs.add((here, None))
     return arcs
 
@@ -57,7 +62,7 @@ def travel_ticks(problem: Problem) -> dict[tuple[Node, str], int]:
     travel: dict[tuple[Node, str], int] = {}
     for arm in problem.cell.arms:
         mine = [n for n, u in problem.units.items() if u.arm == arm]
-        sources: list[Node] = [None, *mine, *(("home after", u) for u in mine if problem.may_retreat(problem.units[u]))]
+        sources: list[Node] = [None, *mine, *(home_after(u) for u in mine if problem.may_retreat(problem.units[u]))]
         for v in mine:
             for u in sources:
                 before = u[1] if isinstance(u, tuple) else u
@@ -89,11 +94,6 @@ def hold_of(problem: Problem, unit: Unit) -> tuple[str, str]:
     operation = next(p.name for p in problem.pieces.values()
                      if p.role is Role.OPERATE and p.name.split("@")[0] == unit.held_operation)
     return next(p.name for p in unit.pieces if p.role is Role.HOLDING), operation
-
-
-def home_after(unit: str) -> Node:
-    """The circuit's node of the retreat after ``unit``: the arm at home."""
-    return ("home after", unit)
 
 
 def circuit_arcs(problem: Problem, mine: list[str], travel: dict[tuple[Node, str], int],

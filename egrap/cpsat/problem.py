@@ -56,14 +56,17 @@ class Unit:
 
     @property
     def start(self) -> float:
+        """When its first piece started, as run."""
         return self.pieces[0].start
 
     @property
     def part(self) -> str | None:
+        """The part its first piece works on (None: the flip)."""
         return self.pieces[0].part
 
     @property
     def holds(self) -> bool:
+        """Whether it is a holder's take / hold / let-go."""
         return self.held_operation is not None
 
     @property
@@ -87,6 +90,9 @@ class Retreat:
 
 @dataclass
 class Problem:
+    """The model's data for one run: its units and pieces, what must follow what, the fixed
+    workspace conflicts, the scheduler's own retreats and makespan, and the cell's geometry."""
+
     name: str
     cell: Cell
     units: dict[str, Unit]
@@ -107,6 +113,7 @@ class Problem:
         return arrival_time(self.cell, self.cell.arms[unit.arm], unit.first, start)
 
     def home(self, arm: str) -> Vec3:
+        """Where ``arm`` starts, ends and retreats to."""
         return self.cell.arms[arm].home
 
     def may_retreat(self, unit: Unit) -> bool:
@@ -119,6 +126,7 @@ class Problem:
         return arrival_time(self.cell, arm, ActionFactory.retreat(arm, 0), unit.end)
 
     def retreat_boxes(self, unit: Unit) -> tuple[Box, ...]:
+        """What the move home after ``unit`` sweeps."""
         arm = self.cell.arms[unit.arm]
         return action_space(ActionFactory.retreat(arm, 0), unit.end, arm.tool, self.cell.margin)
 
@@ -131,6 +139,7 @@ class Problem:
         return transit_boxes(start, step.pose, tool, self.cell.margin)
 
     def standing(self, arm: str, pose: Vec3) -> tuple[Box, ...]:
+        """What ``arm``'s tool takes standing at ``pose``."""
         return (standing_box(pose, self.cell.arms[arm].tool, self.cell.margin),)
 
     def gets_out(self, arm: str, places: Sequence[Vec3], space: Sequence[Box], waits: Sequence[Box]) -> bool:
@@ -148,6 +157,7 @@ class Problem:
 
 
 def same_place(a: Vec3, b: Vec3) -> bool:
+    """Whether two poses are one place an arm can stand."""
     return max(abs(x - y) for x, y in zip(a, b, strict=True)) <= SAME_PLACE
 
 

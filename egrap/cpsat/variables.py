@@ -15,8 +15,8 @@ if TYPE_CHECKING:
 
 @dataclass
 class Variables:
-    """The variables of one problem's model, by piece, unit and arc (CP-SAT's types are ``Any`` here:
-    OR-Tools is imported only when a model is built)."""
+    """The variables of one problem's model, by piece, unit and arc (OR-Tools' variables are typed
+    ``Any``: it is imported only when a model is built)."""
 
     model: CpModel
     problem: Problem
