@@ -26,27 +26,22 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import multiprocessing
 import platform
 import resource
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # runnable from a checkout without an install
-    sys.path.insert(0, str(ROOT))
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
 
-from _shared import finish, run_problems  # noqa: E402
-from _synthetic import PACK, synthetic_scene  # noqa: E402
-from engine.cell import Cell, load_cell  # noqa: E402
-from engine.pack_loader import load_pack  # noqa: E402
-from engine.planner import plan_scene  # noqa: E402
-from engine.scene import Scene  # noqa: E402
-from engine.scheduling.scheduler import Scheduler  # noqa: E402
-from executors.kinematic.executor import KinematicExecutor  # noqa: E402
+from egrap.benchmark_checks import finish, run_problems
+from egrap.scene_generators.synthetic_drive import PACK, reaching_cell, synthetic_scene
+from engine.pack_loader import load_pack
+from engine.planner import plan_scene
+from engine.scene import Scene
+from engine.scheduling.scheduler import Scheduler
+from executors.kinematic.executor import KinematicExecutor
 
 SIZES = (100, 1_000, 10_000)
 SMOKE_SIZES = (100, 1_000)
@@ -67,16 +62,6 @@ class Figures:
     decisions: int
     peak_rss_mib: float
     problems: tuple[str, ...]  # what is wrong with the plan or the run (nothing: empty)
-
-
-def reaching_cell(scene: Scene) -> Cell:
-    """The default cell with every arm's reach widened to the farthest part (nothing else changed)."""
-    cell = load_cell()
-    arms = {}
-    for name, arm in cell.arms.items():
-        farthest = max(math.dist(arm.base, p.position) for p in scene.instances)
-        arms[name] = dataclasses.replace(arm, reach=max(arm.reach, farthest + 0.5))
-    return dataclasses.replace(cell, arms=arms)
 
 
 def _peak_rss_mib() -> float:

@@ -2,13 +2,14 @@
 
 For the four hdd_3_5 scenes and ``--instances`` seeded random HDD scenes of every kind a detector
 produces (stray screws, two actuators, stacked platters, missing parts, shifted and rotated
-devices, and mixes of them; ``_hdd_instances``), it runs ``engine.scheduling.scheduler.Scheduler``, following
-the order rollouts plan first (``egrap.scheduling.rollout_order``, as ``egrap plan --schedule``;
-the scheduler alone is shown beside it), over the kinematic executor with travel (an action's time
-depends on where its arm comes from) and the pack's own rules, then builds an exact CP-SAT model of
-the same problem from the run's data (``_schedule_model``) and minimises the makespan. The model is
-like for like with the cell: what an arm does is what the scheduler's arm did (the same jobs, holds
-and flip, per-arm sequences with the travel between them), under the same safety rules the
+devices, and mixes of them; ``egrap.scene_generators.random_hdd``), it runs
+``engine.scheduling.scheduler.Scheduler``, following the order rollouts plan first
+(``egrap.scheduling.rollout_order``, as ``egrap plan --schedule``; the scheduler alone is shown
+beside it), over the kinematic executor with travel (an action's time depends on where its arm
+comes from) and the pack's own rules, then builds an exact CP-SAT model of the same problem from
+the run's data (``egrap.cpsat``) and minimises the makespan. The model is like for like with the
+cell: what an arm does is what the scheduler's arm did (the same jobs, holds and flip, per-arm
+sequences with the travel between them), under the same safety rules the
 scheduler obeys: part order and edges, the flip between the sides, and workspaces as
 ``engine.workspace`` boxes them (tool radius and length, the cell's margin): two things of
 different arms whose boxes overlap never run at once, where each action sweeps its own box and the
@@ -18,7 +19,7 @@ move: on to its next unit, or home by a retreat (an optional move home the model
 helps, as the scheduler's ``retreat``). As in ``engine.audit``, the holder's wait and a held part's
 own actions, and its take and let-go and the held operation, may share space. For the solver's
 bound the model also carries redundant constraints that forbid nothing these rules allow
-(``_schedule_model.ImpliedBounds`` and the module's docstring): arcs no schedule can take left out,
+(``egrap.cpsat.ImpliedBounds`` and the package's docstring): arcs no schedule can take left out,
 each arrival as a sum over the arcs into its unit, each arm's load, the two arms' overlaps,
 no-overlaps over pieces that can never run at once, and heads, tails and one-machine bounds with
 the arrivals' assignment. CP-SAT interleaves its portfolio on the workers it gets.
@@ -49,16 +50,17 @@ CP-SAT runs on the CPU: keep ``--workers`` low on a shared machine. Run from the
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import statistics
 import sys
 import time
 from dataclasses import dataclass
-from multiprocessing.connection import Connection
 
-from _hdd_instances import KINDS, instances
-from _schedule_model import Problem, Solution, build_problem, schedule_violations, solve
-from _shared import ROOT, SMOKE_HELP, finish, nearest_rank
+import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
+
+from egrap.benchmark_checks import ROOT, SMOKE_HELP, finish, nearest_rank
+from egrap.cpsat import Problem, Solution, build_problem, schedule_violations
+from egrap.cpsat.child import solve_apart
+from egrap.scene_generators.random_hdd import KINDS, instances
 
 try:
     import ortools
@@ -84,6 +86,7 @@ HDD_SCENES = ("l1_lid", "l2_internals", "l3_bottom", "full_teardown")
 TARGET_MEDIAN = 1.01
 TARGET_WORST = 1.05
 TARGET_PROVEN = 100  # proven optima the targets are judged over
+SMOKE_WORK = 0.1  # CP-SAT deterministic time per instance in a smoke run (about half a second on a quiet core)
 
 
 def run_scheduler(pack: Pack, cell: Cell, scene: Scene) -> tuple[RunResult, PlannedOrder, float]:
@@ -132,34 +135,11 @@ class Row:
         return self.problem.scheduler_makespan / bound if bound > 0 else None
 
 
-def _solve_into(send: Connection, problem: Problem, time_limit: float, workers: int, seed: int) -> None:
-    send.send(solve(problem, time_limit, workers, seed))
-    send.close()
-
-
-def solve_apart(problem: Problem, time_limit: float, workers: int, seed: int) -> Solution | int:
-    """``solve`` in a child process (forked: the problem is not copied), so that an abort in
-    OR-Tools' native code (seen in long solves on a loaded machine: heap corruption, exit 134)
-    costs this instance's row, not the whole bench; the child's exit code when it died instead
-    (an error in the child prints its traceback there and exits 1)."""
-    context = multiprocessing.get_context("fork")
-    receive, send = context.Pipe(duplex=False)
-    child = context.Process(target=_solve_into, args=(send, problem, time_limit, workers, seed))
-    child.start()
-    send.close()
-    try:
-        solution: Solution | int = receive.recv()
-    except EOFError:  # it died before it could answer
-        solution = -1
-    child.join()
-    return solution if isinstance(solution, Solution) else (child.exitcode or solution)
-
-
 def print_header(cell: Cell, args: argparse.Namespace) -> None:
     lines = [
         (f"eGRAP schedule optimality: pack {PACK}, cell '{cell.name}', seed {args.seed}, {args.instances} random "
          f"instances ({', '.join(KINDS)} in turn), {args.min_screws}-{args.max_screws} screws each"),
-        (f"CP-SAT (OR-Tools {getattr(ortools, '__version__', '?')}): {args.time_limit:g} s and {args.workers} "
+        (f"CP-SAT (OR-Tools {getattr(ortools, '__version__', '?')}): {_limit(args)} and {args.workers} "
          "workers per solve, times rounded to 1 ms"),
         "",
         "All makespans are SIMULATED by the kinematic executor, with travel (an action's time includes the",
@@ -182,6 +162,13 @@ def print_header(cell: Cell, args: argparse.Namespace) -> None:
         "",
     ]
     print("\n".join(lines))
+
+
+def _limit(args: argparse.Namespace) -> str:
+    """What each solve may take, as the options set it."""
+    if args.work_limit is not None:
+        return f"{args.work_limit:g} of CP-SAT's deterministic time"
+    return f"{args.time_limit:g} s"
 
 
 def _fmt(value: float | None, spec: str = ".1f") -> str:
@@ -293,20 +280,25 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--max-screws", type=int, default=6, help="(default: %(default)s)")
     parser.add_argument("--time-limit", type=float, default=30.0,
                         help="CP-SAT seconds per instance (default: %(default)s)")
+    parser.add_argument("--work-limit", type=float, default=None,
+                        help="CP-SAT deterministic time per instance, in place of --time-limit: counted from the "
+                             "solver's work, not the clock, so with --workers 1 the figures are the same on any "
+                             "machine, loaded or not")
     parser.add_argument("--workers", type=int, default=2, help="CP-SAT workers (default: %(default)s)")
     parser.add_argument("--no-hdd", action="store_true", help="leave out the four shipped HDD scenes")
     parser.add_argument("--smoke", action="store_true",
                         help=f"{SMOKE_HELP} (--instances {len(KINDS)} --min-screws 5 --max-screws 8 "
-                             "--time-limit 0.3)")
+                             f"--work-limit {SMOKE_WORK} --workers 1: the same figures on any machine)")
     args = parser.parse_args(argv)
     if args.smoke:
-        args.instances, args.min_screws, args.max_screws, args.time_limit = len(KINDS), 5, 8, 0.3
+        args.instances, args.min_screws, args.max_screws = len(KINDS), 5, 8
+        args.work_limit, args.workers = SMOKE_WORK, 1
     if args.instances < 0:
         parser.error("--instances must be 0 or more")
     if args.min_screws < 1 or args.max_screws < args.min_screws:
         parser.error("need 1 <= --min-screws <= --max-screws")
-    if args.time_limit <= 0 or args.workers < 1:
-        parser.error("--time-limit must be positive and --workers at least 1")
+    if args.time_limit <= 0 or (args.work_limit is not None and args.work_limit <= 0) or args.workers < 1:
+        parser.error("--time-limit and --work-limit must be positive and --workers at least 1")
     return args
 
 
@@ -325,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
               for name, scene in instances(args.instances, args.seed, args.min_screws, args.max_screws)]
     rows, failures = [], []
     for count, (kind, name, scene) in enumerate(cases, 1):
-        print(f"[{count}/{len(cases)}] {name}: scheduling, then CP-SAT for up to {args.time_limit:g} s",
+        print(f"[{count}/{len(cases)}] {name}: scheduling, then CP-SAT for up to {_limit(args)}",
               file=sys.stderr, flush=True)  # progress (the table comes at the end)
         try:
             run, plan, planning = run_scheduler(pack, cell, scene)
@@ -334,7 +326,8 @@ def main(argv: list[str] | None = None) -> int:
             failures.append(f"{name}: {exc}")
             continue
         quality = measure_quality(run.intervals, run.edges, cell, run.moves)
-        solution = solve_apart(problem, args.time_limit, args.workers, args.seed)
+        wall_limit = None if args.work_limit is not None else args.time_limit
+        solution = solve_apart(problem, wall_limit, args.workers, args.seed, args.work_limit)
         if not isinstance(solution, Solution):
             failures.append(f"{name}: the CP-SAT child process died (exit {solution}; -6 is an abort in "
                             "OR-Tools' native code); no row for it")

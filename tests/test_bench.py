@@ -15,6 +15,7 @@ from typing import Any
 
 import pytest
 
+from egrap.bench.pool import LOCAL_RAY_STARTS, start_local_ray
 from egrap.bench.progress import BenchProgress
 from egrap.bench.run import run_bench
 from egrap.bench.run_figures import safety_check
@@ -58,6 +59,7 @@ def _layer_span(folder: Path, layer: str) -> float:
     return max(e for _, e in spans) - min(s for s, _ in spans)
 
 
+@pytest.mark.slow
 def test_the_tables_are_the_trials_own_figures(bench: tuple[Path, dict[str, Any]]) -> None:
     out, data = bench
     assert (out / "bench.md").read_text().startswith("# eGRAP bench (simulated)")
@@ -75,6 +77,7 @@ def test_the_tables_are_the_trials_own_figures(bench: tuple[Path, dict[str, Any]
     assert "paper" in data["tables"]["layer_times_min"]["seagate"]
 
 
+@pytest.mark.slow
 def test_recovery_off_means_no_retry_and_no_rescan_recovery(bench: tuple[Path, dict[str, Any]]) -> None:
     out, data = bench
     completion = data["tables"]["completion"]["seagate"]
@@ -90,6 +93,7 @@ def test_recovery_off_means_no_retry_and_no_rescan_recovery(bench: tuple[Path, d
         assert read_journal(folder / "journal.jsonl").config["recovery"] is True
 
 
+@pytest.mark.slow
 def test_a_bench_repeats_exactly_whatever_the_worker_count(bench: tuple[Path, dict[str, Any]],
                                                            tmp_path: Path) -> None:
     _, data = bench
@@ -99,6 +103,7 @@ def test_a_bench_repeats_exactly_whatever_the_worker_count(bench: tuple[Path, di
     assert seeds == [trial_seed(3, "seagate", 0), trial_seed(3, "seagate", 1)] and len(set(seeds)) == 2
 
 
+@pytest.mark.slow
 def test_ray_local_gives_the_process_pools_results(bench: tuple[Path, dict[str, Any]], tmp_path: Path) -> None:
     pytest.importorskip("ray")
     _, data = bench
@@ -107,6 +112,35 @@ def test_ray_local_gives_the_process_pools_results(bench: tuple[Path, dict[str, 
     assert (tmp_path / "ray" / "runs" / data["trials"][0]["trial"] / "recovery" / "journal.jsonl").is_file()
 
 
+class _SlowRay:
+    """Stands in for the ray module: its first ``timeouts`` starts time out as Ray's node does on a
+    loaded machine, or each start fails with ``error``."""
+
+    def __init__(self, timeouts: int, error: str = "The current node timed out during startup."):
+        self.timeouts, self.error, self.starts, self.shutdowns = timeouts, error, 0, 0
+
+    def init(self, **_: object) -> None:
+        self.starts += 1
+        if self.starts <= self.timeouts:
+            raise Exception(self.error)  # what Ray raises
+
+    def shutdown(self) -> None:
+        self.shutdowns += 1
+
+
+def test_a_local_ray_that_times_out_starting_starts_again_and_a_real_failure_is_raised() -> None:
+    slow = _SlowRay(timeouts=LOCAL_RAY_STARTS - 1)
+    start_local_ray(slow, workers=2)
+    assert slow.starts == LOCAL_RAY_STARTS and slow.shutdowns == LOCAL_RAY_STARTS - 1
+    with pytest.raises(Exception, match="timed out during startup"):
+        start_local_ray(_SlowRay(timeouts=LOCAL_RAY_STARTS), workers=2)
+    broken = _SlowRay(timeouts=1, error="raylet died: no such file")
+    with pytest.raises(Exception, match="raylet died"):
+        start_local_ray(broken, workers=2)
+    assert broken.starts == 1  # not a time out: no second start
+
+
+@pytest.mark.slow
 def test_the_safety_check_catches_a_lift_while_a_screw_was_still_in(bench: tuple[Path, dict[str, Any]]) -> None:
     out, _ = bench
     folder = next(p for p in _runs(out, "recovery") if json.loads((p / "report.json").read_text())["result"]
@@ -125,6 +159,7 @@ def test_the_safety_check_catches_a_lift_while_a_screw_was_still_in(bench: tuple
     assert clean["collisions"] == 0 and collided["collisions"] == 1 and not collided["passed"]
 
 
+@pytest.mark.slow
 def test_sim_jobs_coarse_only_and_detection() -> None:
     spec = make_spec("hdd_3_5", ["samsung"], 1, 5, ["vacuum_leak=0.0"], views=1)
     todo = {j.condition: j for j in jobs(spec)}

@@ -119,3 +119,14 @@ def test_the_scheduling_layers_import_only_those_below() -> None:
         used = {m.removeprefix("engine.scheduling.") for m in graph[f"engine.scheduling.{layer}"]
                 if m.startswith("engine.scheduling.")}
         assert used <= below, f"engine.scheduling.{layer} imports {used - below}"
+# The CP-SAT model (egrap/cpsat) checks the scheduler: it re-derives every rule it checks from the run's
+# records (engine.records), the scene and the cell, and imports none of the scheduling code.
+SCHEDULING_CODE = ("engine.scheduling", "engine.loop", "engine.pilot", "engine.quality", "egrap.scheduling")
+
+
+def test_the_cpsat_model_never_imports_the_scheduler() -> None:
+    files = sorted((REPO / "egrap" / "cpsat").rglob("*.py"))
+    assert files
+    for file in files:
+        used = {name for name in _modules(file) if name.startswith(SCHEDULING_CODE)}
+        assert not used, f"{file.relative_to(REPO)} imports {used}"

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import pytest
 
-from _hdd_instances import instances, random_scene
+from egrap.scene_generators.random_hdd import instances, random_scene
 from engine.actions import ActionFactory
 from engine.audit import audit_run
 from engine.cell import Cell, load_cell
@@ -25,9 +25,12 @@ from executors.kinematic import KinematicExecutor
 from tests.conftest import REPO
 
 pytest.importorskip("ortools")
-from _schedule_model import Problem, Unit, build_problem, schedule_violations, solve, trapping, waits
+from egrap.cpsat import Problem, Unit, build_problem, schedule_violations, solve, trapping, waits
 
 SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"
+# CP-SAT's deterministic time for a solve that must end on its proof, one worker: the same search on any
+# machine and load (the two proofs below take 2.2 and 0.8 units)
+PROOF_WORK = 10.0
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +86,7 @@ def test_a_wait_inside_a_one_arm_job_is_admitted(hdd_pack: Pack, cell: Cell, lid
     lift = _job(problem, "lid/lift_cover")
     assert lift.pieces[1].start - _gap_after(problem, lift) == pytest.approx(3.0)
     assert schedule_violations(problem) == []
-    solution = solve(problem, time_limit=2.0, workers=1, seed=0)
+    solution = solve(problem, time_limit=None, workers=1, seed=0, work_limit=1.0)
     assert solution.admits_run
     assert solution.best is not None and solution.best <= waited.makespan + 0.01
     assert audit_run(hdd_pack, lid, cell, solution.schedule).passed
@@ -108,18 +111,19 @@ def test_a_move_through_where_an_arm_waits_breaks_the_model(hdd_pack: Pack, cell
 
 
 
+@pytest.mark.slow
 def test_waiting_inside_a_job_beats_every_back_to_back_schedule(hdd_pack: Pack, cell: Cell,
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     """A small stray-screw scene: the proven optimum has the tooling arm unscrew a stray screw and
     wait above it while the manipulation arm carries the actuator to its bin, then drop the screw
-    (126.62 s); with every unit back to back (the model as it was: no unit may wait) the proven
-    optimum is longer (126.78 s). Both solves end on their proofs (a few seconds each)."""
+    (126.99 s); with every unit back to back (the model as it was: no unit may wait) the proven
+    optimum is longer (127.14 s). Both solves end on their proofs (a few seconds each)."""
     rng = random.Random(7)
     scene = random_scene(rng, "stray", rng.randint(1, 4))
     executor = KinematicExecutor()
     executor.setup(cell)
     problem = build_problem("stray", hdd_pack, cell, scene, Scheduler(hdd_pack, cell, executor).run(scene))
-    waiting = solve(problem, time_limit=60.0, workers=1, seed=0)
+    waiting = solve(problem, time_limit=None, workers=1, seed=0, work_limit=PROOF_WORK)
     assert waiting.optimal and waiting.best is not None
     assert audit_run(hdd_pack, scene, cell, waiting.schedule).passed
     timed = {(i.arm, i.action): i for i in waiting.schedule}
@@ -127,7 +131,7 @@ def test_waiting_inside_a_job_beats_every_back_to_back_schedule(hdd_pack: Pack, 
             for arm in cell.arms for _, a, b in waits(problem, arm)]
     assert max(gaps) > 1.0  # it waits inside a job
     monkeypatch.setattr(Unit, "may_wait", property(lambda unit: False))
-    back_to_back = solve(problem, time_limit=60.0, workers=1, seed=0)
+    back_to_back = solve(problem, time_limit=None, workers=1, seed=0, work_limit=PROOF_WORK)
     assert back_to_back.optimal and back_to_back.best is not None
     assert waiting.best < back_to_back.best - 0.05
 
@@ -135,17 +139,16 @@ def test_waiting_inside_a_job_beats_every_back_to_back_schedule(hdd_pack: Pack, 
 def test_an_abort_inside_cp_sat_costs_the_bench_one_row_not_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
     """OR-Tools' native code has aborted long solves (heap corruption, exit 134): the optimality
     bench solves each instance in a child process, and an abort there comes back as its exit code."""
-    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
-    import bench_schedule_optimality as bench
+    from egrap.cpsat import child, solver
 
     def abort(*_: object) -> None:
         faulthandler.disable()  # pytest's: its dump of the child's stack is noise here
         os.abort()
 
-    monkeypatch.setattr(bench, "solve", abort)
+    monkeypatch.setattr(solver, "solve", abort)
     nothing = Problem("nothing", load_cell(), units={}, pieces={}, after=[], conflicts=[], actions=0, flips=0,
                       scheduler_makespan=0.0)  # never solved: the child aborts first
-    assert bench.solve_apart(problem=nothing, time_limit=1.0, workers=1, seed=0) == -signal.SIGABRT
+    assert child.solve_apart(problem=nothing, time_limit=1.0, workers=1, seed=0) == -signal.SIGABRT
 
 
 def _trap_scene() -> Scene:
@@ -160,6 +163,7 @@ def _runs_across(schedule: Sequence[Interval], trap: str, first: str, later: str
             and by_action[trap].end > by_action[first].start + 1e-6)
 
 
+@pytest.mark.slow
 def test_no_schedule_leaves_an_arm_where_a_failure_would_trap_it(hdd_pack: Pack, cell: Cell) -> None:
     """The stray screw lies in the holder's carry path, and the screwdriver's way home from it
     crosses the lifted holder: had its unscrew failed while the vacuum arm waited, holder in hand,
@@ -187,7 +191,7 @@ def test_no_schedule_leaves_an_arm_where_a_failure_would_trap_it(hdd_pack: Pack,
     traps = {(f.interval.action, lt.interval.action, t.interval.action) for f, lt, t in trapping(problem)}
     assert (first, later, trap) in traps
     assert schedule_violations(problem) == []
-    guarded = solve(problem, time_limit=5.0, workers=1, seed=0)
+    guarded = solve(problem, time_limit=None, workers=1, seed=0, work_limit=1.0)
     assert guarded.best is not None
     for schedule in (run.intervals, guarded.schedule):
         assert not any(_runs_across(schedule, t, f, lt) for f, lt, t in traps)

@@ -1,16 +1,17 @@
 """A synthetic drive of any size with the hdd_3_5 rule mix, for benchmarks and scale tests.
 
 One lid and one case over a grid of L2 "modules" (platter holder, platter, actuator and their
-screws) with PCBs underneath; every part is placed as in ``scenes/full_teardown.yaml``. Importable
-both as ``_synthetic`` (from a benchmark script) and as ``benchmarks._synthetic`` (from the tests).
+screws) with PCBs underneath; every part is placed as in ``scenes/full_teardown.yaml``.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 from dataclasses import dataclass
 
-from engine.scene import PartInstance
+from engine.cell import Cell, load_cell
+from engine.scene import PartInstance, Scene
 
 PACK = "hdd_3_5"
 SEED = 0
@@ -140,3 +141,13 @@ def synthetic_scene(target: int) -> list[PartInstance]:
             parts.append(PartInstance.make(f"case_bottom_screw_{p}_{j + 1}", "case_bottom_screw",
                                            (x, y, PCB_SCREW_Z), SCREW_EXTENT))
     return parts
+
+
+def reaching_cell(scene: Scene) -> Cell:
+    """The default cell with every arm's reach widened to the farthest part (nothing else changed)."""
+    cell = load_cell()
+    arms = {}
+    for name, arm in cell.arms.items():
+        farthest = max(math.dist(arm.base, p.position) for p in scene.instances)
+        arms[name] = dataclasses.replace(arm, reach=max(arm.reach, farthest + 0.5))
+    return dataclasses.replace(cell, arms=arms)
