@@ -1,0 +1,229 @@
+"""One emulated controller on the network: the command port, the report ports, the clock, and
+the link faults, each in a bounded background thread.
+
+``ControllerEmulator(host)`` listens on ``host`` at the SDK's fixed ports (502; 30001, 30002,
+30003) unless told other ones (port 0: chosen by the OS, read back from ``ports``). Reports go
+out at ``REPORT_PERIODS``. Link faults act on the sockets: a dropped link closes every
+connection and refuses new ones until restored; a stalled link keeps them open but neither
+answers nor reports; a slow link delays every reply and report. Controller faults (an error or
+warning code, a pause, a collision) may be given a delay, counted on the emulator's clock.
+"""
+from __future__ import annotations
+
+import contextlib
+import logging
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
+
+from executors.xarm.emulator.commands import Context, answer
+from executors.xarm.emulator.controller import PAUSED, ArmModel, Controller
+from executors.xarm.emulator.protocol import split_requests
+from executors.xarm.emulator.report import NORMAL_SIZE, REAL_SIZE, RICH_SIZE, encode
+
+log = logging.getLogger(__name__)
+TICK = 0.005          # s between two steps of the controller's clock
+POLL = 0.1            # s a blocked socket call waits before looking at the stop flag
+REPORT_PERIODS = {NORMAL_SIZE: 0.2, RICH_SIZE: 0.2, REAL_SIZE: 0.01}
+
+
+@dataclass(frozen=True)
+class Ports:
+    command: int = 502
+    normal: int = 30001
+    rich: int = 30002
+    real: int = 30003
+
+    def reports(self) -> dict[int, int]:
+        """Report port -> frame size."""
+        return {self.normal: NORMAL_SIZE, self.rich: RICH_SIZE, self.real: REAL_SIZE}
+
+
+SDK_PORTS = Ports()
+ANY_PORTS = Ports(0, 0, 0, 0)
+
+
+@dataclass
+class Link:
+    """The state of the emulated network link."""
+
+    dropped: bool = False
+    stalled: bool = False
+    delay: float = 0.0
+    clients: list[socket.socket] = field(default_factory=list)
+
+
+class ControllerEmulator:
+    """An emulated xArm control box at ``host``: start(), the fault API, stop()."""
+
+    def __init__(self, host: str = "127.0.0.1", model: ArmModel | None = None, ports: Ports = SDK_PORTS,
+                 name: str = "arm"):
+        self.host, self.name, self.ports = host, name, ports
+        self.controller = Controller(model or ArmModel())
+        self.link = Link()
+        self.unknown_registers: set[int] = set()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._listeners: list[socket.socket] = []
+
+    # -- life ------------------------------------------------------------------------------------
+    def start(self) -> ControllerEmulator:
+        """Bind every port and start serving (raises OSError if a port cannot be bound)."""
+        bound = {}
+        try:
+            for role, port in (("command", self.ports.command), ("normal", self.ports.normal),
+                               ("rich", self.ports.rich), ("real", self.ports.real)):
+                listener = socket.create_server((self.host, port))
+                listener.settimeout(POLL)
+                self._listeners.append(listener)
+                bound[role] = listener.getsockname()[1]
+        except OSError:
+            self._close_listeners()
+            raise
+        self.ports = Ports(**bound)
+        self._spawn(self._clock, "clock")
+        self._spawn(lambda: self._accept(self._listeners[0], self._serve_commands), "command")
+        for listener, size in zip(self._listeners[1:], (NORMAL_SIZE, RICH_SIZE, REAL_SIZE), strict=True):
+            self._spawn(partial(self._accept, listener, partial(self._serve_reports, size=size)), f"report-{size}")
+        return self
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Close every socket and end every thread (each within ``timeout``)."""
+        self._stop.set()
+        self._drop_clients()
+        self._close_listeners()
+        for thread in self._threads:
+            thread.join(timeout)
+        self._threads = []
+
+    def __enter__(self) -> ControllerEmulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # -- faults ----------------------------------------------------------------------------------
+    def inject_error(self, code: int, after: float = 0.0) -> None:
+        """Controller error ``code`` (the SDK's tables) ``after`` seconds from now."""
+        self._later(after, lambda: self.controller.fault(code))
+
+    def inject_warning(self, code: int, after: float = 0.0) -> None:
+        self._later(after, lambda: setattr(self.controller, "warning", code))
+
+    def inject_pause(self, after: float = 0.0) -> None:
+        """The arm pauses (state 3) as if its pause input were pressed."""
+        self._later(after, lambda: self.controller.set_state(PAUSED))
+
+    def inject_collision(self, after: float = 0.0) -> None:
+        self._later(after, self.controller.collide)
+
+    def drop_link(self, after: float = 0.0) -> None:
+        self._later(after, self._drop)
+
+    def stall_link(self, after: float = 0.0) -> None:
+        self._later(after, lambda: setattr(self.link, "stalled", True))
+
+    def slow_link(self, delay: float, after: float = 0.0) -> None:
+        self._later(after, lambda: setattr(self.link, "delay", delay))
+
+    def restore_link(self) -> None:
+        """End every link fault: new connections are taken again."""
+        self.link.dropped, self.link.stalled, self.link.delay = False, False, 0.0
+
+    def _later(self, after: float, action: Callable[[], None]) -> None:
+        with self.controller.lock:
+            if after <= 0:
+                action()
+            else:
+                self.controller.at(time.monotonic() + after, action)
+
+    def _drop(self) -> None:
+        self.link.dropped = True
+        self._drop_clients()
+
+    # -- threads ---------------------------------------------------------------------------------
+    def _spawn(self, target: Callable[[], None], role: str) -> None:
+        thread = threading.Thread(target=target, name=f"xarm-emulator-{self.name}-{role}", daemon=True)
+        self._threads.append(thread)
+        thread.start()
+
+    def _clock(self) -> None:
+        last = time.monotonic()
+        while not self._stop.wait(TICK):
+            now = time.monotonic()
+            with self.controller.lock:
+                self.controller.advance(now, now - last)
+            last = now
+
+    def _accept(self, listener: socket.socket, serve: Callable[[socket.socket], None]) -> None:
+        while not self._stop.is_set():
+            try:
+                client, _ = listener.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            if self.link.dropped:
+                client.close()
+                continue
+            client.settimeout(POLL)
+            self.link.clients.append(client)
+            self._spawn(partial(self._guarded, client, serve), "client")
+
+    def _guarded(self, client: socket.socket, serve: Callable[[socket.socket], None]) -> None:
+        try:
+            serve(client)
+        except OSError as exc:
+            log.debug("%s: a connection ended: %s", self.name, exc)
+        finally:
+            client.close()
+
+    def _serve_commands(self, client: socket.socket) -> None:
+        buffer = b""
+        write_lock = threading.Lock()
+
+        def send(data: bytes) -> None:
+            if not self.link.stalled and not self.link.dropped:
+                with write_lock:
+                    client.sendall(data)
+
+        while not self._stop.is_set() and not self.link.dropped:
+            try:
+                data = client.recv(4096)
+            except TimeoutError:
+                continue
+            if not data:
+                return
+            if self.link.stalled:
+                continue
+            requests, buffer = split_requests(buffer + data)
+            for request in requests:
+                with self.controller.lock:
+                    reply = answer(self.controller, request, Context(time.monotonic(), send),
+                                   self.unknown_registers)
+                if self.link.delay:
+                    time.sleep(self.link.delay)
+                send(reply)
+
+    def _serve_reports(self, client: socket.socket, size: int) -> None:
+        period = REPORT_PERIODS[size]
+        while not self._stop.wait(period + self.link.delay) and not self.link.dropped:
+            if self.link.stalled:
+                continue
+            with self.controller.lock:
+                frame = encode(self.controller, size)
+            client.sendall(frame)
+
+    def _drop_clients(self) -> None:
+        for client in self.link.clients:
+            with contextlib.suppress(OSError):
+                client.shutdown(socket.SHUT_RDWR)
+        self.link.clients = []
+
+    def _close_listeners(self) -> None:
+        for listener in self._listeners:
+            listener.close()
+        self._listeners = []
