@@ -16,7 +16,17 @@ from typing import Any
 import pytest
 
 from engine.cell import Cell, load_cell
-from executors.xarm.emulator import ANY_PORTS, SDK_PORTS, ArmModel, ControllerEmulator, EmulatedCell, Ports, serve
+from executors.xarm.emulator import (
+    ANY_PORTS,
+    SDK_PORTS,
+    ArmModel,
+    ControllerEmulator,
+    EmulatedCell,
+    FreeSpace,
+    Ports,
+    serve,
+)
+from executors.xarm.emulator.motion import Pose
 from executors.xarm.emulator.protocol import Request, Status, reply, split_requests
 from executors.xarm.sdk import XArmAPI
 
@@ -234,6 +244,12 @@ def test_a_dropped_link_makes_connected_false_and_calls_answer_at_once(arm: Any,
     started = time.monotonic()
     assert arm.get_state()[0] == -1 and move(arm, 400.0) == -1  # APIState.NOT_CONNECTED
     assert time.monotonic() - started < 0.5
+    with pytest.raises(Exception, match="connect socket failed"):  # refused while the link is down
+        connect(emulator)
+    emulator.restore_link()
+    again = connect(emulator)
+    assert again.connected and again.get_state() == (0, 2)
+    again.disconnect()
 
 
 def test_a_stalled_link_times_calls_out_and_stays_connected(arm: Any, emulator: ControllerEmulator) -> None:
@@ -253,7 +269,16 @@ def test_a_slow_link_delays_every_reply(arm: Any, emulator: ControllerEmulator) 
     assert 0.3 <= time.monotonic() - started < 1.0
 
 
-# -- reduced mode, boundary, vacuum ----------------------------------------------------------------
+def test_the_journal_times_what_the_controller_received_and_the_faults(arm: Any, emulator: ControllerEmulator) -> None:
+    emulator.inject_error(22, after=0.1)
+    assert until(lambda: arm.error_code == 22)
+    assert arm.set_state(4) == 0
+    fault, stop = emulator.sent("fault: error C22")[0], emulator.sent("set_state")[-1]
+    assert stop.params == bytes([4]) and 0 < stop.time - fault.time < 1.0
+    assert [e.what for e in emulator.sent("motion_enable")] == ["motion_enable"]
+
+
+# -- reduced mode, boundary, vacuum, F/T ----------------------------------------------------------------
 def test_reduced_mode_caps_the_speed(arm: Any) -> None:
     assert arm.set_reduced_max_tcp_speed(100) == 0 and arm.set_reduced_mode(True) == 0
     started = time.monotonic()
@@ -275,10 +300,29 @@ def test_the_vacuum_gripper_picks_when_something_is_under_the_cup(arm: Any, emul
     assert arm.get_vacuum_gripper() == (0, 1)
     assert arm.set_vacuum_gripper(False, wait=False) == 0
     assert arm.get_vacuum_gripper() == (0, -1)  # the SDK reads the pump's outputs first: off
-    emulator.controller.tooling.catches = False
+    emulator.controller.surroundings = FreeSpace(catches=False)
     started = time.monotonic()
     assert arm.set_vacuum_gripper(True, wait=True, timeout=0.5, hardware_version=2) == 41  # SUCTION_CUP_TOUT
     assert time.monotonic() - started < 1.0
+
+
+class Bench:
+    """A stiff surface at z = 250 mm under the tool."""
+
+    def force(self, pose: Pose) -> tuple[float, ...]:
+        return (0.0, 0.0, 10.0 * max(0.0, 250.0 - pose[2]), 0.0, 0.0, 0.0)  # 10 N/mm
+
+    def under_cup(self, pose: Pose) -> bool:
+        return pose[2] <= 252.0
+
+
+def test_the_ft_sensor_and_the_cup_follow_the_surroundings(arm: Any, emulator: ControllerEmulator) -> None:
+    emulator.controller.surroundings = Bench()
+    assert arm.set_ft_sensor_enable(1) == 0 and arm.set_ft_sensor_zero() == 0
+    assert arm.set_position(z=248, speed=200, mvacc=2000, wait=True, timeout=5) == 0
+    code, reading = arm.get_ft_sensor_data()
+    assert code == 0 and reading[2] == pytest.approx(20.0, abs=0.1)
+    assert arm.set_vacuum_gripper(True, wait=True, timeout=1) == 0
 
 
 # -- a cell ----------------------------------------------------------------------------------------
@@ -311,3 +355,23 @@ def test_serve_runs_until_told_to_stop() -> None:
     stop.set()
     thread.join(3.0)
     assert not thread.is_alive() and isinstance(result[0], EmulatedCell)
+
+
+def test_the_xarm_executor_sets_up_and_stops_an_emulated_cell(sdk_ports: Callable[[ControllerEmulator], None]) -> None:
+    from executors.xarm import XArmExecutor
+
+    cell = loopback_cell()
+    emulated = EmulatedCell(cell, SDK_PORTS)
+    for emu in emulated.arms.values():
+        sdk_ports(emu)
+    try:
+        executor = XArmExecutor()
+        executor.setup(cell)
+        assert all(version.endswith("v2.5.0") for version in executor.versions.values())
+        assert all(emu.controller.state == 2 and emu.controller.enabled for emu in emulated.arms.values())
+        executor.shutdown()
+        assert set(executor.stops.values()) == {"set_state(4)"}
+        assert all(emu.controller.state == 4 for emu in emulated.arms.values())
+        assert not any(emu.unknown_registers for emu in emulated.arms.values())
+    finally:
+        emulated.stop()

@@ -4,7 +4,8 @@ See docs/real-cell.md ("The controller emulator") for what it models and what it
 """
 
 from executors.xarm.emulator.cell import EmulatedCell, serve
-from executors.xarm.emulator.controller import ArmModel, Controller
-from executors.xarm.emulator.server import ANY_PORTS, SDK_PORTS, ControllerEmulator, Ports
+from executors.xarm.emulator.controller import ArmModel, Controller, FreeSpace, Surroundings
+from executors.xarm.emulator.server import ANY_PORTS, SDK_PORTS, ControllerEmulator, Entry, Ports
 
-__all__ = ["ANY_PORTS", "SDK_PORTS", "ArmModel", "Controller", "ControllerEmulator", "EmulatedCell", "Ports", "serve"]
+__all__ = ["ANY_PORTS", "SDK_PORTS", "ArmModel", "Controller", "ControllerEmulator", "EmulatedCell", "Entry",
+           "FreeSpace", "Ports", "Surroundings", "serve"]

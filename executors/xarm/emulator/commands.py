@@ -12,6 +12,7 @@ import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from executors.xarm.emulator.controller import PAUSED, Controller, FeedbackSink, Task
 from executors.xarm.emulator.protocol import Request, Status, floats, i32_big, reply, u16
@@ -112,8 +113,9 @@ def _tool_write(c: Controller, r: Request, ctx: Context) -> bytes:
 
 def _tool_read(c: Controller, r: Request, ctx: Context) -> bytes:
     address = struct.unpack_from(">H", r.params, 1)[0]
-    words = {TOOL_DIGITAL_IN: lambda: c.tooling.tool_inputs_word(ctx.now),
-             TOOL_DIGITAL_IN_2: lambda: c.tooling.tool_input(2, ctx.now),
+    held = c.surroundings.under_cup(c.pose)
+    words = {TOOL_DIGITAL_IN: lambda: c.tooling.tool_inputs_word(ctx.now, held),
+             TOOL_DIGITAL_IN_2: lambda: c.tooling.tool_input(2, ctx.now, held),
              TOOL_OUTPUT_STATES: c.tooling.tool_outputs_word}
     if address not in words:
         raise Refused(f"tool register 0x{address:04X}")
@@ -137,55 +139,64 @@ def _sensitivity(c: Controller, r: Request) -> None:
 
 
 def _ft_zero(c: Controller, r: Request) -> None:
-    c.force_zero = c.force
+    c.force_zero = c.surroundings.force(c.pose)
 
 
-HANDLERS: dict[int, Handler] = {
-    1: _version,
-    2: _serial,
-    11: _done(lambda c, r: c.enable(bool(r.byte(1)))),
-    12: _done(lambda c, r: c.set_state(r.byte(0))),
-    13: lambda c, r, ctx: bytes([c.state]),
-    14: lambda c, r, ctx: u16(len(c.queue)),
-    15: lambda c, r, ctx: bytes([c.error, c.warning]),
-    16: _done(lambda c, r: c.clean_error()),
-    17: _done(lambda c, r: setattr(c, "warning", 0)),
-    19: _done(lambda c, r: setattr(c, "mode", r.byte(0))),
-    21: _queued(_line, bytes(3)),
-    23: _queued(_joint),
-    26: _queued(_pause),
-    35: _done(lambda c, r: setattr(c, "tcp_offset", tuple(r.floats(6)))),
-    36: _queued(_payload),
-    37: _done(_sensitivity),
-    38: _done(lambda c, r: setattr(c, "teach_sensitivity", r.byte(0))),
-    41: lambda c, r, ctx: floats(*c.pose),
-    42: lambda c, r, ctx: floats(*c.joints),
-    47: _done(lambda c, r: setattr(c.limits, "tcp_speed", r.floats(1)[0])),
-    48: _done(lambda c, r: setattr(c.limits, "joint_speed", r.floats(1)[0])),
-    49: lambda c, r, ctx: bytes([int(c.limits.reduced)]),
-    50: _done(lambda c, r: setattr(c.limits, "reduced", bool(r.byte(0)))),
-    52: _done(_boundary),
-    59: _done(lambda c, r: setattr(c.limits, "fence", bool(r.byte(0)))),
-    127: _tool_write,
-    128: _tool_read,
-    131: lambda c, r, ctx: u16(c.tooling.controller_inputs_word()),
-    134: _controller_write,
-    200: lambda c, r, ctx: floats(*(f - z for f, z in zip(c.force, c.force_zero, strict=True))),
-    201: _done(lambda c, r: setattr(c, "ft_enabled", bool(r.byte(0)))),
-    206: _done(_ft_zero),
-    253: _queued(_check),
-    254: _done(lambda c, r: setattr(c, "feedback_type", r.byte(0))),
-}
+class Command(NamedTuple):
+    name: str  # the SDK's name for the call that sends it
+    handle: Handler
+
+
+COMMANDS: dict[int, Command] = {register: Command(name, handle) for register, name, handle in [
+    (1, "get_version", _version),
+    (2, "get_robot_sn", _serial),
+    (11, "motion_enable", _done(lambda c, r: c.enable(bool(r.byte(1))))),
+    (12, "set_state", _done(lambda c, r: c.set_state(r.byte(0)))),
+    (13, "get_state", lambda c, r, ctx: bytes([c.state])),
+    (14, "get_cmdnum", lambda c, r, ctx: u16(len(c.queue))),
+    (15, "get_err_warn_code", lambda c, r, ctx: bytes([c.error, c.warning])),
+    (16, "clean_error", _done(lambda c, r: c.clean_error())),
+    (17, "clean_warn", _done(lambda c, r: setattr(c, "warning", 0))),
+    (19, "set_mode", _done(lambda c, r: setattr(c, "mode", r.byte(0)))),
+    (21, "set_position", _queued(_line, bytes(3))),
+    (23, "set_servo_angle", _queued(_joint)),
+    (26, "set_pause_time", _queued(_pause)),
+    (35, "set_tcp_offset", _done(lambda c, r: setattr(c, "tcp_offset", tuple(r.floats(6))))),
+    (36, "set_tcp_load", _queued(_payload)),
+    (37, "set_collision_sensitivity", _done(_sensitivity)),
+    (38, "set_teach_sensitivity", _done(lambda c, r: setattr(c, "teach_sensitivity", r.byte(0)))),
+    (41, "get_position", lambda c, r, ctx: floats(*c.pose)),
+    (42, "get_servo_angle", lambda c, r, ctx: floats(*c.joints)),
+    (47, "set_reduced_max_tcp_speed", _done(lambda c, r: setattr(c.limits, "tcp_speed", r.floats(1)[0]))),
+    (48, "set_reduced_max_joint_speed", _done(lambda c, r: setattr(c.limits, "joint_speed", r.floats(1)[0]))),
+    (49, "get_reduced_mode", lambda c, r, ctx: bytes([int(c.limits.reduced)])),
+    (50, "set_reduced_mode", _done(lambda c, r: setattr(c.limits, "reduced", bool(r.byte(0))))),
+    (52, "set_reduced_tcp_boundary", _done(_boundary)),
+    (59, "set_fence_mode", _done(lambda c, r: setattr(c.limits, "fence", bool(r.byte(0))))),
+    (127, "set_tgpio_digital", _tool_write),
+    (128, "get_tgpio_digital", _tool_read),
+    (131, "get_cgpio_digital", lambda c, r, ctx: u16(c.tooling.controller_inputs_word())),
+    (134, "set_cgpio_digital", _controller_write),
+    (200, "get_ft_sensor_data", lambda c, r, ctx: floats(*c.ft_reading())),
+    (201, "set_ft_sensor_enable", _done(lambda c, r: setattr(c, "ft_enabled", bool(r.byte(0))))),
+    (206, "set_ft_sensor_zero", _done(_ft_zero)),
+    (253, "wait_all_task_finish", _queued(_check)),
+    (254, "set_feedback_type", _done(lambda c, r: setattr(c, "feedback_type", r.byte(0)))),
+]}
+
+
+def name_of(register: int) -> str:
+    return COMMANDS[register].name if register in COMMANDS else f"register {register}"
 
 
 def answer(c: Controller, request: Request, ctx: Context, unknown: set[int]) -> bytes:
     """The reply to ``request``, after applying it to ``c`` (the caller holds ``c.lock``)."""
-    handler = HANDLERS.get(request.register)
-    if handler is None:
+    command = COMMANDS.get(request.register)
+    if command is None:
         unknown.add(request.register)
         return reply(request, c.status() | Status.INVALID)
     try:
-        data = handler(c, request, ctx)
+        data = command.handle(c, request, ctx)
     except Refused as refused:
         c.log.append(f"refused register {request.register}: {refused}")
         return reply(request, c.status() | Status.INVALID)

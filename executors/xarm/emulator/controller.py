@@ -20,6 +20,7 @@ import threading
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from executors.xarm.emulator.motion import JointMove, LinearMove, Pose, exit_fraction, profile_fraction
 from executors.xarm.emulator.protocol import FeedbackKind, Request, Status, feedback
@@ -64,6 +65,33 @@ class Task:
             self.sink(feedback(self.request, kind))
 
 
+class Surroundings(Protocol):
+    """What the tool meets: the F/T sensor's reading and the vacuum cup's catch at a TCP pose."""
+
+    def force(self, pose: Pose) -> tuple[float, ...]:
+        """Force (N) and torque (N·m) on the sensor, x y z then about x y z."""
+        ...
+
+    def under_cup(self, pose: Pose) -> bool:
+        """Whether an object lies under the suction cup."""
+        ...
+
+
+@dataclass
+class FreeSpace:
+    """Surroundings that touch nothing: a constant reading (settable), and a cup that catches
+    whatever ``catches`` says."""
+
+    reading: tuple[float, ...] = (0.0,) * 6
+    catches: bool = True
+
+    def force(self, pose: Pose) -> tuple[float, ...]:
+        return self.reading
+
+    def under_cup(self, pose: Pose) -> bool:
+        return self.catches
+
+
 @dataclass
 class Limits:
     """Reduced mode, the TCP boundary and the fence."""
@@ -95,8 +123,8 @@ class Controller:
     tcp_offset: tuple[float, ...] = (0.0,) * 6
     tcp_load: tuple[float, ...] = (0.0,) * 4
     ft_enabled: bool = False
-    force: tuple[float, ...] = (0.0,) * 6        # what the F/T sensor feels (N, N·m)
-    force_zero: tuple[float, ...] = (0.0,) * 6
+    surroundings: Surroundings = field(default_factory=FreeSpace)
+    force_zero: tuple[float, ...] = (0.0,) * 6   # the F/T reading taken as zero
     feedback_type: int = 0
     limits: Limits = field(default_factory=Limits)
     tooling: Tooling = field(default_factory=Tooling)
@@ -109,6 +137,11 @@ class Controller:
 
     def __post_init__(self) -> None:
         self.pose = self.model.pose
+
+    def ft_reading(self) -> tuple[float, ...]:
+        """The F/T sensor's reading now, less its zero."""
+        felt = self.surroundings.force(self.pose)
+        return tuple(f - z for f, z in zip(felt, self.force_zero, strict=True))
 
     # -- what every reply says -------------------------------------------------------------------
     def status(self) -> Status:

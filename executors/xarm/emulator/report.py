@@ -47,8 +47,8 @@ def _rich(c: Controller, frame: bytearray) -> None:
     struct.pack_into(">HHH", frame, 385, c.tooling.controller_inputs_word() & 0xFF,
                      0, c.tooling.controller_outputs_word() & 0xFF)
     frame[401:433] = bytes([0xFF] * 32)  # every line a plain digital line (no function)
-    struct.pack_into("<6f", frame, 433, *c.force)
-    struct.pack_into("<6f", frame, 457, *c.force)
+    struct.pack_into("<6f", frame, 433, *c.ft_reading())
+    struct.pack_into("<6f", frame, 457, *c.surroundings.force(c.pose))
     frame[494] = int(c.limits.reduced) | int(c.limits.fence) << 1
     frame[495] = int(c.limits.reduced)
     struct.pack_into(">6h", frame, 496, *(int(max(-32768, min(32767, v))) for v in c.limits.boundary))

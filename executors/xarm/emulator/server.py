@@ -19,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 
-from executors.xarm.emulator.commands import Context, answer
+from executors.xarm.emulator.commands import Context, answer, name_of
 from executors.xarm.emulator.controller import PAUSED, ArmModel, Controller
 from executors.xarm.emulator.protocol import split_requests
 from executors.xarm.emulator.report import NORMAL_SIZE, REAL_SIZE, RICH_SIZE, encode
@@ -46,6 +46,16 @@ SDK_PORTS = Ports()
 ANY_PORTS = Ports(0, 0, 0, 0)
 
 
+@dataclass(frozen=True)
+class Entry:
+    """Something the emulator saw, on its clock (``time.monotonic``): a command received (the
+    SDK's name for it, and its parameter bytes) or a fault injected (``fault: ...``)."""
+
+    time: float
+    what: str
+    params: bytes = b""
+
+
 @dataclass
 class Link:
     """The state of the emulated network link."""
@@ -65,6 +75,7 @@ class ControllerEmulator:
         self.controller = Controller(model or ArmModel())
         self.link = Link()
         self.unknown_registers: set[int] = set()
+        self.journal: list[Entry] = []
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._listeners: list[socket.socket] = []
@@ -72,22 +83,8 @@ class ControllerEmulator:
     # -- life ------------------------------------------------------------------------------------
     def start(self) -> ControllerEmulator:
         """Bind every port and start serving (raises OSError if a port cannot be bound)."""
-        bound = {}
-        try:
-            for role, port in (("command", self.ports.command), ("normal", self.ports.normal),
-                               ("rich", self.ports.rich), ("real", self.ports.real)):
-                listener = socket.create_server((self.host, port))
-                listener.settimeout(POLL)
-                self._listeners.append(listener)
-                bound[role] = listener.getsockname()[1]
-        except OSError:
-            self._close_listeners()
-            raise
-        self.ports = Ports(**bound)
+        self._listen()
         self._spawn(self._clock, "clock")
-        self._spawn(lambda: self._accept(self._listeners[0], self._serve_commands), "command")
-        for listener, size in zip(self._listeners[1:], (NORMAL_SIZE, RICH_SIZE, REAL_SIZE), strict=True):
-            self._spawn(partial(self._accept, listener, partial(self._serve_reports, size=size)), f"report-{size}")
         return self
 
     def stop(self, timeout: float = 2.0) -> None:
@@ -108,47 +105,77 @@ class ControllerEmulator:
     # -- faults ----------------------------------------------------------------------------------
     def inject_error(self, code: int, after: float = 0.0) -> None:
         """Controller error ``code`` (the SDK's tables) ``after`` seconds from now."""
-        self._later(after, lambda: self.controller.fault(code))
+        self._later(after, f"error C{code}", lambda: self.controller.fault(code))
 
     def inject_warning(self, code: int, after: float = 0.0) -> None:
-        self._later(after, lambda: setattr(self.controller, "warning", code))
+        self._later(after, f"warning W{code}", lambda: setattr(self.controller, "warning", code))
 
     def inject_pause(self, after: float = 0.0) -> None:
         """The arm pauses (state 3) as if its pause input were pressed."""
-        self._later(after, lambda: self.controller.set_state(PAUSED))
+        self._later(after, "pause", lambda: self.controller.set_state(PAUSED))
 
     def inject_collision(self, after: float = 0.0) -> None:
-        self._later(after, self.controller.collide)
+        self._later(after, "collision", self.controller.collide)
 
     def drop_link(self, after: float = 0.0) -> None:
-        self._later(after, self._drop)
+        self._later(after, "dropped link", self._drop)
 
     def stall_link(self, after: float = 0.0) -> None:
-        self._later(after, lambda: setattr(self.link, "stalled", True))
+        self._later(after, "stalled link", lambda: setattr(self.link, "stalled", True))
 
     def slow_link(self, delay: float, after: float = 0.0) -> None:
-        self._later(after, lambda: setattr(self.link, "delay", delay))
+        self._later(after, f"slow link ({delay:g} s)", lambda: setattr(self.link, "delay", delay))
 
     def restore_link(self) -> None:
-        """End every link fault: new connections are taken again."""
-        self.link.dropped, self.link.stalled, self.link.delay = False, False, 0.0
+        """End every link fault: after a drop, the ports listen again (the same ports)."""
+        with self.controller.lock:
+            if self.link.dropped:
+                self._listen()
+            self.link.dropped, self.link.stalled, self.link.delay = False, False, 0.0
 
-    def _later(self, after: float, action: Callable[[], None]) -> None:
+    def sent(self, what: str) -> list[Entry]:
+        """The journal's entries for ``what`` (a command's name, or ``fault: ...``)."""
+        return [entry for entry in self.journal if entry.what == what]
+
+    def _later(self, after: float, what: str, action: Callable[[], None]) -> None:
+        def fire() -> None:
+            self.journal.append(Entry(time.monotonic(), f"fault: {what}"))
+            action()
+
         with self.controller.lock:
             if after <= 0:
-                action()
+                fire()
             else:
-                self.controller.at(time.monotonic() + after, action)
+                self.controller.at(time.monotonic() + after, fire)
 
     def _drop(self) -> None:
+        """Close every connection and stop listening: the SDK's connect is refused at once."""
         self.link.dropped = True
         self._drop_clients()
+        self._close_listeners()
 
     # -- threads ---------------------------------------------------------------------------------
     def _spawn(self, target: Callable[[], None], role: str) -> None:
         thread = threading.Thread(target=target, name=f"xarm-emulator-{self.name}-{role}", daemon=True)
         self._threads.append(thread)
         thread.start()
+
+    def _listen(self) -> None:
+        listeners: list[socket.socket] = []
+        try:
+            for port in (self.ports.command, self.ports.normal, self.ports.rich, self.ports.real):
+                listeners.append(socket.create_server((self.host, port)))
+                listeners[-1].settimeout(POLL)
+        except OSError:
+            for listener in listeners:
+                listener.close()
+            raise
+        self._listeners = listeners
+        self.ports = Ports(*(listener.getsockname()[1] for listener in listeners))
+        serving = [self._serve_commands] + [partial(self._serve_reports, size=size)
+                                            for size in (NORMAL_SIZE, RICH_SIZE, REAL_SIZE)]
+        for listener, serve in zip(listeners, serving, strict=True):
+            self._spawn(partial(self._accept, listener, serve), f"port-{listener.getsockname()[1]}")
 
     def _clock(self) -> None:
         last = time.monotonic()
@@ -201,6 +228,7 @@ class ControllerEmulator:
                 continue
             requests, buffer = split_requests(buffer + data)
             for request in requests:
+                self.journal.append(Entry(time.monotonic(), name_of(request.register), request.params))
                 with self.controller.lock:
                     reply = answer(self.controller, request, Context(time.monotonic(), send),
                                    self.unknown_registers)
@@ -224,6 +252,9 @@ class ControllerEmulator:
         self.link.clients = []
 
     def _close_listeners(self) -> None:
+        """Stop listening at once (a shutdown also wakes a thread waiting in accept)."""
         for listener in self._listeners:
+            with contextlib.suppress(OSError):
+                listener.shutdown(socket.SHUT_RDWR)
             listener.close()
         self._listeners = []

@@ -6,7 +6,7 @@ registers through the controller; a write's high byte says which outputs change,
 their values, in the bit order of the SDK's ``tgpio_set_digital``. The vacuum gripper's pump runs
 while its "on" output is 1 and its "off" output 0 (tool outputs 0/1 on hardware version 1, 3/4
 on version 2); its "object picked" input (tool input 0, or 3) rises ``PICK_DELAY`` seconds later
-if something is under the cup (``Tooling.catches``).
+if something is under the cup (the controller's surroundings say).
 """
 from __future__ import annotations
 
@@ -28,7 +28,6 @@ class Tooling:
 
     outputs: dict[tuple[str, int], int] = field(default_factory=dict)
     inputs: dict[tuple[str, int], int] = field(default_factory=dict)
-    catches: bool = True  # an object lies under the cup
     pump_since: dict[int, float] = field(default_factory=dict)  # hardware version -> when the pump started
 
     def write_tool(self, word: int, now: float) -> None:
@@ -50,14 +49,15 @@ class Tooling:
                 if word & (0x100 << bit):
                     self.outputs[("controller", bank * 8 + bit)] = (word >> bit) & 1
 
-    def tool_input(self, line: int, now: float) -> int:
+    def tool_input(self, line: int, now: float, held: bool) -> int:
+        """Tool input ``line``; ``held``: whether an object lies under the suction cup."""
         for version, (on, _) in PUMP_LINES.items():
             if line == on and version in self.pump_since:
-                return int(self.catches and now - self.pump_since[version] >= PICK_DELAY)
+                return int(held and now - self.pump_since[version] >= PICK_DELAY)
         return self.inputs.get(("tool", line), 0)
 
-    def tool_inputs_word(self, now: float) -> int:
-        return sum(self.tool_input(line, now) << bit for line, bit in enumerate(INPUT_BITS) if bit is not None)
+    def tool_inputs_word(self, now: float, held: bool) -> int:
+        return sum(self.tool_input(line, now, held) << bit for line, bit in enumerate(INPUT_BITS) if bit is not None)
 
     def tool_outputs_word(self) -> int:
         return sum(self.outputs.get(("tool", line), 0) << bit for line, bit in enumerate(OUTPUT_BITS))
