@@ -333,19 +333,22 @@ def loopback_cell() -> Cell:
     return dataclasses.replace(cell, arms=arms)
 
 
-def test_an_emulated_cell_serves_each_arm_at_its_address(sdk_ports: Callable[[ControllerEmulator], None]) -> None:
+@pytest.fixture
+def emulated_cell(sdk_ports: Callable[[ControllerEmulator], None]) -> Iterator[tuple[Cell, EmulatedCell]]:
     cell = loopback_cell()
     emulated = EmulatedCell(cell, SDK_PORTS)
     for emu in emulated.arms.values():
         sdk_ports(emu)
-    try:
-        for name, arm in cell.arms.items():
-            sdk = connect(emulated.arms[name])
-            assert sdk.connected and arm.controller is not None
-            assert sdk.get_position(is_radian=False)[0] == 0
-            sdk.disconnect()
-    finally:
-        emulated.stop()
+    yield cell, emulated
+    emulated.stop()
+
+
+def test_an_emulated_cell_serves_each_arm_at_its_address(emulated_cell: tuple[Cell, EmulatedCell]) -> None:
+    cell, emulated = emulated_cell
+    for name in cell.arms:
+        sdk = connect(emulated.arms[name])
+        assert sdk.connected and sdk.get_position(is_radian=False)[0] == 0
+        sdk.disconnect()
 
 
 def test_serve_runs_until_told_to_stop() -> None:
@@ -357,21 +360,15 @@ def test_serve_runs_until_told_to_stop() -> None:
     assert not thread.is_alive() and isinstance(result[0], EmulatedCell)
 
 
-def test_the_xarm_executor_sets_up_and_stops_an_emulated_cell(sdk_ports: Callable[[ControllerEmulator], None]) -> None:
+def test_the_xarm_executor_sets_up_and_stops_an_emulated_cell(emulated_cell: tuple[Cell, EmulatedCell]) -> None:
     from executors.xarm import XArmExecutor
 
-    cell = loopback_cell()
-    emulated = EmulatedCell(cell, SDK_PORTS)
-    for emu in emulated.arms.values():
-        sdk_ports(emu)
-    try:
-        executor = XArmExecutor()
-        executor.setup(cell)
-        assert all(version.endswith("v2.5.0") for version in executor.versions.values())
-        assert all(emu.controller.state == 2 and emu.controller.enabled for emu in emulated.arms.values())
-        executor.shutdown()
-        assert set(executor.stops.values()) == {"set_state(4)"}
-        assert all(emu.controller.state == 4 for emu in emulated.arms.values())
-        assert not any(emu.unknown_registers for emu in emulated.arms.values())
-    finally:
-        emulated.stop()
+    cell, emulated = emulated_cell
+    executor = XArmExecutor()
+    executor.setup(cell)
+    assert all(version.endswith("v2.5.0") for version in executor.versions.values())
+    assert all(emu.controller.state == 2 and emu.controller.enabled for emu in emulated.arms.values())
+    executor.shutdown()
+    assert set(executor.stops.values()) == {"set_state(4)"}
+    assert all(emu.controller.state == 4 for emu in emulated.arms.values())
+    assert not any(emu.unknown_registers for emu in emulated.arms.values())
