@@ -145,6 +145,14 @@ def test_a_move_past_the_reach_is_flagged_no_solution_and_not_made(arm: Any, emu
     assert move(arm, 900.0) == 0  # the SDK answers 0 to a move the controller flags with a warning
     assert arm.get_err_warn_code()[1] == [0, 14]  # W14: user instructions and parameters have no solution
     assert arm.get_position(is_radian=False)[1][:3] == pytest.approx(list(START), abs=0.01)
+    assert emulator.controller.log == ["no solution for (900.0, 0.0, 300.0) mm"]
+
+
+def test_a_joint_move_takes_its_modelled_time_and_is_read_back(arm: Any) -> None:
+    started = time.monotonic()
+    code = arm.set_servo_angle(angle=[30, 0, 0, 0, 0, 0], speed=60, mvacc=600, is_radian=False, wait=True, timeout=5)
+    assert code == 0 and 0.6 <= time.monotonic() - started < 1.2  # 30° at 60°/s, 600°/s²: 0.5 + 0.1 s
+    assert arm.get_servo_angle(is_radian=False)[1][:2] == pytest.approx([30.0, 0.0], abs=0.01)
 
 
 def test_set_state_4_stops_a_move_in_flight(arm: Any) -> None:
@@ -174,6 +182,7 @@ def test_the_queued_output_behind_a_pause_instruction_is_lost_on_a_stop(arm: Any
     assert arm.set_tgpio_digital(0, 1) == 0
     assert arm.set_pause_time(1.0) == 0
     assert arm.set_tgpio_digital(0, 0) == 0  # queued behind the pause
+    assert arm.get_cmdnum() == (0, 2)
     assert emulator.controller.tooling.outputs[("tool", 0)] == 1
     assert arm.set_state(4) == 0
     time.sleep(1.2)
@@ -285,6 +294,13 @@ def test_reduced_mode_caps_the_speed(arm: Any) -> None:
     assert move(arm, 350.0, speed=400.0) == 0  # 50 mm at 100 mm/s, not 400: 0.5 + 0.05 s
     assert time.monotonic() - started >= 0.55
     assert until(lambda: arm.is_reduced_mode)  # through the report port
+
+
+def test_a_move_timeout_counted_from_the_requested_speed_runs_out_under_the_reduced_cap(arm: Any) -> None:
+    assert arm.set_reduced_max_tcp_speed(20) == 0 and arm.set_reduced_mode(True) == 0
+    started = time.monotonic()
+    code = arm.set_position(x=350, speed=400, mvacc=2000, wait=True, timeout=0.5)  # 50 mm takes 2.5 s at 20 mm/s
+    assert code == 100 and time.monotonic() - started < 1.0  # APIState.WAIT_FINISH_TIMEOUT
 
 
 def test_the_tcp_boundary_stops_a_move_where_it_crosses(arm: Any) -> None:
