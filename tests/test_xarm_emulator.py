@@ -306,8 +306,8 @@ def test_a_move_timeout_counted_from_the_requested_speed_runs_out_under_the_redu
 def test_the_tcp_boundary_stops_a_move_where_it_crosses(arm: Any) -> None:
     assert arm.set_reduced_tcp_boundary([350, 0, 200, -200, 500, 0]) == 0
     assert arm.set_fence_mode(True) == [0]  # the SDK answers a list here
-    assert move(arm, 500.0) == 1
-    assert arm.error_code == 35  # C35 safety boundary limit
+    assert move(arm, 500.0) in (1, -9)  # as for a collision: the error or the stop, whichever the SDK sees first
+    assert arm.get_err_warn_code()[1][0] == 35  # C35 safety boundary limit
     assert arm.get_position(is_radian=False)[1][0] == pytest.approx(350.0, abs=0.5)
 
 

@@ -129,9 +129,10 @@ class ControllerEmulator:
     def restore_link(self) -> None:
         """End every link fault: after a drop, the ports listen again (the same ports)."""
         with self.controller.lock:
-            if self.link.dropped:
-                self._listen()
+            was_dropped = self.link.dropped
             self.link.dropped, self.link.stalled, self.link.delay = False, False, 0.0
+            if was_dropped:
+                self._listen()
 
     def sent(self, what: str) -> list[Entry]:
         """The journal's entries for ``what`` (a command's name, or ``fault: ...``)."""
@@ -207,6 +208,8 @@ class ControllerEmulator:
             log.debug("%s: a connection ended: %s", self.name, exc)
         finally:
             client.close()
+            with contextlib.suppress(ValueError):
+                self.link.clients.remove(client)
 
     def _serve_commands(self, client: socket.socket) -> None:
         buffer = b""
@@ -246,7 +249,7 @@ class ControllerEmulator:
             client.sendall(frame)
 
     def _drop_clients(self) -> None:
-        for client in self.link.clients:
+        for client in list(self.link.clients):
             with contextlib.suppress(OSError):
                 client.shutdown(socket.SHUT_RDWR)
         self.link.clients = []
