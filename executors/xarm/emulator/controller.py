@@ -100,7 +100,7 @@ class Limits:
     fence: bool = False
     tcp_speed: float = 250.0                      # mm/s in reduced mode
     joint_speed: float = math.radians(60.0)       # rad/s in reduced mode
-    boundary: tuple[float, ...] = (1000.0, -1000.0, 1000.0, -1000.0, 1000.0, -1000.0)  # x max, min, y, z
+    boundary: tuple[float, ...] = (1000.0, -1000.0, 1000.0, -1000.0, 1000.0, -1000.0)  # mm: x max, x min, y.., z..
 
     def box(self) -> tuple[tuple[float, float, float], tuple[float, float, float]] | None:
         if not (self.reduced or self.fence):
@@ -195,20 +195,19 @@ class Controller:
             self.log.append("collision not detected: sensitivity 0")
 
     # -- the queue -------------------------------------------------------------------------------
-    def enqueue(self, task: Task) -> bool:
-        """Queue ``task`` if the arm may take commands; False if it is refused."""
+    def enqueue(self, task: Task) -> None:
+        """Queue ``task`` if the arm may take commands (the reply's flags say when it may not)."""
         if not self.ready:
-            return False
+            return
         if task.linear is not None:
             target = task.linear[0]
             if math.dist((0.0, 0.0, 0.0), target[:3]) > self.model.reach:
                 self.warning = NO_SOLUTION_WARNING
                 self.log.append(f"no solution for {tuple(round(v, 1) for v in target[:3])} mm")
-                return False
+                return
         self.queue.append(task)
         if self.state == READY:
             self.state = MOVING
-        return True
 
     def planned_pose(self) -> Pose:
         """Where the queued linear moves leave the tool (where the next move starts)."""
