@@ -24,7 +24,8 @@ def _seeds(text: str) -> list[int]:
         raise UsageError(f"--seeds '{text}': expected a range like 0-5 or a list like 0,3,7") from None
 
 
-def _names(text: str) -> list[str]:
+def comma_names(text: str) -> list[str]:
+    """``a, b,c`` -> ``["a", "b", "c"]``."""
     return [v.strip() for v in text.split(",") if v.strip()]
 
 
@@ -50,7 +51,7 @@ def dataset(
     from egrap.perception.yolo_dataset import write_dataset
 
     the_pack = load_pack(pack)
-    counts = write_dataset(out, the_pack, load_cell(cell), _names(devices), _seeds(seeds), per_state, augmented)
+    counts = write_dataset(out, the_pack, load_cell(cell), comma_names(devices), _seeds(seeds), per_state, augmented)
     typer.echo(f"{out}: {counts['train']} train, {counts['val']} val images (simulated), "
                f"classes: {', '.join(the_pack.labels)}")
 
@@ -87,7 +88,7 @@ def eval_detector(
     from egrap.perception.backends import make_detector
     from egrap.perception.evaluate import evaluate, metrics_table
 
-    the_detector = make_detector(detector, weights=weights, labels=_names(labels) if labels else None)
+    the_detector = make_detector(detector, weights=weights, labels=comma_names(labels) if labels else None)
     metrics = evaluate(the_detector, data, split)
     typer.echo(metrics_table(metrics, f"{the_detector.describe()} on {', '.join(map(str, data))} (simulated images)"))
 
@@ -119,7 +120,7 @@ def scan(
     check_layer(the_pack, layer)
     model = load_device_model(device, the_pack)
     with SimWorld(the_cell, model, seed=seed, settings=SimSettings(render_frames=False)) as world:
-        the_detector = make_detector(detector, weights=weights, labels=_names(labels) if labels else None,
+        the_detector = make_detector(detector, weights=weights, labels=comma_names(labels) if labels else None,
                                      label_of_body=label_map(world), noise=noise, seed=seed)
         if layer != the_pack.layers[0].name:
             advance_to_layer(world, the_pack, layer)

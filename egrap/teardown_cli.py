@@ -18,19 +18,13 @@ from pathlib import Path
 
 import typer
 
-from egrap.live_display import display_for
+from egrap.perception.registry import DEFAULT_DETECTOR
+from egrap.perception_cli import comma_names
 from egrap.teardown_progress import Progress
-from egrap.teardown_report import summary_table
-from egrap.teardown_run import (
-    EXECUTORS,
-    alignment_source,
-    default_run_folder,
-    new_config,
-    run_in_folder,
-)
 from engine.cell import DEFAULT_CELL
 from engine.errors import UsageError
 from engine.journal import JOURNAL_NAME, read_journal
+from executors.registry import load_registry
 
 
 def teardown(
@@ -39,7 +33,8 @@ def teardown(
                                                              "one drawn at random by the seed."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the run (default: random, printed)."),
     cell: str = typer.Option(DEFAULT_CELL, "--cell", help="Cell file or bundled cell name."),
-    executor: str = typer.Option("sim", "--executor", help=f"One of {', '.join(EXECUTORS)}."),
+    executor: str = typer.Option("sim", "--executor", help="Any registered executor (egrap executors lists "
+                                                           "them, plugins included)."),
     fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. vacuum_leak=0.2 (sim) "
                                                         "or failed_engagement=0.1 (kinematic); repeatable."),
     gui: bool = typer.Option(False, "--gui", help="Open the sim's window."),
@@ -47,11 +42,15 @@ def teardown(
                                                                "through --detector; the default with --executor "
                                                                "sim) or oracle (simulated ground truth; the "
                                                                "default with --executor kinematic)."),
-    detector: str = typer.Option("torch", "--detector", help="With --scanner detector: torch (the learned "
-                                                             "detector) or oracle (the sim's ground truth "
-                                                             "boxes, labelled so)."),
-    weights: Path | None = typer.Option(None, "--weights", help="With --detector torch: weights other than "
-                                                                "the shipped ones."),
+    detector: str = typer.Option(DEFAULT_DETECTOR, "--detector", help="With --scanner detector: any registered "
+                                                                      "detector: torch (the learned one), onnx "
+                                                                      "(--weights and --labels), oracle (the "
+                                                                      "sim's ground truth boxes, labelled so) "
+                                                                      "or a plugin."),
+    weights: Path | None = typer.Option(None, "--weights", help="The detector's weights (torch: other than the "
+                                                                "shipped ones) or model file (onnx)."),
+    labels: str | None = typer.Option(None, "--labels", help="The onnx model's class names in its order, "
+                                                             "comma-separated (screw,lid,...)."),
     align: str | None = typer.Option(None, "--align", help="Fine alignment measured from the micro-camera "
                                                            "frame (image, the default) or the sim's truth plus "
                                                            "noise (truth; labelled so)."),
@@ -65,6 +64,10 @@ def teardown(
                                                                     "stderr is a terminal; else a line per action)."),
 ) -> None:
     """Take a device apart in the closed loop: scan, plan, run both arms, re-scan, until it is empty."""
+    from egrap.live_display import display_for  # the run's modules (the sim, perception) load only here
+    from egrap.teardown_report import summary_table
+    from egrap.teardown_run import alignment_source, default_run_folder, new_config, run_in_folder
+
     if resume is not None:
         run_folder, state = resume, read_journal(resume / JOURNAL_NAME)
         if state.ended is not None and state.ended.get("result") == "complete":
@@ -73,15 +76,16 @@ def teardown(
     else:
         state = None
         config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only,
-                            detector=detector, weights=str(weights) if weights else None, align=align)
+                            detector=detector, weights=str(weights) if weights else None, align=align,
+                            labels=comma_names(labels) if labels else None)
         run_folder = run_dir or default_run_folder(config)
         if run_folder.exists() and any(run_folder.iterdir()):
             raise UsageError(f"run folder {run_folder} is not empty; pick another --run-dir or --resume it")
-        run_folder.mkdir(parents=True, exist_ok=True)
     aligned = alignment_source(config)
+    simulated = load_registry().get(config["executor"]).simulated
     typer.echo(f"teardown: pack {config['pack']}, device {config['device']}, seed {config['seed']}, "
                f"executor {config['executor']}, scanner {_scanner_name(config)}"
-               f"{', fine alignment ' + aligned if aligned else ' (simulated)'}"
+               f"{', fine alignment ' + aligned if aligned else ' (simulated)' if simulated else ''}"
                f"{', resuming ' + str(run_folder) if state else ''}", err=True)
     display = display_for(config, state) if (sys.stderr.isatty() if live is None else live) else None
     progress = Progress(state.offset if state else 0.0, echo=display.line if display else None)

@@ -5,7 +5,8 @@ both run through here.
 A config is a plain dict (it is journaled as is, so ``--resume`` rebuilds the run from it): pack,
 cell, device, seed, executor, faults, gui, scanner, coarse_only, recovery (False: no retries and no
 re-scan recoveries, the bench's baseline; a config without it recovers), and for the detector scanner
-detector (``torch`` or ``oracle``) and weights; align (``image``: fine alignment measured from the
+detector (any registered one: ``torch``, ``onnx``, ``oracle``, a plugin), weights and labels (its
+options, where given); align (``image``: fine alignment measured from the
 micro-camera frame, the default; ``truth``: the sim's truth plus noise, labelled so in the header and
 the report's ``fine_alignment``).
 """
@@ -19,9 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from egrap.perception.backends import make_detector
-from egrap.perception.fine_align import MicroCameraLocator
-from egrap.perception.loop_scanner import DetectorScanner
-from egrap.perception.sim_views import label_map
+from egrap.perception.registry import DEFAULT_DETECTOR, load_detector_registry
 from egrap.teardown_progress import Progress
 from egrap.teardown_report import LayerStarts, layer_dot, summary, summary_table
 from engine.atomic_file import write_text_atomic
@@ -32,24 +31,21 @@ from engine.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState
 from engine.loop import Listeners, TeardownResult, run_teardown
 from engine.pack_loader import load_pack
 from engine.pack_model import Pack
+from engine.plugins import check_options, options_for
 from engine.scanner import RunListener, Scanner
 from engine.sides import sides_in_order
 from engine.suggest import did_you_mean
 from engine.timeline import save_timeline
 from executors.kinematic import KinematicExecutor
-from executors.kinematic.executor import KinematicSettings, parse_fault_rates
-from executors.kinematic.scanner import KinematicOracleScanner
+from executors.kinematic.scanner import KinematicOracleScanner, TruthScanner
+from executors.registry import load_registry
 from executors.sim import SimExecutor
-from sim.faults import SimFaults
 from sim.ground_truth import ground_truth_scene
 from sim.model import available_models, load_device_model
 from sim.scanner import OracleScanner
 from sim.world import SimSettings
 
-EXECUTORS = ("sim", "kinematic")
 SCANNERS = ("detector", "oracle")
-DEFAULT_SCANNER = {"sim": "detector", "kinematic": "oracle"}  # per executor: the kinematic one has no camera
-DETECTOR_BACKENDS = ("torch", "oracle")  # what --detector may name for a teardown (sim frames)
 ALIGNMENTS = ("image", "truth")  # fine alignment from the micro-camera frame, or the sim's truth plus noise
 DEFAULT_ALIGNMENT = "image"
 ALIGNMENT_SOURCES = {"image": "measured from the micro-camera frame (simulated)",
@@ -58,37 +54,35 @@ ALIGNMENT_SOURCES = {"image": "measured from the micro-camera frame (simulated)"
 
 def new_config(pack: str, device: str | None, seed: int | None, cell: str, executor: str, faults: list[str],
                gui: bool = False, scanner: str | None = None, coarse_only: bool = False,
-               recovery: bool = True, detector: str = "torch", weights: str | None = None,
-               align: str | None = None) -> dict[str, Any]:
+               recovery: bool = True, detector: str = DEFAULT_DETECTOR, weights: str | None = None,
+               align: str | None = None, labels: list[str] | None = None) -> dict[str, Any]:
     """A checked config for a new run: a random seed and a device drawn by it where none is given; the
-    scanner by default the executor's (``DEFAULT_SCANNER``: the learned detector on the sim)."""
-    if executor not in EXECUTORS:
-        raise UsageError(f"no executor '{executor}' for a teardown{did_you_mean(executor, list(EXECUTORS))} "
-                         f"(executors: {', '.join(EXECUTORS)})")
-    scanner = DEFAULT_SCANNER[executor] if scanner is None else scanner
+    executor and detector any registered one, the scanner by default the learned detector on a sim
+    executor's camera and the oracle on any other. See the module docstring for the fields."""
+    kind = load_registry().get(executor)  # a usage error names the registered ones
+    on_sim = issubclass(kind, SimExecutor)
+    scanner = ("detector" if on_sim else "oracle") if scanner is None else scanner
     if scanner not in SCANNERS:
         raise UsageError(f"no scanner '{scanner}'{did_you_mean(scanner, list(SCANNERS))} (scanners: "
                          f"{', '.join(SCANNERS)})")
-    if scanner == "detector" and executor != "sim":
+    if scanner == "detector" and not on_sim:
         raise UsageError("--scanner detector looks through the sim's RGB-D camera: it needs --executor sim")
-    if scanner == "detector" and detector not in DETECTOR_BACKENDS:
-        raise UsageError(f"no detector '{detector}' for a teardown scan"
-                         f"{did_you_mean(detector, list(DETECTOR_BACKENDS))} (detectors: "
-                         f"{', '.join(DETECTOR_BACKENDS)}; oracle is the sim's ground truth, labelled so)")
-    if scanner != "detector" and (detector != "torch" or weights is not None):
-        raise UsageError("--detector and --weights choose what the detector scanner sees with: they need "
-                         "--scanner detector")
+    if scanner == "detector":
+        chosen = load_detector_registry().get(detector)
+        check_options("detector", detector, chosen.options, {"weights": weights, "labels": labels})
+    elif detector != DEFAULT_DETECTOR or weights is not None or labels:
+        raise UsageError("--detector, --weights and --labels choose what the detector scanner sees with: they "
+                         "need --scanner detector")
     if align is not None and align not in ALIGNMENTS:
         raise UsageError(f"no fine alignment '{align}'{did_you_mean(align, list(ALIGNMENTS))} "
                          f"(alignments: {', '.join(ALIGNMENTS)})")
-    if align is not None and executor != "sim":
-        raise UsageError("--align chooses how the sim measures fine alignment: it needs --executor sim")
+    for given, option in ((align is not None, "--align chooses how the sim measures fine alignment"),
+                          (gui, "--gui opens the sim's window"),
+                          (coarse_only, "--coarse-only skips the sim's fine alignment on the micro-camera")):
+        if given and not on_sim:
+            raise UsageError(f"{option}: it needs --executor sim")
     if weights is not None and not Path(weights).is_file():
         raise UsageError(f"--weights {weights}: no such file")
-    if gui and executor != "sim":
-        raise UsageError("--gui opens the sim's window: it needs --executor sim")
-    if coarse_only and executor != "sim":
-        raise UsageError("--coarse-only skips the sim's fine alignment on the micro-camera: it needs --executor sim")
     the_pack = load_pack(pack)
     seed = random.SystemRandom().randrange(2**31) if seed is None else seed
     models = available_models(the_pack)
@@ -98,16 +92,25 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
         raise UsageError(f"pack '{the_pack.name}' has no device model '{device}'{did_you_mean(device, list(models))} "
                          f"(models: {', '.join(sorted(models))})")
     device = device or random.Random(seed).choice(sorted(models))
-    SimFaults.parse(faults) if executor == "sim" else parse_fault_rates(faults)  # a bad fault is refused now
-    return {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
-            "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only, "recovery": recovery,
-            **({"align": align or DEFAULT_ALIGNMENT} if executor == "sim" else {}),
-            **({"detector": detector, "weights": weights} if scanner == "detector" else {})}
+    config = {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
+              "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only, "recovery": recovery,
+              **({"align": align or DEFAULT_ALIGNMENT} if on_sim else {}),
+              **({"detector": detector, "weights": weights} if scanner == "detector" else {}),
+              **({"labels": list(labels)} if labels else {})}
+    kind.from_options(_executor_options(kind, config))  # a bad fault or an option it does not take: refused now
+    return config
+
+
+def _executor_options(kind: type[Executor], config: dict[str, Any]) -> dict[str, Any]:
+    """What a run gives its executor: the faults and --gui the user asked for (refused by one that
+    does not take them), the run's seed and device to one that takes them."""
+    return options_for(kind.options, {"faults": config["faults"], "gui": config["gui"]},
+                       {"seed": config["seed"], "device": config["device"]})
 
 
 def alignment_source(config: dict[str, Any]) -> str | None:
     """What the run's fine alignment measured from, as its report and header say it (None: no sim)."""
-    if config["executor"] != "sim":
+    if not issubclass(load_registry().get(config["executor"]), SimExecutor):
         return None
     if config.get("coarse_only"):
         return "none (coarse only: the bit seats at the coarse pose)"
@@ -120,29 +123,47 @@ def default_run_folder(config: dict[str, Any]) -> Path:
 
 def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
                    state: JournalState | None = None) -> tuple[Executor, Scanner]:
-    """The executor and scanner a run's config names, set up with the device loaded; a resumed
-    run's ``state`` gives the detector scanner the parts (and ids) its journal saw."""
-    model = load_device_model(config["device"], pack)
-    if config["executor"] == "sim":
-        detecting = config.get("scanner") == "detector"
-        settings = SimSettings(coarse_only=bool(config.get("coarse_only", False)))
-        sim = SimExecutor(config["device"], seed=config["seed"], faults=SimFaults.parse(config["faults"]),
-                          gui=config["gui"], settings=settings,
-                          recess_locator=MicroCameraLocator() if config.get("align") == "image" else None)
-        sim.setup(cell)
-        sim.load_device(pack, ())  # the world is the whole model; the loop learns it by scanning
-        if detecting:
-            assert sim.world is not None
-            weights = config.get("weights")
-            detector = make_detector(str(config.get("detector", "torch")), weights=Path(weights) if weights else None,
-                                     label_of_body=label_map(sim.world), seed=int(config["seed"]))
-            return sim, DetectorScanner(sim, detector, pack, known=state.seen if state else None,
-                                        removed=state.removed if state else ())
-        return sim, OracleScanner(lambda: sim.world, pack)
-    kinematic = KinematicExecutor(KinematicSettings(seed=config["seed"], faults=parse_fault_rates(config["faults"])))
-    kinematic.setup(cell)
-    kinematic.load_device(pack, ground_truth_scene(model, pack, cell).instances)  # the device's truth
-    return kinematic, KinematicOracleScanner(kinematic)
+    """The executor the run's config names, built through the registry and set up with the device
+    loaded, and the scanner that sees it: on a sim, its camera through the detector (or the sim's
+    truth); on any other executor, the device model's ground truth (the kinematic executor's own,
+    which knows what is gone). A resumed run's ``state`` gives the detector scanner the parts (and
+    ids) its journal saw."""
+    kind = load_registry().get(config["executor"])
+    backend = kind.from_options(_executor_options(kind, config))
+    try:
+        if isinstance(backend, SimExecutor):
+            return backend, _sim_scanner(backend, config, pack, cell, state)
+        backend.setup(cell)
+        truth = ground_truth_scene(load_device_model(config["device"], pack), pack, cell).instances
+        backend.load_device(pack, truth)  # the device's truth
+        if isinstance(backend, KinematicExecutor):
+            return backend, KinematicOracleScanner(backend)
+        return backend, TruthScanner(pack, truth, state.removed if state else ())
+    except BaseException:
+        backend.shutdown()
+        raise
+
+
+def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cell,
+                 state: JournalState | None) -> Scanner:
+    """Set the sim up with the device (the world is the whole model; the loop learns it by scanning)
+    and fine alignment as the config asks; the scanner on its camera."""
+    from egrap.perception.fine_align import MicroCameraLocator  # OpenCV (and the detector's torch): the sim's only
+    from egrap.perception.loop_scanner import DetectorScanner
+    from egrap.perception.sim_views import label_map
+
+    sim.settings = SimSettings(coarse_only=bool(config.get("coarse_only", False)))
+    sim.recess_locator = MicroCameraLocator() if config.get("align") == "image" else None
+    sim.setup(cell)
+    sim.load_device(pack, ())
+    if config.get("scanner") != "detector":
+        return OracleScanner(lambda: sim.world, pack)
+    assert sim.world is not None
+    weights = config.get("weights")
+    detector = make_detector(str(config.get("detector", DEFAULT_DETECTOR)), weights=Path(weights) if weights else None,
+                             labels=config.get("labels"), label_of_body=label_map(sim.world), seed=int(config["seed"]))
+    return DetectorScanner(sim, detector, pack, known=state.seen if state else None,
+                           removed=state.removed if state else ())
 
 
 @dataclass(frozen=True)
@@ -165,8 +186,10 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     if misfits:
         raise EgrapError(f"pack '{the_pack.name}' does not fit cell '{the_cell.name}':\n  "
                          + "\n  ".join(m for _, m in misfits))
+    backend, scanner = build_executor(config, the_pack, the_cell, state)  # one that cannot serve: no record
+    listeners = (*extra, *([scanner] if isinstance(scanner, RunListener) else []))  # a scanner told what is gone
+    folder.mkdir(parents=True, exist_ok=True)
     journal = Journal(folder / JOURNAL_NAME, progress.offset, durable).open()
-    backend, scanner = build_executor(config, the_pack, the_cell, state)
     starts = LayerStarts(the_pack, list(state.seen.values()) if state else (), state.removed if state else ())
     earlier = _earlier_log(folder, state)
     try:
@@ -176,7 +199,7 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
                       interrupted=sorted(state.in_flight.values()) if state else [])
         try:
             result = run_teardown(the_pack, the_cell, backend, scanner,
-                                  listener=Listeners(journal, progress, starts, *extra), resume=state,
+                                  listener=Listeners(journal, progress, starts, *listeners), resume=state,
                                   recovery=bool(config.get("recovery", True)))
             struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
             data = summary(the_pack, result, struck)

@@ -28,9 +28,10 @@ from typing import Any, Self
 
 from engine.actions import Action
 from engine.cell import Arm, Cell
-from engine.errors import EgrapError, UsageError
+from engine.errors import EgrapError
 from engine.geometry import Vec3
 from engine.pack_model import Pack
+from engine.plugins import check_options
 from engine.scene import PartInstance
 
 
@@ -93,6 +94,7 @@ class Executor(ABC):
     name: str = ""
     primitives: frozenset[str] = frozenset()
     simulated: bool = True  # False only for back-ends that move real hardware
+    options: tuple[str, ...] = ()  # what ``from_options`` reads
 
     def __init__(self) -> None:
         self.cell: Cell | None = None
@@ -101,9 +103,7 @@ class Executor(ABC):
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> Executor:
         """Build from command-line options; an executor that takes none refuses any given."""
-        given = sorted(k for k, v in options.items() if v)
-        if given:
-            raise UsageError(f"executor '{cls.name}' takes no options (given: {', '.join(given)})")
+        check_options("executor", cls.name, cls.options, options)
         return cls()
 
     def supports(self, action: Action) -> bool:

@@ -7,13 +7,15 @@ OpenCV; the engine never does.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from engine.geometry import Vec3
+from engine.plugins import check_options
 
 PixelBox = tuple[float, float, float, float]  # x0, y0, x1, y1 in pixels of the image given
 
@@ -53,6 +55,13 @@ class Detector(ABC):
 
     name: str = ""
     oracle: bool = False
+    options: tuple[str, ...] = ()  # what ``from_options`` reads
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> Detector:
+        """Build from a command's options; a detector that takes none refuses any given."""
+        check_options("detector", cls.name, cls.options, options)
+        return cls()
 
     @property
     @abstractmethod

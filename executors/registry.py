@@ -1,7 +1,8 @@
 """Executors by name: the built-ins plus plugins from the ``egrap.executors`` entry-point group.
 
-A plugin whose name is already taken, that fails to import, or that is not an
-Executor is reported in ``problems``; it is never dropped in silence.
+A built-in is imported when it is first asked for (``engine.plugins``). A plugin whose name is
+already taken, that fails to import, or that is not an Executor is reported in ``problems``; it is
+never dropped in silence.
 """
 from __future__ import annotations
 
@@ -10,12 +11,10 @@ from importlib.metadata import EntryPoint
 
 from engine.executor import Executor
 from engine.plugins import Plugins, load_plugins
-from executors.kinematic import KinematicExecutor
-from executors.sim import SimExecutor
-from executors.xarm import XArmExecutor
 
 ENTRY_POINT_GROUP = "egrap.executors"
-BUILTIN: dict[str, type[Executor]] = {"kinematic": KinematicExecutor, "sim": SimExecutor, "xarm": XArmExecutor}
+BUILTIN = {"kinematic": "executors.kinematic:KinematicExecutor", "sim": "executors.sim:SimExecutor",
+           "xarm": "executors.xarm:XArmExecutor"}
 
 
 class ExecutorRegistry(Plugins[Executor]):
@@ -26,10 +25,11 @@ class ExecutorRegistry(Plugins[Executor]):
         return self.found
 
     def primitives(self) -> frozenset[str]:
-        """Every primitive some registered executor can run."""
+        """Every primitive some registered executor can run (each executor is imported: they are light
+        until set up)."""
         return frozenset().union(*(e.primitives for e in self.found.values()))
 
 
 def load_registry(plugins: Iterable[EntryPoint] | None = None) -> ExecutorRegistry:
-    found = load_plugins("executor", Executor, "an Executor", BUILTIN, ENTRY_POINT_GROUP, plugins)
-    return ExecutorRegistry(found.kind, found.found, found.origins, found.problems)
+    found: Plugins[Executor] = load_plugins("executor", Executor, "an Executor", BUILTIN, ENTRY_POINT_GROUP, plugins)
+    return ExecutorRegistry(found.kind, found.entries, found.origins, found.problems)

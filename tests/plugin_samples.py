@@ -1,10 +1,11 @@
-"""Executor plugins for the registry tests: one usable, one that is not an Executor."""
+"""Executor plugins for the registry and teardown tests: two usable, one that is not an Executor."""
 from __future__ import annotations
 
 from engine.actions import Action
 from engine.cell import Arm
 from engine.executor import DiscreteEventExecutor, Outcome
 from engine.geometry import Vec3
+from engine.primitives import CORE_PRIMITIVES
 
 
 class DryRunExecutor(DiscreteEventExecutor):
@@ -18,3 +19,15 @@ class DryRunExecutor(DiscreteEventExecutor):
 
 
 NOT_AN_EXECUTOR = object()
+
+
+class SecondPerActionExecutor(DiscreteEventExecutor):
+    """Every core primitive, each action a second where it starts: a plugin that can take a whole
+    device apart (in a teardown, seen through the device model's truth)."""
+
+    name = "second_per_action"
+    primitives = CORE_PRIMITIVES
+
+    def _simulate(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
+        end = next((step.pose for step in reversed(action.steps) if step.pose is not None), start_pose)
+        return Outcome(action.id, arm.name, True, 1.0, end, started_at=start_time)

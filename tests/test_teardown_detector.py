@@ -88,8 +88,11 @@ def test_a_resumed_run_keeps_the_ids_its_journal_saw(hdd_pack: Pack, detector: T
 def test_the_detector_scanner_options_are_checked() -> None:
     with pytest.raises(UsageError, match="needs --executor sim"):
         new_config("hdd_3_5", None, 1, "paper_testbed", "kinematic", [], scanner="detector")
-    with pytest.raises(UsageError, match="no detector 'onnx' for a teardown scan"):
-        new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="detector", detector="onnx")
+    with pytest.raises(UsageError, match="no detector 'onnnx'; did you mean 'onnx'"):
+        new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="detector", detector="onnnx")
+    with pytest.raises(UsageError, match="detector 'oracle' has no option weights"):
+        new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="detector", detector="oracle",
+                   weights=__file__)
     with pytest.raises(UsageError, match="need --scanner detector"):
         new_config("hdd_3_5", None, 1, "paper_testbed", "sim", [], scanner="oracle", detector="oracle")
     with pytest.raises(UsageError, match="no fine alignment 'pixels'"):

@@ -3,8 +3,9 @@
 OpenCV's DNN module with letterboxing and non-maximum suppression, with only a label map."""
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -12,12 +13,23 @@ import numpy as np
 from egrap.perception.letterbox import letterbox
 from engine.errors import UsageError
 from engine.perception import Detection, Detector, HasImage
+from engine.plugins import check_options
 
 NMS_IOU = 0.45
 
 
 class OnnxDetector(Detector):
     name = "onnx"
+    options = ("weights", "labels")
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> OnnxDetector:
+        """Options ``weights`` (the model file) and ``labels`` (its classes in the model's order), both needed."""
+        check_options("detector", cls.name, cls.options, options)
+        if not options.get("weights") or not options.get("labels"):
+            raise UsageError("the onnx detector needs its model file (--weights model.onnx) and its class "
+                             "names in the model's order (--labels screw,lid,...)")
+        return cls(options["weights"], options["labels"])
 
     def __init__(self, model: Path | str, labels: Sequence[str], size: int = 640, threshold: float = 0.25):
         path = Path(model)

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from egrap.perception.truth_boxes import truth_boxes
 from engine.errors import UsageError
 from engine.perception import Detection, Detector, HasImage
+from engine.plugins import check_options
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,6 +48,17 @@ class OracleDetector(Detector):
 
     name = "oracle"
     oracle = True
+    options = ("label_of_body", "noise", "seed")
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> OracleDetector:
+        """Options ``label_of_body`` (the sim's truth: needed), ``noise`` (as OracleNoise.parse reads it), ``seed``."""
+        check_options("detector", cls.name, cls.options, options)
+        if options.get("label_of_body") is None:
+            raise UsageError("the oracle detector reads the simulator's ground truth: it runs only on "
+                             "simulated frames (egrap scan)")
+        noise = OracleNoise.parse(options.get("noise") or "")
+        return cls(options["label_of_body"], noise, int(options.get("seed") or 0))
 
     def __init__(self, label_of_body: Mapping[int, str], noise: OracleNoise | None = None, seed: int = 0):
         self.label_of_body = dict(label_of_body)

@@ -7,15 +7,14 @@ from __future__ import annotations
 from collections.abc import Iterable
 from importlib.metadata import EntryPoint
 
-from egrap.perception.onnx_detector import OnnxDetector
-from egrap.perception.oracle import OracleDetector
-from egrap.perception.torch_detector import TorchDetector
 from engine.perception import Detector
 from engine.plugins import Plugins, load_plugins
 
 ENTRY_POINT_GROUP = "egrap.detectors"
 DEFAULT_DETECTOR = "torch"
-BUILTIN: dict[str, type[Detector]] = {"torch": TorchDetector, "onnx": OnnxDetector, "oracle": OracleDetector}
+BUILTIN = {"torch": "egrap.perception.torch_detector:TorchDetector",  # imported when asked for (torch, OpenCV)
+           "onnx": "egrap.perception.onnx_detector:OnnxDetector",
+           "oracle": "egrap.perception.oracle:OracleDetector"}
 
 
 class DetectorRegistry(Plugins[Detector]):
@@ -27,5 +26,5 @@ class DetectorRegistry(Plugins[Detector]):
 
 
 def load_detector_registry(plugins: Iterable[EntryPoint] | None = None) -> DetectorRegistry:
-    found = load_plugins("detector", Detector, "a Detector", BUILTIN, ENTRY_POINT_GROUP, plugins)
-    return DetectorRegistry(found.kind, found.found, found.origins, found.problems)
+    found: Plugins[Detector] = load_plugins("detector", Detector, "a Detector", BUILTIN, ENTRY_POINT_GROUP, plugins)
+    return DetectorRegistry(found.kind, found.entries, found.origins, found.problems)

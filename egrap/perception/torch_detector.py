@@ -1,7 +1,9 @@
 """The ``torch`` back-end (the default): the project's compact detector with its shipped weights."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -11,6 +13,7 @@ from egrap.perception.letterbox import letterbox
 from egrap.perception.yolo_dataset import CANVAS
 from engine.errors import UsageError
 from engine.perception import Detection, Detector, HasImage
+from engine.plugins import check_options
 
 FORMATS = (FORMAT, "egrap-centernet-2")  # the latter: weights without a fine grid
 WEIGHTS = Path(__file__).resolve().parent / "weights" / "hdd_centernet.pt"
@@ -21,6 +24,13 @@ class TorchDetector(Detector):
     """Letterbox to 640 x 640, halve, run the network (one thread by default), decode the peaks."""
 
     name = "torch"
+    options = ("weights",)
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> TorchDetector:
+        """Option ``weights``: a file of 'egrap train-detector' (the shipped weights without one)."""
+        check_options("detector", cls.name, cls.options, options)
+        return cls(options.get("weights"))
 
     def __init__(self, weights: Path | str | None = None, threshold: float = THRESHOLD, threads: int | None = 1):
         path = Path(weights) if weights is not None else WEIGHTS

@@ -23,12 +23,13 @@ from typing import Any
 
 from engine.actions import Action, ResolvedStep
 from engine.cell import Arm, Cell
-from engine.errors import EgrapError, UsageError
+from engine.errors import EgrapError
 from engine.executor import DiscreteEventExecutor, FailureReason, Outcome
 from engine.fault_rates import parse_rates
 from engine.geometry import IDENTITY, Vec3, angle_between
 from engine.journal import JournalState
 from engine.pack_model import Pack
+from engine.plugins import check_options
 from engine.primitives import CORE_PRIMITIVES
 from engine.scene import PartInstance
 from engine.travel import move_time, step_speed
@@ -93,6 +94,7 @@ class KinematicExecutor(DiscreteEventExecutor):
     name = "kinematic"
     primitives = CORE_PRIMITIVES
     simulated = True
+    options = ("seed", "faults")
 
     def __init__(self, settings: KinematicSettings | None = None):
         super().__init__()
@@ -129,9 +131,7 @@ class KinematicExecutor(DiscreteEventExecutor):
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> KinematicExecutor:
         """Options ``seed`` (int) and ``faults`` (``["reason=rate", ...]``)."""
-        unknown = sorted(set(options) - {"seed", "faults"})
-        if unknown:
-            raise UsageError(f"executor 'kinematic' has no option {', '.join(unknown)}")
+        check_options("executor", cls.name, cls.options, options)
         return cls(KinematicSettings(seed=int(options.get("seed") or 0),
                                      faults=parse_fault_rates(options.get("faults") or ())))
 

@@ -21,11 +21,12 @@ from typing import Any
 
 from engine.actions import Action
 from engine.cell import Arm, Cell
-from engine.errors import EgrapError, UsageError
+from engine.errors import EgrapError
 from engine.executor import Executor, FailureReason, Outcome
 from engine.geometry import Vec3
 from engine.journal import JournalState
 from engine.pack_model import Pack
+from engine.plugins import check_options
 from engine.scene import PartInstance
 from sim.events import SimEvent
 from sim.faults import SimFaults
@@ -37,13 +38,13 @@ DEFAULT_DEVICE = "seagate"
 HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
 REPLAY_MATCH = 0.01  # m: a perceived part on record is the model's part of its label this near where it was
 # seen (or within 30 % of its smaller size, for a large part)
-_OPTIONS = ("seed", "faults", "device", "gui")
 
 
 class SimExecutor(Executor):
     name = "sim"
     primitives = SimWorld.primitives
     simulated = True
+    options = ("seed", "faults", "device", "gui")
 
     def __init__(self, device: str = DEFAULT_DEVICE, *, seed: int = 0, faults: SimFaults | None = None,
                  gui: bool = False, settings: SimSettings | None = None, recess_locator: RecessLocator | None = None):
@@ -64,9 +65,7 @@ class SimExecutor(Executor):
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> SimExecutor:
         """Options ``device`` (a model of the pack), ``seed``, ``faults`` (``name=rate``), ``gui``."""
-        unknown = sorted(k for k, v in options.items() if v and k not in _OPTIONS)
-        if unknown:
-            raise UsageError(f"executor 'sim' has no option {', '.join(unknown)} (options: {', '.join(_OPTIONS)})")
+        check_options("executor", cls.name, cls.options, options)
         return cls(options.get("device") or DEFAULT_DEVICE, seed=int(options.get("seed") or 0),
                    faults=SimFaults.parse(options.get("faults") or ()), gui=bool(options.get("gui")))
 

@@ -23,8 +23,10 @@ from engine.cell import Arm, Cell
 from engine.errors import EgrapError, UsageError
 from engine.executor import FailureReason, Outcome
 from engine.geometry import Vec3
+from engine.plugins import check_options
 from engine.primitives import CORE_PRIMITIVES
 from executors.threaded import ThreadedExecutor
+from executors.xarm import sdk
 from executors.xarm.frames import MM, to_world
 from executors.xarm.link import CellStopped, ControllerFault, Link
 from executors.xarm.motions import Motions, StepFailed
@@ -35,9 +37,7 @@ ControllerFactory = Callable[[Arm], Any]  # an unconnected XArmAPI (or a stand-i
 
 def sdk_controller(arm: Arm) -> Any:
     """The SDK's controller for ``arm``, not yet connected."""
-    from executors.xarm.sdk import XArmAPI
-
-    return XArmAPI(arm.controller.ip, is_radian=False, do_not_open=True)  # type: ignore[union-attr]
+    return sdk.XArmAPI(arm.controller.ip, is_radian=False, do_not_open=True)  # type: ignore[union-attr]
 
 
 def xarm_cell_problems(cell: Cell) -> list[str]:
@@ -55,6 +55,7 @@ class XArmExecutor(ThreadedExecutor):
     name = "xarm"
     primitives = CORE_PRIMITIVES - {"pry", "grasp", "tool_change"}  # no lever, gripper or tool changer driven
     simulated = False
+    options = ("dry_run", "scene", "pack")
 
     def __init__(self, controller_factory: ControllerFactory | None = None, *, simulated: bool = False):
         super().__init__()
@@ -68,9 +69,7 @@ class XArmExecutor(ThreadedExecutor):
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> XArmExecutor:
         """Option ``dry_run`` (with ``scene`` and ``pack``): record every SDK call, connect to nothing."""
-        given = sorted(k for k, v in options.items() if v and k not in ("dry_run", "scene", "pack"))
-        if given:
-            raise UsageError(f"executor 'xarm' has no option {', '.join(given)} (options: dry_run)")
+        check_options("executor", cls.name, cls.options, options)
         if not options.get("dry_run"):
             return cls()
         from executors.xarm.dry_run import dry_run_executor

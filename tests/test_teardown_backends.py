@@ -1,0 +1,78 @@
+"""``egrap teardown`` takes every registered executor and detector by name, plugins included, built
+through the registries; one that cannot serve the run is a one-line error before any record."""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from importlib.metadata import EntryPoint
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import engine.plugins
+from egrap.perception.loop_scanner import DetectorScanner
+from egrap.perception.onnx_detector import OnnxDetector
+from egrap.teardown_run import build_executor, new_config
+from engine.cell import load_cell
+from engine.pack_model import Pack
+from tests.conftest import egrap
+from tests.detector_plugin_samples import BrightSpotDetector
+from tests.onnx_writer import yolo_layout_model
+
+PLUGINS = {
+    "egrap.executors": [EntryPoint("second_per_action", "tests.plugin_samples:SecondPerActionExecutor",
+                                   "egrap.executors")],
+    "egrap.detectors": [EntryPoint("bright_spot", "tests.detector_plugin_samples:BrightSpotDetector",
+                                   "egrap.detectors")],
+}
+
+
+@pytest.fixture
+def installed_plugins(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """The sample plugins, as if a package declared them in the entry-point groups."""
+    monkeypatch.setattr(engine.plugins, "entry_points", lambda group: PLUGINS.get(group, []))
+    yield
+
+
+def test_a_plugin_executor_takes_a_device_apart_seen_through_the_models_truth(installed_plugins: None,
+                                                                               tmp_path: Path) -> None:
+    result = egrap("teardown", "--executor", "second_per_action", "--device", "samsung", "--seed", "3",
+                   "--run-dir", str(tmp_path / "run"), "--no-live")
+    assert result.returncode == 0, result.stderr
+    assert "executor second_per_action, scanner oracle (simulated ground truth) (simulated)" in result.stderr
+    assert "result          complete" in result.stdout
+
+
+def test_the_xarm_executor_is_built_and_refuses_a_cell_without_controllers(tmp_path: Path) -> None:
+    folder = tmp_path / "run"
+    result = egrap("teardown", "--executor", "xarm", "--seed", "1", "--run-dir", str(folder))
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    assert "error: cell not fit for the xarm executor" in result.stderr and "has no controller" in result.stderr
+    assert not folder.exists()  # refused before any record
+    faulted = egrap("teardown", "--executor", "xarm", "--fault", "slip=0.1", "--run-dir", str(folder))
+    assert faulted.returncode == 2 and "error: executor 'xarm' has no option faults" in faulted.stderr
+
+
+def test_the_onnx_detector_is_accepted_and_needs_its_model_and_labels(hdd_pack: Pack, tmp_path: Path) -> None:
+    folder = tmp_path / "run"
+    result = egrap("teardown", "--detector", "onnx", "--seed", "1", "--run-dir", str(folder))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.strip().splitlines()[-1] == ("error: the onnx detector needs its model file (--weights "
+                                                      "model.onnx) and its class names in the model's order "
+                                                      "(--labels screw,lid,...)")
+    assert not folder.exists()
+    model = tmp_path / "yolo.onnx"
+    model.write_bytes(yolo_layout_model(np.zeros((1, 6, 4), np.float32)))
+    config = new_config("hdd_3_5", "seagate", 1, "paper_testbed", "sim", [], detector="onnx", weights=str(model),
+                        labels=["screw", "lid"])
+    executor, scanner = build_executor(config, hdd_pack, load_cell())
+    executor.shutdown()
+    assert isinstance(scanner, DetectorScanner) and isinstance(scanner.detector, OnnxDetector)
+    assert scanner.detector.labels == ("screw", "lid")
+
+
+def test_a_plugin_detector_is_the_teardowns_by_name(installed_plugins: None, hdd_pack: Pack) -> None:
+    config = new_config("hdd_3_5", "seagate", 1, "paper_testbed", "sim", [], detector="bright_spot")
+    executor, scanner = build_executor(config, hdd_pack, load_cell())
+    executor.shutdown()
+    assert isinstance(scanner, DetectorScanner) and isinstance(scanner.detector, BrightSpotDetector)
