@@ -28,14 +28,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from _shared import SMOKE_HELP, finish, nearest_rank
 from egrap.perception.evaluate import evaluate, metrics_table
 from egrap.perception.oracle import OracleDetector
 from egrap.perception.scan import advance_to_layer, scan_layer
 from egrap.perception.sim_views import label_map, random_view
-from egrap.perception.torch_detector import TorchDetector
 from egrap.perception.truth_match import match_parts
 from egrap.perception.yolo_dataset import write_dataset
 from engine.cell import load_cell
@@ -49,7 +47,7 @@ FAMILIES = ("samsung", "seagate", "western_digital")
 SPEED_TARGET_MS, MAP_TARGET, LOC_TARGET_PX, POSE_TARGET_M = 25.0, 0.95, 3.0, 0.002
 
 
-def speed(detector: TorchDetector, frames: int) -> tuple[float, float]:
+def speed(detector: Detector, frames: int) -> tuple[float, float]:
     pack, cell = load_pack("hdd_3_5"), load_cell()
     rng = np.random.default_rng(7)
     with SimWorld(cell, load_device_model("seagate", pack), seed=7) as world:
@@ -104,6 +102,10 @@ def main() -> int:
     parser.add_argument("--families", default=",".join(FAMILIES), help="families for the metrics and scans")
     parser.add_argument("--seed", type=int, default=100, help="first world seed of the unseen views and scans")
     args = parser.parse_args()
+    import torch  # after the arguments: --help does not load it
+
+    from egrap.perception.torch_detector import TorchDetector
+
     torch.set_num_threads(1)
     families = [f for f in args.families.split(",") if f]
     detector = TorchDetector(args.weights)

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import typer
 
-from egrap.bench.run import run_bench
 from egrap.bench.spec import DEFAULT_FAULTS, make_spec
 from engine.cell import DEFAULT_CELL
 from engine.errors import UsageError
@@ -41,6 +40,8 @@ def bench(
                                                        "address, or 'local' to start one in this process."),
 ) -> None:
     """Run trials of the teardown per device family and write the paper's tables (simulated)."""
+    from egrap.bench.run import run_bench  # the teardown, the sim and perception load only here
+
     if fault and no_faults:
         raise UsageError("--fault and --no-faults contradict each other: give one")
     families = [f.strip() for item in devices for f in item.split(",") if f.strip()]

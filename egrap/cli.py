@@ -16,7 +16,6 @@ from egrap.perception_cli import register as register_perception
 from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
 from egrap.problem_report import render
 from egrap.schedule_report import schedule_as_dict, schedule_as_text
-from egrap.scheduling import schedule_scene, write_outputs
 from egrap.teardown_cli import teardown
 from egrap.validation import validate_target
 from egrap.xarm_cli import app as xarm_app
@@ -33,8 +32,6 @@ from engine.suggest import did_you_mean
 from engine.yaml_source import display_path
 from executors.registry import ExecutorRegistry, load_registry
 from executors.sim import DEFAULT_DEVICE
-from sim.ground_truth import ground_truth_scene
-from sim.model import load_device_model
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_UNEXPECTED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 DEFAULT_EXECUTOR = "kinematic"
@@ -126,6 +123,9 @@ def plan(
     if scene_file is not None:
         observed = load_scene(scene_file, the_pack, display_name=display_path(scene_file))
     else:
+        from sim.ground_truth import ground_truth_scene
+        from sim.model import load_device_model
+
         observed = ground_truth_scene(load_device_model(device or DEFAULT_DEVICE, the_pack), the_pack, the_cell)
         typer.echo(f"scene: {observed.source}", err=True)
     result = plan_scene(the_pack, observed, the_cell.bins)
@@ -133,6 +133,8 @@ def plan(
         typer.echo(plan_as_text(result, the_pack))
     scheduled = None
     if scheduling:
+        from egrap.scheduling import schedule_scene, write_outputs  # the rollouts, the audit, the charts: here only
+
         scheduled = schedule_scene(the_pack, the_cell, observed, registry, executor or DEFAULT_EXECUTOR,
                                    options, rollout=not no_rollout)
     if json_out:

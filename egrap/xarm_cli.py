@@ -15,10 +15,10 @@ from engine.scene import load_scene
 from engine.scheduler import Scheduler
 from engine.yaml_source import display_path
 from executors.registry import load_registry
+from executors.xarm import sdk
 from executors.xarm.codes import api_message, error_message, warning_message
 from executors.xarm.executor import sdk_controller, xarm_cell_problems
 from executors.xarm.fake import FAULTS
-from executors.xarm.sdk import APIState
 
 EXIT_OK, EXIT_FAILED = 0, 1
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -51,8 +51,9 @@ def _inspect(arm: Arm) -> tuple[str, bool]:
         code_err, (error, warning) = controller.get_err_warn_code()
         code_pos, position = controller.get_position(is_radian=False)
         codes = [code, code_state, code_err, code_pos]
-        if any(c not in _ANSWERED for c in codes):
-            return f"answered with {', '.join(api_message(c) for c in codes if c not in _ANSWERED)}", False
+        answered = (0, sdk.APIState.HAS_ERROR, sdk.APIState.HAS_WARN)  # valid replies; the codes say the rest
+        if any(c not in answered for c in codes):
+            return f"answered with {', '.join(api_message(c) for c in codes if c not in answered)}", False
         lines = [f"connected, firmware {version}, state {state} ({_STATES.get(state, 'unknown')}), "
                  f"position {[round(v, 1) for v in position]} (mm, deg)"]
         lines.append(f"  error: {error_message(error)}" if error else "  error: none")
@@ -64,7 +65,6 @@ def _inspect(arm: Arm) -> tuple[str, bool]:
 
 
 _STATES = {1: "in motion", 2: "ready", 3: "paused", 4: "stopped"}
-_ANSWERED = (0, APIState.HAS_ERROR, APIState.HAS_WARN)  # the reply is valid; the codes say the rest
 
 
 INJECT_HELP = f"Rehearse a controller fault: ARM:FAULT[@MOVES], FAULT one of {', '.join(FAULTS)} (repeatable)."

@@ -6,6 +6,7 @@ axis, pointing from the flange to the tip (bit tip or suction cup).
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -37,15 +38,14 @@ BIT_RADIUS = 0.002   # m: the screwdriver's bit, a cylinder up the tool axis fro
 BIT_LENGTH = 0.015   # m
 
 
+@functools.cache
 def _shipped_models() -> Path:
-    """The models shipped with pybullet: its ``pybullet_data`` folder, next to the module."""
+    """The models shipped with pybullet: its ``pybullet_data`` folder, next to the module (pybullet is
+    imported the first time a rig asks)."""
     if pb.__file__ is None:
         raise FileNotFoundError("the pybullet module has no file location, so the models shipped with it "
                                 "(pybullet_data) cannot be found")
     return Path(pb.__file__).parent / "pybullet_data"
-
-
-PYBULLET_DATA = _shipped_models()
 
 
 def tool_shapes(arm: Arm) -> list[Shape]:
@@ -94,9 +94,10 @@ class ArmRig:
         self.client, self.arm, self.timers = client, arm, timers
         base = np.asarray(arm.base, dtype=float)
         yaw = math.atan2(holder[1] - base[1], holder[0] - base[0])
-        if not (PYBULLET_DATA / ARM_URDF).is_file():
-            raise FileNotFoundError(f"the arm stand-in {ARM_URDF} is not in {PYBULLET_DATA}; it ships with pybullet")
-        pb.setAdditionalSearchPath(str(PYBULLET_DATA), physicsClientId=client)
+        models = _shipped_models()
+        if not (models / ARM_URDF).is_file():
+            raise FileNotFoundError(f"the arm stand-in {ARM_URDF} is not in {models}; it ships with pybullet")
+        pb.setAdditionalSearchPath(str(models), physicsClientId=client)
         self.base: Pose = (vec3(base), quat(pb.getQuaternionFromEuler((0, 0, yaw))))  # the arm's base frame
         self.body = pb.loadURDF(ARM_URDF, arm.base, self.base[1], useFixedBase=True,
                                 flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES, physicsClientId=client)

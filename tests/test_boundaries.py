@@ -32,3 +32,15 @@ def test_folder_imports_only_what_it_may(folder: str) -> None:
     allowed = THIRD_PARTY[folder] | OWN[folder] | set(sys.stdlib_module_names) | {"__future__"}
     for file in sorted((REPO / folder).rglob("*.py")):
         assert _imports(file) <= allowed, f"{file.relative_to(REPO)} imports {_imports(file) - allowed}"
+
+
+# the libraries whose import costs seconds or writes into the home folder, each behind one module that
+# imports it on first use (tests/test_startup.py checks that the light commands never do)
+ONE_PLACE = {"pybullet": "sim/bullet.py", "xarm": "executors/xarm/sdk.py"}
+
+
+@pytest.mark.parametrize("library", sorted(ONE_PLACE))
+def test_a_library_loaded_on_first_use_is_imported_in_one_place(library: str) -> None:
+    importers = sorted(str(file.relative_to(REPO)) for folder in ("egrap", "engine", "executors", "sim", "benchmarks")
+                       for file in (REPO / folder).rglob("*.py") if library in _imports(file))
+    assert importers == [ONE_PLACE[library]]

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from egrap.teardown_run import new_config
 from engine.errors import UsageError
 from engine.fault_rates import parse_rates
 from engine.pack_loader import load_pack
@@ -122,6 +121,8 @@ def fault_rates(spec: BenchSpec) -> dict[str, float]:
 
 def jobs(spec: BenchSpec) -> list[Job]:
     """Every job of the bench, trial by trial, each teardown's config checked as ``egrap teardown`` would."""
+    from egrap.teardown_run import new_config  # the teardown's modules load when a bench is run
+
     out: list[Job] = []
     for family in spec.families:
         for index in range(spec.trials):

@@ -84,6 +84,7 @@ class XArmExecutor(ThreadedExecutor):
         problems = xarm_cell_problems(cell)
         if problems:
             raise EgrapError("cell not fit for the xarm executor:\n  " + "\n  ".join(problems))
+        sdk.require()  # its codes read every answer, a dry run's too: no arm is touched if it cannot start
         self.cell = cell
         self._stop.clear()
         self.stops = {}

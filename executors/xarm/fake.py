@@ -27,7 +27,7 @@ from engine.geometry import Footprint, Vec3
 from engine.pack_model import Pack
 from engine.scene import Scene
 from engine.sides import split_by_side
-from executors.xarm.sdk import APIState
+from executors.xarm import sdk
 
 STIFFNESS = 10_000.0    # N/m: a part pushed on by the tool
 STUCK_STIFFNESS = 2_000.0  # N/m: a held part that something still fastens
@@ -208,17 +208,17 @@ class FakeXArm:
 
     def _gate(self, ready: bool = False) -> int:
         if not self._connected:
-            return APIState.NOT_CONNECTED
+            return sdk.APIState.NOT_CONNECTED
         if self.error_code:
-            return APIState.HAS_ERROR
+            return sdk.APIState.HAS_ERROR
         if ready and (self.state == 4 or not self.enabled):
-            return APIState.NOT_READY
+            return sdk.APIState.NOT_READY
         return 0
 
     def _fault(self, error: int) -> int:
         self.error_code, self.state = error, 4
         self.tools.spinning = False
-        return APIState.HAS_ERROR
+        return sdk.APIState.HAS_ERROR
 
     # -- connection and state --------------------------------------------------------------------
     @property
@@ -240,24 +240,24 @@ class FakeXArm:
 
     def get_state(self) -> tuple[int, int]:
         self._log("get_state")
-        code = APIState.NOT_CONNECTED if not self._connected else 0
+        code = sdk.APIState.NOT_CONNECTED if not self._connected else 0
         return (code, self.state)
 
     def get_err_warn_code(self, show: bool = False, lang: str = "en") -> tuple[int, list[int]]:
         self._log("get_err_warn_code")
-        return (APIState.NOT_CONNECTED if not self._connected else 0, [self.error_code, self.warn_code])
+        return (sdk.APIState.NOT_CONNECTED if not self._connected else 0, [self.error_code, self.warn_code])
 
     def clean_error(self) -> int:
         self._log("clean_error")
         if not self._connected:
-            return APIState.NOT_CONNECTED
+            return sdk.APIState.NOT_CONNECTED
         self.error_code = 0
         return 0
 
     def clean_warn(self) -> int:
         self._log("clean_warn")
         if not self._connected:
-            return APIState.NOT_CONNECTED
+            return sdk.APIState.NOT_CONNECTED
         self.warn_code = 0
         return 0
 
@@ -277,7 +277,7 @@ class FakeXArm:
 
     def set_state(self, state: int = 0) -> int:
         self._log("set_state", state)
-        code = self._gate() if state == 0 else (0 if self._connected else APIState.NOT_CONNECTED)
+        code = self._gate() if state == 0 else (0 if self._connected else sdk.APIState.NOT_CONNECTED)
         if code == 0:
             self.state = 2 if state == 0 else state  # 2: ready, waiting for a command
             if state == 4:
@@ -302,7 +302,7 @@ class FakeXArm:
 
     def set_collision_sensitivity(self, value: int, wait: bool = True) -> int:
         self._log("set_collision_sensitivity", value)
-        return self._gate() if 0 <= value <= 5 else APIState.PARAM_ERROR
+        return self._gate() if 0 <= value <= 5 else sdk.APIState.PARAM_ERROR
 
     def set_reduced_max_tcp_speed(self, speed: float) -> int:
         self._log("set_reduced_max_tcp_speed", speed)
@@ -338,7 +338,7 @@ class FakeXArm:
     # -- motion ----------------------------------------------------------------------------------
     def get_position(self, is_radian: bool | None = None) -> tuple[int, list[float]]:
         self._log("get_position")
-        return (0 if self._connected else APIState.NOT_CONNECTED, list(self.pose))
+        return (0 if self._connected else sdk.APIState.NOT_CONNECTED, list(self.pose))
 
     def set_position(self, x: float | None = None, y: float | None = None, z: float | None = None,
                      roll: float | None = None, pitch: float | None = None, yaw: float | None = None,
@@ -353,13 +353,13 @@ class FakeXArm:
         self.moves += 1
         if self._due("lost_connection"):
             self._connected = False
-            return APIState.NOT_CONNECTED
+            return sdk.APIState.NOT_CONNECTED
         if self._due("joint_limit"):
             return self._fault(JOINT_LIMIT_ERROR)
         if self._due("stall"):
             while self.state != 4 and self._connected:
                 time.sleep(0.005)
-            return APIState.EMERGENCY_STOP
+            return sdk.APIState.EMERGENCY_STOP
         target = [v if v is not None else self.pose[i] for i, v in enumerate((x, y, z, roll, pitch, yaw))]
         start = list(self.pose)
         distance = math.dist(start[:3], target[:3])
@@ -374,7 +374,7 @@ class FakeXArm:
             self.tools.turned += min(turn, 360 - turn)
         if wait and not self._sleep(seconds):
             self.pose[:3] = [(a + b) / 2 for a, b in zip(start[:3], target[:3], strict=True)]
-            return APIState.EMERGENCY_STOP
+            return sdk.APIState.EMERGENCY_STOP
         self.pose = target
         if self._push() > STIFFNESS * CRUSH and self.tools.held is None:
             return self._fault(COLLISION_ERROR)
@@ -384,7 +384,7 @@ class FakeXArm:
         self._log("set_pause_time", sltime, wait=wait)
         code = self._gate()
         if code == 0 and wait and not self._sleep(sltime):
-            return APIState.EMERGENCY_STOP
+            return sdk.APIState.EMERGENCY_STOP
         return code
 
     # -- I/O and tools ---------------------------------------------------------------------------
@@ -462,7 +462,7 @@ class FakeXArm:
             return 0
         if wait:
             self._sleep(timeout)
-            return APIState.SUCTION_CUP_TOUT
+            return sdk.APIState.SUCTION_CUP_TOUT
         return 0
 
     def get_vacuum_gripper(self, hardware_version: int = 1) -> tuple[int, int]:

@@ -15,8 +15,8 @@ from typing import Any
 from engine.cell import Arm
 from engine.errors import EgrapError
 from engine.executor import FailureReason
+from executors.xarm import sdk
 from executors.xarm.codes import Fault, api_message, classify, warning_message
-from executors.xarm.sdk import APIState
 
 log = logging.getLogger(__name__)
 
@@ -50,13 +50,13 @@ class Link:
             raise CellStopped(f"arm '{self.arm.name}': not sending {name}: the cell is stopped")
         if not self.controller.connected:
             raise ControllerFault(self.arm.name, name, Fault(FailureReason.STOPPED, api_message(
-                APIState.NOT_CONNECTED), True))
+                sdk.APIState.NOT_CONNECTED), True))
         answer = getattr(self.controller, name)(*args, **kwargs)
         self._progress()
         code, rest = (answer[0], answer[1:]) if isinstance(answer, (tuple, list)) else (answer, ())
         if self._stop.is_set():
             raise CellStopped(f"arm '{self.arm.name}': {name} ended by the stop")
-        if code == APIState.HAS_WARN:
+        if code == sdk.APIState.HAS_WARN:
             self._note_warning(name)
         elif code != 0:
             raise ControllerFault(self.arm.name, name, self._explain(code))
@@ -73,14 +73,14 @@ class Link:
     def error_codes(self) -> tuple[int, int]:
         """(error, warning) as the controller reports them; (0, 0) when it cannot say."""
         answer = self.controller.get_err_warn_code()
-        if answer[0] not in (0, APIState.HAS_ERROR, APIState.HAS_WARN):
+        if answer[0] not in (0, sdk.APIState.HAS_ERROR, sdk.APIState.HAS_WARN):
             return 0, 0
         error, warning = answer[1][0], answer[1][1]
         return int(error), int(warning)
 
     def _explain(self, code: int) -> Fault:
-        if code == APIState.NOT_CONNECTED or not self.controller.connected:
-            return classify(APIState.NOT_CONNECTED)
+        if code == sdk.APIState.NOT_CONNECTED or not self.controller.connected:
+            return classify(sdk.APIState.NOT_CONNECTED)
         error, warning = self.error_codes()
         fault = classify(code, error)
         if warning:

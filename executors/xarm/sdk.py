@@ -1,20 +1,48 @@
-"""The parts of xarm-python-sdk the executor uses, imported in one place.
+"""The parts of xarm-python-sdk the executor uses, imported in one place, on first use.
 
-The SDK prints its version to stdout when it is first imported; that line is kept out of the
-CLI's output (which tools may parse) and logged instead.
+The SDK makes a log folder in the user's home (``~/.UFACTORY/log/xarm/sdk``) when it is imported,
+so importing this module does not import it: the first name read here does (``sdk.APIState``), on
+the paths that talk to a controller or read its codes. A home where that folder cannot be made is
+an EgrapError naming it, not a traceback. The version line the SDK prints on import is kept out
+of the CLI's output (which tools may parse) and logged instead.
 """
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import logging
+from typing import Any
 
-with contextlib.redirect_stdout(io.StringIO()) as _banner:
-    from xarm.core.config.x_code import ControllerError, ControllerWarn
-    from xarm.version import __version__ as SDK_VERSION
-    from xarm.wrapper import XArmAPI
-    from xarm.x3.code import APIState
+from engine.errors import EgrapError
 
-logging.getLogger(__name__).debug("xarm-python-sdk: %s", _banner.getvalue().strip())
+NAMES = ("APIState", "ControllerError", "ControllerWarn", "XArmAPI")
 
-__all__ = ["SDK_VERSION", "APIState", "ControllerError", "ControllerWarn", "XArmAPI"]
+
+@functools.cache
+def _names() -> dict[str, Any]:
+    """The SDK's names this module offers, imported quietly."""
+    try:
+        with contextlib.redirect_stdout(io.StringIO()) as banner:
+            from xarm.core.config.x_code import ControllerError, ControllerWarn
+            from xarm.wrapper import XArmAPI
+            from xarm.x3.code import APIState
+    except ImportError as exc:
+        raise EgrapError(f"the xarm executor needs xarm-python-sdk, which does not import: {exc}") from None
+    except OSError as exc:
+        raise EgrapError(f"xarm-python-sdk cannot start: on import it makes its log folder under the home "
+                         f"folder (~/.UFACTORY), and that failed: {exc.strerror}: {exc.filename}") from None
+    logging.getLogger(__name__).debug("xarm-python-sdk: %s", banner.getvalue().strip())
+    return dict(zip(NAMES, (APIState, ControllerError, ControllerWarn, XArmAPI), strict=True))
+
+
+def require() -> None:
+    """Import the SDK now: an EgrapError if it cannot start (see the module docstring)."""
+    _names()
+
+
+def __getattr__(name: str) -> Any:
+    """One of ``NAMES``, the SDK imported first (any other name imports nothing)."""
+    if name not in NAMES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return _names()[name]
