@@ -12,8 +12,8 @@ from pathlib import Path
 
 import typer
 
-from egrap.bench.spec import DEFAULT_FAULTS, make_spec
-from engine.cell import DEFAULT_CELL
+from egrap.bench.default_faults import DEFAULT_FAULTS
+from engine.defaults import DEFAULT_CELL
 from engine.errors import UsageError
 
 FAULT_HELP = f"Fault rate name=rate, repeatable; replaces the default set (sim: {' '.join(DEFAULT_FAULTS['sim'])})."
@@ -41,6 +41,7 @@ def bench(
 ) -> None:
     """Run trials of the teardown per device family and write the paper's tables (simulated)."""
     from egrap.bench.run import run_bench  # the teardown, the sim and perception load only here
+    from egrap.bench.spec import make_spec
 
     if fault and no_faults:
         raise UsageError("--fault and --no-faults contradict each other: give one")

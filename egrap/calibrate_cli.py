@@ -9,9 +9,8 @@ from pathlib import Path
 
 import typer
 
-from engine.cell import DEFAULT_CELL, load_cell
+from engine.defaults import DEFAULT_CELL
 from engine.errors import UsageError
-from engine.pack_loader import load_pack
 
 DEFAULT_VIEWS, DEFAULT_PLATE_VIEWS, DEFAULT_SEED = 12, 20, 0
 
@@ -43,6 +42,8 @@ def calibrate(
     from egrap.calibration_document import write_calibration
     from egrap.calibration_session import load_session, solve_session, write_session
     from egrap.sim_calibration import SimCalibrationSettings, record_in_sim, solve_scored
+    from engine.cell import load_cell
+    from engine.pack_loader import load_pack
 
     if out is not None and out.is_dir():
         raise UsageError(f"--out {out} is a folder; give the calibration file's path")

@@ -1,4 +1,7 @@
-"""The ``egrap`` command line."""
+"""The ``egrap`` command line.
+
+A command imports what it runs when it runs (the engine, the executors, the sim, perception), so
+declaring the commands, and ``egrap --help``, loads none of it."""
 from __future__ import annotations
 
 import json
@@ -6,32 +9,21 @@ import logging
 import sys
 from enum import Enum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from egrap.bench_cli import bench
 from egrap.calibrate_cli import calibrate
-from egrap.output_paths import check_outputs
 from egrap.perception_cli import register as register_perception
-from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
-from egrap.problem_report import render
-from egrap.schedule_report import schedule_as_dict, schedule_as_text
 from egrap.teardown_cli import teardown
-from egrap.validation import validate_target
 from egrap.xarm_cli import app as xarm_app
-from engine.atomic_file import write_text_atomic
-from engine.cell import DEFAULT_CELL, load_cell, locate_cell
-from engine.device_model_check import MODELS_DIR
+from engine.defaults import DEFAULT_CELL
 from engine.errors import EgrapError, InvalidInputError, UsageError
-from engine.folder_check import SCENES_DIR
-from engine.pack_loader import load_pack, locate_pack
-from engine.pack_tests import discover, run_pack_tests
-from engine.planner import plan_scene
-from engine.scene import load_scene
-from engine.suggest import did_you_mean
-from engine.yaml_source import display_path
-from executors.registry import ExecutorRegistry, load_registry
-from executors.sim import DEFAULT_DEVICE
+from sim.defaults import DEFAULT_DEVICE
+
+if TYPE_CHECKING:
+    from executors.registry import ExecutorRegistry
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_UNEXPECTED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 DEFAULT_EXECUTOR = "kinematic"
@@ -63,6 +55,10 @@ def validate(
                                                             "(file or bundled name): capabilities, cameras, bins."),
 ) -> None:
     """Check a device pack: its shape against the schema, then its meaning."""
+    from egrap.problem_report import render
+    from egrap.validation import validate_target
+    from engine.pack_loader import locate_pack
+
     results = validate_target(locate_pack(pack), _registry().primitives(), cell)
     typer.echo(render(results, format.value))
     invalid = any(p.severity == "error" for _, problems, _ in results for p in problems)
@@ -97,6 +93,18 @@ def plan(
     """Plan a scene offline: nodes, edges with their rules, ready set, order and actions;
     with --schedule, plan the order by rollouts on the motion model, run it on the cell's two arms
     and report the schedule's quality."""
+    from egrap.output_paths import check_outputs
+    from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
+    from egrap.schedule_report import schedule_as_dict, schedule_as_text
+    from engine.atomic_file import write_text_atomic
+    from engine.cell import load_cell, locate_cell
+    from engine.device_model_check import MODELS_DIR
+    from engine.folder_check import SCENES_DIR
+    from engine.pack_loader import load_pack, locate_pack
+    from engine.planner import plan_scene
+    from engine.scene import load_scene
+    from engine.yaml_source import display_path
+
     scheduling = schedule or gantt is not None or timeline is not None
     _refuse_unscheduled_options(scheduling, {"--executor": executor is not None, "--seed": seed is not None,
                                              "--fault": bool(fault), "--device": device is not None,
@@ -179,6 +187,10 @@ def test_pack(
     pack: str = typer.Argument(..., help="Pack folder, pack.yaml or bundled pack name."),
 ) -> None:
     """Run the pack's own rule tests (its tests/*.yaml) and report them like a test runner."""
+    from engine.pack_loader import load_pack, locate_pack
+    from engine.pack_tests import discover, run_pack_tests
+    from engine.yaml_source import display_path
+
     the_pack = load_pack(pack, _registry().primitives())
     files = discover(locate_pack(pack).parent)
     if not files:
@@ -196,6 +208,10 @@ def test_pack(
 
 def locate_scene(pack: str, scene: str) -> Path:
     """A scene path as given, or a scene shipped in the pack's scenes/ folder."""
+    from engine.folder_check import SCENES_DIR
+    from engine.pack_loader import locate_pack
+    from engine.suggest import did_you_mean
+
     if Path(scene).is_file():
         return Path(scene)
     folder = locate_pack(pack).parent / SCENES_DIR
@@ -212,6 +228,8 @@ register_perception(app)  # dataset, train-detector, eval-detector, scan (egrap/
 
 def _registry() -> ExecutorRegistry:
     """The executor registry; plugin problems are logged, never dropped."""
+    from executors.registry import load_registry
+
     registry = load_registry()
     for problem in registry.problems:
         log.warning(problem)

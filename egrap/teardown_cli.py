@@ -18,13 +18,9 @@ from pathlib import Path
 
 import typer
 
-from egrap.perception.registry import DEFAULT_DETECTOR
 from egrap.perception_cli import comma_names
-from egrap.teardown_progress import Progress
-from engine.cell import DEFAULT_CELL
+from engine.defaults import DEFAULT_CELL
 from engine.errors import UsageError
-from engine.journal import JOURNAL_NAME, read_journal
-from executors.registry import load_registry
 
 
 def teardown(
@@ -42,11 +38,10 @@ def teardown(
                                                                "through --detector; the default with --executor "
                                                                "sim) or oracle (simulated ground truth; the "
                                                                "default with --executor kinematic)."),
-    detector: str = typer.Option(DEFAULT_DETECTOR, "--detector", help="With --scanner detector: any registered "
-                                                                      "detector: torch (the learned one), onnx "
-                                                                      "(--weights and --labels), oracle (the "
-                                                                      "sim's ground truth boxes, labelled so) "
-                                                                      "or a plugin."),
+    detector: str = typer.Option("torch", "--detector", help="With --scanner detector: any registered detector: "
+                                                             "torch (the learned one), onnx (--weights and "
+                                                             "--labels), oracle (the sim's ground truth boxes, "
+                                                             "labelled so) or a plugin."),
     weights: Path | None = typer.Option(None, "--weights", help="The detector's weights (torch: other than the "
                                                                 "shipped ones) or model file (onnx)."),
     labels: str | None = typer.Option(None, "--labels", help="The onnx model's class names in its order, "
@@ -65,8 +60,11 @@ def teardown(
 ) -> None:
     """Take a device apart in the closed loop: scan, plan, run both arms, re-scan, until it is empty."""
     from egrap.live_display import display_for  # the run's modules (the sim, perception) load only here
+    from egrap.teardown_progress import Progress
     from egrap.teardown_report import summary_table
     from egrap.teardown_run import alignment_source, default_run_folder, new_config, run_in_folder
+    from engine.journal import JOURNAL_NAME, read_journal
+    from executors.registry import load_registry
 
     if resume is not None:
         run_folder, state = resume, read_journal(resume / JOURNAL_NAME)

@@ -1,29 +1,28 @@
-"""``egrap xarm``: look at the real arms without moving them, and rehearse a run without them."""
+"""``egrap xarm``: look at the real arms without moving them, and rehearse a run without them. Each
+command imports the executor, the SDK and the engine when it runs."""
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
-from engine.cell import Arm, Cell, check_pack_against_cell, load_cell
 from engine.errors import EgrapError, UsageError
-from engine.executor import ExecutorStopped
-from engine.pack_loader import load_pack
-from engine.scene import load_scene
-from engine.scheduler import Scheduler
-from engine.yaml_source import display_path
-from executors.registry import load_registry
-from executors.xarm import sdk
-from executors.xarm.codes import api_message, error_message, warning_message
-from executors.xarm.executor import sdk_controller, xarm_cell_problems
-from executors.xarm.fake import FAULTS
+from executors.xarm.fake_faults import FAULTS
+
+if TYPE_CHECKING:
+    from engine.cell import Arm, Cell
 
 EXIT_OK, EXIT_FAILED = 0, 1
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Real xArm controllers: check them (moves nothing), or dry-run a teardown.")
-make_controller: Callable[[Arm], Any] = sdk_controller  # the controller boundary
+
+
+def make_controller(arm: Arm) -> Any:
+    """The controller boundary (tests put fake controllers here): the SDK's, not yet connected."""
+    from executors.xarm.executor import sdk_controller
+
+    return sdk_controller(arm)
 
 
 @app.command()
@@ -41,6 +40,9 @@ def check(cell: str = typer.Option(..., "--cell", help="Cell file (or bundled ce
 
 
 def _inspect(arm: Arm) -> tuple[str, bool]:
+    from executors.xarm import sdk
+    from executors.xarm.codes import api_message, error_message, warning_message
+
     controller = make_controller(arm)
     try:
         controller.connect()
@@ -81,6 +83,13 @@ def dry_run(
 ) -> None:
     """Print every SDK call a teardown of the scene would make, against recording controllers:
     connects to nothing, moves nothing."""
+    from engine.cell import check_pack_against_cell
+    from engine.executor import ExecutorStopped
+    from engine.pack_loader import load_pack
+    from engine.scene import load_scene
+    from engine.scheduler import Scheduler
+    from engine.yaml_source import display_path
+    from executors.registry import load_registry
     from executors.xarm.dry_run import dry_run_executor
 
     the_pack = load_pack(pack, load_registry().primitives())
@@ -115,6 +124,9 @@ def dry_run(
 
 
 def _xarm_cell(name: str) -> Cell:
+    from engine.cell import load_cell
+    from executors.xarm.executor import xarm_cell_problems
+
     the_cell = load_cell(name)
     problems = xarm_cell_problems(the_cell)
     if problems:

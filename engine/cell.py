@@ -9,14 +9,13 @@ from pathlib import Path
 from typing import Any
 
 from engine.calibration import calibrated_arm, read_cell_calibration
+from engine.defaults import DEFAULT_CELL
 from engine.documents import CELL, load_checked
 from engine.errors import InvalidInputError, Problem, UsageError
 from engine.geometry import Vec3
 from engine.pack_model import Pack, Template, frozen_map
 from engine.suggest import did_you_mean
 from engine.yaml_source import Document, JsonPath, display_path
-
-DEFAULT_CELL = "paper_testbed"
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,7 +14,7 @@ from engine.plugins import Plugins, load_plugins
 
 ENTRY_POINT_GROUP = "egrap.executors"
 BUILTIN = {"kinematic": "executors.kinematic:KinematicExecutor", "sim": "executors.sim:SimExecutor",
-           "xarm": "executors.xarm:XArmExecutor"}
+           "xarm": "executors.xarm.executor:XArmExecutor"}
 
 
 class ExecutorRegistry(Plugins[Executor]):

@@ -20,8 +20,8 @@ from engine.scene import Scene, load_scene
 from engine.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.registry import load_registry
-from executors.xarm import XArmExecutor
 from executors.xarm.dry_run import dry_run_executor
+from executors.xarm.executor import XArmExecutor
 from executors.xarm.fake import FakeWorld, FakeXArm
 from executors.xarm.frames import TargetRefused
 from tests.conftest import next_outcome

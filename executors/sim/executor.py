@@ -28,13 +28,13 @@ from engine.journal import JournalState
 from engine.pack_model import Pack
 from engine.plugins import check_options
 from engine.scene import PartInstance
+from sim.defaults import DEFAULT_DEVICE
 from sim.events import SimEvent
 from sim.faults import SimFaults
 from sim.ground_truth import ground_truth_scene
 from sim.model import DeviceModel, load_device_model
 from sim.world import RecessLocator, SimSettings, SimWorld
 
-DEFAULT_DEVICE = "seagate"
 HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
 REPLAY_MATCH = 0.01  # m: a perceived part on record is the model's part of its label this near where it was
 # seen (or within 30 % of its smaller size, for a large part)

@@ -1,5 +1,2 @@
-"""The real-arm executor: UFACTORY xArm controllers through xarm-python-sdk."""
-
-from executors.xarm.executor import XArmExecutor, xarm_cell_problems
-
-__all__ = ["XArmExecutor", "xarm_cell_problems"]
+"""The real-arm executor: UFACTORY xArm controllers through xarm-python-sdk (``executor``). Importing
+the package loads none of its modules, so a command's options can name what they need from it."""

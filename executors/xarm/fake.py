@@ -28,13 +28,13 @@ from engine.pack_model import Pack
 from engine.scene import Scene
 from engine.sides import split_by_side
 from executors.xarm import sdk
+from executors.xarm.fake_faults import FAULTS
 
 STIFFNESS = 10_000.0    # N/m: a part pushed on by the tool
 STUCK_STIFFNESS = 2_000.0  # N/m: a held part that something still fastens
 GRIP_REACH = 0.010      # m: the suction cup's bellows reach this far down to a surface
 CRUSH = 0.005           # m pressed into a part: the controller's collision detection trips
 BODY_MARGIN = 0.03      # m the device body extends beyond its outermost part
-FAULTS = ("collision", "joint_limit", "lost_connection", "no_vacuum", "stuck", "slip", "stall")
 COLLISION_ERROR, JOINT_LIMIT_ERROR = 31, 23
 
 
