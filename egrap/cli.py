@@ -104,6 +104,7 @@ def plan(
     from engine.planner import plan_scene
     from engine.scene import load_scene
     from engine.yaml_source import display_path
+    from executors.sim import SimExecutor
 
     scheduling = schedule or gantt is not None or timeline is not None
     _refuse_unscheduled_options(scheduling, {"--executor": executor is not None, "--seed": seed is not None,
@@ -116,7 +117,7 @@ def plan(
     options.update({"gui": gui} if gui else {})
     if scheduling:  # an unknown executor or a bad option is refused before any work, like bad paths
         registry.get(backend).from_options(options)
-    if scene is None and backend != "sim":
+    if scene is None and not issubclass(registry.get(backend), SimExecutor):  # a sim plans its own model
         raise UsageError("--scene is needed (a scene file or one of the pack's scenes), unless the sim "
                          "executor plans its device model's ground truth (--schedule --executor sim)")
     pack_file = locate_pack(pack)

@@ -37,7 +37,7 @@ def teardown(
     scanner: str | None = typer.Option(None, "--scanner", help="What sees the parts: detector (the RGB-D camera "
                                                                "through --detector; the default with --executor "
                                                                "sim) or oracle (simulated ground truth; the "
-                                                               "default with --executor kinematic)."),
+                                                               "default on any other executor)."),
     detector: str = typer.Option("torch", "--detector", help="With --scanner detector: any registered detector: "
                                                              "torch (the learned one), onnx (--weights and "
                                                              "--labels), oracle (the sim's ground truth boxes, "
