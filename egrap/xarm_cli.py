@@ -45,7 +45,10 @@ def _inspect(arm: Arm) -> tuple[str, bool]:
 
     controller = make_controller(arm)
     try:
-        controller.connect()
+        try:
+            controller.connect()
+        except Exception as exc:  # the SDK raises a bare Exception when no controller answers
+            return f"not reachable ({exc})", False
         if not controller.connected:
             return "not reachable", False
         code, version = controller.get_version()

@@ -345,6 +345,28 @@ def test_xarm_check_fails_on_a_controller_error(monkeypatch: pytest.MonkeyPatch)
     assert "error: controller error C22 Self-Collision Error" in result.output
 
 
+class _Unanswered(FakeXArm):
+    """A controller nothing answers at: the SDK's connect raises a bare Exception."""
+
+    def connect(self, *args: object, **kwargs: object) -> None:
+        raise Exception("failed to check version, close")
+
+
+def test_a_controller_that_does_not_answer_is_a_clean_error(monkeypatch: pytest.MonkeyPatch, cell: Cell) -> None:
+    import egrap.xarm_cli as xarm_cli
+
+    def factory(arm: Arm) -> FakeXArm:
+        return _Unanswered(do_not_open=True, world=FakeWorld(), arm=arm)
+
+    monkeypatch.setattr(xarm_cli, "make_controller", factory)
+    result = run_cli("xarm", "check", "--cell", "xarm_example")
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert "tooling (xArm5, 192.168.1.201): not reachable (failed to check version, close)" in result.output
+    with pytest.raises(EgrapError, match=r"arm 'tooling': could not connect to the controller at 192.168.1.201: "
+                                         r"failed to check version, close"):
+        XArmExecutor(factory).setup(cell)
+
+
 def test_dry_run_prints_every_call_and_completes() -> None:
     result = run_cli("xarm", "dry-run", "--pack", "hdd_3_5", "--scene", str(SCENE), "--cell", "xarm_example")
     assert result.exit_code == 0, result.output

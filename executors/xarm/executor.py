@@ -103,7 +103,10 @@ class XArmExecutor(ThreadedExecutor):
             raise EgrapError(f"arm '{arm.name}' has no controller")
         controller = self.controller_factory(arm)
         link = self.links[arm.name] = Link(arm, controller, self._stop, lambda: self._progress(arm))
-        controller.connect()
+        try:
+            controller.connect()
+        except Exception as exc:  # the SDK raises a bare Exception when no controller answers
+            raise EgrapError(f"arm '{arm.name}': could not connect to the controller at {config.ip}: {exc}") from None
         if not controller.connected:
             raise EgrapError(f"arm '{arm.name}': could not connect to the controller at {config.ip}")
         self.versions[arm.name] = str(link.call("get_version"))
