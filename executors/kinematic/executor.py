@@ -19,7 +19,7 @@ import random
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from engine.actions import Action, ResolvedStep
 from engine.cell import Arm, Cell
@@ -27,13 +27,15 @@ from engine.errors import EgrapError
 from engine.executor import DiscreteEventExecutor, FailureReason, Outcome
 from engine.fault_rates import parse_rates
 from engine.geometry import IDENTITY, Vec3, angle_between
-from engine.journal import JournalState
 from engine.pack_model import Pack
 from engine.plugins import check_options
 from engine.primitives import CORE_PRIMITIVES
 from engine.scene import PartInstance
 from engine.travel import move_time, step_speed
 from executors.kinematic.device import KinematicDevice
+
+if TYPE_CHECKING:  # a journal is replayed into it; building one needs neither the journal nor the scheduler
+    from engine.journal import JournalState
 
 # which primitive a failure reason can strike
 _FAULT_SITES: dict[str, FailureReason] = {

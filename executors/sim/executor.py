@@ -17,23 +17,25 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from engine.actions import Action
 from engine.cell import Arm, Cell
 from engine.errors import EgrapError
 from engine.executor import Executor, FailureReason, Outcome
 from engine.geometry import Vec3
-from engine.journal import JournalState
 from engine.pack_model import Pack
 from engine.plugins import check_options
+from engine.primitives import CORE_PRIMITIVES
 from engine.scene import PartInstance
 from sim.defaults import DEFAULT_DEVICE
-from sim.events import SimEvent
-from sim.faults import SimFaults
-from sim.ground_truth import ground_truth_scene
-from sim.model import DeviceModel, load_device_model
-from sim.world import RecessLocator, SimSettings, SimWorld
+
+if TYPE_CHECKING:  # the sim's modules (numpy, pybullet on first use) load when the executor is built
+    from engine.journal import JournalState
+    from sim.events import SimEvent
+    from sim.faults import SimFaults
+    from sim.model import DeviceModel
+    from sim.world import RecessLocator, SimSettings, SimWorld
 
 HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
 REPLAY_MATCH = 0.01  # m: a perceived part on record is the model's part of its label this near where it was
@@ -42,7 +44,7 @@ REPLAY_MATCH = 0.01  # m: a perceived part on record is the model's part of its 
 
 class SimExecutor(Executor):
     name = "sim"
-    primitives = SimWorld.primitives
+    primitives = CORE_PRIMITIVES  # what SimWorld acts out
     simulated = True
     options = ("seed", "faults", "device", "gui")
 
@@ -50,6 +52,8 @@ class SimExecutor(Executor):
                  gui: bool = False, settings: SimSettings | None = None, recess_locator: RecessLocator | None = None):
         """``recess_locator``: fine alignment measured from the micro-camera frame (the world's
         truth plus noise without one); see ``sim.world.SimWorld``."""
+        from sim.faults import SimFaults
+
         super().__init__()
         self.recess_locator = recess_locator
         self.device_name, self.seed, self.gui = device, seed, gui
@@ -65,6 +69,8 @@ class SimExecutor(Executor):
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> SimExecutor:
         """Options ``device`` (a model of the pack), ``seed``, ``faults`` (``name=rate``), ``gui``."""
+        from sim.faults import SimFaults
+
         check_options("executor", cls.name, cls.options, options)
         return cls(options.get("device") or DEFAULT_DEVICE, seed=int(options.get("seed") or 0),
                    faults=SimFaults.parse(options.get("faults") or ()), gui=bool(options.get("gui")))
@@ -75,6 +81,9 @@ class SimExecutor(Executor):
         must be a part of that model, with the same label."""
         if self.cell is None:
             raise EgrapError("executor 'sim' was not set up; call setup(cell) first")
+        from sim.model import load_device_model
+        from sim.world import SimWorld
+
         model = load_device_model(self.device_name, pack)
         labels = {p.id: p.label for p in model.parts.values()}
         strangers = [f"{p.id} ({p.label})" for p in parts if labels.get(p.id) != p.label]
@@ -231,6 +240,8 @@ class SimExecutor(Executor):
         lost = sorted(set(wanted) - set(out) - set(rest))
         if lost:
             raise EgrapError(f"executor 'sim': the journal worked on {', '.join(lost)}, which it never saw")
+        from sim.ground_truth import ground_truth_scene
+
         assert self.device is not None and self.cell is not None  # a world exists only once both are
         truth = {p.id: p for p in ground_truth_scene(model, self.device.pack, self.cell).instances} if rest else {}
         pairs = sorted((math.dist(state.seen[p].position, truth[q].position), p, q) for p in rest for q in truth
