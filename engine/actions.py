@@ -4,7 +4,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from engine.cell import Arm
 from engine.errors import PreconditionError
@@ -22,9 +22,11 @@ from engine.geometry import (
     unit,
 )
 from engine.pack_model import Pack, RetryPolicy, Step, Template
-from engine.part_graph import PartGraph
 from engine.roles import HOLD_CLEARANCE, Role, piece_name
 from engine.scene import PartInstance
+
+if TYPE_CHECKING:
+    from engine.part_graph import PartGraph
 
 _PART_RELATIVE = {"approach", "retract", "pick", "grasp"}
 _AT_PART = {"align", "seat", "rotate"}

@@ -9,10 +9,8 @@ size of the pack.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Collection, Iterable, Mapping
+from collections.abc import Collection, Iterable, Iterator, Mapping
 from typing import Any
-
-import networkx as nx
 
 from engine.errors import Problem
 from engine.primitives import FORMAT_1_PRIMITIVES
@@ -418,17 +416,20 @@ class PackMeaning:
             self.error(("tie_breaks", keys.index("short_move")),
                        "'short_move' orders the parts that tie on every other key, so it must come last")
 
-    def rule_graph(self) -> nx.DiGraph:
-        """Labels and rules as nodes: label -> rule for its 'before' labels, rule -> label for its
-        'after' labels, so a rule over n and m labels costs n + m edges, not n * m."""
-        graph = nx.DiGraph()
+    def rule_graph(self) -> dict[Any, set[Any]]:
+        """Labels and rules as nodes, each with its successors: label -> rule for its 'before'
+        labels, rule -> label for its 'after' labels, so a rule over n and m labels costs n + m
+        edges, not n * m."""
+        graph: dict[Any, set[Any]] = {}
         for i, (before, after) in enumerate(self._ends):
             if before is None or after is None or self.rules[i].get("kind") == "safety":
                 continue  # a safety rule makes no edges: it stops the run instead of waiting
             node = ("rule", i)
-            graph.add_node(node)
-            graph.add_edges_from((("label", a), node) for a in before)
-            graph.add_edges_from((node, ("label", b)) for b in after)
+            graph[node] = {("label", b) for b in after}
+            for label in [*before, *after]:
+                graph.setdefault(("label", label), set())
+            for a in before:
+                graph[("label", a)].add(node)
         return graph
 
     def check_rule_cycles(self) -> None:
@@ -440,7 +441,7 @@ class PackMeaning:
         graph = self.rule_graph()
         covers = {i for i, rule in enumerate(self.rules)
                   if _map(rule.get("relation")).get("type") in _UNORDERED}
-        for component in nx.strongly_connected_components(graph):
+        for component in strongly_connected(graph):
             ordering = sorted(i for kind, i in component if kind == "rule" and i not in covers)
             if len(component) < 2 or not ordering:
                 continue
@@ -480,14 +481,54 @@ def _is_zero(vector: Any) -> bool:
         isinstance(v, (int, float)) and v == 0 for v in vector)
 
 
-def _shortest_cycle(graph: nx.DiGraph, start: Any, within: set[Any]) -> list[Any]:
+def strongly_connected(graph: Mapping[Any, set[Any]]) -> list[set[Any]]:
+    """The strongly connected components of ``graph`` (each node's successors): Tarjan's algorithm,
+    with a stack of its own instead of recursion."""
+    index: dict[Any, int] = {}
+    low: dict[Any, int] = {}
+    stack: list[Any] = []  # the nodes visited whose component is still open, and the same as a set
+    open_: set[Any] = set()
+    components: list[set[Any]] = []
+
+    def visit(node: Any) -> Iterator[Any]:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        open_.add(node)
+        return iter(graph[node])
+
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, visit(root))]
+        while work:
+            node, successors = work[-1]
+            for nxt in successors:
+                if nxt not in index:
+                    work.append((nxt, visit(nxt)))
+                    break
+                if nxt in open_:
+                    low[node] = min(low[node], index[nxt])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[node])
+                if low[node] == index[node]:
+                    component: set[Any] = set()
+                    while node not in component:
+                        component.add(stack.pop())
+                    open_.difference_update(component)
+                    components.append(component)
+    return components
+
+
+def _shortest_cycle(graph: Mapping[Any, set[Any]], start: Any, within: set[Any]) -> list[Any]:
     """The nodes of a shortest cycle through ``start`` inside one strongly connected ``within``
     (``start`` first, not repeated at the end); neighbours are tried in sorted order."""
     parents: dict[Any, Any] = {start: None}
     queue = deque([start])
     while queue:
         node = queue.popleft()
-        for nxt in sorted(graph.successors(node)):
+        for nxt in sorted(graph[node]):
             if nxt == start:
                 path = [node]
                 while parents[path[-1]] is not None:

@@ -9,8 +9,6 @@ from typing import Any
 from engine.documents import PACK_TEST, load_checked
 from engine.errors import EgrapError, InvalidInputError, Problem
 from engine.pack_model import Pack
-from engine.part_graph import PartGraph
-from engine.planner import plan_scene
 from engine.scene import Scene, instances_from_data, load_scene
 from engine.sides import side_problem
 from engine.suggest import did_you_mean
@@ -58,6 +56,8 @@ class _TestCase:
         self.pack, self.doc, self.path = pack, document, ("tests", index)
         raw = document.data["tests"][index]
         self.raw = raw
+        from engine.part_graph import PartGraph  # running a test needs the live graph (networkx); checking a file not
+
         self.failures: list[Failure] = []
         self.graph = PartGraph(pack)
         if "scene" in raw:
@@ -144,6 +144,8 @@ class _TestCase:
             self.check_plan(expect, path)
 
     def check_plan(self, expect: dict[str, Any], path: JsonPath) -> None:
+        from engine.planner import plan_scene
+
         scene = Scene(tuple(sorted(self.graph.instances(), key=lambda p: p.id)), self.side, self.start)
         plan = plan_scene(self.pack, scene, blocked=self.graph.blocked)
         order = plan.order

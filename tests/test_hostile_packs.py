@@ -130,3 +130,23 @@ def test_a_deep_extends_chain_resolves_every_inherited_key(tmp_path: Path) -> No
     deepest = report.pack.templates["t_1500"]
     assert (deepest.capability, deepest.description) == ("vacuum", "one")
     assert [s.primitive for s in deepest.steps] == ["approach", "pick", "lift"]
+
+
+def test_the_rule_checks_components_are_networkxs() -> None:
+    """The rule-cycle check finds its strongly connected components without networkx (so that
+    ``egrap validate`` need not load it); on random graphs they are networkx's."""
+    import random
+
+    import networkx as nx
+
+    from engine.pack_checks import strongly_connected
+
+    for seed in range(200):
+        rng = random.Random(seed)
+        graph: dict[int, set[int]] = {node: set() for node in range(rng.randint(1, 40))}
+        for _ in range(rng.randint(0, 80)):
+            graph[rng.randrange(len(graph))].add(rng.randrange(len(graph)))
+        expected = nx.DiGraph([(a, b) for a, successors in graph.items() for b in successors])
+        expected.add_nodes_from(graph)
+        assert (sorted(sorted(c) for c in strongly_connected(graph))
+                == sorted(sorted(c) for c in nx.strongly_connected_components(expected))), seed
