@@ -6,9 +6,8 @@ from pathlib import Path
 
 import typer
 
-from engine.cell import DEFAULT_CELL, load_cell
+from engine.defaults import DEFAULT_CELL
 from engine.errors import UsageError
-from engine.pack_loader import load_pack
 
 HDD = "hdd_3_5"
 
@@ -24,7 +23,8 @@ def _seeds(text: str) -> list[int]:
         raise UsageError(f"--seeds '{text}': expected a range like 0-5 or a list like 0,3,7") from None
 
 
-def _names(text: str) -> list[str]:
+def comma_names(text: str) -> list[str]:
+    """``a, b,c`` -> ``["a", "b", "c"]``."""
     return [v.strip() for v in text.split(",") if v.strip()]
 
 
@@ -48,9 +48,11 @@ def dataset(
 ) -> None:
     """Render simulated teardowns into a YOLO data set (640 x 640, the paper's augmentations)."""
     from egrap.perception.yolo_dataset import write_dataset
+    from engine.cell import load_cell
+    from engine.pack_loader import load_pack
 
     the_pack = load_pack(pack)
-    counts = write_dataset(out, the_pack, load_cell(cell), _names(devices), _seeds(seeds), per_state, augmented)
+    counts = write_dataset(out, the_pack, load_cell(cell), comma_names(devices), _seeds(seeds), per_state, augmented)
     typer.echo(f"{out}: {counts['train']} train, {counts['val']} val images (simulated), "
                f"classes: {', '.join(the_pack.labels)}")
 
@@ -87,7 +89,7 @@ def eval_detector(
     from egrap.perception.backends import make_detector
     from egrap.perception.evaluate import evaluate, metrics_table
 
-    the_detector = make_detector(detector, weights=weights, labels=_names(labels) if labels else None)
+    the_detector = make_detector(detector, weights=weights, labels=comma_names(labels) if labels else None)
     metrics = evaluate(the_detector, data, split)
     typer.echo(metrics_table(metrics, f"{the_detector.describe()} on {', '.join(map(str, data))} (simulated images)"))
 
@@ -112,6 +114,8 @@ def scan(
     from egrap.perception.scan import advance_to_layer, check_layer, scan_layer, scan_scene
     from egrap.perception.scene_file import write_scene
     from egrap.perception.sim_views import label_map
+    from engine.cell import load_cell
+    from engine.pack_loader import load_pack
     from sim.model import load_device_model
     from sim.testbed import SimWorld
     from sim.world import SimSettings
@@ -120,7 +124,7 @@ def scan(
     check_layer(the_pack, layer)
     model = load_device_model(device, the_pack)
     with SimWorld(the_cell, model, seed=seed, settings=SimSettings(render_frames=False)) as world:
-        the_detector = make_detector(detector, weights=weights, labels=_names(labels) if labels else None,
+        the_detector = make_detector(detector, weights=weights, labels=comma_names(labels) if labels else None,
                                      label_of_body=label_map(world), noise=noise, seed=seed)
         if layer != the_pack.layers[0].name:
             advance_to_layer(world, the_pack, layer)

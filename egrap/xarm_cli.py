@@ -1,29 +1,28 @@
-"""``egrap xarm``: look at the real arms without moving them, and rehearse a run without them."""
+"""``egrap xarm``: look at the real arms without moving them, and rehearse a run without them. Each
+command imports the executor, the SDK and the engine when it runs."""
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
-from engine.cell import Arm, Cell, check_pack_against_cell, load_cell
 from engine.errors import EgrapError, UsageError
-from engine.executor import ExecutorStopped
-from engine.pack_loader import load_pack
-from engine.scene import load_scene
-from engine.scheduling.scheduler import Scheduler
-from engine.yaml_source import display_path
-from executors.registry import load_registry
-from executors.xarm.codes import api_message, error_message, warning_message
-from executors.xarm.executor import sdk_controller, xarm_cell_problems
-from executors.xarm.fake import FAULTS
-from executors.xarm.sdk import APIState
+from executors.xarm.fake_faults import FAULTS
+
+if TYPE_CHECKING:
+    from engine.cell import Arm, Cell
 
 EXIT_OK, EXIT_FAILED = 0, 1
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Real xArm controllers: check them (moves nothing), or dry-run a teardown.")
-make_controller: Callable[[Arm], Any] = sdk_controller  # the controller boundary
+
+
+def make_controller(arm: Arm) -> Any:
+    """The controller boundary (tests put fake controllers here): the SDK's, not yet connected."""
+    from executors.xarm.executor import sdk_controller
+
+    return sdk_controller(arm)
 
 
 @app.command()
@@ -41,9 +40,15 @@ def check(cell: str = typer.Option(..., "--cell", help="Cell file (or bundled ce
 
 
 def _inspect(arm: Arm) -> tuple[str, bool]:
+    from executors.xarm import sdk
+    from executors.xarm.codes import api_message, error_message, warning_message
+
     controller = make_controller(arm)
     try:
-        controller.connect()
+        try:
+            controller.connect()
+        except Exception as exc:  # the SDK raises a bare Exception when no controller answers
+            return f"not reachable ({exc})", False
         if not controller.connected:
             return "not reachable", False
         code, version = controller.get_version()
@@ -51,8 +56,9 @@ def _inspect(arm: Arm) -> tuple[str, bool]:
         code_err, (error, warning) = controller.get_err_warn_code()
         code_pos, position = controller.get_position(is_radian=False)
         codes = [code, code_state, code_err, code_pos]
-        if any(c not in _ANSWERED for c in codes):
-            return f"answered with {', '.join(api_message(c) for c in codes if c not in _ANSWERED)}", False
+        answered = (0, sdk.APIState.HAS_ERROR, sdk.APIState.HAS_WARN)  # valid replies; the codes say the rest
+        if any(c not in answered for c in codes):
+            return f"answered with {', '.join(api_message(c) for c in codes if c not in answered)}", False
         lines = [f"connected, firmware {version}, state {state} ({_STATES.get(state, 'unknown')}), "
                  f"position {[round(v, 1) for v in position]} (mm, deg)"]
         lines.append(f"  error: {error_message(error)}" if error else "  error: none")
@@ -64,7 +70,6 @@ def _inspect(arm: Arm) -> tuple[str, bool]:
 
 
 _STATES = {1: "in motion", 2: "ready", 3: "paused", 4: "stopped"}
-_ANSWERED = (0, APIState.HAS_ERROR, APIState.HAS_WARN)  # the reply is valid; the codes say the rest
 
 
 INJECT_HELP = f"Rehearse a controller fault: ARM:FAULT[@MOVES], FAULT one of {', '.join(FAULTS)} (repeatable)."
@@ -81,6 +86,13 @@ def dry_run(
 ) -> None:
     """Print every SDK call a teardown of the scene would make, against recording controllers:
     connects to nothing, moves nothing."""
+    from engine.cell import check_pack_against_cell
+    from engine.executor import ExecutorStopped
+    from engine.pack_loader import load_pack
+    from engine.scene import load_scene
+    from engine.scheduling.scheduler import Scheduler
+    from engine.yaml_source import display_path
+    from executors.registry import load_registry
     from executors.xarm.dry_run import dry_run_executor
 
     the_pack = load_pack(pack, load_registry().primitives())
@@ -115,6 +127,9 @@ def dry_run(
 
 
 def _xarm_cell(name: str) -> Cell:
+    from engine.cell import load_cell
+    from executors.xarm.executor import xarm_cell_problems
+
     the_cell = load_cell(name)
     problems = xarm_cell_problems(the_cell)
     if problems:

@@ -119,6 +119,8 @@ def test_the_scheduling_layers_import_only_those_below() -> None:
         used = {m.removeprefix("engine.scheduling.") for m in graph[f"engine.scheduling.{layer}"]
                 if m.startswith("engine.scheduling.")}
         assert used <= below, f"engine.scheduling.{layer} imports {used - below}"
+
+
 # The CP-SAT model (egrap/cpsat) checks the scheduler: it re-derives every rule it checks from the run's
 # records (engine.records), the scene and the cell, and imports none of the scheduling code.
 SCHEDULING_CODE = ("engine.scheduling", "engine.loop", "engine.pilot", "engine.quality", "egrap.scheduling")
@@ -130,3 +132,15 @@ def test_the_cpsat_model_never_imports_the_scheduler() -> None:
     for file in files:
         used = {name for name in _modules(file) if name.startswith(SCHEDULING_CODE)}
         assert not used, f"{file.relative_to(REPO)} imports {used}"
+
+
+# the libraries whose import costs seconds or writes into the home folder, each behind one module that
+# imports it on first use (tests/test_startup.py checks that the light commands never do)
+ONE_PLACE = {"pybullet": "sim/bullet.py", "xarm": "executors/xarm/sdk.py"}
+
+
+@pytest.mark.parametrize("library", sorted(ONE_PLACE))
+def test_a_library_loaded_on_first_use_is_imported_in_one_place(library: str) -> None:
+    importers = sorted(str(file.relative_to(REPO)) for folder in ("egrap", "engine", "executors", "sim", "benchmarks")
+                       for file in (REPO / folder).rglob("*.py") if library in _imports(file))
+    assert importers == [ONE_PLACE[library]]

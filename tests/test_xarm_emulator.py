@@ -377,7 +377,7 @@ def test_serve_runs_until_told_to_stop() -> None:
 
 
 def test_the_xarm_executor_sets_up_and_stops_an_emulated_cell(emulated_cell: tuple[Cell, EmulatedCell]) -> None:
-    from executors.xarm import XArmExecutor
+    from executors.xarm.executor import XArmExecutor
 
     cell, emulated = emulated_cell
     executor = XArmExecutor()
