@@ -37,8 +37,9 @@ from egrap.sim_calibration import (
     solve_scored,
 )
 from engine.atomic_file import write_bytes_atomic
-from engine.cell import Cell, load_cell
-from engine.pack_loader import load_pack
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.pack.loader import load_pack
 from sim.cameras import Frame
 
 TARGET_MM, TARGET_DEG = 1.0, 0.5

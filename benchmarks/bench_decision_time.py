@@ -43,13 +43,15 @@ import _checkout  # noqa: F401  (first: this checkout's own code, installed or n
 
 from egrap.benchmark_checks import ROOT, SMOKE_HELP, finish, nearest_rank, run_problems
 from egrap.scheduling import rollout_order
-from engine.actions import Action
-from engine.cell import Arm, Cell, load_cell
+from engine.actions.factory import Action
+from engine.cell.loader import load_cell
+from engine.cell.model import Arm, Cell
 from engine.geometry import Vec3
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
 from engine.records import RunResult
-from engine.scene import PartInstance, Scene, load_scene
+from engine.scene.loader import load_scene
+from engine.scene.model import PartInstance, Scene
 from engine.scheduling.decisions import Order
 from engine.scheduling.scheduler import Scheduler
 from engine.scheduling.state import RunState

@@ -10,7 +10,7 @@ counted, never a failure.
 
 Checks (each failure named on stderr, exit status 1):
 
-* the safety audit (``engine.audit.audit_run``, which re-derives every tool path from the pack,
+* the safety audit (``engine.audit.checks.audit_run``, which re-derives every tool path from the pack,
   the scene and the cell on its own, failed actions stopped where the executor reported it)
   passes;
 * no stall: a run that ends with work left leaves no part "never started" (ready, in reach, and
@@ -43,13 +43,14 @@ import _checkout  # noqa: F401  (first: this checkout's own code, installed or n
 from egrap.benchmark_checks import SMOKE_HELP, finish, run_problems
 from egrap.scene_generators.random_hdd import instances
 from egrap.scheduling import rollout_order
-from engine.audit import audit_run
-from engine.cell import Cell, load_cell
+from engine.audit.checks import audit_run
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
 from engine.errors import UsageError
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
 from engine.records import RunResult
-from engine.scene import Scene
+from engine.scene.model import Scene
 from engine.scheduling.scheduler import STALLED, Scheduler
 from executors.kinematic.executor import FaultRates, KinematicExecutor, KinematicSettings, parse_fault_rates
 

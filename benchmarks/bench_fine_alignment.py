@@ -37,8 +37,8 @@ import numpy as np
 from egrap.benchmark_checks import SMOKE_HELP, finish, nearest_rank
 from egrap.perception.fine_align import MicroCameraLocator, align
 from egrap.perception.sim_views import exposed_layers
-from engine.cell import load_cell
-from engine.pack_loader import load_pack
+from engine.cell.loader import load_cell
+from engine.pack.loader import load_pack
 from sim.cameras import Frame, Window
 from sim.model import available_models, load_device_model
 from sim.testbed import SimWorld

@@ -1,4 +1,4 @@
-"""Benchmark of the live part graph (engine.part_graph.PartGraph) with the hdd_3_5 rule mix.
+"""Benchmark of the live part graph (engine.graph.part_graph.PartGraph) with the hdd_3_5 rule mix.
 
 For synthetic scenes of 1,000, 10,000 and 100,000 instances it measures and prints:
 
@@ -44,11 +44,12 @@ import networkx as nx
 
 from egrap.benchmark_checks import ROOT, SMOKE_HELP, finish, nearest_rank
 from egrap.scene_generators.synthetic_drive import PACK, SEED, plan_layout, synthetic_scene
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.part_graph import PartGraph
-from engine.scene import PartInstance, load_scene
-from engine.tour import path_length, short_tour
+from engine.graph.part_graph import PartGraph
+from engine.order.tour import path_length, short_tour
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.scene.loader import load_scene
+from engine.scene.model import PartInstance
 
 LID_SCENE = ROOT / "device_packs" / PACK / "scenes" / "l1_lid.yaml"
 

@@ -1,6 +1,6 @@
 """How fast hostile pack files are refused: a 5 MB file, an alias bomb, 10,000-deep nesting.
 
-Each input is written to a temporary pack.yaml and given to ``engine.pack_loader.validate_pack_file``;
+Each input is written to a temporary pack.yaml and given to ``engine.pack.loader.validate_pack_file``;
 the script prints its size, the measured wall time to the refusal and the first message. The target
 (each refused within one second) is informational. What is checked (exit status 1 if not): every
 input is refused with at least one error and no pack, and none raises.
@@ -22,7 +22,7 @@ from pathlib import Path
 import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
 
 from egrap.benchmark_checks import SMOKE_HELP, finish
-from engine.pack_loader import validate_pack_file
+from engine.pack.loader import validate_pack_file
 
 TARGET_MS = 1000.0
 

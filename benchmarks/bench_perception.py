@@ -37,9 +37,9 @@ from egrap.perception.scan import advance_to_layer, scan_layer
 from egrap.perception.sim_views import label_map, random_view
 from egrap.perception.truth_match import match_parts
 from egrap.perception.yolo_dataset import write_dataset
-from engine.cell import load_cell
-from engine.pack_loader import load_pack
-from engine.perception import Detector
+from engine.cell.loader import load_cell
+from engine.pack.loader import load_pack
+from engine.protocols.perception import Detector
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
 from sim.testbed import SimWorld

@@ -4,7 +4,7 @@ The scene is ``benchmarks/bench_graph.py``'s synthetic drive with the hdd_3_5 ru
 (and one case) over a grid of L2 modules (platter holder, platter, actuator, their screws) and L3
 PCBs with their screws, about N instances in all. For each size it measures, in a fresh process:
 
-1. plan: ``engine.planner.plan_scene`` (part graph, sequencer, action factory) for the whole
+1. plan: ``engine.order.planner.plan_scene`` (part graph, sequencer, action factory) for the whole
    scene, both sides, in wall-clock seconds;
 2. schedule: ``engine.scheduling.scheduler.Scheduler.run`` over the kinematic executor (default settings,
    travel included) on the paper's cell, in wall-clock seconds; the makespan it prints is
@@ -37,9 +37,9 @@ import _checkout  # noqa: F401  (first: this checkout's own code, installed or n
 
 from egrap.benchmark_checks import finish, run_problems
 from egrap.scene_generators.synthetic_drive import PACK, reaching_cell, synthetic_scene
-from engine.pack_loader import load_pack
-from engine.planner import plan_scene
-from engine.scene import Scene
+from engine.order.planner import plan_scene
+from engine.pack.loader import load_pack
+from engine.scene.model import Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic.executor import KinematicExecutor
 

@@ -11,12 +11,12 @@ the run's data (``egrap.cpsat``) and minimises the makespan. The model is like f
 cell: what an arm does is what the scheduler's arm did (the same jobs, holds and flip, per-arm
 sequences with the travel between them), under the same safety rules the
 scheduler obeys: part order and edges, the flip between the sides, and workspaces as
-``engine.workspace`` boxes them (tool radius and length, the cell's margin): two things of
+``engine.actions.workspace`` boxes them (tool radius and length, the cell's margin): two things of
 different arms whose boxes overlap never run at once, where each action sweeps its own box and the
 move onto it from where its arm stood, a retreat its move home, and an idle arm the box of its tool
 where it stands, from the end of its last unit until it leaves. An arm in the way of the other must
 move: on to its next unit, or home by a retreat (an optional move home the model places where it
-helps, as the scheduler's ``retreat``). As in ``engine.audit``, the holder's wait and a held part's
+helps, as the scheduler's ``retreat``). As in ``engine.audit.checks``, the holder's wait and a held part's
 own actions, and its take and let-go and the held operation, may share space. For the solver's
 bound the model also carries redundant constraints that forbid nothing these rules allow
 (``egrap.cpsat.ImpliedBounds`` and the package's docstring): arcs no schedule can take left out,
@@ -25,7 +25,7 @@ no-overlaps over pieces that can never run at once, and heads, tails and one-mac
 the arrivals' assignment. CP-SAT interleaves its portfolio on the workers it gets.
 
 It prints one row per instance: the scheduler's makespan, the solver's best and its proven bound,
-whether the optimum is proven, the ratio to the best and to the bound, engine.quality's lower
+whether the optimum is proven, the ratio to the best and to the bound, engine.audit.quality's lower
 bound, the dual-arm speed-up over one arm and the share of the makespan in which both arms work;
 then the median, p90 and worst ratio against the targets (median <= 1.01, worst <= 1.05), over
 proven optima and, separately, against the solver's bound for the unproven ones. The targets are
@@ -39,7 +39,7 @@ Checks (exit status 1 if one fails): every run finishes cleanly and passes the s
 model admits the scheduler's own schedule (its units, arrivals, retreats, where its idle arms
 stood, and the redundant heads, tails and bound), so no optimum can lie above it, and the CP-SAT
 model, redundant constraints included, takes it as a solution; the solver finds the model valid
-and feasible; no schedule the solver finds lies below engine.quality's lower bound (the bound is
+and feasible; no schedule the solver finds lies below engine.audit.quality's lower bound (the bound is
 a bound). Needs OR-Tools (``pip install -e .[test]``); without it the script says so and exits 0.
 CP-SAT runs on the CPU: keep ``--workers`` low on a shared machine. Run from the repository root::
 
@@ -69,14 +69,16 @@ except ImportError as exc:  # OR-Tools (in the "test" and "bench" extras) is not
     ORTOOLS_MISSING = str(exc)
 
 from egrap.scheduling import rollout_order
-from engine.audit import AuditReport, audit_run
-from engine.cell import Cell, load_cell
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.pilot import MAX_PARTS, PlannedOrder
-from engine.quality import ScheduleQuality, measure_quality
+from engine.audit.checks import AuditReport, audit_run
+from engine.audit.quality import ScheduleQuality, measure_quality
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
 from engine.records import RunResult
-from engine.scene import Scene, load_scene
+from engine.scene.loader import load_scene
+from engine.scene.model import Scene
+from engine.scheduling.pilot import MAX_PARTS, PlannedOrder
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic.executor import KinematicExecutor
 
@@ -195,7 +197,7 @@ def print_table(rows: list[Row]) -> None:
     print("CP-SAT s  the best makespan the solver found")
     print("bound s   the solver's proven lower bound (= CP-SAT s when proven)")
     print("ratio     sched / CP-SAT; r/bound: sched / the solver's bound (never better than the true ratio)")
-    print("eng LB    engine.quality's lower bound (travel no order can beat); speedup: single arm / dual arm;")
+    print("eng LB    engine.audit.quality's lower bound (travel no order can beat); speedup: single arm / dual arm;")
     print("both      the share of the makespan in which both arms work; ok: the model admits the schedule")
 
 
@@ -265,7 +267,7 @@ def row_failures(row: Row) -> list[str]:
         found.append(f"{p.name}: the solver's best schedule fails the safety audit: "
                      f"{row.solver_audit.violations[0].format()}")
     if s.best is not None and s.best < row.quality.lower_bound - slack:
-        found.append(f"{p.name}: CP-SAT found a schedule of {s.best:.3f} s, below engine.quality's lower bound "
+        found.append(f"{p.name}: CP-SAT found a schedule of {s.best:.3f} s, below engine.audit.quality's lower bound "
                      f"{row.quality.lower_bound:.3f} s")
     return found
 

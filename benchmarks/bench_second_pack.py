@@ -1,6 +1,6 @@
 """Schedule quality on the second shipped pack: the laptop_14 full teardown on its cell.
 
-Prints the simulated makespan, the lower bound (engine.quality: travel no order can beat), their
+Prints the simulated makespan, the lower bound (engine.audit.quality: travel no order can beat), their
 ratio against the pack-format-2 target (within 1.10 of the bound), both arms' use and the
 speed-up over one arm, for every scene of the pack. Checks (exit 1 when one fails): every run is
 complete where the scene can be completed, the audit passes, and no makespan beats its bound.
@@ -17,11 +17,11 @@ import argparse
 import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
 
 from egrap.benchmark_checks import ROOT, SMOKE_HELP, finish
-from engine.audit import audit_run
-from engine.cell import load_cell
-from engine.pack_loader import load_pack
-from engine.quality import measure_quality
-from engine.scene import load_scene
+from engine.audit.checks import audit_run
+from engine.audit.quality import measure_quality
+from engine.cell.loader import load_cell
+from engine.pack.loader import load_pack
+from engine.scene.loader import load_scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 

@@ -3,7 +3,7 @@ frame the run takes rendered.
 
 The frames a run takes: one micro-camera frame per fine-alignment iteration (the world takes
 these itself) and one RGB-D frame after every action (the loop re-scans after each step). Each
-model's ground-truth scene is planned (engine.planner.plan_scene) and run one action at a time
+model's ground-truth scene is planned (engine.order.planner.plan_scene) and run one action at a time
 with the templates' retry policies (sim.script.PlanRunner). Printed per model: wall time, frames
 rendered, sim time / wall time, wall seconds in rendering, stepping (everything in step() but
 rendering and IK) and IK, and the simulated layer times next to the paper's Table 3. Target:
@@ -26,11 +26,11 @@ from pathlib import Path
 import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
 
 from egrap.bench.paper import LAYER_TIMES
-from engine.actions import ActionFactory
+from engine.actions.factory import ActionFactory
 from engine.atomic_file import write_bytes_atomic
-from engine.cell import load_cell
-from engine.pack_loader import load_pack
-from engine.planner import PlanStep, plan_scene
+from engine.cell.loader import load_cell
+from engine.order.planner import PlanStep, plan_scene
+from engine.pack.loader import load_pack
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
 from sim.script import PlanRunner

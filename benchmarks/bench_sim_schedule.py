@@ -24,13 +24,14 @@ import _checkout  # noqa: F401  (first: this checkout's own code, installed or n
 
 from egrap.bench.paper import LAYER_TIMES
 from egrap.benchmark_checks import SMOKE_HELP, finish
-from engine.audit import audit_run
-from engine.cell import Cell, load_cell
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
+from engine.actions.roles import Role
+from engine.audit.checks import audit_run
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
 from engine.records import RunResult
-from engine.roles import Role
-from engine.scene import Scene
+from engine.scene.model import Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
 
-from engine.pack_loader import validate_pack_file
+from engine.pack.loader import validate_pack_file
 
 TARGET_S = 1.0
 

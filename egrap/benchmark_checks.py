@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]  # where egrap and device_packs lie: 
 
 if TYPE_CHECKING:
     from engine.records import RunResult
-    from engine.scene import Scene
+    from engine.scene.model import Scene
 
 SMOKE_HELP = "a run of a few seconds on small inputs: the same figures, and the same checks"
 OVERLAP_TOLERANCE = 1e-9  # s

@@ -42,8 +42,8 @@ def calibrate(
     from egrap.calibration_document import write_calibration
     from egrap.calibration_session import load_session, solve_session, write_session
     from egrap.sim_calibration import SimCalibrationSettings, record_in_sim, solve_scored
-    from engine.cell import load_cell
-    from engine.pack_loader import load_pack
+    from engine.cell.loader import load_cell
+    from engine.pack.loader import load_pack
 
     if out is not None and out.is_dir():
         raise UsageError(f"--out {out} is a folder; give the calibration file's path")

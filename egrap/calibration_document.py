@@ -9,7 +9,7 @@ import yaml
 from egrap.calibration_session import CellCalibration, markers_entry, pose_entry
 from egrap.perception.calibration import Residual
 from engine.atomic_file import write_text_atomic
-from engine.documents import CALIBRATION, parse_checked
+from engine.pack.documents import CALIBRATION, parse_checked
 
 
 def _residual(residual: Residual, rms_px: float) -> dict[str, float]:

@@ -34,12 +34,12 @@ from egrap.perception.calibration import (
     eye_in_hand,
     inverse,
 )
-from engine.cell import Cell
-from engine.documents import DocumentKind, load_checked, parse_checked
+from engine.cell.model import Cell
 from engine.errors import EgrapError, InvalidInputError, Problem, UsageError
 from engine.geometry import quat_from_rpy, rpy_of
+from engine.pack.documents import DocumentKind, load_checked, parse_checked
+from engine.pack.yaml_source import Document, JsonPath, display_path
 from engine.suggest import did_you_mean
-from engine.yaml_source import Document, JsonPath, display_path
 from sim.poses import matrix, quaternion
 
 SESSION = DocumentKind("egrap_calibration_session", "calibration-session.schema.json")

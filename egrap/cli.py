@@ -57,7 +57,7 @@ def validate(
     """Check a device pack: its shape against the schema, then its meaning."""
     from egrap.problem_report import render
     from egrap.validation import validate_target
-    from engine.pack_loader import locate_pack
+    from engine.pack.loader import locate_pack
 
     results = validate_target(locate_pack(pack), _registry().primitives(), cell)
     typer.echo(render(results, format.value))
@@ -97,13 +97,13 @@ def plan(
     from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
     from egrap.schedule_report import schedule_as_dict, schedule_as_text
     from engine.atomic_file import write_text_atomic
-    from engine.cell import load_cell, locate_cell
-    from engine.device_model_check import MODELS_DIR
-    from engine.folder_check import SCENES_DIR
-    from engine.pack_loader import load_pack, locate_pack
-    from engine.planner import plan_scene
-    from engine.scene import load_scene
-    from engine.yaml_source import display_path
+    from engine.cell.loader import load_cell, locate_cell
+    from engine.order.planner import plan_scene
+    from engine.pack.loader import load_pack, locate_pack
+    from engine.pack.yaml_source import display_path
+    from engine.scene.loader import load_scene
+    from engine.validation.device_model_check import MODELS_DIR
+    from engine.validation.folder_check import SCENES_DIR
     from executors.sim import SimExecutor
 
     scheduling = schedule or gantt is not None or timeline is not None
@@ -188,9 +188,9 @@ def test_pack(
     pack: str = typer.Argument(..., help="Pack folder, pack.yaml or bundled pack name."),
 ) -> None:
     """Run the pack's own rule tests (its tests/*.yaml) and report them like a test runner."""
-    from engine.pack_loader import load_pack, locate_pack
-    from engine.pack_tests import discover, run_pack_tests
-    from engine.yaml_source import display_path
+    from engine.pack.loader import load_pack, locate_pack
+    from engine.pack.yaml_source import display_path
+    from engine.validation.pack_tests import discover, run_pack_tests
 
     the_pack = load_pack(pack, _registry().primitives())
     files = discover(locate_pack(pack).parent)
@@ -209,9 +209,9 @@ def test_pack(
 
 def locate_scene(pack: str, scene: str) -> Path:
     """A scene path as given, or a scene shipped in the pack's scenes/ folder."""
-    from engine.folder_check import SCENES_DIR
-    from engine.pack_loader import locate_pack
+    from engine.pack.loader import locate_pack
     from engine.suggest import did_you_mean
+    from engine.validation.folder_check import SCENES_DIR
 
     if Path(scene).is_file():
         return Path(scene)

@@ -15,9 +15,9 @@ import networkx as nx
 from matplotlib.patches import FancyArrowPatch, Patch
 
 from engine.atomic_file import write_bytes_atomic
-from engine.pack_model import Pack
-from engine.part_graph import Edge
-from engine.scene import PartInstance
+from engine.graph.part_graph import Edge
+from engine.pack.model import Pack
+from engine.scene.model import PartInstance
 
 # how each kind of node is drawn: fill, outline, line style, text colour, legend entry
 NODE_STYLES = {"removed": ("#d9ead3", "#2c3e50", "-", "black", "removed"),

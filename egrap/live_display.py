@@ -17,15 +17,15 @@ from rich.panel import Panel
 from rich.table import Table
 from rich.text import Text
 
-from engine.actions import Action
-from engine.cell import load_cell
-from engine.executor import Outcome
-from engine.journal import JournalState
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.scanner import RunListener
-from engine.scene import PartInstance
-from engine.sides import sides_in_order
+from engine.actions.factory import Action
+from engine.cell.loader import load_cell
+from engine.loop.journal import JournalState
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.protocols.scanner import RunListener
+from engine.records import Outcome
+from engine.scene.model import PartInstance
+from engine.scene.sides import sides_in_order
 
 RECENT_LINES = 8
 REFRESH_PER_S = 4  # redraws a wall second (and the last state on exit)

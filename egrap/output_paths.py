@@ -10,7 +10,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from engine.errors import UsageError
-from engine.yaml_source import display_path
+from engine.pack.yaml_source import display_path
 
 
 def _same_file(a: Path, b: Path) -> bool:

@@ -48,8 +48,8 @@ def dataset(
 ) -> None:
     """Render simulated teardowns into a YOLO data set (640 x 640, the paper's augmentations)."""
     from egrap.perception.yolo_dataset import write_dataset
-    from engine.cell import load_cell
-    from engine.pack_loader import load_pack
+    from engine.cell.loader import load_cell
+    from engine.pack.loader import load_pack
 
     the_pack = load_pack(pack)
     counts = write_dataset(out, the_pack, load_cell(cell), comma_names(devices), _seeds(seeds), per_state, augmented)
@@ -114,8 +114,8 @@ def scan(
     from egrap.perception.scan import advance_to_layer, check_layer, scan_layer, scan_scene
     from egrap.perception.scene_file import write_scene
     from egrap.perception.sim_views import label_map
-    from engine.cell import load_cell
-    from engine.pack_loader import load_pack
+    from engine.cell.loader import load_cell
+    from engine.pack.loader import load_pack
     from sim.model import load_device_model
     from sim.testbed import SimWorld
     from sim.world import SimSettings

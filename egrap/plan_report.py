@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from engine.pack_model import Pack
-from engine.planner import Plan, label_counts
+from engine.order.planner import Plan, label_counts
+from engine.pack.model import Pack
 
 
 def _xyz(v: Any) -> str:

@@ -4,7 +4,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from engine.quality import ScheduleQuality
+from engine.audit.quality import ScheduleQuality
 from engine.records import RunResult
 
 

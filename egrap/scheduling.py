@@ -7,15 +7,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from engine.audit import audit_run
-from engine.cell import Cell, check_pack_against_cell
+from engine.audit.checks import audit_run
+from engine.audit.quality import ScheduleQuality, measure_quality
+from engine.cell.loader import check_pack_against_cell
+from engine.cell.model import Cell
 from engine.errors import EgrapError
-from engine.executor import Executor
-from engine.pack_model import Pack
-from engine.pilot import MAX_PARTS, PlannedOrder, plan_order
-from engine.quality import ScheduleQuality, measure_quality
+from engine.pack.model import Pack
+from engine.protocols.executor import Executor
 from engine.records import RunResult, save_timeline
-from engine.scene import Scene
+from engine.scene.model import Scene
+from engine.scheduling.pilot import MAX_PARTS, PlannedOrder, plan_order
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.registry import ExecutorRegistry
@@ -29,7 +30,7 @@ class ScheduledRun:
 
 
 def rollout_order(pack: Pack, cell: Cell, scene: Scene) -> PlannedOrder | None:
-    """The order to follow for ``scene``, searched by rollouts (``engine.pilot``) on the kinematic
+    """The order to follow for ``scene``, searched by rollouts (``engine.scheduling.pilot``) on the kinematic
     executor's motion model, fault-free: the cell's nominal timing, whatever executor runs it (None
     for a scene over the pilot's part limit)."""
     def model() -> Executor:
@@ -43,7 +44,7 @@ def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegis
                    options: Mapping[str, Any], rollout: bool = True) -> ScheduledRun:
     """Run ``scene`` on ``cell`` with the named executor; the executor is shut down whatever happens.
     With ``rollout`` the scheduler follows the order ``rollout_order`` plans first. The run is
-    audited on its own (engine/audit.py): a violation raises SafetyViolation."""
+    audited on its own (engine/audit/checks.py): a violation raises SafetyViolation."""
     misfits = check_pack_against_cell(pack, cell)
     if misfits:
         raise EgrapError(f"pack '{pack.name}' does not fit cell '{cell.name}':\n  "

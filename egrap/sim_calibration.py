@@ -21,8 +21,8 @@ from egrap.calibration_session import (
     solve_session,
 )
 from egrap.perception.calibration import CalibrationError, Camera, MarkerBoard, board_pose, pose_difference
-from engine.cell import Cell
-from engine.pack_model import Pack
+from engine.cell.model import Cell
+from engine.pack.model import Pack
 from sim.calibration_stage import CalibrationStage, Plate
 from sim.cameras import Frame
 from sim.markers import Sheet

@@ -63,7 +63,7 @@ def teardown(
     from egrap.teardown_progress import Progress
     from egrap.teardown_report import summary_table
     from egrap.teardown_run import alignment_source, default_run_folder, new_config, run_in_folder
-    from engine.journal import JOURNAL_NAME, read_journal
+    from engine.loop.journal import JOURNAL_NAME, read_journal
     from executors.registry import load_registry
 
     if resume is not None:

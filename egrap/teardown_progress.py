@@ -6,9 +6,9 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from engine.actions import Action
-from engine.executor import Outcome
-from engine.scanner import RunListener
+from engine.actions.factory import Action
+from engine.protocols.scanner import RunListener
+from engine.records import Outcome
 
 
 class Progress(RunListener):

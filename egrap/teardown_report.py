@@ -6,13 +6,13 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from engine.loop import TeardownResult
-from engine.pack_model import Pack
-from engine.part_graph import Edge
+from engine.actions.roles import Role
+from engine.graph.part_graph import Edge
+from engine.loop.teardown import TeardownResult
+from engine.pack.model import Pack
+from engine.protocols.scanner import RunListener
 from engine.records import Interval
-from engine.roles import Role
-from engine.scanner import RunListener
-from engine.scene import PartInstance
+from engine.scene.model import PartInstance
 
 
 def layer_times(pack: Pack, intervals: Iterable[Interval], seen: Mapping[str, PartInstance]) -> dict[str, float]:

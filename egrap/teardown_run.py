@@ -24,17 +24,18 @@ from egrap.perception.registry import DEFAULT_DETECTOR, load_detector_registry
 from egrap.teardown_progress import Progress
 from egrap.teardown_report import LayerStarts, layer_dot, summary, summary_table
 from engine.atomic_file import write_text_atomic
-from engine.cell import Cell, check_pack_against_cell, load_cell
+from engine.cell.loader import check_pack_against_cell, load_cell
+from engine.cell.model import Cell
 from engine.errors import EgrapError, UsageError
-from engine.executor import Executor
-from engine.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState
-from engine.loop import Listeners, TeardownResult, run_teardown
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.plugins import check_options, options_for
+from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState
+from engine.loop.teardown import Listeners, TeardownResult, run_teardown
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.protocols.executor import Executor
+from engine.protocols.plugins import check_options, options_for
+from engine.protocols.scanner import RunListener, Scanner
 from engine.records import save_timeline
-from engine.scanner import RunListener, Scanner
-from engine.sides import sides_in_order
+from engine.scene.sides import sides_in_order
 from engine.suggest import did_you_mean
 from executors.kinematic import KinematicExecutor
 from executors.kinematic.scanner import KinematicOracleScanner, TruthScanner

@@ -4,11 +4,11 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
-from engine.cell import check_pack_against_cell, load_cell, locate_cell
+from engine.cell.loader import check_pack_against_cell, load_cell, locate_cell
 from engine.errors import InvalidInputError, Problem
-from engine.folder_check import check_pack_folder
-from engine.pack_loader import PACK_FILE, validate_pack_file
-from engine.yaml_source import display_path
+from engine.pack.loader import PACK_FILE, validate_pack_file
+from engine.pack.yaml_source import display_path
+from engine.validation.folder_check import check_pack_folder
 
 FileResult = tuple[str, tuple[Problem, ...], str]
 

@@ -11,7 +11,7 @@ from engine.errors import EgrapError, UsageError
 from executors.xarm.fake_faults import FAULTS
 
 if TYPE_CHECKING:
-    from engine.cell import Arm, Cell
+    from engine.cell.model import Arm, Cell
 
 EXIT_OK, EXIT_FAILED = 0, 1
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -86,12 +86,12 @@ def dry_run(
 ) -> None:
     """Print every SDK call a teardown of the scene would make, against recording controllers:
     connects to nothing, moves nothing."""
-    from engine.cell import check_pack_against_cell
-    from engine.executor import ExecutorStopped
-    from engine.pack_loader import load_pack
-    from engine.scene import load_scene
+    from engine.cell.loader import check_pack_against_cell
+    from engine.pack.loader import load_pack
+    from engine.pack.yaml_source import display_path
+    from engine.protocols.executor import ExecutorStopped
+    from engine.scene.loader import load_scene
     from engine.scheduling.scheduler import Scheduler
-    from engine.yaml_source import display_path
     from executors.registry import load_registry
     from executors.xarm.dry_run import dry_run_executor
 
@@ -127,7 +127,7 @@ def dry_run(
 
 
 def _xarm_cell(name: str) -> Cell:
-    from engine.cell import load_cell
+    from engine.cell.loader import load_cell
     from executors.xarm.executor import xarm_cell_problems
 
     the_cell = load_cell(name)

@@ -5,16 +5,51 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, replace
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
-from engine.actions import Action
+from engine.actions.factory import Action
+from engine.actions.roles import Role, piece_name
 from engine.atomic_file import write_text_atomic
-from engine.executor import Outcome
 from engine.geometry import Vec3
-from engine.part_graph import Edge
-from engine.roles import Role, piece_name
-from engine.scene import PartInstance
+from engine.graph.part_graph import Edge
+from engine.scene.model import PartInstance
+
+
+class FailureReason(str, Enum):
+    """Why an action did not succeed; the values are the names retry policies use."""
+
+    FAILED_ENGAGEMENT = "failed_engagement"
+    SLIP = "slip"
+    RESISTANCE_STOP = "resistance_stop"
+    LOST_SUCTION = "lost_suction"
+    COLLISION = "collision"
+    TIMEOUT = "timeout"
+    STOPPED = "stopped"  # the cell was stopped (stop_all) while the action ran
+
+@dataclass(frozen=True, slots=True)
+class Outcome:
+    """What happened when an arm ran an action."""
+
+    action: str
+    arm: str
+    success: bool
+    duration: float                      # seconds the arm was busy with it
+    end_pose: Vec3 | None                # where the tool ended up
+    reason: FailureReason | None = None  # set exactly when success is False
+    detail: str = ""
+    observations: tuple[PartInstance, ...] = ()  # parts seen for the first time during the action
+    started_at: float = 0.0              # executor clock (s) when the action started
+
+    def __post_init__(self) -> None:
+        if self.success == (self.reason is not None):
+            raise ValueError("an Outcome has a reason exactly when it is a failure")
+
+
+    @property
+    def finished_at(self) -> float:
+        return self.started_at + self.duration
 
 
 def action_category(action: Action) -> str:
@@ -113,7 +148,7 @@ class RunResult:
     safety_stop: str | None = None  # the safety rule that stopped the run, and why
     # for each interval, the action it ran and where its arm started it (None for a holding wait)
     moves: tuple[tuple[Action, Vec3] | None, ...] = ()
-    # a perceived run (engine.loop.run_perceived): every part its scans saw, and how it adapted
+    # a perceived run (engine.loop.teardown.run_perceived): every part its scans saw, and how it adapted
     seen: tuple[PartInstance, ...] = ()
     scans: int = 0
     reopened: tuple[tuple[str, str], ...] = ()    # (part, why): reported done, still seen

@@ -1,6 +1,6 @@
 """Executors by name: the built-ins plus plugins from the ``egrap.executors`` entry-point group.
 
-A built-in is imported when it is first asked for (``engine.plugins``). A plugin whose name is
+A built-in is imported when it is first asked for (``engine.protocols.plugins``). A plugin whose name is
 already taken, that fails to import, or that is not an Executor is reported in ``problems``; it is
 never dropped in silence.
 """
@@ -9,8 +9,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from importlib.metadata import EntryPoint
 
-from engine.executor import Executor
-from engine.plugins import Plugins, load_plugins
+from engine.protocols.executor import Executor
+from engine.protocols.plugins import Plugins, load_plugins
 
 ENTRY_POINT_GROUP = "egrap.executors"
 BUILTIN = {"kinematic": "executors.kinematic:KinematicExecutor", "sim": "executors.sim:SimExecutor",

@@ -22,11 +22,12 @@ from abc import abstractmethod
 from dataclasses import dataclass, replace
 from typing import Any
 
-from engine.actions import Action
-from engine.cell import Arm, Cell
+from engine.actions.factory import Action
+from engine.cell.model import Arm, Cell
 from engine.errors import EgrapError
-from engine.executor import Executor, ExecutorStopped, FailureReason, Outcome
 from engine.geometry import Vec3
+from engine.protocols.executor import Executor, ExecutorStopped
+from engine.records import FailureReason, Outcome
 
 log = logging.getLogger(__name__)
 WATCHDOG_TICKS = 10  # watchdog looks this many times per watchdog period

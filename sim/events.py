@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from engine.executor import FailureReason, Outcome
 from engine.geometry import Vec3
+from engine.records import FailureReason, Outcome
 
 
 @dataclass(frozen=True, slots=True)

@@ -6,10 +6,10 @@ or hub), in the world frame of the device seated in the holder that way up.
 """
 from __future__ import annotations
 
-from engine.cell import Cell
+from engine.cell.model import Cell
 from engine.geometry import Vec3
-from engine.pack_model import Pack
-from engine.scene import PartInstance, Scene
+from engine.pack.model import Pack
+from engine.scene.model import PartInstance, Scene
 from sim.build import device_pose
 from sim.model import DeviceModel, ModelPart
 from sim.poses import transform, vec3

@@ -12,18 +12,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from engine.device_model_check import (
+from engine.errors import UsageError
+from engine.geometry import Vec3
+from engine.pack.loader import locate_pack
+from engine.pack.model import Pack, frozen_map
+from engine.pack.yaml_source import display_path
+from engine.scene.sides import sides_in_order
+from engine.suggest import did_you_mean
+from engine.validation.device_model_check import (
     MODELS_DIR,
     load_device_model_document,
     model_files,
 )
-from engine.errors import UsageError
-from engine.geometry import Vec3
-from engine.pack_loader import locate_pack
-from engine.pack_model import Pack, frozen_map
-from engine.sides import sides_in_order
-from engine.suggest import did_you_mean
-from engine.yaml_source import display_path
 
 Vec2 = tuple[float, float]
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.cell import Arm
+from engine.cell.model import Arm
 from engine.geometry import Vec3
 from sim.build import Shape, box, cylinder, make_body
 from sim.bullet import pb

@@ -5,7 +5,7 @@ pixels, so it never misses, never mislabels and gives every part its model id. I
 still in the device, on the side that is up, whose visible point (the centre of the face the camera
 sees, as ``sim.ground_truth`` defines it) no other part still in the device lies over; each at its
 pose now (a part that slipped is reported where it came to rest). A screw the model lacks
-(``missing_screw``) is never reported. The learned detector will be another ``engine.scanner.Scanner``.
+(``missing_screw``) is never reported. The learned detector will be another ``engine.protocols.scanner.Scanner``.
 """
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from collections.abc import Callable
 import numpy as np
 
 from engine.errors import EgrapError
-from engine.pack_model import Pack
-from engine.scene import PartInstance
+from engine.pack.model import Pack
+from engine.scene.model import PartInstance
 from sim.ground_truth import visible_z
 from sim.poses import matrix, transform, vec3
 from sim.world import World

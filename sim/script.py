@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
-from engine.actions import Action, ActionFactory
-from engine.planner import Plan, PlanStep
-from engine.scene import PartInstance
+from engine.actions.factory import Action, ActionFactory
+from engine.order.planner import Plan, PlanStep
+from engine.scene.model import PartInstance
 from sim.events import SimEvent
 from sim.poses import vec3
 from sim.testbed import SimWorld

@@ -3,9 +3,9 @@
 advance every running action by one tick of the shared sim clock."""
 from __future__ import annotations
 
-from engine.actions import Action
+from engine.actions.factory import Action
 from engine.errors import UsageError
-from engine.primitives import CORE_PRIMITIVES
+from engine.pack.primitives import CORE_PRIMITIVES
 from sim.events import SimEvent
 from sim.primitives.dispatch import orientation_for, run_action
 from sim.world import Running, SimError, World

@@ -20,12 +20,12 @@ from typing import Protocol, Self
 
 import numpy as np
 
-from engine.actions import Action, ResolvedStep
-from engine.cell import Cell
+from engine.actions.factory import Action, ResolvedStep
+from engine.cell.model import Cell
 from engine.errors import EgrapError, UsageError
-from engine.executor import FailureReason
-from engine.pack_model import RetryPolicy
-from engine.yaml_source import load_document
+from engine.pack.model import RetryPolicy
+from engine.pack.yaml_source import load_document
+from engine.records import FailureReason
 from sim.build import (
     BENCH_DROP,
     BinBody,

@@ -14,11 +14,12 @@ from pathlib import Path
 import pytest
 
 from egrap.cli import main
-from engine.actions import Action
-from engine.executor import Executor, Outcome
+from engine.actions.factory import Action
 from engine.geometry import Vec3
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.protocols.executor import Executor
+from engine.records import Outcome
 from sim.model import ModelPart, ScrewVariant
 
 REPO = Path(__file__).resolve().parents[1]

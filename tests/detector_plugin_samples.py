@@ -1,7 +1,7 @@
 """Detector plugins for the registry tests: one usable, one that is not a Detector."""
 from __future__ import annotations
 
-from engine.perception import Detection, Detector, HasImage
+from engine.protocols.perception import Detection, Detector, HasImage
 
 
 class BrightSpotDetector(Detector):

@@ -19,13 +19,15 @@ from pathlib import Path
 from typing import Any
 
 from egrap.scene_generators.random_hdd import random_scene
-from engine.cell import Cell, load_cell
-from engine.loop import run_teardown
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.pilot import plan_order
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.loop.teardown import run_teardown
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
 from engine.records import Interval
-from engine.scene import Scene, load_scene
+from engine.scene.loader import load_scene
+from engine.scene.model import Scene
+from engine.scheduling.pilot import plan_order
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.kinematic.executor import KinematicSettings, parse_fault_rates

@@ -1,11 +1,12 @@
 """Executor plugins for the registry and teardown tests: two usable, one that is not an Executor."""
 from __future__ import annotations
 
-from engine.actions import Action
-from engine.cell import Arm
-from engine.executor import DiscreteEventExecutor, Outcome
+from engine.actions.factory import Action
+from engine.cell.model import Arm
 from engine.geometry import Vec3
-from engine.primitives import CORE_PRIMITIVES
+from engine.pack.primitives import CORE_PRIMITIVES
+from engine.protocols.executor import DiscreteEventExecutor
+from engine.records import Outcome
 
 
 class DryRunExecutor(DiscreteEventExecutor):

@@ -9,14 +9,15 @@ from typing import Any
 import pytest
 
 from egrap.scheduling import schedule_scene
-from engine.audit import AuditReport, IntervalRole, audit_run, read_roles
-from engine.cell import Cell, load_cell
+from engine.actions.roles import Role
+from engine.audit.checks import AuditReport, IntervalRole, audit_run, read_roles
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
 from engine.errors import InvalidPartError, SafetyViolation
-from engine.executor import FailureReason
-from engine.pack_model import Pack
-from engine.records import Interval
-from engine.roles import Role
-from engine.scene import PartInstance, Scene, load_scene
+from engine.pack.model import Pack
+from engine.records import FailureReason, Interval
+from engine.scene.loader import load_scene
+from engine.scene.model import PartInstance, Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from executors.registry import load_registry
@@ -274,14 +275,14 @@ def test_roles_are_read_off_the_typed_fields_never_the_ids() -> None:
 
 
 def test_the_audit_shares_no_code_with_the_scheduler() -> None:
-    tree = ast.parse((REPO / "engine" / "audit.py").read_text())
+    tree = ast.parse((REPO / "engine" / "audit" / "checks.py").read_text())
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     engine = {m for m in imported if m and m.startswith("engine")}
-    allowed = {"engine.cell", "engine.errors", "engine.pack_model", "engine.roles", "engine.scene",
-               "engine.records", "engine.geometry", "engine.sides", "engine.audit_space"}
+    allowed = {"engine.cell.model", "engine.errors", "engine.pack.model", "engine.actions.roles", "engine.scene.model",
+               "engine.records", "engine.geometry", "engine.scene.sides", "engine.audit.space"}
     assert engine <= allowed, engine
-    tree = ast.parse((REPO / "engine" / "audit_space.py").read_text())  # its own workspace check
+    tree = ast.parse((REPO / "engine" / "audit" / "space.py").read_text())  # its own workspace check
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     assert {m for m in imported if m and m.startswith("engine")} <= allowed
 

@@ -6,15 +6,17 @@ from pathlib import Path
 
 import pytest
 
-from engine.audit import Violation, audit_run
-from engine.audit_space import SAMPLE, Sweep, closest
-from engine.cell import Cell, load_cell
-from engine.journal import JOURNAL_VERSION, Journal, read_journal
-from engine.loop import run_perceived
-from engine.pack_model import Pack
+from engine.actions.roles import Role
+from engine.audit.checks import Violation, audit_run
+from engine.audit.space import SAMPLE, Sweep, closest
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.loop.journal import JOURNAL_VERSION, Journal, read_journal
+from engine.loop.teardown import run_perceived
+from engine.pack.model import Pack
 from engine.records import Interval
-from engine.roles import Role
-from engine.scene import PartInstance, Scene, load_scene
+from engine.scene.loader import load_scene
+from engine.scene.model import PartInstance, Scene
 from engine.scheduling.doubles import ForgetsIdleArms, ReservesNothing
 from engine.scheduling.reservations import Reservations
 from engine.scheduling.scheduler import Scheduler
@@ -129,7 +131,7 @@ def test_a_transit_sweeps_the_move_onto_the_action_it_names(cell: Cell) -> None:
     """The laptop's move from the rack to its first board screw crosses the battery: the audit works
     that path out from the action the transit names; a battery lift moved into that time is a
     violation, where the schedule itself passes."""
-    from engine.pack_loader import load_pack
+    from engine.pack.loader import load_pack
     pack, laptop = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
     scene = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
     executor = KinematicExecutor()

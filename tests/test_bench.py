@@ -23,11 +23,11 @@ from egrap.bench.spec import BenchSpec, Job, jobs, make_spec, trial_seed
 from egrap.bench.tables import without_wall_times
 from egrap.bench.trial import run_job
 from egrap.cli import main
-from engine.cell import load_cell
-from engine.journal import read_journal
-from engine.pack_loader import load_pack
-from engine.scene import Scene
-from engine.sides import sides_in_order
+from engine.cell.loader import load_cell
+from engine.loop.journal import read_journal
+from engine.pack.loader import load_pack
+from engine.scene.model import Scene
+from engine.scene.sides import sides_in_order
 
 FAULTS = ["failed_engagement=0.05", "lost_suction=0.05", "resistance_stop=0.05"]
 PACK = load_pack("hdd_3_5")

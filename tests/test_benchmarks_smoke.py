@@ -15,10 +15,11 @@ from pathlib import Path
 import pytest
 
 from egrap.benchmark_checks import finish, run_problems
-from engine.cell import load_cell
-from engine.pack_model import Pack
+from engine.cell.loader import load_cell
+from engine.pack.model import Pack
 from engine.records import RunResult
-from engine.scene import Scene, load_scene
+from engine.scene.loader import load_scene
+from engine.scene.model import Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic.executor import KinematicExecutor, KinematicSettings
 

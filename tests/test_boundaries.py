@@ -87,9 +87,8 @@ NEVER = [  # (modules under this name, never reach this one, why)
     ("engine.scheduling", "engine.loop", "the jobs report a failure or no ready work to the loop's Lookout"),
     ("engine.scheduling.decisions", "engine.loop", "a decision knows nothing of re-scans"),
     ("engine.audit", "engine.scheduling", "the audit re-derives what it checks from the records"),
-    ("engine.audit_space", "engine.scheduling", "the audit's own workspace check"),
     ("engine.records", "engine.scheduling", "the journal and the audit read the records without the planner"),
-    ("engine.journal", "engine.scheduling", "a journal keeps records, it does not plan"),
+    ("engine.loop.journal", "engine.scheduling", "a journal keeps records, it does not plan"),
 ]
 
 
@@ -108,6 +107,7 @@ SCHEDULING_LAYERS = {  # each layer of engine.scheduling and the layers below it
     "jobs": {"state", "reservations", "endings"},
     "scheduler": {"state", "reservations", "endings", "decisions", "jobs"},
     "doubles": {"state", "reservations", "decisions"},
+    "pilot": {"decisions", "scheduler"},
 }
 
 
@@ -123,7 +123,7 @@ def test_the_scheduling_layers_import_only_those_below() -> None:
 
 # The CP-SAT model (egrap/cpsat) checks the scheduler: it re-derives every rule it checks from the run's
 # records (engine.records), the scene and the cell, and imports none of the scheduling code.
-SCHEDULING_CODE = ("engine.scheduling", "engine.loop", "engine.pilot", "engine.quality", "egrap.scheduling")
+SCHEDULING_CODE = ("engine.scheduling", "engine.loop", "engine.audit.quality", "egrap.scheduling")
 
 
 def test_the_cpsat_model_never_imports_the_scheduler() -> None:

@@ -23,9 +23,10 @@ from egrap.perception.calibration import (
     pose_difference,
 )
 from egrap.sim_calibration import PRINT_PIXEL, TABLE_BOARD, SimCalibrationSettings, ViewRecorder, calibrate_in_sim
-from engine.cell import Cell, load_cell
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
 from engine.errors import InvalidInputError
-from engine.pack_model import Pack
+from engine.pack.model import Pack
 from sim.calibration_stage import CalibrationStage
 from sim.markers import Sheet
 from sim.model import load_device_model

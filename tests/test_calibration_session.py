@@ -25,10 +25,10 @@ from egrap.calibration_session import (
 )
 from egrap.perception.calibration import pose_difference
 from egrap.sim_calibration import SimCalibrationSettings, SimTruth, record_in_sim
-from engine.cell import load_cell
-from engine.documents import load_checked
+from engine.cell.loader import load_cell
 from engine.errors import InvalidInputError, UsageError
-from engine.pack_model import Pack
+from engine.pack.documents import load_checked
+from engine.pack.model import Pack
 from tests.conftest import REPO, egrap
 
 TARGET_M, TARGET_DEG = 0.001, 0.5   # issue 8: calibration error against the sim's truth

@@ -8,13 +8,14 @@ from typing import Any
 
 import pytest
 
-from engine.actions import Action, ActionFactory
-from engine.cell import check_pack_against_cell, load_cell
+from engine.actions.factory import Action, ActionFactory
+from engine.cell.loader import check_pack_against_cell, load_cell
 from engine.errors import EgrapError, InvalidInputError
-from engine.executor import FailureReason, Outcome, UnsupportedAction
-from engine.pack_model import Pack
-from engine.part_graph import PartGraph
-from engine.scene import PartInstance
+from engine.graph.part_graph import PartGraph
+from engine.pack.model import Pack
+from engine.protocols.executor import UnsupportedAction
+from engine.records import FailureReason, Outcome
+from engine.scene.model import PartInstance
 from executors.kinematic import KinematicExecutor, KinematicSettings
 from executors.kinematic.executor import move_time
 from executors.registry import ENTRY_POINT_GROUP, load_registry
@@ -239,7 +240,7 @@ def test_registry_reports_broken_and_duplicate_plugins() -> None:
 
 
 def test_the_pack_schema_and_the_executor_agree_on_failure_reasons() -> None:
-    from engine.schema_check import load_schema
+    from engine.pack.schema_check import load_schema
 
     schema_reasons = load_schema("pack.schema.json")["$defs"]["failure_reason"]["enum"]
     # a stopped cell runs nothing more, so no pack can retry on "stopped"

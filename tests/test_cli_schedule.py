@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from engine.pilot import MAX_PARTS
+from engine.scheduling.pilot import MAX_PARTS
 from tests.conftest import DRIVE_SCENES, egrap
 
 DRIVE = ("--pack", "tests/data/drive")

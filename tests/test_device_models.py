@@ -8,11 +8,11 @@ from typing import Any
 import pytest
 import yaml
 
-from engine.device_model_check import check_device_model, model_files
 from engine.errors import InvalidInputError
-from engine.pack_loader import locate_pack
-from engine.pack_model import Pack
-from engine.yaml_source import load_document, parse_document
+from engine.pack.loader import locate_pack
+from engine.pack.model import Pack
+from engine.pack.yaml_source import load_document, parse_document
+from engine.validation.device_model_check import check_device_model, model_files
 from sim.model import load_device_model
 from tests.conftest import screw_variant
 

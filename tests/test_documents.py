@@ -6,12 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from engine.cell import bundled_cells_root, load_cell
+from engine.cell.loader import bundled_cells_root, load_cell
 from engine.errors import InvalidInputError
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.pack_tests import load_test_document
-from engine.scene import load_scene
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.scene.loader import load_scene
+from engine.validation.pack_tests import load_test_document
 from tests.conftest import MINIMAL_PACK
 
 CELL = (bundled_cells_root() / "paper_testbed.yaml").read_text()

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from engine.pack_loader import validate_pack_file
+from engine.pack.loader import validate_pack_file
 from tests.conftest import MINIMAL_PACK, egrap
 
 REPO = Path(__file__).resolve().parents[1]
@@ -139,7 +139,7 @@ def test_the_rule_checks_components_are_networkxs() -> None:
 
     import networkx as nx
 
-    from engine.pack_checks import strongly_connected
+    from engine.pack.checks import strongly_connected
 
     for seed in range(200):
         rng = random.Random(seed)

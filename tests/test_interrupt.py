@@ -20,7 +20,7 @@ import typer
 from typer.core import TyperGroup
 
 from egrap.cli import app
-from engine.journal import JOURNAL_NAME, read_journal
+from engine.loop.journal import JOURNAL_NAME, read_journal
 from tests.conftest import REPO, egrap
 
 TIMELINE_BEFORE = '{"an": "earlier run"}'

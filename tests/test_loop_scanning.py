@@ -5,13 +5,14 @@ from collections.abc import Sequence
 
 import pytest
 
-from engine.cell import Cell, load_cell
-from engine.loop import run_teardown
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.scanner import RunListener
-from engine.scene import PartInstance, Scene
-from engine.sides import sides_in_order
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.loop.teardown import run_teardown
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.protocols.scanner import RunListener
+from engine.scene.model import PartInstance, Scene
+from engine.scene.sides import sides_in_order
 from executors.kinematic import KinematicExecutor
 from executors.kinematic.scanner import KinematicOracleScanner
 from executors.sim import SimExecutor

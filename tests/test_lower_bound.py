@@ -1,4 +1,4 @@
-"""engine.quality's lower bound is a bound: no valid order of the same actions beats it."""
+"""engine.audit.quality's lower bound is a bound: no valid order of the same actions beats it."""
 from __future__ import annotations
 
 import random
@@ -7,12 +7,14 @@ from typing import Any
 import pytest
 
 from egrap.scene_generators.random_hdd import KINDS, random_scene
-from engine.cell import Cell, load_cell
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.quality import measure_quality, min_assignment
+from engine.audit.quality import measure_quality, min_assignment
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
 from engine.records import RunResult
-from engine.scene import PartInstance, Scene, load_scene
+from engine.scene.loader import load_scene
+from engine.scene.model import PartInstance, Scene
 from engine.scheduling.doubles import FarthestFirst
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from engine.pack_loader import validate_pack_file
+from engine.pack.loader import validate_pack_file
 from tests.conftest import MINIMAL_PACK
 
 BASE = MINIMAL_PACK.read_text()

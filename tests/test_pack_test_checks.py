@@ -4,9 +4,9 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from engine.folder_check import check_pack_folder
-from engine.pack_model import Pack
-from engine.pack_tests import run_test_file
+from engine.pack.model import Pack
+from engine.validation.folder_check import check_pack_folder
+from engine.validation.pack_tests import run_test_file
 from tests.conftest import DRIVE_SCENES
 
 HEAD = "egrap_pack_test: 1\ntests:\n"

@@ -8,8 +8,8 @@ from typing import Any
 
 import pytest
 
-from engine.pack_loader import validate_pack_file
-from engine.yaml_source import PACK_LIMITS, parse_document
+from engine.pack.loader import validate_pack_file
+from engine.pack.yaml_source import PACK_LIMITS, parse_document
 
 REPO = Path(__file__).resolve().parents[1]
 GUIDE = (REPO / "docs" / "pack-format.md").read_text()

@@ -8,19 +8,21 @@ from pathlib import Path
 
 import pytest
 
-from engine.actions import ActionFactory
-from engine.audit import audit_run
-from engine.cell import Cell, check_pack_against_cell, load_cell
+from engine.actions.factory import ActionFactory
+from engine.audit.checks import audit_run
+from engine.cell.loader import check_pack_against_cell, load_cell
+from engine.cell.model import Cell
 from engine.errors import InvalidInputError, InvalidPartError
-from engine.executor import UnsupportedAction
 from engine.geometry import angle_between, quat_from_rpy, rotate
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.part_graph import PartGraph
-from engine.planner import plan_scene
+from engine.graph.part_graph import PartGraph
+from engine.graph.rules import sequence_order
+from engine.order.planner import plan_scene
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.protocols.executor import UnsupportedAction
 from engine.records import Interval, RunResult
-from engine.rules import sequence_order
-from engine.scene import PartInstance, Scene, load_scene, parse_scene
+from engine.scene.loader import load_scene, parse_scene
+from engine.scene.model import PartInstance, Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.xarm.executor import XArmExecutor

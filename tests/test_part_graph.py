@@ -6,11 +6,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine.errors import EgrapError
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.part_graph import PartGraph
-from engine.scene import PartInstance
-from engine.shape_check import rules_testing_shape
+from engine.graph.part_graph import PartGraph
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.scene.model import PartInstance
+from engine.scene.shape_check import rules_testing_shape
 from tests.conftest import DRIVE
 
 DRIVE_PACK = load_pack(DRIVE)  # the test drive: every relation, two rules on one pair
@@ -65,7 +65,7 @@ def test_a_part_listed_twice_in_one_removal_is_removed_once(drive_pack: Pack) ->
 
 
 def test_remaining_work_ends_even_on_a_cycle(drive_pack: Pack) -> None:
-    from engine.sequencer import remaining_work
+    from engine.order.sequencer import remaining_work
 
     graph = PartGraph(drive_pack)
     graph.add([P("a", "screw", (0, 0, 0)), P("b", "screw", (0.01, 0, 0)), P("c", "screw", (0.02, 0, 0))])

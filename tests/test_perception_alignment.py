@@ -12,10 +12,10 @@ import pytest
 
 from egrap.perception.fine_align import MicroCameraLocator, align, bit_outline, correction
 from egrap.perception.sim_views import exposed_layers
-from engine.actions import ActionFactory
-from engine.cell import load_cell
-from engine.pack_model import Pack
-from engine.scene import PartInstance
+from engine.actions.factory import ActionFactory
+from engine.cell.loader import load_cell
+from engine.pack.model import Pack
+from engine.scene.model import PartInstance
 from sim.cameras import Frame, Window
 from sim.events import SimEvent
 from sim.model import load_device_model

@@ -27,10 +27,10 @@ from egrap.perception.registry import ENTRY_POINT_GROUP, load_detector_registry
 from egrap.perception.sim_views import label_map
 from egrap.perception.torch_detector import WEIGHTS, TorchDetector
 from egrap.perception.truth_boxes import truth_boxes
-from engine.cell import load_cell
+from engine.cell.loader import load_cell
 from engine.errors import UsageError
-from engine.pack_model import Pack
-from engine.perception import Image, provenance
+from engine.pack.model import Pack
+from engine.protocols.perception import Image, provenance
 from sim.cameras import Frame
 from sim.model import load_device_model
 from sim.testbed import SimWorld

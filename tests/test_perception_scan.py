@@ -13,10 +13,10 @@ from egrap.perception.scan import advance_to_layer, scan_layer, scan_scene
 from egrap.perception.sim_views import label_map
 from egrap.perception.torch_detector import TorchDetector
 from egrap.perception.truth_match import match_parts
-from engine.cell import load_cell
+from engine.cell.loader import load_cell
 from engine.errors import UsageError
-from engine.pack_model import Pack
-from engine.scene import load_scene
+from engine.pack.model import Pack
+from engine.scene.loader import load_scene
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
 from sim.testbed import SimWorld

@@ -8,8 +8,8 @@ import pytest
 from egrap.perception.lifting import Lifted, lift, median_depth
 from egrap.perception.tracking import Tracker, TrackSettings, merge_duplicates
 from egrap.perception.truth_match import match_parts
-from engine.perception import Detection, TrackedPart, TrackEvent
-from engine.scene import PartInstance
+from engine.protocols.perception import Detection, TrackedPart, TrackEvent
+from engine.scene.model import PartInstance
 
 K = np.array([[500.0, 0, 319.5], [0, 500.0, 239.5], [0, 0, 1]])
 

@@ -16,9 +16,9 @@ from egrap.perception.torch_detector import TorchDetector
 from egrap.perception.train import TrainSettings, train
 from egrap.perception.truth_boxes import truth_boxes
 from egrap.perception.yolo_dataset import CANVAS, DatasetWriter, read_dataset
-from engine.cell import load_cell
+from engine.cell.loader import load_cell
 from engine.errors import UsageError
-from engine.pack_model import Pack
+from engine.pack.model import Pack
 from sim.model import load_device_model
 from sim.testbed import SimWorld
 

@@ -1,4 +1,4 @@
-"""The planned order (engine.pilot): rollouts on the kinematic motion model, followed by the scheduler."""
+"""The planned order (engine.scheduling.pilot): rollouts on the kinematic motion model, followed by the scheduler."""
 from __future__ import annotations
 
 from typing import Any
@@ -6,14 +6,16 @@ from typing import Any
 import pytest
 
 from egrap.scene_generators.random_hdd import instances
-from engine.audit import audit_run
-from engine.cell import Cell, load_cell
-from engine.executor import Executor
-from engine.pack_model import Pack
-from engine.pilot import MAX_ROLLOUTS, MAX_WIDTH, PlannedOrder, beam_width, plan_order, ranks_of
+from engine.actions.roles import Role
+from engine.audit.checks import audit_run
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.pack.model import Pack
+from engine.protocols.executor import Executor
 from engine.records import RunResult
-from engine.roles import Role
-from engine.scene import Scene, load_scene
+from engine.scene.loader import load_scene
+from engine.scene.model import Scene
+from engine.scheduling.pilot import MAX_ROLLOUTS, MAX_WIDTH, PlannedOrder, beam_width, plan_order, ranks_of
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from tests.conftest import CELL, DRIVE_SCENES
@@ -149,7 +151,7 @@ def test_a_scene_the_model_cannot_finish_gets_no_plan(drive_pack: Pack, cell: Ce
 def test_a_scene_over_the_part_limit_gets_no_plan(drive_pack: Pack, cell: Cell,
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     scene = _scene(drive_pack, "l2_internals")
-    monkeypatch.setattr("engine.pilot.MAX_PARTS", len(scene.instances) - 1)
+    monkeypatch.setattr("engine.scheduling.pilot.MAX_PARTS", len(scene.instances) - 1)
     made: list[Executor] = []
 
     def model() -> Executor:

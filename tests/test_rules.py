@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import pytest
 
-from engine.pack_model import Pack
-from engine.rules import compile_rule
-from engine.scene import PartInstance
+from engine.graph.rules import compile_rule
+from engine.pack.model import Pack
+from engine.scene.model import PartInstance
 
 P = PartInstance.make
 MARGIN = 0.002          # within_footprint: lid_screws_hold_lid, case_bottom_screws_hold_pcb

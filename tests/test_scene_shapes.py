@@ -6,12 +6,13 @@ from pathlib import Path
 import pytest
 
 from engine.errors import InvalidInputError, InvalidPartError
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.pack_tests import run_test_file
-from engine.part_graph import PartGraph
-from engine.rules import compile_rule
-from engine.scene import PartInstance, parse_scene
+from engine.graph.part_graph import PartGraph
+from engine.graph.rules import compile_rule
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.scene.loader import parse_scene
+from engine.scene.model import PartInstance
+from engine.validation.pack_tests import run_test_file
 from tests.conftest import DRIVE, egrap
 
 P = PartInstance.make

@@ -12,15 +12,17 @@ from collections.abc import Sequence
 import pytest
 
 from egrap.scene_generators.random_hdd import instances, random_scene
-from engine.actions import ActionFactory
-from engine.audit import audit_run
-from engine.cell import Cell, load_cell
-from engine.pack_model import Pack
+from engine.actions.factory import ActionFactory
+from engine.actions.travel import end_pose
+from engine.actions.workspace import action_space, any_overlap, standing_box
+from engine.audit.checks import audit_run
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.pack.model import Pack
 from engine.records import Interval, RunResult
-from engine.scene import Scene, load_scene
+from engine.scene.loader import load_scene
+from engine.scene.model import Scene
 from engine.scheduling.scheduler import Scheduler
-from engine.travel import end_pose
-from engine.workspace import action_space, any_overlap, standing_box
 from executors.kinematic import KinematicExecutor
 from tests.conftest import REPO
 

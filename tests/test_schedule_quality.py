@@ -8,14 +8,16 @@ from pathlib import Path
 import pytest
 
 from egrap.scene_generators.random_hdd import instances
-from engine.audit import audit_run
-from engine.cell import Cell, load_cell
-from engine.pack_model import Pack
+from engine.actions.roles import Role
+from engine.actions.workspace import Box, any_overlap, transit_boxes
+from engine.audit.checks import audit_run
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.pack.model import Pack
 from engine.records import RunResult
-from engine.roles import Role
-from engine.scene import PartInstance, Scene, load_scene
+from engine.scene.loader import load_scene
+from engine.scene.model import PartInstance, Scene
 from engine.scheduling.scheduler import STALLED, Scheduler
-from engine.workspace import Box, any_overlap, transit_boxes
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 
 SCENES = Path(__file__).resolve().parents[1] / "device_packs" / "hdd_3_5" / "scenes"

@@ -10,21 +10,23 @@ from typing import Any
 
 import pytest
 
-from engine.actions import Action, ActionFactory
-from engine.audit import audit_run
-from engine.audit_space import SAMPLE, Sweep, closest
-from engine.cell import Arm, Cell, load_cell
+from engine.actions.factory import Action, ActionFactory
+from engine.actions.roles import Role
+from engine.audit.checks import audit_run
+from engine.audit.quality import measure_quality
+from engine.audit.space import SAMPLE, Sweep, closest
+from engine.cell.loader import load_cell
+from engine.cell.model import Arm, Cell
 from engine.geometry import Vec3, add, rotate
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack, RetryPolicy
-from engine.quality import measure_quality
+from engine.order.sequencer import remaining_work
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack, RetryPolicy
 from engine.records import Interval, RunResult
-from engine.roles import Role
-from engine.scene import PartInstance, Scene, load_scene
+from engine.scene.loader import load_scene
+from engine.scene.model import PartInstance, Scene
 from engine.scheduling.decisions import Decisions
 from engine.scheduling.scheduler import Scheduler
 from engine.scheduling.state import Progress, Start
-from engine.sequencer import remaining_work
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
 from tests.conftest import CELL, DATA, DRIVE_SCENES, REPO, first_pose
 
@@ -334,14 +336,14 @@ def test_a_scene_that_starts_on_a_side_with_no_way_back_says_so(drive_pack: Pack
     result = run(drive_pack, cell, bottom_first)
     assert set(result.removed) == {p.id for p in scene.instances if drive_pack.side_of(p.label) == "bottom"}
     assert result.blocked == {"device:bottom->top": "pack 'test_drive' has no reorientation from 'bottom' to 'top'"}
-    from engine.planner import plan_scene
+    from engine.order.planner import plan_scene
 
     plan = plan_scene(drive_pack, bottom_first)
     assert plan.unfinished["lid"] == "on side 'top'; pack 'test_drive' has no reorientation from 'bottom' to 'top'"
 
 
 def test_scripts_reach_parts_named_by_default(drive_pack: Pack, cell: Cell) -> None:
-    from engine.scene import parse_scene
+    from engine.scene.loader import parse_scene
 
     scene = parse_scene("egrap_scene: 1\ninstances:\n  - {label: screw, position: [0.0, 0.0, 0.027]}\n", drive_pack)
     result = run(drive_pack, cell, scene, scripted={"screw#1/unscrew": ["failed_engagement"] * 4})
@@ -366,7 +368,7 @@ def test_a_part_no_arm_can_reach_is_reported(drive_pack: Pack, cell: Cell) -> No
                                                    (("priority", "critical_path", "short_move"), "chain_screw")])
 def test_the_packs_tie_breaks_order_the_schedule_as_they_order_the_plan(drive_pack: Pack, cell: Cell,
                                                                       tie_breaks: tuple[str, ...], first: str) -> None:
-    from engine.planner import plan_scene
+    from engine.order.planner import plan_scene
 
     pack = replace(drive_pack, tie_breaks=tie_breaks)
     scene = load_scene(DATA / "chain_or_near.yaml", pack)
@@ -377,7 +379,7 @@ def test_the_packs_tie_breaks_order_the_schedule_as_they_order_the_plan(drive_pa
 
 
 def test_without_short_move_ties_go_by_id_in_plan_and_schedule(drive_pack: Pack, cell: Cell) -> None:
-    from engine.planner import plan_scene
+    from engine.order.planner import plan_scene
 
     pack = replace(drive_pack, tie_breaks=("priority",))
     scene = load_scene(SCENES / "l1_lid.yaml", pack)

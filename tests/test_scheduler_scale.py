@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from egrap.scene_generators.synthetic_drive import PACK, reaching_cell, synthetic_scene
-from engine.pack_loader import load_pack
-from engine.scene import Scene
+from engine.pack.loader import load_pack
+from engine.scene.model import Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic.executor import KinematicExecutor
 

@@ -8,9 +8,11 @@ from pathlib import Path
 import pytest
 
 from egrap.scene_generators.random_hdd import KINDS, random_scene
-from engine.cell import Cell, load_cell
-from engine.pack_model import Pack
-from engine.scene import Scene, load_scene
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.pack.model import Pack
+from engine.scene.loader import load_scene
+from engine.scene.model import Scene
 from engine.scheduling.doubles import ChecksInFull
 from engine.scheduling.reservations import Reservations
 from engine.scheduling.scheduler import Scheduler

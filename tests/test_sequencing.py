@@ -9,16 +9,17 @@ from types import MappingProxyType
 
 import pytest
 
-from engine.actions import ActionFactory
+from engine.actions.factory import ActionFactory
 from engine.errors import PreconditionError
-from engine.pack_model import Pack, RetryPolicy
-from engine.part_graph import PartGraph
-from engine.planner import PlanStep, plan_scene
-from engine.scene import PartInstance, Scene, load_scene
-from engine.sequencer import OrderingPolicy, Sequencer
-from engine.sides import side_problem
+from engine.graph.part_graph import PartGraph
+from engine.order.planner import PlanStep, plan_scene
+from engine.order.sequencer import OrderingPolicy, Sequencer
+from engine.order.tour import nearest_neighbour, path_length, short_tour, two_opt
+from engine.pack.model import Pack, RetryPolicy
+from engine.scene.loader import load_scene
+from engine.scene.model import PartInstance, Scene
+from engine.scene.sides import side_problem
 from engine.spatial import PointGrid
-from engine.tour import nearest_neighbour, path_length, short_tour, two_opt
 from tests.conftest import DRIVE_SCENES, REPO
 
 SHIPPED_SCENES = REPO / "device_packs" / "hdd_3_5" / "scenes"

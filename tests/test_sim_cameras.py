@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from engine.cell import Cell, load_cell
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
 from engine.geometry import Vec3
-from engine.pack_model import Pack
+from engine.pack.model import Pack
 from sim.cameras import MAX_DEFOCUS_RADIUS, Frame, Window
 from sim.faults import SimFaults
 from sim.model import DeviceModel, load_device_model

@@ -8,13 +8,15 @@ from pathlib import Path
 import pytest
 
 from egrap.scheduling import schedule_scene
-from engine.audit import audit_run
-from engine.cell import Cell, load_cell
+from engine.actions.roles import Role
+from engine.audit.checks import audit_run
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
 from engine.errors import EgrapError, UsageError
-from engine.executor import ExecutorStopped, FailureReason
-from engine.pack_model import Pack
-from engine.roles import Role
-from engine.scene import PartInstance, Scene
+from engine.pack.model import Pack
+from engine.protocols.executor import ExecutorStopped
+from engine.records import FailureReason
+from engine.scene.model import PartInstance, Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.registry import load_registry
 from executors.sim import SimExecutor

@@ -3,10 +3,11 @@ from __future__ import annotations
 
 import pytest
 
-from engine.actions import ActionFactory
-from engine.cell import Cell, load_cell
-from engine.pack_model import Pack
-from engine.planner import PlanStep, plan_scene
+from engine.actions.factory import ActionFactory
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.order.planner import PlanStep, plan_scene
+from engine.pack.model import Pack
 from sim.ground_truth import GROUND_TRUTH, ground_truth_scene
 from sim.model import load_device_model
 from sim.script import PlanRunner

@@ -8,12 +8,13 @@ from collections.abc import Sequence
 
 import pytest
 
-from engine.actions import Action, ActionFactory
-from engine.cell import Cell, load_cell
+from engine.actions.factory import Action, ActionFactory
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
 from engine.errors import UsageError
-from engine.executor import FailureReason
-from engine.pack_model import Pack
-from engine.scene import PartInstance
+from engine.pack.model import Pack
+from engine.records import FailureReason
+from engine.scene.model import PartInstance
 from sim.events import SimEvent
 from sim.faults import SimFaults
 from sim.ground_truth import ground_truth_scene

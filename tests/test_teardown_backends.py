@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import engine.plugins
+import engine.protocols.plugins
 from egrap.perception.loop_scanner import DetectorScanner
 from egrap.perception.onnx_detector import OnnxDetector
 from egrap.teardown_run import build_executor, new_config
-from engine.cell import load_cell
-from engine.pack_model import Pack
+from engine.cell.loader import load_cell
+from engine.pack.model import Pack
 from tests.conftest import egrap
 from tests.detector_plugin_samples import BrightSpotDetector
 from tests.onnx_writer import yolo_layout_model
@@ -30,7 +30,7 @@ PLUGINS = {
 @pytest.fixture
 def installed_plugins(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
     """The sample plugins, as if a package declared them in the entry-point groups."""
-    monkeypatch.setattr(engine.plugins, "entry_points", lambda group: PLUGINS.get(group, []))
+    monkeypatch.setattr(engine.protocols.plugins, "entry_points", lambda group: PLUGINS.get(group, []))
     yield
 
 

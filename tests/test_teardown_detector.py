@@ -17,9 +17,9 @@ from egrap.perception.loop_scanner import DetectorScanner
 from egrap.perception.scan import CLOSE_POSES, CLOSER_POSES, SCAN_POSES
 from egrap.perception.torch_detector import TorchDetector
 from egrap.teardown_run import alignment_source, build_executor, new_config
-from engine.cell import load_cell
+from engine.cell.loader import load_cell
 from engine.errors import UsageError
-from engine.pack_model import Pack
+from engine.pack.model import Pack
 from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
@@ -80,7 +80,7 @@ def test_a_resumed_run_keeps_the_ids_its_journal_saw(hdd_pack: Pack, detector: T
     assert isinstance(scanner, DetectorScanner)
     seen = {p.id: p for p in scanner.scan("top")}
     executor.shutdown()
-    from engine.journal import JournalState
+    from engine.loop.journal import JournalState
 
     again, rescanner = build_executor(config, hdd_pack, cell, JournalState(config=config, seen=seen))
     assert {p.id for p in rescanner.scan("top")} == set(seen)
@@ -116,7 +116,7 @@ def _check_against_the_world(folder: Path, device: str, hdd_pack: Pack) -> None:
     report = json.loads((folder / "report.json").read_text())
     assert report["result"] == "complete" and report["audit"].startswith("passed"), report
     assert report["scanner"].startswith("perceived: detector 'torch'")
-    from engine.journal import JOURNAL_NAME, read_journal
+    from engine.loop.journal import JOURNAL_NAME, read_journal
 
     state = read_journal(folder / JOURNAL_NAME)
     config = state.config
@@ -150,7 +150,7 @@ def test_a_whole_teardown_with_the_learned_detector(tmp_path: Path, hdd_pack: Pa
 @pytest.mark.slow
 def test_the_world_rebuilt_from_a_detector_journal_finds_its_parts(hdd_pack: Pack) -> None:
     """A journal's perceived ids are the model's parts that lay where they were seen."""
-    from engine.journal import JournalState
+    from engine.loop.journal import JournalState
 
     config = new_config("hdd_3_5", "seagate", 2, "paper_testbed", "sim", [], scanner="detector")
     executor, scanner = build_executor(config, hdd_pack, load_cell())

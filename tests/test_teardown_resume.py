@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from egrap.cli import main
-from engine.journal import JOURNAL_NAME, Journal, JournalError, read_journal
+from engine.loop.journal import JOURNAL_NAME, Journal, JournalError, read_journal
 
 ROOT = Path(__file__).resolve().parents[1]
 KILLER = ROOT / "tests" / "data" / "kill_teardown.py"
@@ -125,9 +125,9 @@ def test_a_hold_the_run_was_killed_in_counts_as_held_until_the_kill(tmp_path: Pa
     held from its take-hold to the last interval on record, so the held operation stays covered."""
     from dataclasses import asdict
 
-    from engine.journal import JOURNAL_VERSION
+    from engine.actions.roles import Role
+    from engine.loop.journal import JOURNAL_VERSION
     from engine.records import Interval
-    from engine.roles import Role
 
     held = "actuator_screw_4/unscrew_held"
     take = Interval("manipulation", f"{held}/hold", "hold", "vacuum", "actuator_screw_4", "hold", 10.0, 12.0,

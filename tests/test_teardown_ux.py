@@ -24,13 +24,13 @@ from egrap.live_display import LiveDisplay, display_for
 from egrap.teardown_progress import Progress
 from egrap.teardown_report import LayerStarts, summary_table
 from egrap.teardown_run import new_config, run_in_folder
-from engine.actions import Action
-from engine.executor import Outcome
-from engine.journal import JOURNAL_NAME
-from engine.pack_model import Pack
-from engine.part_graph import Edge
-from engine.scanner import RunListener
-from engine.scene import PartInstance
+from engine.actions.factory import Action
+from engine.graph.part_graph import Edge
+from engine.loop.journal import JOURNAL_NAME
+from engine.pack.model import Pack
+from engine.protocols.scanner import RunListener
+from engine.records import Outcome
+from engine.scene.model import PartInstance
 from tests.conftest import REPO, egrap
 
 FAULTED = ["screw_not_out=0.2", "vacuum_leak=0.2"]  # seed 4 on the seagate: re-opens and recoveries

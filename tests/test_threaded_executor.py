@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import threading
 
-from engine.actions import Action, ActionFactory
-from engine.cell import Arm, load_cell
-from engine.executor import FailureReason, Outcome
+from engine.actions.factory import Action, ActionFactory
+from engine.cell.loader import load_cell
+from engine.cell.model import Arm
 from engine.geometry import Vec3
-from engine.pack_model import Pack
+from engine.pack.model import Pack
+from engine.records import FailureReason, Outcome
 from executors.threaded import ThreadedExecutor
 from tests.conftest import next_outcome
 

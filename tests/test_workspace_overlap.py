@@ -8,9 +8,7 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine.cell import Tool
-from engine.geometry import Vec3
-from engine.workspace import (
+from engine.actions.workspace import (
     HULL_ABOVE,
     MAX_TRANSIT_PIECES,
     Box,
@@ -20,6 +18,8 @@ from engine.workspace import (
     move_passes,
     transit_boxes,
 )
+from engine.cell.model import Tool
+from engine.geometry import Vec3
 
 # coordinates on a coarse grid, so that boxes often touch (face to face: no overlap) or coincide
 _coordinate = st.integers(-6, 6).map(lambda k: k * 0.01)

@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from engine.cell import IOPoint, load_cell
+from engine.cell.loader import load_cell
+from engine.cell.model import IOPoint
 from engine.errors import InvalidInputError
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "device_packs" / "cells" / "xarm_example.yaml"

@@ -15,7 +15,8 @@ from typing import Any
 
 import pytest
 
-from engine.cell import Cell, load_cell
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
 from executors.xarm.emulator import (
     ANY_PORTS,
     SDK_PORTS,

@@ -9,14 +9,17 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner, Result
 
-from engine.actions import Action
-from engine.cell import Arm, Cell, load_cell
+from engine.actions.factory import Action
+from engine.actions.roles import Role
+from engine.cell.loader import load_cell
+from engine.cell.model import Arm, Cell
 from engine.errors import EgrapError
-from engine.executor import ExecutorStopped, FailureReason
-from engine.pack_loader import load_pack
-from engine.pack_model import Pack
-from engine.roles import Role
-from engine.scene import Scene, load_scene
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.protocols.executor import ExecutorStopped
+from engine.records import FailureReason
+from engine.scene.loader import load_scene
+from engine.scene.model import Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.registry import load_registry

@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 
 from engine.errors import InvalidInputError
-from engine.pack_loader import validate_pack_file
-from engine.yaml_source import format_path, load_document, parse_document
+from engine.pack.loader import validate_pack_file
+from engine.pack.yaml_source import format_path, load_document, parse_document
 
 
 def _messages(excinfo: pytest.ExceptionInfo[InvalidInputError]) -> list[str]:

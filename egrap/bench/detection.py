@@ -17,9 +17,9 @@ from egrap.perception.backends import make_detector
 from egrap.perception.metrics import IOU_MATCH, Scored, iou
 from egrap.perception.sim_views import exposed_layers, label_map, random_view
 from egrap.perception.truth_boxes import truth_boxes
-from engine.cell import load_cell
-from engine.pack_loader import load_pack
-from engine.perception import Detection
+from engine.cell.loader import load_cell
+from engine.pack.loader import load_pack
+from engine.protocols.perception import Detection
 from sim.model import load_device_model
 from sim.testbed import SimWorld
 from sim.world import SimSettings

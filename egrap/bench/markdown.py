@@ -102,8 +102,8 @@ def bench_markdown(data: dict[str, Any]) -> str:
                    "unsafe lifts", "collisions (sim stopped)"], rows)
     out += ["## Schedule quality (simulated; the paper does not report it)", "",
             "Over the completed `recovery` runs: makespan over the lower bound that holds for every valid order "
-            "of the run's actions (engine/quality.py), each arm's share of the makespan at work, and the speed-up "
-            "over one arm doing the same work alone.", ""]
+            "of the run's actions (engine/audit/quality.py), each arm's share of the makespan at work, and the "
+            "speed-up over one arm doing the same work alone.", ""]
     rows = []
     for family, q in t["schedule_quality"].items():
         rows.append([family, str(q["runs"]), _ms(q["ratio"], 3), _f(q["ratio_max"], 3),

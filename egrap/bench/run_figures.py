@@ -2,7 +2,7 @@
 with the bench's own safety check of the record.
 
 The safety check does not take the report's word: it re-runs the independent audit
-(``engine.audit``) on the journal's intervals against every part the journal's scans saw, and once
+(``engine.audit.checks``) on the journal's intervals against every part the journal's scans saw, and once
 more on the *truth* timeline, where each unscrew the sim says left its screw in (fault
 ``screw_not_out``) is no removal. A lift tried while such a screw was still in shows there: if the
 guard stopped it (a failed lift) it is counted as stopped; if it went through, the run is unsafe.
@@ -15,16 +15,15 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from engine.audit import Violation, audit_run
-from engine.cell import Cell
-from engine.executor import FailureReason
-from engine.journal import JOURNAL_NAME, read_journal
-from engine.pack_model import Pack
-from engine.quality import ScheduleQuality
-from engine.records import Interval
-from engine.roles import Role
-from engine.scene import Scene
-from engine.sides import sides_in_order
+from engine.actions.roles import Role
+from engine.audit.checks import Violation, audit_run
+from engine.audit.quality import ScheduleQuality
+from engine.cell.model import Cell
+from engine.loop.journal import JOURNAL_NAME, read_journal
+from engine.pack.model import Pack
+from engine.records import FailureReason, Interval
+from engine.scene.model import Scene
+from engine.scene.sides import sides_in_order
 
 SIM_TRUTH = "screw_not_out (sim truth: the screw stayed in)"
 

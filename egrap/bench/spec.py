@@ -21,7 +21,7 @@ from typing import Any
 from egrap.bench.default_faults import DEFAULT_FAULTS
 from engine.errors import UsageError
 from engine.fault_rates import parse_rates
-from engine.pack_loader import load_pack
+from engine.pack.loader import load_pack
 from engine.suggest import did_you_mean
 from executors.kinematic.executor import FaultRates
 from sim.faults import FAULTS

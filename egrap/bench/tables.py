@@ -14,7 +14,7 @@ from egrap.bench import paper
 from egrap.bench.detection import scored
 from egrap.bench.spec import DETECTION, RUN_CONDITIONS, BenchSpec, fault_rates
 from egrap.perception.metrics import score
-from engine.pack_loader import load_pack
+from engine.pack.loader import load_pack
 
 Result = dict[str, Any]
 

@@ -15,9 +15,9 @@ from egrap.bench.run_figures import quality_figures, run_figures
 from egrap.bench.spec import DETECTION, Job
 from egrap.teardown_progress import Progress
 from egrap.teardown_run import run_in_folder
-from engine.cell import load_cell
-from engine.pack_loader import load_pack
-from engine.quality import measure_quality
+from engine.audit.quality import measure_quality
+from engine.cell.loader import load_cell
+from engine.pack.loader import load_pack
 
 
 def run_job(job: Job) -> dict[str, Any]:

@@ -13,7 +13,7 @@ What it keeps of the cell's rules (``docs/benchmarks.md`` says the same, and whe
 the scheduler):
 
 * every action on the arm that ran it; each action's time is its *arrival* (the move from where
-  the arm was, ``engine.travel``: the kinematic executor's own motion model) plus the rest, which
+  the arm was, ``engine.actions.travel``: the kinematic executor's own motion model) plus the rest, which
   no order changes;
 * a *unit* is what an arm does without a choice in between: a job (a part's next actions on one
   arm: unscrew, then drop the screw held on the bit) or the holding arm's take / hold / let-go
@@ -28,13 +28,13 @@ the scheduler):
   (for a held action, the take) starts after the source's last action ends;
 * hold-operate: the take ends before the operation starts, the holder lets go when it ends or
   later (its let-go kept apart from the part's next action, as any two pieces);
-* workspaces, the boxes of ``engine.workspace`` (the tool's radius and length, the cell's margin):
+* workspaces, the boxes of ``engine.actions.workspace`` (the tool's radius and length, the cell's margin):
   two things on different arms whose boxes overlap do not overlap in time. Each action sweeps its
   own box and the move onto it (``action_space``; for a unit's first action, the move from where
   its arm stood, so it depends on the order), a retreat its move home, and an idle arm the box of
   its tool where it stands, from the end of its unit until it leaves (to the end of the run after
   its last), and an arm waiting inside a job the box of its tool where the action before left it,
-  while it waits (a wait of no length takes nothing). As in ``engine.audit``: a held part's
+  while it waits (a wait of no length takes nothing). As in ``engine.audit.checks``: a held part's
   actions and the holder's wait are not kept apart, nor its take and let-go from the held
   operation, nor an arm standing next to a unit of its own on a held part from that part's work;
 * the flip: after everything of the first side, before everything of the second; an arm standing

@@ -3,8 +3,8 @@ take, and what each arc's move and each retreat cost."""
 from __future__ import annotations
 
 from egrap.cpsat.problem import Problem, Unit
+from engine.actions.roles import Role
 from engine.geometry import Vec3
-from engine.roles import Role
 
 SCALE = 1000  # CP-SAT time unit: 1 ms
 

@@ -9,7 +9,7 @@ from egrap.cpsat.apart import apart_cliques, apart_test
 from egrap.cpsat.arcs import hold_of, ticks
 from egrap.cpsat.bounds import implied_bounds
 from egrap.cpsat.variables import Variables
-from engine.roles import Role
+from engine.actions.roles import Role
 
 
 class ImpliedConstraints:

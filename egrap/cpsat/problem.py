@@ -11,15 +11,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from graphlib import TopologicalSorter
 
-from engine.actions import Action, ActionFactory
-from engine.cell import Cell
+from engine.actions.factory import Action, ActionFactory
+from engine.actions.roles import Role
+from engine.actions.travel import arrival_time, end_pose, first_move
+from engine.actions.workspace import Box, action_boxes, action_space, any_overlap, standing_box, transit_boxes
+from engine.cell.model import Cell
 from engine.geometry import Vec3
-from engine.pack_model import Pack
+from engine.pack.model import Pack
 from engine.records import Interval, RunResult
-from engine.roles import Role
-from engine.scene import Scene
-from engine.travel import arrival_time, end_pose, first_move
-from engine.workspace import Box, action_boxes, action_space, any_overlap, standing_box, transit_boxes
+from engine.scene.model import Scene
 
 SAME_PLACE = 1e-6  # m: two poses this close are one place an arm can stand
 
@@ -267,7 +267,7 @@ def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResul
 
 
 def _together(a: Piece, b: Piece) -> bool:
-    """The holder and the operating arm work one part together (hold-operate), as ``engine.audit``
+    """The holder and the operating arm work one part together (hold-operate), as ``engine.audit.checks``
     has it: the holder's wait with that part's actions, its take and let-go with the held operation
     (or a move home after it). A let-go beside the part's next action is kept apart like any other."""
     if a.part is None or a.part != b.part:
@@ -286,7 +286,7 @@ def may_meet(a: Piece, b: Piece, reach: dict[str, set[str]]) -> bool:
 
 def stands_by(neighbour: Unit | None, piece: Piece) -> bool:
     """An arm standing next to ``neighbour`` (the unit before or after the stretch) is not kept out
-    of ``piece`` when the two work one held part together (as ``engine.audit`` has it)."""
+    of ``piece`` when the two work one held part together (as ``engine.audit.checks`` has it)."""
     return (neighbour is not None and piece.part is not None and neighbour.part == piece.part
             and (piece.role.is_hold or neighbour.holds))
 

@@ -13,7 +13,7 @@ from egrap.cpsat.implied import ImpliedConstraints
 from egrap.cpsat.objective import minimise_makespan
 from egrap.cpsat.problem import Problem
 from egrap.cpsat.variables import Variables, make_variables
-from engine.actions import ActionFactory
+from engine.actions.factory import ActionFactory
 from engine.records import Interval
 
 LEAST_LIMIT = 0.01  # what the search gets at least, in either unit, when completing the run's schedule took all

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from egrap.cpsat.problem import Piece, Problem, Unit, may_meet, same_place, stands_by
+from engine.actions.roles import Role
+from engine.actions.workspace import Box, any_overlap
 from engine.geometry import Vec3
-from engine.roles import Role
-from engine.workspace import Box, any_overlap
 
 
 @dataclass(frozen=True)

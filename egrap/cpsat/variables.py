@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 from egrap.cpsat.arcs import Node, as_run, circuit_arcs, home_after, retreat_ticks, run_arcs, ticks, travel_ticks
 from egrap.cpsat.problem import Problem
-from engine.roles import Role
+from engine.actions.roles import Role
 
 if TYPE_CHECKING:
     from ortools.sat.python.cp_model import CpModel

@@ -6,8 +6,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from egrap.perception.registry import load_detector_registry
-from engine.perception import Detector
-from engine.plugins import options_for
+from engine.protocols.perception import Detector
+from engine.protocols.plugins import options_for
 
 log = logging.getLogger("egrap")
 

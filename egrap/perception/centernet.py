@@ -18,7 +18,7 @@ import torch
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
-from engine.perception import PixelBox
+from engine.protocols.perception import PixelBox
 
 INPUT = 320   # network input, px (the 640 canvas halved)
 STRIDE = 4    # output grid stride, input px

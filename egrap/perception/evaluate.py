@@ -9,7 +9,7 @@ import numpy as np
 from egrap.perception.metrics import Metrics, Scored, score
 from egrap.perception.yolo_dataset import read_dataset, read_rgb
 from engine.errors import UsageError
-from engine.perception import Detector, Image
+from engine.protocols.perception import Detector, Image
 
 
 def evaluate(detector: Detector, roots: Sequence[Path], split: str | None = None) -> dict[str, Metrics]:

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from engine.perception import PixelBox
+from engine.protocols.perception import PixelBox
 
 PAD_VALUE = 114  # the grey YOLO tooling pads with
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from engine.perception import Detection
+from engine.protocols.perception import Detection
 
 RADII = (3, 6, 10)  # px: half-sides of the depth neighbourhoods tried, smallest first
 LARGE_PART = 0.02   # m: a part whose box is wider than this gets its footprint from the depth as well

@@ -28,11 +28,11 @@ import numpy as np
 from egrap.perception.scan import CLOSE_POSES, CLOSER_POSES, SCAN_POSES, track_views
 from egrap.perception.sim_views import RGBD
 from egrap.perception.tracking import gate
-from engine.actions import Action, ResolvedStep
+from engine.actions.factory import Action, ResolvedStep
 from engine.errors import EgrapError
-from engine.pack_model import Pack, RetryPolicy
-from engine.perception import Detector, TrackedPart
-from engine.scene import PartInstance
+from engine.pack.model import Pack, RetryPolicy
+from engine.protocols.perception import Detector, TrackedPart
+from engine.scene.model import PartInstance
 from executors.sim import SimExecutor
 from sim.cameras import Frame
 

@@ -12,8 +12,8 @@ import numpy as np
 
 from egrap.perception.letterbox import letterbox
 from engine.errors import UsageError
-from engine.perception import Detection, Detector, HasImage
-from engine.plugins import check_options
+from engine.protocols.perception import Detection, Detector, HasImage
+from engine.protocols.plugins import check_options
 
 NMS_IOU = 0.45
 

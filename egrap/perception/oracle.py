@@ -10,8 +10,8 @@ import numpy as np
 
 from egrap.perception.truth_boxes import truth_boxes
 from engine.errors import UsageError
-from engine.perception import Detection, Detector, HasImage
-from engine.plugins import check_options
+from engine.protocols.perception import Detection, Detector, HasImage
+from engine.protocols.plugins import check_options
 
 
 @dataclass(frozen=True, slots=True)

@@ -7,8 +7,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from importlib.metadata import EntryPoint
 
-from engine.perception import Detector
-from engine.plugins import Plugins, load_plugins
+from engine.protocols.perception import Detector
+from engine.protocols.plugins import Plugins, load_plugins
 
 ENTRY_POINT_GROUP = "egrap.detectors"
 DEFAULT_DETECTOR = "torch"

@@ -13,12 +13,12 @@ import numpy as np
 from egrap.perception.lifting import lift
 from egrap.perception.sim_views import RGBD
 from egrap.perception.tracking import Tracker
-from engine.actions import ActionFactory
+from engine.actions.factory import ActionFactory
 from engine.errors import UsageError
-from engine.pack_model import Pack
-from engine.perception import Detector, PartEvent, TrackedPart
-from engine.planner import plan_scene
-from engine.scene import PartInstance, Scene
+from engine.order.planner import plan_scene
+from engine.pack.model import Pack
+from engine.protocols.perception import Detector, PartEvent, TrackedPart
+from engine.scene.model import PartInstance, Scene
 from engine.suggest import did_you_mean
 from sim.cameras import Frame
 from sim.ground_truth import ground_truth_scene

@@ -7,7 +7,7 @@ from pathlib import Path
 import yaml
 
 from engine.atomic_file import write_text_atomic
-from engine.scene import Scene
+from engine.scene.model import Scene
 
 SCHEMA = Path(__file__).resolve().parents[2] / "device_packs" / "schema" / "scene.schema.json"
 

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.actions import ActionFactory
-from engine.cell import Cell
-from engine.pack_model import Layer, Pack
-from engine.planner import PlanStep, plan_scene
+from engine.actions.factory import ActionFactory
+from engine.cell.model import Cell
+from engine.order.planner import PlanStep, plan_scene
+from engine.pack.model import Layer, Pack
 from sim.cameras import Frame
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model

@@ -12,8 +12,8 @@ from egrap.perception.centernet import FORMAT, INPUT, CenterNet, decode, fused, 
 from egrap.perception.letterbox import letterbox
 from egrap.perception.yolo_dataset import CANVAS
 from engine.errors import UsageError
-from engine.perception import Detection, Detector, HasImage
-from engine.plugins import check_options
+from engine.protocols.perception import Detection, Detector, HasImage
+from engine.protocols.plugins import check_options
 
 FORMATS = (FORMAT, "egrap-centernet-2")  # the latter: weights without a fine grid
 WEIGHTS = Path(__file__).resolve().parent / "weights" / "hdd_centernet.pt"

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from egrap.perception.lifting import Lifted
-from engine.perception import PartEvent, TrackedPart, TrackEvent
+from engine.protocols.perception import PartEvent, TrackedPart, TrackEvent
 
 MIN_GATE = 0.004        # m: the smallest association / merge gate (screws 8 mm apart stay apart)
 GATE_FRACTION = 0.3     # of a part's smaller extent: big parts get a wider gate

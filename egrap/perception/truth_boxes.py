@@ -8,7 +8,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from engine.perception import Detection
+from engine.protocols.perception import Detection
 
 MIN_PIXELS = 12  # a part with fewer visible pixels than this is not counted as seen
 

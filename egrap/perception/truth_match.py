@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.perception import TrackedPart
-from engine.scene import PartInstance
+from engine.protocols.perception import TrackedPart
+from engine.scene.model import PartInstance
 
 MATCH_RADIUS = 0.01  # m: a perceived part this close to a true part of its label can be that part
 

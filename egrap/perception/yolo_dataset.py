@@ -19,10 +19,10 @@ from egrap.perception.letterbox import letterbox
 from egrap.perception.sim_views import View, teardown_views
 from egrap.perception.truth_boxes import truth_boxes
 from engine.atomic_file import write_bytes_atomic, write_text_atomic
-from engine.cell import Cell
+from engine.cell.model import Cell
 from engine.errors import UsageError
-from engine.pack_model import Pack
-from engine.perception import Detection
+from engine.pack.model import Pack
+from engine.protocols.perception import Detection
 
 CANVAS = 640
 

@@ -18,7 +18,7 @@ import random
 from dataclasses import dataclass
 
 from engine.geometry import Vec3
-from engine.scene import PartInstance, Scene
+from engine.scene.model import PartInstance, Scene
 
 START = (0.0, -0.25, 0.20)  # the HDD scenes' start pose
 KINDS = ("stray", "two_actuators", "stacked", "missing", "shifted", "rotated", "mixed")

@@ -10,8 +10,9 @@ import math
 import random
 from dataclasses import dataclass
 
-from engine.cell import Cell, load_cell
-from engine.scene import PartInstance, Scene
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.scene.model import PartInstance, Scene
 
 PACK = "hdd_3_5"
 SEED = 0

@@ -1,11 +1,11 @@
 """Decisions: which free arm takes which ready part's next job. The candidates come best first by
-the pack's tie-breaks (``engine.sequencer.OrderingPolicy``, the ordering ``egrap plan`` uses), then
+the pack's tie-breaks (``engine.order.sequencer.OrderingPolicy``, the ordering ``egrap plan`` uses), then
 the part that unlocks the longer chain, retries after fresh work, the move that saves most for
 ``short_move``, then id and arm; each arm takes its best job whose space is clear
 (``engine.scheduling.reservations``), and an arm that choice leaves idle gets a second look (the
 look-ahead). Ready parts wait in an index kept up to date as the graph changes, grouped by key and
 on a grid, so a decision looks at a few parts, not all of them. With a planned order
-(``engine.pilot``) the ready job it ranks first goes first where its space is clear."""
+(``engine.scheduling.pilot``) the ready job it ranks first goes first where its space is clear."""
 from __future__ import annotations
 
 import heapq
@@ -14,15 +14,15 @@ import math
 import operator
 from collections.abc import Iterable, Iterator, Mapping
 
-from engine.actions import Action, ActionFactory, Turn
+from engine.actions.factory import Action, ActionFactory, Turn
+from engine.actions.roles import Role
+from engine.actions.workspace import Box, any_overlap, box_overlaps
 from engine.geometry import Vec3, add, rotate
-from engine.roles import Role
+from engine.order.sequencer import OrderingPolicy
+from engine.scene.sides import centroid, next_side
 from engine.scheduling.reservations import Reservations
 from engine.scheduling.state import ON_THE_SPOT, Progress, RunState, Start
-from engine.sequencer import OrderingPolicy
-from engine.sides import centroid, next_side
 from engine.spatial import PointGrid
-from engine.workspace import Box, any_overlap, box_overlaps
 
 Order = Mapping[tuple[str, str], int]  # a planned order: the rank of each (arm, part) job
 TOOL_CHANGE_PENALTY = 10.0  # m of travel a tool change is worth when choosing among equal parts

@@ -5,13 +5,13 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator
 
-from engine.actions import Action
+from engine.actions.factory import Action
+from engine.actions.workspace import Box
 from engine.geometry import Vec3
 from engine.scheduling.decisions import Decisions
 from engine.scheduling.reservations import Reservations
 from engine.scheduling.state import Spaces
 from engine.spatial import PointGrid
-from engine.workspace import Box
 
 
 class ReservesNothing(Reservations):

@@ -2,16 +2,16 @@
 and what it reports upward to whoever looks again at the device (a ``Lookout``)."""
 from __future__ import annotations
 
-from engine.actions import Action, Turn
-from engine.executor import FailureReason, Outcome
-from engine.roles import Role
+from engine.actions.factory import Action, Turn
+from engine.actions.roles import Role
+from engine.records import FailureReason, Outcome
+from engine.scene.sides import next_side
 from engine.scheduling.state import Job, RunState
-from engine.sides import next_side
 
 
 class Lookout:
     """Told when a job failed, the device turned or the ready work ran out, and asked whether a
-    failure is explained (the teardown loop re-scans, ``engine.loop``). This one looks nowhere: a
+    failure is explained (the teardown loop re-scans, ``engine.loop.teardown``). This one looks nowhere: a
     scene's parts are known whole."""
 
     def job_failed(self, part_id: str) -> None:

@@ -11,14 +11,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from engine.actions import RETREAT, TRANSIT, Action, ActionFactory
-from engine.executor import ExecutorStopped, FailureReason, Outcome
-from engine.records import Interval
-from engine.roles import Role
+from engine.actions.factory import RETREAT, TRANSIT, Action, ActionFactory
+from engine.actions.roles import Role
+from engine.actions.workspace import any_overlap, box_overlaps
+from engine.protocols.executor import ExecutorStopped
+from engine.records import FailureReason, Interval, Outcome
 from engine.scheduling.endings import JobEndings
 from engine.scheduling.reservations import Reservations
 from engine.scheduling.state import AT_HOME, Job, RunState, Start
-from engine.workspace import any_overlap, box_overlaps
 
 Next = Callable[[str, Action, Outcome, bool], bool]  # (arm, action that ended, its outcome, space still owed)
 

@@ -10,12 +10,10 @@ import math
 import operator
 from collections.abc import Iterable, Mapping, Sequence
 
-from engine.actions import Action, ActionFactory
-from engine.geometry import Vec3
-from engine.roles import Role
-from engine.scheduling.state import AT_HOME, Job, RunState, Spaces, Start
-from engine.travel import end_pose
-from engine.workspace import (
+from engine.actions.factory import Action, ActionFactory
+from engine.actions.roles import Role
+from engine.actions.travel import end_pose
+from engine.actions.workspace import (
     Box,
     action_boxes,
     action_space,
@@ -25,6 +23,8 @@ from engine.workspace import (
     move_passes,
     standing_box,
 )
+from engine.geometry import Vec3
+from engine.scheduling.state import AT_HOME, Job, RunState, Spaces, Start
 
 SPACE_MEMO = 4096  # spaces (and hold pieces) of jobs kept from one decision to the next (dropped all at once beyond)
 

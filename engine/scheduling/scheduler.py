@@ -10,20 +10,20 @@ from __future__ import annotations
 import math
 import time
 
-from engine.actions import ActionFactory
-from engine.cell import Cell
-from engine.executor import Executor, Outcome, UnsupportedAction
-from engine.pack_model import Pack
-from engine.records import RunResult
-from engine.scanner import RunListener
-from engine.scene import PartInstance, Scene
+from engine.actions.factory import ActionFactory
+from engine.actions.workspace import any_overlap
+from engine.cell.model import Cell
+from engine.order.sequencer import OrderingPolicy
+from engine.pack.model import Pack
+from engine.protocols.executor import Executor, UnsupportedAction
+from engine.protocols.scanner import RunListener
+from engine.records import Outcome, RunResult
+from engine.scene.model import PartInstance, Scene
 from engine.scheduling.decisions import Decisions, Order
 from engine.scheduling.endings import JobEndings, Lookout
 from engine.scheduling.jobs import Jobs
 from engine.scheduling.reservations import Reservations
 from engine.scheduling.state import ON_THE_SPOT, Progress, RunState
-from engine.sequencer import OrderingPolicy
-from engine.workspace import any_overlap
 
 STALLED = "waited for space no other arm gave up"  # why a part is blocked whose job could never go on
 
@@ -34,7 +34,7 @@ class Scheduler:
     def __init__(self, pack: Pack, cell: Cell, executor: Executor, factory: ActionFactory | None = None,
                  order: Order | None = None, *, reservations: type[Reservations] = Reservations,
                  decisions: type[Decisions] = Decisions):
-        """``order``: a planned order to follow (``engine.pilot``), a rank per (arm, part): at each
+        """``order``: a planned order to follow (``engine.scheduling.pilot``), a rank per (arm, part): at each
         decision the ready job ranked first goes first, where its space is clear. ``reservations``
         and ``decisions``: the policies each run is made with (the tests hand in others)."""
         self.pack, self.cell, self.executor = pack, cell, executor

@@ -8,20 +8,20 @@ from collections import Counter, deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from engine.actions import Action
-from engine.cell import Arm, Cell
-from engine.executor import Executor, Outcome
+from engine.actions.factory import Action
+from engine.actions.roles import Role
+from engine.actions.workspace import Box
+from engine.cell.model import Arm, Cell
 from engine.geometry import Vec3
-from engine.pack_model import Pack
-from engine.part_graph import PartGraph
-from engine.records import Interval
-from engine.roles import Role
-from engine.scanner import RunListener
-from engine.scene import PartInstance, Scene
-from engine.sequencer import WorkCache
-from engine.sides import split_by_side, starting_side
+from engine.graph.part_graph import PartGraph
+from engine.order.sequencer import WorkCache
+from engine.pack.model import Pack
+from engine.protocols.executor import Executor
+from engine.protocols.scanner import RunListener
+from engine.records import Interval, Outcome
+from engine.scene.model import PartInstance, Scene
+from engine.scene.sides import split_by_side, starting_side
 from engine.spatial import PointGrid
-from engine.workspace import Box
 
 # (the part's key: OrderingPolicy.part_key then what it unlocks; try; template of the next job;
 #  where that job leaves the arm when it ends at a bin, else None)

@@ -11,8 +11,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from engine.errors import EgrapError
-from engine.pack_model import Pack
-from engine.scene import PartInstance
+from engine.pack.model import Pack
+from engine.scene.model import PartInstance
 from engine.spatial import GridIndex
 
 _EPS = 1e-9

@@ -21,21 +21,22 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
-from engine.actions import Action, ResolvedStep
-from engine.cell import Arm, Cell
+from engine.actions.factory import Action, ResolvedStep
+from engine.actions.travel import move_time, step_speed
+from engine.cell.model import Arm, Cell
 from engine.errors import EgrapError
-from engine.executor import DiscreteEventExecutor, FailureReason, Outcome
 from engine.fault_rates import parse_rates
 from engine.geometry import IDENTITY, Vec3, angle_between
-from engine.pack_model import Pack
-from engine.plugins import check_options
-from engine.primitives import CORE_PRIMITIVES
-from engine.scene import PartInstance
-from engine.travel import move_time, step_speed
+from engine.pack.model import Pack
+from engine.pack.primitives import CORE_PRIMITIVES
+from engine.protocols.executor import DiscreteEventExecutor
+from engine.protocols.plugins import check_options
+from engine.records import FailureReason, Outcome
+from engine.scene.model import PartInstance
 from executors.kinematic.device import KinematicDevice
 
 if TYPE_CHECKING:  # a journal is replayed into it; building one needs neither the journal nor the scheduler
-    from engine.journal import JournalState
+    from engine.loop.journal import JournalState
 
 # which primitive a failure reason can strike
 _FAULT_SITES: dict[str, FailureReason] = {

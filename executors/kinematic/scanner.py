@@ -12,9 +12,9 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 
 from engine.errors import EgrapError
-from engine.pack_model import Pack
-from engine.scanner import RunListener
-from engine.scene import PartInstance
+from engine.pack.model import Pack
+from engine.protocols.scanner import RunListener
+from engine.scene.model import PartInstance
 from executors.kinematic.executor import KinematicExecutor
 
 ORACLE = "oracle (simulated ground truth)"

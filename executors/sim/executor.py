@@ -19,19 +19,20 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
-from engine.actions import Action
-from engine.cell import Arm, Cell
+from engine.actions.factory import Action
+from engine.cell.model import Arm, Cell
 from engine.errors import EgrapError
-from engine.executor import Executor, FailureReason, Outcome
 from engine.geometry import Vec3
-from engine.pack_model import Pack
-from engine.plugins import check_options
-from engine.primitives import CORE_PRIMITIVES
-from engine.scene import PartInstance
+from engine.pack.model import Pack
+from engine.pack.primitives import CORE_PRIMITIVES
+from engine.protocols.executor import Executor
+from engine.protocols.plugins import check_options
+from engine.records import FailureReason, Outcome
+from engine.scene.model import PartInstance
 from sim.defaults import DEFAULT_DEVICE
 
 if TYPE_CHECKING:  # the sim's modules (numpy, pybullet on first use) load when the executor is built
-    from engine.journal import JournalState
+    from engine.loop.journal import JournalState
     from sim.events import SimEvent
     from sim.faults import SimFaults
     from sim.model import DeviceModel

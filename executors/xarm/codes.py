@@ -10,7 +10,7 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
-from engine.executor import FailureReason
+from engine.records import FailureReason
 from executors.xarm import sdk
 
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from engine.cell import Arm
-from engine.pack_model import Pack
-from engine.scene import Scene
+from engine.cell.model import Arm
+from engine.pack.model import Pack
+from engine.scene.model import Scene
 from executors.xarm.executor import XArmExecutor
 from executors.xarm.fake import FakeWorld, FakeXArm
 

@@ -18,13 +18,13 @@ import logging
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from engine.actions import Action
-from engine.cell import Arm, Cell
+from engine.actions.factory import Action
+from engine.cell.model import Arm, Cell
 from engine.errors import EgrapError, UsageError
-from engine.executor import FailureReason, Outcome
 from engine.geometry import Vec3
-from engine.plugins import check_options
-from engine.primitives import CORE_PRIMITIVES
+from engine.pack.primitives import CORE_PRIMITIVES
+from engine.protocols.plugins import check_options
+from engine.records import FailureReason, Outcome
 from executors.threaded import ThreadedExecutor
 from executors.xarm import sdk
 from executors.xarm.frames import MM, to_world

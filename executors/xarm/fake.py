@@ -22,11 +22,11 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-from engine.cell import Arm, Cell, IOPoint
+from engine.cell.model import Arm, Cell, IOPoint
 from engine.geometry import Footprint, Vec3
-from engine.pack_model import Pack
-from engine.scene import Scene
-from engine.sides import split_by_side
+from engine.pack.model import Pack
+from engine.scene.model import Scene
+from engine.scene.sides import split_by_side
 from executors.xarm import sdk
 from executors.xarm.fake_faults import FAULTS
 

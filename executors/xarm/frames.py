@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from engine.cell import Arm, Cell
+from engine.cell.model import Arm, Cell
 from engine.errors import EgrapError
 from engine.geometry import Vec3
 

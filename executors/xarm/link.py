@@ -12,9 +12,9 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-from engine.cell import Arm
+from engine.cell.model import Arm
 from engine.errors import EgrapError
-from engine.executor import FailureReason
+from engine.records import FailureReason
 from executors.xarm import sdk
 from executors.xarm.codes import Fault, api_message, classify, warning_message
 

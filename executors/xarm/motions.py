@@ -22,11 +22,11 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from engine.actions import ResolvedStep
-from engine.cell import Arm, Cell, IOPoint
+from engine.actions.factory import ResolvedStep
+from engine.cell.model import Arm, Cell, IOPoint
 from engine.errors import EgrapError
-from engine.executor import FailureReason
 from engine.geometry import Quat, Vec3, quat_from_rpy, quat_mul, rpy_of
+from engine.records import FailureReason
 from executors.xarm.frames import MM, check_target, to_arm_mm
 from executors.xarm.link import ControllerFault, Link
 

@@ -9,8 +9,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from engine.actions import Action, ResolvedStep
-from engine.roles import Role
+from engine.actions.factory import Action, ResolvedStep
+from engine.actions.roles import Role
 from sim.primitives.handling import flip, lift, pick, place, release
 from sim.primitives.moves import approach, move_tip, retract, scan
 from sim.primitives.screws import align, rotate, seat

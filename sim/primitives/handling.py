@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from engine.actions import ResolvedStep
-from engine.executor import FailureReason
+from engine.actions.factory import ResolvedStep
+from engine.records import FailureReason
 from sim.build import aabb, device_pose, part_pose, part_shapes
 from sim.bullet import pb
 from sim.model import ModelPart

@@ -6,7 +6,7 @@ from collections.abc import Generator
 
 import numpy as np
 
-from engine.actions import ResolvedStep
+from engine.actions.factory import ResolvedStep
 from sim.motion import Trapezoid
 from sim.rig import WAYPOINT_SPACING, down_orientation
 from sim.world import HOME_TEMPLATE, UNREACHABLE, Running, SimError, Task, World

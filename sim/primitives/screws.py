@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.actions import ResolvedStep
-from engine.executor import FailureReason
+from engine.actions.factory import ResolvedStep
+from engine.records import FailureReason
 from sim.build import aabb
 from sim.cameras import MAX_DEFOCUS_RADIUS, Frame, Window
 from sim.model import ScrewVariant

@@ -12,7 +12,7 @@ import math
 import time
 from collections.abc import Callable
 
-from engine.cell import Arm, Cell
+from engine.cell.model import Arm, Cell
 from engine.errors import EgrapError
 from executors.xarm.emulator.controller import ArmModel
 from executors.xarm.emulator.server import SDK_PORTS, ControllerEmulator, Ports

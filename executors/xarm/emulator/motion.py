@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from engine.travel import move_time
+from engine.actions.travel import move_time
 
 Pose = tuple[float, float, float, float, float, float]  # x, y, z (mm), roll, pitch, yaw (rad)
 TURN_SPEED = 1.0          # rad/s: how fast the tool's orientation turns in a linear move

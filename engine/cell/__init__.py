@@ -1,0 +1,1 @@
+"""The robot cell: its typed model (arms, tools, bins, controllers), its loader, its calibration."""

@@ -1,0 +1,253 @@
+"""The run journal: every action's intent before it starts and its outcome after, one JSON object
+per line, each line flushed and fsync'd, so a run killed at any point (SIGKILL, power) leaves a
+record of everything that happened up to the last whole line.
+
+The journal is the one file of a run folder that is appended to rather than written whole: a line
+is the unit that is whole. Reading it back (``read_journal``) forgives a torn last line (the write
+the crash interrupted) and nothing else. ``JournalState`` is what a resume needs: which parts'
+removals completed, which side is up, the intervals so far, every part seen, and the actions whose
+intent was written with no outcome (in flight when the run died; a re-scan decides what they left).
+"""
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from engine.actions.factory import Action
+from engine.actions.roles import Role
+from engine.errors import EgrapError
+from engine.protocols.scanner import RunListener
+from engine.records import Interval, Outcome, Resumed
+from engine.scene.model import PartInstance
+
+JOURNAL_NAME = "journal.jsonl"
+JOURNAL_VERSION = 1
+
+
+class JournalError(EgrapError):
+    """A journal that cannot be read back: not one, or damaged before its last line."""
+
+
+def part_record(part: PartInstance) -> dict[str, Any]:
+    return {"id": part.id, "label": part.label, "position": list(part.position),
+            "polygon": [list(v) for v in part.footprint.vertices], "orientation": list(part.orientation),
+            "confidence": part.confidence}
+
+
+def part_from_record(data: dict[str, Any]) -> PartInstance:
+    polygon = data["polygon"]
+    return PartInstance.make(data["id"], data["label"], data["position"],
+                             polygon=polygon if len(polygon) > 2 else None,
+                             orientation=data["orientation"], confidence=data["confidence"])
+
+
+class Journal(RunListener):
+    """Appends a run's events to ``path``; every line reaches the disk before the call returns
+    (``durable=False``: every line is flushed to the OS, not synced: for a scratch folder that no
+    crash needs to outlive). Times are the executor's clock plus ``offset`` (a resumed run goes on
+    from where it stopped)."""
+
+    def __init__(self, path: Path, offset: float = 0.0, durable: bool = True):
+        self.path, self.offset, self.durable = Path(path), offset, durable
+        self._file: IO[str] | None = None
+
+    def open(self) -> Journal:
+        self._file = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - kept open for the run
+        return self
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def write(self, kind: str, **fields: Any) -> None:
+        if self._file is None:
+            raise EgrapError(f"journal {self.path} is not open")
+        self._file.write(json.dumps({"kind": kind, **fields}, sort_keys=True) + "\n")
+        self._file.flush()
+        if self.durable:
+            os.fsync(self._file.fileno())
+
+    def _t(self, at: float) -> float:
+        return round(at + self.offset, 6)
+
+    # -- RunListener -----------------------------------------------------------------------------
+    def started(self, arm: str, action: Action, at: float) -> None:
+        self.write("intent", arm=arm, action=action.id, part=action.part, template=action.template, t=self._t(at))
+
+    def finished(self, action: Action, outcome: Outcome) -> None:
+        interval = Interval.ran(action, outcome, self._t(outcome.started_at), self._t(outcome.finished_at))
+        self.write("outcome", arm=outcome.arm, action=action.id, part=action.part, success=outcome.success,
+                   reason=None if outcome.reason is None else outcome.reason.value, detail=outcome.detail,
+                   bin=_bin_of(action), interval=_interval_record(interval), t=interval.end)
+
+    def held(self, interval: Interval) -> None:
+        shifted = Interval(**{**asdict(interval), "start": self._t(interval.start), "end": self._t(interval.end)})
+        self.write("holding", interval=_interval_record(shifted), t=shifted.end)
+
+    def removed(self, part_id: str, at: float) -> None:
+        self.write("removed", part=part_id, t=self._t(at))
+
+    def turned(self, side: str, at: float) -> None:
+        self.write("turned", side=side, t=self._t(at))
+
+    def seen(self, parts: Sequence[PartInstance], at: float) -> None:
+        self.write("seen", parts=[part_record(p) for p in parts], t=self._t(at))
+
+    def reopened(self, part_id: str, why: str, at: float) -> None:
+        self.write("reopened", part=part_id, why=why, t=self._t(at))
+
+    def vanished(self, part_id: str, at: float) -> None:
+        self.write("vanished", part=part_id, t=self._t(at))
+
+    def recovered(self, part_id: str, how: str, at: float) -> None:
+        self.write("recovered", part=part_id, how=how, t=self._t(at))
+
+
+def _bin_of(action: Action) -> str | None:
+    return next((s.bin for s in action.steps if s.primitive == "place" and s.bin), None)
+
+
+def _interval_record(interval: Interval) -> dict[str, Any]:
+    data = asdict(interval)
+    data["role"] = interval.role.value
+    return data
+
+
+def _interval_from(data: dict[str, Any]) -> Interval:
+    stop = data.get("stopped_at")
+    return Interval(**{**data, "role": Role(data["role"]), "stopped_at": None if stop is None else tuple(stop)})
+
+
+@dataclass
+class JournalState:
+    """What a journal says happened."""
+
+    config: dict[str, Any] = field(default_factory=dict)
+    side: str | None = None
+    visited: set[str] = field(default_factory=set)
+    removed: list[str] = field(default_factory=list)
+    bins: dict[str, str | None] = field(default_factory=dict)  # part -> the bin its removal ended in
+    intervals: list[Interval] = field(default_factory=list)
+    seen: dict[str, PartInstance] = field(default_factory=dict)
+    in_flight: dict[str, str] = field(default_factory=dict)   # arm -> action whose intent has no outcome
+    reopened: list[tuple[str, str]] = field(default_factory=list)
+    recoveries: list[tuple[str, str]] = field(default_factory=list)
+    sessions: int = 0
+    done_actions: dict[str, tuple[int, str]] = field(default_factory=dict)  # part -> (actions done, arm)
+    ended: dict[str, Any] | None = None
+    torn_line: bool = False
+    open_holds: dict[str, Interval] = field(default_factory=dict)  # held action -> its take-hold, not yet held
+
+    def close_open_holds(self) -> None:
+        """Holds taken and never recorded as held: the process stopped while the arm held, so it
+        held until the last interval on record ended (the record has no let-go: none was sent)."""
+        end = self.offset  # the take-holds are on record: it ends no earlier than any of them
+        self.intervals += [Interval.held_until(take, end) for take in self.open_holds.values()]
+        self.open_holds.clear()
+
+    @property
+    def offset(self) -> float:
+        """Where the journal's clock stands: the end of the last interval on record."""
+        return max((i.end for i in self.intervals), default=0.0)
+
+    def resumed(self) -> Resumed:
+        underway = tuple((self.seen[p], n) for p, (n, _) in self.done_actions.items()
+                         if p not in self.removed and p in self.seen and n > 0)
+        return Resumed(self.side, frozenset(self.visited), tuple(self.removed), underway)
+
+    def underway_on(self) -> dict[str, str]:
+        """Parts part-way through their chain and the arm whose last action left them where they are."""
+        return {p: arm for p, (n, arm) in self.done_actions.items() if p not in self.removed and n > 0}
+
+
+def _lines(path: Path) -> Iterator[tuple[int, dict[str, Any] | None, bool]]:
+    text = path.read_text(encoding="utf-8")
+    rows = text.split("\n")
+    last = len(rows) - (1 if text.endswith("\n") else 0)
+    for number, row in enumerate(rows[:last], start=1):
+        if not row.strip():
+            continue
+        try:
+            yield number, json.loads(row), False
+        except json.JSONDecodeError as exc:
+            if number == last and not text.endswith("\n"):
+                yield number, None, True  # the line the crash cut short
+                return
+            raise JournalError(f"{path}:{number}:{exc.colno}: not a JSON line: {exc.msg}") from None
+
+
+def read_journal(path: Path) -> JournalState:
+    """The state a journal records; JournalError for a file that is not a journal or is damaged."""
+    path = Path(path)
+    if not path.is_file():
+        raise JournalError(f"{path}: no journal here (a run folder holds {JOURNAL_NAME})")
+    state = JournalState()
+    for number, record, torn in _lines(path):
+        if torn or record is None:
+            state.torn_line = True
+            continue
+        kind = record.get("kind")
+        if number == 1 and (kind != "run" or record.get("version") != JOURNAL_VERSION):
+            raise JournalError(f"{path}:1:1: kind: a journal starts with a 'run' record of version "
+                               f"{JOURNAL_VERSION}, not {record!r:.80}")
+        try:
+            _apply(state, kind, record)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise JournalError(f"{path}:{number}:1: {kind}: malformed record ({exc})") from None
+    state.close_open_holds()
+    return state
+
+
+def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
+    if kind == "run":
+        state.config = dict(r["config"])
+        state.side = state.side or r.get("side")
+        if state.side:
+            state.visited.add(state.side)
+    elif kind == "session":
+        state.close_open_holds()
+        state.sessions += 1
+        state.in_flight.clear()  # a new process: nothing of the old one is in flight any more
+    elif kind == "intent":
+        state.in_flight[r["arm"]] = r["action"]
+    elif kind == "outcome":
+        state.in_flight.pop(r["arm"], None)
+        interval = _interval_from(r["interval"])
+        state.intervals.append(interval)
+        if r.get("part") and r.get("bin") and r["success"]:
+            state.bins[r["part"]] = r["bin"]
+        if interval.role is Role.TAKE_HOLD and r["success"] and interval.held:
+            state.open_holds[interval.held] = interval
+        if interval.part and interval.role is Role.OPERATE and r["success"]:
+            done, _ = state.done_actions.get(interval.part, (0, ""))
+            state.done_actions[interval.part] = (done + 1, interval.arm)
+    elif kind == "holding":
+        interval = _interval_from(r["interval"])
+        state.intervals.append(interval)
+        state.open_holds.pop(interval.held or "", None)
+    elif kind == "removed":
+        if r["part"] not in state.removed:
+            state.removed.append(r["part"])
+    elif kind == "reopened":
+        if r["part"] in state.removed:
+            state.removed.remove(r["part"])
+        state.done_actions.pop(r["part"], None)
+        state.reopened.append((r["part"], r["why"]))
+    elif kind == "turned":
+        state.side = r["side"]
+        state.visited.add(r["side"])
+    elif kind == "seen":
+        for data in r["parts"]:
+            part = part_from_record(data)
+            state.seen[part.id] = part
+    elif kind == "recovered":
+        state.recoveries.append((r["part"], r["how"]))
+    elif kind == "end":
+        state.ended = dict(r["result"])
+    elif kind != "vanished":
+        raise ValueError(f"unknown record kind {kind!r}")

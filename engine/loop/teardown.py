@@ -1,0 +1,307 @@
+"""The teardown loop: perceive, refresh the graph, schedule and dispatch on the concurrent executor,
+take the outcomes back, re-scan, repeat, until the graph is empty on every side or nothing can
+progress; then, if work is left, stop safely (every arm stopped, home where the executor can take
+it) with the reason stated and the record kept.
+
+The loop is a perceived run of the scheduler (``run_perceived``): its parts come from a ``Scanner``
+instead of a scene, and the loop's ``Reconciler`` re-scans, reconciles and recovers where the
+scheduler reports a failure or no ready work. ``run_teardown`` wires it to a journal and to whoever
+listens, carries a resumed run's record on, and audits the whole timeline on its own
+(``engine.audit.checks``) against every part the scans saw.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Protocol, runtime_checkable
+
+from engine.actions.factory import Action
+from engine.audit.checks import AuditReport, audit_run
+from engine.cell.model import Cell
+from engine.errors import EgrapError
+from engine.loop.journal import JournalState
+from engine.pack.model import Pack
+from engine.protocols.executor import Executor
+from engine.protocols.scanner import RunListener, Scanner
+from engine.records import FailureReason, Interval, Outcome, Resumed, RunResult
+from engine.scene.model import PartInstance, Scene
+from engine.scene.sides import sides_in_order, starting_side
+from engine.scheduling.endings import Lookout
+from engine.scheduling.scheduler import Scheduler
+from engine.scheduling.state import Progress, RunState
+
+MOVED = 5e-4  # m: an untouched part a scan sees this far from where the graph has it has moved
+MAX_RECOVERIES = 3  # failures of one part a re-scan may explain before the retry policy decides alone
+REPICK_ON = frozenset({FailureReason.LOST_SUCTION.value, FailureReason.SLIP.value})  # re-scan, pick again
+
+
+@runtime_checkable
+class Parks(Protocol):
+    """An executor that can take its arms home after ``stop_all`` (a sim, a real cell's controller)."""
+
+    def home_all(self) -> list[str]:
+        """Take every arm that is not home back home; the arms moved."""
+        ...
+
+
+@runtime_checkable
+class Rebuilds(Protocol):
+    """An executor that can rebuild a device to the state a journal records (a simulation does; a
+    real cell does not need to: its device is what it is, and the re-scan sees it)."""
+
+    def replay(self, state: JournalState) -> None:
+        """Put the loaded device in the state the journal says the run left it in."""
+        ...
+
+
+class Listeners(RunListener):
+    """Several listeners told the same things, in order."""
+
+    def __init__(self, *listeners: RunListener):
+        self.listeners = listeners
+
+    def started(self, arm: str, action: Action, at: float) -> None:
+        for listener in self.listeners:
+            listener.started(arm, action, at)
+
+    def finished(self, action: Action, outcome: Outcome) -> None:
+        for listener in self.listeners:
+            listener.finished(action, outcome)
+
+    def held(self, interval: Interval) -> None:
+        for listener in self.listeners:
+            listener.held(interval)
+
+    def removed(self, part_id: str, at: float) -> None:
+        for listener in self.listeners:
+            listener.removed(part_id, at)
+
+    def turned(self, side: str, at: float) -> None:
+        for listener in self.listeners:
+            listener.turned(side, at)
+
+    def seen(self, parts: Sequence[PartInstance], at: float) -> None:
+        for listener in self.listeners:
+            listener.seen(parts, at)
+
+    def reopened(self, part_id: str, why: str, at: float) -> None:
+        for listener in self.listeners:
+            listener.reopened(part_id, why, at)
+
+    def vanished(self, part_id: str, at: float) -> None:
+        for listener in self.listeners:
+            listener.vanished(part_id, at)
+
+    def recovered(self, part_id: str, how: str, at: float) -> None:
+        for listener in self.listeners:
+            listener.recovered(part_id, how, at)
+
+
+class Reconciler(Lookout):
+    """The loop's side of a perceived run: it re-scans the side that is up when a job fails, the
+    device turns or the ready work runs out, reconciles the graph with what it sees, and explains
+    what failures it can (``recovers``)."""
+
+    def __init__(self, scheduler: Scheduler, scanner: Scanner):
+        self.scheduler, self.scanner = scheduler, scanner
+        self.seen: dict[str, PartInstance] = {}
+        self.scans = 0
+        self.reopened: list[tuple[str, str]] = []
+        self.recoveries: list[tuple[str, str]] = []
+        self.recovered: Counter[str] = Counter()
+        self.repicked: Counter[str] = Counter()
+        self.vanished: list[str] = []
+
+    @property
+    def state(self) -> RunState:
+        """The run the scheduler is on (made when it starts)."""
+        return self.scheduler.state
+
+    def job_failed(self, part_id: str) -> None:
+        self.rescan(part_id)
+
+    def turned(self) -> None:
+        self.rescan()
+
+    def out_of_work(self) -> None:
+        self.rescan()
+
+    def rescan(self, failed: str | None = None) -> None:
+        """Scan the side that is up and reconcile: new parts enter the graph, a part reported done
+        but still seen is re-opened, an untouched part that moved is replaced at its new pose, an
+        untouched part no longer seen leaves. Parts an arm works on now are left alone; ``failed``, the
+        part whose failure the scan is for, does not leave unseen (its failure is decided on next).
+        A scan the executor's stop cut short (or found stopped) is no view of the device: nothing is
+        reconciled from it, and the run stops."""
+        state = self.state
+        at = state.executor.clock()
+        view = {p.id: p for p in self.scanner.scan(state.side)}
+        self.scans += 1
+        if state.executor.stopped:
+            state.stopped = state.stopped or f"stopped during a scan: {state.executor.stop_reason}"
+            return
+        working = state.worked_on()
+        done = set(state.removed)
+        fresh: list[PartInstance] = []
+        for part in view.values():
+            if part.id in working:
+                continue
+            if part.id in state.graph:
+                if self._untouched(part.id) \
+                        and math.dist(part.position, state.graph.instance(part.id).position) > MOVED:
+                    state.graph.remove([part.id])  # it moved (a slip): replaced where it is now
+                    state.graph.add([part])
+                    state.next_jobs.pop(part.id, None)
+                    state.dirty.add(part.id)
+                continue
+            if part.id in done:
+                why = "still in the device after its removal was reported"
+                state.removed.remove(part.id)
+                state.progress.pop(part.id, None)
+                self.reopened.append((part.id, why))
+                state.listener.reopened(part.id, why, at)
+            fresh.append(part)
+        for part_id in [p for p in state.graph.ready
+                        if p not in view and p not in working and p != failed and self._untouched(p)]:
+            state.present[state.graph.instance(part_id).label] -= 1
+            state.graph.remove([part_id])
+            state.progress.pop(part_id, None)
+            self.vanished.append(part_id)
+            state.listener.vanished(part_id, at)
+        if fresh:
+            first = [p for p in fresh if p.id not in self.seen]
+            self.seen.update((p.id, p) for p in fresh)
+            state.visible.extend(fresh)
+            state.observe(fresh)
+            if first:
+                state.listener.seen(first, at)
+
+
+    def _untouched(self, part_id: str) -> bool:
+        """No action of the part's chain has succeeded yet (it still lies where the scan sees it)."""
+        return self.state.progress.get(part_id, Progress()).index == 0
+
+
+    def recovers(self, part_id: str, reason: str) -> bool:
+        """A failure that a re-scan explains, tried again without counting as a try: the part now
+        waits for a part found since it started (a fastener that still holds it), or it slipped
+        from the cup and is picked again, once, at the pose the re-scan gives."""
+        state = self.state
+        if not state.recovery or self.recovered[part_id] >= MAX_RECOVERIES:
+            return False
+        waits = [e.source for e in state.graph.predecessors(part_id)]
+        if waits:
+            how = f"{reason}: re-scan found {', '.join(waits)} still in the way; {part_id} waits and is tried again"
+        elif reason in REPICK_ON and not self.repicked[part_id]:
+            self.repicked[part_id] += 1  # once: the policy's offsets are for a pick that missed
+            how = f"{reason}: re-scan; {part_id} is picked again where it is seen now"
+        else:
+            return False
+        self.recovered[part_id] += 1
+        self.recoveries.append((part_id, how))
+        state.listener.recovered(part_id, how, state.executor.clock())
+        state.graph.mark_failed(part_id, reason)
+        return True
+
+def run_perceived(scheduler: Scheduler, scanner: Scanner, *, listener: RunListener | None = None,
+                  resume: Resumed | None = None, recovery: bool = True) -> RunResult:
+    """The closed loop: parts enter the graph from ``scanner``'s scans only (at the start, after
+    every turn, after a failed job, whenever the arms run out of ready work), parts reported done
+    but still seen are re-opened, a failure a re-scan explains waits for what it found and is
+    tried again. The device must already be loaded into the executor (the loop does not know it);
+    ``resume`` continues a run from what its journal says was done. ``recovery=False`` (the
+    bench's baseline) turns off the re-scan recoveries and the templates' retries: a failed
+    action blocks its part (or the turn) at once."""
+    scheduler.refuse_unsupported()
+    executor = scheduler.executor
+    if executor.device is None:
+        raise EgrapError(f"executor '{executor.name}' has no device in the cell: load it "
+                         f"(load_device) before a perceived run")
+    resume = resume or Resumed()
+    reconciler = Reconciler(scheduler, scanner)
+    state = scheduler.reset(Scene((), resume.side, source=scanner.source), load=False,
+                            listener=listener, lookout=reconciler, recovery=recovery)
+    state.removed.extend(resume.removed)
+    order = sides_in_order(state.pack)
+    state.pending = {s: list[PartInstance]() for s in order[order.index(state.side) + 1:] if s not in resume.visited}
+    for part, done in resume.underway:  # known from the record; a scan may not see it (on a tool)
+        if done >= len(state.pack.labels[part.label].actions):  # its last action was on record
+            state.removed.append(part.id)
+            state.listener.removed(part.id, executor.clock())
+            continue
+        state.progress[part.id] = Progress(done)
+        reconciler.seen[part.id] = part
+        state.observe([part])
+    reconciler.rescan()
+    return replace(scheduler.cycle(), seen=tuple(reconciler.seen.values()), scans=reconciler.scans,
+                   reopened=tuple(reconciler.reopened), recoveries=tuple(reconciler.recoveries),
+                   vanished=tuple(reconciler.vanished))
+
+
+@dataclass(frozen=True)
+class TeardownResult:
+    """A teardown: this session's run, with a resumed run's earlier record folded in."""
+
+    run: RunResult                    # this session's (its times on this session's clock)
+    intervals: tuple[Interval, ...]   # the whole run's, earlier sessions included, on one clock
+    removed: tuple[str, ...]          # every part whose removal completed, in order
+    seen: Scene                       # every part any scan saw (what the audit checks against)
+    audit: AuditReport
+    stopped: str | None               # why the arms were stopped at the end (None: complete)
+    parked: tuple[str, ...]           # arms taken home after the stop
+
+    @property
+    def complete(self) -> bool:
+        return self.run.complete and self.audit.passed
+
+    @property
+    def makespan(self) -> float:
+        return max((i.end for i in self.intervals), default=0.0)
+
+
+def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *,
+                 listener: RunListener | None = None, resume: JournalState | None = None,
+                 recovery: bool = True) -> TeardownResult:
+    """Take the device loaded into ``executor`` apart, parts known only from ``scanner``.
+
+    ``resume`` is an earlier, killed run's journal: the executor rebuilds the device to it when it
+    can (``Rebuilds``), the run goes on from its side and its completed removals, and the re-scan
+    reconciles the record with what is seen. ``recovery=False`` runs without retries or re-scan
+    recoveries (a failure blocks its part at once: the bench's baseline). Ctrl-C stops every arm,
+    tells ``listener`` how each action in flight ended (stopped), and re-raises."""
+    if executor.device is None:
+        raise EgrapError(f"executor '{executor.name}' has no device: load_device before the loop")
+    state = resume or JournalState()
+    if resume is not None and isinstance(executor, Rebuilds):
+        executor.replay(resume)
+    scheduler = Scheduler(pack, cell, executor)
+    try:
+        run = run_perceived(scheduler, scanner, listener=listener, resume=state.resumed(), recovery=recovery)
+    except KeyboardInterrupt:
+        executor.stop_all("interrupted (Ctrl-C)")
+        _report_stopped(executor, scheduler.state.in_flight, listener)
+        raise
+    stopped: str | None = None
+    parked: tuple[str, ...] = ()
+    if not run.complete:
+        stopped = "; ".join(f"{p}: {why}" for p, why in {**run.blocked, **run.waiting}.items())
+        executor.stop_all(f"no recovery left: {stopped}")
+        if isinstance(executor, Parks):
+            parked = tuple(executor.home_all())
+    offset = state.offset
+    intervals = (*state.intervals, *(replace(i, start=i.start + offset, end=i.end + offset) for i in run.intervals))
+    seen = {**state.seen, **{p.id: p for p in run.seen}}
+    scene = Scene(tuple(seen.values()), starting_side(pack, state.config.get("side")), source=scanner.source)
+    removed = tuple(dict.fromkeys((*state.removed, *run.removed)))
+    audit = audit_run(pack, scene, cell, intervals)
+    return TeardownResult(run, intervals, removed, scene, audit, stopped, parked)
+
+
+def _report_stopped(executor: Executor, in_flight: dict[str, Action], listener: RunListener | None) -> None:
+    """The outcomes of the actions ``stop_all`` ended, told to ``listener`` (the journal keeps them)."""
+    while (outcome := executor.wait_next(0.0)) is not None:
+        action = in_flight.pop(outcome.arm, None)
+        if action is not None and listener is not None:
+            listener.finished(action, outcome)

@@ -1,0 +1,1 @@
+"""Ordering ready parts: tie-breaks, short tours, a whole scene planned offline."""

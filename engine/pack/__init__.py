@@ -1,0 +1,1 @@
+"""Device packs: YAML read with positions, shape (JSON Schema) and meaning checks, the typed pack."""

@@ -1,0 +1,547 @@
+"""Meaning validation of a device pack: the checks a schema cannot express.
+
+The checks read the raw (already shape-checked) data defensively, so that a
+pack with shape errors still gets its meaning errors reported in the same run:
+only strings count as names, and a value of the wrong kind is skipped here
+(the shape check reports it). Every check is linear, or close to it, in the
+size of the pack.
+"""
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Collection, Iterable, Iterator, Mapping
+from typing import Any
+
+from engine.errors import Problem
+from engine.pack.primitives import FORMAT_1_PRIMITIVES
+from engine.pack.yaml_source import Document, JsonPath
+from engine.suggest import did_you_mean, is_name
+
+_SELECTOR_FIELDS = ("label", "category", "layer")
+_UNORDERED = ("covers", "sequence")  # relations whose edges can never close a cycle on their own
+
+
+def _map(value: Any) -> dict[str, Any]:
+    return value if isinstance(value, dict) else {}
+
+
+def _list(value: Any) -> list[Any]:
+    return value if isinstance(value, list) else []
+
+
+def _name(value: Any) -> str | None:
+    return value if isinstance(value, str) else None
+
+
+def _names(value: Any) -> list[str]:
+    if isinstance(value, str):
+        return [value]
+    return [v for v in _list(value) if isinstance(v, str)]
+
+
+class TemplateInheritance:
+    """The templates' ``extends`` links, followed once for all: resolving a template walks up
+    only to the first ancestor already resolved, so even a very deep chain costs linear time."""
+
+    def __init__(self, templates: Mapping[str, Any]):
+        self.templates = templates
+        self._resolved: dict[str, dict[str, Any]] = {}
+        self._cyclic: set[str] = set()  # templates on a cycle, or whose chain runs into one
+
+    def parent(self, name: str) -> str | None:
+        """The declared template ``name`` extends, if any."""
+        parent = _map(self.templates.get(name)).get("extends")
+        return parent if isinstance(parent, str) and parent in self.templates else None
+
+    def _resolve(self, name: str) -> None:
+        path: list[str] = []
+        on_path: set[str] = set()
+        current: str | None = name
+        while current is not None and current not in self._resolved and current not in self._cyclic:
+            if current in on_path:
+                break
+            path.append(current)
+            on_path.add(current)
+            current = self.parent(current)
+        if current is not None and (current in on_path or current in self._cyclic):
+            self._cyclic.update(path)
+            return
+        base = self._resolved[current] if current is not None else {}
+        for link in reversed(path):
+            merged = dict(base)
+            merged.update((k, v) for k, v in _map(self.templates[link]).items() if k != "extends")
+            self._resolved[link] = base = merged
+
+    def in_cycle(self, name: str) -> bool:
+        """Whether following ``extends`` from ``name`` never ends."""
+        if name not in self._resolved and name not in self._cyclic:
+            self._resolve(name)
+        return name in self._cyclic
+
+    def resolved(self, name: str) -> dict[str, Any]:
+        """The template's keys after following ``extends`` (a child's keys replace its parent's);
+        a template whose chain never ends resolves to its own keys."""
+        if self.in_cycle(name):
+            return {k: v for k, v in _map(self.templates[name]).items() if k != "extends"}
+        return self._resolved[name]
+
+    def chain(self, name: str) -> list[str]:
+        """``name``, its parent, grandparent, ...; ends with the first repeat if there is a cycle."""
+        chain, seen = [name], {name}
+        current = self.parent(name)
+        while current is not None:
+            chain.append(current)
+            if current in seen:
+                break
+            seen.add(current)
+            current = self.parent(current)
+        return chain
+
+
+class PackMeaning:
+    """Collects the meaning problems of one pack document."""
+
+    def __init__(self, document: Document, known_primitives: Iterable[str], *, reach: bool = True):
+        self.doc = document
+        self.reach = reach
+        self.data = _map(document.data)
+        self.known_primitives = frozenset(known_primitives)
+        self.labels = _map(self.data.get("labels"))
+        self.categories = _map(self.data.get("categories"))
+        self.bins = _map(self.data.get("bins"))
+        self.templates = _map(self.data.get("templates"))
+        self.inheritance = TemplateInheritance(self.templates)
+        self.layers = [layer for layer in _list(self.data.get("layers")) if isinstance(layer, dict)]
+        self.layer_names = [name for name in (_name(layer.get("name")) for layer in self.layers) if name]
+        self.rules = [rule for rule in _list(self.data.get("rules")) if isinstance(rule, dict)]
+        self.problems: list[Problem] = []
+        self._label_index = self._index_labels()
+        self._ends = [(self.selected(_map(rule).get("before")), self.selected(_map(rule).get("after")))
+                      for rule in self.rules]
+
+    def error(self, path: JsonPath, message: str, *, key: bool = False) -> None:
+        self.problems.append(self.doc.problem(path, message, key=key))
+
+    def warn(self, path: JsonPath, message: str, *, key: bool = False) -> None:
+        self.problems.append(self.doc.problem(path, message, key=key, severity="warning"))
+
+    def run(self) -> list[Problem]:
+        self.check_version_features()
+        self.check_layers()
+        self.check_labels()
+        self.check_detector_classes()
+        self.check_rules()
+        self.check_rule_sides()
+        self.check_templates()
+        self.check_reorientations()
+        self.check_tie_breaks()
+        self.check_rule_cycles()
+        if self.reach and not any(p.severity == "error" for p in self.problems):
+            self.check_reach()  # on a broken pack this would only echo the errors above
+        return self.problems
+
+    def require_declared(self, path: JsonPath, name: Any, declared: Collection[str], what: str) -> bool:
+        """False (and an error suggesting a valid declared name) when ``name`` is not declared."""
+        if isinstance(name, str) and name not in declared:
+            valid = [d for d in declared if isinstance(d, str) and is_name(d)]
+            self.error(path, f"undeclared {what} '{name}'{did_you_mean(name, valid)}")
+            return False
+        return True
+
+    def check_layers(self) -> None:
+        seen: set[str] = set()
+        for i, layer in enumerate(self.layers):
+            name = _name(layer.get("name"))
+            if name in seen:
+                self.error(("layers", i, "name"), f"layer '{name}' is declared twice")
+            if name:
+                seen.add(name)
+
+    def check_labels(self) -> None:
+        layer_names = set(self.layer_names)
+        for name, label in self.labels.items():
+            label = _map(label)
+            path = ("labels", name)
+            self.require_declared((*path, "category"), label.get("category"), self.categories, "category")
+            self.require_declared((*path, "layer"), label.get("layer"), layer_names, "layer")
+            actions = label.get("actions")
+            if isinstance(actions, list) and not actions:
+                self.error((*path, "actions"), f"label '{name}' has no action: list the templates "
+                                               "that remove it")
+            for i, template in enumerate(_list(actions)):
+                self.require_declared((*path, "actions", i), template, self.templates, "template")
+
+    def _index_labels(self) -> dict[str, dict[str, set[str]]]:
+        """For each selector field, the labels under each value (labels by name, by category, ...)."""
+        index: dict[str, dict[str, set[str]]] = {f: {} for f in _SELECTOR_FIELDS}
+        for name, label in self.labels.items():
+            label = _map(label)
+            index["label"].setdefault(name, set()).add(name)
+            for field in ("category", "layer"):
+                value = _name(label.get(field))
+                if value is not None:
+                    index[field].setdefault(value, set()).add(name)
+        return index
+
+    def selected(self, selector: Any) -> frozenset[str] | None:
+        """Labels a raw selector matches (every given field must match, and ``except`` must not);
+        None for a selector of the wrong shape, which matches nothing here (the shape check
+        reports it)."""
+        if not isinstance(selector, dict):
+            return None
+        matched = self._selected_positive(selector)
+        if matched is None or "except" not in selector:
+            return matched
+        excluded = self._selected_positive(selector["except"])
+        return None if excluded is None else matched - excluded
+
+    def _selected_positive(self, selector: Any) -> frozenset[str] | None:
+        if not isinstance(selector, dict):
+            return None
+        matched: set[str] | None = None
+        for field in _SELECTOR_FIELDS:
+            value = selector.get(field)
+            if value is None:
+                continue
+            if not (isinstance(value, str) or (isinstance(value, list) and value
+                                               and all(isinstance(v, str) for v in value))):
+                return None
+            names = set().union(*(self._label_index[field].get(v, set()) for v in _names(value)))
+            matched = names if matched is None else matched & names
+        return frozenset(self.labels if matched is None else matched)
+
+    def check_rules(self) -> None:
+        seen: dict[str, int] = {}
+        declared = {"label": self.labels, "category": self.categories, "layer": set(self.layer_names)}
+        for i, rule in enumerate(self.rules):
+            name = _name(rule.get("name"))
+            if name is not None and name in seen:
+                self.error(("rules", i, "name"), f"rule '{name}' is declared twice (first as rules[{seen[name]}])")
+            if name is not None:
+                seen.setdefault(name, i)
+            for side, end in enumerate(("before", "after")):
+                selector = _map(rule.get(end))
+                ok = True
+                parts: tuple[tuple[JsonPath, dict[str, Any]], ...] = (
+                    ((end,), selector), ((end, "except"), _map(selector.get("except"))))
+                for where, part in parts:
+                    for field, names in declared.items():
+                        value = part.get(field)
+                        for j, item in enumerate(_names(value)):
+                            path = ("rules", i, *where, field) + ((j,) if isinstance(value, list) else ())
+                            ok &= self.require_declared(path, item, names, field)
+                if ok and selector and self._ends[i][side] == frozenset():
+                    left_out = " once 'except' takes its labels out" if "except" in selector else ""
+                    self.error(("rules", i, end), f"selector matches no label{left_out}")
+            self.check_rule_relation(i, rule)
+
+    def check_rule_relation(self, i: int, rule: dict[str, Any]) -> None:
+        """A sequence orders parts among themselves; a safety rule guards against any part left."""
+        relation = _map(rule.get("relation")).get("type")
+        before, after = self._ends[i]
+        if relation == "sequence" and before is not None and after is not None and before != after:
+            self.error(("rules", i, "after"), "a 'sequence' rule orders parts among themselves, so "
+                       f"'before' and 'after' must select the same labels; before selects "
+                       f"{', '.join(sorted(before)) or 'none'}, after {', '.join(sorted(after)) or 'none'}")
+        if rule.get("kind") == "safety" and isinstance(relation, str) and relation != "all":
+            self.error(("rules", i, "relation", "type"), f"a 'safety' rule holds while any 'before' part "
+                       f"is left anywhere in the device, so its relation is 'all', not '{relation}'")
+
+    def check_rule_sides(self) -> None:
+        """Parts of different sides are never in one part graph: an ordering rule whose ends never
+        share a side would link nothing, and is refused; one that only partly does is warned of."""
+        side_of = {name: side for layer in self.layers
+                   if (name := _name(layer.get("name"))) and (side := _name(layer.get("side")))}
+        label_side: dict[str, str] = {}
+        for name, label in self.labels.items():
+            side = side_of.get(_name(_map(label).get("layer")) or "")
+            if side:
+                label_side[name] = side
+        for i, (before, after) in enumerate(self._ends):
+            rule = self.rules[i]
+            if rule.get("kind") == "safety" or not before or not after:
+                continue
+            sides_a = {label_side[a] for a in before if a in label_side}
+            sides_b = {label_side[b] for b in after if b in label_side}
+            if not sides_a or not sides_b:
+                continue
+            shared = sides_a & sides_b
+            name = rule.get("name")
+            if not shared:
+                self.error(("rules", i), f"rule '{name}' puts parts on side {_sides(sides_a)} before parts on "
+                           f"side {_sides(sides_b)}, but the device is taken apart one side at a time and "
+                           f"parts of different sides are never in one graph, so it would link nothing; "
+                           f"the layer order already decides which side goes first, and a 'safety' rule "
+                           f"holds across a reorientation")
+            elif len(sides_a | sides_b) > 1:
+                never = sorted(f"{a} -> {b}" for a in before for b in after
+                               if label_side.get(a) != label_side.get(b))
+                if never:
+                    self.warn(("rules", i), f"rule '{name}' links labels of different sides, which never "
+                              f"meet in one graph, so these pairs get no edge: {', '.join(never[:6])}"
+                              f"{' ...' if len(never) > 6 else ''}")
+
+    def check_templates(self) -> None:
+        for name, template in self.templates.items():
+            template = _map(template)
+            path = ("templates", name)
+            parent = template.get("extends")
+            declared = parent is not None and self.require_declared((*path, "extends"), parent, self.templates,
+                                                                    "template")
+            if declared and self.inheritance.in_cycle(name):
+                chain = self.inheritance.chain(name)
+                what = "itself" if chain[-1] == name else "a cycle"
+                self.error((*path, "extends"), f"template '{name}' extends {what}: {' -> '.join(chain)}")
+                continue
+            resolved = self.inheritance.resolved(name)
+            for required in ("capability", "steps"):
+                if required not in resolved:
+                    self.error(path, f"missing required key '{required}' (neither here nor in a "
+                                     "template it extends)")
+            self.check_steps(name, template)
+            retry = _map(resolved.get("retry"))
+            tries, offsets = retry.get("tries"), _list(retry.get("offsets"))
+            if isinstance(tries, int) and tries > 1 and len(offsets) < tries - 1:
+                retry_path = (*path, "retry") if "retry" in template else path
+                self.error((*retry_path, "offsets") if "retry" in template else retry_path,
+                           f"retry allows {tries} tries but gives {len(offsets)} pose offset"
+                           f"{'s' if len(offsets) != 1 else ''}; give one for each retry ({tries - 1})")
+
+    def check_steps(self, name: str, template: dict[str, Any]) -> None:
+        for i, step in enumerate(_list(template.get("steps"))):
+            step = _map(step)
+            path = ("templates", name, "steps", i)
+            primitive = step.get("primitive")
+            if isinstance(primitive, str) and primitive not in self.known_primitives:
+                self.error((*path, "primitive"), f"no executor knows the step '{primitive}'"
+                           f"{did_you_mean(primitive, self.known_primitives)} (known: "
+                           f"{', '.join(sorted(self.known_primitives))})")
+            if "bin" in step:
+                self.require_declared((*path, "bin"), step["bin"], self.bins, "bin")
+            self.check_step_vectors(path, step)
+
+    def check_step_vectors(self, path: JsonPath, step: dict[str, Any]) -> None:
+        """Directions must have a length; an approach axis is a whole orientation by itself."""
+        orientation = step.get("orientation")
+        if isinstance(orientation, dict) and "approach" in orientation:
+            angles = [k for k in ("roll", "pitch", "yaw") if k in orientation]
+            if angles:
+                self.error((*path, "orientation"), f"give the orientation as roll/pitch/yaw or as an "
+                           f"approach axis, not both (approach with {', '.join(angles)})")
+            if _is_zero(orientation["approach"]):
+                self.error((*path, "orientation", "approach"), "an approach axis needs a direction: "
+                           "[0, 0, 0] has none (e.g. [0, 0, -1]: straight down)")
+        if step.get("primitive") == "pull" and _is_zero(step.get("axis")):
+            self.error((*path, "axis"), "a pull needs a direction: [0, 0, 0] has none "
+                       "(e.g. [-1, 0, 0]: along the part's -x)")
+
+    def check_version_features(self) -> None:
+        """A version 1 pack reads as version 2; the features new in 2 need ``egrap_pack: 2``."""
+        if self.data.get("egrap_pack") != 1:
+            return
+        for path, feature in self.format_2_features():
+            self.error(path, f"{feature} is new in pack format 2; set 'egrap_pack: 2' (a version 1 pack "
+                       "means the same as version 2)", key=path[-1] in ("except", "expected_count", "tool",
+                                                                        "orientation", "detector_classes"))
+
+    def format_2_features(self) -> Iterable[tuple[JsonPath, str]]:
+        if "detector_classes" in self.data:
+            yield ("detector_classes",), "'detector_classes'"
+        for name, label in self.labels.items():
+            if "expected_count" in _map(label):
+                yield ("labels", name, "expected_count"), "'expected_count'"
+        for i, rule in enumerate(self.rules):
+            if rule.get("kind") == "safety":
+                yield ("rules", i, "kind"), "rule kind 'safety'"
+            if _map(rule.get("relation")).get("type") == "sequence":
+                yield ("rules", i, "relation", "type"), "relation 'sequence'"
+            for end in ("before", "after"):
+                if "except" in _map(rule.get(end)):
+                    yield ("rules", i, end, "except"), "'except' in a selector"
+        for name, template in self.templates.items():
+            template = _map(template)
+            if "tool" in template:
+                yield ("templates", name, "tool"), "a template's 'tool'"
+            for j, step in enumerate(_list(template.get("steps"))):
+                step = _map(step)
+                primitive = step.get("primitive")
+                if isinstance(primitive, str) and primitive in self.known_primitives \
+                        and primitive not in FORMAT_1_PRIMITIVES:
+                    yield ("templates", name, "steps", j, "primitive"), f"the '{primitive}' step"
+                if "orientation" in step:
+                    yield ("templates", name, "steps", j, "orientation"), "a step's 'orientation'"
+
+    def check_detector_classes(self) -> None:
+        for detector_class, label in _map(self.data.get("detector_classes")).items():
+            path = ("detector_classes", detector_class)
+            if self.require_declared(path, label, self.labels, "label") and isinstance(label, str) \
+                    and detector_class in self.labels and detector_class != label:
+                self.error(path, f"'{detector_class}' is a label of its own, so it cannot stand for "
+                           f"'{label}'", key=True)
+
+    def check_reorientations(self) -> None:
+        sides = {side for side in (_name(layer.get("side")) for layer in self.layers) if side}
+        given = set()
+        for i, item in enumerate(_list(self.data.get("reorientations"))):
+            item = _map(item)
+            for end in ("from", "to"):
+                self.require_declared(("reorientations", i, end), item.get(end), sides, "side")
+            template = item.get("template")
+            if self.require_declared(("reorientations", i, "template"), template, self.templates, "template") \
+                    and isinstance(template, str) and not self.inheritance.in_cycle(template):
+                self.check_reorientation_hold(i, template)
+            given.add((_name(item.get("from")), _name(item.get("to"))))
+        if any(None in pair for pair in given):
+            return  # a reorientation of the wrong shape (reported by the schema) may be the one missing
+        for i in range(1, len(self.layers)):
+            before, after = self.layers[i - 1], self.layers[i]
+            pair = (_name(before.get("side")), _name(after.get("side")))
+            if None not in pair and pair[0] != pair[1] and pair not in given:
+                self.error(("layers", i, "side"),
+                           f"layers {before.get('name')} ({pair[0]}) and {after.get('name')} ({pair[1]}) "
+                           f"need a reorientation from '{pair[0]}' to '{pair[1]}'")
+
+    def check_reorientation_hold(self, index: int, template: str) -> None:
+        """A reorientation is one arm turning the device; nothing schedules a second arm to hold."""
+        if "hold" not in self.inheritance.resolved(template):
+            return
+        where = "has" if "hold" in _map(self.templates[template]) else "inherits"
+        self.error(("reorientations", index, "template"),
+                   f"template '{template}' {where} a 'hold', but a reorientation runs on one arm and "
+                   "no second arm is scheduled to hold for it; use a template without 'hold' here")
+
+    def check_tie_breaks(self) -> None:
+        keys = _list(self.data.get("tie_breaks"))
+        if "short_move" in keys and keys[-1] != "short_move":
+            self.error(("tie_breaks", keys.index("short_move")),
+                       "'short_move' orders the parts that tie on every other key, so it must come last")
+
+    def rule_graph(self) -> dict[Any, set[Any]]:
+        """Labels and rules as nodes, each with its successors: label -> rule for its 'before'
+        labels, rule -> label for its 'after' labels, so a rule over n and m labels costs n + m
+        edges, not n * m."""
+        graph: dict[Any, set[Any]] = {}
+        for i, (before, after) in enumerate(self._ends):
+            if before is None or after is None or self.rules[i].get("kind") == "safety":
+                continue  # a safety rule makes no edges: it stops the run instead of waiting
+            node = ("rule", i)
+            graph[node] = {("label", b) for b in after}
+            for label in [*before, *after]:
+                graph.setdefault(("label", label), set())
+            for a in before:
+                graph[("label", a)].add(node)
+        return graph
+
+    def check_rule_cycles(self) -> None:
+        """One located error per group of labels the rules order in a circle.
+
+        A ``covers`` edge always points down (the covering part is higher), so a circle made of
+        ``covers`` edges alone cannot happen among real parts; a circle through any other rule can.
+        """
+        graph = self.rule_graph()
+        covers = {i for i, rule in enumerate(self.rules)
+                  if _map(rule.get("relation")).get("type") in _UNORDERED}
+        for component in strongly_connected(graph):
+            ordering = sorted(i for kind, i in component if kind == "rule" and i not in covers)
+            if len(component) < 2 or not ordering:
+                continue
+            cycle = _shortest_cycle(graph, ("rule", ordering[0]), component)
+            hops = [(cycle[k - 1][1], cycle[k + 1][1], cycle[k][1])
+                    for k in range(len(cycle)) if cycle[k][0] == "rule"]
+            start = min(range(len(hops)), key=lambda h: hops[h][2])
+            hops = hops[start:] + hops[:start]
+            chain = ", ".join(f"{a} -> {b} ({_map(self.rules[r]).get('name')})" for a, b, r in hops)
+            self.error(("rules", hops[0][2]), f"the rules form a cycle, so no order exists: {chain}")
+
+    def check_reach(self) -> None:
+        in_rules: set[str] = set()
+        for before, after in self._ends:
+            in_rules.update(before or ())
+            in_rules.update(after or ())
+        if len(self.labels) > 1:
+            for name in self.labels:
+                if name not in in_rules:
+                    self.error(("labels", name), f"label '{name}' is in no rule, so nothing orders "
+                                                 "it against the other parts", key=True)
+        used = {t for label in self.labels.values() for t in _names(_map(label).get("actions"))}
+        used |= {n for r in _list(self.data.get("reorientations")) if (n := _name(_map(r).get("template")))}
+        used |= {n for t in self.templates.values() if (n := _name(_map(t).get("extends")))}
+        for name in self.templates:
+            if name not in used:
+                self.warn(("templates", name), f"template '{name}' is used by no label or "
+                                               "reorientation", key=True)
+
+
+def _sides(sides: set[str]) -> str:
+    return " or ".join(f"'{s}'" for s in sorted(sides))
+
+
+def _is_zero(vector: Any) -> bool:
+    return isinstance(vector, list) and len(vector) == 3 and all(
+        isinstance(v, (int, float)) and v == 0 for v in vector)
+
+
+def strongly_connected(graph: Mapping[Any, set[Any]]) -> list[set[Any]]:
+    """The strongly connected components of ``graph`` (each node's successors): Tarjan's algorithm,
+    with a stack of its own instead of recursion."""
+    index: dict[Any, int] = {}
+    low: dict[Any, int] = {}
+    stack: list[Any] = []  # the nodes visited whose component is still open, and the same as a set
+    open_: set[Any] = set()
+    components: list[set[Any]] = []
+
+    def visit(node: Any) -> Iterator[Any]:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        open_.add(node)
+        return iter(graph[node])
+
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, visit(root))]
+        while work:
+            node, successors = work[-1]
+            for nxt in successors:
+                if nxt not in index:
+                    work.append((nxt, visit(nxt)))
+                    break
+                if nxt in open_:
+                    low[node] = min(low[node], index[nxt])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[node])
+                if low[node] == index[node]:
+                    component: set[Any] = set()
+                    while node not in component:
+                        component.add(stack.pop())
+                    open_.difference_update(component)
+                    components.append(component)
+    return components
+
+
+def _shortest_cycle(graph: Mapping[Any, set[Any]], start: Any, within: set[Any]) -> list[Any]:
+    """The nodes of a shortest cycle through ``start`` inside one strongly connected ``within``
+    (``start`` first, not repeated at the end); neighbours are tried in sorted order."""
+    parents: dict[Any, Any] = {start: None}
+    queue = deque([start])
+    while queue:
+        node = queue.popleft()
+        for nxt in sorted(graph[node]):
+            if nxt == start:
+                path = [node]
+                while parents[path[-1]] is not None:
+                    path.append(parents[path[-1]])
+                return path[::-1]
+            if nxt in within and nxt not in parents:
+                parents[nxt] = node
+                queue.append(nxt)
+    raise ValueError(f"{start} is on no cycle")  # pragma: no cover - the caller passes an SCC member
+
+
+def check_meaning(document: Document, known_primitives: Iterable[str], *,
+                  reach: bool = True) -> list[Problem]:
+    """Every meaning problem of a pack document; ``reach=False`` leaves out the check that every
+    label and template is used (on a pack with shape errors it would only echo them)."""
+    return PackMeaning(document, known_primitives, reach=reach).run()

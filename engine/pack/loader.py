@@ -1,0 +1,173 @@
+"""Find a device pack, validate it in two layers (shape, then meaning) and freeze it."""
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from engine.errors import InvalidInputError, Problem, UsageError
+from engine.pack.checks import TemplateInheritance, check_meaning
+from engine.pack.documents import PACK, has_supported_version, read_document
+from engine.pack.model import (
+    Hold,
+    Label,
+    Layer,
+    Pack,
+    Relation,
+    Reorientation,
+    RetryPolicy,
+    Rule,
+    Selector,
+    Step,
+    Template,
+    deep_freeze,
+    frozen_map,
+)
+from engine.pack.primitives import CORE_PRIMITIVES
+from engine.pack.yaml_source import Document, display_path
+from engine.suggest import did_you_mean
+
+PACK_FILE = "pack.yaml"
+PACK_PATH_ENV = "EGRAP_PACK_PATH"
+
+
+def bundled_packs_root() -> Path:
+    """Folder of the packs shipped with eGRAP (works from a wheel as well as a checkout)."""
+    return Path(str(resources.files("device_packs")))
+
+
+def pack_search_path() -> list[Path]:
+    """Folders searched for packs by name: ``$EGRAP_PACK_PATH`` entries, then the bundled ones."""
+    extra = [Path(p) for p in os.environ.get(PACK_PATH_ENV, "").split(os.pathsep) if p]
+    return [*extra, bundled_packs_root()]
+
+
+def available_packs() -> list[str]:
+    return sorted({d.name for root in pack_search_path() if root.is_dir()
+                   for d in root.iterdir() if (d / PACK_FILE).is_file()})
+
+
+def locate_pack(path_or_name: str | Path) -> Path:
+    """The pack.yaml for a path (folder or file) or a pack name; UsageError if neither exists."""
+    candidate = Path(path_or_name)
+    if candidate.is_dir() and (candidate / PACK_FILE).is_file():
+        return candidate / PACK_FILE
+    if candidate.is_file():
+        return candidate
+    if candidate.is_dir():
+        raise UsageError(f"{candidate} is a folder without a {PACK_FILE}")
+    for root in pack_search_path():
+        if (root / str(path_or_name) / PACK_FILE).is_file():
+            return root / str(path_or_name) / PACK_FILE
+    names = available_packs()
+    raise UsageError(f"no such path or pack '{path_or_name}'{did_you_mean(str(path_or_name), names)} "
+                     f"(packs found: {', '.join(names) or 'none'})")
+
+
+@dataclass(frozen=True)
+class PackReport:
+    """Outcome of validating one pack file: every problem, and the pack if it is valid."""
+
+    file: Path
+    problems: tuple[Problem, ...]
+    pack: Pack | None
+    document: Document | None = None
+
+    @property
+    def errors(self) -> tuple[Problem, ...]:
+        return tuple(p for p in self.problems if p.severity == "error")
+
+
+def validate_pack_file(file: Path, known_primitives: Iterable[str] = CORE_PRIMITIVES) -> PackReport:
+    """Shape then meaning; a pack only comes back when there are no errors."""
+    try:
+        document, problems = read_document(file, PACK, display_name=display_path(file))
+    except InvalidInputError as exc:
+        return PackReport(file, exc.problems, None)
+    if not has_supported_version(document, PACK):
+        return PackReport(file, tuple(problems), None, document)
+    problems += check_meaning(document, known_primitives, reach=not problems)
+    problems.sort(key=lambda p: (p.line, p.col))
+    if any(p.severity == "error" for p in problems):
+        return PackReport(file, tuple(problems), None, document)
+    return PackReport(file, tuple(problems), build_pack(document), document)
+
+
+def load_pack(path_or_name: str | Path, known_primitives: Iterable[str] = CORE_PRIMITIVES) -> Pack:
+    """A valid, frozen Pack, or InvalidInputError with every problem."""
+    report = validate_pack_file(locate_pack(path_or_name), known_primitives)
+    if report.pack is None:
+        raise InvalidInputError(report.errors)
+    return report.pack
+
+
+def _names(value: Any) -> frozenset[str]:
+    if value is None:
+        return frozenset()
+    return frozenset([value] if isinstance(value, str) else value)
+
+
+def _selector(raw: dict[str, Any]) -> Selector:
+    excluded = raw.get("except")
+    return Selector(_names(raw.get("label")), _names(raw.get("category")), _names(raw.get("layer")),
+                    None if excluded is None else _selector(excluded))
+
+
+def _vec3(raw: Any) -> tuple[float, float, float]:
+    return (float(raw[0]), float(raw[1]), float(raw[2]))
+
+
+def _extent(raw: Any) -> tuple[float, float] | None:
+    return None if raw is None else (float(raw[0]), float(raw[1]))
+
+
+def _template(name: str, raw: dict[str, Any]) -> Template:
+    retry = raw.get("retry", {})
+    hold = raw.get("hold")
+    return Template(
+        name=name,
+        capability=raw["capability"],
+        steps=tuple(Step(s["primitive"], deep_freeze({k: v for k, v in s.items() if k != "primitive"}))
+                    for s in raw["steps"]),
+        retry=RetryPolicy(retry.get("tries", 1), frozenset(retry.get("on", ())),
+                          tuple(_vec3(o) for o in retry.get("offsets", ()))),
+        hold=Hold(hold["capability"], _vec3(hold.get("offset", (0, 0, 0)))) if hold else None,
+        description=raw.get("description", ""),
+        tool=raw.get("tool"),
+    )
+
+
+def _relation(raw: dict[str, Any]) -> Relation:
+    numbers = ("margin", "max_distance", "min_overlap", "min_height")
+    return Relation(raw["type"], **{f: float(raw[f]) for f in numbers if f in raw}, by=raw.get("by", ""))
+
+
+def build_pack(document: Document) -> Pack:
+    """Freeze a document that passed both validation layers."""
+    data = document.data
+    inheritance = TemplateInheritance(data["templates"])
+    return Pack(
+        name=data["name"],
+        version=data["egrap_pack"],
+        title=data.get("title", data["name"]),
+        description=data.get("description", ""),
+        categories=frozen_map(data["categories"]),
+        bins=frozen_map(data["bins"]),
+        layers=tuple(Layer(layer["name"], layer["side"], layer.get("title", "")) for layer in data["layers"]),
+        reorientations=tuple(Reorientation(r["from"], r["to"], r["template"])
+                             for r in data.get("reorientations", ())),
+        labels=frozen_map({n: Label(n, raw["category"], raw["priority"], raw["layer"], tuple(raw["actions"]),
+                                    raw.get("description", ""), _extent(raw.get("default_extent")),
+                                    raw.get("expected_count"))
+                           for n, raw in data["labels"].items()}),
+        rules=tuple(Rule(r["name"], r["kind"], _selector(r["before"]), _selector(r["after"]),
+                         _relation(r["relation"]), r.get("description", "")) for r in data["rules"]),
+        tie_breaks=tuple(data["tie_breaks"]),
+        templates=frozen_map({n: _template(n, inheritance.resolved(n))
+                              for n in data["templates"]}),
+        source=document.file,
+        detector_classes=frozen_map(data.get("detector_classes", {})),
+    )

@@ -1,0 +1,1 @@
+"""What back-ends implement: the Executor and Scanner protocols, detectors, plugin loading."""

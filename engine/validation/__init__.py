@@ -1,0 +1,1 @@
+"""Checking a pack folder whole: its scenes, device models and rule tests."""
