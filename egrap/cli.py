@@ -65,6 +65,12 @@ def validate(
     raise typer.Exit(EXIT_INVALID if invalid else EXIT_OK)
 
 
+def _rollout_progress(done: int, budget: int) -> None:
+    """A line on stderr at every tenth of the rollout budget."""
+    if done % max(1, budget // 10) == 0:
+        typer.echo(f"planning the order: {done} of at most {budget} rollouts", err=True)
+
+
 @app.command()
 def plan(
     pack: str = typer.Option(..., "--pack", help="Pack folder, pack.yaml or bundled pack name."),
@@ -87,12 +93,13 @@ def plan(
     device: str | None = typer.Option(None, "--device", help="Device model the sim builds (sim executor; "
                                                                f"default {DEFAULT_DEVICE})."),
     gui: bool = typer.Option(False, "--gui", help="Open the sim's window (sim executor)."),
-    no_rollout: bool = typer.Option(False, "--no-rollout", help="Schedule without first planning the order "
-                                                                "by rollouts on the motion model."),
+    rollouts: int = typer.Option(0, "--rollouts", min=0, help="Plan the order first by at most this many "
+                                 "rollouts on the motion model, each a whole run of the scene (0: none; 400 "
+                                 "plan the 89-action HDD scene in about 6 s for a 0.1 % shorter schedule)."),
 ) -> None:
     """Plan a scene offline: nodes, edges with their rules, ready set, order and actions;
-    with --schedule, plan the order by rollouts on the motion model, run it on the cell's two arms
-    and report the schedule's quality."""
+    with --schedule, run it on the cell's two arms (with --rollouts, in the order rollouts on the
+    motion model planned) and report the schedule's quality."""
     from egrap.output_paths import check_outputs
     from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
     from egrap.schedule_report import schedule_as_dict, schedule_as_text
@@ -109,7 +116,7 @@ def plan(
     scheduling = schedule or gantt is not None or timeline is not None
     _refuse_unscheduled_options(scheduling, {"--executor": executor is not None, "--seed": seed is not None,
                                              "--fault": bool(fault), "--device": device is not None,
-                                             "--gui": gui, "--no-rollout": no_rollout})
+                                             "--gui": gui, "--rollouts": rollouts > 0})
     registry = _registry()
     backend = executor or DEFAULT_EXECUTOR
     options: dict[str, object] = {"seed": seed, "faults": fault}
@@ -145,7 +152,7 @@ def plan(
         from egrap.scheduling import schedule_scene, write_outputs  # the rollouts, the audit, the charts: here only
 
         scheduled = schedule_scene(the_pack, the_cell, observed, registry, executor or DEFAULT_EXECUTOR,
-                                   options, rollout=not no_rollout)
+                                   options, rollouts, _rollout_progress)
     if json_out:
         document = plan_as_dict(result, the_pack)
         if scheduled is not None:

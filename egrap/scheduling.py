@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,7 +16,7 @@ from engine.pack.model import Pack
 from engine.protocols.executor import Executor
 from engine.records import RunResult, save_timeline
 from engine.scene.model import Scene
-from engine.scheduling.pilot import MAX_PARTS, PlannedOrder, plan_order
+from engine.scheduling.pilot import MAX_PARTS, MAX_ROLLOUTS, PlannedOrder, plan_order
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.registry import ExecutorRegistry
@@ -29,29 +29,33 @@ class ScheduledRun:
     meta: Mapping[str, Any]
 
 
-def rollout_order(pack: Pack, cell: Cell, scene: Scene) -> PlannedOrder | None:
-    """The order to follow for ``scene``, searched by rollouts (``engine.scheduling.pilot``) on the kinematic
-    executor's motion model, fault-free: the cell's nominal timing, whatever executor runs it (None
-    for a scene over the pilot's part limit)."""
+def rollout_order(pack: Pack, cell: Cell, scene: Scene, rollouts: int = MAX_ROLLOUTS,
+                  progress: Callable[[int, int], None] | None = None) -> PlannedOrder | None:
+    """The order to follow for ``scene``, searched by at most ``rollouts`` rollouts
+    (``engine.scheduling.pilot``) on the kinematic executor's motion model, fault-free: the cell's
+    nominal timing, whatever executor runs it (None for a scene over the pilot's part limit);
+    ``progress(done, budget)`` after each."""
     def model() -> Executor:
         executor = KinematicExecutor()
         executor.setup(cell)
         return executor
-    return plan_order(pack, cell, scene, model)
+    return plan_order(pack, cell, scene, model, max_rollouts=rollouts, progress=progress)
 
 
 def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegistry, executor: str,
-                   options: Mapping[str, Any], rollout: bool = True) -> ScheduledRun:
-    """Run ``scene`` on ``cell`` with the named executor; the executor is shut down whatever happens.
-    With ``rollout`` the scheduler follows the order ``rollout_order`` plans first. The run is
-    audited on its own (engine/audit/checks.py): a violation raises SafetyViolation."""
+                   options: Mapping[str, Any], rollouts: int = 0,
+                   progress: Callable[[int, int], None] | None = None) -> ScheduledRun:
+    """Run ``scene`` on ``cell`` with the named executor (built from ``options``); the executor is
+    shut down whatever happens. With ``rollouts`` (a budget; 0: none) the scheduler follows the
+    order ``rollout_order`` plans first, telling ``progress``. The run is audited on its own
+    (engine/audit/checks.py): a violation raises SafetyViolation."""
     misfits = check_pack_against_cell(pack, cell)
     if misfits:
         raise EgrapError(f"pack '{pack.name}' does not fit cell '{cell.name}':\n  "
                          + "\n  ".join(message for _, message in misfits))
     backend = registry.get(executor).from_options(options)
     planning = time.perf_counter()
-    order = rollout_order(pack, cell, scene) if rollout else None
+    order = rollout_order(pack, cell, scene, rollouts, progress) if rollouts else None
     planning = time.perf_counter() - planning
     with backend:
         backend.setup(cell)
@@ -63,17 +67,17 @@ def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegis
             "simulated": run.simulated, "options": dict(options), "complete": run.complete,
             "blocked": dict(run.blocked), "waiting": dict(run.waiting),
             "audit": audit.summary(),
-            "order": _order_meta(rollout, order, planning)}
+            "order": _order_meta(rollouts, order, planning)}
     return ScheduledRun(run, quality, meta)
 
 
-def _order_meta(rollout: bool, order: PlannedOrder | None, seconds: float) -> dict[str, Any] | None:
+def _order_meta(rollouts: int, order: PlannedOrder | None, seconds: float) -> dict[str, Any] | None:
     """What the report says of the order followed: none asked for (None), none made, or the plan."""
-    if not rollout:
+    if not rollouts:
         return None
     if order is None:
         return {"skipped": f"the scene has more than {MAX_PARTS} parts (each rollout runs it whole)"}
-    return {"rollouts": order.rollouts, "beam": order.width, "seconds": round(seconds, 3),
+    return {"rollouts": order.rollouts, "budget": rollouts, "beam": order.width, "seconds": round(seconds, 3),
             "model_unplanned_s": round(order.unplanned, 3), "model_planned_s": round(order.planned, 3)}
 
 

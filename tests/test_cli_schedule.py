@@ -17,7 +17,7 @@ DRIVE = ("--pack", "tests/data/drive")
 @pytest.mark.slow
 def test_schedule_prints_the_quality_table_and_writes_its_files(tmp_path: Path) -> None:
     gantt, timeline = tmp_path / "gantt.png", tmp_path / "timeline.json"
-    result = egrap("plan", *DRIVE, "--scene", "full_teardown", "--schedule",
+    result = egrap("plan", *DRIVE, "--scene", "full_teardown", "--schedule", "--rollouts", "400",
                    "--gantt", str(gantt), "--timeline", str(timeline))
     assert result.returncode == 0, result.stderr
     table = result.stdout.split("Schedule (simulated by the 'kinematic' executor on cell 'paper_testbed'):")[1]
@@ -76,17 +76,23 @@ def test_json_output_carries_the_schedule_too() -> None:
 
 
 @pytest.mark.slow
-def test_no_rollout_schedules_without_a_planned_order_and_needs_a_schedule() -> None:
-    planned = json.loads(egrap("plan", *DRIVE, "--scene", "l2_internals", "--schedule", "--json").stdout)["schedule"]
-    unplanned = egrap("plan", *DRIVE, "--scene", "l2_internals", "--schedule", "--json", "--no-rollout")
-    assert unplanned.returncode == 0
-    schedule = json.loads(unplanned.stdout)["schedule"]
-    assert schedule["order"] is None and schedule["complete"] is True
+def test_rollouts_plan_the_order_within_their_budget_and_need_a_schedule() -> None:
+    unplanned = json.loads(egrap("plan", *DRIVE, "--scene", "l2_internals", "--schedule", "--json").stdout)["schedule"]
+    assert unplanned["order"] is None and unplanned["complete"] is True  # no rollouts by default
+    result = egrap("plan", *DRIVE, "--scene", "l2_internals", "--schedule", "--json", "--rollouts", "400")
+    assert result.returncode == 0
+    planned = json.loads(result.stdout)["schedule"]
+    assert planned["order"]["rollouts"] <= planned["order"]["budget"] == 400
+    assert "planning the order: 40 of at most 400 rollouts" in result.stderr  # progress, on stderr
     assert planned["order"]["model_planned_s"] == pytest.approx(planned["makespan_s"], abs=1e-3)  # the model
-    assert planned["order"]["model_unplanned_s"] == pytest.approx(schedule["makespan_s"], abs=1e-3)
-    assert schedule["makespan_s"] > planned["makespan_s"]
-    alone = egrap("plan", *DRIVE, "--scene", "l2_internals", "--no-rollout")
-    assert alone.returncode == 2 and "--no-rollout only applies to a scheduled run" in alone.stderr
+    assert planned["order"]["model_unplanned_s"] == pytest.approx(unplanned["makespan_s"], abs=1e-3)
+    assert unplanned["makespan_s"] > planned["makespan_s"]
+    again = json.loads(egrap("plan", *DRIVE, "--scene", "l2_internals", "--schedule", "--json", "--rollouts",
+                             "400").stdout)["schedule"]
+    assert again["order"]["rollouts"] == planned["order"]["rollouts"]  # counted in rollouts: the same plan
+    assert again["makespan_s"] == planned["makespan_s"]
+    alone = egrap("plan", *DRIVE, "--scene", "l2_internals", "--rollouts", "10")
+    assert alone.returncode == 2 and "--rollouts only applies to a scheduled run" in alone.stderr
 
 
 def test_a_scene_over_the_rollout_part_limit_is_scheduled_unplanned_and_says_why(tmp_path: Path) -> None:
@@ -97,7 +103,7 @@ def test_a_scene_over_the_rollout_part_limit_is_scheduled_unplanned_and_says_why
     scene = tmp_path / "many_screws.yaml"
     scene.write_text(yaml.safe_dump({"egrap_scene": 1, "pack": "test_drive", "side": "top",
                                      "instances": [lid, *screws]}))
-    result = egrap("plan", *DRIVE, "--scene", str(scene), "--schedule")
+    result = egrap("plan", *DRIVE, "--scene", str(scene), "--schedule", "--rollouts", "400")
     assert result.returncode == 0, result.stderr
     assert re.search(rf"\n  order +not planned: the scene has more than {MAX_PARTS} parts \(each rollout runs it "
                      r"whole\)\n", result.stdout)

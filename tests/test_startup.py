@@ -31,7 +31,7 @@ LIGHT_COMMANDS = [
     ["validate", "hdd_3_5"],
     ["plan", "--pack", "hdd_3_5", "--scene", "full_teardown"],
     ["plan", "--pack", str(DRIVE), "--scene", "l1_lid", "--cell", str(CELL), "--schedule"],  # rollouts on
-    ["plan", "--pack", "hdd_3_5", "--scene", "full_teardown", "--schedule", "--no-rollout"],
+    ["plan", "--pack", "hdd_3_5", "--scene", "full_teardown", "--schedule"],
     ["test", "hdd_3_5"],
     ["executors"],
 ]
