@@ -15,7 +15,7 @@ import networkx as nx
 from matplotlib.patches import FancyArrowPatch, Patch
 
 from engine.atomic_file import write_bytes_atomic
-from engine.graph.part_graph import Edge
+from engine.graph.edge import Edge
 from engine.pack.model import Pack
 from engine.scene.model import PartInstance
 

@@ -7,7 +7,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from engine.actions.roles import Role
-from engine.graph.part_graph import Edge
+from engine.graph.edge import Edge
 from engine.loop.teardown import TeardownResult
 from engine.pack.model import Pack
 from engine.protocols.scanner import RunListener

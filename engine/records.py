@@ -13,7 +13,7 @@ from engine.actions.factory import Action
 from engine.actions.roles import Role, piece_name
 from engine.atomic_file import write_text_atomic
 from engine.geometry import Vec3
-from engine.graph.part_graph import Edge
+from engine.graph.edge import Edge
 from engine.scene.model import PartInstance
 
 

@@ -30,18 +30,20 @@ LIGHT_COMMANDS = [
     ["--help"],
     ["validate", "hdd_3_5"],
     ["plan", "--pack", "hdd_3_5", "--scene", "full_teardown"],
-    ["plan", "--pack", str(DRIVE), "--scene", "l1_lid", "--cell", str(CELL), "--schedule"],  # rollouts on
+    ["plan", "--pack", str(DRIVE), "--scene", "l1_lid", "--cell", str(CELL), "--schedule", "--rollouts", "50"],
     ["plan", "--pack", "hdd_3_5", "--scene", "full_teardown", "--schedule"],
     ["test", "hdd_3_5"],
     ["executors"],
 ]
 
 
-def _run(commands: list[list[str]], home: Path, tmp_path: Path) -> list[dict[str, object]]:
-    """Run ``commands`` one after the other in one fresh interpreter with ``home`` as $HOME."""
+def _run(commands: list[list[str]], home: Path, tmp_path: Path,
+         watched: tuple[str, ...] = HEAVY) -> list[dict[str, object]]:
+    """Run ``commands`` one after the other in one fresh interpreter with ``home`` as $HOME, noting
+    which of the ``watched`` modules each left loaded."""
     report = tmp_path / "report.json"
     env = {**os.environ, "HOME": str(home), "PYTHONPATH": str(REPO)}
-    subprocess.run([sys.executable, "-c", RUNNER, str(report), json.dumps(commands), json.dumps(HEAVY)],
+    subprocess.run([sys.executable, "-c", RUNNER, str(report), json.dumps(commands), json.dumps(watched)],
                    check=True, cwd=tmp_path, env=env, timeout=600)
     return list(json.loads(report.read_text()))
 
@@ -90,3 +92,9 @@ def test_no_benchmarks_help_loads_torch(tmp_path: Path) -> None:
                    env=env, timeout=600)
     done = json.loads(report.read_text())
     assert done == {script: {"usage": True, "torch": False} for script in scripts}
+
+
+def test_validate_loads_neither_the_graph_library_nor_numpy(tmp_path: Path) -> None:
+    # checking a pack needs its documents, not the live graph (networkx) or the geometry (numpy)
+    [done] = _run([["validate", "hdd_3_5"]], tmp_path, tmp_path, ("networkx", "numpy"))
+    assert (done["code"], done["heavy"]) == (0, []), done

@@ -25,7 +25,7 @@ from egrap.teardown_progress import Progress
 from egrap.teardown_report import LayerStarts, summary_table
 from egrap.teardown_run import new_config, run_in_folder
 from engine.actions.factory import Action
-from engine.graph.part_graph import Edge
+from engine.graph.edge import Edge
 from engine.loop.journal import JOURNAL_NAME
 from engine.pack.model import Pack
 from engine.protocols.scanner import RunListener

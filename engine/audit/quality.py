@@ -20,7 +20,7 @@ from engine.actions.roles import Role
 from engine.actions.travel import arrival_time, end_pose
 from engine.cell.model import Cell
 from engine.geometry import Vec3
-from engine.graph.part_graph import Edge
+from engine.graph.edge import Edge
 from engine.records import Interval
 
 ASSIGNMENT_LIMIT = 300  # jobs on one arm above which the arm's load is bounded without the assignment

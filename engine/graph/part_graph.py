@@ -9,11 +9,11 @@ from __future__ import annotations
 import gc
 from collections.abc import Iterable, Iterator, Set
 from contextlib import contextmanager
-from dataclasses import dataclass
 
 import networkx as nx
 
 from engine.errors import EgrapError
+from engine.graph.edge import Edge
 from engine.graph.rules import EdgeDelta, PartIndex, compile_rules
 from engine.pack.model import Pack
 from engine.scene.model import PartInstance
@@ -33,13 +33,6 @@ def _collector_paused(pause: bool) -> Iterator[None]:
     finally:
         if pause and was_enabled:
             gc.enable()
-
-
-@dataclass(frozen=True, slots=True, order=True)
-class Edge:
-    source: str
-    target: str
-    rules: tuple[str, ...]
 
 
 class _ReadOnlySet(Set[str]):

@@ -8,7 +8,8 @@ from dataclasses import dataclass, field
 from engine.actions.factory import Action, ActionFactory
 from engine.cell.loader import missing_bin
 from engine.geometry import Vec3
-from engine.graph.part_graph import Edge, PartGraph
+from engine.graph.edge import Edge
+from engine.graph.part_graph import PartGraph
 from engine.order.sequencer import Sequencer
 from engine.pack.model import Pack
 from engine.scene.model import PartInstance, Scene

@@ -57,9 +57,7 @@ class _TestCase:
         self.pack, self.doc, self.path = pack, document, ("tests", index)
         raw = document.data["tests"][index]
         self.raw = raw
-        from engine.graph.part_graph import (
-            PartGraph,  # running a test needs the live graph (networkx); checking a file not
-        )
+        from engine.graph.part_graph import PartGraph
 
         self.failures: list[Failure] = []
         self.graph = PartGraph(pack)
