@@ -1,4 +1,5 @@
-"""The robot cell: arms, capabilities, tools, cameras, bins and safety margins."""
+"""Cell files: found by path or bundled name, checked (shape, controllers, tool rack), calibrated
+and frozen; a pack checked against a cell."""
 from __future__ import annotations
 
 import ipaddress

@@ -1,4 +1,5 @@
-"""The robot cell: arms, capabilities, tools, cameras, bins and safety margins."""
+"""The robot cell as frozen, typed objects: arms, capabilities, tools, controllers, bins, cameras
+and safety margins."""
 from __future__ import annotations
 
 from collections.abc import Mapping

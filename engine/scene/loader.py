@@ -1,4 +1,4 @@
-"""Observed part instances, and scene files that hold them for offline planning and pack tests."""
+"""Scene files: part instances read from a document and checked against the pack (offline plans, pack tests)."""
 from __future__ import annotations
 
 from collections.abc import Iterable

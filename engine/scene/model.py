@@ -1,4 +1,4 @@
-"""Observed part instances, and scene files that hold them for offline planning and pack tests."""
+"""Observed part instances (pose, footprint, orientation) and the scenes that hold them."""
 from __future__ import annotations
 
 import math
