@@ -94,7 +94,9 @@ class Interval:
 
     @classmethod
     def of(cls, arm: str, action: Action, start: float, end: float, outcome: str) -> Interval:
-        """The interval ``arm`` spent on ``action``, its typed fields copied from the action."""
+        """The interval ``arm`` spent on ``action``, its typed fields copied from the action: from
+        ``start`` to ``end`` on the run's clock, ended with ``outcome`` (``success`` or a failure
+        reason)."""
         turn = action.turn
         return cls(arm, action.id, action.template, action.capability, action.part, action_category(action),
                    start, end, outcome, action.attempt, action.role,
@@ -103,8 +105,8 @@ class Interval:
 
     @classmethod
     def ran(cls, action: Action, outcome: Outcome, start: float, end: float) -> Interval:
-        """The interval of ``outcome`` (from ``start`` to ``end`` on the run's clock); a failure
-        keeps where the executor reported the tool stopped."""
+        """The interval of ``outcome`` (from ``start`` to ``end`` on the run's clock), the end of
+        ``action``; a failure keeps where the executor reported the tool stopped."""
         if outcome.success:
             return cls.of(outcome.arm, action, start, end, "success")
         interval = cls.of(outcome.arm, action, start, end, outcome.reason.value)  # type: ignore[union-attr]
@@ -115,7 +117,8 @@ class Interval:
 
     @classmethod
     def holding(cls, arm: str, held: Action, start: float, end: float) -> Interval:
-        """The holding arm's wait while ``held`` (an operation with a hold) runs."""
+        """The holding arm's wait while ``held`` (an operation with a hold) runs: ``arm`` holds from
+        ``start`` to ``end`` on the run's clock."""
         name = piece_name(Role.HOLDING)
         return cls(arm, f"{held.id}/{name}", name, held.hold.capability, held.part,  # type: ignore[union-attr]
                    "hold", start, end, "success", held.attempt, Role.HOLDING, held=held.id,

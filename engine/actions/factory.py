@@ -147,7 +147,11 @@ class ActionFactory:
 
     def for_part(self, graph: PartGraph, part_id: str, attempt: int = 0, first: int = 0) -> tuple[Action, ...]:
         """The part's actions from its ``first``-th on (that one at ``attempt``); refuses while
-        anything the rules put before the part is still present."""
+        anything the rules put before the part is still present.
+
+        ``graph``: the part graph, which knows what is still before the part; ``part_id``: the part;
+        ``attempt``: the retry attempt of the first action returned (the later ones are first tries);
+        ``first``: how many of the label's actions are done already."""
         blockers = graph.predecessors(part_id)
         if blockers:
             shown = ", ".join(f"{e.source} ({'/'.join(e.rules)})" for e in blockers[:5])
@@ -161,6 +165,9 @@ class ActionFactory:
 
     def for_reorientation(self, from_side: str, to_side: str, device_position: Vec3,
                           attempt: int = 0) -> tuple[Action, ...]:
+        """The action that turns the device from ``from_side`` to ``to_side`` (the pack's
+        reorientation template, resolved at ``device_position``, the device's place in the cell, and
+        shifted for ``attempt``, its retry attempt); refused when the pack declares no such turn."""
         reorientation = self.pack.reorientation(from_side, to_side)
         if reorientation is None:
             raise PreconditionError(f"pack '{self.pack.name}' has no reorientation from '{from_side}' "
@@ -217,7 +224,9 @@ class ActionFactory:
 
     def resolve(self, template: Template, part: PartInstance | None, attempt: int = 0, *,
                 position: Vec3 | None = None, turn: Turn | None = None) -> Action:
-        """``template`` at ``part`` (or at ``position``), shifted by the retry offset of ``attempt``."""
+        """``template`` at ``part`` (or at ``position``), shifted by the retry offset of ``attempt``;
+        ``turn``: the reorientation the action makes, when it turns the device (it names the action,
+        whose role is then a reorientation)."""
         origin: Vec3 = part.position if part is not None else position  # type: ignore[assignment]
         orientation: Quat = part.orientation if part is not None else IDENTITY
         shift = rotate(orientation, template.retry.offset_for(attempt))

@@ -42,7 +42,8 @@ def end_pose(action: Action, start: Vec3) -> Vec3:
 
 
 def arrival_time(cell: Cell | None, arm: Arm, action: Action, start: Vec3) -> float:
-    """Seconds of ``action`` spent moving from ``start`` to its first pose."""
+    """Seconds of ``action`` spent moving from ``start`` to its first pose, on ``arm`` (its speed and
+    acceleration) within ``cell``'s speed limit (none without a ``cell``)."""
     step = first_move(action)
     if step is None or step.pose is None:
         return 0.0

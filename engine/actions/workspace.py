@@ -58,7 +58,8 @@ MAX_TRANSIT_PIECES = 4  # a long move is cut into at most this many (longer) pie
 def transit_boxes(start: Vec3, end: Vec3, tool: Tool, margin: float) -> tuple[Box, ...]:
     """Boxes that cover the tool as it moves in a straight line from ``start`` to ``end``: the
     segment cut into pieces no longer than the tool's reach round its axis (radius + margin), at
-    most MAX_TRANSIT_PIECES of them, each piece's bounding box grown like an action's."""
+    most MAX_TRANSIT_PIECES of them, each piece's bounding box grown like an action's. ``tool``: the
+    arm's tool (its radius and length); ``margin``: the safety margin kept round it."""
     length = math.dist(start, end)
     if length == 0:
         return ()
@@ -77,7 +78,8 @@ def transit_boxes(start: Vec3, end: Vec3, tool: Tool, margin: float) -> tuple[Bo
 def action_space(action: Action, start: Vec3, tool: Tool, margin: float,
                  own: tuple[Box, ...] | None = None) -> tuple[Box, ...]:
     """Everything ``action`` sweeps when the arm starts it at ``start``: the move onto its first
-    pose, then the box round its own poses (``own``, when the caller has it already)."""
+    pose, then the box round its own poses (``own``, when the caller has it already); ``tool``,
+    ``margin``: the arm's tool and the safety margin, which grow the boxes."""
     first = next((s.pose for s in action.steps if s.pose is not None), None)
     own = action_boxes((action,), tool, margin) if own is None else own
     return own if first is None else transit_boxes(start, first, tool, margin) + own
@@ -140,15 +142,16 @@ PASS_STEP = 0.002  # m between two tested tip positions along a move that passes
 
 
 def tool_gap(tip: Vec3, tool: Tool, other_tip: Vec3, other_tool: Tool) -> float:
-    """How far apart two tools are, each a vertical cylinder of its radius and length on its tip."""
+    """How far apart two tools are, each a vertical cylinder of its radius and length on its tip:
+    ``tool`` with its tip at ``tip``, ``other_tool`` with its tip at ``other_tip``."""
     across = max(math.hypot(tip[0] - other_tip[0], tip[1] - other_tip[1]) - tool.radius - other_tool.radius, 0.0)
     up = max(other_tip[2] - (tip[2] + tool.length), tip[2] - (other_tip[2] + other_tool.length), 0.0)
     return math.hypot(across, up)
 
 
 def move_passes(start: Vec3, end: Vec3, tool: Tool, other_tip: Vec3, other_tool: Tool, margin: float) -> bool:
-    """Whether a tool moving straight from ``start`` to ``end`` keeps twice ``margin`` from a tool
-    standing at ``other_tip`` (each arm's margin, what two boxes grown by it keep apart along an
+    """Whether ``tool`` moving straight from ``start`` to ``end`` keeps twice ``margin`` from
+    ``other_tool`` standing at ``other_tip`` (each arm's margin, what two boxes grown by it keep apart along an
     axis), on the tools themselves where their boxes meet. Tested every PASS_STEP along the move,
     half a step more asked for: a gap changes no faster than the tip moves, so none is missed."""
     pieces = max(1, math.ceil(math.dist(start, end) / PASS_STEP))

@@ -177,6 +177,8 @@ class _Audit:
         self.checks = 0
 
     def flag(self, check: str, rule: str, intervals: Sequence[Interval], message: str) -> None:
+        """Record a violation of ``check`` (its name, ``precedence``), against ``rule`` (the pack's
+        rule or template, or the cell's margin), by ``intervals``, told in ``message``."""
         self.violations.append(Violation(check, rule, tuple(intervals), message))
 
     def run(self) -> AuditReport:

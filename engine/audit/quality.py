@@ -330,7 +330,8 @@ def _together(intervals: Sequence[Interval]) -> float:
 
 def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: Cell,
                     moves: Sequence[Move] | None = None) -> ScheduleQuality:
-    """Quality of a finished run.
+    """Quality of a finished run: its ``intervals`` (the timeline), the part graph's ``edges`` that
+    ordered its parts, and the ``cell`` whose arms ran it.
 
     Each part (and each flip) is a node weighted by its own work; the graph's edges and the
     flips order the nodes. The bound is the larger of the critical path and, for each arm,

@@ -53,7 +53,9 @@ class Sweep:
 
 def template_poses(template: Template, part: PartInstance | None, at: Vec3, attempt: int,
                    bins: dict[str, Vec3], here: Vec3) -> list[Vec3]:
-    """The poses a template's steps reach, in order, for ``part`` (or at ``at`` for the device)."""
+    """The poses ``template``'s steps reach, in order, for ``part`` (or at ``at`` for the device):
+    shifted by the retry offset of ``attempt``, a ``place`` reaching its bin in ``bins`` (by name),
+    starting from ``here``, where the tool is before the first step."""
     orientation = part.orientation if part is not None else IDENTITY
     base = add(part.position if part is not None else at, rotate(orientation, template.retry.offset_for(attempt)))
     poses = []
@@ -205,7 +207,8 @@ def standing(cell: Cell, timeline: Sequence[Interval], sweeps: Sequence[Sweep]) 
 
 
 def clearance(a: Point, b: Point, first: Sweep, second: Sweep) -> float:
-    """How far apart two tools are, each a vertical cylinder standing on its tip."""
+    """How far apart two tools are, each a vertical cylinder standing on its tip: the tool of
+    ``first`` (its radius and length) with its tip at ``a``, that of ``second`` at ``b``."""
     across = max(math.hypot(a[0] - b[0], a[1] - b[1]) - first.radius - second.radius, 0.0)
     up = max(b[2] - (a[2] + first.length), a[2] - (b[2] + second.length), 0.0)
     return math.hypot(across, up)

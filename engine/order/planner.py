@@ -58,8 +58,10 @@ def label_counts(pack: Pack, instances: Iterable[PartInstance]) -> dict[str, tup
 
 def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = None,
                blocked: Mapping[str, str] | None = None) -> Plan:
-    """Sequence every part of ``scene``; parts of another side enter once the device is turned.
-    ``blocked`` parts (part -> why) are never planned and hold up what comes after them."""
+    """Sequence every part of ``scene`` by the rules of ``pack``; parts of another side enter once the
+    device is turned. ``bin_poses``: the cell's bins by name (None: no cell, bins left unresolved;
+    with them, a bin of the pack missing there is reported in the plan). ``blocked`` parts
+    (part -> why) are never planned and hold up what comes after them."""
     factory = ActionFactory(pack, bin_poses)
     sequencer = Sequencer(pack)
     side = starting_side(pack, scene.side)

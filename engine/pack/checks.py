@@ -141,7 +141,8 @@ class PackMeaning:
         return self.problems
 
     def require_declared(self, path: JsonPath, name: Any, declared: Collection[str], what: str) -> bool:
-        """False (and an error suggesting a valid declared name) when ``name`` is not declared."""
+        """False (and an error at ``path`` suggesting a valid declared name) when ``name`` is not
+        among the ``declared`` names; ``what`` (``layer``, ``template``) words the error."""
         if isinstance(name, str) and name not in declared:
             valid = [d for d in declared if isinstance(d, str) and is_name(d)]
             self.error(path, f"undeclared {what} '{name}'{did_you_mean(name, valid)}")

@@ -103,6 +103,8 @@ class Document:
 
     def problem(self, path: JsonPath, message: str, *, key: bool = False,
                 severity: str = "error") -> Problem:
+        """A problem saying ``message`` at ``path``, located at the value there (at its key with
+        ``key=True``); ``severity``: ``error`` or ``warning``."""
         line, col = self.locate(path, key=key)
         return Problem(self.file, line, col, format_path(path), message, severity)  # type: ignore[arg-type]
 
@@ -145,7 +147,9 @@ class _Builder:
         return data
 
     def node(self, event: Any, events: Iterator[Any], path: JsonPath, depth: int) -> tuple[Any, int]:
-        """Build the value that starts with ``event``; return it and its size in values."""
+        """Build the value that starts with ``event``, reading the rest of it from ``events``; return
+        it and its size in values. ``path``: where the value is in the document (its marks are kept
+        by it); ``depth``: how deeply it is nested, refused past the limits' ``max_depth``."""
         if depth > self.limits.max_depth:
             raise _Abort(event.start_mark, f"nesting deeper than {self.limits.max_depth} levels; "
                                            "refusing to read further")

@@ -58,7 +58,7 @@ class Plugins(Generic[T]):
 
 def load_plugins(kind: str, base: type, base_name: str, builtin: Mapping[str, str], group: str,
                  plugins: Iterable[EntryPoint] | None = None) -> Plugins[T]:
-    """The built-ins (``"module:attr"``, imported on use), then each plugin of ``group`` (or the
+    """The ``builtin`` back-ends (name -> ``"module:attr"``, imported on use), then each plugin of ``group`` (or the
     ``plugins`` given, for tests) that is a subclass of ``base`` (the protocol's abstract base, so
     typed plainly as a class); ``kind`` (``executor``) and ``base_name`` (``an Executor``) word the
     problems."""
@@ -85,7 +85,8 @@ def load_plugins(kind: str, base: type, base_name: str, builtin: Mapping[str, st
 
 
 def check_options(kind: str, name: str, accepted: Collection[str], options: Mapping[str, Any]) -> None:
-    """A usage error for each option given (set, not empty) that back-end ``name`` does not take."""
+    """A usage error for each of the ``options`` given (set, not empty) that back-end ``name`` does not
+    take: those it takes are ``accepted``; ``kind`` (``executor``) words the error."""
     unknown = sorted(k for k, v in options.items() if v and k not in accepted)
     if unknown:
         takes = f"options: {', '.join(accepted)}" if accepted else "it takes none"

@@ -19,7 +19,12 @@ from engine.suggest import did_you_mean
 def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("instances",),
                         known_ids: Iterable[str] = ()) -> tuple[tuple[PartInstance, ...], list[Problem]]:
     """Instances from a shape-checked list of raw instances; problems for labels, ids, orientations
-    and footprints that a rule tests (a missing one is filled from the label's ``default_extent``)."""
+    and footprints that a rule tests (a missing one is filled from the label's ``default_extent``).
+
+    ``document``: the file read, which locates the problems; ``pack``: the pack whose labels and rules
+    the instances are checked against; ``base``: where the list is in the document (a pack test's
+    ``add`` as well as a scene's ``instances``); ``known_ids``: ids the scene has already, which an
+    instance may not take again (and a numbered default id skips)."""
     problems: list[Problem] = []
     instances = []
     seen = set(known_ids)

@@ -50,7 +50,13 @@ class PartInstance:
              *, polygon: Iterable[Iterable[float]] | None = None, orientation: Iterable[float] = IDENTITY,
              confidence: float = 1.0, sequence: int | None = None) -> PartInstance:
         """Build an instance from plain numbers (the shape a scene file or a detector gives); the
-        orientation is normalised, or refused with InvalidPartError when it is far from unit length."""
+        orientation is normalised, or refused with InvalidPartError when it is far from unit length.
+
+        ``id``, ``label``: the part's id and the pack's label for it; ``position``: its x, y, z in the
+        world frame; its footprint is the ``polygon`` given (x, y corners), else a box of ``extent``
+        (x and y sizes, none: a point) round the position, turned by the yaw of ``orientation`` (a
+        quaternion x, y, z, w); ``confidence``: the detector's; ``sequence``: its number in a
+        documented order (a ``sequence`` rule's ``by: sequence``)."""
         pos = tuple(float(v) for v in position)
         quat = unit_quaternion(orientation)
         if quat is None:

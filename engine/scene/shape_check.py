@@ -45,7 +45,7 @@ def rules_testing_shape(pack: Pack, label: str) -> list[Rule]:
 
 def shape_fault(pack: Pack, part: PartInstance, *, given: bool = True,
                 rules: list[Rule] | None = None) -> str | None:
-    """Why ``part`` cannot be ordered by the rules that test its footprint, or None if it can.
+    """Why ``part`` cannot be ordered by the rules of ``pack`` that test its footprint, or None if it can.
 
     ``given=False`` says the part came with no footprint at all (a scene instance without one
     and without a default from its label); ``rules`` may pass in :func:`rules_testing_shape`.

@@ -64,8 +64,8 @@ class Decisions:
 
     def candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
                    finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
-        """(arm, part, holding arm) for every free arm that could take a ready part's next job, best
-        first by (part key, try, travel if the pack lists short_move, part id, arm); keys come from
+        """(arm, part, holding arm) for every arm of ``free`` (idle now) that could take a ready part's
+        next job, best first by (part key, try, travel if the pack lists short_move, part id, arm); keys come from
         the templates and the part's pose, nothing is resolved yet. Arms the caller adds to
         ``taken`` between items are offered nothing more; with ``employing``, only jobs that
         employ one of those arms (as the operating or the holding arm) are offered. Arms ``finishing``
@@ -101,7 +101,9 @@ class Decisions:
 
     def nearest_first(self, grid: PointGrid[str], arm: str, job_end: Vec3 | None,
                       tool: str | None) -> Iterator[tuple[float, str]]:
-        """The grid's parts the arm reaches, the shortest move first (by id without short_move).
+        """The parts of ``grid`` (one group's ready parts, by position) that ``arm`` reaches, the
+        shortest move first (by id without short_move). ``job_end``: the one place where each of the
+        group's jobs ends (a bin), or None; ``tool``: the tool the group's template needs, if any.
 
         A move is weighed by what it costs now less what it would cost later: when each of the
         group's jobs ends at one place (a bin) and the arm is elsewhere, every job left after this

@@ -40,5 +40,7 @@ class FarthestFirst(Decisions):
 
     def nearest_first(self, grid: PointGrid[str], arm: str, job_end: Vec3 | None,
                       tool: str | None) -> Iterator[tuple[float, str]]:
+        """The parts of ``grid`` farthest from ``arm`` first, all of them, whatever the arm reaches;
+        ``job_end`` and ``tool`` (see ``Decisions.nearest_first``) are not read."""
         here = self.state.pose[arm]
         return iter(sorted(((0.0, p) for p in grid), key=lambda item: -math.dist(here, grid.point(item[1]))))

@@ -68,9 +68,11 @@ def ranks_of(started: Iterable[tuple[str, str]]) -> dict[tuple[str, str], int]:
 def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executor], *,
                alternatives: int = ALTERNATIVES, max_rollouts: int = MAX_ROLLOUTS,
                width: int | None = None, progress: Callable[[int, int], None] | None = None) -> PlannedOrder | None:
-    """Search the order to follow for ``scene``; ``model`` makes a fresh, set-up executor per rollout.
-    ``width`` is the beam's (None: as wide as ``max_rollouts`` allows, see ``beam_width``). Only
-    complete rollouts count: a plan never trades finishing for speed. A scene the model cannot
+    """Search the order to follow for ``scene`` in the run's ``pack`` and ``cell``; ``model`` makes a
+    fresh, set-up executor per rollout. ``alternatives``: how many later jobs a step of the search
+    tries in place of a rollout's own next one; ``max_rollouts``: the budget. ``width`` is the
+    beam's (None: as wide as ``max_rollouts`` allows, see ``beam_width``). Only complete rollouts
+    count: a plan never trades finishing for speed. A scene the model cannot
     finish gets an empty plan (the scheduler decides alone); one of more than MAX_PARTS parts none
     at all (None), with no rollout run. ``progress(done, budget)`` is told after every rollout.
     The budget is counted in rollouts, never in seconds: the same input plans the same order on any

@@ -162,7 +162,11 @@ class Reservations:
         """The job as a start reserving the space of its first ``reserve`` actions (and its holder's),
         if that space is clear of ``busy`` and of where the other arms stand; else None (an arm
         standing in a space otherwise clear is added to ``in_the_way``). A job of one arm with no
-        hold defers its later actions (``_deferral``): only its first action's space must be clear."""
+        hold defers its later actions (``_deferral``): only its first action's space must be clear.
+
+        ``arm``, ``part_id``, ``job``, ``holder``: the arm, the part, the job's actions and the holding
+        arm (None: no hold); ``busy``: the space reserved by the work under way; ``standing``: the box
+        where each idle arm stands, by arm; ``decided``: the starts decided before in this decision."""
         key, stands = (arm, part_id, holder, reserve), {a for a in standing if a not in (arm, holder)}
         if self.still_turned_down(key, busy, stands):
             return None
@@ -261,7 +265,11 @@ class Reservations:
         ends: every place the job may leave its arm standing in their later space (a step pose,
         where a failure stops it, or its end) has a move home that crosses none of the places
         they may wait at, and home is clear of that space. None where it may not go ahead (a job
-        with a tool change, or for an arm still at work, never does)."""
+        with a tool change, or for an arm still at work, never does).
+
+        ``arm``, ``part_id``, ``job``: the arm, the part and the job's actions (it has no holder);
+        ``busy``: the space reserved by the work under way; ``standing``: the box where each idle arm
+        stands, by arm; ``decided``: the starts decided before in this decision."""
         state = self.state
         if not state.deferred or arm in self.finishing or any(action.role is not Role.OPERATE for action in job):
             return None

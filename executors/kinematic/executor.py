@@ -139,7 +139,8 @@ class KinematicExecutor(DiscreteEventExecutor):
                                      faults=parse_fault_rates(options.get("faults") or ())))
 
     def step_time(self, arm: Arm, step: ResolvedStep, here: Vec3, travel: bool) -> float:
-        """Seconds one step takes on ``arm`` from ``here``."""
+        """Seconds ``step`` (one resolved step of an action) takes on ``arm`` from ``here``: its dwell
+        and its primitive's own work, and with ``travel`` the move onto its pose as well."""
         seconds = float(step.params.get("dwell", 0.0))
         if step.pose is not None and travel:
             seconds += move_time(math.dist(here, step.pose), step_speed(self.cell, arm, step), arm.acceleration)
