@@ -1,54 +1,8 @@
 """An independent safety audit of a run: the timeline re-checked against the pack, scene and cell.
 
-It shares no code with the scheduler, the part graph, the rule compiler or the
-action factory: it re-derives from the pack's rules, the scene's parts and the
-cell's arms what a safe run must satisfy, and checks the intervals against it.
-
-- **precedence**: for every pair (A, B) that a pack rule links, no interval
-  naming B (its operations and the holds taken for them, failed tries
-  included) starts before A was removed, that is before the successful end of
-  the last action of A's label. Rules link parts of one side only (the engine
-  builds its graph from the side that is up), and all the parts of a side are
-  taken as present together, the way the scheduler adds them. ``all``,
-  ``within_footprint`` and ``covers`` are therefore checked for every linked pair
-  of a side. ``nearest`` is dynamic in the engine (an A re-targets when a nearer B
-  is seen later); the audit links each A to its nearest B among all the side's
-  parts it is given, which is the engine's final choice. A part revealed during
-  the run counts as present from the moment its side is up, which can only
-  make the audit stricter. A relation that needs a shape it does not get (a
-  ``within_footprint`` host, or a ``covers`` upper part, with no area) is a
-  violation: the pair cannot be verified.
-- **one action per arm**: intervals on one arm never overlap.
-- **holds**: every operation whose template asks for a hold is covered, from
-  start to end, by a holding interval on another arm.
-- **capability**: every interval ran on an arm with the capability the pack's
-  template asks for (the hold's capability for the holding arm), read off the
-  template name, never off the interval's own capability field.
-- **sides**: a part is worked on only while its side is up (the scene's side
-  first, then each successful reorientation, which must start from the side
-  that is up and be one the pack declares), and never while the device is being
-  turned.
-- **safety**: for every ``safety`` rule, no interval on a part it guards (its
-  ``after`` end) starts while a part of its ``before`` end is still in the
-  device, on any side (removed: the successful end of its label's last action).
-- **sequence**: ``sequence`` rules are re-derived here, with the audit's own
-  ordering of each side's parts, and checked pair by pair like the others.
-- **tools**: a tool change mounts a tool of the cell's rack that the arm may
-  carry; an operation whose template names a ``tool`` runs with that tool on the
-  arm (the cell's ``mounted_tool`` first, then each successful tool change or
-  ``tool_change`` step).
-
-- **workspace**: the tools of two arms at work at once stay the cell's margin
-  apart over their whole paths, re-derived on their own (``engine.audit.space``);
-  a held part's hold and its actions on the other arm work together and are not
-  checked against each other, unless that arm's action on the part failed and it
-  stands where it stopped: a let-go (or a new hold) then is checked against it.
-  Where a failed action stopped is the executor's report (``Interval.stopped_at``),
-  taken where it lies on the path the audit re-derives for that action; without a
-  report, or off that path, the tool may be anywhere along it.
-
-It does not check reach, retry policies, where an idle arm waits, or that the
-run is complete.
+``audit_run`` runs the checks, one method of ``_Audit`` each (inputs, precedence and sequence, one action per
+arm, holds, capability, sides, safety, tools, workspace), and reports each violation; it shares no
+code with the scheduler, the part graph, the rule compiler or the action factory.
 """
 from __future__ import annotations
 
@@ -159,7 +113,12 @@ class AuditReport:
 
 def audit_run(pack: Pack, scene: Scene, cell: Cell, intervals: Iterable[Interval]) -> AuditReport:
     """Check a run's ``intervals`` against ``pack``, every part of ``scene`` (all sides, and any
-    part revealed during the run) and ``cell``."""
+    part revealed during the run) and ``cell``.
+
+    The audit shares no code with the scheduler, the part graph, the rule compiler or the action
+    factory: it re-derives from the pack's rules, the scene's parts and the cell's arms what a safe
+    run must satisfy, and checks the intervals against it. It does not check reach, retry policies,
+    where an idle arm waits, or that the run is complete."""
     return _Audit(pack, scene, cell, tuple(intervals)).run()
 
 
@@ -220,6 +179,7 @@ class _Audit:
 
     # -- one action per arm --------------------------------------------------------------------
     def _check_arms(self) -> None:
+        """**one action per arm**: intervals on one arm never overlap."""
         by_arm: dict[str, list[Interval]] = {}
         for interval in self.timeline:
             by_arm.setdefault(interval.arm, []).append(interval)
@@ -235,6 +195,9 @@ class _Audit:
 
     # -- capability ----------------------------------------------------------------------------
     def _check_capabilities(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """**capability**: every interval ran on an arm with the capability the pack's template asks
+        for (the hold's capability for the holding arm), read off the template name, never off the
+        interval's own capability field."""
         for interval, role in known:
             self.checks += 1
             has = self.cell.arms[interval.arm].capabilities
@@ -266,6 +229,8 @@ class _Audit:
 
     # -- holds ---------------------------------------------------------------------------------
     def _check_holds(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """**holds**: every operation whose template asks for a hold is covered, from start to end, by
+        a holding interval on another arm."""
         holding: dict[str, list[Interval]] = {}
         for interval, role in known:
             if role.kind == "holding":
@@ -283,6 +248,9 @@ class _Audit:
 
     # -- sides ---------------------------------------------------------------------------------
     def _check_sides(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """**sides**: a part is worked on only while its side is up (the scene's side first, then each
+        successful reorientation, which must start from the side that is up and be one the pack
+        declares), and never while the device is being turned."""
         up, turned_at, sides = self.start_side, [0.0], [self.start_side]
         turns = [(i, r) for i, r in known if r.kind == "reorient"]
         for interval, role in turns:
@@ -316,7 +284,13 @@ class _Audit:
 
     # -- workspaces ----------------------------------------------------------------------------
     def _check_workspaces(self, known: list[tuple[Interval, IntervalRole]]) -> None:
-        """Tools of two arms at work at once stay the cell's margin apart (engine.audit.space)."""
+        """**workspace**: the tools of two arms at work at once stay the cell's margin apart over their
+        whole paths, re-derived on their own (``engine.audit.space``); a held part's hold and its
+        actions on the other arm work together and are not checked against each other, unless that
+        arm's action on the part failed and it stands where it stopped: a let-go (or a new hold) then
+        is checked against it. Where a failed action stopped is the executor's report
+        (``Interval.stopped_at``), taken where it lies on the path the audit re-derives for that
+        action; without a report, or off that path, the tool may be anywhere along it."""
         sweeps = Paths(self.pack, self.cell, self.parts).sweeps([(i, r.kind) for i, r in known])
         margin = self.cell.margin
         active: list[int] = []
@@ -352,6 +326,22 @@ class _Audit:
 
     # -- precedence ----------------------------------------------------------------------------
     def _check_precedence(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """**precedence**: for every pair (A, B) that a pack rule links, no interval naming B (its
+        operations and the holds taken for them, failed tries included) starts before A was removed,
+        that is before the successful end of the last action of A's label.
+
+        Rules link parts of one side only (the engine builds its graph from the side that is up), and
+        all the parts of a side are taken as present together, the way the scheduler adds them.
+        ``all``, ``within_footprint`` and ``covers`` are therefore checked for every linked pair of a
+        side. ``nearest`` is dynamic in the engine (an A re-targets when a nearer B is seen later); the
+        audit links each A to its nearest B among all the side's parts it is given, which is the
+        engine's final choice. A part revealed during the run counts as present from the moment its
+        side is up, which can only make the audit stricter. A relation that needs a shape it does not
+        get (a ``within_footprint`` host, or a ``covers`` upper part, with no area) is a violation:
+        the pair cannot be verified.
+
+        **sequence**: ``sequence`` rules are re-derived here, with the audit's own ordering of each
+        side's parts, and checked pair by pair like the others."""
         first_work = self.first_work
         removal = self.removal = self._removals(known)
         for rule in self.pack.rules:
@@ -465,6 +455,9 @@ class _Audit:
 
     # -- safety rules --------------------------------------------------------------------------
     def _check_safety(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """**safety**: for every ``safety`` rule, no interval on a part it guards (its ``after`` end)
+        starts while a part of its ``before`` end is still in the device, on any side (removed: the
+        successful end of its label's last action)."""
         removal = self.removal  # the precedence check has worked it out
         for rule in self.pack.rules:
             if rule.kind != "safety":
@@ -486,6 +479,9 @@ class _Audit:
 
     # -- tools ---------------------------------------------------------------------------------
     def _check_tools(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """**tools**: a tool change mounts a tool of the cell's rack that the arm may carry; an
+        operation whose template names a ``tool`` runs with that tool on the arm (the cell's
+        ``mounted_tool`` first, then each successful tool change or ``tool_change`` step)."""
         mounted = {name: arm.mounted_tool for name, arm in self.cell.arms.items()}
         rack = self.cell.tool_rack
         for interval, role in known:  # in start order

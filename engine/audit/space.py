@@ -3,19 +3,6 @@
 Part of the safety audit (``engine.audit.checks``), and like it independent of the scheduler, the
 action factory and the workspace boxes the scheduler reserves: it reads the pack's templates,
 the scene's parts, the cell's bins, homes and tools, and the intervals, and nothing else.
-
-For every interval it works out the tool's path: from where the arm was (the end of its
-interval before, or its home; after an interval that failed, where the executor reported the tool
-stopped if that lies on the interval's path, else anywhere along that path) to each pose the
-template's steps reach, in order. The tool is a vertical
-cylinder of its ``radius`` and ``length`` standing on the tip. Two intervals on different arms
-that overlap in time must keep their tools at least the cell's ``margin`` apart over their
-whole paths (each interval is taken to sweep its whole path for its whole time). A held part is
-worked by both arms together: the holding is not checked against the part's own actions on the
-other arm, nor the take-hold and let-go against the held operation itself or a move home naming
-the part; a let-go beside the part's next action (its carry to a bin) is checked like any other.
-Paths are sampled every ``SAMPLE`` metres, and the check asks for ``SAMPLE`` more clearance than
-the margin, so sampling cannot hide a contact.
 """
 from __future__ import annotations
 
@@ -32,6 +19,8 @@ from engine.records import Interval
 from engine.scene.model import PartInstance
 from engine.scene.sides import centroid
 
+# Paths are sampled every SAMPLE metres, and the check asks for SAMPLE more clearance than the margin,
+# so sampling cannot hide a contact.
 SAMPLE = 0.005  # m between two sampled tool positions along a path
 STOP_TOLERANCE = SAMPLE  # m: a reported stop this close to a sampled point of its path lies on it
 Point = tuple[float, float, float]
@@ -39,7 +28,14 @@ Point = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class Sweep:
-    """Where one interval's tool was: sampled tip positions, and the tool's size."""
+    """Where one interval's tool was: sampled tip positions, and the tool's size.
+
+    The tool is a vertical cylinder of its ``radius`` and ``length`` standing on the tip. Each
+    interval is taken to sweep its whole path for its whole time: two intervals on different arms
+    that overlap in time must keep their tools at least the cell's ``margin`` apart over their
+    whole paths (a held part's pieces aside, which work it together: ``_worked_together`` in
+    ``engine.audit.checks``).
+    """
 
     points: tuple[Point, ...]
     radius: float
@@ -121,7 +117,10 @@ class Paths:
                               at, interval.attempt, self.bins, here)
 
     def sweeps(self, timeline: Sequence[tuple[Interval, str]]) -> list[Sweep]:
-        """One sweep per interval (given with its role kind), in the order given."""
+        """One sweep per interval (given with its role kind), in the order given: the tool's path from
+        where the arm was (the end of its interval before, or its home; after an interval that
+        failed, where the executor reported the tool stopped if that lies on the interval's path,
+        else anywhere along that path) to each pose the template's steps reach, in order."""
         sweeps: list[Sweep | None] = [None] * len(timeline)
         by_arm: dict[str, list[int]] = {}
         for k, (interval, _) in enumerate(timeline):

@@ -1,19 +1,8 @@
 """The Executor protocol: what a back-end (kinematic, pybullet, real arms) promises the scheduler.
 
-The protocol is concurrent: ``start`` begins an action on an idle arm and returns at once,
-``wait_next`` hands back the next Outcome of any running action in the order they finish,
-``stop_all`` stops every arm, and ``clock`` is the back-end's own time, which the timeline uses.
-Every back-end implements it, so one scheduler drives them all; ``execute`` (start one action and
-wait for it) is the one-arm synchronous helper for tests and tools.
-
-An executor declares the primitives it supports; the public ``start`` checks them before the
-back-end's own ``_start`` runs (as unified-planning's engines do). Construction never connects
-to anything: ``setup()`` does, ``shutdown()`` undoes. Before each run the scheduler hands the
-back-end the device in the cell (``load_device``); ``start()`` refuses until it has one.
-
-Back-ends whose actions can be computed whole when they start (a discrete-event simulation)
-derive from ``DiscreteEventExecutor`` and implement ``_simulate``; back-ends whose calls block
-(real arms) derive from ``executors.threaded.ThreadedExecutor``.
+``Executor`` is the concurrent protocol every back-end implements; ``DiscreteEventExecutor`` is the
+base of the back-ends that compute an action whole when it starts (those whose calls block derive
+from ``executors.threaded.ThreadedExecutor``).
 """
 from __future__ import annotations
 
@@ -53,7 +42,18 @@ class Device:
 
 
 class Executor(ABC):
-    """Base of every executor; subclasses implement ``_execute`` and declare ``primitives``."""
+    """Base of every executor; subclasses implement ``_start`` and declare ``primitives``.
+
+    The protocol is concurrent: ``start`` begins an action on an idle arm and returns at once,
+    ``wait_next`` hands back the next Outcome of any running action in the order they finish,
+    ``stop_all`` stops every arm, and ``clock`` is the back-end's own time, which the timeline uses.
+    Every back-end implements it, so one scheduler drives them all; ``execute`` (start one action and
+    wait for it) is the one-arm synchronous helper for tests and tools.
+
+    An executor declares the primitives it supports; the public ``start`` checks them before the
+    back-end's own ``_start`` runs (as unified-planning's engines do). Construction never connects
+    to anything: ``setup()`` does, ``shutdown()`` undoes.
+    """
 
     name: str = ""
     primitives: frozenset[str] = frozenset()
@@ -78,7 +78,8 @@ class Executor(ABC):
         self.cell = cell
 
     def load_device(self, pack: Pack, parts: Sequence[PartInstance]) -> None:
-        """Hand the back-end the device about to be taken apart; called at the start of every run.
+        """Hand the back-end the device about to be taken apart; called at the start of every run
+        (the scheduler hands it the device in the cell), and ``start()`` refuses until it has one.
         A back-end with a truth of its own (a simulator built from a device model, real arms) may
         check the parts against it; the kinematic one takes them as the truth."""
         self.device = Device(pack, tuple(parts))
@@ -159,7 +160,11 @@ class Executor(ABC):
 
 class DiscreteEventExecutor(Executor):
     """A back-end that works out an action's whole Outcome when it starts, on a simulated clock:
-    outcomes are queued at their end times and ``wait_next`` moves the clock to the next one."""
+    outcomes are queued at their end times and ``wait_next`` moves the clock to the next one.
+
+    Back-ends whose actions can be computed whole when they start (a discrete-event simulation)
+    derive from it and implement ``_simulate``; back-ends whose calls block (real arms) derive from
+    ``executors.threaded.ThreadedExecutor`` instead."""
 
     def __init__(self) -> None:
         super().__init__()

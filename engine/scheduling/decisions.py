@@ -1,11 +1,8 @@
-"""Decisions: which free arm takes which ready part's next job. The candidates come best first by
-the pack's tie-breaks (``engine.order.sequencer.OrderingPolicy``, the ordering ``egrap plan`` uses), then
-the part that unlocks the longer chain, retries after fresh work, the move that saves most for
-``short_move``, then id and arm; each arm takes its best job whose space is clear
-(``engine.scheduling.reservations``), and an arm that choice leaves idle gets a second look (the
-look-ahead). Ready parts wait in an index kept up to date as the graph changes, grouped by key and
-on a grid, so a decision looks at a few parts, not all of them. With a planned order
-(``engine.scheduling.pilot``) the ready job it ranks first goes first where its space is clear."""
+"""Decisions: which free arm takes which ready part's next job.
+
+``Decisions`` holds the candidates best first, the greedy assignment with its look-ahead, and the
+index of ready parts the candidates are drawn from.
+"""
 from __future__ import annotations
 
 import heapq
@@ -65,8 +62,11 @@ class Decisions:
     def candidates(self, free: list[str], taken: set[str], employing: set[str] | None = None,
                    finishing: Iterable[str] = ()) -> Iterator[tuple[str, str, str | None]]:
         """(arm, part, holding arm) for every arm of ``free`` (idle now) that could take a ready part's
-        next job, best first by (part key, try, travel if the pack lists short_move, part id, arm); keys come from
-        the templates and the part's pose, nothing is resolved yet. Arms the caller adds to
+        next job, best first by (part key, try, travel if the pack lists short_move, part id, arm):
+        the pack's tie-breaks (``engine.order.sequencer.OrderingPolicy``, the ordering ``egrap plan``
+        uses), then the part that unlocks the longer chain (``_part_key``), retries after fresh work,
+        the move that saves most for ``short_move`` (``nearest_first``), then id and arm. Keys come
+        from the templates and the part's pose, nothing is resolved yet. Arms the caller adds to
         ``taken`` between items are offered nothing more; with ``employing``, only jobs that
         employ one of those arms (as the operating or the holding arm) are offered. Arms ``finishing``
         a job are offered held jobs only (their holder free now)."""
@@ -150,7 +150,9 @@ class Decisions:
 
     def _sync(self) -> None:
         """Bring the queue up to date with the graph: what became ready or stopped being ready, and
-        every key again when the critical path may have changed."""
+        every key again when the critical path may have changed. Ready parts wait in this index, kept
+        up to date as the graph changes, grouped by key and on a grid, so a decision looks at a few
+        parts, not all of them."""
         state = self.state
         changed = state.graph.take_ready_changes() | state.dirty
         state.dirty = set()
@@ -222,7 +224,9 @@ class Decisions:
     def decide(self, free: list[str], rejections: float = SPACE_REJECTIONS) -> list[Start]:
         """The best jobs, one per arm, whose workspaces stay clear of every running job.
 
-        First the greedy choice: candidates best first, each arm its best job whose space is clear.
+        First the greedy choice: candidates best first, each arm its best job whose space is clear
+        (``engine.scheduling.reservations``). With a planned order (``engine.scheduling.pilot``) the
+        ready job it ranks first goes first where its space is clear (``_planned_first``).
         If that leaves a free arm idle, the decision looks one step further: it tries each of the
         first few candidates that would employ that arm as the first choice, the rest greedy after
         it, and keeps the choice whose parts unlock longer chains of work, then the one that employs

@@ -1,23 +1,7 @@
 """A planned order: the scheduler's own decisions, searched by rollouts on a motion model.
 
-Before a run of a known scene, ``plan_order`` runs the scheduler on a *model* (an executor that
-simulates the cell, such as the kinematic executor, fault-free) and improves its choices one
-decision at a time, the pilot method with a beam. It keeps a few complete rollouts (the beam): with
-the first ``k`` jobs of each fixed, it tries each of its next few jobs (on either arm) as job
-``k + 1`` and lets the scheduler decide the rest on its own. The beam then holds the plain pilot's own
-best (the shortest rollout of its lead's tries, or the lead itself) and the shortest of all the
-others. A beam of one is the plain pilot method; since the wider beam walks the plain path too, it
-never ends later where the budget lets it finish, and it follows detours that pay only after two or
-three changed decisions (a component lifted between two screws near it). It is as wide as the
-rollout budget allows, up to ``MAX_WIDTH``. The result is a rank per (arm, part), the order the
-best rollout started its jobs in, which the scheduler follows (``Scheduler(order=...)``): at each
-decision the ready job ranked first goes first where its space is clear, and the scheduler's own
-rules decide the rest. Safety never depends on the plan: every start still passes the scheduler's
-workspace, precedence and hold checks, whatever the order says.
-
-The makespans here are the model's (simulated); on another executor the plan is a good order,
-not a promise. The search is bounded by ``max_rollouts``, so planning time grows with the scene
-only up to that bound.
+``plan_order`` searches it before a run of a known scene (the pilot method with a beam);
+``PlannedOrder`` is what the scheduler then follows. Safety never depends on the plan.
 """
 from __future__ import annotations
 
@@ -40,7 +24,15 @@ MAX_PARTS = 150  # scenes with more parts are not planned: each rollout runs the
 
 @dataclass(frozen=True)
 class PlannedOrder:
-    """The order to follow, and what the search found on the model (simulated seconds)."""
+    """The order to follow, and what the search found on the model (simulated seconds).
+
+    ``ranks``: a rank per (arm, part), the order the best rollout started its jobs in, which the
+    scheduler follows (``Scheduler(order=...)``): at each decision the ready job ranked first goes
+    first where its space is clear, and the scheduler's own rules decide the rest. Safety never
+    depends on the plan: every start still passes the scheduler's workspace, precedence and hold
+    checks, whatever the order says. The makespans here are the model's (simulated); on another
+    executor the plan is a good order, not a promise.
+    """
 
     ranks: Order
     unplanned: float  # the model's makespan of the scheduler's own run, no plan followed
@@ -69,14 +61,26 @@ def plan_order(pack: Pack, cell: Cell, scene: Scene, model: Callable[[], Executo
                alternatives: int = ALTERNATIVES, max_rollouts: int = MAX_ROLLOUTS,
                width: int | None = None, progress: Callable[[int, int], None] | None = None) -> PlannedOrder | None:
     """Search the order to follow for ``scene`` in the run's ``pack`` and ``cell``; ``model`` makes a
-    fresh, set-up executor per rollout. ``alternatives``: how many later jobs a step of the search
-    tries in place of a rollout's own next one; ``max_rollouts``: the budget. ``width`` is the
-    beam's (None: as wide as ``max_rollouts`` allows, see ``beam_width``). Only complete rollouts
-    count: a plan never trades finishing for speed. A scene the model cannot
-    finish gets an empty plan (the scheduler decides alone); one of more than MAX_PARTS parts none
-    at all (None), with no rollout run. ``progress(done, budget)`` is told after every rollout.
-    The budget is counted in rollouts, never in seconds: the same input plans the same order on any
-    machine."""
+    fresh, set-up executor per rollout.
+
+    It runs the scheduler on the *model* (an executor that simulates the cell, such as the kinematic
+    executor, fault-free) and improves its choices one decision at a time, the pilot method with a
+    beam. It keeps a few complete rollouts (the beam): with the first ``k`` jobs of each fixed, it
+    tries each of its next few jobs (on either arm) as job ``k + 1`` and lets the scheduler decide the
+    rest on its own. The beam then holds the plain pilot's own best (the shortest rollout of its
+    lead's tries, or the lead itself) and the shortest of all the others. A beam of one is the plain
+    pilot method; since the wider beam walks the plain path too, it never ends later where the budget
+    lets it finish, and it follows detours that pay only after two or three changed decisions (a
+    component lifted between two screws near it).
+
+    ``alternatives``: how many later jobs a step of the search tries in place of a rollout's own next
+    one; ``max_rollouts``: the budget, which bounds the search, so planning time grows with the scene
+    only up to that bound. ``width`` is the beam's (None: as wide as the rollout budget allows, up to
+    ``MAX_WIDTH``, see ``beam_width``). Only complete rollouts count: a plan never trades finishing
+    for speed. A scene the model cannot finish gets an empty plan (the scheduler decides alone); one
+    of more than MAX_PARTS parts none at all (None), with no rollout run. ``progress(done, budget)``
+    is told after every rollout. The budget is counted in rollouts, never in seconds: the same input
+    plans the same order on any machine."""
     if len(scene.instances) > MAX_PARTS:
         return None
     rollouts = 0
