@@ -15,6 +15,7 @@ from __future__ import annotations
 import sys
 from contextlib import nullcontext
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import typer
 
@@ -22,8 +23,13 @@ from egrap.perception_cli import comma_names
 from engine.defaults import DEFAULT_CELL
 from engine.errors import UsageError
 
+if TYPE_CHECKING:
+    from egrap.teardown_run import RunRecord
+    from engine.loop.journal import JournalState
+
 
 def teardown(
+    ctx: typer.Context,
     pack: str = typer.Option("hdd_3_5", "--pack", help="Pack folder, pack.yaml or bundled pack name."),
     device: str | None = typer.Option(None, "--device", help="Device model (family) of the pack; default: "
                                                              "one drawn at random by the seed."),
@@ -59,26 +65,109 @@ def teardown(
                                                                     "stderr is a terminal; else a line per action)."),
 ) -> None:
     """Take a device apart in the closed loop: scan, plan, run both arms, re-scan, until it is empty."""
+    from egrap.stop_signals import stop_on_signals
+
+    with stop_on_signals():
+        if resume is not None:
+            _resume_run(ctx, resume, live)
+        else:
+            _new_run(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only, detector, weights,
+                     labels, align, run_dir, live)
+
+
+def _new_run(pack: str, device: str | None, seed: int | None, cell: str, executor: str, fault: list[str],
+             gui: bool, scanner: str | None, coarse_only: bool, detector: str, weights: Path | None,
+             labels: str | None, align: str | None, run_dir: Path | None, live: bool | None) -> None:
+    """A new run into ``run_dir`` (default: a new folder under runs/), the folder locked first."""
+    from egrap.run_lock import run_folder_lock
+    from egrap.teardown_run import default_run_folder, new_config
+
+    config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only,
+                        detector=detector, weights=str(weights) if weights else None, align=align,
+                        labels=comma_names(labels) if labels else None)
+    run_folder = run_dir or default_run_folder(config)
+    if run_folder.exists() and not run_folder.is_dir():
+        raise UsageError(f"--run-dir {run_folder}: is not a folder; give a folder to create or an empty one")
+    with run_folder_lock(run_folder) as lock:
+        _claim_new_folder(run_folder, lock)
+        _run(config, run_folder, None, live)
+
+
+def _claim_new_folder(folder: Path, lock: Path) -> None:
+    """Refuse a folder that holds anything but the lock, or a journal whose run never started
+    (killed before its first record was on disk: that journal is removed, nothing of a run is lost)."""
+    from engine.loop.journal import JOURNAL_NAME
+
+    journal = folder / JOURNAL_NAME
+    others = {p.name for p in folder.iterdir()} - {lock.name, JOURNAL_NAME}
+    if not others and journal.exists() and _never_started(journal):
+        journal.unlink()
+    elif others or journal.exists():
+        raise UsageError(f"run folder {folder} is not empty; pick another --run-dir or --resume it")
+
+
+def _never_started(journal: Path) -> bool:
+    from engine.loop.journal import JournalError, NeverStarted, read_journal
+
+    try:
+        read_journal(journal)
+    except NeverStarted:
+        return True
+    except JournalError:  # a damaged journal of a run: not ours to remove
+        return False
+    return False
+
+
+def _resume_run(ctx: typer.Context, folder: Path, live: bool | None) -> None:
+    """Go on with the run in ``folder`` (locked first, then its journal read); a run that ended
+    complete gets the outputs it lacks written from its journal."""
+    from egrap.resume_options import check_resume_options
+    from egrap.run_lock import run_folder_lock
+    from engine.loop.journal import JOURNAL_NAME, JournalError, read_journal
+    from engine.loop.journal_schema import wrong_config
+
+    if not folder.is_dir():
+        raise UsageError(f"--resume {folder}: no such run folder")
+    with run_folder_lock(folder):
+        path = folder / JOURNAL_NAME
+        state = read_journal(path)
+        wrong = wrong_config(state.config)
+        if wrong:
+            raise JournalError(f"{path}:1:1: run.{wrong}")
+        given = {name: value for name, value in ctx.params.items() if _given(ctx, name)}
+        check_resume_options(given, state.config, folder, path)
+        if state.ended is not None and state.ended.get("result") == "complete":
+            _complete_run(state, folder)
+        else:
+            _run(state.config, folder, state, live)
+
+
+def _given(ctx: typer.Context, name: str) -> bool:
+    """True for an option the command line (or its environment variable) gave, not its default."""
+    source = ctx.get_parameter_source(name)
+    return source is not None and source.name in ("COMMANDLINE", "ENVIRONMENT")
+
+
+def _complete_run(state: JournalState, folder: Path) -> None:
+    """A run whose journal ends complete: its outputs written from the journal where any is missing."""
+    from egrap.teardown_progress import Progress
+    from egrap.teardown_run import missing_outputs, rebuild_in_folder
+
+    missing = missing_outputs(folder, state.config)
+    if not missing:
+        raise UsageError(f"run {folder} is complete and its outputs are in place; nothing to resume")
+    typer.echo(f"teardown: run {folder} is complete; writing what it lacks ({', '.join(missing)}) from its "
+               f"journal", err=True)
+    _finish(rebuild_in_folder(state, folder, Progress(state.offset)), folder)
+
+
+def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, live: bool | None) -> None:
+    """Run (or go on with) the teardown ``config`` names in ``run_folder``, its header and display."""
     from egrap.live_display import display_for  # the run's modules (the sim, perception) load only here
     from egrap.teardown_progress import Progress
-    from egrap.teardown_report import summary_table
-    from egrap.teardown_run import alignment_source, default_run_folder, new_config, run_in_folder
-    from engine.loop.journal import JOURNAL_NAME, read_journal
+    from egrap.teardown_run import alignment_source, run_in_folder
     from executors.registry import load_registry
 
-    if resume is not None:
-        run_folder, state = resume, read_journal(resume / JOURNAL_NAME)
-        if state.ended is not None and state.ended.get("result") == "complete":
-            raise UsageError(f"run {resume} is complete; nothing to resume")
-        config = state.config
-    else:
-        state = None
-        config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only,
-                            detector=detector, weights=str(weights) if weights else None, align=align,
-                            labels=comma_names(labels) if labels else None)
-        run_folder = run_dir or default_run_folder(config)
-        if run_folder.exists() and any(run_folder.iterdir()):
-            raise UsageError(f"run folder {run_folder} is not empty; pick another --run-dir or --resume it")
     aligned = alignment_source(config)
     simulated = load_registry().get(config["executor"]).simulated
     typer.echo(f"teardown: pack {config['pack']}, device {config['device']}, seed {config['seed']}, "
@@ -90,10 +179,17 @@ def teardown(
     try:
         with display or nullcontext():
             record = run_in_folder(config, run_folder, progress, state, *([display] if display else []))
-    except KeyboardInterrupt:
-        typer.echo(f"interrupted: both arms stopped; the record is in {run_folder} "
-                   f"(egrap teardown --resume {run_folder})", err=True)
+    except KeyboardInterrupt as stop:
+        typer.echo(f"interrupted ({getattr(stop, 'name', 'Ctrl-C')}): both arms stopped; the record is in "
+                   f"{run_folder} (egrap teardown --resume {run_folder})", err=True)
         raise
+    _finish(record, run_folder)
+
+
+def _finish(record: RunRecord, run_folder: Path) -> None:
+    """The summary table, the folder, and the exit code: 0 for a complete, audited teardown."""
+    from egrap.teardown_report import summary_table
+
     typer.echo(summary_table(record.data, record.result.run.simulated))
     typer.echo(f"run folder: {run_folder}")
     raise typer.Exit(0 if record.result.complete else 1)

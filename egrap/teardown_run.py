@@ -19,15 +19,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from egrap.journal_result import result_from_journal
 from egrap.perception.backends import make_detector
 from egrap.perception.registry import DEFAULT_DETECTOR, load_detector_registry
+from egrap.stop_signals import StopSignal
 from egrap.teardown_progress import Progress
 from egrap.teardown_report import LayerStarts, layer_dot, summary, summary_table
 from engine.atomic_file import write_text_atomic
 from engine.cell.loader import check_pack_against_cell, load_cell
 from engine.cell.model import Cell
 from engine.errors import EgrapError, UsageError
-from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState
+from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState, cut_torn_tail
 from engine.loop.teardown import Listeners, TeardownResult, run_teardown
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
@@ -167,6 +169,9 @@ def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cel
                            removed=state.removed if state else ())
 
 
+ENDED = ("result", "makespan_s", "parts_removed", "scans", "faults_struck")  # the report's figures in ``end``
+
+
 @dataclass(frozen=True)
 class RunRecord:
     """A finished run: the loop's result and the report's figures (``summary``)."""
@@ -190,12 +195,17 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     backend, scanner = build_executor(config, the_pack, the_cell, state)  # one that cannot serve: no record
     listeners = (*extra, *([scanner] if isinstance(scanner, RunListener) else []))  # a scanner told what is gone
     folder.mkdir(parents=True, exist_ok=True)
-    journal = Journal(folder / JOURNAL_NAME, progress.offset, durable).open()
+    path = folder / JOURNAL_NAME
+    if state is not None and state.torn_bytes:
+        cut_torn_tail(path, state)  # before anything is appended: every line stays whole
+    journal = Journal(path, progress.offset, durable).open()
     starts = LayerStarts(the_pack, list(state.seen.values()) if state else (), state.removed if state else ())
-    earlier = _earlier_log(folder, state)
+    earlier = _earlier_log(folder, state, f"resumed at {state.offset:.1f} s sim" if state else "")
     try:
         if state is None:
             journal.write("run", version=JOURNAL_VERSION, config=config, side=sides_in_order(the_pack)[0])
+        elif state.torn_bytes:
+            journal.write("cut", line=state.torn_line, bytes=state.torn_bytes)
         journal.write("session", offset=progress.offset, resumed=state is not None,
                       interrupted=sorted(state.in_flight.values()) if state else [])
         try:
@@ -204,10 +214,10 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
                                   recovery=bool(config.get("recovery", True)))
             struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
             data = summary(the_pack, result, struck)
-        except KeyboardInterrupt:
-            _keep_interrupted(folder, journal, earlier, progress, backend)
+        except KeyboardInterrupt as stop:
+            _keep_interrupted(folder, journal, earlier, progress, backend, stop)
             raise
-        journal.write("end", result={k: data[k] for k in ("result", "makespan_s", "parts_removed")})
+        journal.write("end", result={**{k: data[k] for k in ENDED}, "scanner": result.seen.source})
     finally:
         journal.close()
         backend.shutdown()
@@ -215,27 +225,54 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     return RunRecord(result, data, folder)
 
 
+def rebuild_in_folder(state: JournalState, folder: Path, progress: Progress) -> RunRecord:
+    """Write the outputs of the ended run ``state`` records (its journal in ``folder``) from the
+    journal alone: report, timeline, Gantt chart, graphs and log, as the run's end would have."""
+    config, ended = state.config, state.ended or {}
+    the_pack, the_cell = load_pack(config["pack"]), load_cell(config["cell"])
+    simulated = load_registry().get(config["executor"]).simulated
+    result = result_from_journal(state, the_pack, the_cell, simulated, str(ended.get("scanner", config["scanner"])),
+                                 int(ended.get("scans", 0)))
+    struck = [(f["fault"], f["where"]) for f in ended.get("faults_struck", [])]
+    data = summary(the_pack, result, struck)
+    earlier = _earlier_log(folder, state, "outputs rebuilt from the journal")
+    _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress,
+                  LayerStarts(the_pack, (), ()), drawings=True)
+    return RunRecord(result, data, folder)
+
+
 LOG_NAME = "teardown.log"
 
 
-def _earlier_log(folder: Path, state: JournalState | None) -> str:
+def _earlier_log(folder: Path, state: JournalState | None, taking_up: str) -> str:
     """What the log of a resumed run starts with: the earlier sessions' log (none after a SIGKILL)
-    and a line saying where this session takes up; nothing for a new run."""
+    and the line ``taking_up`` saying where this session takes up; nothing for a new run."""
     if state is None:
         return ""
     log = folder / LOG_NAME
     before = log.read_text(encoding="utf-8") if log.is_file() else ""
-    return f"{before}resumed at {state.offset:.1f} s sim\n"
+    return f"{before}{taking_up}\n"
 
 
 def _write_log(folder: Path, earlier: str, progress: Progress, ending: str) -> None:
     write_text_atomic(folder / LOG_NAME, earlier + "".join(f"{line}\n" for line in progress.lines) + ending + "\n")
 
 
-def _keep_interrupted(folder: Path, journal: Journal, earlier: str, progress: Progress, backend: Executor) -> None:
-    """After Ctrl-C: the journal's ``end`` record (interrupted, and why the arms stopped) and the log."""
-    journal.write("end", result={"result": "interrupted", "arms_stopped": backend.stop_reason})
+def _keep_interrupted(folder: Path, journal: Journal, earlier: str, progress: Progress, backend: Executor,
+                      stop: KeyboardInterrupt) -> None:
+    """After Ctrl-C (or SIGTERM, SIGHUP): the journal's ``end`` record (interrupted, by which signal,
+    and why the arms stopped) and the log."""
+    journal.write("end", result={"result": "interrupted", "arms_stopped": backend.stop_reason,
+                                 "signal": stop.name if isinstance(stop, StopSignal) else "SIGINT"})
     _write_log(folder, earlier, progress, "interrupted")
+
+
+def missing_outputs(folder: Path, config: dict[str, Any]) -> list[str]:
+    """The outputs of a run's end (``_write_folder``, drawings included) that ``folder`` lacks."""
+    layers = [layer.name for layer in load_pack(config["pack"]).layers]
+    names = ["report.json", "timeline.json", "gantt.png", *(f"graph_{name}.{ext}" for name in layers
+                                                             for ext in ("dot", "png")), LOG_NAME]
+    return [name for name in names if not (folder / name).is_file()]
 
 
 def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,

@@ -8,12 +8,16 @@ from engine.suggest import did_you_mean
 
 
 def parse_rates(items: Iterable[str], names: Sequence[str]) -> dict[str, float]:
-    """``["name=0.1", ...]`` -> ``{name: 0.1}``; a usage error names the valid faults."""
+    """``["name=0.1", ...]`` -> ``{name: 0.1}``; a usage error names the valid faults, or the fault
+    given twice."""
     rates: dict[str, float] = {}
     for item in items:
         name, _, value = item.partition("=")
         if name not in names:
             raise UsageError(f"unknown fault '{name}'{did_you_mean(name, names)} (faults: {', '.join(names)})")
+        if name in rates:
+            raise UsageError(f"fault '{name}' is given twice ({name}={rates[name]:g} and {item}); give each "
+                             f"fault once")
         try:
             rates[name] = float(value)
         except ValueError:

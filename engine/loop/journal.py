@@ -3,8 +3,10 @@ per line, each line flushed and fsync'd, so a run killed at any point (SIGKILL, 
 record of everything that happened up to the last whole line.
 
 The journal is the one file of a run folder that is appended to rather than written whole: a line
-is the unit that is whole. Reading it back (``read_journal``) forgives a torn last line (the write
-the crash interrupted) and nothing else. ``JournalState`` is what a resume needs: which parts'
+is the unit that is whole, ended by its newline. Reading it back (``read_journal``) checks every
+record (``journal_schema``) and forgives a torn tail (the bytes after the last newline: the write the
+crash interrupted) and nothing else; a resume cuts the tail off before it appends
+(``cut_torn_tail``) and records the cut. ``JournalState`` is what a resume needs: which parts'
 removals completed, which side is up, the intervals so far, every part seen, and the actions whose
 intent was written with no outcome (in flight when the run died; a re-scan decides what they left).
 """
@@ -12,7 +14,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -20,6 +22,7 @@ from typing import IO, Any
 from engine.actions.factory import Action
 from engine.actions.roles import Role
 from engine.errors import EgrapError
+from engine.loop.journal_schema import wrong_record
 from engine.protocols.scanner import RunListener
 from engine.records import Interval, Outcome, Resumed
 from engine.scene.model import PartInstance
@@ -140,7 +143,9 @@ class JournalState:
     sessions: int = 0
     done_actions: dict[str, tuple[int, str]] = field(default_factory=dict)  # part -> (actions done, arm)
     ended: dict[str, Any] | None = None
-    torn_line: bool = False
+    vanished: list[str] = field(default_factory=list)
+    torn_line: int = 0   # the number of the torn last line (0: none), and its bytes
+    torn_bytes: int = 0
     open_holds: dict[str, Interval] = field(default_factory=dict)  # held action -> its take-hold, not yet held
 
     def close_open_holds(self) -> None:
@@ -165,42 +170,75 @@ class JournalState:
         return {p: arm for p, (n, arm) in self.done_actions.items() if p not in self.removed and n > 0}
 
 
-def _lines(path: Path) -> Iterator[tuple[int, dict[str, Any] | None, bool]]:
-    text = path.read_text(encoding="utf-8")
-    rows = text.split("\n")
-    last = len(rows) - (1 if text.endswith("\n") else 0)
-    for number, row in enumerate(rows[:last], start=1):
-        if not row.strip():
-            continue
-        try:
-            yield number, json.loads(row), False
-        except json.JSONDecodeError as exc:
-            if number == last and not text.endswith("\n"):
-                yield number, None, True  # the line the crash cut short
-                return
-            raise JournalError(f"{path}:{number}:{exc.colno}: not a JSON line: {exc.msg}") from None
+class NeverStarted(JournalError):
+    """A journal with no whole record: the run was killed before its first one was on disk."""
+
+
+class _NotFinite(ValueError):
+    """NaN or an infinity in a JSON line (JSON has no such numbers; Python's reader takes them)."""
+
+
+def _not_finite(name: str) -> float:
+    raise _NotFinite(name)
+
+
+def _record(path: Path, number: int, row: bytes) -> dict[str, Any]:
+    """Line ``number`` of the journal as a JSON object; a located JournalError if it is not one."""
+    where = f"{path}:{number}"
+    try:
+        record = json.loads(row.decode("utf-8"), parse_constant=_not_finite)
+    except UnicodeDecodeError as exc:
+        raise JournalError(f"{where}:{exc.start + 1}: not a JSON line: not UTF-8 text") from None
+    except json.JSONDecodeError as exc:
+        raise JournalError(f"{where}:{exc.colno}: not a JSON line: {exc.msg}") from None
+    except _NotFinite as exc:
+        raise JournalError(f"{where}:1: {exc} is not a number a journal holds; each value must be finite") from None
+    if not isinstance(record, dict):
+        raise JournalError(f"{where}:1: not a record: a journal line is a JSON object, not {row[:40]!r}")
+    return record
 
 
 def read_journal(path: Path) -> JournalState:
-    """The state a journal records; JournalError for a file that is not a journal or is damaged."""
+    """The state a journal records; JournalError for a file that is not a journal or is damaged
+    (NeverStarted for one with no whole record). A line is whole when its newline is on disk: the
+    bytes after the last newline are a torn tail, counted in ``torn_bytes`` and otherwise left out."""
     path = Path(path)
     if not path.is_file():
         raise JournalError(f"{path}: no journal here (a run folder holds {JOURNAL_NAME})")
-    state = JournalState()
-    for number, record, torn in _lines(path):
-        if torn or record is None:
-            state.torn_line = True
+    data = path.read_bytes()
+    whole, newline, tail = data.rpartition(b"\n")
+    rows = whole.split(b"\n") if newline else []
+    if not any(row.strip() for row in rows):
+        raise NeverStarted(f"{path}: the run never started: its journal holds no whole record "
+                           f"({len(data)} bytes); start the run afresh into this folder (egrap teardown --run-dir "
+                           f"{path.parent} ...)")
+    state = JournalState(torn_line=len(rows) + 1 if tail else 0, torn_bytes=len(tail))
+    for number, row in enumerate(rows, start=1):
+        if not row.strip():
             continue
+        record = _record(path, number, row)
         kind = record.get("kind")
         if number == 1 and (kind != "run" or record.get("version") != JOURNAL_VERSION):
             raise JournalError(f"{path}:1:1: kind: a journal starts with a 'run' record of version "
                                f"{JOURNAL_VERSION}, not {record!r:.80}")
+        wrong = wrong_record(record)
+        if wrong:
+            raise JournalError(f"{path}:{number}:1: {wrong}")
         try:
             _apply(state, kind, record)
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, EgrapError) as exc:
             raise JournalError(f"{path}:{number}:1: {kind}: malformed record ({exc})") from None
     state.close_open_holds()
     return state
+
+
+def cut_torn_tail(path: Path, state: JournalState) -> None:
+    """Cut the torn tail ``state`` found off the journal at ``path`` (before anything is appended
+    to it, so every line stays whole); the caller records the cut."""
+    with open(path, "r+b") as file:
+        file.truncate(path.stat().st_size - state.torn_bytes)
+        file.flush()
+        os.fsync(file.fileno())
 
 
 def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
@@ -247,7 +285,7 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
             state.seen[part.id] = part
     elif kind == "recovered":
         state.recoveries.append((r["part"], r["how"]))
+    elif kind == "vanished":
+        state.vanished.append(r["part"])
     elif kind == "end":
         state.ended = dict(r["result"])
-    elif kind != "vanished":
-        raise ValueError(f"unknown record kind {kind!r}")
