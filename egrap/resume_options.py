@@ -40,12 +40,14 @@ def check_resume_options(given: Mapping[str, Any], config: Mapping[str, Any], fo
         recorded = config.get(key)
         if written(value) != recorded:
             shown = "not set" if recorded is None else repr(recorded)
-            raise UsageError(f"{_flag(name)} {_given(value)}: the run in {folder} was started with {key} {shown} "
+            raise UsageError(f"{_given(_flag(name), value)}: the run in {folder} was started with {key} {shown} "
                              f"({journal}:1); --resume takes the run's options from its journal: leave "
                              f"{_flag(name)} out")
 
 
-def _given(value: Any) -> str:
-    if isinstance(value, list):
-        return " ".join(map(str, value))
-    return str(value)
+def _given(flag: str, value: Any) -> str:
+    """The option as it was given: ``--gui``, ``--seed 9``, ``--fault a=0.1 --fault b=0.2``."""
+    if isinstance(value, bool):
+        return flag
+    values = value if isinstance(value, list) else [value]
+    return " ".join(f"{flag} {v}" for v in values)

@@ -8,7 +8,9 @@ display (rich) shows the run; otherwise (a pipe, CI, ``--no-live``) a line per f
 to stderr. The run folder holds the
 journal (appended and fsync'd line by line), and, written whole at the end, report.json,
 timeline.json, gantt.png, the part graph per layer (DOT and PNG) and teardown.log.
-``--resume RUN_DIR`` continues a run that was killed or interrupted, from its journal.
+``--resume RUN_DIR`` continues a run that was killed or interrupted, from its journal (options that
+contradict the journal refused), and writes the outputs a complete run lacks from it. A run holds
+its folder's lock (``egrap.run_lock``) throughout; SIGTERM and SIGHUP stop it as Ctrl-C does.
 """
 from __future__ import annotations
 
@@ -164,6 +166,7 @@ def _complete_run(state: JournalState, folder: Path) -> None:
 def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, live: bool | None) -> None:
     """Run (or go on with) the teardown ``config`` names in ``run_folder``, its header and display."""
     from egrap.live_display import display_for  # the run's modules (the sim, perception) load only here
+    from egrap.stop_signals import StopSignal
     from egrap.teardown_progress import Progress
     from egrap.teardown_run import alignment_source, run_in_folder
     from executors.registry import load_registry
@@ -180,8 +183,9 @@ def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, l
         with display or nullcontext():
             record = run_in_folder(config, run_folder, progress, state, *([display] if display else []))
     except KeyboardInterrupt as stop:
-        typer.echo(f"interrupted ({getattr(stop, 'name', 'Ctrl-C')}): both arms stopped; the record is in "
-                   f"{run_folder} (egrap teardown --resume {run_folder})", err=True)
+        by = f" ({stop.name})" if isinstance(stop, StopSignal) else ""
+        typer.echo(f"interrupted{by}: both arms stopped; the record is in {run_folder} "
+                   f"(egrap teardown --resume {run_folder})", err=True)
         raise
     _finish(record, run_folder)
 

@@ -186,7 +186,8 @@ def test_sigint_to_a_running_teardown_stops_both_arms_keeps_the_record_and_resum
     assert stderr.endswith(f"interrupted: both arms stopped; the record is in {folder} "
                            f"(egrap teardown --resume {folder})\ninterrupted\n")
     records = [json.loads(line) for line in (folder / JOURNAL_NAME).read_text().splitlines()]
-    assert records[-1] == {"kind": "end", "result": {"result": "interrupted", "arms_stopped": "interrupted (Ctrl-C)"}}
+    assert records[-1] == {"kind": "end", "result": {"result": "interrupted", "arms_stopped": "interrupted (Ctrl-C)",
+                                                     "signal": "SIGINT"}}
     running: dict[str, str] = {}
     stopped = []
     for record in records:  # every action sent to an arm ended, the one running then as stopped

@@ -185,6 +185,7 @@ def _replace_first(folder: Path, kind: str, change: str) -> int:
 @pytest.mark.parametrize(("kind", "change", "wrong"), [
     ("seen", '"confidence": 1.0=>"confidence": NaN', "NaN is not a number a journal holds"),
     ("seen", '"position": [=>"position": [1e999, ', "seen.parts[0].position: is [inf, "),
+    ("seen", '"confidence": 1.0=>"confidence": -1e400', "seen.parts[0].confidence: is -inf, must be a finite"),
     ("outcome", '"success": true=>"success": "yes"', "outcome.success: is 'yes', must be true or false"),
     ("intent", '"t": =>"t": "soon", "x": ', "intent.t: is 'soon', must be a finite number"),
     ("removed", '"part": =>"gone": ', "removed.part: missing"),
@@ -229,12 +230,13 @@ def test_a_run_that_never_started_is_refused_and_its_folder_taken_by_a_fresh_run
     (["--seed", "9"], "seed 5"), (["--device", "seagate"], "device 'samsung'"),
     (["--executor", "sim"], "executor 'kinematic'"), (["--fault", "failed_engagement=0.1"], "faults []"),
     (["--scanner", "detector"], "scanner 'oracle'"), (["--align", "truth"], "align not set"),
+    (["--coarse-only"], "coarse_only False"),
 ])
 def test_an_option_that_contradicts_the_journal_is_refused(run_copy: Path, capsys: pytest.CaptureFixture[str],
                                                            option: list[str], recorded: str) -> None:
     assert main(["teardown", "--resume", str(run_copy), *option]) == 2
     err = capsys.readouterr().err
-    assert f"{option[0]} {option[1]}: the run in {run_copy} was started with {recorded}" in err
+    assert f"{' '.join(option)}: the run in {run_copy} was started with {recorded}" in err
     assert f"leave {option[0]} out" in err
 
 
