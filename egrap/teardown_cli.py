@@ -68,25 +68,23 @@ def teardown(
 ) -> None:
     """Take a device apart in the closed loop: scan, plan, run both arms, re-scan, until it is empty."""
     from egrap.stop_signals import stop_on_signals
+    from egrap.teardown_run import new_config
 
     with stop_on_signals():
         if resume is not None:
             _resume_run(ctx, resume, live)
-        else:
-            _new_run(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only, detector, weights,
-                     labels, align, run_dir, live)
+            return
+        config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only,
+                            detector=detector, weights=str(weights) if weights else None, align=align,
+                            labels=comma_names(labels) if labels else None)
+        _new_run(config, run_dir, live)
 
 
-def _new_run(pack: str, device: str | None, seed: int | None, cell: str, executor: str, fault: list[str],
-             gui: bool, scanner: str | None, coarse_only: bool, detector: str, weights: Path | None,
-             labels: str | None, align: str | None, run_dir: Path | None, live: bool | None) -> None:
-    """A new run into ``run_dir`` (default: a new folder under runs/), the folder locked first."""
+def _new_run(config: dict[str, Any], run_dir: Path | None, live: bool | None) -> None:
+    """A new run of ``config`` into ``run_dir`` (default: a new folder under runs/), locked first."""
     from egrap.run_lock import run_folder_lock
-    from egrap.teardown_run import default_run_folder, new_config
+    from egrap.teardown_run import default_run_folder
 
-    config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only,
-                        detector=detector, weights=str(weights) if weights else None, align=align,
-                        labels=comma_names(labels) if labels else None)
     run_folder = run_dir or default_run_folder(config)
     if run_folder.exists() and not run_folder.is_dir():
         raise UsageError(f"--run-dir {run_folder}: is not a folder; give a folder to create or an empty one")
@@ -109,14 +107,13 @@ def _claim_new_folder(folder: Path, lock: Path) -> None:
 
 
 def _never_started(journal: Path) -> bool:
+    """True for a journal that holds no whole record."""
     from engine.loop.journal import JournalError, NeverStarted, read_journal
 
     try:
         read_journal(journal)
-    except NeverStarted:
-        return True
-    except JournalError:  # a damaged journal of a run: not ours to remove
-        return False
+    except JournalError as exc:  # a damaged journal of a run is not ours to remove
+        return isinstance(exc, NeverStarted)
     return False
 
 

@@ -200,6 +200,15 @@ def test_a_damaged_record_is_a_located_refusal(run_copy: Path, capsys: pytest.Ca
     assert f"{run_copy / JOURNAL_NAME}:{number}:" in err and wrong in err and "Traceback" not in err
 
 
+def test_a_journal_two_runs_wrote_is_refused_at_the_second_run_record(run_copy: Path,
+                                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    path = run_copy / JOURNAL_NAME
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join([*lines[:5], lines[0], *lines[5:-1]]))
+    assert main(["teardown", "--resume", str(run_copy)]) == 1
+    assert f"{JOURNAL_NAME}:6:1: kind: a second 'run' record" in capsys.readouterr().err
+
+
 def test_random_bytes_are_refused_where_they_stop_being_a_journal(tmp_path: Path,
                                                                   capsys: pytest.CaptureFixture[str]) -> None:
     folder = tmp_path / "run"

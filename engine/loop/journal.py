@@ -221,6 +221,9 @@ def read_journal(path: Path) -> JournalState:
         if number == 1 and (kind != "run" or record.get("version") != JOURNAL_VERSION):
             raise JournalError(f"{path}:1:1: kind: a journal starts with a 'run' record of version "
                                f"{JOURNAL_VERSION}, not {record!r:.80}")
+        if number > 1 and kind == "run":
+            raise JournalError(f"{path}:{number}:1: kind: a second 'run' record (two runs wrote this journal); "
+                               f"a journal holds one, on line 1")
         wrong = wrong_record(record)
         if wrong:
             raise JournalError(f"{path}:{number}:1: {wrong}")
