@@ -24,7 +24,8 @@ class StopSignal(KeyboardInterrupt):
 @contextmanager
 def stop_on_signals() -> Iterator[None]:
     """Turn SIGTERM and SIGHUP into ``StopSignal`` until the block ends (the earlier handlers are put
-    back); outside the main thread, where Python delivers no signals, it changes nothing."""
+    back); one the process ignores (SIGHUP under ``nohup``) stays ignored, and outside the main
+    thread, where Python delivers no signals, it changes nothing."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -34,7 +35,8 @@ def stop_on_signals() -> Iterator[None]:
             signal.signal(each, signal.SIG_IGN)
         raise StopSignal(signum)
 
-    earlier = {each: signal.signal(each, stop) for each in STOP_SIGNALS}
+    earlier = {each: signal.signal(each, stop) for each in STOP_SIGNALS
+               if signal.getsignal(each) is not signal.SIG_IGN}  # nohup's ignored SIGHUP stays ignored
     try:
         yield
     finally:

@@ -19,6 +19,7 @@ import pytest
 from egrap import teardown_run
 from egrap.cli import main
 from egrap.run_lock import LOCK_NAME, run_folder_lock
+from egrap.stop_signals import StopSignal, stop_on_signals
 from engine.errors import UsageError
 from engine.loop.journal import JOURNAL_NAME, read_journal
 
@@ -96,6 +97,20 @@ def test_a_second_writer_is_refused_and_a_signal_stops_the_run_resumably(
     state = read_journal(folder / JOURNAL_NAME)
     assert state.ended and state.ended["result"] == "complete" and state.sessions == 2
     assert max(Counter(r["part"] for r in _records(folder) if r["kind"] == "removed").values()) == 1
+
+
+def test_the_stop_signals_raise_once_and_a_signal_nohup_ignores_stays_ignored() -> None:
+    term, hup = signal.getsignal(signal.SIGTERM), signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        with stop_on_signals():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            with pytest.raises(StopSignal, match="SIGTERM"):
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(1)
+            assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN  # a second one: the record is written
+        assert signal.getsignal(signal.SIGTERM) is term
+    finally:
+        signal.signal(signal.SIGHUP, hup)
 
 
 def test_a_held_lock_names_its_holder_and_a_stale_one_does_not_block(tmp_path: Path) -> None:
