@@ -8,13 +8,16 @@ display (rich) shows the run; otherwise (a pipe, CI, ``--no-live``) a line per f
 to stderr. The run folder holds the
 journal (appended and fsync'd line by line), and, written whole at the end, report.json,
 timeline.json, gantt.png, the part graph per layer (DOT and PNG) and teardown.log.
-``--resume RUN_DIR`` continues a run that was killed or interrupted, from its journal.
+``--resume RUN_DIR`` continues a run that was killed or interrupted, from its journal (options that
+contradict the journal refused), and writes the outputs a complete run lacks from it. A run holds
+its folder's lock (``egrap.run_lock``) throughout; SIGTERM and SIGHUP stop it as Ctrl-C does.
 """
 from __future__ import annotations
 
 import sys
 from contextlib import nullcontext
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import typer
 
@@ -22,8 +25,13 @@ from egrap.perception_cli import comma_names
 from engine.defaults import DEFAULT_CELL
 from engine.errors import UsageError
 
+if TYPE_CHECKING:
+    from egrap.teardown_run import RunRecord
+    from engine.loop.journal import JournalState
+
 
 def teardown(
+    ctx: typer.Context,
     pack: str = typer.Option("hdd_3_5", "--pack", help="Pack folder, pack.yaml or bundled pack name."),
     device: str | None = typer.Option(None, "--device", help="Device model (family) of the pack; default: "
                                                              "one drawn at random by the seed."),
@@ -59,26 +67,107 @@ def teardown(
                                                                     "stderr is a terminal; else a line per action)."),
 ) -> None:
     """Take a device apart in the closed loop: scan, plan, run both arms, re-scan, until it is empty."""
-    from egrap.live_display import display_for  # the run's modules (the sim, perception) load only here
-    from egrap.teardown_progress import Progress
-    from egrap.teardown_report import summary_table
-    from egrap.teardown_run import alignment_source, default_run_folder, new_config, run_in_folder
-    from engine.loop.journal import JOURNAL_NAME, read_journal
-    from executors.registry import load_registry
+    from egrap.stop_signals import stop_on_signals
+    from egrap.teardown_run import new_config
 
-    if resume is not None:
-        run_folder, state = resume, read_journal(resume / JOURNAL_NAME)
-        if state.ended is not None and state.ended.get("result") == "complete":
-            raise UsageError(f"run {resume} is complete; nothing to resume")
-        config = state.config
-    else:
-        state = None
+    with stop_on_signals():
+        if resume is not None:
+            _resume_run(ctx, resume, live)
+            return
         config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only,
                             detector=detector, weights=str(weights) if weights else None, align=align,
                             labels=comma_names(labels) if labels else None)
-        run_folder = run_dir or default_run_folder(config)
-        if run_folder.exists() and any(run_folder.iterdir()):
-            raise UsageError(f"run folder {run_folder} is not empty; pick another --run-dir or --resume it")
+        _new_run(config, run_dir, live)
+
+
+def _new_run(config: dict[str, Any], run_dir: Path | None, live: bool | None) -> None:
+    """A new run of ``config`` into ``run_dir`` (default: a new folder under runs/), locked first."""
+    from egrap.run_lock import run_folder_lock
+    from egrap.teardown_run import default_run_folder
+
+    run_folder = run_dir or default_run_folder(config)
+    if run_folder.exists() and not run_folder.is_dir():
+        raise UsageError(f"--run-dir {run_folder}: is not a folder; give a folder to create or an empty one")
+    with run_folder_lock(run_folder) as lock:
+        _claim_new_folder(run_folder, lock)
+        _run(config, run_folder, None, live)
+
+
+def _claim_new_folder(folder: Path, lock: Path) -> None:
+    """Refuse a folder that holds anything but the lock, or a journal whose run never started
+    (killed before its first record was on disk: that journal is removed, nothing of a run is lost)."""
+    from engine.loop.journal import JOURNAL_NAME
+
+    journal = folder / JOURNAL_NAME
+    others = {p.name for p in folder.iterdir()} - {lock.name, JOURNAL_NAME}
+    if not others and journal.exists() and _never_started(journal):
+        journal.unlink()
+    elif others or journal.exists():
+        raise UsageError(f"run folder {folder} is not empty; pick another --run-dir or --resume it")
+
+
+def _never_started(journal: Path) -> bool:
+    """True for a journal that holds no whole record."""
+    from engine.loop.journal import JournalError, NeverStarted, read_journal
+
+    try:
+        read_journal(journal)
+    except JournalError as exc:  # a damaged journal of a run is not ours to remove
+        return isinstance(exc, NeverStarted)
+    return False
+
+
+def _resume_run(ctx: typer.Context, folder: Path, live: bool | None) -> None:
+    """Go on with the run in ``folder`` (locked first, then its journal read); a run that ended
+    complete gets the outputs it lacks written from its journal."""
+    from egrap.resume_options import check_resume_options
+    from egrap.run_lock import run_folder_lock
+    from engine.loop.journal import JOURNAL_NAME, JournalError, read_journal
+    from engine.loop.journal_schema import wrong_config
+
+    if not folder.is_dir():
+        raise UsageError(f"--resume {folder}: no such run folder")
+    with run_folder_lock(folder):
+        path = folder / JOURNAL_NAME
+        state = read_journal(path)
+        wrong = wrong_config(state.config)
+        if wrong:
+            raise JournalError(f"{path}:1:1: run.{wrong}")
+        given = {name: value for name, value in ctx.params.items() if _given(ctx, name)}
+        check_resume_options(given, state.config, folder, path)
+        if state.ended is not None and state.ended.get("result") == "complete":
+            _complete_run(state, folder)
+        else:
+            _run(state.config, folder, state, live)
+
+
+def _given(ctx: typer.Context, name: str) -> bool:
+    """True for an option the command line (or its environment variable) gave, not its default."""
+    source = ctx.get_parameter_source(name)
+    return source is not None and source.name in ("COMMANDLINE", "ENVIRONMENT")
+
+
+def _complete_run(state: JournalState, folder: Path) -> None:
+    """A run whose journal ends complete: its outputs written from the journal where any is missing."""
+    from egrap.teardown_progress import Progress
+    from egrap.teardown_run import missing_outputs, rebuild_in_folder
+
+    missing = missing_outputs(folder, state.config)
+    if not missing:
+        raise UsageError(f"run {folder} is complete and its outputs are in place; nothing to resume")
+    typer.echo(f"teardown: run {folder} is complete; writing what it lacks ({', '.join(missing)}) from its "
+               f"journal", err=True)
+    _finish(rebuild_in_folder(state, folder, Progress(state.offset)), folder)
+
+
+def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, live: bool | None) -> None:
+    """Run (or go on with) the teardown ``config`` names in ``run_folder``, its header and display."""
+    from egrap.live_display import display_for  # the run's modules (the sim, perception) load only here
+    from egrap.stop_signals import StopSignal
+    from egrap.teardown_progress import Progress
+    from egrap.teardown_run import alignment_source, run_in_folder
+    from executors.registry import load_registry
+
     aligned = alignment_source(config)
     simulated = load_registry().get(config["executor"]).simulated
     typer.echo(f"teardown: pack {config['pack']}, device {config['device']}, seed {config['seed']}, "
@@ -90,10 +179,18 @@ def teardown(
     try:
         with display or nullcontext():
             record = run_in_folder(config, run_folder, progress, state, *([display] if display else []))
-    except KeyboardInterrupt:
-        typer.echo(f"interrupted: both arms stopped; the record is in {run_folder} "
+    except KeyboardInterrupt as stop:
+        by = f" ({stop.name})" if isinstance(stop, StopSignal) else ""
+        typer.echo(f"interrupted{by}: both arms stopped; the record is in {run_folder} "
                    f"(egrap teardown --resume {run_folder})", err=True)
         raise
+    _finish(record, run_folder)
+
+
+def _finish(record: RunRecord, run_folder: Path) -> None:
+    """The summary table, the folder, and the exit code: 0 for a complete, audited teardown."""
+    from egrap.teardown_report import summary_table
+
     typer.echo(summary_table(record.data, record.result.run.simulated))
     typer.echo(f"run folder: {run_folder}")
     raise typer.Exit(0 if record.result.complete else 1)
