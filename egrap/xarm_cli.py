@@ -12,10 +12,11 @@ from executors.xarm.fake_faults import FAULTS
 
 if TYPE_CHECKING:
     from engine.cell.model import Arm, Cell
+    from executors.xarm.emulator import EmulatedCell
 
 EXIT_OK, EXIT_FAILED = 0, 1
 app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="Real xArm controllers: check them (moves nothing), or dry-run a teardown.")
+                  help="Real xArm controllers: check them (moves nothing), dry-run a teardown, or emulate them.")
 
 
 def make_controller(arm: Arm) -> Any:
@@ -124,6 +125,45 @@ def dry_run(
         raise typer.Exit(EXIT_FAILED)
     typer.echo(run.summary())
     raise typer.Exit(EXIT_OK if run.complete else EXIT_FAILED)
+
+
+@app.command()
+def emulate(
+    cell: str = typer.Option(..., "--cell", help="Cell file (or bundled cell name) whose controller addresses "
+                                                 "are loopback addresses, e.g. xarm_emulated."),
+    any_ports: bool = typer.Option(False, "--any-ports", help="Listen at ports the OS chooses, not the SDK's "
+                                                              "(502 needs root); the SDK cannot find these: "
+                                                              "for tests of the command itself."),
+) -> None:
+    """Serve one emulated xArm controller per arm of the cell, at its controller address, in the
+    foreground until Ctrl-C or SIGTERM. The unmodified SDK (egrap xarm check, the executor)
+    connects to them as to real control boxes; see docs/real-cell.md."""
+    import signal
+    import threading
+
+    from executors.xarm.emulator import ANY_PORTS, SDK_PORTS, serve
+
+    the_cell = _xarm_cell(cell)
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        serve(the_cell, stop.is_set, ports=ANY_PORTS if any_ports else SDK_PORTS, started=_print_listening)
+    except PermissionError as exc:
+        raise EgrapError(f"cannot listen at the SDK's ports ({exc.strerror}): port 502 needs root, or a "
+                         f"lower net.ipv4.ip_unprivileged_port_start") from None
+    except OSError as exc:
+        raise EgrapError(f"cannot listen at a controller address of cell '{the_cell.name}': {exc.strerror}") from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    typer.echo("stopped: every emulated controller closed")
+
+
+def _print_listening(emulated: EmulatedCell) -> None:
+    for name, emulator in emulated.arms.items():
+        ports = emulator.ports
+        typer.echo(f"{name}: emulated controller at {emulator.host}, commands on port {ports.command}, "
+                   f"reports on {ports.normal}, {ports.rich}, {ports.real}")
+    typer.echo("serving until Ctrl-C or SIGTERM")
 
 
 def _xarm_cell(name: str) -> Cell:

@@ -6,10 +6,14 @@ that check the shipped files themselves use ``hdd_pack``."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
+import itertools
 import os
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
@@ -21,6 +25,10 @@ from engine.pack.model import Pack
 from engine.protocols.executor import Executor
 from engine.records import Outcome
 from sim.model import ModelPart, ScrewVariant
+
+if TYPE_CHECKING:
+    from engine.cell.model import Cell
+    from executors.xarm.emulator import ControllerEmulator, EmulatedCell, Ports
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).parent / "data"
@@ -85,3 +93,62 @@ def minimal_pack() -> Pack:
 @pytest.fixture(scope="session")
 def drive_pack() -> Pack:
     return load_pack(DRIVE)
+
+
+# -- the xArm controller emulator (tests/test_xarm_emulator.py, tests/test_xarm_stops.py) ---------
+_loopback_addresses = itertools.count(2)
+
+
+def fresh_address() -> str:
+    """A loopback address no other test (nor another run at the same time) uses."""
+    n = next(_loopback_addresses)
+    return f"127.{100 + os.getpid() % 150}.{n // 250}.{n % 250 + 1}"
+
+
+@pytest.fixture
+def sdk_ports(monkeypatch: pytest.MonkeyPatch) -> Callable[[ControllerEmulator], None]:
+    """Start an emulator at the SDK's ports; where port 502 needs a privilege this process lacks,
+    at ports the OS chooses (the same for every emulator of the test), which the SDK is then
+    pointed at (its port constants, in this process only)."""
+    from executors.xarm.emulator import ANY_PORTS
+
+    chosen: list[Ports] = []
+
+    def start(emulator: ControllerEmulator) -> None:
+        try:
+            emulator.start()
+            return
+        except PermissionError:
+            emulator.ports = chosen[0] if chosen else ANY_PORTS
+            emulator.start()
+        chosen.append(emulator.ports)
+        from xarm.core.config.x_config import XCONF
+
+        ports = emulator.ports
+        for name, port in (("TCP_CONTROL_PORT", ports.command), ("TCP_REPORT_NORM_PORT", ports.normal),
+                           ("TCP_REPORT_RICH_PORT", ports.rich), ("TCP_REPORT_REAL_PORT", ports.real)):
+            monkeypatch.setattr(XCONF.SocketConf, name, port)
+    return start
+
+
+def loopback_cell(name: str = "xarm_example") -> Cell:
+    """Cell ``name`` with each arm's controller at a fresh loopback address."""
+    from engine.cell.loader import load_cell
+
+    cell = load_cell(name)
+    arms = {name: dataclasses.replace(arm, controller=dataclasses.replace(arm.controller, ip=fresh_address()))
+            for name, arm in cell.arms.items() if arm.controller is not None}
+    return dataclasses.replace(cell, arms=arms)
+
+
+@pytest.fixture
+def emulated_cell(sdk_ports: Callable[[ControllerEmulator], None]) -> Iterator[tuple[Cell, EmulatedCell]]:
+    """The example real cell, its arms at fresh loopback addresses, each served by an emulator."""
+    from executors.xarm.emulator import SDK_PORTS, EmulatedCell
+
+    cell = loopback_cell()
+    emulated = EmulatedCell(cell, SDK_PORTS)
+    for emu in emulated.arms.values():
+        sdk_ports(emu)
+    yield cell, emulated
+    emulated.stop()

@@ -5,9 +5,6 @@ vacuum gripper, a whole emulated cell. Every wait is bounded; each emulator has 
 loopback address (the SDK's ports are fixed)."""
 from __future__ import annotations
 
-import dataclasses
-import itertools
-import os
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -15,11 +12,8 @@ from typing import Any
 
 import pytest
 
-from engine.cell.loader import load_cell
 from engine.cell.model import Cell
 from executors.xarm.emulator import (
-    ANY_PORTS,
-    SDK_PORTS,
     ArmModel,
     ControllerEmulator,
     EmulatedCell,
@@ -30,39 +24,9 @@ from executors.xarm.emulator import (
 from executors.xarm.emulator.motion import Pose
 from executors.xarm.emulator.protocol import Request, Status, reply, split_requests
 from executors.xarm.sdk import XArmAPI
+from tests.conftest import fresh_address, loopback_cell
 
 START = (300.0, 0.0, 300.0)
-_addresses = itertools.count(2)
-
-
-def fresh_address() -> str:
-    """A loopback address no other test (nor another run at the same time) uses."""
-    n = next(_addresses)
-    return f"127.{100 + os.getpid() % 150}.{n // 250}.{n % 250 + 1}"
-
-
-@pytest.fixture
-def sdk_ports(monkeypatch: pytest.MonkeyPatch) -> Callable[[ControllerEmulator], None]:
-    """Start an emulator at the SDK's ports; where port 502 needs a privilege this process lacks,
-    at ports the OS chooses (the same for every emulator of the test), which the SDK is then
-    pointed at (its port constants, in this process only)."""
-    chosen: list[Ports] = []
-
-    def start(emulator: ControllerEmulator) -> None:
-        try:
-            emulator.start()
-            return
-        except PermissionError:
-            emulator.ports = chosen[0] if chosen else ANY_PORTS
-            emulator.start()
-        chosen.append(emulator.ports)
-        from xarm.core.config.x_config import XCONF
-
-        ports = emulator.ports
-        for name, port in (("TCP_CONTROL_PORT", ports.command), ("TCP_REPORT_NORM_PORT", ports.normal),
-                           ("TCP_REPORT_RICH_PORT", ports.rich), ("TCP_REPORT_REAL_PORT", ports.real)):
-            monkeypatch.setattr(XCONF.SocketConf, name, port)
-    return start
 
 
 @pytest.fixture
@@ -343,23 +307,6 @@ def test_the_ft_sensor_and_the_cup_follow_the_surroundings(arm: Any, emulator: C
 
 
 # -- a cell ----------------------------------------------------------------------------------------
-def loopback_cell() -> Cell:
-    cell = load_cell("xarm_example")
-    arms = {name: dataclasses.replace(arm, controller=dataclasses.replace(arm.controller, ip=fresh_address()))
-            for name, arm in cell.arms.items() if arm.controller is not None}
-    return dataclasses.replace(cell, arms=arms)
-
-
-@pytest.fixture
-def emulated_cell(sdk_ports: Callable[[ControllerEmulator], None]) -> Iterator[tuple[Cell, EmulatedCell]]:
-    cell = loopback_cell()
-    emulated = EmulatedCell(cell, SDK_PORTS)
-    for emu in emulated.arms.values():
-        sdk_ports(emu)
-    yield cell, emulated
-    emulated.stop()
-
-
 def test_an_emulated_cell_serves_each_arm_at_its_address(emulated_cell: tuple[Cell, EmulatedCell]) -> None:
     cell, emulated = emulated_cell
     for name in cell.arms:

@@ -8,13 +8,19 @@ F/T sensor where guarded moves use it. A failure there stops the arms already se
 
 A fault the controller reports (an error code, a lost connection, a timeout) stops every arm at
 once; process failures (no engagement, slip, lost suction, resistance) are Outcomes the
-scheduler may retry. A stop switches the screwdriver off, then sends ``emergency_stop`` to an
-arm that is moving or has an error and ``set_state(4)`` to one at rest; the vacuum stays as it
-is, so a held part is not dropped. ``shutdown()`` stops (if not stopped yet) and disconnects.
+scheduler may retry. A stop goes to every arm at once, each on its own thread, and waits at most
+``STOP_BOUND`` for them: per arm it switches the screwdriver off through the controller's
+immediate path (``sync=False``: not queued behind the motion), then sends ``emergency_stop`` to
+an arm that is moving or has an error and ``set_state(4)`` to one at rest; the vacuum stays as
+it is, so a held part is not dropped. The SDK is told not to hold GPIO writes while an arm is
+paused (``check_is_pause=False``: the controller queues them instead), so no write waits for a
+paused arm to resume. ``shutdown()`` stops (if not stopped yet) and disconnects.
 """
 from __future__ import annotations
 
 import logging
+import threading
+import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -29,15 +35,19 @@ from executors.threaded import ThreadedExecutor
 from executors.xarm import sdk
 from executors.xarm.frames import MM, to_world
 from executors.xarm.link import CellStopped, ControllerFault, Link
-from executors.xarm.motions import Motions, StepFailed
+from executors.xarm.motions import Motions, StepFailed, write_call
 
 log = logging.getLogger(__name__)
 ControllerFactory = Callable[[Arm], Any]  # an unconnected XArmAPI (or a stand-in) for one arm
+STOP_BOUND = 2.5  # s a stop waits for every arm's stop calls before it returns
+COLLISION_SENSITIVITIES = range(6)  # what the SDK's set_collision_sensitivity asserts: 0 (off) to 5
 
 
 def sdk_controller(arm: Arm) -> Any:
-    """The SDK's controller for ``arm``, not yet connected."""
-    return sdk.XArmAPI(arm.controller.ip, is_radian=False, do_not_open=True)  # type: ignore[union-attr]
+    """The SDK's controller for ``arm``, not yet connected; its GPIO writes do not wait while the
+    arm is paused (the module docstring says why)."""
+    return sdk.XArmAPI(arm.controller.ip, is_radian=False, do_not_open=True,  # type: ignore[union-attr]
+                       check_is_pause=False)
 
 
 def xarm_cell_problems(cell: Cell) -> list[str]:
@@ -45,10 +55,18 @@ def xarm_cell_problems(cell: Cell) -> list[str]:
     problems = [f"arm '{arm.name}' has no controller (ip, tcp_offset, payload) in cell '{cell.name}' "
                 f"({cell.source or 'no file'}); the xarm executor needs one on every arm"
                 for arm in cell.arms.values() if arm.controller is None]
+    problems += [f"arm '{arm.name}': collision_sensitivity {arm.controller.collision_sensitivity!r} is outside "
+                 f"the SDK's range, a whole number from 0 (off) to 5"
+                 for arm in cell.arms.values() if arm.controller is not None
+                 and not _is_sensitivity(arm.controller.collision_sensitivity)]
     if cell.box is None:
         problems.append(f"cell '{cell.name}' has no safety.box; the xarm executor checks every target "
                         f"against it before sending")
     return problems
+
+
+def _is_sensitivity(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value in COLLISION_SENSITIVITIES
 
 
 class XArmExecutor(ThreadedExecutor):
@@ -65,6 +83,7 @@ class XArmExecutor(ThreadedExecutor):
         self.motions: dict[str, Motions] = {}
         self.versions: dict[str, str] = {}
         self.stops: dict[str, str] = {}  # arm -> how it was stopped
+        self._stopping: dict[str, threading.Thread] = {}  # arm -> the thread sending its stop
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> XArmExecutor:
@@ -174,27 +193,55 @@ class XArmExecutor(ThreadedExecutor):
         return None
 
     # -- stopping --------------------------------------------------------------------------------
+    def _stop_everything(self, reason: str, cause: str | None, routine: bool = False) -> None:
+        super()._stop_everything(reason, cause, routine)
+        self._await_stops()
+
     def _stop_arm(self, arm: Arm, reason: str) -> None:
+        """Start sending ``arm``'s stop on its own thread: a slow link holds up no other arm."""
+        thread = threading.Thread(target=self._send_stop, args=(arm,), name=f"xarm-stop-{arm.name}", daemon=True)
+        self._stopping[arm.name] = thread
+        thread.start()
+
+    def _await_stops(self) -> None:
+        """Wait up to ``STOP_BOUND`` for the stops under way; an arm still waiting is named."""
+        deadline = time.monotonic() + STOP_BOUND
+        stopping, self._stopping = self._stopping, {}
+        for name, thread in stopping.items():
+            thread.join(max(0.0, deadline - time.monotonic()))
+            if thread.is_alive():
+                self.stops.setdefault(name, f"stop not confirmed within {STOP_BOUND:g} s: the controller does not "
+                                            f"answer (use the arm's emergency stop)")
+                log.error("arm '%s': %s", name, self.stops[name])
+
+    def _send_stop(self, arm: Arm) -> None:
+        try:
+            how = self._stop_calls(arm)
+            if how is not None:
+                self.stops[arm.name] = how
+        except Exception:
+            log.exception("stopping arm '%s' failed", arm.name)
+
+    def _stop_calls(self, arm: Arm) -> str | None:
+        """Send ``arm``'s stop: the driver off at once, then the motion stopped; says how (None:
+        the arm was never connected)."""
         link = self.links.get(arm.name)
         if link is None:
-            return
+            return None
         if not link.controller.connected:
-            self.stops[arm.name] = "no stop could be sent: the connection is lost (use the arm's emergency stop)"
-            log.error("arm '%s': %s", arm.name, self.stops[arm.name])
-            return
+            log.error("arm '%s': no stop could be sent: the connection is lost", arm.name)
+            return "no stop could be sent: the connection is lost (use the arm's emergency stop)"
         driver = arm.controller.screwdriver if arm.controller else None
         if driver is not None:
-            name = "set_tgpio_digital" if driver.run.bus == "tool" else "set_cgpio_digital"
-            link.stop_call(name, driver.run.ionum, 0)
+            link.stop_call(write_call(driver.run), driver.run.ionum, 0, sync=False)
         answer = link.stop_call("get_state")
         state = answer[1] if answer[0] == 0 else None
         error, _ = link.error_codes()
         if state == 1 or state is None or error:
             link.stop_call("emergency_stop")
-            self.stops[arm.name] = "emergency_stop"
-        else:
-            link.stop_call("set_state", 4)
-            self.stops[arm.name] = "set_state(4)"
+            return "emergency_stop"
+        link.stop_call("set_state", 4)
+        return "set_state(4)"
 
     def shutdown(self) -> None:
         super().shutdown()

@@ -31,6 +31,7 @@ from executors.xarm.frames import MM, check_target, to_arm_mm
 from executors.xarm.link import ControllerFault, Link
 
 LIFT_STEP_FACTOR = 8
+MOVE_TIMEOUT_MARGIN = 5.0  # s added to every move's timeout
 MAX_TURN_DEG = 90.0  # a flip is sent in turns no larger than this, so the path is unambiguous
 
 
@@ -48,6 +49,11 @@ def tool_rpy(arm: Arm, default: Vec3, rotation: Quat) -> list[float]:
     yaw = arm.controller.base_yaw if arm.controller else 0.0
     in_arm = quat_mul(quat_mul(quat_from_rpy(0.0, 0.0, -yaw), rotation), quat_from_rpy(0.0, 0.0, yaw))
     return list(rpy_of(quat_mul(in_arm, quat_from_rpy(*default))))
+
+
+def write_call(point: IOPoint) -> str:
+    """The SDK's call that writes the digital output ``point``."""
+    return "set_tgpio_digital" if point.bus == "tool" else "set_cgpio_digital"
 
 
 def _wrap(deg: float) -> float:
@@ -242,11 +248,18 @@ class Motions:
         check_target(self.cell, self.arm, target)
         x, y, z = to_arm_mm(self.arm, target)
         roll, pitch, yaw = self.orientation
-        seconds = math.dist(self.pose, target) / speed + speed / self.arm.acceleration
         self.link.call("set_position", x=x, y=y, z=z, roll=roll, pitch=pitch, yaw=yaw, speed=speed * MM,
                        mvacc=self.arm.acceleration * MM, is_radian=False, wait=True,
-                       timeout=3 * seconds + 5.0)
+                       timeout=self._move_timeout(target, speed))
         self.pose = target
+
+    def _move_timeout(self, target: Vec3, speed: float) -> float:
+        """Seconds to wait for a move: three times its time at the speed the controller will
+        really use (the reduced mode's cap, when set, is lower than what is asked), plus a margin."""
+        if self.config.reduced_speed is not None:
+            speed = min(speed, self.config.reduced_speed)
+        seconds = math.dist(self.pose, target) / speed + speed / self.arm.acceleration
+        return 3 * seconds + MOVE_TIMEOUT_MARGIN
 
     def _zero_force(self) -> None:
         if self.config.force.source == "ft_sensor":
@@ -281,8 +294,7 @@ class Motions:
                                                          f"(state {state})")
 
     def _write(self, point: IOPoint, value: int) -> None:
-        name = "set_tgpio_digital" if point.bus == "tool" else "set_cgpio_digital"
-        self.link.call(name, point.ionum, value)
+        self.link.call(write_call(point), point.ionum, value)
 
     def _read(self, point: IOPoint) -> int:
         name = "get_tgpio_digital" if point.bus == "tool" else "get_cgpio_digital"

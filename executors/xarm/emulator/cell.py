@@ -69,11 +69,15 @@ class EmulatedCell:
         self.stop()
 
 
-def serve(cell: Cell, until: Callable[[], bool], poll: float = 0.2, ports: Ports = SDK_PORTS) -> EmulatedCell:
+def serve(cell: Cell, until: Callable[[], bool], poll: float = 0.2, ports: Ports = SDK_PORTS,
+          started: Callable[[EmulatedCell], None] | None = None) -> EmulatedCell:
     """Serve ``cell``'s emulated controllers until ``until()`` is true (checked every ``poll`` s);
-    a KeyboardInterrupt also ends it. Returns the stopped cell (for its logs)."""
+    a KeyboardInterrupt also ends it. ``started`` is told once every port listens. Returns the
+    stopped cell (for its logs)."""
     emulated = EmulatedCell(cell, ports).start()
     try:
+        if started is not None:
+            started(emulated)
         while not until():
             time.sleep(poll)
     except KeyboardInterrupt:
