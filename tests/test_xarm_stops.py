@@ -33,6 +33,7 @@ from tests.conftest import REPO, fresh_address, next_outcome
 
 STOP_WITHIN = 0.25  # s from the fault being observable (or the stop called) to every arm's stop sent
 EMULATED = REPO / "device_packs" / "cells" / "xarm_emulated.yaml"
+MOVE_REPLY_TIMEOUT = 10.0  # s the SDK waits for the reply to a move command (uxbus_cmd.move_line)
 RUN_OUTPUT = ("tool", 0)  # the example cell's screwdriver run line
 
 
@@ -172,6 +173,49 @@ def test_a_move_timeout_follows_the_reduced_speed(emulated_cell: tuple[Cell, Emu
                                    arm.home)
     assert outcome.success, outcome.detail
     assert outcome.duration > 1.9
+
+
+# -- the fake's stop tests (tests/test_xarm_executor.py), on the emulator --------------------------
+def test_ctrl_c_stops_both_arms(emulated_cell: tuple[Cell, EmulatedCell], minimal_pack: Pack) -> None:
+    cell, emulated = emulated_cell
+    with pytest.raises(KeyboardInterrupt), set_up(cell, minimal_pack):
+        raise KeyboardInterrupt
+    assert all(emu.controller.state == 4 for emu in emulated.arms.values())
+    assert all(emu.journal[-1].what in ("set_state", "get_state") for emu in emulated.arms.values())
+
+
+def test_a_lost_connection_while_idle_is_seen_by_the_watchdog(emulated_cell: tuple[Cell, EmulatedCell],
+                                                                minimal_pack: Pack) -> None:
+    cell, emulated = emulated_cell
+    with set_up(dataclasses.replace(cell, watchdog=0.2), minimal_pack) as executor:
+        sdk = executor.links["manipulation"].controller
+        emulated.arms["manipulation"].drop_link()
+        assert until(lambda: not sdk.connected, timeout=3.0)
+        seen = time.monotonic()  # the SDK notices the closed socket itself, some 0.5 s after the drop
+        assert until(lambda: executor.stopped, timeout=3.0)
+        assert "manipulation" in executor.stop_reason and "connection" in executor.stop_reason
+    assert executor.stops["tooling"] == "set_state(4)" and "connection is lost" in executor.stops["manipulation"]
+    stopped = stop_sent(emulated.arms["tooling"], seen - STOP_WITHIN)
+    assert stopped is not None and stopped - seen < STOP_WITHIN
+
+
+@pytest.mark.slow
+def test_a_stalled_link_during_a_move_times_out_and_stops_both_arms(running: tuple[Cell, EmulatedCell, XArmExecutor],
+                                                                     ) -> None:
+    """The SDK's reply timeout for a move command (10 s; 2 s for the others) is what makes a stall
+    observable during a move (the watchdog, 30 s by default, comes later); the outcome comes once
+    the stop is sent, or its bound is spent on the stalled arm."""
+    cell, emulated, executor = running
+    arm = cell.arms["manipulation"]
+    emulated.arms["manipulation"].stall_link()
+    executor.start(arm, action("approach", "vacuum", {}, (arm.home[0] + 0.05, *arm.home[1:])), arm.home)
+    outcome = next_outcome(executor, MOVE_REPLY_TIMEOUT + 5.5 + STOP_BOUND + 1.0)
+    assert outcome.reason is FailureReason.TIMEOUT and "reply timed out" in outcome.detail
+    stalled = emulated.arms["manipulation"].sent("fault: stalled link")[0].time
+    # set_position returns its code 3 some 14 s after the stall (the reply's 10 s, then the SDK's own
+    # checks); the healthy arm's stop goes out as it returns
+    assert MOVE_REPLY_TIMEOUT < delays(emulated, stalled)["tooling"] < MOVE_REPLY_TIMEOUT + 5.5  # type: ignore[operator]
+    emulated.arms["manipulation"].restore_link()
 
 
 # -- before any motion ---------------------------------------------------------------------------

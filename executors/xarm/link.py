@@ -81,6 +81,8 @@ class Link:
     def _explain(self, code: int) -> Fault:
         if code == sdk.APIState.NOT_CONNECTED or not self.controller.connected:
             return classify(sdk.APIState.NOT_CONNECTED)
+        if code == sdk.APIState.RES_TIMEOUT:  # the link does not answer: asking for the codes would wait again
+            return classify(code)
         error, warning = self.error_codes()
         fault = classify(code, error)
         if warning:
