@@ -28,12 +28,11 @@ from engine.records import FailureReason
 from executors.xarm import motions
 from executors.xarm.emulator import ControllerEmulator, EmulatedCell
 from executors.xarm.emulator.cell import arm_model
-from executors.xarm.executor import STOP_BOUND, XArmExecutor
+from executors.xarm.executor import REPORT_SILENCE, STOP_BOUND, XArmExecutor
 from tests.conftest import REPO, fresh_address, next_outcome
 
 STOP_WITHIN = 0.25  # s from the fault being observable (or the stop called) to every arm's stop sent
 EMULATED = REPO / "device_packs" / "cells" / "xarm_emulated.yaml"
-MOVE_REPLY_TIMEOUT = 10.0  # s the SDK waits for the reply to a move command (uxbus_cmd.move_line)
 RUN_OUTPUT = ("tool", 0)  # the example cell's screwdriver run line
 
 
@@ -184,10 +183,11 @@ def test_ctrl_c_stops_both_arms(emulated_cell: tuple[Cell, EmulatedCell], minima
     assert all(emu.journal[-1].what in ("set_state", "get_state") for emu in emulated.arms.values())
 
 
-def test_a_lost_connection_while_idle_is_seen_by_the_watchdog(emulated_cell: tuple[Cell, EmulatedCell],
-                                                                minimal_pack: Pack) -> None:
+def test_a_lost_connection_while_idle_is_seen_by_the_link_monitor(emulated_cell: tuple[Cell, EmulatedCell],
+                                                                   minimal_pack: Pack) -> None:
     cell, emulated = emulated_cell
-    with set_up(dataclasses.replace(cell, watchdog=0.2), minimal_pack) as executor:
+    assert cell.watchdog == 30  # the watchdog looks every 3 s; the link monitor every 0.05 s
+    with set_up(cell, minimal_pack) as executor:
         sdk = executor.links["manipulation"].controller
         emulated.arms["manipulation"].drop_link()
         assert until(lambda: not sdk.connected, timeout=3.0)
@@ -199,22 +199,20 @@ def test_a_lost_connection_while_idle_is_seen_by_the_watchdog(emulated_cell: tup
     assert stopped is not None and stopped - seen < STOP_WITHIN
 
 
-@pytest.mark.slow
-def test_a_stalled_link_during_a_move_times_out_and_stops_both_arms(running: tuple[Cell, EmulatedCell, XArmExecutor],
-                                                                     ) -> None:
-    """The SDK's reply timeout for a move command (10 s; 2 s for the others) is what makes a stall
-    observable during a move (the watchdog, 30 s by default, comes later); the outcome comes once
-    the stop is sent, or its bound is spent on the stalled arm."""
+def test_a_stalled_link_during_a_move_is_seen_by_the_silent_reports(running: tuple[Cell, EmulatedCell, XArmExecutor],
+                                                                      ) -> None:
+    """The SDK itself sees a stall during a move only when the move's reply times out (10 s, some
+    14 s in all); the link monitor sees the reports stop (5 a second) and stops every arm."""
     cell, emulated, executor = running
     arm = cell.arms["manipulation"]
     emulated.arms["manipulation"].stall_link()
     executor.start(arm, action("approach", "vacuum", {}, (arm.home[0] + 0.05, *arm.home[1:])), arm.home)
-    outcome = next_outcome(executor, MOVE_REPLY_TIMEOUT + 5.5 + STOP_BOUND + 1.0)
-    assert outcome.reason is FailureReason.TIMEOUT and "reply timed out" in outcome.detail
+    outcome = next_outcome(executor, REPORT_SILENCE + STOP_BOUND + 1.0)
+    assert outcome.reason is FailureReason.STOPPED and "no report from the controller" in executor.stop_reason
     stalled = emulated.arms["manipulation"].sent("fault: stalled link")[0].time
-    # set_position returns its code 3 some 14 s after the stall (the reply's 10 s, then the SDK's own
-    # checks); the healthy arm's stop goes out as it returns
-    assert MOVE_REPLY_TIMEOUT < delays(emulated, stalled)["tooling"] < MOVE_REPLY_TIMEOUT + 5.5  # type: ignore[operator]
+    assert until(lambda: stop_sent(emulated.arms["tooling"], stalled) is not None)  # the outcome comes first
+    # the first report missing comes up to a report period after the stall: counted from the stall
+    assert delays(emulated, stalled)["tooling"] < REPORT_SILENCE + STOP_WITHIN  # type: ignore[operator]
     emulated.arms["manipulation"].restore_link()
 
 

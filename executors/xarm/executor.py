@@ -14,7 +14,10 @@ immediate path (``sync=False``: not queued behind the motion), then sends ``emer
 an arm that is moving or has an error and ``set_state(4)`` to one at rest; the vacuum stays as
 it is, so a held part is not dropped. The SDK is told not to hold GPIO writes while an arm is
 paused (``check_is_pause=False``: the controller queues them instead), so no write waits for a
-paused arm to resume. ``shutdown()`` stops (if not stopped yet) and disconnects.
+paused arm to resume. A link monitor looks at every arm ``LINK_POLL`` times a second while the
+cell runs and stops every arm when a connection is lost or the controller's reports (5 a second)
+have been silent for ``REPORT_SILENCE``: a stalled link, which the SDK itself notices only when a
+reply times out (10 s for a move). ``shutdown()`` stops (if not stopped yet) and disconnects.
 """
 from __future__ import annotations
 
@@ -40,6 +43,8 @@ from executors.xarm.motions import Motions, StepFailed, write_call
 log = logging.getLogger(__name__)
 ControllerFactory = Callable[[Arm], Any]  # an unconnected XArmAPI (or a stand-in) for one arm
 STOP_BOUND = 2.5  # s a stop waits for every arm's stop calls before it returns
+LINK_POLL = 0.05  # s between two looks of the link monitor
+REPORT_SILENCE = 1.0  # s without a report from a controller that count as a stalled link
 COLLISION_SENSITIVITIES = range(6)  # what the SDK's set_collision_sensitivity asserts: 0 (off) to 5
 
 
@@ -115,6 +120,7 @@ class XArmExecutor(ThreadedExecutor):
             self._disconnect()
             raise
         super().setup(cell)
+        threading.Thread(target=self._monitor_links, args=(cell,), name="xarm-link-monitor", daemon=True).start()
 
     def _prepare(self, cell: Cell, arm: Arm) -> None:
         config = arm.controller
@@ -188,9 +194,24 @@ class XArmExecutor(ThreadedExecutor):
 
     def _health(self, arm: Arm) -> str | None:
         link = self.links.get(arm.name)
-        if link is not None and not link.controller.connected:
-            return f"arm '{arm.name}': the connection to the controller at {arm.controller.ip} is lost"  # type: ignore[union-attr]
+        if link is None:
+            return None
+        address = arm.controller.ip  # type: ignore[union-attr]
+        if not link.controller.connected:
+            return f"arm '{arm.name}': the connection to the controller at {address} is lost"
+        silent = sdk.report_age(link.controller)
+        if silent is not None and silent > REPORT_SILENCE:
+            return f"arm '{arm.name}': no report from the controller at {address} for {silent:.1f} s (a stalled link)"
         return None
+
+    def _monitor_links(self, cell: Cell) -> None:
+        """Stop every arm at the first problem ``_health`` finds, until the cell is stopped."""
+        while not self._stop.wait(LINK_POLL):
+            for arm in cell.arms.values():
+                problem = self._health(arm)
+                if problem is not None:
+                    self._stop_everything(problem, cause=None)
+                    return
 
     # -- stopping --------------------------------------------------------------------------------
     def _stop_everything(self, reason: str, cause: str | None, routine: bool = False) -> None:

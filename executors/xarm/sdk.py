@@ -12,6 +12,7 @@ import contextlib
 import functools
 import io
 import logging
+import time
 from typing import Any
 
 from engine.errors import EgrapError
@@ -34,6 +35,14 @@ def _names() -> dict[str, Any]:
                          f"folder (~/.UFACTORY), and that failed: {exc.strerror}: {exc.filename}") from None
     logging.getLogger(__name__).debug("xarm-python-sdk: %s", banner.getvalue().strip())
     return dict(zip(NAMES, (APIState, ControllerError, ControllerWarn, XArmAPI), strict=True))
+
+
+def report_age(controller: Any) -> float | None:
+    """Seconds since the SDK last read a report from ``controller`` (an XArmAPI); None for a stand-in
+    without report stream. The SDK keeps this time privately (``_arm._last_report_time`` in 1.18.4,
+    which its own waits read), so a version without it reads as None too."""
+    last = getattr(getattr(controller, "_arm", None), "_last_report_time", None)
+    return None if not isinstance(last, float) else time.monotonic() - last
 
 
 def require() -> None:
