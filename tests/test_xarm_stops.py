@@ -2,7 +2,8 @@
 screwdriver switched off past the motion queue, a paused arm blocking no stop, every arm stopped
 at once when one link stalls, a controller error stopping both arms, move timeouts at the reduced
 speed, an unreachable controller, a collision sensitivity out of the SDK's range, and
-``egrap xarm emulate``. Delays are read from the emulators' journals (their clock is this
+``egrap xarm emulate``; and the fake's stop and fault tests (tests/test_xarm_executor.py) that
+matter most, held to the emulator. Delays are read from the emulators' journals (their clock is this
 process's ``time.monotonic``)."""
 from __future__ import annotations
 
@@ -26,10 +27,11 @@ from engine.geometry import Vec3
 from engine.pack.model import Pack, RetryPolicy
 from engine.records import FailureReason
 from executors.xarm import motions
-from executors.xarm.emulator import ControllerEmulator, EmulatedCell
+from executors.xarm.emulator import ControllerEmulator, EmulatedCell, FreeSpace
 from executors.xarm.emulator.cell import arm_model
 from executors.xarm.executor import REPORT_SILENCE, STOP_BOUND, XArmExecutor
 from tests.conftest import REPO, fresh_address, next_outcome
+from tests.test_xarm_executor import SAFETY_ORDER
 
 STOP_WITHIN = 0.25  # s from the fault being observable (or the stop called) to every arm's stop sent
 EMULATED = REPO / "device_packs" / "cells" / "xarm_emulated.yaml"
@@ -214,6 +216,58 @@ def test_a_stalled_link_during_a_move_is_seen_by_the_silent_reports(running: tup
     # the first report missing comes up to a report period after the stall: counted from the stall
     assert delays(emulated, stalled)["tooling"] < REPORT_SILENCE + STOP_WITHIN  # type: ignore[operator]
     emulated.arms["manipulation"].restore_link()
+
+
+def test_the_safety_steps_reach_the_controller_in_order_before_any_motion(
+        running: tuple[Cell, EmulatedCell, XArmExecutor]) -> None:
+    _, emulated, _ = running
+    for name, emu in emulated.arms.items():
+        received = iter(entry.what for entry in emu.journal)
+        assert all(step in received for step in SAFETY_ORDER[1:]), name  # in this order, others between
+        assert not emu.sent("set_position")
+
+
+def test_a_slipping_driver_is_reported_by_its_alarm_input(running: tuple[Cell, EmulatedCell, XArmExecutor]) -> None:
+    cell, emulated, executor = running
+    emulated.arms["tooling"].controller.tooling.inputs[("tool", 0)] = 1  # the example cell's alarm input
+    outcome = executor.execute(cell.arms["tooling"], rotation(0.2), cell.arms["tooling"].home)
+    assert outcome.reason is FailureReason.SLIP and "alarm input" in outcome.detail
+    assert not executor.stopped  # a process failure: the scheduler may retry
+    # "run off" (sync) goes out as the host's sleep ends, and takes effect when the controller's pause does
+    assert until(lambda: emulated.arms["tooling"].controller.tooling.outputs[RUN_OUTPUT] == 0, timeout=0.5)
+
+
+def test_a_vacuum_that_holds_nothing_is_lost_suction_and_switched_off(emulated_cell: tuple[Cell, EmulatedCell],
+                                                                       minimal_pack: Pack) -> None:
+    cell, emulated = emulated_cell
+    controller = cell.arms["manipulation"].controller
+    assert controller is not None and controller.vacuum is not None
+    cell = with_controller(cell, "manipulation", vacuum=dataclasses.replace(controller.vacuum, timeout=0.5))
+    emulated.arms["manipulation"].controller.surroundings = FreeSpace(catches=False)
+    arm = cell.arms["manipulation"]
+    with set_up(cell, minimal_pack) as executor:
+        outcome = executor.execute(arm, action("pick", "vacuum", {}, arm.home), arm.home)
+        assert outcome.reason is FailureReason.LOST_SUCTION and "no object at the cup" in outcome.detail
+        assert not executor.stopped
+    outputs = emulated.arms["manipulation"].controller.tooling.outputs
+    assert (outputs[("tool", 0)], outputs[("tool", 1)]) == (0, 1)  # the pump off (hardware version 1)
+
+
+def test_xarm_check_fails_on_a_controller_error(tmp_path: Path,
+                                                sdk_ports: Callable[[ControllerEmulator], None]) -> None:
+    path, _ = emulated_cell_file(tmp_path)
+    emulated = EmulatedCell(load_cell(path))
+    for emu in emulated.arms.values():
+        sdk_ports(emu)
+    try:
+        emulated.arms["tooling"].inject_error(22)
+        result = run_cli("xarm", "check", "--cell", str(path))
+    finally:
+        emulated.stop()
+    assert result.exit_code == 1, result.output
+    assert "error: controller error C22 Self-Collision Error" in result.output
+    assert not any(emu.sent(name) for emu in emulated.arms.values()
+                   for name in ("motion_enable", "set_state", "set_position"))  # nothing that moves
 
 
 # -- before any motion ---------------------------------------------------------------------------
