@@ -9,6 +9,7 @@ from typing import Any
 from engine.actions.roles import Role
 from engine.graph.part_graph import Edge
 from engine.loop.teardown import TeardownResult
+from engine.loop.verdict import Verdict
 from engine.pack.model import Pack
 from engine.protocols.scanner import RunListener
 from engine.records import Interval
@@ -35,6 +36,7 @@ def summary(pack: Pack, result: TeardownResult, struck: Iterable[tuple[str, str]
     run = result.run
     return {
         "result": "complete" if result.complete else ("audit failed" if not result.audit.passed else "incomplete"),
+        "verdict": verdict_report(result.verdict),
         "makespan_s": round(result.makespan, 3),
         "layers_s": {k: round(v, 3) for k, v in layer_times(pack, result.intervals, seen).items()},
         "parts_seen": len(seen),
@@ -56,24 +58,47 @@ def summary(pack: Pack, result: TeardownResult, struck: Iterable[tuple[str, str]
     }
 
 
+def verdict_report(verdict: Verdict) -> dict[str, Any]:
+    """The verdict as the report keeps it: whose account it is (the simulator's ground truth, or
+    the pack's expected counts where there is no truth), the parts the world still holds, and why
+    the device is not empty."""
+    truth = verdict.truth
+    return {"source": verdict.source, "passed": verdict.passed, "failures": list(verdict.failures),
+            **({"device_parts": truth.parts,
+                "parts_left": [{"part": p.part, "label": p.label, "where": p.where} for p in truth.left]}
+               if truth is not None else {})}
+
+
 def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     """The table printed at the end of a run: time per layer, makespan, screws cleared, failed
     actions, retries (tries the retry policy made again), recoveries (failures a re-scan
-    explained), re-opened parts (reported done, still seen), the audit and the result; below it,
-    every violation the audit found."""
+    explained), re-opened parts (reported done, still seen), the audit, the parts the world still
+    holds (the simulator's ground truth; the pack's expected counts where there is none) and the
+    result; below it, every violation the audit found and every reason the device is not empty."""
     kind = "simulated" if simulated else "measured"
     rows = [(f"layer {name}", f"{seconds / 60:.1f} min") for name, seconds in data["layers_s"].items()]
     rows += [("makespan", f"{data['makespan_s'] / 60:.1f} min"), ("screws cleared", data["screws_cleared"]),
              ("failed actions", str(data["failed_actions"])), ("retries", str(data["retries"])),
              ("recoveries", str(len(data["recoveries"]))), ("re-opened", str(len(data["reopened"]))),
-             ("audit", data["audit"]), ("result", data["result"])]
+             ("audit", data["audit"]), _left_row(data["verdict"]), ("result", data["result"])]
     width = max(len(k) for k, _ in rows)
     lines = [f"teardown summary ({kind})", "-" * (width + 30)]
     lines += [f"{k:<{width}}  {v}" for k, v in rows]
     violations = data.get("audit_violations", [])
     if violations:
         lines += ["", "the audit found:", *(f"- {v}" for v in violations)]
+    verdict = data["verdict"]
+    if verdict["failures"]:
+        lines += ["", f"the device is not empty ({verdict['source']}):", *(f"- {f}" for f in verdict["failures"])]
     return "\n".join(lines)
+
+
+def _left_row(verdict: Mapping[str, Any]) -> tuple[str, str]:
+    """The table's row for the verdict: the parts the world still holds, or the expected counts."""
+    if "parts_left" in verdict:
+        left = len(verdict["parts_left"])
+        return ("parts left", f"{left} of {verdict['device_parts']} (the simulator's ground truth)")
+    return ("parts left", f"no ground truth; the pack's expected counts {'met' if verdict['passed'] else 'short'}")
 
 
 def layer_dot(pack: Pack, layer: str, parts: Iterable[PartInstance], edges: Iterable[Edge],

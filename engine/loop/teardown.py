@@ -6,8 +6,10 @@ it) with the reason stated and the record kept.
 The loop is a perceived run of the scheduler (``run_perceived``): its parts come from a ``Scanner``
 instead of a scene, and the loop's ``Reconciler`` re-scans, reconciles and recovers where the
 scheduler reports a failure or no ready work. ``run_teardown`` wires it to a journal and to whoever
-listens, carries a resumed run's record on, and audits the whole timeline on its own
-(``engine.audit.checks``) against every part the scans saw.
+listens, carries a resumed run's record on, audits the whole timeline on its own
+(``engine.audit.checks``) against every part the scans saw, and asks the world whether the device
+is empty (``engine.loop.verdict``): a run is complete only when the world's count (or, with no
+truth, the pack's expected counts) says so.
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ from engine.audit.checks import AuditReport, audit_run
 from engine.cell.model import Cell
 from engine.errors import EgrapError
 from engine.loop.journal import JournalState
+from engine.loop.verdict import Verdict, judge
 from engine.pack.model import Pack
 from engine.protocols.executor import Executor
 from engine.protocols.scanner import RunListener, Scanner
@@ -249,12 +252,13 @@ class TeardownResult:
     removed: tuple[str, ...]          # every part whose removal completed, in order
     seen: Scene                       # every part any scan saw (what the audit checks against)
     audit: AuditReport
+    verdict: Verdict                  # whether the device is empty: the world's count, or the pack's expectations
     stopped: str | None               # why the arms were stopped at the end (None: complete)
     parked: tuple[str, ...]           # arms taken home after the stop
 
     @property
     def complete(self) -> bool:
-        return self.run.complete and self.audit.passed
+        return self.run.complete and self.audit.passed and self.verdict.passed
 
     @property
     def makespan(self) -> float:
@@ -283,20 +287,24 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
         executor.stop_all("interrupted (Ctrl-C)")
         _report_stopped(executor, scheduler.state.in_flight, listener)
         raise
+    seen = {**state.seen, **{p.id: p for p in run.seen}}
+    verdict = judge(executor, pack, seen.values())
     stopped: str | None = None
     parked: tuple[str, ...] = ()
     if not run.complete:
         stopped = "; ".join(f"{p}: {why}" for p, why in {**run.blocked, **run.waiting}.items())
         executor.stop_all(f"no recovery left: {stopped}")
-        if isinstance(executor, Parks):
-            parked = tuple(executor.home_all())
+    elif not verdict.passed:
+        stopped = f"the device is not empty ({verdict.source}): {'; '.join(verdict.failures)}"
+        executor.stop_all(stopped)
+    if stopped is not None and isinstance(executor, Parks):
+        parked = tuple(executor.home_all())
     offset = state.offset
     intervals = (*state.intervals, *(replace(i, start=i.start + offset, end=i.end + offset) for i in run.intervals))
-    seen = {**state.seen, **{p.id: p for p in run.seen}}
     scene = Scene(tuple(seen.values()), starting_side(pack, state.config.get("side")), source=scanner.source)
     removed = tuple(dict.fromkeys((*state.removed, *run.removed)))
     audit = audit_run(pack, scene, cell, intervals)
-    return TeardownResult(run, intervals, removed, scene, audit, stopped, parked)
+    return TeardownResult(run, intervals, removed, scene, audit, verdict, stopped, parked)
 
 
 def _report_stopped(executor: Executor, in_flight: dict[str, Action], listener: RunListener | None) -> None:

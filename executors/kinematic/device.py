@@ -71,5 +71,10 @@ class KinematicDevice:
                 found.append(fastener_id)
         return sorted(found)
 
+    def gone_by(self, part_id: str, at: float) -> bool:
+        """Whether the part has left the device by time ``at``."""
+        gone = self.gone_at.get(part_id)
+        return gone is not None and gone <= at + _EPS
+
     def remove(self, part_id: str, at: float) -> None:
         self.gone_at[part_id] = at

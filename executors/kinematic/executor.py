@@ -27,6 +27,7 @@ from engine.cell.model import Arm, Cell
 from engine.errors import EgrapError
 from engine.fault_rates import parse_rates
 from engine.geometry import IDENTITY, Vec3, angle_between
+from engine.loop.verdict import DeviceTruth, PartLeft
 from engine.pack.model import Pack
 from engine.pack.primitives import CORE_PRIMITIVES
 from engine.protocols.executor import DiscreteEventExecutor
@@ -38,6 +39,7 @@ from executors.kinematic.device import KinematicDevice
 if TYPE_CHECKING:  # a journal is replayed into it; building one needs neither the journal nor the scheduler
     from engine.loop.journal import JournalState
 
+TRUTH = "the simulator's ground truth: the kinematic executor's device (simulated, not perception)"
 # which primitive a failure reason can strike
 _FAULT_SITES: dict[str, FailureReason] = {
     "seat": FailureReason.FAILED_ENGAGEMENT,
@@ -120,6 +122,15 @@ class KinematicExecutor(DiscreteEventExecutor):
     def kinematic_device(self) -> KinematicDevice | None:
         """The device as this executor holds it: its parts and which are gone."""
         return self._device
+
+    def device_truth(self) -> DeviceTruth:
+        """Every part of the device it was given (the hidden ones too) that no removal took out."""
+        if self._device is None:
+            raise EgrapError("executor 'kinematic' has no device to tell the truth of")
+        device, now = self._device, self.clock()
+        left = tuple(PartLeft(p.id, p.label, "in the device") for p in device.parts.values()
+                     if not device.gone_by(p.id, now))
+        return DeviceTruth(TRUTH, len(device.parts), left)
 
     def replay(self, state: JournalState) -> None:
         """Rebuild to a journal: every part whose removal completed (or whose drop into a bin is on

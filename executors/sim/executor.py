@@ -23,6 +23,7 @@ from engine.actions.factory import Action
 from engine.cell.model import Arm, Cell
 from engine.errors import EgrapError
 from engine.geometry import Vec3
+from engine.loop.verdict import DeviceTruth, PartLeft
 from engine.pack.model import Pack
 from engine.pack.primitives import CORE_PRIMITIVES
 from engine.protocols.executor import Executor
@@ -40,6 +41,8 @@ if TYPE_CHECKING:  # the sim's modules (numpy, pybullet on first use) load when 
     from sim.world import RecessLocator, SimSettings
 
 HOME_LIMIT_S = 60.0  # simulated s the arms get to reach home after a stop
+TRUTH = "the simulator's ground truth: the sim world's bodies (simulated, not perception)"
+_WHERE = {"device": "in the device", "loose": "out of the device but in no bin"}
 REPLAY_MATCH = 0.01  # m: a perceived part on record is the model's part of its label this near where it was
 # seen (or within 30 % of its smaller size, for a large part)
 
@@ -188,6 +191,17 @@ class SimExecutor(Executor):
             self._stop_reason = f"collision: {own.detail}"
         return own
 
+    # -- the world's truth -------------------------------------------------------------------------
+    def device_truth(self) -> DeviceTruth:
+        """The model's parts as the world's bodies have them now: every one that is not in a bin
+        is left (in the device, on a tool, or out of the device in no bin: carried off on or inside
+        another part, or dropped); a screw the model lacks (``missing_screw``) never was there."""
+        world = self._world()
+        where = {p: w for p, w in world.locations().items() if w != "missing"}
+        left = tuple(PartLeft(p, world.model.parts[p].label, _WHERE.get(w) or _on_tool(w))
+                     for p, w in where.items() if not w.startswith("bin:"))
+        return DeviceTruth(TRUTH, len(where), left)
+
     # -- after a stop, and a resumed run -------------------------------------------------------
     def home_all(self) -> list[str]:
         """Take every idle arm that is not home back home (after ``stop_all``); the arms moved.
@@ -275,3 +289,8 @@ class SimExecutor(Executor):
         self._ready.append(Outcome(action.id, began.arm, failure is None, finished - began.started, end_pose,
                                    None if failure is None else failure[0], "" if failure is None else failure[1],
                                    started_at=began.started))
+
+
+def _on_tool(location: str) -> str:
+    """``tool:left`` as a phrase."""
+    return f"on the tool of arm '{location.removeprefix('tool:')}'"
