@@ -12,13 +12,15 @@ The scan's confirmed parts become the loop's parts (``KnownParts``): same-label 
 each other are merged, a part under a higher part's footprint is left out (it is covered), and each
 is matched by label, a spatial gate and its height to the parts earlier scans reported, so a part
 keeps its id from one scan to the next (a part reported done and seen again comes back under its id:
-the loop re-opens it); but a part an arm lifted out and dropped (not a fastener) is not reported
+the loop re-opens it; a fastener may be seen higher than it was, backed out with its last thread
+still in, and is still that fastener); but a part an arm lifted out and dropped (not a fastener) is not reported
 again: what is seen where it lay is what lay under it. A new part gets the next ``label#n``. Poses
 are in the world frame; footprints as ``lifting`` measures them (never smaller than the label's
 ``default_extent``).
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -42,6 +44,7 @@ MOVED_FRACTION = 0.1         # of a part's smaller extent: a large part's centre
 COVER_HEIGHT = 0.001         # m: a part this much higher whose footprint holds a point covers it
 FASTENER = "fastener"        # the pack category whose parts can be reported out while still in
 MATCH_HEIGHT = 0.002         # m: a part seen again is at the height it was known at, within this
+BACKED_OUT = 0.03            # m: a fastener seen up to this much higher where it was is it, backed out part way
 SAME_PLANE = 0.003           # m: two detections of one label this close in height can be one part
 
 
@@ -81,12 +84,11 @@ class KnownParts:
         matched: dict[int, str] = {}
         ghosts = {si for distance, si, kid in pairs if kid in self.carried_off
                   and distance <= gate(self.parts[kid].extent)}
-        for distance, si, kid in pairs:
+        for _, si, kid in pairs:  # closest first
             known = self.parts[kid]
             if si in ghosts or kid in self.carried_off:
                 continue
-            if si in matched or kid in matched.values() or distance > gate(known.extent) \
-                    or abs(seen[si].position[2] - known.position[2]) > MATCH_HEIGHT:
+            if si in matched or kid in matched.values() or not self._where_it_lies(known, seen[si].position):
                 continue
             matched[si] = kid
         out = []
@@ -110,6 +112,17 @@ class KnownParts:
                 self.parts[k.id] = k
             out.append(k)
         return out
+
+    def _where_it_lies(self, known: Known, position: Sequence[float]) -> bool:
+        """Whether a sighting at ``position`` is where ``known`` lies: inside its gate across, and at
+        its height; a fastener also higher (a screw whose last thread held stands backed out where it
+        was, and is that screw)."""
+        if math.dist(position[:2], known.position[:2]) > gate(known.extent):
+            return False
+        rise = float(position[2]) - float(known.position[2])
+        if self.pack.labels[known.label].category == FASTENER:
+            return -MATCH_HEIGHT <= rise <= BACKED_OUT
+        return abs(rise) <= MATCH_HEIGHT
 
     def novel(self, seen: Sequence[TrackedPart]) -> bool:
         """Whether any of ``seen`` is no part known yet (nor one carried off)."""

@@ -116,6 +116,7 @@ class Reconciler(Lookout):
         self.recovered: Counter[str] = Counter()
         self.repicked: Counter[str] = Counter()
         self.vanished: list[str] = []
+        self.reopens: Counter[str] = Counter()
 
     @property
     def state(self) -> RunState:
@@ -148,6 +149,7 @@ class Reconciler(Lookout):
         working = state.worked_on()
         done = set(state.removed)
         fresh: list[PartInstance] = []
+        out_of_tries: dict[str, str] = {}  # re-opened parts with no try left: why
         for part in view.values():
             if part.id in working:
                 continue
@@ -159,12 +161,8 @@ class Reconciler(Lookout):
                     state.next_jobs.pop(part.id, None)
                     state.dirty.add(part.id)
                 continue
-            if part.id in done:
-                why = "still in the device after its removal was reported"
-                state.removed.remove(part.id)
-                state.progress.pop(part.id, None)
-                self.reopened.append((part.id, why))
-                state.listener.reopened(part.id, why, at)
+            if part.id in done and (why := self._reopen(part, at)):
+                out_of_tries[part.id] = why
             fresh.append(part)
         for part_id in [p for p in state.graph.ready
                         if p not in view and p not in working and p != failed and self._untouched(p)]:
@@ -180,7 +178,25 @@ class Reconciler(Lookout):
             state.observe(fresh)
             if first:
                 state.listener.seen(first, at)
+        for part_id, why in out_of_tries.items():
+            state.blocked[part_id] = why
+            state.graph.mark_blocked(part_id, why)
 
+    def _reopen(self, part: PartInstance, at: float) -> str | None:
+        """A part reported removed is still seen: it is open again under its id, its chain from the
+        start. Each re-open is a try of the chain's first action that did not take the part out; when
+        that action's retry policy has no try left (or the run does not retry), why it is blocked."""
+        state, times = self.state, self.reopens[part.id] + 1
+        why = "still in the device after its removal was reported"
+        state.removed.remove(part.id)
+        state.progress.pop(part.id, None)
+        self.reopened.append((part.id, why))
+        state.listener.reopened(part.id, why, at)
+        self.reopens[part.id] = times
+        first = state.pack.templates[state.pack.labels[part.label].actions[0]]
+        if state.recovery and first.retry.has_try_after(times - 1):
+            return None
+        return f"{first.name}: {why}, {times} time{'s' * (times != 1)}"
 
     def _untouched(self, part_id: str) -> bool:
         """No action of the part's chain has succeeded yet (it still lies where the scan sees it)."""
