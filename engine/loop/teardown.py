@@ -24,6 +24,7 @@ from engine.audit.checks import AuditReport, audit_run
 from engine.cell.model import Cell
 from engine.errors import EgrapError
 from engine.loop.journal import JournalState
+from engine.loop.reveals import revealing_labels
 from engine.loop.verdict import Verdict, judge
 from engine.pack.model import Pack
 from engine.protocols.executor import Executor
@@ -104,11 +105,13 @@ class Listeners(RunListener):
 
 class Reconciler(Lookout):
     """The loop's side of a perceived run: it re-scans the side that is up when a job fails, the
-    device turns or the ready work runs out, reconciles the graph with what it sees, and explains
-    what failures it can (``recovers``)."""
+    device turns, a removal may reveal something (``removed``) or the ready work runs out,
+    reconciles the graph with what it sees, and explains what failures it can (``recovers``)."""
 
     def __init__(self, scheduler: Scheduler, scanner: Scanner):
         self.scheduler, self.scanner = scheduler, scanner
+        self.reveals = revealing_labels(scheduler.pack)
+        self.looked_at: float | None = None  # the clock when the last scan's view was reconciled
         self.seen: dict[str, PartInstance] = {}
         self.scans = 0
         self.reopened: list[tuple[str, str]] = []
@@ -130,7 +133,15 @@ class Reconciler(Lookout):
         self.rescan()
 
     def out_of_work(self) -> None:
-        self.rescan()
+        if self.looked_at != self.state.executor.clock():  # not if nothing happened since the last look
+            self.rescan()
+
+    def removed(self, part_id: str) -> None:
+        """A part is out: where the pack says its removal may reveal others, look before the next
+        ready part goes (before the first scan, that scan is what comes next)."""
+        part = self.seen.get(part_id)
+        if self.scans and part is not None and part.label in self.reveals:
+            self.rescan()
 
     def rescan(self, failed: str | None = None) -> None:
         """Scan the side that is up and reconcile: new parts enter the graph, a part reported done
@@ -181,6 +192,7 @@ class Reconciler(Lookout):
         for part_id, why in out_of_tries.items():
             state.blocked[part_id] = why
             state.graph.mark_blocked(part_id, why)
+        self.looked_at = state.executor.clock()
 
     def _reopen(self, part: PartInstance, at: float) -> str | None:
         """A part reported removed is still seen: it is open again under its id, its chain from the
@@ -224,15 +236,25 @@ class Reconciler(Lookout):
         state.graph.mark_failed(part_id, reason)
         return True
 
+class RevealWatch(RunListener):
+    """Tells the reconciler of each removal, after the run's own listeners have heard of it."""
+
+    def __init__(self, reconciler: Reconciler):
+        self.reconciler = reconciler
+
+    def removed(self, part_id: str, at: float) -> None:
+        self.reconciler.removed(part_id)
+
+
 def run_perceived(scheduler: Scheduler, scanner: Scanner, *, listener: RunListener | None = None,
                   resume: Resumed | None = None, recovery: bool = True) -> RunResult:
     """The closed loop: parts enter the graph from ``scanner``'s scans only (at the start, after
-    every turn, after a failed job, whenever the arms run out of ready work), parts reported done
-    but still seen are re-opened, a failure a re-scan explains waits for what it found and is
-    tried again. The device must already be loaded into the executor (the loop does not know it);
-    ``resume`` continues a run from what its journal says was done. ``recovery=False`` (the
-    bench's baseline) turns off the re-scan recoveries and the templates' retries: a failed
-    action blocks its part (or the turn) at once."""
+    every turn, after a failed job, after a removal that may reveal others, whenever the arms run
+    out of ready work), parts reported done but still seen are re-opened, a failure a re-scan
+    explains waits for what it found and is tried again. The device must already be loaded into
+    the executor (the loop does not know it); ``resume`` continues a run from what its journal says
+    was done. ``recovery=False`` (the bench's baseline) turns off the re-scan recoveries and the
+    templates' retries: a failed action blocks its part (or the turn) at once."""
     scheduler.refuse_unsupported()
     executor = scheduler.executor
     if executor.device is None:
@@ -241,7 +263,8 @@ def run_perceived(scheduler: Scheduler, scanner: Scanner, *, listener: RunListen
     resume = resume or Resumed()
     reconciler = Reconciler(scheduler, scanner)
     state = scheduler.reset(Scene((), resume.side, source=scanner.source), load=False,
-                            listener=listener, lookout=reconciler, recovery=recovery)
+                            listener=Listeners(listener or RunListener(), RevealWatch(reconciler)),
+                            lookout=reconciler, recovery=recovery)
     state.removed.extend(resume.removed)
     order = sides_in_order(state.pack)
     state.pending = {s: list[PartInstance]() for s in order[order.index(state.side) + 1:] if s not in resume.visited}
