@@ -14,6 +14,7 @@ from engine.cell.model import Cell
 from engine.graph.part_graph import Edge, PartGraph
 from engine.loop.journal import JournalState
 from engine.loop.teardown import TeardownResult
+from engine.loop.verdict import Verdict, judge
 from engine.pack.model import Pack
 from engine.records import RunResult
 from engine.scene.model import PartInstance, Scene
@@ -31,13 +32,17 @@ def rule_edges(pack: Pack, parts: list[PartInstance]) -> tuple[Edge, ...]:
 
 
 def result_from_journal(state: JournalState, pack: Pack, cell: Cell, simulated: bool, source: str,
-                        scans: int) -> TeardownResult:
-    """The result of the run ``state`` records as ended, its audit run again; ``source`` is what saw
-    and ``scans`` how many scans it made (both the ``end`` record's)."""
+                        scans: int, verdict: Verdict | None) -> TeardownResult:
+    """The result of the run ``state`` records as ended, its audit run again; ``source`` is what saw,
+    ``scans`` how many scans it made and ``verdict`` whether the device was left empty (all three
+    the ``end`` record's; a journal written before verdicts were kept is judged by the pack's
+    expected counts against the parts it saw)."""
     seen = list(state.seen.values())
     run = RunResult(tuple(state.intervals), tuple(state.removed), {}, {}, rule_edges(pack, seen), (), simulated,
                     seen=tuple(seen), scans=scans, reopened=tuple(state.reopened),
                     recoveries=tuple(state.recoveries), vanished=tuple(state.vanished))
     scene = Scene(tuple(seen), sides_in_order(pack)[0], source=source)
     audit = audit_run(pack, scene, cell, state.intervals)
-    return TeardownResult(run, tuple(state.intervals), tuple(state.removed), scene, audit, None, ())
+    judged = verdict if verdict is not None else judge(None, pack, seen)
+    stopped = None if judged.passed else judged.stop_reason()
+    return TeardownResult(run, tuple(state.intervals), tuple(state.removed), scene, audit, judged, stopped, ())

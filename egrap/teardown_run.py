@@ -24,7 +24,7 @@ from egrap.perception.backends import make_detector
 from egrap.perception.registry import DEFAULT_DETECTOR, load_detector_registry
 from egrap.stop_signals import StopSignal
 from egrap.teardown_progress import Progress
-from egrap.teardown_report import LayerStarts, layer_dot, summary, summary_table
+from egrap.teardown_report import LayerStarts, layer_dot, summary, summary_table, verdict_from_report
 from engine.atomic_file import write_text_atomic
 from engine.cell.loader import check_pack_against_cell, load_cell
 from engine.cell.model import Cell
@@ -169,7 +169,8 @@ def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cel
                            removed=state.removed if state else ())
 
 
-ENDED = ("result", "makespan_s", "parts_removed", "scans", "faults_struck")  # the report's figures in ``end``
+# the report's figures kept in the journal's ``end`` record
+ENDED = ("result", "makespan_s", "parts_removed", "scans", "faults_struck", "verdict")
 
 
 @dataclass(frozen=True)
@@ -231,8 +232,9 @@ def rebuild_in_folder(state: JournalState, folder: Path, progress: Progress) -> 
     config, ended = state.config, state.ended or {}
     the_pack, the_cell = load_pack(config["pack"]), load_cell(config["cell"])
     simulated = load_registry().get(config["executor"]).simulated
+    verdict = verdict_from_report(ended["verdict"]) if "verdict" in ended else None
     result = result_from_journal(state, the_pack, the_cell, simulated, str(ended.get("scanner", config["scanner"])),
-                                 int(ended.get("scans", 0)))
+                                 int(ended.get("scans", 0)), verdict)
     struck = [(f["fault"], f["where"]) for f in ended.get("faults_struck", [])]
     data = summary(the_pack, result, struck)
     earlier = _earlier_log(folder, state, "outputs rebuilt from the journal")

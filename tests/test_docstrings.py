@@ -8,8 +8,6 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 CHECKED = ("engine", "executors/kinematic", "executors/registry.py", "executors/threaded.py")
-# The loop's files are being changed on another branch; the lead extends the test to them after the merge.
-SKIPPED = ("engine/loop",)
 MOST_UNDESCRIBED = 3  # parameters a function may take (self and cls not counted) before each must be described
 Function = ast.FunctionDef | ast.AsyncFunctionDef
 
@@ -17,10 +15,7 @@ Function = ast.FunctionDef | ast.AsyncFunctionDef
 def _files() -> Iterator[Path]:
     for name in CHECKED:
         path = REPO / name
-        for file in sorted(path.rglob("*.py")) if path.is_dir() else [path]:
-            relative = file.relative_to(REPO).as_posix()
-            if not any(relative == skip or relative.startswith(f"{skip}/") for skip in SKIPPED):
-                yield file
+        yield from sorted(path.rglob("*.py")) if path.is_dir() else [path]
 
 
 def _parameters(function: Function, method: bool) -> list[str]:

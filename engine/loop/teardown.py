@@ -6,8 +6,10 @@ it) with the reason stated and the record kept.
 The loop is a perceived run of the scheduler (``run_perceived``): its parts come from a ``Scanner``
 instead of a scene, and the loop's ``Reconciler`` re-scans, reconciles and recovers where the
 scheduler reports a failure or no ready work. ``run_teardown`` wires it to a journal and to whoever
-listens, carries a resumed run's record on, and audits the whole timeline on its own
-(``engine.audit.checks``) against every part the scans saw.
+listens, carries a resumed run's record on, audits the whole timeline on its own
+(``engine.audit.checks``) against every part the scans saw, and asks the world whether the device
+is empty (``engine.loop.verdict``): a run is complete only when the world's count (or, with no
+truth, the pack's expected counts) says so.
 """
 from __future__ import annotations
 
@@ -22,6 +24,8 @@ from engine.audit.checks import AuditReport, audit_run
 from engine.cell.model import Cell
 from engine.errors import EgrapError
 from engine.loop.journal import JournalState
+from engine.loop.reveals import revealing_labels
+from engine.loop.verdict import Verdict, judge
 from engine.pack.model import Pack
 from engine.protocols.executor import Executor
 from engine.protocols.scanner import RunListener, Scanner
@@ -101,11 +105,13 @@ class Listeners(RunListener):
 
 class Reconciler(Lookout):
     """The loop's side of a perceived run: it re-scans the side that is up when a job fails, the
-    device turns or the ready work runs out, reconciles the graph with what it sees, and explains
-    what failures it can (``recovers``)."""
+    device turns, a removal may reveal something (``removed``) or the ready work runs out,
+    reconciles the graph with what it sees, and explains what failures it can (``recovers``)."""
 
     def __init__(self, scheduler: Scheduler, scanner: Scanner):
         self.scheduler, self.scanner = scheduler, scanner
+        self.reveals = revealing_labels(scheduler.pack)
+        self.looked_at: float | None = None  # the clock when the last scan's view was reconciled
         self.seen: dict[str, PartInstance] = {}
         self.scans = 0
         self.reopened: list[tuple[str, str]] = []
@@ -113,6 +119,7 @@ class Reconciler(Lookout):
         self.recovered: Counter[str] = Counter()
         self.repicked: Counter[str] = Counter()
         self.vanished: list[str] = []
+        self.reopens: Counter[str] = Counter()
 
     @property
     def state(self) -> RunState:
@@ -126,7 +133,15 @@ class Reconciler(Lookout):
         self.rescan()
 
     def out_of_work(self) -> None:
-        self.rescan()
+        if self.looked_at != self.state.executor.clock():  # not if nothing happened since the last look
+            self.rescan()
+
+    def removed(self, part_id: str) -> None:
+        """A part is out: where the pack says its removal may reveal others, look before the next
+        ready part goes (before the first scan, that scan is what comes next)."""
+        part = self.seen.get(part_id)
+        if self.scans and part is not None and part.label in self.reveals:
+            self.rescan()
 
     def rescan(self, failed: str | None = None) -> None:
         """Scan the side that is up and reconcile: new parts enter the graph, a part reported done
@@ -145,6 +160,7 @@ class Reconciler(Lookout):
         working = state.worked_on()
         done = set(state.removed)
         fresh: list[PartInstance] = []
+        out_of_tries: dict[str, str] = {}  # re-opened parts with no try left: why
         for part in view.values():
             if part.id in working:
                 continue
@@ -156,12 +172,8 @@ class Reconciler(Lookout):
                     state.next_jobs.pop(part.id, None)
                     state.dirty.add(part.id)
                 continue
-            if part.id in done:
-                why = "still in the device after its removal was reported"
-                state.removed.remove(part.id)
-                state.progress.pop(part.id, None)
-                self.reopened.append((part.id, why))
-                state.listener.reopened(part.id, why, at)
+            if part.id in done and (why := self._reopen(part, at)):
+                out_of_tries[part.id] = why
             fresh.append(part)
         for part_id in [p for p in state.graph.ready
                         if p not in view and p not in working and p != failed and self._untouched(p)]:
@@ -177,7 +189,26 @@ class Reconciler(Lookout):
             state.observe(fresh)
             if first:
                 state.listener.seen(first, at)
+        for part_id, why in out_of_tries.items():
+            state.blocked[part_id] = why
+            state.graph.mark_blocked(part_id, why)
+        self.looked_at = state.executor.clock()
 
+    def _reopen(self, part: PartInstance, at: float) -> str | None:
+        """A part reported removed is still seen: it is open again under its id, its chain from the
+        start. Each re-open is a try of the chain's first action that did not take the part out; when
+        that action's retry policy has no try left (or the run does not retry), why it is blocked."""
+        state, times = self.state, self.reopens[part.id] + 1
+        why = "still in the device after its removal was reported"
+        state.removed.remove(part.id)
+        state.progress.pop(part.id, None)
+        self.reopened.append((part.id, why))
+        state.listener.reopened(part.id, why, at)
+        self.reopens[part.id] = times
+        first = state.pack.templates[state.pack.labels[part.label].actions[0]]
+        if state.recovery and first.retry.has_try_after(times - 1):
+            return None
+        return f"{first.name}: {why}, {times} time{'s' * (times != 1)}"
 
     def _untouched(self, part_id: str) -> bool:
         """No action of the part's chain has succeeded yet (it still lies where the scan sees it)."""
@@ -205,15 +236,26 @@ class Reconciler(Lookout):
         state.graph.mark_failed(part_id, reason)
         return True
 
+class RevealWatch(RunListener):
+    """Tells the reconciler of each removal, after the run's own listeners have heard of it."""
+
+    def __init__(self, reconciler: Reconciler):
+        self.reconciler = reconciler
+
+    def removed(self, part_id: str, at: float) -> None:
+        self.reconciler.removed(part_id)
+
+
 def run_perceived(scheduler: Scheduler, scanner: Scanner, *, listener: RunListener | None = None,
                   resume: Resumed | None = None, recovery: bool = True) -> RunResult:
-    """The closed loop: parts enter the graph from ``scanner``'s scans only (at the start, after
-    every turn, after a failed job, whenever the arms run out of ready work), parts reported done
-    but still seen are re-opened, a failure a re-scan explains waits for what it found and is
-    tried again. The device must already be loaded into the executor (the loop does not know it);
-    ``resume`` continues a run from what its journal says was done. ``recovery=False`` (the
-    bench's baseline) turns off the re-scan recoveries and the templates' retries: a failed
-    action blocks its part (or the turn) at once."""
+    """The closed loop run by ``scheduler`` (whose executor holds the device), telling ``listener``
+    of every start and end: parts enter the graph from ``scanner``'s scans only (at the start, after
+    every turn, after a failed job, after a removal that may reveal others, whenever the arms run
+    out of ready work), parts reported done but still seen are re-opened, a failure a re-scan
+    explains waits for what it found and is tried again. The device must already be loaded into
+    the executor (the loop does not know it); ``resume`` continues a run from what its journal says
+    was done. ``recovery=False`` (the bench's baseline) turns off the re-scan recoveries and the
+    templates' retries: a failed action blocks its part (or the turn) at once."""
     scheduler.refuse_unsupported()
     executor = scheduler.executor
     if executor.device is None:
@@ -222,7 +264,8 @@ def run_perceived(scheduler: Scheduler, scanner: Scanner, *, listener: RunListen
     resume = resume or Resumed()
     reconciler = Reconciler(scheduler, scanner)
     state = scheduler.reset(Scene((), resume.side, source=scanner.source), load=False,
-                            listener=listener, lookout=reconciler, recovery=recovery)
+                            listener=Listeners(listener or RunListener(), RevealWatch(reconciler)),
+                            lookout=reconciler, recovery=recovery)
     state.removed.extend(resume.removed)
     order = sides_in_order(state.pack)
     state.pending = {s: list[PartInstance]() for s in order[order.index(state.side) + 1:] if s not in resume.visited}
@@ -249,12 +292,13 @@ class TeardownResult:
     removed: tuple[str, ...]          # every part whose removal completed, in order
     seen: Scene                       # every part any scan saw (what the audit checks against)
     audit: AuditReport
+    verdict: Verdict                  # whether the device is empty: the world's count, or the pack's expectations
     stopped: str | None               # why the arms were stopped at the end (None: complete)
     parked: tuple[str, ...]           # arms taken home after the stop
 
     @property
     def complete(self) -> bool:
-        return self.run.complete and self.audit.passed
+        return self.run.complete and self.audit.passed and self.verdict.passed
 
     @property
     def makespan(self) -> float:
@@ -264,7 +308,8 @@ class TeardownResult:
 def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *,
                  listener: RunListener | None = None, resume: JournalState | None = None,
                  recovery: bool = True) -> TeardownResult:
-    """Take the device loaded into ``executor`` apart, parts known only from ``scanner``.
+    """Take the device loaded into ``executor`` apart by ``pack``'s rules in ``cell``, parts known
+    only from ``scanner``.
 
     ``resume`` is an earlier, killed run's journal: the executor rebuilds the device to it when it
     can (``Rebuilds``), the run goes on from its side and its completed removals, and the re-scan
@@ -283,20 +328,24 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
         executor.stop_all("interrupted (Ctrl-C)")
         _report_stopped(executor, scheduler.state.in_flight, listener)
         raise
+    seen = {**state.seen, **{p.id: p for p in run.seen}}
+    verdict = judge(executor, pack, seen.values())
     stopped: str | None = None
     parked: tuple[str, ...] = ()
     if not run.complete:
         stopped = "; ".join(f"{p}: {why}" for p, why in {**run.blocked, **run.waiting}.items())
         executor.stop_all(f"no recovery left: {stopped}")
-        if isinstance(executor, Parks):
-            parked = tuple(executor.home_all())
+    elif not verdict.passed:
+        stopped = verdict.stop_reason()
+        executor.stop_all(stopped)
+    if stopped is not None and isinstance(executor, Parks):
+        parked = tuple(executor.home_all())
     offset = state.offset
     intervals = (*state.intervals, *(replace(i, start=i.start + offset, end=i.end + offset) for i in run.intervals))
-    seen = {**state.seen, **{p.id: p for p in run.seen}}
     scene = Scene(tuple(seen.values()), starting_side(pack, state.config.get("side")), source=scanner.source)
     removed = tuple(dict.fromkeys((*state.removed, *run.removed)))
     audit = audit_run(pack, scene, cell, intervals)
-    return TeardownResult(run, intervals, removed, scene, audit, stopped, parked)
+    return TeardownResult(run, intervals, removed, scene, audit, verdict, stopped, parked)
 
 
 def _report_stopped(executor: Executor, in_flight: dict[str, Action], listener: RunListener | None) -> None:
