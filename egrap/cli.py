@@ -214,6 +214,19 @@ def test_pack(
     raise typer.Exit(EXIT_INVALID if failed else EXIT_OK)
 
 
+@app.command("show")
+def show(
+    run_dir: Path = typer.Argument(..., help="A run folder of egrap teardown (its --run-dir, or runs/<...>)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the run as JSON: its folder, where it was read "
+                                                        "from, its state and the report."),
+) -> None:
+    """Show a run again, finished or interrupted: its state and summary, from its report or its journal."""
+    from egrap.run_show import show_run
+
+    shown = show_run(run_dir)
+    typer.echo(json.dumps(shown.as_dict(), indent=2) if json_out else shown.as_text())
+
+
 def locate_scene(pack: str, scene: str) -> Path:
     """A scene path as given, or a scene shipped in the pack's scenes/ folder."""
     from engine.pack.loader import locate_pack

@@ -1,6 +1,6 @@
 """``egrap teardown --resume``: the run's options are its journal's, so an option given with
 ``--resume`` that contradicts the journal is a usage error naming the journal's value (one that
-agrees with it is taken, as are the options that only show the run: ``--live``)."""
+agrees with it is taken, as are the options that only show the run: ``--live``, ``--json``)."""
 from __future__ import annotations
 
 import os
@@ -18,7 +18,7 @@ RECORDED: Mapping[str, tuple[str, Callable[[Any], Any]]] = {
     "detector": ("detector", str), "weights": ("weights", str), "labels": ("labels", comma_names),
     "align": ("align", str), "coarse_only": ("coarse_only", bool),
 }
-SHOWING_ONLY = frozenset({"live", "resume"})
+SHOWING_ONLY = frozenset({"live", "resume", "json_out"})
 
 
 def _flag(name: str) -> str:

@@ -58,3 +58,20 @@ def run_folder_lock(folder: Path) -> Iterator[Path]:
                 folder.rmdir()
     finally:
         os.close(fd)  # closing the only descriptor releases the lock
+
+
+def lock_holder(folder: Path) -> str | None:
+    """Who holds ``folder``'s lock now, in words (None: no live process does); takes nothing and
+    makes nothing: a folder without a lock file has no holder."""
+    lock = folder / LOCK_NAME
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except FileNotFoundError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return _holder(lock)
+    finally:
+        os.close(fd)  # releases the shared lock where it was taken
+    return None

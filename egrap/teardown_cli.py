@@ -14,6 +14,7 @@ its folder's lock (``egrap.run_lock``) throughout; SIGTERM and SIGHUP stop it as
 """
 from __future__ import annotations
 
+import json
 import sys
 from contextlib import nullcontext
 from pathlib import Path
@@ -65,6 +66,8 @@ def teardown(
     resume: Path | None = typer.Option(None, "--resume", help="Continue the killed run in this run folder."),
     live: bool | None = typer.Option(None, "--live/--no-live", help="The live display on stderr (default: when "
                                                                     "stderr is a terminal; else a line per action)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the run's report (what report.json holds) on "
+                                                        "stdout as JSON; the summary table goes to stderr then."),
 ) -> None:
     """Take a device apart in the closed loop: scan, plan, run both arms, re-scan, until it is empty."""
     from egrap.stop_signals import stop_on_signals
@@ -72,15 +75,15 @@ def teardown(
 
     with stop_on_signals():
         if resume is not None:
-            _resume_run(ctx, resume, live)
+            _resume_run(ctx, resume, live, json_out)
             return
         config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only,
                             detector=detector, weights=str(weights) if weights else None, align=align,
                             labels=comma_names(labels) if labels else None)
-        _new_run(config, run_dir, live)
+        _new_run(config, run_dir, live, json_out)
 
 
-def _new_run(config: dict[str, Any], run_dir: Path | None, live: bool | None) -> None:
+def _new_run(config: dict[str, Any], run_dir: Path | None, live: bool | None, json_out: bool) -> None:
     """A new run of ``config`` into ``run_dir`` (default: a new folder under runs/), locked first."""
     from egrap.run_lock import run_folder_lock
     from egrap.teardown_run import default_run_folder
@@ -90,7 +93,7 @@ def _new_run(config: dict[str, Any], run_dir: Path | None, live: bool | None) ->
         raise UsageError(f"--run-dir {run_folder}: is not a folder; give a folder to create or an empty one")
     with run_folder_lock(run_folder) as lock:
         _claim_new_folder(run_folder, lock)
-        _run(config, run_folder, None, live)
+        _run(config, run_folder, None, live, json_out)
 
 
 def _claim_new_folder(folder: Path, lock: Path) -> None:
@@ -117,7 +120,7 @@ def _never_started(journal: Path) -> bool:
     return False
 
 
-def _resume_run(ctx: typer.Context, folder: Path, live: bool | None) -> None:
+def _resume_run(ctx: typer.Context, folder: Path, live: bool | None, json_out: bool) -> None:
     """Go on with the run in ``folder`` (locked first, then its journal read); a run that ended
     complete gets the outputs it lacks written from its journal."""
     from egrap.resume_options import check_resume_options
@@ -136,9 +139,9 @@ def _resume_run(ctx: typer.Context, folder: Path, live: bool | None) -> None:
         given = {name: value for name, value in ctx.params.items() if _given(ctx, name)}
         check_resume_options(given, state.config, folder, path)
         if state.ended is not None and state.ended.get("result") == "complete":
-            _complete_run(state, folder)
+            _complete_run(state, folder, json_out)
         else:
-            _run(state.config, folder, state, live)
+            _run(state.config, folder, state, live, json_out)
 
 
 def _given(ctx: typer.Context, name: str) -> bool:
@@ -147,7 +150,7 @@ def _given(ctx: typer.Context, name: str) -> bool:
     return source is not None and source.name in ("COMMANDLINE", "ENVIRONMENT")
 
 
-def _complete_run(state: JournalState, folder: Path) -> None:
+def _complete_run(state: JournalState, folder: Path, json_out: bool) -> None:
     """A run whose journal ends complete: its outputs written from the journal where any is missing."""
     from egrap.teardown_progress import Progress
     from egrap.teardown_run import missing_outputs, rebuild_in_folder
@@ -157,10 +160,11 @@ def _complete_run(state: JournalState, folder: Path) -> None:
         raise UsageError(f"run {folder} is complete and its outputs are in place; nothing to resume")
     typer.echo(f"teardown: run {folder} is complete; writing what it lacks ({', '.join(missing)}) from its "
                f"journal", err=True)
-    _finish(rebuild_in_folder(state, folder, Progress(state.offset)), folder)
+    _finish(rebuild_in_folder(state, folder, Progress(state.offset)), folder, json_out)
 
 
-def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, live: bool | None) -> None:
+def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, live: bool | None,
+         json_out: bool) -> None:
     """Run (or go on with) the teardown ``config`` names in ``run_folder``, its header and display."""
     from egrap.live_display import display_for  # the run's modules (the sim, perception) load only here
     from egrap.stop_signals import StopSignal
@@ -184,15 +188,18 @@ def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, l
         typer.echo(f"interrupted{by}: both arms stopped; the record is in {run_folder} "
                    f"(egrap teardown --resume {run_folder})", err=True)
         raise
-    _finish(record, run_folder)
+    _finish(record, run_folder, json_out)
 
 
-def _finish(record: RunRecord, run_folder: Path) -> None:
-    """The summary table, the folder, and the exit code: 0 for a complete, audited teardown."""
+def _finish(record: RunRecord, run_folder: Path, json_out: bool) -> None:
+    """The summary table and the folder (on stderr with ``json_out``, the report on stdout then),
+    and the exit code: 0 for a complete, audited teardown."""
     from egrap.teardown_report import summary_table
 
-    typer.echo(summary_table(record.data, record.result.run.simulated))
-    typer.echo(f"run folder: {run_folder}")
+    typer.echo(summary_table(record.data, record.result.run.simulated), err=json_out)
+    typer.echo(f"run folder: {run_folder}", err=json_out)
+    if json_out:
+        typer.echo(json.dumps(record.report, indent=2))
     raise typer.Exit(0 if record.result.complete else 1)
 
 

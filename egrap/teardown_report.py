@@ -15,6 +15,10 @@ from engine.protocols.scanner import RunListener
 from engine.records import Interval
 from engine.scene.model import PartInstance
 
+# the verdict of a run that stopped before its end: nothing asked whether the device was emptied
+NOT_JUDGED = Verdict("not judged: the run stopped before its end",
+                     ("the run did not end (interrupted or killed): nothing asked whether the device is empty",))
+
 
 def layer_times(pack: Pack, intervals: Iterable[Interval], seen: Mapping[str, PartInstance]) -> dict[str, float]:
     """Seconds from the first start to the last end of the work on each layer's parts, in the
@@ -97,13 +101,15 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     if violations:
         lines += ["", "the audit found:", *(f"- {v}" for v in violations)]
     verdict = data["verdict"]
-    if verdict["failures"]:
+    if verdict["failures"] and verdict["source"] != NOT_JUDGED.source:
         lines += ["", f"the device is not empty ({verdict['source']}):", *(f"- {f}" for f in verdict["failures"])]
     return "\n".join(lines)
 
 
 def _left_row(verdict: Mapping[str, Any]) -> tuple[str, str]:
     """The table's row for the verdict: the parts the world still holds, or the expected counts."""
+    if verdict["source"] == NOT_JUDGED.source:
+        return ("parts left", "not judged: the run did not end")
     if "parts_left" in verdict:
         left = len(verdict["parts_left"])
         return ("parts left", f"{left} of {verdict['device_parts']} (the simulator's ground truth)")

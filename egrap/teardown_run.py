@@ -24,7 +24,7 @@ from egrap.perception.backends import make_detector
 from egrap.perception.registry import DEFAULT_DETECTOR, load_detector_registry
 from egrap.stop_signals import StopSignal
 from egrap.teardown_progress import Progress
-from egrap.teardown_report import LayerStarts, layer_dot, summary, summary_table, verdict_from_report
+from egrap.teardown_report import NOT_JUDGED, LayerStarts, layer_dot, summary, summary_table, verdict_from_report
 from engine.atomic_file import write_text_atomic
 from engine.cell.loader import check_pack_against_cell, load_cell
 from engine.cell.model import Cell
@@ -175,11 +175,13 @@ ENDED = ("result", "makespan_s", "parts_removed", "scans", "faults_struck", "ver
 
 @dataclass(frozen=True)
 class RunRecord:
-    """A finished run: the loop's result and the report's figures (``summary``)."""
+    """A finished run: the loop's result, the report's figures (``summary``) and the whole report
+    (what report.json holds)."""
 
     result: TeardownResult
     data: dict[str, Any]
     folder: Path
+    report: dict[str, Any]
 
 
 def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, state: JournalState | None = None,
@@ -222,25 +224,40 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     finally:
         journal.close()
         backend.shutdown()
-    _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress, starts, drawings)
-    return RunRecord(result, data, folder)
+    report = _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress, starts, drawings)
+    return RunRecord(result, data, folder, report)
 
 
 def rebuild_in_folder(state: JournalState, folder: Path, progress: Progress) -> RunRecord:
     """Write the outputs of the ended run ``state`` records (its journal in ``folder``) from the
     journal alone: report, timeline, Gantt chart, graphs and log, as the run's end would have."""
+    the_pack, the_cell = load_pack(state.config["pack"]), load_cell(state.config["cell"])
+    result, data = journal_summary(state, the_pack, the_cell)
+    earlier = _earlier_log(folder, state, "outputs rebuilt from the journal")
+    report = _write_folder(folder, the_pack, the_cell, state.config, result, data, earlier, progress,
+                           LayerStarts(the_pack, (), ()), drawings=True)
+    return RunRecord(result, data, folder, report)
+
+
+def journal_summary(state: JournalState, pack: Pack, cell: Cell) -> tuple[TeardownResult, dict[str, Any]]:
+    """The result of the run ``state`` records and its report's figures, from the journal alone; the
+    scanner, scans, faults and verdict are its ``end`` record's where it has one (a run killed before
+    it ended has none: its verdict is the pack's expected counts against the parts it saw)."""
     config, ended = state.config, state.ended or {}
-    the_pack, the_cell = load_pack(config["pack"]), load_cell(config["cell"])
     simulated = load_registry().get(config["executor"]).simulated
-    verdict = verdict_from_report(ended["verdict"]) if "verdict" in ended else None
-    result = result_from_journal(state, the_pack, the_cell, simulated, str(ended.get("scanner", config["scanner"])),
+    verdict = verdict_from_report(ended["verdict"]) if "verdict" in ended \
+        else NOT_JUDGED if ended.get("result") in (None, "interrupted") else None
+    result = result_from_journal(state, pack, cell, simulated, str(ended.get("scanner", config["scanner"])),
                                  int(ended.get("scans", 0)), verdict)
     struck = [(f["fault"], f["where"]) for f in ended.get("faults_struck", [])]
-    data = summary(the_pack, result, struck)
-    earlier = _earlier_log(folder, state, "outputs rebuilt from the journal")
-    _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress,
-                  LayerStarts(the_pack, (), ()), drawings=True)
-    return RunRecord(result, data, folder)
+    return result, summary(pack, result, struck)
+
+
+def run_report(config: dict[str, Any], result: TeardownResult, data: dict[str, Any]) -> dict[str, Any]:
+    """What report.json holds: what was simulated, what saw, how fine alignment measured, the
+    config, the summary's figures and the parts removed in order."""
+    return {"simulated": result.run.simulated, "scanner": result.seen.source,
+            "fine_alignment": alignment_source(config), "config": config, **data, "removed": list(result.removed)}
 
 
 LOG_NAME = "teardown.log"
@@ -279,15 +296,13 @@ def missing_outputs(folder: Path, config: dict[str, Any]) -> list[str]:
 
 def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
                   data: dict[str, Any], earlier: str, progress: Progress, starts: LayerStarts,
-                  drawings: bool) -> None:
+                  drawings: bool) -> dict[str, Any]:
     """report.json, timeline.json, graph_<layer>.dot and teardown.log, each written whole; with
     ``drawings`` also gantt.png and graph_<layer>.png (and _start.png for a layer begun in this
-    session): about a second each, which a bench of many runs leaves out."""
+    session): about a second each, which a bench of many runs leaves out. Returns the report."""
     simulated = result.run.simulated
     kind = "simulated" if simulated else "measured"
-    report = {"simulated": simulated, "scanner": result.seen.source, "fine_alignment": alignment_source(config),
-              "config": config, **data,
-              "removed": list(result.removed)}
+    report = run_report(config, result, data)
     write_text_atomic(folder / "report.json", json.dumps(report, indent=2))
     save_timeline(folder / "timeline.json", result.intervals,
                   {"pack": pack.name, "cell": cell.name, "scene": result.seen.source, "executor": config["executor"],
@@ -300,6 +315,7 @@ def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], 
     if drawings:
         _draw(folder, pack, cell, config, result, starts, kind)
     _write_log(folder, earlier, progress, summary_table(data, simulated))
+    return report
 
 
 def _draw(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,

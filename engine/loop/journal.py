@@ -142,7 +142,7 @@ class JournalState:
     recoveries: list[tuple[str, str]] = field(default_factory=list)
     sessions: int = 0
     done_actions: dict[str, tuple[int, str]] = field(default_factory=dict)  # part -> (actions done, arm)
-    ended: dict[str, Any] | None = None
+    ended: dict[str, Any] | None = None  # the last session's end record (None: killed, or running still)
     vanished: list[str] = field(default_factory=list)
     torn_line: int = 0   # the number of the torn last line (0: none), and its bytes
     torn_bytes: int = 0
@@ -254,6 +254,7 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         state.close_open_holds()
         state.sessions += 1
         state.in_flight.clear()  # a new process: nothing of the old one is in flight any more
+        state.ended = None  # nor has it ended: an earlier session's end is not this one's
     elif kind == "intent":
         state.in_flight[r["arm"]] = r["action"]
     elif kind == "outcome":
