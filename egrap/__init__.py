@@ -1,3 +1,12 @@
 """eGRAP: graph-based adaptive planning for dual-arm robotic disassembly."""
+from __future__ import annotations
 
-__version__ = "0.1.0"
+
+def package_version() -> str:
+    """The installed package's version, from its metadata (pyproject.toml's, never a copy of it)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("egrap")
+    except PackageNotFoundError:
+        return "unknown (not installed: pip install -e . gives it its metadata)"

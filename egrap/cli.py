@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import sys
 from enum import Enum
 from pathlib import Path
@@ -28,7 +29,8 @@ if TYPE_CHECKING:
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_UNEXPECTED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 DEFAULT_EXECUTOR = "kinematic"
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+COMPLETE_VAR = "_EGRAP_COMPLETE"  # set by the script `egrap --show-completion` prints: the shell asks for words
+app = typer.Typer(add_completion=True, no_args_is_help=True,
                   help="eGRAP: graph-based adaptive planning for dual-arm robotic disassembly.")
 log = logging.getLogger("egrap")
 app.add_typer(xarm_app, name="xarm")
@@ -37,8 +39,20 @@ app.command("calibrate")(calibrate)
 app.command("bench")(bench)
 
 
+def _print_version(value: bool) -> None:
+    """``--version``: the installed package's version (its metadata), then exit."""
+    if value:
+        from egrap import package_version
+
+        typer.echo(f"egrap {package_version()}")
+        raise typer.Exit(EXIT_OK)
+
+
 @app.callback()
-def _root() -> None:
+def _root(
+    version: bool = typer.Option(False, "--version", is_eager=True, callback=_print_version,
+                                 help="Print the installed egrap's version and exit."),
+) -> None:
     """eGRAP: graph-based adaptive planning for dual-arm robotic disassembly."""
 
 
@@ -283,10 +297,14 @@ def _run(args: list[str]) -> int:
 def _invoke(args: list[str]) -> int:
     command = typer.main.get_command(app)
     try:  # parsed and invoked here, not by typer's own main, so that Ctrl-C reaches main()
+        if os.environ.get(COMPLETE_VAR):  # the shell's completion script asks what may come next
+            command._main_shell_completion({}, "egrap", COMPLETE_VAR)
         with command.make_context("egrap", args) as context:
             command.invoke(context)
     except typer.Exit as exc:
         return exc.exit_code
+    except SystemExit as exc:  # typer's completion options and the completion answer end so
+        return exc.code if isinstance(exc.code, int) else EXIT_OK if exc.code is None else EXIT_INVALID
     except InvalidInputError as exc:
         typer.echo(str(exc), err=True)
         return EXIT_INVALID

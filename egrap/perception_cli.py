@@ -61,12 +61,14 @@ def train_detector(
     data: list[Path] = typer.Option(..., "--data", help="YOLO data set folder(s) of 'egrap dataset' (repeat)."),
     out: Path = typer.Option(..., "--out", help="Weights file to write (e.g. "
                                                 "egrap/perception/weights/hdd_centernet.pt)."),
-    epochs: int = typer.Option(30, "--epochs", min=1),
-    batch: int = typer.Option(16, "--batch", min=1),
+    epochs: int = typer.Option(30, "--epochs", min=1, help="Passes over the training images (with --time-limit, "
+                                                          "at most this many)."),
+    batch: int = typer.Option(16, "--batch", min=1, help="Images per training step."),
     threads: int = typer.Option(2, "--threads", min=1, help="CPU threads for torch."),
     time_limit: float | None = typer.Option(None, "--time-limit", help="Stop at the training step that passes "
                                                                        "this many seconds."),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", help="Seed of the weights' start and of the order and crops of the "
+                                               "training images."),
 ) -> None:
     """Train the compact detector from scratch on the CPU."""
     from egrap.perception.train import TrainSettings, train
@@ -105,8 +107,8 @@ def scan(
     labels: str | None = typer.Option(None, "--labels", help="onnx: class names in the model's order."),
     noise: str = typer.Option("", "--noise", help="oracle: noise model, e.g. centre_px=1.5,miss=0.05."),
     seed: int = typer.Option(0, "--seed", help="World seed."),
-    pack: str = typer.Option(HDD, "--pack"),
-    cell: str = typer.Option(DEFAULT_CELL, "--cell"),
+    pack: str = typer.Option(HDD, "--pack", help="Pack folder, pack.yaml or bundled pack name."),
+    cell: str = typer.Option(DEFAULT_CELL, "--cell", help="Cell file or bundled cell name (its cameras)."),
 ) -> None:
     """Scan a layer of a simulated drive with the RGB-D camera and write what was perceived as a scene
     file, for 'egrap plan --scene'."""
