@@ -182,7 +182,8 @@ def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, l
     progress = Progress(state.offset if state else 0.0, echo=display.line if display else None)
     try:
         with display or nullcontext():
-            record = run_in_folder(config, run_folder, progress, state, *([display] if display else []))
+            record = run_in_folder(config, run_folder, progress, state, *([display] if display else []),
+                                   figures=display.writing if display else None)
     except KeyboardInterrupt as stop:
         by = f" ({stop.name})" if isinstance(stop, StopSignal) else ""
         typer.echo(f"interrupted{by}: both arms stopped; the record is in {run_folder} "

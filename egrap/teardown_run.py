@@ -15,7 +15,9 @@ from __future__ import annotations
 import json
 import random
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -169,6 +171,9 @@ def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cel
                            removed=state.removed if state else ())
 
 
+# told as the figures at a run's end are drawn: (drawn so far, how many in all, the file drawn now)
+FigureProgress = Callable[[int, int, str], None]
+
 # the report's figures kept in the journal's ``end`` record
 ENDED = ("result", "makespan_s", "parts_removed", "scans", "faults_struck", "verdict")
 
@@ -185,11 +190,13 @@ class RunRecord:
 
 
 def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, state: JournalState | None = None,
-                  *extra: RunListener, drawings: bool = True, durable: bool = True) -> RunRecord:
+                  *extra: RunListener, drawings: bool = True, durable: bool = True,
+                  figures: FigureProgress | None = None) -> RunRecord:
     """Run the teardown ``config`` names (or resume the one ``state`` records) with its journal in
-    ``folder``; write the folder's report, timeline, Gantt chart, graphs and log at the end.
-    ``durable=False`` leaves the journal's lines to the OS to sync (a scratch folder: see Journal).
-    A KeyboardInterrupt stops the run with the record kept (journal ``end``: interrupted, the log)."""
+    ``folder``; write the folder's report, timeline, Gantt chart, graphs and log at the end, telling
+    ``figures`` as each drawing is made. ``durable=False`` leaves the journal's lines to the OS to
+    sync (a scratch folder: see Journal). A KeyboardInterrupt stops the run with the record kept
+    (journal ``end``: interrupted, the log)."""
     the_pack, the_cell = load_pack(config["pack"]), load_cell(config["cell"])
     misfits = check_pack_against_cell(the_pack, the_cell)
     if misfits:
@@ -224,7 +231,8 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     finally:
         journal.close()
         backend.shutdown()
-    report = _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress, starts, drawings)
+    report = _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress, starts, drawings,
+                           figures)
     return RunRecord(result, data, folder, report)
 
 
@@ -296,7 +304,7 @@ def missing_outputs(folder: Path, config: dict[str, Any]) -> list[str]:
 
 def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
                   data: dict[str, Any], earlier: str, progress: Progress, starts: LayerStarts,
-                  drawings: bool) -> dict[str, Any]:
+                  drawings: bool, figures: FigureProgress | None = None) -> dict[str, Any]:
     """report.json, timeline.json, graph_<layer>.dot and teardown.log, each written whole; with
     ``drawings`` also gantt.png and graph_<layer>.png (and _start.png for a layer begun in this
     session): about a second each, which a bench of many runs leaves out. Returns the report."""
@@ -313,27 +321,34 @@ def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], 
         write_text_atomic(folder / f"graph_{layer.name}.dot",
                           layer_dot(pack, layer.name, result.seen.instances, edges, removed))
     if drawings:
-        _draw(folder, pack, cell, config, result, starts, kind)
+        _draw(folder, pack, cell, config, result, starts, kind, figures or (lambda done, total, name: None))
     _write_log(folder, earlier, progress, summary_table(data, simulated))
     return report
 
 
 def _draw(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
-          starts: LayerStarts, kind: str) -> None:
-    """gantt.png and each layer's graph PNGs (at the end, and as the layer began)."""
+          starts: LayerStarts, kind: str, figures: FigureProgress) -> None:
+    """gantt.png and each layer's graph PNGs (at the end, and as the layer began), telling ``figures``
+    before each and once all are drawn."""
     from egrap.gantt import draw_gantt  # matplotlib loads only here
     from egrap.graph_png import draw_layer_graph, layer_graph
 
     run_name = f"{config['device']} (seed {config['seed']})"
-    draw_gantt(result.intervals, list(cell.arms), folder / "gantt.png",
-               f"{pack.name}: teardown of {run_name}, makespan {result.makespan / 60:.1f} min ({kind})")
     removed, edges = set(result.removed), result.run.edges
+    drawings: list[tuple[str, Callable[[], None]]] = [("gantt.png", partial(
+        draw_gantt, result.intervals, list(cell.arms), folder / "gantt.png",
+        f"{pack.name}: teardown of {run_name}, makespan {result.makespan / 60:.1f} min ({kind})"))]
     for layer in pack.layers:
         name = layer.name
-        draw_layer_graph(layer_graph(pack, name, result.seen.instances, edges, removed), folder / f"graph_{name}.png",
-                         f"{pack.name}: layer {name} of {run_name} at the end ({kind})")
+        drawings.append((f"graph_{name}.png", partial(
+            draw_layer_graph, layer_graph(pack, name, result.seen.instances, edges, removed),
+            folder / f"graph_{name}.png", f"{pack.name}: layer {name} of {run_name} at the end ({kind})")))
         if name in starts.starts:
             parts, removed_then = starts.starts[name]
-            draw_layer_graph(layer_graph(pack, name, parts, edges, set(removed_then)),
-                             folder / f"graph_{name}_start.png",
-                             f"{pack.name}: layer {name} of {run_name} as it began ({kind})")
+            drawings.append((f"graph_{name}_start.png", partial(
+                draw_layer_graph, layer_graph(pack, name, parts, edges, set(removed_then)),
+                folder / f"graph_{name}_start.png", f"{pack.name}: layer {name} of {run_name} as it began ({kind})")))
+    for done, (file_name, draw) in enumerate(drawings):
+        figures(done, len(drawings), file_name)
+        draw()
+    figures(len(drawings), len(drawings), "")

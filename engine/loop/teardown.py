@@ -102,6 +102,14 @@ class Listeners(RunListener):
         for listener in self.listeners:
             listener.recovered(part_id, how, at)
 
+    def scanning(self, side: str, at: float) -> None:
+        for listener in self.listeners:
+            listener.scanning(side, at)
+
+    def scanned(self, side: str, at: float) -> None:
+        for listener in self.listeners:
+            listener.scanned(side, at)
+
 
 class Reconciler(Lookout):
     """The loop's side of a perceived run: it re-scans the side that is up when a job fails, the
@@ -152,7 +160,11 @@ class Reconciler(Lookout):
         reconciled from it, and the run stops."""
         state = self.state
         at = state.executor.clock()
-        view = {p.id: p for p in self.scanner.scan(state.side)}
+        state.listener.scanning(state.side, at)
+        try:
+            view = {p.id: p for p in self.scanner.scan(state.side)}
+        finally:  # a scan that raised ended too
+            state.listener.scanned(state.side, state.executor.clock())
         self.scans += 1
         if state.executor.stopped:
             state.stopped = state.stopped or f"stopped during a scan: {state.executor.stop_reason}"

@@ -6,8 +6,9 @@ detector). The loop (``engine.loop.teardown``) asks it at the start, after every
 after every failed job and whenever the arms run out of ready work; parts enter the graph from
 its scans only. ``source`` says what it is; a simulated ground truth says so there.
 
-A ``RunListener`` is told every action's start and end and every change of what is known (a part
-done, seen, re-opened, vanished, a turn); the journal and the progress display are listeners.
+A ``RunListener`` is told every action's start and end, every scan's start and end, and every change
+of what is known (a part done, seen, re-opened, vanished, a turn); the journal and the progress
+display are listeners.
 """
 from __future__ import annotations
 
@@ -59,3 +60,9 @@ class RunListener:
 
     def recovered(self, part_id: str, how: str, at: float) -> None:
         """A failure the loop recovered from (a re-scan found why, the part waits and retries)."""
+
+    def scanning(self, side: str, at: float) -> None:
+        """A scan of ``side`` begins (the loop waits for it; ``scanned`` follows)."""
+
+    def scanned(self, side: str, at: float) -> None:
+        """The scan of ``side`` ended (what it found comes as ``seen``, ``reopened``, ``vanished``)."""
