@@ -73,7 +73,7 @@ class LiveDisplay(RunListener):
         self.left = set(self.seen_labels) - self.removed_ids  # seen, not yet removed
         self.layer = ""
         self.now = offset
-        self.doing = ""  # what the run does between actions: a scan, the figures at the end
+        self.doing = "starting"  # what the run does between actions: a scan, the figures at the end
         self.in_scan = False
         self.nominal, self.wall = nominal, wall
         self.wall_start = wall()

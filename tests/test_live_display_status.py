@@ -161,4 +161,5 @@ def test_the_wall_time_elapsed_is_shown_as_people_read_it(hdd_pack: Pack) -> Non
     display = LiveDisplay(hdd_pack, ["tooling", "manipulation"], "t", simulated=True, wall=lambda: now[0])
     now[0] = 175.0
     assert "wall 1:15 elapsed" in _text(display) and "time left" not in _text(display)  # no nominal times given
+    assert "now: starting" in _text(display)  # until the first scan
     assert [clock_time(s) for s in (0.4, 42, 187, 3727)] == ["0 s", "42 s", "3:07", "1:02:07"]
