@@ -17,6 +17,7 @@ from egrap.time_left import NominalTimes, template_seconds
 from engine.actions.factory import Action
 from engine.actions.roles import Role
 from engine.cell.loader import load_cell
+from engine.loop.journal import JOURNAL_NAME, read_journal
 from engine.pack.model import Pack
 from engine.protocols.scanner import RunListener
 from engine.records import Interval, Outcome
@@ -124,6 +125,15 @@ def test_the_estimate_of_the_time_left_comes_near_the_makespan(watched_run: dict
     for now, left in halfway:  # the pace so far carries over to the work left
         assert abs(now + left - makespan) < 0.15 * makespan, (now, left, makespan)
     assert estimates[0][1] > 0 and _text(watched_run["display"]).count("sim ~0 s") == 1  # nothing left at the end
+
+
+@pytest.mark.slow
+def test_a_resumed_runs_display_carries_on_from_its_journal(watched_run: dict[str, Any]) -> None:
+    state = read_journal(watched_run["folder"] / JOURNAL_NAME)
+    display = display_for(state.config, state, Console(file=io.StringIO(), width=200))
+    text = _text(display)
+    assert len(state.seen) == 30 and f"{state.offset:.1f} s sim elapsed" in text
+    assert "parts left 0 of 30 seen" in text and "side bottom up" in text and "sim ~0 s" in text
 
 
 def test_a_full_device_is_the_device_models_parts_and_the_turns_still_to_come(hdd_pack: Pack) -> None:
