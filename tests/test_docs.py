@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import re
 import shlex
+import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +21,10 @@ from tests.conftest import egrap
 REPO = Path(__file__).resolve().parents[1]
 PYTHON_BLOCK = re.compile(r"```python\n(.*?)```", flags=re.S)
 NEEDS_ROOT = "# needs root"  # a block that starts so binds a privileged port (the xArm SDK's fixed 502)
-# a console block of one egrap command (no shell around it) and, below it, what it prints
-EGRAP_BLOCK = re.compile(r"```console\n\$ (?:\.venv/bin/)?egrap ([^\n;|&>]*)\n(.*?)```", flags=re.S)
+CONSOLE_BLOCK = re.compile(r"```console\n(.*?)```", flags=re.S)
+# a console block's egrap command (no shell around it, but for an echo of its exit code)
+EGRAP_COMMAND = re.compile(r'(?:\.venv/bin/)?egrap ([^;|&>]*?)(; echo "exit \$\?")?')
+SHELL_TOOLS = ("mkdir", "sed", "cp")  # what else a console block may run: it makes the files egrap reads
 ALL_PAGES = sorted([REPO / "README.md", *(REPO / "docs").glob("*.md")])
 PAGES = [p for p in ALL_PAGES if PYTHON_BLOCK.search(p.read_text())]
 SHELL_BLOCK = re.compile(r"```(?:bash|console|sh)\n(.*?)```", flags=re.S)
@@ -44,18 +47,57 @@ def test_python_examples_run(page: Path) -> None:
         exec(compile(block, f"{page.relative_to(REPO)} (python block {number})", "exec"), namespace)
 
 
-SHOWN = [(page, args, output) for page in sorted([REPO / "README.md", *(REPO / "docs").glob("*.md")])
-         for args, output in EGRAP_BLOCK.findall(page.read_text())]
+def _sessions() -> list[tuple[str, int, list[tuple[str, str]]]]:
+    """(page, block number, [(command, what it prints)]) of every console block that shows commands
+    (``$ ...``, a trailing backslash going on to the next line) with their output under each."""
+    found = []
+    for page in ALL_PAGES:
+        for number, block in enumerate(CONSOLE_BLOCK.findall(page.read_text()), start=1):
+            if not block.startswith("$ "):
+                continue  # output alone, no command to run
+            steps: list[tuple[str, str]] = []
+            for line in block.replace("\\\n", " ").splitlines(keepends=True):
+                if line.startswith("$ "):
+                    steps.append((line[2:].rstrip("\n"), ""))
+                else:
+                    steps[-1] = (steps[-1][0], steps[-1][1] + line)
+            found.append((page.name, number, steps))
+    return found
+
+
+SESSIONS = _sessions()
 
 
 def test_the_docs_show_egrap_commands_with_their_output() -> None:
-    assert any(page.name == "pack-format.md" and args == "validate hdd_3_5" for page, args, _ in SHOWN)
+    shown = {(page, command) for page, _, steps in SESSIONS for command, _ in steps}
+    assert ("pack-format.md", "egrap validate hdd_3_5") in shown
+    assert ("pack-format.md", 'egrap validate broken; echo "exit $?"') in shown
 
 
-@pytest.mark.parametrize(("page", "args", "output"), SHOWN, ids=[f"{p.name}: egrap {a}" for p, a, _ in SHOWN])
-def test_a_console_block_shows_what_its_command_prints(page: Path, args: str, output: str) -> None:
-    shown = egrap(*shlex.split(args))
-    assert shown.stdout + shown.stderr == output, f"{page.name}: egrap {args} prints otherwise now"
+def _prints(command: str, cwd: Path) -> str:
+    """What ``command`` of a console block prints, run in ``cwd``: an egrap command in this process
+    (``; echo "exit $?"`` after it adds its exit code), a file-making one of SHELL_TOOLS by bash."""
+    egrap_command = EGRAP_COMMAND.fullmatch(command)
+    if egrap_command:
+        shown = egrap(*shlex.split(egrap_command[1]), cwd=cwd)
+        return shown.stdout + shown.stderr + (f"exit {shown.returncode}\n" if egrap_command[2] else "")
+    assert command.split()[0] in SHELL_TOOLS, f"the docs test runs egrap and {SHELL_TOOLS}, not `{command}`"
+    ran = subprocess.run(["bash", "-c", command], cwd=cwd, capture_output=True, text=True, timeout=30, check=False)
+    return ran.stdout + ran.stderr
+
+
+@pytest.mark.parametrize(("page", "number", "steps"), SESSIONS, ids=[f"{p} console block {n}" for p, n, _ in SESSIONS])
+def test_a_console_block_prints_what_it_shows(page: str, number: int, steps: list[tuple[str, str]],
+                                             tmp_path: Path) -> None:
+    """A block of egrap commands alone runs in the repository; one that makes files, in a folder of
+    its own that sees the repository's tests/ and device_packs/."""
+    cwd = REPO
+    if any(not EGRAP_COMMAND.fullmatch(command) for command, _ in steps):
+        cwd = tmp_path
+        for name in ("tests", "device_packs"):
+            (tmp_path / name).symlink_to(REPO / name)
+    for command, output in steps:
+        assert _prints(command, cwd) == output, f"{page}: `{command}` prints otherwise now"
 
 
 def _shell_commands() -> list[tuple[str, str]]:
