@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import random
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -183,11 +184,13 @@ class RunRecord:
 
 
 def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, state: JournalState | None = None,
-                  *extra: RunListener, drawings: bool = True, durable: bool = True) -> RunRecord:
+                  *extra: RunListener, drawings: bool = True, durable: bool = True,
+                  after_record: Callable[[int], None] | None = None) -> RunRecord:
     """Run the teardown ``config`` names (or resume the one ``state`` records) with its journal in
     ``folder``; write the folder's report, timeline, Gantt chart, graphs and log at the end.
     ``durable=False`` leaves the journal's lines to the OS to sync (a scratch folder: see Journal).
-    A KeyboardInterrupt stops the run with the record kept (journal ``end``: interrupted, the log)."""
+    A KeyboardInterrupt stops the run with the record kept (journal ``end``: interrupted, the log).
+    ``after_record`` is the journal's test-only hook (``engine.loop.journal.kill_after``)."""
     the_pack, the_cell = load_pack(config["pack"]), load_cell(config["cell"])
     misfits = check_pack_against_cell(the_pack, the_cell)
     if misfits:
@@ -199,7 +202,7 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     path = folder / JOURNAL_NAME
     if state is not None and state.torn_bytes:
         cut_torn_tail(path, state)  # before anything is appended: every line stays whole
-    journal = Journal(path, progress.offset, durable).open()
+    journal = Journal(path, progress.offset, durable, after_record).open()
     starts = LayerStarts(the_pack, list(state.seen.values()) if state else (), state.removed if state else ())
     earlier = _earlier_log(folder, state, f"resumed at {state.offset:.1f} s sim" if state else "")
     try:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable, Mapping
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from enum import Enum
 from pathlib import Path
 from typing import Any
@@ -177,14 +177,35 @@ class RunResult:
 
 
 @dataclass(frozen=True)
+class Tries:
+    """The retry and recovery budgets a run has spent so far (a resume carries them on): the next
+    try of each part's next action, failed take-holds per part, the turn's next try, re-opens,
+    failures a re-scan explained and re-picks per part."""
+
+    attempts: Mapping[str, int] = field(default_factory=dict)
+    holds: Mapping[str, int] = field(default_factory=dict)
+    turn: int = 0
+    reopens: Mapping[str, int] = field(default_factory=dict)
+    recovered: Mapping[str, int] = field(default_factory=dict)
+    repicked: Mapping[str, int] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class Resumed:
     """Where a perceived run picks up (from its journal): the side up, the sides already turned
-    up, and the parts whose removal completed, in order."""
+    up, the parts whose removal completed (in order), the parts part-way through their chain, the
+    parts seen and not yet worked on (they stay in the graph until a re-scan explains their
+    absence), where each arm stands and what tool it carries, and the budgets spent."""
 
     side: str | None = None
     visited: frozenset[str] = frozenset()
     removed: tuple[str, ...] = ()
     underway: tuple[tuple[PartInstance, int], ...] = ()  # parts part-way through their chain, actions done
+    present: tuple[PartInstance, ...] = ()  # seen, not removed, not vanished, not underway
+    poses: Mapping[str, Vec3] = field(default_factory=dict)  # arm -> where its last outcome left it
+    tools: Mapping[str, str] = field(default_factory=dict)   # arm -> the tool its last tool change mounted
+    tries: Tries = Tries()
+    holds: tuple[tuple[Interval, PartInstance], ...] = ()  # holds taken and never let go: the take-hold, its part
 
 
 def save_timeline(path: Path, intervals: Iterable[Interval], meta: dict[str, Any]) -> None:

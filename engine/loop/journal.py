@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence
+from collections import Counter
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -22,17 +23,33 @@ from typing import IO, Any
 from engine.actions.factory import Action
 from engine.actions.roles import Role
 from engine.errors import EgrapError
+from engine.geometry import Vec3
 from engine.loop.journal_schema import wrong_record
 from engine.protocols.scanner import RunListener
-from engine.records import Interval, Outcome, Resumed
+from engine.records import Interval, Outcome, Resumed, Tries
 from engine.scene.model import PartInstance
 
 JOURNAL_NAME = "journal.jsonl"
+REPICKED = "is picked again where it is seen now"  # what a recovery by re-picking says (the loop's words)
 JOURNAL_VERSION = 1
 
 
 class JournalError(EgrapError):
     """A journal that cannot be read back: not one, or damaged before its last line."""
+
+
+class RecordKill(BaseException):
+    """Test-only: the run's death right after a journal line is on disk (``kill_after``). A
+    BaseException that no part of the run catches, so nothing after that line is recorded."""
+
+
+def kill_after(line: int) -> Callable[[int], None]:
+    """Test-only hook for ``Journal.after_record``: once journal line ``line`` (counted in the file,
+    earlier sessions included) is on disk, raise RecordKill: the run dies there."""
+    def hook(written: int) -> None:
+        if written == line:
+            raise RecordKill(f"killed after journal line {line} (test hook)")
+    return hook
 
 
 def part_record(part: PartInstance) -> dict[str, Any]:
@@ -52,13 +69,19 @@ class Journal(RunListener):
     """Appends a run's events to ``path``; every line reaches the disk before the call returns
     (``durable=False``: every line is flushed to the OS, not synced: for a scratch folder that no
     crash needs to outlive). Times are the executor's clock plus ``offset`` (a resumed run goes on
-    from where it stopped)."""
+    from where it stopped). ``after_record`` (test-only: ``kill_after``) is called with the line's
+    number in the file after each line is on disk."""
 
-    def __init__(self, path: Path, offset: float = 0.0, durable: bool = True):
+    def __init__(self, path: Path, offset: float = 0.0, durable: bool = True,
+                 after_record: Callable[[int], None] | None = None):
         self.path, self.offset, self.durable = Path(path), offset, durable
+        self.after_record = after_record
+        self.lines = 0  # whole lines in the file
         self._file: IO[str] | None = None
 
     def open(self) -> Journal:
+        if self.after_record is not None and self.path.is_file():
+            self.lines = self.path.read_bytes().count(b"\n")
         self._file = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - kept open for the run
         return self
 
@@ -74,6 +97,9 @@ class Journal(RunListener):
         self._file.flush()
         if self.durable:
             os.fsync(self._file.fileno())
+        self.lines += 1
+        if self.after_record is not None:
+            self.after_record(self.lines)
 
     def _t(self, at: float) -> float:
         return round(at + self.offset, 6)
@@ -84,9 +110,11 @@ class Journal(RunListener):
 
     def finished(self, action: Action, outcome: Outcome) -> None:
         interval = Interval.ran(action, outcome, self._t(outcome.started_at), self._t(outcome.finished_at))
+        pose = outcome.end_pose
         self.write("outcome", arm=outcome.arm, action=action.id, part=action.part, success=outcome.success,
                    reason=None if outcome.reason is None else outcome.reason.value, detail=outcome.detail,
-                   bin=_bin_of(action), interval=_interval_record(interval), t=interval.end)
+                   bin=_bin_of(action), interval=_interval_record(interval), t=interval.end,
+                   at=None if pose is None else [float(v) for v in pose])
 
     def held(self, interval: Interval) -> None:
         shifted = Interval(**{**asdict(interval), "start": self._t(interval.start), "end": self._t(interval.end)})
@@ -147,6 +175,17 @@ class JournalState:
     torn_line: int = 0   # the number of the torn last line (0: none), and its bytes
     torn_bytes: int = 0
     open_holds: dict[str, Interval] = field(default_factory=dict)  # held action -> its take-hold, not yet held
+    still_held: dict[str, Interval] = field(default_factory=dict)  # the holds open when the journal ends
+    unseen: set[str] = field(default_factory=set)  # parts that vanished and were not seen again
+    poses: dict[str, Vec3] = field(default_factory=dict)  # arm -> where its last outcome left it
+    tools: dict[str, str] = field(default_factory=dict)  # arm -> the tool its last tool change mounted
+    attempts: dict[str, int] = field(default_factory=dict)  # part -> the next try of its next action
+    failed_at: dict[str, int] = field(default_factory=dict)  # part -> the try its last failure was
+    hold_failures: Counter[str] = field(default_factory=Counter)
+    turn_attempt: int = 0
+    reopens: Counter[str] = field(default_factory=Counter)
+    recovered: Counter[str] = field(default_factory=Counter)
+    repicked: Counter[str] = field(default_factory=Counter)
 
     def close_open_holds(self) -> None:
         """Holds taken and never recorded as held: the process stopped while the arm held, so it
@@ -161,9 +200,18 @@ class JournalState:
         return max((i.end for i in self.intervals), default=0.0)
 
     def resumed(self) -> Resumed:
+        """Where the run picks up: every part seen and not removed is there (part-way through its
+        chain, or untouched and in the graph until a re-scan explains its absence), each arm where
+        its last outcome left it, the budgets as spent."""
         underway = tuple((self.seen[p], n) for p, (n, _) in self.done_actions.items()
                          if p not in self.removed and p in self.seen and n > 0)
-        return Resumed(self.side, frozenset(self.visited), tuple(self.removed), underway)
+        busy = {part.id for part, _ in underway} | set(self.removed) | self.unseen
+        present = tuple(part for part_id, part in self.seen.items() if part_id not in busy)
+        tries = Tries(dict(self.attempts), dict(self.hold_failures), self.turn_attempt, dict(self.reopens),
+                      dict(self.recovered), dict(self.repicked))
+        holds = tuple((take, self.seen[take.part]) for take in self.still_held.values() if take.part in self.seen)
+        return Resumed(self.side, frozenset(self.visited), tuple(self.removed), underway, present,
+                       dict(self.poses), dict(self.tools), tries, holds)
 
     def underway_on(self) -> dict[str, str]:
         """Parts part-way through their chain and the arm whose last action left them where they are."""
@@ -231,6 +279,7 @@ def read_journal(path: Path) -> JournalState:
             _apply(state, kind, record)
         except (KeyError, TypeError, ValueError, EgrapError) as exc:
             raise JournalError(f"{path}:{number}:1: {kind}: malformed record ({exc})") from None
+    state.still_held = dict(state.open_holds)  # a resume lets go of them; the record has them held till now
     state.close_open_holds()
     return state
 
@@ -260,13 +309,11 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         state.in_flight.pop(r["arm"], None)
         interval = _interval_from(r["interval"])
         state.intervals.append(interval)
+        if r.get("at") is not None:
+            state.poses[interval.arm] = (float(r["at"][0]), float(r["at"][1]), float(r["at"][2]))
         if r.get("part") and r.get("bin") and r["success"]:
             state.bins[r["part"]] = r["bin"]
-        if interval.role is Role.TAKE_HOLD and r["success"] and interval.held:
-            state.open_holds[interval.held] = interval
-        if interval.part and interval.role is Role.OPERATE and r["success"]:
-            done, _ = state.done_actions.get(interval.part, (0, ""))
-            state.done_actions[interval.part] = (done + 1, interval.arm)
+        _apply_outcome(state, interval, bool(r["success"]))
     elif kind == "holding":
         interval = _interval_from(r["interval"])
         state.intervals.append(interval)
@@ -278,7 +325,9 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         if r["part"] in state.removed:
             state.removed.remove(r["part"])
         state.done_actions.pop(r["part"], None)
+        state.attempts.pop(r["part"], None)
         state.reopened.append((r["part"], r["why"]))
+        state.reopens[r["part"]] += 1
     elif kind == "turned":
         state.side = r["side"]
         state.visited.add(r["side"])
@@ -286,9 +335,45 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         for data in r["parts"]:
             part = part_from_record(data)
             state.seen[part.id] = part
+            state.unseen.discard(part.id)
     elif kind == "recovered":
-        state.recoveries.append((r["part"], r["how"]))
+        part = r["part"]
+        state.recoveries.append((part, r["how"]))
+        state.recovered[part] += 1
+        state.repicked[part] += REPICKED in r["how"]
+        if part in state.failed_at:  # a failure a re-scan explained is not a try
+            state.attempts[part] = state.failed_at[part]
     elif kind == "vanished":
         state.vanished.append(r["part"])
+        state.unseen.add(r["part"])
     elif kind == "end":
         state.ended = dict(r["result"])
+
+
+def _apply_outcome(state: JournalState, interval: Interval, success: bool) -> None:
+    """What an outcome leaves that a resume needs, derived from the outcome itself (never from a
+    later record, so a death between the two loses nothing): the side up after a turn, the tool an
+    arm carries, the hold taken, the part's actions done and the budgets its failures spent."""
+    part, role = interval.part, interval.role
+    if interval.outcome == "stopped":  # the cell was stopped: no try of the action, nothing done
+        return
+    if interval.to_side is not None:  # a turn of the device
+        state.turn_attempt = 0 if success else interval.attempt + 1
+        if success and interval.to_side:
+            state.side = interval.to_side
+            state.visited.add(interval.to_side)
+    elif role is Role.TOOL_CHANGE and success and interval.tool:
+        state.tools[interval.arm] = interval.tool
+    elif role is Role.TAKE_HOLD and part:
+        if success and interval.held:
+            state.open_holds[interval.held] = interval
+        elif not success:
+            state.hold_failures[part] += 1
+    elif role is Role.OPERATE and part:
+        if success:
+            done, _ = state.done_actions.get(part, (0, ""))
+            state.done_actions[part] = (done + 1, interval.arm)
+            state.attempts.pop(part, None)
+        else:
+            state.failed_at[part] = interval.attempt
+            state.attempts[part] = interval.attempt + 1

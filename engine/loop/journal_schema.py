@@ -80,7 +80,7 @@ RECORDS: Mapping[str, Check] = {
     "intent": _fields({"arm": _TEXT, "action": _TEXT, "part": _TEXT_OR_NULL, "template": _TEXT, **_AT}),
     "outcome": _fields({"arm": _TEXT, "action": _TEXT, "part": _TEXT_OR_NULL, "success": _FLAG,
                         "reason": _TEXT_OR_NULL, "detail": _TEXT_OR_NULL, "bin": _TEXT_OR_NULL,
-                        "interval": _INTERVAL, **_AT}),
+                        "interval": _INTERVAL, "at": _optional(_POINT), **_AT}),
     "holding": _fields({"interval": _INTERVAL, **_AT}),
     "removed": _fields({"part": _TEXT, **_AT}),
     "turned": _fields({"side": _TEXT, **_AT}),

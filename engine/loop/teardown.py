@@ -34,7 +34,7 @@ from engine.scene.model import PartInstance, Scene
 from engine.scene.sides import sides_in_order, starting_side
 from engine.scheduling.endings import Lookout
 from engine.scheduling.scheduler import Scheduler
-from engine.scheduling.state import Progress, RunState
+from engine.scheduling.state import AT_HOME, Progress, RunState
 
 MOVED = 5e-4  # m: an untouched part a scan sees this far from where the graph has it has moved
 MAX_RECOVERIES = 3  # failures of one part a re-scan may explain before the retry policy decides alone
@@ -263,24 +263,98 @@ def run_perceived(scheduler: Scheduler, scanner: Scanner, *, listener: RunListen
                          f"(load_device) before a perceived run")
     resume = resume or Resumed()
     reconciler = Reconciler(scheduler, scanner)
-    state = scheduler.reset(Scene((), resume.side, source=scanner.source), load=False,
-                            listener=Listeners(listener or RunListener(), RevealWatch(reconciler)),
-                            lookout=reconciler, recovery=recovery)
+    scheduler.reset(Scene((), resume.side, source=scanner.source), load=False,
+                    listener=Listeners(listener or RunListener(), RevealWatch(reconciler)),
+                    lookout=reconciler, recovery=recovery)
+    _take_up(scheduler, reconciler, resume)
+    reconciler.rescan()
+    return replace(scheduler.cycle(), seen=tuple(reconciler.seen.values()), scans=reconciler.scans,
+                   reopened=tuple(reconciler.reopened), recoveries=tuple(reconciler.recoveries),
+                   vanished=tuple(reconciler.vanished))
+
+
+def _take_up(scheduler: Scheduler, reconciler: Reconciler, resume: Resumed) -> None:
+    """A resumed run starts from where the record left the parts and the arms: the removals done,
+    every part seen and not removed in the graph again (a part part-way through its chain at the
+    action it reached; an untouched one stays until a re-scan explains its absence, as in a run
+    never killed), the budgets spent, each arm's tool, and each arm that is not home taken home
+    before the first re-scan and the first job (``Jobs.run_alone``)."""
+    state, executor = scheduler.state, scheduler.executor
     state.removed.extend(resume.removed)
     order = sides_in_order(state.pack)
     state.pending = {s: list[PartInstance]() for s in order[order.index(state.side) + 1:] if s not in resume.visited}
+    tries = resume.tries
     for part, done in resume.underway:  # known from the record; a scan may not see it (on a tool)
         if done >= len(state.pack.labels[part.label].actions):  # its last action was on record
             state.removed.append(part.id)
             state.listener.removed(part.id, executor.clock())
             continue
-        state.progress[part.id] = Progress(done)
+        state.progress[part.id] = Progress(done, tries.attempts.get(part.id, 0))
         reconciler.seen[part.id] = part
         state.observe([part])
-    reconciler.rescan()
-    return replace(scheduler.cycle(), seen=tuple(reconciler.seen.values()), scans=reconciler.scans,
-                   reopened=tuple(reconciler.reopened), recoveries=tuple(reconciler.recoveries),
-                   vanished=tuple(reconciler.vanished))
+    for part in resume.present:
+        if part.id in tries.attempts:
+            state.progress[part.id] = Progress(0, tries.attempts[part.id])
+        reconciler.seen[part.id] = part
+    state.observe(resume.present)
+    state.hold_failures.update(tries.holds)
+    state.turn_attempt = tries.turn
+    reconciler.reopens.update(tries.reopens)
+    reconciler.recovered.update(tries.recovered)
+    reconciler.repicked.update(tries.repicked)
+    state.tools.update(resume.tools)
+    state.pose.update(resume.poses)
+    _take_arms_home(scheduler, resume.holds)
+
+
+def _take_arms_home(scheduler: Scheduler, holds: Sequence[tuple[Interval, PartInstance]]) -> None:
+    """Each arm the record left away from home (beside the device after a flip, where an action
+    stopped, holding) goes home, one at a time, an arm whose straight move home crosses another
+    standing arm after that one. A hold the record left open is kept while the other arms get clear
+    of its part (the holding goes on in the record), then let go, as after a held action's
+    failure; a move that fails stops the run."""
+    state = scheduler.state
+    holders = {take.arm: (take, part) for take, part in holds}
+    held = {part.id for _, part in holds if part.id not in state.removed}  # a part gone is no longer held
+    away = [arm for arm in state.arms
+            if arm not in holders and math.dist(state.pose[arm], state.arms[arm].home) > AT_HOME]
+    _home_each(scheduler, away, next(iter(held), None))
+    start = state.executor.clock()
+    for holder, (take, part) in holders.items():
+        if state.stopped is not None:
+            return
+        state.intervals.append(replace(Interval.held_until(take, start), start=start))
+        state.moves.append(None)
+        state.listener.held(state.intervals[-1])
+        operation = scheduler.factory.resolve(state.pack.templates[take.held_template or ""], part, take.attempt)
+        let_go = scheduler.factory.hold_pair(operation)[1]
+        _run_or_stop(scheduler, holder, let_go if part.id in held else replace(let_go, part=None))  # gone: off it
+    _home_each(scheduler, [a for a in holders if math.dist(state.pose[a], state.arms[a].home) > AT_HOME], None)
+
+
+def _home_each(scheduler: Scheduler, away: list[str], clear_of: str | None) -> None:
+    """Take the arms ``away`` home, those whose move home crosses another standing arm last
+    (``clear_of``: the held part they get clear of)."""
+    state, factory, reservations = scheduler.state, scheduler.factory, scheduler.reservations
+
+    def crosses(arm: str) -> bool:
+        spaces = reservations.spaces(arm, (factory.retreat(state.arms[arm], state.retreats + 1),))
+        return bool(reservations.home_crosses(arm, [box for space in spaces for box in space], ()))
+
+    while away and state.stopped is None:
+        arm = next((a for a in away if not crosses(a)), away[0])
+        away.remove(arm)
+        state.retreats += 1
+        _run_or_stop(scheduler, arm, factory.retreat(state.arms[arm], state.retreats, clear_of))
+
+
+def _run_or_stop(scheduler: Scheduler, arm: str, action: Action) -> None:
+    """Run ``action`` alone on ``arm``; if it fails, the resumed run stops there."""
+    state = scheduler.state
+    outcome = scheduler.jobs.run_alone(arm, action)
+    if not outcome.success and state.stopped is None:
+        state.stopped = f"{arm}: {action.id} failed before the resumed run went on: {outcome.detail}"
+        scheduler.executor.stop_all(state.stopped)
 
 
 @dataclass(frozen=True)

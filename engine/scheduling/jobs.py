@@ -14,6 +14,7 @@ from collections.abc import Callable
 from engine.actions.factory import RETREAT, TRANSIT, Action, ActionFactory
 from engine.actions.roles import Role
 from engine.actions.workspace import any_overlap, box_overlaps
+from engine.errors import EgrapError
 from engine.protocols.executor import ExecutorStopped
 from engine.records import FailureReason, Interval, Outcome
 from engine.scheduling.endings import JobEndings
@@ -66,6 +67,17 @@ class Jobs:
         state.reserved[start.holder] = list(start.hold_spaces)
         return start.holder, take
 
+    def run_alone(self, arm: str, action: Action) -> Outcome:
+        """Run ``action`` on idle ``arm`` with nothing else running, outside any job, and wait for
+        its outcome; recorded as every outcome is (the interval, where the arm ends, the listener)."""
+        state = self.state
+        self.send(arm, action)
+        outcome = state.refused.popleft() if state.refused else state.executor.wait_next()
+        if outcome is None:
+            raise EgrapError(f"executor '{state.executor.name}' gave no outcome for {action.id} on {arm}")
+        self._record(outcome)
+        return outcome
+
     def send(self, arm: str, action: Action) -> None:
         """Start ``action`` on ``arm``; a start the stopped executor refuses comes back as a stopped outcome."""
         state = self.state
@@ -107,6 +119,18 @@ class Jobs:
         """Record an outcome and go on with what follows it (``after``); True when an arm came free."""
         state = self.state
         arm = outcome.arm
+        action = self._record(outcome)
+        if outcome.success:
+            self._mount(arm, action)
+        owed = state.reserved.get(arm)
+        if owed:
+            owed.pop(0)  # that action is over: the space it swept is free again
+        return self.after.get(action.role, self._next_action)(arm, action, outcome, bool(owed))
+
+    def _record(self, outcome: Outcome) -> Action:
+        """An outcome taken back: its action is no longer in flight, its arm where it ended, its
+        interval recorded and told; the action it ended."""
+        state, arm = self.state, outcome.arm
         action = state.in_flight.pop(arm)
         state.moves.append((action, state.pose[arm]))
         state.pose[arm] = outcome.end_pose or state.pose[arm]
@@ -114,12 +138,7 @@ class Jobs:
         state.listener.finished(action, outcome)
         if outcome.reason is FailureReason.STOPPED and state.stopped is None:
             state.stopped = outcome.detail or "the executor stopped every arm"
-        if outcome.success:
-            self._mount(arm, action)
-        owed = state.reserved.get(arm)
-        if owed:
-            owed.pop(0)  # that action is over: the space it swept is free again
-        return self.after.get(action.role, self._next_action)(arm, action, outcome, bool(owed))
+        return action
 
     def _let_go_ended(self, arm: str, action: Action, outcome: Outcome, owed: bool) -> bool:
         """The holder let go: it is free, its part back in the queue if still ready."""

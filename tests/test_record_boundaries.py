@@ -1,0 +1,141 @@
+"""Kill at every record boundary: a teardown stopped right after journal line k is on disk (the
+journal's test hook, ``kill_after``: nothing after that line is written, as after a SIGKILL), then
+resumed from its journal (some resumes stopped again), ends as the uninterrupted run of its seed
+does: complete with the audit passed, no part action done twice, the same parts removed."""
+from __future__ import annotations
+
+import json
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from egrap.teardown_progress import Progress
+from egrap.teardown_run import RunRecord, new_config, run_in_folder
+from engine.defaults import DEFAULT_CELL
+from engine.loop.journal import JOURNAL_NAME, RecordKill, kill_after, read_journal
+
+KINEMATIC = ("hdd_3_5", "samsung", 5, "kinematic")
+SIM = ("hdd_3_5", "seagate", 2, "sim")
+
+
+def _config(pack: str, device: str, seed: int, executor: str) -> dict[str, Any]:
+    return new_config(pack, device, seed, DEFAULT_CELL, executor, [], scanner="oracle")
+
+
+def _run(config: dict[str, Any], folder: Path, kill_at: int | None) -> RunRecord | None:
+    """One session of the run in ``folder`` (a resume where it has a journal), stopped after
+    journal line ``kill_at`` (None: to its end); None when it was stopped."""
+    state = read_journal(folder / JOURNAL_NAME) if (folder / JOURNAL_NAME).is_file() else None
+    hook = kill_after(kill_at) if kill_at is not None else None
+    try:
+        return run_in_folder(config, folder, Progress(state.offset if state else 0.0), state,
+                             drawings=False, durable=False, after_record=hook)
+    except RecordKill:
+        return None
+
+
+def _records(folder: Path) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in (folder / JOURNAL_NAME).read_text().splitlines()]
+
+
+@dataclass(frozen=True)
+class Tally:
+    """What the kills at a set of boundaries came to."""
+
+    boundaries: int = 0
+    complete: int = 0          # resumed to a complete teardown, audit and verdict passed
+    duplicated: int = 0        # part actions that succeeded more than once, over all runs
+    lost: int = 0              # parts the uninterrupted run removed and a resumed one did not
+    killed_again: int = 0      # resumes stopped again at a later boundary
+
+
+def _killed_and_resumed(config: dict[str, Any], folder: Path, k: int, again: int | None,
+                        reference: set[str]) -> Tally:
+    """Kill the run after line ``k``; resume it (the first resume killed ``again`` lines later,
+    where given) to its end; what came of it."""
+    assert _run(config, folder, k) is None
+    assert len(_records(folder)) == k  # nothing after the boundary reached the journal
+    record = _run(config, folder, k + again) if again is not None else None
+    killed_again = int(again is not None and record is None)
+    while record is None:
+        record = _run(config, folder, None)
+    records = _records(folder)
+    done = Counter((r["part"], r["interval"]["template"]) for r in records
+                   if r["kind"] == "outcome" and r["success"] and r["part"] and r["interval"]["role"] == "operate")
+    removals = Counter(r["part"] for r in records if r["kind"] == "removed")
+    assert [r["kind"] for r in records].count("session") == (k > 1) + killed_again + 1  # line 1: the run record
+    return Tally(1, int(record.result.complete), sum(n - 1 for n in done.values() if n > 1)
+                 + sum(n - 1 for n in removals.values() if n > 1), len(reference - set(removals)), killed_again)
+
+
+def _sum(tallies: list[Tally]) -> Tally:
+    return Tally(*(sum(getattr(t, f) for t in tallies) for f in ("boundaries", "complete", "duplicated", "lost",
+                                                                  "killed_again")))
+
+
+@pytest.fixture(scope="module")
+def kinematic_reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[dict[str, Any]], set[str]]:
+    """The uninterrupted run of the kinematic seed: its journal's records and the parts it removed."""
+    folder = tmp_path_factory.mktemp("reference") / "run"
+    record = _run(_config(*KINEMATIC), folder, None)
+    assert record is not None and record.result.complete
+    return _records(folder), set(record.result.removed)
+
+
+def _sampled(records: list[dict[str, Any]]) -> list[int]:
+    """Boundaries that cover every kind of record: after the first and last line of each kind, and
+    after each flip's outcome and each hold taken and let go."""
+    lines: set[int] = set()
+    for kind in {r["kind"] for r in records}:
+        at = [n for n, r in enumerate(records, 1) if r["kind"] == kind]
+        lines.update((at[0], at[-1]))
+    for n, r in enumerate(records, 1):
+        interval = r.get("interval") or {}
+        if r["kind"] == "outcome" and (interval.get("to_side") or interval.get("role") in ("take_hold", "let_go")):
+            lines.add(n)
+    return sorted(lines)
+
+
+def _kill_each(config: dict[str, Any], root: Path, boundaries: list[int], reference: set[str]) -> Tally:
+    """Kill at each of ``boundaries``, every third resume killed again a few lines on."""
+    tallies = [_killed_and_resumed(config, root / f"k{k}", k, 2 + k % 5 if i % 3 == 0 else None, reference)
+               for i, k in enumerate(boundaries)]
+    tally = _sum(tallies)
+    print(f"\n{config['executor']} teardown of {config['device']} seed {config['seed']}: {tally.boundaries} "
+          f"boundaries killed, {100 * tally.complete / tally.boundaries:.0f} % resumed complete, "
+          f"{tally.killed_again} resumes killed again, {tally.duplicated} duplicated part actions, "
+          f"{tally.lost} lost parts")
+    return tally
+
+
+def test_kills_at_a_sample_of_boundaries_of_every_kind_resume_to_the_uninterrupted_teardown(
+        tmp_path: Path, kinematic_reference: tuple[list[dict[str, Any]], set[str]]) -> None:
+    records, removed = kinematic_reference
+    boundaries = _sampled(records)
+    kinds = {records[k - 1]["kind"] for k in boundaries}
+    assert {"run", "session", "seen", "intent", "outcome", "holding", "removed", "turned", "end"} <= kinds
+    tally = _kill_each(_config(*KINEMATIC), tmp_path, boundaries, removed)
+    assert tally == Tally(len(boundaries), len(boundaries), 0, 0, tally.killed_again) and tally.killed_again > 0
+
+
+@pytest.mark.slow
+def test_a_kill_at_every_boundary_of_a_kinematic_teardown_resumes_to_the_uninterrupted_one(
+        tmp_path: Path, kinematic_reference: tuple[list[dict[str, Any]], set[str]]) -> None:
+    records, removed = kinematic_reference
+    boundaries = list(range(1, len(records) + 1))
+    tally = _kill_each(_config(*KINEMATIC), tmp_path, boundaries, removed)
+    assert tally == Tally(len(boundaries), len(boundaries), 0, 0, tally.killed_again)
+
+
+@pytest.mark.slow
+def test_kills_at_every_kind_of_boundary_of_a_sim_teardown_resume_to_the_uninterrupted_one(tmp_path: Path) -> None:
+    config = _config(*SIM)
+    reference = _run(config, tmp_path / "reference", None)
+    assert reference is not None and reference.result.complete
+    records = _records(tmp_path / "reference")
+    boundaries = _sampled(records)
+    tally = _kill_each(config, tmp_path, boundaries, set(reference.result.removed))
+    assert tally == Tally(len(boundaries), len(boundaries), 0, 0, tally.killed_again)
