@@ -203,6 +203,7 @@ class Resumed:
     underway: tuple[tuple[PartInstance, int], ...] = ()  # parts part-way through their chain, actions done
     present: tuple[PartInstance, ...] = ()  # seen, not removed, not vanished, not underway
     poses: Mapping[str, Vec3] = field(default_factory=dict)  # arm -> where its last outcome left it
+    adrift: frozenset[str] = frozenset()  # arms stopped mid-action with no outcome on record: where unknown
     tools: Mapping[str, str] = field(default_factory=dict)   # arm -> the tool its last tool change mounted
     tries: Tries = Tries()
     holds: tuple[tuple[Interval, PartInstance], ...] = ()  # holds taken and never let go: the take-hold, its part

@@ -5,7 +5,9 @@ does: complete with the audit passed, no part action done twice, the same parts 
 from __future__ import annotations
 
 import json
+import math
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -14,8 +16,10 @@ import pytest
 
 from egrap.teardown_progress import Progress
 from egrap.teardown_run import RunRecord, new_config, run_in_folder
+from engine.cell.loader import load_cell
 from engine.defaults import DEFAULT_CELL
 from engine.loop.journal import JOURNAL_NAME, RecordKill, kill_after, read_journal
+from engine.scheduling.state import AT_HOME
 
 KINEMATIC = ("hdd_3_5", "samsung", 5, "kinematic")
 SIM = ("hdd_3_5", "seagate", 2, "sim")
@@ -41,6 +45,27 @@ def _records(folder: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in (folder / JOURNAL_NAME).read_text().splitlines()]
 
 
+def _assert_taken_home_first(records: list[dict[str, Any]]) -> None:
+    """The last session of the journal's ``records`` first takes home each arm the earlier ones
+    left away from home or mid-action, before any arm does anything else."""
+    homes = {name: arm.home for name, arm in load_cell(DEFAULT_CELL).arms.items()}
+    start = max(n for n, r in enumerate(records) if r["kind"] == "session")
+    at, moving = dict(homes), set()  # where each arm's last outcome left it (None: the executor did not say)
+    for r in records[:start]:
+        if r["kind"] == "intent":
+            moving.add(r["arm"])
+        elif r["kind"] == "outcome":
+            moving.discard(r["arm"])
+            at[r["arm"]] = r["at"] or at[r["arm"]]
+    away = moving | {arm for arm, pose in at.items() if math.dist(pose, homes[arm]) > AT_HOME}
+    session = records[start:]
+    outcomes = [r for r in session if r["kind"] == "outcome"]
+    leading = next((n for n, r in enumerate(outcomes) if r["interval"]["role"] not in ("retreat", "let_go")),
+                   len(outcomes))
+    homed = {r["arm"] for r in outcomes[:leading] if math.dist(r["at"], homes[r["arm"]]) <= AT_HOME}
+    assert away <= homed, (away, [r["action"] for r in outcomes[:leading + 1]])
+
+
 @dataclass(frozen=True)
 class Tally:
     """What the kills at a set of boundaries came to."""
@@ -63,6 +88,7 @@ def _killed_and_resumed(config: dict[str, Any], folder: Path, k: int, again: int
     while record is None:
         record = _run(config, folder, None)
     records = _records(folder)
+    _assert_taken_home_first(records)
     done = Counter((r["part"], r["interval"]["template"]) for r in records
                    if r["kind"] == "outcome" and r["success"] and r["part"] and r["interval"]["role"] == "operate")
     removals = Counter(r["part"] for r in records if r["kind"] == "removed")
@@ -86,17 +112,17 @@ def kinematic_reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[
 
 
 def _sampled(records: list[dict[str, Any]]) -> list[int]:
-    """Boundaries that cover every kind of record: after the first and last line of each kind, and
-    after each flip's outcome and each hold taken and let go."""
-    lines: set[int] = set()
-    for kind in {r["kind"] for r in records}:
-        at = [n for n, r in enumerate(records, 1) if r["kind"] == kind]
-        lines.update((at[0], at[-1]))
+    """Boundaries that cover every kind of record and every role of action: after the first line of
+    each kind, the first outcome of each role (a hold taken, one let go, a retreat, ...) and the
+    outcome of every turn of the device."""
+    lines: dict[tuple[str, str], int] = {}
     for n, r in enumerate(records, 1):
-        interval = r.get("interval") or {}
-        if r["kind"] == "outcome" and (interval.get("to_side") or interval.get("role") in ("take_hold", "let_go")):
-            lines.add(n)
-    return sorted(lines)
+        lines.setdefault((r["kind"], ""), n)
+        if r["kind"] == "outcome":
+            lines.setdefault((r["kind"], r["interval"]["role"]), n)
+            if r["interval"]["to_side"]:
+                lines[("turn", str(n))] = n
+    return sorted(set(lines.values()))
 
 
 def _kill_each(config: dict[str, Any], root: Path, boundaries: list[int], reference: set[str]) -> Tally:
@@ -117,6 +143,8 @@ def test_kills_at_a_sample_of_boundaries_of_every_kind_resume_to_the_uninterrupt
     boundaries = _sampled(records)
     kinds = {records[k - 1]["kind"] for k in boundaries}
     assert {"run", "session", "seen", "intent", "outcome", "holding", "removed", "turned", "end"} <= kinds
+    roles = {records[k - 1]["interval"]["role"] for k in boundaries if records[k - 1]["kind"] == "outcome"}
+    assert {"operate", "take_hold", "let_go", "reorient", "retreat"} <= roles
     tally = _kill_each(_config(*KINEMATIC), tmp_path, boundaries, removed)
     assert tally == Tally(len(boundaries), len(boundaries), 0, 0, tally.killed_again) and tally.killed_again > 0
 
@@ -139,3 +167,44 @@ def test_kills_at_every_kind_of_boundary_of_a_sim_teardown_resume_to_the_uninter
     boundaries = _sampled(records)
     tally = _kill_each(config, tmp_path, boundaries, set(reference.result.removed))
     assert tally == Tally(len(boundaries), len(boundaries), 0, 0, tally.killed_again)
+
+
+def _interrupt_after(line: int) -> Callable[[int], None]:
+    """Ctrl-C right after journal line ``line`` is on disk (the KeyboardInterrupt the run's
+    Ctrl-C path takes: every arm stopped, the ``end`` record written)."""
+    def hook(written: int) -> None:
+        if written == line:
+            raise KeyboardInterrupt
+    return hook
+
+
+def _action_starts(records: list[dict[str, Any]]) -> list[int]:
+    """The line of the first start of each role of action, and of the first held operation."""
+    outcomes = [r["interval"] for r in records if r["kind"] == "outcome"]
+    roles = {i["action"]: i["role"] for i in outcomes}
+    roles.update({i["held"]: "held operation" for i in outcomes if i["role"] == "take_hold"})
+    lines: dict[str, int] = {}
+    for n, r in enumerate(records, 1):
+        if r["kind"] == "intent":
+            lines.setdefault(roles[r["action"]], n)
+    return sorted(lines.values())
+
+
+def test_ctrl_c_during_each_kind_of_action_resumes_to_a_complete_audited_teardown(
+        tmp_path: Path, kinematic_reference: tuple[list[dict[str, Any]], set[str]]) -> None:
+    records, removed = kinematic_reference
+    config = _config(*KINEMATIC)
+    starts = _action_starts(records)
+    assert len(starts) >= 5  # operate, held operation, take hold, let go, retreat, turn
+    for k in starts:
+        folder = tmp_path / f"k{k}"
+        with pytest.raises(KeyboardInterrupt):
+            run_in_folder(config, folder, Progress(), None, drawings=False, durable=False,
+                          after_record=_interrupt_after(k))
+        ended = read_journal(folder / JOURNAL_NAME).ended
+        assert ended is not None and ended["result"] == "interrupted"
+        record = _run(config, folder, None)
+        _assert_taken_home_first(_records(folder))
+        assert record is not None and record.result.complete, (k, record and record.result.audit.summary())
+        assert set(record.result.removed) == removed
+        assert max(Counter(r["part"] for r in _records(folder) if r["kind"] == "removed").values()) == 1

@@ -178,6 +178,7 @@ class JournalState:
     still_held: dict[str, Interval] = field(default_factory=dict)  # the holds open when the journal ends
     unseen: set[str] = field(default_factory=set)  # parts that vanished and were not seen again
     poses: dict[str, Vec3] = field(default_factory=dict)  # arm -> where its last outcome left it
+    adrift: set[str] = field(default_factory=set)  # arms whose last action has no outcome in any session: where unknown
     tools: dict[str, str] = field(default_factory=dict)  # arm -> the tool its last tool change mounted
     attempts: dict[str, int] = field(default_factory=dict)  # part -> the next try of its next action
     failed_at: dict[str, int] = field(default_factory=dict)  # part -> the try its last failure was
@@ -202,7 +203,7 @@ class JournalState:
     def resumed(self) -> Resumed:
         """Where the run picks up: every part seen and not removed is there (part-way through its
         chain, or untouched and in the graph until a re-scan explains its absence), each arm where
-        its last outcome left it, the budgets as spent."""
+        its last outcome left it (or adrift: moving when the record stopped), the budgets as spent."""
         underway = tuple((self.seen[p], n) for p, (n, _) in self.done_actions.items()
                          if p not in self.removed and p in self.seen and n > 0)
         busy = {part.id for part, _ in underway} | set(self.removed) | self.unseen
@@ -211,7 +212,7 @@ class JournalState:
                       dict(self.recovered), dict(self.repicked))
         holds = tuple((take, self.seen[take.part]) for take in self.still_held.values() if take.part in self.seen)
         return Resumed(self.side, frozenset(self.visited), tuple(self.removed), underway, present,
-                       dict(self.poses), dict(self.tools), tries, holds)
+                       dict(self.poses), frozenset(self.adrift), dict(self.tools), tries, holds)
 
     def underway_on(self) -> dict[str, str]:
         """Parts part-way through their chain and the arm whose last action left them where they are."""
@@ -305,8 +306,10 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         state.in_flight.clear()  # a new process: nothing of the old one is in flight any more
     elif kind == "intent":
         state.in_flight[r["arm"]] = r["action"]
+        state.adrift.add(r["arm"])
     elif kind == "outcome":
         state.in_flight.pop(r["arm"], None)
+        state.adrift.discard(r["arm"])
         interval = _interval_from(r["interval"])
         state.intervals.append(interval)
         if r.get("at") is not None:

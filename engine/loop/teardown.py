@@ -304,12 +304,13 @@ def _take_up(scheduler: Scheduler, reconciler: Reconciler, resume: Resumed) -> N
     reconciler.repicked.update(tries.repicked)
     state.tools.update(resume.tools)
     state.pose.update(resume.poses)
-    _take_arms_home(scheduler, resume.holds)
+    _take_arms_home(scheduler, resume.holds, resume.adrift)
 
 
-def _take_arms_home(scheduler: Scheduler, holds: Sequence[tuple[Interval, PartInstance]]) -> None:
+def _take_arms_home(scheduler: Scheduler, holds: Sequence[tuple[Interval, PartInstance]],
+                    adrift: frozenset[str]) -> None:
     """Each arm the record left away from home (beside the device after a flip, where an action
-    stopped, holding) goes home, one at a time, an arm whose straight move home crosses another
+    stopped, holding, or ``adrift``: killed mid-action, where it stands not on record) goes home, one at a time, an arm whose straight move home crosses another
     standing arm after that one. A hold the record left open is kept while the other arms get clear
     of its part (the holding goes on in the record), then let go, as after a held action's
     failure; a move that fails stops the run."""
@@ -317,7 +318,7 @@ def _take_arms_home(scheduler: Scheduler, holds: Sequence[tuple[Interval, PartIn
     holders = {take.arm: (take, part) for take, part in holds}
     held = {part.id for _, part in holds if part.id not in state.removed}  # a part gone is no longer held
     away = [arm for arm in state.arms
-            if arm not in holders and math.dist(state.pose[arm], state.arms[arm].home) > AT_HOME]
+            if arm not in holders and (arm in adrift or math.dist(state.pose[arm], state.arms[arm].home) > AT_HOME)]
     _home_each(scheduler, away, next(iter(held), None))
     start = state.executor.clock()
     for holder, (take, part) in holders.items():
