@@ -200,7 +200,7 @@ class Resumed:
     side: str | None = None
     visited: frozenset[str] = frozenset()
     removed: tuple[str, ...] = ()
-    underway: tuple[tuple[PartInstance, int], ...] = ()  # parts part-way through their chain, actions done
+    underway: tuple[tuple[PartInstance, int, str], ...] = ()  # part-way through the chain: actions done, the arm
     present: tuple[PartInstance, ...] = ()  # seen, not removed, not vanished, not underway
     poses: Mapping[str, Vec3] = field(default_factory=dict)  # arm -> where its last outcome left it
     adrift: frozenset[str] = frozenset()  # arms stopped mid-action with no outcome on record: where unknown

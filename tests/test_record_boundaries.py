@@ -66,6 +66,18 @@ def _assert_taken_home_first(records: list[dict[str, Any]]) -> None:
     assert away <= homed, (away, [r["action"] for r in outcomes[:leading + 1]])
 
 
+def _assert_chains_whole(records: list[dict[str, Any]]) -> None:
+    """No arm starts on another part while one it began is still on it (a screw out and on its
+    bit, not yet dropped): each part's successful operations on an arm come one after another."""
+    by_arm: dict[str, list[str]] = {}
+    for r in records:
+        if r["kind"] == "outcome" and r["success"] and r["part"] and r["interval"]["role"] == "operate":
+            by_arm.setdefault(r["arm"], []).append(r["part"])
+    for arm, parts in by_arm.items():
+        blocks = [p for n, p in enumerate(parts) if n == 0 or parts[n - 1] != p]
+        assert len(blocks) == len(set(blocks)), (arm, [p for p, n in Counter(blocks).items() if n > 1])
+
+
 @dataclass(frozen=True)
 class Tally:
     """What the kills at a set of boundaries came to."""
@@ -89,6 +101,7 @@ def _killed_and_resumed(config: dict[str, Any], folder: Path, k: int, again: int
         record = _run(config, folder, None)
     records = _records(folder)
     _assert_taken_home_first(records)
+    _assert_chains_whole(records)
     done = Counter((r["part"], r["interval"]["template"]) for r in records
                    if r["kind"] == "outcome" and r["success"] and r["part"] and r["interval"]["role"] == "operate")
     removals = Counter(r["part"] for r in records if r["kind"] == "removed")
@@ -113,16 +126,22 @@ def kinematic_reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[
 
 def _sampled(records: list[dict[str, Any]]) -> list[int]:
     """Boundaries that cover every kind of record and every role of action: after the first line of
-    each kind, the first outcome of each role (a hold taken, one let go, a retreat, ...) and the
-    outcome of every turn of the device."""
-    lines: dict[tuple[str, str], int] = {}
+    each kind, the first two outcomes of each role (a hold taken, one let go, a retreat, ...) and
+    of an operation that leaves its part on the tool (a screw out, not yet dropped), and the outcome
+    of every turn of the device."""
+    lines: set[int] = set()
+    firsts: dict[str, list[int]] = {}
     for n, r in enumerate(records, 1):
-        lines.setdefault((r["kind"], ""), n)
+        firsts.setdefault(r["kind"], [n])
         if r["kind"] == "outcome":
-            lines.setdefault((r["kind"], r["interval"]["role"]), n)
+            part_way = r["success"] and r["interval"]["role"] == "operate" and not any(
+                later["kind"] == "removed" and later["part"] == r["part"] for later in records[n:n + 2])
+            role = firsts.setdefault("part-way" if part_way else r["interval"]["role"], [])
+            if len(role) < 2:
+                role.append(n)
             if r["interval"]["to_side"]:
-                lines[("turn", str(n))] = n
-    return sorted(set(lines.values()))
+                lines.add(n)
+    return sorted(lines.union(*firsts.values()))
 
 
 def _kill_each(config: dict[str, Any], root: Path, boundaries: list[int], reference: set[str]) -> Tally:
@@ -205,6 +224,7 @@ def test_ctrl_c_during_each_kind_of_action_resumes_to_a_complete_audited_teardow
         assert ended is not None and ended["result"] == "interrupted"
         record = _run(config, folder, None)
         _assert_taken_home_first(_records(folder))
+        _assert_chains_whole(_records(folder))
         assert record is not None and record.result.complete, (k, record and record.result.audit.summary())
         assert set(record.result.removed) == removed
         assert max(Counter(r["part"] for r in _records(folder) if r["kind"] == "removed").values()) == 1

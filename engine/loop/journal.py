@@ -204,9 +204,9 @@ class JournalState:
         """Where the run picks up: every part seen and not removed is there (part-way through its
         chain, or untouched and in the graph until a re-scan explains its absence), each arm where
         its last outcome left it (or adrift: moving when the record stopped), the budgets as spent."""
-        underway = tuple((self.seen[p], n) for p, (n, _) in self.done_actions.items()
+        underway = tuple((self.seen[p], n, arm) for p, (n, arm) in self.done_actions.items()
                          if p not in self.removed and p in self.seen and n > 0)
-        busy = {part.id for part, _ in underway} | set(self.removed) | self.unseen
+        busy = {part.id for part, _, _ in underway} | set(self.removed) | self.unseen
         present = tuple(part for part_id, part in self.seen.items() if part_id not in busy)
         tries = Tries(dict(self.attempts), dict(self.hold_failures), self.turn_attempt, dict(self.reopens),
                       dict(self.recovered), dict(self.repicked))

@@ -34,7 +34,7 @@ from engine.scene.model import PartInstance, Scene
 from engine.scene.sides import sides_in_order, starting_side
 from engine.scheduling.endings import Lookout
 from engine.scheduling.scheduler import Scheduler
-from engine.scheduling.state import AT_HOME, Progress, RunState
+from engine.scheduling.state import AT_HOME, Job, Progress, RunState
 
 MOVED = 5e-4  # m: an untouched part a scan sees this far from where the graph has it has moved
 MAX_RECOVERIES = 3  # failures of one part a re-scan may explain before the retry policy decides alone
@@ -277,18 +277,21 @@ def _take_up(scheduler: Scheduler, reconciler: Reconciler, resume: Resumed) -> N
     """A resumed run starts from where the record left the parts and the arms: the removals done,
     every part seen and not removed in the graph again (a part part-way through its chain at the
     action it reached; an untouched one stays until a re-scan explains its absence, as in a run
-    never killed), the budgets spent, each arm's tool, and each arm that is not home taken home
-    before the first re-scan and the first job (``Jobs.run_alone``)."""
+    never killed), the budgets spent, each arm's tool, each arm that is not home taken home
+    before the first re-scan and the first job (``Jobs.run_alone``), and then each part left on a
+    tool finished by its arm."""
     state, executor = scheduler.state, scheduler.executor
     state.removed.extend(resume.removed)
     order = sides_in_order(state.pack)
     state.pending = {s: list[PartInstance]() for s in order[order.index(state.side) + 1:] if s not in resume.visited}
     tries = resume.tries
-    for part, done in resume.underway:  # known from the record; a scan may not see it (on a tool)
+    carried: list[tuple[PartInstance, int, str]] = []
+    for part, done, arm in resume.underway:  # known from the record; a scan may not see it (on a tool)
         if done >= len(state.pack.labels[part.label].actions):  # its last action was on record
             state.removed.append(part.id)
             state.listener.removed(part.id, executor.clock())
             continue
+        carried.append((part, done, arm))
         state.progress[part.id] = Progress(done, tries.attempts.get(part.id, 0))
         reconciler.seen[part.id] = part
         state.observe([part])
@@ -305,15 +308,18 @@ def _take_up(scheduler: Scheduler, reconciler: Reconciler, resume: Resumed) -> N
     state.tools.update(resume.tools)
     state.pose.update(resume.poses)
     _take_arms_home(scheduler, resume.holds, resume.adrift)
+    for part, done, arm in carried:
+        _finish_carried(scheduler, part.id, done, arm)
 
 
 def _take_arms_home(scheduler: Scheduler, holds: Sequence[tuple[Interval, PartInstance]],
                     adrift: frozenset[str]) -> None:
     """Each arm the record left away from home (beside the device after a flip, where an action
-    stopped, holding, or ``adrift``: killed mid-action, where it stands not on record) goes home, one at a time, an arm whose straight move home crosses another
-    standing arm after that one. A hold the record left open is kept while the other arms get clear
-    of its part (the holding goes on in the record), then let go, as after a held action's
-    failure; a move that fails stops the run."""
+    stopped, holding, or ``adrift``: killed mid-action, where it stands not on record) goes home,
+    one at a time, an arm whose straight move home crosses another standing arm after that one. A
+    hold the record left open is kept while the other arms get clear of its part (the holding goes
+    on in the record), then let go, as after a held action's failure; a move that fails stops the
+    run."""
     state = scheduler.state
     holders = {take.arm: (take, part) for take, part in holds}
     held = {part.id for _, part in holds if part.id not in state.removed}  # a part gone is no longer held
@@ -331,6 +337,23 @@ def _take_arms_home(scheduler: Scheduler, holds: Sequence[tuple[Interval, PartIn
         let_go = scheduler.factory.hold_pair(operation)[1]
         _run_or_stop(scheduler, holder, let_go if part.id in held else replace(let_go, part=None))  # gone: off it
     _home_each(scheduler, [a for a in holders if math.dist(state.pose[a], state.arms[a].home) > AT_HOME], None)
+
+
+def _finish_carried(scheduler: Scheduler, part_id: str, done: int, arm: str) -> None:
+    """The rest of the chain of a part the record left part-way on ``arm`` (a screw out and on its
+    bit, not yet dropped), run alone by that arm before any other work, as the job that began it
+    would have gone on; it ends as any job does (the part removed, or its failure decided on)."""
+    state = scheduler.state
+    if state.stopped is not None:
+        return
+    actions = scheduler.factory.for_part(state.graph, part_id, state.progress[part_id].attempt, done)
+    job = Job(arm, part_id, actions)
+    for action in actions:
+        outcome = scheduler.jobs.run_alone(arm, action)
+        job.outcomes.append((action, outcome))
+        if not outcome.success:
+            break
+    scheduler.jobs.endings.close(job)
 
 
 def _home_each(scheduler: Scheduler, away: list[str], clear_of: str | None) -> None:
