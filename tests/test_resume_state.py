@@ -93,3 +93,25 @@ def test_a_retry_spent_before_the_kill_stays_spent(tmp_path: Path) -> None:
     again = next(r["interval"] for r in _records(folder)[k:] if r["kind"] == "outcome"
                  and r["part"] == failed["part"] and r["interval"]["template"] == failed["template"])
     assert again["attempt"] == failed["attempt"] + 1  # the next try, not the first again
+
+
+def test_a_hold_open_at_a_kill_is_let_go_first_however_often_the_resume_is_killed(tmp_path: Path) -> None:
+    config = _config()
+    reference = _run(config, tmp_path / "reference")
+    assert reference is not None
+    records = _records(tmp_path / "reference")
+    k, take = next((n, r["interval"]) for n, r in enumerate(records, 1)
+                   if r["kind"] == "outcome" and r["interval"]["role"] == "take_hold")
+    folder = tmp_path / "run"
+    assert _run(config, folder, k) is None  # killed holding
+    assert _run(config, folder, k + 1) is None  # and its resume, right after its session record
+    record = _run(config, folder)
+    assert record is not None and record.result.complete
+    last = _records(folder)[k + 1:]
+    outcomes = [r["interval"] for r in last if r["kind"] == "outcome"]
+    let_go = next(n for n, i in enumerate(outcomes) if i["role"] == "let_go")
+    assert outcomes[let_go]["held"] == take["held"] and outcomes[let_go]["arm"] == take["arm"]
+    assert all(i["role"] == "retreat" for i in outcomes[:let_go])  # nothing but the others getting clear first
+    held_at = next(n for n, r in enumerate(last) if r["kind"] == "holding" and r["interval"]["held"] == take["held"])
+    let_go_at = next(n for n, r in enumerate(last) if r["kind"] == "outcome" and r["interval"]["role"] == "let_go")
+    assert held_at < let_go_at  # on record as held till the let-go

@@ -30,7 +30,7 @@ from engine.records import Interval, Outcome, Resumed, Tries
 from engine.scene.model import PartInstance
 
 JOURNAL_NAME = "journal.jsonl"
-REPICKED = "is picked again where it is seen now"  # what a recovery by re-picking says (the loop's words)
+REPICKED = "is picked again where it is seen now"  # what a re-scan recovery by re-picking says (the loop's how)
 JOURNAL_VERSION = 1
 
 
@@ -175,7 +175,7 @@ class JournalState:
     torn_line: int = 0   # the number of the torn last line (0: none), and its bytes
     torn_bytes: int = 0
     open_holds: dict[str, Interval] = field(default_factory=dict)  # held action -> its take-hold, not yet held
-    still_held: dict[str, Interval] = field(default_factory=dict)  # the holds open when the journal ends
+    unreleased: dict[str, Interval] = field(default_factory=dict)  # held action -> its take-hold, no let-go yet
     unseen: set[str] = field(default_factory=set)  # parts that vanished and were not seen again
     poses: dict[str, Vec3] = field(default_factory=dict)  # arm -> where its last outcome left it
     adrift: set[str] = field(default_factory=set)  # arms whose last action has no outcome in any session: where unknown
@@ -210,7 +210,7 @@ class JournalState:
         present = tuple(part for part_id, part in self.seen.items() if part_id not in busy)
         tries = Tries(dict(self.attempts), dict(self.hold_failures), self.turn_attempt, dict(self.reopens),
                       dict(self.recovered), dict(self.repicked))
-        holds = tuple((take, self.seen[take.part]) for take in self.still_held.values() if take.part in self.seen)
+        holds = tuple((take, self.seen[take.part]) for take in self.unreleased.values() if take.part in self.seen)
         return Resumed(self.side, frozenset(self.visited), tuple(self.removed), underway, present,
                        dict(self.poses), frozenset(self.adrift), dict(self.tools), tries, holds)
 
@@ -280,7 +280,6 @@ def read_journal(path: Path) -> JournalState:
             _apply(state, kind, record)
         except (KeyError, TypeError, ValueError, EgrapError) as exc:
             raise JournalError(f"{path}:{number}:1: {kind}: malformed record ({exc})") from None
-    state.still_held = dict(state.open_holds)  # a resume lets go of them; the record has them held till now
     state.close_open_holds()
     return state
 
@@ -356,7 +355,8 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
 def _apply_outcome(state: JournalState, interval: Interval, success: bool) -> None:
     """What an outcome leaves that a resume needs, derived from the outcome itself (never from a
     later record, so a death between the two loses nothing): the side up after a turn, the tool an
-    arm carries, the hold taken, the part's actions done and the budgets its failures spent."""
+    arm carries, the hold taken (until a let-go, in whichever session), the part's actions done and
+    the budgets its failures spent."""
     part, role = interval.part, interval.role
     if interval.outcome == "stopped":  # the cell was stopped: no try of the action, nothing done
         return
@@ -370,8 +370,11 @@ def _apply_outcome(state: JournalState, interval: Interval, success: bool) -> No
     elif role is Role.TAKE_HOLD and part:
         if success and interval.held:
             state.open_holds[interval.held] = interval
+            state.unreleased[interval.held] = interval
         elif not success:
             state.hold_failures[part] += 1
+    elif role is Role.LET_GO and success and interval.held:
+        state.unreleased.pop(interval.held, None)
     elif role is Role.OPERATE and part:
         if success:
             done, _ = state.done_actions.get(part, (0, ""))

@@ -23,7 +23,7 @@ from engine.actions.factory import Action
 from engine.audit.checks import AuditReport, audit_run
 from engine.cell.model import Cell
 from engine.errors import EgrapError
-from engine.loop.journal import JournalState
+from engine.loop.journal import REPICKED, JournalState
 from engine.loop.reveals import revealing_labels
 from engine.loop.verdict import Verdict, judge
 from engine.pack.model import Pack
@@ -227,7 +227,7 @@ class Reconciler(Lookout):
             how = f"{reason}: re-scan found {', '.join(waits)} still in the way; {part_id} waits and is tried again"
         elif reason in REPICK_ON and not self.repicked[part_id]:
             self.repicked[part_id] += 1  # once: the policy's offsets are for a pick that missed
-            how = f"{reason}: re-scan; {part_id} is picked again where it is seen now"
+            how = f"{reason}: re-scan; {part_id} {REPICKED}"  # the journal's reader counts re-picks by it
         else:
             return False
         self.recovered[part_id] += 1
