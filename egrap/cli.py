@@ -247,8 +247,11 @@ def _registry() -> ExecutorRegistry:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line (``argv``, or the process's arguments) and return its exit code:
     failures map to the documented codes; Ctrl-C at any point is 130 with no traceback."""
+    from egrap.interrupt_guard import interrupts_kept
+
     try:
-        return _run(sys.argv[1:] if argv is None else list(argv))
+        with interrupts_kept():  # Ctrl-C inside a finalizer (while a chart is drawn) too
+            return _run(sys.argv[1:] if argv is None else list(argv))
     except KeyboardInterrupt:  # also one raised while reporting another failure
         typer.echo("interrupted", err=True)
         return EXIT_INTERRUPTED

@@ -14,6 +14,7 @@ import tomllib
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 import typer
@@ -212,3 +213,27 @@ def test_sigint_to_a_running_teardown_stops_both_arms_keeps_the_record_and_resum
     report = json.loads((folder / "report.json").read_text())
     assert report["result"] == "complete" and report["parts_removed"] == report["parts_seen"]
     assert (folder / "teardown.log").read_text().startswith(log + f"resumed at {before.offset:.1f} s sim\n")
+
+
+class _InterruptedFinalizer:
+    """An object whose finalizer is running when Ctrl-C arrives, as matplotlib's are while a chart is drawn."""
+
+    def __del__(self) -> None:
+        _ctrl_c()
+
+
+def test_ctrl_c_inside_a_finalizer_while_the_gantt_chart_is_drawn(tmp_path: Path,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    import matplotlib.figure
+
+    savefig = matplotlib.figure.Figure.savefig
+
+    def interrupted_savefig(figure: matplotlib.figure.Figure, *args: Any, **kwargs: Any) -> None:
+        _InterruptedFinalizer()  # dropped at once: its __del__ runs here, and Python cannot raise from it
+        savefig(figure, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", interrupted_savefig)
+    result = egrap("plan", "--pack", "hdd_3_5", "--scene", "l1_lid", "--gantt", str(tmp_path / "gantt.png"))
+    assert result.returncode == 130 and result.stderr.endswith("interrupted\n")
+    assert "Exception ignored" not in result.stderr and "Traceback" not in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gantt.png"]  # written whole before the stop, no .tmp

@@ -222,6 +222,7 @@ def _heads_and_tails(dag: nx.DiGraph, order: Sequence[Node], weight: Mapping[Nod
     head = {n: 0.0 for n in order}
     tail = {n: 0.0 for n in order}
     refine = len(order) <= REFINED_NODES
+    position = {n: i for i, n in enumerate(order)}  # sums taken in this order, never a set's (hash seeds)
     for ahead, after, edges in ((head, order, dag.predecessors), (tail, list(reversed(order)), dag.successors)):
         seen: dict[Node, set[Node]] = {}
         for n in after:
@@ -232,7 +233,7 @@ def _heads_and_tails(dag: nx.DiGraph, order: Sequence[Node], weight: Mapping[Nod
                 continue
             reach = seen[n] = set(near).union(*(seen[m] for m in near))
             for mine in load_of.values():
-                worked = [m for m in reach if m in mine]
+                worked = sorted((m for m in reach if m in mine), key=position.__getitem__)
                 if worked:
                     ahead[n] = max(ahead[n], min(ahead[m] for m in worked) + sum(mine[m] for m in worked))
     return head, tail
