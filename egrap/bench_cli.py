@@ -46,6 +46,9 @@ def bench(
     if fault and no_faults:
         raise UsageError("--fault and --no-faults contradict each other: give one")
     families = [f.strip() for item in devices for f in item.split(",") if f.strip()]
+    if devices and not families:
+        raise UsageError("--devices names no family; give families of the pack (comma-separated), or leave "
+                         "--devices out for every one")
     spec = make_spec(pack, families or None, trials, seed, [] if no_faults else (fault or None), executor, cell,
                      views, detector)
     count = workers or os.cpu_count() or 1

@@ -45,8 +45,6 @@ def calibrate(
     from engine.cell.loader import load_cell
     from engine.pack.loader import load_pack
 
-    if out is not None and out.is_dir():
-        raise UsageError(f"--out {out} is a folder; give the calibration file's path")
     if session is not None:
         sim_only = {"--sim": sim, "--save-session": save_session is not None, "--camera": camera is not None,
                     "--views": views is not None, "--plate-views": plate_views is not None,
@@ -59,6 +57,7 @@ def calibrate(
             raise UsageError("--session needs --out: the calibration file to write")
     elif out is None and save_session is None:
         raise UsageError("give --out (the calibration file to write), --save-session DIR, or both")
+    _check_outputs(out, save_session, cell, session, pack)
     the_cell = load_cell(cell)
     truth = None
     if session is not None:
@@ -82,3 +81,25 @@ def calibrate(
     for name, (metres, degrees) in result.truth_error.items():
         typer.echo(f"{name}: {metres * 1000:.2f} mm, {degrees:.3f} deg from the sim's truth (simulated)")
     typer.echo(f"wrote {out}")
+
+
+def _check_outputs(out: Path | None, save_session: Path | None, cell: str, session: Path | None,
+                   pack: str) -> None:
+    """Before anything is rendered or solved: ``--out`` writes over no input (the cell, the session
+    and its images, the pack) and no device or folder; ``--save-session`` is a new or empty folder."""
+    from egrap.calibration_session import SESSION_FILE
+    from egrap.output_paths import check_new_folder, check_outputs, pack_folders
+    from engine.cell.loader import locate_cell
+    from engine.pack.loader import locate_pack
+
+    inputs = {"cell": locate_cell(cell)}
+    if session is not None:
+        inputs["session"] = session / SESSION_FILE
+        protected = {"the session": session}
+    else:
+        inputs["pack"] = locate_pack(pack)
+        protected = pack_folders(inputs["pack"])
+    if save_session is not None:
+        check_new_folder("--save-session", save_session, inputs)
+    if out is not None:
+        check_outputs({"--out": out}, inputs, protected)

@@ -100,7 +100,7 @@ def plan(
     """Plan a scene offline: nodes, edges with their rules, ready set, order and actions;
     with --schedule, run it on the cell's two arms (with --rollouts, in the order rollouts on the
     motion model planned) and report the schedule's quality."""
-    from egrap.output_paths import check_outputs
+    from egrap.output_paths import check_outputs, pack_folders
     from egrap.plan_report import plan_as_dict, plan_as_dot, plan_as_text
     from egrap.schedule_report import schedule_as_dict, schedule_as_text
     from engine.atomic_file import write_text_atomic
@@ -109,8 +109,6 @@ def plan(
     from engine.pack.loader import load_pack, locate_pack
     from engine.pack.yaml_source import display_path
     from engine.scene.loader import load_scene
-    from engine.validation.device_model_check import MODELS_DIR
-    from engine.validation.folder_check import SCENES_DIR
     from executors.sim import SimExecutor
 
     scheduling = schedule or gantt is not None or timeline is not None
@@ -131,9 +129,7 @@ def plan(
     scene_file = locate_scene(pack, scene) if scene is not None else None
     check_outputs({"--dot": dot, "--gantt": gantt, "--timeline": timeline},
                   {"pack": pack_file, "cell": locate_cell(cell), **({"scene": scene_file} if scene_file else {})},
-                  {"the pack's scenes": pack_file.parent / SCENES_DIR,
-                   "the pack's tests": pack_file.parent / "tests",
-                   "the pack's device models": pack_file.parent / MODELS_DIR})
+                  pack_folders(pack_file))
     the_pack = load_pack(pack, registry.primitives())
     the_cell = load_cell(cell)
     if scene_file is not None:

@@ -61,3 +61,27 @@ def check_outputs(outputs: Mapping[str, Path | None], inputs: Mapping[str, Path]
             if target.exists() and target.is_relative_to(os.path.realpath(folder)):
                 raise UsageError(f"{option} {path} would overwrite a file of {what} "
                                  f"('{display_path(Path(folder))}'); write the output somewhere else")
+
+
+def check_new_folder(option: str, folder: Path, inputs: Mapping[str, Path] | None = None) -> None:
+    """Refuse an output folder that is not a folder, not empty (a command never mixes its files with
+    another's, nor replaces a folder that holds something), or that would hold an input (what -> path)."""
+    target = Path(os.path.realpath(folder))
+    if target.exists() and not target.is_dir():
+        kind = "a file" if target.is_file() else "not a folder (a device, a pipe or a socket)"
+        raise UsageError(f"{option} {folder}: is {kind}; give a folder that is new or empty")
+    if target.is_dir() and any(target.iterdir()):
+        raise UsageError(f"{option} {folder}: is not empty; give a folder that is new or empty")
+    for what, source in (inputs or {}).items():
+        if Path(os.path.realpath(source)).is_relative_to(target):
+            raise UsageError(f"{option} {folder} would hold the {what} ('{display_path(source)}'); "
+                             f"write the output somewhere else")
+
+
+def pack_folders(pack_file: Path) -> dict[str, Path]:
+    """The folders of a pack that no output may write over (what -> folder), for ``check_outputs``."""
+    from engine.validation.device_model_check import MODELS_DIR
+    from engine.validation.folder_check import SCENES_DIR
+
+    return {"the pack's scenes": pack_file.parent / SCENES_DIR, "the pack's tests": pack_file.parent / "tests",
+            "the pack's device models": pack_file.parent / MODELS_DIR}

@@ -47,12 +47,17 @@ def dataset(
     cell: str = typer.Option(DEFAULT_CELL, "--cell", help="Cell (its RGB-D camera renders the views)."),
 ) -> None:
     """Render simulated teardowns into a YOLO data set (640 x 640, the paper's augmentations)."""
+    from egrap.output_paths import check_new_folder
     from egrap.perception.yolo_dataset import write_dataset
     from engine.cell.loader import load_cell
     from engine.pack.loader import load_pack
 
+    families = comma_names(devices)
+    if not families:
+        raise UsageError("--devices names no device model; give models of the pack, comma-separated")
+    check_new_folder("--out", out)
     the_pack = load_pack(pack)
-    counts = write_dataset(out, the_pack, load_cell(cell), comma_names(devices), _seeds(seeds), per_state, augmented)
+    counts = write_dataset(out, the_pack, load_cell(cell), families, _seeds(seeds), per_state, augmented)
     typer.echo(f"{out}: {counts['train']} train, {counts['val']} val images (simulated), "
                f"classes: {', '.join(the_pack.labels)}")
 
@@ -110,16 +115,21 @@ def scan(
 ) -> None:
     """Scan a layer of a simulated drive with the RGB-D camera and write what was perceived as a scene
     file, for 'egrap plan --scene'."""
-    from egrap.perception.backends import make_detector
+    from egrap.output_paths import check_outputs, pack_folders
+    from egrap.perception.backends import check_detector, make_detector
     from egrap.perception.scan import advance_to_layer, check_layer, scan_layer, scan_scene
     from egrap.perception.scene_file import write_scene
     from egrap.perception.sim_views import label_map
-    from engine.cell.loader import load_cell
-    from engine.pack.loader import load_pack
+    from engine.cell.loader import load_cell, locate_cell
+    from engine.pack.loader import load_pack, locate_pack
     from sim.model import load_device_model
     from sim.testbed import SimWorld
     from sim.world import SimSettings
 
+    pack_file = locate_pack(pack)
+    check_outputs({"--out": out}, {"pack": pack_file, "cell": locate_cell(cell),
+                                   **({"weights": weights} if weights is not None else {})}, pack_folders(pack_file))
+    check_detector(detector, {"weights": weights, "labels": labels, "noise": noise})
     the_pack, the_cell = load_pack(pack), load_cell(cell)
     check_layer(the_pack, layer)
     model = load_device_model(device, the_pack)

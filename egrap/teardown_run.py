@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from egrap.journal_result import result_from_journal
-from egrap.perception.backends import make_detector
-from egrap.perception.registry import DEFAULT_DETECTOR, load_detector_registry
+from egrap.perception.backends import check_detector, make_detector
+from egrap.perception.registry import DEFAULT_DETECTOR
 from egrap.stop_signals import StopSignal
 from egrap.teardown_progress import Progress
 from egrap.teardown_report import LayerStarts, layer_dot, summary, summary_table, verdict_from_report
@@ -34,7 +34,7 @@ from engine.loop.teardown import Listeners, TeardownResult, run_teardown
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
 from engine.protocols.executor import Executor
-from engine.protocols.plugins import check_options, options_for
+from engine.protocols.plugins import options_for
 from engine.protocols.scanner import RunListener, Scanner
 from engine.records import save_timeline
 from engine.scene.sides import sides_in_order
@@ -71,8 +71,7 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
     if scanner == "detector" and not on_sim:
         raise UsageError("--scanner detector looks through the sim's RGB-D camera: it needs --executor sim")
     if scanner == "detector":
-        chosen = load_detector_registry().get(detector)
-        check_options("detector", detector, chosen.options, {"weights": weights, "labels": labels})
+        check_detector(detector, {"weights": weights, "labels": labels})
     elif detector != DEFAULT_DETECTOR or weights is not None or labels:
         raise UsageError("--detector, --weights and --labels choose what the detector scanner sees with: they "
                          "need --scanner detector")

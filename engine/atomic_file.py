@@ -30,7 +30,10 @@ def atomic_path(path: Path) -> Iterator[Path]:
     """A temporary path beside ``path`` to write to; renamed onto ``path`` when the block ends
     without an exception (after an fsync), deleted when it ends with one."""
     target = Path(os.path.realpath(path))
-    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    except OSError as exc:
+        raise _naming(exc, path) from exc
     temporary = Path(name)
     try:
         os.close(fd)
@@ -39,10 +42,17 @@ def atomic_path(path: Path) -> Iterator[Path]:
         with open(temporary, "rb") as written:
             os.fsync(written.fileno())
         os.replace(temporary, target)
-    except BaseException:
+    except BaseException as exc:
         temporary.unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.filename in (name, temporary):
+            raise _naming(exc, path) from exc
         raise
     _fsync_folder(target.parent)
+
+
+def _naming(exc: OSError, path: Path) -> OSError:
+    """``exc`` (disk full, no permission, ...) about ``path``, the file the user named, not the temporary one."""
+    return OSError(exc.errno, exc.strerror, str(path))
 
 
 def _fsync_folder(folder: Path) -> None:

@@ -7,6 +7,7 @@ in the order the jobs finish and are told to ``done`` as they come.
 from __future__ import annotations
 
 import multiprocessing
+import socket
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
@@ -17,6 +18,8 @@ from engine.errors import UsageError
 
 Done = Callable[[dict[str, Any]], None]
 RAY_HINT = 'Ray is an optional extra: pip install -e ".[ray]" (or ray==2.60.0)'
+RAY_CONNECT_TIMEOUT_S = 5.0  # a cluster's address that does not answer in this time is refused
+RAY_ADDRESSES = "'local', HOST:PORT or ray://HOST:PORT (a Ray head node)"
 LOCAL_RAY_STARTS = 3  # Ray gives its local node 30 s to come up, which a loaded machine can miss: try again
 
 
@@ -48,6 +51,26 @@ def require_ray() -> Any:
     except ImportError:
         raise UsageError(f"--ray needs Ray, which is not installed. {RAY_HINT}") from None
     return ray
+
+
+def check_ray_address(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Refuse a ``--ray`` address that is not ``local``, ``HOST:PORT`` or ``ray://HOST:PORT``, or whose
+    host does not take a connection on that port within ``timeout_s`` (Ray itself would wait minutes)."""
+    if address == "local":
+        return
+    host, colon, port = address.removeprefix("ray://").rpartition(":")
+    host = host.strip("[]")  # an IPv6 address in brackets
+    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UsageError(f"--ray '{address}': not an address; give {RAY_ADDRESSES}")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except TimeoutError:
+        raise UsageError(f"--ray {address}: no answer within {timeout_s:g} s; is the Ray head node "
+                         f"running there?") from None
+    except OSError as exc:
+        raise UsageError(f"--ray {address}: cannot connect ({exc.strerror or exc}); is the Ray head node "
+                         f"running there?") from None
 
 
 def start_local_ray(ray: Any, workers: int) -> None:

@@ -8,10 +8,11 @@ from pathlib import Path
 from typing import Any
 
 from egrap.bench.markdown import bench_markdown
-from egrap.bench.pool import require_ray, run_on_pool, run_on_ray
+from egrap.bench.pool import check_ray_address, require_ray, run_on_pool, run_on_ray
 from egrap.bench.progress import BenchProgress
-from egrap.bench.spec import BenchSpec, check_out_folder, jobs
+from egrap.bench.spec import BenchSpec, jobs
 from egrap.bench.tables import bench_data
+from egrap.output_paths import check_new_folder
 from engine.atomic_file import write_bytes_atomic, write_text_atomic
 
 
@@ -19,9 +20,10 @@ def run_bench(spec: BenchSpec, out: Path, workers: int, ray: str | None = None,
               progress: BenchProgress | None = None) -> dict[str, Any]:
     """Run every job of ``spec`` and write the output folder: ``runs/<trial>/<condition>/`` (each
     teardown's run folder, or the detection pass's views), ``bench.json`` and ``bench.md``."""
-    check_out_folder(out)
+    check_new_folder("--out", out)
     if ray is not None:
         require_ray()
+        check_ray_address(ray)
     todo = jobs(spec)  # every config checked before anything runs
     out.mkdir(parents=True, exist_ok=True)
     results: list[dict[str, Any]] = []

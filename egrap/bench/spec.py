@@ -15,10 +15,10 @@ from __future__ import annotations
 import random
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from pathlib import Path
 from typing import Any
 
 from egrap.bench.default_faults import DEFAULT_FAULTS
+from egrap.perception.backends import check_detector
 from engine.errors import UsageError
 from engine.fault_rates import parse_rates
 from engine.pack.loader import load_pack
@@ -102,6 +102,8 @@ def make_spec(pack: str, families: Sequence[str] | None, trials: int, seed: int,
     if len(parsed) != len(fault_items):
         raise UsageError(f"--fault names a fault twice: {', '.join(fault_items)}")
     conditions = tuple(c for c in RUN_CONDITIONS if executor == "sim" or c not in SIM_ONLY)
+    if views and executor == "sim":  # the detection pass comes after the teardowns: refused before them
+        check_detector(detector, {})
     return BenchSpec(pack, tuple(chosen), trials, seed, fault_items, executor, cell,
                      views if executor == "sim" else 0, detector, conditions)
 
@@ -130,10 +132,3 @@ def jobs(spec: BenchSpec) -> list[Job]:
                                detector=spec.detector))
     return out
 
-
-def check_out_folder(out: Path) -> None:
-    """The output folder is new or empty (a bench never mixes with another's files)."""
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} is a file; give a folder that is new or empty")
-    if out.is_dir() and any(out.iterdir()):
-        raise UsageError(f"--out {out} is not empty; give a new or empty folder")

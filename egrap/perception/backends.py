@@ -7,7 +7,7 @@ from pathlib import Path
 
 from egrap.perception.registry import load_detector_registry
 from engine.protocols.perception import Detector
-from engine.protocols.plugins import options_for
+from engine.protocols.plugins import check_options, options_for
 
 log = logging.getLogger("egrap")
 
@@ -30,3 +30,10 @@ def make_detector(name: str, *, weights: Path | None = None, labels: Sequence[st
     kind = registry.get(name)
     given = {"weights": weights, "labels": labels, "noise": noise}
     return kind.from_options(options_for(kind.options, given, {"label_of_body": label_of_body, "seed": seed}))
+
+
+def check_detector(name: str, given: Mapping[str, object]) -> None:
+    """Refuse, before any work, a detector ``name`` that is not registered, or an option the user
+    ``given`` (set, not empty: ``weights``, ``labels``, ``noise``) that it does not take."""
+    kind = load_detector_registry().get(name)
+    check_options("detector", name, kind.options, given)
