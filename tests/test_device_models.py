@@ -101,6 +101,23 @@ def test_host_cycle_and_two_roots(hdd_pack: Pack) -> None:
     assert "exactly one part must have no host (the chassis that sits in the holder); found 2: case, pcb" in message
 
 
+def test_a_part_labelled_with_a_label_of_the_other_side_is_refused(hdd_pack: Pack) -> None:
+    def screw_of_the_top_on_the_board(d: dict[str, Any]) -> None:
+        d["parts"]["case_bottom_screw_1"]["label"] = "screw"  # a lid screw's label, on the bottom's board
+    (message,) = _problems(hdd_pack, screw_of_the_top_on_the_board)
+    assert ("parts.case_bottom_screw_1.label: part 'case_bottom_screw_1' is labelled 'screw', a label of side "
+            "'top', but its host 'pcb' ('pcb') is of side 'bottom'") in message
+
+    def board_labelled_as_a_part_of_the_top(d: dict[str, Any]) -> None:
+        d["parts"]["pcb"]["label"] = "actuator"
+        for part in d["parts"].values():
+            if part.get("host") == "pcb":
+                part["label"] = "actuator_screw"  # its screws follow it, so only the board's faces disagree
+    (message,) = _problems(hdd_pack, board_labelled_as_a_part_of_the_top)
+    assert ("parts.pcb.label: part 'pcb' is labelled 'actuator', a label of side 'top', whose parts are picked "
+            "from the device's top face, but its suction faces only bottom") in message
+
+
 def test_shape_errors_come_from_the_schema(hdd_pack: Pack) -> None:
     def edit(d: dict[str, Any]) -> None:
         d["parts"]["lid"]["colour"] = "red"

@@ -71,6 +71,12 @@ def test_a_version_1_pack_using_a_version_2_feature_is_told_to_say_2(tmp_path: P
     ("{primitive: pull, axis: [0, 0, 0], travel: 0.01, force: 15}",
      "76:33: templates.extra.steps[0].axis: a pull needs a direction: [0, 0, 0] has none "
      "(e.g. [-1, 0, 0]: along the part's -x)"),
+    ("{primitive: pull, axis: [1e-300, 0, 0], travel: 0.01, force: 15}",
+     "76:33: templates.extra.steps[0].axis: a pull needs a direction: [1e-300, 0, 0] is too short to give one "
+     "(length 1e-300, under 1e-09) (e.g. [-1, 0, 0]: along the part's -x)"),
+    ("{primitive: approach, offset: [0, 0, 0.02], orientation: {approach: [0, 0, -1e-12]}}",
+     "76:77: templates.extra.steps[0].orientation.approach: an approach axis needs a direction: "
+     "[0, 0, -1e-12] is too short to give one (length 1e-12, under 1e-09) (e.g. [0, 0, -1]: straight down)"),
     ("{primitive: tool_change}", "76:9: templates.extra.steps[0]: missing required key 'tool'"),
     ("{primitive: approach, offset: [0, 0, 0.02], orientation: {approach: z, roll: 5}}",
      "76:66: templates.extra.steps[0].orientation: give the orientation as roll/pitch/yaw or as an "
@@ -136,6 +142,15 @@ def test_a_safety_rule_holds_across_sides_and_takes_only_all(tmp_path: Path) -> 
     assert problems(tmp_path, near) == [
         "44:22: rules[1].relation.type: a 'safety' rule holds while any 'before' part is left anywhere in the "
         "device, so its relation is 'all', not 'nearest'"]
+
+
+def test_a_safety_rule_whose_label_guards_itself_is_refused(tmp_path: Path) -> None:
+    rule = ("  - name: screws_guard_screws\n    kind: safety\n    before: {label: screw}\n"
+            "    after: {category: fastener}\n    relation: {type: all}\ntie_breaks:")
+    assert problems(tmp_path, V2.replace("tie_breaks:", rule)) == [
+        "45:12: rules[2].after: safety rule 'screws_guard_screws' can never be met: no screw part may be started "
+        "while a screw part is left, and that part is one itself; a label cannot guard its own parts (order them "
+        "with a 'sequence' rule instead)"]
 
 
 def test_a_sequence_rule_orders_one_set_of_labels(tmp_path: Path) -> None:

@@ -8,6 +8,7 @@ size of the pack.
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Collection, Iterable, Iterator, Mapping
 from typing import Any
@@ -18,6 +19,7 @@ from engine.pack.yaml_source import Document, JsonPath
 from engine.suggest import did_you_mean, is_name
 
 _SELECTOR_FIELDS = ("label", "category", "layer")
+MIN_DIRECTION = 1e-9  # the shortest direction vector taken: shorter ones divide by (nearly) zero
 _UNORDERED = ("covers", "sequence")  # relations whose edges can never close a cycle on their own
 
 
@@ -244,6 +246,12 @@ class PackMeaning:
             self.error(("rules", i, "after"), "a 'sequence' rule orders parts among themselves, so "
                        f"'before' and 'after' must select the same labels; before selects "
                        f"{', '.join(sorted(before)) or 'none'}, after {', '.join(sorted(after)) or 'none'}")
+        guarded = (before or frozenset()) & (after or frozenset())
+        if rule.get("kind") == "safety" and guarded:
+            names = ", ".join(sorted(guarded))
+            self.error(("rules", i, "after"), f"safety rule '{rule.get('name')}' can never be met: no {names} "
+                       f"part may be started while a {names} part is left, and that part is one itself; a label "
+                       f"cannot guard its own parts (order them with a 'sequence' rule instead)")
         if rule.get("kind") == "safety" and isinstance(relation, str) and relation != "all":
             self.error(("rules", i, "relation", "type"), f"a 'safety' rule holds while any 'before' part "
                        f"is left anywhere in the device, so its relation is 'all', not '{relation}'")
@@ -329,12 +337,13 @@ class PackMeaning:
             if angles:
                 self.error((*path, "orientation"), f"give the orientation as roll/pitch/yaw or as an "
                            f"approach axis, not both (approach with {', '.join(angles)})")
-            if _is_zero(orientation["approach"]):
-                self.error((*path, "orientation", "approach"), "an approach axis needs a direction: "
-                           "[0, 0, 0] has none (e.g. [0, 0, -1]: straight down)")
-        if step.get("primitive") == "pull" and _is_zero(step.get("axis")):
-            self.error((*path, "axis"), "a pull needs a direction: [0, 0, 0] has none "
-                       "(e.g. [-1, 0, 0]: along the part's -x)")
+            fault = _direction_fault(orientation["approach"])
+            if fault:
+                self.error((*path, "orientation", "approach"), f"an approach axis needs a direction: {fault} "
+                           "(e.g. [0, 0, -1]: straight down)")
+        fault = _direction_fault(step.get("axis")) if step.get("primitive") == "pull" else None
+        if fault:
+            self.error((*path, "axis"), f"a pull needs a direction: {fault} (e.g. [-1, 0, 0]: along the part's -x)")
 
     def check_version_features(self) -> None:
         """A version 1 pack reads as version 2; the features new in 2 need ``egrap_pack: 2``."""
@@ -477,9 +486,17 @@ def _sides(sides: set[str]) -> str:
     return " or ".join(f"'{s}'" for s in sorted(sides))
 
 
-def _is_zero(vector: Any) -> bool:
-    return isinstance(vector, list) and len(vector) == 3 and all(
-        isinstance(v, (int, float)) and v == 0 for v in vector)
+def _direction_fault(vector: Any) -> str | None:
+    """Why a vec3 gives no direction (none, or one too short to be turned into a unit vector), or None;
+    a vector of the wrong shape is the shape check's to report."""
+    if not (isinstance(vector, list) and len(vector) == 3 and all(isinstance(v, (int, float)) for v in vector)):
+        return None
+    if all(v == 0 for v in vector):
+        return "[0, 0, 0] has none"
+    length = math.hypot(*vector)
+    if length < MIN_DIRECTION:
+        return f"{vector} is too short to give one (length {length:.3g}, under {MIN_DIRECTION:g})"
+    return None
 
 
 def strongly_connected(graph: Mapping[Any, set[Any]]) -> list[set[Any]]:

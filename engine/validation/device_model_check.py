@@ -14,6 +14,7 @@ from engine.errors import InvalidInputError, Problem
 from engine.pack.documents import DEVICE_MODEL, check_document, read_document
 from engine.pack.model import Pack
 from engine.pack.yaml_source import Document
+from engine.scene.sides import sides_in_order
 from engine.suggest import did_you_mean
 
 MODELS_DIR = "models"
@@ -62,6 +63,7 @@ class _ModelMeaning:
         for part_id, part in self.parts.items():
             self.check_label(part_id, part)
             self.check_references(part_id, part)
+            self.check_side(part_id, part)
             if "variant" in part:
                 self.check_screw_seat(part_id, part)
             else:
@@ -74,6 +76,27 @@ class _ModelMeaning:
         if label not in self.pack.labels:
             self.error(("parts", part_id, "label"), f"label '{label}' is not declared by pack "
                                                     f"'{self.pack.name}'{did_you_mean(label, self.pack.labels)}")
+
+    def check_side(self, part_id: str, part: dict[str, Any]) -> None:
+        """A part comes off from its label's side: a part mounted on another (not the chassis) is of its
+        host's side, and a solid's suction regions include one on the face of its side."""
+        label, host_id = part["label"], part.get("host")
+        sides = sides_in_order(self.pack)
+        if label not in self.pack.labels or host_id not in self.parts or len(sides) != 2:
+            return  # no side to compare (reported elsewhere, or the chassis, or a one-sided pack)
+        side, host = self.pack.side_of(label), self.parts[host_id]
+        path = ("parts", part_id, "label")
+        if "host" in host and host["label"] in self.pack.labels and self.pack.side_of(host["label"]) != side:
+            self.error(path, f"part '{part_id}' is labelled '{label}', a label of side '{side}', but its host "
+                             f"'{host_id}' ('{host['label']}') is of side '{self.pack.side_of(host['label'])}'; a "
+                             f"part is mounted on its host from its own side: give it a label of that side")
+            return
+        face = "top" if side == sides[0] else "bottom"
+        faces = sorted({region["face"] for region in part.get("suction", ())})
+        if faces and face not in faces:
+            self.error(path, f"part '{part_id}' is labelled '{label}', a label of side '{side}', whose parts are "
+                             f"picked from the device's {face} face, but its suction faces only {faces[0]}; "
+                             f"give it a label of the other side or a suction region on its {face} face")
 
     def check_references(self, part_id: str, part: dict[str, Any]) -> None:
         for key in ("host", "threads_into"):
