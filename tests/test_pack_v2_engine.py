@@ -15,7 +15,6 @@ from engine.cell.model import Cell
 from engine.errors import InvalidInputError, InvalidPartError
 from engine.geometry import angle_between, quat_from_rpy, rotate
 from engine.graph.part_graph import PartGraph
-from engine.graph.rules import sequence_order
 from engine.order.planner import plan_scene
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
@@ -23,6 +22,7 @@ from engine.protocols.executor import UnsupportedAction
 from engine.records import Interval, RunResult
 from engine.scene.loader import load_scene, parse_scene
 from engine.scene.model import PartInstance, Scene
+from engine.scene.sequences import sequence_order
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor
 from executors.xarm.executor import XArmExecutor

@@ -7,8 +7,6 @@ from a spatial index, never from an all-pairs loop.
 from __future__ import annotations
 
 import itertools
-import math
-import re
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -17,6 +15,7 @@ from engine.errors import EgrapError, InvalidPartError
 from engine.geometry import distance
 from engine.pack.model import Pack, Rule
 from engine.scene.model import PartInstance
+from engine.scene.sequences import sequence_order
 from engine.spatial import BBox, GridIndex
 
 Pair = tuple[str, str]
@@ -245,43 +244,6 @@ class NearestRule(CompiledRule):
                 if choice is not None:
                     self._link(a_id, choice, delta)
         return delta
-
-
-def _natural(text: str) -> tuple[tuple[int, int | str], ...]:
-    """``screw_2`` before ``screw_10``: digit runs compare as numbers."""
-    return tuple((0, int(piece)) if piece.isdigit() else (1, piece) for piece in re.findall(r"\d+|\D+", text))
-
-
-def sequence_order(parts: Sequence[PartInstance], by: str) -> list[PartInstance]:
-    """``parts`` in the order a ``sequence`` relation asks for (ties by id).
-
-    ``id``: natural order of the ids; ``sequence``: the scene's numbers; ``x``, ``y``: along that
-    world axis; ``angle``: counter-clockwise round the parts' centre, from +x; ``star``: the angular
-    order taken as a star: for an even count each part is followed by the one opposite it (1, 3,
-    2, 4 for four), for an odd count every (n // 2)-th part (1, 3, 5, 2, 4 for five).
-    """
-    by_id = sorted(parts, key=lambda p: _natural(p.id))
-    if by == "id":
-        return by_id
-    if by == "sequence":
-        return sorted(by_id, key=lambda p: p.sequence if p.sequence is not None else math.inf)
-    if by in ("x", "y"):
-        axis = 0 if by == "x" else 1
-        return sorted(by_id, key=lambda p: p.position[axis])
-    cx = sum(p.position[0] for p in parts) / max(len(parts), 1)
-    cy = sum(p.position[1] for p in parts) / max(len(parts), 1)
-
-    def angle(p: PartInstance) -> float:
-        turn = math.atan2(p.position[1] - cy, p.position[0] - cx)
-        return turn + math.tau if turn < -1e-9 else max(turn, 0.0)  # [0, 2 pi), rounding noise on +x at 0
-
-    around = sorted(by_id, key=angle)
-    if by == "angle" or len(around) < 3:
-        return around
-    n = len(around)
-    if n % 2 == 0:
-        return [around[k + half] for k in range(n // 2) for half in (0, n // 2)]
-    return [around[(k * (n // 2)) % n] for k in range(n)]
 
 
 class SequenceRule(CompiledRule):

@@ -455,7 +455,7 @@ class PackMeaning:
             ordering = sorted(i for kind, i in component if kind == "rule" and i not in covers)
             if len(component) < 2 or not ordering:
                 continue
-            cycle = _shortest_cycle(graph, ("rule", ordering[0]), component)
+            cycle = shortest_cycle(graph, ("rule", ordering[0]), component)
             hops = [(cycle[k - 1][1], cycle[k + 1][1], cycle[k][1])
                     for k in range(len(cycle)) if cycle[k][0] == "rule"]
             start = min(range(len(hops)), key=lambda h: hops[h][2])
@@ -539,7 +539,7 @@ def strongly_connected(graph: Mapping[Any, set[Any]]) -> list[set[Any]]:
     return components
 
 
-def _shortest_cycle(graph: Mapping[Any, set[Any]], start: Any, within: set[Any]) -> list[Any]:
+def shortest_cycle(graph: Mapping[Any, set[Any]], start: Any, within: set[Any]) -> list[Any]:
     """The nodes of a shortest cycle through ``start`` inside one strongly connected ``within``
     (``start`` first, not repeated at the end); neighbours are tried in sorted order."""
     parents: dict[Any, Any] = {start: None}

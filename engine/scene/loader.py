@@ -11,6 +11,7 @@ from engine.pack.documents import SCENE, load_checked, parse_checked
 from engine.pack.model import Pack
 from engine.pack.yaml_source import Document, JsonPath
 from engine.scene.model import PartInstance, Scene, quaternion_fault, unit_quaternion
+from engine.scene.sequences import sequence_problems
 from engine.scene.shape_check import shape_fault
 from engine.scene.sides import side_problem
 from engine.suggest import did_you_mean
@@ -19,7 +20,8 @@ from engine.suggest import did_you_mean
 def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("instances",),
                         known_ids: Iterable[str] = ()) -> tuple[tuple[PartInstance, ...], list[Problem]]:
     """Instances from a shape-checked list of raw instances; problems for labels, ids, orientations
-    and footprints that a rule tests (a missing one is filled from the label's ``default_extent``).
+    and footprints that a rule tests (a missing one is filled from the label's ``default_extent``), and
+    the order the pack's sequence rules ask of them (``engine.scene.sequences``).
 
     ``document``: the file read, which locates the problems; ``pack``: the pack whose labels and rules
     the instances are checked against; ``base``: where the list is in the document (a pack test's
@@ -27,6 +29,7 @@ def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("insta
     instance may not take again (and a numbered default id skips)."""
     problems: list[Problem] = []
     instances = []
+    located: list[tuple[JsonPath, PartInstance]] = []
     seen = set(known_ids)
     counters: dict[str, int] = {}
     raw_list = document.data
@@ -72,6 +75,8 @@ def instances_from_data(document: Document, pack: Pack, base: JsonPath = ("insta
             problems.append(document.problem(path, unnumbered))
             continue
         instances.append(instance)
+        located.append((path, instance))
+    problems.extend(sequence_problems(document, pack, located))
     return tuple(instances), problems
 
 
