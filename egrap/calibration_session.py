@@ -49,6 +49,7 @@ PLATE_MIN_MARKERS = 2        # a plate has few markers; two give a pose
 UNIT_TOLERANCE = 1e-3        # how far from 1 a reported quaternion's norm may be (it is normalised)
 ORTHONORMAL_TOLERANCE = 1e-4  # how far a reported 4x4's rotation may be from a rotation
 DISTORTION_LENGTHS = (4, 5, 8, 12, 14)  # what OpenCV reads as distortion coefficients
+MAX_CAMERA_CONDITION = 1e12  # a camera matrix worse conditioned than this cannot be inverted to rays
 
 Kind = Literal["board", "plate"]
 RecordedIn = Literal["sim", "real"]
@@ -334,7 +335,19 @@ class _Reader:
                                                    f"{', '.join(map(str, DISTORTION_LENGTHS))} (k1 k2 p1 p2 [k3 ...])")
             distortion = [0.0] * 5
         k = np.array([[data["fx"], 0.0, data["cx"]], [0.0, data["fy"], data["cy"]], [0.0, 0.0, 1.0]])
+        self.check_intrinsics(data, k)
         return Camera(k, np.asarray(distortion, dtype=float), data["width"], data["height"])
+
+    def check_intrinsics(self, data: dict[str, Any], k: np.ndarray) -> None:
+        """A camera matrix the solver can invert to rays: a focal length of 1e-300 px, or one of 1e300,
+        makes every ray, and so the calibration, singular (the reader refuses NaN and infinities)."""
+        condition = float(np.linalg.cond(k))
+        if not condition <= MAX_CAMERA_CONDITION:
+            self.problem(("camera",), f"these intrinsics make the camera matrix singular (condition number "
+                                      f"{condition:.3g}, above {MAX_CAMERA_CONDITION:g}): fx {data['fx']:g}, fy "
+                                      f"{data['fy']:g}, cx {data['cx']:g}, cy {data['cy']:g} px; give the focal "
+                                      f"lengths and principal point in pixels (fx and fy near the image's width "
+                                      f"for a usual lens)")
 
     def camera_arm(self, name: str) -> str:
         holders = [a.name for a in self.cell.arms.values() if name in a.cameras]

@@ -101,7 +101,7 @@ def test_egrap_calibrate_saves_the_sims_views_as_a_session_whole(tmp_path: Path)
     assert len(list((folder / "views").glob("*.png"))) == 6
     assert [p.name for p in tmp_path.iterdir()] == ["session"]  # no temporary folder left beside it
     again = egrap("calibrate", "--save-session", str(folder), "--views", "3", "--plate-views", "3")
-    assert again.returncode == 2 and "already exists and is not an empty folder" in again.stderr
+    assert again.returncode == 2 and f"--save-session {folder}: is not empty" in again.stderr  # before rendering
     mixed = egrap("calibrate", "--session", str(folder), "--out", str(tmp_path / "c.yaml"), "--seed", "2")
     assert mixed.returncode == 2 and "--seed: for the sim only" in mixed.stderr
 
@@ -219,6 +219,15 @@ def test_a_session_of_another_cell_a_stray_camera_and_a_bad_kind_are_refused(
     assert "min_markers: a board view cannot show 13 markers: the board has 12; give at most 12" in too_many
     bad_kind = _edited(recorded[3], tmp_path, lambda d: d["views"][0].update(kind="bord"))
     assert "views[0].kind: must be one of 'board', 'plate'; got 'bord'; did you mean 'board'?" in _refusal(bad_kind)
+
+
+@pytest.mark.parametrize("intrinsics", [{"fx": 1e-300}, {"fy": 1e300}])
+def test_intrinsics_that_make_the_calibration_singular_are_refused_at_the_camera(
+        recorded: tuple[Any, ...], tmp_path: Path, intrinsics: dict[str, float]) -> None:
+    folder = _edited(recorded[3], tmp_path, lambda d: d["camera"].update(intrinsics))
+    message = _refusal(folder)
+    assert re.search(r"session.yaml:\d+:\d+: camera: these intrinsics make the camera "
+                     r"matrix singular \(condition number [\d.e+]+, above 1e\+12\)", message), message
 
 
 def test_a_folder_without_a_session_is_refused(tmp_path: Path) -> None:
