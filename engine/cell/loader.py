@@ -127,6 +127,7 @@ def _controller_problems(document: Document) -> list[Problem]:
                 problems.append(document.problem((*where, "io", "screwdriver", role), f"{point['bus']} "
                                                  f"line {point['ionum']} is already the '{lines[line]}' output"))
             lines.setdefault(line, role)
+    problems += _emulation_problems(document)
     box = data["safety"].get("box")
     if box is not None:
         lo, hi = box["min"], box["max"]
@@ -143,6 +144,26 @@ def _controller_problems(document: Document) -> list[Problem]:
                 problems.append(document.problem(path, f"{what} {point} lies outside the safety box "
                                                  f"{lo}..{hi}"))
     return problems
+
+
+def _emulation_problems(document: Document) -> list[Problem]:
+    """An ``emulation`` block is for emulated controllers: every arm's controller at a loopback address."""
+    if "emulation" not in document.data:
+        return []
+    remote = [f"{name} ({arm['controller']['ip']})" if "controller" in arm else f"{name} (no controller)"
+              for name, arm in document.data["arms"].items()
+              if "controller" not in arm or not _is_loopback(str(arm["controller"]["ip"]))]
+    if not remote:
+        return []
+    return [document.problem(("emulation",), f"emulation is for a cell of emulated controllers, every one at a "
+                                             f"loopback address (127.0.0.0/8); not so: {', '.join(remote)}")]
+
+
+def _is_loopback(address: str) -> bool:
+    try:
+        return ipaddress.IPv4Address(address).is_loopback
+    except ValueError:
+        return False
 
 
 def _io_point(raw: Mapping[str, Any] | None) -> IOPoint | None:
@@ -206,6 +227,7 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
             name: RackTool(name, tuple(tool["position"]), frozenset(tool["arms"]))
             for name, tool in rack["tools"].items()})),
         calibration=calibration.file if calibration else None,
+        time_scale=data.get("emulation", {}).get("time_scale", 1.0),
     )
 
 

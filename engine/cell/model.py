@@ -120,6 +120,7 @@ class Cell:
     watchdog: float = 30.0        # s without progress before a real-arm run stops
     tool_rack: ToolRack | None = None
     calibration: str | None = None  # the calibration file the arm bases come from
+    time_scale: float = 1.0  # emulated controllers only: their clocks run this many times faster than the wall's
 
     def tool_slots(self) -> dict[str, Vec3]:
         """Each rack tool's slot (empty without a rack)."""

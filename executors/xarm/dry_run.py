@@ -30,4 +30,4 @@ def dry_run_executor(pack: Pack, scene: Scene, *, time_scale: float = 0.0,
                 fake.inject(fault, after)
         return fake
 
-    return XArmExecutor(controller, simulated=True), world
+    return XArmExecutor(controller, simulated=True, pause_scale=time_scale), world

@@ -80,15 +80,19 @@ class XArmExecutor(ThreadedExecutor):
     simulated = False
     options = ("dry_run", "scene", "pack")
 
-    def __init__(self, controller_factory: ControllerFactory | None = None, *, simulated: bool = False):
+    def __init__(self, controller_factory: ControllerFactory | None = None, *, simulated: bool = False,
+                 pause_scale: float | None = None):
         super().__init__()
         self.controller_factory = controller_factory or sdk_controller
         self.simulated = simulated
+        self.pause_scale = pause_scale  # wall s per s of a pause (None: the cell's, 1 / its time_scale)
+        self.time_scale = 1.0  # the controllers' clock against the wall's (an emulated cell's time_scale)
         self.links: dict[str, Link] = {}
         self.motions: dict[str, Motions] = {}
         self.versions: dict[str, str] = {}
         self.stops: dict[str, str] = {}  # arm -> how it was stopped
         self._stopping: dict[str, threading.Thread] = {}  # arm -> the thread sending its stop
+        self._stops_sent = threading.Event()  # set once a stop's calls are all sent (or given up on)
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> XArmExecutor:
@@ -110,7 +114,10 @@ class XArmExecutor(ThreadedExecutor):
             raise EgrapError("cell not fit for the xarm executor:\n  " + "\n  ".join(problems))
         sdk.require()  # its codes read every answer, a dry run's too: no arm is touched if it cannot start
         self.cell = cell
+        self.time_scale = cell.time_scale
+        self.simulated = self.simulated or cell.time_scale != 1.0  # time-scaled: emulated controllers
         self._stop.clear()
+        self._stops_sent.clear()
         self.stops = {}
         try:
             for arm in cell.arms.values():
@@ -166,7 +173,12 @@ class XArmExecutor(ThreadedExecutor):
             raise EgrapError(f"arm '{arm.name}': state {state} ({'paused' if state == 3 else 'stopped'}) after "
                              f"set_state(0); the arm is not ready to move")
         position = link.call("get_position", is_radian=False)
-        self.motions[arm.name] = Motions(cell, arm, link, to_world(arm, tuple(position[:3])))
+        pause_scale = 1.0 / cell.time_scale if self.pause_scale is None else self.pause_scale
+        self.motions[arm.name] = Motions(cell, arm, link, to_world(arm, tuple(position[:3])), pause_scale)
+
+    def clock(self) -> float:
+        """Seconds since setup on the controllers' clock: the wall's, or an emulated cell's time-scaled one."""
+        return super().clock() * self.time_scale
 
     # -- running ---------------------------------------------------------------------------------
     def _execute(self, arm: Arm, action: Action, start_pose: Vec3) -> Outcome:
@@ -215,8 +227,11 @@ class XArmExecutor(ThreadedExecutor):
 
     # -- stopping --------------------------------------------------------------------------------
     def _stop_everything(self, reason: str, cause: str | None, routine: bool = False) -> None:
+        if self._stop.is_set():
+            return
         super()._stop_everything(reason, cause, routine)
         self._await_stops()
+        self._stops_sent.set()
 
     def _stop_arm(self, arm: Arm, reason: str) -> None:
         """Start sending ``arm``'s stop on its own thread: a slow link holds up no other arm."""
@@ -266,6 +281,8 @@ class XArmExecutor(ThreadedExecutor):
 
     def shutdown(self) -> None:
         super().shutdown()
+        if self._stop.is_set():  # a stop under way on another thread (the link monitor's) is let finish first
+            self._stops_sent.wait(STOP_BOUND + 0.5)
         self._disconnect()
 
     def _disconnect(self) -> None:

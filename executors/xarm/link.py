@@ -62,6 +62,11 @@ class Link:
             raise ControllerFault(self.arm.name, name, self._explain(code))
         return None if not rest else rest[0] if len(rest) == 1 else rest
 
+    def wait(self, seconds: float) -> None:
+        """Wait ``seconds`` on the wall clock; a stop ends the wait at once (CellStopped)."""
+        if self._stop.wait(seconds):
+            raise CellStopped(f"arm '{self.arm.name}': a wait ended by the stop")
+
     def stop_call(self, name: str, *args: Any, **kwargs: Any) -> Any:
         """Send part of a stop: allowed after the stop, never raises for a code (it is logged)."""
         answer = getattr(self.controller, name)(*args, **kwargs)

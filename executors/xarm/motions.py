@@ -63,10 +63,11 @@ def _wrap(deg: float) -> float:
 class Motions:
     """Runs steps on one arm, tracking where its tool is and what it holds."""
 
-    def __init__(self, cell: Cell, arm: Arm, link: Link, pose: Vec3):
+    def __init__(self, cell: Cell, arm: Arm, link: Link, pose: Vec3, pause_scale: float = 1.0):
         if arm.controller is None:
             raise EgrapError(f"arm '{arm.name}' has no controller")
         self.cell, self.arm, self.link, self.config = cell, arm, link, arm.controller
+        self.pause_scale = pause_scale  # wall seconds per second of a controller's pause
         self.pose = pose
         self.orientation = list(self.config.tool_orientation)
         self.notes: list[str] = []
@@ -83,7 +84,7 @@ class Motions:
         handler(step)
         dwell = float(step.params.get("dwell", 0.0))
         if dwell > 0:
-            self.link.call("set_pause_time", dwell, wait=True)
+            self._pause(dwell)
 
     def _approach(self, step: ResolvedStep) -> None:
         self._move(self._target(step), self._speed(step))
@@ -147,7 +148,7 @@ class Motions:
         self._write(driver.reverse, 1 if params["direction"] == "loosen" else 0)
         self._write(driver.run, 1)
         try:
-            self.link.call("set_pause_time", seconds, wait=True)
+            self._pause(seconds)
         finally:
             if not self.link.stopped:
                 self._write(driver.run, 0)
@@ -218,7 +219,7 @@ class Motions:
             self._vacuum_off()
         elif driver is not None and driver.release is not None:
             self._write(driver.release, 1)
-            self.link.call("set_pause_time", driver.release_pulse, wait=True)
+            self._pause(driver.release_pulse)
             self._write(driver.release, 0)
         else:
             raise EgrapError(f"arm '{self.arm.name}' cannot release: cell '{self.cell.name}' wires neither "
@@ -260,6 +261,13 @@ class Motions:
             speed = min(speed, self.config.reduced_speed)
         seconds = math.dist(self.pose, target) / speed + speed / self.arm.acceleration
         return 3 * seconds + MOVE_TIMEOUT_MARGIN
+
+    def _pause(self, seconds: float) -> None:
+        """The controller's pause instruction (it holds the motion queue ``seconds``), waited out
+        here, not in the SDK (whose wait is a sleep no stop can end): ``seconds`` times the
+        executor's ``pause_scale`` on the wall clock (1 on a real cell), ended at once by a stop."""
+        self.link.call("set_pause_time", seconds, wait=False)
+        self.link.wait(seconds * self.pause_scale)
 
     def _zero_force(self) -> None:
         if self.config.force.source == "ft_sensor":

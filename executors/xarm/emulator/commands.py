@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import struct
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -28,7 +27,6 @@ SERIAL, BOX_SERIAL = "XS1300EMU0001", "AC1300EMU0001"
 
 @dataclass
 class Context:
-    now: float
     sink: FeedbackSink
 
 
@@ -108,14 +106,14 @@ def _tool_write(c: Controller, r: Request, ctx: Context) -> bytes:
     if address != TOOL_DIGITAL_OUT:
         raise Refused(f"tool register 0x{address:04X}")
     word = int(r.floats(1, 3)[0])
-    return _gpio(c, r, ctx, lambda: c.tooling.write_tool(word, time.monotonic()), 7)
+    return _gpio(c, r, ctx, lambda: c.write_tool(word), 7)
 
 
 def _tool_read(c: Controller, r: Request, ctx: Context) -> bytes:
     address = struct.unpack_from(">H", r.params, 1)[0]
-    held = c.surroundings.under_cup(c.pose)
-    words = {TOOL_DIGITAL_IN: lambda: c.tooling.tool_inputs_word(ctx.now, held),
-             TOOL_DIGITAL_IN_2: lambda: c.tooling.tool_input(2, ctx.now, held),
+    held = c.cup_holds()
+    words = {TOOL_DIGITAL_IN: lambda: c.tooling.tool_inputs_word(c.clock, held),
+             TOOL_DIGITAL_IN_2: lambda: c.tooling.tool_input(2, c.clock, held),
              TOOL_OUTPUT_STATES: c.tooling.tool_outputs_word}
     if address not in words:
         raise Refused(f"tool register 0x{address:04X}")

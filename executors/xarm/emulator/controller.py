@@ -134,6 +134,8 @@ class Controller:
     pose: Pose = (0.0,) * 6
     joints: tuple[float, ...] = (0.0,) * 7
     speed: float = 0.0  # mm/s of the tool point now
+    clock: float = 0.0  # s on the controller's own clock since power-up (faster than the wall's when time-scaled)
+    carrying: bool = False  # the vacuum cup holds what it caught, until its pump stops
 
     def __post_init__(self) -> None:
         self.pose = self.model.pose
@@ -142,6 +144,21 @@ class Controller:
         """The F/T sensor's reading now, less its zero."""
         felt = self.surroundings.force(self.pose)
         return tuple(f - z for f, z in zip(felt, self.force_zero, strict=True))
+
+    def cup_holds(self) -> bool:
+        """Whether the vacuum cup holds an object: the pump runs and it caught one (under the cup
+        while the pump ran); what it caught stays held wherever the arm goes, until the pump stops."""
+        if not self.tooling.pump_since:
+            self.carrying = False
+        elif not self.carrying:
+            self.carrying = self.surroundings.under_cup(self.pose)
+        return self.carrying
+
+    def write_tool(self, word: int) -> None:
+        """A write to the tool's outputs; a pump switched off lets go of what the cup held."""
+        self.tooling.write_tool(word, self.clock)
+        if not self.tooling.pump_since:
+            self.carrying = False
 
     # -- what every reply says -------------------------------------------------------------------
     def status(self) -> Status:
@@ -229,7 +246,9 @@ class Controller:
         self.events.append((due, action))
 
     def advance(self, now: float, dt: float) -> None:
-        """Fire what is due and run the queue for ``dt`` seconds."""
+        """Fire what is due (``now``: the wall clock) and run the queue for ``dt`` seconds of the
+        controller's clock."""
+        self.clock += dt
         for event in [e for e in self.events if e[0] <= now]:
             self.events.remove(event)
             event[1]()

@@ -70,8 +70,8 @@ class ControllerEmulator:
     """An emulated xArm control box at ``host``: start(), the fault API, stop()."""
 
     def __init__(self, host: str = "127.0.0.1", model: ArmModel | None = None, ports: Ports = SDK_PORTS,
-                 name: str = "arm"):
-        self.host, self.name, self.ports = host, name, ports
+                 name: str = "arm", time_scale: float = 1.0):
+        self.host, self.name, self.ports, self.time_scale = host, name, ports, time_scale
         self.controller = Controller(model or ArmModel())
         self.link = Link()
         self.unknown_registers: set[int] = set()
@@ -183,7 +183,7 @@ class ControllerEmulator:
         while not self._stop.wait(TICK):
             now = time.monotonic()
             with self.controller.lock:
-                self.controller.advance(now, now - last)
+                self.controller.advance(now, (now - last) * self.time_scale)
             last = now
 
     def _accept(self, listener: socket.socket, serve: Callable[[socket.socket], None]) -> None:
@@ -233,7 +233,7 @@ class ControllerEmulator:
             for request in requests:
                 self.journal.append(Entry(time.monotonic(), name_of(request.register), request.params))
                 with self.controller.lock:
-                    reply = answer(self.controller, request, Context(time.monotonic(), send),
+                    reply = answer(self.controller, request, Context(send),
                                    self.unknown_registers)
                 if self.link.delay:
                     time.sleep(self.link.delay)
