@@ -11,6 +11,9 @@ timeline.json, gantt.png, the part graph per layer (DOT and PNG) and teardown.lo
 ``--resume RUN_DIR`` continues a run that was killed or interrupted, from its journal (options that
 contradict the journal refused), and writes the outputs a complete run lacks from it. A run holds
 its folder's lock (``egrap.run_lock``) throughout; SIGTERM and SIGHUP stop it as Ctrl-C does.
+With ``--executor xarm`` on an emulated cell (one with an ``emulation`` block, such as
+``xarm_emulated``) the run serves the cell's emulated controllers itself for as long as it runs,
+each arm's tool meeting the device model's parts (``egrap.xarm_emulated``).
 """
 from __future__ import annotations
 
@@ -166,6 +169,7 @@ def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, l
     from egrap.stop_signals import StopSignal
     from egrap.teardown_progress import Progress
     from egrap.teardown_run import alignment_source, run_in_folder
+    from egrap.xarm_emulated import serving
     from executors.registry import load_registry
 
     aligned = alignment_source(config)
@@ -177,7 +181,10 @@ def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, l
     display = display_for(config, state) if (sys.stderr.isatty() if live is None else live) else None
     progress = Progress(state.offset if state else 0.0, echo=display.line if display else None)
     try:
-        with display or nullcontext():
+        with serving(config) as emulated, display or nullcontext():
+            if emulated is not None:
+                typer.echo(f"teardown: emulated controllers served here for arms {', '.join(emulated.arms)} "
+                           f"(clocks {emulated.time_scale:g}x the wall's; simulated)", err=True)
             record = run_in_folder(config, run_folder, progress, state, *([display] if display else []))
     except KeyboardInterrupt as stop:
         by = f" ({stop.name})" if isinstance(stop, StopSignal) else ""

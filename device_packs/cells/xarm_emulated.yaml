@@ -5,6 +5,8 @@
 # `egrap xarm emulate --cell xarm_emulated` (one emulated controller per arm at
 # the SDK's own ports, which is why each arm has its own address; port 502 needs
 # root). Everything else is as in xarm_example.yaml, made up as it is there.
+# The emulated controllers' clocks run 100 times faster than the wall clock
+# (emulation.time_scale; 1 is real time), so a whole teardown takes seconds.
 # See "The controller emulator" in docs/real-cell.md for what it models.
 #
 # World frame as in paper_testbed.yaml: origin at the holder, metres. Each
@@ -74,6 +76,8 @@ bins:
   components: {position: [0.30, 0.30, 0.05]}
   boards: {position: [-0.30, 0.15, 0.05]}
   chassis: {position: [0.30, 0.15, 0.05]}
+emulation:
+  time_scale: 100
 safety:
   margin: 0.02
   max_speed: 0.5

@@ -228,6 +228,7 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
             for name, tool in rack["tools"].items()})),
         calibration=calibration.file if calibration else None,
         time_scale=data.get("emulation", {}).get("time_scale", 1.0),
+        emulated="emulation" in data,
     )
 
 

@@ -121,6 +121,7 @@ class Cell:
     tool_rack: ToolRack | None = None
     calibration: str | None = None  # the calibration file the arm bases come from
     time_scale: float = 1.0  # emulated controllers only: their clocks run this many times faster than the wall's
+    emulated: bool = False  # an ``emulation`` block: every controller is an emulator at a loopback address
 
     def tool_slots(self) -> dict[str, Vec3]:
         """Each rack tool's slot (empty without a rack)."""

@@ -48,6 +48,7 @@ class EmulatedCell:
         addresses = {name: loopback_address(arm) for name, arm in cell.arms.items()}
         if len(set(addresses.values())) < len(addresses):
             raise EgrapError(f"cell '{cell.name}': two arms share a controller address ({addresses})")
+        self.time_scale = cell.time_scale
         self.arms = {name: ControllerEmulator(addresses[name], arm_model(arm), ports, name, cell.time_scale)
                      for name, arm in cell.arms.items()}
         for name, around in (surroundings or {}).items():

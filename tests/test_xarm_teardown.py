@@ -1,0 +1,90 @@
+"""A whole HDD teardown through the unmodified SDK against two emulated controllers (slow), and
+the parts of the emulated world it stands on: the device as the tools meet it, the cup that holds
+what it caught, the time-scaled clock, the cell's ``emulation`` block."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from egrap.teardown_progress import Progress
+from egrap.teardown_run import new_config
+from egrap.xarm_emulated import emulated_surroundings, emulated_teardown, relocated_cell
+from engine.cell.loader import load_cell
+from engine.errors import InvalidInputError
+from executors.xarm.emulator import ControllerEmulator, EmulatedCell
+from executors.xarm.emulator.device import STIFFNESS
+from executors.xarm.emulator.motion import Pose
+from executors.xarm.frames import to_arm_mm
+from tests.conftest import fresh_address
+
+CELL = "xarm_emulated"
+
+
+def _pose_at(cell_name: str, arm: str, world: tuple[float, float, float]) -> Pose:
+    x, y, z = to_arm_mm(load_cell(cell_name).arms[arm], world)
+    return (x, y, z, math.pi, 0.0, 0.0)
+
+
+def test_the_device_pushes_back_where_its_parts_are() -> None:
+    around = emulated_surroundings("hdd_3_5", CELL, "samsung")
+    tooling = around["tooling"]
+    screw = next(p for p in tooling.parts if "screw" in p.label)  # type: ignore[attr-defined]
+    x, y, z = screw.position
+    assert tooling.force(_pose_at(CELL, "tooling", (x, y, z + 0.002)))[2] == 0.0  # above its head
+    pressed = tooling.force(_pose_at(CELL, "tooling", (x, y, z - 0.001)))[2]
+    assert pressed == pytest.approx(STIFFNESS * 0.001, rel=1e-3)
+    assert around["manipulation"].under_cup(_pose_at(CELL, "manipulation", (x, y, z)))
+    assert not around["manipulation"].under_cup(_pose_at(CELL, "manipulation", (x, y, z + 0.05)))
+
+
+def test_the_cup_holds_what_it_caught_until_the_pump_stops() -> None:
+    emulator = ControllerEmulator(fresh_address())
+    controller = emulator.controller
+    controller.surroundings = dataclasses.replace(controller.surroundings, catches=True)  # type: ignore[type-var]
+    controller.write_tool(0x0101)  # output 0 (pump on) to 1, output 1 (release) left at 0
+    assert controller.cup_holds()
+    controller.surroundings = dataclasses.replace(controller.surroundings, catches=False)  # type: ignore[type-var]
+    assert controller.cup_holds()  # carried away from where it was caught
+    controller.write_tool(0x0100)  # pump off: it lets go
+    assert not controller.cup_holds()
+
+
+def test_a_time_scaled_emulator_moves_that_many_times_faster() -> None:
+    emulator = ControllerEmulator(fresh_address(), time_scale=50.0)
+    emulator._spawn(emulator._clock, "clock")  # the clock alone: no port is needed for it
+    try:
+        time.sleep(0.2)
+    finally:
+        emulator.stop()
+    assert 50 * 0.15 < emulator.controller.clock < 50 * 0.3
+
+
+def test_an_emulation_block_needs_loopback_controllers(tmp_path: Path) -> None:
+    cell = relocated_cell(CELL, {"tooling": "192.168.1.20"}, tmp_path)
+    with pytest.raises(InvalidInputError, match=r"emulation is for a cell of emulated controllers.*tooling"):
+        load_cell(cell)
+    assert load_cell(CELL).time_scale == 100
+
+
+@pytest.mark.slow
+def test_a_full_hdd_teardown_through_the_sdk_against_two_emulated_controllers(
+        tmp_path: Path, sdk_ports: Callable[[ControllerEmulator], None]) -> None:
+    cell = relocated_cell(CELL, {"tooling": fresh_address(), "manipulation": fresh_address()}, tmp_path)
+    config = new_config("hdd_3_5", "samsung", 1, str(cell), "xarm", [])
+
+    def start(emulated: EmulatedCell) -> None:
+        for emulator in emulated.arms.values():
+            sdk_ports(emulator)
+
+    record, emulated = emulated_teardown(config, tmp_path / "run", Progress(0.0, echo=lambda line: None), start=start)
+    assert record.result.complete and record.data["parts_removed"] == record.data["parts_seen"], record.data
+    assert str(record.data["audit"]).startswith("passed"), record.data["audit"]
+    assert record.result.run.simulated  # emulated controllers: labelled so
+    for name, emulator in emulated.arms.items():
+        assert emulator.sent("set_position"), name
+        assert not emulator.unknown_registers, (name, emulator.unknown_registers)
