@@ -24,7 +24,7 @@ def test_the_example_cell_reads_into_typed_fields() -> None:
     manipulation = cell.arms["manipulation"].controller
     assert manipulation is not None and manipulation.vacuum is not None
     assert manipulation.vacuum.hardware_version == 1 and manipulation.force.amps_per_newton == 0.05
-    assert cell.box is not None and cell.box.lo == (-0.45, -0.45, -0.005) and cell.watchdog == 30
+    assert cell.box is not None and cell.box.lo == (-0.45, -0.45, -0.20) and cell.watchdog == 30
     assert load_cell("paper_testbed").arms["tooling"].controller is None
 
 
@@ -59,12 +59,12 @@ def broken(tmp_path: Path, old: str, new: str) -> Path:
      "arms.tooling.controller.io.screwdriver.reverse.ionum: tool GPIO has lines 0..4, not 7"),
     ("reverse: {bus: tool, ionum: 1}", "reverse: {bus: tool, ionum: 0}",
      "arms.tooling.controller.io.screwdriver.reverse: tool line 0 is already the 'run' output"),
-    ("box: {min: [-0.45, -0.45, -0.005], max: [0.45, 0.45, 0.40]}",
-     "box: {min: [-0.45, -0.45, -0.005], max: [0.45, 0.45, 0.04]}",
+    ("box: {min: [-0.45, -0.45, -0.20], max: [0.45, 0.45, 0.40]}",
+     "box: {min: [-0.45, -0.45, -0.20], max: [0.45, 0.45, 0.04]}",
      "arms.tooling.home: home of arm 'tooling' [0.0, -0.25, 0.2] lies outside the safety box"),
-    ("box: {min: [-0.45, -0.45, -0.005], max: [0.45, 0.45, 0.40]}",
-     "box: {min: [0.45, -0.45, -0.005], max: [-0.45, 0.45, 0.40]}",
-     "safety.box: min [0.45, -0.45, -0.005] must be below max [-0.45, 0.45, 0.4] on every axis"),
+    ("box: {min: [-0.45, -0.45, -0.20], max: [0.45, 0.45, 0.40]}",
+     "box: {min: [0.45, -0.45, -0.20], max: [-0.45, 0.45, 0.40]}",
+     "safety.box: min [0.45, -0.45, -0.2] must be below max [-0.45, 0.45, 0.4] on every axis"),
 ])
 def test_controller_mistakes_are_located(tmp_path: Path, old: str, new: str, message: str) -> None:
     with pytest.raises(InvalidInputError) as caught:

@@ -81,5 +81,10 @@ emulation:
 safety:
   margin: 0.02
   max_speed: 0.5
-  box: {min: [-0.45, -0.45, -0.005], max: [0.45, 0.45, 0.40]}
+  # The holder is a fork on a stand, 0.20 m above the bench: the drive rests on
+  # its rim, open in the middle, so that after the flip the vacuum cup (the
+  # flange 0.10 m behind it) puts the drive down from below. The box reaches
+  # down to the bench; on a flat holder (min z at the holder) the executor
+  # refuses the flip's place, the flange being below the holder.
+  box: {min: [-0.45, -0.45, -0.20], max: [0.45, 0.45, 0.40]}
   watchdog: 30

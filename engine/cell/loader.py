@@ -180,7 +180,8 @@ def _controller(raw: Mapping[str, Any] | None) -> Controller | None:
         _io_point(driver["run"]), _io_point(driver["reverse"]), _io_point(driver.get("alarm")),  # type: ignore[arg-type]
         _io_point(driver.get("release")), driver.get("release_pulse", 0.3))
     vacuum = None if "vacuum" not in io else VacuumIO(io["vacuum"].get("hardware_version", 1),
-                                                     io["vacuum"].get("timeout", 3.0))
+                                                     io["vacuum"].get("timeout", 3.0),
+                                                     io["vacuum"].get("carried_mass", 0.7))
     force = raw.get("force", {"source": "ft_sensor"})
     return Controller(
         ip=raw["ip"], tcp_offset=tuple(raw["tcp_offset"]),
@@ -229,6 +230,7 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
         calibration=calibration.file if calibration else None,
         time_scale=data.get("emulation", {}).get("time_scale", 1.0),
         emulated="emulation" in data,
+        contact_speed=data["safety"].get("contact_speed", 0.02),
     )
 
 

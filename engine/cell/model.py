@@ -37,6 +37,7 @@ class ScrewdriverIO:
 class VacuumIO:
     hardware_version: int = 1
     timeout: float = 3.0
+    carried_mass: float = 0.7  # kg added to the payload while the cup holds a part (a 3.5-inch drive)
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,6 +123,7 @@ class Cell:
     calibration: str | None = None  # the calibration file the arm bases come from
     time_scale: float = 1.0  # emulated controllers only: their clocks run this many times faster than the wall's
     emulated: bool = False  # an ``emulation`` block: every controller is an emulator at a loopback address
+    contact_speed: float = 0.02  # m/s of a real arm's move into contact whose step gives no speed
 
     def tool_slots(self) -> dict[str, Vec3]:
         """Each rack tool's slot (empty without a rack)."""

@@ -36,7 +36,7 @@ from engine.protocols.plugins import check_options
 from engine.records import FailureReason, Outcome
 from executors.threaded import ThreadedExecutor
 from executors.xarm import sdk
-from executors.xarm.frames import MM, to_world
+from executors.xarm.frames import MM, pose_refusal, to_world
 from executors.xarm.link import CellStopped, ControllerFault, Link
 from executors.xarm.motions import Motions, StepFailed, write_call
 
@@ -172,9 +172,29 @@ class XArmExecutor(ThreadedExecutor):
         if state in (3, 4):
             raise EgrapError(f"arm '{arm.name}': state {state} ({'paused' if state == 3 else 'stopped'}) after "
                              f"set_state(0); the arm is not ready to move")
+        self._refuse_simulation_mode(arm, link)
         position = link.call("get_position", is_radian=False)
+        start: tuple[Vec3, Vec3] = (to_world(arm, (position[0], position[1], position[2])),
+                                    (position[3], position[4], position[5]))
+        outside = pose_refusal(cell, arm, start)
+        if outside is not None:
+            raise EgrapError(f"arm '{arm.name}' starts where it may not work: {outside}; jog it into the box "
+                             f"(tool point and flange) before running")
         pause_scale = 1.0 / cell.time_scale if self.pause_scale is None else self.pause_scale
-        self.motions[arm.name] = Motions(cell, arm, link, to_world(arm, tuple(position[:3])), pause_scale)
+        self.motions[arm.name] = Motions(cell, arm, link, start, pause_scale)
+
+    @staticmethod
+    def _refuse_simulation_mode(arm: Arm, link: Link) -> None:
+        """A controller in its simulation mode moves no motor (and answers every GPIO call with 0):
+        refused. The SDK learns the mode from the controller's reports, so the first one is waited
+        for (``REPORT_SILENCE`` at most)."""
+        deadline = time.monotonic() + REPORT_SILENCE
+        while sdk.first_report_read(link.controller) is False and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if getattr(link.controller, "is_simulation_robot", False) is True:
+            raise EgrapError(f"arm '{arm.name}': the controller at {arm.controller.ip} is in simulation mode "  # type: ignore[union-attr]
+                             f"(its motors do not move); switch it off (set_simulation_robot(False), or in "
+                             f"UFactory Studio) before a run")
 
     def clock(self) -> float:
         """Seconds since setup on the controllers' clock: the wall's, or an emulated cell's time-scaled one."""

@@ -1,10 +1,17 @@
 """The primitives on one xArm: each step of an action as checked controller calls.
 
 Units: the cell and the actions are in metres and seconds; ``set_position`` takes millimetres,
-mm/s and degrees. Every target is checked against the arm's reach and the cell's safety box
-before it is sent. Guarded moves (seat, lift) go in steps of ``controller.force.step`` (the lift
-in steps eight times longer) and read the axial force after each step, from the six-axis F/T
-sensor or from the rise of the summed joint currents.
+mm/s and degrees. Every move is checked before it is sent (the tool point within the arm's
+reach, the tool point and the flange inside the cell's safety box all along the move:
+``executors/xarm/frames.py``) and confirmed after it by reading the pose back: a move the
+controller answered as done whose pose is more than ``POSE_TOLERANCE`` (or ``TURN_TOLERANCE``)
+off its target did not happen, a fault that stops the cell. Moves into contact (pick, align,
+seat) go at the step's own speed or, where the pack gives none, the cell's
+``safety.contact_speed``, never the travel speed. While the vacuum cup holds a part the
+controller's payload is the tool's plus ``io.vacuum.carried_mass`` at the tool point; the tool's
+alone again once it lets go. Guarded moves (seat, lift) go in steps of ``controller.force.step``
+(the lift in steps eight times longer) and read the axial force after each step, from the
+six-axis F/T sensor or from the rise of the summed joint currents.
 
 Perception is not part of this executor: ``align`` moves to the perceived pose without camera
 feedback (the seat's engagement check then catches a miss), and ``scan`` is a move to the view
@@ -27,9 +34,13 @@ from engine.cell.model import Arm, Cell, IOPoint
 from engine.errors import EgrapError
 from engine.geometry import Quat, Vec3, quat_from_rpy, quat_mul, rpy_of
 from engine.records import FailureReason
-from executors.xarm.frames import MM, check_target, to_arm_mm
+from executors.xarm.codes import Fault, warning_message
+from executors.xarm.frames import MM, check_move, to_arm_mm, to_world
 from executors.xarm.link import ControllerFault, Link
 
+CONTACT_PRIMITIVES = frozenset({"pick", "align", "seat"})  # moves that end touching a part
+POSE_TOLERANCE = 0.001  # m between a move's target and the tool point read back after it
+TURN_TOLERANCE = 1.0  # degrees between a move's orientation and the one read back after it
 LIFT_STEP_FACTOR = 8
 MOVE_TIMEOUT_MARGIN = 5.0  # s added to every move's timeout
 MAX_TURN_DEG = 90.0  # a flip is sent in turns no larger than this, so the path is unambiguous
@@ -63,12 +74,13 @@ def _wrap(deg: float) -> float:
 class Motions:
     """Runs steps on one arm, tracking where its tool is and what it holds."""
 
-    def __init__(self, cell: Cell, arm: Arm, link: Link, pose: Vec3, pause_scale: float = 1.0):
+    def __init__(self, cell: Cell, arm: Arm, link: Link, reached: tuple[Vec3, Vec3], pause_scale: float = 1.0):
         if arm.controller is None:
             raise EgrapError(f"arm '{arm.name}' has no controller")
         self.cell, self.arm, self.link, self.config = cell, arm, link, arm.controller
         self.pause_scale = pause_scale  # wall seconds per second of a controller's pause
-        self.pose = pose
+        self.reached = reached  # the tool point (world, m) and orientation (arm frame, deg) read back last
+        self.pose = reached[0]
         self.orientation = list(self.config.tool_orientation)
         self.notes: list[str] = []
 
@@ -169,6 +181,17 @@ class Motions:
             raise StepFailed(FailureReason.LOST_SUCTION, f"pick: no object at the cup within "
                                                          f"{vacuum.timeout:g} s ({fault.fault.message})") from None
         self._check_held("pick")
+        self._carry(True)
+
+    def _carry(self, holding: bool) -> None:
+        """The controller's payload: the tool's, plus the carried part's at the tool point while the
+        cup holds one."""
+        mass, center = self.config.payload_mass, self.config.payload_center
+        carried = self._vacuum().carried_mass if holding else 0.0
+        if carried:
+            tcp = self.config.tcp_offset[:3]
+            center = tuple((mass * center[i] + carried * tcp[i]) / (mass + carried) for i in range(3))  # type: ignore[assignment]
+        self.link.call("set_tcp_load", mass + carried, [v * MM for v in center], wait=True)
 
     def _lift(self, step: ResolvedStep) -> None:
         """Guarded lift holding the part; a resistance stop puts it back and lets go."""
@@ -241,18 +264,39 @@ class Motions:
         return step.pose if step.pose is not None else self.pose
 
     def _speed(self, step: ResolvedStep) -> float:
-        """m/s: the step's speed, capped by the arm's and the cell's limits."""
-        speed = min(float(step.params.get("speed", self.arm.speed)), self.arm.speed)
+        """m/s: the step's speed (a move into contact without one: the cell's contact speed),
+        capped by the arm's and the cell's limits."""
+        default = self.cell.contact_speed if step.primitive in CONTACT_PRIMITIVES else self.arm.speed
+        speed = min(float(step.params.get("speed", default)), self.arm.speed)
         return min(speed, self.cell.max_speed) if self.cell.max_speed else speed
 
     def _move(self, target: Vec3, speed: float) -> None:
-        check_target(self.cell, self.arm, target)
+        goal: tuple[Vec3, Vec3] = (target, (self.orientation[0], self.orientation[1], self.orientation[2]))
+        check_move(self.cell, self.arm, self.reached, goal)
         x, y, z = to_arm_mm(self.arm, target)
         roll, pitch, yaw = self.orientation
         self.link.call("set_position", x=x, y=y, z=z, roll=roll, pitch=pitch, yaw=yaw, speed=speed * MM,
                        mvacc=self.arm.acceleration * MM, is_radian=False, wait=True,
                        timeout=self._move_timeout(target, speed))
+        self._confirm(goal)
         self.pose = target
+
+    def _confirm(self, goal: tuple[Vec3, Vec3]) -> None:
+        """Read the pose back after a move: one that did not reach ``goal`` is a fault (the
+        controller answers 0 for a move it dropped with a warning, "no solution" among them)."""
+        position = self.link.call("get_position", is_radian=False)
+        reached: tuple[Vec3, Vec3] = (to_world(self.arm, (position[0], position[1], position[2])),
+                                      (position[3], position[4], position[5]))
+        self.reached = reached
+        off = math.dist(reached[0], goal[0])
+        turned = max(abs(_wrap(a - b)) for a, b in zip(reached[1], goal[1], strict=True))
+        if off <= POSE_TOLERANCE and turned <= TURN_TOLERANCE:
+            return
+        _, warning = self.link.error_codes()
+        why = f"; the controller warns {warning_message(warning)}" if warning else ""
+        raise ControllerFault(self.arm.name, "set_position", Fault(FailureReason.STOPPED, (
+            f"the move was answered as done, but the pose read back is {off * MM:.1f} mm and {turned:.1f} deg "
+            f"from its target ({', '.join(f'{v:.4f}' for v in goal[0])}) m{why}: the move did not happen"), True))
 
     def _move_timeout(self, target: Vec3, speed: float) -> float:
         """Seconds to wait for a move: three times its time at the speed the controller will
@@ -293,6 +337,7 @@ class Motions:
     def _vacuum_off(self) -> None:
         vacuum = self._vacuum()
         self.link.call("set_vacuum_gripper", False, wait=False, hardware_version=vacuum.hardware_version)
+        self._carry(False)
 
     def _check_held(self, what: str) -> None:
         vacuum = self._vacuum()

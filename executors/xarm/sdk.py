@@ -45,6 +45,14 @@ def report_age(controller: Any) -> float | None:
     return None if not isinstance(last, float) else time.monotonic() - last
 
 
+def first_report_read(controller: Any) -> bool | None:
+    """Whether the SDK has read a whole report from ``controller`` (an XArmAPI) since it connected;
+    None for a stand-in without report stream. Kept privately by the SDK as ``report_age``'s time
+    is (``_arm._first_report_over`` in 1.18.4)."""
+    over = getattr(getattr(controller, "_arm", None), "_first_report_over", None)
+    return over if isinstance(over, bool) else None
+
+
 def require() -> None:
     """Import the SDK now: an EgrapError if it cannot start (see the module docstring)."""
     _names()

@@ -171,6 +171,7 @@ COMMANDS: dict[int, Command] = {register: Command(name, handle) for register, na
     (50, "set_reduced_mode", _done(lambda c, r: setattr(c.limits, "reduced", bool(r.byte(0))))),
     (52, "set_reduced_tcp_boundary", _done(_boundary)),
     (59, "set_fence_mode", _done(lambda c, r: setattr(c.limits, "fence", bool(r.byte(0))))),
+    (79, "set_simulation_robot", _done(lambda c, r: setattr(c, "simulation", bool(r.byte(0))))),
     (127, "set_tgpio_digital", _tool_write),
     (128, "get_tgpio_digital", _tool_read),
     (131, "get_cgpio_digital", lambda c, r, ctx: u16(c.tooling.controller_inputs_word())),

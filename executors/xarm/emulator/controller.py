@@ -136,6 +136,7 @@ class Controller:
     speed: float = 0.0  # mm/s of the tool point now
     clock: float = 0.0  # s on the controller's own clock since power-up (faster than the wall's when time-scaled)
     carrying: bool = False  # the vacuum cup holds what it caught, until its pump stops
+    simulation: bool = False  # the controller's simulation mode (set_simulation_robot): reported, nothing else
 
     def __post_init__(self) -> None:
         self.pose = self.model.pose

@@ -42,6 +42,7 @@ def _rich(c: Controller, frame: bytearray) -> None:
     struct.pack_into("<5f", frame, 201, 20.0, 0.01, 20.0, 0.0001, math.pi)
     struct.pack_into("<2f", frame, 221, 2.3, 2.7)
     struct.pack_into("<f", frame, 252, c.speed)
+    frame[314] = int(c.simulation)
     frame[315] = int(c.collision_sensitivity > 0)
     struct.pack_into(">7H", frame, 341, *([4800] * 7))
     struct.pack_into(">HHH", frame, 385, c.tooling.controller_inputs_word() & 0xFF,
