@@ -8,8 +8,10 @@ served in this process, each arm's tool meeting the device model's ground truth,
 process (``egrap.teardown_run.run_in_folder``), same pack, device, seed and cell.
 
 Printed: each run's wall time, their ratio against the target (at most 3x, from issue 28; a missed
-target is printed ``MISSED``, not an error), the emulated run's moves and SDK calls per arm (each
-move the SDK waits for costs at least one of its 50 ms polls), the machine's load. Checked (exit 1
+target is printed ``MISSED``, not an error), the ratio of the makespans (the emulated controllers'
+clock against the kinematic executor's simulated one: the cell's reduced speed caps every real
+move, which the kinematic executor does not model), the emulated run's moves and SDK calls per arm
+(each move the SDK waits for costs at least one of its 50 ms polls), the machine's load. Checked (exit 1
 if not): both runs complete and pass the audit, and the emulators saw no command they do not know.
 ``--smoke``: the same run, one seed. Needs root (the SDK's command port is 502) or a lowered
 ``net.ipv4.ip_unprivileged_port_start``.
@@ -56,10 +58,11 @@ def problems(name: str, record: RunRecord) -> list[str]:
     return found + ([] if audit.startswith("passed") else [f"{name}: the audit did not pass ({audit})"])
 
 
-def one_seed(seed: int, cell: Path, scratch: Path) -> tuple[list[str], float]:
-    """Both runs of ``seed``: printed; returns the failures and the wall-time ratio."""
+def one_seed(seed: int, cell: Path, scratch: Path) -> tuple[list[str], float, float]:
+    """Both runs of ``seed``: printed; returns the failures and the wall-time and makespan ratios."""
     failures: list[str] = []
     walls: dict[str, float] = {}
+    makespans: dict[str, float] = {}
     for executor in ("kinematic", "xarm"):
         config = new_config("hdd_3_5", None, seed, str(cell), executor, [])
         folder = scratch / f"{executor}-s{seed}"
@@ -69,6 +72,7 @@ def one_seed(seed: int, cell: Path, scratch: Path) -> tuple[list[str], float]:
         else:
             record = run_in_folder(config, folder, Progress(0.0, echo=quiet), drawings=False, durable=False)
         walls[executor] = time.perf_counter() - started
+        makespans[executor] = float(record.data["makespan_s"])
         failures += problems(f"seed {seed}, {executor}", record)
         print(f"seed {seed}, device {config['device']}, {executor:9s}: wall {walls[executor]:6.2f} s, "
               f"{record.data['result']}, audit {record.data.get('audit')}, makespan {record.data['makespan_s']:.1f} s "
@@ -80,7 +84,7 @@ def one_seed(seed: int, cell: Path, scratch: Path) -> tuple[list[str], float]:
         if emulator.unknown_registers:
             failures.append(f"seed {seed}: {name}'s emulator got registers it does not know: "
                             f"{sorted(emulator.unknown_registers)}")
-    return failures, walls["xarm"] / walls["kinematic"]
+    return failures, walls["xarm"] / walls["kinematic"], makespans["xarm"] / makespans["kinematic"]
 
 
 def main() -> int:
@@ -94,15 +98,19 @@ def main() -> int:
           f"load average {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f}")
     failures: list[str] = []
     ratios: list[float] = []
+    makespan_ratios: list[float] = []
     with tempfile.TemporaryDirectory() as scratch:
         cell = relocated_cell(CELL, addresses(), Path(scratch))
         for seed in seeds:
-            found, ratio = one_seed(seed, cell, Path(scratch))
+            found, ratio, makespan_ratio = one_seed(seed, cell, Path(scratch))
             failures += found
             ratios.append(ratio)
+            makespan_ratios.append(makespan_ratio)
     worst = max(ratios)
     print(f"wall time xarm / kinematic: {', '.join(f'{r:.1f}x' for r in ratios)}; worst {worst:.1f}x "
           f"(target <= {TARGET_RATIO:g}x){'' if worst <= TARGET_RATIO else ' MISSED'}")
+    print(f"makespan xarm (emulated controllers' clock) / kinematic (simulated): "
+          f"{', '.join(f'{r:.1f}x' for r in makespan_ratios)}")
     return finish(failures)
 
 
