@@ -36,8 +36,9 @@ def emulated_surroundings(pack: str, cell: str, device: str) -> Mapping[str, Sur
     return device_surroundings(the_cell, truth)
 
 
-def _start_at_sdk_ports(emulated: EmulatedCell) -> None:
-    """Start ``emulated`` at the SDK's own ports; a port this process may not open is a clear error."""
+def start_emulators(emulated: EmulatedCell) -> None:
+    """Start ``emulated`` at the SDK's own ports (what ``serving`` does unless told otherwise; a
+    test without root may start them elsewhere); a port this process may not open is a clear error."""
     try:
         emulated.start()
     except PermissionError as exc:
@@ -51,17 +52,17 @@ def _start_at_sdk_ports(emulated: EmulatedCell) -> None:
 
 @contextlib.contextmanager
 def serving(config: dict[str, Any], ports: Ports = SDK_PORTS,
-            start: Callable[[EmulatedCell], object] = _start_at_sdk_ports) -> Iterator[EmulatedCell | None]:
+            start: Callable[[EmulatedCell], object] | None = None) -> Iterator[EmulatedCell | None]:
     """While inside: the emulated controllers of the run ``config`` names, served here, when it
     is the xarm executor on an emulated cell (its ``emulation`` block); else nothing is served
-    (None). ``ports``: where they listen; ``start``: starts them (a test's may point the SDK at
-    other ports). They are stopped on the way out, however the run ended."""
+    (None). ``ports``: where they listen; ``start``: starts them (default ``start_emulators``).
+    They are stopped on the way out, however the run ended."""
     if config["executor"] != "xarm" or not load_cell(config["cell"]).emulated:
         yield None
         return
     emulated = EmulatedCell(load_cell(config["cell"]), ports,
                             emulated_surroundings(config["pack"], config["cell"], config["device"]))
-    start(emulated)
+    (start or start_emulators)(emulated)
     try:
         yield emulated
     finally:
@@ -69,8 +70,7 @@ def serving(config: dict[str, Any], ports: Ports = SDK_PORTS,
 
 
 def emulated_teardown(config: dict[str, Any], folder: Path, progress: Progress, ports: Ports = SDK_PORTS,
-                      start: Callable[[EmulatedCell], object] = _start_at_sdk_ports
-                      ) -> tuple[RunRecord, EmulatedCell]:
+                      start: Callable[[EmulatedCell], object] | None = None) -> tuple[RunRecord, EmulatedCell]:
     """Run the teardown ``config`` names (executor xarm, an emulated cell) into ``folder`` against
     emulated controllers served here; the run folder gets no drawings.
 

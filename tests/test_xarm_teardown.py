@@ -1,9 +1,11 @@
-"""A whole HDD teardown through the unmodified SDK against two emulated controllers (slow), and
+"""A whole HDD teardown (``egrap teardown --executor xarm``) through the unmodified SDK against two
+emulated controllers (slow), and
 the parts of the emulated world it stands on: the device as the tools meet it, the cup that holds
 what it caught, the time-scaled clock, the cell's ``emulation`` block."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
 from collections.abc import Callable
@@ -11,16 +13,15 @@ from pathlib import Path
 
 import pytest
 
-from egrap.teardown_progress import Progress
-from egrap.teardown_run import new_config
-from egrap.xarm_emulated import emulated_surroundings, emulated_teardown, relocated_cell
+from egrap import xarm_emulated
+from egrap.xarm_emulated import emulated_surroundings, relocated_cell
 from engine.cell.loader import load_cell
 from engine.errors import InvalidInputError
 from executors.xarm.emulator import ControllerEmulator, EmulatedCell
 from executors.xarm.emulator.device import STIFFNESS
 from executors.xarm.emulator.motion import Pose
 from executors.xarm.frames import to_arm_mm
-from tests.conftest import fresh_address
+from tests.conftest import egrap, fresh_address
 
 CELL = "xarm_emulated"
 
@@ -72,19 +73,30 @@ def test_an_emulation_block_needs_loopback_controllers(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_a_full_hdd_teardown_through_the_sdk_against_two_emulated_controllers(
-        tmp_path: Path, sdk_ports: Callable[[ControllerEmulator], None]) -> None:
+def test_egrap_teardown_takes_a_drive_apart_through_the_sdk_on_two_emulated_controllers(
+        tmp_path: Path, sdk_ports: Callable[[ControllerEmulator], None], monkeypatch: pytest.MonkeyPatch) -> None:
+    """The command serves the emulated cell's controllers itself; here they are started where the
+    SDK is pointed (the SDK's own ports where this process may open port 502)."""
     cell = relocated_cell(CELL, {"tooling": fresh_address(), "manipulation": fresh_address()}, tmp_path)
-    config = new_config("hdd_3_5", "samsung", 1, str(cell), "xarm", [])
+    served: list[EmulatedCell] = []
 
     def start(emulated: EmulatedCell) -> None:
         for emulator in emulated.arms.values():
             sdk_ports(emulator)
+        served.append(emulated)
 
-    record, emulated = emulated_teardown(config, tmp_path / "run", Progress(0.0, echo=lambda line: None), start=start)
-    assert record.result.complete and record.data["parts_removed"] == record.data["parts_seen"], record.data
-    assert str(record.data["audit"]).startswith("passed"), record.data["audit"]
-    assert record.result.run.simulated  # emulated controllers: labelled so
+    monkeypatch.setattr(xarm_emulated, "start_emulators", start)
+    run = tmp_path / "run"
+    result = egrap("teardown", "--executor", "xarm", "--cell", str(cell), "--device", "samsung", "--seed", "1",
+                   "--run-dir", str(run), "--no-live")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "emulated controllers served here for arms tooling, manipulation" in result.stderr
+    report = json.loads((run / "report.json").read_text(encoding="utf-8"))
+    assert report["result"] == "complete" and report["parts_removed"] == report["parts_seen"] > 20, report
+    assert str(report["audit"]).startswith("passed"), report["audit"]
+    assert report["simulated"] is True  # emulated controllers: labelled so
+    (emulated,) = served
     for name, emulator in emulated.arms.items():
         assert emulator.sent("set_position"), name
         assert not emulator.unknown_registers, (name, emulator.unknown_registers)
+        assert emulator.controller.state == 4, name  # stopped at the end of the run, and no longer served
