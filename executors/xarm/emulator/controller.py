@@ -11,7 +11,8 @@ Moves, the controller's pause instruction, the tool payload and GPIO writes sent
 are queued and run in order; what the SDK asked to hear about (its feedback type when the
 command came) is reported when a command is reached or finished. A move beyond the arm's reach
 is refused with warning 14 ("no solution"); with reduced mode or the fence on, a move leaving
-the TCP boundary stops with error 35 where it crosses, and reduced mode caps the speeds.
+the TCP boundary stops with error 35 where it crosses, and reduced mode caps the speeds. The
+simulation mode (``set_simulation_robot``) is kept and reported, and changes nothing else.
 """
 from __future__ import annotations
 
