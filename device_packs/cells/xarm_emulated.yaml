@@ -5,6 +5,8 @@
 # `egrap xarm emulate --cell xarm_emulated` (one emulated controller per arm at
 # the SDK's own ports, which is why each arm has its own address; port 502 needs
 # root). Everything else is as in xarm_example.yaml, made up as it is there.
+# The emulated controllers' clocks run 100 times faster than the wall clock
+# (emulation.time_scale; 1 is real time), so a whole teardown takes seconds.
 # See "The controller emulator" in docs/real-cell.md for what it models.
 #
 # World frame as in paper_testbed.yaml: origin at the holder, metres. Each
@@ -74,8 +76,15 @@ bins:
   components: {position: [0.30, 0.30, 0.05]}
   boards: {position: [-0.30, 0.15, 0.05]}
   chassis: {position: [0.30, 0.15, 0.05]}
+emulation:
+  time_scale: 100
 safety:
   margin: 0.02
   max_speed: 0.5
-  box: {min: [-0.45, -0.45, -0.005], max: [0.45, 0.45, 0.40]}
+  # The holder is a fork on a stand, 0.20 m above the bench: the drive rests on
+  # its rim, open in the middle, so that after the flip the vacuum cup (the
+  # flange 0.10 m behind it) puts the drive down from below. The box reaches
+  # down to the bench; on a flat holder (min z at the holder) the executor
+  # refuses the flip's place, the flange being below the holder.
+  box: {min: [-0.45, -0.45, -0.20], max: [0.45, 0.45, 0.40]}
   watchdog: 30
