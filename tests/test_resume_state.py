@@ -15,6 +15,7 @@ from egrap.teardown_progress import Progress
 from egrap.teardown_run import RunRecord, new_config, run_in_folder
 from engine.defaults import DEFAULT_CELL
 from engine.loop.journal import JOURNAL_NAME, RecordKill, kill_after, read_journal
+from engine.protocols.executor import Executor
 from engine.protocols.scanner import Scanner
 from engine.scene.model import PartInstance
 
@@ -65,8 +66,12 @@ def test_a_part_seen_before_the_kill_stays_until_a_rescan_explains_its_absence(
     state = read_journal(folder / JOURNAL_NAME)
     assert missed in {part.id for part in state.resumed().present}  # in the graph again at the resume
     build = teardown_run.build_executor
-    monkeypatch.setattr(teardown_run, "build_executor",
-                        lambda *args: (lambda b, s: (b, FirstScanMisses(s, missed)))(*build(*args)))
+
+    def build_missing(*args: Any) -> tuple[Executor, Scanner]:
+        executor, scanner = build(*args)
+        return executor, FirstScanMisses(scanner, missed)
+
+    monkeypatch.setattr(teardown_run, "build_executor", build_missing)
     record = _run(_config(), folder)
     assert record is not None and record.result.complete, record and record.result.audit.summary()
     resumed = _records(folder)[k:]
