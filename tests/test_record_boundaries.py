@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,6 +22,7 @@ from engine.cell.loader import load_cell
 from engine.defaults import DEFAULT_CELL
 from engine.loop.journal import JOURNAL_NAME, RecordKill, kill_after, read_journal
 from engine.scheduling.state import AT_HOME
+from tests.conftest import REPO
 
 KINEMATIC = ("hdd_3_5", "samsung", 5, "kinematic")
 SIM = ("hdd_3_5", "seagate", 2, "sim")
@@ -228,3 +231,52 @@ def test_ctrl_c_during_each_kind_of_action_resumes_to_a_complete_audited_teardow
         assert record is not None and record.result.complete, (k, record and record.result.audit.summary())
         assert set(record.result.removed) == removed
         assert max(Counter(r["part"] for r in _records(folder) if r["kind"] == "removed").values()) == 1
+
+
+FULL_DISK_RUN = """
+import json, resource, signal, sys
+from pathlib import Path
+from egrap import teardown_run
+from egrap.teardown_progress import Progress
+from engine.loop.journal import JournalWriteError
+
+config, folder, limit = json.loads(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
+built = []
+build = teardown_run.build_executor
+teardown_run.build_executor = lambda *args: built.append(build(*args)) or built[-1]
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG), as on a full disk
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
+try:
+    teardown_run.run_in_folder(config, folder, Progress(), None, drawings=False, durable=False)
+except JournalWriteError as failure:
+    print(json.dumps({"error": str(failure), "arms_stopped": built[0][0].stop_reason}))
+"""
+
+
+def test_a_full_disk_mid_run_stops_every_arm_names_the_journal_and_resumes_once_space_is_freed(
+        tmp_path: Path, kinematic_reference: tuple[list[dict[str, Any]], set[str]]) -> None:
+    """No file of the run may grow past half the uninterrupted run's journal (RLIMIT_FSIZE: what a
+    disk filling up mid-run does to the writes): the run stops, every arm sent its stop, the error
+    names the journal and the record that did not fit; once the space is back, a resume finishes it."""
+    records, removed = kinematic_reference
+    config, folder = _config(*KINEMATIC), tmp_path / "run"
+    limit = sum(len(json.dumps(r, sort_keys=True).encode()) + 1 for r in records) // 2
+    run = subprocess.run([sys.executable, "-c", FULL_DISK_RUN, json.dumps(config), str(folder), str(limit)],
+                         check=False, capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert run.returncode == 0 and run.stdout, run.stderr
+    stopped = json.loads(run.stdout)
+    assert stopped["error"].startswith(f"journal {folder / JOURNAL_NAME}: its '") and "File too large" in stopped[
+        "error"] and f"egrap teardown --resume {folder}" in stopped["error"]
+    assert stopped["arms_stopped"].startswith("stopped by an error: journal ")
+    written = (folder / JOURNAL_NAME).read_bytes()
+    assert len(written) <= limit and 1 < written.count(b"\n") < len(records)
+    state = read_journal(folder / JOURNAL_NAME)
+    assert state.ended is None
+    record = _run(config, folder, None)
+    resumed = _records(folder)
+    assert record is not None and record.result.complete, record and record.result.audit.summary()
+    assert [r["kind"] for r in resumed].count("cut") == int(not written.endswith(b"\n"))
+    _assert_taken_home_first(resumed)
+    _assert_chains_whole(resumed)
+    assert set(record.result.removed) == removed
+    assert max(Counter(r["part"] for r in resumed if r["kind"] == "removed").values()) == 1

@@ -18,7 +18,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any, BinaryIO
 
 from engine.actions.factory import Action
 from engine.actions.roles import Role
@@ -36,6 +36,11 @@ JOURNAL_VERSION = 1
 
 class JournalError(EgrapError):
     """A journal that cannot be read back: not one, or damaged before its last line."""
+
+
+class JournalWriteError(EgrapError):
+    """A journal line that could not be written (the disk full, the file grown past a limit): the
+    run stops; every line before it is whole on disk, so the run resumes once the cause is gone."""
 
 
 class RecordKill(BaseException):
@@ -77,12 +82,13 @@ class Journal(RunListener):
         self.path, self.offset, self.durable = Path(path), offset, durable
         self.after_record = after_record
         self.lines = 0  # whole lines in the file
-        self._file: IO[str] | None = None
+        self._file: BinaryIO | None = None
 
     def open(self) -> Journal:
         if self.after_record is not None and self.path.is_file():
             self.lines = self.path.read_bytes().count(b"\n")
-        self._file = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - kept open for the run
+        # unbuffered: a line is handed to the OS whole in write(), nothing is left to fail at close
+        self._file = open(self.path, "ab", buffering=0)  # noqa: SIM115 - kept open for the run
         return self
 
     def close(self) -> None:
@@ -93,10 +99,18 @@ class Journal(RunListener):
     def write(self, kind: str, **fields: Any) -> None:
         if self._file is None:
             raise EgrapError(f"journal {self.path} is not open")
-        self._file.write(json.dumps({"kind": kind, **fields}, sort_keys=True) + "\n")
-        self._file.flush()
-        if self.durable:
-            os.fsync(self._file.fileno())
+        line = memoryview((json.dumps({"kind": kind, **fields}, sort_keys=True) + "\n").encode("utf-8"))
+        try:
+            while line:  # a write may take part of the line (the disk filling up): the rest, or its error
+                line = line[self._file.write(line) or 0:]
+            if self.durable:
+                os.fsync(self._file.fileno())
+        except OSError as exc:
+            self.close()  # no later line may follow a torn one: a resume cuts it back first
+            raise JournalWriteError(f"journal {self.path}: its '{kind}' record could not be written "
+                                    f"({exc.strerror or exc}); the run stops here, every arm sent its stop. "
+                                    f"Every record before it is kept: free the space, then egrap teardown "
+                                    f"--resume {self.path.parent}") from exc
         self.lines += 1
         if self.after_record is not None:
             self.after_record(self.lines)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Sequence
+from contextlib import suppress
 from dataclasses import dataclass, replace
 from typing import Protocol, runtime_checkable
 
@@ -425,7 +426,8 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
     can (``Rebuilds``), the run goes on from its side and its completed removals, and the re-scan
     reconciles the record with what is seen. ``recovery=False`` runs without retries or re-scan
     recoveries (a failure blocks its part at once: the bench's baseline). Ctrl-C stops every arm,
-    tells ``listener`` how each action in flight ended (stopped), and re-raises."""
+    tells ``listener`` how each action in flight ended (stopped), and re-raises; so does any error
+    (a journal line that cannot be written: the disk full), told to ``listener`` where it still can."""
     if executor.device is None:
         raise EgrapError(f"executor '{executor.name}' has no device: load_device before the loop")
     state = resume or JournalState()
@@ -437,6 +439,11 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
     except KeyboardInterrupt:
         executor.stop_all("interrupted (Ctrl-C)")
         _report_stopped(executor, scheduler.state.in_flight, listener)
+        raise
+    except Exception as failure:  # a record that cannot be written, a back-end's error: no arm goes on
+        executor.stop_all(f"stopped by an error: {failure}")
+        with suppress(Exception):  # the listener may be what failed; the error raised is the first one
+            _report_stopped(executor, scheduler.state.in_flight, listener)
         raise
     seen = {**state.seen, **{p.id: p for p in run.seen}}
     verdict = judge(executor, pack, seen.values())
