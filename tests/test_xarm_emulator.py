@@ -26,6 +26,8 @@ from executors.xarm.emulator.protocol import Request, Status, reply, split_reque
 from executors.xarm.sdk import XArmAPI
 from tests.conftest import fresh_address, loopback_cell
 
+pytestmark = pytest.mark.slow  # through the real SDK against the emulator: seconds a test (CI runs them)
+
 START = (300.0, 0.0, 300.0)
 
 

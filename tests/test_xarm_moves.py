@@ -20,6 +20,8 @@ from executors.xarm.emulator import ControllerEmulator, EmulatedCell
 from executors.xarm.frames import MM, TargetRefused, move_refusal, to_arm_mm
 from tests.test_xarm_stops import action, set_up, until
 
+pytestmark = pytest.mark.slow  # through the real SDK against the emulator: seconds a test (CI runs them)
+
 FLAT_HOLDER = SafetyBox((-0.45, -0.45, -0.005), (0.45, 0.45, 0.40))  # the box's floor at the holder
 TIME_SCALE = 20.0  # the emulators' clocks against the wall's in the tests that move far
 

@@ -33,6 +33,8 @@ from executors.xarm.executor import REPORT_SILENCE, STOP_BOUND, XArmExecutor
 from tests.conftest import REPO, fresh_address, next_outcome
 from tests.test_xarm_executor import SAFETY_ORDER
 
+pytestmark = pytest.mark.slow  # through the real SDK against the emulator: seconds a test (CI runs them)
+
 STOP_WITHIN = 0.25  # s from the fault being observable (or the stop called) to every arm's stop sent
 EMULATED = REPO / "device_packs" / "cells" / "xarm_emulated.yaml"
 RUN_OUTPUT = ("tool", 0)  # the example cell's screwdriver run line
