@@ -20,7 +20,6 @@ from egrap.teardown_cli import teardown
 from egrap.xarm_cli import app as xarm_app
 from engine.defaults import DEFAULT_CELL
 from engine.errors import EgrapError, InvalidInputError, UsageError
-from sim.defaults import DEFAULT_DEVICE
 
 if TYPE_CHECKING:
     from executors.registry import ExecutorRegistry
@@ -80,7 +79,8 @@ def plan(
                                                            "model's ground truth."),
     json_out: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
     dot: Path | None = typer.Option(None, "--dot", help="Also write the part graph as Graphviz DOT."),
-    cell: str = typer.Option(DEFAULT_CELL, "--cell", help="Cell file or bundled cell name (bin poses, arms)."),
+    cell: str | None = typer.Option(None, "--cell", help="Cell file or bundled cell name (bin poses, arms; "
+                                                          f"default: the cell the pack names, else {DEFAULT_CELL})."),
     schedule: bool = typer.Option(False, "--schedule", help="Also schedule the scene on the cell's arms "
                                                             "(--gantt and --timeline imply it)."),
     gantt: Path | None = typer.Option(None, "--gantt", help="Draw the schedule's Gantt chart (PNG)."),
@@ -91,7 +91,8 @@ def plan(
     fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. failed_engagement=0.1 "
                                                         "(kinematic) or vacuum_leak=0.2 (sim); repeatable."),
     device: str | None = typer.Option(None, "--device", help="Device model the sim builds (sim executor; "
-                                                               f"default {DEFAULT_DEVICE})."),
+                                                               "default: one of the pack's models, drawn by "
+                                                               "--seed, printed)."),
     gui: bool = typer.Option(False, "--gui", help="Open the sim's window (sim executor)."),
     rollouts: int = typer.Option(0, "--rollouts", min=0, help="Plan the order first by at most this many "
                                  "rollouts on the motion model, each a whole run of the scene (0: none; 400 "
@@ -128,21 +129,30 @@ def plan(
         raise UsageError("--scene is needed (a scene file or one of the pack's scenes), unless the sim "
                          "executor plans its device model's ground truth (--schedule --executor sim)")
     pack_file = locate_pack(pack)
+    the_pack = load_pack(pack, registry.primitives()) if cell is None else None  # the cell it names
+    cell = cell or (the_pack.cell if the_pack else None) or DEFAULT_CELL
     scene_file = locate_scene(pack, scene) if scene is not None else None
     check_outputs({"--dot": dot, "--gantt": gantt, "--timeline": timeline},
                   {"pack": pack_file, "cell": locate_cell(cell), **({"scene": scene_file} if scene_file else {})},
                   {"the pack's scenes": pack_file.parent / SCENES_DIR,
                    "the pack's tests": pack_file.parent / "tests",
                    "the pack's device models": pack_file.parent / MODELS_DIR})
-    the_pack = load_pack(pack, registry.primitives())
+    the_pack = the_pack or load_pack(pack, registry.primitives())
     the_cell = load_cell(cell)
+    if device is None and scheduling and issubclass(registry.get(backend), SimExecutor):
+        from sim.model import draw_model
+
+        device = options["device"] = draw_model(the_pack, seed or 0)
+        typer.echo(f"device: {device} (drawn by seed {seed or 0} from pack '{the_pack.name}''s models; "
+                   f"--device names one)", err=True)
     if scene_file is not None:
         observed = load_scene(scene_file, the_pack, display_name=display_path(scene_file))
     else:
         from sim.ground_truth import ground_truth_scene
         from sim.model import load_device_model
 
-        observed = ground_truth_scene(load_device_model(device or DEFAULT_DEVICE, the_pack), the_pack, the_cell)
+        assert device is not None  # a sim executor's run, its model drawn above
+        observed = ground_truth_scene(load_device_model(device, the_pack), the_pack, the_cell)
         typer.echo(f"scene: {observed.source}", err=True)
     result = plan_scene(the_pack, observed, the_cell.bins)
     if not json_out:  # the plan shows while the schedule runs

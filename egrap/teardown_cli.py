@@ -36,7 +36,8 @@ def teardown(
     device: str | None = typer.Option(None, "--device", help="Device model (family) of the pack; default: "
                                                              "one drawn at random by the seed."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the run (default: random, printed)."),
-    cell: str = typer.Option(DEFAULT_CELL, "--cell", help="Cell file or bundled cell name."),
+    cell: str | None = typer.Option(None, "--cell", help="Cell file or bundled cell name (default: the cell the "
+                                                          f"pack names, else {DEFAULT_CELL})."),
     executor: str = typer.Option("sim", "--executor", help="Any registered executor (egrap executors lists "
                                                            "them, plugins included)."),
     fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. vacuum_leak=0.2 (sim) "

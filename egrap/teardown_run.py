@@ -28,6 +28,7 @@ from egrap.teardown_report import LayerStarts, layer_dot, summary, summary_table
 from engine.atomic_file import write_text_atomic
 from engine.cell.loader import check_pack_against_cell, load_cell
 from engine.cell.model import Cell
+from engine.defaults import DEFAULT_CELL
 from engine.errors import EgrapError, UsageError
 from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState, cut_torn_tail
 from engine.loop.teardown import Listeners, TeardownResult, run_teardown
@@ -40,11 +41,12 @@ from engine.records import save_timeline
 from engine.scene.sides import sides_in_order
 from engine.suggest import did_you_mean
 from executors.kinematic import KinematicExecutor
+from executors.kinematic.device import Fastening
 from executors.kinematic.scanner import KinematicOracleScanner, TruthScanner
 from executors.registry import load_registry
 from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
-from sim.model import available_models, load_device_model
+from sim.model import available_models, draw_model, load_device_model
 from sim.scanner import OracleScanner
 from sim.world import SimSettings
 
@@ -55,13 +57,14 @@ ALIGNMENT_SOURCES = {"image": "measured from the micro-camera frame (simulated)"
                      "truth": "the sim's truth plus noise (simulated ground truth, not measured)"}
 
 
-def new_config(pack: str, device: str | None, seed: int | None, cell: str, executor: str, faults: list[str],
+def new_config(pack: str, device: str | None, seed: int | None, cell: str | None, executor: str, faults: list[str],
                gui: bool = False, scanner: str | None = None, coarse_only: bool = False,
                recovery: bool = True, detector: str = DEFAULT_DETECTOR, weights: str | None = None,
                align: str | None = None, labels: list[str] | None = None) -> dict[str, Any]:
     """A checked config for a new run: a random seed and a device drawn by it where none is given; the
     executor and detector any registered one, the scanner by default the learned detector on a sim
-    executor's camera and the oracle on any other. See the module docstring for the fields."""
+    executor's camera and the oracle on any other, the cell by default the one the pack names (else the
+    paper's testbed). See the module docstring for the fields."""
     kind = load_registry().get(executor)  # a usage error names the registered ones
     on_sim = issubclass(kind, SimExecutor)
     scanner = ("detector" if on_sim else "oracle") if scanner is None else scanner
@@ -88,13 +91,12 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
         raise UsageError(f"--weights {weights}: no such file")
     the_pack = load_pack(pack)
     seed = random.SystemRandom().randrange(2**31) if seed is None else seed
+    cell = cell or the_pack.cell or DEFAULT_CELL
     models = available_models(the_pack)
-    if not models:
-        raise UsageError(f"pack '{the_pack.name}' has no device models to take apart in simulation")
     if device is not None and device not in models:
         raise UsageError(f"pack '{the_pack.name}' has no device model '{device}'{did_you_mean(device, list(models))} "
-                         f"(models: {', '.join(sorted(models))})")
-    device = device or random.Random(seed).choice(sorted(models))
+                         f"(models: {', '.join(sorted(models)) or 'none'})")
+    device = device or draw_model(the_pack, seed)
     config = {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
               "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only, "recovery": recovery,
               **({"align": align or DEFAULT_ALIGNMENT} if on_sim else {}),
@@ -129,7 +131,8 @@ def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
     """The executor the run's config names, built through the registry and set up with the device
     loaded, and the scanner that sees it: on a sim, its camera through the detector (or the sim's
     truth); on any other executor, the device model's ground truth (the kinematic executor's own,
-    which knows what is gone). A resumed run's ``state`` gives the detector scanner the parts (and
+    which knows what is gone and what was undone in place, and holds parts by the model's relations).
+    A resumed run's ``state`` gives the detector scanner the parts (and
     ids) its journal saw."""
     kind = load_registry().get(config["executor"])
     backend = kind.from_options(_executor_options(kind, config))
@@ -137,10 +140,12 @@ def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
         if isinstance(backend, SimExecutor):
             return backend, _sim_scanner(backend, config, pack, cell, state)
         backend.setup(cell)
-        truth = ground_truth_scene(load_device_model(config["device"], pack), pack, cell).instances
-        backend.load_device(pack, truth)  # the device's truth
-        if isinstance(backend, KinematicExecutor):
+        model = load_device_model(config["device"], pack)
+        truth = ground_truth_scene(model, pack, cell).instances
+        if isinstance(backend, KinematicExecutor):  # the device's truth, held as the model's relations say
+            backend.load_device(pack, truth, Fastening.of_model(model))
             return backend, KinematicOracleScanner(backend)
+        backend.load_device(pack, truth)  # the device's truth
         return backend, TruthScanner(pack, truth, state.removed if state else ())
     except BaseException:
         backend.shutdown()

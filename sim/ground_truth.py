@@ -41,7 +41,8 @@ def ground_truth_scene(model: DeviceModel, pack: Pack, cell: Cell) -> Scene:
     where they are once the device is turned over."""
     if model.pack != pack.name:
         raise ValueError(f"model '{model.name}' is for pack '{model.pack}', not '{pack.name}'")
-    instances = tuple(PartInstance.make(p.id, p.label, visible_point(model, p, cell.holder), p.size[:2])
+    instances = tuple(PartInstance.make(p.id, p.label, visible_point(model, p, cell.holder), p.size[:2],
+                                        sequence=p.sequence)
                       for p in model.parts.values())
     drivers = cell.arms_with("screwdriver") or list(cell.arms.values())
     return Scene(instances, model.sides[0], drivers[0].home,

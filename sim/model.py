@@ -7,6 +7,7 @@ face for the other side.
 """
 from __future__ import annotations
 
+import random
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +37,7 @@ class ScrewVariant:
     shank_length: float
     thread_pitch: float
     capture_tolerance: float
+    drive: str = "torx_t8"
 
     @property
     def turns(self) -> float:
@@ -62,6 +64,13 @@ class Hub:
 
 
 @dataclass(frozen=True, slots=True)
+class Connector:
+    kind: str          # board_to_board, zif, coax or wire_to_board
+    mates_with: str    # the part its socket is on
+    mated: bool = True
+
+
+@dataclass(frozen=True, slots=True)
 class ModelPart:
     id: str
     label: str
@@ -78,6 +87,9 @@ class ModelPart:
     floor: tuple[float, float] | None = None
     hub: Hub | None = None
     suction: tuple[SuctionRegion, ...] = ()
+    captive: bool = False              # a screw that stays in its host once loosened
+    connector: Connector | None = None
+    sequence: int | None = None        # its number in a documented order
 
     @property
     def is_screw(self) -> bool:
@@ -115,12 +127,35 @@ class DeviceModel:
     def children(self, part_id: str) -> list[str]:
         return [p.id for p in self.parts.values() if p.host == part_id]
 
+    def held_by(self, part_id: str) -> tuple[str, ...]:
+        """The parts that ``part_id`` (a screw or a mated connector) holds together while it is
+        fastened: its host and what it threads into or mates with, never the chassis (it sits in the
+        holder); () for a part that fastens nothing."""
+        part = self.parts[part_id]
+        if part.is_screw:
+            joined = (part.host, part.threads_into)
+        elif part.connector is not None and part.connector.mated:
+            joined = (part.host, part.connector.mates_with)
+        else:
+            return ()
+        return tuple(dict.fromkeys(p for p in joined if p is not None and p != self.root))
+
 
 _DEFAULT_MATERIAL = {"screw": "stainless_steel"}
 
 
 def available_models(pack: Pack) -> list[str]:
     return [f.stem for f in model_files(locate_pack(pack.name).parent)]
+
+
+def draw_model(pack: Pack, seed: int) -> str:
+    """The pack's device model a run with ``seed`` takes when none is named: drawn by the seed from the
+    pack's models in name order; UsageError for a pack with none."""
+    models = sorted(available_models(pack))
+    if not models:
+        raise UsageError(f"pack '{pack.name}' has no device models (its {MODELS_DIR}/ folder holds no *.yaml) "
+                         f"to take apart in simulation; docs/device-models.md says how to write one")
+    return random.Random(seed).choice(models)
 
 
 def locate_model(path_or_name: str | Path, pack: Pack) -> Path:
@@ -150,7 +185,7 @@ def build_device_model(data: Mapping[str, Any], pack: Pack, source: str = "") ->
         raise UsageError(f"the simulator turns a device over once: it needs a pack with two sides, pack "
                          f"'{pack.name}' has {len(sides)} ({', '.join(sides)})")
     variants = {name: ScrewVariant(name, v["head_diameter"], v["head_height"], v["shank_length"],
-                                   v["thread_pitch"], v["capture_tolerance"])
+                                   v["thread_pitch"], v["capture_tolerance"], v["drive"])
                 for name, v in data["screw_variants"].items()}
     raw_parts: dict[str, Any] = data["parts"]
     parts: dict[str, ModelPart] = {}
@@ -171,14 +206,16 @@ def _outward(label: str, pack: Pack, sides: list[str]) -> int:
 
 
 def _solid(part_id: str, raw: Mapping[str, Any], pack: Pack, sides: list[str]) -> ModelPart:
-    hub = raw.get("hub")
+    hub, connector = raw.get("hub"), raw.get("connector")
     return ModelPart(
         part_id, raw["label"], pack.side_of(raw["label"]), _outward(raw["label"], pack, sides), raw["shape"],
         tuple(raw["center"]), tuple(raw["size"]), raw.get("host"), raw.get("material", "aluminium"),
         wall=raw.get("wall", 0.0), floor=tuple(raw["floor"]) if "floor" in raw else None,
         hub=Hub(tuple(hub["at"]), hub["diameter"], hub["top"]) if hub else None,
         suction=tuple(SuctionRegion(r["face"], tuple(r["center"]), tuple(r["size"]))
-                      for r in raw.get("suction", ())))
+                      for r in raw.get("suction", ())),
+        connector=Connector(connector["kind"], connector["mates_with"], connector.get("mated", True))
+        if connector else None, sequence=raw.get("sequence"))
 
 
 def _screw(part_id: str, raw: Mapping[str, Any], pack: Pack, sides: list[str], variant: ScrewVariant,
@@ -191,4 +228,5 @@ def _screw(part_id: str, raw: Mapping[str, Any], pack: Pack, sides: list[str], v
     return ModelPart(part_id, raw["label"], pack.side_of(raw["label"]), outward, "screw",
                      (raw["at"][0], raw["at"][1], z), (d, d, variant.head_height), raw["host"],
                      raw.get("material", _DEFAULT_MATERIAL["screw"]), variant=variant,
-                     threads_into=raw.get("threads_into", root))
+                     threads_into=raw.get("threads_into", root), captive=bool(raw.get("captive", False)),
+                     sequence=raw.get("sequence"))

@@ -201,7 +201,7 @@ def test_the_audit_rederives_an_order_inside_a_label(laptop: Pack, cell: Cell) -
     c = next(i for i in run.intervals if i.part == "heatsink_screw_c" and i.template == "unscrew_ph0")
     swapped = [replace(i, start=i.start - 200, end=i.end - 200) if i.part == "heatsink_screw_c" else i
                for i in run.intervals]
-    assert c.start > a.end
+    assert c.start >= a.end
     found = [v.rule for v in audit_run(laptop, scene, cell, swapped).violations if v.check == "precedence"]
     assert "heatsink_screws_in_their_order" in found
 

@@ -37,6 +37,9 @@ layers:
   - {name: L2, title: internals, side: bottom}
   - {name: L3, title: keyboard side, side: top}
 
+# The cell a run takes when no --cell is given.
+cell: laptop_cell
+
 reorientations:
   - {from: bottom, to: top, template: turn_over}
 
@@ -105,12 +108,14 @@ labels:
     default_extent: [0.05, 0.05]
     actions: [take_part, drop_component]
   heatsink_screw:
-    description: Heat-sink screws, numbered 1-4 on the heat sink, loosened in that (star) order.
+    description: >-
+      Captive heat-sink screws, numbered 1-4 on the heat sink, loosened in that (star) order;
+      they stay in the heat sink and leave with it.
     category: fastener
     priority: 1
     layer: L2
     expected_count: 4
-    actions: [unscrew_ph0, drop_screw]
+    actions: [unscrew_ph0]
   heatsink:
     category: component
     priority: 3

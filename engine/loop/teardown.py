@@ -38,6 +38,7 @@ from engine.scheduling.state import Progress, RunState
 
 MOVED = 5e-4  # m: an untouched part a scan sees this far from where the graph has it has moved
 MAX_RECOVERIES = 3  # failures of one part a re-scan may explain before the retry policy decides alone
+MAX_REOPENS = 3  # times one part may be re-opened (reported done, still seen) before the run stops
 REPICK_ON = frozenset({FailureReason.LOST_SUCTION.value, FailureReason.SLIP.value})  # re-scan, pick again
 
 
@@ -145,7 +146,8 @@ class Reconciler(Lookout):
 
     def rescan(self, failed: str | None = None) -> None:
         """Scan the side that is up and reconcile: new parts enter the graph, a part reported done
-        but still seen is re-opened, an untouched part that moved is replaced at its new pose, an
+        but still seen is re-opened (unless its chain leaves it in place and the scan sees it in the
+        state that left: unplugged, loosened), an untouched part that moved is replaced at its new pose, an
         untouched part no longer seen leaves. Parts an arm works on now are left alone; ``failed``, the
         part whose failure the scan is for, does not leave unseen (its failure is decided on next).
         A scan the executor's stop cut short (or found stopped) is no view of the device: nothing is
@@ -172,6 +174,8 @@ class Reconciler(Lookout):
                     state.next_jobs.pop(part.id, None)
                     state.dirty.add(part.id)
                 continue
+            if part.id in done and part.state is not None and state.pack.stays_in_place(part.label):
+                continue  # seen as its chain leaves it in place (unplugged, loosened): done, not re-opened
             if part.id in done and (why := self._reopen(part, at)):
                 out_of_tries[part.id] = why
             fresh.append(part)
@@ -197,7 +201,9 @@ class Reconciler(Lookout):
     def _reopen(self, part: PartInstance, at: float) -> str | None:
         """A part reported removed is still seen: it is open again under its id, its chain from the
         start. Each re-open is a try of the chain's first action that did not take the part out; when
-        that action's retry policy has no try left (or the run does not retry), why it is blocked."""
+        that action's retry policy has no try left (or the run does not retry), why it is blocked. A
+        part re-opened more than MAX_REOPENS times while its policy has tries left stops the run (every
+        arm), with the reason."""
         state, times = self.state, self.reopens[part.id] + 1
         why = "still in the device after its removal was reported"
         state.removed.remove(part.id)
@@ -206,9 +212,16 @@ class Reconciler(Lookout):
         state.listener.reopened(part.id, why, at)
         self.reopens[part.id] = times
         first = state.pack.templates[state.pack.labels[part.label].actions[0]]
-        if state.recovery and first.retry.has_try_after(times - 1):
-            return None
-        return f"{first.name}: {why}, {times} time{'s' * (times != 1)}"
+        if not (state.recovery and first.retry.has_try_after(times - 1)):
+            return f"{first.name}: {why}, {times} time{'s' * (times != 1)}"
+        if times > MAX_REOPENS:  # tries left, but the same thing again and again: stop, never a livelock
+            stop = (f"{part.id} ({part.label}) re-opened {times} times: {why}; its chain "
+                    f"({', '.join(state.pack.labels[part.label].actions)}) neither takes it out nor leaves it in a "
+                    f"state a scan tells apart (unplugged, loosened); the run stops")
+            state.stopped = state.stopped or stop
+            state.executor.stop_all(stop)
+            return stop
+        return None
 
     def _untouched(self, part_id: str) -> bool:
         """No action of the part's chain has succeeded yet (it still lies where the scan sees it)."""

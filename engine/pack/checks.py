@@ -343,11 +343,12 @@ class PackMeaning:
         for path, feature in self.format_2_features():
             self.error(path, f"{feature} is new in pack format 2; set 'egrap_pack: 2' (a version 1 pack "
                        "means the same as version 2)", key=path[-1] in ("except", "expected_count", "tool",
-                                                                        "orientation", "detector_classes"))
+                                                                        "orientation", "detector_classes", "cell"))
 
     def format_2_features(self) -> Iterable[tuple[JsonPath, str]]:
-        if "detector_classes" in self.data:
-            yield ("detector_classes",), "'detector_classes'"
+        for key in ("detector_classes", "cell"):
+            if key in self.data:
+                yield (key,), f"'{key}'"
         for name, label in self.labels.items():
             if "expected_count" in _map(label):
                 yield ("labels", name, "expected_count"), "'expected_count'"

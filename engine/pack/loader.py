@@ -170,4 +170,5 @@ def build_pack(document: Document) -> Pack:
                               for n in data["templates"]}),
         source=document.file,
         detector_classes=frozen_map(data.get("detector_classes", {})),
+        cell=data.get("cell"),
     )

@@ -178,6 +178,7 @@ class Pack:
     templates: Mapping[str, Template]
     source: str = ""
     detector_classes: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
+    cell: str | None = None  # the cell a run takes when none is given: a bundled name or a file path
 
     @property
     def ordering_rules(self) -> tuple[Rule, ...]:
@@ -188,6 +189,12 @@ class Pack:
     def safety_rules(self) -> tuple[Rule, ...]:
         """The rules checked before an action starts, whose violation stops the run."""
         return tuple(rule for rule in self.rules if not rule.orders)
+
+    def stays_in_place(self, label: str) -> bool:
+        """Whether the label's chain leaves its part in the device (no step carries it to a bin: a
+        connector unplugged, a captive screw loosened) rather than taking it out."""
+        return not any("bin" in step.params for action in self.labels[label].actions
+                       for step in self.templates[action].steps)
 
     def label_for(self, name: str) -> str | None:
         """The label a detector class or label name stands for (None: neither)."""

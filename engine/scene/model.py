@@ -40,6 +40,7 @@ class PartInstance:
     orientation: Quat = IDENTITY
     confidence: float = 1.0
     sequence: int | None = None  # its number in a documented order (a 'sequence' rule by: sequence)
+    state: str | None = None  # what an operation left it as in place ('unplugged', 'loosened'); None: as it came
 
     @property
     def xy(self) -> tuple[float, float]:

@@ -2,8 +2,8 @@
 
 A device model is one product variant's geometry, the simulator's ground truth.
 The engine only checks it here (shape, then meaning: labels declared by the
-pack, hosts that exist and form one tree, screws on their host, parts inside
-the device); building a world from it is ``sim/``'s job.
+pack, hosts, threads and mates that exist, hosts that form one tree, screws on
+their host, parts inside the device); building a world from it is ``sim/``'s job.
 """
 from __future__ import annotations
 
@@ -76,18 +76,20 @@ class _ModelMeaning:
                                                     f"'{self.pack.name}'{did_you_mean(label, self.pack.labels)}")
 
     def check_references(self, part_id: str, part: dict[str, Any]) -> None:
-        for key in ("host", "threads_into"):
-            name = part.get(key)
+        connector = part.get("connector", {})
+        for path, name in ((("host",), part.get("host")), (("threads_into",), part.get("threads_into")),
+                           (("connector", "mates_with"), connector.get("mates_with"))):
+            key = path[-1]
             if name is None:
                 continue
             if name not in self.parts:
-                self.error(("parts", part_id, key), f"{key} '{name}' is not a part of this model"
-                                                    f"{did_you_mean(name, self.parts)}")
+                self.error(("parts", part_id, *path), f"{key} '{name}' is not a part of this model"
+                                                      f"{did_you_mean(name, self.parts)}")
             elif name == part_id:
-                self.error(("parts", part_id, key), f"part '{part_id}' cannot be its own {key}")
+                self.error(("parts", part_id, *path), f"part '{part_id}' cannot be its own {key}")
             elif "variant" in self.parts[name]:
-                self.error(("parts", part_id, key), f"{key} '{name}' is a screw; a part is mounted on, "
-                                                    "and a screw threads into, a solid part")
+                self.error(("parts", part_id, *path), f"{key} '{name}' is a screw; a part is mounted on, a "
+                                                      "screw threads into and a connector mates with a solid part")
         variant = part.get("variant")
         if variant is not None and variant not in self.data["screw_variants"]:
             hint = did_you_mean(variant, self.data["screw_variants"])

@@ -7,10 +7,13 @@ gripper closing, a tool change at the rack, turning the tool to a new
 orientation) and its dwell. Every number this executor reports is simulated,
 never measured.
 
-The device it is given (``load_device``) is its ground truth: lifting a part
-(a ``lift``, or a ``place`` of a picked part) that a fastener still in place
-holds ends in a resistance stop, as on the real cell (see ``device``); so does
-prying it open or pulling it while one holds it.
+The device it is given (``load_device``, with a device model's relations where
+there is one) is its ground truth: lifting a part (a ``lift``, or a ``place`` of
+a picked part) that a fastener still in place holds ends in a resistance stop,
+as on the real cell (see ``device``); so does prying it open or pulling it while
+one holds it. An action that carries its part to a bin takes it out; one that
+does not may undo a fastener in place (a screw loosened, a connector unplugged),
+which stays, in its new state, and holds nothing more.
 """
 from __future__ import annotations
 
@@ -34,7 +37,7 @@ from engine.protocols.executor import DiscreteEventExecutor
 from engine.protocols.plugins import check_options
 from engine.records import FailureReason, Outcome
 from engine.scene.model import PartInstance
-from executors.kinematic.device import KinematicDevice
+from executors.kinematic.device import Fastening, KinematicDevice
 
 if TYPE_CHECKING:  # a journal is replayed into it; building one needs neither the journal nor the scheduler
     from engine.loop.journal import JournalState
@@ -111,11 +114,12 @@ class KinematicExecutor(DiscreteEventExecutor):
         super().setup(cell)
         self._runs = {}
 
-    def load_device(self, pack: Pack, parts: Sequence[PartInstance]) -> None:
-        """The parts as ground truth, with those the settings will reveal (there all along)."""
+    def load_device(self, pack: Pack, parts: Sequence[PartInstance], fastening: Fastening | None = None) -> None:
+        """The parts as ground truth, with those the settings will reveal (there all along); what holds
+        what by ``fastening`` (a device model's relations), else by geometry (see ``device``)."""
         super().load_device(pack, parts)
         hidden = [part for revealed in self.settings.reveals.values() for part in revealed]
-        self._device = KinematicDevice(pack, [*parts, *hidden], self.settings.fastener_categories)
+        self._device = KinematicDevice(pack, [*parts, *hidden], self.settings.fastener_categories, fastening)
         self._runs = {}
 
     @property
@@ -134,13 +138,13 @@ class KinematicExecutor(DiscreteEventExecutor):
 
     def replay(self, state: JournalState) -> None:
         """Rebuild to a journal: every part whose removal completed (or whose drop into a bin is on
-        record) is gone from the start."""
+        record) is gone from the start, or undone in place where that is what its removal was."""
         if self._device is None:
             raise EgrapError("executor 'kinematic' has no device to replay a journal into")
         dropped = [p for p in state.underway_on() if p in state.bins]  # in its bin, removal not on record
         for part_id in [*state.removed, *dropped]:
             self._device.require(part_id, "replaying the journal", self.clock())
-            self._device.remove(part_id, self.clock() - 1.0)
+            self._device.settle(part_id, self.clock() - 1.0)
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> KinematicExecutor:
@@ -226,5 +230,7 @@ class KinematicExecutor(DiscreteEventExecutor):
                                f"simulated {reason.value} at {step.primitive}", started_at=start_time)
         if part is not None and any(step.bin for step in action.steps):
             device.remove(part.id, start_time + elapsed)
+        elif part is not None:
+            device.undo(part.id, [step.primitive for step in action.steps], start_time + elapsed)
         revealed = tuple(self.settings.reveals.get(action.base_id, ()))
         return Outcome(action.id, arm.name, True, elapsed, here, observations=revealed, started_at=start_time)

@@ -3,13 +3,15 @@
 Both are **oracle (simulated ground truth)**: the parts are the truth a device was loaded with (a
 scene, or a device model's ground truth), and a part never moves. A scan reports the parts of the
 side asked for that are still in the device and that no other such part covers: one whose footprint
-holds the part's point and that lies higher. ``KinematicOracleScanner`` reads the kinematic
+holds the part's point and that lies higher. ``KinematicOracleScanner`` reports a part undone in place
+in its state (``loosened``, ``unplugged``). ``KinematicOracleScanner`` reads the kinematic
 executor's device (a part is gone when the executor removed it); ``TruthScanner`` serves an executor
 with no truth of its own, and learns what is gone from the run (a RunListener).
 """
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from dataclasses import replace
 
 from engine.errors import EgrapError
 from engine.pack.model import Pack
@@ -39,8 +41,9 @@ class KinematicOracleScanner:
         if device is None:
             raise EgrapError("kinematic oracle scanner: the executor has no device loaded")
         now = self.executor.clock()
-        return uncovered([p for p_id, p in device.parts.items()
-                          if device.side[p_id] == side and device.gone_at.get(p_id, now + 1.0) > now + _EPS])
+        there = uncovered([p for p_id, p in device.parts.items()
+                           if device.side[p_id] == side and device.gone_at.get(p_id, now + 1.0) > now + _EPS])
+        return [replace(p, state=state) if (state := device.state_at(p.id, now)) else p for p in there]
 
 
 class TruthScanner(RunListener):
