@@ -33,8 +33,10 @@ if TYPE_CHECKING:
 def teardown(
     ctx: typer.Context,
     pack: str = typer.Option("hdd_3_5", "--pack", help="Pack folder, pack.yaml or bundled pack name."),
-    device: str | None = typer.Option(None, "--device", help="Device model (family) of the pack; default: "
-                                                             "one drawn at random by the seed."),
+    device: str | None = typer.Option(None, "--device", help="Device model of the pack by name (one in the "
+                                                             "models/ folder beside its pack.yaml) or a model "
+                                                             "file's path; default: one of the pack's models drawn "
+                                                             "by the seed."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the run (default: random, printed)."),
     cell: str | None = typer.Option(None, "--cell", help="Cell file or bundled cell name (default: the cell the "
                                                           f"pack names, else {DEFAULT_CELL})."),

@@ -46,7 +46,7 @@ from executors.kinematic.scanner import KinematicOracleScanner, TruthScanner
 from executors.registry import load_registry
 from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
-from sim.model import available_models, draw_model, load_device_model
+from sim.model import available_models, draw_model, is_model_path, load_device_model
 from sim.scanner import OracleScanner
 from sim.world import SimSettings
 
@@ -92,11 +92,7 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str | None
     the_pack = load_pack(pack)
     seed = random.SystemRandom().randrange(2**31) if seed is None else seed
     cell = cell or the_pack.cell or DEFAULT_CELL
-    models = available_models(the_pack)
-    if device is not None and device not in models:
-        raise UsageError(f"pack '{the_pack.name}' has no device model '{device}'{did_you_mean(device, list(models))} "
-                         f"(models: {', '.join(sorted(models)) or 'none'})")
-    device = device or draw_model(the_pack, seed)
+    device = _checked_device(device, the_pack) if device is not None else draw_model(the_pack, seed)
     config = {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
               "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only, "recovery": recovery,
               **({"align": align or DEFAULT_ALIGNMENT} if on_sim else {}),
@@ -104,6 +100,24 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str | None
               **({"labels": list(labels)} if labels else {})}
     kind.from_options(_executor_options(kind, config))  # a bad fault or an option it does not take: refused now
     return config
+
+
+def _checked_device(device: str, pack: Pack) -> str:
+    """``--device`` checked now: one of the pack's models by name, or a model file (kept as an absolute
+    path, so a resumed run finds it from anywhere), validated against the pack."""
+    if is_model_path(device):
+        load_device_model(device, pack)  # a missing or invalid file is refused before the run
+        return str(Path(device).resolve())
+    models = available_models(pack)
+    if device not in models:
+        raise UsageError(f"pack '{pack.name}' has no device model '{device}'{did_you_mean(device, list(models))} "
+                         f"(models: {', '.join(sorted(models)) or 'none'}; or give a model file's path)")
+    return device
+
+
+def device_name(config: dict[str, Any]) -> str:
+    """The run's device as a short name: a model file's stem, else the model's name."""
+    return Path(config["device"]).stem if is_model_path(config["device"]) else str(config["device"])
 
 
 def _executor_options(kind: type[Executor], config: dict[str, Any]) -> dict[str, Any]:
@@ -123,7 +137,7 @@ def alignment_source(config: dict[str, Any]) -> str | None:
 
 
 def default_run_folder(config: dict[str, Any]) -> Path:
-    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{config['device']}-s{config['seed']}"
+    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{device_name(config)}-s{config['seed']}"
 
 
 def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
@@ -155,9 +169,11 @@ def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
 def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cell,
                  state: JournalState | None) -> Scanner:
     """Set the sim up with the device (the world is the whole model; the loop learns it by scanning)
-    and fine alignment as the config asks; the scanner on its camera."""
+    and fine alignment as the config asks; the scanner on its camera, through a detector that can
+    report every label of the pack (one that cannot is refused here, before the run)."""
     from egrap.perception.fine_align import MicroCameraLocator  # OpenCV (and the detector's torch): the sim's only
     from egrap.perception.loop_scanner import DetectorScanner
+    from egrap.perception.pack_classes import for_pack
     from egrap.perception.sim_views import label_map
 
     sim.settings = SimSettings(coarse_only=bool(config.get("coarse_only", False)))
@@ -170,7 +186,7 @@ def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cel
     weights = config.get("weights")
     detector = make_detector(str(config.get("detector", DEFAULT_DETECTOR)), weights=Path(weights) if weights else None,
                              labels=config.get("labels"), label_of_body=label_map(sim.world), seed=int(config["seed"]))
-    return DetectorScanner(sim, detector, pack, known=state.seen if state else None,
+    return DetectorScanner(sim, for_pack(detector, pack), pack, known=state.seen if state else None,
                            removed=state.removed if state else ())
 
 
@@ -313,7 +329,7 @@ def _draw(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: 
     from egrap.gantt import draw_gantt  # matplotlib loads only here
     from egrap.graph_png import draw_layer_graph, layer_graph
 
-    run_name = f"{config['device']} (seed {config['seed']})"
+    run_name = f"{device_name(config)} (seed {config['seed']})"
     draw_gantt(result.intervals, list(cell.arms), folder / "gantt.png",
                f"{pack.name}: teardown of {run_name}, makespan {result.makespan / 60:.1f} min ({kind})")
     removed, edges = set(result.removed), result.run.edges

@@ -144,8 +144,20 @@ class DeviceModel:
 _DEFAULT_MATERIAL = {"screw": "stainless_steel"}
 
 
+def pack_folder(pack: Pack) -> Path:
+    """The folder the pack was loaded from (its models lie beside it), else the one its name finds."""
+    source = Path(pack.source) if pack.source else None
+    return source.parent if source is not None and source.is_file() else locate_pack(pack.name).parent
+
+
 def available_models(pack: Pack) -> list[str]:
-    return [f.stem for f in model_files(locate_pack(pack.name).parent)]
+    """The names of the device models in the pack's ``models/`` folder."""
+    return [f.stem for f in model_files(pack_folder(pack))]
+
+
+def is_model_path(device: str) -> bool:
+    """Whether ``--device`` names a model file (a path) rather than one of the pack's models."""
+    return device.endswith((".yaml", ".yml")) or "/" in device
 
 
 def draw_model(pack: Pack, seed: int) -> str:
@@ -159,11 +171,13 @@ def draw_model(pack: Pack, seed: int) -> str:
 
 
 def locate_model(path_or_name: str | Path, pack: Pack) -> Path:
-    """A model file by path, or by name among the pack's ``models/``."""
+    """A model file by path, or by name among the ``models/`` beside the pack."""
     candidate = Path(path_or_name)
     if candidate.is_file():
         return candidate
-    bundled = locate_pack(pack.name).parent / MODELS_DIR / f"{path_or_name}.yaml"
+    if is_model_path(str(path_or_name)):
+        raise UsageError(f"--device {path_or_name}: no such device model file")
+    bundled = pack_folder(pack) / MODELS_DIR / f"{path_or_name}.yaml"
     if bundled.is_file():
         return bundled
     names = available_models(pack)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from engine.actions.factory import Action
 from engine.errors import UsageError
-from engine.pack.primitives import CORE_PRIMITIVES
+from sim.defaults import ACTED_OUT
 from sim.events import SimEvent
 from sim.primitives.dispatch import orientation_for, run_action
 from sim.world import Running, SimError, World
@@ -14,7 +14,7 @@ from sim.world import Running, SimError, World
 class SimWorld(World):
     """The testbed: the world that runs actions; see the module docstring for the protocol."""
 
-    primitives = CORE_PRIMITIVES
+    primitives = ACTED_OUT
 
     def begin(self, arm: str, action: Action) -> None:
         """Start ``action`` on ``arm`` at the current sim time; it runs as ``step()`` is called."""

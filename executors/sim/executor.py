@@ -25,12 +25,11 @@ from engine.errors import EgrapError
 from engine.geometry import Vec3
 from engine.loop.verdict import DeviceTruth, PartLeft
 from engine.pack.model import Pack
-from engine.pack.primitives import CORE_PRIMITIVES
 from engine.protocols.executor import Executor
 from engine.protocols.plugins import check_options
 from engine.records import FailureReason, Outcome
 from engine.scene.model import PartInstance
-from sim.defaults import DEFAULT_DEVICE
+from sim.defaults import ACTED_OUT, DEFAULT_DEVICE
 
 if TYPE_CHECKING:  # the sim's modules (numpy, pybullet on first use) load when the executor is built
     from engine.loop.journal import JournalState
@@ -49,7 +48,7 @@ REPLAY_MATCH = 0.01  # m: a perceived part on record is the model's part of its 
 
 class SimExecutor(Executor):
     name = "sim"
-    primitives = CORE_PRIMITIVES  # what SimWorld acts out
+    primitives = ACTED_OUT  # what SimWorld acts out
     simulated = True
     options = ("seed", "faults", "device", "gui")
 

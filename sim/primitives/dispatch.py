@@ -1,6 +1,6 @@
 """The dispatch table from primitive name to handler, and how an action runs: the tool held as the
-action needs it, its steps one after another through the table, and the let-go and lift-off after a
-failed step."""
+action needs it, its steps one after another through the table (each with its dwell), and the
+let-go and lift-off after a failed step."""
 from __future__ import annotations
 
 import math
@@ -12,7 +12,7 @@ import numpy as np
 from engine.actions.factory import Action, ResolvedStep
 from engine.actions.roles import Role
 from sim.primitives.handling import flip, lift, pick, place, release
-from sim.primitives.moves import approach, move_tip, retract, scan
+from sim.primitives.moves import approach, move_tip, retract, scan, tool_change, wait
 from sim.primitives.screws import align, rotate, seat
 from sim.rig import down_orientation
 from sim.world import HOME_TEMPLATE, Running, Task, World
@@ -23,8 +23,9 @@ steps (the parameters: ``sim.primitives``' docstring)."""
 
 HANDLERS: Mapping[str, Handler] = MappingProxyType({
     "approach": approach, "align": align, "seat": seat, "rotate": rotate, "retract": retract, "pick": pick,
-    "lift": lift, "place": place, "release": release, "flip": flip, "scan": scan,
+    "lift": lift, "place": place, "release": release, "flip": flip, "scan": scan, "tool_change": tool_change,
 })
+READS_DWELL = frozenset({"pick", "release", "align"})  # handlers that spend a step's dwell themselves
 PART_SEARCH = 0.06    # m: for a perceived part, the part of its label this near the action's target is the one
 LIFT_OFF = 0.01  # m a tool left in contact by a failed action rises straight up before the action ends
 
@@ -62,7 +63,9 @@ def _body_for(world: World, action: Action) -> int | None:
 
 
 def run_action(world: World, arm: str, run: Running) -> Task:
-    """``run``'s steps on ``arm``, each through its handler; a failed step ends the action."""
+    """``run``'s steps on ``arm``, each through its handler, then still for its ``dwell`` (where the
+    handler does not spend it itself: the nominal time, as on every executor); a failed step ends
+    the action."""
     for step in run.action.steps:
         run.primitive = step.primitive
         run.at_work = step.primitive not in ("approach", "scan") and not (
@@ -76,6 +79,8 @@ def run_action(world: World, arm: str, run: Running) -> Task:
                 yield from move_tip(world, arm, run, lift_off, world.settings.guarded_speed)
                 world.resting.discard(arm)  # off the device now: an idle arm like any other
             return failure
+        if step.primitive not in READS_DWELL:
+            yield from wait(world, run, float(step.params.get("dwell", 0.0)))
     run.at_work = False
     return None
 

@@ -1,5 +1,6 @@
 """Moving the tool: straight-line moves on a trapezoid, waits and step speeds, and the primitives that
-only move it (approach, retract) or move it and take a frame (scan)."""
+only move it (approach, retract), move it and take a frame (scan), or move it to the tool rack and
+swap the tool there (tool_change)."""
 from __future__ import annotations
 
 from collections.abc import Generator
@@ -97,4 +98,19 @@ def scan(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     if camera in world.cameras:
         world.take(camera)
     yield from wait(world, run, world.settings.scan_s)
+    return None
+
+
+DEFAULT_CHANGE_S = 5.0  # s at the rack in a cell whose rack gives no change_time (as on the kinematic executor)
+
+
+def tool_change(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
+    """Carry the tool upright to the rack slot of the tool it mounts, then spend the rack's change
+    time there (the swap itself is not modelled: the arm's tool body stays; its time is). ``step``:
+    its pose (the slot; none: the swap where the tool is), ``tool``, ``speed``."""
+    if step.pose is not None:
+        yield from move_tip(world, arm, run, np.asarray(step.pose, dtype=float), speed_for(world, arm, step),
+                            down_orientation())
+    rack = world.cell.tool_rack
+    yield from wait(world, run, rack.change_time if rack is not None else DEFAULT_CHANGE_S)
     return None
