@@ -39,8 +39,8 @@ def _one_step(world: SimWorld, arm: str, step: ResolvedStep, name: str) -> Actio
 def test_a_dwell_takes_its_nominal_time_on_a_step_that_does_not_spend_it_itself(hdd_pack: Pack) -> None:
     cell = load_cell()
     with SimWorld(cell, load_device_model("samsung", hdd_pack), seed=1, settings=EXACT) as world:
-        here = world.tool_tip("tooling")
-        still = ResolvedStep("approach", tuple(here), MappingProxyType({"dwell": 90.0, "upright": True}))
+        x, y, z = (float(v) for v in world.tool_tip("tooling"))
+        still = ResolvedStep("approach", (x, y, z), MappingProxyType({"dwell": 90.0, "upright": True}))
         event = _finish(world, "tooling", _one_step(world, "tooling", still, "soak"))
     assert event.success, event.detail
     assert 90.0 <= event.finished - event.started < 90.5
