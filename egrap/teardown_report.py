@@ -83,7 +83,8 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     actions, retries (tries the retry policy made again), recoveries (failures a re-scan
     explained), re-opened parts (reported done, still seen), the audit, the parts the world still
     holds (the simulator's ground truth; the pack's expected counts where there is none) and the
-    result; below it, every violation the audit found and every reason the device is not empty."""
+    result; below it, why the run stopped (where it did), every violation the audit found and every
+    reason the device is not empty."""
     kind = "simulated" if simulated else "measured"
     rows = [(f"layer {name}", f"{seconds / 60:.1f} min") for name, seconds in data["layers_s"].items()]
     rows += [("makespan", f"{data['makespan_s'] / 60:.1f} min"), ("screws cleared", data["screws_cleared"]),
@@ -93,6 +94,8 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     width = max(len(k) for k, _ in rows)
     lines = [f"teardown summary ({kind})", "-" * (width + 30)]
     lines += [f"{k:<{width}}  {v}" for k, v in rows]
+    if data.get("stopped"):
+        lines += ["", f"the run stopped: {data['stopped']}"]
     violations = data.get("audit_violations", [])
     if violations:
         lines += ["", "the audit found:", *(f"- {v}" for v in violations)]
