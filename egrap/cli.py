@@ -143,7 +143,7 @@ def plan(
         from sim.model import draw_model
 
         device = options["device"] = draw_model(the_pack, seed or 0)
-        typer.echo(f"device: {device} (drawn by seed {seed or 0} from pack '{the_pack.name}''s models; "
+        typer.echo(f"device: {device} (drawn by seed {seed or 0} from the models of pack '{the_pack.name}'; "
                    f"--device names one)", err=True)
     if scene_file is not None:
         observed = load_scene(scene_file, the_pack, display_name=display_path(scene_file))

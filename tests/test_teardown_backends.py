@@ -12,11 +12,12 @@ import pytest
 import engine.protocols.plugins
 from egrap.perception.loop_scanner import DetectorScanner
 from egrap.perception.onnx_detector import OnnxDetector
+from egrap.perception.pack_classes import PackLabelled
 from egrap.teardown_run import build_executor, new_config
 from engine.cell.loader import load_cell
+from engine.errors import UsageError
 from engine.pack.model import Pack
 from tests.conftest import egrap
-from tests.detector_plugin_samples import BrightSpotDetector
 from tests.onnx_writer import yolo_layout_model
 
 PLUGINS = {
@@ -61,18 +62,40 @@ def test_the_onnx_detector_is_accepted_and_needs_its_model_and_labels(hdd_pack: 
                                                       "model.onnx) and its class names in the model's order "
                                                       "(--labels screw,lid,...)")
     assert not folder.exists()
+    labels = list(hdd_pack.labels)
+    model = tmp_path / "yolo.onnx"
+    model.write_bytes(yolo_layout_model(np.zeros((1, 4 + len(labels), 4), np.float32)))
+    config = new_config("hdd_3_5", "seagate", 1, "paper_testbed", "sim", [], detector="onnx", weights=str(model),
+                        labels=labels)
+    executor, scanner = build_executor(config, hdd_pack, load_cell())
+    executor.shutdown()
+    assert isinstance(scanner, DetectorScanner) and isinstance(scanner.detector, PackLabelled)
+    assert isinstance(scanner.detector.inner, OnnxDetector) and scanner.detector.labels == tuple(labels)
+
+
+def test_a_detector_that_cannot_see_every_label_of_the_pack_is_refused_naming_them(hdd_pack: Pack,
+                                                                                   tmp_path: Path) -> None:
     model = tmp_path / "yolo.onnx"
     model.write_bytes(yolo_layout_model(np.zeros((1, 6, 4), np.float32)))
     config = new_config("hdd_3_5", "seagate", 1, "paper_testbed", "sim", [], detector="onnx", weights=str(model),
                         labels=["screw", "lid"])
-    executor, scanner = build_executor(config, hdd_pack, load_cell())
-    executor.shutdown()
-    assert isinstance(scanner, DetectorScanner) and isinstance(scanner.detector, OnnxDetector)
-    assert scanner.detector.labels == ("screw", "lid")
+    with pytest.raises(UsageError, match=r"detector 'onnx' cannot see 8 of the 10 labels of pack 'hdd_3_5': "
+                                         r"platter_holder_screw, actuator_screw, platter_holder, platter, actuator, "
+                                         r"case_bottom_screw, pcb, case \(its classes: screw, lid\)"):
+        build_executor(config, hdd_pack, load_cell())
+
+
+def test_the_shipped_hdd_detector_is_refused_for_the_laptop_before_any_record(tmp_path: Path) -> None:
+    folder = tmp_path / "run"
+    result = egrap("teardown", "--pack", "laptop_14", "--seed", "1", "--run-dir", str(folder), "--no-live")
+    assert result.returncode == 2 and "Traceback" not in result.stderr and "KeyError" not in result.stderr
+    assert ("error: detector 'torch' cannot see 17 of the 17 labels of pack 'laptop_14': bottom_cover_screw, "
+            "bottom_cover, battery_connector") in result.stderr
+    assert not folder.exists()
 
 
 def test_a_plugin_detector_is_the_teardowns_by_name(installed_plugins: None, hdd_pack: Pack) -> None:
     config = new_config("hdd_3_5", "seagate", 1, "paper_testbed", "sim", [], detector="bright_spot")
-    executor, scanner = build_executor(config, hdd_pack, load_cell())
-    executor.shutdown()
-    assert isinstance(scanner, DetectorScanner) and isinstance(scanner.detector, BrightSpotDetector)
+    with pytest.raises(UsageError, match=r"detector 'bright_spot' cannot see 10 of the 10 labels .* "
+                                         r"\(its classes: spot\)"):
+        build_executor(config, hdd_pack, load_cell())  # built by name from the registry, then checked

@@ -26,8 +26,8 @@ def for_pack(detector: Detector, pack: Pack) -> Detector:
     missing = [] if detector.oracle else missing_labels(detector, pack)
     if missing:
         raise UsageError(
-            f"{detector.describe()} cannot see {len(missing)} of pack "
-            f"'{pack.name}''s {len(pack.labels)} labels: {', '.join(missing)} (its classes: "
+            f"{detector.describe()} cannot see {len(missing)} of the {len(pack.labels)} labels of pack "
+            f"'{pack.name}': {', '.join(missing)} (its classes: "
             f"{', '.join(detector.labels) or 'none'}); give a detector trained on the pack's labels "
             f"(--detector, --weights), map its class names in the pack's detector_classes, or use "
             f"--scanner oracle")
