@@ -49,10 +49,11 @@ def teardown(
                                                                "through --detector; the default with --executor "
                                                                "sim) or oracle (simulated ground truth; the "
                                                                "default on any other executor)."),
-    detector: str = typer.Option("torch", "--detector", help="With --scanner detector: any registered detector: "
-                                                             "torch (the learned one), onnx (--weights and "
-                                                             "--labels), oracle (the sim's ground truth boxes, "
-                                                             "labelled so) or a plugin."),
+    detector: str | None = typer.Option(None, "--detector", help="With --scanner detector: any registered "
+                                                                    "detector: torch (the learned one), onnx "
+                                                                    "(--weights and --labels), oracle (the sim's "
+                                                                    "ground truth boxes, labelled so) or a plugin; "
+                                                                    "default: the one the pack names, else torch."),
     weights: Path | None = typer.Option(None, "--weights", help="The detector's weights (torch: other than the "
                                                                 "shipped ones) or model file (onnx)."),
     labels: str | None = typer.Option(None, "--labels", help="The onnx model's class names in its order, "

@@ -59,12 +59,13 @@ ALIGNMENT_SOURCES = {"image": "measured from the micro-camera frame (simulated)"
 
 def new_config(pack: str, device: str | None, seed: int | None, cell: str | None, executor: str, faults: list[str],
                gui: bool = False, scanner: str | None = None, coarse_only: bool = False,
-               recovery: bool = True, detector: str = DEFAULT_DETECTOR, weights: str | None = None,
+               recovery: bool = True, detector: str | None = None, weights: str | None = None,
                align: str | None = None, labels: list[str] | None = None) -> dict[str, Any]:
     """A checked config for a new run: a random seed and a device drawn by it where none is given; the
     executor and detector any registered one, the scanner by default the learned detector on a sim
-    executor's camera and the oracle on any other, the cell by default the one the pack names (else the
-    paper's testbed). See the module docstring for the fields."""
+    executor's camera and the oracle on any other, the detector by default the one the pack names
+    (else the shipped one), the cell by default the one the pack names (else the paper's testbed).
+    See the module docstring for the fields."""
     kind = load_registry().get(executor)  # a usage error names the registered ones
     on_sim = issubclass(kind, SimExecutor)
     scanner = ("detector" if on_sim else "oracle") if scanner is None else scanner
@@ -73,10 +74,18 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str | None
                          f"{', '.join(SCANNERS)})")
     if scanner == "detector" and not on_sim:
         raise UsageError("--scanner detector looks through the sim's RGB-D camera: it needs --executor sim")
+    the_pack = load_pack(pack)
     if scanner == "detector":
+        named = the_pack.detector if detector is None else None  # the pack's, unless --detector names one
+        if named is not None:
+            if weights is None and named.weights is not None and not Path(named.weights).is_file():
+                raise UsageError(f"pack '{the_pack.name}' names its detector's weights {named.weights}: no such "
+                                 f"file (the pack's 'detector: weights' is relative to its folder)")
+            detector, weights, labels = named.backend, weights or named.weights, labels or list(named.labels) or None
+        detector = detector or DEFAULT_DETECTOR
         chosen = load_detector_registry().get(detector)
         check_options("detector", detector, chosen.options, {"weights": weights, "labels": labels})
-    elif detector != DEFAULT_DETECTOR or weights is not None or labels:
+    elif detector is not None or weights is not None or labels:
         raise UsageError("--detector, --weights and --labels choose what the detector scanner sees with: they "
                          "need --scanner detector")
     if align is not None and align not in ALIGNMENTS:
@@ -89,7 +98,6 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str | None
             raise UsageError(f"{option}: it needs --executor sim")
     if weights is not None and not Path(weights).is_file():
         raise UsageError(f"--weights {weights}: no such file")
-    the_pack = load_pack(pack)
     seed = random.SystemRandom().randrange(2**31) if seed is None else seed
     cell = cell or the_pack.cell or DEFAULT_CELL
     device = _checked_device(device, the_pack) if device is not None else draw_model(the_pack, seed)

@@ -5,9 +5,10 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from engine.cell.loader import check_pack_against_cell, load_cell, locate_cell
-from engine.errors import InvalidInputError, Problem
+from engine.errors import InvalidInputError, Problem, UsageError
 from engine.pack.loader import PACK_FILE, validate_pack_file
-from engine.pack.yaml_source import display_path
+from engine.pack.model import Pack
+from engine.pack.yaml_source import JsonPath, display_path
 from engine.validation.folder_check import check_pack_folder
 
 FileResult = tuple[str, tuple[Problem, ...], str]
@@ -23,7 +24,8 @@ def validate_target(file: Path, primitives: Iterable[str], cell: str | None) -> 
     layers = len(pack.layers)
     what = (f"pack '{pack.name}': {len(pack.labels)} labels, {len(pack.rules)} rules, "
             f"{len(pack.templates)} templates, {layers} layer{'s' * (layers != 1)}")
-    problems = report.problems
+    problems = report.problems + tuple(report.document.problem(path, message, key=key)  # type: ignore[union-attr]
+                                       for path, message, key in check_pack_detector(pack))
     results = []
     if cell is not None:
         cell_file = locate_cell(cell)
@@ -39,3 +41,25 @@ def validate_target(file: Path, primitives: Iterable[str], cell: str | None) -> 
     if file.name == PACK_FILE:
         results += check_pack_folder(pack, file.parent, display_path)
     return results
+
+
+def check_pack_detector(pack: Pack) -> list[tuple[JsonPath, str, bool]]:
+    """(path, message, at the key) for what is wrong with the pack's ``detector``: a back-end no
+    registry here has, or an option (weights, labels) that its back-end does not take. A back-end
+    that is registered but cannot be imported here (torch missing) is left to the run to refuse."""
+    named = pack.detector
+    if named is None:
+        return []
+    from egrap.perception.registry import load_detector_registry  # numpy: only for a pack that names one
+
+    registry = load_detector_registry()
+    given = {"weights": named.weights, "labels": named.labels}
+    if named.backend in registry.entries and not any(given.values()):
+        return []  # a known back-end and no options: nothing to import it for (torch is slow to load)
+    try:
+        accepted = registry.get(named.backend).options
+    except UsageError as exc:  # no such back-end, or one that cannot be imported here
+        return [] if named.backend in registry.entries else [(("detector", "backend"), str(exc), False)]
+    takes = f"its options: {', '.join(accepted)}" if accepted else "it takes none"
+    return [(("detector", option), f"detector '{named.backend}' takes no {option} ({takes})", True)
+            for option, value in given.items() if value and option not in accepted]

@@ -160,6 +160,19 @@ def test_detector_classes_map_to_declared_labels(tmp_path: Path) -> None:
         "44:3: detector_classes.shell: 'shell' is a label of its own, so it cannot stand for 'board'"]
 
 
+def test_the_packs_detector_is_format_2_and_its_weights_are_beside_the_pack(tmp_path: Path) -> None:
+    named = "detector: {backend: onnx, weights: detector/model.onnx, labels: [screw, board]}\ntie_breaks:"
+    assert problems(tmp_path, BASE.replace("tie_breaks:", named)) == [
+        "42:1: detector: 'detector' is new in pack format 2; set 'egrap_pack: 2' (a version 1 pack means the "
+        "same as version 2)"]
+    assert problems(tmp_path, V2.replace("tie_breaks:", named)) == []
+    detector = load_pack(tmp_path / "pack.yaml").detector
+    assert detector is not None and detector.backend == "onnx" and detector.labels == ("screw", "board")
+    assert detector.weights == str((tmp_path / "detector" / "model.onnx").resolve())
+    no_backend = V2.replace("tie_breaks:", "detector: {weights: model.onnx}\ntie_breaks:")
+    assert problems(tmp_path, no_backend)[0].startswith("42:11: detector: missing required key 'backend'")
+
+
 def test_an_expected_count_and_a_template_tool_are_read(tmp_path: Path) -> None:
     text = V2.replace("    priority: 1\n    layer: top\n", "    priority: 1\n    layer: top\n    expected_count: 4\n"
                       ).replace("  unscrew:\n", "  unscrew:\n    tool: phillips_ph1\n")

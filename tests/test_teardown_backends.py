@@ -2,6 +2,7 @@
 through the registries; one that cannot serve the run is a one-line error before any record."""
 from __future__ import annotations
 
+import shutil
 from collections.abc import Iterator
 from importlib.metadata import EntryPoint
 from pathlib import Path
@@ -16,8 +17,9 @@ from egrap.perception.pack_classes import PackLabelled
 from egrap.teardown_run import build_executor, new_config
 from engine.cell.loader import load_cell
 from engine.errors import UsageError
+from engine.pack.loader import load_pack
 from engine.pack.model import Pack
-from tests.conftest import egrap
+from tests.conftest import REPO, egrap
 from tests.onnx_writer import yolo_layout_model
 
 PLUGINS = {
@@ -99,3 +101,44 @@ def test_a_plugin_detector_is_the_teardowns_by_name(installed_plugins: None, hdd
     with pytest.raises(UsageError, match=r"detector 'bright_spot' cannot see 10 of the 10 labels .* "
                                          r"\(its classes: spot\)"):
         build_executor(config, hdd_pack, load_cell())  # built by name from the registry, then checked
+
+
+def test_the_pack_names_its_detector_and_a_run_sees_with_it_unless_told_otherwise(tmp_path: Path) -> None:
+    pack_dir = tmp_path / "laptop_14"
+    shutil.copytree(REPO / "device_packs" / "laptop_14", pack_dir)
+    the_pack = load_pack(pack_dir)
+    labels = list(the_pack.labels)
+    (pack_dir / "detector").mkdir()
+    (pack_dir / "detector" / "laptop.onnx").write_bytes(yolo_layout_model(np.zeros((1, 4 + len(labels), 4),
+                                                                                   np.float32)))
+    pack_file = pack_dir / "pack.yaml"
+    named = f"detector: {{backend: onnx, weights: detector/laptop.onnx, labels: [{', '.join(labels)}]}}\n"
+    pack_file.write_text(pack_file.read_text().replace("detector_classes:", named + "detector_classes:"))
+    config = new_config(str(pack_dir), None, 1, None, "sim", [])
+    assert config["detector"] == "onnx" and config["weights"] == str((pack_dir / "detector" / "laptop.onnx").resolve())
+    executor, scanner = build_executor(config, load_pack(pack_dir), load_cell("laptop_cell"))
+    executor.shutdown()
+    assert isinstance(scanner, DetectorScanner) and isinstance(scanner.detector, PackLabelled)
+    assert isinstance(scanner.detector.inner, OnnxDetector) and scanner.detector.labels == tuple(labels)
+    assert new_config(str(pack_dir), None, 1, None, "sim", [], detector="torch")["detector"] == "torch"
+    (pack_dir / "detector" / "laptop.onnx").unlink()
+    with pytest.raises(UsageError, match=r"pack 'laptop_14' names its detector's weights .*laptop.onnx: no such file"):
+        new_config(str(pack_dir), None, 1, None, "sim", [])
+
+
+def test_validate_refuses_a_pack_detector_no_registry_has_or_given_options_it_takes_not(tmp_path: Path) -> None:
+    pack_dir = tmp_path / "laptop_14"
+    shutil.copytree(REPO / "device_packs" / "laptop_14", pack_dir)
+    pack_file = pack_dir / "pack.yaml"
+    original = pack_file.read_text()
+    line = original[:original.index("detector_classes:")].count("\n") + 1
+    for named, expected in [
+            ("{backend: onxx, weights: laptop.onnx}", f"{line}:21: detector.backend: no detector 'onxx'; did you "
+                                                      "mean 'onnx'? (available: onnx, oracle, torch)"),
+            ("{backend: oracle, labels: [screw]}", f"{line}:29: detector.labels: detector 'oracle' takes no labels "
+                                                   "(its options: label_of_body, noise, seed)")]:
+        pack_file.write_text(original.replace("detector_classes:", f"detector: {named}\ndetector_classes:"))
+        result = egrap("validate", str(pack_dir), cwd=tmp_path)
+        assert result.returncode == 1 and f"laptop_14/pack.yaml:{expected}" in result.stdout.splitlines(), result
+    pack_file.write_text(original.replace("detector_classes:", "detector: {backend: oracle}\ndetector_classes:"))
+    assert egrap("validate", str(pack_dir), cwd=tmp_path).returncode == 0

@@ -343,10 +343,11 @@ class PackMeaning:
         for path, feature in self.format_2_features():
             self.error(path, f"{feature} is new in pack format 2; set 'egrap_pack: 2' (a version 1 pack "
                        "means the same as version 2)", key=path[-1] in ("except", "expected_count", "tool",
-                                                                        "orientation", "detector_classes", "cell"))
+                                                                        "orientation", "detector_classes", "cell",
+                                                                        "detector"))
 
     def format_2_features(self) -> Iterable[tuple[JsonPath, str]]:
-        for key in ("detector_classes", "cell"):
+        for key in ("detector_classes", "cell", "detector"):
             if key in self.data:
                 yield (key,), f"'{key}'"
         for name, label in self.labels.items():

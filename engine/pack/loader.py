@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -16,6 +16,7 @@ from engine.pack.model import (
     Label,
     Layer,
     Pack,
+    PackDetector,
     Relation,
     Reorientation,
     RetryPolicy,
@@ -171,4 +172,14 @@ def build_pack(document: Document) -> Pack:
         source=document.file,
         detector_classes=frozen_map(data.get("detector_classes", {})),
         cell=data.get("cell"),
+        detector=_detector(data.get("detector"), Path(document.file).parent),
     )
+
+
+def _detector(data: Mapping[str, Any] | None, folder: Path) -> PackDetector | None:
+    """The pack's ``detector``, its weights' path resolved against the pack's folder."""
+    if data is None:
+        return None
+    weights = data.get("weights")
+    return PackDetector(data["backend"], str((folder / weights).resolve()) if weights is not None else None,
+                        tuple(data.get("labels", ())))

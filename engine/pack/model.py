@@ -161,6 +161,16 @@ class Template:
 
 
 @dataclass(frozen=True, slots=True)
+class PackDetector:
+    """The detector a pack names: a registered back-end, its weights or model file (a path, resolved
+    against the pack's folder) and its class names in the model's order, where given."""
+
+    backend: str
+    weights: str | None = None
+    labels: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
 class Pack:
     """A validated device pack."""
 
@@ -179,6 +189,7 @@ class Pack:
     source: str = ""
     detector_classes: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
     cell: str | None = None  # the cell a run takes when none is given: a bundled name or a file path
+    detector: PackDetector | None = None  # the detector a sim run sees with when none is given
 
     @property
     def ordering_rules(self) -> tuple[Rule, ...]:
