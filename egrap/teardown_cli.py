@@ -37,10 +37,13 @@ if TYPE_CHECKING:
 def teardown(
     ctx: typer.Context,
     pack: str = typer.Option("hdd_3_5", "--pack", help="Pack folder, pack.yaml or bundled pack name."),
-    device: str | None = typer.Option(None, "--device", help="Device model (family) of the pack; default: "
-                                                             "one drawn at random by the seed."),
+    device: str | None = typer.Option(None, "--device", help="Device model of the pack by name (one in the "
+                                                             "models/ folder beside its pack.yaml) or a model "
+                                                             "file's path; default: one of the pack's models drawn "
+                                                             "by the seed."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the run (default: random, printed)."),
-    cell: str = typer.Option(DEFAULT_CELL, "--cell", help="Cell file or bundled cell name."),
+    cell: str | None = typer.Option(None, "--cell", help="Cell file or bundled cell name (default: the cell the "
+                                                          f"pack names, else {DEFAULT_CELL})."),
     executor: str = typer.Option("sim", "--executor", help="Any registered executor (egrap executors lists "
                                                            "them, plugins included)."),
     fault: list[str] = typer.Option([], "--fault", help="Simulated fault rate, e.g. vacuum_leak=0.2 (sim) "
@@ -50,10 +53,11 @@ def teardown(
                                                                "through --detector; the default with --executor "
                                                                "sim) or oracle (simulated ground truth; the "
                                                                "default on any other executor)."),
-    detector: str = typer.Option("torch", "--detector", help="With --scanner detector: any registered detector: "
-                                                             "torch (the learned one), onnx (--weights and "
-                                                             "--labels), oracle (the sim's ground truth boxes, "
-                                                             "labelled so) or a plugin."),
+    detector: str | None = typer.Option(None, "--detector", help="With --scanner detector: any registered "
+                                                                    "detector: torch (the learned one), onnx "
+                                                                    "(--weights and --labels), oracle (the sim's "
+                                                                    "ground truth boxes, labelled so) or a plugin; "
+                                                                    "default: the one the pack names, else torch."),
     weights: Path | None = typer.Option(None, "--weights", help="The detector's weights (torch: other than the "
                                                                 "shipped ones) or model file (onnx)."),
     labels: str | None = typer.Option(None, "--labels", help="The onnx model's class names in its order, "

@@ -30,6 +30,7 @@ from egrap.teardown_report import NOT_JUDGED, LayerStarts, layer_dot, summary, s
 from engine.atomic_file import write_text_atomic
 from engine.cell.loader import check_pack_against_cell, load_cell
 from engine.cell.model import Cell
+from engine.defaults import DEFAULT_CELL
 from engine.errors import EgrapError, UsageError
 from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState, cut_torn_tail
 from engine.loop.teardown import Listeners, TeardownResult, run_teardown
@@ -42,11 +43,12 @@ from engine.records import save_timeline
 from engine.scene.sides import sides_in_order
 from engine.suggest import did_you_mean
 from executors.kinematic import KinematicExecutor
+from executors.kinematic.device import Fastening
 from executors.kinematic.scanner import KinematicOracleScanner, TruthScanner
 from executors.registry import load_registry
 from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
-from sim.model import available_models, load_device_model
+from sim.model import available_models, draw_model, is_model_path, load_device_model
 from sim.scanner import OracleScanner
 from sim.world import SimSettings
 
@@ -57,13 +59,15 @@ ALIGNMENT_SOURCES = {"image": "measured from the micro-camera frame (simulated)"
                      "truth": "the sim's truth plus noise (simulated ground truth, not measured)"}
 
 
-def new_config(pack: str, device: str | None, seed: int | None, cell: str, executor: str, faults: list[str],
+def new_config(pack: str, device: str | None, seed: int | None, cell: str | None, executor: str, faults: list[str],
                gui: bool = False, scanner: str | None = None, coarse_only: bool = False,
-               recovery: bool = True, detector: str = DEFAULT_DETECTOR, weights: str | None = None,
+               recovery: bool = True, detector: str | None = None, weights: str | None = None,
                align: str | None = None, labels: list[str] | None = None) -> dict[str, Any]:
     """A checked config for a new run: a random seed and a device drawn by it where none is given; the
     executor and detector any registered one, the scanner by default the learned detector on a sim
-    executor's camera and the oracle on any other. See the module docstring for the fields."""
+    executor's camera and the oracle on any other, the detector by default the one the pack names
+    (else the shipped one), the cell by default the one the pack names (else the paper's testbed).
+    See the module docstring for the fields."""
     kind = load_registry().get(executor)  # a usage error names the registered ones
     on_sim = issubclass(kind, SimExecutor)
     scanner = ("detector" if on_sim else "oracle") if scanner is None else scanner
@@ -72,9 +76,17 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
                          f"{', '.join(SCANNERS)})")
     if scanner == "detector" and not on_sim:
         raise UsageError("--scanner detector looks through the sim's RGB-D camera: it needs --executor sim")
+    the_pack = load_pack(pack)
     if scanner == "detector":
+        named = the_pack.detector if detector is None else None  # the pack's, unless --detector names one
+        if named is not None:
+            if weights is None and named.weights is not None and not Path(named.weights).is_file():
+                raise UsageError(f"pack '{the_pack.name}' names its detector's weights {named.weights}: no such "
+                                 f"file (the pack's 'detector: weights' is relative to its folder)")
+            detector, weights, labels = named.backend, weights or named.weights, labels or list(named.labels) or None
+        detector = detector or DEFAULT_DETECTOR
         check_detector(detector, {"weights": weights, "labels": labels})
-    elif detector != DEFAULT_DETECTOR or weights is not None or labels:
+    elif detector is not None or weights is not None or labels:
         raise UsageError("--detector, --weights and --labels choose what the detector scanner sees with: they "
                          "need --scanner detector")
     if align is not None and align not in ALIGNMENTS:
@@ -87,15 +99,9 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
             raise UsageError(f"{option}: it needs --executor sim")
     if weights is not None and not Path(weights).is_file():
         raise UsageError(f"--weights {weights}: no such file")
-    the_pack = load_pack(pack)
     seed = random.SystemRandom().randrange(2**31) if seed is None else seed
-    models = available_models(the_pack)
-    if not models:
-        raise UsageError(f"pack '{the_pack.name}' has no device models to take apart in simulation")
-    if device is not None and device not in models:
-        raise UsageError(f"pack '{the_pack.name}' has no device model '{device}'{did_you_mean(device, list(models))} "
-                         f"(models: {', '.join(sorted(models))})")
-    device = device or random.Random(seed).choice(sorted(models))
+    cell = cell or the_pack.cell or DEFAULT_CELL
+    device = _checked_device(device, the_pack) if device is not None else draw_model(the_pack, seed)
     config = {"pack": pack, "device": device, "seed": seed, "cell": cell, "executor": executor,
               "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only, "recovery": recovery,
               **({"align": align or DEFAULT_ALIGNMENT} if on_sim else {}),
@@ -103,6 +109,24 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str, execu
               **({"labels": list(labels)} if labels else {})}
     kind.from_options(_executor_options(kind, config))  # a bad fault or an option it does not take: refused now
     return config
+
+
+def _checked_device(device: str, pack: Pack) -> str:
+    """``--device`` checked now: one of the pack's models by name, or a model file (kept as an absolute
+    path, so a resumed run finds it from anywhere), validated against the pack."""
+    if is_model_path(device):
+        load_device_model(device, pack)  # a missing or invalid file is refused before the run
+        return str(Path(device).resolve())
+    models = available_models(pack)
+    if device not in models:
+        raise UsageError(f"pack '{pack.name}' has no device model '{device}'{did_you_mean(device, list(models))} "
+                         f"(models: {', '.join(sorted(models)) or 'none'}; or give a model file's path)")
+    return device
+
+
+def device_name(config: dict[str, Any]) -> str:
+    """The run's device as a short name: a model file's stem, else the model's name."""
+    return Path(config["device"]).stem if is_model_path(config["device"]) else str(config["device"])
 
 
 def _executor_options(kind: type[Executor], config: dict[str, Any]) -> dict[str, Any]:
@@ -122,7 +146,7 @@ def alignment_source(config: dict[str, Any]) -> str | None:
 
 
 def default_run_folder(config: dict[str, Any]) -> Path:
-    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{config['device']}-s{config['seed']}"
+    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{device_name(config)}-s{config['seed']}"
 
 
 def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
@@ -130,7 +154,8 @@ def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
     """The executor the run's config names, built through the registry and set up with the device
     loaded, and the scanner that sees it: on a sim, its camera through the detector (or the sim's
     truth); on any other executor, the device model's ground truth (the kinematic executor's own,
-    which knows what is gone). A resumed run's ``state`` gives the detector scanner the parts (and
+    which knows what is gone and what was undone in place, and holds parts by the model's relations).
+    A resumed run's ``state`` gives the detector scanner the parts (and
     ids) its journal saw."""
     kind = load_registry().get(config["executor"])
     backend = kind.from_options(_executor_options(kind, config))
@@ -138,10 +163,12 @@ def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
         if isinstance(backend, SimExecutor):
             return backend, _sim_scanner(backend, config, pack, cell, state)
         backend.setup(cell)
-        truth = ground_truth_scene(load_device_model(config["device"], pack), pack, cell).instances
-        backend.load_device(pack, truth)  # the device's truth
-        if isinstance(backend, KinematicExecutor):
+        model = load_device_model(config["device"], pack)
+        truth = ground_truth_scene(model, pack, cell).instances
+        if isinstance(backend, KinematicExecutor):  # the device's truth, held as the model's relations say
+            backend.load_device(pack, truth, Fastening.of_model(model))
             return backend, KinematicOracleScanner(backend)
+        backend.load_device(pack, truth)  # the device's truth
         return backend, TruthScanner(pack, truth, state.removed if state else ())
     except BaseException:
         backend.shutdown()
@@ -151,9 +178,11 @@ def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
 def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cell,
                  state: JournalState | None) -> Scanner:
     """Set the sim up with the device (the world is the whole model; the loop learns it by scanning)
-    and fine alignment as the config asks; the scanner on its camera."""
+    and fine alignment as the config asks; the scanner on its camera, through a detector that can
+    report every label of the pack (one that cannot is refused here, before the run)."""
     from egrap.perception.fine_align import MicroCameraLocator  # OpenCV (and the detector's torch): the sim's only
     from egrap.perception.loop_scanner import DetectorScanner
+    from egrap.perception.pack_classes import for_pack
     from egrap.perception.sim_views import label_map
 
     sim.settings = SimSettings(coarse_only=bool(config.get("coarse_only", False)))
@@ -166,7 +195,7 @@ def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cel
     weights = config.get("weights")
     detector = make_detector(str(config.get("detector", DEFAULT_DETECTOR)), weights=Path(weights) if weights else None,
                              labels=config.get("labels"), label_of_body=label_map(sim.world), seed=int(config["seed"]))
-    return DetectorScanner(sim, detector, pack, known=state.seen if state else None,
+    return DetectorScanner(sim, for_pack(detector, pack), pack, known=state.seen if state else None,
                            removed=state.removed if state else ())
 
 
@@ -334,7 +363,7 @@ def _draw(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: 
     from egrap.gantt import draw_gantt  # matplotlib loads only here
     from egrap.graph_png import draw_layer_graph, layer_graph
 
-    run_name = f"{config['device']} (seed {config['seed']})"
+    run_name = f"{device_name(config)} (seed {config['seed']})"
     removed, edges = set(result.removed), result.run.edges
     drawings: list[tuple[str, Callable[[], None]]] = [("gantt.png", partial(
         draw_gantt, result.intervals, list(cell.arms), folder / "gantt.png",

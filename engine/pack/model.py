@@ -161,6 +161,16 @@ class Template:
 
 
 @dataclass(frozen=True, slots=True)
+class PackDetector:
+    """The detector a pack names: a registered back-end, its weights or model file (a path, resolved
+    against the pack's folder) and its class names in the model's order, where given."""
+
+    backend: str
+    weights: str | None = None
+    labels: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
 class Pack:
     """A validated device pack."""
 
@@ -178,6 +188,8 @@ class Pack:
     templates: Mapping[str, Template]
     source: str = ""
     detector_classes: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
+    cell: str | None = None  # the cell a run takes when none is given: a bundled name or a file path
+    detector: PackDetector | None = None  # the detector a sim run sees with when none is given
 
     @property
     def ordering_rules(self) -> tuple[Rule, ...]:
@@ -188,6 +200,12 @@ class Pack:
     def safety_rules(self) -> tuple[Rule, ...]:
         """The rules checked before an action starts, whose violation stops the run."""
         return tuple(rule for rule in self.rules if not rule.orders)
+
+    def stays_in_place(self, label: str) -> bool:
+        """Whether the label's chain leaves its part in the device (no step carries it to a bin: a
+        connector unplugged, a captive screw loosened) rather than taking it out."""
+        return not any("bin" in step.params for action in self.labels[label].actions
+                       for step in self.templates[action].steps)
 
     def label_for(self, name: str) -> str | None:
         """The label a detector class or label name stands for (None: neither)."""
