@@ -12,19 +12,26 @@ import matplotlib.pyplot as plt
 from matplotlib.patches import Patch
 
 from engine.atomic_file import write_bytes_atomic
+from engine.audit.time_use import Stretch
 from engine.records import Interval
 
 CATEGORY_COLOURS = {"unscrew": "#f4d03f", "remove": "#8e44ad", "drop": "#f39c12",
                     "hold": "#d5d8dc", "reorient": "#5dade2", "other": "#aab7b8"}
+BETWEEN_COLOURS = {"scanning": "#48c9b0", "waiting": "#f5b7b1"}  # engine.audit.time_use's kinds
 NOTHING_TO_DRAW = "nothing to draw: no arm ran an action"
 ARM_OUTLINES = ["#1f5fbf", "#1e8449", "#7f8c8d", "#a04000"]  # 1st arm blue, 2nd green, ...
 
 
-def draw_gantt(intervals: Sequence[Interval], arms: Sequence[str], path: Path, title: str) -> None:
-    """One row per arm; bars filled by action kind, outlined by arm; failed tries hatched.
-    A run in which no arm did anything is drawn as empty rows with a note saying so."""
+def draw_gantt(intervals: Sequence[Interval], arms: Sequence[str], path: Path, title: str,
+               between: Sequence[Stretch] = ()) -> None:
+    """One row per arm; bars filled by action kind, outlined by arm; failed tries hatched; the
+    stretches ``between`` the actions (an arm scanning, an arm waiting for the other) as thin bars
+    of their own. A run in which no arm did anything is drawn as empty rows with a note saying so."""
     fig, ax = plt.subplots(figsize=(12, 1.2 + 0.9 * len(arms)))
     rows = {arm: i for i, arm in enumerate(reversed(list(arms)))}
+    for stretch in between:
+        ax.barh(rows[stretch.arm], stretch.end - stretch.start, left=stretch.start, height=0.3,
+                color=BETWEEN_COLOURS.get(stretch.kind, CATEGORY_COLOURS["other"]), linewidth=0)
     for interval in intervals:
         row = rows[interval.arm]
         outline = ARM_OUTLINES[list(arms).index(interval.arm) % len(ARM_OUTLINES)]
@@ -40,6 +47,8 @@ def draw_gantt(intervals: Sequence[Interval], arms: Sequence[str], path: Path, t
     if intervals:
         legend = [Patch(facecolor=c, label=k) for k, c in CATEGORY_COLOURS.items()
                   if any(i.category == k for i in intervals)]
+        legend += [Patch(facecolor=c, label=k) for k, c in BETWEEN_COLOURS.items()
+                   if any(s.kind == k for s in between)]
         legend += [Patch(facecolor="white", edgecolor="#c0392b", hatch="xx", label="failed try")] \
             if any(i.outcome != "success" for i in intervals) else []
         ax.legend(handles=legend, loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(arms) < 3 else -0.2),

@@ -7,7 +7,9 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from engine.actions.roles import Role
+from engine.audit.time_use import KINDS, Stretch, arm_time, totals
 from engine.graph.edge import Edge
+from engine.loop.journal import JournalState, steps_key
 from engine.loop.teardown import TeardownResult
 from engine.loop.verdict import DeviceTruth, PartLeft, Verdict
 from engine.pack.model import Pack
@@ -16,9 +18,10 @@ from engine.records import Interval
 from engine.scene.model import PartInstance
 
 
-def layer_times(pack: Pack, intervals: Iterable[Interval], seen: Mapping[str, PartInstance]) -> dict[str, float]:
-    """Seconds from the first start to the last end of the work on each layer's parts, in the
-    pack's layer order (a turn of the device belongs to no layer)."""
+def layer_spans(pack: Pack, intervals: Iterable[Interval],
+                seen: Mapping[str, PartInstance]) -> dict[str, tuple[float, float]]:
+    """From the first start to the last end of the work on each layer's parts, in the pack's layer
+    order (a turn of the device belongs to no layer)."""
     spans: dict[str, list[float]] = {}
     for i in intervals:
         part = seen.get(i.part or "")
@@ -27,10 +30,41 @@ def layer_times(pack: Pack, intervals: Iterable[Interval], seen: Mapping[str, Pa
         span = spans.setdefault(pack.labels[part.label].layer, [i.start, i.end])
         span[0], span[1] = min(span[0], i.start), max(span[1], i.end)
     order = [layer.name for layer in pack.layers]
-    return {name: spans[name][1] - spans[name][0] for name in order if name in spans}
+    return {name: (spans[name][0], spans[name][1]) for name in order if name in spans}
 
 
-def summary(pack: Pack, result: TeardownResult, struck: Iterable[tuple[str, str]] = ()) -> dict[str, Any]:
+def layer_times(pack: Pack, intervals: Iterable[Interval], seen: Mapping[str, PartInstance]) -> dict[str, float]:
+    """Seconds of each layer's span (``layer_spans``), in the pack's layer order."""
+    return {name: end - start for name, (start, end) in layer_spans(pack, intervals, seen).items()}
+
+
+TimeUse = dict[str, dict[str, dict[str, float]]]  # layer -> arm -> kind -> seconds
+
+
+def layer_time_use(pack: Pack, arms: Sequence[str], intervals: Sequence[Interval],
+                   seen: Mapping[str, PartInstance], record: JournalState | None) -> TimeUse:
+    """Where each layer's time goes, per arm: seconds of each kind of ``engine.audit.time_use``
+    over the layer's span (they add up to the layer's time for every arm), from the run's
+    ``intervals`` and the step times and scans its journal ``record`` keeps (None: neither known)."""
+    stretches = run_stretches(arms, intervals, record)
+    return {layer: {arm: {kind: round(s, 3) for kind, s in totals(stretches[arm], start, end).items()}
+                    for arm in arms}
+            for layer, (start, end) in layer_spans(pack, intervals, seen).items()}
+
+
+def run_stretches(arms: Sequence[str], intervals: Sequence[Interval],
+                  record: JournalState | None) -> dict[str, list[Stretch]]:
+    """Each arm's time as ``engine.audit.time_use`` stretches, from the run's ``intervals`` and the
+    step times and scans its journal ``record`` keeps (None: neither known)."""
+    steps = {i: record.steps[steps_key(i)] for i in intervals if record and steps_key(i) in record.steps}
+    return arm_time(intervals, arms, steps, record.scans if record else ())
+
+
+def summary(pack: Pack, arms: Sequence[str], result: TeardownResult, struck: Iterable[tuple[str, str]] = (),
+            record: JournalState | None = None) -> dict[str, Any]:
+    """The report's figures of ``result`` (a teardown by ``pack`` on a cell with ``arms``): the
+    result and verdict, times (where each layer's time goes from the journal ``record``), counts,
+    recoveries, the audit and the faults that ``struck``."""
     seen = {p.id: p for p in result.seen.instances}
     fasteners = {p for p, part in seen.items() if pack.labels[part.label].category == "fastener"}
     run = result.run
@@ -39,6 +73,7 @@ def summary(pack: Pack, result: TeardownResult, struck: Iterable[tuple[str, str]
         "verdict": verdict_report(result.verdict),
         "makespan_s": round(result.makespan, 3),
         "layers_s": {k: round(v, 3) for k, v in layer_times(pack, result.intervals, seen).items()},
+        "time_use_s": layer_time_use(pack, arms, result.intervals, seen, record),
         "parts_seen": len(seen),
         "parts_removed": len(result.removed),
         "screws_cleared": f"{len(fasteners & set(result.removed))} of {len(fasteners)} seen",
@@ -93,6 +128,7 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     width = max(len(k) for k, _ in rows)
     lines = [f"teardown summary ({kind})", "-" * (width + 30)]
     lines += [f"{k:<{width}}  {v}" for k, v in rows]
+    lines += time_use_table(data.get("time_use_s", {}), kind)
     violations = data.get("audit_violations", [])
     if violations:
         lines += ["", "the audit found:", *(f"- {v}" for v in violations)]
@@ -100,6 +136,27 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     if verdict["failures"]:
         lines += ["", f"the device is not empty ({verdict['source']}):", *(f"- {f}" for f in verdict["failures"])]
     return "\n".join(lines)
+
+
+def time_use_table(time_use: Mapping[str, Mapping[str, Mapping[str, float]]], kind: str) -> list[str]:
+    """Where each layer's time went per arm, in minutes: a column per kind that any row spent
+    time on (none: no lines)."""
+    rows = [(f"{layer} {arm}", kinds) for layer, arms in time_use.items() for arm, kinds in arms.items()]
+    columns = [k for k in KINDS if any(kinds.get(k, 0.0) > 0 for _, kinds in rows)]
+    if not rows or not columns:
+        return []
+    width = max(len(name) for name, _ in rows)
+    heads = [COLUMN_NAMES[k] for k in columns]
+    lines = ["", f"where the time went (min, {kind}; each row adds up to its layer's time)",
+             f"{'':<{width}}  " + "  ".join(f"{h:>7}" for h in heads)]
+    lines += [f"{name:<{width}}  " + "  ".join(f"{kinds.get(k, 0.0) / 60:>7.2f}" for k in columns)
+              for name, kinds in rows]
+    return lines
+
+
+COLUMN_NAMES = {"scanning": "scan", "fine_alignment": "align", "rotation": "rotate", "carrying": "carry",
+                "engaging": "engage", "tool_changes": "tools", "holding": "hold", "waiting": "wait",
+                "idle": "idle", "untimed": "untimed"}
 
 
 def _left_row(verdict: Mapping[str, Any]) -> tuple[str, str]:

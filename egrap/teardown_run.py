@@ -24,12 +24,13 @@ from egrap.perception.backends import make_detector
 from egrap.perception.registry import DEFAULT_DETECTOR, load_detector_registry
 from egrap.stop_signals import StopSignal
 from egrap.teardown_progress import Progress
-from egrap.teardown_report import LayerStarts, layer_dot, summary, summary_table, verdict_from_report
+from egrap.teardown_report import LayerStarts, layer_dot, run_stretches, summary, summary_table, verdict_from_report
 from engine.atomic_file import write_text_atomic
+from engine.audit.time_use import SCANNING, WAITING
 from engine.cell.loader import check_pack_against_cell, load_cell
 from engine.cell.model import Cell
 from engine.errors import EgrapError, UsageError
-from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState, cut_torn_tail
+from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState, cut_torn_tail, read_journal
 from engine.loop.teardown import Listeners, TeardownResult, run_teardown
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
@@ -214,7 +215,8 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
                                   listener=Listeners(journal, progress, starts, *listeners), resume=state,
                                   recovery=bool(config.get("recovery", True)))
             struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
-            data = summary(the_pack, result, struck)
+            record = read_journal(path)  # this session's record and every earlier one's
+            data = summary(the_pack, list(the_cell.arms), result, struck, record)
         except KeyboardInterrupt as stop:
             _keep_interrupted(folder, journal, earlier, progress, backend, stop)
             raise
@@ -222,7 +224,7 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     finally:
         journal.close()
         backend.shutdown()
-    _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress, starts, drawings)
+    _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress, starts, drawings, record)
     return RunRecord(result, data, folder)
 
 
@@ -236,10 +238,10 @@ def rebuild_in_folder(state: JournalState, folder: Path, progress: Progress) -> 
     result = result_from_journal(state, the_pack, the_cell, simulated, str(ended.get("scanner", config["scanner"])),
                                  int(ended.get("scans", 0)), verdict)
     struck = [(f["fault"], f["where"]) for f in ended.get("faults_struck", [])]
-    data = summary(the_pack, result, struck)
+    data = summary(the_pack, list(the_cell.arms), result, struck, state)
     earlier = _earlier_log(folder, state, "outputs rebuilt from the journal")
     _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress,
-                  LayerStarts(the_pack, (), ()), drawings=True)
+                  LayerStarts(the_pack, (), ()), True, state)
     return RunRecord(result, data, folder)
 
 
@@ -279,10 +281,11 @@ def missing_outputs(folder: Path, config: dict[str, Any]) -> list[str]:
 
 def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
                   data: dict[str, Any], earlier: str, progress: Progress, starts: LayerStarts,
-                  drawings: bool) -> None:
+                  drawings: bool, record: JournalState) -> None:
     """report.json, timeline.json, graph_<layer>.dot and teardown.log, each written whole; with
-    ``drawings`` also gantt.png and graph_<layer>.png (and _start.png for a layer begun in this
-    session): about a second each, which a bench of many runs leaves out."""
+    ``drawings`` also gantt.png (its scans and waits from the journal ``record``) and
+    graph_<layer>.png (and _start.png for a layer begun in this session): about a second each,
+    which a bench of many runs leaves out."""
     simulated = result.run.simulated
     kind = "simulated" if simulated else "measured"
     report = {"simulated": simulated, "scanner": result.seen.source, "fine_alignment": alignment_source(config),
@@ -298,19 +301,22 @@ def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], 
         write_text_atomic(folder / f"graph_{layer.name}.dot",
                           layer_dot(pack, layer.name, result.seen.instances, edges, removed))
     if drawings:
-        _draw(folder, pack, cell, config, result, starts, kind)
+        _draw(folder, pack, cell, config, result, starts, kind, record)
     _write_log(folder, earlier, progress, summary_table(data, simulated))
 
 
 def _draw(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
-          starts: LayerStarts, kind: str) -> None:
-    """gantt.png and each layer's graph PNGs (at the end, and as the layer began)."""
+          starts: LayerStarts, kind: str, record: JournalState) -> None:
+    """gantt.png (with the scans and waits ``record`` shows) and each layer's graph PNGs (at the
+    end, and as the layer began)."""
     from egrap.gantt import draw_gantt  # matplotlib loads only here
     from egrap.graph_png import draw_layer_graph, layer_graph
 
     run_name = f"{config['device']} (seed {config['seed']})"
+    stretches = run_stretches(list(cell.arms), result.intervals, record)
     draw_gantt(result.intervals, list(cell.arms), folder / "gantt.png",
-               f"{pack.name}: teardown of {run_name}, makespan {result.makespan / 60:.1f} min ({kind})")
+               f"{pack.name}: teardown of {run_name}, makespan {result.makespan / 60:.1f} min ({kind})",
+               [s for arm in stretches.values() for s in arm if s.kind in (SCANNING, WAITING)])
     removed, edges = set(result.removed), result.run.edges
     for layer in pack.layers:
         name = layer.name

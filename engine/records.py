@@ -41,6 +41,7 @@ class Outcome:
     detail: str = ""
     observations: tuple[PartInstance, ...] = ()  # parts seen for the first time during the action
     started_at: float = 0.0              # executor clock (s) when the action started
+    steps: tuple[tuple[str, float], ...] = ()  # (primitive, seconds) of each step run, in order (() unknown)
 
     def __post_init__(self) -> None:
         if self.success == (self.reason is not None):

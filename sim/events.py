@@ -20,6 +20,7 @@ class SimEvent:
     reason: FailureReason | None = None
     detail: str = ""
     primitive: str | None = None  # the step that failed
+    steps: tuple[tuple[str, float], ...] = ()  # (primitive, sim seconds) of each step begun, in order
 
     def __post_init__(self) -> None:
         if self.success == (self.reason is not None):
@@ -31,7 +32,8 @@ class SimEvent:
 
     def outcome(self) -> Outcome:
         """The engine's Outcome for this event (duration on the sim clock)."""
-        return Outcome(self.action, self.arm, self.success, self.duration, self.end_pose, self.reason, self.detail)
+        return Outcome(self.action, self.arm, self.success, self.duration, self.end_pose, self.reason, self.detail,
+                       steps=self.steps)
 
 
 @dataclass(frozen=True, slots=True)

@@ -113,6 +113,7 @@ class Running:
     leaking: bool = False
     seated: bool = False              # the held drive was set back into the holder
     at_work: bool = False             # tool in intended contact with the device
+    step_starts: list[tuple[str, float]] = field(default_factory=list)  # (primitive, cursor) as each step began
 
 
 class World:
@@ -432,9 +433,11 @@ class World:
     def _event(self, arm: str, run: Running, failure: Failure | None, cursor: float | None = None) -> SimEvent:
         end = self.tool_tip(arm)
         finished = max(cursor if cursor is not None else run.cursor, run.started)
+        steps = _step_times(run.step_starts, finished)
         if failure is None:
-            return SimEvent(run.action.id, arm, True, run.started, finished, end)
-        return SimEvent(run.action.id, arm, False, run.started, finished, end, failure[0], failure[1], run.primitive)
+            return SimEvent(run.action.id, arm, True, run.started, finished, end, steps=steps)
+        return SimEvent(run.action.id, arm, False, run.started, finished, end, failure[0], failure[1], run.primitive,
+                        steps)
 
     def _arm_bodies(self) -> list[ArmBodies]:
         out = []
@@ -507,3 +510,9 @@ class World:
         self.carry(self.rigs[arm].tool)
         self.moved = True
 
+
+def _step_times(starts: list[tuple[str, float]], finished: float) -> tuple[tuple[str, float], ...]:
+    """(primitive, seconds) of each step begun, from when it began to when the next did (the last
+    to ``finished``: a failed step's lift-off is its own time)."""
+    ends = [at for _, at in starts[1:]] + [finished]
+    return tuple((primitive, max(0.0, end - at)) for (primitive, at), end in zip(starts, ends, strict=True))

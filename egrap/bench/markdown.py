@@ -4,6 +4,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from engine.audit.time_use import KINDS
+
 
 def _f(value: Any, digits: int = 1) -> str:
     return "n/a" if value is None else f"{value:.{digits}f}"
@@ -57,6 +59,7 @@ def bench_markdown(data: dict[str, Any]) -> str:
         rows.append([family, str(e["total"]["n"]), *(_ms(e[layer]) for layer in layers), _ms(e["total"]),
                      " / ".join(_f(p.get(k)) for k in (*layers, "total"))])
     out += _table(["family", "runs", *layers, "makespan", f"paper {' / '.join(layers)} / total"], rows)
+    out += _time_use(t["time_use_min"])
     out += ["## Table 4 analogue: L1 coarse only vs fine alignment (simulated)", "",
             "Clearance: the share of the first layer's screws cleared **on the first try** (first unscrew "
             "succeeded, screw never re-opened), the paper's \"removes roughly three of seven screws\"; "
@@ -115,3 +118,21 @@ def bench_markdown(data: dict[str, Any]) -> str:
     out += [f"Wall time of the bench (measured): {data['wall_s'] / 60:.1f} min for {len(data['trials'])} trials; "
             f"the jobs' own CPU time: {data['cpu_s'] / 60:.1f} min.", ""]
     return "\n".join(out)
+
+
+def _time_use(table: dict[str, Any]) -> list[str]:
+    """Where each layer's time went per arm: a row per family, layer and arm, a column per kind
+    that some row spent time on (``engine.audit.time_use``)."""
+    rows = [(family, str(e["runs"]), layer, arm, kinds) for family, e in table.items()
+            for layer, arms in e["layers"].items() for arm, kinds in arms.items()]
+    columns = [k for k in KINDS if any(kinds[k] > 0 for *_, kinds in rows)]
+    if not rows:
+        return []
+    out = ["## Where each layer's time goes (simulated minutes per arm, mean over the completed `recovery` runs)",
+           "", "Each arm's layer time cut by what it did, from the runs' step times and scans (`engine/audit/"
+           "time_use.py`): each row adds up to the layer's time. Waiting: the arm had nothing to do while the "
+           "other worked; idle: neither arm worked.", ""]
+    out += _table(["family", "runs", "layer", "arm", *(k.replace("_", " ") for k in columns)],
+                  [[family, n, layer, arm, *(_f(kinds[k], 2) for k in columns)]
+                   for family, n, layer, arm, kinds in rows])
+    return out

@@ -29,7 +29,7 @@ SIM_TRUTH = "screw_not_out (sim truth: the screw stayed in)"
 
 
 def run_figures(folder: Path, pack: Pack, cell: Cell) -> dict[str, Any]:
-    """The figures of the run in ``folder``: result, layer times, first-layer clearance, retries and
+    """The figures of the run in ``folder``: result, layer times and where they went, first-layer clearance, retries and
     recoveries, the faults that struck, and the bench's safety check."""
     report = json.loads((folder / "report.json").read_text(encoding="utf-8"))
     state = read_journal(folder / JOURNAL_NAME)
@@ -38,7 +38,8 @@ def run_figures(folder: Path, pack: Pack, cell: Cell) -> dict[str, Any]:
     complete = report["result"] == "complete" and safety["passed"]
     return {"result": report["result"], "complete": complete, "scanner": report["scanner"],
             "fine_alignment": report["fine_alignment"], "makespan_s": report["makespan_s"],
-            "layers_s": report["layers_s"], **first_layer_clearance(pack, scene, state.intervals, report),
+            "layers_s": report["layers_s"], "time_use_s": report.get("time_use_s", {}),
+            **first_layer_clearance(pack, scene, state.intervals, report),
             "retries": report["retries"], "recoveries": len(report["recoveries"]), "reopened": len(report["reopened"]),
             "faults_struck": sorted(Counter(f["fault"] for f in report["faults_struck"]).items()),
             "blocked": report["blocked"], "safety": safety}

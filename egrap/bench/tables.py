@@ -14,6 +14,7 @@ from egrap.bench import paper
 from egrap.bench.detection import scored
 from egrap.bench.spec import DETECTION, RUN_CONDITIONS, BenchSpec, fault_rates
 from egrap.perception.metrics import score
+from engine.audit.time_use import KINDS
 from engine.pack.loader import load_pack
 
 Result = dict[str, Any]
@@ -90,6 +91,23 @@ def layer_table(spec: BenchSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
         entry["total"] = _mean_std([r["makespan_s"] / 60 for r in done])
         entry["paper"] = paper.LAYER_MIN.get(family)
         table[family] = entry
+    return table
+
+
+def time_use_table(spec: BenchSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Where each layer's time went per arm (``engine.audit.time_use``'s kinds), mean minutes over
+    the completed ``recovery`` runs of each family: family -> layer -> arm -> kind -> minutes."""
+    layers = [layer.name for layer in load_pack(spec.pack).layers]
+    table: dict[str, Any] = {}
+    for family in spec.families:
+        done = [r["time_use_s"] for r in _runs(rows, family, "recovery") if r["complete"] and r.get("time_use_s")]
+        entry: dict[str, Any] = {}
+        for layer in layers:
+            arms = dict.fromkeys(arm for use in done for arm in use.get(layer, {}))
+            entry[layer] = {arm: {kind: round(sum(use[layer][arm].get(kind, 0.0) for use in done
+                                                  if arm in use.get(layer, {})) / 60 / len(done), 3)
+                                  for kind in KINDS} for arm in arms}
+        table[family] = {"runs": len(done), "layers": {k: v for k, v in entry.items() if v}}
     return table
 
 
@@ -187,6 +205,7 @@ def bench_data(spec: BenchSpec, results: Iterable[Result], wall_s: float) -> dic
     aligned = [run["fine_alignment"] for row in rows for c, run in row["runs"].items()
                if c not in (DETECTION, "coarse_only")]
     tables = {"detection": detection_table(spec, rows), "layer_times_min": layer_table(spec, rows),
+              "time_use_min": time_use_table(spec, rows),
               "l1_coarse_vs_fine": l1_table(spec, rows), "completion": completion_table(spec, rows),
               "failures": failures(rows), "safety": safety_table(rows), "schedule_quality": quality_table(spec, rows),
               "faults_struck": faults_table(rows)}

@@ -86,7 +86,8 @@ class Journal(RunListener):
         interval = Interval.ran(action, outcome, self._t(outcome.started_at), self._t(outcome.finished_at))
         self.write("outcome", arm=outcome.arm, action=action.id, part=action.part, success=outcome.success,
                    reason=None if outcome.reason is None else outcome.reason.value, detail=outcome.detail,
-                   bin=_bin_of(action), interval=_interval_record(interval), t=interval.end)
+                   bin=_bin_of(action), interval=_interval_record(interval), t=interval.end,
+                   steps=[[primitive, round(seconds, 6)] for primitive, seconds in outcome.steps])
 
     def held(self, interval: Interval) -> None:
         shifted = Interval(**{**asdict(interval), "start": self._t(interval.start), "end": self._t(interval.end)})
@@ -94,6 +95,9 @@ class Journal(RunListener):
 
     def removed(self, part_id: str, at: float) -> None:
         self.write("removed", part=part_id, t=self._t(at))
+
+    def scanned(self, start: float, end: float) -> None:
+        self.write("scan", start=self._t(start), end=self._t(end), t=self._t(end))
 
     def turned(self, side: str, at: float) -> None:
         self.write("turned", side=side, t=self._t(at))
@@ -119,6 +123,14 @@ def _interval_record(interval: Interval) -> dict[str, Any]:
     data = asdict(interval)
     data["role"] = interval.role.value
     return data
+
+
+StepsKey = tuple[str, str, float]  # (arm, action, start rounded to the microsecond) of an interval
+
+
+def steps_key(interval: Interval) -> StepsKey:
+    """The key the journal's step times are kept under for ``interval``."""
+    return interval.arm, interval.action, round(interval.start, 6)
 
 
 def _interval_from(data: dict[str, Any]) -> Interval:
@@ -147,6 +159,8 @@ class JournalState:
     torn_line: int = 0   # the number of the torn last line (0: none), and its bytes
     torn_bytes: int = 0
     open_holds: dict[str, Interval] = field(default_factory=dict)  # held action -> its take-hold, not yet held
+    scans: list[tuple[float, float]] = field(default_factory=list)  # (start, end) of every scan on record
+    steps: dict[StepsKey, tuple[tuple[str, float], ...]] = field(default_factory=dict)  # each outcome's step times
 
     def close_open_holds(self) -> None:
         """Holds taken and never recorded as held: the process stopped while the arm held, so it
@@ -260,6 +274,8 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         state.in_flight.pop(r["arm"], None)
         interval = _interval_from(r["interval"])
         state.intervals.append(interval)
+        if r.get("steps"):
+            state.steps[steps_key(interval)] = tuple((str(p), float(s)) for p, s in r["steps"])
         if r.get("part") and r.get("bin") and r["success"]:
             state.bins[r["part"]] = r["bin"]
         if interval.role is Role.TAKE_HOLD and r["success"] and interval.held:
@@ -286,6 +302,8 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         for data in r["parts"]:
             part = part_from_record(data)
             state.seen[part.id] = part
+    elif kind == "scan":
+        state.scans.append((float(r["start"]), float(r["end"])))
     elif kind == "recovered":
         state.recoveries.append((r["part"], r["how"]))
     elif kind == "vanished":

@@ -74,15 +74,24 @@ _INTERVAL = _fields({"arm": _TEXT, "action": _TEXT, "template": _TEXT, "capabili
                      "held_template": _TEXT_OR_NULL, "tool": _TEXT_OR_NULL, "stopped_at": _optional(_POINT)})
 _AT = {"t": _NUMBER}
 
+
+def _step(where: str, value: Any) -> str | None:
+    """A step's time: ``[primitive, seconds]``."""
+    if not isinstance(value, list) or len(value) != 2:
+        return f"{where}: is {_shown(value)}, must be a list of 2 (primitive, seconds)"
+    return _TEXT(f"{where}[0]", value[0]) or _NUMBER(f"{where}[1]", value[1])
+
+
 RECORDS: Mapping[str, Check] = {
     "run": _fields({"version": _INTEGER, "config": _OBJECT, "side": _TEXT_OR_NULL}),
     "session": _fields({"offset": _NUMBER, "resumed": _FLAG, "interrupted": _list_of(_TEXT)}),
     "intent": _fields({"arm": _TEXT, "action": _TEXT, "part": _TEXT_OR_NULL, "template": _TEXT, **_AT}),
     "outcome": _fields({"arm": _TEXT, "action": _TEXT, "part": _TEXT_OR_NULL, "success": _FLAG,
                         "reason": _TEXT_OR_NULL, "detail": _TEXT_OR_NULL, "bin": _TEXT_OR_NULL,
-                        "interval": _INTERVAL, **_AT}),
+                        "interval": _INTERVAL, "steps": _optional(_list_of(_step)), **_AT}),
     "holding": _fields({"interval": _INTERVAL, **_AT}),
     "removed": _fields({"part": _TEXT, **_AT}),
+    "scan": _fields({"start": _NUMBER, "end": _NUMBER, **_AT}),
     "turned": _fields({"side": _TEXT, **_AT}),
     "seen": _fields({"parts": _list_of(_PART), **_AT}),
     "reopened": _fields({"part": _TEXT, "why": _TEXT, **_AT}),

@@ -86,6 +86,10 @@ class Listeners(RunListener):
         for listener in self.listeners:
             listener.turned(side, at)
 
+    def scanned(self, start: float, end: float) -> None:
+        for listener in self.listeners:
+            listener.scanned(start, end)
+
     def seen(self, parts: Sequence[PartInstance], at: float) -> None:
         for listener in self.listeners:
             listener.seen(parts, at)
@@ -154,6 +158,7 @@ class Reconciler(Lookout):
         at = state.executor.clock()
         view = {p.id: p for p in self.scanner.scan(state.side)}
         self.scans += 1
+        state.listener.scanned(at, state.executor.clock())
         if state.executor.stopped:
             state.stopped = state.stopped or f"stopped during a scan: {state.executor.stop_reason}"
             return

@@ -45,6 +45,10 @@ class RunListener:
     def removed(self, part_id: str, at: float) -> None:
         """The part's last action succeeded: it is out of the device."""
 
+    def scanned(self, start: float, end: float) -> None:
+        """A scan held the cell from ``start`` to ``end``: the camera's moves and views, the other
+        arm taken out of the view and back, the wait for running actions to end before it looked."""
+
     def turned(self, side: str, at: float) -> None:
         """The device was turned over: ``side`` is up."""
 

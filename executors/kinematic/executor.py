@@ -203,10 +203,13 @@ class KinematicExecutor(DiscreteEventExecutor):
         rng = random.Random(seed)
         here, elapsed, turned = start_pose, 0.0, None
         first, picked, lifted = True, False, False
+        steps: list[tuple[str, float]] = []
         for step in action.steps:
             travel = self.settings.include_travel or not first
             step_starts = start_time + elapsed
-            elapsed += self.step_time(arm, step, here, travel) + self.turn_time(turned, step.orientation)
+            seconds = self.step_time(arm, step, here, travel) + self.turn_time(turned, step.orientation)
+            elapsed += seconds
+            steps.append((step.primitive, seconds))
             turned = step.orientation
             if step.pose is not None:
                 here = step.pose
@@ -219,12 +222,15 @@ class KinematicExecutor(DiscreteEventExecutor):
                 if holders:
                     return Outcome(action.id, arm.name, False, elapsed, here, FailureReason.RESISTANCE_STOP,
                                    f"simulated resistance_stop at {step.primitive}: {', '.join(holders)} "
-                                   f"still hold{'s' * (len(holders) == 1)} {part.id}", started_at=start_time)
+                                   f"still hold{'s' * (len(holders) == 1)} {part.id}", started_at=start_time,
+                                   steps=tuple(steps))
             reason = self._fault(action, step, rng, run)
             if reason is not None:
                 return Outcome(action.id, arm.name, False, elapsed, here, reason,
-                               f"simulated {reason.value} at {step.primitive}", started_at=start_time)
+                               f"simulated {reason.value} at {step.primitive}", started_at=start_time,
+                               steps=tuple(steps))
         if part is not None and any(step.bin for step in action.steps):
             device.remove(part.id, start_time + elapsed)
         revealed = tuple(self.settings.reveals.get(action.base_id, ()))
-        return Outcome(action.id, arm.name, True, elapsed, here, observations=revealed, started_at=start_time)
+        return Outcome(action.id, arm.name, True, elapsed, here, observations=revealed, started_at=start_time,
+                       steps=tuple(steps))

@@ -65,6 +65,7 @@ def run_action(world: World, arm: str, run: Running) -> Task:
     """``run``'s steps on ``arm``, each through its handler; a failed step ends the action."""
     for step in run.action.steps:
         run.primitive = step.primitive
+        run.step_starts.append((step.primitive, run.cursor))
         run.at_work = step.primitive not in ("approach", "scan") and not (
             step.primitive == "place" and step.bin is not None)
         failure = yield from HANDLERS[step.primitive](world, arm, run, step)
