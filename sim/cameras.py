@@ -8,6 +8,7 @@ in the OpenCV convention: camera x right, y down, z along the view.
 """
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -198,25 +199,45 @@ def metric_depth(spec: CameraSpec, buffer: np.ndarray) -> np.ndarray:
 def _plane_depth(k: np.ndarray, shape: tuple[int, ...], pose: np.ndarray, plane_z: float) -> np.ndarray:
     """z-depth of the horizontal plane z = ``plane_z`` for every pixel of an image of ``shape`` seen
     through ``k`` (inf where it is not ahead)."""
-    v, u = np.mgrid[0:shape[0], 0:shape[1]]
-    rays = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones(u.shape)], axis=-1)
+    rays = _rays(float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]), shape[0], shape[1])
     down = rays @ pose[:3, :3].T[:, 2]  # world z of each ray (camera z = 1)
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = (plane_z - pose[2, 3]) / down
     return np.where(depth > 0, depth, np.inf).astype(np.float32)
 
 
+@functools.lru_cache(maxsize=8)
+def _rays(fx: float, fy: float, cx: float, cy: float, height: int, width: int) -> np.ndarray:
+    """Each pixel's ray (camera z = 1) through the intrinsics ``fx``, ``fy``, ``cx``, ``cy``: the
+    same for every frame of a camera and window, so made once (read-only: it is shared)."""
+    v, u = np.mgrid[0:height, 0:width]
+    rays = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones(u.shape)], axis=-1)
+    rays.setflags(write=False)
+    return rays
+
+
 def _sensor_depth(z: np.ndarray, body: np.ndarray, rng: np.random.Generator,
                   dropout_of: Mapping[int, float], glare: bool) -> np.ndarray:
     z = z + rng.normal(0.0, 1.0, z.shape).astype(np.float32) * DEPTH_NOISE_PER_M2 * z * z
-    chance = np.zeros(z.shape, dtype=np.float32)
-    for body_id, p in dropout_of.items():
-        if p > 0:
-            chance[body == body_id] = min(1.0, p * (3.0 if glare else 1.0))
+    table = _dropout_table(dropout_of, glare)
+    chance = table[np.minimum(body, len(table) - 2) + 1]  # an id past the table's last: its 0
     lost = rng.random(z.shape) < chance
     lost |= (z < DEPTH_RANGE[0]) | (z > DEPTH_RANGE[1]) | ~np.isfinite(z)
     z[lost] = 0.0
     return z
+
+
+def _dropout_table(dropout_of: Mapping[int, float], glare: bool) -> np.ndarray:
+    """Each pixel's depth drop-out chance looked up by its body id + 1 (index 0: the background, -1):
+    ``dropout_of``'s chance (three times it in ``glare``, at most 1), 0 for a body it does not list.
+    Its size follows ``dropout_of``'s ids, not the frame's: its last entry, one past the highest id
+    listed, is a 0 for every id above (the caller clips to it), so an id of any size (one with a link
+    index in its high bits too) costs nothing and finds 0."""
+    table = np.zeros(max((i for i in dropout_of if i >= -1), default=-1) + 3, dtype=np.float32)
+    for body_id, p in dropout_of.items():
+        if p > 0 and body_id >= -1:  # an id below -1 is on no pixel (render() makes every negative -1)
+            table[body_id + 1] = min(1.0, p * (3.0 if glare else 1.0))
+    return table
 
 
 def _flare(rgb: np.ndarray, spec: CameraSpec, window: Window, rng: np.random.Generator, centred: bool) -> None:

@@ -5,7 +5,8 @@ margin; an arm's links against the device and holder within the margin; a tool
 against the device by touch, except while the tool is at work on it (seat,
 rotate, pick, lift...). Axis-aligned boxes prune pairs before pybullet's
 closest-point queries; what the tools carry is not checked against the device
-it comes from.
+it comes from. An arm's link and tool boxes follow from its joints alone, so an
+arm that stood still since the last check keeps them.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ class ArmBodies:
     tool: int
     carried: tuple[int, ...]
     tool_at_work: bool
+    joints: bytes           # the arm's joint values: its links' and tool's boxes follow from them alone
 
 
 def meet(a: Box, b: Box, grow: float) -> bool:
@@ -46,6 +48,7 @@ class CollisionMonitor:
         self.client, self.margin, self.names = client, margin, names
         self.queries = 0
         self._whole: tuple[Mapping[int, Box], Box] | None = None  # the last device's boxes and their union
+        self._arm_boxes: dict[int, tuple[bytes, list[Box], Box]] = {}  # arm body -> joints, link boxes, tool box
 
     def box(self, body: int, link: int = -1) -> Box:
         return pb.getAABB(body, link, physicsClientId=self.client)
@@ -60,8 +63,9 @@ class CollisionMonitor:
 
     def check(self, arms: Sequence[ArmBodies], device: Mapping[int, Box], time: float) -> Contact | None:
         """The first contact found this tick, or None. ``device``: body -> its box, holder included."""
-        links = {a.name: [self.box(a.arm, link) for link in a.links] for a in arms}  # each box once a tick
-        tools = {a.name: self.box(a.tool) for a in arms}
+        boxes = {a.name: self._boxes_of(a) for a in arms}  # each box once a tick, an arm's once it moved
+        links = {name: links for name, (links, _) in boxes.items()}
+        tools = {name: tool for name, (_, tool) in boxes.items()}
         parts = {a.name: self._pieces(a, links[a.name], tools[a.name]) for a in arms}
         for i, a in enumerate(arms):
             for b in arms[i + 1:]:
@@ -92,6 +96,15 @@ class CollisionMonitor:
                     if d is not None and d < -TOUCH:
                         return Contact(time, f"{arm.name} tool", self.names.get(body, str(body)), d, 0.0)
         return None
+
+    def _boxes_of(self, arm: ArmBodies) -> tuple[list[Box], Box]:
+        """The boxes of the arm's links and of its tool, asked of pybullet again only where its
+        joints moved since the last check (an arm that stands still, the other moving, keeps them)."""
+        kept = self._arm_boxes.get(arm.arm)
+        if kept is None or kept[0] != arm.joints:
+            kept = arm.joints, [self.box(arm.arm, link) for link in arm.links], self.box(arm.tool)
+            self._arm_boxes[arm.arm] = kept
+        return kept[1], kept[2]
 
     def _union_of(self, device: Mapping[int, Box]) -> Box:
         """The box around the device's boxes; the world hands the same mapping until the device changes."""

@@ -113,9 +113,12 @@ class ArmRig:
 
     # --- state ---------------------------------------------------------------------------------
     def set_joints(self, q: np.ndarray) -> None:
-        for j, v in zip(JOINTS, q, strict=True):
-            pb.resetJointState(self.body, j, float(v), physicsClientId=self.client)
-        self.joints = np.asarray(q, dtype=float)
+        """Put the arm at joints ``q`` at once (at rest), its tool on the flange."""
+        if len(q) != len(JOINTS):
+            raise ValueError(f"{len(q)} joint values for the arm's {len(JOINTS)} joints")
+        pb.resetJointStatesMultiDof(self.body, JOINTS, [[float(v)] for v in q], [[0.0]] * len(JOINTS),
+                                    physicsClientId=self.client)  # one call: the same state as one a joint
+        self.joints = np.array(q, dtype=float)
         pb.resetBasePositionAndOrientation(self.tool, *self.flange(), physicsClientId=self.client)
 
     def flange(self) -> Pose:

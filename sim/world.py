@@ -445,7 +445,7 @@ class World:
             run = self.running.get(name)
             carried = tuple(sorted(self.subtree(rig.tool) - {rig.tool}))
             at_work = bool(run and run.at_work) or name in self.resting
-            out.append(ArmBodies(name, rig.body, (-1, *JOINTS), rig.tool, carried, at_work))
+            out.append(ArmBodies(name, rig.body, (-1, *JOINTS), rig.tool, carried, at_work, rig.joints.tobytes()))
         return out
 
     def device_changed(self) -> None:

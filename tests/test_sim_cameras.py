@@ -131,3 +131,38 @@ def test_a_window_renders_the_full_frames_pixels(cell: Cell, model: DeviceModel,
     u, v, _ = _project(full, screw)
     u_window, v_window, _ = _project(part, screw)
     assert (u_window, v_window) == (u - window.left, v - window.top)
+
+
+def test_depth_drop_out_by_body_is_that_of_a_mask_per_body_for_any_id() -> None:
+    """The drop-out chance looked up by body id is the one a mask per listed body gives: the background
+    (-1) and an unlisted body keep their depth's chance 0, an id far past the listed ones (a link index
+    in its high bits, as pybullet writes with ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX) too, and the
+    table stays the size of the listed ids."""
+    from sim.cameras import _dropout_table, _sensor_depth
+    big = 3 + (5 << 24)
+    body = np.array([[-1, 0, 1, 2], [3, 7, big, np.iinfo(np.int32).max]], dtype=np.int32)
+    dropout_of = {1: 0.5, 3: 0.9, 2: 0.0, 9: 0.4, -1: 0.0}
+    for glare in (False, True):
+        assert len(_dropout_table(dropout_of, glare)) == 12  # ids -1..9 and the 0 past them
+        z = np.full(body.shape, 0.5, dtype=np.float32)
+        got = _sensor_depth(z, body, np.random.default_rng(4), dropout_of, glare)
+        want = _reference_sensor_depth(z, body, np.random.default_rng(4), dropout_of, glare)  # same draws
+        np.testing.assert_array_equal(got, want)
+    always = {-1: 1.0, 7: 1.0}
+    lost = _sensor_depth(np.full(body.shape, 0.5, dtype=np.float32), body, np.random.default_rng(0), always, False)
+    assert (lost == 0).tolist() == np.isin(body, [-1, 7]).tolist()
+
+
+def _reference_sensor_depth(z: np.ndarray, body: np.ndarray, rng: np.random.Generator,
+                            dropout_of: dict[int, float], glare: bool) -> np.ndarray:
+    """The drop-out as it was: a mask per listed body."""
+    from sim.cameras import DEPTH_NOISE_PER_M2, DEPTH_RANGE
+    z = z + rng.normal(0.0, 1.0, z.shape).astype(np.float32) * DEPTH_NOISE_PER_M2 * z * z
+    chance = np.zeros(z.shape, dtype=np.float32)
+    for body_id, p in dropout_of.items():
+        if p > 0:
+            chance[body == body_id] = min(1.0, p * (3.0 if glare else 1.0))
+    lost = rng.random(z.shape) < chance
+    lost |= (z < DEPTH_RANGE[0]) | (z > DEPTH_RANGE[1]) | ~np.isfinite(z)
+    z[lost] = 0.0
+    return z

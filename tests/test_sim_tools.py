@@ -192,6 +192,22 @@ def test_two_arms_driven_into_each_other_collide_and_both_stop(hdd_pack: Pack, c
         assert math.dist(world.tool_tip("tooling"), meeting) > 0.02  # stopped short of the meeting point
 
 
+def test_an_arm_put_elsewhere_after_a_check_is_checked_where_it_stands_now(hdd_pack: Pack, cell: Cell,
+                                                                          model: DeviceModel) -> None:
+    """The contact check keeps an arm's boxes while its joints stay put: an arm moved since (here at
+    once, by ``move_tool``) is checked where it is now, not where the last check saw it."""
+    meeting = (0.0, 0.0, 0.20)
+    with _world(cell, model) as world:
+        world.run("tooling", world.home_action("tooling"))  # checks with the vacuum arm at home
+        world.move_tool("manipulation", meeting)
+        home = world.home_action("tooling")
+        crash = dataclasses.replace(home.steps[-1], pose=meeting)
+        event = world.run("tooling", dataclasses.replace(home, id="tooling/crash", steps=(crash,)))
+        assert event.reason is FailureReason.COLLISION
+        (contact,) = world.collisions
+        assert "manipulation" in f"{contact.first} {contact.second}"
+
+
 def test_begin_refuses_a_busy_arm_and_a_missing_capability(hdd_pack: Pack, cell: Cell, model: DeviceModel,
                                                            parts: Parts) -> None:
     with _world(cell, model) as world:
