@@ -159,10 +159,10 @@ class LiveDisplay(RunListener):
             self.doing, self.in_scan = f"scanning side {side}", True
             self._at(at)
 
-    def scanned(self, side: str, at: float) -> None:
+    def scanned(self, side: str, start: float, end: float) -> None:
         with self._lock:
             self.doing, self.in_scan = "", False
-            self._at(at)
+            self._at(end)
 
     def writing(self, done: int, total: int, name: str) -> None:
         """The figures at the run's end: ``done`` of ``total`` written, ``name`` the one now."""

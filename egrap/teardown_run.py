@@ -26,13 +26,22 @@ from egrap.perception.backends import check_detector, make_detector
 from egrap.perception.registry import DEFAULT_DETECTOR
 from egrap.stop_signals import StopSignal
 from egrap.teardown_progress import Progress
-from egrap.teardown_report import NOT_JUDGED, LayerStarts, layer_dot, summary, summary_table, verdict_from_report
+from egrap.teardown_report import (
+    NOT_JUDGED,
+    LayerStarts,
+    layer_dot,
+    run_stretches,
+    summary,
+    summary_table,
+    verdict_from_report,
+)
 from engine.atomic_file import write_text_atomic
+from engine.audit.time_use import SCANNING, WAITING
 from engine.cell.loader import check_pack_against_cell, load_cell
 from engine.cell.model import Cell
 from engine.defaults import DEFAULT_CELL
 from engine.errors import EgrapError, UsageError
-from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState, cut_torn_tail
+from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState, cut_torn_tail, read_journal
 from engine.loop.teardown import Listeners, TeardownResult, run_teardown
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
@@ -253,7 +262,8 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
                                   listener=Listeners(journal, progress, starts, *listeners), resume=state,
                                   recovery=bool(config.get("recovery", True)))
             struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
-            data = summary(the_pack, result, struck)
+            record = read_journal(path)  # this session's record and every earlier one's
+            data = summary(the_pack, list(the_cell.arms), result, struck, record)
         except KeyboardInterrupt as stop:
             _keep_interrupted(folder, journal, earlier, progress, backend, stop)
             raise
@@ -262,7 +272,7 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
         journal.close()
         backend.shutdown()
     report = _write_folder(folder, the_pack, the_cell, config, result, data, earlier, progress, starts, drawings,
-                           figures)
+                           record, figures)
     return RunRecord(result, data, folder, report)
 
 
@@ -273,7 +283,7 @@ def rebuild_in_folder(state: JournalState, folder: Path, progress: Progress) -> 
     result, data = journal_summary(state, the_pack, the_cell)
     earlier = _earlier_log(folder, state, "outputs rebuilt from the journal")
     report = _write_folder(folder, the_pack, the_cell, state.config, result, data, earlier, progress,
-                           LayerStarts(the_pack, (), ()), drawings=True)
+                           LayerStarts(the_pack, (), ()), drawings=True, record=state)
     return RunRecord(result, data, folder, report)
 
 
@@ -288,7 +298,7 @@ def journal_summary(state: JournalState, pack: Pack, cell: Cell) -> tuple[Teardo
     result = result_from_journal(state, pack, cell, simulated, str(ended.get("scanner", config["scanner"])),
                                  int(ended.get("scans", 0)), verdict)
     struck = [(f["fault"], f["where"]) for f in ended.get("faults_struck", [])]
-    return result, summary(pack, result, struck)
+    return result, summary(pack, list(cell.arms), result, struck, state)
 
 
 def run_report(config: dict[str, Any], result: TeardownResult, data: dict[str, Any]) -> dict[str, Any]:
@@ -334,10 +344,11 @@ def missing_outputs(folder: Path, config: dict[str, Any]) -> list[str]:
 
 def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
                   data: dict[str, Any], earlier: str, progress: Progress, starts: LayerStarts,
-                  drawings: bool, figures: FigureProgress | None = None) -> dict[str, Any]:
+                  drawings: bool, record: JournalState, figures: FigureProgress | None = None) -> dict[str, Any]:
     """report.json, timeline.json, graph_<layer>.dot and teardown.log, each written whole; with
-    ``drawings`` also gantt.png and graph_<layer>.png (and _start.png for a layer begun in this
-    session): about a second each, which a bench of many runs leaves out. Returns the report."""
+    ``drawings`` also gantt.png (its scans and waits from the journal ``record``) and
+    graph_<layer>.png (and _start.png for a layer begun in this session): about a second each,
+    which a bench of many runs leaves out. Returns the report."""
     simulated = result.run.simulated
     kind = "simulated" if simulated else "measured"
     report = run_report(config, result, data)
@@ -351,23 +362,26 @@ def _write_folder(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], 
         write_text_atomic(folder / f"graph_{layer.name}.dot",
                           layer_dot(pack, layer.name, result.seen.instances, edges, removed))
     if drawings:
-        _draw(folder, pack, cell, config, result, starts, kind, figures or (lambda done, total, name: None))
+        _draw(folder, pack, cell, config, result, starts, kind, record,
+              figures or (lambda done, total, name: None))
     _write_log(folder, earlier, progress, summary_table(data, simulated))
     return report
 
 
 def _draw(folder: Path, pack: Pack, cell: Cell, config: dict[str, Any], result: TeardownResult,
-          starts: LayerStarts, kind: str, figures: FigureProgress) -> None:
-    """gantt.png and each layer's graph PNGs (at the end, and as the layer began), telling ``figures``
-    before each and once all are drawn."""
+          starts: LayerStarts, kind: str, record: JournalState, figures: FigureProgress) -> None:
+    """gantt.png (with the scans and waits ``record`` shows) and each layer's graph PNGs (at the end,
+    and as the layer began), telling ``figures`` before each and once all are drawn."""
     from egrap.gantt import draw_gantt  # matplotlib loads only here
     from egrap.graph_png import draw_layer_graph, layer_graph
 
     run_name = f"{device_name(config)} (seed {config['seed']})"
+    stretches = run_stretches(list(cell.arms), result.intervals, record)
+    marks = [s for arm in stretches.values() for s in arm if s.kind in (SCANNING, WAITING)]
     removed, edges = set(result.removed), result.run.edges
     drawings: list[tuple[str, Callable[[], None]]] = [("gantt.png", partial(
         draw_gantt, result.intervals, list(cell.arms), folder / "gantt.png",
-        f"{pack.name}: teardown of {run_name}, makespan {result.makespan / 60:.1f} min ({kind})"))]
+        f"{pack.name}: teardown of {run_name}, makespan {result.makespan / 60:.1f} min ({kind})", marks))]
     for layer in pack.layers:
         name = layer.name
         drawings.append((f"graph_{name}.png", partial(

@@ -56,7 +56,7 @@ class _Checker(RunListener):
         for arm, state in self.display.arms.items():
             self._expect(f"{arm} idle (scanning)", bool(state.action) or "idle (scanning)" in _row(text, arm), text)
 
-    def scanned(self, side: str, at: float) -> None:
+    def scanned(self, side: str, start: float, end: float) -> None:
         text = _text(self.display)
         self._expect("no scan after it ended", "scanning" not in text and "now: working" in text, text)
 

@@ -128,7 +128,8 @@ class Journal(RunListener):
         self.write("outcome", arm=outcome.arm, action=action.id, part=action.part, success=outcome.success,
                    reason=None if outcome.reason is None else outcome.reason.value, detail=outcome.detail,
                    bin=_bin_of(action), interval=_interval_record(interval), t=interval.end,
-                   at=None if pose is None else [float(v) for v in pose])
+                   at=None if pose is None else [float(v) for v in pose],
+                   steps=[[primitive, round(seconds, 6)] for primitive, seconds in outcome.steps])
 
     def held(self, interval: Interval) -> None:
         shifted = Interval(**{**asdict(interval), "start": self._t(interval.start), "end": self._t(interval.end)})
@@ -136,6 +137,9 @@ class Journal(RunListener):
 
     def removed(self, part_id: str, at: float) -> None:
         self.write("removed", part=part_id, t=self._t(at))
+
+    def scanned(self, side: str, start: float, end: float) -> None:
+        self.write("scan", start=self._t(start), end=self._t(end), t=self._t(end))
 
     def turned(self, side: str, at: float) -> None:
         self.write("turned", side=side, t=self._t(at))
@@ -161,6 +165,14 @@ def _interval_record(interval: Interval) -> dict[str, Any]:
     data = asdict(interval)
     data["role"] = interval.role.value
     return data
+
+
+StepsKey = tuple[str, str, float]  # (arm, action, start rounded to the microsecond) of an interval
+
+
+def steps_key(interval: Interval) -> StepsKey:
+    """The key the journal's step times are kept under for ``interval``."""
+    return interval.arm, interval.action, round(interval.start, 6)
 
 
 def _interval_from(data: dict[str, Any]) -> Interval:
@@ -201,6 +213,8 @@ class JournalState:
     reopens: Counter[str] = field(default_factory=Counter)
     recovered: Counter[str] = field(default_factory=Counter)
     repicked: Counter[str] = field(default_factory=Counter)
+    scans: list[tuple[float, float]] = field(default_factory=list)  # (start, end) of every scan on record
+    steps: dict[StepsKey, tuple[tuple[str, float], ...]] = field(default_factory=dict)  # each outcome's step times
 
     def close_open_holds(self) -> None:
         """Holds taken and never recorded as held: the process stopped while the arm held, so it
@@ -328,6 +342,8 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         state.intervals.append(interval)
         if r.get("at") is not None:
             state.poses[interval.arm] = (float(r["at"][0]), float(r["at"][1]), float(r["at"][2]))
+        if r.get("steps"):
+            state.steps[steps_key(interval)] = tuple((str(p), float(s)) for p, s in r["steps"])
         if r.get("part") and r.get("bin") and r["success"]:
             state.bins[r["part"]] = r["bin"]
         _apply_outcome(state, interval, bool(r["success"]))
@@ -353,6 +369,8 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
             part = part_from_record(data)
             state.seen[part.id] = part
             state.unseen.discard(part.id)
+    elif kind == "scan":
+        state.scans.append((float(r["start"]), float(r["end"])))
     elif kind == "recovered":
         part = r["part"]
         state.recoveries.append((part, r["how"]))

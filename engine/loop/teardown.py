@@ -108,9 +108,9 @@ class Listeners(RunListener):
         for listener in self.listeners:
             listener.scanning(side, at)
 
-    def scanned(self, side: str, at: float) -> None:
+    def scanned(self, side: str, start: float, end: float) -> None:
         for listener in self.listeners:
-            listener.scanned(side, at)
+            listener.scanned(side, start, end)
 
 
 class Reconciler(Lookout):
@@ -167,7 +167,7 @@ class Reconciler(Lookout):
         try:
             view = {p.id: p for p in self.scanner.scan(state.side)}
         finally:  # a scan that raised ended too
-            state.listener.scanned(state.side, state.executor.clock())
+            state.listener.scanned(state.side, at, state.executor.clock())
         self.scans += 1
         if state.executor.stopped:
             state.stopped = state.stopped or f"stopped during a scan: {state.executor.stop_reason}"

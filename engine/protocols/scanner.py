@@ -64,5 +64,7 @@ class RunListener:
     def scanning(self, side: str, at: float) -> None:
         """A scan of ``side`` begins (the loop waits for it; ``scanned`` follows)."""
 
-    def scanned(self, side: str, at: float) -> None:
-        """The scan of ``side`` ended (what it found comes as ``seen``, ``reopened``, ``vanished``)."""
+    def scanned(self, side: str, start: float, end: float) -> None:
+        """The scan of ``side`` ended (what it found comes as ``seen``, ``reopened``, ``vanished``);
+        it held the cell from ``start`` to ``end``: the camera's moves and views, the other arm taken
+        out of the view and back, the wait for running actions to end before it looked."""
