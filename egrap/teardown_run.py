@@ -42,7 +42,7 @@ from engine.cell.model import Cell
 from engine.defaults import DEFAULT_CELL
 from engine.errors import EgrapError, UsageError
 from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalState, cut_torn_tail, read_journal
-from engine.loop.teardown import Listeners, TeardownResult, run_teardown
+from engine.loop.teardown import Listeners, Rebuilds, TeardownResult, run_teardown
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
 from engine.protocols.executor import Executor
@@ -232,8 +232,9 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
                   after_record: Callable[[int], None] | None = None) -> RunRecord:
     """Run the teardown ``config`` names (or resume the one ``state`` records) with its journal in
     ``folder``; write the folder's report, timeline, Gantt chart, graphs and log at the end, telling
-    ``figures`` as each drawing is made. ``durable=False`` leaves the journal's lines to the OS to
-    sync (a scratch folder: see Journal). A KeyboardInterrupt stops the run with the record kept
+    ``figures`` as each drawing is made. The journal's lines are synced each where the device
+    outlives the process, else once at the end; ``durable=False``: at the end whatever the executor
+    (a scratch folder: see Journal). A KeyboardInterrupt stops the run with the record kept
     (journal ``end``: interrupted, the log). ``after_record`` is the journal's test-only hook
     (``engine.loop.journal.kill_after``)."""
     the_pack, the_cell = load_pack(config["pack"]), load_cell(config["cell"])
@@ -247,7 +248,9 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     path = folder / JOURNAL_NAME
     if state is not None and state.torn_bytes:
         cut_torn_tail(path, state)  # before anything is appended: every line stays whole
-    journal = Journal(path, progress.offset, durable, after_record).open()
+    # each line synced where the device outlives the process (a real cell); one rebuilt from the
+    # journal (the sim, the kinematic executor) dies with it: its lines are synced at the end
+    journal = Journal(path, progress.offset, durable and not isinstance(backend, Rebuilds), after_record).open()
     starts = LayerStarts(the_pack, list(state.seen.values()) if state else (), state.removed if state else ())
     earlier = _earlier_log(folder, state, f"resumed at {state.offset:.1f} s sim" if state else "")
     try:

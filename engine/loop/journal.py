@@ -1,6 +1,7 @@
 """The run journal: every action's intent before it starts and its outcome after, one JSON object
-per line, each line flushed and fsync'd, so a run killed at any point (SIGKILL, power) leaves a
-record of everything that happened up to the last whole line.
+per line, each line handed to the OS whole before the call returns (and, where the device outlives
+the process, fsync'd: see ``Journal``), so a run killed at any point leaves a record of everything
+that happened up to the last whole line.
 
 The journal is the one file of a run folder that is appended to rather than written whole: a line
 is the unit that is whole, ended by its newline. Reading it back (``read_journal``) checks every
@@ -72,8 +73,10 @@ def part_from_record(data: dict[str, Any]) -> PartInstance:
 
 class Journal(RunListener):
     """Appends a run's events to ``path``; every line reaches the disk before the call returns
-    (``durable=False``: every line is flushed to the OS, not synced: for a scratch folder that no
-    crash needs to outlive). Times are the executor's clock plus ``offset`` (a resumed run goes on
+    (``durable=False``: every line is handed to the OS, which keeps it through the process being
+    killed, and the file is synced once, at close: for a device that is rebuilt from the journal,
+    whose world dies with the process, so what a power loss leaves on disk and the rebuilt world
+    agree; and for a scratch folder). Times are the executor's clock plus ``offset`` (a resumed run goes on
     from where it stopped). ``after_record`` (test-only: ``kill_after``) is called with the line's
     number in the file after each line is on disk."""
 
@@ -92,6 +95,15 @@ class Journal(RunListener):
         return self
 
     def close(self) -> None:
+        """Sync what is not synced yet (``durable=False``) and close the file."""
+        if self._file is not None:
+            try:
+                if not self.durable:
+                    os.fsync(self._file.fileno())
+            finally:
+                self._drop()
+
+    def _drop(self) -> None:
         if self._file is not None:
             self._file.close()
             self._file = None
@@ -106,7 +118,7 @@ class Journal(RunListener):
             if self.durable:
                 os.fsync(self._file.fileno())
         except OSError as exc:
-            self.close()  # no later line may follow a torn one: a resume cuts it back first
+            self._drop()  # no later line may follow a torn one: a resume cuts it back first
             raise JournalWriteError(f"journal {self.path}: its '{kind}' record could not be written "
                                     f"({exc.strerror or exc}); the run stops here, every arm sent its stop. "
                                     f"Every record before it is kept: free the space, then egrap teardown "
