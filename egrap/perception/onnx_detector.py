@@ -1,6 +1,7 @@
 """The ``onnx`` back-end: a YOLOv8/YOLO11 detector exported to ONNX in the standard layout
 (output ``[1, 4 + nc, N]``: cx, cy, w, h in input px, then one score per class), run through
-OpenCV's DNN module with letterboxing and non-maximum suppression, with only a label map."""
+OpenCV's DNN module with letterboxing and non-maximum suppression, with only a label map; its boxes
+are cut to the frame (a box wholly outside it is dropped)."""
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
@@ -12,7 +13,7 @@ import numpy as np
 
 from egrap.perception.letterbox import letterbox
 from engine.errors import UsageError
-from engine.protocols.perception import Detection, Detector, HasImage
+from engine.protocols.perception import Detection, Detector, HasImage, PixelBox
 from engine.protocols.plugins import check_options
 
 NMS_IOU = 0.45
@@ -61,12 +62,21 @@ class OnnxDetector(Detector):
         keep = best >= self.threshold
         rows, classes, best = rows[keep], classes[keep], best[keep]
         boxes = [[float(cx - w / 2), float(cy - h / 2), float(w), float(h)] for cx, cy, w, h in rows[:, :4]]
+        height, width = np.asarray(frame.rgb).shape[:2]
         out = []
         for c in np.unique(classes):  # class-wise NMS, as the YOLO tooling does
             members = np.nonzero(classes == c)[0]
             kept = cv2.dnn.NMSBoxes([boxes[i] for i in members], best[members].tolist(), self.threshold, NMS_IOU)
             for k in np.asarray(kept).reshape(-1):
                 x, y, w, h = boxes[members[k]]
-                out.append(Detection(self._labels[int(c)], float(best[members[k]]),
-                                     fit.to_image((x, y, x + w, y + h))))
+                box = _clipped(fit.to_image((x, y, x + w, y + h)), width, height)
+                if box is not None:
+                    out.append(Detection(self._labels[int(c)], float(best[members[k]]), box))
         return sorted(out, key=lambda d: -d.confidence)
+
+
+def _clipped(box: PixelBox, width: int, height: int) -> PixelBox | None:
+    """``box`` cut to the frame of ``width`` x ``height`` pixels; None where nothing of it is in it."""
+    x0, y0 = min(max(box[0], 0.0), width), min(max(box[1], 0.0), height)
+    x1, y1 = min(max(box[2], 0.0), width), min(max(box[3], 0.0), height)
+    return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
