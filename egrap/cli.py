@@ -18,6 +18,7 @@ from egrap.bench_cli import bench
 from egrap.calibrate_cli import calibrate
 from egrap.perception_cli import register as register_perception
 from egrap.teardown_cli import teardown
+from egrap.view_cli import view
 from egrap.xarm_cli import app as xarm_app
 from engine.defaults import DEFAULT_CELL
 from engine.errors import EgrapError, InvalidInputError, UsageError
@@ -36,6 +37,7 @@ app.add_typer(xarm_app, name="xarm")
 app.command("teardown")(teardown)
 app.command("calibrate")(calibrate)
 app.command("bench")(bench)
+app.command("view")(view)
 
 
 def _print_version(value: bool) -> None:

@@ -29,7 +29,7 @@ class YoloShaped(nn.Module):
 
     def __init__(self, classes: int) -> None:
         super().__init__()
-        self.backbone = nn.Sequential(nn.Conv2d(3, 1, STRIDE, STRIDE), nn.ReLU())
+        self.cell_mean = nn.Conv2d(3, 1, STRIDE, STRIDE)
         self.box = nn.Conv2d(1, 4, 1)
         self.cls = nn.Conv2d(1, classes, 1)
         cells = SIZE // STRIDE
@@ -37,7 +37,7 @@ class YoloShaped(nn.Module):
         self.register_buffer("anchors", torch.stack([xs, ys]).reshape(2, -1).float() + 0.5)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        features = self.backbone(images)
+        features = torch.relu(self.cell_mean(images))
         box = self.box(features).flatten(2)
         scores = self.cls(features).flatten(2).sigmoid()
         centre = (self.anchors + box[:, :2].tanh()) * STRIDE
@@ -46,14 +46,20 @@ class YoloShaped(nn.Module):
 
 
 def _bright_cell_finds_a_lid(model: YoloShaped) -> YoloShaped:
+    side = math.log(BOX_PX / STRIDE)
     with torch.no_grad():
-        model.backbone[0].weight.fill_(1.0 / (3 * STRIDE * STRIDE))  # the cell's mean, 0..1
-        model.backbone[0].bias.zero_()
-        model.box.weight.zero_()
-        model.box.bias.copy_(torch.tensor([0.0, 0.0, math.log(BOX_PX / STRIDE), math.log(BOX_PX / STRIDE)]))
-        model.cls.weight.copy_(torch.tensor([-20.0, 20.0, -20.0]).reshape(3, 1, 1, 1))
-        model.cls.bias.fill_(-15.0)  # grey padding (0.45) and dark cells: no class; a white cell: lid
+        _set(model.cell_mean.weight, torch.full((1, 3, STRIDE, STRIDE), 1.0 / (3 * STRIDE * STRIDE)))  # 0..1
+        _set(model.cell_mean.bias, torch.zeros(1))
+        _set(model.box.weight, torch.zeros(4, 1, 1, 1))
+        _set(model.box.bias, torch.tensor([0.0, 0.0, side, side]))
+        _set(model.cls.weight, torch.tensor([-20.0, 20.0, -20.0]).reshape(3, 1, 1, 1))
+        _set(model.cls.bias, torch.full((3,), -15.0))  # grey padding (0.45) and dark cells: no class; white: lid
     return model.eval()
+
+
+def _set(parameter: torch.Tensor | None, value: torch.Tensor) -> None:
+    assert parameter is not None
+    parameter.copy_(value)
 
 
 @pytest.fixture(scope="module")

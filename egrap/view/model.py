@@ -1,0 +1,103 @@
+"""What ``egrap view`` shows of a run folder, read from its journal (so a run still going, killed or
+resumed is shown as far as it got) and its report where its last session ended (``egrap show``'s
+reader)."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from egrap.run_show import show_run
+from engine.errors import EgrapError
+from engine.loop.journal import JOURNAL_NAME, read_journal
+from engine.pack.loader import load_pack
+from engine.records import Interval
+
+# a part's state on the page: removed, being worked on now, seen and waiting, or blocked
+REMOVED, WORKING, WAITING, BLOCKED = "removed", "working", "waiting", "blocked"
+
+
+@dataclass(frozen=True)
+class Part:
+    """One part the run saw, with its layer and its state now."""
+
+    id: str
+    label: str
+    layer: str
+    state: str
+
+
+@dataclass(frozen=True)
+class Event:
+    """A turn of the run worth a line: a re-open, a recovery, a part vanished, a fault that struck."""
+
+    kind: str
+    text: str
+
+
+@dataclass(frozen=True)
+class RunView:
+    """One run folder as the page shows it."""
+
+    name: str
+    folder: Path
+    state: str                      # complete, incomplete, audit failed, interrupted, not ended
+    running: str | None             # who holds the folder's lock now
+    report: dict[str, Any]          # report.json, or the same figures from the journal
+    arms: tuple[str, ...]
+    intervals: tuple[Interval, ...]
+    in_flight: dict[str, str]       # arm -> the action it is doing now (an intent with no outcome yet)
+    parts: tuple[Part, ...]
+    events: tuple[Event, ...]
+    records: int                    # whole lines in the journal: what the page has shown so far
+    updated: str                    # when the journal last changed, local time
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return dict(self.report["config"])
+
+    @property
+    def figures(self) -> list[Path]:
+        """The drawings the run's end wrote (Gantt chart, layer graphs), in name order."""
+        return sorted(self.folder.glob("*.png"))
+
+
+def read_run(folder: Path) -> RunView:
+    """The run in ``folder`` as the page shows it now."""
+    shown = show_run(folder)
+    journal = folder / JOURNAL_NAME
+    state = read_journal(journal)
+    pack = load_pack(state.config["pack"])
+    working = {_part_of(action) for action in state.in_flight.values()}
+    blocked = set(shown.report.get("blocked") or {})
+    parts = tuple(Part(p.id, p.label, pack.labels[p.label].layer if p.label in pack.labels else "?",
+                       REMOVED if p.id in state.removed else WORKING if p.id in working
+                       else BLOCKED if p.id in blocked else WAITING)
+                  for p in sorted(state.seen.values(), key=lambda p: p.id))
+    events = (*(Event("re-opened", f"{part}: {why}") for part, why in state.reopened),
+              *(Event("recovered", f"{part}: {how}") for part, how in state.recoveries),
+              *(Event("vanished", f"{part}: no longer seen") for part in state.vanished),
+              *(Event("fault", f"{f['fault']} at {f['where']}") for f in shown.report.get("faults_struck") or []))
+    arms = tuple(dict.fromkeys(i.arm for i in state.intervals)) or tuple(state.in_flight)
+    return RunView(folder.name, folder, shown.state, shown.running, shown.report, arms, tuple(state.intervals),
+                   dict(state.in_flight), parts, events, journal.read_bytes().count(b"\n"),
+                   time.strftime("%Y-%m-%d %H:%M", time.localtime(journal.stat().st_mtime)))
+
+
+def list_runs(runs_dir: Path) -> tuple[list[RunView], list[str]]:
+    """Every run folder directly under ``runs_dir``, newest first, and a line for each folder that
+    could not be read (damaged, never started: said, not hidden)."""
+    runs, unread = [], []
+    for folder in sorted((p for p in runs_dir.iterdir() if (p / JOURNAL_NAME).is_file()),
+                         key=lambda p: (p / JOURNAL_NAME).stat().st_mtime, reverse=True):
+        try:
+            runs.append(read_run(folder))
+        except EgrapError as exc:
+            unread.append(f"{folder.name}: {exc}")
+    return runs, unread
+
+
+def _part_of(action: str) -> str:
+    """The part an action id names (``lid_screw_1/unscrew`` -> ``lid_screw_1``)."""
+    return action.split("/", 1)[0]
