@@ -47,8 +47,9 @@ class ShownRun:
         return "\n".join([*lines, "", summary_table(self.report, bool(self.report["simulated"]))])
 
 
-def show_run(folder: Path) -> ShownRun:
-    """The run in ``folder``: from its report where its last session ended, else from its journal."""
+def show_run(folder: Path, state: JournalState | None = None) -> ShownRun:
+    """The run in ``folder``: from its report where its last session ended, else from its journal
+    (``state``: the journal already read)."""
     if not folder.is_dir():
         raise UsageError(f"{folder}: no such run folder")
     journal, report = folder / JOURNAL_NAME, folder / REPORT_NAME
@@ -59,7 +60,7 @@ def show_run(folder: Path) -> ShownRun:
             return ShownRun(folder, REPORT_NAME, str(data["result"]), data, running)
         raise UsageError(f"{folder}: not a run folder (it holds neither {JOURNAL_NAME} nor {REPORT_NAME})")
     try:
-        state = read_journal(journal)
+        state = state or read_journal(journal)
     except NeverStarted as exc:
         raise UsageError(str(exc)) from None
     ended = state.ended

@@ -8,7 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from egrap.run_show import show_run
+from egrap.run_lock import lock_holder
+from egrap.run_show import REPORT_NAME, show_run
 from engine.errors import EgrapError
 from engine.loop.journal import JOURNAL_NAME, read_journal
 from engine.pack.loader import load_pack
@@ -64,10 +65,31 @@ class RunView:
 
 
 def read_run(folder: Path) -> RunView:
-    """The run in ``folder`` as the page shows it now."""
-    shown = show_run(folder)
+    """The run in ``folder`` as the page shows it now: read again only where its journal, report or
+    lock changed since the last look."""
+    journal, report = folder / JOURNAL_NAME, folder / REPORT_NAME
+    key = (str(folder.resolve()), _stamp(journal), _stamp(report), lock_holder(folder))
+    if _LAST.get(key[0], (None, None))[0] != key:
+        _LAST[key[0]] = (key, _read_run(folder))
+    return _LAST[key[0]][1]
+
+
+_LAST: dict[str, tuple[tuple[object, ...], RunView]] = {}  # folder -> what its files were, its view then
+
+
+def _stamp(path: Path) -> tuple[int, int] | None:
+    """A file's size and modification time (None: no such file): what says it changed."""
+    try:
+        stat = path.stat()
+    except FileNotFoundError:
+        return None
+    return stat.st_size, stat.st_mtime_ns
+
+
+def _read_run(folder: Path) -> RunView:
     journal = folder / JOURNAL_NAME
     state = read_journal(journal)
+    shown = show_run(folder, state)
     pack = load_pack(state.config["pack"])
     working = {_part_of(action) for action in state.in_flight.values()}
     blocked = set(shown.report.get("blocked") or {})

@@ -98,11 +98,22 @@ def validate_pack_file(file: Path, known_primitives: Iterable[str] = CORE_PRIMIT
 
 
 def load_pack(path_or_name: str | Path, known_primitives: Iterable[str] = CORE_PRIMITIVES) -> Pack:
-    """A valid, frozen Pack, or InvalidInputError with every problem."""
-    report = validate_pack_file(locate_pack(path_or_name), known_primitives)
-    if report.pack is None:
-        raise InvalidInputError(report.errors)
-    return report.pack
+    """A valid, frozen Pack, or InvalidInputError with every problem. A pack file read before and
+    unchanged since (the same size and modification time, seen from the same folder: its messages
+    name it as seen from there) is not read again."""
+    file, primitives = locate_pack(path_or_name), tuple(known_primitives)
+    stat = file.stat()
+    key = (str(file.resolve()), stat.st_size, stat.st_mtime_ns, frozenset(primitives), os.getcwd())
+    pack = _LOADED.get(key)
+    if pack is None:
+        report = validate_pack_file(file, primitives)
+        if report.pack is None:
+            raise InvalidInputError(report.errors)
+        pack = _LOADED[key] = report.pack
+    return pack
+
+
+_LOADED: dict[tuple[str, int, int, frozenset[str], str], Pack] = {}  # the valid packs read so far (frozen: shared)
 
 
 def _names(value: Any) -> frozenset[str]:
