@@ -6,9 +6,7 @@ from pathlib import Path
 
 import typer
 
-from engine.atomic_file import write_text_atomic
 from engine.errors import UsageError
-from engine.loop.journal import JOURNAL_NAME
 
 DEFAULT_PORT = 8765
 
@@ -22,6 +20,8 @@ def view(
 ) -> None:
     """Look at runs in the browser: the list, a run's Gantt chart, parts, events, audit and report, live
     while a run goes on (its journal is followed)."""
+    from engine.loop.journal import JOURNAL_NAME  # here, not at the top: egrap --help stays light
+
     if not where.is_dir():
         raise UsageError(f"{where}: no such folder (give a folder of run folders, or a run folder)")
     one_run = (where / JOURNAL_NAME).is_file()
@@ -31,6 +31,7 @@ def view(
         from egrap.output_paths import check_outputs
         from egrap.view.model import read_run
         from egrap.view.page import export_page
+        from engine.atomic_file import write_text_atomic
 
         if export.resolve().is_relative_to(where.resolve()):
             raise UsageError(f"--export {export}: is inside the run folder, whose one writer is its teardown; "
