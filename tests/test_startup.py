@@ -98,3 +98,10 @@ def test_validate_loads_neither_the_graph_library_nor_numpy(tmp_path: Path) -> N
     # checking a pack needs its documents, not the live graph (networkx) or the geometry (numpy)
     [done] = _run([["validate", "hdd_3_5"]], tmp_path, tmp_path, ("networkx", "numpy"))
     assert (done["code"], done["heavy"]) == (0, []), done
+
+
+def test_help_loads_none_of_the_runs_machinery(tmp_path: Path) -> None:
+    # egrap --help names every command: it imports their modules, never what they run on
+    watched = ("engine.loop.journal", "engine.scheduling.scheduler", "numpy", "starlette", "uvicorn")
+    [done] = _run([["--help"]], tmp_path, tmp_path, watched)
+    assert (done["code"], done["heavy"]) == (0, []), done
