@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import random
+import shutil
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -92,12 +94,19 @@ def test_the_assignment_gives_each_row_its_own_column() -> None:
     assert min_assignment([[0]]) == 0
 
 
-def test_the_bound_counts_the_stretch_an_arm_cannot_fill() -> None:
+def test_the_bound_counts_the_stretch_an_arm_cannot_fill(tmp_path: Path) -> None:
     """On the laptop, every internal screw waits for the base cover and the battery plug, which only
     the manipulation arm can take: the tooling arm's screws before and after that stretch cannot
     overlap it. The bound counts it (and the tool changes before the work they are for), so it lies
-    above the longest arm's load plus the least tail alone (173.9 s on this run), and below the run."""
-    pack, laptop_cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
+    above the longest arm's load plus the least tail alone (173.9 s on this run), and below the run.
+    The laptop as it was when its heat-sink screws were dropped one by one (now captive, they leave
+    with the heat sink and the tooling arm's load no longer straddles the stretch)."""
+    shutil.copytree(REPO / "device_packs" / "laptop_14", tmp_path / "laptop_14")
+    pack_file = tmp_path / "laptop_14" / "pack.yaml"
+    dropped = pack_file.read_text().replace("    actions: [unscrew_ph0]\n", "    actions: [unscrew_ph0, drop_screw]\n")
+    assert dropped != pack_file.read_text()
+    pack_file.write_text(dropped)
+    pack, laptop_cell = load_pack(pack_file), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
     scene = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
     result = _run(pack, laptop_cell, scene)
     quality = measure_quality(result.intervals, result.edges, laptop_cell, result.moves)

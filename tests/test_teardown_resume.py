@@ -101,8 +101,8 @@ def test_the_journal_forgives_a_torn_last_line_and_nothing_else(tmp_path: Path) 
 
 
 @pytest.mark.parametrize("durable", [True, False])
-def test_a_journal_syncs_every_line_unless_it_is_a_scratch_one(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                               durable: bool) -> None:
+def test_a_journal_syncs_every_line_or_once_at_its_close(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                         durable: bool) -> None:
     synced: list[int] = []
     real_fsync = os.fsync
 
@@ -115,8 +115,8 @@ def test_a_journal_syncs_every_line_unless_it_is_a_scratch_one(tmp_path: Path, m
     journal.write("run", version=1, config={"device": "x"}, side="top")
     journal.removed("a", 1.0)
     journal.close()
-    assert len(synced) == (2 if durable else 0)
-    assert read_journal(tmp_path / JOURNAL_NAME).removed == ["a"]  # flushed whole either way
+    assert len(synced) == (2 if durable else 1)
+    assert read_journal(tmp_path / JOURNAL_NAME).removed == ["a"]  # handed to the OS whole either way
 
 
 def test_a_hold_the_run_was_killed_in_counts_as_held_until_the_kill(tmp_path: Path) -> None:
