@@ -13,9 +13,10 @@ Checks (each failure named on stderr, exit status 1):
 * the safety audit (``engine.audit.checks.audit_run``, which re-derives every tool path from the pack,
   the scene and the cell on its own, failed actions stopped where the executor reported it)
   passes;
-* no stall: a run that ends with work left leaves no part "never started" (ready, in reach, and
-  taken by no arm), has a part blocked after its retries to explain why it stopped, and none
-  blocked because its job waited for space no other arm gave up (``engine.scheduling.scheduler.STALLED``);
+* no stall: a run that ends with work left leaves no ready part that no arm took (its reason
+  begins "never started" or "started": ``engine.scheduling.stalls.STUCK``), has a part blocked
+  after its retries to explain why it stopped, and none blocked because its job waited for space
+  no other arm gave up (``engine.scheduling.scheduler.STALLED``);
 * no safety stop: the scheduler never starts an action a safety rule of the pack forbids (the run
   would stop rather than wait);
 * no arm runs two intervals at once.
@@ -52,12 +53,12 @@ from engine.pack.model import Pack
 from engine.records import RunResult
 from engine.scene.model import Scene
 from engine.scheduling.scheduler import STALLED, Scheduler
+from engine.scheduling.stalls import STUCK
 from executors.kinematic.executor import FaultRates, KinematicExecutor, KinematicSettings, parse_fault_rates
 
 PACK = "hdd_3_5"
 DEFAULT_FAULTS = "failed_engagement=0.2,slip=0.1,lost_suction=0.15"
 SMOKE_SEEDS = "0:2"
-NEVER_STARTED = "never started"  # the scheduler's waiting reason for ready work no arm took
 
 
 @dataclass(frozen=True)
@@ -87,13 +88,13 @@ def stall_of(name: str, run: RunResult) -> str | None:
     that no arm ever took, or work left with nothing blocked (after its retries) to explain why."""
     if run.complete:
         return None
-    never = sorted(part for part, why in run.waiting.items() if why == NEVER_STARTED)
+    never = sorted(part for part, why in run.waiting.items() if why.startswith(STUCK))
     if never:
-        return (f"{name}: stalled: {len(never)} part(s) never started (e.g. {never[0]}), "
+        return (f"{name}: stalled: {len(never)} part(s) ready that no arm took (e.g. {never[0]}), "
                 f"{len(run.blocked)} blocked")
     if not run.blocked:
         return f"{name}: stalled: {len(run.waiting)} part(s) waiting, none blocked (e.g. {next(iter(run.waiting))})"
-    stuck = sorted(part for part, why in run.blocked.items() if why.endswith(STALLED))
+    stuck = sorted(part for part, why in run.blocked.items() if STALLED in why)
     if stuck:
         return f"{name}: stalled: {stuck[0]} blocked, its job {STALLED}"
     return None

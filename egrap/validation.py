@@ -5,11 +5,15 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from engine.cell.loader import check_pack_against_cell, load_cell, locate_cell
+from engine.cell.model import Cell
 from engine.errors import InvalidInputError, Problem, UsageError
+from engine.pack.documents import CELL, load_checked
 from engine.pack.loader import PACK_FILE, validate_pack_file
 from engine.pack.model import Pack
 from engine.pack.yaml_source import JsonPath, display_path
-from engine.validation.folder_check import check_pack_folder
+from engine.scene.loader import load_scene
+from engine.scheduling.cell_fit import cell_misfits
+from engine.validation.folder_check import SCENES_DIR, check_pack_folder
 
 FileResult = tuple[str, tuple[Problem, ...], str]
 
@@ -37,10 +41,31 @@ def validate_target(file: Path, primitives: Iterable[str], cell: str | None) -> 
             problems += tuple(report.document.problem(path, message)  # type: ignore[union-attr]
                               for path, message in check_pack_against_cell(pack, the_cell))
             what += f", checked against cell '{the_cell.name}'"
+            pack_dir = file.parent if file.name == PACK_FILE else None
+            results.append(check_cell_for_pack(pack, the_cell, cell_file, pack_dir))
     results.insert(0, (shown, problems, what))
     if file.name == PACK_FILE:
         results += check_pack_folder(pack, file.parent, display_path)
     return results
+
+
+def check_cell_for_pack(pack: Pack, cell: Cell, cell_file: Path, pack_dir: Path | None) -> FileResult:
+    """(cell file, problems, summary): the cell's bins, homes, margin and arms that leave some
+    action of ``pack`` unreachable or always blocked (``engine.scheduling.cell_fit``), tried at the
+    device holder and at every part of the scenes in ``pack_dir`` (None: the holder alone)."""
+    parts = []
+    for scene_file in sorted((pack_dir / SCENES_DIR).glob("*.yaml")) if pack_dir else ():
+        try:
+            scene = load_scene(scene_file, pack)
+        except InvalidInputError:
+            continue  # the folder check reports it
+        parts += [(f"scene {scene_file.stem}", part) for part in scene.instances]
+    document = load_checked(cell_file, CELL, display_name=display_path(cell_file))
+    problems = tuple(document.problem(path, message, severity=severity)
+                     for path, message, severity in cell_misfits(pack, cell, parts))
+    arms = len(cell.arms)
+    return (display_path(cell_file), problems, f"cell '{cell.name}': {arms} arm{'s' * (arms != 1)}, "
+            f"{len(cell.bins)} bins, margin {cell.margin:g} m, tried at the holder and {len(parts)} scene parts")
 
 
 def check_pack_detector(pack: Pack) -> list[tuple[JsonPath, str, bool]]:

@@ -105,7 +105,9 @@ SCHEDULING_LAYERS = {  # each layer of engine.scheduling and the layers below it
     "endings": {"state"},
     "decisions": {"state", "reservations"},
     "jobs": {"state", "reservations", "endings"},
-    "scheduler": {"state", "reservations", "endings", "decisions", "jobs"},
+    "stalls": {"state", "reservations", "decisions"},
+    "scheduler": {"state", "reservations", "endings", "decisions", "jobs", "stalls"},
+    "cell_fit": set(),
     "doubles": {"state", "reservations", "decisions"},
     "pilot": {"decisions", "scheduler"},
 }

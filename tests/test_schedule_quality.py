@@ -246,7 +246,7 @@ def test_deferring_jobs_never_leave_an_arm_waiting_for_ever(hdd_pack: Pack, cell
         executor = KinematicExecutor(KinematicSettings(seed=seed * 100 + k, faults=faults))
         executor.setup(cell)
         result = Scheduler(hdd_pack, cell, executor).run(scene)
-        assert not [why for why in result.blocked.values() if why.endswith(STALLED)], name
+        assert not [why for why in result.blocked.values() if STALLED in why], name
         assert set(result.removed) | set(result.blocked) | set(result.waiting) >= {p.id for p in scene.instances}
         audit = audit_run(hdd_pack, scene, cell, result.intervals)
         assert audit.passed, (name, [v.format() for v in audit.violations])

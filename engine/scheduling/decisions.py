@@ -218,7 +218,19 @@ class Decisions:
             cached = self.state.next_jobs[part_id] = (step, job)
         return cached[1]
 
+    def with_tool_change(self, arm: str, job: tuple[Action, ...],
+                         holder: str | None) -> tuple[tuple[Action, ...], str | None]:
+        """``job`` (held by ``holder``) as ``arm`` runs it: behind a tool change where the arm carries
+        another tool than the job's. The change and the work it is for go together, so the arm does
+        not change back; a held operation's change is a job of its own (the hold wraps the
+        operation alone)."""
+        if job[0].tool is None or job[0].tool == self.state.tools[arm]:
+            return job, holder
+        change = self.factory.tool_change(job[0], job[0].tool)
+        return ((change,), None) if holder is not None else ((change, *job), None)
+
     def reaches(self, arm: str, target: Vec3) -> bool:
+        """Whether ``target`` lies within ``arm``'s reach of its base."""
         return _travel(self.state.arms[arm].base, target) <= self.state.arms[arm].reach
 
     def decide(self, free: list[str], rejections: float = SPACE_REJECTIONS) -> list[Start]:
@@ -298,11 +310,7 @@ class Decisions:
                 continue  # the plan has a busy arm's job go first here
             if arm in self.finishing and (holder is None or job[0].tool not in (None, state.tools[arm])):
                 continue  # an arm still at work is given a held job only, with its tool on
-            if job[0].tool is not None and job[0].tool != state.tools[arm]:
-                change = self.factory.tool_change(job[0], job[0].tool)
-                # the change and the work it is for go together, so the arm does not change back; a
-                # held operation's change is a job of its own (the hold wraps the operation alone)
-                job, holder = ((change,), None) if holder is not None else ((change, *job), None)
+            job, holder = self.with_tool_change(arm, job, holder)
             before = set(in_the_way)
             start = reservations.clear_start(arm, part_id, job, holder, busy, len(job), standing, in_the_way, decided)
             if start is None and in_the_way - before:

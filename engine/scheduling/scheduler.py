@@ -23,7 +23,8 @@ from engine.scheduling.decisions import Decisions, Order
 from engine.scheduling.endings import JobEndings, Lookout
 from engine.scheduling.jobs import Jobs
 from engine.scheduling.reservations import Reservations
-from engine.scheduling.state import ON_THE_SPOT, Progress, RunState
+from engine.scheduling.stalls import StallReasons
+from engine.scheduling.state import ON_THE_SPOT, RunState
 
 STALLED = "waited for space no other arm gave up"  # why a part is blocked whose job could never go on
 
@@ -138,32 +139,29 @@ class Scheduler:
 
     def _stalled(self) -> None:
         """Jobs still waiting for space once nothing runs can never go on: their parts are blocked,
-        saying what they waited for."""
+        saying what they waited for and whose space it was."""
         state = self.state
+        reasons = StallReasons(state, self.reservations, self.decisions)
         for arm in sorted(state.waiting):
             job = state.running[arm]
             action = job.actions[len(job.outcomes)]
+            taken = reasons.taken_space(arm, action)
             self.jobs.release(arm)
             if job.part is not None:
-                state.blocked[job.part] = f"{action.id} on {arm} {STALLED}"
+                state.blocked[job.part] = f"{action.id} on {arm} {STALLED}: {taken}"
                 state.graph.mark_blocked(job.part, state.blocked[job.part])
 
-    def _why_waiting(self, part: PartInstance) -> str:
-        why = self.state.graph.why_not_ready(part.id)
-        if why:
-            return why
-        progress = self.state.progress.get(part.id, Progress())
-        capability = self.pack.templates[self.pack.labels[part.label].actions[progress.index]].capability
-        if not any(self.decisions.reaches(a.name, part.position) for a in self.cell.arms_with(capability)):
-            return f"out of reach of every arm with '{capability}'"
-        return "never started"
+    def _why_waiting(self, part: PartInstance, reasons: StallReasons) -> str:
+        """Why a part the run left is waiting: the parts the rules put before it, else why no arm took it."""
+        return self.state.graph.why_not_ready(part.id) or reasons.why_not_taken(part.id)
 
     def _result(self) -> RunResult:
         state = self.state
         waiting: dict[str, str] = {}
+        reasons = StallReasons(state, self.reservations, self.decisions)
         for part in sorted(state.graph.instances(), key=lambda p: p.id):
             if part.id not in state.blocked:
-                waiting[part.id] = self._why_waiting(part)
+                waiting[part.id] = self._why_waiting(part, reasons)
         blocked = dict(state.blocked)
         if state.turn_stopped:
             blocked[state.turn_stopped[0]] = state.turn_stopped[1]

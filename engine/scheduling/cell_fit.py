@@ -1,0 +1,202 @@
+"""What a cell leaves a pack's actions unable to do, known before any scene: a bin no arm that places
+there reaches; an action at the device whose space (grown by the cell's safety margin) meets, for
+every arm able to do it, where another arm stands idle at its home (its retract pose: an idle arm
+goes home and waits there, so such a job would wait for ever); an arm that no template uses. Each
+finding is located in the cell file: the bin, the home, the margin or the arm to change.
+
+An action is tried at the device holder and, where the caller gives them (the pack's scenes), at
+each part its label's templates act on: it is always blocked where every arm able to do it (with
+every arm able to hold for it) sweeps, from there, through the standing space of an arm at home."""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+from engine.actions.factory import Action, ActionFactory
+from engine.actions.travel import end_pose
+from engine.actions.workspace import Box, action_space, box_overlaps, standing_box
+from engine.cell.model import Arm, Cell
+from engine.errors import Severity
+from engine.geometry import Vec3
+from engine.pack.model import Pack, Template
+from engine.pack.yaml_source import JsonPath
+from engine.scene.model import PartInstance
+
+Finding = tuple[JsonPath, str, Severity]
+MARGIN, HOME, BIN = "margin", "home", "bin:"  # what a blocked action blames: the margin, a home, a bin (by name)
+
+
+@dataclass(frozen=True)
+class Blame:
+    """One way an action is always blocked: what to change, the arm in the way, the action and
+    where it was tried, and the largest margin that leaves it clear (None: none does)."""
+
+    kind: str
+    other: Arm
+    doing: str
+    place: str
+    clear: float | None
+MARGIN_STEPS = 24  # halvings in the search for the largest margin that leaves an action clear
+
+
+def _shown(pose: Vec3) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in pose) + ")"
+
+
+def cell_misfits(pack: Pack, cell: Cell, parts: Sequence[tuple[str, PartInstance]] = ()) -> list[Finding]:
+    """(path in the cell file, message, severity) for every bin, home, margin and arm of ``cell``
+    that leaves some action of ``pack`` unreachable or always blocked (empty: none). ``parts``:
+    (where it comes from, part) to try the part's templates at, besides the device holder."""
+    factory = ActionFactory(pack, cell.bins, cell.tool_slots())
+    found: list[Finding] = []
+    blames: list[Blame] = []
+    at_holder = f"the device holder {_shown(cell.holder)}"
+    for template in pack.templates.values():
+        found += _unreachable_bins(template, cell)
+        blames += _always_blocked(factory, factory.resolve(template, None, position=cell.holder), cell,
+                                  cell.holder, at_holder)
+    for source, part in parts:
+        here = part.position  # each action of the chain starts where the one before it left the tool
+        for name in pack.labels[part.label].actions:
+            action = factory.resolve(pack.templates[name], part)
+            blames += _always_blocked(factory, action, cell, here, f"{part.id} of {source}")
+            here = end_pose(action, here)
+    return [*found, *_blamed(blames, cell), *_unused_arms(pack, cell)]
+
+
+def _listed(items: Sequence[str], most: int = 3) -> str:
+    shown = list(dict.fromkeys(items))
+    more = f" and {len(shown) - most} more" if len(shown) > most else ""
+    return ", ".join(shown[:most]) + more
+
+
+def _blamed(blames: list[Blame], cell: Cell) -> list[Finding]:
+    """One finding per thing to change: the margin, each home, each bin (a bin only where the arm in
+    its way is not in the way of work at the device already)."""
+    found: list[Finding] = []
+    margins = [b for b in blames if b.kind == MARGIN]
+    if margins:
+        found.append((("safety", "margin"), f"safety margin {cell.margin:g} m grows the space of "
+                      f"{_listed([f'{b.doing} into where {b.other.name} stands idle at its home' for b in margins])} "
+                      f"(at {_listed([b.place for b in margins])}): every such job would wait for ever (a margin "
+                      f"up to {min(b.clear or 0.0 for b in margins):.3f} m leaves them clear)", "error"))
+    homes = {b.other.name: [h for h in blames if h.kind == HOME and h.other.name == b.other.name]
+             for b in blames if b.kind == HOME}
+    for name, blamed in homes.items():
+        found.append((("arms", name, "home"), f"home {_shown(cell.arms[name].home)} of arm '{name}' lies in the "
+                      f"space {_listed([b.doing for b in blamed])} sweeps (at {_listed([b.place for b in blamed])}; "
+                      f"with the cell's safety margin {cell.margin:g} m); an idle arm waits at its home, so every "
+                      f"such job would wait for ever: move the home clear", "error"))
+    bins = {b.kind: [x for x in blames if x.kind == b.kind and x.other.name not in homes]
+            for b in blames if b.kind.startswith(BIN)}
+    for kind, blamed in bins.items():
+        if blamed:
+            name, other = kind[len(BIN):], blamed[0].other
+            found.append((("bins", name, "position"), f"bin '{name}' at {_shown(cell.bins[name])}: the move to it "
+                          f"({_listed([b.doing for b in blamed])}, from {_listed([b.place for b in blamed])}) passes "
+                          f"where arm '{other.name}' stands idle at its home {_shown(other.home)}: every such job "
+                          f"would wait for ever; move the bin or that home", "error"))
+    return found
+
+
+def _bins_of(template: Template) -> list[str]:
+    return [str(step.params["bin"]) for step in template.steps if step.primitive == "place" and "bin" in step.params]
+
+
+def _unreachable_bins(template: Template, cell: Cell) -> list[Finding]:
+    """A bin the template places at that no arm with its capability reaches from its base."""
+    found: list[Finding] = []
+    arms = cell.arms_with(template.capability)
+    for name in _bins_of(template):
+        pose = cell.bins.get(name)
+        if pose is None or not arms or any(math.dist(arm.base, pose) <= arm.reach for arm in arms):
+            continue  # a bin the cell lacks is the pack check's finding (check_pack_against_cell)
+        distances = ", ".join(f"{arm.name} reaches {arm.reach:g} m, the bin lies {math.dist(arm.base, pose):.2f} m "
+                              f"from its base" for arm in arms)
+        found.append((("bins", name, "position"), f"bin '{name}' at {_shown(pose)} is out of reach of every arm "
+                      f"with '{template.capability}', and template '{template.name}' places there ({distances}); "
+                      f"move the bin within reach", "error"))
+    return found
+
+
+def _in_the_way(factory: ActionFactory, action: Action, arm: Arm, holder: Arm | None, cell: Cell,
+                start: Vec3, margin: float) -> list[Arm]:
+    """The arms (not ``arm``, not ``holder``) whose tool, idle at home, stands in the space ``arm``
+    sweeps doing ``action`` from ``start``, and ``holder`` taking hold and letting go for it."""
+    boxes = list(action_space(action, start, arm.tool, margin))
+    if holder is not None:
+        for piece in factory.hold_pair(action):
+            boxes += action_space(piece, holder.home, holder.tool, margin)
+    apart = {arm.name, holder.name if holder else None}
+    return [other for other in cell.arms.values() if other.name not in apart
+            and box_overlaps(standing_box(other.home, other.tool, margin), boxes)]
+
+
+def _ways(action: Action, cell: Cell) -> list[tuple[Arm, Arm | None]]:
+    """Every (operating arm, holding arm) that could do ``action``: arms with its capability that
+    reach it, each with every other arm able to hold for it (None: no hold)."""
+    operators = [arm for arm in cell.arms_with(action.capability) if math.dist(arm.base, action.target) <= arm.reach]
+    if action.hold is None:
+        return [(arm, None) for arm in operators]
+    return [(arm, holder) for arm in operators for holder in cell.arms_with(action.hold.capability)
+            if holder.name != arm.name]
+
+
+def _always_blocked(factory: ActionFactory, action: Action, cell: Cell, start: Vec3, place: str) -> list[Blame]:
+    """Where every way of doing ``action`` from ``start`` (called ``place``) meets an arm idle at
+    its home, what to blame for each arm in the way: the margin (when a smaller one leaves the
+    action clear and that arm's standing space, grown by it, covers ``start`` itself), the bin the
+    action carries to (when its move there is what meets that arm), else that arm's home."""
+    ways = _ways(action, cell)
+    blockers = [_in_the_way(factory, action, arm, holder, cell, start, cell.margin) for arm, holder in ways]
+    if not ways or not all(blockers):
+        return []
+    arm, holder = ways[0]
+    doing = f"template '{action.template}' on {arm.name}" + (f" (held by {holder.name})" if holder else "")
+    clear = None if _in_the_way(factory, action, arm, holder, cell, start, 0.0) else \
+        _largest_clear_margin(factory, action, arm, holder, cell, start)
+    bins = [name for name in _bins_of(factory.pack.templates[action.template]) if name in cell.bins]
+    at_part = _in_the_way(factory, _without_move(action), arm, holder, cell, start, cell.margin)
+    blames: list[Blame] = []
+    for other in blockers[0]:
+        if clear is not None and _covers(standing_box(other.home, other.tool, cell.margin), start):
+            kind = MARGIN
+        elif bins and other not in at_part:
+            kind = f"{BIN}{bins[0]}"
+        else:
+            kind = HOME
+        blames.append(Blame(kind, other, doing, place, clear))
+    return blames
+
+
+def _covers(box: Box, point: Vec3) -> bool:
+    return all(box.lo[i] <= point[i] <= box.hi[i] for i in range(3))
+
+
+def _without_move(action: Action) -> Action:
+    """``action`` with its steps cut to those at its part (none of a move to a bin)."""
+    kept = tuple(step for step in action.steps if step.primitive not in ("place", "release"))
+    return replace(action, steps=kept or action.steps[:0])
+
+
+def _largest_clear_margin(factory: ActionFactory, action: Action, arm: Arm, holder: Arm | None, cell: Cell,
+                          start: Vec3) -> float:
+    """The largest margin (to within MARGIN_STEPS halvings) at which ``action`` from ``start``
+    meets no arm idle at home."""
+    clear, blocked = 0.0, cell.margin
+    for _ in range(MARGIN_STEPS):
+        middle = (clear + blocked) / 2
+        in_the_way = _in_the_way(factory, action, arm, holder, cell, start, middle)
+        clear, blocked = (clear, middle) if in_the_way else (middle, blocked)
+    return clear
+
+
+def _unused_arms(pack: Pack, cell: Cell) -> list[Finding]:
+    """An arm whose capabilities no template (nor any hold) asks for: it only stands at its home."""
+    templates = pack.templates.values()
+    used = {t.capability for t in templates} | {t.hold.capability for t in templates if t.hold}
+    return [(("arms", arm.name), f"arm '{arm.name}' has no capability a template of pack '{pack.name}' uses "
+             f"({', '.join(sorted(arm.capabilities))}; the pack's: {', '.join(sorted(used))}): it stands idle at "
+             f"its home {_shown(arm.home)} for the whole run", "warning")
+            for arm in cell.arms.values() if not arm.capabilities & used]
