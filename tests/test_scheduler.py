@@ -226,8 +226,8 @@ def test_a_screw_that_never_engages_blocks_the_lid_and_ends_the_run(drive_pack: 
     result = run(drive_pack, cell, "full_teardown", scripted={"screw_3/unscrew": ["failed_engagement"] * 4})
     assert not result.complete
     assert result.blocked == {"screw_3": "unscrew failed: failed_engagement on try 4 of 4"}
-    assert result.waiting["lid"] == "waits for screw_3"
-    assert result.waiting["platter"] == "waits for lid, platter_holder"
+    assert result.waiting["lid"] == "waits for screw_3 (lid_screws_hold_lid)"
+    assert result.waiting["platter"] == "waits for lid (lid_blocks_internals); platter_holder (holder_clamps_platter)"
     assert result.waiting["pcb"].startswith("on side 'bottom'; the device was not turned over (screw_3)")
     others = {f"screw_{i}" for i in (1, 2, 4, 5, 6, 7)}
     assert others <= set(result.removed)

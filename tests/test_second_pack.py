@@ -15,7 +15,7 @@ def test_the_laptop_pack_validates_against_its_cell() -> None:
     assert result.returncode == 0, result.stdout + result.stderr
     assert "device_packs/laptop_14/pack.yaml: valid (pack 'laptop_14': 17 labels, 15 rules, 15 templates, " \
            "3 layers, checked against cell 'laptop_cell')" in result.stdout
-    assert result.stdout.count(": valid") == 10 and "warning" not in result.stdout  # pack, 5 scenes, 3 tests, 1 model
+    assert result.stdout.count(": valid") == 11 and "warning" not in result.stdout  # pack, cell, scenes, tests, model
 
 
 def test_its_rule_tests_pass() -> None:

@@ -92,13 +92,17 @@ class PartGraph:
                       for a in self.graph.predecessors(part_id))
 
     def why_not_ready(self, part_id: str) -> str | None:
-        """Why a present part is not ready (blocked, or what must still go first); None if it is.
-        The one explanation the planner and the scheduler both give."""
+        """Why a present part is not ready (blocked, or what must still go first, by the rules that
+        put it first: ``waits for screw_1, screw_2 (lid_screws_hold_lid)``); None if it is. The one
+        explanation the planner and the scheduler both give."""
         self._require(part_id)
         if part_id in self.blocked:
             return f"blocked: {self.blocked[part_id]}"
-        waits = [e.source for e in self.predecessors(part_id)]
-        return f"waits for {', '.join(waits)}" if waits else None
+        by_rules: dict[tuple[str, ...], list[str]] = {}
+        for edge in self.predecessors(part_id):
+            by_rules.setdefault(edge.rules, []).append(edge.source)
+        waits = [f"{', '.join(sources)} ({'/'.join(rules)})" for rules, sources in by_rules.items()]
+        return f"waits for {'; '.join(waits)}" if waits else None
 
     def edges(self) -> list[Edge]:
         return sorted(Edge(a, b, tuple(sorted(d["rules"]))) for a, b, d in self.graph.edges(data=True))
