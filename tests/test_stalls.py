@@ -11,7 +11,7 @@ from engine.pack.loader import load_pack
 from engine.records import RunResult
 from engine.scene.loader import load_scene
 from engine.scheduling.scheduler import Scheduler
-from engine.scheduling.stalls import NEVER_STARTED, STARTED
+from engine.scheduling.stalls import NEVER_STARTED, STARTED, StallReasons
 from executors.kinematic import KinematicExecutor
 from tests.conftest import REPO, egrap
 
@@ -136,3 +136,33 @@ def test_the_shipped_cells_leave_no_action_blocked(pack: str, cell: str) -> None
     assert result.returncode == 0, result.stdout
     assert f"device_packs/cells/{cell}.yaml: valid (cell '{cell}'" in result.stdout
 
+
+
+def test_validate_cell_finds_work_no_arm_reaches(tmp_path: Path) -> None:
+    """An arm too short for the device: located at its reach; the schedule says the same part by part."""
+    file = _edited(tmp_path, "paper_testbed", "reach: 0.70", "reach: 0.30")
+    result = egrap("validate", "hdd_3_5", "--cell", str(file))
+    assert result.returncode == 1
+    assert (f"{file}:{_line_of(file, 'reach: 0.30')}:12: arms.tooling.reach: no arm with 'screwdriver' reaches the "
+            "device holder (0.00, 0.00, 0.00), screw_1 of scene full_teardown") in result.stdout
+    run = _schedule(file, "hdd_3_5", "full_teardown")
+    assert run.waiting["screw_1"] == "out of reach of every arm with 'screwdriver'"
+
+
+def test_a_job_left_waiting_names_whose_space_it_waits_for(tmp_path: Path) -> None:
+    """``StallReasons.taken_space`` on a stopped run's state: the screw's carry to a bin beside the
+    other arm's home meets where that arm stands, and says so."""
+    file = _edited(tmp_path, "paper_testbed", "screws: {position: [0.22, -0.28, 0.05]}",
+                   "screws: {position: [0.0, 0.22, 0.2]}")
+    pack, cell = load_pack("hdd_3_5"), load_cell(file)
+    scene = load_scene(REPO / "device_packs" / "hdd_3_5" / "scenes" / "full_teardown.yaml", pack)
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    scheduler = Scheduler(pack, cell, executor)
+    assert not scheduler.run(scene).complete
+    reasons = StallReasons(scheduler.state, scheduler.reservations, scheduler.decisions)
+    carry = scheduler.decisions.next_job("screw_1")[-1]
+    assert carry.template == "drop_screw"
+    assert reasons.taken_space("tooling", carry).startswith(
+        "manipulation stands idle at its home (0.00, 0.30, 0.25)")
+    assert reasons.taken_space("tooling", scheduler.decisions.next_job("screw_1")[0]) == "space no arm holds now"

@@ -2,7 +2,8 @@
 there reaches; an action at the device whose space (grown by the cell's safety margin) meets, for
 every arm able to do it, where another arm stands idle at its home (its retract pose: an idle arm
 goes home and waits there, so such a job would wait for ever); an arm that no template uses. Each
-finding is located in the cell file: the bin, the home, the margin or the arm to change.
+finding is located in the cell file: the bin, the home, the margin, the reach or the arm to change.
+Work no arm with its capability reaches at all is found too.
 
 An action is tried at the device holder and, where the caller gives them (the pack's scenes), at
 each part its label's templates act on: it is always blocked where every arm able to do it (with
@@ -51,18 +52,44 @@ def cell_misfits(pack: Pack, cell: Cell, parts: Sequence[tuple[str, PartInstance
     factory = ActionFactory(pack, cell.bins, cell.tool_slots())
     found: list[Finding] = []
     blames: list[Blame] = []
+    out_of_reach: dict[str, list[str]] = {}  # capability -> the places no arm with it reaches
     at_holder = f"the device holder {_shown(cell.holder)}"
     for template in pack.templates.values():
         found += _unreachable_bins(template, cell)
-        blames += _always_blocked(factory, factory.resolve(template, None, position=cell.holder), cell,
-                                  cell.holder, at_holder)
+        action = factory.resolve(template, None, position=cell.holder)
+        blames += _always_blocked(factory, action, cell, cell.holder, at_holder)
+        if not _reaching(cell, template.capability, cell.holder):
+            out_of_reach.setdefault(template.capability, []).append(at_holder)
     for source, part in parts:
         here = part.position  # each action of the chain starts where the one before it left the tool
         for name in pack.labels[part.label].actions:
             action = factory.resolve(pack.templates[name], part)
             blames += _always_blocked(factory, action, cell, here, f"{part.id} of {source}")
+            if not _reaching(cell, action.capability, part.position):
+                out_of_reach.setdefault(action.capability, []).append(f"{part.id} of {source}")
             here = end_pose(action, here)
-    return [*found, *_blamed(blames, cell), *_unused_arms(pack, cell)]
+    return [*found, *_unreached(out_of_reach, cell), *_blamed(blames, cell), *_unused_arms(pack, cell)]
+
+
+def _reaching(cell: Cell, capability: str, target: Vec3) -> list[Arm]:
+    """The arms with ``capability`` whose reach from their base takes in ``target``."""
+    return [arm for arm in cell.arms_with(capability) if math.dist(arm.base, target) <= arm.reach]
+
+
+def _unreached(out_of_reach: dict[str, list[str]], cell: Cell) -> list[Finding]:
+    """Work no arm with its capability reaches, located at the reach of the arm nearest to it (a
+    capability no arm has is the pack check's finding)."""
+    found: list[Finding] = []
+    for capability, places in out_of_reach.items():
+        arms = cell.arms_with(capability)
+        if not arms:
+            continue
+        target = cell.holder
+        nearest = min(arms, key=lambda arm: math.dist(arm.base, target) - arm.reach)
+        found.append((("arms", nearest.name, "reach"), f"no arm with '{capability}' reaches {_listed(places)}: "
+                      f"{nearest.name} reaches {nearest.reach:g} m and the device holder lies "
+                      f"{math.dist(nearest.base, target):.2f} m from its base; that work would wait for ever", "error"))
+    return found
 
 
 def _listed(items: Sequence[str], most: int = 3) -> str:
@@ -136,7 +163,7 @@ def _in_the_way(factory: ActionFactory, action: Action, arm: Arm, holder: Arm | 
 def _ways(action: Action, cell: Cell) -> list[tuple[Arm, Arm | None]]:
     """Every (operating arm, holding arm) that could do ``action``: arms with its capability that
     reach it, each with every other arm able to hold for it (None: no hold)."""
-    operators = [arm for arm in cell.arms_with(action.capability) if math.dist(arm.base, action.target) <= arm.reach]
+    operators = _reaching(cell, action.capability, action.target)
     if action.hold is None:
         return [(arm, None) for arm in operators]
     return [(arm, holder) for arm in operators for holder in cell.arms_with(action.hold.capability)
