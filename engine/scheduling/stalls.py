@@ -27,6 +27,7 @@ class StallReasons:
 
     def __init__(self, state: RunState, reservations: Reservations, decisions: Decisions):
         self.state, self.reservations, self.decisions = state, reservations, decisions
+        self.started = {part for _, part in state.started}  # every part some job was started on
 
     def why_not_taken(self, part_id: str) -> str:
         """Why the ready part ``part_id`` was left: how far its chain got ("never started", or
@@ -38,7 +39,7 @@ class StallReasons:
         progress = state.progress.setdefault(part_id, Progress())
         chain = state.pack.labels[part.label].actions
         capability = state.pack.templates[chain[progress.index]].capability
-        done = progress.index or any(p == part_id for _, p in state.started)
+        done = progress.index or part_id in self.started
         how_far = f"{STARTED} ({progress.index} of {len(chain)} actions done)" if done else NEVER_STARTED
         arms = sorted(a.name for a in state.cell.arms_with(capability))
         reaching = [arm for arm in arms if self.decisions.reaches(arm, part.position)]
@@ -66,6 +67,8 @@ class StallReasons:
         state, reservations = self.state, self.reservations
         job = self.decisions.next_job(part_id)
         what = f"{job[0].template} on {arm}"
+        if arm not in state.free_arms():
+            return f"{what}: {arm} is still busy"
         holder = None
         if job[0].hold is not None:
             capability = job[0].hold.capability
@@ -73,8 +76,6 @@ class StallReasons:
             if not holders:
                 return f"{what} needs another free arm with '{capability}' to hold, and none is free"
             holder = holders[0]
-        if arm not in state.free_arms():
-            return f"{what}: {arm} is still busy"
         job, holder = self.decisions.with_tool_change(arm, job, holder)
         reservations.new_decision([])
         in_the_way: set[str] = set()
