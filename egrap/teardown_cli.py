@@ -68,6 +68,10 @@ def teardown(
     coarse_only: bool = typer.Option(False, "--coarse-only", help="Skip fine alignment on the micro-camera: "
                                                                   "the bit seats at the coarse pose (the paper's "
                                                                   "ablation; sim only)."),
+    record: Path | None = typer.Option(None, "--record", help="With --scanner detector: save every frame the scans "
+                                                              "take into this new camera session folder (RGB and "
+                                                              "depth PNGs, an index of intrinsics, poses and "
+                                                              "times), to replay them later."),
     run_dir: Path | None = typer.Option(None, "--run-dir", help="Run folder to create (default: "
                                                                 "runs/<time>-<device>-s<seed>)."),
     resume: Path | None = typer.Option(None, "--resume", help="Continue the killed run in this run folder."),
@@ -86,7 +90,8 @@ def teardown(
             return
         config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only,
                             detector=detector, weights=str(weights) if weights else None, align=align,
-                            labels=comma_names(labels) if labels else None)
+                            labels=comma_names(labels) if labels else None,
+                            record=str(record) if record else None)
         _new_run(config, run_dir, live, json_out)
 
 

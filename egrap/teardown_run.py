@@ -8,7 +8,9 @@ re-scan recoveries, the bench's baseline; a config without it recovers), and for
 detector (any registered one: ``torch``, ``onnx``, ``oracle``, a plugin), weights and labels (its
 options, where given); align (``image``: fine alignment measured from the
 micro-camera frame, the default; ``truth``: the sim's truth plus noise, labelled so in the header and
-the report's ``fine_alignment``).
+the report's ``fine_alignment``); record (the detector scanner only: a camera session folder that every
+frame its scans take is saved into, ``egrap/perception/camera_session.py``; a resumed run goes on
+adding to it).
 """
 from __future__ import annotations
 
@@ -45,6 +47,7 @@ from engine.loop.journal import JOURNAL_NAME, JOURNAL_VERSION, Journal, JournalS
 from engine.loop.teardown import Listeners, Rebuilds, TeardownResult, run_teardown
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
+from engine.protocols.camera import Camera
 from engine.protocols.executor import Executor
 from engine.protocols.plugins import options_for
 from engine.protocols.scanner import RunListener, Scanner
@@ -71,7 +74,8 @@ ALIGNMENT_SOURCES = {"image": "measured from the micro-camera frame (simulated)"
 def new_config(pack: str, device: str | None, seed: int | None, cell: str | None, executor: str, faults: list[str],
                gui: bool = False, scanner: str | None = None, coarse_only: bool = False,
                recovery: bool = True, detector: str | None = None, weights: str | None = None,
-               align: str | None = None, labels: list[str] | None = None) -> dict[str, Any]:
+               align: str | None = None, labels: list[str] | None = None,
+               record: str | None = None) -> dict[str, Any]:
     """A checked config for a new run: a random seed and a device drawn by it where none is given; the
     executor and detector any registered one, the scanner by default the learned detector on a sim
     executor's camera and the oracle on any other, the detector by default the one the pack names
@@ -95,9 +99,11 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str | None
             detector, weights, labels = named.backend, weights or named.weights, labels or list(named.labels) or None
         detector = detector or DEFAULT_DETECTOR
         check_detector(detector, {"weights": weights, "labels": labels})
-    elif detector is not None or weights is not None or labels:
-        raise UsageError("--detector, --weights and --labels choose what the detector scanner sees with: they "
-                         "need --scanner detector")
+    elif detector is not None or weights is not None or labels or record is not None:
+        raise UsageError("--detector, --weights, --labels and --record are the detector scanner's (what it sees "
+                         "with, where its frames are kept): they need --scanner detector")
+    if record is not None and Path(record).exists() and (not Path(record).is_dir() or any(Path(record).iterdir())):
+        raise UsageError(f"--record {record}: not an empty folder; a camera session is recorded into a new one")
     if align is not None and align not in ALIGNMENTS:
         raise UsageError(f"no fine alignment '{align}'{did_you_mean(align, list(ALIGNMENTS))} "
                          f"(alignments: {', '.join(ALIGNMENTS)})")
@@ -115,7 +121,8 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str | None
               "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only, "recovery": recovery,
               **({"align": align or DEFAULT_ALIGNMENT} if on_sim else {}),
               **({"detector": detector, "weights": weights} if scanner == "detector" else {}),
-              **({"labels": list(labels)} if labels else {})}
+              **({"labels": list(labels)} if labels else {}),
+              **({"record": str(Path(record).resolve())} if record is not None else {})}
     kind.from_options(_executor_options(kind, config))  # a bad fault or an option it does not take: refused now
     return config
 
@@ -192,7 +199,9 @@ def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cel
     from egrap.perception.fine_align import MicroCameraLocator  # OpenCV (and the detector's torch): the sim's only
     from egrap.perception.loop_scanner import DetectorScanner
     from egrap.perception.pack_classes import for_pack
-    from egrap.perception.sim_views import label_map
+    from egrap.perception.session_camera import RecordingCamera
+    from egrap.perception.sim_views import RGBD, label_map
+    from executors.sim.camera import SimCamera
 
     sim.settings = SimSettings(coarse_only=bool(config.get("coarse_only", False)))
     sim.recess_locator = MicroCameraLocator() if config.get("align") == "image" else None
@@ -204,7 +213,10 @@ def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cel
     weights = config.get("weights")
     detector = make_detector(str(config.get("detector", DEFAULT_DETECTOR)), weights=Path(weights) if weights else None,
                              labels=config.get("labels"), label_of_body=label_map(sim.world), seed=int(config["seed"]))
-    return DetectorScanner(sim, for_pack(detector, pack), pack, known=state.seen if state else None,
+    camera: Camera = SimCamera(sim, RGBD)
+    if config.get("record"):
+        camera = RecordingCamera(camera, Path(config["record"]), resumed=state is not None)
+    return DetectorScanner(sim, for_pack(detector, pack), pack, camera=camera, known=state.seen if state else None,
                            removed=state.removed if state else ())
 
 

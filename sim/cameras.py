@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from engine.protocols.camera import RgbdFrame
 from sim.bullet import pb
 from sim.poses import frame_looking
 
@@ -56,15 +57,10 @@ class CameraSpec:
 
 
 @dataclass(frozen=True)
-class Frame:
-    """One rendered image with what perception needs to use it."""
+class Frame(RgbdFrame):
+    """One rendered image with what perception needs to use it: the camera protocol's frame (its
+    ``time`` on the sim clock) and the ground truth a real camera has not."""
 
-    camera: str
-    time: float                    # sim clock, s
-    rgb: np.ndarray                # (h, w, 3) uint8
-    depth: np.ndarray | None       # (h, w) float32 metres along the optical axis; 0 = no return
-    intrinsics: np.ndarray         # 3x3 K
-    camera_to_world: np.ndarray    # 4x4, OpenCV camera axes
     segmentation: np.ndarray       # (h, w) int32 body id per pixel (-1: background); ground truth
 
 

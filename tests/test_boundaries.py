@@ -136,7 +136,8 @@ def test_the_cpsat_model_never_imports_the_scheduler() -> None:
 
 # the libraries whose import costs seconds or writes into the home folder, each behind one module that
 # imports it on first use (tests/test_startup.py checks that the light commands never do)
-ONE_PLACE = {"pybullet": "sim/bullet.py", "xarm": "executors/xarm/sdk.py"}
+ONE_PLACE = {"pybullet": "sim/bullet.py", "xarm": "executors/xarm/sdk.py",
+             "pyrealsense2": "egrap/perception/realsense.py"}
 
 
 @pytest.mark.parametrize("library", sorted(ONE_PLACE))

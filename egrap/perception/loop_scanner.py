@@ -1,4 +1,6 @@
 """The loop's scanner on the sim from what the eye-in-hand RGB-D camera sees: ``DetectorScanner``.
+Its frames come through the camera protocol (``engine/protocols/camera.py``): the sim's camera by
+default, or any other (a recorded session replayed, a RealSense), asked for a frame at each scan pose.
 
 A scan is a real piece of work on the world's clock: every running action is let run to its end
 (their outcomes wait for the loop as usual), an idle arm other than the camera's that is not home,
@@ -33,10 +35,11 @@ from egrap.perception.tracking import gate
 from engine.actions.factory import Action, ResolvedStep
 from engine.errors import EgrapError
 from engine.pack.model import Pack, RetryPolicy
+from engine.protocols.camera import Camera, RgbdFrame
 from engine.protocols.perception import Detector, TrackedPart
 from engine.scene.model import PartInstance
 from executors.sim import SimExecutor
-from sim.cameras import Frame
+from executors.sim.camera import SimCamera
 
 SCAN_TEMPLATE = "scan"       # the executor's own camera moves
 MOVED = 0.0025               # m: a part seen farther than this from its known pose has moved (slip)
@@ -166,34 +169,38 @@ def _inside(point: Sequence[float], part: TrackedPart) -> bool:
 
 
 class DetectorScanner:
-    """A Scanner from the sim's RGB-D frames through ``detector`` (see the module docstring)."""
+    """A Scanner from ``camera``'s RGB-D frames through ``detector`` (see the module docstring): the
+    sim's camera ``RGBD`` unless another is given (a recorded session replayed, a real one); it is
+    asked for a frame at each scan pose, once the executor has moved its arm there."""
 
     def __init__(self, executor: SimExecutor, detector: Detector, pack: Pack, *,
                  poses: Sequence[tuple[float, float, float]] = SCAN_POSES + CLOSE_POSES,
-                 second_look: Sequence[tuple[float, float, float]] = CLOSER_POSES, camera: str = RGBD,
+                 second_look: Sequence[tuple[float, float, float]] = CLOSER_POSES, camera: Camera | None = None,
                  known: Mapping[str, PartInstance] | None = None, removed: Iterable[str] = ()):
         self.executor, self.detector, self.pack = executor, detector, pack
-        self.poses, self.second_look, self.camera = tuple(poses), tuple(second_look), camera
+        self.camera = camera or SimCamera(executor, RGBD)
+        self.poses, self.second_look = tuple(poses), tuple(second_look)
         self.known = KnownParts(pack, known)
         self.known.carried(removed)
         self.frames = 0
         self.scans = 0
         self.last: list[PartInstance] = []  # what the last whole scan reported
-        self.source = f"perceived: {detector.describe()}, RGB-D scans on the sim's eye-in-hand camera, simulated"
+        self.source = f"perceived: {detector.describe()}, RGB-D scans on {self.camera.describe()}"
 
     def scan(self, side: str) -> list[PartInstance]:
         """Look at the device now (on the world's clock) and report the parts seen on ``side``."""
         world = self.executor.world
         if world is None:
             raise EgrapError("detector scanner: the sim has no world yet (the device is not loaded)")
-        if self.camera not in world.cameras:
-            raise EgrapError(f"detector scanner: no camera '{self.camera}' on an arm of cell '{world.cell.name}'")
+        arm = self.camera.arm
+        if arm not in world.cell.arms:
+            raise EgrapError(f"detector scanner: camera '{self.camera.name}' is on arm '{arm}', which cell "
+                             f"'{world.cell.name}' has not (arms: {', '.join(world.cell.arms)})")
         if side != world.side_up:
             return []  # the camera sees the side that is up
         self.executor.settle()
         if self.executor.stopped:
             return self.last  # nothing moves after a stop: no new look, nothing new known
-        arm = world.cameras[self.camera].arm
         cleared: dict[str, tuple[float, float, float]] = {}  # arm -> where it stood before the scan
         for other in world.cell.arms:  # clear the view: an idle arm holding nothing goes home
             if other != arm and not world.at_home(other) and other not in world.resting \
@@ -233,7 +240,7 @@ class DetectorScanner:
     def _side(self, label: str) -> str:
         return self.pack.layer(self.pack.labels[label].layer).side
 
-    def _views(self, arm: str, poses: Sequence[tuple[float, float, float]]) -> Iterator[Frame]:
+    def _views(self, arm: str, poses: Sequence[tuple[float, float, float]]) -> Iterator[RgbdFrame]:
         """Move ``arm`` through ``poses`` (up first, then across), a frame at each; then back."""
         world = self.executor.world
         assert world is not None
@@ -244,7 +251,7 @@ class DetectorScanner:
             path = [(start[0], start[1], max(start[2], target[2])), target] if n == 0 else [target]
             if not self._move(arm, f"view {n + 1}", path, expose=True):
                 return
-            yield world.render(self.camera)
+            yield self.camera.capture()
         high = max(t[2] for t in targets)
         self._move(arm, "back", [(targets[-1][0], targets[-1][1], high), (start[0], start[1], high), start])
 
@@ -256,7 +263,7 @@ class DetectorScanner:
             steps.append(ResolvedStep("scan", None, MappingProxyType({"camera": ""})))  # the exposure's time
         world = self.executor.world
         assert world is not None
-        capability = "camera" if world.cameras[self.camera].arm == arm else min(world.cell.arms[arm].capabilities)
+        capability = "camera" if self.camera.arm == arm else min(world.cell.arms[arm].capabilities)
         action = Action(f"{arm}/scan {self.scans + 1} {name}", SCAN_TEMPLATE, capability, tuple(steps), RetryPolicy(),
                         None, None, None, path[-1])
         return self.executor.run_own(arm, action).success

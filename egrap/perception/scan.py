@@ -17,6 +17,7 @@ from engine.actions.factory import ActionFactory
 from engine.errors import UsageError
 from engine.order.planner import plan_scene
 from engine.pack.model import Pack
+from engine.protocols.camera import RgbdFrame
 from engine.protocols.perception import Detector, PartEvent, TrackedPart
 from engine.scene.model import PartInstance, Scene
 from engine.suggest import did_you_mean
@@ -43,7 +44,7 @@ class LayerScan:
     frames: int
 
 
-def track_views(frames: Iterable[Frame], detector: Detector, holder: Sequence[float],
+def track_views(frames: Iterable[RgbdFrame], detector: Detector, holder: Sequence[float],
                 tracker: Tracker | None = None) -> tuple[Tracker, list[PartEvent], int]:
     """Detect in every RGB-D frame, lift each box to the world frame, keep the points that lie in
     the device (around ``holder``, not above it) and track them across the frames (on ``tracker``,
@@ -57,7 +58,7 @@ def track_views(frames: Iterable[Frame], detector: Detector, holder: Sequence[fl
         found = [p for p in (lift(d, frame.depth, frame.intrinsics, frame.camera_to_world)
                              for d in detector.detect(frame)) if p is not None and in_device(p.position, h)]
 
-        def in_view(point: np.ndarray, f: Frame = frame) -> bool:
+        def in_view(point: np.ndarray, f: RgbdFrame = frame) -> bool:
             x, y, z = (np.linalg.inv(f.camera_to_world) @ np.append(point, 1.0))[:3]
             u, v = f.intrinsics[0, 0] * x / z + f.intrinsics[0, 2], f.intrinsics[1, 1] * y / z + f.intrinsics[1, 2]
             return bool(z > 0 and 0 <= u < f.rgb.shape[1] and 0 <= v < f.rgb.shape[0])
