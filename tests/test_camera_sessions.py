@@ -12,6 +12,7 @@ import pytest
 
 from egrap.perception.camera_session import INDEX, SessionWriter, read_session
 from egrap.perception.loop_scanner import DetectorScanner
+from egrap.perception.oracle import OracleDetector
 from egrap.perception.realsense import RealSenseCamera
 from egrap.perception.sensor_frames import SensorIntrinsics, depth_to_raw, frame_from_sensor
 from egrap.perception.session_camera import RecordedCamera, RecordingCamera
@@ -24,6 +25,8 @@ from engine.pack.model import Pack
 from engine.protocols.camera import RgbdFrame, eye_in_hand_pose
 from executors.sim import SimExecutor
 from executors.sim.camera import SimCamera
+from sim.cameras import camera_pose
+from sim.poses import matrix
 
 K = SensorIntrinsics(8, 6, 600.0, 601.0, 3.5, 2.5)
 
@@ -94,6 +97,8 @@ def test_a_recorded_session_replays_its_frames_in_order(tmp_path: Path) -> None:
         assert np.array_equal(replayed.depth == 0, live.depth == 0)
     with pytest.raises(EgrapError, match="all 2 frames of camera 'rgbd_camera' replayed"):
         camera.capture()
+    with pytest.raises(UsageError, match="needs a simulator frame with its segmentation"):  # no ground truth kept
+        OracleDetector({}).detect(RecordedCamera(folder).capture())
     with pytest.raises(EgrapError, match="not an empty folder"):
         SessionWriter(folder)
     assert SessionWriter(folder, resumed=True).frames == 2  # a resumed run adds to its session
@@ -165,3 +170,23 @@ def test_a_sim_scan_replayed_from_its_recording_finds_the_same_parts(tmp_path: P
     assert [(p.id, p.label) for p in again] == [(p.id, p.label) for p in seen]
     for live_part, replayed in zip(seen, again, strict=True):  # depth kept in whole mm: within a millimetre
         assert math.dist(live_part.position, replayed.position) < 0.001, live_part.id
+
+
+def test_the_sim_cameras_pose_is_its_flange_pose_times_its_mount(hdd_pack: Pack) -> None:
+    executor = SimExecutor("seagate", seed=4)
+    executor.setup(load_cell())
+    executor.load_device(hdd_pack, ())
+    world = executor.world
+    assert world is not None
+    camera = SimCamera(executor, RGBD)
+    spec = world.cameras[RGBD]
+    position, orientation = world.body_pose(world.rigs[camera.arm].tool)
+    flange = np.eye(4)
+    flange[:3, :3], flange[:3, 3] = matrix(orientation), position
+    mount = camera_pose(spec, np.zeros(3), np.eye(3))  # the camera in the flange frame
+    frame = camera.capture()
+    assert camera.arm == "tooling" and frame.camera == RGBD and frame.depth is not None
+    assert np.allclose(frame.camera_to_world, eye_in_hand_pose(flange, mount), atol=1e-12)
+    with pytest.raises(EgrapError, match="no camera 'nowhere' on an arm of cell"):
+        SimCamera(executor, "nowhere").arm  # noqa: B018
+    executor.shutdown()
