@@ -120,3 +120,24 @@ def test_a_hold_open_at_a_kill_is_let_go_first_however_often_the_resume_is_kille
     held_at = next(n for n, r in enumerate(last) if r["kind"] == "holding" and r["interval"]["held"] == take["held"])
     let_go_at = next(n for n, r in enumerate(last) if r["kind"] == "outcome" and r["interval"]["role"] == "let_go")
     assert held_at < let_go_at  # on record as held till the let-go
+
+
+def test_a_part_keeps_its_number_in_a_documented_order_over_a_resume(tmp_path: Path) -> None:
+    """The laptop's heat-sink screws are loosened in their numbered (star) order: killed right after
+    the scan that saw them, the resumed run still knows each screw's number and keeps the order."""
+    config = new_config("laptop_14", None, 1, None, "kinematic", [], scanner="oracle")
+    reference = _run(config, tmp_path / "reference")
+    assert reference is not None and reference.result.complete
+    records = _records(tmp_path / "reference")
+    k, numbered = next((n, {p["id"]: p["sequence"] for p in r["parts"] if "sequence" in p})
+                       for n, r in enumerate(records, 1)
+                       if r["kind"] == "seen" and any("sequence" in p for p in r["parts"]))
+    folder = tmp_path / "run"
+    assert _run(config, folder, k) is None
+    state = read_journal(folder / JOURNAL_NAME)
+    assert {part: state.seen[part].sequence for part in numbered} == numbered
+    record = _run(config, folder)
+    assert record is not None and record.result.complete, record and record.result.audit.summary()
+    order = [r["part"] for r in _records(folder) if r["kind"] == "outcome" and r["part"] in numbered
+             and r["interval"]["role"] == "operate" and r["success"]]
+    assert order == sorted(order, key=numbered.__getitem__)

@@ -17,7 +17,7 @@ import json
 import os
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -59,16 +59,21 @@ def kill_after(line: int) -> Callable[[int], None]:
 
 
 def part_record(part: PartInstance) -> dict[str, Any]:
+    """A part as the journal keeps it: all a resume needs to put it back in the graph (its number in
+    a documented order and its state in place only where it has them)."""
     return {"id": part.id, "label": part.label, "position": list(part.position),
             "polygon": [list(v) for v in part.footprint.vertices], "orientation": list(part.orientation),
-            "confidence": part.confidence}
+            "confidence": part.confidence, **({"sequence": part.sequence} if part.sequence is not None else {}),
+            **({"state": part.state} if part.state else {})}
 
 
 def part_from_record(data: dict[str, Any]) -> PartInstance:
     polygon = data["polygon"]
-    return PartInstance.make(data["id"], data["label"], data["position"],
+    part = PartInstance.make(data["id"], data["label"], data["position"],
                              polygon=polygon if len(polygon) > 2 else None,
-                             orientation=data["orientation"], confidence=data["confidence"])
+                             orientation=data["orientation"], confidence=data["confidence"],
+                             sequence=data.get("sequence"))
+    return replace(part, state=data["state"]) if data.get("state") else part
 
 
 class Journal(RunListener):

@@ -67,7 +67,8 @@ def _fields(fields: Mapping[str, Check]) -> Check:
 _TEXT_OR_NULL = _optional(_TEXT)
 _POINT = _list_of(_NUMBER, 3)
 _PART = _fields({"id": _TEXT, "label": _TEXT, "position": _POINT, "polygon": _list_of(_list_of(_NUMBER, 2)),
-                 "orientation": _list_of(_NUMBER), "confidence": _NUMBER})
+                 "orientation": _list_of(_NUMBER), "confidence": _NUMBER, "sequence": _optional(_INTEGER),
+                 "state": _TEXT_OR_NULL})
 _INTERVAL = _fields({"arm": _TEXT, "action": _TEXT, "template": _TEXT, "capability": _TEXT, "part": _TEXT_OR_NULL,
                      "category": _TEXT, "start": _NUMBER, "end": _NUMBER, "outcome": _TEXT, "attempt": _INTEGER,
                      "role": _ROLE, "from_side": _TEXT_OR_NULL, "to_side": _TEXT_OR_NULL, "held": _TEXT_OR_NULL,
