@@ -101,11 +101,12 @@ def test_the_layers_keep_apart(place: str, never: str, why: str) -> None:
 
 SCHEDULING_LAYERS = {  # each layer of engine.scheduling and the layers below it that it may import
     "state": set(),
+    "windows": {"state"},
     "reservations": {"state"},
     "endings": {"state"},
-    "decisions": {"state", "reservations"},
-    "jobs": {"state", "reservations", "endings"},
-    "scheduler": {"state", "reservations", "endings", "decisions", "jobs"},
+    "decisions": {"state", "reservations", "windows"},
+    "jobs": {"state", "reservations", "endings", "windows"},
+    "scheduler": {"state", "windows", "reservations", "endings", "decisions", "jobs"},
     "doubles": {"state", "reservations", "decisions"},
     "pilot": {"decisions", "scheduler"},
 }

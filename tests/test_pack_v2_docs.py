@@ -1,4 +1,4 @@
-"""The format-2 examples of docs/pack-format.md, merged into the laptop pack, validate as they say."""
+"""The format-2 and format-3 examples of docs/pack-format.md, merged into the laptop pack, validate as they say."""
 from __future__ import annotations
 
 import json

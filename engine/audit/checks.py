@@ -1,7 +1,7 @@
 """An independent safety audit of a run: the timeline re-checked against the pack, scene and cell.
 
 ``audit_run`` runs the checks, one method of ``_Audit`` each (inputs, precedence and sequence, one action per
-arm, holds, capability, sides, safety, tools, workspace), and reports each violation; it shares no
+arm, holds, capability, sides, safety, tools, time windows, workspace), and reports each violation; it shares no
 code with the scheduler, the part graph, the rule compiler or the action factory.
 """
 from __future__ import annotations
@@ -152,6 +152,7 @@ class _Audit:
         self._check_precedence(known)
         self._check_safety(known)
         self._check_tools(known)
+        self._check_windows(known)
         self._check_workspaces(known)
         in_time = sorted(self.violations, key=lambda v: (min((i.start for i in v.intervals), default=0.0),
                                                          v.check, v.message))
@@ -508,6 +509,36 @@ class _Audit:
                 for step in template.steps:
                     if step.primitive == "tool_change":
                         mounted[interval.arm] = step.params["tool"]
+
+
+    # -- time windows --------------------------------------------------------------------------
+    def _check_windows(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """**time windows**: for every template with a ``within`` and every part whose label's chain
+        runs it after its ``after``, the part's first try of it that follows a successful ``after``
+        starts at most ``seconds`` after that ``after`` ended (read off the pack's chains here)."""
+        windowed = {name: t.within for name, t in self.pack.templates.items() if t.within is not None}
+        if not windowed:
+            return
+        by_part: dict[str, list[Interval]] = {}
+        for interval, role in known:  # in start order
+            if role.kind == "operate" and interval.part is not None:
+                by_part.setdefault(interval.part, []).append(interval)
+        for part_id, work in by_part.items():
+            chain = self.pack.labels[self.parts[part_id].label].actions
+            opened: dict[str, Interval] = {}  # template -> the part's last successful interval of it
+            for interval in work:
+                window = windowed.get(interval.template)
+                opening = opened.pop(window.after, None) if window is not None else None
+                if window is not None and opening is not None and window.after in chain:
+                    self.checks += 1
+                    late = interval.start - opening.end
+                    if late > window.seconds + EPS:
+                        self.flag("time_window", interval.template, [opening, interval],
+                                  f"{interval.action} on {part_id} starts {late:.2f} s after {opening.action} "
+                                  f"ended; template '{interval.template}' must start within "
+                                  f"{window.seconds:g} s of '{window.after}'")
+                if interval.outcome == "success":
+                    opened[interval.template] = interval
 
 
 # -- relations, on their own -------------------------------------------------------------------

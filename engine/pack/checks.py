@@ -136,6 +136,7 @@ class PackMeaning:
         self.check_rule_sides()
         self.check_templates()
         self.check_reorientations()
+        self.check_windows()
         self.check_tie_breaks()
         self.check_rule_cycles()
         if self.reach and not any(p.severity == "error" for p in self.problems):
@@ -346,14 +347,25 @@ class PackMeaning:
             self.error((*path, "axis"), f"a pull needs a direction: {fault} (e.g. [-1, 0, 0]: along the part's -x)")
 
     def check_version_features(self) -> None:
-        """A version 1 pack reads as version 2; the features new in 2 need ``egrap_pack: 2``."""
-        if self.data.get("egrap_pack") != 1:
+        """A version 1 pack reads as version 2, a version 2 pack as version 3; the features new in a
+        version need that version."""
+        version = self.data.get("egrap_pack")
+        if version in (1, 2):
+            for path, feature in self.format_3_features():
+                self.error(path, f"{feature} is new in pack format 3; set 'egrap_pack: 3' (a version {version} "
+                           "pack means the same as version 3)", key=True)
+        if version != 1:
             return
         for path, feature in self.format_2_features():
             self.error(path, f"{feature} is new in pack format 2; set 'egrap_pack: 2' (a version 1 pack "
                        "means the same as version 2)", key=path[-1] in ("except", "expected_count", "tool",
                                                                         "orientation", "detector_classes", "cell",
                                                                         "detector"))
+
+    def format_3_features(self) -> Iterable[tuple[JsonPath, str]]:
+        for name, template in self.templates.items():
+            if "within" in _map(template):
+                yield ("templates", name, "within"), "a template's 'within'"
 
     def format_2_features(self) -> Iterable[tuple[JsonPath, str]]:
         for key in ("detector_classes", "cell", "detector"):
@@ -421,6 +433,71 @@ class PackMeaning:
         self.error(("reorientations", index, "template"),
                    f"template '{template}' {where} a 'hold', but a reorientation runs on one arm and "
                    "no second arm is scheduled to hold for it; use a template without 'hold' here")
+
+    def check_windows(self) -> None:
+        """Every ``within`` can be kept: its ``after`` is a template each chain that runs it runs
+        earlier, the time the actions in between are given (``given_seconds``) fits in the window,
+        it needs one arm (a hold would need two free at once) and no reorientation runs it."""
+        for name in self.templates:
+            resolved = {} if self.inheritance.in_cycle(name) else self.inheritance.resolved(name)
+            window = _map(resolved.get("within"))
+            after, seconds = window.get("after"), window.get("seconds")
+            if not isinstance(after, str) or not isinstance(seconds, (int, float)):
+                continue  # none, or of the wrong shape (the schema reports it)
+            own = "within" in _map(self.templates[name])
+            path: JsonPath = ("templates", name, "within") if own else ("templates", name)
+            if not self.require_declared((*path, "after") if own else path, after, self.templates, "template"):
+                continue
+            if "hold" in resolved:
+                self.error(path, f"template '{name}' has a 'hold' and a 'within': a held action needs two "
+                                 "arms free together when its window closes, and the scheduler keeps one arm "
+                                 "for a window; give the window to an action without a hold")
+            for i, item in enumerate(_list(self.data.get("reorientations"))):
+                if _map(item).get("template") == name:
+                    self.error(("reorientations", i, "template"), f"template '{name}' has a 'within', but a "
+                               "reorientation belongs to no part's chain; use a template without 'within'")
+            for label, chain in self.label_chains():
+                for end in (i for i, action in enumerate(chain) if action == name):
+                    self.check_window(label, chain, end, after, float(seconds), path)
+
+    def check_window(self, label: str, chain: list[str], end: int, after: str, seconds: float,
+                     path: JsonPath) -> None:
+        """The window of the ``end``-th action of ``label``'s ``chain`` (``seconds`` from the end of an
+        ``after`` action) opens earlier in the chain and can be met; errors at ``path``, the template's
+        ``within`` (its ``seconds``) or the template itself where it inherits the window."""
+        opening = next((i for i in range(end - 1, -1, -1) if chain[i] == after), None)
+        if opening is None:
+            self.error(("labels", label, "actions", end), f"'{chain[end]}' must start within {seconds:g} s "
+                       f"after '{after}', but label '{label}' runs no '{after}' before it; list '{after}' "
+                       "earlier in its actions")
+            return
+        between = chain[opening + 1:end]
+        needed = sum(self.given_seconds(t) for t in between)
+        if needed > seconds:
+            self.error((*path, "seconds") if path[-1] == "within" else path,
+                       f"the window of {seconds:g} s from '{after}' to '{chain[end]}' cannot be met on label "
+                       f"'{label}': {', '.join(between)} in between take at least {needed:g} s (their dwells "
+                       f"and rotation times); make the window at least {needed:g} s or run less in between")
+
+    def label_chains(self) -> Iterator[tuple[str, list[str]]]:
+        """Each label's name and its chain of action names (the names only)."""
+        for label, raw in self.labels.items():
+            yield label, [a for a in _list(_map(raw).get("actions")) if isinstance(a, str)]
+
+    def given_seconds(self, template: str) -> float:
+        """The time a template's steps are given outright (dwells, rotations by ``duration``): the
+        least any executor takes for it, the moves on top."""
+        if template not in self.templates or self.inheritance.in_cycle(template):
+            return 0.0
+        total = 0.0
+        for step in _list(self.inheritance.resolved(template).get("steps")):
+            step = _map(step)
+            for key in ("dwell", "duration"):
+                value = step.get(key)
+                if isinstance(value, (int, float)) and not isinstance(value, bool) \
+                        and (key == "dwell" or step.get("primitive") == "rotate"):
+                    total += value
+        return total
 
     def check_tie_breaks(self) -> None:
         keys = _list(self.data.get("tie_breaks"))

@@ -24,6 +24,7 @@ from engine.pack.model import (
     Selector,
     Step,
     Template,
+    Window,
     deep_freeze,
     frozen_map,
 )
@@ -127,7 +128,7 @@ def _extent(raw: Any) -> tuple[float, float] | None:
 
 def _template(name: str, raw: dict[str, Any]) -> Template:
     retry = raw.get("retry", {})
-    hold = raw.get("hold")
+    hold, within = raw.get("hold"), raw.get("within")
     return Template(
         name=name,
         capability=raw["capability"],
@@ -138,6 +139,7 @@ def _template(name: str, raw: dict[str, Any]) -> Template:
         hold=Hold(hold["capability"], _vec3(hold.get("offset", (0, 0, 0)))) if hold else None,
         description=raw.get("description", ""),
         tool=raw.get("tool"),
+        within=Window(within["after"], float(within["seconds"])) if within else None,
     )
 
 

@@ -150,6 +150,15 @@ class Hold:
 
 
 @dataclass(frozen=True, slots=True)
+class Window:
+    """A time window (pack format 3): the action starts at most ``seconds`` after the end of the
+    part's last successful ``after`` action, the one before it in the part's chain."""
+
+    after: str
+    seconds: float
+
+
+@dataclass(frozen=True, slots=True)
 class Template:
     name: str
     capability: str
@@ -158,6 +167,7 @@ class Template:
     hold: Hold | None = None
     description: str = ""
     tool: str | None = None  # the rack tool the arm must carry
+    within: Window | None = None  # the window it must start in after an earlier action of the part
 
 
 @dataclass(frozen=True, slots=True)
@@ -206,6 +216,20 @@ class Pack:
         connector unplugged, a captive screw loosened) rather than taking it out."""
         return not any("bin" in step.params for action in self.labels[label].actions
                        for step in self.templates[action].steps)
+
+    def windows(self, label: str) -> tuple[tuple[int, int, Window], ...]:
+        """The label's time windows as (index of the action that opens it, index of the action that
+        must start within it, the window), by the indices of the label's chain of actions; the window
+        opens at the last ``after`` action before the windowed one."""
+        actions = self.labels[label].actions
+        found = []
+        for end, name in enumerate(actions):
+            window = self.templates[name].within
+            opening = next((i for i in range(end - 1, -1, -1) if actions[i] == window.after), None) \
+                if window is not None else None
+            if window is not None and opening is not None:
+                found.append((opening, end, window))
+        return tuple(found)
 
     def label_for(self, name: str) -> str | None:
         """The label a detector class or label name stands for (None: neither)."""

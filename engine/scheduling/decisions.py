@@ -10,6 +10,7 @@ import itertools
 import math
 import operator
 from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import replace
 
 from engine.actions.factory import Action, ActionFactory, Turn
 from engine.actions.roles import Role
@@ -19,6 +20,7 @@ from engine.order.sequencer import OrderingPolicy
 from engine.scene.sides import centroid, next_side
 from engine.scheduling.reservations import Reservations
 from engine.scheduling.state import ON_THE_SPOT, Progress, RunState, Start
+from engine.scheduling.windows import Windows
 from engine.spatial import PointGrid
 
 Order = Mapping[tuple[str, str], int]  # a planned order: the rank of each (arm, part) job
@@ -49,6 +51,7 @@ class Decisions:
         self.finishing: list[str] = []
         self.held_back: list[tuple[str, set[str]]] = []
         self.awaited: tuple[int, list[Box]] | None = None
+        self.windows = Windows(state)
 
     def _finishing(self) -> list[str]:
         """Arms on the last action of a job that leaves nothing open (no hold to let go of, no job
@@ -82,13 +85,17 @@ class Decisions:
                         continue
                     holder = None
                     if template.hold is not None:
-                        holder = next((h for h in free if h != arm
+                        holder = next((h for h in free if h != arm and h not in self.state.kept_for
                                        and template.hold.capability in self.state.arms[h].capabilities), None)
                         if holder is None:
                             continue
                     if employing is not None and arm not in employing and holder not in employing:
                         continue
-                    streams.append((self.nearest_first(grid, arm, job_end, template.tool), arm, holder))
+                    stream = self.nearest_first(grid, arm, job_end, template.tool)
+                    kept = self.state.kept_for.get(arm)
+                    if kept is not None:  # kept for a part's time window: that part's work only
+                        stream = ((travel, p) for travel, p in stream if p == kept)
+                    streams.append((stream, arm, holder))
                     self._advance_stream(heads, streams, len(streams) - 1)
             heapq.heapify(heads)
             while heads:
@@ -234,6 +241,7 @@ class Decisions:
         held screw waits for a screw that opens more). ``rejections``: see ``_assign``.
         """
         busy = self.reservations.busy()
+        self.windows.tidy()
         self.finishing = self._finishing()
         self.held_back = []
         self.reservations.new_decision(self.finishing)
@@ -317,6 +325,14 @@ class Decisions:
                 if rejected[arm] >= rejections:
                     taken_arms.add(arm)
                 continue
+            span = self.windows.opened(part_id, start.actions)
+            if span is not None:  # it opens a time window: an arm that can run what must follow is kept
+                keeper = self.windows.keeper(part_id, span, arm, holder, (a for a in free if a not in taken_arms))
+                if keeper is None:
+                    continue  # none is free for it now: the job waits rather than miss its window
+                start = replace(start, keeps=keeper)
+                if keeper not in (arm, holder):
+                    taken_arms.add(keeper)
             boxes = start.boxes
             decided.append(start)
             busy.extend(boxes)

@@ -20,6 +20,7 @@ from engine.records import FailureReason, Interval, Outcome
 from engine.scheduling.endings import JobEndings
 from engine.scheduling.reservations import Reservations
 from engine.scheduling.state import AT_HOME, Job, RunState, Start
+from engine.scheduling.windows import Windows
 
 Next = Callable[[str, Action, Outcome, bool], bool]  # (arm, action that ended, its outcome, space still owed)
 
@@ -29,6 +30,7 @@ class Jobs:
 
     def __init__(self, state: RunState, reservations: Reservations, factory: ActionFactory, endings: JobEndings):
         self.state, self.reservations, self.factory, self.endings = state, reservations, factory, endings
+        self.windows = Windows(state)
         self.after: dict[Role, Next] = {  # what follows an action, by its role (else the job's next action)
             Role.LET_GO: self._let_go_ended, Role.TRANSIT: self._arrived,
             Role.RETREAT: self._home, Role.TAKE_HOLD: self._hold_taken}
@@ -52,6 +54,7 @@ class Jobs:
         if start.part is not None:
             state.queue.drop(start.part)
             state.started.append((start.arm, start.part))
+            self.windows.started(start)
         if start.queued:  # the arm finishes its job first; its space is kept for it meanwhile
             state.queued[start.arm] = (record, list(start.spaces))
         else:

@@ -1,0 +1,183 @@
+"""Pack format 3 time windows: a windowed action follows its opening action in time on the
+kinematic executor, the audit catches a window broken, and validation refuses one that cannot be met."""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import pytest
+from typer.testing import CliRunner
+
+from egrap.cli import app
+from engine.audit.checks import audit_run
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.geometry import Footprint
+from engine.pack.loader import load_pack, validate_pack_file
+from engine.pack.model import Pack
+from engine.records import RunResult
+from engine.scene.model import PartInstance, Scene
+from engine.scheduling.scheduler import Scheduler
+from executors.kinematic import KinematicExecutor, KinematicSettings
+from tests.conftest import CELL
+
+WINDOW = 5.0  # s from the end of the heat to the start of the cut
+
+SCREW_STEPS = [{"primitive": "approach", "offset": [0, 0, 0.02]}, {"primitive": "seat", "depth": 0.0015, "force": 6.0},
+               {"primitive": "rotate", "direction": "loosen", "duration": 3.0, "torque": 0.35},
+               {"primitive": "retract", "offset": [0, 0, 0.03]}]
+
+
+def glued_pack(within: dict[str, Any] | None, version: int = 3, press_dwell: float = 0.0) -> dict[str, Any]:
+    """A small pack: a glued cover heated by the screwdriver arm (its heater) and cut free by the
+    vacuum arm, ``within`` on the cut; a screw holds the cover and a slow block down (the block's
+    20 s dwell: unrelated work for the vacuum arm that would break the window when both come free)."""
+    cut: dict[str, Any] = {"capability": "vacuum", "steps": [
+        {"primitive": "approach", "offset": [0, 0, 0.03]}, {"primitive": "pick", "vacuum": 40, "dwell": 0.5},
+        {"primitive": "lift", "height": 0.03, "max_resistance": 20}]}
+    if within is not None:
+        cut["within"] = within
+    return {
+        "egrap_pack": version, "name": "glued", "categories": {"fastener": "screws", "cover": "covers"},
+        "bins": {"screws": "screws", "covers": "covers"},
+        "layers": [{"name": "L1", "side": "top"}],
+        "labels": {
+            "screw": {"category": "fastener", "priority": 1, "layer": "L1", "actions": ["unscrew", "drop_screw"]},
+            "block": {"category": "cover", "priority": 3, "layer": "L1", "actions": ["slow_lift", "drop_cover"]},
+            "glued_cover": {"category": "cover", "priority": 2, "layer": "L1",
+                            "actions": ["heat", "press", "cut", "drop_cover"]},
+        },
+        "rules": [
+            {"name": "screw_holds_cover", "kind": "precedence", "before": {"label": "screw"},
+             "after": {"label": "glued_cover"}, "relation": {"type": "all"}},
+            {"name": "screw_holds_block", "kind": "precedence", "before": {"label": "screw"},
+             "after": {"label": "block"}, "relation": {"type": "all"}},
+        ],
+        "tie_breaks": ["priority", "short_move"],
+        "templates": {
+            "unscrew": {"capability": "screwdriver", "steps": SCREW_STEPS},
+            "drop_screw": {"capability": "screwdriver", "steps": [{"primitive": "place", "bin": "screws"},
+                                                                  {"primitive": "release"}]},
+            "heat": {"capability": "screwdriver", "steps": [{"primitive": "approach", "offset": [0, 0, 0.01],
+                                                             "dwell": 2.0}]},
+            "press": {"capability": "screwdriver", "steps": [{"primitive": "approach", "offset": [0, 0, 0.012],
+                                                              "dwell": press_dwell}]},
+            "cut": cut,
+            "slow_lift": {"capability": "vacuum", "steps": [
+                {"primitive": "approach", "offset": [0, 0, 0.03]}, {"primitive": "pick", "vacuum": 40, "dwell": 20.0},
+                {"primitive": "lift", "height": 0.03, "max_resistance": 20}]},
+            "drop_cover": {"capability": "vacuum", "steps": [{"primitive": "place", "bin": "covers"},
+                                                             {"primitive": "release"}]},
+        },
+    }
+
+
+def write(tmp_path: Path, data: dict[str, Any], name: str = "pack.yaml") -> Path:
+    file = tmp_path / name
+    file.write_text(json.dumps(data, indent=1))  # JSON is YAML, one key a line
+    return file
+
+
+def scene(pack: Pack) -> Scene:
+    def part(part_id: str, label: str, at: tuple[float, float, float], extent: float) -> PartInstance:
+        return PartInstance(part_id, label, at, Footprint.box(at[:2], (extent, extent)))
+
+    return Scene((part("screw_1", "screw", (0.05, 0.0, 0.03), 0.006),
+                  part("block_1", "block", (0.05, 0.2, 0.03), 0.03),
+                  part("cover_1", "glued_cover", (0.0, 0.0, 0.026), 0.12)), side="top")
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return load_cell(CELL)
+
+
+def teardown(pack: Pack, cell: Cell) -> RunResult:
+    executor = KinematicExecutor(KinematicSettings())
+    executor.setup(cell)
+    return Scheduler(pack, cell, executor).run(scene(pack))
+
+
+def gap(result: RunResult) -> float:
+    """Seconds from the end of the cover's heat to the start of its cut."""
+    by_template = {i.template: i for i in result.intervals if i.part == "cover_1"}
+    return by_template["cut"].start - by_template["heat"].end
+
+
+def test_the_scheduler_keeps_the_window_where_unrelated_work_would_break_it(tmp_path: Path, cell: Cell) -> None:
+    free = load_pack(write(tmp_path, glued_pack(None), "free.yaml"))
+    kept = load_pack(write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW})))
+    unkept = teardown(free, cell)
+    assert unkept.complete and gap(unkept) > WINDOW  # the vacuum arm's slow block comes in between
+    result = teardown(kept, cell)
+    assert result.complete, result.summary()
+    assert 0 <= gap(result) <= WINDOW
+    assert audit_run(kept, scene(kept), cell, result.intervals).passed
+    block = next(i for i in result.intervals if i.template == "slow_lift")
+    cut = next(i for i in result.intervals if i.template == "cut")
+    assert block.start >= cut.end or block.end <= next(i for i in result.intervals if i.template == "heat").start
+
+
+def test_the_audit_catches_a_broken_window(tmp_path: Path, cell: Cell) -> None:
+    kept = load_pack(write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW})))
+    result = teardown(kept, cell)
+    late = WINDOW + 1.0 - gap(result)  # the cut (and all after it on its arm) started that much later
+    cut_arm = next(i.arm for i in result.intervals if i.template == "cut")
+    cut_at = next(i.start for i in result.intervals if i.template == "cut")
+    shifted = [replace(i, start=i.start + late, end=i.end + late) if i.arm == cut_arm and i.start >= cut_at else i
+               for i in result.intervals]
+    report = audit_run(kept, scene(kept), cell, shifted)
+    windows = [v for v in report.violations if v.check == "time_window"]
+    assert len(windows) == 1 and windows[0].rule == "cut"
+    assert f"starts {WINDOW + 1.0:.2f} s after" in windows[0].message
+    unkept = teardown(load_pack(write(tmp_path, glued_pack(None), "free.yaml")), cell)
+    assert [v.check for v in audit_run(kept, scene(kept), cell, unkept.intervals).violations] == ["time_window"]
+
+
+def test_validate_refuses_a_window_the_actions_in_between_cannot_meet(tmp_path: Path) -> None:
+    file = write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW}, press_dwell=WINDOW + 2))
+    result = CliRunner().invoke(app, ["validate", str(file)])
+    assert result.exit_code != 0
+    line = next(n for n, text in enumerate(file.read_text().splitlines(), 1) if '"seconds"' in text)
+    assert f"{file.name}:{line}:" in result.output
+    assert "the window of 5 s from 'heat' to 'cut' cannot be met on label 'glued_cover': press in between " \
+           "take at least 7 s" in result.output
+
+
+def test_a_window_needs_its_opening_action_earlier_in_the_chain(tmp_path: Path) -> None:
+    file = write(tmp_path, glued_pack({"after": "drop_cover", "seconds": WINDOW}))
+    (error,) = validate_pack_file(file).errors
+    assert "label 'glued_cover' runs no 'drop_cover' before it" in error.message
+    assert error.path == "labels.glued_cover.actions[2]"
+
+
+def test_a_window_in_a_format_2_pack_is_told_to_say_format_3(tmp_path: Path) -> None:
+    file = write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW}, version=2))
+    (error,) = validate_pack_file(file).errors
+    assert error.message == ("a template's 'within' is new in pack format 3; set 'egrap_pack: 3' "
+                             "(a version 2 pack means the same as version 3)")
+    assert error.line == next(n for n, t in enumerate(file.read_text().splitlines(), 1) if '"within"' in t)
+    assert load_pack(write(tmp_path, glued_pack(None, version=2), "v2.yaml")).templates["cut"].within is None
+
+
+def test_an_arm_kept_for_a_window_that_never_opens_goes_back_to_work(tmp_path: Path, cell: Cell) -> None:
+    data = glued_pack({"after": "heat", "seconds": WINDOW})
+    data["labels"]["screw"]["priority"] = 5  # the screw comes out after the heat is tried
+    data["rules"][0]["relation"] = {"type": "nearest", "max_distance": 0.001}  # so nothing waits for it
+    data["templates"]["heat"]["steps"].append({"primitive": "lift", "height": 0.01, "max_resistance": 5})
+    pack = load_pack(write(tmp_path, data))
+    result = teardown(pack, cell)
+    (heat,) = [i for i in result.intervals if i.template == "heat"]
+    assert heat.outcome == "resistance_stop"  # the screw still holds the cover: the window never opens
+    assert "cover_1" in result.blocked
+    assert "block_1" in result.removed  # the vacuum arm, kept for the cover's cut, went back to work
+
+
+def test_a_window_on_a_held_action_is_refused(tmp_path: Path) -> None:
+    data = glued_pack({"after": "heat", "seconds": WINDOW})
+    data["templates"]["cut"]["hold"] = {"capability": "screwdriver"}
+    (error,) = validate_pack_file(write(tmp_path, data)).errors
+    assert error.path == "templates.cut.within"
+    assert "a held action needs two arms free together when its window closes" in error.message
