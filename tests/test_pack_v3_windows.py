@@ -120,6 +120,21 @@ def test_the_scheduler_keeps_the_window_where_unrelated_work_would_break_it(tmp_
     assert block.start >= cut.end or block.end <= next(i for i in result.intervals if i.template == "heat").start
 
 
+def test_egrap_plan_schedules_and_audits_the_window(tmp_path: Path) -> None:
+    pack = write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW}))
+    scene_file = tmp_path / "scene.yaml"
+    scene_file.write_text("egrap_scene: 1\npack: glued\nside: top\ninstances:\n" + "".join(
+        f"  - {{id: {p.id}, label: {p.label}, position: {list(p.position)}, footprint: {{extent: "
+        f"[{p.footprint.bbox[2] - p.footprint.bbox[0]:.3f}, {p.footprint.bbox[3] - p.footprint.bbox[1]:.3f}]}}}}\n"
+        for p in scene(load_pack(pack)).instances))
+    timeline = tmp_path / "timeline.json"
+    result = CliRunner().invoke(app, ["plan", "--pack", str(pack), "--scene", str(scene_file), "--cell", str(CELL),
+                                      "--schedule", "--timeline", str(timeline)])
+    assert result.exit_code == 0, result.output
+    intervals = {i["template"]: i for i in json.loads(timeline.read_text())["intervals"] if i["part"] == "cover_1"}
+    assert 0 <= intervals["cut"]["start"] - intervals["heat"]["end"] <= WINDOW
+
+
 def test_the_audit_catches_a_broken_window(tmp_path: Path, cell: Cell) -> None:
     kept = load_pack(write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW})))
     result = teardown(kept, cell)
