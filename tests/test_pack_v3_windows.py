@@ -196,3 +196,18 @@ def test_a_window_on_a_held_action_is_refused(tmp_path: Path) -> None:
     (error,) = validate_pack_file(write(tmp_path, data)).errors
     assert error.path == "templates.cut.within"
     assert "a held action needs two arms free together when its window closes" in error.message
+
+
+
+@pytest.mark.parametrize("held", ["heat", "press"])
+def test_a_window_with_a_hold_before_it(tmp_path: Path, cell: Cell, held: str) -> None:
+    """The vacuum arm holds the heat (then it is the holder that is kept for the cut) or the press in
+    between (then the arm kept for the cut holds for its own part's work)."""
+    data = glued_pack({"after": "heat", "seconds": WINDOW})
+    data["templates"][held]["hold"] = {"capability": "vacuum", "offset": [0.0, 0.1, 0.0]}
+    pack = load_pack(write(tmp_path, data))
+    result = teardown(pack, cell)
+    assert result.complete, result.summary()
+    assert any(i.part == "cover_1" and i.role.is_hold and i.held_template == held for i in result.intervals)
+    assert 0 <= gap(result) <= WINDOW
+    assert audit_run(pack, scene(pack), cell, result.intervals).passed

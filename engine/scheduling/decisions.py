@@ -75,6 +75,7 @@ class Decisions:
         a job are offered held jobs only (their holder free now)."""
         self._sync()
         finishing = [a for a in finishing if a not in free]
+        kept_for = self.state.kept_for  # arm -> the part whose time window it is kept for
         for _, groups in self.state.queue.levels():
             heads: list[tuple[float, str, str, int]] = []
             streams: list[tuple[Iterator[tuple[float, str]], str, str | None]] = []
@@ -85,16 +86,19 @@ class Decisions:
                         continue
                     holder = None
                     if template.hold is not None:
-                        holder = next((h for h in free if h != arm and h not in self.state.kept_for
-                                       and template.hold.capability in self.state.arms[h].capabilities), None)
+                        holders = [h for h in free if h != arm
+                                   and template.hold.capability in self.state.arms[h].capabilities]
+                        holder = next((h for h in holders if h not in kept_for), holders[0] if holders else None)
                         if holder is None:
                             continue
                     if employing is not None and arm not in employing and holder not in employing:
                         continue
                     stream = self.nearest_first(grid, arm, job_end, template.tool)
-                    kept = self.state.kept_for.get(arm)
-                    if kept is not None:  # kept for a part's time window: that part's work only
-                        stream = ((travel, p) for travel, p in stream if p == kept)
+                    kept = {kept_for[a] for a in (arm, holder) if a in kept_for}
+                    if len(kept) > 1:
+                        continue  # the two arms are kept for two parts' windows
+                    if kept:  # kept for a part's time window: that part's work only
+                        stream = ((travel, p) for travel, p in stream if p in kept)
                     streams.append((stream, arm, holder))
                     self._advance_stream(heads, streams, len(streams) - 1)
             heapq.heapify(heads)
