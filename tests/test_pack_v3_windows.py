@@ -211,3 +211,58 @@ def test_a_window_with_a_hold_before_it(tmp_path: Path, cell: Cell, held: str) -
     assert any(i.part == "cover_1" and i.role.is_hold and i.held_template == held for i in result.intervals)
     assert 0 <= gap(result) <= WINDOW
     assert audit_run(pack, scene(pack), cell, result.intervals).passed
+
+
+def back_and_cover(within: dict[str, Any] | None) -> dict[str, Any]:
+    """The glued pack with the heat on a back plate that comes off first (a rule puts it before the
+    cover) and the cover's cut, its first action, within ``within`` of the back's heat: a window a
+    related part opens."""
+    data = glued_pack(None)
+    data["labels"]["back"] = {"category": "cover", "priority": 2, "layer": "L1", "actions": ["heat", "take_back"]}
+    data["labels"]["glued_cover"]["actions"] = ["cut", "drop_cover"]
+    data["rules"] += [{"name": "screw_holds_back", "kind": "precedence", "before": {"label": "screw"},
+                       "after": {"label": "back"}, "relation": {"type": "all"}},
+                      {"name": "back_over_cover", "kind": "access", "before": {"label": "back"},
+                       "after": {"label": "glued_cover"}, "relation": {"type": "all"}}]
+    data["templates"]["take_back"] = {"capability": "vacuum", "steps": [
+        *data["templates"]["cut"]["steps"], {"primitive": "place", "bin": "covers"}, {"primitive": "release"}]}
+    del data["templates"]["press"]
+    if within is not None:
+        data["templates"]["cut"]["within"] = within
+    return data
+
+
+def back_scene(pack: Pack) -> Scene:
+    back = PartInstance("back_1", "back", (0.0, 0.0, 0.03), Footprint.box((0.0, 0.0), (0.12, 0.12)))
+    return Scene((*scene(pack).instances, back), side="top")
+
+
+def test_a_related_part_opens_the_window_and_an_arm_is_kept_for_it(tmp_path: Path, cell: Cell) -> None:
+    windowed = {"after": "heat", "seconds": 10.0}
+    pack = load_pack(write(tmp_path, back_and_cover(windowed)))
+    free = load_pack(write(tmp_path, back_and_cover(None), "free.yaml"))
+    runs = {}
+    for name, which in (("kept", pack), ("free", free)):
+        executor = KinematicExecutor(KinematicSettings())
+        executor.setup(cell)
+        runs[name] = Scheduler(which, cell, executor).run(back_scene(which))
+        assert runs[name].complete, runs[name].summary()
+
+    def related_gap(result: RunResult) -> float:
+        heat = next(i for i in result.intervals if i.template == "heat")
+        return next(i for i in result.intervals if i.template == "cut").start - heat.end
+
+    assert related_gap(runs["free"]) > 10.0  # the vacuum arm's slow block comes in between
+    assert related_gap(runs["kept"]) <= 10.0  # kept: it took the back off, then cut the cover
+    assert audit_run(pack, back_scene(pack), cell, runs["kept"].intervals).passed
+    broken = audit_run(pack, back_scene(pack), cell, runs["free"].intervals).violations
+    assert [(v.check, v.rule) for v in broken] == [("time_window", "cut")]
+    assert "cover_1/cut on cover_1 starts" in broken[0].message and "back_1/heat" in broken[0].format()
+
+
+def test_a_related_window_counts_the_rest_of_the_openers_chain(tmp_path: Path) -> None:
+    data = back_and_cover({"after": "heat", "seconds": 3.0})
+    data["templates"]["take_back"]["steps"][1]["dwell"] = 4.0  # the back's pick, after its heat
+    (error,) = validate_pack_file(write(tmp_path, data)).errors
+    assert "the window of 3 s from 'heat' to 'cut' cannot be met on label 'glued_cover': take_back in " \
+           "between take at least 4 s" in error.message

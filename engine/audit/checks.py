@@ -134,6 +134,10 @@ class _Audit:
         self.removal: dict[str, Interval] = {}  # the interval that removed each part
         self.violations: list[Violation] = []
         self.checks = 0
+        self.linked_before: dict[str, set[str]] = {}  # part of a label with a related window -> its rules' A parts
+        self.related_labels = {name for name, label in pack.labels.items() if any(
+            (window := pack.templates[t].within) is not None and window.after not in label.actions[:i]
+            for i, t in enumerate(label.actions))}
 
     def flag(self, check: str, rule: str, intervals: Sequence[Interval], message: str) -> None:
         """Record a violation of ``check`` (its name, ``precedence``), against ``rule`` (the pack's
@@ -350,15 +354,23 @@ class _Audit:
                 continue  # checked on its own, across sides
             for a_parts, b_parts in self._sides(rule):
                 if rule.relation.type == "all":
+                    self._note_links((a, b) for b in b_parts if b.label in self.related_labels for a in a_parts)
                     self._check_all(rule, a_parts, b_parts, first_work, removal)
                     continue
                 for a, b in self._linked(rule, a_parts, b_parts):
+                    self._note_links([(a, b)])
                     work = first_work.get(b.id)
                     if work is not None:
                         self.checks += 1
                         gone = removal.get(a.id)
                         if gone is None or gone.end > work.start + EPS:
                             self._flag_order(rule, a, b, work, gone)
+
+    def _note_links(self, pairs: Iterable[tuple[PartInstance, PartInstance]]) -> None:
+        """Keep the (A, B) pairs a rule links whose B has a window a related part opens."""
+        for a, b in pairs:
+            if a.id != b.id and b.label in self.related_labels:
+                self.linked_before.setdefault(b.id, set()).add(a.id)
 
     def _check_all(self, rule: Rule, a_parts: list[PartInstance], b_parts: list[PartInstance],
                    first_work: dict[str, Interval], removal: dict[str, Interval]) -> None:
@@ -539,6 +551,31 @@ class _Audit:
                                   f"{window.seconds:g} s of '{window.after}'")
                 if interval.outcome == "success":
                     opened[interval.template] = interval
+            if self.parts[part_id].label in self.related_labels:
+                self._check_related_windows(part_id, chain, work, by_part)
+
+    def _check_related_windows(self, part_id: str, chain: Sequence[str], work: list[Interval],
+                               by_part: dict[str, list[Interval]]) -> None:
+        """A window that a related part opens (its ``after`` is not in the chain before it): the
+        part's first try of the windowed action starts at most ``seconds`` after the latest
+        successful ``after`` that ended before it on a part a rule puts before this one
+        (``linked_before``, worked out by the precedence check)."""
+        for end, name in enumerate(chain):
+            window = self.pack.templates[name].within
+            first = next((i for i in work if i.template == name), None)
+            if window is None or window.after in chain[:end] or first is None:
+                continue
+            openings = [i for other in sorted(self.linked_before.get(part_id, ())) for i in by_part.get(other, ())
+                        if i.template == window.after and i.outcome == "success" and i.end <= first.start + EPS]
+            if not openings:
+                continue  # nothing opened it: what came first is the precedence check's to judge
+            self.checks += 1
+            opening = max(openings, key=lambda i: i.end)
+            late = first.start - opening.end
+            if late > window.seconds + EPS:
+                self.flag("time_window", name, [opening, first],
+                          f"{first.action} on {part_id} starts {late:.2f} s after {opening.action} ended; "
+                          f"template '{name}' must start within {window.seconds:g} s of '{window.after}'")
 
 
 # -- relations, on their own -------------------------------------------------------------------

@@ -466,18 +466,31 @@ class PackMeaning:
         ``after`` action) opens earlier in the chain and can be met; errors at ``path``, the template's
         ``within`` (its ``seconds``) or the template itself where it inherits the window."""
         opening = next((i for i in range(end - 1, -1, -1) if chain[i] == after), None)
-        if opening is None:
-            self.error(("labels", label, "actions", end), f"'{chain[end]}' must start within {seconds:g} s "
-                       f"after '{after}', but label '{label}' runs no '{after}' before it; list '{after}' "
-                       "earlier in its actions")
-            return
-        between = chain[opening + 1:end]
+        if opening is not None:
+            between = chain[opening + 1:end]
+        else:  # a related part's: the rest of its chain after 'after', then this chain up to the windowed action
+            related = [other for other in self.related_before(label) if after in other[1]]
+            if not related:
+                self.error(("labels", label, "actions", end), f"'{chain[end]}' must start within {seconds:g} s "
+                           f"after '{after}', but label '{label}' runs no '{after}' before it and no precedence "
+                           f"or access rule puts a label that runs '{after}' before it; list '{after}' earlier "
+                           "in its actions or order such a label first")
+                return
+            between = min(([*other[len(other) - other[::-1].index(after):], *chain[:end]] for _, other in related),
+                          key=lambda names: sum(map(self.given_seconds, names)))
         needed = sum(self.given_seconds(t) for t in between)
         if needed > seconds:
             self.error((*path, "seconds") if path[-1] == "within" else path,
                        f"the window of {seconds:g} s from '{after}' to '{chain[end]}' cannot be met on label "
                        f"'{label}': {', '.join(between)} in between take at least {needed:g} s (their dwells "
                        f"and rotation times); make the window at least {needed:g} s or run less in between")
+
+    def related_before(self, label: str) -> list[tuple[str, list[str]]]:
+        """The labels (with their chains) that a precedence or access rule puts before ``label``."""
+        chains = dict(self.label_chains())
+        before = {b for i, (b_set, a_set) in enumerate(self._ends) if self.rules[i].get("kind") != "safety"
+                  and b_set is not None and a_set is not None and label in a_set for b in b_set}
+        return [(name, chains[name]) for name in sorted(before) if name in chains and name != label]
 
     def label_chains(self) -> Iterator[tuple[str, list[str]]]:
         """Each label's name and its chain of action names (the names only)."""

@@ -152,7 +152,8 @@ class Hold:
 @dataclass(frozen=True, slots=True)
 class Window:
     """A time window (pack format 3): the action starts at most ``seconds`` after the end of the
-    part's last successful ``after`` action, the one before it in the part's chain."""
+    last successful ``after`` action before it, on its own part (an earlier action of its chain) or,
+    where its chain runs none, on a related part (one the part graph puts before it)."""
 
     after: str
     seconds: float
@@ -229,6 +230,17 @@ class Pack:
                 if window is not None else None
             if window is not None and opening is not None:
                 found.append((opening, end, window))
+        return tuple(found)
+
+    def related_windows(self, label: str) -> tuple[tuple[int, Window], ...]:
+        """The label's windows that a related part opens, as (index of the windowed action in the
+        label's chain, the window): those whose ``after`` the label's chain does not run before it."""
+        own = {end for _, end, _ in self.windows(label)}
+        found = []
+        for end, name in enumerate(self.labels[label].actions):
+            window = self.templates[name].within
+            if window is not None and end not in own:
+                found.append((end, window))
         return tuple(found)
 
     def label_for(self, name: str) -> str | None:

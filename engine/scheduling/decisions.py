@@ -96,9 +96,10 @@ class Decisions:
                     stream = self.nearest_first(grid, arm, job_end, template.tool)
                     kept = {kept_for[a] for a in (arm, holder) if a in kept_for}
                     if len(kept) > 1:
-                        continue  # the two arms are kept for two parts' windows
-                    if kept:  # kept for a part's time window: that part's work only
-                        stream = ((travel, p) for travel, p in stream if p in kept)
+                        continue  # the two arms are kept for two windows
+                    if kept:  # kept for a time window: the work of its two parts only
+                        allowed = {part for window in kept for part in (window.part, window.opener)}
+                        stream = ((travel, p) for travel, p in stream if p in allowed)
                     streams.append((stream, arm, holder))
                     self._advance_stream(heads, streams, len(streams) - 1)
             heapq.heapify(heads)
@@ -329,12 +330,12 @@ class Decisions:
                 if rejected[arm] >= rejections:
                     taken_arms.add(arm)
                 continue
-            span = self.windows.opened(part_id, start.actions)
-            if span is not None:  # it opens a time window: an arm that can run what must follow is kept
-                keeper = self.windows.keeper(part_id, span, arm, holder, (a for a in free if a not in taken_arms))
+            window = self.windows.opened(part_id, start.actions)
+            if window is not None:  # it opens a time window: an arm that can run what must follow is kept
+                keeper = self.windows.keeper(window, arm, holder, (a for a in free if a not in taken_arms))
                 if keeper is None:
                     continue  # none is free for it now: the job waits rather than miss its window
-                start = replace(start, keeps=keeper)
+                start = replace(start, keeps=self.windows.with_arm(window, keeper))
                 if keeper not in (arm, holder):
                     taken_arms.add(keeper)
             boxes = start.boxes

@@ -41,6 +41,18 @@ class Progress:
 
 
 @dataclass(frozen=True)
+class Kept:
+    """An arm kept for a time window: ``part``'s ``end``-th action must start within it, and
+    ``opener``'s ``opening``-th action opens it (``opener`` is the part itself or a related part)."""
+
+    arm: str
+    part: str
+    opener: str
+    opening: int
+    end: int
+
+
+@dataclass(frozen=True)
 class Start:
     """A decision: which arm runs which actions, with which holding arm, in which space."""
 
@@ -53,7 +65,7 @@ class Start:
     to_side: str | None = None
     queued: bool = False  # decided while its arm finishes a job: the holder takes hold meanwhile
     defers: bool = False  # it reserves its first action's space alone, each later action's when due
-    keeps: str | None = None  # the arm kept for the time window this job opens (engine.scheduling.windows)
+    keeps: Kept | None = None  # the arm kept for the time window this job opens (engine.scheduling.windows)
 
     @property
     def boxes(self) -> tuple[Box, ...]:
@@ -150,7 +162,7 @@ class RunState:
         self.reserved: dict[str, list[tuple[Box, ...]]] = {}  # arm -> spaces of the actions it owes, in order
         self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
         self.deferred: dict[str, list[tuple[Box, ...]]] = {}  # arm -> its job's later actions' spaces, taken when due
-        self.kept_for: dict[str, str] = {}  # arm -> the part whose open time window it is kept for
+        self.kept_for: dict[str, Kept] = {}  # arm -> the time window it is kept for
         self.rank: dict[str, int] = {}  # arm -> when its deferring job was decided: earlier jobs go first
         self.ranks = itertools.count()
         self.waiting: set[str] = set()  # arms waiting in a job for the space of its next action
