@@ -3,6 +3,7 @@ kinematic executor, the audit catches a window broken, and validation refuses on
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,7 @@ from engine.records import RunResult
 from engine.scene.model import PartInstance, Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor, KinematicSettings
-from tests.conftest import CELL
+from tests.conftest import CELL, REPO, egrap
 
 WINDOW = 5.0  # s from the end of the heat to the start of the cut
 
@@ -266,3 +267,25 @@ def test_a_related_window_counts_the_rest_of_the_openers_chain(tmp_path: Path) -
     (error,) = validate_pack_file(write(tmp_path, data)).errors
     assert "the window of 3 s from 'heat' to 'cut' cannot be met on label 'glued_cover': take_back in " \
            "between take at least 4 s" in error.message
+
+
+@pytest.mark.slow
+def test_a_glued_lid_through_the_closed_loop_on_the_kinematic_executor(tmp_path: Path) -> None:
+    """The HDD pack made format 3: the lid's glue heated by the screwdriver arm and the lid lifted
+    within 10 s, through ``egrap teardown`` (scans, journal, audit) on the kinematic executor."""
+    pack_dir = tmp_path / "hdd_glued"
+    shutil.copytree(REPO / "device_packs" / "hdd_3_5", pack_dir)
+    text = (pack_dir / "pack.yaml").read_text().replace("egrap_pack: 1\n", "egrap_pack: 3\n")
+    text = text.replace("    actions: [lift_cover, drop_cover]", "    actions: [heat_lid, lift_glued_lid, drop_cover]")
+    text = text.replace("templates:\n", "templates:\n  heat_lid:\n    capability: screwdriver\n    steps:\n"
+                        "      - {primitive: approach, offset: [0, 0, 0.01], dwell: 3.0}\n"
+                        "      - {primitive: retract, offset: [0, 0, 0.05]}\n  lift_glued_lid:\n"
+                        "    extends: lift_cover\n    within: {after: heat_lid, seconds: 10}\n", 1)
+    (pack_dir / "pack.yaml").write_text(text)
+    run = tmp_path / "run"
+    result = egrap("teardown", "--pack", str(pack_dir), "--executor", "kinematic", "--scanner", "oracle",
+                   "--device", "samsung", "--seed", "1", "--run-dir", str(run), "--no-live")
+    assert result.returncode == 0, result.stderr
+    assert json.loads((run / "report.json").read_text())["audit"].startswith("passed")
+    lid = {i["template"]: i for i in json.loads((run / "timeline.json").read_text())["intervals"] if i["part"] == "lid"}
+    assert 0 <= lid["lift_glued_lid"]["start"] - lid["heat_lid"]["end"] <= 10
