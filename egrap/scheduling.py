@@ -67,6 +67,7 @@ def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegis
             "simulated": run.simulated, "options": dict(options), "complete": run.complete,
             "blocked": dict(run.blocked), "waiting": dict(run.waiting),
             "audit": audit.summary(),
+            **({"time_windows": [wait.as_dict() for wait in audit.windows]} if audit.windows else {}),
             "order": _order_meta(rollouts, order, planning)}
     return ScheduledRun(run, quality, meta)
 

@@ -94,6 +94,7 @@ def summary(pack: Pack, arms: Sequence[str], result: TeardownResult, struck: Ite
         "audit_violations": [violation.format() for violation in result.audit.violations],
         "scans": run.scans,
         "faults_struck": [{"fault": f, "where": w} for f, w in struck],
+        **({"time_windows": [wait.as_dict() for wait in result.audit.windows]} if result.audit.windows else {}),
     }
 
 
@@ -129,7 +130,8 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     rows += [("makespan", f"{data['makespan_s'] / 60:.1f} min"), ("screws cleared", data["screws_cleared"]),
              ("failed actions", str(data["failed_actions"])), ("retries", str(data["retries"])),
              ("recoveries", str(len(data["recoveries"]))), ("re-opened", str(len(data["reopened"]))),
-             ("audit", data["audit"]), _left_row(data["verdict"]), ("result", data["result"])]
+             ("audit", data["audit"]), *_windows_row(data.get("time_windows", [])), _left_row(data["verdict"]),
+             ("result", data["result"])]
     width = max(len(k) for k, _ in rows)
     lines = [f"teardown summary ({kind})", "-" * (width + 30)]
     lines += [f"{k:<{width}}  {v}" for k, v in rows]
@@ -143,6 +145,15 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     if verdict["failures"] and verdict["source"] != NOT_JUDGED.source:
         lines += ["", f"the device is not empty ({verdict['source']}):", *(f"- {f}" for f in verdict["failures"])]
     return "\n".join(lines)
+
+
+def _windows_row(windows: list[Mapping[str, Any]]) -> list[tuple[str, str]]:
+    """The summary's row for the pack's time windows (none without windows): how many were kept and
+    the longest wait inside one."""
+    if not windows:
+        return []
+    kept, longest = sum(1 for w in windows if w["kept"]), max(w["waited_s"] for w in windows)
+    return [("time windows", f"{kept} of {len(windows)} kept, longest wait {longest:.1f} s")]
 
 
 def time_use_table(time_use: Mapping[str, Mapping[str, Mapping[str, float]]], kind: str) -> list[str]:

@@ -255,7 +255,10 @@ def test_a_related_part_opens_the_window_and_an_arm_is_kept_for_it(tmp_path: Pat
 
     assert related_gap(runs["free"]) > 10.0  # the vacuum arm's slow block comes in between
     assert related_gap(runs["kept"]) <= 10.0  # kept: it took the back off, then cut the cover
-    assert audit_run(pack, back_scene(pack), cell, runs["kept"].intervals).passed
+    kept = audit_run(pack, back_scene(pack), cell, runs["kept"].intervals)
+    assert kept.passed
+    assert [(w.part, w.opener, w.kept) for w in kept.windows] == [("cover_1", "back_1", True)]
+    assert kept.windows[0].waited == pytest.approx(related_gap(runs["kept"]))
     broken = audit_run(pack, back_scene(pack), cell, runs["free"].intervals).violations
     assert [(v.check, v.rule) for v in broken] == [("time_window", "cut")]
     assert "cover_1/cut on cover_1 starts" in broken[0].message and "back_1/heat" in broken[0].format()
@@ -286,6 +289,11 @@ def test_a_glued_lid_through_the_closed_loop_on_the_kinematic_executor(tmp_path:
     result = egrap("teardown", "--pack", str(pack_dir), "--executor", "kinematic", "--scanner", "oracle",
                    "--device", "samsung", "--seed", "1", "--run-dir", str(run), "--no-live")
     assert result.returncode == 0, result.stderr
-    assert json.loads((run / "report.json").read_text())["audit"].startswith("passed")
+    report = json.loads((run / "report.json").read_text())
+    assert report["audit"].startswith("passed")
     lid = {i["template"]: i for i in json.loads((run / "timeline.json").read_text())["intervals"] if i["part"] == "lid"}
-    assert 0 <= lid["lift_glued_lid"]["start"] - lid["heat_lid"]["end"] <= 10
+    waited = lid["lift_glued_lid"]["start"] - lid["heat_lid"]["end"]
+    assert 0 <= waited <= 10
+    assert report["time_windows"] == [{"part": "lid", "template": "lift_glued_lid", "after": "heat_lid",
+                                       "opener": "lid", "window_s": 10.0, "waited_s": round(waited, 3), "kept": True}]
+    assert f"time windows    1 of 1 kept, longest wait {waited:.1f} s" in result.stdout

@@ -87,10 +87,33 @@ class Violation:
         return f"{self.check} [{self.rule}]: {self.message}" + (f" [{shown}]" if shown else "")
 
 
+@dataclass(frozen=True, slots=True)
+class WindowWait:
+    """One time window as the run met it: how long ``part``'s ``template`` started after ``after``
+    (on ``opener``: the part itself or a related part) ended, against the ``seconds`` it may."""
+
+    part: str
+    template: str
+    after: str
+    opener: str
+    seconds: float
+    waited: float
+
+    @property
+    def kept(self) -> bool:
+        return self.waited <= self.seconds + EPS
+
+    def as_dict(self) -> dict[str, Any]:
+        """The wait as a report keeps it (seconds rounded to the millisecond)."""
+        return {"part": self.part, "template": self.template, "after": self.after, "opener": self.opener,
+                "window_s": self.seconds, "waited_s": round(self.waited, 3), "kept": self.kept}
+
+
 @dataclass(frozen=True)
 class AuditReport:
     violations: tuple[Violation, ...]
     checks: int  # individual conditions verified
+    windows: tuple[WindowWait, ...] = ()  # every time window checked, part by part
 
     @property
     def passed(self) -> bool:
@@ -134,6 +157,7 @@ class _Audit:
         self.removal: dict[str, Interval] = {}  # the interval that removed each part
         self.violations: list[Violation] = []
         self.checks = 0
+        self.waits: list[WindowWait] = []
         self.linked_before: dict[str, set[str]] = {}  # part of a label with a related window -> its rules' A parts
         self.related_labels = {name for name, label in pack.labels.items() if any(
             (window := pack.templates[t].within) is not None and window.after not in label.actions[:i]
@@ -160,7 +184,7 @@ class _Audit:
         self._check_workspaces(known)
         in_time = sorted(self.violations, key=lambda v: (min((i.start for i in v.intervals), default=0.0),
                                                          v.check, v.message))
-        return AuditReport(tuple(in_time), self.checks)
+        return AuditReport(tuple(in_time), self.checks, tuple(self.waits))
 
     # -- inputs --------------------------------------------------------------------------------
     def _check_inputs(self) -> list[tuple[Interval, IntervalRole]]:
@@ -542,13 +566,7 @@ class _Audit:
                 window = windowed.get(interval.template)
                 opening = opened.pop(window.after, None) if window is not None else None
                 if window is not None and opening is not None and window.after in chain:
-                    self.checks += 1
-                    late = interval.start - opening.end
-                    if late > window.seconds + EPS:
-                        self.flag("time_window", interval.template, [opening, interval],
-                                  f"{interval.action} on {part_id} starts {late:.2f} s after {opening.action} "
-                                  f"ended; template '{interval.template}' must start within "
-                                  f"{window.seconds:g} s of '{window.after}'")
+                    self._check_wait(part_id, opening, interval, window.seconds)
                 if interval.outcome == "success":
                     opened[interval.template] = interval
             if self.parts[part_id].label in self.related_labels:
@@ -569,13 +587,18 @@ class _Audit:
                         if i.template == window.after and i.outcome == "success" and i.end <= first.start + EPS]
             if not openings:
                 continue  # nothing opened it: what came first is the precedence check's to judge
-            self.checks += 1
-            opening = max(openings, key=lambda i: i.end)
-            late = first.start - opening.end
-            if late > window.seconds + EPS:
-                self.flag("time_window", name, [opening, first],
-                          f"{first.action} on {part_id} starts {late:.2f} s after {opening.action} ended; "
-                          f"template '{name}' must start within {window.seconds:g} s of '{window.after}'")
+            self._check_wait(part_id, max(openings, key=lambda i: i.end), first, window.seconds)
+
+    def _check_wait(self, part_id: str, opening: Interval, windowed: Interval, seconds: float) -> None:
+        """One window: ``windowed`` starts at most ``seconds`` after ``opening`` ended; kept as a wait."""
+        self.checks += 1
+        wait = WindowWait(part_id, windowed.template, opening.template, opening.part or "", seconds,
+                          windowed.start - opening.end)
+        self.waits.append(wait)
+        if not wait.kept:
+            self.flag("time_window", windowed.template, [opening, windowed],
+                      f"{windowed.action} on {part_id} starts {wait.waited:.2f} s after {opening.action} ended; "
+                      f"template '{windowed.template}' must start within {seconds:g} s of '{opening.template}'")
 
 
 # -- relations, on their own -------------------------------------------------------------------
