@@ -101,12 +101,13 @@ def test_the_layers_keep_apart(place: str, never: str, why: str) -> None:
 
 SCHEDULING_LAYERS = {  # each layer of engine.scheduling and the layers below it that it may import
     "state": set(),
+    "windows": {"state"},
     "reservations": {"state"},
     "endings": {"state"},
-    "decisions": {"state", "reservations"},
-    "jobs": {"state", "reservations", "endings"},
+    "decisions": {"state", "reservations", "windows"},
+    "jobs": {"state", "reservations", "endings", "windows"},
     "stalls": {"state", "reservations", "decisions"},
-    "scheduler": {"state", "reservations", "endings", "decisions", "jobs", "stalls"},
+    "scheduler": {"state", "windows", "reservations", "endings", "decisions", "jobs", "stalls"},
     "cell_fit": set(),
     "doubles": {"state", "reservations", "decisions"},
     "pilot": {"decisions", "scheduler"},

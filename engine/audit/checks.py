@@ -1,7 +1,7 @@
 """An independent safety audit of a run: the timeline re-checked against the pack, scene and cell.
 
 ``audit_run`` runs the checks, one method of ``_Audit`` each (inputs, precedence and sequence, one action per
-arm, holds, capability, sides, safety, tools, workspace), and reports each violation; it shares no
+arm, holds, capability, sides, safety, tools, time windows, workspace), and reports each violation; it shares no
 code with the scheduler, the part graph, the rule compiler or the action factory.
 """
 from __future__ import annotations
@@ -87,10 +87,33 @@ class Violation:
         return f"{self.check} [{self.rule}]: {self.message}" + (f" [{shown}]" if shown else "")
 
 
+@dataclass(frozen=True, slots=True)
+class WindowWait:
+    """One time window as the run met it: how long ``part``'s ``template`` started after ``after``
+    (on ``opener``: the part itself or a related part) ended, against the ``seconds`` it may."""
+
+    part: str
+    template: str
+    after: str
+    opener: str
+    seconds: float
+    waited: float
+
+    @property
+    def kept(self) -> bool:
+        return self.waited <= self.seconds + EPS
+
+    def as_dict(self) -> dict[str, Any]:
+        """The wait as a report keeps it (seconds rounded to the millisecond)."""
+        return {"part": self.part, "template": self.template, "after": self.after, "opener": self.opener,
+                "window_s": self.seconds, "waited_s": round(self.waited, 3), "kept": self.kept}
+
+
 @dataclass(frozen=True)
 class AuditReport:
     violations: tuple[Violation, ...]
     checks: int  # individual conditions verified
+    windows: tuple[WindowWait, ...] = ()  # every time window checked, part by part
 
     @property
     def passed(self) -> bool:
@@ -134,6 +157,11 @@ class _Audit:
         self.removal: dict[str, Interval] = {}  # the interval that removed each part
         self.violations: list[Violation] = []
         self.checks = 0
+        self.waits: list[WindowWait] = []
+        self.linked_before: dict[str, set[str]] = {}  # part of a label with a related window -> its rules' A parts
+        self.related_labels = {name for name, label in pack.labels.items() if any(
+            (window := pack.templates[t].within) is not None and window.after not in label.actions[:i]
+            for i, t in enumerate(label.actions))}
 
     def flag(self, check: str, rule: str, intervals: Sequence[Interval], message: str) -> None:
         """Record a violation of ``check`` (its name, ``precedence``), against ``rule`` (the pack's
@@ -152,10 +180,11 @@ class _Audit:
         self._check_precedence(known)
         self._check_safety(known)
         self._check_tools(known)
+        self._check_windows(known)
         self._check_workspaces(known)
         in_time = sorted(self.violations, key=lambda v: (min((i.start for i in v.intervals), default=0.0),
                                                          v.check, v.message))
-        return AuditReport(tuple(in_time), self.checks)
+        return AuditReport(tuple(in_time), self.checks, tuple(self.waits))
 
     # -- inputs --------------------------------------------------------------------------------
     def _check_inputs(self) -> list[tuple[Interval, IntervalRole]]:
@@ -349,15 +378,23 @@ class _Audit:
                 continue  # checked on its own, across sides
             for a_parts, b_parts in self._sides(rule):
                 if rule.relation.type == "all":
+                    self._note_links((a, b) for b in b_parts if b.label in self.related_labels for a in a_parts)
                     self._check_all(rule, a_parts, b_parts, first_work, removal)
                     continue
                 for a, b in self._linked(rule, a_parts, b_parts):
+                    self._note_links([(a, b)])
                     work = first_work.get(b.id)
                     if work is not None:
                         self.checks += 1
                         gone = removal.get(a.id)
                         if gone is None or gone.end > work.start + EPS:
                             self._flag_order(rule, a, b, work, gone)
+
+    def _note_links(self, pairs: Iterable[tuple[PartInstance, PartInstance]]) -> None:
+        """Keep the (A, B) pairs a rule links whose B has a window a related part opens."""
+        for a, b in pairs:
+            if a.id != b.id and b.label in self.related_labels:
+                self.linked_before.setdefault(b.id, set()).add(a.id)
 
     def _check_all(self, rule: Rule, a_parts: list[PartInstance], b_parts: list[PartInstance],
                    first_work: dict[str, Interval], removal: dict[str, Interval]) -> None:
@@ -508,6 +545,60 @@ class _Audit:
                 for step in template.steps:
                     if step.primitive == "tool_change":
                         mounted[interval.arm] = step.params["tool"]
+
+
+    # -- time windows --------------------------------------------------------------------------
+    def _check_windows(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """**time windows**: for every template with a ``within`` and every part whose label's chain
+        runs it after its ``after``, the part's first try of it that follows a successful ``after``
+        starts at most ``seconds`` after that ``after`` ended (read off the pack's chains here)."""
+        windowed = {name: t.within for name, t in self.pack.templates.items() if t.within is not None}
+        if not windowed:
+            return
+        by_part: dict[str, list[Interval]] = {}
+        for interval, role in known:  # in start order
+            if role.kind == "operate" and interval.part is not None:
+                by_part.setdefault(interval.part, []).append(interval)
+        for part_id, work in by_part.items():
+            chain = self.pack.labels[self.parts[part_id].label].actions
+            opened: dict[str, Interval] = {}  # template -> the part's last successful interval of it
+            for interval in work:
+                window = windowed.get(interval.template)
+                opening = opened.pop(window.after, None) if window is not None else None
+                if window is not None and opening is not None and window.after in chain:
+                    self._check_wait(part_id, opening, interval, window.seconds)
+                if interval.outcome == "success":
+                    opened[interval.template] = interval
+            if self.parts[part_id].label in self.related_labels:
+                self._check_related_windows(part_id, chain, work, by_part)
+
+    def _check_related_windows(self, part_id: str, chain: Sequence[str], work: list[Interval],
+                               by_part: dict[str, list[Interval]]) -> None:
+        """A window that a related part opens (its ``after`` is not in the chain before it): the
+        part's first try of the windowed action starts at most ``seconds`` after the latest
+        successful ``after`` that ended before it on a part a rule puts before this one
+        (``linked_before``, worked out by the precedence check)."""
+        for end, name in enumerate(chain):
+            window = self.pack.templates[name].within
+            first = next((i for i in work if i.template == name), None)
+            if window is None or window.after in chain[:end] or first is None:
+                continue
+            openings = [i for other in sorted(self.linked_before.get(part_id, ())) for i in by_part.get(other, ())
+                        if i.template == window.after and i.outcome == "success" and i.end <= first.start + EPS]
+            if not openings:
+                continue  # nothing opened it: what came first is the precedence check's to judge
+            self._check_wait(part_id, max(openings, key=lambda i: i.end), first, window.seconds)
+
+    def _check_wait(self, part_id: str, opening: Interval, windowed: Interval, seconds: float) -> None:
+        """One window: ``windowed`` starts at most ``seconds`` after ``opening`` ended; kept as a wait."""
+        self.checks += 1
+        wait = WindowWait(part_id, windowed.template, opening.template, opening.part or "", seconds,
+                          windowed.start - opening.end)
+        self.waits.append(wait)
+        if not wait.kept:
+            self.flag("time_window", windowed.template, [opening, windowed],
+                      f"{windowed.action} on {part_id} starts {wait.waited:.2f} s after {opening.action} ended; "
+                      f"template '{windowed.template}' must start within {seconds:g} s of '{opening.template}'")
 
 
 # -- relations, on their own -------------------------------------------------------------------

@@ -10,6 +10,7 @@ import itertools
 import math
 import operator
 from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import replace
 
 from engine.actions.factory import Action, ActionFactory, Turn
 from engine.actions.roles import Role
@@ -19,6 +20,7 @@ from engine.order.sequencer import OrderingPolicy
 from engine.scene.sides import centroid, next_side
 from engine.scheduling.reservations import Reservations
 from engine.scheduling.state import ON_THE_SPOT, Progress, RunState, Start
+from engine.scheduling.windows import Windows
 from engine.spatial import PointGrid
 
 Order = Mapping[tuple[str, str], int]  # a planned order: the rank of each (arm, part) job
@@ -49,6 +51,7 @@ class Decisions:
         self.finishing: list[str] = []
         self.held_back: list[tuple[str, set[str]]] = []
         self.awaited: tuple[int, list[Box]] | None = None
+        self.windows = Windows(state)
 
     def _finishing(self) -> list[str]:
         """Arms on the last action of a job that leaves nothing open (no hold to let go of, no job
@@ -72,6 +75,7 @@ class Decisions:
         a job are offered held jobs only (their holder free now)."""
         self._sync()
         finishing = [a for a in finishing if a not in free]
+        kept_for = self.state.kept_for  # arm -> the part whose time window it is kept for
         for _, groups in self.state.queue.levels():
             heads: list[tuple[float, str, str, int]] = []
             streams: list[tuple[Iterator[tuple[float, str]], str, str | None]] = []
@@ -82,13 +86,21 @@ class Decisions:
                         continue
                     holder = None
                     if template.hold is not None:
-                        holder = next((h for h in free if h != arm
-                                       and template.hold.capability in self.state.arms[h].capabilities), None)
+                        holders = [h for h in free if h != arm
+                                   and template.hold.capability in self.state.arms[h].capabilities]
+                        holder = next((h for h in holders if h not in kept_for), holders[0] if holders else None)
                         if holder is None:
                             continue
                     if employing is not None and arm not in employing and holder not in employing:
                         continue
-                    streams.append((self.nearest_first(grid, arm, job_end, template.tool), arm, holder))
+                    stream = self.nearest_first(grid, arm, job_end, template.tool)
+                    kept = {kept_for[a] for a in (arm, holder) if a in kept_for}
+                    if len(kept) > 1:
+                        continue  # the two arms are kept for two windows
+                    if kept:  # kept for a time window: the work of its two parts only
+                        allowed = {part for window in kept for part in (window.part, window.opener)}
+                        stream = ((travel, p) for travel, p in stream if p in allowed)
+                    streams.append((stream, arm, holder))
                     self._advance_stream(heads, streams, len(streams) - 1)
             heapq.heapify(heads)
             while heads:
@@ -246,6 +258,7 @@ class Decisions:
         held screw waits for a screw that opens more). ``rejections``: see ``_assign``.
         """
         busy = self.reservations.busy()
+        self.windows.tidy()
         self.finishing = self._finishing()
         self.held_back = []
         self.reservations.new_decision(self.finishing)
@@ -325,6 +338,14 @@ class Decisions:
                 if rejected[arm] >= rejections:
                     taken_arms.add(arm)
                 continue
+            window = self.windows.opened(part_id, start.actions)
+            if window is not None:  # it opens a time window: an arm that can run what must follow is kept
+                keeper = self.windows.keeper(window, arm, holder, (a for a in free if a not in taken_arms))
+                if keeper is None:
+                    continue  # none is free for it now: the job waits rather than miss its window
+                start = replace(start, keeps=self.windows.with_arm(window, keeper))
+                if keeper not in (arm, holder):
+                    taken_arms.add(keeper)
             boxes = start.boxes
             decided.append(start)
             busy.extend(boxes)
