@@ -280,11 +280,13 @@ def test_the_audit_shares_no_code_with_the_scheduler() -> None:
     imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     engine = {m for m in imported if m and m.startswith("engine")}
     allowed = {"engine.cell.model", "engine.errors", "engine.pack.model", "engine.actions.roles", "engine.scene.model",
-               "engine.records", "engine.geometry", "engine.scene.sides", "engine.audit.space"}
+               "engine.records", "engine.geometry", "engine.scene.sides", "engine.audit.space",
+               "engine.audit.hazards"}
     assert engine <= allowed, engine
-    tree = ast.parse((REPO / "engine" / "audit" / "space.py").read_text())  # its own workspace check
-    imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
-    assert {m for m in imported if m and m.startswith("engine")} <= allowed
+    for own in ("space", "hazards"):  # its own workspace and hazard checks
+        tree = ast.parse((REPO / "engine" / "audit" / f"{own}.py").read_text())
+        imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+        assert {m for m in imported if m and m.startswith("engine")} <= allowed
 
 
 # -- a real violation, from a scheduler that was told other rules --------------------------------

@@ -45,9 +45,9 @@ def test_every_kind_of_file_checks_its_version_the_same_way(hdd_pack: Pack, tmp_
              f"{key}: 1.0": f"{line}:{len(key) + 3}: {key}: the version must be a whole number such as 1; "
                             "got a number 1.0",
              f"{key}: 9": f"{line}:{len(key) + 3}: {key}: unsupported version 9; this eGRAP reads "
-                          f"{'versions 1 and 2' if kind == 'pack' else 'version 1'}",
+                          f"{'versions 1, 2 and 3' if kind == 'pack' else 'version 1'}",
              "": f"{line}:1: $: missing version key '{key}' "
-                 f"(supported: {'1, 2' if kind == 'pack' else '1'})"}  # where the data starts
+                 f"(supported: {'1, 2, 3' if kind == 'pack' else '1'})"}  # where the data starts
     for replacement, expected in cases.items():
         file.write_text(text.replace(f"{key}: 1\n", f"{replacement}\n" if replacement else ""))
         assert _problems(read, file) == [expected], replacement

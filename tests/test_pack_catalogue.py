@@ -48,7 +48,7 @@ CATALOGUE = [
     ("duplicate_key", "    priority: 1\n", "    priority: 1\n    priority: 2\n",
      ["19:5: labels.screw.priority: duplicate key 'priority' (first defined at line 18)"]),
     ("unsupported_version", "egrap_pack: 1", "egrap_pack: 7",
-     ["2:13: egrap_pack: unsupported version 7; this eGRAP reads versions 1 and 2"]),
+     ["2:13: egrap_pack: unsupported version 7; this eGRAP reads versions 1, 2 and 3"]),
     ("version_not_first", "egrap_pack: 1\nname: remote\n", "name: remote\negrap_pack: 1\n",
      ["3:1: egrap_pack: the version key 'egrap_pack' must be the first key"]),
     ("undeclared_template", "actions: [unscrew, drop_screw]", "actions: [unscrew, drop_scerw]",

@@ -1,7 +1,7 @@
 """An independent safety audit of a run: the timeline re-checked against the pack, scene and cell.
 
 ``audit_run`` runs the checks, one method of ``_Audit`` each (inputs, precedence and sequence, one action per
-arm, holds, capability, sides, safety, tools, workspace), and reports each violation; it shares no
+arm, holds, capability, sides, safety, hazards, tools, workspace), and reports each violation; it shares no
 code with the scheduler, the part graph, the rule compiler or the action factory.
 """
 from __future__ import annotations
@@ -9,10 +9,12 @@ from __future__ import annotations
 import bisect
 import itertools
 import math
+from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from engine.audit.hazards import HazardAudit, Worked
 from engine.audit.space import SAMPLE, Paths, Standing, closest, standing
 from engine.cell.model import Cell
 from engine.errors import SafetyViolation
@@ -134,6 +136,7 @@ class _Audit:
         self.removal: dict[str, Interval] = {}  # the interval that removed each part
         self.violations: list[Violation] = []
         self.checks = 0
+        self.carried: list[str | None] = []  # for each known interval, the tool its arm carried as it started
 
     def flag(self, check: str, rule: str, intervals: Sequence[Interval], message: str) -> None:
         """Record a violation of ``check`` (its name, ``precedence``), against ``rule`` (the pack's
@@ -152,6 +155,7 @@ class _Audit:
         self._check_precedence(known)
         self._check_safety(known)
         self._check_tools(known)
+        self._check_hazards(known)
         self._check_workspaces(known)
         in_time = sorted(self.violations, key=lambda v: (min((i.start for i in v.intervals), default=0.0),
                                                          v.check, v.message))
@@ -457,12 +461,14 @@ class _Audit:
     def _check_safety(self, known: list[tuple[Interval, IntervalRole]]) -> None:
         """**safety**: for every ``safety`` rule, no interval on a part it guards (its ``after`` end)
         starts while a part of its ``before`` end is still in the device, on any side (removed: the
-        successful end of its label's last action)."""
+        successful end of its label's last action), nor at all when a ``before`` label is expected
+        (an ``expected_count``) and no part of it is in the scene: a guard never seen never passes."""
         removal = self.removal  # the precedence check has worked it out
         for rule in self.pack.rules:
             if rule.kind != "safety":
                 continue
             guards = [p for p in self.parts.values() if rule.before.matches(self.pack.labels[p.label])]
+            unseen = self.pack.unseen_guards(rule.before, Counter(p.label for p in self.parts.values()))
             for interval, role in known:
                 if interval.part is None or role.kind in ("reorient", "tool_change", "transit"):
                     continue
@@ -472,10 +478,27 @@ class _Audit:
                 self.checks += 1
                 left = [g for g in guards if g.id != part.id and (g.id not in removal or
                                                                   removal[g.id].end > interval.start + EPS)]
+                if unseen:
+                    self.flag("safety", rule.name, [interval], f"{part.id} is touched at {interval.start:.2f} s "
+                              f"while {', '.join(unseen)} (expected) was never seen; safety rule '{rule.name}' "
+                              "lets no guarded part pass unseen")
                 if left:
                     self.flag("safety", rule.name, [interval], f"{part.id} is touched at {interval.start:.2f} s "
                               f"while {', '.join(g.id for g in left[:5])} {'is' if len(left) == 1 else 'are'} "
                               f"still in the device; safety rule '{rule.name}' forbids it")
+
+    # -- hazards -------------------------------------------------------------------------------
+    def _check_hazards(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """**hazard**: no operation or hold on or near a hazardous part does what a hazard forbids
+        while it is in force (``engine.audit.hazards``)."""
+        if not self.pack.hazards:
+            return
+        audit = HazardAudit(self.pack, self.parts, self.removal)
+        worked = [Worked(interval, role.kind, carried)
+                  for (interval, role), carried in zip(known, self.carried, strict=True)]
+        for finding in audit.findings(worked):
+            self.flag("hazard", finding.hazard, [finding.interval], finding.message)
+        self.checks += audit.checks
 
     # -- tools ---------------------------------------------------------------------------------
     def _check_tools(self, known: list[tuple[Interval, IntervalRole]]) -> None:
@@ -485,6 +508,7 @@ class _Audit:
         mounted = {name: arm.mounted_tool for name, arm in self.cell.arms.items()}
         rack = self.cell.tool_rack
         for interval, role in known:  # in start order
+            self.carried.append(mounted.get(interval.arm))
             if role.kind == "tool_change":
                 self.checks += 1
                 tool = interval.tool

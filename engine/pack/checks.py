@@ -129,11 +129,13 @@ class PackMeaning:
 
     def run(self) -> list[Problem]:
         self.check_version_features()
+        self.check_format_3_features()
         self.check_layers()
         self.check_labels()
         self.check_detector_classes()
         self.check_rules()
         self.check_rule_sides()
+        self.check_hazards()
         self.check_templates()
         self.check_reorientations()
         self.check_tie_breaks()
@@ -215,7 +217,6 @@ class PackMeaning:
 
     def check_rules(self) -> None:
         seen: dict[str, int] = {}
-        declared = {"label": self.labels, "category": self.categories, "layer": set(self.layer_names)}
         for i, rule in enumerate(self.rules):
             name = _name(rule.get("name"))
             if name is not None and name in seen:
@@ -224,19 +225,55 @@ class PackMeaning:
                 seen.setdefault(name, i)
             for side, end in enumerate(("before", "after")):
                 selector = _map(rule.get(end))
-                ok = True
-                parts: tuple[tuple[JsonPath, dict[str, Any]], ...] = (
-                    ((end,), selector), ((end, "except"), _map(selector.get("except"))))
-                for where, part in parts:
-                    for field, names in declared.items():
-                        value = part.get(field)
-                        for j, item in enumerate(_names(value)):
-                            path = ("rules", i, *where, field) + ((j,) if isinstance(value, list) else ())
-                            ok &= self.require_declared(path, item, names, field)
+                ok = self.check_selector_names(("rules", i, end), selector)
                 if ok and selector and self._ends[i][side] == frozenset():
                     left_out = " once 'except' takes its labels out" if "except" in selector else ""
                     self.error(("rules", i, end), f"selector matches no label{left_out}")
             self.check_rule_relation(i, rule)
+
+    def check_selector_names(self, path: JsonPath, selector: dict[str, Any]) -> bool:
+        """False (with an error at each) when a selector at ``path``, or its ``except``, names an
+        undeclared label, category or layer."""
+        declared = {"label": self.labels, "category": self.categories, "layer": set(self.layer_names)}
+        ok = True
+        parts: tuple[tuple[JsonPath, dict[str, Any]], ...] = (
+            (path, selector), ((*path, "except"), _map(selector.get("except"))))
+        for where, part in parts:
+            for field, names in declared.items():
+                value = part.get(field)
+                for j, item in enumerate(_names(value)):
+                    at = (*where, field) + ((j,) if isinstance(value, list) else ())
+                    ok &= self.require_declared(at, item, names, field)
+        return ok
+
+    def check_hazards(self) -> None:
+        """A hazard's selectors name declared labels and match one; it forbids known primitives and
+        tools some template uses (a tool no template names could never be forbidden anywhere)."""
+        hazards = [h for h in _list(self.data.get("hazards")) if isinstance(h, dict)]
+        tools = {tool for name in self.templates if not self.inheritance.in_cycle(name)
+                 if (tool := _name(self.inheritance.resolved(name).get("tool")))}
+        seen: set[str] = set()
+        for i, hazard in enumerate(hazards):
+            name = _name(hazard.get("name"))
+            if name in seen:
+                self.error(("hazards", i, "name"), f"hazard '{name}' is declared twice")
+            seen.add(name or "")
+            for end in ("part", "until"):
+                selector = hazard.get(end)
+                if isinstance(selector, dict) and self.check_selector_names(("hazards", i, end), selector) \
+                        and self.selected(selector) == frozenset():
+                    self.error(("hazards", i, end), "selector matches no label")
+            forbid = _map(hazard.get("forbid"))
+            for j, primitive in enumerate(_names(forbid.get("primitives"))):
+                if primitive not in self.known_primitives:
+                    self.error(("hazards", i, "forbid", "primitives", j), f"no executor knows the step "
+                               f"'{primitive}'{did_you_mean(primitive, self.known_primitives)}")
+            listed = forbid.get("tools")
+            for j, tool in enumerate(_names(listed)):
+                if tool not in tools:
+                    path = ("hazards", i, "forbid", "tools") + ((j,) if isinstance(listed, list) else ())
+                    self.error(path, f"no template uses the tool '{tool}'{did_you_mean(tool, sorted(tools))} "
+                               f"(tools the templates use: {', '.join(sorted(tools)) or 'none'})")
 
     def check_rule_relation(self, i: int, rule: dict[str, Any]) -> None:
         """A sequence orders parts among themselves; a safety rule guards against any part left."""
@@ -354,6 +391,14 @@ class PackMeaning:
                        "means the same as version 2)", key=path[-1] in ("except", "expected_count", "tool",
                                                                         "orientation", "detector_classes", "cell",
                                                                         "detector"))
+
+    def check_format_3_features(self) -> None:
+        """The features new in pack format 3 need ``egrap_pack: 3`` (a version 1 or 2 pack reads as 3)."""
+        if self.data.get("egrap_pack") not in (1, 2):
+            return
+        if "hazards" in self.data:
+            self.error(("hazards",), "'hazards' is new in pack format 3; set 'egrap_pack: 3' (a version 1 "
+                       "or 2 pack means the same as version 3)", key=True)
 
     def format_2_features(self) -> Iterable[tuple[JsonPath, str]]:
         for key in ("detector_classes", "cell", "detector"):

@@ -24,8 +24,8 @@ class DocumentKind:
     limits: Limits = PACK_LIMITS
 
 
-PACK = DocumentKind("egrap_pack", "pack.schema.json", supported=(1, 2))
-"""Version 1 reads as version 2 unchanged: 2 adds features, never changes a meaning of 1."""
+PACK = DocumentKind("egrap_pack", "pack.schema.json", supported=(1, 2, 3))
+"""Version 1 reads as version 2 and 2 as 3 unchanged: each adds features, never changes a meaning."""
 SCENE = DocumentKind("egrap_scene", "scene.schema.json", limits=SCENE_LIMITS)
 CELL = DocumentKind("egrap_cell", "cell.schema.json")
 PACK_TEST = DocumentKind("egrap_pack_test", "pack-test.schema.json")

@@ -11,7 +11,10 @@ from typing import Any
 from engine.errors import InvalidInputError, Problem, UsageError
 from engine.pack.checks import TemplateInheritance, check_meaning
 from engine.pack.documents import PACK, has_supported_version, read_document
+from engine.pack.hazard_reach import impossible_chains
 from engine.pack.model import (
+    Forbid,
+    Hazard,
     Hold,
     Label,
     Layer,
@@ -94,7 +97,11 @@ def validate_pack_file(file: Path, known_primitives: Iterable[str] = CORE_PRIMIT
     problems.sort(key=lambda p: (p.line, p.col))
     if any(p.severity == "error" for p in problems):
         return PackReport(file, tuple(problems), None, document)
-    return PackReport(file, tuple(problems), build_pack(document), document)
+    pack = build_pack(document)
+    impossible = impossible_chains(pack, document)
+    if impossible:
+        return PackReport(file, tuple(sorted([*problems, *impossible], key=lambda p: (p.line, p.col))), None, document)
+    return PackReport(file, tuple(problems), pack, document)
 
 
 def load_pack(path_or_name: str | Path, known_primitives: Iterable[str] = CORE_PRIMITIVES) -> Pack:
@@ -146,6 +153,16 @@ def _relation(raw: dict[str, Any]) -> Relation:
     return Relation(raw["type"], **{f: float(raw[f]) for f in numbers if f in raw}, by=raw.get("by", ""))
 
 
+def _hazard(raw: dict[str, Any]) -> Hazard:
+    forbid = raw["forbid"]
+    return Hazard(raw["name"], _selector(raw["part"]),
+                  Forbid(_names(forbid.get("primitives")), _names(forbid.get("tools")),
+                         None if "max_force" not in forbid else float(forbid["max_force"]),
+                         bool(forbid.get("contact", False))),
+                  float(raw.get("within", 0.0)), _selector(raw["until"]) if "until" in raw else None,
+                  raw.get("description", ""))
+
+
 def build_pack(document: Document) -> Pack:
     """Freeze a document that passed both validation layers."""
     data = document.data
@@ -173,6 +190,7 @@ def build_pack(document: Document) -> Pack:
         detector_classes=frozen_map(data.get("detector_classes", {})),
         cell=data.get("cell"),
         detector=_detector(data.get("detector"), Path(document.file).parent),
+        hazards=tuple(_hazard(raw) for raw in data.get("hazards", ())),
     )
 
 

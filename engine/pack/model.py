@@ -160,6 +160,60 @@ class Template:
     tool: str | None = None  # the rack tool the arm must carry
 
 
+FORCE_PARAMS = ("force", "max_resistance")  # the step parameters that say how hard a step may push or pull (N)
+
+
+@dataclass(frozen=True, slots=True)
+class Forbid:
+    """What a hazard forbids near its part: steps of these primitives, these rack tools, a step
+    that may push or pull harder than ``max_force`` newtons, or (``contact``) any touch at all."""
+
+    primitives: frozenset[str] = frozenset()
+    tools: frozenset[str] = frozenset()
+    max_force: float | None = None
+    contact: bool = False
+
+    def step_breach(self, primitive: str, params: Mapping[str, Any]) -> str | None:
+        """Why this forbids a ``primitive`` step with ``params`` (the primitive, a force over the
+        limit, any touch), or None."""
+        if self.contact:
+            return f"its '{primitive}' step touches it"
+        if primitive in self.primitives:
+            return f"its '{primitive}' step is forbidden"
+        if self.max_force is not None:
+            for key in FORCE_PARAMS:
+                value = params.get(key)
+                if isinstance(value, (int, float)) and value > self.max_force:
+                    return f"its '{primitive}' step's {key} {value:g} N exceeds {self.max_force:g} N"
+        return None
+
+    def tool_breach(self, tool: str | None) -> str | None:
+        """Why this forbids touching with ``tool`` (the rack tool the arm carries), or None."""
+        if tool is not None and tool in self.tools:
+            return f"tool '{tool}' is forbidden"
+        return None
+
+    def template_breach(self, template: Template) -> str | None:
+        """Why this forbids ``template`` whatever the arm carries: its own tool or one of its steps."""
+        why = self.tool_breach(template.tool)
+        return why or next((b for step in template.steps
+                            if (b := self.step_breach(step.primitive, step.params)) is not None), None)
+
+
+@dataclass(frozen=True, slots=True)
+class Hazard:
+    """A part no action may touch, or come within ``within`` metres of its footprint, in a way
+    ``forbid`` forbids; with ``until``, only while a part that selector matches is in the device
+    (or is expected and not yet seen)."""
+
+    name: str
+    part: Selector
+    forbid: Forbid
+    within: float = 0.0
+    until: Selector | None = None
+    description: str = ""
+
+
 @dataclass(frozen=True, slots=True)
 class PackDetector:
     """The detector a pack names: a registered back-end, its weights or model file (a path, resolved
@@ -190,6 +244,7 @@ class Pack:
     detector_classes: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
     cell: str | None = None  # the cell a run takes when none is given: a bundled name or a file path
     detector: PackDetector | None = None  # the detector a sim run sees with when none is given
+    hazards: tuple[Hazard, ...] = ()  # format 3: what no action may do on or near a part
 
     @property
     def ordering_rules(self) -> tuple[Rule, ...]:
@@ -200,6 +255,12 @@ class Pack:
     def safety_rules(self) -> tuple[Rule, ...]:
         """The rules checked before an action starts, whose violation stops the run."""
         return tuple(rule for rule in self.rules if not rule.orders)
+
+    def unseen_guards(self, guard: Selector, seen: Mapping[str, int]) -> tuple[str, ...]:
+        """The labels ``guard`` selects that a full device has (an ``expected_count``) and of which
+        no part was seen yet (``seen``: parts seen so far by label): a guard expected but unseen."""
+        return tuple(name for name in self.labels_matching(guard)
+                     if (self.labels[name].expected_count or 0) > 0 and not seen.get(name))
 
     def stays_in_place(self, label: str) -> bool:
         """Whether the label's chain leaves its part in the device (no step carries it to a bin: a

@@ -12,6 +12,7 @@ import operator
 from collections.abc import Iterable, Iterator, Mapping
 
 from engine.actions.factory import Action, ActionFactory, Turn
+from engine.actions.hazards import HazardGuard
 from engine.actions.roles import Role
 from engine.actions.workspace import Box, any_overlap, box_overlaps
 from engine.geometry import Vec3, add, rotate
@@ -43,6 +44,7 @@ class Decisions:
         """``order``: a planned order to follow, a rank per (arm, part) (empty: none)."""
         self.state, self.reservations, self.factory = state, reservations, factory
         self.policy, self.order = policy, order
+        self.hazards = HazardGuard(state.pack)
         self.job_ends: dict[tuple[str, int], Vec3 | None] = {}
         self.part_keys: dict[tuple[str, int], tuple[int, ...]] = {}
         self.queued_with = -1  # the work version the queue's keys were made with
@@ -298,6 +300,8 @@ class Decisions:
                 continue  # the plan has a busy arm's job go first here
             if arm in self.finishing and (holder is None or job[0].tool not in (None, state.tools[arm])):
                 continue  # an arm still at work is given a held job only, with its tool on
+            if self._held_back_by_hazard(part_id, job, arm, holder):
+                continue
             if job[0].tool is not None and job[0].tool != state.tools[arm]:
                 change = self.factory.tool_change(job[0], job[0].tool)
                 # the change and the work it is for go together, so the arm does not change back; a
@@ -325,6 +329,20 @@ class Decisions:
             for moved in (arm, holder):
                 standing.pop(moved or "", None)  # it leaves where it stands: its move is in its space
         return decided
+
+    def _held_back_by_hazard(self, part_id: str, job: tuple[Action, ...], arm: str, holder: str | None) -> bool:
+        """Whether a hazard or a guard expected and not seen holds the job back now (noted, with why,
+        in ``RunState.hazard_holds``, what the run reports of a part that never started)."""
+        state = self.state
+        if not self.hazards.active:
+            return False
+        why = self.hazards.held_back(job, state.tools[arm], state.tools[holder] if holder else None,
+                                     state.graph.instances(), state.present, state.seen)
+        if why is None:
+            state.hazard_holds.pop(part_id, None)
+            return False
+        state.hazard_holds[part_id] = why
+        return True
 
     def _awaited(self, free: list[str]) -> tuple[int, list[Box]] | None:
         """The planned job ranked first among the ready jobs of arms at work now, its rank and the

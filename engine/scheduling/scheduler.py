@@ -152,6 +152,8 @@ class Scheduler:
         why = self.state.graph.why_not_ready(part.id)
         if why:
             return why
+        if part.id in self.state.hazard_holds:
+            return self.state.hazard_holds[part.id]
         progress = self.state.progress.get(part.id, Progress())
         capability = self.pack.templates[self.pack.labels[part.label].actions[progress.index]].capability
         if not any(self.decisions.reaches(a.name, part.position) for a in self.cell.arms_with(capability)):

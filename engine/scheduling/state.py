@@ -142,6 +142,8 @@ class RunState:
         self.pose = {name: arm.home for name, arm in self.arms.items()}
         self.tools = {name: arm.mounted_tool for name, arm in self.arms.items()}  # what each arm carries
         self.present = Counter(p.label for p in scene.instances)  # parts in the device, every side
+        self.seen = Counter(p.label for p in scene.instances)  # parts seen so far, removed or not
+        self.hazard_holds: dict[str, str] = {}  # part -> why a hazard or an unseen guard holds its job back
         self.safety_stop: str | None = None
         self.running: dict[str, Job] = {}   # arm -> job it is operating
         self.holding: dict[str, Job] = {}   # holding arm -> job it holds for
@@ -184,6 +186,7 @@ class RunState:
         """Parts seen for the first time: into the graph if their side is up, else held back."""
         parts = list(parts)
         self.present.update(p.label for p in parts)
+        self.seen.update(p.label for p in parts)
         for side, seen in split_by_side(self.pack, parts).items():
             if side == self.side:
                 self.graph.add(seen)

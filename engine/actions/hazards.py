@@ -1,0 +1,121 @@
+"""What the pack's hazards, and the guards of its safety rules, forbid a job now: the reason a
+decision holds a job back, or None.
+
+A hazard forbids an action on or near a hazardous part (the action's part within the hazard's
+``within`` of that part's footprint, or the part itself) that uses a forbidden primitive, tool or
+force, or (``contact``) touches it at all; with ``until``, only while a guarding part is in the
+device or is expected (an ``expected_count``) and not seen yet. A safety rule whose guarding label
+is expected and not seen yet holds back the work it guards, where it would otherwise pass."""
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+
+from engine.actions.factory import Action
+from engine.actions.roles import Role
+from engine.pack.model import Hazard, Pack
+from engine.scene.model import PartInstance
+
+
+class HazardGuard:
+    """The checks of one pack's hazards and safety guards, asked of each job before it is decided."""
+
+    def __init__(self, pack: Pack):
+        self.pack = pack
+        self.active = bool(pack.hazards) or any(
+            pack.unseen_guards(rule.before, {}) for rule in pack.safety_rules)
+
+    def held_back(self, job: Sequence[Action], carried: str | None, holder_tool: str | None,
+                  parts: Iterable[PartInstance], present: Mapping[str, int],
+                  seen: Mapping[str, int]) -> str | None:
+        """Why ``job`` may not start now, or None. ``carried``: the tool its arm carries before it;
+        ``holder_tool``: the holding arm's tool, for a held job; ``parts``: the parts in the graph
+        (the side that is up); ``present`` and ``seen``: parts in the device and parts seen, by label."""
+        if not self.active:
+            return None
+        near = None
+        for action in job:
+            if action.role is Role.TOOL_CHANGE:
+                carried = action.tool
+                continue
+            if action.part is None or action.label is None:
+                continue
+            why = self._unseen_safety_guard(action, seen)
+            if why is not None:
+                return why
+            if near is None:
+                near = list(parts)
+            why = self._hazard(action, action.tool or carried, holder_tool, near, present, seen)
+            if why is not None:
+                return why
+        return None
+
+    def _unseen_safety_guard(self, action: Action, seen: Mapping[str, int]) -> str | None:
+        label = self.pack.labels[action.label or ""]
+        for rule in self.pack.safety_rules:
+            if rule.after.matches(label):
+                unseen = self.pack.unseen_guards(rule.before, seen)
+                if unseen:
+                    return (f"safety rule '{rule.name}': {action.part} waits for {_expected(self.pack, unseen)}, "
+                            f"expected and not seen yet; it never passes unseen")
+        return None
+
+    def _hazard(self, action: Action, tool: str | None, holder_tool: str | None, parts: list[PartInstance],
+                present: Mapping[str, int], seen: Mapping[str, int]) -> str | None:
+        worked = next(p for p in parts if p.id == action.part)
+        for hazard in self.pack.hazards:
+            hazardous = _near(hazard, worked, parts, self.pack)
+            if hazardous is None:
+                continue
+            why = self._breach(hazard, action, tool, holder_tool)
+            if why is None:
+                continue
+            while_ = _in_force(hazard, present, seen, self.pack)
+            if while_ is None:
+                continue
+            return (f"hazard '{hazard.name}': {action.id} works {where(hazard, worked, hazardous)} "
+                    f"{hazardous.id} ({hazardous.label}) "
+                    f"and {why}{while_}")
+        return None
+
+    @staticmethod
+    def _breach(hazard: Hazard, action: Action, tool: str | None, holder_tool: str | None) -> str | None:
+        """Why ``hazard`` forbids ``action`` run with ``tool`` (and held with ``holder_tool``), or None."""
+        forbid = hazard.forbid
+        why = forbid.tool_breach(tool) or next(
+            (b for step in action.steps if (b := forbid.step_breach(step.primitive, step.params)) is not None), None)
+        if why is None and action.hold is not None:
+            held_with = forbid.tool_breach(holder_tool)
+            why = f"its hold's {held_with}" if held_with else ("its hold touches it" if forbid.contact else None)
+        return why
+
+
+def where(hazard: Hazard, worked: PartInstance, hazardous: PartInstance) -> str:
+    """How the worked part lies to the hazardous one, in words: on it, inside its outline, or near it."""
+    if hazardous.id == worked.id:
+        return "on"
+    return f"within {hazard.within:g} m of" if hazard.within > 0 else "inside the footprint of"
+
+
+def _near(hazard: Hazard, worked: PartInstance, parts: list[PartInstance], pack: Pack) -> PartInstance | None:
+    """The hazardous part ``worked`` is, or lies within the hazard's reach of (None: none)."""
+    if hazard.part.matches(pack.labels[worked.label]):
+        return worked
+    return next((p for p in parts if hazard.part.matches(pack.labels[p.label])
+                 and p.footprint.distance_outside(worked.xy) <= hazard.within), None)
+
+
+def _in_force(hazard: Hazard, present: Mapping[str, int], seen: Mapping[str, int], pack: Pack) -> str | None:
+    """'' when the hazard holds for good, the words for what keeps it in force now, or None: lifted."""
+    if hazard.until is None:
+        return ""
+    left = sorted(n for n in pack.labels_matching(hazard.until) if present.get(n, 0) > 0)
+    if left:
+        return f", while {', '.join(left)} {'is' if len(left) == 1 else 'are'} still in the device"
+    unseen = pack.unseen_guards(hazard.until, seen)
+    if unseen:
+        return f", while {_expected(pack, unseen)} (expected) has not been seen; it never passes unseen"
+    return None
+
+
+def _expected(pack: Pack, labels: Sequence[str]) -> str:
+    return ", ".join(f"{pack.labels[n].expected_count} {n}" for n in labels)
