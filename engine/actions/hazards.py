@@ -1,8 +1,8 @@
 """What the pack's hazards, and the guards of its safety rules, forbid a job now: the reason a
 decision holds a job back, or None.
 
-A hazard forbids an action on or near a hazardous part (the action's part within the hazard's
-``within`` of that part's footprint, or the part itself) that uses a forbidden primitive, tool or
+A hazard forbids an action on or near a hazardous part (the part itself, or a part of its layer
+within the hazard's ``within`` of its footprint) that uses a forbidden primitive, tool or
 force, or (``contact``) touches it at all; with ``until``, only while a guarding part is in the
 device or is expected (an ``expected_count``) and not seen yet. A safety rule whose guarding label
 is expected and not seen yet holds back the work it guards, where it would otherwise pass."""
@@ -97,10 +97,13 @@ def where(hazard: Hazard, worked: PartInstance, hazardous: PartInstance) -> str:
 
 
 def _near(hazard: Hazard, worked: PartInstance, parts: list[PartInstance], pack: Pack) -> PartInstance | None:
-    """The hazardous part ``worked`` is, or lies within the hazard's reach of (None: none)."""
-    if hazard.part.matches(pack.labels[worked.label]):
+    """The hazardous part ``worked`` is, or lies within the hazard's reach of in its own layer (None:
+    none); a part of another layer lies over or under it, with the device between."""
+    label = pack.labels[worked.label]
+    if hazard.part.matches(label):
         return worked
     return next((p for p in parts if hazard.part.matches(pack.labels[p.label])
+                 and pack.labels[p.label].layer == label.layer
                  and p.footprint.distance_outside(worked.xy) <= hazard.within), None)
 
 

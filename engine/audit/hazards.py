@@ -2,8 +2,8 @@
 pack's hazards, from the records alone.
 
 Part of the safety audit (``engine.audit.checks``), and like it independent of the scheduler: an
-operation breaks a hazard when it works on a hazardous part, or on a part within the hazard's
-``within`` of one of that part's footprint while it is still in place (not yet removed by its
+operation breaks a hazard when it works on a hazardous part, or on a part of its layer within the
+hazard's ``within`` of its footprint while it is still in place (not yet removed by its
 label's last action), with a forbidden primitive, force or tool (the template's, else the one its
 arm carried), or at all under ``contact``; a hold on such a part breaks it with a forbidden tool
 or under ``contact``. A hazard with ``until`` counts while a guarding part is still in the device,
@@ -86,9 +86,9 @@ class HazardAudit:
     def _hazardous_near(self, hazard: Hazard, part: PartInstance, at: float) -> PartInstance | None:
         if hazard.part.matches(self.pack.labels[part.label]):
             return part
-        side = self.pack.side_of(part.label)
+        layer = self.pack.labels[part.label].layer
         return next((p for p in self.parts.values() if hazard.part.matches(self.pack.labels[p.label])
-                     and self.pack.side_of(p.label) == side and self._in_place(p, at)
+                     and self.pack.labels[p.label].layer == layer and self._in_place(p, at)
                      and p.footprint.distance_outside(part.xy) <= hazard.within), None)
 
     def _how(self, hazard: Hazard, item: Worked) -> str | None:
