@@ -208,6 +208,7 @@ class Resumed:
     tools: Mapping[str, str] = field(default_factory=dict)   # arm -> the tool its last tool change mounted
     tries: Tries = Tries()
     holds: tuple[tuple[Interval, PartInstance], ...] = ()  # holds taken and never let go: the take-hold, its part
+    removed_labels: tuple[str, ...] = ()  # the label of each removed part seen: a guard seen, though gone
 
 
 def save_timeline(path: Path, intervals: Iterable[Interval], meta: dict[str, Any]) -> None:

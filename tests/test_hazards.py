@@ -4,7 +4,11 @@ chain can only break one, and an unseen expected guard blocks what it guards wit
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
+import subprocess
+import sys
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -16,6 +20,7 @@ from engine.actions.roles import Role
 from engine.audit.checks import audit_run
 from engine.cell.loader import load_cell
 from engine.cell.model import Cell
+from engine.loop.journal import JOURNAL_NAME, read_journal
 from engine.pack.loader import load_pack, validate_pack_file
 from engine.pack.model import Pack
 from engine.records import Interval, RunResult
@@ -269,3 +274,26 @@ def test_a_hazard_guard_expected_and_never_seen_blocks_with_its_reason(tmp_path:
     assert not over_the_board  # what lies on the board is not touched either
     seen = schedule(pack, cell, internals)  # seen, unplugged and gone: the board goes
     assert seen.complete and audit_run(pack, internals, cell, seen.intervals).passed
+
+
+@pytest.mark.slow
+def test_a_guard_removed_before_a_kill_counts_as_seen_on_resume(tmp_path: Path) -> None:
+    order = ("  - name: heatsink_screws_in_their_order\n    kind: precedence\n    description: The numbers printed on "
+             "the heat sink, so it is let go evenly.\n    before: {label: heatsink_screw}\n    after: {label: "
+             "heatsink_screw}\n    relation: {type: sequence, by: sequence}\n")
+
+    def edit(text: str) -> str:  # a resume loses the screws' printed numbers today: the order by them is left out
+        assert order in text
+        return _connector_expected(text.replace(order, ""))
+
+    pack = laptop_variant(tmp_path, edit=edit)
+    folder = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    killed = subprocess.run([sys.executable, str(REPO / "tests" / "data" / "kill_teardown.py"), "30", "finished",
+                             "teardown", "--executor", "kinematic", "--seed", "2", "--pack", str(pack),
+                             "--run-dir", str(folder), "--no-live"],
+                            check=False, env=env, capture_output=True, text=True, timeout=120)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-2000:]
+    assert "battery_connector" in read_journal(folder / JOURNAL_NAME).removed  # gone before the kill
+    resumed = egrap("teardown", "--resume", str(folder), "--no-live")
+    assert resumed.returncode == 0 and "result          complete" in resumed.stdout, resumed.stdout

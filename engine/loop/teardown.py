@@ -308,6 +308,7 @@ def _take_up(scheduler: Scheduler, reconciler: Reconciler, resume: Resumed) -> N
     tool finished by its arm."""
     state, executor = scheduler.state, scheduler.executor
     state.removed.extend(resume.removed)
+    state.seen.update(resume.removed_labels)  # a guard removed before the kill was seen
     order = sides_in_order(state.pack)
     state.pending = {s: list[PartInstance]() for s in order[order.index(state.side) + 1:] if s not in resume.visited}
     tries = resume.tries
