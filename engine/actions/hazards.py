@@ -12,6 +12,7 @@ from collections.abc import Iterable, Mapping, Sequence
 
 from engine.actions.factory import Action
 from engine.actions.roles import Role
+from engine.graph.part_graph import PartGraph
 from engine.pack.model import Hazard, Pack
 from engine.scene.model import PartInstance
 
@@ -24,27 +25,21 @@ class HazardGuard:
         self.active = bool(pack.hazards) or any(
             pack.unseen_guards(rule.before, {}) for rule in pack.safety_rules)
 
-    def held_back(self, job: Sequence[Action], carried: str | None, holder_tool: str | None,
-                  parts: Iterable[PartInstance], present: Mapping[str, int],
-                  seen: Mapping[str, int]) -> str | None:
+    def held_back(self, job: Sequence[Action], carried: str | None, holder_tool: str | None, graph: PartGraph,
+                  present: Mapping[str, int], seen: Mapping[str, int]) -> str | None:
         """Why ``job`` may not start now, or None. ``carried``: the tool its arm carries before it;
-        ``holder_tool``: the holding arm's tool, for a held job; ``parts``: the parts in the graph
-        (the side that is up); ``present`` and ``seen``: parts in the device and parts seen, by label."""
+        ``holder_tool``: the holding arm's tool, for a held job; ``graph``: the parts of the side that
+        is up; ``present`` and ``seen``: parts in the device and parts seen so far, by label."""
         if not self.active:
             return None
-        near = None
         for action in job:
             if action.role is Role.TOOL_CHANGE:
                 carried = action.tool
                 continue
             if action.part is None or action.label is None:
                 continue
-            why = self._unseen_safety_guard(action, seen)
-            if why is not None:
-                return why
-            if near is None:
-                near = list(parts)
-            why = self._hazard(action, action.tool or carried, holder_tool, near, present, seen)
+            why = self._unseen_safety_guard(action, seen) or self._hazard(
+                action, action.tool or carried, holder_tool, graph, present, seen)
             if why is not None:
                 return why
         return None
@@ -59,22 +54,16 @@ class HazardGuard:
                             f"expected and not seen yet; it never passes unseen")
         return None
 
-    def _hazard(self, action: Action, tool: str | None, holder_tool: str | None, parts: list[PartInstance],
+    def _hazard(self, action: Action, tool: str | None, holder_tool: str | None, graph: PartGraph,
                 present: Mapping[str, int], seen: Mapping[str, int]) -> str | None:
-        worked = next(p for p in parts if p.id == action.part)
+        worked = graph.instance(action.part or "")
         for hazard in self.pack.hazards:
-            hazardous = _near(hazard, worked, parts, self.pack)
-            if hazardous is None:
-                continue
             why = self._breach(hazard, action, tool, holder_tool)
-            if why is None:
-                continue
-            while_ = _in_force(hazard, present, seen, self.pack)
-            if while_ is None:
-                continue
-            return (f"hazard '{hazard.name}': {action.id} works {where(hazard, worked, hazardous)} "
-                    f"{hazardous.id} ({hazardous.label}) "
-                    f"and {why}{while_}")
+            in_force = None if why is None else _in_force(hazard, present, seen, self.pack)
+            hazardous = None if in_force is None else _near(hazard, worked, graph.instances(), self.pack)
+            if hazardous is not None:
+                return (f"hazard '{hazard.name}': {action.id} works {where(hazard, worked, hazardous)} "
+                        f"{hazardous.id} ({hazardous.label}) and {why}{in_force}")
         return None
 
     @staticmethod
@@ -96,7 +85,7 @@ def where(hazard: Hazard, worked: PartInstance, hazardous: PartInstance) -> str:
     return f"within {hazard.within:g} m of" if hazard.within > 0 else "inside the footprint of"
 
 
-def _near(hazard: Hazard, worked: PartInstance, parts: list[PartInstance], pack: Pack) -> PartInstance | None:
+def _near(hazard: Hazard, worked: PartInstance, parts: Iterable[PartInstance], pack: Pack) -> PartInstance | None:
     """The hazardous part ``worked`` is, or lies within the hazard's reach of in its own layer (None:
     none); a part of another layer lies over or under it, with the device between."""
     label = pack.labels[worked.label]

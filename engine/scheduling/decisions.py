@@ -337,7 +337,7 @@ class Decisions:
         if not self.hazards.active:
             return False
         why = self.hazards.held_back(job, state.tools[arm], state.tools[holder] if holder else None,
-                                     state.graph.instances(), state.present, state.seen)
+                                     state.graph, state.present, state.seen)
         if why is None:
             state.hazard_holds.pop(part_id, None)
             return False
