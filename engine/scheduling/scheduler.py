@@ -152,8 +152,14 @@ class Scheduler:
                 state.graph.mark_blocked(job.part, state.blocked[job.part])
 
     def _why_waiting(self, part: PartInstance, reasons: StallReasons) -> str:
-        """Why a part the run left is waiting: the parts the rules put before it, else why no arm took it."""
-        return self.state.graph.why_not_ready(part.id) or reasons.why_not_taken(part.id)
+        """Why a part the run left is waiting: the parts the rules put before it, a hazard in force,
+        else why no arm took it."""
+        why = self.state.graph.why_not_ready(part.id)
+        if why:
+            return why
+        if part.id in self.state.hazard_holds:
+            return self.state.hazard_holds[part.id]
+        return reasons.why_not_taken(part.id)
 
     def _result(self) -> RunResult:
         state = self.state
