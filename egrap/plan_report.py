@@ -15,9 +15,10 @@ def _found(plan: Plan, pack: Pack) -> list[str]:
     """"6 of 7 screw found" for every label that declares how many a full device has."""
     lines = []
     for label, (found, expected) in label_counts(pack, plan.instances).items():
-        note = "" if found == expected else (" (fewer than a full device has: look again before what they "
-                                             "hold is lifted)" if found < expected else " (more than expected)")
-        lines.append(f"  {found} of {expected} {label} found{note}")
+        note = "" if expected.low <= found <= expected.high else (
+            " (fewer than a full device has: look again before what they hold is lifted)" if found < expected.low
+            else " (more than expected)")
+        lines.append(f"  {found} of {expected.format()} {label} found{note}")
     return lines
 
 
@@ -33,7 +34,8 @@ def plan_as_dict(plan: Plan, pack: Pack) -> dict[str, Any]:
         "steps": [{"kind": s.kind, "part": s.part, "label": s.label, "side": s.side,
                    "actions": [a.as_dict() for a in s.actions]} for s in plan.steps],
         "unfinished": dict(plan.unfinished),
-        "counts": {label: {"found": found, "expected": expected}
+        "counts": {label: {"found": found, "expected": expected.high} | ({"at_least": expected.low}
+                                                                        if expected.low != expected.high else {})
                    for label, (found, expected) in label_counts(pack, plan.instances).items()},
         "missing_bins": dict(plan.missing_bins),
     }

@@ -260,7 +260,7 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
         try:
             result = run_teardown(the_pack, the_cell, backend, scanner,
                                   listener=Listeners(journal, progress, starts, *listeners), resume=state,
-                                  recovery=bool(config.get("recovery", True)))
+                                  recovery=bool(config.get("recovery", True)), device=device_name(config))
             struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
             record = read_journal(path)  # this session's record and every earlier one's
             data = summary(the_pack, list(the_cell.arms), result, struck, record)

@@ -7,8 +7,9 @@ height gives at the step's speed; the travel between the device, the rack and th
 out, since it depends on the order. The parts still to do are those of a full device not yet
 removed, and the turns of the device still to come; a full device has, of each label, as many
 parts as the pack's device model the run takes apart (a simulated run), else the label's
-``expected_count``, else one, or as many as were seen where that is more. The work left is scaled
-by the pace of the run so far (the time it took over the nominal time of what it did), so an
+``expected_count`` (its default count's most), else one, or as many as were seen where that is
+more. The work left is scaled by the pace of the run so far (the time it took over the nominal
+time of what it did), so an
 estimate made after the first parts counts the travel, the retries and the scans in the same
 proportion; before the first, it is the nominal time itself.
 """
@@ -65,7 +66,7 @@ class NominalTimes:
         return cls({label.name: sum(seconds(a) for a in label.actions) for label in pack.labels.values()},
                    sum(turns) / len(turns) if turns else 0.0,
                    Counter(device) if device is not None else
-                   {label.name: 1 if label.expected_count is None else label.expected_count
+                   {label.name: count.high if (count := label.expects()) is not None else 1
                     for label in pack.labels.values()},
                    tuple(sides_in_order(pack)))
 

@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from engine.pack.loader import load_pack, validate_pack_file
+from engine.pack.model import Count
 from tests.conftest import MINIMAL_PACK
 
 BASE = MINIMAL_PACK.read_text()
@@ -194,4 +195,4 @@ def test_an_expected_count_and_a_template_tool_are_read(tmp_path: Path) -> None:
     file = tmp_path / "pack.yaml"
     file.write_text(text)
     pack = load_pack(file)
-    assert pack.labels["screw"].expected_count == 4 and pack.templates["unscrew"].tool == "phillips_ph1"
+    assert pack.labels["screw"].expects() == Count(4, 4) and pack.templates["unscrew"].tool == "phillips_ph1"

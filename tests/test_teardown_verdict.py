@@ -16,7 +16,7 @@ from engine.cell.model import Cell
 from engine.loop.teardown import run_teardown
 from engine.loop.verdict import NO_TRUTH, judge
 from engine.pack.loader import load_pack
-from engine.pack.model import Pack
+from engine.pack.model import Count, ExpectedCount, Pack
 from engine.protocols.scanner import Scanner
 from engine.scene.model import PartInstance
 from executors.kinematic import KinematicExecutor
@@ -123,14 +123,16 @@ def test_without_a_truth_the_pack_s_expected_counts_judge() -> None:
 
 def test_a_run_on_an_executor_with_no_truth_is_judged_by_the_pack_s_expected_counts(hdd: tuple[Pack, Cell]) -> None:
     pack, cell = hdd
-    expecting = replace(pack, labels={**pack.labels, "screw": replace(pack.labels["screw"], expected_count=8)})
+    eight = ExpectedCount(Count(8, 8))
+    expecting = replace(pack, labels={**pack.labels, "screw": replace(pack.labels["screw"], expected_count=eight)})
     truth = ground_truth_scene(load_device_model("samsung", pack), pack, cell).instances
     with SecondPerActionExecutor() as executor:  # a plugin: a cell with no truth to ask
         executor.setup(cell)
         executor.load_device(expecting, truth)
         scanner = TruthScanner(expecting, truth)  # told of each removal, as the teardown command tells it
         result = run_teardown(expecting, cell, executor, scanner, listener=scanner)
-    assert result.run.complete and result.audit.passed and not result.complete
+    assert not result.run.complete and not result.complete  # the lid, held by the screw never seen, stays
+    assert "lid" in result.run.blocked and "lid" not in result.removed
     assert result.verdict.source == NO_TRUTH and result.verdict.truth is None
     assert result.verdict.failures == ("expected 8 screw, saw 7",)
 

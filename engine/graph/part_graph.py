@@ -63,6 +63,7 @@ class PartGraph:
         self.graph = nx.DiGraph()
         self._ready: set[str] = set()
         self.blocked: dict[str, str] = {}
+        self.held_back: dict[str, str] = {}  # parts kept from starting for now, and why (the loop's expectations)
         self.failures: dict[str, list[str]] = {}
         self._departed: dict[tuple[str, str], set[str]] = {}  # edges that left with their parts
         self.edge_version = 0  # changes whenever a present part's chain of successors may have changed
@@ -97,6 +98,8 @@ class PartGraph:
         self._require(part_id)
         if part_id in self.blocked:
             return f"blocked: {self.blocked[part_id]}"
+        if part_id in self.held_back:
+            return f"held back: {self.held_back[part_id]}"
         waits = [e.source for e in self.predecessors(part_id)]
         return f"waits for {', '.join(waits)}" if waits else None
 
@@ -180,6 +183,7 @@ class PartGraph:
             self.graph.remove_node(part_id)
             self._ready.discard(part_id)
             self.blocked.pop(part_id, None)
+            self.held_back.pop(part_id, None)
             self.failures.pop(part_id, None)
             gone.append(self.index.remove(part_id))
         labels = {part.label for part in gone}
@@ -205,13 +209,27 @@ class PartGraph:
         self._ready.discard(part_id)
         self._note((part_id,))
 
+    def hold_back(self, part_id: str, why: str) -> None:
+        """Keep a part from being ready until ``let_through`` (what holds it may not all be seen yet)."""
+        self._require(part_id)
+        self.held_back[part_id] = why
+        self._ready.discard(part_id)
+        self._note((part_id,))
+
+    def let_through(self, part_id: str) -> None:
+        """A part held back may go again (ready once nothing else keeps it)."""
+        self._require(part_id)
+        if self.held_back.pop(part_id, None) is not None and self._is_free(part_id):
+            self._ready.add(part_id)
+        self._note((part_id,))
+
     # -- internals ---------------------------------------------------------------------------
     def _require(self, part_id: str) -> None:
         if part_id not in self.index:
             raise EgrapError(f"no part '{part_id}' in the graph")
 
     def _is_free(self, part_id: str) -> bool:
-        return part_id not in self.blocked and self.graph.in_degree(part_id) == 0
+        return part_id not in self.blocked and part_id not in self.held_back and self.graph.in_degree(part_id) == 0
 
     def _apply(self, rule: str, delta: EdgeDelta) -> None:
         graph = self.graph

@@ -24,6 +24,7 @@ from engine.actions.factory import Action
 from engine.audit.checks import AuditReport, audit_run
 from engine.cell.model import Cell
 from engine.errors import EgrapError
+from engine.loop.expectations import Shortfall, held_by, shortfalls
 from engine.loop.journal import REPICKED, JournalState
 from engine.loop.reveals import revealing_labels
 from engine.loop.verdict import Verdict, judge
@@ -40,6 +41,7 @@ from engine.scheduling.state import AT_HOME, Job, Progress, RunState
 MOVED = 5e-4  # m: an untouched part a scan sees this far from where the graph has it has moved
 MAX_RECOVERIES = 3  # failures of one part a re-scan may explain before the retry policy decides alone
 MAX_REOPENS = 3  # times one part may be re-opened (reported done, still seen) before the run stops
+LOOKS_AGAIN = 2  # re-scans for parts the pack expects and no scan saw, before what they hold is given up on
 REPICK_ON = frozenset({FailureReason.LOST_SUCTION.value, FailureReason.SLIP.value})  # re-scan, pick again
 
 
@@ -116,11 +118,18 @@ class Listeners(RunListener):
 class Reconciler(Lookout):
     """The loop's side of a perceived run: it re-scans the side that is up when a job fails, the
     device turns, a removal may reveal something (``removed``) or the ready work runs out,
-    reconciles the graph with what it sees, and explains what failures it can (``recovers``)."""
+    reconciles the graph with what it sees, and explains what failures it can (``recovers``).
 
-    def __init__(self, scheduler: Scheduler, scanner: Scanner):
-        self.scheduler, self.scanner = scheduler, scanner
+    It holds back every untouched part that a label seen fewer times than the pack expects of
+    ``device`` (its family; None: the pack's default counts) would hold by a precedence rule; when
+    nothing else can go, it looks again (``settled``), and after LOOKS_AGAIN looks that still miss
+    them it takes the arms home and stops the run, never lifting what they may hold."""
+
+    def __init__(self, scheduler: Scheduler, scanner: Scanner, device: str | None = None):
+        self.scheduler, self.scanner, self.device = scheduler, scanner, device
         self.reveals = revealing_labels(scheduler.pack)
+        self.holds = held_by(scheduler.pack)
+        self.looks = 0  # re-scans for missing expected parts since parts were first held back for them
         self.looked_at: float | None = None  # the clock when the last scan's view was reconciled
         self.seen: dict[str, PartInstance] = {}
         self.scans = 0
@@ -209,7 +218,57 @@ class Reconciler(Lookout):
         for part_id, why in out_of_tries.items():
             state.blocked[part_id] = why
             state.graph.mark_blocked(part_id, why)
+        self._hold_back_unseen()
         self.looked_at = state.executor.clock()
+
+    def _missing(self) -> dict[str, list[Shortfall]]:
+        """For each label whose parts a missing expected part would hold, what is missing."""
+        held: dict[str, list[Shortfall]] = {}
+        for short in shortfalls(self.state.pack, self.device, self.seen.values()):
+            for label in self.holds[short.label]:
+                held.setdefault(label, []).append(short)
+        return held
+
+    def _hold_back_unseen(self) -> None:
+        """Hold back each untouched part that missing expected parts would hold; let the rest go."""
+        state, missing = self.state, self._missing()
+        working = state.worked_on()
+        for part in list(state.graph.instances()):
+            why = missing.get(part.label)
+            if why and part.id not in working and self._untouched(part.id):
+                state.graph.hold_back(part.id, f"{'; '.join(s.format() for s in why)} (a re-scan looks for the rest)")
+            elif part.id in state.graph.held_back:
+                state.graph.let_through(part.id)
+        if not state.graph.held_back:
+            self.looks = 0
+
+    def settled(self) -> bool:
+        """Nothing runs and nothing can start. Where parts are held back for expected parts no scan
+        saw, look again (up to LOOKS_AGAIN times); when they are still missing, every arm goes home
+        and the run stops with the reason, each held part blocked by it (never lifted)."""
+        state = self.state
+        if not state.graph.held_back or state.stopped is not None:
+            return False
+        if self.looks < LOOKS_AGAIN:
+            self.looks += 1
+            self.rescan()
+            return True
+        missing = self._missing()
+        held = sorted(state.graph.held_back)
+        _home_each(self.scheduler, [arm for arm in state.arms
+                                    if math.dist(state.pose[arm], state.arms[arm].home) > AT_HOME], None)
+        for part_id in held:
+            label = state.graph.instance(part_id).label
+            why = "; ".join(f"{s.format()} after {self.looks} re-scans looked for them: {part_id} not lifted "
+                            f"(rule {', '.join(r.name for r in state.pack.holding_rules(s.label, label))})"
+                            for s in missing[label])
+            state.graph.let_through(part_id)
+            state.blocked[part_id] = why
+            state.graph.mark_blocked(part_id, why)
+        stop = f"the pack expects parts no scan saw: {state.blocked[held[0]]}"
+        state.stopped = state.stopped or stop
+        state.executor.stop_all(stop)
+        return False
 
     def _reopen(self, part: PartInstance, at: float) -> str | None:
         """A part reported removed is still seen: it is open again under its id, its chain from the
@@ -273,7 +332,7 @@ class RevealWatch(RunListener):
 
 
 def run_perceived(scheduler: Scheduler, scanner: Scanner, *, listener: RunListener | None = None,
-                  resume: Resumed | None = None, recovery: bool = True) -> RunResult:
+                  resume: Resumed | None = None, recovery: bool = True, device: str | None = None) -> RunResult:
     """The closed loop run by ``scheduler`` (whose executor holds the device), telling ``listener``
     of every start and end: parts enter the graph from ``scanner``'s scans only (at the start, after
     every turn, after a failed job, after a removal that may reveal others, whenever the arms run
@@ -281,14 +340,15 @@ def run_perceived(scheduler: Scheduler, scanner: Scanner, *, listener: RunListen
     explains waits for what it found and is tried again. The device must already be loaded into
     the executor (the loop does not know it); ``resume`` continues a run from what its journal says
     was done. ``recovery=False`` (the bench's baseline) turns off the re-scan recoveries and the
-    templates' retries: a failed action blocks its part (or the turn) at once."""
+    templates' retries: a failed action blocks its part (or the turn) at once. ``device``: the device
+    family whose ``expected_count`` holds back what unseen parts would hold (None: the pack's default)."""
     scheduler.refuse_unsupported()
     executor = scheduler.executor
     if executor.device is None:
         raise EgrapError(f"executor '{executor.name}' has no device in the cell: load it "
                          f"(load_device) before a perceived run")
     resume = resume or Resumed()
-    reconciler = Reconciler(scheduler, scanner)
+    reconciler = Reconciler(scheduler, scanner, device)
     scheduler.reset(Scene((), resume.side, source=scanner.source), load=False,
                     listener=Listeners(listener or RunListener(), RevealWatch(reconciler)),
                     lookout=reconciler, recovery=recovery)
@@ -431,7 +491,7 @@ class TeardownResult:
 
 def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *,
                  listener: RunListener | None = None, resume: JournalState | None = None,
-                 recovery: bool = True) -> TeardownResult:
+                 recovery: bool = True, device: str | None = None) -> TeardownResult:
     """Take the device loaded into ``executor`` apart by ``pack``'s rules in ``cell``, parts known
     only from ``scanner``.
 
@@ -440,7 +500,8 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
     reconciles the record with what is seen. ``recovery=False`` runs without retries or re-scan
     recoveries (a failure blocks its part at once: the bench's baseline). Ctrl-C stops every arm,
     tells ``listener`` how each action in flight ended (stopped), and re-raises; so does any error
-    (a journal line that cannot be written: the disk full), told to ``listener`` where it still can."""
+    (a journal line that cannot be written: the disk full), told to ``listener`` where it still can.
+    ``device`` names the device family whose ``expected_count`` the pack gives (None: its default)."""
     if executor.device is None:
         raise EgrapError(f"executor '{executor.name}' has no device: load_device before the loop")
     state = resume or JournalState()
@@ -448,7 +509,8 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
         executor.replay(resume)
     scheduler = Scheduler(pack, cell, executor)
     try:
-        run = run_perceived(scheduler, scanner, listener=listener, resume=state.resumed(), recovery=recovery)
+        run = run_perceived(scheduler, scanner, listener=listener, resume=state.resumed(), recovery=recovery,
+                            device=device)
     except KeyboardInterrupt:
         executor.stop_all("interrupted (Ctrl-C)")
         _report_stopped(executor, scheduler.state.in_flight, listener)
@@ -459,7 +521,7 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
             _report_stopped(executor, scheduler.state.in_flight, listener)
         raise
     seen = {**state.seen, **{p.id: p for p in run.seen}}
-    verdict = judge(executor, pack, seen.values())
+    verdict = judge(executor, pack, seen.values(), device)
     stopped: str | None = None
     parked: tuple[str, ...] = ()
     if not run.complete:

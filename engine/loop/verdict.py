@@ -8,11 +8,11 @@ fewer times than its ``expected_count`` fails it.
 """
 from __future__ import annotations
 
-from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+from engine.loop.expectations import shortfalls
 from engine.pack.model import Pack
 from engine.scene.model import PartInstance
 
@@ -73,16 +73,10 @@ class Verdict:
         return f"{'passed' if self.passed else 'failed'} ({self.source})"
 
 
-def judge(executor: object, pack: Pack, seen: Iterable[PartInstance]) -> Verdict:
-    """The verdict on the device ``executor`` worked on, the run having seen ``seen``."""
+def judge(executor: object, pack: Pack, seen: Iterable[PartInstance], device: str | None = None) -> Verdict:
+    """The verdict on the device ``executor`` worked on, the run having seen ``seen``; with no truth,
+    by the counts ``pack`` expects of ``device`` (a device family; None: its default counts)."""
     if isinstance(executor, KnowsTruth):
         truth = executor.device_truth()
         return Verdict(truth.source, tuple(f"left: {p.format()}" for p in truth.left), truth)
-    return Verdict(NO_TRUTH, tuple(shortfalls(pack, seen)))
-
-
-def shortfalls(pack: Pack, seen: Iterable[PartInstance]) -> list[str]:
-    """A line for each label the pack expects more of than the scans saw."""
-    found = Counter(p.label for p in seen)
-    return [f"expected {label.expected_count} {name}, saw {found[name]}" for name, label in pack.labels.items()
-            if label.expected_count is not None and found[name] < label.expected_count]
+    return Verdict(NO_TRUTH, tuple(s.format() for s in shortfalls(pack, device, seen)))

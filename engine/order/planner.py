@@ -11,7 +11,7 @@ from engine.geometry import Vec3
 from engine.graph.edge import Edge
 from engine.graph.part_graph import PartGraph
 from engine.order.sequencer import Sequencer
-from engine.pack.model import Pack
+from engine.pack.model import Count, Pack
 from engine.scene.model import PartInstance, Scene
 from engine.scene.sides import centroid, next_side, split_by_side, starting_side
 
@@ -47,13 +47,13 @@ class Plan:
         return [step.part for step in self.steps if step.part is not None]
 
 
-def label_counts(pack: Pack, instances: Iterable[PartInstance]) -> dict[str, tuple[int, int]]:
-    """For each label that declares an ``expected_count`` and whose layer is in view (some part of
-    that layer was found): (parts found, parts expected)."""
+def label_counts(pack: Pack, instances: Iterable[PartInstance]) -> dict[str, tuple[int, Count]]:
+    """For each label that declares an ``expected_count`` (its default, for any device) and whose
+    layer is in view (some part of that layer was found): (parts found, parts expected)."""
     found = Counter(part.label for part in instances)
     layers = {pack.labels[label].layer for label in found}
-    return {name: (found[name], label.expected_count) for name, label in pack.labels.items()
-            if label.expected_count is not None and label.layer in layers}
+    counts = {name: label.expects() for name, label in pack.labels.items() if label.layer in layers}
+    return {name: (found[name], count) for name, count in counts.items() if count is not None}
 
 
 def plan_scene(pack: Pack, scene: Scene, bin_poses: Mapping[str, Vec3] | None = None,

@@ -173,6 +173,17 @@ class PackMeaning:
                                                "that remove it")
             for i, template in enumerate(_list(actions)):
                 self.require_declared((*path, "actions", i), template, self.templates, "template")
+            self.check_expected_count((*path, "expected_count"), label.get("expected_count"))
+
+    def check_expected_count(self, path: JsonPath, expected: Any) -> None:
+        """A range's ``min`` may not exceed its ``max``, in the default and in each device's count."""
+        expected = _map(expected)
+        for where, count in [(path, expected), *(((*path, "by_device", device), _map(c))
+                                                 for device, c in _map(expected.get("by_device")).items())]:
+            low, high = count.get("min"), count.get("max")
+            if isinstance(low, int) and isinstance(high, int) and low > high:
+                self.error((*where, "min"), f"expected_count's min ({low}) is above its max ({high}): give "
+                           f"min <= max (e.g. {{min: {high}, max: {low}}})")
 
     def _index_labels(self) -> dict[str, dict[str, set[str]]]:
         """For each selector field, the labels under each value (labels by name, by category, ...)."""

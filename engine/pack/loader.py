@@ -12,6 +12,8 @@ from engine.errors import InvalidInputError, Problem, UsageError
 from engine.pack.checks import TemplateInheritance, check_meaning
 from engine.pack.documents import PACK, has_supported_version, read_document
 from engine.pack.model import (
+    Count,
+    ExpectedCount,
     Hold,
     Label,
     Layer,
@@ -141,6 +143,20 @@ def _template(name: str, raw: dict[str, Any]) -> Template:
     )
 
 
+def _count(raw: int | Mapping[str, int]) -> Count:
+    return Count(raw, raw) if isinstance(raw, int) else Count(raw["min"], raw["max"])
+
+
+def _expected_count(raw: int | Mapping[str, Any] | None) -> ExpectedCount | None:
+    """A label's ``expected_count``: a count, a ``{min, max}`` range, or counts ``by_device`` beside them."""
+    if raw is None:
+        return None
+    if isinstance(raw, int) or "by_device" not in raw:
+        return ExpectedCount(_count(raw))
+    default = _count(raw) if "min" in raw else None
+    return ExpectedCount(default, frozen_map({device: _count(c) for device, c in raw["by_device"].items()}))
+
+
 def _relation(raw: dict[str, Any]) -> Relation:
     numbers = ("margin", "max_distance", "min_overlap", "min_height")
     return Relation(raw["type"], **{f: float(raw[f]) for f in numbers if f in raw}, by=raw.get("by", ""))
@@ -162,7 +178,7 @@ def build_pack(document: Document) -> Pack:
                              for r in data.get("reorientations", ())),
         labels=frozen_map({n: Label(n, raw["category"], raw["priority"], raw["layer"], tuple(raw["actions"]),
                                     raw.get("description", ""), _extent(raw.get("default_extent")),
-                                    raw.get("expected_count"))
+                                    _expected_count(raw.get("expected_count")))
                            for n, raw in data["labels"].items()}),
         rules=tuple(Rule(r["name"], r["kind"], _selector(r["before"]), _selector(r["after"]),
                          _relation(r["relation"]), r.get("description", "")) for r in data["rules"]),

@@ -40,6 +40,31 @@ class Reorientation:
 
 
 @dataclass(frozen=True, slots=True)
+class Count:
+    """How many parts of a label a device has: at least ``low`` (0: the part may be absent), at most ``high``."""
+
+    low: int
+    high: int
+
+    def format(self) -> str:
+        """``7``, or ``5 to 8`` for a range."""
+        return str(self.low) if self.low == self.high else f"{self.low} to {self.high}"
+
+
+@dataclass(frozen=True, slots=True)
+class ExpectedCount:
+    """A label's ``expected_count``: one count for every device (``default``), and counts per device
+    family (a device model's name) that take its place."""
+
+    default: Count | None
+    by_device: Mapping[str, Count] = field(default_factory=lambda: MappingProxyType({}))
+
+    def of(self, device: str | None) -> Count | None:
+        """The count for ``device`` (None: not known), its own where the pack gives one, else the default."""
+        return self.by_device.get(device, self.default) if device is not None else self.default
+
+
+@dataclass(frozen=True, slots=True)
 class Label:
     name: str
     category: str
@@ -48,7 +73,11 @@ class Label:
     actions: tuple[str, ...]
     description: str = ""
     default_extent: tuple[float, float] | None = None  # box (m) for a part reported without a footprint
-    expected_count: int | None = None  # how many a full device has, for "6 of 7 found"
+    expected_count: ExpectedCount | None = None  # how many a full device has: gates what they hold
+
+    def expects(self, device: str | None = None) -> Count | None:
+        """How many parts of this label ``device`` (a device family; None: any) has, if the pack says."""
+        return None if self.expected_count is None else self.expected_count.of(device)
 
 
 @dataclass(frozen=True, slots=True)
@@ -231,6 +260,11 @@ class Pack:
             if (reorientation.from_side, reorientation.to_side) == (from_side, to_side):
                 return reorientation
         return None
+
+    def holding_rules(self, fastener: str, held: str) -> tuple[Rule, ...]:
+        """The precedence rules by which parts of label ``fastener`` hold parts of label ``held``."""
+        return tuple(r for r in self.rules if r.kind == "precedence"
+                     and r.before.matches(self.labels[fastener]) and r.after.matches(self.labels[held]))
 
     def labels_matching(self, selector: Selector) -> tuple[str, ...]:
         return tuple(name for name, label in self.labels.items() if selector.matches(label))

@@ -27,6 +27,11 @@ class Lookout:
         """Whether the failure (``reason``) of ``part_id`` is explained and tried again, not counted as a try."""
         return False
 
+    def settled(self) -> bool:
+        """Nothing runs and nothing more can start: whether the lookout looked again (then the
+        scheduler decides again), or the run ends here."""
+        return False
+
 
 class JobEndings:
     """Settles each ended job on the run's state."""

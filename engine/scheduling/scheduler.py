@@ -60,12 +60,13 @@ class Scheduler:
         self.state = RunState(self.pack, self.cell, self.executor, scene, listener or RunListener(), recovery)
         self.reservations = self.reservations_kind(self.state, self.factory)
         self.decisions = self.decisions_kind(self.state, self.reservations, self.factory, self.policy, self.order)
-        self.jobs = Jobs(self.state, self.reservations, self.factory, JobEndings(self.state, lookout or Lookout()))
+        self.lookout = lookout or Lookout()
+        self.jobs = Jobs(self.state, self.reservations, self.factory, JobEndings(self.state, self.lookout))
         return self.state
 
     def cycle(self) -> RunResult:
-        """Decide, start, take the outcomes back and decide again, until nothing runs and nothing
-        more can start; then what the run did and left."""
+        """Decide, start, take the outcomes back and decide again, until nothing runs, nothing
+        more can start and the lookout does not look again; then what the run did and left."""
         self.dispatch()
         while True:
             while (outcome := self._next_outcome()) is not None:
@@ -73,8 +74,11 @@ class Scheduler:
                 changed = self.jobs.on_outcome(outcome)
                 if self.jobs.go_on_waiting() or changed:  # an arm came free or the graph changed: decide again
                     self.dispatch()
-            if not self._make_way():
+            if self._make_way():
+                continue
+            if not self.lookout.settled():
                 break
+            self.dispatch()  # the lookout looked again: what it found may be ready
         self._stalled()
         return self._result()
 

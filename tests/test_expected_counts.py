@@ -1,0 +1,162 @@
+"""The pack's expectations gate the work: a part that expected fasteners would hold (by the pack's
+precedence rules) is not lifted until they are all seen or re-scans looked for them; still missing,
+the run stops with the reason and every arm home, the part never lifted."""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from egrap import teardown_run
+from engine.cell.loader import load_cell
+from engine.cell.model import Cell
+from engine.loop.teardown import LOOKS_AGAIN, run_perceived, run_teardown
+from engine.pack.loader import load_pack
+from engine.pack.model import Pack
+from engine.protocols.scanner import Scanner
+from engine.scene.model import PartInstance
+from engine.scheduling.scheduler import Scheduler
+from engine.scheduling.state import AT_HOME
+from executors.kinematic import KinematicExecutor
+from executors.kinematic.scanner import KinematicOracleScanner
+from sim.ground_truth import ground_truth_scene
+from sim.model import load_device_model
+from tests.conftest import REPO, egrap
+
+MISSED = "lid_screw_3"
+
+
+class Misses:
+    """A perception that misses one part in its first ``looks`` scans (every scan: None), and sees
+    as the oracle it wraps otherwise: the perception boundary, nothing else faked."""
+
+    def __init__(self, inner: Scanner, part_id: str, looks: int | None = None):
+        self.inner, self.part_id, self.looks, self.scans = inner, part_id, looks, 0
+        self.source = inner.source
+
+    def scan(self, side: str) -> list[PartInstance]:
+        self.scans += 1
+        parts = list(self.inner.scan(side))
+        missing = self.looks is None or self.scans <= self.looks
+        return [p for p in parts if p.id != self.part_id] if missing else parts
+
+
+def _pack(folder: Path, expected: str) -> Path:
+    """The HDD pack (with its device models) copied into ``folder``, in format 2, its lid screw
+    given ``expected_count: EXPECTED``."""
+    shutil.copytree(REPO / "device_packs" / "hdd_3_5", folder)
+    path = folder / "pack.yaml"
+    text = path.read_text().replace("egrap_pack: 1\n", "egrap_pack: 2\n")
+    screw = "    description: Lid screw (seven on the drives in the paper).\n"
+    assert screw in text
+    path.write_text(text.replace(screw, f"{screw}    expected_count: {expected}\n"))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return load_cell()
+
+
+def _kinematic(pack: Pack, cell: Cell) -> KinematicExecutor:
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    executor.load_device(pack, ground_truth_scene(load_device_model("seagate", pack), pack, cell).instances)
+    return executor
+
+
+def _run(pack: Pack, cell: Cell, looks: int | None) -> tuple[Scheduler, Any, Misses]:
+    executor = _kinematic(pack, cell)
+    scanner = Misses(KinematicOracleScanner(executor), MISSED, looks)
+    scheduler = Scheduler(pack, cell, executor)
+    return scheduler, run_perceived(scheduler, scanner, device="seagate"), scanner
+
+
+def test_a_lid_screw_never_seen_stops_the_run_before_the_lid_is_lifted(tmp_path: Path, cell: Cell) -> None:
+    pack = load_pack(_pack(tmp_path / "pack", "7"))
+    scheduler, run, scanner = _run(pack, cell, None)
+    assert not any(i.part == "lid" for i in run.intervals)  # never touched, let alone lifted
+    assert "lid" not in run.removed and len([p for p in run.removed if p.startswith("lid_screw")]) == 6
+    assert run.blocked["lid"] == (f"expected 7 screw, saw 6 after {LOOKS_AGAIN} re-scans looked for them: "
+                                  "lid not lifted (rule lid_screws_hold_lid)")
+    assert scheduler.executor.stopped and "the pack expects parts no scan saw" in scheduler.executor.stop_reason
+    state = scheduler.state
+    assert all(math.dist(state.pose[arm], cell.arms[arm].home) <= AT_HOME for arm in cell.arms)
+    assert run.intervals[-1].role.value == "retreat"  # taken home by the loop before it stopped
+    assert scanner.scans >= 1 + LOOKS_AGAIN  # the first look, then the re-scans that looked for it
+
+
+def test_a_lid_screw_missed_at_first_and_seen_on_a_re_scan_lets_the_run_complete(tmp_path: Path, cell: Cell) -> None:
+    pack = load_pack(_pack(tmp_path / "pack", "7"))
+    executor = _kinematic(pack, cell)
+    scanner = Misses(KinematicOracleScanner(executor), MISSED, 1)
+    result = run_teardown(pack, cell, executor, scanner, device="seagate")
+    assert result.complete and result.stopped is None, result.stopped
+    assert MISSED in result.removed and "lid" in result.removed
+    lid = min(i.start for i in result.intervals if i.part == "lid")
+    screw_out = max(i.end for i in result.intervals if i.part == MISSED)
+    assert screw_out <= lid  # the screw seen late still came out before the lid was lifted
+
+
+@pytest.mark.parametrize("expected, stops", [
+    ("{min: 6, max: 8}", False),  # six seen is within the range: the lid is tried (and held by the seventh)
+    ("{min: 7, max: 8}", True),
+    ("{by_device: {seagate: 6}, min: 7, max: 7}", False),  # the device's own count wins over the default
+    ("{by_device: {samsung: 6}, min: 7, max: 7}", True),   # another family's does not
+    ("{by_device: {samsung: 7}}", False),                  # no count for this family: nothing expected
+])
+def test_a_range_and_a_per_device_count_gate_by_their_least(tmp_path: Path, cell: Cell, expected: str,
+                                                            stops: bool) -> None:
+    pack = load_pack(_pack(tmp_path / "pack", expected))
+    _, run, _ = _run(pack, cell, None)
+    assert run.blocked["lid"].startswith("expected ") is stops
+    assert any(i.part == "lid" for i in run.intervals) is not stops
+
+
+def test_an_optional_part_that_is_absent_holds_nothing_back(tmp_path: Path, cell: Cell) -> None:
+    folder = _pack(tmp_path / "pack", "7")
+    path = folder / "pack.yaml"  # the platter may be absent (a drive sold without it): min 0
+    path.write_text(path.read_text().replace("  platter:\n    category: component\n",
+                                             "  platter:\n    category: component\n"
+                                             "    expected_count: {min: 0, max: 1}\n"))
+    pack = load_pack(folder)
+    assert pack.labels["platter"].expects("seagate") is not None
+    executor = _kinematic(pack, cell)
+    result = run_teardown(pack, cell, executor, KinematicOracleScanner(executor), device="seagate")
+    assert result.complete, result.stopped
+
+
+def test_a_range_whose_min_is_above_its_max_is_refused_where_it_is_written(tmp_path: Path) -> None:
+    folder = _pack(tmp_path / "pack", "{min: 8, max: 6}")
+    done = egrap("validate", str(folder))
+    assert done.returncode != 0
+    line = next(n for n, text in enumerate((folder / "pack.yaml").read_text().splitlines(), 1)
+                if "expected_count" in text)
+    assert f"pack.yaml:{line}:" in done.stderr + done.stdout
+    assert "min (8) is above its max (6)" in done.stderr + done.stdout
+
+
+def test_the_command_stops_before_the_lid_and_exits_1_with_the_reason(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    folder = _pack(tmp_path / "pack", "7")
+    build = teardown_run.build_executor
+
+    def missing(*args: Any, **kwargs: Any) -> tuple[Any, Scanner]:
+        backend, scanner = build(*args, **kwargs)
+        return backend, Misses(scanner, MISSED)
+
+    monkeypatch.setattr(teardown_run, "build_executor", missing)
+    run = tmp_path / "run"
+    done = egrap("teardown", "--pack", str(folder), "--executor", "kinematic", "--device", "seagate",
+                 "--seed", "1", "--run-dir", str(run), "--no-live")
+    assert done.returncode == 1
+    report = json.loads((run / "report.json").read_text())
+    assert report["result"] == "incomplete"
+    log = (run / "teardown.log").read_text()
+    assert "expected 7 screw, saw 6 after" in log and "lid not lifted (rule lid_screws_hold_lid)" in log
+    removed = [json.loads(line) for line in (run / "journal.jsonl").read_text().splitlines()]
+    assert not any(r.get("kind") == "removed" and r.get("part") == "lid" for r in removed)
