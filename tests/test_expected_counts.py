@@ -6,19 +6,22 @@ from __future__ import annotations
 import json
 import math
 import shutil
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from egrap import teardown_run
+from engine.audit.checks import audit_run
 from engine.cell.loader import load_cell
 from engine.cell.model import Cell
 from engine.loop.teardown import LOOKS_AGAIN, run_perceived, run_teardown
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
 from engine.protocols.scanner import Scanner
-from engine.scene.model import PartInstance
+from engine.records import Interval
+from engine.scene.model import PartInstance, Scene
 from engine.scheduling.scheduler import Scheduler
 from engine.scheduling.state import AT_HOME
 from executors.kinematic import KinematicExecutor
@@ -160,3 +163,64 @@ def test_the_command_stops_before_the_lid_and_exits_1_with_the_reason(
     assert "expected 7 screw, saw 6 after" in log and "lid not lifted (rule lid_screws_hold_lid)" in log
     removed = [json.loads(line) for line in (run / "journal.jsonl").read_text().splitlines()]
     assert not any(r.get("kind") == "removed" and r.get("part") == "lid" for r in removed)
+
+
+# -- the audit: the truth where there is one, the pack's expectations otherwise ----------------------
+def _lifted_over_a_screw_never_seen(pack: Pack, cell: Cell) -> tuple[Scene, list[Interval]]:
+    """The seagate drive scheduled as if ``MISSED`` were not there: what the scans saw, and a timeline
+    that lifts the lid with six of its seven screws out."""
+    truth = ground_truth_scene(load_device_model("seagate", pack), pack, cell)
+    seen = replace(truth, instances=tuple(p for p in truth.instances if p.id != MISSED))
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    with executor:
+        return seen, list(Scheduler(pack, cell, executor).run(seen).intervals)
+
+
+def test_the_audit_flags_a_lid_lifted_with_fewer_screws_seen_than_the_pack_expects(tmp_path: Path,
+                                                                                 cell: Cell) -> None:
+    plain = load_pack("hdd_3_5")
+    seen, intervals = _lifted_over_a_screw_never_seen(plain, cell)
+    assert audit_run(plain, seen, cell, intervals).passed  # by what was seen alone, nothing is wrong
+    pack = load_pack(_pack(tmp_path / "pack", "{by_device: {seagate: 7}}"))
+    report = audit_run(pack, seen, cell, intervals, device="seagate")
+    assert not report.passed
+    flagged = {(v.check, v.rule, v.intervals[0].part) for v in report.violations}
+    assert ("expected_count", "lid_screws_hold_lid", "lid") in flagged
+    assert all(v.check == "expected_count" for v in report.violations)
+    assert "lid (lid) is worked on at" in report.violations[0].message
+    assert "with 6 screw seen where the pack expects 7" in report.violations[0].message
+    assert audit_run(pack, seen, cell, intervals, device="samsung").passed  # no count for that family
+
+
+def test_the_audit_flags_the_lid_lifted_over_a_screw_the_truth_still_holds(cell: Cell) -> None:
+    pack = load_pack("hdd_3_5")
+    seen, intervals = _lifted_over_a_screw_never_seen(pack, cell)
+    truth = ground_truth_scene(load_device_model("seagate", pack), pack, cell).instances
+    report = audit_run(pack, seen, cell, intervals, truth=truth)
+    assert not report.passed
+    lid = next(v for v in report.violations if v.intervals[0].part == "lid")
+    assert (lid.check, lid.rule) == ("precedence", "lid_screws_hold_lid")
+    assert f"while {MISSED} is in place (never removed)" in lid.message
+    full = replace(seen, instances=truth)
+    assert audit_run(pack, full, cell, intervals, truth=truth).violations == report.violations  # the same parts
+
+
+def test_a_teardown_over_a_screw_no_scan_saw_fails_the_audit_by_the_truth_and_exits_1(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    build = teardown_run.build_executor
+
+    def missing(*args: Any, **kwargs: Any) -> tuple[Any, Scanner]:
+        backend, scanner = build(*args, **kwargs)
+        return backend, Misses(scanner, MISSED)
+
+    monkeypatch.setattr(teardown_run, "build_executor", missing)
+    run = tmp_path / "run"  # the shipped pack expects no count: the lid is tried, and its screw holds it
+    done = egrap("teardown", "--executor", "kinematic", "--device", "seagate", "--seed", "1",
+                 "--run-dir", str(run), "--no-live")
+    assert done.returncode == 1
+    report = json.loads((run / "report.json").read_text())
+    assert report["result"] == "audit failed" and report["audit"].startswith("failed")
+    log = (run / "teardown.log").read_text()
+    assert "precedence [lid_screws_hold_lid]: lid is worked on at" in log
+    assert f"while {MISSED} is in place (never removed)" in log

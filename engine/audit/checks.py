@@ -9,14 +9,15 @@ from __future__ import annotations
 import bisect
 import itertools
 import math
-from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from collections import Counter
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 from engine.audit.space import SAMPLE, Paths, Standing, closest, standing
 from engine.cell.model import Cell
 from engine.errors import SafetyViolation
-from engine.pack.model import Pack, Rule
+from engine.pack.model import Count, Pack, Rule
 from engine.records import Interval
 from engine.scene.model import PartInstance, Scene
 
@@ -111,21 +112,44 @@ class AuditReport:
             raise SafetyViolation((v.format() for v in self.violations), self._counts())
 
 
-def audit_run(pack: Pack, scene: Scene, cell: Cell, intervals: Iterable[Interval]) -> AuditReport:
+def audit_run(pack: Pack, scene: Scene, cell: Cell, intervals: Iterable[Interval], *,
+              truth: Sequence[PartInstance] | None = None, device: str | None = None) -> AuditReport:
     """Check a run's ``intervals`` against ``pack``, every part of ``scene`` (all sides, and any
     part revealed during the run) and ``cell``.
+
+    Where there is a ``truth`` (the world's parts, a simulator's), each of its parts that no part of
+    ``scene`` stands for (the same id, or the same label within TRUTH_MATCH) is checked as present
+    too: a part worked on over a fastener no scan saw breaks the rule that puts the fastener first.
+    Where there is none (a real cell), the pack's expectations stand in: a part worked on while a
+    label whose parts hold it by a precedence rule was seen fewer times than ``device``'s
+    ``expected_count`` (None: the pack's default count) breaks that rule (check ``expected_count``).
 
     The audit shares no code with the scheduler, the part graph, the rule compiler or the action
     factory: it re-derives from the pack's rules, the scene's parts and the cell's arms what a safe
     run must satisfy, and checks the intervals against it. It does not check reach, retry policies,
     where an idle arm waits, or that the run is complete."""
-    return _Audit(pack, scene, cell, tuple(intervals)).run()
+    if truth is not None:
+        return _Audit(pack, replace(scene, instances=(*scene.instances, *_unseen(scene.instances, truth))),
+                      cell, tuple(intervals), {}).run()
+    expected = {name: count for name, label in pack.labels.items() if (count := label.expects(device)) is not None}
+    return _Audit(pack, scene, cell, tuple(intervals), expected).run()
+
+
+TRUTH_MATCH = 0.01  # m: a seen part this near a true part of its label is that part
+
+
+def _unseen(seen: Sequence[PartInstance], truth: Sequence[PartInstance]) -> list[PartInstance]:
+    """Each true part no seen part stands for (the same id, or the same label within TRUTH_MATCH)."""
+    ids = {p.id for p in seen}
+    return [t for t in truth if t.id not in ids and not any(
+        p.label == t.label and math.dist(p.position[:2], t.position[:2]) <= TRUTH_MATCH for p in seen)]
 
 
 # -- the audit ---------------------------------------------------------------------------------
 class _Audit:
-    def __init__(self, pack: Pack, scene: Scene, cell: Cell, intervals: tuple[Interval, ...]):
-        self.pack, self.cell = pack, cell
+    def __init__(self, pack: Pack, scene: Scene, cell: Cell, intervals: tuple[Interval, ...],
+                 expected: Mapping[str, Count]):
+        self.pack, self.cell, self.expected = pack, cell, expected
         self.parts = {p.id: p for p in scene.instances}
         self.start_side = scene.side or pack.layers[0].side
         self.timeline = sorted(intervals, key=lambda i: (i.start, i.end, i.arm))
@@ -150,6 +174,7 @@ class _Audit:
         self._check_holds(known)
         self._check_sides(known)
         self._check_precedence(known)
+        self._check_expected_counts()
         self._check_safety(known)
         self._check_tools(known)
         self._check_workspaces(known)
@@ -358,6 +383,22 @@ class _Audit:
                         gone = removal.get(a.id)
                         if gone is None or gone.end > work.start + EPS:
                             self._flag_order(rule, a, b, work, gone)
+
+    def _check_expected_counts(self) -> None:
+        """**expected_count**: with no truth, no part is worked on while a label whose parts hold it
+        by a precedence rule was seen fewer times than the pack expects (the missing ones may hold it)."""
+        found = Counter(p.label for p in self.parts.values())
+        short = {label: count for label, count in self.expected.items() if found[label] < count.low}
+        for part in self.parts.values():
+            work = self.first_work.get(part.id)
+            if work is None:
+                continue
+            for label, count in short.items():
+                for rule in self.pack.holding_rules(label, part.label) if label != part.label else ():
+                    self.checks += 1
+                    self.flag("expected_count", rule.name, [work], f"{part.id} ({part.label}) is worked on at "
+                              f"{work.start:.2f} s with {found[label]} {label} seen where the pack expects "
+                              f"{count.format()}; rule '{rule.name}' puts every {label} first")
 
     def _check_all(self, rule: Rule, a_parts: list[PartInstance], b_parts: list[PartInstance],
                    first_work: dict[str, Interval], removal: dict[str, Interval]) -> None:

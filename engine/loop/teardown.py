@@ -7,7 +7,8 @@ The loop is a perceived run of the scheduler (``run_perceived``): its parts come
 instead of a scene, and the loop's ``Reconciler`` re-scans, reconciles and recovers where the
 scheduler reports a failure or no ready work. ``run_teardown`` wires it to a journal and to whoever
 listens, carries a resumed run's record on, audits the whole timeline on its own
-(``engine.audit.checks``) against every part the scans saw, and asks the world whether the device
+(``engine.audit.checks``) against every part the scans saw and the world's truth where there is one
+(else the pack's expected counts), and asks the world whether the device
 is empty (``engine.loop.verdict``): a run is complete only when the world's count (or, with no
 truth, the pack's expected counts) says so.
 """
@@ -536,7 +537,8 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
     intervals = (*state.intervals, *(replace(i, start=i.start + offset, end=i.end + offset) for i in run.intervals))
     scene = Scene(tuple(seen.values()), starting_side(pack, state.config.get("side")), source=scanner.source)
     removed = tuple(dict.fromkeys((*state.removed, *run.removed)))
-    audit = audit_run(pack, scene, cell, intervals)
+    truth = verdict.truth.instances if verdict.truth is not None else None  # else the pack's expectations
+    audit = audit_run(pack, scene, cell, intervals, truth=truth, device=device)
     return TeardownResult(run, intervals, removed, scene, audit, verdict, stopped, parked)
 
 

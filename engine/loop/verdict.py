@@ -38,6 +38,7 @@ class DeviceTruth:
     source: str                   # whose truth it is, labelled (never perception)
     parts: int
     left: tuple[PartLeft, ...]
+    instances: tuple[PartInstance, ...] = ()  # the device's parts as loaded, under the world's ids (the audit's truth)
 
 
 @runtime_checkable

@@ -134,7 +134,7 @@ class KinematicExecutor(DiscreteEventExecutor):
         device, now = self._device, self.clock()
         left = tuple(PartLeft(p.id, p.label, "in the device") for p in device.parts.values()
                      if not device.gone_by(p.id, now))
-        return DeviceTruth(TRUTH, len(device.parts), left)
+        return DeviceTruth(TRUTH, len(device.parts), left, tuple(device.parts.values()))
 
     def replay(self, state: JournalState) -> None:
         """Rebuild to a journal: every part whose removal completed (or whose drop into a bin is on

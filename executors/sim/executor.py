@@ -194,12 +194,17 @@ class SimExecutor(Executor):
     def device_truth(self) -> DeviceTruth:
         """The model's parts as the world's bodies have them now: every one that is not in a bin
         is left (in the device, on a tool, or out of the device in no bin: carried off on or inside
-        another part, or dropped); a screw the model lacks (``missing_screw``) never was there."""
+        another part, or dropped); a screw the model lacks (``missing_screw``) never was there. Its
+        instances are the model's ground truth as loaded (``sim.ground_truth``), those there."""
+        from sim.ground_truth import ground_truth_scene
+
         world = self._world()
         where = {p: w for p, w in world.locations().items() if w != "missing"}
         left = tuple(PartLeft(p, world.model.parts[p].label, _WHERE.get(w) or _on_tool(w))
                      for p, w in where.items() if not w.startswith("bin:"))
-        return DeviceTruth(TRUTH, len(where), left)
+        device = self.device
+        loaded = ground_truth_scene(world.model, device.pack, world.cell).instances if device is not None else ()
+        return DeviceTruth(TRUTH, len(where), left, tuple(p for p in loaded if p.id in where))
 
     # -- after a stop, and a resumed run -------------------------------------------------------
     def home_all(self) -> list[str]:
