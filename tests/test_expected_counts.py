@@ -26,8 +26,10 @@ from engine.scheduling.scheduler import Scheduler
 from engine.scheduling.state import AT_HOME
 from executors.kinematic import KinematicExecutor
 from executors.kinematic.scanner import KinematicOracleScanner
+from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
+from sim.scanner import OracleScanner
 from tests.conftest import REPO, egrap
 
 MISSED = "lid_screw_3"
@@ -224,3 +226,16 @@ def test_a_teardown_over_a_screw_no_scan_saw_fails_the_audit_by_the_truth_and_ex
     log = (run / "teardown.log").read_text()
     assert "precedence [lid_screws_hold_lid]: lid is worked on at" in log
     assert f"while {MISSED} is in place (never removed)" in log
+
+
+@pytest.mark.slow
+def test_the_sims_truth_fails_the_audit_of_a_lid_worked_on_over_a_screw_never_seen() -> None:
+    pack, cell = load_pack("hdd_3_5"), load_cell()
+    with SimExecutor("seagate", seed=2) as executor:
+        executor.setup(cell)
+        executor.load_device(pack, ())
+        result = run_teardown(pack, cell, executor, Misses(OracleScanner(lambda: executor.world, pack), MISSED))
+    assert result.verdict.truth is not None and MISSED in {p.id for p in result.verdict.truth.instances}
+    assert not result.audit.passed and not result.complete
+    assert any((v.check, v.rule, v.intervals[0].part) == ("precedence", "lid_screws_hold_lid", "lid")
+               and f"while {MISSED} is in place" in v.message for v in result.audit.violations)
