@@ -32,8 +32,9 @@ def rule_edges(pack: Pack, parts: list[PartInstance]) -> tuple[Edge, ...]:
 
 
 def result_from_journal(state: JournalState, pack: Pack, cell: Cell, simulated: bool, source: str,
-                        scans: int, verdict: Verdict | None) -> TeardownResult:
-    """The result of the run ``state`` records as ended, its audit run again; ``source`` is what saw,
+                        scans: int, verdict: Verdict | None, device: str | None = None) -> TeardownResult:
+    """The result of the run ``state`` records as ended, its audit run again (by the verdict's truth
+    where it has one, else by the counts ``pack`` expects of ``device``); ``source`` is what saw,
     ``scans`` how many scans it made and ``verdict`` whether the device was left empty (all three
     the ``end`` record's; a journal written before verdicts were kept is judged by the pack's
     expected counts against the parts it saw)."""
@@ -42,7 +43,8 @@ def result_from_journal(state: JournalState, pack: Pack, cell: Cell, simulated: 
                     seen=tuple(seen), scans=scans, reopened=tuple(state.reopened),
                     recoveries=tuple(state.recoveries), vanished=tuple(state.vanished))
     scene = Scene(tuple(seen), sides_in_order(pack)[0], source=source)
-    audit = audit_run(pack, scene, cell, state.intervals)
-    judged = verdict if verdict is not None else judge(None, pack, seen)
+    judged = verdict if verdict is not None else judge(None, pack, seen, device)
+    truth = judged.truth.instances if judged.truth is not None else None
+    audit = audit_run(pack, scene, cell, state.intervals, truth=truth, device=device)
     stopped = None if judged.passed else judged.stop_reason()
     return TeardownResult(run, tuple(state.intervals), tuple(state.removed), scene, audit, judged, stopped, ())

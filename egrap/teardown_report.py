@@ -7,9 +7,10 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from engine.actions.roles import Role
+from engine.audit.checks import unseen_parts
 from engine.audit.time_use import KINDS, Stretch, arm_time, totals
 from engine.graph.edge import Edge
-from engine.loop.journal import JournalState, steps_key
+from engine.loop.journal import JournalState, part_from_record, part_record, steps_key
 from engine.loop.teardown import TeardownResult
 from engine.loop.verdict import DeviceTruth, PartLeft, Verdict
 from engine.pack.model import Pack
@@ -74,7 +75,7 @@ def summary(pack: Pack, arms: Sequence[str], result: TeardownResult, struck: Ite
     run = result.run
     return {
         "result": "complete" if result.complete else ("audit failed" if not result.audit.passed else "incomplete"),
-        "verdict": verdict_report(result.verdict),
+        "verdict": verdict_report(result.verdict, result.seen.instances),
         "makespan_s": round(result.makespan, 3),
         "layers_s": {k: round(v, 3) for k, v in layer_times(pack, result.intervals, seen).items()},
         "time_use_s": layer_time_use(pack, arms, result.intervals, seen, record),
@@ -97,23 +98,28 @@ def summary(pack: Pack, arms: Sequence[str], result: TeardownResult, struck: Ite
     }
 
 
-def verdict_report(verdict: Verdict) -> dict[str, Any]:
+def verdict_report(verdict: Verdict, seen: Sequence[PartInstance] = ()) -> dict[str, Any]:
     """The verdict as the report keeps it: whose account it is (the simulator's ground truth, or
-    the pack's expected counts where there is no truth), the parts the world still holds, and why
-    the device is not empty."""
+    the pack's expected counts where there is no truth), the parts the world still holds, why the
+    device is not empty, and the world's parts no part ``seen`` stood for (``unseen``, where there
+    are any: what the audit checked as present besides the parts seen)."""
     truth = verdict.truth
+    unseen = unseen_parts(seen, truth.instances) if truth is not None else []
     return {"source": verdict.source, "passed": verdict.passed, "failures": list(verdict.failures),
             **({"device_parts": truth.parts,
                 "parts_left": [{"part": p.part, "label": p.label, "where": p.where} for p in truth.left]}
-               if truth is not None else {})}
+               if truth is not None else {}),
+            **({"unseen": [part_record(p) for p in unseen]} if unseen else {})}
 
 
 def verdict_from_report(data: Mapping[str, Any]) -> Verdict:
-    """The verdict ``verdict_report`` wrote, read back (a journal's ``end`` record keeps it)."""
+    """The verdict ``verdict_report`` wrote, read back (a journal's ``end`` record keeps it); its
+    truth's instances are the unseen parts it kept (the audit's truth, less what was seen)."""
     truth = None
     if "parts_left" in data:
         left = tuple(PartLeft(p["part"], p["label"], p["where"]) for p in data["parts_left"])
-        truth = DeviceTruth(data["source"], int(data["device_parts"]), left)
+        unseen = tuple(part_from_record(p) for p in data.get("unseen", ()))
+        truth = DeviceTruth(data["source"], int(data["device_parts"]), left, unseen)
     return Verdict(data["source"], tuple(data["failures"]), truth)
 
 

@@ -296,7 +296,7 @@ def journal_summary(state: JournalState, pack: Pack, cell: Cell) -> tuple[Teardo
     verdict = verdict_from_report(ended["verdict"]) if "verdict" in ended \
         else NOT_JUDGED if ended.get("result") in (None, "interrupted") else None
     result = result_from_journal(state, pack, cell, simulated, str(ended.get("scanner", config["scanner"])),
-                                 int(ended.get("scans", 0)), verdict)
+                                 int(ended.get("scans", 0)), verdict, device_name(config))
     struck = [(f["fault"], f["where"]) for f in ended.get("faults_struck", [])]
     return result, summary(pack, list(cell.arms), result, struck, state)
 

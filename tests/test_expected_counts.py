@@ -16,6 +16,7 @@ from egrap import teardown_run
 from engine.audit.checks import audit_run
 from engine.cell.loader import load_cell
 from engine.cell.model import Cell
+from engine.loop.journal import JOURNAL_NAME, read_journal
 from engine.loop.teardown import LOOKS_AGAIN, run_perceived, run_teardown
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
@@ -239,3 +240,24 @@ def test_the_sims_truth_fails_the_audit_of_a_lid_worked_on_over_a_screw_never_se
     assert not result.audit.passed and not result.complete
     assert any((v.check, v.rule, v.intervals[0].part) == ("precedence", "lid_screws_hold_lid", "lid")
                and f"while {MISSED} is in place" in v.message for v in result.audit.violations)
+
+
+def test_the_outputs_rebuilt_from_the_journal_audit_by_the_same_truth(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    build = teardown_run.build_executor
+
+    def missing(*args: Any, **kwargs: Any) -> tuple[Any, Scanner]:
+        backend, scanner = build(*args, **kwargs)
+        return backend, Misses(scanner, MISSED)
+
+    monkeypatch.setattr(teardown_run, "build_executor", missing)
+    run = tmp_path / "run"
+    egrap("teardown", "--executor", "kinematic", "--device", "seagate", "--seed", "1", "--run-dir", str(run),
+          "--no-live")
+    report = json.loads((run / "report.json").read_text())
+    unseen = {p["id"] for p in report["verdict"]["unseen"]}  # what the audit checked besides the parts seen
+    assert MISSED in unseen and "case" in unseen and "lid" not in unseen  # the run stopped before the layers below
+    state = read_journal(run / JOURNAL_NAME)
+    pack = load_pack("hdd_3_5")
+    rebuilt, data = teardown_run.journal_summary(state, pack, load_cell(state.config["cell"]))
+    assert rebuilt.audit.violations and data["audit"] == report["audit"] and data["result"] == "audit failed"

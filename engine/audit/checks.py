@@ -129,7 +129,7 @@ def audit_run(pack: Pack, scene: Scene, cell: Cell, intervals: Iterable[Interval
     run must satisfy, and checks the intervals against it. It does not check reach, retry policies,
     where an idle arm waits, or that the run is complete."""
     if truth is not None:
-        return _Audit(pack, replace(scene, instances=(*scene.instances, *_unseen(scene.instances, truth))),
+        return _Audit(pack, replace(scene, instances=(*scene.instances, *unseen_parts(scene.instances, truth))),
                       cell, tuple(intervals), {}).run()
     expected = {name: count for name, label in pack.labels.items() if (count := label.expects(device)) is not None}
     return _Audit(pack, scene, cell, tuple(intervals), expected).run()
@@ -138,7 +138,7 @@ def audit_run(pack: Pack, scene: Scene, cell: Cell, intervals: Iterable[Interval
 TRUTH_MATCH = 0.01  # m: a seen part this near a true part of its label is that part
 
 
-def _unseen(seen: Sequence[PartInstance], truth: Sequence[PartInstance]) -> list[PartInstance]:
+def unseen_parts(seen: Sequence[PartInstance], truth: Sequence[PartInstance]) -> list[PartInstance]:
     """Each true part no seen part stands for (the same id, or the same label within TRUTH_MATCH)."""
     ids = {p.id for p in seen}
     return [t for t in truth if t.id not in ids and not any(
