@@ -51,6 +51,19 @@ class Misses:
         return [p for p in parts if p.id != self.part_id] if missing else parts
 
 
+class MissesFromAbove(Misses):
+    """Misses the part in every scan; a look from its other viewpoints (``LooksAgain``) sees it
+    where ``found`` (else misses it there too)."""
+
+    def __init__(self, inner: Scanner, part_id: str, found: bool):
+        super().__init__(inner, part_id)
+        self.found, self.looked_again = found, 0
+
+    def look_again(self, side: str) -> list[PartInstance]:
+        self.looked_again += 1
+        return list(self.inner.scan(side)) if self.found else self.scan(side)
+
+
 def _pack(folder: Path, expected: str) -> Path:
     """The HDD pack (with its device models) copied into ``folder``, in format 2, its lid screw
     given ``expected_count: EXPECTED``."""
@@ -106,6 +119,19 @@ def test_a_lid_screw_missed_at_first_and_seen_on_a_re_scan_lets_the_run_complete
     lid = min(i.start for i in result.intervals if i.part == "lid")
     screw_out = max(i.end for i in result.intervals if i.part == MISSED)
     assert screw_out <= lid  # the screw seen late still came out before the lid was lifted
+
+
+@pytest.mark.parametrize("found", [True, False])
+def test_a_scanner_with_other_viewpoints_is_asked_to_look_from_them(tmp_path: Path, cell: Cell, found: bool) -> None:
+    pack = load_pack(_pack(tmp_path / "pack", "7"))
+    executor = _kinematic(pack, cell)
+    scanner = MissesFromAbove(KinematicOracleScanner(executor), MISSED, found)
+    result = run_teardown(pack, cell, executor, scanner, device="seagate")
+    assert scanner.looked_again == (1 if found else LOOKS_AGAIN)
+    assert result.complete is found and ("lid" in result.removed) is found
+    if not found:
+        assert result.run.blocked["lid"].startswith(f"expected 7 screw, saw 6 after {LOOKS_AGAIN} re-scans from "
+                                                    "other viewpoints looked for them: lid not lifted")
 
 
 @pytest.mark.parametrize("expected, stops", [

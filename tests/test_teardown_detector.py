@@ -69,6 +69,8 @@ def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack: Pack, detector: Torch
         if part.id in second:
             assert math.dist(second[part.id].position, part.position) < (0.001 if part.label == "screw" else 0.003)
     assert scanner.scan("bottom") == []  # the camera sees the side that is up
+    again = {p.id for p in scanner.look_again("top")}  # the scan's views and the closer ones, whatever is new
+    assert scanner.frames == 3 * frames + 2 * len(CLOSER_POSES) and again == set(second)
     executor.shutdown()
 
 

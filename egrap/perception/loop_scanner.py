@@ -183,6 +183,17 @@ class DetectorScanner:
 
     def scan(self, side: str) -> list[PartInstance]:
         """Look at the device now (on the world's clock) and report the parts seen on ``side``."""
+        return self._look(side, self.poses, self.second_look)
+
+    def look_again(self, side: str) -> list[PartInstance]:
+        """Look for parts missed so far from the scan's viewpoints and the second look's closer ones
+        (whether or not anything is new: they cover only part of the device, so never alone), and
+        report the parts seen on ``side`` as a scan does."""
+        return self._look(side, (*self.poses, *self.second_look), ())
+
+    def _look(self, side: str, poses: Sequence[tuple[float, float, float]],
+              second_look: Sequence[tuple[float, float, float]]) -> list[PartInstance]:
+        """A scan from ``poses``, and from ``second_look`` when they show a part not known yet."""
         world = self.executor.world
         if world is None:
             raise EgrapError("detector scanner: the sim has no world yet (the device is not loaded)")
@@ -202,12 +213,12 @@ class DetectorScanner:
                 self.executor.run_own(other, world.home_action(other))
         self.known.carried(a.part for a in self.executor.succeeded
                            if a.part is not None and a.label is not None and a.template == self._last(a.label))
-        tracker, _, frames = track_views(self._views(arm, self.poses), self.detector, world.cell.holder)
+        tracker, _, frames = track_views(self._views(arm, poses), self.detector, world.cell.holder)
         found = {p.track: p for p in tracker.parts()}
-        if self.second_look and not self.executor.stopped and self.known.novel(self._confirmed(found.values(), side)):
+        if second_look and not self.executor.stopped and self.known.novel(self._confirmed(found.values(), side)):
             # something new in view (a layer just revealed): look again, closer, before it counts; nothing
             # moved meanwhile, so a part the first views confirmed stays even if the closer ones miss it
-            tracker, _, more = track_views(self._views(arm, self.second_look), self.detector, world.cell.holder,
+            tracker, _, more = track_views(self._views(arm, second_look), self.detector, world.cell.holder,
                                            tracker)
             found.update((p.track, p) for p in tracker.parts())
             frames += more

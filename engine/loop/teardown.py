@@ -31,7 +31,7 @@ from engine.loop.reveals import revealing_labels
 from engine.loop.verdict import Verdict, judge
 from engine.pack.model import Pack
 from engine.protocols.executor import Executor
-from engine.protocols.scanner import RunListener, Scanner
+from engine.protocols.scanner import LooksAgain, RunListener, Scanner
 from engine.records import FailureReason, Interval, Outcome, Resumed, RunResult
 from engine.scene.model import PartInstance, Scene
 from engine.scene.sides import sides_in_order, starting_side
@@ -163,19 +163,21 @@ class Reconciler(Lookout):
         if self.scans and part is not None and part.label in self.reveals:
             self.rescan()
 
-    def rescan(self, failed: str | None = None) -> None:
+    def rescan(self, failed: str | None = None, again: bool = False) -> None:
         """Scan the side that is up and reconcile: new parts enter the graph, a part reported done
         but still seen is re-opened (unless its chain leaves it in place and the scan sees it in the
         state that left: unplugged, loosened), an untouched part that moved is replaced at its new pose, an
         untouched part no longer seen leaves. Parts an arm works on now are left alone; ``failed``, the
         part whose failure the scan is for, does not leave unseen (its failure is decided on next).
         A scan the executor's stop cut short (or found stopped) is no view of the device: nothing is
-        reconciled from it, and the run stops."""
+        reconciled from it, and the run stops. ``again``: a look for expected parts no scan saw, from
+        the scanner's other viewpoints where it has them (``LooksAgain``)."""
         state = self.state
         at = state.executor.clock()
         state.listener.scanning(state.side, at)
+        looks = self.scanner.look_again if again and isinstance(self.scanner, LooksAgain) else self.scanner.scan
         try:
-            view = {p.id: p for p in self.scanner.scan(state.side)}
+            view = {p.id: p for p in looks(state.side)}
         finally:  # a scan that raised ended too
             state.listener.scanned(state.side, at, state.executor.clock())
         self.scans += 1
@@ -245,22 +247,24 @@ class Reconciler(Lookout):
 
     def settled(self) -> bool:
         """Nothing runs and nothing can start. Where parts are held back for expected parts no scan
-        saw, look again (up to LOOKS_AGAIN times); when they are still missing, every arm goes home
-        and the run stops with the reason, each held part blocked by it (never lifted)."""
+        saw, look again (up to LOOKS_AGAIN times, from the scanner's other viewpoints where it has
+        them); when they are still missing, every arm goes home and the run stops with the reason,
+        each held part blocked by it (never lifted)."""
         state = self.state
         if not state.graph.held_back or state.stopped is not None:
             return False
         if self.looks < LOOKS_AGAIN:
             self.looks += 1
-            self.rescan()
+            self.rescan(again=True)
             return True
         missing = self._missing()
         held = sorted(state.graph.held_back)
+        views = " from other viewpoints" if isinstance(self.scanner, LooksAgain) else ""
         _home_each(self.scheduler, [arm for arm in state.arms
                                     if math.dist(state.pose[arm], state.arms[arm].home) > AT_HOME], None)
         for part_id in held:
             label = state.graph.instance(part_id).label
-            why = "; ".join(f"{s.format()} after {self.looks} re-scans looked for them: {part_id} not lifted "
+            why = "; ".join(f"{s.format()} after {self.looks} re-scans{views} looked for them: {part_id} not lifted "
                             f"(rule {', '.join(r.name for r in state.pack.holding_rules(s.label, label))})"
                             for s in missing[label])
             state.graph.let_through(part_id)

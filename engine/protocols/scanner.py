@@ -31,6 +31,16 @@ class Scanner(Protocol):
         ...
 
 
+@runtime_checkable
+class LooksAgain(Protocol):
+    """A scanner that can look for parts missed so far from viewpoints other than its scan's (the
+    loop asks it when parts the pack expects are still unseen)."""
+
+    def look_again(self, side: str) -> Sequence[PartInstance]:
+        """The parts seen now on ``side``, as ``scan`` reports them, looked for from the other viewpoints."""
+        ...
+
+
 class RunListener:
     """Hooks a run calls as it goes; each does nothing unless overridden."""
 
