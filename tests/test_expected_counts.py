@@ -172,6 +172,19 @@ def test_a_range_whose_min_is_above_its_max_is_refused_where_it_is_written(tmp_p
     assert "min (8) is above its max (6)" in done.stderr + done.stdout
 
 
+@pytest.mark.parametrize("expected, message", [
+    ("seven", "labels.screw.expected_count: expected an integer or a mapping, got a string 'seven'"),
+    ("{min: 3}", "labels.screw.expected_count: 'max' is a dependency of 'min'"),
+    ("{by_device: {seagate: {min: 9}}}", "labels.screw.expected_count.by_device.seagate: missing required key 'max'"),
+    ("{mn: 3, max: 4}", "unknown key 'mn'; did you mean 'min'?"),
+])
+def test_a_malformed_expected_count_is_refused_where_it_is_written(tmp_path: Path, expected: str,
+                                                                   message: str) -> None:
+    folder = _pack(tmp_path / "pack", expected)
+    done = egrap("validate", str(folder))
+    assert done.returncode != 0 and message in done.stdout + done.stderr
+
+
 def test_the_command_stops_before_the_lid_and_exits_1_with_the_reason(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     folder = _pack(tmp_path / "pack", "7")
