@@ -196,7 +196,8 @@ class Resumed:
     """Where a perceived run picks up (from its journal): the side up, the sides already turned
     up, the parts whose removal completed (in order), the parts part-way through their chain, the
     parts seen and not yet worked on (they stay in the graph until a re-scan explains their
-    absence), where each arm stands and what tool it carries, and the budgets spent."""
+    absence), where each arm stands and what tool it carries, the budgets spent, and every part seen
+    (what the pack's expected counts are met by)."""
 
     side: str | None = None
     visited: frozenset[str] = frozenset()
@@ -208,6 +209,7 @@ class Resumed:
     tools: Mapping[str, str] = field(default_factory=dict)   # arm -> the tool its last tool change mounted
     tries: Tries = Tries()
     holds: tuple[tuple[Interval, PartInstance], ...] = ()  # holds taken and never let go: the take-hold, its part
+    seen: tuple[PartInstance, ...] = ()  # every part the record saw (removed and vanished ones too)
 
 
 def save_timeline(path: Path, intervals: Iterable[Interval], meta: dict[str, Any]) -> None:

@@ -13,10 +13,13 @@ from typing import Any
 import pytest
 
 from egrap import teardown_run
+from egrap.teardown_progress import Progress
+from egrap.teardown_run import RunRecord, new_config, run_in_folder
 from engine.audit.checks import audit_run
 from engine.cell.loader import load_cell
 from engine.cell.model import Cell
-from engine.loop.journal import JOURNAL_NAME, read_journal
+from engine.defaults import DEFAULT_CELL
+from engine.loop.journal import JOURNAL_NAME, RecordKill, kill_after, read_journal
 from engine.loop.teardown import LOOKS_AGAIN, run_perceived, run_teardown
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
@@ -300,3 +303,25 @@ def test_the_outputs_rebuilt_from_the_journal_audit_by_the_same_truth(
     pack = load_pack("hdd_3_5")
     rebuilt, data = teardown_run.journal_summary(state, pack, load_cell(state.config["cell"]))
     assert rebuilt.audit.violations and data["audit"] == report["audit"] and data["result"] == "audit failed"
+
+
+def test_a_resumed_run_counts_the_parts_its_journal_saw(tmp_path: Path) -> None:
+    pack = str(_pack(tmp_path / "pack", "7"))
+    config = new_config(pack, "seagate", 5, DEFAULT_CELL, "kinematic", [], scanner="oracle")
+
+    def run(folder: Path, kill_at: int | None = None) -> RunRecord | None:
+        state = read_journal(folder / JOURNAL_NAME) if (folder / JOURNAL_NAME).is_file() else None
+        try:
+            return run_in_folder(config, folder, Progress(state.offset if state else 0.0), state, drawings=False,
+                                 durable=False, after_record=kill_after(kill_at) if kill_at else None)
+        except RecordKill:
+            return None
+
+    records = [json.loads(line) for line in (run(tmp_path / "reference") and
+                                             (tmp_path / "reference" / JOURNAL_NAME)).read_text().splitlines()]
+    screws = [n for n, r in enumerate(records, 1) if r["kind"] == "removed" and r["part"].startswith("lid_screw")]
+    folder = tmp_path / "run"
+    assert run(folder, screws[-1]) is None  # killed with every lid screw out, the lid not yet lifted
+    record = run(folder)  # the screws it removed are seen no more, but they were seen: the lid goes
+    assert record is not None and record.result.complete, record and record.result.stopped
+    assert "lid" in record.result.removed

@@ -240,7 +240,8 @@ class JournalState:
                       dict(self.recovered), dict(self.repicked))
         holds = tuple((take, self.seen[take.part]) for take in self.unreleased.values() if take.part in self.seen)
         return Resumed(self.side, frozenset(self.visited), tuple(self.removed), underway, present,
-                       dict(self.poses), frozenset(self.adrift), dict(self.tools), tries, holds)
+                       dict(self.poses), frozenset(self.adrift), dict(self.tools), tries, holds,
+                       tuple(self.seen.values()))
 
     def underway_on(self) -> dict[str, str]:
         """Parts part-way through their chain and the arm whose last action left them where they are."""

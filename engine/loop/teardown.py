@@ -370,8 +370,9 @@ def _take_up(scheduler: Scheduler, reconciler: Reconciler, resume: Resumed) -> N
     action it reached; an untouched one stays until a re-scan explains its absence, as in a run
     never killed), the budgets spent, each arm's tool, each arm that is not home taken home
     before the first re-scan and the first job (``Jobs.run_alone``), and then each part left on a
-    tool finished by its arm."""
+    tool finished by its arm. Every part the record saw counts towards the pack's expected counts."""
     state, executor = scheduler.state, scheduler.executor
+    reconciler.seen.update((p.id, p) for p in resume.seen)  # as a run never killed: counted once seen
     state.removed.extend(resume.removed)
     order = sides_in_order(state.pack)
     state.pending = {s: list[PartInstance]() for s in order[order.index(state.side) + 1:] if s not in resume.visited}
