@@ -317,8 +317,8 @@ def test_a_resumed_run_counts_the_parts_its_journal_saw(tmp_path: Path) -> None:
         except RecordKill:
             return None
 
-    records = [json.loads(line) for line in (run(tmp_path / "reference") and
-                                             (tmp_path / "reference" / JOURNAL_NAME)).read_text().splitlines()]
+    assert run(tmp_path / "reference") is not None
+    records = [json.loads(line) for line in (tmp_path / "reference" / JOURNAL_NAME).read_text().splitlines()]
     screws = [n for n, r in enumerate(records, 1) if r["kind"] == "removed" and r["part"].startswith("lid_screw")]
     folder = tmp_path / "run"
     assert run(folder, screws[-1]) is None  # killed with every lid screw out, the lid not yet lifted
