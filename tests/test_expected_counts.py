@@ -19,6 +19,7 @@ from engine.audit.checks import audit_run
 from engine.cell.loader import load_cell
 from engine.cell.model import Cell
 from engine.defaults import DEFAULT_CELL
+from engine.loop.expectations import held_by
 from engine.loop.journal import JOURNAL_NAME, RecordKill, kill_after, read_journal
 from engine.loop.teardown import LOOKS_AGAIN, run_perceived, run_teardown
 from engine.pack.loader import load_pack
@@ -325,3 +326,22 @@ def test_a_resumed_run_counts_the_parts_its_journal_saw(tmp_path: Path) -> None:
     record = run(folder)  # the screws it removed are seen no more, but they were seen: the lid goes
     assert record is not None and record.result.complete, record and record.result.stopped
     assert "lid" in record.result.removed
+
+
+def test_what_an_expected_label_holds_comes_from_the_pack_s_precedence_rules_on_its_side(tmp_path: Path) -> None:
+    folder = _pack(tmp_path / "pack", "7")
+    path = folder / "pack.yaml"
+    text = path.read_text()
+    for label in ("platter_holder_screw", "case_bottom_screw"):
+        text = text.replace(f"  {label}:\n    category: fastener\n",
+                            f"  {label}:\n    category: fastener\n    expected_count: 5\n")
+    text = text.replace("rules:\n", "rules:\n  - name: fasteners_before_covers\n    kind: precedence\n"
+                                    "    before: {category: fastener, layer: [L1, L3]}\n"
+                                    "    after: {category: [cover, chassis]}\n"
+                                    "    relation: {type: all}\n", 1)
+    path.write_text(text)
+    pack = load_pack(folder)
+    assert held_by(pack) == {"screw": {"lid"}, "platter_holder_screw": {"platter_holder", "platter"},
+                             "case_bottom_screw": {"pcb", "case"}}  # not the lid: rules link one side's parts
+    assert not pack.holding_rules("case_bottom_screw", "lid") and not pack.holding_rules("screw", "case")
+    assert [r.name for r in pack.holding_rules("platter_holder_screw", "platter")] == ["holder_screws_hold_platter"]

@@ -262,7 +262,10 @@ class Pack:
         return None
 
     def holding_rules(self, fastener: str, held: str) -> tuple[Rule, ...]:
-        """The precedence rules by which parts of label ``fastener`` hold parts of label ``held``."""
+        """The precedence rules by which parts of label ``fastener`` hold parts of label ``held`` (none
+        across sides: rules link the parts of one side)."""
+        if self.side_of(fastener) != self.side_of(held):
+            return ()
         return tuple(r for r in self.rules if r.kind == "precedence"
                      and r.before.matches(self.labels[fastener]) and r.after.matches(self.labels[held]))
 
