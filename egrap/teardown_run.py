@@ -275,7 +275,7 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
         try:
             result = run_teardown(the_pack, the_cell, backend, scanner,
                                   listener=Listeners(journal, progress, starts, *listeners), resume=state,
-                                  recovery=bool(config.get("recovery", True)))
+                                  recovery=bool(config.get("recovery", True)), device=device_name(config))
             struck = list(backend.world.dice.struck) if isinstance(backend, SimExecutor) and backend.world else []
             record = read_journal(path)  # this session's record and every earlier one's
             data = summary(the_pack, list(the_cell.arms), result, struck, record)
@@ -311,7 +311,7 @@ def journal_summary(state: JournalState, pack: Pack, cell: Cell) -> tuple[Teardo
     verdict = verdict_from_report(ended["verdict"]) if "verdict" in ended \
         else NOT_JUDGED if ended.get("result") in (None, "interrupted") else None
     result = result_from_journal(state, pack, cell, simulated, str(ended.get("scanner", config["scanner"])),
-                                 int(ended.get("scans", 0)), verdict)
+                                 int(ended.get("scans", 0)), verdict, device_name(config))
     struck = [(f["fault"], f["where"]) for f in ended.get("faults_struck", [])]
     return result, summary(pack, list(cell.arms), result, struck, state)
 

@@ -110,4 +110,9 @@ def _in_force(hazard: Hazard, present: Mapping[str, int], seen: Mapping[str, int
 
 
 def _expected(pack: Pack, labels: Sequence[str]) -> str:
-    return ", ".join(f"{pack.labels[n].expected_count} {n}" for n in labels)
+    return ", ".join(f"{_count(pack, n)} {n}" for n in labels)
+
+
+def _count(pack: Pack, label: str) -> str:
+    count = pack.labels[label].expects()
+    return count.format() if count is not None else "some"

@@ -7,7 +7,8 @@ The loop is a perceived run of the scheduler (``run_perceived``): its parts come
 instead of a scene, and the loop's ``Reconciler`` re-scans, reconciles and recovers where the
 scheduler reports a failure or no ready work. ``run_teardown`` wires it to a journal and to whoever
 listens, carries a resumed run's record on, audits the whole timeline on its own
-(``engine.audit.checks``) against every part the scans saw, and asks the world whether the device
+(``engine.audit.checks``) against every part the scans saw and the world's truth where there is one
+(else the pack's expected counts), and asks the world whether the device
 is empty (``engine.loop.verdict``): a run is complete only when the world's count (or, with no
 truth, the pack's expected counts) says so.
 """
@@ -24,12 +25,13 @@ from engine.actions.factory import Action
 from engine.audit.checks import AuditReport, audit_run
 from engine.cell.model import Cell
 from engine.errors import EgrapError
+from engine.loop.expectations import Shortfall, held_by, shortfalls
 from engine.loop.journal import REPICKED, JournalState
 from engine.loop.reveals import revealing_labels
 from engine.loop.verdict import Verdict, judge
 from engine.pack.model import Pack
 from engine.protocols.executor import Executor
-from engine.protocols.scanner import RunListener, Scanner
+from engine.protocols.scanner import LooksAgain, RunListener, Scanner
 from engine.records import FailureReason, Interval, Outcome, Resumed, RunResult
 from engine.scene.model import PartInstance, Scene
 from engine.scene.sides import sides_in_order, starting_side
@@ -40,6 +42,7 @@ from engine.scheduling.state import AT_HOME, Job, Progress, RunState
 MOVED = 5e-4  # m: an untouched part a scan sees this far from where the graph has it has moved
 MAX_RECOVERIES = 3  # failures of one part a re-scan may explain before the retry policy decides alone
 MAX_REOPENS = 3  # times one part may be re-opened (reported done, still seen) before the run stops
+LOOKS_AGAIN = 2  # re-scans for parts the pack expects and no scan saw, before what they hold is given up on
 REPICK_ON = frozenset({FailureReason.LOST_SUCTION.value, FailureReason.SLIP.value})  # re-scan, pick again
 
 
@@ -116,11 +119,18 @@ class Listeners(RunListener):
 class Reconciler(Lookout):
     """The loop's side of a perceived run: it re-scans the side that is up when a job fails, the
     device turns, a removal may reveal something (``removed``) or the ready work runs out,
-    reconciles the graph with what it sees, and explains what failures it can (``recovers``)."""
+    reconciles the graph with what it sees, and explains what failures it can (``recovers``).
 
-    def __init__(self, scheduler: Scheduler, scanner: Scanner):
-        self.scheduler, self.scanner = scheduler, scanner
+    It holds back every untouched part that a label seen fewer times than the pack expects of
+    ``device`` (its family; None: the pack's default counts) would hold by a precedence rule; when
+    nothing else can go, it looks again (``settled``), and after LOOKS_AGAIN looks that still miss
+    them it takes the arms home and stops the run, never lifting what they may hold."""
+
+    def __init__(self, scheduler: Scheduler, scanner: Scanner, device: str | None = None):
+        self.scheduler, self.scanner, self.device = scheduler, scanner, device
         self.reveals = revealing_labels(scheduler.pack)
+        self.holds = held_by(scheduler.pack)
+        self.looks = 0  # re-scans for missing expected parts since parts were first held back for them
         self.looked_at: float | None = None  # the clock when the last scan's view was reconciled
         self.seen: dict[str, PartInstance] = {}
         self.scans = 0
@@ -153,19 +163,21 @@ class Reconciler(Lookout):
         if self.scans and part is not None and part.label in self.reveals:
             self.rescan()
 
-    def rescan(self, failed: str | None = None) -> None:
+    def rescan(self, failed: str | None = None, again: bool = False) -> None:
         """Scan the side that is up and reconcile: new parts enter the graph, a part reported done
         but still seen is re-opened (unless its chain leaves it in place and the scan sees it in the
         state that left: unplugged, loosened), an untouched part that moved is replaced at its new pose, an
         untouched part no longer seen leaves. Parts an arm works on now are left alone; ``failed``, the
         part whose failure the scan is for, does not leave unseen (its failure is decided on next).
         A scan the executor's stop cut short (or found stopped) is no view of the device: nothing is
-        reconciled from it, and the run stops."""
+        reconciled from it, and the run stops. ``again``: a look for expected parts no scan saw, from
+        the scanner's other viewpoints where it has them (``LooksAgain``)."""
         state = self.state
         at = state.executor.clock()
         state.listener.scanning(state.side, at)
+        looks = self.scanner.look_again if again and isinstance(self.scanner, LooksAgain) else self.scanner.scan
         try:
-            view = {p.id: p for p in self.scanner.scan(state.side)}
+            view = {p.id: p for p in looks(state.side)}
         finally:  # a scan that raised ended too
             state.listener.scanned(state.side, at, state.executor.clock())
         self.scans += 1
@@ -209,7 +221,59 @@ class Reconciler(Lookout):
         for part_id, why in out_of_tries.items():
             state.blocked[part_id] = why
             state.graph.mark_blocked(part_id, why)
+        self._hold_back_unseen()
         self.looked_at = state.executor.clock()
+
+    def _missing(self) -> dict[str, list[Shortfall]]:
+        """For each label whose parts a missing expected part would hold, what is missing."""
+        held: dict[str, list[Shortfall]] = {}
+        for short in shortfalls(self.state.pack, self.device, self.seen.values()):
+            for label in self.holds[short.label]:
+                held.setdefault(label, []).append(short)
+        return held
+
+    def _hold_back_unseen(self) -> None:
+        """Hold back each untouched part that missing expected parts would hold; let the rest go."""
+        state, missing = self.state, self._missing()
+        working = state.worked_on()
+        for part in list(state.graph.instances()):
+            why = missing.get(part.label)
+            if why and part.id not in working and self._untouched(part.id):
+                state.graph.hold_back(part.id, f"{'; '.join(s.format() for s in why)} (a re-scan looks for the rest)")
+            elif part.id in state.graph.held_back:
+                state.graph.let_through(part.id)
+        if not state.graph.held_back:
+            self.looks = 0
+
+    def settled(self) -> bool:
+        """Nothing runs and nothing can start. Where parts are held back for expected parts no scan
+        saw, look again (up to LOOKS_AGAIN times, from the scanner's other viewpoints where it has
+        them); when they are still missing, every arm goes home and the run stops with the reason,
+        each held part blocked by it (never lifted)."""
+        state = self.state
+        if not state.graph.held_back or state.stopped is not None:
+            return False
+        if self.looks < LOOKS_AGAIN:
+            self.looks += 1
+            self.rescan(again=True)
+            return True
+        missing = self._missing()
+        held = sorted(state.graph.held_back)
+        views = " from other viewpoints" if isinstance(self.scanner, LooksAgain) else ""
+        _home_each(self.scheduler, [arm for arm in state.arms
+                                    if math.dist(state.pose[arm], state.arms[arm].home) > AT_HOME], None)
+        for part_id in held:
+            label = state.graph.instance(part_id).label
+            why = "; ".join(f"{s.format()} after {self.looks} re-scans{views} looked for them: {part_id} not lifted "
+                            f"(rule {', '.join(r.name for r in state.pack.holding_rules(s.label, label))})"
+                            for s in missing[label])
+            state.graph.let_through(part_id)
+            state.blocked[part_id] = why
+            state.graph.mark_blocked(part_id, why)
+        stop = f"the pack expects parts no scan saw: {state.blocked[held[0]]}"
+        state.stopped = state.stopped or stop
+        state.executor.stop_all(stop)
+        return False
 
     def _reopen(self, part: PartInstance, at: float) -> str | None:
         """A part reported removed is still seen: it is open again under its id, its chain from the
@@ -273,7 +337,7 @@ class RevealWatch(RunListener):
 
 
 def run_perceived(scheduler: Scheduler, scanner: Scanner, *, listener: RunListener | None = None,
-                  resume: Resumed | None = None, recovery: bool = True) -> RunResult:
+                  resume: Resumed | None = None, recovery: bool = True, device: str | None = None) -> RunResult:
     """The closed loop run by ``scheduler`` (whose executor holds the device), telling ``listener``
     of every start and end: parts enter the graph from ``scanner``'s scans only (at the start, after
     every turn, after a failed job, after a removal that may reveal others, whenever the arms run
@@ -281,14 +345,15 @@ def run_perceived(scheduler: Scheduler, scanner: Scanner, *, listener: RunListen
     explains waits for what it found and is tried again. The device must already be loaded into
     the executor (the loop does not know it); ``resume`` continues a run from what its journal says
     was done. ``recovery=False`` (the bench's baseline) turns off the re-scan recoveries and the
-    templates' retries: a failed action blocks its part (or the turn) at once."""
+    templates' retries: a failed action blocks its part (or the turn) at once. ``device``: the device
+    family whose ``expected_count`` holds back what unseen parts would hold (None: the pack's default)."""
     scheduler.refuse_unsupported()
     executor = scheduler.executor
     if executor.device is None:
         raise EgrapError(f"executor '{executor.name}' has no device in the cell: load it "
                          f"(load_device) before a perceived run")
     resume = resume or Resumed()
-    reconciler = Reconciler(scheduler, scanner)
+    reconciler = Reconciler(scheduler, scanner, device)
     scheduler.reset(Scene((), resume.side, source=scanner.source), load=False,
                     listener=Listeners(listener or RunListener(), RevealWatch(reconciler)),
                     lookout=reconciler, recovery=recovery)
@@ -305,10 +370,12 @@ def _take_up(scheduler: Scheduler, reconciler: Reconciler, resume: Resumed) -> N
     action it reached; an untouched one stays until a re-scan explains its absence, as in a run
     never killed), the budgets spent, each arm's tool, each arm that is not home taken home
     before the first re-scan and the first job (``Jobs.run_alone``), and then each part left on a
-    tool finished by its arm."""
+    tool finished by its arm. Every part the record saw counts towards the pack's expected counts."""
     state, executor = scheduler.state, scheduler.executor
+    reconciler.seen.update((p.id, p) for p in resume.seen)  # as a run never killed: counted once seen
     state.removed.extend(resume.removed)
-    state.seen.update(resume.removed_labels)  # a guard removed before the kill was seen
+    removed = set(resume.removed)
+    state.seen.update(p.label for p in resume.seen if p.id in removed)  # a guard removed before the kill
     order = sides_in_order(state.pack)
     state.pending = {s: list[PartInstance]() for s in order[order.index(state.side) + 1:] if s not in resume.visited}
     tries = resume.tries
@@ -432,7 +499,7 @@ class TeardownResult:
 
 def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *,
                  listener: RunListener | None = None, resume: JournalState | None = None,
-                 recovery: bool = True) -> TeardownResult:
+                 recovery: bool = True, device: str | None = None) -> TeardownResult:
     """Take the device loaded into ``executor`` apart by ``pack``'s rules in ``cell``, parts known
     only from ``scanner``.
 
@@ -441,7 +508,8 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
     reconciles the record with what is seen. ``recovery=False`` runs without retries or re-scan
     recoveries (a failure blocks its part at once: the bench's baseline). Ctrl-C stops every arm,
     tells ``listener`` how each action in flight ended (stopped), and re-raises; so does any error
-    (a journal line that cannot be written: the disk full), told to ``listener`` where it still can."""
+    (a journal line that cannot be written: the disk full), told to ``listener`` where it still can.
+    ``device`` names the device family whose ``expected_count`` the pack gives (None: its default)."""
     if executor.device is None:
         raise EgrapError(f"executor '{executor.name}' has no device: load_device before the loop")
     state = resume or JournalState()
@@ -449,7 +517,8 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
         executor.replay(resume)
     scheduler = Scheduler(pack, cell, executor)
     try:
-        run = run_perceived(scheduler, scanner, listener=listener, resume=state.resumed(), recovery=recovery)
+        run = run_perceived(scheduler, scanner, listener=listener, resume=state.resumed(), recovery=recovery,
+                            device=device)
     except KeyboardInterrupt:
         executor.stop_all("interrupted (Ctrl-C)")
         _report_stopped(executor, scheduler.state.in_flight, listener)
@@ -460,7 +529,7 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
             _report_stopped(executor, scheduler.state.in_flight, listener)
         raise
     seen = {**state.seen, **{p.id: p for p in run.seen}}
-    verdict = judge(executor, pack, seen.values())
+    verdict = judge(executor, pack, seen.values(), device)
     stopped: str | None = None
     parked: tuple[str, ...] = ()
     if not run.complete:
@@ -475,7 +544,8 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
     intervals = (*state.intervals, *(replace(i, start=i.start + offset, end=i.end + offset) for i in run.intervals))
     scene = Scene(tuple(seen.values()), starting_side(pack, state.config.get("side")), source=scanner.source)
     removed = tuple(dict.fromkeys((*state.removed, *run.removed)))
-    audit = audit_run(pack, scene, cell, intervals)
+    truth = verdict.truth.instances if verdict.truth is not None else None  # else the pack's expectations
+    audit = audit_run(pack, scene, cell, intervals, truth=truth, device=device)
     return TeardownResult(run, intervals, removed, scene, audit, verdict, stopped, parked)
 
 
