@@ -17,6 +17,7 @@ RECORDED: Mapping[str, tuple[str, Callable[[Any], Any]]] = {
     "executor": ("executor", str), "fault": ("faults", list), "gui": ("gui", bool), "scanner": ("scanner", str),
     "detector": ("detector", str), "weights": ("weights", str), "labels": ("labels", comma_names),
     "align": ("align", str), "coarse_only": ("coarse_only", bool),
+    "speed_scale": ("speed_scale", float), "step": ("step", bool), "rehearse": ("rehearse", bool),
 }
 SHOWING_ONLY = frozenset({"live", "resume", "json_out"})
 

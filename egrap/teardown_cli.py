@@ -75,6 +75,15 @@ def teardown(
                                                                     "stderr is a terminal; else a line per action)."),
     json_out: bool = typer.Option(False, "--json", help="Print the run's report (what report.json holds) on "
                                                         "stdout as JSON; the summary table goes to stderr then."),
+    speed_scale: float | None = typer.Option(None, "--speed-scale", help="xarm: every motion's speed and "
+                                                                         "acceleration times this (above 0, at most "
+                                                                         "1: never above the cell's limits)."),
+    step: bool = typer.Option(False, "--step", help="xarm: before each motion ask on the terminal: Enter goes "
+                                                    "on, s skips the rest of the questions, q stops every arm "
+                                                    "(no live display)."),
+    rehearse: bool = typer.Option(False, "--rehearse", help="xarm: every motion at the cell's "
+                                                            "safety.rehearsal_height above the device holder, "
+                                                            "no contact, no vacuum."),
 ) -> None:
     """Take a device apart in the closed loop: scan, plan, run both arms, re-scan, until it is empty."""
     from egrap.stop_signals import stop_on_signals
@@ -86,7 +95,8 @@ def teardown(
             return
         config = new_config(pack, device, seed, cell, executor, fault, gui, scanner, coarse_only,
                             detector=detector, weights=str(weights) if weights else None, align=align,
-                            labels=comma_names(labels) if labels else None)
+                            labels=comma_names(labels) if labels else None,
+                            first_run={"speed_scale": speed_scale, "step": step, "rehearse": rehearse})
         _new_run(config, run_dir, live, json_out)
 
 
@@ -186,7 +196,11 @@ def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, l
                f"executor {config['executor']}, scanner {_scanner_name(config)}"
                f"{', fine alignment ' + aligned if aligned else ' (simulated)' if simulated else ''}"
                f"{', resuming ' + str(run_folder) if state else ''}", err=True)
-    display = display_for(config, state) if (sys.stderr.isatty() if live is None else live) else None
+    if config.get("step") and live:
+        raise UsageError("--live with --step: the step mode asks on the terminal the live display would take; "
+                         "leave --live out")
+    shown = sys.stderr.isatty() if live is None else live
+    display = display_for(config, state) if shown and not config.get("step") else None
     progress = Progress(state.offset if state else 0.0, echo=display.line if display else None)
     try:
         with serving(config) as emulated:

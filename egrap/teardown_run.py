@@ -62,6 +62,7 @@ from sim.scanner import OracleScanner
 from sim.world import SimSettings
 
 SCANNERS = ("detector", "oracle")
+FIRST_RUN = ("speed_scale", "step", "rehearse")  # a first run on a real cell: the xarm executor's options
 ALIGNMENTS = ("image", "truth")  # fine alignment from the micro-camera frame, or the sim's truth plus noise
 DEFAULT_ALIGNMENT = "image"
 ALIGNMENT_SOURCES = {"image": "measured from the micro-camera frame (simulated)",
@@ -71,11 +72,14 @@ ALIGNMENT_SOURCES = {"image": "measured from the micro-camera frame (simulated)"
 def new_config(pack: str, device: str | None, seed: int | None, cell: str | None, executor: str, faults: list[str],
                gui: bool = False, scanner: str | None = None, coarse_only: bool = False,
                recovery: bool = True, detector: str | None = None, weights: str | None = None,
-               align: str | None = None, labels: list[str] | None = None) -> dict[str, Any]:
+               align: str | None = None, labels: list[str] | None = None,
+               first_run: dict[str, Any] | None = None) -> dict[str, Any]:
     """A checked config for a new run: a random seed and a device drawn by it where none is given; the
     executor and detector any registered one, the scanner by default the learned detector on a sim
     executor's camera and the oracle on any other, the detector by default the one the pack names
     (else the shipped one), the cell by default the one the pack names (else the paper's testbed).
+    ``first_run``: the real cell's ``speed_scale``, ``step`` and ``rehearse`` where given (kept in the
+    config only when set; refused by an executor that does not take them).
     See the module docstring for the fields."""
     kind = load_registry().get(executor)  # a usage error names the registered ones
     on_sim = issubclass(kind, SimExecutor)
@@ -115,7 +119,8 @@ def new_config(pack: str, device: str | None, seed: int | None, cell: str | None
               "faults": list(faults), "gui": gui, "scanner": scanner, "coarse_only": coarse_only, "recovery": recovery,
               **({"align": align or DEFAULT_ALIGNMENT} if on_sim else {}),
               **({"detector": detector, "weights": weights} if scanner == "detector" else {}),
-              **({"labels": list(labels)} if labels else {})}
+              **({"labels": list(labels)} if labels else {}),
+              **{k: v for k, v in (first_run or {}).items() if v not in (None, False)}}
     kind.from_options(_executor_options(kind, config))  # a bad fault or an option it does not take: refused now
     return config
 
@@ -141,7 +146,8 @@ def device_name(config: dict[str, Any]) -> str:
 def _executor_options(kind: type[Executor], config: dict[str, Any]) -> dict[str, Any]:
     """What a run gives its executor: the faults and --gui the user asked for (refused by one that
     does not take them), the run's seed and device to one that takes them."""
-    return options_for(kind.options, {"faults": config["faults"], "gui": config["gui"]},
+    first_run = {k: config[k] for k in FIRST_RUN if k in config}
+    return options_for(kind.options, {"faults": config["faults"], "gui": config["gui"], **first_run},
                        {"seed": config["seed"], "device": config["device"]})
 
 

@@ -60,4 +60,4 @@ def test_shell_completion_answers_through_egraps_entry_point(monkeypatch: pytest
     assert (egrap().returncode, egrap().stdout) == (0, "show\n")
     monkeypatch.setenv("COMP_WORDS", "egrap teardown --r")
     monkeypatch.setenv("COMP_CWORD", "2")
-    assert sorted(egrap().stdout.split()) == ["--resume", "--run-dir"]
+    assert sorted(egrap().stdout.split()) == ["--rehearse", "--resume", "--run-dir"]

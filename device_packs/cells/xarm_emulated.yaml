@@ -88,3 +88,6 @@ safety:
   # refuses the flip's place, the flange being below the holder.
   box: {min: [-0.45, -0.45, -0.20], max: [0.45, 0.45, 0.40]}
   watchdog: 30
+  # --rehearse: every motion at least this high above the holder (above the
+  # tallest device, inside the box); no contact, no vacuum.
+  rehearsal_height: 0.15

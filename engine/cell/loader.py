@@ -231,6 +231,7 @@ def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | No
         time_scale=data.get("emulation", {}).get("time_scale", 1.0),
         emulated="emulation" in data,
         contact_speed=data["safety"].get("contact_speed", 0.02),
+        rehearsal_height=data["safety"].get("rehearsal_height"),
     )
 
 

@@ -124,6 +124,7 @@ class Cell:
     time_scale: float = 1.0  # emulated controllers only: their clocks run this many times faster than the wall's
     emulated: bool = False  # an ``emulation`` block: every controller is an emulator at a loopback address
     contact_speed: float = 0.02  # m/s of a real arm's move into contact whose step gives no speed
+    rehearsal_height: float | None = None  # m above the holder every rehearsed motion stays (--rehearse)
 
     def tool_slots(self) -> dict[str, Vec3]:
         """Each rack tool's slot (empty without a rack)."""

@@ -18,6 +18,11 @@ paused arm to resume. A link monitor looks at every arm ``LINK_POLL`` times a se
 cell runs and stops every arm when a connection is lost or the controller's reports (5 a second)
 have been silent for ``REPORT_SILENCE``: a stalled link, which the SDK itself notices only when a
 reply times out (10 s for a move). ``shutdown()`` stops (if not stopped yet) and disconnects.
+
+A first run on a real cell takes the options ``speed_scale`` (every motion's speed and
+acceleration times it, above 0 and at most 1), ``step`` (the operator asked on the terminal before
+each motion: ``executors/xarm/step_prompt.py``; ``q`` stops every arm) and ``rehearse`` (every
+motion at least the cell's ``safety.rehearsal_height`` above the holder, no contact, no vacuum).
 """
 from __future__ import annotations
 
@@ -38,7 +43,8 @@ from executors.threaded import ThreadedExecutor
 from executors.xarm import sdk
 from executors.xarm.frames import MM, pose_refusal, to_world
 from executors.xarm.link import CellStopped, ControllerFault, Link
-from executors.xarm.motions import Motions, StepFailed, write_call
+from executors.xarm.motions import FirstRun, Motions, OperatorStop, StepFailed, write_call
+from executors.xarm.step_prompt import Stepper, TerminalStepper
 
 log = logging.getLogger(__name__)
 ControllerFactory = Callable[[Arm], Any]  # an unconnected XArmAPI (or a stand-in) for one arm
@@ -78,11 +84,16 @@ class XArmExecutor(ThreadedExecutor):
     name = "xarm"
     primitives = CORE_PRIMITIVES - {"pry", "grasp", "tool_change"}  # no lever, gripper or tool changer driven
     simulated = False
-    options = ("dry_run", "scene", "pack")
+    options = ("speed_scale", "step", "rehearse")
 
     def __init__(self, controller_factory: ControllerFactory | None = None, *, simulated: bool = False,
-                 pause_scale: float | None = None):
+                 pause_scale: float | None = None, speed_scale: float = 1.0, stepper: Stepper | None = None,
+                 rehearse: bool = False):
         super().__init__()
+        if not 0.0 < speed_scale <= 1.0:
+            raise UsageError(f"--speed-scale {speed_scale:g}: must be above 0 and at most 1 (a fraction of the "
+                             f"cell's speeds and accelerations, never above its limits), e.g. 0.25")
+        self.speed_scale, self.stepper, self.rehearse = speed_scale, stepper, rehearse
         self.controller_factory = controller_factory or sdk_controller
         self.simulated = simulated
         self.pause_scale = pause_scale  # wall s per s of a pause (None: the cell's, 1 / its time_scale)
@@ -96,20 +107,20 @@ class XArmExecutor(ThreadedExecutor):
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> XArmExecutor:
-        """Option ``dry_run`` (with ``scene`` and ``pack``): record every SDK call, connect to nothing."""
+        """Options ``speed_scale`` (0 to 1), ``step`` (ask the operator on the terminal before each
+        motion) and ``rehearse`` (every motion at the cell's rehearsal height, touching nothing)."""
         check_options("executor", cls.name, cls.options, options)
-        if not options.get("dry_run"):
-            return cls()
-        from executors.xarm.dry_run import dry_run_executor
-
-        if options.get("scene") is None or options.get("pack") is None:
-            raise UsageError("a dry run of executor 'xarm' needs the scene and the pack, to know what "
-                             "the tools will touch (use: egrap xarm dry-run --pack P --scene S --cell C)")
-        return dry_run_executor(options["pack"], options["scene"])[0]
+        scale = options.get("speed_scale")
+        return cls(speed_scale=1.0 if scale is None else float(scale),
+                   stepper=TerminalStepper() if options.get("step") else None, rehearse=bool(options.get("rehearse")))
 
     # -- setup: safety before any motion ---------------------------------------------------------
     def setup(self, cell: Cell) -> None:
         problems = xarm_cell_problems(cell)
+        if self.rehearse and cell.rehearsal_height is None:
+            problems.append(f"cell '{cell.name}' ({cell.source or 'no file'}) has no safety.rehearsal_height; a "
+                            f"rehearsal keeps every motion that high above the holder (m, above the tallest "
+                            f"device, inside the box), e.g. rehearsal_height: 0.15")
         if problems:
             raise EgrapError("cell not fit for the xarm executor:\n  " + "\n  ".join(problems))
         sdk.require()  # its codes read every answer, a dry run's too: no arm is touched if it cannot start
@@ -181,7 +192,9 @@ class XArmExecutor(ThreadedExecutor):
             raise EgrapError(f"arm '{arm.name}' starts where it may not work: {outside}; jog it into the box "
                              f"(tool point and flange) before running")
         pause_scale = 1.0 / cell.time_scale if self.pause_scale is None else self.pause_scale
-        self.motions[arm.name] = Motions(cell, arm, link, start, pause_scale)
+        rehearsal_z = cell.holder[2] + cell.rehearsal_height if self.rehearse and cell.rehearsal_height else None
+        first_run = FirstRun(self.speed_scale, self.stepper, rehearsal_z)
+        self.motions[arm.name] = Motions(cell, arm, link, start, pause_scale, first_run)
 
     @staticmethod
     def _refuse_simulation_mode(arm: Arm, link: Link) -> None:
@@ -216,6 +229,11 @@ class XArmExecutor(ThreadedExecutor):
                 motions.run(step)
         except StepFailed as failed:
             return ended(failed.reason, failed.detail)
+        except OperatorStop as stop:
+            self._stop_everything(str(stop), cause=arm.name)
+            if self.stepper is not None:
+                self.stepper.stopped()
+            return ended(FailureReason.STOPPED, str(stop))
         except CellStopped:
             return ended(FailureReason.STOPPED, f"stopped: {self.stop_reason}")
         except ControllerFault as fault:

@@ -13,6 +13,12 @@ alone again once it lets go. Guarded moves (seat, lift) go in steps of ``control
 (the lift in steps eight times longer) and read the axial force after each step, from the
 six-axis F/T sensor or from the rise of the summed joint currents.
 
+A first run on a real cell (``FirstRun``) may scale every motion's speed and acceleration by
+``speed_scale`` (at most 1: never above the cell's limits), ask a ``Stepper`` before each step that
+moves the arm (the operator's answer ``stop`` raises ``OperatorStop``), and rehearse: every target
+raised to at least ``rehearsal_z`` (world z), no contact (a seat does not descend, guarded moves
+read no force), no vacuum and no driver output written; each rehearsed step says so in a note.
+
 Perception is not part of this executor: ``align`` moves to the perceived pose without camera
 feedback (the seat's engagement check then catches a miss), and ``scan`` is a move to the view
 pose. Each says so in the outcome's detail.
@@ -27,6 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from engine.actions.factory import ResolvedStep
@@ -37,13 +44,30 @@ from engine.records import FailureReason
 from executors.xarm.codes import Fault, warning_message
 from executors.xarm.frames import MM, check_move, to_arm_mm, to_world
 from executors.xarm.link import ControllerFault, Link
+from executors.xarm.step_prompt import Stepper
 
 CONTACT_PRIMITIVES = frozenset({"pick", "align", "seat"})  # moves that end touching a part
+STILL_PRIMITIVES = frozenset({"rotate", "release"})  # steps that move no arm (the step mode does not ask)
 POSE_TOLERANCE = 0.001  # m between a move's target and the tool point read back after it
 TURN_TOLERANCE = 1.0  # degrees between a move's orientation and the one read back after it
 LIFT_STEP_FACTOR = 8
 MOVE_TIMEOUT_MARGIN = 5.0  # s added to every move's timeout
 MAX_TURN_DEG = 90.0  # a flip is sent in turns no larger than this, so the path is unambiguous
+
+
+@dataclass(frozen=True)
+class FirstRun:
+    """How carefully a run goes (the defaults: a normal run): every motion's speed and acceleration
+    times ``speed_scale``; ``stepper`` asked before each moving step; ``rehearsal_z`` (world, m):
+    rehearse, every target at least this high, no contact, no vacuum."""
+
+    speed_scale: float = 1.0
+    stepper: Stepper | None = None
+    rehearsal_z: float | None = None
+
+
+class OperatorStop(EgrapError):
+    """The operator answered ``stop`` at the step prompt."""
 
 
 class StepFailed(EgrapError):
@@ -74,7 +98,8 @@ def _wrap(deg: float) -> float:
 class Motions:
     """Runs steps on one arm, tracking where its tool is and what it holds."""
 
-    def __init__(self, cell: Cell, arm: Arm, link: Link, reached: tuple[Vec3, Vec3], pause_scale: float = 1.0):
+    def __init__(self, cell: Cell, arm: Arm, link: Link, reached: tuple[Vec3, Vec3], pause_scale: float = 1.0,
+                 first_run: FirstRun | None = None):
         if arm.controller is None:
             raise EgrapError(f"arm '{arm.name}' has no controller")
         self.cell, self.arm, self.link, self.config = cell, arm, link, arm.controller
@@ -83,6 +108,11 @@ class Motions:
         self.pose = reached[0]
         self.orientation = list(self.config.tool_orientation)
         self.notes: list[str] = []
+        self.first_run = first_run or FirstRun()
+
+    @property
+    def rehearsing(self) -> bool:
+        return self.first_run.rehearsal_z is not None
 
     # -- one step --------------------------------------------------------------------------------
     def run(self, step: ResolvedStep) -> None:
@@ -93,10 +123,36 @@ class Motions:
             self.orientation = tool_rpy(self.arm, self.config.tool_orientation, step.orientation)
         elif step.primitive == "approach":
             self.orientation = list(self.config.tool_orientation)
+        self._ask(step)
+        if self.rehearsing and step.primitive in ("seat", "rotate", "release", "pick", "lift", "pull"):
+            self._rehearse(step)
+            return
         handler(step)
         dwell = float(step.params.get("dwell", 0.0))
         if dwell > 0:
             self._pause(dwell)
+
+    def _ask(self, step: ResolvedStep) -> None:
+        """In step mode, ask the operator before a step that moves the arm."""
+        stepper = self.first_run.stepper
+        if stepper is None or step.primitive in STILL_PRIMITIVES:
+            return
+        where = self._raised(step.pose) if step.pose is not None else self.pose
+        motion = (f"{step.primitive} to ({', '.join(f'{v:.3f}' for v in where)}) m at "
+                  f"{self._speed(step) * MM:.0f} mm/s" + (" (rehearsal)" if self.rehearsing else ""))
+        if stepper.ask(self.arm.name, motion) == "stop":
+            raise OperatorStop(f"arm '{self.arm.name}': stopped by the operator at the step prompt before "
+                               f"{step.primitive}")
+
+    def _rehearse(self, step: ResolvedStep) -> None:
+        """A step that touches, grips or drives, rehearsed: its motion only, at the safe height
+        (a seat and the tool's own steps move nothing)."""
+        if step.primitive == "lift":
+            self._move((self.pose[0], self.pose[1], self.pose[2] + float(step.params["height"])), self._speed(step))
+        elif step.primitive in ("pick", "pull") and step.pose is not None:
+            self._move(step.pose, self._speed(step))
+        self.notes.append(f"{step.primitive}: rehearsed at {self.first_run.rehearsal_z:.3f} m or higher: "
+                          f"no contact, no vacuum, no driver")
 
     def _approach(self, step: ResolvedStep) -> None:
         self._move(self._target(step), self._speed(step))
@@ -268,15 +324,27 @@ class Motions:
         capped by the arm's and the cell's limits."""
         default = self.cell.contact_speed if step.primitive in CONTACT_PRIMITIVES else self.arm.speed
         speed = min(float(step.params.get("speed", default)), self.arm.speed)
-        return min(speed, self.cell.max_speed) if self.cell.max_speed else speed
+        speed = min(speed, self.cell.max_speed) if self.cell.max_speed else speed
+        return speed * self.first_run.speed_scale
+
+    @property
+    def acceleration(self) -> float:
+        """m/s²: the arm's, scaled as its speeds are."""
+        return self.arm.acceleration * self.first_run.speed_scale
+
+    def _raised(self, target: Vec3) -> Vec3:
+        """``target``, at least at the rehearsal height when rehearsing."""
+        floor = self.first_run.rehearsal_z
+        return target if floor is None else (target[0], target[1], max(target[2], floor))
 
     def _move(self, target: Vec3, speed: float) -> None:
+        target = self._raised(target)
         goal: tuple[Vec3, Vec3] = (target, (self.orientation[0], self.orientation[1], self.orientation[2]))
         check_move(self.cell, self.arm, self.reached, goal)
         x, y, z = to_arm_mm(self.arm, target)
         roll, pitch, yaw = self.orientation
         self.link.call("set_position", x=x, y=y, z=z, roll=roll, pitch=pitch, yaw=yaw, speed=speed * MM,
-                       mvacc=self.arm.acceleration * MM, is_radian=False, wait=True,
+                       mvacc=self.acceleration * MM, is_radian=False, wait=True,
                        timeout=self._move_timeout(target, speed))
         self._confirm(goal)
         self.pose = target
@@ -303,7 +371,7 @@ class Motions:
         really use (the reduced mode's cap, when set, is lower than what is asked), plus a margin."""
         if self.config.reduced_speed is not None:
             speed = min(speed, self.config.reduced_speed)
-        seconds = math.dist(self.pose, target) / speed + speed / self.arm.acceleration
+        seconds = math.dist(self.pose, target) / speed + speed / self.acceleration
         return 3 * seconds + MOVE_TIMEOUT_MARGIN
 
     def _pause(self, seconds: float) -> None:
@@ -340,6 +408,8 @@ class Motions:
         self._carry(False)
 
     def _check_held(self, what: str) -> None:
+        if self.rehearsing:  # nothing is held in a rehearsal
+            return
         vacuum = self._vacuum()
         state = self.link.call("get_vacuum_gripper", hardware_version=vacuum.hardware_version)
         if state != 1:
