@@ -1,29 +1,28 @@
-"""``egrap xarm``: look at the real arms without moving them, and rehearse a run without them. Each
-command imports the executor, the SDK and the engine when it runs."""
+"""``egrap xarm``: look at the real arms without moving them, rehearse a run without them (the
+unmodified SDK against emulated controllers on loopback), or emulate them. Each command imports
+the executor, the SDK and the engine when it runs."""
 from __future__ import annotations
 
+import contextlib
+import io
+import logging
+from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import typer
 
 from engine.errors import EgrapError, UsageError
-from executors.xarm.fake_faults import FAULTS
+from executors.xarm.dry_run_faults import FAULTS
 
 if TYPE_CHECKING:
     from engine.cell.model import Arm, Cell
+    from executors.xarm.dry_run import Fault
     from executors.xarm.emulator import EmulatedCell
 
 EXIT_OK, EXIT_FAILED = 0, 1
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Real xArm controllers: check them (moves nothing), dry-run a teardown, or emulate them.")
-
-
-def make_controller(arm: Arm) -> Any:
-    """The controller boundary (tests put fake controllers here): the SDK's, not yet connected."""
-    from executors.xarm.executor import sdk_controller
-
-    return sdk_controller(arm)
 
 
 @app.command()
@@ -43,8 +42,9 @@ def check(cell: str = typer.Option(..., "--cell", help="Cell file (or bundled ce
 def _inspect(arm: Arm) -> tuple[str, bool]:
     from executors.xarm import sdk
     from executors.xarm.codes import api_message, error_message, warning_message
+    from executors.xarm.executor import sdk_controller
 
-    controller = make_controller(arm)
+    controller = sdk_controller(arm)
     try:
         try:
             controller.connect()
@@ -73,7 +73,8 @@ def _inspect(arm: Arm) -> tuple[str, bool]:
 _STATES = {1: "in motion", 2: "ready", 3: "paused", 4: "stopped"}
 
 
-INJECT_HELP = f"Rehearse a controller fault: ARM:FAULT[@MOVES], FAULT one of {', '.join(FAULTS)} (repeatable)."
+INJECT_HELP = (f"Rehearse a controller fault: ARM:FAULT[@SECONDS] (seconds of the controllers' clock after the "
+               f"run starts; default 0), FAULT one of {', '.join(FAULTS)} (repeatable).")
 
 
 @app.command("dry-run")
@@ -83,10 +84,11 @@ def dry_run(
                                help="Scene file (YAML or JSON) the run starts from."),
     cell: str = typer.Option(..., "--cell", help="Cell file with a controller on every arm."),
     inject: list[str] = typer.Option([], "--inject", help=INJECT_HELP),
-    quiet: bool = typer.Option(False, "--quiet", help="Print the outcome only, not every call."),
+    quiet: bool = typer.Option(False, "--quiet", help="Print the outcome only, not every command."),
 ) -> None:
-    """Print every SDK call a teardown of the scene would make, against recording controllers:
-    connects to nothing, moves nothing."""
+    """Print every command a teardown of the scene sends the controllers, in order: the unmodified
+    SDK against emulated controllers on loopback (their tools meeting the scene's parts); connects
+    to no real controller, moves nothing."""
     from engine.cell.loader import check_pack_against_cell
     from engine.pack.loader import load_pack
     from engine.pack.yaml_source import display_path
@@ -94,7 +96,9 @@ def dry_run(
     from engine.scene.loader import load_scene
     from engine.scheduling.scheduler import Scheduler
     from executors.registry import load_registry
-    from executors.xarm.dry_run import dry_run_executor
+    from executors.xarm.dry_run import dry_run_cell, received
+    from executors.xarm.dry_run import inject as inject_faults
+    from executors.xarm.executor import XArmExecutor
 
     the_pack = load_pack(pack, load_registry().primitives())
     the_scene = load_scene(scene, the_pack, display_name=display_path(scene))
@@ -103,20 +107,24 @@ def dry_run(
     if misfits:
         raise EgrapError(f"pack '{the_pack.name}' does not fit cell '{the_cell.name}':\n  "
                          + "\n  ".join(message for _, message in misfits))
-    injections, stuck = _injections(inject, the_cell)
-    executor, world = dry_run_executor(the_pack, the_scene, injections=injections)
-    world.stuck.update(stuck)
-    stopped = None
-    try:
-        with executor:
-            executor.setup(the_cell)
-            run = Scheduler(the_pack, the_cell, executor).run(the_scene)
-    except ExecutorStopped as exc:
-        stopped, run = str(exc), None
+    faults = _faults(inject, the_cell)
+    stopped, run = None, None
+    with dry_run_cell(the_cell, the_scene, faults) as (loop_cell, emulated), _sdk_banners_kept_out():
+        executor = XArmExecutor(simulated=True)
+        try:
+            with executor:
+                executor.setup(loop_cell)
+                executor.load_device(the_pack, the_scene.instances)
+                inject_faults(emulated, faults, _alarms(loop_cell))
+                run = Scheduler(the_pack, loop_cell, executor).run(the_scene)
+        except ExecutorStopped as exc:
+            stopped = str(exc)
+    commands = received(emulated)
     if not quiet:
-        for call in world.calls:
-            typer.echo(str(call))
-    typer.echo(f"dry run (simulated, no controller connected): {len(world.calls)} SDK calls")
+        for command in commands:
+            typer.echo(str(command))
+    typer.echo(f"dry run (simulated: emulated controllers on loopback, clocks {emulated.time_scale:g}x the "
+               f"wall's; no real controller connected): {len(commands)} commands received")
     typer.echo(f"stop: {executor.stop_reason}")
     for arm, how in executor.stops.items():
         typer.echo(f"  {arm} stopped by {how}")
@@ -177,22 +185,36 @@ def _xarm_cell(name: str) -> Cell:
     return the_cell
 
 
-def _injections(items: list[str], cell: Cell) -> tuple[list[tuple[str, str, int]], list[str]]:
-    """``ARM:FAULT[@MOVES]`` -> (arm, fault, moves); ``stuck`` takes a part: ``stuck:PART``."""
-    faults, stuck = [], []
+@contextlib.contextmanager
+def _sdk_banners_kept_out() -> Iterator[None]:
+    """The lines the SDK prints as it connects (its version banner) logged, not printed among the
+    commands."""
+    with contextlib.redirect_stdout(io.StringIO()) as printed:
+        yield
+    logging.getLogger(__name__).debug("xarm-python-sdk printed: %s", printed.getvalue().strip())
+
+
+def _faults(items: list[str], cell: Cell) -> list[Fault]:
+    """``ARM:FAULT[@SECONDS]`` -> the fault to rehearse."""
+    from executors.xarm.dry_run import Fault
+
+    faults = []
     for item in items:
-        head, _, tail = item.partition(":")
-        if head == "stuck":
-            stuck.append(tail)
-            continue
-        fault, _, after = tail.partition("@")
-        if head not in cell.arms or fault not in FAULTS or fault == "stuck":
-            raise UsageError(f"--inject '{item}': expected ARM:FAULT[@MOVES] with ARM one of "
-                             f"{', '.join(cell.arms)} and FAULT one of "
-                             f"{', '.join(f for f in FAULTS if f != 'stuck')}, or stuck:PART")
+        arm, _, tail = item.partition(":")
+        kind, _, at = tail.partition("@")
+        if arm not in cell.arms or kind not in FAULTS:
+            raise UsageError(f"--inject '{item}': expected ARM:FAULT[@SECONDS] with ARM one of "
+                             f"{', '.join(cell.arms)} and FAULT one of {', '.join(FAULTS)}")
         try:
-            moves = int(after or 0)
+            seconds = float(at or 0)
         except ValueError:
-            raise UsageError(f"--inject '{item}': MOVES must be a whole number, got '{after}'") from None
-        faults.append((head, fault, moves))
-    return faults, stuck
+            raise UsageError(f"--inject '{item}': SECONDS must be a number, got '{at}'") from None
+        faults.append(Fault(arm, kind, seconds))
+    return faults
+
+
+def _alarms(cell: Cell) -> dict[str, tuple[str, int]]:
+    """Each arm's driver alarm input (bus, line), where it has one."""
+    return {name: (driver.alarm.bus, driver.alarm.ionum) for name, arm in cell.arms.items()
+            if arm.controller is not None and (driver := arm.controller.screwdriver) is not None
+            and driver.alarm is not None}

@@ -15,6 +15,7 @@ import pytest
 
 from egrap import xarm_emulated
 from egrap.xarm_emulated import relocated_cell
+from engine.cell.loader import load_cell
 from engine.cell.model import Cell
 from engine.errors import EgrapError, UsageError
 from engine.loop.journal import JOURNAL_NAME
@@ -28,6 +29,11 @@ from tests.conftest import egrap, fresh_address
 from tests.test_xarm_stops import action
 
 pytestmark = pytest.mark.slow  # through the real SDK against the emulator: seconds a test (CI runs them)
+
+
+def tool_point(move: tuple[float, ...]) -> tuple[float, float, float]:
+    """A move's tool point (mm, the arm's frame)."""
+    return move[0], move[1], move[2]
 
 
 def moves(emulator: ControllerEmulator) -> list[tuple[float, ...]]:
@@ -86,7 +92,7 @@ def test_a_rehearsal_moves_at_the_safe_height_with_no_contact_and_no_vacuum(
         assert outcome.success, (primitive, outcome.detail)
     assert "rehearsed" in outcome.detail
     emulator = emulated.arms["manipulation"]
-    heights = [to_world(arm, move[:3])[2] for move in moves(emulator)]
+    heights = [to_world(arm, tool_point(move))[2] for move in moves(emulator)]
     assert len(heights) == 4 and min(heights) == pytest.approx(cell.holder[2] + cell.rehearsal_height, abs=1e-4)
     assert not emulator.sent("set_tgpio_digital")  # the vacuum pump never switched
     assert not emulator.controller.tooling.pump_since and not executor.stopped
@@ -166,6 +172,33 @@ def test_teardown_in_step_mode_stopped_by_q_ends_its_journal_interrupted(
     (emulated,) = served
     assert all(emulator.controller.state == 4 for emulator in emulated.arms.values())
     assert sum(len(emulator.sent("set_position")) for emulator in emulated.arms.values()) == 2
+
+
+def test_a_rehearsed_teardown_touches_nothing_and_stays_at_the_safe_height(
+        tmp_path: Path, sdk_ports: Callable[[ControllerEmulator], None], monkeypatch: pytest.MonkeyPatch) -> None:
+    cell = relocated_cell("xarm_emulated", {"tooling": fresh_address(), "manipulation": fresh_address()}, tmp_path)
+    served: list[EmulatedCell] = []
+
+    def start(emulated: EmulatedCell) -> None:
+        for emulator in emulated.arms.values():
+            sdk_ports(emulator)
+        served.append(emulated)
+
+    monkeypatch.setattr(xarm_emulated, "start_emulators", start)
+    run = tmp_path / "run"
+    result = egrap("teardown", "--executor", "xarm", "--cell", str(cell), "--device", "samsung", "--seed", "1",
+                   "--run-dir", str(run), "--no-live", "--rehearse")
+    assert result.returncode == 0, result.stderr[-3000:]
+    the_cell = load_cell(cell)
+    floor = the_cell.holder[2] + (the_cell.rehearsal_height or 0.0)
+    (emulated,) = served
+    for name, emulator in emulated.arms.items():
+        heights = [to_world(the_cell.arms[name], tool_point(move))[2] for move in moves(emulator)]
+        assert heights and min(heights) >= floor - 1e-4, name
+        assert not emulator.sent("get_ft_sensor_data") and not emulator.sent("set_cgpio_digital"), name
+        written = [int(struct.unpack_from("<f", entry.params, 3)[0]) for entry in emulator.sent("set_tgpio_digital")]
+        assert all(word & 0xFF == 0 for word in written), name  # no tool output switched on (the stop's "off" only)
+    assert "rehearsed" in (run / JOURNAL_NAME).read_text(encoding="utf-8")
 
 
 def test_step_mode_refuses_the_live_display() -> None:

@@ -2,8 +2,8 @@
 screwdriver switched off past the motion queue, a paused arm blocking no stop, every arm stopped
 at once when one link stalls, a controller error stopping both arms, move timeouts at the reduced
 speed, an unreachable controller, a collision sensitivity out of the SDK's range, and
-``egrap xarm emulate``; and the fake's stop and fault tests (tests/test_xarm_executor.py) that
-matter most, held to the emulator. Delays are read from the emulators' journals (their clock is this
+``egrap xarm emulate``; and the stop and fault tests the fake controllers once ran, held to the
+emulator. Delays are read from the emulators' journals (their clock is this
 process's ``time.monotonic``)."""
 from __future__ import annotations
 
@@ -31,13 +31,15 @@ from executors.xarm.emulator import ControllerEmulator, EmulatedCell, FreeSpace
 from executors.xarm.emulator.cell import arm_model
 from executors.xarm.executor import REPORT_SILENCE, STOP_BOUND, XArmExecutor
 from tests.conftest import REPO, fresh_address, next_outcome
-from tests.test_xarm_executor import SAFETY_ORDER
 
 pytestmark = pytest.mark.slow  # through the real SDK against the emulator: seconds a test (CI runs them)
 
 STOP_WITHIN = 0.25  # s from the fault being observable (or the stop called) to every arm's stop sent
 EMULATED = REPO / "device_packs" / "cells" / "xarm_emulated.yaml"
 RUN_OUTPUT = ("tool", 0)  # the example cell's screwdriver run line
+SAFETY_ORDER = ["connect", "get_version", "clean_error", "clean_warn", "get_err_warn_code", "motion_enable",
+                "set_mode", "set_state", "set_tcp_offset", "set_tcp_load", "set_collision_sensitivity",
+                "set_reduced_max_tcp_speed", "set_reduced_mode"]  # the executor's setup, before any motion
 
 
 def action(primitive: str, capability: str, params: dict[str, object], pose: Vec3 | None = None) -> Action:
@@ -178,7 +180,7 @@ def test_a_move_timeout_follows_the_reduced_speed(emulated_cell: tuple[Cell, Emu
     assert outcome.duration > 1.9
 
 
-# -- the fake's stop tests (tests/test_xarm_executor.py), on the emulator --------------------------
+# -- the stop tests the fake controllers once ran, on the emulator --------------------------
 def test_ctrl_c_stops_both_arms(emulated_cell: tuple[Cell, EmulatedCell], minimal_pack: Pack) -> None:
     cell, emulated = emulated_cell
     with pytest.raises(KeyboardInterrupt), set_up(cell, minimal_pack):

@@ -29,7 +29,7 @@ from executors.xarm.emulator.tooling import Tooling
 
 MOVING, READY, PAUSED, STOPPED = 1, 2, 3, 4
 NO_SOLUTION_WARNING = 14
-COLLISION_ERROR, BOUNDARY_ERROR = 31, 35
+COLLISION_ERROR, BOUNDARY_ERROR, EMERGENCY_STOP_ERROR = 31, 35, 1
 MAX_TCP_SPEED = 1000.0  # mm/s
 FeedbackSink = Callable[[bytes], None]
 
@@ -138,6 +138,7 @@ class Controller:
     clock: float = 0.0  # s on the controller's own clock since power-up (faster than the wall's when time-scaled)
     carrying: bool = False  # the vacuum cup holds what it caught, until its pump stops
     simulation: bool = False  # the controller's simulation mode (set_simulation_robot): reported, nothing else
+    estop_pressed: bool = False  # the control box's emergency stop button held in: error C1 that clean_error keeps
 
     def __post_init__(self) -> None:
         self.pose = self.model.pose
@@ -204,7 +205,8 @@ class Controller:
         self.enable(False)
 
     def clean_error(self) -> None:
-        self.error = 0
+        """Clear the error code, but for C1 while the emergency stop button is held in."""
+        self.error = EMERGENCY_STOP_ERROR if self.estop_pressed else 0
 
     def collide(self) -> None:
         """A collision: error C31, unless collision detection is off (sensitivity 0)."""

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from functools import partial
 
 from executors.xarm.emulator.commands import Context, answer, name_of
-from executors.xarm.emulator.controller import PAUSED, ArmModel, Controller
+from executors.xarm.emulator.controller import EMERGENCY_STOP_ERROR, PAUSED, ArmModel, Controller
 from executors.xarm.emulator.protocol import split_requests
 from executors.xarm.emulator.report import NORMAL_SIZE, REAL_SIZE, RICH_SIZE, encode
 
@@ -116,6 +116,20 @@ class ControllerEmulator:
 
     def inject_collision(self, after: float = 0.0) -> None:
         self._later(after, "collision", self.controller.collide)
+
+    def press_emergency_stop(self) -> None:
+        """The control box's emergency stop button pressed and held: error C1, which clean_error
+        does not clear (the button stays in for the rest of the emulator's life)."""
+        def press() -> None:
+            self.controller.estop_pressed = True
+            self.controller.fault(EMERGENCY_STOP_ERROR)
+        self._later(0.0, "emergency stop button held", press)
+
+    def set_input(self, bus: str, line: int, value: int, after: float = 0.0) -> None:
+        """Digital input ``line`` of ``bus`` (``tool`` or ``controller``) reads ``value`` from
+        ``after`` seconds on (a driver's alarm, say)."""
+        self._later(after, f"{bus} input {line} = {value}",
+                    lambda: self.controller.tooling.inputs.__setitem__((bus, line), value))
 
     def drop_link(self, after: float = 0.0) -> None:
         self._later(after, "dropped link", self._drop)
