@@ -18,6 +18,7 @@ RECORDED: Mapping[str, tuple[str, Callable[[Any], Any]]] = {
     "detector": ("detector", str), "weights": ("weights", str), "labels": ("labels", comma_names),
     "align": ("align", str), "coarse_only": ("coarse_only", bool),
     "record": ("record", lambda folder: str(Path(folder).resolve())),
+    "speed_scale": ("speed_scale", float), "step": ("step", bool), "rehearse": ("rehearse", bool),
 }
 SHOWING_ONLY = frozenset({"live", "resume", "json_out"})
 
