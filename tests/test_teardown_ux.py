@@ -267,7 +267,8 @@ def test_the_summary_table_counts_what_the_record_holds(faulted_run: dict[str, A
     journal = _journal(folder)
     intervals = json.loads((folder / "timeline.json").read_text())["intervals"]
     table = summary_table(faulted_run["record"].data, True)
-    rows = dict(re.split(r"\s{2,}", line, maxsplit=1) for line in table.splitlines()[2:])
+    figures = table.split("\n\n", 1)[0]  # the table of figures; where the time went follows it
+    rows = dict(re.split(r"\s{2,}", line, maxsplit=1) for line in figures.splitlines()[2:])
     assert table.splitlines()[0] == "teardown summary (simulated)"
     assert rows["recoveries"] == str(sum(r["kind"] == "recovered" for r in journal))
     assert rows["re-opened"] == str(sum(r["kind"] == "reopened" for r in journal))
