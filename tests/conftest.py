@@ -152,3 +152,23 @@ def emulated_cell(sdk_ports: Callable[[ControllerEmulator], None]) -> Iterator[t
         sdk_ports(emu)
     yield cell, emulated
     emulated.stop()
+
+
+@pytest.fixture
+def served_cell(tmp_path: Path, sdk_ports: Callable[[ControllerEmulator], None],
+                monkeypatch: pytest.MonkeyPatch) -> tuple[Path, list[EmulatedCell]]:
+    """The emulated cell's file with its controllers at fresh loopback addresses, and the emulated
+    cells ``egrap teardown`` serves for it (each started where the SDK is pointed: ``sdk_ports``)."""
+    from egrap import xarm_emulated
+
+    cell = xarm_emulated.relocated_cell("xarm_emulated", {"tooling": fresh_address(), "manipulation": fresh_address()},
+                                        tmp_path)
+    served: list[EmulatedCell] = []
+
+    def start(emulated: EmulatedCell) -> None:
+        for emulator in emulated.arms.values():
+            sdk_ports(emulator)
+        served.append(emulated)
+
+    monkeypatch.setattr(xarm_emulated, "start_emulators", start)
+    return cell, served

@@ -13,14 +13,13 @@ from typing import Any
 import pytest
 
 from egrap import teardown_run
-from egrap.teardown_progress import Progress
-from egrap.teardown_run import RunRecord, new_config, run_in_folder
+from egrap.teardown_run import RunRecord, new_config
 from engine.audit.checks import audit_run
 from engine.cell.loader import load_cell
 from engine.cell.model import Cell
 from engine.defaults import DEFAULT_CELL
 from engine.loop.expectations import held_by
-from engine.loop.journal import JOURNAL_NAME, RecordKill, kill_after, read_journal
+from engine.loop.journal import JOURNAL_NAME, read_journal
 from engine.loop.teardown import LOOKS_AGAIN, run_perceived, run_teardown
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack
@@ -36,6 +35,7 @@ from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
 from sim.scanner import OracleScanner
 from tests.conftest import REPO, egrap
+from tests.test_resume_state import run_session
 
 MISSED = "lid_screw_3"
 
@@ -252,8 +252,11 @@ def test_the_audit_flags_the_lid_lifted_over_a_screw_the_truth_still_holds(cell:
     assert audit_run(pack, full, cell, intervals, truth=truth).violations == report.violations  # the same parts
 
 
-def test_a_teardown_over_a_screw_no_scan_saw_fails_the_audit_by_the_truth_and_exits_1(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.fixture
+def unseen_screw_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[int, Path]:
+    """``egrap teardown`` on the kinematic executor whose scanner never reports one lid screw (the
+    shipped pack expects no count: the lid is tried, and its screw holds it): the exit code and the
+    run folder."""
     build = teardown_run.build_executor
 
     def missing(*args: Any, **kwargs: Any) -> tuple[Any, Scanner]:
@@ -261,10 +264,16 @@ def test_a_teardown_over_a_screw_no_scan_saw_fails_the_audit_by_the_truth_and_ex
         return backend, Misses(scanner, MISSED)
 
     monkeypatch.setattr(teardown_run, "build_executor", missing)
-    run = tmp_path / "run"  # the shipped pack expects no count: the lid is tried, and its screw holds it
+    run = tmp_path / "run"
     done = egrap("teardown", "--executor", "kinematic", "--device", "seagate", "--seed", "1",
                  "--run-dir", str(run), "--no-live")
-    assert done.returncode == 1
+    return done.returncode, run
+
+
+def test_a_teardown_over_a_screw_no_scan_saw_fails_the_audit_by_the_truth_and_exits_1(
+        unseen_screw_run: tuple[int, Path]) -> None:
+    code, run = unseen_screw_run
+    assert code == 1
     report = json.loads((run / "report.json").read_text())
     assert report["result"] == "audit failed" and report["audit"].startswith("failed")
     log = (run / "teardown.log").read_text()
@@ -285,18 +294,8 @@ def test_the_sims_truth_fails_the_audit_of_a_lid_worked_on_over_a_screw_never_se
                and f"while {MISSED} is in place" in v.message for v in result.audit.violations)
 
 
-def test_the_outputs_rebuilt_from_the_journal_audit_by_the_same_truth(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    build = teardown_run.build_executor
-
-    def missing(*args: Any, **kwargs: Any) -> tuple[Any, Scanner]:
-        backend, scanner = build(*args, **kwargs)
-        return backend, Misses(scanner, MISSED)
-
-    monkeypatch.setattr(teardown_run, "build_executor", missing)
-    run = tmp_path / "run"
-    egrap("teardown", "--executor", "kinematic", "--device", "seagate", "--seed", "1", "--run-dir", str(run),
-          "--no-live")
+def test_the_outputs_rebuilt_from_the_journal_audit_by_the_same_truth(unseen_screw_run: tuple[int, Path]) -> None:
+    _, run = unseen_screw_run
     report = json.loads((run / "report.json").read_text())
     unseen = {p["id"] for p in report["verdict"]["unseen"]}  # what the audit checked besides the parts seen
     assert MISSED in unseen and "case" in unseen and "lid" not in unseen  # the run stopped before the layers below
@@ -311,12 +310,7 @@ def test_a_resumed_run_counts_the_parts_its_journal_saw(tmp_path: Path) -> None:
     config = new_config(pack, "seagate", 5, DEFAULT_CELL, "kinematic", [], scanner="oracle")
 
     def run(folder: Path, kill_at: int | None = None) -> RunRecord | None:
-        state = read_journal(folder / JOURNAL_NAME) if (folder / JOURNAL_NAME).is_file() else None
-        try:
-            return run_in_folder(config, folder, Progress(state.offset if state else 0.0), state, drawings=False,
-                                 durable=False, after_record=kill_after(kill_at) if kill_at else None)
-        except RecordKill:
-            return None
+        return run_session(config, folder, kill_at)
 
     assert run(tmp_path / "reference") is not None
     records = [json.loads(line) for line in (tmp_path / "reference" / JOURNAL_NAME).read_text().splitlines()]

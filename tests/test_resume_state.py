@@ -24,7 +24,9 @@ def _config(faults: Sequence[str] = ()) -> dict[str, Any]:
     return new_config("hdd_3_5", "samsung", 5, DEFAULT_CELL, "kinematic", list(faults), scanner="oracle")
 
 
-def _run(config: dict[str, Any], folder: Path, kill_at: int | None = None) -> RunRecord | None:
+def run_session(config: dict[str, Any], folder: Path, kill_at: int | None = None) -> RunRecord | None:
+    """One session of the run in ``folder`` (a resume where it has a journal), killed right after
+    journal line ``kill_at`` where given (then None)."""
     state = read_journal(folder / JOURNAL_NAME) if (folder / JOURNAL_NAME).is_file() else None
     try:
         return run_in_folder(config, folder, Progress(state.offset if state else 0.0), state, drawings=False,
@@ -57,12 +59,12 @@ class FirstScanMisses:
 ])
 def test_a_part_seen_before_the_kill_stays_until_a_rescan_explains_its_absence(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, missed: str, explained: bool) -> None:
-    reference = _run(_config(), tmp_path / "reference")
+    reference = run_session(_config(), tmp_path / "reference")
     assert reference is not None
     records = _records(tmp_path / "reference")
     k = next(n for n, r in enumerate(records, 1) if r["kind"] == "seen" and missed in {p["id"] for p in r["parts"]})
     folder = tmp_path / "run"
-    assert _run(_config(), folder, k) is None  # killed right after the scan that first saw it
+    assert run_session(_config(), folder, k) is None  # killed right after the scan that first saw it
     state = read_journal(folder / JOURNAL_NAME)
     assert missed in {part.id for part in state.resumed().present}  # in the graph again at the resume
     build = teardown_run.build_executor
@@ -72,7 +74,7 @@ def test_a_part_seen_before_the_kill_stays_until_a_rescan_explains_its_absence(
         return executor, FirstScanMisses(scanner, missed)
 
     monkeypatch.setattr(teardown_run, "build_executor", build_missing)
-    record = _run(_config(), folder)
+    record = run_session(_config(), folder)
     assert record is not None and record.result.complete, record and record.result.audit.summary()
     resumed = _records(folder)[k:]
     vanished = [n for n, r in enumerate(resumed) if r["kind"] == "vanished"]
@@ -86,15 +88,15 @@ def test_a_part_seen_before_the_kill_stays_until_a_rescan_explains_its_absence(
 
 def test_a_retry_spent_before_the_kill_stays_spent(tmp_path: Path) -> None:
     config = _config(["failed_engagement=0.3"])
-    reference = _run(config, tmp_path / "reference")
+    reference = run_session(config, tmp_path / "reference")
     assert reference is not None
     records = _records(tmp_path / "reference")
     k, failed = next((n, r["interval"]) for n, r in enumerate(records, 1)
                      if r["kind"] == "outcome" and not r["success"] and r["interval"]["role"] == "operate")
     folder = tmp_path / "run"
-    assert _run(config, folder, k) is None  # killed right after the failure's outcome
+    assert run_session(config, folder, k) is None  # killed right after the failure's outcome
     assert read_journal(folder / JOURNAL_NAME).resumed().tries.attempts[failed["part"]] == failed["attempt"] + 1
-    _run(config, folder)
+    run_session(config, folder)
     again = next(r["interval"] for r in _records(folder)[k:] if r["kind"] == "outcome"
                  and r["part"] == failed["part"] and r["interval"]["template"] == failed["template"])
     assert again["attempt"] == failed["attempt"] + 1  # the next try, not the first again
@@ -102,15 +104,15 @@ def test_a_retry_spent_before_the_kill_stays_spent(tmp_path: Path) -> None:
 
 def test_a_hold_open_at_a_kill_is_let_go_first_however_often_the_resume_is_killed(tmp_path: Path) -> None:
     config = _config()
-    reference = _run(config, tmp_path / "reference")
+    reference = run_session(config, tmp_path / "reference")
     assert reference is not None
     records = _records(tmp_path / "reference")
     k, take = next((n, r["interval"]) for n, r in enumerate(records, 1)
                    if r["kind"] == "outcome" and r["interval"]["role"] == "take_hold")
     folder = tmp_path / "run"
-    assert _run(config, folder, k) is None  # killed holding
-    assert _run(config, folder, k + 1) is None  # and its resume, right after its session record
-    record = _run(config, folder)
+    assert run_session(config, folder, k) is None  # killed holding
+    assert run_session(config, folder, k + 1) is None  # and its resume, right after its session record
+    record = run_session(config, folder)
     assert record is not None and record.result.complete
     last = _records(folder)[k + 1:]
     outcomes = [r["interval"] for r in last if r["kind"] == "outcome"]
@@ -126,17 +128,17 @@ def test_a_part_keeps_its_number_in_a_documented_order_over_a_resume(tmp_path: P
     """The laptop's heat-sink screws are loosened in their numbered (star) order: killed right after
     the scan that saw them, the resumed run still knows each screw's number and keeps the order."""
     config = new_config("laptop_14", None, 1, None, "kinematic", [], scanner="oracle")
-    reference = _run(config, tmp_path / "reference")
+    reference = run_session(config, tmp_path / "reference")
     assert reference is not None and reference.result.complete
     records = _records(tmp_path / "reference")
     k, numbered = next((n, {p["id"]: p["sequence"] for p in r["parts"] if "sequence" in p})
                        for n, r in enumerate(records, 1)
                        if r["kind"] == "seen" and any("sequence" in p for p in r["parts"]))
     folder = tmp_path / "run"
-    assert _run(config, folder, k) is None
+    assert run_session(config, folder, k) is None
     state = read_journal(folder / JOURNAL_NAME)
     assert {part: state.seen[part].sequence for part in numbered} == numbered
-    record = _run(config, folder)
+    record = run_session(config, folder)
     assert record is not None and record.result.complete, record and record.result.audit.summary()
     order = [r["part"] for r in _records(folder) if r["kind"] == "outcome" and r["part"] in numbered
              and r["interval"]["role"] == "operate" and r["success"]]

@@ -13,8 +13,6 @@ from pathlib import Path
 
 import pytest
 
-from egrap import xarm_emulated
-from egrap.xarm_emulated import relocated_cell
 from engine.cell.loader import load_cell
 from engine.cell.model import Cell
 from engine.errors import EgrapError, UsageError
@@ -25,7 +23,7 @@ from executors.xarm.emulator import ControllerEmulator, EmulatedCell
 from executors.xarm.executor import XArmExecutor
 from executors.xarm.frames import MM, to_world
 from executors.xarm.step_prompt import TerminalStepper
-from tests.conftest import egrap, fresh_address
+from tests.conftest import egrap
 from tests.test_xarm_stops import action
 
 pytestmark = pytest.mark.slow  # through the real SDK against the emulator: seconds a test (CI runs them)
@@ -148,16 +146,8 @@ def test_s_skips_the_rest_of_the_questions(emulated_cell: tuple[Cell, EmulatedCe
 
 
 def test_teardown_in_step_mode_stopped_by_q_ends_its_journal_interrupted(
-        tmp_path: Path, sdk_ports: Callable[[ControllerEmulator], None], monkeypatch: pytest.MonkeyPatch) -> None:
-    cell = relocated_cell("xarm_emulated", {"tooling": fresh_address(), "manipulation": fresh_address()}, tmp_path)
-    served: list[EmulatedCell] = []
-
-    def start(emulated: EmulatedCell) -> None:
-        for emulator in emulated.arms.values():
-            sdk_ports(emulator)
-        served.append(emulated)
-
-    monkeypatch.setattr(xarm_emulated, "start_emulators", start)
+        tmp_path: Path, served_cell: tuple[Path, list[EmulatedCell]], monkeypatch: pytest.MonkeyPatch) -> None:
+    cell, served = served_cell
     monkeypatch.setattr("sys.stdin", io.StringIO("\n\nq\n"))
     run = tmp_path / "run"
     result = egrap("teardown", "--executor", "xarm", "--cell", str(cell), "--device", "samsung", "--seed", "1",
@@ -175,16 +165,8 @@ def test_teardown_in_step_mode_stopped_by_q_ends_its_journal_interrupted(
 
 
 def test_a_rehearsed_teardown_touches_nothing_and_stays_at_the_safe_height(
-        tmp_path: Path, sdk_ports: Callable[[ControllerEmulator], None], monkeypatch: pytest.MonkeyPatch) -> None:
-    cell = relocated_cell("xarm_emulated", {"tooling": fresh_address(), "manipulation": fresh_address()}, tmp_path)
-    served: list[EmulatedCell] = []
-
-    def start(emulated: EmulatedCell) -> None:
-        for emulator in emulated.arms.values():
-            sdk_ports(emulator)
-        served.append(emulated)
-
-    monkeypatch.setattr(xarm_emulated, "start_emulators", start)
+        tmp_path: Path, served_cell: tuple[Path, list[EmulatedCell]]) -> None:
+    cell, served = served_cell
     run = tmp_path / "run"
     result = egrap("teardown", "--executor", "xarm", "--cell", str(cell), "--device", "samsung", "--seed", "1",
                    "--run-dir", str(run), "--no-live", "--rehearse")

@@ -8,12 +8,10 @@ import dataclasses
 import json
 import math
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-from egrap import xarm_emulated
 from egrap.xarm_emulated import emulated_surroundings, relocated_cell
 from engine.cell.loader import load_cell
 from engine.errors import InvalidInputError
@@ -74,18 +72,10 @@ def test_an_emulation_block_needs_loopback_controllers(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_egrap_teardown_takes_a_drive_apart_through_the_sdk_on_two_emulated_controllers(
-        tmp_path: Path, sdk_ports: Callable[[ControllerEmulator], None], monkeypatch: pytest.MonkeyPatch) -> None:
+        tmp_path: Path, served_cell: tuple[Path, list[EmulatedCell]]) -> None:
     """The command serves the emulated cell's controllers itself; here they are started where the
     SDK is pointed (the SDK's own ports where this process may open port 502)."""
-    cell = relocated_cell(CELL, {"tooling": fresh_address(), "manipulation": fresh_address()}, tmp_path)
-    served: list[EmulatedCell] = []
-
-    def start(emulated: EmulatedCell) -> None:
-        for emulator in emulated.arms.values():
-            sdk_ports(emulator)
-        served.append(emulated)
-
-    monkeypatch.setattr(xarm_emulated, "start_emulators", start)
+    cell, served = served_cell
     run = tmp_path / "run"
     result = egrap("teardown", "--executor", "xarm", "--cell", str(cell), "--device", "samsung", "--seed", "1",
                    "--run-dir", str(run), "--no-live")
