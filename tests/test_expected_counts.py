@@ -189,9 +189,9 @@ def test_a_malformed_expected_count_is_refused_where_it_is_written(tmp_path: Pat
     assert done.returncode != 0 and message in done.stdout + done.stderr
 
 
-def test_the_command_stops_before_the_lid_and_exits_1_with_the_reason(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    folder = _pack(tmp_path / "pack", "7")
+@pytest.fixture
+def scanner_misses_a_screw(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every teardown's scanner never reports one lid screw (``MISSED``), as a detector may miss it."""
     build = teardown_run.build_executor
 
     def missing(*args: Any, **kwargs: Any) -> tuple[Any, Scanner]:
@@ -199,6 +199,11 @@ def test_the_command_stops_before_the_lid_and_exits_1_with_the_reason(
         return backend, Misses(scanner, MISSED)
 
     monkeypatch.setattr(teardown_run, "build_executor", missing)
+
+
+@pytest.mark.usefixtures("scanner_misses_a_screw")
+def test_the_command_stops_before_the_lid_and_exits_1_with_the_reason(tmp_path: Path) -> None:
+    folder = _pack(tmp_path / "pack", "7")
     run = tmp_path / "run"
     done = egrap("teardown", "--pack", str(folder), "--executor", "kinematic", "--device", "seagate",
                  "--seed", "1", "--run-dir", str(run), "--no-live")
@@ -253,17 +258,10 @@ def test_the_audit_flags_the_lid_lifted_over_a_screw_the_truth_still_holds(cell:
 
 
 @pytest.fixture
-def unseen_screw_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[int, Path]:
+def unseen_screw_run(tmp_path: Path, scanner_misses_a_screw: None) -> tuple[int, Path]:
     """``egrap teardown`` on the kinematic executor whose scanner never reports one lid screw (the
     shipped pack expects no count: the lid is tried, and its screw holds it): the exit code and the
     run folder."""
-    build = teardown_run.build_executor
-
-    def missing(*args: Any, **kwargs: Any) -> tuple[Any, Scanner]:
-        backend, scanner = build(*args, **kwargs)
-        return backend, Misses(scanner, MISSED)
-
-    monkeypatch.setattr(teardown_run, "build_executor", missing)
     run = tmp_path / "run"
     done = egrap("teardown", "--executor", "kinematic", "--device", "seagate", "--seed", "1",
                  "--run-dir", str(run), "--no-live")
