@@ -51,7 +51,7 @@ def runs_page(runs: Sequence[RunView], unread: Sequence[str], where: str) -> str
         f"<td>{len(r.report.get('recoveries') or [])}</td><td>{escape(r.updated)}</td></tr>" for r in runs)
     problems = "".join(f"<li>{escape(line)}</li>" for line in unread)
     body = (f"<h1>Runs in {escape(where)}</h1><table><tr><th>run</th><th>pack</th><th>device</th><th>seed</th>"
-            f"<th>result</th><th>makespan</th><th>screws</th><th>recoveries</th><th>last record</th></tr>"
+            f"<th>result</th><th>makespan (min)</th><th>screws</th><th>recoveries</th><th>last record</th></tr>"
             f"{rows}</table>" + (f"<h2>Not read</h2><ul>{problems}</ul>" if problems else "")
             + ("" if runs else "<p class='muted'>No run folders here.</p>"))
     return _document("eGRAP runs", body)
