@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import json
+import signal
 import struct
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -145,13 +146,24 @@ def test_s_skips_the_rest_of_the_questions(emulated_cell: tuple[Cell, EmulatedCe
     assert len(moves(emulated.arms["manipulation"])) == 2 and not executor.stopped
 
 
+@pytest.mark.parametrize("sigint", ["python's handler", "ignored", "its default action"])
 def test_teardown_in_step_mode_stopped_by_q_ends_its_journal_interrupted(
-        tmp_path: Path, served_cell: tuple[Path, list[EmulatedCell]], monkeypatch: pytest.MonkeyPatch) -> None:
+        tmp_path: Path, served_cell: tuple[Path, list[EmulatedCell]], monkeypatch: pytest.MonkeyPatch,
+        sigint: str) -> None:
+    """Whatever the process does with SIGINT (a terminal's run: Python's handler; one started in the
+    background: ignored; under some harnesses: the default action, which kills), q ends the run as
+    Ctrl-C does, recorded."""
     cell, served = served_cell
     monkeypatch.setattr("sys.stdin", io.StringIO("\n\nq\n"))
+    handler = signal.default_int_handler if sigint == "python's handler" else \
+        signal.SIG_IGN if sigint == "ignored" else signal.SIG_DFL
     run = tmp_path / "run"
-    result = egrap("teardown", "--executor", "xarm", "--cell", str(cell), "--device", "samsung", "--seed", "1",
-                   "--run-dir", str(run), "--step", "--speed-scale", "0.5")
+    earlier = signal.signal(signal.SIGINT, handler)
+    try:
+        result = egrap("teardown", "--executor", "xarm", "--cell", str(cell), "--device", "samsung", "--seed", "1",
+                       "--run-dir", str(run), "--step", "--speed-scale", "0.5")
+    finally:
+        signal.signal(signal.SIGINT, earlier)
     assert result.returncode == 130, result.stderr[-3000:]
     assert result.stderr.count("step: ") >= 3 and "interrupted" in result.stderr
     records = [json.loads(line) for line in (run / JOURNAL_NAME).read_text(encoding="utf-8").splitlines()]

@@ -5,10 +5,11 @@ each motion the operator is asked on the terminal to go on (Enter), skip the res
 ``TerminalStepper.ask`` writes the question to stderr and reads the answer from stdin, one question
 at a time however many arms ask; anything else is asked again, and a closed stdin stops (nothing is
 moved without an answer). After ``q`` the executor stops every arm, then ``stopped()`` interrupts
-the run as Ctrl-C does (SIGINT to this process), so the journal ends ``interrupted``.
+the run as Ctrl-C does (``interrupt_main``), so the journal ends ``interrupted``.
 """
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import sys
@@ -61,4 +62,18 @@ class TerminalStepper:
 
     def stopped(self) -> None:
         """Interrupt the run as Ctrl-C does: its record ends ``interrupted``."""
+        interrupt_main()
+
+
+def interrupt_main() -> None:
+    """A KeyboardInterrupt in the main thread, as Ctrl-C raises it, whatever this process does with
+    SIGINT: where Python's own handler has it, the signal itself; where it does not (a run started
+    in the background ignores SIGINT, a harness may have put back its default action, which would
+    kill the process unrecorded), the exception set on the main thread directly."""
+    main = threading.main_thread()
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         os.kill(os.getpid(), signal.SIGINT)
+    elif threading.current_thread() is main:
+        raise KeyboardInterrupt
+    else:
+        ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(main.ident or 0), ctypes.py_object(KeyboardInterrupt))
