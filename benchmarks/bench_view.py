@@ -123,7 +123,9 @@ def browser_figures(port: int, name: str, live: Live, failures: list[str]) -> tu
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
         page = browser.new_page()
         page.goto(f"http://127.0.0.1:{port}/run/{name}")
-        paint = float(page.evaluate("performance.getEntriesByName('first-contentful-paint')[0].startTime")) / 1000
+        painted = "performance.getEntriesByName('first-contentful-paint')"
+        page.wait_for_function(f"{painted}.length > 0", timeout=10_000)  # the entry comes after the paint
+        paint = float(page.evaluate(f"{painted}[0].startTime")) / 1000
         heap = float(page.evaluate("performance.memory ? performance.memory.usedJSHeapSize : 0")) / 2**20
         page.goto(f"http://127.0.0.1:{port}/run/{live.folder.name}")
         page.wait_for_timeout(300)  # the event stream is open
