@@ -197,8 +197,10 @@ def test_sigint_to_a_running_teardown_stops_both_arms_keeps_the_record_and_resum
         elif record["kind"] == "outcome":
             assert running.pop(record["arm"]) == record["action"]
             stopped += [record["action"]] if record["reason"] == "stopped" else []
-    # what ran then (mostly the next unscrew; under load the signal may land elsewhere) ended as stopped
-    assert running == {} and len(stopped) <= 2
+    # what ran then (mostly the next unscrew; under load the signal may land elsewhere) ended as stopped;
+    # one the signal caught between its intent and its start on the arm keeps its intent open (its arm
+    # adrift on record: the resume takes it home first), never more than one
+    assert len(running) <= 1 and len(stopped) + len(running) <= 2
     log = (folder / "teardown.log").read_text()
     assert log.endswith("interrupted\n")
     assert all(f"{action:<40} FAILED stopped: interrupted (Ctrl-C)" in log for action in stopped)
