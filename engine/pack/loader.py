@@ -120,10 +120,13 @@ def load_pack(path_or_name: str | Path, known_primitives: Iterable[str] = CORE_P
         if report.pack is None:
             raise InvalidInputError(report.errors)
         pack = _LOADED[key] = report.pack
+        while len(_LOADED) > _KEPT:  # the oldest read first: a long run of generated packs stays bounded
+            del _LOADED[next(iter(_LOADED))]
     return pack
 
 
-_LOADED: dict[tuple[str, int, int, frozenset[str], str], Pack] = {}  # the valid packs read so far (frozen: shared)
+_KEPT = 32
+_LOADED: dict[tuple[str, int, int, frozenset[str], str], Pack] = {}  # the valid packs read last (frozen: shared)
 
 
 def _names(value: Any) -> frozenset[str]:
