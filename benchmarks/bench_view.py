@@ -20,14 +20,11 @@ import argparse
 import http.client
 import io
 import shutil
-import socket
 import statistics
 import sys
 import tempfile
-import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager, redirect_stderr, redirect_stdout
+from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
 import _checkout  # noqa: F401  (first: this checkout's own code, installed or not)
@@ -35,32 +32,12 @@ import _checkout  # noqa: F401  (first: this checkout's own code, installed or n
 from egrap.benchmark_checks import SMOKE_HELP, finish
 from egrap.cli import main as egrap
 from egrap.view.model import read_run
-from egrap.view.server import view_app
+from egrap.view.server import serving
 from engine.loop.journal import JOURNAL_NAME
 
 FIRST_PAINT_TARGET_S, LIVE_TARGET_S = 1.0, 0.5
 APPENDS = 5
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-
-
-@contextmanager
-def served(runs_dir: Path) -> Iterator[int]:
-    """The view of ``runs_dir`` on a free port of 127.0.0.1, as ``egrap view`` serves it."""
-    import uvicorn
-
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = int(probe.getsockname()[1])
-    server = uvicorn.Server(uvicorn.Config(view_app(runs_dir), host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.02)
-    try:
-        yield port
-    finally:
-        server.should_exit = True
-        thread.join(10)
 
 
 def get(port: int, path: str) -> tuple[float, str]:
@@ -159,7 +136,7 @@ def main() -> int:
         if code != 0:
             return finish([f"the teardown behind the page exited {code}"])
         shown = read_run(run)
-        with served(runs_dir) as port:
+        with serving(runs_dir) as port:
             get(port, f"/run/{run.name}")  # warm-up
             serve_times, page = zip(*(get(port, f"/run/{run.name}") for _ in range(5)), strict=True)
             missing = [p for p in shown.report["removed"] if f">{p}<" not in page[0]]

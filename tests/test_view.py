@@ -4,9 +4,6 @@ run's page, and a live page that changes as records are appended to the run's jo
 from __future__ import annotations
 
 import shutil
-import socket
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,7 +11,7 @@ import pytest
 
 from egrap.view.model import REMOVED, read_run
 from egrap.view.page import export_page
-from egrap.view.server import view_app
+from egrap.view.server import serving
 from engine.loop.journal import JOURNAL_NAME
 from tests.conftest import egrap
 
@@ -52,28 +49,11 @@ def test_export_refuses_a_folder_that_is_not_a_run(runs: Path, tmp_path: Path) -
     assert result.returncode == 2 and "is inside the run folder, whose one writer is its teardown" in result.stderr
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 @pytest.fixture
 def served(runs: Path) -> Iterator[str]:
     """The view of ``runs`` served on a free port, as ``egrap view`` serves it."""
-    import uvicorn
-
-    port = _free_port()
-    server = uvicorn.Server(uvicorn.Config(view_app(runs), host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 30
-    while not server.started and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert server.started
-    yield f"http://127.0.0.1:{port}"
-    server.should_exit = True
-    thread.join(10)
+    with serving(runs) as port:
+        yield f"http://127.0.0.1:{port}"
 
 
 @pytest.fixture

@@ -5,7 +5,11 @@ in another process, or resumed, is followed the same way: only its journal is re
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator
+import socket
+import threading
+import time
+from collections.abc import AsyncIterator, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from starlette.applications import Starlette
@@ -73,3 +77,27 @@ def serve(runs_dir: Path, port: int) -> None:
     import uvicorn
 
     uvicorn.run(view_app(runs_dir), host="127.0.0.1", port=port, log_level="warning")
+
+
+@contextmanager
+def serving(runs_dir: Path) -> Iterator[int]:
+    """``runs_dir`` served as ``egrap view`` serves it, on a free port of 127.0.0.1, from a thread
+    of this process while the block runs (the benchmark's and the tests' page); yields the port."""
+    import uvicorn
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = int(probe.getsockname()[1])
+    server = uvicorn.Server(uvicorn.Config(view_app(runs_dir), host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise EgrapError(f"egrap view: the server on 127.0.0.1:{port} did not start")
+        time.sleep(0.02)
+    try:
+        yield port
+    finally:
+        server.should_exit = True
+        thread.join(10)
