@@ -5,6 +5,8 @@ produces (``random_hdd.instances(per_seed, seed, min_screws, max_screws)``) and 
 ``engine.scheduling.scheduler.Scheduler`` over the kinematic executor with travel and the ``--faults`` rates
 (failed engagements at a seat, slips at a rotate or grasp, lost suction at a pick, resistance stops
 at a lift, pry or pull), the executor's seed ``seed * 100 + k`` for the k-th scene of the seed.
+The scenes are no drive the pack's ``expected_count`` describes (8 to 24 screws, parts missing or
+doubled), so the pack runs without its counts (``Pack.without_counts``).
 A run may end with parts blocked after their retries: under these faults that is expected, and
 counted, never a failure.
 
@@ -159,7 +161,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    pack, cell = load_pack(PACK), load_cell()
+    pack, cell = load_pack(PACK).without_counts(), load_cell()  # no full drives: see above
     faults: FaultRates = args.fault_rates
     rates = ", ".join(f"{f.name} {getattr(faults, f.name):g}" for f in fields(FaultRates))
     print(f"eGRAP fault sweep: pack {PACK}, cell '{cell.name}', seeds {args.seeds.start}:{args.seeds.stop}, "

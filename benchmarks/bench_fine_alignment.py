@@ -6,12 +6,13 @@ layers' parts out, the layer's side up; ``egrap.perception.sim_views.exposed_lay
 put 20 mm above the head, on the head's axis and ``--ring`` mm off it in eight directions, and the
 locator ``egrap teardown --align image`` uses (``fine_align.MicroCameraLocator``) reads the frame the
 world renders for it (its centre window). From each start, one measurement (its error against the
-sim's truth) and then the alignment loop of the pack's unscrew (``fine_align.align``: 0.3 mm
-tolerance, 6 tries) from the same start (where it leaves the bit against the screw's axis).
-Printed per family and label: starts, heads found at the start, median, p90 and worst error of that
-first measurement (mm); worst offset after the loop (mm) and the share of starts it leaves within the
-screw's capture tolerance; then the render's and the finder's median time per frame (ms, measured on
-this machine). Every image and offset is simulated.
+sim's truth) and then the alignment loop of the pack's unscrew (``fine_align.align`` with the pack's
+align step: 0.3 mm tolerance, a correction of up to 0.5 mm trusted, 6 tries) from the same start
+(where it leaves the bit against the screw's axis, and the frames it took). Printed per family and
+label: starts, heads found at the start, median, p90 and worst error of that first measurement (mm);
+worst offset after the loop (mm), the share of starts it leaves within the screw's capture
+tolerance and its mean frames a start; then the render's and the finder's median time per frame
+(ms, measured on this machine). Every image and offset is simulated.
 
 Checks (exit status 1 if one fails): from every start the loop leaves the bit within the screw's
 capture tolerance (the seat engages).
@@ -44,7 +45,6 @@ from sim.model import available_models, load_device_model
 from sim.testbed import SimWorld
 
 HEIGHT = 0.02   # m above the head top: where the pack's unscrew aligns
-TOLERANCE, TRIES = 0.0003, 6  # the pack's unscrew's align step
 CAMERA = "micro_camera"
 
 
@@ -56,6 +56,7 @@ class Tally:
     capture: float
     errors: list[float | None] = field(default_factory=list)
     aligned: list[float] = field(default_factory=list)
+    frames: list[int] = field(default_factory=list)
 
     def row(self) -> str:
         found = [e for e in self.errors if e is not None]
@@ -63,7 +64,8 @@ class Tally:
         figures = (f"{1000 * statistics.median(found):6.2f} {1000 * nearest_rank(found, 0.9):6.2f} "
                    f"{1000 * max(found):6.2f}") if found else "     -      -      -"
         return (f"{len(self.errors):6d} {len(found):5d}  {figures}       {1000 * max(self.aligned):6.2f}  "
-                f"{100 * within / len(self.aligned):6.1f} %  (capture {1000 * self.capture:.2f} mm)")
+                f"{100 * within / len(self.aligned):6.1f} %  {statistics.mean(self.frames):6.2f}  "
+                f"(capture {1000 * self.capture:.2f} mm)")
 
 
 def offsets(rings: list[float]) -> list[tuple[float, float]]:
@@ -79,6 +81,8 @@ def measure(family: str, rings: list[float], per_label: int | None,
     """Per label of ``family``: the locator's error from every offset over every screw (or the first
     ``per_label`` of each label)."""
     pack = load_pack("hdd_3_5")
+    step = next(s for s in pack.templates["unscrew"].steps if s.primitive == "align")
+    tolerance, trust = float(step.params["tolerance"]), float(step.params.get("trust_within", 0.0))
     locator = MicroCameraLocator()
     tallies: dict[str, Tally] = {}
     with SimWorld(load_cell(), load_device_model(family, pack), seed=0) as world:
@@ -119,7 +123,9 @@ def measure(family: str, rings: list[float], per_label: int | None,
                     truth = tip[:2] - centre[:2]
                     tally.errors.append(None if found is None else float(np.hypot(*(found - truth))))
                     world.move_tool("tooling", start)
-                    align(frame_at, move, top, tolerance=TOLERANCE, tries=TRIES)
+                    alignment = align(frame_at, move, top, tolerance=tolerance,
+                                      tries=int(step.params["max_iterations"]), trust_within=trust)
+                    tally.frames.append(alignment.iterations)
                     tally.aligned.append(float(np.hypot(*(np.array(world.tool_tip("tooling"))[:2] - centre[:2]))))
     return tallies
 
@@ -137,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"fine alignment from the micro-camera frame (simulated): tool {1000 * HEIGHT:.0f} mm above the head, "
           f"on the axis and {', '.join(f'{r:g}' for r in rings)} mm off in 8 directions")
     print(f"{'':39s}             first measurement (mm)   after the loop")
-    print(f"{'family':16s} {'label':22s} starts found  median    p90  worst   worst (mm)  within capture")
+    print(f"{'family':16s} {'label':22s} starts found  median    p90  worst   worst (mm)  within capture  frames")
     for family in families:
         for label, tally in measure(family, rings, 1 if args.smoke else None, timing).items():
             print(f"{family:16s} {label:22s} {tally.row()}")

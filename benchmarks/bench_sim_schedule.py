@@ -70,6 +70,19 @@ def both_arms_share(run: RunResult) -> float:
     return both / run.makespan
 
 
+def working_together(run: RunResult, start: float, end: float) -> float:
+    """Seconds between ``start`` and ``end`` in which both arms work: an interval that is neither a
+    hold piece (taking hold, holding, letting go) nor a move home out of the other arm's way."""
+    by_arm: dict[str, list[tuple[float, float]]] = {}
+    for i in run.intervals:
+        if not i.role.is_hold and i.role is not Role.RETREAT and i.end > start and i.start < end:
+            by_arm.setdefault(i.arm, []).append((max(i.start, start), min(i.end, end)))
+    spans = list(by_arm.values())
+    if len(spans) < 2:
+        return 0.0
+    return sum(max(0.0, min(a1, b1) - max(a0, b0)) for a0, a1 in spans[0] for b0, b1 in spans[1])
+
+
 def run_model(pack: Pack, cell: Cell, name: str, smoke: bool) -> tuple[dict[str, object], list[str]]:
     model = load_device_model(name, pack)
     scene = ground_truth_scene(model, pack, cell)
@@ -87,9 +100,13 @@ def run_model(pack: Pack, cell: Cell, name: str, smoke: bool) -> tuple[dict[str,
     problems = [] if run.complete else [f"{name}: {run.summary()}"]
     problems += [f"{name}: audit: {v.format()}" for v in audit_run(pack, scene, cell, run.intervals).violations]
     problems += [f"{name}: collision: {c.describe()}" for c in collisions]
+    layers = layer_times(pack, scene, run)
+    l2_from = layers[0] if len(layers) > 1 else 0.0
+    l2_share = working_together(run, l2_from, l2_from + layers[1]) / layers[1] if len(layers) > 1 else 0.0
     figures = {"model": name, "wall": wall, "makespan": run.makespan, "frames": timers.frames,
-               "render": timers.render, "step": timers.step, "ik": timers.ik, "layers": layer_times(pack, scene, run),
-               "both": both_arms_share(run), "holds": sum(i.role is Role.HOLDING for i in run.intervals)}
+               "render": timers.render, "step": timers.step, "ik": timers.ik, "layers": layers,
+               "both": both_arms_share(run), "l2_working": l2_share,
+               "holds": sum(i.role is Role.HOLDING for i in run.intervals)}
     return figures, problems
 
 
@@ -106,6 +123,8 @@ def print_model(r: dict[str, object], smoke: bool) -> None:
     print("  layer   sim (min, simulated)   paper Table 3 (min, measured)")
     for layer, s, p in zip(("L1", "L2", "L3"), r["layers"], paper, strict=True):  # type: ignore[call-overload]
         print(f"  {layer}      {s / 60:5.1f}                  {p:5.1f}")
+    print(f"  both arms working (not holding, not going home) {100 * float(r['l2_working']):.1f}% of L2 "  # type: ignore[arg-type]
+          f"(target >= 15%)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -45,6 +45,6 @@ def result_from_journal(state: JournalState, pack: Pack, cell: Cell, simulated: 
     scene = Scene(tuple(seen), sides_in_order(pack)[0], source=source)
     judged = verdict if verdict is not None else judge(None, pack, seen, device)
     truth = judged.truth.instances if judged.truth is not None else None
-    audit = audit_run(pack, scene, cell, state.intervals, truth=truth, device=device)
+    audit = audit_run(pack, scene, cell, state.intervals, truth=truth, device=device, scans=state.scans)
     stopped = None if judged.passed else judged.stop_reason()
     return TeardownResult(run, tuple(state.intervals), tuple(state.removed), scene, audit, judged, stopped, ())

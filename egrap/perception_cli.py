@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from engine.defaults import DEFAULT_CELL
 from engine.errors import UsageError
+
+if TYPE_CHECKING:
+    from engine.pack.model import Pack
 
 HDD = "hdd_3_5"
 
@@ -57,9 +61,30 @@ def dataset(
         raise UsageError("--devices names no device model; give models of the pack, comma-separated")
     check_new_folder("--out", out)
     the_pack = load_pack(pack)
+    check_families(families, the_pack)
     counts = write_dataset(out, the_pack, load_cell(cell), families, _seeds(seeds), per_state, augmented)
     typer.echo(f"{out}: {counts['train']} train, {counts['val']} val images (simulated), "
                f"classes: {', '.join(the_pack.labels)}")
+
+
+def check_families(families: list[str], pack: Pack) -> None:
+    """Refuse, before anything is written, a ``--devices`` entry that is a path or no device model
+    of ``pack`` (a family names a model in the ``models/`` folder beside the pack)."""
+    from egrap.perception.yolo_dataset import family_fault
+    from engine.suggest import did_you_mean
+    from sim.model import available_models
+
+    names = sorted(available_models(pack))
+    for family in families:
+        fault = family_fault(family)
+        if fault is not None:
+            raise UsageError(f"--devices '{family}' {fault}: a family is the name of one of the device "
+                             f"models of pack '{pack.name}' ({', '.join(names) or 'none'}): no '/' or '\\', "
+                             f"not '.' or '..', not absolute; to render a model of your own, put its file in "
+                             f"the models/ folder beside the pack's pack.yaml and name it (docs/device-models.md)")
+        if family not in names:
+            raise UsageError(f"--devices '{family}': pack '{pack.name}' has no device model '{family}'"
+                             f"{did_you_mean(family, names)} (models: {', '.join(names) or 'none'})")
 
 
 def train_detector(

@@ -12,6 +12,7 @@ from engine.audit.quality import ScheduleQuality, measure_quality
 from engine.cell.loader import check_pack_against_cell
 from engine.cell.model import Cell
 from engine.errors import EgrapError
+from engine.loop.expectations import held_parts
 from engine.pack.model import Pack
 from engine.protocols.executor import Executor
 from engine.records import RunResult, save_timeline
@@ -47,7 +48,10 @@ def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegis
                    progress: Callable[[int, int], None] | None = None) -> ScheduledRun:
     """Run ``scene`` on ``cell`` with the named executor (built from ``options``); the executor is
     shut down whatever happens. With ``rollouts`` (a budget; 0: none) the scheduler follows the
-    order ``rollout_order`` plans first, telling ``progress``. The run is audited on its own
+    order ``rollout_order`` plans first, telling ``progress``. A part that parts the pack expects
+    and the scene lacks would hold (``engine.loop.expectations.held_parts``, the pack's default
+    counts) is never started: the run ends incomplete with it blocked and why, as a teardown's
+    does once its re-scans find nothing more. The run is audited on its own
     (engine/audit/checks.py): a violation raises SafetyViolation."""
     misfits = check_pack_against_cell(pack, cell)
     if misfits:
@@ -57,9 +61,11 @@ def schedule_scene(pack: Pack, cell: Cell, scene: Scene, registry: ExecutorRegis
     planning = time.perf_counter()
     order = rollout_order(pack, cell, scene, rollouts, progress) if rollouts else None
     planning = time.perf_counter() - planning
+    held = {part: f"{why}: not started (a schedule of a known scene has no scan to look for the rest)"
+            for part, why in held_parts(pack, None, scene.instances).items()}
     with backend:
         backend.setup(cell)
-        run = Scheduler(pack, cell, backend, order=order.ranks if order else None).run(scene)
+        run = Scheduler(pack, cell, backend, order=order.ranks if order else None).run(scene, blocked=held)
     audit = audit_run(pack, scene, cell, run.intervals)
     audit.raise_if_failed()
     quality = measure_quality(run.intervals, run.edges, cell, run.moves)

@@ -46,6 +46,10 @@ PLATE_CAMERA_SPREAD = (0.08, 0.04, 0.04)
 PLATE_AIM = (0.0, -0.05, -0.08)           # where it looks, from the zone
 
 
+FULL_ORIENTATION = 6  # joints an arm needs to take every tool orientation
+AIM_SLACK = 0.02      # m the nearest pose of an arm with fewer may put the tool tip off the one asked
+PLANAR_SPREAD = np.radians(25)  # how far round the board from its plane such an arm's views are taken
+
 FrameSink = Callable[[str, Frame], None]
 
 
@@ -105,12 +109,44 @@ class ViewRecorder:
         self.arm = self.spec.arm
         mount = stage.true_hand_eye(camera)  # the nominal mount: aims the views only
         self.nominal = _pose_matrix(mount)
+        self.leans_freely = len(stage.world.rigs[self.arm].joint_ids) >= FULL_ORIENTATION
 
     def aim(self, eye: np.ndarray, rotation: np.ndarray) -> bool:
-        """Move the camera's arm so that the camera sits at ``eye`` turned to ``rotation`` (nominally)."""
+        """Move the camera's arm so that the camera sits at ``eye`` turned to ``rotation`` (nominally);
+        whether it is there. An arm of fewer than six joints cannot take every orientation (an
+        xArm5 leans its tool only towards or away from its base): the nearest pose its joints give
+        counts where it puts the tool tip within AIM_SLACK of the one asked, as an operator jogging
+        it would take it (a view is kept only where it shows the markers, with the flange pose it
+        was taken at)."""
         tool = rotation @ self.nominal[:3, :3].T
         flange = eye - tool @ self.nominal[:3, 3]
-        return self.stage.move(self.arm, _tip_for(tool, flange, self.cell.arms[self.arm].tool.length), tool)
+        tip = _tip_for(tool, flange, self.cell.arms[self.arm].tool.length)
+        if self.stage.move(self.arm, tip, tool):
+            return True
+        missed = float(np.linalg.norm(self.stage.world.rigs[self.arm].tip()[0] - tip))
+        return not self.leans_freely and missed <= AIM_SLACK
+
+    def _azimuth(self, centre: np.ndarray) -> float:
+        """Where round the board a view is taken from: anywhere on the camera arm's side, or for an
+        arm that cannot take every orientation near the vertical plane through its base and the
+        board (where its tool can lean), within PLANAR_SPREAD."""
+        if self.leans_freely:
+            return float(self.rng.uniform(-np.pi, 0.0))
+        base = self.cell.arms[self.arm].base
+        towards = np.arctan2(base[1] - centre[1], base[0] - centre[0])
+        return float(towards + self.rng.uniform(-PLANAR_SPREAD, PLANAR_SPREAD))
+
+    def _leanable(self, target: np.ndarray, eye: np.ndarray) -> np.ndarray:
+        """Where the camera looks at ``target`` from: ``eye``, or for an arm that cannot take every
+        orientation the point beside it on the vertical plane through its base and ``target``, where
+        its tool can lean (as far out from its base axis, as high)."""
+        if self.leans_freely:
+            return eye
+        base = np.asarray(self.cell.arms[self.arm].base, dtype=float)
+        towards = (target - base) * np.array([1.0, 1.0, 0.0])
+        towards /= np.linalg.norm(towards)
+        out = float(np.linalg.norm((eye - base)[:2])) * np.sign(np.dot(eye - base, towards))
+        return np.array([base[0] + out * towards[0], base[1] + out * towards[1], eye[2]])
 
     def board_views(self) -> tuple[list[SessionView], Camera]:
         s = self.settings
@@ -120,7 +156,7 @@ class ViewRecorder:
         for _ in range(6 * s.views):
             if len(views) == s.views:
                 break
-            polar, azimuth = np.radians(self.rng.uniform(5, 35)), self.rng.uniform(-np.pi, 0.0)
+            polar, azimuth = np.radians(self.rng.uniform(5, 35)), self._azimuth(centre)
             distance = self.rng.uniform(0.24, 0.34)
             eye = centre + distance * np.array([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth),
                                                 np.cos(polar)])
@@ -153,7 +189,9 @@ class ViewRecorder:
             if len(views) == s.plate_views:
                 break
             eye = zone + np.asarray(PLATE_CAMERA) + self.rng.uniform(-1, 1, 3) * np.asarray(PLATE_CAMERA_SPREAD)
-            if not self.aim(eye, _looking(eye, zone + np.asarray(PLATE_AIM), self.rng.uniform(-0.3, 0.3))):
+            aim_at = zone + np.asarray(PLATE_AIM)
+            eye = self._leanable(aim_at, eye)
+            if not self.aim(eye, _looking(eye, aim_at, self.rng.uniform(-0.6, 0.6))):
                 continue
             centre = zone + self.rng.uniform(-1, 1, 3) * np.asarray(PLATE_SPREAD)
             facing = _tilted(eye - centre, np.radians(self.rng.uniform(*PLATE_TILT_DEG)), self.rng)

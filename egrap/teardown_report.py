@@ -8,6 +8,7 @@ from typing import Any
 
 from engine.actions.roles import Role
 from engine.audit.checks import unseen_parts
+from engine.audit.fallbacks import fallbacks_used
 from engine.audit.time_use import KINDS, Stretch, arm_time, totals
 from engine.graph.edge import Edge
 from engine.loop.journal import JournalState, part_from_record, part_record, steps_key
@@ -65,11 +66,27 @@ def run_stretches(arms: Sequence[str], intervals: Sequence[Interval],
     return arm_time(intervals, arms, steps, record.scans if record else ())
 
 
+def scan_seconds(record: JournalState | None) -> float:
+    """Seconds the run's scans held the cell, every session's (0: no record)."""
+    return sum(end - start for start, end in record.scans) if record else 0.0
+
+
+def align_frames(intervals: Iterable[Interval], record: JournalState | None) -> dict[str, int]:
+    """Micro-camera frames each part's fine alignment took, over all its tries (the parts whose
+    actions aligned, in the order their first alignment ended; none without a record)."""
+    frames: dict[str, int] = {}
+    for interval in sorted(intervals, key=lambda i: i.end):
+        taken = record.align_frames.get(steps_key(interval), 0) if record else 0
+        if taken and interval.part is not None:
+            frames[interval.part] = frames.get(interval.part, 0) + taken
+    return frames
+
+
 def summary(pack: Pack, arms: Sequence[str], result: TeardownResult, struck: Iterable[tuple[str, str]] = (),
             record: JournalState | None = None) -> dict[str, Any]:
     """The report's figures of ``result`` (a teardown by ``pack`` on a cell with ``arms``): the
     result and verdict, times (where each layer's time goes from the journal ``record``), counts,
-    recoveries, the audit and the faults that ``struck``."""
+    recoveries, the fallbacks that took over (template -> times), the audit and the faults that ``struck``."""
     seen = {p.id: p for p in result.seen.instances}
     fasteners = {p for p, part in seen.items() if pack.labels[part.label].category == "fastener"}
     run = result.run
@@ -83,6 +100,7 @@ def summary(pack: Pack, arms: Sequence[str], result: TeardownResult, struck: Ite
         "parts_removed": len(result.removed),
         "screws_cleared": f"{len(fasteners & set(result.removed))} of {len(fasteners)} seen",
         "retries": sum(1 for i in result.intervals if i.attempt > 0 and i.role is Role.OPERATE),
+        "fallbacks": fallbacks_used(pack, {p: part.label for p, part in seen.items()}, result.intervals),
         "failed_actions": sum(1 for i in result.intervals if i.outcome != "success"),
         "recoveries": [{"part": p, "how": how} for p, how in run.recoveries],
         "reopened": [{"part": p, "why": why} for p, why in run.reopened],
@@ -94,6 +112,8 @@ def summary(pack: Pack, arms: Sequence[str], result: TeardownResult, struck: Ite
         "audit": result.audit.summary(),
         "audit_violations": [violation.format() for violation in result.audit.violations],
         "scans": run.scans,
+        "scan_s": round(scan_seconds(record), 3),
+        "align_frames": align_frames(result.intervals, record),
         "faults_struck": [{"fault": f, "where": w} for f, w in struck],
         **({"time_windows": [wait.as_dict() for wait in result.audit.windows]} if result.audit.windows else {}),
     }
@@ -126,16 +146,18 @@ def verdict_from_report(data: Mapping[str, Any]) -> Verdict:
 
 def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     """The table printed at the end of a run: time per layer, makespan, screws cleared, failed
-    actions, retries (tries the retry policy made again), recoveries (failures a re-scan
-    explained), re-opened parts (reported done, still seen), the audit, the parts the world still
-    holds (the simulator's ground truth; the pack's expected counts where there is none) and the
-    result; below it, why the run stopped (where it did), every violation the audit found and every
-    reason the device is not empty."""
+    actions, retries (tries the retry policy made again), the fallbacks that took over (where any
+    did), recoveries (failures a re-scan explained), re-opened parts (reported done, still seen),
+    the audit, the parts the world still holds (the simulator's ground truth; the pack's expected
+    counts where there is none) and the result; below it, why the run stopped (where it did), every
+    violation the audit found and every reason the device is not empty."""
     kind = "simulated" if simulated else "measured"
     rows = [(f"layer {name}", f"{seconds / 60:.1f} min") for name, seconds in data["layers_s"].items()]
     rows += [("makespan", f"{data['makespan_s'] / 60:.1f} min"), ("screws cleared", data["screws_cleared"]),
              ("failed actions", str(data["failed_actions"])), ("retries", str(data["retries"])),
+             *_fallbacks_row(data.get("fallbacks", {})),
              ("recoveries", str(len(data["recoveries"]))), ("re-opened", str(len(data["reopened"]))),
+             *_scan_rows(data),
              ("audit", data["audit"]), *_windows_row(data.get("time_windows", [])), _left_row(data["verdict"]),
              ("result", data["result"])]
     width = max(len(k) for k, _ in rows)
@@ -151,6 +173,22 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     if verdict["failures"] and verdict["source"] != NOT_JUDGED.source:
         lines += ["", f"the device is not empty ({verdict['source']}):", *(f"- {f}" for f in verdict["failures"])]
     return "\n".join(lines)
+
+
+def _fallbacks_row(used: Mapping[str, int]) -> list[tuple[str, str]]:
+    """The summary's row for the fallbacks that took over (none where none did): each template, how often."""
+    return [("fallbacks", ", ".join(f"{template} x{times}" for template, times in used.items()))] if used else []
+
+
+def _scan_rows(data: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """The summary's rows for the scans (their count and the time they held the cell) and the fine
+    alignment's frames (their total and per part aligned), where the report has them."""
+    rows = [("scans", f"{data['scans']}, {data['scan_s']:.1f} s")] if "scan_s" in data else []
+    frames = data.get("align_frames") or {}
+    if frames:
+        total = sum(frames.values())
+        rows.append(("align frames", f"{total} for {len(frames)} screws ({total / len(frames):.2f} a screw)"))
+    return rows
 
 
 def _windows_row(windows: list[Mapping[str, Any]]) -> list[tuple[str, str]]:

@@ -26,6 +26,7 @@ from typing import Any
 from egrap.journal_result import result_from_journal
 from egrap.perception.backends import check_detector, make_detector
 from egrap.perception.registry import DEFAULT_DETECTOR
+from egrap.run_frames import FrameKeeper, KeepingCamera, KeepingLocator
 from egrap.stop_signals import StopSignal
 from egrap.teardown_progress import Progress
 from egrap.teardown_report import (
@@ -171,19 +172,19 @@ def default_run_folder(config: dict[str, Any]) -> Path:
     return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{device_name(config)}-s{config['seed']}"
 
 
-def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
-                   state: JournalState | None = None) -> tuple[Executor, Scanner]:
+def build_executor(config: dict[str, Any], pack: Pack, cell: Cell, state: JournalState | None = None,
+                   keeper: FrameKeeper | None = None) -> tuple[Executor, Scanner]:
     """The executor the run's config names, built through the registry and set up with the device
     loaded, and the scanner that sees it: on a sim, its camera through the detector (or the sim's
     truth); on any other executor, the device model's ground truth (the kinematic executor's own,
     which knows what is gone and what was undone in place, and holds parts by the model's relations).
     A resumed run's ``state`` gives the detector scanner the parts (and
-    ids) its journal saw."""
+    ids) its journal saw; ``keeper`` keeps the frames the sim's cameras take (scans, fine alignment)."""
     kind = load_registry().get(config["executor"])
     backend = kind.from_options(_executor_options(kind, config))
     try:
         if isinstance(backend, SimExecutor):
-            return backend, _sim_scanner(backend, config, pack, cell, state)
+            return backend, _sim_scanner(backend, config, pack, cell, state, keeper)
         backend.setup(cell)
         model = load_device_model(config["device"], pack)
         truth = ground_truth_scene(model, pack, cell).instances
@@ -198,10 +199,11 @@ def build_executor(config: dict[str, Any], pack: Pack, cell: Cell,
 
 
 def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cell,
-                 state: JournalState | None) -> Scanner:
+                 state: JournalState | None, keeper: FrameKeeper | None) -> Scanner:
     """Set the sim up with the device (the world is the whole model; the loop learns it by scanning)
     and fine alignment as the config asks; the scanner on its camera, through a detector that can
-    report every label of the pack (one that cannot is refused here, before the run)."""
+    report every label of the pack (one that cannot is refused here, before the run); ``keeper`` is
+    handed every frame the camera and fine alignment take."""
     from egrap.perception.fine_align import MicroCameraLocator  # OpenCV (and the detector's torch): the sim's only
     from egrap.perception.loop_scanner import DetectorScanner
     from egrap.perception.pack_classes import for_pack
@@ -210,7 +212,8 @@ def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cel
     from executors.sim.camera import SimCamera
 
     sim.settings = SimSettings(coarse_only=bool(config.get("coarse_only", False)))
-    sim.recess_locator = MicroCameraLocator() if config.get("align") == "image" else None
+    locator = MicroCameraLocator() if config.get("align") == "image" else None
+    sim.recess_locator = KeepingLocator(locator, keeper) if locator is not None and keeper is not None else locator
     sim.setup(cell)
     sim.load_device(pack, ())
     if config.get("scanner") != "detector":
@@ -220,6 +223,8 @@ def _sim_scanner(sim: SimExecutor, config: dict[str, Any], pack: Pack, cell: Cel
     detector = make_detector(str(config.get("detector", DEFAULT_DETECTOR)), weights=Path(weights) if weights else None,
                              labels=config.get("labels"), label_of_body=label_map(sim.world), seed=int(config["seed"]))
     camera: Camera = SimCamera(sim, RGBD)
+    if keeper is not None:
+        camera = KeepingCamera(camera, keeper)
     if config.get("record"):
         camera = RecordingCamera(camera, Path(config["record"]), resumed=state is not None)
     return DetectorScanner(sim, for_pack(detector, pack), pack, camera=camera, known=state.seen if state else None,
@@ -245,7 +250,7 @@ class RunRecord:
 
 
 def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, state: JournalState | None = None,
-                  *extra: RunListener, drawings: bool = True, durable: bool = True,
+                  *extra: RunListener, drawings: bool = True, durable: bool = True, frames: bool = True,
                   figures: FigureProgress | None = None,
                   after_record: Callable[[int], None] | None = None) -> RunRecord:
     """Run the teardown ``config`` names (or resume the one ``state`` records) with its journal in
@@ -253,15 +258,18 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     ``figures`` as each drawing is made. The journal's lines are synced each where the device
     outlives the process, else once at the end; ``durable=False``: at the end whatever the executor
     (a scratch folder: see Journal). A KeyboardInterrupt stops the run with the record kept
-    (journal ``end``: interrupted, the log). ``after_record`` is the journal's test-only hook
-    (``engine.loop.journal.kill_after``)."""
+    (journal ``end``: interrupted, the log). ``frames``: keep the camera frames the run takes in
+    ``folder``/frames (``egrap/run_frames.py``; a bench's scratch folder leaves them out).
+    ``after_record`` is the journal's test-only hook (``engine.loop.journal.kill_after``)."""
     the_pack, the_cell = load_pack(config["pack"]), load_cell(config["cell"])
     misfits = check_pack_against_cell(the_pack, the_cell)
     if misfits:
         raise EgrapError(f"pack '{the_pack.name}' does not fit cell '{the_cell.name}':\n  "
                          + "\n  ".join(m for _, m in misfits))
-    backend, scanner = build_executor(config, the_pack, the_cell, state)  # one that cannot serve: no record
-    listeners = (*extra, *([scanner] if isinstance(scanner, RunListener) else []))  # a scanner told what is gone
+    keeper = FrameKeeper(folder, load_registry().get(config["executor"]).simulated, state) if frames else None
+    backend, scanner = build_executor(config, the_pack, the_cell, state, keeper)  # one that cannot serve: no record
+    # a scanner told what is gone; the keeper after the journal, so its frames follow their scan's record
+    listeners = (*extra, *([scanner] if isinstance(scanner, RunListener) else []), *([keeper] if keeper else []))
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / JOURNAL_NAME
     if state is not None and state.torn_bytes:
@@ -269,6 +277,8 @@ def run_in_folder(config: dict[str, Any], folder: Path, progress: Progress, stat
     # each line synced where the device outlives the process (a real cell); one rebuilt from the
     # journal (the sim, the kinematic executor) dies with it: its lines are synced at the end
     journal = Journal(path, progress.offset, durable and not isinstance(backend, Rebuilds), after_record).open()
+    if keeper is not None:
+        keeper.journal = journal
     starts = LayerStarts(the_pack, list(state.seen.values()) if state else (), state.removed if state else ())
     earlier = _earlier_log(folder, state, f"resumed at {state.offset:.1f} s sim" if state else "")
     try:

@@ -26,6 +26,7 @@ class FailureReason(str, Enum):
     LOST_SUCTION = "lost_suction"
     COLLISION = "collision"
     TIMEOUT = "timeout"
+    UNREACHABLE = "unreachable"  # the arm's joints cannot give the target pose (reach, joint limits, a 5-DoF wrist)
     STOPPED = "stopped"  # the cell was stopped (stop_all) while the action ran
 
 @dataclass(frozen=True, slots=True)
@@ -42,6 +43,7 @@ class Outcome:
     observations: tuple[PartInstance, ...] = ()  # parts seen for the first time during the action
     started_at: float = 0.0              # executor clock (s) when the action started
     steps: tuple[tuple[str, float], ...] = ()  # (primitive, seconds) of each step run, in order (() unknown)
+    frames: int = 0                      # camera frames its fine alignment took (0: none, or not known)
 
     def __post_init__(self) -> None:
         if self.success == (self.reason is not None):
@@ -90,8 +92,8 @@ class Interval:
     to_side: str | None = None
     held: str | None = None       # a hold piece's operation (its action id)
     held_template: str | None = None  # and that operation's template
-    tool: str | None = None       # a tool change's tool (the one mounted), or the tool an operation needs
-    stopped_at: Vec3 | None = None  # a failure's tool position, as the executor reported it (None: unknown)
+    tool: str | None = None       # a tool change's tool (the one mounted), or the tool an operation (a hold) needs
+    stopped_at: Vec3 | None = None  # a failure's or a transit's tool position, as reported (None: unknown)
 
     @classmethod
     def of(cls, arm: str, action: Action, start: float, end: float, outcome: str) -> Interval:
@@ -107,10 +109,14 @@ class Interval:
     @classmethod
     def ran(cls, action: Action, outcome: Outcome, start: float, end: float) -> Interval:
         """The interval of ``outcome`` (from ``start`` to ``end`` on the run's clock), the end of
-        ``action``; a failure keeps where the executor reported the tool stopped."""
+        ``action``; a failure, and a transit (which may go only part way), keep where the executor
+        reported the tool stopped."""
         if outcome.success:
-            return cls.of(outcome.arm, action, start, end, "success")
-        interval = cls.of(outcome.arm, action, start, end, outcome.reason.value)  # type: ignore[union-attr]
+            interval = cls.of(outcome.arm, action, start, end, "success")
+            if action.role is not Role.TRANSIT:
+                return interval
+        else:
+            interval = cls.of(outcome.arm, action, start, end, outcome.reason.value)  # type: ignore[union-attr]
         pose = outcome.end_pose
         if pose is None:
             return interval
@@ -123,7 +129,7 @@ class Interval:
         name = piece_name(Role.HOLDING)
         return cls(arm, f"{held.id}/{name}", name, held.hold.capability, held.part,  # type: ignore[union-attr]
                    "hold", start, end, "success", held.attempt, Role.HOLDING, held=held.id,
-                   held_template=held.template)
+                   held_template=held.template, tool=held.hold.tool)  # type: ignore[union-attr]
 
     @classmethod
     def held_until(cls, take: Interval, end: float) -> Interval:
@@ -131,7 +137,8 @@ class Interval:
         record never closed: the run stopped while the arm held)."""
         name = piece_name(Role.HOLDING)
         return cls(take.arm, f"{take.held}/{name}", name, take.capability, take.part, "hold", take.end, end,
-                   "success", take.attempt, Role.HOLDING, held=take.held, held_template=take.held_template)
+                   "success", take.attempt, Role.HOLDING, held=take.held, held_template=take.held_template,
+                   tool=take.tool)
 
     @property
     def duration(self) -> float:
@@ -180,10 +187,12 @@ class RunResult:
 @dataclass(frozen=True)
 class Tries:
     """The retry and recovery budgets a run has spent so far (a resume carries them on): the next
-    try of each part's next action, failed take-holds per part, the turn's next try, re-opens,
-    failures a re-scan explained and re-picks per part."""
+    try of each part's next action, the last failed try of it (its template: a fallback's where one
+    took over, and its reason, None where a re-scan explained it), failed take-holds per part, the
+    turn's next try, re-opens, failures a re-scan explained and re-picks per part."""
 
     attempts: Mapping[str, int] = field(default_factory=dict)
+    failures: Mapping[str, tuple[str, str | None]] = field(default_factory=dict)
     holds: Mapping[str, int] = field(default_factory=dict)
     turn: int = 0
     reopens: Mapping[str, int] = field(default_factory=dict)

@@ -156,7 +156,7 @@ def render(client: int, spec: CameraSpec, pose: np.ndarray, time: float, rng: np
     intrinsics[1, 2] -= window.top
     background = body < 0
     if background.any():
-        rgb[background] = np.clip(BENCH_RGB * min(1.0, 0.85 * light), 0, 255).astype(np.uint8)
+        _paint(rgb, background, np.clip(BENCH_RGB * min(1.0, 0.85 * light), 0, 255).astype(np.uint8))
         z[background] = _plane_depth(intrinsics, z.shape, pose, bench_z)[background]
     depth = None
     if spec.depth:
@@ -166,6 +166,14 @@ def render(client: int, spec: CameraSpec, pose: np.ndarray, time: float, rng: np
     if spec.focus is not None:
         rgb = _defocus(rgb, spec.focus, z)
     return Frame(spec.name, time, rgb, depth, intrinsics, pose, body)
+
+
+def _paint(rgb: np.ndarray, where: np.ndarray, colour: np.ndarray) -> None:
+    """Set the pixels of ``rgb`` (h × w × 3, C-contiguous uint8) that ``where`` (h × w) marks to
+    ``colour`` (3 uint8), in place: each pixel's three bytes as one item, so one masked store a pixel
+    (``rgb[where] = colour`` stores a byte at a time, several times slower on a full frame)."""
+    pixel = np.dtype((np.void, 3))
+    rgb.view(pixel).reshape(where.shape)[where] = colour.view(pixel)[0]
 
 
 def _projection(spec: CameraSpec, window: Window) -> list[float]:
@@ -214,7 +222,7 @@ def _rays(fx: float, fy: float, cx: float, cy: float, height: int, width: int) -
 
 def _sensor_depth(z: np.ndarray, body: np.ndarray, rng: np.random.Generator,
                   dropout_of: Mapping[int, float], glare: bool) -> np.ndarray:
-    z = z + rng.normal(0.0, 1.0, z.shape).astype(np.float32) * DEPTH_NOISE_PER_M2 * z * z
+    z = z + rng.standard_normal(z.shape).astype(np.float32) * DEPTH_NOISE_PER_M2 * z * z
     table = _dropout_table(dropout_of, glare)
     chance = table[np.minimum(body, len(table) - 2) + 1]  # an id past the table's last: its 0
     lost = rng.random(z.shape) < chance

@@ -31,6 +31,17 @@ class ArmBodies:
     joints: bytes           # the arm's joint values: its links' and tool's boxes follow from them alone
 
 
+@dataclass(frozen=True, slots=True)
+class ArmBoxes:
+    """An arm's boxes at the joints they were taken at: its links', its tool's and the box round its
+    links (what the other arm keeps clear of)."""
+
+    joints: bytes
+    links: list[Box]
+    tool: Box
+    whole: Box
+
+
 def meet(a: Box, b: Box, grow: float) -> bool:
     return (a[0][0] - grow <= b[1][0] and b[0][0] - grow <= a[1][0] and a[0][1] - grow <= b[1][1]
             and b[0][1] - grow <= a[1][1] and a[0][2] - grow <= b[1][2] and b[0][2] - grow <= a[1][2])
@@ -48,7 +59,7 @@ class CollisionMonitor:
         self.client, self.margin, self.names = client, margin, names
         self.queries = 0
         self._whole: tuple[Mapping[int, Box], Box] | None = None  # the last device's boxes and their union
-        self._arm_boxes: dict[int, tuple[bytes, list[Box], Box]] = {}  # arm body -> joints, link boxes, tool box
+        self._arm_boxes: dict[int, ArmBoxes] = {}  # arm body -> its boxes at the joints they were taken at
 
     def box(self, body: int, link: int = -1) -> Box:
         return pb.getAABB(body, link, physicsClientId=self.client)
@@ -64,9 +75,9 @@ class CollisionMonitor:
     def check(self, arms: Sequence[ArmBodies], device: Mapping[int, Box], time: float) -> Contact | None:
         """The first contact found this tick, or None. ``device``: body -> its box, holder included."""
         boxes = {a.name: self._boxes_of(a) for a in arms}  # each box once a tick, an arm's once it moved
-        links = {name: links for name, (links, _) in boxes.items()}
-        tools = {name: tool for name, (_, tool) in boxes.items()}
-        parts = {a.name: self._pieces(a, links[a.name], tools[a.name]) for a in arms}
+        links = {name: kept.links for name, kept in boxes.items()}
+        tools = {name: kept.tool for name, kept in boxes.items()}
+        parts = {a.name: self._pieces(a, boxes[a.name]) for a in arms}
         for i, a in enumerate(arms):
             for b in arms[i + 1:]:
                 found = self._arm_pair(parts[a.name], parts[b.name], time)
@@ -97,14 +108,16 @@ class CollisionMonitor:
                         return Contact(time, f"{arm.name} tool", self.names.get(body, str(body)), d, 0.0)
         return None
 
-    def _boxes_of(self, arm: ArmBodies) -> tuple[list[Box], Box]:
-        """The boxes of the arm's links and of its tool, asked of pybullet again only where its
-        joints moved since the last check (an arm that stands still, the other moving, keeps them)."""
+    def _boxes_of(self, arm: ArmBodies) -> ArmBoxes:
+        """The boxes of the arm's links and of its tool and the box round its links, asked of
+        pybullet again only where its joints moved since the last check (an arm that stands still,
+        the other moving, keeps them)."""
         kept = self._arm_boxes.get(arm.arm)
-        if kept is None or kept[0] != arm.joints:
-            kept = arm.joints, [self.box(arm.arm, link) for link in arm.links], self.box(arm.tool)
+        if kept is None or kept.joints != arm.joints:
+            links = [self.box(arm.arm, link) for link in arm.links]
+            kept = ArmBoxes(arm.joints, links, self.box(arm.tool), union(links))
             self._arm_boxes[arm.arm] = kept
-        return kept[1], kept[2]
+        return kept
 
     def _union_of(self, device: Mapping[int, Box]) -> Box:
         """The box around the device's boxes; the world hands the same mapping until the device changes."""
@@ -112,9 +125,9 @@ class CollisionMonitor:
             self._whole = device, union(list(device.values()))
         return self._whole[1]
 
-    def _pieces(self, arm: ArmBodies, links: Sequence[Box], tool: Box) -> list[tuple[int, str, Box]]:
+    def _pieces(self, arm: ArmBodies, kept: ArmBoxes) -> list[tuple[int, str, Box]]:
         """What of an arm another arm must keep clear of: its links as one box, its tool, what it carries."""
-        pieces = [(arm.arm, f"{arm.name} arm", union(links)), (arm.tool, f"{arm.name} tool", tool)]
+        pieces = [(arm.arm, f"{arm.name} arm", kept.whole), (arm.tool, f"{arm.name} tool", kept.tool)]
         pieces += [(c, f"{self.names.get(c, c)} held by {arm.name}", self.box(c)) for c in arm.carried]
         return pieces
 

@@ -21,6 +21,7 @@ class SimEvent:
     detail: str = ""
     primitive: str | None = None  # the step that failed
     steps: tuple[tuple[str, float], ...] = ()  # (primitive, sim seconds) of each step begun, in order
+    frames: int = 0  # micro-camera frames its fine alignment took
 
     def __post_init__(self) -> None:
         if self.success == (self.reason is not None):

@@ -25,6 +25,7 @@ from engine.validation.device_model_check import (
     load_device_model_document,
     model_files,
 )
+from sim.adhesive import Adhesive
 
 Vec2 = tuple[float, float]
 
@@ -90,6 +91,7 @@ class ModelPart:
     captive: bool = False              # a screw that stays in its host once loosened
     connector: Connector | None = None
     sequence: int | None = None        # its number in a documented order
+    adhesive: Adhesive | None = None   # glue under the part (it resists removal until released)
 
     @property
     def is_screw(self) -> bool:
@@ -126,6 +128,10 @@ class DeviceModel:
 
     def children(self, part_id: str) -> list[str]:
         return [p.id for p in self.parts.values() if p.host == part_id]
+
+    def glued(self) -> dict[str, Adhesive]:
+        """Every glued part with its adhesive."""
+        return {p.id: p.adhesive for p in self.parts.values() if p.adhesive is not None}
 
     def held_by(self, part_id: str) -> tuple[str, ...]:
         """The parts that ``part_id`` (a screw or a mated connector) holds together while it is
@@ -229,7 +235,14 @@ def _solid(part_id: str, raw: Mapping[str, Any], pack: Pack, sides: list[str]) -
         suction=tuple(SuctionRegion(r["face"], tuple(r["center"]), tuple(r["size"]))
                       for r in raw.get("suction", ())),
         connector=Connector(connector["kind"], connector["mates_with"], connector.get("mated", True))
-        if connector else None, sequence=raw.get("sequence"))
+        if connector else None, sequence=raw.get("sequence"), adhesive=_adhesive(raw.get("adhesive")))
+
+
+def _adhesive(raw: Mapping[str, Any] | None) -> Adhesive | None:
+    if raw is None:
+        return None
+    return Adhesive(float(raw["strength_n"]), float(raw["softens_at_c"]), float(raw["soft_for_s"]),
+                    float(raw.get("heat_s", 0.0)), bool(raw.get("pull_tabs", False)))
 
 
 def _screw(part_id: str, raw: Mapping[str, Any], pack: Pack, sides: list[str], variant: ScrewVariant,

@@ -1,30 +1,34 @@
-"""An arm in the world: the xArm6 stand-in at the cell's base pose, its tool body, IK and tool-path planning.
+"""An arm in the world: the cell arm's model (``engine.cell.arm_models``: xArm5, xArm6, UF850) built
+from its description at the cell's base pose, its tool body, IK and tool-path planning.
 
 The arm is kinematic: joints are set, never driven. The tool is its own body
 kept on the flange; the tool frame is the flange frame, its z axis the tool
-axis, pointing from the flange to the tip (bit tip or suction cup).
+axis, pointing from the flange to the tip (bit tip or suction cup). A pose the
+arm's joints cannot give (out of reach, past a joint limit, or a tool
+orientation a 5-DoF wrist cannot take) is missed, and the miss is what IK
+reports.
 """
 from __future__ import annotations
 
-import functools
 import math
+import os
+import tempfile
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
+from engine.cell.arm_models import arm_model
+from engine.cell.arm_reach import TURN_LEVER
 from engine.cell.model import Arm
 from engine.geometry import Vec3
+from sim.arm_urdf import arm_urdf
 from sim.build import Shape, box, cylinder, make_body
 from sim.bullet import pb
 from sim.materials import Material
 from sim.motion import JointPath
 from sim.poses import Pose, angle_between, frame_looking, quat, quaternion, slerp, vec3
 
-ARM_URDF = "xarm/xarm6_robot_white.urdf"
-FLANGE_LINK = 6
-JOINTS = (1, 2, 3, 4, 5, 6)
 WAYPOINT_SPACING = 0.02     # m between IK waypoints along a tool path
 WAYPOINT_TURN = math.radians(10)
 WAYPOINT_SLACK = 0.01      # m a waypoint between the ends may miss the line by
@@ -36,16 +40,6 @@ _CUP_RGBA = (0.85, 0.45, 0.10, 1.0)
 _CAMERA_RGBA = (0.05, 0.05, 0.05, 1.0)
 BIT_RADIUS = 0.002   # m: the screwdriver's bit, a cylinder up the tool axis from the tip
 BIT_LENGTH = 0.015   # m
-
-
-@functools.cache
-def _shipped_models() -> Path:
-    """The models shipped with pybullet: its ``pybullet_data`` folder, next to the module (pybullet is
-    imported the first time a rig asks)."""
-    if pb.__file__ is None:
-        raise FileNotFoundError("the pybullet module has no file location, so the models shipped with it "
-                                "(pybullet_data) cannot be found")
-    return Path(pb.__file__).parent / "pybullet_data"
 
 
 def tool_shapes(arm: Arm) -> list[Shape]:
@@ -96,33 +90,33 @@ class ArmRig:
         self.client, self.arm, self.timers = client, arm, timers
         base = np.asarray(arm.base, dtype=float)
         yaw = math.atan2(holder[1] - base[1], holder[0] - base[0])
-        models = _shipped_models()
-        if not (models / ARM_URDF).is_file():
-            raise FileNotFoundError(f"the arm stand-in {ARM_URDF} is not in {models}; it ships with pybullet")
-        pb.setAdditionalSearchPath(str(models), physicsClientId=client)
+        self.model = arm_model(arm.model)
         self.base: Pose = (vec3(base), quat(pb.getQuaternionFromEuler((0, 0, yaw))))  # the arm's base frame
-        self.body = pb.loadURDF(ARM_URDF, arm.base, self.base[1], useFixedBase=True,
-                                flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES, physicsClientId=client)
-        info = [pb.getJointInfo(self.body, j, physicsClientId=client) for j in JOINTS]
+        self.body = _load_urdf(client, arm_urdf(self.model), self.base)
+        self.joint_ids = tuple(range(self.model.dof))  # pybullet's joint i moves link i; the last is the flange
+        self.flange_link = self.model.dof - 1
+        info = [pb.getJointInfo(self.body, j, physicsClientId=client) for j in self.joint_ids]
         self.lower = [i[8] for i in info]
         self.upper = [i[9] for i in info]
         self.length = arm.tool.length
         self.tool = make_body(client, tool_shapes(arm), _TOOL_MATERIAL, ((0, 0, 0), (0, 0, 0, 1)))
-        self.joints = np.zeros(len(JOINTS))
-        self.rest = np.zeros(len(JOINTS))
+        self.joints = np.zeros(self.model.dof)
+        self.rest = np.zeros(self.model.dof)
 
     # --- state ---------------------------------------------------------------------------------
     def set_joints(self, q: np.ndarray) -> None:
         """Put the arm at joints ``q`` at once (at rest), its tool on the flange."""
-        if len(q) != len(JOINTS):
-            raise ValueError(f"{len(q)} joint values for the arm's {len(JOINTS)} joints")
-        pb.resetJointStatesMultiDof(self.body, JOINTS, [[float(v)] for v in q], [[0.0]] * len(JOINTS),
+        ids = self.joint_ids
+        if len(q) != len(ids):
+            raise ValueError(f"{len(q)} joint values for the {len(ids)} joints of the {self.model.name}")
+        pb.resetJointStatesMultiDof(self.body, ids, [[float(v)] for v in q], [[0.0]] * len(ids),
                                     physicsClientId=self.client)  # one call: the same state as one a joint
         self.joints = np.array(q, dtype=float)
         pb.resetBasePositionAndOrientation(self.tool, *self.flange(), physicsClientId=self.client)
 
     def flange(self) -> Pose:
-        state = pb.getLinkState(self.body, FLANGE_LINK, computeForwardKinematics=True, physicsClientId=self.client)
+        state = pb.getLinkState(self.body, self.flange_link, computeForwardKinematics=True,
+                                physicsClientId=self.client)
         return (tuple(state[4]), tuple(state[5]))
 
     def tip(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
@@ -134,7 +128,7 @@ class ArmRig:
     # --- inverse kinematics ----------------------------------------------------------------------
     def solve(self, tip: np.ndarray, orientation: tuple[float, float, float, float]) -> tuple[np.ndarray, float]:
         """Joints that put the tool tip at ``tip`` with ``orientation``, searched from the current joints
-        (then from the rest pose); with the remaining position error. Leaves the arm at the solution."""
+        (then from the rest pose); with the remaining miss (``miss``). Leaves the arm at the solution."""
         started = time.perf_counter()
         axis = np.asarray(pb.getMatrixFromQuaternion(orientation)).reshape(3, 3)[:, 2]
         flange = (np.asarray(tip) - axis * self.length).tolist()
@@ -154,15 +148,22 @@ class ArmRig:
         error, q = math.inf, self.joints
         for _ in range(IK_ROUNDS):
             q = np.asarray(pb.calculateInverseKinematics(
-                self.body, FLANGE_LINK, flange, orientation, maxNumIterations=60, residualThreshold=1e-6,
-                physicsClientId=self.client))[:len(JOINTS)]
+                self.body, self.flange_link, flange, orientation, maxNumIterations=60, residualThreshold=1e-6,
+                physicsClientId=self.client))[:len(self.joint_ids)]
             q = np.clip(q, self.lower, self.upper)
             self.set_joints(q)
-            error = float(np.linalg.norm(np.asarray(self.flange()[0]) - flange))
+            error = self.miss(flange, orientation)
             self.timers.ik_calls += 1
             if error < IK_TOLERANCE:
                 break
         return q, error
+
+    def miss(self, flange: list[float], orientation: tuple[float, float, float, float]) -> float:
+        """How far the flange is now from ``flange`` (m), plus its turn short of ``orientation`` as
+        the miss of a point TURN_LEVER off the flange: a 5-DoF arm asked for a tool orientation
+        its wrist cannot take misses by the turn even where its flange point is right."""
+        here, turned = self.flange()
+        return float(np.linalg.norm(np.asarray(here) - flange)) + TURN_LEVER * angle_between(turned, orientation)
 
     def plan(self, tip: np.ndarray, orientation: tuple[float, float, float, float],
              spacing: float = WAYPOINT_SPACING) -> tuple[JointPath, float, float]:
@@ -184,3 +185,15 @@ class ArmRig:
             worst = max(worst, error if i == n else max(0.0, error - WAYPOINT_SLACK))
         self.set_joints(start_q)
         return JointPath(np.asarray(fractions), np.asarray(joints)), distance, worst
+
+
+def _load_urdf(client: int, urdf: str, base: Pose) -> int:
+    """The arm of ``urdf`` loaded into ``client`` at ``base``, fixed there (pybullet reads URDF from a
+    file only: one written for the load and removed after)."""
+    handle, path = tempfile.mkstemp(prefix="egrap-arm-", suffix=".urdf")
+    try:
+        with os.fdopen(handle, "w") as out:
+            out.write(urdf)
+        return int(pb.loadURDF(path, base[0], base[1], useFixedBase=True, physicsClientId=client))
+    finally:
+        os.unlink(path)

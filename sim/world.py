@@ -21,11 +21,13 @@ from typing import Protocol, Self
 import numpy as np
 
 from engine.actions.factory import Action, ResolvedStep
+from engine.cell.arm_reach import REACHED
 from engine.cell.model import Cell
 from engine.errors import EgrapError, UsageError
 from engine.pack.model import RetryPolicy
 from engine.pack.yaml_source import load_document
 from engine.records import FailureReason
+from sim.adhesive import GlueJoint
 from sim.build import (
     BENCH_DROP,
     BinBody,
@@ -44,7 +46,7 @@ from sim.faults import FaultDice, SimFaults
 from sim.materials import MATERIALS
 from sim.model import DeviceModel
 from sim.poses import Pose, compose, invert, matrix, vec3
-from sim.rig import JOINTS, ArmRig, Timers, down_orientation
+from sim.rig import ArmRig, Timers, down_orientation
 
 Failure = tuple[FailureReason, str]
 
@@ -61,12 +63,16 @@ class RecessLocator(Protocol):
 
 
 Task = Generator[None, None, "Failure | None"]
-UNREACHABLE = 1e-3  # m of IK error beyond which a target counts as out of reach
+UNREACHABLE = REACHED  # m of IK miss beyond which a target counts as out of reach (as egrap validate counts it)
 HOME_TEMPLATE = "home"  # the world's own action that clears an arm out of the way
 
 
 class SimError(EgrapError):
     """The world was asked for something it cannot do (not set up, busy arm, unreachable pose...)."""
+
+
+class Unreachable(SimError):
+    """An arm's joints cannot give a pose a move asks for; a running action ends ``unreachable``."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +120,7 @@ class Running:
     seated: bool = False              # the held drive was set back into the holder
     at_work: bool = False             # tool in intended contact with the device
     step_starts: list[tuple[str, float]] = field(default_factory=list)  # (primitive, cursor) as each step began
+    frames: int = 0                   # micro-camera frames its fine alignment took
 
 
 class World:
@@ -154,6 +161,9 @@ class World:
         self.moved = True  # something moved since the last contact check: the next step() checks
         self._boxes: dict[int, Box] | None = None
         self.resting: set[str] = set()  # arms whose tool rests on the device between actions (a hold)
+        self.glue = {part: GlueJoint(adhesive) for part, adhesive in self.model.glued().items()}  # glued parts
+        self.lifted_from: dict[int, Attachment] = {}  # the seat each part a lift or pull took off had
+        self.hold_lifted: set[int] = set()  # parts an active hold has lifted by their edge, until its let-go
         self._build()
 
     def shutdown(self) -> None:
@@ -203,7 +213,8 @@ class World:
             self.rigs[name] = rig
             q, error = rig.solve(np.asarray(arm.home), down_orientation())
             if error > UNREACHABLE:
-                raise SimError(f"arm '{name}' cannot reach its home {arm.home} ({error * 1000:.1f} mm off)")
+                raise SimError(f"arm '{name}' ({rig.model.name}) cannot reach its home {arm.home} with the tool "
+                               f"straight down ({error * 1000:.1f} mm off)")
             rig.rest = q.copy()
         arm_of = {camera: arm.name for arm in self.cell.arms.values() for camera in arm.cameras}
         raw = load_document(self.cell.source).data.get("cameras", {}) if self.cell.source else {}
@@ -241,6 +252,15 @@ class World:
         self._boxes = None
         return record
 
+    def set_back(self, body: int) -> None:
+        """Put ``body`` back on the seat a lift took it off, where it sat (an active hold's let-go)."""
+        seat = self.lifted_from.pop(body)
+        self.hold_lifted.discard(body)
+        self.set_body_pose(body, compose(self.body_pose(seat.parent), seat.relative))
+        self.attach(body, seat.parent, seat.kind)
+        self.carry(body)
+        self.moved = True
+
     def carry(self, parent: int) -> None:
         """Put everything attached under ``parent`` where its attachment says."""
         pending = [parent]
@@ -267,6 +287,8 @@ class World:
 
     def drop(self, body: int, into: BinBody | None) -> None:
         """Let a body fall: into a bin it rests on the bin floor (or the pile there), else where it lands."""
+        self.lifted_from.pop(body, None)
+        self.hold_lifted.discard(body)
         pose = self.body_pose(body)
         lo, hi = aabb(self.require_setup(), body)
         below = pose[0][2] - lo[2]
@@ -405,7 +427,7 @@ class World:
                 events.append(self._event(arm, run, stop.value))
         if self.moved:
             self.moved = False
-            contact = self.monitor.check(self._arm_bodies(), self.device_boxes(), self.time)
+            contact = self.monitor.check(self._arm_bodies(), self._checked_device(), self.time)
             if contact is not None:
                 events += self._stop_for(contact)
         spent = wallclock.perf_counter() - started
@@ -435,18 +457,28 @@ class World:
         finished = max(cursor if cursor is not None else run.cursor, run.started)
         steps = _step_times(run.step_starts, finished)
         if failure is None:
-            return SimEvent(run.action.id, arm, True, run.started, finished, end, steps=steps)
+            return SimEvent(run.action.id, arm, True, run.started, finished, end, steps=steps, frames=run.frames)
         return SimEvent(run.action.id, arm, False, run.started, finished, end, failure[0], failure[1], run.primitive,
-                        steps)
+                        steps, run.frames)
 
     def _arm_bodies(self) -> list[ArmBodies]:
         out = []
         for name, rig in self.rigs.items():
             run = self.running.get(name)
-            carried = tuple(sorted(self.subtree(rig.tool) - {rig.tool}))
+            carried = tuple(sorted(self.subtree(rig.tool) - {rig.tool} - self.hold_lifted))
             at_work = bool(run and run.at_work) or name in self.resting
-            out.append(ArmBodies(name, rig.body, (-1, *JOINTS), rig.tool, carried, at_work, rig.joints.tobytes()))
+            out.append(ArmBodies(name, rig.body, (-1, *rig.joint_ids), rig.tool, carried, at_work,
+                                 rig.joints.tobytes()))
         return out
+
+    def _checked_device(self) -> dict[int, Box]:
+        """What the contact checks take for the device: the holder and what is seated in it, and a
+        part an active hold has lifted (still the device's to the other arm: a tool at work on it
+        may touch it, the holding arm carries it off nowhere)."""
+        boxes = self.device_boxes()
+        if not self.hold_lifted:
+            return boxes
+        return {**boxes, **{b: self.monitor.box(b) for b in sorted(self.hold_lifted)}}
 
     def device_changed(self) -> None:
         """A body of the device moved against the others: its boxes are recomputed at the next check."""

@@ -10,6 +10,8 @@ import dataclasses
 import io
 import itertools
 import os
+import re
+import shutil
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -83,6 +85,31 @@ def screw_variant(part: ModelPart) -> ScrewVariant:
 @pytest.fixture(scope="session")
 def hdd_pack() -> Pack:
     return load_pack("hdd_3_5")
+
+
+def hdd_in_format_3(folder: Path) -> str:
+    """The HDD pack (with its device models) copied into ``folder``: its ``pack.yaml``'s text, made
+    format 3, for a test to add a format-3 key to and write back."""
+    shutil.copytree(REPO / "device_packs" / "hdd_3_5", folder)
+    text = (folder / "pack.yaml").read_text()
+    assert text.count("\negrap_pack: 2\n") == 1
+    return text.replace("\negrap_pack: 2\n", "\negrap_pack: 3\n")
+
+
+def uncounted_hdd(folder: Path) -> Path:
+    """The HDD pack (with its device models) copied into ``folder``, its expected counts taken out:
+    a pack that expects nothing, for a test of what a run does where only the world (or nothing)
+    says what a device holds."""
+    shutil.copytree(REPO / "device_packs" / "hdd_3_5", folder)
+    path = folder / "pack.yaml"
+    path.write_text(re.sub(r"    expected_count: .*\n", "", path.read_text()))
+    return folder
+
+
+@pytest.fixture(scope="session")
+def uncounted_hdd_pack() -> Pack:
+    """The HDD pack with no expected counts: scenes of a part of a drive, judged by what they hold."""
+    return load_pack(REPO / "device_packs" / "hdd_3_5").without_counts()
 
 
 @pytest.fixture(scope="session")
@@ -172,3 +199,20 @@ def served_cell(tmp_path: Path, sdk_ports: Callable[[ControllerEmulator], None],
 
     monkeypatch.setattr(xarm_emulated, "start_emulators", start)
     return cell, served
+
+
+# -- the view's browser tests (tests/test_view.py, test_view_compare.py, test_run_frames.py) ----
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"  # Debian's; Playwright's own browsers are never fetched
+
+
+@pytest.fixture
+def browser() -> Iterator[object]:
+    """Debian's Chromium driven by Playwright (skipped where it is not installed)."""
+    if not Path(CHROMIUM).is_file():
+        pytest.skip("no Chromium here: apt-get install chromium (.ci/run installs it)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        chromium = playwright.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        yield chromium
+        chromium.close()

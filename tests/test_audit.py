@@ -281,9 +281,9 @@ def test_the_audit_shares_no_code_with_the_scheduler() -> None:
     engine = {m for m in imported if m and m.startswith("engine")}
     allowed = {"engine.cell.model", "engine.errors", "engine.pack.model", "engine.actions.roles", "engine.scene.model",
                "engine.records", "engine.geometry", "engine.scene.sides", "engine.audit.space",
-               "engine.audit.hazards"}
+               "engine.audit.hazards", "engine.audit.looks", "engine.audit.fallbacks"}
     assert engine <= allowed, engine
-    for own in ("space", "hazards"):  # its own workspace and hazard checks
+    for own in ("space", "hazards", "looks", "fallbacks"):  # its own checks: workspace, hazards, looks, fallbacks
         tree = ast.parse((REPO / "engine" / "audit" / f"{own}.py").read_text())
         imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
         assert {m for m in imported if m and m.startswith("engine")} <= allowed

@@ -8,7 +8,7 @@ import pytest
 
 from engine.actions.roles import Role
 from engine.audit.checks import Violation, audit_run
-from engine.audit.space import SAMPLE, Sweep, closest
+from engine.audit.space import SAMPLE, Sweep, closest, template_poses
 from engine.cell.loader import load_cell
 from engine.cell.model import Cell
 from engine.loop.journal import JOURNAL_VERSION, Journal, read_journal
@@ -199,3 +199,30 @@ def test_a_run_and_its_journal_keep_where_a_failed_action_stopped(hdd_pack: Pack
     journaled = next(i for i in read_journal(tmp_path / "journal.jsonl").intervals if i.outcome != "success")
     assert (journaled.action, journaled.stopped_at) == (failed.action, failed.stopped_at)
     assert audit_run(hdd_pack, STOP_SCENE, cell, result.intervals).passed
+
+
+def _held_screws_run(hdd_pack: Pack, cell: Cell) -> tuple[Scene, list[Interval]]:
+    scene = load_scene(REPO / "device_packs" / "hdd_3_5" / "scenes" / "l2_internals.yaml", hdd_pack)
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    return scene, list(Scheduler(hdd_pack, cell, executor).run(scene).intervals)
+
+
+@pytest.mark.parametrize("where", ["on its path, where it began", "off its path"])
+def test_a_move_clear_of_a_hold_is_audited_from_where_it_stopped(where: str, hdd_pack: Pack, cell: Cell) -> None:
+    """A held screw is carried off part of the way alone, and the holder lets go while the rest of
+    the carry goes on: the audit takes the carry from where the executor reported the move stopped,
+    so a stop reported back beside the hold (or off the move's path: then it may be anywhere along
+    it) puts the carry beside the let-go, a violation, where the run itself passes."""
+    scene, intervals = _held_screws_run(hdd_pack, cell)
+    assert audit_run(hdd_pack, scene, cell, intervals).passed
+    clear = next(i for i in intervals if i.role is Role.TRANSIT and i.held_template == "drop_screw")
+    held = next(i for i in intervals if i.arm == clear.arm and i.end == pytest.approx(clear.start))
+    assert held.template == "unscrew_held" and clear.stopped_at is not None
+    screw = next(p for p in scene.instances if p.id == held.part)
+    began = template_poses(hdd_pack.templates["unscrew_held"], screw, cell.holder, held.attempt, dict(cell.bins),
+                           cell.arms[held.arm].home)[-1]  # where the unscrew left the bit: over the screw
+    off = (clear.stopped_at[0], clear.stopped_at[1] + 0.4, clear.stopped_at[2])
+    moved = [replace(i, stopped_at=began if where.startswith("on") else off) if i is clear else i for i in intervals]
+    found = [v for v in audit_run(hdd_pack, scene, cell, moved).violations if v.check == "workspace"]
+    assert found and any(i.role is Role.LET_GO for v in found for i in v.intervals)

@@ -75,6 +75,10 @@ def test_the_tables_are_the_trials_own_figures(bench: tuple[Path, dict[str, Any]
     assert l1["n"] == len(done) > 0
     assert l1["mean"] == pytest.approx(statistics.fmean(_layer_span(p, "L1") / 60 for p in done), abs=1e-3)
     assert "paper" in data["tables"]["layer_times_min"]["seagate"]
+    scans = data["tables"]["scans"]["seagate"]  # the kinematic executor's oracle looks take no time, nor frames
+    assert scans["scan_s"]["n"] == len(done) and scans["scan_s"]["mean"] == pytest.approx(
+        statistics.fmean(reports[p]["scan_s"] for p in done), abs=1e-3)
+    assert scans["frames_a_screw"]["n"] == 0
 
 
 @pytest.mark.slow

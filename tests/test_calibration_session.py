@@ -32,7 +32,8 @@ from engine.pack.model import Pack
 from tests.conftest import REPO, egrap
 
 TARGET_M, TARGET_DEG = 0.001, 0.5   # issue 8: calibration error against the sim's truth
-FEW = SimCalibrationSettings(views=4, plate_views=6)  # the fewest views that solve within the targets
+FEW = SimCalibrationSettings(views=6, plate_views=6)  # few views that solve within the targets (the xArm5 leans
+# its camera only towards or away from its base: four board views were enough for a 6-DoF arm, not for it)
 SAME = 1e-9                         # a folder's solve against the in-memory one, per matrix entry: float noise
 
 
@@ -65,7 +66,7 @@ def test_a_saved_sim_session_solves_to_the_in_sim_numbers_and_the_truth(
         if not name.startswith("plate mount"):
             assert metres <= TARGET_M and degrees <= TARGET_DEG, (name, metres, degrees)
     assert from_folder.source == "simulated" and from_folder.recorded_in == "sim"
-    assert len(session.views) == 10 and sorted(p.name for p in (folder / "views").iterdir())[0] == \
+    assert len(session.views) == 12 and sorted(p.name for p in (folder / "views").iterdir())[0] == \
         "00_board_tooling.png"
 
 
@@ -147,23 +148,23 @@ def test_a_view_whose_board_is_not_seen_is_refused(recorded: tuple[Any, ...], tm
 def test_an_image_of_another_size_or_not_an_image_is_refused(recorded: tuple[Any, ...], tmp_path: Path) -> None:
     folder = _edited(recorded[3], tmp_path, lambda d: None)
     cv2.imwrite(str(folder / "views/00_board_tooling.png"), np.zeros((240, 320, 3), np.uint8))
-    (folder / "views/04_plate_manipulation.png").write_bytes(b"not a png")
+    (folder / "views/06_plate_manipulation.png").write_bytes(b"not a png")
     message = _refusal(folder)
     assert "views[0].image: image 'views/00_board_tooling.png' is 320 x 240 px; the camera's images are " \
            "640 x 480" in message
-    assert "views[4].image: image 'views/04_plate_manipulation.png' could not be read as an image" in message
+    assert "views[6].image: image 'views/06_plate_manipulation.png' could not be read as an image" in message
 
 
 def test_an_unknown_arm_and_a_view_of_the_wrong_kind_are_refused(recorded: tuple[Any, ...], tmp_path: Path) -> None:
     def edit(d: dict[str, Any]) -> None:
         d["views"][0]["arm"] = "toolng"
         d["views"][1]["arm"] = "manipulation"      # a board view by the arm without the camera
-        del d["views"][5]["camera_flange"]           # a plate view without the camera's pose
+        del d["views"][7]["camera_flange"]           # a plate view without the camera's pose
     message = _refusal(_edited(recorded[3], tmp_path, edit))
     assert "views[0].arm: cell 'paper_testbed' has no arm 'toolng' (its arms: tooling, manipulation); did you " \
            "mean 'tooling'?" in message, message
     assert "views[1].arm: a board view is taken by the camera's arm 'tooling', not 'manipulation'" in message
-    assert "views[5]: a plate view needs 'camera_flange'" in message
+    assert "views[7]: a plate view needs 'camera_flange'" in message
 
 
 @pytest.mark.parametrize("pose, expected", [
@@ -196,15 +197,15 @@ def test_a_4x4_flange_pose_reads_like_its_quaternion(recorded: tuple[Any, ...], 
 
 
 def test_too_few_views_and_turns_about_one_axis_are_refused(recorded: tuple[Any, ...], tmp_path: Path) -> None:
-    few = _edited(recorded[3], tmp_path, lambda d: d.update(views=d["views"][2:]))
+    few = _edited(recorded[3], tmp_path, lambda d: d.update(views=d["views"][4:]))
     assert "views: arm 'tooling' has 2 board view(s); its calibration needs at least 3" in _refusal(few)
 
     def same_turn(d: dict[str, Any]) -> None:
-        for entry in d["views"][:4]:
+        for entry in d["views"][:6]:
             entry["flange"]["quaternion_xyzw"] = d["views"][0]["flange"]["quaternion_xyzw"]
     message = _refusal(_edited(recorded[3], tmp_path, same_turn))
-    assert re.search(r"session.yaml:\d+:\d+: views\[0\]: camera 'rgbd_camera' on arm 'tooling' \(views 0, 1, 2, 3\): "
-                     r"the poses turn the tool about one axis only", message), message
+    assert re.search(r"session.yaml:\d+:\d+: views\[0\]: camera 'rgbd_camera' on arm 'tooling' "
+                     r"\(views 0, 1, 2, 3, 4, 5\): the poses turn the tool about one axis only", message), message
 
 
 def test_a_session_of_another_cell_a_stray_camera_and_a_bad_kind_are_refused(

@@ -23,9 +23,9 @@ PACK = REPO / "device_packs" / "hdd_3_5"
 CELL = REPO / "device_packs" / "cells" / "paper_testbed.yaml"
 
 
-def _refused(*args: str) -> str:
-    """Run ``egrap ARGS``, expect a usage error (exit 2) and return what it said."""
-    result = egrap(*args)
+def _refused(*args: str, cwd: Path = REPO) -> str:
+    """Run ``egrap ARGS`` (in ``cwd``), expect a usage error (exit 2) and return what it said."""
+    result = egrap(*args, cwd=cwd)
     assert result.returncode == 2, result.stderr
     assert "Traceback" not in result.stderr
     return result.stderr
@@ -91,6 +91,37 @@ def test_dataset_refuses_an_empty_device_list_and_a_folder_that_holds_files(tmp_
     assert "--devices names no device model" in _refused("dataset", "--out", str(tmp_path / "new"), "--devices", ",")
     assert f"--out {full}: is not empty" in _refused("dataset", "--out", str(full))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["full"]
+
+
+@pytest.mark.parametrize("family", [str(PACK / "models" / "seagate.yaml"), "models/seagate.yaml", "seagate\\x",
+                                    ".", ".."])
+def test_dataset_refuses_a_family_that_is_a_path_before_anything_is_written(tmp_path: Path, family: str) -> None:
+    models = sorted((PACK / "models").iterdir())
+    err = _refused("dataset", "--out", str(tmp_path / "new"), "--devices", f"seagate,{family}", cwd=tmp_path)
+    assert f"--devices '{family}' is " in err
+    assert "a family is the name of one of the device models of pack 'hdd_3_5' (samsung, seagate, " \
+           "western_digital): no '/' or '\\', not '.' or '..', not absolute" in err
+    assert list(tmp_path.iterdir()) == [] and sorted((PACK / "models").iterdir()) == models
+
+
+def test_dataset_refuses_a_family_the_pack_has_no_model_of(tmp_path: Path) -> None:
+    err = _refused("dataset", "--out", str(tmp_path / "new"), "--devices", "segate")
+    assert "--devices 'segate': pack 'hdd_3_5' has no device model 'segate'; did you mean 'seagate'?" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_dataset_writes_only_under_its_out_folder(tmp_path: Path) -> None:
+    work, out = tmp_path / "work", tmp_path / "elsewhere" / "data"
+    work.mkdir()
+    models = {p.name: p.stat().st_mtime_ns for p in (PACK / "models").iterdir()}
+    done = egrap("dataset", "--out", str(out), "--devices", "seagate", "--seeds", "0", "--per-state", "1",
+                 "--augmented", "0", cwd=work)
+    assert done.returncode == 0, done.stderr
+    written = [p for p in tmp_path.rglob("*") if p.is_file()]
+    assert written and all(p.is_relative_to(out) for p in written)
+    assert {p.relative_to(out).parts[0] for p in written} == {"data.yaml", "images", "labels"}
+    assert {p.name: p.stat().st_mtime_ns for p in (PACK / "models").iterdir()} == models
 
 
 @pytest.mark.parametrize("devices", ["", ",", " , "])

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -34,7 +33,7 @@ from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
 from sim.scanner import OracleScanner
-from tests.conftest import REPO, egrap
+from tests.conftest import REPO, egrap, uncounted_hdd
 from tests.test_resume_state import run_session
 
 MISSED = "lid_screw_3"
@@ -69,11 +68,10 @@ class MissesFromAbove(Misses):
 
 
 def _pack(folder: Path, expected: str) -> Path:
-    """The HDD pack (with its device models) copied into ``folder``, in format 2, its lid screw
-    given ``expected_count: EXPECTED``."""
-    shutil.copytree(REPO / "device_packs" / "hdd_3_5", folder)
-    path = folder / "pack.yaml"
-    text = path.read_text().replace("egrap_pack: 1\n", "egrap_pack: 2\n")
+    """The HDD pack with no expected counts but its lid screw's, ``expected_count: EXPECTED``: one
+    count gates, alone."""
+    path = uncounted_hdd(folder) / "pack.yaml"
+    text = path.read_text()
     screw = "    description: Lid screw (seven on the drives in the paper).\n"
     assert screw in text
     path.write_text(text.replace(screw, f"{screw}    expected_count: {expected}\n"))
@@ -230,7 +228,7 @@ def _lifted_over_a_screw_never_seen(pack: Pack, cell: Cell) -> tuple[Scene, list
 
 def test_the_audit_flags_a_lid_lifted_with_fewer_screws_seen_than_the_pack_expects(tmp_path: Path,
                                                                                  cell: Cell) -> None:
-    plain = load_pack("hdd_3_5")
+    plain = load_pack(uncounted_hdd(tmp_path / "plain"))
     seen, intervals = _lifted_over_a_screw_never_seen(plain, cell)
     assert audit_run(plain, seen, cell, intervals).passed  # by what was seen alone, nothing is wrong
     pack = load_pack(_pack(tmp_path / "pack", "{by_device: {seagate: 7}}"))
@@ -244,8 +242,8 @@ def test_the_audit_flags_a_lid_lifted_with_fewer_screws_seen_than_the_pack_expec
     assert audit_run(pack, seen, cell, intervals, device="samsung").passed  # no count for that family
 
 
-def test_the_audit_flags_the_lid_lifted_over_a_screw_the_truth_still_holds(cell: Cell) -> None:
-    pack = load_pack("hdd_3_5")
+def test_the_audit_flags_the_lid_lifted_over_a_screw_the_truth_still_holds(tmp_path: Path, cell: Cell) -> None:
+    pack = load_pack(uncounted_hdd(tmp_path / "pack"))
     seen, intervals = _lifted_over_a_screw_never_seen(pack, cell)
     truth = ground_truth_scene(load_device_model("seagate", pack), pack, cell).instances
     report = audit_run(pack, seen, cell, intervals, truth=truth)
@@ -259,11 +257,12 @@ def test_the_audit_flags_the_lid_lifted_over_a_screw_the_truth_still_holds(cell:
 
 @pytest.fixture
 def unseen_screw_run(tmp_path: Path, scanner_misses_a_screw: None) -> tuple[int, Path]:
-    """``egrap teardown`` on the kinematic executor whose scanner never reports one lid screw (the
-    shipped pack expects no count: the lid is tried, and its screw holds it): the exit code and the
+    """``egrap teardown`` on the kinematic executor whose scanner never reports one lid screw (a
+    pack that expects no count: the lid is tried, and its screw holds it): the exit code and the
     run folder."""
     run = tmp_path / "run"
-    done = egrap("teardown", "--executor", "kinematic", "--device", "seagate", "--seed", "1",
+    done = egrap("teardown", "--pack", str(uncounted_hdd(tmp_path / "pack")), "--executor", "kinematic",
+                 "--device", "seagate", "--seed", "1",
                  "--run-dir", str(run), "--no-live")
     return done.returncode, run
 
@@ -280,8 +279,8 @@ def test_a_teardown_over_a_screw_no_scan_saw_fails_the_audit_by_the_truth_and_ex
 
 
 @pytest.mark.slow
-def test_the_sims_truth_fails_the_audit_of_a_lid_worked_on_over_a_screw_never_seen() -> None:
-    pack, cell = load_pack("hdd_3_5"), load_cell()
+def test_the_sims_truth_fails_the_audit_of_a_lid_worked_on_over_a_screw_never_seen(tmp_path: Path) -> None:
+    pack, cell = load_pack(uncounted_hdd(tmp_path / "pack")), load_cell()
     with SimExecutor("seagate", seed=2) as executor:
         executor.setup(cell)
         executor.load_device(pack, ())
@@ -298,7 +297,7 @@ def test_the_outputs_rebuilt_from_the_journal_audit_by_the_same_truth(unseen_scr
     unseen = {p["id"] for p in report["verdict"]["unseen"]}  # what the audit checked besides the parts seen
     assert MISSED in unseen and "case" in unseen and "lid" not in unseen  # the run stopped before the layers below
     state = read_journal(run / JOURNAL_NAME)
-    pack = load_pack("hdd_3_5")
+    pack = load_pack(state.config["pack"])
     rebuilt, data = teardown_run.journal_summary(state, pack, load_cell(state.config["cell"]))
     assert rebuilt.audit.violations and data["audit"] == report["audit"] and data["result"] == "audit failed"
 
@@ -337,3 +336,52 @@ def test_what_an_expected_label_holds_comes_from_the_pack_s_precedence_rules_on_
                              "case_bottom_screw": {"pcb", "case"}}  # not the lid: rules link one side's parts
     assert not pack.holding_rules("case_bottom_screw", "lid") and not pack.holding_rules("screw", "case")
     assert [r.name for r in pack.holding_rules("platter_holder_screw", "platter")] == ["holder_screws_hold_platter"]
+
+
+@pytest.mark.parametrize("family", ["samsung", "seagate", "western_digital"])
+def test_the_hdd_pack_expects_what_each_of_its_device_models_holds(family: str) -> None:
+    pack = load_pack(REPO / "device_packs" / "hdd_3_5")
+    model = ground_truth_scene(load_device_model(family, pack), pack, load_cell())
+    held = {label: sum(p.label == label for p in model.instances) for label in pack.labels}
+    for label, count in held.items():
+        expected = pack.labels[label].expects(family)
+        assert expected is not None and expected.low <= count <= expected.high, (label, count, expected)
+    assert all(pack.labels[label].expects(family).low == count for label, count in held.items())  # type: ignore[union-attr]
+
+
+def test_the_pack_without_counts_expects_nothing_and_keeps_everything_else() -> None:
+    pack = load_pack(REPO / "device_packs" / "hdd_3_5")
+    plain = pack.without_counts()
+    assert all(label.expects(family) is None for label in plain.labels.values()
+               for family in (None, "samsung", "seagate", "western_digital"))
+    assert list(plain.labels.values()) == [replace(label, expected_count=None) for label in pack.labels.values()]
+    assert (plain.rules, plain.templates, plain.layers) == (pack.rules, pack.templates, pack.layers)
+    assert pack.labels["screw"].expects("seagate") is not None  # the pack itself is left as it was
+
+
+def _shipped_run(cell: Cell, missed: str, looks: int | None) -> tuple[Scheduler, Any]:
+    pack = load_pack(REPO / "device_packs" / "hdd_3_5")
+    executor = _kinematic(pack, cell)
+    scheduler = Scheduler(pack, cell, executor)
+    scanner = Misses(KinematicOracleScanner(executor), missed, looks)
+    return scheduler, run_perceived(scheduler, scanner, device="seagate")
+
+
+def test_an_actuator_never_seen_keeps_the_drive_from_being_turned_over(cell: Cell) -> None:
+    """The shipped pack expects one actuator: with none seen, the top side's other parts go, the
+    drive is not turned over (its case would go with the actuator in it) and the run stops saying why."""
+    scheduler, run = _shipped_run(cell, "actuator", None)
+    assert "platter" in run.removed and "actuator" not in run.removed
+    assert not any(i.to_side for i in run.intervals) and "case" not in run.removed  # never turned, case untouched
+    assert run.blocked["device:top->bottom"] == (f"expected 1 actuator, saw 0 after {LOOKS_AGAIN} re-scans looked for "
+                                                 "them: the device not turned over from 'top' (what that side holds "
+                                                 "goes out first)")
+    assert scheduler.executor.stopped and "expected 1 actuator, saw 0" in scheduler.executor.stop_reason
+    assert all(math.dist(scheduler.state.pose[arm], cell.arms[arm].home) <= AT_HOME for arm in cell.arms)
+
+
+def test_an_actuator_missed_at_first_and_seen_on_a_re_scan_lets_the_drive_turn(cell: Cell) -> None:
+    _, run = _shipped_run(cell, "actuator", 3)
+    assert "actuator" in run.removed and "case" in run.removed and not run.blocked, run.blocked
+    turn = min(i.start for i in run.intervals if i.to_side)
+    assert max(i.end for i in run.intervals if i.part == "actuator") <= turn

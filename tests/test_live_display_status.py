@@ -160,7 +160,9 @@ def test_a_full_device_is_the_device_models_parts_and_the_turns_still_to_come(hd
 
 def test_a_pack_without_models_counts_its_expected_parts_or_one_of_each_label(hdd_pack: Pack) -> None:
     nominal = NominalTimes.of(hdd_pack, load_cell())
-    assert dict(nominal.full) == {name: 1 for name in hdd_pack.labels}  # the HDD pack gives no expected_count
+    assert dict(nominal.full) == {name: count.high if (count := label.expects()) else 1  # a family's own: not here
+                                  for name, label in hdd_pack.labels.items()}
+    assert nominal.full["platter"] == 5 and nominal.full["screw"] == 1
     seen = {f"screw_{i}": "screw" for i in range(8)}
     assert nominal.left(seen, [], "bottom") == pytest.approx(nominal.left({}, [], "bottom")
                                                              + 7 * nominal.per_label["screw"])

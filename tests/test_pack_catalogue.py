@@ -33,7 +33,7 @@ CATALOGUE = [
      ["30:14: labels.board.actions: label 'board' has no action: list the templates that remove it"]),
     ("unknown_step", "{primitive: rotate, direction", "{primitive: rotat, direction",
      ["49:21: templates.unscrew.steps[2].primitive: no executor knows the step 'rotat'; did you "
-      "mean 'rotate'? (known: align, approach, flip, grasp, lift, pick, place, pry, pull, release, "
+      "mean 'rotate'? (known: align, approach, cut, flip, grasp, heat, lift, pick, place, pry, pull, release, "
       "retract, rotate, scan, seat, tool_change)"]),
     ("rule_cycle", "tie_breaks:", "  - name: board_first\n    kind: precedence\n    before: {label: board}\n"
      "    after: {label: screw}\n    relation: {type: all}\ntie_breaks:",

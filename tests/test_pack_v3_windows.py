@@ -3,7 +3,6 @@ kinematic executor, the audit catches a window broken, and validation refuses on
 from __future__ import annotations
 
 import json
-import shutil
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -22,7 +21,7 @@ from engine.records import RunResult
 from engine.scene.model import PartInstance, Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor, KinematicSettings
-from tests.conftest import CELL, REPO, egrap
+from tests.conftest import CELL, egrap, hdd_in_format_3
 
 WINDOW = 5.0  # s from the end of the heat to the start of the cut
 
@@ -277,8 +276,7 @@ def test_a_glued_lid_through_the_closed_loop_on_the_kinematic_executor(tmp_path:
     """The HDD pack made format 3: the lid's glue heated by the screwdriver arm and the lid lifted
     within 10 s, through ``egrap teardown`` (scans, journal, audit) on the kinematic executor."""
     pack_dir = tmp_path / "hdd_glued"
-    shutil.copytree(REPO / "device_packs" / "hdd_3_5", pack_dir)
-    text = (pack_dir / "pack.yaml").read_text().replace("egrap_pack: 1\n", "egrap_pack: 3\n")
+    text = hdd_in_format_3(pack_dir)
     text = text.replace("    actions: [lift_cover, drop_cover]", "    actions: [heat_lid, lift_glued_lid, drop_cover]")
     text = text.replace("templates:\n", "templates:\n  heat_lid:\n    capability: screwdriver\n    steps:\n"
                         "      - {primitive: approach, offset: [0, 0, 0.01], dwell: 3.0}\n"

@@ -6,6 +6,8 @@ pose is several millimetres off, where coarse-only cams out; heads lighter than 
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from dataclasses import replace
+from types import MappingProxyType
 
 import numpy as np
 import pytest
@@ -110,6 +112,29 @@ def test_image_measured_alignment_engages_a_screw_several_mm_off(hdd_pack: Pack,
         event = _unscrew_from(hdd_pack, world, "lid_screw_5", off)
         assert not event.success and "off the screw axis" in event.detail  # the same pose, no alignment
         assert world.screw_held("lid_screw_5")
+
+
+def _without_trust(pack: Pack) -> Pack:
+    """``pack`` whose unscrew measures every correction again (no ``trust_within``)."""
+    unscrew = pack.templates["unscrew"]
+    steps = tuple(replace(s, params=MappingProxyType({k: v for k, v in s.params.items() if k != "trust_within"}))
+                  for s in unscrew.steps)
+    return replace(pack, templates=MappingProxyType({**pack.templates, "unscrew": replace(unscrew, steps=steps)}))
+
+
+@pytest.mark.slow
+def test_a_correction_within_trust_takes_one_frame_a_larger_one_is_measured_again(hdd_pack: Pack) -> None:
+    cell, model = load_cell(), load_device_model("seagate", hdd_pack)
+    frames = {}
+    for name, pack, off in (("near", hdd_pack, (0.0, -0.0004)), ("far", hdd_pack, (-0.0025, 0.0)),
+                            ("near, no trust", _without_trust(hdd_pack), (0.0, -0.0004))):
+        with SimWorld(cell, model, seed=3, settings=SimSettings(coarse_error=0.0),
+                      recess_locator=MicroCameraLocator()) as world:  # the coarse pose exactly ``off``
+            event = _unscrew_from(pack, world, "lid_screw_5", off)
+            assert event.success, f"{name}: {event.detail}"  # seated and backed out either way
+            frames[name] = event.frames
+    # 0.4 mm off (measured 0.47 mm): corrected and seated, 0.5 mm trusted; 2.5 mm off: corrected, then measured again
+    assert frames == {"near": 1, "far": 2, "near, no trust": 2}
 
 
 def test_a_locator_that_finds_no_head_leaves_the_coarse_pose(hdd_pack: Pack) -> None:

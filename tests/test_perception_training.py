@@ -3,6 +3,7 @@ tiny training run whose weights the torch back-end loads."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +54,17 @@ def test_dataset_is_in_the_yolo_layout(tmp_path: Path, views: list[View], hdd_pa
     assert got == pytest.approx(np.add(lid.box, (0, 80, 0, 80)), abs=0.01)  # letterboxed: 80 px pad above
     with pytest.raises(UsageError, match=r"no data\.yaml: not a YOLO data set"):
         read_dataset(tmp_path / "images")
+
+
+@pytest.mark.parametrize("family", ["../escape", "/tmp/elsewhere/model.yaml", "..", "a\\b"])
+def test_the_writer_refuses_a_family_that_would_write_outside_its_folder(tmp_path: Path, views: list[View],
+                                                                         hdd_pack: Pack, family: str) -> None:
+    out = tmp_path / "out"
+    writer = DatasetWriter(out, list(hdd_pack.labels), 0, augmented=0, val_fraction=0.0)
+    with pytest.raises(UsageError, match="a family is a plain name"):
+        writer.write(replace(views[0], family=family))
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    assert not [p for p in out.rglob("*") if p.is_file()]
 
 
 def test_only_the_parts_still_in_the_device_are_labelled(hdd_pack: Pack) -> None:

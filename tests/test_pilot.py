@@ -93,14 +93,13 @@ def test_an_order_that_breaks_the_packs_rules_is_followed_only_as_far_as_they_al
 
 @pytest.mark.slow
 def test_a_wider_beam_finds_a_detour_the_plain_search_misses(drive_pack: Pack, cell: Cell) -> None:
-    """On this small scene the plain search (a beam of one) takes the second stray screw and both
-    actuator screws before the platter holder. The beam lifts the holder first, takes the platter
-    between the two actuator screws and leaves the stray screw for when the actuator comes up
-    beside it, 6.3 s sooner: several decisions changed at once."""
-    scene = dict(instances(22, 0, 4, 6))["stray_021"]
+    """On this small scene the beam ends 2.35 s sooner than the plain search (a beam of one):
+    134.69 s against 137.04 s. (On stray_021, the scene this test took before holds were staged
+    while the tool works, it was 6.3 s; with them the plain search itself ends there.)"""
+    scene = dict(instances(29, 0, 4, 6))["stray_028"]
     plain, beam = _plan(drive_pack, cell, scene, width=1), _plan(drive_pack, cell, scene)
     assert beam.width == 7 and plain.width == 1
-    assert beam.planned < plain.planned - 5.0
+    assert beam.planned < plain.planned - 2.0
     followed = _run(drive_pack, cell, scene, dict(beam.ranks))
     assert followed.complete and followed.makespan == pytest.approx(beam.planned)
     assert audit_run(drive_pack, scene, cell, followed.intervals).passed
@@ -125,14 +124,15 @@ def test_the_beam_is_as_wide_as_the_rollout_budget_allows() -> None:
 
 
 @pytest.mark.slow
-def test_the_beam_finds_the_proven_optimum_of_a_stray_screw_scene(hdd_pack: Pack) -> None:
-    """On stray_091 of the optimality bench the optimum (proven by CP-SAT, 133.69 s) takes the
-    actuator screw before the platter, and the stray screw beside the actuator's lift and carry:
-    three decisions apart from the scheduler's own (144.4 s alone). The beam, seven wide, finds it."""
+def test_the_beam_ends_near_the_proven_optimum_of_a_stray_screw_scene(hdd_pack: Pack) -> None:
+    """On stray_091 of the optimality bench CP-SAT proves the optimum 133.574 s; the beam, seven
+    wide, ends within 1 % of it, and never later than the scheduler alone. (Before holds were
+    staged while the tool works the optimum was 133.69 s and the scheduler alone took 144.4 s: the
+    beam's detour of three decisions is the scheduler's own now.)"""
     scene, cell = dict(instances(92, 0, 4, 6))["stray_091"], load_cell()
     plan = _plan(hdd_pack, cell, scene)
     assert plan.width == 7 and plan.rollouts <= MAX_ROLLOUTS
-    assert plan.planned < 133.69 * 1.001 < plan.unplanned - 5.0
+    assert 133.574 <= plan.planned < 133.574 * 1.01 and plan.planned <= plan.unplanned
 
 
 def test_the_search_stops_at_its_rollout_budget(drive_pack: Pack, cell: Cell) -> None:

@@ -53,3 +53,37 @@ def test_the_part_under_a_holder_is_seen_before_the_holder_s_neighbour_goes() ->
     assert holder_out < order.index(("started", "actuator"))  # the neighbour was ready, still to go
     assert order.index(("seen", "platter")) < order.index(("started", "actuator"))
     assert order.index(("seen", "platter")) > holder_out
+
+
+class AreaOracle(KinematicOracleScanner):
+    """The oracle, asked for part of the device as well: what it sees there only, each ask kept."""
+
+    def __init__(self, executor: KinematicExecutor):
+        super().__init__(executor)
+        self.asked: list[str] = []
+
+    def scan(self, side: str) -> list[PartInstance]:
+        self.asked.append("whole")
+        return super().scan(side)
+
+    def scan_area(self, side: str, bbox: tuple[float, float, float, float], height: float) -> list[PartInstance]:
+        self.asked.append(f"area {tuple(round(v, 3) for v in bbox)}")
+        return [p for p in super().scan(side)
+                if bbox[0] <= p.position[0] <= bbox[2] and bbox[1] <= p.position[1] <= bbox[3]]
+
+
+def test_a_reveal_in_a_layer_already_seen_is_an_area_scan_that_drops_nothing_outside_it() -> None:
+    pack, cell = load_pack(DRIVE), load_cell(CELL)
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    executor.load_device(pack, PARTS)
+    events = Events()
+    scanner = AreaOracle(executor)
+    result = run_teardown(pack, cell, executor, scanner, listener=events)
+    assert result.complete, result.run.summary()
+    holder_out = events.events.index(("removed", "platter_holder"))
+    assert events.events.index(("seen", "platter")) > holder_out  # the area scan found what lay under the holder
+    # the first look is whole; the holder's removal (its layer seen) looks at its footprint only, and the
+    # actuator beside it, ready and not in that area, stays in the graph (it is worked on, never dropped)
+    assert scanner.asked[0] == "whole" and "area (-0.051, -0.016, -0.019, 0.016)" in scanner.asked
+    assert not result.run.vanished and ("started", "actuator") in events.events

@@ -1,6 +1,7 @@
 """Schedule quality past greedy: decisions that look ahead, reservations per action, stacked parts."""
 from __future__ import annotations
 
+import itertools
 import math
 import random
 from pathlib import Path
@@ -179,7 +180,8 @@ def test_the_model_keeps_an_idle_arm_in_the_way(hdd_pack: Pack, cell: Cell) -> N
     assert any("stands idle" in v for v in found), found
 
 
-# the order of the optimum of stray_091 on the optimality bench (CP-SAT proved it, 133.69 s)
+# the order of the optimum of stray_091 on the optimality bench (CP-SAT proved it, 133.69 s, before holds were
+# staged while the tool works; 133.574 s with them)
 OPTIMUM_091 = [("tooling", "lid_screw_1"), ("manipulation", "lid"), ("tooling", "platter_holder_screw_2"),
                ("tooling", "platter_holder_screw_1"), ("manipulation", "platter_holder"),
                ("tooling", "actuator_screw_1"), ("manipulation", "platter"), ("manipulation", "actuator"),
@@ -200,12 +202,14 @@ def _follow(pack: Pack, cell: Cell, scene: Scene, order: list[tuple[str, str]]) 
 
 def test_a_free_arm_leaves_its_space_to_a_busy_arms_job_planned_first(hdd_pack: Pack, cell: Cell) -> None:
     """The plan has the platter out before the stray screw, whose space it overlaps: once the
-    actuator screw is out the screwdriver arm waits (it goes home) while the vacuum arm lets go of
-    the hold and lifts the platter, rather than take the stray screw at once."""
+    actuator screw is out the screwdriver arm waits (it goes home) while the vacuum arm, which let
+    go of the hold as the screw was carried off and waited there, lifts the platter, rather than
+    take the stray screw at once."""
     result = _follow(hdd_pack, cell, dict(instances(92, 0, 4, 6))["stray_091"], OPTIMUM_091)
     by = {(i.part, i.template): i for i in result.intervals if i.outcome == "success"}
     let_go = max(i.end for i in result.intervals if i.part == "actuator_screw_1" and i.arm == "manipulation")
-    assert by[("platter", "remove_component")].start == pytest.approx(let_go)
+    assert let_go < by[("actuator_screw_1", "drop_screw")].end
+    assert by[("platter", "remove_component")].start == pytest.approx(by[("actuator_screw_1", "drop_screw")].end)
     assert by[("stray_screw_1", "unscrew")].start >= by[("platter", "drop_component")].end - 1e-9
 
 
@@ -238,9 +242,11 @@ def test_a_job_goes_ahead_of_a_deferred_carry_it_will_not_stand_in(hdd_pack: Pac
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_deferring_jobs_never_leave_an_arm_waiting_for_ever(hdd_pack: Pack, cell: Cell, seed: int) -> None:
-    """Scenes of every kind a detector produces, with faults: every run ends with its parts
-    removed or blocked for a fault, none for space no arm gave up, and passes the audit."""
+def test_deferring_jobs_never_leave_an_arm_waiting_for_ever(uncounted_hdd_pack: Pack, cell: Cell, seed: int) -> None:
+    """Scenes of every kind a detector produces (a part of a drive: its pack expects no counts),
+    with faults: every run ends with its parts removed or blocked for a fault, none for space no
+    arm gave up, and passes the audit."""
+    hdd_pack = uncounted_hdd_pack
     faults = FaultRates(failed_engagement=0.15, slip=0.05, lost_suction=0.1)
     for k, (name, scene) in enumerate(instances(14, seed, 8, 24)):
         executor = KinematicExecutor(KinematicSettings(seed=seed * 100 + k, faults=faults))
@@ -250,3 +256,36 @@ def test_deferring_jobs_never_leave_an_arm_waiting_for_ever(hdd_pack: Pack, cell
         assert set(result.removed) | set(result.blocked) | set(result.waiting) >= {p.id for p in scene.instances}
         audit = audit_run(hdd_pack, scene, cell, result.intervals)
         assert audit.passed, (name, [v.format() for v in audit.violations])
+
+
+def test_the_next_hold_is_taken_while_the_held_screw_before_is_carried_off(hdd_pack: Pack, cell: Cell) -> None:
+    """Actuator screws held one after another: the screwdriver carries each off part of the way
+    alone, the holder lets go there and takes its next hold while the screw goes on to the bin, and
+    the next held unscrew starts from the bin as the drop ends (no move home in between)."""
+    scene = load_scene(SCENES / "l2_internals.yaml", hdd_pack)
+    result = _run(hdd_pack, cell, scene)
+    ops = sorted((i for i in result.intervals if i.template == "unscrew_held"), key=lambda i: i.start)
+    assert len(ops) >= 3
+    for before, after in itertools.pairwise(ops):
+        drop = next(i for i in result.intervals if i.part == before.part and i.template == "drop_screw")
+        let_go = next(i for i in result.intervals if i.held == before.action and i.role is Role.LET_GO)
+        take = next(i for i in result.intervals if i.held == after.action and i.role is Role.TAKE_HOLD)
+        assert let_go.end <= take.start + 1e-9 and take.start < drop.end  # the hold staged meanwhile
+        assert after.start == pytest.approx(max(drop.end, take.end))
+        assert not any(i.arm == before.arm and i.role is Role.RETREAT and drop.end <= i.start < after.start
+                       for i in result.intervals)
+
+
+def test_the_model_keeps_a_held_screws_move_off_the_part_in_its_job(hdd_pack: Pack, cell: Cell) -> None:
+    """The CP-SAT model reads the job rule on its own: a held unscrew, the move off the part and
+    the carry to the bin it moved onto are one unit of the screwdriver arm, run back to back."""
+    pytest.importorskip("ortools")
+    from egrap.cpsat import build_problem, schedule_violations
+
+    scene = load_scene(SCENES / "l2_internals.yaml", hdd_pack)
+    result = _run(hdd_pack, cell, scene)
+    problem = build_problem("l2_internals", hdd_pack, cell, scene, result)
+    assert schedule_violations(problem) == []
+    held = [u for u in problem.units.values() if u.pieces[0].interval.template == "unscrew_held"]
+    assert held and all([p.interval.role for p in u.pieces] == [Role.OPERATE, Role.TRANSIT, Role.OPERATE]
+                        and u.pieces[2].interval.template == "drop_screw" for u in held)

@@ -21,10 +21,11 @@ from engine.geometry import Vec3, add, rotate
 from engine.order.sequencer import remaining_work
 from engine.pack.loader import load_pack
 from engine.pack.model import Pack, RetryPolicy
-from engine.records import Interval, RunResult
+from engine.records import FailureReason, Interval, Outcome, RunResult
 from engine.scene.loader import load_scene
 from engine.scene.model import PartInstance, Scene
 from engine.scheduling.decisions import Decisions
+from engine.scheduling.doubles import ChangesOnNeed
 from engine.scheduling.scheduler import Scheduler
 from engine.scheduling.state import Progress, Start
 from executors.kinematic import FaultRates, KinematicExecutor, KinematicSettings
@@ -154,10 +155,51 @@ def test_a_held_unscrew_reserves_both_arms(drive_pack: Pack, cell: Cell) -> None
     assert all(i.part == op.part and i.category == "hold" for i in pieces.values())
     assert holding.arm == take.arm == release.arm == "manipulation" and op.arm == "tooling"
     assert take.end == pytest.approx(op.start) and holding.start == pytest.approx(op.start)
-    # the holder lets go once the operating arm has moved off the part: its next action has ended
+    # the holder lets go once the operating arm has moved off the part: its move clear of the hold
+    # (part of the way to the bin, alone) has ended; the carry to the bin goes on meanwhile
     moved_off = next(i for i in result.intervals if i.arm == op.arm and i.start == pytest.approx(op.end))
-    assert moved_off.part == op.part and moved_off.template == "drop_screw"
+    drop = next(i for i in result.intervals if i.arm == op.arm and i.start == pytest.approx(moved_off.end))
+    assert moved_off.part == op.part and moved_off.role is Role.TRANSIT and moved_off.held_template == "drop_screw"
+    assert moved_off.stopped_at is not None and drop.part == op.part and drop.template == "drop_screw"
     assert holding.end == pytest.approx(moved_off.end) and release.start == pytest.approx(moved_off.end)
+    assert release.end < drop.end  # the let-go while the screw is carried off
+
+
+class _CollidesOffTheHold(KinematicExecutor):
+    """The kinematic arms, where the first move off a held part strikes something halfway (as a
+    real arm's collision sensing stops it): the boundary where a controller reports the stop."""
+
+    struck = False
+
+    def _simulate(self, arm: Arm, action: Action, start_pose: Vec3, start_time: float) -> Outcome:
+        outcome = super()._simulate(arm, action, start_pose, start_time)
+        if action.role is not Role.TRANSIT or self.struck:
+            return outcome
+        self.struck = True
+        (x0, y0, z0), (x1, y1, z1) = start_pose, action.target
+        halfway = ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2)
+        return replace(outcome, success=False, duration=outcome.duration / 2, end_pose=halfway,
+                       reason=FailureReason.COLLISION, detail="simulated collision halfway")
+
+
+def test_a_move_off_a_held_part_that_fails_gets_clear_before_the_holder_lets_go(drive_pack: Pack,
+                                                                              cell: Cell) -> None:
+    """The move off the held part stops halfway: the arm goes home from there first (the holder
+    keeps its hold meanwhile), then the holder lets go, and the screw in the bit is carried to the
+    bin by a later job; the run completes and passes the audit."""
+    executor = _CollidesOffTheHold()
+    executor.setup(cell)
+    scene = load_scene(SCENES / "l2_internals.yaml", drive_pack)
+    result = Scheduler(drive_pack, cell, executor).run(scene)
+    assert result.complete, result.summary()
+    assert audit_run(drive_pack, scene, cell, result.intervals).passed
+    struck = next(i for i in result.intervals if i.role is Role.TRANSIT)
+    assert struck.outcome == "collision" and struck.stopped_at is not None
+    home = next(i for i in result.intervals if i.arm == struck.arm and i.start == pytest.approx(struck.end))
+    let_go = next(i for i in result.intervals if i.role is Role.LET_GO and i.part == struck.part)
+    assert home.role is Role.RETREAT and home.part == struck.part and let_go.start == pytest.approx(home.end)
+    drops = [i for i in result.intervals if i.part == struck.part and i.template == "drop_screw"]
+    assert [i.outcome for i in drops] == ["success"] and drops[0].start >= let_go.start
 
 
 HELD = "actuator_screw_1/unscrew_held"
@@ -300,7 +342,7 @@ def test_a_hold_on_a_later_action_starts_a_job_of_its_own(drive_pack: Pack, cell
     held = [i for i in result.intervals if i.part == "screw_1"]
     assert [(i.role, i.template) for i in held] == [
         (Role.OPERATE, "unscrew"), (Role.TAKE_HOLD, "hold"), (Role.OPERATE, "unscrew_held"),
-        (Role.OPERATE, "drop_screw"), (Role.HOLDING, "holding"), (Role.LET_GO, "unhold")]
+        (Role.TRANSIT, "transit"), (Role.HOLDING, "holding"), (Role.LET_GO, "unhold"), (Role.OPERATE, "drop_screw")]
 
 
 def test_a_failed_flip_is_retried_by_its_own_policy(drive_pack: Pack, cell: Cell) -> None:
@@ -505,12 +547,16 @@ def test_an_arm_standing_in_the_space_a_job_waits_for_at_the_rack_goes_home() ->
     """The laptop's tooling arm changes to its Torx bit while the vacuum arm unplugs the fan and
     then stands where the screwdriver must go. Once a move home crossing the space the screwdriver
     claimed at the rack did not go, and the board screw was never unscrewed; an idle arm now goes
-    home at once (before the claim), and the screwdriver leaves the rack only once it is home."""
+    home at once (before the claim), and the screwdriver leaves the rack only once it is home. (The
+    change made as the job starts: ahead of need, it is made while the connectors are unplugged,
+    tests/test_tools_ahead.py.)"""
     pack, cell = load_pack("laptop_14"), load_cell(REPO / "device_packs" / "cells" / "laptop_cell.yaml")
     full = load_scene(REPO / "device_packs" / "laptop_14" / "scenes" / "full_teardown.yaml", pack)
     scene = Scene(tuple(p for p in full.instances if p.id in {"battery_connector", "fan_connector", "board_screw_3"}),
                   full.side)
-    result = run(pack, cell, scene)
+    executor = KinematicExecutor()
+    executor.setup(cell)
+    result = Scheduler(pack, cell, executor, decisions=ChangesOnNeed).run(scene)
     assert result.complete, result.summary()
     change = next(i for i in result.intervals if i.role is Role.TOOL_CHANGE and i.arm == "tooling")
     home = next(i for i in result.intervals if i.role is Role.RETREAT)

@@ -1,6 +1,7 @@
 """The second shipped pack (laptop_14) and its cell: validated, tested, planned and scheduled."""
 from __future__ import annotations
 
+import json
 import re
 
 import pytest
@@ -48,6 +49,19 @@ def test_a_hidden_screw_shows_in_the_plan_as_seven_of_eight() -> None:
     assert "  7 of 8 bottom_cover_screw found (fewer than a full device has: look again before what they hold " \
            "is lifted)" in result.stdout
     assert "battery_screw" not in result.stdout  # the internals are not in view yet: no count for them
+
+
+def test_a_schedule_with_a_hidden_screw_never_lifts_the_cover_and_says_why() -> None:
+    """The schedule of a known scene has no scan to look for the eighth screw: the seven found come
+    out, the cover is blocked with the reason (never pried, so the audit passes), the run exits 1."""
+    result = egrap("plan", "--pack", "laptop_14", "--scene", "hidden_screw", "--cell", CELL, "--schedule", "--json")
+    assert result.returncode == 1, result.stderr
+    schedule = json.loads(result.stdout)["schedule"]
+    assert schedule["blocked"] == {"bottom_cover": "expected 8 bottom_cover_screw, saw 7: not started (a schedule "
+                                                   "of a known scene has no scan to look for the rest)"}
+    assert not schedule["complete"] and schedule["audit"].startswith("passed")
+    shown = egrap("plan", "--pack", "laptop_14", "--scene", "hidden_screw", "--cell", CELL, "--schedule")
+    assert "outcome                   7 parts removed; the run stopped with work left:" in shown.stdout
 
 
 def test_a_plan_on_a_cell_without_the_packs_bins_says_which_it_has() -> None:

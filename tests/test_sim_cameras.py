@@ -166,3 +166,17 @@ def _reference_sensor_depth(z: np.ndarray, body: np.ndarray, rng: np.random.Gene
     lost |= (z < DEPTH_RANGE[0]) | (z > DEPTH_RANGE[1]) | ~np.isfinite(z)
     z[lost] = 0.0
     return z
+
+
+def test_painting_the_background_sets_the_masked_pixels_only() -> None:
+    """The bench's colour goes on exactly the pixels the mask marks, all three channels, as a
+    store a channel at a time would put it; the other pixels keep their bytes."""
+    from sim.cameras import _paint
+    rng = np.random.default_rng(1)
+    rgb = rng.integers(0, 256, (5, 7, 3), dtype=np.uint8)
+    where = rng.random((5, 7)) < 0.5
+    colour = np.array([140, 128, 108], dtype=np.uint8)
+    want = rgb.copy()
+    want[where] = colour
+    _paint(rgb, where, colour)
+    np.testing.assert_array_equal(rgb, want)

@@ -71,5 +71,4 @@ def test_a_pack_needing_a_primitive_the_sim_lacks_is_refused_before_anything_mov
                    "--run-dir", str(folder), "--no-live")
     assert result.returncode == 1, result.stdout + result.stderr
     assert "Traceback" not in result.stderr
-    assert "error: executor 'sim' cannot run grasp (in " in result.stderr
-    assert "pry (in pry_cover, pry_keyboard)" in result.stderr
+    assert "error: executor 'sim' cannot run pry (in pry_cover, pry_keyboard); it runs " in result.stderr

@@ -16,6 +16,7 @@ from egrap.cli import main
 from egrap.perception.loop_scanner import DetectorScanner
 from egrap.perception.scan import CLOSE_POSES, CLOSER_POSES, SCAN_POSES
 from egrap.perception.torch_detector import TorchDetector
+from egrap.perception.view_plan import SIGHTINGS
 from egrap.teardown_run import alignment_source, build_executor, new_config
 from engine.cell.loader import load_cell
 from engine.errors import UsageError
@@ -71,6 +72,13 @@ def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack: Pack, detector: Torch
     assert scanner.scan("bottom") == []  # the camera sees the side that is up
     again = {p.id for p in scanner.look_again("top")}  # the scan's views and the closer ones, whatever is new
     assert scanner.frames == 3 * frames + 2 * len(CLOSER_POSES) and again == set(second)
+    # a look at one screw's footprint only: the fewest views that see it, nothing new there, no second look
+    other = next(p for p in second.values() if p.label == "screw")
+    taken = scanner.frames
+    near = {p.id for p in scanner.scan_area("top", other.footprint.bbox, other.position[2])}
+    assert SIGHTINGS <= scanner.frames - taken < frames  # what sees the area, not every view
+    assert other.id in near and near <= set(second)  # the parts it saw keep their ids
+    assert math.dist(world.tool_tip("tooling"), tip) < 1e-3  # the camera's arm is back where it was
     executor.shutdown()
 
 

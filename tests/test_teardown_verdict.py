@@ -25,7 +25,7 @@ from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
 from sim.scanner import OracleScanner
-from tests.conftest import REPO, egrap
+from tests.conftest import REPO, egrap, uncounted_hdd
 from tests.plugin_samples import SecondPerActionExecutor
 
 
@@ -41,8 +41,9 @@ class BlindTo:
 
 
 @pytest.fixture(scope="module")
-def hdd() -> tuple[Pack, Cell]:
-    return load_pack("hdd_3_5"), load_cell()
+def hdd(uncounted_hdd_pack: Pack) -> tuple[Pack, Cell]:
+    """The HDD pack with no expected counts (a run then believes what it saw) and the default cell."""
+    return uncounted_hdd_pack, load_cell()
 
 
 def _kinematic(pack: Pack, cell: Cell) -> KinematicExecutor:
@@ -85,7 +86,8 @@ def _blind_to_the_platter(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def _teardown(folder: Path) -> tuple[int, dict[str, Any], str]:
-    done = egrap("teardown", "--executor", "kinematic", "--device", "seagate", "--seed", "1",
+    pack = uncounted_hdd(folder.parent / "hdd_uncounted")  # the run believes what it saw; the world judges
+    done = egrap("teardown", "--pack", str(pack), "--executor", "kinematic", "--device", "seagate", "--seed", "1",
                  "--run-dir", str(folder), "--no-live")
     return done.returncode, json.loads((folder / "report.json").read_text()), (folder / "teardown.log").read_text()
 

@@ -129,8 +129,11 @@ def test_a_kinematic_teardowns_layers_add_up_per_arm(tmp_path: Path) -> None:
     assert all(use[layer][arm][UNTIMED] == 0 for layer in use for arm in arms)  # the executor timed every step
     record = read_journal(tmp_path / "run" / JOURNAL_NAME)
     assert len(record.scans) == report["scans"] and record.steps
+    assert report["scan_s"] == pytest.approx(sum(end - start for start, end in record.scans), abs=0.01)
+    assert report["align_frames"] == {}  # the kinematic executor times an alignment, it takes no frames
     table = summary_table(report, True)
     assert "where the time went (min, simulated; each row adds up to its layer's time)" in table
+    assert f"scans           {report['scans']}, {report['scan_s']:.1f} s" in table
     assert "L2 manipulation" in table and "rotate" in table
 
 
@@ -149,6 +152,14 @@ def test_the_readme_sim_teardowns_layers_add_up_and_its_gantt_shows_scans_and_wa
     assert all(use[layer][arm][SCANNING] > 0 for layer in ("L2", "L3") for arm in arms)
     assert sum(use[layer]["manipulation"][WAITING] for layer in use) > 0
     assert all(use[layer][arm][UNTIMED] == 0 for layer in use for arm in arms)
+    record = read_journal(folder / JOURNAL_NAME)
+    assert report["scan_s"] == pytest.approx(sum(end - start for start, end in record.scans), abs=0.01)
+    assert report["scan_s"] > 0  # the camera's arm moves through its views on the world's clock
+    # every screw out took its frames, one where the first measured offset was near enough to trust
+    frames = report["align_frames"]
+    screws = {p for p in report["removed"] if "screw" in p}
+    assert set(frames) == screws and min(frames.values()) == 1
+    assert f"align frames    {sum(frames.values())} for {len(screws)} screws" in summary_table(report, True)
     pixels = matplotlib.image.imread(folder / "gantt.png")[..., :3]
     for kind in (SCANNING, WAITING):
         colour = np.array([int(BETWEEN_COLOURS[kind][i:i + 2], 16) / 255 for i in (1, 3, 5)])

@@ -3,7 +3,6 @@ pages in a real headless Chromium (Debian's ``chromium``, driven by Playwright):
 run's page, and a live page that changes as records are appended to the run's journal."""
 from __future__ import annotations
 
-import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,8 +13,6 @@ from egrap.view.page import export_page
 from egrap.view.server import serving
 from engine.loop.journal import JOURNAL_NAME
 from tests.conftest import egrap
-
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +37,7 @@ def test_an_exported_page_holds_the_run_and_needs_nothing_else(runs: Path, tmp_p
     assert page.count("<rect class='action'") == len(run.intervals)
     assert page.count("src='data:image/png;base64,") == len(run.figures) > 0
     assert "http://" not in page.replace("http://www.w3.org/2000/svg", "") and "src='http" not in page
+    assert "no camera frames (scanner: oracle)" in page and not (runs / "samsung-5" / "frames").exists()
 
 
 def test_export_refuses_a_folder_that_is_not_a_run(runs: Path, tmp_path: Path) -> None:
@@ -54,18 +52,6 @@ def served(runs: Path) -> Iterator[str]:
     """The view of ``runs`` served on a free port, as ``egrap view`` serves it."""
     with serving(runs) as port:
         yield f"http://127.0.0.1:{port}"
-
-
-@pytest.fixture
-def browser() -> Iterator[object]:
-    if not Path(CHROMIUM).is_file():
-        pytest.skip("no Chromium here: apt-get install chromium (.ci/run installs it)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        chromium = playwright.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-        yield chromium
-        chromium.close()
 
 
 @pytest.mark.slow

@@ -165,9 +165,14 @@ def test_dry_run_with_a_fault_exits_1_with_the_reason(inject: list[str], reason:
     result = dry_run(*(arg for item in inject for arg in ("--inject", item)))
     assert result.exit_code == 1, result.output
     assert reason in result.output
-    calls = [line for line in result.output.splitlines() if line.startswith(("tooling: ", "manipulation: "))]
-    stops = [i for i, line in enumerate(calls) if "set_state(4)" in line]
-    assert stops and all(line.split(": ", 1)[1].split("(")[0] in STOP_CALLS for line in calls[stops[0]:])
+    stopped = 0
+    for arm in ("tooling", "manipulation"):  # each arm: nothing but its stop's own calls after its stop
+        calls = [line for line in result.output.splitlines() if line.startswith(f"{arm}: ")]
+        stops = [i for i, line in enumerate(calls) if "set_state(4)" in line]
+        stopped += bool(stops)
+        after = calls[stops[0]:] if stops else []
+        assert all(line.split(": ", 1)[1].split("(")[0] in STOP_CALLS for line in after), (arm, after)
+    assert stopped >= 1  # a dropped link's arm gets none
 
 
 def test_dry_run_rejects_an_unknown_fault() -> None:

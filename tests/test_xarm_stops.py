@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -26,7 +27,7 @@ from engine.errors import EgrapError
 from engine.geometry import Vec3
 from engine.pack.model import Pack, RetryPolicy
 from engine.records import FailureReason
-from executors.xarm import motions
+from executors.xarm import motions, sdk
 from executors.xarm.emulator import ControllerEmulator, EmulatedCell, FreeSpace
 from executors.xarm.emulator.cell import arm_model
 from executors.xarm.executor import REPORT_SILENCE, STOP_BOUND, XArmExecutor
@@ -124,12 +125,12 @@ def test_a_stop_during_a_rotation_switches_the_driver_off(running: tuple[Cell, E
 def test_a_paused_arm_blocks_no_stop(running: tuple[Cell, EmulatedCell, XArmExecutor]) -> None:
     cell, emulated, executor = running
     rotating(cell, emulated, executor)
-    emulated.arms["tooling"].inject_pause()
-    assert until(lambda: executor.links["tooling"].controller.state == 3)  # the SDK has seen the pause
-    since = time.monotonic()
-    executor.stop_all("test: a stop with the tooling arm paused")
-    assert time.monotonic() - since < STOP_WITHIN
-    sent = delays(emulated, since)
+    tooling = emulated.arms["tooling"]
+    tooling.inject_pause()  # the link monitor sees it in the report, and stops every arm
+    assert until(lambda: executor.stopped) and "paused" in executor.stop_reason
+    assert until(lambda: len(executor.stops) == 2)  # the monitor's stop: every arm's calls sent
+    shown = min(o.time for o in tooling.wire if o.state == 3)
+    sent = delays(emulated, shown)
     assert all(d is not None and d < STOP_WITHIN for d in sent.values()), sent
     assert emulated.arms["tooling"].controller.tooling.outputs[RUN_OUTPUT] == 0
     assert set(executor.stops.values()) <= {"set_state(4)", "emergency_stop"} and len(executor.stops) == 2
@@ -196,13 +197,28 @@ def test_a_lost_connection_while_idle_is_seen_by_the_link_monitor(emulated_cell:
     with set_up(cell, minimal_pack) as executor:
         sdk = executor.links["manipulation"].controller
         emulated.arms["manipulation"].drop_link()
-        assert until(lambda: not sdk.connected, timeout=3.0)
-        seen = time.monotonic()  # the SDK notices the closed socket itself, some 0.5 s after the drop
         assert until(lambda: executor.stopped, timeout=3.0)
+        # the monitor sees the closed socket itself: the SDK marks it only some 0.5 s after the drop
         assert "manipulation" in executor.stop_reason and "connection" in executor.stop_reason
-    assert executor.stops["tooling"] == "set_state(4)" and "connection is lost" in executor.stops["manipulation"]
-    stopped = stop_sent(emulated.arms["tooling"], seen - STOP_WITHIN)
-    assert stopped is not None and stopped - seen < STOP_WITHIN
+        assert until(lambda: not sdk.connected, timeout=3.0)
+    assert executor.stops["tooling"] == "set_state(4)"
+    dropped = emulated.arms["manipulation"].sent("fault: dropped link")[0].time
+    assert delays(emulated, dropped)["tooling"] < STOP_WITHIN  # type: ignore[operator]
+
+
+@pytest.mark.parametrize("fault", ["pause", "error"])
+def test_a_pause_or_an_error_on_an_idle_arm_stops_every_arm(emulated_cell: tuple[Cell, EmulatedCell],
+                                                           minimal_pack: Pack, fault: str) -> None:
+    """No call is waiting to hear of it: the link monitor reads it from the controller's report."""
+    cell, emulated = emulated_cell
+    tooling = emulated.arms["tooling"]
+    with set_up(cell, minimal_pack) as executor:
+        tooling.inject_pause() if fault == "pause" else tooling.inject_error(22)
+        assert until(lambda: executor.stopped, timeout=3.0)
+        assert executor.stop_reason.startswith("arm 'tooling': the controller reports ")
+    shown = min(o.time for o in tooling.wire if o.state == 3 or (fault == "error" and o.error))
+    sent = delays(emulated, shown)
+    assert all(d is not None and 0 <= d < STOP_WITHIN for d in sent.values()), sent
 
 
 def test_a_stalled_link_during_a_move_is_seen_by_the_silent_reports(running: tuple[Cell, EmulatedCell, XArmExecutor],
@@ -220,6 +236,34 @@ def test_a_stalled_link_during_a_move_is_seen_by_the_silent_reports(running: tup
     # the first report missing comes up to a report period after the stall: counted from the stall
     assert delays(emulated, stalled)["tooling"] < REPORT_SILENCE + STOP_WITHIN  # type: ignore[operator]
     emulated.arms["manipulation"].restore_link()
+
+
+def test_reports_this_process_has_not_read_yet_are_no_stalled_link(running: tuple[Cell, EmulatedCell, XArmExecutor],
+                                                                    ) -> None:
+    """The SDK's report socket thread held up (as a busy process holds its threads) while the
+    controller goes on reporting: the reports wait unread, so the silence is no stall of the link."""
+    _cell, emulated, executor = running
+    controller = executor.links["tooling"].controller
+    stream = controller._arm._stream_report
+    release, read = threading.Event(), stream.com_read
+
+    def held(size: int) -> bytes:
+        release.wait()
+        return read(size)
+
+    stream.com_read = held
+    try:
+        assert not until(lambda: executor.stopped, timeout=3 * REPORT_SILENCE)
+        assert (sdk.report_age(controller) or 0.0) > 2 * REPORT_SILENCE  # held all along
+        assert sdk.report_waiting(controller)
+    finally:
+        stream.com_read = read
+        release.set()
+    assert until(lambda: not sdk.report_waiting(controller) and (sdk.report_age(controller) or 0.0) < REPORT_SILENCE)
+    emulated.arms["tooling"].stall_link()  # the same silence with nothing sent is a stall
+    assert until(lambda: executor.stopped, timeout=3 * REPORT_SILENCE)
+    assert executor.stop_reason.startswith("arm 'tooling': no report from the controller")
+    emulated.arms["tooling"].restore_link()
 
 
 def test_the_safety_steps_reach_the_controller_in_order_before_any_motion(

@@ -4,7 +4,7 @@
 # (Samsung, Seagate and Western Digital alike). Nothing here is brand-specific;
 # only the geometry the detector reports differs between drives.
 # Units: metres, seconds, newtons, newton-metres, degrees.
-egrap_pack: 1
+egrap_pack: 2
 name: hdd_3_5
 title: 3.5-inch hard disk drive
 description: >-
@@ -41,52 +41,62 @@ labels:
     category: fastener
     priority: 1
     layer: L1
+    expected_count: {by_device: {samsung: 7, seagate: 7, western_digital: 7}}
     actions: [unscrew, drop_screw]
   lid:
     category: cover
     priority: 2
     layer: L1
+    expected_count: 1
     actions: [lift_cover, drop_cover]
   platter_holder_screw:
     category: fastener
     priority: 1
     layer: L2
+    expected_count: {by_device: {samsung: 6, seagate: 8, western_digital: 6}}
     actions: [unscrew, drop_screw]
   actuator_screw:
     description: Actuator pivot and magnet screws; the drive is held while they are loosened.
     category: fastener
     priority: 1
     layer: L2
+    expected_count: {by_device: {samsung: 6, seagate: 4, western_digital: 6}}
     actions: [unscrew_held, drop_screw]
   platter_holder:
     category: component
     priority: 3
     layer: L2
+    expected_count: 1
     actions: [remove_component, drop_component]
   platter:
     category: component
     priority: 3
     layer: L2
+    expected_count: {min: 1, max: 5}
     actions: [remove_component, drop_component]
   actuator:
     category: component
     priority: 3
     layer: L2
+    expected_count: 1
     actions: [remove_component, drop_component]
   case_bottom_screw:
     category: fastener
     priority: 1
     layer: L3
+    expected_count: {by_device: {samsung: 5, seagate: 5, western_digital: 5}}
     actions: [unscrew, drop_screw]
   pcb:
     category: board
     priority: 4
     layer: L3
+    expected_count: 1
     actions: [remove_component, drop_board]
   case:
     category: chassis
     priority: 5
     layer: L3
+    expected_count: 1
     actions: [remove_component, drop_chassis]
 
 rules:
@@ -165,7 +175,8 @@ templates:
     capability: screwdriver
     steps:
       - {primitive: approach, offset: [0, 0, 0.02], speed: 0.10}
-      - {primitive: align, camera: micro_camera, tolerance: 0.0003, max_iterations: 6, dwell: 0.4}
+      - {primitive: align, camera: micro_camera, tolerance: 0.0003, trust_within: 0.0005, max_iterations: 6,
+         dwell: 0.4}
       - primitive: seat
         depth: 0.0015
         force: 6.0

@@ -60,6 +60,7 @@ def bench_markdown(data: dict[str, Any]) -> str:
                      " / ".join(_f(p.get(k)) for k in (*layers, "total"))])
     out += _table(["family", "runs", *layers, "makespan", f"paper {' / '.join(layers)} / total"], rows)
     out += _time_use(t["time_use_min"])
+    out += _scans(t.get("scans", {}))
     out += ["## Table 4 analogue: L1 coarse only vs fine alignment (simulated)", "",
             "Clearance: the share of the first layer's screws cleared **on the first try** (first unscrew "
             "succeeded, screw never re-opened), the paper's \"removes roughly three of seven screws\"; "
@@ -115,9 +116,27 @@ def bench_markdown(data: dict[str, Any]) -> str:
     out += ["## Faults that struck (simulated)", ""]
     out += _table(["condition", "faults"], [[c, ", ".join(f"{k} x{n}" for k, n in f.items()) or "none"]
                                             for c, f in t["faults_struck"].items()])
+    out += ["## Fallbacks that took over (simulated)", "",
+            "How often each template a pack names as a fallback took over from a failed action (pack format 3 "
+            "`fallbacks`), over all the runs of a condition, and in how many runs any did.", ""]
+    out += _table(["condition", "fallbacks", "runs using one"],
+                  [[c, ", ".join(f"{k} x{n}" for k, n in f["used"].items()) or "none",
+                    f"{f['runs_using']} of {f['runs']}"] for c, f in t.get("fallbacks", {}).items()])
     out += [f"Wall time of the bench (measured): {data['wall_s'] / 60:.1f} min for {len(data['trials'])} trials; "
             f"the jobs' own CPU time: {data['cpu_s'] / 60:.1f} min.", ""]
     return "\n".join(out)
+
+
+def _scans(table: dict[str, Any]) -> list[str]:
+    """The scans' time a teardown and the fine alignment's frames a screw, a row per family."""
+    rows = [[family, _ms(e["scan_s"]), _ms(e["frames_a_screw"], 2)] for family, e in table.items()
+            if e["scan_s"]["n"]]
+    if not rows:
+        return []
+    return ["## Scans and fine-alignment frames (simulated, mean ± std over the completed `recovery` runs)", "",
+            "Scan time: the seconds a teardown's scans held the cell (`report.json`'s `scan_s`); frames: the "
+            "micro-camera frames a screw's fine alignment took (`align_frames`; none where it took none).", "",
+            *_table(["family", "scan time (s)", "frames a screw"], rows)]
 
 
 def _time_use(table: dict[str, Any]) -> list[str]:

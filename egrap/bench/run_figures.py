@@ -29,8 +29,10 @@ SIM_TRUTH = "screw_not_out (sim truth: the screw stayed in)"
 
 
 def run_figures(folder: Path, pack: Pack, cell: Cell) -> dict[str, Any]:
-    """The figures of the run in ``folder``: result, layer times and where they went, first-layer clearance, retries and
-    recoveries, the faults that struck, and the bench's safety check."""
+    """The figures of the run in ``folder``: result, layer times and where they went, the scans' time and each
+    screw's fine-alignment frames, first-layer clearance, retries, the fallbacks that took over (template ->
+    times), recoveries, the faults that struck, and the
+    bench's safety check."""
     report = json.loads((folder / "report.json").read_text(encoding="utf-8"))
     state = read_journal(folder / JOURNAL_NAME)
     scene = Scene(tuple(state.seen.values()), sides_in_order(pack)[0], source=report["scanner"])
@@ -39,8 +41,10 @@ def run_figures(folder: Path, pack: Pack, cell: Cell) -> dict[str, Any]:
     return {"result": report["result"], "complete": complete, "scanner": report["scanner"],
             "fine_alignment": report["fine_alignment"], "makespan_s": report["makespan_s"],
             "layers_s": report["layers_s"], "time_use_s": report.get("time_use_s", {}),
+            "scan_s": report.get("scan_s"), "align_frames": report.get("align_frames", {}),
             **first_layer_clearance(pack, scene, state.intervals, report),
-            "retries": report["retries"], "recoveries": len(report["recoveries"]), "reopened": len(report["reopened"]),
+            "retries": report["retries"], "fallbacks": report.get("fallbacks", {}),
+            "recoveries": len(report["recoveries"]), "reopened": len(report["reopened"]),
             "faults_struck": sorted(Counter(f["fault"] for f in report["faults_struck"]).items()),
             "blocked": report["blocked"], "safety": safety}
 

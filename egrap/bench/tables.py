@@ -111,6 +111,18 @@ def time_use_table(spec: BenchSpec, rows: list[dict[str, Any]]) -> dict[str, Any
     return table
 
 
+def scan_table(spec: BenchSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per family, over the completed ``recovery`` runs: the seconds their scans held the cell and the
+    micro-camera frames a screw's fine alignment took (mean and std over the runs; a run's frames a
+    screw is its total over the screws it aligned)."""
+    table: dict[str, Any] = {}
+    for family in spec.families:
+        done = [r for r in _runs(rows, family, "recovery") if r["complete"] and r.get("scan_s") is not None]
+        frames = [sum(r["align_frames"].values()) / len(r["align_frames"]) for r in done if r.get("align_frames")]
+        table[family] = {"scan_s": _mean_std([r["scan_s"] for r in done]), "frames_a_screw": _mean_std(frames)}
+    return table
+
+
 def l1_table(spec: BenchSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
     first = load_pack(spec.pack).layers[0].name
     table: dict[str, Any] = {}
@@ -198,6 +210,21 @@ def faults_table(rows: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
     return table
 
 
+def fallbacks_table(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per condition with runs: how often each fallback took over over all its runs (template -> times)
+    and in how many runs any did (a run from before fallbacks has none on record)."""
+    table: dict[str, dict[str, Any]] = {}
+    for condition in RUN_CONDITIONS:
+        runs = _runs(rows, None, condition)
+        counts: Counter[str] = Counter()
+        for r in runs:
+            counts.update(r.get("fallbacks", {}))
+        if runs:
+            table[condition] = {"used": dict(sorted(counts.items())), "runs": len(runs),
+                                "runs_using": sum(1 for r in runs if r.get("fallbacks"))}
+    return table
+
+
 def bench_data(spec: BenchSpec, results: Iterable[Result], wall_s: float) -> dict[str, Any]:
     """The whole bench as one JSON-ready dict (per-trial figures without the detection images)."""
     rows = trial_rows(spec, results)
@@ -205,10 +232,10 @@ def bench_data(spec: BenchSpec, results: Iterable[Result], wall_s: float) -> dic
     aligned = [run["fine_alignment"] for row in rows for c, run in row["runs"].items()
                if c not in (DETECTION, "coarse_only")]
     tables = {"detection": detection_table(spec, rows), "layer_times_min": layer_table(spec, rows),
-              "time_use_min": time_use_table(spec, rows),
+              "time_use_min": time_use_table(spec, rows), "scans": scan_table(spec, rows),
               "l1_coarse_vs_fine": l1_table(spec, rows), "completion": completion_table(spec, rows),
               "failures": failures(rows), "safety": safety_table(rows), "schedule_quality": quality_table(spec, rows),
-              "faults_struck": faults_table(rows)}
+              "faults_struck": faults_table(rows), "fallbacks": fallbacks_table(rows)}
     for row in rows:
         detection = row["runs"].get(DETECTION)
         if detection:

@@ -42,8 +42,9 @@ def _teardown(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
     pack, cell = load_pack(job.config["pack"]), load_cell(job.config["cell"])
     with tempfile.TemporaryDirectory(prefix="egrap-bench-") as scratch:
         folder = Path(scratch)
-        # a scratch folder, gone after the trial: its journal has no crash to outlive, so no fsync
-        record = run_in_folder(job.config, folder, Progress(echo=lambda line: None), drawings=False, durable=False)
+        # a scratch folder, gone after the trial: its journal has no crash to outlive, so no fsync; no frames kept
+        record = run_in_folder(job.config, folder, Progress(echo=lambda line: None), drawings=False, durable=False,
+                               frames=False)
         figures = run_figures(folder, pack, cell)
         run = record.result.run
         figures["quality"] = quality_figures(measure_quality(run.intervals, run.edges, cell, run.moves))

@@ -37,6 +37,9 @@ the scheduler):
   while it waits (a wait of no length takes nothing). As in ``engine.audit.checks``: a held part's
   actions and the holder's wait are not kept apart, nor its take and let-go from the held
   operation, nor an arm standing next to a unit of its own on a held part from that part's work;
+* tools (``Constraints.tools``): an arm carries into each unit the tool it carried out of the one
+  before (or its ``mounted_tool``), a tool change (a unit of its own, which the model may move)
+  mounts its tool, and work that needs a rack tool runs with it on, as ``engine.audit.checks`` has it;
 * the flip: after everything of the first side, before everything of the second; an arm standing
   in its way must leave first, as the scheduler's does;
 * failures, as the scheduler guards against them though the model has none: no part's action on

@@ -1,5 +1,5 @@
-"""The model's rules, one method per family: timing, holds, part order, each arm's circuit, the
-workspaces of moving arms, arms standing idle, arms waiting inside a job, and the guard against a
+"""The model's rules, one method per family: timing, holds, part order, each arm's circuit and the
+tools it carries, the workspaces of moving arms, arms standing idle, arms waiting inside a job, and the guard against a
 failure trapping an arm. ``implied`` adds the redundant constraints for the bound."""
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from egrap.cpsat.sweeps import (
     waits,
 )
 from egrap.cpsat.variables import Variables
+from engine.actions.roles import Role
 from engine.geometry import Vec3
 
 
@@ -39,6 +40,7 @@ class Constraints:
         for arm, mine in self.v.by_arm.items():
             if mine:
                 self.circuit(arm, mine)
+                self.tools(arm, mine)
         moving = self.moving()
         self.workspaces(moving)
         for arm, mine in self.v.by_arm.items():
@@ -105,6 +107,33 @@ class Constraints:
             span = model.new_int_var(0, v.horizon, f"span {u}")
             spans.append(model.new_interval_var(v.start[v.first(u)], span, v.end[v.last(u)], f"span {u}"))
         model.add_no_overlap([*spans, *(v.retreat[u] for u in mine if u in v.retreat)])
+
+    def tools(self, arm: str, mine: list[str]) -> None:
+        """Tool possession, as ``engine.audit.checks`` has it: an arm carries into a unit the tool it
+        carried out of the unit before (through a retreat after it), or its ``mounted_tool`` into its
+        first; a tool change (a unit of its own) mounts its tool, every other unit keeps the one it
+        came with, and each of its pieces that needs a rack tool (its template's, a hold's) runs with
+        that tool on. So the model may move a change, but not run work before it that needs its tool."""
+        problem, model, v = self.problem, self.model, self.v
+        cell = problem.cell
+        rack = sorted(tool for tool in cell.tool_slots() if cell.can_mount(arm, tool))
+        if not rack:
+            return
+        code = {tool: k for k, tool in enumerate([None, *rack])}
+        carried_in = {u: model.new_int_var(0, len(rack), f"tool into {u}") for u in mine}
+        carried_out: dict[str, Any] = {}
+        for u in mine:
+            pieces = problem.units[u].pieces
+            change = next((p.interval.tool for p in pieces if p.role is Role.TOOL_CHANGE), None)
+            carried_out[u] = code[change] if change is not None else carried_in[u]
+            for piece in pieces:
+                if change is None and piece.interval.tool in rack:
+                    model.add(carried_in[u] == code[piece.interval.tool])
+        mounted = code[cell.arms[arm].mounted_tool]
+        for (a, b), literal in v.lit.items():
+            if isinstance(b, str) and b in carried_in:
+                before = mounted if a is None else carried_out[a if isinstance(a, str) else a[1]]
+                model.add(carried_in[b] == before).only_enforce_if(literal)
 
     def _any_of(self, literals: list[Any], label: str) -> Any:
         """A literal true exactly when one of ``literals`` is."""

@@ -162,10 +162,14 @@ def same_place(a: Vec3, b: Vec3) -> bool:
 
 def _continues(previous: Interval, interval: Interval, action: Action, previous_action: Action) -> bool:
     """The scheduler's job rule, read on its own: the same part's next action, same capability, no
-    hold, right after a success."""
-    return (previous.outcome == "success" and previous.part is not None and previous.part == interval.part
-            and previous.role is Role.OPERATE and interval.role is Role.OPERATE and action.hold is None
-            and action.capability == previous_action.capability)
+    hold, right after a success; a move off a held part onto that action (a transit) and the action
+    it moved onto go with it."""
+    if previous.outcome != "success" or previous.part is None or previous.part != interval.part \
+            or action.hold is not None or action.capability != previous_action.capability:
+        return False
+    if previous.role is Role.TRANSIT:
+        return interval.role is Role.OPERATE and previous_action.held == action.id
+    return previous.role is Role.OPERATE and interval.role in (Role.OPERATE, Role.TRANSIT)
 
 
 def build_problem(name: str, pack: Pack, cell: Cell, scene: Scene, run: RunResult) -> Problem:

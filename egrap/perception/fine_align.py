@@ -219,9 +219,11 @@ class Alignment:
 
 
 def align(frame_at: Callable[[], tuple[Frame, np.ndarray]], move: Callable[[np.ndarray], None], head_z: float,
-          tolerance: float = 0.0003, tries: int = 6) -> Alignment:
-    """Measure and correct until the measured offset is within ``tolerance`` or ``tries`` run out.
-    ``frame_at`` gives a micro-camera frame and the tool tip now; ``move`` applies an in-plane shift."""
+          tolerance: float = 0.0003, tries: int = 6, trust_within: float = 0.0) -> Alignment:
+    """Measure and correct until the measured offset is within ``tolerance`` or ``tries`` run out;
+    a measured offset within ``trust_within`` is corrected and the loop ends with no frame to check
+    it (as the sim's ``align`` primitive). ``frame_at`` gives a micro-camera frame and the tool tip
+    now; ``move`` applies an in-plane shift. ``iterations``: the frames it took."""
     size = float("inf")
     for attempt in range(1, tries + 1):
         frame, tip = frame_at()
@@ -232,4 +234,6 @@ def align(frame_at: Callable[[], tuple[Frame, np.ndarray]], move: Callable[[np.n
         if size <= tolerance:
             return Alignment(True, attempt, size)
         move(shift)
+        if size <= trust_within:
+            return Alignment(True, attempt, size)
     return Alignment(False, tries, size)

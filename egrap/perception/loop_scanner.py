@@ -6,9 +6,11 @@ A scan is a real piece of work on the world's clock: every running action is let
 (their outcomes wait for the loop as usual), an idle arm other than the camera's that is not home,
 holds nothing and rests on nothing is taken home, and the camera's arm moves through the scan poses
 (``scan.SCAN_POSES`` then the closer ``scan.CLOSE_POSES``; when they show a part not known yet, a
-second look from ``scan.CLOSER_POSES``), each move an action of the executor's own with the world's
-contact checks, each view an exposure of ``SimSettings.scan_s``; then it goes back where it was.
-Every frame is detected, lifted and tracked (``scan.track_views``).
+second look from ``scan.CLOSER_POSES``, on from the first pass's last view), each move an action of
+the executor's own with the world's contact checks, each view an exposure of ``SimSettings.scan_s``;
+then it goes back where it was. Every frame is detected, lifted and tracked (``scan.track_views``).
+A look at part of the device (``scan_area``: what a removal revealed) takes only the views that
+cover it, by what each view's last frame saw (``view_plan``).
 
 The scan's confirmed parts become the loop's parts (``KnownParts``): same-label duplicates lying on
 each other are merged, a part under a higher part's footprint is left out (it is covered), and each
@@ -32,6 +34,7 @@ import numpy as np
 from egrap.perception.scan import CLOSE_POSES, CLOSER_POSES, SCAN_POSES, track_views
 from egrap.perception.sim_views import RGBD
 from egrap.perception.tracking import gate
+from egrap.perception.view_plan import Pose, ViewGeometry, area_points, plan_views
 from engine.actions.factory import Action, ResolvedStep
 from engine.errors import EgrapError
 from engine.pack.model import Pack, RetryPolicy
@@ -184,12 +187,27 @@ class DetectorScanner:
         self.known.carried(removed)
         self.frames = 0
         self.scans = 0
+        self.geometry: dict[Pose, ViewGeometry] = {}  # each view's, from the last frame taken there
         self.last: list[PartInstance] = []  # what the last whole scan reported
         self.source = f"perceived: {detector.describe()}, RGB-D scans on {self.camera.describe()}"
 
     def scan(self, side: str) -> list[PartInstance]:
         """Look at the device now (on the world's clock) and report the parts seen on ``side``."""
         return self._look(side, self.poses, self.second_look)
+
+    def scan_area(self, side: str, bbox: tuple[float, float, float, float], height: float) -> list[PartInstance]:
+        """Look at the world x/y box ``bbox`` at ``height`` only: from the fewest of the scan's views
+        that put each of its points in ``view_plan.SIGHTINGS`` frames (and, when they show a part not
+        known yet, the fewest of the second look's that do), by what the frames earlier scans took
+        there saw (``view_plan``), in the scan's order; a whole scan while a view has no such frame
+        yet, or where no view sees the area. Reports the parts seen, as ``scan`` does."""
+        if any(pose not in self.geometry for pose in (*self.poses, *self.second_look)):
+            return self.scan(side)
+        points = area_points(bbox, height)
+        plan = plan_views(points, {p: self.geometry[p] for p in self.poses})
+        if not plan:  # no view sees the area: a look at it is a whole scan
+            return self.scan(side)
+        return self._look(side, plan, plan_views(points, {p: self.geometry[p] for p in self.second_look}))
 
     def look_again(self, side: str) -> list[PartInstance]:
         """Look for parts missed so far from the scan's viewpoints and the second look's closer ones
@@ -220,15 +238,19 @@ class DetectorScanner:
                 self.executor.run_own(other, world.home_action(other))
         self.known.carried(a.part for a in self.executor.succeeded
                            if a.part is not None and a.label is not None and a.template == self._last(a.label))
+        start = world.tool_tip(arm)
         tracker, _, frames = track_views(self._views(arm, poses), self.detector, world.cell.holder)
         found = {p.track: p for p in tracker.parts()}
         if second_look and not self.executor.stopped and self.known.novel(self._confirmed(found.values(), side)):
             # something new in view (a layer just revealed): look again, closer, before it counts; nothing
             # moved meanwhile, so a part the first views confirmed stays even if the closer ones miss it
-            tracker, _, more = track_views(self._views(arm, second_look), self.detector, world.cell.holder,
-                                           tracker)
+            tracker, _, more = track_views(self._views(arm, second_look), self.detector, world.cell.holder, tracker)
             found.update((p.track, p) for p in tracker.parts())
             frames += more
+        if not self.executor.stopped:  # back where it was (the scheduler plans from there)
+            here = world.tool_tip(arm)
+            high = max(here[2], start[2])
+            self._move(arm, "back", [(here[0], here[1], high), (start[0], start[1], high), start])
         self.frames += frames
         self.scans += 1
         for other, spot in cleared.items():  # back where the scheduler left it (it plans from there)
@@ -251,20 +273,21 @@ class DetectorScanner:
     def _side(self, label: str) -> str:
         return self.pack.layer(self.pack.labels[label].layer).side
 
-    def _views(self, arm: str, poses: Sequence[tuple[float, float, float]]) -> Iterator[RgbdFrame]:
-        """Move ``arm`` through ``poses`` (up first, then across), a frame at each; then back."""
+    def _views(self, arm: str, poses: Sequence[Pose]) -> Iterator[RgbdFrame]:
+        """Move ``arm`` through ``poses`` (up first, then across), a frame at each, whose view's
+        geometry is kept for the area scans (``view_plan``)."""
         world = self.executor.world
         assert world is not None
         h = np.asarray(world.cell.holder, dtype=float)
         start = world.tool_tip(arm)
-        targets = [(float(h[0] + p[0]), float(h[1] + p[1]), float(h[2] + p[2])) for p in poses]
-        for n, target in enumerate(targets):
+        for n, pose in enumerate(poses):
+            target = (float(h[0] + pose[0]), float(h[1] + pose[1]), float(h[2] + pose[2]))
             path = [(start[0], start[1], max(start[2], target[2])), target] if n == 0 else [target]
             if not self._move(arm, f"view {n + 1}", path, expose=True):
                 return
-            yield self.camera.capture()
-        high = max(t[2] for t in targets)
-        self._move(arm, "back", [(targets[-1][0], targets[-1][1], high), (start[0], start[1], high), start])
+            frame = self.camera.capture()
+            self.geometry[pose] = ViewGeometry.of(frame)
+            yield frame
 
     def _move(self, arm: str, name: str, path: Sequence[tuple[float, float, float]], expose: bool = False) -> bool:
         """One of the scan's own actions: the tool along ``path`` upright, then (``expose``) a frame's

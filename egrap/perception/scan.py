@@ -13,6 +13,7 @@ import numpy as np
 from egrap.perception.lifting import lift
 from egrap.perception.sim_views import RGBD
 from egrap.perception.tracking import Tracker
+from egrap.perception.view_plan import ViewGeometry
 from engine.actions.factory import ActionFactory
 from engine.errors import UsageError
 from engine.order.planner import plan_scene
@@ -58,12 +59,7 @@ def track_views(frames: Iterable[RgbdFrame], detector: Detector, holder: Sequenc
         found = [p for p in (lift(d, frame.depth, frame.intrinsics, frame.camera_to_world)
                              for d in detector.detect(frame)) if p is not None and in_device(p.position, h)]
 
-        def in_view(point: np.ndarray, f: RgbdFrame = frame) -> bool:
-            x, y, z = (np.linalg.inv(f.camera_to_world) @ np.append(point, 1.0))[:3]
-            u, v = f.intrinsics[0, 0] * x / z + f.intrinsics[0, 2], f.intrinsics[1, 1] * y / z + f.intrinsics[1, 2]
-            return bool(z > 0 and 0 <= u < f.rgb.shape[1] and 0 <= v < f.rgb.shape[0])
-
-        events += tracker.update(found, frame.time, in_view)
+        events += tracker.update(found, frame.time, ViewGeometry.of(frame).sees)
     return tracker, events, count
 
 

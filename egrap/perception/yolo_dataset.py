@@ -27,6 +27,17 @@ from engine.protocols.perception import Detection
 CANVAS = 640
 
 
+def family_fault(name: str) -> str | None:
+    """Why ``name`` cannot be a device family of a data set (None: it can). A family names one of
+    the pack's device models and starts every image's file name, so it must be a plain name: no
+    ``/`` or ``\\``, not ``.`` or ``..``, not absolute (a path would write outside the data set)."""
+    if "/" in name or "\\" in name or Path(name).is_absolute():
+        return "is a path"
+    if name in (".", ".."):
+        return f"is '{name}', a folder"
+    return None
+
+
 @dataclass(frozen=True)
 class Sample:
     image: Path
@@ -59,7 +70,12 @@ class DatasetWriter:
             (out / "labels" / split).mkdir(parents=True, exist_ok=True)
 
     def write(self, view: View) -> None:
-        """The view letterboxed to 640 x 640, and ``augmented`` augmented copies, with their labels."""
+        """The view letterboxed to 640 x 640, and ``augmented`` augmented copies, with their labels,
+        all under the data set's folder (a view whose family is not a plain name is refused)."""
+        fault = family_fault(view.family)
+        if fault is not None:
+            raise UsageError(f"device family '{view.family}' {fault}: a data set's images are named by "
+                             f"family, under {self.out}; a family is a plain name")
         canvas, _ = letterbox(view.frame.rgb, CANVAS)
         seg, _ = letterbox(view.frame.segmentation, CANVAS, cv2.INTER_NEAREST, pad=-1)
         split = "val" if self.rng.random() < self.val_fraction else "train"

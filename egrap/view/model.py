@@ -4,12 +4,14 @@ reader)."""
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from egrap.run_lock import lock_holder
 from egrap.run_show import REPORT_NAME, show_run
+from egrap.view.frames import FrameSet, frame_sets
 from engine.errors import EgrapError
 from engine.loop.journal import JOURNAL_NAME, read_journal
 from engine.pack.loader import load_pack
@@ -45,6 +47,7 @@ class RunView:
     folder: Path
     state: str                      # complete, incomplete, audit failed, interrupted, not ended
     running: str | None             # who holds the folder's lock now
+    read_from: str                  # report.json, or journal.jsonl where its last session wrote no report
     report: dict[str, Any]          # report.json, or the same figures from the journal
     arms: tuple[str, ...]
     intervals: tuple[Interval, ...]
@@ -53,6 +56,7 @@ class RunView:
     events: tuple[Event, ...]
     records: int                    # whole lines in the journal: what the page has shown so far
     updated: str                    # when the journal last changed, local time
+    frames: tuple[FrameSet, ...]    # the camera frames each scan and fine alignment kept, in order
 
     @property
     def config(self) -> dict[str, Any]:
@@ -102,9 +106,29 @@ def _read_run(folder: Path) -> RunView:
               *(Event("vanished", f"{part}: no longer seen") for part in state.vanished),
               *(Event("fault", f"{f['fault']} at {f['where']}") for f in shown.report.get("faults_struck") or []))
     arms = tuple(dict.fromkeys(i.arm for i in state.intervals)) or tuple(state.in_flight)
-    return RunView(folder.name, folder, shown.state, shown.running, shown.report, arms, tuple(state.intervals),
+    return RunView(folder.name, folder, shown.state, shown.running, shown.read_from, shown.report, arms,
+                   tuple(state.intervals),
                    dict(state.in_flight), parts, events, journal.read_bytes().count(b"\n"),
-                   time.strftime("%Y-%m-%d %H:%M", time.localtime(journal.stat().st_mtime)))
+                   time.strftime("%Y-%m-%d %H:%M", time.localtime(journal.stat().st_mtime)), frame_sets(state.frames))
+
+
+class NoSuchRuns(EgrapError):
+    """Names asked for that are no run folder of the folder looked at."""
+
+    def __init__(self, names: Sequence[str], runs_dir: Path):
+        which = ", ".join(f"'{name}'" for name in names)
+        super().__init__(f"no run folder {which} in {runs_dir} (a run folder holds {JOURNAL_NAME}; "
+                         "the list of runs names those there are)")
+
+
+def run_folders(runs_dir: Path, names: Sequence[str]) -> list[Path]:
+    """The run folders directly under ``runs_dir`` that ``names`` name, in their order; NoSuchRuns
+    naming every one that is none (a path, no folder, a folder without a journal)."""
+    unknown = [name for name in names if "/" in name or "\\" in name or name in ("", ".", "..")
+               or not (runs_dir / name / JOURNAL_NAME).is_file()]
+    if unknown:
+        raise NoSuchRuns(unknown, runs_dir)
+    return [runs_dir / name for name in names]
 
 
 def list_runs(runs_dir: Path) -> tuple[list[RunView], list[str]]:

@@ -9,6 +9,7 @@ import json
 from collections.abc import Iterable, Sequence
 from html import escape
 
+from egrap.view.frames import ENLARGE_SCRIPT, FRAMES_STYLE, Source, embedded, frames_section, served
 from egrap.view.model import BLOCKED, REMOVED, WAITING, WORKING, Part, RunView
 from engine.actions.roles import Role
 from engine.records import Interval
@@ -26,7 +27,7 @@ table { border-collapse: collapse; } td, th { padding: 0.2em 0.6em; border-botto
 .gantt { overflow-x: auto; border: 1px solid #ccc; } .parts span { display: inline-block; margin: 2px;
 padding: 2px 6px; border-radius: 3px; color: #fff; font-size: 12px; } .muted { color: #777; }
 pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; } img { max-width: 100%; }
-"""
+""" + FRAMES_STYLE
 
 ZOOM_SCRIPT = """
 function zoom(f) { const svg = document.querySelector('.gantt svg'); if (!svg) return;
@@ -43,40 +44,47 @@ events.onmessage = async () => {
 
 
 def runs_page(runs: Sequence[RunView], unread: Sequence[str], where: str) -> str:
-    """The list of runs: device, family, seed, result, makespan, screws, recoveries, date."""
+    """The list of runs: device, family, seed, result, makespan, screws, recoveries, date; a box a
+    run to pick those the Compare button shows side by side."""
     rows = "".join(
-        f"<tr><td><a href='/run/{escape(r.name)}'>{escape(r.name)}</a></td><td>{escape(r.config['pack'])}</td>"
+        f"<tr><td><input type='checkbox' name='run' value='{escape(r.name)}' aria-label='compare {escape(r.name)}'>"
+        f"</td><td><a href='/run/{escape(r.name)}'>{escape(r.name)}</a></td><td>{escape(r.config['pack'])}</td>"
         f"<td>{escape(str(r.config['device']))}</td><td>{r.config['seed']}</td><td>{escape(r.state)}</td>"
-        f"<td>{_minutes(r.report.get('makespan_s'))}</td><td>{escape(str(r.report.get('screws_cleared', '')))}</td>"
+        f"<td>{minutes(r.report.get('makespan_s'))}</td><td>{escape(str(r.report.get('screws_cleared', '')))}</td>"
         f"<td>{len(r.report.get('recoveries') or [])}</td><td>{escape(r.updated)}</td></tr>" for r in runs)
     problems = "".join(f"<li>{escape(line)}</li>" for line in unread)
-    body = (f"<h1>Runs in {escape(where)}</h1><table><tr><th>run</th><th>pack</th><th>device</th><th>seed</th>"
-            f"<th>result</th><th>makespan (min)</th><th>screws</th><th>recoveries</th><th>last record</th></tr>"
-            f"{rows}</table>" + (f"<h2>Not read</h2><ul>{problems}</ul>" if problems else "")
+    body = (f"<h1>Runs in {escape(where)}</h1><form action='/compare' method='get'><table><tr><th></th><th>run</th>"
+            f"<th>pack</th><th>device</th><th>seed</th><th>result</th><th>makespan (min)</th><th>screws</th>"
+            f"<th>recoveries</th><th>last record</th></tr>{rows}</table>"
+            f"<p><button type='submit'>Compare the runs ticked</button></p></form>"
+            + (f"<h2>Not read</h2><ul>{problems}</ul>" if problems else "")
             + ("" if runs else "<p class='muted'>No run folders here.</p>"))
-    return _document("eGRAP runs", body)
+    return document("eGRAP runs", body)
 
 
 def run_page(run: RunView, live: bool) -> str:
     """A run's page; ``live`` adds the script that redraws its body as its journal grows."""
-    return _document(f"eGRAP run {run.name}", f"<div id='body'>{run_body(run)}</div>",
-                     ZOOM_SCRIPT + (LIVE_SCRIPT if live else ""))
+    return document(f"eGRAP run {run.name}", f"<div id='body'>{run_body(run)}</div>",
+                    ZOOM_SCRIPT + ENLARGE_SCRIPT + (LIVE_SCRIPT if live else ""))
 
 
 def export_page(run: RunView) -> str:
-    """One run as one file to attach to a report: the run's page, its drawings inside it."""
-    return _document(f"eGRAP run {run.name}", run_body(run), ZOOM_SCRIPT)
+    """One run as one file to attach to a report: the run's page, its drawings and a bounded subset
+    of its camera frames inside it."""
+    return document(f"eGRAP run {run.name}", run_body(run, embedded(run.folder, run.frames)),
+                    ZOOM_SCRIPT + ENLARGE_SCRIPT)
 
 
-def run_body(run: RunView) -> str:
+def run_body(run: RunView, frames: Source | None = None) -> str:
     """What a run's page shows: the summary, the arms now, the Gantt chart, the parts per layer,
-    the events, the audit, the drawings and the report."""
+    the camera frames (``frames``: where their images come from; None: served), the events, the
+    audit, the drawings and the report."""
     config, report = run.config, run.report
     kind = "simulated" if report.get("simulated") else "measured"
     head = (f"<h1>{escape(config['pack'])}: {escape(str(config['device']))}, seed {config['seed']}</h1>"
             f"<p><b>{escape(run.state)}</b>{' (running: ' + escape(run.running) + ')' if run.running else ''}"
             f" &middot; executor {escape(config['executor'])} &middot; makespan "
-            f"{_minutes(report.get('makespan_s'))} min ({kind}) &middot; {run.records} journal records"
+            f"{minutes(report.get('makespan_s'))} min ({kind}) &middot; {run.records} journal records"
             f" &middot; <span class='muted'>{escape(str(report.get('scanner', '')))}</span></p>")
     now = "".join(f"<li>{escape(arm)}: {escape(action)}</li>" for arm, action in sorted(run.in_flight.items()))
     arms = f"<h2>Now</h2><ul>{now}</ul>" if now else ""
@@ -89,7 +97,8 @@ def run_body(run: RunView) -> str:
     events = "".join(f"<tr><td>{escape(e.kind)}</td><td>{escape(e.text)}</td></tr>" for e in run.events)
     drawings = "".join(f"<h3>{escape(path.name)}</h3><img alt='{escape(path.name)}' src='data:image/png;base64,"
                        f"{base64.b64encode(path.read_bytes()).decode()}'>" for path in run.figures)
-    return (head + arms + gantt + f"<h2>Parts</h2>{parts_by_layer(run.parts)}" + audit
+    shots = frames_section(run.folder, run.frames, str(config["scanner"]), frames or served(run.name))
+    return (head + arms + gantt + f"<h2>Parts</h2>{parts_by_layer(run.parts)}" + shots + audit
             + (f"<h2>Events</h2><table>{events}</table>" if events else "")
             + (f"<h2>Drawings</h2>{drawings}" if drawings else "")
             + f"<h2>Report</h2><pre>{escape(json.dumps(report, indent=2))}</pre>")
@@ -136,11 +145,13 @@ def parts_by_layer(parts: Sequence[Part]) -> str:
     return f"<div class='parts'><p class='muted'>{key}</p>{rows}</div>"
 
 
-def _minutes(seconds: object) -> str:
+def minutes(seconds: object) -> str:
+    """Seconds as minutes with one decimal, ``-`` where there is no figure."""
     return f"{float(seconds) / 60:.1f}" if isinstance(seconds, int | float) else "-"
 
 
-def _document(title: str, body: str, script: str = "") -> str:
+def document(title: str, body: str, script: str = "") -> str:
+    """A whole page: ``body`` under the view's style, ``script`` inline; nothing loaded from elsewhere."""
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>{escape(title)}</title>"
             f"<style>{STYLE}</style></head><body>{body}"
             + (f"<script>{script}</script>" if script else "") + "</body></html>")

@@ -1,7 +1,9 @@
 """The page's server: a Starlette app on uvicorn, bound to 127.0.0.1. ``/`` lists the runs of the
 folder it serves, ``/run/NAME`` is a run's page, ``/run/NAME/body`` its body as it is now, and
-``/run/NAME/events`` a server-sent event stream that says when the run's journal has grown (a run
-in another process, or resumed, is followed the same way: only its journal is read)."""
+``/run/NAME/frames/FILE`` a camera frame the run kept, ``/run/NAME/events`` a server-sent event
+stream that says when the run's journal has grown (a run in another process, or resumed, is
+followed the same way: only its journal is read), and ``/compare?run=A&run=B...`` those runs side
+by side."""
 from __future__ import annotations
 
 import asyncio
@@ -10,14 +12,17 @@ import threading
 import time
 from collections.abc import AsyncIterator, Iterator
 from contextlib import contextmanager
+from html import escape
 from pathlib import Path
 
 from starlette.applications import Starlette
 from starlette.requests import Request
-from starlette.responses import HTMLResponse, Response, StreamingResponse
+from starlette.responses import FileResponse, HTMLResponse, Response, StreamingResponse
 from starlette.routing import Route
 
-from egrap.view.model import list_runs, read_run
+from egrap.view.compare import NO_RUNS_PICKED, compare_page
+from egrap.view.frames import NoSuchFrame, frame_file
+from egrap.view.model import NoSuchRuns, list_runs, read_run, run_folders
 from egrap.view.page import run_body, run_page, runs_page
 from engine.errors import EgrapError
 from engine.loop.journal import JOURNAL_NAME
@@ -29,11 +34,7 @@ def view_app(runs_dir: Path) -> Starlette:
     """The app serving the run folders directly under ``runs_dir``."""
 
     def folder_of(request: Request) -> Path:
-        name = str(request.path_params["name"])
-        folder = runs_dir / name
-        if "/" in name or name in (".", "..") or not (folder / JOURNAL_NAME).is_file():
-            raise _NotARun(name)
-        return folder
+        return run_folders(runs_dir, [str(request.path_params["name"])])[0]
 
     async def runs(request: Request) -> Response:
         found, unread = list_runs(runs_dir)
@@ -44,6 +45,9 @@ def view_app(runs_dir: Path) -> Starlette:
 
     async def body(request: Request) -> Response:
         return HTMLResponse(run_body(read_run(folder_of(request))))
+
+    async def frame(request: Request) -> Response:
+        return FileResponse(frame_file(folder_of(request), str(request.path_params["file"])), media_type="image/jpeg")
 
     async def events(request: Request) -> Response:
         journal = folder_of(request) / JOURNAL_NAME
@@ -59,17 +63,20 @@ def view_app(runs_dir: Path) -> Starlette:
 
         return StreamingResponse(changes(), media_type="text/event-stream")
 
+    async def compared(request: Request) -> Response:
+        names = list(dict.fromkeys(request.query_params.getlist("run")))
+        if not names:
+            return HTMLResponse(f"<p>{escape(NO_RUNS_PICKED)}</p><p><a href='/'>the runs</a></p>", status_code=400)
+        return HTMLResponse(compare_page([read_run(folder) for folder in run_folders(runs_dir, names)], links=True))
+
     async def refused(request: Request, exc: Exception) -> Response:
-        return HTMLResponse(f"<p>{exc}</p>", status_code=404 if isinstance(exc, _NotARun) else 500)
+        return HTMLResponse(f"<p>{escape(str(exc))}</p><p><a href='/'>the runs</a></p>",
+                            status_code=404 if isinstance(exc, NoSuchRuns | NoSuchFrame) else 500)
 
     routes = [Route("/", runs), Route("/run/{name}", run), Route("/run/{name}/body", body),
-              Route("/run/{name}/events", events)]
-    return Starlette(routes=routes, exception_handlers={_NotARun: refused, EgrapError: refused})
-
-
-class _NotARun(EgrapError):
-    def __init__(self, name: str):
-        super().__init__(f"no run folder '{name}' here")
+              Route("/run/{name}/events", events), Route("/run/{name}/frames/{file}", frame),
+              Route("/compare", compared)]
+    return Starlette(routes=routes, exception_handlers={EgrapError: refused})
 
 
 def serve(runs_dir: Path, port: int) -> None:

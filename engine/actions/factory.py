@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
-from engine.actions.roles import HOLD_CLEARANCE, Role, piece_name
+from engine.actions.roles import HOLD_CLEARANCE, HOLD_VACUUM, Role, piece_name
 from engine.cell.model import Arm
 from engine.errors import PreconditionError
 from engine.geometry import (
@@ -22,13 +22,13 @@ from engine.geometry import (
     scale,
     unit,
 )
-from engine.pack.model import Pack, RetryPolicy, Step, Template
+from engine.pack.model import HoldMotion, Pack, RetryPolicy, Step, Template
 from engine.scene.model import PartInstance
 
 if TYPE_CHECKING:
     from engine.graph.part_graph import PartGraph
 
-_PART_RELATIVE = {"approach", "retract", "pick", "grasp"}
+_PART_RELATIVE = {"approach", "retract", "pick", "grasp", "heat"}
 _AT_PART = {"align", "seat", "rotate"}
 _AXES: dict[str, Vec3] = {"x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0),
                           "-y": (0.0, -1.0, 0.0), "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
@@ -82,8 +82,13 @@ class ResolvedStep:
 
 @dataclass(frozen=True, slots=True)
 class ResolvedHold:
+    """A template's hold at a part: the holding arm's capability, its world-frame hold point, the
+    rack tool it must carry and its motion (format 3; None: a still hold with any tool)."""
+
     capability: str
     pose: Vec3
+    tool: str | None = None
+    motion: HoldMotion | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,13 +124,20 @@ class Action:
             **({"held": self.held, "held_template": self.held_template} if self.held else {}),
             **({"tool": self.tool} if self.tool else {}),
             "target": list(self.target),
-            "hold": None if self.hold is None else {"capability": self.hold.capability,
-                                                    "pose": list(self.hold.pose)},
+            "hold": None if self.hold is None else _hold_dict(self.hold),
             "retry": {"tries": self.retry.tries, "on": sorted(self.retry.on)},
             "steps": [{"primitive": s.primitive, "pose": None if s.pose is None else list(s.pose),
                        **({"tool_orientation": list(s.orientation)} if s.orientation else {}),
                        **{k: _plain(v) for k, v in s.params.items()}} for s in self.steps],
         }
+
+
+def _hold_dict(hold: ResolvedHold) -> dict[str, Any]:
+    """A hold as an action's dict shows it (its tool and motion where the pack gives them)."""
+    motion = hold.motion
+    return {"capability": hold.capability, "pose": list(hold.pose), **({"tool": hold.tool} if hold.tool else {}),
+            **({} if motion is None else {"motion": {"lift_edge_mm": motion.lift_edge_mm,
+                                                     **({"force_n": motion.force_n} if motion.force_n else {})}})}
 
 
 def _plain(value: Any) -> Any:
@@ -145,13 +157,15 @@ class ActionFactory:
         self.bin_poses = dict(bin_poses or {})
         self.tool_poses = dict(tool_poses or {})  # the rack slot of each tool
 
-    def for_part(self, graph: PartGraph, part_id: str, attempt: int = 0, first: int = 0) -> tuple[Action, ...]:
+    def for_part(self, graph: PartGraph, part_id: str, attempt: int = 0, first: int = 0,
+                 fallback: str | None = None) -> tuple[Action, ...]:
         """The part's actions from its ``first``-th on (that one at ``attempt``); refuses while
         anything the rules put before the part is still present.
 
         ``graph``: the part graph, which knows what is still before the part; ``part_id``: the part;
         ``attempt``: the retry attempt of the first action returned (the later ones are first tries);
-        ``first``: how many of the label's actions are done already."""
+        ``first``: how many of the label's actions are done already; ``fallback``: the template tried
+        in the place of the ``first``-th (a fallback that took over after it failed; None: its own)."""
         blockers = graph.predecessors(part_id)
         if blockers:
             shown = ", ".join(f"{e.source} ({'/'.join(e.rules)})" for e in blockers[:5])
@@ -160,6 +174,8 @@ class ActionFactory:
                                     f"{'s' * (len(blockers) != 1)} must go first: {shown}{more}")
         part = graph.instance(part_id)
         names = self.pack.labels[part.label].actions[first:]
+        if fallback is not None:
+            names = (fallback, *names[1:])
         return tuple(self.resolve(self.pack.templates[name], part, attempt if i == 0 else 0)
                      for i, name in enumerate(names))
 
@@ -176,12 +192,22 @@ class ActionFactory:
         return (self.resolve(self.pack.templates[reorientation.template], None, attempt,
                              position=device_position, turn=turn),)
 
-    def tool_change(self, action: Action, tool: str) -> Action:
-        """An arm swapping to ``tool`` at the rack before ``action`` (the part's next one)."""
+    def tool_change(self, action: Action, tool: str, capability: str | None = None) -> Action:
+        """An arm swapping to ``tool`` at the rack before ``action`` (the part's next one); the
+        change asks for the action's capability, or ``capability`` (a holding arm's: the hold's)."""
         step = ResolvedStep("tool_change", self.tool_poses.get(tool), MappingProxyType({"tool": tool}))
         base_id = f"{action.part or 'device'}/{TOOL_CHANGE}:{tool}"
-        return Action(base_id, TOOL_CHANGE, action.capability, (step,), RetryPolicy(), None, action.part,
-                      action.label, step.pose or action.target, 0, Role.TOOL_CHANGE, base_id=base_id, tool=tool)
+        return Action(base_id, TOOL_CHANGE, capability or action.capability, (step,), RetryPolicy(), None,
+                      action.part, action.label, step.pose or action.target, 0, Role.TOOL_CHANGE, base_id=base_id,
+                      tool=tool)
+
+    def ahead_change(self, arm: str, tool: str, capability: str) -> Action:
+        """``arm`` swapping to rack ``tool`` ahead of the work it will need it for, for no part yet
+        (``engine.scheduling.ahead``); it asks for ``capability``, one the arm has."""
+        step = ResolvedStep("tool_change", self.tool_poses[tool], MappingProxyType({"tool": tool}))
+        name = f"{arm}/{TOOL_CHANGE}:{tool}/ahead"
+        return Action(name, TOOL_CHANGE, capability, (step,), RetryPolicy(), None, None, None, self.tool_poses[tool],
+                      0, Role.TOOL_CHANGE, base_id=name, tool=tool)
 
     @staticmethod
     def retreat(arm: Arm, count: int, part: str | None = None) -> Action:
@@ -194,32 +220,43 @@ class ActionFactory:
                       Role.RETREAT, base_id=name)
 
     @staticmethod
-    def transit(action: Action) -> Action:
+    def transit(action: Action, to: Vec3 | None = None) -> Action:
         """The move onto ``action``'s first pose made as an action of its own (at the speed of the
-        action's first step), so the space it sweeps is given back once the arm is there."""
+        action's first step), so the space it sweeps is given back once the arm is there; with
+        ``to``, only as far as that point on the way (a move clear of a hold, the rest of the way
+        made by ``action`` itself)."""
         first = next(s for s in action.steps if s.pose is not None)
         speed = {"speed": first.params["speed"]} if "speed" in first.params else {}
-        step = ResolvedStep("approach", first.pose, MappingProxyType(speed))
+        target: Vec3 = to or first.pose  # type: ignore[assignment]
+        step = ResolvedStep("approach", target, MappingProxyType(speed))
         name = f"{action.id}/{TRANSIT}"
         return Action(name, TRANSIT, action.capability, (step,), RetryPolicy(), None, action.part, action.label,
-                      first.pose, action.attempt, Role.TRANSIT, held=action.id,  # type: ignore[arg-type]
+                      target, action.attempt, Role.TRANSIT, held=action.id,
                       held_template=action.template, base_id=f"{action.base_id}/{TRANSIT}", tool=action.tool)
 
     def hold_pair(self, action: Action) -> tuple[Action, Action]:
         """The other arm's actions around a held operation: take hold, then let go."""
         if action.hold is None:
             raise PreconditionError(f"action {action.id} needs no hold")
-        pose, above = action.hold.pose, add(action.hold.pose, (0.0, 0.0, HOLD_CLEARANCE))
+        hold = action.hold
+        pose, above = hold.pose, add(hold.pose, (0.0, 0.0, HOLD_CLEARANCE))
         no_params: Mapping[str, Any] = MappingProxyType({})
-        take = (ResolvedStep("approach", above, no_params), ResolvedStep("pick", pose, no_params))
-        let_go = (ResolvedStep("release", pose, no_params), ResolvedStep("retract", above, no_params))
-        capability = action.hold.capability
+        take: tuple[ResolvedStep, ...] = (ResolvedStep("approach", above, no_params),
+                                          ResolvedStep("pick", pose, no_params))
+        held_at = pose
+        if hold.motion is not None:  # an active hold: seal on the part, lift its edge, keep the pull
+            lift = hold.motion.lift_edge_mm / 1000.0
+            held_at = add(pose, (0.0, 0.0, lift))
+            guard = {} if hold.motion.force_n is None else {"max_resistance": hold.motion.force_n}
+            take = (take[0], ResolvedStep("pick", pose, MappingProxyType({"vacuum": HOLD_VACUUM})),
+                    ResolvedStep("lift", held_at, MappingProxyType({"height": lift, **guard})))
+        let_go = (ResolvedStep("release", held_at, no_params), ResolvedStep("retract", above, no_params))
 
         def piece(role: Role, steps: tuple[ResolvedStep, ...]) -> Action:
             name = piece_name(role)
-            return Action(f"{action.id}/{name}", name, capability, steps, RetryPolicy(), None, action.part,
+            return Action(f"{action.id}/{name}", name, hold.capability, steps, RetryPolicy(), None, action.part,
                           action.label, pose, action.attempt, role, held=action.id, held_template=action.template,
-                          base_id=f"{action.base_id}/{name}")
+                          base_id=f"{action.base_id}/{name}", tool=hold.tool)
         return piece(Role.TAKE_HOLD, take), piece(Role.LET_GO, let_go)
 
     def resolve(self, template: Template, part: PartInstance | None, attempt: int = 0, *,
@@ -239,7 +276,8 @@ class ActionFactory:
             steps.append(ResolvedStep(step.primitive, here, step.params, tool_rotation))
         hold = None
         if template.hold is not None:
-            hold = ResolvedHold(template.hold.capability, add(origin, rotate(orientation, template.hold.offset)))
+            hold = ResolvedHold(template.hold.capability, add(origin, rotate(orientation, template.hold.offset)),
+                                template.hold.tool, template.hold.motion)
         ident = part.id if part is not None else turn.name if turn is not None else "device"
         base_id = f"{ident}/{template.name}"
         suffix = f"#{attempt + 1}" if attempt else ""
@@ -256,9 +294,10 @@ class ActionFactory:
             return add(base, rotate(orientation, (0.0, 0.0, -float(params["depth"]))))
         if step.primitive == "pry":
             return add(base, rotate(orientation, tuple(params["point"])))
-        if step.primitive == "pull":
+        if step.primitive in ("pull", "cut"):
             axis = unit(tuple(float(v) for v in params["axis"]))  # type: ignore[arg-type]
-            return add(here or base, rotate(orientation, scale(axis, float(params["travel"]))))
+            travel = params["travel" if step.primitive == "pull" else "length"]
+            return add(here or base, rotate(orientation, scale(axis, float(travel))))
         if step.primitive == "tool_change":
             return self.tool_poses.get(params["tool"])
         if step.primitive in _AT_PART:

@@ -73,8 +73,7 @@ class HazardGuard:
         why = forbid.tool_breach(tool) or next(
             (b for step in action.steps if (b := forbid.step_breach(step.primitive, step.params)) is not None), None)
         if why is None and action.hold is not None:
-            held_with = forbid.tool_breach(holder_tool)
-            why = f"its hold's {held_with}" if held_with else ("its hold touches it" if forbid.contact else None)
+            why = forbid.hold_breach(action.hold.motion, holder_tool)
         return why
 
 

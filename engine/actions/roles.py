@@ -22,6 +22,7 @@ class Role(StrEnum):
 
 
 HOLD_CLEARANCE = 0.05  # m above the hold point the holding arm approaches from and retracts to
+HOLD_VACUUM = 40.0  # kPa: the seal an active hold's cup makes before it lifts (what the packs' picks ask)
 
 # the names people read for the holding arm's pieces (ids and the template column, never parsed)
 _PIECE_NAMES = {Role.TAKE_HOLD: "hold", Role.HOLDING: "holding", Role.LET_GO: "unhold"}

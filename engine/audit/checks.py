@@ -1,8 +1,9 @@
 """An independent safety audit of a run: the timeline re-checked against the pack, scene and cell.
 
 ``audit_run`` runs the checks, one method of ``_Audit`` each (inputs, precedence and sequence, one action per
-arm, holds, capability, sides, safety, hazards, tools, time windows, workspace), and reports each violation;
-it shares no code with the scheduler, the part graph, the rule compiler or the action factory.
+arm, holds, capability, sides, safety, hazards, tools, time windows, workspace, and for a perceived run the
+look after each reveal), and reports each violation; it shares no code with the scheduler, the part graph,
+the rule compiler, the action factory or the loop.
 """
 from __future__ import annotations
 
@@ -14,7 +15,9 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, Literal
 
+from engine.audit.fallbacks import chain_tries
 from engine.audit.hazards import HazardAudit, Worked
+from engine.audit.looks import LookAudit, Scan
 from engine.audit.space import SAMPLE, Paths, Standing, closest, standing
 from engine.cell.model import Cell
 from engine.errors import SafetyViolation
@@ -137,7 +140,8 @@ class AuditReport:
 
 
 def audit_run(pack: Pack, scene: Scene, cell: Cell, intervals: Iterable[Interval], *,
-              truth: Sequence[PartInstance] | None = None, device: str | None = None) -> AuditReport:
+              truth: Sequence[PartInstance] | None = None, device: str | None = None,
+              scans: Sequence[Scan] | None = None) -> AuditReport:
     """Check a run's ``intervals`` against ``pack``, every part of ``scene`` (all sides, and any
     part revealed during the run) and ``cell``.
 
@@ -148,15 +152,20 @@ def audit_run(pack: Pack, scene: Scene, cell: Cell, intervals: Iterable[Interval
     label whose parts hold it by a precedence rule was seen fewer times than ``device``'s
     ``expected_count`` (None: the pack's default count) breaks that rule (check ``expected_count``).
 
+    ``scans`` are the (start, end) of every scan a perceived run's record holds: a lift or carry of a
+    part from the area a revealing part's removal uncovered, with no scan begun after that removal
+    and over before it, breaks the look after that reveal (check ``look_after_reveal``,
+    ``engine.audit.looks``). None: not a perceived run (a schedule of a known scene), no look to check.
+
     The audit shares no code with the scheduler, the part graph, the rule compiler or the action
     factory: it re-derives from the pack's rules, the scene's parts and the cell's arms what a safe
     run must satisfy, and checks the intervals against it. It does not check reach, retry policies,
     where an idle arm waits, or that the run is complete."""
     if truth is not None:
         return _Audit(pack, replace(scene, instances=(*scene.instances, *unseen_parts(scene.instances, truth))),
-                      cell, tuple(intervals), {}).run()
+                      cell, tuple(intervals), {}, scans).run()
     expected = {name: count for name, label in pack.labels.items() if (count := label.expects(device)) is not None}
-    return _Audit(pack, scene, cell, tuple(intervals), expected).run()
+    return _Audit(pack, scene, cell, tuple(intervals), expected, scans).run()
 
 
 TRUTH_MATCH = 0.01  # m: a seen part this near a true part of its label is that part
@@ -172,8 +181,8 @@ def unseen_parts(seen: Sequence[PartInstance], truth: Sequence[PartInstance]) ->
 # -- the audit ---------------------------------------------------------------------------------
 class _Audit:
     def __init__(self, pack: Pack, scene: Scene, cell: Cell, intervals: tuple[Interval, ...],
-                 expected: Mapping[str, Count]):
-        self.pack, self.cell, self.expected = pack, cell, expected
+                 expected: Mapping[str, Count], scans: Sequence[Scan] | None):
+        self.pack, self.cell, self.expected, self.scans = pack, cell, expected, scans
         self.parts = {p.id: p for p in scene.instances}
         self.start_side = scene.side or pack.layers[0].side
         self.timeline = sorted(intervals, key=lambda i: (i.start, i.end, i.arm))
@@ -209,6 +218,7 @@ class _Audit:
         self._check_tools(known)
         self._check_windows(known)
         self._check_hazards(known)
+        self._check_looks(known)
         self._check_workspaces(known)
         in_time = sorted(self.violations, key=lambda v: (min((i.start for i in v.intervals), default=0.0),
                                                          v.check, v.message))
@@ -470,22 +480,25 @@ class _Audit:
                   f"rule '{rule.name}' puts {a.id} first")
 
     def _removals(self, known: list[tuple[Interval, IntervalRole]]) -> dict[str, Interval]:
-        """The interval that removed each part: its label's last action, once all before it succeeded."""
-        done: dict[str, int] = {}
+        """The interval that removed each part: its label's last action (or the fallback that took
+        its place), once all before it succeeded. **fallbacks**: a try after a failure runs the same
+        template again or the fallback its template names for the failure's reason, never another
+        (a chain neither skips to an alternative nor goes back to one it left)."""
         removed: dict[str, Interval] = {}
-        for interval, role in known:
-            if role.kind != "operate" or interval.outcome != "success" or interval.part in removed:
-                continue
-            part = self.parts[interval.part]  # type: ignore[index]
-            chain = self.pack.labels[part.label].actions
-            step = done.get(part.id, 0)
-            if interval.template != chain[step]:
-                self.flag("precedence", part.label, [interval], f"{interval.action} ran where label "
-                          f"'{part.label}' asks for '{chain[step]}' next")
-                continue
-            done[part.id] = step + 1
-            if step + 1 == len(chain):
-                removed[part.id] = interval
+        label_of = {part_id: part.label for part_id, part in self.parts.items()}
+        for tried in chain_tries(self.pack, label_of, (interval for interval, _ in known)):
+            interval, label = tried.interval, label_of[tried.interval.part or ""]
+            asked = " or ".join(f"'{t}'" for t in tried.allowed)
+            if not tried.fits and tried.previous is not None:
+                self.flag("fallback", tried.previous.template, [tried.previous, interval],
+                          f"{interval.action} ran '{interval.template}' after {tried.previous.action} failed "
+                          f"({tried.previous.outcome}), where label '{label}' asks for {asked} next")
+            elif not tried.fits and interval.outcome == "success":
+                self.flag("precedence", label, [interval], f"{interval.action} ran where label "
+                          f"'{label}' asks for {asked} next")
+            elif tried.fits and interval.outcome == "success" \
+                    and tried.step + 1 == len(self.pack.labels[label].actions):
+                removed[interval.part or ""] = interval
         return removed
 
     def _sides(self, rule: Rule) -> Iterator[tuple[list[PartInstance], list[PartInstance]]]:
@@ -577,11 +590,27 @@ class _Audit:
             self.flag("hazard", finding.hazard, [finding.interval], finding.message)
         self.checks += audit.checks
 
+    # -- looks after reveals --------------------------------------------------------------------
+    def _check_looks(self, known: list[tuple[Interval, IntervalRole]]) -> None:
+        """**look_after_reveal**: in a perceived run (its ``scans`` given), no part is lifted or
+        carried off from the area a revealing part's removal uncovered before a scan looked at it
+        since (``engine.audit.looks``)."""
+        if self.scans is None:
+            return
+        audit = LookAudit(self.pack, self.parts, self.scans)
+        operations = [interval for interval, role in known if role.kind == "operate"]
+        for finding in audit.findings(operations, self.removal):
+            self.flag("look_after_reveal", finding.reveal.rule, [finding.interval, finding.reveal.removal],
+                      finding.message())
+        self.checks += audit.checks
+
     # -- tools ---------------------------------------------------------------------------------
     def _check_tools(self, known: list[tuple[Interval, IntervalRole]]) -> None:
         """**tools**: a tool change mounts a tool of the cell's rack that the arm may carry; an
-        operation whose template names a ``tool`` runs with that tool on the arm (the cell's
-        ``mounted_tool`` first, then each successful tool change or ``tool_change`` step)."""
+        operation whose template names a ``tool`` runs with that tool on the arm, and every piece of
+        a hold whose ``hold`` names a ``tool`` (taking hold, holding, letting go) with that tool on
+        the holding arm (the cell's ``mounted_tool`` first, then each successful tool change or
+        ``tool_change`` step)."""
         mounted = {name: arm.mounted_tool for name, arm in self.cell.arms.items()}
         rack = self.cell.tool_rack
         for interval, role in known:  # in start order
@@ -595,6 +624,9 @@ class _Audit:
                               f"'{tool}', which the rack of cell '{self.cell.name}' does not give it")
                 elif interval.outcome == "success":
                     mounted[interval.arm] = tool
+                continue
+            if role.kind in HOLD_KINDS:
+                self._check_hold_tool(interval, role, mounted[interval.arm])
                 continue
             if role.kind not in ("operate", "reorient"):
                 continue
@@ -610,6 +642,20 @@ class _Audit:
                     if step.primitive == "tool_change":
                         mounted[interval.arm] = step.params["tool"]
 
+
+    def _check_hold_tool(self, interval: Interval, role: IntervalRole, carried: str | None) -> None:
+        """A piece of a hold whose template's ``hold`` names a tool ran with that tool on its arm
+        (``carried``: the tool the arm carried as it started, from the tool changes before it)."""
+        held = self.pack.templates.get(role.held_template or "")
+        tool = held.hold.tool if held is not None and held.hold is not None else None
+        if tool is None:
+            return  # a hold with any tool (a hold for no such template is the capability check's)
+        self.checks += 1
+        if carried != tool:
+            self.flag("tool", f"{held.name}.hold", [interval],  # type: ignore[union-attr]
+                      f"{interval.action} holds {interval.part} for {role.held_action}, whose hold needs "
+                      f"tool '{tool}', and arm '{interval.arm}' carries "
+                      f"{repr(carried) if carried else 'none of the rack'}")
 
     # -- time windows --------------------------------------------------------------------------
     def _check_windows(self, known: list[tuple[Interval, IntervalRole]]) -> None:

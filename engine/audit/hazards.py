@@ -94,8 +94,9 @@ class HazardAudit:
     def _how(self, hazard: Hazard, item: Worked) -> str | None:
         forbid = hazard.forbid
         if item.kind in HOLDS:
-            tool = forbid.tool_breach(item.carried)
-            return f"its hold's {tool}" if tool else ("its hold touches it" if forbid.contact else None)
+            held = self.pack.templates.get(item.interval.held_template or "")
+            return forbid.hold_breach(held.hold.motion if held is not None and held.hold is not None else None,
+                                      item.carried)
         template = self.pack.templates[item.interval.template]
         return forbid.tool_breach(template.tool or item.carried) or next(
             (b for step in template.steps if (b := forbid.step_breach(step.primitive, step.params)) is not None),

@@ -188,17 +188,17 @@ def _arm_load(floors: Mapping[int, _Floor]) -> float:
 
 
 def _by_side(intervals: Sequence[Interval], work: Sequence[int], floors: Sequence[_Floor],
-             node: Callable[[Interval], Node], first_start: Mapping[Node, float]) -> float:
-    """The flips split the run into sides that cannot overlap in time: the sum over the sides of
-    the busiest arm's load there, plus the flips."""
-    flips = sorted(first_start[n] for n in first_start if isinstance(n, tuple))
+             node: Callable[[Interval], Node], first_start: Mapping[Node, float], turns: set[Node]) -> float:
+    """The flips (``turns``) split the run into sides that cannot overlap in time: the sum over the
+    sides of the busiest arm's load there, plus the flips."""
+    flips = sorted(first_start[n] for n in turns)
     if not flips:
         return 0.0
     loads: dict[tuple[int, str], dict[int, _Floor]] = {}
     turned = 0.0
     for k in work:
         n = node(intervals[k])
-        if isinstance(n, tuple):
+        if n in turns:
             turned += floors[k].any
             continue
         side = bisect.bisect_right(flips, first_start[n])
@@ -329,6 +329,25 @@ def _together(intervals: Sequence[Interval]) -> float:
     return total
 
 
+def critical_tool_changes(intervals: Iterable[Interval], tolerance: float = 1e-6) -> float:
+    """Seconds of tool changes on the run's own critical path: the chain of intervals back to back
+    that ends the run, walked back from the last to end, each to the interval that ended as it
+    started (on its own arm first: its arm's work before; else another arm's: what it waited for),
+    to the start of the run. A change made while its arm would otherwise idle is not on it."""
+    intervals = sorted(intervals, key=lambda i: (i.end, i.start))
+    ends = [i.end for i in intervals]
+    current = intervals[-1] if intervals else None
+    total = 0.0
+    while current is not None:
+        if current.role is Role.TOOL_CHANGE:
+            total += current.duration
+        arm, at = current.arm, current.start
+        lo, hi = bisect.bisect_left(ends, at - tolerance), bisect.bisect_right(ends, at + tolerance)
+        before = [i for i in intervals[lo:hi] if i is not current and i.start < at]
+        current = min(before, key=lambda i: i.arm != arm, default=None)
+    return total
+
+
 def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: Cell,
                     moves: Sequence[Move] | None = None) -> ScheduleQuality:
     """Quality of a finished run: its ``intervals`` (the timeline), the part graph's ``edges`` that
@@ -363,7 +382,8 @@ def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: 
     dag = nx.DiGraph()
     dag.add_nodes_from(weight)
     dag.add_edges_from((e.source, e.target) for e in edges if e.source in weight and e.target in weight)
-    for flip in (n for n in weight if isinstance(n, tuple)):
+    turns = {node(intervals[k]) for k in work if intervals[k].role is Role.REORIENT}
+    for flip in turns:
         for other in weight:
             if other != flip:
                 dag.add_edge(*((other, flip) if first_start[other] < first_start[flip] else (flip, other)))
@@ -382,7 +402,8 @@ def measure_quality(intervals: Iterable[Interval], edges: Iterable[Edge], cell: 
             arm_bound = max(arm_bound, _head_body_tail(load_of[arm], head, tail, arm_floors,
                                                        lambda k: node(intervals[k])))
     total = sum(floors[k].any for k in work)
-    arm_bound = max(arm_bound, total / max(len(cell.arms), 1), _by_side(intervals, work, floors, node, first_start))
+    sides = _by_side(intervals, work, floors, node, first_start, turns)
+    arm_bound = max(arm_bound, total / max(len(cell.arms), 1), sides)
     serial = sum(i.duration for i in intervals if i.role is not Role.HOLDING)
     return ScheduleQuality(makespan, busy, idle, critical, arm_bound, max(critical, arm_bound), serial,
                            _together(intervals))

@@ -11,7 +11,7 @@ import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
-from engine.actions.roles import HOLD_CLEARANCE  # where the holding arm approaches from: a fixed convention
+from engine.actions.roles import HOLD_CLEARANCE, Role  # HOLD_CLEARANCE: where the holding arm approaches from
 from engine.cell.model import Cell
 from engine.geometry import IDENTITY, Vec3, add, rotate
 from engine.pack.model import Pack, Template
@@ -137,12 +137,19 @@ class Paths:
                 sweep = sweeps[k] = Sweep(tuple(points), arm.tool.radius, arm.tool.length)
                 if not poses:
                     continue
-                if interval.outcome == "success":
+                if ends_where_template_does(interval):
                     starts = [poses[-1]]
                 else:
                     stop = reported_stop(interval, sweep)
                     starts = [stop] if stop is not None else [*starts, *poses]
         return sweeps  # type: ignore[return-value]
+
+
+def ends_where_template_does(interval: Interval) -> bool:
+    """Whether the interval left its tool at the last pose of its path: a success, but for a
+    transit with a reported stop (a move clear of a hold goes only part way: its stop is taken
+    where it lies on the path, like a failure's)."""
+    return interval.outcome == "success" and (interval.role is not Role.TRANSIT or interval.stopped_at is None)
 
 
 def reported_stop(interval: Interval, sweep: Sweep) -> Point | None:
@@ -197,7 +204,7 @@ def standing(cell: Cell, timeline: Sequence[Interval], sweeps: Sequence[Sweep]) 
                 break
             since, last = max(since, after.end), after
             if sweeps[k].points:
-                if after.outcome == "success":
+                if ends_where_template_does(after):
                     at = (sweeps[k].points[-1],)
                 else:
                     stop = reported_stop(after, sweeps[k])

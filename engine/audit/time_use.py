@@ -25,7 +25,7 @@ STEP_KINDS: Mapping[str, str] = {
     "scan": SCANNING, "align": ALIGNMENT, "rotate": ROTATION,
     "approach": CARRYING, "retract": CARRYING, "place": CARRYING, "lift": CARRYING, "flip": CARRYING,
     "seat": ENGAGING, "pick": ENGAGING, "release": ENGAGING, "pry": ENGAGING, "grasp": ENGAGING, "pull": ENGAGING,
-    "tool_change": TOOL_CHANGES,
+    "heat": ENGAGING, "cut": ENGAGING, "tool_change": TOOL_CHANGES,
 }
 Steps = Sequence[tuple[str, float]]  # (primitive, seconds) of an action's steps, in order
 Span = tuple[float, float]

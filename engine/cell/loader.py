@@ -3,17 +3,19 @@ and frozen; a pack checked against a cell."""
 from __future__ import annotations
 
 import ipaddress
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from engine.cell.arm_models import arm_models, model_names
 from engine.cell.calibration import calibrated_arm, read_cell_calibration
 from engine.cell.model import (
     Arm,
     Cell,
     Controller,
     ForceSensing,
+    HeaterIO,
     IOPoint,
     RackTool,
     SafetyBox,
@@ -26,7 +28,7 @@ from engine.defaults import DEFAULT_CELL
 from engine.errors import InvalidInputError, Problem, UsageError
 from engine.geometry import Vec3
 from engine.pack.documents import CELL, load_checked
-from engine.pack.model import Pack, Template, frozen_map
+from engine.pack.model import Fallback, Pack, Template, frozen_map
 from engine.pack.yaml_source import Document, JsonPath, display_path
 from engine.suggest import did_you_mean
 
@@ -57,8 +59,27 @@ def _cell_problems(document: Document) -> list[Problem]:
             if camera not in cameras:
                 problems.append(document.problem(("arms", name, "cameras", i), f"undeclared camera "
                                                  f"'{camera}'{did_you_mean(camera, cameras)}"))
+    problems += _model_problems(document)
     problems += _controller_problems(document)
     problems += _rack_problems(document)
+    return problems
+
+
+def _model_problems(document: Document) -> list[Problem]:
+    """Each arm's ``model`` is one of the arm models (``engine.cell.arm_models``), with its ``dof``
+    where the cell gives one."""
+    problems: list[Problem] = []
+    models = arm_models()
+    for name, arm in document.data["arms"].items():
+        model = models.get(str(arm["model"]).lower())
+        if model is None:
+            names = model_names()
+            problems.append(document.problem(("arms", name, "model"), f"no arm model '{arm['model']}'"
+                                             f"{did_you_mean(str(arm['model']), names)} (models: {', '.join(names)}; "
+                                             f"device_packs/arms/)"))
+        elif "dof" in arm and arm["dof"] != model.dof:
+            problems.append(document.problem(("arms", name, "dof"), f"the {model.name} has {model.dof} joints, "
+                                             f"not {arm['dof']}: give dof {model.dof} or leave it out"))
     return problems
 
 
@@ -127,6 +148,10 @@ def _controller_problems(document: Document) -> list[Problem]:
                 problems.append(document.problem((*where, "io", "screwdriver", role), f"{point['bus']} "
                                                  f"line {point['ionum']} is already the '{lines[line]}' output"))
             lines.setdefault(line, role)
+        heater = controller.get("io", {}).get("heater", {}).get("output")
+        if heater is not None and heater["bus"] == "tool" and heater["ionum"] not in _TOOL_IONUMS:
+            problems.append(document.problem((*where, "io", "heater", "output", "ionum"),
+                                             f"tool GPIO has lines 0..4, not {heater['ionum']}"))
     problems += _emulation_problems(document)
     box = data["safety"].get("box")
     if box is not None:
@@ -182,6 +207,8 @@ def _controller(raw: Mapping[str, Any] | None) -> Controller | None:
     vacuum = None if "vacuum" not in io else VacuumIO(io["vacuum"].get("hardware_version", 1),
                                                      io["vacuum"].get("timeout", 3.0),
                                                      io["vacuum"].get("carried_mass", 0.7))
+    heater = None if "heater" not in io else HeaterIO(_io_point(io["heater"]["output"]),  # type: ignore[arg-type]
+                                                       io["heater"]["max_temperature"])
     force = raw.get("force", {"source": "ft_sensor"})
     return Controller(
         ip=raw["ip"], tcp_offset=tuple(raw["tcp_offset"]),
@@ -190,7 +217,7 @@ def _controller(raw: Mapping[str, Any] | None) -> Controller | None:
         tool_orientation=tuple(raw.get("tool_orientation", (180.0, 0.0, 0.0))),
         collision_sensitivity=raw.get("collision_sensitivity", 3), reduced_speed=raw.get("reduced_speed"),
         force=ForceSensing(force["source"], force.get("amps_per_newton"), force.get("step", 0.00025)),
-        screwdriver=screwdriver, vacuum=vacuum)
+        screwdriver=screwdriver, vacuum=vacuum, heater=heater)
 
 
 def load_cell(path_or_name: str | Path = DEFAULT_CELL, *, display_name: str | None = None) -> Cell:
@@ -252,15 +279,32 @@ def check_pack_against_cell(pack: Pack, cell: Cell) -> list[tuple[JsonPath, str]
                               f"'{template.hold.capability}' to hold while another operates; cell "
                               f"'{cell.name}' has none (arms: {arms})"))
         found += _tool_misfits(template, cell, path, arms)
+        found += _heater_misfits(template, cell, path)
+        found += _fallback_misfits(pack, cell, (*path, "fallbacks"), template.name, template.fallbacks, arms)
         for i, step in enumerate(template.steps):
             camera = step.params.get("camera")
             if camera and not any(camera in a.cameras for a in cell.arms_with(template.capability)):
                 found.append(((*path, "steps", i, "camera"), f"template '{template.name}' uses camera "
                               f"'{camera}', which no arm with '{template.capability}' carries in cell "
                               f"'{cell.name}'"))
+    for label in pack.labels.values():
+        for name, listed in label.fallbacks.items():
+            found += _fallback_misfits(pack, cell, ("labels", label.name, "fallbacks", name), name, listed, arms)
     for name in pack.bins:
         if name not in cell.bins:
             found.append((("bins", name), missing_bin(name, cell.name, cell.bins)))
+    return found
+
+
+def _fallback_misfits(pack: Pack, cell: Cell, path: JsonPath, owner: str, fallbacks: Sequence[Fallback],
+                      arms: str) -> list[tuple[JsonPath, str]]:
+    """Each fallback (of the list at ``path``, for template ``owner``) whose template's capability no arm has."""
+    found: list[tuple[JsonPath, str]] = []
+    for i, fallback in enumerate(fallbacks):
+        needed = pack.templates[fallback.use].capability
+        if not cell.arms_with(needed):
+            found.append(((*path, i, "use"), f"fallback '{fallback.use}' of template '{owner}' needs capability "
+                          f"'{needed}', which no arm of cell '{cell.name}' has (arms: {arms})"))
     return found
 
 
@@ -271,23 +315,53 @@ def missing_bin(name: str, cell_name: str | None, bins: Mapping[str, Vec3]) -> s
             f"(its bins: {', '.join(sorted(bins)) or 'none'})")
 
 
+def _heater_misfits(template: Template, cell: Cell, path: JsonPath) -> list[tuple[JsonPath, str]]:
+    """On a cell of real controllers, every ``heat`` step has an arm with the template's capability
+    and a heater wired (``io.heater``) that reaches the step's temperature."""
+    real = [a for a in cell.arms_with(template.capability) if a.controller is not None]
+    if not real:
+        return []  # a simulated cell: the sim and the kinematic executor heat without wiring
+    heaters = [a.controller.heater for a in real if a.controller is not None and a.controller.heater is not None]
+    found = []
+    for i, step in enumerate(template.steps):
+        if step.primitive != "heat":
+            continue
+        names = ", ".join(a.name for a in real)
+        if not heaters:
+            found.append(((*path, "steps", i, "primitive"), f"template '{template.name}' heats, but no arm with "
+                          f"'{template.capability}' in cell '{cell.name}' ({names}) has a heater wired; give its "
+                          f"controller one (io: {{heater: {{output: {{bus: tool, ionum: 2}}, max_temperature: "
+                          f"150}}}}) or leave the heat step out: the xarm executor does not heat without one"))
+            continue
+        hottest = max(h.max_temperature for h in heaters)
+        if float(step.params["temperature"]) > hottest:
+            found.append(((*path, "steps", i, "temperature"), f"template '{template.name}' heats to "
+                          f"{step.params['temperature']:g} °C, but the hottest heater of an arm with "
+                          f"'{template.capability}' in cell '{cell.name}' reaches {hottest:g} °C; heat to at most "
+                          f"{hottest:g} °C"))
+    return found
+
+
 def _tool_misfits(template: Template, cell: Cell, path: JsonPath, arms: str) -> list[tuple[JsonPath, str]]:
-    """Every tool a template needs or changes to is in the rack, for an arm with its capability."""
-    wanted: list[tuple[JsonPath, str]] = []
+    """Every tool a template needs or changes to is in the rack, for an arm with its capability (a
+    hold's tool, for an arm with the hold's capability)."""
+    wanted: list[tuple[JsonPath, str, str]] = []
     if template.tool:
-        wanted.append(((*path, "tool"), template.tool))
-    wanted += [((*path, "steps", i, "tool"), step.params["tool"])
+        wanted.append(((*path, "tool"), template.tool, template.capability))
+    wanted += [((*path, "steps", i, "tool"), step.params["tool"], template.capability)
                for i, step in enumerate(template.steps) if step.primitive == "tool_change"]
+    if template.hold is not None and template.hold.tool is not None:
+        wanted.append(((*path, "hold", "tool"), template.hold.tool, template.hold.capability))
     rack = cell.tool_rack
     found = []
-    for where, tool in wanted:
+    for where, tool, capability in wanted:
         if rack is None or tool not in rack.tools:
             tools = ", ".join(rack.tools) if rack else "none: it has no tool_rack"
             found.append((where, f"template '{template.name}' needs tool '{tool}', which is not in the tool "
                           f"rack of cell '{cell.name}'{did_you_mean(tool, rack.tools if rack else ())} "
                           f"(tools: {tools})"))
-        elif not any(cell.can_mount(a.name, tool) for a in cell.arms_with(template.capability)):
+        elif not any(cell.can_mount(a.name, tool) for a in cell.arms_with(capability)):
             found.append((where, f"template '{template.name}' needs tool '{tool}' on an arm with "
-                          f"'{template.capability}', but cell '{cell.name}' mounts it only on "
+                          f"'{capability}', but cell '{cell.name}' mounts it only on "
                           f"{', '.join(sorted(rack.tools[tool].arms))} (arms: {arms})"))
     return found

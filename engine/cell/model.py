@@ -41,6 +41,15 @@ class VacuumIO:
 
 
 @dataclass(frozen=True, slots=True)
+class HeaterIO:
+    """A heater on the tool (a hot-air nozzle or a heated pad): on while ``output`` is 1; it brings a
+    part to at most ``max_temperature`` (°C)."""
+
+    output: IOPoint
+    max_temperature: float
+
+
+@dataclass(frozen=True, slots=True)
 class ForceSensing:
     source: str                        # "ft_sensor" | "joint_current"
     amps_per_newton: float | None = None
@@ -62,6 +71,7 @@ class Controller:
     force: ForceSensing = ForceSensing("ft_sensor")
     screwdriver: ScrewdriverIO | None = None
     vacuum: VacuumIO | None = None
+    heater: HeaterIO | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -35,6 +35,27 @@ def shortfalls(pack: Pack, device: str | None, seen: Iterable[PartInstance]) -> 
             if count is not None and found[name] < count.low]
 
 
+def missing_holds(pack: Pack, device: str | None, seen: Iterable[PartInstance],
+                  holds: Mapping[str, frozenset[str]] | None = None) -> dict[str, list[Shortfall]]:
+    """For each label whose parts missing expected parts would hold, what is missing: the labels
+    ``seen`` (every part the scans saw) has fewer of than ``device``'s count says (None: the
+    pack's default count), through ``holds`` (``held_by(pack)``, computed if not given)."""
+    holds = held_by(pack) if holds is None else holds
+    held: dict[str, list[Shortfall]] = {}
+    for short in shortfalls(pack, device, seen):
+        for label in holds[short.label]:
+            held.setdefault(label, []).append(short)
+    return held
+
+
+def held_parts(pack: Pack, device: str | None, seen: Iterable[PartInstance]) -> dict[str, str]:
+    """Each part of ``seen`` that missing expected parts would hold, and why (``expected 8
+    bottom_cover_screw, saw 7``)."""
+    parts = list(seen)
+    missing = missing_holds(pack, device, parts)
+    return {p.id: "; ".join(s.format() for s in missing[p.label]) for p in parts if p.label in missing}
+
+
 def held_by(pack: Pack) -> Mapping[str, frozenset[str]]:
     """For each label with an ``expected_count``, the other labels its precedence rules say it holds."""
     return {name: frozenset(other for other in pack.labels if other != name and pack.holding_rules(name, other))

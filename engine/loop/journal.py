@@ -135,6 +135,15 @@ class Journal(RunListener):
     def _t(self, at: float) -> float:
         return round(at + self.offset, 6)
 
+    def frames(self, scan: int | None, action: str | None, files: list[dict[str, Any]], skipped: int,
+               simulated: bool, at: float) -> None:
+        """The camera frames kept in the run folder's ``frames/`` by scan ``scan`` (numbered over every
+        session) or by the fine alignment of ``action``: ``files``, each ``{file, kind, view}`` (kind:
+        rgb, depth or micro); ``skipped``, how many were not kept (the folder's bound reached);
+        ``simulated``: rendered; ``at``: when, on the executor's clock."""
+        self.write("frames", scan=scan, action=action, files=files, skipped=skipped, simulated=simulated,
+                   t=self._t(at))
+
     # -- RunListener -----------------------------------------------------------------------------
     def started(self, arm: str, action: Action, at: float) -> None:
         self.write("intent", arm=arm, action=action.id, part=action.part, template=action.template, t=self._t(at))
@@ -146,7 +155,8 @@ class Journal(RunListener):
                    reason=None if outcome.reason is None else outcome.reason.value, detail=outcome.detail,
                    bin=_bin_of(action), interval=_interval_record(interval), t=interval.end,
                    at=None if pose is None else [float(v) for v in pose],
-                   steps=[[primitive, round(seconds, 6)] for primitive, seconds in outcome.steps])
+                   steps=[[primitive, round(seconds, 6)] for primitive, seconds in outcome.steps],
+                   **({"frames": outcome.frames} if outcome.frames else {}))
 
     def held(self, interval: Interval) -> None:
         shifted = Interval(**{**asdict(interval), "start": self._t(interval.start), "end": self._t(interval.end)})
@@ -225,13 +235,17 @@ class JournalState:
     tools: dict[str, str] = field(default_factory=dict)  # arm -> the tool its last tool change mounted
     attempts: dict[str, int] = field(default_factory=dict)  # part -> the next try of its next action
     failed_at: dict[str, int] = field(default_factory=dict)  # part -> the try its last failure was
+    # part -> the template of its last failed try and its reason (None: a re-scan explained it)
+    failures: dict[str, tuple[str, str | None]] = field(default_factory=dict)
     hold_failures: Counter[str] = field(default_factory=Counter)
     turn_attempt: int = 0
     reopens: Counter[str] = field(default_factory=Counter)
     recovered: Counter[str] = field(default_factory=Counter)
     repicked: Counter[str] = field(default_factory=Counter)
     scans: list[tuple[float, float]] = field(default_factory=list)  # (start, end) of every scan on record
+    frames: list[dict[str, Any]] = field(default_factory=list)  # the ``frames`` records: camera frames kept
     steps: dict[StepsKey, tuple[tuple[str, float], ...]] = field(default_factory=dict)  # each outcome's step times
+    align_frames: dict[StepsKey, int] = field(default_factory=dict)  # each outcome's fine-alignment frames, where any
 
     def close_open_holds(self) -> None:
         """Holds taken and never recorded as held: the process stopped while the arm held, so it
@@ -253,8 +267,8 @@ class JournalState:
                          if p not in self.removed and p in self.seen and n > 0)
         busy = {part.id for part, _, _ in underway} | set(self.removed) | self.unseen
         present = tuple(part for part_id, part in self.seen.items() if part_id not in busy)
-        tries = Tries(dict(self.attempts), dict(self.hold_failures), self.turn_attempt, dict(self.reopens),
-                      dict(self.recovered), dict(self.repicked))
+        tries = Tries(dict(self.attempts), dict(self.failures), dict(self.hold_failures), self.turn_attempt,
+                      dict(self.reopens), dict(self.recovered), dict(self.repicked))
         holds = tuple((take, self.seen[take.part]) for take in self.unreleased.values() if take.part in self.seen)
         return Resumed(self.side, frozenset(self.visited), tuple(self.removed), underway, present,
                        dict(self.poses), frozenset(self.adrift), dict(self.tools), tries, holds,
@@ -362,6 +376,8 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
             state.poses[interval.arm] = (float(r["at"][0]), float(r["at"][1]), float(r["at"][2]))
         if r.get("steps"):
             state.steps[steps_key(interval)] = tuple((str(p), float(s)) for p, s in r["steps"])
+        if r.get("frames"):
+            state.align_frames[steps_key(interval)] = int(r["frames"])
         if r.get("part") and r.get("bin") and r["success"]:
             state.bins[r["part"]] = r["bin"]
         _apply_outcome(state, interval, bool(r["success"]))
@@ -377,6 +393,7 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
             state.removed.remove(r["part"])
         state.done_actions.pop(r["part"], None)
         state.attempts.pop(r["part"], None)
+        state.failures.pop(r["part"], None)
         state.reopened.append((r["part"], r["why"]))
         state.reopens[r["part"]] += 1
     elif kind == "turned":
@@ -389,6 +406,8 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
             state.unseen.discard(part.id)
     elif kind == "scan":
         state.scans.append((float(r["start"]), float(r["end"])))
+    elif kind == "frames":
+        state.frames.append({k: r.get(k) for k in ("scan", "action", "files", "skipped", "simulated", "t")})
     elif kind == "recovered":
         part = r["part"]
         state.recoveries.append((part, r["how"]))
@@ -396,6 +415,8 @@ def _apply(state: JournalState, kind: str | None, r: dict[str, Any]) -> None:
         state.repicked[part] += REPICKED in r["how"]
         if part in state.failed_at:  # a failure a re-scan explained is not a try
             state.attempts[part] = state.failed_at[part]
+        if part in state.failures:  # it is tried again as it was
+            state.failures[part] = (state.failures[part][0], None)
     elif kind == "vanished":
         state.vanished.append(r["part"])
         state.unseen.add(r["part"])
@@ -431,6 +452,8 @@ def _apply_outcome(state: JournalState, interval: Interval, success: bool) -> No
             done, _ = state.done_actions.get(part, (0, ""))
             state.done_actions[part] = (done + 1, interval.arm)
             state.attempts.pop(part, None)
+            state.failures.pop(part, None)
         else:
             state.failed_at[part] = interval.attempt
             state.attempts[part] = interval.attempt + 1
+            state.failures[part] = (interval.template, interval.outcome)

@@ -74,6 +74,10 @@ _INTERVAL = _fields({"arm": _TEXT, "action": _TEXT, "template": _TEXT, "capabili
                      "role": _ROLE, "from_side": _TEXT_OR_NULL, "to_side": _TEXT_OR_NULL, "held": _TEXT_OR_NULL,
                      "held_template": _TEXT_OR_NULL, "tool": _TEXT_OR_NULL, "stopped_at": _optional(_POINT)})
 _AT = {"t": _NUMBER}
+_KEPT = _fields({"file": _value("a file name in frames/", lambda v: isinstance(v, str) and v.endswith(".jpg")
+                                and "/" not in v and "\\" not in v and not v.startswith(".")),
+                 "kind": _value("one of rgb, depth, micro", lambda v: v in ("rgb", "depth", "micro")),
+                 "view": _INTEGER})
 
 
 def _step(where: str, value: Any) -> str | None:
@@ -90,10 +94,12 @@ RECORDS: Mapping[str, Check] = {
     "outcome": _fields({"arm": _TEXT, "action": _TEXT, "part": _TEXT_OR_NULL, "success": _FLAG,
                         "reason": _TEXT_OR_NULL, "detail": _TEXT_OR_NULL, "bin": _TEXT_OR_NULL,
                         "interval": _INTERVAL, "at": _optional(_POINT),
-                        "steps": _optional(_list_of(_step)), **_AT}),
+                        "steps": _optional(_list_of(_step)), "frames": _optional(_INTEGER), **_AT}),
     "holding": _fields({"interval": _INTERVAL, **_AT}),
     "removed": _fields({"part": _TEXT, **_AT}),
     "scan": _fields({"start": _NUMBER, "end": _NUMBER, **_AT}),
+    "frames": _fields({"scan": _optional(_INTEGER), "action": _TEXT_OR_NULL, "files": _list_of(_KEPT),
+                       "skipped": _INTEGER, "simulated": _FLAG, **_AT}),
     "turned": _fields({"side": _TEXT, **_AT}),
     "seen": _fields({"parts": _list_of(_PART), **_AT}),
     "reopened": _fields({"part": _TEXT, "why": _TEXT, **_AT}),

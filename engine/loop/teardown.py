@@ -8,8 +8,8 @@ instead of a scene, and the loop's ``Reconciler`` re-scans, reconciles and recov
 scheduler reports a failure or no ready work. ``run_teardown`` wires it to a journal and to whoever
 listens, carries a resumed run's record on, audits the whole timeline on its own
 (``engine.audit.checks``) against every part the scans saw and the world's truth where there is one
-(else the pack's expected counts), and asks the world whether the device
-is empty (``engine.loop.verdict``): a run is complete only when the world's count (or, with no
+(else the pack's expected counts), its scans included (the look after each reveal), and asks the
+world whether the device is empty (``engine.loop.verdict``): a run is complete only when the world's count (or, with no
 truth, the pack's expected counts) says so.
 """
 from __future__ import annotations
@@ -21,20 +21,20 @@ from contextlib import suppress
 from dataclasses import dataclass, replace
 from typing import Protocol, runtime_checkable
 
-from engine.actions.factory import Action
+from engine.actions.factory import Action, Turn
 from engine.audit.checks import AuditReport, audit_run
 from engine.cell.model import Cell
 from engine.errors import EgrapError
-from engine.loop.expectations import Shortfall, held_by, shortfalls
+from engine.loop.expectations import Shortfall, held_by, missing_holds, shortfalls
 from engine.loop.journal import REPICKED, JournalState
-from engine.loop.reveals import revealing_labels
+from engine.loop.reveals import revealed_labels
 from engine.loop.verdict import Verdict, judge
 from engine.pack.model import Pack
 from engine.protocols.executor import Executor
-from engine.protocols.scanner import LooksAgain, RunListener, Scanner
-from engine.records import FailureReason, Interval, Outcome, Resumed, RunResult
+from engine.protocols.scanner import LooksAgain, RunListener, Scanner, ScansArea
+from engine.records import FailureReason, Interval, Outcome, Resumed, RunResult, Tries
 from engine.scene.model import PartInstance, Scene
-from engine.scene.sides import sides_in_order, starting_side
+from engine.scene.sides import next_side, sides_in_order, starting_side
 from engine.scheduling.endings import Lookout
 from engine.scheduling.scheduler import Scheduler
 from engine.scheduling.state import AT_HOME, Job, Progress, RunState
@@ -43,6 +43,7 @@ MOVED = 5e-4  # m: an untouched part a scan sees this far from where the graph h
 MAX_RECOVERIES = 3  # failures of one part a re-scan may explain before the retry policy decides alone
 MAX_REOPENS = 3  # times one part may be re-opened (reported done, still seen) before the run stops
 LOOKS_AGAIN = 2  # re-scans for parts the pack expects and no scan saw, before what they hold is given up on
+Area = tuple[tuple[float, float, float, float], float]  # a world x/y box (xmin, ymin, xmax, ymax) and its height
 REPICK_ON = frozenset({FailureReason.LOST_SUCTION.value, FailureReason.SLIP.value})  # re-scan, pick again
 
 
@@ -128,10 +129,11 @@ class Reconciler(Lookout):
 
     def __init__(self, scheduler: Scheduler, scanner: Scanner, device: str | None = None):
         self.scheduler, self.scanner, self.device = scheduler, scanner, device
-        self.reveals = revealing_labels(scheduler.pack)
+        self.reveals = revealed_labels(scheduler.pack)  # label -> the labels its removal may reveal
         self.holds = held_by(scheduler.pack)
         self.looks = 0  # re-scans for missing expected parts since parts were first held back for them
         self.looked_at: float | None = None  # the clock when the last scan's view was reconciled
+        self.area_looked = False  # whether that scan looked at an area only
         self.seen: dict[str, PartInstance] = {}
         self.scans = 0
         self.reopened: list[tuple[str, str]] = []
@@ -153,17 +155,34 @@ class Reconciler(Lookout):
         self.rescan()
 
     def out_of_work(self) -> None:
-        if self.looked_at != self.state.executor.clock():  # not if nothing happened since the last look
+        """No ready work is left: look again, unless nothing happened since the last look and it was a
+        whole one (after an area scan, this is the whole look that checks the side)."""
+        if self.looked_at != self.state.executor.clock() or self.area_looked:
             self.rescan()
 
     def removed(self, part_id: str) -> None:
         """A part is out: where the pack says its removal may reveal others, look before the next
-        ready part goes (before the first scan, that scan is what comes next)."""
+        ready part goes (before the first scan, that scan is what comes next): at the area it lay
+        in where the scanner can look at part of the device (``ScansArea``), but a whole scan where
+        it may reveal parts of a layer no scan has seen a part of (the first look at a layer), or
+        where nothing else is left in the graph and no label it may reveal is unseen yet (the last
+        look at the side)."""
         part = self.seen.get(part_id)
-        if self.scans and part is not None and part.label in self.reveals:
+        if not (self.scans and part is not None and part.label in self.reveals):
+            return
+        state, labels = self.state, self.reveals[part.label]
+        seen = {p.label for p in self.seen.values()}
+        first_look = {state.pack.labels[label].layer for label in labels} - {state.pack.labels[label].layer
+                                                                            for label in seen}
+        left = any(p.id not in state.removed for p in state.graph.instances()) or not labels <= seen
+        if isinstance(self.scanner, ScansArea) and left and not first_look:
+            box = part.footprint.bbox
+            self.rescan(area=((box[0], box[1], box[2], box[3]), part.position[2]))
+        else:
             self.rescan()
 
-    def rescan(self, failed: str | None = None, again: bool = False) -> None:
+    def rescan(self, failed: str | None = None, again: bool = False,
+               area: Area | None = None) -> None:
         """Scan the side that is up and reconcile: new parts enter the graph, a part reported done
         but still seen is re-opened (unless its chain leaves it in place and the scan sees it in the
         state that left: unplugged, loosened), an untouched part that moved is replaced at its new pose, an
@@ -171,13 +190,14 @@ class Reconciler(Lookout):
         part whose failure the scan is for, does not leave unseen (its failure is decided on next).
         A scan the executor's stop cut short (or found stopped) is no view of the device: nothing is
         reconciled from it, and the run stops. ``again``: a look for expected parts no scan saw, from
-        the scanner's other viewpoints where it has them (``LooksAgain``)."""
+        the scanner's other viewpoints where it has them (``LooksAgain``). ``area``: a look at that
+        world x/y box at that height only (``ScansArea``): an untouched part elsewhere that it does
+        not see stays."""
         state = self.state
         at = state.executor.clock()
         state.listener.scanning(state.side, at)
-        looks = self.scanner.look_again if again and isinstance(self.scanner, LooksAgain) else self.scanner.scan
         try:
-            view = {p.id: p for p in looks(state.side)}
+            view = {p.id: p for p in self._look(again, area)}
         finally:  # a scan that raised ended too
             state.listener.scanned(state.side, at, state.executor.clock())
         self.scans += 1
@@ -204,8 +224,8 @@ class Reconciler(Lookout):
             if part.id in done and (why := self._reopen(part, at)):
                 out_of_tries[part.id] = why
             fresh.append(part)
-        for part_id in [p for p in state.graph.ready
-                        if p not in view and p not in working and p != failed and self._untouched(p)]:
+        for part_id in [p for p in state.graph.ready if p not in view and p not in working and p != failed
+                        and self._untouched(p) and _inside(state.graph.instance(p), area)]:
             state.present[state.graph.instance(part_id).label] -= 1
             state.graph.remove([part_id])
             state.progress.pop(part_id, None)
@@ -223,17 +243,26 @@ class Reconciler(Lookout):
             state.graph.mark_blocked(part_id, why)
         self._hold_back_unseen()
         self.looked_at = state.executor.clock()
+        self.area_looked = area is not None
+
+    def _look(self, again: bool, area: Area | None) -> Sequence[PartInstance]:
+        """What the scanner sees on the side up: from its other viewpoints (``again``), at ``area``
+        only, or a whole scan."""
+        side = self.state.side
+        if again and isinstance(self.scanner, LooksAgain):
+            return self.scanner.look_again(side)
+        if area is not None and isinstance(self.scanner, ScansArea):
+            return self.scanner.scan_area(side, *area)
+        return self.scanner.scan(side)
 
     def _missing(self) -> dict[str, list[Shortfall]]:
         """For each label whose parts a missing expected part would hold, what is missing."""
-        held: dict[str, list[Shortfall]] = {}
-        for short in shortfalls(self.state.pack, self.device, self.seen.values()):
-            for label in self.holds[short.label]:
-                held.setdefault(label, []).append(short)
-        return held
+        return missing_holds(self.state.pack, self.device, self.seen.values(), self.holds)
 
     def _hold_back_unseen(self) -> None:
-        """Hold back each untouched part that missing expected parts would hold; let the rest go."""
+        """Hold back each untouched part that missing expected parts would hold, and the turn while
+        parts the pack expects on the side that is up are missing (turned over, what that side holds
+        would go out with the case); let the rest go."""
         state, missing = self.state, self._missing()
         working = state.worked_on()
         for part in list(state.graph.instances()):
@@ -242,7 +271,11 @@ class Reconciler(Lookout):
                 state.graph.hold_back(part.id, f"{'; '.join(s.format() for s in why)} (a re-scan looks for the rest)")
             elif part.id in state.graph.held_back:
                 state.graph.let_through(part.id)
-        if not state.graph.held_back:
+        up_here = [s for s in shortfalls(state.pack, self.device, self.seen.values())
+                   if state.pack.side_of(s.label) == state.side]
+        turns = next_side(state.pack, state.side, state.pending) is not None
+        state.turn_held = "; ".join(s.format() for s in up_here) if up_here and turns else None
+        if not state.graph.held_back and state.turn_held is None:
             self.looks = 0
 
     def settled(self) -> bool:
@@ -251,7 +284,8 @@ class Reconciler(Lookout):
         them); when they are still missing, every arm goes home and the run stops with the reason,
         each held part blocked by it (never lifted)."""
         state = self.state
-        if not state.graph.held_back or state.stopped is not None:
+        held_turn = state.turn_held if not len(state.graph) else None  # the side is done but for them
+        if not (state.graph.held_back or held_turn) or state.stopped is not None:
             return False
         if self.looks < LOOKS_AGAIN:
             self.looks += 1
@@ -262,6 +296,14 @@ class Reconciler(Lookout):
         views = " from other viewpoints" if isinstance(self.scanner, LooksAgain) else ""
         _home_each(self.scheduler, [arm for arm in state.arms
                                     if math.dist(state.pose[arm], state.arms[arm].home) > AT_HOME], None)
+        if held_turn and not held:
+            turn = Turn(state.side, next_side(state.pack, state.side, state.pending) or state.side)
+            why = (f"{held_turn} after {self.looks} re-scans{views} looked for them: the device not turned over "
+                   f"from '{state.side}' (what that side holds goes out first)")
+            state.turn_stopped = (turn.name, why)
+            state.stopped = state.stopped or f"the pack expects parts no scan saw: {why}"
+            state.executor.stop_all(state.stopped)
+            return False
         for part_id in held:
             label = state.graph.instance(part_id).label
             why = "; ".join(f"{s.format()} after {self.looks} re-scans{views} looked for them: {part_id} not lifted "
@@ -326,6 +368,25 @@ class Reconciler(Lookout):
         state.graph.mark_failed(part_id, reason)
         return True
 
+class ScanTimes(RunListener):
+    """The (start, end) of every scan of a session, on its clock: what the audit checks each look
+    after a reveal by."""
+
+    def __init__(self) -> None:
+        self.spans: list[tuple[float, float]] = []
+
+    def scanned(self, side: str, start: float, end: float) -> None:
+        self.spans.append((start, end))
+
+
+def _inside(part: PartInstance, area: Area | None) -> bool:
+    """Whether ``part``'s position lies in ``area``'s box (every part does in a whole scan's: None)."""
+    if area is None:
+        return True
+    (xmin, ymin, xmax, ymax), _ = area
+    return xmin <= part.position[0] <= xmax and ymin <= part.position[1] <= ymax
+
+
 class RevealWatch(RunListener):
     """Tells the reconciler of each removal, after the run's own listeners have heard of it."""
 
@@ -386,12 +447,12 @@ def _take_up(scheduler: Scheduler, reconciler: Reconciler, resume: Resumed) -> N
             state.listener.removed(part.id, executor.clock())
             continue
         carried.append((part, done, arm))
-        state.progress[part.id] = Progress(done, tries.attempts.get(part.id, 0))
+        state.progress[part.id] = _progress_on_record(state, part, done, tries)
         reconciler.seen[part.id] = part
         state.observe([part])
     for part in resume.present:
         if part.id in tries.attempts:
-            state.progress[part.id] = Progress(0, tries.attempts[part.id])
+            state.progress[part.id] = _progress_on_record(state, part, 0, tries)
         reconciler.seen[part.id] = part
     state.observe(resume.present)
     state.hold_failures.update(tries.holds)
@@ -404,6 +465,21 @@ def _take_up(scheduler: Scheduler, reconciler: Reconciler, resume: Resumed) -> N
     _take_arms_home(scheduler, resume.holds, resume.adrift)
     for part, done, arm in carried:
         _finish_carried(scheduler, part.id, done, arm)
+
+
+def _progress_on_record(state: RunState, part: PartInstance, done: int, tries: Tries) -> Progress:
+    """Where the record leaves a resumed part's chain: at its ``done``-th action, whose next try the
+    record's last failure of it decides as the run would have (``Pack.next_try``: the same template's
+    next try, or the fallback that takes over; one a re-scan explained is tried again as it was), so
+    a resume neither restarts a fallback chain nor forgets an alternative used."""
+    attempt, failure = tries.attempts.get(part.id, 0), tries.failures.get(part.id)
+    if failure is None or failure[0] not in state.pack.templates:
+        return Progress(done, attempt)
+    template, reason = failure
+    if reason is not None and state.recovery:
+        template, attempt = state.pack.next_try(part.label, template, reason, attempt - 1) or (template, attempt)
+    own = state.pack.labels[part.label].actions[done]
+    return Progress(done, attempt, None if template == own else template)
 
 
 def _take_arms_home(scheduler: Scheduler, holds: Sequence[tuple[Interval, PartInstance]],
@@ -440,7 +516,8 @@ def _finish_carried(scheduler: Scheduler, part_id: str, done: int, arm: str) -> 
     state = scheduler.state
     if state.stopped is not None:
         return
-    actions = scheduler.factory.for_part(state.graph, part_id, state.progress[part_id].attempt, done)
+    progress = state.progress[part_id]
+    actions = scheduler.factory.for_part(state.graph, part_id, progress.attempt, done, progress.fallback)
     job = Job(arm, part_id, actions)
     for action in actions:
         outcome = scheduler.jobs.run_alone(arm, action)
@@ -516,9 +593,10 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
     if resume is not None and isinstance(executor, Rebuilds):
         executor.replay(resume)
     scheduler = Scheduler(pack, cell, executor)
+    looks = ScanTimes()
     try:
-        run = run_perceived(scheduler, scanner, listener=listener, resume=state.resumed(), recovery=recovery,
-                            device=device)
+        run = run_perceived(scheduler, scanner, listener=Listeners(listener or RunListener(), looks),
+                            resume=state.resumed(), recovery=recovery, device=device)
     except KeyboardInterrupt:
         executor.stop_all("interrupted (Ctrl-C)")
         _report_stopped(executor, scheduler.state.in_flight, listener)
@@ -545,7 +623,8 @@ def run_teardown(pack: Pack, cell: Cell, executor: Executor, scanner: Scanner, *
     scene = Scene(tuple(seen.values()), starting_side(pack, state.config.get("side")), source=scanner.source)
     removed = tuple(dict.fromkeys((*state.removed, *run.removed)))
     truth = verdict.truth.instances if verdict.truth is not None else None  # else the pack's expectations
-    audit = audit_run(pack, scene, cell, intervals, truth=truth, device=device)
+    scans = (*state.scans, *((start + offset, end + offset) for start, end in looks.spans))
+    audit = audit_run(pack, scene, cell, intervals, truth=truth, device=device, scans=scans)
     return TeardownResult(run, intervals, removed, scene, audit, verdict, stopped, parked)
 
 

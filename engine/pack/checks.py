@@ -14,7 +14,8 @@ from collections.abc import Collection, Iterable, Iterator, Mapping
 from typing import Any
 
 from engine.errors import Problem
-from engine.pack.primitives import FORMAT_1_PRIMITIVES
+from engine.pack.model import MOTION_CAPABILITIES
+from engine.pack.primitives import FORMAT_1_PRIMITIVES, FORMAT_3_PRIMITIVES
 from engine.pack.yaml_source import Document, JsonPath
 from engine.suggest import did_you_mean, is_name
 
@@ -138,6 +139,8 @@ class PackMeaning:
         self.check_templates()
         self.check_reorientations()
         self.check_windows()
+        self.check_hold_motions()
+        self.check_fallbacks()
         self.check_tie_breaks()
         self.check_rule_cycles()
         if self.reach and not any(p.severity == "error" for p in self.problems):
@@ -261,8 +264,9 @@ class PackMeaning:
         """A hazard's selectors name declared labels and match one; it forbids known primitives and
         tools some template uses (a tool no template names could never be forbidden anywhere)."""
         hazards = [h for h in _list(self.data.get("hazards")) if isinstance(h, dict)]
-        tools = {tool for name in self.templates if not self.inheritance.in_cycle(name)
-                 if (tool := _name(self.inheritance.resolved(name).get("tool")))}
+        resolved = [self.inheritance.resolved(name) for name in self.templates if not self.inheritance.in_cycle(name)]
+        tools = {tool for template in resolved for tool in (_name(template.get("tool")),
+                                                             _name(_map(template.get("hold")).get("tool"))) if tool}
         seen: set[str] = set()
         for i, hazard in enumerate(hazards):
             name = _name(hazard.get("name"))
@@ -389,9 +393,11 @@ class PackMeaning:
             if fault:
                 self.error((*path, "orientation", "approach"), f"an approach axis needs a direction: {fault} "
                            "(e.g. [0, 0, -1]: straight down)")
-        fault = _direction_fault(step.get("axis")) if step.get("primitive") == "pull" else None
+        primitive = step.get("primitive")
+        fault = _direction_fault(step.get("axis")) if primitive in ("pull", "cut") else None
         if fault:
-            self.error((*path, "axis"), f"a pull needs a direction: {fault} (e.g. [-1, 0, 0]: along the part's -x)")
+            self.error((*path, "axis"), f"a {primitive} needs a direction: {fault} (e.g. [-1, 0, 0]: along the "
+                       "part's -x)")
 
     def check_version_features(self) -> None:
         """A version 1 pack reads as version 2, a version 2 pack as version 3; the features new in a
@@ -413,8 +419,19 @@ class PackMeaning:
         if "hazards" in self.data:
             yield ("hazards",), "'hazards'"
         for name, template in self.templates.items():
-            if "within" in _map(template):
-                yield ("templates", name, "within"), "a template's 'within'"
+            for key in ("within", "fallbacks"):
+                if key in _map(template):
+                    yield ("templates", name, key), f"a template's '{key}'"
+            for key in ("tool", "motion"):
+                if key in _map(_map(template).get("hold")):
+                    yield ("templates", name, "hold", key), f"a hold's '{key}'"
+            for j, step in enumerate(_list(_map(template).get("steps"))):
+                primitive = _map(step).get("primitive")
+                if primitive in FORMAT_3_PRIMITIVES and primitive in self.known_primitives:
+                    yield ("templates", name, "steps", j, "primitive"), f"the '{primitive}' step"
+        for name, label in self.labels.items():
+            if "fallbacks" in _map(label):
+                yield ("labels", name, "fallbacks"), "a label's 'fallbacks'"
 
     def format_2_features(self) -> Iterable[tuple[JsonPath, str]]:
         for key in ("detector_classes", "cell", "detector"):
@@ -439,7 +456,7 @@ class PackMeaning:
                 step = _map(step)
                 primitive = step.get("primitive")
                 if isinstance(primitive, str) and primitive in self.known_primitives \
-                        and primitive not in FORMAT_1_PRIMITIVES:
+                        and primitive not in FORMAT_1_PRIMITIVES | FORMAT_3_PRIMITIVES:
                     yield ("templates", name, "steps", j, "primitive"), f"the '{primitive}' step"
                 if "orientation" in step:
                     yield ("templates", name, "steps", j, "orientation"), "a step's 'orientation'"
@@ -483,6 +500,18 @@ class PackMeaning:
                    f"template '{template}' {where} a 'hold', but a reorientation runs on one arm and "
                    "no second arm is scheduled to hold for it; use a template without 'hold' here")
 
+    def check_hold_motions(self) -> None:
+        """A hold's ``motion`` lifts the part on a vacuum seal: only a capability that seals a cup
+        (``MOTION_CAPABILITIES``) can make it."""
+        for name, template in self.templates.items():
+            hold = _map(_map(template).get("hold"))
+            capability = hold.get("capability")
+            if "motion" in hold and isinstance(capability, str) and capability not in MOTION_CAPABILITIES:
+                self.error(("templates", name, "hold", "motion"), f"template '{name}' has a hold with a 'motion' "
+                           f"on capability '{capability}', which cannot lift a part (a motion seals a cup on it "
+                           f"and lifts it); hold with {' or '.join(sorted(MOTION_CAPABILITIES))}, or drop the "
+                           "'motion'", key=True)
+
     def check_windows(self) -> None:
         """Every ``within`` can be kept: its ``after`` is a template each chain that runs it runs
         earlier, the time the actions in between are given (``given_seconds``) fits in the window,
@@ -508,6 +537,68 @@ class PackMeaning:
             for label, chain in self.label_chains():
                 for end in (i for i, action in enumerate(chain) if action == name):
                     self.check_window(label, chain, end, after, float(seconds), path)
+
+    def check_fallbacks(self) -> None:
+        """Every fallback list, a template's or a label's for one of its templates, is sound
+        (``check_fallback_list``), and no chain of fallbacks comes back to where it began; a
+        reorientation's template has none (a turn is tried again by its retry policy alone); a
+        label's list is for a template its parts run (an action of its chain, or a fallback of one)."""
+        graph = {name: self.check_fallback_list(("templates", name, "fallbacks"), name, _map(raw).get("fallbacks"))
+                 for name, raw in self.templates.items()}
+        for i, item in enumerate(_list(self.data.get("reorientations"))):
+            template = _name(_map(item).get("template"))
+            if graph.get(template or ""):
+                self.error(("reorientations", i, "template"), f"template '{template}' has 'fallbacks', but a "
+                           "reorientation is tried again by its retry policy alone; use a template without them")
+        self.check_fallback_cycles(graph, set(graph))
+        for label, raw in self.labels.items():
+            own = _map(_map(raw).get("fallbacks"))
+            path: JsonPath = ("labels", label, "fallbacks")
+            overrides = {template: self.check_fallback_list((*path, template), template, listed)
+                         for template, listed in own.items()
+                         if self.require_declared((*path, template), template, self.templates, "template")}
+            if not overrides:
+                continue
+            chain = {a for a in _list(_map(raw).get("actions")) if isinstance(a, str) and a in self.templates}
+            runs = _reachable({**graph, **overrides}, chain)
+            for template in sorted(set(overrides) - runs):
+                self.error((*path, template), f"label '{label}' never runs template '{template}' (its actions and "
+                           f"their fallbacks: {', '.join(sorted(runs)) or 'none'}), so this list would never apply",
+                           key=True)
+            self.check_fallback_cycles({**graph, **overrides}, set(overrides), label)
+
+    def check_fallback_list(self, path: JsonPath, owner: str, listed: Any) -> set[str]:
+        """One list of fallbacks (at ``path``, for template ``owner``): each names a declared template
+        other than ``owner``, for reasons no earlier entry takes; the declared templates it names."""
+        taken: dict[str, int] = {}
+        uses: set[str] = set()
+        for i, fallback in enumerate(_list(listed)):
+            use = _map(fallback).get("use")
+            if self.require_declared((*path, i, "use"), use, self.templates, "template") and isinstance(use, str):
+                uses.add(use)
+                if use == owner:
+                    self.error((*path, i, "use"), f"template '{owner}' falls back on itself; a try of the same "
+                               "template again is its 'retry' (tries and offsets), a fallback names another template")
+            for j, reason in enumerate(_names(_map(fallback).get("on"))):
+                if reason in taken:
+                    self.error((*path, i, "on", j), f"reason '{reason}' is taken by fallbacks[{taken[reason]}] "
+                               f"already (the first fallback that lists a reason takes over), so this one never "
+                               f"would; list '{reason}' in one fallback only")
+                taken.setdefault(reason, i)
+        return uses - {owner}
+
+    def check_fallback_cycles(self, graph: dict[str, set[str]], through: set[str], label: str | None = None) -> None:
+        """One error per cycle of ``graph`` (template -> the templates its fallbacks name) that runs
+        through one of the templates ``through``, at the list of the first of them: ``label``'s for
+        it where given, else the template's own."""
+        for component in strongly_connected(graph):
+            if len(component) > 1 and component & through:
+                start = min(component & through)
+                cycle = shortest_cycle(graph, start, component)
+                where = ("labels", label, "fallbacks", start) if label else ("templates", start, "fallbacks")
+                self.error(where, f"the fallbacks form a cycle, so a failing part would be tried for ever: "
+                           f"{' -> '.join([*cycle, start])}; end the chain with a template that has no fallback "
+                           "back into it")
 
     def check_window(self, label: str, chain: list[str], end: int, after: str, seconds: float,
                      path: JsonPath) -> None:
@@ -617,10 +708,24 @@ class PackMeaning:
         used = {t for label in self.labels.values() for t in _names(_map(label).get("actions"))}
         used |= {n for r in _list(self.data.get("reorientations")) if (n := _name(_map(r).get("template")))}
         used |= {n for t in self.templates.values() if (n := _name(_map(t).get("extends")))}
+        lists = [*(_map(t).get("fallbacks") for t in self.templates.values()),
+                 *(listed for label in self.labels.values() for listed in _map(_map(label).get("fallbacks")).values())]
+        used |= {use for listed in lists for f in _list(listed) if (use := _name(_map(f).get("use")))}
         for name in self.templates:
             if name not in used:
                 self.warn(("templates", name), f"template '{name}' is used by no label or "
                                                "reorientation", key=True)
+
+
+def _reachable(graph: Mapping[str, set[str]], start: Iterable[str]) -> set[str]:
+    """``start`` and every node ``graph`` (node -> its successors) leads to from it."""
+    seen, todo = set(start), list(start)
+    while todo:
+        for nxt in graph.get(todo.pop(), ()):
+            if nxt not in seen:
+                seen.add(nxt)
+                todo.append(nxt)
+    return seen
 
 
 def _sides(sides: set[str]) -> str:

@@ -31,6 +31,7 @@ CELL = DocumentKind("egrap_cell", "cell.schema.json")
 PACK_TEST = DocumentKind("egrap_pack_test", "pack-test.schema.json")
 DEVICE_MODEL = DocumentKind("egrap_device_model", "device-model.schema.json")
 CALIBRATION = DocumentKind("egrap_calibration", "calibration.schema.json")
+ARM_MODELS = DocumentKind("egrap_arm_models", "arm-models.schema.json")
 
 
 def _is_version(value: object) -> bool:

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -15,9 +15,11 @@ from engine.pack.hazard_reach import impossible_chains
 from engine.pack.model import (
     Count,
     ExpectedCount,
+    Fallback,
     Forbid,
     Hazard,
     Hold,
+    HoldMotion,
     Label,
     Layer,
     Pack,
@@ -149,7 +151,8 @@ def _extent(raw: Any) -> tuple[float, float] | None:
     return None if raw is None else (float(raw[0]), float(raw[1]))
 
 
-def _template(name: str, raw: dict[str, Any]) -> Template:
+def _template(name: str, raw: dict[str, Any], fallbacks: Sequence[Mapping[str, Any]]) -> Template:
+    """The template ``raw`` (its keys after ``extends``) with its own ``fallbacks`` (never inherited)."""
     retry = raw.get("retry", {})
     hold, within = raw.get("hold"), raw.get("within")
     return Template(
@@ -159,11 +162,24 @@ def _template(name: str, raw: dict[str, Any]) -> Template:
                     for s in raw["steps"]),
         retry=RetryPolicy(retry.get("tries", 1), frozenset(retry.get("on", ())),
                           tuple(_vec3(o) for o in retry.get("offsets", ()))),
-        hold=Hold(hold["capability"], _vec3(hold.get("offset", (0, 0, 0)))) if hold else None,
+        hold=_hold(hold) if hold else None,
         description=raw.get("description", ""),
         tool=raw.get("tool"),
         within=Window(within["after"], float(within["seconds"])) if within else None,
+        fallbacks=_fallbacks(fallbacks),
     )
+
+
+def _hold(raw: Mapping[str, Any]) -> Hold:
+    """A template's ``hold``: its capability and offset, and (format 3) its tool and motion."""
+    motion = raw.get("motion")
+    return Hold(raw["capability"], _vec3(raw.get("offset", (0, 0, 0))), raw.get("tool"),
+                None if motion is None else HoldMotion(float(motion["lift_edge_mm"]),
+                                                       None if "force_n" not in motion else float(motion["force_n"])))
+
+
+def _fallbacks(raw: Sequence[Mapping[str, Any]]) -> tuple[Fallback, ...]:
+    return tuple(Fallback(frozenset(f["on"]), f["use"]) for f in raw)
 
 
 def _count(raw: int | Mapping[str, int]) -> Count:
@@ -211,13 +227,14 @@ def build_pack(document: Document) -> Pack:
                              for r in data.get("reorientations", ())),
         labels=frozen_map({n: Label(n, raw["category"], raw["priority"], raw["layer"], tuple(raw["actions"]),
                                     raw.get("description", ""), _extent(raw.get("default_extent")),
-                                    _expected_count(raw.get("expected_count")))
+                                    _expected_count(raw.get("expected_count")),
+                                    frozen_map({t: _fallbacks(f) for t, f in raw.get("fallbacks", {}).items()}))
                            for n, raw in data["labels"].items()}),
         rules=tuple(Rule(r["name"], r["kind"], _selector(r["before"]), _selector(r["after"]),
                          _relation(r["relation"]), r.get("description", "")) for r in data["rules"]),
         tie_breaks=tuple(data["tie_breaks"]),
-        templates=frozen_map({n: _template(n, inheritance.resolved(n))
-                              for n in data["templates"]}),
+        templates=frozen_map({n: _template(n, inheritance.resolved(n), raw.get("fallbacks", ()))
+                              for n, raw in data["templates"].items()}),
         source=document.file,
         detector_classes=frozen_map(data.get("detector_classes", {})),
         cell=data.get("cell"),

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Any, Literal
 
@@ -65,6 +65,15 @@ class ExpectedCount:
 
 
 @dataclass(frozen=True, slots=True)
+class Fallback:
+    """An alternative (pack format 3): when an action of the template that lists it fails for a
+    reason in ``on`` (its retries spent), its part is tried with template ``use`` instead."""
+
+    on: frozenset[str]
+    use: str
+
+
+@dataclass(frozen=True, slots=True)
 class Label:
     name: str
     category: str
@@ -74,6 +83,8 @@ class Label:
     description: str = ""
     default_extent: tuple[float, float] | None = None  # box (m) for a part reported without a footprint
     expected_count: ExpectedCount | None = None  # how many a full device has: gates what they hold
+    # format 3: the fallbacks of its parts' tries of a template, in place of the template's own
+    fallbacks: Mapping[str, tuple[Fallback, ...]] = field(default_factory=lambda: MappingProxyType({}))
 
     def expects(self, device: str | None = None) -> Count | None:
         """How many parts of this label ``device`` (a device family; None: any) has, if the pack says."""
@@ -172,10 +183,28 @@ class RetryPolicy:
         return self.offsets[(attempt - 1) % len(self.offsets)]
 
 
+MOTION_CAPABILITIES = frozenset({"vacuum"})  # a hold's motion seals a cup on the part (a pick), then lifts it
+
+
+@dataclass(frozen=True, slots=True)
+class HoldMotion:
+    """An active hold's motion (pack format 3): once it has the part, the holding arm lifts its edge
+    by ``lift_edge_mm`` and pulls with at most ``force_n`` newtons (None: unguarded) while it holds;
+    a part that resists more stops the hold."""
+
+    lift_edge_mm: float
+    force_n: float | None = None
+
+
 @dataclass(frozen=True, slots=True)
 class Hold:
+    """The second arm's hold around an operation: with ``capability``, at ``offset`` from the part;
+    in format 3 with the rack ``tool`` it must carry and a ``motion`` (an active hold)."""
+
     capability: str
     offset: Vec3 = (0.0, 0.0, 0.0)
+    tool: str | None = None
+    motion: HoldMotion | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -198,6 +227,7 @@ class Template:
     description: str = ""
     tool: str | None = None  # the rack tool the arm must carry
     within: Window | None = None  # the window it must start in after an earlier action of the part
+    fallbacks: tuple[Fallback, ...] = ()  # format 3: the alternatives tried when it fails, in order
 
 
 FORCE_PARAMS = ("force", "max_resistance")  # the step parameters that say how hard a step may push or pull (N)
@@ -233,11 +263,28 @@ class Forbid:
             return f"tool '{tool}' is forbidden"
         return None
 
+    def hold_breach(self, motion: HoldMotion | None, tool: str | None) -> str | None:
+        """Why this forbids a hold with ``tool`` on the holding arm and ``motion`` (an active hold's:
+        its lift, a primitive, with its ``force_n`` as the lift's force): the tool, the motion, or any
+        touch; None if it does not."""
+        why = self.tool_breach(tool)
+        if why is None and motion is not None and not self.contact:
+            lifted = self.step_breach("lift", {} if motion.force_n is None else {"max_resistance": motion.force_n})
+            why = None if lifted is None else lifted.removeprefix("its ")
+        if why is not None:
+            return f"its hold's {why}"
+        return "its hold touches it" if self.contact else None
+
     def template_breach(self, template: Template) -> str | None:
-        """Why this forbids ``template`` whatever the arm carries: its own tool or one of its steps."""
+        """Why this forbids ``template`` whatever the arm carries: its own tool, one of its steps, or
+        its hold's own tool or motion."""
         why = self.tool_breach(template.tool)
-        return why or next((b for step in template.steps
-                            if (b := self.step_breach(step.primitive, step.params)) is not None), None)
+        why = why or next((b for step in template.steps
+                           if (b := self.step_breach(step.primitive, step.params)) is not None), None)
+        hold = template.hold
+        if why is None and hold is not None and (hold.tool is not None or hold.motion is not None):
+            why = self.hold_breach(hold.motion, hold.tool)
+        return why
 
 
 @dataclass(frozen=True, slots=True)
@@ -286,6 +333,12 @@ class Pack:
     detector: PackDetector | None = None  # the detector a sim run sees with when none is given
     hazards: tuple[Hazard, ...] = ()  # format 3: what no action may do on or near a part
 
+    def without_counts(self) -> Pack:
+        """This pack with no label's ``expected_count``: for scenes of a part of a device, or made
+        by program, which the counts of a full device do not describe."""
+        return replace(self, labels=MappingProxyType(
+            {name: replace(label, expected_count=None) for name, label in self.labels.items()}))
+
     @property
     def ordering_rules(self) -> tuple[Rule, ...]:
         """The rules that make edges in the part graph."""
@@ -332,6 +385,25 @@ class Pack:
             if window is not None and end not in own:
                 found.append((end, window))
         return tuple(found)
+
+    def fallbacks(self, label: str, template: str) -> tuple[Fallback, ...]:
+        """The fallbacks of a try of ``template`` on a part of ``label``: the label's for it, else the template's."""
+        return self.labels[label].fallbacks.get(template, self.templates[template].fallbacks)
+
+    def fallback_for(self, label: str, template: str, reason: str) -> str | None:
+        """The template that takes over when a try of ``template`` on a part of ``label`` fails for
+        ``reason``: the first of its fallbacks (``fallbacks``) that lists the reason; None: none does."""
+        return next((f.use for f in self.fallbacks(label, template) if reason in f.on), None)
+
+    def next_try(self, label: str, template: str, reason: str, attempt: int) -> tuple[str, int] | None:
+        """What follows try ``attempt`` (0 is the first) of ``template`` on a part of ``label``
+        failing for ``reason``: the template and try of the next: the same template's next try while
+        its retry policy retries the reason, else the first try of its first fallback for the reason
+        (``fallback_for``); None: the part gives up."""
+        if self.templates[template].retry.may_retry(reason, attempt):
+            return template, attempt + 1
+        alternative = self.fallback_for(label, template, reason)
+        return None if alternative is None else (alternative, 0)
 
     def label_for(self, name: str) -> str | None:
         """The label a detector class or label name stands for (None: neither)."""

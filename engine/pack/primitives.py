@@ -22,9 +22,14 @@ PRIMITIVES: dict[str, str] = {
     "grasp": "close a parallel or finger gripper on the part at a width and force",
     "pull": "guarded pull along an axis of the part, within a force limit and a travel",
     "tool_change": "put the arm's tool back in the cell's tool rack and take another",
+    "heat": "hold a heater on the part for a time at a temperature (softens adhesive)",
+    "cut": "draw a blade along the part's glued joint, within a force limit, over a length",
 }
 
 FORMAT_1_PRIMITIVES: frozenset[str] = frozenset(list(PRIMITIVES)[:11])
-"""The primitives of pack format 1; the others need ``egrap_pack: 2``."""
+"""The primitives of pack format 1; the others need ``egrap_pack: 2``, or 3."""
+
+FORMAT_3_PRIMITIVES: frozenset[str] = frozenset({"heat", "cut"})
+"""The primitives new in pack format 3 (``egrap_pack: 3``)."""
 
 CORE_PRIMITIVES: frozenset[str] = frozenset(PRIMITIVES)

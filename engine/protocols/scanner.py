@@ -4,7 +4,9 @@ A ``Scanner`` reports the parts a camera sees now on the side that is up: world 
 pack's labels, ids that stay the same from one scan to the next (a tracker's job for a real
 detector). The loop (``engine.loop.teardown``) asks it at the start, after every turn of the device,
 after every failed job and whenever the arms run out of ready work; parts enter the graph from
-its scans only. ``source`` says what it is; a simulated ground truth says so there.
+its scans only. After a removal that may reveal parts, a scanner that ``ScansArea`` is asked for
+the removed part's footprint only (the first look at a layer and the side's last stay whole scans).
+``source`` says what it is; a simulated ground truth says so there.
 
 A ``RunListener`` is told every action's start and end, every scan's start and end, and every change
 of what is known (a part done, seen, re-opened, vanished, a turn); the journal and the progress
@@ -38,6 +40,17 @@ class LooksAgain(Protocol):
 
     def look_again(self, side: str) -> Sequence[PartInstance]:
         """The parts seen now on ``side``, as ``scan`` reports them, looked for from the other viewpoints."""
+        ...
+
+
+@runtime_checkable
+class ScansArea(Protocol):
+    """A scanner that can look at part of the device only: the area a removal revealed (the loop
+    asks it there instead of a whole scan)."""
+
+    def scan_area(self, side: str, bbox: tuple[float, float, float, float], height: float) -> Sequence[PartInstance]:
+        """The parts seen now on ``side``, as ``scan`` reports them, from the views that cover the world
+        x/y box ``bbox`` (xmin, ymin, xmax, ymax) at ``height``; parts elsewhere may be left out."""
         ...
 
 

@@ -3,7 +3,9 @@ there reaches; an action at the device whose space (grown by the cell's safety m
 every arm able to do it, where another arm stands idle at its home (its retract pose: an idle arm
 goes home and waits there, so such a job would wait for ever); an arm that no template uses. Each
 finding is located in the cell file: the bin, the home, the margin, the reach or the arm to change.
-Work no arm with its capability reaches at all is found too.
+Work no arm with its capability reaches at all is found too, within its declared reach and by its
+model's joints (``engine.cell.arm_reach``: the tool tip at every pose of the work, the tool straight
+down), where a 5-DoF arm's wrist or its links fall short of a reach the cell gives it.
 
 An action is tried at the device holder and, where the caller gives them (the pack's scenes), at
 each part its label's templates act on: it is always blocked where every arm able to do it (with
@@ -17,6 +19,7 @@ from dataclasses import dataclass, replace
 from engine.actions.factory import Action, ActionFactory
 from engine.actions.travel import end_pose
 from engine.actions.workspace import Box, action_space, box_overlaps, standing_box
+from engine.cell.arm_reach import REACHED, reach_miss
 from engine.cell.model import Arm, Cell
 from engine.errors import Severity
 from engine.geometry import Vec3
@@ -53,10 +56,12 @@ def cell_misfits(pack: Pack, cell: Cell, parts: Sequence[tuple[str, PartInstance
     found: list[Finding] = []
     blames: list[Blame] = []
     out_of_reach: dict[str, list[str]] = {}  # capability -> the places no arm with it reaches
+    work: list[tuple[Action, str]] = []  # every action tried, and where
     at_holder = f"the device holder {_shown(cell.holder)}"
     for template in pack.templates.values():
         found += _unreachable_bins(template, cell)
         action = factory.resolve(template, None, position=cell.holder)
+        work.append((action, at_holder))
         blames += _always_blocked(factory, action, cell, cell.holder, at_holder)
         if not _reaching(cell, template.capability, cell.holder):
             out_of_reach.setdefault(template.capability, []).append(at_holder)
@@ -64,11 +69,13 @@ def cell_misfits(pack: Pack, cell: Cell, parts: Sequence[tuple[str, PartInstance
         here = part.position  # each action of the chain starts where the one before it left the tool
         for name in pack.labels[part.label].actions:
             action = factory.resolve(pack.templates[name], part)
+            work.append((action, f"{part.id} of {source}"))
             blames += _always_blocked(factory, action, cell, here, f"{part.id} of {source}")
             if not _reaching(cell, action.capability, part.position):
                 out_of_reach.setdefault(action.capability, []).append(f"{part.id} of {source}")
             here = end_pose(action, here)
-    return [*found, *_unreached(out_of_reach, cell), *_blamed(blames, cell), *_unused_arms(pack, cell)]
+    return [*found, *_unreached(out_of_reach, cell), *_joints_short(factory, work, cell), *_blamed(blames, cell),
+            *_unused_arms(pack, cell)]
 
 
 def _reaching(cell: Cell, capability: str, target: Vec3) -> list[Arm]:
@@ -89,6 +96,58 @@ def _unreached(out_of_reach: dict[str, list[str]], cell: Cell) -> list[Finding]:
         found.append((("arms", nearest.name, "reach"), f"no arm with '{capability}' reaches {_listed(places)}: "
                       f"{nearest.name} reaches {nearest.reach:g} m and the device holder lies "
                       f"{math.dist(nearest.base, target):.2f} m from its base; that work would wait for ever", "error"))
+    return found
+
+
+Pose = tuple[str, Vec3, str]  # (capability, tool tip, what puts it there)
+
+
+def _work_poses(factory: ActionFactory, work: Sequence[tuple[Action, str]]) -> list[Pose]:
+    """Every pose the work puts a tool tip at: each step's of each action (and of its hold's take
+    hold and let go), with the capability that does it."""
+    poses: list[Pose] = []
+    for action, place in work:
+        pieces = [action, *(factory.hold_pair(action) if action.hold is not None else ())]
+        for piece in pieces:
+            poses += [(piece.capability, step.pose, f"{step.primitive} of template '{piece.template}' at {place}")
+                      for step in piece.steps if step.pose is not None]
+    return poses
+
+
+def _extremes(arm: Arm, poses: Sequence[Pose]) -> list[Pose]:
+    """The poses at the edges of what ``arm`` is asked to reach: farthest and nearest from its
+    base axis, highest and lowest, and the corners between (a reach is round the base axis)."""
+    def out(pose: Pose) -> float:
+        return math.hypot(pose[1][0] - arm.base[0], pose[1][1] - arm.base[1])
+
+    keys = [out, lambda p: -out(p), lambda p: p[1][2], lambda p: -p[1][2],
+            lambda p: out(p) + p[1][2], lambda p: out(p) - p[1][2]]
+    edges = [max(poses, key=key) for key in keys]
+    return list({pose[1]: pose for pose in edges}.values())
+
+
+def _joints_short(factory: ActionFactory, work: Sequence[tuple[Action, str]], cell: Cell) -> list[Finding]:
+    """Poses of the work within an arm's declared reach that no arm with the capability reaches by
+    its model's joints (tool straight down), tried at the edges of each arm's work; located at
+    the model of the arm that comes nearest."""
+    poses = _work_poses(factory, work)
+    found: list[Finding] = []
+    for capability in sorted({p[0] for p in poses}):
+        arms = cell.arms_with(capability)
+        mine = [p for p in poses if p[0] == capability and any(math.dist(a.base, p[1]) <= a.reach for a in arms)]
+        if not arms or not mine:
+            continue
+        tried = {p[1]: p for arm in arms for p in _extremes(arm, mine)}
+        short = [(min((reach_miss(arm, tip), arm.name) for arm in arms), pose) for tip, pose in tried.items()]
+        short = sorted((miss, pose) for miss, pose in short if miss[0] > REACHED)
+        if not short:
+            continue
+        (miss, nearest), (_, tip, what) = short[0]
+        arm = cell.arms[nearest]
+        found.append((("arms", nearest, "model"), f"no arm with '{capability}' can put its tool tip at {_shown(tip)} "
+                      f"({what}) with the tool straight down: the joints of {nearest}'s {arm.model} come "
+                      f"{miss * 1000:.0f} mm short ({len(short)} of the {len(tried)} poses at the edges of the work "
+                      f"missed); move the arm's base or the work, or use a model that reaches it", "error"))
     return found
 
 

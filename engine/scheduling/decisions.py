@@ -12,13 +12,15 @@ import operator
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import replace
 
-from engine.actions.factory import Action, ActionFactory, Turn
+from engine.actions.factory import Action, ActionFactory, ResolvedHold, Turn
 from engine.actions.hazards import HazardGuard
 from engine.actions.roles import Role
 from engine.actions.workspace import Box, any_overlap, box_overlaps
 from engine.geometry import Vec3, add, rotate
 from engine.order.sequencer import OrderingPolicy
+from engine.pack.model import Hold
 from engine.scene.sides import centroid, next_side
+from engine.scheduling.ahead import ToolsAhead
 from engine.scheduling.reservations import Reservations
 from engine.scheduling.state import ON_THE_SPOT, Progress, RunState, Start
 from engine.scheduling.windows import Windows
@@ -47,13 +49,14 @@ class Decisions:
         self.state, self.reservations, self.factory = state, reservations, factory
         self.policy, self.order = policy, order
         self.hazards = HazardGuard(state.pack)
-        self.job_ends: dict[tuple[str, int], Vec3 | None] = {}
+        self.job_ends: dict[tuple[str, int, str | None], Vec3 | None] = {}
         self.part_keys: dict[tuple[str, int], tuple[int, ...]] = {}
         self.queued_with = -1  # the work version the queue's keys were made with
         self.finishing: list[str] = []
         self.held_back: list[tuple[str, set[str]]] = []
         self.awaited: tuple[int, list[Box]] | None = None
         self.windows = Windows(state)
+        self.ahead = ToolsAhead(state, reservations, factory, self.part_key)
 
     def _finishing(self) -> list[str]:
         """Arms on the last action of a job that leaves nothing open (no hold to let go of, no job
@@ -88,8 +91,7 @@ class Decisions:
                         continue
                     holder = None
                     if template.hold is not None:
-                        holders = [h for h in free if h != arm
-                                   and template.hold.capability in self.state.arms[h].capabilities]
+                        holders = self.holders(free, arm, template.hold)
                         holder = next((h for h in holders if h not in kept_for), holders[0] if holders else None)
                         if holder is None:
                             continue
@@ -187,12 +189,12 @@ class Decisions:
         progress = state.progress.get(part_id)
         if progress is None:
             progress = state.progress[part_id] = Progress()
-        template_name = state.pack.labels[part.label].actions[progress.index]
+        template_name = progress.template(state.pack.labels[part.label].actions)
         target = part.position if progress.attempt == 0 else add(part.position, rotate(
             part.orientation, state.pack.templates[template_name].retry.offset_for(progress.attempt)))
         key = self._part_key(part.label, state.work(part_id))
-        state.queue.put(part_id, (key, progress.attempt, template_name, self.job_end(part.label, progress.index)),
-                        target)
+        state.queue.put(part_id, (key, progress.attempt, template_name,
+                                  self.job_end(part.label, progress.index, progress.fallback)), target)
 
     def _part_key(self, label: str, work: int) -> tuple[int, ...]:
         """The queue's key of a part of ``label`` that starts a chain of ``work`` parts: the pack's
@@ -202,12 +204,14 @@ class Decisions:
             key = self.part_keys[(label, work)] = (*self.policy.part_key(label, work), -work)
         return key
 
-    def job_end(self, label: str, index: int) -> Vec3 | None:
-        """Where the job that starts at the label's ``index``-th action leaves the arm, when that is
-        a bin (the same for every part of the label); None when it ends at the part."""
+    def job_end(self, label: str, index: int, fallback: str | None = None) -> Vec3 | None:
+        """Where the job that starts at the label's ``index``-th action (or at ``fallback`` in its
+        place) leaves the arm, when that is a bin (the same for every part of the label); None when
+        it ends at the part."""
         state = self.state
-        if (label, index) not in self.job_ends:
+        if (label, index, fallback) not in self.job_ends:
             names = state.pack.labels[label].actions[index:]
+            names = (fallback, *names[1:]) if fallback is not None else names
             capability = state.pack.templates[names[0]].capability
             job = (*names[:1], *itertools.takewhile(
                 lambda n: state.pack.templates[n].capability == capability and state.pack.templates[n].hold is None,
@@ -215,16 +219,17 @@ class Decisions:
             last = next((step for step in reversed(state.pack.templates[job[-1]].steps)
                          if step.primitive in _MOVES), None)
             bin_name = last.params.get("bin") if last is not None and last.primitive == "place" else None
-            self.job_ends[(label, index)] = state.cell.bins.get(bin_name) if bin_name else None
-        return self.job_ends[(label, index)]
+            self.job_ends[(label, index, fallback)] = state.cell.bins.get(bin_name) if bin_name else None
+        return self.job_ends[(label, index, fallback)]
 
     def next_job(self, part_id: str) -> tuple[Action, ...]:
         """The part's next actions that need one capability, resolved once per (step, try)."""
         progress = self.state.progress[part_id]
-        step = (progress.index, progress.attempt)
+        step = (progress.index, progress.attempt, progress.fallback)
         cached = self.state.next_jobs.get(part_id)
         if cached is None or cached[0] != step:
-            chain = self.factory.for_part(self.state.graph, part_id, progress.attempt, progress.index)
+            chain = self.factory.for_part(self.state.graph, part_id, progress.attempt, progress.index,
+                                          progress.fallback)
             # one arm, back to back; an action that needs a hold starts a job of its own
             job = chain[:1] + tuple(itertools.takewhile(
                 lambda a: a.capability == chain[0].capability and a.hold is None
@@ -232,16 +237,27 @@ class Decisions:
             cached = self.state.next_jobs[part_id] = (step, job)
         return cached[1]
 
+    def holders(self, arms: Iterable[str], arm: str, hold: Hold | ResolvedHold) -> list[str]:
+        """The arms of ``arms`` (``arm`` aside) that can hold with ``hold``: its capability, and its
+        tool on or one the rack gives them."""
+        state = self.state
+        return [h for h in arms if h != arm and hold.capability in state.arms[h].capabilities
+                and (hold.tool is None or state.tools[h] == hold.tool or state.cell.can_mount(h, hold.tool))]
+
     def with_tool_change(self, arm: str, job: tuple[Action, ...],
-                         holder: str | None) -> tuple[tuple[Action, ...], str | None]:
+                         holder: str | None) -> tuple[str, tuple[Action, ...], str | None]:
         """``job`` (held by ``holder``) as ``arm`` runs it: behind a tool change where the arm carries
         another tool than the job's. The change and the work it is for go together, so the arm does
         not change back; a held operation's change is a job of its own (the hold wraps the
-        operation alone)."""
-        if job[0].tool is None or job[0].tool == self.state.tools[arm]:
-            return job, holder
-        change = self.factory.tool_change(job[0], job[0].tool)
-        return ((change,), None) if holder is not None else ((change, *job), None)
+        operation alone), and so is the holding arm's, where it carries another tool than the
+        hold's: then the job is that change, on the holder. The arm that runs it, the job, its holder."""
+        if job[0].tool is not None and job[0].tool != self.state.tools[arm]:
+            change = self.factory.tool_change(job[0], job[0].tool)
+            return arm, ((change,) if holder is not None else (change, *job)), None
+        hold = job[0].hold
+        if holder is not None and hold is not None and hold.tool not in (None, self.state.tools[holder]):
+            return holder, (self.factory.tool_change(job[0], hold.tool, hold.capability),), None
+        return arm, job, holder
 
     def reaches(self, arm: str, target: Vec3) -> bool:
         """Whether ``target`` lies within ``arm``'s reach of its base."""
@@ -281,7 +297,25 @@ class Decisions:
                     best, value = other, self._value(other)
         best = self.reservations.give_way(best, held_back)
         employed = {a for start in best for a in (start.arm, start.holder) if a}
+        best += self.changes_ahead(best, [a for a in free if a not in employed])
+        employed |= {start.arm for start in best}
         return best + self.reservations.retreats(free, best, {a for a in free if a not in employed})
+
+    def changes_ahead(self, decided: list[Start], idle: list[str]) -> list[Start]:
+        """The tool changes the free arms of ``idle`` (this decision gives them nothing) make ahead of
+        the work they will likely need them for (``engine.scheduling.ahead``)."""
+        return self.ahead.changes({arm: self._waiting_for(arm) for arm in idle if self.ahead.has_rack(arm)}, decided)
+
+    def _waiting_for(self, arm: str) -> list[str]:
+        """The ready parts whose next job ``arm`` could run but for the space it needs (no hazard holds
+        them back), of its first SPACE_REJECTIONS candidates, as a decision looks at them."""
+        holds = self.state.hazard_holds
+        return [part for _, part, _ in itertools.islice(self.candidates([arm], set()), SPACE_REJECTIONS)
+                if part not in holds]
+
+    def part_key(self, part_id: str) -> tuple[int, ...]:
+        """The queue's key of a part (``_part_key``): the pack's keys, then the longer chain first."""
+        return self._part_key(self.state.graph.instance(part_id).label, self.state.work(part_id))
 
     def _planned_first(self, free: list[str]) -> tuple[str, str, str | None] | None:
         """Of the first PLANNED_CANDIDATES candidates, the one the planned order ranks first."""
@@ -327,7 +361,7 @@ class Decisions:
                 continue  # an arm still at work is given a held job only, with its tool on
             if self._held_back_by_hazard(part_id, job, arm, holder):
                 continue
-            job, holder = self.with_tool_change(arm, job, holder)
+            arm, job, holder = self.with_tool_change(arm, job, holder)
             before = set(in_the_way)
             start = reservations.clear_start(arm, part_id, job, holder, busy, len(job), standing, in_the_way, decided)
             if start is None and in_the_way - before:
@@ -365,7 +399,8 @@ class Decisions:
         state = self.state
         if not self.hazards.active:
             return False
-        why = self.hazards.held_back(job, state.tools[arm], state.tools[holder] if holder else None,
+        hold_tool = job[0].hold.tool if job[0].hold is not None else None
+        why = self.hazards.held_back(job, state.tools[arm], (hold_tool or state.tools[holder]) if holder else None,
                                      state.graph, state.present, state.seen)
         if why is None:
             state.hazard_holds.pop(part_id, None)
@@ -388,10 +423,11 @@ class Decisions:
         return rank, [box for action in self.next_job(part_id) for box in self.reservations.own_boxes(arm, action)]
 
     def decide_turn(self, free: list[str]) -> list[Start]:
-        """Turn the device once every arm is free, if another side has parts waiting."""
+        """Turn the device once every arm is free, if another side has parts waiting and no part the
+        pack expects on this side is still unseen (``turn_held``: the loop looks for it first)."""
         state = self.state
         turn_to = next_side(state.pack, state.side, state.pending)
-        if turn_to is None or state.turn_stopped or len(free) < len(state.arms):
+        if turn_to is None or state.turn_stopped or state.turn_held or len(free) < len(state.arms):
             return []
         name = Turn(state.side, turn_to).name
         if state.pack.reorientation(state.side, turn_to) is None:
@@ -407,7 +443,7 @@ class Decisions:
             return []
         if flip.tool is not None and flip.tool != state.tools[arm]:
             change = self.factory.tool_change(flip, flip.tool)
-            return [Start(arm, None, (change,), None, self.reservations.spaces(arm, (change,)))]
+            return [Start(arm, None, (change,), None, self.reservations.spaces(arm, (change,)), to_side=turn_to)]
         start = Start(arm, None, (flip,), None, self.reservations.spaces(arm, (flip,)), to_side=turn_to)
         standing = self.reservations.standing()
         in_the_way = {a for a, box in standing.items() if a != arm and box_overlaps(box, start.boxes)}

@@ -10,7 +10,7 @@ from engine.actions.workspace import Box
 from engine.geometry import Vec3
 from engine.scheduling.decisions import Decisions
 from engine.scheduling.reservations import Reservations
-from engine.scheduling.state import Spaces
+from engine.scheduling.state import Spaces, Start
 from engine.spatial import PointGrid
 
 
@@ -44,3 +44,11 @@ class FarthestFirst(Decisions):
         ``job_end`` and ``tool`` (see ``Decisions.nearest_first``) are not read."""
         here = self.state.pose[arm]
         return iter(sorted(((0.0, p) for p in grid), key=lambda item: -math.dist(here, grid.point(item[1]))))
+
+
+class ChangesOnNeed(Decisions):
+    """Changes tool only as the job that needs it starts (no change ahead of need, as the scheduler
+    did before ``engine.scheduling.ahead``)."""
+
+    def changes_ahead(self, decided: list[Start], idle: list[str]) -> list[Start]:
+        return []

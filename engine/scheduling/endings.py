@@ -54,7 +54,9 @@ class JobEndings:
             if job.part is not None:
                 state.graph.mark_blocked(job.part, state.blocked[job.part])
         elif action.role is Role.TOOL_CHANGE:
-            if not outcome.success:
+            if not outcome.success and job.part is None and job.to_side is None:
+                state.jammed.add((job.arm, action.tool))  # a change ahead of need: not tried ahead again
+            elif not outcome.success:
                 self._tool_change_failed(job.part, action, outcome)
         elif job.part is None:
             self._turned(job, action, outcome)
@@ -68,7 +70,8 @@ class JobEndings:
             self.lookout.out_of_work()  # what is there to see now?
 
     def _tool_change_failed(self, part_id: str | None, action: Action, outcome: Outcome) -> None:
-        """A tool change that fails blocks what it was for (a part, or the turn of the device)."""
+        """A tool change that fails blocks what it was for (a part, or the turn of the device: a
+        change for the turn names the side it turns to)."""
         state = self.state
         why = f"{action.id} failed: {outcome.reason.value}"  # type: ignore[union-attr]
         if part_id is None:
@@ -83,7 +86,7 @@ class JobEndings:
         state = self.state
         progress = state.progress[part_id]
         progress.index += done
-        progress.attempt = 0
+        progress.attempt, progress.fallback = 0, None
         label = state.graph.instance(part_id).label
         if progress.index >= len(state.pack.labels[label].actions):
             state.present[label] -= 1
@@ -94,15 +97,20 @@ class JobEndings:
             state.listener.removed(part_id, state.executor.clock())
 
     def _failed(self, part_id: str, action: Action, outcome: Outcome, succeeded: int) -> None:
-        """Re-queue with the next pose offset while tries remain; else block the part."""
+        """Re-queue with the next pose offset while tries remain, else with the template's fallback
+        for the failure's reason (``Pack.next_try``); else block the part."""
         state = self.state
         progress = state.progress[part_id]
         progress.index += succeeded
         reason = outcome.reason.value  # type: ignore[union-attr]
         if self.lookout.recovers(part_id, reason):
             return
-        if state.recovery and action.retry.may_retry(reason, action.attempt):
-            progress.attempt = action.attempt + 1
+        label = action.label or ""
+        then = state.pack.next_try(label, action.template, reason, action.attempt) if state.recovery else None
+        if then is not None:
+            template, progress.attempt = then
+            own = template == state.pack.labels[label].actions[progress.index]
+            progress.fallback = None if own else template
             state.graph.mark_failed(part_id, reason)
             return
         why = action.retry.gave_up(action.template, reason, action.attempt)
@@ -135,5 +143,6 @@ class JobEndings:
         state.side, state.turn_attempt = job.to_side, 0  # type: ignore[assignment]
         state.visible = state.pending.pop(state.side, [])
         state.graph.add(state.visible)
+        state.block_in_graph()
         state.listener.turned(state.side, state.executor.clock())
         self.lookout.turned()

@@ -22,6 +22,7 @@ from engine.scheduling.reservations import Reservations
 from engine.scheduling.state import AT_HOME, Job, RunState, Start
 from engine.scheduling.windows import Windows
 
+CLEAR_TOLERANCE = 2e-3  # m: a move clear of a hold that stops this near where it was sent lets the holder go
 Next = Callable[[str, Action, Outcome, bool], bool]  # (arm, action that ended, its outcome, space still owed)
 
 
@@ -201,7 +202,7 @@ class Jobs:
                 state.reserved[arm] = list(self.reservations.spaces(arm, (self.factory.transit(rest[0]), *rest)))
                 self.send(arm, self.factory.transit(rest[0]))
             elif owed:
-                self.send(arm, job.actions[len(job.outcomes)])
+                self._go_next(arm, job)
             elif arm in state.deferred:
                 self._take_turn(arm)
             else:  # after a tool change: the rest of the job reserves its space now
@@ -209,6 +210,38 @@ class Jobs:
             return self._space_freed()
         self.release(arm)
         return True
+
+    def _go_next(self, arm: str, job: Job) -> None:
+        """The job's next action starts, its space reserved already. Where the holder still holds
+        and may let go only once this arm is off the part (a held screw carried to its bin), the
+        move onto that action goes first, as a transit only as far as the point clear of the
+        holder (``Reservations.clearing_point``): the holder lets go there while the action goes
+        on (``_arrived``), unless that move would sweep space another arm has reserved."""
+        state = self.state
+        action = job.actions[len(job.outcomes)]
+        point = self.reservations.clearing_point(job)
+        if point is not None:
+            clear = self.factory.transit(action, to=point)
+            spaces = self.reservations.spaces(arm, (clear, *job.actions[len(job.outcomes):]))
+            apart = {arm, job.holder}
+            others = [box for other, kept in (*state.reserved.items(), *((a, k) for a, (_, k) in state.queued.items()))
+                      if other not in apart for space in kept for box in space]
+            standing = [box for other, box in self.reservations.standing().items() if other not in apart]
+            boxes = [box for space in spaces for box in space]
+            if not any_overlap(boxes, [*others, *standing]):
+                state.reserved[arm] = list(spaces)
+                self.send(arm, clear)
+                return
+        self.send(arm, action)
+
+    def _off_the_part(self, arm: str, job: Job, clear: Action) -> None:
+        """A held job's move clear of the holder ended: the rest of the job's space is reserved from
+        where the arm stopped, and the holder lets go now where the arm stopped where it was sent
+        (within CLEAR_TOLERANCE) and the let-go's space is clear of that rest."""
+        state = self.state
+        state.reserved[arm] = list(self.reservations.spaces(arm, job.actions[len(job.outcomes):]))
+        if math.dist(state.pose[arm], clear.target) <= CLEAR_TOLERANCE and self.reservations.lets_go_apart(job):
+            self._let_go(job)
 
     def _made_way(self, arm: str, outcome: Outcome) -> bool:
         """A waiting arm's move home (``Scheduler._make_way``) ended: its job waits there for its
@@ -285,13 +318,22 @@ class Jobs:
 
     def _arrived(self, arm: str, action: Action, outcome: Outcome, owed: bool) -> bool:
         """A transit ended: the job's next action starts where it left the arm (its space is
-        reserved already); a transit stopped, or stopped on its way, ends the job there (its part
-        back in the queue, or blocked by the stop). True when the arm came free."""
+        reserved already; after a move clear of a hold, the holder lets go meanwhile); a transit
+        stopped, or stopped on its way, ends the job there (its part back in the queue, or blocked
+        by the stop; a hold still on is let go once the arm got clear of it). True when the arm
+        came free."""
         state = self.state
         job = state.running[arm]
+        held = job.holder is not None and not job.let_go_sent  # a move clear of the holder (_go_next)
         if outcome.success and state.stopped is None:
+            if held:
+                self._off_the_part(arm, job, action)
             self.send(arm, job.actions[len(job.outcomes)])
             return self._space_freed()
+        if held and outcome.reason is not FailureReason.STOPPED and state.stopped is None:
+            return self._get_clear(arm)  # it stopped beside the holding arm: home first, then the holder lets go
+        if held:
+            self._let_go(job)
         self.release(arm)
         if outcome.reason is FailureReason.STOPPED and job.part is not None:
             state.blocked[job.part] = f"{TRANSIT} stopped: {outcome.detail}"

@@ -26,6 +26,9 @@ from engine.actions.workspace import (
 from engine.geometry import Vec3
 from engine.scheduling.state import AT_HOME, Job, RunState, Spaces, Start
 
+HOLDS_AHEAD = 4  # ready held parts nearest a hold let go whose next take-hold its arm's move off the part avoids
+HOLDS_NEAR = 0.1  # m round a hold let go where its holder's next holds are looked for
+CLEARING_STEP = 0.01  # m between the points tried on a held job's move off its part (clearing_point)
 SPACE_MEMO = 4096  # spaces (and hold pieces) of jobs kept from one decision to the next (dropped all at once beyond)
 
 
@@ -125,36 +128,52 @@ class Reservations:
         there), where their move home is clear of every reserved space (the space a job waiting at
         the rack claims aside: that job waits for this arm to leave it, so it may cross it) and of
         where the other arms stand: out of the other arm's way, and nearer their next job than a bin
-        at the edge of the cell."""
+        at the edge of the cell. A holder that let go while the job it held goes on (``Jobs._go_next``)
+        waits where it let go, clear of that job, for what the job's end makes ready (the part the
+        held screw freed); a job that needs its space sends it home (``in_the_way``)."""
         state = self.state
         state.in_the_way = set()
         moving = {a for start in decided for a in (start.arm, start.holder) if a}
         taken = [*self.busy(claims=False), *(box for start in decided for box in start.boxes)]
         later = self.deferred_space(decided, "")
         retreats = []
+        waiting_by = {job.holder for job in state.running.values() if job.let_go_sent}
         for arm in sorted(idle):
-            if arm not in free or arm in moving or math.dist(state.pose[arm], state.arms[arm].home) <= AT_HOME:
+            if arm not in free or arm in moving or arm in waiting_by \
+                    or math.dist(state.pose[arm], state.arms[arm].home) <= AT_HOME:
                 continue
             state.retreats += 1
             retreat = self.factory.retreat(state.arms[arm], state.retreats)
-            spaces = self.spaces(arm, (retreat,))
-            boxes = [box for space in spaces for box in space]
-            if not any_overlap(boxes, taken) and not self.home_crosses(arm, boxes, moving) \
-                    and not any_overlap(self.stops(arm, (retreat,)), later):
+            spaces = self.clear_alone(arm, retreat, state.arms[arm].home, taken, moving, later)
+            if spaces is not None:
                 retreats.append(Start(arm, None, (retreat,), None, spaces))
-                taken.extend(boxes)
+                taken.extend(box for space in spaces for box in space)
         return retreats
 
-    def home_crosses(self, arm: str, boxes: list[Box], apart: Iterable[str]) -> set[str]:
-        """The arms standing still (but ``apart``) that ``arm``'s straight move home, whose space is
-        ``boxes``, would pass too close to: where their boxes meet, the tools themselves are tested
-        (``move_passes``), so two idle arms whose boxes each meet the other's move home do not both
-        wait for ever when one of them can pass."""
+    def clear_alone(self, arm: str, action: Action, to: Vec3, taken: list[Box], moving: set[str],
+                    later: list[Box]) -> Spaces | None:
+        """The spaces of ``action``, an idle ``arm``'s straight move of its own to ``to`` (home, or
+        the rack for a change ahead of need), where they are clear of ``taken``, of where the arms
+        standing still (but ``moving``) stand, and its stops of ``later`` (the later space of
+        deferring jobs); else None."""
+        spaces = self.spaces(arm, (action,))
+        boxes = [box for space in spaces for box in space]
+        if any_overlap(boxes, taken) or self.home_crosses(arm, boxes, moving, to) \
+                or any_overlap(self.stops(arm, (action,)), later):
+            return None
+        return spaces
+
+    def home_crosses(self, arm: str, boxes: list[Box], apart: Iterable[str], to: Vec3 | None = None) -> set[str]:
+        """The arms standing still (but ``apart``) that ``arm``'s straight move home (or to ``to``),
+        whose space is ``boxes``, would pass too close to: where their boxes meet, the tools themselves
+        are tested (``move_passes``), so two idle arms whose boxes each meet the other's move home do
+        not both wait for ever when one of them can pass."""
         state = self.state
-        here, home, tool, margin = state.pose[arm], state.arms[arm].home, state.arms[arm].tool, state.cell.margin
+        here, tool, margin = state.pose[arm], state.arms[arm].tool, state.cell.margin
+        end = state.arms[arm].home if to is None else to
         return {other for other, box in self.standing().items()
                 if other != arm and other not in apart and box_overlaps(box, boxes)
-                and not move_passes(here, home, tool, state.pose[other], state.arms[other].tool, margin)}
+                and not move_passes(here, end, tool, state.pose[other], state.arms[other].tool, margin)}
 
     def clear_start(self, arm: str, part_id: str, job: tuple[Action, ...], holder: str | None,
                     busy: list[Box], reserve: int, standing: Mapping[str, Box],
@@ -347,6 +366,54 @@ class Reservations:
             return False
         met, clear_of = kept
         return any(box is met for box in busy) and (clear_of is None or stands <= clear_of)
+
+    def clearing_point(self, job: Job) -> Vec3 | None:
+        """Where the operating arm of a held job, its held operation done, is clear of the holding
+        arm: the first point (every CLEARING_STEP) on its move onto the job's next action from
+        which the rest of that action's space is clear of what the holder still has reserved (its
+        let-go), so the holder may let go there while that action goes on. None where no point
+        short of the action's first pose is (or the job has no next action, or no hold on)."""
+        state = self.state
+        hold = [box for space in state.reserved.get(job.holder or "", []) for box in space]
+        if job.holder is None or job.let_go_sent or not hold or len(job.outcomes) >= len(job.actions):
+            return None
+        action, here = job.actions[len(job.outcomes)], state.pose[job.arm]
+        first = next((s.pose for s in action.steps if s.pose is not None), None)
+        if first is None:
+            return None
+        tool, margin, own = state.arms[job.arm].tool, state.cell.margin, self.own_boxes(job.arm, action)
+        pieces = math.ceil(math.dist(here, first) / CLEARING_STEP)
+        points = [(here[0] + (first[0] - here[0]) * f, here[1] + (first[1] - here[1]) * f,
+                   here[2] + (first[2] - here[2]) * f) for f in (k / pieces for k in range(1, pieces))]
+        for keep_clear in ([*hold, *self._next_holds(job)], hold):  # clear of the holder's next hold too, if it can be
+            point = next((p for p in points if not any_overlap(action_space(action, p, tool, margin, own), keep_clear)),
+                         None)
+            if point is not None:
+                return point
+        return None
+
+    def _next_holds(self, job: Job) -> list[Box]:
+        """The space the holder of ``job`` would sweep taking its next hold from where its let-go
+        leaves it: the take-holds of the HOLDS_AHEAD ready parts nearest the held one, within
+        HOLDS_NEAR of it (no arm on them), whose next action needs a hold."""
+        state = self.state
+        if job.holder is None or job.let_go is None or job.part is None:
+            return []
+        here, worked, ready = state.graph.instance(job.part), state.worked_on(), state.graph.ready
+        labels = [name for name, label in state.pack.labels.items()
+                  if any(state.pack.templates[action].hold is not None for action in label.actions)]
+        held = []
+        for part in state.graph.index.near(labels, here, HOLDS_NEAR):
+            progress = state.progress.get(part.id)
+            names = state.pack.labels[part.label].actions
+            if part.id in ready and part.id not in worked and progress is not None and progress.index < len(names) \
+                    and state.pack.templates[names[progress.index]].hold is not None:
+                held.append((math.dist(here.position, part.position), part.id, progress))
+        at, boxes = end_pose(job.let_go, state.pose[job.holder]), []
+        for _, part_id, progress in sorted(held)[:HOLDS_AHEAD]:
+            action = self.factory.for_part(state.graph, part_id, progress.attempt, progress.index)[0]
+            boxes += [box for space in self.spaces(job.holder, self.hold_pair(action)[:1], at) for box in space]
+        return boxes
 
     def lets_go_apart(self, job: Job) -> bool:
         """Whether the holder may let go as the held operation ends, while the operating arm goes

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 
 from engine.actions.factory import ActionFactory
 from engine.actions.workspace import any_overlap
@@ -44,11 +45,14 @@ class Scheduler:
         self.policy = OrderingPolicy(pack)
         self.reservations_kind, self.decisions_kind = reservations, decisions
 
-    def run(self, scene: Scene) -> RunResult:
+    def run(self, scene: Scene, blocked: Mapping[str, str] | None = None) -> RunResult:
         """Dispatch on the executor's concurrent protocol and take each outcome back as it comes,
-        until nothing runs and nothing more can start."""
+        until nothing runs and nothing more can start. ``blocked`` parts (part -> why) are never
+        started, on whatever side they are, and hold up what comes after them."""
         self.refuse_unsupported()
-        self.reset(scene)
+        state = self.reset(scene)
+        state.blocked.update(blocked or {})
+        state.block_in_graph()
         return self.cycle()
 
     def reset(self, scene: Scene, *, load: bool = True, listener: RunListener | None = None,
@@ -108,6 +112,10 @@ class Scheduler:
                 needs.setdefault(step.primitive, set()).add(template.name)
             if template.tool is not None:
                 needs.setdefault("tool_change", set()).add(f"{template.name} (its tool)")
+            if template.hold is not None and template.hold.tool is not None:
+                needs.setdefault("tool_change", set()).add(f"{template.name} (its hold's tool)")
+            if template.hold is not None and template.hold.motion is not None:
+                needs.setdefault("lift", set()).add(f"{template.name} (its hold's motion)")
         missing = sorted(set(needs) - self.executor.primitives)
         if missing:
             shown = "; ".join(f"{m} (in {', '.join(sorted(needs[m]))})" for m in missing)

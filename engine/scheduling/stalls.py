@@ -38,7 +38,7 @@ class StallReasons:
         part = state.graph.instance(part_id)
         progress = state.progress.setdefault(part_id, Progress())
         chain = state.pack.labels[part.label].actions
-        capability = state.pack.templates[chain[progress.index]].capability
+        capability = state.pack.templates[progress.template(chain)].capability
         done = progress.index or part_id in self.started
         how_far = f"{STARTED} ({progress.index} of {len(chain)} actions done)" if done else NEVER_STARTED
         arms = sorted(a.name for a in state.cell.arms_with(capability))
@@ -71,12 +71,13 @@ class StallReasons:
             return f"{what}: {arm} is still busy"
         holder = None
         if job[0].hold is not None:
-            capability = job[0].hold.capability
-            holders = [h for h in state.free_arms() if h != arm and capability in state.arms[h].capabilities]
+            hold = job[0].hold
+            holders = self.decisions.holders(state.free_arms(), arm, hold)
             if not holders:
-                return f"{what} needs another free arm with '{capability}' to hold, and none is free"
+                with_tool = f" and tool '{hold.tool}'" if hold.tool else ""
+                return f"{what} needs another free arm with '{hold.capability}'{with_tool} to hold, and none is free"
             holder = holders[0]
-        job, holder = self.decisions.with_tool_change(arm, job, holder)
+        arm, job, holder = self.decisions.with_tool_change(arm, job, holder)
         reservations.new_decision([])
         in_the_way: set[str] = set()
         start = reservations.clear_start(arm, part_id, job, holder, reservations.busy(), len(job),

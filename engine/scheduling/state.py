@@ -38,6 +38,11 @@ class Progress:
 
     index: int = 0    # the next action of the part's chain
     attempt: int = 0  # which try of that action comes next
+    fallback: str | None = None  # the template tried in that action's place after a failure (None: its own)
+
+    def template(self, chain: tuple[str, ...]) -> str:
+        """The template of the next try: the fallback that took over, else the chain's own action."""
+        return self.fallback or chain[self.index]
 
 
 @dataclass(frozen=True)
@@ -62,7 +67,7 @@ class Start:
     holder: str | None
     spaces: Spaces       # each action's space, the move onto it included
     hold_spaces: Spaces = ()  # the holder's: take hold, then hold and let go
-    to_side: str | None = None
+    to_side: str | None = None  # the side a reorientation (or the tool change made for it) turns up
     queued: bool = False  # decided while its arm finishes a job: the holder takes hold meanwhile
     defers: bool = False  # it reserves its first action's space alone, each later action's when due
     keeps: Kept | None = None  # the arm kept for the time window this job opens (engine.scheduling.windows)
@@ -79,7 +84,7 @@ class Job:
     arm: str
     part: str | None
     actions: tuple[Action, ...]
-    to_side: str | None = None  # set for a reorientation
+    to_side: str | None = None  # set for a reorientation, and for the tool change made for one
     outcomes: list[tuple[Action, Outcome]] = field(default_factory=list)
     holder: str | None = None         # the arm holding for the first action, if it needs a hold
     let_go: Action | None = None      # the holder's release
@@ -143,13 +148,15 @@ class RunState:
         self.work = WorkCache(self.graph)
         self.queue = ReadyParts()
         self.dirty: set[str] = set()  # parts whose place in the queue may have changed
-        self.next_jobs: dict[str, tuple[tuple[int, int], tuple[Action, ...]]] = {}  # part -> (step, try): its job
+        # part -> its job, with the (step, try, fallback) it was made for
+        self.next_jobs: dict[str, tuple[tuple[int, int, str | None], tuple[Action, ...]]] = {}
         self.side = starting_side(pack, scene.side)
         self.pending = split_by_side(pack, scene.instances)
         self.visible = self.pending.pop(self.side, [])
         self.graph.add(self.visible)
         self.turn_attempt = 0
         self.turn_stopped: tuple[str, str] | None = None  # (reorientation, why) once it cannot go on
+        self.turn_held: str | None = None  # why the turn waits: parts the pack expects up here, unseen
         self.hold_failures: dict[str, int] = {}
         self.now = executor.clock()
         self.pose = {name: arm.home for name, arm in self.arms.items()}
@@ -165,6 +172,7 @@ class RunState:
         self.claimed: dict[str, list[tuple[Box, ...]]] = {}  # arm at the rack -> the space its job waits for
         self.deferred: dict[str, list[tuple[Box, ...]]] = {}  # arm -> its job's later actions' spaces, taken when due
         self.kept_for: dict[str, Kept] = {}  # arm -> the time window it is kept for
+        self.jammed: set[tuple[str, str | None]] = set()  # (arm, tool) whose change ahead of need failed
         self.rank: dict[str, int] = {}  # arm -> when its deferring job was decided: earlier jobs go first
         self.ranks = itertools.count()
         self.waiting: set[str] = set()  # arms waiting in a job for the space of its next action
@@ -182,6 +190,12 @@ class RunState:
         self.blocked: dict[str, str] = {}
         self.decision_seconds: list[float] = []
         self.started: list[tuple[str, str]] = []
+
+    def block_in_graph(self) -> None:
+        """Mark each ``blocked`` part the graph holds (the side up's) blocked there too."""
+        for part_id, why in self.blocked.items():
+            if part_id in self.graph and part_id not in self.graph.blocked:
+                self.graph.mark_blocked(part_id, why)
 
     def free_arms(self) -> list[str]:
         """The arms that neither run a job nor hold for one."""

@@ -134,6 +134,9 @@ class _ModelMeaning:
     def check_solid(self, part_id: str, part: dict[str, Any]) -> None:
         path = ("parts", part_id)
         size, center, shape = part["size"], part["center"], part["shape"]
+        if "adhesive" in part and "host" not in part:
+            self.error((*path, "adhesive"), f"part '{part_id}' has no host (it sits in the holder), so there is "
+                                            "nothing it is glued to; glue a part to its host instead")
         if shape == "disc" and abs(size[0] - size[1]) > _TOLERANCE:
             self.error((*path, "size"), f"a disc's size must have x == y (its diameter); got {size[0]} and {size[1]}")
         tray_keys = [k for k in ("wall", "floor", "hub") if k in part]

@@ -7,6 +7,10 @@ stays in the device). A fastener may instead be undone where it is: a screw loos
 a ``rotate`` (state ``loosened``), a connector pulled or pried off its socket (state ``unplugged``);
 it stays in the device, seen by a scan in that state, and holds nothing from then on.
 
+A glued part (a device model's ``adhesive``) is held by its glue as well, until the glue lets go
+(``sim.adhesive``: cut while soft from a recent heat, or its pull tabs pulled); the executor tells
+its joint of each heat, cut and pull on the part.
+
 What holds a part comes from one of two places:
 
 - a device model's relations (``Fastening.of_model``): a screw holds its host and the part it
@@ -21,13 +25,14 @@ Both are decided apart from the pack's rules.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from engine.errors import EgrapError
 from engine.pack.model import Pack
 from engine.scene.model import PartInstance
 from engine.spatial import GridIndex
+from sim.adhesive import Adhesive, GlueJoint
 
 if TYPE_CHECKING:  # a model's relations are read from it; the device needs nothing else of the sim
     from sim.model import DeviceModel
@@ -43,12 +48,13 @@ class Fastening:
     """What holds what in one device: ``holds`` (a fastener -> the parts it holds while fastened),
     ``hosts`` (a captive screw or a connector -> the part it is mounted on and leaves with),
     ``captive`` (screws that stay in their host once loosened), ``undone`` (a fastener -> the state it
-    is left in once undone)."""
+    is left in once undone), ``glue`` (a glued part -> its adhesive)."""
 
     holds: Mapping[str, tuple[str, ...]]
     hosts: Mapping[str, str]
     captive: frozenset[str]
     undone: Mapping[str, str]
+    glue: Mapping[str, Adhesive] = field(default_factory=dict)
 
     @classmethod
     def of_model(cls, model: DeviceModel) -> Fastening:
@@ -58,7 +64,7 @@ class Fastening:
         undone = {p.id: LOOSENED if p.is_screw else UNPLUGGED for p in parts
                   if p.is_screw or p.connector is not None}
         return cls(holds, {p.id: p.host for p in parts if p.host is not None and (p.captive or p.connector)},
-                   frozenset(p.id for p in parts if p.captive), undone)
+                   frozenset(p.id for p in parts if p.captive), undone, model.glued())
 
 
 class KinematicDevice:
@@ -79,6 +85,7 @@ class KinematicDevice:
         self.gone_at: dict[str, float] = {}
         self.undone_at: dict[str, tuple[str, float]] = {}  # part -> (state, since when)
         self.fastening = fastening
+        self.glue = {p: GlueJoint(a) for p, a in fastening.glue.items()} if fastening else {}
         self._fasteners: dict[str, GridIndex] = {}  # side -> fastener positions (geometry only)
         self._undone: dict[str, str] = {}  # fastener -> the state it is left in once undone
         fastener_labels = {name for name, label in pack.labels.items() if label.category in fastener_categories}
@@ -92,7 +99,7 @@ class KinematicDevice:
                 self._fasteners.setdefault(side, GridIndex()).insert(part.id, (x, y, x, y))
                 self._undone[part.id] = LOOSENED
         if fastening is not None:
-            strangers = sorted(set(fastening.hosts) - set(self.parts))
+            strangers = sorted((set(fastening.hosts) | set(fastening.glue)) - set(self.parts))
             if strangers:
                 raise EgrapError(f"executor 'kinematic': the device's relations name part(s) "
                                  f"{', '.join(strangers[:5])} that are not among the parts it was given")

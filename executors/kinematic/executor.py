@@ -13,7 +13,9 @@ a picked part) that a fastener still in place holds ends in a resistance stop,
 as on the real cell (see ``device``); so does prying it open or pulling it while
 one holds it. An action that carries its part to a bin takes it out; one that
 does not may undo a fastener in place (a screw loosened, a connector unplugged),
-which stays, in its new state, and holds nothing more.
+which stays, in its new state, and holds nothing more. A glued part's adhesive resists a lift, pry
+or pull of it as a fastener does, until a ``cut`` while the glue is soft from a ``heat`` lets it go
+(a cut of hard glue ends in a resistance stop at the cut) or a ``pull`` draws its pull tabs out.
 """
 from __future__ import annotations
 
@@ -38,6 +40,7 @@ from engine.protocols.plugins import check_options
 from engine.records import FailureReason, Outcome
 from engine.scene.model import PartInstance
 from executors.kinematic.device import Fastening, KinematicDevice
+from sim.adhesive import GlueJoint
 
 if TYPE_CHECKING:  # a journal is replayed into it; building one needs neither the journal nor the scheduler
     from engine.loop.journal import JournalState
@@ -91,11 +94,24 @@ class KinematicSettings:
     gripper_m_per_s: float = 0.05      # a gripper closing from its opening width
     grip_settle_s: float = 0.3         # a gripper's force building up
     default_change_s: float = 5.0      # a tool change in a cell whose rack gives no time
+    cut_m_per_s: float = 0.01          # a blade drawn through an adhesive joint (the sim's guarded speed)
 
 
 def parse_fault_rates(items: Sequence[str]) -> FaultRates:
     """``["failed_engagement=0.1", ...]`` -> FaultRates; a usage error names the valid faults."""
     return FaultRates(**parse_rates(items, [f.name for f in fields(FaultRates)]))
+
+
+def _work_glue(glue: GlueJoint, step: ResolvedStep, starts: float, ends: float) -> bool:
+    """Tell a glued part's joint of a step on the part (a heat, a cut, a pull on its tabs); False
+    when a cut met hard glue."""
+    if step.primitive == "heat":
+        glue.heat(float(step.params["temperature"]), float(step.params["seconds"]), ends)
+    elif step.primitive == "cut":
+        return glue.cut(starts, ends)
+    elif step.primitive == "pull":
+        glue.pull_tabs(starts)
+    return True
 
 
 class KinematicExecutor(DiscreteEventExecutor):
@@ -177,6 +193,10 @@ class KinematicExecutor(DiscreteEventExecutor):
         elif step.primitive == "tool_change":
             rack = self.cell.tool_rack if self.cell else None
             seconds += rack.change_time if rack else self.settings.default_change_s
+        elif step.primitive == "heat":
+            seconds += float(params["seconds"])
+        elif step.primitive == "cut":
+            seconds += float(params["length"]) / self.settings.cut_m_per_s
         return seconds
 
     def turn_time(self, before: tuple[float, float, float, float] | None,
@@ -219,10 +239,18 @@ class KinematicExecutor(DiscreteEventExecutor):
                 here = step.pose
                 first = False
             picked = picked or step.primitive in ("pick", "grasp")
-            moves = step.primitive in _MOVES_THE_PART or (picked and step.primitive == "place")
+            glue = None if part is None else device.glue.get(part.id)
+            if glue is not None and not _work_glue(glue, step, step_starts, start_time + elapsed):
+                return Outcome(action.id, arm.name, False, elapsed, here, FailureReason.RESISTANCE_STOP,
+                               f"simulated resistance_stop at cut: the adhesive under {action.part} is hard "
+                               f"({glue.why_hard(step_starts)})", started_at=start_time, steps=tuple(steps))
+            tabs = glue is not None and step.primitive == "pull" and glue.adhesive.pull_tabs
+            moves = (step.primitive in _MOVES_THE_PART and not tabs) or (picked and step.primitive == "place")
             if part is not None and moves and not lifted:
                 lifted = True
                 holders = device.holding(part, step_starts)  # felt as the part starts to move
+                if glue is not None and glue.holds(step_starts):
+                    holders.append(f"adhesive ({glue.adhesive.strength_n:g} N)")
                 if holders:
                     return Outcome(action.id, arm.name, False, elapsed, here, FailureReason.RESISTANCE_STOP,
                                    f"simulated resistance_stop at {step.primitive}: {', '.join(holders)} "

@@ -292,7 +292,7 @@ class SimExecutor(Executor):
             self.succeeded.append(action)
         self._ready.append(Outcome(action.id, began.arm, failure is None, finished - began.started, end_pose,
                                    None if failure is None else failure[0], "" if failure is None else failure[1],
-                                   started_at=began.started, steps=began.steps))
+                                   started_at=began.started, steps=began.steps, frames=began.frames))
 
 
 def _on_tool(location: str) -> str:

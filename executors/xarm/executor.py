@@ -10,14 +10,19 @@ A fault the controller reports (an error code, a lost connection, a timeout) sto
 once; process failures (no engagement, slip, lost suction, resistance) are Outcomes the
 scheduler may retry. A stop goes to every arm at once, each on its own thread, and waits at most
 ``STOP_BOUND`` for them: per arm it switches the screwdriver off through the controller's
-immediate path (``sync=False``: not queued behind the motion), then sends ``emergency_stop`` to
-an arm that is moving or has an error and ``set_state(4)`` to one at rest; the vacuum stays as
-it is, so a held part is not dropped. The SDK is told not to hold GPIO writes while an arm is
-paused (``check_is_pause=False``: the controller queues them instead), so no write waits for a
-paused arm to resume. A link monitor looks at every arm ``LINK_POLL`` times a second while the
-cell runs and stops every arm when a connection is lost or the controller's reports (5 a second)
-have been silent for ``REPORT_SILENCE``: a stalled link, which the SDK itself notices only when a
-reply times out (10 s for a move). ``shutdown()`` stops (if not stopped yet) and disconnects.
+immediate path (``sync=False``: not queued behind the motion), and so the heater, then sends ``emergency_stop`` to
+an arm that is moving or has an error and ``set_state(4)`` to one at rest, as the controller's
+last report tells (nothing is asked over the link first); the vacuum stays as it is, so a held
+part is not dropped. The SDK is told not to hold GPIO writes while an arm is paused
+(``check_is_pause=False``: the controller queues them instead), so no write waits for a paused
+arm to resume. A link monitor looks at every arm every ``LINK_POLL`` s while the cell runs and
+stops every arm when a controller reports an error code or a pause (state 3), whatever the arm
+is doing, when a connection is lost or closed by the controller (a look at the SDK's sockets:
+``sdk.link_closed``), or when the controller's reports (5 a second) have been silent for
+``REPORT_SILENCE`` and none waits unread (``sdk.report_waiting``; a report that came and that this
+process's busy threads have not read yet is no silence of the link's): a stalled link, which the
+SDK itself notices only when a reply times out (10 s for a move). ``shutdown()`` stops (if not
+stopped yet) and disconnects.
 
 A first run on a real cell takes the options ``speed_scale`` (every motion's speed and
 acceleration times it, above 0 and at most 1), ``step`` (the operator asked on the terminal before
@@ -41,6 +46,7 @@ from engine.protocols.plugins import check_options
 from engine.records import FailureReason, Outcome
 from executors.threaded import ThreadedExecutor
 from executors.xarm import sdk
+from executors.xarm.codes import error_message, error_reason, warning_message
 from executors.xarm.frames import MM, pose_refusal, to_world
 from executors.xarm.link import CellStopped, ControllerFault, Link
 from executors.xarm.motions import FirstRun, Motions, OperatorStop, StepFailed, write_call
@@ -49,8 +55,9 @@ from executors.xarm.step_prompt import Stepper, TerminalStepper
 log = logging.getLogger(__name__)
 ControllerFactory = Callable[[Arm], Any]  # an unconnected XArmAPI (or a stand-in) for one arm
 STOP_BOUND = 2.5  # s a stop waits for every arm's stop calls before it returns
-LINK_POLL = 0.05  # s between two looks of the link monitor
-REPORT_SILENCE = 1.0  # s without a report from a controller that count as a stalled link
+LINK_POLL = 0.02  # s between two looks of the link monitor
+REPORT_SILENCE = 0.35  # s without a report (due every 0.2 s) from a controller that count as a stalled link
+PAUSED = 3  # the controller's state of an arm paused
 COLLISION_SENSITIVITIES = range(6)  # what the SDK's set_collision_sensitivity asserts: 0 (off) to 5
 
 
@@ -157,13 +164,9 @@ class XArmExecutor(ThreadedExecutor):
         link.call("clean_warn")
         error, warning = link.error_codes()
         if error:
-            from executors.xarm.codes import error_message
-
             raise EgrapError(f"arm '{arm.name}': {error_message(error)} remains after clean_error; "
                              f"clear its cause at the arm before running")
         if warning:
-            from executors.xarm.codes import warning_message
-
             log.warning("arm '%s': %s remains after clean_warn", arm.name, warning_message(warning))
         link.call("motion_enable", enable=True)
         link.call("set_mode", 0)
@@ -235,6 +238,9 @@ class XArmExecutor(ThreadedExecutor):
                 self.stepper.stopped()
             return ended(FailureReason.STOPPED, str(stop))
         except CellStopped:
+            error = sdk.reported_error(motions.link.controller)
+            if error:  # the stop this arm's own error caused: the action ends for that error
+                return ended(error_reason(error), f"stopped: {self.stop_reason}")
             return ended(FailureReason.STOPPED, f"stopped: {self.stop_reason}")
         except ControllerFault as fault:
             if fault.fault.fatal:
@@ -247,20 +253,35 @@ class XArmExecutor(ThreadedExecutor):
         if link is None:
             return None
         address = arm.controller.ip  # type: ignore[union-attr]
-        if not link.controller.connected:
+        if not link.controller.connected or sdk.link_closed(link.controller):
             return f"arm '{arm.name}': the connection to the controller at {address} is lost"
         silent = sdk.report_age(link.controller)
-        if silent is not None and silent > REPORT_SILENCE:
+        if silent is not None and silent > REPORT_SILENCE and not sdk.report_waiting(link.controller):
             return f"arm '{arm.name}': no report from the controller at {address} for {silent:.1f} s (a stalled link)"
         return None
 
+    def _reported_fault(self, arm: Arm) -> str | None:
+        """The error code or pause ``arm``'s controller reports (None: neither), read from its
+        last report: nothing is sent."""
+        link = self.links.get(arm.name)
+        if link is None:
+            return None
+        error = sdk.reported_error(link.controller)
+        if error:
+            return f"arm '{arm.name}': the controller reports {error_message(error)}"
+        if getattr(link.controller, "state", None) == PAUSED:
+            return f"arm '{arm.name}': the controller reports the arm paused (state 3)"
+        return None
+
     def _monitor_links(self, cell: Cell) -> None:
-        """Stop every arm at the first problem ``_health`` finds, until the cell is stopped."""
+        """Stop every arm at the first fault a controller reports or problem ``_health`` finds,
+        until the cell is stopped; a reported fault is its arm's own (its action ends for it)."""
         while not self._stop.wait(LINK_POLL):
             for arm in cell.arms.values():
-                problem = self._health(arm)
+                fault = self._reported_fault(arm)
+                problem = fault or self._health(arm)
                 if problem is not None:
-                    self._stop_everything(problem, cause=None)
+                    self._stop_everything(problem, cause=arm.name if fault else None)
                     return
 
     # -- stopping --------------------------------------------------------------------------------
@@ -297,8 +318,9 @@ class XArmExecutor(ThreadedExecutor):
             log.exception("stopping arm '%s' failed", arm.name)
 
     def _stop_calls(self, arm: Arm) -> str | None:
-        """Send ``arm``'s stop: the driver off at once, then the motion stopped; says how (None:
-        the arm was never connected)."""
+        """Send ``arm``'s stop: the driver off at once, then the motion stopped (``emergency_stop``
+        unless the last report says the arm is at rest without an error); says how (None: the arm
+        was never connected)."""
         link = self.links.get(arm.name)
         if link is None:
             return None
@@ -308,10 +330,11 @@ class XArmExecutor(ThreadedExecutor):
         driver = arm.controller.screwdriver if arm.controller else None
         if driver is not None:
             link.stop_call(write_call(driver.run), driver.run.ionum, 0, sync=False)
-        answer = link.stop_call("get_state")
-        state = answer[1] if answer[0] == 0 else None
-        error, _ = link.error_codes()
-        if state == 1 or state is None or error:
+        heater = arm.controller.heater if arm.controller else None
+        if heater is not None:
+            link.stop_call(write_call(heater.output), heater.output.ionum, 0, sync=False)
+        state = getattr(link.controller, "state", None)
+        if state not in (2, 3, 4) or sdk.reported_error(link.controller):
             link.stop_call("emergency_stop")
             return "emergency_stop"
         link.stop_call("set_state", 4)

@@ -76,7 +76,10 @@ class Link:
         return answer
 
     def error_codes(self) -> tuple[int, int]:
-        """(error, warning) as the controller reports them; (0, 0) when it cannot say."""
+        """(error, warning) as the controller reports them; (0, 0) when it cannot say. Once the
+        cell is stopped, nothing is sent: they are read from the controller's last report."""
+        if self._stop.is_set():
+            return sdk.reported_error(self.controller), int(getattr(self.controller, "warn_code", 0) or 0)
         answer = self.controller.get_err_warn_code()
         if answer[0] not in (0, sdk.APIState.HAS_ERROR, sdk.APIState.HAS_WARN):
             return 0, 0

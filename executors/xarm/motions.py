@@ -25,7 +25,10 @@ pose. Each says so in the outcome's detail.
 
 A step's tool orientation (relative to the part, resolved to the world frame by the action
 factory) turns the cell's ``tool_orientation`` by that rotation, expressed in the arm's frame.
-``pull`` is a guarded move along its axis like a lift. ``pry``, ``grasp`` and ``tool_change``
+``pull`` is a guarded move along its axis like a lift, and so is ``cut`` (the blade's, holding no
+part). ``heat`` switches the controller's ``io.heater`` output on for its seconds, then off (a stop
+switches it off as it does the driver); a cell without one is refused at validate time
+(``egrap validate --cell``) and by the step itself. ``pry``, ``grasp`` and ``tool_change``
 need tools the SDK does not drive here (a lever, a gripper, a tool changer), so the executor
 does not declare them and refuses such an action before it starts.
 """
@@ -124,7 +127,7 @@ class Motions:
         elif step.primitive == "approach":
             self.orientation = list(self.config.tool_orientation)
         self._ask(step)
-        if self.rehearsing and step.primitive in ("seat", "rotate", "release", "pick", "lift", "pull"):
+        if self.rehearsing and step.primitive in ("seat", "rotate", "release", "pick", "lift", "pull", "heat", "cut"):
             self._rehearse(step)
             return
         handler(step)
@@ -149,10 +152,10 @@ class Motions:
         (a seat and the tool's own steps move nothing)."""
         if step.primitive == "lift":
             self._move((self.pose[0], self.pose[1], self.pose[2] + float(step.params["height"])), self._speed(step))
-        elif step.primitive in ("pick", "pull") and step.pose is not None:
+        elif step.primitive in ("pick", "pull", "heat", "cut") and step.pose is not None:
             self._move(step.pose, self._speed(step))
         self.notes.append(f"{step.primitive}: rehearsed at {self.first_run.rehearsal_z:.3f} m or higher: "
-                          f"no contact, no vacuum, no driver")
+                          f"no contact, no vacuum, no driver, no heater")
 
     def _approach(self, step: ResolvedStep) -> None:
         self._move(self._target(step), self._speed(step))
@@ -262,7 +265,31 @@ class Motions:
             raise EgrapError(f"arm '{self.arm.name}': a pull has no target")
         self._guarded(step, step.pose, float(step.params["force"]), "pull")
 
-    def _guarded(self, step: ResolvedStep, target: Vec3, limit: float, what: str) -> None:
+    def _cut(self, step: ResolvedStep) -> None:
+        """Guarded cut: the blade drawn along the step's axis over its length; above the force limit
+        (hard adhesive) it goes back to where it started (resistance_stop)."""
+        if step.pose is None:
+            raise EgrapError(f"arm '{self.arm.name}': a cut has no target")
+        self._guarded(step, step.pose, float(step.params["force"]), "cut", holding=False)
+
+    def _heat(self, step: ResolvedStep) -> None:
+        """The heater on the part: to the step's pose, the heater's output on for the step's seconds,
+        then off (also when the wait is cut short, unless a stop already switched it off)."""
+        heater = self.config.heater
+        if heater is None:
+            raise EgrapError(f"arm '{self.arm.name}' cannot heat: no io.heater wired in cell '{self.cell.name}'")
+        if step.pose is not None:
+            self._move(step.pose, self._speed(step))
+        self._write(heater.output, 1)
+        try:
+            self._pause(float(step.params["seconds"]))
+        finally:
+            if not self.link.stopped:
+                self._write(heater.output, 0)
+
+    def _guarded(self, step: ResolvedStep, target: Vec3, limit: float, what: str, holding: bool = True) -> None:
+        """A move to ``target`` in short pieces reading the force after each (and, ``holding`` a part,
+        the vacuum); above ``limit`` back to the start (letting go of the part) with resistance_stop."""
         start = self.pose
         length = math.dist(start, target)
         step_m = self.config.force.step * LIFT_STEP_FACTOR
@@ -273,14 +300,16 @@ class Motions:
             k = moved / length
             self._move(tuple(start[i] + k * (target[i] - start[i]) for i in range(3)),  # type: ignore[arg-type]
                        self._speed(step))
-            self._check_held(what)
+            if holding:
+                self._check_held(what)
             force = self._force()
             if force > limit:
                 self._move(start, self._speed(step))
-                self._vacuum_off()
+                if holding:
+                    self._vacuum_off()
                 raise StepFailed(FailureReason.RESISTANCE_STOP,
                                  f"{what}: resistance {force:.1f} N > {limit:g} N after {moved * MM:.1f} mm; "
-                                 f"the part was put back and let go")
+                                 + ("the part was put back and let go" if holding else "the tool went back"))
 
     def _place(self, step: ResolvedStep) -> None:
         if step.pose is None:

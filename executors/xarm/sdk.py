@@ -12,6 +12,7 @@ import contextlib
 import functools
 import io
 import logging
+import socket
 import time
 from typing import Any
 
@@ -51,6 +52,50 @@ def first_report_read(controller: Any) -> bool | None:
     is (``_arm._first_report_over`` in 1.18.4)."""
     over = getattr(getattr(controller, "_arm", None), "_first_report_over", None)
     return over if isinstance(over, bool) else None
+
+
+def reported_error(controller: Any) -> int:
+    """The error code in the controller's last report as the SDK keeps it (``error_code``; read
+    from the report, nothing sent); 0 for none, or for a stand-in without it."""
+    code = getattr(controller, "error_code", 0)
+    return code if isinstance(code, int) else 0
+
+
+def link_closed(controller: Any) -> bool:
+    """Whether the controller has closed the SDK's command or report connection, as a look at
+    their sockets shows at once (the SDK itself marks ``connected`` false only after six empty
+    reads 0.1 s apart). The sockets are the SDK's private ``_arm._stream.com`` and
+    ``_arm._stream_report.com`` (1.18.4). False for a stand-in without them."""
+    arm = getattr(controller, "_arm", None)
+    return any(_peek(stream) == b"" for stream in (getattr(arm, "_stream", None), getattr(arm, "_stream_report", None)))
+
+
+def report_waiting(controller: Any) -> bool:
+    """Whether a report from the controller has come and the SDK has not read it yet: bytes on its
+    report socket, or a report its socket thread queued (``_arm._stream_report.rx_que``, 1.18.4)
+    that its report thread has not taken. Then a silence is this process's own slowness (its
+    threads held up), not the link's. False for a stand-in without them."""
+    stream = getattr(getattr(controller, "_arm", None), "_stream_report", None)
+    queued = getattr(stream, "rx_que", None)
+    return bool(queued is not None and not queued.empty()) or bool(_peek(stream))
+
+
+def _peek(stream: Any) -> bytes | None:
+    """What waits unread on ``stream``'s socket (``com``): some bytes, ``b""`` where the other end
+    closed it (or it failed), None where nothing waits or there is no socket to look at. The
+    socket is peeked through a duplicate of its descriptor, which reads nothing from it; a socket
+    not in timeout mode (whose descriptor a non-blocking peek would change) is not looked at."""
+    sock = getattr(stream, "com", None)
+    if not isinstance(sock, socket.socket) or sock.fileno() < 0 or not sock.gettimeout():
+        return None
+    try:
+        with socket.fromfd(sock.fileno(), sock.family, sock.type) as peek:
+            peek.setblocking(False)
+            return peek.recv(1, socket.MSG_PEEK)
+    except BlockingIOError:
+        return None
+    except OSError:
+        return b""
 
 
 def require() -> None:

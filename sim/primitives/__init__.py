@@ -1,5 +1,5 @@
 """How the primitives act on the world: a handler per primitive, by family (moves, screws,
-handling), and the table ``dispatch`` runs an action's steps through.
+handling, adhesive), and the table ``dispatch`` runs an action's steps through.
 
 Every handler takes ``(world, arm, run, step)``: the world it acts on, the arm whose action it is,
 the action's ``Running`` record (its sim-time cursor, the coarse offset, what the bit or cup holds,

@@ -11,11 +11,13 @@ import numpy as np
 
 from engine.actions.factory import Action, ResolvedStep
 from engine.actions.roles import Role
-from sim.primitives.handling import flip, lift, pick, place, release
+from engine.records import FailureReason
+from sim.primitives.adhesive import cut, heat
+from sim.primitives.handling import flip, grasp, lift, pick, place, pull, release
 from sim.primitives.moves import approach, move_tip, retract, scan, tool_change, wait
 from sim.primitives.screws import align, rotate, seat
 from sim.rig import down_orientation
-from sim.world import HOME_TEMPLATE, Running, Task, World
+from sim.world import HOME_TEMPLATE, Running, Task, Unreachable, World
 
 Handler = Callable[[World, str, Running, ResolvedStep], Task]
 """A primitive acting on the world: (world, arm, the running action, its step) to a task the world
@@ -24,6 +26,7 @@ steps (the parameters: ``sim.primitives``' docstring)."""
 HANDLERS: Mapping[str, Handler] = MappingProxyType({
     "approach": approach, "align": align, "seat": seat, "rotate": rotate, "retract": retract, "pick": pick,
     "lift": lift, "place": place, "release": release, "flip": flip, "scan": scan, "tool_change": tool_change,
+    "heat": heat, "cut": cut, "grasp": grasp, "pull": pull,
 })
 READS_DWELL = frozenset({"pick", "release", "align"})  # handlers that spend a step's dwell themselves
 PART_SEARCH = 0.06    # m: for a perceived part, the part of its label this near the action's target is the one
@@ -65,20 +68,27 @@ def _body_for(world: World, action: Action) -> int | None:
 def run_action(world: World, arm: str, run: Running) -> Task:
     """``run``'s steps on ``arm``, each through its handler, then still for its ``dwell`` (where the
     handler does not spend it itself: the nominal time, as on every executor); a failed step ends
-    the action."""
+    the action, and so does a move the arm cannot make (``unreachable``, the arm where it was)."""
     for step in run.action.steps:
         run.primitive = step.primitive
         run.step_starts.append((step.primitive, run.cursor))
         run.at_work = step.primitive not in ("approach", "scan") and not (
             step.primitive == "place" and step.bin is not None)
-        failure = yield from HANDLERS[step.primitive](world, arm, run, step)
+        try:
+            failure = yield from HANDLERS[step.primitive](world, arm, run, step)
+        except Unreachable as miss:
+            failure = (FailureReason.UNREACHABLE, str(miss))
         if failure is not None:
             _let_go_after_failure(run)
             if run.at_work:  # a tool left on the device (a bit on a screw head) lifts straight off it
                 tip, _ = world.rigs[arm].tip()
                 lift_off = tip + np.array([0.0, 0.0, LIFT_OFF])
-                yield from move_tip(world, arm, run, lift_off, world.settings.guarded_speed)
-                world.resting.discard(arm)  # off the device now: an idle arm like any other
+                try:
+                    yield from move_tip(world, arm, run, lift_off, world.settings.guarded_speed)
+                except Unreachable:
+                    pass  # an arm at the edge of its reach stays on the device; the failure says why
+                else:
+                    world.resting.discard(arm)  # off the device now: an idle arm like any other
             return failure
         if step.primitive not in READS_DWELL:
             yield from wait(world, run, float(step.params.get("dwell", 0.0)))

@@ -1,19 +1,31 @@
-"""Handling parts with the suction cup: picking (sealing or pressing), lifting against what still
-holds a part, placing, releasing into a bin, and flipping the held drive over."""
+"""Handling parts with the suction cup and the gripper: picking (sealing or pressing), grasping,
+lifting and pulling against what still holds a part (a pull draws pull tabs out), placing,
+releasing into a bin (or, after a hold, back on the seat), and flipping the held drive over."""
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
+from dataclasses import dataclass
 
 import numpy as np
 
 from engine.actions.factory import ResolvedStep
+from engine.actions.roles import Role
 from engine.records import FailureReason
 from sim.build import aabb, device_pose, part_pose, part_shapes
 from sim.bullet import pb
 from sim.model import ModelPart
 from sim.poses import axis_angle, compose, invert, matrix, rotate_about
 from sim.primitives.moves import move_tip, speed_for, target_of, wait
-from sim.world import Running, SimError, Task, World
+from sim.world import Failure, Running, SimError, Task, World
+
+
+@dataclass(frozen=True)
+class Touch:
+    """Where a guarded descent met a device part: its body and the contact point (world frame)."""
+
+    body: int
+    point: np.ndarray
 
 
 def place(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
@@ -43,8 +55,9 @@ def place(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
 
 
 def release(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
-    """Let go of what the tool holds: the drive seats in the holder, anything else drops (into the
-    bin under the tip, if any). ``step``: ``dwell`` (s before the cup lets go)."""
+    """Let go of what the tool holds: the drive seats in the holder, a part an active hold lifted is
+    set back on its seat, anything else drops (into the bin under the tip, if any). ``step``:
+    ``dwell`` (s before the cup lets go)."""
     yield from wait(world, run, float(step.params.get("dwell", 0.0)))
     tip, _ = world.rigs[arm].tip()
     root = world.body_of[world.model.root]
@@ -54,6 +67,9 @@ def release(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
             world.attach(body, world.holder, "seat")
             continue
         target = next((b for b in world.bins.values() if b.contains(tip)), None)
+        if target is None and run.action.role is Role.LET_GO and body in world.lifted_from:
+            world.set_back(body)  # a hold's let-go: the part lifted by the hold goes back on its seat
+            continue
         world.drop(body, target)
     run.grasp = None
     world.resting.discard(arm)
@@ -64,19 +80,11 @@ def pick(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     """Guarded descent until the cup touches a part; with ``vacuum`` it must seal on a flat region,
     without it the cup only presses (a hold). ``step``: its pose (where the descent starts; none:
     where the tool is), ``vacuum``, ``dwell`` (s after the contact)."""
-    rig = world.rigs[arm]
-    if step.pose is not None:
-        yield from move_tip(world, arm, run, target_of(run, step), world.settings.guarded_speed * 5)
-    tip, _ = rig.tip()  # the guarded descent goes straight down, whatever the tool's lean
-    body, contact = _first_below(world, tip + np.array([0.0, 0.0, 0.002]), 0.002 + world.settings.pick_search)
-    reach = tip - np.array([0.0, 0.0, world.settings.pick_search])
-    if body not in world.part_of or world.location(world.part_of[body]) != "device":
-        what = world.names.get(body, "nothing")
-        yield from move_tip(world, arm, run, reach, world.settings.guarded_speed)
-        verb = "seal on" if "vacuum" in step.params else "press"
-        return (FailureReason.LOST_SUCTION, f"the cup found no part to {verb} within "
-                                            f"{world.settings.pick_search * 1000:.0f} mm (touched {what})")
-    yield from move_tip(world, arm, run, contact, world.settings.guarded_speed)
+    verb = "seal on" if "vacuum" in step.params else "press"
+    touched = yield from _touch_down(world, arm, run, step, f"the cup found no part to {verb}")
+    if not isinstance(touched, Touch):
+        return touched
+    body, contact = touched.body, touched.point
     part = world.model.parts[world.part_of[body]]
     if "vacuum" in step.params:
         if not _seals(world, part, body, contact):
@@ -88,7 +96,38 @@ def pick(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     return None
 
 
-def _first_below(world: World, start: np.ndarray, depth: float) -> tuple[int, np.ndarray]:
+def grasp(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
+    """Close the gripper (tweezers) on the part under the tool: a guarded descent as a pick's, to
+    the first part it meets, with no seal to find; a lift or pull then works on that part. ``step``:
+    its pose (where the descent starts; none: where the tool is)."""
+    touched = yield from _touch_down(world, arm, run, step, "the gripper found no part to close on")
+    if not isinstance(touched, Touch):
+        return touched
+    run.grasp = touched.body
+    world.resting.add(arm)
+    return None
+
+
+def _touch_down(world: World, arm: str, run: Running, step: ResolvedStep,
+                nothing: str) -> Generator[None, None, Touch | Failure]:
+    """The guarded descent of a pick or grasp: to the step's pose, then straight down (whatever the
+    tool's lean) until the tool touches a device part: that part's body and the contact point, or
+    the failure (``nothing``, and what was touched) where no part lies within the search."""
+    if step.pose is not None:
+        yield from move_tip(world, arm, run, target_of(run, step), world.settings.guarded_speed * 5)
+    tip, _ = world.rigs[arm].tip()
+    body, contact = first_below(world, tip + np.array([0.0, 0.0, 0.002]), 0.002 + world.settings.pick_search)
+    if body not in world.part_of or world.location(world.part_of[body]) != "device":
+        what = world.names.get(body, "nothing")
+        yield from move_tip(world, arm, run, tip - np.array([0.0, 0.0, world.settings.pick_search]),
+                            world.settings.guarded_speed)
+        return (FailureReason.LOST_SUCTION, f"{nothing} within {world.settings.pick_search * 1000:.0f} mm "
+                                            f"(touched {what})")
+    yield from move_tip(world, arm, run, contact, world.settings.guarded_speed)
+    return Touch(body, contact)
+
+
+def first_below(world: World, start: np.ndarray, depth: float) -> tuple[int, np.ndarray]:
     """The device part whose surface a vertical probe from ``start`` meets first within ``depth``,
     with the contact point ((-1, end) if none); from the parts' own shapes, not a ray cast, so the
     probe never sees the tool it starts in."""
@@ -126,10 +165,16 @@ def _seals(world: World, part: ModelPart, body: int, contact: np.ndarray) -> boo
 
 
 def _resisting(world: World, body: int) -> list[str]:
-    """Screws still threaded into something that would stay behind if ``body`` were lifted."""
+    """Screws still threaded into something that would stay behind if ``body`` were lifted, and the
+    adhesive of a glued part among what is lifted that holds it to a host left behind."""
     moving = world.subtree(body)
     found = []
     for b in moving:
+        part = world.model.parts[world.part_of[b]] if b in world.part_of else None
+        joint = world.glue.get(part.id) if part is not None else None
+        if part is not None and joint is not None and joint.holds(world.time) \
+                and world.body_of.get(part.host or "") not in moving:
+            found.append(f"adhesive under {part.id} ({joint.adhesive.strength_n:g} N)")
         record = world.attachments.get(b)
         if record is None or record.kind != "thread":
             continue
@@ -140,7 +185,7 @@ def _resisting(world: World, body: int) -> list[str]:
 
 
 def lift(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
-    """Guarded lift: stops on resistance while a screw still holds what is lifted; a leaking seal
+    """Guarded lift: stops on resistance while a screw or adhesive still holds what is lifted; a leaking seal
     lets the part slip back during the lift. ``step``: its pose (the height it lifts to; none: it
     stays where it sealed), ``speed``, ``max_resistance`` (N, named in the stop)."""
     if run.grasp is None:
@@ -169,6 +214,38 @@ def lift(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
         run.grasp = None
         return (FailureReason.LOST_SUCTION, f"vacuum seal leaked during the lift: '{world.part_of[body]}' slipped "
                                             "back")
+    world.lifted_from.setdefault(body, seat)
+    if run.action.role is Role.TAKE_HOLD:
+        world.hold_lifted.add(body)
+    yield from move_tip(world, arm, run, target, speed)
+    return None
+
+
+def pull(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
+    """Draw the tool from where it is along the step's axis by its travel (its pose), with what it
+    grasped: pull tabs under a glued part are drawn out (its adhesive lets go, the part stays); a
+    part a screw or glue still holds stops the pull (resistance above ``force``); a free part comes
+    along on the tool. With nothing grasped (a pin pressed into a hole) it is the move alone.
+    ``step``: its pose, ``speed``, ``force`` (N, named in the stop)."""
+    tip, _ = world.rigs[arm].tip()
+    target = target_of(run, step) if step.pose is not None else tip
+    speed = speed_for(world, arm, step, world.settings.guarded_speed)
+    body = run.grasp
+    if body is not None:
+        joint = world.glue.get(world.part_of.get(body, ""))
+        if joint is not None and joint.pull_tabs(world.time):
+            yield from move_tip(world, arm, run, target, speed)
+            return None
+        holding = _resisting(world, body)
+        if holding:
+            direction = target - tip
+            step_back = direction * min(1.0, 0.0005 / max(float(np.linalg.norm(direction)), 1e-9))
+            yield from move_tip(world, arm, run, tip + step_back, speed)
+            return (FailureReason.RESISTANCE_STOP, f"resistance above {step.params.get('force')} N pulling "
+                                                   f"'{world.part_of[body]}': held by {', '.join(holding)}")
+        if world.attachments[body].parent != world.rigs[arm].tool:
+            world.lifted_from.setdefault(body, world.detach(body))
+            world.attach(body, world.rigs[arm].tool, "grip")
     yield from move_tip(world, arm, run, target, speed)
     return None
 

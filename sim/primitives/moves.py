@@ -8,9 +8,10 @@ from collections.abc import Generator
 import numpy as np
 
 from engine.actions.factory import ResolvedStep
+from engine.cell.arm_reach import TURN_LEVER
 from sim.motion import Trapezoid
 from sim.rig import WAYPOINT_SPACING, down_orientation
-from sim.world import HOME_TEMPLATE, UNREACHABLE, Running, SimError, Task, World
+from sim.world import HOME_TEMPLATE, UNREACHABLE, Running, Task, Unreachable, World
 
 FINER = 4  # a move the IK misses is planned again with this many times the waypoints
 
@@ -36,15 +37,19 @@ def move_tip(world: World, arm: str, run: Running, tip: np.ndarray, speed: float
              orientation: tuple[float, float, float, float] | None = None) -> Generator[None, None, None]:
     """``arm``'s tool tip along a straight line to ``tip`` (world frame, m) at ``speed`` (m/s) on a
     trapezoidal profile, joints from IK, the tool held at ``orientation`` (None: ``run``'s); from
-    ``run``'s cursor, which ends at the move's end. SimError when ``world``'s arm cannot reach it."""
+    ``run``'s cursor, which ends at the move's end. Unreachable (before anything moves) when
+    ``world``'s arm cannot give the pose: out of its reach, past a joint limit, or an orientation
+    its wrist cannot take (a 5-DoF arm's tool tilted out of the plane of its links)."""
     rig = world.rigs[arm]
     orientation = orientation or run.orientation
     path, distance, error = rig.plan(np.asarray(tip, dtype=float), orientation)
     if error > UNREACHABLE:  # a wrist flip on the way can strand the IK: waypoints closer together
         path, distance, error = rig.plan(np.asarray(tip, dtype=float), orientation, WAYPOINT_SPACING / FINER)
     if error > UNREACHABLE:
-        raise SimError(f"arm '{arm}' cannot reach {np.round(tip, 4).tolist()} for {run.action.id} "
-                       f"({error * 1000:.1f} mm off)")
+        model = rig.model
+        raise Unreachable(f"arm '{arm}' ({model.name}, {model.dof} joints) cannot reach {np.round(tip, 4).tolist()} "
+                          f"with the tool as {run.action.id} holds it: its joints come {error * 1000:.1f} mm short "
+                          f"(a turn counts as the miss of a point {TURN_LEVER * 100:g} cm off the flange)")
     turn_equivalent = 0.1 * (path.joints[-1] - path.joints[0]).__abs__().max()  # wrist turns cost time too
     profile = Trapezoid(max(distance, turn_equivalent), speed, world.cell.arms[arm].acceleration)
     start, duration = run.cursor, profile.duration

@@ -42,13 +42,18 @@ def _variant(world: World, screw: str) -> ScrewVariant:
 
 def align(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     """Fine alignment: per iteration a micro-camera frame; when the recess is found, correct by the
-    measured offset until it is within tolerance. The offset is the ``recess_locator``'s reading of
-    the frame when the world has one, else the truth plus ``measure_noise`` (an emulation).
-    Coarse-only settings skip it (no frame, no time). ``step``: ``tolerance`` (m, default 0.3 mm),
-    ``camera``, ``dwell`` (s added to each iteration), ``max_iterations`` (default 3)."""
+    measured offset until it is within tolerance. A measured offset above the tolerance but within
+    ``trust_within`` is corrected and the alignment ends there, with no frame to check it (from that
+    near the locator's reading is good to within the capture tolerance); a larger one is corrected
+    and measured again. The offset is the ``recess_locator``'s reading of the frame when the world
+    has one, else the truth plus ``measure_noise`` (an emulation). Each frame counts in
+    ``run.frames``. Coarse-only settings skip it (no frame, no time). ``step``: ``tolerance`` (m,
+    default 0.3 mm), ``trust_within`` (m, default 0: every correction is measured again), ``camera``,
+    ``dwell`` (s added to each iteration), ``max_iterations`` (default 3)."""
     if world.settings.coarse_only:
         return None
     tolerance = float(step.params.get("tolerance", 0.0003))
+    trusted = float(step.params.get("trust_within", 0.0))
     camera = str(step.params.get("camera", ""))
     dwell = float(step.params.get("dwell", 0.0))
     dim = world.dice.roll("dim_light", run.action.id)
@@ -56,18 +61,22 @@ def align(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     window = _align_window(world, camera)
     for _ in range(int(step.params.get("max_iterations", 3))):
         frame = world.take(camera, light=0.1 if dim else 1.0, window=window) if camera in world.cameras else None
+        run.frames += 1
         yield from wait(world, run, dwell + world.settings.align_iteration_s)
         if screw is None or (frame is not None and not _recess_visible(world, frame)):
             continue
         measured = _measure_offset(world, arm, screw, frame, run.action.target[2])
         if measured is None:
             break  # the locator finds no head from here: the seat goes at the pose it has
-        if float(np.hypot(*measured)) <= tolerance:
+        size = float(np.hypot(*measured))
+        if size <= tolerance:
             break
         tip, _ = world.rigs[arm].tip()
         correction = np.array([-measured[0], -measured[1], 0.0])
         run.offset = run.offset + correction
         yield from move_tip(world, arm, run, tip + correction, world.settings.align_speed)
+        if size <= trusted:
+            break  # near enough that the correction needs no frame to check it
     return None
 
 

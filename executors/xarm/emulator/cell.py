@@ -14,13 +14,12 @@ import math
 import time
 from collections.abc import Callable, Mapping
 
+from engine.cell.arm_models import arm_model as described_model
 from engine.cell.model import Arm, Cell
 from engine.errors import EgrapError
 from executors.xarm.emulator.controller import ArmModel, Surroundings
 from executors.xarm.emulator.server import SDK_PORTS, ControllerEmulator, Ports
 from executors.xarm.frames import MM, to_arm_mm
-
-MODELS = {"xarm5": 5, "xarm6": 6, "xarm7": 7, "uf850": 6}  # arm model (lower case) -> axes
 
 
 def arm_model(arm: Arm) -> ArmModel:
@@ -28,7 +27,7 @@ def arm_model(arm: Arm) -> ArmModel:
     x, y, z = to_arm_mm(arm, arm.home)
     roll, pitch, yaw = (math.radians(v) for v in (arm.controller.tool_orientation if arm.controller
                                                   else (180.0, 0.0, 0.0)))
-    return ArmModel(reach=arm.reach * MM, axis=MODELS.get(arm.model.lower(), 6), pose=(x, y, z, roll, pitch, yaw))
+    return ArmModel(reach=arm.reach * MM, axis=described_model(arm.model).dof, pose=(x, y, z, roll, pitch, yaw))
 
 
 def loopback_address(arm: Arm) -> str:

@@ -7,6 +7,12 @@ out at ``REPORT_PERIODS``. Link faults act on the sockets: a dropped link closes
 connection and refuses new ones until restored; a stalled link keeps them open but neither
 answers nor reports; a slow link delays every reply and report. Controller faults (an error or
 warning code, a pause, a collision) may be given a delay, counted on the emulator's clock.
+
+What the emulator received is in ``journal``; what it put on the wire, in ``wire``: every reply
+and report sent, with the error and the state it told the SDK, and every report a link fault
+held back at the moment it was due (``report withheld``: a stalled link; ``report delayed``: a
+slow one). Both are timed on the emulator's clock, ``time.monotonic`` (a send, just before it
+went out; ``wire`` is in the order its entries were written, which two threads may swap).
 """
 from __future__ import annotations
 
@@ -21,13 +27,14 @@ from functools import partial
 
 from executors.xarm.emulator.commands import Context, answer, name_of
 from executors.xarm.emulator.controller import EMERGENCY_STOP_ERROR, PAUSED, ArmModel, Controller
-from executors.xarm.emulator.protocol import split_requests
+from executors.xarm.emulator.protocol import FEEDBACK_REGISTER, HEADER, Status, split_requests
 from executors.xarm.emulator.report import NORMAL_SIZE, REAL_SIZE, RICH_SIZE, encode
 
 log = logging.getLogger(__name__)
 TICK = 0.005          # s between two steps of the controller's clock
 POLL = 0.1            # s a blocked socket call waits before looking at the stop flag
 REPORT_PERIODS = {NORMAL_SIZE: 0.2, RICH_SIZE: 0.2, REAL_SIZE: 0.01}
+GET_STATE = 13  # the register whose reply carries the state
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,20 @@ class Entry:
     params: bytes = b""
 
 
+@dataclass(frozen=True)
+class Outgoing:
+    """Something the emulator put on the wire, or held back, at ``time`` (``time.monotonic``):
+    ``reply`` (``error``: its status flag says the controller has an error; ``state``: the one
+    a ``get_state`` reply carries, else None), ``report``
+    (the error code and the state it carries), ``report withheld`` (a stalled link: due, not
+    sent) or ``report delayed`` (a slow link: due now, sent after the delay)."""
+
+    time: float
+    what: str
+    error: int = 0
+    state: int | None = None
+
+
 @dataclass
 class Link:
     """The state of the emulated network link."""
@@ -76,6 +97,7 @@ class ControllerEmulator:
         self.link = Link()
         self.unknown_registers: set[int] = set()
         self.journal: list[Entry] = []
+        self.wire: list[Outgoing] = []
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._listeners: list[socket.socket] = []
@@ -232,7 +254,13 @@ class ControllerEmulator:
         def send(data: bytes) -> None:
             if not self.link.stalled and not self.link.dropped:
                 with write_lock:
+                    sent = time.monotonic()  # taken before the send: the SDK may act on it before this thread runs on
                     client.sendall(data)
+                    register = data[HEADER.size]
+                    if register != FEEDBACK_REGISTER:
+                        state = data[HEADER.size + 2] if register == GET_STATE and len(data) > HEADER.size + 2 else None
+                        error = int(bool(data[HEADER.size + 1] & Status.ERROR))
+                        self.wire.append(Outgoing(sent, "reply", error, state))
 
         while not self._stop.is_set() and not self.link.dropped:
             try:
@@ -255,12 +283,20 @@ class ControllerEmulator:
 
     def _serve_reports(self, client: socket.socket, size: int) -> None:
         period = REPORT_PERIODS[size]
-        while not self._stop.wait(period + self.link.delay) and not self.link.dropped:
+        while not self._stop.wait(period) and not self.link.dropped:
             if self.link.stalled:
+                self.wire.append(Outgoing(time.monotonic(), "report withheld"))
                 continue
+            if self.link.delay:
+                self.wire.append(Outgoing(time.monotonic(), "report delayed"))
+                if self._stop.wait(self.link.delay):
+                    return
             with self.controller.lock:
                 frame = encode(self.controller, size)
+                error, state = self.controller.error, self.controller.state
+            sent = time.monotonic()
             client.sendall(frame)
+            self.wire.append(Outgoing(sent, "report", error, state))
 
     def _drop_clients(self) -> None:
         for client in list(self.link.clients):
