@@ -68,7 +68,7 @@ def one_seed(seed: int, cell: Path, scratch: Path) -> tuple[list[str], float, fl
         folder = scratch / f"{executor}-s{seed}"
         started = time.perf_counter()
         if executor == "xarm":
-            record, emulated = emulated_teardown(config, folder, Progress(0.0, echo=quiet))
+            record, served = emulated_teardown(config, folder, Progress(0.0, echo=quiet))
         else:
             record = run_in_folder(config, folder, Progress(0.0, echo=quiet), drawings=False, durable=False)
         walls[executor] = time.perf_counter() - started
@@ -77,13 +77,13 @@ def one_seed(seed: int, cell: Path, scratch: Path) -> tuple[list[str], float, fl
         print(f"seed {seed}, device {config['device']}, {executor:9s}: wall {walls[executor]:6.2f} s, "
               f"{record.data['result']}, audit {record.data.get('audit')}, makespan {record.data['makespan_s']:.1f} s "
               f"({'emulated controllers clock' if executor == 'xarm' else 'simulated'})")
-    for name, emulator in emulated.arms.items():
-        calls = Counter(entry.what for entry in emulator.journal)
+    for name, received in served.received.items():
+        calls = Counter(entry.what for entry in received.journal)
         print(f"    {name}: {calls['set_position']} moves, {sum(calls.values())} SDK commands on the wire "
               f"(most: {', '.join(f'{what} {n}' for what, n in calls.most_common(4))})")
-        if emulator.unknown_registers:
+        if received.unknown_registers:
             failures.append(f"seed {seed}: {name}'s emulator got registers it does not know: "
-                            f"{sorted(emulator.unknown_registers)}")
+                            f"{sorted(received.unknown_registers)}")
     return failures, walls["xarm"] / walls["kinematic"], makespans["xarm"] / makespans["kinematic"]
 
 

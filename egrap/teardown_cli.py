@@ -12,8 +12,8 @@ timeline.json, gantt.png, the part graph per layer (DOT and PNG) and teardown.lo
 contradict the journal refused), and writes the outputs a complete run lacks from it. A run holds
 its folder's lock (``egrap.run_lock``) throughout; SIGTERM and SIGHUP stop it as Ctrl-C does.
 With ``--executor xarm`` on an emulated cell (one with an ``emulation`` block, such as
-``xarm_emulated``) the run serves the cell's emulated controllers itself for as long as it runs,
-each arm's tool meeting the device model's parts (``egrap.xarm_emulated``).
+``xarm_emulated``) the run serves the cell's emulated controllers itself, from a process of their
+own, for as long as it runs, each arm's tool meeting the device model's parts (``egrap.xarm_emulated``).
 """
 from __future__ import annotations
 
@@ -210,7 +210,8 @@ def _run(config: dict[str, Any], run_folder: Path, state: JournalState | None, l
     try:
         with serving(config) as emulated:
             if emulated is not None:  # said before the live display takes the terminal
-                typer.echo(f"teardown: emulated controllers served here for arms {', '.join(emulated.arms)} "
+                typer.echo(f"teardown: emulated controllers served from a process of their own for arms "
+                           f"{', '.join(emulated.arms)} "
                            f"(clocks {emulated.time_scale:g}x the wall's; simulated)", err=True)
             with display or nullcontext():
                 record = run_in_folder(config, run_folder, progress, state, *([display] if display else []),

@@ -1,18 +1,22 @@
-"""A teardown on emulated controllers served in this process, each arm's tool meeting the device's
-ground truth: the unmodified SDK on the wire, the emulators at the cell's loopback addresses.
+"""A teardown on emulated controllers, each arm's tool meeting the device's ground truth: the
+unmodified SDK on the wire, the emulators at the cell's loopback addresses, served from a process
+of their own (``executors.xarm.emulator_process``), as a real cell's controllers are boxes of their
+own: in the run's process, a controller's report could wait on the run's work for the
+interpreter, which the link monitor rightly calls a stall.
 
 ``emulated_surroundings(pack, cell, device)`` is what each arm of the cell meets (the device
 model's parts where its ground truth puts them); ``serving(config)`` serves the cell's controllers
 with them while a run of ``config`` goes on (nothing for a run that is not the xarm executor on an
-emulated cell), which ``egrap teardown`` does around its run; ``emulated_teardown(config, folder,
-progress)`` runs the teardown ``config`` names into ``folder`` inside it. ``relocated_cell(cell,
-addresses, folder)`` writes a copy of a cell file with its controllers at other loopback addresses
-(a run beside another emulated cell on the same machine).
+emulated cell), which ``egrap teardown`` does around its run, and keeps what they were sent;
+``emulated_teardown(config, folder, progress)`` runs the teardown ``config`` names into ``folder``
+inside it. ``relocated_cell(cell, addresses, folder)`` writes a copy of a cell file with its
+controllers at other loopback addresses (a run beside another emulated cell on the same machine).
 """
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,10 +27,22 @@ from egrap.teardown_run import RunRecord, run_in_folder
 from engine.cell.loader import load_cell, locate_cell
 from engine.errors import EgrapError
 from engine.pack.loader import load_pack
-from executors.xarm.emulator import SDK_PORTS, EmulatedCell, Ports, Surroundings
+from executors.xarm.emulator import SDK_PORTS, EmulatedCell, Ports, Received, Surroundings
 from executors.xarm.emulator.device import device_surroundings
+from executors.xarm.emulator_process import EmulatorProcess
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
+
+
+@dataclass
+class ServedControllers:
+    """The emulated controllers a run is served: its ``arms`` (each at ``ports``), their clocks'
+    ``time_scale`` to the wall's; once they are stopped, ``received``: what each was sent."""
+
+    arms: tuple[str, ...]
+    time_scale: float
+    ports: Mapping[str, Ports]
+    received: dict[str, Received] = field(default_factory=dict)
 
 
 def emulated_surroundings(pack: str, cell: str, device: str) -> Mapping[str, Surroundings]:
@@ -37,8 +53,8 @@ def emulated_surroundings(pack: str, cell: str, device: str) -> Mapping[str, Sur
 
 
 def start_emulators(emulated: EmulatedCell) -> None:
-    """Start ``emulated`` at the SDK's own ports (what ``serving`` does unless told otherwise; a
-    test without root may start them elsewhere); a port this process may not open is a clear error."""
+    """Start ``emulated`` at the SDK's own ports (a test without root may start them elsewhere);
+    a port this process may not open is a clear error."""
     try:
         emulated.start()
     except PermissionError as exc:
@@ -51,38 +67,54 @@ def start_emulators(emulated: EmulatedCell) -> None:
 
 
 @contextlib.contextmanager
-def serving(config: dict[str, Any], ports: Ports = SDK_PORTS,
-            start: Callable[[EmulatedCell], object] | None = None) -> Iterator[EmulatedCell | None]:
-    """While inside: the emulated controllers of the run ``config`` names, served here, when it
-    is the xarm executor on an emulated cell (its ``emulation`` block); else nothing is served
-    (None). ``ports``: where they listen; ``start``: starts them (default ``start_emulators``).
-    They are stopped on the way out, however the run ended."""
+def serving(config: dict[str, Any]) -> Iterator[ServedControllers | None]:
+    """While inside: the emulated controllers of the run ``config`` names, served from a process
+    of their own, when it is the xarm executor on an emulated cell (its ``emulation`` block);
+    else nothing is served (None). They are stopped on the way out, however the run ended; what
+    they were sent is read off them first (``ServedControllers.received``; left empty where their
+    process no longer answers)."""
     if config["executor"] != "xarm" or not load_cell(config["cell"]).emulated:
         yield None
         return
-    emulated = EmulatedCell(load_cell(config["cell"]), ports,
-                            emulated_surroundings(config["pack"], config["cell"], config["device"]))
-    (start or start_emulators)(emulated)
+    with EmulatorProcess() as process, \
+            process.opened(_emulators, config["pack"], config["cell"], config["device"]) as served:
+        try:
+            yield served
+        finally:
+            with contextlib.suppress(EgrapError):  # their process gone: what ended the run says why
+                served.received.update(process.call(_received))
+
+
+@contextlib.contextmanager
+def _emulators(pack: str, cell: str, device: str) -> Iterator[tuple[ServedControllers, EmulatedCell]]:
+    """In the emulators' process: ``cell``'s controllers, started, feeling ``device``."""
+    emulated = EmulatedCell(load_cell(cell), SDK_PORTS, emulated_surroundings(pack, cell, device))
+    start_emulators(emulated)
     try:
-        yield emulated
+        yield ServedControllers(tuple(emulated.arms), emulated.time_scale,
+                                {name: emulator.ports for name, emulator in emulated.arms.items()}), emulated
     finally:
         emulated.stop()
 
 
-def emulated_teardown(config: dict[str, Any], folder: Path, progress: Progress, ports: Ports = SDK_PORTS,
-                      start: Callable[[EmulatedCell], object] | None = None) -> tuple[RunRecord, EmulatedCell]:
+def _received(emulated: EmulatedCell) -> dict[str, Received]:
+    """In the emulators' process: what each controller was sent."""
+    return {name: emulator.received() for name, emulator in emulated.arms.items()}
+
+
+def emulated_teardown(config: dict[str, Any], folder: Path, progress: Progress) -> tuple[RunRecord, ServedControllers]:
     """Run the teardown ``config`` names (executor xarm, an emulated cell) into ``folder`` against
-    emulated controllers served here; the run folder gets no drawings.
+    emulated controllers served from a process of their own; the run folder gets no drawings.
 
     ``config``: the run (``egrap.teardown_run.new_config``); ``folder``: its run folder;
-    ``progress``: its lines; ``ports``, ``start``: as for ``serving``. Returns the record and the
-    stopped emulators (their journals hold every command they received)."""
-    with serving(config, ports, start) as emulated:
-        if emulated is None:
+    ``progress``: its lines. Returns the record and the controllers (``received``: every command
+    each was sent)."""
+    with serving(config) as served:
+        if served is None:
             raise EgrapError(f"cell {config['cell']} with executor {config['executor']}: not a run on emulated "
                              f"controllers (it needs --executor xarm and a cell with an emulation block)")
         record = run_in_folder(config, folder, progress, drawings=False, durable=False)
-    return record, emulated
+    return record, served
 
 
 def relocated_cell(cell: str, addresses: Mapping[str, str], folder: Path) -> Path:

@@ -29,6 +29,7 @@ from engine.records import Outcome
 from sim.model import ModelPart, ScrewVariant
 
 if TYPE_CHECKING:
+    from egrap.xarm_emulated import ServedControllers
     from engine.cell.model import Cell
     from executors.xarm.emulator import ControllerEmulator, EmulatedCell, Ports
 
@@ -137,25 +138,37 @@ def sdk_ports(monkeypatch: pytest.MonkeyPatch) -> Callable[[ControllerEmulator],
     """Start an emulator at the SDK's ports; where port 502 needs a privilege this process lacks,
     at ports the OS chooses (the same for every emulator of the test), which the SDK is then
     pointed at (its port constants, in this process only)."""
-    from executors.xarm.emulator import ANY_PORTS
-
     chosen: list[Ports] = []
 
     def start(emulator: ControllerEmulator) -> None:
-        try:
-            emulator.start()
-            return
-        except PermissionError:
-            emulator.ports = chosen[0] if chosen else ANY_PORTS
-            emulator.start()
-        chosen.append(emulator.ports)
-        from xarm.core.config.x_config import XCONF
-
-        ports = emulator.ports
-        for name, port in (("TCP_CONTROL_PORT", ports.command), ("TCP_REPORT_NORM_PORT", ports.normal),
-                           ("TCP_REPORT_RICH_PORT", ports.rich), ("TCP_REPORT_REAL_PORT", ports.real)):
-            monkeypatch.setattr(XCONF.SocketConf, name, port)
+        if start_where_allowed(emulator, chosen):
+            point_sdk_at(emulator.ports, monkeypatch)
     return start
+
+
+def start_where_allowed(emulator: ControllerEmulator, chosen: list[Ports]) -> bool:
+    """Start ``emulator`` at the SDK's ports or, where port 502 needs a privilege this process
+    lacks, at ``chosen[0]`` (ports the OS chooses for the first, noted in ``chosen``): whether it
+    listens elsewhere than at the SDK's ports."""
+    from executors.xarm.emulator import ANY_PORTS
+
+    try:
+        emulator.start()
+        return False
+    except PermissionError:
+        emulator.ports = chosen[0] if chosen else ANY_PORTS
+        emulator.start()
+    chosen.append(emulator.ports)
+    return True
+
+
+def point_sdk_at(ports: Ports, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Point the SDK (its port constants, in this process only) at ``ports``."""
+    from xarm.core.config.x_config import XCONF
+
+    for name, port in (("TCP_CONTROL_PORT", ports.command), ("TCP_REPORT_NORM_PORT", ports.normal),
+                       ("TCP_REPORT_RICH_PORT", ports.rich), ("TCP_REPORT_REAL_PORT", ports.real)):
+        monkeypatch.setattr(XCONF.SocketConf, name, port)
 
 
 def loopback_cell(name: str = "xarm_example") -> Cell:
@@ -182,22 +195,36 @@ def emulated_cell(sdk_ports: Callable[[ControllerEmulator], None]) -> Iterator[t
 
 
 @pytest.fixture
-def served_cell(tmp_path: Path, sdk_ports: Callable[[ControllerEmulator], None],
-                monkeypatch: pytest.MonkeyPatch) -> tuple[Path, list[EmulatedCell]]:
-    """The emulated cell's file with its controllers at fresh loopback addresses, and the emulated
-    cells ``egrap teardown`` serves for it (each started where the SDK is pointed: ``sdk_ports``)."""
+def served_cell(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[Path, list[ServedControllers]]:
+    """The emulated cell's file with its controllers at fresh loopback addresses, and the
+    controllers ``egrap teardown`` serves for it from their own process (``received``: what each
+    was sent, once the run is over); where port 502 needs a privilege this process lacks, they
+    listen at ports the OS chooses, which the SDK here is then pointed at."""
     from egrap import xarm_emulated
+    from executors.xarm.emulator import SDK_PORTS
 
     cell = xarm_emulated.relocated_cell("xarm_emulated", {"tooling": fresh_address(), "manipulation": fresh_address()},
                                         tmp_path)
-    served: list[EmulatedCell] = []
+    served: list[ServedControllers] = []
+    serving = xarm_emulated.serving
 
-    def start(emulated: EmulatedCell) -> None:
+    def start(emulated: EmulatedCell) -> None:  # in the emulators' process (forked with this patch)
+        chosen: list[Ports] = []
         for emulator in emulated.arms.values():
-            sdk_ports(emulator)
-        served.append(emulated)
+            start_where_allowed(emulator, chosen)
+
+    @contextlib.contextmanager
+    def watched(config: dict[str, object]) -> Iterator[ServedControllers | None]:
+        with serving(config) as controllers:
+            if controllers is not None:
+                served.append(controllers)
+                ports = next(iter(controllers.ports.values()))
+                if ports != SDK_PORTS:
+                    point_sdk_at(ports, monkeypatch)
+            yield controllers
 
     monkeypatch.setattr(xarm_emulated, "start_emulators", start)
+    monkeypatch.setattr(xarm_emulated, "serving", watched)
     return cell, served
 
 

@@ -5,6 +5,8 @@ raised here."""
 from __future__ import annotations
 
 import os
+import signal
+import time
 from collections.abc import Iterator
 
 import pytest
@@ -72,3 +74,17 @@ def test_an_error_there_is_raised_here_and_a_call_needs_controllers_served(contr
         with pytest.raises(EgrapError, match="ValueError: no such register"):
             controllers.call(fails)
         assert controllers.call(server_pid) != os.getpid()  # the process goes on after an error
+
+
+def test_the_controllers_outlive_the_signals_a_terminal_sends_the_whole_process_group(
+        controllers: EmulatorProcess) -> None:
+    """Ctrl-C and a hang-up reach every process of the group: the run stops its arms through
+    controllers that are still there (as a real cell's are)."""
+    pack = load_pack(HDD)
+    with controllers.serving(load_cell("xarm_emulated"), load_scene(HDD / "scenes" / "l1_lid.yaml", pack)):
+        pid = controllers.call(server_pid)
+        for sent in (signal.SIGINT, signal.SIGHUP):
+            os.kill(pid, sent)
+        time.sleep(0.2)
+        assert controllers.call(server_pid) == pid
+        assert controllers.call(received, "tooling") == []  # still serving, nothing sent yet

@@ -14,13 +14,14 @@ from pathlib import Path
 
 import pytest
 
+from egrap.xarm_emulated import ServedControllers
 from engine.cell.loader import load_cell
 from engine.cell.model import Cell
 from engine.errors import EgrapError, UsageError
 from engine.loop.journal import JOURNAL_NAME
 from engine.pack.model import Pack
 from engine.records import FailureReason
-from executors.xarm.emulator import ControllerEmulator, EmulatedCell
+from executors.xarm.emulator import ControllerEmulator, EmulatedCell, Received
 from executors.xarm.executor import XArmExecutor
 from executors.xarm.frames import MM, to_world
 from executors.xarm.step_prompt import TerminalStepper
@@ -35,7 +36,7 @@ def tool_point(move: tuple[float, ...]) -> tuple[float, float, float]:
     return move[0], move[1], move[2]
 
 
-def moves(emulator: ControllerEmulator) -> list[tuple[float, ...]]:
+def moves(emulator: ControllerEmulator | Received) -> list[tuple[float, ...]]:
     """Each set_position the controller received: x y z (mm) roll pitch yaw (deg), speed, acceleration."""
     return [tuple(struct.unpack_from("<9f", entry.params))[:8] for entry in emulator.sent("set_position")]
 
@@ -148,7 +149,7 @@ def test_s_skips_the_rest_of_the_questions(emulated_cell: tuple[Cell, EmulatedCe
 
 @pytest.mark.parametrize("sigint", ["python's handler", "ignored", "its default action"])
 def test_teardown_in_step_mode_stopped_by_q_ends_its_journal_interrupted(
-        tmp_path: Path, served_cell: tuple[Path, list[EmulatedCell]], monkeypatch: pytest.MonkeyPatch,
+        tmp_path: Path, served_cell: tuple[Path, list[ServedControllers]], monkeypatch: pytest.MonkeyPatch,
         sigint: str) -> None:
     """Whatever the process does with SIGINT (a terminal's run: Python's handler; one started in the
     background: ignored; under some harnesses: the default action, which kills), q ends the run as
@@ -171,13 +172,13 @@ def test_teardown_in_step_mode_stopped_by_q_ends_its_journal_interrupted(
     end = records[-1]
     assert end["kind"] == "end" and end["result"]["result"] == "interrupted", end
     assert "stopped by the operator at the step prompt" in end["result"]["arms_stopped"]
-    (emulated,) = served
-    assert all(emulator.controller.state == 4 for emulator in emulated.arms.values())
-    assert sum(len(emulator.sent("set_position")) for emulator in emulated.arms.values()) == 2
+    (controllers,) = served
+    assert all(received.state == 4 for received in controllers.received.values())
+    assert sum(len(received.sent("set_position")) for received in controllers.received.values()) == 2
 
 
 def test_a_rehearsed_teardown_touches_nothing_and_stays_at_the_safe_height(
-        tmp_path: Path, served_cell: tuple[Path, list[EmulatedCell]]) -> None:
+        tmp_path: Path, served_cell: tuple[Path, list[ServedControllers]]) -> None:
     cell, served = served_cell
     run = tmp_path / "run"
     result = egrap("teardown", "--executor", "xarm", "--cell", str(cell), "--device", "samsung", "--seed", "1",
@@ -185,12 +186,12 @@ def test_a_rehearsed_teardown_touches_nothing_and_stays_at_the_safe_height(
     assert result.returncode == 0, result.stderr[-3000:]
     the_cell = load_cell(cell)
     floor = the_cell.holder[2] + (the_cell.rehearsal_height or 0.0)
-    (emulated,) = served
-    for name, emulator in emulated.arms.items():
-        heights = [to_world(the_cell.arms[name], tool_point(move))[2] for move in moves(emulator)]
+    (controllers,) = served
+    for name, received in controllers.received.items():
+        heights = [to_world(the_cell.arms[name], tool_point(move))[2] for move in moves(received)]
         assert heights and min(heights) >= floor - 1e-4, name
-        assert not emulator.sent("get_ft_sensor_data") and not emulator.sent("set_cgpio_digital"), name
-        written = [int(struct.unpack_from("<f", entry.params, 3)[0]) for entry in emulator.sent("set_tgpio_digital")]
+        assert not received.sent("get_ft_sensor_data") and not received.sent("set_cgpio_digital"), name
+        written = [int(struct.unpack_from("<f", entry.params, 3)[0]) for entry in received.sent("set_tgpio_digital")]
         assert all(word & 0xFF == 0 for word in written), name  # no tool output switched on (the stop's "off" only)
     assert "rehearsed" in (run / JOURNAL_NAME).read_text(encoding="utf-8")
 

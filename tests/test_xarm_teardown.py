@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from egrap.xarm_emulated import emulated_surroundings, relocated_cell
+from egrap.xarm_emulated import ServedControllers, emulated_surroundings, relocated_cell
 from engine.cell.loader import load_cell
 from engine.errors import InvalidInputError
-from executors.xarm.emulator import ControllerEmulator, EmulatedCell
+from executors.xarm.emulator import ControllerEmulator
 from executors.xarm.emulator.device import STIFFNESS
 from executors.xarm.emulator.motion import Pose
 from executors.xarm.frames import to_arm_mm
@@ -72,7 +72,7 @@ def test_an_emulation_block_needs_loopback_controllers(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_egrap_teardown_takes_a_drive_apart_through_the_sdk_on_two_emulated_controllers(
-        tmp_path: Path, served_cell: tuple[Path, list[EmulatedCell]]) -> None:
+        tmp_path: Path, served_cell: tuple[Path, list[ServedControllers]]) -> None:
     """The command serves the emulated cell's controllers itself; here they are started where the
     SDK is pointed (the SDK's own ports where this process may open port 502)."""
     cell, served = served_cell
@@ -80,13 +80,14 @@ def test_egrap_teardown_takes_a_drive_apart_through_the_sdk_on_two_emulated_cont
     result = egrap("teardown", "--executor", "xarm", "--cell", str(cell), "--device", "samsung", "--seed", "1",
                    "--run-dir", str(run), "--no-live")
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "emulated controllers served here for arms tooling, manipulation" in result.stderr
+    assert "emulated controllers served from a process of their own for arms tooling, manipulation" in result.stderr
     report = json.loads((run / "report.json").read_text(encoding="utf-8"))
     assert report["result"] == "complete" and report["parts_removed"] == report["parts_seen"] > 20, report
     assert str(report["audit"]).startswith("passed"), report["audit"]
     assert report["simulated"] is True  # emulated controllers: labelled so
-    (emulated,) = served
-    for name, emulator in emulated.arms.items():
-        assert emulator.sent("set_position"), name
-        assert not emulator.unknown_registers, (name, emulator.unknown_registers)
-        assert emulator.controller.state == 4, name  # stopped at the end of the run, and no longer served
+    (controllers,) = served
+    assert set(controllers.received) == {"tooling", "manipulation"}
+    for name, received in controllers.received.items():
+        assert received.sent("set_position"), name
+        assert not received.unknown_registers, (name, received.unknown_registers)
+        assert received.state == 4, name  # stopped at the end of the run

@@ -5,7 +5,7 @@ See docs/real-cell.md ("The controller emulator") for what it models and what it
 
 from executors.xarm.emulator.cell import EmulatedCell, serve
 from executors.xarm.emulator.controller import ArmModel, Controller, FreeSpace, Surroundings
-from executors.xarm.emulator.server import ANY_PORTS, SDK_PORTS, ControllerEmulator, Entry, Ports
+from executors.xarm.emulator.server import ANY_PORTS, SDK_PORTS, ControllerEmulator, Entry, Ports, Received
 
 __all__ = ["ANY_PORTS", "SDK_PORTS", "ArmModel", "Controller", "ControllerEmulator", "EmulatedCell", "Entry",
-           "FreeSpace", "Ports", "Surroundings", "serve"]
+           "FreeSpace", "Ports", "Received", "Surroundings", "serve"]

@@ -64,6 +64,20 @@ class Entry:
 
 
 @dataclass(frozen=True)
+class Received:
+    """What one emulated controller was sent, read off it (picklable: it crosses a process's
+    pipe): its ``journal``, the ``unknown_registers`` it was sent and its ``state`` when read."""
+
+    journal: tuple[Entry, ...]
+    unknown_registers: frozenset[int]
+    state: int
+
+    def sent(self, what: str) -> list[Entry]:
+        """The journal's entries for ``what`` (a command's name, or ``fault: ...``)."""
+        return [entry for entry in self.journal if entry.what == what]
+
+
+@dataclass(frozen=True)
 class Outgoing:
     """Something the emulator put on the wire, or held back, at ``time`` (``time.monotonic``):
     ``reply`` (``error``: its status flag says the controller has an error; ``state``: the one
@@ -172,7 +186,12 @@ class ControllerEmulator:
 
     def sent(self, what: str) -> list[Entry]:
         """The journal's entries for ``what`` (a command's name, or ``fault: ...``)."""
-        return [entry for entry in self.journal if entry.what == what]
+        return self.received().sent(what)
+
+    def received(self) -> Received:
+        """What this controller was sent until now."""
+        with self.controller.lock:
+            return Received(tuple(self.journal), frozenset(self.unknown_registers), self.controller.state)
 
     def _later(self, after: float, what: str, action: Callable[[], None]) -> None:
         def fire() -> None:
