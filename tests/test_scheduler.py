@@ -276,6 +276,17 @@ def test_a_screw_that_never_engages_blocks_the_lid_and_ends_the_run(drive_pack: 
     assert "blocked  screw_3: unscrew failed: failed_engagement on try 4 of 4" in result.summary()
 
 
+def test_a_part_held_from_the_start_on_a_side_never_turned_up_is_blocked_not_waiting(
+        drive_pack: Pack, cell: Cell) -> None:
+    executor = KinematicExecutor(KinematicSettings())
+    executor.setup(cell)
+    scene = load_scene(SCENES / "full_teardown.yaml", drive_pack)
+    result = Scheduler(drive_pack, cell, executor).run(scene, blocked={"lid": "held", "pcb": "held too"})
+    assert result.blocked == {"lid": "held", "pcb": "held too"}
+    assert "pcb" not in result.waiting  # said once, as blocked
+    assert result.waiting["case"] == "on side 'bottom'; the device was not turned over (lid, pcb)"
+
+
 def test_a_failure_outside_the_retry_policy_blocks_at_once(drive_pack: Pack, cell: Cell) -> None:
     # the paper's resistance stop: the guarded lid lift meets a screw that still holds
     result = run(drive_pack, cell, "l1_lid", scripted={"lid/lift_cover": ["resistance_stop"]})

@@ -186,7 +186,8 @@ class Scheduler:
         why_not_turned = ", ".join(sorted(blocked)) or f"parts left on side '{state.side}'"
         for side, parts in state.pending.items():
             for part in parts:
-                waiting[part.id] = f"on side '{side}'; the device was not turned over ({why_not_turned})"
+                if part.id not in blocked:  # a part held from the start is blocked, wherever it lies
+                    waiting[part.id] = f"on side '{side}'; the device was not turned over ({why_not_turned})"
             if not parts:  # a perceived run: what that side holds is seen only once it is up
                 waiting[f"side:{side}"] = f"side '{side}' was never turned up ({why_not_turned})"
         return RunResult(tuple(state.intervals), tuple(state.removed), blocked, waiting,
