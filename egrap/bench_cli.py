@@ -34,6 +34,12 @@ def bench(
     views: int = typer.Option(2, "--views", help="Detection views per layer of each trial (0: no Table 1)."),
     detector: str = typer.Option("torch", "--detector", help="Detector scored for Table 1 (torch: the shipped "
                                                              "one; oracle: the sim's truth, labelled so)."),
+    scanner: str = typer.Option("oracle", "--scanner", help="What the teardowns see through: oracle (the sim's "
+                                                            "truth, labelled so; a tenth of the cost) or detector "
+                                                            "(egrap teardown's default: the pack's learned one)."),
+    align: str | None = typer.Option(None, "--align", help="How the sim measures the teardowns' fine alignment: "
+                                                           "truth (the sim's truth plus noise, the bench's default) "
+                                                           "or image (the micro-camera frame, egrap teardown's)."),
     workers: int = typer.Option(0, "--workers", help="Worker processes (default: the CPU count)."),
     out: Path | None = typer.Option(None, "--out", help="Output folder, new or empty (default: bench/<time>)."),
     ray: str | None = typer.Option(None, "--ray", help="Run the trials as Ray tasks on the cluster at this "
@@ -50,13 +56,14 @@ def bench(
         raise UsageError("--devices names no family; give families of the pack (comma-separated), or leave "
                          "--devices out for every one")
     spec = make_spec(pack, families or None, trials, seed, [] if no_faults else (fault or None), executor, cell,
-                     views, detector)
+                     views, detector, scanner, align)
     count = workers or os.cpu_count() or 1
     if count < 1:
         raise UsageError(f"--workers must be at least 1, got {workers}")
     folder = out or Path("bench") / time.strftime("%Y%m%d-%H%M%S")
     typer.echo(f"bench: pack {spec.pack}, families {', '.join(spec.families)}, {spec.trials} trial(s) each, "
-               f"seed {spec.seed}, faults {' '.join(spec.faults) or 'none'}, "
+               f"seed {spec.seed}, faults {' '.join(spec.faults) or 'none'}, scanner {spec.scanner}"
+               f"{', alignment ' + spec.align if spec.align else ''}, "
                f"{'Ray ' + ray if ray else f'{count} worker process(es)'} (simulated)", err=True)
     data = run_bench(spec, folder, count, ray)
     overall = data["tables"]["completion"]["overall"]

@@ -209,6 +209,30 @@ def test_ray_missing_is_a_clear_error(tmp_path: Path, monkeypatch: pytest.Monkey
     assert "--ray needs Ray, which is not installed" in err and ".[ray]" in err
 
 
+def test_the_teardowns_see_through_the_oracle_unless_asked_and_a_misfit_is_refused_before_work(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    plain = jobs(make_spec("hdd_3_5", ["samsung"], 1, 5, [], views=0))
+    assert {(j.config["scanner"], j.config["align"]) for j in plain} == {("oracle", "truth")}
+    learned = jobs(make_spec("hdd_3_5", ["samsung"], 1, 5, [], views=0, scanner="detector", align="image"))
+    assert {(j.config["scanner"], j.config["detector"], j.config["align"]) for j in learned} == \
+        {("detector", "torch", "image")}
+    out = ["--devices", "seagate", "--trials", "1", "--out", str(tmp_path / "o")]
+    assert "it needs --executor sim" in _usage(["--executor", "kinematic", "--scanner", "detector", *out], capsys)
+    assert "no scanner 'detektor'" in _usage(["--scanner", "detektor", *out], capsys)
+    assert "no fine alignment 'imag'" in _usage(["--align", "imag", *out], capsys)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_a_trial_seen_through_the_learned_detector_is_recorded_so() -> None:
+    spec = make_spec("hdd_3_5", ["samsung"], 1, 5, [], views=0, scanner="detector", align="image")
+    job = next(j for j in jobs(spec) if j.condition == "recovery")
+    done = run_job(job)
+    report = json.loads(done["files"]["report.json"])
+    assert report["scanner"].startswith("perceived: detector 'torch'") and report["config"]["align"] == "image"
+    assert done["figures"]["complete"], report["result"]
+
+
 def test_jobs_are_one_per_condition_and_the_seed_is_the_trials() -> None:
     todo = jobs(_spec())
     assert [(j.index, j.condition) for j in todo] == [(0, "recovery"), (0, "no_recovery"), (1, "recovery"),

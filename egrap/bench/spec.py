@@ -63,11 +63,14 @@ class BenchSpec:
     views: int = 2             # detection views per layer (0: no detection pass)
     detector: str = "torch"
     conditions: tuple[str, ...] = RUN_CONDITIONS
+    scanner: str = "oracle"    # what the teardowns see through (detector: egrap teardown's default)
+    align: str | None = "truth"  # how the sim measures their fine alignment (image: egrap teardown's default)
 
     def as_dict(self) -> dict[str, Any]:
         return {"pack": self.pack, "families": list(self.families), "trials": self.trials, "seed": self.seed,
                 "faults": list(self.faults), "executor": self.executor, "cell": self.cell, "views": self.views,
-                "detector": self.detector, "conditions": list(self.conditions)}
+                "detector": self.detector, "conditions": list(self.conditions), "scanner": self.scanner,
+                "align": self.align}
 
 
 def trial_seed(bench_seed: int, family: str, index: int) -> int:
@@ -76,9 +79,15 @@ def trial_seed(bench_seed: int, family: str, index: int) -> int:
 
 
 def make_spec(pack: str, families: Sequence[str] | None, trials: int, seed: int, faults: Sequence[str] | None,
-              executor: str = "sim", cell: str = "paper_testbed", views: int = 2, detector: str = "torch") -> BenchSpec:
+              executor: str = "sim", cell: str = "paper_testbed", views: int = 2, detector: str = "torch",
+              scanner: str = "oracle", align: str | None = None) -> BenchSpec:
     """A checked spec: known families of the pack, at least one trial, faults the executor knows
-    (``None``: the documented defaults), the conditions the executor can run."""
+    (``None``: the documented defaults), the conditions the executor can run.
+
+    ``pack``, ``families`` (None: every model), ``trials``, ``seed``, ``faults``, ``executor``,
+    ``cell``: what runs; ``views``, ``detector``: the detection pass; ``scanner``: what the teardowns see
+    through (``oracle``, the sim's truth, or ``detector``, egrap teardown's default); ``align``:
+    how the sim measures their fine alignment (None: ``truth`` on the sim, nothing elsewhere)."""
     if trials < 1:
         raise UsageError(f"--trials must be at least 1, got {trials}")
     if views < 0:
@@ -105,7 +114,8 @@ def make_spec(pack: str, families: Sequence[str] | None, trials: int, seed: int,
     if views and executor == "sim":  # the detection pass comes after the teardowns: refused before them
         check_detector(detector, {})
     return BenchSpec(pack, tuple(chosen), trials, seed, fault_items, executor, cell,
-                     views if executor == "sim" else 0, detector, conditions)
+                     views if executor == "sim" else 0, detector, conditions, scanner,
+                     (align or "truth") if executor == "sim" else align)
 
 
 def fault_rates(spec: BenchSpec) -> dict[str, float]:
@@ -122,9 +132,9 @@ def jobs(spec: BenchSpec) -> list[Job]:
             seed = trial_seed(spec.seed, family, index)
             for condition in spec.conditions:
                 config = new_config(spec.pack, family, seed, spec.cell, spec.executor, list(spec.faults),
-                                    # the bench's teardowns see through the oracle and align from the sim's
-                                    # truth plus noise: a tenth of the cost of the detector and the frames
-                                    scanner="oracle", align="truth" if spec.executor == "sim" else None,
+                                    # by default the bench's teardowns see through the oracle and align from
+                                    # the sim's truth plus noise: a tenth of the cost of the detector and frames
+                                    scanner=spec.scanner, align=spec.align,
                                     coarse_only=condition == "coarse_only", recovery=condition != "no_recovery")
                 out.append(Job(family, index, seed, condition, spec.pack, spec.cell, config))
             if spec.views:
