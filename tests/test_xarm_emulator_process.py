@@ -16,7 +16,7 @@ from engine.errors import EgrapError
 from engine.pack.loader import load_pack
 from engine.scene.loader import load_scene
 from executors.xarm.emulator import EmulatedCell
-from executors.xarm.emulator_process import EmulatorProcess
+from executors.xarm.emulator_process import PRIORITY_BOOST, EmulatorProcess
 from executors.xarm.executor import XArmExecutor
 from tests.conftest import REPO
 from tests.test_xarm_stops import until
@@ -31,6 +31,10 @@ def received(emulated: EmulatedCell, arm: str) -> list[str]:
 
 def server_pid(emulated: EmulatedCell) -> int:
     return os.getpid()
+
+
+def niceness(emulated: EmulatedCell) -> int:
+    return os.nice(0)
 
 
 def pause(emulated: EmulatedCell, arm: str) -> None:
@@ -88,3 +92,12 @@ def test_the_controllers_outlive_the_signals_a_terminal_sends_the_whole_process_
         time.sleep(0.2)
         assert controllers.call(server_pid) == pid
         assert controllers.call(received, "tooling") == []  # still serving, nothing sent yet
+
+
+def test_the_controllers_take_a_higher_priority_where_they_may(controllers: EmulatorProcess) -> None:
+    """As a real cell's controllers have CPUs of their own: ahead of the run's work (as root)."""
+    pack = load_pack(HDD)
+    with controllers.serving(load_cell("xarm_emulated"), load_scene(HDD / "scenes" / "l1_lid.yaml", pack)):
+        theirs = controllers.call(niceness)
+    ours = os.nice(0)
+    assert theirs == (max(ours - PRIORITY_BOOST, -20) if os.geteuid() == 0 else ours)

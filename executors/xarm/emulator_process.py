@@ -16,12 +16,15 @@ the cell and scene models hold go as the dicts they wrap). An exception there is
 here, with its text (an EgrapError there, as it was). The process ignores SIGINT and SIGHUP,
 which a terminal sends the whole process group: a run stopped that way still reaches its
 controllers to stop the arms, as on a real cell; it ends when told, or when the pipe's other end
-is gone.
+is gone. Where it may (root), it raises its own scheduling priority by ``PRIORITY_BOOST``: a real
+cell's controllers have CPUs of their own, and on a busy machine a controller whose report comes
+late is one the link monitor rightly calls stalled.
 """
 from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import os
 import signal
 from collections.abc import Callable, Iterator
 from multiprocessing.connection import Connection
@@ -36,6 +39,7 @@ from executors.xarm.dry_run import dry_run_cell
 from executors.xarm.emulator import EmulatedCell
 
 CLOSE_WITHIN = 5.0  # s the server process is given to end
+PRIORITY_BOOST = 10  # nice levels the server process takes off its own, where it may
 Opener = Callable[..., contextlib.AbstractContextManager[tuple[Any, EmulatedCell]]]
 
 
@@ -116,6 +120,8 @@ def _serve(pipe: Connection) -> None:
     None, or the caller gone, ends it."""
     for name in (signal.SIGINT, signal.SIGHUP):
         signal.signal(name, signal.SIG_IGN)
+    with contextlib.suppress(PermissionError):  # not root: the caller's priority
+        os.nice(-PRIORITY_BOOST)
     served = contextlib.ExitStack()
     emulated: EmulatedCell | None = None
     with served:
