@@ -23,6 +23,7 @@ from tests.conftest import REPO, egrap
 
 PHONE = REPO / "device_packs" / "phone_6"
 CELL = REPO / "device_packs" / "cells" / "phone_cell.yaml"
+PHONE_WEIGHTS = PHONE / "detector" / "phone_centernet.pt"  # trained on the pack's labels (docs/phone.md)
 
 
 def journal(folder: Path) -> list[dict[str, Any]]:
@@ -135,3 +136,20 @@ def test_the_phone_comes_apart_in_the_sim(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stdout + result.stderr
     assert "executor sim" in result.stderr
     check_phone_teardown(folder, result.stdout)
+
+
+@pytest.mark.slow  # renders a data set and runs the detector on it
+def test_the_phones_trained_detector_finds_its_parts_on_views_it_never_saw(tmp_path: Path) -> None:
+    """The weights shipped beside the pack (docs/phone.md: how they were trained), scored on views
+    of a seed no training image came from."""
+    from egrap.perception.backends import make_detector
+    from egrap.perception.evaluate import evaluate
+
+    views = tmp_path / "views"
+    made = egrap("dataset", "--pack", "phone_6", "--cell", "phone_cell", "--devices", "glassback_6", "--seeds", "200",
+                 "--augmented", "0", "--out", str(views))
+    assert made.returncode == 0, made.stderr
+    detector = make_detector("torch", weights=PHONE_WEIGHTS)
+    assert set(detector.labels) == set(load_pack("phone_6").labels)
+    scored = evaluate(detector, [views])["all"]
+    assert scored.images == 34 and scored.map50 >= 0.88 and scored.precision >= 0.9 and scored.recall >= 0.9, scored
