@@ -10,6 +10,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from egrap.cli import main
@@ -24,6 +25,7 @@ from engine.pack.model import Pack
 from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
+from sim.rig import down_orientation
 from sim.world import SimSettings
 
 
@@ -95,6 +97,28 @@ def test_a_resumed_run_keeps_the_ids_its_journal_saw(hdd_pack: Pack, detector: T
     again, rescanner = build_executor(config, hdd_pack, cell, JournalState(config=config, seen=seen))
     assert {p.id for p in rescanner.scan("top")} == set(seen)
     again.shutdown()
+
+
+@pytest.mark.slow
+def test_an_arm_cleared_for_a_scan_comes_back_as_it_stood_its_tool_leaning_as_a_hold_left_it(
+        hdd_pack: Pack, detector: TorchDetector) -> None:
+    """A hold leans the cup away from its part; put back upright after the scan, the arm's links
+    stand elsewhere than where the scheduler left them (on the phone, within 19 mm of the other arm)."""
+    cell = load_cell()
+    executor = SimExecutor("seagate", seed=4)
+    executor.setup(cell)
+    executor.load_device(hdd_pack, ())
+    world = executor.world
+    assert world is not None
+    lean = down_orientation(np.array([0.0, 1.0, 0.0]), math.radians(SimSettings().hold_tilt_deg))
+    spot = (cell.holder[0], cell.holder[1] + 0.15, cell.holder[2] + 0.12)
+    world.move_tool("manipulation", spot, lean)
+    before = world.rigs["manipulation"].tip()[1]
+    DetectorScanner(executor, detector, hdd_pack).scan("top")
+    assert not world.collisions and not executor.stopped
+    assert math.dist(world.tool_tip("manipulation"), spot) < 1e-3  # cleared for the views, then back
+    assert abs(float(np.dot(world.rigs["manipulation"].tip()[1], before))) > 0.9999  # leaning as it was
+    executor.shutdown()
 
 
 def test_the_detector_scanner_options_are_checked() -> None:

@@ -45,6 +45,7 @@ from executors.sim import SimExecutor
 from executors.sim.camera import SimCamera
 
 SCAN_TEMPLATE = "scan"       # the executor's own camera moves
+Orientation = tuple[float, float, float, float]  # a tool's, as an x, y, z, w quaternion
 MOVED = 0.0025               # m: a part seen farther than this from its known pose has moved (slip)
 MOVED_FRACTION = 0.1         # of a part's smaller extent: a large part's centre wanders more between views
 COVER_HEIGHT = 0.001         # m: a part this much higher whose footprint holds a point covers it
@@ -230,11 +231,12 @@ class DetectorScanner:
         self.executor.settle()
         if self.executor.stopped:
             return self.last  # nothing moves after a stop: no new look, nothing new known
-        cleared: dict[str, tuple[float, float, float]] = {}  # arm -> where it stood before the scan
+        cleared: dict[str, tuple[Pose, Orientation]] = {}  # arm -> where it stood before the scan, and how
         for other in world.cell.arms:  # clear the view: an idle arm holding nothing goes home
             if other != arm and not world.at_home(other) and other not in world.resting \
                     and not world.children.get(world.rigs[other].tool):
-                cleared[other] = tuple(float(v) for v in world.tool_tip(other))  # type: ignore[assignment]
+                cleared[other] = (tuple(float(v) for v in world.tool_tip(other)),  # type: ignore[assignment]
+                                  world.rigs[other].tip()[1])
                 self.executor.run_own(other, world.home_action(other))
         self.known.carried(a.part for a in self.executor.succeeded
                            if a.part is not None and a.label is not None and a.template == self._last(a.label))
@@ -253,10 +255,10 @@ class DetectorScanner:
             self._move(arm, "back", [(here[0], here[1], high), (start[0], start[1], high), start])
         self.frames += frames
         self.scans += 1
-        for other, spot in cleared.items():  # back where the scheduler left it (it plans from there)
-            if not self.executor.stopped:
+        for other, (spot, turned) in cleared.items():  # back where the scheduler left it (it plans from
+            if not self.executor.stopped:              # there), its tool held as it was (a hold's lean)
                 high = max(spot[2], world.cell.arms[other].home[2])
-                self._move(other, "back", [(spot[0], spot[1], high), spot])
+                self._move(other, "back", [(spot[0], spot[1], high), spot], orientation=turned)
         confirmed = self._confirmed(found.values(), side)
         if self.executor.stopped:  # the scan's own move met something: what it saw is not a whole view
             return self.last
@@ -289,10 +291,13 @@ class DetectorScanner:
             self.geometry[pose] = ViewGeometry.of(frame)
             yield frame
 
-    def _move(self, arm: str, name: str, path: Sequence[tuple[float, float, float]], expose: bool = False) -> bool:
-        """One of the scan's own actions: the tool along ``path`` upright, then (``expose``) a frame's
-        exposure; False when it did not end well (a contact stops the executor)."""
-        steps = [ResolvedStep("approach", p, MappingProxyType({"upright": True})) for p in path]
+    def _move(self, arm: str, name: str, path: Sequence[tuple[float, float, float]], expose: bool = False,
+              orientation: Orientation | None = None) -> bool:
+        """One of the scan's own actions: the tool along ``path`` upright (or held at ``orientation``),
+        then (``expose``) a frame's exposure; False when it did not end well (a contact stops the
+        executor)."""
+        held = {"upright": True} if orientation is None else {"orientation": orientation}
+        steps = [ResolvedStep("approach", p, MappingProxyType(held)) for p in path]
         if expose:
             steps.append(ResolvedStep("scan", None, MappingProxyType({"camera": ""})))  # the exposure's time
         world = self.executor.world

@@ -72,11 +72,15 @@ def target_of(run: Running, step: ResolvedStep) -> np.ndarray:
 
 def approach(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     """Move to the step's pose, adding the coarse-pose error once per action. ``step``: its pose
-    (none: no move), ``upright`` (the tool straight down, no error), ``speed``."""
+    (none: no move), ``upright`` (the tool straight down, no error) or ``orientation`` (the tool
+    held so, an x, y, z, w quaternion, no error: the executor's own moves back to where an arm
+    stood), ``speed``."""
     if step.pose is None:
         return None
-    if step.params.get("upright"):
-        yield from move_tip(world, arm, run, np.asarray(step.pose), speed_for(world, arm, step), down_orientation())
+    held = step.params.get("orientation")
+    if step.params.get("upright") or held is not None:
+        x, y, z, w = down_orientation() if held is None else (float(v) for v in held)
+        yield from move_tip(world, arm, run, np.asarray(step.pose), speed_for(world, arm, step), (x, y, z, w))
         return None
     if not run.offset.any() and run.action.template != HOME_TEMPLATE:
         sigma = world.settings.coarse_error
