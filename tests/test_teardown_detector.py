@@ -20,13 +20,14 @@ from egrap.perception.torch_detector import TorchDetector
 from egrap.perception.view_plan import SIGHTINGS
 from egrap.teardown_run import alignment_source, build_executor, new_config
 from engine.cell.loader import load_cell
+from engine.cell.model import Cell
 from engine.errors import UsageError
 from engine.pack.model import Pack
 from executors.sim import SimExecutor
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
 from sim.rig import down_orientation
-from sim.world import SimSettings
+from sim.world import SimSettings, World
 
 
 @pytest.fixture(scope="module")
@@ -34,14 +35,19 @@ def detector() -> TorchDetector:
     return TorchDetector()
 
 
-@pytest.mark.slow
-def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack: Pack, detector: TorchDetector) -> None:
+def _seagate_on_the_bench(hdd_pack: Pack) -> tuple[Cell, SimExecutor, World]:
+    """The default cell, its sim world with a Seagate drive (seed 4) on the holder."""
     cell = load_cell()
     executor = SimExecutor("seagate", seed=4)
     executor.setup(cell)
     executor.load_device(hdd_pack, ())
-    world = executor.world
-    assert world is not None
+    assert executor.world is not None
+    return cell, executor, executor.world
+
+
+@pytest.mark.slow
+def test_a_scan_costs_sim_time_and_keeps_its_ids(hdd_pack: Pack, detector: TorchDetector) -> None:
+    cell, executor, world = _seagate_on_the_bench(hdd_pack)
     scanner = DetectorScanner(executor, detector, hdd_pack)
     assert scanner.source.startswith("perceived: detector 'torch'") and "simulated" in scanner.source
     start, tip = executor.clock(), world.tool_tip("tooling")
@@ -104,12 +110,7 @@ def test_an_arm_cleared_for_a_scan_comes_back_as_it_stood_its_tool_leaning_as_a_
         hdd_pack: Pack, detector: TorchDetector) -> None:
     """A hold leans the cup away from its part; put back upright after the scan, the arm's links
     stand elsewhere than where the scheduler left them (on the phone, within 19 mm of the other arm)."""
-    cell = load_cell()
-    executor = SimExecutor("seagate", seed=4)
-    executor.setup(cell)
-    executor.load_device(hdd_pack, ())
-    world = executor.world
-    assert world is not None
+    cell, executor, world = _seagate_on_the_bench(hdd_pack)
     lean = down_orientation(np.array([0.0, 1.0, 0.0]), math.radians(SimSettings().hold_tilt_deg))
     spot = (cell.holder[0], cell.holder[1] + 0.15, cell.holder[2] + 0.12)
     world.move_tool("manipulation", spot, lean)
