@@ -25,7 +25,7 @@ from engine.actions.factory import Action
 from engine.atomic_file import write_bytes_atomic
 from engine.errors import EgrapError
 from engine.loop.journal import Journal, JournalState
-from engine.protocols.camera import Camera, RgbdFrame
+from engine.protocols.camera import Camera, RgbdFrame, TappedCamera
 from engine.protocols.scanner import RunListener
 from engine.records import Outcome
 
@@ -126,29 +126,15 @@ class FrameKeeper(RunListener):
         self.journal.frames(scan, action, [asdict(f) for f in files], skipped, self.simulated, at)
 
 
-class KeepingCamera(Camera):
+class KeepingCamera(TappedCamera):
     """``camera`` with every frame it takes kept by ``keeper`` as well; the frame handed on is untouched."""
 
     def __init__(self, camera: Camera, keeper: FrameKeeper):
-        self.camera, self.keeper = camera, keeper
+        super().__init__(camera)
+        self.keeper = keeper
 
-    @property
-    def name(self) -> str:
-        return self.camera.name
-
-    @property
-    def arm(self) -> str:
-        return self.camera.arm
-
-    def capture(self) -> RgbdFrame:
-        """The wrapped camera's frame, kept."""
-        frame = self.camera.capture()
+    def tap(self, frame: RgbdFrame) -> None:
         self.keeper.scan_frame(frame)
-        return frame
-
-    def describe(self) -> str:
-        """The wrapped camera's description."""
-        return self.camera.describe()
 
 
 class KeepingLocator:

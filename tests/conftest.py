@@ -9,13 +9,14 @@ import contextlib
 import dataclasses
 import io
 import itertools
+import json
 import os
 import re
 import shutil
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pytest
 
@@ -95,6 +96,13 @@ def hdd_in_format_3(folder: Path) -> str:
     text = (folder / "pack.yaml").read_text()
     assert text.count("\negrap_pack: 2\n") == 1
     return text.replace("\negrap_pack: 2\n", "\negrap_pack: 3\n")
+
+
+def write_pack(folder: Path, data: dict[str, Any], name: str = "pack.yaml") -> Path:
+    """Pack ``data`` written to ``folder/name`` (as JSON, which is YAML: one key a line)."""
+    file = folder / name
+    file.write_text(json.dumps(data, indent=1))
+    return file
 
 
 def uncounted_hdd(folder: Path) -> Path:

@@ -28,7 +28,7 @@ from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
 from sim.testbed import SimWorld
 from sim.world import SimSettings
-from tests.conftest import REPO, egrap, next_outcome
+from tests.conftest import REPO, egrap, next_outcome, write_pack
 from tests.test_xarm_stops import action, set_up, until, with_controller
 
 HDD = REPO / "device_packs" / "hdd_3_5"
@@ -67,7 +67,7 @@ def glued_model(glue: dict[str, Any] = GLUE) -> dict[str, Any]:
 def pack_folder(tmp_path: Path, heat: bool) -> Path:
     folder = tmp_path / "hdd_glued"
     (folder / "models").mkdir(parents=True)
-    (folder / "pack.yaml").write_text(json.dumps(glued_pack(heat), indent=1))  # JSON is YAML, one key a line
+    write_pack(folder, glued_pack(heat))
     (folder / "models" / "glued.yaml").write_text(json.dumps(glued_model(), indent=1))
     return folder
 

@@ -33,7 +33,7 @@ from executors.kinematic import KinematicExecutor, KinematicSettings
 from executors.kinematic.scanner import KinematicOracleScanner
 from sim.ground_truth import ground_truth_scene
 from sim.model import load_device_model
-from tests.conftest import CELL, egrap, hdd_in_format_3
+from tests.conftest import CELL, egrap, hdd_in_format_3, write_pack
 
 LIFT: list[dict[str, Any]] = [{"primitive": "approach", "offset": [0, 0, 0.03]},
                               {"primitive": "pick", "vacuum": 40, "dwell": 0.5},
@@ -78,12 +78,6 @@ CHAIN = {"pull_tab": [{"on": ["resistance_stop"], "use": "card_lift"}],
          "card_lift": [{"on": ["resistance_stop"], "use": "lever"}]}
 
 
-def write(tmp_path: Path, data: dict[str, Any], name: str = "pack.yaml") -> Path:
-    file = tmp_path / name
-    file.write_text(json.dumps(data, indent=1))  # JSON is YAML, one key a line
-    return file
-
-
 def scene() -> Scene:
     return Scene((PartInstance("screw_1", "screw", (0.05, 0.0, 0.03), Footprint.box((0.05, 0.0), (0.006, 0.006))),
                   PartInstance("battery_1", "battery", (0.0, 0.0, 0.02), Footprint.box((0.0, 0.0), (0.06, 0.04)))),
@@ -107,7 +101,7 @@ def tries(result: RunResult | TeardownResult, part: str) -> list[tuple[str, str]
 
 
 def test_a_snapped_tab_falls_back_on_the_card_and_the_battery_comes_out(tmp_path: Path, cell: Cell) -> None:
-    pack = load_pack(write(tmp_path, tabbed_pack(CHAIN)))
+    pack = load_pack(write_pack(tmp_path, tabbed_pack(CHAIN)))
     result = teardown(pack, cell, pull_tab=["resistance_stop"])
     assert result.complete, result.summary()
     assert tries(result, "battery_1") == [("pull_tab", "resistance_stop"), ("card_lift", "success"),
@@ -117,7 +111,7 @@ def test_a_snapped_tab_falls_back_on_the_card_and_the_battery_comes_out(tmp_path
 
 
 def test_a_failing_fallback_falls_back_on_its_own_and_then_the_part_gives_up(tmp_path: Path, cell: Cell) -> None:
-    pack = load_pack(write(tmp_path, tabbed_pack(CHAIN)))
+    pack = load_pack(write_pack(tmp_path, tabbed_pack(CHAIN)))
     result = teardown(pack, cell, pull_tab=["resistance_stop"], card_lift=["resistance_stop"])
     assert result.complete, result.summary()
     assert [t for t, _ in tries(result, "battery_1")] == ["pull_tab", "card_lift", "lever", "drop_battery"]
@@ -129,7 +123,7 @@ def test_a_failing_fallback_falls_back_on_its_own_and_then_the_part_gives_up(tmp
 
 
 def test_a_reason_no_fallback_lists_blocks_the_part_as_before(tmp_path: Path, cell: Cell) -> None:
-    pack = load_pack(write(tmp_path, tabbed_pack(CHAIN)))
+    pack = load_pack(write_pack(tmp_path, tabbed_pack(CHAIN)))
     result = teardown(pack, cell, pull_tab=["lost_suction"])  # a lost cup, not a snapped tab
     assert result.blocked == {"battery_1": "pull_tab failed: lost_suction on try 1 of 1"}
     assert tries(result, "battery_1") == [("pull_tab", "lost_suction")]
@@ -138,17 +132,17 @@ def test_a_reason_no_fallback_lists_blocks_the_part_as_before(tmp_path: Path, ce
 def test_a_label_s_fallbacks_take_the_place_of_its_template_s(tmp_path: Path, cell: Cell) -> None:
     data = tabbed_pack(CHAIN)
     data["labels"]["battery"]["fallbacks"] = {"pull_tab": [{"on": ["resistance_stop"], "use": "lever"}]}
-    pack = load_pack(write(tmp_path, data))
+    pack = load_pack(write_pack(tmp_path, data))
     result = teardown(pack, cell, pull_tab=["resistance_stop"])
     assert [t for t, _ in tries(result, "battery_1")] == ["pull_tab", "lever", "drop_battery"]
     assert audit_run(pack, scene(), cell, result.intervals).passed
-    by_template = teardown(load_pack(write(tmp_path, tabbed_pack(CHAIN), "plain.yaml")), cell,
+    by_template = teardown(load_pack(write_pack(tmp_path, tabbed_pack(CHAIN), "plain.yaml")), cell,
                            pull_tab=["resistance_stop"])
     assert audit_run(pack, scene(), cell, by_template.intervals).violations[0].check == "fallback"  # not this label's
 
 
 def test_the_audit_refuses_a_fallback_the_record_does_not_earn(tmp_path: Path, cell: Cell) -> None:
-    pack = load_pack(write(tmp_path, tabbed_pack(CHAIN)))
+    pack = load_pack(write_pack(tmp_path, tabbed_pack(CHAIN)))
     intervals = teardown(pack, cell, pull_tab=["resistance_stop"], card_lift=["resistance_stop"]).intervals
     card = next(i for i in intervals if i.template == "card_lift")
     skipped = [i for i in intervals if i is not card]  # the lever after a pull tab that failed: card_lift skipped
@@ -162,7 +156,7 @@ def test_the_audit_refuses_a_fallback_the_record_does_not_earn(tmp_path: Path, c
 
 
 def bad(tmp_path: Path, data: dict[str, Any]) -> tuple[str, int, str]:
-    file = write(tmp_path, data)
+    file = write_pack(tmp_path, data)
     (error,) = validate_pack_file(file).errors
     return error.path, error.line, error.message
 
@@ -227,12 +221,12 @@ def test_a_fallback_in_a_format_2_pack_is_told_to_say_format_3(tmp_path: Path) -
 def test_a_fallback_needs_its_capability_in_the_cell(tmp_path: Path, cell: Cell) -> None:
     data = tabbed_pack(CHAIN)
     data["templates"]["lever"]["capability"] = "gripper"
-    found = check_pack_against_cell(load_pack(write(tmp_path, data)), cell)
+    found = check_pack_against_cell(load_pack(write_pack(tmp_path, data)), cell)
     wanted = (("templates", "card_lift", "fallbacks", 0, "use"), "fallback 'lever' of template 'card_lift' needs "
               "capability 'gripper', which no arm of cell 'test_cell' has")
     assert wanted in [(path, message.split(" (arms")[0]) for path, message in found]
     data["labels"]["battery"]["fallbacks"] = {"pull_tab": [{"on": ["slip"], "use": "lever"}]}
-    found = check_pack_against_cell(load_pack(write(tmp_path, data)), cell)
+    found = check_pack_against_cell(load_pack(write_pack(tmp_path, data)), cell)
     assert ("labels", "battery", "fallbacks", "pull_tab", 0, "use") in [path for path, _ in found]
 
 

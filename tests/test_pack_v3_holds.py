@@ -25,7 +25,7 @@ from engine.scene.model import PartInstance, Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor, KinematicSettings
 from executors.xarm.executor import XArmExecutor
-from tests.conftest import REPO, egrap
+from tests.conftest import REPO, egrap, write_pack
 
 ACTIVE_HOLD = {"capability": "vacuum", "offset": [0.05, 0.0, 0.0], "tool": "suction_cup",
                "motion": {"lift_edge_mm": 3, "force_n": 5}}
@@ -66,12 +66,6 @@ def glass_pack(hold: dict[str, Any], version: int = 3) -> dict[str, Any]:
     }
 
 
-def write(tmp_path: Path, data: dict[str, Any], name: str = "pack.yaml") -> Path:
-    file = tmp_path / name
-    file.write_text(json.dumps(data, indent=1))  # JSON is YAML, one key a line
-    return file
-
-
 def scene() -> Scene:
     def part(part_id: str, label: str, at: tuple[float, float, float], extent: float) -> PartInstance:
         return PartInstance(part_id, label, at, Footprint.box(at[:2], (extent, extent)))
@@ -100,7 +94,7 @@ def teardown(pack: Pack, cell: Cell) -> RunResult:
 
 def test_the_holding_arm_changes_to_the_holds_tool_before_it_takes_hold(tmp_path: Path,
                                                                          tweezers_cell: Cell) -> None:
-    pack = load_pack(write(tmp_path, glass_pack(ACTIVE_HOLD)))
+    pack = load_pack(write_pack(tmp_path, glass_pack(ACTIVE_HOLD)))
     result = teardown(pack, tweezers_cell)
     assert result.complete, result.summary()
     manipulation = [i for i in result.intervals if i.arm == "manipulation"]
@@ -115,7 +109,7 @@ def test_the_holding_arm_changes_to_the_holds_tool_before_it_takes_hold(tmp_path
 
 def test_a_still_hold_with_any_tool_needs_no_change(tmp_path: Path, tweezers_cell: Cell) -> None:
     still = {"capability": "vacuum", "offset": [0.05, 0.0, 0.0]}
-    pack = load_pack(write(tmp_path, glass_pack(still)))
+    pack = load_pack(write_pack(tmp_path, glass_pack(still)))
     result = teardown(pack, tweezers_cell)
     assert result.complete, result.summary()
     assert not [i for i in result.intervals if i.arm == "manipulation" and i.category == "tool_change"]
@@ -123,7 +117,7 @@ def test_a_still_hold_with_any_tool_needs_no_change(tmp_path: Path, tweezers_cel
 
 
 def test_the_holds_motion_lifts_the_edge_within_its_force(tmp_path: Path, tweezers_cell: Cell) -> None:
-    pack = load_pack(write(tmp_path, glass_pack(ACTIVE_HOLD)))
+    pack = load_pack(write_pack(tmp_path, glass_pack(ACTIVE_HOLD)))
     assert pack.templates["cut_adhesive"].hold.motion.lift_edge_mm == 3  # type: ignore[union-attr]
     part = scene().instances[1]
     (cut,) = [ActionFactory(pack).resolve(pack.templates["cut_adhesive"], part)]
@@ -141,7 +135,7 @@ def test_the_holds_motion_lifts_the_edge_within_its_force(tmp_path: Path, tweeze
 
 
 def test_a_hold_with_the_wrong_tool_fails_the_audit(tmp_path: Path, tweezers_cell: Cell) -> None:
-    pack = load_pack(write(tmp_path, glass_pack(ACTIVE_HOLD)))
+    pack = load_pack(write_pack(tmp_path, glass_pack(ACTIVE_HOLD)))
     result = teardown(pack, tweezers_cell)
     without_change = [i for i in result.intervals if not (i.arm == "manipulation" and i.category == "tool_change")]
     report = audit_run(pack, scene(), tweezers_cell, without_change)
@@ -154,7 +148,7 @@ def test_a_hold_with_the_wrong_tool_fails_the_audit(tmp_path: Path, tweezers_cel
 
 
 def test_a_hold_tool_or_motion_in_a_format_2_pack_is_told_to_say_format_3(tmp_path: Path) -> None:
-    file = write(tmp_path, glass_pack(ACTIVE_HOLD, version=2))
+    file = write_pack(tmp_path, glass_pack(ACTIVE_HOLD, version=2))
     errors = validate_pack_file(file).errors
     assert [e.path for e in errors] == ["templates.cut_adhesive.hold.tool", "templates.cut_adhesive.hold.motion"]
     assert errors[0].message == ("a hold's 'tool' is new in pack format 3; set 'egrap_pack: 3' "
@@ -166,13 +160,13 @@ def test_a_hold_tool_or_motion_in_a_format_2_pack_is_told_to_say_format_3(tmp_pa
 
 def test_a_motion_on_a_capability_that_cannot_lift_is_refused(tmp_path: Path) -> None:
     hold = {**ACTIVE_HOLD, "capability": "gripper", "tool": "parallel_gripper"}
-    (error,) = validate_pack_file(write(tmp_path, glass_pack(hold))).errors
+    (error,) = validate_pack_file(write_pack(tmp_path, glass_pack(hold))).errors
     assert error.path == "templates.cut_adhesive.hold.motion"
     assert "capability 'gripper', which cannot lift a part" in error.message and "hold with vacuum" in error.message
 
 
 def test_a_hold_tool_no_arm_of_the_cell_can_carry_is_refused(tmp_path: Path, tweezers_cell: Cell) -> None:
-    file = write(tmp_path, glass_pack({**ACTIVE_HOLD, "tool": "torx_t5"}))
+    file = write_pack(tmp_path, glass_pack({**ACTIVE_HOLD, "tool": "torx_t5"}))
     (misfit,) = check_pack_against_cell(load_pack(file), tweezers_cell)
     assert misfit[0] == ("templates", "cut_adhesive", "hold", "tool")
     assert "needs tool 'torx_t5' on an arm with 'vacuum'" in misfit[1] and "mounts it only on tooling" in misfit[1]
@@ -181,7 +175,7 @@ def test_a_hold_tool_no_arm_of_the_cell_can_carry_is_refused(tmp_path: Path, twe
     assert shown.returncode == 1
     assert f"{file}:{line}:13: templates.cut_adhesive.hold.tool: template 'cut_adhesive' needs tool 'torx_t5'" \
         in shown.stdout + shown.stderr
-    unknown = load_pack(write(tmp_path, glass_pack({**ACTIVE_HOLD, "tool": "spoon"}), "spoon.yaml"))
+    unknown = load_pack(write_pack(tmp_path, glass_pack({**ACTIVE_HOLD, "tool": "spoon"}), "spoon.yaml"))
     (misfit,) = check_pack_against_cell(unknown, tweezers_cell)
     assert "needs tool 'spoon', which is not in the tool rack" in misfit[1]
 
@@ -215,7 +209,7 @@ def test_held_mainboard_screws_through_the_closed_loop_on_the_kinematic_executor
 
 def test_an_executor_without_a_tool_changer_refuses_a_hold_tool_before_anything_moves(
         tmp_path: Path, tweezers_cell: Cell) -> None:
-    pack = load_pack(write(tmp_path, glass_pack(ACTIVE_HOLD)))
+    pack = load_pack(write_pack(tmp_path, glass_pack(ACTIVE_HOLD)))
     with pytest.raises(UnsupportedAction, match=r"executor 'xarm' cannot run .*tool_change \(in cut_adhesive "
                                                 r"\(its hold's tool\), unscrew \(its tool\)\)"):
         Scheduler(pack, tweezers_cell, XArmExecutor(lambda arm: None)).run(scene())
@@ -226,19 +220,19 @@ GENTLE = {"name": "glass_gently", "part": {"label": "glass"}, "forbid": {"max_fo
 
 def test_a_hazard_sees_an_active_holds_motion_as_a_lift_at_its_force(tmp_path: Path) -> None:
     data = {**glass_pack(ACTIVE_HOLD), "hazards": [GENTLE]}
-    held, taken = validate_pack_file(write(tmp_path, data)).errors  # the take's own lift pulls 20 N
+    held, taken = validate_pack_file(write_pack(tmp_path, data)).errors  # the take's own lift pulls 20 N
     assert held.path == "labels.glass.actions[0]" and taken.path == "labels.glass.actions[1]"
     assert "its action 'cut_adhesive' breaks hazard 'glass_gently' (its hold's 'lift' step's max_resistance 5 N " \
            "exceeds 3 N)" in held.message
     data["hazards"] = [{"name": "no_cup", "part": {"label": "glass"}, "forbid": {"tools": ["suction_cup"]}}]
-    (error,) = validate_pack_file(write(tmp_path, data, "cup.yaml")).errors  # a hold's tool is a tool in use
+    (error,) = validate_pack_file(write_pack(tmp_path, data, "cup.yaml")).errors  # a hold's tool is a tool in use
     assert "its hold's tool 'suction_cup' is forbidden" in error.message
 
 
 def test_the_audit_flags_an_active_hold_breaking_a_hazard(tmp_path: Path, tweezers_cell: Cell) -> None:
-    pack = load_pack(write(tmp_path, glass_pack(ACTIVE_HOLD)))
+    pack = load_pack(write_pack(tmp_path, glass_pack(ACTIVE_HOLD)))
     result = teardown(pack, tweezers_cell)
-    guarded = load_pack(write(tmp_path, {**glass_pack(ACTIVE_HOLD), "hazards": [
+    guarded = load_pack(write_pack(tmp_path, {**glass_pack(ACTIVE_HOLD), "hazards": [
         {**GENTLE, "until": {"label": "screw"}}]}, "guarded.yaml"))
     assert audit_run(guarded, scene(), tweezers_cell, result.intervals).passed  # the screw was out first
     late_screw = [replace(i, start=i.start + 100, end=i.end + 100) if i.part == "screw_1" else i

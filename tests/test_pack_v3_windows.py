@@ -21,7 +21,7 @@ from engine.records import RunResult
 from engine.scene.model import PartInstance, Scene
 from engine.scheduling.scheduler import Scheduler
 from executors.kinematic import KinematicExecutor, KinematicSettings
-from tests.conftest import CELL, egrap, hdd_in_format_3
+from tests.conftest import CELL, egrap, hdd_in_format_3, write_pack
 
 WINDOW = 5.0  # s from the end of the heat to the start of the cut
 
@@ -74,12 +74,6 @@ def glued_pack(within: dict[str, Any] | None, version: int = 3, press_dwell: flo
     }
 
 
-def write(tmp_path: Path, data: dict[str, Any], name: str = "pack.yaml") -> Path:
-    file = tmp_path / name
-    file.write_text(json.dumps(data, indent=1))  # JSON is YAML, one key a line
-    return file
-
-
 def scene(pack: Pack) -> Scene:
     def part(part_id: str, label: str, at: tuple[float, float, float], extent: float) -> PartInstance:
         return PartInstance(part_id, label, at, Footprint.box(at[:2], (extent, extent)))
@@ -107,8 +101,8 @@ def gap(result: RunResult) -> float:
 
 
 def test_the_scheduler_keeps_the_window_where_unrelated_work_would_break_it(tmp_path: Path, cell: Cell) -> None:
-    free = load_pack(write(tmp_path, glued_pack(None), "free.yaml"))
-    kept = load_pack(write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW})))
+    free = load_pack(write_pack(tmp_path, glued_pack(None), "free.yaml"))
+    kept = load_pack(write_pack(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW})))
     unkept = teardown(free, cell)
     assert unkept.complete and gap(unkept) > WINDOW  # the vacuum arm's slow block comes in between
     result = teardown(kept, cell)
@@ -121,7 +115,7 @@ def test_the_scheduler_keeps_the_window_where_unrelated_work_would_break_it(tmp_
 
 
 def test_egrap_plan_schedules_and_audits_the_window(tmp_path: Path) -> None:
-    pack = write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW}))
+    pack = write_pack(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW}))
     scene_file = tmp_path / "scene.yaml"
     scene_file.write_text("egrap_scene: 1\npack: glued\nside: top\ninstances:\n" + "".join(
         f"  - {{id: {p.id}, label: {p.label}, position: {list(p.position)}, footprint: {{extent: "
@@ -136,7 +130,7 @@ def test_egrap_plan_schedules_and_audits_the_window(tmp_path: Path) -> None:
 
 
 def test_the_audit_catches_a_broken_window(tmp_path: Path, cell: Cell) -> None:
-    kept = load_pack(write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW})))
+    kept = load_pack(write_pack(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW})))
     result = teardown(kept, cell)
     late = WINDOW + 1.0 - gap(result)  # the cut (and all after it on its arm) started that much later
     cut_arm = next(i.arm for i in result.intervals if i.template == "cut")
@@ -147,12 +141,12 @@ def test_the_audit_catches_a_broken_window(tmp_path: Path, cell: Cell) -> None:
     windows = [v for v in report.violations if v.check == "time_window"]
     assert len(windows) == 1 and windows[0].rule == "cut"
     assert f"starts {WINDOW + 1.0:.2f} s after" in windows[0].message
-    unkept = teardown(load_pack(write(tmp_path, glued_pack(None), "free.yaml")), cell)
+    unkept = teardown(load_pack(write_pack(tmp_path, glued_pack(None), "free.yaml")), cell)
     assert [v.check for v in audit_run(kept, scene(kept), cell, unkept.intervals).violations] == ["time_window"]
 
 
 def test_validate_refuses_a_window_the_actions_in_between_cannot_meet(tmp_path: Path) -> None:
-    file = write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW}, press_dwell=WINDOW + 2))
+    file = write_pack(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW}, press_dwell=WINDOW + 2))
     result = CliRunner().invoke(app, ["validate", str(file)])
     assert result.exit_code != 0
     line = next(n for n, text in enumerate(file.read_text().splitlines(), 1) if '"seconds"' in text)
@@ -162,19 +156,19 @@ def test_validate_refuses_a_window_the_actions_in_between_cannot_meet(tmp_path: 
 
 
 def test_a_window_needs_its_opening_action_earlier_in_the_chain(tmp_path: Path) -> None:
-    file = write(tmp_path, glued_pack({"after": "drop_cover", "seconds": WINDOW}))
+    file = write_pack(tmp_path, glued_pack({"after": "drop_cover", "seconds": WINDOW}))
     (error,) = validate_pack_file(file).errors
     assert "label 'glued_cover' runs no 'drop_cover' before it" in error.message
     assert error.path == "labels.glued_cover.actions[2]"
 
 
 def test_a_window_in_a_format_2_pack_is_told_to_say_format_3(tmp_path: Path) -> None:
-    file = write(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW}, version=2))
+    file = write_pack(tmp_path, glued_pack({"after": "heat", "seconds": WINDOW}, version=2))
     (error,) = validate_pack_file(file).errors
     assert error.message == ("a template's 'within' is new in pack format 3; set 'egrap_pack: 3' "
                              "(a version 2 pack means the same as version 3)")
     assert error.line == next(n for n, t in enumerate(file.read_text().splitlines(), 1) if '"within"' in t)
-    assert load_pack(write(tmp_path, glued_pack(None, version=2), "v2.yaml")).templates["cut"].within is None
+    assert load_pack(write_pack(tmp_path, glued_pack(None, version=2), "v2.yaml")).templates["cut"].within is None
 
 
 def test_an_arm_kept_for_a_window_that_never_opens_goes_back_to_work(tmp_path: Path, cell: Cell) -> None:
@@ -182,7 +176,7 @@ def test_an_arm_kept_for_a_window_that_never_opens_goes_back_to_work(tmp_path: P
     data["labels"]["screw"]["priority"] = 5  # the screw comes out after the heat is tried
     data["rules"][0]["relation"] = {"type": "nearest", "max_distance": 0.001}  # so nothing waits for it
     data["templates"]["heat"]["steps"].append({"primitive": "lift", "height": 0.01, "max_resistance": 5})
-    pack = load_pack(write(tmp_path, data))
+    pack = load_pack(write_pack(tmp_path, data))
     result = teardown(pack, cell)
     (heat,) = [i for i in result.intervals if i.template == "heat"]
     assert heat.outcome == "resistance_stop"  # the screw still holds the cover: the window never opens
@@ -193,7 +187,7 @@ def test_an_arm_kept_for_a_window_that_never_opens_goes_back_to_work(tmp_path: P
 def test_a_window_on_a_held_action_is_refused(tmp_path: Path) -> None:
     data = glued_pack({"after": "heat", "seconds": WINDOW})
     data["templates"]["cut"]["hold"] = {"capability": "screwdriver"}
-    (error,) = validate_pack_file(write(tmp_path, data)).errors
+    (error,) = validate_pack_file(write_pack(tmp_path, data)).errors
     assert error.path == "templates.cut.within"
     assert "a held action needs two arms free together when its window closes" in error.message
 
@@ -205,7 +199,7 @@ def test_a_window_with_a_hold_before_it(tmp_path: Path, cell: Cell, held: str) -
     between (then the arm kept for the cut holds for its own part's work)."""
     data = glued_pack({"after": "heat", "seconds": WINDOW})
     data["templates"][held]["hold"] = {"capability": "vacuum", "offset": [0.0, 0.1, 0.0]}
-    pack = load_pack(write(tmp_path, data))
+    pack = load_pack(write_pack(tmp_path, data))
     result = teardown(pack, cell)
     assert result.complete, result.summary()
     assert any(i.part == "cover_1" and i.role.is_hold and i.held_template == held for i in result.intervals)
@@ -239,8 +233,8 @@ def back_scene(pack: Pack) -> Scene:
 
 def test_a_related_part_opens_the_window_and_an_arm_is_kept_for_it(tmp_path: Path, cell: Cell) -> None:
     windowed = {"after": "heat", "seconds": 10.0}
-    pack = load_pack(write(tmp_path, back_and_cover(windowed)))
-    free = load_pack(write(tmp_path, back_and_cover(None), "free.yaml"))
+    pack = load_pack(write_pack(tmp_path, back_and_cover(windowed)))
+    free = load_pack(write_pack(tmp_path, back_and_cover(None), "free.yaml"))
     runs = {}
     for name, which in (("kept", pack), ("free", free)):
         executor = KinematicExecutor(KinematicSettings())
@@ -266,7 +260,7 @@ def test_a_related_part_opens_the_window_and_an_arm_is_kept_for_it(tmp_path: Pat
 def test_a_related_window_counts_the_rest_of_the_openers_chain(tmp_path: Path) -> None:
     data = back_and_cover({"after": "heat", "seconds": 3.0})
     data["templates"]["take_back"]["steps"][1]["dwell"] = 4.0  # the back's pick, after its heat
-    (error,) = validate_pack_file(write(tmp_path, data)).errors
+    (error,) = validate_pack_file(write_pack(tmp_path, data)).errors
     assert "the window of 3 s from 'heat' to 'cut' cannot be met on label 'glued_cover': take_back in " \
            "between take at least 4 s" in error.message
 

@@ -6,30 +6,20 @@ from pathlib import Path
 
 from egrap.perception.camera_session import SessionWriter, load_frame, read_session
 from engine.errors import EgrapError
-from engine.protocols.camera import Camera, RgbdFrame
+from engine.protocols.camera import Camera, RgbdFrame, TappedCamera
 
 
-class RecordingCamera(Camera):
+class RecordingCamera(TappedCamera):
     """``camera`` with each frame it takes written to the session folder ``folder`` as well (a new
     one; ``resumed``: the session of a run resumed, added to); the frame handed on is the one taken,
     untouched."""
 
     def __init__(self, camera: Camera, folder: Path, *, resumed: bool = False):
-        self.camera, self.writer = camera, SessionWriter(folder, resumed=resumed)
+        super().__init__(camera)
+        self.writer = SessionWriter(folder, resumed=resumed)
 
-    @property
-    def name(self) -> str:
-        return self.camera.name
-
-    @property
-    def arm(self) -> str:
-        return self.camera.arm
-
-    def capture(self) -> RgbdFrame:
-        """The wrapped camera's frame, recorded."""
-        frame = self.camera.capture()
+    def tap(self, frame: RgbdFrame) -> None:
         self.writer.write(frame, self.arm)
-        return frame
 
     def describe(self) -> str:
         """The wrapped camera's description, and where its frames are kept."""

@@ -3,7 +3,8 @@
 A camera is eye-in-hand: the arm moves, then ``capture`` takes a frame, stamped with the camera's
 pose in the world (cell) frame at that moment, the arm's flange pose times the hand-eye transform
 (:func:`eye_in_hand_pose`). Poses use the OpenCV camera axes (x right, y down, z along the view);
-K is for pixel-index coordinates (pixel (0, 0) is the top-left pixel's centre). Types only: the
+K is for pixel-index coordinates (pixel (0, 0) is the top-left pixel's centre). Types only, and
+``TappedCamera``, the base of a camera that hands another's frames on (kept, recorded): the
 back-ends (the sim's renderer, a recorded session folder, an Intel RealSense) live in
 ``executors/sim`` and ``egrap/perception``.
 """
@@ -47,6 +48,35 @@ class Camera(ABC):
     @abstractmethod
     def describe(self) -> str:
         """Where its frames come from, for the scanner's ``source`` (a simulated one says so)."""
+
+
+class TappedCamera(Camera):
+    """``camera`` with each frame it takes handed to ``tap`` (a subclass's: kept, recorded) before
+    it is handed on, untouched; its name, arm and description are the wrapped camera's."""
+
+    def __init__(self, camera: Camera):
+        self.camera = camera
+
+    @property
+    def name(self) -> str:
+        return self.camera.name
+
+    @property
+    def arm(self) -> str:
+        return self.camera.arm
+
+    def capture(self) -> RgbdFrame:
+        """The wrapped camera's frame, tapped."""
+        frame = self.camera.capture()
+        self.tap(frame)
+        return frame
+
+    def describe(self) -> str:
+        return self.camera.describe()
+
+    @abstractmethod
+    def tap(self, frame: RgbdFrame) -> None:
+        """What is done with each frame taken."""
 
 
 def eye_in_hand_pose(flange_to_world: np.ndarray, flange_from_camera: np.ndarray) -> np.ndarray:
