@@ -7,7 +7,7 @@ put 20 mm above the head, on the head's axis and ``--ring`` mm off it in eight d
 locator ``egrap teardown --align image`` uses (``fine_align.MicroCameraLocator``) reads the frame the
 world renders for it (its centre window). From each start, one measurement (its error against the
 sim's truth) and then the alignment loop of the pack's unscrew (``fine_align.align`` with the pack's
-align step: 0.3 mm tolerance, a correction of up to 0.5 mm trusted, 6 tries) from the same start
+align step: 0.3 mm tolerance, a correction of up to 1.2 mm trusted, 6 tries) from the same start
 (where it leaves the bit against the screw's axis, and the frames it took). Printed per family and
 label: starts, heads found at the start, median, p90 and worst error of that first measurement (mm);
 worst offset after the loop (mm), the share of starts it leaves within the screw's capture

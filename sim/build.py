@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -19,6 +20,13 @@ from sim.poses import FLIP_X, Pose, Vector, compose, vec3
 BENCH_DROP = 0.02        # m: the bench top (where bins stand) lies this far below the holder's support plane
 BIN_WALL_HEIGHT = 0.03
 _RECESS_RGBA = (0.05, 0.05, 0.06, 1.0)
+# What a cylinder piece is drawn with: a mesh of radius 1 and length 1, scaled per piece. pybullet's own
+# visual cylinder is drawn about 0.9 mm wider and taller than its shape, more than a screw's capture
+# tolerance: a camera would see every head, platter and ring bigger and higher than the body it touches.
+MESHES = Path(__file__).with_name("meshes")
+UNIT_CYLINDER = str(MESHES / "unit_cylinder.obj")
+SCREW_HEAD = str(MESHES / "screw_head.obj")   # the same with its top rim bevelled, as a pan head's
+_TURNED_OVER = (1.0, 0.0, 0.0, 0.0)           # half a turn about x
 Rgba = tuple[float, float, float, float]
 
 
@@ -29,6 +37,8 @@ class Shape:
     offset: Vec3 = (0.0, 0.0, 0.0)
     rgba: Rgba | None = None
     collides: bool = True
+    look: str = UNIT_CYLINDER         # a cylinder's drawing: a mesh of radius 1 and length 1 about z
+    upside_down: bool = False         # the look turned over (its top towards -z)
 
 
 def box(center: Sequence[float], size: Sequence[float], *, rgba: Rgba | None = None, collides: bool = True) -> Shape:
@@ -38,16 +48,17 @@ def box(center: Sequence[float], size: Sequence[float], *, rgba: Rgba | None = N
 
 
 def cylinder(center: Sequence[float], radius: float, length: float, *, rgba: Rgba | None = None,
-             collides: bool = True) -> Shape:
+             collides: bool = True, look: str = UNIT_CYLINDER, upside_down: bool = False) -> Shape:
     """A cylinder piece along the body's z axis: ``center`` in the body's frame, ``radius`` and
-    ``length`` (m); ``rgba`` and ``collides`` as for ``box``."""
-    return Shape(pb.GEOM_CYLINDER, (radius, radius, length / 2), vec3(center), rgba, collides)
+    ``length`` (m); ``rgba`` and ``collides`` as for ``box``; ``look`` the mesh it is drawn with,
+    turned over where ``upside_down``."""
+    return Shape(pb.GEOM_CYLINDER, (radius, radius, length / 2), vec3(center), rgba, collides, look, upside_down)
 
 
 def make_body(client: int, shapes: Sequence[Shape], material: Material, pose: Pose) -> int:
     """One static body in pybullet ``client`` from the box/cylinder pieces ``shapes`` (collision for
-    those that collide, visual for all), coloured by ``material`` where a piece has no colour of its
-    own, its frame at ``pose`` in the world."""
+    those that collide, visual for all, a cylinder drawn as ``UNIT_CYLINDER`` scaled to it), coloured
+    by ``material`` where a piece has no colour of its own, its frame at ``pose`` in the world."""
     solid = [s for s in shapes if s.collides]
 
     def arrays(items: Sequence[Shape], visual: bool) -> dict[str, list]:
@@ -58,6 +69,12 @@ def make_body(client: int, shapes: Sequence[Shape], material: Material, pose: Po
                                 ("visualFramePositions" if visual else "collisionFramePositions"):
                                     [list(s.offset) for s in items]}
         if visual:
+            drawn = [s.kind == pb.GEOM_CYLINDER for s in items]
+            out["shapeTypes"] = [pb.GEOM_MESH if mesh else s.kind for s, mesh in zip(items, drawn, strict=True)]
+            out["fileNames"] = [s.look if mesh else "" for s, mesh in zip(items, drawn, strict=True)]
+            out["meshScales"] = [[s.half[0], s.half[1], 2 * s.half[2]] if mesh else [1.0, 1.0, 1.0]
+                                 for s, mesh in zip(items, drawn, strict=True)]
+            out["visualFrameOrientations"] = [_TURNED_OVER if s.upside_down else (0.0, 0.0, 0.0, 1.0) for s in items]
             out["rgbaColors"] = [list(s.rgba or material.rgba) for s in items]
         return out
 
@@ -92,7 +109,7 @@ def part_shapes(part: ModelPart) -> list[Shape]:
         top = part.outward * sz / 2
         star = [box((0, 0, top), (sx * 0.55, sx * 0.14, 0.0002), rgba=_RECESS_RGBA, collides=False),
                 box((0, 0, top), (sx * 0.14, sx * 0.55, 0.0002), rgba=_RECESS_RGBA, collides=False)]
-        return [cylinder((0, 0, 0), sx / 2, sz), *star]
+        return [cylinder((0, 0, 0), sx / 2, sz, look=SCREW_HEAD, upside_down=part.outward < 0), *star]
     # tray: floor, four walls, an optional hub
     f0, f1 = part.tray_floor()
     w = part.wall

@@ -40,6 +40,17 @@ _CUP_RGBA = (0.85, 0.45, 0.10, 1.0)
 _CAMERA_RGBA = (0.05, 0.05, 0.05, 1.0)
 BIT_RADIUS = 0.002   # m: the screwdriver's bit, a cylinder up the tool axis from the tip
 BIT_LENGTH = 0.015   # m
+PEEK = 0.0015        # m: how far fine alignment moves past the bit to look again for a head it hid
+
+
+def past_the_bit(camera_to_world: np.ndarray, tip: np.ndarray) -> np.ndarray:
+    """The in-plane move (dx, dy, 0; ``PEEK`` long) that brings into a tool camera's view a head the
+    bit hides from it: the bit stands between the camera and what lies beyond it, so the move is
+    from the camera towards the tool axis (the camera at ``camera_to_world``, the axis through
+    ``tip``)."""
+    away = np.asarray(tip, dtype=float)[:2] - np.asarray(camera_to_world)[:2, 3]
+    size = float(np.hypot(*away))
+    return np.zeros(3) if size < 1e-9 else np.array([*(PEEK * away / size), 0.0])
 
 
 def tool_shapes(arm: Arm) -> list[Shape]:

@@ -65,7 +65,7 @@ def test_the_measured_offset_matches_the_truth(world: SimWorld) -> None:
         tip = np.array(world.tool_tip("tooling"))
         shift = correction(world.render("micro_camera"), tip, top)
         assert shift is not None
-        assert np.hypot(*(shift - (centre[:2] - tip[:2]))) < 0.0002
+        assert np.hypot(*(shift - (centre[:2] - tip[:2]))) < 0.00015
 
 
 @pytest.mark.slow
@@ -98,10 +98,10 @@ def _unscrew_from(hdd_pack: Pack, world: SimWorld, screw: str, off: tuple[float,
     return world.run("tooling", action)
 
 
-# the micro-camera sits on the +x side of the bit: from farther than about 2 mm that way the bit hides
-# the head and the locator finds none (docs/perception.md), so the coarse poses here lie the other ways
+# the micro-camera sits on the +x side of the bit: from about 2 mm that way the bit hides the head and
+# the locator finds none (docs/perception.md) until the alignment looks again from past the bit
 @pytest.mark.slow
-@pytest.mark.parametrize("off", [(-0.003, 0.0), (0.0, 0.0025), (-0.002, -0.0015)])
+@pytest.mark.parametrize("off", [(-0.003, 0.0), (0.0, 0.0025), (-0.002, -0.0015), (0.0025, 0.0)])
 def test_image_measured_alignment_engages_a_screw_several_mm_off(hdd_pack: Pack, off: tuple[float, float]) -> None:
     cell, model = load_cell(), load_device_model("seagate", hdd_pack)
     with SimWorld(cell, model, seed=3, recess_locator=MicroCameraLocator()) as world:
@@ -133,7 +133,7 @@ def test_a_correction_within_trust_takes_one_frame_a_larger_one_is_measured_agai
             event = _unscrew_from(pack, world, "lid_screw_5", off)
             assert event.success, f"{name}: {event.detail}"  # seated and backed out either way
             frames[name] = event.frames
-    # 0.4 mm off (measured 0.47 mm): corrected and seated, 0.5 mm trusted; 2.5 mm off: corrected, then measured again
+    # 0.4 mm off: corrected and seated, 1.2 mm trusted; 2.5 mm off: corrected, then measured again
     assert frames == {"near": 1, "far": 2, "near, no trust": 2}
 
 
@@ -150,7 +150,23 @@ def test_a_locator_that_finds_no_head_leaves_the_coarse_pose(hdd_pack: Pack) -> 
     with SimWorld(load_cell(), load_device_model("seagate", hdd_pack), seed=3, recess_locator=Blind()) as world:
         event = _unscrew_from(hdd_pack, world, "lid_screw_5", (0.0025, 0.0))
         assert not event.success and "off the screw axis" in event.detail
-        assert calls == [(480, 640, 3)]  # no head from here: no more frames, the seat goes at the coarse pose
+        # no head from here nor from past the bit: no more frames, the seat goes at the coarse pose
+        assert calls == [(480, 640, 3)] * 2
+
+
+@pytest.mark.slow
+def test_a_head_the_bit_hides_is_found_from_past_the_bit(hdd_pack: Pack) -> None:
+    """A clamp head 2 mm off on the camera's side of the bit lies behind the bit in the first frame;
+    the alignment looks again from past the bit, finds it and seats (coarse pose exactly that off)."""
+    with SimWorld(load_cell(), load_device_model("seagate", hdd_pack), seed=3, settings=SimSettings(coarse_error=0.0),
+                  recess_locator=MicroCameraLocator()) as world:
+        _at_layer(world, hdd_pack, "L2")
+        centre, top = _head_top(world, "holder_screw_2")
+        world.move_tool("tooling", (centre[0] + 0.002, centre[1], top + 0.02))
+        assert MicroCameraLocator()(world.render("micro_camera"), np.array(world.tool_tip("tooling")), top) is None
+        event = _unscrew_from(hdd_pack, world, "holder_screw_2", (0.002, 0.0))
+    assert event.success, event.detail
+    assert event.frames >= 2
 
 
 def _at_layer(world: SimWorld, pack: Pack, name: str) -> None:

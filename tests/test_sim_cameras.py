@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -62,6 +63,37 @@ def test_rgbd_frame_shapes_intrinsics_and_metric_depth(cell: Cell, model: Device
     assert np.median(np.abs(frame.depth[vs, us] - expected)) < 0.002
     dropout = (frame.depth[lid] == 0).mean()
     assert 0.15 < dropout < 0.35  # stainless steel lid: about a quarter of the pattern lost
+
+
+def _signed_depth_error(frame: Frame, body: int, top: float) -> float:
+    """Median over ``body``'s pixels of how much nearer the camera the frame's depth puts it than the
+    horizontal plane z = ``top`` (m): 0 for a face drawn where it is."""
+    assert frame.depth is not None
+    vs, us = np.nonzero((frame.segmentation == body) & (frame.depth > 0))
+    rays = np.linalg.inv(frame.intrinsics) @ np.vstack([us, vs, np.ones_like(us)])
+    world_rays = frame.camera_to_world[:3, :3] @ rays
+    expected = (top - frame.camera_to_world[2, 3]) / world_rays[2]
+    return float(np.median(expected - frame.depth[vs, us]))
+
+
+def test_round_parts_are_drawn_where_their_bodies_are(cell: Cell, model: DeviceModel) -> None:
+    """A screw head's top face in the depth where its body ends, within a fifth of a millimetre, and its
+    outline as big as the head (pybullet's own visual cylinder is drawn about 0.9 mm taller and wider)."""
+    with SimWorld(cell, model, seed=2) as world:
+        part = model.parts["lid_screw_5"]
+        centre = np.asarray(world.part_position("lid_screw_5"))
+        top = centre[2] + part.size[2] / 2
+        world.move_tool("tooling", (centre[0], centre[1] - 0.13, 0.22))
+        frame = world.render("rgbd_camera")
+        body = world.body_of["lid_screw_5"]
+    assert abs(_signed_depth_error(frame, body, top)) < 0.0002
+    around = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    radius = part.size[0] / 2
+    rim = [(centre[0] + radius * math.cos(a), centre[1] + radius * math.sin(a), top) for a in around]
+    outline = np.zeros(frame.segmentation.shape, np.uint8)
+    cv2.fillPoly(outline, [np.array([_project(frame, p)[:2] for p in rim], np.int32)], 1)
+    drawn = float((frame.segmentation == body).sum())
+    assert 0.8 < drawn / outline.sum() < 1.2
 
 
 def test_depth_noise_grows_with_distance(cell: Cell, model: DeviceModel) -> None:

@@ -175,7 +175,7 @@ templates:
     capability: screwdriver
     steps:
       - {primitive: approach, offset: [0, 0, 0.02], speed: 0.10}
-      - {primitive: align, camera: micro_camera, tolerance: 0.0003, trust_within: 0.0005, max_iterations: 6,
+      - {primitive: align, camera: micro_camera, tolerance: 0.0003, trust_within: 0.0012, max_iterations: 6,
          dwell: 0.4}
       - primitive: seat
         depth: 0.0015

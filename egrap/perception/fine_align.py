@@ -20,10 +20,10 @@ import cv2
 import numpy as np
 
 from sim.cameras import Frame
-from sim.rig import BIT_LENGTH, BIT_RADIUS
+from sim.rig import BIT_LENGTH, BIT_RADIUS, past_the_bit
 
 EDGE_THRESHOLDS = (15, 40)  # Canny's hysteresis thresholds on the lightly blurred grey image
-BIT_MARGIN = 0.001      # m the bit's outline is grown by: its rendered rim and the lens blur at it
+BIT_MARGIN = 0.0003     # m the bit's outline is grown by: the lens blur at its rendered rim
 BIT_PAD_PX = 3          # px more: the edge detector's reach past an outline
 MAX_OFF_CENTRE_PX = 38  # a head farther from the centre is a neighbour (about 4 mm at the alignment height;
                         # the heads of an actuator stand 7-7.5 mm apart, 50-55 px)
@@ -37,6 +37,8 @@ READ_SIDE_PX = 200      # the centre square the finder reads: the gate, the larg
 MIN_ARC_DEGREES = 60    # of a head's rim the points on its circle must span
 FAR_DISCOUNT = 0.75     # a circle's support counts this much less at the edge of the gate than at the
                         # centre (a neighbour in full view must not outscore a head the bit half hides)
+TOP_FACE = (0.7, 0.9)   # of a head's outline radius: where the rim of a bevelled head's top face shows
+TOP_FACE_SHIFT_PX = 3.0  # the top face's circle lies this near the outline's centre at most
 
 
 def project(frame: Frame, points: np.ndarray) -> np.ndarray:
@@ -118,7 +120,7 @@ def _voted_circle(edges: _Edges, centre: np.ndarray) -> tuple[np.ndarray, float]
             return None
         found = _circle_at(edges, origin + np.array([u, v]), radii, centre)
         if found is not None:
-            return found
+            return _top_face(edges, found) or found
         votes[max(v - 8, 0):v + 9, max(u - 8, 0):u + 9] = 0  # on to the next peak
     return None
 
@@ -138,6 +140,25 @@ def _circle_at(edges: _Edges, middle: np.ndarray, radii: np.ndarray,
             return None
         fitted = _circle(edges.points[on])
     return fitted if _plausible(fitted, centre) else None
+
+
+def _top_face(edges: _Edges, head: tuple[np.ndarray, float]) -> tuple[np.ndarray, float] | None:
+    """The rim of the head's top face inside its outline, where it shows: a bevelled or rounded head
+    has one, and it lies in the plane of the head's top, where the correction is cast, while the
+    outline on the camera's side is the foot of the head's wall, lower down, which the oblique view
+    pushes outwards. The ``TOP_FACE`` radius its points bear out best, refitted, near the outline's
+    centre; None where no such rim shows."""
+    middle, radius = head
+    best: tuple[int, np.ndarray] | None = None
+    for scale in np.linspace(*TOP_FACE, 9):
+        on = _rim(edges, (middle, radius * scale))
+        if on is not None and (best is None or on.sum() > best[0]):
+            best = (int(on.sum()), on)
+    if best is None:
+        return None
+    face = _circle(edges.points[best[1]])
+    inside = face[1] <= TOP_FACE[1] * radius + INLIER_PX and np.linalg.norm(face[0] - middle) <= TOP_FACE_SHIFT_PX
+    return face if inside else None
 
 
 def _rim(edges: _Edges, circle: tuple[np.ndarray, float]) -> np.ndarray | None:
@@ -222,13 +243,22 @@ def align(frame_at: Callable[[], tuple[Frame, np.ndarray]], move: Callable[[np.n
           tolerance: float = 0.0003, tries: int = 6, trust_within: float = 0.0) -> Alignment:
     """Measure and correct until the measured offset is within ``tolerance`` or ``tries`` run out;
     a measured offset within ``trust_within`` is corrected and the loop ends with no frame to check
-    it (as the sim's ``align`` primitive). ``frame_at`` gives a micro-camera frame and the tool tip
-    now; ``move`` applies an in-plane shift. ``iterations``: the frames it took."""
+    it; a frame with no head found is followed by one from past the bit (``past_the_bit``), and
+    the tool goes back where that finds none either (as the sim's ``align`` primitive).
+    ``frame_at`` gives a micro-camera frame and the tool tip now; ``move`` applies an in-plane
+    shift. ``iterations``: the frames it took."""
     size = float("inf")
+    peeked: np.ndarray | None = None
     for attempt in range(1, tries + 1):
         frame, tip = frame_at()
         shift = correction(frame, tip, head_z)
+        if shift is None and peeked is None:
+            peeked = past_the_bit(frame.camera_to_world, tip)
+            move(peeked)
+            continue
         if shift is None:
+            if peeked is not None:
+                move(-peeked)
             return Alignment(False, attempt, size)
         size = float(np.hypot(*shift))
         if size <= tolerance:

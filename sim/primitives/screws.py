@@ -11,6 +11,7 @@ from sim.cameras import MAX_DEFOCUS_RADIUS, Frame, Window
 from sim.model import ScrewVariant
 from sim.poses import compose, invert, matrix, vec3
 from sim.primitives.moves import move_tip, speed_for, target_of, wait
+from sim.rig import past_the_bit
 from sim.world import Running, SimError, Task, World
 
 SCREW_SEARCH = 0.005  # m: for a perceived screw, the threaded screw this near the bit's axis is the one it meets
@@ -46,8 +47,10 @@ def align(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     ``trust_within`` is corrected and the alignment ends there, with no frame to check it (from that
     near the locator's reading is good to within the capture tolerance); a larger one is corrected
     and measured again. The offset is the ``recess_locator``'s reading of the frame when the world
-    has one, else the truth plus ``measure_noise`` (an emulation). Each frame counts in
-    ``run.frames``. Coarse-only settings skip it (no frame, no time). ``step``: ``tolerance`` (m,
+    has one, else the truth plus ``measure_noise`` (an emulation). A frame in which the locator
+    finds no head is followed by one taken ``PEEK`` past the bit (``sim.rig.past_the_bit``: the
+    bit may hide the head), and the tool goes back where that finds none either. Each frame counts
+    in ``run.frames``. Coarse-only settings skip it (no frame, no time). ``step``: ``tolerance`` (m,
     default 0.3 mm), ``trust_within`` (m, default 0: every correction is measured again), ``camera``,
     ``dwell`` (s added to each iteration), ``max_iterations`` (default 3)."""
     if world.settings.coarse_only:
@@ -59,6 +62,7 @@ def align(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     dim = world.dice.roll("dim_light", run.action.id)
     screw = _screw_body(world, arm, run)
     window = _align_window(world, camera)
+    peeked: np.ndarray | None = None
     for _ in range(int(step.params.get("max_iterations", 3))):
         frame = world.take(camera, light=0.1 if dim else 1.0, window=window) if camera in world.cameras else None
         run.frames += 1
@@ -66,17 +70,28 @@ def align(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
         if screw is None or (frame is not None and not _recess_visible(world, frame)):
             continue
         measured = _measure_offset(world, arm, screw, frame, run.action.target[2])
+        if measured is None and frame is not None and peeked is None:
+            peeked = past_the_bit(frame.camera_to_world, world.rigs[arm].tip()[0])
+            yield from _shift(world, arm, run, peeked)  # the bit may hide the head: look past it
+            continue
         if measured is None:
+            if peeked is not None:
+                yield from _shift(world, arm, run, -peeked)  # nothing past the bit either: back
             break  # the locator finds no head from here: the seat goes at the pose it has
         size = float(np.hypot(*measured))
         if size <= tolerance:
             break
-        tip, _ = world.rigs[arm].tip()
-        correction = np.array([-measured[0], -measured[1], 0.0])
-        run.offset = run.offset + correction
-        yield from move_tip(world, arm, run, tip + correction, world.settings.align_speed)
+        yield from _shift(world, arm, run, np.array([-measured[0], -measured[1], 0.0]))
         if size <= trusted:
             break  # near enough that the correction needs no frame to check it
+    return None
+
+
+def _shift(world: World, arm: str, run: Running, shift: np.ndarray) -> Task:
+    """Move the tool tip by ``shift`` (m, in the plane) at the alignment's speed, the run's offset with it."""
+    tip, _ = world.rigs[arm].tip()
+    run.offset = run.offset + shift
+    yield from move_tip(world, arm, run, tip + shift, world.settings.align_speed)
     return None
 
 
