@@ -9,7 +9,7 @@ from typing import Any
 from engine.actions.roles import Role
 from engine.audit.checks import unseen_parts
 from engine.audit.fallbacks import fallbacks_used
-from engine.audit.time_use import KINDS, Stretch, arm_time, totals
+from engine.audit.time_use import KINDS, Stretch, arm_time, together, totals
 from engine.graph.edge import Edge
 from engine.loop.journal import JournalState, part_from_record, part_record, steps_key
 from engine.loop.teardown import TeardownResult
@@ -58,6 +58,15 @@ def layer_time_use(pack: Pack, arms: Sequence[str], intervals: Sequence[Interval
             for layer, (start, end) in layer_spans(pack, intervals, seen).items()}
 
 
+def layer_together(pack: Pack, arms: Sequence[str], intervals: Sequence[Interval],
+                   seen: Mapping[str, PartInstance], record: JournalState | None) -> dict[str, float]:
+    """Seconds of each layer's span in which both (every) arms were at work at once
+    (``engine.audit.time_use.together``)."""
+    stretches = run_stretches(arms, intervals, record)
+    return {layer: round(together(stretches, start, end), 3)
+            for layer, (start, end) in layer_spans(pack, intervals, seen).items()}
+
+
 def run_stretches(arms: Sequence[str], intervals: Sequence[Interval],
                   record: JournalState | None) -> dict[str, list[Stretch]]:
     """Each arm's time as ``engine.audit.time_use`` stretches, from the run's ``intervals`` and the
@@ -96,6 +105,7 @@ def summary(pack: Pack, arms: Sequence[str], result: TeardownResult, struck: Ite
         "makespan_s": round(result.makespan, 3),
         "layers_s": {k: round(v, 3) for k, v in layer_times(pack, result.intervals, seen).items()},
         "time_use_s": layer_time_use(pack, arms, result.intervals, seen, record),
+        "together_s": layer_together(pack, arms, result.intervals, seen, record),
         "parts_seen": len(seen),
         "parts_removed": len(result.removed),
         "screws_cleared": f"{len(fasteners & set(result.removed))} of {len(fasteners)} seen",
@@ -153,6 +163,7 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     violation the audit found and every reason the device is not empty."""
     kind = "simulated" if simulated else "measured"
     rows = [(f"layer {name}", f"{seconds / 60:.1f} min") for name, seconds in data["layers_s"].items()]
+    rows += _together_row(data["layers_s"], data.get("together_s", {}))
     rows += [("makespan", f"{data['makespan_s'] / 60:.1f} min"), ("screws cleared", data["screws_cleared"]),
              ("failed actions", str(data["failed_actions"])), ("retries", str(data["retries"])),
              *_fallbacks_row(data.get("fallbacks", {})),
@@ -173,6 +184,13 @@ def summary_table(data: Mapping[str, Any], simulated: bool) -> str:
     if verdict["failures"] and verdict["source"] != NOT_JUDGED.source:
         lines += ["", f"the device is not empty ({verdict['source']}):", *(f"- {f}" for f in verdict["failures"])]
     return "\n".join(lines)
+
+
+def _together_row(layers: Mapping[str, float], together_s: Mapping[str, float]) -> list[tuple[str, str]]:
+    """The summary's row for the time both arms were at work at once, per layer (share of its span)."""
+    shares = [f"{layer} {together_s[layer]:.0f} s ({100 * together_s[layer] / span:.1f} %)"
+              for layer, span in layers.items() if layer in together_s and span > 0]
+    return [("both at work", ", ".join(shares))] if shares else []
 
 
 def _fallbacks_row(used: Mapping[str, int]) -> list[tuple[str, str]]:

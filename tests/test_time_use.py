@@ -28,6 +28,7 @@ from engine.audit.time_use import (
     UNTIMED,
     WAITING,
     arm_time,
+    together,
     totals,
 )
 from engine.loop.journal import JOURNAL_NAME, read_journal
@@ -63,6 +64,20 @@ def test_an_arms_time_goes_by_its_steps_and_its_gaps_by_what_else_happens() -> N
     assert totals(stretches["a"], 1.0, 15.0)[ROTATION] == pytest.approx(6.5)
 
 
+def test_both_arms_at_work_counts_only_the_time_neither_holds_waits_or_idles() -> None:
+    """Arm a works 0-10 s; b holds 2-9 s, then works 9.5-12 s and 14-20 s (its steps unknown at 14:
+    untimed, not work); together: 9.5-10 s only."""
+    screw = _interval("a", "screw", 0.0, 10.0)
+    hold = _interval("b", "hold", 2.0, 9.0, Role.HOLDING)
+    lift = _interval("b", "lift", 9.5, 12.0)
+    late = _interval("b", "late", 14.0, 20.0)
+    steps = {screw: (("approach", 2.0), ("align", 8.0)), lift: (("lift", 2.5),)}
+    stretches = arm_time([screw, hold, lift, late], ["a", "b"], steps, [])
+    assert together(stretches, 0.0, 20.0) == pytest.approx(0.5)
+    assert together(stretches, 9.8, 20.0) == pytest.approx(0.2)
+    assert together({"a": stretches["a"]}, 0.0, 20.0) == pytest.approx(10.0)  # one arm: its own work
+
+
 def _adds_up(report: dict[str, Any], arms: list[str]) -> None:
     """Every layer's kinds add up to the layer's time, for every arm."""
     use = report["time_use_s"]
@@ -90,7 +105,7 @@ def _matches_the_record(folder: Path, report: dict[str, Any], arms: list[str]) -
     (``timeline.json``'s intervals, the journal's ``seen`` labels and ``scan`` spans): on a
     millisecond grid, each arm's holding is the time its hold pieces take, its waiting and idle
     together the time it runs no action and no scan holds the cell, its waiting the part of that
-    in which another arm runs one."""
+    in which another arm runs one; both arms at work the time each runs an action that is not a hold."""
     intervals = json.loads((folder / "timeline.json").read_text())["intervals"]
     records = [json.loads(line) for line in (folder / JOURNAL_NAME).read_text().splitlines()]
     label = {p["id"]: p["label"] for r in records if r["kind"] == "seen" for p in r["parts"]}
@@ -111,6 +126,8 @@ def _matches_the_record(folder: Path, report: dict[str, Any], arms: list[str]) -
             assert use[HOLDING] == pytest.approx((span & holds[arm]).sum() * TICK, abs=0.05), (layer, arm)
             assert use[WAITING] + use[IDLE] == pytest.approx(free.sum() * TICK, abs=0.05), (layer, arm)
             assert use[WAITING] == pytest.approx((free & others).sum() * TICK, abs=0.05), (layer, arm)
+        working = np.logical_and.reduce([busy[arm] & ~holds[arm] for arm in arms])  # each in an action, none a hold
+        assert report["together_s"][layer] == pytest.approx((span & working).sum() * TICK, abs=0.05), layer
 
 
 def _run(folder: Path, config: dict[str, Any]) -> dict[str, Any]:

@@ -21,6 +21,7 @@ from engine.records import Interval
 SCANNING, ALIGNMENT, ROTATION, CARRYING, ENGAGING = "scanning", "fine_alignment", "rotation", "carrying", "engaging"
 TOOL_CHANGES, HOLDING, WAITING, IDLE, UNTIMED = "tool_changes", "holding", "waiting", "idle", "untimed"
 KINDS = (SCANNING, ALIGNMENT, ROTATION, CARRYING, ENGAGING, TOOL_CHANGES, HOLDING, WAITING, IDLE, UNTIMED)
+WORKING = frozenset({ALIGNMENT, ROTATION, CARRYING, ENGAGING, TOOL_CHANGES})  # an arm at work, not holding
 STEP_KINDS: Mapping[str, str] = {
     "scan": SCANNING, "align": ALIGNMENT, "rotate": ROTATION,
     "approach": CARRYING, "retract": CARRYING, "place": CARRYING, "lift": CARRYING, "flip": CARRYING,
@@ -75,6 +76,16 @@ def totals(stretches: Iterable[Stretch], start: float, end: float) -> dict[str, 
         if overlap > 0:
             seconds[s.kind] += overlap
     return seconds
+
+
+def together(stretches: Mapping[str, Sequence[Stretch]], start: float, end: float) -> float:
+    """Seconds between ``start`` and ``end`` in which every arm of ``stretches`` is at work (a kind of
+    ``WORKING``: not holding, waiting, scanning or idle)."""
+    common = [(start, end)]
+    for arm_stretches in stretches.values():
+        working = _union((s.start, s.end) for s in arm_stretches if s.kind in WORKING)
+        common = [(max(a, c), min(b, d)) for a, b in common for c, d in working if min(b, d) > max(a, c)]
+    return sum(high - low for low, high in common)
 
 
 def _work(arm: str, intervals: Sequence[Interval], steps: Mapping[Interval, Steps]) -> list[Stretch]:
