@@ -18,6 +18,7 @@ def _shipped_in_the_checkout() -> set[str]:
     """What the wheel must hold, read off the source tree: every module, every data file."""
     modules = {p for folder in CODE for p in (REPO / folder).rglob("*.py")}
     data = {p for p in (REPO / DATA).rglob("*") if p.is_file() and p.suffix in (".py", ".yaml", ".json")}
+    data |= {p for folder in CODE for suffix in ("*.obj", "*.pt") for p in (REPO / folder).rglob(suffix)}
     return {p.relative_to(REPO).as_posix() for p in modules | data if "__pycache__" not in p.parts}
 
 
