@@ -55,6 +55,19 @@ def test_duplicates_inside_the_gate_are_averaged_per_class() -> None:
     assert [m.label for m in merged].count("lid") == 1
 
 
+def test_one_head_read_under_two_labels_is_one_part_the_better_evidenced() -> None:
+    """A clamp screw's head taken for an actuator screw in two views of three is one part, the clamp
+    screw; a different small part 8 mm away, and a screw on a lid, are parts of their own."""
+    tracker = Tracker(TrackSettings(min_hits=2))
+    for t, phantom in ((1.0, True), (2.0, True), (3.0, False)):
+        seen = [_at("platter_holder_screw", 0.0, 0.0, 0.0045), _at("screw", 0.0, 0.03), _at("lid", 0.0, 0.03, 0.1),
+                _at("actuator_screw", 0.008, 0.0, 0.006)]
+        tracker.update(seen + ([_at("actuator_screw", 0.0005, 0.0, 0.005, confidence=0.4)] if phantom else []), t)
+    parts = sorted((p.label, round(p.position[0], 4)) for p in tracker.parts())
+    assert parts == [("actuator_screw", 0.008), ("lid", 0.0), ("platter_holder_screw", 0.0), ("screw", 0.0)]
+    assert len([t for t in tracker.tracks if t.hits >= 2]) == 5  # the misreading kept as a track, not as a part
+
+
 def test_tracks_associate_smooth_appear_and_disappear() -> None:
     tracker = Tracker(TrackSettings(ema=0.5, min_hits=2, max_missed=1))
     assert tracker.update([_at("screw", 0.0, 0.0), _at("lid", 0.0, 0.0, 0.1)], 1.0) == []

@@ -1,6 +1,8 @@
 """Parts kept across frames: duplicates in a frame merged inside a spatial gate (averaged), then
 class-consistent nearest-neighbour association with the tracks, a light exponential moving average
-of each track's position, and appear / disappear events for the part graph.
+of each track's position, and appear / disappear events for the part graph. One small part read
+under two labels (a clamp screw's head also taken for an actuator screw) is one part: the
+better-evidenced label's.
 
 Association is done on world positions (the lifted centroids), which is the image-space matching
 of the paper once the camera moves between frames."""
@@ -16,6 +18,8 @@ from engine.protocols.perception import PartEvent, TrackedPart, TrackEvent
 
 MIN_GATE = 0.004        # m: the smallest association / merge gate (screws 8 mm apart stay apart)
 GATE_FRACTION = 0.3     # of a part's smaller extent: big parts get a wider gate
+SMALL_PART = 0.012      # m: a part no larger than this either way (a screw head, a connector) fills its spot
+SAME_SIZE = 2.0         # extents this alike (the larger over the smaller, either way) are of one size
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,10 +122,24 @@ class Tracker:
         return events
 
     def parts(self) -> list[TrackedPart]:
-        """The confirmed parts (seen at least ``min_hits`` times)."""
+        """The confirmed parts (seen at least ``min_hits`` times), less any a better-evidenced one
+        under another label stands for (``_shadows``: one head read as two kinds of screw)."""
+        confirmed = [t for t in self.tracks if t.hits >= self.settings.min_hits and not t.lost]
         return [TrackedPart(t.id, t.label, _vec(t.position), (float(t.extent[0]), float(t.extent[1])),
                             t.confidence, t.hits, t.last_seen)
-                for t in self.tracks if t.hits >= self.settings.min_hits and not t.lost]
+                for t in confirmed if not any(_shadows(other, t) for other in confirmed)]
+
+
+def _shadows(other: _Track, track: _Track) -> bool:
+    """Whether ``other`` is the part ``track`` was taken for, under another label: both small parts
+    (``SMALL_PART``) of one size (``SAME_SIZE``) inside each other's gate, where two such parts cannot
+    both be, and ``other`` seen more often (or as often and more surely)."""
+    if other.label == track.label:
+        return False
+    larger, smaller = np.maximum(other.extent, track.extent), np.minimum(other.extent, track.extent)
+    alike = bool(np.all(larger <= SMALL_PART) and np.all(larger <= SAME_SIZE * smaller))
+    near = float(np.linalg.norm(other.position - track.position)) <= gate(smaller)
+    return alike and near and (other.hits, other.confidence) > (track.hits, track.confidence)
 
 
 def _pair(p: np.ndarray) -> tuple[float, float]:
