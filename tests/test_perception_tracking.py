@@ -32,6 +32,23 @@ def test_lift_back_projects_the_box_centre_at_its_depth() -> None:
     assert found.extent == pytest.approx((0.006, 0.006))
 
 
+def test_a_large_parts_centre_is_its_whole_top_face_not_its_box() -> None:
+    """A 40 mm plate 10 mm above the table, its box 3 mm off: the plate's centre from the depth; with
+    a block lying over half the plate, what shows of the face is a piece, and the box's centre stays."""
+    pose = _looking_down((0.0, 0.0, 0.3))
+    depth = np.full((480, 640), 0.3, np.float32)
+    half = round(0.02 * 500 / 0.29)  # px: the plate's half side at its depth
+    depth[239 - half:240 + half, 319 - half:320 + half] = 0.29
+    shift = 0.003 * 500 / 0.29  # px: 3 mm along the image's x
+    box = (319.5 - half + shift, 239.5 - half, 319.5 + half + shift, 239.5 + half)
+    found = lift(Detection("lid", 0.9, box), depth, K, pose)
+    assert found is not None
+    assert found.position[:2] == pytest.approx((0.0, 0.0), abs=0.0005) and found.position[2] == pytest.approx(0.01)
+    depth[239 - half:240 + half, 320:320 + half] = 0.28  # a block over the plate's +x half
+    covered = lift(Detection("lid", 0.9, box), depth, K, pose)
+    assert covered is not None and covered.position[0] == pytest.approx(0.003, abs=0.0005)
+
+
 def test_median_depth_widens_past_drop_outs_and_gives_up() -> None:
     depth = np.full((100, 100), 0.5, np.float32)
     depth[44:57, 44:57] = 0.0  # no returns over the neighbourhoods of 3 and 6 px

@@ -3,7 +3,9 @@ intrinsics with the median depth of a small neighbourhood at the box centre, the
 (the hand-eye transform composed with the arm's pose; the sim gives it with every frame). A large
 part's height is the most common one over its box (the centre may be a small part on it) and its
 footprint its top face as the depth shows it around the box (a regressed box size can fall short
-of the face or pass it); a small part's is its box cast onto the part's plane."""
+of the face or pass it); where that face is whole (``WHOLE_FACE``, not a piece between parts lying
+on it), its centre is the part's too (a regressed box can sit millimetres off, and a clamp ring's
+cup seats within 1 mm); a small part's is its box cast onto the part's plane."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -19,6 +21,7 @@ PLANE_TOLERANCE = 0.0015  # m: depth points this close to the part's height lie 
 HEIGHT_BIN = 0.001  # m: the bins a large part's height is the most common one of
 BORDER_PX = 2       # a box this near the image's border is clipped by it
 GROW = 0.25         # of the box's size on each side: how far past the box the top face is followed
+WHOLE_FACE = 0.8    # of the box's footprint either way: a face this wide is the part's whole top, its centre the part's
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,7 +61,12 @@ def lift(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray, camera
         # its height is the most common one over its box; its footprint, since a box's size is a
         # regression, its top face in the depth
         world[2] = _face_height(detection, depth, intrinsics, camera_to_world) or world[2]
-        extent = _face_extent(detection, depth, intrinsics, camera_to_world, world[2]) or extent
+        face = _top_face(detection, depth, intrinsics, camera_to_world, world[2])
+        if face is not None:
+            centre, size = face
+            if all(size[i] >= WHOLE_FACE * extent[i] for i in range(2)):
+                world[:2] = centre  # the whole face in view, not a piece of it between parts lying on it
+            extent = size
     x0, y0, x1, y1 = detection.box
     clipped = x0 <= BORDER_PX or y0 <= BORDER_PX or x1 >= depth.shape[1] - 1 - BORDER_PX \
         or y1 >= depth.shape[0] - 1 - BORDER_PX
@@ -95,10 +103,11 @@ def _face_height(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray
     return float(np.median(heights[np.abs(bins - mode) <= 1]))
 
 
-def _face_extent(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray, camera_to_world: np.ndarray,
-                 plane_z: float) -> tuple[float, float] | None:
-    """World x and y extent of the top face the box centre lies on: the depth points within
-    ``PLANE_TOLERANCE`` of the part's height, connected to the centre, in the box grown by ``GROW``."""
+def _top_face(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray, camera_to_world: np.ndarray,
+              plane_z: float) -> tuple[np.ndarray, tuple[float, float]] | None:
+    """World x, y centre and extent of the top face the box centre lies on: the depth points within
+    ``PLANE_TOLERANCE`` of the part's height, connected to the centre, in the box grown by ``GROW``
+    (the middle of their 0.5 and 99.5 percentiles, and the span between)."""
     h, w = depth.shape
     x0, y0, x1, y1 = detection.box
     gx, gy = GROW * (x1 - x0), GROW * (y1 - y0)
@@ -120,7 +129,7 @@ def _face_extent(detection: Detection, depth: np.ndarray, intrinsics: np.ndarray
     if len(face) < 20:
         return None
     lo, hi = np.percentile(face[:, :2], 0.5, axis=0), np.percentile(face[:, :2], 99.5, axis=0)
-    return (float(hi[0] - lo[0]), float(hi[1] - lo[1]))
+    return (lo + hi) / 2, (float(hi[0] - lo[0]), float(hi[1] - lo[1]))
 
 
 def _footprint(detection: Detection, plane_z: float, intrinsics: np.ndarray,
