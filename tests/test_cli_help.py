@@ -52,6 +52,7 @@ def test_version_is_the_installed_packages() -> None:
 
 
 def test_shell_completion_answers_through_egraps_entry_point(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SHELL", "/bin/bash")  # typer finds the shell by it; a job runner may not set it
     script = egrap("--show-completion", "bash")
     assert script.returncode == 0 and f"{COMPLETE_VAR}=complete_bash" in script.stdout
     monkeypatch.setenv(COMPLETE_VAR, "complete_bash")
