@@ -52,8 +52,9 @@ def test_version_is_the_installed_packages() -> None:
 
 
 def test_shell_completion_answers_through_egraps_entry_point(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("SHELL", "/bin/bash")  # typer finds the shell by it; a job runner may not set it
-    script = egrap("--show-completion", "bash")
+    # typer names the shell from the processes above this one, which a job runner may not show: bash, here
+    monkeypatch.setattr("typer.completion._get_shell_name", lambda: "bash")
+    script = egrap("--show-completion")
     assert script.returncode == 0 and f"{COMPLETE_VAR}=complete_bash" in script.stdout
     monkeypatch.setenv(COMPLETE_VAR, "complete_bash")
     monkeypatch.setenv("COMP_WORDS", "egrap sh")
