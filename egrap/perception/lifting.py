@@ -17,7 +17,7 @@ from engine.protocols.perception import Detection
 
 RADII = (3, 6, 10)  # px: half-sides of the depth neighbourhoods tried, smallest first
 LARGE_PART = 0.02   # m: a part whose box is wider than this gets its footprint from the depth as well
-PLANE_TOLERANCE = 0.0015  # m: depth points this close to the part's height lie on its top face
+PLANE_TOLERANCE = 0.0008  # m: depth points this close to the part's height lie on its top face
 HEIGHT_BIN = 0.001  # m: the bins a large part's height is the most common one of
 BORDER_PX = 2       # a box this near the image's border is clipped by it
 GROW = 0.25         # of the box's size on each side: how far past the box the top face is followed
