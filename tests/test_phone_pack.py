@@ -129,9 +129,10 @@ def test_in_the_sim_a_grasped_connector_comes_off_with_the_pull_and_a_screwed_pl
 
 
 @pytest.mark.slow  # a sim teardown
-def test_the_phone_comes_apart_in_the_sim(tmp_path: Path) -> None:
+@pytest.mark.parametrize("seed", ["1", "9"])  # seed 9: a midframe screw the bit hides after its correction
+def test_the_phone_comes_apart_in_the_sim(tmp_path: Path, seed: str) -> None:
     folder = tmp_path / "run"
-    result = egrap("teardown", "--pack", "phone_6", "--scanner", "oracle", "--seed", "1",
+    result = egrap("teardown", "--pack", "phone_6", "--scanner", "oracle", "--seed", seed,
                    "--run-dir", str(folder), "--no-live")
     assert result.returncode == 0, result.stdout + result.stderr
     assert "executor sim" in result.stderr

@@ -244,26 +244,28 @@ def align(frame_at: Callable[[], tuple[Frame, np.ndarray]], move: Callable[[np.n
     """Measure and correct until the measured offset is within ``tolerance`` or ``tries`` run out;
     a measured offset within ``trust_within`` is corrected and the loop ends with no frame to check
     it; a frame with no head found is followed by one from past the bit (``past_the_bit``), and
-    the tool goes back where that finds none either (as the sim's ``align`` primitive).
-    ``frame_at`` gives a micro-camera frame and the tool tip now; ``move`` applies an in-plane
-    shift. ``iterations``: the frames it took."""
+    the tool goes back where no head is found from there (as the sim's ``align`` primitive); a
+    head found from there is corrected for as any other. ``frame_at`` gives a micro-camera frame
+    and the tool tip now; ``move`` applies an in-plane shift. ``iterations``: the frames it took."""
     size = float("inf")
-    peeked: np.ndarray | None = None
+    peek: np.ndarray | None = None  # the look past the bit, while no head has been found from it
+    attempt = 0
     for attempt in range(1, tries + 1):
         frame, tip = frame_at()
         shift = correction(frame, tip, head_z)
-        if shift is None and peeked is None:
-            peeked = past_the_bit(frame.camera_to_world, tip)
-            move(peeked)
+        if shift is None and peek is None:
+            peek = past_the_bit(frame.camera_to_world, tip)
+            move(peek)
             continue
         if shift is None:
-            if peeked is not None:
-                move(-peeked)
-            return Alignment(False, attempt, size)
+            break
+        peek = None
         size = float(np.hypot(*shift))
         if size <= tolerance:
             return Alignment(True, attempt, size)
         move(shift)
         if size <= trust_within:
             return Alignment(True, attempt, size)
-    return Alignment(False, tries, size)
+    if peek is not None:
+        move(-peek)  # nothing found past the bit: back where the look began
+    return Alignment(False, attempt, size)

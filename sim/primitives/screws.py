@@ -49,7 +49,8 @@ def align(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     and measured again. The offset is the ``recess_locator``'s reading of the frame when the world
     has one, else the truth plus ``measure_noise`` (an emulation). A frame in which the locator
     finds no head is followed by one taken ``PEEK`` past the bit (``sim.rig.past_the_bit``: the
-    bit may hide the head), and the tool goes back where that finds none either. Each frame counts
+    bit may hide the head); the tool goes back where no head is found from there, and a head found
+    from there is corrected for as any other. Each frame counts
     in ``run.frames``. Coarse-only settings skip it (no frame, no time). ``step``: ``tolerance`` (m,
     default 0.3 mm), ``trust_within`` (m, default 0: every correction is measured again), ``camera``,
     ``dwell`` (s added to each iteration), ``max_iterations`` (default 3)."""
@@ -62,7 +63,7 @@ def align(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
     dim = world.dice.roll("dim_light", run.action.id)
     screw = _screw_body(world, arm, run)
     window = _align_window(world, camera)
-    peeked: np.ndarray | None = None
+    peek: np.ndarray | None = None  # the look past the bit, while no head has been found from it
     for _ in range(int(step.params.get("max_iterations", 3))):
         frame = world.take(camera, light=0.1 if dim else 1.0, window=window) if camera in world.cameras else None
         run.frames += 1
@@ -70,20 +71,21 @@ def align(world: World, arm: str, run: Running, step: ResolvedStep) -> Task:
         if screw is None or (frame is not None and not _recess_visible(world, frame)):
             continue
         measured = _measure_offset(world, arm, screw, frame, run.action.target[2])
-        if measured is None and frame is not None and peeked is None:
-            peeked = past_the_bit(frame.camera_to_world, world.rigs[arm].tip()[0])
-            yield from _shift(world, arm, run, peeked)  # the bit may hide the head: look past it
+        if measured is None and frame is not None and peek is None:
+            peek = past_the_bit(frame.camera_to_world, world.rigs[arm].tip()[0])
+            yield from _shift(world, arm, run, peek)  # the bit may hide the head: look past it
             continue
         if measured is None:
-            if peeked is not None:
-                yield from _shift(world, arm, run, -peeked)  # nothing past the bit either: back
             break  # the locator finds no head from here: the seat goes at the pose it has
+        peek = None  # a head found: the correction below counts from where the tool is now
         size = float(np.hypot(*measured))
         if size <= tolerance:
             break
         yield from _shift(world, arm, run, np.array([-measured[0], -measured[1], 0.0]))
         if size <= trusted:
             break  # near enough that the correction needs no frame to check it
+    if peek is not None:
+        yield from _shift(world, arm, run, -peek)  # nothing found past the bit: back where the look began
     return None
 
 
