@@ -61,6 +61,20 @@ def test_a_part_that_is_no_fastener_seen_higher_is_another(pack: Pack) -> None:
     assert higher.id == "pcb#2"
 
 
+def test_a_piece_of_a_board_seen_before_its_plate_came_off_is_the_board_seen_whole(pack: Pack) -> None:
+    """The phone's main board: at first only its edge beside the midframe shows (a 45 x 0.9 mm
+    sliver, reported as a board); seen whole after the midframe is out, it is that board, under its
+    id, at the whole board's pose. A board of its size beside it is another."""
+    known = KnownParts(pack)
+    [edge] = known.update([TrackedPart(1, "pcb", (0.0449, -0.0310, 0.0043), (0.045, 0.0009), 0.9, 3, 0.0)])
+    whole = TrackedPart(2, "pcb", (0.0459, -0.0003, 0.0047), (0.0469, 0.0606), 0.9, 3, 0.0)
+    [board] = known.update([whole])
+    assert board.id == edge.id == "pcb#1" and set(known.parts) == {"pcb#1"}
+    assert board.position[1] == pytest.approx(-0.0003) and board.extent[1] == pytest.approx(0.0606)
+    beside = TrackedPart(3, "pcb", (0.0459, 0.0630, 0.0047), (0.0469, 0.0606), 0.9, 3, 0.0)
+    assert [k.id for k in known.update([whole, beside])] == ["pcb#1", "pcb#2"]
+
+
 class StuckScrew:
     """The kinematic device as the sim's ``screw_not_out`` leaves it: the screw's removal is reported
     but, the first ``times`` times, the world still has it in place (and the oracle sees it there)."""

@@ -53,6 +53,7 @@ FASTENER = "fastener"        # the pack category whose parts can be reported out
 MATCH_HEIGHT = 0.002         # m: a part seen again is at the height it was known at, within this
 BACKED_OUT = 0.03            # m: a fastener seen up to this much higher where it was is it, backed out part way
 SAME_PLANE = 0.003           # m: two detections of one label this close in height can be one part
+PIECE_MARGIN = 0.004         # m: a known part's footprint this near inside a larger sighting's was a piece of it
 
 
 @dataclass
@@ -69,7 +70,8 @@ class Known:
 
 class KnownParts:
     """Parts across scans: each scan's confirmed parts matched to the known ones, closest same-label
-    pairs first, inside the known part's gate (the tracker's) and at its height; the rest get new ids."""
+    pairs first, inside the known part's gate (the tracker's) and at its height, or holding the known
+    part as a piece of it (``_piece_of``: it takes the whole part's pose); the rest get new ids."""
 
     def __init__(self, pack: Pack, known: Mapping[str, PartInstance] | None = None):
         self.pack = pack
@@ -95,7 +97,8 @@ class KnownParts:
             known = self.parts[kid]
             if si in ghosts or kid in self.carried_off:
                 continue
-            if si in matched or kid in matched.values() or not self._where_it_lies(known, seen[si].position):
+            if si in matched or kid in matched.values() or not (self._where_it_lies(known, seen[si].position)
+                                                                or self._piece_of(known, seen[si])):
                 continue
             matched[si] = kid
         out = []
@@ -130,6 +133,18 @@ class KnownParts:
         if self.pack.labels[known.label].category == FASTENER:
             return -MATCH_HEIGHT <= rise <= BACKED_OUT
         return abs(rise) <= MATCH_HEIGHT
+
+    def _piece_of(self, known: Known, seen: TrackedPart) -> bool:
+        """Whether ``known`` was a piece of the part ``seen`` shows whole: a part no fastener, at
+        ``seen``'s height, whose smaller footprint lies in ``seen``'s grown by ``PIECE_MARGIN`` (the
+        edge of a board beside the plate over it, seen before the plate came off)."""
+        if self.pack.labels[known.label].category == FASTENER \
+                or abs(float(seen.position[2]) - float(known.position[2])) > MATCH_HEIGHT:
+            return False
+        centre, extent = np.asarray(seen.position[:2], float), np.asarray(seen.extent, float)
+        reach = extent / 2 + PIECE_MARGIN
+        inside = np.all(np.abs(known.position[:2] - centre) + known.extent / 2 <= reach)
+        return bool(inside and np.prod(known.extent) < np.prod(extent))
 
     def novel(self, seen: Sequence[TrackedPart]) -> bool:
         """Whether any of ``seen`` is no part known yet (nor one carried off)."""
