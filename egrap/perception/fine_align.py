@@ -149,14 +149,10 @@ def _top_face(edges: _Edges, head: tuple[np.ndarray, float]) -> tuple[np.ndarray
     pushes outwards. The ``TOP_FACE`` radius its points bear out best, refitted, near the outline's
     centre; None where no such rim shows."""
     middle, radius = head
-    best: tuple[int, np.ndarray] | None = None
-    for scale in np.linspace(*TOP_FACE, 9):
-        on = _rim(edges, (middle, radius * scale))
-        if on is not None and (best is None or on.sum() > best[0]):
-            best = (int(on.sum()), on)
-    if best is None:
+    rims = [on for scale in np.linspace(*TOP_FACE, 9) if (on := _rim(edges, (middle, radius * scale))) is not None]
+    if not rims:
         return None
-    face = _circle(edges.points[best[1]])
+    face = _circle(edges.points[max(rims, key=np.count_nonzero)])
     inside = face[1] <= TOP_FACE[1] * radius + INLIER_PX and np.linalg.norm(face[0] - middle) <= TOP_FACE_SHIFT_PX
     return face if inside else None
 
